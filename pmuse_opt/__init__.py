@@ -1,0 +1,22 @@
+"""pmuse_opt: SCADA + PMU state estimation as one sparse quadratic least-squares problem.
+
+Pipeline: case -> measurements -> quadratic model -> solvers -> result; the monitor
+turns PMU streams into weights for old SCADA data.
+"""
+
+from .errors import (CaseError, MeasurementError, ModelError, MonitorError,
+                     NotObservableError, PmuseError, PowerFlowError, SolverError)
+from .network import Network, PowerFlowResult, available_cases, load_case, solve_power_flow
+from .measurements import KINDS, MeasurementSet, Plan, synthesize
+from .quadratic import QuadraticModel
+from .build import build_model, state_to_voltage, voltage_to_state
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "CaseError", "MeasurementError", "ModelError", "MonitorError", "NotObservableError",
+    "PmuseError", "PowerFlowError", "SolverError",
+    "Network", "PowerFlowResult", "available_cases", "load_case", "solve_power_flow",
+    "KINDS", "MeasurementSet", "Plan", "synthesize",
+    "QuadraticModel", "build_model", "state_to_voltage", "voltage_to_state",
+]

@@ -1,0 +1,171 @@
+r"""From a network and measurements to the sparse quadratic model (eqs. 2–4).
+
+With ``V = x + j y`` (``x = v_x``, ``y = v_y``) and a complex admittance row
+``Y = G + j B`` the current is ``I_re = G x - B y``, ``I_im = B x + G y``, and
+
+* power at bus/branch end ``k``:  ``P = x_k I_re + y_k I_im``, ``Q = y_k I_re - x_k I_im``;
+* squared magnitudes:  ``|V_k|^2 = x_k^2 + y_k^2``,  ``|I|^2 = I_re^2 + I_im^2``;
+* PMU phasors (linear, eq. 4):  ``x_k``, ``y_k``, ``I_re``, ``I_im`` as ``z^T M z`` with
+  ``M = 1/2 [[0, l], [l^T, 0]]`` (the homogenising coordinate carries the linear part).
+
+State indices: ``x_k -> k``, ``y_k -> N + k`` (``k`` = position in ``bus_ids``), the
+homogenising 1 -> ``2N``.  All kinds are built vectorised from the CSR rows of ``Ybus``,
+``Yf`` and ``Yt``, so the cost is O(nnz) in the number of buses.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+from .errors import MeasurementError
+from .measurements import BUS_KINDS, KINDS, MeasurementSet
+from .quadratic import QuadraticModel
+
+__all__ = ["build_model", "measurement_values", "state_to_voltage", "voltage_to_state"]
+
+
+def voltage_to_state(V) -> np.ndarray:
+    """``v = [Re V; Im V]``."""
+    V = np.asarray(V)
+    return np.concatenate([V.real, V.imag])
+
+
+def state_to_voltage(v) -> np.ndarray:
+    """``V = v_x + j v_y`` from ``v = [v_x; v_y]`` (a trailing homogenising 1 is dropped)."""
+    v = np.asarray(v, dtype=float)
+    if v.size % 2 == 1:
+        v = v[:-1]
+    N = v.size // 2
+    return v[:N] + 1j * v[N:]
+
+
+def _rows_coo(Y: sp.csr_matrix, sel: np.ndarray):
+    """COO triplets (local row, column, G, B) of the rows ``sel`` of a complex CSR matrix."""
+    Y = Y.tocsr()
+    starts, ends = Y.indptr[sel], Y.indptr[sel + 1]
+    counts = ends - starts
+    local = np.repeat(np.arange(sel.size), counts)
+    pos = np.repeat(starts - np.cumsum(np.r_[0, counts[:-1]]), counts) + np.arange(counts.sum())
+    data = Y.data[pos]
+    return local, Y.indices[pos].astype(np.int64), data.real, data.imag
+
+
+def _power_triplets(rowid, k, col, g, b, N, reactive):
+    """Triplets of P (or Q) = Re/Im(V_k conj(sum_j Y_j V_j)) per COO entry of the rows."""
+    xk, yk, xj, yj = k, N + k, col, N + col
+    if not reactive:  # P = x_k (g x_j - b y_j) + y_k (b x_j + g y_j)
+        A = np.concatenate([xk, xk, yk, yk])
+        Bc = np.concatenate([xj, yj, xj, yj])
+        V = np.concatenate([g, -b, b, g])
+    else:  # Q = y_k (g x_j - b y_j) - x_k (b x_j + g y_j)
+        A = np.concatenate([yk, yk, xk, xk])
+        Bc = np.concatenate([xj, yj, xj, yj])
+        V = np.concatenate([g, -b, -b, -g])
+    return np.tile(rowid, 4), A, Bc, V
+
+
+def _current_linear(rowid, col, g, b, N, imag):
+    """Linear coefficients (row, index, value) of I_re (or I_im) per COO entry."""
+    if not imag:  # I_re = g x_j - b y_j
+        return np.concatenate([rowid, rowid]), np.concatenate([col, N + col]), np.concatenate([g, -b])
+    return np.concatenate([rowid, rowid]), np.concatenate([col, N + col]), np.concatenate([b, g])
+
+
+def _square_triplets(rowid, idx, val):
+    """Triplets of (sum_p c_p z_p)^2 for linear forms given as (row, index, coefficient)."""
+    order = np.argsort(rowid, kind="stable")
+    rowid, idx, val = rowid[order], idx[order], val[order]
+    uniq, start, counts = np.unique(rowid, return_index=True, return_counts=True)
+    per = np.repeat(counts, counts)  # for each entry, the size of its row
+    first = np.repeat(start, counts)
+    e = np.repeat(np.arange(rowid.size), per)
+    within = np.arange(e.size) - np.repeat(np.cumsum(per) - per, per)
+    partner = np.repeat(first, per) + within
+    return rowid[e], idx[e], idx[partner], val[e] * val[partner]
+
+
+def build_model(net, measurements: MeasurementSet) -> QuadraticModel:
+    """The :class:`QuadraticModel` of ``measurements`` on ``net``, rows in measurement order.
+
+    The model is over ``z = (v_x; v_y; 1)`` of length ``2N + 1``; see the module docstring
+    for the form of each kind.  Raises :class:`MeasurementError` for a measurement on an
+    unknown bus or an unknown or out-of-service branch.
+    """
+    if not isinstance(measurements, MeasurementSet):
+        raise MeasurementError(f"`measurements` must be a MeasurementSet; got "
+                               f"{type(measurements).__name__} (use MeasurementSet.from_records)")
+    measurements.check_against(net)
+    N = net.n_bus
+    hom = 2 * N
+    kinds = measurements.kind
+    parts = []
+    for kind in KINDS:
+        rows = np.flatnonzero(kinds == kind)
+        if rows.size == 0:
+            continue
+        if kind in BUS_KINDS:
+            k = net.bus_positions(measurements.bus[rows])
+            if kind in ("p_inj", "q_inj"):
+                loc, col, g, b = _rows_coo(net.Ybus, k)
+                parts.append(_power_triplets(rows[loc], k[loc], col, g, b, N, kind == "q_inj"))
+            elif kind == "vm2":
+                parts.append((np.r_[rows, rows], np.r_[k, N + k], np.r_[k, N + k],
+                              np.ones(2 * rows.size)))
+            else:
+                idx = k if kind == "v_re" else N + k
+                parts.append((rows, idx, np.full(rows.size, hom), np.ones(rows.size)))
+            continue
+        br = measurements.branch[rows]
+        side = measurements.side[rows]
+        for s, Y, ends in (("from", net.Yf, net.branch_from), ("to", net.Yt, net.branch_to)):
+            m = side == s
+            if not m.any():
+                continue
+            r_s, b_s = rows[m], br[m]
+            loc, col, g, b = _rows_coo(Y, b_s)
+            if kind in ("p_flow", "q_flow"):
+                parts.append(_power_triplets(r_s[loc], ends[b_s][loc], col, g, b, N,
+                                             kind == "q_flow"))
+            elif kind in ("i_re", "i_im"):
+                rr, ii, vv = _current_linear(r_s[loc], col, g, b, N, kind == "i_im")
+                parts.append((rr, ii, np.full(rr.size, hom), vv))
+            else:  # im2 = I_re^2 + I_im^2
+                for imag in (False, True):
+                    parts.append(_square_triplets(*_current_linear(r_s[loc], col, g, b, N, imag)))
+    rows, a, b, v = (np.concatenate(c) for c in zip(*parts))
+    return QuadraticModel.from_triplets(2 * N, len(measurements), rows, a, b, v,
+                                        labels=measurements.labels())
+
+
+def measurement_values(net, V, kind, bus, branch, side) -> np.ndarray:
+    """Direct complex evaluation of measurements at voltages ``V`` (used by :func:`synthesize`).
+
+    ``S = V conj(Ybus V)``, ``S_f = V_f conj(Yf V)``, ``S_t = V_t conj(Yt V)``,
+    ``I_f = Yf V``, ``I_t = Yt V``, ``|V|^2``.
+    """
+    V = np.asarray(V, dtype=complex)
+    S = V * np.conj(net.Ybus @ V)
+    If, It = net.Yf @ V, net.Yt @ V
+    Vf = np.where(net.branch_from >= 0, V[np.maximum(net.branch_from, 0)], 0)
+    Vt = np.where(net.branch_to >= 0, V[np.maximum(net.branch_to, 0)], 0)
+    Sf, St = Vf * np.conj(If), Vt * np.conj(It)
+    out = np.empty(len(kind))
+    is_bus = np.isin(kind, BUS_KINDS)
+    pos = np.zeros(len(kind), dtype=np.int64)
+    if is_bus.any():
+        pos[is_bus] = net.bus_positions(bus[is_bus])
+    frm = side == "from"
+    for k, f in (("p_inj", lambda p: S[p].real), ("q_inj", lambda p: S[p].imag),
+                 ("vm2", lambda p: np.abs(V[p]) ** 2), ("v_re", lambda p: V[p].real),
+                 ("v_im", lambda p: V[p].imag)):
+        m = kind == k
+        out[m] = f(pos[m])
+    for k, f in (("p_flow", lambda s, t: np.where(s, Sf[t].real, St[t].real)),
+                 ("q_flow", lambda s, t: np.where(s, Sf[t].imag, St[t].imag)),
+                 ("im2", lambda s, t: np.where(s, np.abs(If[t]) ** 2, np.abs(It[t]) ** 2)),
+                 ("i_re", lambda s, t: np.where(s, If[t].real, It[t].real)),
+                 ("i_im", lambda s, t: np.where(s, If[t].imag, It[t].imag))):
+        m = kind == k
+        out[m] = f(frm[m], branch[m])
+    return out

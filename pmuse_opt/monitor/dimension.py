@@ -1,0 +1,254 @@
+"""Correlation sum and correlation dimension (Grassberger & Procaccia; paper eq. (1)).
+
+The paper calls the monitored quantity the "Lyapunov dimension" but defines it by eq. (1), the
+correlation integral of Grassberger & Procaccia (Phys. Rev. Lett. 50, 346, 1983; Physica D 9,
+189, 1983) with the temporal exclusion of Theiler (Phys. Rev. A 34, 2427, 1986):
+
+    C(eps) = (1 / P) #{(i, j) : i < j, j - i > theiler, ||X_i - X_j|| <= eps}  ~  eps^D2,
+
+where ``X_i`` are the ``M`` delay vectors and ``P = (M - theiler)(M - theiler - 1) / 2`` is the
+number of pairs in the allowed set. Eq. (1) writes the prefactor ``2 / (N (N - 1))`` (all pairs)
+while summing only over ``j > i + n_min``; we normalise by the size of the allowed set so that
+``C(eps) -> 1`` as ``eps -> diameter``. The two differ by a constant factor, which changes
+``log C`` by a constant and leaves the slope ``D2`` unchanged.
+
+Pairs are counted with a KD-tree (:meth:`scipy.spatial.cKDTree.count_neighbors`, a dual-tree
+count of all ordered pairs within each radius) and the near-diagonal pairs ``|i - j| <= theiler``
+are subtracted after computing their distances directly, offset by offset. Memory is O(M) and no
+M x M matrix is ever built.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from pmuse_opt.errors import MonitorError
+
+from .embedding import _as_series, _positive_int, autocorrelation_time, delay_embed
+
+__all__ = ["correlation_sum", "correlation_dimension", "DimensionResult", "most_linear_window"]
+
+
+def _default_theiler(x: np.ndarray, dim: int, lag: int) -> int:
+    """Default Theiler window: ``max((dim - 1) * lag, autocorrelation time, 1)``.
+
+    ``(dim - 1) * lag`` excludes vectors that share a coordinate; the 1/e autocorrelation time
+    (Theiler 1986) excludes vectors that are close only because they are consecutive samples.
+    It is capped at a tenth of the series so that short series keep most of their pairs.
+    """
+    tau = autocorrelation_time(x)
+    return int(max(1, min(max((dim - 1) * lag, tau), x.size // 10)))
+
+
+def _pair_counts(points: np.ndarray, radii: np.ndarray, theiler: int) -> tuple[np.ndarray, int]:
+    """Unordered pairs with ``j - i > theiler`` and distance ``<= r`` for each radius; and P."""
+    m = points.shape[0]
+    tree = cKDTree(points)
+    ordered = np.asarray(tree.count_neighbors(tree, radii), dtype=np.int64)
+    # ordered counts every pair twice and every point with itself once (offset 0)
+    near = np.full(radii.size, m, dtype=np.int64)
+    for k in range(1, min(theiler, m - 1) + 1):
+        d = np.sqrt(np.sum((points[k:] - points[:-k]) ** 2, axis=1))
+        d.sort()
+        near += 2 * np.searchsorted(d, radii, side="right")
+    counts = (ordered - near) // 2
+    n_allowed = (m - theiler) * (m - theiler - 1) // 2 if m > theiler + 1 else 0
+    return counts, int(n_allowed)
+
+
+def correlation_sum(x, radii, *, dim: int, lag: int, theiler: int) -> np.ndarray:
+    """Theiler-windowed correlation sum ``C(eps)`` of eq. (1) (Grassberger & Procaccia 1983).
+
+    Parameters
+    ----------
+    x : array_like, shape (n,)
+        Scalar series; it is delay-embedded with ``dim`` and ``lag``.
+    radii : array_like, shape (k,)
+        Positive radii ``eps``.
+    dim, lag : int
+        Embedding dimension and delay (samples).
+    theiler : int
+        ``n_min`` of eq. (1): pairs with ``|i - j| <= theiler`` are excluded (``>= 0``).
+
+    Returns
+    -------
+    ndarray, shape (k,)
+        ``C(eps)``: the fraction of allowed pairs ``(i < j, j - i > theiler)`` whose Euclidean
+        distance is ``<= eps``. Normalised by the number of allowed pairs (see module docstring).
+    """
+    arr = _as_series(x)
+    dim = _positive_int(dim, "dim")
+    lag = _positive_int(lag, "lag")
+    theiler = _positive_int(theiler, "theiler", minimum=0)
+    r = np.atleast_1d(np.asarray(radii, dtype=float))
+    if r.ndim != 1 or r.size == 0 or not np.all(np.isfinite(r)) or np.any(r <= 0):
+        raise MonitorError(f"`radii` must be a non-empty 1-D array of positive finite numbers; "
+                           f"got {np.asarray(radii)!r}")
+    points = delay_embed(arr, dim, lag)
+    if points.shape[0] < theiler + 2:
+        raise MonitorError(f"`x` must give at least theiler + 2 = {theiler + 2} delay vectors; "
+                           f"got {points.shape[0]} (n = {arr.size}, dim = {dim}, lag = {lag})")
+    counts, n_allowed = _pair_counts(points, r, theiler)
+    return counts / n_allowed
+
+
+def most_linear_window(u: np.ndarray, v: np.ndarray, min_span: float,
+                       min_points: int = 4) -> tuple[int, int, float, float, float]:
+    """Window ``[a, b]`` of ``(u, v)`` on which a straight line fits best.
+
+    Among all contiguous windows whose ``u``-span is at least ``min_span`` and that hold at
+    least ``min_points`` points, the one with the smallest root-mean-square residual of the
+    least-squares line is returned. Only the shortest admissible window from each start is
+    tried: on a curve that bends, extending a window does not lower its residual.
+
+    Returns
+    -------
+    a, b : int
+        Inclusive indices of the window.
+    slope, intercept, rms : float
+    """
+    n = u.size
+    best = None
+    for a in range(n):
+        ends = np.flatnonzero(u[a:] - u[a] >= min_span - 1e-12)
+        if ends.size == 0:
+            break
+        b = a + max(int(ends[0]), min_points - 1)
+        if b >= n:
+            break
+        uu, vv = u[a: b + 1], v[a: b + 1]
+        um, vm = uu.mean(), vv.mean()
+        du = uu - um
+        slope = float(np.dot(du, vv - vm) / np.dot(du, du))
+        rms = float(np.sqrt(np.mean((vv - vm - slope * du) ** 2)))
+        if best is None or rms < best[4]:
+            best = (a, b, slope, float(vm - slope * um), rms)
+    if best is None:
+        raise MonitorError(f"no window spans {min_span:g} with at least {min_points} points; "
+                           f"the usable range spans {u[-1] - u[0] if n else 0.0:g}")
+    return best
+
+
+@dataclass(frozen=True)
+class DimensionResult:
+    """Correlation dimension estimate (Grassberger–Procaccia).
+
+    Attributes
+    ----------
+    value : float
+        ``D2``, slope of ``log C`` against ``log eps`` on the scaling range.
+    fit_range : tuple of float
+        ``(eps_lo, eps_hi)``: the scaling range used.
+    radii : ndarray
+        All radii at which ``C`` was evaluated.
+    csum : ndarray
+        ``C(eps)`` at ``radii`` (eq. (1)).
+    residual : float
+        RMS residual of the straight-line fit in natural-log units of ``C``.
+    dim, lag, theiler : int
+        Embedding parameters and Theiler window used.
+    """
+
+    value: float
+    fit_range: tuple[float, float]
+    radii: np.ndarray
+    csum: np.ndarray
+    residual: float
+    dim: int
+    lag: int
+    theiler: int
+
+
+def correlation_dimension(x, *, dim: int, lag: int = 1, theiler: int | None = None,
+                          radii=None, fit_range: tuple[float, float] | None = None,
+                          min_pairs: int = 200, max_csum: float = 0.1,
+                          min_decades: float = 1.0) -> DimensionResult:
+    """Correlation dimension ``D2`` (Grassberger & Procaccia 1983; paper eq. (1)).
+
+    ``D2`` is the slope of ``log C(eps)`` against ``log eps`` over a scaling range.
+
+    Parameters
+    ----------
+    x : array_like, shape (n,)
+        Scalar series.
+    dim : int
+        Embedding dimension.
+    lag : int
+        Delay in samples. Default 1 (maps); use :func:`mutual_information_lag` for flows.
+    theiler : int, optional
+        Theiler window ``n_min``. Default ``max((dim - 1) lag, autocorrelation time)``
+        (capped at ``n / 10``), see :func:`autocorrelation_time`.
+    radii : array_like, optional
+        Radii at which ``C`` is evaluated. Default: 12 per decade, log-spaced from
+        ``1e-5`` times to once the attractor's bounding-box diagonal.
+    fit_range : (float, float), optional
+        Scaling range ``(eps_lo, eps_hi)`` to fit instead of the automatic rule.
+    min_pairs : int
+        Automatic rule: radii whose count holds fewer than this many pairs are not used
+        (relative count error above about 1/sqrt(min_pairs)).
+    max_csum : float
+        Automatic rule: radii with ``C > max_csum`` are not used. Near the attractor's size the
+        curve bends (Lorenz: local slope 1.78 at C = 0.03, NOTES §5).
+    min_decades : float
+        Automatic rule: the scaling range spans at least this many decades of radius.
+
+    Returns
+    -------
+    DimensionResult
+
+    Notes
+    -----
+    Automatic scaling range: among the usable radii (``min_pairs`` pairs at least,
+    ``C <= max_csum``), the window spanning ``min_decades`` decades on which ``log C`` is most
+    linear (smallest RMS residual); if the usable radii span less than that, all of them are
+    fitted. This rule reproduced Hénon (1.21), Lorenz (2.05) and the
+    growth of ``D2`` with ``dim`` for white noise on series of 6 000–12 000 points.
+    """
+    arr = _as_series(x, min_length=10)
+    dim = _positive_int(dim, "dim")
+    lag = _positive_int(lag, "lag")
+    if theiler is None:
+        theiler = _default_theiler(arr, dim, lag)
+    theiler = _positive_int(theiler, "theiler", minimum=0)
+    points = delay_embed(arr, dim, lag)
+    m = points.shape[0]
+    if m < theiler + 10:
+        raise MonitorError(f"`x` must give at least theiler + 10 = {theiler + 10} delay vectors; "
+                           f"got {m} (n = {arr.size}, dim = {dim}, lag = {lag})")
+    if radii is None:
+        diameter = float(np.linalg.norm(np.ptp(points, axis=0)))
+        if diameter == 0.0:
+            raise MonitorError("`x` must not be constant; got a series with zero range")
+        radii = diameter * np.logspace(-5.0, 0.0, 61)
+    r = np.atleast_1d(np.asarray(radii, dtype=float))
+    if r.ndim != 1 or r.size < 2 or not np.all(np.isfinite(r)) or np.any(r <= 0) \
+            or np.any(np.diff(r) <= 0):
+        raise MonitorError(f"`radii` must be an increasing 1-D array of at least 2 positive "
+                           f"numbers; got {np.asarray(radii)!r}")
+    counts, n_allowed = _pair_counts(points, r, theiler)
+    csum = counts / n_allowed
+    log_r = np.log(r)
+    if fit_range is not None:
+        lo, hi = (float(fit_range[0]), float(fit_range[1]))
+        use = (r >= lo) & (r <= hi) & (counts > 0)
+        if not (0 < lo < hi) or np.count_nonzero(use) < 2:
+            raise MonitorError(f"`fit_range` must be (lo, hi) with 0 < lo < hi covering at least "
+                               f"2 radii with nonzero C; got {fit_range}")
+        u, v = log_r[use], np.log(csum[use])
+        slope, intercept = np.polyfit(u, v, 1)
+        rms = float(np.sqrt(np.mean((v - slope * u - intercept) ** 2)))
+        return DimensionResult(float(slope), (lo, hi), r, csum, rms, dim, lag, theiler)
+    use = np.flatnonzero((counts >= min_pairs) & (csum <= max_csum))
+    if use.size < 2:
+        raise MonitorError(f"no radius has between {min_pairs} pairs and C = {max_csum}; "
+                           f"the series (n = {arr.size}) is too short or `radii` misses the "
+                           f"scaling range")
+    use = np.arange(use[0], use[-1] + 1)
+    u, v = log_r[use], np.log(csum[use])
+    span = min(min_decades * np.log(10.0), u[-1] - u[0])
+    a, b, slope, _, rms = most_linear_window(u, v, span)
+    return DimensionResult(float(slope), (float(r[use[a]]), float(r[use[b]])), r, csum, rms,
+                           dim, lag, theiler)

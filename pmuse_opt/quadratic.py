@@ -1,0 +1,291 @@
+r"""The sparse quadratic (Kronecker) measurement model of eqs. (2)–(4).
+
+Every measurement is a quadratic form of the homogenised state ``z = (x; 1)``,
+
+.. math::  h_i(z) = z^T M_i z, \qquad \tilde A\,(z \otimes z) = h,\qquad
+           \tilde A = [\mathrm{vec}(M_1)^T; \dots; \mathrm{vec}(M_m)^T],
+
+with ``x`` of length ``n`` and ``z`` of length ``n + 1`` (the last entry is the
+homogenising 1).  A linear measurement ``l^T x + c`` is the form
+``M = [[0, l/2], [l^T/2, c]]`` (eq. 4).
+
+Storage and invariants
+----------------------
+The forms are stored once, as sparse triplets ``(row, a, b, value)`` of the entries of
+the **symmetric** matrices ``M_i`` (both ``(a, b)`` and ``(b, a)`` are kept; duplicates
+are summed).  Symmetry is an invariant of the class: ``h`` does not depend on the
+antisymmetric part of ``M_i`` but the Jacobian formula of the paper,
+``A = 2 W \tilde A [I \otimes z][I_n; 0]``, is only right for symmetric ``M_i``.
+
+Neither ``\tilde A`` nor ``z \otimes z`` is ever formed densely:
+
+* ``evaluate(z)`` is ``bincount(row, value * z[a] * z[b])``, O(nnz);
+* ``bilinear(z)`` is the sparse ``m x (n+1)`` matrix ``B[i, a] = (M_i z)_a`` with a fixed
+  sparsity pattern, and the Jacobian is ``2 B[:, :n]``;
+* ``kron_matrix()`` is ``\tilde A`` as a scipy.sparse CSR matrix of shape
+  ``m x (n+1)^2`` (column ``a (n+1) + b`` multiplies ``z_a z_b``, the ordering of
+  ``z \otimes z``);
+* ``spectral_norm(w)`` is ``||W \tilde A||_2`` by sparse ``eigsh`` on the Gram matrix of
+  the compressed (nonzero-column) ``W \tilde A``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import Sequence
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from .errors import ModelError
+
+__all__ = ["QuadraticModel"]
+
+_DENSE_LIMIT = 4_000_000  # entries; dense_forms refuses models larger than this
+
+
+@dataclass(frozen=True, eq=False)
+class QuadraticModel:
+    r"""Measurement functions ``h_i(z) = z^T M_i z`` over ``z = (x; 1)``.
+
+    Build it with :meth:`from_triplets`; the constructor expects already symmetrised,
+    deduplicated triplets.
+
+    Attributes
+    ----------
+    n : int
+        Number of unknowns (length of ``x``); ``z`` has ``n + 1`` entries.
+    m : int
+        Number of measurements (forms).
+    rows, ia, ib : ndarray of int
+        Triplet indices: entry ``M_rows[k][ia[k], ib[k]] = vals[k]``.
+    vals : ndarray of float
+        Triplet values (symmetric: the ``(b, a)`` twin of each off-diagonal entry is stored).
+    labels : tuple of str, optional
+        One human-readable label per row (e.g. ``"p_inj@5"``), used in error messages.
+    """
+
+    n: int
+    m: int
+    rows: np.ndarray
+    ia: np.ndarray
+    ib: np.ndarray
+    vals: np.ndarray
+    labels: tuple = field(default=(), repr=False)
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_triplets(cls, n: int, m: int, rows, a, b, values, *,
+                      labels: Sequence[str] = ()) -> "QuadraticModel":
+        """Build a model from possibly non-symmetric, duplicated triplets.
+
+        Each triplet adds ``value * z_a * z_b`` to ``h_row``.  The forms are symmetrised
+        (``M <- (M + M^T) / 2``) and duplicates summed, so the result does not depend
+        on how a product was written (``z_a z_b`` or ``z_b z_a``).
+
+        Parameters
+        ----------
+        n : int
+            Number of unknowns; indices run over ``0..n`` where ``n`` is the homogenising 1.
+        m : int
+            Number of forms.
+        rows, a, b : array_like of int
+        values : array_like of float
+        labels : sequence of str, optional
+        """
+        n, m = int(n), int(m)
+        if n < 1 or m < 1:
+            raise ModelError(f"`n` and `m` must be positive; got n={n}, m={m}")
+        rows = np.asarray(rows, dtype=np.int64).ravel()
+        a = np.asarray(a, dtype=np.int64).ravel()
+        b = np.asarray(b, dtype=np.int64).ravel()
+        values = np.asarray(values, dtype=float).ravel()
+        if not (rows.size == a.size == b.size == values.size):
+            raise ModelError(f"triplet arrays must have equal lengths; got rows={rows.size}, "
+                             f"a={a.size}, b={b.size}, values={values.size}")
+        if rows.size and (rows.min() < 0 or rows.max() >= m):
+            raise ModelError(f"triplet row index out of range 0..{m - 1}: "
+                             f"found {int(rows.min())}..{int(rows.max())}")
+        for name, idx in (("a", a), ("b", b)):
+            if idx.size and (idx.min() < 0 or idx.max() > n):
+                raise ModelError(f"triplet index `{name}` out of range 0..{n} "
+                                 f"(n unknowns plus the homogenising 1): found "
+                                 f"{int(idx.min())}..{int(idx.max())}")
+        if not np.all(np.isfinite(values)):
+            k = int(np.flatnonzero(~np.isfinite(values))[0])
+            raise ModelError(f"triplet value {k} (row {int(rows[k])}) is not finite: {values[k]}")
+        if labels and len(labels) != m:
+            raise ModelError(f"`labels` must have one entry per form ({m}); got {len(labels)}")
+        # Symmetrise: (a, b, v) -> (a, b, v/2) + (b, a, v/2); then sum duplicates through
+        # the CSR form of the kron matrix (column a*(n+1)+b), which sorts and merges.
+        r2 = np.concatenate([rows, rows])
+        a2 = np.concatenate([a, b])
+        b2 = np.concatenate([b, a])
+        v2 = np.concatenate([values, values]) * 0.5
+        N1 = n + 1
+        K = sp.coo_matrix((v2, (r2, a2 * N1 + b2)), shape=(m, N1 * N1)).tocsr()
+        K.sum_duplicates()
+        K.eliminate_zeros()
+        coo = K.tocoo()
+        cols = coo.col.astype(np.int64)
+        return cls(n=n, m=m, rows=coo.row.astype(np.int64), ia=cols // N1, ib=cols % N1,
+                   vals=coo.data.astype(float), labels=tuple(labels))
+
+    @classmethod
+    def from_dense(cls, forms, *, labels: Sequence[str] = ()) -> "QuadraticModel":
+        """Build a model from dense forms ``M_i`` of shape ``(m, n+1, n+1)`` (small models)."""
+        forms = np.asarray(forms, dtype=float)
+        if forms.ndim != 3 or forms.shape[1] != forms.shape[2]:
+            raise ModelError(f"`forms` must have shape (m, n+1, n+1); got {forms.shape}")
+        r, a, b = np.nonzero(forms)
+        return cls.from_triplets(forms.shape[1] - 1, forms.shape[0], r, a, b,
+                                 forms[r, a, b], labels=labels)
+
+    # ------------------------------------------------------------------ basics
+    @property
+    def nnz(self) -> int:
+        """Number of stored nonzeros of ``\\tilde A`` (symmetric entries counted twice)."""
+        return int(self.vals.size)
+
+    def label(self, i: int) -> str:
+        """Human-readable name of form ``i``."""
+        return self.labels[i] if self.labels else f"form {i}"
+
+    def _check_z(self, z, name: str = "z") -> np.ndarray:
+        z = np.asarray(z, dtype=float)
+        if z.shape != (self.n + 1,):
+            if z.shape == (self.n,):
+                raise ModelError(f"`{name}` must be the homogenised state (x; 1) of length "
+                                 f"{self.n + 1}; got length {self.n} (append the 1)")
+            raise ModelError(f"`{name}` must have shape ({self.n + 1},); got {z.shape}")
+        return z
+
+    def homogenise(self, x) -> np.ndarray:
+        """Return ``z = (x; 1)``."""
+        x = np.asarray(x, dtype=float)
+        if x.shape != (self.n,):
+            raise ModelError(f"`x` must have shape ({self.n},); got {x.shape}")
+        return np.append(x, 1.0)
+
+    # ------------------------------------------------------------------ evaluation
+    def evaluate(self, z) -> np.ndarray:
+        r"""``h = \tilde A (z \otimes z)``, i.e. ``h_i = z^T M_i z``, in O(nnz).
+
+        ``z`` may have any last entry: with ``z = (y; 0)`` this is the pure quadratic
+        part ``\tilde A (y \otimes y)`` used by the curvilinear residual formula.
+        """
+        z = self._check_z(z)
+        return np.bincount(self.rows, weights=self.vals * z[self.ia] * z[self.ib],
+                           minlength=self.m)
+
+    @cached_property
+    def _pattern(self):
+        """Fixed CSR pattern of B(z) = [M_i z]_a and the map triplet -> CSR slot."""
+        key = self.rows * (self.n + 1) + self.ia
+        uniq, slot = np.unique(key, return_inverse=True)
+        r = uniq // (self.n + 1)
+        c = uniq % (self.n + 1)
+        indptr = np.searchsorted(r, np.arange(self.m + 1)).astype(np.int64)
+        return slot.astype(np.int64), c.astype(np.int64), indptr, uniq.size
+
+    def bilinear(self, z) -> sp.csr_matrix:
+        r"""The sparse ``m x (n+1)`` matrix ``B(z)`` with ``B[i, a] = (M_i z)_a``.
+
+        ``B(z) z = h(z)``; ``h`` is linear in each argument of ``z_L^T M_i z_R`` with
+        matrix ``B(z_R)`` (the ALS sub-problem); the Jacobian is ``2 B(z)[:, :n]``.
+        The sparsity pattern does not depend on ``z`` (entries may be zero).
+        """
+        z = self._check_z(z)
+        slot, cols, indptr, nslots = self._pattern
+        data = np.bincount(slot, weights=self.vals * z[self.ib], minlength=nslots)
+        return sp.csr_matrix((data, cols, indptr), shape=(self.m, self.n + 1))
+
+    def jacobian(self, z, free=None) -> sp.csr_matrix:
+        r"""``dh/dx = 2 \tilde A [I \otimes z][I_n; 0]`` as a sparse ``m x n_free`` matrix.
+
+        Parameters
+        ----------
+        z : ndarray, shape (n+1,)
+        free : array of int, optional
+            Columns (unknowns) to keep; default all ``n``.
+        """
+        J = self.bilinear(z)[:, : self.n] * 2.0
+        if free is not None:
+            J = J[:, np.asarray(free, dtype=np.int64)]
+        return J.tocsr()
+
+    # ------------------------------------------------------------------ matrices
+    def kron_matrix(self) -> sp.csr_matrix:
+        r"""``\tilde A`` as scipy.sparse CSR of shape ``m x (n+1)^2`` (never dense)."""
+        N1 = self.n + 1
+        return sp.csr_matrix((self.vals, (self.rows, self.ia * N1 + self.ib)),
+                             shape=(self.m, N1 * N1))
+
+    def dense_forms(self) -> np.ndarray:
+        """The forms ``M_i`` as a dense array ``(m, n+1, n+1)``; refused for large models."""
+        size = self.m * (self.n + 1) ** 2
+        if size > _DENSE_LIMIT:
+            raise ModelError(f"dense_forms would allocate {size:,} entries "
+                             f"(m={self.m}, n+1={self.n + 1}); the limit is {_DENSE_LIMIT:,}. "
+                             "Use kron_matrix() or bilinear() instead.")
+        out = np.zeros((self.m, self.n + 1, self.n + 1))
+        np.add.at(out, (self.rows, self.ia, self.ib), self.vals)
+        return out
+
+    def _compressed(self, weights=None) -> sp.csr_matrix:
+        """``W \\tilde A`` restricted to its nonzero columns (same singular values)."""
+        key = self.ia * (self.n + 1) + self.ib
+        uniq, col = np.unique(key, return_inverse=True)
+        w = self._check_weights(weights)
+        return sp.csr_matrix((self.vals * w[self.rows], (self.rows, col)),
+                             shape=(self.m, uniq.size))
+
+    def _check_weights(self, weights) -> np.ndarray:
+        if weights is None:
+            return np.ones(self.m)
+        w = np.asarray(weights, dtype=float)
+        if w.shape != (self.m,):
+            raise ModelError(f"`weights` must have one entry per measurement ({self.m}); "
+                             f"got shape {w.shape}")
+        bad = np.flatnonzero(~np.isfinite(w) | (w <= 0))
+        if bad.size:
+            k = int(bad[0])
+            raise ModelError(f"`weights` must be positive and finite; measurement {k} "
+                             f"({self.label(k)}) has weight {w[k]}")
+        return w
+
+    def spectral_norm(self, weights=None) -> float:
+        r"""``\mu = ||W \tilde A||_2``, the largest singular value, by sparse ``eigsh``.
+
+        ``W = diag(weights)`` (default the identity).  Computed as the square root of
+        the largest eigenvalue of the ``m x m`` sparse Gram matrix of the compressed
+        ``W \tilde A`` (dense ``eigvalsh`` for tiny models).
+        """
+        C = self._compressed(weights)
+        G = (C @ C.T).tocsr()
+        if G.shape[0] <= 50:
+            lam = float(np.linalg.eigvalsh(G.toarray())[-1])
+        else:
+            lam = float(spla.eigsh(G, k=1, which="LA", return_eigenvectors=False,
+                                   tol=1e-10, maxiter=20 * G.shape[0])[0])
+        return float(np.sqrt(max(lam, 0.0)))
+
+    def subset(self, rows) -> "QuadraticModel":
+        """The model of a subset of the forms, in the given order."""
+        rows = np.asarray(rows, dtype=np.int64)
+        if rows.size == 0:
+            raise ModelError("`rows` must select at least one form")
+        if rows.min() < 0 or rows.max() >= self.m:
+            raise ModelError(f"`rows` out of range 0..{self.m - 1}")
+        order = np.argsort(self.rows, kind="stable")
+        starts = np.searchsorted(self.rows[order], np.arange(self.m + 1))
+        sel = np.concatenate([order[starts[r]:starts[r + 1]] for r in rows])
+        new_rows = np.repeat(np.arange(rows.size), [starts[r + 1] - starts[r] for r in rows])
+        labels = tuple(self.labels[r] for r in rows) if self.labels else ()
+        return QuadraticModel(n=self.n, m=int(rows.size), rows=new_rows, ia=self.ia[sel],
+                              ib=self.ib[sel], vals=self.vals[sel], labels=labels)
+
+    def __repr__(self) -> str:
+        return f"QuadraticModel(n={self.n}, m={self.m}, nnz={self.nnz})"
