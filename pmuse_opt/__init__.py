@@ -10,6 +10,8 @@ from .network import Network, PowerFlowResult, available_cases, load_case, solve
 from .measurements import KINDS, MeasurementSet, Plan, synthesize
 from .quadratic import QuadraticModel
 from .build import build_model, state_to_voltage, voltage_to_state
+from .solvers import METHODS, SolveResult, solve
+from .estimate import EstimationResult, estimate
 
 __version__ = "0.1.0"
 
@@ -19,4 +21,5 @@ __all__ = [
     "Network", "PowerFlowResult", "available_cases", "load_case", "solve_power_flow",
     "KINDS", "MeasurementSet", "Plan", "synthesize",
     "QuadraticModel", "build_model", "state_to_voltage", "voltage_to_state",
+    "METHODS", "SolveResult", "solve", "EstimationResult", "estimate",
 ]

@@ -88,6 +88,7 @@ def _square_triplets(rowid, idx, val):
 def build_model(net, measurements: MeasurementSet) -> QuadraticModel:
     """The :class:`QuadraticModel` of ``measurements`` on ``net``, rows in measurement order.
 
+    Its target ``b`` is ``measurements.value``.
     The model is over ``z = (v_x; v_y; 1)`` of length ``2N + 1``; see the module docstring
     for the form of each kind.  Raises :class:`MeasurementError` for a measurement on an
     unknown bus or an unknown or out-of-service branch.
@@ -135,7 +136,8 @@ def build_model(net, measurements: MeasurementSet) -> QuadraticModel:
                     parts.append(_square_triplets(*_current_linear(r_s[loc], col, g, b, N, imag)))
     rows, a, b, v = (np.concatenate(c) for c in zip(*parts))
     return QuadraticModel.from_triplets(2 * N, len(measurements), rows, a, b, v,
-                                        labels=measurements.labels())
+                                        labels=measurements.labels(),
+                                        target=measurements.value)
 
 
 def measurement_values(net, V, kind, bus, branch, side) -> np.ndarray:

@@ -31,7 +31,7 @@ Neither ``\tilde A`` nor ``z \otimes z`` is ever formed densely:
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 from typing import Sequence
 
@@ -64,7 +64,10 @@ class QuadraticModel:
     vals : ndarray of float
         Triplet values (symmetric: the ``(b, a)`` twin of each off-diagonal entry is stored).
     labels : tuple of str, optional
-        One human-readable label per row (e.g. ``"p_inj@5"``), used in error messages.
+        One human-readable label per row (e.g. ``"p_inj at bus 5"``), used in messages.
+    b : ndarray of float, optional
+        Target values of the forms (the measurements ``\tilde b`` of eq. 4, or the
+        right-hand sides ``c_i`` of a lifted polynomial system); default zeros.
     """
 
     n: int
@@ -74,11 +77,31 @@ class QuadraticModel:
     ib: np.ndarray
     vals: np.ndarray
     labels: tuple = field(default=(), repr=False)
+    b: np.ndarray | None = field(default=None, repr=False)
+
+    def __post_init__(self):
+        if self.b is None:
+            object.__setattr__(self, "b", np.zeros(self.m))
+        else:
+            b = np.asarray(self.b, dtype=float)
+            if b.shape != (self.m,):
+                raise ModelError(f"`b` must have one entry per form ({self.m}); got {b.shape}")
+            if not np.all(np.isfinite(b)):
+                k = int(np.flatnonzero(~np.isfinite(b))[0])
+                raise ModelError(f"`b` must be finite; entry {k} ({self.label(k)}) is {b[k]}")
+            object.__setattr__(self, "b", b)
+
+    def with_target(self, b) -> "QuadraticModel":
+        """The same forms with new target values ``b`` (shares the sparse pattern)."""
+        new = replace(self, b=np.asarray(b, dtype=float))
+        if "_pattern" in self.__dict__:
+            new.__dict__["_pattern"] = self.__dict__["_pattern"]
+        return new
 
     # ------------------------------------------------------------------ construction
     @classmethod
     def from_triplets(cls, n: int, m: int, rows, a, b, values, *,
-                      labels: Sequence[str] = ()) -> "QuadraticModel":
+                      labels: Sequence[str] = (), target=None) -> "QuadraticModel":
         """Build a model from possibly non-symmetric, duplicated triplets.
 
         Each triplet adds ``value * z_a * z_b`` to ``h_row``.  The forms are symmetrised
@@ -94,6 +117,8 @@ class QuadraticModel:
         rows, a, b : array_like of int
         values : array_like of float
         labels : sequence of str, optional
+        target : array_like, optional
+            Target values ``b`` of the forms (default zeros).
         """
         n, m = int(n), int(m)
         if n < 1 or m < 1:
@@ -131,17 +156,17 @@ class QuadraticModel:
         coo = K.tocoo()
         cols = coo.col.astype(np.int64)
         return cls(n=n, m=m, rows=coo.row.astype(np.int64), ia=cols // N1, ib=cols % N1,
-                   vals=coo.data.astype(float), labels=tuple(labels))
+                   vals=coo.data.astype(float), labels=tuple(labels), b=target)
 
     @classmethod
-    def from_dense(cls, forms, *, labels: Sequence[str] = ()) -> "QuadraticModel":
+    def from_dense(cls, forms, *, labels: Sequence[str] = (), target=None) -> "QuadraticModel":
         """Build a model from dense forms ``M_i`` of shape ``(m, n+1, n+1)`` (small models)."""
         forms = np.asarray(forms, dtype=float)
         if forms.ndim != 3 or forms.shape[1] != forms.shape[2]:
             raise ModelError(f"`forms` must have shape (m, n+1, n+1); got {forms.shape}")
         r, a, b = np.nonzero(forms)
         return cls.from_triplets(forms.shape[1] - 1, forms.shape[0], r, a, b,
-                                 forms[r, a, b], labels=labels)
+                                 forms[r, a, b], labels=labels, target=target)
 
     # ------------------------------------------------------------------ basics
     @property
@@ -285,7 +310,8 @@ class QuadraticModel:
         new_rows = np.repeat(np.arange(rows.size), [starts[r + 1] - starts[r] for r in rows])
         labels = tuple(self.labels[r] for r in rows) if self.labels else ()
         return QuadraticModel(n=self.n, m=int(rows.size), rows=new_rows, ia=self.ia[sel],
-                              ib=self.ib[sel], vals=self.vals[sel], labels=labels)
+                              ib=self.ib[sel], vals=self.vals[sel], labels=labels,
+                              b=self.b[rows])
 
     def __repr__(self) -> str:
         return f"QuadraticModel(n={self.n}, m={self.m}, nnz={self.nnz})"

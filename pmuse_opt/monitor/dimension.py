@@ -43,6 +43,28 @@ def _default_theiler(x: np.ndarray, dim: int, lag: int) -> int:
     return int(max(1, min(max((dim - 1) * lag, tau), x.size // 10)))
 
 
+def _default_radii(points: np.ndarray, max_csum: float) -> np.ndarray:
+    """Ten radii per decade over five decades below the radius where ``C`` reaches ``max_csum``.
+
+    That radius is estimated (and then enlarged by 1.5) from the distances of 20 000 random
+    pairs drawn with a fixed seed, so the result is deterministic. Counting only up to it, rather
+    than up to the attractor's diameter, makes the dual-tree count about four times cheaper: its
+    cost grows with the number of pairs inside the largest radius.
+    """
+    m = points.shape[0]
+    rng = np.random.default_rng(0)
+    i = rng.integers(0, m, 20000)
+    j = rng.integers(0, m, 20000)
+    d = np.sqrt(np.sum((points[i] - points[j]) ** 2, axis=1))
+    d = d[i != j]
+    top = 1.5 * float(np.quantile(d, min(1.0, 1.5 * max_csum)))
+    if top <= 0.0:
+        top = float(np.max(d)) if d.size and np.max(d) > 0 else 0.0
+    if top == 0.0:
+        raise MonitorError("`x` must not be constant; got a series whose delay vectors coincide")
+    return top * np.logspace(-5.0, 0.0, 51)
+
+
 def _pair_counts(points: np.ndarray, radii: np.ndarray, theiler: int) -> tuple[np.ndarray, int]:
     """Unordered pairs with ``j - i > theiler`` and distance ``<= r`` for each radius; and P."""
     m = points.shape[0]
@@ -182,8 +204,10 @@ def correlation_dimension(x, *, dim: int, lag: int = 1, theiler: int | None = No
         Theiler window ``n_min``. Default ``max((dim - 1) lag, autocorrelation time)``
         (capped at ``n / 10``), see :func:`autocorrelation_time`.
     radii : array_like, optional
-        Radii at which ``C`` is evaluated. Default: 12 per decade, log-spaced from
-        ``1e-5`` times to once the attractor's bounding-box diagonal.
+        Radii at which ``C`` is evaluated. Default: 10 per decade over the five decades below
+        the radius where ``C`` is about ``1.5 max_csum`` (estimated from a fixed-seed sample of
+        20 000 pairs): the dual-tree count costs in proportion to the pairs inside the largest
+        radius, so radii that the automatic fit never uses are not counted.
     fit_range : (float, float), optional
         Scaling range ``(eps_lo, eps_hi)`` to fit instead of the automatic rule.
     min_pairs : int
@@ -219,10 +243,7 @@ def correlation_dimension(x, *, dim: int, lag: int = 1, theiler: int | None = No
         raise MonitorError(f"`x` must give at least theiler + 10 = {theiler + 10} delay vectors; "
                            f"got {m} (n = {arr.size}, dim = {dim}, lag = {lag})")
     if radii is None:
-        diameter = float(np.linalg.norm(np.ptp(points, axis=0)))
-        if diameter == 0.0:
-            raise MonitorError("`x` must not be constant; got a series with zero range")
-        radii = diameter * np.logspace(-5.0, 0.0, 61)
+        radii = _default_radii(points, max_csum)
     r = np.atleast_1d(np.asarray(radii, dtype=float))
     if r.ndim != 1 or r.size < 2 or not np.all(np.isfinite(r)) or np.any(r <= 0) \
             or np.any(np.diff(r) <= 0):

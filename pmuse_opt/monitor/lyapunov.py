@@ -1,0 +1,194 @@
+"""Largest Lyapunov exponent by Rosenstein's method.
+
+The paper (§IV.A) uses the largest Lyapunov exponent ``lambda`` through
+``||delta(t)|| ~ ||delta_0|| e^{lambda t}``: the growth rate of the distance between two
+initially close trajectories. Rosenstein, Collins & De Luca (Physica D 65, 117, 1993) estimate
+it from one scalar series: embed it, pair every delay vector ``X_i`` with its nearest neighbour
+``X_j`` outside the Theiler window ``|i - j| > theiler``, follow both for ``k`` steps and average
+the logarithm of their distance,
+
+    y(k) = < ln ||X_{i+k} - X_{j+k}|| >_i  ~  ln ||delta_0|| + lambda k dt.
+
+``lambda`` is the slope of the linear part of ``y(k)``, divided by the sampling step ``dt``.
+Nearest neighbours come from a KD-tree (:class:`scipy.spatial.cKDTree`); memory is
+O(n theiler) for the neighbour query and O(n) for the curve.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from pmuse_opt.errors import MonitorError
+
+from .dimension import _default_theiler, most_linear_window
+from .embedding import _as_series, _positive_int, delay_embed, nearest_outside_window
+
+__all__ = ["lyapunov_exponent", "LyapunovResult", "divergence_curve"]
+
+
+@dataclass(frozen=True)
+class LyapunovResult:
+    """Largest Lyapunov exponent estimate (Rosenstein et al. 1993).
+
+    Attributes
+    ----------
+    value : float
+        Largest exponent per unit time (per iteration when ``dt = 1``).
+    fit_range : tuple of int
+        ``(k_lo, k_hi)``: the steps of the divergence curve that were fitted (inclusive).
+    steps : ndarray of int
+        ``k = 0 .. horizon``.
+    divergence : ndarray
+        ``y(k)``, the mean log distance of neighbouring trajectories after ``k`` steps.
+    residual : float
+        RMS residual of the straight-line fit of ``y`` on ``k``.
+    dt : float
+        Sampling step used to convert the slope to a rate per unit time.
+    dim, lag, theiler : int
+        Embedding parameters and Theiler window used.
+    """
+
+    value: float
+    fit_range: tuple[int, int]
+    steps: np.ndarray
+    divergence: np.ndarray
+    residual: float
+    dt: float
+    dim: int
+    lag: int
+    theiler: int
+
+
+def divergence_curve(points: np.ndarray, horizon: int, theiler: int) -> np.ndarray:
+    """Rosenstein's ``y(k)``, ``k = 0 .. horizon``, for delay vectors ``points``.
+
+    Only vectors ``i < M - horizon`` take part (both trajectories must last ``horizon`` steps);
+    their neighbours are searched among the same vectors. Pairs at distance zero are ignored
+    at every ``k`` (their logarithm is undefined).
+    """
+    m = points.shape[0] - horizon
+    base = points[:m]
+    j, _ = nearest_outside_window(base, theiler)
+    i = np.flatnonzero(j >= 0)
+    j = j[i]
+    y = np.empty(horizon + 1)
+    for k in range(horizon + 1):
+        d = np.sqrt(np.sum((points[i + k] - points[j + k]) ** 2, axis=1))
+        d = d[d > 0]
+        y[k] = float(np.mean(np.log(d))) if d.size else np.nan
+    return y
+
+
+def _auto_fit(y: np.ndarray, min_rise: float, skip: int) -> tuple[int, int, float, float]:
+    """Most linear window of ``y(k)`` that rises by ``min_rise`` and starts at ``k >= skip``.
+
+    Only the part of the curve below 90 % of its total rise is considered, so the saturated
+    end (distances of the order of the attractor's size) is not fitted.
+    """
+    k = np.arange(y.size, dtype=float)
+    y0 = y[skip]
+    top = y0 + 0.9 * (np.nanmax(y[skip:]) - y0)
+    above = np.flatnonzero(y[skip:] >= top)
+    end = skip + (int(above[0]) if above.size else y.size - 1 - skip)
+    seg = slice(skip, end + 1)
+    ks, ys = k[seg], y[seg]
+    if ks.size < 3:
+        raise MonitorError(f"the divergence curve has only {ks.size} points before saturation; "
+                           f"increase `horizon` or give `fit_range`")
+    # a window rising by min_rise at the mean slope spans this many steps
+    mean_slope = (ys[-1] - ys[0]) / (ks[-1] - ks[0])
+    if mean_slope <= 0 or ys[-1] - ys[0] < min_rise:
+        # no divergence worth a decade: fit the whole unsaturated part
+        slope, intercept = np.polyfit(ks, ys, 1)
+        rms = float(np.sqrt(np.mean((ys - slope * ks - intercept) ** 2)))
+        return int(ks[0]), int(ks[-1]), float(slope), rms
+    span = min_rise / mean_slope
+    a, b, slope, _, rms = most_linear_window(ks, ys, span, min_points=3)
+    return int(ks[a]), int(ks[b]), float(slope), rms
+
+
+def lyapunov_exponent(x, *, dim: int, lag: int = 1, theiler: int | None = None,
+                      dt: float = 1.0, horizon: int | None = None,
+                      fit_range: tuple[int, int] | None = None, skip: int | None = None,
+                      min_rise: float = float(np.log(10.0))) -> LyapunovResult:
+    """Largest Lyapunov exponent by Rosenstein's method (Rosenstein, Collins & De Luca 1993).
+
+    Parameters
+    ----------
+    x : array_like, shape (n,)
+        Scalar series sampled every ``dt``.
+    dim : int
+        Embedding dimension.
+    lag : int
+        Delay in samples.
+    theiler : int, optional
+        Neighbours must be more than ``theiler`` samples apart (Rosenstein's "mean period").
+        Default ``max((dim - 1) lag, 1/e autocorrelation time)``, as for the dimension.
+    dt : float
+        Sampling step; the exponent is returned per unit of ``dt``'s time.
+    horizon : int, optional
+        Largest step ``k`` of the divergence curve. Default ``max(20, 10 * theiler)`` capped
+        at a quarter of the delay vectors: long enough for the curve to saturate on the maps
+        (dozens of steps) and on the Lorenz flow at ``dt = 0.01`` (several hundred steps).
+    fit_range : (int, int), optional
+        Steps ``(k_lo, k_hi)`` to fit instead of the automatic rule.
+    skip : int, optional
+        Automatic rule: first step allowed in the fit. Default ``1`` if ``lag == 1`` (maps and
+        oversampled data alike are dominated at ``k = 0`` by the neighbour selection) and
+        otherwise ``lag`` (the initial transient on the Lorenz flow lasts 0.25–0.5 time units,
+        NOTES §5; the most-linear rule below skips the rest of it).
+    min_rise : float
+        Automatic rule: the fitted window rises by at least this much (default ``ln 10``: the
+        distance grows by a decade).
+
+    Returns
+    -------
+    LyapunovResult
+
+    Notes
+    -----
+    Automatic fit range: from ``k >= skip`` up to where ``y`` reaches 90 % of its total rise,
+    the window rising by a decade (at the mean slope) on which ``y(k)`` is most linear (smallest
+    RMS residual). A fit from ``k = 0`` on Lorenz gives 1.03–1.28 instead of 0.906 because of
+    the initial transient (NOTES §5); this rule met Hénon, logistic and Lorenz reference values.
+    """
+    arr = _as_series(x, min_length=10)
+    dim = _positive_int(dim, "dim")
+    lag = _positive_int(lag, "lag")
+    if not (np.isfinite(dt) and dt > 0):
+        raise MonitorError(f"`dt` must be a positive finite number; got {dt}")
+    if theiler is None:
+        theiler = _default_theiler(arr, dim, lag)
+    theiler = _positive_int(theiler, "theiler", minimum=0)
+    points = delay_embed(arr, dim, lag)
+    m = points.shape[0]
+    if horizon is None:
+        horizon = min(max(20, 10 * theiler), m // 4)
+    horizon = _positive_int(horizon, "horizon", minimum=2)
+    if m - horizon < 2 * theiler + 3:
+        raise MonitorError(f"`x` is too short: {m} delay vectors leave fewer than "
+                           f"2 theiler + 3 = {2 * theiler + 3} after a horizon of {horizon}")
+    y = divergence_curve(points, horizon, theiler)
+    if np.any(~np.isfinite(y)):
+        raise MonitorError("`x` has only coincident neighbours (zero distances); "
+                           "it is constant or periodic on the sampling grid")
+    steps = np.arange(horizon + 1)
+    if fit_range is not None:
+        lo, hi = int(fit_range[0]), int(fit_range[1])
+        if not 0 <= lo < hi <= horizon:
+            raise MonitorError(f"`fit_range` must be (k_lo, k_hi) with 0 <= k_lo < k_hi <= "
+                               f"horizon = {horizon}; got {fit_range}")
+        ks, ys = steps[lo: hi + 1].astype(float), y[lo: hi + 1]
+        slope, intercept = np.polyfit(ks, ys, 1)
+        rms = float(np.sqrt(np.mean((ys - slope * ks - intercept) ** 2)))
+    else:
+        if skip is None:
+            skip = 1 if lag == 1 else lag
+        skip = _positive_int(skip, "skip", minimum=0)
+        if skip >= horizon - 2:
+            raise MonitorError(f"`skip` must be below horizon - 2 = {horizon - 2}; got {skip}")
+        lo, hi, slope, rms = _auto_fit(y, min_rise, skip)
+    return LyapunovResult(float(slope / dt), (lo, hi), steps, y, rms, float(dt), dim, lag,
+                          theiler)

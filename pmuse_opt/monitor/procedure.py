@@ -1,0 +1,374 @@
+"""The streaming situational-awareness procedure of paper §IV.B.
+
+The paper's procedure, applied to one scalar PMU stream (e.g. the imaginary part of a bus
+voltage, §V.A), with ``tau_init = 0`` at the start:
+
+1. compute the dimension (eq. (1)) on the data in ``[tau_init, t]``;
+2. if it changed significantly, alarm an event and set ``tau_init = t``; otherwise go to 1;
+3. compute the Lyapunov exponent on the data in ``[tau_init, t]``;
+4. if it is negative or zero, reduce the weight of old SCADA data only slightly;
+5. otherwise reduce it significantly, following ``||delta(t)|| ~ ||delta_0|| e^{lambda t}``.
+
+What the paper leaves open and this module fixes (all parameters of
+:class:`SituationalAwareness`):
+
+* **Bounded window.** Step 1 uses the last ``window`` samples of ``[tau_init, t]``
+  (``window = 300``, 10 s at 30 Hz) and is recomputed every ``every`` samples (15: twice a second
+  at 30 Hz). One dimension costs about 1.5 ms, so the amortised cost per sample is about 0.1 ms
+  against the 33 ms between samples of a 30 Hz stream. Estimates start once ``window`` samples
+  exist since ``tau_init``.
+* **Fixed scaling range.** The window is standardised (zero mean, unit variance) and ``D2`` is
+  fitted on the fixed radius band ``radii = (0.2, 2.0)`` (11 log-spaced radii). The automatic
+  range of :func:`correlation_dimension` picks a different band in every window and its jumps
+  look like events; a fixed band makes successive estimates comparable. The value is therefore a
+  *signature* of the dynamics, not the asymptotic ``D2`` (a noisy sine gives about 1.2, a Lorenz
+  flow sampled at 0.03 time units about 1.7).
+* **Significance rule (step 2).** The reference is the median of the dimension history since
+  ``tau_init`` and its scale ``s = 1.4826 MAD`` (a robust z-score). An estimate *exceeds* if
+  ``|D - median| > max(z_threshold * s, min_change)``; exceeding estimates are kept out of the
+  history, so a slow drift is judged against the regime before it. An event is alarmed after
+  ``persistence`` consecutive exceedances; testing starts once the history holds
+  ``min_history`` estimates. ``min_change`` guards against the tiny MAD of overlapping windows
+  of a regular signal.
+* **Refractory period.** After an alarm, ``tau_init = t`` and the history is cleared; the next
+  alarm needs a full window plus ``min_history`` estimates, i.e. at least
+  ``window + (min_history + persistence - 1) * every`` samples (19 s at the defaults).
+* **Exponent (step 3).** The paper evaluates the exponent only after a change in dimension
+  ("without detecting the change in dimensions, the tool does not check the exponent"). After an
+  alarm it is computed every ``every`` samples on the last ``window`` samples of
+  ``[tau_init, t]`` once ``min_exponent_samples`` exist (Rosenstein's method,
+  :func:`lyapunov_exponent`), in units of 1 / (unit of ``t``).
+* **Periods (Fig. 5).** The figure itself is not in the text; the text assigns "minor decrease
+  for Period 3, moderate decrease for Period 2, significant decrease for Period 1" and steps 4–5
+  assign a significant decrease to a positive exponent after an event and a minor one otherwise.
+  The reading implemented: period 1 = event alarmed and exponent positive (weight
+  ``exp(-lambda age)``, step 5); period 2 = event alarmed, exponent not yet computable (moderate
+  decrease at ``pending_rate``); period 3 = no event yet or exponent non-positive (minor
+  decrease at ``baseline_rate``, step 4 and "the weight factor ... decrease[s] regardless of the
+  situational awareness").
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from numbers import Integral, Real
+
+import numpy as np
+
+from pmuse_opt.errors import MonitorError
+
+from .dimension import _default_theiler, correlation_dimension
+from .embedding import _positive_int, mutual_information_lag
+from .lyapunov import lyapunov_exponent
+
+__all__ = ["scada_weight", "MonitorState", "SituationalAwareness"]
+
+
+def _nonnegative_real(value, name: str) -> float:
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, Real) \
+            or not np.isfinite(value) or value < 0:
+        raise MonitorError(f"`{name}` must be a non-negative finite number; got {value!r}")
+    return float(value)
+
+
+def scada_weight(age, exponent, *, baseline_rate: float = 0.01, pending_rate: float = 0.1,
+                 min_weight: float = 1e-8):
+    """Factor in ``(0, 1]`` that multiplies ``1 / sigma`` of SCADA data of a given age.
+
+    From ``||delta(t)|| ~ ||delta_0|| e^{lambda t}`` (paper §IV.A–B): the error of a SCADA value
+    taken ``age`` ago grows like ``e^{lambda age}``, so its weight (``W`` of eq. (3), inverse
+    standard deviation) shrinks by
+
+    * ``exp(-max(lambda, baseline_rate) * age)`` if ``exponent = lambda > 0`` (step 5: only about
+      ``1 / lambda`` of recent data is relevant);
+    * ``exp(-baseline_rate * age)`` if ``exponent <= 0`` (step 4: all data since the event stay
+      relevant, but the weight of old SCADA "decrease[s] regardless");
+    * ``exp(-pending_rate * age)`` if ``exponent`` is ``None`` or NaN (an event was alarmed and
+      the exponent is not yet known: the moderate decrease of Period 2).
+
+    The result is clipped below at ``min_weight`` so that it stays in ``(0, 1]``.
+
+    Parameters
+    ----------
+    age : float or array_like
+        Time since the SCADA measurement (``>= 0``), in the unit of ``1 / exponent``.
+    exponent : float or None
+        Largest Lyapunov exponent per unit time, or ``None``/NaN if unknown.
+    baseline_rate : float
+        Minor decrease rate (default 0.01 per unit time: the weight halves in about 70 s if
+        ``t`` is in seconds, against SCADA refreshed every 2–3 s).
+    pending_rate : float
+        Moderate decrease rate (default 0.1 per unit time, comparable to the exponents of
+        0.08–0.17 reported in Fig. 8).
+    min_weight : float
+        Lower bound in ``(0, 1]``.
+
+    Returns
+    -------
+    float or ndarray
+        Same shape as ``age``.
+    """
+    a = np.asarray(age, dtype=float)
+    if np.any(~np.isfinite(a)) or np.any(a < 0):
+        raise MonitorError(f"`age` must be finite and non-negative; got {age!r}")
+    baseline_rate = _nonnegative_real(baseline_rate, "baseline_rate")
+    pending_rate = _nonnegative_real(pending_rate, "pending_rate")
+    if isinstance(min_weight, (bool, np.bool_)) or not isinstance(min_weight, Real) \
+            or not 0.0 < min_weight <= 1.0:
+        raise MonitorError(f"`min_weight` must lie in (0, 1]; got {min_weight!r}")
+    if exponent is not None and (isinstance(exponent, (bool, np.bool_))
+                                 or not isinstance(exponent, Real)
+                                 or np.isinf(exponent)):
+        raise MonitorError(f"`exponent` must be a finite real number, None or NaN; "
+                           f"got {exponent!r}")
+    rate = _decay_rate(exponent, baseline_rate, pending_rate)
+    w = np.maximum(np.exp(-rate * a), min_weight)
+    return float(w) if np.ndim(age) == 0 else w
+
+
+def _decay_rate(exponent, baseline_rate: float, pending_rate: float) -> float:
+    """Decay rate of :func:`scada_weight` (arguments already validated)."""
+    if exponent is None or math.isnan(exponent):
+        return pending_rate
+    if exponent > 0:
+        return max(float(exponent), baseline_rate)
+    return baseline_rate
+
+
+@dataclass(frozen=True)
+class MonitorState:
+    """What :meth:`SituationalAwareness.update` reports after each sample.
+
+    Attributes
+    ----------
+    t : float
+        Time of the sample.
+    dimension : float
+        Latest dimension estimate of step 1 (NaN before the first one since ``tau_init``).
+    dimension_updated : bool
+        Whether ``dimension`` was recomputed at this sample.
+    alarm : bool
+        Whether an event was alarmed at this sample (step 2).
+    tau_init : float
+        Start of the data used by steps 1 and 3.
+    exponent : float
+        Latest largest Lyapunov exponent since ``tau_init`` (step 3), per unit of ``t``; NaN if
+        no event has been alarmed or too few samples exist since it.
+    period : int
+        1, 2 or 3 (Fig. 5; see the module docstring for the reading).
+    weight : float
+        :func:`scada_weight` of the most recent SCADA data at this sample.
+    scada_age : float
+        Age of the most recent SCADA data (``t`` minus the last ``update(..., scada=True)``,
+        or minus the first sample if none was marked).
+    n_events : int
+        Events alarmed so far.
+    """
+
+    t: float
+    dimension: float
+    dimension_updated: bool
+    alarm: bool
+    tau_init: float
+    exponent: float
+    period: int
+    weight: float
+    scada_age: float
+    n_events: int
+
+
+class SituationalAwareness:
+    """Streaming situational-awareness monitor (paper §IV.B, steps 1–5), fed sample by sample.
+
+    Parameters
+    ----------
+    dim : int
+        Embedding dimension (default 3).
+    lag : int, optional
+        Delay in samples. Default: :func:`mutual_information_lag` of the first ``window``
+        samples, then fixed so that all estimates use the same embedding.
+    theiler : int, optional
+        Theiler window. Default: ``max((dim - 1) lag, 1/e autocorrelation time)`` of the first
+        ``window`` samples, then fixed.
+    window : int
+        Samples used by steps 1 and 3 (the most recent ones in ``[tau_init, t]``).
+    every : int
+        Recompute the dimension (and after an event the exponent) every ``every`` samples.
+    radii : (float, float)
+        Radius band, in units of the window's standard deviation, on which ``D2`` is fitted.
+    z_threshold, min_change, persistence, min_history : see the module docstring.
+    min_exponent_samples : int, optional
+        Samples since ``tau_init`` needed for the exponent. Default ``window // 2``.
+    baseline_rate, pending_rate, min_weight : float
+        Passed to :func:`scada_weight`.
+    """
+
+    def __init__(self, *, dim: int = 3, lag: int | None = None, theiler: int | None = None,
+                 window: int = 300, every: int = 15, radii: tuple[float, float] = (0.2, 2.0),
+                 z_threshold: float = 5.0, min_change: float = 0.25, persistence: int = 3,
+                 min_history: int = 10, min_exponent_samples: int | None = None,
+                 baseline_rate: float = 0.01, pending_rate: float = 0.1,
+                 min_weight: float = 1e-8):
+        self.dim = _positive_int(dim, "dim")
+        self.lag = None if lag is None else _positive_int(lag, "lag")
+        self.theiler = None if theiler is None else _positive_int(theiler, "theiler", 0)
+        self.window = _positive_int(window, "window", minimum=30)
+        self.every = _positive_int(every, "every")
+        lo, hi = radii
+        if not (np.isfinite(lo) and np.isfinite(hi) and 0 < lo < hi):
+            raise MonitorError(f"`radii` must be (lo, hi) with 0 < lo < hi; got {radii!r}")
+        self._radii = np.geomspace(float(lo), float(hi), 11)
+        self.z_threshold = _nonnegative_real(z_threshold, "z_threshold")
+        self.min_change = _nonnegative_real(min_change, "min_change")
+        self.persistence = _positive_int(persistence, "persistence")
+        self.min_history = _positive_int(min_history, "min_history", minimum=2)
+        if min_exponent_samples is None:
+            min_exponent_samples = self.window // 2
+        self.min_exponent_samples = _positive_int(min_exponent_samples, "min_exponent_samples",
+                                                  minimum=30)
+        scada_weight(0.0, None, baseline_rate=baseline_rate, pending_rate=pending_rate,
+                     min_weight=min_weight)  # validates the three
+        self.baseline_rate = float(baseline_rate)
+        self.pending_rate = float(pending_rate)
+        self.min_weight = float(min_weight)
+        self._values = np.empty(self.window)
+        self._times = np.empty(self.window)
+        self._count = 0            # samples ever received
+        self._since = 0            # samples since tau_init
+        self._t_first = np.nan
+        self._t_last = -np.inf
+        self._t_scada = np.nan
+        self.tau_init = np.nan
+        self._history: list[float] = []
+        self._streak = 0
+        self._dimension = np.nan
+        self._exponent = np.nan
+        self._event = False
+        self.n_events = 0
+
+    def _recent(self) -> tuple[np.ndarray, np.ndarray]:
+        """The last ``min(window, samples since tau_init)`` values and times, oldest first."""
+        n = min(self.window, self._since)
+        idx = (self._count - n + np.arange(n)) % self.window
+        return self._values[idx], self._times[idx]
+
+    def _calibrate(self, values: np.ndarray) -> None:
+        if self.lag is None:
+            self.lag = mutual_information_lag(values, max_lag=max(2, self.window // 10))
+        if self.theiler is None:
+            self.theiler = _default_theiler(values, self.dim, self.lag)
+
+    def _dimension_now(self, values: np.ndarray) -> float:
+        std = float(np.std(values))
+        if std == 0.0:
+            return np.nan
+        z = (values - values.mean()) / std
+        try:
+            res = correlation_dimension(z, dim=self.dim, lag=self.lag, theiler=self.theiler,
+                                        radii=self._radii,
+                                        fit_range=(self._radii[0], self._radii[-1]))
+        except MonitorError:
+            return np.nan
+        return res.value
+
+    def _exponent_now(self, values: np.ndarray, times: np.ndarray) -> float:
+        dt = float((times[-1] - times[0]) / (times.size - 1))
+        try:
+            return lyapunov_exponent(values, dim=self.dim, lag=self.lag, theiler=self.theiler,
+                                     dt=dt).value
+        except MonitorError:
+            return np.nan
+
+    def _significant(self, d: float) -> bool:
+        """Step 2: the robust z-score rule of the module docstring."""
+        if np.isnan(d):
+            return False
+        if len(self._history) < self.min_history:
+            self._history.append(d)
+            return False
+        hist = np.asarray(self._history)
+        ref = float(np.median(hist))
+        scale = 1.4826 * float(np.median(np.abs(hist - ref)))
+        if abs(d - ref) > max(self.z_threshold * scale, self.min_change):
+            self._streak += 1
+        else:
+            self._streak = 0
+            self._history.append(d)
+        return self._streak >= self.persistence
+
+    def update(self, t: float, value: float, *, scada: bool = False) -> MonitorState:
+        """Feed one sample; run the steps of the procedure that are due.
+
+        Parameters
+        ----------
+        t : float
+            Sample time, strictly increasing.
+        value : float
+            Sample value.
+        scada : bool
+            Whether a new set of SCADA measurements arrived at ``t`` (resets their age).
+
+        Returns
+        -------
+        MonitorState
+        """
+        if isinstance(t, (bool, np.bool_)) or not isinstance(t, Real) or not np.isfinite(t):
+            raise MonitorError(f"`t` must be a finite real number; got {t!r}")
+        if t <= self._t_last:
+            raise MonitorError(f"`t` must increase strictly; got {t} after {self._t_last}")
+        if isinstance(value, (bool, np.bool_)) or not isinstance(value, Real) \
+                or not np.isfinite(value):
+            raise MonitorError(f"`value` must be a finite real number; got {value!r}")
+        t = float(t)
+        if self._count == 0:
+            self._t_first = t
+            self.tau_init = t
+        slot = self._count % self.window
+        self._values[slot] = value
+        self._times[slot] = t
+        self._count += 1
+        self._since += 1
+        self._t_last = t
+        if scada:
+            self._t_scada = t
+
+        alarm = False
+        updated = False
+        if self._since >= self.window and (self._since - self.window) % self.every == 0:
+            values, times = self._recent()
+            if self.lag is None or self.theiler is None:
+                self._calibrate(values)
+            self._dimension = self._dimension_now(values)
+            updated = True
+            if self._significant(self._dimension):
+                alarm = True
+                self._event = True
+                self.n_events += 1
+                self.tau_init = t
+                self._since = 0
+                self._history = []
+                self._streak = 0
+                self._dimension = np.nan
+                self._exponent = np.nan
+        if self._event and not alarm and self._since >= self.min_exponent_samples \
+                and (self._since - self.min_exponent_samples) % self.every == 0:
+            values, times = self._recent()
+            self._exponent = self._exponent_now(values, times)
+
+        if not self._event:
+            period, exponent_for_weight = 3, 0.0
+        elif np.isnan(self._exponent):
+            period, exponent_for_weight = 2, None
+        elif self._exponent > 0:
+            period, exponent_for_weight = 1, self._exponent
+        else:
+            period, exponent_for_weight = 3, self._exponent
+        age = t - (self._t_scada if not np.isnan(self._t_scada) else self._t_first)
+        # scada_weight without re-validating its (already validated) parameters: 30 Hz budget
+        rate = _decay_rate(exponent_for_weight, self.baseline_rate, self.pending_rate)
+        weight = max(math.exp(-rate * age), self.min_weight)
+        return MonitorState(t=t, dimension=float(self._dimension), dimension_updated=updated,
+                            alarm=alarm, tau_init=float(self.tau_init),
+                            exponent=float(self._exponent), period=period, weight=weight,
+                            scada_age=float(age), n_events=self.n_events)

@@ -1,0 +1,112 @@
+r"""One front door, :func:`solve`, for every least-squares method over a QuadraticModel.
+
+``solve`` validates its arguments, builds the shared :class:`~._core.Problem`
+(residual, Jacobian, curvature) and dispatches through :data:`METHODS`; each method
+lives in its own module and uses only the shared pieces.
+"""
+
+from __future__ import annotations
+
+from functools import partial
+from typing import Callable
+
+import numpy as np
+
+from ..errors import SolverError
+from ..quadratic import QuadraticModel
+from ._core import History, Problem, SolveResult, STATUS_MESSAGES, convergence_order
+from .als import solve_als
+from .curvilinear import solve_curvilinear
+from .gauss_newton import solve_gauss_newton
+from .lm import solve_lm
+from .paper import solve_paper
+from .paper_eq5 import solve_paper_eq5
+from .scipy_ls import solve_scipy
+
+__all__ = ["solve", "METHODS", "SolveResult", "History", "Problem", "STATUS_MESSAGES",
+           "convergence_order", "DEFAULT_MAX_ITER"]
+
+#: name -> function(problem, *, tol, xtol, max_iter, callback, **options)
+METHODS: dict[str, Callable[..., SolveResult]] = {
+    "paper": solve_paper,
+    "paper-eq5": solve_paper_eq5,
+    "gauss-newton": solve_gauss_newton,
+    "als": partial(solve_als, modified=False),
+    "modified-als": partial(solve_als, modified=True),
+    "lm": solve_lm,
+    "curvilinear": solve_curvilinear,
+    "scipy-lm": partial(solve_scipy, variant="lm"),
+    "scipy-trf": partial(solve_scipy, variant="trf"),
+}
+
+#: Algorithm I converges linearly (NOTES.md §3), so it gets a larger budget.
+DEFAULT_MAX_ITER = {"paper": 5000, "paper-eq5": 5000, "als": 500, "modified-als": 500}
+
+
+def solve(model: QuadraticModel, x0, *, weights=None, method: str = "curvilinear",
+          fixed=(), tol: float | None = None, xtol: float = 1e-12,
+          max_iter: int | None = None, callback=None, b=None, **options) -> SolveResult:
+    r"""Minimise ``||W (b - \tilde A (z \otimes z))||_2`` over ``z = (x; 1)``.
+
+    Parameters
+    ----------
+    model : QuadraticModel
+        Forms ``M_i`` and targets ``model.b``.
+    x0 : array_like, shape (n,)
+        Starting point (without the homogenising 1, which is never updated).
+    weights : array_like, shape (m,), optional
+        Diagonal of ``W`` (``1/sigma``); default ones.
+    method : str
+        One of :data:`METHODS`: ``"paper"`` (Algorithm I, options ``step="svd"|"sparse"``,
+        ``mu``), ``"paper-eq5"`` (problem (5) as printed), ``"gauss-newton"``, ``"als"``,
+        ``"modified-als"`` (option ``average``), ``"lm"``, ``"curvilinear"`` (default),
+        ``"scipy-lm"``, ``"scipy-trf"``.
+    fixed : sequence of int
+        Coordinates of ``x`` kept at their ``x0`` values (e.g. a reference angle).
+    tol : float, optional
+        Stop when ``||eps|| <= tol`` (Algorithm I, step 1).  Default
+        ``1e-12 * max(1, ||W b||)``.
+    xtol : float
+        Stop when ``||x_{k+1} - x_k|| <= xtol (xtol + ||x_k||)``.
+    max_iter : int, optional
+        Default 200 (5000 for ``"paper"``/``"paper-eq5"``, 500 for the ALS methods).
+    callback : callable, optional
+        ``callback(k, x, cost)`` after every iteration.
+    b : array_like, optional
+        Targets replacing ``model.b``.
+
+    Returns
+    -------
+    SolveResult
+    """
+    if not isinstance(model, QuadraticModel):
+        raise SolverError(f"`model` must be a QuadraticModel; got {type(model).__name__}")
+    if method not in METHODS:
+        raise SolverError(f"`method` must be one of {sorted(METHODS)}; got {method!r}")
+    if b is not None:
+        model = model.with_target(b)
+    x0 = np.asarray(x0, dtype=float)
+    if x0.shape != (model.n,):
+        raise SolverError(f"`x0` must have shape ({model.n},) (the unknowns without the "
+                          f"homogenising 1); got {x0.shape}")
+    if not np.all(np.isfinite(x0)):
+        raise SolverError(f"`x0` must be finite; entry {int(np.flatnonzero(~np.isfinite(x0))[0])} is not")
+    problem = Problem(model, weights, x0, fixed)
+    if tol is None:
+        tol = 1e-12 * max(1.0, float(np.linalg.norm(problem.wb)))
+    if not tol >= 0:
+        raise SolverError(f"`tol` must be >= 0; got {tol}")
+    if not xtol >= 0:
+        raise SolverError(f"`xtol` must be >= 0; got {xtol}")
+    if max_iter is None:
+        max_iter = DEFAULT_MAX_ITER.get(method, 200)
+    if int(max_iter) != max_iter or max_iter < 0:
+        raise SolverError(f"`max_iter` must be a non-negative integer; got {max_iter!r}")
+    try:
+        return METHODS[method](problem, tol=float(tol), xtol=float(xtol),
+                               max_iter=int(max_iter), callback=callback, **options)
+    except TypeError as exc:
+        if "unexpected keyword" in str(exc):
+            raise SolverError(f"method {method!r} does not take option(s) "
+                              f"{sorted(options)}: {exc}") from None
+        raise

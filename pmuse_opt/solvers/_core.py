@@ -1,0 +1,267 @@
+r"""Pieces shared by every solver: residual, Jacobian, curvature, termination, result.
+
+Notation (used by every method module)
+--------------------------------------
+``z = (x; 1)`` is the homogenised state, ``W = diag(w)`` the weights (``1/sigma``),
+``b`` the targets.  For the free coordinates ``x_f`` of ``x``:
+
+* residual   ``eps(x) = W b - W \tilde A (z \otimes z)``   (paper, below eq. 5);
+* Jacobian   ``A = 2 W \tilde A [I \otimes z][I; 0]`` restricted to free columns, so that
+  ``eps(x + y) = eps - A y - W \tilde A (y \otimes y)`` **exactly** (every residual is
+  quadratic; ``y`` is zero on fixed coordinates);
+* curvature  ``q(y) = W \tilde A (y \otimes y)`` = ``w * model.evaluate((y; 0))``.
+
+Termination (one test for all methods, see :func:`check_termination`):
+
+* status 1 — ``||eps|| <= tol`` (Algorithm I, step 1);
+* status 2 — ``||y|| <= xtol (xtol + ||x||)`` (step too small to change the iterate);
+* status 3 — no step decreases ``||eps||`` any more (rounding level) — success;
+* status 0 — ``max_iter`` reached;  status -1 — non-finite iterate;
+  status -2 — a linear system of the step is singular.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable, Mapping
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..errors import SolverError
+from ..quadratic import QuadraticModel
+
+__all__ = ["Problem", "History", "SolveResult", "Step", "run_iterations", "STATUS_MESSAGES",
+           "convergence_order"]
+
+STATUS_MESSAGES = {
+    1: "||eps|| <= tol",
+    2: "step norm below xtol * (xtol + ||x||)",
+    3: "no step decreases ||eps|| any more (rounding level)",
+    0: "maximum number of iterations reached",
+    -1: "non-finite iterate",
+    -2: "singular linear system in the step",
+}
+
+
+@dataclass(frozen=True)
+class History:
+    """Per-iteration record; entry 0 is the starting point (step and damping NaN).
+
+    Attributes
+    ----------
+    cost : ndarray      ``||eps_k||``
+    step : ndarray      ``||x_k - x_{k-1}||``
+    damping : ndarray   the method's damping (``mu`` for Algorithm I, ``lambda`` for LM)
+    seconds : ndarray   wall time of the iteration
+    """
+
+    cost: np.ndarray
+    step: np.ndarray
+    damping: np.ndarray
+    seconds: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.cost.size)
+
+
+@dataclass(frozen=True)
+class SolveResult:
+    """Result of :func:`pmuse_opt.solve` (one type for every method).
+
+    Attributes
+    ----------
+    x : ndarray
+        The unknowns (length ``n``, fixed coordinates included), without the homogenising 1.
+    success : bool
+    status : int
+        See :data:`STATUS_MESSAGES`.
+    message : str
+    nit : int
+        Number of iterations (accepted steps).
+    cost : float
+        ``||eps||`` at ``x``.
+    history : History
+    info : dict
+        Method-specific: ``method``, ``order`` and ``rate`` (measured on the tail of the
+        step norms), ``mu`` for Algorithm I, ...
+    """
+
+    x: np.ndarray
+    success: bool
+    status: int
+    message: str
+    nit: int
+    cost: float
+    history: History = field(repr=False)
+    info: Mapping[str, Any] = field(default_factory=dict, repr=False)
+
+    @property
+    def z(self) -> np.ndarray:
+        """The homogenised point ``(x; 1)``."""
+        return np.append(self.x, 1.0)
+
+
+class Problem:
+    """A weighted quadratic least-squares problem with some coordinates fixed.
+
+    Parameters
+    ----------
+    model : QuadraticModel
+    weights : ndarray, shape (m,)
+    x0 : ndarray, shape (n,)
+    fixed : array of int
+        Coordinates of ``x`` kept at their ``x0`` values.
+    """
+
+    def __init__(self, model: QuadraticModel, weights, x0, fixed=()):
+        self.model = model
+        self.w = model._check_weights(weights)
+        self.wb = self.w * model.b
+        n = model.n
+        fixed = np.unique(np.asarray(fixed, dtype=np.int64).ravel())
+        if fixed.size and (fixed.min() < 0 or fixed.max() >= n):
+            raise SolverError(f"`fixed` indices must lie in 0..{n - 1}; got "
+                              f"{int(fixed.min())}..{int(fixed.max())}")
+        mask = np.ones(n, dtype=bool)
+        mask[fixed] = False
+        if not mask.any():
+            raise SolverError("`fixed` pins every coordinate: nothing left to solve for")
+        self.fixed = fixed
+        self.free = np.flatnonzero(mask)
+        self.z0 = np.append(np.asarray(x0, dtype=float), 1.0)
+        self._mu = None
+
+    @property
+    def n_free(self) -> int:
+        return int(self.free.size)
+
+    def z_of(self, xf: np.ndarray) -> np.ndarray:
+        z = self.z0.copy()
+        z[self.free] = xf
+        return z
+
+    def residual(self, xf: np.ndarray) -> np.ndarray:
+        """``eps = W b - W h(z)``."""
+        return self.wb - self.w * self.model.evaluate(self.z_of(xf))
+
+    def jacobian(self, xf: np.ndarray) -> sp.csr_matrix:
+        """``A = 2 W \\tilde A [I (x) z][I; 0]`` on the free columns (sparse)."""
+        J = self.model.jacobian(self.z_of(xf), self.free)
+        return sp.csr_matrix(sp.diags(self.w) @ J)
+
+    def curvature(self, yf: np.ndarray) -> np.ndarray:
+        """``q(y) = W \\tilde A (y (x) y)`` for a step on the free coordinates."""
+        y = np.zeros(self.model.n + 1)
+        y[self.free] = yf
+        return self.w * self.model.evaluate(y)
+
+    @property
+    def mu(self) -> float:
+        """``||W \\tilde A||_2`` of the whole model (the paper's damping)."""
+        if self._mu is None:
+            self._mu = self.model.spectral_norm(self.w)
+        return self._mu
+
+    def full(self, xf: np.ndarray) -> np.ndarray:
+        return self.z_of(xf)[:-1]
+
+
+@dataclass
+class Step:
+    """What a method's step function returns to the driver."""
+
+    x: np.ndarray            # new free coordinates
+    eps: np.ndarray          # residual at the new point
+    damping: float = np.nan
+    stalled: bool = False    # True: no decrease possible; x, eps are the old ones
+    singular: bool = False   # True: the step's linear system was singular
+    extra: dict = field(default_factory=dict)
+
+
+def check_termination(cost, step_norm, x_norm, *, tol, xtol) -> int | None:
+    """The one termination test (status code or None to go on)."""
+    if not (np.isfinite(cost) and np.isfinite(x_norm)):
+        return -1
+    if cost <= tol:
+        return 1
+    if step_norm is not None and step_norm <= xtol * (xtol + x_norm):
+        return 2
+    return None
+
+
+def convergence_order(steps: np.ndarray, floor: float = 1e-13) -> tuple[float, float]:
+    """Measured local order and rate from the tail of the step norms.
+
+    With ``s_k = ||x_k - x_{k-1}||`` (a proxy for the error), the order is the median
+    of ``log(s_{k+1}/s_k) / log(s_k/s_{k-1})`` over the last three usable triples and
+    the rate the median of ``s_{k+1}/s_k`` over the last five usable pairs; steps at
+    or below ``floor * max(s)`` (rounding level) are not used.  NaN when too short.
+    """
+    s = np.asarray(steps, dtype=float)
+    s = s[np.isfinite(s) & (s > 0)]
+    if s.size:
+        s = s[s > floor * s.max()]
+    rate = float(np.median((s[1:] / s[:-1])[-5:])) if s.size >= 2 else float("nan")
+    orders = []
+    for k in range(1, s.size - 1):
+        num, den = np.log(s[k + 1] / s[k]), np.log(s[k] / s[k - 1])
+        if den < 0 and abs(den) > 1e-3:
+            orders.append(num / den)
+    order = float(np.median(orders[-3:])) if orders else float("nan")
+    return order, rate
+
+
+StepFn = Callable[[np.ndarray, np.ndarray, dict], Step]
+
+
+def run_iterations(problem: Problem, step_fn: StepFn, *, tol: float, xtol: float,
+                   max_iter: int, callback=None, method: str = "",
+                   state: dict | None = None) -> SolveResult:
+    """Drive a method: history, callback, termination, and the result object.
+
+    ``step_fn(x, eps, state)`` performs one iteration from the free coordinates ``x``
+    with residual ``eps`` and returns a :class:`Step`; ``state`` is a dict the method
+    may use to carry damping or factorizations between iterations.
+    """
+    state = {} if state is None else state
+    x = problem.z0[problem.free].copy()
+    eps = problem.residual(x)
+    cost = float(np.linalg.norm(eps))
+    costs, steps, damps, secs = [cost], [np.nan], [np.nan], [0.0]
+    status = check_termination(cost, None, float(np.linalg.norm(x)), tol=tol, xtol=xtol)
+    nit = 0
+    while status is None and nit < max_iter:
+        t0 = time.perf_counter()
+        st = step_fn(x, eps, state)
+        if st.singular:
+            status = -2
+            break
+        if st.stalled:
+            status = 3
+            break
+        step_norm = float(np.linalg.norm(st.x - x))
+        x, eps = st.x, st.eps
+        cost = float(np.linalg.norm(eps))
+        nit += 1
+        costs.append(cost)
+        steps.append(step_norm)
+        damps.append(float(st.damping))
+        secs.append(time.perf_counter() - t0)
+        if callback is not None:
+            callback(nit, problem.full(x), cost)
+        status = check_termination(cost, step_norm, float(np.linalg.norm(x)),
+                                   tol=tol, xtol=xtol)
+    if status is None:
+        status = 0
+    history = History(cost=np.array(costs), step=np.array(steps), damping=np.array(damps),
+                      seconds=np.array(secs))
+    order, rate = convergence_order(history.step[1:])
+    info = {"method": method, "order": order, "rate": rate, "n_free": problem.n_free,
+            "fixed": problem.fixed.copy()}
+    info.update(state.get("info", {}))
+    success = status in (1, 2, 3)
+    return SolveResult(x=problem.full(x), success=success, status=status,
+                       message=STATUS_MESSAGES[status], nit=nit, cost=cost,
+                       history=history, info=info)

@@ -1,0 +1,60 @@
+r"""Alternating least squares, as the paper describes it (``"als"``, ``"modified-als"``).
+
+Each measurement is the bilinear form ``h_i = z_L^T M_i z_R`` evaluated at
+``z_L = z_R = z``.  With ``z_R`` fixed, ``h = B(z_R) z_L`` is linear in ``z_L``
+(``B`` from :meth:`QuadraticModel.bilinear`), so
+
+* left solve:  ``x_L = argmin ||W (b - B(z_k) (x_L; 1))||``  with ``z_R = z_k``;
+* right solve: ``x_R = argmin ||W (b - B(z_L) (x_R; 1))||`` with ``z_L = (x_L; 1)``;
+* ``"als"`` takes ``x_{k+1} = x_R``; ``"modified-als"`` (the paper's modification)
+  takes the average of the left and right solutions, ``(x_L + x_R) / 2``.
+
+Readings and measured facts (NOTES.md §3): with symmetric ``M_i`` the left solve is
+exactly ``x_k + 2 y_GN`` (``B(z) = J/2``), so near a solution the error maps to about
+``-1`` times itself and ALS does not converge.  Averaging the *new* solution with the
+*current iterate*, ``(x_k + x_L)/2 = x_k + y_GN``, is Gauss–Newton; that reading is
+available as ``average="iterate"`` for ``"modified-als"``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import SolverError
+from ._core import Problem, Step, run_iterations
+from ._linalg import NormalFactor, SingularSystem, gram
+
+
+def _half_solve(problem: Problem, z_other: np.ndarray) -> np.ndarray:
+    """argmin over free coords of ||W (b - B(z_other) z)|| with fixed coords of z pinned."""
+    B = problem.model.bilinear(z_other)
+    w = problem.w
+    z_fixed = problem.z0.copy()
+    z_fixed[problem.free] = 0.0
+    rhs = problem.wb - w * (B @ z_fixed)
+    Bf = (B[:, problem.free]).multiply(w[:, None]).tocsr()
+    return NormalFactor(gram(Bf)).solve(Bf.T @ rhs)
+
+
+def solve_als(problem: Problem, *, tol, xtol, max_iter, callback=None, modified=False,
+              average="left-right"):
+    if average not in ("left-right", "iterate"):
+        raise SolverError(f"`average` must be 'left-right' or 'iterate'; got {average!r}")
+    name = "modified-als" if modified else "als"
+
+    def one(x, eps, st):
+        try:
+            zk = problem.z_of(x)
+            xl = _half_solve(problem, zk)
+            if modified and average == "iterate":
+                xn = 0.5 * (x + xl)
+            else:
+                xr = _half_solve(problem, problem.z_of(xl))
+                xn = 0.5 * (xl + xr) if modified else xr
+        except SingularSystem:
+            return Step(x, eps, singular=True)
+        return Step(xn, problem.residual(xn))
+
+    return run_iterations(problem, one, tol=tol, xtol=xtol, max_iter=max_iter,
+                          callback=callback, method=name,
+                          state={"info": {"average": average} if modified else {}})

@@ -1,0 +1,125 @@
+r"""The curvilinear method (``method="curvilinear"``): this project's own solver.
+
+Derivation
+----------
+Every residual is exactly quadratic in the state, so for any direction ``d``
+
+.. math:: \varepsilon(x + t d) = \varepsilon - t\, A d - t^2\, q(d),
+          \qquad q(d) = W \tilde A (d \otimes d),                         (C1)
+
+with **no** remainder (the paper's "the third or higher order terms are zeros").  One
+iteration at ``x`` (``eps``, ``A`` at ``x``, damping ``lam >= 0``):
+
+1. *Damped Gauss–Newton direction.*  ``(A^T A + lam I) y = A^T eps``.
+2. *Second-order (geodesic) correction.*  Along the curve ``x + t y + t^2 c`` the
+   ``t^2`` term of the residual is ``-(A c + q(y))``; the ``c`` that cancels it in the
+   least-squares sense, with the same factor, is
+   ``(A^T A + lam I) c = -A^T q(y)``.  ``d = y + c`` is a candidate when
+   ``||c|| <= 0.75 ||y||`` (Transtrum & Sethna's acceptance rule for geodesic
+   acceleration) and it is a descent direction (``eps^T A d > 0``).
+3. *Exact step length.*  By (C1), ``f(t) = ||eps - t e_1 - t^2 e_2||^2`` with
+   ``e_1 = A d``, ``e_2 = q(d)`` is an exact quartic,
+   ``f(t) = c_0 - 2 (e_0.e_1) t + (e_1.e_1 - 2 e_0.e_2) t^2 + 2 (e_1.e_2) t^3 + (e_2.e_2) t^4``;
+   its global minimiser ``t*`` on ``[0, t_max]`` comes from the real roots of the cubic
+   ``f'(t)``.  This costs one extra model evaluation (``q(d)``), not a line search.
+   Both candidates ``y`` and ``y + c`` are scored this way and the one with the lower
+   exact cost ``f(t*)`` is taken (measured: the correction alone can steer into a
+   region where ``t*`` is tiny for many iterations).
+4. *Acceptance and damping.*  The new point is accepted only if the true
+   ``||eps(x + t* d)||`` is below ``||eps||`` — so ``||eps||`` never increases.
+   ``lam`` follows the gain ratio ``rho`` of the actual to the linearly predicted decrease
+   (``rho > 0.75``: ``lam /= 5``, ``rho < 0.25``: ``lam *= 2``, rejection: ``lam *= 4``);
+   ``lam`` starts at ``1e-8 max diag(A^T A)`` and is set to 0 below ``1e-14 max diag``.
+
+Near a solution with exact data, ``lam -> 0``, ``t* -> 1`` and ``c = O(||y||^2)``, so the
+iteration is Gauss–Newton plus a higher-order correction: quadratic convergence.  Far
+from it, the exact step length globalises the method (monotone descent) and the damping
+handles a rank-deficient ``A``.  Per iteration: one sparse factorization, two solves,
+three O(nnz) model evaluations.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._core import Problem, Step, run_iterations
+from ._linalg import NormalFactor, SingularSystem, gram
+
+
+def best_step_length(e0, e1, e2, t_max: float = 2.0) -> tuple[float, float]:
+    """Global minimiser on ``[0, t_max]`` of ``||e0 - t e1 - t^2 e2||`` and its value."""
+    c0 = float(e0 @ e0)
+    c1 = -2.0 * float(e0 @ e1)
+    c2 = float(e1 @ e1) - 2.0 * float(e0 @ e2)
+    c3 = 2.0 * float(e1 @ e2)
+    c4 = float(e2 @ e2)
+    cand = [0.0, t_max]
+    roots = np.roots([4 * c4, 3 * c3, 2 * c2, c1])
+    cand += [float(r.real) for r in roots
+             if abs(r.imag) <= 1e-10 * max(1.0, abs(r)) and 0.0 < r.real < t_max]
+    vals = [c0 + t * (c1 + t * (c2 + t * (c3 + t * c4))) for t in cand]
+    k = int(np.argmin(vals))
+    return cand[k], float(np.sqrt(max(vals[k], 0.0)))
+
+
+def solve_curvilinear(problem: Problem, *, tol, xtol, max_iter, callback=None,
+                      lam0=1e-8, alpha=0.75, t_max=2.0, max_rejects=40,
+                      correction=True):
+    counters = {"corrections_used": 0, "rejections": 0, "step_lengths": []}
+
+    def one(x, eps, st):
+        A = problem.jacobian(x)
+        G, g = gram(A), A.T @ eps
+        scale = float(G.diagonal().max()) or 1.0
+        if "lam" not in st:
+            st["lam"] = lam0 * scale
+        cost2 = float(eps @ eps)
+        for _ in range(max_rejects):
+            lam = st["lam"] if st["lam"] >= 1e-14 * scale else 0.0
+            try:
+                F = NormalFactor(G, lam)
+                y = F.solve(g)
+            except SingularSystem:
+                st["lam"] = max(4 * st["lam"], 1e-10 * scale)
+                counters["rejections"] += 1
+                continue
+            qy = problem.curvature(y)
+            e1 = A @ y
+            t, pred_cost = best_step_length(eps, e1, qy, t_max)
+            d, e2 = y, qy
+            if correction:
+                c = F.solve(-(A.T @ qy))
+                dc = y + c
+                e1c = A @ dc
+                if np.linalg.norm(c) <= alpha * np.linalg.norm(y) and eps @ e1c > 0:
+                    e2c = problem.curvature(dc)
+                    tc, pc = best_step_length(eps, e1c, e2c, t_max)
+                    if pc < pred_cost:
+                        d, e1, e2, t, pred_cost = dc, e1c, e2c, tc, pc
+            if t > 0.0 and pred_cost < np.sqrt(cost2):
+                xn = x + t * d
+                en = problem.residual(xn)
+                new2 = float(en @ en)
+                if new2 < cost2:
+                    lin2 = float(np.sum((eps - t * e1) ** 2))
+                    pred = cost2 - lin2
+                    rho = (cost2 - new2) / pred if pred > 0 else 0.0
+                    if rho > 0.75:
+                        st["lam"] /= 5.0
+                    elif rho < 0.25:
+                        st["lam"] = max(2 * st["lam"], 1e-12 * scale)
+                    if d is not y:
+                        counters["corrections_used"] += 1
+                    counters["step_lengths"].append(t)
+                    return Step(xn, en, damping=lam)
+            counters["rejections"] += 1
+            if np.linalg.norm(d) <= 1e-14 * (1.0 + np.linalg.norm(x)):
+                break  # rounding level: no representable step decreases ||eps||
+            st["lam"] = max(4 * st["lam"], 1e-10 * scale)
+        return Step(x, eps, stalled=True)
+
+    state = {"info": counters}
+    res = run_iterations(problem, one, tol=tol, xtol=xtol, max_iter=max_iter,
+                         callback=callback, method="curvilinear", state=state)
+    counters["step_lengths"] = np.array(counters["step_lengths"])
+    return res

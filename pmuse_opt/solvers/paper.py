@@ -1,0 +1,65 @@
+r"""Algorithm I of the paper, exactly as published (``method="paper"``).
+
+At iterate ``v_k`` (free coordinates), with ``eps_k``, ``A_k`` as in :mod:`._core` and
+the constant damping ``mu = ||W \tilde A||_2`` (spectral norm of the whole model):
+
+(1) stop if ``||eps_k|| <= tol``;
+(2) ``y = sum_j s_j (u_j^T eps_k) / (s_j^2 + mu) v_j``  (eq. 8, ``A_k = U S V^T``),
+    i.e. ``(A_k^T A_k + mu I) y = A_k^T eps_k``;
+(3) ``v_{k+1} = v_k + y``.
+
+``step="svd"`` computes (8) from a dense SVD (small models); ``step="sparse"`` solves
+the identical normal equations with a sparse factorization (any size).
+
+Measured behaviour (NOTES.md §3, re-measured by ``benchmarks/paper_rate.py``): because
+``mu`` is fixed, the local rate is linear, ``mu / (s_min^2 + mu)`` with ``s_min`` the
+smallest singular value of ``A`` at the solution — not quadratic as the paper states;
+and (8) solves the *squared* Tikhonov problem, for which the paper's descent argument
+does not hold (``||eps||`` can increase).  The departure from the paper: besides step 1
+we also stop when the step is below ``xtol`` (with noisy data ``||eps||`` never reaches
+any small ``tol``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._core import Problem, Step, run_iterations
+from ._linalg import NormalFactor, SingularSystem, gram
+
+
+def step_svd(A, eps, mu):
+    """Eq. (8): the closed-form step from the SVD of ``A`` (dense)."""
+    U, s, Vt = np.linalg.svd(A.toarray() if hasattr(A, "toarray") else A, full_matrices=False)
+    return Vt.T @ (s * (U.T @ eps) / (s**2 + mu)), s
+
+
+def step_sparse(A, eps, mu):
+    """Eq. (8) through ``(A^T A + mu I) y = A^T eps`` (sparse)."""
+    return NormalFactor(gram(A), mu).solve(A.T @ eps)
+
+
+def solve_paper(problem: Problem, *, tol, xtol, max_iter, callback=None, step="sparse",
+                mu=None):
+    if step not in ("svd", "sparse"):
+        from ..errors import SolverError
+        raise SolverError(f"`step` must be 'svd' or 'sparse' for method 'paper'; got {step!r}")
+    mu = problem.mu if mu is None else float(mu)
+    state = {"info": {"mu": mu, "step": step}}
+
+    def one(x, eps, st):
+        A = problem.jacobian(x)
+        try:
+            if step == "svd":
+                y, s = step_svd(A, eps, mu)
+                st["info"]["s_min"] = float(s.min())
+            else:
+                y = step_sparse(A, eps, mu)
+        except SingularSystem:
+            return Step(x, eps, singular=True)
+        xn = x + y
+        return Step(xn, problem.residual(xn), damping=mu)
+
+    res = run_iterations(problem, one, tol=tol, xtol=xtol, max_iter=max_iter,
+                         callback=callback, method="paper", state=state)
+    return res

@@ -1,0 +1,87 @@
+r"""The step of problem (5) exactly as printed (``method="paper-eq5"``).
+
+.. math:: y^* = \arg\min_y \|\varepsilon_k - A_k y\|_2 + \mu \|y\|_2^2,
+          \qquad \mu = \|W\tilde A\|_2 .
+
+The first term is *not* squared (unlike the closed form (8)).  Where
+``r = ||eps - A y^*|| > 0`` the optimality condition is
+``(A^T A + 2 mu r I) y = A^T eps``, so ``y^* = y(lam)`` with ``lam`` the root of the
+secular equation
+
+.. math:: \phi(\lambda) = \lambda - 2\mu\, \|\varepsilon - A\, y(\lambda)\|_2 = 0,
+          \qquad y(\lambda) = (A^T A + \lambda I)^{-1} A^T \varepsilon ,
+
+which has exactly one root in ``[0, 2 mu ||eps||]`` (the problem is strictly convex;
+``phi(0) <= 0 <= phi(2 mu ||eps||)``).  With ``step="svd"`` each evaluation of ``phi``
+costs O(n) from one SVD; with ``step="sparse"`` each costs a sparse factorization.
+This is the one variant for which the paper's descent proof holds:
+``||eps_{k+1}|| <= ||eps - A y|| + mu ||y||^2 <= ||eps||`` (the middle term is the
+objective of (5), and ``y = 0`` is feasible).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.optimize import brentq
+
+from ._core import Problem, Step, run_iterations
+from ._linalg import NormalFactor, SingularSystem, gram
+
+
+def eq5_step_svd(A, eps, mu):
+    """The minimiser of (5) and its multiplier ``lam`` from one SVD of ``A``."""
+    U, s, Vt = np.linalg.svd(A.toarray() if hasattr(A, "toarray") else A, full_matrices=False)
+    c = U.T @ eps
+    perp2 = max(float(eps @ eps - c @ c), 0.0)
+
+    def r(lam):
+        return np.sqrt(perp2 + np.sum((lam / (s**2 + lam) * c) ** 2)) if lam > 0 else np.sqrt(perp2)
+
+    lam = _secular_root(r, mu, float(np.linalg.norm(eps)))
+    return Vt.T @ (s * c / (s**2 + lam)), lam
+
+
+def eq5_step_sparse(A, eps, mu):
+    """The minimiser of (5) with sparse factorizations inside the root finder."""
+    G, g = gram(A), A.T @ eps
+
+    def y_of(lam):
+        return NormalFactor(G, lam).solve(g)
+
+    def r(lam):
+        return float(np.linalg.norm(eps - A @ y_of(lam)))
+
+    lam = _secular_root(r, mu, float(np.linalg.norm(eps)))
+    return y_of(lam), lam
+
+
+def _secular_root(r, mu, eps_norm):
+    hi = 2.0 * mu * eps_norm
+    if hi == 0.0:
+        return 0.0
+    f0 = -2.0 * mu * r(0.0)
+    if f0 >= -1e-300:
+        return 0.0
+    return brentq(lambda lam: lam - 2.0 * mu * r(lam), 0.0, hi, xtol=1e-14 * hi,
+                  rtol=4 * np.finfo(float).eps, maxiter=200)
+
+
+def solve_paper_eq5(problem: Problem, *, tol, xtol, max_iter, callback=None, step="svd",
+                    mu=None):
+    if step not in ("svd", "sparse"):
+        from ..errors import SolverError
+        raise SolverError(f"`step` must be 'svd' or 'sparse' for method 'paper-eq5'; got {step!r}")
+    mu = problem.mu if mu is None else float(mu)
+    state = {"info": {"mu": mu, "step": step}}
+
+    def one(x, eps, st):
+        A = problem.jacobian(x)
+        try:
+            y, lam = (eq5_step_svd if step == "svd" else eq5_step_sparse)(A, eps, mu)
+        except SingularSystem:
+            return Step(x, eps, singular=True)
+        xn = x + y
+        return Step(xn, problem.residual(xn), damping=lam)
+
+    return run_iterations(problem, one, tol=tol, xtol=xtol, max_iter=max_iter,
+                          callback=callback, method="paper-eq5", state=state)

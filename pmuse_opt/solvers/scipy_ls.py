@@ -1,0 +1,51 @@
+"""Adapters to :func:`scipy.optimize.least_squares` (``"scipy-lm"``, ``"scipy-trf"``).
+
+References for cross-validation: ``"scipy-lm"`` is MINPACK's Levenberg–Marquardt
+(dense Jacobian, ``m >= n``), ``"scipy-trf"`` the trust-region reflective method with
+the sparse Jacobian and LSMR.  The residual and Jacobian are this package's
+(``-eps`` and ``A``).  ``history`` holds the start and the end only (scipy reports
+no iterates); ``nit`` is scipy's number of Jacobian evaluations.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from ._core import History, Problem, SolveResult, convergence_order
+
+
+def solve_scipy(problem: Problem, *, tol, xtol, max_iter, callback=None, variant="lm",
+                ftol=1e-15, gtol=1e-15):
+    x0 = problem.z0[problem.free].copy()
+    dense = variant == "lm"
+
+    def fun(x):
+        return -problem.residual(x)
+
+    def jac(x):
+        A = problem.jacobian(x)
+        return A.toarray() if dense else A
+
+    t0 = time.perf_counter()
+    kw = dict(method=variant, xtol=max(xtol, 1e-15), ftol=ftol, gtol=gtol,
+              max_nfev=max_iter * (20 if dense else 1))
+    if not dense:
+        kw["tr_solver"] = "lsmr"
+    sol = least_squares(fun, x0, jac=jac, **kw)
+    secs = time.perf_counter() - t0
+    eps0 = problem.residual(x0)
+    cost = float(np.linalg.norm(sol.fun))
+    hist = History(cost=np.array([np.linalg.norm(eps0), cost]),
+                   step=np.array([np.nan, np.linalg.norm(sol.x - x0)]),
+                   damping=np.array([np.nan, np.nan]), seconds=np.array([0.0, secs]))
+    status = 1 if cost <= tol else (2 if sol.success else 0)
+    order, rate = convergence_order(np.array([]))
+    return SolveResult(x=problem.full(sol.x), success=bool(sol.success or cost <= tol),
+                       status=status, message=f"scipy: {sol.message}",
+                       nit=int(sol.njev or 0), cost=cost, history=hist,
+                       info={"method": f"scipy-{variant}", "nfev": int(sol.nfev),
+                             "scipy_status": int(sol.status), "order": order, "rate": rate,
+                             "n_free": problem.n_free, "fixed": problem.fixed.copy()})
