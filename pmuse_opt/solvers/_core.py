@@ -191,18 +191,17 @@ def check_termination(cost, step_norm, x_norm, *, tol, xtol) -> int | None:
     return None
 
 
-def convergence_order(steps: np.ndarray, floor: float = 1e-13) -> tuple[float, float]:
+def convergence_order(steps: np.ndarray, floor: float = 0.0) -> tuple[float, float]:
     """Measured local order and rate from the tail of the step norms.
 
     With ``s_k = ||x_k - x_{k-1}||`` (a proxy for the error), the order is the median
     of ``log(s_{k+1}/s_k) / log(s_k/s_{k-1})`` over the last three usable triples and
     the rate the median of ``s_{k+1}/s_k`` over the last five usable pairs; steps at
-    or below ``floor * max(s)`` (rounding level) are not used.  NaN when too short.
+    or below ``floor`` (the rounding level, ``1e-11 (1 + ||x||)`` in the driver) are
+    not used.  NaN when too short.
     """
     s = np.asarray(steps, dtype=float)
-    s = s[np.isfinite(s) & (s > 0)]
-    if s.size:
-        s = s[s > floor * s.max()]
+    s = s[np.isfinite(s) & (s > floor)]
     rate = float(np.median((s[1:] / s[:-1])[-5:])) if s.size >= 2 else float("nan")
     orders = []
     for k in range(1, s.size - 1):
@@ -257,7 +256,8 @@ def run_iterations(problem: Problem, step_fn: StepFn, *, tol: float, xtol: float
         status = 0
     history = History(cost=np.array(costs), step=np.array(steps), damping=np.array(damps),
                       seconds=np.array(secs))
-    order, rate = convergence_order(history.step[1:])
+    order, rate = convergence_order(history.step[1:],
+                                    floor=1e-11 * (1.0 + float(np.linalg.norm(x))))
     info = {"method": method, "order": order, "rate": rate, "n_free": problem.n_free,
             "fixed": problem.fixed.copy()}
     info.update(state.get("info", {}))

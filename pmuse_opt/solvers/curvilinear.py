@@ -29,7 +29,7 @@ iteration at ``x`` (``eps``, ``A`` at ``x``, damping ``lam >= 0``):
    ``||eps(x + t* d)||`` is below ``||eps||`` — so ``||eps||`` never increases.
    ``lam`` follows the gain ratio ``rho`` of the actual to the linearly predicted decrease
    (``rho > 0.75``: ``lam /= 5``, ``rho < 0.25``: ``lam *= 2``, rejection: ``lam *= 4``);
-   ``lam`` starts at ``1e-8 max diag(A^T A)`` and is set to 0 below ``1e-14 max diag``.
+   ``lam`` starts at ``1e-12 max diag(A^T A)`` and is set to 0 below ``1e-14 max diag``.
 
 Near a solution with exact data, ``lam -> 0``, ``t* -> 1`` and ``c = O(||y||^2)``, so the
 iteration is Gauss–Newton plus a higher-order correction: quadratic convergence.  Far
@@ -63,7 +63,7 @@ def best_step_length(e0, e1, e2, t_max: float = 2.0) -> tuple[float, float]:
 
 
 def solve_curvilinear(problem: Problem, *, tol, xtol, max_iter, callback=None,
-                      lam0=1e-8, alpha=0.75, t_max=2.0, max_rejects=40,
+                      lam0=1e-12, alpha=0.75, t_max=2.0, max_rejects=40,
                       correction=True):
     counters = {"corrections_used": 0, "rejections": 0, "step_lengths": []}
 

@@ -2,7 +2,8 @@
 
 References for cross-validation: ``"scipy-lm"`` is MINPACK's Levenberg–Marquardt
 (dense Jacobian, ``m >= n``), ``"scipy-trf"`` the trust-region reflective method with
-the sparse Jacobian and LSMR.  The residual and Jacobian are this package's
+the exact trust-region subproblem (dense, up to 2000 unknowns) or LSMR on the sparse
+Jacobian (larger).  The residual and Jacobian are this package's
 (``-eps`` and ``A``).  ``history`` holds the start and the end only (scipy reports
 no iterates); ``nit`` is scipy's number of Jacobian evaluations.
 """
@@ -20,7 +21,9 @@ from ._core import History, Problem, SolveResult, convergence_order
 def solve_scipy(problem: Problem, *, tol, xtol, max_iter, callback=None, variant="lm",
                 ftol=1e-15, gtol=1e-15):
     x0 = problem.z0[problem.free].copy()
-    dense = variant == "lm"
+    # MINPACK needs a dense Jacobian; TRF uses the exact trust-region solver on small
+    # problems (dense) and LSMR on the sparse Jacobian beyond 2000 unknowns.
+    dense = variant == "lm" or problem.n_free <= 2000
 
     def fun(x):
         return -problem.residual(x)
@@ -32,8 +35,8 @@ def solve_scipy(problem: Problem, *, tol, xtol, max_iter, callback=None, variant
     t0 = time.perf_counter()
     kw = dict(method=variant, xtol=max(xtol, 1e-15), ftol=ftol, gtol=gtol,
               max_nfev=max_iter * (20 if dense else 1))
-    if not dense:
-        kw["tr_solver"] = "lsmr"
+    if variant == "trf":
+        kw["tr_solver"] = "exact" if dense else "lsmr"
     sol = least_squares(fun, x0, jac=jac, **kw)
     secs = time.perf_counter() - t0
     eps0 = problem.residual(x0)

@@ -1,0 +1,60 @@
+"""The curvilinear method: global convergence, monotone descent, quadratic tail."""
+
+import numpy as np
+import pytest
+
+import pmuse_opt as po
+from pmuse_opt.solvers.curvilinear import best_step_length
+from tests.conftest import case_model, random_starts
+
+
+@pytest.mark.parametrize("case", ["case30", "case118", "case300"])
+def test_converges_from_flat_and_random_starts(case):
+    net, pf, ms, model, w = case_model(case)
+    gn = po.solve(model, net.flat_state(), weights=w, method="gauss-newton")
+    cv = po.solve(model, net.flat_state(), weights=w, method="curvilinear")
+    assert gn.success and cv.success
+    assert cv.nit <= gn.nit + 3
+    np.testing.assert_allclose(cv.x, pf.state, atol=1e-8)
+    for x0 in random_starts(net.n_bus, 20, seed=11):
+        r = po.solve(model, x0, weights=w, method="curvilinear")
+        assert r.success, r.message
+        np.testing.assert_allclose(r.x, pf.state, atol=1e-8)
+        assert np.all(np.diff(r.history.cost) <= 0), "||eps|| increased"
+
+
+@pytest.mark.parametrize("case", ["case118", "case300"])
+def test_local_order_is_at_least_quadratic(case):
+    """Order from the errors against the power-flow truth (not from the method's own data)."""
+    net, pf, ms, model, w = case_model(case)
+    errs = []
+    po.solve(model, net.flat_state(), weights=w, method="curvilinear",
+             callback=lambda k, x, c: errs.append(np.linalg.norm(x - pf.state)))
+    e = np.array([v for v in errs if v > 1e-11])
+    order = np.log(e[-1] / e[-2]) / np.log(e[-2] / e[-3])
+    assert order >= 1.8
+
+
+def test_best_step_length_is_the_quartic_minimiser():
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        e0, e1, e2 = rng.standard_normal((3, 7))
+        t, val = best_step_length(e0, e1, e2, t_max=2.0)
+        grid = np.linspace(0, 2, 20001)
+        f = np.linalg.norm(e0[None] - grid[:, None] * e1 - grid[:, None] ** 2 * e2, axis=1)
+        assert val <= f.min() + 1e-9
+        np.testing.assert_allclose(val, np.linalg.norm(e0 - t * e1 - t * t * e2), rtol=1e-10)
+
+
+def test_exact_residual_along_a_step():
+    """eps(x + t d) = eps - t A d - t^2 q(d) holds exactly (the basis of the method)."""
+    from pmuse_opt.solvers._core import Problem
+    net, pf, ms, model, w = case_model("case30", sigma=0.01, seed=1)
+    p = Problem(model, w, net.flat_state())
+    rng = np.random.default_rng(2)
+    x = p.z0[:-1] + 0.1 * rng.standard_normal(model.n)
+    d = rng.standard_normal(model.n)
+    for t in (0.3, 1.0, 1.7):
+        lhs = p.residual(x + t * d)
+        rhs = p.residual(x) - t * (p.jacobian(x) @ d) - t * t * p.curvature(d)
+        np.testing.assert_allclose(lhs, rhs, atol=1e-9 * np.abs(lhs).max())

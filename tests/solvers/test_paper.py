@@ -1,0 +1,94 @@
+"""Algorithm I (method "paper") and the literal eq. (5) step: exactness and measured rates."""
+
+import numpy as np
+import pytest
+
+import pmuse_opt as po
+from pmuse_opt.solvers._core import Problem
+from tests.conftest import case_model, random_starts
+
+
+def _iterates(model, w, x0, **kw):
+    xs = []
+    res = po.solve(model, x0, weights=w, method="paper", callback=lambda k, x, c: xs.append(x),
+                   **kw)
+    return res, np.array(xs)
+
+
+def test_svd_and_sparse_steps_give_the_same_iterates():
+    net, pf, ms, model, w = case_model("case14")
+    r1, x1 = _iterates(model, w, net.flat_state(), step="svd", max_iter=60)
+    r2, x2 = _iterates(model, w, net.flat_state(), step="sparse", max_iter=60)
+    assert x1.shape == x2.shape == (60, 2 * net.n_bus)
+    np.testing.assert_allclose(x1, x2, atol=1e-10, rtol=0)
+
+
+def test_step_is_closed_form_eq8():
+    """(A^T A + mu I) y = A^T eps (dense solve) equals the SVD formula (8)."""
+    net, pf, ms, model, w = case_model("case30")
+    from pmuse_opt.solvers.paper import step_svd
+    p = Problem(model, w, net.flat_state())
+    x = p.z0[:-1]
+    A, eps = p.jacobian(x).toarray(), p.residual(x)
+    y_ref = np.linalg.solve(A.T @ A + p.mu * np.eye(A.shape[1]), A.T @ eps)
+    y, _ = step_svd(A, eps, p.mu)
+    np.testing.assert_allclose(y, y_ref, rtol=1e-10, atol=1e-14)
+
+
+def test_mu_is_spectral_norm_of_weighted_kron_matrix():
+    net, pf, ms, model, w = case_model("case14")
+    K = model.kron_matrix().multiply(w[:, None]).tocsr()
+    cols = np.unique(K.indices)
+    dense = K[:, cols].toarray()
+    np.testing.assert_allclose(model.spectral_norm(w), np.linalg.norm(dense, 2), rtol=1e-9)
+
+
+def test_tail_rate_matches_prediction():
+    """Linear rate mu/(s_min^2 + mu) (NOTES.md §3), not quadratic as the paper claims."""
+    net, pf, ms, model, w = case_model("case30")
+    res = po.solve(model, net.flat_state(), weights=w, method="paper", step="svd")
+    assert res.success
+    p = Problem(model, w, pf.state)
+    s = np.linalg.svd(p.jacobian(pf.state).toarray(), compute_uv=False)
+    mu = res.info["mu"]
+    predicted = mu / (s.min() ** 2 + mu)
+    steps = res.history.step[1:]
+    measured = np.median(steps[-40:-10] / steps[-41:-11])
+    np.testing.assert_allclose(measured, predicted, rtol=2e-3)
+    assert 0.85 < predicted < 0.95          # NOTES: 0.914 on this configuration
+    assert res.info["order"] == pytest.approx(1.0, abs=0.05)  # linear, not quadratic
+
+
+def test_step8_can_increase_the_residual_but_eq5_never_does():
+    """The paper's descent proof holds for (5) as printed, not for the closed form (8)."""
+    net, pf, ms, model, w = case_model("case30")
+    increases_8, increases_5 = 0, 0
+    for x0 in random_starts(net.n_bus, 8, seed=3):
+        r8 = po.solve(model, x0, weights=w, method="paper", step="svd", max_iter=40)
+        r5 = po.solve(model, x0, weights=w, method="paper-eq5", max_iter=40)
+        increases_8 += int(np.any(np.diff(r8.history.cost) > 0))
+        increases_5 += int(np.any(np.diff(r5.history.cost) > 1e-12 * r5.history.cost[:-1]))
+    assert increases_8 >= 1
+    assert increases_5 == 0
+
+
+def test_eq5_step_satisfies_its_optimality_condition():
+    """The secular-equation step minimises ||eps - A y|| + mu ||y||^2 (subgradient = 0)."""
+    net, pf, ms, model, w = case_model("case14")
+    from pmuse_opt.solvers.paper_eq5 import eq5_step_svd
+    p = Problem(model, w, random_starts(net.n_bus, 1, seed=5)[0])
+    x = p.z0[:-1]
+    A, eps = p.jacobian(x).toarray(), p.residual(x)
+    y, lam = eq5_step_svd(A, eps, p.mu)
+    r = eps - A @ y
+    grad = -A.T @ r / np.linalg.norm(r) + 2 * p.mu * y
+    assert np.linalg.norm(grad) <= 1e-8 * np.linalg.norm(A.T @ eps) / np.linalg.norm(eps)
+    np.testing.assert_allclose(lam, 2 * p.mu * np.linalg.norm(r), rtol=1e-10)
+
+
+def test_weight_scale_changes_algorithm_i():
+    """mu grows like W but A^T A like W^2: the same data in other units converge faster."""
+    net, pf, ms, model, _ = case_model("case30")
+    its = [po.solve(model, net.flat_state(), weights=np.full(model.m, 1 / s), method="paper",
+                    step="svd").nit for s in (0.01, 0.001)]
+    assert its[1] < its[0] / 3
