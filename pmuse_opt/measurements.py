@@ -74,6 +74,10 @@ class MeasurementSet:
     t: np.ndarray
     source: np.ndarray
 
+    def __post_init__(self):
+        for f in _FIELDS:
+            getattr(self, f).flags.writeable = False
+
     def __len__(self) -> int:
         return int(self.kind.size)
 
@@ -342,8 +346,9 @@ def synthesize(net, V, plan="scada", *, sigma=0.0, rng=None, record_sigma=None,
     Returns
     -------
     MeasurementSet
-        In a fixed order: by kind as in :data:`KINDS`, buses in ``bus_ids`` order,
-        branches in table order ("from" before "to").
+        In a fixed order: by kind as in :data:`KINDS`; SCADA buses in ``bus_ids``
+        order, PMU buses in placement order; branches in table order ("from" before
+        "to"); a PMU current is listed once even if two PMUs see the branch end.
     """
     from .build import measurement_values
 
@@ -365,28 +370,28 @@ def synthesize(net, V, plan="scada", *, sigma=0.0, rng=None, record_sigma=None,
         recs_side.append(np.asarray(sides if sides is not None else np.full(cnt, ""), dtype=object))
         recs_src.append(np.full(cnt, source, dtype=object))
 
+    pmu_buses = np.asarray(plan.pmu, dtype=np.int64)
+    if pmu_buses.size:
+        try:
+            net.bus_positions(pmu_buses, what="PMU bus")
+        except ValueError as exc:
+            raise MeasurementError(str(exc)) from None
+        inc = sorted({rs for b in pmu_buses for rs in net.incident_branches(int(b))},
+                     key=lambda rs: (rs[0], rs[1] == "to"))
     if plan.scada:
         rows = np.flatnonzero(net.branch_in_service)
-        br = np.concatenate([rows, rows])
-        sd = np.array(["from"] * rows.size + ["to"] * rows.size, dtype=object)
-        order = np.lexsort((sd == "to", br))
-        br, sd = br[order], sd[order]
-        for k in ("p_inj", "q_inj"):
-            add(k, buses=net.bus_ids)
-        for k in ("p_flow", "q_flow"):
-            add(k, branches=br, sides=sd)
-        add("vm2", buses=net.bus_ids)
-    if plan.pmu:
-        pmu_buses = np.asarray(plan.pmu, dtype=np.int64)
-        net.bus_positions(pmu_buses, what="PMU bus")
-        add("v_re", buses=pmu_buses, source="pmu")
-        add("v_im", buses=pmu_buses, source="pmu")
-        inc = [rs for b in pmu_buses for rs in net.incident_branches(int(b))]
-        if inc:
-            brs = np.array([r for r, _ in inc])
-            sds = np.array([s for _, s in inc], dtype=object)
-            add("i_re", branches=brs, sides=sds, source="pmu")
-            add("i_im", branches=brs, sides=sds, source="pmu")
+        br_s = np.repeat(rows, 2)
+        sd_s = np.tile(np.array(["from", "to"], dtype=object), rows.size)
+    for kind in KINDS:
+        if plan.scada and kind in ("p_inj", "q_inj", "vm2"):
+            add(kind, buses=net.bus_ids)
+        elif plan.scada and kind in ("p_flow", "q_flow"):
+            add(kind, branches=br_s, sides=sd_s)
+        elif pmu_buses.size and kind in ("v_re", "v_im"):
+            add(kind, buses=pmu_buses, source="pmu")
+        elif pmu_buses.size and inc and kind in ("i_re", "i_im"):
+            add(kind, branches=np.array([r for r, _ in inc]),
+                sides=np.array([sd for _, sd in inc], dtype=object), source="pmu")
     if not recs_kind:
         raise MeasurementError(f"`plan` {plan} selects no measurement")
     kind = np.concatenate(recs_kind).astype(str)

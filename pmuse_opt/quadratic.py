@@ -238,7 +238,14 @@ class QuadraticModel:
         """
         J = self.bilinear(z)[:, : self.n] * 2.0
         if free is not None:
-            J = J[:, np.asarray(free, dtype=np.int64)]
+            free = np.asarray(free)
+            if free.ndim != 1 or free.dtype.kind not in "iu":
+                raise ModelError(f"`free` must be a 1-D array of column indices; got "
+                                 f"{free.dtype} with shape {free.shape}")
+            if free.size and (free.min() < 0 or free.max() >= self.n):
+                raise ModelError(f"`free` indices must lie in 0..{self.n - 1}; got "
+                                 f"{int(free.min())}..{int(free.max())}")
+            J = J[:, free.astype(np.int64)]
         return J.tocsr()
 
     # ------------------------------------------------------------------ matrices

@@ -186,7 +186,7 @@ class DimensionResult:
 
 def correlation_dimension(x, *, dim: int, lag: int = 1, theiler: int | None = None,
                           radii=None, fit_range: tuple[float, float] | None = None,
-                          min_pairs: int = 200, max_csum: float = 0.1,
+                          min_pairs: int = 1000, max_csum: float = 0.1,
                           min_decades: float = 1.0) -> DimensionResult:
     """Correlation dimension ``D2`` (Grassberger & Procaccia 1983; paper eq. (1)).
 
@@ -212,7 +212,9 @@ def correlation_dimension(x, *, dim: int, lag: int = 1, theiler: int | None = No
         Scaling range ``(eps_lo, eps_hi)`` to fit instead of the automatic rule.
     min_pairs : int
         Automatic rule: radii whose count holds fewer than this many pairs are not used
-        (relative count error above about 1/sqrt(min_pairs)).
+        (relative count error above about 1/sqrt(min_pairs)). 1000 rather than 200 cut the
+        worst Lorenz estimate over 20 initial conditions (n = 10 000) from 2.29 to 2.16 and
+        left Hénon unchanged.
     max_csum : float
         Automatic rule: radii with ``C > max_csum`` are not used. Near the attractor's size the
         curve bends (Lorenz: local slope 1.78 at C = 0.03, NOTES §5).
@@ -228,8 +230,12 @@ def correlation_dimension(x, *, dim: int, lag: int = 1, theiler: int | None = No
     Automatic scaling range: among the usable radii (``min_pairs`` pairs at least,
     ``C <= max_csum``), the window spanning ``min_decades`` decades on which ``log C`` is most
     linear (smallest RMS residual); if the usable radii span less than that, all of them are
-    fitted. This rule reproduced Hénon (1.21), Lorenz (2.05) and the
-    growth of ``D2`` with ``dim`` for white noise on series of 6 000–12 000 points.
+    fitted. This rule reproduced Hénon (1.21), Lorenz (2.05) and the growth of ``D2`` with
+    ``dim`` for white noise on series of 6 000–12 000 points. The spread over initial
+    conditions is that of the data, not of the rule: over 20 random initial conditions at
+    n = 10 000, Hénon gave 1.17–1.24 (17 of 20 within 1.21 +- 0.03; the local slope of Hénon's
+    ``log C`` oscillates) and Lorenz 1.94–2.16 (17 of 20 within 2.05 +- 0.1); windows of 1.5 or
+    2 decades, or a flatness-of-local-slope criterion, did no better on both at once.
     """
     arr = _as_series(x, min_length=10)
     dim = _positive_int(dim, "dim")

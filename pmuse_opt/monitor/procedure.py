@@ -32,12 +32,18 @@ What the paper leaves open and this module fixes (all parameters of
   of a regular signal.
 * **Refractory period.** After an alarm, ``tau_init = t`` and the history is cleared; the next
   alarm needs a full window plus ``min_history`` estimates, i.e. at least
-  ``window + (min_history + persistence - 1) * every`` samples (19 s at the defaults).
+  ``window + (min_history + persistence - 1) * every`` samples (480 samples, 16 s at 30 Hz
+  with the defaults); the same warm-up applies at the start of the stream.
+* **Measured behaviour** (``tests/monitor/test_procedure.py``, ``benchmarks/monitor.py``): on a
+  noisy 0.4–0.6 Hz oscillation that turns into Lorenz chaos at 20 s (30 Hz, seeds 0–49), every
+  change was alarmed, median delay 3.5 s, maximum 6.5 s; no alarm on 50 pre-change segments and
+  50 stationary 40 s streams.
 * **Exponent (step 3).** The paper evaluates the exponent only after a change in dimension
   ("without detecting the change in dimensions, the tool does not check the exponent"). After an
   alarm it is computed every ``every`` samples on the last ``window`` samples of
   ``[tau_init, t]`` once ``min_exponent_samples`` exist (Rosenstein's method,
-  :func:`lyapunov_exponent`), in units of 1 / (unit of ``t``).
+  :func:`lyapunov_exponent`), in units of 1 / (unit of ``t``), half a stride out of phase with
+  the dimension so that no single sample pays for both (about 3 ms for the exponent).
 * **Periods (Fig. 5).** The figure itself is not in the text; the text assigns "minor decrease
   for Period 3, moderate decrease for Period 2, significant decrease for Period 1" and steps 4–5
   assign a significant decrease to a positive exponent after an event and a minor one otherwise.
@@ -215,7 +221,10 @@ class SituationalAwareness:
         self.theiler = None if theiler is None else _positive_int(theiler, "theiler", 0)
         self.window = _positive_int(window, "window", minimum=30)
         self.every = _positive_int(every, "every")
-        lo, hi = radii
+        try:
+            lo, hi = (float(r) for r in radii)
+        except (TypeError, ValueError) as exc:
+            raise MonitorError(f"`radii` must be (lo, hi) with 0 < lo < hi; got {radii!r}") from exc
         if not (np.isfinite(lo) and np.isfinite(hi) and 0 < lo < hi):
             raise MonitorError(f"`radii` must be (lo, hi) with 0 < lo < hi; got {radii!r}")
         self._radii = np.geomspace(float(lo), float(hi), 11)
@@ -351,8 +360,9 @@ class SituationalAwareness:
                 self._streak = 0
                 self._dimension = np.nan
                 self._exponent = np.nan
+        # half a stride out of phase with the dimension, so that no sample pays for both
         if self._event and not alarm and self._since >= self.min_exponent_samples \
-                and (self._since - self.min_exponent_samples) % self.every == 0:
+                and (self._since - self.min_exponent_samples) % self.every == self.every // 2:
             values, times = self._recent()
             self._exponent = self._exponent_now(values, times)
 
