@@ -23,12 +23,35 @@ def model_check(case: str = "case30", pmu=(1, 10, 12, 27)) -> list[tuple[str, in
             for k in dict.fromkeys(ms.kind)]
 
 
+def method_table(case: str = "case30", pmu=(1, 10, 12, 27), sigma: float = 0.01,
+                 seed: int = 0) -> list[tuple[str, bool, int, float, float, float]]:
+    """Every method on the same noisy data: (method, success, nit, ||eps||, err, seconds)."""
+    from . import METHODS, estimate
+
+    net = load_case(case)
+    pf = solve_power_flow(net)
+    ms = synthesize(net, pf.V, "scada", pmu=pmu, sigma=sigma, rng=seed)
+    rows = []
+    for m in METHODS:
+        if m == "paper-eq5":  # thousands of iterations with noisy data (see docs/claims.md)
+            continue
+        res = estimate(net, ms, method=m)
+        rows.append((m, res.success, res.nit, res.cost, float(np.abs(res.V - pf.V).max()),
+                     float(res.history.seconds.sum())))
+    return rows
+
+
 def main() -> None:
     rows = model_check()
     print("IEEE 30-bus: quadratic model z^T M_i z at the power-flow solution")
     print(f"{'kind':<8} {'count':>6} {'max |h - direct|':>18}")
     for k, n, err in rows:
         print(f"{k:<8} {n:>6} {err:>18.2e}")
+    print("\nIEEE 30-bus, SCADA + PMUs at 1, 10, 12, 27, noise sigma 0.01 p.u., flat start")
+    print(f"{'method':<14} {'success':>7} {'iter':>5} {'||eps||':>10} {'max|V-Vtrue|':>13} "
+          f"{'seconds':>8}")
+    for m, ok, nit, cost, err, sec in method_table():
+        print(f"{m:<14} {str(ok):>7} {nit:>5} {cost:>10.4f} {err:>13.2e} {sec:>8.3f}")
 
 
 if __name__ == "__main__":
