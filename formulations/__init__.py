@@ -1,0 +1,30 @@
+r"""Convex formulations of Algorithm I's step and of the whole problem, cross-validated.
+
+Researchers pose a step or a whole problem as a convex program (cvxpy), choose a solver,
+and compare with the closed form.  Registered formulations (``names()``):
+
+* ``"trust-region"`` — eq. (6), twin step (8);
+* ``"tikhonov"`` — ``min ||eps - A y||^2 + mu ||y||^2``, twin step (8);
+* ``"eq5-literal"`` — eq. (5) as printed, twin the secular step of ``"paper-eq5"``;
+* ``"shor-sdp"`` — Shor's SDP relaxation of the WLS problem (lower bound, rank, rank-one point).
+
+Every formulation is built once with ``cp.Parameter`` s (asserted DPP) and re-solved with
+``solve(state, solver=...)``; statuses other than optimal raise :class:`FormulationError`.
+:func:`crosscheck` runs the comparison and :func:`crosscheck_cli` returns the table text
+printed by ``pmuse crosscheck``.
+"""
+
+from .errors import FormulationError
+from ._registry import (SOLVER_CONES, TIGHT_OPTIONS, Formulation, compatible_solvers, get,
+                        names, register)
+from .steps import (Eq5Literal, StepResult, StepState, Tikhonov, TrustRegion, deviation)
+from .shor import Certificate, SDPResult, SDPState, ShorSDP, certificate
+from .crosscheck import CrosscheckReport, CrosscheckRow, crosscheck, crosscheck_cli
+
+__all__ = [
+    "FormulationError", "Formulation", "register", "names", "get", "compatible_solvers",
+    "SOLVER_CONES", "TIGHT_OPTIONS",
+    "StepState", "StepResult", "TrustRegion", "Tikhonov", "Eq5Literal", "deviation",
+    "ShorSDP", "SDPState", "SDPResult", "Certificate", "certificate",
+    "CrosscheckReport", "CrosscheckRow", "crosscheck", "crosscheck_cli",
+]

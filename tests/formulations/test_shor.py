@@ -1,0 +1,58 @@
+"""Shor SDP: tight on noise-free data, a valid lower bound on noisy data."""
+
+import numpy as np
+import pytest
+
+import formulations as F
+import pmuse_opt
+from examples import sdp_certificate
+
+
+def _setup(case, pmu, sigma):
+    net = pmuse_opt.load_case(case)
+    V = pmuse_opt.solve_power_flow(net).V
+    ms = pmuse_opt.synthesize(net, V, "scada", pmu=pmu, sigma=sigma, rng=1)
+    return net, V, pmuse_opt.build_model(net, ms), 1.0 / ms.sigma
+
+
+@pytest.mark.parametrize("case,pmu,solver", [("case9", [1], "CLARABEL"),
+                                             ("case14", [1], "CLARABEL"),
+                                             ("case30", [1, 10, 12, 27], "SCS")])
+def test_noise_free_relaxation_is_tight(case, pmu, solver):
+    net, V, model, w = _setup(case, pmu, 0.0)
+    form = F.ShorSDP(model)
+    assert form.problem(solver).is_dpp()
+    res = form.solve(F.SDPState(model, w), solver, accept_inaccurate=True)
+    assert res.rank == 1
+    truth = np.concatenate([V.real, V.imag])
+    assert np.max(np.abs(res.x - truth)) <= 1e-5
+    assert res.bound <= 1e-4
+
+
+def test_noisy_bound_is_below_local_optimum_and_resolve_is_dpp():
+    net, V, model, w = _setup("case9", [1], 0.01)
+    form = F.ShorSDP(model)
+    state = F.SDPState(model, w, net.flat_state())
+    res = form.solve(state, "CLARABEL")
+    local = form.twin(state)
+    assert local.success
+    assert res.bound <= local.cost**2 * (1 + 1e-6)
+    assert res.objective_at_x >= local.cost**2 * (1 - 1e-6)   # the rounded point is feasible
+    # new targets are a parameter update, not a new problem
+    ms2 = pmuse_opt.synthesize(net, V, "scada", pmu=[1], sigma=0.01, rng=2)
+    res2 = form.solve(F.SDPState(model.with_target(ms2.value), w), "CLARABEL")
+    assert len(form._problems) == 1 and res2.bound != res.bound
+
+
+def test_sdp_state_is_checked():
+    _, _, model, w = _setup("case9", [1], 0.0)
+    _, _, other, w2 = _setup("case14", [1], 0.0)
+    with pytest.raises(F.FormulationError, match="forms"):
+        F.ShorSDP(model).solve(F.SDPState(other, w2))
+
+
+def test_example_sdp_certificate():
+    r = sdp_certificate.run("case9", pmu=(1,), sigma=0.01, seed=0)
+    assert r["gap"] >= -1e-6 * r["local"]
+    assert r["bound"] > 0 and r["local"] > r["bound"]
+    np.testing.assert_allclose(r["rel_gap"], r["gap"] / r["local"])
