@@ -6,7 +6,9 @@
   correlation dimension, counted with a KD-tree;
 * :mod:`.lyapunov` — largest Lyapunov exponent by Rosenstein's method;
 * :mod:`.procedure` — :class:`SituationalAwareness`, the streaming steps 1–5, and
-  :func:`scada_weight`.
+  :func:`scada_weight`;
+* :mod:`.synthetic` — Hénon, logistic and Lorenz series and streams with a known regime change
+  (the test and benchmark data; not re-exported).
 """
 
 from .dimension import DimensionResult, correlation_dimension, correlation_sum

@@ -81,31 +81,34 @@ def divergence_curve(points: np.ndarray, horizon: int, theiler: int) -> np.ndarr
     return y
 
 
+def _line(ks: np.ndarray, ys: np.ndarray) -> tuple[float, float]:
+    slope, intercept = np.polyfit(ks, ys, 1)
+    return float(slope), float(np.sqrt(np.mean((ys - slope * ks - intercept) ** 2)))
+
+
 def _auto_fit(y: np.ndarray, min_rise: float, skip: int) -> tuple[int, int, float, float]:
     """Most linear window of ``y(k)`` that rises by ``min_rise`` and starts at ``k >= skip``.
 
     Only the part of the curve below 90 % of its total rise is considered, so the saturated
-    end (distances of the order of the attractor's size) is not fitted.
+    end (distances of the order of the attractor's size) is not fitted. If the curve rises by
+    less than ``min_rise`` in all, no exponential divergence is resolved and the whole curve
+    from ``skip`` is fitted (its slope is then near zero or negative).
     """
     k = np.arange(y.size, dtype=float)
     y0 = y[skip]
-    top = y0 + 0.9 * (np.nanmax(y[skip:]) - y0)
-    above = np.flatnonzero(y[skip:] >= top)
-    end = skip + (int(above[0]) if above.size else y.size - 1 - skip)
-    seg = slice(skip, end + 1)
-    ks, ys = k[seg], y[seg]
+    rise = float(np.max(y[skip:]) - y0)
+    if rise < min_rise:
+        slope, rms = _line(k[skip:], y[skip:])
+        return skip, y.size - 1, slope, rms
+    above = np.flatnonzero(y[skip:] >= y0 + 0.9 * rise)
+    end = skip + int(above[0])
+    ks, ys = k[skip: end + 1], y[skip: end + 1]
     if ks.size < 3:
-        raise MonitorError(f"the divergence curve has only {ks.size} points before saturation; "
-                           f"increase `horizon` or give `fit_range`")
-    # a window rising by min_rise at the mean slope spans this many steps
-    mean_slope = (ys[-1] - ys[0]) / (ks[-1] - ks[0])
-    if mean_slope <= 0 or ys[-1] - ys[0] < min_rise:
-        # no divergence worth a decade: fit the whole unsaturated part
-        slope, intercept = np.polyfit(ks, ys, 1)
-        rms = float(np.sqrt(np.mean((ys - slope * ks - intercept) ** 2)))
-        return int(ks[0]), int(ks[-1]), float(slope), rms
-    span = min_rise / mean_slope
-    a, b, slope, _, rms = most_linear_window(ks, ys, span, min_points=3)
+        slope, rms = _line(k[skip: skip + 3], y[skip: skip + 3])
+        return skip, skip + 2, slope, rms
+    # a window rising by min_rise at the mean slope of the unsaturated part spans this many steps
+    span = min_rise / ((ys[-1] - ys[0]) / (ks[-1] - ks[0]))
+    a, b, slope, _, rms = most_linear_window(ks, ys, min(span, ks[-1] - ks[0]), min_points=3)
     return int(ks[a]), int(ks[b]), float(slope), rms
 
 
@@ -151,7 +154,9 @@ def lyapunov_exponent(x, *, dim: int, lag: int = 1, theiler: int | None = None,
     -----
     Automatic fit range: from ``k >= skip`` up to where ``y`` reaches 90 % of its total rise,
     the window rising by a decade (at the mean slope) on which ``y(k)`` is most linear (smallest
-    RMS residual). A fit from ``k = 0`` on Lorenz gives 1.03–1.28 instead of 0.906 because of
+    RMS residual). If the curve rises by less than ``min_rise`` in all (no resolved
+    exponential divergence, e.g. a stable or noise-driven system), the whole curve from
+    ``skip`` is fitted. A fit from ``k = 0`` on Lorenz gives 1.03–1.28 instead of 0.906 because of
     the initial transient (NOTES §5); this rule met Hénon, logistic and Lorenz reference values.
     """
     arr = _as_series(x, min_length=10)
@@ -180,9 +185,7 @@ def lyapunov_exponent(x, *, dim: int, lag: int = 1, theiler: int | None = None,
         if not 0 <= lo < hi <= horizon:
             raise MonitorError(f"`fit_range` must be (k_lo, k_hi) with 0 <= k_lo < k_hi <= "
                                f"horizon = {horizon}; got {fit_range}")
-        ks, ys = steps[lo: hi + 1].astype(float), y[lo: hi + 1]
-        slope, intercept = np.polyfit(ks, ys, 1)
-        rms = float(np.sqrt(np.mean((ys - slope * ks - intercept) ** 2)))
+        slope, rms = _line(steps[lo: hi + 1].astype(float), y[lo: hi + 1])
     else:
         if skip is None:
             skip = 1 if lag == 1 else lag

@@ -1,0 +1,106 @@
+"""Correlation sum (eq. (1)) and Grassberger–Procaccia dimension against literature values."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.spatial.distance import pdist, squareform
+
+from pmuse_opt.errors import MonitorError
+from pmuse_opt.monitor import correlation_dimension, correlation_sum, delay_embed
+
+
+def _brute_force_csum(x, radii, dim, lag, theiler):
+    X = delay_embed(x, dim, lag)
+    D = squareform(pdist(X))
+    i, j = np.triu_indices(X.shape[0], k=theiler + 1)
+    d = D[i, j]
+    return np.array([np.mean(d <= r) for r in radii])
+
+
+@settings(max_examples=40, deadline=None)
+@given(n=st.integers(30, 120), dim=st.integers(1, 4), lag=st.integers(1, 3),
+       theiler=st.integers(0, 8), seed=st.integers(0, 10_000))
+def test_correlation_sum_matches_brute_force(n, dim, lag, theiler, seed):
+    x = np.random.default_rng(seed).standard_normal(n)
+    radii = np.array([0.1, 0.3, 0.7, 1.5, 3.0, 10.0])
+    np.testing.assert_allclose(correlation_sum(x, radii, dim=dim, lag=lag, theiler=theiler),
+                               _brute_force_csum(x, radii, dim, lag, theiler), rtol=0, atol=1e-12)
+
+
+def test_correlation_sum_is_one_beyond_the_diameter():
+    x = np.random.default_rng(0).uniform(size=500)
+    np.testing.assert_allclose(correlation_sum(x, [10.0], dim=3, lag=2, theiler=5), [1.0])
+
+
+def test_henon_correlation_dimension(henon):
+    # Grassberger & Procaccia (1983): D2 = 1.21 +- 0.01 for the Hénon attractor
+    res = correlation_dimension(henon, dim=2)
+    np.testing.assert_allclose(res.value, 1.21, atol=0.03)
+    lo, hi = res.fit_range
+    assert hi / lo >= 10 - 1e-9
+    assert res.residual < 0.05
+
+
+def test_henon_dimension_saturates_with_embedding(henon):
+    values = [correlation_dimension(henon[:6000], dim=d).value for d in (2, 3, 4)]
+    np.testing.assert_allclose(values, 1.21, atol=0.05)
+
+
+def test_lorenz_correlation_dimension(lorenz):
+    # Grassberger & Procaccia (1983): D2 = 2.05 +- 0.01 for the Lorenz attractor
+    x, lag = lorenz
+    res = correlation_dimension(x, dim=3, lag=lag)
+    np.testing.assert_allclose(res.value, 2.05, atol=0.1)
+
+
+def test_lorenz_fit_reaching_large_c_underestimates(lorenz):
+    # NOTES §5 pitfall: a fit that reaches C ~ 0.1 and beyond lands near 1.9 or lower
+    x, lag = lorenz
+    res = correlation_dimension(x, dim=3, lag=lag, max_csum=1.0)
+    big = res.radii[(res.csum > 0.05) & (res.csum < 0.5)]
+    low = correlation_dimension(x, dim=3, lag=lag, radii=res.radii,
+                                fit_range=(big[0], big[-1])).value
+    assert low < 1.92
+
+
+def test_white_noise_dimension_does_not_saturate():
+    # for noise D2 follows the embedding dimension instead of saturating
+    x = np.random.default_rng(7).standard_normal(5000)
+    values = np.array([correlation_dimension(x, dim=d).value for d in range(1, 7)])
+    assert np.all(np.diff(values) > 0.6)
+    np.testing.assert_allclose(values[:3], [1, 2, 3], atol=0.1)
+    assert values[-1] > 5.0
+
+
+def test_fit_range_override_is_used(henon):
+    res = correlation_dimension(henon, dim=2, fit_range=(1e-2, 1e-1))
+    assert res.fit_range == (1e-2, 1e-1)
+    r, c = res.radii, res.csum
+    use = (r >= 1e-2) & (r <= 1e-1)
+    slope = np.polyfit(np.log(r[use]), np.log(c[use]), 1)[0]
+    np.testing.assert_allclose(res.value, slope, rtol=1e-12)
+
+
+def test_dimension_result_is_frozen(henon):
+    res = correlation_dimension(henon[:2000], dim=2)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        res.value = 0.0
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"dim": 0}, "`dim` must be a positive integer; got 0"),
+    ({"dim": 2, "theiler": -1}, "`theiler` must be an integer >= 0; got -1"),
+    ({"dim": 2, "radii": [0.1, 0.05]}, "`radii` must be an increasing"),
+    ({"dim": 2, "fit_range": (1.0, 0.1)}, "`fit_range` must be"),
+])
+def test_correlation_dimension_rejects_bad_input(henon, kwargs, message):
+    with pytest.raises(MonitorError, match=message):
+        correlation_dimension(henon[:1000], **kwargs)
+
+
+def test_correlation_dimension_rejects_constant_series():
+    with pytest.raises(MonitorError, match="must not be constant"):
+        correlation_dimension(np.ones(500), dim=2)

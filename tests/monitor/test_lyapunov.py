@@ -1,0 +1,67 @@
+"""Largest Lyapunov exponent (Rosenstein et al. 1993) against literature values."""
+
+import numpy as np
+import pytest
+
+from pmuse_opt.errors import MonitorError
+from pmuse_opt.monitor import lyapunov_exponent
+
+
+def test_henon_exponent(henon):
+    # largest exponent of the Hénon map (a = 1.4, b = 0.3): 0.419 per iteration
+    res = lyapunov_exponent(henon, dim=2)
+    np.testing.assert_allclose(res.value, 0.419, atol=0.03)
+
+
+def test_logistic_exponent_is_ln2(logistic):
+    # r = 4 is conjugate to the tent map: exponent ln 2 exactly
+    res = lyapunov_exponent(logistic, dim=1)
+    np.testing.assert_allclose(res.value, np.log(2.0), atol=0.02)
+
+
+def test_lorenz_exponent(lorenz):
+    # largest exponent of Lorenz (10, 28, 8/3): 0.906 per time unit
+    x, lag = lorenz
+    res = lyapunov_exponent(x, dim=3, lag=lag, dt=0.01)
+    np.testing.assert_allclose(res.value, 0.906, atol=0.1)
+    # the automatic rule skipped the initial transient (0.25-0.5 time units)
+    assert res.fit_range[0] * 0.01 >= 0.25
+
+
+def test_lorenz_fit_from_zero_overestimates(lorenz):
+    # NOTES §5 pitfall: the divergence curve rises at ~2.2 per time unit at first
+    x, lag = lorenz
+    res = lyapunov_exponent(x, dim=3, lag=lag, dt=0.01, fit_range=(0, 100))
+    assert res.value > 1.0
+
+
+def test_exponent_scales_with_dt(henon):
+    a = lyapunov_exponent(henon[:4000], dim=2)
+    b = lyapunov_exponent(henon[:4000], dim=2, dt=0.5)
+    np.testing.assert_allclose(b.value, 2 * a.value, rtol=1e-12)
+    assert a.fit_range == b.fit_range
+
+
+def test_noisy_fixed_point_has_no_positive_exponent():
+    # a stable AR(1) process contracts: neighbour distances do not grow exponentially
+    rng = np.random.default_rng(4)
+    x = np.empty(4000)
+    x[0] = 0.0
+    for i in range(1, x.size):
+        x[i] = 0.5 * x[i - 1] + 1e-3 * rng.standard_normal()
+    res = lyapunov_exponent(x, dim=2, fit_range=(5, 15))
+    assert abs(res.value) < 0.05
+    auto = lyapunov_exponent(x, dim=2)  # no decade of divergence: the whole curve is fitted
+    assert auto.fit_range == (1, auto.steps[-1])
+    assert abs(auto.value) < 0.05
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"dim": 0}, "`dim` must be a positive integer; got 0"),
+    ({"dim": 2, "dt": 0.0}, "`dt` must be a positive finite number; got 0.0"),
+    ({"dim": 2, "horizon": 1}, "`horizon` must be an integer >= 2; got 1"),
+    ({"dim": 2, "fit_range": (5, 3)}, "`fit_range` must be"),
+])
+def test_lyapunov_rejects_bad_input(henon, kwargs, message):
+    with pytest.raises(MonitorError, match=message):
+        lyapunov_exponent(henon[:1000], **kwargs)

@@ -1,0 +1,152 @@
+"""Streaming situational-awareness procedure (paper §IV.B) and the SCADA weight factor."""
+
+import dataclasses
+import time
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from pmuse_opt.errors import MonitorError
+from pmuse_opt.monitor import MonitorState, SituationalAwareness, scada_weight
+from pmuse_opt.monitor.synthetic import regime_change_stream
+
+N_TRIALS = 50
+MAX_DELAY = 8.0  # s; measured over seeds 0-49: median 3.5 s, max 6.5 s
+
+
+def _run(stream, **kwargs):
+    monitor = SituationalAwareness(**kwargs)
+    states = [monitor.update(t, v, scada=(i % 60 == 0))
+              for i, (t, v) in enumerate(zip(stream.t, stream.values))]
+    return monitor, states
+
+
+@pytest.fixture(scope="module")
+def change_runs():
+    return [(s, _run(s)[1]) for s in (regime_change_stream(seed) for seed in range(N_TRIALS))]
+
+
+@pytest.fixture(scope="module")
+def stationary_runs():
+    return [_run(regime_change_stream(seed, change_time=None))[1]
+            for seed in range(1000, 1000 + N_TRIALS)]
+
+
+def test_detects_regime_change_within_delay(change_runs):
+    # noisy 0.4-0.6 Hz oscillation -> Lorenz chaos at t = 20 s, 30 Hz, 50 seeds
+    detected = 0
+    for stream, states in change_runs:
+        alarms = [s.t for s in states if s.alarm and s.t >= stream.change_time]
+        if alarms and alarms[0] - stream.change_time <= MAX_DELAY:
+            detected += 1
+    assert detected >= 48  # measured 50 / 50
+
+
+def test_no_alarm_on_stationary_segments(change_runs, stationary_runs):
+    pre_change = sum(any(s.alarm and s.t < stream.change_time for s in states)
+                     for stream, states in change_runs)
+    stationary = sum(any(s.alarm for s in states) for states in stationary_runs)
+    assert pre_change + stationary <= 1  # measured 0 / 100 segments
+
+
+def test_exponent_after_chaotic_change_is_positive(change_runs):
+    # Lorenz: 0.906 per time unit, 0.9 time units per second of stream -> 0.82 per second
+    medians = []
+    for stream, states in change_runs:
+        e = [s.exponent for s in states if s.t > stream.change_time and np.isfinite(s.exponent)]
+        if e:
+            medians.append(np.median(e))
+    assert len(medians) >= 48
+    assert np.mean(np.asarray(medians) > 0) >= 0.95
+    np.testing.assert_allclose(np.median(medians), 0.82, atol=0.4)
+
+
+def test_periods_follow_the_procedure(change_runs):
+    stream, states = change_runs[0]
+    first = next(i for i, s in enumerate(states) if s.alarm)
+    assert all(s.period == 3 and np.isnan(s.exponent) for s in states[:first])
+    assert states[first].tau_init == states[first].t
+    assert states[first].period == 2
+    known = next(i for i in range(first, len(states)) if np.isfinite(states[i].exponent))
+    assert all(s.period == 2 for s in states[first:known])
+    for s in states[known:]:
+        if s.n_events > states[first].n_events:
+            break
+        assert s.period == (1 if s.exponent > 0 else 3)
+        np.testing.assert_allclose(
+            s.weight, scada_weight(s.scada_age, s.exponent), rtol=1e-12)
+
+
+def test_weight_uses_the_scada_age(change_runs):
+    _, states = change_runs[1]
+    ages = np.array([s.scada_age for s in states])
+    np.testing.assert_allclose(ages.max(), 59 / 30, rtol=1e-9)  # SCADA every 2 s in _run
+    assert all(0 < s.weight <= 1 for s in states)
+
+
+def test_update_cost_allows_30_hz():
+    stream = regime_change_stream(7)
+    monitor = SituationalAwareness()
+    start = time.perf_counter()
+    for t, v in zip(stream.t, stream.values):
+        monitor.update(t, v)
+    per_sample = (time.perf_counter() - start) / stream.t.size
+    assert per_sample < 5e-3  # 33 ms between samples at 30 Hz; measured ~0.15 ms
+
+
+def test_monitor_state_is_frozen():
+    state = SituationalAwareness().update(0.0, 1.0)
+    assert isinstance(state, MonitorState)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        state.period = 1
+
+
+def test_update_rejects_bad_samples():
+    monitor = SituationalAwareness()
+    monitor.update(1.0, 0.0)
+    with pytest.raises(MonitorError, match="`t` must increase strictly; got 1.0 after 1.0"):
+        monitor.update(1.0, 0.5)
+    with pytest.raises(MonitorError, match="`value` must be a finite real number; got nan"):
+        monitor.update(2.0, float("nan"))
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"dim": 0}, "`dim` must be a positive integer; got 0"),
+    ({"window": 10}, "`window` must be an integer >= 30; got 10"),
+    ({"radii": (2.0, 0.2)}, "`radii` must be"),
+    ({"baseline_rate": -1.0}, "`baseline_rate` must be a non-negative finite number; got -1.0"),
+])
+def test_monitor_rejects_bad_parameters(kwargs, message):
+    with pytest.raises(MonitorError, match=message.replace("(", r"\(").replace(")", r"\)")):
+        SituationalAwareness(**kwargs)
+
+
+@settings(max_examples=100, deadline=None)
+@given(age=st.floats(0, 1e3), exponent=st.floats(-5, 5), baseline=st.floats(0, 1))
+def test_scada_weight_is_a_decreasing_factor(age, exponent, baseline):
+    w = scada_weight(age, exponent, baseline_rate=baseline)
+    assert 0 < w <= 1
+    assert scada_weight(age + 1.0, exponent, baseline_rate=baseline) <= w
+    # a positive exponent never decays slower than the baseline (step 5 vs step 4)
+    assert w <= scada_weight(age, -1.0, baseline_rate=baseline)
+
+
+def test_scada_weight_formula():
+    # ||delta(t)|| ~ ||delta_0|| e^{lambda t}: weight exp(-lambda age) for lambda > 0
+    np.testing.assert_allclose(scada_weight(5.88, 0.17), np.exp(-1.0), rtol=1e-3)
+    np.testing.assert_allclose(scada_weight(10.0, -0.3, baseline_rate=0.01), np.exp(-0.1))
+    np.testing.assert_allclose(scada_weight(10.0, None, pending_rate=0.05), np.exp(-0.5))
+    np.testing.assert_allclose(scada_weight([0.0, 1.0], 1.0), [1.0, np.exp(-1.0)])
+    assert scada_weight(1e6, 10.0, min_weight=1e-8) == 1e-8
+
+
+@pytest.mark.parametrize("args, message", [
+    ((-1.0, 0.1), "`age` must be finite and non-negative; got -1.0"),
+    ((1.0, "x"), "`exponent` must be a finite real number, None or NaN; got 'x'"),
+    ((1.0, float("inf")), "`exponent` must be a finite real number, None or NaN; got inf"),
+])
+def test_scada_weight_rejects_bad_input(args, message):
+    with pytest.raises(MonitorError, match=message):
+        scada_weight(*args)
