@@ -213,7 +213,10 @@ class QuadraticModel:
         r = uniq // (self.n + 1)
         c = uniq % (self.n + 1)
         indptr = np.searchsorted(r, np.arange(self.m + 1)).astype(np.int64)
-        return slot.astype(np.int64), c.astype(np.int64), indptr, uniq.size
+        keep = c < self.n  # Jacobian pattern: drop the homogenising column
+        j_indptr = np.searchsorted(r[keep], np.arange(self.m + 1)).astype(np.int64)
+        return (slot.astype(np.int64), c.astype(np.int64), indptr, uniq.size,
+                keep, j_indptr)
 
     def bilinear(self, z) -> sp.csr_matrix:
         r"""The sparse ``m x (n+1)`` matrix ``B(z)`` with ``B[i, a] = (M_i z)_a``.
@@ -223,7 +226,7 @@ class QuadraticModel:
         The sparsity pattern does not depend on ``z`` (entries may be zero).
         """
         z = self._check_z(z)
-        slot, cols, indptr, nslots = self._pattern
+        slot, cols, indptr, nslots, _, _ = self._pattern
         data = np.bincount(slot, weights=self.vals * z[self.ib], minlength=nslots)
         return sp.csr_matrix((data, cols, indptr), shape=(self.m, self.n + 1))
 
@@ -236,7 +239,10 @@ class QuadraticModel:
         free : array of int, optional
             Columns (unknowns) to keep; default all ``n``.
         """
-        J = self.bilinear(z)[:, : self.n] * 2.0
+        z = self._check_z(z)
+        slot, cols, _, nslots, keep, j_indptr = self._pattern
+        data = np.bincount(slot, weights=self.vals * z[self.ib], minlength=nslots)[keep]
+        J = sp.csr_matrix((2.0 * data, cols[keep], j_indptr), shape=(self.m, self.n))
         if free is not None:
             free = np.asarray(free)
             if free.ndim != 1 or free.dtype.kind not in "iu":

@@ -148,8 +148,10 @@ class Problem:
 
     def jacobian(self, xf: np.ndarray) -> sp.csr_matrix:
         """``A = 2 W \\tilde A [I (x) z][I; 0]`` on the free columns (sparse)."""
-        J = self.model.jacobian(self.z_of(xf), self.free)
-        return sp.csr_matrix(sp.diags(self.w) @ J)
+        free = None if self.fixed.size == 0 else self.free
+        J = self.model.jacobian(self.z_of(xf), free)
+        J.data *= np.repeat(self.w, np.diff(J.indptr))
+        return J
 
     def curvature(self, yf: np.ndarray) -> np.ndarray:
         """``q(y) = W \\tilde A (y (x) y)`` for a step on the free coordinates."""

@@ -26,8 +26,11 @@ class SingularSystem(Exception):
     """Internal: the normal matrix is singular (numerically)."""
 
 
-def gram(A: sp.csr_matrix) -> sp.csc_matrix:
-    """``A^T A`` as CSC."""
+def gram(A: sp.csr_matrix):
+    """``A^T A``: dense for small ``n`` (cheaper than a sparse product), else CSC."""
+    if A.shape[1] <= _DENSE_N:
+        Ad = A.toarray()
+        return Ad.T @ Ad
     return (A.T @ A).tocsc()
 
 
@@ -45,7 +48,7 @@ class NormalFactor:
         n = G.shape[0]
         self.n = n
         if n <= _DENSE_N:
-            M = G.toarray() if sp.issparse(G) else np.array(G, dtype=float)
+            M = G.toarray() if sp.issparse(G) else np.array(G, dtype=float, copy=True)
             M[np.diag_indices(n)] += lam
             try:
                 self._chol = sla.cho_factor(M, lower=False, check_finite=True)

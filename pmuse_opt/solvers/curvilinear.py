@@ -46,6 +46,38 @@ from ._core import Problem, Step, run_iterations
 from ._linalg import NormalFactor, SingularSystem, gram
 
 
+def _real_cubic_roots(a, b, c, d) -> list[float]:
+    """Real roots of ``a t^3 + b t^2 + c t + d`` (trigonometric/Cardano; degenerate cases)."""
+    if abs(a) <= 1e-300 or abs(a) < 1e-14 * max(abs(b), abs(c), abs(d)):
+        if abs(b) <= 1e-300:
+            return [-d / c] if c != 0 else []
+        disc = c * c - 4 * b * d
+        if disc < 0:
+            return []
+        sq = np.sqrt(disc)
+        return [(-c + sq) / (2 * b), (-c - sq) / (2 * b)]
+    b, c, d = b / a, c / a, d / a
+    p = c - b * b / 3.0
+    q = 2 * b**3 / 27.0 - b * c / 3.0 + d
+    shift = -b / 3.0
+    disc = (q / 2) ** 2 + (p / 3) ** 3
+    if disc > 0:
+        sq = np.sqrt(disc)
+        return [float(np.cbrt(-q / 2 + sq) + np.cbrt(-q / 2 - sq) + shift)]
+    if p == 0:
+        return [shift]
+    r = 2 * np.sqrt(-p / 3)
+    phi = np.arccos(np.clip(3 * q / (p * r), -1.0, 1.0)) / 3
+    roots = [r * np.cos(phi - 2 * np.pi * k / 3) + shift for k in range(3)]
+    # one Newton polish each against cancellation
+    out = []
+    for t in roots:
+        f = ((t + b) * t + c) * t + d
+        fp = (3 * t + 2 * b) * t + c
+        out.append(float(t - f / fp) if fp != 0 else float(t))
+    return out
+
+
 def best_step_length(e0, e1, e2, t_max: float = 2.0) -> tuple[float, float]:
     """Global minimiser on ``[0, t_max]`` of ``||e0 - t e1 - t^2 e2||`` and its value."""
     c0 = float(e0 @ e0)
@@ -53,10 +85,8 @@ def best_step_length(e0, e1, e2, t_max: float = 2.0) -> tuple[float, float]:
     c2 = float(e1 @ e1) - 2.0 * float(e0 @ e2)
     c3 = 2.0 * float(e1 @ e2)
     c4 = float(e2 @ e2)
-    cand = [0.0, t_max]
-    roots = np.roots([4 * c4, 3 * c3, 2 * c2, c1])
-    cand += [float(r.real) for r in roots
-             if abs(r.imag) <= 1e-10 * max(1.0, abs(r)) and 0.0 < r.real < t_max]
+    cand = [0.0, t_max] + [r for r in _real_cubic_roots(4 * c4, 3 * c3, 2 * c2, c1)
+                           if 0.0 < r < t_max]
     vals = [c0 + t * (c1 + t * (c2 + t * (c3 + t * c4))) for t in cand]
     k = int(np.argmin(vals))
     return cand[k], float(np.sqrt(max(vals[k], 0.0)))
@@ -96,6 +126,8 @@ def solve_curvilinear(problem: Problem, *, tol, xtol, max_iter, callback=None,
                     tc, pc = best_step_length(eps, e1c, e2c, t_max)
                     if pc < pred_cost:
                         d, e1, e2, t, pred_cost = dc, e1c, e2c, tc, pc
+            if np.sqrt(cost2) - pred_cost <= 1e-14 * np.sqrt(cost2):
+                break  # the exact model predicts no decrease beyond rounding: converged
             if t > 0.0 and pred_cost < np.sqrt(cost2):
                 xn = x + t * d
                 en = problem.residual(xn)
