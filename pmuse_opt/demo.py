@@ -41,7 +41,7 @@ def method_table(case: str = "case30", pmu=(1, 10, 12, 27), sigma: float = 0.01,
     return rows
 
 
-def main() -> None:
+def main(out: str = "out") -> None:
     rows = model_check()
     print("IEEE 30-bus: quadratic model z^T M_i z at the power-flow solution")
     print(f"{'kind':<8} {'count':>6} {'max |h - direct|':>18}")
@@ -52,7 +52,20 @@ def main() -> None:
           f"{'seconds':>8}")
     for m, ok, nit, cost, err, sec in method_table():
         print(f"{m:<14} {str(ok):>7} {nit:>5} {cost:>10.4f} {err:>13.2e} {sec:>8.3f}")
+    import os
+    import sys
+
+    from .scenarios.reproduce import reproduce
+    print(f"\nReproducing the paper's Figs. 6-9 (quick) into {os.path.abspath(out)}/ ...")
+    summary = reproduce(out, quick=True, progress=sys.stderr.isatty())
+    print(f"alarms of the monitor (wind at bus 4 from 2 s to 14 s): "
+          f"{[round(a, 2) for a in summary['alarms_s']]} s")
+    print(f"best estimator during the wind event: {summary['fig9']['best_during_wind_event']}")
+    print(f"figures: {', '.join(os.path.join(out, f) for f in summary['files'][:4])}")
+    print(f"summary: {os.path.join(out, 'summary.md')}")
 
 
 if __name__ == "__main__":
-    main()
+    import sys
+
+    main(*sys.argv[1:2])
