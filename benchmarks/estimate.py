@@ -1,0 +1,307 @@
+"""Benchmark: Gauss–Newton vs curvilinear state estimation on large cases, against the cost
+of one sparse factorization of the same normal matrix.
+
+For each case: full SCADA plan (P/Q injections, P/Q flows at both ends, |V|^2) plus PMUs at
+every 100th bus of ``net.bus_ids`` (~1 % of buses, deterministic), Gaussian noise
+sigma = 0.01 (seeded), flat start, ``check_observability=False``.  Per method:
+
+* success, iterations, total solve time (wall time of ``estimate``, median over repeats),
+  time per iteration (median of ``history.seconds[1:]`` over all repeats);
+* ``fact ms`` — ONE ``NormalFactor(gram(A), lam)`` of ``A^T A + lam I`` with ``A`` the
+  weighted Jacobian at the final iterate (``lam`` = the method's last damping, 0 for
+  Gauss–Newton), median of several, timed *between* the full runs so that both columns
+  see the same machine load (runs alternate GN, factor, CV, factor, GN, ...);
+* ``it/fact`` — per-iteration time / factorization time (goal <= 1.5);
+* ``RSS MB`` — peak RSS of the process during the estimate minus its RSS just before
+  (VmHWM reset through ``/proc/self/clear_refs``; includes SuperLU's C allocations, median
+  over repeats) and ``tm MB`` — tracemalloc peak of one extra estimate (Python/numpy
+  allocations only; SuperLU's factor is not seen by tracemalloc);
+* ``max|dV|`` — ``max |V_est - V_true|`` (p.u.).
+
+Then a split of one curvilinear iteration on the largest case (at the flat start and at the
+final iterate): Jacobian, A^T A, factorization, solves, model evaluations (residual and
+curvature), sparse mat-vecs, step-length quartic — medians of several.
+
+Nothing dense is formed (no ``toarray``; the factorization is sparse SuperLU since n > 400).
+
+Run:  OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 PYTHONPATH=. .venv/bin/python \
+          benchmarks/estimate.py [--cases case2869pegase ...] [--repeat 3]
+"""
+
+from __future__ import annotations
+
+import os
+
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ[_var] = "1"
+
+import argparse  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+
+try:
+    from . import _util  # noqa: F401  (pins BLAS threads before numpy)
+    from ._util import format_table, machine_line, peak_memory, timed
+except ImportError:  # run as a script
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    from _util import format_table, machine_line, peak_memory, timed
+
+import numpy as np  # noqa: E402
+
+import pmuse_opt as po  # noqa: E402
+from pmuse_opt.solvers._core import Problem  # noqa: E402
+from pmuse_opt.solvers._linalg import NormalFactor, gram  # noqa: E402
+from pmuse_opt.solvers.curvilinear import best_step_length  # noqa: E402
+
+CASES = ("case2869pegase", "case_ACTIVSg10k", "case13659pegase")
+METHODS = ("gauss-newton", "curvilinear")
+SHORT = {"gauss-newton": "GN", "curvilinear": "CV"}
+SIGMA = 0.01
+SEED = 12345
+PMU_EVERY = 100
+N_FACT = 3  # factorizations timed after every full run
+RETRY_TOL = 1e-8
+
+
+# ----------------------------------------------------------------------------- memory
+def _status_kb(key: str) -> int:
+    with open("/proc/self/status") as fh:
+        for line in fh:
+            if line.startswith(key + ":"):
+                return int(line.split()[1])
+    return -1
+
+
+def _reset_hwm() -> bool:
+    try:
+        with open("/proc/self/clear_refs", "w") as fh:
+            fh.write("5")
+        return True
+    except OSError:
+        return False
+
+
+def rss_peak(fn):
+    """``(result, seconds, peak RSS delta in bytes or nan)`` of ``fn()``."""
+    import gc
+
+    gc.collect()
+    ok = _reset_hwm()
+    before = _status_kb("VmRSS")
+    t0 = time.perf_counter()
+    out = fn()
+    dt = time.perf_counter() - t0
+    peak = _status_kb("VmHWM")
+    delta = (peak - before) * 1024.0 if ok and peak >= 0 else float("nan")
+    return out, dt, delta
+
+
+# ----------------------------------------------------------------------------- setup
+def setup(name: str) -> dict:
+    net = po.load_case(name)
+    note = ""
+    try:
+        pf = po.solve_power_flow(net)
+    except po.PowerFlowError as exc:
+        note = f"default power flow failed ({exc}); used tol={RETRY_TOL:g}"
+        pf = po.solve_power_flow(net, tol=RETRY_TOL)
+    pmu = [int(b) for b in net.bus_ids[::PMU_EVERY]]
+    ms = po.synthesize(net, pf.V, "scada", pmu=pmu, sigma=SIGMA, rng=SEED)
+    return {"name": name, "net": net, "V": pf.V, "ms": ms, "pmu": pmu, "note": note}
+
+
+def final_normal(c: dict, res) -> tuple:
+    """``(G, lam)``: the normal matrix at the final iterate of ``res``."""
+    net, ms = c["net"], c["ms"]
+    if "model" not in c:
+        c["model"] = po.build_model(net, ms)
+    prob = Problem(c["model"], 1.0 / ms.sigma, res.x)  # PMUs present: nothing fixed
+    A = prob.jacobian(prob.z0[prob.free])
+    lam = float(res.history.damping[-1]) if res.nit else 0.0
+    if not np.isfinite(lam):
+        lam = 0.0
+    return gram(A), lam
+
+
+def time_factor(G, lam, k: int) -> list[float]:
+    out = []
+    for _ in range(k):
+        _, dt = timed(lambda: NormalFactor(G, lam))
+        out.append(dt)
+    return out
+
+
+def run_case(c: dict, repeat: int) -> list[dict]:
+    net, ms = c["net"], c["ms"]
+    rows = {m: {"method": m, "total": [], "outside": [], "iters": [], "fact": [], "rss": [], "res": None}
+            for m in METHODS}
+    normal = {}
+    for r in range(repeat):
+        order = METHODS if r % 2 == 0 else METHODS[::-1]
+        for m in order:
+            res, dt, rss = rss_peak(lambda: po.estimate(net, ms, method=m,
+                                                        check_observability=False))
+            row = rows[m]
+            row["total"].append(dt)
+            row["outside"].append(dt - float(res.history.seconds.sum()))
+            row["iters"].extend(res.history.seconds[1:].tolist())
+            row["rss"].append(rss)
+            row["res"] = res
+            if m not in normal:
+                normal[m] = final_normal(c, res)
+            row["fact"].extend(time_factor(*normal[m], N_FACT))
+            print(f"#   {c['name']} {m} rep {r + 1}: {dt:.2f} s, nit {res.nit}",
+                  file=sys.stderr, flush=True)
+    for m in METHODS:
+        _, rows[m]["tm"] = peak_memory(lambda: po.estimate(net, ms, method=m,
+                                                           check_observability=False))
+        res = rows[m]["res"]
+        rows[m]["dV"] = float(np.max(np.abs(res.V - c["V"])))
+        rows[m]["lam"] = normal[m][1]
+        rows[m]["nnzG"] = normal[m][0].nnz
+    return [rows[m] for m in METHODS]
+
+
+# ----------------------------------------------------------------------------- split
+def split_iteration(c: dict, x_start: np.ndarray, reps: int = 5, driver: bool = True) -> dict:
+    """Time the pieces of one curvilinear iteration at ``x_start`` (medians of ``reps``)."""
+    net, ms = c["net"], c["ms"]
+    model = c.get("model") or po.build_model(net, ms)
+    c["model"] = model
+    prob = Problem(model, 1.0 / ms.sigma, x_start)
+    x = prob.z0[prob.free].copy()
+    eps = prob.residual(x)
+    parts: dict[str, list[float]] = {}
+
+    def rec(key, fn):
+        t0 = time.perf_counter()
+        out = fn()
+        parts.setdefault(key, []).append(time.perf_counter() - t0)
+        return out
+
+    z = prob.z_of(x)
+    for _ in range(reps):
+        # Jacobian: the model's part (called as Problem calls it) and the whole
+        Jfree = None if prob.fixed.size == 0 else prob.free
+        rec("jac: model.jacobian (part)", lambda: model.jacobian(z, Jfree))
+        A = rec("jac: Problem.jacobian total", lambda: prob.jacobian(x))
+        G = rec("A^T A (gram)", lambda: gram(A))
+        g = rec("A^T eps", lambda: A.T @ eps)
+        scale = rec("diag max", lambda: float(G.diagonal().max()))
+        lam = 1e-12 * scale if 1e-12 * scale >= 1e-14 * scale else 0.0
+        F = rec("factorization (NormalFactor)", lambda: NormalFactor(G, lam))
+        y = rec("solve 1 (y)", lambda: F.solve(g))
+        qy = rec("model eval: curvature q(y)", lambda: prob.curvature(y))
+        e1 = rec("A @ y", lambda: A @ y)
+        rec("step length quartic", lambda: best_step_length(eps, e1, qy, 2.0))
+        rhs = rec("A^T q(y)", lambda: -(A.T @ qy))
+        cc = rec("solve 2 (correction c)", lambda: F.solve(rhs))
+        dc = y + cc
+        rec("A @ (y+c)", lambda: A @ dc)
+        rec("model eval: curvature q(y+c)", lambda: prob.curvature(dc))
+        rec("model eval: residual at new point", lambda: prob.residual(x + dc))
+    med = {k: float(np.median(v)) for k, v in parts.items()}
+    # one real iteration of the method from the same point (driver's own timing)
+    its, stall = [], []
+    for _ in range(reps if driver else 2):
+        t0 = time.perf_counter()
+        r = po.solve(model, prob.z0[:-1], weights=prob.w, method="curvilinear", max_iter=1)
+        dt = time.perf_counter() - t0
+        if r.nit:
+            its.append(float(r.history.seconds[1]))
+        else:  # stalled: the whole call is the (unrecorded) final iteration
+            stall.append((dt, r.info.get("rejections", -1), r.status))
+    med["_iteration"] = float(np.median(its)) if its else float("nan")
+    med["_stall"] = stall
+    med["_n"] = prob.n_free
+    med["_nnzA"] = A.nnz
+    med["_nnzG"] = G.nnz
+    med["_nnzLU"] = F._lu.L.nnz + F._lu.U.nnz if F._lu is not None else -1
+    return med
+
+
+def print_split(name: str, where: str, med: dict, per_iter: float | None = None) -> None:
+    keys = [k for k in med if not k.startswith("_")]
+    parts = [k for k in keys if k != "jac: model.jacobian (part)"]
+    total = sum(med[k] for k in parts)  # pieces that do not overlap
+    print(f"\n### one curvilinear iteration on {name} at {where} "
+          f"(n = {med['_n']}, nnz(A) = {med['_nnzA']}, nnz(A^T A) = {med['_nnzG']}, "
+          f"nnz(L+U) = {med['_nnzLU']})")
+    rows = [[k, f"{1e3 * med[k]:.1f}",
+             f"{100 * med[k] / total:.0f} %" + ("" if k in parts else " (part of jac total)")]
+            for k in keys]
+    rows.append(["sum of pieces", f"{1e3 * total:.1f}", "100 %"])
+    it = med["_iteration"] if per_iter is None else per_iter
+    label = ("one solve(..., max_iter=1) iteration (driver timing)" if per_iter is None
+             else "median iteration of the full runs above")
+    rows.append([label, f"{1e3 * it:.1f}", f"{100 * it / total:.0f} %"])
+    print(format_table(["piece", "ms (median)", "share of sum"], rows))
+    for dt, rej, status in med.get("_stall", []):
+        print(f"# solve(method='curvilinear', max_iter=1) from this point: status {status}, "
+              f"{rej} rejected trial steps (one factorization each), {1e3 * dt:.0f} ms "
+              "(not recorded in history.seconds)")
+
+
+# ----------------------------------------------------------------------------- main
+def main(argv: list[str]) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--cases", nargs="+", default=list(CASES))
+    ap.add_argument("--repeat", type=int, default=3, help="full estimates per method and case")
+    ap.add_argument("--no-split", action="store_true", help="skip the per-iteration split")
+    args = ap.parse_args(argv)
+    t_start = time.perf_counter()
+    print(f"# estimate benchmark ({machine_line()})")
+    print(f"# plan: full SCADA + PMUs at every {PMU_EVERY}th bus id, noise sigma {SIGMA} "
+          f"(seed {SEED}), flat start; repeat {args.repeat}, GN and CV alternating, "
+          f"{N_FACT} factorizations timed after every run")
+    po.solve_power_flow(po.load_case("case4gs"))  # warm-up imports
+    table, notes, cases = [], [], []
+    for name in args.cases:
+        t0 = time.perf_counter()
+        c = setup(name)
+        cases.append(c)
+        if c["note"]:
+            notes.append(f"{name}: {c['note']}")
+        rows = run_case(c, args.repeat)
+        dgc = float(np.max(np.abs(rows[0]["res"].V - rows[1]["res"].V)))
+        notes.append(f"{name}: max |V_GN - V_CV| = {dgc:.1e} (same WLS minimiser); "
+                     f"final ||eps|| GN {rows[0]['res'].cost:.10g}, CV {rows[1]['res'].cost:.10g}")
+        for r in rows:
+            res = r["res"]
+            per_it = float(np.median(r["iters"])) if r["iters"] else float("nan")
+            fact = float(np.median(r["fact"]))
+            outside = float(np.median(r["outside"]))
+            table.append([name, c["net"].n_bus, len(c["ms"]), len(c["pmu"]),
+                          SHORT[r["method"]], "yes" if res.success else f"NO ({res.status})",
+                          res.nit, res.info.get("rejections", "-"),
+                          f"{np.median(r['total']):.2f}", f"{outside:.2f}", f"{1e3 * per_it:.0f}",
+                          f"{1e3 * fact:.0f}", f"{per_it / fact:.2f}",
+                          f"{np.median(r['rss']) / 2**20:.0f}", f"{r['tm'] / 2**20:.0f}",
+                          f"{r['dV']:.1e}", f"{r['lam']:.1e}"])
+        print(f"#   {name}: done in {time.perf_counter() - t0:.1f} s", file=sys.stderr, flush=True)
+    header = ["case", "buses", "m", "PMUs", "method", "success", "iters", "rej", "total s",
+              "outside s",
+              "ms/iter", "fact ms", "it/fact", "RSS MB", "tm MB", "max|dV|", "lam final"]
+    print(format_table(header, table))
+    print("# rej = rejected trial steps (curvilinear); outside s = total s minus the sum of the "
+          "recorded iteration times (model build, initial residual, and a final iteration "
+          "that stalls, which the driver does not record)")
+    print("# total s = median wall time of estimate() (model build, setup and the iterations); "
+          "ms/iter = median of history.seconds; fact ms = median of "
+          f"{N_FACT}x{args.repeat} NormalFactor(A^T A + lam I) at the final iterate; "
+          "goal it/fact <= 1.5")
+    for n in notes:
+        print("# " + n)
+    if not args.no_split and cases:
+        big = max(cases, key=lambda c: c["net"].n_bus)
+        print_split(big["name"], "the flat start", split_iteration(big, big["net"].flat_state()))
+        cv = po.estimate(big["net"], big["ms"], method="curvilinear", check_observability=False)
+        cv_iters = [r for r in table if r[0] == big["name"] and r[4] == "CV"]
+        per_it = float(cv_iters[0][10]) / 1e3 if cv_iters else None
+        print_split(big["name"], "the final iterate",
+                    split_iteration(big, cv.x, driver=False), per_it)
+    print(f"\n# total benchmark time {time.perf_counter() - t_start:.0f} s")
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
