@@ -12,6 +12,7 @@ from .quadratic import QuadraticModel
 from .build import build_model, state_to_voltage, voltage_to_state
 from .solvers import METHODS, SolveResult, solve
 from .estimate import EstimationResult, estimate
+from .lifting import LiftedSystem, RootsResult, lift, real_roots
 
 __version__ = "0.1.0"
 
@@ -22,4 +23,5 @@ __all__ = [
     "KINDS", "MeasurementSet", "Plan", "synthesize",
     "QuadraticModel", "build_model", "state_to_voltage", "voltage_to_state",
     "METHODS", "SolveResult", "solve", "EstimationResult", "estimate",
+    "LiftedSystem", "RootsResult", "lift", "real_roots",
 ]

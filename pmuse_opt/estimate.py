@@ -25,7 +25,7 @@ from .build import build_model, state_to_voltage
 from .errors import NotObservableError, SolverError
 from .measurements import MeasurementSet
 from .solvers import SolveResult, solve
-from .solvers._linalg import NormalFactor, SingularSystem, gram
+from .solvers._linalg import SingularSystem, gram, superlu_pivots
 
 __all__ = ["estimate", "EstimationResult", "rank_deficiency"]
 
@@ -62,12 +62,10 @@ def _rank(A, rtol):
     if n <= _DENSE_RANK_LIMIT:
         s = np.linalg.svd(A.toarray(), compute_uv=False)
         return int(np.sum(s > rtol * s.max())) if s.size and s.max() > 0 else 0
-    G = gram(A)
     try:
-        F = NormalFactor(G)
+        d = superlu_pivots(gram(A))
     except SingularSystem:
         return n - 1
-    d = np.abs(F._lu.U.diagonal())
     return int(np.sum(d > rtol**2 * d.max()))
 
 

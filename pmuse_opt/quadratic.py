@@ -19,7 +19,8 @@ antisymmetric part of ``M_i`` but the Jacobian formula of the paper,
 
 Neither ``\tilde A`` nor ``z \otimes z`` is ever formed densely:
 
-* ``evaluate(z)`` is ``bincount(row, value * z[a] * z[b])``, O(nnz);
+* ``evaluate(z)`` is ``C (z[a] * z[b])`` over the distinct pairs ``a <= b`` (``C`` a
+  sparse ``m x n_pairs`` matrix built once), O(nnz);
 * ``bilinear(z)`` is the sparse ``m x (n+1)`` matrix ``B[i, a] = (M_i z)_a`` with a fixed
   sparsity pattern, and the Jacobian is ``2 B[:, :n]``;
 * ``kron_matrix()`` is ``\tilde A`` as a scipy.sparse CSR matrix of shape
@@ -94,8 +95,9 @@ class QuadraticModel:
     def with_target(self, b) -> "QuadraticModel":
         """The same forms with new target values ``b`` (shares the sparse pattern)."""
         new = replace(self, b=np.asarray(b, dtype=float))
-        if "_pattern" in self.__dict__:
-            new.__dict__["_pattern"] = self.__dict__["_pattern"]
+        for key in ("_pattern", "_eval_pattern"):
+            if key in self.__dict__:
+                new.__dict__[key] = self.__dict__[key]
         return new
 
     # ------------------------------------------------------------------ construction
@@ -202,8 +204,17 @@ class QuadraticModel:
         part ``\tilde A (y \otimes y)`` used by the curvilinear residual formula.
         """
         z = self._check_z(z)
-        return np.bincount(self.rows, weights=self.vals * z[self.ia] * z[self.ib],
-                           minlength=self.m)
+        C, ua, ub = self._eval_pattern
+        return C @ (z[ua] * z[ub])
+
+    @cached_property
+    def _eval_pattern(self):
+        """``h = C (z[ua] * z[ub])`` over the distinct unordered pairs ``ua <= ub``."""
+        lo, hi = np.minimum(self.ia, self.ib), np.maximum(self.ia, self.ib)
+        uniq, col = np.unique(lo * (self.n + 1) + hi, return_inverse=True)
+        C = sp.csr_matrix((self.vals, (self.rows, col)), shape=(self.m, uniq.size))
+        C.sum_duplicates()
+        return C, uniq // (self.n + 1), uniq % (self.n + 1)
 
     @cached_property
     def _pattern(self):

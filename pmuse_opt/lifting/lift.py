@@ -28,7 +28,6 @@ the original polynomials (``model.evaluate(z) - model.b == (0, f(x))``).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Sequence
 
 import numpy as np
 import sympy
@@ -104,7 +103,8 @@ def _parse_one(k: int, eq, variables: tuple):
                              "(only real coefficients are supported)")
         if not np.isfinite(c.real):
             raise ModelError(f"equation {k} ({text!r}) has a non-finite coefficient {coef}")
-        terms.append((tuple(int(e) for e in exps), float(c.real)))
+        if c.real != 0.0:
+            terms.append((tuple(int(e) for e in exps), float(c.real)))
     if not terms:
         raise ModelError(f"equation {k} ({text!r}) is identically zero")
     return eq, poly, terms
@@ -465,8 +465,14 @@ def lift(equations, variables, *, strategy: str = "auto",
     """
     if strategy not in ("auto", "exact", "greedy"):
         raise ModelError(f"`strategy` must be 'auto', 'exact' or 'greedy'; got {strategy!r}")
-    variables, exprs, polys, terms = parse_system(equations, variables)
+    variables, exprs, _, terms = parse_system(equations, variables)
+    return _build(variables, exprs, terms, strategy=strategy, max_search=max_search)
+
+
+def _build(variables, exprs, terms, *, strategy="auto", max_search=DEFAULT_MAX_SEARCH):
+    """Build the :class:`LiftedSystem` of parsed terms (no sympy work but the names)."""
     n0 = len(variables)
+    names0 = [str(v) for v in variables]
     needed = {e for ts in terms for e, _ in ts}
     chosen = choose_monomials(needed, n0, strategy=strategy, max_search=max_search)
     unit = [tuple(int(i == j) for j in range(n0)) for i in range(n0)]
@@ -485,7 +491,7 @@ def lift(equations, variables, *, strategy: str = "auto",
         ia += [a, n0 + j]
         ib += [b, n]
         vals += [1.0, -1.0]
-        labels.append(f"{names[j]} = {_monomial_expr(e, variables)}")
+        labels.append(f"{names[j]} = {_monomial_text(e, names0)}")
         target.append(0.0)
     for i, ts in enumerate(terms):
         r = k + i
@@ -499,12 +505,16 @@ def lift(equations, variables, *, strategy: str = "auto",
             ia.append(a)
             ib.append(b)
             vals.append(c)
-        labels.append(f"equation {i}: {exprs[i]} = 0")
+        labels.append(f"equation {i}")
         target.append(c_i)
     model = QuadraticModel.from_triplets(n, k + len(terms), rows, ia, ib, vals,
                                          labels=labels, target=target)
-    return LiftedSystem(variables=variables, equations=exprs, model=model,
+    return LiftedSystem(variables=tuple(variables), equations=tuple(exprs), model=model,
                         new_variables=names,
                         new_monomials=tuple(_monomial_expr(e, variables) for e in chosen.new),
                         monomials=S, definitions=tuple(definitions),
-                        strategy=chosen.strategy, _terms=terms)
+                        strategy=chosen.strategy, _terms=tuple(terms))
+
+
+def _monomial_text(e, names) -> str:
+    return "*".join(nm if p == 1 else f"{nm}**{p}" for nm, p in zip(names, e) if p) or "1"

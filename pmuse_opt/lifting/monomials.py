@@ -50,7 +50,7 @@ __all__ = ["MonomialSet", "choose_monomials", "is_admissible", "proper_factoriza
 Exp = tuple  # exponent tuple of ints
 
 #: Search nodes the exact search may expand before it falls back to the greedy set.
-DEFAULT_MAX_SEARCH = 20_000
+DEFAULT_MAX_SEARCH = 5_000
 
 
 def degree(e: Exp) -> int:

@@ -17,8 +17,13 @@ r"""Real roots of a polynomial system by multistart on its quadratic lifting.
    vectorised over the candidates;
 4. **certify**: scaled residual ``max_i |f_i(x)| / max(1, sum_t |c_t m_t(x)|) <= tol``
    (the denominator is the size of the terms that cancel, i.e. the rounding scale of
-   ``f_i``) and a non-singular Jacobian, ``s_min(J) / max(1, ||J_abs||_2) >= jac_tol``
-   (``J_abs`` built from the absolute values of the terms);
+   ``f_i``) and a non-singular Jacobian: for square systems by Smale's alpha test,
+   ``alpha < alpha_max`` (:func:`smale_alpha`, which proves a simple root within twice the
+   Newton step); for overdetermined
+   systems by ``s_min(J) / max(1, ||J_abs||_2) >= jac_tol`` (``J_abs`` built from the
+   absolute values of the terms).  A bare singular-value threshold cannot tell a double
+   root (polished only to ``sqrt(eps)``) from a pair of simple roots 1e-3 apart when the
+   coefficients are large; alpha can (measured: scaled ``s_min`` 7.7e-9 for such a pair);
 5. **deduplicate**: certified points within ``dedup_tol * max(1, ||x||)`` are one root.
 
 A root is only reported if it passes step 4, so no spurious root survives; a real root
@@ -27,16 +32,20 @@ is missed only if no start reaches its basin (more ``starts`` help).
 
 from __future__ import annotations
 
+import itertools
 import time
 from dataclasses import dataclass, field
 
+from math import comb, factorial
+
 import numpy as np
+import sympy
 from scipy.stats import qmc
 
 from ..errors import ModelError
-from .lift import LiftedSystem, lift
+from .lift import LiftedSystem, _build, lift
 
-__all__ = ["RootsResult", "real_roots", "root_box"]
+__all__ = ["RootsResult", "real_roots", "root_box", "smale_alpha", "ALPHA_0"]
 
 
 @dataclass(frozen=True)
@@ -52,7 +61,11 @@ class RootsResult:
     abs_residuals : ndarray, shape (k,)
         ``max_i |f_i|`` at each root.
     jacobian_smin : ndarray, shape (k,)
-        Scaled smallest singular value of the Jacobian (``>= jac_tol``).
+        Scaled smallest singular value of the original Jacobian,
+        ``s_min(J) / max(1, ||J_abs||_2)`` (``>= jac_tol`` for non-square systems).
+    alpha : ndarray, shape (k,)
+        Smale's ``alpha`` (upper bound) at the root (:func:`smale_alpha`,
+        ``< alpha_max``; NaN for non-square systems).
     hits : ndarray of int, shape (k,)
         Number of starts that ended at each root.
     starts : ndarray, shape (n_starts, n_original)
@@ -64,6 +77,11 @@ class RootsResult:
     lifted : LiftedSystem
     box : ndarray, shape (n_original, 2)
     method : str
+    expected : int or None
+        Number of distinct real roots by Sturm's theorem (one equation in one unknown),
+        else None.
+    rounds : int
+        Multistart rounds run (the first, plus deflation rounds).
     seconds : float
     """
 
@@ -71,6 +89,7 @@ class RootsResult:
     residuals: np.ndarray
     abs_residuals: np.ndarray
     jacobian_smin: np.ndarray
+    alpha: np.ndarray
     hits: np.ndarray
     starts: np.ndarray = field(repr=False)
     failed: np.ndarray = field(repr=False)
@@ -78,7 +97,14 @@ class RootsResult:
     lifted: LiftedSystem = field(repr=False)
     box: np.ndarray = field(repr=False)
     method: str = "curvilinear"
+    expected: int | None = None
+    rounds: int = 1
     seconds: float = 0.0
+
+    @property
+    def complete(self) -> bool | None:
+        """True when the Sturm count is met (every real root found), None when unknown."""
+        return None if self.expected is None else self.n_roots == self.expected
 
     @property
     def n_roots(self) -> int:
@@ -199,12 +225,114 @@ def _certify(orig: _Original, X: np.ndarray):
     return res, absres, smin
 
 
+#: Smale's constant: alpha < (13 - 3 sqrt 17) / 4 certifies a simple root (alpha theory).
+ALPHA_0 = (13.0 - 3.0 * np.sqrt(17.0)) / 4.0
+
+
+def smale_alpha(lifted: LiftedSystem, x) -> float:
+    r"""Smale's ``alpha = beta gamma`` of the (square) original system at ``x``.
+
+    ``beta = || |J^{-1}| (|f(x)| + delta) ||`` bounds the Newton step, with ``delta`` the
+    rounding bound ``(deg + #terms) eps sum_t |c_t m_t(x)|`` of the computed ``f`` (without
+    it a double root, where ``f`` rounds to exactly 0, would pass), and
+    ``gamma = max_{k >= 2} ||J^{-1} D^k f(x) / k!||^{1/(k-1)}``.  ``D^k f(x) / k!`` is the
+    degree-``k`` part of the Taylor expansion ``f(x + u) = sum_a g_a u^a`` (exact for a
+    polynomial); its norm is bounded by the Frobenius norm of the symmetric tensor,
+    ``sqrt(sum_{|a| = k} ||J^{-1} g_a||^2 / multinomial(a))`` (equality for one unknown),
+    so the returned value is an upper bound of alpha.  ``alpha < ALPHA_0 ≈ 0.1577`` proves
+    that Newton's method from ``x`` converges quadratically to a *simple* root within
+    ``2 beta`` (Blum, Cucker, Shub, Smale, *Complexity and Real Computation*, ch. 8, Thm 2),
+    i.e. a root with a non-singular Jacobian.  ``inf`` when ``J(x)`` is singular.
+    """
+    x = np.asarray(x, dtype=float)
+    n = lifted.n_original
+    if lifted.n_equations != n:
+        raise ModelError(f"alpha theory needs a square system; got {lifted.n_equations} "
+                         f"equations in {n} unknowns")
+    taylor: dict = {}
+    for i, terms in enumerate(lifted._terms):
+        for e, c in terms:
+            for a in itertools.product(*(range(v + 1) for v in e)):
+                k = sum(a)
+                if k == 0:
+                    continue
+                w = c * float(np.prod([comb(ej, aj) * xj ** (ej - aj)
+                                       for ej, aj, xj in zip(e, a, x)]))
+                taylor.setdefault(a, np.zeros(n))[i] += w
+    J = np.zeros((n, n))
+    for j in range(n):
+        unit = tuple(int(i == j) for i in range(n))
+        if unit in taylor:
+            J[:, j] = taylor[unit]
+    F = np.array([sum(c * float(np.prod(x ** np.array(e, dtype=float))) for e, c in terms)
+                  for terms in lifted._terms])
+    # rounding bound of the computed f: (degree + number of terms) eps sum_t |c_t m_t(x)|
+    F_err = np.array([(max(sum(e) for e, _ in terms) + len(terms)) * np.finfo(float).eps
+                      * sum(abs(c * float(np.prod(x ** np.array(e, dtype=float))))
+                            for e, c in terms) for terms in lifted._terms])
+    try:
+        Jinv = np.linalg.inv(J)
+    except np.linalg.LinAlgError:
+        return float("inf")
+    if not np.all(np.isfinite(Jinv)):
+        return float("inf")
+    by_degree: dict = {}
+    for a, g in taylor.items():
+        k = sum(a)
+        if k >= 2:
+            mult = factorial(k) / float(np.prod([factorial(v) for v in a]))
+            by_degree[k] = by_degree.get(k, 0.0) + float(np.sum((Jinv @ g) ** 2)) / mult
+    gamma = max((v ** 0.5) ** (1.0 / (k - 1)) for k, v in by_degree.items()) if by_degree else 0.0
+    beta = float(np.linalg.norm(np.abs(Jinv) @ (np.abs(F) + F_err)))
+    return beta * gamma
+
+
+# ---------------------------------------------------------------------- univariate helpers
+def _coefficients(lifted: LiftedSystem) -> np.ndarray:
+    """Dense coefficients (highest degree first) of a univariate single equation."""
+    terms = lifted._terms[0]
+    d = max(e[0] for e, _ in terms)
+    c = np.zeros(d + 1)
+    for e, v in terms:
+        c[d - e[0]] += v
+    return c
+
+
+def _sturm_count(coef: np.ndarray) -> int:
+    """Number of distinct real roots of the polynomial with these (float) coefficients,
+    exactly: Sturm's theorem (``sympy.Poly.count_roots``) on the floats as rationals."""
+    x = sympy.Dummy("x")
+    return int(sympy.Poly([sympy.Rational(float(v)) for v in coef], x).count_roots())
+
+
+def _deflate(coef: np.ndarray, roots) -> np.ndarray:
+    """``f / prod (x - r)`` (quotient only), smallest roots first (forward deflation)."""
+    q = np.array(coef, dtype=float)
+    for r in sorted(roots, key=abs):
+        if q.size <= 1:
+            break
+        q = np.polydiv(q, [1.0, -float(r)])[0]
+    return q
+
+
+def _lift_univariate(variable, coef: np.ndarray) -> LiftedSystem:
+    d = coef.size - 1
+    terms = [((d - i,), float(c)) for i, c in enumerate(coef) if c != 0.0]
+    expr = sympy.Poly([float(c) for c in coef], variable).as_expr()
+    return _build((variable,), (expr,), (terms,))
+
+
+def _halton(n0: int, k: int, seed, bounds: np.ndarray) -> np.ndarray:
+    u = qmc.Halton(d=n0, scramble=True, seed=np.random.default_rng(seed)).random(k)
+    return bounds[:, 0] + u * (bounds[:, 1] - bounds[:, 0])
+
+
 # ---------------------------------------------------------------------- front door
 def real_roots(equations, variables, *, starts=None, seed: int = 0,
                method: str = "curvilinear", box=None, tol: float = 1e-10,
-               jac_tol: float = 1e-8, dedup_tol: float = 1e-6,
-               solve_options: dict | None = None, lifted: LiftedSystem | None = None
-               ) -> RootsResult:
+               alpha_max: float = 0.1, jac_tol: float = 1e-10, dedup_tol: float = 1e-6, deflate: bool = True,
+               max_rounds: int = 12, solve_options: dict | None = None,
+               lifted: LiftedSystem | None = None) -> RootsResult:
     r"""Certified real roots of a polynomial system by multistart on its lifting.
 
     Parameters
@@ -212,24 +340,35 @@ def real_roots(equations, variables, *, starts=None, seed: int = 0,
     equations, variables
         As for :func:`~pmuse_opt.lifting.lift` (ignored when ``lifted`` is given).
     starts : int or array_like, optional
-        Number of quasi-random starts (default ``max(32, 8 * Bezout number)``, the Bezout
-        number being the product of the equations' degrees), or explicit starts of shape
-        ``(k, n_original)`` (new variables consistent) or ``(k, model.n)`` (full lifted
-        states).
+        Number of quasi-random starts of the first round (default ``d + 2`` for one
+        equation of degree ``d`` in one unknown, then deflation rounds; ``max(32, 8 * Bezout number)`` otherwise),
+        or explicit starts of shape ``(k, n_original)`` (new variables consistent) or
+        ``(k, model.n)`` (full lifted states).
     seed : int
-        Seed of the scrambled Halton sequence (the result is deterministic).
+        Seed of the scrambled Halton sequences (the result is deterministic).
     method : str
         Solver of :func:`pmuse_opt.solve` for the lifted system.
     box : float or array_like (n_original, 2), optional
         Start box: ``R`` for ``[-R, R]^n`` or explicit bounds; default :func:`root_box`.
     tol : float
         Certification bound on the scaled residual.
+    alpha_max : float
+        Square systems: certification bound on Smale's alpha
+        (``< ALPHA_0 ≈ 0.158`` proves a simple root nearby, hence a non-singular Jacobian).
     jac_tol : float
-        Certification bound on the scaled smallest singular value of the Jacobian.
+        Non-square (overdetermined) systems: certification bound on the scaled smallest
+        singular value of the original Jacobian.
     dedup_tol : float
         Relative distance below which two certified points are the same root.
+    deflate : bool
+        One equation in one unknown only: after the first round, repeat the multistart on
+        the lifting of the deflated polynomial ``f / prod (x - r)`` (roots found so far),
+        polishing and certifying on ``f``, until Sturm's count of distinct real roots is
+        reached or ``max_rounds`` rounds are spent (``max(4, deg)`` starts per round).
+    max_rounds : int
     solve_options : dict, optional
-        Extra keyword arguments of :func:`pmuse_opt.solve` (``max_iter``, ``weights``...).
+        Extra keyword arguments of :func:`pmuse_opt.solve` (default ``max_iter=25``: the
+        Newton polish finishes what the lifted solve starts).
     lifted : LiftedSystem, optional
         A lifting to reuse.
 
@@ -252,6 +391,7 @@ def real_roots(equations, variables, *, starts=None, seed: int = 0,
     if lifted.n_equations < n0:
         raise ModelError(f"real_roots needs at least as many equations as unknowns (isolated "
                          f"roots); got {lifted.n_equations} equation(s) in {n0} unknowns")
+    univariate = n0 == 1 and lifted.n_equations == 1
     if box is None:
         bounds = root_box(lifted)
     else:
@@ -262,13 +402,12 @@ def real_roots(equations, variables, *, starts=None, seed: int = 0,
             raise ModelError(f"`box` must be a positive radius or bounds of shape ({n0}, 2) "
                              f"with lower < upper; got {box!r}")
     if starts is None:
-        starts = max(32, 8 * _bezout(lifted))
+        starts = _bezout(lifted) + 2 if univariate else max(32, 8 * _bezout(lifted))
     if np.ndim(starts) == 0:
         k = int(starts)
         if k < 1:
             raise ModelError(f"`starts` must be a positive number of starts; got {starts!r}")
-        u = qmc.Halton(d=n0, scramble=True, seed=seed).random(k)
-        X0 = bounds[:, 0] + u * (bounds[:, 1] - bounds[:, 0])
+        X0 = _halton(n0, k, [seed, 0], bounds)
         Z0 = lifted.lift_point(X0)
     else:
         S = np.atleast_2d(np.asarray(starts, dtype=float))
@@ -281,37 +420,73 @@ def real_roots(equations, variables, *, starts=None, seed: int = 0,
                              f"{lifted.model.n} (lifted state); got shape {S.shape}")
         if not np.all(np.isfinite(Z0)):
             raise ModelError("`starts` must be finite")
-    opts = dict(solve_options or {})
-    ends = np.empty((Z0.shape[0], n0))
-    solver_ok = np.zeros(Z0.shape[0], dtype=bool)
-    for s, z0 in enumerate(Z0):
-        r = _solve(lifted.model, z0, method=method, **opts)
-        ends[s] = lifted.project(r.x)
-        solver_ok[s] = r.success
+    opts = {"max_iter": 25}
+    opts.update(solve_options or {})
     orig = _Original(lifted)
-    X = _polish(orig, ends)
-    res, absres, smin = _certify(orig, X)
-    good = (res <= tol) & (smin >= jac_tol)
-    # deduplicate, best residual first
-    roots, rres, rabs, rsmin, hits = [], [], [], [], []
-    for s in np.flatnonzero(good)[np.argsort(res[good], kind="stable")]:
-        x = X[s]
-        for k, r in enumerate(roots):
-            if np.linalg.norm(x - r) <= dedup_tol * max(1.0, np.linalg.norm(r)):
-                hits[k] += 1
-                break
+    square = lifted.n_equations == n0
+    roots, rres, rabs, rsmin, ralpha, hits = [], [], [], [], [], []
+    all_starts, all_good, all_ok = [], [], []
+
+    def run_round(system: LiftedSystem, X0, Z0):
+        ends = np.empty((Z0.shape[0], n0))
+        ok = np.zeros(Z0.shape[0], dtype=bool)
+        for s, z0 in enumerate(Z0):
+            r = _solve(system.model, z0, method=method, **opts)
+            ends[s] = system.project(r.x)
+            ok[s] = r.success
+        X = _polish(orig, ends)
+        res, absres, smin = _certify(orig, X)
+        alpha = np.full(X.shape[0], np.nan)
+        if square:
+            for s in np.flatnonzero(res <= tol):
+                alpha[s] = smale_alpha(lifted, X[s])
+            good = (res <= tol) & (alpha < alpha_max)
         else:
-            roots.append(x)
-            rres.append(res[s])
-            rabs.append(absres[s])
-            rsmin.append(smin[s])
-            hits.append(1)
-    roots = np.array(roots).reshape(-1, n0)
-    order = np.lexsort(roots.T[::-1]) if roots.size else np.arange(0)
-    return RootsResult(roots=roots[order], residuals=np.array(rres)[order],
+            good = (res <= tol) & (smin >= jac_tol)
+        new = 0
+        for s in np.flatnonzero(good)[np.argsort(res[good], kind="stable")]:
+            x = X[s]
+            for k, r in enumerate(roots):
+                if np.linalg.norm(x - r) <= dedup_tol * max(1.0, np.linalg.norm(r)):
+                    hits[k] += 1
+                    break
+            else:
+                roots.append(x)
+                rres.append(res[s])
+                rabs.append(absres[s])
+                rsmin.append(smin[s])
+                ralpha.append(alpha[s])
+                hits.append(1)
+                new += 1
+        all_starts.append(X0)
+        all_good.append(good)
+        all_ok.append(ok)
+        return new
+
+    run_round(lifted, X0, Z0)
+    expected, rounds = None, 1
+    if univariate and deflate:
+        coef = _coefficients(lifted)
+        expected = _sturm_count(coef)
+        while len(roots) < expected and rounds < max_rounds:
+            g = _deflate(coef, [r[0] for r in roots])
+            if g.size <= 1:
+                break
+            system = _lift_univariate(lifted.variables[0], g)
+            k = max(4, g.size - 1) * (1 + rounds // 4)
+            Xr = _halton(1, k, [seed, rounds], root_box(system))
+            run_round(system, Xr, system.lift_point(Xr))
+            rounds += 1
+    roots_arr = np.array(roots).reshape(-1, n0)
+    # sort on rounded values: 2.9999999999999996 and 3.0 are the same first coordinate
+    order = np.lexsort(np.round(roots_arr, 8).T[::-1]) if roots_arr.size else np.arange(0)
+    good = np.concatenate(all_good)
+    return RootsResult(roots=roots_arr[order], residuals=np.array(rres)[order],
                        abs_residuals=np.array(rabs)[order],
                        jacobian_smin=np.array(rsmin)[order],
-                       hits=np.array(hits, dtype=int)[order], starts=X0,
-                       failed=np.flatnonzero(~good), solver_success=solver_ok,
-                       lifted=lifted, box=bounds, method=method,
+                       alpha=np.array(ralpha)[order],
+                       hits=np.array(hits, dtype=int)[order],
+                       starts=np.concatenate(all_starts), failed=np.flatnonzero(~good),
+                       solver_success=np.concatenate(all_ok), lifted=lifted, box=bounds,
+                       method=method, expected=expected, rounds=rounds,
                        seconds=time.perf_counter() - t0)

@@ -1,4 +1,4 @@
-"""Figures of the paper that are not time series: Fig. 6 (solver convergence).
+"""Figures of the paper that are not time series: Fig. 6 (solvers), Fig. 7 (x^3 - 5x).
 
 Fig. 6: relative error against iteration for the solvers on IEEE 30.
 
@@ -13,7 +13,8 @@ ALS, modified ALS and Algorithm I; Gauss–Newton and the curvilinear method are
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -76,77 +77,160 @@ def plot_fig6(fig6: Fig6, path: str) -> str:
 
 
 # ---------------------------------------------------------------------- Fig. 7
+# Fig. 7 of the paper: roots of f(x) = x^3 - 5x from x0 = 1 (Sec. IV.E, eq. 9).
+# Newton-Raphson on f from x0 = 1 cycles 1, -1, 1, ...  Algorithm I (method="paper", unit
+# weights) on the lifting x^2 - y = 0, x y - 5x = 0 over z = (x, y, 1) converges, to sqrt(5)
+# or to 0 depending on y0.  The paper puts the threshold at y0 = 3.5; measured it is 3.0:
+# (x, y) = (1, 3) is a stationary point that is not a root (A^T eps = 0 there).
+
+SQRT5 = float(np.sqrt(5.0))
+
+
 @dataclass(frozen=True)
 class Fig7:
-    newton: np.ndarray            # Newton–Raphson iterates x_k from x0 = 1
-    sweep_y0: np.ndarray          # y0 values of the sweep (x0 = 1)
-    sweep_root: np.ndarray        # x reached by Algorithm I from (1, y0)
-    sweep_nit: np.ndarray         # iterations used
-    threshold: float              # y0 above which Algorithm I reaches sqrt(5) (bisection)
-    paths: dict                   # y0 -> x iterates of Algorithm I
+    """The numbers of Fig. 7 (everything :func:`run` plots or prints).
+
+    Attributes
+    ----------
+    newton_iterates : ndarray
+        Newton–Raphson on ``f`` from ``x0 = 1``: ``x_0, x_1, ...``.
+    trajectories : dict
+        ``y0 -> ndarray (k+1, 2)`` of Algorithm I iterates ``(x_k, y_k)`` from ``(1, y0)``.
+    sweep : list of dict
+        One row per ``y0`` of the sweep: ``y0, x, y, nit, status, root`` where ``root`` is
+        ``"sqrt5"``, ``"0"``, ``"stationary"`` or ``"other"``.
+    threshold : float
+        Bisection estimate of the smallest ``y0`` that leads to ``sqrt(5)``.
+    bracket : tuple of float
+        Final bisection bracket ``(lo -> not sqrt5, hi -> sqrt5)``.
+    stationary : dict
+        Result from ``y0 = 3``: ``x``, ``y``, ``nit``, ``cost``, ``gradient`` (``||A^T eps||``).
+    paper_threshold : float
+        3.5, as printed.
+    """
+
+    newton_iterates: np.ndarray
+    trajectories: dict
+    sweep: list
+    threshold: float
+    bracket: tuple
+    stationary: dict
+    paper_threshold: float = 3.5
+    lifted: object = field(default=None, repr=False)
 
 
-def _newton_x3(x0: float = 1.0, n: int = 12) -> np.ndarray:
-    xs = [x0]
-    for _ in range(n):
+def newton_raphson(x0: float = 1.0, iterations: int = 10) -> np.ndarray:
+    """Newton–Raphson on ``x^3 - 5x``: ``x <- x - f(x) / f'(x)``."""
+    xs = [float(x0)]
+    for _ in range(iterations):
         x = xs[-1]
         xs.append(x - (x**3 - 5 * x) / (3 * x**2 - 5))
     return np.array(xs)
 
 
-def fig7_data(sweep=None, path_y0=(2.5, 3.5, 6.0), bisect_steps: int = 12,
-              max_iter: int = 400) -> Fig7:
-    """Newton–Raphson and Algorithm I on the lifted ``x^3 - 5x`` (eq. 9) from ``x0 = 1``."""
+def classify(x: float, y: float, atol: float = 1e-8) -> str:
+    if abs(x - SQRT5) <= atol and abs(y - 5.0) <= 10 * atol:
+        return "sqrt5"
+    if abs(x) <= atol and abs(y) <= atol:
+        return "0"
+    if abs(x - 1.0) <= 1e-6 and abs(y - 3.0) <= 1e-6:
+        return "stationary"
+    return "other"
+
+
+def fig7_data(y0_sweep=None, *, bisect_tol: float = 1e-3, bracket=(2.0, 5.0),
+        trajectory_y0=(2.5, 3.0, 3.5, 5.0), newton_iterations: int = 10) -> Fig7:
+    """Reproduce Fig. 7 and measure the ``y0`` threshold.
+
+    Parameters
+    ----------
+    y0_sweep : array_like, optional
+        Starts of ``y`` for the sweep table (default ``0, 0.25, ..., 6``).
+    bisect_tol : float
+        Width of the final bisection bracket of the threshold.
+    bracket : (float, float)
+        Initial bracket; its ends must lead to ``0`` and to ``sqrt(5)``.
+    trajectory_y0 : sequence of float
+        Starts whose Algorithm I iterates are recorded (the curves of the figure).
+    newton_iterations : int
+
+    Returns
+    -------
+    Fig7
+    """
     from ..lifting import lift
 
-    ls = lift("x**3 - 5*x", "x")
-    sweep = np.arange(0.5, 8.01, 0.5) if sweep is None else np.asarray(sweep, dtype=float)
+    lifted = lift("x**3 - 5*x", "x")  # y1 = x**2: x**2 - y1 = 0, x*y1 - 5*x = 0 (eq. 9)
 
-    def algorithm_i(y0, record=False):
-        xs = []
-        cb = (lambda k, z, c: xs.append(z[0])) if record else None
-        r = solve(ls.model, np.array([1.0, y0]), method="paper",
-                  step="svd", max_iter=max_iter, callback=cb)
-        return r, np.array([1.0] + xs)
+    def algorithm_one(y0, record=False):
+        path = [(1.0, float(y0))]
+        cb = (lambda k, z, cost: path.append((float(z[0]), float(z[1])))) if record else None
+        res = lifted.solve([1.0], [y0], method="paper", callback=cb)
+        return res, np.array(path)
 
-    roots, nits = [], []
-    for y0 in sweep:
-        r, _ = algorithm_i(y0)
-        roots.append(r.x[0])
-        nits.append(r.nit)
-    lo, hi = 2.0, 4.0  # bracket: 0 is reached below, sqrt(5) above (checked by the sweep)
-    for _ in range(bisect_steps):
+    trajectories = {float(y0): algorithm_one(y0, record=True)[1] for y0 in trajectory_y0}
+    if y0_sweep is None:
+        y0_sweep = np.arange(0.0, 6.0 + 1e-9, 0.25)
+    sweep = []
+    for y0 in np.asarray(y0_sweep, dtype=float):
+        res, _ = algorithm_one(y0)
+        x, y = res.x
+        sweep.append({"y0": float(y0), "x": float(x), "y": float(y), "nit": res.nit,
+                      "status": res.status, "root": classify(x, y)})
+
+    def to_sqrt5(y0):
+        res, _ = algorithm_one(y0)
+        return classify(*res.x) == "sqrt5"
+
+    lo, hi = map(float, bracket)
+    if to_sqrt5(lo) or not to_sqrt5(hi):
+        raise ValueError(f"`bracket` {bracket} must lead to 0 (or stall) at its lower end "
+                         f"and to sqrt(5) at its upper end")
+    while hi - lo > bisect_tol:
         mid = 0.5 * (lo + hi)
-        r, _ = algorithm_i(mid)
-        if abs(r.x[0] - np.sqrt(5)) < 1e-6:
+        if to_sqrt5(mid):
             hi = mid
         else:
             lo = mid
-    paths = {float(y0): algorithm_i(y0, record=True)[1] for y0 in path_y0}
-    return Fig7(newton=_newton_x3(), sweep_y0=sweep, sweep_root=np.array(roots),
-                sweep_nit=np.array(nits), threshold=0.5 * (lo + hi), paths=paths)
+
+    res3, _ = algorithm_one(3.0)
+    z3 = lifted.lift_point(res3.x[:1])
+    z3[1] = res3.x[1]
+    z3 = np.append(z3, 1.0)
+    A = lifted.model.jacobian(z3).toarray()
+    eps = lifted.model.b - lifted.model.evaluate(z3)
+    stationary = {"x": float(res3.x[0]), "y": float(res3.x[1]), "nit": res3.nit,
+                  "cost": float(res3.cost), "gradient": float(np.linalg.norm(A.T @ eps))}
+    return Fig7(newton_iterates=newton_raphson(1.0, newton_iterations),
+                trajectories=trajectories, sweep=sweep, threshold=0.5 * (lo + hi),
+                bracket=(lo, hi), stationary=stationary, lifted=lifted)
 
 
-def plot_fig7(fig7: Fig7, path: str) -> str:
-    """Save Fig. 7 (iterates of Newton–Raphson and Algorithm I) as a PNG."""
+def plot_fig7(out: Fig7, path) -> Path:
+    """Save the two panels of Fig. 7 (iterates; ``y0 -> root`` map) to ``path``."""
     import matplotlib.pyplot as plt
-    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(10, 3.8))
-    ax.plot(fig7.newton, "k--o", ms=3, label="Newton–Raphson from x0 = 1")
-    for y0, xs in fig7.paths.items():
-        ax.plot(xs, "-", lw=1.2, label=f"Algorithm I, y0 = {y0:g}")
-    ax.axhline(np.sqrt(5), color="grey", lw=0.5)
-    ax.set_xlim(0, max(60, fig7.newton.size))
-    ax.set_xlabel("iteration")
-    ax.set_ylabel("x")
-    ax.set_title(r"$x^3 - 5x$ from $x_0 = 1$")
-    ax.legend(fontsize=7)
-    ax2.plot(fig7.sweep_y0, fig7.sweep_root, "o-", ms=4)
-    ax2.axvline(fig7.threshold, color="r", lw=0.8,
-                label=f"measured threshold {fig7.threshold:.3f} (paper: 3.5)")
-    ax2.set_xlabel("y0")
+
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.2))
+    k = np.arange(out.newton_iterates.size)
+    ax1.plot(k, out.newton_iterates, "k--o", ms=4, label="Newton–Raphson")
+    for y0, xy in out.trajectories.items():
+        ax1.plot(np.arange(len(xy)), xy[:, 0], "-", label=f"Algorithm I, $y_0$ = {y0:g}")
+    ax1.axhline(SQRT5, color="grey", lw=0.5)
+    ax1.set_xlim(0, 60)
+    ax1.set_xlabel("iteration")
+    ax1.set_ylabel("$x_k$")
+    ax1.set_title("$x^3 - 5x$ from $x_0 = 1$")
+    ax1.legend(fontsize=8)
+    y0 = [r["y0"] for r in out.sweep]
+    xf = [r["x"] for r in out.sweep]
+    ax2.plot(y0, xf, "o")
+    ax2.axvline(out.threshold, color="C3", label=f"measured threshold {out.threshold:.3f}")
+    ax2.axvline(out.paper_threshold, color="grey", ls=":", label="paper: 3.5")
+    ax2.set_xlabel("$y_0$")
     ax2.set_ylabel("root reached by Algorithm I")
-    ax2.legend(fontsize=7)
+    ax2.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=130)
+    path = Path(path)
+    fig.savefig(path, dpi=120)
     plt.close(fig)
     return path

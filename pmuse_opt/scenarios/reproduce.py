@@ -196,8 +196,8 @@ def reproduce(out: str, *, quick: bool = False, progress: bool = True) -> dict:
     t0 = time.perf_counter()
     f6 = fig6_data(max_iter=400)
     plot_fig6(f6, os.path.join(out, "fig6.png"))
-    f7 = fig7_data(sweep=np.arange(0.5, 8.01, 1.0 if quick else 0.25),
-                   bisect_steps=8 if quick else 14)
+    f7 = fig7_data(np.arange(0.5, 8.01, 1.0 if quick else 0.25),
+                   bisect_tol=1e-3 if quick else 1e-6)
     plot_fig7(f7, os.path.join(out, "fig7.png"))
     sr = run_scenario(progress=progress)
     main = sr.runs["paper"]
@@ -213,9 +213,10 @@ def reproduce(out: str, *, quick: bool = False, progress: bool = True) -> dict:
         "files": ["fig6.png", "fig7.png", "fig8.png", "fig9.png", "summary.json", "summary.md"],
         "fig6": {m: {"iterations": int(r.size - 1), "final_relative_error": float(r[-1]),
                      "success": f6.success[m]} for m, r in f6.relative_error.items()},
-        "fig7": {"newton_iterates": f7.newton[:8].tolist(), "threshold_y0": f7.threshold,
-                 "paper_threshold_y0": 3.5,
-                 "sweep": {f"{y:g}": float(x) for y, x in zip(f7.sweep_y0, f7.sweep_root)}},
+        "fig7": {"newton_iterates": f7.newton_iterates[:8].tolist(),
+                 "threshold_y0": f7.threshold, "bracket": list(f7.bracket),
+                 "paper_threshold_y0": f7.paper_threshold, "stationary_point": f7.stationary,
+                 "sweep": {f"{r['y0']:g}": r["root"] for r in f7.sweep}},
         "alarms_s": ev["alarms_s"],
         "fig8": ev,
         "fig9": {"estimator_errors": errs,

@@ -31,6 +31,7 @@ import scipy.sparse as sp
 
 from ..errors import SolverError
 from ..quadratic import QuadraticModel
+from ._linalg import NormalSolver
 
 __all__ = ["Problem", "History", "SolveResult", "Step", "run_iterations", "STATUS_MESSAGES",
            "convergence_order"]
@@ -132,6 +133,7 @@ class Problem:
         self.free = np.flatnonzero(mask)
         self.z0 = np.append(np.asarray(x0, dtype=float), 1.0)
         self._mu = None
+        self.normal = NormalSolver()  # keeps the symbolic analysis across iterations
 
     @property
     def n_free(self) -> int:

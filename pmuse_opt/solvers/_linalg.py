@@ -1,13 +1,22 @@
 """Sparse normal-equation factorizations shared by the methods.
 
 Every Gauss–Newton-type step solves ``(A^T A + lam I) y = A^T r`` with the sparse
-Jacobian ``A``.  The matrix is symmetric positive (semi)definite; it is factorized
-once per iteration with SuperLU (``scipy.sparse.linalg.splu``) in symmetric mode with
-a minimum-degree ordering on ``A^T A`` and no pivoting off the diagonal, and the
-factor is reused for every solve of that iteration (the curvilinear method needs two).
-SuperLU does not expose its symbolic analysis for reuse, so each iteration repeats
-the ordering; the sparsity pattern of ``A`` itself is fixed (see
-``QuadraticModel.bilinear``).  Small systems use a dense Cholesky factorization.
+Jacobian ``A``.  The matrix is symmetric positive (semi)definite.
+
+* Small systems (``n <= 400``) use a dense Cholesky factorization.
+* Larger ones use the LDL^T factorization of QDLDL (the ``qdldl`` package, OSQP's
+  factorization).  A :class:`NormalSolver` keeps the symbolic analysis (AMD ordering,
+  elimination tree) of the first matrix and only refactors numerically afterwards
+  (``qdldl.Solver.update``): the sparsity pattern of ``A`` is fixed (see
+  ``QuadraticModel.jacobian``), so that of ``A^T A`` is too — up to entries that are
+  exactly zero at a particular iterate, which scipy drops; they are scattered back
+  into the stored pattern, and a genuinely new pattern triggers a new analysis.
+* :func:`superlu_pivots` (SuperLU) is kept for the rank estimate of
+  :func:`pmuse_opt.estimate.rank_deficiency`.
+
+A singular system raises :class:`SingularSystem`: a failed Cholesky or LDL^T, a tiny
+pivot ratio (dense), a non-finite solution, or a solution whose residual
+``||G y - rhs||`` exceeds ``1e-6 ||rhs||``.
 """
 
 from __future__ import annotations
@@ -17,7 +26,7 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-__all__ = ["NormalFactor", "SingularSystem", "gram"]
+__all__ = ["NormalFactor", "NormalSolver", "SingularSystem", "gram", "superlu_pivots"]
 
 _DENSE_N = 400
 
@@ -34,47 +43,108 @@ def gram(A: sp.csr_matrix):
     return (A.T @ A).tocsc()
 
 
-class NormalFactor:
-    """Factor of ``G + lam I`` for the Gram matrix ``G = A^T A``.
-
-    Parameters
-    ----------
-    G : sparse matrix (n x n), symmetric positive semidefinite
-    lam : float
-        Damping added to the diagonal.
-    """
-
-    def __init__(self, G, lam: float = 0.0):
+class _DenseFactor:
+    def __init__(self, G, lam):
         n = G.shape[0]
-        self.n = n
-        if n <= _DENSE_N:
-            M = G.toarray() if sp.issparse(G) else np.array(G, dtype=float, copy=True)
-            M[np.diag_indices(n)] += lam
-            try:
-                self._chol = sla.cho_factor(M, lower=False, check_finite=True)
-            except (sla.LinAlgError, ValueError) as exc:
-                raise SingularSystem(str(exc)) from None
-            d = np.abs(np.diag(self._chol[0]))
-            if d.min() <= 1e-7 * d.max():  # pivot ratio (d^2) 1e-14
-                raise SingularSystem(f"pivot ratio {d.min() / d.max():.1e}")
-            self._lu = None
-        else:
-            M = sp.csc_matrix(G) + lam * sp.identity(n, format="csc")
-            try:
-                self._lu = spla.splu(M, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-                                     options={"SymmetricMode": True})
-            except RuntimeError as exc:
-                raise SingularSystem(str(exc)) from None
-            d = np.abs(self._lu.U.diagonal())
-            if not np.all(np.isfinite(d)) or d.min() <= 1e-14 * d.max():
-                raise SingularSystem(f"pivot ratio {d.min() / d.max():.1e}")
-            self._chol = None
+        M = G.toarray() if sp.issparse(G) else np.array(G, dtype=float, copy=True)
+        M[np.diag_indices(n)] += lam
+        try:
+            self._chol = sla.cho_factor(M, lower=False, check_finite=True)
+        except (sla.LinAlgError, ValueError) as exc:
+            raise SingularSystem(str(exc)) from None
+        d = np.abs(np.diag(self._chol[0]))
+        if d.min() <= 1e-7 * d.max():  # pivot ratio (d^2) 1e-14
+            raise SingularSystem(f"pivot ratio {(d.min() / d.max()) ** 2:.1e}")
 
-    def solve(self, rhs: np.ndarray) -> np.ndarray:
-        if self._lu is not None:
-            y = self._lu.solve(rhs)
-        else:
-            y = sla.cho_solve(self._chol, rhs, check_finite=False)
+    def solve(self, rhs):
+        y = sla.cho_solve(self._chol, rhs, check_finite=False)
         if not np.all(np.isfinite(y)):
             raise SingularSystem("non-finite solution")
         return y
+
+
+class _SparseFactor:
+    def __init__(self, solver, M):
+        self._solver, self._M = solver, M
+
+    def solve(self, rhs):
+        y = self._solver.solve(rhs)
+        if not np.all(np.isfinite(y)):
+            raise SingularSystem("non-finite solution")
+        r = self._M @ y - rhs
+        if np.linalg.norm(r) > 1e-6 * max(np.linalg.norm(rhs), 1e-300):
+            raise SingularSystem(f"LDL^T solution residual {np.linalg.norm(r):.1e}")
+        return y
+
+
+class NormalSolver:
+    """Factorizations of ``G + lam I`` that reuse one symbolic analysis.
+
+    One instance per run of a method: :meth:`factor` is called once per iteration
+    (or per trial damping) with matrices of the same sparsity pattern.
+    """
+
+    def __init__(self):
+        self._keys = None
+        self._indptr = self._indices = None
+        self._solver = None
+        self.analyses = 0       # symbolic analyses performed (1 in the common case)
+        self.factorizations = 0
+
+    def factor(self, G, lam: float = 0.0):
+        """Factor ``G + lam I``; returns an object with ``solve(rhs)``."""
+        self.factorizations += 1
+        n = G.shape[0]
+        if n <= _DENSE_N or not sp.issparse(G):
+            return _DenseFactor(G, lam)
+        import qdldl
+
+        M = sp.csc_matrix(G, copy=True)
+        if lam:
+            M = (M + lam * sp.identity(n, format="csc")).tocsc()
+        M.sort_indices()
+        keys = np.repeat(np.arange(n, dtype=np.int64), np.diff(M.indptr)) * n + M.indices
+        if self._keys is not None and keys.size <= self._keys.size:
+            pos = np.searchsorted(self._keys, keys)
+            pos = np.minimum(pos, self._keys.size - 1)
+            if np.array_equal(self._keys[pos], keys):
+                data = np.zeros(self._keys.size)
+                data[pos] = M.data
+                M = sp.csc_matrix((data, self._indices, self._indptr), shape=(n, n))
+                try:
+                    self._solver.update(M)
+                except RuntimeError as exc:
+                    raise SingularSystem(str(exc)) from None
+                return _SparseFactor(self._solver, M)
+        if self._keys is not None:  # a new pattern: analyse the union once more
+            union = np.union1d(self._keys, keys)
+            pos = np.searchsorted(union, keys)
+            data = np.zeros(union.size)
+            data[pos] = M.data
+            cols, rows = union // n, union % n
+            indptr = np.searchsorted(cols, np.arange(n + 1)).astype(np.int64)
+            M = sp.csc_matrix((data, rows, indptr), shape=(n, n))
+            keys = union
+        self._keys, self._indptr, self._indices = keys, M.indptr.copy(), M.indices.copy()
+        self.analyses += 1
+        try:
+            self._solver = qdldl.Solver(M)
+        except RuntimeError as exc:
+            self._keys = None
+            raise SingularSystem(str(exc)) from None
+        return _SparseFactor(self._solver, M)
+
+
+def NormalFactor(G, lam: float = 0.0):
+    """One-off factor of ``G + lam I`` (no symbolic reuse); ``solve(rhs)``."""
+    return NormalSolver().factor(G, lam)
+
+
+def superlu_pivots(G) -> np.ndarray:
+    """Absolute pivots of SuperLU's symmetric-mode factorization of ``G`` (rank estimate)."""
+    try:
+        lu = spla.splu(sp.csc_matrix(G), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                       options={"SymmetricMode": True})
+    except RuntimeError as exc:
+        raise SingularSystem(str(exc)) from None
+    return np.abs(lu.U.diagonal())

@@ -22,7 +22,7 @@ import numpy as np
 
 from ..errors import SolverError
 from ._core import Problem, Step, run_iterations
-from ._linalg import NormalFactor, SingularSystem, gram
+from ._linalg import SingularSystem, gram
 
 
 def _half_solve(problem: Problem, z_other: np.ndarray) -> np.ndarray:
@@ -33,7 +33,7 @@ def _half_solve(problem: Problem, z_other: np.ndarray) -> np.ndarray:
     z_fixed[problem.free] = 0.0
     rhs = problem.wb - w * (B @ z_fixed)
     Bf = (B[:, problem.free]).multiply(w[:, None]).tocsr()
-    return NormalFactor(gram(Bf)).solve(Bf.T @ rhs)
+    return problem.normal.factor(gram(Bf)).solve(Bf.T @ rhs)
 
 
 def solve_als(problem: Problem, *, tol, xtol, max_iter, callback=None, modified=False,

@@ -43,7 +43,7 @@ from __future__ import annotations
 import numpy as np
 
 from ._core import Problem, Step, run_iterations
-from ._linalg import NormalFactor, SingularSystem, gram
+from ._linalg import SingularSystem, gram
 
 
 def _real_cubic_roots(a, b, c, d) -> list[float]:
@@ -107,7 +107,7 @@ def solve_curvilinear(problem: Problem, *, tol, xtol, max_iter, callback=None,
         for _ in range(max_rejects):
             lam = st["lam"] if st["lam"] >= 1e-14 * scale else 0.0
             try:
-                F = NormalFactor(G, lam)
+                F = problem.normal.factor(G, lam)
                 y = F.solve(g)
             except SingularSystem:
                 st["lam"] = max(4 * st["lam"], 1e-10 * scale)

@@ -9,14 +9,14 @@ starts it can fail (NOTES.md §3: 17/20 random starts on case300).
 from __future__ import annotations
 
 from ._core import Problem, Step, run_iterations
-from ._linalg import NormalFactor, SingularSystem, gram
+from ._linalg import SingularSystem, gram
 
 
 def solve_gauss_newton(problem: Problem, *, tol, xtol, max_iter, callback=None):
     def one(x, eps, st):
         A = problem.jacobian(x)
         try:
-            y = NormalFactor(gram(A)).solve(A.T @ eps)
+            y = problem.normal.factor(gram(A)).solve(A.T @ eps)
         except SingularSystem:
             return Step(x, eps, singular=True)
         xn = x + y

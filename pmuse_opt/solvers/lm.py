@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from ._core import Problem, Step, run_iterations
-from ._linalg import NormalFactor, SingularSystem, gram
+from ._linalg import SingularSystem, gram
 
 
 def solve_lm(problem: Problem, *, tol, xtol, max_iter, callback=None, tau=1e-3,
@@ -26,7 +26,7 @@ def solve_lm(problem: Problem, *, tol, xtol, max_iter, callback=None, tau=1e-3,
         c2 = float(eps @ eps)
         for _ in range(max_rejects):
             try:
-                y = NormalFactor(G, st["lam"]).solve(g)
+                y = problem.normal.factor(G, st["lam"]).solve(g)
             except SingularSystem:
                 st["lam"] = max(st["lam"] * st["nu"], 1e-12 * float(G.diagonal().max()))
                 st["nu"] *= 2

@@ -25,7 +25,7 @@ from __future__ import annotations
 import numpy as np
 
 from ._core import Problem, Step, run_iterations
-from ._linalg import NormalFactor, SingularSystem, gram
+from ._linalg import NormalSolver, SingularSystem, gram
 
 
 def step_svd(A, eps, mu):
@@ -34,9 +34,10 @@ def step_svd(A, eps, mu):
     return Vt.T @ (s * (U.T @ eps) / (s**2 + mu)), s
 
 
-def step_sparse(A, eps, mu):
-    """Eq. (8) through ``(A^T A + mu I) y = A^T eps`` (sparse)."""
-    return NormalFactor(gram(A), mu).solve(A.T @ eps)
+def step_sparse(A, eps, mu, normal=None):
+    """Eq. (8) through ``(A^T A + mu I) y = A^T eps`` (sparse; ``normal`` a NormalSolver)."""
+    normal = NormalSolver() if normal is None else normal
+    return normal.factor(gram(A), mu).solve(A.T @ eps)
 
 
 def solve_paper(problem: Problem, *, tol, xtol, max_iter, callback=None, step="sparse",
@@ -54,7 +55,7 @@ def solve_paper(problem: Problem, *, tol, xtol, max_iter, callback=None, step="s
                 y, s = step_svd(A, eps, mu)
                 st["info"]["s_min"] = float(s.min())
             else:
-                y = step_sparse(A, eps, mu)
+                y = step_sparse(A, eps, mu, problem.normal)
         except SingularSystem:
             return Step(x, eps, singular=True)
         xn = x + y

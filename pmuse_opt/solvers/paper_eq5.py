@@ -25,7 +25,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from ._core import Problem, Step, run_iterations
-from ._linalg import NormalFactor, SingularSystem, gram
+from ._linalg import NormalSolver, SingularSystem, gram
 
 
 def eq5_step_svd(A, eps, mu):
@@ -41,12 +41,13 @@ def eq5_step_svd(A, eps, mu):
     return Vt.T @ (s * c / (s**2 + lam)), lam
 
 
-def eq5_step_sparse(A, eps, mu):
+def eq5_step_sparse(A, eps, mu, normal=None):
     """The minimiser of (5) with sparse factorizations inside the root finder."""
     G, g = gram(A), A.T @ eps
+    normal = NormalSolver() if normal is None else normal
 
     def y_of(lam):
-        return NormalFactor(G, lam).solve(g)
+        return normal.factor(G, lam).solve(g)
 
     def r(lam):
         return float(np.linalg.norm(eps - A @ y_of(lam)))
@@ -77,7 +78,10 @@ def solve_paper_eq5(problem: Problem, *, tol, xtol, max_iter, callback=None, ste
     def one(x, eps, st):
         A = problem.jacobian(x)
         try:
-            y, lam = (eq5_step_svd if step == "svd" else eq5_step_sparse)(A, eps, mu)
+            if step == "svd":
+                y, lam = eq5_step_svd(A, eps, mu)
+            else:
+                y, lam = eq5_step_sparse(A, eps, mu, problem.normal)
         except SingularSystem:
             return Step(x, eps, singular=True)
         xn = x + y
