@@ -96,7 +96,7 @@ def tail_rate(seq, floor: float, last: int = 50) -> float:
 def smallest_singular(A) -> tuple[float, str]:
     n = A.shape[1]
     if n <= DENSE_SVD_N:
-        s = np.linalg.svd(A.toarray(), compute_uv=False)
+        s = np.linalg.svd(A.toarray() if hasattr(A, 'toarray') else A, compute_uv=False)
         return float(s.min()), "dense SVD"
     lam = spla.eigsh(gram(A), k=1, sigma=0.0, which="LM", return_eigenvectors=False)[0]
     return float(np.sqrt(max(lam, 0.0))), "eigsh(A^T A, sigma=0)"
@@ -147,7 +147,7 @@ def weight_scale(max_iter: int) -> list[list]:
                                            max_iter=max_iter, check_observability=False))
         mu = res.info["mu"]
         A = Problem(po.build_model(net, ms), 1.0 / ms.sigma, x_true).jacobian(x_true)
-        s_min = float(np.linalg.svd(A.toarray(), compute_uv=False).min())
+        s_min = float(np.linalg.svd(A.toarray() if hasattr(A, 'toarray') else A, compute_uv=False).min())
         pred = mu / (s_min**2 + mu)
         rows.append([f"{sig:g}", res.nit, f"{res.status} ({res.message})", ref,
                      f"{mu:.4g}", f"{s_min:.4g}", f"{pred:.6f}", f"{iters_for(pred):.0f}",

@@ -241,19 +241,21 @@ class QuadraticModel:
         data = np.bincount(slot, weights=self.vals * z[self.ib], minlength=nslots)
         return sp.csr_matrix((data, cols, indptr), shape=(self.m, self.n + 1))
 
-    def jacobian(self, z, free=None) -> sp.csr_matrix:
-        r"""``dh/dx = 2 \tilde A [I \otimes z][I_n; 0]`` as a sparse ``m x n_free`` matrix.
+    def jacobian(self, z, free=None, *, dense: bool = False):
+        r"""``dh/dx = 2 \tilde A [I \otimes z][I_n; 0]``, ``m x n_free``.
 
         Parameters
         ----------
         z : ndarray, shape (n+1,)
         free : array of int, optional
             Columns (unknowns) to keep; default all ``n``.
+        dense : bool
+            Return a dense ndarray (for small models, where scipy.sparse overhead
+            dominates) instead of a CSR matrix with the model's fixed pattern.
         """
         z = self._check_z(z)
         slot, cols, _, nslots, keep, j_indptr = self._pattern
         data = np.bincount(slot, weights=self.vals * z[self.ib], minlength=nslots)[keep]
-        J = sp.csr_matrix((2.0 * data, cols[keep], j_indptr), shape=(self.m, self.n))
         if free is not None:
             free = np.asarray(free)
             if free.ndim != 1 or free.dtype.kind not in "iu":
@@ -262,6 +264,13 @@ class QuadraticModel:
             if free.size and (free.min() < 0 or free.max() >= self.n):
                 raise ModelError(f"`free` indices must lie in 0..{self.n - 1}; got "
                                  f"{int(free.min())}..{int(free.max())}")
+        if dense:
+            J = np.zeros((self.m, self.n))
+            rows = np.repeat(np.arange(self.m), np.diff(j_indptr))
+            J[rows, cols[keep]] = 2.0 * data
+            return J if free is None else J[:, free]
+        J = sp.csr_matrix((2.0 * data, cols[keep], j_indptr), shape=(self.m, self.n))
+        if free is not None:
             J = J[:, free.astype(np.int64)]
         return J.tocsr()
 

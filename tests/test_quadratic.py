@@ -411,3 +411,17 @@ def test_bad_triplets():
     with pytest.raises(po.ModelError, match="`forms`"):
         QuadraticModel.from_dense(np.zeros((2, 3, 4)))
     assert issubclass(po.ModelError, ValueError)
+
+
+def test_dense_jacobian_equals_sparse():
+    """The dense path (small models) and the sparse path give the same matrix."""
+    rng = np.random.default_rng(17)
+    import pmuse_opt as po
+    net = po.load_case("case14")
+    pf = po.solve_power_flow(net)
+    model = po.build_model(net, po.synthesize(net, pf.V, "scada", pmu=[1, 6]))
+    z = np.append(pf.state + 0.1 * rng.standard_normal(model.n), 1.0)
+    np.testing.assert_array_equal(model.jacobian(z, dense=True), model.jacobian(z).toarray())
+    free = np.array([0, 3, 17, 20])
+    np.testing.assert_array_equal(model.jacobian(z, free, dense=True),
+                                  model.jacobian(z, free).toarray())

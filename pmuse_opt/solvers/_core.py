@@ -134,6 +134,7 @@ class Problem:
         self.z0 = np.append(np.asarray(x0, dtype=float), 1.0)
         self._mu = None
         self.normal = NormalSolver()  # keeps the symbolic analysis across iterations
+        self.dense = self.free.size <= 400 and model.m * self.free.size <= 2_000_000
 
     @property
     def n_free(self) -> int:
@@ -148,9 +149,15 @@ class Problem:
         """``eps = W b - W h(z)``."""
         return self.wb - self.w * self.model.evaluate(self.z_of(xf))
 
-    def jacobian(self, xf: np.ndarray) -> sp.csr_matrix:
-        """``A = 2 W \\tilde A [I (x) z][I; 0]`` on the free columns (sparse)."""
+    def jacobian(self, xf: np.ndarray):
+        """``A = 2 W \\tilde A [I (x) z][I; 0]`` on the free columns.
+
+        Dense (ndarray) when ``self.dense`` — models with ``n <= 400`` and at most 2e6
+        Jacobian entries, where scipy.sparse overhead dominates — else sparse CSR.
+        """
         free = None if self.fixed.size == 0 else self.free
+        if self.dense:
+            return self.w[:, None] * self.model.jacobian(self.z_of(xf), free, dense=True)
         J = self.model.jacobian(self.z_of(xf), free)
         J.data *= np.repeat(self.w, np.diff(J.indptr))
         return J

@@ -37,6 +37,8 @@ class SingularSystem(Exception):
 
 def gram(A: sp.csr_matrix):
     """``A^T A``: dense for small ``n`` (cheaper than a sparse product), else CSC."""
+    if not sp.issparse(A):
+        return A.T @ A
     if A.shape[1] <= _DENSE_N:
         Ad = A.toarray()
         return Ad.T @ Ad

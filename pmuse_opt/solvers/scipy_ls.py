@@ -13,6 +13,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
+import scipy.sparse as sp
 from scipy.optimize import least_squares
 
 from ._core import History, Problem, SolveResult, convergence_order
@@ -30,7 +31,9 @@ def solve_scipy(problem: Problem, *, tol, xtol, max_iter, callback=None, variant
 
     def jac(x):
         A = problem.jacobian(x)
-        return A.toarray() if dense else A
+        if dense:
+            return A.toarray() if sp.issparse(A) else A
+        return sp.csr_matrix(A)
 
     t0 = time.perf_counter()
     kw = dict(method=variant, xtol=max(xtol, 1e-15), ftol=ftol, gtol=gtol,

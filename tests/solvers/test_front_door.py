@@ -1,6 +1,7 @@
 """solve()/estimate(): argument validation, the reference, observability, ALS identity."""
 
 import numpy as np
+import scipy.sparse as sp
 import pytest
 
 import pmuse_opt as po
@@ -70,6 +71,6 @@ def test_als_left_solve_is_twice_the_gauss_newton_step():
     net, pf, ms, model, w = case_model("case30", sigma=0.01, seed=2)
     p = Problem(model, w, net.flat_state())
     x = p.z0[:-1]
-    A, eps = p.jacobian(x).toarray(), p.residual(x)
+    A, eps = sp.csr_matrix(p.jacobian(x)).toarray(), p.residual(x)
     y_gn = np.linalg.lstsq(A, eps, rcond=None)[0]
     np.testing.assert_allclose(_half_solve(p, p.z0), x + 2 * y_gn, atol=1e-10)

@@ -1,6 +1,7 @@
 """Algorithm I (method "paper") and the literal eq. (5) step: exactness and measured rates."""
 
 import numpy as np
+import scipy.sparse as sp
 import pytest
 
 import pmuse_opt as po
@@ -29,7 +30,7 @@ def test_step_is_closed_form_eq8():
     from pmuse_opt.solvers.paper import step_svd
     p = Problem(model, w, net.flat_state())
     x = p.z0[:-1]
-    A, eps = p.jacobian(x).toarray(), p.residual(x)
+    A, eps = sp.csr_matrix(p.jacobian(x)).toarray(), p.residual(x)
     y_ref = np.linalg.solve(A.T @ A + p.mu * np.eye(A.shape[1]), A.T @ eps)
     y, _ = step_svd(A, eps, p.mu)
     np.testing.assert_allclose(y, y_ref, rtol=1e-10, atol=1e-14)
@@ -49,7 +50,7 @@ def test_tail_rate_matches_prediction():
     res = po.solve(model, net.flat_state(), weights=w, method="paper", step="svd")
     assert res.success
     p = Problem(model, w, pf.state)
-    s = np.linalg.svd(p.jacobian(pf.state).toarray(), compute_uv=False)
+    s = np.linalg.svd(sp.csr_matrix(p.jacobian(pf.state)).toarray(), compute_uv=False)
     mu = res.info["mu"]
     predicted = mu / (s.min() ** 2 + mu)
     steps = res.history.step[1:]
@@ -78,7 +79,7 @@ def test_eq5_step_satisfies_its_optimality_condition():
     from pmuse_opt.solvers.paper_eq5 import eq5_step_svd
     p = Problem(model, w, random_starts(net.n_bus, 1, seed=5)[0])
     x = p.z0[:-1]
-    A, eps = p.jacobian(x).toarray(), p.residual(x)
+    A, eps = sp.csr_matrix(p.jacobian(x)).toarray(), p.residual(x)
     y, lam = eq5_step_svd(A, eps, p.mu)
     r = eps - A @ y
     grad = -A.T @ r / np.linalg.norm(r) + 2 * p.mu * y
