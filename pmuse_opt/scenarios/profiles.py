@@ -30,16 +30,18 @@ __all__ = ["Scenario", "make_scenario", "load_profile", "wind_profile"]
 _PD, _QD = 2, 3
 
 
+def _ar1(n: int, sd: float, rho: float, rng) -> np.ndarray:
+    """Stationary-scale AR(1) path ``a_k = rho a_{k-1} + e_k`` with marginal std ``sd``."""
+    from scipy.signal import lfilter
+
+    e = rng.standard_normal(n) * sd * np.sqrt(1 - rho**2)
+    return lfilter([1.0], [1.0, -rho], e)
+
+
 def load_profile(t, *, ramp=0.002, cycle=0.01, period=3.0, noise=0.002, rho=0.95, rng=None):
     """Load scale factor at times ``t`` (slow increase, periodic cycle, AR(1) noise)."""
     t = np.asarray(t, dtype=float)
-    rng = np.random.default_rng(rng)
-    ar = np.empty(t.size)
-    e = rng.standard_normal(t.size) * noise * np.sqrt(1 - rho**2)
-    acc = 0.0
-    for k in range(t.size):
-        acc = rho * acc + e[k]
-        ar[k] = acc
+    ar = _ar1(t.size, noise, rho, np.random.default_rng(rng))
     return 1.0 + ramp * (t - t[0]) + cycle * np.sin(2 * np.pi * t / period) + ar
 
 
@@ -47,17 +49,10 @@ def wind_profile(t, *, wind_mw=40.0, wind_on=2.0, wind_off=14.0, wind_rise=0.3, 
                  rho=0.9, rng=None):
     """Wind injection (MW) at times ``t``: a smooth on/off window with AR(1) gusts."""
     t = np.asarray(t, dtype=float)
-    rng = np.random.default_rng(rng)
     on = np.clip((t - wind_on) / wind_rise, 0, 1)
     off = np.clip((wind_off - t) / wind_rise, 0, 1)
     s = np.minimum(0.5 - 0.5 * np.cos(np.pi * on), 0.5 - 0.5 * np.cos(np.pi * off))
-    g = np.empty(t.size)
-    e = rng.standard_normal(t.size) * gust * np.sqrt(1 - rho**2)
-    acc = 0.0
-    for k in range(t.size):
-        acc = rho * acc + e[k]
-        g[k] = acc
-    return wind_mw * s * (1 + g)
+    return wind_mw * s * (1 + _ar1(t.size, gust, rho, np.random.default_rng(rng)))
 
 
 @dataclass(frozen=True, eq=False)

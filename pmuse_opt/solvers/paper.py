@@ -40,13 +40,18 @@ def step_sparse(A, eps, mu, normal=None):
     return normal.factor(gram(A), mu).solve(A.T @ eps)
 
 
-def solve_paper(problem: Problem, *, tol, xtol, max_iter, callback=None, step="sparse",
-                mu=None):
+def constant_damping(problem: Problem, step: str, mu, method: str) -> tuple[float, dict]:
+    """Validate ``step`` and return ``mu`` (default ``||W Atil||_2``) and the method state."""
     if step not in ("svd", "sparse"):
         from ..errors import SolverError
-        raise SolverError(f"`step` must be 'svd' or 'sparse' for method 'paper'; got {step!r}")
+        raise SolverError(f"`step` must be 'svd' or 'sparse' for method {method!r}; got {step!r}")
     mu = problem.mu if mu is None else float(mu)
-    state = {"info": {"mu": mu, "step": step}}
+    return mu, {"info": {"mu": mu, "step": step}}
+
+
+def solve_paper(problem: Problem, *, tol, xtol, max_iter, callback=None, step="sparse",
+                mu=None):
+    mu, state = constant_damping(problem, step, mu, "paper")
 
     def one(x, eps, st):
         A = problem.jacobian(x)

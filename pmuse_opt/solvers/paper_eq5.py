@@ -26,6 +26,7 @@ from scipy.optimize import brentq
 
 from ._core import Problem, Step, run_iterations
 from ._linalg import NormalSolver, SingularSystem, gram
+from .paper import constant_damping
 
 
 def eq5_step_svd(A, eps, mu):
@@ -69,11 +70,7 @@ def _secular_root(r, mu, eps_norm):
 
 def solve_paper_eq5(problem: Problem, *, tol, xtol, max_iter, callback=None, step="svd",
                     mu=None):
-    if step not in ("svd", "sparse"):
-        from ..errors import SolverError
-        raise SolverError(f"`step` must be 'svd' or 'sparse' for method 'paper-eq5'; got {step!r}")
-    mu = problem.mu if mu is None else float(mu)
-    state = {"info": {"mu": mu, "step": step}}
+    mu, state = constant_damping(problem, step, mu, "paper-eq5")
 
     def one(x, eps, st):
         A = problem.jacobian(x)
