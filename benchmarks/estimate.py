@@ -7,22 +7,51 @@ sigma = 0.01 (seeded), flat start, ``check_observability=False``.  Per method:
 
 * success, iterations, total solve time (wall time of ``estimate``, median over repeats),
   time per iteration (median of ``history.seconds[1:]`` over all repeats);
-* ``fact ms`` — ONE ``NormalFactor(gram(A), lam)`` of ``A^T A + lam I`` with ``A`` the
-  weighted Jacobian at the final iterate (``lam`` = the method's last damping, 0 for
-  Gauss–Newton), median of several, timed *between* the full runs so that both columns
-  see the same machine load (runs alternate GN, factor, CV, factor, GN, ...);
-* ``it/fact`` — per-iteration time / factorization time (goal <= 1.5);
+* ``final ms`` — the final iteration the driver does not record (a curvilinear run ends
+  with an iteration whose exact model predicts no decrease: one factorization, two solves,
+  the curvature evaluations, then ``break``): wall time of ``pmuse_opt.solve`` inside
+  ``estimate`` (measured by wrapping it) minus ``sum(history.seconds)`` minus the setup
+  (``Problem(...)`` + the initial residual, timed separately at the flat start on a
+  freshly built model: the first ``evaluate`` builds the model's cached pair pattern);
+* the reference, "one sparse factorization of the same normal matrix" ``A^T A + lam I``
+  with ``A`` the weighted Jacobian at the final iterate (``lam`` = the method's last
+  damping, 0 for Gauss–Newton), three ways, each the median of several:
+
+  - ``LU ms``   — SuperLU, ``scipy.sparse.linalg.splu(G + lam I,
+    permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0, options={"SymmetricMode": True})``,
+    fresh (``G + lam I`` formed outside the timing);
+  - ``QD ms``   — QDLDL fresh: ``NormalFactor(G, lam)`` (a one-off ``NormalSolver``:
+    AMD ordering + elimination tree + numeric LDL^T, plus the pattern bookkeeping);
+  - ``reQD ms`` — QDLDL numeric refactorization with the analysis reused, which is what
+    the methods do from their second factorization on: ``ns = NormalSolver();
+    ns.factor(G, lam)`` once, then ``ns.factor(G, lam)`` timed (``qdldl.Solver.update``);
+
+  timed *between* the full runs so that all columns see the same machine load (runs
+  alternate GN, refs, CV, refs, CV, refs, GN, ...; inside "refs" the three references
+  alternate LU, QD, reQD, LU, ...);
+* ``it/LU``, ``it/QD``, ``it/reQD`` — per-iteration time / each reference (the goal is
+  per-iteration <= 1.5x one sparse factorization of the same normal matrix);
 * ``RSS MB`` — peak RSS of the process during the estimate minus its RSS just before
-  (VmHWM reset through ``/proc/self/clear_refs``; includes SuperLU's C allocations, median
+  (VmHWM reset through ``/proc/self/clear_refs``; includes QDLDL's C allocations, median
   over repeats) and ``tm MB`` — tracemalloc peak of one extra estimate (Python/numpy
-  allocations only; SuperLU's factor is not seen by tracemalloc);
-* ``max|dV|`` — ``max |V_est - V_true|`` (p.u.).
+  allocations only; QDLDL's factor is not seen by tracemalloc);
+* ``max|dV|`` — ``max |V_est - V_true|`` (p.u.);
+* ``anal/fact`` — symbolic analyses / factorizations of the run's ``NormalSolver`` (read
+  from the ``Problem`` that ``solve`` builds).
 
 Then a split of one curvilinear iteration on the largest case (at the flat start and at the
-final iterate): Jacobian, A^T A, factorization, solves, model evaluations (residual and
-curvature), sparse mat-vecs, step-length quartic — medians of several.
+final iterate): Jacobian, A^T A, factorization (``problem.normal.factor``, a numeric
+refactorization: the ``Problem``'s ``NormalSolver`` is primed once before the timed
+repetitions, as in an iteration after the first), solves, model evaluations (residual and
+curvature), sparse mat-vecs, step-length quartic — medians of several; the SuperLU and
+QDLDL-fresh references are listed under the pieces (not part of the sum), and so is
+``normal.factor`` on a solver analysed at a nearby point (``x + 1e-3 N(0,1)``), which is
+what the runs meet: ``A^T A`` has entries that cancel exactly at some iterates (scipy
+drops them), so its pattern changes from iteration to iteration and ``NormalSolver``
+re-analyses the union (column ``anal/fact`` of the table counts this).
 
-Nothing dense is formed (no ``toarray``; the factorization is sparse SuperLU since n > 400).
+Nothing dense is formed (no ``toarray``; the factorization is sparse QDLDL LDL^T through
+``NormalSolver`` since n > 400).
 
 Run:  OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 PYTHONPATH=. .venv/bin/python \
           benchmarks/estimate.py [--cases case2869pegase ...] [--repeat 3]
@@ -36,6 +65,7 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ[_var] = "1"
 
 import argparse  # noqa: E402
+import importlib  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 
@@ -47,10 +77,12 @@ except ImportError:  # run as a script
     from _util import format_table, machine_line, peak_memory, timed
 
 import numpy as np  # noqa: E402
+import scipy.sparse as sp  # noqa: E402
+import scipy.sparse.linalg as spla  # noqa: E402
 
 import pmuse_opt as po  # noqa: E402
 from pmuse_opt.solvers._core import Problem  # noqa: E402
-from pmuse_opt.solvers._linalg import NormalFactor, gram  # noqa: E402
+from pmuse_opt.solvers._linalg import NormalFactor, NormalSolver, gram  # noqa: E402
 from pmuse_opt.solvers.curvilinear import best_step_length  # noqa: E402
 
 CASES = ("case2869pegase", "case_ACTIVSg10k", "case13659pegase")
@@ -59,7 +91,8 @@ SHORT = {"gauss-newton": "GN", "curvilinear": "CV"}
 SIGMA = 0.01
 SEED = 12345
 PMU_EVERY = 100
-N_FACT = 3  # factorizations timed after every full run
+N_FACT = 3  # rounds of the three reference factorizations timed after every full run
+REFS = ("LU", "QD", "reQD")
 RETRY_TOL = 1e-8
 
 
@@ -123,33 +156,106 @@ def final_normal(c: dict, res) -> tuple:
     return gram(A), lam
 
 
-def time_factor(G, lam, k: int) -> list[float]:
-    out = []
+def superlu(M):
+    """SuperLU's symmetric-mode factorization of the CSC matrix ``M`` (reference)."""
+    return spla.splu(M, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                     options={"SymmetricMode": True})
+
+
+def prepare_refs(G, lam) -> dict:
+    """What the three reference timings need, built outside the timing."""
+    n = G.shape[0]
+    M = sp.csc_matrix(G, copy=True)
+    if lam:
+        M = (M + lam * sp.identity(n, format="csc")).tocsc()
+    ns = NormalSolver()
+    ns.factor(G, lam)  # symbolic analysis + first numeric factorization
+    return {"G": G, "lam": lam, "M": M, "ns": ns}
+
+
+def time_refs(ref: dict, k: int) -> dict[str, list[float]]:
+    """``k`` alternating rounds of SuperLU fresh, QDLDL fresh, QDLDL refactorization."""
+    G, lam, M, ns = ref["G"], ref["lam"], ref["M"], ref["ns"]
+    out = {r: [] for r in REFS}
     for _ in range(k):
-        _, dt = timed(lambda: NormalFactor(G, lam))
-        out.append(dt)
+        out["LU"].append(timed(lambda: superlu(M))[1])
+        out["QD"].append(timed(lambda: NormalFactor(G, lam))[1])
+        out["reQD"].append(timed(lambda: ns.factor(G, lam))[1])
+    assert ns.analyses == 1, "the reference refactorization re-analysed the pattern"
     return out
+
+
+_po_estimate = importlib.import_module("pmuse_opt.estimate")  # the module (the package's
+# attribute ``estimate`` is the function)
+_SOLVE_WALL: list[float] = []
+_orig_solve = _po_estimate.solve
+
+
+def _timed_solve(*args, **kwargs):
+    """``pmuse_opt.solve`` as ``estimate`` calls it, recording its wall time."""
+    t0 = time.perf_counter()
+    out = _orig_solve(*args, **kwargs)
+    _SOLVE_WALL.append(time.perf_counter() - t0)
+    return out
+
+
+_po_estimate.solve = _timed_solve  # benchmark-only instrumentation (library untouched)
+
+_PROBLEMS: list = []
+_orig_problem_init = Problem.__init__
+
+
+def _recording_init(self, *args, **kwargs):
+    """``Problem.__init__`` that remembers the instance (to read ``normal.analyses``)."""
+    _orig_problem_init(self, *args, **kwargs)
+    _PROBLEMS.append(self)
+
+
+Problem.__init__ = _recording_init  # benchmark-only instrumentation (library untouched)
+
+
+def solve_setup_time(c: dict, reps: int = 3) -> float:
+    """Median of ``Problem(...)`` + the initial residual at the flat start on a *freshly
+    built* model, as inside ``estimate`` (the first ``evaluate`` builds the model's cached
+    pair pattern ``_eval_pattern``, part of the setup, not of the final iteration)."""
+    w, x0 = 1.0 / c["ms"].sigma, c["net"].flat_state()
+    out = []
+    for _ in range(reps):
+        model = po.build_model(c["net"], c["ms"])  # untimed
+
+        def f():
+            prob = Problem(model, w, x0)
+            return prob.residual(prob.z0[prob.free])
+        out.append(timed(f)[1])
+    return float(np.median(out))
 
 
 def run_case(c: dict, repeat: int) -> list[dict]:
     net, ms = c["net"], c["ms"]
-    rows = {m: {"method": m, "total": [], "outside": [], "iters": [], "fact": [], "rss": [], "res": None}
+    rows = {m: {"method": m, "total": [], "outside": [], "final": [], "iters": [],
+                "refs": {r: [] for r in REFS}, "rss": [], "res": None}
             for m in METHODS}
     normal = {}
+    setup_s = solve_setup_time(c)
     for r in range(repeat):
         order = METHODS if r % 2 == 0 else METHODS[::-1]
         for m in order:
+            _SOLVE_WALL.clear()
+            _PROBLEMS.clear()
             res, dt, rss = rss_peak(lambda: po.estimate(net, ms, method=m,
                                                         check_observability=False))
             row = rows[m]
             row["total"].append(dt)
             row["outside"].append(dt - float(res.history.seconds.sum()))
+            row["final"].append(_SOLVE_WALL[-1] - float(res.history.seconds.sum()) - setup_s)
+            row["anal"] = f"{_PROBLEMS[-1].normal.analyses}/{_PROBLEMS[-1].normal.factorizations}"
             row["iters"].extend(res.history.seconds[1:].tolist())
             row["rss"].append(rss)
             row["res"] = res
             if m not in normal:
-                normal[m] = final_normal(c, res)
-            row["fact"].extend(time_factor(*normal[m], N_FACT))
+                normal[m] = prepare_refs(*final_normal(c, res))
+            for k, v in time_refs(normal[m], N_FACT).items():
+                row["refs"][k].extend(v)
             print(f"#   {c['name']} {m} rep {r + 1}: {dt:.2f} s, nit {res.nit}",
                   file=sys.stderr, flush=True)
     for m in METHODS:
@@ -157,8 +263,9 @@ def run_case(c: dict, repeat: int) -> list[dict]:
                                                            check_observability=False))
         res = rows[m]["res"]
         rows[m]["dV"] = float(np.max(np.abs(res.V - c["V"])))
-        rows[m]["lam"] = normal[m][1]
-        rows[m]["nnzG"] = normal[m][0].nnz
+        rows[m]["lam"] = normal[m]["lam"]
+        rows[m]["nnzG"] = normal[m]["G"].nnz
+        rows[m]["setup"] = setup_s
     return [rows[m] for m in METHODS]
 
 
@@ -172,6 +279,7 @@ def split_iteration(c: dict, x_start: np.ndarray, reps: int = 5, driver: bool = 
     x = prob.z0[prob.free].copy()
     eps = prob.residual(x)
     parts: dict[str, list[float]] = {}
+    refs: dict[str, list[float]] = {}
 
     def rec(key, fn):
         t0 = time.perf_counter()
@@ -180,6 +288,12 @@ def split_iteration(c: dict, x_start: np.ndarray, reps: int = 5, driver: bool = 
         return out
 
     z = prob.z_of(x)
+    G0 = gram(prob.jacobian(x))
+    s0 = float(G0.diagonal().max())
+    prob.normal.factor(G0, 1e-12 * s0)  # prime the analysis, as after a first iteration
+    x_near = x + 1e-3 * np.random.default_rng(7).standard_normal(x.size)
+    G_near = gram(prob.jacobian(x_near))
+    near_anal: list[int] = []
     for _ in range(reps):
         # Jacobian: the model's part (called as Problem calls it) and the whole
         Jfree = None if prob.fixed.size == 0 else prob.free
@@ -189,7 +303,7 @@ def split_iteration(c: dict, x_start: np.ndarray, reps: int = 5, driver: bool = 
         g = rec("A^T eps", lambda: A.T @ eps)
         scale = rec("diag max", lambda: float(G.diagonal().max()))
         lam = 1e-12 * scale if 1e-12 * scale >= 1e-14 * scale else 0.0
-        F = rec("factorization (NormalFactor)", lambda: NormalFactor(G, lam))
+        F = rec("factorization (problem.normal.factor)", lambda: prob.normal.factor(G, lam))
         y = rec("solve 1 (y)", lambda: F.solve(g))
         qy = rec("model eval: curvature q(y)", lambda: prob.curvature(y))
         e1 = rec("A @ y", lambda: A @ y)
@@ -200,7 +314,22 @@ def split_iteration(c: dict, x_start: np.ndarray, reps: int = 5, driver: bool = 
         rec("A @ (y+c)", lambda: A @ dc)
         rec("model eval: curvature q(y+c)", lambda: prob.curvature(dc))
         rec("model eval: residual at new point", lambda: prob.residual(x + dc))
+        # references (not part of the iteration)
+        M = (G + lam * sp.identity(G.shape[0], format="csc")).tocsc()
+        refs.setdefault("ref: SuperLU splu fresh", []).append(timed(lambda: superlu(M))[1])
+        refs.setdefault("ref: QDLDL fresh (NormalFactor)", []).append(
+            timed(lambda: NormalFactor(G, lam))[1])
+        # the runs' situation: the solver was analysed at another iterate, whose A^T A has
+        # other exactly-cancelling entries (scipy drops them), so G brings new keys
+        ns = NormalSolver()
+        ns.factor(G_near, lam)
+        refs.setdefault("normal.factor after a pattern change (primed at x + 1e-3 N(0,1))",
+                        []).append(timed(lambda: ns.factor(G, lam))[1])
+        near_anal.append(ns.analyses)
+    assert prob.normal.analyses == 1, "the split's normal.factor re-analysed the pattern"
     med = {k: float(np.median(v)) for k, v in parts.items()}
+    med["_refs"] = {k: float(np.median(v)) for k, v in refs.items()}
+    med["_near"] = (G_near.nnz, sorted(set(near_anal)))
     # one real iteration of the method from the same point (driver's own timing)
     its, stall = [], []
     for _ in range(reps if driver else 2):
@@ -216,7 +345,7 @@ def split_iteration(c: dict, x_start: np.ndarray, reps: int = 5, driver: bool = 
     med["_n"] = prob.n_free
     med["_nnzA"] = A.nnz
     med["_nnzG"] = G.nnz
-    med["_nnzLU"] = F._lu.L.nnz + F._lu.U.nnz if F._lu is not None else -1
+    med["_nnzL"] = int(F._solver.factors()[0].nnz) if hasattr(F, "_solver") else -1
     return med
 
 
@@ -226,16 +355,23 @@ def print_split(name: str, where: str, med: dict, per_iter: float | None = None)
     total = sum(med[k] for k in parts)  # pieces that do not overlap
     print(f"\n### one curvilinear iteration on {name} at {where} "
           f"(n = {med['_n']}, nnz(A) = {med['_nnzA']}, nnz(A^T A) = {med['_nnzG']}, "
-          f"nnz(L+U) = {med['_nnzLU']})")
+          f"nnz(L of LDL^T, strict) = {med['_nnzL']})")
     rows = [[k, f"{1e3 * med[k]:.1f}",
              f"{100 * med[k] / total:.0f} %" + ("" if k in parts else " (part of jac total)")]
             for k in keys]
     rows.append(["sum of pieces", f"{1e3 * total:.1f}", "100 %"])
     it = med["_iteration"] if per_iter is None else per_iter
-    label = ("one solve(..., max_iter=1) iteration (driver timing)" if per_iter is None
+    label = ("one solve(..., max_iter=1) iteration (driver timing; includes the symbolic "
+             "analysis of a fresh Problem)" if per_iter is None
              else "median iteration of the full runs above")
     rows.append([label, f"{1e3 * it:.1f}", f"{100 * it / total:.0f} %"])
+    for k, v in med["_refs"].items():
+        rows.append([k, f"{1e3 * v:.1f}", f"iteration / ref = {it / v:.2f}" if k.startswith("ref:")
+                     else f"{100 * v / total:.0f} % (not in sum)"])
     print(format_table(["piece", "ms (median)", "share of sum"], rows))
+    print(f"# pattern change row: nnz(A^T A) at the nearby point {med['_near'][0]} vs "
+          f"{med['_nnzG']} here; analyses of that solver after the timed call: "
+          f"{med['_near'][1]} (2 = the union re-analysis path, 1 = plain refactorization)")
     for dt, rej, status in med.get("_stall", []):
         print(f"# solve(method='curvilinear', max_iter=1) from this point: status {status}, "
               f"{rej} rejected trial steps (one factorization each), {1e3 * dt:.0f} ms "
@@ -253,9 +389,9 @@ def main(argv: list[str]) -> None:
     print(f"# estimate benchmark ({machine_line()})")
     print(f"# plan: full SCADA + PMUs at every {PMU_EVERY}th bus id, noise sigma {SIGMA} "
           f"(seed {SEED}), flat start; repeat {args.repeat}, GN and CV alternating, "
-          f"{N_FACT} factorizations timed after every run")
+          f"{N_FACT} rounds of the 3 reference factorizations timed after every run")
     po.solve_power_flow(po.load_case("case4gs"))  # warm-up imports
-    table, notes, cases = [], [], []
+    table, notes, cases, setups = [], [], [], []
     for name in args.cases:
         t0 = time.perf_counter()
         c = setup(name)
@@ -263,33 +399,49 @@ def main(argv: list[str]) -> None:
         if c["note"]:
             notes.append(f"{name}: {c['note']}")
         rows = run_case(c, args.repeat)
+        setups.append((c, rows[0]["setup"]))
         dgc = float(np.max(np.abs(rows[0]["res"].V - rows[1]["res"].V)))
         notes.append(f"{name}: max |V_GN - V_CV| = {dgc:.1e} (same WLS minimiser); "
                      f"final ||eps|| GN {rows[0]['res'].cost:.10g}, CV {rows[1]['res'].cost:.10g}")
         for r in rows:
             res = r["res"]
             per_it = float(np.median(r["iters"])) if r["iters"] else float("nan")
-            fact = float(np.median(r["fact"]))
+            ref = {k: float(np.median(v)) for k, v in r["refs"].items()}
             outside = float(np.median(r["outside"]))
+            final = float(np.median(r["final"]))
             table.append([name, c["net"].n_bus, len(c["ms"]), len(c["pmu"]),
                           SHORT[r["method"]], "yes" if res.success else f"NO ({res.status})",
-                          res.nit, res.info.get("rejections", "-"),
-                          f"{np.median(r['total']):.2f}", f"{outside:.2f}", f"{1e3 * per_it:.0f}",
-                          f"{1e3 * fact:.0f}", f"{per_it / fact:.2f}",
+                          res.nit, res.info.get("rejections", "-"), r["anal"],
+                          f"{np.median(r['total']):.2f}", f"{outside:.2f}", f"{1e3 * final:.0f}",
+                          f"{1e3 * per_it:.0f}",
+                          f"{1e3 * ref['LU']:.0f}", f"{per_it / ref['LU']:.2f}",
+                          f"{1e3 * ref['QD']:.0f}", f"{per_it / ref['QD']:.2f}",
+                          f"{1e3 * ref['reQD']:.0f}", f"{per_it / ref['reQD']:.2f}",
                           f"{np.median(r['rss']) / 2**20:.0f}", f"{r['tm'] / 2**20:.0f}",
                           f"{r['dV']:.1e}", f"{r['lam']:.1e}"])
         print(f"#   {name}: done in {time.perf_counter() - t0:.1f} s", file=sys.stderr, flush=True)
-    header = ["case", "buses", "m", "PMUs", "method", "success", "iters", "rej", "total s",
-              "outside s",
-              "ms/iter", "fact ms", "it/fact", "RSS MB", "tm MB", "max|dV|", "lam final"]
+    header = ["case", "buses", "m", "PMUs", "method", "success", "iters", "rej", "anal/fact",
+              "total s",
+              "outside s", "final ms",
+              "ms/iter", "LU ms", "it/LU", "QD ms", "it/QD", "reQD ms", "it/reQD",
+              "RSS MB", "tm MB", "max|dV|", "lam final"]
     print(format_table(header, table))
+    print("# anal/fact = symbolic analyses / factorizations of the run's NormalSolver (last "
+          "repeat); an analysis after the first means the pattern of A^T A changed (new keys: "
+          "re-analysis of the union of the patterns)")
     print("# rej = rejected trial steps (curvilinear); outside s = total s minus the sum of the "
           "recorded iteration times (model build, initial residual, and a final iteration "
           "that stalls, which the driver does not record)")
+    print("# final ms = wall time of solve() inside estimate() minus sum(history.seconds) minus "
+          "the solve setup (Problem + initial residual on a fresh model, timed apart: "
+          + ", ".join(f"{c['name']} {1e3 * s:.0f} ms" for c, s in setups) + "): the final, "
+          "unrecorded iteration (curvilinear: the stalled convergence check)")
     print("# total s = median wall time of estimate() (model build, setup and the iterations); "
-          "ms/iter = median of history.seconds; fact ms = median of "
-          f"{N_FACT}x{args.repeat} NormalFactor(A^T A + lam I) at the final iterate; "
-          "goal it/fact <= 1.5")
+          "ms/iter = median of history.seconds[1:]; reference factorizations of A^T A + lam I at "
+          f"the final iterate, medians of {N_FACT}x{args.repeat}: LU = SuperLU splu fresh "
+          "(MMD_AT_PLUS_A, SymmetricMode), QD = QDLDL fresh (NormalFactor: analysis + numeric), "
+          "reQD = QDLDL numeric refactorization with the analysis reused "
+          "(NormalSolver.factor, as the methods do); goal it/<ref> <= 1.5")
     for n in notes:
         print("# " + n)
     if not args.no_split and cases:
@@ -297,7 +449,7 @@ def main(argv: list[str]) -> None:
         print_split(big["name"], "the flat start", split_iteration(big, big["net"].flat_state()))
         cv = po.estimate(big["net"], big["ms"], method="curvilinear", check_observability=False)
         cv_iters = [r for r in table if r[0] == big["name"] and r[4] == "CV"]
-        per_it = float(cv_iters[0][10]) / 1e3 if cv_iters else None
+        per_it = float(cv_iters[0][header.index("ms/iter")]) / 1e3 if cv_iters else None
         print_split(big["name"], "the final iterate",
                     split_iteration(big, cv.x, driver=False), per_it)
     print(f"\n# total benchmark time {time.perf_counter() - t_start:.0f} s")

@@ -21,7 +21,6 @@ import warnings
 from typing import Callable, ClassVar
 
 import cvxpy as cp
-import numpy as np
 
 from .errors import FormulationError
 

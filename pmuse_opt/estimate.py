@@ -47,14 +47,15 @@ class EstimationResult(SolveResult):
     bus_ids: np.ndarray = field(default=None, repr=False)
 
 
-def rank_deficiency(A, rtol: float = 1e-9) -> int:
+def rank_deficiency(A, rtol: float = 1e-9) -> int | None:
     """Number of numerically zero singular values of the sparse ``A`` (m x n).
 
     Dense SVD (singular values below ``rtol * s_max``) for ``n <= 1500``; otherwise the
     number of pivots of the sparse factorization of ``A^T A`` below ``rtol^2`` times the
-    largest (an estimate: 1 if the factorization breaks down).
+    largest (an estimate; None if the factorization breaks down).
     """
-    return A.shape[1] - _rank(A, rtol)
+    r = _rank(A, rtol)
+    return None if r is None else A.shape[1] - r
 
 
 def _rank(A, rtol):
@@ -65,7 +66,7 @@ def _rank(A, rtol):
     try:
         d = superlu_pivots(gram(A))
     except SingularSystem:
-        return n - 1
+        return None  # the factorization broke down: rank deficient, by an unknown amount
     return int(np.sum(d > rtol**2 * d.max()))
 
 
@@ -118,6 +119,10 @@ def estimate(net, measurements: MeasurementSet, *, method: str = "curvilinear", 
             raise SolverError(f"`x0` must have length 2N = {2 * N} (or N = {N} complex); "
                               f"got shape {np.shape(x0)}")
     s = net.slack_index
+    if reference == "slack" and measurements.has_phasor:
+        raise SolverError("`reference='slack'` conflicts with the PMU phasors among the "
+                          "measurements (they fix the angle and sign themselves); use "
+                          "reference='auto' or None")
     fix = reference == "slack" or (reference == "auto" and not measurements.has_phasor)
     fixed = list(options.pop("fixed", ()))
     if fix:
@@ -138,16 +143,18 @@ def estimate(net, measurements: MeasurementSet, *, method: str = "curvilinear", 
         A = model.jacobian(np.append(x, 1.0), np.flatnonzero(mask))
         A = A.multiply(w[:, None]).tocsr()
         deficiency = rank_deficiency(A)
-        if deficiency:
+        if deficiency is None or deficiency > 0:
             raise NotObservableError(
                 f"the measurements do not determine the state of {net.name}: the weighted "
                 f"Jacobian at x0 ({A.shape[0]} measurements x {A.shape[1]} unknowns) has rank "
-                f"deficiency {deficiency} (reference: {ref_msg})", deficiency=deficiency)
+                f"deficiency {'(unknown: the factorization broke down)' if deficiency is None else deficiency}"
+                f" (reference: {ref_msg})", deficiency=deficiency)
     res = solve(model, x, weights=w, method=method, fixed=fixed, **options)
     xs = res.x
     info = dict(res.info)
     info["reference"] = ref_msg
     if fix and xs[s] < 0:
+        # every measurement is homogeneous (no phasor): h(-x) = h(x), the cost is unchanged
         xs = -xs
         info["sign_flipped"] = True
     return EstimationResult(x=xs, success=res.success, status=res.status, message=res.message,

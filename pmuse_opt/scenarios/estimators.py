@@ -64,6 +64,9 @@ class StreamRun:
         The weight factor applied to the SCADA data by ``"proposed"`` at each frame.
     iterations : dict
         name -> array of solver iterations per frame (0 for the closed-form updates).
+    failures : dict
+        name -> boolean array, True where the frame's solver did not report success
+        (e.g. Algorithm I hitting ``max_iter``); the estimate is then its last iterate.
     method : str
     """
 
@@ -74,6 +77,7 @@ class StreamRun:
     monitor_seconds: np.ndarray = field(repr=False)
     scada_weight: np.ndarray = field(repr=False)
     iterations: dict = field(repr=False)
+    failures: dict = field(repr=False)
     method: str = "paper"
 
     def voltages(self, name: str) -> np.ndarray:
@@ -110,7 +114,6 @@ def run_estimators(streams: Streams, *, names=ESTIMATORS, method: str = "paper",
     monitor_bus : int
         Bus whose measured ``v_im`` feeds the monitor (needs a PMU there).
     """
-    from ..monitor import SituationalAwareness  # noqa: F401  (type of the default)
     from .reproduce import scenario_monitor
 
     unknown = set(names) - set(ESTIMATORS)
@@ -149,6 +152,7 @@ def run_estimators(streams: Streams, *, names=ESTIMATORS, method: str = "paper",
     states = {n: np.empty((nF, 2 * N)) for n in names}
     seconds = {n: np.zeros(nF) for n in names}
     iters = {n: np.zeros(nF, dtype=int) for n in names}
+    failed = {n: np.zeros(nF, dtype=bool) for n in names}
     mstates, msecs, wfac = [], np.zeros(nF), np.ones(nF)
     prev = {n: net.flat_state() for n in names}
     v_s = net.flat_state()
@@ -165,15 +169,16 @@ def run_estimators(streams: Streams, *, names=ESTIMATORS, method: str = "paper",
         st = monitor.update(float(streams.scenario.t[k]), float(pm[mon_col]), scada=is_scan)
         msecs[k] = time.perf_counter() - t0
         mstates.append(st)
-        wfac[k] = st.weight if s >= 0 else 0.0
         if s < 0:
             raise PmuseError("the stream must start with a SCADA scan at frame 0")
+        wfac[k] = st.weight
         if is_scan:
             t0 = time.perf_counter()
             b = np.concatenate([streams.scada_values[s], pm])
             r = solve(model_full.with_target(b), v_s, weights=np.concatenate([w_scada, w_pmu]),
                       method="curvilinear")
             v_s = r.x
+            scan_failed = not r.success
             scan_time = time.perf_counter() - t0
             Js = model_full.jacobian(np.append(v_s, 1.0))[:n_s]
             Ws = w_scada[:, None]
@@ -187,6 +192,7 @@ def run_estimators(streams: Streams, *, names=ESTIMATORS, method: str = "paper",
                 prev[n] = v_s
                 seconds[n][k] = scan_time
                 iters[n][k] = r.nit
+                failed[n][k] = scan_failed
             continue
         for n in names:
             t0 = time.perf_counter()
@@ -200,17 +206,18 @@ def run_estimators(streams: Streams, *, names=ESTIMATORS, method: str = "paper",
             elif n == "hybrid":
                 r = solve(model_hyb.with_target(np.concatenate([hyb_vals, pm])), prev[n],
                           weights=w_hyb, method=method, max_iter=max_iter)
-                v, iters[n][k] = r.x, r.nit
+                v, iters[n][k], failed[n][k] = r.x, r.nit, not r.success
             else:  # proposed
                 b = np.concatenate([streams.scada_values[s], pm])
                 w = np.concatenate([w_scada * wfac[k], w_pmu])
                 r = solve(model_full.with_target(b), prev[n], weights=w, method=method,
                           max_iter=max_iter)
-                v, iters[n][k] = r.x, r.nit
+                v, iters[n][k], failed[n][k] = r.x, r.nit, not r.success
             seconds[n][k] = time.perf_counter() - t0
             states[n][k] = v
             prev[n] = v
         if "proposed" in names:
             seconds["proposed"][k] += msecs[k]
     return StreamRun(streams=streams, states=states, seconds=seconds, monitor=mstates,
-                     monitor_seconds=msecs, scada_weight=wfac, iterations=iters, method=method)
+                     monitor_seconds=msecs, scada_weight=wfac, iterations=iters,
+                     failures=failed, method=method)

@@ -35,6 +35,8 @@ def _ar1(n: int, sd: float, rho: float, rng) -> np.ndarray:
     from scipy.signal import lfilter
 
     e = rng.standard_normal(n) * sd * np.sqrt(1 - rho**2)
+    if n:
+        e[0] /= np.sqrt(1 - rho**2)  # start in the stationary distribution
     return lfilter([1.0], [1.0, -rho], e)
 
 

@@ -104,6 +104,7 @@ def _estimator_errors(runs, scenario) -> dict:
             key = name if label == first else f"{name} ({label})"
             out[key] = {w: float(err[m].mean()) for w, m in windows.items()}
             out[key]["median_frame_ms"] = float(np.median(run.seconds[name]) * 1e3)
+            out[key]["failed_frames"] = int(run.failures[name].sum())
             out[key]["median_iterations"] = float(np.median(run.iterations[name]))
     return out
 

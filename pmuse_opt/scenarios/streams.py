@@ -69,9 +69,10 @@ def make_streams(scenario: Scenario, *, pmu=(1, 10, 12, 27), scada_period=2.0,
         raise PmuseError(f"`scada_period` must be positive; got {scada_period}")
     net, t = scenario.net, scenario.t
     rng = np.random.default_rng(seed)
+    # structure (kinds, locations, sigma) of one frame / scan; values are set below
     pmu_set = synthesize(net, scenario.V[0], Plan(scada=False, pmu=tuple(pmu)),
-                         sigma=sigma_pmu, rng=rng)
-    scada_set = synthesize(net, scenario.V[0], "scada", sigma=sigma_scada, rng=rng)
+                         record_sigma=sigma_pmu)
+    scada_set = synthesize(net, scenario.V[0], "scada", record_sigma=sigma_scada)
     args_p = (pmu_set.kind, pmu_set.bus, pmu_set.branch, pmu_set.side)
     args_s = (scada_set.kind, scada_set.bus, scada_set.branch, scada_set.side)
     pmu_values = np.array([measurement_values(net, V, *args_p) for V in scenario.V])
@@ -81,5 +82,7 @@ def make_streams(scenario: Scenario, *, pmu=(1, 10, 12, 27), scada_period=2.0,
     frames = frames[frames < t.size]
     scada_values = np.array([measurement_values(net, scenario.V[k], *args_s) for k in frames])
     scada_values += sigma_scada * rng.standard_normal(scada_values.shape)
+    pmu_set = pmu_set.replace(value=pmu_values[0])
+    scada_set = scada_set.replace(value=scada_values[0])
     return Streams(scenario=scenario, pmu=pmu_set, scada=scada_set, pmu_values=pmu_values,
                    scada_frames=frames, scada_values=scada_values)

@@ -7,6 +7,7 @@ lives in its own module and uses only the shared pieces.
 
 from __future__ import annotations
 
+import inspect
 from functools import partial
 from typing import Callable
 
@@ -102,11 +103,11 @@ def solve(model: QuadraticModel, x0, *, weights=None, method: str = "curvilinear
         max_iter = DEFAULT_MAX_ITER.get(method, 200)
     if int(max_iter) != max_iter or max_iter < 0:
         raise SolverError(f"`max_iter` must be a non-negative integer; got {max_iter!r}")
-    try:
-        return METHODS[method](problem, tol=float(tol), xtol=float(xtol),
-                               max_iter=int(max_iter), callback=callback, **options)
-    except TypeError as exc:
-        if "unexpected keyword" in str(exc):
-            raise SolverError(f"method {method!r} does not take option(s) "
-                              f"{sorted(options)}: {exc}") from None
-        raise
+    accepted = set(inspect.signature(METHODS[method]).parameters) - {
+        "problem", "tol", "xtol", "max_iter", "callback"}
+    unknown = sorted(set(options) - accepted)
+    if unknown:
+        raise SolverError(f"method {method!r} does not take option(s) {unknown}; it takes "
+                          f"{sorted(accepted) or 'no options'}")
+    return METHODS[method](problem, tol=float(tol), xtol=float(xtol),
+                           max_iter=int(max_iter), callback=callback, **options)

@@ -14,8 +14,16 @@ Notation (used by every method module)
 Termination (one test for all methods, see :func:`check_termination`):
 
 * status 1 — ``||eps|| <= tol`` (Algorithm I, step 1);
-* status 2 — ``||y|| <= xtol (xtol + ||x||)`` (step too small to change the iterate);
-* status 3 — no step decreases ``||eps||`` any more (rounding level) — success;
+* status 2 — ``||y|| / (1 - rho) <= xtol (xtol + ||x||)``: the estimated remaining error
+  is below ``xtol`` relative, with ``rho`` the observed contraction of the last steps
+  (median of the last three ratios ``||y_k|| / ||y_{k-1}||``, clipped to ``[0, 1 - 1e-6]``;
+  0 until three steps exist).  For a linearly convergent method such as Algorithm I,
+  ``||x_k - x*|| ~ ||y_k|| / (1 - rho)``, so a plain step test would stop far too early;
+  for a quadratically convergent one ``rho ~ 0`` and the test is the usual step test;
+* status 3 — no step decreases ``||eps||`` any more (rounding level) — success.
+  ``success`` means a stationary point of ``||eps||`` (with noisy data the WLS minimiser
+  has ``||eps|| > 0``); it does not mean a zero residual: check ``cost`` (a lifted
+  polynomial system can stall at a stationary point that is not a root);
 * status 0 — ``max_iter`` reached;  status -1 — non-finite iterate;
   status -2 — a linear system of the step is singular.
 """
@@ -27,7 +35,6 @@ from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping
 
 import numpy as np
-import scipy.sparse as sp
 
 from ..errors import SolverError
 from ..quadratic import QuadraticModel
@@ -160,6 +167,8 @@ class Problem:
             return self.w[:, None] * self.model.jacobian(self.z_of(xf), free, dense=True)
         J = self.model.jacobian(self.z_of(xf), free)
         J.data *= np.repeat(self.w, np.diff(J.indptr))
+        if self.normal.analyses == 0 and J.shape[1] > 400:
+            self.normal.prepare(J)  # one symbolic analysis for the whole run
         return J
 
     def curvature(self, yf: np.ndarray) -> np.ndarray:
@@ -191,13 +200,21 @@ class Step:
     extra: dict = field(default_factory=dict)
 
 
-def check_termination(cost, step_norm, x_norm, *, tol, xtol) -> int | None:
+def contraction(steps) -> float:
+    """Observed contraction ``rho`` of the last step norms (see the module docstring)."""
+    s = np.asarray(steps[-4:], dtype=float)
+    if s.size < 4 or not np.all(s[:-1] > 0):
+        return 0.0
+    return float(np.clip(np.median(s[1:] / s[:-1]), 0.0, 1.0 - 1e-6))
+
+
+def check_termination(cost, step_norm, x_norm, *, tol, xtol, rho=0.0) -> int | None:
     """The one termination test (status code or None to go on)."""
     if not (np.isfinite(cost) and np.isfinite(x_norm)):
         return -1
     if cost <= tol:
         return 1
-    if step_norm is not None and step_norm <= xtol * (xtol + x_norm):
+    if step_norm is not None and step_norm / (1.0 - rho) <= xtol * (xtol + x_norm):
         return 2
     return None
 
@@ -262,7 +279,7 @@ def run_iterations(problem: Problem, step_fn: StepFn, *, tol: float, xtol: float
         if callback is not None:
             callback(nit, problem.full(x), cost)
         status = check_termination(cost, step_norm, float(np.linalg.norm(x)),
-                                   tol=tol, xtol=xtol)
+                                   tol=tol, xtol=xtol, rho=contraction(steps[1:]))
     if status is None:
         status = 0
     history = History(cost=np.array(costs), step=np.array(steps), damping=np.array(damps),

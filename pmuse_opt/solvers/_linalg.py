@@ -7,10 +7,13 @@ Jacobian ``A``.  The matrix is symmetric positive (semi)definite.
 * Larger ones use the LDL^T factorization of QDLDL (the ``qdldl`` package, OSQP's
   factorization).  A :class:`NormalSolver` keeps the symbolic analysis (AMD ordering,
   elimination tree) of the first matrix and only refactors numerically afterwards
-  (``qdldl.Solver.update``): the sparsity pattern of ``A`` is fixed (see
-  ``QuadraticModel.jacobian``), so that of ``A^T A`` is too — up to entries that are
-  exactly zero at a particular iterate, which scipy drops; they are scattered back
-  into the stored pattern, and a genuinely new pattern triggers a new analysis.
+  (``qdldl.Solver.update``).  The sparsity pattern of ``A`` is fixed (see
+  ``QuadraticModel.jacobian``); :meth:`NormalSolver.prepare` analyses the *structural*
+  pattern of ``A^T A + I`` from it once (products of the pattern's ones never cancel).
+  At an iterate, scipy drops the entries of ``A^T A`` that cancel exactly (measured: a
+  different few hundred at every iterate on case2869pegase); they are scattered back
+  into the structural pattern as zeros.  A matrix outside the stored pattern (no
+  ``prepare``) triggers a new analysis of the union.
 * :func:`superlu_pivots` (SuperLU) is kept for the rank estimate of
   :func:`pmuse_opt.estimate.rank_deficiency`.
 
@@ -93,6 +96,19 @@ class NormalSolver:
         self.analyses = 0       # symbolic analyses performed (1 in the common case)
         self.factorizations = 0
 
+    def prepare(self, A) -> None:
+        """Analyse the structural pattern of ``A^T A + I`` for the fixed pattern of ``A``."""
+        import qdldl
+
+        P = sp.csr_matrix((np.ones(A.nnz), A.indices, A.indptr), shape=A.shape)
+        n = A.shape[1]
+        S = (P.T @ P + sp.identity(n, format="csc")).tocsc()
+        S.sort_indices()
+        self._keys = np.repeat(np.arange(n, dtype=np.int64), np.diff(S.indptr)) * n + S.indices
+        self._indptr, self._indices = S.indptr.copy(), S.indices.copy()
+        self._solver = qdldl.Solver(S)  # symbolic analysis on a positive definite matrix
+        self.analyses += 1
+
     def factor(self, G, lam: float = 0.0):
         """Factor ``G + lam I``; returns an object with ``solve(rhs)``."""
         self.factorizations += 1
@@ -119,7 +135,9 @@ class NormalSolver:
                     raise SingularSystem(str(exc)) from None
                 return _SparseFactor(self._solver, M)
         if self._keys is not None:  # a new pattern: analyse the union once more
-            union = np.union1d(self._keys, keys)
+            union = np.concatenate([self._keys, keys])
+            union.sort(kind="stable")
+            union = union[np.r_[True, union[1:] != union[:-1]]]
             pos = np.searchsorted(union, keys)
             data = np.zeros(union.size)
             data[pos] = M.data

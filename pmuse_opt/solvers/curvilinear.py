@@ -153,5 +153,5 @@ def solve_curvilinear(problem: Problem, *, tol, xtol, max_iter, callback=None,
     state = {"info": counters}
     res = run_iterations(problem, one, tol=tol, xtol=xtol, max_iter=max_iter,
                          callback=callback, method="curvilinear", state=state)
-    counters["step_lengths"] = np.array(counters["step_lengths"])
+    res.info["step_lengths"] = np.array(counters["step_lengths"])
     return res

@@ -61,10 +61,15 @@ def _secular_root(r, mu, eps_norm):
     hi = 2.0 * mu * eps_norm
     if hi == 0.0:
         return 0.0
-    f0 = -2.0 * mu * r(0.0)
-    if f0 >= -1e-300:
-        return 0.0
-    return brentq(lambda lam: lam - 2.0 * mu * r(lam), 0.0, hi, xtol=1e-14 * hi,
+    lo = 0.0
+    if -2.0 * mu * r(0.0) >= -1e-300:
+        # The linear model fits exactly (r(0) = 0).  (5) is nonsmooth there: the
+        # Gauss-Newton step is its minimiser only if 2 mu ||A^{+T} y_GN|| <= 1, i.e. if
+        # phi stays >= 0 just above 0; otherwise the root lies in (0, hi].
+        lo = 1e-12 * hi
+        if lo - 2.0 * mu * r(lo) >= 0.0:
+            return 0.0
+    return brentq(lambda lam: lam - 2.0 * mu * r(lam), lo, hi, xtol=1e-14 * hi,
                   rtol=4 * np.finfo(float).eps, maxiter=200)
 
 

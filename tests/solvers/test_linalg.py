@@ -54,3 +54,20 @@ def test_singular_system_is_reported():
     G = gram(A.tocsr()) + sp.csc_matrix(([1e-30], ([10], [10])), shape=(600, 600))
     with pytest.raises(SingularSystem):
         NormalSolver().factor(G.tocsc()).solve(np.ones(600))
+
+
+def test_prepared_structure_absorbs_cancellations_without_new_analysis():
+    """After prepare(A), Gram matrices whose entries cancel at an iterate reuse the analysis."""
+    rng = np.random.default_rng(4)
+    A = _random_A(6)
+    ns = NormalSolver()
+    ns.prepare(A)
+    for trial in range(3):
+        A2 = A.copy()
+        A2.data = A.data * rng.choice([-1.0, 1.0, 0.0], A.data.size, p=[0.45, 0.45, 0.1])
+        A2.data[A2.indptr[:-1]] += 1.0   # keep it well posed
+        G = gram(A2)
+        b = rng.standard_normal(A.shape[1])
+        y = ns.factor(G, 1e-6).solve(b)
+        np.testing.assert_allclose(G @ y + 1e-6 * y, b, rtol=1e-8, atol=1e-10)
+    assert ns.analyses == 1
