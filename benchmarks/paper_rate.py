@@ -255,7 +255,7 @@ def main(argv: list[str]) -> None:
     header = ["sigma", "AlgI it", "status", "NOTES it", "mu", "s_min", "pred rate", "pred it",
               "meas rate (info)", "||x-x*||", "s"]
     print(format_table(header, weight_scale(max_iter)))
-    print("# stopping rule: solve() defaults, ||eps|| <= 1e-12 max(1, ||W b||) (status 1) or "
+    print("# stopping rule: solve() defaults, ||eps|| <= 1e-12 max(1, ||W b||) (status 1) or the rate-aware step test "
           "||dx|| <= 1e-12 (1e-12 + ||x||) (status 2)")
 
     print(f"\n## 3. Descent failures on case30, sigma {SIGMA_REC}, {starts} random starts, "

@@ -32,4 +32,8 @@ def test_every_command_has_help(cmd):
 def test_crosscheck_table(capsys):
     assert main(["crosscheck", "case14", "--pmu", "1", "--iterations", "2"]) == 0
     out = capsys.readouterr().out
-    assert "tikhonov" in out and "trust-region" in out and "eq5-literal" in out
+    assert "trust-region" in out and "eq5-literal" in out
+    rows = [line.split() for line in out.splitlines() if line.startswith("tikhonov")]
+    assert {r[1] for r in rows} >= {"CLARABEL", "OSQP"}
+    # columns: formulation, solver, max abs dev, max rel dev: the QP matches (8) closely
+    assert all(float(r[3]) < 1e-8 for r in rows if r[1] in ("CLARABEL", "OSQP"))
