@@ -181,7 +181,8 @@ def time_refs(ref: dict, k: int) -> dict[str, list[float]]:
         out["LU"].append(timed(lambda: superlu(M))[1])
         out["QD"].append(timed(lambda: NormalFactor(G, lam))[1])
         out["reQD"].append(timed(lambda: ns.factor(G, lam))[1])
-    assert ns.analyses == 1, "the reference refactorization re-analysed the pattern"
+    # n <= 400 takes the dense Cholesky path (no symbolic analysis: analyses == 0)
+    assert ns.analyses <= 1, "the reference refactorization re-analysed the pattern"
     return out
 
 
