@@ -181,8 +181,7 @@ def time_refs(ref: dict, k: int) -> dict[str, list[float]]:
         out["LU"].append(timed(lambda: superlu(M))[1])
         out["QD"].append(timed(lambda: NormalFactor(G, lam))[1])
         out["reQD"].append(timed(lambda: ns.factor(G, lam))[1])
-    # n <= 400 takes the dense Cholesky path (no symbolic analysis: analyses == 0)
-    assert ns.analyses <= 1, "the reference refactorization re-analysed the pattern"
+    assert ns.analyses == 1, "the reference refactorization re-analysed the pattern"
     return out
 
 
@@ -233,6 +232,9 @@ def solve_setup_time(c: dict, reps: int = 3) -> float:
 
 def run_case(c: dict, repeat: int) -> list[dict]:
     net, ms = c["net"], c["ms"]
+    if 2 * net.n_bus <= 400:
+        raise SystemExit(f"{net.name}: n = {2 * net.n_bus} <= 400 takes the dense path; this "
+                         "benchmark measures the sparse factorization (use a larger case)")
     rows = {m: {"method": m, "total": [], "outside": [], "final": [], "iters": [],
                 "refs": {r: [] for r in REFS}, "rss": [], "res": None}
             for m in METHODS}
