@@ -29,7 +29,7 @@ from .solvers._linalg import SingularSystem, gram, superlu_pivots
 
 __all__ = ["estimate", "EstimationResult", "rank_deficiency"]
 
-_DENSE_RANK_LIMIT = 1500
+_DENSE_RANK_LIMIT = 600
 
 
 @dataclass(frozen=True)
@@ -50,7 +50,7 @@ class EstimationResult(SolveResult):
 def rank_deficiency(A, rtol: float = 1e-9) -> int | None:
     """Number of numerically zero singular values of the sparse ``A`` (m x n).
 
-    Dense SVD (singular values below ``rtol * s_max``) for ``n <= 1500``; otherwise the
+    Dense SVD (singular values below ``rtol * s_max``) for ``n <= 600``; otherwise the
     number of pivots of the sparse factorization of ``A^T A`` below ``rtol^2`` times the
     largest (an estimate; None if the factorization breaks down).
     """

@@ -3,7 +3,9 @@
 Every Gauss–Newton-type step solves ``(A^T A + lam I) y = A^T r`` with the sparse
 Jacobian ``A``.  The matrix is symmetric positive (semi)definite.
 
-* Small systems (``n <= 400``) use a dense Cholesky factorization.
+* Small systems (``n <= 400``) use a dense Cholesky factorization: a fixed size bound,
+  so memory and time still grow linearly with the network; every real case beyond
+  200 buses is factorized sparsely.
 * Larger ones use the LDL^T factorization of QDLDL (the ``qdldl`` package, OSQP's
   factorization).  A :class:`NormalSolver` keeps the symbolic analysis (AMD ordering,
   elimination tree) of the first matrix and only refactors numerically afterwards
