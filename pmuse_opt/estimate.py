@@ -30,6 +30,7 @@ from .solvers._linalg import SingularSystem, gram, superlu_pivots
 __all__ = ["estimate", "EstimationResult", "rank_deficiency"]
 
 _DENSE_RANK_LIMIT = 600
+_PIVOT_RTOL = 1e-13
 
 
 @dataclass(frozen=True)
@@ -51,8 +52,10 @@ def rank_deficiency(A, rtol: float = 1e-9) -> int | None:
     """Number of numerically zero singular values of the sparse ``A`` (m x n).
 
     Dense SVD (singular values below ``rtol * s_max``) for ``n <= 600``; otherwise the
-    number of pivots of the sparse factorization of ``A^T A`` below ``rtol^2`` times the
-    largest (an estimate; None if the factorization breaks down).
+    number of pivots of SuperLU's factorization of ``A^T A`` below ``1e-13`` times the
+    largest (an estimate; None if the factorization breaks down).  Measured on the SCADA
+    plan without a reference (one exact null direction): the null pivot is 1e-16–1e-15 of
+    the largest on case300, case1354pegase and case2869pegase, the next one 1e-9–1e-6.
     """
     r = _rank(A, rtol)
     return None if r is None else A.shape[1] - r
@@ -67,7 +70,7 @@ def _rank(A, rtol):
         d = superlu_pivots(gram(A))
     except SingularSystem:
         return None  # the factorization broke down: rank deficient, by an unknown amount
-    return int(np.sum(d > rtol**2 * d.max()))
+    return int(np.sum(d > _PIVOT_RTOL * d.max()))
 
 
 def estimate(net, measurements: MeasurementSet, *, method: str = "curvilinear", x0="flat",

@@ -74,3 +74,15 @@ def test_als_left_solve_is_twice_the_gauss_newton_step():
     A, eps = sp.csr_matrix(p.jacobian(x)).toarray(), p.residual(x)
     y_gn = np.linalg.lstsq(A, eps, rcond=None)[0]
     np.testing.assert_allclose(_half_solve(p, p.z0), x + 2 * y_gn, atol=1e-10)
+
+
+def test_rotation_null_direction_found_by_the_sparse_rank_estimate():
+    """n > 600 takes the sparse (SuperLU pivot) rank estimate: same verdicts as dense."""
+    net, pf = case_truth("case1354pegase")
+    ms = po.synthesize(net, pf.V, "scada")
+    with pytest.raises(po.NotObservableError) as exc:
+        po.estimate(net, ms, reference=None)
+    assert exc.value.deficiency == 1
+    res = po.estimate(net, ms)  # reference="auto" fixes the rotation
+    rot = np.exp(-1j * np.angle(pf.V[net.slack_index]))
+    np.testing.assert_allclose(res.V, pf.V * rot, atol=1e-8)
