@@ -106,10 +106,59 @@ class NormalSolver:
         n = A.shape[1]
         S = (P.T @ P + sp.identity(n, format="csc")).tocsc()
         S.sort_indices()
-        self._keys = np.repeat(np.arange(n, dtype=np.int64), np.diff(S.indptr)) * n + S.indices
-        self._indptr, self._indices = S.indptr.copy(), S.indices.copy()
+        keys = np.repeat(np.arange(n, dtype=np.int64), np.diff(S.indptr)) * n + S.indices
+        self._store(keys, S.indptr, S.indices)
         self._solver = qdldl.Solver(S)  # symbolic analysis on a positive definite matrix
         self.analyses += 1
+
+    def _store(self, keys, indptr, indices) -> None:
+        """Keep a pattern (sorted CSC) and the positions of its diagonal."""
+        n = indptr.size - 1
+        self._keys, self._indptr, self._indices = keys, indptr.copy(), indices.copy()
+        diag = np.arange(n, dtype=np.int64) * (n + 1)
+        pos = np.minimum(np.searchsorted(keys, diag), keys.size - 1)
+        if not np.array_equal(keys[pos], diag):
+            self._keys = None  # no full diagonal: never reuse this pattern
+            return
+        self._diag = pos
+        self._counts = np.diff(self._indptr)
+        col = np.repeat(np.arange(n, dtype=np.int64), self._counts)
+        up = self._indices <= col
+        self._upper = np.flatnonzero(up)
+        self._up_indices = self._indices[up]
+        self._up_indptr = np.searchsorted(col[up], np.arange(n + 1)).astype(np.int64)
+
+    def _scatter(self, M):
+        """``M``'s values in the stored pattern (None if ``M`` is not a sub-pattern).
+
+        Columns with as many entries as the stored pattern are copied directly (a
+        sub-pattern with the same count is the same pattern); only columns that lost
+        entries to cancellation are located by a search.
+        """
+        n = M.shape[0]
+        counts = np.diff(M.indptr)
+        if counts.size != self._counts.size or np.any(counts > self._counts):
+            return None
+        col = np.repeat(np.arange(n, dtype=np.int64), counts)
+        pos = self._indptr[col] + (np.arange(M.nnz) - M.indptr[col])
+        short_col = counts != self._counts
+        if short_col.any():
+            short = short_col[col]
+            sel = np.flatnonzero(short)
+            keys = col[sel] * n + M.indices[sel]
+            found = np.minimum(np.searchsorted(self._keys, keys), self._keys.size - 1)
+            if not np.array_equal(self._keys[found], keys):
+                return None
+            pos[sel] = found
+            full = ~short
+        else:
+            full = slice(None)
+        # verify the copied columns (cheap: one comparison per entry)
+        if not np.array_equal(self._indices[pos[full]], M.indices[full]):
+            return None
+        data = np.zeros(self._keys.size)
+        data[pos] = M.data
+        return data
 
     def factor(self, G, lam: float = 0.0):
         """Factor ``G + lam I``; returns an object with ``solve(rhs)``."""
@@ -119,23 +168,27 @@ class NormalSolver:
             return _DenseFactor(G, lam)
         import qdldl
 
-        M = sp.csc_matrix(G, copy=True)
-        if lam:
-            M = (M + lam * sp.identity(n, format="csc")).tocsc()
-        M.sort_indices()
-        keys = np.repeat(np.arange(n, dtype=np.int64), np.diff(M.indptr)) * n + M.indices
-        if self._keys is not None and keys.size <= self._keys.size:
-            pos = np.searchsorted(self._keys, keys)
-            pos = np.minimum(pos, self._keys.size - 1)
-            if np.array_equal(self._keys[pos], keys):
-                data = np.zeros(self._keys.size)
-                data[pos] = M.data
+        M = sp.csc_matrix(G)
+        if not M.has_sorted_indices:
+            M = M.copy()
+            M.sort_indices()
+        if self._keys is not None:
+            data = self._scatter(M)
+            if data is not None:
+                data[self._diag] += lam
                 M = sp.csc_matrix((data, self._indices, self._indptr), shape=(n, n))
+                # qdldl reads the upper triangle only: hand it over directly (no triu/sort)
+                U = sp.csc_matrix((data[self._upper], self._up_indices, self._up_indptr),
+                                  shape=(n, n))
                 try:
-                    self._solver.update(M)
+                    self._solver.update(U, upper=True)
                 except RuntimeError as exc:
                     raise SingularSystem(str(exc)) from None
                 return _SparseFactor(self._solver, M)
+        if lam:
+            M = (M + lam * sp.identity(n, format="csc")).tocsc()
+            M.sort_indices()
+        keys = np.repeat(np.arange(n, dtype=np.int64), np.diff(M.indptr)) * n + M.indices
         if self._keys is not None:  # a new pattern: analyse the union once more
             union = np.concatenate([self._keys, keys])
             union.sort(kind="stable")
@@ -147,7 +200,7 @@ class NormalSolver:
             indptr = np.searchsorted(cols, np.arange(n + 1)).astype(np.int64)
             M = sp.csc_matrix((data, rows, indptr), shape=(n, n))
             keys = union
-        self._keys, self._indptr, self._indices = keys, M.indptr.copy(), M.indices.copy()
+        self._store(keys, M.indptr, M.indices)
         self.analyses += 1
         try:
             self._solver = qdldl.Solver(M)
