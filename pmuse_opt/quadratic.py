@@ -145,20 +145,25 @@ class QuadraticModel:
             raise ModelError(f"triplet value {k} (row {int(rows[k])}) is not finite: {values[k]}")
         if labels and len(labels) != m:
             raise ModelError(f"`labels` must have one entry per form ({m}); got {len(labels)}")
-        # Symmetrise: (a, b, v) -> (a, b, v/2) + (b, a, v/2); then sum duplicates through
-        # the CSR form of the kron matrix (column a*(n+1)+b), which sorts and merges.
-        r2 = np.concatenate([rows, rows])
-        a2 = np.concatenate([a, b])
-        b2 = np.concatenate([b, a])
-        v2 = np.concatenate([values, values]) * 0.5
+        # Symmetrise exactly: sum every product on its unordered pair (lo, hi) first, then
+        # store M[lo, hi] = M[hi, lo] = sum / 2 (the diagonal once).  Summing the two
+        # mirrored halves separately would let rounding make M slightly non-symmetric.
         N1 = n + 1
-        K = sp.coo_matrix((v2, (r2, a2 * N1 + b2)), shape=(m, N1 * N1)).tocsr()
+        lo, hi = np.minimum(a, b), np.maximum(a, b)
+        K = sp.coo_matrix((values, (rows, lo * N1 + hi)), shape=(m, N1 * N1)).tocsr()
         K.sum_duplicates()
         K.eliminate_zeros()
         coo = K.tocoo()
-        cols = coo.col.astype(np.int64)
-        return cls(n=n, m=m, rows=coo.row.astype(np.int64), ia=cols // N1, ib=cols % N1,
-                   vals=coo.data.astype(float), labels=tuple(labels), b=target)
+        r, c = coo.row.astype(np.int64), coo.col.astype(np.int64)
+        ia, ib, v = c // N1, c % N1, coo.data.astype(float)
+        off = ia != ib
+        rows_s = np.concatenate([r, r[off]])
+        ia_s = np.concatenate([ia, ib[off]])
+        ib_s = np.concatenate([ib, ia[off]])
+        v_s = np.concatenate([np.where(off, 0.5 * v, v), 0.5 * v[off]])
+        order = np.lexsort((ib_s, ia_s, rows_s))
+        return cls(n=n, m=m, rows=rows_s[order], ia=ia_s[order], ib=ib_s[order],
+                   vals=v_s[order], labels=tuple(labels), b=target)
 
     @classmethod
     def from_dense(cls, forms, *, labels: Sequence[str] = (), target=None) -> "QuadraticModel":

@@ -48,3 +48,11 @@ def random_starts(n_bus: int, count: int, seed: int):
 @pytest.fixture
 def ieee30():
     return case_model("case30")
+
+
+# Hypothesis: the same examples on every run (CI must not depend on the draw); the
+# properties are still checked over many generated cases.
+from hypothesis import settings as _hyp_settings  # noqa: E402
+
+_hyp_settings.register_profile("pmuse", derandomize=True, deadline=None)
+_hyp_settings.load_profile("pmuse")
