@@ -22,8 +22,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 
-from pmuse_opt.scenarios.figures import (SQRT5, Fig7, classify, fig7_data,  # noqa: E402,F401
-                                         newton_raphson, plot_fig7)
+from pmuse_opt.scenarios.figures import fig7_data, plot_fig7  # noqa: E402
 
 run = fig7_data
 plot = plot_fig7

@@ -16,6 +16,7 @@ result is returned *with that status* in the result (reported, never silently ac
 
 from __future__ import annotations
 
+import abc
 import time
 import warnings
 from typing import Callable, ClassVar
@@ -47,7 +48,7 @@ TIGHT_OPTIONS: dict[str, dict] = {
 _REGISTRY: dict[str, type] = {}
 
 
-class Formulation:
+class Formulation(abc.ABC):
     """Base class: metadata, per-solver problems sharing one set of parameters.
 
     Subclasses set the class attributes and implement ``_objective_constraints()``
@@ -74,11 +75,13 @@ class Formulation:
         self._nsolves: dict[str, int] = {}
 
     # -------------------------------------------------------------- subclass hooks
-    def _objective_constraints(self):  # pragma: no cover - abstract
-        raise NotImplementedError
+    @abc.abstractmethod
+    def _objective_constraints(self):
+        """The cvxpy objective and constraints, written once over the Parameters."""
 
-    def twin(self, state):  # pragma: no cover - abstract
-        raise NotImplementedError
+    @abc.abstractmethod
+    def twin(self, state):
+        """The closed-form (or reference-solver) answer for ``state``."""
 
     # -------------------------------------------------------------- shared machinery
     @classmethod

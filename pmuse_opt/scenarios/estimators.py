@@ -91,10 +91,6 @@ class StreamRun:
         return np.linalg.norm(self.states[name] - truth, axis=1)
 
 
-def _concat(a: MeasurementSet, b: MeasurementSet) -> MeasurementSet:
-    return MeasurementSet.concat([a, b])
-
-
 def run_estimators(streams: Streams, *, names=ESTIMATORS, method: str = "paper",
                    monitor=None, monitor_bus: int = 12, max_iter: int = 300,
                    progress: bool = False) -> StreamRun:
@@ -130,7 +126,7 @@ def run_estimators(streams: Streams, *, names=ESTIMATORS, method: str = "paper",
     monitor = scenario_monitor(streams.scenario.rate) if monitor is None else monitor
 
     # Models built once; only targets and weights change from frame to frame.
-    full = _concat(scada, pmu)
+    full = MeasurementSet.concat([scada, pmu])
     model_full = build_model(net, full)
     w_scada, w_pmu = 1.0 / scada.sigma, 1.0 / pmu.sigma
     n_s = len(scada)
@@ -139,7 +135,7 @@ def run_estimators(streams: Streams, *, names=ESTIMATORS, method: str = "paper",
     hyb_rec = [{"kind": k, "bus": int(b), "value": 0.0, "sigma": float(np.median(scada.sigma))}
                for k in ("p_inj", "q_inj", "vm2") for b in non_pmu]
     hyb_pseudo = MeasurementSet.from_records(hyb_rec)
-    model_hyb = build_model(net, _concat(hyb_pseudo, pmu))
+    model_hyb = build_model(net, MeasurementSet.concat([hyb_pseudo, pmu]))
     w_hyb = np.concatenate([1.0 / hyb_pseudo.sigma, w_pmu])
     model_pmu = build_model(net, pmu)
     L = model_pmu.jacobian(np.append(net.flat_state(), 1.0))  # linear map, constant

@@ -197,7 +197,6 @@ class Step:
     damping: float = np.nan
     stalled: bool = False    # True: no decrease possible; x, eps are the old ones
     singular: bool = False   # True: the step's linear system was singular
-    extra: dict = field(default_factory=dict)
 
 
 def contraction(steps) -> float:

@@ -116,7 +116,7 @@ def solve_curvilinear(problem: Problem, *, tol, xtol, max_iter, callback=None,
             qy = problem.curvature(y)
             e1 = A @ y
             t, pred_cost = best_step_length(eps, e1, qy, t_max)
-            d, e2 = y, qy
+            d = y
             if correction:
                 c = F.solve(-(A.T @ qy))
                 dc = y + c
@@ -125,7 +125,7 @@ def solve_curvilinear(problem: Problem, *, tol, xtol, max_iter, callback=None,
                     e2c = problem.curvature(dc)
                     tc, pc = best_step_length(eps, e1c, e2c, t_max)
                     if pc < pred_cost:
-                        d, e1, e2, t, pred_cost = dc, e1c, e2c, tc, pc
+                        d, e1, t, pred_cost = dc, e1c, tc, pc
             if np.sqrt(cost2) - pred_cost <= 1e-14 * np.sqrt(cost2):
                 break  # the exact model predicts no decrease beyond rounding: converged
             if t > 0.0 and pred_cost < np.sqrt(cost2):

@@ -1,6 +1,5 @@
 """Reference series shared by the monitor tests (generated once per session)."""
 
-import numpy as np
 import pytest
 
 from pmuse_opt.monitor import mutual_information_lag

@@ -11,7 +11,6 @@ from pmuse_opt.monitor import (
     average_mutual_information,
     delay_embed,
     false_nearest_neighbours,
-    mutual_information_lag,
 )
 
 
