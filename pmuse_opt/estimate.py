@@ -36,6 +36,7 @@ from .errors import NotObservableError, SolverError
 from .measurements import MeasurementSet
 from .network import Network
 from .observability import check_observability as observability_check
+from .observability import observable_by_inertia
 from .solvers import CRITERIA, METHODS, SingularSystem, SolveResult, gram, solve, superlu_pivots
 
 __all__ = ["estimate", "EstimationResult", "rank_deficiency"]
@@ -124,7 +125,10 @@ def estimate(net, measurements: MeasurementSet, *, method: str | None = None, x0
         Check first that the measurements determine the state at ``x0``
         (:func:`pmuse_opt.check_observability`, with the reference fixed as here); raises
         :class:`NotObservableError` naming the unobservable buses, with the full report
-        as its ``report``.
+        as its ``report``.  A sufficient test comes first
+        (:func:`pmuse_opt.observability.observable_by_inertia`: the pivots of one
+        ``L D L^T`` factorization of the row-normalised gain matrix, whose analysis the
+        solve then reuses); the full check runs only when that test does not pass.
     **options
         Passed to :func:`pmuse_opt.solve` (``tol``, ``xtol``, ``max_iter``, ``callback``,
         ``fixed``, method options such as ``step="svd"``).
@@ -199,7 +203,9 @@ def estimate(net, measurements: MeasurementSet, *, method: str | None = None, x0
     if check_observability:
         if user_fixed:  # coordinates fixed by the caller: a rank test without them
             _check_rank(net, model, x, fixed, ref_msg)
-        else:
+        elif not observable_by_inertia(model, x, np.setdiff1d(np.arange(2 * N), fixed)
+                                       if fixed else None):
+            # not shown observable by one factorization: the full check decides and reports
             report = observability_check(net, measurements, x0=x,
                                          reference="slack" if fix else None, model=model,
                                          weak_std=None)

@@ -97,9 +97,11 @@ from scipy.sparse.csgraph import connected_components, maximum_bipartite_matchin
 from .build import build_model
 from .errors import ObservabilityError
 from .measurements import PHASOR_KINDS, MeasurementSet
+from .solvers import shared_normal
 
 __all__ = ["ObservabilityReport", "RestorationResult", "check_observability",
-           "restore_observability", "DENSE_MAX_COLUMNS", "WEIGHT_CAP"]
+           "observable_by_inertia", "restore_observability", "DENSE_MAX_COLUMNS",
+           "WEIGHT_CAP"]
 
 #: at most this many touched columns (and ``m * n <= 2e7``): dense SVD instead of Lanczos.
 DENSE_MAX_COLUMNS = 400
@@ -622,6 +624,53 @@ def check_observability(net, measurements: MeasurementSet, *, x0="flat", referen
         weak_truncated=truncated, smallest_singular_values=np.sort(num.sv),
         null_space=null_space,
         n_measurements=m, n_state=n, reference=ref, method=used, case=net.name)
+
+
+def observable_by_inertia(model, x0, free=None, *, cond_rtol: float = 1e-6) -> bool:
+    r"""A sufficient test of observability: one factorization, no eigenvalue iteration.
+
+    With ``J_n`` the row-normalised Jacobian at ``x0`` on the columns ``free`` (as in
+    :func:`check_observability`) and ``scale`` its largest squared column norm, True
+    means
+
+    .. math:: \lambda_{\min}(J_n^T J_n) > \mathrm{cond\_rtol} \cdot \mathrm{scale},
+
+    i.e. that :func:`check_observability` finds no null direction: ``G - tau I`` with
+    ``tau = cond_rtol * scale`` has only positive pivots in its ``L D L^T`` factor
+    (Sylvester's law of inertia; Cholesky for small dense systems).  False means "not
+    shown": run :func:`check_observability` for the answer and the report.  The
+    factorization's symbolic analysis is shared with the solvers
+    (:func:`pmuse_opt.solvers.shared_normal`), so a solve on ``model`` that follows
+    does not analyse the pattern again.
+    """
+    z = np.append(np.asarray(x0, dtype=float), 1.0)
+    J = model.jacobian(z, None if free is None else np.asarray(free, dtype=np.int64))
+    if J.nnz == 0:
+        return False
+    rows = np.repeat(np.arange(J.shape[0]), np.diff(J.indptr))
+    rn2 = np.bincount(rows, weights=J.data * J.data, minlength=J.shape[0])
+    d = np.where(rn2 > 0, 1.0 / np.where(rn2 > 0, rn2, 1.0), 0.0)
+    if J.shape[1] <= DENSE_MAX_COLUMNS:
+        Jd = J.toarray()
+        G = Jd.T @ (d[:, None] * Jd)
+        scale = float(np.max(np.diag(G)))
+        if not scale > 0:
+            return False
+        try:
+            np.linalg.cholesky(G - cond_rtol * scale * np.eye(G.shape[0]))
+        except np.linalg.LinAlgError:
+            return False
+        return True
+    normal = shared_normal(model, free)
+    if normal.plan is None:
+        normal.prepare(J)
+    if not normal.plan.matches(J):
+        return False
+    u = normal.plan.values(J.data, d)
+    scale = float(u[normal.plan.diag].max())
+    if not scale > 0:
+        return False
+    return normal.positive_definite(u, -cond_rtol * scale)
 
 
 # ---------------------------------------------------------------------------- restoration

@@ -20,6 +20,7 @@ PACKAGES = ("pmuse_opt", "formulations")
 #: module-name prefix -> layer; the longest matching prefix wins
 LAYERS = {
     "pmuse_opt.errors": 0,
+    "pmuse_opt.kernels": 1,         # numpy/numba only
     "pmuse_opt.network": 1,
     "pmuse_opt.measurements": 2,
     "pmuse_opt.quadratic": 2,

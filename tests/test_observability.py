@@ -269,3 +269,35 @@ def test_invalid_arguments_raise_observability_error():
         restore_observability(net, ms.subset(np.arange(10)), candidates="flows")
     with pytest.raises(ObservabilityError, match="sigma"):
         restore_observability(net, ms, sigma=0.0)
+
+
+@pytest.mark.parametrize("name, at", [("case30", "flat"), ("case30", "truth"),
+                                      ("case300", "truth"), ("case300", "flat")])
+def test_inertia_test_is_sufficient_and_sharp(name, at):
+    """observable_by_inertia against the dense SVD of the reference Jacobian.
+
+    True only where the reference's smallest eigenvalue of J_n^T J_n exceeds
+    1e-6 x scale (never on an unobservable pattern); and True wherever it exceeds that
+    threshold by 10x (the factorization decides every clear case).  case30 runs the
+    dense (Cholesky) branch, case300 the sparse LDL^T one.
+    """
+    from pmuse_opt.observability import observable_by_inertia
+
+    net, pf, patterns = random_patterns(name, 6, seed=21, paired=True)
+    full = po.synthesize(net, pf.V, "scada")
+    x = net.flat_state() if at == "flat" else pf.state
+    N = net.n_bus
+    seen = {True: 0, False: 0}
+    for ms in [full] + patterns:
+        J, free = reference_jacobian(net, ms, x, [N + net.slack_index])
+        rn = np.linalg.norm(J, axis=1)
+        Jn = J / np.where(rn > 0, rn, 1.0)[:, None]
+        G = Jn.T @ Jn
+        lam_min, scale = np.linalg.eigvalsh(G)[0], np.diag(G).max()
+        got = observable_by_inertia(po.build_model(net, ms), x, free)
+        if got:
+            assert lam_min > 1e-6 * scale * (1 - 1e-6)
+        if lam_min > 1e-5 * scale:
+            assert got
+        seen[bool(got)] += 1
+    assert seen[True] >= 1 and seen[False] >= 1

@@ -18,8 +18,8 @@ import scipy.sparse as sp
 from ..errors import SolverError
 from ..quadratic import QuadraticModel
 from ._core import History, Problem, SolveResult, STATUS_MESSAGES, convergence_order
-from ._linalg import (PRECISE_WEIGHT_RATIO, NormalFactor, NormalSolver, SingularSystem, gram,
-                      precise_rows, superlu_pivots)
+from ._linalg import (PRECISE_WEIGHT_RATIO, GainPlan, NormalFactor, NormalSolver, SingularSystem,
+                      gram, precise_rows, shared_normal, superlu_pivots)
 from .als import solve_als
 from .curvilinear import solve_curvilinear
 from .gauss_newton import solve_gauss_newton
@@ -32,7 +32,8 @@ from .scipy_ls import solve_scipy
 
 __all__ = ["solve", "METHODS", "CRITERIA", "SolveResult", "History", "Problem", "STATUS_MESSAGES",
            "convergence_order", "DEFAULT_MAX_ITER", "step_svd", "eq5_step_svd",
-           "NormalFactor", "NormalSolver", "SingularSystem", "gram", "superlu_pivots",
+           "GainPlan", "NormalFactor", "NormalSolver", "SingularSystem", "gram", "shared_normal",
+           "superlu_pivots",
            "precise_rows", "PRECISE_WEIGHT_RATIO"]
 
 #: name -> function(problem, *, tol, xtol, max_iter, callback, **options)

@@ -40,7 +40,7 @@ import numpy as np
 
 from ..errors import SolverError
 from ..quadratic import QuadraticModel
-from ._linalg import DampedSystem, NormalSolver, precise_rows, use_dense
+from ._linalg import DampedSystem, NormalSolver, precise_rows, shared_normal, use_dense
 
 __all__ = ["Problem", "History", "SolveResult", "Step", "run_iterations", "STATUS_MESSAGES",
            "convergence_order", "contraction", "check_termination", "gain_ratio",
@@ -154,8 +154,11 @@ class Problem:
         self.free = np.flatnonzero(mask)
         self.z0 = np.append(np.asarray(x0, dtype=float), 1.0)
         self._mu = None
-        self.normal = NormalSolver()  # keeps the symbolic analysis across iterations
         self.dense = use_dense(model.m, self.free.size)
+        # the products and the symbolic analysis, kept across iterations (and shared by
+        # every Problem on this model pattern with these free columns)
+        self.normal = (NormalSolver() if self.dense else
+                       shared_normal(model, None if fixed.size == 0 else self.free))
         self.precise = precise_rows(self.w)
 
     @property
@@ -187,10 +190,10 @@ class Problem:
     def system(self, A) -> DampedSystem:
         """The damped least-squares system (K1) at the Jacobian ``A`` of an iterate.
 
-        On the first sparse call the structural pattern of ``A^T A`` is analysed once
-        for the whole run (:meth:`NormalSolver.prepare`).
+        On the first sparse call the products ``A^T A`` are planned once for the whole
+        run on the Jacobian's fixed pattern (:meth:`NormalSolver.prepare`).
         """
-        if not self.dense and self.normal.analyses == 0 and not self.precise.any():
+        if not self.dense and self.normal.plan is None:
             self.normal.prepare(A)
         return DampedSystem(A, self.w, self.normal, self.precise)
 

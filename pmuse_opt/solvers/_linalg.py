@@ -47,14 +47,18 @@ residual exceeds ``1e-6`` of the right-hand side.
 
 from __future__ import annotations
 
+import weakref
+
 import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-__all__ = ["DampedSystem", "NormalFactor", "NormalSolver", "SingularSystem", "gram",
+from ..kernels.sparse import gram_plan, gram_values, sym_upper_matvec
+
+__all__ = ["DampedSystem", "GainPlan", "NormalFactor", "NormalSolver", "SingularSystem", "gram",
            "superlu_pivots", "use_dense", "DENSE_MAX_N", "DENSE_MAX_ENTRIES",
-           "PRECISE_WEIGHT_RATIO", "precise_rows"]
+           "PRECISE_WEIGHT_RATIO", "precise_rows", "shared_normal"]
 
 #: the dense path: at most this many unknowns ...
 DENSE_MAX_N = 400
@@ -132,6 +136,86 @@ class _SparseFactor:
         return _checked(self._solver.solve(rhs), self._M, rhs, "LDL^T")
 
 
+class GainPlan:
+    r"""The symbolic product ``A^T diag(d) A`` for one fixed CSR pattern of ``A``.
+
+    Built once per run (:meth:`NormalSolver.prepare`) from the Jacobian's pattern, which
+    does not change between iterates; :meth:`values` then gives the upper triangle of
+    ``A^T diag(d) A`` (CSC, the form QDLDL reads) in one compiled pass over the rows of
+    ``A`` (:func:`pmuse_opt.kernels.sparse.gram_values`): no symbolic work, no sort, no
+    cancelled entries, so the pattern handed to the factorization never changes.
+
+    Attributes
+    ----------
+    u_indptr, u_indices : ndarray of int64
+        The upper-triangular structural pattern of ``A^T A + I``; the diagonal is the
+        last entry of each column (``diag`` holds its positions).
+    """
+
+    def __init__(self, A: sp.csr_matrix):
+        if not A.has_sorted_indices:
+            raise ValueError("GainPlan needs a CSR matrix with sorted indices")
+        self.shape = A.shape
+        self.indptr = np.asarray(A.indptr, dtype=np.int64)
+        self._indices_ref = A.indices
+        self.indices = np.asarray(A.indices, dtype=np.int64)
+        self.u_indptr, self.u_indices, self.slots = gram_plan(self.indptr, self.indices,
+                                                              A.shape[1])
+        self.diag = self.u_indptr[1:] - 1
+        self.size = int(self.u_indptr[-1])
+
+    def matches(self, A) -> bool:
+        """True when the sparse ``A`` has exactly the pattern this plan was built for."""
+        if not sp.issparse(A) or A.format != "csr" or A.shape != self.shape:
+            return False
+        if A.indices is self._indices_ref:
+            return True
+        return (A.nnz == self.indices.size and np.array_equal(A.indptr, self.indptr)
+                and np.array_equal(A.indices, self.indices))
+
+    def values(self, data, d=None) -> np.ndarray:
+        """Upper-triangle values of ``A^T diag(d) A`` (``d`` default ones)."""
+        return gram_values(data, self.indptr, self.slots, self.size, d)
+
+    def upper(self, u) -> sp.csc_matrix:
+        """The upper triangle with values ``u`` as a CSC matrix (shares the pattern)."""
+        n = self.shape[1]
+        return sp.csc_matrix((u, self.u_indices, self.u_indptr), shape=(n, n))
+
+    def full(self, u) -> sp.csc_matrix:
+        """The symmetric matrix with upper triangle ``u`` (CSC, both triangles)."""
+        U = self.upper(u)
+        return (U + sp.triu(U, k=1, format="csc").T).tocsc()
+
+
+class _UpperFactor:
+    """QDLDL factor of a matrix given by its upper triangle; ``solve`` checks the residual.
+
+    The numeric factor lives in the (shared) QDLDL workspace of its :class:`NormalSolver`;
+    if another factorization overwrote it since, ``solve`` refactors this matrix first.
+    """
+
+    def __init__(self, normal: "NormalSolver", u):
+        self._normal, self._u = normal, u
+        self._generation = normal._generation
+
+    def solve(self, rhs):
+        rhs = np.asarray(rhs, dtype=float)
+        ns = self._normal
+        if ns._generation != self._generation:  # the workspace holds another matrix
+            ns._numeric(self._u)
+            self._generation = ns._generation
+        y = ns._plan_solver.solve(rhs)
+        if not np.all(np.isfinite(y)):
+            raise SingularSystem("non-finite solution")
+        p = ns.plan
+        r = sym_upper_matvec(p.u_indptr, p.u_indices, self._u, y) - rhs
+        nr = float(np.linalg.norm(r))
+        if nr > 1e-6 * max(float(np.linalg.norm(rhs)), 1e-300):
+            raise SingularSystem(f"LDL^T solution residual {nr:.1e}")
+        return y
+
+
 class NormalSolver:
     """Factorizations of ``G + lam I`` that reuse one symbolic analysis.
 
@@ -143,21 +227,82 @@ class NormalSolver:
         self._keys = None
         self._indptr = self._indices = None
         self._solver = None
+        self.plan = None        # GainPlan of the run's Jacobian pattern (prepare)
+        self._plan_solver = None
+        self._generation = 0    # numeric factorizations written into the plan's workspace
         self.analyses = 0       # symbolic analyses performed (1 in the common case)
         self.factorizations = 0
 
     def prepare(self, A) -> None:
-        """Analyse the structural pattern of ``A^T A + I`` for the fixed pattern of ``A``."""
+        """Plan the products for the fixed pattern of ``A`` (:class:`GainPlan`).
+
+        The symbolic analysis of the factorization follows at the first
+        :meth:`factor_upper`, on the first matrix itself.
+        """
+        self.plan = GainPlan(A)
+
+    def factor_upper(self, u, lam: float = 0.0):
+        """Factor the matrix of upper-triangle values ``u`` (pattern of :attr:`plan`) + ``lam I``.
+
+        ``u`` is not modified.  The first call analyses the pattern (AMD ordering,
+        elimination tree); later calls refactor numerically.
+        """
+        self.factorizations += 1
+        if lam:
+            u = u.copy()
+            u[self.plan.diag] += lam
+        self._numeric(u)
+        return _UpperFactor(self, u)
+
+    def _numeric(self, u) -> None:
+        """Factor ``u`` into the workspace (analysing the pattern on the first call)."""
         import qdldl
 
-        P = sp.csr_matrix((np.ones(A.nnz), A.indices, A.indptr), shape=A.shape)
-        n = A.shape[1]
-        S = (P.T @ P + sp.identity(n, format="csc")).tocsc()
-        S.sort_indices()
-        keys = np.repeat(np.arange(n, dtype=np.int64), np.diff(S.indptr)) * n + S.indices
-        self._store(keys, S.indptr, S.indices)
-        self._solver = qdldl.Solver(S)  # symbolic analysis on a positive definite matrix
-        self.analyses += 1
+        plan = self.plan
+        U = plan.upper(u)
+        self._generation += 1
+        if self._plan_solver is None:
+            self.analyses += 1
+            try:
+                self._plan_solver = qdldl.Solver(U, upper=True)
+            except RuntimeError as exc:
+                # keep an analysis for the next matrices: on the structural pattern + I
+                # (positive definite), then report this one as singular
+                ones = plan.values(np.ones(plan.indices.size))
+                ones[plan.diag] += 1.0
+                self._plan_solver = qdldl.Solver(plan.upper(ones), upper=True)
+                raise SingularSystem(str(exc)) from None
+        else:
+            try:
+                self._plan_solver.update(U, upper=True)
+            except RuntimeError as exc:
+                raise SingularSystem(str(exc)) from None
+
+    def positive_definite(self, u, lam: float = 0.0) -> bool:
+        """Whether ``U + lam I`` (upper values ``u``) is positive definite, by inertia.
+
+        Sylvester's law of inertia: the signs of the pivots ``D`` of ``L D L^T`` are the
+        signs of the eigenvalues.  The factor is backward stable for these nearly
+        definite matrices, so the answer is exact up to a perturbation of the order of
+        the rounding of ``||G||``.  A zero pivot counts as not definite.
+        """
+        try:
+            self.factor_upper(u, lam)
+        except SingularSystem:
+            return False
+        d = self._plan_solver.factors()[1]
+        return bool(np.all(d > 0))
+
+    def factor_rows(self, A, d=None, lam: float = 0.0):
+        """Factor ``A^T diag(d) A + lam I`` (``d`` default ones); ``solve(rhs)``.
+
+        Uses the plan when ``A`` has its pattern, else forms the product by scipy.
+        """
+        if self.plan is not None and self.plan.matches(A):
+            return self.factor_upper(self.plan.values(A.data, d), lam)
+        if d is not None:
+            A = sp.diags(np.sqrt(d)) @ A if sp.issparse(A) else np.sqrt(d)[:, None] * A
+        return self.factor(gram(A), lam)
 
     def _store(self, keys, indptr, indices) -> None:
         """Keep a pattern (sorted CSC) and the positions of its diagonal."""
@@ -263,6 +408,37 @@ def NormalFactor(G, lam: float = 0.0):
     return NormalSolver().factor(G, lam)
 
 
+#: id(model.rows) -> (weak reference to that array, {free columns: NormalSolver}); the
+#: ``rows`` array identifies a model's pattern and is shared by its ``with_target`` copies
+_SHARED: dict = {}
+
+
+def shared_normal(model, free=None) -> NormalSolver:
+    """The :class:`NormalSolver` of ``model``'s Jacobian on the columns ``free`` (default all).
+
+    One per model pattern and set of free columns, shared by every
+    :class:`~pmuse_opt.solvers.Problem` on the model and on its ``with_target`` copies
+    (a stream of frames, repeated solves, the observability pre-check of
+    :func:`pmuse_opt.estimate`): the products are planned and the factorization is
+    analysed once.  Sharing is safe: a factor whose workspace another solve overwrote
+    refactors itself before solving.  The entry goes when the model's arrays do.
+    """
+    key = b"" if free is None else np.asarray(free, dtype=np.int64).tobytes()
+    rows = model.rows
+    ident = id(rows)
+    entry = _SHARED.get(ident)
+    if entry is None or entry[0]() is not rows:
+        try:
+            ref = weakref.ref(rows, lambda _, ident=ident: _SHARED.pop(ident, None))
+        except TypeError:  # not weak-referenceable: no sharing
+            return NormalSolver()
+        entry = _SHARED[ident] = (ref, {})
+    ns = entry[1].get(key)
+    if ns is None:
+        ns = entry[1][key] = NormalSolver()
+    return ns
+
+
 def superlu_pivots(G) -> np.ndarray:
     """Absolute pivots of SuperLU's symmetric-mode factorization of ``G`` (rank estimate)."""
     try:
@@ -357,8 +533,17 @@ class DampedSystem:
         w = np.asarray(w, dtype=float)
         precise = precise_rows(w) if precise is None else np.asarray(precise, dtype=bool)
         self.precise = precise
+        plan = normal.plan if not self.dense and normal.plan is not None else None
+        if plan is not None and not plan.matches(A):
+            plan = None
+        self._plan, self._u, self._G = plan, None, None
         if not precise.any():
-            self.G = gram(A)
+            if plan is not None:  # the compiled product on the run's fixed pattern
+                self._u = plan.values(A.data)
+                diag = self._u[plan.diag]
+            else:
+                self._G = gram(A)
+                diag = self._G.diagonal()
         else:
             self.w_e = w[precise]
             self.gamma = float(np.median(w[~precise])) ** 2
@@ -367,15 +552,27 @@ class DampedSystem:
                 self.Je = A[precise] / self.w_e[:, None]
             else:
                 self.Je = sp.diags(1.0 / self.w_e) @ sp.csr_matrix(A)[np.flatnonzero(precise)]
-            self.G = gram(self.An) + self.gamma * gram(self.Je)
-            if sp.issparse(self.G):
-                self.G = sp.csc_matrix(self.G)
+            if plan is not None:  # A_n^T A_n + gamma J_e^T J_e = A^T diag(d) A
+                d = np.ones(A.shape[0])
+                d[precise] = self.gamma / self.w_e ** 2
+                self._G = plan.full(plan.values(A.data, d))
+            else:
+                self._G = gram(self.An) + self.gamma * gram(self.Je)
+                if sp.issparse(self._G):
+                    self._G = sp.csc_matrix(self._G)
             self.d = 1.0 / (self.w_e ** 2 - self.gamma)
             sq = (np.asarray(self.Je) ** 2 if self.dense else self.Je.multiply(self.Je))
             norms = np.sqrt(np.asarray(sq.sum(axis=1)).ravel())
             self.je_norm = float(norms.max()) if norms.size and norms.max() > 0 else 1.0
-        diag = self.G.diagonal()
+            diag = self._G.diagonal()
         self.scale = float(diag.max()) if diag.size and diag.max() > 0 else 1.0
+
+    @property
+    def G(self):
+        """``A^T A`` (normal path) or ``A_n^T A_n + gamma J_e^T J_e`` (augmented path)."""
+        if self._G is None:
+            self._G = self._plan.full(self._u)
+        return self._G
 
     @property
     def augmented(self) -> bool:
@@ -389,4 +586,6 @@ class DampedSystem:
         """
         if self.augmented:
             return _AugmentedStep(self, lam)
+        if self._u is not None:
+            return _NormalStep(self.A, self.normal.factor_upper(self._u, lam))
         return _NormalStep(self.A, self.normal.factor(self.G, lam))

@@ -66,8 +66,79 @@ def test_prepared_structure_absorbs_cancellations_without_new_analysis():
         A2 = A.copy()
         A2.data = A.data * rng.choice([-1.0, 1.0, 0.0], A.data.size, p=[0.45, 0.45, 0.1])
         A2.data[A2.indptr[:-1]] += 1.0   # keep it well posed
-        G = gram(A2)
+        G = (A2.T @ A2).toarray()        # scipy's product, dense: the reference
         b = rng.standard_normal(A.shape[1])
-        y = ns.factor(G, 1e-6).solve(b)
+        y = ns.factor_rows(A2, None, 1e-6).solve(b)
         np.testing.assert_allclose(G @ y + 1e-6 * y, b, rtol=1e-8, atol=1e-10)
-    assert ns.analyses == 1
+    assert ns.analyses == 1 and ns.factorizations == 3
+
+
+def test_gain_plan_values_equal_scipy_products():
+    """GainPlan: upper triangle of A^T diag(d) A against scipy, pattern structural."""
+    from pmuse_opt.kernels.sparse import sym_upper_matvec
+    from pmuse_opt.solvers._linalg import GainPlan
+
+    rng = np.random.default_rng(7)
+    A = _random_A(8, m=800, n=300, density=0.01)
+    plan = GainPlan(A)
+    P = sp.csr_matrix((np.ones(A.nnz), A.indices, A.indptr), shape=A.shape)
+    S = sp.triu((P.T @ P + sp.identity(A.shape[1])).tocsc()).tocsc()
+    S.sort_indices()
+    np.testing.assert_array_equal(plan.u_indptr, S.indptr)
+    np.testing.assert_array_equal(plan.u_indices, S.indices)
+    np.testing.assert_array_equal(plan.u_indices[plan.diag], np.arange(A.shape[1]))
+    d = rng.uniform(0.1, 3.0, A.shape[0])
+    A.data = rng.standard_normal(A.nnz)
+    A.data[::5] = 0.0
+    u = plan.values(A.data, d)
+    ref = (A.T @ sp.diags(d) @ A).toarray()
+    np.testing.assert_allclose(plan.upper(u).toarray(), np.triu(ref), rtol=1e-13, atol=1e-13)
+    np.testing.assert_allclose(plan.full(u).toarray(), ref, rtol=1e-13, atol=1e-13)
+    x = rng.standard_normal(A.shape[1])
+    np.testing.assert_allclose(sym_upper_matvec(plan.u_indptr, plan.u_indices, u, x), ref @ x,
+                               rtol=1e-12, atol=1e-12)
+    assert plan.matches(A) and not plan.matches(_random_A(9, m=800, n=300, density=0.01))
+
+
+def test_planned_factor_reports_singular_matrices():
+    A = _random_A(10).tolil()
+    A[:, 10] = 0.0
+    A = A.tocsr()
+    A.sort_indices()
+    ns = NormalSolver()
+    ns.prepare(A)
+    with pytest.raises(SingularSystem):
+        ns.factor_rows(A).solve(np.ones(600))
+    # the analysis survives: a damped matrix of the same pattern factors
+    y = ns.factor_rows(A, None, 1e-3).solve(np.ones(600))
+    G = (A.T @ A).toarray() + 1e-3 * np.eye(600)
+    np.testing.assert_allclose(G @ y, np.ones(600), rtol=1e-8)
+
+
+def test_shared_normal_is_one_per_pattern_and_interleaving_is_safe():
+    """Problems on one model (and its with_target copies) share one analysis; a factor whose
+    workspace another factorization overwrote still solves its own matrix."""
+    import pmuse_opt as po
+    from pmuse_opt.solvers import Problem, shared_normal
+
+    from ..conftest import case_truth
+
+    net, pf = case_truth("case300")
+    ms = po.synthesize(net, pf.V, "scada", sigma=0.01, rng=3)
+    model = po.build_model(net, ms)
+    x = net.flat_state()
+    p1 = Problem(model, 1.0 / ms.sigma, x, ())
+    p2 = Problem(model.with_target(model.b * 1.01), 2.0 / ms.sigma, x, ())
+    assert p1.normal is p2.normal is shared_normal(model)
+    assert Problem(model, 1.0 / ms.sigma, x, [5]).normal is not p1.normal
+    A1 = p1.jacobian(p1.z0[p1.free])
+    A2 = p2.jacobian(p2.z0[p2.free] * 1.1)
+    F1 = p1.system(A1).factor(1e-3)
+    F2 = p2.system(A2).factor(0.0)       # overwrites the shared numeric factor
+    r = np.random.default_rng(0).standard_normal(A1.shape[0])
+    for F, A, lam in ((F1, A1, 1e-3), (F2, A2, 0.0), (F1, A1, 1e-3)):
+        y = F.step(r)
+        G = (A.T @ A).toarray() + lam * np.eye(A.shape[1])
+        rhs = A.T @ r
+        np.testing.assert_allclose(G @ y, rhs, rtol=1e-8, atol=1e-8 * np.abs(rhs).max())
+    assert p1.normal.analyses == 1

@@ -234,7 +234,12 @@ def test_huber_newton_step_reaches_the_irls_estimate_in_fewer_iterations():
     np.testing.assert_allclose(runs["newton"].x, runs["irls"].x, atol=1e-9)
     assert runs["newton"].info["objective"] == pytest.approx(runs["irls"].info["objective"],
                                                              rel=1e-12)
-    assert runs["newton"].nit < runs["irls"].nit / 2
+    # the contraction of the last three steps (above rounding): Newton's once the inlier set
+    # has settled against IRLS's linear rate (measured: about 0.007 against 0.46)
+    tail = {k: r.history.step[1:][r.history.step[1:] > 1e-11][-4:] for k, r in runs.items()}
+    rate = {k: float(np.median(s[1:] / s[:-1])) for k, s in tail.items()}
+    assert rate["newton"] < 0.1 * rate["irls"]
+    assert runs["newton"].nit < runs["irls"].nit
 
 
 def test_huber_with_zero_injection_constraints():
