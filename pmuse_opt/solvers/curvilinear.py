@@ -27,9 +27,17 @@ iteration at ``x`` (``eps``, ``A`` at ``x``, damping ``lam >= 0``):
    region where ``t*`` is tiny for many iterations).
 4. *Acceptance and damping.*  The new point is accepted only if the true
    ``||eps(x + t* d)||`` is below ``||eps||`` — so ``||eps||`` never increases.
-   ``lam`` follows the gain ratio ``rho`` of the actual to the linearly predicted decrease
-   (``rho > 0.75``: ``lam /= 5``, ``rho < 0.25``: ``lam *= 2``, rejection: ``lam *= 4``);
-   ``lam`` starts at ``1e-12 max diag(A^T A)`` and is set to 0 below ``1e-14 max diag``.
+   ``lam`` follows the gain ratio ``rho`` of the actual decrease to the decrease that
+   the exact model (C1) predicts at ``t*`` (``rho > 0.75``: ``lam /= 5``,
+   ``rho < 0.25``: ``lam *= 2``, rejection: ``lam *= 4``); ``lam`` starts at
+   ``1e-12 max diag(A^T A)`` and is set to 0 below ``1e-14 max diag``.  Since (C1) is
+   exact along the line, ``rho`` is 1 up to rounding: the damping decays by 5x per
+   accepted step and only rejections and rounding raise it.  (Until 2026-12 the ratio
+   was taken against the *linear* prediction ``||eps - t* A d||``, which in a curved
+   valley under-predicts the decrease of a step whose length the quartic chose; the
+   damping then cycled back to ``1e-12 max diag`` every few steps and, on ill-conditioned
+   cases, crawled: case_ACTIVSg70k from flat took 26 iterations with exact data, 6 with
+   the exact ratio, ``benchmarks/activsg70k.py``.)
 
 5. *Precise meters.*  When no step decreases ``||eps||`` any more but some measurements
    are precise (constraints, see :mod:`._linalg`), the cost cannot resolve the last digits
@@ -142,7 +150,7 @@ def solve_curvilinear(problem: Problem, *, tol, xtol, max_iter, callback=None,
                 en = problem.residual(xn)
                 new2 = float(en @ en)
                 if new2 < cost2:
-                    rho = gain_ratio(cost2, new2, float(np.sum((eps - t * e1) ** 2)))
+                    rho = gain_ratio(cost2, new2, pred_cost ** 2)
                     if rho > 0.75:
                         st["lam"] /= 5.0
                     elif rho < 0.25:
