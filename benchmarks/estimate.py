@@ -20,11 +20,11 @@ sigma = 0.01 (seeded), flat start, ``check_observability=False``.  Per method:
   - ``LU ms``   — SuperLU, ``scipy.sparse.linalg.splu(G + lam I,
     permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0, options={"SymmetricMode": True})``,
     fresh (``G + lam I`` formed outside the timing);
-  - ``QD ms``   — QDLDL fresh: ``NormalFactor(G, lam)`` (a one-off ``NormalSolver``:
-    AMD ordering + elimination tree + numeric LDL^T, plus the pattern bookkeeping);
-  - ``reQD ms`` — QDLDL numeric refactorization with the analysis reused, which is what
-    the methods do from their second factorization on: ``ns = NormalSolver();
-    ns.factor(G, lam)`` once, then ``ns.factor(G, lam)`` timed (``qdldl.Solver.update``);
+  - ``QD ms``   — QDLDL fresh: ``qdldl.Solver(U, upper=True)`` on the upper triangle
+    ``U`` of ``G + lam I`` (AMD ordering + elimination tree + numeric LDL^T);
+  - ``reQD ms`` — QDLDL's numeric refactorization with the analysis reused,
+    ``solver.update(U, upper=True)``: what the methods call from their second
+    factorization on (the floor of one iteration);
 
   timed *between* the full runs so that all columns see the same machine load (runs
   alternate GN, refs, CV, refs, CV, refs, GN, ...; inside "refs" the three references
@@ -40,18 +40,18 @@ sigma = 0.01 (seeded), flat start, ``check_observability=False``.  Per method:
   from the ``Problem`` that ``solve`` builds).
 
 Then a split of one curvilinear iteration on the largest case (at the flat start and at the
-final iterate): Jacobian, A^T A, factorization (``problem.normal.factor``, a numeric
-refactorization: the ``Problem``'s ``NormalSolver`` is primed once before the timed
-repetitions, as in an iteration after the first), solves, model evaluations (residual and
-curvature), sparse mat-vecs, step-length quartic — medians of several; the SuperLU and
-QDLDL-fresh references are listed under the pieces (not part of the sum), and so is
-``normal.factor`` on a solver analysed at a nearby point (``x + 1e-3 N(0,1)``), which is
-what the runs meet: ``A^T A`` has entries that cancel exactly at some iterates (scipy
-drops them), so its pattern changes from iteration to iteration and ``NormalSolver``
-re-analyses the union (column ``anal/fact`` of the table counts this).
+final iterate): Jacobian, A^T A (``Problem.system``: the product planned once per run on
+the Jacobian's fixed pattern, :class:`pmuse_opt.solvers.GainPlan`), factorization
+(``system.factor``: the numeric update of the run's QDLDL analysis), the two steps (each
+``A^T r``, a solve and the residual check), model evaluations (residual and curvature),
+sparse mat-vecs, step-length quartic — medians of several; the SuperLU, QDLDL-fresh and
+QDLDL-update references of the same matrix are listed under the pieces (not part of the
+sum).  The planned pattern is structural, so it never changes between iterates (before
+2026-12-18 scipy's product dropped exactly cancelling entries and the pattern had to be
+patched or re-analysed).
 
-Nothing dense is formed (no ``toarray``; the factorization is sparse QDLDL LDL^T through
-``NormalSolver`` since n > 400).
+Nothing dense is formed (no ``toarray``; the factorization is sparse QDLDL LDL^T since
+n > 400).
 
 Run:  OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 PYTHONPATH=. .venv/bin/python \
           benchmarks/estimate.py [--cases case2869pegase ...] [--repeat 3]
@@ -82,7 +82,9 @@ import scipy.sparse.linalg as spla  # noqa: E402
 
 import pmuse_opt as po  # noqa: E402
 from pmuse_opt.solvers._core import Problem  # noqa: E402
-from pmuse_opt.solvers._linalg import NormalFactor, NormalSolver, gram  # noqa: E402
+import qdldl  # noqa: E402
+
+from pmuse_opt.solvers._linalg import gram  # noqa: E402
 from pmuse_opt.solvers.curvilinear import best_step_length  # noqa: E402
 
 CASES = ("case2869pegase", "case_ACTIVSg10k", "case13659pegase")
@@ -163,25 +165,27 @@ def superlu(M):
 
 
 def prepare_refs(G, lam) -> dict:
-    """What the three reference timings need, built outside the timing."""
+    """What the three reference timings need, built outside the timing: the matrix
+    ``G + lam I`` (CSC) and its upper triangle, and one QDLDL analysis of it."""
     n = G.shape[0]
     M = sp.csc_matrix(G, copy=True)
     if lam:
         M = (M + lam * sp.identity(n, format="csc")).tocsc()
-    ns = NormalSolver()
-    ns.factor(G, lam)  # symbolic analysis + first numeric factorization
-    return {"G": G, "lam": lam, "M": M, "ns": ns}
+    U = sp.triu(M, format="csc")
+    U.sort_indices()
+    return {"G": G, "lam": lam, "M": M, "U": U, "qd": qdldl.Solver(U, upper=True)}
 
 
 def time_refs(ref: dict, k: int) -> dict[str, list[float]]:
-    """``k`` alternating rounds of SuperLU fresh, QDLDL fresh, QDLDL refactorization."""
-    G, lam, M, ns = ref["G"], ref["lam"], ref["M"], ref["ns"]
+    """``k`` alternating rounds of SuperLU fresh, QDLDL fresh (analysis + numeric), and
+    QDLDL's numeric refactorization alone (``Solver.update`` on the upper triangle, the
+    call the methods make every iteration)."""
+    M, U, qd = ref["M"], ref["U"], ref["qd"]
     out = {r: [] for r in REFS}
     for _ in range(k):
         out["LU"].append(timed(lambda: superlu(M))[1])
-        out["QD"].append(timed(lambda: NormalFactor(G, lam))[1])
-        out["reQD"].append(timed(lambda: ns.factor(G, lam))[1])
-    assert ns.analyses == 1, "the reference refactorization re-analysed the pattern"
+        out["QD"].append(timed(lambda: qdldl.Solver(U, upper=True))[1])
+        out["reQD"].append(timed(lambda: qd.update(U, upper=True))[1])
     return out
 
 
@@ -291,48 +295,40 @@ def split_iteration(c: dict, x_start: np.ndarray, reps: int = 5, driver: bool = 
         return out
 
     z = prob.z_of(x)
-    G0 = gram(prob.jacobian(x))
-    s0 = float(G0.diagonal().max())
-    prob.normal.factor(G0, 1e-12 * s0)  # prime the analysis, as after a first iteration
-    x_near = x + 1e-3 * np.random.default_rng(7).standard_normal(x.size)
-    G_near = gram(prob.jacobian(x_near))
-    near_anal: list[int] = []
+    system0 = prob.system(prob.jacobian(x))
+    system0.factor(1e-12 * system0.scale)  # plan + analysis, as after a first iteration
+    analyses0 = prob.normal.analyses
     for _ in range(reps):
         # Jacobian: the model's part (called as Problem calls it) and the whole
         Jfree = None if prob.fixed.size == 0 else prob.free
         rec("jac: model.jacobian (part)", lambda: model.jacobian(z, Jfree))
         A = rec("jac: Problem.jacobian total", lambda: prob.jacobian(x))
-        G = rec("A^T A (gram)", lambda: gram(A))
-        g = rec("A^T eps", lambda: A.T @ eps)
-        scale = rec("diag max", lambda: float(G.diagonal().max()))
+        system = rec("A^T A (Problem.system: planned product + diag max)",
+                     lambda: prob.system(A))
+        scale = system.scale
         lam = 1e-12 * scale if 1e-12 * scale >= 1e-14 * scale else 0.0
-        F = rec("factorization (problem.normal.factor)", lambda: prob.normal.factor(G, lam))
-        y = rec("solve 1 (y)", lambda: F.solve(g))
+        F = rec("factorization (system.factor: QDLDL numeric update)",
+                lambda: system.factor(lam))
+        y = rec("step 1 (A^T eps, solve, residual check)", lambda: F.step(eps))
         qy = rec("model eval: curvature q(y)", lambda: prob.curvature(y))
         e1 = rec("A @ y", lambda: A @ y)
         rec("step length quartic", lambda: best_step_length(eps, e1, qy, 2.0))
-        rhs = rec("A^T q(y)", lambda: -(A.T @ qy))
-        cc = rec("solve 2 (correction c)", lambda: F.solve(rhs))
+        cc = rec("step 2 (correction c: A^T q, solve, check)", lambda: F.step(-qy))
         dc = y + cc
         rec("A @ (y+c)", lambda: A @ dc)
         rec("model eval: curvature q(y+c)", lambda: prob.curvature(dc))
         rec("model eval: residual at new point", lambda: prob.residual(x + dc))
-        # references (not part of the iteration)
-        M = (G + lam * sp.identity(G.shape[0], format="csc")).tocsc()
-        refs.setdefault("ref: SuperLU splu fresh", []).append(timed(lambda: superlu(M))[1])
-        refs.setdefault("ref: QDLDL fresh (NormalFactor)", []).append(
-            timed(lambda: NormalFactor(G, lam))[1])
-        # the runs' situation: the solver was analysed at another iterate, whose A^T A has
-        # other exactly-cancelling entries (scipy drops them), so G brings new keys
-        ns = NormalSolver()
-        ns.factor(G_near, lam)
-        refs.setdefault("normal.factor after a pattern change (primed at x + 1e-3 N(0,1))",
-                        []).append(timed(lambda: ns.factor(G, lam))[1])
-        near_anal.append(ns.analyses)
-    assert prob.normal.analyses == 1, "the split's normal.factor re-analysed the pattern"
+        # references (not part of the iteration): the same matrix G + lam I
+        G = system.G
+        ref = prepare_refs(G, lam)
+        refs.setdefault("ref: SuperLU splu fresh", []).append(timed(lambda: superlu(ref["M"]))[1])
+        refs.setdefault("ref: QDLDL fresh (analysis + numeric)", []).append(
+            timed(lambda: qdldl.Solver(ref["U"], upper=True))[1])
+        refs.setdefault("ref: QDLDL numeric refactorization (update)", []).append(
+            timed(lambda: ref["qd"].update(ref["U"], upper=True))[1])
+    assert prob.normal.analyses == analyses0, "the split's factorizations re-analysed the pattern"
     med = {k: float(np.median(v)) for k, v in parts.items()}
     med["_refs"] = {k: float(np.median(v)) for k, v in refs.items()}
-    med["_near"] = (G_near.nnz, sorted(set(near_anal)))
     # one real iteration of the method from the same point (driver's own timing)
     its, stall = [], []
     for _ in range(reps if driver else 2):
@@ -348,7 +344,7 @@ def split_iteration(c: dict, x_start: np.ndarray, reps: int = 5, driver: bool = 
     med["_n"] = prob.n_free
     med["_nnzA"] = A.nnz
     med["_nnzG"] = G.nnz
-    med["_nnzL"] = int(F._solver.factors()[0].nnz) if hasattr(F, "_solver") else -1
+    med["_nnzL"] = int(ref["qd"].factors()[0].nnz)
     return med
 
 
@@ -364,17 +360,14 @@ def print_split(name: str, where: str, med: dict, per_iter: float | None = None)
             for k in keys]
     rows.append(["sum of pieces", f"{1e3 * total:.1f}", "100 %"])
     it = med["_iteration"] if per_iter is None else per_iter
-    label = ("one solve(..., max_iter=1) iteration (driver timing; includes the symbolic "
-             "analysis of a fresh Problem)" if per_iter is None
+    label = ("one solve(..., max_iter=1) iteration (driver timing; the model's plan and "
+             "analysis are shared with the split above)" if per_iter is None
              else "median iteration of the full runs above")
     rows.append([label, f"{1e3 * it:.1f}", f"{100 * it / total:.0f} %"])
     for k, v in med["_refs"].items():
         rows.append([k, f"{1e3 * v:.1f}", f"iteration / ref = {it / v:.2f}" if k.startswith("ref:")
                      else f"{100 * v / total:.0f} % (not in sum)"])
     print(format_table(["piece", "ms (median)", "share of sum"], rows))
-    print(f"# pattern change row: nnz(A^T A) at the nearby point {med['_near'][0]} vs "
-          f"{med['_nnzG']} here; analyses of that solver after the timed call: "
-          f"{med['_near'][1]} (2 = the union re-analysis path, 1 = plain refactorization)")
     for dt, rej, status in med.get("_stall", []):
         print(f"# solve(method='curvilinear', max_iter=1) from this point: status {status}, "
               f"{rej} rejected trial steps (one factorization each), {1e3 * dt:.0f} ms "

@@ -70,7 +70,7 @@ def _gram_plan(indptr, indices, t_indptr, t_rows, t_pos, n):
         acc += L * (L + 1) // 2
     u_indptr = np.empty(n + 1, dtype=np.int64)
     u_indices = np.empty(n_pairs + n, dtype=np.int64)
-    slots = np.empty(n_pairs, dtype=np.int64)
+    slots = np.empty(n_pairs, dtype=np.int32)  # positions < 2^31 (checked by the caller)
     mark = np.full(n, -1, dtype=np.int64)
     pos = np.zeros(n, dtype=np.int64)
     q = 0
@@ -120,6 +120,9 @@ def gram_plan(indptr, indices, n):
     """
     indptr = np.asarray(indptr, dtype=np.int64)
     indices = np.asarray(indices, dtype=np.int64)
+    counts = np.diff(indptr)
+    if int(np.sum(counts * (counts + 1) // 2)) + int(n) >= 2 ** 31:
+        raise ValueError("gram_plan: the product has 2^31 entries or more (int32 slots)")
     t_indptr, t_rows, t_pos = _transpose(indptr, indices, int(n))
     return _gram_plan(indptr, indices, t_indptr, t_rows, t_pos, int(n))
 
