@@ -14,9 +14,11 @@ What the paper leaves open and this module fixes (all parameters of
 
 * **Bounded window.** Step 1 uses the last ``window`` samples of ``[tau_init, t]``
   (``window = 300``, 10 s at 30 Hz) and is recomputed every ``every`` samples (15: twice a second
-  at 30 Hz). One dimension costs about 1.5 ms, so the amortised cost per sample is about 0.1 ms
-  against the 33 ms between samples of a 30 Hz stream. Estimates start once ``window`` samples
-  exist since ``tau_init``.
+  at 30 Hz). One dimension costs about 0.6 ms (0.2 ms for the scenarios' 120-sample window:
+  the pairs of a window this short are compared directly, :mod:`pmuse_opt.kernels.monitor`,
+  about three times faster than the KD-tree of :func:`correlation_dimension`, with the same
+  counts), so the amortised cost per sample is about 0.04 ms against the 33 ms between samples
+  of a 30 Hz stream. Estimates start once ``window`` samples exist since ``tau_init``.
 * **Fixed scaling range.** The window is standardised (zero mean, unit variance) and ``D2`` is
   fitted on the fixed radius band ``radii = (0.2, 2.0)`` (11 log-spaced radii). The automatic
   range of :func:`correlation_dimension` picks a different band in every window and its jumps
@@ -43,7 +45,8 @@ What the paper leaves open and this module fixes (all parameters of
   alarm it is computed every ``every`` samples on the last ``window`` samples of
   ``[tau_init, t]`` once ``min_exponent_samples`` exist (Rosenstein's method,
   :func:`lyapunov_exponent`), in units of 1 / (unit of ``t``), half a stride out of phase with
-  the dimension so that no single sample pays for both (about 3 ms for the exponent).
+  the dimension so that no single sample pays for both (about 0.4 ms for the exponent, 0.2 ms
+  on 120 samples: nearest neighbours by direct comparison, the library's fit).
 * **Periods (Fig. 5).** The figure itself is not in the text; the text assigns "minor decrease
   for Period 3, moderate decrease for Period 2, significant decrease for Period 1" and steps 4–5
   assign a significant decrease to a positive exponent after an event and a minor one otherwise.
@@ -64,9 +67,10 @@ import numpy as np
 
 from pmuse_opt.errors import MonitorError
 
-from .dimension import _default_theiler, correlation_dimension
-from .embedding import _positive_int, mutual_information_lag
-from .lyapunov import lyapunov_exponent
+from ..kernels.monitor import far_pair_counts, nearest_outside, track_distances
+from .dimension import _default_theiler
+from .embedding import _positive_int, delay_embed, mutual_information_lag
+from .lyapunov import _auto_fit
 
 __all__ = ["scada_weight", "MonitorState", "SituationalAwareness"]
 
@@ -228,6 +232,7 @@ class SituationalAwareness:
         if not (np.isfinite(lo) and np.isfinite(hi) and 0 < lo < hi):
             raise MonitorError(f"`radii` must be (lo, hi) with 0 < lo < hi; got {radii!r}")
         self._radii = np.geomspace(float(lo), float(hi), 11)
+        self._log_radii = np.log(self._radii)
         self.z_threshold = _nonnegative_real(z_threshold, "z_threshold")
         self.min_change = _nonnegative_real(min_change, "min_change")
         self.persistence = _positive_int(persistence, "persistence")
@@ -269,25 +274,75 @@ class SituationalAwareness:
             self.theiler = _default_theiler(values, self.dim, self.lag)
 
     def _dimension_now(self, values: np.ndarray) -> float:
+        """Step 1 on the standardised window: ``D2`` fitted on the fixed radius band.
+
+        The value of :func:`~.dimension.correlation_dimension` with ``radii`` and
+        ``fit_range`` the band (NaN where it raises :class:`MonitorError`): the pairs of
+        delay vectors are counted directly (:func:`pmuse_opt.kernels.monitor.far_pair_counts`,
+        the same counts as its KD-tree on a window of ~100 vectors, without the tree), and
+        ``log C`` is fitted by the same ``numpy.polyfit``.
+        """
         std = float(np.std(values))
         if std == 0.0:
             return np.nan
         z = (values - values.mean()) / std
+        if z.size < 10:
+            return np.nan
         try:
-            res = correlation_dimension(z, dim=self.dim, lag=self.lag, theiler=self.theiler,
-                                        radii=self._radii,
-                                        fit_range=(self._radii[0], self._radii[-1]))
+            points = delay_embed(z, self.dim, self.lag)
         except MonitorError:
             return np.nan
-        return res.value
+        m, theiler = points.shape[0], self.theiler
+        if m < theiler + 10:
+            return np.nan
+        r = self._radii
+        counts = far_pair_counts(points, r, theiler)
+        n_allowed = (m - theiler) * (m - theiler - 1) // 2 if m > theiler + 1 else 0
+        csum = counts / n_allowed
+        use = counts > 0  # every radius lies in the fitted band
+        if np.count_nonzero(use) < 2:
+            return np.nan
+        u, v = self._log_radii[use], np.log(csum[use])
+        return float(np.polyfit(u, v, 1)[0])
 
     def _exponent_now(self, values: np.ndarray, times: np.ndarray) -> float:
+        """Step 3: the value of :func:`~.lyapunov.lyapunov_exponent` (default horizon, skip
+        and fit rule; NaN where it raises :class:`MonitorError`) on the window.
+
+        Rosenstein's curve ``y(k) = mean_i ln ||X_{i+k} - X_{j(i)+k}||`` with the nearest
+        neighbours ``j(i)`` outside the Theiler window found by direct comparison
+        (:func:`pmuse_opt.kernels.monitor.nearest_outside`) instead of a KD-tree, the
+        distances computed as numpy does (:func:`~pmuse_opt.kernels.monitor.track_distances`)
+        and their logarithms averaged by numpy; the fit is the library's.
+        """
         dt = float((times[-1] - times[0]) / (times.size - 1))
+        if values.size < 10 or not (np.isfinite(dt) and dt > 0):
+            return np.nan
         try:
-            return lyapunov_exponent(values, dim=self.dim, lag=self.lag, theiler=self.theiler,
-                                     dt=dt).value
+            points = delay_embed(values, self.dim, self.lag)
         except MonitorError:
             return np.nan
+        m, theiler = points.shape[0], self.theiler
+        horizon = min(max(20, 10 * theiler), m // 4)
+        if horizon < 2 or m - horizon < 2 * theiler + 3:
+            return np.nan
+        j = nearest_outside(points, m - horizon, theiler)
+        i = np.flatnonzero(j >= 0)
+        dist = track_distances(points, i, j[i], horizon)
+        if dist.size and dist.min() > 0:
+            y = np.log(dist).mean(axis=1) if i.size else np.full(horizon + 1, np.nan)
+        else:  # zero distances are left out of each step's mean
+            y = np.empty(horizon + 1)
+            for k in range(horizon + 1):
+                d = dist[k][dist[k] > 0]
+                y[k] = float(np.mean(np.log(d))) if d.size else np.nan
+        if np.any(~np.isfinite(y)):
+            return np.nan
+        skip = 1 if self.lag == 1 else self.lag
+        if skip >= horizon - 2:
+            return np.nan
+        _, _, slope, _ = _auto_fit(y, float(np.log(10.0)), skip)
+        return float(slope / dt)
 
     def _significant(self, d: float) -> bool:
         """Step 2: the robust z-score rule of the module docstring."""
@@ -322,13 +377,16 @@ class SituationalAwareness:
         -------
         MonitorState
         """
-        if isinstance(t, (bool, np.bool_)) or not isinstance(t, Real) or not np.isfinite(t):
-            raise MonitorError(f"`t` must be a finite real number; got {t!r}")
+        # plain finite floats (the common case) skip the abstract-type checks
+        if type(t) is not float or not math.isfinite(t):
+            if isinstance(t, (bool, np.bool_)) or not isinstance(t, Real) or not np.isfinite(t):
+                raise MonitorError(f"`t` must be a finite real number; got {t!r}")
         if t <= self._t_last:
             raise MonitorError(f"`t` must increase strictly; got {t} after {self._t_last}")
-        if isinstance(value, (bool, np.bool_)) or not isinstance(value, Real) \
-                or not np.isfinite(value):
-            raise MonitorError(f"`value` must be a finite real number; got {value!r}")
+        if type(value) is not float or not math.isfinite(value):
+            if isinstance(value, (bool, np.bool_)) or not isinstance(value, Real) \
+                    or not np.isfinite(value):
+                raise MonitorError(f"`value` must be a finite real number; got {value!r}")
         t = float(t)
         if self._count == 0:
             self._t_first = t
@@ -368,13 +426,13 @@ class SituationalAwareness:
 
         if not self._event:
             period, exponent_for_weight = 3, 0.0
-        elif np.isnan(self._exponent):
+        elif math.isnan(self._exponent):
             period, exponent_for_weight = 2, None
         elif self._exponent > 0:
             period, exponent_for_weight = 1, self._exponent
         else:
             period, exponent_for_weight = 3, self._exponent
-        age = t - (self._t_scada if not np.isnan(self._t_scada) else self._t_first)
+        age = t - (self._t_scada if not math.isnan(self._t_scada) else self._t_first)
         # scada_weight without re-validating its (already validated) parameters: 30 Hz budget
         rate = _decay_rate(exponent_for_weight, self.baseline_rate, self.pending_rate)
         weight = max(math.exp(-rate * age), self.min_weight)

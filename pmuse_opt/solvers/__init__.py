@@ -13,11 +13,12 @@ from functools import partial
 from typing import Callable
 
 import numpy as np
-import scipy.sparse as sp
 
 from ..errors import SolverError
 from ..quadratic import QuadraticModel
-from ._core import History, Problem, SolveResult, STATUS_MESSAGES, convergence_order
+from ._checks import nonneg_int, nonneg_number, real_vector
+from ._core import (STATIONARY_RTOL, STATUS_MESSAGES, History, Problem, SolveResult,
+                    convergence_order, verify_stationary)
 from ._linalg import (PRECISE_WEIGHT_RATIO, GainPlan, NormalFactor, NormalSolver, SingularSystem,
                       gram, precise_rows, shared_normal, superlu_pivots)
 from .als import solve_als
@@ -29,12 +30,14 @@ from .lm import solve_lm
 from .paper import solve_paper, step_svd
 from .paper_eq5 import eq5_step_svd, solve_paper_eq5
 from .scipy_ls import solve_scipy
+from .frames import FRAME_METHODS, FrameResult, FrameSolver
 
 __all__ = ["solve", "METHODS", "CRITERIA", "SolveResult", "History", "Problem", "STATUS_MESSAGES",
            "convergence_order", "DEFAULT_MAX_ITER", "step_svd", "eq5_step_svd",
            "GainPlan", "NormalFactor", "NormalSolver", "SingularSystem", "gram", "shared_normal",
            "superlu_pivots",
-           "precise_rows", "PRECISE_WEIGHT_RATIO"]
+           "precise_rows", "PRECISE_WEIGHT_RATIO", "FrameSolver", "FrameResult", "FRAME_METHODS",
+           "verify_stationary", "STATIONARY_RTOL"]
 
 #: name -> function(problem, *, tol, xtol, max_iter, callback, **options)
 METHODS: dict[str, Callable[..., SolveResult]] = {
@@ -114,7 +117,7 @@ def solve(model: QuadraticModel, x0, *, weights=None, method: str = "curvilinear
         raise SolverError(f"`method` must be one of {sorted(METHODS)}; got {method!r}")
     if b is not None:
         model = model.with_target(b)
-    x0 = _real_vector(x0, "x0")
+    x0 = real_vector(x0, "x0")
     if x0.shape != (model.n,):
         raise SolverError(f"`x0` must have shape ({model.n},) (the unknowns without the "
                           f"homogenising 1); got {x0.shape}")
@@ -123,11 +126,11 @@ def solve(model: QuadraticModel, x0, *, weights=None, method: str = "curvilinear
                           f"is {x0[np.flatnonzero(~np.isfinite(x0))[0]]}")
     if callback is not None and not callable(callback):
         raise SolverError(f"`callback` must be callable; got {type(callback).__name__}")
-    tol = None if tol is None else _nonneg_number(tol, "tol")
-    xtol = _nonneg_number(xtol, "xtol")
+    tol = None if tol is None else nonneg_number(tol, "tol")
+    xtol = nonneg_number(xtol, "xtol")
     if max_iter is None:
         max_iter = DEFAULT_MAX_ITER.get(method, 200)
-    max_iter = _nonneg_int(max_iter, "max_iter")
+    max_iter = nonneg_int(max_iter, "max_iter")
     problem = Problem(model, weights, x0, fixed)
     if tol is None:
         tol = 1e-12 * max(1.0, float(np.linalg.norm(problem.wb)))
@@ -146,48 +149,14 @@ def solve(model: QuadraticModel, x0, *, weights=None, method: str = "curvilinear
     return res
 
 
-#: a WLS point is stationary when ||A^T eps|| <= STATIONARY_RTOL ||A||_F ||eps||
-STATIONARY_RTOL = 1e-6
-
-
 def _check_stationary(problem: Problem, res: SolveResult) -> SolveResult:
-    """Status 2/3 claim a stationary point of ``||eps||``: verify it.
-
-    ``||A^T eps|| <= STATIONARY_RTOL ||A||_F ||eps||``, or a residual at rounding level
-    (``||eps|| <= 1e-8 max(1, ||W b||)``: a root).  With precise measurements (treated as
-    constraints, whose weighted residuals are rounding amplified by their weights) the
-    test is that the Gauss–Newton step from the point is negligible,
-    ``||y|| <= 1e-6 (1 + ||x||)`` (the cost cannot resolve finer: its precise rows carry
-    rounding times their weights; measured, curvilinear stops 5e-8 from Gauss–Newton's
-    point on case30 at sigma 0.1 with zero injections at 1e-10).  A method whose steps vanish elsewhere (ALS at a fixed
-    point of its map that is not a root) gets status -3 and ``success=False``.
-    """
-    xf = res.x[problem.free]
-    eps = problem.residual(xf)
+    """Status 2/3 claim a stationary point of ``||eps||``: verify it
+    (:func:`~._core.verify_stationary`); if not, status -3 and ``success=False``."""
+    ok, extra = verify_stationary(problem, res.x[problem.free])
     info = dict(res.info)
-    cost = float(np.linalg.norm(eps))
-    if cost <= 1e-8 * max(1.0, float(np.linalg.norm(problem.wb))):
-        return res
-    A = problem.jacobian(xf)
-    if problem.precise.any():
-        try:
-            system = problem.system(A)
-            try:
-                y = system.factor(0.0).step(eps)
-            except SingularSystem:  # rank deficient at the point: a tiny damping
-                y = system.factor(1e-10 * system.scale).step(eps)
-        except SingularSystem:
-            y = np.full(xf.shape, np.inf)   # no step can be computed: not verified
-        measure = float(np.linalg.norm(y))
-        info["gauss_newton_step"] = measure
-        ok = measure <= 1e-6 * (1.0 + float(np.linalg.norm(xf)))
-    else:
-        g = float(np.linalg.norm(A.T @ eps))
-        a_norm = float(np.sqrt(A.multiply(A).sum()) if sp.issparse(A) else np.linalg.norm(A))
-        info["gradient_norm"] = g
-        ok = g <= STATIONARY_RTOL * a_norm * cost
+    info.update(extra)
     if ok:
-        return dataclasses.replace(res, info=info)
+        return dataclasses.replace(res, info=info) if extra else res
     return dataclasses.replace(res, success=False, status=-3, message=STATUS_MESSAGES[-3],
                                info=info)
 
@@ -203,38 +172,8 @@ def _check_options(fn, options: dict, method: str) -> None:
                 raise SolverError(f"option `{name}` of method {method!r} must be True or False; "
                                   f"got {value!r}")
         elif isinstance(default, int):
-            _nonneg_int(value, name)
+            nonneg_int(value, name)
         elif isinstance(default, float):
-            _nonneg_number(value, name)
+            nonneg_number(value, name)
         elif isinstance(default, str) and not isinstance(value, str):
             raise SolverError(f"option `{name}` of method {method!r} must be a string; got {value!r}")
-
-
-def _real_vector(x, name: str) -> np.ndarray:
-    """``x`` as a real float vector; a complex or non-numeric array is refused."""
-    try:
-        arr = np.asarray(x)
-    except Exception:  # noqa: BLE001 - numpy raises assorted types on ragged input
-        raise SolverError(f"`{name}` must be an array of real numbers; got {type(x).__name__}") from None
-    if np.iscomplexobj(arr):
-        raise SolverError(f"`{name}` must be real; got a complex array (pass [Re V; Im V])")
-    if arr.dtype.kind not in "biuf":
-        raise SolverError(f"`{name}` must be an array of real numbers; got dtype {arr.dtype}")
-    return arr.astype(float)
-
-
-def _nonneg_number(v, name: str) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
-        raise SolverError(f"`{name}` must be a number >= 0; got {v!r}")
-    v = float(v)
-    if not (np.isfinite(v) and v >= 0):
-        raise SolverError(f"`{name}` must be a finite number >= 0; got {v}")
-    return v
-
-
-def _nonneg_int(v, name: str) -> int:
-    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
-        raise SolverError(f"`{name}` must be a non-negative integer; got {v!r}")
-    if not np.isfinite(v) or v < 0 or int(v) != v:
-        raise SolverError(f"`{name}` must be a non-negative integer; got {v!r}")
-    return int(v)

@@ -37,14 +37,16 @@ from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping
 
 import numpy as np
+import scipy.sparse as sp
 
 from ..errors import SolverError
 from ..quadratic import QuadraticModel
-from ._linalg import DampedSystem, NormalSolver, precise_rows, shared_normal, use_dense
+from ._linalg import (DampedSystem, NormalSolver, SingularSystem, precise_rows, shared_normal,
+                      use_dense)
 
 __all__ = ["Problem", "History", "SolveResult", "Step", "run_iterations", "STATUS_MESSAGES",
            "convergence_order", "contraction", "check_termination", "gain_ratio",
-           "make_result"]
+           "make_result", "verify_stationary", "STATIONARY_RTOL"]
 
 STATUS_MESSAGES = {
     1: "||eps|| <= tol",
@@ -366,3 +368,41 @@ def run_iterations(problem: Problem, step_fn: StepFn, *, tol: float, xtol: float
     info.update({k: np.asarray(v) for k, v in records.items()})
     return make_result(problem, x, status=status, nit=nit, cost=cost, history=history,
                        method=method, info=info)
+
+
+#: a WLS point is stationary when ||A^T eps|| <= STATIONARY_RTOL ||A||_F ||eps||
+STATIONARY_RTOL = 1e-6
+
+
+def verify_stationary(problem: Problem, xf: np.ndarray) -> tuple[bool, dict]:
+    """Whether the free coordinates ``xf`` are a stationary point of ``||eps||``.
+
+    ``||A^T eps|| <= STATIONARY_RTOL ||A||_F ||eps||``, or a residual at rounding level
+    (``||eps|| <= 1e-8 max(1, ||W b||)``: a root).  With precise measurements (treated as
+    constraints, whose weighted residuals are rounding amplified by their weights) the
+    test is that the Gauss–Newton step from the point is negligible,
+    ``||y|| <= 1e-6 (1 + ||x||)`` (the cost cannot resolve finer: its precise rows carry
+    rounding times their weights; measured, curvilinear stops 5e-8 from Gauss–Newton's
+    point on case30 at sigma 0.1 with zero injections at 1e-10).  Returns ``(ok, info)``
+    with ``gradient_norm`` or ``gauss_newton_step`` in ``info``.  A method whose steps
+    vanish elsewhere (ALS at a fixed point of its map that is not a root) fails it.
+    """
+    eps = problem.residual(xf)
+    cost = float(np.linalg.norm(eps))
+    if cost <= 1e-8 * max(1.0, float(np.linalg.norm(problem.wb))):
+        return True, {}
+    A = problem.jacobian(xf)
+    if problem.precise.any():
+        try:
+            system = problem.system(A)
+            try:
+                y = system.factor(0.0).step(eps)
+            except SingularSystem:  # rank deficient at the point: a tiny damping
+                y = system.factor(1e-10 * system.scale).step(eps)
+        except SingularSystem:
+            y = np.full(xf.shape, np.inf)   # no step can be computed: not verified
+        measure = float(np.linalg.norm(y))
+        return measure <= 1e-6 * (1.0 + float(np.linalg.norm(xf))), {"gauss_newton_step": measure}
+    g = float(np.linalg.norm(A.T @ eps))
+    a_norm = float(np.sqrt(A.multiply(A).sum()) if sp.issparse(A) else np.linalg.norm(A))
+    return g <= STATIONARY_RTOL * a_norm * cost, {"gradient_norm": g}

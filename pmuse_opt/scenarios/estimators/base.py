@@ -22,9 +22,10 @@ from typing import ClassVar
 import numpy as np
 
 from ...quadratic import QuadraticModel
+from ...solvers.frames import FRAME_METHODS, FrameSolver
 from ..streams import Streams
 
-__all__ = ["StreamSetup", "Frame", "FrameEstimate", "StreamEstimator"]
+__all__ = ["StreamSetup", "Frame", "FrameEstimate", "StreamEstimator", "frame_solver"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -44,6 +45,12 @@ class StreamSetup:
         nonlinear WLS problem at every frame.
     max_iter : int
         Iteration limit of that solver.
+    fast_frames : bool
+        Whether those estimators solve their frames with a
+        :class:`~pmuse_opt.solvers.frames.FrameSolver` (set up once, warm-started, the same
+        iterates as :func:`pmuse_opt.solve` to rounding) when ``method`` is one it runs
+        (``"curvilinear"``, ``"gauss-newton"``); otherwise, and always for Algorithm I,
+        :func:`pmuse_opt.solve` at every frame.
     """
 
     streams: Streams = field(repr=False)
@@ -52,6 +59,7 @@ class StreamSetup:
     w_pmu: np.ndarray = field(repr=False)
     method: str = "paper"
     max_iter: int = 300
+    fast_frames: bool = True
 
     @property
     def n_scada(self) -> int:
@@ -142,3 +150,12 @@ class StreamEstimator(ABC):
     @abstractmethod
     def update(self, frame: Frame) -> FrameEstimate:
         """The estimate at ``frame`` from :attr:`previous`, :attr:`scan_state` and the frame."""
+
+
+def frame_solver(setup: StreamSetup, model: QuadraticModel) -> FrameSolver | None:
+    """The :class:`~pmuse_opt.solvers.frames.FrameSolver` of ``model`` for the run's method,
+    or None when the frames go through :func:`pmuse_opt.solve` (``setup.fast_frames`` off,
+    or a method it does not run, e.g. Algorithm I)."""
+    if setup.fast_frames and setup.method in FRAME_METHODS:
+        return FrameSolver(model, method=setup.method, max_iter=setup.max_iter)
+    return None

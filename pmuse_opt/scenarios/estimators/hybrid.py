@@ -10,7 +10,9 @@ frame in the nonlinear WLS
 
     v_t = \arg\min_v \|W_h (h(v_s) - h(v))\|^2 + \|W_p (m_t - L v)\|^2,
 
-solved by the run's ``method`` from the previous frame's estimate.
+solved by the run's ``method`` from the previous frame's estimate (with ``"curvilinear"`` or
+``"gauss-newton"``, by one :class:`~pmuse_opt.solvers.frames.FrameSolver`, as
+:class:`~.proposed.Proposed`).
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ import numpy as np
 from ...build import build_model
 from ...measurements import MeasurementSet, measurement_values
 from ...solvers import solve
-from .base import Frame, FrameEstimate, StreamEstimator, StreamSetup
+from .base import Frame, FrameEstimate, StreamEstimator, StreamSetup, frame_solver
 
 __all__ = ["Hybrid"]
 
@@ -45,15 +47,22 @@ class Hybrid(StreamEstimator):
         self._model = build_model(net, MeasurementSet.concat([self._pseudo, pmu]))
         self._weights = np.concatenate([1.0 / self._pseudo.sigma, setup.w_pmu])
         self._pseudo_values = None
+        self._solver = frame_solver(setup, self._model)
+        self._target = np.empty(self._model.m)
 
     def on_scan(self, frame: Frame) -> None:
         v, n = self.scan_state, self._net.n_bus
         p = self._pseudo
         self._pseudo_values = measurement_values(self._net, v[:n] + 1j * v[n:], p.kind, p.bus,
                                                  p.branch, p.side)
+        self._target[:len(p)] = self._pseudo_values
 
     def update(self, frame: Frame) -> FrameEstimate:
-        target = np.concatenate([self._pseudo_values, frame.pmu_values])
-        r = solve(self._model.with_target(target), self.previous, weights=self._weights,
-                  method=self.setup.method, max_iter=self.setup.max_iter)
-        return FrameEstimate(r.x, r.nit, bool(r.success))
+        if self._solver is None:
+            target = np.concatenate([self._pseudo_values, frame.pmu_values])
+            r = solve(self._model.with_target(target), self.previous, weights=self._weights,
+                      method=self.setup.method, max_iter=self.setup.max_iter)
+            return FrameEstimate(r.x, r.nit, bool(r.success))
+        self._target[len(self._pseudo):] = frame.pmu_values
+        r = self._solver.solve(self.previous, self._target, self._weights)
+        return FrameEstimate(r.x, r.nit, r.success)

@@ -1,0 +1,563 @@
+r"""One warm-started weighted least-squares solve of a small quadratic model, compiled whole.
+
+The dense path of :class:`pmuse_opt.solvers.frames.FrameSolver`: a stream of frames solves
+the same model with new targets ``b`` and weights ``w`` from the previous frame's state, so
+everything symbolic is fixed once (triplets sorted by row, the Jacobian slots) and one call
+of :func:`solve_frame` runs every iteration of a frame without returning to Python.
+
+Notation as in :mod:`pmuse_opt.solvers._core`: ``z = (x; 1)``, ``x_f`` the free coordinates,
+
+* forms ``h_r(z) = sum_k v_k z_{a_k} z_{b_k}`` over the (symmetric) triplets of row ``r``;
+* residual ``eps = W b - W h(z)``; curvature ``q(y) = W h((y; 0))``;
+* Jacobian ``A[r, c] = w_r 2 sum_{k in slot(r, c)} v_k z_{b_k}`` on the fixed slots
+  ``(r, a)``, ``a`` free; gain ``G = A^T A`` accumulated row by row (``sum_r nnz_r^2``
+  products, not ``m n^2``) into a dense ``n_f x n_f`` array, factorized by LAPACK's
+  Cholesky (``numpy.linalg.cholesky``).
+
+Methods (``method`` code): ``0`` the curvilinear method of
+:mod:`pmuse_opt.solvers.curvilinear` (damped Gauss–Newton direction, geodesic correction,
+exact step length from the quartic ``||eps - t e_1 - t^2 e_2||^2``, gain-ratio damping), ``1``
+Gauss–Newton of :mod:`pmuse_opt.solvers.gauss_newton`, each with the same decisions in the
+same order; termination by the rule of :func:`pmuse_opt.solvers._core.check_termination`
+(contraction ``rho`` of :func:`~pmuse_opt.solvers._core.contraction`) and, for statuses 2
+and 3, the stationarity check of :func:`pmuse_opt.solve` (``||A^T eps|| <= 1e-6 ||A||_F
+||eps||`` unless ``||eps|| <= 1e-8 max(1, ||W b||)``; else status -3).  A singular normal
+matrix is reported as in the reference: the damped Cholesky fails, or the pivot ratio
+``min |L_jj| / max |L_jj| <= 1e-7``, or the solution is not finite.
+
+Index arrays are int64, values float64 (one compiled signature).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+__all__ = ["solve_frame", "frame_pattern", "prepare_frame", "linearize", "curvature",
+           "matvec", "rmatvec", "gram_dense", "best_step", "contraction", "STATUS_FALLBACK"]
+
+#: returned when the frame leaves the compiled path (the reference raises there)
+STATUS_FALLBACK = -99
+
+
+def frame_pattern(n, m, rows, ia, ib, vals, free):
+    """Fixed arrays of :func:`solve_frame` for a model's triplets and (ascending) free columns.
+
+    Returns ``(b_row_ptr, b_a, bt_ptr, bt_b, bt_v, j_pos, j_row_ptr, j_col, c_row_ptr, c_a,
+    c_b, c_v)``:
+
+    * the slots ``(r, a)`` of ``B(z)[r, a] = (M_r z)_a = sum_k v_k z_{b_k}`` (every ``a``,
+      the homogenising column included), row ``r`` holding ``b_row_ptr[r]:b_row_ptr[r+1]``,
+      slot ``s`` the terms ``bt_ptr[s]:bt_ptr[s+1]``; one pass over them gives both
+      ``h_r = sum_a z_a B[r, a]`` and the Jacobian ``2 B[r, a]``, ``a`` free;
+    * ``j_pos[s]``: the Jacobian entry of slot ``s`` (``-1`` if ``a`` is not free); the
+      Jacobian in CSR ``(j_row_ptr, j_col)`` over the free columns, ascending in each row;
+    * the curvature terms: ``h_r((y; 0)) = sum c_v y_{c_a} y_{c_b}`` over the unordered
+      pairs ``a <= b`` of free coordinates (``c_v = M_ab + M_ba``, or ``M_aa``), ``c_a``,
+      ``c_b`` their positions among the free coordinates.
+    """
+    rows = np.ascontiguousarray(rows, dtype=np.int64)
+    ia = np.ascontiguousarray(ia, dtype=np.int64)
+    ib = np.ascontiguousarray(ib, dtype=np.int64)
+    vals = np.ascontiguousarray(vals, dtype=np.float64)
+    free = np.ascontiguousarray(free, dtype=np.int64)
+    return _frame_pattern(int(n), int(m), rows, ia, ib, vals, free)
+
+
+@njit(cache=True)
+def _frame_pattern(n, m, rows, ia, ib, vals, free):
+    nt = rows.size
+    N1 = n + 1
+    pos = np.full(N1, -1, dtype=np.int64)
+    for j in range(free.size):
+        pos[free[j]] = j
+    # B slots: triplets sorted by (row, a, b)
+    key = np.empty(nt, dtype=np.int64)
+    for k in range(nt):
+        key[k] = (rows[k] * N1 + ia[k]) * N1 + ib[k]
+    o = np.argsort(key, kind="mergesort")
+    n_slots = 0
+    for i in range(nt):
+        if i == 0 or key[o[i]] // N1 != key[o[i - 1]] // N1:
+            n_slots += 1
+    b_row_ptr = np.zeros(m + 1, dtype=np.int64)
+    b_a = np.empty(n_slots, dtype=np.int64)
+    bt_ptr = np.zeros(n_slots + 1, dtype=np.int64)
+    bt_b = np.empty(nt, dtype=np.int64)
+    bt_v = np.empty(nt, dtype=np.float64)
+    j_pos = np.full(n_slots, -1, dtype=np.int64)
+    j_row_ptr = np.zeros(m + 1, dtype=np.int64)
+    s = -1
+    nj = 0
+    for i in range(nt):
+        k = o[i]
+        if i == 0 or key[k] // N1 != key[o[i - 1]] // N1:
+            s += 1
+            b_a[s] = ia[k]
+            b_row_ptr[rows[k] + 1] += 1
+            if pos[ia[k]] >= 0:
+                j_pos[s] = nj
+                nj += 1
+                j_row_ptr[rows[k] + 1] += 1
+        bt_b[i] = ib[k]
+        bt_v[i] = vals[k]
+        bt_ptr[s + 1] = i + 1
+    for r in range(m):
+        b_row_ptr[r + 1] += b_row_ptr[r]
+        j_row_ptr[r + 1] += j_row_ptr[r]
+    j_col = np.empty(nj, dtype=np.int64)
+    for s in range(n_slots):
+        if j_pos[s] >= 0:
+            j_col[j_pos[s]] = pos[b_a[s]]
+    # curvature: unordered pairs of free coordinates, values summed per (row, lo, hi)
+    ck = np.empty(nt, dtype=np.int64)
+    cv = np.empty(nt, dtype=np.float64)
+    nc = 0
+    for k in range(nt):
+        a, b = ia[k], ib[k]
+        if pos[a] >= 0 and pos[b] >= 0:
+            lo, hi = min(a, b), max(a, b)
+            ck[nc] = (rows[k] * N1 + lo) * N1 + hi
+            cv[nc] = vals[k]
+            nc += 1
+    ck = ck[:nc]
+    cv = cv[:nc]
+    oc = np.argsort(ck, kind="mergesort")
+    n_pairs = 0
+    for i in range(nc):
+        if i == 0 or ck[oc[i]] != ck[oc[i - 1]]:
+            n_pairs += 1
+    c_row_ptr = np.zeros(m + 1, dtype=np.int64)
+    c_a = np.empty(n_pairs, dtype=np.int64)
+    c_b = np.empty(n_pairs, dtype=np.int64)
+    c_v = np.zeros(n_pairs, dtype=np.float64)
+    q = -1
+    for i in range(nc):
+        kk = ck[oc[i]]
+        if i == 0 or kk != ck[oc[i - 1]]:
+            q += 1
+            r = kk // (N1 * N1)
+            c_a[q] = pos[(kk // N1) % N1]
+            c_b[q] = pos[kk % N1]
+            c_row_ptr[r + 1] += 1
+        c_v[q] += cv[oc[i]]
+    for r in range(m):
+        c_row_ptr[r + 1] += c_row_ptr[r]
+    return (b_row_ptr, b_a, bt_ptr, bt_b, bt_v, j_pos, j_row_ptr, j_col, c_row_ptr, c_a,
+            c_b, c_v)
+
+
+# ---------------------------------------------------------------------- pieces
+@njit(cache=True)
+def linearize(b_row_ptr, b_a, bt_ptr, bt_b, bt_v, j_pos, z, w, wb, eps, Jd):
+    """``eps = W b - W h(z)`` and the weighted Jacobian values ``Jd`` in one pass over
+    the slots of ``B(z)`` (``h_r = sum_a z_a B[r, a]``, ``A[r, a] = 2 w_r B[r, a]``)."""
+    m = b_row_ptr.size - 1
+    for r in range(m):
+        wr = w[r]
+        h = 0.0
+        for s in range(b_row_ptr[r], b_row_ptr[r + 1]):
+            acc = 0.0
+            for k in range(bt_ptr[s], bt_ptr[s + 1]):
+                acc += bt_v[k] * z[bt_b[k]]
+            h += z[b_a[s]] * acc
+            p = j_pos[s]
+            if p >= 0:
+                Jd[p] = 2.0 * wr * acc
+        eps[r] = wb[r] - wr * h
+
+
+@njit(cache=True)
+def curvature(c_row_ptr, c_a, c_b, c_v, y, w, out):
+    """``out = q(y) = W h((y; 0))`` for a step ``y`` on the free coordinates."""
+    m = c_row_ptr.size - 1
+    for r in range(m):
+        s = 0.0
+        for k in range(c_row_ptr[r], c_row_ptr[r + 1]):
+            s += c_v[k] * y[c_a[k]] * y[c_b[k]]
+        out[r] = w[r] * s
+
+
+@njit(cache=True)
+def gram_dense(j_row_ptr, j_col, Jd, G):
+    """``G = A^T A`` (full symmetric, dense); returns ``max diag G`` (1 if not positive)."""
+    nf = G.shape[0]
+    m = j_row_ptr.size - 1
+    G[:, :] = 0.0
+    for r in range(m):
+        s0, s1 = j_row_ptr[r], j_row_ptr[r + 1]
+        for p in range(s0, s1):
+            cp = j_col[p]
+            vp = Jd[p]
+            for q in range(p, s1):
+                G[cp, j_col[q]] += vp * Jd[q]
+    for i in range(nf):
+        for j in range(i + 1, nf):
+            G[j, i] = G[i, j]
+    scale = 0.0
+    for i in range(nf):
+        if G[i, i] > scale:
+            scale = G[i, i]
+    return scale if scale > 0.0 else 1.0
+
+
+@njit(cache=True)
+def matvec(j_row_ptr, j_col, Jd, y, out):
+    """``out = A y``."""
+    m = j_row_ptr.size - 1
+    for r in range(m):
+        s = 0.0
+        for p in range(j_row_ptr[r], j_row_ptr[r + 1]):
+            s += Jd[p] * y[j_col[p]]
+        out[r] = s
+
+
+@njit(cache=True)
+def rmatvec(j_row_ptr, j_col, Jd, r_, out):
+    """``out = A^T r``."""
+    m = j_row_ptr.size - 1
+    out[:] = 0.0
+    for r in range(m):
+        v = r_[r]
+        for p in range(j_row_ptr[r], j_row_ptr[r + 1]):
+            out[j_col[p]] += Jd[p] * v
+
+
+@njit(cache=True)
+def _dot(a, b):
+    s = 0.0
+    for i in range(a.size):
+        s += a[i] * b[i]
+    return s
+
+
+@njit(cache=True)
+def _factor(G, lam, diag):
+    """Cholesky factor ``L`` of ``G + lam I`` and a flag: 0 ok, 1 singular.
+
+    The damping is added to ``G``'s diagonal in place and the saved diagonal ``diag``
+    put back afterwards (``G`` is unchanged on return).
+    """
+    nf = G.shape[0]
+    for i in range(nf):
+        diag[i] = G[i, i]
+        G[i, i] = diag[i] + lam
+    ok = True
+    try:
+        L = np.linalg.cholesky(G)
+    except Exception:  # not positive definite (or not finite): singular
+        ok = False
+        L = G
+    for i in range(nf):
+        G[i, i] = diag[i]
+    if not ok:
+        return L, 1
+    dmin, dmax = np.inf, 0.0
+    for i in range(nf):
+        d = abs(L[i, i])
+        dmin = min(dmin, d)
+        dmax = max(dmax, d)
+    if not dmin > 1e-7 * dmax:  # pivot ratio (d^2) 1e-14, as the dense reference factor
+        return L, 1
+    return L, 0
+
+
+@njit(cache=True)
+def _cho_solve(L, rhs, out):
+    """``out = (L L^T)^{-1} rhs``; returns False if the solution is not finite."""
+    nf = rhs.size
+    for i in range(nf):
+        s = rhs[i]
+        for k in range(i):
+            s -= L[i, k] * out[k]
+        out[i] = s / L[i, i]
+    for i in range(nf - 1, -1, -1):
+        s = out[i]
+        for k in range(i + 1, nf):
+            s -= L[k, i] * out[k]
+        out[i] = s / L[i, i]
+    for i in range(nf):
+        if not np.isfinite(out[i]):
+            return False
+    return True
+
+
+@njit(cache=True)
+def _cubic_roots(a, b, c, d, out):
+    """Real roots of ``a t^3 + b t^2 + c t + d`` into ``out``; returns their count.
+
+    The rule of :func:`pmuse_opt.solvers.curvilinear._real_cubic_roots` (degenerate
+    leading coefficients, Cardano for one real root, the trigonometric form with one
+    Newton polish each for three).
+    """
+    if abs(a) <= 1e-300 or abs(a) < 1e-14 * max(abs(b), abs(c), abs(d)):
+        if abs(b) <= 1e-300:
+            if c != 0:
+                out[0] = -d / c
+                return 1
+            return 0
+        disc = c * c - 4 * b * d
+        if disc < 0:
+            return 0
+        sq = math.sqrt(disc)
+        out[0] = (-c + sq) / (2 * b)
+        out[1] = (-c - sq) / (2 * b)
+        return 2
+    b, c, d = b / a, c / a, d / a
+    p = c - b * b / 3.0
+    # math.pow: the rounding of Python's float ** (libm pow), so branches agree
+    q = 2 * math.pow(b, 3.0) / 27.0 - b * c / 3.0 + d
+    shift = -b / 3.0
+    disc = math.pow(q / 2, 2.0) + math.pow(p / 3, 3.0)
+    if disc > 0:
+        sq = math.sqrt(disc)
+        out[0] = np.cbrt(-q / 2 + sq) + np.cbrt(-q / 2 - sq) + shift
+        return 1
+    if p == 0:
+        out[0] = shift
+        return 1
+    r = 2 * math.sqrt(-p / 3)
+    phi = math.acos(min(max(3 * q / (p * r), -1.0), 1.0)) / 3
+    for k in range(3):
+        t = r * math.cos(phi - 2 * math.pi * k / 3) + shift
+        f = ((t + b) * t + c) * t + d
+        fp = (3 * t + 2 * b) * t + c
+        out[k] = t - f / fp if fp != 0 else t
+    return 3
+
+
+@njit(cache=True)
+def best_step(e0, e1, e2, t_max, roots):
+    """Global minimiser on ``[0, t_max]`` of ``||e0 - t e1 - t^2 e2||`` and its value
+    (:func:`pmuse_opt.solvers.curvilinear.best_step_length`: candidates 0, ``t_max``,
+    then the roots of the derivative in ``(0, t_max)``; the first smallest wins)."""
+    c0 = _dot(e0, e0)
+    c1 = -2.0 * _dot(e0, e1)
+    c2 = _dot(e1, e1) - 2.0 * _dot(e0, e2)
+    c3 = 2.0 * _dot(e1, e2)
+    c4 = _dot(e2, e2)
+    best_t = 0.0
+    best_v = c0
+    v = c0 + t_max * (c1 + t_max * (c2 + t_max * (c3 + t_max * c4)))
+    if v < best_v:
+        best_t, best_v = t_max, v
+    nr = _cubic_roots(4 * c4, 3 * c3, 2 * c2, c1, roots)
+    for i in range(nr):
+        t = roots[i]
+        if 0.0 < t < t_max:
+            v = c0 + t * (c1 + t * (c2 + t * (c3 + t * c4)))
+            if v < best_v:
+                best_t, best_v = t, v
+    return best_t, math.sqrt(max(best_v, 0.0))
+
+
+@njit(cache=True)
+def contraction(s0, s1, s2, s3, count):
+    """:func:`pmuse_opt.solvers._core.contraction` of the last four steps ``s0..s3``."""
+    if count < 4 or not (s0 > 0 and s1 > 0 and s2 > 0):
+        return 0.0
+    r1, r2, r3 = s1 / s0, s2 / s1, s3 / s2
+    med = max(min(r1, r2), min(max(r1, r2), r3))
+    return min(max(med, 0.0), 1.0 - 1e-6)
+
+
+@njit(cache=True)
+def _norm(v):
+    return math.sqrt(_dot(v, v))
+
+
+@njit(cache=True)
+def _set_free(z, free, x):
+    for j in range(free.size):
+        z[free[j]] = x[j]
+
+
+@njit(cache=True)
+def prepare_frame(x0, b, w, z, wb):
+    """Check a frame's inputs and fill ``z = (x0; 1)``, ``wb = w * b``.
+
+    Returns ``(code, ||wb||, min w, max w)``: ``code`` 0 when ``x0`` and ``b`` are finite
+    and every weight positive and finite; else 1 (``x0``), 2 (``b``) or 3 (``w``) for the
+    first argument that is not.
+    """
+    for i in range(x0.size):
+        if not np.isfinite(x0[i]):
+            return 1, 0.0, 0.0, 0.0
+        z[i] = x0[i]
+    z[x0.size] = 1.0
+    wmin, wmax, s = np.inf, 0.0, 0.0
+    for i in range(b.size):
+        if not np.isfinite(b[i]):
+            return 2, 0.0, 0.0, 0.0
+        wi = w[i]
+        if not (wi > 0.0 and wi < np.inf):
+            return 3, 0.0, 0.0, 0.0
+        wmin = min(wmin, wi)
+        wmax = max(wmax, wi)
+        v = wi * b[i]
+        wb[i] = v
+        s += v * v
+    return 0, math.sqrt(s), wmin, wmax
+
+
+# ---------------------------------------------------------------------- the solve
+@njit(cache=True)
+def solve_frame(method, z, free, wb, w, b_row_ptr, b_a, bt_ptr, bt_b, bt_v, j_pos, j_row_ptr,
+                j_col, c_row_ptr, c_a, c_b, c_v, tol, xtol, max_iter, lam0, alpha, t_max,
+                max_rejects, correction):
+    """Iterate from ``z = (x0; 1)`` to termination; ``z`` holds the final point on return.
+
+    Returns ``(status, nit, cost)`` with the status codes of
+    :data:`pmuse_opt.solvers.STATUS_MESSAGES`, or ``STATUS_FALLBACK`` when a correction
+    solve is not finite (where the reference raises).
+    """
+    m = wb.size
+    nf = free.size
+    nj = j_col.size
+    Jd = np.empty(nj)       # Jacobian at the iterate
+    Jn = np.empty(nj)       # ... at a trial point (swapped in when accepted)
+    G = np.empty((nf, nf))
+    gdiag = np.empty(nf)
+    eps = np.empty(m)
+    en = np.empty(m)
+    e1 = np.empty(m)
+    e1c = np.empty(m)
+    qy = np.empty(m)
+    e2c = np.empty(m)
+    g = np.empty(nf)
+    gc = np.empty(nf)
+    y = np.empty(nf)
+    c = np.empty(nf)
+    dc = np.empty(nf)
+    d = np.empty(nf)
+    xn = np.empty(nf)
+    x = np.empty(nf)
+    roots = np.empty(3)
+    for j in range(nf):
+        x[j] = z[free[j]]
+    linearize(b_row_ptr, b_a, bt_ptr, bt_b, bt_v, j_pos, z, w, wb, eps, Jd)
+    cost = _norm(eps)
+    xnorm = _norm(x)
+    st0 = st1 = st2 = st3 = 0.0
+    n_steps = 0
+    status = 99  # none yet
+    if not (np.isfinite(cost) and np.isfinite(xnorm)):
+        status = -1
+    elif cost <= tol:
+        status = 1
+    nit = 0
+    lam_state = -1.0  # "lam" not yet in the method's state
+    while status == 99 and nit < max_iter:
+        scale = gram_dense(j_row_ptr, j_col, Jd, G)
+        rmatvec(j_row_ptr, j_col, Jd, eps, g)
+        accepted = False
+        if method == 1:  # Gauss-Newton: the full step of the gain matrix
+            L, bad = _factor(G, 0.0, gdiag)
+            if bad or not _cho_solve(L, g, y):
+                status = -2
+                break
+            for j in range(nf):
+                xn[j] = x[j] + y[j]
+            _set_free(z, free, xn)
+            linearize(b_row_ptr, b_a, bt_ptr, bt_b, bt_v, j_pos, z, w, wb, en, Jn)
+            accepted = True
+        else:  # curvilinear
+            if lam_state < 0.0:
+                lam_state = lam0 * scale
+            cost2 = _dot(eps, eps)
+            sc = math.sqrt(cost2)
+            for _ in range(max_rejects):
+                lam = lam_state if lam_state >= 1e-14 * scale else 0.0
+                L, bad = _factor(G, lam, gdiag)
+                if bad or not _cho_solve(L, g, y):
+                    lam_state = max(4 * lam_state, 1e-10 * scale)
+                    continue
+                curvature(c_row_ptr, c_a, c_b, c_v, y, w, qy)
+                matvec(j_row_ptr, j_col, Jd, y, e1)
+                t, pred = best_step(eps, e1, qy, t_max, roots)
+                use_c = False
+                if correction:
+                    for r in range(m):
+                        e2c[r] = -qy[r]
+                    rmatvec(j_row_ptr, j_col, Jd, e2c, gc)
+                    if not _cho_solve(L, gc, c):
+                        return STATUS_FALLBACK, nit, cost
+                    for j in range(nf):
+                        dc[j] = y[j] + c[j]
+                    matvec(j_row_ptr, j_col, Jd, dc, e1c)
+                    if _norm(c) <= alpha * _norm(y) and _dot(eps, e1c) > 0:
+                        curvature(c_row_ptr, c_a, c_b, c_v, dc, w, e2c)
+                        tc, pc = best_step(eps, e1c, e2c, t_max, roots)
+                        if pc < pred:
+                            use_c = True
+                            t, pred = tc, pc
+                if use_c:
+                    for j in range(nf):
+                        d[j] = dc[j]
+                    for r in range(m):
+                        e1[r] = e1c[r]
+                else:
+                    for j in range(nf):
+                        d[j] = y[j]
+                if sc - pred <= 1e-14 * sc:
+                    break  # the exact model predicts no decrease beyond rounding
+                if t > 0.0 and pred < sc:
+                    for j in range(nf):
+                        xn[j] = x[j] + t * d[j]
+                    _set_free(z, free, xn)
+                    linearize(b_row_ptr, b_a, bt_ptr, bt_b, bt_v, j_pos, z, w, wb, en, Jn)
+                    new2 = _dot(en, en)
+                    if new2 < cost2:
+                        lin2 = 0.0
+                        for r in range(m):
+                            u = eps[r] - t * e1[r]
+                            lin2 += u * u
+                        pred_dec = cost2 - lin2
+                        rho = (cost2 - new2) / pred_dec if pred_dec > 0 else 0.0
+                        if rho > 0.75:
+                            lam_state /= 5.0
+                        elif rho < 0.25:
+                            lam_state = max(2 * lam_state, 1e-12 * scale)
+                        accepted = True
+                        break
+                if _norm(d) <= 1e-14 * (1.0 + _norm(x)):
+                    break  # rounding level: no representable step decreases ||eps||
+                lam_state = max(4 * lam_state, 1e-10 * scale)
+            if not accepted:
+                status = 3
+                break
+        # an accepted step: the driver's bookkeeping and termination test
+        step2 = 0.0
+        for j in range(nf):
+            u = xn[j] - x[j]
+            step2 += u * u
+            x[j] = xn[j]
+        for r in range(m):
+            eps[r] = en[r]
+        Jd, Jn = Jn, Jd
+        step_norm = math.sqrt(step2)
+        cost = _norm(eps)
+        nit += 1
+        st0, st1, st2, st3 = st1, st2, st3, step_norm
+        n_steps += 1
+        xnorm = _norm(x)
+        rho_c = contraction(st0, st1, st2, st3, n_steps)
+        if not (np.isfinite(cost) and np.isfinite(xnorm)):
+            status = -1
+        elif cost <= tol:
+            status = 1
+        elif step_norm / (1.0 - rho_c) <= xtol * (xtol + xnorm):
+            status = 2
+    if status == 99:
+        status = 0
+    _set_free(z, free, x)
+    if status == 2 or status == 3:
+        # the stationarity check of pmuse_opt.solve at the returned point; eps and Jd
+        # are those of x (a rejected trial only wrote en and Jn)
+        if not cost <= 1e-8 * max(1.0, _norm(wb)):
+            rmatvec(j_row_ptr, j_col, Jd, eps, g)
+            if not _norm(g) <= 1e-6 * _norm(Jd) * cost:
+                status = -3
+    return status, nit, cost

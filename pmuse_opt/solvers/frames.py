@@ -1,0 +1,392 @@
+r"""Warm-started solves of one model over a stream of frames: :class:`FrameSolver`.
+
+A stream (PMU frames at 30 Hz, the monitor's weight on an old SCADA scan) solves the same
+weighted least-squares problem
+
+.. math:: x_k = \arg\min_x \|W_k (b_k - \tilde A (z \otimes z))\|_2, \qquad z = (x; 1),
+
+at every frame ``k``, with new targets ``b_k`` and weights ``W_k`` and the previous frame's
+estimate as the start.  The forms ``\tilde A`` do not change, so everything symbolic is
+done once, when the solver is built; a frame only receives ``(x_{k-1}, b_k, w_k)``.
+
+* **Dense path** (:func:`~._linalg.use_dense` of the model: up to 400 free unknowns, e.g.
+  IEEE 30): the triplets sorted by row and the Jacobian slots are fixed at construction
+  (:func:`pmuse_opt.kernels.frames.frame_pattern`), and each frame is one compiled call
+  (:func:`pmuse_opt.kernels.frames.solve_frame`) running every iteration: the Jacobian on
+  its slots, ``A^T A`` accumulated row by row, LAPACK's Cholesky of the damped gain, the
+  steps, the termination test and the stationarity check, with no Python object per
+  iteration.
+* **Sparse path** (larger models, e.g. case2869pegase): the same iteration driven from
+  Python around the sparse factorization: the residual and Jacobian in one pass, the
+  curvature and the products by the same compiled kernels on the fixed patterns, ``A^T A``
+  planned once (:class:`~._linalg.GainPlan`) and the gain matrix analysed at the first
+  factorization and refactored numerically afterwards
+  (:meth:`~._linalg.NormalSolver.factor_upper`, with the reference's residual check).
+* **General path**, for a frame with *precise* measurements (weights above
+  :data:`~._linalg.PRECISE_WEIGHT_RATIO` times the median, solved as constraints, eq. K2
+  of :mod:`._linalg`): the method's own implementation on a :class:`~._core.Problem` of
+  the model with the frame's targets.
+
+Methods: ``"curvilinear"`` (:mod:`.curvilinear`, with its options ``lam0``, ``alpha``,
+``t_max``, ``max_rejects``, ``correction``) and ``"gauss-newton"`` (:mod:`.gauss_newton`).
+The dense and sparse paths make the same decisions in the same order as those modules,
+so their iterates are theirs up to rounding (``tests/solvers/test_frames.py`` compares
+every frame of a stream with :func:`pmuse_opt.solve` from the same start: same statuses
+and iteration counts, states within 1e-10).  Termination is :func:`pmuse_opt.solve`'s: the
+statuses of :data:`~._core.STATUS_MESSAGES` with the same ``tol`` / ``xtol`` meaning
+(:func:`~._core.check_termination`), and for statuses 2 and 3 the stationarity check
+(``||A^T eps|| <= 1e-6 ||A||_F ||eps||`` unless ``||eps||`` is at rounding level; else
+status -3).  A frame that does not converge is reported with ``success=False``, its
+state the last iterate.  Algorithm I (``"paper"``) is not offered: its damping
+``||W \tilde A||_2`` depends on the weights of each frame; use :func:`pmuse_opt.solve`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+import scipy.sparse as sp
+
+from ..errors import SolverError
+from ..kernels import frames as kf
+from ..kernels.frames import STATUS_FALLBACK, frame_pattern, prepare_frame, solve_frame
+from ..quadratic import QuadraticModel
+from ._checks import nonneg_int, nonneg_number, real_vector
+from ._core import STATIONARY_RTOL, STATUS_MESSAGES, Problem, verify_stationary
+from ._linalg import (PRECISE_WEIGHT_RATIO, NormalSolver, SingularSystem, precise_rows,
+                      use_dense)
+from .curvilinear import solve_curvilinear
+from .gauss_newton import solve_gauss_newton
+
+__all__ = ["FrameSolver", "FrameResult", "FRAME_METHODS"]
+
+#: the methods a :class:`FrameSolver` runs -> (compiled method code, reference function)
+FRAME_METHODS = {"curvilinear": (0, solve_curvilinear), "gauss-newton": (1, solve_gauss_newton)}
+
+_CURVILINEAR_OPTIONS = {"lam0": 1e-12, "alpha": 0.75, "t_max": 2.0, "max_rejects": 40,
+                        "correction": True}
+
+
+@dataclass(frozen=True, eq=False, slots=True)
+class FrameResult:
+    """One frame's answer.
+
+    Attributes
+    ----------
+    x : ndarray
+        The unknowns (length ``n``, fixed coordinates at their start values).
+    success : bool
+        ``status in (1, 2, 3)`` (and the stationarity check passed).
+    status : int
+        A code of :data:`~._core.STATUS_MESSAGES`.
+    nit : int
+        Accepted iterations.
+    cost : float
+        ``||eps||`` at ``x``.
+    dense : bool
+        Whether the compiled dense path solved the frame (False: the sparse or the
+        general path).
+    """
+
+    x: np.ndarray
+    success: bool
+    status: int
+    nit: int
+    cost: float
+    dense: bool
+
+    @property
+    def message(self) -> str:
+        return STATUS_MESSAGES[self.status]
+
+
+class FrameSolver:
+    """Solve one :class:`~pmuse_opt.QuadraticModel` for a stream of targets and weights.
+
+    Parameters
+    ----------
+    model : QuadraticModel
+        The forms; its targets ``model.b`` are not used (every frame passes its own).
+    method : str
+        ``"curvilinear"`` (default) or ``"gauss-newton"`` (:data:`FRAME_METHODS`).
+    fixed : sequence of int
+        Coordinates kept at their start values in every frame.
+    xtol : float
+        As in :func:`pmuse_opt.solve`.
+    max_iter : int
+        Iteration limit per frame (default 200, as :func:`pmuse_opt.solve`).
+    **options
+        Options of the curvilinear method (``lam0``, ``alpha``, ``t_max``,
+        ``max_rejects``, ``correction``).
+
+    Attributes
+    ----------
+    dense : bool
+        Whether frames take the compiled dense path (else the sparse one; frames with
+        precise weights take the general path).
+    frames, dense_frames : int
+        Frames solved, and of them by the dense path.
+    """
+
+    def __init__(self, model: QuadraticModel, *, method: str = "curvilinear", fixed=(),
+                 xtol: float = 1e-12, max_iter: int = 200, **options):
+        if not isinstance(model, QuadraticModel):
+            raise SolverError(f"`model` must be a QuadraticModel; got {type(model).__name__}")
+        if not isinstance(method, str) or method not in FRAME_METHODS:
+            raise SolverError(f"`method` must be one of {sorted(FRAME_METHODS)} (Algorithm I "
+                              f"and the others: pmuse_opt.solve); got {method!r}")
+        self.method = method
+        self._code, self._reference = FRAME_METHODS[method]
+        allowed = _CURVILINEAR_OPTIONS if method == "curvilinear" else {}
+        unknown = sorted(set(options) - set(allowed))
+        if unknown:
+            raise SolverError(f"method {method!r} does not take option(s) {unknown}; it takes "
+                              f"{sorted(allowed) or 'no options'}")
+        opts = {**allowed, **options}
+        if method == "curvilinear":
+            for name in ("lam0", "alpha", "t_max"):
+                opts[name] = nonneg_number(opts[name], name)
+            if not isinstance(opts["correction"], (bool, np.bool_)):
+                raise SolverError(f"option `correction` must be True or False; got "
+                                  f"{opts['correction']!r}")
+            opts["max_rejects"] = nonneg_int(opts["max_rejects"], "max_rejects")
+            if not opts["t_max"] > 0 or opts["max_rejects"] < 1:
+                raise SolverError(f"curvilinear needs t_max > 0 and max_rejects >= 1; got "
+                                  f"t_max={opts['t_max']}, max_rejects={opts['max_rejects']}")
+        self._options = opts
+        self.xtol = nonneg_number(xtol, "xtol")
+        self.max_iter = nonneg_int(max_iter, "max_iter")
+        self.model = model
+        # validates `fixed` exactly as solve() does
+        probe = Problem(model, None, np.zeros(model.n), fixed)
+        self.fixed, self.free = probe.fixed, probe.free
+        self.dense = bool(use_dense(model.m, self.free.size))
+        self.frames = 0
+        self.dense_frames = 0
+        self._z = np.empty(model.n + 1)
+        self._wb = np.empty(model.m)
+        self._pattern = frame_pattern(model.n, model.m, model.rows, model.ia, model.ib,
+                                      model.vals, self.free)
+        if not self.dense:
+            # the Jacobian's fixed CSR pattern: the product A^T A planned once, the gain
+            # matrix analysed at the first factorization and refactored afterwards
+            j_row_ptr, j_col = self._pattern[6], self._pattern[7]
+            pattern = sp.csr_matrix((np.ones(j_col.size), j_col, j_row_ptr),
+                                    shape=(model.m, self.free.size))
+            self._normal = NormalSolver()
+            self._normal.prepare(pattern)
+        # the general path (precise rows): the model's cached patterns, built once
+        z = np.append(np.zeros(model.n), 1.0)
+        model.evaluate(z)
+        model.jacobian(z, None if self.fixed.size == 0 else self.free)
+
+    def solve(self, x0, b, weights=None, *, tol: float | None = None) -> FrameResult:
+        """One frame: minimise ``||W (b - h(z))||`` from ``x0``.
+
+        Parameters
+        ----------
+        x0 : ndarray, shape (n,)
+            Start (the previous frame's estimate).
+        b : ndarray, shape (m,)
+            The frame's targets.
+        weights : ndarray, shape (m,), optional
+            ``1 / sigma`` of the frame (default ones).
+        tol : float, optional
+            As in :func:`pmuse_opt.solve` (default ``1e-12 max(1, ||W b||)``).
+
+        Returns
+        -------
+        FrameResult
+        """
+        m, n = self.model.m, self.model.n
+        x0 = real_vector(x0, "x0")
+        b = real_vector(b, "b")
+        w = np.ones(m) if weights is None else real_vector(weights, "weights")
+        if x0.shape != (n,):
+            raise SolverError(f"`x0` must have shape ({n},); got {x0.shape}")
+        if b.shape != (m,):
+            raise SolverError(f"`b` must have one entry per measurement ({m}); got {b.shape}")
+        if w.shape != (m,):
+            self.model.check_weights(w)  # raises, with the expected shape
+        wb = self._wb
+        code, wb_norm, wmin, wmax = prepare_frame(x0, b, w, self._z, wb)
+        if code:
+            self._refuse(code, x0, b, w)
+        if tol is None:
+            tol = 1e-12 * max(1.0, wb_norm)
+        else:
+            tol = nonneg_number(tol, "tol")
+        self.frames += 1
+        # precise rows are constraints (K2): the general path handles them
+        has_precise = wmax > PRECISE_WEIGHT_RATIO * wmin and bool(precise_rows(w).any())
+        if has_precise:
+            return self._solve_general(x0, b, w, tol)
+        if self.dense:
+            out = self._solve_dense(w, wb, tol)
+            if out is not None:
+                self.dense_frames += 1
+                return out
+            return self._solve_general(x0, b, w, tol)
+        return self._solve_sparse(w, wb, tol)
+
+    def _refuse(self, code, x0, b, w):
+        """Raise the error of the first invalid input (``prepare_frame``'s ``code``)."""
+        if code == 1:
+            k = int(np.flatnonzero(~np.isfinite(x0))[0])
+            raise SolverError(f"`x0` must be finite; entry {k} is {x0[k]}")
+        if code == 2:
+            k = int(np.flatnonzero(~np.isfinite(b))[0])
+            raise SolverError(f"`b` must be finite; entry {k} ({self.model.label(k)}) is {b[k]}")
+        self.model.check_weights(w)  # raises ModelError naming the measurement
+        raise SolverError("invalid weights")  # not reached
+
+    # ------------------------------------------------------------------ paths
+    def _solve_dense(self, w, wb, tol):
+        z = self._z  # (x0; 1), filled by prepare_frame
+        o = self._options if self._code == 0 else _CURVILINEAR_OPTIONS
+        status, nit, cost = solve_frame(
+            self._code, z, self.free, wb, w, *self._pattern, float(tol), self.xtol,
+            self.max_iter, o["lam0"], o["alpha"], o["t_max"], o["max_rejects"],
+            bool(o["correction"]))
+        if status == STATUS_FALLBACK:
+            return None
+        x = z[:-1].copy()
+        return FrameResult(x=x, success=status in (1, 2, 3), status=int(status),
+                           nit=int(nit), cost=float(cost), dense=True)
+
+    def _solve_sparse(self, w, wb, tol):
+        """The dense kernel's iteration (:func:`~pmuse_opt.kernels.frames.solve_frame`),
+        driven from Python around the sparse factorization of the planned gain matrix:
+        the products are the compiled kernels on the fixed patterns, the factorization and
+        its checks :meth:`NormalSolver.factor_upper` (as the reference's sparse path)."""
+        (b_row_ptr, b_a, bt_ptr, bt_b, bt_v, j_pos, j_row_ptr, j_col, c_row_ptr, c_a, c_b,
+         c_v) = self._pattern
+        z, free, normal = self._z, self.free, self._normal
+        plan = normal.plan
+        m, nf = wb.size, free.size
+        gn = self._code == 1
+        o = _CURVILINEAR_OPTIONS if gn else self._options
+        lam0, alpha, t_max = o["lam0"], o["alpha"], o["t_max"]
+        max_rejects, correction = o["max_rejects"], bool(o["correction"])
+        roots = np.empty(3)
+        eps, en = np.empty(m), np.empty(m)
+        Jd, Jn = np.empty(j_col.size), np.empty(j_col.size)
+        g, gc, e1, e1c, qy, e2c = (np.empty(nf), np.empty(nf), np.empty(m), np.empty(m),
+                                   np.empty(m), np.empty(m))
+        x = z[free].copy()
+        kf.linearize(b_row_ptr, b_a, bt_ptr, bt_b, bt_v, j_pos, z, w, wb, eps, Jd)
+        cost = float(np.sqrt(eps @ eps))
+        xnorm = float(np.linalg.norm(x))
+        steps = [0.0, 0.0, 0.0, 0.0]
+        n_steps, nit, status, lam_state = 0, 0, None, None
+        if not (np.isfinite(cost) and np.isfinite(xnorm)):
+            status = -1
+        elif cost <= tol:
+            status = 1
+        while status is None and nit < self.max_iter:
+            u = plan.values(Jd)
+            diag = u[plan.diag]
+            scale = float(diag.max()) if diag.size and diag.max() > 0 else 1.0
+            kf.rmatvec(j_row_ptr, j_col, Jd, eps, g)
+            if gn:
+                try:
+                    y = normal.factor_upper(u, 0.0).solve(g)
+                except SingularSystem:
+                    status = -2
+                    break
+                xn = x + y
+                z[free] = xn
+                kf.linearize(b_row_ptr, b_a, bt_ptr, bt_b, bt_v, j_pos, z, w, wb, en, Jn)
+            else:
+                if lam_state is None:
+                    lam_state = lam0 * scale
+                cost2 = float(eps @ eps)
+                sc = np.sqrt(cost2)
+                accepted = False
+                for _ in range(max_rejects):
+                    lam = lam_state if lam_state >= 1e-14 * scale else 0.0
+                    try:
+                        F = normal.factor_upper(u, lam)
+                        y = F.solve(g)
+                    except SingularSystem:
+                        lam_state = max(4 * lam_state, 1e-10 * scale)
+                        continue
+                    kf.curvature(c_row_ptr, c_a, c_b, c_v, y, w, qy)
+                    kf.matvec(j_row_ptr, j_col, Jd, y, e1)
+                    t, pred = kf.best_step(eps, e1, qy, t_max, roots)
+                    d, e1_d = y, e1
+                    if correction:
+                        np.negative(qy, out=e2c)
+                        kf.rmatvec(j_row_ptr, j_col, Jd, e2c, gc)
+                        c = F.solve(gc)  # SingularSystem propagates, as in the reference
+                        dc = y + c
+                        kf.matvec(j_row_ptr, j_col, Jd, dc, e1c)
+                        if np.linalg.norm(c) <= alpha * np.linalg.norm(y) and eps @ e1c > 0:
+                            kf.curvature(c_row_ptr, c_a, c_b, c_v, dc, w, e2c)
+                            tc, pc = kf.best_step(eps, e1c, e2c, t_max, roots)
+                            if pc < pred:
+                                d, e1_d, t, pred = dc, e1c, tc, pc
+                    if sc - pred <= 1e-14 * sc:
+                        break  # the exact model predicts no decrease beyond rounding
+                    if t > 0.0 and pred < sc:
+                        xn = x + t * d
+                        z[free] = xn
+                        kf.linearize(b_row_ptr, b_a, bt_ptr, bt_b, bt_v, j_pos, z, w, wb,
+                                     en, Jn)
+                        new2 = float(en @ en)
+                        if new2 < cost2:
+                            r = eps - t * e1_d
+                            pred_dec = cost2 - float(r @ r)
+                            rho = (cost2 - new2) / pred_dec if pred_dec > 0 else 0.0
+                            if rho > 0.75:
+                                lam_state /= 5.0
+                            elif rho < 0.25:
+                                lam_state = max(2 * lam_state, 1e-12 * scale)
+                            accepted = True
+                            break
+                    if np.linalg.norm(d) <= 1e-14 * (1.0 + np.linalg.norm(x)):
+                        break  # rounding level: no representable step decreases ||eps||
+                    lam_state = max(4 * lam_state, 1e-10 * scale)
+                if not accepted:
+                    status = 3
+                    break
+            step_norm = float(np.linalg.norm(xn - x))
+            x = xn
+            eps, en = en, eps
+            Jd, Jn = Jn, Jd
+            cost = float(np.sqrt(eps @ eps))
+            nit += 1
+            steps = steps[1:] + [step_norm]
+            n_steps += 1
+            xnorm = float(np.linalg.norm(x))
+            rho_c = kf.contraction(*steps, n_steps)
+            if not (np.isfinite(cost) and np.isfinite(xnorm)):
+                status = -1
+            elif cost <= tol:
+                status = 1
+            elif step_norm / (1.0 - rho_c) <= self.xtol * (self.xtol + xnorm):
+                status = 2
+        if status is None:
+            status = 0
+        z[free] = x
+        if status in (2, 3) and not cost <= 1e-8 * max(1.0, float(np.linalg.norm(wb))):
+            kf.rmatvec(j_row_ptr, j_col, Jd, eps, g)
+            if not np.linalg.norm(g) <= STATIONARY_RTOL * np.linalg.norm(Jd) * cost:
+                status = -3
+        return FrameResult(x=z[:-1].copy(), success=status in (1, 2, 3), status=int(status),
+                           nit=int(nit), cost=float(cost), dense=False)
+
+    def _solve_general(self, x0, b, w, tol):
+        # the Problem's NormalSolver is shared by every Problem on the model's pattern
+        # (solvers._linalg.shared_normal): its symbolic analysis is done once per stream
+        problem = Problem(self.model.with_target(b), w, x0, self.fixed)
+        opts = self._options if self._code == 0 else {}
+        res = self._reference(problem, tol=tol, xtol=self.xtol, max_iter=self.max_iter,
+                              **opts)
+        status = res.status
+        if status in (2, 3) and not verify_stationary(problem, res.x[problem.free])[0]:
+            status = -3
+        return FrameResult(x=res.x, success=status in (1, 2, 3), status=int(status),
+                           nit=int(res.nit), cost=float(res.cost), dense=False)
