@@ -58,12 +58,18 @@ from ..kernels.sparse import gram_plan, gram_values, sym_upper_matvec
 
 __all__ = ["DampedSystem", "GainPlan", "NormalFactor", "NormalSolver", "SingularSystem", "gram",
            "superlu_pivots", "use_dense", "DENSE_MAX_N", "DENSE_MAX_ENTRIES",
-           "PRECISE_WEIGHT_RATIO", "precise_rows", "shared_normal"]
+           "PRECISE_WEIGHT_RATIO", "precise_rows", "shared_normal", "CHOLMOD_MIN_N",
+           "cholmod_available"]
 
 #: the dense path: at most this many unknowns ...
 DENSE_MAX_N = 400
 #: ... and at most this many Jacobian entries (m x n).
 DENSE_MAX_ENTRIES = 2_000_000
+#: from this many unknowns on, the planned factorizations use CHOLMOD's supernodal
+#: Cholesky when the optional ``cvxopt`` package is installed (``pip install
+#: pmuse_opt[cholmod]``): 2.4x faster than QDLDL at case_ACTIVSg70k's 140 000 unknowns,
+#: slower below about 15 000 (benchmarks/factorization_backends.py, docs/factorization.md)
+CHOLMOD_MIN_N = 15_000
 #: a measurement whose weight exceeds this multiple of the median weight is "precise"
 #: and enters the step as an (almost) exact constraint, eq. (K2).
 PRECISE_WEIGHT_RATIO = 1e3
@@ -134,6 +140,57 @@ class _SparseFactor:
 
     def solve(self, rhs):
         return _checked(self._solver.solve(rhs), self._M, rhs, "LDL^T")
+
+
+def cholmod_available() -> bool:
+    """Whether the optional CHOLMOD backend (``cvxopt.cholmod``) can be imported."""
+    try:
+        import cvxopt.cholmod  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+class _Cholmod:
+    """CHOLMOD's supernodal ``L L^T`` (through cvxopt) of a matrix given by its upper triangle.
+
+    The symbolic factor (AMD ordering, supernodes) is computed once; :meth:`numeric`
+    swaps the values and refactors; a matrix that is not positive definite raises
+    :class:`SingularSystem` (``L L^T`` does not exist).
+    """
+
+    def __init__(self, plan: "GainPlan", u):
+        from cvxopt import cholmod, matrix, spmatrix
+
+        self._cholmod, self._matrix = cholmod, matrix
+        n = plan.shape[1]
+        cols = np.repeat(np.arange(n, dtype=np.int64), np.diff(plan.u_indptr))
+        self._A = spmatrix(matrix(np.asarray(u, dtype=float)),
+                           matrix(plan.u_indices.astype(np.int64)), matrix(cols), (n, n))
+        self._options()
+        self._F = cholmod.symbolic(self._A, uplo="U")
+        self._numeric()
+
+    def _options(self):
+        # a module-global dict in cvxopt: set before every call
+        self._cholmod.options.update(supernodal=2, nmethods=0, postorder=True)
+
+    def _numeric(self):
+        self._options()
+        try:
+            self._cholmod.numeric(self._A, self._F)
+        except ArithmeticError as exc:
+            raise SingularSystem(f"CHOLMOD: not positive definite ({exc})") from None
+
+    def numeric(self, u):
+        self._A.V = self._matrix(np.asarray(u, dtype=float))
+        self._numeric()
+
+    def solve(self, rhs):
+        B = self._matrix(np.array(rhs, dtype=float))
+        self._options()
+        self._cholmod.solve(self._F, B)
+        return np.array(B, dtype=float).ravel()
 
 
 class GainPlan:
@@ -223,7 +280,10 @@ class NormalSolver:
     (or per trial damping) with matrices of the same sparsity pattern.
     """
 
-    def __init__(self):
+    def __init__(self, backend: str = "auto"):
+        if backend not in ("auto", "qdldl", "cholmod"):
+            raise ValueError(f"backend must be 'auto', 'qdldl' or 'cholmod'; got {backend!r}")
+        self.backend = backend  # planned path: "auto" = CHOLMOD for n >= CHOLMOD_MIN_N if installed
         self._keys = None
         self._indptr = self._indices = None
         self._solver = None
@@ -259,12 +319,23 @@ class NormalSolver:
         import qdldl
 
         plan = self.plan
-        U = plan.upper(u)
         self._generation += 1
         if self._plan_solver is None:
             self.analyses += 1
+            if self.backend == "auto":
+                self.backend = ("cholmod" if plan.shape[1] >= CHOLMOD_MIN_N
+                                and cholmod_available() else "qdldl")
+            if self.backend == "cholmod":
+                try:
+                    self._plan_solver = _Cholmod(plan, u)
+                except SingularSystem:
+                    ones = plan.values(np.ones(plan.indices.size))
+                    ones[plan.diag] += 1.0
+                    self._plan_solver = _Cholmod(plan, ones)  # keep the analysis
+                    raise
+                return
             try:
-                self._plan_solver = qdldl.Solver(U, upper=True)
+                self._plan_solver = qdldl.Solver(plan.upper(u), upper=True)
             except RuntimeError as exc:
                 # keep an analysis for the next matrices: on the structural pattern + I
                 # (positive definite), then report this one as singular
@@ -272,9 +343,11 @@ class NormalSolver:
                 ones[plan.diag] += 1.0
                 self._plan_solver = qdldl.Solver(plan.upper(ones), upper=True)
                 raise SingularSystem(str(exc)) from None
+        elif self.backend == "cholmod":
+            self._plan_solver.numeric(u)
         else:
             try:
-                self._plan_solver.update(U, upper=True)
+                self._plan_solver.update(plan.upper(u), upper=True)
             except RuntimeError as exc:
                 raise SingularSystem(str(exc)) from None
 
@@ -282,7 +355,7 @@ class NormalSolver:
         """Whether ``U + lam I`` (upper values ``u``) is positive definite, by inertia.
 
         Sylvester's law of inertia: the signs of the pivots ``D`` of ``L D L^T`` are the
-        signs of the eigenvalues.  The factor is backward stable for these nearly
+        signs of the eigenvalues (with CHOLMOD: whether ``L L^T`` exists).  The factor is backward stable for these nearly
         definite matrices, so the answer is exact up to a perturbation of the order of
         the rounding of ``||G||``.  A zero pivot counts as not definite.
         """
@@ -290,6 +363,8 @@ class NormalSolver:
             self.factor_upper(u, lam)
         except SingularSystem:
             return False
+        if self.backend == "cholmod":  # L L^T exists: positive definite
+            return True
         d = self._plan_solver.factors()[1]
         return bool(np.all(d > 0))
 

@@ -142,3 +142,26 @@ def test_shared_normal_is_one_per_pattern_and_interleaving_is_safe():
         rhs = A.T @ r
         np.testing.assert_allclose(G @ y, rhs, rtol=1e-8, atol=1e-8 * np.abs(rhs).max())
     assert p1.normal.analyses == 1
+
+
+@pytest.mark.parametrize("backend", ["qdldl", "cholmod"])
+def test_planned_backends_solve_and_report_indefinite(backend):
+    """Both planned backends against a dense solve; a shifted indefinite matrix is refused
+    (SingularSystem or not positive definite), and the analysis survives it."""
+    A = _random_A(11, m=2000, n=500, density=0.005)
+    ns = NormalSolver(backend=backend)
+    ns.prepare(A)
+    rng = np.random.default_rng(5)
+    G = (A.T @ A).toarray()
+    for lam in (0.0, 1e-2):
+        b = rng.standard_normal(500)
+        y = ns.factor_rows(A, None, lam).solve(b)
+        np.testing.assert_allclose((G + lam * np.eye(500)) @ y, b, rtol=1e-8,
+                                   atol=1e-10 * np.abs(b).max())
+    u = ns.plan.values(A.data)
+    lam_min = np.linalg.eigvalsh(G)[0]
+    assert ns.positive_definite(u, -0.5 * lam_min)
+    assert not ns.positive_definite(u, -2.0 * lam_min)
+    y = ns.factor_rows(A).solve(np.ones(500))          # still usable afterwards
+    np.testing.assert_allclose(G @ y, np.ones(500), rtol=1e-8)
+    assert ns.analyses == 1 and ns.backend == backend
