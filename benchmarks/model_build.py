@@ -1,15 +1,21 @@
 """Benchmark: load, power flow, synthesis and build of the sparse quadratic model vs case size.
 
 For each case: load time (``load_case``), power-flow time (``solve_power_flow``), time to
-synthesise the full SCADA plan plus a few PMUs (``synthesize``), build time
-(``build_model``, best of up to 3), number of measurements m, nnz of Atil, the model's
+synthesise the full SCADA plan (``synthesize(net, V, "scada", sigma=0.01, rng=2024)``),
+the build time of its model (``build_model``: median and best of up to ``--repeat``
+runs), the time of "build + first evaluate + first jacobian" (median; the first
+evaluation builds the model's fixed patterns, the first ``jacobian(z, free)`` the
+restriction to the free columns), the time of a later ``evaluate`` and
+``jacobian(z, free)`` (median), number of measurements m, nnz of Atil, the model's
 storage, the tracemalloc peak of the build and that peak per bus (linear growth shows as
-a flat column), and the largest |h - direct| at the power-flow solution, where "direct" is
-complex numpy from Ybus/Yf/Yt written here (S = V conj(Y V), |V|^2, I = Y V).
+a flat column), and the largest |h - direct| at the power-flow solution (the SCADA plan
+plus a few PMUs, so that every kind but |I|^2 is checked), where "direct" is complex
+numpy from Ybus/Yf/Yt written here (S = V conj(Y V), |V|^2, I = Y V).  ``free`` drops
+v_y of the slack (the SCADA-only reference).
 
-Goal: case13659pegase full plan builds in < 2 s.
+Goals: build (median) <= 15 ms on case2869pegase and <= 80 ms on case13659pegase.
 
-Run:  python benchmarks/model_build.py [case ...]
+Run:  python benchmarks/model_build.py [--repeat R] [case ...]
 """
 
 from __future__ import annotations
@@ -19,12 +25,12 @@ import time
 
 try:
     from . import _util  # noqa: F401  (pins BLAS threads before numpy)
-    from ._util import best_time, format_table, machine_line, peak_memory, timed
+    from ._util import format_table, machine_line, peak_memory, timed
 except ImportError:  # run as a script
     import os
 
     sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-    from _util import best_time, format_table, machine_line, peak_memory, timed
+    from _util import format_table, machine_line, peak_memory, timed
 
 import numpy as np
 
@@ -67,7 +73,30 @@ def direct_values(net, V, ms) -> np.ndarray:
     return out
 
 
-def run_case(name: str) -> dict:
+def median_best(fn, repeat: int, budget: float) -> tuple[object, float, float]:
+    """``(result, median, best)`` wall time of up to ``repeat`` runs of ``fn``."""
+    times, out, spent = [], None, 0.0
+    for _ in range(max(1, repeat)):
+        out, dt = timed(fn)
+        times.append(dt)
+        spent += dt
+        if spent > budget:
+            break
+    return out, float(np.median(times)), float(min(times))
+
+
+def per_call(fn, calls: int) -> float:
+    """Median wall time of ``calls`` back-to-back calls (as in a solver loop: no
+    ``gc.collect`` in between)."""
+    times = []
+    for _ in range(calls):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times))
+
+
+def run_case(name: str, repeat: int) -> dict:
     row: dict = {"case": name}
     net, row["load_s"] = timed(lambda: po.load_case(name))
     row["n_bus"] = net.n_bus
@@ -87,15 +116,30 @@ def run_case(name: str) -> dict:
             lookup = {int(b): k for k, b in enumerate(bus[:, 0])}
             rows = [lookup[int(b)] for b in net.bus_ids]
             V = bus[rows, 7] * np.exp(1j * np.deg2rad(bus[rows, 8]))  # case's stored VM/VA
-    pmus = pmu_buses(net)
-    ms, row["synth_s"] = timed(lambda: po.synthesize(net, V, "scada", pmu=pmus, sigma=0.0))
-    model, row["build_s"] = best_time(lambda: po.build_model(net, ms), repeat=3, budget=6.0)
+    ms, row["synth_s"] = timed(lambda: po.synthesize(net, V, "scada", sigma=0.01, rng=2024))
+    z = np.r_[V.real, V.imag, 1.0]
+    free = np.setdiff1d(np.arange(2 * net.n_bus), [net.n_bus + net.slack_index])
+    po.build_model(net, ms).jacobian(z, free)  # warm-up: numba's compiled-kernel cache
+
+    def first_use():
+        m = po.build_model(net, ms)
+        m.evaluate(z)
+        m.jacobian(z, free)
+        return m
+
+    model, row["build_med"], row["build_best"] = median_best(
+        lambda: po.build_model(net, ms), repeat, budget=6.0)
+    _, row["first_med"], row["first_best"] = median_best(first_use, repeat, budget=6.0)
     _, row["peak_B"] = peak_memory(lambda: po.build_model(net, ms))
     row["m"], row["nnz"] = model.m, model.nnz
     row["model_B"] = sum(a.nbytes for a in (model.rows, model.ia, model.ib, model.vals))
-    z = np.r_[V.real, V.imag, 1.0]
-    h, row["eval_s"] = best_time(lambda: model.evaluate(z), repeat=5, budget=2.0)
-    ref = direct_values(net, V, ms)
+    model.jacobian(z, free)
+    row["eval_s"] = per_call(lambda: model.evaluate(z), 50)
+    row["jac_s"] = per_call(lambda: model.jacobian(z, free), 50)
+    pmus = pmu_buses(net)
+    checked = po.synthesize(net, V, "scada", pmu=pmus, sigma=0.0)
+    h = po.build_model(net, checked).evaluate(z)
+    ref = direct_values(net, V, checked)
     err = np.abs(h - ref)
     row["max_err"] = float(err.max())
     row["max_rel"] = float((err / np.maximum(np.abs(ref), 1.0)).max())
@@ -103,26 +147,39 @@ def run_case(name: str) -> dict:
     return row
 
 
+GOALS = {"case2869pegase": 0.015, "case13659pegase": 0.080}  # median build, seconds
+
+
 def main(argv: list[str]) -> None:
+    repeat = 15
+    if argv[:1] == ["--repeat"]:
+        repeat, argv = int(argv[1]), argv[2:]
     cases = argv or list(CASES)
     print(f"# model_build benchmark ({machine_line()})")
-    print(f"# plan: full SCADA (P/Q injections, P/Q flows both ends, |V|^2) + {N_PMU} PMUs; "
-          "build = best of up to 3; peak = tracemalloc peak of one build_model call")
+    print(f"# plan: full SCADA (P/Q injections, P/Q flows both ends, |V|^2), sigma 0.01, rng "
+          f"2024; build and build+first = median (best) of up to {repeat} runs; first = "
+          "build + first evaluate + first jacobian(z, free); eval/jac = 50 later calls back "
+          "to back (median);"
+          " peak = tracemalloc peak of one build_model call; |h-direct| on the plan + "
+          f"{N_PMU} PMUs")
     po.solve_power_flow(po.load_case("case4gs"))  # warm-up: imports of the parser and pypower
     rows, notes = [], []
     for name in cases:
         t0 = time.perf_counter()
-        r = run_case(name)
+        r = run_case(name, repeat)
         rows.append(r)
         if "pf_error" in r:
             notes.append(f"{name}: solve_power_flow with its default tol FAILED ({r['pf_error']}); "
                          f"retry: {r['pf']}")
         print(f"#   {name}: done in {time.perf_counter() - t0:.1f} s", file=sys.stderr, flush=True)
-    header = ["case", "buses", "load s", "pf s", "synth s", "build s", "eval ms", "m", "nnz",
-              "model MB", "peak MB", "peak B/bus", "nnz/bus", "max|h-direct|", "max rel"]
+    header = ["case", "buses", "load s", "pf s", "synth s", "build ms", "(best)", "+first ms",
+              "(best)", "eval ms", "jac ms", "m", "nnz", "model MB", "peak MB", "peak B/bus",
+              "nnz/bus", "max|h-direct|", "max rel"]
     table = [[r["case"], r["n_bus"], f"{r['load_s']:.3f}",
               f"{r['pf_s']:.3f}" + ("" if r["pf"] == "ok" else " *"),
-              f"{r['synth_s']:.3f}", f"{r['build_s']:.3f}", f"{1e3 * r['eval_s']:.2f}", r["m"],
+              f"{r['synth_s']:.3f}", f"{1e3 * r['build_med']:.1f}", f"{1e3 * r['build_best']:.1f}",
+              f"{1e3 * r['first_med']:.1f}", f"{1e3 * r['first_best']:.1f}",
+              f"{1e3 * r['eval_s']:.2f}", f"{1e3 * r['jac_s']:.2f}", r["m"],
               r["nnz"], f"{r['model_B'] / 2**20:.1f}", f"{r['peak_B'] / 2**20:.1f}",
               f"{r['peak_B'] / r['n_bus']:.0f}", f"{r['nnz'] / r['n_bus']:.1f}",
               f"{r['max_err']:.1e}", f"{r['max_rel']:.1e}"] for r in rows]
@@ -130,11 +187,12 @@ def main(argv: list[str]) -> None:
     if notes:
         print("# * default power flow (tol 1e-12) failed; time shown is the retry at "
               f"tol {RETRY_TOL:g} (see notes)")
-    big = [r for r in rows if r["case"] == "case13659pegase"]
-    if big:
-        ok = big[0]["build_s"] < 2.0
-        print(f"# goal case13659pegase build < 2 s: {'met' if ok else 'MISSED'} "
-              f"({big[0]['build_s']:.2f} s)")
+    for r in rows:
+        if r["case"] in GOALS:
+            goal = GOALS[r["case"]]
+            ok = r["build_med"] <= goal
+            print(f"# goal {r['case']} build <= {1e3 * goal:.0f} ms (median): "
+                  f"{'met' if ok else 'MISSED'} ({1e3 * r['build_med']:.1f} ms)")
     for n in notes:
         print("# " + n)
 

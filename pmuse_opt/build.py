@@ -9,8 +9,11 @@ With ``V = x + j y`` (``x = v_x``, ``y = v_y``) and a complex admittance row
   ``M = 1/2 [[0, l], [l^T, 0]]`` (the homogenising coordinate carries the linear part).
 
 State indices: ``x_k -> k``, ``y_k -> N + k`` (``k`` = position in ``bus_ids``), the
-homogenising 1 -> ``2N``.  All kinds are built vectorised from the CSR rows of ``Ybus``,
-``Yf`` and ``Yt``, so the cost is O(nnz) in the number of buses.
+homogenising 1 -> ``2N``.  Every kind is built from the CSR rows of ``Ybus``, ``Yf`` and
+``Yt``, so the cost is O(nnz) in the number of buses: the stored (symmetrised) triplets
+of each measurement are written directly by a compiled kernel
+(:func:`pmuse_opt.kernels.model.power_triplets`).  :func:`_raw_triplets` is the same
+model as raw products, vectorised per kind, for :meth:`QuadraticModel.from_triplets`.
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ import scipy.sparse as sp
 from .errors import MeasurementError, ModelError
 from .measurements import BUS_KINDS, KINDS, MeasurementSet, measurement_values
 from .network import Network
+from .kernels.model import power_triplets
 from .quadratic import QuadraticModel
 
 # measurement_values lives beside KINDS (pmuse_opt.measurements); re-exported here.
@@ -87,20 +91,13 @@ def _square_triplets(rowid, idx, val):
     return rowid[e], idx[e], idx[partner], val[e] * val[partner]
 
 
-def build_model(net, measurements: MeasurementSet) -> QuadraticModel:
-    """The :class:`QuadraticModel` of ``measurements`` on ``net``, rows in measurement order.
+def _raw_triplets(net, measurements):
+    """Raw triplets ``(rows, a, b, values)`` of every measurement, vectorised per kind.
 
-    Its target ``b`` is ``measurements.value``.
-    The model is over ``z = (v_x; v_y; 1)`` of length ``2N + 1``; see the module docstring
-    for the form of each kind.  Raises :class:`MeasurementError` for a measurement on an
-    unknown bus or an unknown or out-of-service branch.
+    The reference form of the model (summed and symmetrised by
+    :meth:`QuadraticModel.from_triplets`); :func:`build_model` uses it to report an
+    invalid input with the message of the triplet checks.
     """
-    if not isinstance(net, Network):
-        raise ModelError(f"`net` must be a Network (see load_case); got {type(net).__name__}")
-    if not isinstance(measurements, MeasurementSet):
-        raise MeasurementError(f"`measurements` must be a MeasurementSet; got "
-                               f"{type(measurements).__name__} (use MeasurementSet.from_records)")
-    measurements.check_against(net)
     N = net.n_bus
     hom = 2 * N
     kinds = measurements.kind
@@ -138,7 +135,79 @@ def build_model(net, measurements: MeasurementSet) -> QuadraticModel:
             else:  # im2 = I_re^2 + I_im^2
                 for imag in (False, True):
                     parts.append(_square_triplets(*_current_linear(r_s[loc], col, g, b, N, imag)))
-    rows, a, b, v = (np.concatenate(c) for c in zip(*parts))
-    return QuadraticModel.from_triplets(2 * N, len(measurements), rows, a, b, v,
-                                        labels=measurements.label_view(),
-                                        target=measurements.value)
+    return tuple(np.concatenate(c) for c in zip(*parts))
+
+
+def _bus_lookup(net, buses):
+    """Positions of external bus ids by binary search (-1 for an unknown id)."""
+    ids = net.bus_ids
+    order = np.argsort(ids, kind="stable")
+    sorted_ids = ids[order]
+    at = np.minimum(np.searchsorted(sorted_ids, buses), ids.size - 1)
+    pos = order[at]
+    return np.where(ids[pos] == buses, pos, -1)
+
+
+def _coded(net, measurements):
+    """Kind codes, positions and sides of the measurements, or None if one is invalid.
+
+    ``pos`` is the bus position (bus kinds) or the branch row (branch kinds); the tests
+    are those of :meth:`MeasurementSet.check_against` (known bus, branch row in range and
+    in service), vectorised.
+    """
+    kinds = measurements.kind
+    code = np.full(len(measurements), -1, dtype=np.int64)
+    for c, kind in enumerate(KINDS):
+        code[kinds == kind] = c
+    if (code < 0).any():
+        return None
+    is_bus = code < len(BUS_KINDS)
+    pos = measurements.branch.astype(np.int64, copy=True)
+    if is_bus.any():
+        bus_pos = _bus_lookup(net, measurements.bus[is_bus])
+        if (bus_pos < 0).any():
+            return None
+        pos[is_bus] = bus_pos
+    br = pos[~is_bus]
+    if br.size and ((br < 0).any() or (br >= net.n_branch).any()
+                    or not net.branch_in_service[br].all()):
+        return None
+    side = (measurements.side == "to").astype(np.int64)
+    return code, pos, side
+
+
+def build_model(net, measurements: MeasurementSet) -> QuadraticModel:
+    """The :class:`QuadraticModel` of ``measurements`` on ``net``, rows in measurement order.
+
+    Its target ``b`` is ``measurements.value``.
+    The model is over ``z = (v_x; v_y; 1)`` of length ``2N + 1``; see the module docstring
+    for the form of each kind.  Raises :class:`MeasurementError` for a measurement on an
+    unknown bus or an unknown or out-of-service branch.
+
+    The triplets of each measurement are generated and symmetrised row by row in one
+    compiled pass (:func:`pmuse_opt.kernels.model.power_triplets`); they equal those of
+    :meth:`QuadraticModel.from_triplets` on the vectorised raw triplets bit for bit.
+    """
+    if not isinstance(net, Network):
+        raise ModelError(f"`net` must be a Network (see load_case); got {type(net).__name__}")
+    if not isinstance(measurements, MeasurementSet):
+        raise MeasurementError(f"`measurements` must be a MeasurementSet; got "
+                               f"{type(measurements).__name__} (use MeasurementSet.from_records)")
+    N = net.n_bus
+    coded = _coded(net, measurements)
+    out = None
+    if coded is not None:
+        code, pos, side = coded
+        mats = (net.Ybus.tocsr(), net.Yf.tocsr(), net.Yt.tocsr())
+        out = power_triplets(N, code, pos, side, *((Y.indptr, Y.indices, Y.data) for Y in mats),
+                             net.branch_from, net.branch_to,
+                             canonical=all(Y.has_canonical_format for Y in mats))
+    if out is None:  # an invalid measurement or a non-finite product: report it
+        measurements.check_against(net)
+        rows, a, b, v = _raw_triplets(net, measurements)
+        return QuadraticModel.from_triplets(2 * N, len(measurements), rows, a, b, v,
+                                            labels=measurements.label_view(),
+                                            target=measurements.value)
+    return QuadraticModel._from_stored(2 * N, len(measurements), *out,
+                                       labels=measurements.label_view(),
+                                       target=measurements.value)

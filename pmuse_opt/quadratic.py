@@ -13,16 +13,20 @@ Storage and invariants
 ----------------------
 The forms are stored once, as sparse triplets ``(row, a, b, value)`` of the entries of
 the **symmetric** matrices ``M_i`` (both ``(a, b)`` and ``(b, a)`` are kept; duplicates
-are summed).  Symmetry is an invariant of the class: ``h`` does not depend on the
-antisymmetric part of ``M_i`` but the Jacobian formula of the paper,
-``A = 2 W \tilde A [I \otimes z][I_n; 0]``, is only right for symmetric ``M_i``.
+are summed), sorted by ``(row, a, b)`` when built by :meth:`QuadraticModel.from_triplets`
+or :func:`~pmuse_opt.build.build_model`.  Symmetry is an invariant of the class: ``h``
+does not depend on the antisymmetric part of ``M_i`` but the Jacobian formula of the
+paper, ``A = 2 W \tilde A [I \otimes z][I_n; 0]``, is only right for symmetric ``M_i``.
 
-Neither ``\tilde A`` nor ``z \otimes z`` is ever formed densely:
+Neither ``\tilde A`` nor ``z \otimes z`` is ever formed densely.  The loops are compiled
+kernels (:mod:`pmuse_opt.kernels.model`) on patterns built once per model, at the first
+evaluation:
 
-* ``evaluate(z)`` is ``C (z[a] * z[b])`` over the distinct pairs ``a <= b`` (``C`` a
-  sparse ``m x n_pairs`` matrix built once), O(nnz);
+* ``evaluate(z)`` is ``h_i = sum_{a <= b} c_ab z_a z_b`` over the upper entries of each
+  row (``c_aa = M_aa``, ``c_ab = M_ab + M_ba``), O(nnz);
 * ``bilinear(z)`` is the sparse ``m x (n+1)`` matrix ``B[i, a] = (M_i z)_a`` with a fixed
-  sparsity pattern, and the Jacobian is ``2 B[:, :n]``;
+  sparsity pattern (one entry per run of equal ``(row, a)``), and the Jacobian is
+  ``2 B[:, :n]``; ``jacobian(z, free)`` keeps the pattern of ``J[:, free]`` per ``free``;
 * ``kron_matrix()`` is ``\tilde A`` as a scipy.sparse CSR matrix of shape
   ``m x (n+1)^2`` (column ``a (n+1) + b`` multiplies ``z_a z_b``, the ordering of
   ``z \otimes z``);
@@ -34,17 +38,24 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 from functools import cached_property
-from typing import Sequence
+from typing import NamedTuple, Sequence
 
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from .errors import ModelError
+from .kernels import model as _km
 
 __all__ = ["QuadraticModel"]
 
 _DENSE_LIMIT = 4_000_000  # entries; dense_forms refuses models larger than this
+_FREE_CACHE = 8  # patterns of J[:, free] kept per model (oldest dropped first)
+
+
+def _index_dtype(maxval: int):
+    """The index dtype scipy.sparse keeps for arrays with entries up to ``maxval``."""
+    return np.int32 if maxval < np.iinfo(np.int32).max else np.int64
 
 
 def _as_labels(labels):
@@ -52,6 +63,52 @@ def _as_labels(labels):
     if isinstance(labels, (list, np.ndarray)) or not isinstance(labels, Sequence):
         return tuple(labels)
     return labels
+
+
+def _raise_triplet_error(n, m, rows, a, b, values):
+    """Raise the :class:`ModelError` of the first bad triplet array (rows, a, b, values)."""
+    if rows.size and (rows.min() < 0 or rows.max() >= m):
+        raise ModelError(f"triplet row index out of range 0..{m - 1}: "
+                         f"found {int(rows.min())}..{int(rows.max())}")
+    for name, idx in (("a", a), ("b", b)):
+        if idx.size and (idx.min() < 0 or idx.max() > n):
+            raise ModelError(f"triplet index `{name}` out of range 0..{n} "
+                             f"(n unknowns plus the homogenising 1): found "
+                             f"{int(idx.min())}..{int(idx.max())}")
+    if not np.all(np.isfinite(values)):
+        k = int(np.flatnonzero(~np.isfinite(values))[0])
+        raise ModelError(f"triplet value {k} (row {int(rows[k])}) is not finite: {values[k]}")
+    raise ModelError("invalid triplets")  # not reached: check_triplets found a fault
+
+
+class _Pattern(NamedTuple):
+    """Fixed patterns of a model, built once (lazily) from its triplets.
+
+    ``h_i = sum c_k z_{a_k} z_{b_k}`` over ``up_ptr[i]:up_ptr[i+1]`` of ``(ua, ub, uc)``:
+    the entries ``a <= b`` of row ``i`` with ``c = M_aa`` on the diagonal and
+    ``M_ab + M_ba`` above it (every stored entry with its value if the triplets lack the
+    twin invariant).  ``rows, ia, ib, vals`` are the triplets sorted by ``(row, a, b)``.
+    A slot is a run of equal ``(row, a)``: one entry ``B[row, a]`` of ``B(z)``, holding
+    the triplets ``slot_ptr[s]:slot_ptr[s+1]``.  The Jacobian keeps the slots with
+    ``a < n`` (``j_slots``; ``None`` when that is every slot), CSR ``(j_cols, j_indptr)``
+    in the index dtype scipy.sparse keeps (int32 when it fits), so wrapping copies of
+    them costs no conversion; ``j_cols64``, ``j_indptr64`` are the int64 originals.
+    """
+
+    up_ptr: np.ndarray
+    ua: np.ndarray
+    ub: np.ndarray
+    uc: np.ndarray
+    rows: np.ndarray
+    ia: np.ndarray
+    ib: np.ndarray
+    vals: np.ndarray
+    slot_ptr: np.ndarray
+    j_slots: np.ndarray | None
+    j_cols: np.ndarray
+    j_indptr: np.ndarray
+    j_cols64: np.ndarray
+    j_indptr64: np.ndarray
 
 
 @dataclass(frozen=True, eq=False)
@@ -101,9 +158,11 @@ class QuadraticModel:
             object.__setattr__(self, "b", b)
 
     def with_target(self, b) -> "QuadraticModel":
-        """The same forms with new target values ``b`` (shares the sparse pattern)."""
+        """The same forms with new target values ``b`` (shares the sparse pattern and the
+        cached column restrictions of the Jacobian)."""
         new = replace(self, b=np.asarray(b, dtype=float))
-        for key in ("_pattern", "_eval_pattern", "_slot_map"):
+        self.__dict__.setdefault("_free_cache", {})  # one dict for the whole family
+        for key in ("_layout_known", "_pattern", "_b_pattern", "_free_cache"):
             if key in self.__dict__:
                 new.__dict__[key] = self.__dict__[key]
         return new
@@ -140,44 +199,28 @@ class QuadraticModel:
         if not (rows.size == a.size == b.size == values.size):
             raise ModelError(f"triplet arrays must have equal lengths; got rows={rows.size}, "
                              f"a={a.size}, b={b.size}, values={values.size}")
-        if rows.size and (rows.min() < 0 or rows.max() >= m):
-            raise ModelError(f"triplet row index out of range 0..{m - 1}: "
-                             f"found {int(rows.min())}..{int(rows.max())}")
-        for name, idx in (("a", a), ("b", b)):
-            if idx.size and (idx.min() < 0 or idx.max() > n):
-                raise ModelError(f"triplet index `{name}` out of range 0..{n} "
-                                 f"(n unknowns plus the homogenising 1): found "
-                                 f"{int(idx.min())}..{int(idx.max())}")
-        if not np.all(np.isfinite(values)):
-            k = int(np.flatnonzero(~np.isfinite(values))[0])
-            raise ModelError(f"triplet value {k} (row {int(rows[k])}) is not finite: {values[k]}")
+        if _km.check_triplets(n, m, rows, a, b, values):
+            _raise_triplet_error(n, m, rows, a, b, values)
         if labels and len(labels) != m:
             raise ModelError(f"`labels` must have one entry per form ({m}); got {len(labels)}")
         # Symmetrise exactly: sum every product on its unordered pair (lo, hi) first, then
         # store M[lo, hi] = M[hi, lo] = sum / 2 (the diagonal once).  Summing the two
         # mirrored halves separately would let rounding make M slightly non-symmetric.
-        # One int64 key per triplet, (row, lo, hi) in lexicographic order; m (n+1)^2 stays
-        # far below 2^63 for every case (case_ACTIVSg70k: about 1e16).
-        N1 = n + 1
-        lo, hi = np.minimum(a, b), np.maximum(a, b)
-        key = (rows * N1 + lo) * N1 + hi
-        order = np.argsort(key, kind="stable")
-        ks = key[order]
-        first = np.flatnonzero(np.r_[True, ks[1:] != ks[:-1]]) if ks.size else np.zeros(0, int)
-        uk = ks[first]
-        v = np.add.reduceat(values[order], first) if ks.size else np.zeros(0)
-        nz = v != 0
-        uk, v = uk[nz], v[nz]
-        r, rem = np.divmod(uk, N1 * N1)
-        ia, ib = np.divmod(rem, N1)
-        off = ia != ib
-        rows_s = np.concatenate([r, r[off]])
-        ia_s = np.concatenate([ia, ib[off]])
-        ib_s = np.concatenate([ib, ia[off]])
-        v_s = np.concatenate([np.where(off, 0.5 * v, v), 0.5 * v[off]])
-        order = np.argsort((rows_s * N1 + ia_s) * N1 + ib_s)
-        return cls(n=n, m=m, rows=rows_s[order], ia=ia_s[order], ib=ib_s[order],
-                   vals=v_s[order], labels=_as_labels(labels), b=target)
+        # O(nnz): a counting sort by row, a small stable sort per row (kernels.model), the
+        # sums in numpy.add.reduceat order.
+        r, ia, ib, v = _km.symmetrise_triplets(n, m, rows, a, b, values)
+        return cls._from_stored(n, m, r, ia, ib, v, labels=labels, target=target)
+
+    @classmethod
+    def _from_stored(cls, n, m, rows, ia, ib, vals, *, labels=(), target=None):
+        """A model from triplets already in stored form: symmetric (every off-diagonal
+        entry with its twin of equal value), without duplicates or zeros, sorted by
+        ``(row, a, b)``, int64/float64 (as :func:`~.kernels.model.symmetrise_triplets`
+        and :func:`~.kernels.model.power_triplets` return them; not checked)."""
+        model = cls(n=int(n), m=int(m), rows=rows, ia=ia, ib=ib, vals=vals,
+                    labels=_as_labels(labels), b=target)
+        model.__dict__["_layout_known"] = True  # the lazy patterns skip their checks
+        return model
 
     @classmethod
     def from_dense(cls, forms, *, labels: Sequence[str] = (), target=None) -> "QuadraticModel":
@@ -219,47 +262,70 @@ class QuadraticModel:
     def evaluate(self, z) -> np.ndarray:
         r"""``h = \tilde A (z \otimes z)``, i.e. ``h_i = z^T M_i z``, in O(nnz).
 
+        Per row, over the stored entries with ``a <= b`` (sorted by ``(a, b)``):
+        ``h_i = sum c_ab z_a z_b`` with ``c_aa = M_aa`` and ``c_ab = M_ab + M_ba``.
         ``z`` may have any last entry: with ``z = (y; 0)`` this is the pure quadratic
         part ``\tilde A (y \otimes y)`` used by the curvilinear residual formula.
         """
         z = self._check_z(z)
-        C, ua, ub = self._eval_pattern
-        return C @ (z[ua] * z[ub])
+        L = self._pattern
+        return _km.evaluate(L.up_ptr, L.ua, L.ub, L.uc, z)
 
     @cached_property
-    def _eval_pattern(self):
-        """``h = C (z[ua] * z[ub])`` over the distinct unordered pairs ``ua <= ub``."""
-        lo, hi = np.minimum(self.ia, self.ib), np.maximum(self.ia, self.ib)
-        uniq, col = np.unique(lo * (self.n + 1) + hi, return_inverse=True)
-        C = sp.csr_matrix((self.vals, (self.rows, col)), shape=(self.m, uniq.size))
-        C.sum_duplicates()
-        return C, uniq // (self.n + 1), uniq % (self.n + 1)
+    def _pattern(self) -> _Pattern:
+        """Fixed patterns of ``h`` and of the Jacobian (see :class:`_Pattern`)."""
+        rows, ia, ib, vals = self.rows, self.ia, self.ib, self.vals
+        known = self.__dict__.get("_layout_known", False)
+        if not known and not _km.is_sorted_triplets(self.n, rows, ia, ib):
+            order = np.lexsort((ib, ia, rows))
+            rows, ia, ib, vals = rows[order], ia[order], ib[order], vals[order]
+        rows, ia, ib = (_km.as_int64(x) for x in (rows, ia, ib))
+        vals = _km.as_float64(vals)
+        up_ptr, ua, ub, uc, slot_ptr, j_slots, j_cols, j_indptr = _km.model_pattern(
+            self.n, self.m, rows, ia, ib, vals)
+        if not (known or (_km.is_sorted_triplets(self.n, rows, ia, ib)
+                          and _km.is_symmetric_triplets(self.n, rows, ia, ib, vals))):
+            # no twin invariant: h_i = sum over every stored entry of the row
+            up_ptr = np.searchsorted(rows, np.arange(self.m + 1)).astype(np.int64)
+            ua, ub, uc = ia, ib, vals
+        idx = _index_dtype(max(slot_ptr.size, self.n + 2))
+        return _Pattern(up_ptr=up_ptr, ua=ua, ub=ub, uc=uc, rows=rows, ia=ia, ib=ib,
+                        vals=vals, slot_ptr=slot_ptr,
+                        j_slots=None if j_cols.size == slot_ptr.size - 1 else j_slots,
+                        j_cols=j_cols.astype(idx), j_indptr=j_indptr.astype(idx),
+                        j_cols64=j_cols, j_indptr64=j_indptr)
 
     @cached_property
-    def _pattern(self):
-        """Fixed CSR pattern of B(z) = [M_i z]_a and the map triplet -> CSR slot."""
-        key = self.rows * (self.n + 1) + self.ia
-        uniq, slot = np.unique(key, return_inverse=True)
-        r = uniq // (self.n + 1)
-        c = uniq % (self.n + 1)
-        indptr = np.searchsorted(r, np.arange(self.m + 1)).astype(np.int64)
-        keep = c < self.n  # Jacobian pattern: drop the homogenising column
-        j_indptr = np.searchsorted(r[keep], np.arange(self.m + 1)).astype(np.int64)
-        return (slot.astype(np.int64), c.astype(np.int64), indptr, uniq.size,
-                keep, j_indptr)
+    def _b_pattern(self):
+        """CSR ``(indptr, cols)`` of ``B(z)``: one entry per slot."""
+        L = self._pattern
+        indptr, cols = _km.slot_pattern(self.m, L.rows, L.ia, L.slot_ptr)
+        idx = _index_dtype(max(L.slot_ptr.size, self.n + 2))
+        return indptr.astype(idx), cols.astype(idx)
 
-    @cached_property
-    def _slot_map(self):
-        """Sparse maps z -> values of B(z) (all slots) and of the Jacobian (kept slots).
+    def _jacobian_values(self, z, slots=None) -> np.ndarray:
+        """``2 (M_i z)_a`` on the Jacobian slots (or on the given ``slots``)."""
+        L = self._pattern
+        if slots is None:
+            slots = L.j_slots
+        return _km.slot_values(L.slot_ptr, slots, L.ib, L.vals, z, 2.0)
 
-        ``B(z).data = S z`` with ``S[slot, b] = sum of vals`` over the triplets of a slot:
-        one sparse matrix-vector product per evaluation instead of a gather and a
-        weighted bincount over all triplets.
-        """
-        slot, _, _, nslots, keep, _ = self._pattern
-        S = sp.csr_matrix((self.vals, (slot, self.ib)), shape=(nslots, self.n + 1))
-        S.sum_duplicates()
-        return S, S[np.flatnonzero(keep)].tocsr()
+    def _free_pattern(self, free: np.ndarray):
+        """``(indptr, indices, slots)`` of ``J[:, free]``, cached per ``free``."""
+        cache = self.__dict__.setdefault("_free_cache", {})
+        key = (free.dtype.str, free.tobytes())
+        hit = cache.get(key)
+        if hit is None:
+            L = self._pattern
+            j_slots = np.zeros(0, dtype=np.int64) if L.j_slots is None else L.j_slots
+            indptr, indices, slots = _km.restrict_columns(L.j_indptr64, j_slots, L.j_cols64,
+                                                          free, self.n)
+            idx = L.j_cols.dtype
+            hit = (indptr.astype(idx), indices.astype(idx), slots)
+            if len(cache) >= _FREE_CACHE:
+                cache.pop(next(iter(cache)))
+            cache[key] = hit
+        return hit
 
     def bilinear(self, z) -> sp.csr_matrix:
         r"""The sparse ``m x (n+1)`` matrix ``B(z)`` with ``B[i, a] = (M_i z)_a``.
@@ -269,25 +335,31 @@ class QuadraticModel:
         The sparsity pattern does not depend on ``z`` (entries may be zero).
         """
         z = self._check_z(z)
-        _, cols, indptr, _, _, _ = self._pattern
-        data = self._slot_map[0] @ z
-        return sp.csr_matrix((data, cols, indptr), shape=(self.m, self.n + 1))
+        L = self._pattern
+        indptr, cols = self._b_pattern
+        data = _km.slot_values(L.slot_ptr, None, L.ib, L.vals, z)
+        return sp.csr_matrix((data, cols.copy(), indptr.copy()), shape=(self.m, self.n + 1))
 
     def jacobian(self, z, free=None, *, dense: bool = False):
         r"""``dh/dx = 2 \tilde A [I \otimes z][I_n; 0]``, ``m x n_free``.
+
+        Entry ``(i, a)`` is ``2 (M_i z)_a = 2 sum_b M_i[a, b] z_b``, one compiled pass over
+        the triplets of the slots ``(i, a)``, ``a < n``, of the model.  The sparse result
+        has a fixed pattern (entries may be zero): the same for every ``z``.
 
         Parameters
         ----------
         z : ndarray, shape (n+1,)
         free : array of int, optional
-            Columns (unknowns) to keep; default all ``n``.
+            Columns (unknowns) to keep, in the given order; default all ``n``.  The
+            pattern of ``J[:, free]`` is computed once per distinct ``free`` and cached
+            (a few per model).
         dense : bool
             Return a dense ndarray (for small models, where scipy.sparse overhead
             dominates) instead of a CSR matrix with the model's fixed pattern.
         """
         z = self._check_z(z)
-        _, cols, _, _, keep, j_indptr = self._pattern
-        data = self._slot_map[1] @ z
+        L = self._pattern
         if free is not None:
             free = np.asarray(free)
             if free.ndim != 1 or free.dtype.kind not in "iu":
@@ -298,13 +370,15 @@ class QuadraticModel:
                                  f"{int(free.min())}..{int(free.max())}")
         if dense:
             J = np.zeros((self.m, self.n))
-            rows = np.repeat(np.arange(self.m), np.diff(j_indptr))
-            J[rows, cols[keep]] = 2.0 * data
+            rows = np.repeat(np.arange(self.m), np.diff(L.j_indptr64))
+            J[rows, L.j_cols64] = self._jacobian_values(z)
             return J if free is None else J[:, free]
-        J = sp.csr_matrix((2.0 * data, cols[keep], j_indptr), shape=(self.m, self.n))
-        if free is not None:
-            J = J[:, free.astype(np.int64)]
-        return J.tocsr()
+        if free is None:
+            return sp.csr_matrix((self._jacobian_values(z), L.j_cols.copy(), L.j_indptr.copy()),
+                                 shape=(self.m, self.n))
+        indptr, indices, slots = self._free_pattern(free)
+        return sp.csr_matrix((self._jacobian_values(z, slots), indices.copy(), indptr.copy()),
+                             shape=(self.m, int(free.size)))
 
     # ------------------------------------------------------------------ matrices
     def kron_matrix(self) -> sp.csr_matrix:
@@ -374,14 +448,24 @@ class QuadraticModel:
             raise ModelError("`rows` must select at least one form")
         if rows.min() < 0 or rows.max() >= self.m:
             raise ModelError(f"`rows` out of range 0..{self.m - 1}")
-        order = np.argsort(self.rows, kind="stable")
-        starts = np.searchsorted(self.rows[order], np.arange(self.m + 1))
-        sel = np.concatenate([order[starts[r]:starts[r + 1]] for r in rows])
-        new_rows = np.repeat(np.arange(rows.size), [starts[r + 1] - starts[r] for r in rows])
+        known = self.__dict__.get("_layout_known", False)
+        order = None if known else np.argsort(self.rows, kind="stable")  # known: sorted
+        starts = np.searchsorted(self.rows if known else self.rows[order],
+                                 np.arange(self.m + 1))
+        counts = starts[rows + 1] - starts[rows]
+        # the entries of the selected rows, row after row, in their stored order
+        sel = (np.repeat(starts[rows] - np.cumsum(counts) + counts, counts)
+               + np.arange(int(counts.sum())))
+        if order is not None:
+            sel = order[sel]
+        new_rows = np.repeat(np.arange(rows.size), counts)
         labels = tuple(self.labels[r] for r in rows) if self.labels else ()
-        return QuadraticModel(n=self.n, m=int(rows.size), rows=new_rows, ia=self.ia[sel],
-                              ib=self.ib[sel], vals=self.vals[sel], labels=labels,
-                              b=self.b[rows])
+        sub = QuadraticModel(n=self.n, m=int(rows.size), rows=new_rows, ia=self.ia[sel],
+                             ib=self.ib[sel], vals=self.vals[sel], labels=labels,
+                             b=self.b[rows])
+        if known:  # still sorted by (row, a, b) and symmetric
+            sub.__dict__["_layout_known"] = True
+        return sub
 
     def __repr__(self) -> str:
         return f"QuadraticModel(n={self.n}, m={self.m}, nnz={self.nnz})"

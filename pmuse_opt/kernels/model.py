@@ -1,0 +1,970 @@
+r"""Kernels of the sparse quadratic model ``h_i(z) = z^T M_i z`` (:mod:`pmuse_opt.quadratic`).
+
+The model stores the entries of the symmetric forms as triplets ``(row, a, b, value)``
+sorted by ``(row, a, b)``.  Everything here is O(nnz) (plus small per-row sorts):
+
+* :func:`symmetrise_triplets` -- raw, possibly duplicated and non-symmetric triplets to
+  the stored form: a stable counting sort by row, a stable sort of each row by the
+  unordered pair ``(lo, hi) = (min(a, b), max(a, b))``, duplicates summed, zero sums
+  dropped, and ``M[lo, hi] = M[hi, lo] = s / 2`` (the diagonal ``M[a, a] = s``) written
+  in ``(row, a, b)`` order.  The sum of a run ``v_0, ..., v_{k-1}`` is computed as
+  ``numpy.add.reduceat`` does, ``v_0 + pairwise(v_1, ..., v_{k-1})`` (numpy's pairwise
+  summation: blocks of 8 partial sums below 128 terms, halving above), so the values
+  equal those of a global ``argsort`` + ``reduceat`` bit for bit.
+* :func:`power_triplets` -- the same stored triplets for the power-system measurement
+  kinds, generated row by row from the admittance matrices (no raw triplet arrays).
+* :func:`model_pattern` -- the upper entries of each row (for ``h``), the slots (runs
+  of equal ``(row, a)``: the entries of ``B(z)[row, a] = (M_row z)_a``) and the Jacobian
+  slots (``a < n``); :func:`slot_pattern` -- the CSR pattern of ``B``.
+* :func:`evaluate` -- ``h_i = sum_{a <= b} c_ab z_a z_b`` over the upper entries of a
+  row, with ``c_aa = M_aa`` and ``c_ab = M_ab + M_ba`` (``a < b``).
+* :func:`slot_values` -- ``out_j = scale * sum_{k in slot s_j} vals_k z_{b_k}``: the
+  values of ``B(z)`` (``scale = 1``) or of the Jacobian ``2 B(z)[:, :n]`` (``scale = 2``)
+  on a fixed list of slots.
+* :func:`restrict_columns` -- the pattern of ``J[:, free]`` and, for each of its entries,
+  the slot it comes from (computed once per ``free``).
+
+Index arrays are int64, values float64 (one compiled signature per kernel): the thin
+wrappers cast (:func:`as_int64`, :func:`as_float64`; the inputs of
+:func:`power_triplets`, network arrays that are read-only, are passed as read-only
+views instead, so that they are never copied).  The hot loops index with unsigned
+integers, which spares numba's negative-index test.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+__all__ = ["as_int64", "as_float64", "check_triplets", "symmetrise_triplets",
+           "power_triplets", "is_sorted_triplets", "is_symmetric_triplets", "model_pattern",
+           "slot_pattern", "evaluate", "slot_values", "restrict_columns",
+           "P_INJ", "Q_INJ", "VM2", "V_RE", "V_IM", "P_FLOW", "Q_FLOW", "IM2", "I_RE", "I_IM"]
+
+_SMALL = 32  # runs of up to this many entries are sorted by insertion, then merged
+
+
+def as_int64(x):
+    """``x`` as a C-contiguous, writable int64 array (copied only if needed)."""
+    a = np.ascontiguousarray(x, dtype=np.int64)
+    return a if a.flags.writeable else a.copy()
+
+
+def as_float64(x):
+    """``x`` as a C-contiguous, writable float64 array (copied only if needed)."""
+    a = np.ascontiguousarray(x, dtype=np.float64)
+    return a if a.flags.writeable else a.copy()
+
+
+def _readonly(a):
+    if a.flags.writeable:
+        a = a.view()
+        a.flags.writeable = False
+    return a
+
+
+def _ro_i64(x):
+    """``x`` as a C-contiguous read-only int64 array (a view unless a cast is needed)."""
+    return _readonly(np.ascontiguousarray(x, dtype=np.int64))
+
+
+def _ro_c128(x):
+    """``x`` as a C-contiguous read-only complex128 array."""
+    return _readonly(np.ascontiguousarray(x, dtype=np.complex128))
+
+
+# ---------------------------------------------------------------------- helpers
+@njit(cache=True)
+def _block_sum(v, lo, n):
+    """numpy's pairwise summation of ``v[lo:lo + n]`` for ``n <= 128`` (one block)."""
+    if n < 8:
+        res = -0.0
+        for i in range(n):
+            res += v[lo + i]
+        return res
+    r0, r1, r2, r3 = v[lo], v[lo + 1], v[lo + 2], v[lo + 3]
+    r4, r5, r6, r7 = v[lo + 4], v[lo + 5], v[lo + 6], v[lo + 7]
+    i = 8
+    stop = n - n % 8
+    while i < stop:
+        p = lo + i
+        r0 += v[p]
+        r1 += v[p + 1]
+        r2 += v[p + 2]
+        r3 += v[p + 3]
+        r4 += v[p + 4]
+        r5 += v[p + 5]
+        r6 += v[p + 6]
+        r7 += v[p + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res += v[lo + i]
+        i += 1
+    return res
+
+
+@njit(cache=True)
+def _pairwise_sum(v, lo, n):
+    """numpy's pairwise summation of ``v[lo:lo + n]`` (``pairwise_sum_DOUBLE``).
+
+    Above 128 terms the sum is ``pairwise(first n2) + pairwise(rest)`` with ``n2`` half
+    of ``n`` rounded down to a multiple of 8; the recursion runs on an explicit stack
+    (numba's on-disk cache does not support recursive kernels called from others).
+    """
+    if n <= 128:
+        return _block_sum(v, lo, n)
+    s_lo = np.empty(64, dtype=np.int64)
+    s_n = np.empty(64, dtype=np.int64)
+    s_phase = np.zeros(64, dtype=np.int64)
+    s_left = np.empty(64, dtype=np.float64)
+    top = 0
+    s_lo[0], s_n[0] = lo, n
+    ret = 0.0
+    while True:
+        k = s_n[top]
+        if k <= 128:  # a leaf block: its sum goes to the parent
+            ret = _block_sum(v, s_lo[top], k)
+            top -= 1
+            continue
+        n2 = k // 2
+        n2 -= n2 % 8
+        ph = s_phase[top]
+        if ph == 0:  # left half first
+            s_phase[top] = 1
+            top += 1
+            s_lo[top], s_n[top], s_phase[top] = s_lo[top - 1], n2, 0
+        elif ph == 1:  # left half done (ret): the right half
+            s_left[top] = ret
+            s_phase[top] = 2
+            top += 1
+            s_lo[top], s_n[top], s_phase[top] = s_lo[top - 1] + n2, k - n2, 0
+        else:  # both halves done
+            ret = s_left[top] + ret
+            if top == 0:
+                return ret
+            top -= 1
+
+
+@njit(cache=True)
+def _sort_segment(keys, idx, s, e, kbuf, ibuf):
+    """Stable sort of ``keys[s:e]`` (ascending) carrying ``idx[s:e]``, in place.
+
+    Insertion sort up to ``_SMALL`` entries; above, runs of ``_SMALL`` sorted by insertion
+    are merged bottom-up through ``kbuf``/``ibuf`` (at least ``e - s`` long).
+    """
+    k = e - s
+    for lo in range(s, e, _SMALL):  # insertion sort of each run of _SMALL entries
+        hi = min(lo + _SMALL, e)
+        for i in range(lo + 1, hi):
+            key, val = keys[i], idx[i]
+            j = i - 1
+            while j >= lo and keys[j] > key:
+                keys[j + 1] = keys[j]
+                idx[j + 1] = idx[j]
+                j -= 1
+            keys[j + 1] = key
+            idx[j + 1] = val
+    width = _SMALL
+    while width < k:  # merge neighbouring runs (the left one first on ties: stable)
+        for lo in range(s, e, 2 * width):
+            mid, hi = min(lo + width, e), min(lo + 2 * width, e)
+            if mid >= hi or keys[mid - 1] <= keys[mid]:
+                continue  # already in order
+            i, j, t = lo, mid, 0
+            while i < mid and j < hi:
+                if keys[j] < keys[i]:
+                    kbuf[t], ibuf[t] = keys[j], idx[j]
+                    j += 1
+                else:
+                    kbuf[t], ibuf[t] = keys[i], idx[i]
+                    i += 1
+                t += 1
+            while i < mid:
+                kbuf[t], ibuf[t] = keys[i], idx[i]
+                i += 1
+                t += 1
+            for q in range(t):  # the rest of the right run is already in place
+                keys[lo + q], idx[lo + q] = kbuf[q], ibuf[q]
+        width *= 2
+
+
+# ---------------------------------------------------------------------- construction
+@njit(cache=True)
+def _check(n, m, rows, a, b, vals):
+    for k in range(rows.size):
+        if rows[k] < 0 or rows[k] >= m:
+            return 1
+    for k in range(a.size):
+        if a[k] < 0 or a[k] > n:
+            return 2
+    for k in range(b.size):
+        if b[k] < 0 or b[k] > n:
+            return 3
+    for k in range(vals.size):
+        if not np.isfinite(vals[k]):
+            return 4
+    return 0
+
+
+def check_triplets(n, m, rows, a, b, vals) -> int:
+    """0 if ``0 <= rows < m``, ``0 <= a, b <= n`` and every value is finite, else the code
+    of the first failed test (1 rows, 2 ``a``, 3 ``b``, 4 values)."""
+    return int(_check(int(n), int(m), as_int64(rows), as_int64(a), as_int64(b), as_float64(vals)))
+
+
+@njit(cache=True)
+def _workspace(width):
+    """Scratch of :func:`_emit_row` for rows of up to ``width`` raw triplets."""
+    w = max(width, 1)
+    return (np.empty(w, dtype=np.int64), np.empty(w, dtype=np.int64),
+            np.empty(2 * w, dtype=np.int64), np.empty(2 * w, dtype=np.int64),
+            np.empty(w, dtype=np.float64), np.empty(2 * w, dtype=np.int64),
+            np.empty(2 * w, dtype=np.int64), np.empty(2 * w, dtype=np.float64))
+
+
+@njit(cache=True)
+def _emit_row(r, cnt, ra, rb, rv, N1, ws, out_r, out_a, out_b, out_v, p):
+    """Symmetrise the ``cnt`` raw triplets ``(ra, rb, rv)`` of row ``r`` (input order).
+
+    A stable sort by the pair key ``lo (n+1) + hi`` groups equal pairs in input order;
+    each run is summed as ``numpy.add.reduceat`` does (``v_0 + pairwise(v_1, ...)``);
+    the nonzero sums and their twins are sorted by ``a (n+1) + b``.  Writes them from
+    position ``p`` and returns the position after them.
+    """
+    keys, idx, kbuf, ibuf, vbuf, skey, spos, sval = ws
+    for q in range(cnt):
+        x, y = ra[q], rb[q]
+        keys[q] = x * N1 + y if x <= y else y * N1 + x
+        idx[q] = q
+    _sort_segment(keys, idx, 0, cnt, kbuf, ibuf)
+    c = 0
+    i = 0
+    while i < cnt:
+        key = keys[i]
+        j = i + 1
+        while j < cnt and keys[j] == key:
+            j += 1
+        total = rv[idx[i]]
+        if j - i > 1:
+            if j - i <= 8:  # pairwise summation of fewer than 8 terms: in order from -0.0
+                acc = -0.0
+                for t in range(i + 1, j):
+                    acc += rv[idx[t]]
+            else:
+                for t in range(i + 1, j):
+                    vbuf[t - i - 1] = rv[idx[t]]
+                acc = _pairwise_sum(vbuf, 0, j - i - 1)
+            total = total + acc
+        if total != 0.0:
+            lo, hi = key // N1, key % N1
+            if lo == hi:
+                skey[c] = key
+                sval[c] = total
+                c += 1
+            else:
+                half = 0.5 * total
+                skey[c] = key
+                sval[c] = half
+                skey[c + 1] = hi * N1 + lo
+                sval[c + 1] = half
+                c += 2
+        i = j
+    for q in range(c):
+        spos[q] = q
+    _sort_segment(skey, spos, 0, c, kbuf, ibuf)
+    for q in range(c):
+        key = skey[q]
+        out_r[p] = r
+        out_a[p] = key // N1
+        out_b[p] = key % N1
+        out_v[p] = sval[spos[q]]
+        p += 1
+    return p
+
+
+@njit(cache=True)
+def _row_order(m, rows):
+    """``(start, perm, grouped, widest)``: a stable counting sort of the triplets by row."""
+    nt = rows.size
+    start = np.zeros(m + 1, dtype=np.int64)
+    grouped = True
+    for k in range(nt):
+        start[rows[k] + 1] += 1
+        if k > 0 and rows[k] < rows[k - 1]:
+            grouped = False
+    widest = 0
+    for r in range(m):
+        widest = max(widest, start[r + 1])
+        start[r + 1] += start[r]
+    if grouped:
+        return start, np.empty(0, dtype=np.int64), True, widest
+    fill = start[:m].copy()
+    perm = np.empty(nt, dtype=np.int64)
+    for k in range(nt):
+        r = rows[k]
+        perm[fill[r]] = k
+        fill[r] += 1
+    return start, perm, False, widest
+
+
+@njit(cache=True)
+def _symmetrise(n, start, perm, grouped, widest, a, b, vals, out_r, out_a, out_b, out_v):
+    m = start.size - 1
+    N1 = n + 1
+    w = max(widest, 1)
+    ra = np.empty(w, dtype=np.int64)
+    rb = np.empty(w, dtype=np.int64)
+    rv = np.empty(w, dtype=np.float64)
+    ws = _workspace(widest)
+    p = 0
+    for r in range(m):
+        s, e = start[r], start[r + 1]
+        for q in range(e - s):
+            k = s + q if grouped else perm[s + q]
+            ra[q] = a[k]
+            rb[q] = b[k]
+            rv[q] = vals[k]
+        p = _emit_row(r, e - s, ra, rb, rv, N1, ws, out_r, out_a, out_b, out_v, p)
+    return p
+
+
+def symmetrise_triplets(n, m, rows, a, b, vals):
+    """Stored triplets ``(rows, ia, ib, vals)`` of the symmetrised, summed raw triplets.
+
+    ``h_row += value z_a z_b`` for each raw triplet; the result holds, for every row and
+    unordered pair ``lo <= hi`` with nonzero sum ``s`` (summed in input order),
+    ``M[lo, hi] = M[hi, lo] = s / 2`` (``M[lo, lo] = s``), sorted by ``(row, a, b)``.
+    One pass into arrays of the bound ``2 len(rows)``, shrunk in place afterwards
+    (:func:`_shrunk`).  Inputs must pass :func:`check_triplets`.
+    """
+    n, m = int(n), int(m)
+    rows, a, b, vals = as_int64(rows), as_int64(a), as_int64(b), as_float64(vals)
+    start, perm, grouped, widest = _row_order(m, rows)
+    out = _outputs(2 * rows.size)
+    size = _symmetrise(n, start, perm, grouped, widest, a, b, vals, *out)
+    return _shrunk(out, size)
+
+
+def _outputs(bound):
+    """Four output arrays (rows, a, b: int64; values: float64) of ``bound`` entries."""
+    return (np.empty(bound, dtype=np.int64), np.empty(bound, dtype=np.int64),
+            np.empty(bound, dtype=np.int64), np.empty(bound, dtype=np.float64))
+
+
+def _shrunk(out, size):
+    """The outputs cut to ``size`` entries in place (``ndarray.resize``: a realloc that
+    keeps the data; the unwritten tail was never paged in and nothing is copied)."""
+    for x in out:
+        x.resize(size, refcheck=False)
+    return out
+
+
+# ---------------------------------------------------------------------- power-system forms
+#: kind codes of :func:`power_triplets` (the order of ``pmuse_opt.measurements.KINDS``)
+P_INJ, Q_INJ, VM2, V_RE, V_IM, P_FLOW, Q_FLOW, IM2, I_RE, I_IM = range(10)
+
+
+@njit(cache=True)
+def _raw_width(code, pos, side, y_ptr, f_ptr, t_ptr):
+    widest = 0
+    total = 0
+    for i in range(code.size):
+        c = code[i]
+        if c == VM2:
+            w = 2
+        elif c == V_RE or c == V_IM:
+            w = 1
+        else:
+            if c == P_INJ or c == Q_INJ:
+                ptr = y_ptr
+            elif side[i] == 0:
+                ptr = f_ptr
+            else:
+                ptr = t_ptr
+            L = ptr[pos[i] + 1] - ptr[pos[i]]
+            if c == IM2:
+                w = 8 * L * L
+            elif c == I_RE or c == I_IM:
+                w = 2 * L
+            else:
+                w = 4 * L
+        widest = max(widest, w)
+        total += w
+    return widest, total
+
+
+@njit(cache=True)
+def _power_rows(N, code, pos, side, y_ptr, y_col, y_val, f_ptr, f_col, f_val,
+                t_ptr, t_col, t_val, bfrom, bto, widest, out_r, out_a, out_b, out_v):
+    m = code.size
+    N1 = 2 * N + 1
+    hom = 2 * N
+    w = max(widest, 1)
+    ra = np.empty(w, dtype=np.int64)
+    rb = np.empty(w, dtype=np.int64)
+    rv = np.empty(w, dtype=np.float64)
+    li = np.empty(w, dtype=np.int64)
+    lv = np.empty(w, dtype=np.float64)
+    ws = _workspace(widest)
+    p = 0
+    for i in range(m):
+        c = code[i]
+        q = 0
+        if c == VM2:
+            k = pos[i]
+            ra[0], rb[0], rv[0] = k, k, 1.0
+            ra[1], rb[1], rv[1] = N + k, N + k, 1.0
+            q = 2
+            if k < 0 or k >= N:
+                return -1
+        elif c == V_RE or c == V_IM:
+            k = pos[i]
+            ra[0], rb[0], rv[0] = (k if c == V_RE else N + k), hom, 1.0
+            q = 1
+            if k < 0 or k >= N:
+                return -1
+        else:
+            if c == P_INJ or c == Q_INJ:
+                ptr, col, val = y_ptr, y_col, y_val
+                row = pos[i]
+                k = row
+            else:
+                if side[i] == 0:
+                    ptr, col, val = f_ptr, f_col, f_val
+                    k = bfrom[pos[i]]
+                else:
+                    ptr, col, val = t_ptr, t_col, t_val
+                    k = bto[pos[i]]
+                row = pos[i]
+            s, e = ptr[row], ptr[row + 1]
+            if c == I_RE or c == I_IM:
+                for j in range(s, e):  # I_re = g x_j - b y_j ;  I_im = b x_j + g y_j
+                    ra[q], rb[q] = col[j], hom
+                    rv[q] = val[j].real if c == I_RE else val[j].imag
+                    q += 1
+                for j in range(s, e):
+                    ra[q], rb[q] = N + col[j], hom
+                    rv[q] = -val[j].imag if c == I_RE else val[j].real
+                    q += 1
+            elif c == IM2:  # |I|^2 = I_re^2 + I_im^2, each (sum_p c_p z_p)^2
+                if k < 0 or k >= N:
+                    return -1
+                for part in range(2):
+                    nl = 0
+                    for j in range(s, e):
+                        li[nl] = col[j]
+                        lv[nl] = val[j].real if part == 0 else val[j].imag
+                        nl += 1
+                    for j in range(s, e):
+                        li[nl] = N + col[j]
+                        lv[nl] = -val[j].imag if part == 0 else val[j].real
+                        nl += 1
+                    for u in range(nl):
+                        for t in range(nl):
+                            ra[q], rb[q], rv[q] = li[u], li[t], lv[u] * lv[t]
+                            q += 1
+            else:  # P = x_k I_re + y_k I_im ;  Q = y_k I_re - x_k I_im
+                if k < 0 or k >= N:
+                    return -1
+                xk, yk = k, N + k
+                reactive = c == Q_INJ or c == Q_FLOW
+                for tile in range(4):
+                    for j in range(s, e):
+                        cj, g, bj = col[j], val[j].real, val[j].imag
+                        if tile == 0:
+                            ra[q], rb[q], rv[q] = (yk if reactive else xk), cj, g
+                        elif tile == 1:
+                            ra[q], rb[q], rv[q] = (yk if reactive else xk), N + cj, -bj
+                        elif tile == 2:
+                            ra[q], rb[q] = (xk if reactive else yk), cj
+                            rv[q] = -bj if reactive else bj
+                        else:
+                            ra[q], rb[q] = (xk if reactive else yk), N + cj
+                            rv[q] = -g if reactive else g
+                        q += 1
+        for t in range(q):
+            if not np.isfinite(rv[t]):
+                return -2
+        p = _emit_row(i, q, ra, rb, rv, N1, ws, out_r, out_a, out_b, out_v, p)
+    return p
+
+
+@njit(cache=True, inline="always")
+def _put(out_r, out_a, out_b, out_v, p, r, a, b, v):
+    out_r[p] = r
+    out_a[p] = a
+    out_b[p] = b
+    out_v[p] = v
+    return p + 1
+
+
+@njit(cache=True)
+def _power_direct(N, code, pos, side, y_ptr, y_col, y_val, f_ptr, f_col, f_val,
+                  t_ptr, t_col, t_val, bfrom, bto, out_r, out_a, out_b, out_v):
+    """Stored triplets of every row written directly in ``(a, b)`` order (canonical CSR).
+
+    Each kind is a sum of outer products over ``l = (x_j..., y_j...)`` (the columns ``j``
+    of the admittance row, ascending); the only coinciding pairs are known in advance, so
+    no sort is needed (see :func:`power_triplets`).
+    """
+    m = code.size
+    hom = 2 * N
+    widest = 1
+    for i in range(m):
+        c = code[i]
+        if c != VM2 and c != V_RE and c != V_IM:
+            if c == P_INJ or c == Q_INJ:
+                ptr = y_ptr
+            elif side[i] == 0:
+                ptr = f_ptr
+            else:
+                ptr = t_ptr
+            widest = max(widest, 2 * (ptr[pos[i] + 1] - ptr[pos[i]]))
+    li = np.empty(widest, dtype=np.int64)
+    c1 = np.empty(widest, dtype=np.float64)
+    c2 = np.empty(widest, dtype=np.float64)
+    p = 0
+    for i in range(m):
+        c = code[i]
+        if c == VM2 or c == V_RE or c == V_IM:
+            k = pos[i]
+            if k < 0 or k >= N:
+                return -1
+            if c == VM2:  # x_k^2 + y_k^2
+                p = _put(out_r, out_a, out_b, out_v, p, i, k, k, 1.0)
+                p = _put(out_r, out_a, out_b, out_v, p, i, N + k, N + k, 1.0)
+            else:  # x_k (or y_k) times the homogenising 1
+                a = k if c == V_RE else N + k
+                p = _put(out_r, out_a, out_b, out_v, p, i, a, hom, 0.5)
+                p = _put(out_r, out_a, out_b, out_v, p, i, hom, a, 0.5)
+            continue
+        if c == P_INJ or c == Q_INJ:
+            ptr, col, val = y_ptr, y_col, y_val
+            k = pos[i]
+        elif side[i] == 0:
+            ptr, col, val = f_ptr, f_col, f_val
+            k = bfrom[pos[i]]
+        else:
+            ptr, col, val = t_ptr, t_col, t_val
+            k = bto[pos[i]]
+        if k < 0 or k >= N:
+            return -1
+        s, e = ptr[pos[i]], ptr[pos[i] + 1]
+        L = e - s
+        nl = 2 * L
+        # l = (x_j..., y_j...) and the coefficients of I_re = g x - b y, I_im = b x + g y
+        for t in range(L):
+            j = col[s + t]
+            g, b = val[s + t].real, val[s + t].imag
+            li[t], li[L + t] = j, N + j
+            c1[t], c1[L + t] = g, -b
+            c2[t], c2[L + t] = b, g
+        for t in range(nl):
+            if not (np.isfinite(c1[t]) and np.isfinite(c2[t])):
+                return -2
+        if c == I_RE or c == I_IM:  # a linear form l^T z times the homogenising 1
+            cc = c1 if c == I_RE else c2
+            for t in range(nl):
+                if cc[t] != 0.0:
+                    p = _put(out_r, out_a, out_b, out_v, p, i, li[t], hom, 0.5 * cc[t])
+            for t in range(nl):
+                if cc[t] != 0.0:
+                    p = _put(out_r, out_a, out_b, out_v, p, i, hom, li[t], 0.5 * cc[t])
+        elif c == IM2:
+            # |I|^2 = (c1^T z)^2 + (c2^T z)^2: the pair {u, t} sums the products
+            # re(u,t), re(t,u), im(u,t), im(t,u) in that order (numpy.add.reduceat)
+            for u in range(nl):
+                for t in range(nl):
+                    pr = c1[u] * c1[t]
+                    pm = c2[u] * c2[t]
+                    if not (np.isfinite(pr) and np.isfinite(pm)):
+                        return -2
+                    if u == t:
+                        total = pr + (-0.0 + pm)
+                        v = total
+                    else:
+                        total = pr + (((-0.0 + pr) + pm) + pm)
+                        v = 0.5 * total
+                    if total != 0.0:
+                        p = _put(out_r, out_a, out_b, out_v, p, i, li[u], li[t], v)
+        else:
+            # P = x_k (c1^T z) + y_k (c2^T z);  Q = y_k (c1^T z) + x_k (-c2^T z):
+            # first s1 (c1^T z), then s2 (d^T z); only the pair {s1, s2} occurs twice
+            reactive = c == Q_INJ or c == Q_FLOW
+            s1 = N + k if reactive else k
+            s2 = k if reactive else N + k
+            if reactive:
+                for t in range(nl):
+                    c2[t] = -c2[t]
+            p1 = -1
+            p2 = -1
+            for t in range(nl):
+                if li[t] == s1:
+                    p1 = t
+                if li[t] == s2:
+                    p2 = t
+            merged = 0.0
+            if p1 >= 0 and p2 >= 0:
+                merged = c1[p2] + (-0.0 + c2[p1])
+            lo_s, hi_s = min(s1, s2), max(s1, s2)
+            t = 0
+            done_lo = False
+            done_hi = False
+            while t < nl or not done_lo or not done_hi:
+                # next variable a in ascending order over l and {s1, s2}
+                if not done_lo and (t >= nl or lo_s <= li[t]):
+                    a = lo_s
+                    done_lo = True
+                    if t < nl and li[t] == a:
+                        t += 1
+                elif not done_hi and (t >= nl or hi_s <= li[t]):
+                    a = hi_s
+                    done_hi = True
+                    if t < nl and li[t] == a:
+                        t += 1
+                else:
+                    a = li[t]
+                    t += 1
+                if a == s1 or a == s2:
+                    cc = c1 if a == s1 else c2
+                    for u in range(nl):
+                        bvar = li[u]
+                        if bvar == a:
+                            total = cc[u]
+                            v = total
+                        elif bvar == s1 or bvar == s2:
+                            total = merged
+                            v = 0.5 * total
+                        else:
+                            total = cc[u]
+                            v = 0.5 * total
+                        if total != 0.0:
+                            p = _put(out_r, out_a, out_b, out_v, p, i, a, bvar, v)
+                else:  # a = l_u outside {s1, s2}: the twins (a, s1), (a, s2), ascending
+                    u = t - 1
+                    if s1 < s2:
+                        if c1[u] != 0.0:
+                            p = _put(out_r, out_a, out_b, out_v, p, i, a, s1, 0.5 * c1[u])
+                        if c2[u] != 0.0:
+                            p = _put(out_r, out_a, out_b, out_v, p, i, a, s2, 0.5 * c2[u])
+                    else:
+                        if c2[u] != 0.0:
+                            p = _put(out_r, out_a, out_b, out_v, p, i, a, s2, 0.5 * c2[u])
+                        if c1[u] != 0.0:
+                            p = _put(out_r, out_a, out_b, out_v, p, i, a, s1, 0.5 * c1[u])
+    return p
+
+
+@njit(cache=True)
+def _direct_bound(code, pos, side, y_ptr, f_ptr, t_ptr):
+    """An upper bound of the entries :func:`_power_direct` writes (per row: 2 for the
+    bus kinds, ``2 nl`` for ``I_re``/``I_im``, ``nl^2`` for ``|I|^2``, ``4 nl + 2`` for P and
+    Q, with ``nl`` twice the length of the admittance row)."""
+    total = 0
+    for i in range(code.size):
+        c = code[i]
+        if c == VM2 or c == V_RE or c == V_IM:
+            total += 2
+            continue
+        if c == P_INJ or c == Q_INJ:
+            ptr = y_ptr
+        elif side[i] == 0:
+            ptr = f_ptr
+        else:
+            ptr = t_ptr
+        nl = 2 * (ptr[pos[i] + 1] - ptr[pos[i]])
+        if c == IM2:
+            total += nl * nl
+        elif c == I_RE or c == I_IM:
+            total += 2 * nl
+        else:
+            total += 4 * nl + 2
+    return total
+
+
+def power_triplets(N, code, pos, side, ybus, yf, yt, bfrom, bto, *, canonical=True):
+    """Stored triplets of the power-system measurement forms, row ``i`` = measurement ``i``.
+
+    ``code[i]`` is the kind (:data:`P_INJ` ... :data:`I_IM`), ``pos[i]`` the bus position
+    (bus kinds) or the branch row (branch kinds), ``side[i]`` 0 (from) or 1 (to).
+    ``ybus``, ``yf``, ``yt`` are ``(indptr, indices, data)`` of the complex CSR matrices,
+    ``bfrom``/``bto`` the bus positions of the branch ends.
+
+    The result equals :func:`symmetrise_triplets` of the raw products in the order of the
+    vectorised builder (per row: ``x_k (g_j x_j)`` for all ``j``, then ``x_k (-b_j y_j)``,
+    ``y_k (b_j x_j)``, ``y_k (g_j y_j)``; for ``|I|^2`` every product of the terms of
+    ``I_re``, then of ``I_im``), bit for bit.  With ``canonical`` CSR matrices (sorted
+    columns, no duplicates) the entries are written directly in order: every kind is a
+    sum of outer products over ``l = (x_j..., y_j...)``, whose only repeated pairs are
+    known (``{x_k, y_k}`` in P and Q, ``{u, t}`` and ``{t, u}`` in ``|I|^2``) and summed
+    in the order of ``numpy.add.reduceat``; otherwise the raw products of each row are
+    generated and symmetrised by the general per-row sort.  Returns ``None`` if an index
+    is out of range or a product is not finite (the caller reports it).
+    """
+    ro = _ro_i64
+    args = (int(N), ro(code), ro(pos), ro(side), ro(ybus[0]), ro(ybus[1]), _ro_c128(ybus[2]),
+            ro(yf[0]), ro(yf[1]), _ro_c128(yf[2]), ro(yt[0]), ro(yt[1]), _ro_c128(yt[2]),
+            ro(bfrom), ro(bto))
+    if canonical:  # one pass into arrays of an upper bound, shrunk in place afterwards
+        out = _outputs(int(_direct_bound(args[1], args[2], args[3], args[4], args[7],
+                                         args[10])))
+        size = _power_direct(*args, *out)
+    else:
+        widest, raw = _raw_width(args[1], args[2], args[3], args[4], args[7], args[10])
+        out = _outputs(2 * int(raw))  # every raw product gives an entry and its twin at most
+        size = _power_rows(*args, int(widest), *out)
+    return None if size < 0 else _shrunk(out, size)
+
+
+@njit(cache=True)
+def _is_sorted(n, rows, a, b):
+    N1 = n + 1
+    for k in range(1, rows.size):
+        if rows[k] < rows[k - 1]:
+            return False
+        if rows[k] == rows[k - 1] and a[k] * N1 + b[k] <= a[k - 1] * N1 + b[k - 1]:
+            return False
+    return True
+
+
+def is_sorted_triplets(n, rows, a, b) -> bool:
+    """True if the triplets are strictly increasing in ``(row, a, b)`` (no duplicates)."""
+    return bool(_is_sorted(int(n), as_int64(rows), as_int64(a), as_int64(b)))
+
+
+@njit(cache=True)
+def _is_symmetric(n, rows, a, b, vals):
+    N1 = n + 1
+    nt = rows.size
+    s = 0
+    while s < nt:
+        e = s + 1
+        while e < nt and rows[e] == rows[s]:
+            e += 1
+        for k in range(s, e):
+            if a[k] == b[k]:
+                continue
+            key = b[k] * N1 + a[k]
+            lo, hi = s, e  # binary search of the twin (b, a) in the sorted row
+            while lo < hi:
+                mid = (lo + hi) // 2
+                if a[mid] * N1 + b[mid] < key:
+                    lo = mid + 1
+                else:
+                    hi = mid
+            if lo == e or a[lo] * N1 + b[lo] != key or vals[lo] != vals[k]:
+                return False
+        s = e
+    return True
+
+
+def is_symmetric_triplets(n, rows, a, b, vals) -> bool:
+    """True if every entry ``(a, b)`` of a row has a twin ``(b, a)`` of the same value
+    (triplets strictly sorted by ``(row, a, b)``)."""
+    return bool(_is_symmetric(int(n), as_int64(rows), as_int64(a), as_int64(b), as_float64(vals)))
+
+
+# ---------------------------------------------------------------------- patterns
+@njit(cache=True)
+def _pattern(n, m, rows, a, b, vals):
+    nt = rows.size
+    up_ptr = np.zeros(m + 1, dtype=np.int64)
+    ns = 0
+    nj = 0
+    for k in range(nt):
+        if a[k] <= b[k]:
+            up_ptr[rows[k] + 1] += 1
+        if k == 0 or rows[k] != rows[k - 1] or a[k] != a[k - 1]:
+            ns += 1
+            if a[k] < n:
+                nj += 1
+    for r in range(m):
+        up_ptr[r + 1] += up_ptr[r]
+    nu = up_ptr[m]
+    ua = np.empty(nu, dtype=np.int64)
+    ub = np.empty(nu, dtype=np.int64)
+    uc = np.empty(nu, dtype=np.float64)
+    slot_ptr = np.empty(ns + 1, dtype=np.int64)
+    j_slots = np.empty(nj if nj < ns else 0, dtype=np.int64)  # empty: every slot is kept
+    j_cols = np.empty(nj, dtype=np.int64)
+    j_indptr = np.zeros(m + 1, dtype=np.int64)
+    s = -1
+    q = 0
+    u = 0
+    for k in range(nt):
+        if a[k] <= b[k]:
+            ua[u] = a[k]
+            ub[u] = b[k]
+            uc[u] = vals[k] if a[k] == b[k] else vals[k] + vals[k]
+            u += 1
+        if k == 0 or rows[k] != rows[k - 1] or a[k] != a[k - 1]:
+            s += 1
+            slot_ptr[s] = k
+            if a[k] < n:
+                if nj < ns:
+                    j_slots[q] = s
+                j_cols[q] = a[k]
+                j_indptr[rows[k] + 1] += 1
+                q += 1
+    slot_ptr[ns] = nt
+    for r in range(m):
+        j_indptr[r + 1] += j_indptr[r]
+    return up_ptr, ua, ub, uc, slot_ptr, j_slots, j_cols, j_indptr
+
+
+def model_pattern(n, m, rows, a, b, vals):
+    """Fixed patterns of ``h`` and of the Jacobian, triplets sorted by ``(row, a, b)``.
+
+    Returns ``(up_ptr, ua, ub, uc, slot_ptr, j_slots, j_cols, j_indptr)``: the upper
+    entries (``a <= b``, in order) of row ``r`` are ``up_ptr[r]:up_ptr[r+1]`` of
+    ``(ua, ub, uc)`` with ``uc = M_aa`` on the diagonal and ``M_ab + M_ab`` (the entry and
+    its twin) above it; slot ``s`` (a run of equal ``(row, a)``: one entry ``B[row, a]``
+    of ``B(z) = [M_row z]_a``) holds the triplets ``slot_ptr[s]:slot_ptr[s+1]``; the
+    Jacobian keeps the slots with ``a < n``, listed in ``j_slots`` (empty when that is
+    every slot), with columns ``j_cols`` and CSR row pointer ``j_indptr``.
+    """
+    return _pattern(int(n), int(m), as_int64(rows), as_int64(a), as_int64(b), as_float64(vals))
+
+
+@njit(cache=True)
+def _slot_pattern(m, rows, a, slot_ptr):
+    ns = slot_ptr.size - 1
+    cols = np.empty(ns, dtype=np.int64)
+    indptr = np.zeros(m + 1, dtype=np.int64)
+    for s in range(ns):
+        k = slot_ptr[s]
+        cols[s] = a[k]
+        indptr[rows[k] + 1] += 1
+    for r in range(m):
+        indptr[r + 1] += indptr[r]
+    return indptr, cols
+
+
+def slot_pattern(m, rows, a, slot_ptr):
+    """CSR ``(indptr, cols)`` of all slots (the pattern of ``B(z)``)."""
+    return _slot_pattern(int(m), as_int64(rows), as_int64(a), as_int64(slot_ptr))
+
+
+@njit(cache=True)
+def _restrict(j_indptr, j_slots, j_cols, free, n):
+    m = j_indptr.size - 1
+    nf = free.size
+    every = j_slots.size == 0  # every slot is a Jacobian slot: slot q is entry q
+    # positions of each column in `free` (ascending), by a counting sort
+    cptr = np.zeros(n + 1, dtype=np.int64)
+    for p in range(nf):
+        cptr[free[p] + 1] += 1
+    for c in range(n):
+        cptr[c + 1] += cptr[c]
+    cpos = np.empty(nf, dtype=np.int64)
+    fill = cptr[:n].copy()
+    for p in range(nf):
+        c = free[p]
+        cpos[fill[c]] = p
+        fill[c] += 1
+    increasing = True
+    for p in range(1, nf):
+        if free[p] <= free[p - 1]:
+            increasing = False
+    indptr = np.zeros(m + 1, dtype=np.int64)
+    for r in range(m):
+        cnt = 0
+        for q in range(j_indptr[r], j_indptr[r + 1]):
+            c = j_cols[q]
+            cnt += cptr[c + 1] - cptr[c]
+        indptr[r + 1] = indptr[r] + cnt
+    nnz = indptr[m]
+    indices = np.empty(nnz, dtype=np.int64)
+    slots = np.empty(nnz, dtype=np.int64)
+    widest = 0
+    for r in range(m):
+        widest = max(widest, indptr[r + 1] - indptr[r])
+    kbuf = np.empty(widest, dtype=np.int64)
+    ibuf = np.empty(widest, dtype=np.int64)
+    e = 0
+    for r in range(m):
+        for q in range(j_indptr[r], j_indptr[r + 1]):
+            s = q if every else j_slots[q]
+            c = j_cols[q]
+            for t in range(cptr[c], cptr[c + 1]):
+                indices[e] = cpos[t]
+                slots[e] = s
+                e += 1
+        if not increasing:
+            _sort_segment(indices, slots, indptr[r], indptr[r + 1], kbuf, ibuf)
+    return indptr, indices, slots
+
+
+def restrict_columns(j_indptr, j_slots, j_cols, free, n):
+    """Pattern of ``J[:, free]`` (any order, repeats allowed), rows sorted by new column.
+
+    ``(j_indptr, j_slots, j_cols)`` as from :func:`model_pattern`.  Returns
+    ``(indptr, indices, slots)``: entry ``e`` of the restricted CSR matrix has column
+    ``indices[e]`` (a position in ``free``) and the value of slot ``slots[e]``.
+    """
+    return _restrict(as_int64(j_indptr), as_int64(j_slots), as_int64(j_cols), as_int64(free),
+                     int(n))
+
+
+# ---------------------------------------------------------------------- values
+@njit(cache=True)
+def _evaluate(ptr, a, b, c, z):
+    # unsigned indices throughout: numba then skips the negative-index wraparound test
+    one = np.uint64(1)
+    m = ptr.size - 1
+    h = np.empty(m, dtype=np.float64)
+    k = np.uint64(ptr[0]) if m > 0 else np.uint64(0)
+    for r in range(m):
+        end = np.uint64(ptr[r + 1])
+        acc = 0.0
+        while k < end:
+            acc += c[k] * (z[np.uint64(a[k])] * z[np.uint64(b[k])])
+            k += one
+        h[r] = acc
+    return h
+
+
+def evaluate(ptr, a, b, c, z):
+    """``h_r = sum_{k = ptr[r]}^{ptr[r+1]-1} c_k z_{a_k} z_{b_k}`` (summed in order)."""
+    return _evaluate(ptr, a, b, c, as_float64(z))
+
+
+@njit(cache=True)
+def _slot_values(slot_ptr, slots, b, vals, z, scale):
+    one = np.uint64(1)
+    out = np.empty(slots.size, dtype=np.float64)
+    for j in range(slots.size):
+        s = np.uint64(slots[j])
+        k, end = np.uint64(slot_ptr[s]), np.uint64(slot_ptr[s + one])
+        acc = 0.0
+        while k < end:
+            acc += vals[k] * z[np.uint64(b[k])]
+            k += one
+        out[j] = scale * acc
+    return out
+
+
+@njit(cache=True)
+def _all_slot_values(slot_ptr, b, vals, z):
+    one = np.uint64(1)
+    ns = slot_ptr.size - 1
+    out = np.empty(ns, dtype=np.float64)
+    k = np.uint64(slot_ptr[0]) if ns > 0 else np.uint64(0)
+    for s in range(ns):
+        end = np.uint64(slot_ptr[s + 1])
+        acc = 0.0
+        while k < end:
+            acc += vals[k] * z[np.uint64(b[k])]
+            k += one
+        out[s] = acc
+    return out
+
+
+def slot_values(slot_ptr, slots, b, vals, z, scale=1.0):
+    """``out_j = scale * sum_{k in slot slots_j} vals_k z_{b_k}`` (``slots=None``: all)."""
+    z = as_float64(z)
+    if slots is None:
+        out = _all_slot_values(slot_ptr, b, vals, z)
+        return out if scale == 1.0 else scale * out
+    return _slot_values(slot_ptr, slots, b, vals, z, float(scale))
