@@ -496,8 +496,6 @@ def solve_frame(method, z, free, wb, w, b_row_ptr, b_a, bt_ptr, bt_b, bt_v, j_po
                 if use_c:
                     for j in range(nf):
                         d[j] = dc[j]
-                    for r in range(m):
-                        e1[r] = e1c[r]
                 else:
                     for j in range(nf):
                         d[j] = y[j]
@@ -510,11 +508,8 @@ def solve_frame(method, z, free, wb, w, b_row_ptr, b_a, bt_ptr, bt_b, bt_v, j_po
                     linearize(b_row_ptr, b_a, bt_ptr, bt_b, bt_v, j_pos, z, w, wb, en, Jn)
                     new2 = _dot(en, en)
                     if new2 < cost2:
-                        lin2 = 0.0
-                        for r in range(m):
-                            u = eps[r] - t * e1[r]
-                            lin2 += u * u
-                        pred_dec = cost2 - lin2
+                        # gain ratio against the exact model's prediction (curvilinear.py)
+                        pred_dec = cost2 - pred * pred
                         rho = (cost2 - new2) / pred_dec if pred_dec > 0 else 0.0
                         if rho > 0.75:
                             lam_state /= 5.0

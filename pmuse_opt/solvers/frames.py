@@ -316,7 +316,7 @@ class FrameSolver:
                     kf.curvature(c_row_ptr, c_a, c_b, c_v, y, w, qy)
                     kf.matvec(j_row_ptr, j_col, Jd, y, e1)
                     t, pred = kf.best_step(eps, e1, qy, t_max, roots)
-                    d, e1_d = y, e1
+                    d = y
                     if correction:
                         np.negative(qy, out=e2c)
                         kf.rmatvec(j_row_ptr, j_col, Jd, e2c, gc)
@@ -327,7 +327,7 @@ class FrameSolver:
                             kf.curvature(c_row_ptr, c_a, c_b, c_v, dc, w, e2c)
                             tc, pc = kf.best_step(eps, e1c, e2c, t_max, roots)
                             if pc < pred:
-                                d, e1_d, t, pred = dc, e1c, tc, pc
+                                d, t, pred = dc, tc, pc
                     if sc - pred <= 1e-14 * sc:
                         break  # the exact model predicts no decrease beyond rounding
                     if t > 0.0 and pred < sc:
@@ -337,8 +337,8 @@ class FrameSolver:
                                      en, Jn)
                         new2 = float(en @ en)
                         if new2 < cost2:
-                            r = eps - t * e1_d
-                            pred_dec = cost2 - float(r @ r)
+                            # gain ratio against the exact model's prediction (curvilinear.py)
+                            pred_dec = cost2 - pred * pred
                             rho = (cost2 - new2) / pred_dec if pred_dec > 0 else 0.0
                             if rho > 0.75:
                                 lam_state /= 5.0
