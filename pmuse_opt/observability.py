@@ -97,7 +97,7 @@ from scipy.sparse.csgraph import connected_components, maximum_bipartite_matchin
 from .build import build_model
 from .errors import ObservabilityError
 from .measurements import PHASOR_KINDS, MeasurementSet
-from .solvers import shared_normal
+from .solvers import shared_normal, use_dense
 
 __all__ = ["ObservabilityReport", "RestorationResult", "check_observability",
            "observable_by_inertia", "restore_observability", "DENSE_MAX_COLUMNS",
@@ -578,13 +578,13 @@ def check_observability(net, measurements: MeasurementSet, *, x0="flat", referen
     thr = null_rtol ** 2 * scale
     topo = (method == "auto" and _pmu_rule_applies(measurements)
             and _current_own_buses_measured(net, measurements))
-    use_dense = method == "dense" or (method == "auto" and not topo
+    dense_path = method == "dense" or (method == "auto" and not topo
                                       and touched.size <= DENSE_MAX_COLUMNS
                                       and m * touched.size <= 2e7)
     if touched.size == 0:
         num = _Numerics(null=np.zeros((0, 0)), sv=np.zeros(0), leverage_gap=np.ones(m))
         used = "topological"
-    elif use_dense:
+    elif dense_path:
         num = _dense_numerics(Jt, null_rtol * np.sqrt(scale), crit_tol)
         used = "dense"
     else:
@@ -637,7 +637,8 @@ def observable_by_inertia(model, x0, free=None, *, cond_rtol: float = 1e-6) -> b
 
     i.e. that :func:`check_observability` finds no null direction: ``G - tau I`` with
     ``tau = cond_rtol * scale`` has only positive pivots in its ``L D L^T`` factor
-    (Sylvester's law of inertia; Cholesky for small dense systems).  False means "not
+    (Sylvester's law of inertia; Cholesky where the solvers go dense,
+    :func:`pmuse_opt.solvers.use_dense`).  False means "not
     shown": run :func:`check_observability` for the answer and the report.  The
     factorization's symbolic analysis is shared with the solvers
     (:func:`pmuse_opt.solvers.shared_normal`), so a solve on ``model`` that follows
@@ -650,7 +651,7 @@ def observable_by_inertia(model, x0, free=None, *, cond_rtol: float = 1e-6) -> b
     rows = np.repeat(np.arange(J.shape[0]), np.diff(J.indptr))
     rn2 = np.bincount(rows, weights=J.data * J.data, minlength=J.shape[0])
     d = np.where(rn2 > 0, 1.0 / np.where(rn2 > 0, rn2, 1.0), 0.0)
-    if J.shape[1] <= DENSE_MAX_COLUMNS:
+    if use_dense(*J.shape):  # the solvers' rule for small systems
         Jd = J.toarray()
         G = Jd.T @ (d[:, None] * Jd)
         scale = float(np.max(np.diag(G)))

@@ -20,7 +20,7 @@ from ._checks import nonneg_int, nonneg_number, real_vector
 from ._core import (STATIONARY_RTOL, STATUS_MESSAGES, History, Problem, SolveResult,
                     convergence_order, verify_stationary)
 from ._linalg import (PRECISE_WEIGHT_RATIO, GainPlan, NormalFactor, NormalSolver, SingularSystem,
-                      gram, precise_rows, shared_normal, superlu_pivots)
+                      gram, precise_rows, shared_normal, superlu_pivots, use_dense)
 from .als import solve_als
 from .curvilinear import solve_curvilinear
 from .gauss_newton import solve_gauss_newton
@@ -37,7 +37,7 @@ __all__ = ["solve", "METHODS", "CRITERIA", "SolveResult", "History", "Problem", 
            "GainPlan", "NormalFactor", "NormalSolver", "SingularSystem", "gram", "shared_normal",
            "superlu_pivots",
            "precise_rows", "PRECISE_WEIGHT_RATIO", "FrameSolver", "FrameResult", "FRAME_METHODS",
-           "verify_stationary", "STATIONARY_RTOL"]
+           "verify_stationary", "STATIONARY_RTOL", "use_dense"]
 
 #: name -> function(problem, *, tol, xtol, max_iter, callback, **options)
 METHODS: dict[str, Callable[..., SolveResult]] = {

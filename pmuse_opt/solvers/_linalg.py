@@ -10,8 +10,8 @@ with the weighted sparse Jacobian ``A`` (rows = measurements) and a weighted res
 gives an object whose ``step(r)`` returns ``y`` for any ``r`` (the curvilinear method
 solves twice with one factor).
 
-* Small systems (:func:`use_dense`: ``n <= DENSE_MAX_N`` and ``m n <= DENSE_MAX_ENTRIES``)
-  use a dense Cholesky factorization: a fixed size bound, so memory and time still grow
+* Small systems (:func:`use_dense`: ``n <= DENSE_MAX_N``, ``m n <= DENSE_MAX_ENTRIES`` and
+  ``m n^2 <= DENSE_MAX_FLOPS``) use a dense Cholesky factorization: a fixed size bound, so memory and time still grow
   linearly with the network; every real case beyond 200 buses is factorized sparsely.
 * Larger ones use the LDL^T factorization of QDLDL (the ``qdldl`` package, OSQP's
   factorization).  A :class:`NormalSolver` keeps the symbolic analysis (AMD ordering,
@@ -57,14 +57,19 @@ import scipy.sparse.linalg as spla
 from ..kernels.sparse import gram_plan, gram_values, sym_upper_matvec
 
 __all__ = ["DampedSystem", "GainPlan", "NormalFactor", "NormalSolver", "SingularSystem", "gram",
-           "superlu_pivots", "use_dense", "DENSE_MAX_N", "DENSE_MAX_ENTRIES",
+           "superlu_pivots", "use_dense", "DENSE_MAX_N", "DENSE_MAX_ENTRIES", "DENSE_MAX_FLOPS",
            "PRECISE_WEIGHT_RATIO", "precise_rows", "shared_normal", "CHOLMOD_MIN_N",
            "cholmod_available"]
 
 #: the dense path: at most this many unknowns ...
 DENSE_MAX_N = 400
-#: ... and at most this many Jacobian entries (m x n).
+#: ... at most this many Jacobian entries (m x n) ...
 DENSE_MAX_ENTRIES = 2_000_000
+#: ... and at most this many multiply-adds in the dense product ``A^T A`` (m n^2): beyond,
+#: the compiled sparse product and QDLDL are faster (measured 2026-12-18: case118, n = 235,
+#: m = 1098, 41 ms per estimate dense against 12.7 ms sparse; case30, m n^2 = 0.9e6,
+#: 3.1 ms dense against 3.7 ms sparse)
+DENSE_MAX_FLOPS = 4_000_000
 #: from this many unknowns on, the planned factorizations use CHOLMOD's supernodal
 #: Cholesky when the optional ``cvxopt`` package is installed (``pip install
 #: pmuse_opt[cholmod]``): 2.4x faster than QDLDL at case_ACTIVSg70k's 140 000 unknowns,
@@ -76,8 +81,10 @@ PRECISE_WEIGHT_RATIO = 1e3
 
 
 def use_dense(m: int, n: int) -> bool:
-    """True when an ``m x n`` Jacobian and its ``n x n`` normal matrix are handled densely."""
-    return n <= DENSE_MAX_N and m * n <= DENSE_MAX_ENTRIES
+    """True when an ``m x n`` Jacobian and its ``n x n`` normal matrix are handled densely
+    (small systems: ``n <= DENSE_MAX_N``, ``m n <= DENSE_MAX_ENTRIES``,
+    ``m n^2 <= DENSE_MAX_FLOPS``)."""
+    return n <= DENSE_MAX_N and m * n <= DENSE_MAX_ENTRIES and m * n * n <= DENSE_MAX_FLOPS
 
 
 def precise_rows(w: np.ndarray) -> np.ndarray:
