@@ -19,7 +19,10 @@ and the largest difference between their states.
 
 Then case2869pegase (``--pegase-seconds``, default 4 s: 120 frames, 2 scans): the same
 scenario profile on that case, PMUs at a random 10 % of the buses, the full SCADA scan every
-2 s; the proposed estimator with the curvilinear method, old path vs new path, alternating.
+2 s; the proposed estimator with the curvilinear method, old path vs new path, and with
+Gauss–Newton on the new path, and curvilinear with ``xtol = 1e-8`` (every other row
+1e-12, the default), alternating (the difference column is against the old curvilinear
+run: the same WLS minimiser).
 
 First (unless ``--skip-truth``), the cost of the scenario's truth (one Newton power flow per
 frame): started from the case's voltages (``warm_start=False``) against from the previous
@@ -77,13 +80,13 @@ class KDTreeMonitor(SituationalAwareness):
             return np.nan
 
 
-def _per_frame_diff(st, run, name, method):
+def _per_frame_diff(st, run, name, method, xtol=1e-12):
     """Largest ``|new - old|`` over the frames between scans, each frame solved by the old
     path (``fast_frames=False``) from the new path's previous estimate."""
     model = build_model(st.scenario.net, MeasurementSet.concat([st.scada, st.pmu]))
     setup = StreamSetup(streams=st, model=model, w_scada=1.0 / st.scada.sigma,
                         w_pmu=1.0 / st.pmu.sigma, method=method, max_iter=300,
-                        fast_frames=False)
+                        fast_frames=False, xtol=xtol)
     ref = ESTIMATORS[name](setup)
     scans = set(int(f) for f in st.scada_frames)
     diff = 0.0
@@ -220,19 +223,24 @@ def _pegase(seconds):
     mb = int(pmu[0])
     between = _between(st)
     runs = {}
-    for fast in (False, True, False, True):
-        runs[fast] = run_estimators(st, names=("proposed",), method="curvilinear",
-                                    monitor_bus=mb, fast_frames=fast)
+    keys = (("curvilinear", False, 1e-12), ("curvilinear", True, 1e-12),
+            ("gauss-newton", True, 1e-12), ("curvilinear", True, 1e-8))
+    for key in keys + keys[::-1]:
+        method, fast, xtol = key
+        runs[key] = run_estimators(st, names=("proposed",), method=method,
+                                   monitor_bus=mb, fast_frames=fast, xtol=xtol)
     _header()
-    for fast, run in runs.items():
+    ref = runs[("curvilinear", False, 1e-12)].states["proposed"]
+    for (method, fast, xtol), run in runs.items():
         diff = None
         if fast:
-            diff = (float(np.nanmax(np.abs(run.states["proposed"]
-                                           - runs[False].states["proposed"]))),
-                    _per_frame_diff(st, run, "proposed", "curvilinear"))
-        _row("proposed", "curvilinear", "new (FrameSolver)" if fast else "old (solve)",
+            diff = (float(np.nanmax(np.abs(run.states["proposed"] - ref))),
+                    _per_frame_diff(st, run, "proposed", method, xtol))
+        _row("proposed", method + ("" if xtol == 1e-12 else f", xtol {xtol:g}"),
+             "new (FrameSolver)" if fast else "old (solve)",
              run.seconds["proposed"][between] * 1e3, run.iterations["proposed"][between],
              1000.0 / sc.rate, diff)
+    runs[True] = runs[("curvilinear", True, 1e-12)]
     print(f"\nframes reported unconverged (new path): "
           f"{int(runs[True].failures['proposed'].sum())}")
 

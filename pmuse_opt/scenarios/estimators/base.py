@@ -45,6 +45,8 @@ class StreamSetup:
         nonlinear WLS problem at every frame.
     max_iter : int
         Iteration limit of that solver.
+    xtol : float
+        Its step tolerance (``xtol`` of :func:`pmuse_opt.solve`, default 1e-12).
     fast_frames : bool
         Whether those estimators solve their frames with a
         :class:`~pmuse_opt.solvers.frames.FrameSolver` (set up once, warm-started, the same
@@ -60,6 +62,7 @@ class StreamSetup:
     method: str = "paper"
     max_iter: int = 300
     fast_frames: bool = True
+    xtol: float = 1e-12
 
     @property
     def n_scada(self) -> int:
@@ -157,5 +160,6 @@ def frame_solver(setup: StreamSetup, model: QuadraticModel) -> FrameSolver | Non
     or None when the frames go through :func:`pmuse_opt.solve` (``setup.fast_frames`` off,
     or a method it does not run, e.g. Algorithm I)."""
     if setup.fast_frames and setup.method in FRAME_METHODS:
-        return FrameSolver(model, method=setup.method, max_iter=setup.max_iter)
+        return FrameSolver(model, method=setup.method, max_iter=setup.max_iter,
+                           xtol=setup.xtol)
     return None

@@ -61,7 +61,8 @@ class Hybrid(StreamEstimator):
         if self._solver is None:
             target = np.concatenate([self._pseudo_values, frame.pmu_values])
             r = solve(self._model.with_target(target), self.previous, weights=self._weights,
-                      method=self.setup.method, max_iter=self.setup.max_iter)
+                      method=self.setup.method, max_iter=self.setup.max_iter,
+                      xtol=self.setup.xtol)
             return FrameEstimate(r.x, r.nit, bool(r.success))
         self._target[len(self._pseudo):] = frame.pmu_values
         r = self._solver.solve(self.previous, self._target, self._weights)

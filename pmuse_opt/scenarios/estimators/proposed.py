@@ -46,7 +46,7 @@ class Proposed(StreamEstimator):
             target = np.concatenate([s.streams.scada_values[frame.scan], frame.pmu_values])
             weights = np.concatenate([s.w_scada * frame.scada_weight, s.w_pmu])
             r = solve(s.model.with_target(target), self.previous, weights=weights,
-                      method=s.method, max_iter=s.max_iter)
+                      method=s.method, max_iter=s.max_iter, xtol=s.xtol)
             return FrameEstimate(r.x, r.nit, bool(r.success))
         ns, b, w = self._ns, self._target, self._weights
         if frame.scan != self._scan:

@@ -163,7 +163,8 @@ def _checked(streams, names, method, monitor, monitor_bus, max_iter, start, prog
 
 def run_estimators(streams: Streams, *, names=None, method: str = "paper", monitor=None,
                    monitor_bus: int = 12, max_iter: int = 300, start: int = 0,
-                   progress: bool = False, fast_frames: bool = True) -> StreamRun:
+                   progress: bool = False, fast_frames: bool = True,
+                   xtol: float = 1e-12) -> StreamRun:
     """Run the estimators over every frame of ``streams``.
 
     Parameters
@@ -193,6 +194,10 @@ def run_estimators(streams: Streams, *, names=None, method: str = "paper", monit
         :class:`~pmuse_opt.solvers.frames.FrameSolver` when ``method`` is ``"curvilinear"``
         or ``"gauss-newton"`` (the same iterates as :func:`pmuse_opt.solve`, set up once);
         False: :func:`pmuse_opt.solve` at every frame.  Algorithm I always uses ``solve``.
+    xtol : float
+        Step tolerance of ``method`` per frame (``xtol`` of :func:`pmuse_opt.solve`); the
+        default 1e-12 resolves the WLS minimiser far below the measurement noise, a stream
+        may take 1e-8.
 
     Returns
     -------
@@ -206,12 +211,13 @@ def run_estimators(streams: Streams, *, names=None, method: str = "paper", monit
     names, start, mon_col, monitor = _checked(streams, names, method, monitor, monitor_bus,
                                               max_iter, start, progress)
     check_flag(fast_frames, "fast_frames")
+    xtol = check_real(xtol, "xtol", nonnegative=True)
     # Models built once; only targets and weights change from frame to frame.
     net, pmu, scada = streams.scenario.net, streams.pmu, streams.scada
     model = build_model(net, MeasurementSet.concat([scada, pmu]))
     setup = StreamSetup(streams=streams, model=model, w_scada=1.0 / scada.sigma,
                         w_pmu=1.0 / pmu.sigma, method=method, max_iter=max_iter,
-                        fast_frames=bool(fast_frames))
+                        fast_frames=bool(fast_frames), xtol=xtol)
     w_scan = np.concatenate([setup.w_scada, setup.w_pmu])
     estimators = {n: ESTIMATORS[n](setup) for n in names}
 
