@@ -644,6 +644,9 @@ def observable_by_inertia(model, x0, free=None, *, cond_rtol: float = 1e-6) -> b
     (:func:`pmuse_opt.solvers.shared_normal`), so a solve on ``model`` that follows
     does not analyse the pattern again.
     """
+    if (isinstance(cond_rtol, (bool, np.bool_)) or not isinstance(cond_rtol, (int, float, np.number))
+            or not (np.isfinite(cond_rtol) and cond_rtol > 0)):
+        raise ObservabilityError(f"`cond_rtol` must be positive and finite; got {cond_rtol!r}")
     z = np.append(np.asarray(x0, dtype=float), 1.0)
     J = model.jacobian(z, None if free is None else np.asarray(free, dtype=np.int64))
     if J.nnz == 0:

@@ -276,6 +276,14 @@ class QuadraticModel:
         """Fixed patterns of ``h`` and of the Jacobian (see :class:`_Pattern`)."""
         rows, ia, ib, vals = self.rows, self.ia, self.ib, self.vals
         known = self.__dict__.get("_layout_known", False)
+        if not known:  # built by the constructor directly: the kernels do no bounds checks
+            r64, a64, b64 = (np.asarray(x, dtype=np.int64) for x in (rows, ia, ib))
+            v64 = np.asarray(vals, dtype=np.float64)
+            if not (r64.size == a64.size == b64.size == v64.size):
+                raise ModelError(f"triplet arrays must have equal lengths; got rows={r64.size}, "
+                                 f"ia={a64.size}, ib={b64.size}, vals={v64.size}")
+            if _km.check_triplets(self.n, self.m, r64, a64, b64, v64):
+                _raise_triplet_error(self.n, self.m, r64, a64, b64, v64)
         if not known and not _km.is_sorted_triplets(self.n, rows, ia, ib):
             order = np.lexsort((ib, ia, rows))
             rows, ia, ib, vals = rows[order], ia[order], ib[order], vals[order]

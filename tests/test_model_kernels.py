@@ -511,3 +511,18 @@ def test_subset_keeps_rows_in_the_given_order(sorted_model):
                                2 * np.einsum("iab,b->ia", M, z)[:, :n], rtol=1e-13, atol=1e-13)
     np.testing.assert_array_equal(np.bincount(sub.rows, minlength=pick.size),
                                   np.bincount(model.rows, minlength=m)[pick])
+
+
+def test_constructor_triplets_are_checked_before_the_kernels():
+    """QuadraticModel(...) built directly: an index out of range is a ModelError at the first
+    use, not an unchecked read by a compiled kernel."""
+    from pmuse_opt.errors import ModelError
+    from pmuse_opt.quadratic import QuadraticModel
+
+    bad = QuadraticModel(n=2, m=1, rows=np.array([0]), ia=np.array([7]), ib=np.array([7]),
+                         vals=np.array([1.0]))
+    with pytest.raises(ModelError, match="out of range"):
+        bad.evaluate(np.ones(3))
+    with pytest.raises(ModelError, match="out of range"):
+        QuadraticModel(n=2, m=1, rows=np.array([3]), ia=np.array([0]), ib=np.array([0]),
+                       vals=np.array([1.0])).jacobian(np.ones(3))

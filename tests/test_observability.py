@@ -301,3 +301,13 @@ def test_inertia_test_is_sufficient_and_sharp(name, at):
             assert got
         seen[bool(got)] += 1
     assert seen[True] >= 1 and seen[False] >= 1
+
+
+def test_inertia_test_validates_cond_rtol():
+    from pmuse_opt.observability import observable_by_inertia
+
+    net, pf = case_truth("case30")
+    ms = po.synthesize(net, pf.V, "scada")
+    for bad in (-1.0, 0.0, float("nan"), "1e-6", True):
+        with pytest.raises(ObservabilityError, match="cond_rtol"):
+            observable_by_inertia(po.build_model(net, ms), net.flat_state(), cond_rtol=bad)

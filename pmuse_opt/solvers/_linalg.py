@@ -47,6 +47,7 @@ residual exceeds ``1e-6`` of the right-hand side.
 
 from __future__ import annotations
 
+import threading
 import weakref
 
 import numpy as np
@@ -149,6 +150,9 @@ class _SparseFactor:
         return _checked(self._solver.solve(rhs), self._M, rhs, "LDL^T")
 
 
+_CHOLMOD_LOCK = threading.Lock()
+
+
 def cholmod_available() -> bool:
     """Whether the optional CHOLMOD backend (``cvxopt.cholmod``) can be imported."""
     try:
@@ -174,18 +178,25 @@ class _Cholmod:
         cols = np.repeat(np.arange(n, dtype=np.int64), np.diff(plan.u_indptr))
         self._A = spmatrix(matrix(np.asarray(u, dtype=float)),
                            matrix(plan.u_indices.astype(np.int64)), matrix(cols), (n, n))
-        self._options()
-        self._F = cholmod.symbolic(self._A, uplo="U")
+        self._F = self._call(cholmod.symbolic, self._A, uplo="U")
         self._numeric()
 
-    def _options(self):
-        # a module-global dict in cvxopt: set before every call
-        self._cholmod.options.update(supernodal=2, nmethods=0, postorder=True)
+    def _call(self, fn, *args, **kwargs):
+        # cvxopt's options are one module-global dict: set ours for the call, then restore
+        # the caller's (under a lock, so that threads do not interleave)
+        opts = self._cholmod.options
+        with _CHOLMOD_LOCK:
+            saved = dict(opts)
+            opts.update(supernodal=2, nmethods=0, postorder=True)
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                opts.clear()
+                opts.update(saved)
 
     def _numeric(self):
-        self._options()
         try:
-            self._cholmod.numeric(self._A, self._F)
+            self._call(self._cholmod.numeric, self._A, self._F)
         except ArithmeticError as exc:
             raise SingularSystem(f"CHOLMOD: not positive definite ({exc})") from None
 
@@ -195,8 +206,7 @@ class _Cholmod:
 
     def solve(self, rhs):
         B = self._matrix(np.array(rhs, dtype=float))
-        self._options()
-        self._cholmod.solve(self._F, B)
+        self._call(self._cholmod.solve, self._F, B)
         return np.array(B, dtype=float).ravel()
 
 
@@ -217,8 +227,9 @@ class GainPlan:
     """
 
     def __init__(self, A: sp.csr_matrix):
-        if not A.has_sorted_indices:
-            raise ValueError("GainPlan needs a CSR matrix with sorted indices")
+        if not A.has_canonical_format:
+            raise ValueError("GainPlan needs a CSR matrix with sorted indices and no "
+                             "duplicate entries (scipy's canonical format)")
         self.shape = A.shape
         self.indptr = np.asarray(A.indptr, dtype=np.int64)
         self._indices_ref = A.indices
@@ -260,19 +271,22 @@ class _UpperFactor:
     """
 
     def __init__(self, normal: "NormalSolver", u):
-        self._normal, self._u = normal, u
+        self._normal, self._u, self._plan = normal, u, normal.plan
         self._generation = normal._generation
 
     def solve(self, rhs):
         rhs = np.asarray(rhs, dtype=float)
         ns = self._normal
-        if ns._generation != self._generation:  # the workspace holds another matrix
-            ns._numeric(self._u)
-            self._generation = ns._generation
-        y = ns._plan_solver.solve(rhs)
+        with ns._lock:  # check, refactor and solve as one step (threads share the workspace)
+            if ns._generation != self._generation:  # the workspace holds another matrix
+                if ns.plan is not self._plan:
+                    raise SingularSystem("the factor's plan was replaced (prepare called again)")
+                ns._numeric(self._u)
+                self._generation = ns._generation
+            y = ns._plan_solver.solve(rhs)
         if not np.all(np.isfinite(y)):
             raise SingularSystem("non-finite solution")
-        p = ns.plan
+        p = self._plan
         r = sym_upper_matvec(p.u_indptr, p.u_indices, self._u, y) - rhs
         nr = float(np.linalg.norm(r))
         if nr > 1e-6 * max(float(np.linalg.norm(rhs)), 1e-300):
@@ -297,6 +311,7 @@ class NormalSolver:
         self.plan = None        # GainPlan of the run's Jacobian pattern (prepare)
         self._plan_solver = None
         self._generation = 0    # numeric factorizations written into the plan's workspace
+        self._lock = threading.RLock()
         self.analyses = 0       # symbolic analyses performed (1 in the common case)
         self.factorizations = 0
 
@@ -304,9 +319,12 @@ class NormalSolver:
         """Plan the products for the fixed pattern of ``A`` (:class:`GainPlan`).
 
         The symbolic analysis of the factorization follows at the first
-        :meth:`factor_upper`, on the first matrix itself.
+        :meth:`factor_upper`, on the first matrix itself (a second ``prepare`` starts over).
         """
-        self.plan = GainPlan(A)
+        with self._lock:
+            self.plan = GainPlan(A)
+            self._plan_solver = None
+            self._generation += 1
 
     def factor_upper(self, u, lam: float = 0.0):
         """Factor the matrix of upper-triangle values ``u`` (pattern of :attr:`plan`) + ``lam I``.
@@ -314,12 +332,18 @@ class NormalSolver:
         ``u`` is not modified.  The first call analyses the pattern (AMD ordering,
         elimination tree); later calls refactor numerically.
         """
-        self.factorizations += 1
         if lam:
             u = u.copy()
             u[self.plan.diag] += lam
-        self._numeric(u)
-        return _UpperFactor(self, u)
+        with self._lock:
+            self.factorizations += 1
+            self._numeric(u)
+            if self.backend == "qdldl" and u.size and self.plan.shape[1] <= DENSE_MAX_N:
+                # small systems keep the dense path's pivot test (ratio 1e-14): cheap here
+                d = np.abs(self._plan_solver.factors()[1])
+                if d.min() <= 1e-14 * d.max():
+                    raise SingularSystem(f"LDL^T pivot ratio {d.min() / d.max():.1e}")
+            return _UpperFactor(self, u)
 
     def _numeric(self, u) -> None:
         """Factor ``u`` into the workspace (analysing the pattern on the first call)."""
@@ -366,14 +390,15 @@ class NormalSolver:
         definite matrices, so the answer is exact up to a perturbation of the order of
         the rounding of ``||G||``.  A zero pivot counts as not definite.
         """
-        try:
-            self.factor_upper(u, lam)
-        except SingularSystem:
-            return False
-        if self.backend == "cholmod":  # L L^T exists: positive definite
-            return True
-        d = self._plan_solver.factors()[1]
-        return bool(np.all(d > 0))
+        with self._lock:
+            try:
+                self.factor_upper(u, lam)
+            except SingularSystem:
+                return False
+            if self.backend == "cholmod":  # L L^T exists: positive definite
+                return True
+            d = self._plan_solver.factors()[1]
+            return bool(np.all(d > 0))
 
     def factor_rows(self, A, d=None, lam: float = 0.0):
         """Factor ``A^T diag(d) A + lam I`` (``d`` default ones); ``solve(rhs)``.
@@ -493,6 +518,8 @@ def NormalFactor(G, lam: float = 0.0):
 #: id(model.rows) -> (weak reference to that array, {free columns: NormalSolver}); the
 #: ``rows`` array identifies a model's pattern and is shared by its ``with_target`` copies
 _SHARED: dict = {}
+#: at most this many (thread, free columns) workspaces per model are kept
+_SHARED_PER_MODEL = 4
 
 
 def shared_normal(model, free=None) -> NormalSolver:
@@ -502,10 +529,12 @@ def shared_normal(model, free=None) -> NormalSolver:
     :class:`~pmuse_opt.solvers.Problem` on the model and on its ``with_target`` copies
     (a stream of frames, repeated solves, the observability pre-check of
     :func:`pmuse_opt.estimate`): the products are planned and the factorization is
-    analysed once.  Sharing is safe: a factor whose workspace another solve overwrote
-    refactors itself before solving.  The entry goes when the model's arrays do.
+    analysed once.  One workspace per thread (at most four per model, the least recently
+    used dropped); sharing within a thread is safe: a factor whose workspace another solve
+    overwrote refactors itself before solving.  The entry goes when the model's arrays do.
     """
-    key = b"" if free is None else np.asarray(free, dtype=np.int64).tobytes()
+    key = (threading.get_ident(),
+           b"" if free is None else np.asarray(free, dtype=np.int64).tobytes())
     rows = model.rows
     ident = id(rows)
     entry = _SHARED.get(ident)
@@ -515,9 +544,13 @@ def shared_normal(model, free=None) -> NormalSolver:
         except TypeError:  # not weak-referenceable: no sharing
             return NormalSolver()
         entry = _SHARED[ident] = (ref, {})
-    ns = entry[1].get(key)
+    per_model = entry[1]
+    ns = per_model.pop(key, None)
     if ns is None:
-        ns = entry[1][key] = NormalSolver()
+        ns = NormalSolver()
+        while len(per_model) >= _SHARED_PER_MODEL:  # the least recently used goes
+            per_model.pop(next(iter(per_model)))
+    per_model[key] = ns
     return ns
 
 

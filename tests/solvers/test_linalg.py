@@ -165,3 +165,44 @@ def test_planned_backends_solve_and_report_indefinite(backend):
     y = ns.factor_rows(A).solve(np.ones(500))          # still usable afterwards
     np.testing.assert_allclose(G @ y, np.ones(500), rtol=1e-8)
     assert ns.analyses == 1 and ns.backend == backend
+
+
+def test_gain_plan_refuses_duplicate_entries_and_prepare_starts_over():
+    from pmuse_opt.solvers._linalg import GainPlan
+
+    A = sp.csr_matrix((np.array([1.0, 2.0]), np.array([0, 0]), np.array([0, 2])), shape=(1, 2))
+    assert A.has_sorted_indices and not A.has_canonical_format   # a duplicate column
+    with pytest.raises(ValueError, match="duplicate"):
+        GainPlan(A)
+    A1, A2 = _random_A(12, m=900, n=300), _random_A(13, m=900, n=300)
+    ns = NormalSolver()
+    ns.prepare(A1)
+    ns.factor_rows(A1).solve(np.ones(300))
+    ns.prepare(A2)                       # another pattern: a new analysis, not an update
+    y = ns.factor_rows(A2).solve(np.ones(300))
+    np.testing.assert_allclose((A2.T @ A2).toarray() @ y, np.ones(300), rtol=1e-8)
+    assert ns.analyses == 2
+
+
+def test_threads_solving_one_model_agree_with_sequential_solves():
+    """Solves in several threads on one model (shared plans, one workspace per thread)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    import pmuse_opt as po
+
+    from ..conftest import case_truth
+
+    net, pf = case_truth("case118")
+    ms = po.synthesize(net, pf.V, "scada", pmu=[1, 30, 60, 90], sigma=0.01, rng=4)
+    model = po.build_model(net, ms)
+    rng = np.random.default_rng(8)
+    targets = [model.b + 0.01 * rng.standard_normal(model.m) for _ in range(8)]
+
+    def run(b):
+        return po.solve(model.with_target(b), net.flat_state(), weights=1.0 / ms.sigma).x
+
+    seq = [run(b) for b in targets]
+    with ThreadPoolExecutor(4) as ex:
+        par = list(ex.map(run, targets))
+    for a, b in zip(seq, par):
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-10)
