@@ -251,8 +251,8 @@ def metis_order(U):
     return perm
 
 
-class SuperLU(Backend):
-    name, refactors = "superlu", False
+class _FreshFull(Backend):
+    """A backend without refactorization, factoring the full symmetric matrix afresh."""
 
     def analyse(self, U):
         self.U = U
@@ -262,6 +262,10 @@ class SuperLU(Backend):
     def load(self, u):
         U = self.U
         self.G = full_from_upper(sp.csc_matrix((u, U.indices, U.indptr), shape=U.shape))
+
+
+class SuperLU(_FreshFull):
+    name, refactors = "superlu", False
 
     def numeric(self):
         self.lu = spla.splu(self.G, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0,
@@ -373,19 +377,10 @@ class Pardiso(Backend):
             self.pt = None
 
 
-class Cholespy(Backend):
+class Cholespy(_FreshFull):
     """``cholespy.CholeskySolverD`` on the full matrix: CHOLMOD, no refactorization."""
 
     name, refactors, needs = "cholespy", False, ("cholespy",)
-
-    def analyse(self, U):
-        self.U = U
-        self.load(U.data)
-        self.numeric()
-
-    def load(self, u):
-        U = self.U
-        self.G = full_from_upper(sp.csc_matrix((u, U.indices, U.indptr), shape=U.shape))
 
     def numeric(self):
         from cholespy import CholeskySolverD, MatrixType

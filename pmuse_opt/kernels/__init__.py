@@ -9,6 +9,6 @@ once and call these for the values at every iteration.
   triangle of a precomputed CSC pattern, symmetric matrix-vector products from it.
 * :mod:`.model` -- the quadratic model: triplet sorting, evaluation and Jacobian values.
 * :mod:`.frames` -- whole warm-started solves of small (dense) frames in one call
-  (:class:`pmuse_opt.solvers.FrameSolver`), and the sparse frame loop's pieces.
+  (:class:`pmuse_opt.solvers.FrameSolver`).
 * :mod:`.monitor` -- the monitor's per-sample neighbour searches on ~100 delay vectors.
 """

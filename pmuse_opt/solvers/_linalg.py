@@ -11,18 +11,20 @@ gives an object whose ``step(r)`` returns ``y`` for any ``r`` (the curvilinear m
 solves twice with one factor).
 
 * Small systems (:func:`use_dense`: ``n <= DENSE_MAX_N``, ``m n <= DENSE_MAX_ENTRIES`` and
-  ``m n^2 <= DENSE_MAX_FLOPS``) use a dense Cholesky factorization: a fixed size bound, so memory and time still grow
-  linearly with the network; every real case beyond 200 buses is factorized sparsely.
+  ``m n^2 <= DENSE_MAX_FLOPS``) use a dense Cholesky factorization: a fixed size bound, so
+  memory and time still grow linearly with the network; every case from case57 on is
+  factorized sparsely.
 * Larger ones use the LDL^T factorization of QDLDL (the ``qdldl`` package, OSQP's
-  factorization).  A :class:`NormalSolver` keeps the symbolic analysis (AMD ordering,
-  elimination tree) of the first matrix and only refactors numerically afterwards
-  (``qdldl.Solver.update``).  The sparsity pattern of ``A`` is fixed (see
-  ``QuadraticModel.jacobian``); :meth:`NormalSolver.prepare` analyses the *structural*
-  pattern of ``A^T A + I`` from it once (products of the pattern's ones never cancel).
-  At an iterate, scipy drops the entries of ``A^T A`` that cancel exactly (a different
-  few hundred at every iterate on case2869pegase); they are scattered back into the
-  structural pattern as zeros.  A matrix outside the stored pattern (no ``prepare``)
-  triggers a new analysis of the union.
+  factorization), or from :data:`CHOLMOD_MIN_N` unknowns on CHOLMOD's supernodal
+  Cholesky when the optional ``cvxopt`` is installed.  The sparsity pattern of ``A`` is
+  fixed (see ``QuadraticModel.jacobian``): :meth:`NormalSolver.prepare` plans the product
+  ``A^T A`` on it once (:class:`GainPlan`: the *structural* upper pattern, whose entries
+  never cancel, filled by a compiled kernel at every iterate); the first factorization
+  analyses that pattern (AMD ordering, elimination tree) and later ones refactor
+  numerically.  One :class:`NormalSolver` per model pattern is shared by the problems on
+  it (:func:`shared_normal`).  A matrix given explicitly (:meth:`NormalSolver.factor`)
+  is scattered into its stored pattern, and a new pattern triggers a new analysis of the
+  union.
 * **Precise measurements** (weights above ``PRECISE_WEIGHT_RATIO`` times the median, e.g.
   a zero-injection bus with sigma 1e-10 beside meters at 1e-2) would make ``A^T A``
   numerically singular: their rows are ``w_e^2 ~ 1e20`` times the others, and a
@@ -257,6 +259,15 @@ class GainPlan:
         n = self.shape[1]
         return sp.csc_matrix((u, self.u_indices, self.u_indptr), shape=(n, n))
 
+    def structural(self) -> np.ndarray:
+        """Upper values of ``P^T P + I`` (``P`` the pattern's ones): positive definite.
+
+        Analysed when the first matrix fails to factor, so that later ones can refactor.
+        """
+        u = self.values(np.ones(self.indices.size))
+        u[self.diag] += 1.0
+        return u
+
     def full(self, u) -> sp.csc_matrix:
         """The symmetric matrix with upper triangle ``u`` (CSC, both triangles)."""
         U = self.upper(u)
@@ -264,9 +275,10 @@ class GainPlan:
 
 
 class _UpperFactor:
-    """QDLDL factor of a matrix given by its upper triangle; ``solve`` checks the residual.
+    """Factor (QDLDL or CHOLMOD) of a matrix given by its upper triangle; ``solve`` checks
+    the residual.
 
-    The numeric factor lives in the (shared) QDLDL workspace of its :class:`NormalSolver`;
+    The numeric factor lives in the (shared) workspace of its :class:`NormalSolver`;
     if another factorization overwrote it since, ``solve`` refactors this matrix first.
     """
 
@@ -360,19 +372,14 @@ class NormalSolver:
                 try:
                     self._plan_solver = _Cholmod(plan, u)
                 except SingularSystem:
-                    ones = plan.values(np.ones(plan.indices.size))
-                    ones[plan.diag] += 1.0
-                    self._plan_solver = _Cholmod(plan, ones)  # keep the analysis
+                    self._plan_solver = _Cholmod(plan, plan.structural())  # keep an analysis
                     raise
                 return
             try:
                 self._plan_solver = qdldl.Solver(plan.upper(u), upper=True)
             except RuntimeError as exc:
-                # keep an analysis for the next matrices: on the structural pattern + I
-                # (positive definite), then report this one as singular
-                ones = plan.values(np.ones(plan.indices.size))
-                ones[plan.diag] += 1.0
-                self._plan_solver = qdldl.Solver(plan.upper(ones), upper=True)
+                # keep an analysis for the next matrices, then report this one as singular
+                self._plan_solver = qdldl.Solver(plan.upper(plan.structural()), upper=True)
                 raise SingularSystem(str(exc)) from None
         elif self.backend == "cholmod":
             self._plan_solver.numeric(u)
@@ -386,8 +393,8 @@ class NormalSolver:
         """Whether ``U + lam I`` (upper values ``u``) is positive definite, by inertia.
 
         Sylvester's law of inertia: the signs of the pivots ``D`` of ``L D L^T`` are the
-        signs of the eigenvalues (with CHOLMOD: whether ``L L^T`` exists).  The factor is backward stable for these nearly
-        definite matrices, so the answer is exact up to a perturbation of the order of
+        signs of the eigenvalues (with CHOLMOD: whether ``L L^T`` exists).  The factor is
+        backward stable for these nearly definite matrices, so the answer is exact up to a perturbation of the order of
         the rounding of ``||G||``.  A zero pivot counts as not definite.
         """
         with self._lock:

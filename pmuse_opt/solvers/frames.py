@@ -16,21 +16,17 @@ done once, when the solver is built; a frame only receives ``(x_{k-1}, b_k, w_k)
   its slots, ``A^T A`` accumulated row by row, LAPACK's Cholesky of the damped gain, the
   steps, the termination test and the stationarity check, with no Python object per
   iteration.
-* **Sparse path** (larger models, e.g. case2869pegase): the same iteration driven from
-  Python around the sparse factorization: the residual and Jacobian in one pass, the
-  curvature and the products by the same compiled kernels on the fixed patterns, ``A^T A``
-  planned once (:class:`~._linalg.GainPlan`) and the gain matrix analysed at the first
-  factorization and refactored numerically afterwards
-  (:meth:`~._linalg.NormalSolver.factor_upper`, with the reference's residual check).
-* **General path**, for a frame with *precise* measurements (weights above
-  :data:`~._linalg.PRECISE_WEIGHT_RATIO` times the median, solved as constraints, eq. K2
-  of :mod:`._linalg`): the method's own implementation on a :class:`~._core.Problem` of
-  the model with the frame's targets.
+* **General path**, for larger models (e.g. case2869pegase) and for frames with *precise*
+  measurements (weights above :data:`~._linalg.PRECISE_WEIGHT_RATIO` times the median,
+  solved as constraints, eq. K2 of :mod:`._linalg`): the method's own implementation on a
+  :class:`~._core.Problem` of the model with the frame's targets.  The Jacobian's product
+  is planned and the gain matrix analysed once for the whole stream (the model's
+  :func:`~._linalg.shared_normal`); per frame only the numeric work remains.
 
 Methods: ``"curvilinear"`` (:mod:`.curvilinear`, with its options ``lam0``, ``alpha``,
 ``t_max``, ``max_rejects``, ``correction``) and ``"gauss-newton"`` (:mod:`.gauss_newton`).
-The dense and sparse paths make the same decisions in the same order as those modules,
-so their iterates are theirs up to rounding (``tests/solvers/test_frames.py`` compares
+The dense path makes the same decisions in the same order as those modules, so its
+iterates are theirs up to rounding (``tests/solvers/test_frames.py`` compares
 every frame of a stream with :func:`pmuse_opt.solve` from the same start: same statuses
 and iteration counts, states within 1e-10).  Termination is :func:`pmuse_opt.solve`'s: the
 statuses of :data:`~._core.STATUS_MESSAGES` with the same ``tol`` / ``xtol`` meaning
@@ -47,16 +43,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-import scipy.sparse as sp
-
 from ..errors import SolverError
-from ..kernels import frames as kf
 from ..kernels.frames import STATUS_FALLBACK, frame_pattern, prepare_frame, solve_frame
 from ..quadratic import QuadraticModel
 from ._checks import nonneg_int, nonneg_number, real_vector
-from ._core import STATIONARY_RTOL, STATUS_MESSAGES, Problem, verify_stationary
-from ._linalg import (PRECISE_WEIGHT_RATIO, NormalSolver, SingularSystem, precise_rows,
-                      use_dense)
+from ._core import STATUS_MESSAGES, Problem, verify_stationary
+from ._linalg import PRECISE_WEIGHT_RATIO, precise_rows, shared_normal, use_dense
 from .curvilinear import solve_curvilinear
 from .gauss_newton import solve_gauss_newton
 
@@ -86,8 +78,7 @@ class FrameResult:
     cost : float
         ``||eps||`` at ``x``.
     dense : bool
-        Whether the compiled dense path solved the frame (False: the sparse or the
-        general path).
+        Whether the compiled dense path solved the frame (False: the general path).
     """
 
     x: np.ndarray
@@ -124,8 +115,8 @@ class FrameSolver:
     Attributes
     ----------
     dense : bool
-        Whether frames take the compiled dense path (else the sparse one; frames with
-        precise weights take the general path).
+        Whether frames take the compiled dense path (else, and for frames with precise
+        weights, the general path).
     frames, dense_frames : int
         Frames solved, and of them by the dense path.
     """
@@ -169,15 +160,10 @@ class FrameSolver:
         self._wb = np.empty(model.m)
         self._pattern = frame_pattern(model.n, model.m, model.rows, model.ia, model.ib,
                                       model.vals, self.free)
-        if not self.dense:
-            # the Jacobian's fixed CSR pattern: the product A^T A planned once, the gain
-            # matrix analysed at the first factorization and refactored afterwards
-            j_row_ptr, j_col = self._pattern[6], self._pattern[7]
-            pattern = sp.csr_matrix((np.ones(j_col.size), j_col, j_row_ptr),
-                                    shape=(model.m, self.free.size))
-            self._normal = NormalSolver()
-            self._normal.prepare(pattern)
-        # the general path (precise rows): the model's cached patterns, built once
+        # larger frames: the method on a Problem, whose products are planned and whose gain
+        # matrix is analysed once for the whole stream (the model's shared NormalSolver)
+        self._normal = shared_normal(model, None if self.fixed.size == 0 else self.free)
+        # the model's cached patterns, built once
         z = np.append(np.zeros(model.n), 1.0)
         model.evaluate(z)
         model.jacobian(z, None if self.fixed.size == 0 else self.free)
@@ -228,8 +214,7 @@ class FrameSolver:
             if out is not None:
                 self.dense_frames += 1
                 return out
-            return self._solve_general(x0, b, w, tol)
-        return self._solve_sparse(w, wb, tol)
+        return self._solve_general(x0, b, w, tol)
 
     def _refuse(self, code, x0, b, w):
         """Raise the error of the first invalid input (``prepare_frame``'s ``code``)."""
@@ -255,128 +240,6 @@ class FrameSolver:
         x = z[:-1].copy()
         return FrameResult(x=x, success=status in (1, 2, 3), status=int(status),
                            nit=int(nit), cost=float(cost), dense=True)
-
-    def _solve_sparse(self, w, wb, tol):
-        """The dense kernel's iteration (:func:`~pmuse_opt.kernels.frames.solve_frame`),
-        driven from Python around the sparse factorization of the planned gain matrix:
-        the products are the compiled kernels on the fixed patterns, the factorization and
-        its checks :meth:`NormalSolver.factor_upper` (as the reference's sparse path)."""
-        (b_row_ptr, b_a, bt_ptr, bt_b, bt_v, j_pos, j_row_ptr, j_col, c_row_ptr, c_a, c_b,
-         c_v) = self._pattern
-        z, free, normal = self._z, self.free, self._normal
-        plan = normal.plan
-        m, nf = wb.size, free.size
-        gn = self._code == 1
-        o = _CURVILINEAR_OPTIONS if gn else self._options
-        lam0, alpha, t_max = o["lam0"], o["alpha"], o["t_max"]
-        max_rejects, correction = o["max_rejects"], bool(o["correction"])
-        roots = np.empty(3)
-        eps, en = np.empty(m), np.empty(m)
-        Jd, Jn = np.empty(j_col.size), np.empty(j_col.size)
-        g, gc, e1, e1c, qy, e2c = (np.empty(nf), np.empty(nf), np.empty(m), np.empty(m),
-                                   np.empty(m), np.empty(m))
-        x = z[free].copy()
-        kf.linearize(b_row_ptr, b_a, bt_ptr, bt_b, bt_v, j_pos, z, w, wb, eps, Jd)
-        cost = float(np.sqrt(eps @ eps))
-        xnorm = float(np.linalg.norm(x))
-        steps = [0.0, 0.0, 0.0, 0.0]
-        n_steps, nit, status, lam_state = 0, 0, None, None
-        if not (np.isfinite(cost) and np.isfinite(xnorm)):
-            status = -1
-        elif cost <= tol:
-            status = 1
-        while status is None and nit < self.max_iter:
-            u = plan.values(Jd)
-            diag = u[plan.diag]
-            scale = float(diag.max()) if diag.size and diag.max() > 0 else 1.0
-            kf.rmatvec(j_row_ptr, j_col, Jd, eps, g)
-            if gn:
-                try:
-                    y = normal.factor_upper(u, 0.0).solve(g)
-                except SingularSystem:
-                    status = -2
-                    break
-                xn = x + y
-                z[free] = xn
-                kf.linearize(b_row_ptr, b_a, bt_ptr, bt_b, bt_v, j_pos, z, w, wb, en, Jn)
-            else:
-                if lam_state is None:
-                    lam_state = lam0 * scale
-                cost2 = float(eps @ eps)
-                sc = np.sqrt(cost2)
-                accepted = False
-                for _ in range(max_rejects):
-                    lam = lam_state if lam_state >= 1e-14 * scale else 0.0
-                    try:
-                        F = normal.factor_upper(u, lam)
-                        y = F.solve(g)
-                    except SingularSystem:
-                        lam_state = max(4 * lam_state, 1e-10 * scale)
-                        continue
-                    kf.curvature(c_row_ptr, c_a, c_b, c_v, y, w, qy)
-                    kf.matvec(j_row_ptr, j_col, Jd, y, e1)
-                    t, pred = kf.best_step(eps, e1, qy, t_max, roots)
-                    d = y
-                    if correction:
-                        np.negative(qy, out=e2c)
-                        kf.rmatvec(j_row_ptr, j_col, Jd, e2c, gc)
-                        c = F.solve(gc)  # SingularSystem propagates, as in the reference
-                        dc = y + c
-                        kf.matvec(j_row_ptr, j_col, Jd, dc, e1c)
-                        if np.linalg.norm(c) <= alpha * np.linalg.norm(y) and eps @ e1c > 0:
-                            kf.curvature(c_row_ptr, c_a, c_b, c_v, dc, w, e2c)
-                            tc, pc = kf.best_step(eps, e1c, e2c, t_max, roots)
-                            if pc < pred:
-                                d, t, pred = dc, tc, pc
-                    if sc - pred <= 1e-14 * sc:
-                        break  # the exact model predicts no decrease beyond rounding
-                    if t > 0.0 and pred < sc:
-                        xn = x + t * d
-                        z[free] = xn
-                        kf.linearize(b_row_ptr, b_a, bt_ptr, bt_b, bt_v, j_pos, z, w, wb,
-                                     en, Jn)
-                        new2 = float(en @ en)
-                        if new2 < cost2:
-                            # gain ratio against the exact model's prediction (curvilinear.py)
-                            pred_dec = cost2 - pred * pred
-                            rho = (cost2 - new2) / pred_dec if pred_dec > 0 else 0.0
-                            if rho > 0.75:
-                                lam_state /= 5.0
-                            elif rho < 0.25:
-                                lam_state = max(2 * lam_state, 1e-12 * scale)
-                            accepted = True
-                            break
-                    if np.linalg.norm(d) <= 1e-14 * (1.0 + np.linalg.norm(x)):
-                        break  # rounding level: no representable step decreases ||eps||
-                    lam_state = max(4 * lam_state, 1e-10 * scale)
-                if not accepted:
-                    status = 3
-                    break
-            step_norm = float(np.linalg.norm(xn - x))
-            x = xn
-            eps, en = en, eps
-            Jd, Jn = Jn, Jd
-            cost = float(np.sqrt(eps @ eps))
-            nit += 1
-            steps = steps[1:] + [step_norm]
-            n_steps += 1
-            xnorm = float(np.linalg.norm(x))
-            rho_c = kf.contraction(*steps, n_steps)
-            if not (np.isfinite(cost) and np.isfinite(xnorm)):
-                status = -1
-            elif cost <= tol:
-                status = 1
-            elif step_norm / (1.0 - rho_c) <= self.xtol * (self.xtol + xnorm):
-                status = 2
-        if status is None:
-            status = 0
-        z[free] = x
-        if status in (2, 3) and not cost <= 1e-8 * max(1.0, float(np.linalg.norm(wb))):
-            kf.rmatvec(j_row_ptr, j_col, Jd, eps, g)
-            if not np.linalg.norm(g) <= STATIONARY_RTOL * np.linalg.norm(Jd) * cost:
-                status = -3
-        return FrameResult(x=z[:-1].copy(), success=status in (1, 2, 3), status=int(status),
-                           nit=int(nit), cost=float(cost), dense=False)
 
     def _solve_general(self, x0, b, w, tol):
         # the Problem's NormalSolver is shared by every Problem on the model's pattern

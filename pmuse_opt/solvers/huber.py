@@ -148,9 +148,7 @@ def solve_huber(problem: Problem, *, tol, xtol, max_iter, callback=None,
             return None
         g = A.T @ np.clip(eps, -c, c)
         try:
-            if problem.dense:
-                return problem.normal.factor(gram(_scale_rows(A, inlier.astype(float)))).solve(g)
-            if problem.normal.plan is None:
+            if not problem.dense and problem.normal.plan is None:
                 problem.normal.prepare(A)
             return problem.normal.factor_rows(A, inlier.astype(float)).solve(g)
         except SingularSystem:
