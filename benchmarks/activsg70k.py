@@ -4,9 +4,13 @@ Issue 16's goal is < 10 s and < 4 GB on one core.  Prints load, power-flow and e
 times (the estimate includes the model build and the observability pre-check), iterations,
 accuracy against the power-flow truth, and the peak resident memory of the process.
 
-    OPENBLAS_NUM_THREADS=1 PYTHONPATH=. .venv/bin/python benchmarks/activsg70k.py
+    OPENBLAS_NUM_THREADS=1 PYTHONPATH=. .venv/bin/python benchmarks/activsg70k.py [--qdldl-only]
+
+``--qdldl-only`` factors with QDLDL even when the optional CHOLMOD backend is installed (as
+an install without the ``cholmod`` extra does).
 """
 
+import argparse
 import resource
 import sys
 import time
@@ -15,6 +19,14 @@ import pmuse_opt as po
 
 
 def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--qdldl-only", action="store_true",
+                    help="factor with QDLDL even if CHOLMOD (cvxopt) is installed")
+    args = ap.parse_args()
+    if args.qdldl_only:
+        import pmuse_opt.solvers._linalg as linalg
+
+        linalg.CHOLMOD_MIN_N = sys.maxsize  # benchmark-only switch
     t = time.perf_counter()
     net = po.load_case("case_ACTIVSg70k")
     print(f"load_case       {time.perf_counter() - t:6.1f} s")

@@ -321,6 +321,8 @@ def split_iteration(c: dict, x_start: np.ndarray, reps: int = 5, driver: bool = 
         # references (not part of the iteration): the same matrix G + lam I
         G = system.G
         ref = prepare_refs(G, lam)
+        refs.setdefault("scipy's A^T A (what the planned product replaces)", []).append(
+            timed(lambda: (A.T @ A).tocsc())[1])
         refs.setdefault("ref: SuperLU splu fresh", []).append(timed(lambda: superlu(ref["M"]))[1])
         refs.setdefault("ref: QDLDL fresh (analysis + numeric)", []).append(
             timed(lambda: qdldl.Solver(ref["U"], upper=True))[1])
