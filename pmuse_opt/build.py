@@ -194,6 +194,7 @@ def build_model(net, measurements: MeasurementSet) -> QuadraticModel:
         raise MeasurementError(f"`measurements` must be a MeasurementSet; got "
                                f"{type(measurements).__name__} (use MeasurementSet.from_records)")
     N = net.n_bus
+    pairs = np.concatenate([np.arange(N, 2 * N), np.arange(N)])  # Re V_k <-> Im V_k
     coded = _coded(net, measurements)
     out = None
     if coded is not None:
@@ -207,7 +208,7 @@ def build_model(net, measurements: MeasurementSet) -> QuadraticModel:
         rows, a, b, v = _raw_triplets(net, measurements)
         return QuadraticModel.from_triplets(2 * N, len(measurements), rows, a, b, v,
                                             labels=measurements.label_view(),
-                                            target=measurements.value)
+                                            target=measurements.value, pairs=pairs)
     return QuadraticModel._from_stored(2 * N, len(measurements), *out,
                                        labels=measurements.label_view(),
-                                       target=measurements.value)
+                                       target=measurements.value, pairs=pairs)

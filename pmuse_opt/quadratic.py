@@ -36,6 +36,7 @@ evaluation:
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass, field, replace
 from functools import cached_property
 from typing import NamedTuple, Sequence
@@ -111,6 +112,40 @@ class _Pattern(NamedTuple):
     j_indptr64: np.ndarray
 
 
+#: id -> weak reference of the ``pairs`` arrays already checked (``with_target`` copies
+#: of a model share theirs, so a stream of frames checks them once)
+_CHECKED_PAIRS: dict = {}
+
+
+def _checked_pairs(pairs, n: int) -> np.ndarray:
+    """``pairs`` as a read-only int64 array, or :class:`ModelError` naming the bad entry."""
+    ref = _CHECKED_PAIRS.get(id(pairs))
+    if ref is not None and ref() is pairs and pairs.shape == (n,):
+        return pairs
+    try:
+        p = np.asarray(pairs)
+    except Exception:  # noqa: BLE001 - ragged input
+        raise ModelError("`pairs` must be an array of integers") from None
+    if p.dtype.kind not in "iu" or p.shape != (n,):
+        raise ModelError(f"`pairs` must hold one integer per unknown ({n}); got dtype "
+                         f"{p.dtype}, shape {p.shape}")
+    p = p.astype(np.int64)
+    bad = np.flatnonzero((p < -1) | (p >= n))
+    if bad.size:
+        raise ModelError(f"`pairs[{int(bad[0])}]` = {int(p[bad[0]])} is not -1 or an "
+                         f"unknown 0..{n - 1}")
+    k = np.flatnonzero(p >= 0)
+    bad = k[(p[k] == k) | (p[p[k]] != k)]
+    if bad.size:
+        i = int(bad[0])
+        raise ModelError(f"`pairs` must be symmetric without self-pairs: pairs[{i}] = "
+                         f"{int(p[i])} but pairs[{int(p[i])}] = {int(p[p[i]])}")
+    p.setflags(write=False)
+    key = id(p)
+    _CHECKED_PAIRS[key] = weakref.ref(p, lambda _, key=key: _CHECKED_PAIRS.pop(key, None))
+    return p
+
+
 @dataclass(frozen=True, eq=False)
 class QuadraticModel:
     r"""Measurement functions ``h_i(z) = z^T M_i z`` over ``z = (x; 1)``.
@@ -134,6 +169,11 @@ class QuadraticModel:
     b : ndarray of float, optional
         Target values of the forms (the measurements ``\tilde b`` of eq. 4, or the
         right-hand sides ``c_i`` of a lifted polynomial system); default zeros.
+    pairs : ndarray of int, optional
+        A partner of each unknown (``-1``: none), symmetric: the two coordinates ``Re V``
+        and ``Im V`` of a bus (:func:`pmuse_opt.build_model` sets ``k <-> N + k``).  A
+        hint for the solvers, which then plan and factorize the gain matrix in 2x2
+        blocks (:mod:`pmuse_opt.kernels.ldl`); it never changes a result beyond rounding.
     """
 
     n: int
@@ -144,8 +184,11 @@ class QuadraticModel:
     vals: np.ndarray
     labels: tuple = field(default=(), repr=False)
     b: np.ndarray | None = field(default=None, repr=False)
+    pairs: np.ndarray | None = field(default=None, repr=False)
 
     def __post_init__(self):
+        if self.pairs is not None:
+            object.__setattr__(self, "pairs", _checked_pairs(self.pairs, self.n))
         if self.b is None:
             object.__setattr__(self, "b", np.zeros(self.m))
         else:
@@ -170,7 +213,8 @@ class QuadraticModel:
     # ------------------------------------------------------------------ construction
     @classmethod
     def from_triplets(cls, n: int, m: int, rows, a, b, values, *,
-                      labels: Sequence[str] = (), target=None) -> "QuadraticModel":
+                      labels: Sequence[str] = (), target=None,
+                      pairs=None) -> "QuadraticModel":
         """Build a model from possibly non-symmetric, duplicated triplets.
 
         Each triplet adds ``value * z_a * z_b`` to ``h_row``.  The forms are symmetrised
@@ -188,6 +232,8 @@ class QuadraticModel:
         labels : sequence of str, optional
         target : array_like, optional
             Target values ``b`` of the forms (default zeros).
+        pairs : array_like of int, optional
+            See the class attribute (checked here, before any work).
         """
         n, m = int(n), int(m)
         if n < 1 or m < 1:
@@ -208,17 +254,20 @@ class QuadraticModel:
         # mirrored halves separately would let rounding make M slightly non-symmetric.
         # O(nnz): a counting sort by row, a small stable sort per row (kernels.model), the
         # sums in numpy.add.reduceat order.
+        if pairs is not None:
+            pairs = _checked_pairs(pairs, n)
         r, ia, ib, v = _km.symmetrise_triplets(n, m, rows, a, b, values)
-        return cls._from_stored(n, m, r, ia, ib, v, labels=labels, target=target)
+        return cls._from_stored(n, m, r, ia, ib, v, labels=labels, target=target,
+                                pairs=pairs)
 
     @classmethod
-    def _from_stored(cls, n, m, rows, ia, ib, vals, *, labels=(), target=None):
+    def _from_stored(cls, n, m, rows, ia, ib, vals, *, labels=(), target=None, pairs=None):
         """A model from triplets already in stored form: symmetric (every off-diagonal
         entry with its twin of equal value), without duplicates or zeros, sorted by
         ``(row, a, b)``, int64/float64 (as :func:`~.kernels.model.symmetrise_triplets`
         and :func:`~.kernels.model.power_triplets` return them; not checked)."""
         model = cls(n=int(n), m=int(m), rows=rows, ia=ia, ib=ib, vals=vals,
-                    labels=_as_labels(labels), b=target)
+                    labels=_as_labels(labels), b=target, pairs=pairs)
         model.__dict__["_layout_known"] = True  # the lazy patterns skip their checks
         return model
 
@@ -470,7 +519,7 @@ class QuadraticModel:
         labels = tuple(self.labels[r] for r in rows) if self.labels else ()
         sub = QuadraticModel(n=self.n, m=int(rows.size), rows=new_rows, ia=self.ia[sel],
                              ib=self.ib[sel], vals=self.vals[sel], labels=labels,
-                             b=self.b[rows])
+                             b=self.b[rows], pairs=self.pairs)
         if known:  # still sorted by (row, a, b) and symmetric
             sub.__dict__["_layout_known"] = True
         return sub

@@ -14,16 +14,23 @@ solves twice with one factor).
   ``m n^2 <= DENSE_MAX_FLOPS``) use a dense Cholesky factorization: a fixed size bound, so
   memory and time still grow linearly with the network; every case from case57 on is
   factorized sparsely.
-* Larger ones use the LDL^T factorization of QDLDL (the ``qdldl`` package, OSQP's
-  factorization), or from :data:`CHOLMOD_MIN_N` unknowns on CHOLMOD's supernodal
-  Cholesky when the optional ``cvxopt`` is installed.  The sparsity pattern of ``A`` is
-  fixed (see ``QuadraticModel.jacobian``): :meth:`NormalSolver.prepare` plans the product
-  ``A^T A`` on it once (:class:`GainPlan`: the *structural* upper pattern, whose entries
-  never cancel, filled by a compiled kernel at every iterate); the first factorization
-  analyses that pattern (AMD ordering, elimination tree) and later ones refactor
-  numerically.  One :class:`NormalSolver` per model pattern is shared by the problems on
-  it (:func:`shared_normal`).  A matrix given explicitly (:meth:`NormalSolver.factor`)
-  is scattered into its stored pattern, and a new pattern triggers a new analysis of the
+* Larger ones are factorized sparsely on a plan made once per run for the Jacobian's fixed
+  pattern (see ``QuadraticModel.jacobian``; :meth:`NormalSolver.prepare`), which never
+  changes between iterates (structural patterns: no cancelled entries):
+
+  - a network's model names the pairs of unknowns of its buses (``QuadraticModel.pairs``):
+    the product ``A^T A`` is planned and filled in 2x2 blocks and factorized by the block
+    ``L D L^T`` of :mod:`pmuse_opt.kernels.ldl` (:class:`BlockGainPlan`, backend
+    ``"block"``; AMD on the block graph, symbolic factorization with the plan);
+  - other models use :class:`GainPlan` (the upper scalar pattern filled by a compiled
+    kernel) and QDLDL's LDL^T (the ``qdldl`` package, OSQP's factorization; the first
+    factorization analyses the pattern, later ones refactor), or from
+    :data:`CHOLMOD_MIN_N` unknowns CHOLMOD's supernodal Cholesky when the optional
+    ``cvxopt`` is installed.
+
+  One :class:`NormalSolver` per model pattern is shared by the problems on it
+  (:func:`shared_normal`).  A matrix given explicitly (:meth:`NormalSolver.factor`) is
+  scattered into its stored pattern, and a new pattern triggers a new analysis of the
   union.
 * **Precise measurements** (weights above ``PRECISE_WEIGHT_RATIO`` times the median, e.g.
   a zero-injection bus with sigma 1e-10 beside meters at 1e-2) would make ``A^T A``
@@ -57,9 +64,11 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from ..kernels.ldl import BlockPlan, block_numeric, block_solve
 from ..kernels.sparse import gram_plan, gram_values, sym_upper_matvec
 
-__all__ = ["DampedSystem", "GainPlan", "NormalFactor", "NormalSolver", "SingularSystem", "gram",
+__all__ = ["DampedSystem", "GainPlan", "BlockGainPlan", "make_plan", "free_partners",
+           "NormalFactor", "NormalSolver", "SingularSystem", "gram",
            "superlu_pivots", "use_dense", "DENSE_MAX_N", "DENSE_MAX_ENTRIES", "DENSE_MAX_FLOPS",
            "PRECISE_WEIGHT_RATIO", "precise_rows", "shared_normal", "CHOLMOD_MIN_N",
            "cholmod_available"]
@@ -78,6 +87,8 @@ DENSE_MAX_FLOPS = 4_000_000
 #: pmuse_opt[cholmod]``): 2.4x faster than QDLDL at case_ACTIVSg70k's 140 000 unknowns,
 #: slower below about 15 000 (benchmarks/factorization_backends.py, docs/factorization.md)
 CHOLMOD_MIN_N = 15_000
+#: the planned factorizations (:class:`NormalSolver`)
+BACKENDS = ("auto", "qdldl", "block", "cholmod")
 #: a measurement whose weight exceeds this multiple of the median weight is "precise"
 #: and enters the step as an (almost) exact constraint, eq. (K2).
 PRECISE_WEIGHT_RATIO = 1e3
@@ -212,6 +223,38 @@ class _Cholmod:
         return np.array(B, dtype=float).ravel()
 
 
+#: the 2x2-block plan and factorization are used when at least this fraction of the
+#: unknowns pair up (every bus's Re V and Im V; ``QuadraticModel.pairs``)
+BLOCK_MIN_PAIRED = 0.9
+
+
+class _BlockLDL:
+    """The 2x2-block ``L D L^T`` of :mod:`pmuse_opt.kernels.ldl` on a :class:`BlockGainPlan`.
+
+    The symbolic work was done by the plan; :meth:`numeric` refactors the values.  An
+    exactly zero pivot raises :class:`SingularSystem`, as QDLDL does; :meth:`pivots`
+    are the scalar pivots (their signs are the inertia).
+    """
+
+    def __init__(self, plan: "BlockGainPlan"):
+        self._bp = plan.bp
+        self._Lx, self._Dinv, self._piv = self._bp.workspace()
+        self._positive = -1
+
+    def numeric(self, u) -> None:
+        r = block_numeric(self._bp, u, self._Lx, self._Dinv, self._piv)
+        self._positive = r
+        if r < 0:
+            raise SingularSystem("block LDL^T: zero pivot")
+
+    def pivots(self) -> np.ndarray:
+        """The scalar pivots of the real columns (the phantoms' unit pivots left out)."""
+        return self._piv[self._bp.real]
+
+    def solve(self, rhs) -> np.ndarray:
+        return block_solve(self._bp, self._Lx, self._Dinv, rhs)
+
+
 class GainPlan:
     r"""The symbolic product ``A^T diag(d) A`` for one fixed CSR pattern of ``A``.
 
@@ -250,9 +293,15 @@ class GainPlan:
         return (A.nnz == self.indices.size and np.array_equal(A.indptr, self.indptr)
                 and np.array_equal(A.indices, self.indices))
 
+    blocked = False
+
     def values(self, data, d=None) -> np.ndarray:
         """Upper-triangle values of ``A^T diag(d) A`` (``d`` default ones)."""
         return gram_values(data, self.indptr, self.slots, self.size, d)
+
+    def matvec(self, u, x) -> np.ndarray:
+        """``G x`` for the matrix of values ``u``."""
+        return sym_upper_matvec(self.u_indptr, self.u_indices, u, x)
 
     def upper(self, u) -> sp.csc_matrix:
         """The upper triangle with values ``u`` as a CSC matrix (shares the pattern)."""
@@ -272,6 +321,96 @@ class GainPlan:
         """The symmetric matrix with upper triangle ``u`` (CSC, both triangles)."""
         U = self.upper(u)
         return (U + sp.triu(U, k=1, format="csc").T).tocsc()
+
+
+class BlockGainPlan(GainPlan):
+    r"""The product ``A^T diag(d) A`` as 2x2 blocks of paired columns, with its ordering.
+
+    For a Jacobian whose columns come in pairs (a bus's ``Re V`` and ``Im V``,
+    ``partner``), the gain is planned on the blocks (:class:`pmuse_opt.kernels.ldl.BlockPlan`:
+    the pattern of the block graph, its AMD ordering, the elimination tree and pattern of
+    ``L``, and the slot of every product of two blocks of a row), a quarter of the scalar
+    plan's entries.  The values (:meth:`values`) are the 2x2 blocks (row-major) that the
+    block factorization reads; ``diag`` are the positions of the scalar diagonal; the
+    scalar matrix is :meth:`full` / :meth:`upper` (for the augmented system and the other
+    backends).
+    """
+
+    blocked = True
+
+    def __init__(self, A: sp.csr_matrix, partner):
+        if not A.has_canonical_format:
+            raise ValueError("GainPlan needs a CSR matrix with sorted indices and no "
+                             "duplicate entries (scipy's canonical format)")
+        self.shape = A.shape
+        self.indptr = np.asarray(A.indptr, dtype=np.int64)
+        self._indices_ref = A.indices
+        self.indices = np.asarray(A.indices, dtype=np.int64)
+        self.bp = BlockPlan(self.indptr, self.indices, A.shape[1], partner)
+        self.diag = self.bp.diag
+        self.size = self.bp.size
+        self._upper = None
+
+    def values(self, data, d=None) -> np.ndarray:
+        """The 2x2 blocks of ``A^T diag(d) A`` (``d`` default ones)."""
+        return self.bp.values(data, self.indptr, d)
+
+    def matvec(self, u, x) -> np.ndarray:
+        return self.bp.matvec(u, x)
+
+    def full(self, u) -> sp.csc_matrix:
+        n = self.shape[1]
+        r, c, v = self.bp.triplets(u)
+        return sp.csc_matrix((v, (r, c)), shape=(n, n))
+
+    def upper(self, u) -> sp.csc_matrix:
+        """The scalar upper triangle (sorted CSC) of the blocks ``u``."""
+        n = self.shape[1]
+        if self._upper is None:  # the scalar pattern and where its values are in ``u``
+            r, c, pos = self.bp.triplets(np.arange(self.size, dtype=np.float64))
+            keep = r <= c
+            M = sp.csc_matrix((pos[keep], (r[keep], c[keep])), shape=(n, n))
+            M.sort_indices()
+            self._upper = (M.indptr, M.indices, M.data.astype(np.int64))
+        indptr, indices, where = self._upper
+        return sp.csc_matrix((u[where], indices, indptr), shape=(n, n))
+
+    @property
+    def u_indptr(self):
+        return self.upper(np.zeros(self.size)).indptr
+
+    @property
+    def u_indices(self):
+        return self.upper(np.zeros(self.size)).indices
+
+
+def make_plan(A, partner=None) -> GainPlan:
+    """:class:`BlockGainPlan` when at least ``BLOCK_MIN_PAIRED`` of the columns of ``A``
+    have a partner (``partner``, see :func:`free_partners`), else :class:`GainPlan`."""
+    if partner is not None:
+        partner = np.asarray(partner, dtype=np.int64)
+        if partner.shape == (A.shape[1],) and np.count_nonzero(partner >= 0) >= \
+                BLOCK_MIN_PAIRED * A.shape[1]:
+            return BlockGainPlan(A, partner)
+    return GainPlan(A)
+
+
+def free_partners(pairs, free=None):
+    """The partner of each free column in the free numbering (``-1``: none or fixed).
+
+    ``pairs`` is ``QuadraticModel.pairs`` (partner of every unknown or ``-1``), ``free``
+    the free unknowns (sorted; default all).
+    """
+    if pairs is None:
+        return None
+    pairs = np.asarray(pairs, dtype=np.int64)
+    if free is None:
+        return pairs.copy()
+    free = np.asarray(free, dtype=np.int64)
+    pos = np.full(pairs.size, -1, dtype=np.int64)
+    pos[free] = np.arange(free.size)
+    p = pairs[free]
+    return np.where(p >= 0, pos[np.maximum(p, 0)], -1)
 
 
 class _UpperFactor:
@@ -298,8 +437,7 @@ class _UpperFactor:
             y = ns._plan_solver.solve(rhs)
         if not np.all(np.isfinite(y)):
             raise SingularSystem("non-finite solution")
-        p = self._plan
-        r = sym_upper_matvec(p.u_indptr, p.u_indices, self._u, y) - rhs
+        r = self._plan.matvec(self._u, y) - rhs
         nr = float(np.linalg.norm(r))
         if nr > 1e-6 * max(float(np.linalg.norm(rhs)), 1e-300):
             raise SingularSystem(f"LDL^T solution residual {nr:.1e}")
@@ -314,9 +452,14 @@ class NormalSolver:
     """
 
     def __init__(self, backend: str = "auto"):
-        if backend not in ("auto", "qdldl", "cholmod"):
-            raise ValueError(f"backend must be 'auto', 'qdldl' or 'cholmod'; got {backend!r}")
-        self.backend = backend  # planned path: "auto" = CHOLMOD for n >= CHOLMOD_MIN_N if installed
+        if backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {BACKENDS}; got {backend!r}")
+        # planned path: "auto" = CHOLMOD for n >= CHOLMOD_MIN_N if installed, else the
+        # 2x2-block LDL^T when the columns pair up (a network's gain), else QDLDL
+        self.backend = backend
+        #: the partner of every column (-1: none; :func:`free_partners`), set by
+        #: :func:`shared_normal` from ``QuadraticModel.pairs``: the plan is then blocked
+        self.partners = None
         self._keys = None
         self._indptr = self._indices = None
         self._solver = None
@@ -334,7 +477,10 @@ class NormalSolver:
         :meth:`factor_upper`, on the first matrix itself (a second ``prepare`` starts over).
         """
         with self._lock:
-            self.plan = GainPlan(A)
+            self.plan = make_plan(A, self.partners if self.backend in ("auto", "block")
+                                  else None)
+            if self.backend == "block" and not self.plan.blocked:
+                raise ValueError("backend 'block' needs paired columns (`partners`)")
             self._plan_solver = None
             self._generation += 1
 
@@ -350,9 +496,9 @@ class NormalSolver:
         with self._lock:
             self.factorizations += 1
             self._numeric(u)
-            if self.backend == "qdldl" and u.size and self.plan.shape[1] <= DENSE_MAX_N:
+            if self.backend != "cholmod" and u.size and self.plan.shape[1] <= DENSE_MAX_N:
                 # small systems keep the dense path's pivot test (ratio 1e-14): cheap here
-                d = np.abs(self._plan_solver.factors()[1])
+                d = np.abs(self._pivots())
                 if d.min() <= 1e-14 * d.max():
                     raise SingularSystem(f"LDL^T pivot ratio {d.min() / d.max():.1e}")
             return _UpperFactor(self, u)
@@ -366,8 +512,13 @@ class NormalSolver:
         if self._plan_solver is None:
             self.analyses += 1
             if self.backend == "auto":
-                self.backend = ("cholmod" if plan.shape[1] >= CHOLMOD_MIN_N
+                self.backend = ("block" if plan.blocked else
+                                "cholmod" if plan.shape[1] >= CHOLMOD_MIN_N
                                 and cholmod_available() else "qdldl")
+            if self.backend == "block":
+                self._plan_solver = _BlockLDL(plan)
+                self._plan_solver.numeric(u)  # the analysis is the plan's: kept if singular
+                return
             if self.backend == "cholmod":
                 try:
                     self._plan_solver = _Cholmod(plan, u)
@@ -381,7 +532,7 @@ class NormalSolver:
                 # keep an analysis for the next matrices, then report this one as singular
                 self._plan_solver = qdldl.Solver(plan.upper(plan.structural()), upper=True)
                 raise SingularSystem(str(exc)) from None
-        elif self.backend == "cholmod":
+        elif self.backend in ("cholmod", "block"):
             self._plan_solver.numeric(u)
         else:
             try:
@@ -404,8 +555,13 @@ class NormalSolver:
                 return False
             if self.backend == "cholmod":  # L L^T exists: positive definite
                 return True
-            d = self._plan_solver.factors()[1]
-            return bool(np.all(d > 0))
+            return bool(np.all(self._pivots() > 0))
+
+    def _pivots(self) -> np.ndarray:
+        """The pivots ``D`` of the current ``L D L^T`` (QDLDL or block backend)."""
+        if self.backend == "block":
+            return self._plan_solver.pivots()
+        return self._plan_solver.factors()[1]
 
     def factor_rows(self, A, d=None, lam: float = 0.0):
         """Factor ``A^T diag(d) A + lam I`` (``d`` default ones); ``solve(rhs)``.
@@ -555,6 +711,7 @@ def shared_normal(model, free=None) -> NormalSolver:
     ns = per_model.pop(key, None)
     if ns is None:
         ns = NormalSolver()
+        ns.partners = free_partners(getattr(model, "pairs", None), free)
         while len(per_model) >= _SHARED_PER_MODEL:  # the least recently used goes
             per_model.pop(next(iter(per_model)))
     per_model[key] = ns

@@ -1,0 +1,562 @@
+r"""The gain matrix of a network in 2x2 blocks, and its block ``L D L^T`` factorization.
+
+Every bus contributes two unknowns, ``Re V`` and ``Im V``, that appear in the same
+measurements: the gain ``G = A^T diag(d) A`` is made of dense 2x2 blocks, one per pair of
+buses that share a measurement (``QuadraticModel.pairs`` names the pairs; an unknown
+without a partner, such as the slack's ``Re V`` when its ``Im V`` is fixed, gets a
+decoupled *phantom* partner with a unit diagonal).  :class:`BlockPlan` works on the
+blocks throughout:
+
+* **the product** -- for each row of ``A``, its blocks and, for every pair of them, the
+  2x2 entry of ``G`` it adds to: ``G_{IK} += d_r a_{rI} a_{rK}^T`` with ``a_{rI}`` the two
+  entries of row ``r`` in block ``I`` (a quarter of the scalar plan's slots of
+  :mod:`.sparse`);
+* **the ordering** -- AMD on the block graph (SuiteSparse's AMD, the one inside the
+  ``qdldl`` package, on a quarter of the scalar entries);
+* **the factorization** ``P G P^T = L D L^T``, ``L`` unit block-lower-triangular and ``D``
+  block diagonal, by the up-looking algorithm of QDLDL (Stellato, Goulart et al.,
+  Apache-2.0; Davis, *Direct Methods for Sparse Linear Systems*, SIAM 2006, ch. 4)
+  carried out on blocks: for block row ``K`` the triangular solve ``L_{<K} D_{<K} y =
+  G_{<K,K}`` runs along the block elimination tree, then ``L_{K,c} = y_c^T D_c^{-1}`` and
+  ``D_K = G_{KK} - \sum_c L_{K,c} y_c``.  Each ``D_K`` is eliminated without pivoting, so
+  its two scalar pivots are those of the scalar ``L D L^T`` in the expanded ordering:
+  their signs are the inertia (Sylvester's law), as with QDLDL.  The symbolic work (the
+  tree, the pattern of ``L``, every row's update order and the slot of each value) is done
+  once per pattern; the numeric phase is arithmetic on 2x2 blocks.
+
+Why not QDLDL itself?  It cannot take an ordering (a new pattern pays AMD on the scalar
+matrix: 7.4 ms of its 9.9 ms first factorization on case2869pegase) and carries one
+index per value; ``benchmarks/factorization_backends.py`` compares both.
+
+Index arrays are int64, values float64.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+__all__ = ["BlockPlan", "block_numeric", "block_solve"]
+
+
+@njit(cache=True)
+def _row_blocks(indptr, indices, blk, bpos, nb):
+    """Per row of ``A`` (CSR), its distinct blocks; per stored entry, its place among them."""
+    m = indptr.size - 1
+    stamp = -np.ones(nb, dtype=np.int64)
+    rb_ptr = np.zeros(m + 1, dtype=np.int64)
+    for r in range(m):
+        c = 0
+        for q in range(indptr[r], indptr[r + 1]):
+            B = blk[indices[q]]
+            if stamp[B] != r:
+                stamp[B] = r
+                c += 1
+        rb_ptr[r + 1] = rb_ptr[r] + c
+    rb_blk = np.empty(rb_ptr[m], dtype=np.int64)
+    jloc = np.empty(indptr[m], dtype=np.int64)   # 2 * (local block) + position in block
+    where = np.empty(nb, dtype=np.int64)
+    stamp[:] = -1
+    for r in range(m):
+        t = rb_ptr[r]
+        for q in range(indptr[r], indptr[r + 1]):
+            B = blk[indices[q]]
+            if stamp[B] != r:
+                stamp[B] = r
+                where[B] = t - rb_ptr[r]
+                rb_blk[t] = B
+                t += 1
+            jloc[q] = 2 * where[B] + bpos[indices[q]]
+    # the transpose: for every block, its (row, local index) occurrences
+    cnt = np.zeros(nb + 1, dtype=np.int64)
+    for t in range(rb_ptr[m]):
+        cnt[rb_blk[t] + 1] += 1
+    tb_ptr = np.cumsum(cnt)
+    fill = tb_ptr[:-1].copy()
+    tb_row = np.empty(rb_ptr[m], dtype=np.int64)
+    tb_loc = np.empty(rb_ptr[m], dtype=np.int64)
+    for r in range(m):
+        for t in range(rb_ptr[r], rb_ptr[r + 1]):
+            B = rb_blk[t]
+            tb_row[fill[B]] = r
+            tb_loc[fill[B]] = t - rb_ptr[r]
+            fill[B] += 1
+    return rb_ptr, rb_blk, jloc, tb_ptr, tb_row, tb_loc
+
+
+@njit(cache=True)
+def _quotient(rb_ptr, rb_blk, tb_ptr, tb_row, nb):
+    """Upper CSC pattern (natural numbering, diagonal included, unsorted) of the block
+    graph: blocks ``B <= C`` that share a row."""
+    stamp = -np.ones(nb, dtype=np.int64)
+    cnt = np.zeros(nb + 1, dtype=np.int64)
+    for C in range(nb):
+        stamp[C] = C
+        c = 1
+        for k in range(tb_ptr[C], tb_ptr[C + 1]):
+            r = tb_row[k]
+            for t in range(rb_ptr[r], rb_ptr[r + 1]):
+                B = rb_blk[t]
+                if B < C and stamp[B] != C:
+                    stamp[B] = C
+                    c += 1
+        cnt[C + 1] = c
+    qptr = np.cumsum(cnt)
+    qidx = np.empty(qptr[nb], dtype=np.int64)
+    stamp[:] = -1
+    for C in range(nb):
+        stamp[C] = C
+        q = qptr[C]
+        qidx[q] = C
+        q += 1
+        for k in range(tb_ptr[C], tb_ptr[C + 1]):
+            r = tb_row[k]
+            for t in range(rb_ptr[r], rb_ptr[r + 1]):
+                B = rb_blk[t]
+                if B < C and stamp[B] != C:
+                    stamp[B] = C
+                    qidx[q] = B
+                    q += 1
+    return qptr, qidx
+
+
+def _amd_order(qptr, qidx, nb):
+    """AMD ordering (SuiteSparse's, inside ``qdldl``) of the block graph.
+
+    ``qdldl.Solver`` orders its matrix by AMD and reports the permutation; it is handed a
+    diagonally dominant matrix (off-diagonal -1, diagonal = degree + 1) with the block
+    graph's pattern, whose factorization is not used.
+    """
+    import qdldl
+    import scipy.sparse as sp
+
+    if nb == 1:
+        return np.zeros(1, dtype=np.int64)
+    col = np.repeat(np.arange(nb, dtype=np.int64), np.diff(qptr))
+    off = qidx != col
+    deg = np.bincount(qidx[off], minlength=nb) + np.bincount(col[off], minlength=nb)
+    Q = sp.csc_matrix((np.where(off, -1.0, (deg + 1.0)[col]), qidx, qptr), shape=(nb, nb))
+    Q.sort_indices()
+    return np.asarray(qdldl.Solver(Q, upper=True).factors()[2], dtype=np.int64)
+
+
+@njit(cache=True)
+def _block_plan(rb_ptr, rb_blk, tb_ptr, tb_row, tb_loc, perm, nb):
+    """The permuted block pattern (diagonal first in every column) and, for every pair
+    ``a <= b`` of blocks of a row (rows in order, then ``b``, then ``a``), the code
+    ``2 e + flip`` of the block entry ``e`` it adds to (``flip``: as its transpose)."""
+    m = rb_ptr.size - 1
+    ip = np.empty(nb, dtype=np.int64)
+    for k in range(nb):
+        ip[perm[k]] = k
+    pair_start = np.empty(m + 1, dtype=np.int64)
+    pair_start[0] = 0
+    for r in range(m):
+        L = rb_ptr[r + 1] - rb_ptr[r]
+        pair_start[r + 1] = pair_start[r] + L * (L + 1) // 2
+    codes = np.empty(pair_start[m], dtype=np.int64)
+    Ap = np.zeros(nb + 1, dtype=np.int64)
+    Ai = np.empty(pair_start[m] + nb, dtype=np.int64)   # at most one entry per pair
+    stamp = -np.ones(nb, dtype=np.int64)
+    slot = np.empty(nb, dtype=np.int64)
+    q = 0
+    for K in range(nb):
+        C = perm[K]
+        stamp[C] = K
+        slot[C] = q
+        Ai[q] = K
+        q += 1
+        for k in range(tb_ptr[C], tb_ptr[C + 1]):
+            r = tb_row[k]
+            jc = tb_loc[k]
+            s = rb_ptr[r]
+            for t in range(rb_ptr[r + 1] - s):
+                B = rb_blk[s + t]
+                I = ip[B]
+                if I > K:
+                    continue
+                if stamp[B] != K:
+                    stamp[B] = K
+                    slot[B] = q
+                    Ai[q] = I
+                    q += 1
+                if t <= jc:
+                    codes[pair_start[r] + jc * (jc + 1) // 2 + t] = 2 * slot[B]
+                else:
+                    codes[pair_start[r] + t * (t + 1) // 2 + jc] = 2 * slot[B] + 1
+        Ap[K + 1] = q
+    return Ap, Ai[:q].copy(), codes, ip
+
+
+@njit(cache=True)
+def _block_values(data, indptr, jloc, rb_ptr, codes, d, use_d, phantom, out):
+    for q in range(out.size):
+        out[q] = 0.0
+    m = indptr.size - 1
+    kmax = 0
+    for r in range(m):
+        kmax = max(kmax, rb_ptr[r + 1] - rb_ptr[r])
+    v = np.zeros(2 * kmax)
+    k = 0
+    for r in range(m):
+        nk = rb_ptr[r + 1] - rb_ptr[r]
+        for t in range(2 * nk):
+            v[t] = 0.0
+        for q in range(indptr[r], indptr[r + 1]):
+            v[jloc[q]] = data[q]
+        w = d[r] if use_d else 1.0
+        for b in range(nk):
+            b0 = w * v[2 * b]
+            b1 = w * v[2 * b + 1]
+            for a in range(b + 1):
+                a0 = v[2 * a]
+                a1 = v[2 * a + 1]
+                code = codes[k]
+                k += 1
+                o = 4 * (code >> 1)
+                out[o] += a0 * b0
+                out[o + 3] += a1 * b1
+                if code & 1:
+                    out[o + 1] += a1 * b0
+                    out[o + 2] += a0 * b1
+                else:
+                    out[o + 1] += a0 * b1
+                    out[o + 2] += a1 * b0
+    for t in range(phantom.size):
+        out[phantom[t]] = 1.0
+    return out
+
+
+@njit(cache=True)
+def _block_symv(Ap, Ai, Ax, P, x):
+    nb = Ap.size - 1
+    xp = np.zeros(2 * nb)
+    for k in range(2 * nb):
+        if P[k] >= 0:
+            xp[k] = x[P[k]]
+    yp = np.zeros(2 * nb)
+    for K in range(nb):
+        x0 = xp[2 * K]
+        x1 = xp[2 * K + 1]
+        s0 = 0.0
+        s1 = 0.0
+        for e in range(Ap[K], Ap[K + 1]):
+            I = Ai[e]
+            o = 4 * e
+            b00 = Ax[o]
+            b01 = Ax[o + 1]
+            b10 = Ax[o + 2]
+            b11 = Ax[o + 3]
+            if I == K:
+                s0 += b00 * x0 + b01 * x1
+                s1 += b10 * x0 + b11 * x1
+            else:
+                yp[2 * I] += b00 * x0 + b01 * x1
+                yp[2 * I + 1] += b10 * x0 + b11 * x1
+                s0 += b00 * xp[2 * I] + b10 * xp[2 * I + 1]
+                s1 += b01 * xp[2 * I] + b11 * xp[2 * I + 1]
+        yp[2 * K] += s0
+        yp[2 * K + 1] += s1
+    y = np.empty(x.size)
+    for k in range(2 * nb):
+        if P[k] >= 0:
+            y[P[k]] = yp[k]
+    return y
+
+
+@njit(cache=True)
+def _block_to_scalar(Ap, Ai, Ax, P):
+    """COO triplets (both triangles) of the scalar matrix of the blocks (phantoms out)."""
+    nb = Ap.size - 1
+    nnz = 0
+    for K in range(nb):
+        for e in range(Ap[K], Ap[K + 1]):
+            nnz += 4 if Ai[e] == K else 8
+    rows = np.empty(nnz, dtype=np.int64)
+    cols = np.empty(nnz, dtype=np.int64)
+    vals = np.empty(nnz)
+    q = 0
+    for K in range(nb):
+        for e in range(Ap[K], Ap[K + 1]):
+            I = Ai[e]
+            for s in range(2):
+                i = P[2 * I + s]
+                for t in range(2):
+                    j = P[2 * K + t]
+                    if i < 0 or j < 0:
+                        continue
+                    rows[q] = i
+                    cols[q] = j
+                    vals[q] = Ax[4 * e + 2 * s + t]
+                    q += 1
+                    if I != K:
+                        rows[q] = j
+                        cols[q] = i
+                        vals[q] = Ax[4 * e + 2 * s + t]
+                        q += 1
+    return rows[:q], cols[:q], vals[:q]
+
+
+class BlockPlan:
+    """The 2x2-block gain plan and symbolic factorization for one Jacobian pattern.
+
+    Parameters
+    ----------
+    indptr, indices : ndarray
+        CSR pattern of ``A`` (``m x n``).
+    partner : ndarray of int, shape (n,)
+        The column paired with each column (``-1``: none; symmetric).
+
+    Block ``k`` (in the elimination order) holds the columns ``P[2k]`` and ``P[2k+1]``
+    (``-1`` for a phantom).  :meth:`values` gives ``A^T diag(d) A`` as 2x2 blocks
+    (row-major) in the pattern ``Ap, Ai`` (block CSC, upper triangle of the permuted
+    matrix, diagonal block first in each column); ``diag`` are the positions of the
+    scalar diagonal entries of the columns among those values.
+    """
+
+    def __init__(self, indptr, indices, n: int, partner):
+        indptr = np.asarray(indptr, dtype=np.int64)
+        indices = np.asarray(indices, dtype=np.int64)
+        partner = np.asarray(partner, dtype=np.int64)
+        n = int(n)
+        lo = np.minimum(np.arange(n), np.where(partner >= 0, partner, n))
+        first = np.flatnonzero(lo == np.arange(n))           # one column per block
+        nb = first.size
+        blk = np.empty(n, dtype=np.int64)
+        blk[first] = np.arange(nb)
+        has = partner[first] >= 0
+        blk[partner[first[has]]] = np.flatnonzero(has)
+        bpos = (lo != np.arange(n)).astype(np.int64)         # 1: the second of its pair
+        second = np.full(nb, -1, dtype=np.int64)
+        second[has] = partner[first[has]]
+        self.n, self.nb = n, nb
+        self.paired = float(2 * np.count_nonzero(has)) / max(n, 1)
+        rb_ptr, rb_blk, self._jloc, tb_ptr, tb_row, tb_loc = _row_blocks(indptr, indices, blk,
+                                                                         bpos, nb)
+        self._rb_ptr = rb_ptr
+        qptr, qidx = _quotient(rb_ptr, rb_blk, tb_ptr, tb_row, nb)
+        perm = _amd_order(qptr, qidx, nb)
+        self.Ap, self.Ai, self._codes, ip = _block_plan(rb_ptr, rb_blk, tb_ptr, tb_row,
+                                                        tb_loc, perm, nb)
+        self.P = np.empty(2 * nb, dtype=np.int64)
+        self.P[0::2] = first[perm]
+        self.P[1::2] = second[perm]
+        self.size = 4 * int(self.Ap[-1])
+        self.diag = 4 * self.Ap[ip[blk]] + 3 * bpos
+        self.phantom = 4 * self.Ap[:-1][self.P[1::2] < 0] + 3
+        etree, Lnz = _etree(self.Ap, self.Ai, nb)
+        self.Lp, self.Li, self.Rp, self.Rc, self.Rs = _symbolic(self.Ap, self.Ai, nb, etree,
+                                                                Lnz)
+        self.real = self.P >= 0                       # padded positions that are columns
+        self.nnz_l = int(self.Lp[-1])                 # 2x2 blocks of L
+
+    def values(self, data, indptr, d=None, out=None) -> np.ndarray:
+        """The blocks of ``A^T diag(d) A`` for the values ``data`` of ``A``."""
+        if out is None:
+            out = np.empty(self.size)
+        use_d = d is not None
+        dd = np.asarray(d, dtype=np.float64) if use_d else np.empty(0)
+        return _block_values(np.asarray(data, dtype=np.float64), indptr, self._jloc,
+                             self._rb_ptr, self._codes, dd, use_d, self.phantom, out)
+
+    def matvec(self, Ax, x) -> np.ndarray:
+        """``G x`` for the matrix of the blocks ``Ax``."""
+        return _block_symv(self.Ap, self.Ai, Ax, self.P, np.asarray(x, dtype=np.float64))
+
+    def triplets(self, Ax):
+        """``(rows, cols, values)`` of the scalar matrix of ``Ax`` (both triangles)."""
+        return _block_to_scalar(self.Ap, self.Ai, Ax, self.P)
+
+    def workspace(self):
+        """Fresh arrays ``(Lx, Dinv, piv)`` for :func:`block_numeric`."""
+        return (np.empty(4 * self.nnz_l), np.empty(4 * self.nb), np.empty(2 * self.nb))
+
+
+@njit(cache=True)
+def _etree(Ap, Ai, nb):
+    work = np.zeros(nb, dtype=np.int64)
+    Lnz = np.zeros(nb, dtype=np.int64)
+    etree = -np.ones(nb, dtype=np.int64)
+    for j in range(nb):
+        work[j] = j
+        for p in range(Ap[j], Ap[j + 1]):
+            i = Ai[p]
+            while work[i] != j:
+                if etree[i] == -1:
+                    etree[i] = j
+                Lnz[i] += 1
+                work[i] = j
+                i = etree[i]
+    return etree, Lnz
+
+
+@njit(cache=True)
+def _symbolic(Ap, Ai, nb, etree, Lnz):
+    """Pattern of L (block CSC), each row's update order and the slots of its entries."""
+    Lp = np.zeros(nb + 1, dtype=np.int64)
+    for c in range(nb):
+        Lp[c + 1] = Lp[c] + Lnz[c]
+    nnzL = Lp[nb]
+    Li = np.empty(nnzL, dtype=np.int64)
+    nxt = Lp[:-1].copy()
+    Rp = np.zeros(nb + 1, dtype=np.int64)
+    Rc = np.empty(nnzL, dtype=np.int64)     # row K's columns c in update order
+    Rs = np.empty(nnzL, dtype=np.int64)     # ... and the slot of L_{K,c} in column c
+    marker = -np.ones(nb, dtype=np.int64)
+    buf = np.empty(nb, dtype=np.int64)
+    yidx = np.empty(nb, dtype=np.int64)
+    t = 0
+    for K in range(nb):
+        ny = 0
+        for p in range(Ap[K], Ap[K + 1]):
+            i = Ai[p]
+            if i == K or marker[i] == K:
+                continue
+            ne = 0
+            while i != -1 and i < K and marker[i] != K:
+                marker[i] = K
+                buf[ne] = i
+                ne += 1
+                i = etree[i]
+            while ne > 0:
+                ne -= 1
+                yidx[ny] = buf[ne]
+                ny += 1
+        for q in range(ny - 1, -1, -1):   # QDLDL's order: every dependency first
+            c = yidx[q]
+            Rc[t] = c
+            Rs[t] = nxt[c]
+            Li[nxt[c]] = K
+            nxt[c] += 1
+            t += 1
+        Rp[K + 1] = t
+    return Lp, Li, Rp, Rc, Rs
+
+
+@njit(cache=True)
+def _numeric(Ax, Ap, Ai, Lp, Li, Rp, Rc, Rs, Lx, Dinv, piv):
+    """Block up-looking L D L^T.  Returns ``-1 - k`` at an exactly zero scalar pivot
+    ``k`` (padded numbering), else the number of positive pivots (phantoms included)."""
+    nb = Ap.size - 1
+    Y = np.zeros(4 * nb)
+    positive = 0
+    for K in range(nb):
+        e = Ap[K]                               # the diagonal block is first
+        d00 = Ax[4 * e]
+        d01 = Ax[4 * e + 1]
+        d11 = Ax[4 * e + 3]
+        for e in range(Ap[K] + 1, Ap[K + 1]):
+            o = 4 * Ai[e]
+            Y[o] = Ax[4 * e]
+            Y[o + 1] = Ax[4 * e + 1]
+            Y[o + 2] = Ax[4 * e + 2]
+            Y[o + 3] = Ax[4 * e + 3]
+        for t in range(Rp[K], Rp[K + 1]):
+            c = Rc[t]
+            oc = 4 * c
+            y00 = Y[oc]
+            y01 = Y[oc + 1]
+            y10 = Y[oc + 2]
+            y11 = Y[oc + 3]
+            Y[oc] = 0.0
+            Y[oc + 1] = 0.0
+            Y[oc + 2] = 0.0
+            Y[oc + 3] = 0.0
+            for f in range(Lp[c], Rs[t]):      # Y_J -= L_{J,c} y_c for the rows J < K
+                oj = 4 * Li[f]
+                of = 4 * f
+                l00 = Lx[of]
+                l01 = Lx[of + 1]
+                l10 = Lx[of + 2]
+                l11 = Lx[of + 3]
+                Y[oj] -= l00 * y00 + l01 * y10
+                Y[oj + 1] -= l00 * y01 + l01 * y11
+                Y[oj + 2] -= l10 * y00 + l11 * y10
+                Y[oj + 3] -= l10 * y01 + l11 * y11
+            i00 = Dinv[oc]
+            i01 = Dinv[oc + 1]
+            i10 = Dinv[oc + 2]
+            i11 = Dinv[oc + 3]
+            # L_{K,c} = y_c^T D_c^{-1}
+            k00 = y00 * i00 + y10 * i10
+            k01 = y00 * i01 + y10 * i11
+            k10 = y01 * i00 + y11 * i10
+            k11 = y01 * i01 + y11 * i11
+            of = 4 * Rs[t]
+            Lx[of] = k00
+            Lx[of + 1] = k01
+            Lx[of + 2] = k10
+            Lx[of + 3] = k11
+            # D_K -= L_{K,c} y_c (symmetric: the upper triangle)
+            d00 -= k00 * y00 + k01 * y10
+            d01 -= k00 * y01 + k01 * y11
+            d11 -= k10 * y01 + k11 * y11
+        # D_K = [[1, 0], [l, 1]] diag(p0, p1) [[1, l], [0, 1]]
+        p0 = d00
+        piv[2 * K] = p0
+        if p0 == 0.0:
+            return -1 - 2 * K
+        l = d01 / p0
+        p1 = d11 - l * d01
+        piv[2 * K + 1] = p1
+        if p1 == 0.0:
+            return -2 - 2 * K
+        positive += (p0 > 0.0) + (p1 > 0.0)
+        a = 1.0 / p1
+        od = 4 * K
+        Dinv[od] = 1.0 / p0 + l * l * a
+        Dinv[od + 1] = -l * a
+        Dinv[od + 2] = -l * a
+        Dinv[od + 3] = a
+    return positive
+
+
+def block_numeric(st: BlockPlan, Ax, Lx, Dinv, piv) -> int:
+    """Factor the blocks ``Ax`` into ``Lx``, ``Dinv`` (inverses of the D blocks) and the
+    scalar pivots ``piv`` (padded numbering).  Returns the number of positive pivots of
+    the real columns, or ``-1`` when a scalar pivot is exactly zero."""
+    r = int(_numeric(Ax, st.Ap, st.Ai, st.Lp, st.Li, st.Rp, st.Rc, st.Rs, Lx, Dinv, piv))
+    return -1 if r < 0 else r - int(st.phantom.size)
+
+
+@njit(cache=True)
+def _solve(b, P, Lp, Li, Lx, Dinv):
+    nb = Lp.size - 1
+    x = np.zeros(2 * nb)
+    for k in range(2 * nb):
+        if P[k] >= 0:
+            x[k] = b[P[k]]
+    for c in range(nb):                     # L z = P b
+        x0 = x[2 * c]
+        x1 = x[2 * c + 1]
+        for f in range(Lp[c], Lp[c + 1]):
+            oj = 2 * Li[f]
+            of = 4 * f
+            x[oj] -= Lx[of] * x0 + Lx[of + 1] * x1
+            x[oj + 1] -= Lx[of + 2] * x0 + Lx[of + 3] * x1
+    for c in range(nb):                     # D w = z
+        x0 = x[2 * c]
+        x1 = x[2 * c + 1]
+        od = 4 * c
+        x[2 * c] = Dinv[od] * x0 + Dinv[od + 1] * x1
+        x[2 * c + 1] = Dinv[od + 2] * x0 + Dinv[od + 3] * x1
+    for c in range(nb - 1, -1, -1):         # L^T v = w
+        s0 = 0.0
+        s1 = 0.0
+        for f in range(Lp[c], Lp[c + 1]):
+            oj = 2 * Li[f]
+            of = 4 * f
+            s0 += Lx[of] * x[oj] + Lx[of + 2] * x[oj + 1]
+            s1 += Lx[of + 1] * x[oj] + Lx[of + 3] * x[oj + 1]
+        x[2 * c] -= s0
+        x[2 * c + 1] -= s1
+    out = np.empty(b.size)
+    for k in range(2 * nb):
+        if P[k] >= 0:
+            out[P[k]] = x[k]
+    return out
+
+
+def block_solve(st: BlockPlan, Lx, Dinv, b) -> np.ndarray:
+    """``x = G^{-1} b`` from the factor of :func:`block_numeric`."""
+    return _solve(np.asarray(b, dtype=np.float64), st.P, st.Lp, st.Li, Lx, Dinv)

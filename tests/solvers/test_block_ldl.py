@@ -1,0 +1,158 @@
+"""The 2x2-block gain plan and LDL^T (kernels.ldl, solvers.BlockGainPlan) against dense
+linear algebra, and the network models that use them against the scalar QDLDL path."""
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+import pmuse_opt as po
+from pmuse_opt.errors import ModelError
+from pmuse_opt.quadratic import QuadraticModel
+from pmuse_opt.solvers import Problem, shared_normal
+from pmuse_opt.solvers import _linalg
+from pmuse_opt.solvers._linalg import BlockGainPlan, NormalSolver, free_partners, make_plan
+
+from ..conftest import case_truth
+
+
+def _paired_A(seed, m=1500, half=200, singles=7, density=0.006):
+    """A random sparse A whose columns c and c + half pair up, except ``singles`` columns
+    at the end (no partner); rows touching one column only are included (PMU-like)."""
+    rng = np.random.default_rng(seed)
+    n = 2 * half + singles
+    A = sp.random(m, n, density=density, random_state=seed, format="csr")
+    A = (A + sp.eye(m, n, format="csr") * 2.0).tocsr()
+    A.data *= rng.choice([-1.0, 1.0], A.data.size)
+    A.sum_duplicates()
+    A.sort_indices()
+    partner = np.full(n, -1, dtype=np.int64)
+    partner[:half] = np.arange(half, 2 * half)
+    partner[half:2 * half] = np.arange(half)
+    return A, partner
+
+
+def test_block_values_are_the_product_and_matvec_upper_agree():
+    A, partner = _paired_A(1)
+    plan = BlockGainPlan(A, partner)
+    d = np.random.default_rng(2).uniform(0.1, 3.0, A.shape[0])
+    u = plan.values(A.data, d)
+    G = (A.T @ sp.diags(d) @ A).toarray()           # scipy's product: the reference
+    np.testing.assert_allclose(plan.full(u).toarray(), G, rtol=1e-13, atol=1e-13)
+    np.testing.assert_allclose(u[plan.diag], np.diag(G), rtol=1e-13)
+    np.testing.assert_allclose(plan.upper(u).toarray(), np.triu(G), rtol=1e-13, atol=1e-13)
+    x = np.random.default_rng(3).standard_normal(A.shape[1])
+    np.testing.assert_allclose(plan.matvec(u, x), G @ x, rtol=1e-12, atol=1e-12)
+    assert plan.bp.phantom.size == 7 and plan.bp.paired == pytest.approx(400 / 407)
+
+
+def test_block_factor_solves_and_its_pivots_are_the_inertia():
+    """Solutions against numpy.linalg.solve; for shifted indefinite matrices the number
+    of negative pivots equals the number of negative eigenvalues (Sylvester)."""
+    A, partner = _paired_A(4)
+    ns = NormalSolver()
+    ns.partners = partner
+    ns.prepare(A)
+    assert ns.plan.blocked
+    G = (A.T @ A).toarray()
+    ev = np.linalg.eigvalsh(G)
+    rng = np.random.default_rng(5)
+    for lam in (0.0, 1e-3, 10.0):
+        b = rng.standard_normal(G.shape[0])
+        y = ns.factor_rows(A, None, lam).solve(b)
+        ref = np.linalg.solve(G + lam * np.eye(G.shape[0]), b)
+        np.testing.assert_allclose(y, ref, rtol=1e-9, atol=1e-9 * np.abs(ref).max())
+    assert ns.backend == "block" and ns.analyses == 1
+    u = ns.plan.values(A.data)
+    for k in (3, 50, 200):
+        shift = 0.5 * (ev[k - 1] + ev[k])           # k eigenvalues below the shift
+        ns.factor_upper(u, -shift)
+        assert np.count_nonzero(ns._pivots() < 0) == k
+    assert ns.positive_definite(u, -0.5 * ev[0])
+    assert not ns.positive_definite(u, -0.5 * (ev[0] + ev[1]))
+
+
+def test_a_zero_pivot_is_a_singular_system_and_the_analysis_survives():
+    A, partner = _paired_A(6)
+    A = A.tolil()
+    A[:, 5] = 0.0                                   # column 5 (paired with 205) empty
+    A = A.tocsr()
+    A.eliminate_zeros()
+    A.sort_indices()
+    ns = NormalSolver()
+    ns.partners = partner
+    ns.prepare(A)
+    with pytest.raises(_linalg.SingularSystem):
+        ns.factor_rows(A).solve(np.ones(A.shape[1]))
+    y = ns.factor_rows(A, None, 1e-2).solve(np.ones(A.shape[1]))  # damped: regular
+    G = (A.T @ A).toarray() + 1e-2 * np.eye(A.shape[1])
+    np.testing.assert_allclose(G @ y, np.ones(A.shape[1]), rtol=1e-8)
+
+
+def test_network_models_carry_pairs_and_factor_in_blocks():
+    net, pf = case_truth("case118")
+    ms = po.synthesize(net, pf.V, "scada", pmu=[1, 30, 60], sigma=0.01, rng=2)
+    model = po.build_model(net, ms)
+    N = net.n_bus
+    np.testing.assert_array_equal(model.pairs, np.r_[np.arange(N, 2 * N), np.arange(N)])
+    assert model.with_target(model.b * 2).pairs is model.pairs
+    assert model.subset(np.arange(10)).pairs is model.pairs
+    free = np.delete(np.arange(2 * N), N + net.slack_index)
+    p = free_partners(model.pairs, free)
+    assert p[net.slack_index] == -1 and np.count_nonzero(p < 0) == 1   # the slack's Re V
+    prob = Problem(model, 1.0 / ms.sigma, net.flat_state(), [N + net.slack_index])
+    A = prob.jacobian(prob.z0[prob.free])
+    prob.system(A).factor(0.0)
+    assert prob.normal.backend == "block" and prob.normal.plan.blocked
+
+
+@pytest.mark.parametrize("case", ["case118", "case300"])
+def test_estimates_with_blocks_match_the_scalar_qdldl_path(case, monkeypatch):
+    """Noisy data: the same iterates to rounding as QDLDL on the scalar plan; exact data:
+    both reach the power-flow truth."""
+    net, pf = case_truth(case)
+    pmu = [int(net.bus_ids[3])]
+    noisy = po.synthesize(net, pf.V, "scada", pmu=pmu, sigma=0.01, rng=7)
+    exact = po.synthesize(net, pf.V, "scada", pmu=pmu, sigma=0.0, record_sigma=0.01)
+    res = {}
+    for name, ratio in (("block", 0.9), ("qdldl", 2.0)):
+        monkeypatch.setattr(_linalg, "BLOCK_MIN_PAIRED", ratio)
+        for meth in ("curvilinear", "gauss-newton"):
+            res[name, meth] = po.estimate(net, noisy, method=meth)
+            ex = po.estimate(net, exact, method=meth)
+            assert ex.success and np.abs(ex.V - pf.V).max() < 1e-8
+    for meth in ("curvilinear", "gauss-newton"):
+        a, b = res["block", meth], res["qdldl", meth]
+        assert a.success and b.success and a.nit == b.nit
+        np.testing.assert_allclose(a.x, b.x, rtol=0, atol=1e-9)
+
+
+def test_make_plan_falls_back_to_the_scalar_plan_without_enough_pairs():
+    A, partner = _paired_A(8)
+    assert not make_plan(A, None).blocked
+    few = partner.copy()
+    few[:150], few[200:350] = -1, -1                 # 100 of 407 columns paired
+    assert not make_plan(A, few).blocked
+    assert make_plan(A, partner).blocked
+    ns = NormalSolver(backend="block")
+    with pytest.raises(ValueError, match="paired"):
+        ns.prepare(A)
+
+
+@pytest.mark.parametrize("pairs, match", [
+    (np.arange(4), "symmetric"),                        # self-pairs
+    (np.array([1, 2, 0, -1]), "symmetric"),             # 0->1 but 1->2
+    (np.array([1, 0, 7, -1]), r"pairs\[2\]"),           # out of range
+    (np.array([1.0, 0.0, -1.0, -1.0]), "integer"),      # floats
+    (np.array([1, 0, -1]), "one integer per unknown"),  # wrong length
+])
+def test_model_pairs_are_validated(pairs, match):
+    with pytest.raises(ModelError, match=match):
+        QuadraticModel.from_triplets(4, 1, [0], [0], [1], [1.0], pairs=pairs)
+
+
+def test_shared_normal_takes_the_models_pairs():
+    net, pf = case_truth("case57")
+    ms = po.synthesize(net, pf.V, "scada", sigma=0.01, rng=1)
+    model = po.build_model(net, ms)
+    ns = shared_normal(model)
+    np.testing.assert_array_equal(ns.partners, model.pairs)
