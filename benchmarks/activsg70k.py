@@ -4,10 +4,13 @@ Issue 16's goal is < 10 s and < 4 GB on one core.  Prints load, power-flow and e
 times (the estimate includes the model build and the observability pre-check), iterations,
 accuracy against the power-flow truth, and the peak resident memory of the process.
 
-    OPENBLAS_NUM_THREADS=1 PYTHONPATH=. .venv/bin/python benchmarks/activsg70k.py [--qdldl-only]
+    OPENBLAS_NUM_THREADS=1 PYTHONPATH=. .venv/bin/python benchmarks/activsg70k.py \
+        [--backend auto|qdldl|cholmod]
 
-``--qdldl-only`` factors with QDLDL even when the optional CHOLMOD backend is installed (as
-an install without the ``cholmod`` extra does).
+``--backend`` (benchmark-only switch): ``auto`` is the default path (the 2x2-block plan and
+``L D L^T`` of the bus pairs); ``qdldl`` and ``cholmod`` plan the scalar gain and factor
+it with QDLDL or with CHOLMOD (the optional ``cholmod`` extra), the paths before the block
+factorization.
 """
 
 import argparse
@@ -20,13 +23,18 @@ import pmuse_opt as po
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--qdldl-only", action="store_true",
-                    help="factor with QDLDL even if CHOLMOD (cvxopt) is installed")
+    ap.add_argument("--backend", choices=("auto", "qdldl", "cholmod"), default="auto",
+                    help="auto: 2x2 blocks; qdldl / cholmod: the scalar plan on that backend")
     args = ap.parse_args()
-    if args.qdldl_only:
+    if args.backend != "auto":
         import pmuse_opt.solvers._linalg as linalg
 
-        linalg.CHOLMOD_MIN_N = sys.maxsize  # benchmark-only switch
+        linalg.BLOCK_MIN_PAIRED = 2.0  # benchmark-only switches: never the block plan
+        if args.backend == "qdldl":
+            linalg.CHOLMOD_MIN_N = sys.maxsize
+        elif not linalg.cholmod_available():
+            ap.error("--backend cholmod needs the optional cvxopt (pip install .[cholmod])")
+    print(f"backend         {args.backend}")
     t = time.perf_counter()
     net = po.load_case("case_ACTIVSg70k")
     print(f"load_case       {time.perf_counter() - t:6.1f} s")

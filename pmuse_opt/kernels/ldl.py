@@ -190,6 +190,8 @@ def _block_plan(rb_ptr, rb_blk, tb_ptr, tb_row, tb_loc, perm, nb):
 
 @njit(cache=True)
 def _block_values(data, indptr, jloc, rb_ptr, codes, d, use_d, phantom, out):
+    """Indices cast to unsigned integers (no negative-index test in the inner loops)."""
+    one, two, three = np.uint64(1), np.uint64(2), np.uint64(3)
     for q in range(out.size):
         out[q] = 0.0
     m = indptr.size - 1
@@ -197,31 +199,28 @@ def _block_values(data, indptr, jloc, rb_ptr, codes, d, use_d, phantom, out):
     for r in range(m):
         kmax = max(kmax, rb_ptr[r + 1] - rb_ptr[r])
     v = np.zeros(2 * kmax)
-    k = 0
+    k = np.uint64(0)
     for r in range(m):
-        nk = rb_ptr[r + 1] - rb_ptr[r]
-        for t in range(2 * nk):
+        nk = np.uint64(rb_ptr[r + 1] - rb_ptr[r])
+        for t in range(two * nk):
             v[t] = 0.0
-        for q in range(indptr[r], indptr[r + 1]):
-            v[jloc[q]] = data[q]
+        for q in range(np.uint64(indptr[r]), np.uint64(indptr[r + 1])):
+            v[np.uint64(jloc[q])] = data[q]
         w = d[r] if use_d else 1.0
         for b in range(nk):
-            b0 = w * v[2 * b]
-            b1 = w * v[2 * b + 1]
-            for a in range(b + 1):
-                a0 = v[2 * a]
-                a1 = v[2 * a + 1]
-                code = codes[k]
-                k += 1
-                o = 4 * (code >> 1)
+            b0 = w * v[two * b]
+            b1 = w * v[two * b + one]
+            for a in range(b + one):
+                a0 = v[two * a]
+                a1 = v[two * a + one]
+                code = np.uint64(codes[k])
+                k += one
+                o = (code >> one) << two
+                f = code & one             # 1: the entry holds the transpose (no branch)
                 out[o] += a0 * b0
-                out[o + 3] += a1 * b1
-                if code & 1:
-                    out[o + 1] += a1 * b0
-                    out[o + 2] += a0 * b1
-                else:
-                    out[o + 1] += a0 * b1
-                    out[o + 2] += a1 * b0
+                out[o + three] += a1 * b1
+                out[o + one + f] += a0 * b1
+                out[o + two - f] += a1 * b0
     for t in range(phantom.size):
         out[phantom[t]] = 1.0
     return out
@@ -436,78 +435,83 @@ def _symbolic(Ap, Ai, nb, etree, Lnz):
 @njit(cache=True)
 def _numeric(Ax, Ap, Ai, Lp, Li, Rp, Rc, Rs, Lx, Dinv, piv):
     """Block up-looking L D L^T.  Returns ``-1 - k`` at an exactly zero scalar pivot
-    ``k`` (padded numbering), else the number of positive pivots (phantoms included)."""
-    nb = Ap.size - 1
-    Y = np.zeros(4 * nb)
+    ``k`` (padded numbering), else the number of positive pivots (phantoms included).
+
+    Indices are cast to unsigned integers (no negative-index test in the inner loops)."""
+    one, two, three, four = np.uint64(1), np.uint64(2), np.uint64(3), np.uint64(4)
+    nb = np.uint64(Ap.size - 1)
+    Y = np.zeros(4 * (Ap.size - 1))
     positive = 0
     for K in range(nb):
-        e = Ap[K]                               # the diagonal block is first
-        d00 = Ax[4 * e]
-        d01 = Ax[4 * e + 1]
-        d11 = Ax[4 * e + 3]
-        for e in range(Ap[K] + 1, Ap[K + 1]):
-            o = 4 * Ai[e]
-            Y[o] = Ax[4 * e]
-            Y[o + 1] = Ax[4 * e + 1]
-            Y[o + 2] = Ax[4 * e + 2]
-            Y[o + 3] = Ax[4 * e + 3]
-        for t in range(Rp[K], Rp[K + 1]):
-            c = Rc[t]
-            oc = 4 * c
+        e = np.uint64(Ap[K])                    # the diagonal block is first
+        d00 = Ax[four * e]
+        d01 = Ax[four * e + one]
+        d11 = Ax[four * e + three]
+        for e in range(np.uint64(Ap[K]) + one, np.uint64(Ap[K + one])):
+            o = four * np.uint64(Ai[e])
+            q = four * e
+            Y[o] = Ax[q]
+            Y[o + one] = Ax[q + one]
+            Y[o + two] = Ax[q + two]
+            Y[o + three] = Ax[q + three]
+        for t in range(np.uint64(Rp[K]), np.uint64(Rp[K + one])):
+            oc = four * np.uint64(Rc[t])
             y00 = Y[oc]
-            y01 = Y[oc + 1]
-            y10 = Y[oc + 2]
-            y11 = Y[oc + 3]
+            y01 = Y[oc + one]
+            y10 = Y[oc + two]
+            y11 = Y[oc + three]
             Y[oc] = 0.0
-            Y[oc + 1] = 0.0
-            Y[oc + 2] = 0.0
-            Y[oc + 3] = 0.0
-            for f in range(Lp[c], Rs[t]):      # Y_J -= L_{J,c} y_c for the rows J < K
-                oj = 4 * Li[f]
-                of = 4 * f
+            Y[oc + one] = 0.0
+            Y[oc + two] = 0.0
+            Y[oc + three] = 0.0
+            slot = np.uint64(Rs[t])
+            for f in range(np.uint64(Lp[np.uint64(Rc[t])]), slot):  # Y_J -= L_{J,c} y_c, J < K
+                oj = four * np.uint64(Li[f])
+                of = four * f
                 l00 = Lx[of]
-                l01 = Lx[of + 1]
-                l10 = Lx[of + 2]
-                l11 = Lx[of + 3]
+                l01 = Lx[of + one]
+                l10 = Lx[of + two]
+                l11 = Lx[of + three]
                 Y[oj] -= l00 * y00 + l01 * y10
-                Y[oj + 1] -= l00 * y01 + l01 * y11
-                Y[oj + 2] -= l10 * y00 + l11 * y10
-                Y[oj + 3] -= l10 * y01 + l11 * y11
+                Y[oj + one] -= l00 * y01 + l01 * y11
+                Y[oj + two] -= l10 * y00 + l11 * y10
+                Y[oj + three] -= l10 * y01 + l11 * y11
             i00 = Dinv[oc]
-            i01 = Dinv[oc + 1]
-            i10 = Dinv[oc + 2]
-            i11 = Dinv[oc + 3]
+            i01 = Dinv[oc + one]
+            i10 = Dinv[oc + two]
+            i11 = Dinv[oc + three]
             # L_{K,c} = y_c^T D_c^{-1}
             k00 = y00 * i00 + y10 * i10
             k01 = y00 * i01 + y10 * i11
             k10 = y01 * i00 + y11 * i10
             k11 = y01 * i01 + y11 * i11
-            of = 4 * Rs[t]
+            of = four * slot
             Lx[of] = k00
-            Lx[of + 1] = k01
-            Lx[of + 2] = k10
-            Lx[of + 3] = k11
+            Lx[of + one] = k01
+            Lx[of + two] = k10
+            Lx[of + three] = k11
             # D_K -= L_{K,c} y_c (symmetric: the upper triangle)
             d00 -= k00 * y00 + k01 * y10
             d01 -= k00 * y01 + k01 * y11
             d11 -= k10 * y01 + k11 * y11
         # D_K = [[1, 0], [l, 1]] diag(p0, p1) [[1, l], [0, 1]]
+        kk = int(K)
         p0 = d00
-        piv[2 * K] = p0
+        piv[2 * kk] = p0
         if p0 == 0.0:
-            return -1 - 2 * K
+            return -1 - 2 * kk
         l = d01 / p0
         p1 = d11 - l * d01
-        piv[2 * K + 1] = p1
+        piv[2 * kk + 1] = p1
         if p1 == 0.0:
-            return -2 - 2 * K
+            return -2 - 2 * kk
         positive += (p0 > 0.0) + (p1 > 0.0)
         a = 1.0 / p1
-        od = 4 * K
+        od = four * K
         Dinv[od] = 1.0 / p0 + l * l * a
-        Dinv[od + 1] = -l * a
-        Dinv[od + 2] = -l * a
-        Dinv[od + 3] = a
+        Dinv[od + one] = -l * a
+        Dinv[od + two] = -l * a
+        Dinv[od + three] = a
     return positive
 
 
@@ -521,37 +525,40 @@ def block_numeric(st: BlockPlan, Ax, Lx, Dinv, piv) -> int:
 
 @njit(cache=True)
 def _solve(b, P, Lp, Li, Lx, Dinv):
-    nb = Lp.size - 1
-    x = np.zeros(2 * nb)
-    for k in range(2 * nb):
+    one, two, three, four = np.uint64(1), np.uint64(2), np.uint64(3), np.uint64(4)
+    nbi = Lp.size - 1
+    nb = np.uint64(nbi)
+    x = np.zeros(2 * nbi)
+    for k in range(2 * nbi):
         if P[k] >= 0:
             x[k] = b[P[k]]
     for c in range(nb):                     # L z = P b
-        x0 = x[2 * c]
-        x1 = x[2 * c + 1]
-        for f in range(Lp[c], Lp[c + 1]):
-            oj = 2 * Li[f]
-            of = 4 * f
-            x[oj] -= Lx[of] * x0 + Lx[of + 1] * x1
-            x[oj + 1] -= Lx[of + 2] * x0 + Lx[of + 3] * x1
+        x0 = x[two * c]
+        x1 = x[two * c + one]
+        for f in range(np.uint64(Lp[c]), np.uint64(Lp[c + one])):
+            oj = two * np.uint64(Li[f])
+            of = four * f
+            x[oj] -= Lx[of] * x0 + Lx[of + one] * x1
+            x[oj + one] -= Lx[of + two] * x0 + Lx[of + three] * x1
     for c in range(nb):                     # D w = z
-        x0 = x[2 * c]
-        x1 = x[2 * c + 1]
-        od = 4 * c
-        x[2 * c] = Dinv[od] * x0 + Dinv[od + 1] * x1
-        x[2 * c + 1] = Dinv[od + 2] * x0 + Dinv[od + 3] * x1
-    for c in range(nb - 1, -1, -1):         # L^T v = w
+        x0 = x[two * c]
+        x1 = x[two * c + one]
+        od = four * c
+        x[two * c] = Dinv[od] * x0 + Dinv[od + one] * x1
+        x[two * c + one] = Dinv[od + two] * x0 + Dinv[od + three] * x1
+    for ci in range(nbi - 1, -1, -1):       # L^T v = w
+        c = np.uint64(ci)
         s0 = 0.0
         s1 = 0.0
-        for f in range(Lp[c], Lp[c + 1]):
-            oj = 2 * Li[f]
-            of = 4 * f
-            s0 += Lx[of] * x[oj] + Lx[of + 2] * x[oj + 1]
-            s1 += Lx[of + 1] * x[oj] + Lx[of + 3] * x[oj + 1]
-        x[2 * c] -= s0
-        x[2 * c + 1] -= s1
+        for f in range(np.uint64(Lp[c]), np.uint64(Lp[c + one])):
+            oj = two * np.uint64(Li[f])
+            of = four * f
+            s0 += Lx[of] * x[oj] + Lx[of + two] * x[oj + one]
+            s1 += Lx[of + one] * x[oj] + Lx[of + three] * x[oj + one]
+        x[two * c] -= s0
+        x[two * c + one] -= s1
     out = np.empty(b.size)
-    for k in range(2 * nb):
+    for k in range(2 * nbi):
         if P[k] >= 0:
             out[P[k]] = x[k]
     return out
