@@ -162,6 +162,7 @@ class Problem:
         self.normal = (NormalSolver() if self.dense else
                        shared_normal(model, None if fixed.size == 0 else self.free))
         self.precise = precise_rows(self.w)
+        self._last_jacobian = None
 
     @property
     def n_free(self) -> int:
@@ -181,12 +182,19 @@ class Problem:
 
         Dense (ndarray) when ``self.dense`` (:func:`~._linalg.use_dense`), where
         scipy.sparse overhead dominates; else sparse CSR with the model's fixed pattern.
+        The last Jacobian is kept: asked again at the same point, the same object is
+        returned (treat it as read-only).
         """
+        last = self._last_jacobian
+        if last is not None and np.array_equal(last[0], xf):
+            return last[1]  # the same point again (the methods' last step, the final check)
         free = None if self.fixed.size == 0 else self.free
         if self.dense:
-            return self.w[:, None] * self.model.jacobian(self.z_of(xf), free, dense=True)
-        J = self.model.jacobian(self.z_of(xf), free)
-        J.data *= np.repeat(self.w, np.diff(J.indptr))
+            J = self.w[:, None] * self.model.jacobian(self.z_of(xf), free, dense=True)
+        else:
+            J = self.model.jacobian(self.z_of(xf), free)
+            J.data *= np.repeat(self.w, np.diff(J.indptr))
+        self._last_jacobian = (np.array(xf, dtype=float, copy=True), J)
         return J
 
     def system(self, A) -> DampedSystem:
@@ -404,5 +412,5 @@ def verify_stationary(problem: Problem, xf: np.ndarray) -> tuple[bool, dict]:
         measure = float(np.linalg.norm(y))
         return measure <= 1e-6 * (1.0 + float(np.linalg.norm(xf))), {"gauss_newton_step": measure}
     g = float(np.linalg.norm(A.T @ eps))
-    a_norm = float(np.sqrt(A.multiply(A).sum()) if sp.issparse(A) else np.linalg.norm(A))
+    a_norm = float(np.linalg.norm(A.data) if sp.issparse(A) else np.linalg.norm(A))
     return g <= STATIONARY_RTOL * a_norm * cost, {"gradient_norm": g}

@@ -738,6 +738,11 @@ class _NormalStep:
     def step(self, r):
         return self._F.solve(self._A.T @ r)
 
+    def step_at(self, A, r):
+        """``(A_0^T A_0 + lam I)^{-1} A^T r``: this factor with another Jacobian ``A``
+        (a chord step)."""
+        return self._F.solve(A.T @ r)
+
 
 class _AugmentedStep:
     """Factor of (K2) (precise rows as constraints); ``step(r)`` as for (K1)."""

@@ -44,11 +44,21 @@ iteration at ``x`` (``eps``, ``A`` at ``x``, damping ``lam >= 0``):
    of the constrained minimiser; a small (``<= 1e-6 (1 + ||x||)``) exact Gauss–Newton step
    of the augmented system finishes the solve.
 
+6. *Converged, checked without a new factorization.*  After an undamped step
+   (``lam = 0``) shorter than ``1e-6 (1 + ||x||)``, the next iteration first takes the
+   chord step ``y~ = (A_0^T A_0)^{-1} A^T eps`` with the previous factor (``A_0`` the
+   previous Jacobian): when the exact model predicts no decrease along it beyond
+   rounding, the method stops (status 3) without forming and factorizing the gain at the
+   new point.  Near the solution ``y~`` and the Gauss–Newton step differ by
+   ``O(||A - A_0||)`` relative, far below what the test resolves; otherwise the iteration
+   goes on as usual (``info["chord_checks"]`` counts the stops decided this way).
+
 Near a solution with exact data, ``lam -> 0``, ``t* -> 1`` and ``c = O(||y||^2)``, so the
 iteration is Gauss–Newton plus a higher-order correction: quadratic convergence.  Far
 from it, the exact step length globalises the method (monotone descent) and the damping
 handles a rank-deficient ``A``.  Per iteration: one sparse factorization, two solves,
-three O(nnz) model evaluations.
+three O(nnz) model evaluations; the final, confirming one is a solve and one evaluation
+(step 6).
 """
 
 from __future__ import annotations
@@ -108,18 +118,30 @@ def best_step_length(e0, e1, e2, t_max: float = 2.0) -> tuple[float, float]:
 
 def solve_curvilinear(problem: Problem, *, tol, xtol, max_iter, callback=None,
                       lam0=1e-12, alpha=0.75, t_max=2.0, max_rejects=40,
-                      correction=True):
+                      correction=True, chord=True):
+    """The curvilinear method (module docstring); ``chord=False`` confirms convergence
+    with a fresh factorization instead of the chord step of step 6."""
     if not t_max > 0 or max_rejects < 1:
         raise SolverError(f"curvilinear needs t_max > 0 and max_rejects >= 1; got "
                           f"t_max={t_max}, max_rejects={max_rejects}")
 
     def one(x, eps, st):
         A = problem.jacobian(x)
+        cost2 = float(eps @ eps)
+        prev = st.pop("chord", None)
+        if prev is not None:  # step 6: converged? the previous factor answers
+            try:
+                y = prev.step_at(A, eps)
+            except SingularSystem:
+                y = None
+            if y is not None:
+                _, pred = best_step_length(eps, A @ y, problem.curvature(y), t_max)
+                if np.sqrt(cost2) - pred <= 1e-14 * np.sqrt(cost2):
+                    return Step(x, eps, stalled=True, counts={"chord_checks": 1})
         system = problem.system(A)
         scale = system.scale
         if "lam" not in st:
             st["lam"] = lam0 * scale
-        cost2 = float(eps @ eps)
         rejects = 0
         for _ in range(max_rejects):
             lam = st["lam"] if st["lam"] >= 1e-14 * scale else 0.0
@@ -155,6 +177,9 @@ def solve_curvilinear(problem: Problem, *, tol, xtol, max_iter, callback=None,
                         st["lam"] /= 5.0
                     elif rho < 0.25:
                         st["lam"] = max(2 * st["lam"], 1e-12 * scale)
+                    if (chord and lam == 0.0 and not problem.precise.any()
+                            and t * np.linalg.norm(d) <= 1e-6 * (1.0 + np.linalg.norm(xn))):
+                        st["chord"] = F
                     return Step(xn, en, damping=lam,
                                 record={"step_lengths": t},
                                 counts={"corrections_used": int(corrected),
@@ -182,4 +207,4 @@ def solve_curvilinear(problem: Problem, *, tol, xtol, max_iter, callback=None,
     return run_iterations(problem, one, tol=tol, xtol=xtol, max_iter=max_iter,
                           callback=callback, method="curvilinear",
                           state={"info": {"corrections_used": 0, "rejections": 0,
-                                          "step_lengths": np.zeros(0)}})
+                                          "chord_checks": 0, "step_lengths": np.zeros(0)}})

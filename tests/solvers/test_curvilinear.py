@@ -58,3 +58,27 @@ def test_exact_residual_along_a_step():
         lhs = p.residual(x + t * d)
         rhs = p.residual(x) - t * (p.jacobian(x) @ d) - t * t * p.curvature(d)
         np.testing.assert_allclose(lhs, rhs, atol=1e-9 * np.abs(lhs).max())
+
+
+@pytest.mark.parametrize("case", ["case118", "case300"])
+def test_chord_check_stops_where_a_fresh_factorization_does(case):
+    """Step 6: noisy data, the same final point (to rounding), iterations and status as
+    the confirmation by a fresh factorization, with one factorization fewer."""
+    net, pf = po.load_case(case), None
+    pf = po.solve_power_flow(net)
+    ms = po.synthesize(net, pf.V, "scada", sigma=0.01, rng=5)
+    model = po.build_model(net, ms)
+    w = 1.0 / ms.sigma
+    fixed = [net.n_bus + net.slack_index]
+    out = {}
+    for chord in (True, False):
+        prob_before = po.solvers.shared_normal(model, np.delete(np.arange(2 * net.n_bus), fixed))
+        f0 = prob_before.factorizations
+        r = po.solve(model, net.flat_state(), weights=w, method="curvilinear", fixed=fixed,
+                     chord=chord)
+        out[chord] = (r, prob_before.factorizations - f0)
+    (a, fa), (b, fb) = out[True], out[False]
+    assert a.success and b.success and a.status == b.status == 3 and a.nit == b.nit
+    assert a.info["chord_checks"] == 1 and b.info["chord_checks"] == 0
+    assert fa == fb - 1
+    np.testing.assert_allclose(a.x, b.x, rtol=0, atol=1e-12 * (1 + np.abs(b.x).max()))
