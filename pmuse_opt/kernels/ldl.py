@@ -87,36 +87,37 @@ def _row_blocks(indptr, indices, blk, bpos, nb):
 @njit(cache=True)
 def _quotient(rb_ptr, rb_blk, tb_ptr, tb_row, nb):
     """Upper CSC pattern (natural numbering, diagonal included, unsorted) of the block
-    graph: blocks ``B <= C`` that share a row."""
-    stamp = -np.ones(nb, dtype=np.int64)
+    graph: blocks ``B <= C`` that share a row.  (Unsigned indices in the loops.)"""
+    one = np.uint64(1)
+    stamp = np.full(nb, np.uint64(nb), dtype=np.uint64)
     cnt = np.zeros(nb + 1, dtype=np.int64)
-    for C in range(nb):
+    for C in range(np.uint64(nb)):
         stamp[C] = C
         c = 1
-        for k in range(tb_ptr[C], tb_ptr[C + 1]):
-            r = tb_row[k]
-            for t in range(rb_ptr[r], rb_ptr[r + 1]):
-                B = rb_blk[t]
+        for k in range(np.uint64(tb_ptr[C]), np.uint64(tb_ptr[C + one])):
+            r = np.uint64(tb_row[k])
+            for t in range(np.uint64(rb_ptr[r]), np.uint64(rb_ptr[r + one])):
+                B = np.uint64(rb_blk[t])
                 if B < C and stamp[B] != C:
                     stamp[B] = C
                     c += 1
-        cnt[C + 1] = c
+        cnt[C + one] = c
     qptr = np.cumsum(cnt)
     qidx = np.empty(qptr[nb], dtype=np.int64)
-    stamp[:] = -1
-    for C in range(nb):
+    stamp[:] = np.uint64(nb)
+    for C in range(np.uint64(nb)):
         stamp[C] = C
-        q = qptr[C]
+        q = np.uint64(qptr[C])
         qidx[q] = C
-        q += 1
-        for k in range(tb_ptr[C], tb_ptr[C + 1]):
-            r = tb_row[k]
-            for t in range(rb_ptr[r], rb_ptr[r + 1]):
-                B = rb_blk[t]
+        q += one
+        for k in range(np.uint64(tb_ptr[C]), np.uint64(tb_ptr[C + one])):
+            r = np.uint64(tb_row[k])
+            for t in range(np.uint64(rb_ptr[r]), np.uint64(rb_ptr[r + one])):
+                B = np.uint64(rb_blk[t])
                 if B < C and stamp[B] != C:
                     stamp[B] = C
                     qidx[q] = B
-                    q += 1
+                    q += one
     return qptr, qidx
 
 
@@ -144,7 +145,9 @@ def _amd_order(qptr, qidx, nb):
 def _block_plan(rb_ptr, rb_blk, tb_ptr, tb_row, tb_loc, perm, nb):
     """The permuted block pattern (diagonal first in every column) and, for every pair
     ``a <= b`` of blocks of a row (rows in order, then ``b``, then ``a``), the code
-    ``2 e + flip`` of the block entry ``e`` it adds to (``flip``: as its transpose)."""
+    ``2 e + flip`` of the block entry ``e`` it adds to (``flip``: as its transpose).
+    (Unsigned indices in the loops.)"""
+    one, two = np.uint64(1), np.uint64(2)
     m = rb_ptr.size - 1
     ip = np.empty(nb, dtype=np.int64)
     for k in range(nb):
@@ -157,34 +160,36 @@ def _block_plan(rb_ptr, rb_blk, tb_ptr, tb_row, tb_loc, perm, nb):
     codes = np.empty(pair_start[m], dtype=np.int64)
     Ap = np.zeros(nb + 1, dtype=np.int64)
     Ai = np.empty(pair_start[m] + nb, dtype=np.int64)   # at most one entry per pair
-    stamp = -np.ones(nb, dtype=np.int64)
-    slot = np.empty(nb, dtype=np.int64)
-    q = 0
-    for K in range(nb):
-        C = perm[K]
+    stamp = np.full(nb, np.uint64(nb), dtype=np.uint64)
+    slot = np.empty(nb, dtype=np.uint64)
+    q = np.uint64(0)
+    for Ks in range(nb):
+        K = np.uint64(Ks)
+        C = np.uint64(perm[K])
         stamp[C] = K
         slot[C] = q
-        Ai[q] = K
-        q += 1
-        for k in range(tb_ptr[C], tb_ptr[C + 1]):
-            r = tb_row[k]
-            jc = tb_loc[k]
-            s = rb_ptr[r]
-            for t in range(rb_ptr[r + 1] - s):
-                B = rb_blk[s + t]
-                I = ip[B]
+        Ai[q] = Ks
+        q += one
+        for k in range(np.uint64(tb_ptr[C]), np.uint64(tb_ptr[C + one])):
+            r = np.uint64(tb_row[k])
+            jc = np.uint64(tb_loc[k])
+            s = np.uint64(rb_ptr[r])
+            ps = np.uint64(pair_start[r])
+            for t in range(np.uint64(rb_ptr[r + one]) - s):
+                B = np.uint64(rb_blk[s + t])
+                I = np.uint64(ip[B])
                 if I > K:
                     continue
                 if stamp[B] != K:
                     stamp[B] = K
                     slot[B] = q
                     Ai[q] = I
-                    q += 1
+                    q += one
                 if t <= jc:
-                    codes[pair_start[r] + jc * (jc + 1) // 2 + t] = 2 * slot[B]
+                    codes[ps + jc * (jc + one) // two + t] = two * slot[B]
                 else:
-                    codes[pair_start[r] + t * (t + 1) // 2 + jc] = 2 * slot[B] + 1
-        Ap[K + 1] = q
+                    codes[ps + t * (t + one) // two + jc] = two * slot[B] + one
+        Ap[Ks + 1] = q
     return Ap, Ai[:q].copy(), codes, ip
 
 
