@@ -31,7 +31,13 @@ refactorizations with a solve after each; the columns are medians over all sampl
 Backends:
 
 * ``qdldl`` -- ``qdldl.Solver(U, upper=True)``, ``solver.update(U_k, upper=True)``,
-  ``solver.solve(b)`` (AMD, simplicial LDL^T): what pmuse uses today.
+  ``solver.solve(b)`` (AMD, simplicial LDL^T): pmuse's backend for models without
+  paired unknowns (and for networks until 2026-12-18).
+* ``block`` -- pmuse's own 2x2-block ``L D L^T`` (:mod:`pmuse_opt.kernels.ldl`), what the
+  estimator uses since 2026-12-18: the analysis is :class:`~pmuse_opt.solvers.BlockGainPlan`
+  of the Jacobian (pairs of a bus's Re V and Im V, AMD on the block graph, the symbolic
+  factor); ``values`` scatters ``U``'s values into the 2x2 blocks (the estimator computes
+  the blocks from the Jacobian directly instead).
 * ``cholmod-super`` / ``cholmod-auto`` / ``cholmod-simpl`` -- CHOLMOD through cvxopt (its
   wheel bundles SuiteSparse's CHOLMOD 3.0.x with AMD, no METIS): ``F =
   cholmod.symbolic(A, uplo='U')``, ``cholmod.numeric(A, F)``, ``cholmod.solve(F, B)`` in
@@ -107,6 +113,9 @@ def gain_matrix(case: str):
     U = sp.triu(G, format="csc")
     U.sort_indices()
     U.sum_duplicates()
+    from pmuse_opt.solvers._linalg import free_partners
+
+    U.block_source = (J, free_partners(model.pairs, free))  # for the 2x2-block backend
     return U
 
 
@@ -155,6 +164,56 @@ class QDLDL(Backend):
     def order(self):
         # A = P (L + I) D (L + I)^T P^T with P[p[k], k] = 1: p[k] is the k-th pivot
         return np.asarray(self.s.factors()[2], dtype=np.int64)
+
+
+class Block(Backend):
+    """pmuse_opt's 2x2-block L D L^T (``kernels.ldl``): the analysis is the block plan of
+    the Jacobian (pairs of a bus's Re V / Im V, AMD on the block graph, symbolic factor);
+    ``load`` scatters the scalar upper values into the blocks (in the estimator the blocks
+    come straight from the Jacobian, ``BlockGainPlan.values``)."""
+
+    name, needs = "block", ()
+
+    def analyse(self, U):
+        from pmuse_opt.solvers._linalg import BlockGainPlan, _BlockLDL
+
+        J, partner = U.block_source
+        self.plan = BlockGainPlan(J, partner)     # the analysis: plan, ordering, symbolic
+        self.f = _BlockLDL(self.plan)
+        self.f.numeric(self.plan.values(J.data))  # the first factorization
+        if getattr(U, "block_map", None) is None:
+            # where each scalar entry of U (both triangles) sits among the blocks: benchmark
+            # plumbing, computed in the first repeat only (the medians leave it out)
+            r, c, pos = self.plan.bp.triplets(np.arange(self.plan.size, dtype=np.float64))
+            n = U.shape[0]
+            key = r * n + c
+            order = np.argsort(key)
+            col = np.repeat(np.arange(n), np.diff(U.indptr))
+            k1, k2 = U.indices * n + col, col * n + U.indices
+            U.block_map = (pos[order[np.searchsorted(key[order], k1)]].astype(np.int64),
+                           pos[order[np.searchsorted(key[order], k2)]].astype(np.int64))
+        self.p1, self.p2 = U.block_map
+
+    def load(self, u):
+        Ax = np.zeros(self.plan.size)
+        Ax[self.p1] = u
+        Ax[self.p2] = u
+        Ax[self.plan.bp.phantom] = 1.0
+        self.Ax = Ax
+
+    def numeric(self):
+        self.f.numeric(self.Ax)
+
+    def solve(self, b):
+        return self.f.solve(b)
+
+    def nnz_L(self):
+        bp = self.plan.bp
+        return 4 * bp.nnz_l + 3 * bp.nb  # stored values: 2x2 blocks of L, unit-lower D blocks
+
+    def order(self):
+        P = self.plan.bp.P
+        return P[P >= 0]  # the scalar elimination order (phantoms left out)
 
 
 class CholmodCvxopt(Backend):
@@ -400,7 +459,7 @@ class Cholespy(_FreshFull):
 
 
 def all_backends():
-    return [QDLDL(), CholmodCvxopt(2), CholmodCvxopt(1), CholmodCvxopt(0),
+    return [QDLDL(), Block(), CholmodCvxopt(2), CholmodCvxopt(1), CholmodCvxopt(0),
             CholmodCvxopt(2, metis=True),
             SuperLU(), Pardiso(2), Pardiso(0), Cholespy()]
 
@@ -440,6 +499,8 @@ def warm_up(backends) -> None:
     U = sp.triu(G, format="csc")
     U.sort_indices()
     for b in backends:
+        if isinstance(b, Block):  # needs a network's Jacobian; its kernels are cached on disk
+            continue
         b.analyse(U)
         b.load(U.data * 1.01)
         b.numeric()
