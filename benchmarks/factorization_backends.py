@@ -188,8 +188,9 @@ class Block(Backend):
             n = U.shape[0]
             key = r * n + c
             order = np.argsort(key)
-            col = np.repeat(np.arange(n), np.diff(U.indptr))
-            k1, k2 = U.indices * n + col, col * n + U.indices
+            col = np.repeat(np.arange(n, dtype=np.int64), np.diff(U.indptr))
+            row = U.indices.astype(np.int64)  # (int32 keys would overflow from n = 46 341)
+            k1, k2 = row * n + col, col * n + row
             U.block_map = (pos[order[np.searchsorted(key[order], k1)]].astype(np.int64),
                            pos[order[np.searchsorted(key[order], k2)]].astype(np.int64))
         self.p1, self.p2 = U.block_map
