@@ -8,8 +8,9 @@ sigma = 0.01 (seeded), flat start, ``check_observability=False``.  Per method:
 * success, iterations, total solve time (wall time of ``estimate``, median over repeats),
   time per iteration (median of ``history.seconds[1:]`` over all repeats);
 * ``final ms`` — the final iteration the driver does not record (a curvilinear run ends
-  with an iteration whose exact model predicts no decrease: one factorization, two solves,
-  the curvature evaluations, then ``break``): wall time of ``pmuse_opt.solve`` inside
+  with the chord check of convergence, step 6 of the method: one solve with the previous
+  factor and one curvature evaluation, then ``break``; Gauss–Newton stops after a
+  recorded step): wall time of ``pmuse_opt.solve`` inside
   ``estimate`` (measured by wrapping it) minus ``sum(history.seconds)`` minus the setup
   (``Problem(...)`` + the initial residual, timed separately at the flat start on a
   freshly built model: the first ``evaluate`` builds the model's cached pair pattern);
@@ -23,8 +24,9 @@ sigma = 0.01 (seeded), flat start, ``check_observability=False``.  Per method:
   - ``QD ms``   — QDLDL fresh: ``qdldl.Solver(U, upper=True)`` on the upper triangle
     ``U`` of ``G + lam I`` (AMD ordering + elimination tree + numeric LDL^T);
   - ``reQD ms`` — QDLDL's numeric refactorization with the analysis reused,
-    ``solver.update(U, upper=True)``: what the methods call from their second
-    factorization on (the floor of one iteration);
+    ``solver.update(U, upper=True)``: the issue's reference for one iteration (until
+    2026-12-18 what the methods called from their second factorization on; networks now
+    refactor in 2x2 blocks, :mod:`pmuse_opt.kernels.ldl`, 2.4-2.7x faster);
 
   timed *between* the full runs so that all columns see the same machine load (runs
   alternate GN, refs, CV, refs, CV, refs, GN, ...; inside "refs" the three references
@@ -41,8 +43,9 @@ sigma = 0.01 (seeded), flat start, ``check_observability=False``.  Per method:
 
 Then a split of one curvilinear iteration on the largest case (at the flat start and at the
 final iterate): Jacobian, A^T A (``Problem.system``: the product planned once per run on
-the Jacobian's fixed pattern, :class:`pmuse_opt.solvers.GainPlan`), factorization
-(``system.factor``: the numeric update of the run's QDLDL analysis), the two steps (each
+the Jacobian's fixed pattern, in 2x2 bus blocks: :class:`pmuse_opt.solvers.BlockGainPlan`),
+factorization (``system.factor``: the numeric block ``L D L^T`` of the run's analysis), the
+two steps (each
 ``A^T r``, a solve and the residual check), model evaluations (residual and curvature),
 sparse mat-vecs, step-length quartic — medians of several; the SuperLU, QDLDL-fresh and
 QDLDL-update references of the same matrix are listed under the pieces (not part of the
@@ -50,7 +53,7 @@ sum).  The planned pattern is structural, so it never changes between iterates (
 2026-12-18 scipy's product dropped exactly cancelling entries and the pattern had to be
 patched or re-analysed).
 
-Nothing dense is formed (no ``toarray``; the factorization is sparse QDLDL LDL^T since
+Nothing dense is formed (no ``toarray``; the factorization is the sparse block LDL^T since
 n > 400).
 
 Run:  OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 PYTHONPATH=. .venv/bin/python \
@@ -307,7 +310,7 @@ def split_iteration(c: dict, x_start: np.ndarray, reps: int = 5, driver: bool = 
                      lambda: prob.system(A))
         scale = system.scale
         lam = 1e-12 * scale if 1e-12 * scale >= 1e-14 * scale else 0.0
-        F = rec("factorization (system.factor: QDLDL numeric update)",
+        F = rec("factorization (system.factor: block LDL^T numeric, the default for networks)",
                 lambda: system.factor(lam))
         y = rec("step 1 (A^T eps, solve, residual check)", lambda: F.step(eps))
         qy = rec("model eval: curvature q(y)", lambda: prob.curvature(y))
@@ -433,7 +436,9 @@ def main(argv: list[str]) -> None:
     print("# final ms = wall time of solve() inside estimate() minus sum(history.seconds) minus "
           "the solve setup (Problem + initial residual on a fresh model, timed apart: "
           + ", ".join(f"{c['name']} {1e3 * s:.0f} ms" for c, s in setups) + "): the final, "
-          "unrecorded iteration (curvilinear: the stalled convergence check)")
+          "unrecorded iteration (curvilinear: the chord check of convergence; a difference "
+          "of timings, so it can come out negative when that iteration is shorter than the "
+          "timing noise)")
     print("# total s = median wall time of estimate() (model build, setup and the iterations); "
           "ms/iter = median of history.seconds[1:]; reference factorizations of A^T A + lam I at "
           f"the final iterate, medians of {N_FACT}x{args.repeat}: LU = SuperLU splu fresh "
