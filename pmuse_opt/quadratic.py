@@ -173,7 +173,10 @@ class QuadraticModel:
         A partner of each unknown (``-1``: none), symmetric: the two coordinates ``Re V``
         and ``Im V`` of a bus (:func:`pmuse_opt.build_model` sets ``k <-> N + k``).  A
         hint for the solvers, which then plan and factorize the gain matrix in 2x2
-        blocks (:mod:`pmuse_opt.kernels.ldl`); it never changes a result beyond rounding.
+        blocks (:mod:`pmuse_opt.kernels.ldl`).  It changes the elimination order, so
+        results agree with the scalar path to rounding where the gain is regular; where it
+        is singular (``reference=None`` without phasors) the stopping point can move
+        within the flat directions (measured on case300: 7e-9 against 7e-8).
     """
 
     n: int

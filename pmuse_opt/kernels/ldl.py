@@ -323,6 +323,12 @@ class BlockPlan:
         indices = np.asarray(indices, dtype=np.int64)
         partner = np.asarray(partner, dtype=np.int64)
         n = int(n)
+        if partner.shape != (n,) or np.any((partner < -1) | (partner >= n)):
+            raise ValueError(f"`partner` must hold -1 or a column 0..{n - 1} per column")
+        k = np.flatnonzero(partner >= 0)
+        if np.any(partner[k] == k) or np.any(partner[partner[k]] != k):
+            raise ValueError("`partner` must be symmetric (partner[partner[k]] == k) "
+                             "without self-pairs")
         lo = np.minimum(np.arange(n), np.where(partner >= 0, partner, n))
         first = np.flatnonzero(lo == np.arange(n))           # one column per block
         nb = first.size

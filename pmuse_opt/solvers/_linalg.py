@@ -268,7 +268,10 @@ class GainPlan:
     ----------
     u_indptr, u_indices : ndarray of int64
         The upper-triangular structural pattern of ``A^T A + I``; the diagonal is the
-        last entry of each column (``diag`` holds its positions).
+        last entry of each column.
+    diag : ndarray of int64
+        The positions of the diagonal entries among the values (:meth:`values`); for
+        :class:`BlockGainPlan` among its 2x2 blocks.
     """
 
     def __init__(self, A: sp.csr_matrix):
@@ -414,8 +417,8 @@ def free_partners(pairs, free=None):
 
 
 class _UpperFactor:
-    """Factor (QDLDL or CHOLMOD) of a matrix given by its upper triangle; ``solve`` checks
-    the residual.
+    """Factor (block LDL^T, QDLDL or CHOLMOD) of a matrix given by its planned values
+    (the plan's upper triangle, or its 2x2 blocks); ``solve`` checks the residual.
 
     The numeric factor lives in the (shared) workspace of its :class:`NormalSolver`;
     if another factorization overwrote it since, ``solve`` refactors this matrix first.
@@ -454,8 +457,8 @@ class NormalSolver:
     def __init__(self, backend: str = "auto"):
         if backend not in BACKENDS:
             raise ValueError(f"backend must be one of {BACKENDS}; got {backend!r}")
-        # planned path: "auto" = CHOLMOD for n >= CHOLMOD_MIN_N if installed, else the
-        # 2x2-block LDL^T when the columns pair up (a network's gain), else QDLDL
+        # planned path: "auto" = the 2x2-block LDL^T when the columns pair up (a network's
+        # gain), else CHOLMOD for n >= CHOLMOD_MIN_N if installed, else QDLDL
         self.backend = backend
         #: the partner of every column (-1: none; :func:`free_partners`), set by
         #: :func:`shared_normal` from ``QuadraticModel.pairs``: the plan is then blocked
@@ -488,7 +491,8 @@ class NormalSolver:
         """Factor the matrix of upper-triangle values ``u`` (pattern of :attr:`plan`) + ``lam I``.
 
         ``u`` is not modified.  The first call analyses the pattern (AMD ordering,
-        elimination tree); later calls refactor numerically.
+        elimination tree; for a :class:`BlockGainPlan` the plan has done that) and later
+        calls refactor numerically.
         """
         if lam:
             u = u.copy()

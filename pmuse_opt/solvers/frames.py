@@ -24,9 +24,12 @@ done once, when the solver is built; a frame only receives ``(x_{k-1}, b_k, w_k)
   :func:`~._linalg.shared_normal`); per frame only the numeric work remains.
 
 Methods: ``"curvilinear"`` (:mod:`.curvilinear`, with its options ``lam0``, ``alpha``,
-``t_max``, ``max_rejects``, ``correction``) and ``"gauss-newton"`` (:mod:`.gauss_newton`).
-The dense path makes the same decisions in the same order as those modules, so its
-iterates are theirs up to rounding (``tests/solvers/test_frames.py`` compares
+``t_max``, ``max_rejects``, ``correction``, ``chord``) and ``"gauss-newton"``
+(:mod:`.gauss_newton`).  The dense path makes the same decisions in the same order as
+those modules, so its iterates are theirs up to rounding (one difference: it confirms
+convergence with a fresh factorization, as ``chord=False`` does, where the general path
+and :func:`pmuse_opt.solve` take the chord step of the previous factor, curvilinear
+step 6; both stop at the same point) (``tests/solvers/test_frames.py`` compares
 every frame of a stream with :func:`pmuse_opt.solve` from the same start: same statuses
 and iteration counts, states within 1e-10).  Termination is :func:`pmuse_opt.solve`'s: the
 statuses of :data:`~._core.STATUS_MESSAGES` with the same ``tol`` / ``xtol`` meaning
@@ -58,7 +61,7 @@ __all__ = ["FrameSolver", "FrameResult", "FRAME_METHODS"]
 FRAME_METHODS = {"curvilinear": (0, solve_curvilinear), "gauss-newton": (1, solve_gauss_newton)}
 
 _CURVILINEAR_OPTIONS = {"lam0": 1e-12, "alpha": 0.75, "t_max": 2.0, "max_rejects": 40,
-                        "correction": True}
+                        "correction": True, "chord": True}
 
 
 @dataclass(frozen=True, eq=False, slots=True)
@@ -110,7 +113,7 @@ class FrameSolver:
         Iteration limit per frame (default 200, as :func:`pmuse_opt.solve`).
     **options
         Options of the curvilinear method (``lam0``, ``alpha``, ``t_max``,
-        ``max_rejects``, ``correction``).
+        ``max_rejects``, ``correction``, ``chord``; ``chord`` acts on the general path).
 
     Attributes
     ----------
@@ -139,9 +142,10 @@ class FrameSolver:
         if method == "curvilinear":
             for name in ("lam0", "alpha", "t_max"):
                 opts[name] = nonneg_number(opts[name], name)
-            if not isinstance(opts["correction"], (bool, np.bool_)):
-                raise SolverError(f"option `correction` must be True or False; got "
-                                  f"{opts['correction']!r}")
+            for name in ("correction", "chord"):
+                if not isinstance(opts[name], (bool, np.bool_)):
+                    raise SolverError(f"option `{name}` must be True or False; got "
+                                      f"{opts[name]!r}")
             opts["max_rejects"] = nonneg_int(opts["max_rejects"], "max_rejects")
             if not opts["t_max"] > 0 or opts["max_rejects"] < 1:
                 raise SolverError(f"curvilinear needs t_max > 0 and max_rejects >= 1; got "

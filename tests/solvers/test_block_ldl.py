@@ -156,3 +156,32 @@ def test_shared_normal_takes_the_models_pairs():
     model = po.build_model(net, ms)
     ns = shared_normal(model)
     np.testing.assert_array_equal(ns.partners, model.pairs)
+
+
+@pytest.mark.parametrize("bad", [
+    lambda p: np.r_[p[1:], p[:1]],                        # a shifted, asymmetric array
+    lambda p: np.where(np.arange(p.size) == 3, 3, p),     # a self-pair
+    lambda p: p[:-1],                                     # wrong length
+])
+def test_block_plan_refuses_inconsistent_partners(bad):
+    """A partner array that is not a symmetric pairing would merge columns silently."""
+    A, partner = _paired_A(9)
+    with pytest.raises(ValueError, match="partner"):
+        BlockGainPlan(A, bad(partner))
+
+
+def test_frame_solver_takes_the_chord_option():
+    from pmuse_opt.errors import SolverError
+    from pmuse_opt.solvers import FrameSolver
+
+    net, pf = case_truth("case118")
+    ms = po.synthesize(net, pf.V, "scada", sigma=0.01, rng=3)
+    model = po.build_model(net, ms)
+    fixed = [net.n_bus + net.slack_index]
+    a = FrameSolver(model, fixed=fixed, chord=False).solve(net.flat_state(), ms.value,
+                                                          1.0 / ms.sigma)
+    b = FrameSolver(model, fixed=fixed).solve(net.flat_state(), ms.value, 1.0 / ms.sigma)
+    assert a.success and b.success and a.nit == b.nit
+    np.testing.assert_allclose(a.x, b.x, rtol=0, atol=1e-12 * (1 + np.abs(b.x).max()))
+    with pytest.raises(SolverError, match="chord"):
+        FrameSolver(model, fixed=fixed, chord=1)
