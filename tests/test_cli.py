@@ -25,10 +25,18 @@ def test_bad_case_is_a_clean_error(capsys):
 @pytest.mark.parametrize("cmd", ["estimate", "crosscheck", "reproduce", "observability", "sweep",
                                  "sweep-report",
                                  "place-pmus"])
-def test_every_command_has_help(cmd):
-    proc = subprocess.run([sys.executable, "-m", "pmuse_opt.cli", cmd, "--help"],
+def test_every_command_has_help(cmd, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main([cmd, "--help"])
+    assert exc.value.code == 0 and "usage: pmuse " + cmd in capsys.readouterr().out
+
+
+def test_help_through_the_module_entry_point():
+    """One run through ``python -m pmuse_opt.cli`` (the others run in-process: each
+    subprocess pays the package import, ~4.5 s)."""
+    proc = subprocess.run([sys.executable, "-m", "pmuse_opt.cli", "estimate", "--help"],
                           capture_output=True, text=True)
-    assert proc.returncode == 0 and "usage: pmuse " + cmd in proc.stdout
+    assert proc.returncode == 0 and "usage: pmuse estimate" in proc.stdout
 
 
 def test_crosscheck_table(capsys):
