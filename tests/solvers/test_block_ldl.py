@@ -185,3 +185,45 @@ def test_frame_solver_takes_the_chord_option():
     np.testing.assert_allclose(a.x, b.x, rtol=0, atol=1e-12 * (1 + np.abs(b.x).max()))
     with pytest.raises(SolverError, match="chord"):
         FrameSolver(model, fixed=fixed, chord=1)
+
+
+def test_block_ordering_fills_about_as_little_as_scalar_amd():
+    """The AMD ordering of the block graph against QDLDL's AMD of the scalar matrix (an
+    independent ordering): the scalar entries of the block factor's L exceed QDLDL's by
+    at most 10 % (measured +0.7 to +1.9 % on the pegase cases), and the natural order
+    would fill several times more."""
+    import qdldl
+
+    from pmuse_opt.kernels.ldl import _etree
+
+    net, pf = case_truth("case300")
+    ms = po.synthesize(net, pf.V, "scada", sigma=0.01, rng=2)
+    model = po.build_model(net, ms)
+    N = net.n_bus
+    free = np.delete(np.arange(2 * N), N + net.slack_index)
+    A = model.jacobian(np.append(net.flat_state(), 1.0), free)
+    plan = BlockGainPlan(A, free_partners(model.pairs, free))
+    G = (A.T @ A).tocsc()
+    G = G + sp.identity(G.shape[0], format="csc")
+    U = sp.triu(G, format="csc")
+    U.sort_indices()
+    scalar = qdldl.Solver(U, upper=True).factors()[0].nnz      # strictly lower L
+    nb = plan.bp.nb
+    block_strict = 4 * plan.bp.nnz_l + nb                   # 2x2 blocks + inside D blocks
+    assert block_strict <= 1.10 * scalar
+    _, Lnz_nat = _etree(*_natural_block_pattern(plan), nb)
+    assert Lnz_nat.sum() > 3 * plan.bp.nnz_l                # natural order: > 3x the fill
+
+
+def _natural_block_pattern(plan):
+    """The block pattern of ``plan`` relabelled back to the natural block order."""
+    bp = plan.bp
+    first = bp.P[0::2]
+    order = np.argsort(np.argsort(first))                   # new block -> natural rank
+    col = np.repeat(np.arange(bp.nb), np.diff(bp.Ap))
+    r, c = order[bp.Ai], order[col]
+    lo, hi = np.minimum(r, c), np.maximum(r, c)
+    M = sp.csc_matrix((np.ones(lo.size), (lo, hi)), shape=(bp.nb, bp.nb))
+    M.sum_duplicates()
+    M.sort_indices()
+    return M.indptr.astype(np.int64), M.indices.astype(np.int64)
