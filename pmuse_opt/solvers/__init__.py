@@ -19,8 +19,9 @@ from ..quadratic import QuadraticModel
 from ._checks import nonneg_int, nonneg_number, real_vector
 from ._core import (STATIONARY_RTOL, STATUS_MESSAGES, History, Problem, SolveResult,
                     convergence_order, verify_stationary)
-from ._linalg import (PRECISE_WEIGHT_RATIO, GainPlan, NormalFactor, NormalSolver, SingularSystem,
-                      gram, precise_rows, shared_normal, superlu_pivots, use_dense)
+from ._linalg import (PRECISE_WEIGHT_RATIO, BlockGainPlan, GainPlan, NormalFactor, NormalSolver,
+                      SingularSystem, gram, precise_rows, shared_normal, superlu_pivots,
+                      use_dense)
 from .als import solve_als
 from .curvilinear import solve_curvilinear
 from .gauss_newton import solve_gauss_newton
@@ -34,7 +35,8 @@ from .frames import FRAME_METHODS, FrameResult, FrameSolver
 
 __all__ = ["solve", "METHODS", "CRITERIA", "SolveResult", "History", "Problem", "STATUS_MESSAGES",
            "convergence_order", "DEFAULT_MAX_ITER", "step_svd", "eq5_step_svd",
-           "GainPlan", "NormalFactor", "NormalSolver", "SingularSystem", "gram", "shared_normal",
+           "BlockGainPlan", "GainPlan", "NormalFactor", "NormalSolver", "SingularSystem", "gram",
+           "shared_normal",
            "superlu_pivots",
            "precise_rows", "PRECISE_WEIGHT_RATIO", "FrameSolver", "FrameResult", "FRAME_METHODS",
            "verify_stationary", "STATIONARY_RTOL", "use_dense"]

@@ -64,6 +64,7 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from ..errors import SolverError
 from ..kernels.ldl import BlockPlan, block_numeric, block_solve
 from ..kernels.sparse import gram_plan, gram_values, sym_upper_matvec
 
@@ -349,7 +350,10 @@ class BlockGainPlan(GainPlan):
         self.indptr = np.asarray(A.indptr, dtype=np.int64)
         self._indices_ref = A.indices
         self.indices = np.asarray(A.indices, dtype=np.int64)
-        self.bp = BlockPlan(self.indptr, self.indices, A.shape[1], partner)
+        try:
+            self.bp = BlockPlan(self.indptr, self.indices, A.shape[1], partner)
+        except ValueError as exc:  # an inconsistent pairing, named by the kernel
+            raise SolverError(f"BlockGainPlan: {exc}") from None
         self.diag = self.bp.diag
         self.size = self.bp.size
         self._upper = None

@@ -165,8 +165,10 @@ def test_shared_normal_takes_the_models_pairs():
 ])
 def test_block_plan_refuses_inconsistent_partners(bad):
     """A partner array that is not a symmetric pairing would merge columns silently."""
+    from pmuse_opt.errors import SolverError
+
     A, partner = _paired_A(9)
-    with pytest.raises(ValueError, match="partner"):
+    with pytest.raises(SolverError, match="partner"):
         BlockGainPlan(A, bad(partner))
 
 
