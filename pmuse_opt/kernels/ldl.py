@@ -11,8 +11,9 @@ blocks throughout:
   2x2 entry of ``G`` it adds to: ``G_{IK} += d_r a_{rI} a_{rK}^T`` with ``a_{rI}`` the two
   entries of row ``r`` in block ``I`` (a quarter of the scalar plan's slots of
   :mod:`.sparse`);
-* **the ordering** -- AMD on the block graph (SuiteSparse's AMD, the one inside the
-  ``qdldl`` package, on a quarter of the scalar entries);
+* **the ordering** -- approximate minimum degree on the block graph (:func:`_amd`, the
+  algorithm of SuiteSparse's AMD on a quarter of the scalar entries: within 1 % of its
+  fill, 2.5x faster than calling it through ``qdldl``);
 * **the factorization** ``P G P^T = L D L^T``, ``L`` unit block-lower-triangular and ``D``
   block diagonal, by the up-looking algorithm of QDLDL (Stellato, Goulart et al.,
   Apache-2.0; Davis, *Direct Methods for Sparse Linear Systems*, SIAM 2006, ch. 4)
@@ -26,7 +27,9 @@ blocks throughout:
 
 Why not QDLDL itself?  It cannot take an ordering (a new pattern pays AMD on the scalar
 matrix: 7.4 ms of its 9.9 ms first factorization on case2869pegase) and carries one
-index per value; ``benchmarks/factorization_backends.py`` compares both.
+index per value; ``benchmarks/factorization_backends.py`` compares both.  SuiteSparse's
+AMD is reachable from Python only inside ``qdldl.Solver`` (which also factorizes: 5 ms on
+case2869pegase's block graph, against 1.9 ms here) or in the optional, GPL ``cvxopt``.
 
 Index arrays are int64, values float64.
 """
@@ -121,24 +124,363 @@ def _quotient(rb_ptr, rb_blk, tb_ptr, tb_row, nb):
     return qptr, qidx
 
 
-def _amd_order(qptr, qidx, nb):
-    """AMD ordering (SuiteSparse's, inside ``qdldl``) of the block graph.
+@njit(cache=True)
+def _symmetric_adjacency(qptr, qidx, nb):
+    """Full adjacency lists (no diagonal) of the graph given by an upper pattern."""
+    cnt = np.zeros(nb + 1, dtype=np.int64)
+    for K in range(nb):
+        for q in range(qptr[K], qptr[K + 1]):
+            B = qidx[q]
+            if B != K:
+                cnt[K + 1] += 1
+                cnt[B + 1] += 1
+    ptr = np.cumsum(cnt)
+    fill = ptr[:-1].copy()
+    adj = np.empty(ptr[nb], dtype=np.int64)
+    for K in range(nb):
+        for q in range(qptr[K], qptr[K + 1]):
+            B = qidx[q]
+            if B != K:
+                adj[fill[K]] = B
+                fill[K] += 1
+                adj[fill[B]] = K
+                fill[B] += 1
+    return ptr, adj
 
-    ``qdldl.Solver`` orders its matrix by AMD and reports the permutation; it is handed a
-    diagonally dominant matrix (off-diagonal -1, diagonal = degree + 1) with the block
-    graph's pattern, whose factorization is not used.
+
+@njit(cache=True)
+def _amd(qptr, qadj, n):
+    r"""Approximate minimum degree ordering of a graph (full adjacency lists, no diagonal).
+
+    The quotient-graph algorithm of Amestoy, Davis and Duff (SIAM J. Matrix Anal. Appl.
+    17, 1996): eliminating the pivot ``p`` turns it into an *element* whose list ``L_p``
+    is the union of its variables and of the lists of its elements (which it absorbs);
+    each variable ``i`` of ``L_p`` then has the approximate external degree
+
+    .. math:: d_i = \min\bigl(n_{left} - |i|,\; d_i^{old} + |L_p \setminus i|,\;
+              |A_i \setminus L_p| + |L_p \setminus i|
+              + \sum_{e \in E_i \setminus p} |L_e \setminus L_p|\bigr)
+
+    (sizes weighted by the supervariables' sizes ``|i|``); elements inside ``L_p`` are
+    absorbed (aggressive absorption), variables of ``L_p`` with identical lists are merged
+    into supervariables (hashes, then an exact comparison).  No dense-row handling (a
+    network's block graph has none).  Returns the elimination order.
     """
-    import qdldl
-    import scipy.sparse as sp
+    # one pool of lists: a variable i holds its elements E_i (the first nel[i] entries)
+    # then its variables A_i in pool[start[i]:start[i] + ln[i]]; an element e its L_e
+    nnz = qptr[n]
+    cap = 2 * nnz + 8 * n + 64
+    pool = np.empty(cap, dtype=np.int64)
+    start = np.empty(n, dtype=np.int64)
+    ln = np.zeros(n, dtype=np.int64)
+    nel = np.zeros(n, dtype=np.int64)      # elements at the front of a variable's list
+    top = 0
+    for i in range(n):
+        start[i] = top
+        d = qptr[i + 1] - qptr[i]
+        pool[top:top + d] = qadj[qptr[i]:qptr[i + 1]]
+        ln[i] = d
+        top += d
+    nv = np.ones(n, dtype=np.int64)          # supervariable sizes (0: merged or eliminated)
+    status = np.zeros(n, dtype=np.int64)     # 0 variable, 1 element, 2 dead (absorbed/merged)
+    elen = np.zeros(n, dtype=np.int64)       # weighted size of an element's list
+    deg = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        deg[i] = ln[i]
+    head = -np.ones(n + 1, dtype=np.int64)
+    nxt = -np.ones(n, dtype=np.int64)
+    prv = -np.ones(n, dtype=np.int64)
+    for i in range(n):
+        d = deg[i]
+        nxt[i] = head[d]
+        if head[d] >= 0:
+            prv[head[d]] = i
+        head[d] = i
+    w = np.zeros(n, dtype=np.int64)
+    wflg = np.zeros(n, dtype=np.int64)
+    mark = np.zeros(n, dtype=np.int64)
+    tag = 1
+    merged_into = -np.ones(n, dtype=np.int64)
+    order = np.empty(n, dtype=np.int64)
+    nord = 0
+    Lp = np.empty(n, dtype=np.int64)
+    hsh = np.zeros(n, dtype=np.int64)
+    mind = 0
+    nleft = n
+    while nleft > 0:
+        while head[mind] < 0:
+            mind += 1
+        p = head[mind]
+        head[mind] = nxt[p]
+        if nxt[p] >= 0:
+            prv[nxt[p]] = -1
+        # eliminate supervariable p
+        nleft -= nv[p]
+        # --- L_p
+        tag += 1
+        mark[p] = tag
+        nl = 0
+        degme = 0
+        s0 = start[p]
+        for q in range(s0, s0 + ln[p]):
+            x = pool[q]
+            if q < s0 + nel[p]:          # an element: its variables, then absorb it
+                if status[x] != 1:
+                    continue
+                for t in range(start[x], start[x] + ln[x]):
+                    v = pool[t]
+                    if status[v] == 0 and nv[v] > 0 and mark[v] != tag:
+                        mark[v] = tag
+                        Lp[nl] = v
+                        nl += 1
+                        degme += nv[v]
+                status[x] = 2
+            else:
+                v = x
+                if status[v] == 0 and nv[v] > 0 and mark[v] != tag:
+                    mark[v] = tag
+                    Lp[nl] = v
+                    nl += 1
+                    degme += nv[v]
+        # p becomes an element with list L_p (store at the end of the pool)
+        if top + nl > cap:
+            # compact the pool
+            newcap = 2 * (top + nl) + 64
+            newpool = np.empty(newcap, dtype=np.int64)
+            t2 = 0
+            for y in range(n):
+                if status[y] == 2 or (status[y] == 0 and nv[y] == 0):
+                    ln[y] = 0
+                    start[y] = t2
+                    continue
+                newpool[t2:t2 + ln[y]] = pool[start[y]:start[y] + ln[y]]
+                start[y] = t2
+                t2 += ln[y]
+            pool = newpool
+            cap = newcap
+            top = t2
+        start[p] = top
+        pool[top:top + nl] = Lp[:nl]
+        ln[p] = nl
+        nel[p] = 0
+        top += nl
+        status[p] = 1
+        elen[p] = degme
+        order[nord] = p
+        nord += 1
+        # --- w(e) = |L_e \ L_p| (weighted) for the elements of the variables of L_p
+        tag += 1
+        wtag = tag
+        for a in range(nl):
+            i = Lp[a]
+            for q in range(start[i], start[i] + nel[i]):
+                e = pool[q]
+                if status[e] != 1 or e == p:
+                    continue
+                if wflg[e] != wtag:
+                    wflg[e] = wtag
+                    w[e] = elen[e] - nv[i]
+                else:
+                    w[e] -= nv[i]
+        # --- update the variables of L_p
+        for a in range(nl):
+            i = Lp[a]
+            # unlink from degree list
+            d = deg[i]
+            if prv[i] >= 0:
+                nxt[prv[i]] = nxt[i]
+            else:
+                head[d] = nxt[i]
+            if nxt[i] >= 0:
+                prv[nxt[i]] = prv[i]
+            prv[i] = -1
+            nxt[i] = -1
+            # elements: keep live ones not inside L_p, add p first
+            s = start[i]
+            ext = 0
+            h = 0
+            kept = 0
+            for q in range(s, s + nel[i]):
+                e = pool[q]
+                if status[e] != 1 or e == p:
+                    continue
+                if wflg[e] == wtag and w[e] <= 0:
+                    status[e] = 2              # aggressive absorption: L_e inside L_p
+                    continue
+                we = w[e] if wflg[e] == wtag else elen[e]
+                ext += we
+                pool[s + kept] = e
+                kept += 1
+                h += e
+            ne_i = kept
+            # variables: keep those not in L_p (and not p), live
+            kv = 0
+            for q in range(s + nel[i], s + ln[i]):
+                v = pool[q]
+                if v == p or status[v] != 0 or nv[v] == 0 or mark[v] == tag - 1:
+                    continue
+                pool[s + ne_i + kv] = v
+                kv += 1
+                ext += nv[v]
+                h += v
+            # now ne_i elements and kv variables; element p goes after the elements.  There
+            # is room: i was adjacent to p through the variable p or an element of p, and
+            # that entry was dropped above
+            for q in range(s + ne_i + kv, s + ne_i, -1):
+                pool[q] = pool[q - 1]
+            pool[s + ne_i] = p
+            nel[i] = ne_i + 1
+            ln[i] = ne_i + 1 + kv
+            h += p
+            hsh[i] = h
+            dd = ext + degme - nv[i]
+            bound = deg[i] + degme - nv[i]
+            if bound < dd:
+                dd = bound
+            if dd > nleft - nv[i]:
+                dd = nleft - nv[i]
+            if dd < 0:
+                dd = 0
+            deg[i] = dd
+        # --- supervariables among L_p: equal hash, then equal lists
+        for a in range(nl):
+            i = Lp[a]
+            if nv[i] == 0:
+                continue
+            for b in range(a + 1, nl):
+                j = Lp[b]
+                if nv[j] == 0 or hsh[j] != hsh[i] or ln[j] != ln[i] or nel[j] != nel[i]:
+                    continue
+                # compare as sets: mark i's list
+                tag += 1
+                for q in range(start[i], start[i] + ln[i]):
+                    mark[pool[q]] = tag
+                same = True
+                for q in range(start[j], start[j] + ln[j]):
+                    if mark[pool[q]] != tag:
+                        same = False
+                        break
+                if same:
+                    deg[i] -= nv[j]
+                    if deg[i] < 0:
+                        deg[i] = 0
+                    nv[i] += nv[j]
+                    nv[j] = 0
+                    merged_into[j] = i
+                    status[j] = 2
+        # --- mass elimination & reinsert
+        for a in range(nl):
+            i = Lp[a]
+            if nv[i] == 0:
+                continue
+            d = deg[i]
+            nxt[i] = head[d]
+            prv[i] = -1
+            if head[d] >= 0:
+                prv[head[d]] = i
+            head[d] = i
+            if d < mind:
+                mind = d
+        # elen of p: recompute the weighted size (supervariables merged)
+        degme2 = 0
+        kk = 0
+        for t in range(start[p], start[p] + ln[p]):
+            v = pool[t]
+            if nv[v] > 0 and status[v] == 0:
+                pool[start[p] + kk] = v
+                kk += 1
+                degme2 += nv[v]
+        ln[p] = kk
+        elen[p] = degme2
+    # expand: each principal variable in 'order', followed by those merged into it
+    # (merged chains: j -> i; collect children)
+    out = np.empty(n, dtype=np.int64)
+    child_head = -np.ones(n, dtype=np.int64)
+    child_next = -np.ones(n, dtype=np.int64)
+    for j in range(n):
+        r = merged_into[j]
+        if r >= 0:
+            child_next[j] = child_head[r]
+            child_head[r] = j
+    k = 0
+    stack = np.empty(n, dtype=np.int64)
+    for t in range(nord):
+        sp_ = 0
+        stack[sp_] = order[t]
+        sp_ += 1
+        while sp_ > 0:
+            sp_ -= 1
+            v = stack[sp_]
+            out[k] = v
+            k += 1
+            c = child_head[v]
+            while c >= 0:
+                stack[sp_] = c
+                sp_ += 1
+                c = child_next[c]
+    return out[:k]
 
-    if nb == 1:
-        return np.zeros(1, dtype=np.int64)
-    col = np.repeat(np.arange(nb, dtype=np.int64), np.diff(qptr))
-    off = qidx != col
-    deg = np.bincount(qidx[off], minlength=nb) + np.bincount(col[off], minlength=nb)
-    Q = sp.csc_matrix((np.where(off, -1.0, (deg + 1.0)[col]), qidx, qptr), shape=(nb, nb))
-    Q.sort_indices()
-    return np.asarray(qdldl.Solver(Q, upper=True).factors()[2], dtype=np.int64)
+
+@njit(cache=True)
+def _postordered(ptr, adj, perm, nb):
+    """``perm`` followed by a postorder of the elimination tree of the permuted graph.
+
+    Any topological order of the tree gives the same factor; the postorder puts every
+    subtree's columns next to each other, the order in which the factorization then reads
+    them (SuiteSparse's AMD ends the same way).
+    """
+    ip = np.empty(nb, dtype=np.int64)
+    for k in range(nb):
+        ip[perm[k]] = k
+    cnt = np.zeros(nb + 1, dtype=np.int64)
+    for K in range(nb):
+        c = 1
+        for q in range(ptr[perm[K]], ptr[perm[K] + 1]):
+            if ip[adj[q]] < K:
+                c += 1
+        cnt[K + 1] = c
+    Pp = np.cumsum(cnt)
+    Pi = np.empty(Pp[nb], dtype=np.int64)
+    for K in range(nb):
+        t = Pp[K]
+        Pi[t] = K
+        t += 1
+        for q in range(ptr[perm[K]], ptr[perm[K] + 1]):
+            I = ip[adj[q]]
+            if I < K:
+                Pi[t] = I
+                t += 1
+    parent, _ = _etree(Pp, Pi, nb)
+    # children lists (increasing), then an iterative depth-first postorder of the forest
+    head = -np.ones(nb, dtype=np.int64)
+    nxt = -np.ones(nb, dtype=np.int64)
+    for j in range(nb - 1, -1, -1):
+        if parent[j] >= 0:
+            nxt[j] = head[parent[j]]
+            head[parent[j]] = j
+    post = np.empty(nb, dtype=np.int64)
+    stack = np.empty(nb, dtype=np.int64)
+    k = 0
+    for root in range(nb):
+        if parent[root] >= 0:
+            continue
+        top = 0
+        stack[0] = root
+        while top >= 0:
+            v = stack[top]
+            c = head[v]
+            if c >= 0:
+                head[v] = nxt[c]          # descend into the next child
+                top += 1
+                stack[top] = c
+            else:
+                post[k] = v
+                k += 1
+                top -= 1
+    out = np.empty(nb, dtype=np.int64)
+    for t in range(nb):
+        out[t] = perm[post[t]]
+    return out
 
 
 @njit(cache=True)
@@ -345,7 +687,8 @@ class BlockPlan:
                                                                          bpos, nb)
         self._rb_ptr = rb_ptr
         qptr, qidx = _quotient(rb_ptr, rb_blk, tb_ptr, tb_row, nb)
-        perm = _amd_order(qptr, qidx, nb)
+        sptr, sadj = _symmetric_adjacency(qptr, qidx, nb)
+        perm = _postordered(sptr, sadj, _amd(sptr, sadj, nb), nb)
         self.Ap, self.Ai, self._codes, ip = _block_plan(rb_ptr, rb_blk, tb_ptr, tb_row,
                                                         tb_loc, perm, nb)
         self.P = np.empty(2 * nb, dtype=np.int64)

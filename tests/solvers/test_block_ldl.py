@@ -229,3 +229,93 @@ def _natural_block_pattern(plan):
     M.sum_duplicates()
     M.sort_indices()
     return M.indptr.astype(np.int64), M.indices.astype(np.int64)
+
+
+def _fill(ptr, adj, perm):
+    """Strictly lower nonzeros of the Cholesky factor of the graph's matrix in ``perm``
+    order (the elimination tree's column counts)."""
+    from pmuse_opt.kernels.ldl import _etree
+
+    n = ptr.size - 1
+    ip = np.empty(n, dtype=np.int64)
+    ip[perm] = np.arange(n)
+    col = np.repeat(np.arange(n), np.diff(ptr))
+    r, c = ip[adj], ip[col]
+    keep = r < c
+    M = sp.csc_matrix((np.ones(int(keep.sum()) + n),
+                       (np.r_[r[keep], np.arange(n)], np.r_[c[keep], np.arange(n)])),
+                      shape=(n, n))
+    M.sum_duplicates()
+    return int(_etree(M.indptr.astype(np.int64), M.indices.astype(np.int64), n)[1].sum())
+
+
+def _suitesparse_amd(ptr, adj):
+    """SuiteSparse's AMD (inside qdldl.Solver) of a graph: the reference ordering."""
+    import qdldl
+
+    n = ptr.size - 1
+    col = np.repeat(np.arange(n), np.diff(ptr))
+    keep = adj < col
+    deg = np.diff(ptr)
+    Q = sp.csc_matrix((np.r_[-np.ones(int(keep.sum())), deg + 1.0],
+                       (np.r_[adj[keep], np.arange(n)], np.r_[col[keep], np.arange(n)])),
+                      shape=(n, n))
+    Q.sort_indices()
+    return np.asarray(qdldl.Solver(Q, upper=True).factors()[2], dtype=np.int64)
+
+
+def _graph(edges, n):
+    e = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
+    e = e[e[:, 0] != e[:, 1]]
+    G = sp.coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n))
+    G = ((G + G.T) > 0).tocsr()
+    G.sort_indices()
+    return G.indptr.astype(np.int64), G.indices.astype(np.int64)
+
+
+@pytest.mark.parametrize("kind", ["grid", "random", "star", "path", "complete", "empty",
+                                  "islands", "case300", "case1354pegase"])
+def test_own_amd_is_a_permutation_and_fills_like_suitesparse(kind):
+    """The block graph's ordering (kernels.ldl._amd, postordered) against SuiteSparse's AMD
+    through qdldl: a permutation, and at most 3 % more fill (measured +0.6 % on
+    case2869pegase, +0.8 % on case9241pegase); the postorder keeps the fill."""
+    from pmuse_opt.kernels.ldl import _amd, _postordered
+
+    rng = np.random.default_rng(7)
+    if kind == "grid":
+        k = 30
+        idx = np.arange(k * k).reshape(k, k)
+        ptr, adj = _graph(np.r_[np.c_[idx[:, :-1].ravel(), idx[:, 1:].ravel()],
+                                np.c_[idx[:-1].ravel(), idx[1:].ravel()]], k * k)
+    elif kind == "random":
+        ptr, adj = _graph(rng.integers(0, 800, (2400, 2)), 800)
+    elif kind == "star":
+        ptr, adj = _graph(np.c_[np.zeros(99, int), np.arange(1, 100)], 100)
+    elif kind == "path":
+        ptr, adj = _graph(np.c_[np.arange(199), np.arange(1, 200)], 200)
+    elif kind == "complete":
+        i, j = np.triu_indices(40, 1)
+        ptr, adj = _graph(np.c_[i, j], 40)
+    elif kind == "empty":
+        ptr, adj = np.zeros(51, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    elif kind == "islands":
+        ptr, adj = _graph(np.r_[np.c_[np.arange(0, 49), np.arange(1, 50)],
+                                np.c_[np.arange(60, 99), np.arange(61, 100)]], 120)
+    else:
+        net, pf = case_truth(kind)
+        ms = po.synthesize(net, pf.V, "scada", sigma=0.01, rng=2)
+        model = po.build_model(net, ms)
+        N = net.n_bus
+        free = np.delete(np.arange(2 * N), N + net.slack_index)
+        A = model.jacobian(np.append(net.flat_state(), 1.0), free)
+        plan = BlockGainPlan(A, free_partners(model.pairs, free))
+        bp = plan.bp
+        col = np.repeat(np.arange(bp.nb), np.diff(bp.Ap))
+        ptr, adj = _graph(np.c_[bp.Ai, col], bp.nb)
+    n = ptr.size - 1
+    raw = _amd(ptr, adj, n)
+    perm = _postordered(ptr, adj, raw, n)
+    assert np.array_equal(np.sort(perm), np.arange(n))
+    assert _fill(ptr, adj, perm) == _fill(ptr, adj, raw)
+    ref = _fill(ptr, adj, _suitesparse_amd(ptr, adj)) if n > 1 else 0
+    assert _fill(ptr, adj, perm) <= 1.03 * ref + 2
