@@ -12,8 +12,9 @@ blocks throughout:
   entries of row ``r`` in block ``I`` (a quarter of the scalar plan's slots of
   :mod:`.sparse`);
 * **the ordering** -- approximate minimum degree on the block graph (:func:`_amd`, the
-  algorithm of SuiteSparse's AMD on a quarter of the scalar entries: within 1 % of its
-  fill, 2.5x faster than calling it through ``qdldl``);
+  algorithm of SuiteSparse's AMD, then a postorder, on a quarter of the scalar entries:
+  within 1 % of its fill, 2x faster than calling it through ``qdldl``,
+  ``benchmarks/block_ordering.py``);
 * **the factorization** ``P G P^T = L D L^T``, ``L`` unit block-lower-triangular and ``D``
   block diagonal, by the up-looking algorithm of QDLDL (Stellato, Goulart et al.,
   Apache-2.0; Davis, *Direct Methods for Sparse Linear Systems*, SIAM 2006, ch. 4)
@@ -28,8 +29,8 @@ blocks throughout:
 Why not QDLDL itself?  It cannot take an ordering (a new pattern pays AMD on the scalar
 matrix: 7.4 ms of its 9.9 ms first factorization on case2869pegase) and carries one
 index per value; ``benchmarks/factorization_backends.py`` compares both.  SuiteSparse's
-AMD is reachable from Python only inside ``qdldl.Solver`` (which also factorizes: 5 ms on
-case2869pegase's block graph, against 1.9 ms here) or in the optional, GPL ``cvxopt``.
+AMD is reachable from Python only inside ``qdldl.Solver`` (which also factorizes: 5.2 ms
+on case2869pegase's block graph, against 2.5 ms here) or in the optional, GPL ``cvxopt``.
 
 Index arrays are int64, values float64.
 """
@@ -39,12 +40,15 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from .sparse import csr_transpose_pattern
+
 __all__ = ["BlockPlan", "block_numeric", "block_solve"]
 
 
 @njit(cache=True)
 def _row_blocks(indptr, indices, blk, bpos, nb):
-    """Per row of ``A`` (CSR), its distinct blocks; per stored entry, its place among them."""
+    """Per row of ``A`` (CSR), its distinct blocks; per stored entry, its place among them
+    (``2 * local block + position in the block``)."""
     m = indptr.size - 1
     stamp = -np.ones(nb, dtype=np.int64)
     rb_ptr = np.zeros(m + 1, dtype=np.int64)
@@ -70,21 +74,7 @@ def _row_blocks(indptr, indices, blk, bpos, nb):
                 rb_blk[t] = B
                 t += 1
             jloc[q] = 2 * where[B] + bpos[indices[q]]
-    # the transpose: for every block, its (row, local index) occurrences
-    cnt = np.zeros(nb + 1, dtype=np.int64)
-    for t in range(rb_ptr[m]):
-        cnt[rb_blk[t] + 1] += 1
-    tb_ptr = np.cumsum(cnt)
-    fill = tb_ptr[:-1].copy()
-    tb_row = np.empty(rb_ptr[m], dtype=np.int64)
-    tb_loc = np.empty(rb_ptr[m], dtype=np.int64)
-    for r in range(m):
-        for t in range(rb_ptr[r], rb_ptr[r + 1]):
-            B = rb_blk[t]
-            tb_row[fill[B]] = r
-            tb_loc[fill[B]] = t - rb_ptr[r]
-            fill[B] += 1
-    return rb_ptr, rb_blk, jloc, tb_ptr, tb_row, tb_loc
+    return rb_ptr, rb_blk, jloc
 
 
 @njit(cache=True)
@@ -683,8 +673,10 @@ class BlockPlan:
         second[has] = partner[first[has]]
         self.n, self.nb = n, nb
         self.paired = float(2 * np.count_nonzero(has)) / max(n, 1)
-        rb_ptr, rb_blk, self._jloc, tb_ptr, tb_row, tb_loc = _row_blocks(indptr, indices, blk,
-                                                                         bpos, nb)
+        rb_ptr, rb_blk, self._jloc = _row_blocks(indptr, indices, blk, bpos, nb)
+        # for every block, the rows it occurs in and its local index there
+        tb_ptr, tb_row, t_pos = csr_transpose_pattern(rb_ptr, rb_blk, nb)
+        tb_loc = t_pos - rb_ptr[tb_row]
         self._rb_ptr = rb_ptr
         qptr, qidx = _quotient(rb_ptr, rb_blk, tb_ptr, tb_row, nb)
         sptr, sadj = _symmetric_adjacency(qptr, qidx, nb)

@@ -276,13 +276,7 @@ class GainPlan:
     """
 
     def __init__(self, A: sp.csr_matrix):
-        if not A.has_canonical_format:
-            raise ValueError("GainPlan needs a CSR matrix with sorted indices and no "
-                             "duplicate entries (scipy's canonical format)")
-        self.shape = A.shape
-        self.indptr = np.asarray(A.indptr, dtype=np.int64)
-        self._indices_ref = A.indices
-        self.indices = np.asarray(A.indices, dtype=np.int64)
+        self._take_pattern(A)
         self.u_indptr, self.u_indices, self.slots = gram_plan(self.indptr, self.indices,
                                                               A.shape[1])
         self.diag = self.u_indptr[1:] - 1
@@ -298,6 +292,16 @@ class GainPlan:
                 and np.array_equal(A.indices, self.indices))
 
     blocked = False
+
+    def _take_pattern(self, A) -> None:
+        """Keep the (canonical) CSR pattern of ``A`` that :meth:`matches` compares with."""
+        if not A.has_canonical_format:
+            raise ValueError("GainPlan needs a CSR matrix with sorted indices and no "
+                             "duplicate entries (scipy's canonical format)")
+        self.shape = A.shape
+        self.indptr = np.asarray(A.indptr, dtype=np.int64)
+        self._indices_ref = A.indices
+        self.indices = np.asarray(A.indices, dtype=np.int64)
 
     def values(self, data, d=None) -> np.ndarray:
         """Upper-triangle values of ``A^T diag(d) A`` (``d`` default ones)."""
@@ -343,13 +347,7 @@ class BlockGainPlan(GainPlan):
     blocked = True
 
     def __init__(self, A: sp.csr_matrix, partner):
-        if not A.has_canonical_format:
-            raise ValueError("GainPlan needs a CSR matrix with sorted indices and no "
-                             "duplicate entries (scipy's canonical format)")
-        self.shape = A.shape
-        self.indptr = np.asarray(A.indptr, dtype=np.int64)
-        self._indices_ref = A.indices
-        self.indices = np.asarray(A.indices, dtype=np.int64)
+        self._take_pattern(A)
         try:
             self.bp = BlockPlan(self.indptr, self.indices, A.shape[1], partner)
         except ValueError as exc:  # an inconsistent pairing, named by the kernel
@@ -370,25 +368,30 @@ class BlockGainPlan(GainPlan):
         r, c, v = self.bp.triplets(u)
         return sp.csc_matrix((v, (r, c)), shape=(n, n))
 
-    def upper(self, u) -> sp.csc_matrix:
-        """The scalar upper triangle (sorted CSC) of the blocks ``u``."""
-        n = self.shape[1]
-        if self._upper is None:  # the scalar pattern and where its values are in ``u``
+    def _scalar_upper(self):
+        """The scalar upper pattern (sorted CSC) and where its values are among the blocks."""
+        if self._upper is None:
+            n = self.shape[1]
             r, c, pos = self.bp.triplets(np.arange(self.size, dtype=np.float64))
             keep = r <= c
             M = sp.csc_matrix((pos[keep], (r[keep], c[keep])), shape=(n, n))
             M.sort_indices()
             self._upper = (M.indptr, M.indices, M.data.astype(np.int64))
-        indptr, indices, where = self._upper
+        return self._upper
+
+    def upper(self, u) -> sp.csc_matrix:
+        """The scalar upper triangle (sorted CSC) of the blocks ``u``."""
+        indptr, indices, where = self._scalar_upper()
+        n = self.shape[1]
         return sp.csc_matrix((u[where], indices, indptr), shape=(n, n))
 
     @property
     def u_indptr(self):
-        return self.upper(np.zeros(self.size)).indptr
+        return self._scalar_upper()[0]
 
     @property
     def u_indices(self):
-        return self.upper(np.zeros(self.size)).indices
+        return self._scalar_upper()[1]
 
 
 def make_plan(A, partner=None) -> GainPlan:

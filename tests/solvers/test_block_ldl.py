@@ -189,6 +189,19 @@ def test_frame_solver_takes_the_chord_option():
         FrameSolver(model, fixed=fixed, chord=1)
 
 
+def _case_plan(case):
+    """The Jacobian of a case's noisy SCADA plan at the flat start and its
+    block plan (slack angle fixed)."""
+    net, pf = case_truth(case)
+    ms = po.synthesize(net, pf.V, "scada", sigma=0.01, rng=2)
+    model = po.build_model(net, ms)
+    N = net.n_bus
+    free = np.delete(np.arange(2 * N), N + net.slack_index)
+    A = model.jacobian(np.append(net.flat_state(), 1.0), free)
+    plan = BlockGainPlan(A, free_partners(model.pairs, free))
+    return A, plan
+
+
 def test_block_ordering_fills_about_as_little_as_scalar_amd():
     """The AMD ordering of the block graph against QDLDL's AMD of the scalar matrix (an
     independent ordering): the scalar entries of the block factor's L exceed QDLDL's by
@@ -198,13 +211,7 @@ def test_block_ordering_fills_about_as_little_as_scalar_amd():
 
     from pmuse_opt.kernels.ldl import _etree
 
-    net, pf = case_truth("case300")
-    ms = po.synthesize(net, pf.V, "scada", sigma=0.01, rng=2)
-    model = po.build_model(net, ms)
-    N = net.n_bus
-    free = np.delete(np.arange(2 * N), N + net.slack_index)
-    A = model.jacobian(np.append(net.flat_state(), 1.0), free)
-    plan = BlockGainPlan(A, free_partners(model.pairs, free))
+    A, plan = _case_plan("case300")
     G = (A.T @ A).tocsc()
     G = G + sp.identity(G.shape[0], format="csc")
     U = sp.triu(G, format="csc")
@@ -302,13 +309,7 @@ def test_own_amd_is_a_permutation_and_fills_like_suitesparse(kind):
         ptr, adj = _graph(np.r_[np.c_[np.arange(0, 49), np.arange(1, 50)],
                                 np.c_[np.arange(60, 99), np.arange(61, 100)]], 120)
     else:
-        net, pf = case_truth(kind)
-        ms = po.synthesize(net, pf.V, "scada", sigma=0.01, rng=2)
-        model = po.build_model(net, ms)
-        N = net.n_bus
-        free = np.delete(np.arange(2 * N), N + net.slack_index)
-        A = model.jacobian(np.append(net.flat_state(), 1.0), free)
-        plan = BlockGainPlan(A, free_partners(model.pairs, free))
+        A, plan = _case_plan(kind)
         bp = plan.bp
         col = np.repeat(np.arange(bp.nb), np.diff(bp.Ap))
         ptr, adj = _graph(np.c_[bp.Ai, col], bp.nb)
