@@ -5,7 +5,7 @@ times (the estimate includes the model build and the observability pre-check), i
 accuracy against the power-flow truth, and the peak resident memory of the process.
 
     OPENBLAS_NUM_THREADS=1 PYTHONPATH=. .venv/bin/python benchmarks/activsg70k.py \
-        [--backend auto|qdldl|cholmod]
+        [--backend auto|qdldl|cholmod] [--check-minimiser]
 
 ``--backend`` (benchmark-only switch): ``auto`` is the default path (the 2x2-block plan and
 ``L D L^T`` of the bus pairs); ``qdldl`` and ``cholmod`` plan the scalar gain and factor
@@ -18,6 +18,8 @@ import resource
 import sys
 import time
 
+import numpy as np
+
 import pmuse_opt as po
 
 
@@ -25,6 +27,8 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--backend", choices=("auto", "qdldl", "cholmod"), default="auto",
                     help="auto: 2x2 blocks; qdldl / cholmod: the scalar plan on that backend")
+    ap.add_argument("--check-minimiser", action="store_true",
+                    help="re-estimate the noisy set from the power-flow truth")
     args = ap.parse_args()
     if args.backend != "auto":
         import pmuse_opt.solvers._linalg as linalg
@@ -45,8 +49,18 @@ def main() -> int:
         ms = po.synthesize(net, pf.V, "scada", pmu=net.bus_ids[::100], sigma=sigma, rng=0)
         t = time.perf_counter()
         res = po.estimate(net, ms)
+        dv = abs(res.V - pf.V)
         print(f"estimate sigma {sigma:<5g} {time.perf_counter() - t:6.1f} s, {res.nit} it, "
-              f"success {res.success}, max |dV| {abs(res.V - pf.V).max():.2e} p.u.")
+              f"success {res.success}, max |dV| {dv.max():.2e} p.u., "
+              f"{int((dv > 0.05).sum())} buses above 0.05, cost {res.cost:.10g}")
+        if args.check_minimiser and sigma > 0:
+            # the same minimiser from the power-flow truth? (a local minimum would differ)
+            ref = po.estimate(net, ms, x0=pf.V)
+            print(f"  from the truth: cost {ref.cost:.10g}, {ref.nit} it; max |V - V_flat| "
+                  f"{abs(ref.V - res.V).max():.1e}; the worst buses |V| truth / estimate:")
+            for k in dv.argsort()[-3:]:
+                print(f"    bus {net.bus_ids[k]}: |dV| {dv[k]:.3f}, |V| {abs(pf.V[k]):.4f} / "
+                      f"{abs(res.V[k]):.4f}, angle error {abs(np.angle(res.V[k] / pf.V[k])):.3f} rad")
     print(f"peak RSS        {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:6.0f} MB")
     return 0
 
