@@ -148,6 +148,35 @@ def _bus_lookup(net, buses):
     return np.where(ids[pos] == buses, pos, -1)
 
 
+def _kind_codes(kinds) -> np.ndarray:
+    """Position in ``KINDS`` of each kind string (-1 for none of them).
+
+    ASCII strings of up to 9 characters are packed 7 bits a character into one integer
+    (injective: numpy pads with NUL) and looked up by binary search: one pass over the
+    array instead of one string comparison per kind.
+    """
+    kinds = np.ascontiguousarray(kinds)
+    w = kinds.dtype.itemsize // 4
+    code = np.full(kinds.size, -1, dtype=np.int64)
+    if kinds.dtype.kind == "U" and 0 < w <= 9 and kinds.size:
+        cp = kinds.reshape(-1).view(np.uint32).reshape(kinds.size, w)
+        if int(cp.max()) < 128:
+            packed = np.zeros(kinds.size, dtype=np.int64)
+            for i in range(w):
+                packed <<= 7
+                packed |= cp[:, i]
+            known = [(c, k) for c, k in enumerate(KINDS) if len(k) <= w]
+            keys = np.array([sum(ord(ch) << 7 * (w - 1 - i) for i, ch in enumerate(k))
+                             for _, k in known], dtype=np.int64)
+            order = np.argsort(keys)
+            keys, ids = keys[order], np.array([c for c, _ in known], dtype=np.int64)[order]
+            at = np.minimum(np.searchsorted(keys, packed), keys.size - 1)
+            return np.where(keys[at] == packed, ids[at], -1)
+    for c, kind in enumerate(KINDS):  # other string arrays: compare kind by kind
+        code[kinds.reshape(-1) == kind] = c
+    return code
+
+
 def _coded(net, measurements):
     """Kind codes, positions and sides of the measurements, or None if one is invalid.
 
@@ -155,10 +184,7 @@ def _coded(net, measurements):
     are those of :meth:`MeasurementSet.check_against` (known bus, branch row in range and
     in service), vectorised.
     """
-    kinds = measurements.kind
-    code = np.full(len(measurements), -1, dtype=np.int64)
-    for c, kind in enumerate(KINDS):
-        code[kinds == kind] = c
+    code = _kind_codes(measurements.kind)
     if (code < 0).any():
         return None
     is_bus = code < len(BUS_KINDS)

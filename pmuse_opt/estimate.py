@@ -204,7 +204,7 @@ def estimate(net, measurements: MeasurementSet, *, method: str | None = None, x0
         if user_fixed:  # coordinates fixed by the caller: a rank test without them
             _check_rank(net, model, x, fixed, ref_msg)
         elif not observable_by_inertia(model, x, np.setdiff1d(np.arange(2 * N), fixed)
-                                       if fixed else None):
+                                       if fixed else None, weights=w):
             # not shown observable by one factorization: the full check decides and reports
             report = observability_check(net, measurements, x0=x,
                                          reference="slack" if fix else None, model=model,

@@ -95,7 +95,8 @@ import scipy.sparse.linalg as spla
 from scipy.sparse.csgraph import connected_components, maximum_bipartite_matching
 
 from .build import build_model
-from .errors import ObservabilityError
+from .errors import ModelError, ObservabilityError
+from .kernels.sparse import row_sumsq
 from .measurements import PHASOR_KINDS, MeasurementSet
 from .solvers import shared_normal, use_dense
 
@@ -626,7 +627,8 @@ def check_observability(net, measurements: MeasurementSet, *, x0="flat", referen
         n_measurements=m, n_state=n, reference=ref, method=used, case=net.name)
 
 
-def observable_by_inertia(model, x0, free=None, *, cond_rtol: float = 1e-6) -> bool:
+def observable_by_inertia(model, x0, free=None, *, cond_rtol: float = 1e-6,
+                          weights=None) -> bool:
     r"""A sufficient test of observability: one factorization, no eigenvalue iteration.
 
     With ``J_n`` the row-normalised Jacobian at ``x0`` on the columns ``free`` (as in
@@ -642,19 +644,28 @@ def observable_by_inertia(model, x0, free=None, *, cond_rtol: float = 1e-6) -> b
     shown": run :func:`check_observability` for the answer and the report.  The
     factorization's symbolic analysis is shared with the solvers
     (:func:`pmuse_opt.solvers.shared_normal`), so a solve on ``model`` that follows
-    does not analyse the pattern again.
+    does not analyse the pattern again.  ``weights`` (positive, one per measurement)
+    scale the rows of ``J`` before the normalisation, which undoes them: the answer does
+    not depend on them, but with the weights of the solve that follows, its first
+    Jacobian (at ``x0``) is this one, not computed again.
     """
     if (isinstance(cond_rtol, (bool, np.bool_)) or not isinstance(cond_rtol, (int, float, np.number))
             or not (np.isfinite(cond_rtol) and cond_rtol > 0)):
         raise ObservabilityError(f"`cond_rtol` must be positive and finite; got {cond_rtol!r}")
-    z = np.append(np.asarray(x0, dtype=float), 1.0)
-    J = model.jacobian(z, None if free is None else np.asarray(free, dtype=np.int64))
+    try:
+        weights = None if weights is None else model.check_weights(weights)
+        z = model.homogenise(x0)
+        if free is not None:
+            free = model._check_free(np.asarray(free, dtype=np.int64))
+    except (ModelError, TypeError, ValueError) as exc:
+        raise ObservabilityError(str(exc)) from None
+    dense = use_dense(model.m, model.n if free is None else free.size)  # the solvers' rule
+    J = model._jacobian_shared(z, free, weights, hand_over=not dense)
     if J.nnz == 0:
         return False
-    rows = np.repeat(np.arange(J.shape[0]), np.diff(J.indptr))
-    rn2 = np.bincount(rows, weights=J.data * J.data, minlength=J.shape[0])
+    rn2 = row_sumsq(J.indptr, J.data)
     d = np.where(rn2 > 0, 1.0 / np.where(rn2 > 0, rn2, 1.0), 0.0)
-    if use_dense(*J.shape):  # the solvers' rule for small systems
+    if dense:
         Jd = J.toarray()
         G = Jd.T @ (d[:, None] * Jd)
         scale = float(np.max(np.diag(G)))

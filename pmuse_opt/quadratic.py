@@ -54,6 +54,12 @@ _DENSE_LIMIT = 4_000_000  # entries; dense_forms refuses models larger than this
 _FREE_CACHE = 8  # patterns of J[:, free] kept per model (oldest dropped first)
 
 
+def _readonly(a: np.ndarray) -> np.ndarray:
+    """``a`` marked read-only (index arrays shared by the sparse matrices built from them)."""
+    a.flags.writeable = False
+    return a
+
+
 def _index_dtype(maxval: int):
     """The index dtype scipy.sparse keeps for arrays with entries up to ``maxval``."""
     return np.int32 if maxval < np.iinfo(np.int32).max else np.int64
@@ -352,7 +358,7 @@ class QuadraticModel:
         return _Pattern(up_ptr=up_ptr, ua=ua, ub=ub, uc=uc, rows=rows, ia=ia, ib=ib,
                         vals=vals, slot_ptr=slot_ptr,
                         j_slots=None if j_cols.size == slot_ptr.size - 1 else j_slots,
-                        j_cols=j_cols.astype(idx), j_indptr=j_indptr.astype(idx),
+                        j_cols=_readonly(j_cols.astype(idx)), j_indptr=_readonly(j_indptr.astype(idx)),
                         j_cols64=j_cols, j_indptr64=j_indptr)
 
     @cached_property
@@ -371,7 +377,8 @@ class QuadraticModel:
         return _km.slot_values(L.slot_ptr, slots, L.ib, L.vals, z, 2.0)
 
     def _free_pattern(self, free: np.ndarray):
-        """``(indptr, indices, slots)`` of ``J[:, free]``, cached per ``free``."""
+        """``(indptr, indices, slots, indptr64)`` of ``J[:, free]``, cached per ``free``
+        (``indptr``, ``indices`` in scipy's index dtype, marked read-only)."""
         cache = self.__dict__.setdefault("_free_cache", {})
         key = (free.dtype.str, free.tobytes())
         hit = cache.get(key)
@@ -381,7 +388,7 @@ class QuadraticModel:
             indptr, indices, slots = _km.restrict_columns(L.j_indptr64, j_slots, L.j_cols64,
                                                           free, self.n)
             idx = L.j_cols.dtype
-            hit = (indptr.astype(idx), indices.astype(idx), slots)
+            hit = (_readonly(indptr.astype(idx)), _readonly(indices.astype(idx)), slots, indptr)
             if len(cache) >= _FREE_CACHE:
                 cache.pop(next(iter(cache)))
             cache[key] = hit
@@ -400,7 +407,7 @@ class QuadraticModel:
         data = _km.slot_values(L.slot_ptr, None, L.ib, L.vals, z)
         return sp.csr_matrix((data, cols.copy(), indptr.copy()), shape=(self.m, self.n + 1))
 
-    def jacobian(self, z, free=None, *, dense: bool = False):
+    def jacobian(self, z, free=None, *, dense: bool = False, row_scale=None):
         r"""``dh/dx = 2 \tilde A [I \otimes z][I_n; 0]``, ``m x n_free``.
 
         Entry ``(i, a)`` is ``2 (M_i z)_a = 2 sum_b M_i[a, b] z_b``, one compiled pass over
@@ -417,28 +424,78 @@ class QuadraticModel:
         dense : bool
             Return a dense ndarray (for small models, where scipy.sparse overhead
             dominates) instead of a CSR matrix with the model's fixed pattern.
+        row_scale : array_like, shape (m,), optional
+            Multiply row ``i`` by ``row_scale[i]`` (``W J`` for the weights ``W``), in
+            the same pass.
         """
         z = self._check_z(z)
-        L = self._pattern
-        if free is not None:
-            free = np.asarray(free)
-            if free.ndim != 1 or free.dtype.kind not in "iu":
-                raise ModelError(f"`free` must be a 1-D array of column indices; got "
-                                 f"{free.dtype} with shape {free.shape}")
-            if free.size and (free.min() < 0 or free.max() >= self.n):
-                raise ModelError(f"`free` indices must lie in 0..{self.n - 1}; got "
-                                 f"{int(free.min())}..{int(free.max())}")
+        free = self._check_free(free)
+        if row_scale is not None:
+            row_scale = self.check_weights(row_scale, "row_scale", positive=False)
         if dense:
+            L = self._pattern
             J = np.zeros((self.m, self.n))
             rows = np.repeat(np.arange(self.m), np.diff(L.j_indptr64))
             J[rows, L.j_cols64] = self._jacobian_values(z)
+            if row_scale is not None:
+                J *= row_scale[:, None]
             return J if free is None else J[:, free]
+        data, indices, indptr = self._jacobian_parts(z, free, row_scale)
+        return sp.csr_matrix((data, indices.copy(), indptr.copy()),
+                             shape=(self.m, self.n if free is None else int(free.size)))
+
+    def _check_free(self, free):
         if free is None:
-            return sp.csr_matrix((self._jacobian_values(z), L.j_cols.copy(), L.j_indptr.copy()),
-                                 shape=(self.m, self.n))
-        indptr, indices, slots = self._free_pattern(free)
-        return sp.csr_matrix((self._jacobian_values(z, slots), indices.copy(), indptr.copy()),
-                             shape=(self.m, int(free.size)))
+            return None
+        free = np.asarray(free)
+        if free.ndim != 1 or free.dtype.kind not in "iu":
+            raise ModelError(f"`free` must be a 1-D array of column indices; got "
+                             f"{free.dtype} with shape {free.shape}")
+        if free.size and (free.min() < 0 or free.max() >= self.n):
+            raise ModelError(f"`free` indices must lie in 0..{self.n - 1}; got "
+                             f"{int(free.min())}..{int(free.max())}")
+        return free
+
+    def _jacobian_parts(self, z, free, row_scale):
+        """``(data, indices, indptr)`` of the CSR Jacobian (optionally row-scaled); the
+        index arrays are the model's cached, read-only ones (no copy)."""
+        L = self._pattern
+        if free is None:
+            slots, indices, indptr, indptr64 = L.j_slots, L.j_cols, L.j_indptr, L.j_indptr64
+        else:
+            indptr, indices, slots, indptr64 = self._free_pattern(free)
+        if row_scale is None:
+            data = self._jacobian_values(z, slots)
+        else:
+            data = _km.row_slot_values(L.slot_ptr, slots, indptr64, L.ib, L.vals, z, 2.0,
+                                       row_scale)
+        return data, indices, indptr
+
+    def _jacobian_shared(self, z, free=None, row_scale=None, *,
+                         hand_over: bool = False) -> sp.csr_matrix:
+        """:meth:`jacobian` (sparse) whose ``indices``/``indptr`` are the model's cached,
+        read-only arrays: for the solvers, whose plans then recognise the pattern by
+        identity.  ``z``, ``free`` and ``row_scale`` are not checked (callers did).
+
+        ``hand_over=True`` keeps the values for the next call at the same ``z``, ``free``
+        and ``row_scale``, which takes them (once): the observability test of
+        :func:`pmuse_opt.estimate` and the solve's first Jacobian are the same matrix.
+        """
+        memo = self.__dict__.pop("_jacobian_memo", None)
+        key_free = None if free is None else free.tobytes()
+        if (memo is not None and memo[1] == key_free and np.array_equal(memo[0], z)
+                and (memo[2] is None if row_scale is None
+                     else memo[2] is not None and np.array_equal(memo[2], row_scale))):
+            data, indices, indptr = memo[3]
+        else:
+            data, indices, indptr = self._jacobian_parts(z, free, row_scale)
+        if hand_over:
+            self.__dict__["_jacobian_memo"] = (
+                np.array(z, dtype=float), key_free,
+                None if row_scale is None else np.array(row_scale, dtype=float),
+                (data.copy(), indices, indptr))
+        return sp.csr_matrix((data, indices, indptr),
+                             shape=(self.m, self.n if free is None else int(free.size)))
 
     # ------------------------------------------------------------------ matrices
     def kron_matrix(self) -> sp.csr_matrix:
@@ -466,23 +523,28 @@ class QuadraticModel:
         return sp.csr_matrix((self.vals * w[self.rows], (self.rows, col)),
                              shape=(self.m, uniq.size))
 
-    def check_weights(self, weights) -> np.ndarray:
+    def check_weights(self, weights, name: str = "weights", *,
+                      positive: bool = True) -> np.ndarray:
         """``weights`` as a validated float array of shape ``(m,)`` (default ones).
 
         Raises :class:`ModelError` naming the first measurement whose weight is not
-        positive and finite.
+        positive and finite (``positive=False``: not finite).
         """
         if weights is None:
             return np.ones(self.m)
-        w = np.asarray(weights, dtype=float)
+        try:
+            w = np.asarray(weights, dtype=float)
+        except (TypeError, ValueError):
+            raise ModelError(f"`{name}` must be an array of numbers; got "
+                             f"{type(weights).__name__}") from None
         if w.shape != (self.m,):
-            raise ModelError(f"`weights` must have one entry per measurement ({self.m}); "
+            raise ModelError(f"`{name}` must have one entry per measurement ({self.m}); "
                              f"got shape {w.shape}")
-        bad = np.flatnonzero(~np.isfinite(w) | (w <= 0))
+        bad = np.flatnonzero(~np.isfinite(w) | (w <= 0) if positive else ~np.isfinite(w))
         if bad.size:
             k = int(bad[0])
-            raise ModelError(f"`weights` must be positive and finite; measurement {k} "
-                             f"({self.label(k)}) has weight {w[k]}")
+            raise ModelError(f"`{name}` must be {'positive and ' if positive else ''}finite; "
+                             f"measurement {k} ({self.label(k)}) has value {w[k]}")
         return w
 
     def spectral_norm(self, weights=None) -> float:

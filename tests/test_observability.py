@@ -311,3 +311,40 @@ def test_inertia_test_validates_cond_rtol():
     for bad in (-1.0, 0.0, float("nan"), "1e-6", True):
         with pytest.raises(ObservabilityError, match="cond_rtol"):
             observable_by_inertia(po.build_model(net, ms), net.flat_state(), cond_rtol=bad)
+
+
+@pytest.mark.parametrize("name", ["case30", "case300"])
+def test_inertia_test_does_not_depend_on_the_weights(name):
+    """The rows are normalised: any positive row weights give the same answer (dense
+    branch on case30, sparse on case300), on observable and unobservable sets."""
+    from pmuse_opt.observability import observable_by_inertia
+
+    net, pf, patterns = random_patterns(name, 4, seed=5, paired=True)
+    N = net.n_bus
+    free = np.setdiff1d(np.arange(2 * N), [N + net.slack_index])
+    rng = np.random.default_rng(8)
+    answers = set()
+    for ms in [po.synthesize(net, pf.V, "scada")] + patterns:
+        model = po.build_model(net, ms)
+        plain = observable_by_inertia(model, net.flat_state(), free)
+        w = 10.0 ** rng.uniform(-3, 3, model.m)
+        assert observable_by_inertia(po.build_model(net, ms), net.flat_state(), free,
+                                     weights=w) == plain
+        answers.add(plain)
+    assert answers == {True, False}
+
+
+def test_inertia_test_validates_weights_and_x0():
+    from pmuse_opt.observability import observable_by_inertia
+
+    net, pf = case_truth("case30")
+    ms = po.synthesize(net, pf.V, "scada")
+    model = po.build_model(net, ms)
+    with pytest.raises(ObservabilityError, match=r"`weights` must be positive"):
+        observable_by_inertia(model, net.flat_state(), weights=-np.ones(model.m))
+    with pytest.raises(ObservabilityError, match=r"`weights` must have one entry"):
+        observable_by_inertia(model, net.flat_state(), weights=np.ones(3))
+    with pytest.raises(ObservabilityError, match=r"`x` must have shape"):
+        observable_by_inertia(model, np.ones(5))
+    with pytest.raises(ObservabilityError, match=r"`free` indices"):
+        observable_by_inertia(model, net.flat_state(), np.array([0, 10_000]))

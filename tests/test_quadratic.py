@@ -426,3 +426,53 @@ def test_dense_jacobian_equals_sparse():
     free = np.array([0, 3, 17, 20])
     np.testing.assert_array_equal(model.jacobian(z, free, dense=True),
                                   model.jacobian(z, free).toarray())
+
+
+def test_row_scaled_jacobian_is_diag_w_times_j():
+    """jacobian(..., row_scale=w) == diag(w) J (scipy's product), sparse, restricted and
+    dense; the pattern (and its index arrays) is the unscaled one."""
+    _, V, _, model = case_model("case30", "scada+pmu:1,10")
+    rng = np.random.default_rng(3)
+    z = np.r_[V.real, V.imag, 1.0] + np.r_[0.05 * rng.standard_normal(model.n), 0.0]
+    w = rng.uniform(0.1, 10.0, model.m)
+    free = np.setdiff1d(np.arange(model.n), [model.n // 2 + 3, 5])
+    for cols in (None, free):
+        J = model.jacobian(z, cols)
+        Jw = model.jacobian(z, cols, row_scale=w)
+        ref = (sp.diags(w) @ J).tocsr()
+        np.testing.assert_array_equal(Jw.indptr, J.indptr)
+        np.testing.assert_array_equal(Jw.indices, J.indices)
+        np.testing.assert_allclose(Jw.data, w[np.repeat(np.arange(model.m), np.diff(J.indptr))]
+                                   * J.data, rtol=1e-15, atol=0)
+        np.testing.assert_allclose(Jw.toarray(), ref.toarray(), rtol=1e-15, atol=0)
+        np.testing.assert_allclose(model.jacobian(z, cols, dense=True, row_scale=w),
+                                   ref.toarray(), rtol=1e-15, atol=0)
+    with pytest.raises(po.ModelError, match=r"`row_scale` must be finite.*measurement 2"):
+        model.jacobian(z, row_scale=np.r_[1.0, 1.0, np.inf, np.ones(model.m - 3)])
+    with pytest.raises(po.ModelError, match=r"`row_scale` must have one entry per"):
+        model.jacobian(z, row_scale=np.ones(3))
+
+
+def test_shared_jacobian_hand_over_is_taken_once_and_only_at_the_same_point():
+    """The solvers' internal Jacobian: read-only cached index arrays; a handed-over value
+    array is returned once, for the same z, free columns and row scale, never after."""
+    _, V, _, model = case_model("case14", "scada")
+    z = np.r_[V.real, V.imag, 1.0]
+    w = np.linspace(1.0, 2.0, model.m)
+    free = np.arange(1, model.n)
+    ref = model.jacobian(z, free, row_scale=w)
+    J1 = model._jacobian_shared(z, free, w, hand_over=True)
+    assert not J1.indices.flags.writeable and not J1.indptr.flags.writeable
+    J1.data[:] = 0.0                      # the caller's array, not the handed-over copy
+    J2 = model._jacobian_shared(z, free, w)
+    np.testing.assert_array_equal(J2.data, ref.data)
+    assert np.shares_memory(J2.indices, J1.indices)  # one pattern array, no copy
+    J2.data[:] = -1.0                     # taken: the next call computes afresh
+    np.testing.assert_array_equal(model._jacobian_shared(z, free, w).data, ref.data)
+    z2 = z.copy()
+    z2[0] += 0.1
+    for args in ((z2, free, w), (z, None, w), (z, free, 2 * w), (z, free, None)):
+        model._jacobian_shared(z, free, w, hand_over=True)
+        J = model._jacobian_shared(*args)
+        np.testing.assert_array_equal(J.toarray(),
+                                      model.jacobian(args[0], args[1], row_scale=args[2]).toarray())

@@ -46,35 +46,71 @@ __all__ = ["BlockPlan", "block_numeric", "block_solve"]
 
 
 @njit(cache=True)
-def _row_blocks(indptr, indices, blk, bpos, nb):
-    """Per row of ``A`` (CSR), its distinct blocks; per stored entry, its place among them
-    (``2 * local block + position in the block``)."""
+def _row_patterns(indptr, indices, blk, bpos, nb):
+    """The block lists of the rows, with rows of the same list sharing one (a network's
+    flow rows come in fours and its injection rows in pairs with the same buses).
+
+    Returns ``pid`` (the list of each row), the distinct lists ``(u_ptr, u_blk)`` (blocks
+    in order of first appearance in the row) and, per stored entry of ``A``, its place
+    ``2 * (local block) + (position in the block)``.  One pass over ``A``; equal lists are
+    found by hashing (FNV-1a) into an open-addressing table.
+    """
     m = indptr.size - 1
+    nnz = indptr[m]
+    widest = 0
+    for r in range(m):
+        widest = max(widest, indptr[r + 1] - indptr[r])
+    size = 1
+    while size < 2 * m + 2:
+        size *= 2
+    mask = np.uint64(size - 1)
+    table = -np.ones(size, dtype=np.int64)          # list id, or -1
     stamp = -np.ones(nb, dtype=np.int64)
-    rb_ptr = np.zeros(m + 1, dtype=np.int64)
+    where = np.empty(nb, dtype=np.int64)
+    buf = np.empty(widest, dtype=np.int64)
+    jloc = np.empty(nnz, dtype=np.int64)
+    pid = np.empty(m, dtype=np.int64)
+    u_ptr = np.zeros(m + 1, dtype=np.int64)
+    u_blk = np.empty(nnz, dtype=np.int64)
+    prime = np.uint64(1099511628211)
+    npat = 0
     for r in range(m):
         c = 0
+        h = np.uint64(14695981039346656037)
         for q in range(indptr[r], indptr[r + 1]):
-            B = blk[indices[q]]
+            j = indices[q]
+            B = blk[j]
             if stamp[B] != r:
                 stamp[B] = r
+                where[B] = c
+                buf[c] = B
                 c += 1
-        rb_ptr[r + 1] = rb_ptr[r] + c
-    rb_blk = np.empty(rb_ptr[m], dtype=np.int64)
-    jloc = np.empty(indptr[m], dtype=np.int64)   # 2 * (local block) + position in block
-    where = np.empty(nb, dtype=np.int64)
-    stamp[:] = -1
-    for r in range(m):
-        t = rb_ptr[r]
-        for q in range(indptr[r], indptr[r + 1]):
-            B = blk[indices[q]]
-            if stamp[B] != r:
-                stamp[B] = r
-                where[B] = t - rb_ptr[r]
-                rb_blk[t] = B
-                t += 1
-            jloc[q] = 2 * where[B] + bpos[indices[q]]
-    return rb_ptr, rb_blk, jloc
+                h = (h ^ np.uint64(B)) * prime
+            jloc[q] = 2 * where[B] + bpos[j]
+        slot = (h ^ np.uint64(c)) & mask
+        while True:
+            p = table[slot]
+            if p < 0:
+                table[slot] = npat
+                u0 = u_ptr[npat]
+                for t in range(c):
+                    u_blk[u0 + t] = buf[t]
+                u_ptr[npat + 1] = u0 + c
+                pid[r] = npat
+                npat += 1
+                break
+            u0 = u_ptr[p]
+            same = u_ptr[p + 1] - u0 == c
+            if same:
+                for t in range(c):
+                    if u_blk[u0 + t] != buf[t]:
+                        same = False
+                        break
+            if same:
+                pid[r] = p
+                break
+            slot = (slot + np.uint64(1)) & mask
+    return pid, u_ptr[:npat + 1].copy(), u_blk[:u_ptr[npat]].copy(), jloc
 
 
 @njit(cache=True)
@@ -522,23 +558,27 @@ def _block_plan(rb_ptr, rb_blk, tb_ptr, tb_row, tb_loc, perm, nb):
                 else:
                     codes[ps + t * (t + one) // two + jc] = two * slot[B] + one
         Ap[Ks + 1] = q
-    return Ap, Ai[:q].copy(), codes, ip
+    return Ap, Ai[:q].copy(), codes, pair_start, ip
 
 
 @njit(cache=True)
-def _block_values(data, indptr, jloc, rb_ptr, codes, d, use_d, phantom, out):
-    """Indices cast to unsigned integers (no negative-index test in the inner loops)."""
+def _block_values(data, indptr, jloc, pid, u_ptr, pair_start, codes, d, use_d, phantom,
+                  out):
+    """Row ``r`` has the blocks of pattern ``pid[r]`` and its pair codes from
+    ``pair_start[pid[r]]``.  Indices cast to unsigned integers (no negative-index test in
+    the inner loops)."""
     one, two, three = np.uint64(1), np.uint64(2), np.uint64(3)
     for q in range(out.size):
         out[q] = 0.0
     m = indptr.size - 1
     kmax = 0
-    for r in range(m):
-        kmax = max(kmax, rb_ptr[r + 1] - rb_ptr[r])
+    for p in range(u_ptr.size - 1):
+        kmax = max(kmax, u_ptr[p + 1] - u_ptr[p])
     v = np.zeros(2 * kmax)
-    k = np.uint64(0)
     for r in range(m):
-        nk = np.uint64(rb_ptr[r + 1] - rb_ptr[r])
+        p = np.uint64(pid[r])
+        nk = np.uint64(u_ptr[p + one] - u_ptr[p])
+        k = np.uint64(pair_start[p])
         for t in range(two * nk):
             v[t] = 0.0
         for q in range(np.uint64(indptr[r]), np.uint64(indptr[r + 1])):
@@ -673,16 +713,17 @@ class BlockPlan:
         second[has] = partner[first[has]]
         self.n, self.nb = n, nb
         self.paired = float(2 * np.count_nonzero(has)) / max(n, 1)
-        rb_ptr, rb_blk, self._jloc = _row_blocks(indptr, indices, blk, bpos, nb)
-        # for every block, the rows it occurs in and its local index there
-        tb_ptr, tb_row, t_pos = csr_transpose_pattern(rb_ptr, rb_blk, nb)
-        tb_loc = t_pos - rb_ptr[tb_row]
-        self._rb_ptr = rb_ptr
-        qptr, qidx = _quotient(rb_ptr, rb_blk, tb_ptr, tb_row, nb)
+        # the rows' block lists (rows with the same blocks share one, and its pair codes)
+        self._pid, u_ptr, u_blk, self._jloc = _row_patterns(indptr, indices, blk, bpos, nb)
+        self._u_ptr = u_ptr
+        # for every block, the row patterns it occurs in and its local index there
+        tb_ptr, tb_row, t_pos = csr_transpose_pattern(u_ptr, u_blk, nb)
+        tb_loc = t_pos - u_ptr[tb_row]
+        qptr, qidx = _quotient(u_ptr, u_blk, tb_ptr, tb_row, nb)
         sptr, sadj = _symmetric_adjacency(qptr, qidx, nb)
         perm = _postordered(sptr, sadj, _amd(sptr, sadj, nb), nb)
-        self.Ap, self.Ai, self._codes, ip = _block_plan(rb_ptr, rb_blk, tb_ptr, tb_row,
-                                                        tb_loc, perm, nb)
+        self.Ap, self.Ai, self._codes, self._pair_start, ip = _block_plan(
+            u_ptr, u_blk, tb_ptr, tb_row, tb_loc, perm, nb)
         self.P = np.empty(2 * nb, dtype=np.int64)
         self.P[0::2] = first[perm]
         self.P[1::2] = second[perm]
@@ -702,7 +743,8 @@ class BlockPlan:
         use_d = d is not None
         dd = np.asarray(d, dtype=np.float64) if use_d else np.empty(0)
         return _block_values(np.asarray(data, dtype=np.float64), indptr, self._jloc,
-                             self._rb_ptr, self._codes, dd, use_d, self.phantom, out)
+                             self._pid, self._u_ptr, self._pair_start, self._codes, dd,
+                             use_d, self.phantom, out)
 
     def matvec(self, Ax, x) -> np.ndarray:
         """``G x`` for the matrix of the blocks ``Ax``."""

@@ -38,7 +38,7 @@ from numba import njit
 
 __all__ = ["as_int64", "as_float64", "check_triplets", "symmetrise_triplets",
            "power_triplets", "is_sorted_triplets", "is_symmetric_triplets", "model_pattern",
-           "slot_pattern", "evaluate", "slot_values", "restrict_columns",
+           "slot_pattern", "evaluate", "slot_values", "row_slot_values", "restrict_columns",
            "P_INJ", "Q_INJ", "VM2", "V_RE", "V_IM", "P_FLOW", "Q_FLOW", "IM2", "I_RE", "I_IM"]
 
 _SMALL = 32  # runs of up to this many entries are sorted by insertion, then merged
@@ -959,6 +959,34 @@ def _all_slot_values(slot_ptr, b, vals, z):
             k += one
         out[s] = acc
     return out
+
+
+@njit(cache=True)
+def _row_slot_values(slot_ptr, slots, every, indptr, b, vals, z, scale, rowscale):
+    one = np.uint64(1)
+    m = indptr.size - 1
+    out = np.empty(indptr[m], dtype=np.float64)
+    for r in range(m):
+        f = scale * rowscale[r]
+        for j in range(np.uint64(indptr[r]), np.uint64(indptr[r + 1])):
+            s = j if every else np.uint64(slots[j])
+            k, end = np.uint64(slot_ptr[s]), np.uint64(slot_ptr[s + one])
+            acc = 0.0
+            while k < end:
+                acc += vals[k] * z[np.uint64(b[k])]
+                k += one
+            out[j] = f * acc
+    return out
+
+
+def row_slot_values(slot_ptr, slots, indptr, b, vals, z, scale, rowscale):
+    """``out_j = scale * rowscale_r * sum_{k in slot slots_j} vals_k z_{b_k}`` for the
+    entries ``j`` of row ``r`` of the CSR row pointer ``indptr`` (``slots=None``: entry
+    ``j`` is slot ``j``): a row-scaled Jacobian ``W J`` in one pass."""
+    every = slots is None
+    return _row_slot_values(slot_ptr, np.zeros(0, dtype=np.int64) if every else slots, every,
+                            as_int64(indptr), b, vals, as_float64(z), float(scale),
+                            as_float64(rowscale))
 
 
 def slot_values(slot_ptr, slots, b, vals, z, scale=1.0):

@@ -22,7 +22,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["gram_plan", "gram_values", "sym_upper_matvec", "csr_transpose_pattern"]
+__all__ = ["gram_plan", "gram_values", "sym_upper_matvec", "csr_transpose_pattern",
+           "row_sumsq"]
 
 
 @njit(cache=True)
@@ -43,6 +44,23 @@ def _transpose(indptr, indices, n):
             t_pos[q] = p
             fill[c] = q + 1
     return t_indptr, t_rows, t_pos
+
+
+@njit(cache=True)
+def _row_sumsq(indptr, data):
+    m = indptr.size - 1
+    out = np.zeros(m)
+    for r in range(m):
+        acc = 0.0
+        for p in range(indptr[r], indptr[r + 1]):
+            acc += data[p] * data[p]
+        out[r] = acc
+    return out
+
+
+def row_sumsq(indptr, data):
+    """``sum_j A_rj^2`` per row ``r`` of a CSR matrix (``indptr``, ``data``)."""
+    return _row_sumsq(np.asarray(indptr, dtype=np.int64), np.asarray(data, dtype=np.float64))
 
 
 def csr_transpose_pattern(indptr, indices, n):

@@ -191,9 +191,8 @@ class Problem:
         free = None if self.fixed.size == 0 else self.free
         if self.dense:
             J = self.w[:, None] * self.model.jacobian(self.z_of(xf), free, dense=True)
-        else:
-            J = self.model.jacobian(self.z_of(xf), free)
-            J.data *= np.repeat(self.w, np.diff(J.indptr))
+        else:  # W J in one pass, on the model's cached (read-only) index arrays
+            J = self.model._jacobian_shared(self.z_of(xf), free, self.w)
         self._last_jacobian = (np.array(xf, dtype=float, copy=True), J)
         return J
 

@@ -256,6 +256,20 @@ class _BlockLDL:
         return block_solve(self._bp, self._Lx, self._Dinv, rhs)
 
 
+def _frozen_key(a: np.ndarray):
+    """``(address, size, dtype, strides)`` of an array that nothing can write (it and
+    every array it views are read-only), else None: two such arrays with the same key
+    hold the same values."""
+    b = a
+    while isinstance(b, np.ndarray):
+        if b.flags.writeable:
+            return None
+        b = b.base
+    if b is not None:  # a view of a foreign buffer: not ours to trust
+        return None
+    return (a.__array_interface__["data"][0], a.size, a.dtype.str, a.strides)
+
+
 class GainPlan:
     r"""The symbolic product ``A^T diag(d) A`` for one fixed CSR pattern of ``A``.
 
@@ -286,8 +300,9 @@ class GainPlan:
         """True when the sparse ``A`` has exactly the pattern this plan was built for."""
         if not sp.issparse(A) or A.format != "csr" or A.shape != self.shape:
             return False
-        if A.indices is self._indices_ref:
-            return True
+        ref = self._frozen
+        if ref is not None and _frozen_key(A.indices) == ref[0] and _frozen_key(A.indptr) == ref[1]:
+            return True  # the same read-only arrays (the model's cached pattern)
         return (A.nnz == self.indices.size and np.array_equal(A.indptr, self.indptr)
                 and np.array_equal(A.indices, self.indices))
 
@@ -300,7 +315,11 @@ class GainPlan:
                              "duplicate entries (scipy's canonical format)")
         self.shape = A.shape
         self.indptr = np.asarray(A.indptr, dtype=np.int64)
-        self._indices_ref = A.indices
+        # read-only index arrays (a model's cached Jacobian pattern) are recognised by
+        # their memory later; the views are kept so that the memory is not reused
+        keys = (_frozen_key(A.indices), _frozen_key(A.indptr))
+        self._frozen = None if None in keys else keys
+        self._frozen_arrays = (A.indices, A.indptr)
         self.indices = np.asarray(A.indices, dtype=np.int64)
 
     def values(self, data, d=None) -> np.ndarray:

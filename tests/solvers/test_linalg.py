@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
+from pmuse_opt.solvers import _linalg
 from pmuse_opt.solvers._linalg import NormalSolver, SingularSystem, gram
 
 
@@ -98,6 +99,28 @@ def test_gain_plan_values_equal_scipy_products():
     np.testing.assert_allclose(sym_upper_matvec(plan.u_indptr, plan.u_indices, u, x), ref @ x,
                                rtol=1e-12, atol=1e-12)
     assert plan.matches(A) and not plan.matches(_random_A(9, m=800, n=300, density=0.01))
+
+
+def test_plan_recognises_read_only_patterns_by_memory_and_compares_the_rest():
+    """matches(): frozen (read-only) index arrays are recognised without comparing them;
+    writeable ones are compared, so an in-place change of the pattern is seen."""
+    A = _random_A(11, m=400, n=120, density=0.03)
+    ind, ptr = A.indices.copy(), A.indptr.copy()
+    ind.flags.writeable = ptr.flags.writeable = False
+    frozen = sp.csr_matrix((A.data, ind, ptr), shape=A.shape)
+    plan = _linalg.GainPlan(frozen)
+    assert plan._frozen is not None
+    assert plan.matches(sp.csr_matrix((2 * A.data, ind, ptr), shape=A.shape))
+    # a read-only view of a writeable array is not trusted: compared, and a change seen
+    ind2, ptr2 = A.indices.copy(), A.indptr.copy()
+    view = ind2.view()
+    view.flags.writeable = False
+    B = sp.csr_matrix((A.data, view, ptr2), shape=A.shape)
+    plan2 = _linalg.GainPlan(B)
+    assert plan2._frozen is None and plan2.matches(B)
+    gap = np.flatnonzero((np.diff(ind2) > 1) & ~np.isin(np.arange(1, ind2.size), ptr2))
+    ind2[gap[0]] += 1                   # still sorted within its row, another column
+    assert not plan2.matches(sp.csr_matrix((A.data, ind2, ptr2), shape=A.shape))
 
 
 def test_planned_factor_reports_singular_matrices():
