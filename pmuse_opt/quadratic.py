@@ -329,6 +329,12 @@ class QuadraticModel:
         L = self._pattern
         return _km.evaluate(L.up_ptr, L.ua, L.ub, L.uc, z)
 
+    def _evaluate_weighted(self, z, w, wb=None) -> np.ndarray:
+        """``w * h(z)`` or ``wb - w * h(z)`` in one compiled pass, for the solvers (``z``,
+        ``w`` and ``wb`` are not checked: callers did)."""
+        L = self._pattern
+        return _km.evaluate_weighted(L.up_ptr, L.ua, L.ub, L.uc, z, w, wb)
+
     @cached_property
     def _pattern(self) -> _Pattern:
         """Fixed patterns of ``h`` and of the Jacobian (see :class:`_Pattern`)."""

@@ -42,7 +42,7 @@ from numba import njit
 
 from .sparse import csr_transpose_pattern
 
-__all__ = ["BlockPlan", "block_numeric", "block_solve"]
+__all__ = ["BlockPlan", "block_numeric", "block_solve", "block_solve_checked"]
 
 
 @njit(cache=True)
@@ -604,12 +604,9 @@ def _block_values(data, indptr, jloc, pid, u_ptr, pair_start, codes, d, use_d, p
 
 
 @njit(cache=True)
-def _block_symv(Ap, Ai, Ax, P, x):
+def _symv_padded(Ap, Ai, Ax, xp):
+    """``G xp`` in the padded, permuted numbering of the blocks."""
     nb = Ap.size - 1
-    xp = np.zeros(2 * nb)
-    for k in range(2 * nb):
-        if P[k] >= 0:
-            xp[k] = x[P[k]]
     yp = np.zeros(2 * nb)
     for K in range(nb):
         x0 = xp[2 * K]
@@ -633,6 +630,17 @@ def _block_symv(Ap, Ai, Ax, P, x):
                 s1 += b01 * xp[2 * I] + b11 * xp[2 * I + 1]
         yp[2 * K] += s0
         yp[2 * K + 1] += s1
+    return yp
+
+
+@njit(cache=True)
+def _block_symv(Ap, Ai, Ax, P, x):
+    nb = Ap.size - 1
+    xp = np.zeros(2 * nb)
+    for k in range(2 * nb):
+        if P[k] >= 0:
+            xp[k] = x[P[k]]
+    yp = _symv_padded(Ap, Ai, Ax, xp)
     y = np.empty(x.size)
     for k in range(2 * nb):
         if P[k] >= 0:
@@ -912,14 +920,11 @@ def block_numeric(st: BlockPlan, Ax, Lx, Dinv, piv) -> int:
 
 
 @njit(cache=True)
-def _solve(b, P, Lp, Li, Lx, Dinv):
+def _solve_padded(x, Lp, Li, Lx, Dinv):
+    """``x <- (L D L^T)^{-1} x`` in the padded, permuted numbering."""
     one, two, three, four = np.uint64(1), np.uint64(2), np.uint64(3), np.uint64(4)
     nbi = Lp.size - 1
     nb = np.uint64(nbi)
-    x = np.zeros(2 * nbi)
-    for k in range(2 * nbi):
-        if P[k] >= 0:
-            x[k] = b[P[k]]
     for c in range(nb):                     # L z = P b
         x0 = x[two * c]
         x1 = x[two * c + one]
@@ -945,6 +950,16 @@ def _solve(b, P, Lp, Li, Lx, Dinv):
             s1 += Lx[of + one] * x[oj] + Lx[of + three] * x[oj + one]
         x[two * c] -= s0
         x[two * c + one] -= s1
+
+
+@njit(cache=True)
+def _solve(b, P, Lp, Li, Lx, Dinv):
+    nbi = Lp.size - 1
+    x = np.zeros(2 * nbi)
+    for k in range(2 * nbi):
+        if P[k] >= 0:
+            x[k] = b[P[k]]
+    _solve_padded(x, Lp, Li, Lx, Dinv)
     out = np.empty(b.size)
     for k in range(2 * nbi):
         if P[k] >= 0:
@@ -952,6 +967,44 @@ def _solve(b, P, Lp, Li, Lx, Dinv):
     return out
 
 
+@njit(cache=True)
+def _solve_checked(b, P, Lp, Li, Lx, Dinv, Ap, Ai, Ax):
+    """:func:`_solve`, with ``||G x - b||`` and ``||b||`` (NaN if ``x`` is not finite)."""
+    nbi = Lp.size - 1
+    bp = np.zeros(2 * nbi)
+    for k in range(2 * nbi):
+        if P[k] >= 0:
+            bp[k] = b[P[k]]
+    x = bp.copy()
+    _solve_padded(x, Lp, Li, Lx, Dinv)
+    out = np.empty(b.size)
+    finite = True
+    for k in range(2 * nbi):
+        if P[k] >= 0:
+            out[P[k]] = x[k]
+            if not np.isfinite(x[k]):
+                finite = False
+    if not finite:
+        return out, np.nan, np.nan
+    yp = _symv_padded(Ap, Ai, Ax, x)
+    rr = 0.0
+    bb = 0.0
+    for k in range(2 * nbi):
+        if P[k] >= 0:
+            d = yp[k] - bp[k]
+            rr += d * d
+            bb += bp[k] * bp[k]
+    return out, np.sqrt(rr), np.sqrt(bb)
+
+
 def block_solve(st: BlockPlan, Lx, Dinv, b) -> np.ndarray:
     """``x = G^{-1} b`` from the factor of :func:`block_numeric`."""
     return _solve(np.asarray(b, dtype=np.float64), st.P, st.Lp, st.Li, Lx, Dinv)
+
+
+def block_solve_checked(st: BlockPlan, Lx, Dinv, Ax, b):
+    """``(x, ||G x - b||, ||b||)`` with ``x = G^{-1} b`` from the factor of
+    :func:`block_numeric` of the blocks ``Ax`` (the norms NaN if ``x`` is not finite):
+    the solve and its residual check in one compiled call."""
+    return _solve_checked(np.asarray(b, dtype=np.float64), st.P, st.Lp, st.Li, Lx, Dinv,
+                          st.Ap, st.Ai, np.asarray(Ax, dtype=np.float64))

@@ -38,7 +38,7 @@ from numba import njit
 
 __all__ = ["as_int64", "as_float64", "check_triplets", "symmetrise_triplets",
            "power_triplets", "is_sorted_triplets", "is_symmetric_triplets", "model_pattern",
-           "slot_pattern", "evaluate", "slot_values", "row_slot_values", "restrict_columns",
+           "slot_pattern", "evaluate", "evaluate_weighted", "slot_values", "row_slot_values", "restrict_columns",
            "P_INJ", "Q_INJ", "VM2", "V_RE", "V_IM", "P_FLOW", "Q_FLOW", "IM2", "I_RE", "I_IM"]
 
 _SMALL = 32  # runs of up to this many entries are sorted by insertion, then merged
@@ -768,26 +768,18 @@ def is_symmetric_triplets(n, rows, a, b, vals) -> bool:
 # ---------------------------------------------------------------------- patterns
 @njit(cache=True)
 def _pattern(n, m, rows, a, b, vals):
+    # one pass; the outputs are allocated for the worst case (every entry upper, every
+    # entry its own slot) and returned as views of the used part: the untouched tail is
+    # never paged in (measured 1.3 ms against 2.0 ms for counting first on case2869pegase,
+    # and against 1.7 ms for numpy-allocated outputs shrunk in place)
     nt = rows.size
     up_ptr = np.zeros(m + 1, dtype=np.int64)
-    ns = 0
-    nj = 0
-    for k in range(nt):
-        if a[k] <= b[k]:
-            up_ptr[rows[k] + 1] += 1
-        if k == 0 or rows[k] != rows[k - 1] or a[k] != a[k - 1]:
-            ns += 1
-            if a[k] < n:
-                nj += 1
-    for r in range(m):
-        up_ptr[r + 1] += up_ptr[r]
-    nu = up_ptr[m]
-    ua = np.empty(nu, dtype=np.int64)
-    ub = np.empty(nu, dtype=np.int64)
-    uc = np.empty(nu, dtype=np.float64)
-    slot_ptr = np.empty(ns + 1, dtype=np.int64)
-    j_slots = np.empty(nj if nj < ns else 0, dtype=np.int64)  # empty: every slot is kept
-    j_cols = np.empty(nj, dtype=np.int64)
+    ua = np.empty(nt, dtype=np.int64)
+    ub = np.empty(nt, dtype=np.int64)
+    uc = np.empty(nt, dtype=np.float64)
+    slot_ptr = np.empty(nt + 1, dtype=np.int64)
+    j_slots = np.empty(nt, dtype=np.int64)
+    j_cols = np.empty(nt, dtype=np.int64)
     j_indptr = np.zeros(m + 1, dtype=np.int64)
     s = -1
     q = 0
@@ -797,20 +789,23 @@ def _pattern(n, m, rows, a, b, vals):
             ua[u] = a[k]
             ub[u] = b[k]
             uc[u] = vals[k] if a[k] == b[k] else vals[k] + vals[k]
+            up_ptr[rows[k] + 1] += 1
             u += 1
         if k == 0 or rows[k] != rows[k - 1] or a[k] != a[k - 1]:
             s += 1
             slot_ptr[s] = k
             if a[k] < n:
-                if nj < ns:
-                    j_slots[q] = s
+                j_slots[q] = s
                 j_cols[q] = a[k]
                 j_indptr[rows[k] + 1] += 1
                 q += 1
+    ns = s + 1
     slot_ptr[ns] = nt
     for r in range(m):
+        up_ptr[r + 1] += up_ptr[r]
         j_indptr[r + 1] += j_indptr[r]
-    return up_ptr, ua, ub, uc, slot_ptr, j_slots, j_cols, j_indptr
+    return (up_ptr, ua[:u], ub[:u], uc[:u], slot_ptr[:ns + 1],
+            j_slots[:q] if q < ns else j_slots[:0], j_cols[:q], j_indptr)
 
 
 def model_pattern(n, m, rows, a, b, vals):
@@ -844,6 +839,30 @@ def _slot_pattern(m, rows, a, slot_ptr):
 def slot_pattern(m, rows, a, slot_ptr):
     """CSR ``(indptr, cols)`` of all slots (the pattern of ``B(z)``)."""
     return _slot_pattern(int(m), as_int64(rows), as_int64(a), as_int64(slot_ptr))
+
+
+@njit(cache=True)
+def _restrict_increasing(j_indptr, j_slots, j_cols, free, n):
+    """:func:`_restrict` for strictly increasing ``free``: one pass, rows stay sorted."""
+    m = j_indptr.size - 1
+    every = j_slots.size == 0
+    cmap = -np.ones(n, dtype=np.int64)
+    for p in range(free.size):
+        cmap[free[p]] = p
+    nj = j_cols.size
+    indptr = np.zeros(m + 1, dtype=np.int64)
+    indices = np.empty(nj, dtype=np.int64)
+    slots = np.empty(nj, dtype=np.int64)
+    e = 0
+    for r in range(m):
+        for q in range(j_indptr[r], j_indptr[r + 1]):
+            c = cmap[j_cols[q]]
+            if c >= 0:
+                indices[e] = c
+                slots[e] = q if every else j_slots[q]
+                e += 1
+        indptr[r + 1] = e
+    return indptr, indices[:e].copy(), slots[:e].copy()
 
 
 @njit(cache=True)
@@ -903,8 +922,11 @@ def restrict_columns(j_indptr, j_slots, j_cols, free, n):
     ``(indptr, indices, slots)``: entry ``e`` of the restricted CSR matrix has column
     ``indices[e]`` (a position in ``free``) and the value of slot ``slots[e]``.
     """
-    return _restrict(as_int64(j_indptr), as_int64(j_slots), as_int64(j_cols), as_int64(free),
-                     int(n))
+    free = as_int64(free)
+    args = (as_int64(j_indptr), as_int64(j_slots), as_int64(j_cols), free, int(n))
+    if free.size < 2 or bool(np.all(free[1:] > free[:-1])):
+        return _restrict_increasing(*args)
+    return _restrict(*args)
 
 
 # ---------------------------------------------------------------------- values
@@ -923,6 +945,30 @@ def _evaluate(ptr, a, b, c, z):
             k += one
         h[r] = acc
     return h
+
+
+@njit(cache=True)
+def _evaluate_weighted(ptr, a, b, c, z, w, wb, use_wb):
+    one = np.uint64(1)
+    m = ptr.size - 1
+    h = np.empty(m, dtype=np.float64)
+    k = np.uint64(ptr[0]) if m > 0 else np.uint64(0)
+    for r in range(m):
+        end = np.uint64(ptr[r + 1])
+        acc = 0.0
+        while k < end:
+            acc += c[k] * (z[np.uint64(a[k])] * z[np.uint64(b[k])])
+            k += one
+        h[r] = wb[r] - w[r] * acc if use_wb else w[r] * acc
+    return h
+
+
+def evaluate_weighted(ptr, a, b, c, z, w, wb=None):
+    """``w_r h_r`` (``wb=None``) or ``wb_r - w_r h_r``, ``h`` as in :func:`evaluate`: a
+    weighted residual in one pass."""
+    use = wb is not None
+    return _evaluate_weighted(ptr, a, b, c, as_float64(z), as_float64(w),
+                              as_float64(wb) if use else np.empty(0), use)
 
 
 def evaluate(ptr, a, b, c, z):

@@ -163,6 +163,7 @@ class Problem:
                        shared_normal(model, None if fixed.size == 0 else self.free))
         self.precise = precise_rows(self.w)
         self._last_jacobian = None
+        self._last_residual = None
 
     @property
     def n_free(self) -> int:
@@ -174,8 +175,14 @@ class Problem:
         return z
 
     def residual(self, xf: np.ndarray) -> np.ndarray:
-        """``eps = W b - W h(z)``."""
-        return self.wb - self.w * self.model.evaluate(self.z_of(xf))
+        """``eps = W b - W h(z)``.  The last one is kept: asked again at the same point
+        (the final stationarity check), a copy of it is returned."""
+        last = self._last_residual
+        if last is not None and np.array_equal(last[0], xf):
+            return last[1].copy()
+        eps = self.model._evaluate_weighted(self.z_of(xf), self.w, self.wb)
+        self._last_residual = (np.array(xf, dtype=float, copy=True), eps.copy())
+        return eps
 
     def jacobian(self, xf: np.ndarray):
         """``A = 2 W \\tilde A [I (x) z][I; 0]`` on the free columns.
@@ -214,7 +221,7 @@ class Problem:
         """``q(y) = W \\tilde A (y (x) y)`` for a step on the free coordinates."""
         y = np.zeros(self.model.n + 1)
         y[self.free] = yf
-        return self.w * self.model.evaluate(y)
+        return self.model._evaluate_weighted(y, self.w)
 
     @property
     def mu(self) -> float:

@@ -65,7 +65,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from ..errors import SolverError
-from ..kernels.ldl import BlockPlan, block_numeric, block_solve
+from ..kernels.ldl import BlockPlan, block_numeric, block_solve, block_solve_checked
 from ..kernels.sparse import gram_plan, gram_values, sym_upper_matvec
 
 __all__ = ["DampedSystem", "GainPlan", "BlockGainPlan", "make_plan", "free_partners",
@@ -254,6 +254,10 @@ class _BlockLDL:
 
     def solve(self, rhs) -> np.ndarray:
         return block_solve(self._bp, self._Lx, self._Dinv, rhs)
+
+    def solve_checked(self, rhs, u):
+        """``(x, ||G x - rhs||, ||rhs||)`` for the factored blocks ``u``, one call."""
+        return block_solve_checked(self._bp, self._Lx, self._Dinv, u, rhs)
 
 
 def _frozen_key(a: np.ndarray):
@@ -463,12 +467,19 @@ class _UpperFactor:
                     raise SingularSystem("the factor's plan was replaced (prepare called again)")
                 ns._numeric(self._u)
                 self._generation = ns._generation
-            y = ns._plan_solver.solve(rhs)
-        if not np.all(np.isfinite(y)):
+            solver = ns._plan_solver
+            if isinstance(solver, _BlockLDL):  # the residual in the same compiled call
+                y, nr, nb = solver.solve_checked(rhs, self._u)
+            else:
+                y = solver.solve(rhs)
+        if not isinstance(solver, _BlockLDL):
+            if not np.all(np.isfinite(y)):
+                raise SingularSystem("non-finite solution")
+            nr = float(np.linalg.norm(self._plan.matvec(self._u, y) - rhs))
+            nb = float(np.linalg.norm(rhs))
+        elif not np.isfinite(nr):
             raise SingularSystem("non-finite solution")
-        r = self._plan.matvec(self._u, y) - rhs
-        nr = float(np.linalg.norm(r))
-        if nr > 1e-6 * max(float(np.linalg.norm(rhs)), 1e-300):
+        if nr > 1e-6 * max(nb, 1e-300):
             raise SingularSystem(f"LDL^T solution residual {nr:.1e}")
         return y
 
