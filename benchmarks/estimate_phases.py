@@ -18,7 +18,8 @@ this order and each on a freshly built model (so every phase pays what it pays i
 * ``estimate`` -- the whole ``estimate(net, ms)``, timed in the same loop, for comparison
   with the sum of the phases.
 
-Medians of ``--repeat`` repeats, BLAS threads 1.
+Medians of ``--repeat`` repeats, BLAS threads 1; one garbage collection before the phases
+of a repeat and one before ``estimate``, none between phases.
 
 Run:  .venv/bin/python benchmarks/estimate_phases.py [--cases case2869pegase ...]
       [--repeat 15] [--set scada]
@@ -27,9 +28,11 @@ Run:  .venv/bin/python benchmarks/estimate_phases.py [--cases case2869pegase ...
 from __future__ import annotations
 
 import argparse
+import gc
 import os
 import statistics
 import sys
+import time
 
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ[_var] = "1"
@@ -51,8 +54,17 @@ from pmuse_opt.solvers import shared_normal, solve  # noqa: E402
 PHASES = ("build", "pattern", "plan", "pre-check", "iterations", "final", "sum", "estimate")
 
 
+def _clock(fn):
+    """``(fn(), seconds)`` without a garbage collection first (as inside ``estimate``)."""
+    t0 = time.perf_counter()
+    out = fn()
+    return out, time.perf_counter() - t0
+
+
 def phases(net, ms) -> dict[str, float]:
     """One estimate, phase by phase (seconds); ``estimate`` is timed separately."""
+    gc.collect()
+    timed = _clock
     N, s = net.n_bus, net.slack_index
     x0 = net.flat_state()
     free = np.setdiff1d(np.arange(2 * N), [N + s])

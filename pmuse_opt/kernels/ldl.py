@@ -458,25 +458,19 @@ def _postordered(ptr, adj, perm, nb):
     ip = np.empty(nb, dtype=np.int64)
     for k in range(nb):
         ip[perm[k]] = k
-    cnt = np.zeros(nb + 1, dtype=np.int64)
+    # the elimination tree of the permuted graph: Liu's algorithm with path compression
+    # (ancestors), O(|E| log) without forming the permuted pattern
+    parent = -np.ones(nb, dtype=np.int64)
+    anc = -np.ones(nb, dtype=np.int64)
     for K in range(nb):
-        c = 1
         for q in range(ptr[perm[K]], ptr[perm[K] + 1]):
-            if ip[adj[q]] < K:
-                c += 1
-        cnt[K + 1] = c
-    Pp = np.cumsum(cnt)
-    Pi = np.empty(Pp[nb], dtype=np.int64)
-    for K in range(nb):
-        t = Pp[K]
-        Pi[t] = K
-        t += 1
-        for q in range(ptr[perm[K]], ptr[perm[K] + 1]):
-            I = ip[adj[q]]
-            if I < K:
-                Pi[t] = I
-                t += 1
-    parent, _ = _etree(Pp, Pi, nb)
+            i = ip[adj[q]]
+            while i != -1 and i < K:
+                up = anc[i]
+                anc[i] = K
+                if up == -1:
+                    parent[i] = K
+                i = up
     # children lists (increasing), then an iterative depth-first postorder of the forest
     head = -np.ones(nb, dtype=np.int64)
     nxt = -np.ones(nb, dtype=np.int64)
