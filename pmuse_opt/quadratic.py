@@ -495,11 +495,12 @@ class QuadraticModel:
             data, indices, indptr = memo[3]
         else:
             data, indices, indptr = self._jacobian_parts(z, free, row_scale)
-        if hand_over:
+        if hand_over:  # the values are shared with the next taker: read-only
+            data.flags.writeable = False
             self.__dict__["_jacobian_memo"] = (
                 np.array(z, dtype=float), key_free,
                 None if row_scale is None else np.array(row_scale, dtype=float),
-                (data.copy(), indices, indptr))
+                (data, indices, indptr))
         return sp.csr_matrix((data, indices, indptr),
                              shape=(self.m, self.n if free is None else int(free.size)))
 

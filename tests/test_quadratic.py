@@ -463,12 +463,14 @@ def test_shared_jacobian_hand_over_is_taken_once_and_only_at_the_same_point():
     ref = model.jacobian(z, free, row_scale=w)
     J1 = model._jacobian_shared(z, free, w, hand_over=True)
     assert not J1.indices.flags.writeable and not J1.indptr.flags.writeable
-    J1.data[:] = 0.0                      # the caller's array, not the handed-over copy
+    with pytest.raises(ValueError, match="read-only"):
+        J1.data[:] = 0.0                  # shared with the next taker: not writable
     J2 = model._jacobian_shared(z, free, w)
     np.testing.assert_array_equal(J2.data, ref.data)
     assert np.shares_memory(J2.indices, J1.indices)  # one pattern array, no copy
-    J2.data[:] = -1.0                     # taken: the next call computes afresh
-    np.testing.assert_array_equal(model._jacobian_shared(z, free, w).data, ref.data)
+    J3 = model._jacobian_shared(z, free, w)  # taken: the next call computes afresh
+    assert J3.data.flags.writeable and not np.shares_memory(J3.data, J2.data)
+    np.testing.assert_array_equal(J3.data, ref.data)
     z2 = z.copy()
     z2[0] += 0.1
     for args in ((z2, free, w), (z, None, w), (z, free, 2 * w), (z, free, None)):
