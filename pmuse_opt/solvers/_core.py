@@ -41,8 +41,8 @@ import scipy.sparse as sp
 
 from ..errors import SolverError
 from ..quadratic import QuadraticModel
-from ._linalg import (DampedSystem, NormalSolver, SingularSystem, precise_rows, shared_normal,
-                      use_dense)
+from ._linalg import (DampedSystem, NormalSolver, SingularSystem, jac_rmatvec, precise_rows,
+                      shared_normal, use_dense)
 
 __all__ = ["Problem", "History", "SolveResult", "Step", "run_iterations", "STATUS_MESSAGES",
            "convergence_order", "contraction", "check_termination", "gain_ratio",
@@ -417,6 +417,6 @@ def verify_stationary(problem: Problem, xf: np.ndarray) -> tuple[bool, dict]:
             y = np.full(xf.shape, np.inf)   # no step can be computed: not verified
         measure = float(np.linalg.norm(y))
         return measure <= 1e-6 * (1.0 + float(np.linalg.norm(xf))), {"gauss_newton_step": measure}
-    g = float(np.linalg.norm(A.T @ eps))
+    g = float(np.linalg.norm(jac_rmatvec(A, eps)))
     a_norm = float(np.linalg.norm(A.data) if sp.issparse(A) else np.linalg.norm(A))
     return g <= STATIONARY_RTOL * a_norm * cost, {"gradient_norm": g}

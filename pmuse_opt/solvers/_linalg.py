@@ -66,7 +66,7 @@ import scipy.sparse.linalg as spla
 
 from ..errors import SolverError
 from ..kernels.ldl import BlockPlan, block_numeric, block_solve, block_solve_checked
-from ..kernels.sparse import gram_plan, gram_values, sym_upper_matvec
+from ..kernels.sparse import csr_matvec, csr_rmatvec, gram_plan, gram_values, sym_upper_matvec
 
 __all__ = ["DampedSystem", "GainPlan", "BlockGainPlan", "make_plan", "free_partners",
            "NormalFactor", "NormalSolver", "SingularSystem", "gram",
@@ -770,6 +770,20 @@ def superlu_pivots(G) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------- the step kernel
+def jac_matvec(A, x) -> np.ndarray:
+    """``A x`` for a Jacobian (dense, or CSR through the compiled kernel)."""
+    if isinstance(A, sp.csr_matrix) and A.data.dtype == np.float64:
+        return csr_matvec(A, x)
+    return A @ x
+
+
+def jac_rmatvec(A, r) -> np.ndarray:
+    """``A^T r`` for a Jacobian (dense, or CSR through the compiled kernel)."""
+    if isinstance(A, sp.csr_matrix) and A.data.dtype == np.float64:
+        return csr_rmatvec(A, r)
+    return A.T @ r
+
+
 class _NormalStep:
     """Factor of (K1): ``step(r) = (A^T A + lam I)^{-1} A^T r``."""
 
@@ -777,12 +791,12 @@ class _NormalStep:
         self._A, self._F = A, factor
 
     def step(self, r):
-        return self._F.solve(self._A.T @ r)
+        return self._F.solve(jac_rmatvec(self._A, r))
 
     def step_at(self, A, r):
         """``(A_0^T A_0 + lam I)^{-1} A^T r``: this factor with another Jacobian ``A``
         (a chord step)."""
-        return self._F.solve(A.T @ r)
+        return self._F.solve(jac_rmatvec(A, r))
 
 
 class _AugmentedStep:
