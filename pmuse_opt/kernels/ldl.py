@@ -53,8 +53,10 @@ def _row_patterns(indptr, indices, blk, bpos, nb):
     Returns ``pid`` (the list of each row), the distinct lists ``(u_ptr, u_blk)`` (blocks
     in order of first appearance in the row) and, per stored entry of ``A``, its place
     ``2 * (local block) + (position in the block)``.  One pass over ``A``; equal lists are
-    found by hashing (FNV-1a) into an open-addressing table.
+    found by hashing (FNV-1a) into an open-addressing table.  Unsigned indices throughout
+    (numba then skips the negative-index test: 1.0 -> 0.57 ms on case2869pegase).
     """
+    one = np.uint64(1)
     m = indptr.size - 1
     nnz = indptr[m]
     widest = 0
@@ -64,53 +66,56 @@ def _row_patterns(indptr, indices, blk, bpos, nb):
     while size < 2 * m + 2:
         size *= 2
     mask = np.uint64(size - 1)
-    table = -np.ones(size, dtype=np.int64)          # list id, or -1
-    stamp = -np.ones(nb, dtype=np.int64)
-    where = np.empty(nb, dtype=np.int64)
-    buf = np.empty(widest, dtype=np.int64)
+    table = np.full(size, np.uint64(m + 1), dtype=np.uint64)  # m+1: empty
+    stamp = np.full(nb, np.uint64(m + 1), dtype=np.uint64)
+    where = np.empty(nb, dtype=np.uint64)
+    buf = np.empty(widest, dtype=np.uint64)
     jloc = np.empty(nnz, dtype=np.int64)
     pid = np.empty(m, dtype=np.int64)
     u_ptr = np.zeros(m + 1, dtype=np.int64)
     u_blk = np.empty(nnz, dtype=np.int64)
     prime = np.uint64(1099511628211)
-    npat = 0
-    for r in range(m):
-        c = 0
+    empty = np.uint64(m + 1)
+    npat = np.uint64(0)
+    two = np.uint64(2)
+    for ri in range(m):
+        r = np.uint64(ri)
+        c = np.uint64(0)
         h = np.uint64(14695981039346656037)
-        for q in range(indptr[r], indptr[r + 1]):
-            j = indices[q]
-            B = blk[j]
+        for q in range(np.uint64(indptr[r]), np.uint64(indptr[r + one])):
+            j = np.uint64(indices[q])
+            B = np.uint64(blk[j])
             if stamp[B] != r:
                 stamp[B] = r
                 where[B] = c
                 buf[c] = B
-                c += 1
-                h = (h ^ np.uint64(B)) * prime
-            jloc[q] = 2 * where[B] + bpos[j]
-        slot = (h ^ np.uint64(c)) & mask
+                c += one
+                h = (h ^ B) * prime
+            jloc[q] = two * where[B] + np.uint64(bpos[j])
+        slot = (h ^ c) & mask
         while True:
             p = table[slot]
-            if p < 0:
+            if p == empty:
                 table[slot] = npat
-                u0 = u_ptr[npat]
+                u0 = np.uint64(u_ptr[npat])
                 for t in range(c):
                     u_blk[u0 + t] = buf[t]
-                u_ptr[npat + 1] = u0 + c
+                u_ptr[npat + one] = u0 + c
                 pid[r] = npat
-                npat += 1
+                npat += one
                 break
-            u0 = u_ptr[p]
-            same = u_ptr[p + 1] - u0 == c
+            u0 = np.uint64(u_ptr[p])
+            same = np.uint64(u_ptr[p + one]) - u0 == c
             if same:
                 for t in range(c):
-                    if u_blk[u0 + t] != buf[t]:
+                    if np.uint64(u_blk[u0 + t]) != buf[t]:
                         same = False
                         break
             if same:
                 pid[r] = p
                 break
-            slot = (slot + np.uint64(1)) & mask
-    return pid, u_ptr[:npat + 1].copy(), u_blk[:u_ptr[npat]].copy(), jloc
+            slot = (slot + one) & mask
+    return pid, u_ptr[:npat + one].copy(), u_blk[:u_ptr[npat]].copy(), jloc
 
 
 @njit(cache=True)
@@ -191,28 +196,33 @@ def _amd(qptr, qadj, n):
     absorbed (aggressive absorption), variables of ``L_p`` with identical lists are merged
     into supervariables (hashes, then an exact comparison).  No dense-row handling (a
     network's block graph has none).  Returns the elimination order.
+
+    Lists, positions and variables are unsigned integers (numba then skips the
+    negative-index test: 1.89 -> 1.63 ms on case2869pegase's block graph, the same order).
     """
     # one pool of lists: a variable i holds its elements E_i (the first nel[i] entries)
     # then its variables A_i in pool[start[i]:start[i] + ln[i]]; an element e its L_e
+    one = np.uint64(1)
+    zero = np.uint64(0)
     nnz = qptr[n]
-    cap = 2 * nnz + 8 * n + 64
-    pool = np.empty(cap, dtype=np.int64)
-    start = np.empty(n, dtype=np.int64)
-    ln = np.zeros(n, dtype=np.int64)
-    nel = np.zeros(n, dtype=np.int64)      # elements at the front of a variable's list
-    top = 0
+    cap = np.uint64(2 * nnz + 8 * n + 64)
+    pool = np.empty(cap, dtype=np.uint64)
+    start = np.empty(n, dtype=np.uint64)
+    ln = np.zeros(n, dtype=np.uint64)
+    nel = np.zeros(n, dtype=np.uint64)
+    top = zero
     for i in range(n):
         start[i] = top
-        d = qptr[i + 1] - qptr[i]
-        pool[top:top + d] = qadj[qptr[i]:qptr[i + 1]]
-        ln[i] = d
-        top += d
-    nv = np.ones(n, dtype=np.int64)          # supervariable sizes (0: merged or eliminated)
-    status = np.zeros(n, dtype=np.int64)     # 0 variable, 1 element, 2 dead (absorbed/merged)
-    elen = np.zeros(n, dtype=np.int64)       # weighted size of an element's list
+        for q in range(qptr[i], qptr[i + 1]):
+            pool[top] = np.uint64(qadj[q])
+            top += one
+        ln[i] = np.uint64(qptr[i + 1] - qptr[i])
+    nv = np.ones(n, dtype=np.int64)
+    status = np.zeros(n, dtype=np.int64)
+    elen = np.zeros(n, dtype=np.int64)
     deg = np.empty(n, dtype=np.int64)
     for i in range(n):
-        deg[i] = ln[i]
+        deg[i] = np.int64(ln[i])
     head = -np.ones(n + 1, dtype=np.int64)
     nxt = -np.ones(n, dtype=np.int64)
     prv = -np.ones(n, dtype=np.int64)
@@ -229,28 +239,27 @@ def _amd(qptr, qadj, n):
     merged_into = -np.ones(n, dtype=np.int64)
     order = np.empty(n, dtype=np.int64)
     nord = 0
-    Lp = np.empty(n, dtype=np.int64)
-    hsh = np.zeros(n, dtype=np.int64)
+    Lp = np.empty(n, dtype=np.uint64)
+    hsh = np.zeros(n, dtype=np.uint64)
     mind = 0
     nleft = n
     while nleft > 0:
         while head[mind] < 0:
             mind += 1
-        p = head[mind]
+        p = np.uint64(head[mind])
         head[mind] = nxt[p]
         if nxt[p] >= 0:
-            prv[nxt[p]] = -1
-        # eliminate supervariable p
+            prv[np.uint64(nxt[p])] = -1
         nleft -= nv[p]
-        # --- L_p
         tag += 1
         mark[p] = tag
-        nl = 0
+        nl = zero
         degme = 0
         s0 = start[p]
+        se = s0 + nel[p]
         for q in range(s0, s0 + ln[p]):
             x = pool[q]
-            if q < s0 + nel[p]:          # an element: its variables, then absorb it
+            if q < se:
                 if status[x] != 1:
                     continue
                 for t in range(start[x], start[x] + ln[x]):
@@ -258,7 +267,7 @@ def _amd(qptr, qadj, n):
                     if status[v] == 0 and nv[v] > 0 and mark[v] != tag:
                         mark[v] = tag
                         Lp[nl] = v
-                        nl += 1
+                        nl += one
                         degme += nv[v]
                 status[x] = 2
             else:
@@ -266,35 +275,34 @@ def _amd(qptr, qadj, n):
                 if status[v] == 0 and nv[v] > 0 and mark[v] != tag:
                     mark[v] = tag
                     Lp[nl] = v
-                    nl += 1
+                    nl += one
                     degme += nv[v]
-        # p becomes an element with list L_p (store at the end of the pool)
         if top + nl > cap:
-            # compact the pool
-            newcap = 2 * (top + nl) + 64
-            newpool = np.empty(newcap, dtype=np.int64)
-            t2 = 0
+            newcap = np.uint64(2) * (top + nl) + np.uint64(64)
+            newpool = np.empty(newcap, dtype=np.uint64)
+            t2 = zero
             for y in range(n):
                 if status[y] == 2 or (status[y] == 0 and nv[y] == 0):
-                    ln[y] = 0
+                    ln[y] = zero
                     start[y] = t2
                     continue
-                newpool[t2:t2 + ln[y]] = pool[start[y]:start[y] + ln[y]]
+                for t in range(ln[y]):
+                    newpool[t2 + t] = pool[start[y] + t]
                 start[y] = t2
                 t2 += ln[y]
             pool = newpool
             cap = newcap
             top = t2
         start[p] = top
-        pool[top:top + nl] = Lp[:nl]
+        for t in range(nl):
+            pool[top + t] = Lp[t]
         ln[p] = nl
-        nel[p] = 0
+        nel[p] = zero
         top += nl
         status[p] = 1
         elen[p] = degme
-        order[nord] = p
+        order[nord] = np.int64(p)
         nord += 1
-        # --- w(e) = |L_e \ L_p| (weighted) for the elements of the variables of L_p
         tag += 1
         wtag = tag
         for a in range(nl):
@@ -308,55 +316,50 @@ def _amd(qptr, qadj, n):
                     w[e] = elen[e] - nv[i]
                 else:
                     w[e] -= nv[i]
-        # --- update the variables of L_p
         for a in range(nl):
             i = Lp[a]
-            # unlink from degree list
             d = deg[i]
             if prv[i] >= 0:
-                nxt[prv[i]] = nxt[i]
+                nxt[np.uint64(prv[i])] = nxt[i]
             else:
                 head[d] = nxt[i]
             if nxt[i] >= 0:
-                prv[nxt[i]] = prv[i]
+                prv[np.uint64(nxt[i])] = prv[i]
             prv[i] = -1
             nxt[i] = -1
-            # elements: keep live ones not inside L_p, add p first
             s = start[i]
             ext = 0
-            h = 0
-            kept = 0
+            h = zero
+            kept = zero
             for q in range(s, s + nel[i]):
                 e = pool[q]
                 if status[e] != 1 or e == p:
                     continue
                 if wflg[e] == wtag and w[e] <= 0:
-                    status[e] = 2              # aggressive absorption: L_e inside L_p
+                    status[e] = 2
                     continue
                 we = w[e] if wflg[e] == wtag else elen[e]
                 ext += we
                 pool[s + kept] = e
-                kept += 1
+                kept += one
                 h += e
             ne_i = kept
-            # variables: keep those not in L_p (and not p), live
-            kv = 0
+            kv = zero
             for q in range(s + nel[i], s + ln[i]):
                 v = pool[q]
                 if v == p or status[v] != 0 or nv[v] == 0 or mark[v] == tag - 1:
                     continue
                 pool[s + ne_i + kv] = v
-                kv += 1
+                kv += one
                 ext += nv[v]
                 h += v
-            # now ne_i elements and kv variables; element p goes after the elements.  There
-            # is room: i was adjacent to p through the variable p or an element of p, and
-            # that entry was dropped above
-            for q in range(s + ne_i + kv, s + ne_i, -1):
-                pool[q] = pool[q - 1]
+            q = s + ne_i + kv
+            while q > s + ne_i:
+                pool[q] = pool[q - one]
+                q -= one
             pool[s + ne_i] = p
-            nel[i] = ne_i + 1
-            ln[i] = ne_i + 1 + kv
+            nel[i] = ne_i + one
+            ln[i] = ne_i + one + kv
             h += p
             hsh[i] = h
             dd = ext + degme - nv[i]
@@ -368,16 +371,14 @@ def _amd(qptr, qadj, n):
             if dd < 0:
                 dd = 0
             deg[i] = dd
-        # --- supervariables among L_p: equal hash, then equal lists
         for a in range(nl):
             i = Lp[a]
             if nv[i] == 0:
                 continue
-            for b in range(a + 1, nl):
+            for b in range(a + one, nl):
                 j = Lp[b]
                 if nv[j] == 0 or hsh[j] != hsh[i] or ln[j] != ln[i] or nel[j] != nel[i]:
                     continue
-                # compare as sets: mark i's list
                 tag += 1
                 for q in range(start[i], start[i] + ln[i]):
                     mark[pool[q]] = tag
@@ -392,9 +393,8 @@ def _amd(qptr, qadj, n):
                         deg[i] = 0
                     nv[i] += nv[j]
                     nv[j] = 0
-                    merged_into[j] = i
+                    merged_into[j] = np.int64(i)
                     status[j] = 2
-        # --- mass elimination & reinsert
         for a in range(nl):
             i = Lp[a]
             if nv[i] == 0:
@@ -403,23 +403,20 @@ def _amd(qptr, qadj, n):
             nxt[i] = head[d]
             prv[i] = -1
             if head[d] >= 0:
-                prv[head[d]] = i
-            head[d] = i
+                prv[head[d]] = np.int64(i)
+            head[d] = np.int64(i)
             if d < mind:
                 mind = d
-        # elen of p: recompute the weighted size (supervariables merged)
         degme2 = 0
-        kk = 0
+        kk = zero
         for t in range(start[p], start[p] + ln[p]):
             v = pool[t]
             if nv[v] > 0 and status[v] == 0:
                 pool[start[p] + kk] = v
-                kk += 1
+                kk += one
                 degme2 += nv[v]
         ln[p] = kk
         elen[p] = degme2
-    # expand: each principal variable in 'order', followed by those merged into it
-    # (merged chains: j -> i; collect children)
     out = np.empty(n, dtype=np.int64)
     child_head = -np.ones(n, dtype=np.int64)
     child_next = -np.ones(n, dtype=np.int64)

@@ -500,6 +500,16 @@ def _put(out_r, out_a, out_b, out_v, p, r, a, b, v):
 
 
 @njit(cache=True)
+def _put_u(out_r, out_a, out_b, out_v, p, r, a, b, v):
+    """:func:`_put` with an unsigned cursor (numba skips the negative-index test)."""
+    out_r[p] = r
+    out_a[p] = a
+    out_b[p] = b
+    out_v[p] = v
+    return p + np.uint64(1)
+
+
+@njit(cache=True)
 def _power_direct(N, code, pos, side, y_ptr, y_col, y_val, f_ptr, f_col, f_val,
                   t_ptr, t_col, t_val, bfrom, bto, out_r, out_a, out_b, out_v):
     """Stored triplets of every row written directly in ``(a, b)`` order (canonical CSR).
@@ -524,7 +534,7 @@ def _power_direct(N, code, pos, side, y_ptr, y_col, y_val, f_ptr, f_col, f_val,
     li = np.empty(widest, dtype=np.int64)
     c1 = np.empty(widest, dtype=np.float64)
     c2 = np.empty(widest, dtype=np.float64)
-    p = 0
+    p = np.uint64(0)  # the output cursor, unsigned (no negative-index test in _put)
     for i in range(m):
         c = code[i]
         if c == VM2 or c == V_RE or c == V_IM:
@@ -532,12 +542,12 @@ def _power_direct(N, code, pos, side, y_ptr, y_col, y_val, f_ptr, f_col, f_val,
             if k < 0 or k >= N:
                 return -1
             if c == VM2:  # x_k^2 + y_k^2
-                p = _put(out_r, out_a, out_b, out_v, p, i, k, k, 1.0)
-                p = _put(out_r, out_a, out_b, out_v, p, i, N + k, N + k, 1.0)
+                p = _put_u(out_r, out_a, out_b, out_v, p, i, k, k, 1.0)
+                p = _put_u(out_r, out_a, out_b, out_v, p, i, N + k, N + k, 1.0)
             else:  # x_k (or y_k) times the homogenising 1
                 a = k if c == V_RE else N + k
-                p = _put(out_r, out_a, out_b, out_v, p, i, a, hom, 0.5)
-                p = _put(out_r, out_a, out_b, out_v, p, i, hom, a, 0.5)
+                p = _put_u(out_r, out_a, out_b, out_v, p, i, a, hom, 0.5)
+                p = _put_u(out_r, out_a, out_b, out_v, p, i, hom, a, 0.5)
             continue
         if c == P_INJ or c == Q_INJ:
             ptr, col, val = y_ptr, y_col, y_val
@@ -567,10 +577,10 @@ def _power_direct(N, code, pos, side, y_ptr, y_col, y_val, f_ptr, f_col, f_val,
             cc = c1 if c == I_RE else c2
             for t in range(nl):
                 if cc[t] != 0.0:
-                    p = _put(out_r, out_a, out_b, out_v, p, i, li[t], hom, 0.5 * cc[t])
+                    p = _put_u(out_r, out_a, out_b, out_v, p, i, li[t], hom, 0.5 * cc[t])
             for t in range(nl):
                 if cc[t] != 0.0:
-                    p = _put(out_r, out_a, out_b, out_v, p, i, hom, li[t], 0.5 * cc[t])
+                    p = _put_u(out_r, out_a, out_b, out_v, p, i, hom, li[t], 0.5 * cc[t])
         elif c == IM2:
             # |I|^2 = (c1^T z)^2 + (c2^T z)^2: the pair {u, t} sums the products
             # re(u,t), re(t,u), im(u,t), im(t,u) in that order (numpy.add.reduceat)
@@ -587,7 +597,7 @@ def _power_direct(N, code, pos, side, y_ptr, y_col, y_val, f_ptr, f_col, f_val,
                         total = pr + (((-0.0 + pr) + pm) + pm)
                         v = 0.5 * total
                     if total != 0.0:
-                        p = _put(out_r, out_a, out_b, out_v, p, i, li[u], li[t], v)
+                        p = _put_u(out_r, out_a, out_b, out_v, p, i, li[u], li[t], v)
         else:
             # P = x_k (c1^T z) + y_k (c2^T z);  Q = y_k (c1^T z) + x_k (-c2^T z):
             # first s1 (c1^T z), then s2 (d^T z); only the pair {s1, s2} occurs twice
@@ -640,20 +650,20 @@ def _power_direct(N, code, pos, side, y_ptr, y_col, y_val, f_ptr, f_col, f_val,
                             total = cc[u]
                             v = 0.5 * total
                         if total != 0.0:
-                            p = _put(out_r, out_a, out_b, out_v, p, i, a, bvar, v)
+                            p = _put_u(out_r, out_a, out_b, out_v, p, i, a, bvar, v)
                 else:  # a = l_u outside {s1, s2}: the twins (a, s1), (a, s2), ascending
                     u = t - 1
                     if s1 < s2:
                         if c1[u] != 0.0:
-                            p = _put(out_r, out_a, out_b, out_v, p, i, a, s1, 0.5 * c1[u])
+                            p = _put_u(out_r, out_a, out_b, out_v, p, i, a, s1, 0.5 * c1[u])
                         if c2[u] != 0.0:
-                            p = _put(out_r, out_a, out_b, out_v, p, i, a, s2, 0.5 * c2[u])
+                            p = _put_u(out_r, out_a, out_b, out_v, p, i, a, s2, 0.5 * c2[u])
                     else:
                         if c2[u] != 0.0:
-                            p = _put(out_r, out_a, out_b, out_v, p, i, a, s2, 0.5 * c2[u])
+                            p = _put_u(out_r, out_a, out_b, out_v, p, i, a, s2, 0.5 * c2[u])
                         if c1[u] != 0.0:
-                            p = _put(out_r, out_a, out_b, out_v, p, i, a, s1, 0.5 * c1[u])
-    return p
+                            p = _put_u(out_r, out_a, out_b, out_v, p, i, a, s1, 0.5 * c1[u])
+    return np.int64(p)
 
 
 @njit(cache=True)
@@ -781,30 +791,35 @@ def _pattern(n, m, rows, a, b, vals):
     j_slots = np.empty(nt, dtype=np.int64)
     j_cols = np.empty(nt, dtype=np.int64)
     j_indptr = np.zeros(m + 1, dtype=np.int64)
-    s = -1
-    q = 0
-    u = 0
-    for k in range(nt):
-        if a[k] <= b[k]:
-            ua[u] = a[k]
-            ub[u] = b[k]
-            uc[u] = vals[k] if a[k] == b[k] else vals[k] + vals[k]
-            up_ptr[rows[k] + 1] += 1
-            u += 1
-        if k == 0 or rows[k] != rows[k - 1] or a[k] != a[k - 1]:
-            s += 1
-            slot_ptr[s] = k
-            if a[k] < n:
-                j_slots[q] = s
-                j_cols[q] = a[k]
-                j_indptr[rows[k] + 1] += 1
-                q += 1
-    ns = s + 1
+    # unsigned indices in the loop (numba then skips the negative-index test)
+    one = np.uint64(1)
+    ns = np.uint64(0)
+    q = np.uint64(0)
+    u = np.uint64(0)
+    prow = -1
+    pa = -1
+    for k in range(np.uint64(nt)):
+        ak, bk, rk = a[k], b[k], rows[k]
+        if ak <= bk:
+            ua[u] = ak
+            ub[u] = bk
+            uc[u] = vals[k] if ak == bk else vals[k] + vals[k]
+            up_ptr[np.uint64(rk) + one] += 1
+            u += one
+        if rk != prow or ak != pa:
+            slot_ptr[ns] = k
+            if ak < n:
+                j_slots[q] = ns
+                j_cols[q] = ak
+                j_indptr[np.uint64(rk) + one] += 1
+                q += one
+            ns += one
+        prow, pa = rk, ak
     slot_ptr[ns] = nt
     for r in range(m):
         up_ptr[r + 1] += up_ptr[r]
         j_indptr[r + 1] += j_indptr[r]
-    return (up_ptr, ua[:u], ub[:u], uc[:u], slot_ptr[:ns + 1],
+    return (up_ptr, ua[:u], ub[:u], uc[:u], slot_ptr[:ns + one],
             j_slots[:q] if q < ns else j_slots[:0], j_cols[:q], j_indptr)
 
 

@@ -280,8 +280,8 @@ def _graph(edges, n):
     return G.indptr.astype(np.int64), G.indices.astype(np.int64)
 
 
-@pytest.mark.parametrize("kind", ["grid", "random", "star", "path", "complete", "empty",
-                                  "islands", "case300", "case1354pegase"])
+@pytest.mark.parametrize("kind", ["grid", "random", "dense", "star", "path", "complete",
+                                  "empty", "islands", "case300", "case1354pegase"])
 def test_own_amd_is_a_permutation_and_fills_like_suitesparse(kind):
     """The block graph's ordering (kernels.ldl._amd, postordered) against SuiteSparse's AMD
     through qdldl: a permutation, and at most 3 % more fill (measured +0.6 % on
@@ -296,6 +296,8 @@ def test_own_amd_is_a_permutation_and_fills_like_suitesparse(kind):
                                 np.c_[idx[:-1].ravel(), idx[1:].ravel()]], k * k)
     elif kind == "random":
         ptr, adj = _graph(rng.integers(0, 800, (2400, 2)), 800)
+    elif kind == "dense":  # the fill outgrows the list pool: the compaction path
+        ptr, adj = _graph(rng.integers(0, 300, (3000, 2)), 300)
     elif kind == "star":
         ptr, adj = _graph(np.c_[np.zeros(99, int), np.arange(1, 100)], 100)
     elif kind == "path":
