@@ -596,31 +596,32 @@ def _block_values(data, indptr, jloc, pid, u_ptr, pair_start, codes, d, use_d, p
 
 @njit(cache=True)
 def _symv_padded(Ap, Ai, Ax, xp):
-    """``G xp`` in the padded, permuted numbering of the blocks."""
-    nb = Ap.size - 1
-    yp = np.zeros(2 * nb)
+    """``G xp`` in the padded, permuted numbering of the blocks (unsigned indices)."""
+    one, two, three, four = np.uint64(1), np.uint64(2), np.uint64(3), np.uint64(4)
+    nb = np.uint64(Ap.size - 1)
+    yp = np.zeros(2 * (Ap.size - 1))
     for K in range(nb):
-        x0 = xp[2 * K]
-        x1 = xp[2 * K + 1]
+        x0 = xp[two * K]
+        x1 = xp[two * K + one]
         s0 = 0.0
         s1 = 0.0
-        for e in range(Ap[K], Ap[K + 1]):
-            I = Ai[e]
-            o = 4 * e
+        for e in range(np.uint64(Ap[K]), np.uint64(Ap[K + one])):
+            I = np.uint64(Ai[e])
+            o = four * e
             b00 = Ax[o]
-            b01 = Ax[o + 1]
-            b10 = Ax[o + 2]
-            b11 = Ax[o + 3]
+            b01 = Ax[o + one]
+            b10 = Ax[o + two]
+            b11 = Ax[o + three]
             if I == K:
                 s0 += b00 * x0 + b01 * x1
                 s1 += b10 * x0 + b11 * x1
             else:
-                yp[2 * I] += b00 * x0 + b01 * x1
-                yp[2 * I + 1] += b10 * x0 + b11 * x1
-                s0 += b00 * xp[2 * I] + b10 * xp[2 * I + 1]
-                s1 += b01 * xp[2 * I] + b11 * xp[2 * I + 1]
-        yp[2 * K] += s0
-        yp[2 * K + 1] += s1
+                yp[two * I] += b00 * x0 + b01 * x1
+                yp[two * I + one] += b10 * x0 + b11 * x1
+                s0 += b00 * xp[two * I] + b10 * xp[two * I + one]
+                s1 += b01 * xp[two * I] + b11 * xp[two * I + one]
+        yp[two * K] += s0
+        yp[two * K + one] += s1
     return yp
 
 

@@ -868,15 +868,16 @@ def _restrict_increasing(j_indptr, j_slots, j_cols, free, n):
     indptr = np.zeros(m + 1, dtype=np.int64)
     indices = np.empty(nj, dtype=np.int64)
     slots = np.empty(nj, dtype=np.int64)
-    e = 0
-    for r in range(m):
-        for q in range(j_indptr[r], j_indptr[r + 1]):
-            c = cmap[j_cols[q]]
+    one = np.uint64(1)
+    e = np.uint64(0)
+    for r in range(np.uint64(m)):
+        for q in range(np.uint64(j_indptr[r]), np.uint64(j_indptr[r + one])):
+            c = cmap[np.uint64(j_cols[q])]
             if c >= 0:
                 indices[e] = c
-                slots[e] = q if every else j_slots[q]
-                e += 1
-        indptr[r + 1] = e
+                slots[e] = np.int64(q) if every else j_slots[q]
+                e += one
+        indptr[r + one] = e
     return indptr, indices[:e].copy(), slots[:e].copy()
 
 
