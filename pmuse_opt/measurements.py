@@ -247,7 +247,13 @@ class MeasurementSet:
     @property
     def has_phasor(self) -> bool:
         """True if any measurement is a PMU phasor (fixes rotation and sign of the state)."""
-        return bool(np.isin(self.kind, PHASOR_KINDS).any())
+        k = self.kind
+        if k.dtype.kind == "U" and k.dtype.itemsize >= 8 and k.size:
+            # the kinds are validated: the phasors are the ones spelled "v_..." or "i_..."
+            cp = np.ascontiguousarray(k).view(np.uint32).reshape(k.size, -1)
+            return bool(np.any(((cp[:, 0] == ord("v")) | (cp[:, 0] == ord("i")))
+                               & (cp[:, 1] == ord("_"))))
+        return bool(np.isin(k, PHASOR_KINDS).any())
 
     def to_records(self) -> list[dict[str, Any]]:
         """The set as a list of dicts accepted by :meth:`from_records`."""

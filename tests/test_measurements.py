@@ -370,3 +370,17 @@ def test_synthesize_bad_voltage_raises():
         po.synthesize(net, np.abs(V), "scada")
     with pytest.raises(po.MeasurementError, match="`V`"):
         po.synthesize(net, V[:-1], "scada")
+
+
+@pytest.mark.parametrize("kinds", [(k,) for k in BUS_KINDS + BRANCH_KINDS]
+                         + [("p_inj", "vm2", "q_flow"), ("im2", "vm2"), ("vm2", "i_im"),
+                            ("p_flow", "v_re", "q_inj")])
+def test_has_phasor_is_membership_in_the_phasor_kinds(kinds):
+    """has_phasor's character test against the definition (a kind among v_re, v_im,
+    i_re, i_im), for every kind alone and in mixed sets."""
+    from pmuse_opt.measurements import PHASOR_KINDS
+
+    recs = [dict(kind=k, bus=1, value=1.0, sigma=0.01) if k in BUS_KINDS
+            else dict(kind=k, branch=0, side="from", value=1.0, sigma=0.01) for k in kinds]
+    ms = po.MeasurementSet.from_records(recs)
+    assert ms.has_phasor == any(k in PHASOR_KINDS for k in kinds)

@@ -821,9 +821,11 @@ def _symbolic(Ap, Ai, nb, etree, Lnz):
 
 
 @njit(cache=True)
-def _numeric(Ax, Ap, Ai, Lp, Li, Rp, Rc, Rs, Lx, Dinv, piv):
-    """Block up-looking L D L^T.  Returns ``-1 - k`` at an exactly zero scalar pivot
-    ``k`` (padded numbering), else the number of positive pivots (phantoms included).
+def _numeric(Ax, Ap, Ai, Lp, Li, Rp, Rc, Rs, Lx, Dinv, piv, shift, P):
+    """Block up-looking L D L^T of ``G + shift I`` (the shift on the real columns, ``P``
+    padded positions ``>= 0``; phantoms keep their unit pivot).  Returns ``-1 - k`` at an
+    exactly zero scalar pivot ``k`` (padded numbering), else the number of positive
+    pivots (phantoms included).
 
     Indices are cast to unsigned integers (no negative-index test in the inner loops)."""
     one, two, three, four = np.uint64(1), np.uint64(2), np.uint64(3), np.uint64(4)
@@ -832,9 +834,11 @@ def _numeric(Ax, Ap, Ai, Lp, Li, Rp, Rc, Rs, Lx, Dinv, piv):
     positive = 0
     for K in range(nb):
         e = np.uint64(Ap[K])                    # the diagonal block is first
-        d00 = Ax[four * e]
+        d00 = Ax[four * e] + shift
         d01 = Ax[four * e + one]
         d11 = Ax[four * e + three]
+        if P[two * K + one] >= 0:
+            d11 += shift
         for e in range(np.uint64(Ap[K]) + one, np.uint64(Ap[K + one])):
             o = four * np.uint64(Ai[e])
             q = four * e
@@ -903,11 +907,13 @@ def _numeric(Ax, Ap, Ai, Lp, Li, Rp, Rc, Rs, Lx, Dinv, piv):
     return positive
 
 
-def block_numeric(st: BlockPlan, Ax, Lx, Dinv, piv) -> int:
-    """Factor the blocks ``Ax`` into ``Lx``, ``Dinv`` (inverses of the D blocks) and the
-    scalar pivots ``piv`` (padded numbering).  Returns the number of positive pivots of
-    the real columns, or ``-1`` when a scalar pivot is exactly zero."""
-    r = int(_numeric(Ax, st.Ap, st.Ai, st.Lp, st.Li, st.Rp, st.Rc, st.Rs, Lx, Dinv, piv))
+def block_numeric(st: BlockPlan, Ax, Lx, Dinv, piv, shift: float = 0.0) -> int:
+    """Factor the blocks ``Ax`` (plus ``shift`` on the diagonal of the real columns) into
+    ``Lx``, ``Dinv`` (inverses of the D blocks) and the scalar pivots ``piv`` (padded
+    numbering).  Returns the number of positive pivots of the real columns, or ``-1`` when
+    a scalar pivot is exactly zero."""
+    r = int(_numeric(Ax, st.Ap, st.Ai, st.Lp, st.Li, st.Rp, st.Rc, st.Rs, Lx, Dinv, piv,
+                     float(shift), st.P))
     return -1 if r < 0 else r - int(st.phantom.size)
 
 
@@ -960,8 +966,9 @@ def _solve(b, P, Lp, Li, Lx, Dinv):
 
 
 @njit(cache=True)
-def _solve_checked(b, P, Lp, Li, Lx, Dinv, Ap, Ai, Ax):
-    """:func:`_solve`, with ``||G x - b||`` and ``||b||`` (NaN if ``x`` is not finite)."""
+def _solve_checked(b, P, Lp, Li, Lx, Dinv, Ap, Ai, Ax, shift):
+    """:func:`_solve`, with ``||(G + shift I) x - b||`` and ``||b||`` (NaN if ``x`` is not
+    finite)."""
     nbi = Lp.size - 1
     bp = np.zeros(2 * nbi)
     for k in range(2 * nbi):
@@ -983,7 +990,7 @@ def _solve_checked(b, P, Lp, Li, Lx, Dinv, Ap, Ai, Ax):
     bb = 0.0
     for k in range(2 * nbi):
         if P[k] >= 0:
-            d = yp[k] - bp[k]
+            d = (yp[k] + shift * x[k]) - bp[k]
             rr += d * d
             bb += bp[k] * bp[k]
     return out, np.sqrt(rr), np.sqrt(bb)
@@ -994,9 +1001,9 @@ def block_solve(st: BlockPlan, Lx, Dinv, b) -> np.ndarray:
     return _solve(np.asarray(b, dtype=np.float64), st.P, st.Lp, st.Li, Lx, Dinv)
 
 
-def block_solve_checked(st: BlockPlan, Lx, Dinv, Ax, b):
-    """``(x, ||G x - b||, ||b||)`` with ``x = G^{-1} b`` from the factor of
-    :func:`block_numeric` of the blocks ``Ax`` (the norms NaN if ``x`` is not finite):
-    the solve and its residual check in one compiled call."""
+def block_solve_checked(st: BlockPlan, Lx, Dinv, Ax, b, shift: float = 0.0):
+    """``(x, ||(G + shift I) x - b||, ||b||)`` with ``x = (G + shift I)^{-1} b`` from the
+    factor of :func:`block_numeric` of the blocks ``Ax`` (the norms NaN if ``x`` is not
+    finite): the solve and its residual check in one compiled call."""
     return _solve_checked(np.asarray(b, dtype=np.float64), st.P, st.Lp, st.Li, Lx, Dinv,
-                          st.Ap, st.Ai, np.asarray(Ax, dtype=np.float64))
+                          st.Ap, st.Ai, np.asarray(Ax, dtype=np.float64), float(shift))

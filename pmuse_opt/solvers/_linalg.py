@@ -242,8 +242,8 @@ class _BlockLDL:
         self._Lx, self._Dinv, self._piv = self._bp.workspace()
         self._positive = -1
 
-    def numeric(self, u) -> None:
-        r = block_numeric(self._bp, u, self._Lx, self._Dinv, self._piv)
+    def numeric(self, u, shift: float = 0.0) -> None:
+        r = block_numeric(self._bp, u, self._Lx, self._Dinv, self._piv, shift)
         self._positive = r
         if r < 0:
             raise SingularSystem("block LDL^T: zero pivot")
@@ -255,9 +255,10 @@ class _BlockLDL:
     def solve(self, rhs) -> np.ndarray:
         return block_solve(self._bp, self._Lx, self._Dinv, rhs)
 
-    def solve_checked(self, rhs, u):
-        """``(x, ||G x - rhs||, ||rhs||)`` for the factored blocks ``u``, one call."""
-        return block_solve_checked(self._bp, self._Lx, self._Dinv, u, rhs)
+    def solve_checked(self, rhs, u, shift: float = 0.0):
+        """``(x, ||(G + shift I) x - rhs||, ||rhs||)`` for the factored blocks ``u``, one
+        call."""
+        return block_solve_checked(self._bp, self._Lx, self._Dinv, u, rhs, shift)
 
 
 def _frozen_key(a: np.ndarray):
@@ -454,8 +455,10 @@ class _UpperFactor:
     if another factorization overwrote it since, ``solve`` refactors this matrix first.
     """
 
-    def __init__(self, normal: "NormalSolver", u):
-        self._normal, self._u, self._plan = normal, u, normal.plan
+    def __init__(self, normal: "NormalSolver", u, shift: float = 0.0):
+        # the matrix is u + shift I (the shift only with the block backend, which adds it
+        # in its kernels; the others get u with the shift already in)
+        self._normal, self._u, self._plan, self._shift = normal, u, normal.plan, shift
         self._generation = normal._generation
 
     def solve(self, rhs):
@@ -465,11 +468,11 @@ class _UpperFactor:
             if ns._generation != self._generation:  # the workspace holds another matrix
                 if ns.plan is not self._plan:
                     raise SingularSystem("the factor's plan was replaced (prepare called again)")
-                ns._numeric(self._u)
+                ns._numeric(self._u, self._shift)
                 self._generation = ns._generation
             solver = ns._plan_solver
             if isinstance(solver, _BlockLDL):  # the residual in the same compiled call
-                y, nr, nb = solver.solve_checked(rhs, self._u)
+                y, nr, nb = solver.solve_checked(rhs, self._u, self._shift)
             else:
                 y = solver.solve(rhs)
         if not isinstance(solver, _BlockLDL):
@@ -531,21 +534,26 @@ class NormalSolver:
         elimination tree; for a :class:`BlockGainPlan` the plan has done that) and later
         calls refactor numerically.
         """
-        if lam:
+        block = self.plan.blocked and self.backend in ("auto", "block")
+        shift = 0.0
+        if lam and block:
+            shift = float(lam)   # the block kernels add it: no copy of u
+        elif lam:
             u = u.copy()
             u[self.plan.diag] += lam
         with self._lock:
             self.factorizations += 1
-            self._numeric(u)
+            self._numeric(u, shift)
             if self.backend != "cholmod" and u.size and self.plan.shape[1] <= DENSE_MAX_N:
                 # small systems keep the dense path's pivot test (ratio 1e-14): cheap here
                 d = np.abs(self._pivots())
                 if d.min() <= 1e-14 * d.max():
                     raise SingularSystem(f"LDL^T pivot ratio {d.min() / d.max():.1e}")
-            return _UpperFactor(self, u)
+            return _UpperFactor(self, u, shift)
 
-    def _numeric(self, u) -> None:
-        """Factor ``u`` into the workspace (analysing the pattern on the first call)."""
+    def _numeric(self, u, shift: float = 0.0) -> None:
+        """Factor ``u`` (+ ``shift I``, block backend only) into the workspace (analysing
+        the pattern on the first call)."""
         import qdldl
 
         plan = self.plan
@@ -558,7 +566,7 @@ class NormalSolver:
                                 and cholmod_available() else "qdldl")
             if self.backend == "block":
                 self._plan_solver = _BlockLDL(plan)
-                self._plan_solver.numeric(u)  # the analysis is the plan's: kept if singular
+                self._plan_solver.numeric(u, shift)  # the plan's analysis: kept if singular
                 return
             if self.backend == "cholmod":
                 try:
@@ -573,7 +581,9 @@ class NormalSolver:
                 # keep an analysis for the next matrices, then report this one as singular
                 self._plan_solver = qdldl.Solver(plan.upper(plan.structural()), upper=True)
                 raise SingularSystem(str(exc)) from None
-        elif self.backend in ("cholmod", "block"):
+        elif self.backend == "block":
+            self._plan_solver.numeric(u, shift)
+        elif self.backend == "cholmod":
             self._plan_solver.numeric(u)
         else:
             try:

@@ -71,6 +71,29 @@ def test_block_factor_solves_and_its_pivots_are_the_inertia():
     assert not ns.positive_definite(u, -0.5 * (ev[0] + ev[1]))
 
 
+def test_the_block_kernels_shift_exactly_as_a_shifted_copy():
+    """factor_upper(u, lam) with the block backend adds lam inside the kernels (no copy of
+    u): the same pivots, bit for bit, as factoring a copy with lam added to the real
+    diagonal (phantoms untouched), the same solution, and ``u`` is not modified."""
+    A, partner = _paired_A(12)
+    ns = NormalSolver()
+    ns.partners = partner
+    ns.prepare(A)
+    u = ns.plan.values(A.data)
+    u0 = u.copy()
+    b = np.random.default_rng(13).standard_normal(A.shape[1])
+    for lam in (1e-3, -0.25, 7.0):
+        F = ns.factor_upper(u, lam)
+        piv, y = ns._plan_solver._piv.copy(), F.solve(b)
+        shifted = u.copy()
+        shifted[ns.plan.diag] += lam
+        G = ns.factor_upper(shifted, 0.0)
+        np.testing.assert_array_equal(ns._plan_solver._piv, piv)
+        np.testing.assert_array_equal(G.solve(b), y)
+        np.testing.assert_array_equal(F.solve(b), y)   # refactors its own matrix first
+        np.testing.assert_array_equal(u, u0)
+
+
 def test_a_zero_pivot_is_a_singular_system_and_the_analysis_survives():
     A, partner = _paired_A(6)
     A = A.tolil()
