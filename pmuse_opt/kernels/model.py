@@ -947,8 +947,9 @@ def restrict_columns(j_indptr, j_slots, j_cols, free, n):
 
 # ---------------------------------------------------------------------- values
 @njit(cache=True)
-def _evaluate(ptr, a, b, c, z):
-    # unsigned indices throughout: numba then skips the negative-index wraparound test
+def _evaluate_weighted(ptr, a, b, c, z, w, wb, mode):
+    """``h`` (mode 0), ``w h`` (1) or ``wb - w h`` (2), per row in one pass.  Unsigned
+    indices throughout: numba then skips the negative-index wraparound test."""
     one = np.uint64(1)
     m = ptr.size - 1
     h = np.empty(m, dtype=np.float64)
@@ -959,23 +960,7 @@ def _evaluate(ptr, a, b, c, z):
         while k < end:
             acc += c[k] * (z[np.uint64(a[k])] * z[np.uint64(b[k])])
             k += one
-        h[r] = acc
-    return h
-
-
-@njit(cache=True)
-def _evaluate_weighted(ptr, a, b, c, z, w, wb, use_wb):
-    one = np.uint64(1)
-    m = ptr.size - 1
-    h = np.empty(m, dtype=np.float64)
-    k = np.uint64(ptr[0]) if m > 0 else np.uint64(0)
-    for r in range(m):
-        end = np.uint64(ptr[r + 1])
-        acc = 0.0
-        while k < end:
-            acc += c[k] * (z[np.uint64(a[k])] * z[np.uint64(b[k])])
-            k += one
-        h[r] = wb[r] - w[r] * acc if use_wb else w[r] * acc
+        h[r] = acc if mode == 0 else (w[r] * acc if mode == 1 else wb[r] - w[r] * acc)
     return h
 
 
@@ -984,26 +969,31 @@ def evaluate_weighted(ptr, a, b, c, z, w, wb=None):
     weighted residual in one pass."""
     use = wb is not None
     return _evaluate_weighted(ptr, a, b, c, as_float64(z), as_float64(w),
-                              as_float64(wb) if use else np.empty(0), use)
+                              as_float64(wb) if use else np.empty(0), 2 if use else 1)
 
 
 def evaluate(ptr, a, b, c, z):
     """``h_r = sum_{k = ptr[r]}^{ptr[r+1]-1} c_k z_{a_k} z_{b_k}`` (summed in order)."""
-    return _evaluate(ptr, a, b, c, as_float64(z))
+    return _evaluate_weighted(ptr, a, b, c, as_float64(z), np.empty(0), np.empty(0), 0)
+
+
+@njit(cache=True, inline="always")
+def _slot_sum(slot_ptr, s, b, vals, z):
+    """``sum_{k in slot s} vals_k z_{b_k}`` (``s`` unsigned)."""
+    one = np.uint64(1)
+    k, end = np.uint64(slot_ptr[s]), np.uint64(slot_ptr[s + one])
+    acc = 0.0
+    while k < end:
+        acc += vals[k] * z[np.uint64(b[k])]
+        k += one
+    return acc
 
 
 @njit(cache=True)
 def _slot_values(slot_ptr, slots, b, vals, z, scale):
-    one = np.uint64(1)
     out = np.empty(slots.size, dtype=np.float64)
     for j in range(slots.size):
-        s = np.uint64(slots[j])
-        k, end = np.uint64(slot_ptr[s]), np.uint64(slot_ptr[s + one])
-        acc = 0.0
-        while k < end:
-            acc += vals[k] * z[np.uint64(b[k])]
-            k += one
-        out[j] = scale * acc
+        out[j] = scale * _slot_sum(slot_ptr, np.uint64(slots[j]), b, vals, z)
     return out
 
 
@@ -1025,19 +1015,13 @@ def _all_slot_values(slot_ptr, b, vals, z):
 
 @njit(cache=True)
 def _row_slot_values(slot_ptr, slots, every, indptr, b, vals, z, scale, rowscale):
-    one = np.uint64(1)
     m = indptr.size - 1
     out = np.empty(indptr[m], dtype=np.float64)
     for r in range(m):
         f = scale * rowscale[r]
         for j in range(np.uint64(indptr[r]), np.uint64(indptr[r + 1])):
             s = j if every else np.uint64(slots[j])
-            k, end = np.uint64(slot_ptr[s]), np.uint64(slot_ptr[s + one])
-            acc = 0.0
-            while k < end:
-                acc += vals[k] * z[np.uint64(b[k])]
-                k += one
-            out[j] = f * acc
+            out[j] = f * _slot_sum(slot_ptr, s, b, vals, z)
     return out
 
 
