@@ -10,7 +10,7 @@ blocks throughout:
 * **the product** -- for each row of ``A``, its blocks and, for every pair of them, the
   2x2 entry of ``G`` it adds to: ``G_{IK} += d_r a_{rI} a_{rK}^T`` with ``a_{rI}`` the two
   entries of row ``r`` in block ``I`` (a quarter of the scalar plan's slots of
-  :mod:`.sparse`);
+  :mod:`.sparse`; rows with the same blocks share one list of slots);
 * **the ordering** -- approximate minimum degree on the block graph (:func:`_amd`, the
   algorithm of SuiteSparse's AMD, then a postorder, on a quarter of the scalar entries:
   within 1 % of its fill, 2x faster than calling it through ``qdldl``,
@@ -29,10 +29,11 @@ blocks throughout:
 Why not QDLDL itself?  It cannot take an ordering (a new pattern pays AMD on the scalar
 matrix: 7.4 ms of its 9.9 ms first factorization on case2869pegase) and carries one
 index per value; ``benchmarks/factorization_backends.py`` compares both.  SuiteSparse's
-AMD is reachable from Python only inside ``qdldl.Solver`` (which also factorizes: 5.2 ms
-on case2869pegase's block graph, against 2.5 ms here) or in the optional, GPL ``cvxopt``.
+AMD is reachable from Python only inside ``qdldl.Solver`` (which also factorizes: 5.0 ms
+on case2869pegase's block graph, against 2.0 ms here) or in the optional, GPL ``cvxopt``.
 
-Index arrays are int64, values float64.
+Index arrays are int64, values float64; the hot loops cast indices to unsigned integers
+(numba then skips its negative-index test).
 """
 
 from __future__ import annotations
