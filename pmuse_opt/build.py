@@ -166,6 +166,8 @@ def _kind_codes(kinds) -> np.ndarray:
                 packed <<= 7
                 packed |= cp[:, i]
             known = [(c, k) for c, k in enumerate(KINDS) if len(k) <= w]
+            if not known:  # too narrow for any kind
+                return code
             keys = np.array([sum(ord(ch) << 7 * (w - 1 - i) for i, ch in enumerate(k))
                              for _, k in known], dtype=np.int64)
             order = np.argsort(keys)

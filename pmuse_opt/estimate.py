@@ -185,7 +185,7 @@ def estimate(net, measurements: MeasurementSet, *, method: str | None = None, x0
     user_fixed = list(options.pop("fixed", ()) or ())
     fixed = list(user_fixed)
     model = build_model(net, measurements)
-    w = 1.0 / measurements.sigma
+    w = model.check_weights(1.0 / measurements.sigma)  # ModelError if 1/sigma overflows
     if fix:
         V0 = x[:N] + 1j * x[N:]
         if abs(V0[s]) > 0:  # step 1: the start in the frame where the slack's angle is 0

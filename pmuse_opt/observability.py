@@ -646,7 +646,8 @@ def observable_by_inertia(model, x0, free=None, *, cond_rtol: float = 1e-6,
     (:func:`pmuse_opt.solvers.shared_normal`), so a solve on ``model`` that follows
     does not analyse the pattern again.  ``weights`` (positive, one per measurement)
     scale the rows of ``J`` before the normalisation, which undoes them: the answer does
-    not depend on them, but with the weights of the solve that follows, its first
+    not depend on them (up to rounding, for weights whose squares times the row norms stay
+    within the floating-point range), but with the weights of the solve that follows, its first
     Jacobian (at ``x0``) is this one, not computed again.
     """
     if (isinstance(cond_rtol, (bool, np.bool_)) or not isinstance(cond_rtol, (int, float, np.number))

@@ -486,9 +486,11 @@ class QuadraticModel:
         ``hand_over=True`` keeps the values for the next call at the same ``z``, ``free``
         and ``row_scale``, which takes them (once): the observability test of
         :func:`pmuse_opt.estimate` and the solve's first Jacobian are the same matrix.
+        Values not taken stay with the model (read-only, with copies of the key) until
+        the next call.
         """
         memo = self.__dict__.pop("_jacobian_memo", None)
-        key_free = None if free is None else free.tobytes()
+        key_free = None if free is None else (free.dtype.str, free.shape, free.tobytes())
         if (memo is not None and memo[1] == key_free and np.array_equal(memo[0], z)
                 and (memo[2] is None if row_scale is None
                      else memo[2] is not None and np.array_equal(memo[2], row_scale))):

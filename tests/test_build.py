@@ -262,3 +262,11 @@ def test_state_voltage_round_trip():
     np.testing.assert_array_equal(v, np.r_[V.real, V.imag])
     np.testing.assert_array_equal(po.state_to_voltage(v), V)
     np.testing.assert_array_equal(po.state_to_voltage(np.r_[v, 1.0]), V)
+
+
+def test_kind_codes_of_strings_too_narrow_for_any_kind():
+    """No kind is one or two characters long: such arrays code as -1 (not an error)."""
+    from pmuse_opt.build import _kind_codes
+
+    np.testing.assert_array_equal(_kind_codes(np.array(["x", "ab"])), [-1, -1])
+    np.testing.assert_array_equal(_kind_codes(np.array(["vm2", "x"])), [2, -1])

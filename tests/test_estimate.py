@@ -166,3 +166,17 @@ def test_precise_meters_at_every_weight_ratio(method, sigma):
     res = po.estimate(net, ms, method=method)
     assert res.success and res.nit > 0
     _assert_constrained_optimum(net, ms, res.V)
+
+
+def test_a_sigma_whose_weight_overflows_is_a_model_error_naming_it():
+    """1/sigma = inf for a subnormal sigma: refused before the observability pre-check,
+    as a ModelError naming the measurement (not an ObservabilityError)."""
+    import warnings
+
+    net, pf = case_truth("case14")
+    ms = po.synthesize(net, pf.V, "scada")
+    bad = ms.replace(sigma=np.where(np.arange(len(ms)) == 3, 1e-320, ms.sigma))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        with pytest.raises(po.ModelError, match=r"measurement 3 \(p_inj at bus 4\)"):
+            po.estimate(net, bad)

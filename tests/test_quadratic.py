@@ -478,3 +478,14 @@ def test_shared_jacobian_hand_over_is_taken_once_and_only_at_the_same_point():
         J = model._jacobian_shared(*args)
         np.testing.assert_array_equal(J.toarray(),
                                       model.jacobian(args[0], args[1], row_scale=args[2]).toarray())
+
+
+def test_hand_over_key_includes_the_free_columns_dtype_and_shape():
+    """A handed-over Jacobian is not taken by a call whose `free` has the same bytes but
+    another dtype or length (int64 [5, 7] against int32 [5, 0, 7, 0])."""
+    _, V, _, model = case_model("case14", "scada")
+    z = np.r_[V.real, V.imag, 1.0]
+    model._jacobian_shared(z, np.array([5, 7], dtype=np.int64), None, hand_over=True)
+    other = np.array([5, 0, 7, 0], dtype=np.int32)
+    J = model._jacobian_shared(z, other)
+    np.testing.assert_array_equal(J.toarray(), model.jacobian(z, other).toarray())

@@ -181,7 +181,7 @@ def _symmetric_adjacency(qptr, qidx, nb):
 
 
 @njit(cache=True)
-def _amd(qptr, qadj, n):
+def _amd(qptr, qadj, n, pool=-1):
     r"""Approximate minimum degree ordering of a graph (full adjacency lists, no diagonal).
 
     The quotient-graph algorithm of Amestoy, Davis and Duff (SIAM J. Matrix Anal. Appl.
@@ -206,7 +206,9 @@ def _amd(qptr, qadj, n):
     one = np.uint64(1)
     zero = np.uint64(0)
     nnz = qptr[n]
-    cap = np.uint64(2 * nnz + 8 * n + 64)
+    # the list pool (elements' lists are appended; compacted when full); ``pool`` >= 0
+    # sets its size instead (tests use a small one to exercise the compaction)
+    cap = np.uint64(2 * nnz + 8 * n + 64) if pool < 0 else np.uint64(max(pool, nnz))
     pool = np.empty(cap, dtype=np.uint64)
     start = np.empty(n, dtype=np.uint64)
     ln = np.zeros(n, dtype=np.uint64)

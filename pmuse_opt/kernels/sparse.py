@@ -84,14 +84,19 @@ def csr_matvec(A, x):
     """``A x`` for a scipy CSR matrix: scipy's loop order (the same rounding), compiled
     with unsigned indexing and without scipy's per-call checks (about 1.5x faster on a
     case2869pegase Jacobian)."""
-    return _csr_matvec(A.indptr, A.indices, A.data, np.asarray(x, dtype=np.float64))
+    x = np.asarray(x, dtype=np.float64)
+    if x.shape != (A.shape[1],):
+        raise ValueError(f"dimension mismatch: A is {A.shape}, x has shape {x.shape}")
+    return _csr_matvec(A.indptr, A.indices, A.data, x)
 
 
 def csr_rmatvec(A, r):
     """``A^T r`` for a scipy CSR matrix, as ``A.T @ r`` (scipy's ``csc_matvec`` order:
     rows in turn, scattered into the columns) without forming ``A.T``."""
-    return _csr_rmatvec(A.indptr, A.indices, A.data, np.asarray(r, dtype=np.float64),
-                        A.shape[1])
+    r = np.asarray(r, dtype=np.float64)
+    if r.shape != (A.shape[0],):
+        raise ValueError(f"dimension mismatch: A is {A.shape}, r has shape {r.shape}")
+    return _csr_rmatvec(A.indptr, A.indices, A.data, r, A.shape[1])
 
 
 def row_sumsq(indptr, data):

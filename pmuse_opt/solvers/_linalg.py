@@ -262,9 +262,11 @@ class _BlockLDL:
 
 
 def _frozen_key(a: np.ndarray):
-    """``(address, size, dtype, strides)`` of an array that nothing can write (it and
-    every array it views are read-only), else None: two such arrays with the same key
-    hold the same values."""
+    """``(address, size, dtype, strides)`` of a read-only array whose every base is
+    read-only too (else None).  Two such arrays with the same key hold the same values
+    *by convention*: numpy lets the owner of the memory set ``writeable`` back, and a
+    writeable view made before the freeze can still write.  The model freezes its
+    cached index arrays right after creating them and never unfreezes them."""
     b = a
     while isinstance(b, np.ndarray):
         if b.flags.writeable:
@@ -319,13 +321,14 @@ class GainPlan:
             raise ValueError("GainPlan needs a CSR matrix with sorted indices and no "
                              "duplicate entries (scipy's canonical format)")
         self.shape = A.shape
-        self.indptr = np.asarray(A.indptr, dtype=np.int64)
+        # copies: the caller's arrays may change later (int64 ones would be shared)
+        self.indptr = np.array(A.indptr, dtype=np.int64, copy=True)
         # read-only index arrays (a model's cached Jacobian pattern) are recognised by
         # their memory later; the views are kept so that the memory is not reused
         keys = (_frozen_key(A.indices), _frozen_key(A.indptr))
         self._frozen = None if None in keys else keys
         self._frozen_arrays = (A.indices, A.indptr)
-        self.indices = np.asarray(A.indices, dtype=np.int64)
+        self.indices = np.array(A.indices, dtype=np.int64, copy=True)
 
     def values(self, data, d=None) -> np.ndarray:
         """Upper-triangle values of ``A^T diag(d) A`` (``d`` default ones)."""
@@ -530,7 +533,10 @@ class NormalSolver:
     def factor_upper(self, u, lam: float = 0.0):
         """Factor the matrix of upper-triangle values ``u`` (pattern of :attr:`plan`) + ``lam I``.
 
-        ``u`` is not modified.  The first call analyses the pattern (AMD ordering,
+        ``u`` is not modified, and must not be while the factor is in use (with the block
+        backend the factor keeps ``u`` itself and adds ``lam`` in its kernels; it refactors
+        from ``u`` when another factorization overwrote the workspace).  The first call
+        analyses the pattern (AMD ordering,
         elimination tree; for a :class:`BlockGainPlan` the plan has done that) and later
         calls refactor numerically.
         """
@@ -782,14 +788,14 @@ def superlu_pivots(G) -> np.ndarray:
 # ---------------------------------------------------------------------- the step kernel
 def jac_matvec(A, x) -> np.ndarray:
     """``A x`` for a Jacobian (dense, or CSR through the compiled kernel)."""
-    if isinstance(A, sp.csr_matrix) and A.data.dtype == np.float64:
+    if isinstance(A, sp.csr_matrix) and A.data.dtype == np.float64 and np.shape(x) == (A.shape[1],):
         return csr_matvec(A, x)
     return A @ x
 
 
 def jac_rmatvec(A, r) -> np.ndarray:
     """``A^T r`` for a Jacobian (dense, or CSR through the compiled kernel)."""
-    if isinstance(A, sp.csr_matrix) and A.data.dtype == np.float64:
+    if isinstance(A, sp.csr_matrix) and A.data.dtype == np.float64 and np.shape(r) == (A.shape[0],):
         return csr_rmatvec(A, r)
     return A.T @ r
 

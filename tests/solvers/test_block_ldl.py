@@ -319,7 +319,7 @@ def test_own_amd_is_a_permutation_and_fills_like_suitesparse(kind):
                                 np.c_[idx[:-1].ravel(), idx[1:].ravel()]], k * k)
     elif kind == "random":
         ptr, adj = _graph(rng.integers(0, 800, (2400, 2)), 800)
-    elif kind == "dense":  # the fill outgrows the list pool: the compaction path
+    elif kind == "dense":
         ptr, adj = _graph(rng.integers(0, 300, (3000, 2)), 300)
     elif kind == "star":
         ptr, adj = _graph(np.c_[np.zeros(99, int), np.arange(1, 100)], 100)
@@ -345,3 +345,17 @@ def test_own_amd_is_a_permutation_and_fills_like_suitesparse(kind):
     assert _fill(ptr, adj, perm) == _fill(ptr, adj, raw)
     ref = _fill(ptr, adj, _suitesparse_amd(ptr, adj)) if n > 1 else 0
     assert _fill(ptr, adj, perm) <= 1.03 * ref + 2
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_amd_compaction_of_its_list_pool_keeps_the_order(seed):
+    """With the default pool the compaction never runs on these graphs; a pool of the
+    graph's size forces it (every new element's list then outgrows it): the same order."""
+    from pmuse_opt.kernels.ldl import _amd
+
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(50, 400))
+    ptr, adj = _graph(rng.integers(0, n, (int(rng.integers(2, 12)) * n, 2)), n)
+    ref = _amd(ptr, adj, n)
+    assert np.array_equal(np.sort(ref), np.arange(n))
+    np.testing.assert_array_equal(_amd(ptr, adj, n, adj.size + 1), ref)

@@ -123,6 +123,20 @@ def test_plan_recognises_read_only_patterns_by_memory_and_compares_the_rest():
     assert not plan2.matches(sp.csr_matrix((A.data, ind2, ptr2), shape=A.shape))
 
 
+def test_plan_keeps_its_own_copy_of_an_int64_pattern():
+    """A writeable int64 pattern is copied by the plan: changing it in place afterwards
+    is seen by matches() (before, the plan compared the caller's array with itself)."""
+    A = _random_A(14, m=300, n=90, density=0.04)
+    A.indices = A.indices.astype(np.int64)
+    A.indptr = A.indptr.astype(np.int64)
+    plan = _linalg.GainPlan(A)
+    assert plan.matches(A)
+    ind = A.indices
+    gap = np.flatnonzero((np.diff(ind) > 1) & ~np.isin(np.arange(1, ind.size), A.indptr))
+    ind[gap[0]] += 1
+    assert not plan.matches(A)
+
+
 def test_planned_factor_reports_singular_matrices():
     A = _random_A(10).tolil()
     A[:, 10] = 0.0
