@@ -39,23 +39,10 @@ from pmuse_opt.solvers import BlockGainPlan  # noqa: E402
 from pmuse_opt.solvers._linalg import _BlockLDL, free_partners  # noqa: E402
 
 
-def suitesparse_amd(ptr, adj, n):
-    import qdldl
-
-    col = np.repeat(np.arange(n), np.diff(ptr))
-    keep = adj < col
-    deg = np.diff(ptr)
-    Q = sp.csc_matrix((np.r_[-np.ones(int(keep.sum())), deg + 1.0],
-                       (np.r_[adj[keep], np.arange(n)], np.r_[col[keep], np.arange(n)])),
-                      shape=(n, n))
-    Q.sort_indices()
-    return np.asarray(qdldl.Solver(Q, upper=True).factors()[2], dtype=np.int64)
-
-
 ORDERINGS = {
     "own": lambda p, a, n: ldl._postordered(p, a, ldl._amd(p, a, n), n),
     "own, no postorder": lambda p, a, n: ldl._amd(p, a, n),
-    "SuiteSparse (qdldl)": suitesparse_amd,
+    "SuiteSparse (qdldl)": lambda p, a, n: ldl.suitesparse_amd(p, a),
 }
 
 

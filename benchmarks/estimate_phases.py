@@ -64,21 +64,20 @@ def _clock(fn):
 def phases(net, ms) -> dict[str, float]:
     """One estimate, phase by phase (seconds); ``estimate`` is timed separately."""
     gc.collect()
-    timed = _clock
     N, s = net.n_bus, net.slack_index
     x0 = net.flat_state()
     free = np.setdiff1d(np.arange(2 * N), [N + s])
     w = 1.0 / ms.sigma
     out = {}
-    model, out["build"] = timed(lambda: po.build_model(net, ms))
+    model, out["build"] = _clock(lambda: po.build_model(net, ms))
     z0 = np.append(x0, 1.0)
-    J, out["pattern"] = timed(lambda: model.jacobian(z0, free))
+    J, out["pattern"] = _clock(lambda: model.jacobian(z0, free))
     normal = shared_normal(model, free)
-    _, out["plan"] = timed(lambda: normal.prepare(J))
-    ok, out["pre-check"] = timed(lambda: observable_by_inertia(model, x0, free, weights=w))
+    _, out["plan"] = _clock(lambda: normal.prepare(J))
+    ok, out["pre-check"] = _clock(lambda: observable_by_inertia(model, x0, free, weights=w))
     if not ok:
         raise RuntimeError(f"{net.name}: the pre-check did not show observability")
-    res, total = timed(lambda: solve(model, x0, weights=w, method="curvilinear",
+    res, total = _clock(lambda: solve(model, x0, weights=w, method="curvilinear",
                                      fixed=[N + s]))
     out["iterations"] = float(np.sum(res.history.seconds))
     out["final"] = total - out["iterations"]

@@ -43,7 +43,8 @@ from numba import njit
 
 from .sparse import csr_transpose_pattern
 
-__all__ = ["BlockPlan", "block_numeric", "block_solve", "block_solve_checked"]
+__all__ = ["BlockPlan", "block_numeric", "block_solve", "block_solve_checked",
+           "suitesparse_amd"]
 
 
 @njit(cache=True)
@@ -154,6 +155,26 @@ def _quotient(rb_ptr, rb_blk, tb_ptr, tb_row, nb):
                     qidx[q] = B
                     q += one
     return qptr, qidx
+
+
+def suitesparse_amd(ptr, adj) -> np.ndarray:
+    """SuiteSparse's AMD of a graph (full adjacency lists ``ptr, adj``, no diagonal), as
+    shipped inside ``qdldl``: the permutation of ``qdldl.Solver`` on a diagonally dominant
+    matrix with the graph's pattern (the constructor also factorizes it).  The reference
+    that :func:`_amd` is measured against (``benchmarks/block_ordering.py``, the tests)."""
+    import qdldl
+    import scipy.sparse as sp
+
+    ptr, adj = np.asarray(ptr, dtype=np.int64), np.asarray(adj, dtype=np.int64)
+    n = ptr.size - 1
+    col = np.repeat(np.arange(n), np.diff(ptr))
+    keep = adj < col
+    deg = np.diff(ptr)
+    Q = sp.csc_matrix((np.r_[-np.ones(int(keep.sum())), deg + 1.0],
+                       (np.r_[adj[keep], np.arange(n)], np.r_[col[keep], np.arange(n)])),
+                      shape=(n, n))
+    Q.sort_indices()
+    return np.asarray(qdldl.Solver(Q, upper=True).factors()[2], dtype=np.int64)
 
 
 @njit(cache=True)
@@ -629,18 +650,28 @@ def _symv_padded(Ap, Ai, Ax, xp):
 
 
 @njit(cache=True)
-def _block_symv(Ap, Ai, Ax, P, x):
-    nb = Ap.size - 1
-    xp = np.zeros(2 * nb)
-    for k in range(2 * nb):
+def _padded(x, P):
+    """``x`` in the padded, permuted numbering (phantoms 0)."""
+    xp = np.zeros(P.size)
+    for k in range(P.size):
         if P[k] >= 0:
             xp[k] = x[P[k]]
-    yp = _symv_padded(Ap, Ai, Ax, xp)
-    y = np.empty(x.size)
-    for k in range(2 * nb):
+    return xp
+
+
+@njit(cache=True)
+def _unpadded(xp, P, n):
+    """The inverse of :func:`_padded` (phantoms dropped)."""
+    x = np.empty(n)
+    for k in range(P.size):
         if P[k] >= 0:
-            y[P[k]] = yp[k]
-    return y
+            x[P[k]] = xp[k]
+    return x
+
+
+@njit(cache=True)
+def _block_symv(Ap, Ai, Ax, P, x):
+    return _unpadded(_symv_padded(Ap, Ai, Ax, _padded(x, P)), P, x.size)
 
 
 @njit(cache=True)
@@ -955,43 +986,25 @@ def _solve_padded(x, Lp, Li, Lx, Dinv):
 
 @njit(cache=True)
 def _solve(b, P, Lp, Li, Lx, Dinv):
-    nbi = Lp.size - 1
-    x = np.zeros(2 * nbi)
-    for k in range(2 * nbi):
-        if P[k] >= 0:
-            x[k] = b[P[k]]
+    x = _padded(b, P)
     _solve_padded(x, Lp, Li, Lx, Dinv)
-    out = np.empty(b.size)
-    for k in range(2 * nbi):
-        if P[k] >= 0:
-            out[P[k]] = x[k]
-    return out
+    return _unpadded(x, P, b.size)
 
 
 @njit(cache=True)
 def _solve_checked(b, P, Lp, Li, Lx, Dinv, Ap, Ai, Ax, shift):
     """:func:`_solve`, with ``||(G + shift I) x - b||`` and ``||b||`` (NaN if ``x`` is not
     finite)."""
-    nbi = Lp.size - 1
-    bp = np.zeros(2 * nbi)
-    for k in range(2 * nbi):
-        if P[k] >= 0:
-            bp[k] = b[P[k]]
+    bp = _padded(b, P)
     x = bp.copy()
     _solve_padded(x, Lp, Li, Lx, Dinv)
-    out = np.empty(b.size)
-    finite = True
-    for k in range(2 * nbi):
-        if P[k] >= 0:
-            out[P[k]] = x[k]
-            if not np.isfinite(x[k]):
-                finite = False
-    if not finite:
+    out = _unpadded(x, P, b.size)
+    if not np.all(np.isfinite(out)):
         return out, np.nan, np.nan
     yp = _symv_padded(Ap, Ai, Ax, x)
     rr = 0.0
     bb = 0.0
-    for k in range(2 * nbi):
+    for k in range(P.size):
         if P[k] >= 0:
             d = (yp[k] + shift * x[k]) - bp[k]
             rr += d * d

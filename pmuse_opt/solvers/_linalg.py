@@ -788,14 +788,14 @@ def superlu_pivots(G) -> np.ndarray:
 # ---------------------------------------------------------------------- the step kernel
 def jac_matvec(A, x) -> np.ndarray:
     """``A x`` for a Jacobian (dense, or CSR through the compiled kernel)."""
-    if isinstance(A, sp.csr_matrix) and A.data.dtype == np.float64 and np.shape(x) == (A.shape[1],):
+    if isinstance(A, sp.csr_matrix) and A.data.dtype == np.float64:
         return csr_matvec(A, x)
     return A @ x
 
 
 def jac_rmatvec(A, r) -> np.ndarray:
     """``A^T r`` for a Jacobian (dense, or CSR through the compiled kernel)."""
-    if isinstance(A, sp.csr_matrix) and A.data.dtype == np.float64 and np.shape(r) == (A.shape[0],):
+    if isinstance(A, sp.csr_matrix) and A.data.dtype == np.float64:
         return csr_rmatvec(A, r)
     return A.T @ r
 

@@ -279,21 +279,6 @@ def _fill(ptr, adj, perm):
     return int(_etree(M.indptr.astype(np.int64), M.indices.astype(np.int64), n)[1].sum())
 
 
-def _suitesparse_amd(ptr, adj):
-    """SuiteSparse's AMD (inside qdldl.Solver) of a graph: the reference ordering."""
-    import qdldl
-
-    n = ptr.size - 1
-    col = np.repeat(np.arange(n), np.diff(ptr))
-    keep = adj < col
-    deg = np.diff(ptr)
-    Q = sp.csc_matrix((np.r_[-np.ones(int(keep.sum())), deg + 1.0],
-                       (np.r_[adj[keep], np.arange(n)], np.r_[col[keep], np.arange(n)])),
-                      shape=(n, n))
-    Q.sort_indices()
-    return np.asarray(qdldl.Solver(Q, upper=True).factors()[2], dtype=np.int64)
-
-
 def _graph(edges, n):
     e = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
     e = e[e[:, 0] != e[:, 1]]
@@ -309,7 +294,7 @@ def test_own_amd_is_a_permutation_and_fills_like_suitesparse(kind):
     """The block graph's ordering (kernels.ldl._amd, postordered) against SuiteSparse's AMD
     through qdldl: a permutation, and at most 3 % more fill (measured +0.6 % on
     case2869pegase, +0.8 % on case9241pegase); the postorder keeps the fill."""
-    from pmuse_opt.kernels.ldl import _amd, _postordered
+    from pmuse_opt.kernels.ldl import _amd, _postordered, suitesparse_amd
 
     rng = np.random.default_rng(7)
     if kind == "grid":
@@ -343,7 +328,7 @@ def test_own_amd_is_a_permutation_and_fills_like_suitesparse(kind):
     perm = _postordered(ptr, adj, raw, n)
     assert np.array_equal(np.sort(perm), np.arange(n))
     assert _fill(ptr, adj, perm) == _fill(ptr, adj, raw)
-    ref = _fill(ptr, adj, _suitesparse_amd(ptr, adj)) if n > 1 else 0
+    ref = _fill(ptr, adj, suitesparse_amd(ptr, adj)) if n > 1 else 0
     assert _fill(ptr, adj, perm) <= 1.03 * ref + 2
 
 
