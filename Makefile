@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test bench clean
+.PHONY: demo test test-kernels bench clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -18,9 +18,21 @@ demo: $(STAMP)
 test: $(STAMP)
 	OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 $(PY) -m pytest -q
 
+# The compiled kernels' tests once more for another CPU (numba's generic x86-64 target, no
+# FMA) with bounds checking on, in a cache directory of their own: an out-of-bounds index in
+# the unsigned-index kernels fails loudly instead of corrupting memory.  CI runs it.
+KERNEL_TESTS := tests/test_model_kernels.py tests/test_quadratic.py tests/solvers/test_block_ldl.py \
+                tests/solvers/test_linalg.py tests/solvers/test_frames.py \
+                tests/scenarios/test_frame_speedpath.py tests/monitor/test_procedure_fastpath.py
+test-kernels: $(STAMP)
+	rm -rf .numba-generic
+	NUMBA_CPU_NAME=generic NUMBA_BOUNDSCHECK=1 NUMBA_CACHE_DIR=$(CURDIR)/.numba-generic \
+	OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 \
+	$(PY) -m pytest -q -p no:cacheprovider $(KERNEL_TESTS)
+
 bench: $(STAMP)
 	$(PY) -m pip install --quiet -e ".[bench]"
 	@echo "benchmarks: run e.g. $(PY) benchmarks/model_build.py"
 
 clean:
-	rm -rf $(VENV) .pytest_cache
+	rm -rf $(VENV) .pytest_cache .numba-generic

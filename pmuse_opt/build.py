@@ -214,7 +214,8 @@ def build_model(net, measurements: MeasurementSet) -> QuadraticModel:
 
     The triplets of each measurement are generated and symmetrised row by row in one
     compiled pass (:func:`pmuse_opt.kernels.model.power_triplets`); they equal those of
-    :meth:`QuadraticModel.from_triplets` on the vectorised raw triplets bit for bit.
+    :meth:`QuadraticModel.from_triplets` on the raw products of each kind within the
+    rounding of the sums of repeated pairs.
     """
     if not isinstance(net, Network):
         raise ModelError(f"`net` must be a Network (see load_case); got {type(net).__name__}")

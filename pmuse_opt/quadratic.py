@@ -262,7 +262,7 @@ class QuadraticModel:
         # store M[lo, hi] = M[hi, lo] = sum / 2 (the diagonal once).  Summing the two
         # mirrored halves separately would let rounding make M slightly non-symmetric.
         # O(nnz): a counting sort by row, a small stable sort per row (kernels.model), the
-        # sums in numpy.add.reduceat order.
+        # sums of repeated pairs in input order.
         if pairs is not None:
             pairs = _checked_pairs(pairs, n)
         r, ia, ib, v = _km.symmetrise_triplets(n, m, rows, a, b, values)

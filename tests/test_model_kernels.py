@@ -6,7 +6,9 @@ References
 * ``reference_from_triplets``: the previous, pure-numpy ``QuadraticModel.from_triplets``
   kept here (one int64 key ``(row, lo, hi)``, a stable ``argsort``, ``np.add.reduceat``,
   the twins appended and a second ``argsort``).  The kernels must give the same triplets
-  bit for bit.
+  within the rounding of the sums of repeated pairs (:func:`assert_same_triplets`: a sum
+  of ``k`` terms in any order is within ``(k - 1) eps sum |v|`` of the exact one, so two
+  orders differ by at most twice that; a single term is exact).
 * ``reference_raw_triplets``: the previous vectorised builder of the raw products of each
   kind (``_rows_coo``/``_power_triplets``/``_current_linear``/``_square_triplets``) kept
   here; with ``reference_from_triplets`` it is the previous ``build_model``.
@@ -140,11 +142,49 @@ def dense_forms(n, m, rows, a, b, vals):
     return 0.5 * (M + M.transpose(0, 2, 1))
 
 
-def assert_same_triplets(model, ref):
-    for name, got, want in zip(("rows", "ia", "ib", "vals"),
-                               (model.rows, model.ia, model.ib, model.vals), ref):
-        np.testing.assert_array_equal(got, want, err_msg=name)
-        assert got.dtype == want.dtype, name
+def _stored_keys(n, rows, a, b):
+    N1 = n + 1
+    return (np.asarray(rows, np.int64) * N1 + np.asarray(a, np.int64)) * N1 + np.asarray(b, np.int64)
+
+
+def rounding_bounds(n, rows, a, b, vals):
+    """Stored key ``(row, a, b)`` (both twins) of every pair of the raw triplets, and the
+    largest difference two summation orders can make in its stored value:
+    ``2 (k - 1) eps sum_j |v_j|`` for a pair of ``k`` raw terms (halved off the diagonal)."""
+    rows, a, b = (np.asarray(x, dtype=np.int64) for x in (rows, a, b))
+    N1 = n + 1
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    key, inv, count = np.unique((rows * N1 + lo) * N1 + hi, return_inverse=True,
+                                return_counts=True)
+    absum = np.bincount(inv.ravel(), weights=np.abs(np.asarray(vals, float)),
+                        minlength=key.size)
+    bound = 2.0 * (count - 1) * np.finfo(float).eps * absum
+    r, rem = np.divmod(key, N1 * N1)
+    klo, khi = np.divmod(rem, N1)
+    off = klo != khi
+    keys = np.r_[key, _stored_keys(n, r[off], khi[off], klo[off])]
+    bounds = np.r_[np.where(off, 0.5 * bound, bound), 0.5 * bound[off]]
+    order = np.argsort(keys)
+    return keys[order], bounds[order]
+
+
+def assert_same_triplets(model, ref, raw, n):
+    """The stored triplets of ``model`` equal those of the reference ``ref`` within the
+    rounding of the sums (:func:`rounding_bounds` of the ``raw`` triplets); an entry one of
+    them stores and the other does not is a sum that cancelled within that rounding."""
+    got = (model.rows, model.ia, model.ib, model.vals)
+    for name, g, w in zip(("rows", "ia", "ib", "vals"), got, ref):
+        assert g.dtype == w.dtype, name
+    keys, bounds = rounding_bounds(n, *raw)
+    kg, kw = _stored_keys(n, *got[:3]), _stored_keys(n, *ref[:3])
+    assert np.all(np.diff(kg) > 0), "the stored triplets are sorted by (row, a, b), unique"
+    assert np.isin(kg, keys).all() and np.isin(kw, keys).all()
+    vg, vw = np.zeros(keys.size), np.zeros(keys.size)
+    vg[np.searchsorted(keys, kg)] = got[3]
+    vw[np.searchsorted(keys, kw)] = ref[3]
+    assert np.all(np.abs(vg - vw) <= bounds), np.max(np.abs(vg - vw) - bounds)
+    exact = bounds == 0  # a single raw term: stored exactly, present in both
+    np.testing.assert_array_equal(vg[exact], vw[exact])
 
 
 # ---------------------------------------------------------------------- random triplets
@@ -172,18 +212,19 @@ def raw_triplets(draw):
 def test_from_triplets_equals_previous_numpy_implementation(trip):
     n, m, rows, a, b, vals = trip
     assert_same_triplets(QuadraticModel.from_triplets(n, m, rows, a, b, vals),
-                         reference_from_triplets(n, m, rows, a, b, vals))
+                         reference_from_triplets(n, m, rows, a, b, vals),
+                         (rows, a, b, vals), n)
     # the same triplets grouped by row take the kernel's pre-sorted path
     order = np.argsort(rows, kind="stable")
-    assert_same_triplets(
-        QuadraticModel.from_triplets(n, m, rows[order], a[order], b[order], vals[order]),
-        reference_from_triplets(n, m, rows[order], a[order], b[order], vals[order]))
+    sorted_trip = (rows[order], a[order], b[order], vals[order])
+    assert_same_triplets(QuadraticModel.from_triplets(n, m, *sorted_trip),
+                         reference_from_triplets(n, m, *sorted_trip), sorted_trip, n)
 
 
 @pytest.mark.parametrize("run", [2, 3, 7, 8, 9, 17, 128, 129, 130, 300, 1000])
-def test_long_duplicate_runs_sum_as_numpy_reduceat(run):
-    """Runs of one pair longer than 8 and 128 terms (numpy's pairwise blocks), and rows
-    longer than the insertion-sort limit (mergesort path)."""
+def test_long_duplicate_runs_sum_within_rounding(run):
+    """Runs of one pair longer than 8 and 128 terms (where numpy's reduceat switches to
+    pairwise blocks), and rows longer than the insertion-sort limit (mergesort path)."""
     rng = np.random.default_rng(run)
     n, m = 5, 3
     rows = np.r_[np.zeros(run, int), rng.integers(0, m, 2 * run)]
@@ -193,14 +234,7 @@ def test_long_duplicate_runs_sum_as_numpy_reduceat(run):
     perm = rng.permutation(rows.size)
     trip = (rows[perm], a[perm], b[perm], vals[perm])
     assert_same_triplets(QuadraticModel.from_triplets(n, m, *trip),
-                         reference_from_triplets(n, m, *trip))
-
-
-def test_pairwise_sum_matches_numpy():
-    rng = np.random.default_rng(3)
-    for size in (1, 2, 7, 8, 9, 16, 127, 128, 129, 255, 256, 257, 1031, 4099):
-        v = rng.normal(size=size) * 10.0 ** rng.integers(-8, 9, size)
-        assert km._pairwise_sum(v, 0, size) == np.add.reduce(v)
+                         reference_from_triplets(n, m, *trip), trip, n)
 
 
 def test_empty_and_cancelling_rows():
@@ -351,7 +385,7 @@ def _random_csr(rng, rows, N, density, canonical):
 def test_power_triplets_equal_previous_builder(seed, canonical):
     """Every kind on random admittance matrices (missing diagonals, stored zeros, and for
     the general path unsorted duplicated columns): the kernels' stored triplets equal the
-    previous builder + previous from_triplets bit for bit."""
+    previous builder + previous from_triplets within the rounding of the sums."""
     rng = np.random.default_rng(seed)
     N, L = 12, 15
     Ybus = _random_csr(rng, N, N, 0.25, canonical)
@@ -367,8 +401,8 @@ def test_power_triplets_equal_previous_builder(seed, canonical):
     got = km.power_triplets(N, code, pos, side, *mats, bfrom, bto, canonical=canonical)
     raw = reference_raw_triplets(N, code, pos, side, Ybus, Yf, Yt, bfrom, bto)
     want = reference_from_triplets(2 * N, m, *raw)
-    for name, g, w in zip(("rows", "ia", "ib", "vals"), got, want):
-        np.testing.assert_array_equal(g, w, err_msg=name)
+    stored = QuadraticModel(n=2 * N, m=m, rows=got[0], ia=got[1], ib=got[2], vals=got[3])
+    assert_same_triplets(stored, want, raw, 2 * N)
     if not canonical:  # the direct path needs canonical matrices: same values within rounding
         Yc = [Y.copy() for Y in (Ybus, Yf, Yt)]
         for Y in Yc:
@@ -407,21 +441,21 @@ def _reference_model(net, ms):
     side = (ms.side == "to").astype(int)
     raw = reference_raw_triplets(net.n_bus, code, pos, side, net.Ybus, net.Yf, net.Yt,
                                  net.branch_from, net.branch_to)
-    return reference_from_triplets(2 * net.n_bus, len(ms), *raw)
+    return reference_from_triplets(2 * net.n_bus, len(ms), *raw), raw, 2 * net.n_bus
 
 
 @pytest.mark.parametrize("name", ["case14", "case118"])
-def test_build_model_equals_previous_build_bit_for_bit(name):
+def test_build_model_equals_previous_build_within_rounding(name):
     net, V = _case(name)
     ms = _every_kind(net)
-    assert_same_triplets(po.build_model(net, ms), _reference_model(net, ms))
+    assert_same_triplets(po.build_model(net, ms), *_reference_model(net, ms))
     scada = po.synthesize(net, V, "scada", pmu=[int(net.bus_ids[3])], sigma=0.01, rng=1)
-    assert_same_triplets(po.build_model(net, scada), _reference_model(net, scada))
+    assert_same_triplets(po.build_model(net, scada), *_reference_model(net, scada))
 
 
 def test_build_model_with_unsorted_admittance_rows_takes_the_general_path():
     """Ybus/Yf/Yt with the columns of every row stored in reverse order (not canonical):
-    the general per-row path, still bit for bit the previous build (same storage order)."""
+    the general per-row path, still the previous build within rounding (same storage order)."""
     net, V = _case("case14")
 
     def reversed_rows(Y):
@@ -435,7 +469,7 @@ def test_build_model_with_unsorted_admittance_rows_takes_the_general_path():
     odd = dataclasses.replace(net, Ybus=reversed_rows(net.Ybus), Yf=reversed_rows(net.Yf),
                               Yt=reversed_rows(net.Yt))
     ms = _every_kind(net)
-    assert_same_triplets(po.build_model(odd, ms), _reference_model(odd, ms))
+    assert_same_triplets(po.build_model(odd, ms), *_reference_model(odd, ms))
     z = np.r_[V.real, V.imag, 1.0]
     np.testing.assert_allclose(po.build_model(odd, ms).evaluate(z),
                                po.build_model(net, ms).evaluate(z), rtol=1e-13, atol=1e-13)

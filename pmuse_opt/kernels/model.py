@@ -7,10 +7,9 @@ sorted by ``(row, a, b)``.  Everything here is O(nnz) (plus small per-row sorts)
   the stored form: a stable counting sort by row, a stable sort of each row by the
   unordered pair ``(lo, hi) = (min(a, b), max(a, b))``, duplicates summed, zero sums
   dropped, and ``M[lo, hi] = M[hi, lo] = s / 2`` (the diagonal ``M[a, a] = s``) written
-  in ``(row, a, b)`` order.  The sum of a run ``v_0, ..., v_{k-1}`` is computed as
-  ``numpy.add.reduceat`` does, ``v_0 + pairwise(v_1, ..., v_{k-1})`` (numpy's pairwise
-  summation: blocks of 8 partial sums below 128 terms, halving above), so the values
-  equal those of a global ``argsort`` + ``reduceat`` bit for bit.
+  in ``(row, a, b)`` order.  The run ``v_0, ..., v_{k-1}`` of one pair is summed in input
+  order, so a value is within ``(k - 1) eps sum_j |v_j|`` of the exact sum (runs are short:
+  at most a few terms per pair for a network).
 * :func:`power_triplets` -- the same stored triplets for the power-system measurement
   kinds, generated row by row from the admittance matrices (no raw triplet arrays).
 * :func:`model_pattern` -- the upper entries of each row (for ``h``), the slots (runs
@@ -74,78 +73,6 @@ def _ro_c128(x):
 
 
 # ---------------------------------------------------------------------- helpers
-@njit(cache=True)
-def _block_sum(v, lo, n):
-    """numpy's pairwise summation of ``v[lo:lo + n]`` for ``n <= 128`` (one block)."""
-    if n < 8:
-        res = -0.0
-        for i in range(n):
-            res += v[lo + i]
-        return res
-    r0, r1, r2, r3 = v[lo], v[lo + 1], v[lo + 2], v[lo + 3]
-    r4, r5, r6, r7 = v[lo + 4], v[lo + 5], v[lo + 6], v[lo + 7]
-    i = 8
-    stop = n - n % 8
-    while i < stop:
-        p = lo + i
-        r0 += v[p]
-        r1 += v[p + 1]
-        r2 += v[p + 2]
-        r3 += v[p + 3]
-        r4 += v[p + 4]
-        r5 += v[p + 5]
-        r6 += v[p + 6]
-        r7 += v[p + 7]
-        i += 8
-    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
-    while i < n:
-        res += v[lo + i]
-        i += 1
-    return res
-
-
-@njit(cache=True)
-def _pairwise_sum(v, lo, n):
-    """numpy's pairwise summation of ``v[lo:lo + n]`` (``pairwise_sum_DOUBLE``).
-
-    Above 128 terms the sum is ``pairwise(first n2) + pairwise(rest)`` with ``n2`` half
-    of ``n`` rounded down to a multiple of 8; the recursion runs on an explicit stack
-    (numba's on-disk cache does not support recursive kernels called from others).
-    """
-    if n <= 128:
-        return _block_sum(v, lo, n)
-    s_lo = np.empty(64, dtype=np.int64)
-    s_n = np.empty(64, dtype=np.int64)
-    s_phase = np.zeros(64, dtype=np.int64)
-    s_left = np.empty(64, dtype=np.float64)
-    top = 0
-    s_lo[0], s_n[0] = lo, n
-    ret = 0.0
-    while True:
-        k = s_n[top]
-        if k <= 128:  # a leaf block: its sum goes to the parent
-            ret = _block_sum(v, s_lo[top], k)
-            top -= 1
-            continue
-        n2 = k // 2
-        n2 -= n2 % 8
-        ph = s_phase[top]
-        if ph == 0:  # left half first
-            s_phase[top] = 1
-            top += 1
-            s_lo[top], s_n[top], s_phase[top] = s_lo[top - 1], n2, 0
-        elif ph == 1:  # left half done (ret): the right half
-            s_left[top] = ret
-            s_phase[top] = 2
-            top += 1
-            s_lo[top], s_n[top], s_phase[top] = s_lo[top - 1] + n2, k - n2, 0
-        else:  # both halves done
-            ret = s_left[top] + ret
-            if top == 0:
-                return ret
-            top -= 1
-
-
 @njit(cache=True)
 def _sort_segment(keys, idx, s, e, kbuf, ibuf):
     """Stable sort of ``keys[s:e]`` (ascending) carrying ``idx[s:e]``, in place.
@@ -219,7 +146,7 @@ def _workspace(width):
     w = max(width, 1)
     return (np.empty(w, dtype=np.int64), np.empty(w, dtype=np.int64),
             np.empty(2 * w, dtype=np.int64), np.empty(2 * w, dtype=np.int64),
-            np.empty(w, dtype=np.float64), np.empty(2 * w, dtype=np.int64),
+            np.empty(2 * w, dtype=np.int64),
             np.empty(2 * w, dtype=np.int64), np.empty(2 * w, dtype=np.float64))
 
 
@@ -228,11 +155,11 @@ def _emit_row(r, cnt, ra, rb, rv, N1, ws, out_r, out_a, out_b, out_v, p):
     """Symmetrise the ``cnt`` raw triplets ``(ra, rb, rv)`` of row ``r`` (input order).
 
     A stable sort by the pair key ``lo (n+1) + hi`` groups equal pairs in input order;
-    each run is summed as ``numpy.add.reduceat`` does (``v_0 + pairwise(v_1, ...)``);
+    each run is summed in input order;
     the nonzero sums and their twins are sorted by ``a (n+1) + b``.  Writes them from
     position ``p`` and returns the position after them.
     """
-    keys, idx, kbuf, ibuf, vbuf, skey, spos, sval = ws
+    keys, idx, kbuf, ibuf, skey, spos, sval = ws
     for q in range(cnt):
         x, y = ra[q], rb[q]
         keys[q] = x * N1 + y if x <= y else y * N1 + x
@@ -246,16 +173,8 @@ def _emit_row(r, cnt, ra, rb, rv, N1, ws, out_r, out_a, out_b, out_v, p):
         while j < cnt and keys[j] == key:
             j += 1
         total = rv[idx[i]]
-        if j - i > 1:
-            if j - i <= 8:  # pairwise summation of fewer than 8 terms: in order from -0.0
-                acc = -0.0
-                for t in range(i + 1, j):
-                    acc += rv[idx[t]]
-            else:
-                for t in range(i + 1, j):
-                    vbuf[t - i - 1] = rv[idx[t]]
-                acc = _pairwise_sum(vbuf, 0, j - i - 1)
-            total = total + acc
+        for t in range(i + 1, j):  # in input order (the stable sort keeps it)
+            total += rv[idx[t]]
         if total != 0.0:
             lo, hi = key // N1, key % N1
             if lo == hi:
@@ -583,7 +502,7 @@ def _power_direct(N, code, pos, side, y_ptr, y_col, y_val, f_ptr, f_col, f_val,
                     p = _put_u(out_r, out_a, out_b, out_v, p, i, hom, li[t], 0.5 * cc[t])
         elif c == IM2:
             # |I|^2 = (c1^T z)^2 + (c2^T z)^2: the pair {u, t} sums the products
-            # re(u,t), re(t,u), im(u,t), im(t,u) in that order (numpy.add.reduceat)
+            # re(u,t), re(t,u), im(u,t), im(t,u) in that order
             for u in range(nl):
                 for t in range(nl):
                     pr = c1[u] * c1[t]
@@ -704,11 +623,12 @@ def power_triplets(N, code, pos, side, ybus, yf, yt, bfrom, bto, *, canonical=Tr
     The result equals :func:`symmetrise_triplets` of the raw products in the order of the
     vectorised builder (per row: ``x_k (g_j x_j)`` for all ``j``, then ``x_k (-b_j y_j)``,
     ``y_k (b_j x_j)``, ``y_k (g_j y_j)``; for ``|I|^2`` every product of the terms of
-    ``I_re``, then of ``I_im``), bit for bit.  With ``canonical`` CSR matrices (sorted
+    ``I_re``, then of ``I_im``) within the rounding of the sums of repeated pairs.  With
+    ``canonical`` CSR matrices (sorted
     columns, no duplicates) the entries are written directly in order: every kind is a
     sum of outer products over ``l = (x_j..., y_j...)``, whose only repeated pairs are
     known (``{x_k, y_k}`` in P and Q, ``{u, t}`` and ``{t, u}`` in ``|I|^2``) and summed
-    in the order of ``numpy.add.reduceat``; otherwise the raw products of each row are
+    in input order; otherwise the raw products of each row are
     generated and symmetrised by the general per-row sort.  Returns ``None`` if an index
     is out of range or a product is not finite (the caller reports it).
     """

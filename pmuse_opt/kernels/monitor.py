@@ -14,8 +14,8 @@ samples.  At that size a KD-tree costs more to build and traverse than comparing
   :func:`pmuse_opt.monitor.embedding.nearest_outside_window`;
 * :func:`track_distances` -- ``||X_{i+k} - X_{j+k}||`` for the pairs and ``k = 0..horizon``
   (Rosenstein's divergence curve before its logarithm and mean), each squared norm summed
-  in order, as ``numpy.sum(..., axis=1)`` does for rows of fewer than 8 entries, so the
-  distances equal numpy's bit for bit at the embedding dimensions of the monitor.
+  in order (the compiled code may contract products and sums differently from numpy, so
+  the distances agree with numpy's to a few units in the last place, not bit for bit).
 
 Values float64, indices int64 (one compiled signature per kernel).
 """

@@ -92,4 +92,5 @@ def test_kernels_equal_the_library_pieces():
         d = track_distances(points, i, j[i], 20)
         for k in (0, 7, 20):
             ref = np.sqrt(np.sum((points[i + k] - points[j[i] + k]) ** 2, axis=1))
-            np.testing.assert_array_equal(d[k], ref)
+            # summed in order by a compiled loop, numpy's own order: a few ulps apart
+            np.testing.assert_allclose(d[k], ref, rtol=8 * np.finfo(float).eps, atol=0)

@@ -3,7 +3,9 @@
 Reference: the same estimator classes with ``fast_frames=False`` (``pmuse_opt.solve`` at
 every frame), fed frame by frame from the fast run's previous estimate, so each frame is
 compared from the same start (a chained comparison would also compare rounding-level
-stopping decisions of earlier frames).
+stopping decisions of earlier frames).  The two paths round differently (the frame loop
+is compiled for the host CPU), so a stopping test decided a rounding apart may take one
+more step: iterations are compared within one, states to 1e-10.
 """
 
 import numpy as np
@@ -49,7 +51,7 @@ def test_frames_equal_the_solve_path(streams, method):
                 continue
             ref.previous = run.states[name][k - 1]
             out = ref.update(frame)
-            assert out.iterations == run.iterations[name][k], (name, k)
+            assert abs(out.iterations - run.iterations[name][k]) <= 1, (name, k)
             assert out.success and not run.failures[name][k]
             np.testing.assert_allclose(run.states[name][k], out.state, rtol=0, atol=1e-10,
                                        err_msg=f"{name}, frame {k}")

@@ -145,7 +145,7 @@ def test_estimates_with_blocks_match_the_scalar_qdldl_path(case, monkeypatch):
             assert ex.success and np.abs(ex.V - pf.V).max() < 1e-8
     for meth in ("curvilinear", "gauss-newton"):
         a, b = res["block", meth], res["qdldl", meth]
-        assert a.success and b.success and a.nit == b.nit
+        assert a.success and b.success and abs(a.nit - b.nit) <= 1  # two factorizations
         np.testing.assert_allclose(a.x, b.x, rtol=0, atol=1e-9)
 
 

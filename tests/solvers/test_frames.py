@@ -3,6 +3,12 @@
 The reference is :func:`pmuse_opt.solve` itself (the methods' own modules), called from the
 same start with the same targets and weights; the compiled pieces are compared with the
 functions of :mod:`pmuse_opt.solvers._core` and :mod:`pmuse_opt.solvers.curvilinear`.
+
+The compiled frame loop and the Python methods round differently (numba compiles for the
+host CPU: FMA contraction, vector width), so the comparisons are of what is well
+conditioned: the end state and cost to a stated tolerance, the verdict (success), the
+iteration count within one (a stopping test decided a rounding apart can take one more
+step), the best step length by the quartic's value, the cubic's roots to their condition.
 """
 
 import numpy as np
@@ -40,7 +46,7 @@ def _compare(fs, model, x0, frames, method, max_iter=300, fixed=(), atol=1e-10,
                        fixed=fixed)
         got = fs.solve(x, b, w)
         assert got.dense is expect_dense
-        assert (got.status, got.success, got.nit) == (ref.status, ref.success, ref.nit)
+        assert got.success == ref.success and abs(got.nit - ref.nit) <= 1
         np.testing.assert_allclose(got.x, ref.x, rtol=0, atol=atol)
         np.testing.assert_allclose(got.cost, ref.cost, rtol=1e-12)
         x = got.x
@@ -71,7 +77,7 @@ def test_fixed_coordinates_and_options():
     b = ms.value + 0.01
     ref = po.solve(model.with_target(b), x0, weights=w, correction=False)
     got = fs.solve(x0, b, w)
-    assert (got.nit, got.status) == (ref.nit, ref.status)
+    assert got.success and ref.success and abs(got.nit - ref.nit) <= 1
     np.testing.assert_allclose(got.x, ref.x, rtol=0, atol=1e-10)
 
 
@@ -149,28 +155,54 @@ def test_inputs_are_validated():
         fs.solve(x0, ms.value, w, tol=-1.0)
 
 
+def _quartic(e0, e1, e2, t):
+    """``||e0 - t e1 - t^2 e2||^2`` and the rounding bound of any evaluation of it from the
+    dot products (``4 n eps`` times the same polynomial in the norms)."""
+    r = e0 - t * e1 - t * t * e2
+    n0, n1, n2 = (np.linalg.norm(e) for e in (e0, e1, e2))
+    scale = (n0 + t * n1 + t * t * n2) ** 2
+    return float(r @ r), 4 * e0.size * np.finfo(float).eps * scale
+
+
 def test_compiled_pieces_equal_the_reference_functions():
     rng = np.random.default_rng(0)
-    # contraction of the last four step norms (_core.contraction)
+    eps = np.finfo(float).eps
+    # contraction of the last four step norms (_core.contraction): a ratio of a few
+    # norms, within a few ulps
     for _ in range(300):
         k = int(rng.integers(1, 7))
         s = np.abs(rng.standard_normal(k)) * 10.0 ** rng.integers(-6, 1, k)
         if rng.random() < 0.2:
             s[rng.integers(0, k)] = 0.0
         last = np.r_[np.zeros(4), s][-4:]
-        assert kf.contraction(*last, s.size) == contraction(s)
-    # the exact step length and the cubic's real roots (curvilinear)
+        np.testing.assert_allclose(kf.contraction(*last, s.size), contraction(s),
+                                   rtol=16 * eps, atol=0)
+    # the exact step length (curvilinear): the minimiser of a flat quartic is ill
+    # conditioned, its value is not -- both lengths must reach the minimum value within
+    # the quartic's rounding, and report it
     roots = np.empty(3)
     for _ in range(200):
         e0, e1, e2 = rng.standard_normal((3, 9)) * rng.choice([1e-8, 1.0, 1e3], 3)[:, None]
         t, v = kf.best_step(e0, e1, e2, 2.0, roots)
         t_ref, v_ref = best_step_length(e0, e1, e2, 2.0)
-        np.testing.assert_allclose([t, v], [t_ref, v_ref], rtol=1e-12, atol=1e-300)
+        assert 0.0 <= t <= 2.0
+        f, df = _quartic(e0, e1, e2, t)
+        f_ref, df_ref = _quartic(e0, e1, e2, t_ref)
+        tol = df + df_ref
+        assert abs(f - f_ref) <= tol, (t, t_ref, f, f_ref)
+        assert abs(v * v - f) <= tol and abs(v_ref * v_ref - f_ref) <= tol
+    # the cubic's real roots: each within its condition number times the rounding of
+    # the polynomial, |p(r)| <= k eps sum |c_j r^j|, divided by |p'(r)|
+    for _ in range(200):
         a, b, c, d = rng.standard_normal(4) * rng.choice([0.0, 1e-20, 1.0], 4)
         n_r = kf._cubic_roots(a, b, c, d, roots)
-        ref = _real_cubic_roots(a, b, c, d)
+        ref = np.sort(_real_cubic_roots(a, b, c, d))
         assert n_r == len(ref)
-        np.testing.assert_allclose(roots[:n_r], ref, rtol=1e-12, atol=1e-300)
+        got = np.sort(roots[:n_r])
+        for g, r in zip(got, ref):
+            size = abs(a) * abs(r) ** 3 + abs(b) * r * r + abs(c) * abs(r) + abs(d)
+            slope = abs(3 * a * r * r + 2 * b * r + c)
+            assert g == r or abs(g - r) <= 64 * eps * (size / slope + abs(r)), (a, b, c, d)
 
 
 def test_pattern_reproduces_the_model():
