@@ -24,6 +24,23 @@ is a matching) and also uses equations jointly.  The MILP, with ``w_{z,k} in {0,
 .. math::  \sum_{j \in N[k]} x_j + \sum_{z:\, k \in N[z]} w_{z,k} \ge 1 \;\forall k, \qquad
            \sum_{k \in N[z]} w_{z,k} \le 1 \;\forall z.
 
+With a ``budget`` not every bus can be observed, and a zero-injection equation determines
+a bus only if every other bus of its neighbourhood is determined as well (otherwise it
+ties the bus to an undetermined one).  The programme then maximises ``sum_k y_k`` over
+``y_k in {0, 1}`` ("bus ``k`` is observed") with
+
+.. math::  y_k \le \sum_{j \in N[k]} x_j + \sum_{z:\, k \in N[z]} w_{z,k}, \qquad
+           \sum_{k \in N[z]} w_{z,k} \le y_j \;\forall z,\ j \in N[z],
+
+so the equations used are square on the buses they determine, over buses all observed
+(the first programme is the case ``y = 1``).  The buses reported as observed are not read
+off ``y`` but recomputed from the PMUs found (:func:`observed_buses`): the buses at or
+next to a PMU and the structurally determined unknowns of the zero-injection equations
+(Dulmage-Mendelsohn: with a maximum matching of equations to unknowns, an unknown is
+undetermined iff an alternating path leads to it from an unmatched unknown), which is
+what :func:`~pmuse_opt.observability.check_observability` finds with those PMUs and
+``p_inj = q_inj = 0`` at the zero-injection buses (``tests/test_placement.py``).
+
 It is solved by HiGHS through :func:`scipy.optimize.milp`.  Which buses count as zero
 injection: ``zero_injection=True`` takes every bus without load (PD = QD = 0) and without
 an in-service generator; a bus shunt is part of ``Ybus``, so such a bus has zero injection
@@ -34,15 +51,17 @@ convention of many papers).  ``tests/test_placement.py`` asserts which gives whi
 from __future__ import annotations
 
 from dataclasses import dataclass
+from numbers import Integral, Real
 
 import numpy as np
 import scipy.sparse as sp
 from scipy.optimize import Bounds, LinearConstraint, milp
+from scipy.sparse.csgraph import maximum_bipartite_matching
 
 from .errors import ObservabilityError
 from .measurements import MeasurementSet
 
-__all__ = ["Placement", "place_pmus", "zero_injection_buses"]
+__all__ = ["Placement", "place_pmus", "observed_buses", "zero_injection_buses"]
 
 
 @dataclass(frozen=True)
@@ -59,7 +78,8 @@ class Placement:
     zero_injection : ndarray of int
         Zero-injection buses the programme used.
     observed : ndarray of int
-        Buses observed by the placement (all buses unless ``budget`` binds).
+        Buses observed by the placement (all buses unless ``budget`` binds):
+        :func:`observed_buses` of ``buses`` with ``zero_injection``.
     optimal : bool
         HiGHS proved optimality.
     message : str
@@ -113,6 +133,23 @@ def _closed_neighbourhood(net) -> sp.csr_matrix:
     return A.tocsr()
 
 
+def _bus_ids(net, values, name: str, what: str) -> np.ndarray:
+    """Sorted unique external bus ids from a sequence of integers (not bools, not strings)."""
+    if isinstance(values, (str, bytes)) or not np.iterable(values):
+        raise ObservabilityError(f"`{name}` must be a sequence of bus ids; got {values!r}")
+    items = list(values.tolist() if isinstance(values, np.ndarray) else values)
+    for v in items:
+        if isinstance(v, (bool, np.bool_)) or not isinstance(v, Integral):
+            raise ObservabilityError(f"`{name}` must hold integer bus ids; got {v!r} in "
+                                     f"{values!r}")
+    ids = np.unique(np.asarray([int(v) for v in items], dtype=np.int64))
+    try:
+        net.bus_positions(ids, what=what)
+    except ValueError as exc:
+        raise ObservabilityError(str(exc)) from None
+    return ids
+
+
 def _existing_buses(net, existing) -> np.ndarray:
     if existing is None:
         return np.zeros(0, dtype=np.int64)
@@ -120,17 +157,116 @@ def _existing_buses(net, existing) -> np.ndarray:
         k = existing.kind
         re, im = set(existing.bus[k == "v_re"].tolist()), set(existing.bus[k == "v_im"].tolist())
         ids = np.array(sorted(re & im), dtype=np.int64)
-    else:
         try:
-            ids = np.unique(np.asarray(list(existing), dtype=np.int64))
-        except (TypeError, ValueError):
-            raise ObservabilityError(f"`existing` must be bus ids or a MeasurementSet; got "
-                                     f"{existing!r}") from None
-    try:
-        net.bus_positions(ids, what="existing PMU bus")
-    except ValueError as exc:
-        raise ObservabilityError(str(exc)) from None
-    return ids
+            net.bus_positions(ids, what="existing PMU bus")
+        except ValueError as exc:
+            raise ObservabilityError(str(exc)) from None
+        return ids
+    if isinstance(existing, (str, bytes)) or not np.iterable(existing):
+        raise ObservabilityError(f"`existing` must be bus ids or a MeasurementSet; got "
+                                 f"{existing!r}")
+    return _bus_ids(net, existing, "existing", "existing PMU bus")
+
+
+def _zero_injection(net, zero_injection) -> np.ndarray:
+    if zero_injection is True:
+        return zero_injection_buses(net)
+    if zero_injection is False or zero_injection is None:
+        return np.zeros(0, dtype=np.int64)
+    if isinstance(zero_injection, str):
+        if zero_injection != "no-shunt":
+            raise ObservabilityError(f"`zero_injection` must be True, False, 'no-shunt' or bus "
+                                     f"ids; got {zero_injection!r}")
+        return zero_injection_buses(net, shunts_count=False)
+    if not np.iterable(zero_injection) or isinstance(zero_injection, bytes):
+        raise ObservabilityError(f"`zero_injection` must be True, False, 'no-shunt' or bus "
+                                 f"ids; got {zero_injection!r}")
+    return _bus_ids(net, zero_injection, "zero_injection", "zero-injection bus")
+
+
+def _determined(net, pmu_pos: np.ndarray, zi_pos: np.ndarray) -> np.ndarray:
+    r"""Mask of the buses determined by PMUs at ``pmu_pos`` and the ZI equations ``zi_pos``.
+
+    Covered: ``(A x)_k > 0``.  The uncovered buses ``U`` enter the equations
+    ``sum_{j in N[z] cap U} Y_zj V_j = (known)`` of the zero-injection buses ``z``.  For
+    generic admittances an unknown is determined iff it lies outside the under-determined
+    block of the Dulmage-Mendelsohn decomposition of that pattern: with a maximum matching
+    (Hopcroft-Karp), the unknowns reachable from an unmatched unknown by an alternating
+    path (unknown -> equation by any edge, equation -> unknown by its matched edge) are not
+    determined, all others are (the rows of the square and over-determined blocks involve
+    only their own unknowns and match them, a square nonsingular subsystem).
+    """
+    N = net.n_bus
+    A = _closed_neighbourhood(net)
+    x = np.zeros(N)
+    x[pmu_pos] = 1.0
+    covered = (A @ x) > 0
+    U = np.flatnonzero(~covered)
+    if U.size == 0 or zi_pos.size == 0:
+        return covered
+    E = A[zi_pos][:, U].tocsr()          # equations x unknowns
+    E.eliminate_zeros()
+    match_col = maximum_bipartite_matching(E, perm_type="row")   # row of each unknown
+    Ec = E.tocsc()
+    under = match_col < 0
+    stack = list(np.flatnonzero(under))
+    seen_row = np.zeros(E.shape[0], dtype=bool)
+    row_match = np.full(E.shape[0], -1, dtype=np.int64)
+    row_match[match_col[match_col >= 0]] = np.flatnonzero(match_col >= 0)
+    while stack:
+        c = stack.pop()
+        for r in Ec.indices[Ec.indptr[c]: Ec.indptr[c + 1]]:
+            if seen_row[r]:
+                continue
+            seen_row[r] = True
+            c2 = row_match[r]        # >= 0: else the matching would not be maximum
+            if c2 >= 0 and not under[c2]:
+                under[c2] = True
+                stack.append(c2)
+    out = covered.copy()
+    out[U[~under]] = True
+    return out
+
+
+def observed_buses(net, pmus, *, zero_injection=()) -> np.ndarray:
+    """External ids of the buses that PMUs at ``pmus`` and zero injections determine.
+
+    A bus is observed if a PMU is at it or at a neighbour (in-service branch), or if the
+    equations ``sum_{j in N[z]} Y_zj V_j = 0`` of the zero-injection buses determine it
+    structurally: for generic admittances, iff it lies outside the under-determined block
+    of the Dulmage-Mendelsohn decomposition of their pattern over the buses no PMU covers
+    (the unknowns an alternating path of a maximum matching reaches from an unmatched
+    unknown).  This is the
+    set that :func:`pmuse_opt.observability.check_observability` finds observable for the
+    PMU phasors of ``pmus`` plus ``p_inj = q_inj = 0`` at the zero-injection buses, and the
+    set :attr:`Placement.observed` reports.
+
+    Parameters
+    ----------
+    net : Network
+    pmus : sequence of int
+        External ids of the PMU buses.
+    zero_injection : bool, "no-shunt" or sequence of int
+        As in :func:`place_pmus` (default: none).
+
+    Returns
+    -------
+    ndarray of int
+        Sorted external ids.
+    """
+    _check_net(net)
+    ids = _bus_ids(net, pmus, "pmus", "PMU bus")
+    zi = _zero_injection(net, zero_injection)
+    mask = _determined(net, net.bus_positions(ids).astype(np.int64),
+                       net.bus_positions(zi).astype(np.int64))
+    return np.sort(net.bus_ids[mask])
+
+
+def _check_net(net) -> None:
+    for attr in ("bus_ids", "branch_from", "branch_to", "branch_in_service", "bus_positions"):
+        if not hasattr(net, attr):
+            raise ObservabilityError(f"`net` must be a Network (pmuse_opt.load_case); got "
+                                     f"{type(net).__name__}")
 
 
 def place_pmus(net, *, zero_injection=True, existing=None, budget: int | None = None,
@@ -147,38 +283,39 @@ def place_pmus(net, *, zero_injection=True, existing=None, budget: int | None = 
         PMUs already installed (for a MeasurementSet: the buses with both ``v_re`` and
         ``v_im``); they are kept and counted.
     budget : int, optional
-        At most this many *new* PMUs: then the programme maximises the number of observed
-        buses (ties broken by fewer PMUs).
+        At most this many *new* PMUs (a non-negative integer; ``0`` evaluates ``existing``
+        alone): then the programme maximises the number of observed buses (ties broken by
+        fewer PMUs), with a zero-injection equation used only where its whole neighbourhood
+        is observed (module docstring).
     time_limit : float
-        HiGHS time limit in seconds.
+        HiGHS time limit in seconds (positive).
 
     Returns
     -------
     Placement
+        ``observed`` is :func:`observed_buses` of the PMUs found, not the programme's ``y``.
+
+    Raises
+    ------
+    ObservabilityError
+        For a ``net`` that is not a Network, an unknown or non-integer bus id, a ``budget``
+        that is negative, not an integer or a bool, a non-positive ``time_limit``, or when
+        HiGHS finds no placement.
     """
-    if not hasattr(net, "bus_ids") or not hasattr(net, "branch_from"):
-        raise ObservabilityError(f"`net` must be a Network; got {type(net).__name__}")
+    _check_net(net)
     N = net.n_bus
-    if zero_injection is True:
-        zi = zero_injection_buses(net)
-    elif zero_injection is False or zero_injection is None:
-        zi = np.zeros(0, dtype=np.int64)
-    elif isinstance(zero_injection, str):
-        if zero_injection != "no-shunt":
-            raise ObservabilityError(f"`zero_injection` must be True, False, 'no-shunt' or bus "
-                                     f"ids; got {zero_injection!r}")
-        zi = zero_injection_buses(net, shunts_count=False)
-    else:
-        zi = np.unique(np.asarray(list(zero_injection), dtype=np.int64))
-        try:
-            net.bus_positions(zi, what="zero-injection bus")
-        except ValueError as exc:
-            raise ObservabilityError(str(exc)) from None
-    if budget is not None and (isinstance(budget, bool) or int(budget) != budget or budget < 0):
-        raise ObservabilityError(f"`budget` must be a non-negative integer; got {budget!r}")
+    zi = _zero_injection(net, zero_injection)
+    if budget is not None and (isinstance(budget, (bool, np.bool_))
+                               or not isinstance(budget, Integral) or budget < 0):
+        raise ObservabilityError(f"`budget` must be a non-negative integer (or None); got "
+                                 f"{budget!r}")
+    if isinstance(time_limit, (bool, np.bool_)) or not isinstance(time_limit, Real) \
+            or not time_limit > 0 or np.isnan(time_limit):
+        raise ObservabilityError(f"`time_limit` must be a positive number of seconds; got "
+                                 f"{time_limit!r}")
     ex = _existing_buses(net, existing)
     A = _closed_neighbourhood(net)
-    zpos = net.bus_positions(zi) if zi.size else np.zeros(0, dtype=np.int64)
+    zpos = net.bus_positions(zi).astype(np.int64) if zi.size else np.zeros(0, dtype=np.int64)
     # w variables: one per (z, k in N[z])
     Az = A[zpos].tocoo() if zpos.size else sp.coo_matrix((0, N))
     w_z, w_k = Az.row, Az.col
@@ -188,7 +325,8 @@ def place_pmus(net, *, zero_injection=True, existing=None, budget: int | None = 
     once = sp.hstack([sp.csr_matrix((zpos.size, nx)),
                       sp.coo_matrix((np.ones(nw), (w_z, np.arange(nw))), shape=(zpos.size, nw))])
     lb = np.zeros(nx + nw)
-    lb[net.bus_positions(ex)] = 1.0 if ex.size else 0.0
+    if ex.size:
+        lb[net.bus_positions(ex)] = 1.0
     ub = np.ones(nx + nw)
     cons = []
     if budget is None:
@@ -203,8 +341,16 @@ def place_pmus(net, *, zero_injection=True, existing=None, budget: int | None = 
         c = np.r_[np.full(nx, 1.0 / (N + 1)), np.zeros(nw), -np.ones(ny)]
         lb, ub = np.r_[lb, np.zeros(ny)], np.r_[ub, np.ones(ny)]
         budget_row = sp.csr_matrix(np.r_[np.ones(nx), np.zeros(nw + ny)][None, :])
-        cons.append(LinearConstraint(budget_row, ub=float(budget + ex.size)))
+        cons.append(LinearConstraint(budget_row, ub=float(min(int(budget) + ex.size, N))))
         once = sp.hstack([once, sp.csr_matrix((zpos.size, ny))])
+        if nw:
+            # equation z is used (sum_k w_zk = 1) only if every j in N[z] is observed:
+            # one row per pair (z, j), sum_k w_zk - y_j <= 0
+            z_of_pair, j_of_pair = w_z, w_k
+            used = once.tocsr()[z_of_pair]
+            pick_y = sp.coo_matrix((-np.ones(nw), (np.arange(nw), nx + nw + j_of_pair)),
+                                   shape=(nw, nx + nw + ny))
+            cons.append(LinearConstraint((used + pick_y).tocsr(), ub=0.0))
     if zpos.size:
         cons.append(LinearConstraint(once, ub=1.0))
     res = milp(c, constraints=cons, integrality=np.ones(c.size), bounds=Bounds(lb, ub),
@@ -213,10 +359,7 @@ def place_pmus(net, *, zero_injection=True, existing=None, budget: int | None = 
         raise ObservabilityError(f"HiGHS found no PMU placement for {net.name}: {res.message}")
     xs = np.round(res.x[:nx]).astype(bool)
     buses = np.sort(net.bus_ids[xs])
-    if ny:
-        observed = np.sort(net.bus_ids[np.round(res.x[nx + nw:]).astype(bool)])
-    else:
-        observed = np.sort(net.bus_ids.copy())
+    observed = np.sort(net.bus_ids[_determined(net, np.flatnonzero(xs), zpos)])
     return Placement(buses=buses, new=np.setdiff1d(buses, ex), existing=ex,
                      zero_injection=zi, observed=observed, optimal=res.status == 0,
                      message=str(res.message), case=net.name, n_bus=N)

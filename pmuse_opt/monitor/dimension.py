@@ -27,9 +27,27 @@ from scipy.spatial import cKDTree
 
 from pmuse_opt.errors import MonitorError
 
-from .embedding import _as_series, _positive_int, autocorrelation_time, delay_embed
+from .embedding import (
+    _as_series,
+    _embedded_length,
+    _numeric_array,
+    _pair,
+    _positive_int,
+    _real,
+    autocorrelation_time,
+    delay_embed,
+)
 
 __all__ = ["correlation_sum", "correlation_dimension", "DimensionResult", "most_linear_window"]
+
+
+def _radii(radii) -> np.ndarray:
+    """``radii`` as a 1-D float array of positive finite numbers (MonitorError naming it)."""
+    arr = np.atleast_1d(_numeric_array(radii, "radii")).astype(np.float64)
+    if arr.ndim != 1 or not np.all(np.isfinite(arr)) or np.any(arr <= 0):
+        raise MonitorError(f"`radii` must be a 1-D array of positive finite numbers; got "
+                           f"{np.asarray(radii)!r}")
+    return arr
 
 
 def _default_theiler(x: np.ndarray, dim: int, lag: int) -> int:
@@ -87,9 +105,12 @@ def correlation_sum(x, radii, *, dim: int, lag: int, theiler: int) -> np.ndarray
     Parameters
     ----------
     x : array_like, shape (n,)
-        Scalar series; it is delay-embedded with ``dim`` and ``lag``.
+        Scalar finite real series; it is delay-embedded with ``dim`` and ``lag``. Complex
+        input is refused (:class:`MonitorError`): pass one real channel of a phasor
+        (``np.abs(z)``, ``z.real``, ``z.imag``).
     radii : array_like, shape (k,)
-        Positive radii ``eps``.
+        Positive finite radii ``eps`` (a real array: complex, bool, object or string arrays
+        are refused like such an ``x``).
     dim, lag : int
         Embedding dimension and delay (samples).
     theiler : int
@@ -105,14 +126,16 @@ def correlation_sum(x, radii, *, dim: int, lag: int, theiler: int) -> np.ndarray
     dim = _positive_int(dim, "dim")
     lag = _positive_int(lag, "lag")
     theiler = _positive_int(theiler, "theiler", minimum=0)
-    r = np.atleast_1d(np.asarray(radii, dtype=float))
-    if r.ndim != 1 or r.size == 0 or not np.all(np.isfinite(r)) or np.any(r <= 0):
-        raise MonitorError(f"`radii` must be a non-empty 1-D array of positive finite numbers; "
-                           f"got {np.asarray(radii)!r}")
+    r = _radii(radii)
+    if r.size == 0:
+        raise MonitorError("`radii` must be a non-empty 1-D array of positive finite numbers; "
+                           "got an empty array")
+    m = _embedded_length(arr.size, dim, lag)
+    if m < theiler + 2:
+        raise MonitorError(f"`theiler` = {theiler} leaves no pair: `x` (n = {arr.size}, `dim` = "
+                           f"{dim}, `lag` = {lag}) gives {m} delay vectors, at least theiler + 2 "
+                           f"= {theiler + 2} needed")
     points = delay_embed(arr, dim, lag)
-    if points.shape[0] < theiler + 2:
-        raise MonitorError(f"`x` must give at least theiler + 2 = {theiler + 2} delay vectors; "
-                           f"got {points.shape[0]} (n = {arr.size}, dim = {dim}, lag = {lag})")
     counts, n_allowed = _pair_counts(points, r, theiler)
     return counts / n_allowed
 
@@ -195,7 +218,10 @@ def correlation_dimension(x, *, dim: int, lag: int = 1, theiler: int | None = No
     Parameters
     ----------
     x : array_like, shape (n,)
-        Scalar series.
+        Scalar finite real series (int or float dtype, at least 10 samples). Complex, bool,
+        object, string, masked or multi-dimensional input is refused with
+        :class:`MonitorError`: pass one real channel of a complex phasor ``z``
+        (``np.abs(z)``, ``z.real`` or ``z.imag``).
     dim : int
         Embedding dimension.
     lag : int
@@ -226,6 +252,15 @@ def correlation_dimension(x, *, dim: int, lag: int = 1, theiler: int | None = No
     -------
     DimensionResult
 
+    Raises
+    ------
+    MonitorError
+        Naming the argument, before any pair is counted: a bad ``x``, non-integer or
+        non-positive ``dim``/``lag``/``min_pairs``, a negative ``theiler``, ``dim``/``lag``/
+        ``theiler`` that leave fewer than ``theiler + 10`` delay vectors, ``radii`` not
+        increasing positive, a ``fit_range`` that is not ``0 < lo < hi`` (or covers fewer
+        than 2 radii), ``max_csum`` outside ``(0, 1]``, ``min_decades <= 0``.
+
     Notes
     -----
     Automatic scaling range: among the usable radii (``min_pairs`` pairs at least,
@@ -241,28 +276,42 @@ def correlation_dimension(x, *, dim: int, lag: int = 1, theiler: int | None = No
     arr = _as_series(x, min_length=10)
     dim = _positive_int(dim, "dim")
     lag = _positive_int(lag, "lag")
+    if theiler is not None:
+        theiler = _positive_int(theiler, "theiler", minimum=0)
+    if radii is not None:
+        r = _radii(radii)
+        if r.size < 2 or np.any(np.diff(r) <= 0):
+            raise MonitorError(f"`radii` must be an increasing 1-D array of at least 2 "
+                               f"positive numbers; got {np.asarray(radii)!r}")
+    if fit_range is not None:
+        lo, hi = _pair(fit_range, "fit_range")
+        if not lo > 0:
+            raise MonitorError(f"`fit_range` must be (lo, hi) with 0 < lo < hi; got {fit_range}")
+        if radii is not None and np.count_nonzero((r >= lo) & (r <= hi)) < 2:
+            raise MonitorError(f"`fit_range` must cover at least 2 of the `radii`; got "
+                               f"{fit_range} for radii {r[0]:g}..{r[-1]:g}")
+    min_pairs = _positive_int(min_pairs, "min_pairs")
+    max_csum = _real(max_csum, "max_csum", low=0.0, high=1.0, high_open=False)
+    min_decades = _real(min_decades, "min_decades", low=0.0)
+    m = _embedded_length(arr.size, dim, lag)
+    if m < 10:
+        raise MonitorError(f"`x` must give at least 10 delay vectors; got {m} (n = {arr.size}, "
+                           f"`dim` = {dim}, `lag` = {lag})")
     if theiler is None:
         theiler = _default_theiler(arr, dim, lag)
-    theiler = _positive_int(theiler, "theiler", minimum=0)
-    points = delay_embed(arr, dim, lag)
-    m = points.shape[0]
     if m < theiler + 10:
-        raise MonitorError(f"`x` must give at least theiler + 10 = {theiler + 10} delay vectors; "
-                           f"got {m} (n = {arr.size}, dim = {dim}, lag = {lag})")
+        raise MonitorError(f"`theiler` = {theiler} is too large: `x` (n = {arr.size}, `dim` = "
+                           f"{dim}, `lag` = {lag}) gives {m} delay vectors, at least "
+                           f"theiler + 10 = {theiler + 10} needed")
+    points = delay_embed(arr, dim, lag)
     if radii is None:
-        radii = _default_radii(points, max_csum)
-    r = np.atleast_1d(np.asarray(radii, dtype=float))
-    if r.ndim != 1 or r.size < 2 or not np.all(np.isfinite(r)) or np.any(r <= 0) \
-            or np.any(np.diff(r) <= 0):
-        raise MonitorError(f"`radii` must be an increasing 1-D array of at least 2 positive "
-                           f"numbers; got {np.asarray(radii)!r}")
+        r = _default_radii(points, max_csum)
     counts, n_allowed = _pair_counts(points, r, theiler)
     csum = counts / n_allowed
     log_r = np.log(r)
     if fit_range is not None:
-        lo, hi = (float(fit_range[0]), float(fit_range[1]))
         use = (r >= lo) & (r <= hi) & (counts > 0)
-        if not (0 < lo < hi) or np.count_nonzero(use) < 2:
+        if np.count_nonzero(use) < 2:
             raise MonitorError(f"`fit_range` must be (lo, hi) with 0 < lo < hi covering at least "
                                f"2 radii with nonzero C; got {fit_range}")
         u, v = log_r[use], np.log(csum[use])

@@ -19,7 +19,7 @@ stretch of trajectory are not mistaken for neighbours on the attractor.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from numbers import Integral
+from numbers import Integral, Real
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -36,17 +36,59 @@ __all__ = [
 ]
 
 
-def _as_series(x, name: str = "x", min_length: int = 2) -> np.ndarray:
-    """Validate a one-dimensional finite real series and return it as float64."""
+_COMPLEX_HINT = ("a complex PMU phasor z is two real channels: pass one of them as the series, "
+                 "np.abs(z), np.angle(z), z.real or z.imag (the paper monitors the imaginary "
+                 "part of a bus voltage), or monitor each channel separately")
+
+
+def _numeric_array(x, name: str) -> np.ndarray:
+    """``x`` as a real numeric ndarray (int, uint or float dtype), before any conversion.
+
+    Refused with :class:`MonitorError` naming ``name``: strings, ``None``, complex values (the
+    imaginary part would be lost: the message says how to pass a phasor), bools, object,
+    datetime and structured arrays, ragged sequences and masked samples.
+    """
+    if x is None or isinstance(x, (str, bytes)):
+        raise MonitorError(f"`{name}` must be an array of real numbers; got {x!r}")
+    if np.ma.isMaskedArray(x) and np.ma.getmaskarray(x).any():
+        raise MonitorError(f"`{name}` must not have masked samples; got "
+                           f"{int(np.ma.getmaskarray(x).sum())} masked (fill or drop them)")
     try:
-        arr = np.asarray(x, dtype=float)
+        arr = np.asarray(x)
     except (TypeError, ValueError) as exc:
-        raise MonitorError(f"`{name}` must be a one-dimensional array of real numbers; "
-                           f"got {type(x).__name__}") from exc
+        raise MonitorError(f"`{name}` must be an array of real numbers; got "
+                           f"{type(x).__name__} ({exc})") from None
+    kind = arr.dtype.kind
+    if kind == "c":
+        raise MonitorError(f"`{name}` must be real; got a complex array (dtype {arr.dtype}), "
+                           f"whose imaginary part would be discarded: {_COMPLEX_HINT}")
+    if kind == "b":
+        raise MonitorError(f"`{name}` must be an array of real numbers; got a bool array "
+                           f"(convert it explicitly, e.g. x.astype(float), if that is meant)")
+    if kind not in "iuf":
+        what = {"O": "an object array", "U": "strings", "S": "bytes", "M": "datetimes",
+                "m": "timedeltas", "V": "a structured array"}.get(kind, f"dtype {arr.dtype}")
+        raise MonitorError(f"`{name}` must be an array of real numbers; got {what} "
+                           f"(dtype {arr.dtype})")
+    return arr
+
+
+def _as_series(x, name: str = "x", min_length: int = 2) -> np.ndarray:
+    """Validate a one-dimensional finite real series and return it as float64.
+
+    Accepts int, uint and float arrays (and sequences of such numbers); refuses everything
+    :func:`_numeric_array` refuses, arrays that are not one-dimensional, fewer than
+    ``min_length`` samples and non-finite samples, each with a :class:`MonitorError` that
+    names ``name``.
+    """
+    arr = _numeric_array(x, name)
     if arr.ndim != 1:
-        raise MonitorError(f"`{name}` must be one-dimensional; got an array of shape {arr.shape}")
+        raise MonitorError(f"`{name}` must be one-dimensional (one scalar series); got an array "
+                           f"of shape {arr.shape}")
     if arr.size < min_length:
         raise MonitorError(f"`{name}` must have at least {min_length} samples; got {arr.size}")
+    with np.errstate(over="ignore"):
+        arr = arr.astype(np.float64, copy=False)
     if not np.all(np.isfinite(arr)):
         bad = int(np.flatnonzero(~np.isfinite(arr))[0])
         raise MonitorError(f"`{name}` must be finite; sample {bad} is {arr[bad]}")
@@ -54,13 +96,68 @@ def _as_series(x, name: str = "x", min_length: int = 2) -> np.ndarray:
 
 
 def _positive_int(value, name: str, minimum: int = 1) -> int:
-    """Validate an integer argument ``>= minimum``."""
+    """Validate an integer argument ``>= minimum`` (bools and integral floats refused)."""
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, Integral):
         raise MonitorError(f"`{name}` must be an integer >= {minimum}; got {value!r}")
     if value < minimum:
         kind = "a positive integer" if minimum == 1 else f"an integer >= {minimum}"
         raise MonitorError(f"`{name}` must be {kind}; got {value}")
     return int(value)
+
+
+def _real(value, name: str, *, low: float | None = None, high: float | None = None,
+          low_open: bool = True, high_open: bool = True) -> float:
+    """Validate a finite real number (not a bool, not a string, not complex) in a range.
+
+    ``low``/``high`` bound it (open ends unless ``low_open``/``high_open`` is False).
+    """
+    ok = not isinstance(value, (bool, np.bool_)) and isinstance(value, Real)
+    if ok:
+        v = float(value)
+        ok = np.isfinite(v) and (low is None or (v > low if low_open else v >= low)) \
+            and (high is None or (v < high if high_open else v <= high))
+    if not ok:
+        if low is None and high is None:
+            rng = ""
+        elif high is None:
+            rng = f" {'>' if low_open else '>='} {low:g}"
+        elif low is None:
+            rng = f" {'<' if high_open else '<='} {high:g}"
+        else:
+            rng = f" in {'(' if low_open else '['}{low:g}, {high:g}{')' if high_open else ']'}"
+        raise MonitorError(f"`{name}` must be a finite real number{rng}; got {value!r}")
+    return v
+
+
+def _pair(value, name: str, *, integer: bool = False) -> tuple:
+    """Validate a pair ``(lo, hi)`` of finite reals (or integers) with ``lo < hi``."""
+    what = "integers" if integer else "finite real numbers"
+    if isinstance(value, (str, bytes)) or not np.iterable(value):
+        raise MonitorError(f"`{name}` must be a pair (lo, hi) of {what}; got {value!r}")
+    items = list(value)
+    if len(items) != 2:
+        raise MonitorError(f"`{name}` must be a pair (lo, hi) of {what}; got {len(items)} "
+                           f"items: {value!r}")
+    for v in items:
+        bad = isinstance(v, (bool, np.bool_)) or not isinstance(v, Integral if integer else Real)
+        if not bad and not integer:
+            bad = not np.isfinite(float(v))
+        if bad:
+            raise MonitorError(f"`{name}` must be a pair (lo, hi) of {what}; got {v!r} in "
+                               f"{value!r}")
+    lo, hi = (int(v) for v in items) if integer else (float(v) for v in items)
+    if not lo < hi:
+        raise MonitorError(f"`{name}` must be (lo, hi) with lo < hi; got {value!r}")
+    return lo, hi
+
+
+def _embedded_length(n: int, dim: int, lag: int) -> int:
+    """Number of delay vectors ``n - (dim - 1) lag`` (MonitorError naming x, dim and lag)."""
+    m = n - (dim - 1) * lag
+    if m < 1:
+        raise MonitorError(f"`x` must have more than (dim - 1) * lag = {(dim - 1) * lag} samples "
+                           f"for `dim` = {dim}, `lag` = {lag}; got {n}")
+    return m
 
 
 def delay_embed(x, dim: int, lag: int) -> np.ndarray:
@@ -83,15 +180,14 @@ def delay_embed(x, dim: int, lag: int) -> np.ndarray:
     Raises
     ------
     MonitorError
-        If ``dim`` or ``lag`` is not a positive integer or ``x`` is too short to hold one point.
+        If ``dim`` or ``lag`` is not a positive integer, ``x`` is too short to hold one point,
+        or ``x`` is not a finite real one-dimensional series (complex, bool, object, string
+        or masked input included: a complex phasor must be passed as one real channel).
     """
     dim = _positive_int(dim, "dim")
     lag = _positive_int(lag, "lag")
     arr = _as_series(x, min_length=1)
-    m = arr.size - (dim - 1) * lag
-    if m < 1:
-        raise MonitorError(f"`x` must have more than (dim - 1) * lag = {(dim - 1) * lag} samples "
-                           f"for dim = {dim}, lag = {lag}; got {arr.size}")
+    m = _embedded_length(arr.size, dim, lag)
     idx = np.arange(m)[:, None] + lag * np.arange(dim)[None, :]
     return np.ascontiguousarray(arr[idx])
 
@@ -115,8 +211,7 @@ def autocorrelation_time(x, *, level: float = float(np.exp(-1.0))) -> int:
         A lag >= 1 (``n - 1`` if the autocorrelation never falls below ``level``).
     """
     arr = _as_series(x, min_length=3)
-    if not 0.0 < level < 1.0:
-        raise MonitorError(f"`level` must lie in (0, 1); got {level}")
+    level = _real(level, "level", low=0.0, high=1.0)
     y = arr - arr.mean()
     n = y.size
     nfft = 1 << int(np.ceil(np.log2(2 * n)))
@@ -292,10 +387,9 @@ def false_nearest_neighbours(x, *, lag: int = 1, max_dim: int = 10, rtol: float 
     lag = _positive_int(lag, "lag")
     max_dim = _positive_int(max_dim, "max_dim")
     theiler = _positive_int(theiler, "theiler", minimum=0)
-    if not (rtol > 0 and atol > 0):
-        raise MonitorError(f"`rtol` and `atol` must be positive; got rtol = {rtol}, atol = {atol}")
-    if not 0.0 < threshold < 1.0:
-        raise MonitorError(f"`threshold` must lie in (0, 1); got {threshold}")
+    rtol = _real(rtol, "rtol", low=0.0)
+    atol = _real(atol, "atol", low=0.0)
+    threshold = _real(threshold, "threshold", low=0.0, high=1.0)
     if arr.size - max_dim * lag < 2 * theiler + 3:
         raise MonitorError(f"`x` is too short for max_dim = {max_dim}, lag = {lag}, "
                            f"theiler = {theiler}; got {arr.size} samples")

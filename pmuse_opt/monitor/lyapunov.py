@@ -17,13 +17,22 @@ O(n theiler) for the neighbour query and O(n) for the curve.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from numbers import Real
 
 import numpy as np
 
 from pmuse_opt.errors import MonitorError
 
 from .dimension import _default_theiler, most_linear_window
-from .embedding import _as_series, _positive_int, delay_embed, nearest_outside_window
+from .embedding import (
+    _as_series,
+    _embedded_length,
+    _pair,
+    _positive_int,
+    _real,
+    delay_embed,
+    nearest_outside_window,
+)
 
 __all__ = ["lyapunov_exponent", "LyapunovResult", "divergence_curve"]
 
@@ -121,7 +130,10 @@ def lyapunov_exponent(x, *, dim: int, lag: int = 1, theiler: int | None = None,
     Parameters
     ----------
     x : array_like, shape (n,)
-        Scalar series sampled every ``dt``.
+        Scalar finite real series sampled every ``dt`` (at least 10 samples). Complex, bool,
+        object, string, masked or multi-dimensional input is refused with
+        :class:`MonitorError`: pass one real channel of a complex phasor ``z``
+        (``np.abs(z)``, ``z.real`` or ``z.imag``).
     dim : int
         Embedding dimension.
     lag : int
@@ -151,6 +163,16 @@ def lyapunov_exponent(x, *, dim: int, lag: int = 1, theiler: int | None = None,
     -------
     LyapunovResult
 
+    Raises
+    ------
+    MonitorError
+        Naming the argument, before any neighbour is searched: a bad ``x``, non-integer or
+        non-positive ``dim``/``lag``, ``dt`` not a positive finite number, a negative
+        ``theiler`` or ``skip``, ``horizon < 2``, ``dim``/``lag``/``theiler``/``horizon`` that
+        leave fewer than ``2 theiler + 3`` delay vectors after the horizon, a ``fit_range``
+        that is not integers ``0 <= k_lo < k_hi <= horizon``, ``skip >= horizon - 2``,
+        ``min_rise <= 0``.
+
     Notes
     -----
     Automatic fit range: from ``k >= skip`` up to where ``y`` reaches 90 % of its total rise,
@@ -165,36 +187,48 @@ def lyapunov_exponent(x, *, dim: int, lag: int = 1, theiler: int | None = None,
     arr = _as_series(x, min_length=10)
     dim = _positive_int(dim, "dim")
     lag = _positive_int(lag, "lag")
-    if not (np.isfinite(dt) and dt > 0):
-        raise MonitorError(f"`dt` must be a positive finite number; got {dt}")
+    if isinstance(dt, (bool, np.bool_)) or not isinstance(dt, Real) \
+            or not (np.isfinite(dt) and dt > 0):
+        raise MonitorError(f"`dt` must be a positive finite number; got {dt!r}")
+    if theiler is not None:
+        theiler = _positive_int(theiler, "theiler", minimum=0)
+    if horizon is not None:
+        horizon = _positive_int(horizon, "horizon", minimum=2)
+    if fit_range is not None:
+        lo, hi = _pair(fit_range, "fit_range", integer=True)
+        if lo < 0:
+            raise MonitorError(f"`fit_range` must be (k_lo, k_hi) with 0 <= k_lo < k_hi; got "
+                               f"{fit_range}")
+    if skip is not None:
+        skip = _positive_int(skip, "skip", minimum=0)
+    min_rise = _real(min_rise, "min_rise", low=0.0)
+    m = _embedded_length(arr.size, dim, lag)
     if theiler is None:
         theiler = _default_theiler(arr, dim, lag)
-    theiler = _positive_int(theiler, "theiler", minimum=0)
-    points = delay_embed(arr, dim, lag)
-    m = points.shape[0]
     if horizon is None:
-        horizon = min(max(20, 10 * theiler), m // 4)
-    horizon = _positive_int(horizon, "horizon", minimum=2)
+        horizon = max(2, min(max(20, 10 * theiler), m // 4))
     if m - horizon < 2 * theiler + 3:
-        raise MonitorError(f"`x` is too short: {m} delay vectors leave fewer than "
-                           f"2 theiler + 3 = {2 * theiler + 3} after a horizon of {horizon}")
+        raise MonitorError(f"`x` is too short for `horizon` = {horizon} and `theiler` = "
+                           f"{theiler}: its {m} delay vectors (n = {arr.size}, `dim` = {dim}, "
+                           f"`lag` = {lag}) leave {m - horizon} after the horizon, fewer than "
+                           f"2 theiler + 3 = {2 * theiler + 3}")
+    if fit_range is not None and hi > horizon:
+        raise MonitorError(f"`fit_range` must be (k_lo, k_hi) with 0 <= k_lo < k_hi <= "
+                           f"horizon = {horizon}; got {fit_range}")
+    if fit_range is None:
+        if skip is None:
+            skip = 1 if lag == 1 else lag
+        if skip >= horizon - 2:
+            raise MonitorError(f"`skip` must be below horizon - 2 = {horizon - 2}; got {skip}")
+    points = delay_embed(arr, dim, lag)
     y = divergence_curve(points, horizon, theiler)
     if np.any(~np.isfinite(y)):
         raise MonitorError("`x` has only coincident neighbours (zero distances); "
                            "it is constant or periodic on the sampling grid")
     steps = np.arange(horizon + 1)
     if fit_range is not None:
-        lo, hi = int(fit_range[0]), int(fit_range[1])
-        if not 0 <= lo < hi <= horizon:
-            raise MonitorError(f"`fit_range` must be (k_lo, k_hi) with 0 <= k_lo < k_hi <= "
-                               f"horizon = {horizon}; got {fit_range}")
         slope, rms = _line(steps[lo: hi + 1].astype(float), y[lo: hi + 1])
     else:
-        if skip is None:
-            skip = 1 if lag == 1 else lag
-        skip = _positive_int(skip, "skip", minimum=0)
-        if skip >= horizon - 2:
-            raise MonitorError(f"`skip` must be below horizon - 2 = {horizon - 2}; got {skip}")
         lo, hi, slope, rms = _auto_fit(y, min_rise, skip)
     return LyapunovResult(float(slope / dt), (lo, hi), steps, y, rms, float(dt), dim, lag,
                           theiler)

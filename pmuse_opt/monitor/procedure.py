@@ -69,7 +69,14 @@ from pmuse_opt.errors import MonitorError
 
 from ..kernels.monitor import far_pair_counts, nearest_outside, track_distances
 from .dimension import _default_theiler
-from .embedding import _positive_int, delay_embed, mutual_information_lag
+from .embedding import (
+    _COMPLEX_HINT,
+    _numeric_array,
+    _pair,
+    _positive_int,
+    delay_embed,
+    mutual_information_lag,
+)
 from .lyapunov import _auto_fit
 
 __all__ = ["scada_weight", "MonitorState", "SituationalAwareness"]
@@ -102,7 +109,8 @@ def scada_weight(age, exponent, *, baseline_rate: float = 0.01, pending_rate: fl
     Parameters
     ----------
     age : float or array_like
-        Time since the SCADA measurement (``>= 0``), in the unit of ``1 / exponent``.
+        Time since the SCADA measurement (``>= 0``, real: complex, bool, string or object
+        input is refused), in the unit of ``1 / exponent``.
     exponent : float or None
         Largest Lyapunov exponent per unit time, or ``None``/NaN if unknown.
     baseline_rate : float
@@ -119,7 +127,7 @@ def scada_weight(age, exponent, *, baseline_rate: float = 0.01, pending_rate: fl
     float or ndarray
         Same shape as ``age``.
     """
-    a = np.asarray(age, dtype=float)
+    a = _numeric_array(age, "age").astype(np.float64)
     if np.any(~np.isfinite(a)) or np.any(a < 0):
         raise MonitorError(f"`age` must be finite and non-negative; got {age!r}")
     baseline_rate = _nonnegative_real(baseline_rate, "baseline_rate")
@@ -225,11 +233,17 @@ class SituationalAwareness:
         self.theiler = None if theiler is None else _positive_int(theiler, "theiler", 0)
         self.window = _positive_int(window, "window", minimum=30)
         self.every = _positive_int(every, "every")
-        try:
-            lo, hi = (float(r) for r in radii)
-        except (TypeError, ValueError) as exc:
-            raise MonitorError(f"`radii` must be (lo, hi) with 0 < lo < hi; got {radii!r}") from exc
-        if not (np.isfinite(lo) and np.isfinite(hi) and 0 < lo < hi):
+        # the dimension needs theiler + 10 delay vectors in a window (theiler >= 1 by default)
+        spare = self.window - (self.dim - 1) * (1 if self.lag is None else self.lag) - 10 \
+            - (1 if self.theiler is None else self.theiler)
+        if spare < 0:
+            raise MonitorError(
+                f"`window` = {self.window} is too short for `dim` = {self.dim}, `lag` = "
+                f"{'auto (>= 1)' if self.lag is None else self.lag} and `theiler` = "
+                f"{'auto (>= 1)' if self.theiler is None else self.theiler}: a window must "
+                f"hold (dim - 1) * lag + theiler + 10 samples for one dimension estimate")
+        lo, hi = _pair(radii, "radii")
+        if not lo > 0:
             raise MonitorError(f"`radii` must be (lo, hi) with 0 < lo < hi; got {radii!r}")
         self._radii = np.geomspace(float(lo), float(hi), 11)
         self._log_radii = np.log(self._radii)
@@ -369,7 +383,8 @@ class SituationalAwareness:
         t : float
             Sample time, strictly increasing.
         value : float
-            Sample value.
+            Sample value: a finite real number (a complex phasor sample is refused: feed one
+            real channel, e.g. ``abs(z)`` or ``z.imag``, one monitor per channel).
         scada : bool
             Whether a new set of SCADA measurements arrived at ``t`` (resets their age).
 
@@ -384,6 +399,9 @@ class SituationalAwareness:
         if t <= self._t_last:
             raise MonitorError(f"`t` must increase strictly; got {t} after {self._t_last}")
         if type(value) is not float or not math.isfinite(value):
+            if isinstance(value, (complex, np.complexfloating)):
+                raise MonitorError(f"`value` must be a finite real number; got the complex "
+                                   f"sample {value!r}: {_COMPLEX_HINT}")
             if isinstance(value, (bool, np.bool_)) or not isinstance(value, Real) \
                     or not np.isfinite(value):
                 raise MonitorError(f"`value` must be a finite real number; got {value!r}")
