@@ -22,14 +22,16 @@ from typing import Any, Mapping
 
 import numpy as np
 import scipy.sparse as sp
+import scipy.sparse.csgraph  # noqa: F401 - sp.csgraph
 
 from .errors import CaseError, PowerFlowError
 
-__all__ = ["Network", "PowerFlowResult", "load_case", "solve_power_flow", "available_cases"]
+__all__ = ["Network", "PowerFlowResult", "load_case", "solve_power_flow", "available_cases",
+           "ADMITTANCE_SPREAD_LIMIT", "TRUSTED_STATE_ERROR", "branch_admittance_scale"]
 
 # MATPOWER column indices (0-based), named as in pypower.idx_bus / idx_brch.
 _BUS_I, _BUS_TYPE, _VM, _VA = 0, 1, 7, 8
-_F_BUS, _T_BUS, _BR_R, _BR_X, _TAP, _BR_STATUS = 0, 1, 2, 3, 8, 10
+_F_BUS, _T_BUS, _BR_R, _BR_X, _BR_B, _TAP, _BR_STATUS = 0, 1, 2, 3, 4, 8, 10
 _GEN_BUS, _GEN_STATUS = 0, 7
 _REF, _ISOLATED = 3, 4
 
@@ -79,7 +81,8 @@ class Network:
     bus_ids : ndarray of int
         External (MATPOWER) bus numbers, in the order of the state vector.
     slack_bus : int
-        External id of the reference bus (the first one if the case has several).
+        External id of the reference bus: the first type-3 bus with an in-service
+        generator (the one pypower's power flow holds).
     Ybus, Yf, Yt : scipy.sparse.csr_matrix
         Bus admittance matrix (N x N) and branch from/to admittance matrices (L x N),
         columns in ``bus_ids`` order, rows of Yf/Yt in branch-table order; out-of-service
@@ -229,8 +232,60 @@ def _table(value, table: str, name: str) -> np.ndarray:
     return arr
 
 
-def _validate_tables(name: str, ppc: dict) -> None:
-    """Check the case tables up front; the message names the table, row and column."""
+#: Largest state error (p.u.) that exact data must reproduce: the accuracy the package
+#: promises for an estimate from exact measurements (the property tests check it).
+TRUSTED_STATE_ERROR = 1e-8
+
+#: Largest admittance spread ``s = a_max / median(a)`` a case may have (see
+#: :func:`branch_admittance_scale`): ``sqrt(TRUSTED_STATE_ERROR / eps)``, about 6.7e3.
+#: The gain matrix ``G = H^T W H`` of the estimator has rows of ``H`` that scale with the
+#: branch admittances, so ``cond(G) >= s^2``; double precision resolves the rest of the
+#: network next to such a branch only to ``eps * s^2`` relative, and that must stay
+#: below the state tolerance: ``eps * s^2 <= 1e-8``.
+ADMITTANCE_SPREAD_LIMIT = float(np.sqrt(TRUSTED_STATE_ERROR / np.finfo(float).eps))
+
+
+def branch_admittance_scale(branch: np.ndarray) -> np.ndarray:
+    """Largest magnitude each branch contributes to the admittance matrix (p.u.).
+
+    For the MATPOWER branch model with series admittance ``y_s = 1/(r + jx)``, charging
+    ``b`` and ratio ``tau`` (``TAP = 0`` meaning ``tau = 1``)::
+
+        a = max(|y_s + j b/2| / tau^2, |y_s| / tau, |y_s + j b/2|)
+
+    the largest of ``|Y_ff|, |Y_ft| = |Y_tf|, |Y_tt|`` (the phase shift leaves the
+    magnitudes alone).  ``r = x = 0`` gives ``inf``.
+    """
+    branch = np.asarray(branch, dtype=float)
+    z = branch[:, _BR_R] + 1j * branch[:, _BR_X]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ys = np.where(z == 0, np.inf, 1.0 / np.where(z == 0, 1.0, z))
+        ytt = np.abs(ys + 0.5j * branch[:, _BR_B])
+        tau = np.where(branch[:, _TAP] == 0, 1.0, branch[:, _TAP])
+        return np.maximum.reduce([ytt / tau**2, np.abs(ys) / tau, ytt])
+
+
+def _where(name: str, table: str, row: int, col: str) -> str:
+    return f"case {name!r}: table `{table}` row {row} column {col}"
+
+
+def _validate_tables(name: str, ppc: dict, *, min_bus_id: int = 1) -> None:
+    """Check the case tables up front; the message names the table, row and column.
+
+    Refused, in this order: ``baseMVA`` not positive and finite; a non-finite entry in a
+    column that is read; a non-integer bus number; bus numbers below ``min_bus_id``
+    (MATPOWER numbers buses from 1) or repeated; a bus type outside 1-4; ``VM <= 0``;
+    a branch status or generator status other than 0 or 1 (the admittance matrix
+    multiplies by the status, so ``-1`` or ``0.5`` would be an out-of-service flag that
+    scales the admittance); a negative tap (``TAP = 0`` means ratio 1, as in MATPOWER);
+    a generator or branch at a bus that is not in the bus table; an in-service
+    generator or branch at an isolated (type 4) bus; an in-service branch from a bus to
+    itself or with zero impedance; an in-service branch whose admittance exceeds
+    :data:`ADMITTANCE_SPREAD_LIMIT` times the case's median (see there why).
+    Negative resistances and reactances are accepted: series compensation and
+    three-winding transformer equivalents have them (case145, case300, the PEGASE, RTE
+    and ACTIVSg cases).
+    """
     base = ppc["baseMVA"]
     if not (np.isfinite(base) and base > 0):
         raise CaseError(f"case {name!r}: `baseMVA` must be positive and finite; got {base}")
@@ -239,35 +294,88 @@ def _validate_tables(name: str, ppc: dict) -> None:
         for j, col in cols.items():
             bad = np.flatnonzero(~np.isfinite(arr[:, j]))
             if bad.size:
-                raise CaseError(f"case {name!r}: table `{table}` row {int(bad[0])} column {col} "
-                                f"is {arr[bad[0], j]}; it must be finite")
+                raise CaseError(f"{_where(name, table, int(bad[0]), col)} is "
+                                f"{arr[bad[0], j]}; it must be finite")
         for j, col in cols.items():
             if col in ("BUS_I", "BUS_TYPE", "GEN_BUS", "F_BUS", "T_BUS"):
                 bad = np.flatnonzero(arr[:, j] != np.round(arr[:, j]))
                 if bad.size:
-                    raise CaseError(f"case {name!r}: table `{table}` row {int(bad[0])} column "
-                                    f"{col} must be an integer; got {arr[bad[0], j]}")
+                    raise CaseError(f"{_where(name, table, int(bad[0]), col)} must be an "
+                                    f"integer; got {arr[bad[0], j]}")
     bus, gen, branch = ppc["bus"], ppc["gen"], ppc["branch"]
+    ids = bus[:, _BUS_I]
+    bad = np.flatnonzero(ids < min_bus_id)
+    if bad.size:
+        raise CaseError(f"{_where(name, 'bus', int(bad[0]), 'BUS_I')} must be a bus number "
+                        f">= {min_bus_id}; got {_plain(ids[bad[0]])}")
+    order = np.argsort(ids, kind="stable")
+    dup = np.flatnonzero(ids[order][1:] == ids[order][:-1])
+    if dup.size:
+        r0, r1 = sorted((int(order[dup[0]]), int(order[dup[0] + 1])))
+        raise CaseError(f"case {name!r}: table `bus` rows {r0} and {r1} have the same "
+                        f"BUS_I = {int(ids[r0])}; bus numbers must be unique")
     bad = np.flatnonzero(~np.isin(bus[:, _BUS_TYPE], (1, 2, 3, 4)))
     if bad.size:
-        raise CaseError(f"case {name!r}: table `bus` row {int(bad[0])} column BUS_TYPE must be "
+        raise CaseError(f"{_where(name, 'bus', int(bad[0]), 'BUS_TYPE')} must be "
                         f"1 (PQ), 2 (PV), 3 (reference) or 4 (isolated); got {bus[bad[0], 1]}")
     bad = np.flatnonzero(bus[:, _VM] <= 0)
     if bad.size:
-        raise CaseError(f"case {name!r}: table `bus` row {int(bad[0])} column VM must be "
-                        f"positive; got {bus[bad[0], _VM]}")
-    ids = set(bus[:, _BUS_I].astype(np.int64).tolist())
-    for r, b in enumerate(gen[:, _GEN_BUS].astype(np.int64)):
-        if int(b) not in ids:
-            raise CaseError(f"case {name!r}: table `gen` row {r} column GEN_BUS = {int(b)} is "
-                            "not a bus of the bus table")
-    on = branch[:, _BR_STATUS] > 0
+        raise CaseError(f"{_where(name, 'bus', int(bad[0]), 'VM')} must be positive; "
+                        f"got {bus[bad[0], _VM]}")
+    for table, j, col in (("branch", _BR_STATUS, "BR_STATUS"), ("gen", _GEN_STATUS,
+                                                                 "GEN_STATUS")):
+        arr = ppc[table]
+        bad = np.flatnonzero(~np.isin(arr[:, j], (0, 1)))
+        if bad.size:
+            raise CaseError(f"{_where(name, table, int(bad[0]), col)} must be 0 (out of "
+                            f"service) or 1 (in service); got {_plain(arr[bad[0], j])}")
+    bad = np.flatnonzero(branch[:, _TAP] < 0)
+    if bad.size:
+        raise CaseError(f"{_where(name, 'branch', int(bad[0]), 'TAP')} must be a positive "
+                        f"ratio (or 0 for a line, meaning 1); got {branch[bad[0], _TAP]}")
+    pos = {int(b): k for k, b in enumerate(ids)}
+    isolated = bus[:, _BUS_TYPE] == _ISOLATED
+    for table, cols, status in (("gen", ((_GEN_BUS, "GEN_BUS"),), _GEN_STATUS),
+                                ("branch", ((_F_BUS, "F_BUS"), (_T_BUS, "T_BUS")),
+                                 _BR_STATUS)):
+        arr = ppc[table]
+        for j, col in cols:
+            for r, b in enumerate(arr[:, j].astype(np.int64).tolist()):
+                k = pos.get(b)
+                if k is None:
+                    raise CaseError(f"{_where(name, table, r, col)} = {b} is not a bus of "
+                                    "the bus table")
+                if isolated[k] and arr[r, status] == 1:
+                    raise CaseError(f"{_where(name, table, r, col)} = {b} is an isolated "
+                                    "(type 4) bus, but the row is in service")
+    on = branch[:, _BR_STATUS] == 1
+    loop = np.flatnonzero(on & (branch[:, _F_BUS] == branch[:, _T_BUS]))
+    if loop.size:
+        r = int(loop[0])
+        raise CaseError(f"case {name!r}: table `branch` row {r} connects bus "
+                        f"{int(branch[r, 0])} to itself")
     zero = np.flatnonzero(on & (branch[:, _BR_R] == 0) & (branch[:, _BR_X] == 0))
     if zero.size:
         r = int(zero[0])
         raise CaseError(f"case {name!r}: table `branch` row {r} (bus {int(branch[r, 0])} - "
                         f"{int(branch[r, 1])}) has zero impedance (BR_R = BR_X = 0); merge the "
                         "buses or give it an impedance")
+    if on.any():
+        a = branch_admittance_scale(branch[on])
+        typical = float(np.median(a))
+        k = int(np.argmax(a))
+        if a[k] > ADMITTANCE_SPREAD_LIMIT * typical:
+            r = int(np.flatnonzero(on)[k])
+            raise CaseError(
+                f"case {name!r}: table `branch` row {r} (bus {int(branch[r, 0])} - "
+                f"{int(branch[r, 1])}, BR_R = {branch[r, _BR_R]:g}, BR_X = "
+                f"{branch[r, _BR_X]:g}, BR_B = {branch[r, 4]:g}, TAP = {branch[r, _TAP]:g}) "
+                f"has an admittance of {a[k]:.3g} p.u., {a[k] / typical:.3g} times the "
+                f"case's median {typical:.3g}; the estimator's gain matrix then has a "
+                f"condition number of at least the square of that ratio, and double "
+                f"precision (eps * ratio^2) no longer resolves the state to "
+                f"{TRUSTED_STATE_ERROR:g} p.u. (limit: ratio {ADMITTANCE_SPREAD_LIMIT:.3g}); "
+                "merge the two buses or give the branch a larger impedance")
 
 
 def _ppc_from_source(name_or_path) -> tuple[str, dict]:
@@ -337,28 +445,37 @@ def load_case(name_or_path) -> Network:
     ------
     CaseError
         For an unknown name, an unparsable file, or invalid tables, naming the table,
-        row and column: ``baseMVA <= 0``; a non-numeric or non-finite entry in a column
-        that is read; a bus type outside 1-4; ``VM <= 0``; a generator or in-service
-        branch at a bus that is not in the bus table (or isolated); an in-service branch
-        with zero impedance; no reference bus; duplicate bus numbers.
+        row, column and value: ``baseMVA <= 0``; a non-numeric or non-finite entry in a
+        column that is read; bus numbers that are not positive integers or repeat; a bus
+        type outside 1-4; ``VM <= 0``; a branch or generator status other than 0 or 1;
+        a negative tap; a generator or branch at a bus that is not in the bus table, or
+        in service at an isolated bus; an in-service branch from a bus to itself, with
+        zero impedance, or with an admittance more than :data:`ADMITTANCE_SPREAD_LIMIT`
+        (about 6.7e3) times the case's median, for which the estimator's gain matrix
+        would be too ill-conditioned to give the state to :data:`TRUSTED_STATE_ERROR`;
+        no reference (type 3) bus with an in-service generator; a bus not connected to
+        a reference bus by in-service branches.
+    """
+    name, ppc = _ppc_from_source(name_or_path)
+    return _network_from_ppc(name, ppc)
+
+
+def _network_from_ppc(name: str, ppc: dict, *, min_bus_id: int = 1) -> Network:
+    """The :class:`Network` of validated float tables (see :func:`load_case`).
+
+    ``min_bus_id`` is the smallest accepted bus number: 1 for MATPOWER data; a converter
+    whose bus numbers are another tool's 0-based index may pass 0.
     """
     from pypower.makeYbus import makeYbus
 
-    name, ppc = _ppc_from_source(name_or_path)
-    _validate_tables(name, ppc)
+    _validate_tables(name, ppc, min_bus_id=min_bus_id)
     bus, branch = ppc["bus"], ppc["branch"]
     keep = bus[:, _BUS_TYPE] != _ISOLATED
     bus_ids = bus[keep, _BUS_I].astype(np.int64)
-    if np.unique(bus_ids).size != bus_ids.size:
-        raise CaseError(f"case {name!r}: duplicate bus numbers in the bus table")
     lookup = {int(b): k for k, b in enumerate(bus_ids)}
-    f = np.array([lookup.get(int(b), -1) for b in branch[:, _F_BUS]])
-    t = np.array([lookup.get(int(b), -1) for b in branch[:, _T_BUS]])
-    dangling = ((f < 0) | (t < 0)) & (branch[:, _BR_STATUS] > 0)
-    if dangling.any():
-        r = int(np.flatnonzero(dangling)[0])
-        raise CaseError(f"case {name!r}: in-service branch {r} connects a bus that is "
-                        f"isolated or not in the bus table")
+    # every end bus exists, and an in-service branch has none isolated (_validate_tables)
+    f = np.array([lookup.get(int(b), -1) for b in branch[:, _F_BUS]], dtype=np.int64)
+    t = np.array([lookup.get(int(b), -1) for b in branch[:, _T_BUS]], dtype=np.int64)
     # makeYbus needs consecutive 0-based numbering; out-of-service rows stay as zero rows.
     bus_int = bus[keep].copy()
     bus_int[:, _BUS_I] = np.arange(bus_ids.size)
@@ -367,9 +484,32 @@ def load_case(name_or_path) -> Network:
     br_int[:, _T_BUS] = np.where(t < 0, 0, t)
     br_int[(f < 0) | (t < 0), _BR_STATUS] = 0
     Ybus, Yf, Yt = makeYbus(ppc["baseMVA"], bus_int, br_int)
-    refs = bus_ids[bus[keep, _BUS_TYPE] == _REF]
-    if refs.size == 0:
+    # pypower's bustypes keeps as reference only a type-3 bus with an in-service
+    # generator (else it takes the first PV bus): the slack must be that bus.
+    gen = ppc["gen"]
+    gen_on = gen[gen[:, _GEN_STATUS] == 1, _GEN_BUS].astype(np.int64)
+    type3 = bus_ids[bus[keep, _BUS_TYPE] == _REF]
+    if type3.size == 0:
         raise CaseError(f"case {name!r} has no reference (type 3) bus")
+    refs = type3[np.isin(type3, gen_on)]
+    if refs.size == 0:
+        raise CaseError(f"case {name!r}: the reference (type 3) bus {int(type3[0])} has no "
+                        "in-service generator (GEN_STATUS = 1), so the power flow would "
+                        "take another bus as reference; put a generator in service there")
+    # every bus in the state must be tied to a reference bus by in-service branches:
+    # an island without one has no angle reference and no power-flow solution.
+    on = (branch[:, _BR_STATUS] == 1) & (f >= 0) & (t >= 0)
+    n = bus_ids.size
+    graph = sp.csr_matrix((np.ones(int(on.sum())), (f[on], t[on])), shape=(n, n))
+    _, comp = sp.csgraph.connected_components(graph, directed=False)
+    ref_comps = np.unique(comp[np.isin(bus_ids, type3)])
+    stray = np.flatnonzero(~np.isin(comp, ref_comps))
+    if stray.size:
+        shown = ", ".join(str(int(b)) for b in bus_ids[stray[:10]])
+        raise CaseError(f"case {name!r}: {stray.size} bus(es) ({shown}"
+                        f"{', ...' if stray.size > 10 else ''}) are not connected to a "
+                        "reference (type 3) bus by in-service branches; mark them isolated "
+                        "(BUS_TYPE = 4) or put a branch to them in service")
     return Network(
         name=name,
         base_mva=float(ppc["baseMVA"]),

@@ -340,3 +340,159 @@ def test_power_flow_bad_arguments():
         po.solve_power_flow(net, loads=np.zeros((3, 2)))
     with pytest.raises(po.CaseError, match="`gen_p`"):
         po.solve_power_flow(net, gen_p=np.zeros(2))
+
+
+# ---------------------------------------------------------------------- case-table validation
+def _edited(name: str, edit) -> dict:
+    ppc = pypower_case(name)
+    for table in ("bus", "gen", "branch"):
+        ppc[table] = np.array(ppc[table], dtype=float)
+    edit(ppc)
+    return ppc
+
+
+def _set(table, row, col, value):
+    def edit(ppc):
+        ppc[table][row, col] = value
+    return edit
+
+
+def _renumber(row, new_id):
+    """Give bus ``row`` of case14 the number ``new_id`` everywhere it is referred to."""
+    def edit(ppc):
+        old = ppc["bus"][row, 0]
+        ppc["bus"][row, 0] = new_id
+        for table, cols in (("branch", (0, 1)), ("gen", (0,))):
+            for c in cols:
+                ppc[table][ppc[table][:, c] == old, c] = new_id
+    return edit
+
+
+# (edit of pypower's case14, pattern the CaseError message must contain)
+REFUSED_EDITS = {
+    "status -1": (_set("branch", 3, 10, -1), r"row 3 column BR_STATUS must be 0 .* got -1"),
+    "status 0.5": (_set("branch", 3, 10, 0.5), r"row 3 column BR_STATUS .* got 0\.5"),
+    "status 2": (_set("branch", 5, 10, 2), r"row 5 column BR_STATUS .* got 2"),
+    "status nan": (_set("branch", 3, 10, np.nan), r"row 3 column BR_STATUS is nan"),
+    "gen status 0.5": (_set("gen", 1, 7, 0.5), r"`gen` row 1 column GEN_STATUS .* got 0\.5"),
+    "gen status -1": (_set("gen", 1, 7, -1), r"`gen` row 1 column GEN_STATUS .* got -1"),
+    "tap -1": (_set("branch", 7, 8, -1), r"row 7 column TAP must be a positive .* got -1"),
+    "tap -0.978": (_set("branch", 7, 8, -0.978), r"row 7 column TAP .* got -0\.978"),
+    "tap nan": (_set("branch", 7, 8, np.nan), r"row 7 column TAP is nan"),
+    "tap inf": (_set("branch", 7, 8, np.inf), r"row 7 column TAP is inf"),
+    "r nan": (_set("branch", 2, 2, np.nan), r"row 2 column BR_R is nan"),
+    "x inf": (_set("branch", 2, 3, -np.inf), r"row 2 column BR_X is -inf"),
+    "b nan": (_set("branch", 2, 4, np.nan), r"row 2 column BR_B is nan"),
+    "shift inf": (_set("branch", 2, 9, np.inf), r"row 2 column SHIFT is inf"),
+    "bus id 0": (_renumber(13, 0), r"`bus` row 13 column BUS_I must be a bus number >= 1; got 0"),
+    "bus id -1": (_renumber(13, -1), r"`bus` row 13 column BUS_I .* got -1"),
+    "bus id 2.5": (_renumber(13, 2.5), r"`bus` row 13 column BUS_I must be an integer; got 2\.5"),
+    "duplicate bus id": (_renumber(13, 13), r"`bus` rows 12 and 13 have the same BUS_I = 13"),
+    "branch to missing bus": (_set("branch", 4, 1, 99), r"`branch` row 4 column T_BUS = 99 is not"),
+    "out-of-service branch to missing bus": (
+        lambda p: (_set("branch", 4, 1, 99)(p), _set("branch", 4, 10, 0)(p)),
+        r"`branch` row 4 column T_BUS = 99 is not a bus"),
+    "gen at missing bus": (_set("gen", 2, 0, 77), r"`gen` row 2 column GEN_BUS = 77 is not"),
+    "in-service branch at isolated bus": (_set("bus", 3, 1, 4),
+                                          r"`branch` row \d+ column [FT]_BUS = 4 is an isolated"),
+    "self loop": (_set("branch", 4, 1, 2), r"`branch` row 4 connects bus 2 to itself"),
+    "bus type 5": (_set("bus", 4, 1, 5), r"row 4 column BUS_TYPE must be 1 .* got 5"),
+    "bus type 0": (_set("bus", 4, 1, 0), r"row 4 column BUS_TYPE .* got 0"),
+    "vm 0": (_set("bus", 4, 7, 0), r"row 4 column VM must be positive; got 0"),
+    "va nan": (_set("bus", 4, 8, np.nan), r"row 4 column VA is nan"),
+    "pd nan": (_set("bus", 4, 2, np.nan), r"row 4 column PD is nan"),
+    "qd inf": (_set("bus", 4, 3, np.inf), r"row 4 column QD is inf"),
+    "gs nan": (_set("bus", 4, 4, np.nan), r"row 4 column GS is nan"),
+    "bs inf": (_set("bus", 4, 5, -np.inf), r"row 4 column BS is -inf"),
+    "base 0": (lambda p: p.__setitem__("baseMVA", 0.0), r"`baseMVA` must be positive"),
+    "base -100": (lambda p: p.__setitem__("baseMVA", -100.0), r"`baseMVA` must be positive"),
+    "base nan": (lambda p: p.__setitem__("baseMVA", float("nan")), r"`baseMVA` must be positive"),
+    "zero impedance": (lambda p: (_set("branch", 2, 2, 0)(p), _set("branch", 2, 3, 0)(p)),
+                       r"row 2 \(bus 2 - 3\) has zero impedance"),
+    "x = 1e-12": (lambda p: (_set("branch", 13, 3, 1e-12)(p)),
+                  r"row 13 \(bus 7 - 8, .*\) has an admittance of 1e\+12 p\.u\."),
+    "r = x = 1e-12": (lambda p: (_set("branch", 0, 2, 1e-12)(p), _set("branch", 0, 3, 1e-12)(p)),
+                      r"row 0 \(bus 1 - 2, .*\) has an admittance of 7\.07e\+11"),
+    "tap 1e-3": (_set("branch", 7, 8, 1e-3), r"row 7 \(bus 4 - 7, .*TAP = 0\.001\) has an admittance"),
+    "reference bus without generator": (_set("gen", 0, 7, 0),
+                                        r"reference \(type 3\) bus 1 has no in-service generator"),
+    "no reference bus": (_set("bus", 0, 1, 2), r"no reference \(type 3\) bus"),
+    "island": (_set("branch", 13, 10, 0), r"1 bus\(es\) \(8\) are not connected to a reference"),
+}
+
+
+@pytest.mark.parametrize("label", sorted(REFUSED_EDITS))
+def test_invalid_case_tables_are_refused_naming_the_entry(label):
+    edit, pattern = REFUSED_EDITS[label]
+    with pytest.raises(po.CaseError, match=pattern):
+        po.load_case(_edited("case14", edit))
+
+
+def _exact_estimate_error(ppc: dict, pmu=(1, 6, 9)) -> float:
+    """max |V - V_pf| of the estimate from exact SCADA + PMU data of ``ppc``."""
+    net = po.load_case(ppc)
+    pf = po.solve_power_flow(net)
+    ms = po.synthesize(net, pf.V, "scada", pmu=list(pmu), sigma=0.0)
+    return float(np.abs(po.estimate(net, ms).V - pf.V).max())
+
+
+def test_tap_zero_means_ratio_one():
+    """MATPOWER: TAP = 0 is a line (ratio 1); the admittances equal those with TAP = 1."""
+    zero = po.load_case(_edited("case14", _set("branch", 3, 8, 0.0)))
+    one = po.load_case(_edited("case14", _set("branch", 3, 8, 1.0)))
+    np.testing.assert_array_equal(zero.Ybus.toarray(), one.Ybus.toarray())
+    np.testing.assert_array_equal(zero.Yf.toarray(), one.Yf.toarray())
+
+
+@pytest.mark.parametrize("col, value", [(2, -0.01), (3, -0.05)])
+def test_negative_resistance_or_reactance_is_accepted(col, value):
+    """Series compensation and 3-winding equivalents have BR_R < 0 or BR_X < 0 (case300,
+    case145, the PEGASE/RTE/ACTIVSg cases): accepted, admittances as the pi model, and
+    the exact-data estimate is the power-flow state."""
+    ppc = _edited("case14", _set("branch", 3, col, value))
+    net = po.load_case(ppc)
+    Ybus, Yf, _ = hand_made_admittances(ppc)
+    np.testing.assert_allclose(net.Ybus.toarray(), Ybus, rtol=0, atol=1e-12 * np.abs(Ybus).max())
+    np.testing.assert_allclose(net.Yf.toarray(), Yf, rtol=0, atol=1e-12 * np.abs(Ybus).max())
+    assert _exact_estimate_error(ppc) <= 1e-8
+
+
+def _spread(ppc: dict) -> float:
+    """Largest over median of the branches' largest |Yf|/|Yt| entry (hand-made pi model)."""
+    _, Yf, Yt = hand_made_admittances(ppc)
+    a = np.maximum(np.abs(Yf).max(axis=1), np.abs(Yt).max(axis=1))
+    a = a[ppc["branch"][:, 10] == 1]
+    return float(a.max() / np.median(a))
+
+
+@pytest.mark.parametrize("factor, accepted", [(0.5, True), (2.0, False)])
+def test_small_impedance_threshold_both_sides(factor, accepted):
+    """The admittance-spread limit sqrt(1e-8 / eps) (~6.7e3): cond(gain) >= spread^2, so
+    eps * spread^2 <= 1e-8 keeps the state error from exact data below 1e-8.  Half the
+    limit on branch 7-8 of case14 (x ~ 6e-5 p.u.) loads and the estimate is the
+    power-flow state to 1e-8; twice the limit is refused."""
+    limit = np.sqrt(1e-8 / np.finfo(float).eps)
+    ppc = pypower_case("case14")
+    a = np.sort(1 / np.abs(ppc["branch"][:, 2] + 1j * ppc["branch"][:, 3]))  # b, tap aside
+    x = 1.0 / (factor * limit * np.median(a))  # branch 13 (7-8): r = 0, b = 0, no tap
+    ppc = _edited("case14", _set("branch", 13, 3, x))
+    spread = _spread(ppc)
+    assert (spread < limit) == accepted and 0.4 * limit < spread < 2.5 * limit
+    if accepted:
+        assert _exact_estimate_error(ppc) <= 1e-8
+    else:
+        with pytest.raises(po.CaseError, match=r"row 13 \(bus 7 - 8.* times the case's median"):
+            po.load_case(ppc)
+
+
+PYPOWER_SHIPPED = ("case4gs", "case6ww", "case9", "case9Q", "case14", "case24_ieee_rts",
+                   "case30", "case30Q", "case30pwl", "case39", "case57", "case118", "case300")
+
+
+@pytest.mark.parametrize("name", PYPOWER_SHIPPED)
+def test_pypower_shipped_cases_pass_the_validation(name):
+    """Every case pypower ships loads (matpower package copy) and its spread is below the
+    limit by the hand-made pi model."""
+    net = po.load_case(name)
+    assert net.n_bus > 0
+    assert _spread(pypower_case(name)) < np.sqrt(1e-8 / np.finfo(float).eps)
