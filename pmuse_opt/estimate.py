@@ -142,7 +142,12 @@ def estimate(net, measurements: MeasurementSet, *, method: str | None = None, x0
     Raises
     ------
     CaseError, MeasurementError, SolverError
-        For an invalid argument, naming it, before any work.
+        For an invalid argument, naming it, before any work.  Termination does not
+        depend on the sigmas' common scale (every test of :func:`pmuse_opt.solve` is
+        relative to it): all sigmas times ``c`` give the same estimate, except for the
+        methods that are not scale invariant by design (``"paper"``/``"paper-eq5"``:
+        the damping ``||W Atil||`` scales like ``W``, ``A^T A`` like ``W^2``; ``"huber"``:
+        ``huber_c`` is in units of sigma).
     NotObservableError
         If the measurements do not determine the state.
     """
@@ -185,7 +190,9 @@ def estimate(net, measurements: MeasurementSet, *, method: str | None = None, x0
     user_fixed = list(options.pop("fixed", ()) or ())
     fixed = list(user_fixed)
     model = build_model(net, measurements)
-    w = model.check_weights(1.0 / measurements.sigma)  # ModelError if 1/sigma overflows
+    # every sigma is within [SIGMA_MIN, SIGMA_MAX] (MeasurementSet refuses others, naming
+    # the row), so 1/sigma and 1/sigma^2 are finite and normal; checked again as weights
+    w = model.check_weights(1.0 / measurements.sigma)
     if fix:
         V0 = x[:N] + 1j * x[N:]
         if abs(V0[s]) > 0:  # step 1: the start in the frame where the slack's angle is 0

@@ -32,7 +32,7 @@ from .errors import MeasurementError
 from .network import Network
 
 __all__ = ["BUS_KINDS", "BRANCH_KINDS", "KINDS", "PHASOR_KINDS", "MeasurementSet", "Plan",
-           "synthesize", "DEFAULT_RECORD_SIGMA"]
+           "synthesize", "DEFAULT_RECORD_SIGMA", "SIGMA_MIN", "SIGMA_MAX"]
 
 BUS_KINDS = ("p_inj", "q_inj", "vm2", "v_re", "v_im")
 BRANCH_KINDS = ("p_flow", "q_flow", "im2", "i_re", "i_im")
@@ -48,6 +48,13 @@ _INT_LIMIT = 2**53  # ids beyond this are not exact in float64 and not valid bus
 DEFAULT_RECORD_SIGMA = 0.01
 #: sigma of a zero-injection pseudo-measurement (``synthesize(zero_injection=True)``).
 ZERO_INJECTION_SIGMA = 1e-10
+#: The representable range of a sigma: ``SIGMA_MIN <= sigma <= SIGMA_MAX`` keeps the
+#: weight of the normal equations, ``1/sigma^2``, a normal float64 (``2^1022`` down to
+#: ``2^-1022``).  Below ``2^-511`` (about 1.5e-154) ``1/sigma^2`` overflows to inf; above
+#: ``2^511`` (about 6.7e153) it underflows (subnormal, then 0: the measurement would be
+#: silently dropped).  Such a sigma is refused, naming the measurement.
+SIGMA_MIN = 2.0 ** -511
+SIGMA_MAX = 2.0 ** 511
 
 
 @dataclass(frozen=True, eq=False)
@@ -64,7 +71,8 @@ class MeasurementSet:
     side : ndarray of str
         ``"from"``/``"to"`` for branch kinds, ``""`` otherwise.
     value, sigma : ndarray of float
-        Per unit; finite, ``sigma > 0``; ``vm2`` and ``im2`` (squared magnitudes) ``>= 0``.
+        Per unit; finite, ``SIGMA_MIN <= sigma <= SIGMA_MAX`` (``1/sigma^2`` a normal
+        float64, see :data:`SIGMA_MIN`); ``vm2`` and ``im2`` (squared magnitudes) ``>= 0``.
     t : ndarray of float
         Time stamp in seconds (NaN when not given).
     source : ndarray of str
@@ -415,6 +423,16 @@ def _validated_columns(cols: dict) -> dict:
     bad = ~(np.isfinite(out["sigma"]) & (out["sigma"] > 0))
     if bad.any():
         fail(bad, lambda i: f"field `sigma` must be positive and finite; got {out['sigma'][i]}")
+    bad = (out["sigma"] < SIGMA_MIN) | (out["sigma"] > SIGMA_MAX)
+    if bad.any():
+        def where(i):
+            return (f"bus {out['bus'][i]}" if kind[i] in BUS_KINDS else
+                    f"branch {out['branch'][i]} ({out['side'][i]})")
+        fail(bad, lambda i: f"at {where(i)}, field `sigma` = {out['sigma'][i]:.6g} is outside "
+                            f"the representable range [{SIGMA_MIN:.4g}, {SIGMA_MAX:.4g}]: its "
+                            f"weight 1/sigma^2 would "
+                            f"{'overflow' if out['sigma'][i] < SIGMA_MIN else 'underflow'} "
+                            f"in float64")
     bad = np.isin(kind, SQUARED_KINDS) & (out["value"] < 0)
     if bad.any():
         fail(bad, lambda i: f"field `value` is a squared magnitude and must be >= 0; got "

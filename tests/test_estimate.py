@@ -168,15 +168,27 @@ def test_precise_meters_at_every_weight_ratio(method, sigma):
     _assert_constrained_optimum(net, ms, res.V)
 
 
-def test_a_sigma_whose_weight_overflows_is_a_model_error_naming_it():
-    """1/sigma = inf for a subnormal sigma: refused before the observability pre-check,
-    as a ModelError naming the measurement (not an ObservabilityError)."""
+def test_a_sigma_whose_weight_overflows_is_refused_naming_it():
+    """1/sigma = inf for a subnormal sigma: refused when the measurement set is formed (a
+    MeasurementError naming the row, before any estimate, so no observability error and no
+    numpy warning)."""
     import warnings
 
     net, pf = case_truth("case14")
     ms = po.synthesize(net, pf.V, "scada")
-    bad = ms.replace(sigma=np.where(np.arange(len(ms)) == 3, 1e-320, ms.sigma))
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        with pytest.raises(po.ModelError, match=r"measurement 3 \(p_inj at bus 4\)"):
-            po.estimate(net, bad)
+        warnings.simplefilter("error", RuntimeWarning)
+        with pytest.raises(po.MeasurementError,
+                           match=r"measurement 3 \(p_inj\): at bus 4, field `sigma` = 9.99989e-321 .*overflow"):
+            ms.replace(sigma=np.where(np.arange(len(ms)) == 3, 1e-320, ms.sigma))
+
+
+@pytest.mark.parametrize("c", [1e-6, 1e15, 1e20])
+def test_a_uniform_scaling_of_the_sigmas_gives_the_same_estimate(c):
+    """Termination relative to the data's scale (at c = 1e15 the flat start used to pass
+    an absolute ||eps|| <= 1e-12 test: status 1 after 0 iterations, 0.08 p.u. off)."""
+    net, pf = case_truth("case118")
+    ms = po.synthesize(net, pf.V, "scada")
+    res = po.estimate(net, ms.replace(sigma=ms.sigma * c))
+    assert res.success and res.nit > 0
+    np.testing.assert_allclose(res.V, pf.V, rtol=0, atol=1e-8)

@@ -21,7 +21,8 @@ Gauss–Newton of :mod:`pmuse_opt.solvers.gauss_newton`, each with the same deci
 same order; termination by the rule of :func:`pmuse_opt.solvers._core.check_termination`
 (contraction ``rho`` of :func:`~pmuse_opt.solvers._core.contraction`) and, for statuses 2
 and 3, the stationarity check of :func:`pmuse_opt.solve` (``||A^T eps|| <= 1e-6 ||A||_F
-||eps||`` unless ``||eps|| <= 1e-8 max(1, ||W b||)``; else status -3).  A singular normal
+||eps||`` unless ``||eps|| <= 1e-8 ||W b||``, ``||w||`` for ``b = 0``; else status -3: both
+tests relative to the data's scale, the norms without overflow).  A singular normal
 matrix is reported as in the reference: the damped Cholesky fails, or the pivot ratio
 ``min |L_jj| / max |L_jj| <= 1e-7``, or the solution is not finite.
 
@@ -40,6 +41,10 @@ __all__ = ["solve_frame", "frame_pattern", "prepare_frame", "linearize", "curvat
 
 #: returned when the frame leaves the compiled path (the reference raises there)
 STATUS_FALLBACK = -99
+#: the representable weights, :data:`pmuse_opt.solvers._checks.WEIGHT_MIN` .. ``WEIGHT_MAX``
+#: (``w^2`` a normal float64; kernels import nothing of the package)
+_WEIGHT_MIN = 2.0 ** -511
+_WEIGHT_MAX = 2.0 ** 511
 
 
 def frame_pattern(n, m, rows, ia, ib, vals, free):
@@ -288,10 +293,16 @@ def _cho_solve(L, rhs, out):
 def _cubic_roots(a, b, c, d, out):
     """Real roots of ``a t^3 + b t^2 + c t + d`` into ``out``; returns their count.
 
-    The rule of :func:`pmuse_opt.solvers.curvilinear._real_cubic_roots` (degenerate
-    leading coefficients, Cardano for one real root, the trigonometric form with one
-    Newton polish each for three).
+    The rule of :func:`pmuse_opt.solvers.curvilinear._real_cubic_roots` (the coefficients
+    divided by the power of 2 above their largest magnitude, exactly; degenerate leading
+    coefficients, Cardano for one real root, the trigonometric form with one Newton polish
+    each for three).
     """
+    top = max(max(abs(a), abs(b)), max(abs(c), abs(d)))
+    if top == 0.0:
+        return 0
+    e = math.frexp(top)[1]
+    a, b, c, d = math.ldexp(a, -e), math.ldexp(b, -e), math.ldexp(c, -e), math.ldexp(d, -e)
     if abs(a) <= 1e-300 or abs(a) < 1e-14 * max(abs(b), abs(c), abs(d)):
         if abs(b) <= 1e-300:
             if c != 0:
@@ -369,6 +380,29 @@ def _norm(v):
 
 
 @njit(cache=True)
+def _safe_norm(v):
+    """``||v||_2`` scaled by ``max |v_i|`` (:func:`pmuse_opt.solvers._checks.safe_norm`):
+    no overflow of the squares of a quantity that scales like ``w^2``."""
+    top = 0.0
+    for i in range(v.size):
+        top = max(top, abs(v[i]))
+    if top == 0.0 or not top < np.inf:
+        return top
+    s = 0.0
+    for i in range(v.size):
+        r = v[i] / top
+        s += r * r
+    return top * math.sqrt(s)
+
+
+@njit(cache=True)
+def _data_scale(wb, w):
+    """:func:`pmuse_opt.solvers._core.data_scale`: ``||W b||``, or ``||w||`` if ``b = 0``."""
+    s = _safe_norm(wb)
+    return s if s > 0.0 else _safe_norm(w)
+
+
+@njit(cache=True)
 def _set_free(z, free, x):
     for j in range(free.size):
         z[free[j]] = x[j]
@@ -379,8 +413,8 @@ def prepare_frame(x0, b, w, z, wb):
     """Check a frame's inputs and fill ``z = (x0; 1)``, ``wb = w * b``.
 
     Returns ``(code, ||wb||, min w, max w)``: ``code`` 0 when ``x0`` and ``b`` are finite
-    and every weight positive and finite; else 1 (``x0``), 2 (``b``) or 3 (``w``) for the
-    first argument that is not.
+    and every weight positive, finite and in ``[2^-511, 2^511]`` (``w^2`` a normal
+    float64); else 1 (``x0``), 2 (``b``) or 3 (``w``) for the first argument that is not.
     """
     for i in range(x0.size):
         if not np.isfinite(x0[i]):
@@ -392,7 +426,7 @@ def prepare_frame(x0, b, w, z, wb):
         if not np.isfinite(b[i]):
             return 2, 0.0, 0.0, 0.0
         wi = w[i]
-        if not (wi > 0.0 and wi < np.inf):
+        if not (wi >= _WEIGHT_MIN and wi <= _WEIGHT_MAX):
             return 3, 0.0, 0.0, 0.0
         wmin = min(wmin, wi)
         wmax = max(wmax, wi)
@@ -551,8 +585,8 @@ def solve_frame(method, z, free, wb, w, b_row_ptr, b_a, bt_ptr, bt_b, bt_v, j_po
     if status == 2 or status == 3:
         # the stationarity check of pmuse_opt.solve at the returned point; eps and Jd
         # are those of x (a rejected trial only wrote en and Jn)
-        if not cost <= 1e-8 * max(1.0, _norm(wb)):
+        if not cost <= 1e-8 * _data_scale(wb, w):
             rmatvec(j_row_ptr, j_col, Jd, eps, g)
-            if not _norm(g) <= 1e-6 * _norm(Jd) * cost:
+            if not _safe_norm(g) <= 1e-6 * _safe_norm(Jd) * cost:
                 status = -3
     return status, nit, cost

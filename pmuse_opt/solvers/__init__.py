@@ -18,7 +18,7 @@ from ..errors import SolverError
 from ..quadratic import QuadraticModel
 from ._checks import nonneg_int, nonneg_number, real_vector
 from ._core import (STATIONARY_RTOL, STATUS_MESSAGES, History, Problem, SolveResult,
-                    convergence_order, verify_stationary)
+                    convergence_order, default_tol, verify_stationary)
 from ._linalg import (PRECISE_WEIGHT_RATIO, BlockGainPlan, GainPlan, NormalFactor, NormalSolver,
                       SingularSystem, gram, precise_rows, shared_normal, superlu_pivots,
                       use_dense)
@@ -94,7 +94,8 @@ def solve(model: QuadraticModel, x0, *, weights=None, method: str = "curvilinear
         Coordinates of ``x`` kept at their ``x0`` values (e.g. a reference angle).
     tol : float, optional
         Stop when ``||eps|| <= tol`` (Algorithm I, step 1).  Default
-        ``1e-12 * max(1, ||W b||)``.
+        ``1e-12 ||W b||`` (:func:`~._core.default_tol`: relative to the weighted data, so a
+        uniform scaling of the weights changes no termination test).
     xtol : float
         Stop when the estimated remaining error is small,
         ``||x_{k+1} - x_k|| / (1 - rho) <= xtol (xtol + ||x_{k+1}||)``, with ``rho`` the
@@ -135,7 +136,7 @@ def solve(model: QuadraticModel, x0, *, weights=None, method: str = "curvilinear
     max_iter = nonneg_int(max_iter, "max_iter")
     problem = Problem(model, weights, x0, fixed)
     if tol is None:
-        tol = 1e-12 * max(1.0, float(np.linalg.norm(problem.wb)))
+        tol = default_tol(problem)
     accepted = set(inspect.signature(METHODS[method]).parameters) - {
         "problem", "tol", "xtol", "max_iter", "callback"} - set(
         getattr(METHODS[method], "keywords", None) or {})  # bound by the registry's partial

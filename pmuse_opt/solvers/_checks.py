@@ -4,9 +4,44 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import SolverError
+from ..errors import ModelError, SolverError
+from ..measurements import SIGMA_MAX, SIGMA_MIN
 
-__all__ = ["real_vector", "nonneg_number", "nonneg_int"]
+__all__ = ["real_vector", "nonneg_number", "nonneg_int", "check_weight_range", "WEIGHT_MIN",
+           "WEIGHT_MAX", "safe_norm"]
+
+#: The representable range of a weight ``w = 1/sigma``: ``w^2`` (the weight of the normal
+#: equations ``A^T A``) a normal float64, ``2^-511 <= w <= 2^511`` — the sigmas of
+#: :data:`pmuse_opt.measurements.SIGMA_MIN` .. ``SIGMA_MAX``.
+WEIGHT_MIN = 1.0 / SIGMA_MAX
+WEIGHT_MAX = 1.0 / SIGMA_MIN
+
+
+def check_weight_range(model, w: np.ndarray, name: str = "weights") -> None:
+    """Refuse (:class:`ModelError`, naming the measurement) a positive, finite weight
+    outside ``[WEIGHT_MIN, WEIGHT_MAX]``: its square ``1/sigma^2`` would overflow to inf
+    or underflow (subnormal, then 0).  ``w`` has been checked positive and finite."""
+    bad = np.flatnonzero((w < WEIGHT_MIN) | (w > WEIGHT_MAX))
+    if bad.size:
+        k = int(bad[0])
+        raise ModelError(
+            f"`{name}` must lie in the representable range [{WEIGHT_MIN:.4g}, {WEIGHT_MAX:.4g}] "
+            f"(1/sigma with sigma in [{SIGMA_MIN:.4g}, {SIGMA_MAX:.4g}]); measurement {k} "
+            f"({model.label(k)}) has weight {w[k]:.6g} (sigma {1.0 / w[k]:.6g}), whose square "
+            f"{'overflows' if w[k] > WEIGHT_MAX else 'underflows'} in float64")
+
+
+def safe_norm(v) -> float:
+    """``||v||_2`` without overflow or underflow of the squares (scaled by ``max |v_i|``;
+    for quantities that scale like ``w^2``, e.g. a gradient ``A^T eps``, whose squares
+    scale like ``w^4``)."""
+    v = np.asarray(v, dtype=float).ravel()
+    if v.size == 0:
+        return 0.0
+    top = float(np.max(np.abs(v)))
+    if top == 0.0 or not np.isfinite(top):
+        return top
+    return top * float(np.linalg.norm(v / top))
 
 
 def real_vector(x, name: str) -> np.ndarray:

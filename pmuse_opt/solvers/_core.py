@@ -11,9 +11,13 @@ Notation (used by every method module)
   quadratic; ``y`` is zero on fixed coordinates);
 * curvature  ``q(y) = W \tilde A (y \otimes y)`` = ``w * model.evaluate((y; 0))``.
 
-Termination (one test for all methods, see :func:`check_termination`):
+Termination (one test for all methods, see :func:`check_termination`).  Every test is
+relative to the data's scale, so that a uniform scaling of the weights (every sigma times
+``c``) changes none of them: ``eps``, ``A`` and ``q`` scale like ``c^-1``, the step
+``y`` and the state not at all.
 
-* status 1 — ``||eps|| <= tol`` (Algorithm I, step 1);
+* status 1 — ``||eps|| <= tol`` (Algorithm I, step 1), with the default
+  ``tol = 1e-12 ||W b||`` (:func:`default_tol`: relative to the weighted data);
 * status 2 — ``||y|| / (1 - rho) <= xtol (xtol + ||x||)``: the estimated remaining error
   is below ``xtol`` relative, with ``rho`` the observed contraction of the last steps
   (median of the last three ratios ``||y_k|| / ||y_{k-1}||``, clipped to ``[0, 1 - 1e-6]``;
@@ -28,6 +32,9 @@ Termination (one test for all methods, see :func:`check_termination`):
   status -2 — a linear system of the step is singular;
   status -3 — :func:`pmuse_opt.solve` found that a point reported with status 2 or 3 is
   not stationary (``||A^T eps|| > 1e-6 ||A||_F ||eps||``), e.g. a fixed point of ALS.
+
+The weights must lie in :data:`~._checks.WEIGHT_MIN` .. ``WEIGHT_MAX`` (``w^2`` a normal
+float64; :class:`Problem` refuses others, naming the measurement).
 """
 
 from __future__ import annotations
@@ -41,12 +48,14 @@ import scipy.sparse as sp
 
 from ..errors import SolverError
 from ..quadratic import QuadraticModel
+from ._checks import check_weight_range, safe_norm
 from ._linalg import (DampedSystem, NormalSolver, SingularSystem, jac_rmatvec, precise_rows,
                       shared_normal, use_dense)
 
 __all__ = ["Problem", "History", "SolveResult", "Step", "run_iterations", "STATUS_MESSAGES",
            "convergence_order", "contraction", "check_termination", "gain_ratio",
-           "make_result", "verify_stationary", "STATIONARY_RTOL"]
+           "make_result", "verify_stationary", "STATIONARY_RTOL", "data_scale", "default_tol",
+           "TOL_RTOL", "ROOT_RTOL"]
 
 STATUS_MESSAGES = {
     1: "||eps|| <= tol",
@@ -128,6 +137,8 @@ class Problem:
     ----------
     model : QuadraticModel
     weights : ndarray, shape (m,)
+        Positive, finite, within ``[WEIGHT_MIN, WEIGHT_MAX]`` (else :class:`ModelError`
+        naming the measurement).
     x0 : ndarray, shape (n,)
     fixed : array of int
         Coordinates of ``x`` kept at their ``x0`` values.
@@ -136,6 +147,7 @@ class Problem:
     def __init__(self, model: QuadraticModel, weights, x0, fixed=()):
         self.model = model
         self.w = model.check_weights(weights)
+        check_weight_range(model, self.w)
         self.wb = self.w * model.b
         n = model.n
         try:
@@ -234,6 +246,43 @@ class Problem:
         return self.z_of(xf)[:-1]
 
 
+#: default ``tol`` relative to the data: ``||eps|| <= TOL_RTOL * data_scale``
+TOL_RTOL = 1e-12
+#: a residual at rounding level (a root) for the stationarity check
+ROOT_RTOL = 1e-8
+
+
+def data_scale(wb, w, precise=None) -> float:
+    """The scale of the weighted data: ``||W b||`` over the rows that are not precise
+    (``precise``, a mask: constraints, :func:`~._linalg.precise_rows`), or ``||w||`` of
+    those rows when their targets are all 0 (the weighted residual of a unit error on
+    every row).
+
+    Scales like the weights, so tests against it are invariant under a uniform scaling
+    of the sigmas (the precise mask is a weight ratio, invariant too).  The precise rows
+    are left out: a meter of sigma 1e-20 and value 0.5 would make ``||W b||`` 5e19 and the
+    default ``tol`` 5e7 (measured: the start of case14 then met ``||eps|| <= tol`` after
+    one step, 0.03 p.u. from the truth with exact data).  The norm is taken without
+    overflow (:func:`~._checks.safe_norm`).
+    """
+    wb, w = np.asarray(wb, dtype=float), np.asarray(w, dtype=float)
+    if precise is not None and precise.any() and not precise.all():
+        wb, w = wb[~precise], w[~precise]
+    s = safe_norm(wb)
+    return s if s > 0 else safe_norm(w)
+
+
+def default_tol(problem: "Problem") -> float:
+    """The default ``tol`` of status 1: ``TOL_RTOL * data_scale`` (``1e-12 ||W b||``, the
+    rows that are not precise).
+
+    No absolute floor: ``1e-12 max(1, ||W b||)`` is absolute once ``||W b|| < 1``, and
+    with every sigma scaled by 1e15 the flat start of case30 meets it (status 1 after 0
+    iterations, 0.08 p.u. from the estimate at the original sigmas).
+    """
+    return TOL_RTOL * data_scale(problem.wb, problem.w, problem.precise)
+
+
 def gain_ratio(cost2: float, new_cost2: float, linear_cost2: float) -> float:
     """Actual over predicted decrease, ``(||eps||^2 - ||eps_new||^2) / (||eps||^2 - ||eps - A y||^2)``.
 
@@ -329,7 +378,7 @@ def make_result(problem: Problem, xf: np.ndarray, *, status: int, nit: int, cost
                        nit=nit, cost=cost, history=history, info=out)
 
 
-def run_iterations(problem: Problem, step_fn: StepFn, *, tol: float, xtol: float,
+def run_iterations(problem: Problem, step_fn: StepFn, *, tol: float | None, xtol: float,
                    max_iter: int, callback=None, method: str = "",
                    state: dict | None = None) -> SolveResult:
     """Drive a method: history, callback, termination, and the result object.
@@ -337,9 +386,11 @@ def run_iterations(problem: Problem, step_fn: StepFn, *, tol: float, xtol: float
     ``step_fn(x, eps, state)`` performs one iteration from the free coordinates ``x``
     with residual ``eps`` and returns a :class:`Step`; ``state`` is a dict the method
     may use to carry damping between iterations (``state["info"]``, if present, is
-    copied into the result's ``info``).
+    copied into the result's ``info``).  ``tol=None`` is :func:`default_tol`.
     """
     state = {} if state is None else state
+    if tol is None:
+        tol = default_tol(problem)
     x = problem.z0[problem.free].copy()
     eps = problem.residual(x)
     cost = float(np.linalg.norm(eps))
@@ -392,7 +443,9 @@ def verify_stationary(problem: Problem, xf: np.ndarray) -> tuple[bool, dict]:
     """Whether the free coordinates ``xf`` are a stationary point of ``||eps||``.
 
     ``||A^T eps|| <= STATIONARY_RTOL ||A||_F ||eps||``, or a residual at rounding level
-    (``||eps|| <= 1e-8 max(1, ||W b||)``: a root).  With precise measurements (treated as
+    (``||eps|| <= ROOT_RTOL * data_scale``, ``1e-8 ||W b||``: a root).  Both tests are
+    invariant under a uniform scaling of the weights; the norms are taken without
+    overflow (``A^T eps`` scales like ``w^2``).  With precise measurements (treated as
     constraints, whose weighted residuals are rounding amplified by their weights) the
     test is that the Gauss–Newton step from the point is negligible,
     ``||y|| <= 1e-6 (1 + ||x||)`` (the cost cannot resolve finer: its precise rows carry
@@ -402,8 +455,8 @@ def verify_stationary(problem: Problem, xf: np.ndarray) -> tuple[bool, dict]:
     vanish elsewhere (ALS at a fixed point of its map that is not a root) fails it.
     """
     eps = problem.residual(xf)
-    cost = float(np.linalg.norm(eps))
-    if cost <= 1e-8 * max(1.0, float(np.linalg.norm(problem.wb))):
+    cost = safe_norm(eps)
+    if cost <= ROOT_RTOL * data_scale(problem.wb, problem.w, problem.precise):
         return True, {}
     A = problem.jacobian(xf)
     if problem.precise.any():
@@ -417,6 +470,6 @@ def verify_stationary(problem: Problem, xf: np.ndarray) -> tuple[bool, dict]:
             y = np.full(xf.shape, np.inf)   # no step can be computed: not verified
         measure = float(np.linalg.norm(y))
         return measure <= 1e-6 * (1.0 + float(np.linalg.norm(xf))), {"gauss_newton_step": measure}
-    g = float(np.linalg.norm(jac_rmatvec(A, eps)))
-    a_norm = float(np.linalg.norm(A.data) if sp.issparse(A) else np.linalg.norm(A))
+    g = safe_norm(jac_rmatvec(A, eps))
+    a_norm = safe_norm(A.data if sp.issparse(A) else A)
     return g <= STATIONARY_RTOL * a_norm * cost, {"gradient_norm": g}

@@ -63,6 +63,8 @@ three O(nnz) model evaluations; the final, confirming one is a solve and one eva
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from ..errors import SolverError
@@ -71,7 +73,18 @@ from ._linalg import SingularSystem, jac_matvec
 
 
 def _real_cubic_roots(a, b, c, d) -> list[float]:
-    """Real roots of ``a t^3 + b t^2 + c t + d`` (trigonometric/Cardano; degenerate cases)."""
+    """Real roots of ``a t^3 + b t^2 + c t + d`` (trigonometric/Cardano; degenerate cases).
+
+    The coefficients are first divided by the power of 2 nearest above their largest
+    magnitude (exact), so the tests for a vanishing leading coefficient are relative and
+    the roots do not depend on the scale of the coefficients (the quartic of
+    :func:`best_step_length` scales like ``w^2``).
+    """
+    top = max(abs(a), abs(b), abs(c), abs(d))
+    if top == 0.0:
+        return []
+    e = math.frexp(top)[1]
+    a, b, c, d = math.ldexp(a, -e), math.ldexp(b, -e), math.ldexp(c, -e), math.ldexp(d, -e)
     if abs(a) <= 1e-300 or abs(a) < 1e-14 * max(abs(b), abs(c), abs(d)):
         if abs(b) <= 1e-300:
             return [-d / c] if c != 0 else []

@@ -49,8 +49,8 @@ import numpy as np
 from ..errors import SolverError
 from ..kernels.frames import STATUS_FALLBACK, frame_pattern, prepare_frame, solve_frame
 from ..quadratic import QuadraticModel
-from ._checks import nonneg_int, nonneg_number, real_vector
-from ._core import STATUS_MESSAGES, Problem, verify_stationary
+from ._checks import check_weight_range, nonneg_int, nonneg_number, real_vector
+from ._core import STATUS_MESSAGES, TOL_RTOL, Problem, data_scale, verify_stationary
 from ._linalg import PRECISE_WEIGHT_RATIO, precise_rows, shared_normal, use_dense
 from .curvilinear import solve_curvilinear
 from .gauss_newton import solve_gauss_newton
@@ -184,7 +184,8 @@ class FrameSolver:
         weights : ndarray, shape (m,), optional
             ``1 / sigma`` of the frame (default ones).
         tol : float, optional
-            As in :func:`pmuse_opt.solve` (default ``1e-12 max(1, ||W b||)``).
+            As in :func:`pmuse_opt.solve` (default ``1e-12 ||W b||``,
+            :func:`~._core.default_tol`: relative to the data's scale).
 
         Returns
         -------
@@ -204,15 +205,15 @@ class FrameSolver:
         code, wb_norm, wmin, wmax = prepare_frame(x0, b, w, self._z, wb)
         if code:
             self._refuse(code, x0, b, w)
-        if tol is None:
-            tol = 1e-12 * max(1.0, wb_norm)
-        else:
+        if tol is not None:
             tol = nonneg_number(tol, "tol")
         self.frames += 1
         # precise rows are constraints (K2): the general path handles them
         has_precise = wmax > PRECISE_WEIGHT_RATIO * wmin and bool(precise_rows(w).any())
-        if has_precise:
+        if has_precise:  # default tol: default_tol of the frame's Problem
             return self._solve_general(x0, b, w, tol)
+        if tol is None:  # default_tol; wb_norm is ||W b|| unless it over- or underflowed
+            tol = TOL_RTOL * (wb_norm if 0.0 < wb_norm < np.inf else data_scale(wb, w))
         if self.dense:
             out = self._solve_dense(w, wb, tol)
             if out is not None:
@@ -228,7 +229,8 @@ class FrameSolver:
         if code == 2:
             k = int(np.flatnonzero(~np.isfinite(b))[0])
             raise SolverError(f"`b` must be finite; entry {k} ({self.model.label(k)}) is {b[k]}")
-        self.model.check_weights(w)  # raises ModelError naming the measurement
+        w = self.model.check_weights(w)  # raises ModelError naming the measurement
+        check_weight_range(self.model, w)  # ... or outside the representable range
         raise SolverError("invalid weights")  # not reached
 
     # ------------------------------------------------------------------ paths

@@ -93,7 +93,7 @@ def huber_step(A, eps: np.ndarray, c: float, *, max_iter: int = 100) -> tuple[np
             if f_t <= f - 1e-12 * t * float(g @ d) or t < 1e-12:
                 break
             t *= 0.5
-        y, r, done = y + t * d, r_t, f - f_t <= 1e-15 * max(1.0, f)
+        y, r, done = y + t * d, r_t, f - f_t <= 1e-15 * f  # relative: no absolute floor
         f = f_t
         if done or (t == 1.0 and np.array_equal(np.abs(r) <= c, inl.astype(bool))):
             return y, it

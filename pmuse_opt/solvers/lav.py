@@ -41,6 +41,15 @@ measurements the LAV fit rejects), ``info["radius"]`` the final trust radius,
 pivots and ``info["ipm_solves"]`` how many were solved by the interior-point method.
 Option ``lp="linprog"`` solves every LP cold through :func:`scipy.optimize.linprog`
 instead (:class:`LinprogStepLP`: the reference the warm-started one is measured against).
+
+Scale: HiGHS's tolerances are absolute (feasibility 1e-7, costs beyond 1e20 infinite),
+while ``eps`` and ``A`` scale like the weights.  The LP is therefore posed with ``A / s``
+and ``eps / s`` (the same minimiser ``y``), ``s = 2^round(log2(0.01 median w))`` — a power
+of 2, so exact, and 1 for meters of the default sigma 0.01 p.u.
+(:data:`pmuse_opt.measurements.DEFAULT_RECORD_SIGMA`): every sigma times ``c`` poses the
+same LP up to a power of 2, instead of costs below HiGHS's tolerances (``c = 1e20``:
+no step, status 3 at the start) or beyond its infinity (``c = 1e-60``: an empty LP).
+The stopping test ``pred <= 1e-12 f(x)`` is relative.
 """
 
 from __future__ import annotations
@@ -266,15 +275,22 @@ def solve_lav(problem: Problem, *, tol, xtol, max_iter, callback=None, radius: f
                           f"got {lp!r}")
     lp = STEP_LPS[lp](problem.model.m, problem.n_free)
     state = {"radius": float(radius), "info": {}}
+    # the LP's scale (module docstring): 1 at sigma 0.01, a power of 2 otherwise
+    s = 2.0 ** round(float(np.log2(0.01 * np.median(problem.w))))
 
     def one(x, eps, st):
-        lp.linearise(problem.jacobian(x), eps)
+        A = problem.jacobian(x)
+        if s == 1.0:
+            lp.linearise(A, eps)
+        else:
+            lp.linearise(A * (1.0 / s), eps * (1.0 / s))
         f0 = float(np.sum(np.abs(eps)))
         rejections = 0
         while rejections <= max_rejections:
             y, f_lin = lp.step(st["radius"])
+            f_lin *= s
             pred = f0 - f_lin
-            if pred <= 1e-12 * max(1.0, f0):
+            if pred <= 1e-12 * f0:  # relative to ||eps||_1: scales with the weights
                 return Step(x, eps, stalled=True, counts={"rejections": rejections})
             xn = x + y
             en = problem.residual(xn)

@@ -61,8 +61,9 @@ def _secular_root(r, mu, eps_norm):
     if hi == 0.0:
         return 0.0
     lo = 0.0
-    if -2.0 * mu * r(0.0) >= -1e-300:
-        # The linear model fits exactly (r(0) = 0).  (5) is nonsmooth there: the
+    if r(0.0) <= 1e-300 * eps_norm:
+        # The linear model fits exactly (r(0) = 0, relative to ||eps||: no absolute
+        # threshold, the residuals scale with the weights).  (5) is nonsmooth there: the
         # Gauss-Newton step is its minimiser only if 2 mu ||A^{+T} y_GN|| <= 1, i.e. if
         # phi stays >= 0 just above 0; otherwise the root lies in (0, hi].
         lo = 1e-12 * hi

@@ -9,6 +9,13 @@ as an iterate: ``history`` holds the start, each such iterate and the end; ``nit
 the number of Jacobian evaluations after the first; ``callback`` is called at each of
 them; ``max_iter`` caps scipy's ``max_nfev``.  The status follows the package's codes
 (:data:`~._core.STATUS_MESSAGES`), scipy's own in ``info["scipy_status"]``.
+
+Scale: scipy is handed ``-eps / s`` and ``A / s`` with ``s = 2^round(log2 ||W b||)``
+(:func:`~._core.data_scale`; a power of 2, so the division is exact).  The minimiser
+is the same; scipy's ``gtol`` test of ``trf``, ``||A^T eps||_inf / s^2 <= gtol``, is then
+relative to the data's scale instead of absolute (MINPACK's ``gtol`` is a cosine and
+``ftol``, ``xtol`` are relative already), so a uniform scaling of the sigmas changes no
+test of scipy's.
 """
 
 from __future__ import annotations
@@ -19,12 +26,15 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.optimize import least_squares
 
-from ._core import History, Problem, make_result
+from ._core import History, Problem, data_scale, default_tol, make_result
 
 
 def solve_scipy(problem: Problem, *, tol, xtol, max_iter, callback=None, variant="lm",
                 ftol=1e-15, gtol=1e-15):
     x0 = problem.z0[problem.free].copy()
+    if tol is None:
+        tol = default_tol(problem)
+    inv_s = 2.0 ** -round(float(np.log2(data_scale(problem.wb, problem.w))))
     # MINPACK needs a dense Jacobian; TRF uses the exact trust-region solver on small
     # problems (dense) and LSMR on the sparse Jacobian beyond 2000 unknowns.
     dense = variant == "lm" or problem.n_free <= 2000
@@ -32,7 +42,7 @@ def solve_scipy(problem: Problem, *, tol, xtol, max_iter, callback=None, variant
     times = [time.perf_counter()]
 
     def fun(x):
-        return -problem.residual(x)
+        return problem.residual(x) * -inv_s
 
     def jac(x):
         if len(points) > 1 or not np.array_equal(x, points[0]):
@@ -41,10 +51,14 @@ def solve_scipy(problem: Problem, *, tol, xtol, max_iter, callback=None, variant
             if callback is not None:
                 callback(len(points) - 1, problem.full(x),
                          float(np.linalg.norm(problem.residual(x))))
-        A = problem.jacobian(x)
+        A = problem.jacobian(x)  # the cached object: scaled into a new one (if s != 1)
         if dense:
-            return A.toarray() if sp.issparse(A) else A
-        return sp.csr_matrix(A)
+            if sp.issparse(A):
+                M = A.toarray()
+                M *= inv_s
+                return M
+            return A if inv_s == 1.0 else A * inv_s
+        return sp.csr_matrix(A) if inv_s == 1.0 else sp.csr_matrix(A) * inv_s
 
     info = {"nfev": 0, "scipy_status": None}
     if max_iter == 0:
