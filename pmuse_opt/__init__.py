@@ -19,6 +19,7 @@ from .observability import (ObservabilityReport, RestorationResult, check_observ
                             restore_observability)
 from .placement import Placement, place_pmus, zero_injection_buses
 from .interop import from_pandapower, to_pandapower
+from .interop.power_grid_model import from_power_grid_model
 from .lifting import LiftedSystem, PolynomialSystem, RootsResult, lift, real_roots
 
 __version__ = "0.1.0"
@@ -34,5 +35,6 @@ __all__ = [
     "BadDataReport", "identify_bad_data", "CRLB", "crlb",
     "ObservabilityReport", "RestorationResult", "check_observability", "restore_observability",
     "Placement", "place_pmus", "zero_injection_buses", "from_pandapower", "to_pandapower",
+    "from_power_grid_model",
     "LiftedSystem", "PolynomialSystem", "RootsResult", "lift", "real_roots",
 ]
