@@ -4,7 +4,7 @@
 from __future__ import annotations
 
 from .report import sweep_report
-from .run import run_sweep
+from .run import CONNECT_TIMEOUT, run_sweep
 
 __all__ = ["add_commands"]
 
@@ -12,7 +12,7 @@ __all__ = ["add_commands"]
 def _cmd_sweep(args) -> int:
     s = run_sweep(args.spec, args.out, workers=args.workers, scheduler=args.scheduler,
                   chunk_size=args.chunk_size, progress=not args.no_progress,
-                  retry_errors=args.retry_errors)
+                  retry_errors=args.retry_errors, connect_timeout=args.connect_timeout)
     print(f"{s.total} runs: {s.skipped} already recorded, {s.ran} run on "
           f"{s.workers or 'no'} Dask worker(s) in {s.seconds:.1f} s, {s.errors} with an error; "
           f"{len(s.files)} Parquet chunk(s) written to {s.out}/runs")
@@ -43,6 +43,9 @@ def add_commands(subparsers) -> None:
                    "in this process without Dask)")
     g.add_argument("--scheduler", default=None,
                    help="address of an existing Dask scheduler, e.g. tcp://SCHEDULER:8786")
+    s.add_argument("--connect-timeout", type=float, default=CONNECT_TIMEOUT, metavar="S",
+                   help="seconds to wait for --scheduler to answer before giving up "
+                   f"(default {CONNECT_TIMEOUT:g})")
     s.add_argument("--chunk-size", type=int, default=500, help="rows per Parquet file")
     s.add_argument("--retry-errors", action="store_true",
                    help="also re-run the runs recorded with an error")

@@ -7,12 +7,18 @@ the rows as they arrive, ``chunk_size`` per Parquet file.  :func:`execute_run` i
 it never raises (an error becomes the row's ``error``), and each worker process keeps the
 case, its power-flow truth, the PMU placement and the bound in caches, so a case is
 loaded once per worker and reused across seeds.
+
+:func:`read_rows` reads the chunks back: one row per run id (the latest written, so a run
+re-run by ``retry_errors`` replaces its error row), and a chunk that cannot be read
+(truncated, not Parquet, columns of another type) is a :class:`SweepError` naming the file
+and saying what to do.
 """
 
 from __future__ import annotations
 
 import functools
 import json
+import math
 import os
 import platform
 import socket
@@ -39,12 +45,14 @@ from ..crlb import crlb
 from ..errors import SweepError
 from ..estimate import estimate
 from ..measurements import measurement_values, synthesize
-from ..network import load_case, solve_power_flow
-from ..placement import place_pmus
-from .spec import Run, load_spec
+from .spec import Run, case_truth, load_spec, pmu_buses
 
 __all__ = ["run_sweep", "execute_run", "formulation_crosscheck", "SweepSummary", "ROW_FIELDS",
-           "read_rows", "BLAS_ENV"]
+           "read_rows", "BLAS_ENV", "CONNECT_TIMEOUT"]
+
+#: seconds :func:`run_sweep` waits for a ``scheduler`` to answer (``distributed.Client``'s
+#: ``timeout``; its own default is 30 s).
+CONNECT_TIMEOUT = 10.0
 
 #: environment of the worker processes: one BLAS thread each (the workers are the
 #: parallelism).
@@ -86,32 +94,16 @@ def _versions() -> dict:
             "version_python": platform.python_version()}
 
 
-@functools.lru_cache(maxsize=16)
-def _case_truth(case: str):
-    """(Network, true V) of a case: loaded and solved once per worker process."""
-    net = load_case(case)
-    return net, solve_power_flow(net).V
+#: (Network, true V) of a case: loaded and solved once per worker process (the cache
+#: :func:`~pmuse_opt.sweeps.spec.case_truth` that the spec's validation fills).
+_case_truth = case_truth
 
 
 @functools.lru_cache(maxsize=64)
 def _pmu_buses(case: str, placement_key: str) -> tuple:
     """The PMU buses of a placement on a case (``"optimal"`` calls ``place_pmus`` once)."""
     net, _ = _case_truth(case)
-    pmu = json.loads(placement_key)["pmu"]
-    ids = [int(b) for b in net.bus_ids]
-    if pmu == "all":
-        return tuple(ids)
-    if pmu == "optimal":
-        placed = place_pmus(net)
-        buses = getattr(placed, "buses", placed)
-        return tuple(int(b) for b in buses)
-    if isinstance(pmu, dict) and "every" in pmu:
-        return tuple(ids[pmu["start"]::pmu["every"]])
-    if isinstance(pmu, dict):
-        if case not in pmu:
-            raise SweepError(f"the placement gives PMU buses for {sorted(pmu)}, not for {case!r}")
-        return tuple(pmu[case])
-    return tuple(pmu)
+    return pmu_buses(net, case, json.loads(placement_key)["pmu"])
 
 
 @functools.lru_cache(maxsize=64)
@@ -315,25 +307,68 @@ def _parts(out: str) -> list[str]:
     d = os.path.join(out, "runs")
     if not os.path.isdir(d):
         return []
-    return sorted(os.path.join(d, f) for f in os.listdir(d)
-                  if f.startswith("part-") and f.endswith(".parquet"))
+    names = [f for f in os.listdir(d) if f.startswith("part-") and f.endswith(".parquet")]
+    return [os.path.join(d, f) for f in sorted(names, key=_chunk_order)]
 
 
-def read_rows(out: str):
-    """Every recorded row of the sweep in ``out`` as a pyarrow Table (empty if none)."""
+def _chunk_order(name: str) -> tuple:
+    """Chunks in the order of their numbers (``part-100000`` after ``part-99999``)."""
+    stem = name[len("part-"):-len(".parquet")]
+    return (0, int(stem), name) if stem.isdigit() else (1, 0, name)
 
-    parts = _parts(out)
-    if not parts:
-        return _schema().empty_table()
-    schema = _schema()
-    tables = []
-    for p in parts:
-        t = pq.read_table(p)
+
+def _next_index(out: str) -> int:
+    """One past the highest chunk number in ``out/runs`` (0 if none): a new chunk never
+    overwrites one, even after a chunk was deleted."""
+    numbers = []
+    for p in _parts(out):
+        stem = os.path.basename(p)[len("part-"):-len(".parquet")]
+        if stem.isdigit():
+            numbers.append(int(stem))
+    return max(numbers) + 1 if numbers else 0
+
+
+def _read_chunk(path: str, schema):
+    """One chunk cast to ``schema`` (columns added since it was written are nulls)."""
+    try:
+        t = pq.read_table(path)
         for name in schema.names:  # chunks written before a column was added
             if name not in t.column_names:
                 t = t.append_column(name, pa.nulls(t.num_rows, schema.field(name).type))
-        tables.append(t.select(schema.names).cast(schema))
-    return pa.concat_tables(tables)
+        return t.select(schema.names).cast(schema)
+    except (pa.ArrowException, OSError, ValueError) as exc:
+        msg = " ".join(str(exc).split())
+        if len(msg) > 300:
+            msg = msg[:300] + " ..."
+        raise SweepError(
+            f"the chunk {path!r} cannot be read as a sweep's rows ({type(exc).__name__}: "
+            f"{msg}); it is damaged (e.g. truncated by an interrupted copy) or not written by "
+            "`pmuse sweep`. Delete it and run `pmuse sweep` again with the same spec and "
+            "--out (the spec is kept in OUT/spec.json): the runs it held are recomputed into a "
+            "new chunk") from None
+
+
+def read_rows(out: str):
+    """The recorded rows of the sweep in ``out`` as a pyarrow Table (empty if none).
+
+    One row per ``run_id``: where a run was recorded more than once (a run re-run by
+    ``retry_errors``), the row of the highest-numbered chunk, i.e. the latest, is kept.
+
+    Raises
+    ------
+    SweepError
+        Naming a chunk ``out/runs/part-NNNNN.parquet`` that cannot be read, with what to do.
+    """
+    parts = _parts(out)
+    schema = _schema()
+    if not parts:
+        return schema.empty_table()
+    table = pa.concat_tables([_read_chunk(p, schema) for p in parts])
+    ids = table.column("run_id").to_pylist()
+    last = {rid: i for i, rid in enumerate(ids)}
+    if len(last) < len(ids):
+        table = table.take(pa.array(sorted(last.values()), type=pa.int64()))
+    return table
 
 
 def _write_chunk(out: str, rows: list[dict], index: int) -> str:
@@ -382,7 +417,8 @@ class SweepSummary:
 
 
 def run_sweep(spec, out, *, workers=None, scheduler=None, client=None, chunk_size: int = 500,
-              progress: bool = True, retry_errors: bool = False) -> SweepSummary:
+              progress: bool = True, retry_errors: bool = False,
+              connect_timeout: float = CONNECT_TIMEOUT) -> SweepSummary:
     """Run every run of ``spec`` not yet recorded in ``out`` and write the rows.
 
     Parameters
@@ -398,7 +434,9 @@ def run_sweep(spec, out, *, workers=None, scheduler=None, client=None, chunk_siz
         without Dask.
     scheduler : str, optional
         Address of an existing Dask scheduler (``tcp://host:8786``); the runs are submitted
-        to it unchanged.  Excludes ``workers``.
+        to it unchanged.  Excludes ``workers``.  Checked before anything runs: a scheduler
+        that does not answer within ``connect_timeout`` seconds is a :class:`SweepError`
+        naming the address.
     client : distributed.Client, optional
         An existing client (for tests and notebooks).
     chunk_size : int
@@ -407,10 +445,18 @@ def run_sweep(spec, out, *, workers=None, scheduler=None, client=None, chunk_siz
         A tqdm progress bar.
     retry_errors : bool
         Also re-run the runs whose recorded row is an error.
+    connect_timeout : float
+        Seconds to wait for ``scheduler`` (default :data:`CONNECT_TIMEOUT`).
 
     Returns
     -------
     SweepSummary
+
+    Raises
+    ------
+    SweepError
+        For an invalid spec or argument, an unreachable scheduler, or a recorded chunk that
+        cannot be read; all before any run starts.
     """
     spec = load_spec(spec)
     if sum(x is not None for x in (workers, scheduler, client)) > 1:
@@ -423,6 +469,10 @@ def run_sweep(spec, out, *, workers=None, scheduler=None, client=None, chunk_siz
                          f"got {scheduler!r}")
     if not isinstance(chunk_size, int) or isinstance(chunk_size, bool) or chunk_size < 1:
         raise SweepError(f"`chunk_size` must be a positive integer; got {chunk_size!r}")
+    if (isinstance(connect_timeout, bool) or not isinstance(connect_timeout, (int, float))
+            or not (0 < connect_timeout < math.inf)):
+        raise SweepError(f"`connect_timeout` must be a positive number of seconds; got "
+                         f"{connect_timeout!r}")
     if not isinstance(out, (str, os.PathLike)):
         raise SweepError(f"`out` must be a directory path; got {out!r}")
     out = os.fspath(out)
@@ -434,6 +484,10 @@ def run_sweep(spec, out, *, workers=None, scheduler=None, client=None, chunk_siz
     except OSError as exc:
         raise SweepError(f"`out` {out!r} is not a writable directory: {exc.strerror}") from None
     runs = spec.runs()
+    ids = [r.run_id for r in runs]
+    if len(set(ids)) != len(ids):  # a SweepSpec made by hand, not by load_spec
+        raise SweepError(f"the spec {spec.name!r} repeats runs ({len(ids) - len(set(ids))} "
+                         "duplicate run ids): make it with load_spec, which refuses duplicates")
     done = read_rows(out)
     if retry_errors:
         keep = [s == "ok" for s in done.column("status").to_pylist()]
@@ -443,7 +497,7 @@ def run_sweep(spec, out, *, workers=None, scheduler=None, client=None, chunk_siz
     todo = [r for r in runs if r.run_id not in done_ids]
     with open(os.path.join(out, "spec.json"), "w") as fh:
         json.dump({"name": spec.name, "toml": spec.source, "runs": len(runs)}, fh, indent=1)
-    next_index = len(_parts(out))
+    next_index = _next_index(out)
     if not todo:
         return SweepSummary(out=out, total=len(runs), skipped=len(runs), ran=0, errors=0,
                             files=(), seconds=0.0, workers=0)
@@ -451,7 +505,7 @@ def run_sweep(spec, out, *, workers=None, scheduler=None, client=None, chunk_siz
     if client is None and workers != 0:
 
         if scheduler is not None:
-            client = own = Client(scheduler)
+            client = own = _connect(scheduler, connect_timeout)
         else:
             n = workers or os.cpu_count() or 1
             cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
@@ -465,6 +519,18 @@ def run_sweep(spec, out, *, workers=None, scheduler=None, client=None, chunk_siz
             own.close()
             if cluster is not None and scheduler is None:
                 cluster.close()
+
+
+def _connect(scheduler: str, timeout: float):
+    """``distributed.Client(scheduler, timeout=timeout)``, or SweepError naming the address."""
+    try:
+        return Client(scheduler, timeout=timeout)
+    except (OSError, TimeoutError, ValueError, TypeError) as exc:
+        raise SweepError(
+            f"`scheduler` {scheduler!r} did not answer within {timeout:g} s "
+            f"({type(exc).__name__}: {exc}); start it (`dask scheduler`), check the address "
+            "(tcp://HOST:PORT) and that this machine reaches it, or raise the timeout "
+            "(--connect-timeout)") from None
 
 
 def _drive(todo, client, out, total, next_index, chunk_size, progress) -> SweepSummary:

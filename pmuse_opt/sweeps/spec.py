@@ -6,7 +6,16 @@ of each robust criterion) x formulations``; with ``formulations`` each estimate 
 repeated once per step formulation (one row per (run, formulation)), and the row also
 records ``formulations.crosscheck`` of that formulation on the run's measurements.  The whole
 spec is validated before anything runs: an invalid one raises :class:`SweepError` naming
-the key.  ``docs/sweeps.md`` documents every key; ``examples/experiments/`` has examples.
+the key, the item and what is allowed.  The validation is whole: besides the types and
+ranges of every key, no list may hold a value twice (two placements or gross-error
+injections that select the same measurements count as duplicates, since their runs would
+repeat each other), the product may hold at most :data:`MAX_RUNS` runs, and every item is
+resolved against every case, each case loaded and solved once: the PMU buses exist, a
+per-case placement names exactly the sweep's cases, the gross-error rows lie within the
+run's measurement set and a random ``count`` within its eligible rows.  What is left to the
+runs is what depends on the noise or the solver (an unobservable placement, a noise draw that
+makes a squared magnitude negative, a solver that fails).  ``docs/sweeps.md`` documents every
+key; ``examples/experiments/`` has examples.
 
 Each run has a deterministic id (a hash of every parameter that changes its result), so
 a re-run of the same spec skips the runs already recorded, and its noise is drawn from a
@@ -16,22 +25,36 @@ on the method or criterion (every method sees the same noisy values).
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import math
 import os
 import tomllib
 from dataclasses import dataclass, field
+from numbers import Integral
 from typing import Any, Mapping
+
+import numpy as np
 
 import formulations  # the cross-validation layer (a sweep sits above it)
 
-from ..errors import SweepError
-from ..measurements import KINDS
-from ..network import available_cases
+from ..errors import PmuseError, SweepError
+from ..measurements import KINDS, synthesize
+from ..network import available_cases, load_case, solve_power_flow
+from ..observability import check_observability
+from ..placement import place_pmus
 from ..solvers import CRITERIA as SOLVER_CRITERIA
 
-__all__ = ["SweepSpec", "Placement", "GrossError", "Run", "load_spec", "CRITERIA", "METRICS"]
+__all__ = ["SweepSpec", "Placement", "GrossError", "Run", "load_spec", "CRITERIA", "METRICS",
+           "MAX_RUNS", "MAX_SEED", "case_truth", "pmu_buses"]
+
+#: most runs a spec may hold (the product of its axes); a sweep beyond needs several specs.
+MAX_RUNS = 1_000_000
+#: largest seed (the ``seed`` column is int64).
+MAX_SEED = 2**63 - 1
+#: the range of ``sigma`` (p.u.) whose weight ``1/sigma^2`` is a normal double.
+SIGMA_RANGE = (math.sqrt(1.0 / np.finfo(float).max), math.sqrt(1.0 / np.finfo(float).tiny))
 
 #: criteria of :func:`pmuse_opt.estimate` (``criterion=`` is passed only when not "wls";
 #: a robust criterion runs with its own method, ``pmuse_opt.solvers.CRITERIA``).
@@ -225,8 +248,10 @@ def load_spec(spec) -> SweepSpec:
     Raises
     ------
     SweepError
-        Naming the first invalid key (``placements[1].pmu``, ``sigmas[2]``, ...), before
-        anything runs.
+        Naming the first invalid key and item (``placements[1].pmu[0]``, ``sigmas[2]``,
+        ...), before anything runs: the checks of the module docstring, which load and
+        solve every case once.  A ``SweepSpec`` is returned as it is (it was validated
+        when it was made by this function).
     """
     if isinstance(spec, SweepSpec):
         return spec
@@ -267,12 +292,24 @@ def _validate(d: dict, source: str) -> SweepSpec:
         if c not in known and not (c.endswith(".m") and os.path.isfile(c)):
             raise SweepError(f"`cases[{i}]` = {c!r} is neither a MATPOWER case name "
                              f"(pmuse_opt.available_cases()) nor an existing .m file")
+    _no_duplicates([os.path.realpath(c) if c.endswith(".m") else c for c in cases], "cases",
+                   shown=cases, what="the case file")
     sigmas = _list(d["sigmas"], "sigmas")
+    lo, hi = SIGMA_RANGE
     for i, s in enumerate(sigmas):
         if not _is_number(s) or not (0 < float(s) < math.inf):
             raise SweepError(f"`sigmas[{i}]` must be a positive number (p.u.); got {s!r}")
+        if not lo <= float(s) <= hi:
+            raise SweepError(f"`sigmas[{i}]` = {s!r}: its weight 1/sigma^2 is outside the "
+                             f"floating-point range; expected {lo:.3g} <= sigma <= {hi:.3g} "
+                             f"(p.u.)")
     sigmas = tuple(float(s) for s in sigmas)
+    _no_duplicates(sigmas, "sigmas", shown=d["sigmas"])
     seeds = _seeds(d["seeds"])
+    criteria = _str_list(d.get("criteria", ["wls"]), "criteria")
+    for i, c in enumerate(criteria):
+        if c not in CRITERIA:
+            raise SweepError(f"`criteria[{i}]` must be one of {CRITERIA}; got {c!r}")
     methods = _str_list(d.get("methods", ["curvilinear"]), "methods")
     wls_methods = SOLVER_CRITERIA["wls"]
     for i, m in enumerate(methods):
@@ -280,10 +317,9 @@ def _validate(d: dict, source: str) -> SweepSpec:
             raise SweepError(f"`methods[{i}]` must be a WLS method, one of "
                              f"{sorted(wls_methods)} (a robust criterion runs with its own "
                              f"method); got {m!r}")
-    criteria = _str_list(d.get("criteria", ["wls"]), "criteria")
-    for i, c in enumerate(criteria):
-        if c not in CRITERIA:
-            raise SweepError(f"`criteria[{i}]` must be one of {CRITERIA}; got {c!r}")
+    if "methods" in d and "wls" not in criteria:
+        raise SweepError(f"`methods` lists WLS methods, but `criteria` = {list(criteria)} has "
+                         "no 'wls': the methods would never run; add 'wls' or drop `methods`")
     metrics = _str_list(d.get("metrics", list(DEFAULT_METRICS)), "metrics")
     for i, m in enumerate(metrics):
         if m not in METRICS:
@@ -296,7 +332,7 @@ def _validate(d: dict, source: str) -> SweepSpec:
     est = _options(d.get("estimate", {}), "estimate", _ESTIMATE_KEYS)
     bad = _options(d.get("bad_data", {}), "bad_data", _BAD_DATA_KEYS)
     for k, v in est:
-        if k in ("max_iter",) and not (isinstance(v, int) and not isinstance(v, bool) and v > 0):
+        if k in ("max_iter",) and not (_is_int(v) and v > 0):
             raise SweepError(f"`estimate.{k}` must be a positive integer; got {v!r}")
         if k in ("tol", "xtol") and not (_is_number(v) and float(v) >= 0):
             raise SweepError(f"`estimate.{k}` must be a number >= 0; got {v!r}")
@@ -306,16 +342,169 @@ def _validate(d: dict, source: str) -> SweepSpec:
         if k == "check_observability" and not isinstance(v, bool):
             raise SweepError(f"`estimate.check_observability` must be true or false; got {v!r}")
     for k, v in bad:
-        if k in ("alpha", "threshold") and not (_is_number(v) and float(v) > 0):
-            raise SweepError(f"`bad_data.{k}` must be a positive number; got {v!r}")
-        if k == "max_removed" and not (isinstance(v, int) and not isinstance(v, bool) and v >= 0):
+        if k == "alpha" and not (_is_number(v) and 0 < float(v) < 1):
+            raise SweepError(f"`bad_data.alpha` must be a significance level in (0, 1); "
+                             f"got {v!r}")
+        if k == "threshold" and not (_is_number(v) and float(v) > 0):
+            raise SweepError(f"`bad_data.threshold` must be a positive number; got {v!r}")
+        if k == "max_removed" and not (_is_int(v) and v >= 0):
             raise SweepError(f"`bad_data.max_removed` must be an integer >= 0; got {v!r}")
+    if bad and not ("bad_data" in metrics and "wls" in criteria):
+        raise SweepError("the `bad_data` table sets identify_bad_data, which runs only for the "
+                         "'wls' criterion with the metric 'bad_data'; this spec has "
+                         f"criteria {list(criteria)} and metrics {list(metrics)}")
     forms, solver, iterations = _formulations(d)
-    return SweepSpec(name=name.strip(), cases=cases, placements=placements, sigmas=sigmas,
+    spec = SweepSpec(name=name.strip(), cases=cases, placements=placements, sigmas=sigmas,
                      gross_errors=gross, seeds=seeds, methods=methods, criteria=criteria,
                      metrics=metrics, zero_injection=zi, estimate_options=est,
                      bad_data_options=bad, formulations=forms, formulation_solver=solver,
                      formulation_iterations=iterations, source=source)
+    if len(spec) > MAX_RUNS:
+        per_seed = len(spec) // len(seeds)
+        raise SweepError(f"the spec holds {len(spec)} runs ({len(seeds)} seeds x {per_seed} "
+                         f"runs per seed); a sweep has at most {MAX_RUNS}: split it into "
+                         "several specs (they can share an --out directory)")
+    _check_against_cases(spec)
+    return spec
+
+
+# ---------------------------------------------------------------------- against the cases
+@functools.lru_cache(maxsize=16)
+def case_truth(case: str):
+    """(Network, true V) of a case, loaded and solved once per process (cached).
+
+    The validation of a spec calls it for every case, and every run takes its truth from
+    it, so a run in the validating process reuses the validation's work.
+    """
+    net = load_case(case)
+    return net, solve_power_flow(net).V
+
+
+def pmu_buses(net, case: str, pmu) -> tuple:
+    """The PMU bus ids of a placement's ``pmu`` on a case.
+
+    ``"all"``: ``net.bus_ids``; ``"optimal"``: ``place_pmus(net).buses``; ``{"every": k,
+    "start": i}``: ``net.bus_ids[i::k]``; a table case -> ids: the ids of ``case``; a
+    sequence: itself.
+    """
+    ids = [int(b) for b in net.bus_ids]
+    if pmu == "all":
+        return tuple(ids)
+    if pmu == "optimal":
+        placed = place_pmus(net)
+        return tuple(int(b) for b in getattr(placed, "buses", placed))
+    if isinstance(pmu, Mapping) and "every" in pmu:
+        return tuple(ids[pmu.get("start", 0)::pmu["every"]])
+    if isinstance(pmu, Mapping):
+        if case not in pmu:
+            raise SweepError(f"the placement gives PMU buses for {sorted(pmu)}, not for {case!r}")
+        return tuple(int(b) for b in pmu[case])
+    return tuple(int(b) for b in pmu)
+
+
+def _id_range(ids) -> str:
+    ids = sorted(int(b) for b in ids)
+    if ids == list(range(ids[0], ids[-1] + 1)):
+        return f"{ids[0]}..{ids[-1]}"
+    head = ", ".join(str(b) for b in ids[:8])
+    return f"{len(ids)} ids {head}{', ...' if len(ids) > 8 else ''} (range {ids[0]}..{ids[-1]})"
+
+
+def _check_against_cases(spec: SweepSpec) -> None:
+    """Resolve every placement and gross error on every case (SweepError naming the item)."""
+    truths = {}
+    for i, c in enumerate(spec.cases):
+        try:
+            truths[c] = case_truth(c)
+        except PmuseError as exc:
+            raise SweepError(f"`cases[{i}]` = {c!r} cannot be the truth of a run (loaded and "
+                             f"solved by pmuse_opt.solve_power_flow): {exc}") from None
+    resolved, sets = {}, {}
+    observe = dict(spec.estimate_options).get("check_observability", True)
+    for j, pl in enumerate(spec.placements):
+        key = f"placements[{j}]"
+        if isinstance(pl.pmu, Mapping) and "every" not in pl.pmu:
+            extra = sorted(set(pl.pmu) - set(spec.cases))
+            if extra:
+                raise SweepError(f"`{key}.pmu` gives PMU buses for {extra}, which are not "
+                                 f"among the `cases` {list(spec.cases)}")
+            missing = [c for c in spec.cases if c not in pl.pmu]
+            if missing:
+                raise SweepError(f"`{key}.pmu` gives no PMU buses for the case(s) {missing}; "
+                                 f"a table needs every case of `cases` {list(spec.cases)} "
+                                 "(an empty list for none)")
+        for c in spec.cases:
+            net, V = truths[c]
+            ids = [int(b) for b in net.bus_ids]
+            if isinstance(pl.pmu, Mapping) and "every" in pl.pmu and pl.pmu["start"] >= len(ids):
+                raise SweepError(f"`{key}.pmu.start` = {pl.pmu['start']} is beyond the "
+                                 f"{len(ids)} buses of {c!r} (positions 0..{len(ids) - 1})")
+            try:
+                buses = pmu_buses(net, c, pl.pmu)
+            except PmuseError as exc:
+                raise SweepError(f"`{key}.pmu` = {pl.pmu!r} cannot be placed on {c!r}: "
+                                 f"{exc}") from None
+            known = set(ids)
+            for k, b in enumerate(buses):
+                if b not in known:
+                    item = (f"{key}.pmu.{c}[{k}]" if isinstance(pl.pmu, Mapping)
+                            else f"{key}.pmu[{k}]")
+                    raise SweepError(f"`{item}` = {b} is not a bus of {c!r} (its bus ids: "
+                                     f"{_id_range(ids)})")
+            if not pl.scada and not buses:
+                raise SweepError(f"`{key}` selects no measurement on {c!r} (scada = false and "
+                                 "no PMU bus)")
+            try:
+                ms = synthesize(net, V, "scada" if pl.scada else [], pmu=buses or None,
+                                sigma=0.0, zero_injection=spec.zero_injection)
+                rep = (check_observability(net, ms, x0="flat", reference="auto", weak_std=None)
+                       if observe else None)
+            except PmuseError as exc:
+                raise SweepError(f"`{key}` ({pl.name!r}) gives no measurement set on {c!r}: "
+                                 f"{exc}") from None
+            sets[c, j] = ms
+            if rep is not None and not rep.observable:
+                bus = [int(x) for x in rep.unobservable_buses]
+                raise SweepError(
+                    f"`{key}` ({pl.name!r}) does not observe {c!r} from the flat start "
+                    f"(pmuse_opt.check_observability: rank deficiency {rep.deficiency}, "
+                    f"unobservable bus(es) {', '.join(map(str, bus[:10]))}"
+                    f"{' ...' if len(bus) > 10 else ''}): every run of it would fail; add "
+                    "PMU buses or SCADA, or set estimate.check_observability = false to "
+                    "record those runs anyway")
+            resolved.setdefault(j, []).append((c, frozenset(buses)))
+        same = [i for i in range(j) if spec.placements[i].scada == pl.scada
+                and resolved[i] == resolved[j]]
+        if same:
+            i = same[0]
+            raise SweepError(f"`{key}` ({pl.name!r}) selects the same measurements as "
+                             f"`placements[{i}]` ({spec.placements[i].name!r}) on every case "
+                             f"(scada = {str(pl.scada).lower()}, the same PMU buses): its runs "
+                             "would repeat those; remove one")
+    for g, ge in enumerate(spec.gross_errors):
+        key = f"gross_errors[{g}]"
+        for (c, j), ms in sets.items():
+            zi = ", zero injections" if spec.zero_injection else ""
+            where = (f"the {len(ms)} measurements of {c!r} with `placements[{j}]` "
+                     f"({spec.placements[j].name!r}{zi})")
+            for k, r in enumerate(ge.rows):
+                if r >= len(ms):
+                    raise SweepError(f"`{key}.rows[{k}]` = {r} is beyond {where}: rows "
+                                     f"0..{len(ms) - 1}")
+            pseudo = [int(r) for r in np.flatnonzero(ms.source == "pseudo")]
+            hit = sorted(set(ge.rows) & set(pseudo))
+            if hit:
+                raise SweepError(f"`{key}.rows` holds row {hit[0]}, a zero-injection "
+                                 f"pseudo-measurement of {where}; a gross error goes on a "
+                                 "metered row")
+            if ge.count:
+                pool = (ms.source != "pseudo")
+                if ge.kinds:
+                    pool &= np.isin(ms.kind, ge.kinds)
+                if int(pool.sum()) < ge.count:
+                    raise SweepError(f"`{key}.count` = {ge.count} rows asked, but {where} "
+                                     f"have {int(pool.sum())} metered rows of kinds "
+                                     f"{list(ge.kinds) or 'any'}")
 
 
 def _formulations(d: dict) -> tuple:
@@ -355,6 +544,23 @@ def _is_number(v) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
 
+def _is_int(v) -> bool:
+    return isinstance(v, Integral) and not isinstance(v, (bool, np.bool_))
+
+
+def _no_duplicates(items, key: str, *, shown=None, what: str = "the value") -> None:
+    """SweepError naming the first value of ``items`` listed twice (``shown``: as written)."""
+    shown = list(items) if shown is None else list(shown)
+    first = {}
+    for i, x in enumerate(items):
+        if x in first:
+            j = first[x]
+            raise SweepError(f"`{key}` lists {what} {shown[i]!r} twice (`{key}[{j}]` = "
+                             f"{shown[j]!r} and `{key}[{i}]` = {shown[i]!r}); every value "
+                             "must appear once (a repeated value would repeat its runs)")
+        first[x] = i
+
+
 def _list(v, key: str) -> list:
     if not isinstance(v, list) or not v:
         raise SweepError(f"`{key}` must be a non-empty list; got {v!r}")
@@ -366,8 +572,7 @@ def _str_list(v, key: str) -> tuple:
     for i, s in enumerate(items):
         if not isinstance(s, str) or not s:
             raise SweepError(f"`{key}[{i}]` must be a non-empty string; got {s!r}")
-    if len(set(items)) != len(items):
-        raise SweepError(f"`{key}` has duplicates: {items}")
+    _no_duplicates(items, key)
     return tuple(items)
 
 
@@ -375,34 +580,52 @@ def _int_ids(v, key: str) -> tuple:
     if not isinstance(v, list):
         raise SweepError(f"`{key}` must be a list of bus ids; got {v!r}")
     for i, b in enumerate(v):
-        if not isinstance(b, int) or isinstance(b, bool):
+        if not _is_int(b):
             raise SweepError(f"`{key}[{i}]` must be an integer bus id; got {b!r}")
-    return tuple(v)
+    _no_duplicates([int(b) for b in v], key, what="the bus")
+    return tuple(int(b) for b in v)
+
+
+def _seed_count(x, key: str) -> int:
+    if not _is_int(x) or x < 1:
+        raise SweepError(f"`{key}` must be an integer count >= 1; got {x!r}")
+    if x > MAX_RUNS:
+        raise SweepError(f"`{key}` = {x} seeds: a sweep has at most {MAX_RUNS} runs; split it "
+                         "into specs with `seeds = {start = ..., count = ...}`")
+    return int(x)
 
 
 def _seeds(v) -> tuple:
-    if isinstance(v, int) and not isinstance(v, bool):
-        if v <= 0:
-            raise SweepError(f"`seeds` as a count must be positive; got {v}")
-        return tuple(range(v))
+    """``seeds``: a count (seeds 0..count-1), a table ``{start, count}`` or a list."""
+    if isinstance(v, float):
+        raise SweepError(f"`seeds` must be an integer count (seeds = 200), a list of integers "
+                         f"or a table {{start = 100, count = 50}}; got the float {v!r}")
+    if _is_int(v):
+        return tuple(range(_seed_count(v, "seeds")))
     if isinstance(v, Mapping):
         bad = sorted(set(v) - {"start", "count"})
         if bad or "count" not in v:
             raise SweepError(f"`seeds` as a table needs `count` (and optionally `start`); got "
                              f"keys {sorted(v)}")
         start, count = v.get("start", 0), v["count"]
-        for k, x in (("start", start), ("count", count)):
-            if not isinstance(x, int) or isinstance(x, bool) or x < (1 if k == "count" else 0):
-                raise SweepError(f"`seeds.{k}` must be an integer >= {1 if k == 'count' else 0}; "
-                                 f"got {x!r}")
-        return tuple(range(start, start + count))
+        if not _is_int(start) or start < 0:
+            raise SweepError(f"`seeds.start` must be an integer >= 0; got {start!r}")
+        count = _seed_count(count, "seeds.count")
+        if start + count - 1 > MAX_SEED:
+            raise SweepError(f"`seeds` = {{start = {start}, count = {count}}} reaches seed "
+                             f"{start + count - 1}; seeds are at most {MAX_SEED} (int64)")
+        return tuple(range(int(start), int(start) + count))
+    if not isinstance(v, list):
+        raise SweepError(f"`seeds` must be an integer count (seeds = 200), a list of integers "
+                         f"or a table {{start = 100, count = 50}}; got {v!r}")
     items = _list(v, "seeds")
+    if len(items) > MAX_RUNS:
+        raise SweepError(f"`seeds` lists {len(items)} seeds: a sweep has at most {MAX_RUNS} runs")
     for i, s in enumerate(items):
-        if not isinstance(s, int) or isinstance(s, bool) or s < 0:
-            raise SweepError(f"`seeds[{i}]` must be an integer >= 0; got {s!r}")
-    if len(set(items)) != len(items):
-        raise SweepError("`seeds` has duplicates")
-    return tuple(items)
+        if not _is_int(s) or not 0 <= s <= MAX_SEED:
+            raise SweepError(f"`seeds[{i}]` must be an integer in 0..{MAX_SEED}; got {s!r}")
+    _no_duplicates([int(s) for s in items], "seeds", what="the seed")
+    return tuple(int(s) for s in items)
 
 
 def _named_table(t, key: str, allowed, names: set) -> str:
@@ -444,9 +667,9 @@ def _placements(v) -> tuple:
                                  "and optionally 'start'")
             for k, lo in (("every", 1), ("start", 0)):
                 x = pmu.get(k, 0 if k == "start" else None)
-                if not isinstance(x, int) or isinstance(x, bool) or x < lo:
+                if not _is_int(x) or x < lo:
                     raise SweepError(f"`{key}.pmu.{k}` must be an integer >= {lo}; got {x!r}")
-            pmu = {"every": pmu["every"], "start": pmu.get("start", 0)}
+            pmu = {"every": int(pmu["every"]), "start": int(pmu.get("start", 0))}
         elif isinstance(pmu, Mapping):
             pmu = {str(c): _int_ids(ids, f"{key}.pmu.{c}") for c, ids in sorted(pmu.items())}
         else:
@@ -460,7 +683,7 @@ def _placements(v) -> tuple:
 
 def _gross_errors(v) -> tuple:
     items = _list(v, "gross_errors")
-    out, names = [], set()
+    out, names, defs = [], set(), {}
     for i, g in enumerate(items):
         key = f"gross_errors[{i}]"
         name = _named_table(g, key, _GROSS_KEYS, names)
@@ -468,25 +691,35 @@ def _gross_errors(v) -> tuple:
         if not _is_number(size):
             raise SweepError(f"`{key}.size` must be a number of sigmas; got {size!r}")
         rows = g.get("rows", [])
-        if not isinstance(rows, list) or any(not isinstance(r, int) or isinstance(r, bool)
-                                             or r < 0 for r in rows):
+        if not isinstance(rows, list) or any(not _is_int(r) or r < 0 for r in rows):
             raise SweepError(f"`{key}.rows` must be a list of measurement rows >= 0; got {rows!r}")
-        if len(set(rows)) != len(rows):
-            raise SweepError(f"`{key}.rows` has duplicates")
+        rows = [int(r) for r in rows]
+        _no_duplicates(rows, f"{key}.rows", what="the row")
         count = g.get("count", 0)
-        if not isinstance(count, int) or isinstance(count, bool) or count < 0:
+        if not _is_int(count) or count < 0:
             raise SweepError(f"`{key}.count` must be an integer >= 0; got {count!r}")
         if rows and count:
             raise SweepError(f"`{key}` has both `rows` and `count`; give one")
         kinds = g.get("kinds", [])
         if not isinstance(kinds, list) or any(k not in KINDS for k in kinds):
             raise SweepError(f"`{key}.kinds` must be a list of kinds from {KINDS}; got {kinds!r}")
+        _no_duplicates(kinds, f"{key}.kinds", what="the kind")
         if kinds and not count:
             raise SweepError(f"`{key}.kinds` restricts the random rows: it needs `count`")
         if float(size) != 0 and not (rows or count):
             raise SweepError(f"`{key}` has a size but no `rows` or `count`")
-        out.append(GrossError(name=name, size=float(size), rows=tuple(rows), count=count,
-                              kinds=tuple(kinds)))
+        if float(size) == 0 and (rows or count):
+            raise SweepError(f"`{key}` has `rows` or `count` but size 0: it would inject "
+                             "nothing (the same runs as no gross error); give a `size`")
+        ge = GrossError(name=name, size=float(size), rows=tuple(rows), count=int(count),
+                        kinds=tuple(kinds))
+        if ge.key() in defs:
+            j = defs[ge.key()]
+            raise SweepError(f"`{key}` ({name!r}) has the same definition as "
+                             f"`gross_errors[{j}]` ({out[j].name!r}): its runs would repeat "
+                             "those; remove one")
+        defs[ge.key()] = i
+        out.append(ge)
     return tuple(out)
 
 

@@ -1,6 +1,7 @@
 """Sweep runs: a 2-worker LocalCluster gives the in-process rows row for row, a re-run
-skips the recorded runs, a failing run is recorded and does not stop the sweep, and the
-report's figures equal the rows'."""
+skips the recorded runs, a failing run is recorded and does not stop the sweep (a retried
+one replaces its row), the report's figures equal the rows', a damaged chunk and an
+unreachable scheduler are SweepErrors naming the file or the address."""
 
 from __future__ import annotations
 
@@ -62,24 +63,38 @@ def test_resume_skips_recorded_runs(tmp_path):
     assert len(huber) == 12 and (huber.method == "huber").all() and huber.success.all()
 
 
-def test_failing_run_is_recorded(tmp_path):
+def test_failing_run_is_recorded(tmp_path, monkeypatch):
+    # what the spec cannot know beforehand (here: the solver raising on one placement)
+    # is recorded per run; the spec's own items are refused before (test_spec.py)
+    from pmuse_opt.sweeps import run as run_module
+
+    real = run_module.estimate
+
+    def flaky(net, ms, **kw):
+        if ms.has_phasor:
+            raise po.SolverError("the solver gave up")
+        return real(net, ms, **kw)
+
+    monkeypatch.setattr(run_module, "estimate", flaky)
     spec = {"name": "f", "cases": ["case14"], "sigmas": [0.01], "seeds": 2,
-            "placements": [{"name": "scada"}, {"name": "nobus", "pmu": [1, 999]}],
-            "gross_errors": [{"name": "none"}, {"name": "far", "size": 10, "rows": [100000]}]}
+            "placements": [{"name": "scada"}, {"name": "pmu", "pmu": [1, 6]}],
+            "gross_errors": [{"name": "none"}, {"name": "one", "size": 10, "rows": [3]}]}
     s = run_sweep(spec, tmp_path, workers=0, progress=False)
     rows = read_rows(tmp_path).to_pandas()
-    assert s.ran == 8 and len(rows) == 8
-    bad_bus = rows[rows.placement == "nobus"]
-    assert (bad_bus.status == "error").all()
-    assert bad_bus.error.str.startswith("MeasurementError").all()
-    assert bad_bus.error.str.contains("999").all()
-    far = rows[(rows.placement == "scada") & (rows.gross_error == "far")]
-    assert (far.status == "error").all() and far.error.str.contains("row 100000").all()
-    good = rows[(rows.placement == "scada") & (rows.gross_error == "none")]
+    assert (s.ran, s.errors) == (8, 4) and len(rows) == 8
+    bad = rows[rows.placement == "pmu"]
+    assert (bad.status == "error").all()
+    assert bad.error.str.startswith("SolverError: the solver gave up").all()
+    good = rows[rows.placement == "scada"]
     assert (good.status == "ok").all() and good.success.all()
-    # retry_errors re-runs exactly the failed ones (they fail again, and are recorded again)
+    # retry_errors re-runs exactly the failed ones; their new rows replace the error rows
+    monkeypatch.setattr(run_module, "estimate", real)
     s2 = run_sweep(spec, tmp_path, workers=0, progress=False, retry_errors=True)
-    assert s2.ran == 6 and s2.errors == 6
+    assert (s2.ran, s2.errors, s2.skipped) == (4, 0, 4)
+    rows = read_rows(tmp_path).to_pandas()
+    assert len(rows) == 8 and rows.run_id.is_unique and (rows.status == "ok").all()
+    rep = sweep_report(tmp_path, write=False)
+    assert rep.table.runs.sum() == 8 and rep.table.errors.sum() == 0
 
 
 def test_report_and_cli(tmp_path, capsys):
@@ -138,3 +153,115 @@ def test_runner_arguments_are_checked(tmp_path):
         run_sweep(SPEC, tmp_path, workers=0, chunk_size=0)
     with pytest.raises(SweepError, match="holds no recorded runs"):
         sweep_report(tmp_path)
+    # a SweepSpec made by hand bypasses load_spec: its repeated runs are still refused
+    import dataclasses
+
+    from pmuse_opt.sweeps import load_spec
+
+    spec = dataclasses.replace(load_spec(SPEC), sigmas=(0.005, 0.005))
+    with pytest.raises(SweepError, match="repeats runs"):
+        run_sweep(spec, tmp_path, workers=0, progress=False)
+
+
+# ---------------------------------------------------------------------- damaged chunks
+SMALL = {"name": "small", "cases": ["case14"], "sigmas": [0.01], "seeds": 3,
+         "methods": ["gauss-newton"]}
+
+
+def _damage(path, how):
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    if how == "truncated":
+        data = path.read_bytes()
+        path.write_bytes(data[: len(data) // 2])
+    elif how == "not-parquet":
+        path.write_text("run_id,status\nabc,ok\n")
+    elif how == "empty":
+        path.write_bytes(b"")
+    else:  # a Parquet file whose `seed` column is text: the cast to the row schema fails
+        t = pq.read_table(path)
+        t = t.set_column(t.column_names.index("seed"), "seed", pa.array(["x"] * t.num_rows))
+        pq.write_table(t, path)
+
+
+@pytest.mark.parametrize("how", ["truncated", "not-parquet", "empty", "wrong-type"])
+def test_damaged_chunk_is_a_sweep_error_naming_the_file(tmp_path, how, capsys):
+    from pmuse_opt.cli import main
+
+    out = tmp_path / "out"
+    first = run_sweep(SMALL, out, workers=0, progress=False, chunk_size=1)
+    assert first.ran == 3 and len(first.files) == 3
+    part = out / "runs" / "part-00000.parquet"
+    _damage(part, how)
+    for call in (lambda: run_sweep(SMALL, out, workers=0, progress=False),
+                 lambda: read_rows(out), lambda: sweep_report(out, write=False)):
+        with pytest.raises(SweepError, match="part-00000.parquet") as info:
+            call()
+        assert "Delete it and run `pmuse sweep` again" in str(info.value)
+    # the command line prints the message, no traceback, and exits with 2
+    spec = tmp_path / "s.toml"
+    spec.write_text('name = "small"\ncases = ["case14"]\nsigmas = [0.01]\nseeds = 3\n'
+                    'methods = ["gauss-newton"]\n')
+    capsys.readouterr()
+    for argv in (["sweep", str(spec), "--out", str(out), "--workers", "0", "--no-progress"],
+                 ["sweep-report", str(out), "--no-plots"]):
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert err.startswith(f"pmuse {argv[0]}: error: the chunk ") and "part-00000" in err
+        assert "Traceback" not in err
+    # doing what the message says recomputes exactly the lost run, in a new chunk
+    part.unlink()
+    again = run_sweep(SMALL, out, workers=0, progress=False, chunk_size=1)
+    assert (again.ran, again.skipped) == (1, 2)
+    assert [p.rsplit("/", 1)[1] for p in again.files] == ["part-00003.parquet"]
+    rows = read_rows(out).to_pandas()
+    assert len(rows) == 3 and rows.run_id.is_unique and (rows.status == "ok").all()
+    assert sorted(rows.seed) == [0, 1, 2]
+
+
+# ---------------------------------------------------------------------- the scheduler
+def _closed_port() -> int:
+    import socket
+
+    with socket.socket() as s:  # a port nothing listens on once the socket is closed
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_unreachable_scheduler_is_a_sweep_error(tmp_path, capsys):
+    pytest.importorskip("distributed")
+    from pmuse_opt.cli import main
+    from pmuse_opt.sweeps.run import CONNECT_TIMEOUT
+
+    assert 0 < CONNECT_TIMEOUT <= 10  # distributed's own default is 30 s
+    address = f"tcp://127.0.0.1:{_closed_port()}"
+    with pytest.raises(SweepError, match=f"`scheduler` '{address}' did not answer within 1 s"):
+        run_sweep(SMALL, tmp_path / "a", scheduler=address, connect_timeout=1, progress=False)
+    assert not (tmp_path / "a" / "runs").exists()
+    spec = tmp_path / "s.toml"
+    spec.write_text('name = "small"\ncases = ["case14"]\nsigmas = [0.01]\nseeds = 1\n')
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "b"), "--scheduler", address,
+                 "--connect-timeout", "0.5", "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert f"'{address}' did not answer within 0.5 s" in err and "Traceback" not in err
+    for bad in (0, -1, float("nan"), "5", True):
+        with pytest.raises(SweepError, match="`connect_timeout`"):
+            run_sweep(SMALL, tmp_path / "c", scheduler=address, connect_timeout=bad)
+
+
+def test_the_latest_chunk_wins_in_number_order(tmp_path):
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    run_sweep(SMALL | {"seeds": 1}, tmp_path, workers=0, progress=False)
+    runs = tmp_path / "runs"
+    t = pq.read_table(runs / "part-00000.parquet")
+    (runs / "part-00000.parquet").unlink()
+    col = t.column_names.index("status")
+    pq.write_table(t.set_column(col, "status", pa.array(["error"])), runs / "part-99999.parquet")
+    pq.write_table(t, runs / "part-100000.parquet")  # after 99999 by number, not by name
+    rows = read_rows(tmp_path).to_pandas()
+    assert len(rows) == 1 and rows.status.iloc[0] == "ok"
+    more = run_sweep(SMALL | {"seeds": 2}, tmp_path, workers=0, progress=False)
+    assert more.ran == 1 and more.files[0].endswith("part-100001.parquet")
