@@ -16,8 +16,9 @@ for every formulation.
 """
 
 from .errors import FormulationError
-from ._registry import (SOLVER_CONES, SOLVER_OPTIONS, TIGHT_OPTIONS, Formulation, TwinResult,
-                        compatible_solvers, get, names, register)
+from ._registry import (SOLVER_CONES, SOLVER_OPTIONS, SOLVER_SERVES, TIGHT_OPTIONS,
+                        TIME_LIMIT_OPTION, Formulation, TwinResult, compatible_solvers, get,
+                        names, register, serving_solvers)
 from .steps import (Eq5Literal, StepResult, StepState, Tikhonov, TrustRegion, deviation)
 from .shor import Certificate, SDPResult, SDPState, ShorSDP, certificate
 from .chordal import CliqueTree, clique_tree, measurement_graph
@@ -25,12 +26,14 @@ from .socp import SOCPRelaxation
 from .penalized import (PenalizedEstimate, PenalizedSDP, PenalizedWLAVSDP, lav_polish,
                         penalized_estimate, voltage_laplacian)
 from .robust import HuberStep, LavStep  # registers "lav-step" and "huber-step"
-from .crosscheck import CrosscheckReport, CrosscheckRow, crosscheck, crosscheck_case
+from .crosscheck import (DEFAULT_TIME_LIMIT, CrosscheckReport, CrosscheckRow, crosscheck,
+                         crosscheck_case)
 
 __all__ = [
     "LavStep", "HuberStep",
     "FormulationError", "Formulation", "TwinResult", "register", "names", "get", "compatible_solvers",
-    "SOLVER_CONES", "SOLVER_OPTIONS", "TIGHT_OPTIONS",
+    "SOLVER_CONES", "SOLVER_OPTIONS", "SOLVER_SERVES", "TIGHT_OPTIONS", "TIME_LIMIT_OPTION",
+    "serving_solvers", "DEFAULT_TIME_LIMIT",
     "StepState", "StepResult", "TrustRegion", "Tikhonov", "Eq5Literal", "deviation",
     "ShorSDP", "SDPState", "SDPResult", "Certificate", "certificate",
     "CliqueTree", "clique_tree", "measurement_graph", "SOCPRelaxation",

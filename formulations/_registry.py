@@ -10,7 +10,14 @@ Protocol (PowerModels-style: the *problem* is written once, each *formulation* p
   computation of the same quantity), returned as a :class:`TwinResult` by every
   formulation; :func:`register` refuses a class without one;
 * solver settings live in one table, :data:`TIGHT_OPTIONS` (one entry per solver), used by
-  every ``solve(..., tight=True)``.
+  every ``solve(..., tight=True)``;
+* which solvers *accept* a formulation (:data:`SOLVER_CONES`, :meth:`Formulation.solvers`)
+  and which *serve* it, i.e. reach the tight tolerances in a fraction of a second on the
+  cases of the cross-check (:data:`SOLVER_SERVES`, :meth:`Formulation.default_solvers`,
+  the default set of :func:`formulations.crosscheck`): OSQP and SCS accept the LP
+  ``lav-step`` but do not serve it (``docs/formulations.md``,
+  ``benchmarks/crosscheck_solvers.py``); :data:`TIME_LIMIT_OPTION` names each solver's
+  time cap.
 
 Solver statuses other than ``optimal`` raise :class:`FormulationError` with cvxpy's
 status and the solver name; with ``accept_inaccurate=True`` an ``optimal_inaccurate``
@@ -20,23 +27,59 @@ result is returned *with that status* in the result (reported, never silently ac
 from __future__ import annotations
 
 import abc
+import functools
 import time
 import warnings
 from dataclasses import dataclass, field
 from typing import Any, Callable, ClassVar, Mapping
 
 import cvxpy as cp
+import numpy as np
 
 from .errors import FormulationError
 
 __all__ = ["Formulation", "TwinResult", "register", "names", "get", "SOLVER_CONES", "TIGHT_OPTIONS",
-           "compatible_solvers", "assert_dpp", "run_solver", "SOLVER_OPTIONS", "solver_options"]
+           "compatible_solvers", "serving_solvers", "assert_dpp", "run_solver", "SOLVER_OPTIONS",
+           "solver_options", "SOLVER_SERVES", "TIME_LIMIT_OPTION", "SOLVERS", "CONES"]
 
-#: cones each solver accepts (OSQP: quadratic programs only).
+#: the classes of problem a formulation declares (its ``cone``): a linear programme, a
+#: quadratic programme, a second-order cone or a semidefinite programme.
+CONES: tuple[str, ...] = ("LP", "QP", "SOCP", "SDP")
+
+#: the solvers the registry knows, in the order of every solver list it returns.
+SOLVERS: tuple[str, ...] = ("CLARABEL", "HIGHS", "OSQP", "SCS")
+
+#: classes of problem each solver accepts (OSQP: linear and quadratic programmes; HiGHS is
+#: posed linear programmes only).  A solver listed here can be asked for explicitly.
 SOLVER_CONES: dict[str, frozenset] = {
-    "CLARABEL": frozenset({"QP", "SOCP", "SDP"}),
-    "SCS": frozenset({"QP", "SOCP", "SDP"}),
+    "CLARABEL": frozenset({"LP", "QP", "SOCP", "SDP"}),
+    "HIGHS": frozenset({"LP"}),
+    "OSQP": frozenset({"LP", "QP"}),
+    "SCS": frozenset({"LP", "QP", "SOCP", "SDP"}),
+}
+
+#: classes of problem each solver *serves*: it ends ``optimal`` at the tight settings of
+#: :data:`TIGHT_OPTIONS` within a second per solve on the cross-check of case30 (measured
+#: by ``benchmarks/crosscheck_solvers.py``, table in ``docs/formulations.md``).  The first-
+#: order solvers do not serve the LP ``lav-step``: without a quadratic term ADMM converges
+#: slowly (OSQP ends ``user_limit`` at its 200 000 iterations, ~8 s per solve; SCS needs
+#: up to ~30 s per solve).  This is the default solver set of every formulation
+#: (:meth:`Formulation.default_solvers`).
+SOLVER_SERVES: dict[str, frozenset] = {
+    "CLARABEL": frozenset({"LP", "QP", "SOCP", "SDP"}),
+    "HIGHS": frozenset({"LP"}),
     "OSQP": frozenset({"QP"}),
+    "SCS": frozenset({"QP", "SOCP", "SDP"}),
+}
+
+#: the name of each solver's wall-time cap in seconds, as cvxpy passes it on (Clarabel
+#: ``time_limit``, HiGHS ``time_limit``, OSQP ``time_limit``, SCS ``time_limit_secs``); a
+#: solve stopped by it ends with cvxpy's status ``user_limit``.
+TIME_LIMIT_OPTION: dict[str, str] = {
+    "CLARABEL": "time_limit",
+    "HIGHS": "time_limit",
+    "OSQP": "time_limit",
+    "SCS": "time_limit_secs",
 }
 
 #: tightened solver settings (``tight=True``, the default of every ``solve``): the one
@@ -50,6 +93,8 @@ TIGHT_OPTIONS: dict[str, dict] = {
                      max_step_fraction=0.8, max_iter=500),
     "OSQP": dict(eps_abs=1e-10, eps_rel=1e-10, polishing=True, max_iter=200_000),
     "SCS": dict(eps_abs=1e-12, eps_rel=1e-12, max_iters=200_000),
+    # HiGHS (simplex by default) ends at a vertex: feasibility tolerances 1e-7 -> 1e-10.
+    "HIGHS": dict(primal_feasibility_tolerance=1e-10, dual_feasibility_tolerance=1e-10),
 }
 
 #: the one table of solver settings: per solver, the settings of each class of problem.
@@ -63,6 +108,7 @@ SOLVER_OPTIONS: dict[str, dict[str, dict]] = {
                  "sdp": dict(tol_gap_abs=1e-9, tol_gap_rel=1e-9, tol_feas=1e-9),
                  "relaxation": dict(tol_gap_abs=1e-8, tol_gap_rel=1e-8, tol_feas=1e-8)},
     "OSQP": {"step": TIGHT_OPTIONS["OSQP"]},
+    "HIGHS": {"step": TIGHT_OPTIONS["HIGHS"]},
     "SCS": {"step": TIGHT_OPTIONS["SCS"],
             "sdp": dict(eps_abs=1e-9, eps_rel=1e-9, max_iters=100_000),
             "relaxation": dict(eps_abs=1e-8, eps_rel=1e-8, max_iters=100_000)},
@@ -113,7 +159,8 @@ class Formulation(abc.ABC):
     ----------------
     name : str          registry name
     kind : str          ``"step"`` (one iteration of Algorithm I) or ``"problem"``
-    cone : str          ``"QP"``, ``"SOCP"`` or ``"SDP"`` (decides compatible solvers)
+    cone : str          ``"LP"``, ``"QP"``, ``"SOCP"`` or ``"SDP"`` (decides the solvers
+                        that accept it and the default set that serves it)
     equation : str      the paper's equation posed
     twin_name : str     what :meth:`twin` computes
     unique : bool       the minimiser is unique (compare the solution with the twin's);
@@ -144,8 +191,15 @@ class Formulation(abc.ABC):
     # -------------------------------------------------------------- shared machinery
     @classmethod
     def solvers(cls) -> tuple[str, ...]:
-        """Installed solvers whose cones cover this formulation."""
+        """Installed solvers that accept this formulation's cone (:data:`SOLVER_CONES`):
+        every solver it may be asked to use."""
         return compatible_solvers(cls.cone)
+
+    @classmethod
+    def default_solvers(cls) -> tuple[str, ...]:
+        """Installed solvers that serve this formulation's cone (:data:`SOLVER_SERVES`): the
+        default set of :func:`formulations.crosscheck`, a subset of :meth:`solvers`."""
+        return serving_solvers(cls.cone)
 
     def problem(self, solver: str = "CLARABEL") -> cp.Problem:
         """The cvxpy problem used with ``solver`` (one per solver: cvxpy caches the
@@ -165,9 +219,13 @@ class Formulation(abc.ABC):
         opts = dict(TIGHT_OPTIONS[solver]) if tight else {}
         opts.update(options)
         k = self._nsolves.get(solver, 0)
-        out = run_solver(prob, solver, opts, accept_inaccurate=accept_inaccurate,
-                         what=f"formulation {self.name!r}")
-        self._nsolves[solver] = k + 1
+        self._nsolves[solver] = k + 1      # a failed solve compiled the problem too
+        try:
+            out = run_solver(prob, solver, opts, accept_inaccurate=accept_inaccurate,
+                             what=f"formulation {self.name!r}")
+        except FormulationError as exc:
+            exc.first_solve = k == 0
+            raise
         out["first_solve"] = k == 0
         return out
 
@@ -183,16 +241,31 @@ def _check_solver(solver, form) -> str:
         raise FormulationError(f"solver {s} does not support the {form.cone} cone of formulation "
                                f"{form.name!r}; compatible: {list(compatible_solvers(form.cone))}",
                                solver=s)
-    if s not in cp.installed_solvers():
-        raise FormulationError(f"solver {s} is not installed (cvxpy has {cp.installed_solvers()})",
+    if s not in installed_solvers():
+        raise FormulationError(f"solver {s} is not installed (cvxpy has {installed_solvers()})",
                                solver=s)
     return s
 
 
+@functools.lru_cache(maxsize=1)
+def installed_solvers() -> tuple[str, ...]:
+    """``cp.installed_solvers()``, asked once per process: cvxpy tries to import every solver
+    it knows on each call (290 calls, 3.7 s of a profiled 21 s case30 cross-check)."""
+    return tuple(cp.installed_solvers())
+
+
 def compatible_solvers(cone: str) -> tuple[str, ...]:
-    """Installed solvers (in the order CLARABEL, OSQP, SCS) that accept ``cone``."""
-    inst = set(cp.installed_solvers())
-    return tuple(s for s in ("CLARABEL", "OSQP", "SCS") if s in inst and cone in SOLVER_CONES[s])
+    """Installed solvers (in the order of :data:`SOLVERS`) that accept ``cone``."""
+    inst = set(installed_solvers())
+    return tuple(s for s in SOLVERS if s in inst and cone in SOLVER_CONES[s])
+
+
+def serving_solvers(cone: str) -> tuple[str, ...]:
+    """Installed solvers (in the order of :data:`SOLVERS`) that serve ``cone``
+    (:data:`SOLVER_SERVES`); a subset of :func:`compatible_solvers`."""
+    inst = set(installed_solvers())
+    return tuple(s for s in SOLVERS if s in inst and cone in SOLVER_SERVES[s]
+                 and cone in SOLVER_CONES[s])
 
 
 def assert_dpp(prob: cp.Problem, name: str) -> None:
@@ -203,7 +276,15 @@ def assert_dpp(prob: cp.Problem, name: str) -> None:
 
 def run_solver(prob: cp.Problem, solver: str, options: dict, *, accept_inaccurate: bool,
                what: str) -> dict:
-    """Solve ``prob``; map statuses to :class:`FormulationError`; return timings."""
+    """Solve ``prob``; map statuses to :class:`FormulationError`; return timings.
+
+    The timings are measured whatever the outcome: ``wall_time`` (seconds in
+    ``cp.Problem.solve``, compilation included), ``solve_time`` (the solver's own figure,
+    the wall time when it reports none) and ``compile_time`` (cvxpy's); a failed solve
+    (a status other than ``optimal``, e.g. ``user_limit`` at a time cap) raises a
+    :class:`FormulationError` carrying them (``exc.wall_time``, ``exc.solve_time``,
+    ``exc.compile_time``) with its ``status``.
+    """
     t0 = time.perf_counter()
     try:
         with warnings.catch_warnings():
@@ -214,21 +295,33 @@ def run_solver(prob: cp.Problem, solver: str, options: dict, *, accept_inaccurat
             # equilibration of the first data, so a result depended on the solves before it.
             prob.solve(solver=solver, warm_start=solver != "CLARABEL", **options)
     except cp.error.SolverError as exc:
-        raise FormulationError(f"{what}: solver {solver} failed ({exc})", status="solver_error",
-                               solver=solver) from None
+        wall = time.perf_counter() - t0
+        raise FormulationError(f"{what}: solver {solver} failed ({exc}) after {wall:.3g} s",
+                               status="solver_error", solver=solver,
+                               timings=_timings(prob, wall, stats=False)) from None
     wall = time.perf_counter() - t0
+    timings = _timings(prob, wall)
     status = prob.status
     ok = status == cp.OPTIMAL or (accept_inaccurate and status == cp.OPTIMAL_INACCURATE)
     if not ok:
         hint = (" (pass accept_inaccurate=True to receive it with that status)"
                 if status == cp.OPTIMAL_INACCURATE else "")
-        raise FormulationError(f"{what}: solver {solver} returned status {status!r}, expected "
-                               f"'optimal'{hint}", status=status, solver=solver)
-    stats = prob.solver_stats
-    solve_time = float(stats.solve_time) if stats.solve_time is not None else float("nan")
-    return {"status": status, "wall_time": wall, "solve_time": solve_time,
-            "compile_time": float(getattr(prob, "compilation_time", None) or float("nan")),
-            "num_iters": stats.num_iters, "value": float(prob.value)}
+        raise FormulationError(f"{what}: solver {solver} returned status {status!r} after "
+                               f"{wall:.3g} s, expected 'optimal'{hint}", status=status,
+                               solver=solver, timings=timings)
+    return {"status": status, **timings, "num_iters": prob.solver_stats.num_iters,
+            "value": float(prob.value)}
+
+
+def _timings(prob: cp.Problem, wall: float, stats: bool = True) -> dict:
+    """``wall_time``, ``solve_time`` (the solver's, else ``wall``) and ``compile_time``
+    (cvxpy's, else 0: nothing compiled) of the solve that just ended, all finite."""
+    st = prob.solver_stats if stats else None
+    solve = getattr(st, "solve_time", None)
+    solve = float(solve) if solve is not None and np.isfinite(solve) else float(wall)
+    comp = getattr(prob, "compilation_time", None)
+    comp = float(comp) if comp is not None and np.isfinite(comp) else 0.0
+    return {"wall_time": float(wall), "solve_time": solve, "compile_time": comp}
 
 
 def register(cls: type) -> type:
@@ -238,9 +331,9 @@ def register(cls: type) -> type:
     """
     if not cls.name:
         raise FormulationError(f"{cls.__name__} has no `name`")
-    if cls.kind not in ("step", "problem") or cls.cone not in ("QP", "SOCP", "SDP"):
+    if cls.kind not in ("step", "problem") or cls.cone not in CONES:
         raise FormulationError(f"{cls.__name__}: `kind` must be 'step'|'problem' and `cone` "
-                               f"'QP'|'SOCP'|'SDP'; got {cls.kind!r}, {cls.cone!r}")
+                               f"one of {'|'.join(CONES)}; got {cls.kind!r}, {cls.cone!r}")
     if cls.twin is Formulation.twin or not cls.twin_name:
         raise FormulationError(f"formulation {cls.name!r} must define its closed-form twin "
                                "(`twin` and `twin_name`)")

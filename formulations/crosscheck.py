@@ -8,6 +8,14 @@ x_{iterations-1}`` (fewer if Algorithm I stops first).  At each, the state
 ``(A_k, eps_k, mu)`` is handed to each formulation and each solver and compared with the
 formulation's twin (a :class:`~formulations._registry.TwinResult`).  Deviations are in the
 original units: ``abs = max_j |y_j - y_twin_j|``, ``rel = ||y - y_twin|| / ||y_twin||``.
+
+Solvers: by default each formulation is solved by the solvers that *serve* it
+(:meth:`~formulations._registry.Formulation.default_solvers`: Clarabel and HiGHS for the LP
+``lav-step``, where OSQP and SCS need seconds to tens of seconds per solve); a solver asked
+for by name is used on every formulation it *accepts*.  Every solve is capped at
+``time_limit`` seconds (the solver's own setting, :data:`~formulations._registry.TIME_LIMIT_OPTION`);
+a solve that fails or is stopped by the cap is a row with its status (``user_limit``) and
+its measured times, and NaN deviations (nothing accepted to compare).
 """
 
 from __future__ import annotations
@@ -19,16 +27,18 @@ import numpy as np
 import pmuse_opt
 from pmuse_opt.solvers import Problem
 
-from ._registry import SOLVER_CONES, TwinResult, get, names as registry_names
+from ._registry import SOLVER_CONES, TIME_LIMIT_OPTION, TwinResult, get, names as registry_names
 from .errors import FormulationError
 from .steps import StepState, deviation
 
-__all__ = ["CrosscheckRow", "CrosscheckReport", "crosscheck", "crosscheck_case"]
+__all__ = ["CrosscheckRow", "CrosscheckReport", "crosscheck", "crosscheck_case",
+           "DEFAULT_TIME_LIMIT"]
 
 
 @dataclass(frozen=True)
 class CrosscheckRow:
-    """One (formulation, solver, iteration) solve; NaN deviations if it failed."""
+    """One (formulation, solver, iteration) solve; NaN deviations if it failed (its
+    ``status`` says why, e.g. ``user_limit`` at the time cap); times always measured."""
 
     formulation: str
     solver: str
@@ -87,14 +97,17 @@ class CrosscheckReport:
             st = ", ".join(f"{k} x{v}" for k, v in self.statuses(f, s).items())
             lines.append(
                 f"{f:<13} {s:<9} {self.max_abs(f, s):>11.2e} {self.max_rel(f, s):>11.2e} "
-                f"{(first[0] if first else np.nan):>9.4f} "
-                f"{(np.median(later) if later else np.nan):>9.4f} "
-                f"{_median([r.solve_time for r in rows]):>10.4f} "
-                f"{_median([r.compile_time for r in rows]):>8.4f}  {st}")
+                f"{_seconds(first[0] if first else None, 9)} "
+                f"{_seconds(np.median(later) if later else None, 9)} "
+                f"{_seconds(_median([r.solve_time for r in rows]), 10)} "
+                f"{_seconds(_median([r.compile_time for r in rows]), 8)}  {st}")
         lines.append("(a formulation whose minimiser is not unique, such as the LP lav-step, is "
                      "compared by its optimal value)")
         lines.append("deviations: abs = max|y - y_twin|, rel = ||y - y_twin||/||y_twin|| (original "
                      "units); times: median wall time of later (DPP) solves vs the first")
+        lines.append("a solve that failed or hit the time cap (status user_limit) counts as "
+                     "deviation inf; its times are measured ('-': no such solve, e.g. no later "
+                     "solve in a one-iteration run)")
         if per_iteration:
             lines.append("")
             lines.append(f"{'formulation':<13} {'solver':<9} {'it':>3} {'abs dev':>10} "
@@ -109,27 +122,61 @@ class CrosscheckReport:
         return self.render()
 
 
+def _seconds(value, width: int) -> str:
+    """``value`` seconds right-aligned in ``width`` columns; ``-`` when there is none."""
+    if value is None or not np.isfinite(value):
+        return f"{'-':>{width}}"
+    return f"{value:>{width}.4f}"
+
+
 def _median(values) -> float:
     """Median of the finite values (NaN if none: every solve of the pair failed)."""
     v = [x for x in values if np.isfinite(x)]
     return float(np.median(v)) if v else float("nan")
 
 
-def _check_solvers(solvers) -> tuple[str, ...]:
+def _check_solvers(solvers) -> tuple[str, ...] | None:
+    """``None`` (each formulation's default set) or a tuple of known solver names."""
+    if solvers is None:
+        return None
     try:
         items = tuple(solvers) if not isinstance(solvers, str) else None
     except TypeError:
         items = None
     if items is None or not all(isinstance(x, str) for x in items):
-        raise FormulationError(f"`solvers` must be a sequence of solver names; got {solvers!r}")
+        raise FormulationError(f"`solvers` must be None or a sequence of solver names; got "
+                               f"{solvers!r}")
     out = tuple(x.upper() for x in items)
     if not out:
-        raise FormulationError("`solvers` is empty")
+        raise FormulationError("`solvers` is empty (pass None for each formulation's default "
+                               "solvers)")
     for x in out:
         if x not in SOLVER_CONES:
             raise FormulationError(f"`solvers` entries must be among {sorted(SOLVER_CONES)}; "
                                    f"got {x!r}", solver=x)
+    if len(set(out)) != len(out):
+        raise FormulationError(f"`solvers` lists a solver twice; got {list(out)}")
     return out
+
+
+def _check_time_limit(time_limit) -> float | None:
+    if time_limit is None:
+        return None
+    if isinstance(time_limit, bool) or not isinstance(time_limit, (int, float, np.integer,
+                                                                   np.floating)) \
+            or not (np.isfinite(time_limit) and time_limit > 0):
+        raise FormulationError(f"`time_limit` must be None or a positive number of seconds; "
+                               f"got {time_limit!r}")
+    return float(time_limit)
+
+
+def _pair_solvers(cls, solvers) -> tuple[str, ...]:
+    """The solvers ``cls`` is solved with: its default set, or those of ``solvers`` that
+    accept its cone and are installed."""
+    if solvers is None:
+        return cls.default_solvers()
+    ok = cls.solvers()
+    return tuple(s for s in solvers if s in ok)
 
 
 def _check_iterations(iterations) -> int:
@@ -151,9 +198,15 @@ def _twin_step(form, state) -> np.ndarray:
     return np.asarray(tw.value, dtype=float)
 
 
-def crosscheck(model, x0, *, weights, iterations: int = 10,
-               solvers=("CLARABEL", "OSQP", "SCS"), names=None, fixed=(),
-               posing: str = "reduced", tight: bool = True, title: str = "") -> CrosscheckReport:
+DEFAULT_TIME_LIMIT = 10.0
+"""Seconds per solve at which :func:`crosscheck` stops a solver (``user_limit``; SCS ends
+``optimal_inaccurate`` there): about five times the slowest solve of a default solver on
+case30 (Clarabel on ``lav-step``, 2.1 s on a loaded 2-core machine; ``docs/formulations.md``)."""
+
+
+def crosscheck(model, x0, *, weights, iterations: int = 10, solvers=None, names=None,
+               fixed=(), posing: str = "reduced", tight: bool = True, title: str = "",
+               time_limit: float | None = DEFAULT_TIME_LIMIT) -> CrosscheckReport:
     """Run Algorithm I for ``iterations`` steps; at each, solve every selected step
     formulation with every compatible solver and compare with its twin.
 
@@ -166,8 +219,11 @@ def crosscheck(model, x0, *, weights, iterations: int = 10,
     iterations : int
         Steps of Algorithm I (``max_iter`` of ``pmuse_opt.solve``); the iterates compared
         are the start and the first ``iterations - 1`` iterates after it.
-    solvers : sequence of str
-        Each formulation is paired only with those supporting its cone (OSQP: QP only).
+    solvers : sequence of str, optional
+        Default ``None``: each formulation with the solvers that serve it
+        (``default_solvers()``; OSQP and SCS are left out of the LP ``lav-step``).  Given,
+        each formulation is paired with those of ``solvers`` that accept its cone
+        (``solvers()``; OSQP: LP and QP only; HiGHS: LP only).
     names : sequence of str, optional
         Step formulations (default: every registered ``kind="step"``).
     fixed : sequence of int
@@ -179,11 +235,15 @@ def crosscheck(model, x0, *, weights, iterations: int = 10,
         failures are recorded with NaN deviations.
     title : str
         First line of :meth:`CrosscheckReport.render`.
+    time_limit : float or None
+        Cap in seconds on each solve (:data:`DEFAULT_TIME_LIMIT`; ``None``: no cap), passed
+        as the solver's own setting (:data:`~formulations._registry.TIME_LIMIT_OPTION`).
+        A solve stopped by it is a row with status ``user_limit`` and its measured times.
 
     Returns
     -------
     CrosscheckReport
-        One row per (iterate, formulation, compatible solver).
+        One row per (iterate, formulation, solver).
     """
     iterations = _check_iterations(iterations)
     sel = registry_names("step") if names is None else tuple(names)
@@ -192,6 +252,7 @@ def crosscheck(model, x0, *, weights, iterations: int = 10,
             raise FormulationError(f"crosscheck compares step formulations; {nm!r} is a "
                                    f"{get(nm).kind!r} formulation")
     solvers = _check_solvers(solvers)
+    time_limit = _check_time_limit(time_limit)
     x0 = np.asarray(x0, dtype=float)
     problem = Problem(model, weights, x0, fixed)   # validates weights and fixed
     iterates = [x0]
@@ -208,19 +269,21 @@ def crosscheck(model, x0, *, weights, iterations: int = 10,
         for nm in sel:
             cls = get(nm)
             twin = None
-            for s in solvers:
-                if cls.cone not in SOLVER_CONES[s] or s not in cls.solvers():
-                    continue
+            for s in _pair_solvers(cls, solvers):
+                opts = {} if time_limit is None else {TIME_LIMIT_OPTION[s]: time_limit}
                 form = forms.get((nm, s))
                 if form is None:
                     form = forms[(nm, s)] = cls.for_state(state, posing=posing)
                 if twin is None:
                     twin = _twin_step(form, state)
                 try:
-                    res = form.solve(state, s, tight=tight, accept_inaccurate=True)
+                    res = form.solve(state, s, tight=tight, accept_inaccurate=True, **opts)
                 except FormulationError as exc:
+                    if exc.wall_time is None:      # an argument error, not a failed solve
+                        raise
                     rows.append(CrosscheckRow(nm, s, k, np.nan, np.nan, exc.status or "error",
-                                              np.nan, np.nan, np.nan, False,
+                                              exc.wall_time, exc.solve_time, exc.compile_time,
+                                              bool(exc.first_solve),
                                               float(np.linalg.norm(twin))))
                     continue
                 got = res.y if cls.unique else np.array([float(res.objective)])
@@ -232,13 +295,14 @@ def crosscheck(model, x0, *, weights, iterations: int = 10,
 
 
 def crosscheck_case(case: str, pmu=(1, 10, 12, 27), iterations: int = 10,
-                    solvers=("CLARABEL", "OSQP", "SCS"), sigma: float = 0.0, *,
-                    seed: int = 0, names=None) -> CrosscheckReport:
+                    solvers=None, sigma: float = 0.0, *, seed: int = 0, names=None,
+                    time_limit: float | None = DEFAULT_TIME_LIMIT) -> CrosscheckReport:
     """:func:`crosscheck` on a MATPOWER case (what ``pmuse crosscheck`` prints).
 
     Builds ``case`` with the full SCADA plan plus PMUs at the external bus ids ``pmu``
     (noise ``sigma`` p.u., ``rng=seed``; weights ``1/sigma`` recorded, 0.01 p.u. when
-    noise-free), starts at the flat state and runs :func:`crosscheck`;
+    noise-free), starts at the flat state and runs :func:`crosscheck` (``solvers``
+    ``None``: each formulation's default solvers; ``time_limit`` per solve, as there);
     ``report.render()`` gives the table.
 
     Returns
@@ -248,7 +312,8 @@ def crosscheck_case(case: str, pmu=(1, 10, 12, 27), iterations: int = 10,
     Raises
     ------
     FormulationError
-        For a bad ``case`` type, ``pmu``, ``iterations``, ``solvers``, ``sigma`` or ``seed``
+        For a bad ``case`` type, ``pmu``, ``iterations``, ``solvers``, ``sigma``, ``seed``
+        or ``time_limit``
         (a case that cannot be loaded raises the network layer's ``CaseError``).
     """
     if not isinstance(case, str) or not case:
@@ -263,6 +328,7 @@ def crosscheck_case(case: str, pmu=(1, 10, 12, 27), iterations: int = 10,
     pmu = tuple(int(b) for b in pmu)
     iterations = _check_iterations(iterations)
     solvers = _check_solvers(solvers)
+    time_limit = _check_time_limit(time_limit)
     if isinstance(sigma, bool) or not isinstance(sigma, (int, float, np.floating, np.integer)) \
             or not (np.isfinite(sigma) and sigma >= 0):
         raise FormulationError(f"`sigma` must be a finite number >= 0; got {sigma!r}")
@@ -276,4 +342,4 @@ def crosscheck_case(case: str, pmu=(1, 10, 12, 27), iterations: int = 10,
     title = (f"crosscheck {case}: SCADA + PMU {list(pmu)}, sigma={sigma}, m={model.m}, "
              f"n={model.n}, {iterations} iterations of Algorithm I from flat")
     return crosscheck(model, net.flat_state(), weights=1.0 / ms.sigma, iterations=iterations,
-                      solvers=solvers, names=names, title=title)
+                      solvers=solvers, names=names, title=title, time_limit=time_limit)

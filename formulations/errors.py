@@ -16,10 +16,22 @@ class FormulationError(PmuseError):
         cvxpy's status (``"infeasible"``, ``"optimal_inaccurate"``, ``"solver_error"``, ...);
         ``None`` for argument errors raised before any solve.
     solver : str or None
-        The cvxpy solver name (``"CLARABEL"``, ``"OSQP"``, ``"SCS"``).
+        The cvxpy solver name (``"CLARABEL"``, ``"HIGHS"``, ``"OSQP"``, ``"SCS"``).
+    wall_time, solve_time, compile_time : float or None
+        Seconds spent by a solve that failed (in ``cp.Problem.solve``; the solver's own
+        figure; cvxpy's compilation); ``None`` when no solve was attempted.
+    first_solve : bool or None
+        Whether the failed solve was the formulation's first with that solver (it compiled
+        the problem); ``None`` when no solve was attempted.
     """
 
-    def __init__(self, message: str, *, status: str | None = None, solver: str | None = None):
+    def __init__(self, message: str, *, status: str | None = None, solver: str | None = None,
+                 timings: dict | None = None):
         super().__init__(message)
         self.status = status
         self.solver = solver
+        t = timings or {}
+        self.wall_time = t.get("wall_time")
+        self.solve_time = t.get("solve_time")
+        self.compile_time = t.get("compile_time")
+        self.first_solve = None

@@ -6,7 +6,7 @@ Notation as in :mod:`formulations.steps`: at an iterate, ``A`` is the weighted J
 ===========  =========================================================  ====  ==========================
 name         problem                                                    cone  twin
 ===========  =========================================================  ====  ==========================
-lav-step     ``min ||eps - A y||_1  s.t. ||y||_inf <= Delta``           QP    HiGHS LP (``lav_step``)
+lav-step     ``min ||eps - A y||_1  s.t. ||y||_inf <= Delta``           LP    HiGHS LP (``lav_step``)
 huber-step   ``min sum_i h_c(eps_i - (A y)_i)``, ``cp.huber`` (= 2 h_c)  QP    finite Newton (``huber_step``)
 ===========  =========================================================  ====  ==========================
 
@@ -80,9 +80,14 @@ class _RobustStep(Formulation):
 
 @register
 class LavStep(_RobustStep):
-    """One LAV step: ``min ||eps - A y||_1  s.t. ||y||_inf <= Delta`` (an LP)."""
+    """One LAV step: ``min ||eps - A y||_1  s.t. ||y||_inf <= Delta`` (an LP).
+
+    Served by Clarabel and HiGHS (:meth:`default_solvers`); OSQP and SCS accept it but do
+    not serve it at the tight settings (``docs/formulations.md``).
+    """
 
     name = "lav-step"
+    cone = "LP"
     equation = "LAV trust-region LP (pmuse_opt.solvers.lav)"
     twin_name = "HiGHS LP: pmuse_opt.solvers.lav.lav_step"
     unique = False   # the LP optimum may be a face: crosscheck compares optimal values

@@ -145,8 +145,10 @@ def _cmd_place_pmus(args) -> int:
 
 
 def _cmd_crosscheck(args) -> int:
-    report = formulations.crosscheck_case(args.case, args.pmu, args.iterations,
-                                          tuple(args.solvers.split(",")), args.sigma)
+    solvers = None if args.solvers is None else tuple(args.solvers.split(","))
+    time_limit = None if args.time_limit == 0 else args.time_limit
+    report = formulations.crosscheck_case(args.case, args.pmu, args.iterations, solvers,
+                                          args.sigma, time_limit=time_limit)
     print(report.render())
     return 0
 
@@ -222,7 +224,13 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("case")
     c.add_argument("--pmu", type=_bus_list, default=[1, 10, 12, 27])
     c.add_argument("--iterations", type=int, default=10)
-    c.add_argument("--solvers", default="CLARABEL,OSQP,SCS")
+    c.add_argument("--solvers", default=None,
+                   help="comma-separated solvers, each used on every formulation it accepts "
+                   "(default: each formulation's own set, the solvers that serve it; OSQP "
+                   "and SCS are left out of the LP lav-step)")
+    c.add_argument("--time-limit", type=float, default=formulations.DEFAULT_TIME_LIMIT,
+                   help="cap in seconds on each solve; a capped solve is reported with status "
+                   "user_limit and its time (0: no cap; default %(default)s)")
     c.add_argument("--sigma", type=float, default=0.0)
     c.set_defaults(func=_cmd_crosscheck)
 
