@@ -13,13 +13,15 @@ expression tree, and could not give the term scales and Taylor coefficients).
 
 Input grammar (strings)
 -----------------------
-Numbers, the variables, ``+ - * /``, parentheses, integer powers ``**`` or ``^`` and one
+Strings are read by the whitelist parser :mod:`pmuse_opt.lifting.parser` (never
+evaluated, no ``eval``/``sympify``/``parse_expr``): numbers (``2``, ``0.5``, ``1e-3``), the
+declared variables, ``+ - * /``, unary signs, parentheses, powers ``**`` or ``^`` and one
 ``=`` or ``==`` (``"a = b"`` means ``a - b = 0``); the constants ``pi`` and ``E`` are
-numbers.
-Function calls (``sin(x)``, ``exp(1)``, ``factorial(9)``) are refused: they are not
-polynomials, and evaluating them while parsing would run arbitrary amounts of work.  A
-power of a variable or a total degree above :data:`MAX_DEGREE`, and a numeric power
-outside the floating-point range (``9**9**9``), are refused before sympy expands them.
+numbers.  Any other token -- a function call (``sin(x)``), an undeclared name, ``.``,
+``,``, brackets, quotes -- is refused with :class:`~pmuse_opt.errors.ModelError` naming
+the token and its position.  A power of a variable that is not an integer in
+``0 .. MAX_DEGREE``, a total degree above :data:`MAX_DEGREE` and a numeric power outside
+the floating-point range (``9**9**9``) are refused before sympy expands them.
 """
 
 from __future__ import annotations
@@ -32,9 +34,9 @@ from math import comb
 
 import numpy as np
 import sympy
-from sympy.parsing.sympy_parser import convert_xor, parse_expr, standard_transformations
 
 from ..errors import ModelError
+from .parser import parse_polynomial
 
 __all__ = ["PolynomialSystem", "MAX_DEGREE"]
 
@@ -42,16 +44,6 @@ __all__ = ["PolynomialSystem", "MAX_DEGREE"]
 #: input densely, and the monomial search of :func:`~pmuse_opt.lifting.lift` enumerates the
 #: divisors of every monomial, so both grow without bound in the degree.
 MAX_DEGREE = 100
-
-#: ``|log|value||`` above which a numeric power is refused (a float is ``< e^709.8`` and
-#: ``> e^-745``; ``9**9**9`` would take sympy minutes to compute exactly).
-_LOG_RANGE = 745.0
-
-_TRANSFORMATIONS = standard_transformations + (convert_xor,)
-#: Node types a string equation may contain (after parsing without evaluation).
-_ALLOWED_NODES = (sympy.Symbol, sympy.Number, sympy.NumberSymbol, sympy.core.numbers.ImaginaryUnit,
-                  sympy.core.numbers.ComplexInfinity, sympy.Add, sympy.Mul, sympy.Pow)
-
 
 # ---------------------------------------------------------------------- validation helpers
 def real_array(value, name: str) -> np.ndarray:
@@ -97,11 +89,12 @@ def parse_variables(variables) -> tuple:
     """Validate ``variables`` (``"x y"``, ``"x, y"``, a Symbol or a sequence of names or
     Symbols) into a tuple of distinct :class:`sympy.Symbol`."""
     if isinstance(variables, str):
-        try:
-            variables = sympy.symbols(variables.replace(",", " "))
-        except (ValueError, TypeError) as exc:
-            raise ModelError(f"`variables` {variables!r} could not be read as names: "
-                             f"{exc}") from None
+        names = variables.replace(",", " ").split()
+        for name in names:
+            if not name.isidentifier():
+                raise ModelError(f"`variables` {variables!r}: {name!r} is not a valid name "
+                                 "(letters, digits and '_', not starting with a digit)")
+        variables = tuple(sympy.Symbol(name) for name in names)
     if isinstance(variables, sympy.Symbol):
         variables = (variables,)
     if not isinstance(variables, tuple):
@@ -126,50 +119,6 @@ def parse_variables(variables) -> tuple:
     return tuple(out)
 
 
-def _log_abs(value) -> float:
-    """``log |value|`` of a sympy number without computing huge values (``-inf`` at 0)."""
-    if isinstance(value, sympy.Integer):
-        v = abs(int(value))
-        return math.log(v) if v else -math.inf
-    if isinstance(value, sympy.Rational):
-        return math.log(abs(int(value.p))) - math.log(int(value.q))
-    v = abs(complex(value.evalf()))
-    return math.log(v) if v else -math.inf
-
-
-def _check_tree(node, k: int, text, variables: frozenset) -> None:
-    """Refuse, before any evaluation, the node types outside the grammar and the powers
-    that would be too costly (children first, so that an exponent is safe to evaluate)."""
-    if not isinstance(node, sympy.Basic):
-        raise ModelError(f"equation {k} ({text!r}) is not a polynomial: {node!r} "
-                         f"({type(node).__name__}) is not a number, variable or operation")
-    for arg in node.args:
-        _check_tree(arg, k, text, variables)
-    if isinstance(node, sympy.Function) or not isinstance(node, _ALLOWED_NODES):
-        name = getattr(node.func, "__name__", type(node).__name__)
-        raise ModelError(f"equation {k} ({text!r}) is not a polynomial: it uses `{name}` "
-                         "(only numbers, variables, + - * / and integer powers are accepted)")
-    if isinstance(node, sympy.Pow):
-        base, expo = node.args
-        expo = expo.doit()
-        if not expo.is_number:
-            return  # x**y: refused as non-polynomial once evaluated
-        if base.free_symbols & variables:
-            if expo.is_integer and abs(int(expo)) > MAX_DEGREE:
-                raise ModelError(f"equation {k} ({text!r}) has the power {node} of degree "
-                                 f"{expo}; at most MAX_DEGREE = {MAX_DEGREE} is accepted")
-            return
-        if base.free_symbols or expo.is_real is False:
-            return
-        try:
-            size = float(abs(expo)) * _log_abs(base.doit())
-        except (TypeError, ValueError, OverflowError):
-            size = math.inf
-        if math.isnan(size) or abs(size) > _LOG_RANGE:
-            raise ModelError(f"equation {k} ({text!r}) has the number {node}, outside the "
-                             "floating-point range (a non-finite coefficient)")
-
-
 def _degree_bound(expr, variables: frozenset) -> float:
     """An upper bound of the total degree of a polynomial expression, without expanding it."""
     if not (expr.free_symbols & variables):
@@ -185,40 +134,15 @@ def _degree_bound(expr, variables: frozenset) -> float:
     return math.inf
 
 
-def _parse_string(k: int, text: str, variables: tuple):
-    local = {str(v): v for v in variables}
-    s = text.strip()
-    if s.count("==") == 1 and s.count("=") == 2:
-        s = s.replace("==", "=")
-    if s.count("=") == 1 and not any(op in s for op in ("<=", ">=", "!=")):
-        lhs, rhs = s.split("=")
-        s = f"({lhs}) - ({rhs})"
-    try:
-        raw = parse_expr(s, local_dict=dict(local), transformations=_TRANSFORMATIONS,
-                         evaluate=False)
-    except Exception as exc:  # the parser raises anything from SyntaxError to TypeError
-        raise ModelError(f"equation {k} ({text!r}) could not be parsed: "
-                         f"{type(exc).__name__}: {exc}") from None
-    if isinstance(raw, sympy.Equality):
-        for side in raw.args:
-            _check_tree(side, k, text, frozenset(variables))
-    else:
-        _check_tree(raw, k, text, frozenset(variables))
-    try:
-        return parse_expr(s, local_dict=dict(local), transformations=_TRANSFORMATIONS)
-    except Exception as exc:
-        raise ModelError(f"equation {k} ({text!r}) could not be evaluated: "
-                         f"{type(exc).__name__}: {exc}") from None
-
-
 def _parse_equation(k: int, eq, variables: tuple):
     """``(expr, terms)`` of one equation: ``terms`` is a list of (exponent tuple, float)."""
     text = eq
     if isinstance(eq, str):
-        eq = _parse_string(k, eq, variables)
-    elif (isinstance(eq, (int, float, np.integer, np.floating))
-          and not isinstance(eq, (bool, np.bool_))):
-        eq = sympy.sympify(eq)
+        eq = parse_polynomial(k, eq, variables, MAX_DEGREE)
+    elif isinstance(eq, (int, np.integer)) and not isinstance(eq, (bool, np.bool_)):
+        eq = sympy.Integer(int(eq))
+    elif isinstance(eq, (float, np.floating)):
+        eq = sympy.Float(float(eq))
     if isinstance(eq, sympy.Equality):
         eq = eq.lhs - eq.rhs
     if not isinstance(eq, sympy.Expr):

@@ -29,10 +29,24 @@ r"""Real roots of a polynomial system by multistart on its quadratic lifting.
    pair 2.9, 2.901 among eight roots near ``±2.8`` (coefficients up to 3.2e4) has
    scaled ``s_min`` 2.1e-9 and alpha 1.2e-3, the polished double root of
    ``1000 (x - 1)^2 (x + 2)`` scaled ``s_min`` 5.9e-9 and alpha 19;
-5. **deduplicate**: certified points within ``dedup_tol * max(1, ||x||)`` are one root.
+   For one unknown the alpha ball is also checked exactly: Sturm's count of the
+   coefficients read as rationals must find a real root within ``2 beta``
+   (cancellation can spoil the computed Taylor coefficients, e.g. Wilkinson's polynomial);
+5. **deduplicate**: certified points within ``dedup_tol * max(1, ||x||)`` and within
+   Smale's uniqueness radius ``(3 - sqrt 7) / (2 gamma)`` of each other are one root (so
+   ``x^2 - 1e-20`` gives both roots ``±1e-10``);
+6. **multiple roots**: for one unknown, the exact square-free factorisation
+   ``f = c prod_k g_k^k`` (``sympy.sqf_list`` over the rationals) gives the roots of
+   multiplicity ``k`` as the simple roots of ``g_k``, found by steps 1-5 on ``g_k`` and
+   reported with ``multiplicity = k``.  Points where ``f`` vanishes to rounding but that are
+   not certified (several unknowns with a singular Jacobian, scaled ``s_min <= 1e-4``; or
+   one unknown when Sturm finds an exact real root within ``1e-3 max(1, |x|)``) are
+   reported as uncertified singular roots (``certified`` False, ``multiplicity`` 0).
 
-A root is only reported if it passes step 4, so no spurious root survives; a real root
-is missed only if no start reaches its basin (more ``starts`` help).
+A certified root passes step 4; a multiple or singular root is reported and flagged, never
+dropped; a real root is missed only if no start reaches its basin (more ``starts`` help).
+LAPACK failures (an SVD that does not converge on huge values) stop the affected start
+instead of escaping.
 """
 
 from __future__ import annotations
@@ -60,9 +74,12 @@ class RootsResult:
     Attributes
     ----------
     roots : ndarray, shape (k, n_original)
-        Distinct certified roots, sorted lexicographically.
+        Distinct roots, sorted lexicographically: the certified roots (simple, or multiple
+        roots of one unknown certified on their square-free factor) and the uncertified
+        singular roots (``certified`` False); none is dropped for being multiple.
     residuals : ndarray, shape (k,)
-        Scaled residual ``max_i |f_i| / max(1, sum_t |c_t m_t|)`` at each root (``<= tol``).
+        Scaled residual ``max_i |f_i| / max(1, sum_t |c_t m_t|)`` at each root (``<= tol``),
+        always of the original system ``f``.
     abs_residuals : ndarray, shape (k,)
         ``max_i |f_i|`` at each root.
     jacobian_smin : ndarray, shape (k,)
@@ -70,7 +87,9 @@ class RootsResult:
         ``s_min(J) / max(1, ||J_abs||_2)`` (``>= jac_tol`` for non-square systems).
     alpha : ndarray, shape (k,)
         Smale's ``alpha`` (upper bound) at the root (:func:`smale_alpha`,
-        ``< alpha_max``; NaN for non-square systems).
+        ``< alpha_max``; NaN for non-square systems): of ``f`` for a simple root, of the
+        square-free factor ``g_k`` for a root of multiplicity ``k >= 2`` (``f`` itself has
+        ``alpha = inf`` there), ``inf`` for an uncertified singular root.
     hits : ndarray of int, shape (k,)
         Number of starts that ended at each root.
     starts : ndarray, shape (n_starts, n_original)
@@ -86,8 +105,22 @@ class RootsResult:
         Number of distinct real roots by Sturm's theorem (one equation in one unknown),
         else None.
     rounds : int
-        Multistart rounds run (the first, plus deflation rounds).
+        Multistart rounds run (the first, plus deflation rounds; one first round per
+        square-free factor when ``f`` has multiple roots).
     seconds : float
+    multiplicity : ndarray of int, shape (k,)
+        ``1`` for a certified simple root; ``k >= 2`` for a root of multiplicity ``k`` of one
+        equation in one unknown (exact: ``f = c prod_k g_k^k`` by square-free factorisation
+        of the coefficients read as exact rationals, the root certified as a simple root of
+        ``g_k``); ``0`` for an uncertified singular root (multiplicity not determined).
+    singular : ndarray of bool, shape (k,)
+        True where the Jacobian of ``f`` is singular: ``multiplicity != 1``.
+    certified : ndarray of bool, shape (k,)
+        True where the root is certified (``multiplicity >= 1``).  An uncertified singular
+        root is a point where ``f`` vanishes to rounding (scaled residual ``<= tol``) but
+        neither alpha nor the Jacobian test certifies it: a multiple root of a system in
+        several unknowns, or (one unknown) a cluster of roots closer than the floats
+        resolve, whose exact polynomial may have fewer or more real roots there.
     """
 
     roots: np.ndarray
@@ -105,15 +138,33 @@ class RootsResult:
     expected: int | None = None
     rounds: int = 1
     seconds: float = 0.0
+    multiplicity: np.ndarray | None = None
+    singular: np.ndarray | None = None
+    certified: np.ndarray | None = None
+
+    def __post_init__(self):
+        k = self.roots.shape[0]
+        if self.multiplicity is None:
+            object.__setattr__(self, "multiplicity", np.ones(k, dtype=int))
+        if self.singular is None:
+            object.__setattr__(self, "singular", self.multiplicity != 1)
+        if self.certified is None:
+            object.__setattr__(self, "certified", self.multiplicity > 0)
 
     @property
     def complete(self) -> bool | None:
-        """True when the Sturm count is met (every real root found), None when unknown."""
-        return None if self.expected is None else self.n_roots == self.expected
+        """True when the certified roots number the Sturm count of distinct real roots
+        (every real root found), None when unknown (several unknowns or ``deflate=False``)."""
+        return None if self.expected is None else int(self.certified.sum()) == self.expected
 
     @property
     def n_roots(self) -> int:
         return int(self.roots.shape[0])
+
+    @property
+    def n_singular(self) -> int:
+        """Number of reported roots with a singular Jacobian (multiple or uncertified)."""
+        return int(np.count_nonzero(self.singular))
 
     @property
     def n_starts(self) -> int:
@@ -178,24 +229,57 @@ def root_box(system) -> np.ndarray:
 def _polish(system: PolynomialSystem, X: np.ndarray, max_iter: int = 40) -> np.ndarray:
     """Newton (least-squares Newton if overdetermined) on the original system,
     ``x <- x - J(x)^+ f(x)``, vectorised over the rows of ``X``; a row stops when its step
-    is below ``4 eps (1 + ||x||)`` or leaves the floats."""
+    is below ``4 eps (1 + ||x||)``, when ``f`` or ``J`` leaves the floats, or when LAPACK
+    cannot take the pseudo-inverse (the row keeps its last finite point)."""
     X = X.copy()
     active = np.all(np.isfinite(X), axis=1)
     for _ in range(max_iter):
         if not active.any():
             break
-        Xa = X[active]
+        idx = np.flatnonzero(active)
+        Xa = X[idx]
         with np.errstate(all="ignore"):
             F = system._values(Xa)
             J = system._jacobians(Xa)
-            dX = -np.einsum("kij,kj->ki", np.linalg.pinv(J), F)
+            finite = np.all(np.isfinite(F), axis=1) & np.all(np.isfinite(J), axis=(1, 2))
+            dX = np.full_like(Xa, np.nan)
+            if finite.any():
+                dX[finite] = _newton_steps(J[finite], F[finite])
             Xn = Xa + dX
-        ok = np.all(np.isfinite(Xn), axis=1)
-        idx = np.flatnonzero(active)
+            ok = np.all(np.isfinite(Xn), axis=1)
+            small = np.linalg.norm(dX, axis=1) <= 4e-16 * (1.0 + np.linalg.norm(Xa, axis=1))
         X[idx[ok]] = Xn[ok]
-        small = np.linalg.norm(dX, axis=1) <= 4e-16 * (1.0 + np.linalg.norm(Xa, axis=1))
         active[idx[~ok | small]] = False
     return X
+
+
+def _newton_steps(J: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """``-J^+ F`` per row (finite ``J``, ``F``); rows whose SVD does not converge get NaN."""
+    try:
+        return -np.einsum("kij,kj->ki", np.linalg.pinv(J), F)
+    except np.linalg.LinAlgError:
+        out = np.full((J.shape[0], J.shape[2]), np.nan)
+        for k in range(J.shape[0]):
+            try:
+                out[k] = -np.linalg.pinv(J[k]) @ F[k]
+            except np.linalg.LinAlgError:
+                pass
+        return out
+
+
+def _singular_values(A: np.ndarray) -> np.ndarray:
+    """Singular values of every matrix of the stack ``A`` (finite); NaN where LAPACK's SVD
+    does not converge."""
+    try:
+        return np.linalg.svd(A, compute_uv=False)
+    except np.linalg.LinAlgError:
+        out = np.full(A.shape[:1] + (min(A.shape[1:]),), np.nan)
+        for k in range(A.shape[0]):
+            try:
+                out[k] = np.linalg.svd(A[k], compute_uv=False)
+            except np.linalg.LinAlgError:
+                pass
+        return out
 
 
 def _certify(system: PolynomialSystem, X: np.ndarray):
@@ -210,12 +294,25 @@ def _certify(system: PolynomialSystem, X: np.ndarray):
     smin = np.full(X.shape[0], np.nan)
     finite = np.all(np.isfinite(J), axis=(1, 2)) & np.all(np.isfinite(Jabs), axis=(1, 2))
     if finite.any():
-        s = np.linalg.svd(J[finite], compute_uv=False)[:, -1]
-        nrm = np.linalg.svd(Jabs[finite], compute_uv=False)[:, 0]
-        smin[finite] = s / np.maximum(1.0, nrm)
+        with np.errstate(all="ignore"):
+            s = _singular_values(J[finite])[:, -1]
+            nrm = _singular_values(Jabs[finite])[:, 0]
+            smin[finite] = s / np.maximum(1.0, nrm)
     res[~np.isfinite(res)] = np.inf
     return res, absres, smin
 
+
+#: ``(3 - sqrt 7) / 2``: no other root lies within ``(3 - sqrt 7) / (2 gamma)`` of a simple
+#: root (Newton converges to it from that ball; Blum, Cucker, Shub, Smale, ch. 8, Thm 1).
+_UNIQUE = (3.0 - np.sqrt(7.0)) / 2.0
+
+#: Relative radius within which uncertified points where ``f`` vanishes to rounding are one
+#: singular root (Newton on a root of multiplicity ``m`` stalls ``~eps^(1/m)`` away).
+_SINGULAR_RADIUS = 1e-3
+
+#: Several unknowns: an uncertified point is a singular root only if the scaled ``s_min``
+#: of its Jacobian is at most this (a polished point near a simple root is certified).
+_SINGULAR_SMIN = 1e-4
 
 #: Smale's constant: alpha < (13 - 3 sqrt 17) / 4 certifies a simple root (alpha theory).
 ALPHA_0 = (13.0 - 3.0 * np.sqrt(17.0)) / 4.0
@@ -257,11 +354,16 @@ def smale_alpha(system, x) -> float:
         A non-square system, or ``x`` of the wrong shape or not finite.
     """
     system = _system_of(system)
-    n = system.n_variables
     if not system.square:
         raise ModelError(f"alpha theory needs a square system; got {system.n_equations} "
-                         f"equations in {n} unknowns")
-    x = system._point(x)
+                         f"equations in {system.n_variables} unknowns")
+    return _alpha_gamma(system, system._point(x))[0]
+
+
+def _alpha_gamma(system: PolynomialSystem, x: np.ndarray) -> tuple:
+    """``(alpha, gamma)`` of :func:`smale_alpha` at a finite point of a square system
+    (``(inf, inf)`` when ``J(x)`` is singular or the evaluation overflows)."""
+    n = system.n_variables
     taylor = system._taylor(x)
     J = np.zeros((n, n))
     for j in range(n):
@@ -271,12 +373,14 @@ def smale_alpha(system, x) -> float:
     with np.errstate(all="ignore"):  # overflow gives a non-finite alpha, reported as inf
         F = system._values(x)
         F_err = system._error_bounds(x)
+        if not (np.all(np.isfinite(J)) and np.all(np.isfinite(F))):
+            return float("inf"), float("inf")
         try:
             Jinv = np.linalg.inv(J)
         except np.linalg.LinAlgError:
-            return float("inf")
+            return float("inf"), float("inf")
         if not np.all(np.isfinite(Jinv)):
-            return float("inf")
+            return float("inf"), float("inf")
         by_degree: dict = {}
         for a, g in taylor.items():
             k = sum(a)
@@ -286,7 +390,9 @@ def smale_alpha(system, x) -> float:
         gamma = max((v ** 0.5) ** (1.0 / (k - 1))
                     for k, v in by_degree.items()) if by_degree else 0.0
         alpha = float(np.linalg.norm(np.abs(Jinv) @ (np.abs(F) + F_err))) * gamma
-    return alpha if np.isfinite(alpha) else float("inf")
+    if not (np.isfinite(alpha) and np.isfinite(gamma)):
+        return float("inf"), float("inf")
+    return alpha, gamma
 
 
 # ---------------------------------------------------------------------- univariate helpers
@@ -305,6 +411,51 @@ def _deflate(coef: np.ndarray, roots) -> np.ndarray:
             break
         q = np.polydiv(q, [1.0, -float(r)])[0]
     return q
+
+
+def _norm(v) -> float:
+    """Euclidean norm without overflow in the squares (``hypot``)."""
+    return float(np.hypot.reduce(np.abs(np.ravel(v)))) if np.size(v) else 0.0
+
+
+def _square_free_factors(coef: np.ndarray):
+    """``[(g_k, k)]`` with ``f = c prod_k g_k^k`` exactly (``sympy.sqf_list`` of the float
+    coefficients read as rationals; ``g_k`` square-free and pairwise coprime, coefficients
+    rounded to floats, highest degree first), or None when a factor's coefficients leave the
+    floating-point range."""
+    x = sympy.Dummy("x")
+    _, parts = sympy.Poly([sympy.Rational(float(v)) for v in coef], x).sqf_list()
+    out = []
+    for g, k in parts:
+        if g.degree() < 1:
+            continue
+        try:
+            c = np.array([float(v) for v in g.all_coeffs()])
+        except OverflowError:
+            return None
+        if not np.all(np.isfinite(c)):
+            return None
+        out.append((c, int(k)))
+    return out
+
+
+def _interval_counter(coef: np.ndarray):
+    """``count(x, r)``: the number of distinct real roots in ``(x - r, x + r]`` of the
+    polynomial with these (float) coefficients read as rationals, exactly (Sturm's theorem:
+    the drop in sign changes of the Sturm sequence, computed once)."""
+    x = sympy.Dummy("x")
+    seq = sympy.Poly([sympy.Rational(float(v)) for v in coef], x).sturm()
+
+    def changes(t) -> int:
+        signs = [sympy.sign(p.eval(t)) for p in seq]
+        signs = [v for v in signs if v != 0]
+        return sum(1 for u, v in zip(signs, signs[1:]) if u != v)
+
+    def count(center: float, radius: float) -> int:
+        c, r = sympy.Rational(float(center)), sympy.Rational(float(radius))
+        return changes(c - r) - changes(c + r)
+
+    return count
 
 
 def _lift_univariate(variable, coef: np.ndarray) -> LiftedSystem:
@@ -484,69 +635,151 @@ def real_roots(equations=None, variables=None, *, starts=None, seed: int = 0,
     opts = {"max_iter": 25}
     opts.update(solve_options)
     square = system.square
-    roots, rres, rabs, rsmin, ralpha, hits = [], [], [], [], [], []
+    found: list[dict] = []      # distinct certified roots
+    candidates: list[tuple] = []  # (start index, x, res, absres, smin): singular candidates
     all_starts, all_good, all_ok = [], [], []
 
-    def run_round(lifting: LiftedSystem, X0, Z0):
+    sturm: list = []
+
+    def counter():
+        if not sturm:
+            sturm.append(_interval_counter(system.univariate_coefficients()))
+        return sturm[0]
+
+    def run_round(lifting: LiftedSystem, X0, Z0, cert: PolynomialSystem, multiplicity: int):
+        """Solve the lifting from every start, polish and certify on ``cert`` (``f`` or its
+        square-free factor of multiplicity ``multiplicity``), report residuals on ``f``."""
+        first = sum(a.size for a in all_ok)
         ends = np.empty((Z0.shape[0], n0))
         ok = np.zeros(Z0.shape[0], dtype=bool)
         for s, z0 in enumerate(Z0):
             r = solve(lifting.model, z0, method=method, **opts)
             ends[s] = lifting.project(r.x)
             ok[s] = r.success
-        X = _polish(system, ends)
+        X = _polish(cert, ends)
         res, absres, smin = _certify(system, X)
+        res_c, _, smin_c = (res, absres, smin) if cert is system else _certify(cert, X)
         alpha = np.full(X.shape[0], np.nan)
+        gamma = np.full(X.shape[0], np.nan)
         if square:
-            for s in np.flatnonzero(res <= tol):
-                alpha[s] = smale_alpha(system, X[s])
-            good = (res <= tol) & (alpha < alpha_max)
+            for s in np.flatnonzero(res_c <= tol):
+                alpha[s], gamma[s] = _alpha_gamma(cert, X[s])
+            good = (res_c <= tol) & (alpha < alpha_max)
+            if univariate:
+                # alpha uses computed Taylor coefficients, which cancellation can spoil
+                # (Wilkinson's polynomial); one unknown: check exactly (Sturm) that f has a
+                # real root within the alpha ball of radius 2 beta
+                for s in np.flatnonzero(good):
+                    beta = alpha[s] / gamma[s] if gamma[s] > 0 else 0.0
+                    radius = max(2.0 * beta, 8.0 * np.finfo(float).eps * max(1.0, abs(X[s, 0])))
+                    good[s] = counter()(X[s, 0], radius) > 0
         else:
-            good = (res <= tol) & (smin >= jac_tol)
+            good = (res_c <= tol) & (smin_c >= jac_tol)
         new = 0
-        for s in np.flatnonzero(good)[np.argsort(res[good], kind="stable")]:
+        for s in np.flatnonzero(good)[np.argsort(res_c[good], kind="stable")]:
             x = X[s]
-            for k, r in enumerate(roots):
-                if np.linalg.norm(x - r) <= dedup_tol * max(1.0, np.linalg.norm(r)):
-                    hits[k] += 1
+            beta = alpha[s] / gamma[s] if gamma[s] > 0 else 0.0
+            for root in found:
+                radius = dedup_tol * max(1.0, _norm(root["x"]))
+                if square and root["gamma"] > 0:
+                    # Smale: no other root within (3 - sqrt 7) / (2 gamma) of a simple root
+                    radius = min(radius, _UNIQUE / root["gamma"] + 2.0 * (beta + root["beta"]))
+                if _norm(x - root["x"]) <= radius:
+                    root["hits"] += 1
                     break
             else:
-                roots.append(x)
-                rres.append(res[s])
-                rabs.append(absres[s])
-                rsmin.append(smin[s])
-                ralpha.append(alpha[s])
-                hits.append(1)
+                found.append(dict(x=x, res=res[s], abs=absres[s], smin=smin[s], alpha=alpha[s],
+                                  gamma=gamma[s], beta=beta, hits=1, mult=multiplicity))
                 new += 1
+        for s in np.flatnonzero(~good & (res <= tol)):
+            candidates.append((first + s, X[s], res[s], absres[s], smin[s]))
         all_starts.append(X0)
         all_good.append(good)
         all_ok.append(ok)
         return new
 
-    run_round(lifted, X0, Z0)
-    expected, rounds = None, 1
-    if univariate and deflate:
-        coef = system.univariate_coefficients()
-        expected = _sturm_count(coef)
-        while len(roots) < expected and rounds < max_rounds:
-            g = _deflate(coef, [r[0] for r in roots])
+    def multistart(lifting, cert, multiplicity, X0, Z0, target):
+        """The first round from ``X0``/``Z0``, then (one unknown, ``deflate``) rounds on
+        the lifting of ``cert / prod (x - r)`` until ``target`` roots of ``cert`` are found."""
+        before = len(found)
+        run_round(lifting, X0, Z0, cert, multiplicity)
+        rounds = 1
+        if target is None:
+            return rounds
+        coef = cert.univariate_coefficients()
+        while len(found) - before < target and rounds < max_rounds:
+            g = _deflate(coef, [r["x"][0] for r in found[before:]])
             if g.size <= 1 or not np.all(np.isfinite(g)):
                 break
             deflated = _lift_univariate(lifted.variables[0], g)
             k = max(4, g.size - 1) * (1 + rounds // 4)
-            Xr = _halton(1, k, [seed, rounds], root_box(deflated))
-            run_round(deflated, Xr, deflated.lift_point(Xr))
+            with np.errstate(over="ignore"):
+                box_g = root_box(deflated)
+            if not np.all(np.isfinite(box_g)):
+                break
+            Xr = _halton(1, k, [seed, rounds] if multiplicity == 1 else
+                         [seed, rounds, multiplicity], box_g)
+            run_round(deflated, Xr, deflated.lift_point(Xr), cert, multiplicity)
             rounds += 1
-    roots_arr = np.array(roots).reshape(-1, n0)
+        return rounds
+
+    expected, rounds = None, 0
+    factors = _square_free_factors(system.univariate_coefficients()) if univariate else None
+    if univariate and deflate:
+        expected = _sturm_count(system.univariate_coefficients())
+    if factors is None or all(k == 1 for _, k in factors):
+        target = expected
+        rounds += multistart(lifted, system, 1, X0, Z0, target)
+    else:
+        # f = c prod g_k^k exactly: the real roots of g_k are the roots of multiplicity k,
+        # simple roots of g_k, found and certified on g_k
+        for g, k in factors:
+            cert = PolynomialSystem.from_coefficients(g, lifted.variables[0])
+            lifting = _build(cert)
+            target = _sturm_count(g) if deflate else None
+            rounds += multistart(lifting, cert, k, X0, lifting.lift_point(X0), target)
+    # singular candidates: f vanishes to rounding there but the root is not certified
+    singular: list[dict] = []
+    members: list[list] = []
+    for idx, x, r, a, sm in sorted(candidates, key=lambda c: c[2]):
+        scale = _SINGULAR_RADIUS * max(1.0, _norm(x))
+        if any(_norm(x - root["x"]) <= scale for root in found):
+            continue
+        if not univariate and not sm <= _SINGULAR_SMIN:
+            continue
+        for root, group in zip(singular, members):
+            if _norm(x - root["x"]) <= scale:
+                root["hits"] += 1
+                group.append(idx)
+                break
+        else:
+            singular.append(dict(x=x, res=r, abs=a, smin=sm, alpha=np.inf, hits=1, mult=0))
+            members.append([idx])
+    if univariate and singular:
+        # keep a cluster only if the exact polynomial has a real root there (Sturm)
+        keep = [counter()(root["x"][0], _SINGULAR_RADIUS * max(1.0, abs(root["x"][0]))) > 0
+                for root in singular]
+        singular = [r for r, k in zip(singular, keep) if k]
+        members = [m for m, k in zip(members, keep) if k]
+    taken = {idx for group in members for idx in group}
+    everything = found + singular
+    roots_arr = np.array([r["x"] for r in everything]).reshape(-1, n0)
     # sort on rounded values: 2.9999999999999996 and 3.0 are the same first coordinate
-    order = np.lexsort(np.round(roots_arr, 8).T[::-1]) if roots_arr.size else np.arange(0)
+    # (exact values break the ties: -1e-10 before 1e-10)
+    keys = list(roots_arr.T[::-1]) + list(np.round(roots_arr, 8).T[::-1])
+    order = np.lexsort(keys) if roots_arr.size else np.arange(0)
+
+    def column(key, dtype=float):
+        return np.array([r[key] for r in everything], dtype=dtype).reshape(-1)[order]
+
     good = np.concatenate(all_good)
-    return RootsResult(roots=roots_arr[order], residuals=np.array(rres)[order],
-                       abs_residuals=np.array(rabs)[order],
-                       jacobian_smin=np.array(rsmin)[order],
-                       alpha=np.array(ralpha)[order],
-                       hits=np.array(hits, dtype=int)[order],
+    good[sorted(taken)] = True  # ended at a reported singular root: not a failed start
+    mult = column("mult", int)
+    return RootsResult(roots=roots_arr[order], residuals=column("res"),
+                       abs_residuals=column("abs"), jacobian_smin=column("smin"),
+                       alpha=column("alpha"), hits=column("hits", int),
                        starts=np.concatenate(all_starts), failed=np.flatnonzero(~good),
                        solver_success=np.concatenate(all_ok), lifted=lifted, box=bounds,
                        method=method, expected=expected, rounds=rounds,
-                       seconds=time.perf_counter() - t0)
+                       seconds=time.perf_counter() - t0, multiplicity=mult,
+                       singular=mult != 1, certified=mult > 0)

@@ -103,11 +103,65 @@ def test_deterministic_and_reports_starts():
     assert np.all(a.alpha < ALPHA_0)
 
 
-def test_multiple_root_is_not_certified():
-    """(x - 1)^2 (x + 2): the double root has a singular Jacobian and is not reported."""
-    res = real_roots(sympy.expand((X - 1) ** 2 * (X + 2)), X)
-    np.testing.assert_allclose(res.roots[:, 0], [-2.0], atol=1e-12)
-    assert res.expected == 2 and res.complete is False
+@pytest.mark.parametrize("expr", [
+    X**2, (X - 1) ** 2, (X - 1) ** 3 * (X + 2), (X**2 - 2) ** 2 * (X - 3),
+    (X + sympy.Rational(1, 2)) ** 4 * (X - 2) ** 2 * (X**2 + 1), 1000 * (X - 1) ** 2 * (X + 2),
+])
+def test_multiple_roots_are_reported_with_their_multiplicity(expr):
+    """Reference: sympy.roots (exact roots with multiplicity) of the expanded polynomial."""
+    ref = {complex(r): m for r, m in sympy.roots(sympy.Poly(sympy.expand(expr), X)).items()}
+    ref = sorted((z.real, m) for z, m in ref.items() if z.imag == 0.0)
+    res = real_roots(sympy.expand(expr), X)
+    np.testing.assert_allclose(res.roots[:, 0], [r for r, _ in ref], atol=1e-12)
+    assert res.multiplicity.tolist() == [m for _, m in ref]
+    assert res.singular.tolist() == [m > 1 for _, m in ref]
+    assert res.certified.all() and res.complete and res.expected == len(ref)
+    assert np.all(res.residuals <= 1e-10) and np.all(res.alpha < 0.1)
+
+
+def test_multiple_roots_from_strings_and_numpy():
+    for text, roots, mult in [("x**2", [0.0], [1 * 2]), ("(x-1)**2", [1.0], [2]),
+                              ("(x-1)**3*(x+2)", [-2.0, 1.0], [1, 3])]:
+        res = real_roots(text, "x")
+        np.testing.assert_allclose(res.roots[:, 0], roots, atol=1e-12)
+        assert res.multiplicity.tolist() == mult
+        # numpy.roots sees the same roots, as a cluster of size multiplicity
+        z = np.roots(res.lifted.polynomials.univariate_coefficients())
+        for r, m in zip(roots, mult):
+            assert np.sum(np.abs(z - r) < 1e-4) == m
+
+
+def test_roots_closer_than_the_dedup_tolerance_are_distinct():
+    """x^2 - 1e-20: the closed form +-1e-10, simple roots 2e-10 apart."""
+    res = real_roots("x**2 - 1e-20", "x")
+    np.testing.assert_allclose(res.roots[:, 0], [-1e-10, 1e-10], rtol=1e-12)
+    assert res.multiplicity.tolist() == [1, 1] and res.complete
+
+
+def test_a_singular_root_of_a_system_is_flagged():
+    """x^2 = 0, y = 1: the root (0, 1) has a singular Jacobian; it is reported, not certified."""
+    res = real_roots(["x**2", "y - 1"], "x y")
+    assert res.n_roots == 1 and res.n_singular == 1
+    np.testing.assert_allclose(res.roots[0], [0.0, 1.0], atol=1e-6)
+    assert res.multiplicity.tolist() == [0] and not res.certified[0]
+    assert res.hits.sum() + res.n_failed == res.n_starts
+
+
+def test_wilkinson_30_raises_no_numpy_error():
+    """prod_{k=1}^{30} (x - k) in floats: coefficients up to 30! (rounded), so its exact real
+    roots are perturbed; every certified root must contain an exact root of the float
+    polynomial (Sturm count of sympy on the rationals of the floats), and lie within 1e-3
+    of one of numpy.roots' real roots or of an integer."""
+    w = sympy.expand(sympy.Mul(*[X - k for k in range(1, 31)]))
+    res = real_roots(w, X, starts=8, max_rounds=2)
+    coef = res.lifted.polynomials.univariate_coefficients()
+    P = sympy.Poly([sympy.Rational(float(v)) for v in coef], X)
+    assert res.expected == P.count_roots()
+    for r, ok in zip(res.roots[:, 0], res.certified):
+        if ok:
+            lo, hi = sympy.Rational(r) - sympy.Rational(1, 10**9), sympy.Rational(r) + sympy.Rational(1, 10**9)
+            assert P.count_roots(lo, hi) >= 1
+            assert abs(r - round(r)) < 1e-3 or np.min(np.abs(np.roots(coef) - r)) < 1e-3
 
 
 def test_methods_and_explicit_starts():
