@@ -1,17 +1,39 @@
 r"""pandapower nets in and out: ``from_pandapower`` and ``to_pandapower``.
 
 pandapower is optional (``pip install pmuse_opt[pandapower]``): it is imported inside the
-functions, and a missing installation raises :class:`~pmuse_opt.errors.CaseError`.
+functions, and a missing installation raises :class:`~pmuse_opt.errors.CaseError`.  Both
+functions refuse anything but a ``pandapowerNet`` with a :class:`~pmuse_opt.errors.CaseError`
+naming the argument, and wrap a failure of pandapower's conversion in one.
 
 Network
 -------
-The net is converted by pandapower's own ``to_ppc`` (the pypower case its power flow
-uses: lines, transformers, shunts, ext_grid as reference) and loaded with
-:func:`pmuse_opt.load_case`.  Bus ids are the pandapower bus indices; buses that
-pandapower fuses (closed bus-bus switches) share one state and carry the smallest index
-of the group.  The angle reference is the ext_grid's (its ``va_degree`` is the slack angle
-of the case).  The branch table keeps the 13 MATPOWER columns: pandapower's extra line
-conductance column (``g_us_per_km``) is not represented and is refused when nonzero.
+The net is converted by pandapower's own ``to_ppc`` (the internal pypower case ``ppci`` its
+power flow uses: lines, transformers, impedances, shunts, ext_grid as reference) and loaded
+with the table checks of :func:`pmuse_opt.load_case` (bus id 0 allowed).  ``to_ppc``
+leaves out what pandapower's power flow leaves out: out-of-service buses, buses that are not
+supplied (no path to an ext_grid or slack), out-of-service lines and transformers, and
+branches at an unsupplied bus.  What stays is mapped with pandapower's own lookups, as its
+estimator does:
+
+* bus: ``net._pd2ppc_lookups["bus"][b]`` is the ``ppci`` row of pandapower bus ``b`` (a row
+  at or past the end means ``b`` is not in the case).  Buses that closed bus-bus switches fuse
+  share one row, one state, and carry the smallest pandapower index of the group as bus id;
+  the other bus ids are the pandapower indices.  Rows without a pandapower bus (the auxiliary
+  bus at the open end of a line switch, the star point of a trafo3w, the internal bus of an
+  xward) get ids above the largest pandapower index.
+* branch: ``net._pd2ppc_lookups["branch"][etype] = (start, end)`` gives the rows of the
+  element table (in table order) in pandapower's full branch table, and
+  ``ppci["internal"]["branch_is"]`` which of those rows are in ``ppci``; the pmuse branch of
+  element ``e`` at position ``k`` of its table is ``cumsum(branch_is)[start + k] - 1``.
+  A line with an open switch at one end, or with one end at an out-of-service bus, stays in
+  the case, that end moved to an auxiliary bus (its meters there measure the flow into the
+  open end).
+
+The angle reference is the ext_grid's (its ``va_degree`` is the slack angle of the case).
+The branch table keeps the 13 MATPOWER columns: what ``to_ppc`` puts beside them for an
+in-service branch, a shunt conductance (line ``g_us_per_km``; a transformer's magnetising
+branch, ``pfe_kw`` or ``i0_percent`` nonzero) or an asymmetric impedance, is not represented
+and is refused with a :class:`~pmuse_opt.errors.CaseError` naming the element.
 
 Measurements (``net.measurement``)
 ----------------------------------
@@ -34,96 +56,236 @@ i            line / trafo, side    ``im2 = (i / I_base)^2``, ``I_base = sn / (sq
 i + ia       line / trafo, side    ``i_re``, ``i_im`` (as for voltages)
 ===========  ====================  =======================================================
 
-An angle (``va``, ``ia``) without the magnitude at the same place, and trafo3w
-measurements, are refused with a :class:`~pmuse_opt.errors.MeasurementError` naming the row.
+Several rows at one place are merged as pandapower's estimator merges them: rows of one type
+at one bus (or one fused group) or one branch end become their weighted mean
+``sum(z_k / s_k^2) / sum(1 / s_k^2)`` with ``s = sum(1 / s_k^2)^(-1/2)``, before the
+conversions above (for ``p``/``q`` flows, which are linear, separate rows are kept: same
+least-squares problem).  The injection of a fused group is the sum over its buses,
+``z = sum_b zbar_b`` with ``s^2 = sum_b s_b^2``; a group in which a bus carrying an
+in-service load, generator, ext_grid, storage, ward or motor has no such row is refused
+(its injection is not measured).  Like pandapower's estimator, every auxiliary bus without a
+generator gets the virtual zero injection ``p_inj = q_inj = 0`` with sigma ``1e-6``
+(source ``"pseudo"``): nothing is connected there.
+
+Refused with a :class:`~pmuse_opt.errors.MeasurementError` naming the row: an angle (``va``,
+``ia``) without the magnitude at the same place, trafo3w and other element types, an element
+index that is not in the net, and a meter on an element that is not in the converted case
+(out of service, at an out-of-service or unsupplied bus, or otherwise dropped by ``to_ppc``).
+pandapower's estimator drops such meters (bus meters with a warning, branch meters without
+one); ``skip_out_of_service=True`` does the same.
 """
 
 from __future__ import annotations
 
 import math
+import warnings
+from dataclasses import dataclass
 
 import numpy as np
 
 from ..errors import CaseError, MeasurementError
 from ..measurements import MeasurementSet
-from ..network import load_case
+from ..network import Network, _network_from_ppc
 
 __all__ = ["from_pandapower", "to_pandapower"]
+
+#: sigma (p.u.) of pandapower's virtual zero injections at auxiliary buses
+_AUX_SIGMA = 1e-6
+#: tables whose in-service rows put power into their bus (shunts are in Ybus)
+_INJECTING = ("load", "sgen", "gen", "ext_grid", "storage", "ward", "xward", "motor",
+              "asymmetric_load", "asymmetric_sgen")
+_MEAS_COLUMNS = ("measurement_type", "element_type", "element", "value", "std_dev", "side")
 
 
 def _import_pandapower():
     try:
         import pandapower  # noqa: F401
+        from pandapower.auxiliary import pandapowerNet
         from pandapower.converter.pypower.to_ppc import to_ppc
     except ImportError:
         raise CaseError("pandapower is not installed; install the optional extra with "
                         "`pip install pmuse_opt[pandapower]`") from None
+    return to_ppc, pandapowerNet
+
+
+def _check_net(pp_net):
+    """``to_ppc`` after checking that ``pp_net`` is a pandapower net with buses."""
+    to_ppc, pandapower_net = _import_pandapower()
+    if not isinstance(pp_net, pandapower_net):
+        raise CaseError("`pp_net` must be a pandapower net (pandapower.auxiliary.pandapowerNet);"
+                        f" got {type(pp_net).__name__}")
+    for table in ("bus", "line", "trafo", "ext_grid"):
+        if table not in pp_net or not hasattr(pp_net[table], "index"):
+            raise CaseError(f"`pp_net` has no table `{table}`: not a complete pandapower net")
+    if len(pp_net.bus) == 0:
+        raise CaseError("`pp_net` has no buses")
+    try:
+        sn = float(pp_net.sn_mva)
+    except (TypeError, ValueError, KeyError, AttributeError):
+        sn = float("nan")
+    if not (math.isfinite(sn) and sn > 0):
+        raise CaseError(f"`pp_net.sn_mva` must be a finite positive number; got "
+                        f"{pp_net.get('sn_mva')!r}")
+    index = pp_net.bus.index
+    if not (index.is_unique and np.issubdtype(index.dtype, np.integer) and index.min() >= 0):
+        raise CaseError("`pp_net.bus` must have a unique non-negative integer index; got "
+                        f"{index.dtype} {list(index[:5])}...")
     return to_ppc
 
 
-def _state_ids(pp_net, n_rows: int):
-    """``lookup`` (pandapower bus -> ppc row) and the bus id of each ppc row.
+@dataclass(frozen=True)
+class _Conversion:
+    net: Network            # the pmuse network (ppci rows and branches, in ppci order)
+    lookup: np.ndarray      # pandapower bus index -> ppci row (past the end: not in the case)
+    ext: np.ndarray         # ppci row -> pmuse bus id
+    branch_row: dict        # etype -> {element index: ppci branch row}
+    aux_rows: np.ndarray    # ppci rows without a pandapower bus and without a generator
+
+    def bus_row(self, b: int) -> int:
+        """ppci row of pandapower bus ``b``, or -1 when it is not in the converted case."""
+        r = int(self.lookup[b]) if 0 <= b < self.lookup.size else -1
+        return r if 0 <= r < self.ext.size else -1
+
+
+def _state_ids(pp_net, lookup: np.ndarray, n_rows: int) -> np.ndarray:
+    """The bus id of each ppci row.
 
     A fused group takes its smallest pandapower index; rows without a pandapower bus
     (pandapower's auxiliary buses) get ids above the largest index.
     """
-    lookup = np.asarray(pp_net._pd2ppc_lookups["bus"])
     pp_bus = np.asarray(pp_net.bus.index, dtype=np.int64)
-    rows = lookup[pp_bus]
+    ok = pp_bus < lookup.size
+    rows = np.full(pp_bus.size, -1, dtype=np.int64)
+    rows[ok] = lookup[pp_bus[ok]]
     ext = np.full(n_rows, -1, dtype=np.int64)
     for b, r in sorted(zip(pp_bus.tolist(), rows.tolist()), reverse=True):
         if 0 <= r < n_rows:
             ext[r] = b
     aux = ext < 0
     ext[aux] = pp_bus.max() + 1 + np.arange(aux.sum())
-    return lookup, ext
+    return ext
 
 
-def _network(pp_net):
-    to_ppc = _import_pandapower()
-    if "line" in pp_net and len(pp_net.line) and "g_us_per_km" in pp_net.line \
-            and np.any(pp_net.line.g_us_per_km.fillna(0).values != 0):
-        raise CaseError("`net.line.g_us_per_km` is nonzero: line conductances are not "
-                        "represented in the MATPOWER branch table")
-    import warnings
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        ppc = to_ppc(pp_net, init="flat", calculate_voltage_angles=True)
-    lookup, ext = _state_ids(pp_net, ppc["bus"].shape[0])
+def _network(pp_net) -> _Conversion:
+    to_ppc = _check_net(pp_net)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            ppc = to_ppc(pp_net, init="flat", calculate_voltage_angles=True)
+        lookup = np.asarray(pp_net._pd2ppc_lookups["bus"], dtype=np.int64)
+        ranges = dict(pp_net._pd2ppc_lookups.get("branch", {}))
+        branch_is = np.asarray(ppc["internal"]["branch_is"], dtype=bool)
+    except Exception as exc:  # pandapower raises builtins and its own errors alike
+        raise CaseError(f"pandapower's to_ppc could not convert `pp_net`: "
+                        f"{type(exc).__name__}: {exc}") from None
+    _refuse_unrepresented(pp_net, ppc, ranges, branch_is)
+    n_rows = ppc["bus"].shape[0]
+    if n_rows == 0:
+        raise CaseError("`pp_net` has no supplied in-service bus (pandapower's to_ppc left "
+                        "none)")
+    ext = _state_ids(pp_net, lookup, n_rows)
+    ppci_row = np.cumsum(branch_is) - 1
+    branch_row = {}
+    for etype, (start, end) in ranges.items():
+        if etype not in pp_net or len(pp_net[etype]) != end - start:
+            continue
+        index = pp_net[etype].index
+        branch_row[etype] = {int(e): int(ppci_row[start + k]) for k, e in enumerate(index)
+                             if branch_is[start + k]}
     bus = np.array(ppc["bus"][:, :13], dtype=float)
     gen = np.array(ppc["gen"][:, :21], dtype=float)
     branch = np.array(ppc["branch"][:, :13], dtype=float)
+    has_pp = np.zeros(n_rows, dtype=bool)
+    pp_rows = lookup[np.asarray(pp_net.bus.index, dtype=np.int64)]
+    has_pp[pp_rows[(pp_rows >= 0) & (pp_rows < n_rows)]] = True
+    has_gen = np.zeros(n_rows, dtype=bool)
+    has_gen[gen[:, 0].astype(np.int64)] = True
+    aux_rows = np.flatnonzero(~has_pp & ~has_gen)
     bus[:, 0] = ext
     branch[:, 0] = ext[branch[:, 0].astype(np.int64)]
     branch[:, 1] = ext[branch[:, 1].astype(np.int64)]
     gen[:, 0] = ext[gen[:, 0].astype(np.int64)]
     name = str(pp_net.name) if getattr(pp_net, "name", None) else "pandapower"
-    net = load_case({"baseMVA": float(ppc["baseMVA"]), "bus": bus, "gen": gen,
-                     "branch": branch, "name": name})
-    branch_rows = dict(pp_net._pd2ppc_lookups.get("branch", {}))
-    return net, lookup, ext, branch_rows
+    # bus ids are pandapower's 0-based indices: 0 is a valid id here
+    net = _network_from_ppc(name, {"baseMVA": float(ppc["baseMVA"]), "bus": bus, "gen": gen,
+                                   "branch": branch}, min_bus_id=0)
+    return _Conversion(net, lookup, ext, branch_row, aux_rows)
 
 
-def _branch_end(pp_net, net, lookup, ext, branch_rows, etype, element, side, i):
+_EXTRA_COLUMNS = {
+    "branch_g": "a shunt conductance (line g_us_per_km, trafo iron losses pfe_kw)",
+    "branch_r_asym": "an asymmetric resistance", "branch_x_asym": "an asymmetric reactance",
+    "branch_g_asym": "an asymmetric conductance", "branch_b_asym": "an asymmetric susceptance",
+}
+
+
+def _element_of(pp_net, ranges: dict, row: int) -> str:
+    """The pandapower element behind row ``row`` of pandapower's full branch table."""
+    for etype, (start, end) in ranges.items():
+        if start <= row < end and etype in pp_net and len(pp_net[etype]) == end - start:
+            return f"{etype} {pp_net[etype].index[row - start]}"
+    return f"branch row {row} of pandapower's branch table"
+
+
+def _refuse_unrepresented(pp_net, ppc, ranges: dict, branch_is: np.ndarray) -> None:
+    """Refuse in-service branch terms that the 13 MATPOWER branch columns cannot hold.
+
+    ``to_ppc`` moves them out of ``ppci["branch"]`` into ``ppci["branch_g"]`` etc. (rows of
+    pandapower's full branch table); dropping them would change ``Ybus`` and the flows.
+    """
+    for col, what in _EXTRA_COLUMNS.items():
+        if col not in ppc:
+            continue
+        vals = np.asarray(ppc[col])
+        if vals.shape != branch_is.shape:
+            continue
+        bad = np.flatnonzero(branch_is & (vals != 0))
+        if bad.size:
+            raise CaseError(f"`pp_net`: {_element_of(pp_net, ranges, int(bad[0]))} has {what} "
+                            f"({complex(vals[bad[0]]).real:g} p.u.), which the MATPOWER branch "
+                            "table of a pmuse Network does not represent; set it to zero or "
+                            "leave the element out")
+    br = np.asarray(ppc["branch"])
+    if np.iscomplexobj(br) and np.any(br[:, :13].imag != 0):
+        r = int(np.flatnonzero(np.any(br[:, :13].imag != 0, axis=1))[0])
+        raise CaseError(f"`pp_net`: row {r} of pandapower's converted branch table has complex "
+                        "entries, which the MATPOWER branch table does not represent")
+
+
+def _bus_state(pp_net, conv: _Conversion, b: int) -> str:
+    """Why pandapower bus ``b`` is not in the converted case."""
+    if not bool(pp_net.bus.at[b, "in_service"]):
+        return f"bus {b} is out of service"
+    return (f"bus {b} is not supplied (no in-service path to an ext_grid or slack), so "
+            "pandapower's to_ppc dropped it")
+
+
+def _dropped(i, what: str, skip: bool):
+    if skip:
+        return None
+    raise MeasurementError(f"measurement {i}: {what}; it is not in the converted case, so the "
+                           "meter measures nothing pmuse can model (pass "
+                           "skip_out_of_service=True to skip such meters as pandapower's "
+                           "estimator does)")
+
+
+def _branch_end(pp_net, conv: _Conversion, etype, element, side, i, skip):
     if etype not in ("line", "trafo"):
         raise MeasurementError(f"measurement {i}: element_type {etype!r} is not supported "
                                "(bus, line and trafo are)")
     table = pp_net[etype]
     if element not in table.index:
         raise MeasurementError(f"measurement {i}: {etype} {element} is not in the net")
-    if etype not in branch_rows:
-        raise MeasurementError(f"measurement {i}: no {etype} in the converted branch table")
-    start, _ = branch_rows[etype]
-    row = int(start + table.index.get_loc(element))
     ends = ("from_bus", "to_bus") if etype == "line" else ("hv_bus", "lv_bus")
     names = ("from", "to") if etype == "line" else ("hv", "lv")
-    if side in names:
+    if isinstance(side, str) and side in names:
         s = ("from", "to")[names.index(side)]
     else:
         try:
             b = int(side)
-        except (TypeError, ValueError):
+            if b != side:
+                raise ValueError
+        except (TypeError, ValueError, OverflowError):
             raise MeasurementError(f"measurement {i}: side {side!r} of {etype} {element} must "
                                    f"be one of {names} or a bus index") from None
         at = [int(table.at[element, e]) for e in ends]
@@ -132,10 +294,52 @@ def _branch_end(pp_net, net, lookup, ext, branch_rows, etype, element, side, i):
                                    f"{etype} {element} ({at})")
         s = ("from", "to")[at.index(b)]
     end_bus = int(table.at[element, ends[0 if s == "from" else 1]])
+    row = conv.branch_row.get(etype, {}).get(int(element))
+    if row is None:
+        if not bool(table.at[element, "in_service"]):
+            why = f"{etype} {element} is out of service"
+        else:
+            why = f"{etype} {element} was dropped by pandapower's to_ppc"
+            for e in ends:
+                b = int(table.at[element, e])
+                if conv.bus_row(b) < 0:
+                    why = f"{etype} {element} ends at bus {b}: " + _bus_state(pp_net, conv, b)
+                    break
+        return _dropped(i, why, skip)
     return row, s, end_bus
 
 
-def from_pandapower(pp_net):
+def _merge(rows):
+    """Weighted mean of ``[(i, z, s), ...]``: ``(first i, zbar, sbar)``."""
+    w = np.array([1.0 / (s * s) for _, _, s in rows])
+    z = np.array([z for _, z, _ in rows])
+    return rows[0][0], float(w @ z / w.sum()), float(1.0 / math.sqrt(w.sum()))
+
+
+def _injecting_buses(pp_net) -> set:
+    out = set()
+    for table in _INJECTING:
+        if table in pp_net and hasattr(pp_net[table], "columns") and len(pp_net[table]) \
+                and "bus" in pp_net[table].columns:
+            t = pp_net[table]
+            on = t.in_service.values.astype(bool) if "in_service" in t.columns \
+                else np.ones(len(t), dtype=bool)
+            out.update(int(b) for b in t.bus.values[on])
+    return out
+
+
+def _element_index(value, i) -> int:
+    try:
+        e = int(value)
+        if e != value:
+            raise ValueError
+    except (TypeError, ValueError, OverflowError):
+        raise MeasurementError(f"measurement {i}: element {value!r} must be an integer "
+                               "index") from None
+    return e
+
+
+def from_pandapower(pp_net, *, skip_out_of_service: bool = False):
     """A :class:`~pmuse_opt.Network` and :class:`~pmuse_opt.MeasurementSet` from a pandapower net.
 
     Parameters
@@ -143,6 +347,10 @@ def from_pandapower(pp_net):
     pp_net : pandapowerNet
         With its measurements in ``pp_net.measurement`` (may be empty: then the returned
         set is None).
+    skip_out_of_service : bool, default False
+        Skip meters on elements that are not in the converted case (out of service, at an
+        out-of-service or unsupplied bus) as pandapower's estimator does, instead of
+        refusing them.
 
     Returns
     -------
@@ -152,63 +360,105 @@ def from_pandapower(pp_net):
     Raises
     ------
     CaseError
-        pandapower missing, or a net element that cannot be represented.
+        ``pp_net`` not a pandapower net, pandapower missing, or a net element that cannot be
+        represented.
     MeasurementError
         A measurement row that cannot be converted (named by its index).
     """
-    net, lookup, ext, branch_rows = _network(pp_net)
+    if not isinstance(skip_out_of_service, bool):
+        raise CaseError("`skip_out_of_service` must be True or False; got "
+                        f"{skip_out_of_service!r}")
+    conv = _network(pp_net)
+    net = conv.net
+    skip = skip_out_of_service
     sn = float(pp_net.sn_mva)
     meas = pp_net.measurement if "measurement" in pp_net else None
     if meas is None or len(meas) == 0:
         return net, None
+    missing = [c for c in _MEAS_COLUMNS if c not in getattr(meas, "columns", ())]
+    if missing:
+        raise MeasurementError(f"`pp_net.measurement` lacks the columns {missing}")
     vn = pp_net.bus.vn_kv
     recs = []
-    angle = {}
+    injection = {}   # (kind, ppci row) -> {pandapower bus: [(i, z, s), ...]}
+    angle = {}       # place -> [(i, z, s), ...]
     magnitude = {}
     for i, r in meas.iterrows():
         mtype, etype = str(r.measurement_type), str(r.element_type)
-        element, value, sd = int(r.element), float(r.value), float(r.std_dev)
+        element = _element_index(r.element, i)
+        value, sd = float(r.value), float(r.std_dev)
         if not (math.isfinite(value) and math.isfinite(sd) and sd > 0):
             raise MeasurementError(f"measurement {i}: value {value} / std_dev {sd} must be "
                                    "finite with std_dev > 0")
         if etype == "bus":
-            if element not in pp_net.bus.index:
-                raise MeasurementError(f"measurement {i}: bus {element} is not in the net")
-            b = int(ext[lookup[element]])
-            key = ("bus", b)
-            if mtype in ("p", "q"):
-                recs.append({"kind": "p_inj" if mtype == "p" else "q_inj", "bus": b,
-                             "value": -value / sn, "sigma": sd / sn})
-            elif mtype == "v":
-                magnitude[key] = (i, value, sd)
-            elif mtype == "va":
-                angle[key] = (i, math.radians(value), math.radians(sd))
-            else:
+            if mtype not in ("p", "q", "v", "va"):
                 raise MeasurementError(f"measurement {i}: type {mtype!r} on a bus is not "
                                        "supported (v, va, p, q are)")
+            if element not in pp_net.bus.index:
+                raise MeasurementError(f"measurement {i}: bus {element} is not in the net")
+            row = conv.bus_row(element)
+            if row < 0:
+                _dropped(i, _bus_state(pp_net, conv, element), skip)
+                continue
+            if mtype in ("p", "q"):
+                kind = "p_inj" if mtype == "p" else "q_inj"
+                injection.setdefault((kind, row), {}).setdefault(element, []).append(
+                    (i, -value / sn, sd / sn))
+            elif mtype == "v":
+                magnitude.setdefault(("bus", row), []).append((i, value, sd))
+            else:
+                angle.setdefault(("bus", row), []).append(
+                    (i, math.radians(value), math.radians(sd)))
             continue
-        row, side, end_bus = _branch_end(pp_net, net, lookup, ext, branch_rows, etype,
-                                         element, r.side, i)
+        if mtype not in ("p", "q", "i", "ia"):
+            if etype in ("line", "trafo"):
+                raise MeasurementError(f"measurement {i}: type {mtype!r} on a {etype} is not "
+                                       "supported (p, q, i, ia are)")
+        end = _branch_end(pp_net, conv, etype, element, r.side, i, skip)
+        if end is None:
+            continue
+        row, side, end_bus = end
         key = ("branch", row, side)
         if mtype in ("p", "q"):
             recs.append({"kind": "p_flow" if mtype == "p" else "q_flow", "branch": row,
                          "side": side, "value": value / sn, "sigma": sd / sn})
         elif mtype == "i":
             i_base = sn / (math.sqrt(3.0) * float(vn[end_bus]))
-            magnitude[key] = (i, value / i_base, sd / i_base)
-        elif mtype == "ia":
-            angle[key] = (i, math.radians(value), math.radians(sd))
+            magnitude.setdefault(key, []).append((i, value / i_base, sd / i_base))
         else:
-            raise MeasurementError(f"measurement {i}: type {mtype!r} on a {etype} is not "
-                                   "supported (p, q, i, ia are)")
-    for key, (i, a, sd_a) in angle.items():
+            angle.setdefault(key, []).append((i, math.radians(value), math.radians(sd)))
+    if injection:
+        members = {}
+        for b in pp_net.bus.index:
+            rb = conv.bus_row(int(b))
+            if rb >= 0:
+                members.setdefault(rb, []).append(int(b))
+        loaded = _injecting_buses(pp_net)
+    for (kind, row), per_bus in injection.items():
+        merged = {b: _merge(rows) for b, rows in per_bus.items()}
+        first = min(m[0] for m in merged.values())
+        lacking = [b for b in members[row] if b not in merged and b in loaded]
+        if lacking:
+            raise MeasurementError(
+                f"measurement {first}: {kind[0]} at bus {sorted(merged)} is part of the "
+                f"injection of buses {members[row]}, which closed bus-bus switches fuse into "
+                f"one; bus {lacking[0]} of the group has in-service load or generation but no "
+                f"{kind[0]} measurement, so the injection of the group is not measured")
+        recs.append({"kind": kind, "bus": int(conv.ext[row]),
+                     "value": sum(m[1] for m in merged.values()),
+                     "sigma": math.sqrt(sum(m[2] ** 2 for m in merged.values()))})
+    for key, rows in angle.items():
         if key not in magnitude:
-            raise MeasurementError(f"measurement {i}: an angle without the magnitude at the "
-                                   f"same place ({key[0]} {key[1:]}) cannot be converted")
-    for key, (i, mag, sd) in magnitude.items():
-        loc = {"bus": key[1]} if key[0] == "bus" else {"branch": key[1], "side": key[2]}
+            where = f"bus {conv.ext[key[1]]}" if key[0] == "bus" else \
+                f"branch {key[1]} ({key[2]})"
+            raise MeasurementError(f"measurement {rows[0][0]}: an angle without the magnitude "
+                                   f"at the same place ({where}) cannot be converted")
+    for key, rows in magnitude.items():
+        _, mag, sd = _merge(rows)
+        loc = {"bus": int(conv.ext[key[1]])} if key[0] == "bus" else \
+            {"branch": key[1], "side": key[2]}
         if key in angle:
-            _, a, sd_a = angle[key]
+            _, a, sd_a = _merge(angle[key])
             s = math.hypot(sd, mag * sd_a)
             kinds = ("v_re", "v_im") if key[0] == "bus" else ("i_re", "i_im")
             recs.append({"kind": kinds[0], **loc, "value": mag * math.cos(a), "sigma": s})
@@ -217,6 +467,12 @@ def from_pandapower(pp_net):
             kind = "vm2" if key[0] == "bus" else "im2"
             recs.append({"kind": kind, **loc, "value": mag * mag,
                          "sigma": max(2.0 * abs(mag) * sd, sd * sd)})
+    if not recs:
+        return net, None
+    for row in conv.aux_rows:
+        for kind in ("p_inj", "q_inj"):
+            recs.append({"kind": kind, "bus": int(conv.ext[row]), "value": 0.0,
+                         "sigma": _AUX_SIGMA, "source": "pseudo"})
     return net, MeasurementSet.from_records(recs, net=net)
 
 
@@ -224,46 +480,114 @@ def to_pandapower(pp_net, result, net=None):
     """Write ``pp_net.res_bus_est`` (vm_pu, va_degree, p_mw, q_mvar) from a pmuse estimate.
 
     As pandapower's estimator does: one row per pandapower bus (fused buses share their
-    group's voltage), ``p_mw``/``q_mvar`` the bus power in load convention including the
-    bus shunts, ``-S sn + (GS - j BS) |V|^2`` with ``S = V conj(Ybus V)`` of the estimate
-    (as ``res_bus``), NaN for buses out of service.  ``net`` is the Network of :func:`from_pandapower` (rebuilt if omitted).
+    group's voltage), ``p_mw``/``q_mvar`` the bus power in load convention: the group's
+    ``-S sn`` with ``S = V conj(Ybus V)`` of the estimate (bus shunts excluded, they are
+    in ``Ybus``) at the group's main bus and 0 at the buses merged into it, plus each bus's
+    own in-service shunt power ``(p + j q) |V|^2`` (shunt, ward and xward impedance parts),
+    NaN for buses out of service or not supplied.  ``net`` is the Network
+    of :func:`from_pandapower` (rebuilt if omitted).  ``pp_net`` is converted again, so the
+    mapping is that of the net as it is now; an estimate or ``net`` whose bus ids or branch
+    ends differ from that conversion (say the bus index was renumbered after
+    :func:`from_pandapower`) is refused.
 
     Returns
     -------
     pandas.DataFrame
         The table written to ``pp_net.res_bus_est``.
+
+    Raises
+    ------
+    CaseError
+        ``pp_net`` not a pandapower net, ``result`` not an estimate, or ``net`` / ``result``
+        not matching ``pp_net``'s conversion (naming the first differing bus id).
     """
     import pandas as pd
 
+    _check_net(pp_net)
     if not hasattr(result, "V") or not hasattr(result, "bus_ids"):
         raise CaseError(f"`result` must be an EstimationResult; got {type(result).__name__}")
+    try:
+        conv = _network(pp_net)
+    except CaseError as exc:
+        raise CaseError(f"`pp_net` as it is now cannot be converted (was it changed after "
+                        f"from_pandapower?): {exc}") from None
     if net is None:
-        net, lookup, ext, _ = _network(pp_net)
+        net = conv.net
     else:
-        _import_pandapower()
-        lookup, ext = _state_ids(pp_net, int(np.max(pp_net._pd2ppc_lookups["bus"])) + 1)
-    if result.V.shape != (net.n_bus,) or not np.array_equal(result.bus_ids, net.bus_ids):
-        raise CaseError("`result` does not belong to this net: its bus ids differ from the "
-                        "converted network's")
-    V = result.V
+        if not isinstance(net, Network):
+            raise CaseError(f"`net` must be the Network of from_pandapower; got "
+                            f"{type(net).__name__}")
+        _same_buses("`net`", net.bus_ids, conv.net.bus_ids)
+        same = net.branch.shape[0] == conv.net.branch.shape[0] and np.array_equal(
+            net.branch[:, :2], conv.net.branch[:, :2])
+        if not same:
+            raise CaseError("`net` does not match `pp_net` as it is now: the branch ends "
+                            "differ from pandapower's conversion (was the net edited after "
+                            "from_pandapower? convert it again)")
+    V = np.asarray(result.V)
+    if V.shape != (net.n_bus,):
+        raise CaseError(f"`result` does not belong to this net: {V.shape[0]} voltages for "
+                        f"{net.n_bus} buses of the converted network")
+    _same_buses("`result`", np.asarray(result.bus_ids), net.bus_ids)
     sn = float(pp_net.sn_mva)
-    S = V * np.conj(net.Ybus @ V) * sn
-    bus = np.asarray(net.ppc["bus"])
-    row_of = {int(b): r for r, b in enumerate(bus[:, 0].astype(np.int64))}
-    rows = np.array([row_of[int(b)] for b in net.bus_ids])
-    # bus shunts (GS, BS in MW / MVAr at |V| = 1) consume (GS - j BS) |V|^2
-    shunt = (bus[rows, 4] - 1j * bus[rows, 5]) * np.abs(V) ** 2
-    S_load = -S + shunt
+    # load convention, bus shunts excluded (they are in Ybus): -V conj(Ybus V) sn
+    S_load = -V * np.conj(net.Ybus @ V) * sn
+    shunt = _shunt_admittance(pp_net)
+    merged = pp_net._pd2ppc_lookups.get("merged_bus")
+    merged = np.zeros(0, dtype=bool) if merged is None else np.asarray(merged, dtype=bool)
     pos_of = net.bus_index
     idx = pp_net.bus.index
     vm, va, p, q = (np.full(len(idx), np.nan) for _ in range(4))
     for j, b in enumerate(idx):
-        r = int(lookup[b]) if 0 <= b < lookup.size else -1
-        if r < 0 or r >= ext.size or int(ext[r]) not in pos_of:
+        r = conv.bus_row(int(b))
+        if r < 0:
             continue  # out of service or not supplied
-        k = pos_of[int(ext[r])]
+        k = pos_of[int(conv.ext[r])]
         vm[j], va[j] = abs(V[k]), math.degrees(np.angle(V[k]))
-        p[j], q[j] = S_load[k].real, S_load[k].imag
+        # the group's injection at its main bus, 0 at the buses merged into it (as
+        # pandapower's estimator writes it), plus each bus's own shunt power Y |V|^2
+        is_merged = bool(merged[b]) if int(b) < merged.size else int(b) != int(conv.ext[r])
+        s_b = (0.0 if is_merged else S_load[k]) + shunt.get(int(b), 0.0) * abs(V[k]) ** 2
+        p[j], q[j] = s_b.real, s_b.imag
     out = pd.DataFrame({"vm_pu": vm, "va_degree": va, "p_mw": p, "q_mvar": q}, index=idx)
     pp_net["res_bus_est"] = out
     return out
+
+
+def _shunt_admittance(pp_net) -> dict:
+    """Per pandapower bus, the in-service shunt power at ``|V| = 1`` p.u. (MW + j MVAr).
+
+    ``shunt``: ``(p_mw + j q_mvar) step (vn_bus / vn_shunt)^2``; ``ward``/``xward``:
+    ``pz_mw + j qz_mvar``, the constant-impedance parts that ``to_ppc`` puts in ``Ybus``.
+    """
+    out = {}
+    vn = pp_net.bus.vn_kv
+    tables = (("shunt", "p_mw", "q_mvar"), ("ward", "pz_mw", "qz_mvar"),
+              ("xward", "pz_mw", "qz_mvar"))
+    for table, pcol, qcol in tables:
+        if table not in pp_net or not hasattr(pp_net[table], "columns") \
+                or len(pp_net[table]) == 0:
+            continue
+        t = pp_net[table]
+        for _, row in t.iterrows():
+            if "in_service" in t.columns and not bool(row.in_service):
+                continue
+            y = complex(float(row[pcol]), float(row[qcol]))
+            if table == "shunt":
+                y *= float(row.step) * (float(vn[int(row.bus)]) / float(row.vn_kv)) ** 2
+            out[int(row.bus)] = out.get(int(row.bus), 0.0) + y
+    return out
+
+
+def _same_buses(what: str, ids, expected) -> None:
+    ids, expected = np.asarray(ids), np.asarray(expected)
+    if ids.shape == expected.shape and np.array_equal(ids, expected):
+        return
+    if ids.shape != expected.shape:
+        detail = f"{ids.size} buses against {expected.size}"
+    else:
+        k = int(np.flatnonzero(ids != expected)[0])
+        detail = f"position {k}: bus id {ids[k]} against {expected[k]}"
+    raise CaseError(f"{what} does not belong to `pp_net` as it is now: its bus ids differ from "
+                    f"pandapower's conversion of the net ({detail}); was the bus index "
+                    "renumbered after from_pandapower? convert the net again")
