@@ -9,6 +9,7 @@ from .errors import (BadDataError, CaseError, MeasurementError, ModelError, Moni
                      ScenarioError, SolverError, SweepError)
 from .network import Network, PowerFlowResult, available_cases, load_case, solve_power_flow
 from .measurements import KINDS, MeasurementSet, Plan, synthesize
+from .measurement_files import read_measurements
 from .quadratic import QuadraticModel
 from .build import build_model, state_to_voltage, voltage_to_state
 from .solvers import CRITERIA, METHODS, SolveResult, solve
@@ -20,6 +21,7 @@ from .observability import (ObservabilityReport, RestorationResult, check_observ
 from .placement import Placement, place_pmus, zero_injection_buses
 from .interop import from_pandapower, to_pandapower
 from .interop.power_grid_model import from_power_grid_model
+from .plotting import plot_network
 from .lifting import LiftedSystem, PolynomialSystem, RootsResult, lift, real_roots
 
 __version__ = "0.1.0"
@@ -29,7 +31,7 @@ __all__ = [
     "PmuseError", "PowerFlowError", "SolverError", "ScenarioError", "ObservabilityError",
     "BadDataError", "SweepError",
     "Network", "PowerFlowResult", "available_cases", "load_case", "solve_power_flow",
-    "KINDS", "MeasurementSet", "Plan", "synthesize",
+    "KINDS", "MeasurementSet", "Plan", "synthesize", "read_measurements", "plot_network",
     "QuadraticModel", "build_model", "state_to_voltage", "voltage_to_state",
     "METHODS", "CRITERIA", "SolveResult", "solve", "EstimationResult", "estimate",
     "BadDataReport", "identify_bad_data", "CRLB", "crlb",

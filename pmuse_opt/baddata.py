@@ -56,64 +56,10 @@ from .build import build_model
 from .errors import BadDataError, NotObservableError, PmuseError
 from .estimate import EstimationResult, estimate
 from .measurements import MeasurementSet
-from .selinv import hat_diagonal
+from .residuals import CRITICAL_TOL, PAIR_TOL, NormalisedResiduals, normalised_residuals
 
 __all__ = ["BadDataRound", "BadDataReport", "NormalisedResiduals", "identify_bad_data",
            "normalised_residuals", "chi_square_test"]
-
-#: ``1 - K_ii`` at or below this marks a critical measurement (default of the option).
-CRITICAL_TOL = 1e-8
-#: ``|correlation|`` of two residuals at or above ``1 - PAIR_TOL`` marks a critical pair.
-PAIR_TOL = 1e-6
-
-
-@dataclass(frozen=True)
-class NormalisedResiduals:
-    """Residual analysis of one WLS estimate.
-
-    Attributes
-    ----------
-    residual : ndarray
-        Weighted residuals ``(z_i - h_i(x_hat)) / sigma_i``.
-    leverage : ndarray
-        ``K_ii`` (diagonal of the hat matrix).
-    normalised : ndarray
-        ``r^N_i``; NaN for critical measurements.
-    critical : ndarray of int
-        Positions (in the analysed set) of the critical measurements.
-    n_free : int
-        Number of free state coordinates (columns of ``H``).
-    dropped : ndarray of int
-        State coordinates not in ``H`` (fixed ones and the rotation's reference).
-    seconds : float
-        Time of the analysis (Jacobian, factorization, selected inversion).
-    """
-
-    residual: np.ndarray
-    leverage: np.ndarray
-    normalised: np.ndarray
-    critical: np.ndarray
-    n_free: int
-    dropped: np.ndarray
-    seconds: float
-    _inverse: object = field(default=None, repr=False, compare=False)
-    _A: object = field(default=None, repr=False, compare=False)
-
-    def correlations(self, i: int) -> np.ndarray:
-        r"""Correlations ``Omega_ij / sqrt(Omega_ii Omega_jj)`` of residual ``i`` with all.
-
-        Column ``i`` of ``I - K`` from one solve with the factor of ``G``:
-        ``(I - K) e_i = e_i - A G^{-1} a_i``.  NaN where ``j`` is critical.
-        """
-        A = self._A
-        a = np.asarray(A[i].toarray()).ravel()
-        col = -(A @ self._inverse.solver.solve(a))
-        col[i] += 1.0
-        om = 1.0 - self.leverage
-        with np.errstate(invalid="ignore", divide="ignore"):
-            rho = np.where(om > CRITICAL_TOL, col / np.sqrt(np.abs(om * om[i])), np.nan)
-        return rho
-
 
 @dataclass(frozen=True)
 class BadDataRound:
@@ -221,65 +167,6 @@ def chi_square_test(J: float, dof: int, alpha: float) -> tuple[float, bool]:
         return float("nan"), False
     p = float(stats.chi2.sf(J, dof))
     return p, bool(p < alpha)
-
-
-def _reference_columns(net, measurements: MeasurementSet, x: np.ndarray, fixed) -> np.ndarray:
-    """State coordinates left out of ``H`` (see the module docstring)."""
-    N = net.n_bus
-    fixed = {int(f) for f in np.asarray(fixed, dtype=np.int64).ravel()}
-    if measurements.has_phasor:
-        return np.array(sorted(fixed), dtype=np.int64)
-    s = net.slack_index
-    fixed -= {s, N + s}
-    fixed.add(N + s if abs(x[s]) >= abs(x[N + s]) else s)
-    return np.array(sorted(fixed), dtype=np.int64)
-
-
-def normalised_residuals(net, measurements: MeasurementSet, result, *,
-                         critical_tol: float = CRITICAL_TOL, model=None) -> NormalisedResiduals:
-    r"""Normalised residuals ``r^N`` of a WLS estimate (see the module docstring).
-
-    Parameters
-    ----------
-    net : Network
-    measurements : MeasurementSet
-        The set the estimate was computed from.
-    result : EstimationResult
-        Its WLS estimate (``result.x``; ``result.info["fixed"]``).
-    critical_tol : float
-        ``1 - K_ii <= critical_tol`` marks a critical measurement.
-    model : QuadraticModel, optional
-        ``build_model(net, measurements)`` if already built.
-    """
-    t0 = time.perf_counter()
-    if not isinstance(measurements, MeasurementSet):
-        raise BadDataError(f"`measurements` must be a MeasurementSet; got "
-                           f"{type(measurements).__name__}")
-    if model is None:
-        model = build_model(net, measurements)
-    x = np.asarray(result.x, dtype=float)
-    if x.shape != (model.n,):
-        raise BadDataError(f"`result.x` must have length 2N = {model.n}; got {x.shape}")
-    dropped = _reference_columns(net, measurements, x, result.info.get("fixed", ()))
-    free = np.setdiff1d(np.arange(model.n), dropped)
-    z = np.append(x, 1.0)
-    w = 1.0 / measurements.sigma
-    eps = w * (measurements.value - model.evaluate(z))
-    J = model.jacobian(z, free)
-    J.data *= np.repeat(w, np.diff(J.indptr))
-    try:
-        K, inverse = hat_diagonal(J)
-    except np.linalg.LinAlgError as exc:
-        raise NotObservableError(f"the gain matrix at the estimate is singular ({exc}): the "
-                                 "measurements do not determine the state") from None
-    om = 1.0 - K
-    critical = np.flatnonzero(~(om > critical_tol))
-    rn = np.full(om.size, np.nan)
-    ok = om > critical_tol
-    rn[ok] = np.abs(eps[ok]) / np.sqrt(om[ok])
-    return NormalisedResiduals(residual=eps, leverage=K, normalised=rn, critical=critical,
-                               n_free=int(free.size), dropped=dropped,
-                               seconds=time.perf_counter() - t0, _inverse=inverse, _A=J)
 
 
 def _check_options(net, measurements, alpha, threshold, max_removed, critical_tol):

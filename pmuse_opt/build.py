@@ -235,9 +235,43 @@ def build_model(net, measurements: MeasurementSet) -> QuadraticModel:
     if out is None:  # an invalid measurement or a non-finite product: report it
         measurements.check_against(net)
         rows, a, b, v = _raw_triplets(net, measurements)
-        return QuadraticModel.from_triplets(2 * N, len(measurements), rows, a, b, v,
+        model = QuadraticModel.from_triplets(2 * N, len(measurements), rows, a, b, v,
+                                             labels=measurements.label_view(),
+                                             target=measurements.value, pairs=pairs)
+    else:
+        model = QuadraticModel._from_stored(2 * N, len(measurements), *out,
                                             labels=measurements.label_view(),
                                             target=measurements.value, pairs=pairs)
-    return QuadraticModel._from_stored(2 * N, len(measurements), *out,
-                                       labels=measurements.label_view(),
-                                       target=measurements.value, pairs=pairs)
+    return _correlated_pairs(model, measurements) if measurements.has_pairs else model
+
+
+def _correlated_pairs(model: QuadraticModel, ms: MeasurementSet) -> QuadraticModel:
+    r"""The rows of correlated pairs whitened (:attr:`MeasurementSet.rho`).
+
+    For a pair ``(p, i)`` with covariance ``[[s_p^2, rho s_p s_i], [rho s_p s_i, s_i^2]]``
+    the inverse Cholesky factor keeps row ``p`` (weight ``1/s_p``) and replaces row ``i`` by
+    ``(r_i - k r_p) / l`` with ``k = rho s_i / s_p`` and ``l = s_i sqrt(1 - rho^2)``.  Row
+    ``i`` of the model becomes ``(M_i - k M_p) / c``, its target ``(z_i - k z_p) / c``, with
+    ``c = sqrt(1 - rho^2)``: weighted by ``1/s_i`` it is the whitened residual.
+    """
+    i = np.flatnonzero(ms.partner >= 0)
+    p = ms.partner[i]
+    c = np.sqrt(1.0 - ms.rho[i] ** 2)
+    k = ms.rho[i] * ms.sigma[i] / ms.sigma[p]
+    scale = np.ones(model.m)
+    scale[i] = 1.0 / c
+    coef = np.zeros(model.m)  # coefficient of the partner's row in row i
+    coef[i] = -k / c
+    src = np.full(model.m, -1, dtype=np.int64)
+    src[p] = i  # row p's triplets are added to row i
+    take = src[model.rows] >= 0
+    rows = np.concatenate([model.rows, src[model.rows[take]]])
+    a = np.concatenate([model.ia, model.ia[take]])
+    b = np.concatenate([model.ib, model.ib[take]])
+    v = np.concatenate([model.vals * scale[model.rows], model.vals[take]
+                        * coef[src[model.rows[take]]]])
+    target = np.asarray(ms.value, dtype=float) * scale
+    target[i] += coef[i] * ms.value[p]
+    return QuadraticModel.from_triplets(model.n, model.m, rows, a, b, v,
+                                        labels=ms.label_view(), target=target,
+                                        pairs=model.pairs)

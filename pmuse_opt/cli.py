@@ -62,9 +62,20 @@ def _injection(text: str) -> tuple[int, float]:
 
 def _cmd_estimate(args) -> int:
     net = po.load_case(args.case)
-    pf = po.solve_power_flow(net)
-    ms = po.synthesize(net, pf.V, "scada", pmu=args.pmu, sigma=args.sigma, rng=args.seed,
-                       zero_injection=args.zero_injection)
+    if args.plot is not None and not str(args.plot).lower().endswith(".png"):
+        raise po.PmuseError(f"--plot must name a .png file; got {args.plot!r}")
+    if args.measurements is not None:
+        for flag in ("pmu", "inject"):
+            if getattr(args, flag):
+                raise po.PmuseError(f"--{flag} synthesises meters; it does not go with "
+                                    f"--measurements")
+        pf = None
+        ms = po.read_measurements(args.measurements, net)
+        print(f"read {len(ms)} measurements from {args.measurements}")
+    else:
+        pf = po.solve_power_flow(net)
+        ms = po.synthesize(net, pf.V, "scada", pmu=args.pmu, sigma=args.sigma, rng=args.seed,
+                           zero_injection=args.zero_injection)
     if args.inject:
         value = ms.value.copy()
         for row, k in args.inject:
@@ -86,11 +97,39 @@ def _cmd_estimate(args) -> int:
     else:
         res = po.estimate(net, ms, method=args.method, criterion=args.criterion,
                           max_iter=args.max_iter)
-    print(format_estimate(net, pf.V, res, max_rows=args.rows))
+    if pf is not None:
+        print(format_estimate(net, pf.V, res, max_rows=args.rows))
+    else:
+        print(format_bus_table(res, max_rows=args.rows))
+    if args.out is not None:
+        paths = res.to_parquet(args.out) + res.to_csv(args.out)
+        print(f"wrote {', '.join(os.path.basename(p) for p in paths)} to {args.out}")
+    if args.plot is not None:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        fig = po.plot_network(net, res, quantity=args.quantity)
+        fig.savefig(args.plot, dpi=120)
+        print(f"wrote {args.plot}")
     if res.info.get("rejected") is not None and len(res.info["rejected"]):
         print("rejected by the robust fit: "
               + "; ".join(ms.describe(int(i)) for i in res.info["rejected"][:20]))
     return 0 if res.success else 1
+
+
+def format_bus_table(res, max_rows: int = 40) -> str:
+    """The estimate's bus table (with standard deviations) and a result summary."""
+    table = res.buses
+    n = len(table) if max_rows <= 0 else min(len(table), max_rows)
+    text = table.head(n).to_string(index=False, float_format=lambda v: f"{v:.5g}")
+    if n < len(table):
+        text += f"\n... {len(table) - n} more buses (use --rows 0 for all)"
+    return "\n".join([text, "",
+                      f"method      {res.info.get('method')}",
+                      f"success     {res.success} (status {res.status}: {res.message})",
+                      f"iterations  {res.nit}",
+                      f"||eps||     {res.cost:.6e}",
+                      f"reference   {res.info.get('reference')}"])
 
 
 def format_estimate(net, V_true, res, max_rows: int = 40) -> str:
@@ -168,7 +207,8 @@ def build_parser() -> argparse.ArgumentParser:
     e = sub.add_parser("estimate", help="estimate the state of a MATPOWER case from "
                        "synthetic SCADA (+ PMU) measurements",
                        description="Solve the power flow of CASE for the truth, synthesise "
-                       "the full SCADA plan (+ PMUs), estimate, and print a per-bus table.")
+                       "the full SCADA plan (+ PMUs), estimate, and print a per-bus table; "
+                       "or, with --measurements FILE, estimate from the meters in the file.")
     e.add_argument("case", help="a MATPOWER case name (case30, case2869pegase, ...) or .m path")
     e.add_argument("--pmu", type=_bus_list, default=None, help="PMU buses, e.g. 1,10,12,27")
     e.add_argument("--method", default=None, choices=sorted(METHODS),
@@ -187,6 +227,16 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--seed", type=_nonneg_int, default=0, help="noise seed (integer >= 0)")
     e.add_argument("--max-iter", type=_nonneg_int, default=None)
     e.add_argument("--rows", type=_nonneg_int, default=40, help="buses to print (0 = all)")
+    e.add_argument("--measurements", default=None, metavar="FILE",
+                   help="read the meters from a CSV or Parquet file in physical units "
+                   "(pmuse_opt.read_measurements) instead of synthesising them")
+    e.add_argument("--out", default=None, metavar="DIR",
+                   help="write buses, branches and measurements tables (.parquet and .csv)")
+    e.add_argument("--plot", default=None, metavar="FILE.png",
+                   help="draw the network coloured by --quantity (pmuse_opt.plot_network)")
+    e.add_argument("--quantity", default="vm", choices=("vm", "va", "residual",
+                                                        "observability"),
+                   help="what --plot colours the buses by (default vm)")
     e.set_defaults(func=_cmd_estimate)
 
     o = sub.add_parser("observability", help="which buses the measurements determine: "

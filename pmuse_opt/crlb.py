@@ -61,9 +61,9 @@ import scipy.sparse.linalg as spla
 
 from .build import build_model, voltage_to_state
 from .errors import NotObservableError, SolverError
-from .estimate import rank_deficiency
 from .measurements import MeasurementSet
 from .network import Network
+from .observability import rank_deficiency
 from .selinv import selected_inverse, structural_gram
 from .solvers import PRECISE_WEIGHT_RATIO, precise_rows
 

@@ -26,68 +26,131 @@ then defined up to rotation); ``reference_angle=0`` gives the convention "slack 
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
-import scipy.sparse as sp
 
 from .build import build_model, state_to_voltage, voltage_to_state
 from .errors import NotObservableError, SolverError
 from .measurements import MeasurementSet
 from .network import Network
 from .observability import check_observability as observability_check
-from .observability import observable_by_inertia
-from .solvers import CRITERIA, METHODS, SingularSystem, SolveResult, gram, solve, superlu_pivots
+from .observability import observable_by_inertia, rank_deficiency
+from .solvers import CRITERIA, METHODS, SolveResult, solve
 
 __all__ = ["estimate", "EstimationResult", "rank_deficiency"]
-
-_DENSE_RANK_LIMIT = 600
-_PIVOT_RTOL = 1e-13
 
 
 @dataclass(frozen=True)
 class EstimationResult(SolveResult):
-    """A :class:`~pmuse_opt.solvers.SolveResult` plus the complex voltages.
+    """A :class:`~pmuse_opt.solvers.SolveResult` plus the complex voltages and the tables
+    an engineer reads (:mod:`pmuse_opt.tables`).
 
     Attributes
     ----------
     V : ndarray of complex
         Estimated bus voltages in ``net.bus_ids`` order.
     bus_ids : ndarray of int
+    net : Network
+        The network estimated.
+    measurement_set : MeasurementSet
+        The meters the estimate was computed from.
+    reference : "auto", "slack" or None
+        The angle reference the estimate was computed with.
+    buses, branches, measurements : pandas.DataFrame
+        Computed on first access (:attr:`buses`, :attr:`branches`, :attr:`measurements`).
     """
 
     V: np.ndarray = field(default=None, repr=False)
     bus_ids: np.ndarray = field(default=None, repr=False)
+    net: Network = field(default=None, repr=False, compare=False)
+    measurement_set: MeasurementSet = field(default=None, repr=False, compare=False)
+    reference: str | None = field(default="auto", repr=False, compare=False)
 
+    def _need_net(self):
+        if self.net is None or self.measurement_set is None:
+            raise SolverError("this result carries no network and meters (it was not made "
+                              "by pmuse_opt.estimate): the tables need both")
 
-def rank_deficiency(A, rtol: float = 1e-9) -> int | None:
-    """Number of numerically zero singular values of the sparse ``A`` (m x n).
+    @cached_property
+    def buses(self):
+        r"""Per bus: ``bus, vm, va_deg, vm_std, va_std_deg, p_inj_mw, q_inj_mvar``.
 
-    The rows are normalised first (observability does not depend on the weights: a
-    precise meter is not a rank deficiency).  Dense SVD (singular values below
-    ``rtol * s_max``) for ``n <= 600``; otherwise the number of pivots of SuperLU's
-    factorization of ``A^T A`` below ``1e-13`` times the largest (an estimate; None if the
-    factorization breaks down).  Measured on the SCADA plan without a reference (one
-    exact null direction, ``tests/test_estimate.py``): the null pivot is 1e-16–1e-15 of the
-    largest on case300 and case1354pegase, the next one 1e-9–1e-6.
-    """
-    A = sp.csr_matrix(A)
-    norms = np.sqrt(np.asarray(A.multiply(A).sum(axis=1)).ravel())
-    A = sp.diags(np.where(norms > 0, 1.0 / np.where(norms > 0, norms, 1.0), 0.0)) @ A
-    r = _rank(A, rtol)
-    return None if r is None else A.shape[1] - r
+        ``vm_std`` and ``va_std_deg`` are the standard deviations of ``|V|`` and the angle
+        from the inverse gain at the estimate, ``C = U (U^T J^T W^2 J U)^{-1} U^T`` with the
+        angle reference handled as :func:`pmuse_opt.crlb` does (the slack's angle fixed when
+        no PMU phasor is among the meters: its ``va_std_deg`` is 0), diagonal blocks by
+        selected inversion; NaN where the gain is singular.
+        """
+        from .crlb import crlb
+        from .tables import bus_table
 
+        self._need_net()
+        try:
+            bound = crlb(self.net, self.measurement_set, self.V, reference=self.reference)
+        except NotObservableError:
+            return bus_table(self.net, self.V)
+        return bus_table(self.net, self.V, vm_std=np.sqrt(bound.magnitude_variance),
+                         va_std=np.sqrt(bound.angle_variance))
 
-def _rank(A, rtol):
-    n = A.shape[1]
-    if n <= _DENSE_RANK_LIMIT:
-        s = np.linalg.svd(A.toarray(), compute_uv=False)
-        return int(np.sum(s > rtol * s.max())) if s.size and s.max() > 0 else 0
-    try:
-        d = superlu_pivots(gram(A))
-    except SingularSystem:
-        return None  # the factorization broke down: rank deficient, by an unknown amount
-    return int(np.sum(d > _PIVOT_RTOL * d.max()))
+    @cached_property
+    def branches(self):
+        """Per branch-table row: ``from_bus, to_bus, circuit, in_service, p_from_mw,
+        q_from_mvar, p_to_mw, q_to_mvar, loss_mw, loss_mvar, i_from_ka, i_to_ka``
+        (:func:`pmuse_opt.tables.branch_table`)."""
+        from .tables import branch_table
+
+        self._need_net()
+        return branch_table(self.net, self.V)
+
+    @cached_property
+    def measurements(self):
+        """Per meter: the meter's columns (:meth:`MeasurementSet.to_frame`, per unit) plus
+        ``estimated`` (its value at the estimate), ``residual`` (``value - estimated``) and
+        ``normalized_residual`` (:func:`pmuse_opt.baddata.normalised_residuals`: NaN for a
+        critical meter, whose residual is zero whatever its error, and for the robust
+        criteria, where it is not defined; for a correlated pair's second row it is that of
+        its whitened residual)."""
+        from .measurements import measurement_values
+        from .residuals import normalised_residuals
+
+        self._need_net()
+        ms = self.measurement_set
+        frame = ms.to_frame(self.net)
+        est = measurement_values(self.net, self.V, ms.kind, ms.bus, ms.branch, ms.side)
+        frame["estimated"] = est
+        frame["residual"] = ms.value - est
+        rn = np.full(len(ms), np.nan)
+        if self.info.get("criterion", "wls") == "wls":
+            try:
+                rn = normalised_residuals(self.net, ms, self).normalised
+            except NotObservableError:
+                pass
+        frame["normalized_residual"] = rn
+        return frame
+
+    def _write(self, directory, suffix, writer):
+        if not isinstance(directory, (str, os.PathLike)):
+            raise SolverError(f"`directory` must be a path; got {type(directory).__name__}")
+        os.makedirs(directory, exist_ok=True)
+        paths = []
+        for name in ("buses", "branches", "measurements"):
+            path = os.path.join(directory, f"{name}.{suffix}")
+            writer(getattr(self, name), path)
+            paths.append(path)
+        return paths
+
+    def to_parquet(self, directory) -> list[str]:
+        """Write ``buses.parquet``, ``branches.parquet`` and ``measurements.parquet`` into
+        ``directory`` (created if needed); returns the paths."""
+        return self._write(directory, "parquet", lambda df, p: df.to_parquet(p, index=False))
+
+    def to_csv(self, directory) -> list[str]:
+        """Write ``buses.csv``, ``branches.csv`` and ``measurements.csv`` into
+        ``directory`` (created if needed); returns the paths."""
+        return self._write(directory, "csv", lambda df, p: df.to_csv(p, index=False))
 
 
 def estimate(net, measurements: MeasurementSet, *, method: str | None = None, x0="flat",
@@ -244,7 +307,8 @@ def estimate(net, measurements: MeasurementSet, *, method: str | None = None, x0
         info["reference_angle"] = theta
     return EstimationResult(x=xs, success=res.success, status=res.status, message=res.message,
                             nit=res.nit, cost=res.cost, history=res.history, info=info,
-                            V=state_to_voltage(xs), bus_ids=net.bus_ids.copy())
+                            V=state_to_voltage(xs), bus_ids=net.bus_ids.copy(), net=net,
+                            measurement_set=measurements, reference=reference)
 
 
 def _check_rank(net, model, x, fixed, ref_msg) -> None:

@@ -78,6 +78,18 @@ class MeasurementSet:
     source : ndarray of str
         ``"scada"``, ``"pmu"`` or ``"pseudo"`` (a pseudo-measurement such as a zero
         injection; default: ``"pmu"`` for phasor kinds, else ``"scada"``).
+    partner : ndarray of int
+        ``-1``, or the row whose error is correlated with this row's (a correlated pair,
+        e.g. the Cartesian parts of a PMU phasor given in polar form,
+        :func:`pmuse_opt.read_measurements`); the partner row itself has partner ``-1``.
+    rho : ndarray of float
+        The correlation coefficient of the pair's errors, ``|rho| < 1`` (0 without a pair).
+        The pair's block of ``W`` is the inverse Cholesky factor of its covariance
+        ``[[s_p^2, rho s_p s_i], [rho s_p s_i, s_i^2]]``; :func:`pmuse_opt.build_model`
+        carries it as the row ``(h_i - k h_p) / sqrt(1 - rho^2)`` with ``k = rho s_i / s_p``
+        and target ``(z_i - k z_p) / sqrt(1 - rho^2)``, so that the weight ``1/s_i`` of the
+        row gives the whitened residual exactly and every consumer of ``1/sigma`` weights
+        is right.  A subset without the partner keeps the row alone (its marginal).
 
     Every way of making a set (the constructor, :meth:`from_records`, :meth:`replace`,
     :meth:`subset`, :meth:`concat`) validates all columns; an invalid one raises
@@ -92,12 +104,20 @@ class MeasurementSet:
     sigma: np.ndarray
     t: np.ndarray
     source: np.ndarray
+    partner: np.ndarray = None
+    rho: np.ndarray = None
 
     def __post_init__(self):
         cols = _validated_columns({f: getattr(self, f) for f in _FIELDS})
-        for f in _FIELDS:
+        cols.update(_validated_pairs(self.partner, self.rho, cols["kind"].size))
+        for f in _ALL_FIELDS:
             object.__setattr__(self, f, cols[f])
             cols[f].flags.writeable = False
+
+    @property
+    def has_pairs(self) -> bool:
+        """True if some rows form correlated pairs (:attr:`partner`)."""
+        return bool(np.any(self.partner >= 0))
 
     def __len__(self) -> int:
         return int(self.kind.size)
@@ -135,6 +155,8 @@ class MeasurementSet:
         sigma = np.empty(n)
         t = np.full(n, np.nan)
         source = np.empty(n, dtype=object)
+        partner = np.full(n, -1, dtype=np.int64)
+        rho = np.zeros(n)
         for i, rec in enumerate(rows):
             if not isinstance(rec, Mapping):
                 raise MeasurementError(f"record {i} must be a mapping; got {type(rec).__name__}")
@@ -171,8 +193,13 @@ class MeasurementSet:
             if k in SQUARED_KINDS and value[i] < 0:
                 raise MeasurementError(f"record {i} ({k}): field `value` is a squared magnitude "
                                        f"and must be >= 0; got {value[i]}")
+            p = rec.get("partner")
+            if p is not None and not (isinstance(p, float) and math.isnan(p)):
+                partner[i] = _as_int(p, i, "partner", k)
+                rho[i] = _as_float(rec.get("rho"), i, "rho", k)
         ms = cls(kind=kind.astype(str), bus=bus, branch=branch, side=side.astype(str),
-                 value=value, sigma=sigma, t=t, source=source.astype(str))
+                 value=value, sigma=sigma, t=t, source=source.astype(str), partner=partner,
+                 rho=rho)
         if net is not None:
             ms.check_against(net)
         return ms
@@ -187,7 +214,12 @@ class MeasurementSet:
             if not isinstance(s, MeasurementSet):
                 raise MeasurementError(f"`sets` item {k} must be a MeasurementSet; got "
                                        f"{type(s).__name__}")
-        return cls(**{f: np.concatenate([getattr(s, f) for s in sets]) for f in _FIELDS})
+        cols = {f: np.concatenate([getattr(s, f) for s in sets]) for f in _FIELDS}
+        offset = np.cumsum([0] + [len(s) for s in sets[:-1]])
+        cols["partner"] = np.concatenate([np.where(s.partner >= 0, s.partner + o, -1)
+                                          for s, o in zip(sets, offset)])
+        cols["rho"] = np.concatenate([s.rho for s in sets])
+        return cls(**cols)
 
     def subset(self, index) -> "MeasurementSet":
         """Rows selected by a boolean mask or an integer index, in that order."""
@@ -199,18 +231,27 @@ class MeasurementSet:
             elif idx.dtype.kind not in "iu":
                 raise IndexError(f"dtype {idx.dtype}")
             cols = {f: getattr(self, f)[idx] for f in _FIELDS}
+            pos = np.arange(len(self))[idx]
         except IndexError as exc:
             raise MeasurementError(f"`index` must be a boolean mask of length {len(self)} or "
                                    f"integer positions in 0..{len(self) - 1}; {exc}") from None
+        # a pair survives when both rows are kept once; otherwise the row stands alone
+        new_of = np.full(len(self), -1, dtype=np.int64)
+        counts = np.bincount(pos, minlength=len(self))
+        new_of[pos] = np.arange(pos.size)
+        p = self.partner[pos]
+        keep = (p >= 0) & (counts[np.maximum(p, 0)] == 1) & (counts[pos] == 1)
+        cols["partner"] = np.where(keep, new_of[np.maximum(p, 0)], -1)
+        cols["rho"] = np.where(keep, self.rho[pos], 0.0)
         return MeasurementSet(**cols)
 
     def replace(self, **arrays) -> "MeasurementSet":
         """A copy with some columns replaced (e.g. ``value=``, ``sigma=``), re-validated."""
-        unknown = set(arrays) - set(_FIELDS)
+        unknown = set(arrays) - set(_ALL_FIELDS)
         if unknown:
             raise MeasurementError(f"unknown measurement fields {sorted(unknown)}; expected "
-                                   f"some of {_FIELDS}")
-        cols = {f: arrays.get(f, getattr(self, f)) for f in _FIELDS}
+                                   f"some of {_ALL_FIELDS}")
+        cols = {f: arrays.get(f, getattr(self, f)) for f in _ALL_FIELDS}
         for f, c in cols.items():
             if np.shape(c) != (len(self),):
                 raise MeasurementError(f"replacement column `{f}` must have shape "
@@ -277,8 +318,53 @@ class MeasurementSet:
                        source=str(self.source[i]))
             if np.isfinite(self.t[i]):
                 rec["t"] = float(self.t[i])
+            if self.partner[i] >= 0:
+                rec.update(partner=int(self.partner[i]), rho=float(self.rho[i]))
             out.append(rec)
         return out
+
+    def to_frame(self, net=None):
+        """The set as a pandas DataFrame of the measurement-file schema
+        (:mod:`pmuse_opt.measurement_files`), per unit: :func:`pmuse_opt.read_measurements`
+        of it gives this set back exactly.
+
+        With ``net`` the branches are written as ``from_bus``, ``to_bus`` and ``circuit``
+        (:attr:`Network.branch_circuit`); without, as ``branch`` (the 0-based row).  The
+        rows of a correlated pair carry ``partner`` (a frame row) and ``rho``.
+        """
+        import pandas as pd
+
+        m = len(self)
+        is_branch = np.isin(self.kind, BRANCH_KINDS)
+
+        def ints(values, mask):
+            arr = pd.array(np.asarray(values, dtype=np.int64), dtype="Int64")
+            arr[~mask] = pd.NA
+            return arr
+
+        cols: dict[str, Any] = {"kind": self.kind.astype(object),
+                                "bus": ints(np.where(is_branch, 0, self.bus), ~is_branch)}
+        if net is not None:
+            if not isinstance(net, Network):
+                raise MeasurementError(f"`net` must be a Network or None; got "
+                                       f"{type(net).__name__}")
+            self.check_against(net)
+            br = np.where(is_branch, self.branch, 0)
+            cols["from_bus"] = ints(net.branch[br, 0], is_branch)
+            cols["to_bus"] = ints(net.branch[br, 1], is_branch)
+            cols["circuit"] = ints(net.branch_circuit[br], is_branch)
+        else:
+            cols["branch"] = ints(self.branch, is_branch)
+        cols["side"] = np.where(is_branch, self.side, None).astype(object)
+        cols["value"] = self.value.astype(float)
+        cols["sigma"] = self.sigma.astype(float)
+        cols["unit"] = np.full(m, "pu", dtype=object)
+        cols["time"] = self.t.astype(float)
+        cols["source"] = self.source.astype(object)
+        if self.has_pairs:
+            cols["partner"] = ints(self.partner, self.partner >= 0)
+            cols["rho"] = np.where(self.partner >= 0, self.rho, np.nan)
+        return pd.DataFrame(cols)
 
     def check_against(self, net) -> None:
         """Raise :class:`MeasurementError` for an unknown bus or an unknown/out-of-service branch."""
@@ -303,6 +389,7 @@ class MeasurementSet:
 
 
 _FIELDS = ("kind", "bus", "branch", "side", "value", "sigma", "t", "source")
+_ALL_FIELDS = _FIELDS + ("partner", "rho")
 
 
 class MeasurementLabels(Sequence):
@@ -444,6 +531,46 @@ def _validated_columns(cols: dict) -> dict:
     if bad.any():
         fail(bad, lambda i: f"field `source` must be one of {SOURCES}; got {str(out['source'][i])!r}")
     return out
+
+
+def _validated_pairs(partner, rho, m: int) -> dict:
+    """``partner`` (default -1) and ``rho`` (default 0) checked: a partner is another row
+    that has no partner itself, and ``|rho| < 1``."""
+    try:
+        p = np.full(m, -1, dtype=np.int64) if partner is None else np.asarray(partner)
+        r = np.zeros(m) if rho is None else np.asarray(rho)
+        if p.dtype.kind not in "iu":
+            if p.dtype.kind != "f" or not np.all(np.isfinite(p)) or np.any(p != np.round(p)):
+                raise MeasurementError(f"column `partner` must hold integers; got dtype "
+                                       f"{p.dtype}")
+        if r.dtype.kind not in "iuf":
+            raise MeasurementError(f"column `rho` must hold real numbers; got dtype {r.dtype}")
+        p, r = p.astype(np.int64), r.astype(float)
+    except (TypeError, ValueError) as exc:
+        raise MeasurementError(f"invalid measurement columns: {exc}") from None
+    if p.shape != (m,) or r.shape != (m,):
+        raise MeasurementError(f"columns `partner` and `rho` must have shape ({m},); got "
+                               f"{p.shape} and {r.shape}")
+    bad = (p < -1) | (p >= m) | (p == np.arange(m))
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise MeasurementError(f"measurement {i}: field `partner` = {p[i]} must be -1 or "
+                               f"another row in 0..{m - 1}")
+    has = p >= 0
+    bad = has & (p[np.maximum(p, 0)] >= 0)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise MeasurementError(f"measurement {i}: its partner {p[i]} has a partner itself; a "
+                               f"correlated pair is two rows, the second naming the first")
+    if has.any() and np.unique(p[has]).size != int(has.sum()):
+        raise MeasurementError("field `partner`: a row is the partner of two rows (a "
+                               "correlated pair is two rows)")
+    bad = (has & ~(np.abs(r) < 1.0)) | (~has & (r != 0.0))
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise MeasurementError(f"measurement {i}: field `rho` must be in (-1, 1) for a row "
+                               f"with a partner and 0 without; got {r[i]}")
+    return {"partner": p, "rho": r}
 
 
 # ---------------------------------------------------------------------- plans and synthesis

@@ -200,6 +200,49 @@ class Network:
         rows_t = np.flatnonzero((self.branch_to == k) & self.branch_in_service)
         return [(int(r), "from") for r in rows_f] + [(int(r), "to") for r in rows_t]
 
+    @cached_property
+    def branch_circuit(self) -> np.ndarray:
+        """1-based circuit number of every branch-table row.
+
+        MATPOWER numbers no circuits: a branch's circuit is its rank, in table order, among
+        the rows that join the same (from bus, to bus) in the same orientation, so
+        ``(from_bus, to_bus, circuit)`` names every row (parallel lines and transformers
+        included).  Measurement files address branches by this key.
+        """
+        f = self.branch[:, _F_BUS].astype(np.int64)
+        t = self.branch[:, _T_BUS].astype(np.int64)
+        order = np.lexsort((np.arange(f.size), t, f))
+        fs, ts = f[order], t[order]
+        new = np.r_[True, (fs[1:] != fs[:-1]) | (ts[1:] != ts[:-1])]
+        start = np.maximum.accumulate(np.where(new, np.arange(f.size), 0))
+        circuit = np.empty(f.size, dtype=np.int64)
+        circuit[order] = np.arange(f.size) - start + 1
+        circuit.setflags(write=False)
+        return circuit
+
+    @cached_property
+    def layout(self) -> np.ndarray:
+        """Bus positions for drawing (N x 2, ``bus_ids`` order), computed once per network.
+
+        A force-directed layout of the in-service branch graph (networkx's
+        ``spring_layout``, seeded, so the same network is always drawn alike).  Above 1 000
+        buses it starts from the spectral layout and takes 12 iterations (the default 50
+        cost 64 s on case2869pegase; these about 15 s).
+        """
+        import networkx as nx
+
+        on = self.branch_in_service & (self.branch_from >= 0) & (self.branch_to >= 0)
+        g = nx.Graph()
+        g.add_nodes_from(range(self.n_bus))
+        g.add_edges_from(zip(self.branch_from[on].tolist(), self.branch_to[on].tolist()))
+        if self.n_bus > 1000:
+            pos = nx.spring_layout(g, pos=nx.spectral_layout(g), iterations=12, seed=0)
+        else:
+            pos = nx.spring_layout(g, seed=0)
+        xy = np.array([pos[k] for k in range(self.n_bus)], dtype=float)
+        xy.setflags(write=False)
+        return xy
+
     def flat_state(self) -> np.ndarray:
         """The flat start ``v = [1_N; 0_N]``."""
         return np.concatenate([np.ones(self.n_bus), np.zeros(self.n_bus)])

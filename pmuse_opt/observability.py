@@ -98,9 +98,9 @@ from .build import build_model
 from .errors import ModelError, ObservabilityError
 from .kernels.sparse import row_sumsq
 from .measurements import PHASOR_KINDS, MeasurementSet
-from .solvers import shared_normal, use_dense
+from .solvers import SingularSystem, gram, shared_normal, superlu_pivots, use_dense
 
-__all__ = ["ObservabilityReport", "RestorationResult", "check_observability",
+__all__ = ["ObservabilityReport", "RestorationResult", "check_observability", "rank_deficiency",
            "observable_by_inertia", "restore_observability", "DENSE_MAX_COLUMNS",
            "WEIGHT_CAP"]
 
@@ -787,3 +787,37 @@ def restore_observability(net, measurements: MeasurementSet, *, candidates="inje
     restored = MeasurementSet.concat([measurements, added])
     report = check_observability(net, restored, x0=x0, reference=reference, **check_options)
     return RestorationResult(measurements=restored, added=added, report=report, before=before)
+
+
+_DENSE_RANK_LIMIT = 600
+_PIVOT_RTOL = 1e-13
+
+
+def rank_deficiency(A, rtol: float = 1e-9) -> int | None:
+    """Number of numerically zero singular values of the sparse ``A`` (m x n).
+
+    The rows are normalised first (observability does not depend on the weights: a
+    precise meter is not a rank deficiency).  Dense SVD (singular values below
+    ``rtol * s_max``) for ``n <= 600``; otherwise the number of pivots of SuperLU's
+    factorization of ``A^T A`` below ``1e-13`` times the largest (an estimate; None if the
+    factorization breaks down).  Measured on the SCADA plan without a reference (one
+    exact null direction, ``tests/test_estimate.py``): the null pivot is 1e-16–1e-15 of the
+    largest on case300 and case1354pegase, the next one 1e-9–1e-6.
+    """
+    A = sp.csr_matrix(A)
+    norms = np.sqrt(np.asarray(A.multiply(A).sum(axis=1)).ravel())
+    A = sp.diags(np.where(norms > 0, 1.0 / np.where(norms > 0, norms, 1.0), 0.0)) @ A
+    r = _rank(A, rtol)
+    return None if r is None else A.shape[1] - r
+
+
+def _rank(A, rtol):
+    n = A.shape[1]
+    if n <= _DENSE_RANK_LIMIT:
+        s = np.linalg.svd(A.toarray(), compute_uv=False)
+        return int(np.sum(s > rtol * s.max())) if s.size and s.max() > 0 else 0
+    try:
+        d = superlu_pivots(gram(A))
+    except SingularSystem:
+        return None  # the factorization broke down: rank deficient, by an unknown amount
+    return int(np.sum(d > _PIVOT_RTOL * d.max()))

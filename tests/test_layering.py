@@ -1,7 +1,8 @@
 """The import contract: layers import downwards only, no cycles, no foreign private modules.
 
-Layers (lowest first): errors -> network -> measurements, quadratic -> build -> solvers ->
-observability -> estimate -> analyses on an estimate (bad data, CRLB, placement, interop),
+Layers (lowest first): errors -> network -> measurements (and their files), quadratic -> build
+-> solvers -> observability -> estimate with what its tables need (CRLB, residuals, tables) ->
+analyses on an estimate (bad data, placement, interop, plotting),
 lifting, monitor -> the ``pmuse_opt`` facade (``__init__``) -> formulations, scenarios,
 sweeps -> cli/demo.  Every ``import`` statement counts, function-level ones included.
 The graph is read with :mod:`ast` from the source files, so the test does not depend on
@@ -23,14 +24,18 @@ LAYERS = {
     "pmuse_opt.kernels": 1,         # numpy/numba only
     "pmuse_opt.network": 1,
     "pmuse_opt.measurements": 2,
+    "pmuse_opt.measurement_files": 2,
     "pmuse_opt.quadratic": 2,
     "pmuse_opt.build": 3,
     "pmuse_opt.selinv": 3,
     "pmuse_opt.solvers": 4,
     "pmuse_opt.observability": 5,
     "pmuse_opt.estimate": 6,
+    "pmuse_opt.crlb": 6,            # bounds and residuals at a state: the tables of an estimate
+    "pmuse_opt.residuals": 6,
+    "pmuse_opt.tables": 6,
     "pmuse_opt.baddata": 7,
-    "pmuse_opt.crlb": 7,
+    "pmuse_opt.plotting": 7,
     "pmuse_opt.placement": 7,
     "pmuse_opt.interop": 7,
     "pmuse_opt.lifting": 7,

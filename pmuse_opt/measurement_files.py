@@ -1,0 +1,386 @@
+r"""Measurement files in physical units: :func:`read_measurements` and its inverse
+:meth:`MeasurementSet.to_frame`.
+
+Schema (one row per meter; CSV, Parquet or a pandas DataFrame)
+---------------------------------------------------------------
+============  ===================================================================
+column        meaning
+============  ===================================================================
+kind          ``p_inj``, ``q_inj``, ``p_flow``, ``q_flow``, ``vm``, ``im``,
+              ``v_phasor``, ``i_phasor``, or a kind of the model itself
+              (``vm2``, ``im2``, ``v_re``, ``v_im``, ``i_re``, ``i_im``)
+bus           bus id (bus kinds)
+from_bus,     the branch (branch kinds), as written in the case's branch table;
+to_bus,       ``circuit`` (default 1) tells parallel branches apart
+circuit       (:func:`pmuse_opt.tables.branch_circuits`); ``branch`` (0-based row
+              of the branch table) may be given instead
+side          ``from`` or ``to``: the end where the meter sits (branch kinds)
+value         the measured value (the magnitude for ``v_phasor``/``i_phasor``)
+angle         the phasor's angle (``v_phasor``, ``i_phasor``)
+sigma         standard deviation of ``value``, in the unit of ``value``
+sigma_angle   standard deviation of ``angle``, in the unit of ``angle``
+unit          ``MW``, ``MVAr``, ``kV``, ``A``, ``kA``, ``pu``; for phasors the
+              magnitude's unit and the angle's (``deg`` or ``rad``), e.g. ``kV deg``
+time          time stamp in seconds (optional; NaN when unknown)
+source        ``scada``, ``pmu`` or ``pseudo`` (default: ``pmu`` for phasors)
+partner,      written by :meth:`MeasurementSet.to_frame` for a correlated pair
+rho           (see below): the frame row of the pair's first row and the correlation
+============  ===================================================================
+
+A missing ``unit`` is the argument ``unit`` (default ``"pu"``) for the value and
+``angle_unit`` (default ``"deg"``) for an angle.
+
+Conversions (to per unit on ``net.base_mva`` and the bus's base kV)
+-------------------------------------------------------------------
+* MW, MVAr: divided by ``base_mva``;  kV (line to line): by the bus's base kV;
+  A, kA: by ``I_base = S_base / (sqrt(3) V_base)`` at the metered end.  A case without
+  base kV (0, as MATPOWER's case14) takes only ``pu`` there.
+* ``vm`` and ``im`` become the model's squared kinds ``vm2 = v^2`` and ``im2 = i^2`` with
+  the sigma propagated to first order, ``sigma_2 = 2 |v| sigma``.  The error of that
+  linearisation: ``v^2`` of a noisy ``v = |V| + e`` is ``|V|^2 + 2 |V| e + e^2``, so the
+  squared target is biased by ``sigma^2`` and its sigma is exact to ``O(sigma^2)``: the
+  estimate differs from the minimiser of the direct ``|V|`` objective by ``O(sigma^2)``
+  (measured in ``tests/test_measurement_files.py``).
+* A polar phasor ``(m, a)`` with sigmas ``(s_m, s_a)`` becomes its Cartesian pair
+  ``(m cos a, m sin a)`` with the linearised covariance
+
+  .. math:: C = J \operatorname{diag}(s_m^2, s_a^2) J^T, \qquad
+            J = \begin{bmatrix} \cos a & -m \sin a \\ \sin a & m \cos a \end{bmatrix},
+
+  exact to first order in the errors.  Both rows get the marginal sigmas ``sqrt(C_11)``,
+  ``sqrt(C_22)``; with ``correlated=True`` (default) they also form a correlated pair
+  with ``rho = C_12 / sqrt(C_11 C_22)`` (:attr:`MeasurementSet.partner`,
+  :attr:`MeasurementSet.rho`): the pair's block of ``W`` is the inverse Cholesky factor
+  of ``C``.  With ``correlated=False`` the cross term is dropped (the diagonal
+  approximation power-grid-model makes).
+
+Every row is validated before anything is converted; an error names the row (its
+0-based position and, for a file, its line).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from .errors import MeasurementError
+from .measurements import BRANCH_KINDS, BUS_KINDS, SOURCES, MeasurementSet
+from .network import Network
+
+__all__ = ["read_measurements", "FILE_KINDS", "COLUMNS"]
+
+#: Kinds a file may hold: the physical ones and the model's own.
+FILE_KINDS = ("p_inj", "q_inj", "p_flow", "q_flow", "vm", "im", "v_phasor", "i_phasor",
+              "vm2", "im2", "v_re", "v_im", "i_re", "i_im")
+#: Columns of the schema (module docstring).
+COLUMNS = ("kind", "bus", "from_bus", "to_bus", "circuit", "branch", "side", "value",
+           "angle", "sigma", "sigma_angle", "unit", "time", "source", "partner", "rho")
+_FILE_BUS_KINDS = ("p_inj", "q_inj", "vm", "v_phasor") + BUS_KINDS
+_PHYSICAL_UNITS = {  # kind -> units its value may be given in
+    "p_inj": ("MW", "pu"), "p_flow": ("MW", "pu"),
+    "q_inj": ("MVAr", "pu"), "q_flow": ("MVAr", "pu"),
+    "vm": ("kV", "pu"), "v_phasor": ("kV", "pu"), "v_re": ("kV", "pu"), "v_im": ("kV", "pu"),
+    "im": ("A", "kA", "pu"), "i_phasor": ("A", "kA", "pu"), "i_re": ("A", "kA", "pu"),
+    "i_im": ("A", "kA", "pu"),
+    "vm2": ("pu",), "im2": ("pu",),
+}
+_UNIT_NAMES = {"mw": "MW", "mvar": "MVAr", "kv": "kV", "a": "A", "ka": "kA", "pu": "pu",
+               "p.u.": "pu", "deg": "deg", "rad": "rad"}
+_BASE_KV = 9
+
+
+def _base_kv(net: Network) -> np.ndarray:
+    return np.asarray(net.ppc["bus"][:, _BASE_KV], dtype=float)
+
+
+# ---------------------------------------------------------------------- reading
+def _load(source):
+    if isinstance(source, pd.DataFrame):
+        return source.reset_index(drop=True), None, 0
+    if isinstance(source, (str, os.PathLike)):
+        path = os.fspath(source)
+        if not os.path.isfile(path):
+            raise MeasurementError(f"`source` {path!r} is not a file")
+        low = path.lower()
+        try:
+            if low.endswith(".csv"):
+                return pd.read_csv(path, dtype={"kind": str, "side": str, "unit": str,
+                                                "source": str}, keep_default_na=True,
+                                   float_precision="round_trip"), \
+                    os.path.basename(path), 2
+            if low.endswith((".parquet", ".pq")):
+                return pd.read_parquet(path), os.path.basename(path), None
+        except MeasurementError:
+            raise
+        except Exception as exc:  # the reader's own error, named with the file
+            raise MeasurementError(f"`source` {path!r} could not be read: "
+                                   f"{type(exc).__name__}: {exc}") from None
+        raise MeasurementError(f"`source` {path!r} must be a .csv or .parquet file")
+    raise MeasurementError(f"`source` must be a CSV or Parquet path or a pandas DataFrame; "
+                           f"got {type(source).__name__}")
+
+
+class _Row:
+    """Accessors of one row with errors that name it."""
+
+    def __init__(self, frame, i, fname, line0):
+        self.rec = frame.iloc[i]
+        self.i = i
+        where = f"row {i}"
+        if fname is not None:
+            where += f" of {fname}" + (f" (line {i + line0})" if line0 is not None else "")
+        self.where = where
+        self.kind = None
+
+    def fail(self, msg):
+        k = f" ({self.kind})" if self.kind else ""
+        raise MeasurementError(f"{self.where}{k}: {msg}")
+
+    def has(self, col):
+        if col not in self.rec.index:
+            return False
+        v = self.rec[col]
+        if v is None or v is pd.NA or v is pd.NaT:
+            return False
+        if isinstance(v, (float, np.floating)) and math.isnan(v):
+            return False
+        return not (isinstance(v, str) and v.strip() == "")
+
+    def text(self, col, default=None):
+        if not self.has(col):
+            if default is None:
+                self.fail(f"column `{col}` is required")
+            return default
+        v = self.rec[col]
+        if not isinstance(v, str):
+            self.fail(f"column `{col}` must be text; got {v!r}")
+        return v.strip()
+
+    def number(self, col, default=None, *, allow_nan=False):
+        if not self.has(col):
+            if default is None and not allow_nan:
+                self.fail(f"column `{col}` is required")
+            return math.nan if default is None else default
+        v = self.rec[col]
+        if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer,
+                                                                  np.floating)):
+            self.fail(f"column `{col}` must be a number; got {v!r}")
+        v = float(v)
+        if not math.isfinite(v):
+            self.fail(f"column `{col}` must be finite; got {v}")
+        return v
+
+    def integer(self, col, default=None):
+        v = self.number(col, default)
+        if v != int(v) or abs(v) >= 2**53:
+            self.fail(f"column `{col}` must be an integer; got {v!r}")
+        return int(v)
+
+
+def _units(row, kind, unit, angle_unit):
+    raw = row.text("unit", unit)
+    parts = [p for p in raw.replace(",", " ").replace("/", " ").split() if p]
+    names = []
+    for p in parts:
+        name = _UNIT_NAMES.get(p.lower())
+        if name is None:
+            row.fail(f"unknown unit {p!r}; use one of MW, MVAr, kV, A, kA, pu, deg, rad")
+        names.append(name)
+    mags = [u for u in names if u not in ("deg", "rad")]
+    angs = [u for u in names if u in ("deg", "rad")]
+    phasor = kind in ("v_phasor", "i_phasor")
+    if len(mags) > 1 or len(angs) > 1 or (angs and not phasor) or (not mags and not phasor):
+        row.fail(f"`unit` = {raw!r} does not fit a {kind} value"
+                 + (" (give the magnitude's unit and the angle's, e.g. 'kV deg')"
+                    if phasor else ""))
+    mag = mags[0] if mags else unit
+    if mag not in _PHYSICAL_UNITS[kind]:
+        row.fail(f"a {kind} value takes the unit {' or '.join(_PHYSICAL_UNITS[kind])}; "
+                 f"got {mag!r}")
+    ang = angs[0] if angs else angle_unit
+    return mag, ang
+
+
+def read_measurements(source, net: Network, *, unit: str = "pu", angle_unit: str = "deg",
+                      correlated: bool = True) -> MeasurementSet:
+    r"""Read meters in physical units into a :class:`MeasurementSet` (module docstring).
+
+    Parameters
+    ----------
+    source : str, path or pandas.DataFrame
+        A ``.csv`` or ``.parquet`` file, or a DataFrame, with the columns of the schema.
+    net : Network
+        The network the meters are on (bus ids, branches, base MVA and base kV).
+    unit : str
+        Unit of a value whose row gives none (default per unit).
+    angle_unit : "deg" or "rad"
+        Unit of an angle whose row gives none.
+    correlated : bool
+        Keep the cross term of a polar phasor's Cartesian errors (a correlated pair:
+        ``W``'s 2x2 block is the inverse Cholesky factor of the linearised covariance
+        ``C = J diag(s_m^2, s_a^2) J^T``); False: the diagonal approximation.
+
+    Returns
+    -------
+    MeasurementSet
+        Per unit, the model's kinds; ``v_phasor``/``i_phasor`` rows become two rows each
+        (real part, then imaginary part).
+
+    Raises
+    ------
+    MeasurementError
+        For an unreadable source, an unknown column, or any invalid row (named).
+    """
+    if not isinstance(net, Network):
+        raise MeasurementError(f"`net` must be a Network (see load_case); got "
+                               f"{type(net).__name__}")
+    if _UNIT_NAMES.get(str(unit).lower()) not in ("MW", "MVAr", "kV", "A", "kA", "pu"):
+        raise MeasurementError(f"`unit` must be one of MW, MVAr, kV, A, kA, pu; got {unit!r}")
+    unit = _UNIT_NAMES[str(unit).lower()]
+    if angle_unit not in ("deg", "rad"):
+        raise MeasurementError(f"`angle_unit` must be 'deg' or 'rad'; got {angle_unit!r}")
+    if not isinstance(correlated, (bool, np.bool_)):
+        raise MeasurementError(f"`correlated` must be True or False; got {correlated!r}")
+    frame, fname, line0 = _load(source)
+    unknown = [c for c in frame.columns if c not in COLUMNS]
+    if unknown:
+        raise MeasurementError(f"unknown column(s) {unknown} in `source`; the schema has "
+                               f"{list(COLUMNS)}")
+    for col in ("kind", "value", "sigma"):
+        if col not in frame.columns:
+            raise MeasurementError(f"`source` has no column `{col}` (required)")
+    if len(frame) == 0:
+        raise MeasurementError("`source` holds no measurement")
+
+    circuits = net.branch_circuit
+    key_to_row = {(int(f), int(t), int(c)): r for r, (f, t, c) in
+                  enumerate(zip(net.branch[:, 0], net.branch[:, 1], circuits))}
+    kv = _base_kv(net)
+    pos = net.bus_index
+    base = float(net.base_mva)
+    out: list[dict[str, Any]] = []
+    partner_in: dict[int, int] = {}  # out index -> file row of its `partner`
+    first_out: dict[int, int] = {}   # file row -> its first out index
+    for i in range(len(frame)):
+        row = _Row(frame, i, fname, line0)
+        kind = row.text("kind")
+        if kind not in FILE_KINDS:
+            row.fail(f"`kind` = {kind!r} is not one of {', '.join(FILE_KINDS)}")
+        row.kind = kind
+        mag_unit, ang_unit = _units(row, kind, unit, angle_unit)
+        value = row.number("value")
+        sigma = row.number("sigma")
+        if not sigma > 0:
+            row.fail(f"`sigma` must be positive; got {sigma}")
+        t = row.number("time", allow_nan=True)
+        phasor = kind in ("v_phasor", "i_phasor") or kind in ("v_re", "v_im", "i_re", "i_im")
+        src = row.text("source", "pmu" if phasor else "scada")
+        if src not in SOURCES:
+            row.fail(f"`source` = {src!r} is not one of {', '.join(SOURCES)}")
+        rec: dict[str, Any] = {"source": src}
+        if np.isfinite(t):
+            rec["t"] = t
+        # where: a bus, or a branch and its metered end
+        if kind in _FILE_BUS_KINDS:
+            for col in ("from_bus", "to_bus", "branch", "side"):
+                if row.has(col):
+                    row.fail(f"a bus meter takes `bus`, not `{col}`")
+            bus = row.integer("bus")
+            if bus not in pos:
+                row.fail(f"`bus` = {bus} is not a bus of {net.name}")
+            rec["bus"] = bus
+            end_bus = pos[bus]
+        else:
+            if row.has("bus"):
+                row.fail("a branch meter takes `from_bus`, `to_bus` (and `circuit`) or "
+                         "`branch`, and `side`; not `bus`")
+            side = row.text("side")
+            if side not in ("from", "to"):
+                row.fail(f"`side` must be 'from' or 'to'; got {side!r}")
+            if row.has("branch"):
+                for col in ("from_bus", "to_bus", "circuit"):
+                    if row.has(col):
+                        row.fail(f"give the branch by `branch` or by `from_bus`/`to_bus`/"
+                                 f"`circuit`, not both (`{col}`)")
+                br = row.integer("branch")
+                if not 0 <= br < net.n_branch:
+                    row.fail(f"`branch` = {br} is not a row of the branch table of "
+                             f"{net.name} (0..{net.n_branch - 1})")
+            else:
+                f, tb = row.integer("from_bus"), row.integer("to_bus")
+                c = row.integer("circuit", 1)
+                br = key_to_row.get((f, tb, c))
+                if br is None:
+                    hint = ""
+                    if (tb, f, c) in key_to_row:
+                        hint = (f"; the case has it as {tb} -> {f}: swap `from_bus` and "
+                                f"`to_bus` and the `side`")
+                    elif any(k[:2] == (f, tb) for k in key_to_row):
+                        n_c = sum(1 for k in key_to_row if k[:2] == (f, tb))
+                        hint = f"; {f} -> {tb} has circuits 1..{n_c}"
+                    row.fail(f"no branch {f} -> {tb} circuit {c} in {net.name}{hint}")
+            if not net.branch_in_service[br]:
+                row.fail(f"branch {int(net.branch[br, 0])} -> {int(net.branch[br, 1])} "
+                         f"(row {br}) is out of service in {net.name}")
+            rec["branch"], rec["side"] = int(br), side
+            end_bus = int(net.branch_from[br] if side == "from" else net.branch_to[br])
+        # the value's scale: MW/MVAr by base MVA, kV by base kV, A/kA by I_base
+        if mag_unit in ("MW", "MVAr"):
+            scale = base
+        elif mag_unit == "kV" or mag_unit in ("A", "kA"):
+            if not kv[end_bus] > 0:
+                row.fail(f"bus {int(net.bus_ids[end_bus])} has no base kV in {net.name} "
+                         f"(0): give the value in pu")
+            if mag_unit == "kV":
+                scale = kv[end_bus]
+            else:
+                scale = base / (math.sqrt(3.0) * kv[end_bus]) * (1e3 if mag_unit == "A"
+                                                                  else 1.0)
+        else:
+            scale = 1.0
+        v, s = value / scale, sigma / scale
+        if kind in ("vm", "im", "vm2", "im2") and not v >= 0:
+            row.fail(f"`value` (a magnitude) must be >= 0; got {value}")
+        if kind in ("v_phasor", "i_phasor"):
+            a = row.number("angle")
+            sa = row.number("sigma_angle")
+            if not sa > 0:
+                row.fail(f"`sigma_angle` must be positive; got {sa}")
+            if not v > 0:
+                row.fail(f"`value` (the phasor's magnitude) must be positive; got {value}")
+            if ang_unit == "deg":
+                a, sa = math.radians(a), math.radians(sa)
+            re_kind, im_kind = ("v_re", "v_im") if kind == "v_phasor" else ("i_re", "i_im")
+            ca, sn = math.cos(a), math.sin(a)
+            # C = J diag(s^2, sa^2) J^T, J = [[cos, -v sin], [sin, v cos]]
+            c11 = (ca * s) ** 2 + (v * sn * sa) ** 2
+            c22 = (sn * s) ** 2 + (v * ca * sa) ** 2
+            c12 = ca * sn * (s * s - (v * sa) ** 2)
+            first_out[i] = len(out)
+            out.append(dict(rec, kind=re_kind, value=v * ca, sigma=math.sqrt(c11)))
+            second = dict(rec, kind=im_kind, value=v * sn, sigma=math.sqrt(c22))
+            if correlated:
+                second.update(partner=len(out) - 1, rho=c12 / math.sqrt(c11 * c22))
+            out.append(second)
+            continue
+        for col in ("angle", "sigma_angle"):
+            if row.has(col):
+                row.fail(f"`{col}` belongs to v_phasor/i_phasor rows only")
+        first_out[i] = len(out)
+        if kind in ("vm", "im"):
+            out.append(dict(rec, kind="vm2" if kind == "vm" else "im2", value=v * v,
+                            sigma=2.0 * v * s))
+        else:
+            out.append(dict(rec, kind=kind, value=v, sigma=s))
+            if row.has("partner") or row.has("rho"):
+                partner_in[len(out) - 1] = row.integer("partner")
+                out[-1]["rho"] = row.number("rho")
+    for j, p in partner_in.items():
+        if p not in first_out:
+            raise MeasurementError(f"row {j}: `partner` = {p} is not a row of `source`")
+        out[j]["partner"] = first_out[p]
+    return MeasurementSet.from_records(out, net=net)

@@ -1,0 +1,257 @@
+"""A picture of the network and an estimate: :func:`plot_network`.
+
+Buses are drawn at the case's coordinates when it has them (``net.ppc["bus_geo"]``, one
+``(x, y)`` row per bus, as :func:`pmuse_opt.from_pandapower` takes them from pandapower's
+``bus_geodata``), else at a force-directed layout computed once per network
+(:attr:`Network.layout`).  Branches are grey lines; buses are coloured by the chosen
+quantity with a colour bar; meters are marked (a PMU by a ring around its bus, a SCADA
+bus meter by a dot, a flow meter by a tick on the branch near its metered end); meters
+whose normalised residual exceeds the threshold and unobservable buses are highlighted
+and named in the legend.  Labels are placed greedily, most important first (flagged,
+then unobservable, then the most extreme values), and a label that would overlap one
+already placed is left out, so a large case does not become a hairball of text.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import PmuseError
+from .measurements import BRANCH_KINDS, PHASOR_KINDS
+from .network import Network
+
+__all__ = ["plot_network", "QUANTITIES"]
+
+QUANTITIES = ("vm", "va", "residual", "observability")
+_MAX_LABELS = 12
+
+
+class PlotError(PmuseError):
+    """An argument of :func:`plot_network` is invalid."""
+
+
+def _positions(net: Network) -> np.ndarray:
+    geo = net.ppc.get("bus_geo") if hasattr(net.ppc, "get") else None
+    if geo is not None:
+        xy = np.asarray(geo, dtype=float)
+        if xy.shape == (net.n_bus, 2) and np.all(np.isfinite(xy)):
+            return xy
+    return net.layout
+
+
+def plot_network(net, result=None, *, quantity: str = "vm", ax=None, measurements=None,
+                 threshold: float | None = None, labels: bool = True):
+    """Draw ``net`` with its buses coloured by ``quantity``.
+
+    Parameters
+    ----------
+    net : Network
+    result : EstimationResult, optional
+        An estimate of ``net`` (its voltages, meters and normalised residuals); without
+        it only the topology (and, with ``measurements``, the meters and observability)
+        is drawn.
+    quantity : "vm", "va", "residual" or "observability"
+        ``vm``: |V| (p.u.); ``va``: the angle (degrees); ``residual``: per bus, the largest
+        normalised residual of the meters at the bus or on its branches; ``observability``:
+        observable (1) or not (0), by :func:`pmuse_opt.check_observability`.
+    ax : matplotlib Axes, optional
+        Drawn into; by default a new figure.
+    measurements : MeasurementSet, optional
+        The meters to mark when ``result`` carries none.
+    threshold : float, optional
+        A meter whose normalised residual exceeds it is flagged; default the limit of
+        :func:`pmuse_opt.identify_bad_data`'s first round,
+        ``max(3, Phi^{-1}(1 - 0.01 / (2 m')))`` with ``m'`` defined residuals (a clean set
+        then flags a meter with probability at most 0.01).
+    labels : bool
+        Name the flagged and unobservable buses and the extreme values.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    import matplotlib.pyplot as plt
+    from matplotlib.collections import LineCollection
+    from matplotlib.lines import Line2D
+
+    if not isinstance(net, Network):
+        raise PlotError(f"`net` must be a Network; got {type(net).__name__}")
+    if quantity not in QUANTITIES:
+        raise PlotError(f"`quantity` must be one of {', '.join(QUANTITIES)}; got {quantity!r}")
+    if result is not None:
+        V = getattr(result, "V", None)
+        if V is None or np.shape(V) != (net.n_bus,):
+            raise PlotError(f"`result` must be an estimate of {net.name} (voltages of "
+                            f"{net.n_bus} buses)")
+        if measurements is None:
+            measurements = getattr(result, "measurement_set", None)
+    if quantity in ("vm", "va", "residual") and result is None:
+        raise PlotError(f"`quantity` = {quantity!r} needs a `result`")
+    if quantity in ("residual", "observability") and measurements is None:
+        raise PlotError(f"`quantity` = {quantity!r} needs the meters (`result` of estimate, "
+                        f"or `measurements`)")
+    if threshold is not None and not (isinstance(threshold, (int, float))
+                                      and not isinstance(threshold, bool) and threshold > 0):
+        raise PlotError(f"`threshold` must be a positive number or None; got {threshold!r}")
+    if ax is None:
+        size = 7.0 if net.n_bus <= 300 else 10.0
+        fig, ax = plt.subplots(figsize=(size * 1.25, size), layout="constrained")
+    else:
+        fig = ax.figure
+    xy = _positions(net)
+    span = float(np.ptp(xy, axis=0).max()) or 1.0
+    on = np.flatnonzero(net.branch_in_service & (net.branch_from >= 0) & (net.branch_to >= 0))
+    segs = np.stack([xy[net.branch_from[on]], xy[net.branch_to[on]]], axis=1)
+    lw = 0.8 if net.n_bus <= 300 else 0.25
+    ax.add_collection(LineCollection(segs, colors="0.65", linewidths=lw, zorder=1))
+    big = net.n_bus > 300
+    s_bus = 40.0 if not big else 6.0
+
+    # --- the quantity
+    unobservable = np.zeros(net.n_bus, dtype=bool)
+    if measurements is not None and (quantity == "observability" or result is not None):
+        from .observability import check_observability
+
+        rep = check_observability(net, measurements)
+        unobservable = np.isin(net.bus_ids, rep.unobservable_buses)
+    flagged_rows = np.zeros(0, dtype=np.int64)
+    rn = None
+    if result is not None and measurements is not None:
+        table = result.measurements
+        rn = table["normalized_residual"].to_numpy(dtype=float)
+        if threshold is None:
+            from scipy.stats import norm
+
+            defined = int(np.isfinite(rn).sum())
+            threshold = max(3.0, float(norm.isf(0.01 / (2 * max(defined, 1)))))
+        with np.errstate(invalid="ignore"):
+            flagged_rows = np.flatnonzero(rn > threshold)
+    if quantity == "vm":
+        c, cmap, clabel = np.abs(result.V), "viridis", "|V| (p.u.)"
+    elif quantity == "va":
+        c, cmap, clabel = np.rad2deg(np.angle(result.V)), "twilight_shifted", "angle (deg)"
+    elif quantity == "residual":
+        c = _bus_max(net, measurements, np.nan_to_num(rn, nan=0.0))
+        cmap, clabel = "magma_r", "largest normalised residual at the bus"
+    else:
+        c, cmap, clabel = (~unobservable).astype(float), "RdYlGn", "observable"
+    sc = ax.scatter(xy[:, 0], xy[:, 1], c=c, cmap=cmap, s=s_bus, zorder=3,
+                    edgecolors="k" if not big else "none", linewidths=0.3)
+    cb = fig.colorbar(sc, ax=ax, shrink=0.8)
+    cb.set_label(clabel)
+    if quantity == "observability":
+        cb.set_ticks([0, 1])
+        cb.set_ticklabels(["no", "yes"])
+
+    # --- meters
+    handles = [Line2D([], [], color="0.65", lw=1, label="branch")]
+    if measurements is not None:
+        pos = net.bus_index
+        kind = measurements.kind
+        is_branch = np.isin(kind, BRANCH_KINDS)
+        pmu_bus = {pos[int(b)] for b, k in zip(measurements.bus, kind) if k in PHASOR_KINDS
+                   and not np.isin(k, BRANCH_KINDS)}
+        scada_bus = {pos[int(b)] for b, br in zip(measurements.bus, is_branch) if not br}
+        scada_bus -= pmu_bus
+        if pmu_bus:
+            p = np.array(sorted(pmu_bus))
+            ax.scatter(xy[p, 0], xy[p, 1], s=s_bus * 3.2, facecolors="none",
+                       edgecolors="tab:blue", linewidths=1.2, zorder=4)
+            handles.append(Line2D([], [], marker="o", ls="", mfc="none", mec="tab:blue",
+                                  ms=9, label=f"PMU ({len(pmu_bus)} buses)"))
+        if scada_bus and not big:
+            p = np.array(sorted(scada_bus))
+            ax.scatter(xy[p, 0] + 0.012 * span, xy[p, 1] + 0.012 * span, s=6, c="k",
+                       marker="s", zorder=4)
+            handles.append(Line2D([], [], marker="s", ls="", color="k", ms=3,
+                                  label="SCADA bus meter"))
+        rows = np.flatnonzero(is_branch)
+        if rows.size:
+            br = measurements.branch[rows]
+            at_from = measurements.side[rows] == "from"
+            a = np.where(at_from, net.branch_from[br], net.branch_to[br])
+            b = np.where(at_from, net.branch_to[br], net.branch_from[br])
+            ticks = xy[a] + 0.22 * (xy[b] - xy[a])
+            if not big:
+                ax.scatter(ticks[:, 0], ticks[:, 1], s=8, c="0.25", marker="|", zorder=2)
+                handles.append(Line2D([], [], marker="|", ls="", color="0.25", ms=6,
+                                      label="flow meter (near its end)"))
+    if flagged_rows.size:
+        pos_of = _meter_positions(net, measurements, xy)
+        f = pos_of[flagged_rows]
+        ax.scatter(f[:, 0], f[:, 1], s=s_bus * 4, marker="X", c="red", edgecolors="w",
+                   linewidths=0.6, zorder=6)
+        handles.append(Line2D([], [], marker="X", ls="", color="red", ms=9,
+                              label=f"flagged meter (r_N > {threshold:.3g}): "
+                                    f"{flagged_rows.size}"))
+    if unobservable.any():
+        u = np.flatnonzero(unobservable)
+        ax.scatter(xy[u, 0], xy[u, 1], s=s_bus * 3, marker="s", facecolors="none",
+                   edgecolors="red", linewidths=1.4, zorder=5)
+        handles.append(Line2D([], [], marker="s", ls="", mfc="none", mec="red", ms=9,
+                              label=f"unobservable bus: {u.size}"))
+
+    ax.set_title(f"{net.name}: {clabel}" + (f", {len(measurements)} meters"
+                                            if measurements is not None else ""))
+    ax.legend(handles=handles, loc="upper left", fontsize=8, framealpha=0.85)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.autoscale_view()
+    ax.set_xticks([])
+    ax.set_yticks([])
+    # --- labels: most important first, none overlapping (measured after the layout)
+    if labels:
+        order = []
+        if flagged_rows.size:
+            order += [int(k) for k in _meter_buses(net, measurements)[flagged_rows]]
+        order += [int(k) for k in np.flatnonzero(unobservable)]
+        if quantity in ("vm", "va", "residual"):
+            dev = np.abs(c - np.nanmedian(c))
+            order += [int(k) for k in np.argsort(-np.nan_to_num(dev, nan=-1.0))[:_MAX_LABELS]]
+        fig.canvas.draw()
+        _place_labels(ax, fig, xy, order, net.bus_ids)
+    return fig
+
+
+def _meter_buses(net, ms) -> np.ndarray:
+    """Bus position of each meter (a branch meter: its metered end)."""
+    is_branch = np.isin(ms.kind, BRANCH_KINDS)
+    out = np.empty(len(ms), dtype=np.int64)
+    pos = net.bus_index
+    for i in np.flatnonzero(~is_branch):
+        out[i] = pos[int(ms.bus[i])]
+    br = ms.branch[is_branch]
+    out[is_branch] = np.where(ms.side[is_branch] == "from", net.branch_from[br],
+                              net.branch_to[br])
+    return out
+
+
+def _meter_positions(net, ms, xy) -> np.ndarray:
+    is_branch = np.isin(ms.kind, BRANCH_KINDS)
+    at = xy[_meter_buses(net, ms)].copy()
+    br = ms.branch[is_branch]
+    other = np.where(ms.side[is_branch] == "from", net.branch_to[br], net.branch_from[br])
+    at[is_branch] += 0.22 * (xy[other] - at[is_branch])
+    return at
+
+
+def _bus_max(net, ms, values) -> np.ndarray:
+    out = np.zeros(net.n_bus)
+    np.maximum.at(out, _meter_buses(net, ms), values)
+    return out
+
+
+def _place_labels(ax, fig, xy, order, bus_ids):
+    seen, boxes = set(), []
+    renderer = fig.canvas.get_renderer()
+    for k in order:
+        if k in seen or len(seen) >= _MAX_LABELS:
+            continue
+        seen.add(k)
+        t = ax.annotate(str(int(bus_ids[k])), xy[k], xytext=(4, 4), textcoords="offset points",
+                        fontsize=7, zorder=7,
+                        bbox=dict(boxstyle="round,pad=0.15", fc="w", ec="none", alpha=0.7))
+        box = t.get_window_extent(renderer).expanded(1.2, 1.4)  # the text and its pad
+        if any(box.overlaps(b) for b in boxes):
+            t.remove()
+            continue
+        boxes.append(box)

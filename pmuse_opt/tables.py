@@ -1,0 +1,91 @@
+r"""Engineering tables of a state: per bus, per branch and per meter (pandas DataFrames).
+
+These are what :attr:`EstimationResult.buses`, ``.branches`` and ``.measurements`` return;
+the functions take the network and complex bus voltages, so they serve any state (the
+power-flow truth too).
+
+Units
+-----
+Powers in MW / MVAr (per unit times ``net.base_mva``), angles in degrees, currents in kA:
+``I_base = S_base / (sqrt(3) V_base)`` with the bus's base kV (NaN where the case gives
+base kV 0, as MATPOWER's case14 does at every bus).
+
+Branch quantities (pypower's ``Yf``, ``Yt``; out-of-service branches are zero rows)
+
+.. math:: S_f = V_f \overline{(Y_f V)}, \qquad S_t = V_t \overline{(Y_t V)}, \qquad
+          \mathrm{loss} = S_f + S_t,
+
+injections :math:`S = V \overline{(Y_{bus} V)}` (bus shunts included, as the power flow
+counts them).
+
+Circuits
+--------
+MATPOWER numbers no circuits: the circuit of a branch is its 1-based rank among the
+branch-table rows that join the same (from bus, to bus) pair in the same orientation,
+in table order (:attr:`Network.branch_circuit`).  ``read_measurements`` addresses branches by
+the same key.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from .network import Network
+
+__all__ = ["bus_table", "branch_table", "current_base_ka"]
+
+_BASE_KV = 9  # MATPOWER bus column
+
+
+def current_base_ka(net: Network) -> np.ndarray:
+    """Current base of every bus in kA, ``S_base / (sqrt(3) V_base)``; NaN at base kV 0."""
+    kv = np.asarray(net.ppc["bus"][:, _BASE_KV], dtype=float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(kv > 0, net.base_mva / (np.sqrt(3.0) * kv), np.nan)
+
+
+def bus_table(net: Network, V, *, vm_std=None, va_std=None) -> pd.DataFrame:
+    """One row per bus: ``bus, vm, va_deg, vm_std, va_std_deg, p_inj_mw, q_inj_mvar``.
+
+    ``vm_std`` (p.u.) and ``va_std`` (radians) are the standard deviations of the
+    magnitude and angle when known (NaN otherwise).
+    """
+    V = np.asarray(V, dtype=complex)
+    S = V * np.conj(net.Ybus @ V) * net.base_mva
+    nan = np.full(V.size, np.nan)
+    return pd.DataFrame({
+        "bus": np.asarray(net.bus_ids, dtype=np.int64),
+        "vm": np.abs(V),
+        "va_deg": np.rad2deg(np.angle(V)),
+        "vm_std": nan if vm_std is None else np.asarray(vm_std, dtype=float),
+        "va_std_deg": nan if va_std is None else np.rad2deg(np.asarray(va_std, dtype=float)),
+        "p_inj_mw": S.real,
+        "q_inj_mvar": S.imag,
+    })
+
+
+def branch_table(net: Network, V) -> pd.DataFrame:
+    """One row per branch-table row (module docstring): ``from_bus, to_bus, circuit,
+    in_service, p_from_mw, q_from_mvar, p_to_mw, q_to_mvar, loss_mw, loss_mvar,
+    i_from_ka, i_to_ka``."""
+    V = np.asarray(V, dtype=complex)
+    If, It = net.Yf @ V, net.Yt @ V
+    f, t = net.branch_from, net.branch_to
+    Vf = np.where(f >= 0, V[np.maximum(f, 0)], 0.0)
+    Vt = np.where(t >= 0, V[np.maximum(t, 0)], 0.0)
+    Sf = Vf * np.conj(If) * net.base_mva
+    St = Vt * np.conj(It) * net.base_mva
+    ib = current_base_ka(net)
+    ib_f = np.where(f >= 0, ib[np.maximum(f, 0)], np.nan)
+    ib_t = np.where(t >= 0, ib[np.maximum(t, 0)], np.nan)
+    return pd.DataFrame({
+        "from_bus": net.branch[:, 0].astype(np.int64),
+        "to_bus": net.branch[:, 1].astype(np.int64),
+        "circuit": net.branch_circuit,
+        "in_service": np.asarray(net.branch_in_service, dtype=bool),
+        "p_from_mw": Sf.real, "q_from_mvar": Sf.imag,
+        "p_to_mw": St.real, "q_to_mvar": St.imag,
+        "loss_mw": (Sf + St).real, "loss_mvar": (Sf + St).imag,
+        "i_from_ka": np.abs(If) * ib_f, "i_to_ka": np.abs(It) * ib_t,
+    })

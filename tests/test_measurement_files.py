@@ -1,0 +1,363 @@
+"""Measurement files in physical units (pmuse_opt.read_measurements, MeasurementSet.to_frame).
+
+References: pypower's own power flow (``runpf`` on the case dict: bus voltages in p.u. and
+kV, branch flows in MW/MVAr from its result table, generator outputs) written to a file by
+the test in physical units, with branches named by their buses and circuit; against it the
+per-unit path (``MeasurementSet.from_records`` with branch rows and per-unit values computed
+here from the same power flow), the direct |V| objective (scipy's least_squares), and the
+Cramér–Rao bound with the full covariance.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+from pypower.api import ppoption, runpf
+
+import pmuse_opt as po
+from pmuse_opt.errors import MeasurementError
+from pmuse_opt.measurement_files import read_measurements
+
+# pypower column indices
+BUS_I, PD, QD, VM, VA, BASE_KV = 0, 2, 3, 7, 8, 9
+GEN_BUS, PG, QG = 0, 1, 2
+F_BUS, T_BUS, PF, QF, PT, QT = 0, 1, 13, 14, 15, 16
+
+
+def _pypower_truth(net):
+    ppc = copy.deepcopy(dict(net.ppc))
+    res, ok = runpf(ppc, ppoption(VERBOSE=0, OUT_ALL=0, PF_TOL=1e-12))
+    assert ok
+    return res
+
+
+def _physical_rows(net, res, rng, rel_sigma=0.01, with_kv=True, noise=True):
+    """Meters in MW / MVAr / kV written from pypower's result tables (not by pmuse)."""
+    bus, gen, branch, base = res["bus"], res["gen"], res["branch"], res["baseMVA"]
+    pg = np.zeros(bus.shape[0])
+    qg = np.zeros(bus.shape[0])
+    row_of = {int(b): k for k, b in enumerate(bus[:, BUS_I])}
+    for g in gen:
+        if g[7] > 0:  # GEN_STATUS
+            pg[row_of[int(g[GEN_BUS])]] += g[PG]
+            qg[row_of[int(g[GEN_BUS])]] += g[QG]
+    vm = bus[:, VM]
+    # V conj(Ybus V) = S_gen - S_load: the bus shunts are in Ybus
+    p_inj = pg - bus[:, PD]
+    q_inj = qg - bus[:, QD]
+    circ = net.branch_circuit
+    rows = []
+
+    def noisy(x, s):
+        return float(x + s * rng.standard_normal()) if noise else float(x)
+
+    for k in range(bus.shape[0]):
+        b = int(bus[k, BUS_I])
+        for kind, val, unit in (("p_inj", p_inj[k], "MW"), ("q_inj", q_inj[k], "MVAr")):
+            s = rel_sigma * base
+            rows.append(dict(kind=kind, bus=b, value=noisy(val, s), sigma=s, unit=unit))
+        if with_kv and bus[k, BASE_KV] > 0:
+            kv = bus[k, BASE_KV]
+            s = rel_sigma * kv
+            rows.append(dict(kind="vm", bus=b, value=noisy(vm[k] * kv, s), sigma=s, unit="kV"))
+        else:
+            rows.append(dict(kind="vm", bus=b, value=noisy(vm[k], rel_sigma), sigma=rel_sigma,
+                             unit="pu"))
+    for r in np.flatnonzero(branch[:, 10] > 0):  # BR_STATUS
+        f, t = int(branch[r, F_BUS]), int(branch[r, T_BUS])
+        for side, p, q in (("from", branch[r, PF], branch[r, QF]),
+                           ("to", branch[r, PT], branch[r, QT])):
+            s = rel_sigma * base
+            for kind, val, unit in (("p_flow", p, "MW"), ("q_flow", q, "MVAr")):
+                rows.append(dict(kind=kind, from_bus=f, to_bus=t, circuit=int(circ[r]),
+                                 side=side, value=noisy(val, s), sigma=s, unit=unit))
+    return rows
+
+
+def _per_unit_records(net, rows):
+    """The same meters in per unit with branch rows, converted here (independently)."""
+    kv = dict(zip(net.ppc["bus"][:, BUS_I].astype(int), net.ppc["bus"][:, BASE_KV]))
+    circ = net.branch_circuit
+    key = {(int(f), int(t), int(c)): r for r, (f, t, c) in
+           enumerate(zip(net.branch[:, 0], net.branch[:, 1], circ))}
+    out = []
+    for r in rows:
+        scale = {"MW": net.base_mva, "MVAr": net.base_mva, "pu": 1.0}.get(r["unit"])
+        if r["unit"] == "kV":
+            scale = kv[r["bus"]]
+        v, s = r["value"] / scale, r["sigma"] / scale
+        rec = {}
+        if "bus" in r:
+            rec["bus"] = r["bus"]
+        else:
+            rec["branch"] = key[r["from_bus"], r["to_bus"], r["circuit"]]
+            rec["side"] = r["side"]
+        if r["kind"] == "vm":
+            rec.update(kind="vm2", value=v * v, sigma=2 * v * s)
+        else:
+            rec.update(kind=r["kind"], value=v, sigma=s)
+        out.append(rec)
+    return po.MeasurementSet.from_records(out, net=net)
+
+
+@pytest.mark.parametrize("case", ["case14", "case57", "case118"])
+@pytest.mark.parametrize("fmt", ["csv", "parquet", "frame"])
+def test_physical_file_equals_the_per_unit_path(case, fmt, tmp_path):
+    net = po.load_case(case)
+    res = _pypower_truth(net)
+    rows = _physical_rows(net, res, np.random.default_rng(3))
+    frame = pd.DataFrame(rows)
+    if fmt == "csv":
+        src = tmp_path / "meters.csv"
+        frame.to_csv(src, index=False)
+    elif fmt == "parquet":
+        src = tmp_path / "meters.parquet"
+        frame.to_parquet(src)
+    else:
+        src = frame
+    ms = read_measurements(src, net)
+    ref = _per_unit_records(net, rows)
+    assert len(ms) == len(ref)
+    np.testing.assert_array_equal(ms.kind, ref.kind)
+    np.testing.assert_array_equal(ms.branch, ref.branch)
+    np.testing.assert_allclose(ms.value, ref.value, rtol=1e-14, atol=1e-15)
+    a, b = po.estimate(net, ms), po.estimate(net, ref)
+    assert a.success and b.success
+    np.testing.assert_allclose(a.V, b.V, rtol=0, atol=1e-10)
+    # and the exact file (no noise) gives pypower's own voltages
+    exact = read_measurements(pd.DataFrame(_physical_rows(net, res, None, noise=False)), net)
+    V = res["bus"][:, VM] * np.exp(1j * np.deg2rad(res["bus"][:, VA]))
+    np.testing.assert_allclose(po.estimate(net, exact).V, V, rtol=0, atol=1e-8)
+
+
+@pytest.mark.parametrize("case", ["case57", "case118"])
+def test_parallel_circuits_are_told_apart(case):
+    """Exact flows of each circuit of a parallel pair, from pypower's table: the file path
+    puts them on the right rows, so the residuals at the truth vanish."""
+    net = po.load_case(case)
+    res = _pypower_truth(net)
+    circ = net.branch_circuit
+    par = np.flatnonzero(circ > 1)
+    assert par.size
+    rows = []
+    for r in par:
+        first = np.flatnonzero((net.branch[:, 0] == net.branch[r, 0])
+                               & (net.branch[:, 1] == net.branch[r, 1]))[0]
+        for rr in (first, r):
+            rows.append(dict(kind="p_flow", from_bus=int(net.branch[rr, 0]),
+                             to_bus=int(net.branch[rr, 1]), circuit=int(circ[rr]), side="from",
+                             value=float(res["branch"][rr, PF]), sigma=1.0, unit="MW"))
+    ms = read_measurements(pd.DataFrame(rows), net)
+    V = res["bus"][:, VM] * np.exp(1j * np.deg2rad(res["bus"][:, VA]))
+    h = po.build_model(net, ms).evaluate(np.r_[V.real, V.imag, 1.0])
+    np.testing.assert_allclose(h * net.base_mva, [r["value"] for r in rows], atol=1e-6)
+    # the flows of at least one pair differ (else the check could not see a swap)
+    vals = np.array([r["value"] for r in rows]).reshape(-1, 2)
+    assert np.max(np.abs(vals[:, 0] - vals[:, 1])) > 0.1
+
+
+def test_round_trip_is_exact(tmp_path):
+    net = po.load_case("case118")
+    res = _pypower_truth(net)
+    ms = read_measurements(pd.DataFrame(_physical_rows(net, res, np.random.default_rng(1))),
+                           net)
+    for with_net in (True, False):
+        frame = ms.to_frame(net) if with_net else ms.to_frame()
+        for how in ("frame", "csv", "parquet"):
+            if how == "frame":
+                src = frame
+            elif how == "csv":
+                src = tmp_path / "back.csv"
+                frame.to_csv(src, index=False)
+            else:
+                src = tmp_path / "back.parquet"
+                frame.to_parquet(src)
+            back = read_measurements(src, net)
+            for f in ("kind", "bus", "branch", "side", "value", "sigma", "source"):
+                np.testing.assert_array_equal(getattr(back, f), getattr(ms, f), err_msg=f)
+            np.testing.assert_array_equal(np.isnan(back.t), np.isnan(ms.t))
+
+
+# ---------------------------------------------------------------------- errors
+def _one(**row):
+    base = dict(kind="p_inj", bus=1, value=1.0, sigma=0.1, unit="MW")
+    base.update(row)
+    return pd.DataFrame([base])
+
+
+@pytest.mark.parametrize("row, match", [
+    (dict(kind="p_injection"), "kind"),
+    (dict(bus=999), "bus` = 999"),
+    (dict(sigma=0.0), "sigma"),
+    (dict(sigma=-1.0), "sigma"),
+    (dict(value=np.inf), "finite"),
+    (dict(unit="kV"), "unit"),
+    (dict(unit="furlongs"), "unknown unit"),
+    (dict(kind="p_flow", bus=None, from_bus=1, to_bus=2, side="sideways"), "side"),
+    (dict(kind="p_flow", bus=None, from_bus=1, to_bus=3, side="from"), "no branch 1 -> 3"),
+    (dict(kind="p_flow", bus=None, from_bus=2, to_bus=1, side="from"), "swap"),
+    (dict(kind="p_flow", bus=None, from_bus=1, to_bus=2, circuit=2, side="from"),
+     "circuits 1..1"),
+    (dict(kind="vm", unit="kV", value=130.0, sigma=1.0), "base kV"),
+    (dict(kind="v_phasor", unit="pu deg", value=1.0, sigma=0.01), "angle"),
+    (dict(kind="v_phasor", unit="pu deg", value=1.0, sigma=0.01, angle=3.0, sigma_angle=0.0),
+     "sigma_angle"),
+    (dict(angle=1.0), "v_phasor/i_phasor rows only"),
+    (dict(kind="p_flow", from_bus=1, to_bus=2, side="from"), "not `bus`"),
+])
+def test_bad_rows_name_the_row(row, match):
+    net = po.load_case("case14")
+    with pytest.raises(MeasurementError, match=match):
+        read_measurements(_one(**{k: v for k, v in row.items() if v is not None}).pipe(
+            lambda d: d.drop(columns=[k for k, v in row.items() if v is None])), net)
+
+
+def test_bad_sources_and_columns(tmp_path):
+    net = po.load_case("case14")
+    with pytest.raises(MeasurementError, match="not a file"):
+        read_measurements(tmp_path / "missing.csv", net)
+    with pytest.raises(MeasurementError, match="CSV or Parquet"):
+        read_measurements(42, net)
+    with pytest.raises(MeasurementError, match="unknown column"):
+        read_measurements(_one(sigam=1.0), net)
+    with pytest.raises(MeasurementError, match="no column `sigma`"):
+        read_measurements(_one().drop(columns=["sigma"]), net)
+    bad = tmp_path / "bad.parquet"
+    bad.write_bytes(b"PAR1 not really")
+    with pytest.raises(MeasurementError, match="could not be read"):
+        read_measurements(bad, net)
+    csv = tmp_path / "rows.csv"
+    pd.concat([_one(), _one(bus=77)]).to_csv(csv, index=False)
+    with pytest.raises(MeasurementError, match=r"row 1 of rows.csv \(line 3\)"):
+        read_measurements(csv, net)
+
+
+# ---------------------------------------------------------------------- polar phasors
+PMU_BUSES = [1, 2, 6, 10, 12, 15, 19, 24, 27, 29]
+SIGMA_M, SIGMA_A = 0.002, 0.01  # |V| to 0.2 % and the angle to 0.01 rad (TVE-style)
+
+
+def _pmu_frame(net, V, rng):
+    pos = net.bus_index
+    recs = []
+    for b in PMU_BUSES:
+        v = V[pos[b]]
+        recs.append(dict(kind="v_phasor", bus=b, value=abs(v) + SIGMA_M * rng.standard_normal(),
+                         angle=np.angle(v) + SIGMA_A * rng.standard_normal(), sigma=SIGMA_M,
+                         sigma_angle=SIGMA_A, unit="pu rad"))
+    return pd.DataFrame(recs)
+
+
+def test_polar_phasor_covariance_is_the_linearised_one():
+    """The pair's covariance, rebuilt from the stored sigmas and rho, is J diag J^T
+    (a closed form written here), and a degree-valued angle reads as the same radians."""
+    net = po.load_case("case30")
+    m, a = 1.02, np.deg2rad(-14.0)
+    rows = pd.DataFrame([dict(kind="v_phasor", bus=5, value=m, angle=-14.0, sigma=0.003,
+                              sigma_angle=np.rad2deg(0.02), unit="pu deg")])
+    ms = read_measurements(rows, net)
+    assert list(ms.kind) == ["v_re", "v_im"] and ms.partner.tolist() == [-1, 0]
+    J = np.array([[np.cos(a), -m * np.sin(a)], [np.sin(a), m * np.cos(a)]])
+    C = J @ np.diag([0.003 ** 2, 0.02 ** 2]) @ J.T
+    s = ms.sigma
+    got = np.array([[s[0] ** 2, ms.rho[1] * s[0] * s[1]], [ms.rho[1] * s[0] * s[1], s[1] ** 2]])
+    np.testing.assert_allclose(got, C, rtol=1e-13)
+    np.testing.assert_allclose(ms.value, [m * np.cos(a), m * np.sin(a)], rtol=1e-14)
+    diag = read_measurements(rows, net, correlated=False)
+    assert diag.partner.tolist() == [-1, -1]
+    np.testing.assert_allclose(diag.sigma, ms.sigma, rtol=0)
+    # the whitened model: weighted residuals of the pair are L^{-1} r (closed form)
+    model = po.build_model(net, ms)
+    V = po.solve_power_flow(net).V
+    z = np.r_[V.real, V.imag, 1.0]
+    r = ms.value - np.array([V[net.bus_index[5]].real, V[net.bus_index[5]].imag])
+    L = np.linalg.cholesky(C)
+    np.testing.assert_allclose((model.b - model.evaluate(z)) / ms.sigma,
+                               np.linalg.solve(L, r), rtol=1e-10, atol=1e-14)
+
+
+def test_correlated_weights_beat_the_diagonal_and_reach_the_bound():
+    """case30, full SCADA (sigma 0.01) and 10 PMUs in polar form, 200 seeds: the estimate
+    with the pair covariance reaches the Cramer-Rao bound of the full covariance (within
+    5 %, Monte Carlo with the first-order error as control variate) and has a lower mean
+    squared error than the diagonal approximation on the same noise."""
+    net = po.load_case("case30")
+    V = po.solve_power_flow(net).V
+    z = np.r_[V.real, V.imag, 1.0]
+    err = {True: [], False: []}
+    linear = []
+    bound = None
+    for seed in range(200):
+        rng = np.random.default_rng(seed)
+        scada = po.synthesize(net, V, "scada", sigma=0.01, rng=rng)
+        pmu = _pmu_frame(net, V, rng)
+        for corr in (True, False):
+            ms = po.MeasurementSet.concat([scada, read_measurements(pmu, net, correlated=corr)])
+            res = po.estimate(net, ms)
+            assert res.success
+            err[corr].append(np.sum(np.abs(res.V - V) ** 2))
+            if corr:
+                if bound is None:
+                    bound = po.crlb(net, ms, V)
+                model = po.build_model(net, ms)
+                linear.append(np.sum(bound.linear_error(model.b - model.evaluate(z)) ** 2))
+    e_corr, e_diag, lin = (np.array(x) for x in (err[True], err[False], linear))
+    mse_cv = bound.trace + np.mean(e_corr - lin)  # E||delta||^2 = trace exactly
+    assert abs(mse_cv / bound.trace - 1) < 0.05, mse_cv / bound.trace
+    assert e_corr.mean() < e_diag.mean()
+    # the diagonal weights' own first-order MSE, tr(C_d J^T W_d^2 S W_d^2 J C_d), dense
+    # (case30 is small), exceeds the bound with the full covariance
+    ms_d = po.MeasurementSet.concat([po.synthesize(net, V, "scada", sigma=0.01, rng=0),
+                                     read_measurements(_pmu_frame(net, V, np.random.default_rng(0)),
+                                                       net, correlated=False)])
+    J = po.build_model(net, ms_d).jacobian(z).toarray()
+    wd = 1.0 / ms_d.sigma
+    S = np.diag(ms_d.sigma ** 2)  # the true covariance keeps the pairs' cross terms
+    pm = read_measurements(_pmu_frame(net, V, np.random.default_rng(0)), net)
+    off = len(ms_d) - len(pm)
+    for j in np.flatnonzero(pm.partner >= 0):
+        a, b = off + pm.partner[j], off + j
+        S[a, b] = S[b, a] = pm.rho[j] * pm.sigma[j] * pm.sigma[pm.partner[j]]
+    F = J.T @ (wd[:, None] ** 2 * J)
+    Cd = np.linalg.inv(F)
+    Md = Cd @ J.T @ np.diag(wd ** 2)
+    sandwich = np.trace(Md @ S @ Md.T)
+    assert sandwich > 1.01 * bound.trace, sandwich / bound.trace
+
+
+def test_magnitudes_squared_to_first_order_match_the_direct_objective():
+    """|V| meters become vm2 with sigma 2|V|sigma (first order): the estimate is the
+    minimiser of the direct |V| objective up to O(sigma^2) (scipy's least_squares on the
+    residuals (|V| - vm)/sigma beside the other meters, from the same data)."""
+    from scipy.optimize import least_squares
+
+    net = po.load_case("case14")
+    res = _pypower_truth(net)
+    sigma = 0.01
+    rows = _physical_rows(net, res, np.random.default_rng(8), rel_sigma=sigma)
+    rows.append(dict(kind="v_phasor", bus=1, value=float(res["bus"][0, VM]),
+                     angle=float(res["bus"][0, VA]), sigma=0.002, sigma_angle=0.1,
+                     unit="pu deg"))
+    ms = read_measurements(pd.DataFrame(rows), net)
+    est = po.estimate(net, ms)
+    model = po.build_model(net, ms)
+    is_vm = ms.kind == "vm2"
+    vm = np.array([r["value"] for r in rows if r["kind"] == "vm"])
+    pos = np.array([net.bus_index[r["bus"]] for r in rows if r["kind"] == "vm"])
+    N = net.n_bus
+    w = 1.0 / ms.sigma
+
+    def residual(x):
+        r = w * (model.b - model.evaluate(np.append(x, 1.0)))
+        r[is_vm] = (vm - np.hypot(x[pos], x[N + pos])) / sigma
+        return r
+
+    direct = least_squares(residual, np.r_[est.V.real, est.V.imag], xtol=1e-15, ftol=1e-15,
+                           gtol=1e-15).x
+    diff = np.max(np.abs(direct[:N] + 1j * direct[N:] - est.V))
+    assert diff < 5 * sigma ** 2, diff
+    assert diff > 0  # the two objectives do differ (at second order)

@@ -1,0 +1,169 @@
+"""The engineering tables of an estimate (EstimationResult.buses / .branches /
+.measurements, to_parquet, to_csv) and the network picture (plot_network).
+
+References: a dense inverse of the gain at the estimate (with the slack's angle direction
+projected out when no PMU fixes it, written here with scipy's null_space), a Monte Carlo
+spread of the estimates, pypower's own makeYbus on the case (Yf, Yt) for flows and
+injections, and pypower's result tables at the power-flow state.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+import scipy.linalg as sla
+from pypower.api import ext2int, makeYbus
+
+import pmuse_opt as po
+
+
+def _dense_std(net, ms, V, constrained):
+    """sqrt of g^T C_kk g per bus, C the dense inverse gain at V (reduced if constrained)."""
+    N = net.n_bus
+    model = po.build_model(net, ms)
+    J = model.jacobian(np.r_[V.real, V.imag, 1.0]).toarray()
+    F = J.T @ (J / ms.sigma[:, None] ** 2)
+    if constrained:
+        s = net.slack_index
+        t = np.zeros(2 * N)
+        t[s], t[N + s] = -V[s].imag, V[s].real
+        U = sla.null_space(t[None, :])
+        C = U @ np.linalg.inv(U.T @ F @ U) @ U.T
+    else:
+        C = np.linalg.inv(F)
+    k = np.arange(N)
+    a = np.stack([V.real, V.imag], 1) / np.abs(V)[:, None]
+    b = np.stack([-V.imag, V.real], 1) / (np.abs(V) ** 2)[:, None]
+    cxx, cyy, cxy = C[k, k], C[N + k, N + k], C[k, N + k]
+    vm = a[:, 0] ** 2 * cxx + a[:, 1] ** 2 * cyy + 2 * a[:, 0] * a[:, 1] * cxy
+    va = b[:, 0] ** 2 * cxx + b[:, 1] ** 2 * cyy + 2 * b[:, 0] * b[:, 1] * cxy
+    return np.sqrt(np.maximum(vm, 0)), np.sqrt(np.maximum(va, 0))
+
+
+@pytest.mark.parametrize("case, pmu", [("case14", [2, 9]), ("case30", None),
+                                       ("case30", [1, 10, 12, 27])])
+def test_bus_std_equals_the_dense_inverse_gain(case, pmu):
+    net = po.load_case(case)
+    pf = po.solve_power_flow(net)
+    ms = po.synthesize(net, pf.V, "scada", pmu=pmu, sigma=0.01, rng=4)
+    res = po.estimate(net, ms)
+    vm, va = _dense_std(net, ms, res.V, constrained=pmu is None)
+    table = res.buses
+    np.testing.assert_allclose(table["vm_std"], vm, rtol=1e-10, atol=1e-14)
+    np.testing.assert_allclose(table["va_std_deg"], np.rad2deg(va), rtol=1e-10, atol=1e-12)
+    np.testing.assert_array_equal(table["bus"], net.bus_ids)
+    np.testing.assert_allclose(table["vm"], np.abs(res.V), rtol=0)
+    if pmu is None:  # the reference: the slack's angle is fixed
+        assert table["va_std_deg"][net.slack_index] == 0.0
+
+
+def test_bus_std_matches_the_monte_carlo_spread():
+    """case30, SCADA + PMUs at 1, 10, 12, 27, sigma 0.01, 500 seeds: the sample standard
+    deviation of |V| and of the angle at every bus is within 10 % of the table's."""
+    net = po.load_case("case30")
+    pf = po.solve_power_flow(net)
+    vm, va, std_vm, std_va = [], [], None, None
+    for seed in range(500):
+        ms = po.synthesize(net, pf.V, "scada", pmu=[1, 10, 12, 27], sigma=0.01, rng=seed)
+        res = po.estimate(net, ms)
+        assert res.success
+        vm.append(np.abs(res.V))
+        va.append(np.angle(res.V * np.conj(pf.V)))
+        if seed == 0:
+            std_vm = res.buses["vm_std"].to_numpy()
+            std_va = np.deg2rad(res.buses["va_std_deg"].to_numpy())
+    np.testing.assert_allclose(np.std(vm, axis=0, ddof=1) / std_vm, 1.0, atol=0.10)
+    np.testing.assert_allclose(np.std(va, axis=0, ddof=1) / std_va, 1.0, atol=0.10)
+
+
+@pytest.mark.parametrize("case", ["case30", "case118"])
+def test_branch_flows_and_injections_equal_pypower_admittances(case):
+    net = po.load_case(case)
+    pf = po.solve_power_flow(net)
+    ms = po.synthesize(net, pf.V, "scada", pmu=[int(net.bus_ids[2])], sigma=0.01, rng=1)
+    res = po.estimate(net, ms)
+    ppc = ext2int(dict(net.ppc))
+    Ybus, Yf, Yt = makeYbus(ppc["baseMVA"], ppc["bus"], ppc["branch"])
+    # pypower's internal order is bus-table order here (consecutive after ext2int)
+    V = res.V
+    f, t = ppc["branch"][:, 0].astype(int), ppc["branch"][:, 1].astype(int)
+    base = ppc["baseMVA"]
+    Sf = V[f] * np.conj(Yf @ V) * base
+    St = V[t] * np.conj(Yt @ V) * base
+    S = V * np.conj(Ybus @ V) * base
+    br, bus = res.branches, res.buses
+    scale = np.abs(S).max()
+    on = br["in_service"].to_numpy()
+    for col, ref in (("p_from_mw", Sf.real), ("q_from_mvar", Sf.imag), ("p_to_mw", St.real),
+                     ("q_to_mvar", St.imag)):
+        np.testing.assert_allclose(br[col].to_numpy()[on], ref[on], rtol=0, atol=1e-12 * scale)
+    np.testing.assert_allclose(br["loss_mw"], br["p_from_mw"] + br["p_to_mw"], rtol=0,
+                               atol=1e-12 * scale)
+    np.testing.assert_allclose(bus["p_inj_mw"], S.real, rtol=0, atol=1e-12 * scale)
+    np.testing.assert_allclose(bus["q_inj_mvar"], S.imag, rtol=0, atol=1e-12 * scale)
+    np.testing.assert_array_equal(br["from_bus"], net.branch[:, 0].astype(int))
+    # currents in kA from |S| / (sqrt(3) kV) at the from end
+    kv = net.ppc["bus"][f, 9]
+    np.testing.assert_allclose(br["i_from_ka"].to_numpy()[on],
+                               (np.abs(Sf) / (np.sqrt(3) * kv * np.abs(V[f])))[on],
+                               rtol=1e-10)
+
+
+def test_measurement_table_and_files(tmp_path):
+    net = po.load_case("case30")
+    pf = po.solve_power_flow(net)
+    ms = po.synthesize(net, pf.V, "scada", pmu=[1, 10, 12, 27], sigma=0.01, rng=2)
+    v = ms.value.copy()
+    bad = int(np.flatnonzero(ms.kind == "p_flow")[5])
+    v[bad] += 20 * ms.sigma[bad]
+    res = po.estimate(net, ms.replace(value=v))
+    table = res.measurements
+    h = po.build_model(net, ms).evaluate(np.r_[res.V.real, res.V.imag, 1.0])
+    np.testing.assert_allclose(table["estimated"], h, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(table["residual"], v - h, rtol=0, atol=1e-12)
+    rn = table["normalized_residual"].to_numpy()
+    assert np.nanargmax(rn) == bad
+    nr = po.baddata.normalised_residuals(net, ms.replace(value=v), res)
+    np.testing.assert_array_equal(np.isnan(rn), np.isnan(nr.normalised))
+    for writer, reader, ext in ((res.to_parquet, pd.read_parquet, "parquet"),
+                                (res.to_csv, pd.read_csv, "csv")):
+        paths = writer(tmp_path / ext)
+        assert [p.rsplit("/", 1)[1] for p in paths] == [f"buses.{ext}", f"branches.{ext}",
+                                                          f"measurements.{ext}"]
+        back = reader(paths[0])
+        np.testing.assert_allclose(back["vm"], res.buses["vm"], rtol=1e-15)
+        assert len(reader(paths[1])) == net.n_branch and len(reader(paths[2])) == len(ms)
+
+
+def test_plot_network_case118(tmp_path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    net = po.load_case("case118")
+    pf = po.solve_power_flow(net)
+    ms = po.synthesize(net, pf.V, "scada", pmu=[1, 12, 49, 80], sigma=0.01, rng=3)
+    v = ms.value.copy()
+    bad = int(np.flatnonzero(ms.kind == "p_inj")[20])
+    v[bad] += 30 * ms.sigma[bad]
+    res = po.estimate(net, ms.replace(value=v))
+    for quantity in ("vm", "va", "residual", "observability"):
+        fig = po.plot_network(net, res, quantity=quantity)
+        ax = fig.axes[0]
+        assert len(fig.axes) == 2  # the map and its colour bar
+        legend = [t.get_text() for t in ax.get_legend().get_texts()]
+        assert any(t.startswith("PMU") for t in legend)
+        assert any(t.startswith("flagged meter") for t in legend), legend
+        fig.canvas.draw()
+        r = fig.canvas.get_renderer()
+        boxes = [t.get_window_extent(r) for t in ax.texts]
+        assert boxes and all(not a.overlaps(b) for i, a in enumerate(boxes)
+                             for b in boxes[i + 1:])
+        labelled = {int(t.get_text()) for t in ax.texts}
+        assert int(ms.bus[bad]) in labelled  # the flagged meter's bus is named
+        fig.savefig(tmp_path / f"{quantity}.png", dpi=60)
+        matplotlib.pyplot.close(fig)
+    with pytest.raises(po.PmuseError, match="quantity"):
+        po.plot_network(net, res, quantity="colour")
+    with pytest.raises(po.PmuseError, match="needs a `result`"):
+        po.plot_network(net, quantity="vm")
