@@ -56,6 +56,7 @@ from .build import build_model
 from .errors import BadDataError, NotObservableError, PmuseError
 from .estimate import EstimationResult, estimate
 from .measurements import MeasurementSet
+from .network import Network
 from .residuals import CRITICAL_TOL, PAIR_TOL, NormalisedResiduals, normalised_residuals
 
 __all__ = ["BadDataRound", "BadDataReport", "NormalisedResiduals", "identify_bad_data",
@@ -173,18 +174,20 @@ def _check_options(net, measurements, alpha, threshold, max_removed, critical_to
     if not isinstance(measurements, MeasurementSet):
         raise BadDataError(f"`measurements` must be a MeasurementSet; got "
                            f"{type(measurements).__name__}")
-    if not hasattr(net, "n_bus") or not hasattr(net, "slack_index"):
+    if not isinstance(net, Network):
         raise BadDataError(f"`net` must be a Network (pmuse_opt.load_case); got "
                            f"{type(net).__name__}")
     for name, v, lo, hi in (("alpha", alpha, 0.0, 1.0), ("critical_tol", critical_tol, 0.0, 1.0)):
-        if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) \
-                or not (lo < float(v) < hi):
-            raise BadDataError(f"`{name}` must be a number in ({lo:g}, {hi:g}); got {v!r}")
-    if isinstance(threshold, bool) or not isinstance(threshold, (int, float, np.integer,
+        # (lo < v < hi) compares a Python int exactly: no float() that 10**400 overflows
+        if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer,
                                                                  np.floating)) \
-            or not (np.isfinite(threshold) and threshold > 0):
-        raise BadDataError(f"`threshold` must be a positive number; got {threshold!r}")
-    if max_removed is not None and (isinstance(max_removed, bool)
+                or not (lo < v < hi):
+            raise BadDataError(f"`{name}` must be a number in ({lo:g}, {hi:g}); got {v!r}")
+    if isinstance(threshold, (bool, np.bool_)) or not isinstance(
+            threshold, (int, float, np.integer, np.floating)) \
+            or not (0 < threshold < float(np.finfo(float).max)):
+        raise BadDataError(f"`threshold` must be a positive finite number; got {threshold!r}")
+    if max_removed is not None and (isinstance(max_removed, (bool, np.bool_))
                                     or not isinstance(max_removed, (int, np.integer))
                                     or max_removed < 0):
         raise BadDataError(f"`max_removed` must be None or a non-negative integer; got "

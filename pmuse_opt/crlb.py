@@ -129,8 +129,15 @@ class CRLB:
         Monte Carlo mean squared error (its mean is ``trace`` exactly).  Precise rows enter
         through the augmented matrix (``[delta; nu] = K^{-1} [U^T J_n^T W_n^2 e_n; e_e]``).
         """
-        e = np.asarray(noise, dtype=float)
         JU, w, precise, col, u = self._first_order
+        try:
+            e = np.asarray(noise)
+        except Exception:  # noqa: BLE001 - ragged input
+            raise SolverError(f"`noise` must be {w.size} finite measurement errors") from None
+        if e.dtype.kind not in "iuf":
+            raise SolverError(f"`noise` must be {w.size} real measurement errors; got dtype "
+                              f"{e.dtype}")
+        e = e.astype(float)
         if e.shape != (w.size,) or not np.all(np.isfinite(e)):
             raise SolverError(f"`noise` must be {w.size} finite measurement errors; got shape "
                               f"{e.shape}")
@@ -215,7 +222,7 @@ def crlb(net, measurements: MeasurementSet, V, *, reference="auto") -> CRLB:
     if not isinstance(measurements, MeasurementSet):
         raise SolverError(f"`measurements` must be a MeasurementSet; got "
                           f"{type(measurements).__name__}")
-    if reference not in ("auto", "slack", None):
+    if not (reference is None or (isinstance(reference, str) and reference in ("auto", "slack"))):
         raise SolverError(f"`reference` must be 'auto', 'slack' or None; got {reference!r}")
     if reference == "slack" and measurements.has_phasor:
         raise SolverError("`reference='slack'` conflicts with the PMU phasors among the "

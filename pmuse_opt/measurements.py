@@ -23,6 +23,7 @@ Injections include the bus shunts (they are in ``Ybus``), as the power flow does
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass
 from typing import Any, Iterable, Mapping, Sequence
 
@@ -143,7 +144,15 @@ class MeasurementSet:
         """
         if hasattr(records, "to_dict") and hasattr(records, "columns"):
             records = records.to_dict(orient="records")
-        rows = list(records)
+        if isinstance(records, (Mapping, str, bytes)):
+            raise MeasurementError(f"`records` must be an iterable of mappings (or a pandas "
+                                   f"DataFrame); got a single {type(records).__name__} (wrap "
+                                   "it in a list)")
+        try:
+            rows = list(records)
+        except TypeError:
+            raise MeasurementError(f"`records` must be an iterable of mappings (or a pandas "
+                                   f"DataFrame); got {type(records).__name__}") from None
         if not rows:
             raise MeasurementError("`records` is empty: a measurement set needs at least one row")
         n = len(rows)
@@ -181,10 +190,10 @@ class MeasurementSet:
                                        f"got {sg}")
             sigma[i] = sg
             tt = rec.get("t")
-            if tt is not None and not (isinstance(tt, float) and math.isnan(tt)):
+            if tt is not None and not (isinstance(tt, (float, np.floating)) and math.isnan(tt)):
                 t[i] = _as_float(tt, i, "t", k)
             src = rec.get("source")
-            if src is None or (isinstance(src, float) and math.isnan(src)):
+            if src is None or (isinstance(src, (float, np.floating)) and math.isnan(src)):
                 src = "pmu" if k in PHASOR_KINDS else "scada"
             if src not in SOURCES:
                 raise MeasurementError(f"record {i} ({k}): field `source` must be one of "
@@ -194,9 +203,16 @@ class MeasurementSet:
                 raise MeasurementError(f"record {i} ({k}): field `value` is a squared magnitude "
                                        f"and must be >= 0; got {value[i]}")
             p = rec.get("partner")
-            if p is not None and not (isinstance(p, float) and math.isnan(p)):
+            if p is not None and not (isinstance(p, (float, np.floating)) and math.isnan(p)):
                 partner[i] = _as_int(p, i, "partner", k)
                 rho[i] = _as_float(rec.get("rho"), i, "rho", k)
+            else:
+                r = rec.get("rho")
+                if r is not None and not (isinstance(r, (float, np.floating)) and math.isnan(r)) \
+                        and not (_is_real_number(r) and r == 0):
+                    raise MeasurementError(f"record {i} ({k}): field `rho` = {r!r} is given "
+                                           "without a `partner`; a correlation needs the row "
+                                           "it correlates with")
         ms = cls(kind=kind.astype(str), bus=bus, branch=branch, side=side.astype(str),
                  value=value, sigma=sigma, t=t, source=source.astype(str), partner=partner,
                  rho=rho)
@@ -207,7 +223,14 @@ class MeasurementSet:
     @classmethod
     def concat(cls, sets: Sequence["MeasurementSet"]) -> "MeasurementSet":
         """Concatenate measurement sets in order."""
-        sets = list(sets)
+        if isinstance(sets, MeasurementSet):
+            raise MeasurementError("`sets` must be a sequence of MeasurementSets; got a single "
+                                   "MeasurementSet (wrap it in a list)")
+        try:
+            sets = list(sets)
+        except TypeError:
+            raise MeasurementError(f"`sets` must be a sequence of MeasurementSets; got "
+                                   f"{type(sets).__name__}") from None
         if not sets:
             raise MeasurementError("`sets` is empty")
         for k, s in enumerate(sets):
@@ -225,6 +248,8 @@ class MeasurementSet:
         """Rows selected by a boolean mask or an integer index, in that order."""
         try:
             idx = np.asarray(index)
+            if idx.ndim != 1:
+                raise IndexError(f"got shape {idx.shape}, not a 1-D index")
             if idx.dtype == bool:
                 if idx.shape != (len(self),):
                     raise IndexError(f"boolean mask of shape {idx.shape}")
@@ -280,6 +305,10 @@ class MeasurementSet:
     # ------------------------------------------------------------------ queries
     def describe(self, i: int) -> str:
         """Short label of measurement ``i``, e.g. ``"p_inj at bus 5"``."""
+        if isinstance(i, (bool, np.bool_)) or not isinstance(i, (int, np.integer)) \
+                or not -len(self) <= i < len(self):
+            raise MeasurementError(f"`i` must be a measurement index in 0..{len(self) - 1}; "
+                                   f"got {i!r}")
         k = self.kind[i]
         if k in BUS_KINDS:
             return f"{k} at bus {self.bus[i]}"
@@ -368,6 +397,9 @@ class MeasurementSet:
 
     def check_against(self, net) -> None:
         """Raise :class:`MeasurementError` for an unknown bus or an unknown/out-of-service branch."""
+        if not isinstance(net, Network):
+            raise MeasurementError(f"`net` must be a Network (see load_case); got "
+                                   f"{type(net).__name__}")
         is_bus = np.isin(self.kind, BUS_KINDS)
         ids = net.bus_index
         for i in np.flatnonzero(is_bus):
@@ -427,10 +459,20 @@ def _is_real_number(v) -> bool:
             and not isinstance(v, (bool, np.bool_)))
 
 
+def _float(v) -> float:
+    """``float(v)`` of a real number; an integer too large for float64 (``10**400``) is
+    ``+-inf`` instead of an ``OverflowError``, so the finiteness checks refuse it."""
+    try:
+        return float(v)
+    except OverflowError:
+        return math.inf if v > 0 else -math.inf
+
+
 def _as_int(v, i, fieldname, kind) -> int:
     if v is None:
         raise MeasurementError(f"record {i} ({kind}): field `{fieldname}` is missing")
-    if not _is_real_number(v) or not math.isfinite(float(v)) or float(v) != int(v):
+    if not _is_real_number(v) or (isinstance(v, (float, np.floating))
+                                  and (not math.isfinite(v) or v != int(v))):
         raise MeasurementError(f"record {i} ({kind}): field `{fieldname}` must be an integer; "
                                f"got {v!r}")
     if abs(int(v)) >= _INT_LIMIT:
@@ -445,10 +487,10 @@ def _as_float(v, i, fieldname, kind) -> float:
     if not _is_real_number(v):
         raise MeasurementError(f"record {i} ({kind}): field `{fieldname}` must be a real number; "
                                f"got {v!r} ({type(v).__name__})")
-    f = float(v)
+    f = _float(v)
     if not math.isfinite(f):
         raise MeasurementError(f"record {i} ({kind}): field `{fieldname}` must be finite; "
-                               f"got {f}")
+                               f"got {v if isinstance(v, (float, np.floating)) else f}")
     return f
 
 
@@ -543,6 +585,10 @@ def _validated_pairs(partner, rho, m: int) -> dict:
             if p.dtype.kind != "f" or not np.all(np.isfinite(p)) or np.any(p != np.round(p)):
                 raise MeasurementError(f"column `partner` must hold integers; got dtype "
                                        f"{p.dtype}")
+            if p.size and np.abs(p).max() >= _INT_LIMIT:
+                raise MeasurementError("column `partner` holds a row out of range (|id| < 2**53)")
+        elif p.dtype.kind == "u" and p.size and p.max() >= _INT_LIMIT:
+            raise MeasurementError("column `partner` holds a row out of range (|id| < 2**53)")
         if r.dtype.kind not in "iuf":
             raise MeasurementError(f"column `rho` must hold real numbers; got dtype {r.dtype}")
         p, r = p.astype(np.int64), r.astype(float)
@@ -586,10 +632,22 @@ class Plan:
     pmu : tuple of int
         External ids of PMU buses; each PMU measures its bus voltage phasor and the
         current phasors of all incident in-service branches (at its own end).
+
+    Both fields are validated on construction (``scada`` a bool, ``pmu`` integer bus
+    ids, not bools, strings or non-integral floats); :class:`MeasurementError` otherwise.
     """
 
     scada: bool = True
     pmu: tuple = ()
+
+    def __post_init__(self):
+        if not isinstance(self.scada, (bool, np.bool_)):
+            raise MeasurementError(f"`Plan.scada` must be True or False; got {self.scada!r}")
+        if isinstance(self.pmu, (str, bytes)) or not isinstance(self.pmu, Iterable):
+            raise MeasurementError(f"`Plan.pmu` must be a sequence of integer bus ids; got "
+                                   f"{self.pmu!r}")
+        object.__setattr__(self, "scada", bool(self.scada))
+        object.__setattr__(self, "pmu", _bus_ids(self.pmu, "Plan.pmu"))
 
     @classmethod
     def parse(cls, plan) -> "Plan":
@@ -597,21 +655,30 @@ class Plan:
         if isinstance(plan, Plan):
             return plan
         if isinstance(plan, str):
-            scada, pmu = False, ()
+            scada, pmu, seen = False, (), set()
             for part in plan.split("+"):
                 part = part.strip()
+                head = "pmu" if part.startswith("pmu:") else part
+                if head in seen:
+                    raise MeasurementError(f"`plan` {plan!r}: the part {head!r} is given twice; "
+                                           "give it once (list every PMU bus in one 'pmu:...')")
+                seen.add(head)
                 if part == "scada":
                     scada = True
                 elif part.startswith("pmu:"):
-                    try:
-                        pmu = tuple(int(b) for b in part[4:].split(",") if b.strip())
-                    except ValueError:
+                    items = [b.strip() for b in part[4:].split(",") if b.strip()]
+                    # ASCII digits only: int() would also take "1_0" (10) or non-ASCII digits
+                    if not all(re.fullmatch(r"[0-9]+", b) for b in items):
                         raise MeasurementError(f"`plan` {plan!r}: the PMU list {part[4:]!r} "
-                                               "must be comma-separated integer bus ids") from None
+                                               "must be comma-separated integer bus ids")
+                    pmu = tuple(int(b) for b in items)
                 else:
                     raise MeasurementError(f"`plan` {plan!r}: unknown part {part!r}; expected "
                                            "'scada' and/or 'pmu:B1,B2,...'")
             return cls(scada=scada, pmu=pmu)
+        if isinstance(plan, (bytes, bytearray)):
+            raise MeasurementError(f"`plan` must be a Plan, a string or bus ids; got bytes "
+                                   f"{plan!r} (decode it)")
         if isinstance(plan, Iterable):
             return cls(scada=False, pmu=_bus_ids(plan, "plan"))
         raise MeasurementError(f"`plan` must be a Plan, a string or bus ids; got {plan!r}")
@@ -625,7 +692,7 @@ def _bus_ids(buses, name: str) -> tuple:
         raise MeasurementError(f"`{name}` must be a sequence of bus ids; got {buses!r}") from None
     out = []
     for b in items:
-        if (not _is_real_number(b) or not math.isfinite(float(b)) or float(b) != int(b)
+        if (not _is_real_number(b) or not math.isfinite(_float(b)) or _float(b) != int(b)
                 or abs(int(b)) >= _INT_LIMIT):
             raise MeasurementError(f"`{name}` must hold integer bus ids; got {b!r}")
         out.append(int(b))
@@ -646,7 +713,7 @@ def _check_sigma_spec(sigma, name: str) -> None:
 
 
 def _sigma_value(s, name: str) -> float:
-    if not _is_real_number(s) or not math.isfinite(float(s)) or float(s) < 0:
+    if not _is_real_number(s) or not math.isfinite(_float(s)) or float(s) < 0:
         raise MeasurementError(f"`{name}` must be a finite number >= 0; got {s!r}")
     return float(s)
 
@@ -678,7 +745,8 @@ def synthesize(net, V, plan="scada", *, sigma=0.0, rng=None, record_sigma=None,
     t : float, optional
         Time stamp of every measurement.
     pmu : sequence of int, optional
-        Extra PMU buses added to ``plan``.
+        Extra PMU buses added to ``plan``.  A bus listed twice (in ``plan`` and/or
+        ``pmu``) is refused: it would count its phasors twice.
     zero_injection : bool
         Add the classic precise pseudo-measurements ``p_inj = q_inj = 0`` (source
         ``"pseudo"``, sigma ``zero_injection_sigma``, no noise) at every bus without load,
@@ -699,7 +767,15 @@ def synthesize(net, V, plan="scada", *, sigma=0.0, rng=None, record_sigma=None,
         raise MeasurementError(f"`net` must be a Network (see load_case); got {type(net).__name__}")
     plan = Plan.parse(plan)
     if pmu is not None:
+        if isinstance(pmu, (str, bytes)):
+            raise MeasurementError(f"`pmu` must be a sequence of integer bus ids; got {pmu!r}")
         plan = Plan(scada=plan.scada, pmu=tuple(plan.pmu) + _bus_ids(pmu, "pmu"))
+    seen: set = set()
+    for b in plan.pmu:  # a repeated PMU would double the weight of its phasors silently
+        if b in seen:
+            raise MeasurementError(f"PMU bus {b} is listed twice (in `plan` and/or `pmu`); "
+                                   "list every PMU bus once")
+        seen.add(b)
     try:
         V = np.asarray(V)
     except Exception:  # noqa: BLE001 - ragged input
@@ -712,18 +788,23 @@ def synthesize(net, V, plan="scada", *, sigma=0.0, rng=None, record_sigma=None,
     _check_sigma_spec(sigma, "sigma")
     if record_sigma is not None:
         _check_sigma_spec(record_sigma, "record_sigma")
-    if t is not None and (not _is_real_number(t) or not math.isfinite(float(t))):
+    if t is not None and (not _is_real_number(t) or not math.isfinite(_float(t))):
         raise MeasurementError(f"`t` must be a finite number of seconds; got {t!r}")
     if not isinstance(zero_injection, (bool, np.bool_)):
         raise MeasurementError(f"`zero_injection` must be True or False; got {zero_injection!r}")
-    if not (_is_real_number(zero_injection_sigma) and 0 < zero_injection_sigma < math.inf):
-        raise MeasurementError(f"`zero_injection_sigma` must be positive; got "
-                               f"{zero_injection_sigma!r}")
+    if not (_is_real_number(zero_injection_sigma)
+            and SIGMA_MIN <= _float(zero_injection_sigma) <= SIGMA_MAX):
+        raise MeasurementError(f"`zero_injection_sigma` must be a positive number in "
+                               f"[{SIGMA_MIN:.4g}, {SIGMA_MAX:.4g}] (1/sigma^2 a normal float64); "
+                               f"got {zero_injection_sigma!r}")
     if not (rng is None or isinstance(rng, np.random.Generator)
-            or (_is_real_number(rng) and float(rng) == int(rng) and int(rng) >= 0)):
+            or (_is_real_number(rng) and math.isfinite(_float(rng)) and _float(rng) == int(rng)
+                and int(rng) >= 0)):
         raise MeasurementError(f"`rng` must be None, a non-negative integer seed or a "
                                f"numpy Generator; got {rng!r}")
-    rng = np.random.default_rng(rng)
+    # an integral float seed (3.0) is the integer 3: numpy's SeedSequence takes only ints
+    rng = np.random.default_rng(rng if rng is None or isinstance(rng, np.random.Generator)
+                                else int(rng))
     recs_kind, recs_bus, recs_branch, recs_side, recs_src = [], [], [], [], []
 
     def add(kind, buses=None, branches=None, sides=None, source="scada"):
@@ -777,7 +858,12 @@ def synthesize(net, V, plan="scada", *, sigma=0.0, rng=None, record_sigma=None,
     branch = np.concatenate(recs_branch).astype(np.int64)
     side = np.concatenate(recs_side).astype(str)
     source = np.concatenate(recs_src).astype(str)
-    exact = measurement_values(net, V, kind, bus, branch, side)
+    with np.errstate(over="ignore", invalid="ignore"):
+        exact = measurement_values(net, V, kind, bus, branch, side)
+    if not np.all(np.isfinite(exact)):
+        i = int(np.flatnonzero(~np.isfinite(exact))[0])
+        raise MeasurementError(f"`V` is too large: measurement {i} ({kind[i]}) of it overflows "
+                               f"float64 (max |V| = {float(np.max(np.abs(V))):.3g} p.u.)")
     noise_sd = np.array([_sigma_for(sigma, k) for k in KINDS])
     sd_of = dict(zip(KINDS, noise_sd))
     sd = np.array([sd_of[k] for k in kind])

@@ -255,11 +255,50 @@ class Network:
         )
 
 
+def _is_number(v) -> bool:
+    """A real number (int, float or numpy scalar), not a bool, string or complex."""
+    return (isinstance(v, (int, float, np.integer, np.floating))
+            and not isinstance(v, (bool, np.bool_)))
+
+
+def _first_non_number(value):
+    """``(row, column, entry)`` of the first entry of a table that is not a real number."""
+    for i, row in enumerate(value if isinstance(value, (list, tuple, np.ndarray)) else []):
+        for j, v in enumerate(row if isinstance(row, (list, tuple, np.ndarray)) else [row]):
+            if not _is_number(v):
+                return i, j, v
+    return None
+
+
 def _table(value, table: str, name: str) -> np.ndarray:
-    """A case table as a 2-D float array, or a CaseError naming the table and entry."""
+    """A case table as a 2-D float array, or a CaseError naming the table and entry.
+
+    Entries must be real numbers: a string (even ``"1.5"``), a bool or a complex number
+    is refused (numpy would parse the string, and drop the imaginary part of the complex
+    number with a mere warning)."""
+    try:
+        raw = np.asarray(value)
+        kind = raw.dtype.kind
+    except (TypeError, ValueError):
+        kind = "O"
+    if kind == "c":
+        bad = np.flatnonzero(np.asarray(raw).ravel().imag != 0) if raw.size else []
+        k = int(bad[0]) if len(bad) else 0
+        if raw.ndim == 2 and raw.size:
+            i, j = divmod(k, raw.shape[1])
+            raise CaseError(f"case {name!r}: table `{table}` row {i} column {j} is complex "
+                            f"({raw[i, j]!r}); case tables hold real numbers")
+        raise CaseError(f"case {name!r}: table `{table}` holds complex numbers; case tables "
+                        "hold real numbers")
+    if kind not in "iuf":
+        hit = _first_non_number(value)
+        if hit is not None:
+            i, j, v = hit
+            raise CaseError(f"case {name!r}: table `{table}` row {i} column {j} is not "
+                            f"a number: {v!r}")
     try:
         arr = np.array(value, dtype=float)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         # find the first non-numeric entry to name it
         for i, row in enumerate(value if isinstance(value, (list, tuple, np.ndarray)) else []):
             for j, v in enumerate(row if isinstance(row, (list, tuple, np.ndarray)) else [row]):
@@ -274,6 +313,10 @@ def _table(value, table: str, name: str) -> np.ndarray:
                         f"{_MIN_COLUMNS[table]} columns and one row; got shape {arr.shape}")
     return arr
 
+
+#: Largest accepted tap ratio: ``TAP^2`` (the admittance matrix divides by it) must stay a
+#: normal float64, so ``TAP <= 2^511`` (about 6.7e153).
+_TAP_MAX = 2.0 ** 511
 
 #: Largest state error (p.u.) that exact data must reproduce: the accuracy the package
 #: promises for an estimate from exact measurements (the property tests check it).
@@ -332,6 +375,10 @@ def _validate_tables(name: str, ppc: dict, *, min_bus_id: int = 1) -> None:
     base = ppc["baseMVA"]
     if not (np.isfinite(base) and base > 0):
         raise CaseError(f"case {name!r}: `baseMVA` must be positive and finite; got {base}")
+    if base < np.finfo(float).tiny:
+        raise CaseError(f"case {name!r}: `baseMVA` = {base:g} is below the smallest normal "
+                        f"float64 ({np.finfo(float).tiny:.4g}); the per-unit values P/baseMVA "
+                        "would overflow")
     for table, cols in _USED_COLUMNS.items():
         arr = ppc[table]
         for j, col in cols.items():
@@ -376,6 +423,21 @@ def _validate_tables(name: str, ppc: dict, *, min_bus_id: int = 1) -> None:
     if bad.size:
         raise CaseError(f"{_where(name, 'branch', int(bad[0]), 'TAP')} must be a positive "
                         f"ratio (or 0 for a line, meaning 1); got {branch[bad[0], _TAP]}")
+    bad = np.flatnonzero(branch[:, _TAP] > _TAP_MAX)
+    if bad.size:
+        raise CaseError(f"{_where(name, 'branch', int(bad[0]), 'TAP')} = "
+                        f"{branch[bad[0], _TAP]:g} exceeds {_TAP_MAX:.4g}: the admittance "
+                        "matrix divides by TAP^2, which overflows float64")
+    # the power columns are divided by baseMVA (per unit): the quotients must be finite
+    with np.errstate(over="ignore"):
+        for table, cols in (("bus", {2: "PD", 3: "QD", 4: "GS", 5: "BS"}),
+                            ("gen", {1: "PG", 2: "QG"})):
+            for j, col in cols.items():
+                bad = np.flatnonzero(~np.isfinite(ppc[table][:, j] / base))
+                if bad.size:
+                    raise CaseError(f"{_where(name, table, int(bad[0]), col)} = "
+                                    f"{ppc[table][bad[0], j]:g} overflows float64 in per unit "
+                                    f"(divided by baseMVA = {base:g})")
     pos = {int(b): k for k, b in enumerate(ids)}
     isolated = bus[:, _BUS_TYPE] == _ISOLATED
     for table, cols, status in (("gen", ((_GEN_BUS, "GEN_BUS"),), _GEN_STATUS),
@@ -431,7 +493,12 @@ def _ppc_from_source(name_or_path) -> tuple[str, dict]:
         base = name_or_path["baseMVA"]
         if isinstance(base, bool) or not isinstance(base, (int, float, np.integer, np.floating)):
             raise CaseError(f"case {name!r}: `baseMVA` must be a number; got {base!r}")
-        ppc = {"baseMVA": float(base)}
+        try:
+            base = float(base)
+        except OverflowError:
+            raise CaseError(f"case {name!r}: `baseMVA` must be positive and finite; got "
+                            f"{base!r} (beyond float64)") from None
+        ppc = {"baseMVA": base}
         for table in ("bus", "gen", "branch"):
             ppc[table] = _table(name_or_path[table], table, name)
         return name, ppc
@@ -488,8 +555,11 @@ def load_case(name_or_path) -> Network:
     ------
     CaseError
         For an unknown name, an unparsable file, or invalid tables, naming the table,
-        row, column and value: ``baseMVA <= 0``; a non-numeric or non-finite entry in a
-        column that is read; bus numbers that are not positive integers or repeat; a bus
+        row, column and value: ``baseMVA <= 0`` or below the smallest normal float64; an
+        entry that is not a real number (a string such as ``"1.5"``, a bool, a complex
+        number); a non-finite entry in a column that is read; a power (PD, QD, GS, BS,
+        PG, QG) whose per-unit value overflows; a tap above ``2^511`` (its square
+        overflows); bus numbers that are not positive integers or repeat; a bus
         type outside 1-4; ``VM <= 0``; a branch or generator status other than 0 or 1;
         a negative tap; a generator or branch at a bus that is not in the bus table, or
         in service at an isolated bus; an in-service branch from a bus to itself, with
@@ -659,8 +729,18 @@ def solve_power_flow(net: Network, *, loads: np.ndarray | None = None,
 
 def _finite_array(value, name: str) -> np.ndarray:
     try:
-        arr = np.asarray(value, dtype=float)
+        raw = np.asarray(value)
     except (TypeError, ValueError):
+        raise CaseError(f"`{name}` must be an array of numbers") from None
+    if raw.dtype.kind == "c":
+        raise CaseError(f"`{name}` must be real (MW and MVAr in separate columns); got a "
+                        "complex array")
+    if raw.dtype.kind not in "iuf" and _first_non_number(
+            raw if raw.ndim == 2 else raw.reshape(1, -1) if raw.ndim == 1 else [[raw]]) is not None:
+        raise CaseError(f"`{name}` must be an array of real numbers; got dtype {raw.dtype}")
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError, OverflowError):
         raise CaseError(f"`{name}` must be an array of numbers") from None
     if not np.all(np.isfinite(arr)):
         raise CaseError(f"`{name}` must be finite")

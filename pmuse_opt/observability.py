@@ -97,7 +97,8 @@ from scipy.sparse.csgraph import connected_components, maximum_bipartite_matchin
 from .build import build_model
 from .errors import ModelError, ObservabilityError
 from .kernels.sparse import row_sumsq
-from .measurements import PHASOR_KINDS, MeasurementSet
+from .measurements import PHASOR_KINDS, SIGMA_MAX, SIGMA_MIN, MeasurementSet
+from .quadratic import QuadraticModel
 from .solvers import SingularSystem, gram, shared_normal, superlu_pivots, use_dense
 
 __all__ = ["ObservabilityReport", "RestorationResult", "check_observability", "rank_deficiency",
@@ -386,6 +387,22 @@ def _sparse_numerics(Jn: sp.csr_matrix, thr: float, scale: float, cond_rtol: flo
 
 
 # ---------------------------------------------------------------------------- helpers
+def _is_number(v) -> bool:
+    return (isinstance(v, (int, float, np.integer, np.floating))
+            and not isinstance(v, (bool, np.bool_)))
+
+
+def _check_number(name: str, v, hi: float) -> None:
+    """``v`` a real number (not a bool) with ``0 < v < hi`` (ObservabilityError otherwise);
+    compared without ``float()``, which an integer such as ``10**400`` overflows."""
+    try:
+        ok = _is_number(v) and 0 < float(v) < hi
+    except OverflowError:  # an int beyond float64
+        ok = False
+    if not ok:
+        raise ObservabilityError(f"`{name}` must be a number in (0, {hi:g}); got {v!r}")
+
+
 def _check_inputs(net, measurements, x0, reference):
     for attr in ("bus_ids", "Ybus", "slack_index", "branch_from"):
         if not hasattr(net, attr):
@@ -394,7 +411,7 @@ def _check_inputs(net, measurements, x0, reference):
     if not isinstance(measurements, MeasurementSet):
         raise ObservabilityError(f"`measurements` must be a MeasurementSet; got "
                                  f"{type(measurements).__name__}")
-    if reference not in ("auto", "slack", None):
+    if not (reference is None or (isinstance(reference, str) and reference in ("auto", "slack"))):
         raise ObservabilityError(f"`reference` must be 'auto', 'slack' or None; got "
                                  f"{reference!r}")
     if reference == "slack" and measurements.has_phasor:
@@ -406,7 +423,14 @@ def _check_inputs(net, measurements, x0, reference):
             raise ObservabilityError(f"`x0` must be 'flat' or an array; got {x0!r}")
         x = net.flat_state()
     else:
-        x = np.asarray(x0)
+        try:
+            x = np.asarray(x0)
+        except Exception:  # noqa: BLE001 - ragged input
+            raise ObservabilityError(f"`x0` must be 'flat' or an array of 2N = {2 * N} real "
+                                     f"numbers (or N = {N} complex voltages)") from None
+        if x.dtype.kind not in "iufc":
+            raise ObservabilityError(f"`x0` must be 'flat' or an array of numbers; got dtype "
+                                     f"{x.dtype}")
         if np.iscomplexobj(x) and x.shape == (N,):
             x = np.concatenate([x.real, x.imag])
         if x.shape != (2 * N,) or np.iscomplexobj(x):
@@ -550,16 +574,21 @@ def check_observability(net, measurements: MeasurementSet, *, x0="flat", referen
         On an invalid argument (naming it).
     """
     x, fix, ref = _check_inputs(net, measurements, x0, reference)
-    if method not in ("auto", "dense", "sparse"):
+    if not (isinstance(method, str) and method in ("auto", "dense", "sparse")):
         raise ObservabilityError(f"`method` must be 'auto', 'dense' or 'sparse'; got {method!r}")
+    # relative tolerances lie in (0, 1): at 1 or above every singular value would be "zero"
+    # (null_rtol), no bus unobservable (touch_tol) or every measurement critical (crit_tol)
     for name, val in (("null_rtol", null_rtol), ("touch_tol", touch_tol),
-                      ("crit_tol", crit_tol), ("weak_std", 1.0 if weak_std is None else weak_std),
-                      ("cond_rtol", cond_rtol)):
-        if not (np.isfinite(val) and val > 0):
-            raise ObservabilityError(f"`{name}` must be positive and finite; got {val!r}")
+                      ("crit_tol", crit_tol), ("cond_rtol", cond_rtol)):
+        _check_number(name, val, 1.0)
+    if weak_std is not None:
+        _check_number("weak_std", weak_std, np.inf)
     N = net.n_bus
     if model is None:
         model = build_model(net, measurements)
+    elif not isinstance(model, QuadraticModel):
+        raise ObservabilityError(f"`model` must be a QuadraticModel (build_model(net, "
+                                 f"measurements)); got {type(model).__name__}")
     elif model.n != 2 * N or model.m != len(measurements):
         raise ObservabilityError(f"`model` has n = {model.n}, m = {model.m}; the network and "
                                  f"measurements need n = {2 * N}, m = {len(measurements)}")
@@ -714,7 +743,7 @@ def _candidate_set(net, candidates, sigma) -> MeasurementSet:
         return candidates
     names = {"injections": ("p_inj", "q_inj"), "vm2": ("vm2",),
              "all": ("p_inj", "q_inj", "vm2")}
-    if candidates not in names:
+    if not isinstance(candidates, str) or candidates not in names:
         raise ObservabilityError(f"`candidates` must be 'injections', 'vm2', 'all' or a "
                                  f"MeasurementSet; got {candidates!r}")
     p, q, vm = _scheduled_injections(net)
@@ -753,8 +782,18 @@ def restore_observability(net, measurements: MeasurementSet, *, candidates="inje
         ``added`` has ``before.deficiency`` rows when the candidates suffice (no set can
         have fewer); otherwise as many as help, and ``report`` states what remains.
     """
-    if not (np.isfinite(sigma) and sigma > 0):
-        raise ObservabilityError(f"`sigma` must be positive and finite; got {sigma!r}")
+    if not (_is_number(sigma) and SIGMA_MIN <= sigma <= SIGMA_MAX):  # exact int compare
+        raise ObservabilityError(f"`sigma` must be a positive number in [{SIGMA_MIN:.4g}, "
+                                 f"{SIGMA_MAX:.4g}] (1/sigma^2 a normal float64); got {sigma!r}")
+    allowed = {"model", "method", "null_rtol", "touch_tol", "crit_tol", "weak_std", "cond_rtol"}
+    unknown = sorted(set(check_options) - allowed)
+    if unknown:
+        raise ObservabilityError(f"restore_observability does not take option(s) {unknown}; "
+                                 f"it passes on those of check_observability: {sorted(allowed)}")
+    if not isinstance(candidates, MeasurementSet) and not (
+            isinstance(candidates, str) and candidates in ("injections", "vm2", "all")):
+        raise ObservabilityError(f"`candidates` must be 'injections', 'vm2', 'all' or a "
+                                 f"MeasurementSet; got {candidates!r}")
     before = check_observability(net, measurements, x0=x0, reference=reference,
                                  **check_options)
     if before.observable:

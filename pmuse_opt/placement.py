@@ -120,7 +120,10 @@ def zero_injection_buses(net, *, shunts_count: bool = True) -> np.ndarray:
     ``shunts_count=False`` also drops buses with a shunt (GS or BS nonzero);
     :meth:`Network.buses_without_injection` holds the rule.
     """
-    return net.buses_without_injection(shunts_count=shunts_count)
+    _check_net(net)
+    if not isinstance(shunts_count, (bool, np.bool_)):
+        raise ObservabilityError(f"`shunts_count` must be True or False; got {shunts_count!r}")
+    return net.buses_without_injection(shunts_count=bool(shunts_count))
 
 
 def _closed_neighbourhood(net) -> sp.csr_matrix:
@@ -142,6 +145,8 @@ def _bus_ids(net, values, name: str, what: str) -> np.ndarray:
         if isinstance(v, (bool, np.bool_)) or not isinstance(v, Integral):
             raise ObservabilityError(f"`{name}` must hold integer bus ids; got {v!r} in "
                                      f"{values!r}")
+        if abs(int(v)) >= 2 ** 63:  # np.asarray(..., int64) would raise OverflowError
+            raise ObservabilityError(f"`{name}`: {v!r} is not a bus of {net.name}")
     ids = np.unique(np.asarray([int(v) for v in items], dtype=np.int64))
     try:
         net.bus_positions(ids, what=what)

@@ -72,6 +72,54 @@ def _as_labels(labels):
     return labels
 
 
+def _real_array(x, name: str) -> np.ndarray:
+    """``x`` as a float64 array; complex (whose imaginary part numpy would drop with a mere
+    warning), bool, string and object arrays are refused (:class:`ModelError`)."""
+    if type(x) is np.ndarray and x.dtype == np.float64:
+        return x
+    try:
+        arr = np.asarray(x)
+    except Exception:  # noqa: BLE001 - numpy raises assorted types on ragged input
+        raise ModelError(f"`{name}` must be an array of real numbers; got "
+                         f"{type(x).__name__} that is not a regular array") from None
+    if arr.dtype.kind == "c":
+        raise ModelError(f"`{name}` must be real; got a complex array")
+    if arr.dtype.kind not in "iuf":
+        raise ModelError(f"`{name}` must be an array of real numbers; got dtype {arr.dtype}")
+    return arr.astype(np.float64)
+
+
+def _int_array(x, name: str) -> np.ndarray:
+    """``x`` as a flat int64 array of indices (integral floats accepted); bool, string,
+    object, non-integral, non-finite or beyond-int64 entries are refused."""
+    try:
+        arr = np.asarray(x)
+    except Exception:  # noqa: BLE001 - ragged input
+        raise ModelError(f"`{name}` must be an array of integer indices; got "
+                         f"{type(x).__name__} that is not a regular array") from None
+    k = arr.dtype.kind
+    if k == "u" and arr.size and int(arr.max()) > np.iinfo(np.int64).max:
+        raise ModelError(f"`{name}` holds an index beyond int64: {int(arr.max())}")
+    if k == "f":
+        bad = ~np.isfinite(arr) | (arr != np.round(arr)) | (np.abs(arr) >= 2.0 ** 63)
+        if bad.any():
+            raise ModelError(f"`{name}` must hold integer indices; got {arr.ravel()[bad.ravel()][0]}")
+    elif k not in "iu":
+        raise ModelError(f"`{name}` must be an array of integer indices; got dtype {arr.dtype}")
+    return arr.astype(np.int64).ravel()
+
+
+def _count(v, name: str) -> int:
+    """An integer size below 2**53 (an integral float accepted; bool, str, None refused)."""
+    if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)):
+        raise ModelError(f"`{name}` must be a positive integer; got {v!r}")
+    if isinstance(v, (float, np.floating)) and not (np.isfinite(v) and v == int(v)):
+        raise ModelError(f"`{name}` must be a positive integer; got {v!r}")
+    if int(v) >= 2 ** 53:
+        raise ModelError(f"`{name}` must be a positive integer below 2**53; got {v!r}")
+    return int(v)
+
+
 def _raise_triplet_error(n, m, rows, a, b, values):
     """Raise the :class:`ModelError` of the first bad triplet array (rows, a, b, values)."""
     if rows.size and (rows.min() < 0 or rows.max() >= m):
@@ -201,7 +249,7 @@ class QuadraticModel:
         if self.b is None:
             object.__setattr__(self, "b", np.zeros(self.m))
         else:
-            b = np.asarray(self.b, dtype=float)
+            b = _real_array(self.b, "b")
             if b.shape != (self.m,):
                 raise ModelError(f"`b` must have one entry per form ({self.m}); got {b.shape}")
             if not np.all(np.isfinite(b)):
@@ -212,7 +260,7 @@ class QuadraticModel:
     def with_target(self, b) -> "QuadraticModel":
         """The same forms with new target values ``b`` (shares the sparse pattern and the
         cached column restrictions of the Jacobian)."""
-        new = replace(self, b=np.asarray(b, dtype=float))
+        new = replace(self, b=_real_array(b, "b"))
         self.__dict__.setdefault("_free_cache", {})  # one dict for the whole family
         for key in ("_layout_known", "_pattern", "_b_pattern", "_free_cache"):
             if key in self.__dict__:
@@ -244,20 +292,22 @@ class QuadraticModel:
         pairs : array_like of int, optional
             See the class attribute (checked here, before any work).
         """
-        n, m = int(n), int(m)
+        n, m = _count(n, "n"), _count(m, "m")
         if n < 1 or m < 1:
             raise ModelError(f"`n` and `m` must be positive; got n={n}, m={m}")
-        rows = np.asarray(rows, dtype=np.int64).ravel()
-        a = np.asarray(a, dtype=np.int64).ravel()
-        b = np.asarray(b, dtype=np.int64).ravel()
-        values = np.asarray(values, dtype=float).ravel()
+        rows, a, b = _int_array(rows, "rows"), _int_array(a, "a"), _int_array(b, "b")
+        values = _real_array(values, "values").ravel()
         if not (rows.size == a.size == b.size == values.size):
             raise ModelError(f"triplet arrays must have equal lengths; got rows={rows.size}, "
                              f"a={a.size}, b={b.size}, values={values.size}")
         if _km.check_triplets(n, m, rows, a, b, values):
             _raise_triplet_error(n, m, rows, a, b, values)
-        if labels and len(labels) != m:
+        if isinstance(labels, str) or not hasattr(labels, "__len__"):
+            raise ModelError(f"`labels` must be a sequence of strings; got {labels!r}")
+        if len(labels) and len(labels) != m:
             raise ModelError(f"`labels` must have one entry per form ({m}); got {len(labels)}")
+        if target is not None:
+            target = _real_array(target, "target")
         # Symmetrise exactly: sum every product on its unordered pair (lo, hi) first, then
         # store M[lo, hi] = M[hi, lo] = sum / 2 (the diagonal once).  Summing the two
         # mirrored halves separately would let rounding make M slightly non-symmetric.
@@ -283,7 +333,7 @@ class QuadraticModel:
     @classmethod
     def from_dense(cls, forms, *, labels: Sequence[str] = (), target=None) -> "QuadraticModel":
         """Build a model from dense forms ``M_i`` of shape ``(m, n+1, n+1)`` (small models)."""
-        forms = np.asarray(forms, dtype=float)
+        forms = _real_array(forms, "forms")
         if forms.ndim != 3 or forms.shape[1] != forms.shape[2]:
             raise ModelError(f"`forms` must have shape (m, n+1, n+1); got {forms.shape}")
         r, a, b = np.nonzero(forms)
@@ -298,10 +348,13 @@ class QuadraticModel:
 
     def label(self, i: int) -> str:
         """Human-readable name of form ``i``."""
+        if isinstance(i, (bool, np.bool_)) or not isinstance(i, (int, np.integer)) \
+                or not -self.m <= i < self.m:
+            raise ModelError(f"`i` must be a form index in 0..{self.m - 1}; got {i!r}")
         return self.labels[i] if self.labels else f"form {i}"
 
     def _check_z(self, z, name: str = "z") -> np.ndarray:
-        z = np.asarray(z, dtype=float)
+        z = _real_array(z, name)
         if z.shape != (self.n + 1,):
             if z.shape == (self.n,):
                 raise ModelError(f"`{name}` must be the homogenised state (x; 1) of length "
@@ -311,7 +364,7 @@ class QuadraticModel:
 
     def homogenise(self, x) -> np.ndarray:
         """Return ``z = (x; 1)``."""
-        x = np.asarray(x, dtype=float)
+        x = _real_array(x, "x")
         if x.shape != (self.n,):
             raise ModelError(f"`x` must have shape ({self.n},); got {x.shape}")
         return np.append(x, 1.0)
@@ -326,6 +379,9 @@ class QuadraticModel:
         part ``\tilde A (y \otimes y)`` used by the curvilinear residual formula.
         """
         z = self._check_z(z)
+        if not np.all(np.isfinite(z)):
+            k = int(np.flatnonzero(~np.isfinite(z))[0])
+            raise ModelError(f"`z` must be finite; entry {k} is {z[k]}")
         L = self._pattern
         return _km.evaluate(L.up_ptr, L.ua, L.ub, L.uc, z)
 
@@ -436,6 +492,8 @@ class QuadraticModel:
         """
         z = self._check_z(z)
         free = self._check_free(free)
+        if not isinstance(dense, (bool, np.bool_)):
+            raise ModelError(f"`dense` must be True or False; got {dense!r}")
         if row_scale is not None:
             row_scale = self.check_weights(row_scale, "row_scale", positive=False)
         if dense:
@@ -453,7 +511,10 @@ class QuadraticModel:
     def _check_free(self, free):
         if free is None:
             return None
-        free = np.asarray(free)
+        try:
+            free = np.asarray(free)
+        except Exception:  # noqa: BLE001 - ragged input
+            raise ModelError("`free` must be a 1-D array of column indices") from None
         if free.ndim != 1 or free.dtype.kind not in "iu":
             raise ModelError(f"`free` must be a 1-D array of column indices; got "
                              f"{free.dtype} with shape {free.shape}")
@@ -541,11 +602,7 @@ class QuadraticModel:
         """
         if weights is None:
             return np.ones(self.m)
-        try:
-            w = np.asarray(weights, dtype=float)
-        except (TypeError, ValueError):
-            raise ModelError(f"`{name}` must be an array of numbers; got "
-                             f"{type(weights).__name__}") from None
+        w = _real_array(weights, name)
         if w.shape != (self.m,):
             raise ModelError(f"`{name}` must have one entry per measurement ({self.m}); "
                              f"got shape {w.shape}")
@@ -574,7 +631,19 @@ class QuadraticModel:
 
     def subset(self, rows) -> "QuadraticModel":
         """The model of a subset of the forms, in the given order."""
-        rows = np.asarray(rows, dtype=np.int64)
+        try:
+            mask = np.asarray(rows)
+        except Exception:  # noqa: BLE001 - ragged input
+            mask = None
+        if mask is not None and mask.dtype == bool:
+            if mask.shape != (self.m,):
+                raise ModelError(f"`rows` as a boolean mask must have shape ({self.m},); got "
+                                 f"{mask.shape}")
+            rows = np.flatnonzero(mask)
+        else:
+            if mask is not None and mask.ndim > 1:
+                raise ModelError(f"`rows` must be 1-D; got shape {mask.shape}")
+            rows = _int_array(rows, "rows")
         if rows.size == 0:
             raise ModelError("`rows` must select at least one form")
         if rows.min() < 0 or rows.max() >= self.m:

@@ -27,6 +27,8 @@ import numpy as np
 from .build import build_model
 from .errors import BadDataError, NotObservableError
 from .measurements import MeasurementSet
+from .network import Network
+from .quadratic import QuadraticModel
 from .selinv import hat_diagonal
 
 __all__ = ["NormalisedResiduals", "normalised_residuals", "CRITICAL_TOL", "PAIR_TOL"]
@@ -97,6 +99,34 @@ def _reference_columns(net, measurements: MeasurementSet, x: np.ndarray, fixed) 
     return np.array(sorted(fixed), dtype=np.int64)
 
 
+def _same_set(a: MeasurementSet, b: MeasurementSet) -> bool:
+    return a is b or (len(a) == len(b) and all(
+        np.array_equal(getattr(a, f), getattr(b, f))
+        for f in ("kind", "bus", "branch", "side", "value", "sigma", "partner", "rho")))
+
+
+def _same_network(a: Network, b: Network) -> bool:
+    return a is b or (a.n_bus == b.n_bus and np.array_equal(a.bus_ids, b.bus_ids)
+                      and a.Ybus.shape == b.Ybus.shape and (a.Ybus != b.Ybus).nnz == 0)
+
+
+def _check_result(net, measurements: MeasurementSet, result) -> None:
+    """``result`` is an estimate with ``x`` and ``info``, of ``measurements`` on ``net`` when
+    it records them (an :class:`~pmuse_opt.EstimationResult` does)."""
+    if not hasattr(result, "x") or not isinstance(getattr(result, "info", None), dict):
+        raise BadDataError(f"`result` must be the EstimationResult of pmuse_opt.estimate(net, "
+                           f"measurements); got {type(result).__name__}")
+    other_net = getattr(result, "net", None)
+    if isinstance(other_net, Network) and not _same_network(other_net, net):
+        raise BadDataError(f"`result` is an estimate on another network ({other_net.name}, "
+                           f"{other_net.n_bus} buses) than `net` ({net.name}, {net.n_bus} buses)")
+    other = getattr(result, "measurement_set", None)
+    if isinstance(other, MeasurementSet) and not _same_set(other, measurements):
+        raise BadDataError("`result` is the estimate of another measurement set (its "
+                           "measurement_set differs from `measurements`); the normalised "
+                           "residuals need the estimate of this set")
+
+
 def normalised_residuals(net, measurements: MeasurementSet, result, *,
                          critical_tol: float = CRITICAL_TOL, model=None) -> NormalisedResiduals:
     r"""Normalised residuals ``r^N`` of a WLS estimate (see the module docstring).
@@ -114,14 +144,33 @@ def normalised_residuals(net, measurements: MeasurementSet, result, *,
         ``build_model(net, measurements)`` if already built.
     """
     t0 = time.perf_counter()
+    if not isinstance(net, Network):
+        raise BadDataError(f"`net` must be a Network (pmuse_opt.load_case); got "
+                           f"{type(net).__name__}")
     if not isinstance(measurements, MeasurementSet):
         raise BadDataError(f"`measurements` must be a MeasurementSet; got "
                            f"{type(measurements).__name__}")
+    _check_result(net, measurements, result)
+    if isinstance(critical_tol, (bool, np.bool_)) or not isinstance(
+            critical_tol, (int, float, np.integer, np.floating)) \
+            or not 0.0 < critical_tol < 1.0:
+        raise BadDataError(f"`critical_tol` must be a number in (0, 1); got {critical_tol!r}")
     if model is None:
         model = build_model(net, measurements)
-    x = np.asarray(result.x, dtype=float)
+    elif not isinstance(model, QuadraticModel) or model.n != 2 * net.n_bus \
+            or model.m != len(measurements):
+        got = (f"n = {model.n}, m = {model.m}" if isinstance(model, QuadraticModel)
+               else type(model).__name__)
+        raise BadDataError(f"`model` must be build_model(net, measurements), a QuadraticModel "
+                           f"with n = {2 * net.n_bus}, m = {len(measurements)}; got {got}")
+    try:
+        x = np.asarray(result.x, dtype=float)
+    except (TypeError, ValueError):
+        raise BadDataError("`result.x` must be a real state vector") from None
     if x.shape != (model.n,):
         raise BadDataError(f"`result.x` must have length 2N = {model.n}; got {x.shape}")
+    if not np.all(np.isfinite(x)):
+        raise BadDataError("`result.x` must be finite")
     dropped = _reference_columns(net, measurements, x, result.info.get("fixed", ()))
     free = np.setdiff1d(np.arange(model.n), dropped)
     z = np.append(x, 1.0)

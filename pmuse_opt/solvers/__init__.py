@@ -91,7 +91,8 @@ def solve(model: QuadraticModel, x0, *, weights=None, method: str = "curvilinear
         ``||eps||_1`` and ``"huber"`` Huber's function (option ``huber_c``), see
         :data:`CRITERIA`.
     fixed : sequence of int
-        Coordinates of ``x`` kept at their ``x0`` values (e.g. a reference angle).
+        Coordinates of ``x`` kept at their ``x0`` values (e.g. a reference angle); integer
+        indices, not a boolean mask (pass ``np.flatnonzero(mask)``).
     tol : float, optional
         Stop when ``||eps|| <= tol`` (Algorithm I, step 1).  Default
         ``1e-12 ||W b||`` (:func:`~._core.default_tol`: relative to the weighted data, so a
@@ -134,6 +135,7 @@ def solve(model: QuadraticModel, x0, *, weights=None, method: str = "curvilinear
     if max_iter is None:
         max_iter = DEFAULT_MAX_ITER.get(method, 200)
     max_iter = nonneg_int(max_iter, "max_iter")
+    fixed = _fixed_indices(fixed, model.n)
     problem = Problem(model, weights, x0, fixed)
     if tol is None:
         tol = default_tol(problem)
@@ -150,6 +152,39 @@ def solve(model: QuadraticModel, x0, *, weights=None, method: str = "curvilinear
     if method in CRITERIA["wls"] and res.status in (2, 3):
         res = _check_stationary(problem, res)
     return res
+
+
+def _fixed_indices(fixed, n: int) -> np.ndarray:
+    """``fixed`` as int64 coordinates in ``0..n-1`` (duplicates allowed, kept once).
+
+    A boolean mask is refused (``[True, False, ...]`` would otherwise be read as the
+    indices 1 and 0), and so are strings, complex numbers, non-integral or non-finite
+    values and nested lists."""
+    if fixed is None:
+        return np.zeros(0, dtype=np.int64)
+    try:
+        arr = np.asarray(fixed)
+    except Exception:  # noqa: BLE001 - ragged input
+        raise SolverError(f"`fixed` must be a sequence of integer indices; got {fixed!r}") from None
+    if arr.dtype == bool:
+        raise SolverError("`fixed` must hold integer indices, not a boolean mask; pass "
+                          "np.flatnonzero(mask)")
+    if arr.ndim > 1:
+        raise SolverError(f"`fixed` must be a 1-D sequence of indices; got shape {arr.shape}")
+    if arr.size == 0:
+        return np.zeros(0, dtype=np.int64)
+    if arr.dtype.kind == "f":
+        bad = ~np.isfinite(arr) | (arr != np.round(arr))
+        if bad.any():
+            raise SolverError(f"`fixed` must hold integer indices; got {arr.ravel()[bad.ravel()][0]!r}")
+    elif arr.dtype.kind not in "iu":
+        raise SolverError(f"`fixed` must hold integer indices in 0..{n - 1}; got "
+                          f"{fixed!r} (dtype {arr.dtype})")
+    arr = arr.ravel()
+    bad = (arr < 0) | (arr >= n)
+    if bad.any():
+        raise SolverError(f"`fixed` indices must lie in 0..{n - 1}; got {arr[bad][0]!r}")
+    return arr.astype(np.int64)
 
 
 def _check_stationary(problem: Problem, res: SolveResult) -> SolveResult:
@@ -170,6 +205,10 @@ def _check_options(fn, options: dict, method: str) -> None:
     params = inspect.signature(fn).parameters
     for name, value in options.items():
         default = params[name].default
+        if isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_)) \
+                and abs(int(value)) > float(np.finfo(float).max):
+            raise SolverError(f"option `{name}` of method {method!r} must be a finite number; "
+                              f"got an integer beyond float64 ({str(value)[:20]}...)")
         if isinstance(default, bool):
             if not isinstance(value, (bool, np.bool_)):
                 raise SolverError(f"option `{name}` of method {method!r} must be True or False; "

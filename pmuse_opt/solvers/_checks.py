@@ -45,7 +45,7 @@ def safe_norm(v) -> float:
 
 
 def real_vector(x, name: str) -> np.ndarray:
-    """``x`` as a real float64 array; a complex or non-numeric array is refused."""
+    """``x`` as a real float64 array; a complex, bool or non-numeric array is refused."""
     if type(x) is np.ndarray and x.dtype == np.float64:
         return x
     try:
@@ -54,7 +54,7 @@ def real_vector(x, name: str) -> np.ndarray:
         raise SolverError(f"`{name}` must be an array of real numbers; got {type(x).__name__}") from None
     if np.iscomplexobj(arr):
         raise SolverError(f"`{name}` must be real; got a complex array (pass [Re V; Im V])")
-    if arr.dtype.kind not in "biuf":
+    if arr.dtype.kind not in "iuf":
         raise SolverError(f"`{name}` must be an array of real numbers; got dtype {arr.dtype}")
     return arr.astype(np.float64)
 
@@ -63,7 +63,11 @@ def nonneg_number(v, name: str) -> float:
     """``v`` as a finite float >= 0 (bool refused)."""
     if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)):
         raise SolverError(f"`{name}` must be a number >= 0; got {v!r}")
-    v = float(v)
+    try:
+        v = float(v)
+    except OverflowError:  # an int beyond float64, e.g. 10**400
+        raise SolverError(f"`{name}` must be a finite number >= 0; got an integer beyond "
+                          f"float64 ({str(v)[:20]}...)") from None
     if not (np.isfinite(v) and v >= 0):
         raise SolverError(f"`{name}` must be a finite number >= 0; got {v}")
     return v
@@ -73,6 +77,8 @@ def nonneg_int(v, name: str) -> int:
     """``v`` as an int >= 0 (an integral float is accepted; bool refused)."""
     if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)):
         raise SolverError(f"`{name}` must be a non-negative integer; got {v!r}")
-    if not np.isfinite(v) or v < 0 or int(v) != v:
+    if isinstance(v, (float, np.floating)) and not np.isfinite(v):
+        raise SolverError(f"`{name}` must be a non-negative integer; got {v!r}")
+    if v < 0 or int(v) != v:
         raise SolverError(f"`{name}` must be a non-negative integer; got {v!r}")
     return int(v)
