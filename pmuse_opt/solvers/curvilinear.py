@@ -39,6 +39,21 @@ iteration at ``x`` (``eps``, ``A`` at ``x``, damping ``lam >= 0``):
    cases, crawled: case_ACTIVSg70k from flat took 26 iterations with exact data, 6 with
    the exact ratio, ``benchmarks/activsg70k.py``.)
 
+   Since ``rho`` cannot see it, a short step raises the damping instead: when the exact
+   step length is ``t* < 0.1`` (:data:`SHORT_STEP`), the Gauss–Newton model holds over a
+   fraction ``t*`` of the step only, and ``lam`` is raised to the value that shortens the
+   step by about ``t*`` along its own Rayleigh quotient ``s^2 = d^T G d / d^T d`` of the
+   damped matrix ``G`` (``A^T A``; with precise rows the ``G`` of eq. K2 of :mod:`._linalg`)
+   (``||y(lam)|| ~ ||y(0)|| s^2 / (s^2 + lam)``, a trust-region radius ``t* ||d||``):
+
+   .. math:: \lambda \leftarrow \max\bigl(\lambda,\ (1/t^* - 1)\, d^T G d / d^T d\bigr).  (C2)
+
+   Without it the damping decayed to 0 while ``t*`` stayed at ``1e-3``: pandapower's
+   ``mv_oberrhein`` (0.5 MW noise, zero injections at sigma ``1e-6``) from flat crawled
+   from ``||eps|| = 2444`` to 2380 in 200 iterations (the first step puts the 20 kV
+   voltages near 0, behind two 150-degree transformers) and converges in 15 with (C2)
+   (``tests/test_mv_oberrhein.py``); with ``t* >= 0.1`` nothing changes.
+
 5. *Precise meters.*  When no step decreases ``||eps||`` any more but some measurements
    are precise (constraints, see :mod:`._linalg`), the cost cannot resolve the last digits
    of the constrained minimiser; a small (``<= 1e-6 (1 + ||x||)``) exact Gauss–Newton step
@@ -69,7 +84,11 @@ import numpy as np
 
 from ..errors import SolverError
 from ._core import Problem, Step, gain_ratio, run_iterations
+from ._checks import safe_norm
 from ._linalg import SingularSystem, jac_matvec
+
+#: an accepted step length ``t*`` below this raises the damping by (C2) (step 4)
+SHORT_STEP = 0.1
 
 
 def _real_cubic_roots(a, b, c, d) -> list[float]:
@@ -113,6 +132,16 @@ def _real_cubic_roots(a, b, c, d) -> list[float]:
         fp = (3 * t + 2 * b) * t + c
         out.append(float(t - f / fp) if fp != 0 else float(t))
     return out
+
+
+def _rayleigh(system, w, e1) -> float:
+    """``sqrt(d^T G d)`` from ``e1 = A d``, with ``G`` the matrix the damping is added to:
+    ``A^T A``, or with precise rows ``A_n^T A_n + gamma J_e^T J_e`` (their rows of ``e1``
+    times ``sqrt(gamma) / w_e``; eq. K2 of :mod:`._linalg`).  Without overflow."""
+    if system.augmented:
+        e1 = e1.copy()
+        e1[system.precise] *= np.sqrt(system.gamma) / w[system.precise]
+    return safe_norm(e1)
 
 
 def best_step_length(e0, e1, e2, t_max: float = 2.0) -> tuple[float, float]:
@@ -186,7 +215,14 @@ def solve_curvilinear(problem: Problem, *, tol, xtol, max_iter, callback=None,
                 new2 = float(en @ en)
                 if new2 < cost2:
                     rho = gain_ratio(cost2, new2, pred_cost ** 2)
-                    if rho > 0.75:
+                    if t < SHORT_STEP:
+                        # the model holds on a fraction t of the step: damp so that the
+                        # next one is about t times as long (step 4, eq. C2)
+                        s = _rayleigh(system, problem.w, e1) / float(np.linalg.norm(d))
+                        lam_t = (1.0 / float(t) - 1.0) * s * s  # Python floats: inf, no warning
+                        if lam_t < math.inf:
+                            st["lam"] = max(st["lam"], lam_t)
+                    elif rho > 0.75:
                         st["lam"] /= 5.0
                     elif rho < 0.25:
                         st["lam"] = max(2 * st["lam"], 1e-12 * scale)
