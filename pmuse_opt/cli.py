@@ -60,21 +60,57 @@ def _injection(text: str) -> tuple[int, float]:
                                          f"e.g. 12:20; got {text!r}") from None
 
 
+def _check_outputs(args) -> None:
+    """--out and --plot can be written (checked before any work)."""
+    if args.out is not None:
+        out = args.out
+        if not out.strip():
+            raise po.PmuseError("--out must name a directory; got ''")
+        if os.path.exists(out) and not os.path.isdir(out):
+            raise po.PmuseError(f"--out {out!r} is a file, not a directory")
+        parent = out
+        while parent and not os.path.exists(parent):  # the part that exists
+            parent = os.path.dirname(parent.rstrip(os.sep))
+        parent = parent or "."
+        if not os.path.isdir(parent):
+            raise po.PmuseError(f"--out {out!r} cannot be created: {parent!r} is a file")
+        if not os.access(parent, os.W_OK | os.X_OK):
+            raise po.PmuseError(f"--out {out!r}: {parent!r} is not writable")
+    if args.plot is not None:
+        if not str(args.plot).lower().endswith(".png"):
+            raise po.PmuseError(f"--plot must name a .png file; got {args.plot!r}")
+        if os.path.isdir(args.plot):
+            raise po.PmuseError(f"--plot {args.plot!r} is a directory")
+        parent = os.path.dirname(args.plot) or "."
+        if not os.path.isdir(parent):
+            raise po.PmuseError(f"--plot {args.plot!r}: the directory {parent!r} does not "
+                                f"exist")
+        if not os.access(parent, os.W_OK | os.X_OK):
+            raise po.PmuseError(f"--plot {args.plot!r}: the directory {parent!r} is not "
+                                f"writable")
+        if args.quantity == "residual" and args.criterion != "wls":
+            raise po.PmuseError(f"--quantity residual needs --criterion wls: normalised "
+                                f"residuals are not defined for {args.criterion}")
+    elif args.quantity is not None:
+        raise po.PmuseError("--quantity colours the --plot; give --plot FILE.png too")
+
+
 def _cmd_estimate(args) -> int:
+    _check_outputs(args)
     net = po.load_case(args.case)
-    if args.plot is not None and not str(args.plot).lower().endswith(".png"):
-        raise po.PmuseError(f"--plot must name a .png file; got {args.plot!r}")
     if args.measurements is not None:
-        for flag in ("pmu", "inject"):
-            if getattr(args, flag):
-                raise po.PmuseError(f"--{flag} synthesises meters; it does not go with "
-                                    f"--measurements")
+        for flag in ("pmu", "inject", "sigma", "seed", "zero_injection"):
+            if getattr(args, flag) not in (None, [], False):
+                raise po.PmuseError(f"--{flag.replace('_', '-')} is for synthesised meters; "
+                                    f"it does not go with --measurements")
         pf = None
         ms = po.read_measurements(args.measurements, net)
         print(f"read {len(ms)} measurements from {args.measurements}")
     else:
         pf = po.solve_power_flow(net)
-        ms = po.synthesize(net, pf.V, "scada", pmu=args.pmu, sigma=args.sigma, rng=args.seed,
+        ms = po.synthesize(net, pf.V, "scada", pmu=args.pmu,
+                           sigma=0.01 if args.sigma is None else args.sigma,
+                           rng=0 if args.seed is None else args.seed,
                            zero_injection=args.zero_injection)
     if args.inject:
         value = ms.value.copy()
@@ -108,7 +144,7 @@ def _cmd_estimate(args) -> int:
         import matplotlib
 
         matplotlib.use("Agg")
-        fig = po.plot_network(net, res, quantity=args.quantity)
+        fig = po.plot_network(net, res, quantity=args.quantity or "vm")
         fig.savefig(args.plot, dpi=120)
         print(f"wrote {args.plot}")
     if res.info.get("rejected") is not None and len(res.info["rejected"]):
@@ -222,9 +258,11 @@ def build_parser() -> argparse.ArgumentParser:
                    metavar="ROW:K", help="add K sigma to measurement ROW (repeatable)")
     e.add_argument("--zero-injection", action="store_true",
                    help="add exact zero-injection pseudo-measurements")
-    e.add_argument("--sigma", type=_nonneg_float, default=0.01,
-                   help="noise sigma in p.u. (0 = exact)")
-    e.add_argument("--seed", type=_nonneg_int, default=0, help="noise seed (integer >= 0)")
+    e.add_argument("--sigma", type=_nonneg_float, default=None,
+                   help="noise sigma in p.u. of the synthesised meters (0 = exact; "
+                   "default 0.01)")
+    e.add_argument("--seed", type=_nonneg_int, default=None,
+                   help="noise seed of the synthesised meters (integer >= 0; default 0)")
     e.add_argument("--max-iter", type=_nonneg_int, default=None)
     e.add_argument("--rows", type=_nonneg_int, default=40, help="buses to print (0 = all)")
     e.add_argument("--measurements", default=None, metavar="FILE",
@@ -234,9 +272,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="write buses, branches and measurements tables (.parquet and .csv)")
     e.add_argument("--plot", default=None, metavar="FILE.png",
                    help="draw the network coloured by --quantity (pmuse_opt.plot_network)")
-    e.add_argument("--quantity", default="vm", choices=("vm", "va", "residual",
-                                                        "observability"),
-                   help="what --plot colours the buses by (default vm)")
+    e.add_argument("--quantity", default=None, choices=("vm", "va", "residual",
+                                                         "observability"),
+                   help="what --plot colours the buses by (default vm; residual needs "
+                   "--criterion wls)")
     e.set_defaults(func=_cmd_estimate)
 
     o = sub.add_parser("observability", help="which buses the measurements determine: "

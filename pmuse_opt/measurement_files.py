@@ -55,13 +55,22 @@ Conversions (to per unit on ``net.base_mva`` and the bus's base kV)
   approximation power-grid-model makes).
 
 Every row is validated before anything is converted; an error names the row (its
-0-based position and, for a file, its line).
+0-based position and, for a file, its line).  A CSV file is UTF-8 (a byte-order mark is
+allowed) and comma-separated; blanks around column names and cells are ignored, a column
+may appear once.  Refused, besides unknown kinds, buses, branches and units: an
+``angle`` beyond one turn (``|angle| <= 360 deg`` or ``2 pi rad``; a larger one is taken
+for a unit error), a ``sigma_angle`` above 1 rad (the first-order covariance above is
+meaningless there: ``E cos e = exp(-sigma_angle^2 / 2)`` is already 0.61), a ``vm`` or
+``im`` of 0 (its square's first-order sigma ``2 |v| sigma`` would be 0: give such a
+reading as ``vm2``/``im2``), and a ``partner`` that is the row itself, is in a pair
+already, or has ``|rho| >= 1``.
 """
 
 from __future__ import annotations
 
 import math
 import os
+import re
 from typing import Any
 
 import numpy as np
@@ -91,6 +100,7 @@ _PHYSICAL_UNITS = {  # kind -> units its value may be given in
 _UNIT_NAMES = {"mw": "MW", "mvar": "MVAr", "kv": "kV", "a": "A", "ka": "kA", "pu": "pu",
                "p.u.": "pu", "deg": "deg", "rad": "rad"}
 _BASE_KV = 9
+_MAX_SIGMA_ANGLE = 1.0  # rad: beyond, the first-order covariance is meaningless
 
 
 def _base_kv(net: Network) -> np.ndarray:
@@ -108,20 +118,53 @@ def _load(source):
         low = path.lower()
         try:
             if low.endswith(".csv"):
-                return pd.read_csv(path, dtype={"kind": str, "side": str, "unit": str,
-                                                "source": str}, keep_default_na=True,
-                                   float_precision="round_trip"), \
-                    os.path.basename(path), 2
+                frame = pd.read_csv(path, dtype={"kind": str, "side": str, "unit": str,
+                                                 "source": str}, keep_default_na=True,
+                                    float_precision="round_trip", encoding="utf-8-sig",
+                                    skipinitialspace=True)
+                return frame, os.path.basename(path), 2
             if low.endswith((".parquet", ".pq")):
                 return pd.read_parquet(path), os.path.basename(path), None
         except MeasurementError:
             raise
+        except UnicodeDecodeError as exc:
+            raise MeasurementError(f"`source` {path!r} is not UTF-8 text ({exc.reason} at "
+                                   f"byte {exc.start}); save it as UTF-8") from None
         except Exception as exc:  # the reader's own error, named with the file
             raise MeasurementError(f"`source` {path!r} could not be read: "
                                    f"{type(exc).__name__}: {exc}") from None
         raise MeasurementError(f"`source` {path!r} must be a .csv or .parquet file")
     raise MeasurementError(f"`source` must be a CSV or Parquet path or a pandas DataFrame; "
                            f"got {type(source).__name__}")
+
+
+def _check_columns(frame, fname):
+    """Column names: text, stripped of surrounding blanks, each once, all of the schema."""
+    names = [c.strip() if isinstance(c, str) else c for c in frame.columns]
+    seen, dup = set(), []
+    for c in names:
+        if c in seen:
+            dup.append(c)
+        seen.add(c)
+    if fname is not None:  # pandas renames a repeated CSV header `x` to `x.1`, `x.2`, ...
+        for c in names:
+            base, dot, num = c.rpartition(".") if isinstance(c, str) else ("", "", "")
+            if dot and num.isdigit() and base in COLUMNS and base in names:
+                dup.append(base)
+    if dup:
+        raise MeasurementError(f"column `{dup[0]}` appears more than once in `source`; "
+                               f"give each column once")
+    unknown = [c for c in names if c not in COLUMNS]
+    if unknown:
+        hint = ""
+        if len(names) == 1 and isinstance(names[0], str) and ";" in names[0]:
+            hint = ("; the file looks separated by ';': read_measurements reads comma-"
+                    "separated files (or pass pandas.read_csv(path, sep=';'))")
+        raise MeasurementError(f"unknown column(s) {unknown} in `source`; the schema has "
+                               f"{list(COLUMNS)}{hint}")
+    frame = frame.copy(deep=False)
+    frame.columns = names
+    return frame
 
 
 class _Row:
@@ -246,10 +289,7 @@ def read_measurements(source, net: Network, *, unit: str = "pu", angle_unit: str
     if not isinstance(correlated, (bool, np.bool_)):
         raise MeasurementError(f"`correlated` must be True or False; got {correlated!r}")
     frame, fname, line0 = _load(source)
-    unknown = [c for c in frame.columns if c not in COLUMNS]
-    if unknown:
-        raise MeasurementError(f"unknown column(s) {unknown} in `source`; the schema has "
-                               f"{list(COLUMNS)}")
+    frame = _check_columns(frame, fname)
     for col in ("kind", "value", "sigma"):
         if col not in frame.columns:
             raise MeasurementError(f"`source` has no column `{col}` (required)")
@@ -263,7 +303,8 @@ def read_measurements(source, net: Network, *, unit: str = "pu", angle_unit: str
     pos = net.bus_index
     base = float(net.base_mva)
     out: list[dict[str, Any]] = []
-    partner_in: dict[int, int] = {}  # out index -> file row of its `partner`
+    origin: list[str] = []           # out index -> where its file row is (for errors)
+    partner_in: dict[int, tuple[int, str]] = {}  # out index -> (its `partner`, its row)
     first_out: dict[int, int] = {}   # file row -> its first out index
     for i in range(len(frame)):
         row = _Row(frame, i, fname, line0)
@@ -343,8 +384,13 @@ def read_measurements(source, net: Network, *, unit: str = "pu", angle_unit: str
         else:
             scale = 1.0
         v, s = value / scale, sigma / scale
-        if kind in ("vm", "im", "vm2", "im2") and not v >= 0:
+        if kind in ("vm2", "im2") and not v >= 0:
             row.fail(f"`value` (a magnitude) must be >= 0; got {value}")
+        if kind in ("vm", "im") and not v > 0:
+            row.fail(f"`value` (a magnitude) must be positive: its square's sigma "
+                     f"2 |v| sigma (first order) is {'0' if v == 0 else 'undefined'} at "
+                     f"{value}; give a reading near 0 as {kind}2 (the square, in pu) with "
+                     f"its own sigma")
         if kind in ("v_phasor", "i_phasor"):
             a = row.number("angle")
             sa = row.number("sigma_angle")
@@ -352,8 +398,17 @@ def read_measurements(source, net: Network, *, unit: str = "pu", angle_unit: str
                 row.fail(f"`sigma_angle` must be positive; got {sa}")
             if not v > 0:
                 row.fail(f"`value` (the phasor's magnitude) must be positive; got {value}")
+            turn = 360.0 if ang_unit == "deg" else 2.0 * math.pi
+            if not abs(a) <= turn:
+                row.fail(f"`angle` = {a} {ang_unit} is more than one turn (|angle| <= "
+                         f"{turn:.6g} {ang_unit}); is the unit right?")
             if ang_unit == "deg":
                 a, sa = math.radians(a), math.radians(sa)
+            if not sa <= _MAX_SIGMA_ANGLE:
+                row.fail(f"`sigma_angle` = {row.number('sigma_angle')} {ang_unit} exceeds "
+                         f"1 rad (57.3 deg): the linearised covariance of the Cartesian pair "
+                         f"holds for small angle errors only (E cos(e) = exp(-sigma^2/2) is "
+                         f"0.61 at 1 rad); is the unit right?")
             re_kind, im_kind = ("v_re", "v_im") if kind == "v_phasor" else ("i_re", "i_im")
             ca, sn = math.cos(a), math.sin(a)
             # C = J diag(s^2, sa^2) J^T, J = [[cos, -v sin], [sin, v cos]]
@@ -361,6 +416,7 @@ def read_measurements(source, net: Network, *, unit: str = "pu", angle_unit: str
             c22 = (sn * s) ** 2 + (v * ca * sa) ** 2
             c12 = ca * sn * (s * s - (v * sa) ** 2)
             first_out[i] = len(out)
+            origin += [row.where, row.where]
             out.append(dict(rec, kind=re_kind, value=v * ca, sigma=math.sqrt(c11)))
             second = dict(rec, kind=im_kind, value=v * sn, sigma=math.sqrt(c22))
             if correlated:
@@ -371,16 +427,40 @@ def read_measurements(source, net: Network, *, unit: str = "pu", angle_unit: str
             if row.has(col):
                 row.fail(f"`{col}` belongs to v_phasor/i_phasor rows only")
         first_out[i] = len(out)
+        origin.append(row.where)
         if kind in ("vm", "im"):
             out.append(dict(rec, kind="vm2" if kind == "vm" else "im2", value=v * v,
                             sigma=2.0 * v * s))
         else:
             out.append(dict(rec, kind=kind, value=v, sigma=s))
             if row.has("partner") or row.has("rho"):
-                partner_in[len(out) - 1] = row.integer("partner")
-                out[-1]["rho"] = row.number("rho")
-    for j, p in partner_in.items():
+                p = row.integer("partner")
+                rho = row.number("rho")
+                if p == i:
+                    row.fail(f"`partner` = {p} is the row itself; a correlated pair is two rows")
+                if not -1.0 < rho < 1.0:
+                    row.fail(f"`rho` must be in (-1, 1) (a correlation); got {rho}")
+                partner_in[len(out) - 1] = (p, row.where)
+                out[-1]["rho"] = rho
+    # rows in a pair already: both rows of a polar phasor, and each row with a `partner`
+    paired = {k for k, r in enumerate(out) if "partner" in r}
+    paired |= {r["partner"] for r in out if "partner" in r}
+    paired |= set(partner_in)
+    for j, (p, where) in partner_in.items():
         if p not in first_out:
-            raise MeasurementError(f"row {j}: `partner` = {p} is not a row of `source`")
-        out[j]["partner"] = first_out[p]
-    return MeasurementSet.from_records(out, net=net)
+            raise MeasurementError(f"{where}: `partner` = {p} is not a row of `source` "
+                                   f"(0..{len(frame) - 1})")
+        q = first_out[p]
+        if q in paired:
+            raise MeasurementError(f"{where}: `partner` = {p} is in a correlated pair "
+                                   f"already (a v_phasor/i_phasor row, or a row with a "
+                                   f"`partner` or named as one); a pair is two rows")
+        paired.add(q)
+        out[j]["partner"] = q
+    try:
+        return MeasurementSet.from_records(out, net=net)
+    except MeasurementError as exc:  # name the file row of the record it names
+        m = re.match(r"(?:record|measurement) (\d+)", str(exc))
+        if m is None or int(m.group(1)) >= len(origin):
+            raise
+        raise MeasurementError(f"{origin[int(m.group(1))]}: {exc}") from None

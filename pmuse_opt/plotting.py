@@ -39,7 +39,7 @@ def _positions(net: Network) -> np.ndarray:
     return net.layout
 
 
-def plot_network(net, result=None, *, quantity: str = "vm", ax=None, measurements=None,
+def plot_network(net, result=None, *, quantity: str | None = None, ax=None, measurements=None,
                  threshold: float | None = None, labels: bool = True):
     """Draw ``net`` with its buses coloured by ``quantity``.
 
@@ -50,12 +50,17 @@ def plot_network(net, result=None, *, quantity: str = "vm", ax=None, measurement
         An estimate of ``net`` (its voltages, meters and normalised residuals); without
         it only the topology (and, with ``measurements``, the meters and observability)
         is drawn.
-    quantity : "vm", "va", "residual" or "observability"
+    quantity : "vm", "va", "residual" or "observability", optional
         ``vm``: |V| (p.u.); ``va``: the angle (degrees); ``residual``: per bus, the largest
-        normalised residual of the meters at the bus or on its branches; ``observability``:
-        observable (1) or not (0), by :func:`pmuse_opt.check_observability`.
+        normalised residual of the meters at the bus or on its branches (a WLS estimate
+        only: the robust criteria define none; a bus whose meters all have none, e.g.
+        critical meters, is grey); ``observability``: observable (1) or not (0), by
+        :func:`pmuse_opt.check_observability`.  Default ``vm`` with a ``result``,
+        ``observability`` with ``measurements`` only, else the topology alone (buses
+        uncoloured, no colour bar).
     ax : matplotlib Axes, optional
-        Drawn into; by default a new figure.
+        Drawn into (its figure gets the colour bar and is returned); by default a new
+        figure.
     measurements : MeasurementSet, optional
         The meters to mark when ``result`` carries none.
     threshold : float, optional
@@ -74,24 +79,50 @@ def plot_network(net, result=None, *, quantity: str = "vm", ax=None, measurement
     from matplotlib.collections import LineCollection
     from matplotlib.lines import Line2D
 
+    from matplotlib.axes import Axes
+
+    from .measurements import MeasurementSet
+
     if not isinstance(net, Network):
         raise PlotError(f"`net` must be a Network; got {type(net).__name__}")
-    if quantity not in QUANTITIES:
-        raise PlotError(f"`quantity` must be one of {', '.join(QUANTITIES)}; got {quantity!r}")
+    if quantity is not None and (not isinstance(quantity, str) or quantity not in QUANTITIES):
+        raise PlotError(f"`quantity` must be one of {', '.join(QUANTITIES)} or None; got "
+                        f"{quantity!r}")
+    if ax is not None and not isinstance(ax, Axes):
+        raise PlotError(f"`ax` must be a matplotlib Axes or None; got {type(ax).__name__}")
+    if not isinstance(labels, (bool, np.bool_)):
+        raise PlotError(f"`labels` must be True or False; got {labels!r}")
+    if measurements is not None and not isinstance(measurements, MeasurementSet):
+        raise PlotError(f"`measurements` must be a MeasurementSet or None; got "
+                        f"{type(measurements).__name__}")
     if result is not None:
         V = getattr(result, "V", None)
         if V is None or np.shape(V) != (net.n_bus,):
             raise PlotError(f"`result` must be an estimate of {net.name} (voltages of "
                             f"{net.n_bus} buses)")
+        bad = np.flatnonzero(~np.isfinite(np.asarray(V, dtype=complex)))
+        if bad.size:
+            raise PlotError(f"`result` has non-finite voltages at {bad.size} bus(es), first "
+                            f"bus {int(net.bus_ids[bad[0]])}: nothing to draw (did the "
+                            f"estimate fail? success = {getattr(result, 'success', None)})")
         if measurements is None:
             measurements = getattr(result, "measurement_set", None)
+    if quantity is None:
+        quantity = "vm" if result is not None else (
+            "observability" if measurements is not None else None)
+    if quantity == "residual" and result is not None \
+            and getattr(result, "info", {}).get("criterion", "wls") != "wls":
+        raise PlotError(f"`quantity` = 'residual' needs a WLS estimate: normalised residuals "
+                        f"are not defined for criterion {result.info['criterion']!r}")
     if quantity in ("vm", "va", "residual") and result is None:
         raise PlotError(f"`quantity` = {quantity!r} needs a `result`")
     if quantity in ("residual", "observability") and measurements is None:
         raise PlotError(f"`quantity` = {quantity!r} needs the meters (`result` of estimate, "
                         f"or `measurements`)")
-    if threshold is not None and not (isinstance(threshold, (int, float))
-                                      and not isinstance(threshold, bool) and threshold > 0):
+    if threshold is not None and not (isinstance(threshold, (int, float, np.integer,
+                                                             np.floating))
+                                      and not isinstance(threshold, (bool, np.bool_))
+                                      and threshold > 0):
         raise PlotError(f"`threshold` must be a positive number or None; got {threshold!r}")
     if ax is None:
         size = 7.0 if net.n_bus <= 300 else 10.0
@@ -131,17 +162,27 @@ def plot_network(net, result=None, *, quantity: str = "vm", ax=None, measurement
     elif quantity == "va":
         c, cmap, clabel = np.rad2deg(np.angle(result.V)), "twilight_shifted", "angle (deg)"
     elif quantity == "residual":
-        c = _bus_max(net, measurements, np.nan_to_num(rn, nan=0.0))
+        c = _bus_max(net, measurements, rn)
         cmap, clabel = "magma_r", "largest normalised residual at the bus"
-    else:
+    elif quantity == "observability":
         c, cmap, clabel = (~unobservable).astype(float), "RdYlGn", "observable"
-    sc = ax.scatter(xy[:, 0], xy[:, 1], c=c, cmap=cmap, s=s_bus, zorder=3,
-                    edgecolors="k" if not big else "none", linewidths=0.3)
-    cb = fig.colorbar(sc, ax=ax, shrink=0.8)
-    cb.set_label(clabel)
-    if quantity == "observability":
-        cb.set_ticks([0, 1])
-        cb.set_ticklabels(["no", "yes"])
+    else:
+        c, cmap, clabel = None, None, "topology"
+    if c is None:
+        ax.scatter(xy[:, 0], xy[:, 1], c="tab:blue", s=s_bus, zorder=3,
+                   edgecolors="k" if not big else "none", linewidths=0.3)
+    else:
+        import matplotlib
+
+        cm = matplotlib.colormaps[cmap].with_extremes(bad="0.8")
+        sc = ax.scatter(xy[:, 0], xy[:, 1], c=c, cmap=cm, s=s_bus,
+                        zorder=3, edgecolors="k" if not big else "none", linewidths=0.3,
+                        plotnonfinite=True)
+        cb = fig.colorbar(sc, ax=ax, shrink=0.8)
+        cb.set_label(clabel)
+        if quantity == "observability":
+            cb.set_ticks([0, 1])
+            cb.set_ticklabels(["no", "yes"])
 
     # --- meters
     handles = [Line2D([], [], color="0.65", lw=1, label="branch")]
@@ -204,7 +245,7 @@ def plot_network(net, result=None, *, quantity: str = "vm", ax=None, measurement
         if flagged_rows.size:
             order += [int(k) for k in _meter_buses(net, measurements)[flagged_rows]]
         order += [int(k) for k in np.flatnonzero(unobservable)]
-        if quantity in ("vm", "va", "residual"):
+        if quantity in ("vm", "va", "residual") and np.isfinite(c).any():
             dev = np.abs(c - np.nanmedian(c))
             order += [int(k) for k in np.argsort(-np.nan_to_num(dev, nan=-1.0))[:_MAX_LABELS]]
         fig.canvas.draw()
@@ -235,9 +276,11 @@ def _meter_positions(net, ms, xy) -> np.ndarray:
 
 
 def _bus_max(net, ms, values) -> np.ndarray:
-    out = np.zeros(net.n_bus)
-    np.maximum.at(out, _meter_buses(net, ms), values)
-    return out
+    """Per bus the largest defined value of its meters; NaN where none is defined."""
+    out = np.full(net.n_bus, -np.inf)
+    ok = np.isfinite(values)
+    np.maximum.at(out, _meter_buses(net, ms)[ok], values[ok])
+    return np.where(np.isfinite(out), out, np.nan)
 
 
 def _place_labels(ax, fig, xy, order, bus_ids):

@@ -158,6 +158,30 @@ def _name(c) -> str:
     return str(getattr(c, "value", c))
 
 
+def _put(err, comp, out, k, v):
+    """``out[k] = v`` when every value survives the cast to PGM's dtype exactly."""
+    v = np.asarray(v)
+    if v.dtype.kind not in "biuf":
+        raise err(f"component {comp!r}: attribute {k!r} must be numeric; got dtype {v.dtype}")
+    try:
+        with np.errstate(invalid="ignore", over="ignore"):
+            out[k] = v
+    except (TypeError, ValueError) as exc:
+        raise err(f"component {comp!r}: attribute {k!r} does not fit PGM's dtype: "
+                  f"{exc}") from None
+    src = v.astype(float)
+    got = np.broadcast_to(out[k], src.shape).astype(float)
+    lost = ~((got == src) | (np.isnan(got) & np.isnan(src)))
+    if out[k].dtype.kind == "i" and np.isnan(src).any():  # NaN: PGM's integer null
+        out[k][np.broadcast_to(np.isnan(src), out[k].shape)] = np.iinfo(out[k].dtype).min
+        lost &= ~np.isnan(src)
+    if lost.any():
+        at = np.unravel_index(int(np.flatnonzero(lost.ravel())[0]), src.shape)
+        raise err(f"component {comp!r}: attribute {k!r} = {src[at]!r} (at {tuple(map(int, at))}) "
+                  f"is not a value of PGM's dtype {out[k].dtype} (it would become "
+                  f"{got[at]!r})")
+
+
 def _as_table(pgm, comp: str, arr, dataset_type, *, batch: bool, err):
     """A component's data as a structured array of PGM's dtype (row-based)."""
     dt = pgm.power_grid_meta_data[dataset_type][comp].dtype
@@ -170,13 +194,13 @@ def _as_table(pgm, comp: str, arr, dataset_type, *, batch: bool, err):
         shapes = {v.shape for v in cols.values()}
         if len(shapes) != 1:
             raise err(f"component {comp!r}: columnar attributes of different shapes {shapes}")
-        out = pgm.initialize_array(dataset_type, comp, shapes.pop())
+        shape = shapes.pop()
+        if len(shape) not in ((1, 2) if batch else (1,)):
+            raise err(f"component {comp!r}: expected {'1-D or 2-D' if batch else '1-D'} "
+                      f"attributes; got shape {shape}")
+        out = pgm.initialize_array(dataset_type, comp, shape)
         for k, v in cols.items():
-            try:
-                out[k] = v
-            except (TypeError, ValueError) as exc:
-                raise err(f"component {comp!r}: attribute {k!r} does not fit PGM's dtype: "
-                          f"{exc}") from None
+            _put(err, comp, out, k, v)
         return out
     if not isinstance(arr, np.ndarray) or arr.dtype.names is None:
         raise err(f"component {comp!r} must be a structured numpy array made by "
@@ -189,7 +213,7 @@ def _as_table(pgm, comp: str, arr, dataset_type, *, batch: bool, err):
     if arr.dtype != dt:
         out = pgm.initialize_array(dataset_type, comp, arr.shape)
         for n in arr.dtype.names:
-            out[n] = arr[n]
+            _put(err, comp, out, n, arr[n])
         arr = out
     if arr.ndim != (2 if batch else 1) and not (batch and arr.ndim == 1):
         raise err(f"component {comp!r}: expected a {'2' if batch else '1'}-D array; got "
@@ -826,10 +850,15 @@ def _batch_values(pgm, data, ids, parts, s_base, update_data, rows):
                         f"{int(np.flatnonzero(na_id)[0])}: `id` is missing")
             else:
                 pos = np.empty(u.size, dtype=np.int64)
+                seen: dict[int, int] = {}
                 for j, i in enumerate(idv.tolist()):
                     if i not in pos_of[comp]:
                         raise E(f"`update_data` component {comp!r} scenario {s} row {j}: id "
                                 f"{i} is not a {comp} of `input_data`")
+                    if i in seen:
+                        raise E(f"`update_data` component {comp!r} scenario {s} row {j}: id "
+                                f"{i} is updated by row {seen[i]} too (one row per id)")
+                    seen[i] = j
                     pos[j] = pos_of[comp][i]
             for f in _SIGMA_FIELDS[comp]:
                 v = u[f].astype(float)

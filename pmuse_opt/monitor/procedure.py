@@ -217,7 +217,8 @@ class SituationalAwareness:
         Radius band, in units of the window's standard deviation, on which ``D2`` is fitted.
     z_threshold, min_change, persistence, min_history : see the module docstring.
     min_exponent_samples : int, optional
-        Samples since ``tau_init`` needed for the exponent. Default ``window // 2``.
+        Samples since ``tau_init`` needed for the exponent (at least 30). Default
+        ``max(window // 2, 30)``.
     baseline_rate, pending_rate, min_weight : float
         Passed to :func:`scada_weight`.
     """
@@ -252,7 +253,7 @@ class SituationalAwareness:
         self.persistence = _positive_int(persistence, "persistence")
         self.min_history = _positive_int(min_history, "min_history", minimum=2)
         if min_exponent_samples is None:
-            min_exponent_samples = self.window // 2
+            min_exponent_samples = max(self.window // 2, 30)
         self.min_exponent_samples = _positive_int(min_exponent_samples, "min_exponent_samples",
                                                   minimum=30)
         scada_weight(0.0, None, baseline_rate=baseline_rate, pending_rate=pending_rate,

@@ -34,6 +34,10 @@ __all__ = ["Scenario", "make_scenario", "load_profile", "wind_profile"]
 _PD, _QD, _VM, _VA = 2, 3, 7, 8  # columns of the MATPOWER bus table
 
 
+#: Most instants (power flows) of one :func:`make_scenario` call.
+MAX_INSTANTS = 1_000_000
+
+
 def _ar1(n: int, sd: float, rho: float, rng) -> np.ndarray:
     """Stationary-scale AR(1) path ``a_k = rho a_{k-1} + e_k`` with marginal std ``sd``."""
     e = rng.standard_normal(n) * sd * np.sqrt(1 - rho**2)
@@ -118,6 +122,8 @@ def make_scenario(case="case30", *, t_start=0.0, t_end=20.0, rate=30.0, wind_bus
     progress : bool
         Show a tqdm progress bar over the power flows.
 
+    At most :data:`MAX_INSTANTS` instants (one power flow each) are solved.
+
     Raises
     ------
     ScenarioError
@@ -137,7 +143,11 @@ def make_scenario(case="case30", *, t_start=0.0, t_end=20.0, rate=30.0, wind_bus
     if not wind_off > wind_on:
         raise ScenarioError(f"`wind_off` must exceed `wind_on`; got wind_on={wind_on}, "
                             f"wind_off={wind_off}")
-    if int(round((t_end - t_start) * rate)) < 1:
+    n_inst = (t_end - t_start) * rate
+    if not n_inst < MAX_INSTANTS + 0.5:  # also catches an overflow to inf
+        raise ScenarioError(f"the span [{t_start}, {t_end}) s at {rate} Hz has {n_inst:.3g} "
+                            f"instants, each a power flow; at most {MAX_INSTANTS} are solved")
+    if int(round(n_inst)) < 1:
         raise ScenarioError(f"the span [{t_start}, {t_end}) s at {rate} Hz has no instant")
     seed = check_int(seed, "seed")
     warm_start = check_flag(warm_start, "warm_start")

@@ -72,7 +72,7 @@ def make_streams(scenario: Scenario, *, pmu=(1, 10, 12, 27), scada_period=2.0,
     pmu : sequence of int
         PMU buses (each reports its voltage and the currents of its branches).
     scada_period : float
-        Seconds between SCADA scans; the first scan is at frame 0.
+        Seconds between SCADA scans (at least one PMU frame); the first scan is at frame 0.
     sigma_pmu, sigma_scada : float
         Noise standard deviations (p.u.), also recorded as the measurements' sigma.
     seed : int
@@ -91,6 +91,10 @@ def make_streams(scenario: Scenario, *, pmu=(1, 10, 12, 27), scada_period=2.0,
                         ("sigma_scada", sigma_scada)):
         check_real(value, name, positive=True)
     seed = check_int(seed, "seed")
+    if not scada_period * scenario.rate >= 1.0:
+        raise ScenarioError(f"`scada_period` = {scada_period} s is shorter than one PMU frame "
+                            f"(1 / {scenario.rate} Hz = {1.0 / scenario.rate:.6g} s); a scan "
+                            f"falls at most once per frame")
     if isinstance(pmu, (str, bytes)) or not hasattr(pmu, "__iter__") or not len(tuple(pmu)):
         raise ScenarioError(f"`pmu` must be a non-empty sequence of bus ids; got {pmu!r}")
     net, t = scenario.net, scenario.t

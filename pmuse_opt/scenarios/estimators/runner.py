@@ -24,7 +24,7 @@ from ...build import build_model
 from ...errors import ScenarioError
 from ...measurements import MeasurementSet
 from ...monitor import SituationalAwareness
-from ...solvers import METHODS, solve
+from ...solvers import CRITERIA, METHODS, solve
 from .._checks import check_flag, check_int, check_real
 from ..streams import Streams
 from .base import Frame, StreamSetup
@@ -42,6 +42,10 @@ def scenario_monitor(rate: float = 30.0) -> SituationalAwareness:
     ``120 + 7 * 6 = 162`` samples (5.4 s).
     """
     rate = check_real(rate, "rate", positive=True)
+    if not round(4 * rate) >= 30:  # the monitor's shortest window (SituationalAwareness)
+        raise ScenarioError(f"the scenario monitor's 4 s window needs at least 30 samples, a "
+                            f"rate of 7.5 Hz or more; got {rate} Hz (pass a `monitor` of "
+                            f"your own)")
     return SituationalAwareness(window=int(round(4 * rate)), every=6, min_history=6,
                                 persistence=2)
 
@@ -136,6 +140,9 @@ def _checked(streams, names, method, monitor, monitor_bus, max_iter, start, prog
     names = _check_names(names)
     if not isinstance(method, str) or method not in METHODS:
         raise ScenarioError(f"`method` must be one of {sorted(METHODS)}; got {method!r}")
+    if method not in CRITERIA["wls"]:
+        raise ScenarioError(f"`method` {method!r} does not minimise the WLS objective the "
+                            f"estimators solve; use one of {CRITERIA['wls']}")
     check_int(max_iter, "max_iter", 1)
     if monitor is not None and not isinstance(monitor, SituationalAwareness):
         raise ScenarioError(f"`monitor` must be a SituationalAwareness or None; got "
@@ -175,7 +182,7 @@ def run_estimators(streams: Streams, *, names=None, method: str = "paper", monit
         Estimators to run, names of :data:`~.registry.ESTIMATORS` (default all).
     method : str
         Solver of the estimators that solve a WLS problem per frame (``"hybrid"``,
-        ``"proposed"``), a name of :data:`pmuse_opt.solvers.METHODS`; default ``"paper"``
+        ``"proposed"``), a WLS method (``pmuse_opt.solvers.CRITERIA["wls"]``); default ``"paper"``
         (Algorithm I).  The scan estimates always use ``"curvilinear"``.
     monitor : SituationalAwareness, optional
         A fresh monitor; default :func:`scenario_monitor` at the scenario's rate.
@@ -208,10 +215,10 @@ def run_estimators(streams: Streams, *, names=None, method: str = "paper", monit
     ScenarioError
         On any invalid argument, before the first frame.
     """
-    names, start, mon_col, monitor = _checked(streams, names, method, monitor, monitor_bus,
-                                              max_iter, start, progress)
     check_flag(fast_frames, "fast_frames")
     xtol = check_real(xtol, "xtol", nonnegative=True)
+    names, start, mon_col, monitor = _checked(streams, names, method, monitor, monitor_bus,
+                                              max_iter, start, progress)
     # Models built once; only targets and weights change from frame to frame.
     net, pmu, scada = streams.scenario.net, streams.pmu, streams.scada
     model = build_model(net, MeasurementSet.concat([scada, pmu]))
