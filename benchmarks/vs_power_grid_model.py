@@ -66,9 +66,15 @@ the same loop (after the three above).  PGM does not report its iteration
 count: ``it`` is the smallest ``max_iterations`` for which it does not raise
 ``IterationDiverge`` (bisection).
 
+Batch (``--batch T``, after the tables above): a time series of T snapshots of the same
+SCADA meters with new noise, PGM's Newton-Raphson as one batch (one ``PowerGridModel``,
+``calculate_state_estimation(update_data=...)`` with the sensors' new values,
+:func:`pgm_batch_update`, sequential) against ``pmuse_opt.Estimator(...).series`` warm and
+flat: ``benchmarks/series.py``, which describes the table.
+
 Run:  .venv/bin/python benchmarks/vs_power_grid_model.py [--quick] [--cases case118 ...]
       [--repeat 5] [--pmu-fraction 0.1] [--sets exact scada scada+pmuV scada+pmuVI]
-      [--tolerance 1e-8]
+      [--tolerance 1e-8] [--batch 30] [--batch-only]
 """
 
 from __future__ import annotations
@@ -310,6 +316,42 @@ def pgm_iterations(inp: PgmInput, method: str, *, tol: float = TOL) -> int | Non
     return hi
 
 
+# ---------------------------------------------------------------------- batches
+def pgm_batch_update(net, sets):
+    """PGM's ``update_data`` (shape (T, n) per sensor type) of the sets' values."""
+    from power_grid_model import ComponentType as CT, DatasetType, initialize_array
+
+    inputs = [pgm_input(net, ms).data for ms in sets]
+    T = len(sets)
+    upd = {}
+    for ctype, cols in ((CT.sym_power_sensor, ("p_measured", "q_measured")),
+                        (CT.sym_voltage_sensor, ("u_measured", "u_sigma"))):
+        n = len(inputs[0][ctype])
+        if n == 0:
+            continue
+        arr = initialize_array(DatasetType.update, ctype, (T, n))
+        for t, data in enumerate(inputs):
+            arr["id"][t] = data[ctype]["id"]
+            for c in cols:
+                arr[c][t] = data[ctype][c]
+        upd[ctype] = arr
+    return inputs[0], upd
+
+
+def pgm_batch(model, upd, slack_angle, tol: float = TOL):
+    """One batch Newton-Raphson estimate of ``model`` (a ``PowerGridModel``) with the
+    ``update_data`` ``upd`` (sequential, ``threading=-1``); complex voltages (T, N) in the
+    case's frame (no phasor measured: turned by ``slack_angle``, rad)."""
+    from power_grid_model import CalculationMethod, ComponentType as CT
+
+    out = model.calculate_state_estimation(
+        calculation_method=CalculationMethod.newton_raphson, error_tolerance=tol,
+        max_iterations=100, update_data=upd, threading=-1,
+        output_component_types={CT.node: ["u_pu", "u_angle"]})
+    nd = out[CT.node]
+    return nd["u_pu"] * np.exp(1j * (nd["u_angle"] + slack_angle))
+
+
 # ---------------------------------------------------------------------- objectives
 def gauss_newton_step(net, ms, V, objective: str = "pmuse", model=None) -> np.ndarray:
     r"""One Gauss-Newton step ``V + dv`` of a WLS objective from the voltages ``V``.
@@ -469,6 +511,10 @@ def main(argv=None):
     ap.add_argument("--sets", nargs="+", default=list(SETS), choices=SETS)
     ap.add_argument("--tolerance", type=float, default=TOL,
                     help="PGM's error_tolerance (p.u. voltage change between iterations)")
+    ap.add_argument("--batch", type=int, default=0,
+                    help="also the batch comparison with this many snapshots (series.py)")
+    ap.add_argument("--batch-only", action="store_true",
+                    help="only the batch comparison (default 30 snapshots)")
     a = ap.parse_args(argv)
     import importlib.metadata
 
@@ -480,15 +526,26 @@ def main(argv=None):
           f"PMUs at {a.pmu_fraction:.1%} of the buses; load average at start "
           f"{load0[0]:.1f} / {load0[1]:.1f} / {load0[2]:.1f}\n", flush=True)
     rows = []
-    for c in cases:
+    for c in ([] if a.batch_only else cases):
         new = bench_case(c, a.sets, a.repeat, a.pmu_fraction, a.tolerance)
         print(format_table(HEADER, new), "\n", flush=True)
         rows += new
     load1 = os.getloadavg()
-    print(format_table(HEADER, rows))
-    print(f"\nload average at the end {load1[0]:.1f} / {load1[1]:.1f} / {load1[2]:.1f}; "
-          f"times: medians of {a.repeat}, construction + first call for PGM, "
-          f"estimate() with the model build for pmuse.")
+    if rows:
+        print(format_table(HEADER, rows))
+        print(f"\nload average at the end {load1[0]:.1f} / {load1[1]:.1f} / {load1[2]:.1f}; "
+              f"times: medians of {a.repeat}, construction + first call for PGM, "
+              f"estimate() with the model build for pmuse.")
+    T = a.batch or (30 if a.batch_only else 0)
+    if T:
+        import series
+
+        batch = []
+        for c in (a.cases or (QUICK_CASES if a.quick else series.DEFAULT_CASES)):
+            new, _ = series.bench_case(c, T, min(a.repeat, 3), 1)
+            batch += new
+        print(f"\nbatch: {T} snapshots of full SCADA with new noise "
+              f"(benchmarks/series.py)\n" + format_table(series.HEADER, batch))
 
 
 if __name__ == "__main__":

@@ -14,6 +14,7 @@ from .quadratic import QuadraticModel
 from .build import build_model, state_to_voltage, voltage_to_state
 from .solvers import CRITERIA, METHODS, SolveResult, solve
 from .estimate import EstimationResult, estimate
+from .estimator import Estimator, SeriesResult
 from .baddata import BadDataReport, identify_bad_data
 from .crlb import CRLB, crlb
 from .observability import (ObservabilityReport, RestorationResult, check_observability,
@@ -34,6 +35,7 @@ __all__ = [
     "KINDS", "MeasurementSet", "Plan", "synthesize", "read_measurements", "plot_network",
     "QuadraticModel", "build_model", "state_to_voltage", "voltage_to_state",
     "METHODS", "CRITERIA", "SolveResult", "solve", "EstimationResult", "estimate",
+    "Estimator", "SeriesResult",
     "BadDataReport", "identify_bad_data", "CRLB", "crlb",
     "ObservabilityReport", "RestorationResult", "check_observability", "restore_observability",
     "Placement", "place_pmus", "zero_injection_buses", "from_pandapower", "to_pandapower",

@@ -31,6 +31,7 @@ LAYERS = {
     "pmuse_opt.solvers": 4,
     "pmuse_opt.observability": 5,
     "pmuse_opt.estimate": 6,
+    "pmuse_opt.estimator": 6,       # the Estimator: a plan built once, snapshots and series
     "pmuse_opt.crlb": 6,            # bounds and residuals at a state: the tables of an estimate
     "pmuse_opt.residuals": 6,
     "pmuse_opt.tables": 6,

@@ -167,3 +167,17 @@ def test_plot_network_case118(tmp_path):
         po.plot_network(net, res, quantity="colour")
     with pytest.raises(po.PmuseError, match="needs a `result`"):
         po.plot_network(net, quantity="vm")
+
+
+def test_table_writers_refuse_a_file_path(tmp_path):
+    net = po.load_case("case14")
+    pf = po.solve_power_flow(net)
+    res = po.estimate(net, po.synthesize(net, pf.V, "scada", sigma=0.01, rng=0))
+    afile = tmp_path / "afile"
+    afile.write_text("x")
+    with pytest.raises(po.SolverError, match="is a file, not a directory"):
+        res.to_csv(afile)
+    with pytest.raises(po.SolverError, match="cannot be created"):
+        res.to_parquet(afile / "sub")
+    with pytest.raises(po.SolverError, match="must name a directory"):
+        res.to_csv("")

@@ -1,0 +1,848 @@
+r"""The estimator of one network and one meter layout: built once, it serves snapshots.
+
+:class:`Estimator` is made for a network and a meter layout (a :class:`MeasurementSet`
+whose values are the first snapshot's).  It builds the quadratic model of the meters once,
+the weights ``W = diag(1/sigma)``, the angle reference, and keeps the observability
+verdict of the layout; :meth:`Estimator.estimate` then estimates one snapshot (new
+values, new sigmas) and :meth:`Estimator.series` a time series of them.
+:func:`pmuse_opt.estimate` is ``Estimator(net, ms, ...).estimate(x0=...)``.
+
+New values change only the model's target (:meth:`QuadraticModel.with_target`: the same
+forms, the same sparse pattern), so everything planned on the pattern is reused: the
+Jacobian's index arrays, the products ``A^T A`` and the factorization's symbolic analysis
+(the solvers keep those of a model pattern, :func:`pmuse_opt.solvers.shared_normal`, for
+as long as the model lives; the Estimator holds the model, and makes each snapshot's
+model from the one its last solve ran on, whose lazily built patterns the copy shares).
+The observability check runs once (below), and a warm start is solved undamped at first
+(:meth:`Estimator.estimate`), which saves one factorization per snapshot.  For a correlated pair
+``(p, i)`` (:attr:`MeasurementSet.partner`) the model's row ``i`` is
+``(M_i - k M_p) / c`` with target ``(z_i - k z_p) / c``, ``k = rho s_i / s_p``,
+``c = sqrt(1 - rho^2)`` (:func:`pmuse_opt.build_model`); new values get the same
+transformation, and new sigmas that change ``s_i / s_p`` of a pair change the forms
+themselves, so the model is then built again for that snapshot.
+
+Reference
+---------
+SCADA measurements (powers, squared magnitudes) are invariant under every rotation
+``V -> e^{j theta} V``, in particular under ``V -> -V``.  A PMU phasor fixes both.
+With ``reference="auto"`` and no phasor among the measurements the estimate is given
+in the case's own angle reference, as pandapower uses its ``ext_grid`` angle:
+
+1. the start is rotated so that the slack bus has angle 0, and ``v_im`` of the slack
+   bus is fixed to 0 (fixes the rotation up to sign);
+2. after solving, the sign is chosen so that ``v_re`` of the slack bus is positive
+   (every measurement is unchanged by ``v -> -v``, so this is exact);
+3. the state is rotated by the slack's angle ``reference_angle`` (default the case's,
+   :attr:`Network.slack_angle`: 30 degrees on case118, -49.41 on case_ACTIVSg10k).
+   Every measurement is rotation invariant, so the cost and residuals are unchanged,
+   and exact SCADA data give the power-flow state itself.
+
+``reference="slack"`` always does this; ``reference=None`` never does (the estimate is
+then defined up to rotation); ``reference_angle=0`` gives the convention "slack angle 0".
+
+Observability
+-------------
+Whether the meters determine the state depends on the layout (kinds and places), not on
+the values, and not on the sigmas: the test is on the row-normalised Jacobian
+(:func:`pmuse_opt.observability.observable_by_inertia`), whose rows the weights only
+scale, and the whitened row of a correlated pair is an invertible combination of the
+pair's rows.  So the Estimator checks once, at the start of its first estimate (the
+Jacobian's rank at that point; generically the rank of the layout), and keeps the
+verdict for every later snapshot and start.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+
+from .build import build_model, state_to_voltage, voltage_to_state
+from .errors import NotObservableError, SolverError
+from .measurements import SIGMA_MAX, SIGMA_MIN, SQUARED_KINDS, MeasurementSet
+from .network import Network
+from .observability import check_observability as observability_check
+from .observability import observable_by_inertia, rank_deficiency
+from .solvers import CRITERIA, METHODS, SolveResult, solve
+
+__all__ = ["Estimator", "EstimationResult", "SeriesResult", "CONNECT_TIMEOUT"]
+
+#: seconds :meth:`Estimator.series` waits for a ``scheduler`` address to answer
+CONNECT_TIMEOUT = 30.0
+
+
+@dataclass(frozen=True)
+class EstimationResult(SolveResult):
+    """A :class:`~pmuse_opt.solvers.SolveResult` plus the complex voltages and the tables
+    an engineer reads (:mod:`pmuse_opt.tables`).
+
+    Attributes
+    ----------
+    V : ndarray of complex
+        Estimated bus voltages in ``net.bus_ids`` order.
+    bus_ids : ndarray of int
+    net : Network
+        The network estimated.
+    measurement_set : MeasurementSet
+        The meters the estimate was computed from.
+    reference : "auto", "slack" or None
+        The angle reference the estimate was computed with.
+    buses, branches, measurements : pandas.DataFrame
+        Computed on first access (:attr:`buses`, :attr:`branches`, :attr:`measurements`).
+    """
+
+    V: np.ndarray = field(default=None, repr=False)
+    bus_ids: np.ndarray = field(default=None, repr=False)
+    net: Network = field(default=None, repr=False, compare=False)
+    measurement_set: MeasurementSet = field(default=None, repr=False, compare=False)
+    reference: str | None = field(default="auto", repr=False, compare=False)
+
+    def _need_net(self):
+        if self.net is None or self.measurement_set is None:
+            raise SolverError("this result carries no network and meters (it was not made "
+                              "by pmuse_opt.estimate): the tables need both")
+
+    @cached_property
+    def buses(self):
+        r"""Per bus: ``bus, vm, va_deg, vm_std, va_std_deg, p_inj_mw, q_inj_mvar``.
+
+        ``vm_std`` and ``va_std_deg`` are the standard deviations of ``|V|`` and the angle
+        from the inverse gain at the estimate, ``C = U (U^T J^T W^2 J U)^{-1} U^T`` with the
+        angle reference handled as :func:`pmuse_opt.crlb` does (the slack's angle fixed when
+        no PMU phasor is among the meters: its ``va_std_deg`` is 0), diagonal blocks by
+        selected inversion; NaN where the gain is singular.
+        """
+        from .crlb import crlb
+        from .tables import bus_table
+
+        self._need_net()
+        try:
+            bound = crlb(self.net, self.measurement_set, self.V, reference=self.reference)
+        except NotObservableError:
+            return bus_table(self.net, self.V)
+        return bus_table(self.net, self.V, vm_std=np.sqrt(bound.magnitude_variance),
+                         va_std=np.sqrt(bound.angle_variance))
+
+    @cached_property
+    def branches(self):
+        """Per branch-table row: ``from_bus, to_bus, circuit, in_service, p_from_mw,
+        q_from_mvar, p_to_mw, q_to_mvar, loss_mw, loss_mvar, i_from_ka, i_to_ka``
+        (:func:`pmuse_opt.tables.branch_table`)."""
+        from .tables import branch_table
+
+        self._need_net()
+        return branch_table(self.net, self.V)
+
+    @cached_property
+    def measurements(self):
+        """Per meter: the meter's columns (:meth:`MeasurementSet.to_frame`, per unit) plus
+        ``estimated`` (its value at the estimate), ``residual`` (``value - estimated``) and
+        ``normalized_residual`` (:func:`pmuse_opt.baddata.normalised_residuals`: NaN for a
+        critical meter, whose residual is zero whatever its error, and for the robust
+        criteria, where it is not defined; for a correlated pair's second row it is that of
+        its whitened residual)."""
+        from .measurements import measurement_values
+        from .residuals import normalised_residuals
+
+        self._need_net()
+        ms = self.measurement_set
+        frame = ms.to_frame(self.net)
+        est = measurement_values(self.net, self.V, ms.kind, ms.bus, ms.branch, ms.side)
+        frame["estimated"] = est
+        frame["residual"] = ms.value - est
+        rn = np.full(len(ms), np.nan)
+        if self.info.get("criterion", "wls") == "wls":
+            try:
+                rn = normalised_residuals(self.net, ms, self).normalised
+            except NotObservableError:
+                pass
+        frame["normalized_residual"] = rn
+        return frame
+
+    def _write(self, directory, suffix, writer):
+        if not isinstance(directory, (str, os.PathLike)):
+            raise SolverError(f"`directory` must be a path; got {type(directory).__name__}")
+        if not os.fspath(directory):
+            raise SolverError("`directory` must name a directory; got ''")
+        if os.path.exists(directory) and not os.path.isdir(directory):
+            raise SolverError(f"`directory` {os.fspath(directory)!r} is a file, not a directory")
+        try:
+            os.makedirs(directory, exist_ok=True)
+        except OSError as exc:
+            raise SolverError(f"`directory` {os.fspath(directory)!r} cannot be created: "
+                              f"{exc.strerror}") from None
+        paths = []
+        for name in ("buses", "branches", "measurements"):
+            path = os.path.join(directory, f"{name}.{suffix}")
+            try:
+                writer(getattr(self, name), path)
+            except OSError as exc:
+                raise SolverError(f"`directory`: {path!r} cannot be written: "
+                                  f"{exc.strerror}") from None
+            paths.append(path)
+        return paths
+
+    def to_parquet(self, directory) -> list[str]:
+        """Write ``buses.parquet``, ``branches.parquet`` and ``measurements.parquet`` into
+        ``directory`` (created if needed); returns the paths."""
+        return self._write(directory, "parquet", lambda df, p: df.to_parquet(p, index=False))
+
+    def to_csv(self, directory) -> list[str]:
+        """Write ``buses.csv``, ``branches.csv`` and ``measurements.csv`` into
+        ``directory`` (created if needed); returns the paths."""
+        return self._write(directory, "csv", lambda df, p: df.to_csv(p, index=False))
+
+
+@dataclass(frozen=True, eq=False)
+class SeriesResult:
+    """The estimates of a time series of snapshots (:meth:`Estimator.series`).
+
+    Attributes
+    ----------
+    V : ndarray of complex, shape (T, N)
+        Estimated bus voltages of each snapshot, in ``bus_ids`` order.
+    success : ndarray of bool, shape (T,)
+    status : ndarray of int, shape (T,)
+        :data:`pmuse_opt.solvers.STATUS_MESSAGES`.
+    nit : ndarray of int, shape (T,)
+    cost : ndarray of float, shape (T,)
+        ``||eps||`` (the weighted residual norm) at each estimate.
+    seconds : ndarray of float, shape (T,)
+        Wall time of each snapshot's estimate (for a chunk run on a Dask worker, the time
+        on that worker).
+    bus_ids : ndarray of int, shape (N,)
+    """
+
+    V: np.ndarray = field(repr=False)
+    success: np.ndarray
+    status: np.ndarray
+    nit: np.ndarray
+    cost: np.ndarray = field(repr=False)
+    seconds: np.ndarray = field(repr=False)
+    bus_ids: np.ndarray = field(repr=False)
+
+    def __len__(self) -> int:
+        return int(self.V.shape[0])
+
+    def to_frame(self):
+        """Long table, one row per snapshot and bus: ``snapshot, bus, vm, va_deg``
+        (``vm = |V|`` in p.u., ``va_deg`` the angle in degrees)."""
+        import pandas as pd
+
+        T, N = self.V.shape
+        return pd.DataFrame({
+            "snapshot": np.repeat(np.arange(T, dtype=np.int64), N),
+            "bus": np.tile(np.asarray(self.bus_ids, dtype=np.int64), T),
+            "vm": np.abs(self.V).ravel(),
+            "va_deg": np.rad2deg(np.angle(self.V)).ravel(),
+        })
+
+    def to_parquet(self, path) -> str:
+        """Write :meth:`to_frame` to the Parquet file ``path`` (its directory created if
+        needed); returns the path."""
+        if not isinstance(path, (str, os.PathLike)):
+            raise SolverError(f"`path` must be a file path; got {type(path).__name__}")
+        path = os.fspath(path)
+        parent = os.path.dirname(os.path.abspath(path))
+        os.makedirs(parent, exist_ok=True)
+        self.to_frame().to_parquet(path, index=False)
+        return path
+
+
+class Estimator:
+    r"""The state estimator of one network and one meter layout, built once.
+
+    Minimises ``rho(W (b - h(v)))`` with ``W = diag(1/sigma)`` over the Cartesian state
+    ``v = [v_x; v_y]`` (eqs. 2-4), ``rho`` the criterion: ``||.||_2^2`` (WLS),
+    ``||.||_1`` (LAV) or Huber's function.  Measurements whose sigma is far below the
+    others (a zero-injection bus) are handled as constraints
+    (:mod:`pmuse_opt.solvers._linalg`).  See the module docstring for what is built once
+    and reused, the angle reference and the observability verdict.
+
+    Parameters
+    ----------
+    net : Network
+    layout : MeasurementSet
+        The meters (kinds, places, correlated pairs); its values and sigmas are the
+        first snapshot's and the defaults of :meth:`estimate`.
+    method : str, optional
+        A method of :func:`pmuse_opt.solve` that minimises ``criterion``
+        (:data:`pmuse_opt.solvers.CRITERIA`); default (None) ``"curvilinear"`` for WLS
+        (``"paper"`` is Algorithm I) and the criterion's own method otherwise.
+    criterion : "wls", "lav" or "huber"
+        The robust criteria start from the WLS estimate (curvilinear) and report in
+        ``info["rejected"]`` the measurements whose residual exceeds ``threshold``
+        (default 3) sigma; ``huber_c`` (default 1.5, units of sigma) sets Huber's corner.
+    reference : "auto", "slack" or None
+        See the module docstring.
+    reference_angle : float, optional
+        Angle of the slack bus (degrees) when the reference is fixed; default the case's
+        (:attr:`Network.slack_angle`).
+    check_observability : bool
+        Check, at the start of the first estimate, that the meters determine the state
+        (:func:`pmuse_opt.check_observability`, with the reference fixed as here); raises
+        :class:`NotObservableError` naming the unobservable buses, with the full report
+        as its ``report``.  A sufficient test comes first
+        (:func:`pmuse_opt.observability.observable_by_inertia`: the pivots of one
+        ``L D L^T`` factorization of the row-normalised gain matrix, whose analysis the
+        solve then reuses); the full check runs only when that test does not pass.  The
+        verdict holds for every later snapshot (module docstring).
+    **options
+        Passed to :func:`pmuse_opt.solve` (``tol``, ``xtol``, ``max_iter``, ``callback``,
+        ``fixed``, method options such as ``step="svd"``).
+
+    Attributes
+    ----------
+    net, layout, method, criterion, reference
+    model : QuadraticModel
+        The model of the layout (target: the layout's values).
+    weights : ndarray
+        ``1 / layout.sigma``.
+    observable : bool or None
+        True once the check passed, None before the first estimate (or when
+        ``check_observability=False``).
+    last : EstimationResult or None
+        The last estimate of :meth:`estimate` (the start of ``x0="warm"``).
+
+    An Estimator keeps :attr:`last` and the model its last solve ran on: use one per
+    thread (a Dask series builds one per task).
+
+    Raises
+    ------
+    CaseError, MeasurementError, SolverError
+        For an invalid argument, naming it, before any work.  Termination does not
+        depend on the sigmas' common scale (every test of :func:`pmuse_opt.solve` is
+        relative to it): all sigmas times ``c`` give the same estimate, except for the
+        methods that are not scale invariant by design (``"paper"``/``"paper-eq5"``:
+        the damping ``||W Atil||`` scales like ``W``, ``A^T A`` like ``W^2``; ``"huber"``:
+        ``huber_c`` is in units of sigma).
+    """
+
+    def __init__(self, net, layout: MeasurementSet, *, method: str | None = None,
+                 criterion: str = "wls", reference="auto", reference_angle=None,
+                 check_observability: bool = True, **options):
+        if not isinstance(net, Network):
+            raise SolverError(f"`net` must be a Network (see load_case); got "
+                              f"{type(net).__name__}"
+                              + (f" {net!r}: use load_case({net!r})" if isinstance(net, str)
+                                 else ""))
+        if not isinstance(layout, MeasurementSet):
+            raise SolverError(f"`measurements` must be a MeasurementSet; got "
+                              f"{type(layout).__name__}")
+        if not isinstance(criterion, str) or criterion not in CRITERIA:
+            raise SolverError(f"`criterion` must be one of {sorted(CRITERIA)}; got "
+                              f"{criterion!r}")
+        if method is None:
+            method = "curvilinear" if criterion == "wls" else CRITERIA[criterion][0]
+        if not isinstance(method, str) or method not in METHODS:
+            raise SolverError(f"`method` must be one of {sorted(METHODS)}; got {method!r}")
+        if method not in CRITERIA[criterion]:
+            raise SolverError(f"method {method!r} does not minimise criterion {criterion!r}; "
+                              f"use one of {CRITERIA[criterion]}")
+        if reference not in ("auto", "slack", None):
+            raise SolverError(f"`reference` must be 'auto', 'slack' or None; got "
+                              f"{reference!r}")
+        if not isinstance(check_observability, (bool, np.bool_)):
+            raise SolverError(f"`check_observability` must be True or False; got "
+                              f"{check_observability!r}")
+        if reference_angle is None:
+            theta = net.slack_angle
+        elif (isinstance(reference_angle, (int, float, np.integer, np.floating))
+              and not isinstance(reference_angle, bool) and np.isfinite(reference_angle)):
+            theta = float(reference_angle)
+        else:
+            raise SolverError(f"`reference_angle` must be a finite angle in degrees or None; "
+                              f"got {reference_angle!r}")
+        if reference == "slack" and layout.has_phasor:
+            raise SolverError("`reference='slack'` conflicts with the PMU phasors among the "
+                              "measurements (they fix the angle and sign themselves); use "
+                              "reference='auto' or None")
+        self.net, self.layout = net, layout
+        self.method, self.criterion, self.reference = method, criterion, reference
+        self.reference_angle = reference_angle
+        self.check_observability = bool(check_observability)
+        N, s = net.n_bus, net.slack_index
+        self._theta = theta
+        self._fix = reference == "slack" or (reference == "auto" and not layout.has_phasor)
+        self._user_fixed = list(options.pop("fixed", ()) or ())
+        self._fixed = list(self._user_fixed) + ([N + s] if self._fix else [])
+        self._options = options
+        if self._fix:
+            self._ref_msg = (f"slack bus {net.slack_bus} at {theta:g} degrees"
+                             + (" (the case's)" if reference_angle is None else "")
+                             + ": solved with v_im fixed to 0 and v_re > 0, then rotated"
+                             + (" (no PMU phasor fixes the rotation)" if reference == "auto"
+                                else ""))
+        else:
+            self._ref_msg = ("none fixed: PMU phasors fix the rotation and sign"
+                             if layout.has_phasor else
+                             "none fixed (reference=None): the estimate is defined up to "
+                             "rotation")
+        self.model = build_model(net, layout)
+        # every sigma is within [SIGMA_MIN, SIGMA_MAX] (MeasurementSet refuses others,
+        # naming the row), so 1/sigma and 1/sigma^2 are finite and normal
+        self.weights = self.model.check_weights(1.0 / layout.sigma)
+        # correlated pairs (p, i): row i = (h_i - k h_p) / c, target (z_i - k z_p) / c
+        self._pair_i = np.flatnonzero(layout.partner >= 0)
+        self._pair_p = layout.partner[self._pair_i]
+        self._pair_c = np.sqrt(1.0 - layout.rho[self._pair_i] ** 2)
+        self._pair_k = layout.rho[self._pair_i] * layout.sigma[self._pair_i] / layout.sigma[
+            self._pair_p]
+        self.observable = None
+        self.last = None
+        self._solved_model = self.model
+        self._squared = None
+
+    def __repr__(self) -> str:
+        return (f"Estimator({self.net.name}, {len(self.layout)} meters, method={self.method!r}, "
+                f"criterion={self.criterion!r}, reference={self.reference!r})")
+
+    # ------------------------------------------------------------------ snapshots
+    def _settings(self) -> dict:
+        """The constructor's keywords (to build the same Estimator on a Dask worker)."""
+        out = dict(self._options)
+        if self._user_fixed:
+            out["fixed"] = list(self._user_fixed)
+        out.update(method=self.method, criterion=self.criterion, reference=self.reference,
+                   reference_angle=self.reference_angle,
+                   check_observability=self.check_observability)
+        return out
+
+    def _target(self, values: np.ndarray, sigma: np.ndarray | None):
+        """The model and weights of one snapshot (values and sigmas already validated);
+        ``sigma=None`` keeps the layout's."""
+        lay = self.layout
+        if sigma is None or sigma is lay.sigma:
+            w = self.weights
+            same_pairs = True
+        else:
+            w = 1.0 / sigma
+            i, p = self._pair_i, self._pair_p
+            same_pairs = (i.size == 0 or np.array_equal(sigma[i] / sigma[p],
+                                                         lay.sigma[i] / lay.sigma[p]))
+        if not same_pairs:  # the whitened forms change with s_i / s_p: a new model
+            return build_model(self.net, lay.replace(value=values, sigma=sigma)), w
+        if values is lay.value:
+            return self.model, w
+        b = values
+        if self._pair_i.size:
+            i, p = self._pair_i, self._pair_p
+            b = np.array(values, dtype=float)
+            b[i] = (values[i] - self._pair_k * values[p]) / self._pair_c
+        # from the model last solved on: its copies share the patterns it computed
+        return self._solved_model.with_target(b), w
+
+    def _checked_values(self, values, name: str = "values", T: int | None = None):
+        """``values`` as a float array of shape (m,) (or (T, m) when ``T`` is given:
+        any T >= 1), finite, squared magnitudes >= 0; else SolverError naming it."""
+        m = len(self.layout)
+        a = _real_array(values, name)
+        if T is None and a.shape != (m,):
+            raise SolverError(f"`{name}` must have one entry per meter, shape ({m},); got "
+                              f"shape {a.shape}")
+        if T is not None and (a.ndim != 2 or a.shape[1] != m or a.shape[0] < 1):
+            raise SolverError(f"`{name}` must have shape (T, {m}): one row of the {m} meters' "
+                              f"values per snapshot; got shape {a.shape}")
+        bad = ~np.isfinite(a)
+        if bad.any():
+            at = np.argwhere(bad)[0]
+            raise SolverError(f"`{name}` must be finite; entry {tuple(int(k) for k in at)} "
+                              f"({self.layout.describe(int(at[-1]))}) is {a[tuple(at)]}")
+        if self._squared is None:  # rows holding squared magnitudes (first new values)
+            self._squared = np.flatnonzero(np.isin(self.layout.kind, SQUARED_KINDS))
+        if self._squared.size:
+            sq = a[..., self._squared]
+            neg = sq < 0
+            if neg.any():
+                at = np.argwhere(neg)[0]
+                row = int(self._squared[at[-1]])
+                at = tuple(int(k) for k in at[:-1]) + (row,)
+                raise SolverError(f"`{name}` entry {at} ({self.layout.describe(row)}) is a "
+                                  f"squared magnitude and must be >= 0; got {a[at]}")
+        return a
+
+    def _checked_sigma(self, sigma, T: int | None = None):
+        """``sigma`` of shape (m,) (or (T, m) when ``T`` is given), each within
+        ``[SIGMA_MIN, SIGMA_MAX]``; else SolverError naming it."""
+        m = len(self.layout)
+        a = _real_array(sigma, "sigma")
+        ok = a.shape == (m,) or (T is not None and a.shape == (T, m))
+        if not ok:
+            want = f"({m},)" + ("" if T is None else f" or ({T}, {m})")
+            raise SolverError(f"`sigma` must have shape {want} (one per meter"
+                              + ("" if T is None else ", or one row per snapshot")
+                              + f"); got shape {a.shape}")
+        bad = ~(np.isfinite(a) & (a >= SIGMA_MIN) & (a <= SIGMA_MAX))
+        if bad.any():
+            at = np.argwhere(bad)[0]
+            raise SolverError(f"`sigma` entry {tuple(int(k) for k in at)} "
+                              f"({self.layout.describe(int(at[-1]))}) must be positive, finite "
+                              f"and within [{SIGMA_MIN:.4g}, {SIGMA_MAX:.4g}]; got {a[tuple(at)]}")
+        return a
+
+    def _start_of(self, x0) -> np.ndarray:
+        """The starting state from ``x0`` ("flat", "warm" or an array), validated."""
+        if isinstance(x0, str) and x0 == "warm":
+            return (self.net.flat_state() if self.last is None
+                    else _start(self.net, self.last.V))
+        if isinstance(x0, str) and x0 != "flat":
+            raise SolverError(f"`x0` must be 'flat', 'warm' or an array; got {x0!r}")
+        return _start(self.net, x0)
+
+    def estimate(self, values=None, sigma=None, *, x0="flat") -> EstimationResult:
+        """The estimate of one snapshot of the layout's meters.
+
+        Parameters
+        ----------
+        values : array_like, shape (m,), optional
+            The meters' values (per unit, the layout's order); default the layout's.
+        sigma : array_like, shape (m,), optional
+            Their standard deviations; default the layout's.
+        x0 : "flat", "warm" or array_like
+            ``"flat"`` is ``v = [1_N; 0_N]``; ``"warm"`` the last estimate of this
+            Estimator (:attr:`last`; flat before the first), from which the curvilinear
+            method starts undamped (``lam0=0`` unless given as an option: the start is
+            near the minimiser, and the chord check then confirms convergence after two
+            factorizations instead of three); an array is the real Cartesian state
+            ``[v_x; v_y]`` (length 2N) or complex voltages (length N).
+
+        Returns
+        -------
+        EstimationResult
+            ``info["reference"]`` says how the reference was fixed; ``info["fixed"]`` are
+            the fixed coordinates in the solver's frame (slack angle 0 before step 3);
+            ``measurement_set`` carries this snapshot's values and sigmas.
+
+        Raises
+        ------
+        SolverError
+            For an invalid argument, naming it, before any work.
+        NotObservableError
+            If the meters do not determine the state (checked at the first estimate).
+        """
+        lay = self.layout
+        vals = lay.value if values is None else self._checked_values(values)
+        sig = None if sigma is None else self._checked_sigma(sigma)
+        warm = isinstance(x0, str) and x0 == "warm" and self.last is not None
+        x = self._start_of(x0)
+        model, w = self._target(vals, sig)
+        if values is None and sigma is None:
+            ms = lay
+        else:
+            ms = lay.replace(value=vals, sigma=lay.sigma if sig is None else sig)
+        xs, res, info = self._solve(model, w, x, warm)
+        out = EstimationResult(x=xs, success=res.success, status=res.status,
+                               message=res.message, nit=res.nit, cost=res.cost,
+                               history=res.history, info=info, V=state_to_voltage(xs),
+                               bus_ids=self.net.bus_ids.copy(), net=self.net,
+                               measurement_set=ms, reference=self.reference)
+        self.last = out
+        return out
+
+    def _solve(self, model, w, x, warm: bool = False):
+        """Steps 1-3 of the reference around one solve from the state ``x``; the
+        observability check first when it has not run yet.  Returns ``(x, res, info)``.
+
+        ``warm``: ``x`` is a previous estimate, near the minimiser: curvilinear starts
+        undamped (``lam0=0``, unless the caller set ``lam0``), so that its chord check
+        (step 6 of :mod:`pmuse_opt.solvers.curvilinear`) can confirm convergence after the
+        second step without a third factorization.  The damping still rises on a
+        rejected or singular step, and the minimiser is the same (to the solver's
+        tolerance) as from the default damping.
+        """
+        net = self.net
+        N, s = net.n_bus, net.slack_index
+        fixed = list(self._fixed)
+        if self._fix:
+            V0 = x[:N] + 1j * x[N:]
+            if abs(V0[s]) > 0:  # step 1: the start in the frame where the slack's angle is 0
+                V0 = V0 * np.exp(-1j * np.angle(V0[s]))
+            x = voltage_to_state(V0)
+            x[N + s] = 0.0
+        if self.check_observability and self.observable is None:
+            self._check(model, w, x, fixed)
+        options = self._options
+        if self.criterion != "wls":  # a robust fit starts from the WLS estimate
+            wls_opts = {k: v for k, v in options.items() if k in ("tol", "xtol")}
+            start = solve(model, x, weights=w, method="curvilinear", fixed=fixed, **wls_opts)
+            if np.all(np.isfinite(start.x)):
+                x = start.x
+        if warm and self.method == "curvilinear" and "lam0" not in options:
+            options = dict(options, lam0=0.0)
+        res = solve(model, x, weights=w, method=self.method, fixed=fixed, **options)
+        if model.rows is self.model.rows:
+            self._solved_model = model
+        xs = res.x
+        info = dict(res.info)
+        info["criterion"] = self.criterion
+        info["reference"] = self._ref_msg
+        if self._fix:
+            V = state_to_voltage(xs)
+            if V[s].real < 0:
+                # every measurement is homogeneous (no phasor): h(-x) = h(x), cost unchanged
+                V = -V
+                info["sign_flipped"] = True
+            xs = voltage_to_state(V * np.exp(1j * np.deg2rad(self._theta)))  # step 3
+            info["reference_angle"] = self._theta
+        return xs, res, info
+
+    def _check(self, model, w, x, fixed) -> None:
+        """The observability verdict of the layout at the state ``x`` (once)."""
+        net, N = self.net, self.net.n_bus
+        if self._user_fixed:  # coordinates fixed by the caller: a rank test without them
+            _check_rank(net, model, x, fixed, self._ref_msg)
+        elif not observable_by_inertia(model, x, np.setdiff1d(np.arange(2 * N), fixed)
+                                       if fixed else None, weights=w):
+            # not shown observable by one factorization: the full check decides and reports
+            report = observability_check(net, self.layout, x0=x,
+                                         reference="slack" if self._fix else None,
+                                         model=model, weak_std=None)
+            if not report.observable:
+                bus = report.unobservable_buses
+                raise NotObservableError(
+                    f"the measurements do not determine the state of {net.name}: rank "
+                    f"deficiency {report.deficiency}; {bus.size} unobservable bus(es) "
+                    f"{', '.join(map(str, bus[:10]))}{' ...' if bus.size > 10 else ''} "
+                    f"(reference: {self._ref_msg}; the report is the exception's `.report`)",
+                    deficiency=report.deficiency, report=report)
+        self.observable = True
+
+    # ------------------------------------------------------------------ time series
+    def series(self, values, sigma=None, *, x0="warm", progress: bool = False,
+               scheduler=None, chunk: int | None = None,
+               connect_timeout: float = CONNECT_TIMEOUT) -> SeriesResult:
+        """Estimate a time series of snapshots of the layout's meters.
+
+        Parameters
+        ----------
+        values : array_like, shape (T, m)
+            One row of the meters' values per snapshot (per unit, the layout's order).
+        sigma : array_like, shape (m,) or (T, m), optional
+            Standard deviations for every snapshot, or one row per snapshot; default the
+            layout's.
+        x0 : "warm" or "flat"
+            ``"warm"``: each snapshot starts from the previous snapshot's estimate (the
+            first, and one after a snapshot whose estimate is not finite, from flat);
+            ``"flat"``: every snapshot from ``v = [1_N; 0_N]``.  Either way snapshot ``t``
+            is the estimate :meth:`estimate` gives from the same start (to the solver's
+            tolerance: a warm start is solved undamped at first, ``lam0=0``, see
+            :meth:`estimate` with ``x0="warm"``).
+        progress : bool
+            A tqdm progress bar (per snapshot; per chunk with a scheduler).
+        scheduler : str or distributed.Client, optional
+            A Dask scheduler address (``tcp://host:8786``) or a client: chunks of
+            ``chunk`` consecutive snapshots go to the workers as tasks, each building its
+            own Estimator from the network and the layout once (the model is not sent).
+            With ``x0="warm"`` the first snapshot of each chunk starts from flat.
+        chunk : int, optional
+            Snapshots per task with a scheduler; default ``ceil(T / workers)``.
+        connect_timeout : float
+            Seconds to wait for a ``scheduler`` address to answer.
+
+        Returns
+        -------
+        SeriesResult
+
+        Raises
+        ------
+        SolverError
+            For an invalid argument, naming it, or a scheduler that does not answer;
+            before any estimate.
+        NotObservableError
+            If the meters do not determine the state.
+        """
+        vals = self._checked_values(values, T=-1)
+        T = vals.shape[0]
+        sig = None if sigma is None else self._checked_sigma(sigma, T=T)
+        if not (isinstance(x0, str) and x0 in ("warm", "flat")):
+            raise SolverError(f"`x0` of a series must be 'warm' or 'flat'; got {x0!r}")
+        if not isinstance(progress, (bool, np.bool_)):
+            raise SolverError(f"`progress` must be True or False; got {progress!r}")
+        if chunk is not None and (isinstance(chunk, (bool, np.bool_))
+                                  or not isinstance(chunk, (int, np.integer)) or chunk < 1):
+            raise SolverError(f"`chunk` must be a positive integer (snapshots per task) or "
+                              f"None; got {chunk!r}")
+        if (isinstance(connect_timeout, (bool, np.bool_))
+                or not isinstance(connect_timeout, (int, float, np.integer, np.floating))
+                or not (0 < connect_timeout < math.inf)):
+            raise SolverError(f"`connect_timeout` must be a positive number of seconds; got "
+                              f"{connect_timeout!r}")
+        if scheduler is not None and self._options.get("callback") is not None:
+            raise SolverError("the `callback` option runs in this process: it cannot go to "
+                              "Dask workers; run the series without `scheduler`")
+        if scheduler is None:
+            if chunk is not None:
+                raise SolverError("`chunk` needs a `scheduler` (it is the number of snapshots "
+                                  "per Dask task)")
+            return self._series(vals, sig, x0, progress)
+        return self._series_dask(vals, sig, x0, progress, scheduler, chunk, connect_timeout)
+
+    def _series(self, vals, sig, x0, progress) -> SeriesResult:
+        """The snapshots one after another in this process (arguments validated)."""
+        T, N = vals.shape[0], self.net.n_bus
+        V = np.empty((T, N), dtype=complex)
+        success = np.zeros(T, dtype=bool)
+        status = np.zeros(T, dtype=np.int64)
+        nit = np.zeros(T, dtype=np.int64)
+        cost = np.zeros(T)
+        secs = np.zeros(T)
+        flat = self.net.flat_state()
+        per_row = sig is not None and sig.ndim == 2
+        x, warm = flat, False
+        bar = None
+        if progress:
+            from tqdm.auto import tqdm
+
+            bar = tqdm(total=T, desc="series", unit="snapshot")
+        try:
+            for t in range(T):
+                t0 = time.perf_counter()
+                model, w = self._target(vals[t], sig[t] if per_row else sig)
+                xs, res, _ = self._solve(model, w, x, warm)
+                secs[t] = time.perf_counter() - t0
+                V[t] = xs[:N] + 1j * xs[N:]
+                success[t], status[t], nit[t], cost[t] = res.success, res.status, res.nit, res.cost
+                if x0 == "warm":
+                    warm = bool(np.all(np.isfinite(xs)) and np.any(xs != 0))
+                    x = xs if warm else flat
+                if bar is not None:
+                    bar.update(1)
+        finally:
+            if bar is not None:
+                bar.close()
+        return SeriesResult(V=V, success=success, status=status, nit=nit, cost=cost,
+                            seconds=secs, bus_ids=self.net.bus_ids.copy())
+
+    def _series_dask(self, vals, sig, x0, progress, scheduler, chunk, timeout) -> SeriesResult:
+        """Chunks of snapshots as Dask tasks (arguments validated)."""
+        try:
+            from distributed import Client, as_completed
+        except ImportError:  # pragma: no cover - distributed is a dependency
+            raise SolverError("`scheduler` needs the `distributed` package") from None
+        own = None
+        if isinstance(scheduler, Client):
+            client = scheduler
+        elif isinstance(scheduler, str) and scheduler:
+            try:
+                client = own = Client(scheduler, timeout=timeout)
+            except (OSError, TimeoutError, ValueError, TypeError) as exc:
+                raise SolverError(
+                    f"`scheduler` {scheduler!r} did not answer within {timeout:g} s "
+                    f"({type(exc).__name__}: {exc}); start it (`dask scheduler`), check the "
+                    "address (tcp://HOST:PORT) and that this machine reaches it, or raise "
+                    "`connect_timeout`") from None
+        else:
+            raise SolverError(f"`scheduler` must be a Dask scheduler address such as "
+                              f"'tcp://127.0.0.1:8786' or a distributed.Client; got "
+                              f"{scheduler!r}")
+        try:
+            T = vals.shape[0]
+            if chunk is None:
+                workers = max(1, len(client.scheduler_info(n_workers=-1)["workers"]))
+                chunk = -(-T // workers)
+            starts = list(range(0, T, int(chunk)))
+            per_row = sig is not None and sig.ndim == 2
+            # unique keys: a hashed key shared with an earlier call can be released under us
+            net_f, lay_f = client.scatter([self.net, self.layout], broadcast=True, hash=False)
+            settings = self._settings()
+            futures = [client.submit(
+                _series_chunk, net_f, lay_f, settings, vals[a:a + chunk],
+                sig[a:a + chunk] if per_row else sig, x0, pure=False) for a in starts]
+            at = {f.key: a for f, a in zip(futures, starts)}
+            parts = {}
+            bar = None
+            if progress:
+                from tqdm.auto import tqdm
+
+                bar = tqdm(total=T, desc="series", unit="snapshot")
+            try:
+                for fut in as_completed(futures):
+                    part = fut.result()  # a worker's exception is re-raised here
+                    parts[at[fut.key]] = part
+                    if bar is not None:
+                        bar.update(len(part))
+            finally:
+                if bar is not None:
+                    bar.close()
+        finally:
+            if own is not None:
+                own.close()
+        ordered = [parts[a] for a in starts]
+        return SeriesResult(
+            V=np.concatenate([p.V for p in ordered]),
+            success=np.concatenate([p.success for p in ordered]),
+            status=np.concatenate([p.status for p in ordered]),
+            nit=np.concatenate([p.nit for p in ordered]),
+            cost=np.concatenate([p.cost for p in ordered]),
+            seconds=np.concatenate([p.seconds for p in ordered]),
+            bus_ids=self.net.bus_ids.copy())
+
+
+def _series_chunk(net, layout, settings, values, sigma, x0) -> SeriesResult:
+    """One Dask task: an Estimator built once on the worker, then its snapshots."""
+    return Estimator(net, layout, **settings)._series(values, sigma, x0, False)
+
+
+def _real_array(a, name: str) -> np.ndarray:
+    """``a`` as a float array, or SolverError naming ``name``."""
+    try:
+        arr = np.asarray(a)
+    except Exception:  # noqa: BLE001 - ragged input
+        raise SolverError(f"`{name}` must be an array of real numbers") from None
+    if arr.dtype.kind not in "biuf" or arr.dtype.kind == "b":
+        raise SolverError(f"`{name}` must be an array of real numbers; got dtype {arr.dtype}")
+    return arr.astype(float)
+
+
+def _check_rank(net, model, x, fixed, ref_msg) -> None:
+    """Rank test of the Jacobian without the user's ``fixed`` columns (row-normalised)."""
+    N = net.n_bus
+    try:
+        mask = np.ones(2 * N, dtype=bool)
+        mask[np.asarray(fixed, dtype=np.int64)] = False
+    except (IndexError, ValueError, TypeError):
+        raise SolverError(f"`fixed` must hold state indices in 0..{2 * N - 1}; got "
+                          f"{fixed!r}") from None
+    A = model.jacobian(np.append(x, 1.0), np.flatnonzero(mask))
+    deficiency = rank_deficiency(A)
+    if deficiency is None or deficiency > 0:
+        raise NotObservableError(
+            f"the measurements do not determine the state of {net.name}: the Jacobian "
+            f"at x0 ({A.shape[0]} measurements x {A.shape[1]} unknowns) has rank "
+            f"deficiency {'(unknown: the factorization broke down)' if deficiency is None else deficiency}"
+            f" (reference: {ref_msg})", deficiency=deficiency)
+
+
+def _start(net, x0) -> np.ndarray:
+    """The starting state ``[v_x; v_y]`` from ``x0`` (validated)."""
+    N = net.n_bus
+    if isinstance(x0, str):
+        if x0 != "flat":
+            raise SolverError(f"`x0` must be 'flat' or an array; got {x0!r}")
+        return net.flat_state()
+    try:
+        x = np.asarray(x0)
+    except Exception:  # noqa: BLE001 - ragged input
+        raise SolverError("`x0` must be 'flat' or an array of numbers") from None
+    if x.dtype.kind not in "biufc":
+        raise SolverError(f"`x0` must be 'flat' or an array of numbers; got dtype {x.dtype}")
+    if np.iscomplexobj(x):
+        if x.shape != (N,):
+            raise SolverError(f"a complex `x0` must hold the N = {N} bus voltages; got shape "
+                              f"{x.shape} (a real state [v_x; v_y] has length 2N = {2 * N})")
+        x = np.concatenate([x.real, x.imag])
+    x = x.astype(float)
+    if x.shape != (2 * N,):
+        raise SolverError(f"`x0` must have length 2N = {2 * N} (or N = {N} complex); "
+                          f"got shape {np.shape(x0)}")
+    bad = np.flatnonzero(~np.isfinite(x))
+    if bad.size:
+        raise SolverError(f"`x0` must be finite; entry {int(bad[0])} is {x[bad[0]]}")
+    if np.max(np.hypot(x[:N], x[N:])) <= 1e-12:
+        raise SolverError("`x0` is degenerate: every bus voltage is 0, where the Jacobian of "
+                          "every power and magnitude measurement vanishes; start from 'flat'")
+    return x

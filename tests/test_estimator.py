@@ -1,0 +1,226 @@
+"""The Estimator: built once for a network and a meter layout, it serves snapshots and
+time series.  References: the power-flow truth (exact data), and one-shot
+``pmuse_opt.estimate`` calls on a measurement set made with the snapshot's values (a model
+built afresh from those values, not the Estimator's re-targeted one)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import pmuse_opt as po
+from pmuse_opt.errors import NotObservableError, SolverError
+from pmuse_opt.estimator import Estimator, SeriesResult
+
+SIGMA = 0.01
+PMU = [2, 4, 6, 9, 10, 13]  # buses of case14 and case30
+
+
+@pytest.fixture(scope="module")
+def c30():
+    net = po.load_case("case30")
+    return net, po.solve_power_flow(net).V
+
+
+def _polar(net, V, rng, sm=0.002, sa=0.01):
+    """PMU voltage phasors in polar form (correlated Cartesian pairs); ``rng=None``: exact."""
+    recs = []
+    for b in PMU:
+        v = V[net.bus_index[b]]
+        nm, na = (0.0, 0.0) if rng is None else rng.standard_normal(2)
+        recs.append(dict(kind="v_phasor", bus=b, value=abs(v) + sm * nm,
+                         angle=np.angle(v) + sa * na, sigma=sm, sigma_angle=sa, unit="pu rad"))
+    return po.read_measurements(pd.DataFrame(recs), net)
+
+
+def _layouts(net, V, seed, exact=False):
+    """SCADA only, SCADA + PMUs, SCADA + correlated polar PMU pairs (one noisy draw, or
+    exact values with the same sigmas)."""
+    rng = np.random.default_rng(seed)
+    kw = dict(sigma=0.0, record_sigma=SIGMA) if exact else dict(sigma=SIGMA, rng=rng)
+    scada = po.synthesize(net, V, "scada", **kw)
+    pmu = po.synthesize(net, V, "scada", pmu=PMU[:3], **kw)
+    pairs = po.MeasurementSet.concat([scada, _polar(net, V, None if exact else rng)])
+    assert pairs.has_pairs
+    return {"scada": scada, "pmu": pmu, "pairs": pairs}
+
+
+@pytest.mark.parametrize("case", ["case14", "case30"])
+@pytest.mark.parametrize("which", ["scada", "pmu", "pairs"])
+def test_estimate_is_po_estimate_and_exact_data_give_the_truth(case, which):
+    net = po.load_case(case)
+    V = po.solve_power_flow(net).V
+    ms = _layouts(net, V, 3)[which]
+    a = Estimator(net, ms).estimate()
+    b = po.estimate(net, ms)
+    assert a.success and b.success
+    np.testing.assert_allclose(a.V, b.V, rtol=0, atol=1e-12)
+    assert a.measurement_set is ms and a.net is net and a.reference == "auto"
+    # the same code path, so an independent reference too: exact data give the truth
+    exact = _layouts(net, V, 3, exact=True)[which]
+    e = Estimator(net, exact).estimate()
+    assert e.success
+    np.testing.assert_allclose(e.V, V, rtol=0, atol=1e-8)
+
+
+@pytest.mark.parametrize("which", ["scada", "pmu", "pairs"])
+def test_new_values_and_sigmas_equal_a_fresh_estimate(c30, which):
+    """New values re-target the held model (a pair's row transformed as build_model does);
+    new sigmas that change a pair's ratio rebuild it: both equal an estimate built afresh."""
+    net, V = c30
+    first = _layouts(net, V, 1)[which]
+    later = _layouts(net, V, 2)[which]
+    est = Estimator(net, first)
+    est.estimate()
+    got = est.estimate(later.value)
+    ref = po.estimate(net, first.replace(value=later.value))
+    np.testing.assert_allclose(got.V, ref.V, rtol=0, atol=1e-10)
+    np.testing.assert_array_equal(got.measurement_set.value, later.value)
+    np.testing.assert_array_equal(got.measurement_set.sigma, first.sigma)
+    sig = first.sigma * np.random.default_rng(5).uniform(0.5, 2.0, len(first))
+    got = est.estimate(later.value, sig)
+    ms = first.replace(value=later.value, sigma=sig)
+    ref = po.estimate(net, ms)
+    np.testing.assert_allclose(got.V, ref.V, rtol=0, atol=1e-10)
+    np.testing.assert_array_equal(got.measurement_set.sigma, sig)
+    assert est.observable is True  # checked once, at the first estimate
+    # the tables read the snapshot's meters: residuals against its values
+    np.testing.assert_allclose(got.measurements["value"].to_numpy(), ms.value, rtol=0, atol=1e-14)
+
+
+def _series_data(net, V, T, seed=7, which="scada"):
+    sets = [_layouts(net, V, seed + t)[which] for t in range(T)]
+    return sets, np.stack([s.value for s in sets])
+
+
+@pytest.mark.parametrize("which", ["scada", "pairs"])
+def test_series_snapshots_equal_one_shot_estimates_from_the_same_start(c30, which):
+    net, V = c30
+    sets, values = _series_data(net, V, 5, which=which)
+    est = Estimator(net, sets[0])
+    warm = est.series(values, x0="warm")
+    flat = est.series(values, x0="flat")
+    assert isinstance(warm, SeriesResult) and warm.V.shape == (5, net.n_bus)
+    assert warm.success.all() and flat.success.all()
+    for t, ms in enumerate(sets):
+        ms = sets[0].replace(value=ms.value)  # the layout's sigmas and correlations
+        ref_w = po.estimate(net, ms, x0=warm.V[t - 1] if t else "flat")
+        ref_f = po.estimate(net, ms)
+        np.testing.assert_allclose(warm.V[t], ref_w.V, rtol=0, atol=1e-8)
+        np.testing.assert_allclose(flat.V[t], ref_f.V, rtol=0, atol=1e-8)
+        assert abs(int(warm.nit[t]) - ref_w.nit) <= 1 and abs(int(flat.nit[t]) - ref_f.nit) <= 1
+        np.testing.assert_allclose(warm.cost[t], ref_w.cost, rtol=1e-8)
+    assert np.all(warm.nit[1:] <= flat.nit[1:])  # a warm start costs no more iterations
+    assert np.all(warm.seconds > 0)
+
+
+def test_series_exact_data_give_the_truth_and_tables(c30, tmp_path):
+    net, V = c30
+    exact = po.synthesize(net, V, "scada", sigma=0.0, record_sigma=SIGMA)
+    est = Estimator(net, exact)
+    values = np.stack([exact.value] * 3)
+    res = est.series(values, exact.sigma, progress=True)
+    np.testing.assert_allclose(res.V, np.broadcast_to(V, res.V.shape), rtol=0, atol=1e-8)
+    frame = res.to_frame()
+    assert list(frame.columns) == ["snapshot", "bus", "vm", "va_deg"]
+    assert len(frame) == 3 * net.n_bus
+    np.testing.assert_array_equal(frame["snapshot"].to_numpy(), np.repeat(np.arange(3), net.n_bus))
+    np.testing.assert_array_equal(frame["bus"].to_numpy(), np.tile(net.bus_ids, 3))
+    truth = po.solve_power_flow(net)
+    np.testing.assert_allclose(frame["vm"].to_numpy(), np.tile(np.abs(truth.V), 3), atol=1e-8)
+    np.testing.assert_allclose(frame["va_deg"].to_numpy(),
+                               np.tile(np.rad2deg(np.angle(truth.V)), 3), atol=1e-6)
+    path = res.to_parquet(tmp_path / "sub" / "series.parquet")
+    back = pd.read_parquet(path)
+    pd.testing.assert_frame_equal(back, frame)
+
+
+def test_series_per_snapshot_sigmas(c30):
+    net, V = c30
+    sets, values = _series_data(net, V, 3)
+    sig = np.stack([s.sigma * (1.0 + 0.5 * t) for t, s in enumerate(sets)])
+    sig[1, :5] *= 3.0
+    res = Estimator(net, sets[0]).series(values, sig, x0="flat")
+    for t, ms in enumerate(sets):
+        ref = po.estimate(net, ms.replace(sigma=sig[t]))
+        np.testing.assert_allclose(res.V[t], ref.V, rtol=0, atol=1e-8)
+
+
+def test_series_on_a_dask_cluster_equals_serial(c30):
+    from distributed import Client, LocalCluster
+
+    net, V = c30
+    sets, values = _series_data(net, V, 6)
+    est = Estimator(net, sets[0])
+    serial = est.series(values, x0="warm")
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
+                      dashboard_address=None) as cluster, Client(cluster) as client:
+        par = est.series(values, x0="warm", scheduler=client, chunk=2, progress=True)
+        default = est.series(values, x0="flat", scheduler=client)
+    np.testing.assert_allclose(par.V, serial.V, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(default.V, serial.V, rtol=0, atol=1e-8)
+    assert par.success.all() and par.V.shape == serial.V.shape
+
+
+def test_unreachable_scheduler_is_a_solver_error(c30):
+    net, V = c30
+    ms = _layouts(net, V, 1)["scada"]
+    with pytest.raises(SolverError, match="scheduler.*did not answer"):
+        Estimator(net, ms).series(ms.value[None, :], scheduler="tcp://127.0.0.1:9",
+                                  connect_timeout=0.5)
+
+
+def test_not_observable_layout_is_refused_at_the_first_estimate(c30):
+    net, V = c30
+    ms = po.synthesize(net, V, "scada", sigma=SIGMA, rng=0)
+    few = ms.subset(np.flatnonzero(ms.kind == "vm2"))  # magnitudes only: no angles
+    est = Estimator(net, few)
+    assert est.observable is None
+    with pytest.raises(NotObservableError):
+        est.series(few.value[None, :])
+
+
+def test_bad_arguments_are_solver_errors_naming_them(c30):
+    net, V = c30
+    ms = _layouts(net, V, 1)["scada"]
+    m = len(ms)
+    est = Estimator(net, ms)
+    good = np.stack([ms.value, ms.value])
+    vm2 = int(np.flatnonzero(ms.kind == "vm2")[0])
+    cases = [
+        (lambda: Estimator("case30", ms), "`net`"),
+        (lambda: Estimator(net, ms.value), "`measurements`"),
+        (lambda: Estimator(net, ms, criterion="l3"), "`criterion`"),
+        (lambda: Estimator(net, ms, method="newton"), "`method`"),
+        (lambda: Estimator(net, ms, criterion="lav", method="curvilinear"), "does not minimise"),
+        (lambda: Estimator(net, ms, reference="north"), "`reference`"),
+        (lambda: Estimator(net, ms, reference_angle="0"), "`reference_angle`"),
+        (lambda: Estimator(net, ms, check_observability=1), "`check_observability`"),
+        (lambda: est.estimate(ms.value[:-1]), r"`values` must have one entry per meter"),
+        (lambda: est.estimate(np.where(np.arange(m) == 3, np.nan, ms.value)),
+         "`values` must be finite"),
+        (lambda: est.estimate(np.where(np.arange(m) == vm2, -1.0, ms.value)), "squared magnitude"),
+        (lambda: est.estimate(sigma=np.zeros(m)), "`sigma` entry"),
+        (lambda: est.estimate(sigma=np.ones(m + 1)), "`sigma` must have shape"),
+        (lambda: est.estimate(ms.value.astype(str)), "`values` must be an array of real numbers"),
+        (lambda: est.estimate(x0="hot"), "`x0`"),
+        (lambda: po.estimate(net, ms, x0="warm"), "`x0`"),
+        (lambda: est.series(ms.value), r"`values` must have shape \(T, "),
+        (lambda: est.series(good[:, :-1]), r"`values` must have shape \(T, "),
+        (lambda: est.series(np.where(np.arange(m) == 2, np.inf, good)), "`values` must be finite"),
+        (lambda: est.series(good, np.ones((3, m))), "`sigma` must have shape"),
+        (lambda: est.series(good, np.full((2, m), 2.0 ** 600)), "`sigma` entry"),
+        (lambda: est.series(good, x0=V), "`x0` of a series"),
+        (lambda: est.series(good, progress="yes"), "`progress`"),
+        (lambda: est.series(good, chunk=2), "`chunk` needs a `scheduler`"),
+        (lambda: est.series(good, scheduler="tcp://x:1", chunk=0), "`chunk`"),
+        (lambda: est.series(good, scheduler=42), "`scheduler`"),
+        (lambda: est.series(good, scheduler="tcp://x:1", connect_timeout=-1), "`connect_timeout`"),
+        (lambda: est.series(good).to_parquet(3), "`path`"),
+        (lambda: Estimator(net, ms, callback=print).series(good, scheduler="tcp://x:1"),
+         "`callback`"),
+    ]
+    for fn, match in cases:
+        with pytest.raises(SolverError, match=match):
+            fn()
