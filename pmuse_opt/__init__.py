@@ -23,6 +23,7 @@ from .placement import Placement, place_pmus, zero_injection_buses
 from .interop import from_pandapower, to_pandapower
 from .interop.power_grid_model import from_power_grid_model
 from .plotting import plot_network
+from .tracking import TrackStep, Tracker
 from .lifting import LiftedSystem, PolynomialSystem, RootsResult, lift, real_roots
 
 __version__ = "0.1.0"
@@ -39,6 +40,6 @@ __all__ = [
     "BadDataReport", "identify_bad_data", "CRLB", "crlb",
     "ObservabilityReport", "RestorationResult", "check_observability", "restore_observability",
     "Placement", "place_pmus", "zero_injection_buses", "from_pandapower", "to_pandapower",
-    "from_power_grid_model",
+    "from_power_grid_model", "Tracker", "TrackStep",
     "LiftedSystem", "PolynomialSystem", "RootsResult", "lift", "real_roots",
 ]

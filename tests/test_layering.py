@@ -37,6 +37,7 @@ LAYERS = {
     "pmuse_opt.tables": 6,
     "pmuse_opt.baddata": 7,
     "pmuse_opt.plotting": 7,
+    "pmuse_opt.tracking": 7,
     "pmuse_opt.placement": 7,
     "pmuse_opt.interop": 7,
     "pmuse_opt.lifting": 7,

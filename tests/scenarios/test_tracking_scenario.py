@@ -1,0 +1,64 @@
+"""The "tracking" stream estimator on a short IEEE 30 run, driven through the protocol."""
+
+import functools
+
+import numpy as np
+
+from pmuse_opt.build import build_model
+from pmuse_opt.measurements import MeasurementSet
+from pmuse_opt.scenarios import make_scenario, make_streams
+from pmuse_opt.scenarios.estimators import Frame, StreamSetup
+from pmuse_opt.scenarios.estimators.tracking import Tracking
+from pmuse_opt.tracking import Tracker
+
+
+@functools.lru_cache(maxsize=None)
+def short():
+    sc = make_scenario("case30", t_end=3.0, seed=3)
+    return sc, make_streams(sc, seed=4)
+
+
+def _setup(st):
+    net = st.scenario.net
+    return StreamSetup(streams=st, model=build_model(net, MeasurementSet.concat(
+        [st.scada, st.pmu])), w_scada=1 / st.scada.sigma, w_pmu=1 / st.pmu.sigma,
+        method="curvilinear")
+
+
+def test_protocol_run_equals_the_tracker_fed_directly():
+    """Scan frames carry SCADA + PMU, the others PMU only (NaN SCADA), same time stamps."""
+    sc, st = short()
+    est = Tracking(_setup(st))
+    ref = Tracker(sc.net, MeasurementSet.concat([st.scada, st.pmu]))
+    scans = set(int(f) for f in st.scada_frames)
+    ns = len(st.scada)
+    truth = np.concatenate([sc.V.real, sc.V.imag], 1)
+    for k in range(st.n_frames):
+        fr = Frame(index=k, scan=st.last_scan(k), pmu_values=st.pmu_values[k])
+        out = est.scan(fr, None) if k in scans else est.frame(fr)
+        z = np.concatenate([st.scada_values[st.last_scan(k)] if k in scans
+                            else np.full(ns, np.nan), st.pmu_values[k]])
+        r = ref.step(float(sc.t[k]), z)
+        np.testing.assert_allclose(out.state, r.state, rtol=0, atol=1e-12)
+        # a gross failure (divergence, lost reference) would exceed this by far
+        assert np.max(np.abs(out.state - truth[k])) < 0.1
+    # the scan frame is answered by the tracker's own fused estimate
+    assert est.answers_scan and est.steps[0].iterations >= 1
+
+
+def test_alarm_inflates_the_process_noise_of_that_frame():
+    sc, st = short()
+    Tracking.options = {"process_noise": 1e-4}
+    try:
+        est = Tracking(_setup(st))
+    finally:
+        Tracking.options = {}
+    for k in range(3):
+        fr = Frame(index=k, scan=0, pmu_values=st.pmu_values[k])
+        if k == 2:
+            object.__setattr__(fr, "alarm", True)
+        (est.scan(fr, None) if k == 0 else est.frame(fr))
+    assert est.steps[2].alarm and not est.steps[2].sudden_change
+    assert est.steps[1].process_noise == 1e-4
+    np.testing.assert_allclose(est.steps[2].process_noise, 1e-4 * est.tracker.alarm_inflation,
+                               rtol=1e-15)
