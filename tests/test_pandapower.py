@@ -113,3 +113,26 @@ def test_missing_pandapower_raises_case_error(monkeypatch):
     monkeypatch.setitem(sys.modules, "pandapower", None)
     with pytest.raises(CaseError, match="pandapower is not installed"):
         from_pandapower(net)
+
+
+def test_branch_result_tables_equal_pandapower_estimator():
+    """res_line_est / res_trafo_est written by to_pandapower equal pandapower's own
+    estimator's tables at the same (noisy) WLS estimate."""
+    net = solved(pn.case14)
+    add_pq_measurements(net, 1.0, np.random.default_rng(3))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        assert pp_estimate(net, init="flat", tolerance=1e-12, maximum_iterations=100)["success"]
+    ref_line, ref_trafo = net.res_line_est.copy(), net.res_trafo_est.copy()
+    pnet, ms = from_pandapower(net)
+    res = po.estimate(pnet, ms, tol=1e-14)
+    to_pandapower(net, res, pnet)
+    for ours, ref, ends in ((net.res_line_est, ref_line, ("from", "to")),
+                            (net.res_trafo_est, ref_trafo, ("hv", "lv"))):
+        assert len(ref) and list(ours.index) == list(ref.index)
+        cols = [c for c in ours.columns if c in ref.columns]
+        assert {f"p_{ends[0]}_mw", f"q_{ends[1]}_mvar", "pl_mw", f"i_{ends[0]}_ka",
+                f"vm_{ends[1]}_pu"} <= set(cols)
+        # MW, MVAr, kA, p.u., degrees at two estimates 1e-8 p.u. apart (measured 2e-8)
+        np.testing.assert_allclose(ours[cols].to_numpy(float), ref[cols].to_numpy(float),
+                                   rtol=0, atol=1e-6)

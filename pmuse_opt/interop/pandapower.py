@@ -85,6 +85,7 @@ import numpy as np
 
 from ..errors import CaseError, MeasurementError
 from ..measurements import MeasurementSet
+from ..tables import branch_table
 from ..network import Network, _network_from_ppc
 
 __all__ = ["from_pandapower", "to_pandapower"]
@@ -477,7 +478,14 @@ def from_pandapower(pp_net, *, skip_out_of_service: bool = False):
 
 
 def to_pandapower(pp_net, result, net=None):
-    """Write ``pp_net.res_bus_est`` (vm_pu, va_degree, p_mw, q_mvar) from a pmuse estimate.
+    """Write ``pp_net.res_bus_est`` (vm_pu, va_degree, p_mw, q_mvar), ``res_line_est`` and
+    ``res_trafo_est`` from a pmuse estimate.
+
+    The branch tables have pandapower's estimator columns but ``loading_percent``: the
+    flows at both ends (``p_from_mw`` ... for lines, ``p_hv_mw`` ... for transformers, hv
+    the from end as ``to_ppc`` writes it), the losses ``pl_mw``/``ql_mvar``, the currents in
+    kA and the voltages at both ends, from ``S_f = V_f conj(Yf V)``
+    (:func:`pmuse_opt.tables.branch_table`); NaN for an element not in the converted case.
 
     As pandapower's estimator does: one row per pandapower bus (fused buses share their
     group's voltage), ``p_mw``/``q_mvar`` the bus power in load convention: the group's
@@ -551,7 +559,39 @@ def to_pandapower(pp_net, result, net=None):
         p[j], q[j] = s_b.real, s_b.imag
     out = pd.DataFrame({"vm_pu": vm, "va_degree": va, "p_mw": p, "q_mvar": q}, index=idx)
     pp_net["res_bus_est"] = out
+    flows = branch_table(net, V)
+    for etype, ends in (("line", ("from", "to")), ("trafo", ("hv", "lv"))):
+        if etype not in pp_net or not hasattr(pp_net[etype], "index"):
+            continue
+        pp_net[f"res_{etype}_est"] = _branch_result(pp_net[etype].index,
+                                                    conv.branch_row.get(etype, {}), flows,
+                                                    net, V, ends)
     return out
+
+
+def _branch_result(index, rows: dict, flows, net, V, ends):
+    """pandapower's res_line_est / res_trafo_est columns for the elements ``index``."""
+    import pandas as pd
+
+    a, b = ends
+    cols = {f"p_{a}_mw": "p_from_mw", f"q_{a}_mvar": "q_from_mvar", f"p_{b}_mw": "p_to_mw",
+            f"q_{b}_mvar": "q_to_mvar", "pl_mw": "loss_mw", "ql_mvar": "loss_mvar",
+            f"i_{a}_ka": "i_from_ka", f"i_{b}_ka": "i_to_ka"}
+    out = {c: np.full(len(index), np.nan) for c in cols}
+    for c in (f"vm_{a}_pu", f"va_{a}_degree", f"vm_{b}_pu", f"va_{b}_degree"):
+        out[c] = np.full(len(index), np.nan)
+    f, t = net.branch_from, net.branch_to
+    for j, e in enumerate(index):
+        r = rows.get(int(e), -1)
+        if r < 0:
+            continue
+        for c, src in cols.items():
+            out[c][j] = flows[src].iat[r]
+        for end, k in ((a, f[r]), (b, t[r])):
+            if k >= 0:
+                out[f"vm_{end}_pu"][j] = abs(V[k])
+                out[f"va_{end}_degree"][j] = math.degrees(np.angle(V[k]))
+    return pd.DataFrame(out, index=index)
 
 
 def _shunt_admittance(pp_net) -> dict:
