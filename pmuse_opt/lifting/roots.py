@@ -389,7 +389,10 @@ def _alpha_gamma(system: PolynomialSystem, x: np.ndarray) -> tuple:
                 by_degree[k] = by_degree.get(k, 0.0) + float(np.sum((Jinv @ g) ** 2)) / mult
         gamma = max((v ** 0.5) ** (1.0 / (k - 1))
                     for k, v in by_degree.items()) if by_degree else 0.0
-        alpha = float(np.linalg.norm(np.abs(Jinv) @ (np.abs(F) + F_err))) * gamma
+        step = np.abs(Jinv) @ (np.abs(F) + F_err)
+        top = float(np.max(step)) if step.size else 0.0  # scaled: tiny steps do not underflow
+        beta = top * float(np.linalg.norm(step / top)) if top > 0 else top
+        alpha = beta * gamma
     if not (np.isfinite(alpha) and np.isfinite(gamma)):
         return float("inf"), float("inf")
     return alpha, gamma
