@@ -16,7 +16,7 @@ demo: $(STAMP)
 	$(PY) -m pmuse_opt.demo
 
 test: $(STAMP)
-	OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 $(PY) -m pytest -q
+	OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 $(PY) -m pytest -q -n 2
 
 # The compiled kernels' tests once more for another CPU (numba's generic x86-64 target, no
 # FMA) with bounds checking on, in a cache directory of their own: an out-of-bounds index in

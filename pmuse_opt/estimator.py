@@ -727,14 +727,7 @@ class Estimator:
         if isinstance(scheduler, Client):
             client = scheduler
         elif isinstance(scheduler, str) and scheduler:
-            try:
-                client = own = Client(scheduler, timeout=timeout)
-            except (OSError, TimeoutError, ValueError, TypeError) as exc:
-                raise SolverError(
-                    f"`scheduler` {scheduler!r} did not answer within {timeout:g} s "
-                    f"({type(exc).__name__}: {exc}); start it (`dask scheduler`), check the "
-                    "address (tcp://HOST:PORT) and that this machine reaches it, or raise "
-                    "`connect_timeout`") from None
+            client = own = connect(scheduler, timeout, SolverError, "`connect_timeout`")
         else:
             raise SolverError(f"`scheduler` must be a Dask scheduler address such as "
                               f"'tcp://127.0.0.1:8786' or a distributed.Client; got "
@@ -846,3 +839,18 @@ def _start(net, x0) -> np.ndarray:
         raise SolverError("`x0` is degenerate: every bus voltage is 0, where the Jacobian of "
                           "every power and magnitude measurement vanishes; start from 'flat'")
     return x
+
+
+def connect(scheduler: str, timeout: float, error=SolverError, raise_hint="the timeout"):
+    """``distributed.Client(scheduler, timeout=timeout)``, or ``error`` naming the address
+    and what to do (shared by :meth:`Estimator.series` and the sweeps)."""
+    from distributed import Client
+
+    try:
+        return Client(scheduler, timeout=timeout)
+    except (OSError, TimeoutError, ValueError, TypeError) as exc:
+        raise error(
+            f"`scheduler` {scheduler!r} did not answer within {timeout:g} s "
+            f"({type(exc).__name__}: {exc}); start it (`dask scheduler`), check the address "
+            f"(tcp://HOST:PORT) and that this machine reaches it, or raise {raise_hint}"
+        ) from None

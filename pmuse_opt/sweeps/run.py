@@ -44,6 +44,7 @@ from ..build import build_model, voltage_to_state
 from ..crlb import crlb
 from ..errors import SweepError
 from ..estimate import estimate
+from ..estimator import connect
 from ..measurements import measurement_values, synthesize
 from .spec import Run, case_truth, load_spec, pmu_buses
 
@@ -523,14 +524,7 @@ def run_sweep(spec, out, *, workers=None, scheduler=None, client=None, chunk_siz
 
 def _connect(scheduler: str, timeout: float):
     """``distributed.Client(scheduler, timeout=timeout)``, or SweepError naming the address."""
-    try:
-        return Client(scheduler, timeout=timeout)
-    except (OSError, TimeoutError, ValueError, TypeError) as exc:
-        raise SweepError(
-            f"`scheduler` {scheduler!r} did not answer within {timeout:g} s "
-            f"({type(exc).__name__}: {exc}); start it (`dask scheduler`), check the address "
-            "(tcp://HOST:PORT) and that this machine reaches it, or raise the timeout "
-            "(--connect-timeout)") from None
+    return connect(scheduler, timeout, SweepError, "the timeout (--connect-timeout)")
 
 
 def _drive(todo, client, out, total, next_index, chunk_size, progress) -> SweepSummary:
