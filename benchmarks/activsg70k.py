@@ -23,6 +23,20 @@ import numpy as np
 import pmuse_opt as po
 
 
+def _peak_rss_kb() -> float:
+    """High-water RSS of this process (kB): ``VmHWM`` of ``/proc/self/status``, not
+    ``ru_maxrss``, which on Linux keeps the parent's peak across fork + exec (a child of a
+    6 GB benchmark process would read 6 GB)."""
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("VmHWM:"):
+                    return float(line.split()[1])
+    except OSError:
+        pass
+    return float(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--backend", choices=("auto", "qdldl", "cholmod"), default="auto",
@@ -61,7 +75,7 @@ def main() -> int:
             for k in dv.argsort()[-3:]:
                 print(f"    bus {net.bus_ids[k]}: |dV| {dv[k]:.3f}, |V| {abs(pf.V[k]):.4f} / "
                       f"{abs(res.V[k]):.4f}, angle error {abs(np.angle(res.V[k] / pf.V[k])):.3f} rad")
-    print(f"peak RSS        {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:6.0f} MB")
+    print(f"peak RSS        {_peak_rss_kb() / 1024:6.0f} MB")
     return 0
 
 

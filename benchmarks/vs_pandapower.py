@@ -37,9 +37,9 @@ For each case (case30, case118, case2869pegase; ``--big`` adds case_ACTIVSg10k):
   runs one estimate (pandapower: a first call) and reads it again; the table shows the peak
   and, in brackets, the increase due to the estimate.
 * ``max|dV|`` = ``max |V_est - V_true|`` (p.u., complex voltages).  pandapower keeps the
-  case's slack angle (30 deg on case118); pmuse fixes it at 0 (``reference="auto"``), so its
-  estimate is rotated by the case's slack angle before the comparison (SCADA measurements
-  are invariant under a rotation, so this is exact).
+  case's slack angle (30 deg on case118); pmuse's estimate is turned so that its slack angle
+  is the case's before the comparison (a no-op when it already is; SCADA measurements are
+  invariant under a rotation, so this is exact).
 
 Run:  .venv/bin/python benchmarks/vs_pandapower.py [--big] [--cases case30 ...] [--repeat 3]
 """
@@ -250,10 +250,11 @@ def bench(case, repeat):
         (ok_w, it_w), t = _timed(lambda: run_pandapower(setup))
         warm.append(t)
     # pmuse: alternate GN, CV
-    # pmuse fixes the slack angle at 0 (SCADA values do not depend on a rotation); turn its
-    # estimate by the case's slack angle, which pandapower keeps (exact: m unchanged)
-    V_slack = setup["V_true"][setup["net"].slack_index]
-    rot = V_slack / abs(V_slack)
+    # with SCADA only the angle reference is a convention (the values do not depend on a
+    # rotation): turn pmuse's estimate so that its slack angle is the case's, which
+    # pandapower keeps (exact: m unchanged; a no-op when pmuse keeps it too)
+    k = setup["net"].slack_index
+    V_slack = setup["V_true"][k]
     times = {"gauss-newton": [], "curvilinear": []}
     last = {}
     for _ in range(repeat):
@@ -270,6 +271,7 @@ def bench(case, repeat):
                         fmt_mem(mem["pandapower"])))
     for m in times:
         r = last[m]
+        rot = (V_slack / abs(V_slack)) / (r.V[k] / abs(r.V[k]))
         dv = float(np.abs(r.V * rot - setup["V_true"]).max())
         rows.append(("", "", "", "", "") + (f"pmuse {m}", str(bool(r.success)), str(r.nit),
                                              f"{times[m][0]:.3f}",
