@@ -659,7 +659,8 @@ class QuadraticModel:
         if order is not None:
             sel = order[sel]
         new_rows = np.repeat(np.arange(rows.size), counts)
-        labels = tuple(self.labels[r] for r in rows) if self.labels else ()
+        # labels stay lazy (a large set's labels are needed only for a message)
+        labels = _SubsetLabels(self.labels, rows) if len(self.labels) else ()
         sub = QuadraticModel(n=self.n, m=int(rows.size), rows=new_rows, ia=self.ia[sel],
                              ib=self.ib[sel], vals=self.vals[sel], labels=labels,
                              b=self.b[rows], pairs=self.pairs)
@@ -669,3 +670,33 @@ class QuadraticModel:
 
     def __repr__(self) -> str:
         return f"QuadraticModel(n={self.n}, m={self.m}, nnz={self.nnz})"
+
+
+class _SubsetLabels(Sequence):
+    """The labels of the rows ``rows`` of a labelled model, read when indexed."""
+
+    def __init__(self, labels, rows: np.ndarray):
+        self._labels = labels
+        self._rows = np.array(rows, dtype=np.int64)
+        self._rows.setflags(write=False)
+
+    def __len__(self) -> int:
+        return int(self._rows.size)
+
+    def __getitem__(self, i):
+        if isinstance(i, slice):
+            return tuple(self._labels[int(r)] for r in self._rows[i])
+        n = len(self)
+        if not isinstance(i, (int, np.integer)) or not -n <= i < n:
+            raise IndexError(i)
+        return self._labels[int(self._rows[int(i) % n])]
+
+    def __eq__(self, other):
+        if isinstance(other, (Sequence, tuple, list)) and not isinstance(other, str):
+            return len(self) == len(other) and all(a == b for a, b in zip(self, other))
+        return NotImplemented
+
+    __hash__ = None
+
+    def __repr__(self) -> str:
+        return f"labels of {len(self)} rows"
