@@ -170,8 +170,8 @@ def _check_columns(frame, fname):
 class _Row:
     """Accessors of one row with errors that name it."""
 
-    def __init__(self, frame, i, fname, line0):
-        self.rec = frame.iloc[i]
+    def __init__(self, rec: dict, i, fname, line0):
+        self.rec = rec
         self.i = i
         where = f"row {i}"
         if fname is not None:
@@ -184,7 +184,7 @@ class _Row:
         raise MeasurementError(f"{self.where}{k}: {msg}")
 
     def has(self, col):
-        if col not in self.rec.index:
+        if col not in self.rec:
             return False
         v = self.rec[col]
         if v is None or v is pd.NA or v is pd.NaT:
@@ -306,8 +306,9 @@ def read_measurements(source, net: Network, *, unit: str = "pu", angle_unit: str
     origin: list[str] = []           # out index -> where its file row is (for errors)
     partner_in: dict[int, tuple[int, str]] = {}  # out index -> (its `partner`, its row)
     first_out: dict[int, int] = {}   # file row -> its first out index
+    records = frame.to_dict(orient="records")  # one conversion, not a Series per row
     for i in range(len(frame)):
-        row = _Row(frame, i, fname, line0)
+        row = _Row(records[i], i, fname, line0)
         kind = row.text("kind")
         if kind not in FILE_KINDS:
             row.fail(f"`kind` = {kind!r} is not one of {', '.join(FILE_KINDS)}")
