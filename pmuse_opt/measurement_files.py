@@ -99,12 +99,7 @@ _PHYSICAL_UNITS = {  # kind -> units its value may be given in
 }
 _UNIT_NAMES = {"mw": "MW", "mvar": "MVAr", "kv": "kV", "a": "A", "ka": "kA", "pu": "pu",
                "p.u.": "pu", "deg": "deg", "rad": "rad"}
-_BASE_KV = 9
 _MAX_SIGMA_ANGLE = 1.0  # rad: beyond, the first-order covariance is meaningless
-
-
-def _base_kv(net: Network) -> np.ndarray:
-    return np.asarray(net.ppc["bus"][:, _BASE_KV], dtype=float)
 
 
 # ---------------------------------------------------------------------- reading
@@ -299,7 +294,7 @@ def read_measurements(source, net: Network, *, unit: str = "pu", angle_unit: str
     circuits = net.branch_circuit
     key_to_row = {(int(f), int(t), int(c)): r for r, (f, t, c) in
                   enumerate(zip(net.branch[:, 0], net.branch[:, 1], circuits))}
-    kv = _base_kv(net)
+    kv = net.base_kv
     pos = net.bus_index
     base = float(net.base_mva)
     out: list[dict[str, Any]] = []
@@ -380,8 +375,7 @@ def read_measurements(source, net: Network, *, unit: str = "pu", angle_unit: str
             if mag_unit == "kV":
                 scale = kv[end_bus]
             else:
-                scale = base / (math.sqrt(3.0) * kv[end_bus]) * (1e3 if mag_unit == "A"
-                                                                  else 1.0)
+                scale = net.current_base_ka[end_bus] * (1e3 if mag_unit == "A" else 1.0)
         else:
             scale = 1.0
         v, s = value / scale, sigma / scale

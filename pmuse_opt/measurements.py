@@ -898,10 +898,7 @@ def measurement_values(net, V, kind, bus, branch, side) -> np.ndarray:
     """
     V = np.asarray(V, dtype=complex)
     S = V * np.conj(net.Ybus @ V)
-    If, It = net.Yf @ V, net.Yt @ V
-    Vf = np.where(net.branch_from >= 0, V[np.maximum(net.branch_from, 0)], 0)
-    Vt = np.where(net.branch_to >= 0, V[np.maximum(net.branch_to, 0)], 0)
-    Sf, St = Vf * np.conj(If), Vt * np.conj(It)
+    If, It, Sf, St = net.branch_flows(V)
     out = np.empty(len(kind))
     is_bus = np.isin(kind, BUS_KINDS)
     pos = np.zeros(len(kind), dtype=np.int64)

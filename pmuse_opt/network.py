@@ -200,6 +200,34 @@ class Network:
         rows_t = np.flatnonzero((self.branch_to == k) & self.branch_in_service)
         return [(int(r), "from") for r in rows_f] + [(int(r), "to") for r in rows_t]
 
+    def branch_flows(self, V):
+        """Currents and powers at both ends of every branch at voltages ``V`` (p.u.):
+        ``(I_f, I_t, S_f, S_t)`` with ``I_f = Yf V``, ``S_f = V_f conj(I_f)`` (zero rows for
+        out-of-service branches and ends at isolated buses)."""
+        V = np.asarray(V, dtype=complex)
+        If, It = self.Yf @ V, self.Yt @ V
+        Vf = np.where(self.branch_from >= 0, V[np.maximum(self.branch_from, 0)], 0)
+        Vt = np.where(self.branch_to >= 0, V[np.maximum(self.branch_to, 0)], 0)
+        return If, It, Vf * np.conj(If), Vt * np.conj(It)
+
+    @cached_property
+    def base_kv(self) -> np.ndarray:
+        """Base voltage of every bus in kV (line to line; the case's BASE_KV, 0 where the
+        case gives none, as MATPOWER's case14 does), ``bus_ids`` order."""
+        kv = np.array(self.ppc["bus"][:, 9], dtype=float)
+        kv.setflags(write=False)
+        return kv
+
+    @cached_property
+    def current_base_ka(self) -> np.ndarray:
+        """Current base of every bus in kA, ``I_base = S_base / (sqrt(3) V_base)``; NaN where
+        the base kV is 0."""
+        kv = self.base_kv
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ib = np.where(kv > 0, self.base_mva / (np.sqrt(3.0) * kv), np.nan)
+        ib.setflags(write=False)
+        return ib
+
     @cached_property
     def branch_circuit(self) -> np.ndarray:
         """1-based circuit number of every branch-table row.

@@ -33,17 +33,7 @@ import pandas as pd
 
 from .network import Network
 
-__all__ = ["bus_table", "branch_table", "current_base_ka"]
-
-_BASE_KV = 9  # MATPOWER bus column
-
-
-def current_base_ka(net: Network) -> np.ndarray:
-    """Current base of every bus in kA, ``S_base / (sqrt(3) V_base)``; NaN at base kV 0."""
-    kv = np.asarray(net.ppc["bus"][:, _BASE_KV], dtype=float)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(kv > 0, net.base_mva / (np.sqrt(3.0) * kv), np.nan)
-
+__all__ = ["bus_table", "branch_table"]
 
 def bus_table(net: Network, V, *, vm_std=None, va_std=None) -> pd.DataFrame:
     """One row per bus: ``bus, vm, va_deg, vm_std, va_std_deg, p_inj_mw, q_inj_mvar``.
@@ -69,14 +59,10 @@ def branch_table(net: Network, V) -> pd.DataFrame:
     """One row per branch-table row (module docstring): ``from_bus, to_bus, circuit,
     in_service, p_from_mw, q_from_mvar, p_to_mw, q_to_mvar, loss_mw, loss_mvar,
     i_from_ka, i_to_ka``."""
-    V = np.asarray(V, dtype=complex)
-    If, It = net.Yf @ V, net.Yt @ V
+    If, It, Sf, St = net.branch_flows(V)
+    Sf, St = Sf * net.base_mva, St * net.base_mva
     f, t = net.branch_from, net.branch_to
-    Vf = np.where(f >= 0, V[np.maximum(f, 0)], 0.0)
-    Vt = np.where(t >= 0, V[np.maximum(t, 0)], 0.0)
-    Sf = Vf * np.conj(If) * net.base_mva
-    St = Vt * np.conj(It) * net.base_mva
-    ib = current_base_ka(net)
+    ib = net.current_base_ka
     ib_f = np.where(f >= 0, ib[np.maximum(f, 0)], np.nan)
     ib_t = np.where(t >= 0, ib[np.maximum(t, 0)], np.nan)
     return pd.DataFrame({
