@@ -283,20 +283,26 @@ class MeasurementSet:
                                        f"({len(self)},); got {np.shape(c)}")
         return MeasurementSet(**cols)
 
-    def drop_buses(self, net, buses) -> "MeasurementSet":
-        """The set without the measurements located at the external bus ids ``buses``.
-
-        A bus kind is located at its bus, a branch kind at the bus of its side (so a
-        region's meters and the flows metered at its ends disappear together).
-        """
+    def located_at(self, net) -> np.ndarray:
+        """State position of the bus each measurement is located at: a bus kind's bus, a
+        branch kind's metered end (checked against ``net`` first)."""
         self.check_against(net)
-        pos = net.bus_positions(list(_bus_ids(buses, "buses")), what="bus")
         where = np.full(len(self), -1, dtype=np.int64)
         is_bus = np.isin(self.kind, BUS_KINDS)
         where[is_bus] = net.bus_positions(self.bus[is_bus])
         br = self.branch[~is_bus]
         where[~is_bus] = np.where(self.side[~is_bus] == "from", net.branch_from[br],
                                   net.branch_to[br])
+        return where
+
+    def drop_buses(self, net, buses) -> "MeasurementSet":
+        """The set without the measurements located at the external bus ids ``buses``.
+
+        A bus kind is located at its bus, a branch kind at the bus of its side (so a
+        region's meters and the flows metered at its ends disappear together).
+        """
+        where = self.located_at(net)  # checks `net` first
+        pos = net.bus_positions(list(_bus_ids(buses, "buses")), what="bus")
         keep = ~np.isin(where, pos)
         if not keep.any():
             raise MeasurementError("dropping those buses leaves no measurement")

@@ -243,7 +243,7 @@ def plot_network(net, result=None, *, quantity: str | None = None, ax=None, meas
     if labels:
         order = []
         if flagged_rows.size:
-            order += [int(k) for k in _meter_buses(net, measurements)[flagged_rows]]
+            order += [int(k) for k in measurements.located_at(net)[flagged_rows]]
         order += [int(k) for k in np.flatnonzero(unobservable)]
         if quantity in ("vm", "va", "residual") and np.isfinite(c).any():
             dev = np.abs(c - np.nanmedian(c))
@@ -253,22 +253,9 @@ def plot_network(net, result=None, *, quantity: str | None = None, ax=None, meas
     return fig
 
 
-def _meter_buses(net, ms) -> np.ndarray:
-    """Bus position of each meter (a branch meter: its metered end)."""
-    is_branch = np.isin(ms.kind, BRANCH_KINDS)
-    out = np.empty(len(ms), dtype=np.int64)
-    pos = net.bus_index
-    for i in np.flatnonzero(~is_branch):
-        out[i] = pos[int(ms.bus[i])]
-    br = ms.branch[is_branch]
-    out[is_branch] = np.where(ms.side[is_branch] == "from", net.branch_from[br],
-                              net.branch_to[br])
-    return out
-
-
 def _meter_positions(net, ms, xy) -> np.ndarray:
     is_branch = np.isin(ms.kind, BRANCH_KINDS)
-    at = xy[_meter_buses(net, ms)].copy()
+    at = xy[ms.located_at(net)].copy()
     br = ms.branch[is_branch]
     other = np.where(ms.side[is_branch] == "from", net.branch_to[br], net.branch_from[br])
     at[is_branch] += 0.22 * (xy[other] - at[is_branch])
@@ -279,7 +266,7 @@ def _bus_max(net, ms, values) -> np.ndarray:
     """Per bus the largest defined value of its meters; NaN where none is defined."""
     out = np.full(net.n_bus, -np.inf)
     ok = np.isfinite(values)
-    np.maximum.at(out, _meter_buses(net, ms)[ok], values[ok])
+    np.maximum.at(out, ms.located_at(net)[ok], values[ok])
     return np.where(np.isfinite(out), out, np.nan)
 
 
