@@ -45,7 +45,7 @@ def main() -> int:
                     help="re-estimate the noisy set from the power-flow truth")
     args = ap.parse_args()
     if args.backend != "auto":
-        import pmuse_opt.solvers._linalg as linalg
+        import pmuse_opt.linalg.normal as linalg
 
         linalg.BLOCK_MIN_PAIRED = 2.0  # benchmark-only switches: never the block plan
         if args.backend == "qdldl":

@@ -338,7 +338,7 @@ def pandapower_side_by_side(trials, cases, mem_gb):
 
 
 def scale(repeat):
-    from pmuse_opt.selinv import hat_diagonal
+    from pmuse_opt.linalg.selinv import hat_diagonal
     rows = []
     for name in ("case2869pegase",):
         net, pf = _truth(name)

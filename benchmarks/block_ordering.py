@@ -1,10 +1,10 @@
 """Benchmark: the ordering of the block graph, pmuse's AMD against SuiteSparse's.
 
 For each case (full SCADA plan + PMUs at every 100th bus, sigma 0.01, the Jacobian at the
-flat start, slack angle fixed) the block graph of :class:`pmuse_opt.solvers.BlockGainPlan`
+flat start, slack angle fixed) the block graph of :class:`pmuse_opt.linalg.BlockGainPlan`
 is ordered three ways, alternating, medians of ``--repeat``:
 
-* ``own`` -- ``kernels.ldl._amd`` followed by ``_postordered`` (what the plan uses);
+* ``own`` -- ``linalg.block_ldl._amd`` followed by ``_postordered`` (what the plan uses);
 * ``own, no postorder`` -- ``_amd`` alone (same fill, another column order);
 * ``SuiteSparse`` -- SuiteSparse's AMD as shipped inside ``qdldl`` (``qdldl.Solver`` of a
   diagonally dominant matrix with the graph's pattern, its permutation read back: the
@@ -34,9 +34,9 @@ import numpy as np  # noqa: E402
 import scipy.sparse as sp  # noqa: E402
 
 import pmuse_opt as po  # noqa: E402
-import pmuse_opt.kernels.ldl as ldl  # noqa: E402
-from pmuse_opt.solvers import BlockGainPlan  # noqa: E402
-from pmuse_opt.solvers._linalg import _BlockLDL, free_partners  # noqa: E402
+import pmuse_opt.linalg.block_ldl as ldl  # noqa: E402
+from pmuse_opt.linalg import BlockGainPlan  # noqa: E402
+from pmuse_opt.linalg.normal import _BlockLDL, free_partners  # noqa: E402
 
 
 ORDERINGS = {

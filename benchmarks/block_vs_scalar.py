@@ -26,7 +26,7 @@ except ImportError:  # run as a script
 import numpy as np  # noqa: E402
 
 import pmuse_opt as po  # noqa: E402
-import pmuse_opt.solvers._linalg as linalg  # noqa: E402
+import pmuse_opt.linalg.normal as linalg  # noqa: E402
 
 CASES = ("case57", "case89pegase", "case118", "case300", "case1354pegase", "case1888rte",
          "case2383wp", "case2736sp", "case3120sp", "case_ACTIVSg2000", "case6468rte",

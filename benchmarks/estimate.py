@@ -26,7 +26,7 @@ sigma = 0.01 (seeded), flat start, ``check_observability=False``.  Per method:
   - ``reQD ms`` — QDLDL's numeric refactorization with the analysis reused,
     ``solver.update(U, upper=True)``: the issue's reference for one iteration (until
     2026-12-18 what the methods called from their second factorization on; networks now
-    refactor in 2x2 blocks, :mod:`pmuse_opt.kernels.ldl`, 2.4-2.7x faster);
+    refactor in 2x2 blocks, :mod:`pmuse_opt.linalg.block_ldl`, 2.4-2.7x faster);
 
   timed *between* the full runs so that all columns see the same machine load (runs
   alternate GN, refs, CV, refs, CV, refs, GN, ...; inside "refs" the three references
@@ -43,7 +43,7 @@ sigma = 0.01 (seeded), flat start, ``check_observability=False``.  Per method:
 
 Then a split of one curvilinear iteration on the largest case (at the flat start and at the
 final iterate): Jacobian, A^T A (``Problem.system``: the product planned once per run on
-the Jacobian's fixed pattern, in 2x2 bus blocks: :class:`pmuse_opt.solvers.BlockGainPlan`),
+the Jacobian's fixed pattern, in 2x2 bus blocks: :class:`pmuse_opt.linalg.BlockGainPlan`),
 factorization (``system.factor``: the numeric block ``L D L^T`` of the run's analysis), the
 two steps (each
 ``A^T r``, a solve and the residual check), model evaluations (residual and curvature),
@@ -87,7 +87,7 @@ import pmuse_opt as po  # noqa: E402
 from pmuse_opt.solvers._core import Problem  # noqa: E402
 import qdldl  # noqa: E402
 
-from pmuse_opt.solvers._linalg import gram  # noqa: E402
+from pmuse_opt.linalg.normal import gram  # noqa: E402
 from pmuse_opt.solvers.curvilinear import best_step_length  # noqa: E402
 
 CASES = ("case2869pegase", "case_ACTIVSg10k", "case13659pegase")

@@ -49,7 +49,7 @@ except ImportError:  # run as a script
 
 import pmuse_opt as po  # noqa: E402
 from pmuse_opt.observability import observable_by_inertia  # noqa: E402
-from pmuse_opt.solvers import shared_normal, solve  # noqa: E402
+from pmuse_opt.solvers import SolvePlan, solve  # noqa: E402
 
 PHASES = ("build", "pattern", "plan", "pre-check", "iterations", "final", "sum", "estimate")
 
@@ -72,13 +72,15 @@ def phases(net, ms) -> dict[str, float]:
     model, out["build"] = _clock(lambda: po.build_model(net, ms))
     z0 = np.append(x0, 1.0)
     J, out["pattern"] = _clock(lambda: model.jacobian(z0, free))
-    normal = shared_normal(model, free)
+    plan = SolvePlan(model)
+    normal = plan.normal(free)
     _, out["plan"] = _clock(lambda: normal.prepare(J))
-    ok, out["pre-check"] = _clock(lambda: observable_by_inertia(model, x0, free, weights=w))
+    ok, out["pre-check"] = _clock(lambda: observable_by_inertia(model, x0, free, weights=w,
+                                                                plan=plan))
     if not ok:
         raise RuntimeError(f"{net.name}: the pre-check did not show observability")
     res, total = _clock(lambda: solve(model, x0, weights=w, method="curvilinear",
-                                     fixed=[N + s]))
+                                     fixed=[N + s], plan=plan))
     out["iterations"] = float(np.sum(res.history.seconds))
     out["final"] = total - out["iterations"]
     out["sum"] = sum(out[k] for k in PHASES[:6])

@@ -33,8 +33,8 @@ Backends:
 * ``qdldl`` -- ``qdldl.Solver(U, upper=True)``, ``solver.update(U_k, upper=True)``,
   ``solver.solve(b)`` (AMD, simplicial LDL^T): pmuse's backend for models without
   paired unknowns (and for networks until 2026-12-18).
-* ``block`` -- pmuse's own 2x2-block ``L D L^T`` (:mod:`pmuse_opt.kernels.ldl`), what the
-  estimator uses since 2026-12-18: the analysis is :class:`~pmuse_opt.solvers.BlockGainPlan`
+* ``block`` -- pmuse's own 2x2-block ``L D L^T`` (:mod:`pmuse_opt.linalg.block_ldl`), what the
+  estimator uses since 2026-12-18: the analysis is :class:`~pmuse_opt.linalg.BlockGainPlan`
   of the Jacobian (pairs of a bus's Re V and Im V, AMD on the block graph, the symbolic
   factor); ``values`` scatters ``U``'s values into the 2x2 blocks (the estimator computes
   the blocks from the Jacobian directly instead).
@@ -113,7 +113,7 @@ def gain_matrix(case: str):
     U = sp.triu(G, format="csc")
     U.sort_indices()
     U.sum_duplicates()
-    from pmuse_opt.solvers._linalg import free_partners
+    from pmuse_opt.linalg.normal import free_partners
 
     U.block_source = (J, free_partners(model.pairs, free))  # for the 2x2-block backend
     return U
@@ -167,7 +167,7 @@ class QDLDL(Backend):
 
 
 class Block(Backend):
-    """pmuse_opt's 2x2-block L D L^T (``kernels.ldl``): the analysis is the block plan of
+    """pmuse_opt's 2x2-block L D L^T (``linalg.block_ldl``): the analysis is the block plan of
     the Jacobian (pairs of a bus's Re V / Im V, AMD on the block graph, symbolic factor);
     ``load`` scatters the scalar upper values into the blocks (in the estimator the blocks
     come straight from the Jacobian, ``BlockGainPlan.values``)."""
@@ -175,7 +175,7 @@ class Block(Backend):
     name, needs = "block", ()
 
     def analyse(self, U):
-        from pmuse_opt.solvers._linalg import BlockGainPlan, _BlockLDL
+        from pmuse_opt.linalg.normal import BlockGainPlan, _BlockLDL
 
         J, partner = U.block_source
         self.plan = BlockGainPlan(J, partner)     # the analysis: plan, ordering, symbolic

@@ -53,7 +53,7 @@ import scipy.sparse.linalg as spla  # noqa: E402
 
 import pmuse_opt as po  # noqa: E402
 from pmuse_opt.solvers._core import Problem  # noqa: E402
-from pmuse_opt.solvers._linalg import gram  # noqa: E402
+from pmuse_opt.linalg.normal import gram  # noqa: E402
 
 CASES = ("case30", "case118", "case300", "case2869pegase")
 QUICK_CASES = ("case30", "case118", "case300")

@@ -10,7 +10,7 @@ Notation: ``r = z - h(x_hat)`` are the residuals of the WLS estimate, ``R = diag
   alarm when the p-value ``P(chi2_{m-n} >= J) < alpha``;
 * **residual covariance** ``Omega = R - H G^{-1} H^T``, so that
   ``Omega_ii = sigma_i^2 (1 - K_ii)``; ``K_ii`` comes from the sparse ``LDL^T`` factor of
-  ``G`` by selected inversion (:mod:`pmuse_opt.selinv`), never from a dense inverse;
+  ``G`` by selected inversion (:mod:`pmuse_opt.linalg.selinv`), never from a dense inverse;
 * **normalised residual** ``r^N_i = |r_i| / sqrt(Omega_ii) = |r_i / sigma_i| / sqrt(1 - K_ii)``.
   A measurement with ``1 - K_ii <= critical_tol`` is *critical* (its residual is zero
   whatever its error: ``r^N_i`` is undefined, reported as NaN, never divided by zero or

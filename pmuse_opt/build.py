@@ -12,7 +12,7 @@ State indices: ``x_k -> k``, ``y_k -> N + k`` (``k`` = position in ``bus_ids``),
 homogenising 1 -> ``2N``.  Every kind is built from the CSR rows of ``Ybus``, ``Yf`` and
 ``Yt``, so the cost is O(nnz) in the number of buses: the stored (symmetrised) triplets
 of each measurement are written directly by a compiled kernel
-(:func:`pmuse_opt.kernels.model.power_triplets`).  :func:`_raw_triplets` is the same
+(:func:`pmuse_opt.model_kernels.power_triplets`).  :func:`_raw_triplets` is the same
 model as raw products, vectorised per kind, for :meth:`QuadraticModel.from_triplets`.
 """
 
@@ -24,7 +24,7 @@ import scipy.sparse as sp
 from .errors import MeasurementError, ModelError
 from .measurements import BUS_KINDS, KINDS, MeasurementSet, measurement_values
 from .network import Network
-from .kernels.model import power_triplets
+from .model_kernels import power_triplets
 from .quadratic import QuadraticModel
 
 # measurement_values lives beside KINDS (pmuse_opt.measurements); re-exported here.
@@ -213,7 +213,7 @@ def build_model(net, measurements: MeasurementSet) -> QuadraticModel:
     unknown bus or an unknown or out-of-service branch.
 
     The triplets of each measurement are generated and symmetrised row by row in one
-    compiled pass (:func:`pmuse_opt.kernels.model.power_triplets`); they equal those of
+    compiled pass (:func:`pmuse_opt.model_kernels.power_triplets`); they equal those of
     :meth:`QuadraticModel.from_triplets` on the raw products of each kind within the
     rounding of the sums of repeated pairs.
     """

@@ -44,7 +44,7 @@ Computation
 Up to ``DENSE_MAX_N`` unknowns ``K`` is inverted densely.  Beyond, without precise rows,
 ``U^T F U`` is symmetric positive definite and the diagonal and the entries on the pattern
 of ``F`` come from the selected inversion of its ``LDL^T`` factor
-(:func:`pmuse_opt.selinv.selected_inverse`, Takahashi's recursion: work on the pattern of
+(:func:`pmuse_opt.linalg.selinv.selected_inverse`, Takahashi's recursion: work on the pattern of
 the factor only).  With precise rows, ``K`` is factorized by SuperLU and the columns of
 ``K^{-1}`` are solved ``BLOCK_COLUMNS`` at a time, keeping only the diagonal and the
 pattern of ``F`` (``n`` solves).  Nothing of size ``n x n`` is formed in either.
@@ -64,8 +64,8 @@ from .errors import NotObservableError, SolverError
 from .measurements import MeasurementSet
 from .network import Network
 from .observability import rank_deficiency
-from .selinv import selected_inverse, structural_gram
-from .solvers import PRECISE_WEIGHT_RATIO, precise_rows
+from .linalg.selinv import selected_inverse, structural_gram
+from .linalg import PRECISE_WEIGHT_RATIO, precise_rows
 
 __all__ = ["CRLB", "crlb", "PRECISE_WEIGHT_RATIO", "DENSE_MAX_N", "BLOCK_COLUMNS"]
 

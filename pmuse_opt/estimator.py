@@ -9,10 +9,11 @@ values, new sigmas) and :meth:`Estimator.series` a time series of them.
 
 New values change only the model's target (:meth:`QuadraticModel.with_target`: the same
 forms, the same sparse pattern), so everything planned on the pattern is reused: the
-Jacobian's index arrays, the products ``A^T A`` and the factorization's symbolic analysis
-(the solvers keep those of a model pattern, :func:`pmuse_opt.solvers.shared_normal`, for
-as long as the model lives; the Estimator holds the model, and makes each snapshot's
-model from the one its last solve ran on, whose lazily built patterns the copy shares).
+Jacobian's index arrays (the model's, shared by its copies: each snapshot's model is made
+from the one the last solve ran on), and the products ``A^T A`` and the factorization's
+symbolic analysis, which live in the Estimator's :class:`~pmuse_opt.solvers.SolvePlan`
+(:attr:`Estimator.plan`, handed to every solve and to the observability test; nothing is
+kept anywhere else).
 The observability check runs once (below), and a warm start is solved undamped at first
 (:meth:`Estimator.estimate`), which saves one factorization per snapshot.  For a correlated pair
 ``(p, i)`` (:attr:`MeasurementSet.partner`) the model's row ``i`` is
@@ -67,7 +68,7 @@ from .measurements import SIGMA_MAX, SIGMA_MIN, SQUARED_KINDS, MeasurementSet
 from .network import Network
 from .observability import check_observability as observability_check
 from .observability import observable_by_inertia, rank_deficiency
-from .solvers import CRITERIA, METHODS, SolveResult, solve
+from .solvers import CRITERIA, METHODS, SolvePlan, SolveResult, solve
 
 __all__ = ["Estimator", "EstimationResult", "SeriesResult", "CONNECT_TIMEOUT"]
 
@@ -260,7 +261,7 @@ class Estimator:
     ``v = [v_x; v_y]`` (eqs. 2-4), ``rho`` the criterion: ``||.||_2^2`` (WLS),
     ``||.||_1`` (LAV) or Huber's function.  Measurements whose sigma is far below the
     others (a zero-injection bus) are handled as constraints
-    (:mod:`pmuse_opt.solvers._linalg`).  See the module docstring for what is built once
+    (:mod:`pmuse_opt.linalg.normal`).  See the module docstring for what is built once
     and reused, the angle reference and the observability verdict.
 
     Parameters
@@ -307,6 +308,10 @@ class Estimator:
         ``check_observability=False``).
     last : EstimationResult or None
         The last estimate of :meth:`estimate` (the start of ``x0="warm"``).
+    plan : SolvePlan
+        The symbolic work on the layout's pattern (products ``A^T A``, the
+        factorization's analysis), made at the first estimate and reused by every later
+        one, by the observability test and by the robust criteria's WLS start.
 
     An Estimator keeps :attr:`last` and the model its last solve ran on: use one per
     thread (a Dask series builds one per task).
@@ -368,6 +373,9 @@ class Estimator:
         N, s = net.n_bus, net.slack_index
         self._theta = theta
         self._fix = reference == "slack" or (reference == "auto" and not layout.has_phasor)
+        if "plan" in options:
+            raise SolverError("`plan` is not an option of an Estimator: it holds its own "
+                              "(Estimator.plan)")
         self._user_fixed = list(options.pop("fixed", ()) or ())
         self._fixed = list(self._user_fixed) + ([N + s] if self._fix else [])
         self._options = options
@@ -394,6 +402,7 @@ class Estimator:
             self._pair_p]
         self.observable = None
         self.last = None
+        self.plan = SolvePlan(self.model)
         self._solved_model = self.model
         self._squared = None
 
@@ -563,17 +572,21 @@ class Estimator:
                 V0 = V0 * np.exp(-1j * np.angle(V0[s]))
             x = voltage_to_state(V0)
             x[N + s] = 0.0
+        # a snapshot whose correlated pairs changed their sigma ratio has new forms: its
+        # own plan (None: the solve makes one)
+        plan = self.plan if self.plan.serves(model) else None
         if self.check_observability and self.observable is None:
-            self._check(model, w, x, fixed)
+            self._check(model, w, x, fixed, plan)
         options = self._options
         if self.criterion != "wls":  # a robust fit starts from the WLS estimate
             wls_opts = {k: v for k, v in options.items() if k in ("tol", "xtol")}
-            start = solve(model, x, weights=w, method="curvilinear", fixed=fixed, **wls_opts)
+            start = solve(model, x, weights=w, method="curvilinear", fixed=fixed, plan=plan,
+                          **wls_opts)
             if np.all(np.isfinite(start.x)):
                 x = start.x
         if warm and self.method == "curvilinear" and "lam0" not in options:
             options = dict(options, lam0=0.0)
-        res = solve(model, x, weights=w, method=self.method, fixed=fixed, **options)
+        res = solve(model, x, weights=w, method=self.method, fixed=fixed, plan=plan, **options)
         if model.rows is self.model.rows:
             self._solved_model = model
         xs = res.x
@@ -590,13 +603,13 @@ class Estimator:
             info["reference_angle"] = self._theta
         return xs, res, info
 
-    def _check(self, model, w, x, fixed) -> None:
+    def _check(self, model, w, x, fixed, plan) -> None:
         """The observability verdict of the layout at the state ``x`` (once)."""
         net, N = self.net, self.net.n_bus
         if self._user_fixed:  # coordinates fixed by the caller: a rank test without them
             _check_rank(net, model, x, fixed, self._ref_msg)
         elif not observable_by_inertia(model, x, np.setdiff1d(np.arange(2 * N), fixed)
-                                       if fixed else None, weights=w):
+                                       if fixed else None, weights=w, plan=plan):
             # not shown observable by one factorization: the full check decides and reports
             report = observability_check(net, self.layout, x0=x,
                                          reference="slack" if self._fix else None,

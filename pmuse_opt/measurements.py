@@ -758,7 +758,7 @@ def synthesize(net, V, plan="scada", *, sigma=0.0, rng=None, record_sigma=None,
         ``"pseudo"``, sigma ``zero_injection_sigma``, no noise) at every bus without load,
         in-service generation or shunt (:attr:`Network.zero_injection_buses`); they
         replace the plan's metered injections at those buses.  Such measurements are
-        handled as constraints by the solvers (see :mod:`pmuse_opt.solvers._linalg`).
+        handled as constraints by the solvers (see :mod:`pmuse_opt.linalg.normal`).
     zero_injection_sigma : float
         Their sigma (p.u.); default 1e-10.
 

@@ -96,10 +96,11 @@ from scipy.sparse.csgraph import connected_components, maximum_bipartite_matchin
 
 from .build import build_model
 from .errors import ModelError, ObservabilityError
-from .kernels.sparse import row_sumsq
+from .linalg.sparse import row_sumsq
 from .measurements import PHASOR_KINDS, SIGMA_MAX, SIGMA_MIN, MeasurementSet
 from .quadratic import QuadraticModel
-from .solvers import SingularSystem, gram, shared_normal, superlu_pivots, use_dense
+from .linalg import SingularSystem, gram, superlu_pivots, use_dense
+from .solvers import SolvePlan
 
 __all__ = ["ObservabilityReport", "RestorationResult", "check_observability", "rank_deficiency",
            "observable_by_inertia", "restore_observability", "DENSE_MAX_COLUMNS",
@@ -657,7 +658,7 @@ def check_observability(net, measurements: MeasurementSet, *, x0="flat", referen
 
 
 def observable_by_inertia(model, x0, free=None, *, cond_rtol: float = 1e-6,
-                          weights=None) -> bool:
+                          weights=None, plan=None) -> bool:
     r"""A sufficient test of observability: one factorization, no eigenvalue iteration.
 
     With ``J_n`` the row-normalised Jacobian at ``x0`` on the columns ``free`` (as in
@@ -669,28 +670,36 @@ def observable_by_inertia(model, x0, free=None, *, cond_rtol: float = 1e-6,
     i.e. that :func:`check_observability` finds no null direction: ``G - tau I`` with
     ``tau = cond_rtol * scale`` has only positive pivots in its ``L D L^T`` factor
     (Sylvester's law of inertia; Cholesky where the solvers go dense,
-    :func:`pmuse_opt.solvers.use_dense`).  False means "not
+    :func:`pmuse_opt.linalg.use_dense`).  False means "not
     shown": run :func:`check_observability` for the answer and the report.  The
-    factorization's symbolic analysis is shared with the solvers
-    (:func:`pmuse_opt.solvers.shared_normal`), so a solve on ``model`` that follows
-    does not analyse the pattern again.  ``weights`` (positive, one per measurement)
-    scale the rows of ``J`` before the normalisation, which undoes them: the answer does
-    not depend on them (up to rounding, for weights whose squares times the row norms stay
-    within the floating-point range), but with the weights of the solve that follows, its first
-    Jacobian (at ``x0``) is this one, not computed again.
+    factorization's symbolic analysis goes into ``plan`` (a
+    :class:`pmuse_opt.solvers.SolvePlan` of ``model``, default a private one), so a solve
+    with that plan does not analyse the pattern again.  ``weights`` (positive, one per
+    measurement) scale the rows of ``J`` before the normalisation, which undoes them: the
+    answer does not depend on them (up to rounding, for weights whose squares times the row
+    norms stay within the floating-point range), but with the weights of the solve that
+    follows, the plan hands this Jacobian (at ``x0``) to that solve's first iteration
+    (:meth:`~pmuse_opt.solvers.SolvePlan.hand_over`).
     """
     if (isinstance(cond_rtol, (bool, np.bool_)) or not isinstance(cond_rtol, (int, float, np.number))
             or not (np.isfinite(cond_rtol) and cond_rtol > 0)):
         raise ObservabilityError(f"`cond_rtol` must be positive and finite; got {cond_rtol!r}")
+    if plan is not None and not isinstance(plan, SolvePlan):
+        raise ObservabilityError(f"`plan` must be a pmuse_opt.solvers.SolvePlan; got "
+                                 f"{type(plan).__name__}")
     try:
+        if plan is not None:
+            plan.check(model)
         weights = None if weights is None else model.check_weights(weights)
         z = model.homogenise(x0)
         if free is not None:
             free = model._check_free(np.asarray(free, dtype=np.int64))
-    except (ModelError, TypeError, ValueError) as exc:
+    except (ModelError, TypeError, ValueError) as exc:  # SolverError is a ValueError
         raise ObservabilityError(str(exc)) from None
     dense = use_dense(model.m, model.n if free is None else free.size)  # the solvers' rule
-    J = model._jacobian_shared(z, free, weights, hand_over=not dense)
+    J = model._jacobian_shared(z, free, weights)
+    if plan is not None and not dense and weights is not None:
+        plan.hand_over(z, free, weights, J)
     if J.nnz == 0:
         return False
     rn2 = row_sumsq(J.indptr, J.data)
@@ -706,7 +715,7 @@ def observable_by_inertia(model, x0, free=None, *, cond_rtol: float = 1e-6,
         except np.linalg.LinAlgError:
             return False
         return True
-    normal = shared_normal(model, free)
+    normal = (SolvePlan(model) if plan is None else plan).normal(free)
     if normal.plan is None:
         normal.prepare(J)
     if not normal.plan.matches(J):

@@ -19,7 +19,7 @@ does not depend on the antisymmetric part of ``M_i`` but the Jacobian formula of
 paper, ``A = 2 W \tilde A [I \otimes z][I_n; 0]``, is only right for symmetric ``M_i``.
 
 Neither ``\tilde A`` nor ``z \otimes z`` is ever formed densely.  The loops are compiled
-kernels (:mod:`pmuse_opt.kernels.model`) on patterns built once per model, at the first
+kernels (:mod:`pmuse_opt.model_kernels`) on patterns built once per model, at the first
 evaluation:
 
 * ``evaluate(z)`` is ``h_i = sum_{a <= b} c_ab z_a z_b`` over the upper entries of each
@@ -36,8 +36,7 @@ evaluation:
 
 from __future__ import annotations
 
-import weakref
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from functools import cached_property
 from typing import NamedTuple, Sequence
 
@@ -46,7 +45,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from .errors import ModelError
-from .kernels import model as _km
+import pmuse_opt.model_kernels as _km
 
 __all__ = ["QuadraticModel"]
 
@@ -166,16 +165,8 @@ class _Pattern(NamedTuple):
     j_indptr64: np.ndarray
 
 
-#: id -> weak reference of the ``pairs`` arrays already checked (``with_target`` copies
-#: of a model share theirs, so a stream of frames checks them once)
-_CHECKED_PAIRS: dict = {}
-
-
 def _checked_pairs(pairs, n: int) -> np.ndarray:
     """``pairs`` as a read-only int64 array, or :class:`ModelError` naming the bad entry."""
-    ref = _CHECKED_PAIRS.get(id(pairs))
-    if ref is not None and ref() is pairs and pairs.shape == (n,):
-        return pairs
     try:
         p = np.asarray(pairs)
     except Exception:  # noqa: BLE001 - ragged input
@@ -183,7 +174,8 @@ def _checked_pairs(pairs, n: int) -> np.ndarray:
     if p.dtype.kind not in "iu" or p.shape != (n,):
         raise ModelError(f"`pairs` must hold one integer per unknown ({n}); got dtype "
                          f"{p.dtype}, shape {p.shape}")
-    p = p.astype(np.int64)
+    if p.dtype != np.int64 or p.flags.writeable:  # a copy: the caller's stays writeable
+        p = p.astype(np.int64)
     bad = np.flatnonzero((p < -1) | (p >= n))
     if bad.size:
         raise ModelError(f"`pairs[{int(bad[0])}]` = {int(p[bad[0]])} is not -1 or an "
@@ -195,9 +187,13 @@ def _checked_pairs(pairs, n: int) -> np.ndarray:
         raise ModelError(f"`pairs` must be symmetric without self-pairs: pairs[{i}] = "
                          f"{int(p[i])} but pairs[{int(p[i])}] = {int(p[p[i]])}")
     p.setflags(write=False)
-    key = id(p)
-    _CHECKED_PAIRS[key] = weakref.ref(p, lambda _, key=key: _CHECKED_PAIRS.pop(key, None))
     return p
+
+
+#: what a :meth:`QuadraticModel.with_target` copy takes over: the fields but ``b``, and
+#: the lazily built patterns (one ``_free_cache`` dict for the whole family)
+_FAMILY = frozenset({"n", "m", "rows", "ia", "ib", "vals", "labels", "pairs",
+                     "_layout_known", "_pattern", "_b_pattern", "_free_cache"})
 
 
 @dataclass(frozen=True, eq=False)
@@ -227,7 +223,7 @@ class QuadraticModel:
         A partner of each unknown (``-1``: none), symmetric: the two coordinates ``Re V``
         and ``Im V`` of a bus (:func:`pmuse_opt.build_model` sets ``k <-> N + k``).  A
         hint for the solvers, which then plan and factorize the gain matrix in 2x2
-        blocks (:mod:`pmuse_opt.kernels.ldl`).  It changes the elimination order, so
+        blocks (:mod:`pmuse_opt.linalg.block_ldl`).  It changes the elimination order, so
         results agree with the scalar path to rounding where the gain is regular; where it
         is singular (``reference=None`` without phasors) the stopping point can move
         within the flat directions (measured on case300: 7e-9 against 7e-8).
@@ -246,26 +242,32 @@ class QuadraticModel:
     def __post_init__(self):
         if self.pairs is not None:
             object.__setattr__(self, "pairs", _checked_pairs(self.pairs, self.n))
-        if self.b is None:
-            object.__setattr__(self, "b", np.zeros(self.m))
-        else:
-            b = _real_array(self.b, "b")
-            if b.shape != (self.m,):
-                raise ModelError(f"`b` must have one entry per form ({self.m}); got {b.shape}")
-            if not np.all(np.isfinite(b)):
-                k = int(np.flatnonzero(~np.isfinite(b))[0])
-                raise ModelError(f"`b` must be finite; entry {k} ({self.label(k)}) is {b[k]}")
-            object.__setattr__(self, "b", b)
+        object.__setattr__(self, "b", self._checked_target(self.b))
 
     def with_target(self, b) -> "QuadraticModel":
         """The same forms with new target values ``b`` (shares the sparse pattern and the
         cached column restrictions of the Jacobian)."""
-        new = replace(self, b=_real_array(b, "b"))
         self.__dict__.setdefault("_free_cache", {})  # one dict for the whole family
-        for key in ("_layout_known", "_pattern", "_b_pattern", "_free_cache"):
-            if key in self.__dict__:
-                new.__dict__[key] = self.__dict__[key]
+        # the forms and pairs were checked when this model was made: copy them (and the
+        # lazily built patterns) as they are; only the target is new
+        new = object.__new__(type(self))
+        new.__dict__.update({k: v for k, v in self.__dict__.items() if k in _FAMILY})
+        object.__setattr__(new, "b", None)
+        object.__setattr__(new, "b", new._checked_target(b))
         return new
+
+    def _checked_target(self, b) -> np.ndarray:
+        """``b`` (None: zeros) as a float array of one finite entry per form, else
+        :class:`ModelError` naming the entry."""
+        if b is None:
+            return np.zeros(self.m)
+        b = _real_array(b, "b")
+        if b.shape != (self.m,):
+            raise ModelError(f"`b` must have one entry per form ({self.m}); got {b.shape}")
+        if not np.all(np.isfinite(b)):
+            k = int(np.flatnonzero(~np.isfinite(b))[0])
+            raise ModelError(f"`b` must be finite; entry {k} ({self.label(k)}) is {b[k]}")
+        return b
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -311,7 +313,7 @@ class QuadraticModel:
         # Symmetrise exactly: sum every product on its unordered pair (lo, hi) first, then
         # store M[lo, hi] = M[hi, lo] = sum / 2 (the diagonal once).  Summing the two
         # mirrored halves separately would let rounding make M slightly non-symmetric.
-        # O(nnz): a counting sort by row, a small stable sort per row (kernels.model), the
+        # O(nnz): a counting sort by row, a small stable sort per row (model_kernels), the
         # sums of repeated pairs in input order.
         if pairs is not None:
             pairs = _checked_pairs(pairs, n)
@@ -323,8 +325,8 @@ class QuadraticModel:
     def _from_stored(cls, n, m, rows, ia, ib, vals, *, labels=(), target=None, pairs=None):
         """A model from triplets already in stored form: symmetric (every off-diagonal
         entry with its twin of equal value), without duplicates or zeros, sorted by
-        ``(row, a, b)``, int64/float64 (as :func:`~.kernels.model.symmetrise_triplets`
-        and :func:`~.kernels.model.power_triplets` return them; not checked)."""
+        ``(row, a, b)``, int64/float64 (as :func:`~pmuse_opt.model_kernels.symmetrise_triplets`
+        and :func:`~pmuse_opt.model_kernels.power_triplets` return them; not checked)."""
         model = cls(n=int(n), m=int(m), rows=rows, ia=ia, ib=ib, vals=vals,
                     labels=_as_labels(labels), b=target, pairs=pairs)
         model.__dict__["_layout_known"] = True  # the lazy patterns skip their checks
@@ -538,32 +540,11 @@ class QuadraticModel:
                                        row_scale)
         return data, indices, indptr
 
-    def _jacobian_shared(self, z, free=None, row_scale=None, *,
-                         hand_over: bool = False) -> sp.csr_matrix:
+    def _jacobian_shared(self, z, free=None, row_scale=None) -> sp.csr_matrix:
         """:meth:`jacobian` (sparse) whose ``indices``/``indptr`` are the model's cached,
-        read-only arrays: for the solvers, whose plans then recognise the pattern by
-        identity.  ``z``, ``free`` and ``row_scale`` are not checked (callers did).
-
-        ``hand_over=True`` keeps the values for the next call at the same ``z``, ``free``
-        and ``row_scale``, which takes them (once): the observability test of
-        :func:`pmuse_opt.estimate` and the solve's first Jacobian are the same matrix.
-        Values not taken stay with the model (read-only, with copies of the key) until
-        the next call.
-        """
-        memo = self.__dict__.pop("_jacobian_memo", None)
-        key_free = None if free is None else (free.dtype.str, free.shape, free.tobytes())
-        if (memo is not None and memo[1] == key_free and np.array_equal(memo[0], z)
-                and (memo[2] is None if row_scale is None
-                     else memo[2] is not None and np.array_equal(memo[2], row_scale))):
-            data, indices, indptr = memo[3]
-        else:
-            data, indices, indptr = self._jacobian_parts(z, free, row_scale)
-        if hand_over:  # the values are shared with the next taker: read-only
-            data.flags.writeable = False
-            self.__dict__["_jacobian_memo"] = (
-                np.array(z, dtype=float), key_free,
-                None if row_scale is None else np.array(row_scale, dtype=float),
-                (data, indices, indptr))
+        read-only arrays: for the solvers, whose plans then recognise the pattern without
+        comparing it.  ``z``, ``free`` and ``row_scale`` are not checked (callers did)."""
+        data, indices, indptr = self._jacobian_parts(z, free, row_scale)
         return sp.csr_matrix((data, indices, indptr),
                              shape=(self.m, self.n if free is None else int(free.size)))
 

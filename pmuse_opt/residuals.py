@@ -6,7 +6,7 @@ hat matrix ``K = A G^{-1} A^T``:
 
 * the residual covariance ``Omega = R - H G^{-1} H^T``, ``Omega_ii = sigma_i^2 (1 - K_ii)``,
   with ``K_ii`` from the sparse ``LDL^T`` factor of ``G`` by selected inversion
-  (:mod:`pmuse_opt.selinv`), never from a dense inverse;
+  (:mod:`pmuse_opt.linalg.selinv`), never from a dense inverse;
 * the normalised residual ``r^N_i = |r_i / sigma_i| / sqrt(1 - K_ii)``; a measurement with
   ``1 - K_ii <= critical_tol`` is *critical* (its residual is zero whatever its error), its
   ``r^N_i`` is undefined and reported as NaN.
@@ -29,7 +29,7 @@ from .errors import BadDataError, NotObservableError
 from .measurements import MeasurementSet
 from .network import Network
 from .quadratic import QuadraticModel
-from .selinv import hat_diagonal
+from .linalg.selinv import hat_diagonal
 
 __all__ = ["NormalisedResiduals", "normalised_residuals", "CRITICAL_TOL", "PAIR_TOL"]
 

@@ -72,7 +72,7 @@ from .build import build_model
 from .errors import MeasurementError, ModelError
 from .measurements import PHASOR_KINDS, MeasurementSet
 from .network import Network
-from .selinv import selected_inverse
+from .linalg.selinv import selected_inverse
 
 __all__ = ["Tracker", "TrackStep", "TRANSITIONS", "DENSE_MAX_N"]
 

@@ -16,7 +16,7 @@ import pmuse_opt as po
 from pmuse_opt.baddata import (BadDataReport, chi_square_test, identify_bad_data,
                                normalised_residuals)
 from pmuse_opt.errors import BadDataError
-from pmuse_opt.selinv import hat_diagonal, selected_inverse, structural_gram
+from pmuse_opt.linalg.selinv import hat_diagonal, selected_inverse, structural_gram
 
 from .conftest import PMU, case_truth
 

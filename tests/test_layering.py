@@ -22,12 +22,13 @@ PACKAGES = ("pmuse_opt", "formulations")
 LAYERS = {
     "pmuse_opt.errors": 0,
     "pmuse_opt.kernels": 1,         # numpy/numba only
+    "pmuse_opt.linalg": 1,          # factorizations: numpy/scipy/numba (+ qdldl, cvxopt)
+    "pmuse_opt.model_kernels": 1,   # the quadratic model's compiled loops
     "pmuse_opt.network": 1,
     "pmuse_opt.measurements": 2,
     "pmuse_opt.measurement_files": 2,
     "pmuse_opt.quadratic": 2,
     "pmuse_opt.build": 3,
-    "pmuse_opt.selinv": 3,
     "pmuse_opt.solvers": 4,
     "pmuse_opt.observability": 5,
     "pmuse_opt.estimate": 6,

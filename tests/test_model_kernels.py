@@ -1,4 +1,4 @@
-r"""Tests of the compiled model kernels (pmuse_opt.kernels.model) behind QuadraticModel and
+r"""Tests of the compiled model kernels (pmuse_opt.model_kernels) behind QuadraticModel and
 build_model.
 
 References
@@ -31,7 +31,7 @@ from hypothesis import strategies as st
 
 import pmuse_opt as po
 from pmuse_opt import QuadraticModel
-from pmuse_opt.kernels import model as km
+from pmuse_opt import model_kernels as km
 from pmuse_opt.measurements import BRANCH_KINDS, BUS_KINDS, KINDS
 
 SETTINGS = settings(max_examples=40, deadline=None)

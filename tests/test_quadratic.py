@@ -453,39 +453,41 @@ def test_row_scaled_jacobian_is_diag_w_times_j():
         model.jacobian(z, row_scale=np.ones(3))
 
 
-def test_shared_jacobian_hand_over_is_taken_once_and_only_at_the_same_point():
-    """The solvers' internal Jacobian: read-only cached index arrays; a handed-over value
-    array is returned once, for the same z, free columns and row scale, never after."""
+def test_shared_jacobian_uses_the_models_read_only_pattern():
+    """The solvers' internal Jacobian: the model's cached, read-only index arrays (no copy),
+    values equal to the public jacobian's."""
     _, V, _, model = case_model("case14", "scada")
     z = np.r_[V.real, V.imag, 1.0]
     w = np.linspace(1.0, 2.0, model.m)
     free = np.arange(1, model.n)
     ref = model.jacobian(z, free, row_scale=w)
-    J1 = model._jacobian_shared(z, free, w, hand_over=True)
-    assert not J1.indices.flags.writeable and not J1.indptr.flags.writeable
-    with pytest.raises(ValueError, match="read-only"):
-        J1.data[:] = 0.0                  # shared with the next taker: not writable
+    J1 = model._jacobian_shared(z, free, w)
     J2 = model._jacobian_shared(z, free, w)
-    np.testing.assert_array_equal(J2.data, ref.data)
+    assert not J1.indices.flags.writeable and not J1.indptr.flags.writeable
     assert np.shares_memory(J2.indices, J1.indices)  # one pattern array, no copy
-    J3 = model._jacobian_shared(z, free, w)  # taken: the next call computes afresh
-    assert J3.data.flags.writeable and not np.shares_memory(J3.data, J2.data)
-    np.testing.assert_array_equal(J3.data, ref.data)
+    assert not np.shares_memory(J2.data, J1.data)
+    np.testing.assert_array_equal(J2.toarray(), ref.toarray())
+
+
+def test_plan_hand_over_is_taken_once_and_only_at_the_same_point():
+    """A Jacobian handed to a SolvePlan is taken once, for the same z, free columns (by
+    value: int32 [5, 7] is int64 [5, 7], [5, 0, 7, 0] is not) and weights, never after."""
+    from pmuse_opt.solvers import SolvePlan
+
+    _, V, _, model = case_model("case14", "scada")
+    plan = SolvePlan(model)
+    z = np.r_[V.real, V.imag, 1.0]
+    w = np.linspace(1.0, 2.0, model.m)
+    free = np.arange(1, model.n)
+    J = model._jacobian_shared(z, free, w)
+    plan.hand_over(z, free, w, J)
+    with pytest.raises(ValueError, match="read-only"):
+        J.data[:] = 0.0                   # handed over: not writable
+    assert plan.take(z, free.astype(np.int32), w) is J
+    assert plan.take(z, free, w) is None  # taken once
     z2 = z.copy()
     z2[0] += 0.1
-    for args in ((z2, free, w), (z, None, w), (z, free, 2 * w), (z, free, None)):
-        model._jacobian_shared(z, free, w, hand_over=True)
-        J = model._jacobian_shared(*args)
-        np.testing.assert_array_equal(J.toarray(),
-                                      model.jacobian(args[0], args[1], row_scale=args[2]).toarray())
-
-
-def test_hand_over_key_includes_the_free_columns_dtype_and_shape():
-    """A handed-over Jacobian is not taken by a call whose `free` has the same bytes but
-    another dtype or length (int64 [5, 7] against int32 [5, 0, 7, 0])."""
-    _, V, _, model = case_model("case14", "scada")
-    z = np.r_[V.real, V.imag, 1.0]
-    model._jacobian_shared(z, np.array([5, 7], dtype=np.int64), None, hand_over=True)
-    other = np.array([5, 0, 7, 0], dtype=np.int32)
-    J = model._jacobian_shared(z, other)
-    np.testing.assert_array_equal(J.toarray(), model.jacobian(z, other).toarray())
+    for args in ((z2, free, w), (z, None, w), (z, free, 2 * w),
+                 (z, np.array([5, 0, 7, 0], dtype=np.int32), w)):
+        plan.hand_over(z, free, w, model._jacobian_shared(z, free, w))
+        assert plan.take(*args) is None

@@ -1,16 +1,12 @@
-"""Compiled (numba) kernels on fixed sparsity patterns: the inner loops of the model and the solvers.
+"""Compiled (numba) kernels that are not yet beside what they serve.
 
 Each kernel works on plain arrays (CSR/CSC index arrays, value arrays) with one dtype
 signature (int64 indices, float64 values) and is compiled once per machine
 (``numba.njit(cache=True)``).  The Python layers above compute the symbolic structure
 once and call these for the values at every iteration.
 
-* :mod:`.sparse` -- products on a fixed pattern: ``A^T diag(d) A`` into the upper
-  triangle of a precomputed CSC pattern, symmetric matrix-vector products from it.
-* :mod:`.ldl` -- the gain matrix of a network in 2x2 blocks (one per pair of buses) and
-  its block ``L D L^T`` factorization.
-* :mod:`.model` -- the quadratic model: triplet sorting, evaluation and Jacobian values.
-* :mod:`.frames` -- whole warm-started solves of small (dense) frames in one call
-  (:class:`pmuse_opt.solvers.FrameSolver`).
+The factorizations' kernels are in :mod:`pmuse_opt.linalg`, the model's in
+:mod:`pmuse_opt.model_kernels`, the 30 Hz frame loop in :mod:`pmuse_opt.solvers.frame_kernels`.
+
 * :mod:`.monitor` -- the monitor's per-sample neighbour searches on ~100 delay vectors.
 """

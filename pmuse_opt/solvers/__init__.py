@@ -2,7 +2,9 @@ r"""One front door, :func:`solve`, for every least-squares method over a Quadrat
 
 ``solve`` validates its arguments, builds the shared :class:`~._core.Problem`
 (residual, Jacobian, curvature) and dispatches through :data:`METHODS`; each method
-lives in its own module and uses only the shared pieces.
+lives in its own module and uses only the shared pieces.  The linear algebra of the
+steps is :mod:`pmuse_opt.linalg`; a :class:`SolvePlan` held by the caller carries its symbolic
+work from one solve to the next.
 """
 
 from __future__ import annotations
@@ -17,11 +19,8 @@ import numpy as np
 from ..errors import SolverError
 from ..quadratic import QuadraticModel
 from ._checks import nonneg_int, nonneg_number, real_vector
-from ._core import (STATIONARY_RTOL, STATUS_MESSAGES, History, Problem, SolveResult,
+from ._core import (STATIONARY_RTOL, STATUS_MESSAGES, History, SolvePlan, Problem, SolveResult,
                     convergence_order, default_tol, verify_stationary)
-from ._linalg import (PRECISE_WEIGHT_RATIO, BlockGainPlan, GainPlan, NormalFactor, NormalSolver,
-                      SingularSystem, gram, precise_rows, shared_normal, superlu_pivots,
-                      use_dense)
 from .als import solve_als
 from .curvilinear import solve_curvilinear
 from .gauss_newton import solve_gauss_newton
@@ -35,11 +34,8 @@ from .frames import FRAME_METHODS, FrameResult, FrameSolver
 
 __all__ = ["solve", "METHODS", "CRITERIA", "SolveResult", "History", "Problem", "STATUS_MESSAGES",
            "convergence_order", "DEFAULT_MAX_ITER", "step_svd", "eq5_step_svd",
-           "BlockGainPlan", "GainPlan", "NormalFactor", "NormalSolver", "SingularSystem", "gram",
-           "shared_normal",
-           "superlu_pivots",
-           "precise_rows", "PRECISE_WEIGHT_RATIO", "FrameSolver", "FrameResult", "FRAME_METHODS",
-           "verify_stationary", "STATIONARY_RTOL", "use_dense"]
+           "SolvePlan", "FrameSolver", "FrameResult", "FRAME_METHODS",
+           "verify_stationary", "STATIONARY_RTOL"]
 
 #: name -> function(problem, *, tol, xtol, max_iter, callback, **options)
 METHODS: dict[str, Callable[..., SolveResult]] = {
@@ -72,7 +68,8 @@ DEFAULT_MAX_ITER = {"paper": 5000, "paper-eq5": 5000, "als": 500, "modified-als"
 
 def solve(model: QuadraticModel, x0, *, weights=None, method: str = "curvilinear",
           fixed=(), tol: float | None = None, xtol: float = 1e-12,
-          max_iter: int | None = None, callback=None, b=None, **options) -> SolveResult:
+          max_iter: int | None = None, callback=None, b=None, plan: SolvePlan | None = None,
+          **options) -> SolveResult:
     r"""Minimise ``||W (b - \tilde A (z \otimes z))||_2`` over ``z = (x; 1)``.
 
     Parameters
@@ -107,6 +104,11 @@ def solve(model: QuadraticModel, x0, *, weights=None, method: str = "curvilinear
         ``callback(k, x, cost)`` after every iteration.
     b : array_like, optional
         Targets replacing ``model.b``.
+    plan : SolvePlan, optional
+        A :class:`SolvePlan` of ``model`` held by the caller: the products and the
+        factorization's symbolic analysis of earlier solves on the same forms (and free
+        columns) are reused, and a Jacobian it was handed at ``x0`` is taken.  Default: a
+        new plan for this call (repeated solves: hold one, or use :class:`pmuse_opt.Estimator`).
     **options
         Options of the method (e.g. ``step``, ``mu`` for ``"paper"``); an unknown one is
         refused with the list of those the method takes.
@@ -136,7 +138,9 @@ def solve(model: QuadraticModel, x0, *, weights=None, method: str = "curvilinear
         max_iter = DEFAULT_MAX_ITER.get(method, 200)
     max_iter = nonneg_int(max_iter, "max_iter")
     fixed = _fixed_indices(fixed, model.n)
-    problem = Problem(model, weights, x0, fixed)
+    if plan is not None and not isinstance(plan, SolvePlan):
+        raise SolverError(f"`plan` must be a pmuse_opt.solvers.SolvePlan; got {type(plan).__name__}")
+    problem = Problem(model, weights, x0, fixed, plan=plan)
     if tol is None:
         tol = default_tol(problem)
     accepted = set(inspect.signature(METHODS[method]).parameters) - {

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import ModelError, SolverError
+import pmuse_opt.solvers.step_kernels as _sk
 from ..measurements import SIGMA_MAX, SIGMA_MIN
 
 __all__ = ["real_vector", "nonneg_number", "nonneg_int", "check_weight_range", "WEIGHT_MIN",
@@ -34,14 +35,8 @@ def check_weight_range(model, w: np.ndarray, name: str = "weights") -> None:
 def safe_norm(v) -> float:
     """``||v||_2`` without overflow or underflow of the squares (scaled by ``max |v_i|``;
     for quantities that scale like ``w^2``, e.g. a gradient ``A^T eps``, whose squares
-    scale like ``w^4``)."""
-    v = np.asarray(v, dtype=float).ravel()
-    if v.size == 0:
-        return 0.0
-    top = float(np.max(np.abs(v)))
-    if top == 0.0 or not np.isfinite(top):
-        return top
-    return top * float(np.linalg.norm(v / top))
+    scale like ``w^4``): the compiled :func:`~pmuse_opt.solvers.step_kernels.safe_norm`."""
+    return float(_sk.safe_norm(np.ascontiguousarray(v, dtype=np.float64).ravel()))
 
 
 def real_vector(x, name: str) -> np.ndarray:

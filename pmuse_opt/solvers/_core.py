@@ -48,11 +48,12 @@ import scipy.sparse as sp
 
 from ..errors import SolverError
 from ..quadratic import QuadraticModel
+import pmuse_opt.solvers.step_kernels as _sk
 from ._checks import check_weight_range, safe_norm
-from ._linalg import (DampedSystem, NormalSolver, SingularSystem, jac_rmatvec, precise_rows,
-                      shared_normal, use_dense)
+from ..linalg.normal import (DampedSystem, NormalSolver, SingularSystem, free_partners,
+                             jac_rmatvec, precise_rows, use_dense)
 
-__all__ = ["Problem", "History", "SolveResult", "Step", "run_iterations", "STATUS_MESSAGES",
+__all__ = ["SolvePlan", "Problem", "History", "SolveResult", "Step", "run_iterations", "STATUS_MESSAGES",
            "convergence_order", "contraction", "check_termination", "gain_ratio",
            "make_result", "verify_stationary", "STATIONARY_RTOL", "data_scale", "default_tol",
            "TOL_RTOL", "ROOT_RTOL"]
@@ -126,12 +127,86 @@ class SolveResult:
         return np.append(self.x, 1.0)
 
 
+class SolvePlan:
+    r"""What repeated solves on one model's pattern share; held by the caller.
+
+    Every Gauss–Newton-type step factors ``A^T A + lam I`` for the weighted Jacobian
+    ``A``, whose sparsity pattern depends on the model's forms and the free columns
+    only, not on the targets, the weights or the iterate.  A plan keeps, per set of free
+    columns, the :class:`~pmuse_opt.linalg.NormalSolver` with the products planned on
+    that pattern and the factorization's symbolic analysis, so that a second solve (a
+    new snapshot, a frame, a bad-data round, the solve after the observability test)
+    does only numeric work.  It also carries a Jacobian handed over by the caller that
+    computed it last (:meth:`hand_over`, e.g. the observability test at the start
+    point), which the next solve at that point takes instead of computing it again.
+
+    Nothing is kept anywhere else: :func:`pmuse_opt.solve` without a plan makes a
+    private one for that call; the :class:`pmuse_opt.Estimator` and the
+    :class:`~pmuse_opt.solvers.FrameSolver` hold theirs.
+
+    Parameters
+    ----------
+    model : QuadraticModel
+        The plan serves this model and its :meth:`~pmuse_opt.QuadraticModel.with_target`
+        copies (the same forms: the same ``rows`` array); any other model is refused.
+    """
+
+    def __init__(self, model: QuadraticModel):
+        if not isinstance(model, QuadraticModel):
+            raise SolverError(f"`model` must be a QuadraticModel; got {type(model).__name__}")
+        self._rows, self._pairs = model.rows, model.pairs
+        self._shape = (model.m, model.n)
+        self._normals: dict = {}
+        self._handed = None
+
+    def serves(self, model) -> bool:
+        """Whether ``model`` has the forms this plan was made for (itself or a
+        ``with_target`` copy: the very same triplet arrays)."""
+        return (isinstance(model, QuadraticModel) and model.rows is self._rows
+                and (model.m, model.n) == self._shape)
+
+    def check(self, model) -> None:
+        """:class:`SolverError` unless the plan :meth:`serves` ``model``."""
+        if not self.serves(model):
+            raise SolverError("`plan` was made for another model (a SolvePlan serves the model "
+                              "it was made for and its with_target copies)")
+
+    def normal(self, free=None) -> NormalSolver:
+        """The :class:`NormalSolver` of the Jacobian on the columns ``free`` (sorted
+        int64; ``None``: all), made on first use."""
+        key = b"" if free is None else np.asarray(free, dtype=np.int64).tobytes()
+        ns = self._normals.get(key)
+        if ns is None:
+            ns = self._normals[key] = NormalSolver()
+            ns.partners = free_partners(self._pairs, free)
+        return ns
+
+    def hand_over(self, z, free, w, J) -> None:
+        """Keep the sparse weighted Jacobian ``J = W J(z)[:, free]`` for the next
+        :meth:`take` at the same ``z``, ``free`` and ``w`` (copies of the keys; the
+        values are made read-only)."""
+        J.data.flags.writeable = False
+        self._handed = (np.array(z, dtype=float), None if free is None else
+                        np.array(free, dtype=np.int64), np.array(w, dtype=float), J)
+
+    def take(self, z, free, w):
+        """The handed-over Jacobian if it was computed at ``z``, ``free``, ``w`` (once),
+        else None."""
+        h, self._handed = self._handed, None
+        if h is None or not np.array_equal(h[0], z) or not np.array_equal(h[2], w):
+            return None
+        if (h[1] is None) != (free is None) or (free is not None
+                                                and not np.array_equal(h[1], free)):
+            return None
+        return h[3]
+
+
 class Problem:
     """A weighted quadratic least-squares problem with some coordinates fixed.
 
     The shared pieces of every method: residual, Jacobian, curvature, and the one
     step kernel :meth:`system` / :meth:`damped_step` (eq. K1 of
-    :mod:`pmuse_opt.solvers._linalg`, with precise measurements as constraints, K2).
+    :mod:`pmuse_opt.linalg.normal`, with precise measurements as constraints, K2).
 
     Parameters
     ----------
@@ -142,9 +217,12 @@ class Problem:
     x0 : ndarray, shape (n,)
     fixed : array of int
         Coordinates of ``x`` kept at their ``x0`` values.
+    plan : SolvePlan, optional
+        The caller's :class:`SolvePlan` for ``model`` (the symbolic work of earlier solves on
+        its pattern); default a new one, private to this problem.
     """
 
-    def __init__(self, model: QuadraticModel, weights, x0, fixed=()):
+    def __init__(self, model: QuadraticModel, weights, x0, fixed=(), plan: SolvePlan | None = None):
         self.model = model
         self.w = model.check_weights(weights)
         check_weight_range(model, self.w)
@@ -169,10 +247,15 @@ class Problem:
         self.z0 = np.append(np.asarray(x0, dtype=float), 1.0)
         self._mu = None
         self.dense = use_dense(model.m, self.free.size)
-        # the products and the symbolic analysis, kept across iterations (and shared by
-        # every Problem on this model pattern with these free columns)
+        # the products and the symbolic analysis, kept across iterations (and across
+        # the solves of whoever holds the plan)
+        if plan is None:
+            plan = SolvePlan(model)
+        else:
+            plan.check(model)
+        self.plan = plan
         self.normal = (NormalSolver() if self.dense else
-                       shared_normal(model, None if fixed.size == 0 else self.free))
+                       plan.normal(None if fixed.size == 0 else self.free))
         self.precise = precise_rows(self.w)
         self._last_jacobian = None
         self._last_residual = None
@@ -199,7 +282,7 @@ class Problem:
     def jacobian(self, xf: np.ndarray):
         """``A = 2 W \\tilde A [I (x) z][I; 0]`` on the free columns.
 
-        Dense (ndarray) when ``self.dense`` (:func:`~._linalg.use_dense`), where
+        Dense (ndarray) when ``self.dense`` (:func:`~pmuse_opt.linalg.normal.use_dense`), where
         scipy.sparse overhead dominates; else sparse CSR with the model's fixed pattern.
         The last Jacobian is kept: asked again at the same point, the same object is
         returned (treat it as read-only).
@@ -211,7 +294,10 @@ class Problem:
         if self.dense:
             J = self.w[:, None] * self.model.jacobian(self.z_of(xf), free, dense=True)
         else:  # W J in one pass, on the model's cached (read-only) index arrays
-            J = self.model._jacobian_shared(self.z_of(xf), free, self.w)
+            z = self.z_of(xf)
+            J = self.plan.take(z, free, self.w)
+            if J is None:
+                J = self.model._jacobian_shared(z, free, self.w)
         self._last_jacobian = (np.array(xf, dtype=float, copy=True), J)
         return J
 
@@ -254,7 +340,7 @@ ROOT_RTOL = 1e-8
 
 def data_scale(wb, w, precise=None) -> float:
     """The scale of the weighted data: ``||W b||`` over the rows that are not precise
-    (``precise``, a mask: constraints, :func:`~._linalg.precise_rows`), or ``||w||`` of
+    (``precise``, a mask: constraints, :func:`~pmuse_opt.linalg.normal.precise_rows`), or ``||w||`` of
     those rows when their targets are all 0 (the weighted residual of a unit error on
     every row).
 
@@ -263,13 +349,12 @@ def data_scale(wb, w, precise=None) -> float:
     are left out: a meter of sigma 1e-20 and value 0.5 would make ``||W b||`` 5e19 and the
     default ``tol`` 5e7 (measured: the start of case14 then met ``||eps|| <= tol`` after
     one step, 0.03 p.u. from the truth with exact data).  The norm is taken without
-    overflow (:func:`~._checks.safe_norm`).
+    overflow (:func:`~pmuse_opt.solvers.step_kernels.data_scale`).
     """
     wb, w = np.asarray(wb, dtype=float), np.asarray(w, dtype=float)
     if precise is not None and precise.any() and not precise.all():
         wb, w = wb[~precise], w[~precise]
-    s = safe_norm(wb)
-    return s if s > 0 else safe_norm(w)
+    return float(_sk.data_scale(np.ascontiguousarray(wb), np.ascontiguousarray(w)))
 
 
 def default_tol(problem: "Problem") -> float:
@@ -311,11 +396,12 @@ class Step:
 
 
 def contraction(steps) -> float:
-    """Observed contraction ``rho`` of the last step norms (see the module docstring)."""
+    """Observed contraction ``rho`` of the last four step norms (see the module docstring;
+    the compiled :func:`~pmuse_opt.solvers.step_kernels.contraction` of the frame loop)."""
     s = np.asarray(steps[-4:], dtype=float)
-    if s.size < 4 or not np.all(s[:-1] > 0):
+    if s.size < 4:
         return 0.0
-    return float(np.clip(np.median(s[1:] / s[:-1]), 0.0, 1.0 - 1e-6))
+    return float(_sk.contraction(s[0], s[1], s[2], s[3], 4))
 
 
 def check_termination(cost, step_norm, x_norm, *, tol, xtol, rho=0.0) -> int | None:
@@ -323,15 +409,13 @@ def check_termination(cost, step_norm, x_norm, *, tol, xtol, rho=0.0) -> int | N
 
     ``-1`` if ``cost`` or ``x_norm`` is not finite; ``1`` if ``cost <= tol``; ``2`` if
     ``step_norm / (1 - rho) <= xtol (xtol + x_norm)`` (the estimated remaining error of
-    a method contracting at rate ``rho``, see the module docstring); else None.
+    a method contracting at rate ``rho``, see the module docstring); else None.  The
+    compiled :func:`~pmuse_opt.solvers.step_kernels.termination`, which the frame loop
+    calls too.
     """
-    if not (np.isfinite(cost) and np.isfinite(x_norm)):
-        return -1
-    if cost <= tol:
-        return 1
-    if step_norm is not None and step_norm / (1.0 - rho) <= xtol * (xtol + x_norm):
-        return 2
-    return None
+    status = _sk.termination(float(cost), np.nan if step_norm is None else float(step_norm),
+                             float(x_norm), float(tol), float(xtol), float(rho))
+    return None if status == _sk.GO_ON else int(status)
 
 
 def convergence_order(steps: np.ndarray, floor: float = 0.0) -> tuple[float, float]:

@@ -23,7 +23,7 @@ import numpy as np
 
 from ..errors import SolverError
 from ._core import Problem, Step, run_iterations
-from ._linalg import SingularSystem
+from ..linalg.normal import SingularSystem
 
 
 def _half_solve(problem: Problem, z_other: np.ndarray) -> np.ndarray:

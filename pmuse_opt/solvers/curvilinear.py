@@ -43,7 +43,7 @@ iteration at ``x`` (``eps``, ``A`` at ``x``, damping ``lam >= 0``):
    step length is ``t* < 0.1`` (:data:`SHORT_STEP`), the Gauss–Newton model holds over a
    fraction ``t*`` of the step only, and ``lam`` is raised to the value that shortens the
    step by about ``t*`` along its own Rayleigh quotient ``s^2 = d^T G d / d^T d`` of the
-   damped matrix ``G`` (``A^T A``; with precise rows the ``G`` of eq. K2 of :mod:`._linalg`)
+   damped matrix ``G`` (``A^T A``; with precise rows the ``G`` of eq. K2 of :mod:`pmuse_opt.linalg.normal`)
    (``||y(lam)|| ~ ||y(0)|| s^2 / (s^2 + lam)``, a trust-region radius ``t* ||d||``):
 
    .. math:: \lambda \leftarrow \max\bigl(\lambda,\ (1/t^* - 1)\, d^T G d / d^T d\bigr).  (C2)
@@ -55,7 +55,7 @@ iteration at ``x`` (``eps``, ``A`` at ``x``, damping ``lam >= 0``):
    (``tests/test_mv_oberrhein.py``); with ``t* >= 0.1`` nothing changes.
 
 5. *Precise meters.*  When no step decreases ``||eps||`` any more but some measurements
-   are precise (constraints, see :mod:`._linalg`), the cost cannot resolve the last digits
+   are precise (constraints, see :mod:`pmuse_opt.linalg.normal`), the cost cannot resolve the last digits
    of the constrained minimiser; a small (``<= 1e-6 (1 + ||x||)``) exact Gauss–Newton step
    of the augmented system finishes the solve.
 
@@ -85,59 +85,17 @@ import numpy as np
 from ..errors import SolverError
 from ._core import Problem, Step, gain_ratio, run_iterations
 from ._checks import safe_norm
-from ._linalg import SingularSystem, jac_matvec
+from ..linalg.normal import SingularSystem, jac_matvec
+from .step_kernels import best_step
 
 #: an accepted step length ``t*`` below this raises the damping by (C2) (step 4)
 SHORT_STEP = 0.1
 
 
-def _real_cubic_roots(a, b, c, d) -> list[float]:
-    """Real roots of ``a t^3 + b t^2 + c t + d`` (trigonometric/Cardano; degenerate cases).
-
-    The coefficients are first divided by the power of 2 nearest above their largest
-    magnitude (exact), so the tests for a vanishing leading coefficient are relative and
-    the roots do not depend on the scale of the coefficients (the quartic of
-    :func:`best_step_length` scales like ``w^2``).
-    """
-    top = max(abs(a), abs(b), abs(c), abs(d))
-    if top == 0.0:
-        return []
-    e = math.frexp(top)[1]
-    a, b, c, d = math.ldexp(a, -e), math.ldexp(b, -e), math.ldexp(c, -e), math.ldexp(d, -e)
-    if abs(a) <= 1e-300 or abs(a) < 1e-14 * max(abs(b), abs(c), abs(d)):
-        if abs(b) <= 1e-300:
-            return [-d / c] if c != 0 else []
-        disc = c * c - 4 * b * d
-        if disc < 0:
-            return []
-        sq = np.sqrt(disc)
-        return [(-c + sq) / (2 * b), (-c - sq) / (2 * b)]
-    b, c, d = b / a, c / a, d / a
-    p = c - b * b / 3.0
-    q = 2 * b**3 / 27.0 - b * c / 3.0 + d
-    shift = -b / 3.0
-    disc = (q / 2) ** 2 + (p / 3) ** 3
-    if disc > 0:
-        sq = np.sqrt(disc)
-        return [float(np.cbrt(-q / 2 + sq) + np.cbrt(-q / 2 - sq) + shift)]
-    if p == 0:
-        return [shift]
-    r = 2 * np.sqrt(-p / 3)
-    phi = np.arccos(np.clip(3 * q / (p * r), -1.0, 1.0)) / 3
-    roots = [r * np.cos(phi - 2 * np.pi * k / 3) + shift for k in range(3)]
-    # one Newton polish each against cancellation
-    out = []
-    for t in roots:
-        f = ((t + b) * t + c) * t + d
-        fp = (3 * t + 2 * b) * t + c
-        out.append(float(t - f / fp) if fp != 0 else float(t))
-    return out
-
-
 def _rayleigh(system, w, e1) -> float:
     """``sqrt(d^T G d)`` from ``e1 = A d``, with ``G`` the matrix the damping is added to:
     ``A^T A``, or with precise rows ``A_n^T A_n + gamma J_e^T J_e`` (their rows of ``e1``
-    times ``sqrt(gamma) / w_e``; eq. K2 of :mod:`._linalg`).  Without overflow."""
+    times ``sqrt(gamma) / w_e``; eq. K2 of :mod:`pmuse_opt.linalg.normal`).  Without overflow."""
     if system.augmented:
         e1 = e1.copy()
         e1[system.precise] *= np.sqrt(system.gamma) / w[system.precise]
@@ -145,17 +103,15 @@ def _rayleigh(system, w, e1) -> float:
 
 
 def best_step_length(e0, e1, e2, t_max: float = 2.0) -> tuple[float, float]:
-    """Global minimiser on ``[0, t_max]`` of ``||e0 - t e1 - t^2 e2||`` and its value."""
-    c0 = float(e0 @ e0)
-    c1 = -2.0 * float(e0 @ e1)
-    c2 = float(e1 @ e1) - 2.0 * float(e0 @ e2)
-    c3 = 2.0 * float(e1 @ e2)
-    c4 = float(e2 @ e2)
-    cand = [0.0, t_max] + [r for r in _real_cubic_roots(4 * c4, 3 * c3, 2 * c2, c1)
-                           if 0.0 < r < t_max]
-    vals = [c0 + t * (c1 + t * (c2 + t * (c3 + t * c4))) for t in cand]
-    k = int(np.argmin(vals))
-    return cand[k], float(np.sqrt(max(vals[k], 0.0)))
+    """Global minimiser on ``[0, t_max]`` of ``||e0 - t e1 - t^2 e2||`` and its value (the
+    compiled :func:`~pmuse_opt.solvers.step_kernels.best_step` that the frame loop calls
+    too)."""
+    t, v = best_step(_f64(e0), _f64(e1), _f64(e2), float(t_max), np.empty(3))
+    return float(t), float(v)
+
+
+def _f64(v) -> np.ndarray:
+    return np.ascontiguousarray(v, dtype=np.float64)
 
 
 def solve_curvilinear(problem: Problem, *, tol, xtol, max_iter, callback=None,

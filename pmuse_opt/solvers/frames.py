@@ -9,19 +9,19 @@ at every frame ``k``, with new targets ``b_k`` and weights ``W_k`` and the previ
 estimate as the start.  The forms ``\tilde A`` do not change, so everything symbolic is
 done once, when the solver is built; a frame only receives ``(x_{k-1}, b_k, w_k)``.
 
-* **Dense path** (:func:`~._linalg.use_dense` of the model: up to 400 free unknowns, e.g.
+* **Dense path** (:func:`~pmuse_opt.linalg.normal.use_dense` of the model: up to 400 free unknowns, e.g.
   IEEE 30): the triplets sorted by row and the Jacobian slots are fixed at construction
-  (:func:`pmuse_opt.kernels.frames.frame_pattern`), and each frame is one compiled call
-  (:func:`pmuse_opt.kernels.frames.solve_frame`) running every iteration: the Jacobian on
+  (:func:`pmuse_opt.solvers.frame_kernels.frame_pattern`), and each frame is one compiled call
+  (:func:`pmuse_opt.solvers.frame_kernels.solve_frame`) running every iteration: the Jacobian on
   its slots, ``A^T A`` accumulated row by row, LAPACK's Cholesky of the damped gain, the
   steps, the termination test and the stationarity check, with no Python object per
   iteration.
 * **General path**, for larger models (e.g. case2869pegase) and for frames with *precise*
-  measurements (weights above :data:`~._linalg.PRECISE_WEIGHT_RATIO` times the median,
-  solved as constraints, eq. K2 of :mod:`._linalg`): the method's own implementation on a
+  measurements (weights above :data:`~pmuse_opt.linalg.normal.PRECISE_WEIGHT_RATIO` times the median,
+  solved as constraints, eq. K2 of :mod:`pmuse_opt.linalg.normal`): the method's own implementation on a
   :class:`~._core.Problem` of the model with the frame's targets.  The Jacobian's product
   is planned and the gain matrix analysed once for the whole stream (the model's
-  :func:`~._linalg.shared_normal`); per frame only the numeric work remains.
+  the solver's :class:`~._core.SolvePlan`); per frame only the numeric work remains.
 
 Methods: ``"curvilinear"`` (:mod:`.curvilinear`, with its options ``lam0``, ``alpha``,
 ``t_max``, ``max_rejects``, ``correction``, ``chord``) and ``"gauss-newton"``
@@ -47,11 +47,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import SolverError
-from ..kernels.frames import STATUS_FALLBACK, frame_pattern, prepare_frame, solve_frame
+from .frame_kernels import STATUS_FALLBACK, frame_pattern, prepare_frame, solve_frame
 from ..quadratic import QuadraticModel
 from ._checks import check_weight_range, nonneg_int, nonneg_number, real_vector
-from ._core import STATUS_MESSAGES, TOL_RTOL, Problem, data_scale, verify_stationary
-from ._linalg import PRECISE_WEIGHT_RATIO, precise_rows, shared_normal, use_dense
+from ._core import STATUS_MESSAGES, TOL_RTOL, Problem, SolvePlan, data_scale, verify_stationary
+from ..linalg.normal import PRECISE_WEIGHT_RATIO, precise_rows, use_dense
 from .curvilinear import solve_curvilinear
 from .gauss_newton import solve_gauss_newton
 
@@ -111,6 +111,9 @@ class FrameSolver:
         As in :func:`pmuse_opt.solve`.
     max_iter : int
         Iteration limit per frame (default 200, as :func:`pmuse_opt.solve`).
+    plan : SolvePlan, optional
+        The plan of ``model`` for the frames that take the general path (default a new
+        one, held by this solver for the whole stream).
     **options
         Options of the curvilinear method (``lam0``, ``alpha``, ``t_max``,
         ``max_rejects``, ``correction``, ``chord``; ``chord`` acts on the general path).
@@ -125,9 +128,13 @@ class FrameSolver:
     """
 
     def __init__(self, model: QuadraticModel, *, method: str = "curvilinear", fixed=(),
-                 xtol: float = 1e-12, max_iter: int = 200, **options):
+                 xtol: float = 1e-12, max_iter: int = 200, plan: SolvePlan | None = None,
+                 **options):
         if not isinstance(model, QuadraticModel):
             raise SolverError(f"`model` must be a QuadraticModel; got {type(model).__name__}")
+        if plan is not None and not isinstance(plan, SolvePlan):
+            raise SolverError(f"`plan` must be a pmuse_opt.solvers.SolvePlan; got "
+                              f"{type(plan).__name__}")
         if not isinstance(method, str) or method not in FRAME_METHODS:
             raise SolverError(f"`method` must be one of {sorted(FRAME_METHODS)} (Algorithm I "
                               f"and the others: pmuse_opt.solve); got {method!r}")
@@ -154,8 +161,9 @@ class FrameSolver:
         self.xtol = nonneg_number(xtol, "xtol")
         self.max_iter = nonneg_int(max_iter, "max_iter")
         self.model = model
-        # validates `fixed` exactly as solve() does
-        probe = Problem(model, None, np.zeros(model.n), fixed)
+        # validates `fixed` (and the plan) exactly as solve() does
+        self.plan = SolvePlan(model) if plan is None else plan
+        probe = Problem(model, None, np.zeros(model.n), fixed, plan=self.plan)
         self.fixed, self.free = probe.fixed, probe.free
         self.dense = bool(use_dense(model.m, self.free.size))
         self.frames = 0
@@ -164,9 +172,8 @@ class FrameSolver:
         self._wb = np.empty(model.m)
         self._pattern = frame_pattern(model.n, model.m, model.rows, model.ia, model.ib,
                                       model.vals, self.free)
-        # larger frames: the method on a Problem, whose products are planned and whose gain
-        # matrix is analysed once for the whole stream (the model's shared NormalSolver)
-        self._normal = shared_normal(model, None if self.fixed.size == 0 else self.free)
+        # larger frames: the method on a Problem with this solver's plan, whose products
+        # are planned and whose gain matrix is analysed once for the whole stream
         # the model's cached patterns, built once
         z = np.append(np.zeros(model.n), 1.0)
         model.evaluate(z)
@@ -248,9 +255,8 @@ class FrameSolver:
                            nit=int(nit), cost=float(cost), dense=True)
 
     def _solve_general(self, x0, b, w, tol):
-        # the Problem's NormalSolver is shared by every Problem on the model's pattern
-        # (solvers._linalg.shared_normal): its symbolic analysis is done once per stream
-        problem = Problem(self.model.with_target(b), w, x0, self.fixed)
+        # the plan's symbolic analysis is done once per stream
+        problem = Problem(self.model.with_target(b), w, x0, self.fixed, plan=self.plan)
         opts = self._options if self._code == 0 else {}
         res = self._reference(problem, tol=tol, xtol=self.xtol, max_iter=self.max_iter,
                               **opts)

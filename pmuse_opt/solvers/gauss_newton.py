@@ -10,7 +10,7 @@ from random starts on case300).
 from __future__ import annotations
 
 from ._core import Problem, Step, run_iterations
-from ._linalg import SingularSystem
+from ..linalg.normal import SingularSystem
 
 
 def solve_gauss_newton(problem: Problem, *, tol, xtol, max_iter, callback=None):

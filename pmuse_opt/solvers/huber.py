@@ -6,7 +6,7 @@ With the weighted residuals ``eps = W b - W h(z)`` (units of sigma) the objectiv
            h_c(e) = \begin{cases} e^2/2 & |e| \le c \\ c|e| - c^2/2 & |e| > c \end{cases}
 
 (Huber, *Robust Statistics*, 1981; ``c = huber_c``, default 1.5: 95 % efficiency at the
-Gaussian).  Precise measurements (zero injections, :func:`~._linalg.precise_rows`) are
+Gaussian).  Precise measurements (zero injections, :func:`~pmuse_opt.linalg.normal.precise_rows`) are
 constraints, not data that can be in error: they keep ``h(e) = e^2 / 2`` and weight 1.
 Each iteration takes the Gauss–Newton step of ``rho_c`` (Dutter's algorithm: the
 Hessian of ``h_c`` is 1 inside the corner and 0 outside),
@@ -15,13 +15,13 @@ Hessian of ``h_c`` is 1 inside the corner and 0 outside),
            D = \operatorname{diag}(|\varepsilon_i| \le c), \quad
            \psi_c(e) = \max(-c, \min(c, e)),
 
-(normal equations, :class:`~._linalg.NormalSolver`), or — with precise rows, too few
+(normal equations, :class:`~pmuse_opt.linalg.normal.NormalSolver`), or — with precise rows, too few
 inliers to determine the state, or ``step="irls"`` — the step of iteratively reweighted
 least squares with the weights ``omega_i = min(1, c / |eps_i|)`` (1 on precise rows),
 
 .. math::  (A^T \Omega A)\, y = A^T \Omega\, \varepsilon ,
 
-on the step kernel of every method (:class:`~._linalg.DampedSystem`: the normal
+on the step kernel of every method (:class:`~pmuse_opt.linalg.normal.DampedSystem`: the normal
 equations, or Hachtel's augmented form (K2) when precise rows are present).  Both
 right-hand sides are ``A^T psi_c(eps)``, minus the gradient, and both matrices are
 positive definite, so ``y`` is a descent direction; a backtracking line search on
@@ -45,7 +45,7 @@ import numpy as np
 
 from ..errors import SolverError
 from ._core import Problem, Step, run_iterations
-from ._linalg import DampedSystem, NormalFactor, SingularSystem, gram
+from ..linalg.normal import DampedSystem, NormalFactor, SingularSystem, gram
 
 __all__ = ["solve_huber", "huber_objective", "huber_weights", "huber_step"]
 

@@ -14,7 +14,7 @@ import numpy as np
 
 from ..errors import SolverError
 from ._core import Problem, Step, gain_ratio, run_iterations
-from ._linalg import SingularSystem
+from ..linalg.normal import SingularSystem
 
 
 def solve_lm(problem: Problem, *, tol, xtol, max_iter, callback=None, tau=1e-3,

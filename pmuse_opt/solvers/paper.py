@@ -26,7 +26,7 @@ import numpy as np
 
 from ..errors import SolverError
 from ._core import Problem, Step, run_iterations
-from ._linalg import SingularSystem
+from ..linalg.normal import SingularSystem
 
 
 def step_svd(A, eps, mu):

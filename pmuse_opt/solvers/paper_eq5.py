@@ -25,7 +25,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from ._core import Problem, Step, run_iterations
-from ._linalg import SingularSystem
+from ..linalg.normal import SingularSystem
 from .paper import constant_damping
 
 

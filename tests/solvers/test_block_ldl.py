@@ -1,4 +1,4 @@
-"""The 2x2-block gain plan and LDL^T (kernels.ldl, solvers.BlockGainPlan) against dense
+"""The 2x2-block gain plan and LDL^T (linalg.block_ldl, solvers.BlockGainPlan) against dense
 linear algebra, and the network models that use them against the scalar QDLDL path."""
 
 import numpy as np
@@ -8,9 +8,9 @@ import scipy.sparse as sp
 import pmuse_opt as po
 from pmuse_opt.errors import ModelError
 from pmuse_opt.quadratic import QuadraticModel
-from pmuse_opt.solvers import Problem, shared_normal
-from pmuse_opt.solvers import _linalg
-from pmuse_opt.solvers._linalg import BlockGainPlan, NormalSolver, free_partners, make_plan
+from pmuse_opt.solvers import Problem, SolvePlan
+from pmuse_opt.linalg import normal as _linalg
+from pmuse_opt.linalg.normal import BlockGainPlan, NormalSolver, free_partners, make_plan
 
 from ..conftest import case_truth
 
@@ -173,11 +173,11 @@ def test_model_pairs_are_validated(pairs, match):
         QuadraticModel.from_triplets(4, 1, [0], [0], [1], [1.0], pairs=pairs)
 
 
-def test_shared_normal_takes_the_models_pairs():
+def test_plan_takes_the_models_pairs():
     net, pf = case_truth("case57")
     ms = po.synthesize(net, pf.V, "scada", sigma=0.01, rng=1)
     model = po.build_model(net, ms)
-    ns = shared_normal(model)
+    ns = SolvePlan(model).normal()
     np.testing.assert_array_equal(ns.partners, model.pairs)
 
 
@@ -232,7 +232,7 @@ def test_block_ordering_fills_about_as_little_as_scalar_amd():
     would fill several times more."""
     import qdldl
 
-    from pmuse_opt.kernels.ldl import _etree
+    from pmuse_opt.linalg.block_ldl import _etree
 
     A, plan = _case_plan("case300")
     G = (A.T @ A).tocsc()
@@ -264,7 +264,7 @@ def _natural_block_pattern(plan):
 def _fill(ptr, adj, perm):
     """Strictly lower nonzeros of the Cholesky factor of the graph's matrix in ``perm``
     order (the elimination tree's column counts)."""
-    from pmuse_opt.kernels.ldl import _etree
+    from pmuse_opt.linalg.block_ldl import _etree
 
     n = ptr.size - 1
     ip = np.empty(n, dtype=np.int64)
@@ -291,10 +291,10 @@ def _graph(edges, n):
 @pytest.mark.parametrize("kind", ["grid", "random", "dense", "star", "path", "complete",
                                   "empty", "islands", "case300", "case1354pegase"])
 def test_own_amd_is_a_permutation_and_fills_like_suitesparse(kind):
-    """The block graph's ordering (kernels.ldl._amd, postordered) against SuiteSparse's AMD
+    """The block graph's ordering (linalg.block_ldl._amd, postordered) against SuiteSparse's AMD
     through qdldl: a permutation, and at most 3 % more fill (measured +0.6 % on
     case2869pegase, +0.8 % on case9241pegase); the postorder keeps the fill."""
-    from pmuse_opt.kernels.ldl import _amd, _postordered, suitesparse_amd
+    from pmuse_opt.linalg.block_ldl import _amd, _postordered, suitesparse_amd
 
     rng = np.random.default_rng(7)
     if kind == "grid":
@@ -336,7 +336,7 @@ def test_own_amd_is_a_permutation_and_fills_like_suitesparse(kind):
 def test_amd_compaction_of_its_list_pool_keeps_the_order(seed):
     """With the default pool the compaction never runs on these graphs; a pool of the
     graph's size forces it (every new element's list then outgrows it): the same order."""
-    from pmuse_opt.kernels.ldl import _amd
+    from pmuse_opt.linalg.block_ldl import _amd
 
     rng = np.random.default_rng(seed)
     n = int(rng.integers(50, 400))

@@ -12,9 +12,9 @@ import pytest
 import scipy.sparse as sp
 from hypothesis import given, strategies as st
 
-from pmuse_opt.solvers import NormalSolver
+from pmuse_opt.linalg import NormalSolver
 from pmuse_opt.solvers._core import check_termination, contraction, gain_ratio
-from pmuse_opt.solvers._linalg import DampedSystem, PRECISE_WEIGHT_RATIO
+from pmuse_opt.linalg.normal import DampedSystem, PRECISE_WEIGHT_RATIO
 
 steps = st.lists(st.floats(1e-12, 1e3), min_size=0, max_size=8)
 

@@ -72,11 +72,11 @@ def test_chord_check_stops_where_a_fresh_factorization_does(case):
     fixed = [net.n_bus + net.slack_index]
     out = {}
     for chord in (True, False):
-        prob_before = po.solvers.shared_normal(model, np.delete(np.arange(2 * net.n_bus), fixed))
-        f0 = prob_before.factorizations
+        plan = po.solvers.SolvePlan(model)
+        normal = plan.normal(np.delete(np.arange(2 * net.n_bus), fixed))
         r = po.solve(model, net.flat_state(), weights=w, method="curvilinear", fixed=fixed,
-                     chord=chord)
-        out[chord] = (r, prob_before.factorizations - f0)
+                     chord=chord, plan=plan)
+        out[chord] = (r, normal.factorizations)
     (a, fa), (b, fb) = out[True], out[False]
     assert a.success and b.success and a.status == b.status == 3 and a.nit == b.nit
     assert a.info["chord_checks"] == 1 and b.info["chord_checks"] == 0

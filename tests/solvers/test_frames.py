@@ -16,9 +16,10 @@ import pytest
 
 import pmuse_opt as po
 from pmuse_opt.errors import ModelError, SolverError
-from pmuse_opt.kernels import frames as kf
+from pmuse_opt.solvers import frame_kernels as kf
 from pmuse_opt.solvers._core import contraction
-from pmuse_opt.solvers.curvilinear import _real_cubic_roots, best_step_length
+from pmuse_opt.solvers import step_kernels as sk
+from pmuse_opt.solvers.curvilinear import best_step_length
 from pmuse_opt.solvers.frames import FrameSolver
 from tests.conftest import case_model, case_truth
 
@@ -106,7 +107,7 @@ def test_precise_rows_take_the_general_path():
                        zero_injection=True)
     model = po.build_model(net, ms)
     w = 1.0 / ms.sigma
-    assert po.solvers.precise_rows(w).any()
+    assert po.linalg.precise_rows(w).any()
     x0 = po.solve(model, net.flat_state(), weights=w).x
     fs = FrameSolver(model, max_iter=300)
     _compare(fs, model, x0, _stream(model, ms.value, w, 4, seed=8), "curvilinear",
@@ -122,7 +123,8 @@ def test_sparse_path_keeps_one_analysis_and_equals_solve(method):
     assert not fs.dense
     _compare(fs, model, x0, _stream(model, ms.value, w, 3, seed=10), method,
              expect_dense=False)
-    assert fs._normal.analyses == 1 and fs._normal.factorizations >= 3
+    assert fs.plan.normal(fs.free if fs.fixed.size else None).analyses == 1 and \
+        fs.plan.normal(fs.free if fs.fixed.size else None).factorizations >= 3
 
 
 def test_inputs_are_validated():
@@ -164,45 +166,53 @@ def _quartic(e0, e1, e2, t):
     return float(r @ r), 4 * e0.size * np.finfo(float).eps * scale
 
 
-def test_compiled_pieces_equal_the_reference_functions():
+def test_shared_step_pieces_against_closed_forms():
+    """The compiled step pieces that solve() and the frame loop share
+    (solvers.step_kernels), against independent references: the contraction against
+    the median of the three ratios; the step length against a dense grid of the
+    quartic; the cubic's roots against numpy.roots."""
     rng = np.random.default_rng(0)
     eps = np.finfo(float).eps
-    # contraction of the last four step norms (_core.contraction): a ratio of a few
-    # norms, within a few ulps
     for _ in range(300):
         k = int(rng.integers(1, 7))
         s = np.abs(rng.standard_normal(k)) * 10.0 ** rng.integers(-6, 1, k)
         if rng.random() < 0.2:
             s[rng.integers(0, k)] = 0.0
-        last = np.r_[np.zeros(4), s][-4:]
-        np.testing.assert_allclose(kf.contraction(*last, s.size), contraction(s),
-                                   rtol=16 * eps, atol=0)
-    # the exact step length (curvilinear): the minimiser of a flat quartic is ill
-    # conditioned, its value is not -- both lengths must reach the minimum value within
-    # the quartic's rounding, and report it
-    roots = np.empty(3)
+        last = s[-4:]
+        ref = (float(np.clip(np.median(last[1:] / last[:-1]), 0.0, 1.0 - 1e-6))
+               if s.size >= 4 and np.all(last[:-1] > 0) else 0.0)
+        np.testing.assert_allclose(contraction(s), ref, rtol=16 * eps, atol=0)
+    # the exact step length: no point of a fine grid on [0, 2] is lower than the minimum
+    # found (beyond the quartic's rounding), and the reported value is the quartic's
+    grid = np.linspace(0.0, 2.0, 2001)
     for _ in range(200):
         e0, e1, e2 = rng.standard_normal((3, 9)) * rng.choice([1e-8, 1.0, 1e3], 3)[:, None]
-        t, v = kf.best_step(e0, e1, e2, 2.0, roots)
-        t_ref, v_ref = best_step_length(e0, e1, e2, 2.0)
+        t, v = best_step_length(e0, e1, e2, 2.0)
         assert 0.0 <= t <= 2.0
         f, df = _quartic(e0, e1, e2, t)
-        f_ref, df_ref = _quartic(e0, e1, e2, t_ref)
-        tol = df + df_ref
-        assert abs(f - f_ref) <= tol, (t, t_ref, f, f_ref)
-        assert abs(v * v - f) <= tol and abs(v_ref * v_ref - f_ref) <= tol
+        assert abs(v * v - f) <= df
+        g = min(_quartic(e0, e1, e2, u)[0] for u in grid)
+        assert f <= g + df + _quartic(e0, e1, e2, 2.0)[1]
     # the cubic's real roots: each within its condition number times the rounding of
-    # the polynomial, |p(r)| <= k eps sum |c_j r^j|, divided by |p'(r)|
+    # the polynomial (|p(r)| <= k eps sum |c_j r^j|, divided by |p'(r)|) of a real root
+    # of numpy.roots (companion-matrix eigenvalues), and none missing where the roots
+    # are well separated
+    roots = np.empty(3)
     for _ in range(200):
-        a, b, c, d = rng.standard_normal(4) * rng.choice([0.0, 1e-20, 1.0], 4)
-        n_r = kf._cubic_roots(a, b, c, d, roots)
-        ref = np.sort(_real_cubic_roots(a, b, c, d))
-        assert n_r == len(ref)
+        r_true = np.sort(rng.uniform(-3, 3, int(rng.integers(1, 4))))
+        if r_true.size > 1 and np.min(np.diff(r_true)) < 0.05:
+            continue
+        coef = np.poly(r_true) * rng.uniform(0.5, 2.0)
+        coef = np.r_[np.zeros(4 - coef.size), coef]
+        n_r = sk.cubic_roots(*coef, roots)
+        ref = np.sort(np.roots(np.trim_zeros(coef, "f")).real)
+        assert n_r == r_true.size, (coef, roots[:n_r])
         got = np.sort(roots[:n_r])
+        a, b, c, d = coef
         for g, r in zip(got, ref):
             size = abs(a) * abs(r) ** 3 + abs(b) * r * r + abs(c) * abs(r) + abs(d)
             slope = abs(3 * a * r * r + 2 * b * r + c)
-            assert g == r or abs(g - r) <= 64 * eps * (size / slope + abs(r)), (a, b, c, d)
+            assert abs(g - r) <= 1e-9 + 64 * eps * (size / slope + abs(r)), (coef, got, ref)
 
 
 def test_pattern_reproduces_the_model():

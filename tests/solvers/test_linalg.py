@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from pmuse_opt.solvers import _linalg
-from pmuse_opt.solvers._linalg import NormalSolver, SingularSystem, gram
+from pmuse_opt.linalg import normal as _linalg
+from pmuse_opt.linalg.normal import NormalSolver, SingularSystem, gram
 
 
 def _random_A(seed, m=3000, n=600, density=0.004):
@@ -76,8 +76,8 @@ def test_prepared_structure_absorbs_cancellations_without_new_analysis():
 
 def test_gain_plan_values_equal_scipy_products():
     """GainPlan: upper triangle of A^T diag(d) A against scipy, pattern structural."""
-    from pmuse_opt.kernels.sparse import sym_upper_matvec
-    from pmuse_opt.solvers._linalg import GainPlan
+    from pmuse_opt.linalg.sparse import sym_upper_matvec
+    from pmuse_opt.linalg.normal import GainPlan
 
     rng = np.random.default_rng(7)
     A = _random_A(8, m=800, n=300, density=0.01)
@@ -152,11 +152,14 @@ def test_planned_factor_reports_singular_matrices():
     np.testing.assert_allclose(G @ y, np.ones(600), rtol=1e-8)
 
 
-def test_shared_normal_is_one_per_pattern_and_interleaving_is_safe():
-    """Problems on one model (and its with_target copies) share one analysis; a factor whose
-    workspace another factorization overwrote still solves its own matrix."""
+def test_a_plan_is_one_analysis_per_pattern_held_by_its_caller_and_interleaving_is_safe():
+    """Problems with one SolvePlan (on a model and its with_target copies) share one
+    analysis per set of free columns; a problem without a plan shares nothing (no hidden
+    cache); a plan refuses another model; a factor whose workspace another factorization
+    overwrote still solves its own matrix."""
     import pmuse_opt as po
-    from pmuse_opt.solvers import Problem, shared_normal
+    from pmuse_opt.errors import SolverError
+    from pmuse_opt.solvers import Problem, SolvePlan
 
     from ..conftest import case_truth
 
@@ -164,14 +167,21 @@ def test_shared_normal_is_one_per_pattern_and_interleaving_is_safe():
     ms = po.synthesize(net, pf.V, "scada", sigma=0.01, rng=3)
     model = po.build_model(net, ms)
     x = net.flat_state()
-    p1 = Problem(model, 1.0 / ms.sigma, x, ())
-    p2 = Problem(model.with_target(model.b * 1.01), 2.0 / ms.sigma, x, ())
-    assert p1.normal is p2.normal is shared_normal(model)
-    assert Problem(model, 1.0 / ms.sigma, x, [5]).normal is not p1.normal
+    plan = SolvePlan(model)
+    p1 = Problem(model, 1.0 / ms.sigma, x, (), plan=plan)
+    p2 = Problem(model.with_target(model.b * 1.01), 2.0 / ms.sigma, x, (), plan=plan)
+    assert p1.normal is p2.normal is plan.normal()
+    assert Problem(model, 1.0 / ms.sigma, x, [5], plan=plan).normal is not p1.normal
+    assert Problem(model, 1.0 / ms.sigma, x, ()).normal is not p1.normal
+    other = po.build_model(net, po.synthesize(net, pf.V, "scada", sigma=0.01, rng=4))
+    with pytest.raises(SolverError, match="another model"):
+        Problem(other, 1.0 / ms.sigma, x, (), plan=plan)
+    with pytest.raises(SolverError, match="SolvePlan"):
+        po.solve(model, x, weights=1.0 / ms.sigma, plan=object())
     A1 = p1.jacobian(p1.z0[p1.free])
     A2 = p2.jacobian(p2.z0[p2.free] * 1.1)
     F1 = p1.system(A1).factor(1e-3)
-    F2 = p2.system(A2).factor(0.0)       # overwrites the shared numeric factor
+    F2 = p2.system(A2).factor(0.0)       # overwrites the plan's numeric factor
     r = np.random.default_rng(0).standard_normal(A1.shape[0])
     for F, A, lam in ((F1, A1, 1e-3), (F2, A2, 0.0), (F1, A1, 1e-3)):
         y = F.step(r)
@@ -205,7 +215,7 @@ def test_planned_backends_solve_and_report_indefinite(backend):
 
 
 def test_gain_plan_refuses_duplicate_entries_and_prepare_starts_over():
-    from pmuse_opt.solvers._linalg import GainPlan
+    from pmuse_opt.linalg.normal import GainPlan
 
     A = sp.csr_matrix((np.array([1.0, 2.0]), np.array([0, 0]), np.array([0, 2])), shape=(1, 2))
     assert A.has_sorted_indices and not A.has_canonical_format   # a duplicate column

@@ -25,7 +25,8 @@ import pmuse_opt as po
 from pmuse_opt.measurements import SIGMA_MAX, SIGMA_MIN
 from pmuse_opt.solvers import FrameSolver
 from pmuse_opt.solvers._core import Problem, default_tol
-from pmuse_opt.solvers.curvilinear import _real_cubic_roots, best_step_length
+from pmuse_opt.solvers.curvilinear import best_step_length
+from pmuse_opt.solvers.step_kernels import real_cubic_roots
 from tests.conftest import case_truth
 
 SCALES = [1e-6, 1e-3, 1.0, 1e3, 1e6, 1e12, 1e15, 1e20]
@@ -152,7 +153,7 @@ def test_cubic_roots_do_not_depend_on_the_scale_of_the_coefficients(scale):
     for _ in range(20):
         r = np.sort(rng.uniform(-3, 3, 3))
         coef = np.poly(r) * rng.uniform(0.5, 2.0)
-        got = np.sort(_real_cubic_roots(*(coef * scale)))
+        got = np.sort(real_cubic_roots(*(coef * scale)))
         ref = np.sort(np.roots(coef).real)
         np.testing.assert_allclose(got, ref, rtol=0, atol=1e-7)  # roots conditioned by gaps
 

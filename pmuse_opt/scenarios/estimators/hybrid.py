@@ -21,7 +21,7 @@ import numpy as np
 
 from ...build import build_model
 from ...measurements import MeasurementSet, measurement_values
-from ...solvers import solve
+from ...solvers import SolvePlan, solve
 from .base import Frame, FrameEstimate, StreamEstimator, StreamSetup, frame_solver
 
 __all__ = ["Hybrid"]
@@ -48,6 +48,7 @@ class Hybrid(StreamEstimator):
         self._weights = np.concatenate([1.0 / self._pseudo.sigma, setup.w_pmu])
         self._pseudo_values = None
         self._solver = frame_solver(setup, self._model)
+        self._plan = SolvePlan(self._model)  # the frames through solve() share it
         self._target = np.empty(self._model.m)
 
     def on_scan(self, frame: Frame) -> None:
@@ -62,7 +63,7 @@ class Hybrid(StreamEstimator):
             target = np.concatenate([self._pseudo_values, frame.pmu_values])
             r = solve(self._model.with_target(target), self.previous, weights=self._weights,
                       method=self.setup.method, max_iter=self.setup.max_iter,
-                      xtol=self.setup.xtol)
+                      xtol=self.setup.xtol, plan=self._plan)
             return FrameEstimate(r.x, r.nit, bool(r.success))
         self._target[len(self._pseudo):] = frame.pmu_values
         r = self._solver.solve(self.previous, self._target, self._weights)

@@ -9,7 +9,7 @@ r"""The linear-update estimator: the change of the PMU data through the gain of 
 
 with ``J_s`` the SCADA Jacobian at the scan estimate ``v_s`` and ``L`` the (constant)
 linear map of the PMU phasors.  It assumes that the SCADA quantities did not change since
-the scan; ``G`` is factorized once per scan (sparse, :class:`pmuse_opt.solvers.NormalFactor`).
+the scan; ``G`` is factorized once per scan (sparse, :class:`pmuse_opt.linalg.NormalFactor`).
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from ...build import build_model
-from ...solvers import NormalFactor
+from ...linalg import NormalFactor
 from .base import Frame, FrameEstimate, StreamEstimator, StreamSetup
 
 __all__ = ["LinearUpdate"]

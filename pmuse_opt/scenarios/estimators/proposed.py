@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ...solvers import solve
+from ...solvers import SolvePlan, solve
 from .base import Frame, FrameEstimate, StreamEstimator, StreamSetup, frame_solver
 
 __all__ = ["Proposed"]
@@ -33,6 +33,7 @@ class Proposed(StreamEstimator):
     def __init__(self, setup: StreamSetup):
         super().__init__(setup)
         self._solver = frame_solver(setup, setup.model)
+        self._plan = SolvePlan(setup.model)  # the frames through solve() share it
         ns = setup.n_scada
         self._ns = ns
         self._target = np.empty(setup.model.m)
@@ -46,7 +47,7 @@ class Proposed(StreamEstimator):
             target = np.concatenate([s.streams.scada_values[frame.scan], frame.pmu_values])
             weights = np.concatenate([s.w_scada * frame.scada_weight, s.w_pmu])
             r = solve(s.model.with_target(target), self.previous, weights=weights,
-                      method=s.method, max_iter=s.max_iter, xtol=s.xtol)
+                      method=s.method, max_iter=s.max_iter, xtol=s.xtol, plan=self._plan)
             return FrameEstimate(r.x, r.nit, bool(r.success))
         ns, b, w = self._ns, self._target, self._weights
         if frame.scan != self._scan:

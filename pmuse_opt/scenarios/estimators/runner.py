@@ -24,7 +24,7 @@ from ...build import build_model
 from ...errors import ScenarioError
 from ...measurements import MeasurementSet
 from ...monitor import SituationalAwareness
-from ...solvers import CRITERIA, METHODS, solve
+from ...solvers import CRITERIA, METHODS, SolvePlan, solve
 from .._checks import check_flag, check_int, check_real
 from ..streams import Streams
 from .base import Frame, StreamSetup
@@ -238,6 +238,7 @@ def run_estimators(streams: Streams, *, names=None, method: str = "paper", monit
     v_s = net.flat_state()
     is_scan = np.zeros(n_frames, dtype=bool)
     is_scan[streams.scada_frames] = True
+    scan_plan = SolvePlan(model)  # the scan estimates' symbolic work, once per run
     for k in tqdm(range(n_frames), desc="estimators", unit="frame", leave=False,
                   disable=not progress):
         pm = streams.pmu_values[k]
@@ -254,7 +255,8 @@ def run_estimators(streams: Streams, *, names=None, method: str = "paper", monit
         if is_scan[k]:
             t0 = time.perf_counter()
             target = np.concatenate([streams.scada_values[frame.scan], pm])
-            r = solve(model.with_target(target), v_s, weights=w_scan, method="curvilinear")
+            r = solve(model.with_target(target), v_s, weights=w_scan, method="curvilinear",
+                      plan=scan_plan)
             v_s = r.x
             scan_time = time.perf_counter() - t0
             for n, est in estimators.items():

@@ -18,8 +18,8 @@ Methods (``method`` code): ``0`` the curvilinear method of
 :mod:`pmuse_opt.solvers.curvilinear` (damped Gauss–Newton direction, geodesic correction,
 exact step length from the quartic ``||eps - t e_1 - t^2 e_2||^2``, gain-ratio damping), ``1``
 Gauss–Newton of :mod:`pmuse_opt.solvers.gauss_newton`, each with the same decisions in the
-same order; termination by the rule of :func:`pmuse_opt.solvers._core.check_termination`
-(contraction ``rho`` of :func:`~pmuse_opt.solvers._core.contraction`) and, for statuses 2
+same order, the step length, the contraction and the termination test being the same
+compiled functions (:mod:`pmuse_opt.solvers.step_kernels`) and, for statuses 2
 and 3, the stationarity check of :func:`pmuse_opt.solve` (``||A^T eps|| <= 1e-6 ||A||_F
 ||eps||`` unless ``||eps|| <= 1e-8 ||W b||``, ``||w||`` for ``b = 0``; else status -3: both
 tests relative to the data's scale, the norms without overflow).  A singular normal
@@ -36,8 +36,11 @@ import math
 import numpy as np
 from numba import njit
 
+from .step_kernels import (GO_ON, best_step, contraction, data_scale, dot, norm, safe_norm,
+                           termination)
+
 __all__ = ["solve_frame", "frame_pattern", "prepare_frame", "linearize", "curvature",
-           "matvec", "rmatvec", "gram_dense", "best_step", "contraction", "STATUS_FALLBACK"]
+           "matvec", "rmatvec", "gram_dense", "STATUS_FALLBACK"]
 
 #: returned when the frame leaves the compiled path (the reference raises there)
 STATUS_FALLBACK = -99
@@ -231,14 +234,6 @@ def rmatvec(j_row_ptr, j_col, Jd, r_, out):
 
 
 @njit(cache=True)
-def _dot(a, b):
-    s = 0.0
-    for i in range(a.size):
-        s += a[i] * b[i]
-    return s
-
-
-@njit(cache=True)
 def _factor(G, lam, diag):
     """Cholesky factor ``L`` of ``G + lam I`` and a flag: 0 ok, 1 singular.
 
@@ -287,119 +282,6 @@ def _cho_solve(L, rhs, out):
         if not np.isfinite(out[i]):
             return False
     return True
-
-
-@njit(cache=True)
-def _cubic_roots(a, b, c, d, out):
-    """Real roots of ``a t^3 + b t^2 + c t + d`` into ``out``; returns their count.
-
-    The rule of :func:`pmuse_opt.solvers.curvilinear._real_cubic_roots` (the coefficients
-    divided by the power of 2 above their largest magnitude, exactly; degenerate leading
-    coefficients, Cardano for one real root, the trigonometric form with one Newton polish
-    each for three).
-    """
-    top = max(max(abs(a), abs(b)), max(abs(c), abs(d)))
-    if top == 0.0:
-        return 0
-    e = math.frexp(top)[1]
-    a, b, c, d = math.ldexp(a, -e), math.ldexp(b, -e), math.ldexp(c, -e), math.ldexp(d, -e)
-    if abs(a) <= 1e-300 or abs(a) < 1e-14 * max(abs(b), abs(c), abs(d)):
-        if abs(b) <= 1e-300:
-            if c != 0:
-                out[0] = -d / c
-                return 1
-            return 0
-        disc = c * c - 4 * b * d
-        if disc < 0:
-            return 0
-        sq = math.sqrt(disc)
-        out[0] = (-c + sq) / (2 * b)
-        out[1] = (-c - sq) / (2 * b)
-        return 2
-    b, c, d = b / a, c / a, d / a
-    p = c - b * b / 3.0
-    # math.pow: the rounding of Python's float ** (libm pow), so branches agree
-    q = 2 * math.pow(b, 3.0) / 27.0 - b * c / 3.0 + d
-    shift = -b / 3.0
-    disc = math.pow(q / 2, 2.0) + math.pow(p / 3, 3.0)
-    if disc > 0:
-        sq = math.sqrt(disc)
-        out[0] = np.cbrt(-q / 2 + sq) + np.cbrt(-q / 2 - sq) + shift
-        return 1
-    if p == 0:
-        out[0] = shift
-        return 1
-    r = 2 * math.sqrt(-p / 3)
-    phi = math.acos(min(max(3 * q / (p * r), -1.0), 1.0)) / 3
-    for k in range(3):
-        t = r * math.cos(phi - 2 * math.pi * k / 3) + shift
-        f = ((t + b) * t + c) * t + d
-        fp = (3 * t + 2 * b) * t + c
-        out[k] = t - f / fp if fp != 0 else t
-    return 3
-
-
-@njit(cache=True)
-def best_step(e0, e1, e2, t_max, roots):
-    """Global minimiser on ``[0, t_max]`` of ``||e0 - t e1 - t^2 e2||`` and its value
-    (:func:`pmuse_opt.solvers.curvilinear.best_step_length`: candidates 0, ``t_max``,
-    then the roots of the derivative in ``(0, t_max)``; the first smallest wins)."""
-    c0 = _dot(e0, e0)
-    c1 = -2.0 * _dot(e0, e1)
-    c2 = _dot(e1, e1) - 2.0 * _dot(e0, e2)
-    c3 = 2.0 * _dot(e1, e2)
-    c4 = _dot(e2, e2)
-    best_t = 0.0
-    best_v = c0
-    v = c0 + t_max * (c1 + t_max * (c2 + t_max * (c3 + t_max * c4)))
-    if v < best_v:
-        best_t, best_v = t_max, v
-    nr = _cubic_roots(4 * c4, 3 * c3, 2 * c2, c1, roots)
-    for i in range(nr):
-        t = roots[i]
-        if 0.0 < t < t_max:
-            v = c0 + t * (c1 + t * (c2 + t * (c3 + t * c4)))
-            if v < best_v:
-                best_t, best_v = t, v
-    return best_t, math.sqrt(max(best_v, 0.0))
-
-
-@njit(cache=True)
-def contraction(s0, s1, s2, s3, count):
-    """:func:`pmuse_opt.solvers._core.contraction` of the last four steps ``s0..s3``."""
-    if count < 4 or not (s0 > 0 and s1 > 0 and s2 > 0):
-        return 0.0
-    r1, r2, r3 = s1 / s0, s2 / s1, s3 / s2
-    med = max(min(r1, r2), min(max(r1, r2), r3))
-    return min(max(med, 0.0), 1.0 - 1e-6)
-
-
-@njit(cache=True)
-def _norm(v):
-    return math.sqrt(_dot(v, v))
-
-
-@njit(cache=True)
-def _safe_norm(v):
-    """``||v||_2`` scaled by ``max |v_i|`` (:func:`pmuse_opt.solvers._checks.safe_norm`):
-    no overflow of the squares of a quantity that scales like ``w^2``."""
-    top = 0.0
-    for i in range(v.size):
-        top = max(top, abs(v[i]))
-    if top == 0.0 or not top < np.inf:
-        return top
-    s = 0.0
-    for i in range(v.size):
-        r = v[i] / top
-        s += r * r
-    return top * math.sqrt(s)
-
-
-@njit(cache=True)
-def _data_scale(wb, w):
-    """:func:`pmuse_opt.solvers._core.data_scale`: ``||W b||``, or ``||w||`` if ``b = 0``."""
-    s = _safe_norm(wb)
-    return s if s > 0.0 else _safe_norm(w)
 
 
 @njit(cache=True)
@@ -472,18 +354,14 @@ def solve_frame(method, z, free, wb, w, b_row_ptr, b_a, bt_ptr, bt_b, bt_v, j_po
     for j in range(nf):
         x[j] = z[free[j]]
     linearize(b_row_ptr, b_a, bt_ptr, bt_b, bt_v, j_pos, z, w, wb, eps, Jd)
-    cost = _norm(eps)
-    xnorm = _norm(x)
+    cost = norm(eps)
+    xnorm = norm(x)
     st0 = st1 = st2 = st3 = 0.0
     n_steps = 0
-    status = 99  # none yet
-    if not (np.isfinite(cost) and np.isfinite(xnorm)):
-        status = -1
-    elif cost <= tol:
-        status = 1
+    status = termination(cost, np.nan, xnorm, tol, xtol, 0.0)
     nit = 0
     lam_state = -1.0  # "lam" not yet in the method's state
-    while status == 99 and nit < max_iter:
+    while status == GO_ON and nit < max_iter:
         scale = gram_dense(j_row_ptr, j_col, Jd, G)
         rmatvec(j_row_ptr, j_col, Jd, eps, g)
         accepted = False
@@ -500,7 +378,7 @@ def solve_frame(method, z, free, wb, w, b_row_ptr, b_a, bt_ptr, bt_b, bt_v, j_po
         else:  # curvilinear
             if lam_state < 0.0:
                 lam_state = lam0 * scale
-            cost2 = _dot(eps, eps)
+            cost2 = dot(eps, eps)
             sc = math.sqrt(cost2)
             for _ in range(max_rejects):
                 lam = lam_state if lam_state >= 1e-14 * scale else 0.0
@@ -521,7 +399,7 @@ def solve_frame(method, z, free, wb, w, b_row_ptr, b_a, bt_ptr, bt_b, bt_v, j_po
                     for j in range(nf):
                         dc[j] = y[j] + c[j]
                     matvec(j_row_ptr, j_col, Jd, dc, e1c)
-                    if _norm(c) <= alpha * _norm(y) and _dot(eps, e1c) > 0:
+                    if norm(c) <= alpha * norm(y) and dot(eps, e1c) > 0:
                         curvature(c_row_ptr, c_a, c_b, c_v, dc, w, e2c)
                         tc, pc = best_step(eps, e1c, e2c, t_max, roots)
                         if pc < pred:
@@ -540,7 +418,7 @@ def solve_frame(method, z, free, wb, w, b_row_ptr, b_a, bt_ptr, bt_b, bt_v, j_po
                         xn[j] = x[j] + t * d[j]
                     _set_free(z, free, xn)
                     linearize(b_row_ptr, b_a, bt_ptr, bt_b, bt_v, j_pos, z, w, wb, en, Jn)
-                    new2 = _dot(en, en)
+                    new2 = dot(en, en)
                     if new2 < cost2:
                         # gain ratio against the exact model's prediction (curvilinear.py)
                         pred_dec = cost2 - pred * pred
@@ -551,7 +429,7 @@ def solve_frame(method, z, free, wb, w, b_row_ptr, b_a, bt_ptr, bt_b, bt_v, j_po
                             lam_state = max(2 * lam_state, 1e-12 * scale)
                         accepted = True
                         break
-                if _norm(d) <= 1e-14 * (1.0 + _norm(x)):
+                if norm(d) <= 1e-14 * (1.0 + norm(x)):
                     break  # rounding level: no representable step decreases ||eps||
                 lam_state = max(4 * lam_state, 1e-10 * scale)
             if not accepted:
@@ -567,26 +445,21 @@ def solve_frame(method, z, free, wb, w, b_row_ptr, b_a, bt_ptr, bt_b, bt_v, j_po
             eps[r] = en[r]
         Jd, Jn = Jn, Jd
         step_norm = math.sqrt(step2)
-        cost = _norm(eps)
+        cost = norm(eps)
         nit += 1
         st0, st1, st2, st3 = st1, st2, st3, step_norm
         n_steps += 1
-        xnorm = _norm(x)
-        rho_c = contraction(st0, st1, st2, st3, n_steps)
-        if not (np.isfinite(cost) and np.isfinite(xnorm)):
-            status = -1
-        elif cost <= tol:
-            status = 1
-        elif step_norm / (1.0 - rho_c) <= xtol * (xtol + xnorm):
-            status = 2
-    if status == 99:
+        xnorm = norm(x)
+        status = termination(cost, step_norm, xnorm, tol, xtol,
+                             contraction(st0, st1, st2, st3, n_steps))
+    if status == GO_ON:
         status = 0
     _set_free(z, free, x)
     if status == 2 or status == 3:
         # the stationarity check of pmuse_opt.solve at the returned point; eps and Jd
         # are those of x (a rejected trial only wrote en and Jn)
-        if not cost <= 1e-8 * _data_scale(wb, w):
+        if not cost <= 1e-8 * data_scale(wb, w):
             rmatvec(j_row_ptr, j_col, Jd, eps, g)
-            if not _safe_norm(g) <= 1e-6 * _safe_norm(Jd) * cost:
+            if not safe_norm(g) <= 1e-6 * safe_norm(Jd) * cost:
                 status = -3
     return status, nit, cost

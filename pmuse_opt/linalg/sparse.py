@@ -23,7 +23,7 @@ import numpy as np
 from numba import njit
 
 __all__ = ["gram_plan", "gram_values", "sym_upper_matvec", "csr_transpose_pattern",
-           "row_sumsq", "csr_matvec", "csr_rmatvec"]
+           "row_sumsq"]
 
 
 @njit(cache=True)
@@ -56,47 +56,6 @@ def _row_sumsq(indptr, data):
             acc += data[p] * data[p]
         out[r] = acc
     return out
-
-
-@njit(cache=True)
-def _csr_matvec(indptr, indices, data, x):
-    m = indptr.size - 1
-    out = np.empty(m)
-    for i in range(m):
-        acc = 0.0
-        for q in range(np.uint64(indptr[i]), np.uint64(indptr[i + 1])):
-            acc += data[q] * x[np.uint64(indices[q])]
-        out[i] = acc
-    return out
-
-
-@njit(cache=True)
-def _csr_rmatvec(indptr, indices, data, r, n):
-    out = np.zeros(n)
-    for i in range(indptr.size - 1):
-        ri = r[i]
-        for q in range(np.uint64(indptr[i]), np.uint64(indptr[i + 1])):
-            out[np.uint64(indices[q])] += data[q] * ri
-    return out
-
-
-def csr_matvec(A, x):
-    """``A x`` for a scipy CSR matrix: scipy's loop order (the same rounding), compiled
-    with unsigned indexing and without scipy's per-call checks (about 1.5x faster on a
-    case2869pegase Jacobian)."""
-    x = np.asarray(x, dtype=np.float64)
-    if x.shape != (A.shape[1],):
-        raise ValueError(f"dimension mismatch: A is {A.shape}, x has shape {x.shape}")
-    return _csr_matvec(A.indptr, A.indices, A.data, x)
-
-
-def csr_rmatvec(A, r):
-    """``A^T r`` for a scipy CSR matrix, as ``A.T @ r`` (scipy's ``csc_matvec`` order:
-    rows in turn, scattered into the columns) without forming ``A.T``."""
-    r = np.asarray(r, dtype=np.float64)
-    if r.shape != (A.shape[0],):
-        raise ValueError(f"dimension mismatch: A is {A.shape}, r has shape {r.shape}")
-    return _csr_rmatvec(A.indptr, A.indices, A.data, r, A.shape[1])
 
 
 def row_sumsq(indptr, data):

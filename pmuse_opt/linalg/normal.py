@@ -20,7 +20,7 @@ solves twice with one factor).
 
   - a network's model names the pairs of unknowns of its buses (``QuadraticModel.pairs``):
     the product ``A^T A`` is planned and filled in 2x2 blocks and factorized by the block
-    ``L D L^T`` of :mod:`pmuse_opt.kernels.ldl` (:class:`BlockGainPlan`, backend
+    ``L D L^T`` of :mod:`pmuse_opt.linalg.block_ldl` (:class:`BlockGainPlan`, backend
     ``"block"``; AMD on the block graph, symbolic factorization with the plan);
   - other models use :class:`GainPlan` (the upper scalar pattern filled by a compiled
     kernel) and QDLDL's LDL^T (the ``qdldl`` package, OSQP's factorization; the first
@@ -28,8 +28,9 @@ solves twice with one factor).
     :data:`CHOLMOD_MIN_N` unknowns CHOLMOD's supernodal Cholesky when the optional
     ``cvxopt`` is installed.
 
-  One :class:`NormalSolver` per model pattern is shared by the problems on it
-  (:func:`shared_normal`).  A matrix given explicitly (:meth:`NormalSolver.factor`) is
+  One :class:`NormalSolver` per model pattern and set of free columns is held by the
+  caller's :class:`~pmuse_opt.solvers.SolvePlan` and reused by every solve with that plan.
+  A matrix given explicitly (:meth:`NormalSolver.factor`) is
   scattered into its stored pattern, and a new pattern triggers a new analysis of the
   union.
 * **Precise measurements** (weights above ``PRECISE_WEIGHT_RATIO`` times the median, e.g.
@@ -57,7 +58,6 @@ residual exceeds ``1e-6`` of the right-hand side.
 from __future__ import annotations
 
 import threading
-import weakref
 
 import numpy as np
 import scipy.linalg as sla
@@ -65,13 +65,13 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from ..errors import SolverError
-from ..kernels.ldl import BlockPlan, block_numeric, block_solve, block_solve_checked
-from ..kernels.sparse import csr_matvec, csr_rmatvec, gram_plan, gram_values, sym_upper_matvec
+from .block_ldl import BlockPlan, block_numeric, block_solve, block_solve_checked
+from .sparse import gram_plan, gram_values, sym_upper_matvec
 
 __all__ = ["DampedSystem", "GainPlan", "BlockGainPlan", "make_plan", "free_partners",
            "NormalFactor", "NormalSolver", "SingularSystem", "gram",
            "superlu_pivots", "use_dense", "DENSE_MAX_N", "DENSE_MAX_ENTRIES", "DENSE_MAX_FLOPS",
-           "PRECISE_WEIGHT_RATIO", "precise_rows", "shared_normal", "CHOLMOD_MIN_N",
+           "PRECISE_WEIGHT_RATIO", "precise_rows", "CHOLMOD_MIN_N",
            "cholmod_available"]
 
 #: the dense path: at most this many unknowns ...
@@ -230,7 +230,7 @@ BLOCK_MIN_PAIRED = 0.9
 
 
 class _BlockLDL:
-    """The 2x2-block ``L D L^T`` of :mod:`pmuse_opt.kernels.ldl` on a :class:`BlockGainPlan`.
+    """The 2x2-block ``L D L^T`` of :mod:`pmuse_opt.linalg.block_ldl` on a :class:`BlockGainPlan`.
 
     The symbolic work was done by the plan; :meth:`numeric` refactors the values.  An
     exactly zero pivot raises :class:`SingularSystem`, as QDLDL does; :meth:`pivots`
@@ -261,20 +261,26 @@ class _BlockLDL:
         return block_solve_checked(self._bp, self._Lx, self._Dinv, u, rhs, shift)
 
 
-def _frozen_key(a: np.ndarray):
-    """``(address, size, dtype, strides)`` of a read-only array whose every base is
-    read-only too (else None).  Two such arrays with the same key hold the same values
-    *by convention*: numpy lets the owner of the memory set ``writeable`` back, and a
-    writeable view made before the freeze can still write.  The model freezes its
-    cached index arrays right after creating them and never unfreezes them."""
+def _frozen(a: np.ndarray) -> bool:
+    """Whether ``a`` and every base of it are read-only numpy arrays (the model's cached
+    index arrays: frozen right after they are made, never unfrozen)."""
     b = a
     while isinstance(b, np.ndarray):
         if b.flags.writeable:
-            return None
+            return False
         b = b.base
-    if b is not None:  # a view of a foreign buffer: not ours to trust
-        return None
-    return (a.__array_interface__["data"][0], a.size, a.dtype.str, a.strides)
+    return b is None  # a view of a foreign buffer is not ours to trust
+
+
+def _same_array(a, held) -> bool:
+    """``a`` is the read-only array ``held`` (which the plan keeps alive) or a view of it
+    with the same memory, shape and strides (scipy wraps the arrays it is given in
+    views): then it holds the same values."""
+    if a is held:
+        return True
+    return (isinstance(a, np.ndarray) and a.base is held and a.dtype == held.dtype
+            and a.shape == held.shape and a.strides == held.strides
+            and a.__array_interface__["data"][0] == held.__array_interface__["data"][0])
 
 
 class GainPlan:
@@ -283,7 +289,7 @@ class GainPlan:
     Built once per run (:meth:`NormalSolver.prepare`) from the Jacobian's pattern, which
     does not change between iterates; :meth:`values` then gives the upper triangle of
     ``A^T diag(d) A`` (CSC, the form QDLDL reads) in one compiled pass over the rows of
-    ``A`` (:func:`pmuse_opt.kernels.sparse.gram_values`): no symbolic work, no sort, no
+    ``A`` (:func:`pmuse_opt.linalg.sparse.gram_values`): no symbolic work, no sort, no
     cancelled entries, so the pattern handed to the factorization never changes.
 
     Attributes
@@ -307,8 +313,8 @@ class GainPlan:
         """True when the sparse ``A`` has exactly the pattern this plan was built for."""
         if not sp.issparse(A) or A.format != "csr" or A.shape != self.shape:
             return False
-        ref = self._frozen
-        if ref is not None and _frozen_key(A.indices) == ref[0] and _frozen_key(A.indptr) == ref[1]:
+        held = self._frozen
+        if held is not None and _same_array(A.indices, held[0]) and _same_array(A.indptr, held[1]):
             return True  # the same read-only arrays (the model's cached pattern)
         return (A.nnz == self.indices.size and np.array_equal(A.indptr, self.indptr)
                 and np.array_equal(A.indices, self.indices))
@@ -323,11 +329,11 @@ class GainPlan:
         self.shape = A.shape
         # copies: the caller's arrays may change later (int64 ones would be shared)
         self.indptr = np.array(A.indptr, dtype=np.int64, copy=True)
-        # read-only index arrays (a model's cached Jacobian pattern) are recognised by
-        # their memory later; the views are kept so that the memory is not reused
-        keys = (_frozen_key(A.indices), _frozen_key(A.indptr))
-        self._frozen = None if None in keys else keys
-        self._frozen_arrays = (A.indices, A.indptr)
+        # read-only index arrays (a model's cached Jacobian pattern) are kept and
+        # recognised later as the same objects (or views of them)
+        held = tuple(a.base if a.base is not None and _same_array(a, a.base) else a
+                     for a in (A.indices, A.indptr))
+        self._frozen = held if all(_frozen(a) for a in held) else None
         self.indices = np.array(A.indices, dtype=np.int64, copy=True)
 
     def values(self, data, d=None) -> np.ndarray:
@@ -362,7 +368,7 @@ class BlockGainPlan(GainPlan):
     r"""The product ``A^T diag(d) A`` as 2x2 blocks of paired columns, with its ordering.
 
     For a Jacobian whose columns come in pairs (a bus's ``Re V`` and ``Im V``,
-    ``partner``), the gain is planned on the blocks (:class:`pmuse_opt.kernels.ldl.BlockPlan`:
+    ``partner``), the gain is planned on the blocks (:class:`pmuse_opt.linalg.block_ldl.BlockPlan`:
     the pattern of the block graph, its AMD ordering, the elimination tree and pattern of
     ``L``, and the slot of every product of two blocks of a row), a quarter of the scalar
     plan's entries.  The values (:meth:`values`) are the 2x2 blocks (row-major) that the
@@ -504,7 +510,8 @@ class NormalSolver:
         # gain), else CHOLMOD for n >= CHOLMOD_MIN_N if installed, else QDLDL
         self.backend = backend
         #: the partner of every column (-1: none; :func:`free_partners`), set by
-        #: :func:`shared_normal` from ``QuadraticModel.pairs``: the plan is then blocked
+        #: :meth:`SolvePlan.normal <pmuse_opt.solvers.SolvePlan.normal>` from
+        #: ``QuadraticModel.pairs``: the plan is then blocked
         self.partners = None
         self._keys = None
         self._indptr = self._indices = None
@@ -735,46 +742,6 @@ def NormalFactor(G, lam: float = 0.0):
     return NormalSolver().factor(G, lam)
 
 
-#: id(model.rows) -> (weak reference to that array, {free columns: NormalSolver}); the
-#: ``rows`` array identifies a model's pattern and is shared by its ``with_target`` copies
-_SHARED: dict = {}
-#: at most this many (thread, free columns) workspaces per model are kept
-_SHARED_PER_MODEL = 4
-
-
-def shared_normal(model, free=None) -> NormalSolver:
-    """The :class:`NormalSolver` of ``model``'s Jacobian on the columns ``free`` (default all).
-
-    One per model pattern and set of free columns, shared by every
-    :class:`~pmuse_opt.solvers.Problem` on the model and on its ``with_target`` copies
-    (a stream of frames, repeated solves, the observability pre-check of
-    :func:`pmuse_opt.estimate`): the products are planned and the factorization is
-    analysed once.  One workspace per thread (at most four per model, the least recently
-    used dropped); sharing within a thread is safe: a factor whose workspace another solve
-    overwrote refactors itself before solving.  The entry goes when the model's arrays do.
-    """
-    key = (threading.get_ident(),
-           b"" if free is None else np.asarray(free, dtype=np.int64).tobytes())
-    rows = model.rows
-    ident = id(rows)
-    entry = _SHARED.get(ident)
-    if entry is None or entry[0]() is not rows:
-        try:
-            ref = weakref.ref(rows, lambda _, ident=ident: _SHARED.pop(ident, None))
-        except TypeError:  # not weak-referenceable: no sharing
-            return NormalSolver()
-        entry = _SHARED[ident] = (ref, {})
-    per_model = entry[1]
-    ns = per_model.pop(key, None)
-    if ns is None:
-        ns = NormalSolver()
-        ns.partners = free_partners(getattr(model, "pairs", None), free)
-        while len(per_model) >= _SHARED_PER_MODEL:  # the least recently used goes
-            per_model.pop(next(iter(per_model)))
-    per_model[key] = ns
-    return ns
-
-
 def superlu_pivots(G) -> np.ndarray:
     """Absolute pivots of SuperLU's symmetric-mode factorization of ``G`` (rank estimate)."""
     try:
@@ -787,16 +754,14 @@ def superlu_pivots(G) -> np.ndarray:
 
 # ---------------------------------------------------------------------- the step kernel
 def jac_matvec(A, x) -> np.ndarray:
-    """``A x`` for a Jacobian (dense, or CSR through the compiled kernel)."""
-    if isinstance(A, sp.csr_matrix) and A.data.dtype == np.float64:
-        return csr_matvec(A, x)
+    """``A x`` for a Jacobian (dense, or scipy's CSR product)."""
     return A @ x
 
 
 def jac_rmatvec(A, r) -> np.ndarray:
-    """``A^T r`` for a Jacobian (dense, or CSR through the compiled kernel)."""
-    if isinstance(A, sp.csr_matrix) and A.data.dtype == np.float64:
-        return csr_rmatvec(A, r)
+    """``A^T r`` for a Jacobian (dense, or scipy's product with the CSC view ``A.T``; a
+    compiled loop was 5-60 us faster on a case2869pegase Jacobian, about 2 % of an
+    estimate: not worth its upkeep)."""
     return A.T @ r
 
 

@@ -1,0 +1,171 @@
+r"""The compiled pieces of a step that every method shares: one implementation, two callers.
+
+The Python methods (:mod:`pmuse_opt.solvers.curvilinear`, the termination test of
+:mod:`pmuse_opt.solvers._core`) and the compiled 30 Hz frame loop
+(:mod:`pmuse_opt.solvers.frame_kernels`) call these same functions, so the step length,
+the contraction estimate and the termination test cannot drift apart between the paths:
+
+* :func:`best_step` -- the global minimiser on ``[0, t_max]`` of the exact quartic
+  ``||e_0 - t e_1 - t^2 e_2||^2`` (candidates 0, ``t_max`` and the real roots in
+  ``(0, t_max)`` of its derivative, :func:`cubic_roots`; the first smallest wins);
+* :func:`cubic_roots` -- the real roots of ``a t^3 + b t^2 + c t + d``, the coefficients
+  divided by the power of 2 above their largest magnitude first (exact, so the degenerate
+  tests are relative and the roots scale-free), Cardano for one real root, the
+  trigonometric form with one Newton polish each for three;
+* :func:`contraction` -- the observed contraction ``rho`` of the last four step norms (the
+  median of their three ratios, clipped to ``[0, 1 - 1e-6]``);
+* :func:`termination` -- the one termination test: ``-1`` non-finite, ``1`` if
+  ``||eps|| <= tol``, ``2`` if ``||y|| / (1 - rho) <= xtol (xtol + ||x||)``, else
+  :data:`GO_ON`;
+* :func:`safe_norm`, :func:`data_scale` -- norms without overflow of the squares.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+__all__ = ["best_step", "cubic_roots", "real_cubic_roots", "contraction", "termination",
+           "GO_ON", "dot", "norm", "safe_norm", "data_scale"]
+
+#: :func:`termination`: no test met, iterate on
+GO_ON = 99
+
+
+@njit(cache=True)
+def dot(a, b):
+    s = 0.0
+    for i in range(a.size):
+        s += a[i] * b[i]
+    return s
+
+
+@njit(cache=True)
+def cubic_roots(a, b, c, d, out):
+    """Real roots of ``a t^3 + b t^2 + c t + d`` into ``out``; returns their count.
+
+    The rule of the module docstring.
+    """
+    top = max(max(abs(a), abs(b)), max(abs(c), abs(d)))
+    if top == 0.0:
+        return 0
+    e = math.frexp(top)[1]
+    a, b, c, d = math.ldexp(a, -e), math.ldexp(b, -e), math.ldexp(c, -e), math.ldexp(d, -e)
+    if abs(a) <= 1e-300 or abs(a) < 1e-14 * max(abs(b), abs(c), abs(d)):
+        if abs(b) <= 1e-300:
+            if c != 0:
+                out[0] = -d / c
+                return 1
+            return 0
+        disc = c * c - 4 * b * d
+        if disc < 0:
+            return 0
+        sq = math.sqrt(disc)
+        out[0] = (-c + sq) / (2 * b)
+        out[1] = (-c - sq) / (2 * b)
+        return 2
+    b, c, d = b / a, c / a, d / a
+    p = c - b * b / 3.0
+    # math.pow: the rounding of Python's float ** (libm pow), so branches agree
+    q = 2 * math.pow(b, 3.0) / 27.0 - b * c / 3.0 + d
+    shift = -b / 3.0
+    disc = math.pow(q / 2, 2.0) + math.pow(p / 3, 3.0)
+    if disc > 0:
+        sq = math.sqrt(disc)
+        out[0] = np.cbrt(-q / 2 + sq) + np.cbrt(-q / 2 - sq) + shift
+        return 1
+    if p == 0:
+        out[0] = shift
+        return 1
+    r = 2 * math.sqrt(-p / 3)
+    phi = math.acos(min(max(3 * q / (p * r), -1.0), 1.0)) / 3
+    for k in range(3):
+        t = r * math.cos(phi - 2 * math.pi * k / 3) + shift
+        f = ((t + b) * t + c) * t + d
+        fp = (3 * t + 2 * b) * t + c
+        out[k] = t - f / fp if fp != 0 else t
+    return 3
+
+
+@njit(cache=True)
+def best_step(e0, e1, e2, t_max, roots):
+    """Global minimiser on ``[0, t_max]`` of ``||e0 - t e1 - t^2 e2||`` and its value
+    (candidates 0, ``t_max``, then the roots of the derivative in ``(0, t_max)``; the
+    first smallest wins)."""
+    c0 = dot(e0, e0)
+    c1 = -2.0 * dot(e0, e1)
+    c2 = dot(e1, e1) - 2.0 * dot(e0, e2)
+    c3 = 2.0 * dot(e1, e2)
+    c4 = dot(e2, e2)
+    best_t = 0.0
+    best_v = c0
+    v = c0 + t_max * (c1 + t_max * (c2 + t_max * (c3 + t_max * c4)))
+    if v < best_v:
+        best_t, best_v = t_max, v
+    nr = cubic_roots(4 * c4, 3 * c3, 2 * c2, c1, roots)
+    for i in range(nr):
+        t = roots[i]
+        if 0.0 < t < t_max:
+            v = c0 + t * (c1 + t * (c2 + t * (c3 + t * c4)))
+            if v < best_v:
+                best_t, best_v = t, v
+    return best_t, math.sqrt(max(best_v, 0.0))
+
+
+@njit(cache=True)
+def contraction(s0, s1, s2, s3, count):
+    """The contraction of the last four step norms ``s0..s3`` (``count`` steps so far)."""
+    if count < 4 or not (s0 > 0 and s1 > 0 and s2 > 0):
+        return 0.0
+    r1, r2, r3 = s1 / s0, s2 / s1, s3 / s2
+    med = max(min(r1, r2), min(max(r1, r2), r3))
+    return min(max(med, 0.0), 1.0 - 1e-6)
+
+
+@njit(cache=True)
+def norm(v):
+    return math.sqrt(dot(v, v))
+
+
+@njit(cache=True)
+def safe_norm(v):
+    """``||v||_2`` scaled by ``max |v_i|`` ):
+    no overflow of the squares of a quantity that scales like ``w^2``."""
+    top = 0.0
+    for i in range(v.size):
+        top = max(top, abs(v[i]))
+    if top == 0.0 or not top < np.inf:
+        return top
+    s = 0.0
+    for i in range(v.size):
+        r = v[i] / top
+        s += r * r
+    return top * math.sqrt(s)
+
+
+@njit(cache=True)
+def data_scale(wb, w):
+    """``||W b||``, or ``||w||`` if ``b = 0`` (both without overflow)."""
+    s = safe_norm(wb)
+    return s if s > 0.0 else safe_norm(w)
+
+
+@njit(cache=True)
+def termination(cost, step_norm, x_norm, tol, xtol, rho):
+    """The termination status (module docstring); ``step_norm`` NaN before the first step."""
+    if not (np.isfinite(cost) and np.isfinite(x_norm)):
+        return -1
+    if cost <= tol:
+        return 1
+    if step_norm / (1.0 - rho) <= xtol * (xtol + x_norm):
+        return 2
+    return GO_ON
+
+
+def real_cubic_roots(a, b, c, d) -> list[float]:
+    """:func:`cubic_roots` as a list (Python floats)."""
+    out = np.empty(3)
+    k = cubic_roots(float(a), float(b), float(c), float(d), out)
+    return [float(t) for t in out[:k]]
