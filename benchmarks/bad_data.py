@@ -32,9 +32,11 @@ Sections (each prints a table; seeds differ from the tests'):
    ``identify_bad_data``: identified, good rows removed, time.  pandapower runs with its
    address space capped (``--pp-mem-gb``): its normalised residuals use dense m x m arrays.
 7. ``scale``: case2869pegase (SCADA): one estimate vs ``identify_bad_data`` with one gross
-   error (goal: within 15x), and the selected-inversion time; the two alternate,
-   ``--repeat`` times, medians.  Then ``estimate(criterion="lav" | "huber")`` once each on
-   the same set.
+   error (goal: within 5x, issue 24), the residual analysis per round and, of it, the
+   factorization + selected inversion + leverages (``hat_diagonal`` of the weighted
+   Jacobian at the estimate); the three alternate, ``--repeat`` times (after one warm-up
+   run that loads the compiled kernels), medians.  Then
+   ``estimate(criterion="lav" | "huber")`` once each on the same set.
 
 Run:  .venv/bin/python benchmarks/bad_data.py [--sections single,alarm,...] [--trials 50]
 """
@@ -339,6 +341,7 @@ def pandapower_side_by_side(trials, cases, mem_gb):
 
 def scale(repeat):
     from pmuse_opt.linalg.selinv import hat_diagonal
+    from pmuse_opt.residuals import _reference_columns
     rows = []
     for name in ("case2869pegase",):
         net, pf = _truth(name)
@@ -347,21 +350,35 @@ def scale(repeat):
         v = ms.value.copy()
         v[i] += 20 * ms.sigma[i]
         bad = ms.replace(value=v)
-        t_est, t_id, t_nr, found = [], [], [], None
-        for _ in range(repeat):  # alternate the two
+        res = po.estimate(net, bad)
+        model = po.build_model(net, bad)
+        free = np.setdiff1d(np.arange(model.n), _reference_columns(net, bad, res.x,
+                                                                   res.info["fixed"]))
+        A = model.jacobian(np.append(res.x, 1.0), free)
+        A.data *= np.repeat(1.0 / bad.sigma, np.diff(A.indptr))
+        t_est, t_id, t_nr, t_hat, found = [], [], [], [], None
+        for k in range(repeat + 1):  # alternate the three; run 0 is a warm-up
             t0 = time.perf_counter()
             res = po.estimate(net, bad)
-            t_est.append(time.perf_counter() - t0)
+            te = time.perf_counter() - t0
             t0 = time.perf_counter()
             rep = identify_bad_data(net, bad)
-            t_id.append(time.perf_counter() - t0)
+            ti = time.perf_counter() - t0
+            t0 = time.perf_counter()
+            hat_diagonal(A)
+            th = time.perf_counter() - t0
+            if k:
+                t_est.append(te)
+                t_id.append(ti)
+                t_hat.append(th)
+                t_nr.append(np.median([r.seconds for r in rep.rounds]))
             found = rep.bad
-            t_nr.append(np.median([r.seconds for r in rep.rounds]))
         e, d = float(np.median(t_est)), float(np.median(t_id))
-        rows.append([name, len(ms), f"{e:.3f}", f"{d:.3f}", f"{d / e:.1f}", f"{np.median(t_nr):.3f}",
-                     f"{found == (i,)}"])
-    print(format_table(["case", "m", "estimate s", "identify s", "ratio (goal <= 15)",
-                        "residual analysis s / round", "found exactly"], rows))
+        rows.append([name, len(ms), f"{e:.3f}", f"{d:.3f}", f"{d / e:.1f}", len(rep.rounds),
+                     f"{np.median(t_nr):.3f}", f"{np.median(t_hat):.3f}", f"{found == (i,)}"])
+    print(format_table(["case", "m", "estimate s", "identify s", "ratio (goal <= 5)", "rounds",
+                        "residual analysis s / round", "of it hat_diagonal s",
+                        "found exactly"], rows))
     rows = []
     for crit in ("lav", "huber"):  # once each: the robust fits on the same set
         t0 = time.perf_counter()

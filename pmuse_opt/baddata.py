@@ -52,9 +52,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import stats
 
-from .build import build_model
 from .errors import BadDataError, NotObservableError, PmuseError
 from .estimate import EstimationResult, estimate
+from .estimator import Estimator
 from .measurements import MeasurementSet
 from .network import Network
 from .residuals import CRITICAL_TOL, PAIR_TOL, NormalisedResiduals, normalised_residuals
@@ -223,6 +223,13 @@ def identify_bad_data(net, measurements: MeasurementSet, *, alpha: float = 0.01,
     when the largest one belongs to a critical pair (the two cannot be told apart: both
     are reported and neither is removed), or after ``max_removed`` removals.
 
+    The first estimate is an :class:`~pmuse_opt.Estimator`'s of the input set, whose model
+    the residual analysis of every round uses (restricted to the kept rows:
+    :meth:`QuadraticModel.subset`); every later estimate starts at the last one, without
+    the observability check (removing a non-critical measurement keeps the state
+    observable) and, for ``method="curvilinear"``, undamped (``lam0=0`` unless given: the
+    start is near the minimiser, as for ``Estimator.estimate(x0="warm")``).
+
     Parameters
     ----------
     net : Network
@@ -239,7 +246,8 @@ def identify_bad_data(net, measurements: MeasurementSet, *, alpha: float = 0.01,
     critical_tol : float
         ``1 - K_ii <= critical_tol`` marks a critical measurement.
     **options
-        Passed to :func:`pmuse_opt.estimate` (``x0``, ``reference``, ``tol``, ...).
+        Passed to :func:`pmuse_opt.estimate` (``x0``: ``"flat"`` or an array, the start of
+        the first estimate; ``reference``, ``tol``, ...).
 
     Returns
     -------
@@ -256,19 +264,28 @@ def identify_bad_data(net, measurements: MeasurementSet, *, alpha: float = 0.01,
     _check_options(net, measurements, alpha, threshold, max_removed, critical_tol)
     options = dict(options)
     x0 = options.pop("x0", "flat")
+    if isinstance(x0, str) and x0 != "flat":
+        raise BadDataError(f"`x0` must be 'flat' or an array (the start of the first "
+                           f"estimate); got {x0!r}")
     m0 = len(measurements)
-    model_full = build_model(net, measurements)
     kept = np.arange(m0)
     bad: list[int] = []
     rounds: list[BadDataRound] = []
     pairs: list[tuple[int, int]] = []
     current = measurements
     try:
-        res = estimate(net, current, method=method, x0=x0, **options)
+        # the Estimator of the input set: its model is the full set's, built once
+        full = Estimator(net, measurements, method=method, **options)
+        res = full.estimate(x0=x0)
     except PmuseError as exc:
         if isinstance(exc, (NotObservableError, BadDataError)):
             raise
         raise BadDataError(f"the estimate of the input set failed: {exc}") from None
+    model_full = full.model
+    # later rounds start at the last estimate: undamped, as Estimator.estimate(x0="warm")
+    later = {"check_observability": False, **options}
+    if method == "curvilinear" and "lam0" not in options:
+        later["lam0"] = 0.0
     message = ""
     identified = True
     while True:
@@ -331,8 +348,7 @@ def identify_bad_data(net, measurements: MeasurementSet, *, alpha: float = 0.01,
         current = measurements.subset(kept)
         # removing a non-critical measurement keeps the state observable
         res = estimate(net, current, method=method,
-                       x0=_warm_start(net, current, np.asarray(res.x)),
-                       **{"check_observability": False, **options})
+                       x0=_warm_start(net, current, np.asarray(res.x)), **later)
     critical = tuple((int(kept[c]),) for c in nr.critical) + tuple(dict.fromkeys(pairs))
     return BadDataReport(bad=tuple(bad), rounds=tuple(rounds), critical=critical, estimate=res,
                          clean=current, kept=kept, identified=identified, message=message,

@@ -285,12 +285,20 @@ def test_scada_only_identification_with_rotated_slack():
     v[i] -= 20 * ms.sigma[i]
     rep = identify_bad_data(net, ms.replace(value=v))
     assert rep.bad == (i,)
+    # the last round starts undamped at the last estimate: the same minimiser as a cold
+    # estimate of the clean set from flat (both stop at the solver's step tolerance; the
+    # statistical error of the state is ~2e-3, the measured gap 4e-10)
+    ref = po.estimate(net, ms.replace(value=v).subset(rep.kept))
+    assert rep.estimate.success and ref.success
+    np.testing.assert_allclose(rep.estimate.x, ref.x, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(rep.estimate.cost, ref.cost, rtol=1e-10)
 
 
 @pytest.mark.parametrize("kw,match", [
     ({"alpha": 0.0}, "alpha"), ({"alpha": 1.5}, "alpha"), ({"threshold": -1.0}, "threshold"),
     ({"threshold": float("nan")}, "threshold"), ({"max_removed": -1}, "max_removed"),
-    ({"max_removed": 1.5}, "max_removed"), ({"critical_tol": 2.0}, "critical_tol")])
+    ({"max_removed": 1.5}, "max_removed"), ({"critical_tol": 2.0}, "critical_tol"),
+    ({"x0": "warm"}, "x0"), ({"x0": [1.0, 2.0]}, "x0")])
 def test_invalid_arguments_raise_bad_data_error(kw, match):
     net, pf = case_truth("case30")
     ms = po.synthesize(net, pf.V, "scada", sigma=0.01, rng=0)

@@ -1,28 +1,36 @@
 r"""Selected inversion: entries of ``G^{-1}`` on the pattern of the sparse factor of ``G``.
 
 For a symmetric positive definite ``G`` (the gain matrix ``A^T A`` of a weighted
-Jacobian) with the ``LDL^T`` factorization ``P G P^T = L D L^T`` of QDLDL (``L`` unit
-lower triangular, AMD ordering ``P``), the inverse ``Z = (P G P^T)^{-1}`` satisfies
+Jacobian) with the ``LDL^T`` factorization ``P G P^T = (I + L) D (I + L)^T`` of QDLDL
+(``L`` strictly lower triangular, AMD ordering ``P``), the inverse
+``Z = (P G P^T)^{-1}`` satisfies
 
-.. math::  Z = D^{-1} L^{-1} + (I - L^T) Z ,
+.. math::  Z = D^{-1} (I + L)^{-1} - L^T Z ,
 
-so that, going through the columns from the last to the first, every entry of ``Z`` on
-the (filled) pattern of ``L`` needs only entries of ``Z`` already computed on that
-pattern (Takahashi, Fagan and Chen, 1973; Erisman and Tinney, 1975).  Here the
-columns are grouped into *fundamental supernodes* ``J`` (consecutive columns whose
-below-block row structure ``S`` is the same), and each supernode is one block step
+where ``D^{-1} (I + L)^{-1}`` is lower triangular with diagonal ``1/d``.  Its entries
+``(j, i)`` with ``j <= i``, written for the lower triangle by symmetry and taken column by
+column from the last to the first, are Takahashi's recurrence (Takahashi, Fagan and Chen,
+1973; Erisman and Tinney, 1975): with ``S = struct(L[:, j])`` (the rows ``i > j`` with
+``L_ij`` stored),
 
-.. math::  Z_{SJ} = -Z_{SS} L_{SJ} L_{JJ}^{-1}, \qquad
-           Z_{JJ} = L_{JJ}^{-T} \left(D_J^{-1} L_{JJ}^{-1} - L_{SJ}^T Z_{SJ}\right),
+.. math::  Z_{Sj} = -Z_{SS} L_{Sj}, \qquad
+           Z_{jj} = 1/d_j - L_{Sj}^T Z_{Sj}.
 
-with dense ``L_{JJ}`` (unit lower triangular) and ``L_{SJ}``; ``Z_{SS}`` is gathered
-from the stored entries (the pattern of a Cholesky factor is chordal, so ``S x S`` lies
-in it).  Nothing of size ``n x n`` is formed: the work is ``sum_J |S_J|^2 |J|`` and the
-storage is ``nnz(L)``.
+Every entry it reads lies on the pattern of ``L`` already computed: the pattern of a
+Cholesky factor is chordal, so for ``a, b`` in ``S`` with ``S_a > S_b`` the entry
+``(S_a, S_b)`` is stored in column ``S_b`` (``struct(L[:, S_b])`` contains the later
+rows of ``S``).  The compiled kernel :func:`_takahashi_kernel` runs the recurrence on the
+CSC arrays of ``L`` (sorted rows): for each pair ``b < a`` it finds ``Z_{S_a S_b}`` by a
+merge scan of column ``S_b`` and adds it to both ``Z_{S_a j}`` and ``Z_{S_b j}``.
+Nothing of size ``n x n`` is formed: the work is at most
+``sum_j sum_{b in S_j} |struct(L[:, b])|`` (the scan of column ``S_b`` stops at the last row
+of ``S``) and the storage is ``nnz(L)``.
 
 :func:`hat_diagonal` uses it for the diagonal of the hat matrix
 ``K = A G^{-1} A^T`` (``K_ii = a_i^T G^{-1} a_i`` needs ``G^{-1}`` only on the pattern
-of ``G = A^T A``, which is contained in that of ``L + L^T``).
+of ``G = A^T A``, which is contained in that of ``L + L^T``), compiled as well
+(:func:`_on_pattern` reads ``Z`` at the pattern of ``G``, :func:`_hat_pairs` sums the
+pairs of every row).
 """
 
 from __future__ import annotations
@@ -30,8 +38,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.linalg.lapack import dtrtri as _dtrtri
+from numba import njit
 import scipy.sparse as sp
+
+from .sparse import gram_plan, gram_values
 
 __all__ = ["SelectedInverse", "selected_inverse", "structural_gram", "hat_diagonal"]
 
@@ -87,32 +97,50 @@ class SelectedInverse:
             If a position is outside the pattern of ``L + L^T + I`` (the entry is not
             computed by selected inversion).
         """
-        ip = self.iperm
-        i, j = ip[np.asarray(rows, dtype=np.int64)], ip[np.asarray(cols, dtype=np.int64)]
-        hi, lo = np.maximum(i, j), np.minimum(i, j)
-        out = np.empty(hi.size)
-        diag = hi == lo
-        out[diag] = self.z_diag[hi[diag]]
-        off = ~diag
-        out[off] = self.z_lower[_lookup(self.L, self.n, lo[off], hi[off])]
+        rows = np.asarray(rows, dtype=np.int64).ravel()
+        cols = np.asarray(cols, dtype=np.int64).ravel()
+        out = np.empty(rows.size)
+        bad = _entries_kernel(self.L.indptr, self.L.indices, self.z_lower, self.z_diag,
+                              self.iperm, rows, cols, out)
+        if bad >= 0:
+            raise KeyError(f"entry ({int(rows[bad])}, {int(cols[bad])}) of the inverse is "
+                           "outside the pattern of the factor")
         return out
 
 
-def _keys(L: sp.csc_matrix, n: int) -> np.ndarray:
-    return np.repeat(np.arange(n, dtype=np.int64), np.diff(L.indptr)) * n + L.indices
+@njit(cache=True)
+def _position(indptr, indices, col, row):
+    """Position in ``L.data`` of the entry ``(row, col)``, ``row > col`` (binary search in
+    the sorted rows of column ``col``); -1 if it is not stored."""
+    lo = indptr[col]
+    hi = indptr[col + 1]
+    while lo < hi:
+        mid = (lo + hi) // 2
+        r = indices[mid]
+        if r < row:
+            lo = mid + 1
+        elif r > row:
+            hi = mid
+        else:
+            return mid
+    return -1
 
 
-def _lookup(L, n, cols, rows, keys=None) -> np.ndarray:
-    """Positions in ``L.data`` of the entries ``(rows, cols)`` (rows > cols); KeyError if absent."""
-    keys = _keys(L, n) if keys is None else keys
-    q = np.asarray(cols, dtype=np.int64) * n + np.asarray(rows, dtype=np.int64)
-    pos = np.minimum(np.searchsorted(keys, q), max(keys.size - 1, 0))
-    if q.size and (keys.size == 0 or not np.array_equal(keys[pos], q)):
-        bad = int(np.flatnonzero(keys[pos] != q)[0]) if keys.size else 0
-        raise KeyError(f"entry ({int(np.asarray(rows).ravel()[bad])}, "
-                       f"{int(np.asarray(cols).ravel()[bad])}) of the permuted inverse is "
-                       "outside the pattern of the factor")
-    return pos
+@njit(cache=True)
+def _entries_kernel(indptr, indices, z, zd, ip, rows, cols, out):
+    """``out[t] = Z[ip[rows[t]], ip[cols[t]]]`` (symmetric); the first ``t`` whose entry is
+    not stored, or -1."""
+    for t in range(rows.size):
+        i = ip[rows[t]]
+        j = ip[cols[t]]
+        if i == j:
+            out[t] = zd[i]
+            continue
+        p = _position(indptr, indices, min(i, j), max(i, j))
+        if p < 0:
+            return t
+        out[t] = z[p]
+    return -1
 
 
 def structural_gram(A) -> sp.csc_matrix:
@@ -134,18 +162,6 @@ def structural_gram(A) -> sp.csc_matrix:
     return G
 
 
-def _supernodes(L: sp.csc_matrix, n: int):
-    """Starts and ends of fundamental supernodes (``struct(j) = {j+1} U struct(j+1)``)."""
-    cnt = np.diff(L.indptr)
-    first = np.full(n, -1, dtype=np.int64)
-    has = cnt > 0
-    first[has] = L.indices[L.indptr[:-1][has]]
-    join = (cnt[:-1] == cnt[1:] + 1) & (first[:-1] == np.arange(1, n))
-    starts = np.flatnonzero(np.r_[True, ~join])
-    ends = np.r_[starts[1:], n]
-    return starts, ends
-
-
 def selected_inverse(G) -> SelectedInverse:
     r"""Factor ``G`` (QDLDL, AMD) and compute ``G^{-1}`` on the pattern of the factor.
 
@@ -164,12 +180,16 @@ def selected_inverse(G) -> SelectedInverse:
         If the factorization fails or a pivot of ``D`` is not positive (``G`` is not
         positive definite: the Jacobian is rank deficient).
     """
+    return _factor_and_invert(sp.csc_matrix(G), upper=False)
+
+
+def _factor_and_invert(G: sp.csc_matrix, upper: bool) -> SelectedInverse:
+    """:func:`selected_inverse` of ``G`` given by both triangles or (``upper``) the upper one."""
     import qdldl
 
-    G = sp.csc_matrix(G)
     n = G.shape[0]
     try:
-        solver = qdldl.Solver(G)
+        solver = qdldl.Solver(G, upper=upper)
     except RuntimeError as exc:
         raise np.linalg.LinAlgError(f"LDL^T factorization of the gain matrix failed: {exc}") \
             from None
@@ -181,70 +201,102 @@ def selected_inverse(G) -> SelectedInverse:
         k = int(np.flatnonzero(~(d > 0))[0])
         raise np.linalg.LinAlgError(f"the gain matrix is not positive definite: pivot {k} of "
                                     f"D is {d[k]:.3e}")
-    z_lower, z_diag = _takahashi(L, d, n)
+    z_lower, z_diag = _takahashi(L, d)
     return SelectedInverse(n=n, perm=np.asarray(perm, dtype=np.int64), L=L, d=d,
                            z_lower=z_lower, z_diag=z_diag, solver=solver)
 
 
-def _takahashi(L: sp.csc_matrix, d: np.ndarray, n: int):
-    """The supernodal recursion of the module docstring; returns (z_lower, z_diag)."""
-    indptr, indices, data = L.indptr, L.indices, L.data
-    keys = _keys(L, n)
+def _takahashi(L: sp.csc_matrix, d: np.ndarray):
+    """The recurrence of the module docstring on ``L`` (CSC, sorted rows); ``(z_lower, z_diag)``."""
     z = np.zeros(L.nnz)
-    zd = np.zeros(n)
-    starts, ends = _supernodes(L, n)
-    masks: dict[tuple[int, int], tuple] = {}
-    for c0, c1 in zip(starts[::-1].tolist(), ends[::-1].tolist()):
-        w = c1 - c0
-        lo, hi = indptr[c0], indptr[c1]
-        S = indices[indptr[c1 - 1]:hi]
-        s = S.size
-        if w == 1:  # a single column: Z_Sj = -Z_SS l, Z_jj = 1/d_j - l^T Z_Sj
-            l = data[lo:hi]
-            if s:
-                zs = _gather(z, zd, keys, S, n) @ l
-                z[lo:hi] = -zs
-                zd[c0] = 1.0 / d[c0] + l @ zs
-            else:
-                zd[c0] = 1.0 / d[c0]
-            continue
-        key = (w, s)
-        if key not in masks:
-            mask = np.zeros((w + s, w), dtype=bool)
-            r, c = np.tril_indices(w + s, -1, w)
-            mask[r, c] = True
-            cc, rr = np.nonzero(mask.T)  # column-major order of the stored entries
-            masks[key] = (rr, cc)
-        rr, cc = masks[key]
-        Lb = np.zeros((w + s, w))
-        Lb[rr, cc] = data[lo:hi]
-        Lb[np.arange(w), np.arange(w)] = 1.0
-        LJJ, LSJ = Lb[:w], Lb[w:]
-        LJJinv, info = _dtrtri(LJJ, lower=1, unitdiag=1)
-        rhs = LJJinv / d[c0:c1, None]
-        Zb = np.empty((w + s, w))
-        if s:
-            ZSJ = -(_gather(z, zd, keys, S, n) @ LSJ) @ LJJinv
-            rhs -= LSJ.T @ ZSJ
-            Zb[w:] = ZSJ
-        Zb[:w] = LJJinv.T @ rhs
-        zd[c0:c1] = np.diagonal(Zb[:w])
-        z[lo:hi] = Zb[rr, cc]
+    zd = np.zeros(d.size)
+    indptr = np.asarray(L.indptr, dtype=np.int64)
+    indices = np.asarray(L.indices, dtype=np.int64)
+    j = _takahashi_kernel(indptr, indices, np.asarray(L.data, dtype=np.float64),
+                          np.asarray(d, dtype=np.float64), z, zd)
+    if j >= 0:  # not a Cholesky pattern: an entry Z_{S_a S_b} is not stored
+        raise KeyError(f"column {j} of the factor: the pattern is not closed under "
+                       "elimination (an entry of Z[S, S] is not stored)")
     return z, zd
 
 
-def _gather(z, zd, keys, S, n) -> np.ndarray:
-    """The dense symmetric ``Z[S, S]`` from the stored lower entries and the diagonal."""
-    s = S.size
-    out = np.empty((s, s))
-    out[np.arange(s), np.arange(s)] = zd[S]
-    if s > 1:
-        a, b = np.tril_indices(s, -1)  # a > b: row S[a], column S[b]
-        pos = np.searchsorted(keys, S[b] * n + S[a])
-        v = z[pos]
-        out[a, b] = v
-        out[b, a] = v
-    return out
+@njit(cache=True)
+def _takahashi_kernel(indptr, indices, data, d, z, zd):
+    r"""Takahashi's recurrence in place: ``z`` (on ``L.data``'s positions) and ``zd``.
+
+    For ``j = n-1, ..., 0`` with ``S = struct(L[:, j])``:
+    ``Z_{S_a j} = -sum_b Z_{S_a S_b} L_{S_b j}`` and
+    ``Z_jj = 1/d_j - sum_a L_{S_a j} Z_{S_a j}``; ``Z_{S_a S_b}`` (``a > b``) is read from
+    column ``S_b`` by a merge scan.  Returns -1, or the column ``j`` whose ``Z[S, S]`` is
+    not stored (the pattern is not a factor's: nothing is read out of bounds).
+    """
+    n = d.size
+    for j in range(n - 1, -1, -1):
+        lo = indptr[j]
+        hi = indptr[j + 1]
+        for t in range(lo, hi):
+            z[t] = 0.0
+        for b in range(lo, hi):
+            c = indices[b]
+            lb = data[b]
+            acc = -zd[c] * lb
+            p = indptr[c]
+            pend = indptr[c + 1]
+            for a in range(b + 1, hi):
+                r = indices[a]
+                while p < pend and indices[p] < r:
+                    p += 1
+                if p == pend or indices[p] != r:
+                    return j
+                zac = z[p]
+                z[a] -= zac * lb  # Z_{S_a j} -= Z_{S_a S_b} L_{S_b j}
+                acc -= zac * data[a]  # Z_{S_b j} -= Z_{S_b S_a} L_{S_a j}
+                p += 1
+            z[b] += acc
+        zjj = 1.0 / d[j]
+        for t in range(lo, hi):
+            zjj -= data[t] * z[t]
+        zd[j] = zjj
+    return -1
+
+
+@njit(cache=True)
+def _on_pattern(u_indptr, u_indices, ip, indptr, indices, z, zd, out):
+    """``out[q] = Z[ip[r], ip[c]]`` for every entry ``(r, c)`` of the upper CSC pattern;
+    -1, or the first column ``c`` with an entry that is not stored in ``Z``."""
+    for c in range(u_indptr.size - 1):
+        jc = ip[c]
+        for q in range(u_indptr[c], u_indptr[c + 1]):
+            ir = ip[u_indices[q]]
+            if ir == jc:
+                out[q] = zd[jc]
+                continue
+            pos = _position(indptr, indices, min(ir, jc), max(ir, jc))
+            if pos < 0:
+                return c
+            out[q] = z[pos]
+    return -1
+
+
+@njit(cache=True)
+def _hat_pairs(data, indptr, slots, zu, K):
+    r"""``K_r = sum_{a <= b} (2 - [a = b]) A_ra A_rb Z_{c_a c_b}`` per row ``r`` of ``A``
+    (CSR), ``Z_{c_a c_b} = zu[slots[k]]`` in the pair order of
+    :func:`pmuse_opt.linalg.sparse.gram_plan` (rows, then ``b``, then ``a <= b``)."""
+    k = 0
+    for r in range(indptr.size - 1):
+        s = indptr[r]
+        e = indptr[r + 1]
+        acc = 0.0
+        for b in range(s, e):
+            vb = data[b]
+            for a in range(s, b):
+                acc += 2.0 * data[a] * vb * zu[slots[k]]
+                k += 1
+            acc += vb * vb * zu[slots[k]]
+            k += 1
+        K[r] = acc
+    return K
 
 
 def hat_diagonal(A, inverse: SelectedInverse | None = None):
@@ -252,33 +304,48 @@ def hat_diagonal(A, inverse: SelectedInverse | None = None):
 
     ``K_ii = a_i^T G^{-1} a_i = sum_{p, q} A_ip A_iq (G^{-1})_pq`` over the pairs of
     nonzeros of row ``i``; every such pair lies on the pattern of ``G = A^T A``, where
-    :func:`selected_inverse` provides ``G^{-1}``.
+    :func:`selected_inverse` provides ``G^{-1}``.  The pairs are planned once
+    (:func:`pmuse_opt.linalg.sparse.gram_plan`: the upper pattern of ``A^T A + I`` and the
+    slot of every pair of a row in it), ``G^{-1}`` is read at the pattern's ``nnz(G)``
+    positions, and the sum runs over the slots (compiled).
 
     Parameters
     ----------
     A : sparse matrix, shape (m, n)
         Full column rank (the weighted Jacobian on the free coordinates).
     inverse : SelectedInverse, optional
-        Of :func:`structural_gram` ``(A)`` (computed if not given).
+        Of :func:`structural_gram` ``(A)``, or of any matrix whose factor's pattern covers
+        that of ``A^T A``; computed if not given (from the upper triangle of ``A^T A``
+        on its structural pattern).
 
     Returns
     -------
     K : ndarray, shape (m,)
     inverse : SelectedInverse
+
+    Raises
+    ------
+    numpy.linalg.LinAlgError
+        If ``A^T A`` is not positive definite (``A`` is rank deficient).
+    KeyError
+        If ``inverse`` is given and its factor's pattern does not cover that of
+        ``A^T A`` (it is not of this matrix's gain).
     """
     A = sp.csr_matrix(A)
-    A.sort_indices()
-    if inverse is None:
-        inverse = selected_inverse(structural_gram(A))
+    A.sum_duplicates()  # canonical: sorted columns, no duplicates
     m, n = A.shape
-    counts = np.diff(A.indptr)
-    row = np.repeat(np.arange(m), counts)
-    # all ordered pairs (p, q) of nonzeros within each row
-    per = np.repeat(counts, counts)
-    e = np.repeat(np.arange(A.nnz), per)
-    first = np.repeat(A.indptr[:-1], counts)
-    within = np.arange(e.size) - np.repeat(np.cumsum(per) - per, per)
-    partner = np.repeat(first, per) + within
-    zval = inverse.entries(A.indices[e], A.indices[partner])
-    K = np.bincount(row[e], weights=A.data[e] * A.data[partner] * zval, minlength=m)
-    return K, inverse
+    indptr = np.asarray(A.indptr, dtype=np.int64)
+    u_indptr, u_indices, slots = gram_plan(indptr, A.indices, n)
+    data = np.asarray(A.data, dtype=np.float64)
+    if inverse is None:
+        u = gram_values(data, indptr, slots, int(u_indptr[-1]))
+        inverse = _factor_and_invert(sp.csc_matrix((u, u_indices, u_indptr), shape=(n, n)),
+                                     upper=True)
+    L = inverse.L
+    zu = np.empty(int(u_indptr[-1]))
+    bad = _on_pattern(u_indptr, u_indices, inverse.iperm, np.asarray(L.indptr, dtype=np.int64),
+                      np.asarray(L.indices, dtype=np.int64), inverse.z_lower, inverse.z_diag, zu)
+    if bad >= 0:
+        raise KeyError(f"column {bad} of A^T A has an entry outside the pattern of the "
+                       "factor: `inverse` is not of this matrix's gain")
+    return _hat_pairs(data, indptr, slots, zu, np.empty(m)), inverse
