@@ -30,9 +30,8 @@ solves twice with one factor).
 
   One :class:`NormalSolver` per model pattern and set of free columns is held by the
   caller's :class:`~pmuse_opt.solvers.SolvePlan` and reused by every solve with that plan.
-  A matrix given explicitly (:meth:`NormalSolver.factor`) is
-  scattered into its stored pattern, and a new pattern triggers a new analysis of the
-  union.
+  A matrix given explicitly (:meth:`NormalSolver.factor`) is factorized once, with its
+  own analysis.
 * **Precise measurements** (weights above ``PRECISE_WEIGHT_RATIO`` times the median, e.g.
   a zero-injection bus with sigma 1e-10 beside meters at 1e-2) would make ``A^T A``
   numerically singular: their rows are ``w_e^2 ~ 1e20`` times the others, and a
@@ -499,8 +498,11 @@ class _UpperFactor:
 class NormalSolver:
     """Factorizations of ``G + lam I`` that reuse one symbolic analysis.
 
-    One instance per run of a method: :meth:`factor` is called once per iteration
-    (or per trial damping) with matrices of the same sparsity pattern.
+    :meth:`prepare` plans the products on a Jacobian's fixed pattern; then every
+    :meth:`factor_upper` (once per iteration or trial damping, the solves of a series, the
+    frames of a stream) refactors numerically.  Held by a
+    :class:`~pmuse_opt.solvers.SolvePlan`.  :meth:`factor` factors a matrix given
+    explicitly, once.
     """
 
     def __init__(self, backend: str = "auto"):
@@ -513,9 +515,6 @@ class NormalSolver:
         #: :meth:`SolvePlan.normal <pmuse_opt.solvers.SolvePlan.normal>` from
         #: ``QuadraticModel.pairs``: the plan is then blocked
         self.partners = None
-        self._keys = None
-        self._indptr = self._indices = None
-        self._solver = None
         self.plan = None        # GainPlan of the run's Jacobian pattern (prepare)
         self._plan_solver = None
         self._generation = 0    # numeric factorizations written into the plan's workspace
@@ -638,103 +637,30 @@ class NormalSolver:
             A = sp.diags(np.sqrt(d)) @ A if sp.issparse(A) else np.sqrt(d)[:, None] * A
         return self.factor(gram(A), lam)
 
-    def _store(self, keys, indptr, indices) -> None:
-        """Keep a pattern (sorted CSC) and the positions of its diagonal."""
-        n = indptr.size - 1
-        self._keys, self._indptr, self._indices = keys, indptr.copy(), indices.copy()
-        diag = np.arange(n, dtype=np.int64) * (n + 1)
-        pos = np.minimum(np.searchsorted(keys, diag), keys.size - 1)
-        if not np.array_equal(keys[pos], diag):
-            self._keys = None  # no full diagonal: never reuse this pattern
-            return
-        self._diag = pos
-        self._counts = np.diff(self._indptr)
-        col = np.repeat(np.arange(n, dtype=np.int64), self._counts)
-        up = self._indices <= col
-        self._upper = np.flatnonzero(up)
-        self._up_indices = self._indices[up]
-        self._up_indptr = np.searchsorted(col[up], np.arange(n + 1)).astype(np.int64)
-
-    def _scatter(self, M):
-        """``M``'s values in the stored pattern (None if ``M`` is not a sub-pattern).
-
-        Columns with as many entries as the stored pattern are copied directly (a
-        sub-pattern with the same count is the same pattern); only columns that lost
-        entries to cancellation are located by a search.
-        """
-        n = M.shape[0]
-        counts = np.diff(M.indptr)
-        if counts.size != self._counts.size or np.any(counts > self._counts):
-            return None
-        col = np.repeat(np.arange(n, dtype=np.int64), counts)
-        pos = self._indptr[col] + (np.arange(M.nnz) - M.indptr[col])
-        short_col = counts != self._counts
-        if short_col.any():
-            short = short_col[col]
-            sel = np.flatnonzero(short)
-            keys = col[sel] * n + M.indices[sel]
-            found = np.minimum(np.searchsorted(self._keys, keys), self._keys.size - 1)
-            if not np.array_equal(self._keys[found], keys):
-                return None
-            pos[sel] = found
-            full = ~short
-        else:
-            full = slice(None)
-        # verify the copied columns (cheap: one comparison per entry)
-        if not np.array_equal(self._indices[pos[full]], M.indices[full]):
-            return None
-        data = np.zeros(self._keys.size)
-        data[pos] = M.data
-        return data
-
     def factor(self, G, lam: float = 0.0):
-        """Factor ``G + lam I``; returns an object with ``solve(rhs)``."""
+        """Factor a matrix given explicitly, ``G + lam I``, once; returns an object with
+        ``solve(rhs)`` (residual-checked).
+
+        Dense (Cholesky) up to ``DENSE_MAX_N`` or for a dense ``G``, else QDLDL with its
+        own analysis: repeated factorizations of one pattern go through a plan
+        (:meth:`prepare`, :meth:`factor_upper`) instead.
+        """
+        import qdldl
+
         self.factorizations += 1
         n = G.shape[0]
         if n <= DENSE_MAX_N or not sp.issparse(G):
             return _DenseFactor(G, lam)
-        import qdldl
-
         M = sp.csc_matrix(G)
-        if not M.has_sorted_indices:
-            M = M.copy()
-            M.sort_indices()
-        if self._keys is not None:
-            data = self._scatter(M)
-            if data is not None:
-                data[self._diag] += lam
-                M = sp.csc_matrix((data, self._indices, self._indptr), shape=(n, n))
-                # qdldl reads the upper triangle only: hand it over directly (no triu/sort)
-                U = sp.csc_matrix((data[self._upper], self._up_indices, self._up_indptr),
-                                  shape=(n, n))
-                try:
-                    self._solver.update(U, upper=True)
-                except RuntimeError as exc:
-                    raise SingularSystem(str(exc)) from None
-                return _SparseFactor(self._solver, M)
         if lam:
             M = (M + lam * sp.identity(n, format="csc")).tocsc()
-            M.sort_indices()
-        keys = np.repeat(np.arange(n, dtype=np.int64), np.diff(M.indptr)) * n + M.indices
-        if self._keys is not None:  # a new pattern: analyse the union once more
-            union = np.concatenate([self._keys, keys])
-            union.sort(kind="stable")
-            union = union[np.r_[True, union[1:] != union[:-1]]]
-            pos = np.searchsorted(union, keys)
-            data = np.zeros(union.size)
-            data[pos] = M.data
-            cols, rows = union // n, union % n
-            indptr = np.searchsorted(cols, np.arange(n + 1)).astype(np.int64)
-            M = sp.csc_matrix((data, rows, indptr), shape=(n, n))
-            keys = union
-        self._store(keys, M.indptr, M.indices)
+        M.sort_indices()
         self.analyses += 1
         try:
-            self._solver = qdldl.Solver(M)
+            solver = qdldl.Solver(M)
         except RuntimeError as exc:
-            self._keys = None
             raise SingularSystem(str(exc)) from None
-        return _SparseFactor(self._solver, M)
+        return _SparseFactor(solver, M)
 
 
 def NormalFactor(G, lam: float = 0.0):

@@ -13,39 +13,25 @@ def _random_A(seed, m=3000, n=600, density=0.004):
     return (A + sp.eye(m, n, format="csr")).tocsr()
 
 
-def test_sparse_solutions_match_dense_and_reuse_the_analysis():
+def test_explicit_sparse_matrices_are_factorized_once_each_and_match_dense():
+    """NormalSolver.factor: a one-off factorization (its own analysis) of a matrix given
+    explicitly, whatever its pattern (entries that vanish, new ones), against dense solves."""
     rng = np.random.default_rng(0)
     A = _random_A(1)
     ns = NormalSolver()
-    for lam in (0.0, 1e-3, 10.0):
-        A2 = A.copy()
-        A2.data = A.data * rng.uniform(0.5, 2.0, A.data.size)  # same pattern, new values
-        G = gram(A2)
+    A0 = A.copy()
+    A0.data[::7] = 0.0          # exact zeros: scipy drops them from A^T A
+    A1 = (A + sp.random(*A.shape, density=0.001, random_state=5, format="csr")).tocsr()
+    for k, (M, lam) in enumerate(((A, 0.0), (A, 1e-3), (A0, 10.0), (A1, 0.0))):
+        M2 = M.copy()
+        M2.data = M.data * rng.uniform(0.5, 2.0, M.data.size)
+        G = gram(M2)
         assert sp.issparse(G)
         b = rng.standard_normal(A.shape[1])
         y = ns.factor(G, lam).solve(b)
         ref = np.linalg.solve(G.toarray() + lam * np.eye(G.shape[0]), b)
         np.testing.assert_allclose(y, ref, rtol=1e-9, atol=1e-12)
-    assert ns.analyses == 1 and ns.factorizations == 3
-
-
-def test_entries_that_vanish_keep_the_pattern_and_new_ones_extend_it():
-    rng = np.random.default_rng(1)
-    A = _random_A(2)
-    ns = NormalSolver()
-    ns.factor(gram(A))
-    A0 = A.copy()
-    A0.data[::7] = 0.0          # exact zeros: scipy drops them from A^T A
-    G0 = gram(A0)
-    b = rng.standard_normal(A.shape[1])
-    np.testing.assert_allclose(ns.factor(G0).solve(b), np.linalg.solve(G0.toarray(), b),
-                               rtol=1e-9)
-    assert ns.analyses == 1
-    A1 = (A + sp.random(*A.shape, density=0.001, random_state=5, format="csr")).tocsr()
-    G1 = gram(A1)
-    np.testing.assert_allclose(ns.factor(G1).solve(b), np.linalg.solve(G1.toarray(), b),
-                               rtol=1e-9)
-    assert ns.analyses == 2
+        assert ns.analyses == ns.factorizations == k + 1
 
 
 def test_singular_system_is_reported():
