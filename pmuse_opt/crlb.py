@@ -55,17 +55,15 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.linalg as sla
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
 from .build import build_model, voltage_to_state
 from .errors import NotObservableError, SolverError
 from .measurements import MeasurementSet
 from .network import Network
 from .observability import rank_deficiency
-from .linalg.selinv import selected_inverse, structural_gram
-from .linalg import PRECISE_WEIGHT_RATIO, precise_rows
+from .linalg import (PRECISE_WEIGHT_RATIO, IndefiniteFactor, SingularSystem,
+                     precise_rows, selected_inverse, structural_gram)
 
 __all__ = ["CRLB", "crlb", "PRECISE_WEIGHT_RATIO", "DENSE_MAX_N", "BLOCK_COLUMNS"]
 
@@ -259,8 +257,8 @@ def crlb(net, measurements: MeasurementSet, V, *, reference="auto") -> CRLB:
     pr, pc = pattern.row, pattern.col
     if K.shape[0] <= DENSE_MAX_N:
         try:
-            Kinv = sla.inv(K.toarray())
-        except sla.LinAlgError as exc:
+            Kinv = IndefiniteFactor(K.toarray()).solve(np.eye(K.shape[0]))
+        except SingularSystem as exc:
             raise NotObservableError(f"the Fisher information is singular: {exc}") from None
         Cr = Kinv[:n, :n]
 
@@ -284,8 +282,8 @@ def crlb(net, measurements: MeasurementSet, V, *, reference="auto") -> CRLB:
         red_entries = inverse.entries(col[pr], col[pc])
     else:
         try:
-            lu = spla.splu(K)
-        except RuntimeError as exc:
+            lu = IndefiniteFactor(K)
+        except SingularSystem as exc:
             raise NotObservableError(f"the Fisher information is singular: {exc}") from None
 
         def solve(cols, rhs=None):

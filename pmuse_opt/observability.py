@@ -91,7 +91,6 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 from scipy.sparse.csgraph import connected_components, maximum_bipartite_matching
 
 from .build import build_model
@@ -99,7 +98,8 @@ from .errors import ModelError, ObservabilityError
 from .linalg.sparse import row_sumsq
 from .measurements import PHASOR_KINDS, SIGMA_MAX, SIGMA_MIN, MeasurementSet
 from .quadratic import QuadraticModel
-from .linalg import SingularSystem, gram, superlu_pivots, use_dense
+from .linalg import (ShiftedLDL, numerical_rank, smallest_eigenpairs,
+                     spd_inverse_diagonal, use_dense)
 from .solvers import SolvePlan
 
 __all__ = ["ObservabilityReport", "RestorationResult", "check_observability", "rank_deficiency",
@@ -257,48 +257,6 @@ class RestorationResult:
 
 
 # ---------------------------------------------------------------------------- linear algebra
-class _LDL:
-    """QDLDL factorization of a symmetric positive (semi)definite ``G + shift I``."""
-
-    def __init__(self, G: sp.csc_matrix, shift: float):
-        import qdldl
-
-        self.G = G
-        M = (G + shift * sp.identity(G.shape[0], format="csc")).tocsc()
-        M.sort_indices()
-        self._solver = qdldl.Solver(M)
-
-    def solve(self, b: np.ndarray, refine: int = 0) -> np.ndarray:
-        """``(G + shift I)^{-1} b``, refined ``refine`` times towards ``G^{-1} b``."""
-        b = np.asarray(b, dtype=float)
-        if b.ndim == 2:
-            return np.column_stack([self.solve(b[:, j], refine) for j in range(b.shape[1])])
-        x = self._solver.solve(b)
-        for _ in range(refine):
-            x = x + self._solver.solve(b - self.G @ x)
-        return x
-
-
-def _smallest_eigs(G, factor: _LDL, shift: float, k: int, tol: float):
-    """``k`` smallest eigenpairs of the sparse SPD(ish) ``G`` by shift-invert Lanczos.
-
-    ``tol`` is ARPACK's relative accuracy of the Ritz values (of ``(G + shift I)^{-1}``).
-    """
-    n = G.shape[0]
-    if n <= 3 * k + 10:
-        w, U = np.linalg.eigh(G.toarray())
-        return w[:k], U[:, :k]
-    op = spla.LinearOperator((n, n), matvec=factor.solve, dtype=float)
-    v0 = np.random.default_rng(0).standard_normal(n)
-    try:
-        w, U = spla.eigsh(G, k=k, sigma=-shift, OPinv=op, which="LM", tol=tol, v0=v0)
-    except spla.ArpackNoConvergence:  # rerun with a wider Krylov basis and more restarts
-        w, U = spla.eigsh(G, k=k, sigma=-shift, OPinv=op, which="LM", tol=tol, v0=v0,
-                          ncv=min(n - 1, 6 * k + 20), maxiter=20 * n)
-    order = np.argsort(w)
-    return w[order], U[:, order]
-
-
 def _orthonormal(D: np.ndarray) -> np.ndarray:
     if D.shape[1] == 0:
         return D
@@ -347,10 +305,10 @@ def _sparse_numerics(Jn: sp.csr_matrix, thr: float, scale: float, cond_rtol: flo
         R = np.flatnonzero(inR)
         JR = Jc[:, R]
         GRR = (JR.T @ JR).tocsc()
-        fac = _LDL(GRR, shift)
+        fac = ShiftedLDL(GRR, shift)
         if topological or R.size == 0:
             break
-        w, U = _smallest_eigs(GRR, fac, shift, min(k, R.size), 1e-3)
+        w, U = smallest_eigenpairs(GRR, fac, shift, min(k, R.size), 1e-3)
         sv = np.sqrt(np.maximum(w, 0.0))
         bad = w <= cond_rtol * scale
         if not bad.any():
@@ -504,18 +462,16 @@ def _weak_analysis(J: sp.csr_matrix, sigma: np.ndarray, free: np.ndarray, N: int
     F = (Jw.T @ Jw).tocsc()
     n = F.shape[0]
     if dense:
-        Fd = F.toarray()
-        try:
-            var_free = np.diag(sla.cho_solve(sla.cho_factor(Fd), np.eye(n)))
-        except sla.LinAlgError:
+        var_free = spd_inverse_diagonal(F.toarray())
+        if var_free is None:
             return None
         truncated = False
     else:
         scale = F.diagonal().max()
         shift = 1e-14 * scale
-        fac = _LDL(F, shift)
+        fac = ShiftedLDL(F, shift)
         k = min(_WEAK_K, n - 1)
-        lam, U = _smallest_eigs(F, fac, shift, k, 1e-4)
+        lam, U = smallest_eigenpairs(F, fac, shift, k, 1e-4)
         lam = np.maximum(lam, 1e-300)
         var_free = (U ** 2) @ (1.0 / lam)
         truncated = bool(1.0 / lam[-1] > weak_std ** 2)
@@ -855,17 +811,5 @@ def rank_deficiency(A, rtol: float = 1e-9) -> int | None:
     A = sp.csr_matrix(A)
     norms = np.sqrt(np.asarray(A.multiply(A).sum(axis=1)).ravel())
     A = sp.diags(np.where(norms > 0, 1.0 / np.where(norms > 0, norms, 1.0), 0.0)) @ A
-    r = _rank(A, rtol)
+    r = numerical_rank(A, rtol, dense_limit=_DENSE_RANK_LIMIT, pivot_rtol=_PIVOT_RTOL)
     return None if r is None else A.shape[1] - r
-
-
-def _rank(A, rtol):
-    n = A.shape[1]
-    if n <= _DENSE_RANK_LIMIT:
-        s = np.linalg.svd(A.toarray(), compute_uv=False)
-        return int(np.sum(s > rtol * s.max())) if s.size and s.max() > 0 else 0
-    try:
-        d = superlu_pivots(gram(A))
-    except SingularSystem:
-        return None  # the factorization broke down: rank deficient, by an unknown amount
-    return int(np.sum(d > _PIVOT_RTOL * d.max()))

@@ -27,19 +27,25 @@ object (:class:`NormalSolver`) is held by whoever reuses it -- a
 :class:`~pmuse_opt.solvers.Problem`, a :class:`~pmuse_opt.Estimator`, a
 :class:`~pmuse_opt.solvers.FrameSolver` -- never cached behind the caller.
 
-Modules: :mod:`.normal` (plans, factors, the damped step), :mod:`.block_ldl` (the block
-plan and factorization, with the block graph's AMD ordering), :mod:`.sparse` (compiled
-products on a fixed pattern), :mod:`.selinv` (selected inversion).
+Modules: :mod:`.normal` (plans, factors, the damped step, the indefinite augmented
+systems), :mod:`.block_ldl` (the block plan and factorization, the block graph's
+ordering), :mod:`.sparse` (compiled products on a fixed pattern), :mod:`.selinv`
+(selected inversion), :mod:`.spectral` (rank, smallest eigenpairs, inverse diagonals: the
+observability analysis).
 """
 
 from .normal import (BACKENDS, CHOLMOD_MIN_N, DENSE_MAX_ENTRIES, DENSE_MAX_FLOPS, DENSE_MAX_N,
-                     PRECISE_WEIGHT_RATIO, BlockGainPlan, DampedSystem, GainPlan, NormalFactor,
+                     PRECISE_WEIGHT_RATIO, BlockGainPlan, DampedSystem, GainPlan, IndefiniteFactor,
+                     NormalFactor,
                      NormalSolver, SingularSystem, cholmod_available, free_partners, gram,
                      make_plan, precise_rows, superlu_pivots, use_dense)
 from .selinv import SelectedInverse, hat_diagonal, selected_inverse, structural_gram
+from .spectral import ShiftedLDL, numerical_rank, smallest_eigenpairs, spd_inverse_diagonal
 
 __all__ = ["BACKENDS", "CHOLMOD_MIN_N", "DENSE_MAX_ENTRIES", "DENSE_MAX_FLOPS", "DENSE_MAX_N",
-           "PRECISE_WEIGHT_RATIO", "BlockGainPlan", "DampedSystem", "GainPlan", "NormalFactor",
+           "PRECISE_WEIGHT_RATIO", "BlockGainPlan", "DampedSystem", "GainPlan", "IndefiniteFactor",
+           "NormalFactor",
            "NormalSolver", "SingularSystem", "cholmod_available", "free_partners", "gram",
            "make_plan", "precise_rows", "superlu_pivots", "use_dense",
-           "SelectedInverse", "hat_diagonal", "selected_inverse", "structural_gram"]
+           "SelectedInverse", "hat_diagonal", "selected_inverse", "structural_gram",
+           "ShiftedLDL", "numerical_rank", "smallest_eigenpairs", "spd_inverse_diagonal"]

@@ -68,7 +68,7 @@ from .block_ldl import BlockPlan, block_numeric, block_solve, block_solve_checke
 from .sparse import gram_plan, gram_values, sym_upper_matvec
 
 __all__ = ["DampedSystem", "GainPlan", "BlockGainPlan", "make_plan", "free_partners",
-           "NormalFactor", "NormalSolver", "SingularSystem", "gram",
+           "NormalFactor", "NormalSolver", "SingularSystem", "gram", "IndefiniteFactor",
            "superlu_pivots", "use_dense", "DENSE_MAX_N", "DENSE_MAX_ENTRIES", "DENSE_MAX_FLOPS",
            "PRECISE_WEIGHT_RATIO", "precise_rows", "CHOLMOD_MIN_N",
            "cholmod_available"]
@@ -706,6 +706,33 @@ class _NormalStep:
         return self._F.solve(jac_rmatvec(A, r))
 
 
+class IndefiniteFactor:
+    """LU with partial pivoting of a symmetric indefinite matrix (Hachtel's augmented
+    systems K2, the bounds' augmented Fisher matrix): LAPACK's for a dense ``M`` (a pivot
+    ratio at most ``1e-14`` counts as singular), SuperLU's (COLAMD ordering) for a sparse
+    one; :class:`SingularSystem` when the factorization fails.  ``solve(rhs)`` takes one
+    right-hand side or a matrix of them."""
+
+    def __init__(self, M):
+        if sp.issparse(M):
+            try:
+                self._solve = spla.splu(sp.csc_matrix(M), permc_spec="COLAMD").solve
+            except RuntimeError as exc:
+                raise SingularSystem(str(exc)) from None
+            return
+        try:
+            lu = sla.lu_factor(np.asarray(M, dtype=float), check_finite=True)
+        except (sla.LinAlgError, ValueError) as exc:
+            raise SingularSystem(str(exc)) from None
+        u = np.abs(np.diag(lu[0]))
+        if u.size and u.min() <= 1e-14 * u.max():
+            raise SingularSystem(f"LU pivot ratio {u.min() / u.max():.1e}")
+        self._solve = lambda rhs: sla.lu_solve(lu, rhs, check_finite=False)
+
+    def solve(self, rhs) -> np.ndarray:
+        return self._solve(rhs)
+
+
 class _AugmentedStep:
     """Factor of (K2) (precise rows as constraints); ``step(r)`` as for (K1)."""
 
@@ -722,23 +749,11 @@ class _AugmentedStep:
             K[np.diag_indices(n)] += lam
             Je = c * np.asarray(s.Je)
             M = np.block([[K, Je.T], [Je, -np.diag(c * c * s.d)]])
-            try:
-                self._lu = sla.lu_factor(M, check_finite=True)
-            except (sla.LinAlgError, ValueError) as exc:
-                raise SingularSystem(str(exc)) from None
-            u = np.abs(np.diag(self._lu[0]))
-            if u.min() <= 1e-14 * u.max():
-                raise SingularSystem(f"LU pivot ratio {u.min() / u.max():.1e}")
-            self._solve = lambda rhs: sla.lu_solve(self._lu, rhs, check_finite=False)
         else:
             K = sp.csc_matrix(s.G) + lam * sp.identity(n, format="csc")
             Je = c * sp.csr_matrix(s.Je)
             M = sp.bmat([[K, Je.T], [Je, -sp.diags(c * c * s.d)]], format="csc")
-            try:
-                lu = spla.splu(M, permc_spec="COLAMD")
-            except RuntimeError as exc:
-                raise SingularSystem(str(exc)) from None
-            self._solve = lu.solve
+        self._solve = IndefiniteFactor(M).solve
         self._M, self._s, self._n = M, s, n
 
     def step(self, r):
