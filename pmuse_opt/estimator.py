@@ -68,7 +68,8 @@ from .measurements import SIGMA_MAX, SIGMA_MIN, SQUARED_KINDS, MeasurementSet
 from .network import Network
 from .observability import check_observability as observability_check
 from .observability import observable_by_inertia, rank_deficiency
-from .solvers import CRITERIA, METHODS, SolvePlan, SolveResult, solve
+from .solvers import (CRITERIA, FRAME_METHODS, METHODS, FrameSolver, SolvePlan, SolveResult,
+                      solve)
 
 __all__ = ["Estimator", "EstimationResult", "SeriesResult", "CONNECT_TIMEOUT"]
 
@@ -623,6 +624,21 @@ class Estimator:
                     f"(reference: {self._ref_msg}; the report is the exception's `.report`)",
                     deficiency=report.deficiency, report=report)
         self.observable = True
+
+    def frame_solver(self, **options) -> FrameSolver:
+        """A :class:`~pmuse_opt.solvers.FrameSolver` for 30 Hz frames of this layout: the
+        Estimator's model, fixed coordinates and :attr:`plan` (the symbolic work is
+        shared with :meth:`estimate`).  Frames are solved in the solver's frame (slack
+        angle 0 when the reference is fixed; see the module docstring), with the targets
+        of :meth:`FrameSolver.solve`; ``options`` as FrameSolver's (``method``, ``xtol``,
+        ``max_iter``, curvilinear options; default the Estimator's method when it has a
+        frame path).  Correlated pairs: the targets must be whitened as the model's rows
+        (:func:`pmuse_opt.build_model`)."""
+        if "plan" in options or "fixed" in options:
+            raise SolverError("`plan` and `fixed` of a frame solver are the Estimator's")
+        if "method" not in options and self.method in FRAME_METHODS:
+            options["method"] = self.method
+        return FrameSolver(self.model, fixed=self._fixed, plan=self.plan, **options)
 
     # ------------------------------------------------------------------ time series
     def series(self, values, sigma=None, *, x0="warm", progress: bool = False,

@@ -224,3 +224,34 @@ def test_bad_arguments_are_solver_errors_naming_them(c30):
     for fn, match in cases:
         with pytest.raises(SolverError, match=match):
             fn()
+
+
+@pytest.mark.parametrize("case", ["case30", "case300"])
+def test_frame_solver_shares_the_plan_and_equals_estimate_in_the_solver_frame(case):
+    """Estimator.frame_solver: the Estimator's model, fixed slack coordinate and plan (one
+    symbolic analysis for the estimates and the frames); a frame from the estimate of the
+    previous values equals the estimate of the new ones (rotated back to the solver's frame,
+    slack angle 0) to 1e-8 -- the dense compiled frame loop on case30, the planned general
+    path on case300."""
+    net = po.load_case(case)
+    V = po.solve_power_flow(net).V
+    rng = np.random.default_rng(3)
+    ms0 = po.synthesize(net, V, "scada", sigma=SIGMA, rng=rng)
+    ms1 = po.synthesize(net, V, "scada", sigma=SIGMA, rng=rng)
+    est = Estimator(net, ms0)
+    r0 = est.estimate()
+    fs = est.frame_solver()
+    assert fs.plan is est.plan and fs.dense == (case == "case30")
+    N, s = net.n_bus, net.slack_index
+    rot = np.exp(-1j * np.deg2rad(r0.info["reference_angle"]))
+    x0 = po.voltage_to_state(r0.V * rot)
+    x0[N + s] = 0.0                       # the fixed coordinate, exactly (rounding of rot)
+    fr = fs.solve(x0, ms1.value, 1.0 / ms1.sigma)
+    r1 = est.estimate(ms1.value)
+    assert fr.success and r1.success
+    np.testing.assert_allclose(fr.x, po.voltage_to_state(r1.V * rot), rtol=0, atol=1e-8)
+    assert fr.x[N + s] == 0.0
+    if not fs.dense:
+        assert est.plan.normal(fs.free).analyses == 1
+    with pytest.raises(SolverError, match="Estimator's"):
+        est.frame_solver(plan=est.plan)
