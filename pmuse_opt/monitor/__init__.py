@@ -5,12 +5,15 @@
 * :mod:`.dimension` — Theiler-windowed correlation sum (eq. (1)) and the Grassberger–Procaccia
   correlation dimension, counted with a KD-tree;
 * :mod:`.lyapunov` — largest Lyapunov exponent by Rosenstein's method;
+* :mod:`.alarm` — :class:`AlarmRule`, the significance rule of step 2 and its calibration
+  options (hysteresis, warm-up scale, warm-up length);
 * :mod:`.procedure` — :class:`SituationalAwareness`, the streaming steps 1–5, and
   :func:`scada_weight`;
 * :mod:`.synthetic` — Hénon, logistic and Lorenz series and streams with a known regime change
   (the test and benchmark data; not re-exported).
 """
 
+from .alarm import AlarmRule
 from .dimension import DimensionResult, correlation_dimension, correlation_sum
 from .embedding import (
     FalseNeighboursResult,
@@ -36,6 +39,7 @@ __all__ = [
     "lyapunov_exponent",
     "LyapunovResult",
     "SituationalAwareness",
+    "AlarmRule",
     "MonitorState",
     "scada_weight",
 ]

@@ -31,11 +31,19 @@ What the paper leaves open and this module fixes (all parameters of
   history, so a slow drift is judged against the regime before it. An event is alarmed after
   ``persistence`` consecutive exceedances; testing starts once the history holds
   ``min_history`` estimates. ``min_change`` guards against the tiny MAD of overlapping windows
-  of a regular signal.
+  of a regular signal. The rule is :class:`~.alarm.AlarmRule` (its docstring has the
+  equations).
+* **Calibration options** (measured trade-off and a recommended setting:
+  ``docs/monitor_calibration.md``; their defaults give the rule above): ``hysteresis`` ``h``
+  in ``(0, 1]`` (a streak continues while ``|D - median|`` exceeds ``h`` times the
+  threshold), ``scale = "warmup"`` (the threshold in units of the robust standard deviation
+  of the stream's first ``warmup_history`` estimates, measured once, instead of the
+  history's) and ``warmup_history`` (estimates before the first test of the stream, default
+  ``min_history``; at least ``min_history``).
 * **Refractory period.** After an alarm, ``tau_init = t`` and the history is cleared; the next
   alarm needs a full window plus ``min_history`` estimates, i.e. at least
   ``window + (min_history + persistence - 1) * every`` samples (480 samples, 16 s at 30 Hz
-  with the defaults); the same warm-up applies at the start of the stream.
+  with the defaults); at the start of the stream ``warmup_history`` replaces ``min_history``.
 * **Measured behaviour** (``tests/monitor/test_procedure.py``, ``benchmarks/monitor.py``): on a
   noisy 0.4–0.6 Hz oscillation that turns into Lorenz chaos at 20 s (30 Hz, seeds 0–49), every
   change was alarmed, median delay 3.5 s, maximum 6.5 s; no alarm on 50 pre-change segments and
@@ -68,6 +76,7 @@ import numpy as np
 from pmuse_opt.errors import MonitorError
 
 from ..kernels.monitor import far_pair_counts, nearest_outside, track_distances
+from .alarm import AlarmRule
 from .dimension import _default_theiler
 from .embedding import (
     _COMPLEX_HINT,
@@ -216,6 +225,8 @@ class SituationalAwareness:
     radii : (float, float)
         Radius band, in units of the window's standard deviation, on which ``D2`` is fitted.
     z_threshold, min_change, persistence, min_history : see the module docstring.
+    hysteresis, scale, warmup_history : calibration options of :class:`~.alarm.AlarmRule`
+        (defaults 1.0, ``"history"``, ``min_history``: the paper's rule).
     min_exponent_samples : int, optional
         Samples since ``tau_init`` needed for the exponent (at least 30). Default
         ``max(window // 2, 30)``.
@@ -228,7 +239,8 @@ class SituationalAwareness:
                  z_threshold: float = 5.0, min_change: float = 0.25, persistence: int = 3,
                  min_history: int = 10, min_exponent_samples: int | None = None,
                  baseline_rate: float = 0.01, pending_rate: float = 0.1,
-                 min_weight: float = 1e-8):
+                 min_weight: float = 1e-8, hysteresis: float = 1.0, scale: str = "history",
+                 warmup_history: int | None = None):
         self.dim = _positive_int(dim, "dim")
         self.lag = None if lag is None else _positive_int(lag, "lag")
         self.theiler = None if theiler is None else _positive_int(theiler, "theiler", 0)
@@ -252,6 +264,13 @@ class SituationalAwareness:
         self.min_change = _nonnegative_real(min_change, "min_change")
         self.persistence = _positive_int(persistence, "persistence")
         self.min_history = _positive_int(min_history, "min_history", minimum=2)
+        self._rule = AlarmRule(z_threshold=self.z_threshold, min_change=self.min_change,
+                               persistence=self.persistence, min_history=self.min_history,
+                               hysteresis=hysteresis, scale=scale,
+                               warmup_history=warmup_history)
+        self.hysteresis = self._rule.hysteresis
+        self.scale = self._rule.scale
+        self.warmup_history = self._rule.warmup_history
         if min_exponent_samples is None:
             min_exponent_samples = max(self.window // 2, 30)
         self.min_exponent_samples = _positive_int(min_exponent_samples, "min_exponent_samples",
@@ -269,8 +288,6 @@ class SituationalAwareness:
         self._t_last = -np.inf
         self._t_scada = np.nan
         self.tau_init = np.nan
-        self._history: list[float] = []
-        self._streak = 0
         self._dimension = np.nan
         self._exponent = np.nan
         self._event = False
@@ -360,21 +377,8 @@ class SituationalAwareness:
         return float(slope / dt)
 
     def _significant(self, d: float) -> bool:
-        """Step 2: the robust z-score rule of the module docstring."""
-        if np.isnan(d):
-            return False
-        if len(self._history) < self.min_history:
-            self._history.append(d)
-            return False
-        hist = np.asarray(self._history)
-        ref = float(np.median(hist))
-        scale = 1.4826 * float(np.median(np.abs(hist - ref)))
-        if abs(d - ref) > max(self.z_threshold * scale, self.min_change):
-            self._streak += 1
-        else:
-            self._streak = 0
-            self._history.append(d)
-        return self._streak >= self.persistence
+        """Step 2: :meth:`.alarm.AlarmRule.test` (the rule of the module docstring)."""
+        return self._rule.test(d)
 
     def update(self, t: float, value: float, *, scada: bool = False) -> MonitorState:
         """Feed one sample; run the steps of the procedure that are due.
@@ -433,8 +437,7 @@ class SituationalAwareness:
                 self.n_events += 1
                 self.tau_init = t
                 self._since = 0
-                self._history = []
-                self._streak = 0
+                self._rule.reset()
                 self._dimension = np.nan
                 self._exponent = np.nan
         # half a stride out of phase with the dimension, so that no sample pays for both
