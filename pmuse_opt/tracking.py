@@ -1,62 +1,92 @@
 r"""Tracking (forecasting-aided) state estimation: an iterated extended Kalman filter whose
-prior enters the WLS problem as per-bus pseudo-measurements of the voltages.
+process noise lives where the physics is slow, in the bus injections.
 
 State and transition
 --------------------
-The state is the Cartesian ``x = [v_re; v_im]`` (2N reals).  Between two steps ``dt``
-seconds apart the prediction is
+The state is the Cartesian ``x = [v_re; v_im]`` (2N reals) with covariance ``P``.  The
+transition is a random walk of the *power-flow specification* ``s(x)`` of every bus — the
+quantities a power flow holds fixed: ``(P_i, Q_i)`` at a PQ bus, ``(P_i, |V_i|^2)`` at a PV
+bus, ``|V_i|^2`` at the slack (2N - 1 rows) — with the slack's angle as the reference the
+transition keeps (``space="injection"``, the default):
 
-* ``"random-walk"``: ``x_pred = x``,
-* ``"holt"``: ``x_pred = x + b dt`` with the trend ``b`` smoothed from the filtered states,
-  ``b <- beta (x_k - x_{k-1}) / dt + (1 - beta) b`` (Holt's linear method, as in
-  forecasting-aided state estimation),
+.. math::
 
-and the covariance grows by the process noise, ``P_pred = P + q dt I`` (``q`` per coordinate
-per second).
+    s_k = s_{k-1} + w_k, \quad w_k \sim N(0, \mathrm{diag}(d)\,dt), \qquad
+    x_k - x_{k-1} \approx M w_k, \quad
+    M = \begin{bmatrix} \partial s / \partial x \\ \partial \theta_{slack} / \partial x
+        \end{bmatrix}^{-1}_{:, 1..2N-1},
 
-Prior as pseudo-measurements (O(N), sparse)
--------------------------------------------
-The filter keeps only the 2x2 block ``P_b`` of every bus ``b`` (the covariance of
-``(v_re, v_im)`` at that bus).  The prior enters the update as two linear
-pseudo-measurements per bus with that covariance — the correlated pair of
-:class:`~pmuse_opt.measurements.MeasurementSet` (``partner``, ``rho``), whose whitened rows
-contribute ``P_b^{-1}`` to the gain — so that the update of step ``k`` is
+so that ``P_pred = P + dt M diag(d) M^T`` (``M`` relinearized at every update that had
+nonlinear rows, e.g. each SCADA scan, and every :data:`RELINEARIZE_EVERY` steps).  Loads
+drift, voltages follow through the power-flow equations: a change seen by a PMU moves the
+buses without one, and a bus without injection keeps its zero injection as a constraint
+(``hold_constant``).  The filter keeps the covariance in the coordinates ``y = T x``,
+``T = [\partial s / \partial x; \partial \theta_{slack} / \partial x]`` (``M`` is the first
+2N - 1 columns of ``T^{-1}``), where the prediction is diagonal,
+``P_y <- P_y + dt diag(d, 0)``, and carries it into the new coordinates at each
+relinearization, ``P_y <- (T' T^{-1}) P_y (T' T^{-1})^T``; ``P = T^{-1} P_y T^{-T}``.
+``space="voltage"`` is the plain random walk of the coordinates, ``M = I`` (2N noise rows).
+``transition="holt"`` adds Holt's trend: ``x_pred = x + b dt`` with
+``b <- beta (x_k - x_{k-1}) / dt + (1 - beta) b``; ``"random-walk"``: ``x_pred = x``.
+
+Update (iterated EKF as a WLS with the prior)
+---------------------------------------------
 
 .. math::
 
     x_k = \arg\min_x \sum_i \frac{(z_i - h_i(x) - c_i)^2}{s_i^2}
-          + \sum_b (x_b - \hat x_b)^T P_b^{-1} (x_b - \hat x_b),
+          + (x - x_{pred})^T P_{pred}^{-1} (x - x_{pred}),
 
-solved by Gauss–Newton from ``x_pred`` (the iterated extended Kalman update); the
-posterior information is the gain ``G = J^T S^{-1} J + blkdiag(P_b^{-1})`` at the solution
-and the new blocks ``P_b`` are the 2x2 bus blocks of ``G^{-1}`` (dense inverse up to
-:data:`DENSE_MAX_N` unknowns, selected inversion of the sparse factor beyond: nothing of
-size ``n x n`` is formed).  The block prior drops the correlations *between* buses that a
-full-covariance EKF keeps (docs/tracking.md measures what that costs on IEEE 30).
+solved by Gauss–Newton from ``x_pred`` with the posterior ``P = G^{-1}``,
+``G = J^T S^{-1} J + P_pred^{-1}`` at the solution.  When every row present is linear (the
+PMU phasors between scans) the minimiser is the Kalman update itself,
+``K = P_pred J^T (J P_pred J^T + diag(s^2))^{-1}``, computed in that form (in ``y``, with
+the Cholesky factor of the innovation covariance).  ``P`` is dense (2N x 2N): the tracker
+refuses networks of more than :data:`DENSE_MAX_N` / 2 buses.
 
 Aged measurements
 -----------------
 A value taken ``tau = t - taken_at`` seconds before the step is compared with the predicted
-measurement at its own time stamp: ``c_i = -tau J_i b`` (Holt; 0 for the random walk), and
-its variance grows with the process noise accumulated over ``tau`` propagated through its
-Jacobian row, ``s_i^2 = sigma_i^2 + q tau ||J_i||^2``.
+measurement at its own time stamp, ``c_i = -tau J_i b`` (Holt; 0 for the random walk), and
+its variance grows with the process noise accumulated over ``tau`` through its Jacobian
+row, ``s_i^2 = sigma_i^2 + tau J_i M diag(d) M^T J_i^T``.
 
 Innovations, bad data, process noise
 ------------------------------------
-The innovation of row ``i`` is ``nu_i = z_i - h_i(x_pred) - c_i``, its variance
-``S_i = J_i P_pred J_i^T + s_i^2`` (block prior), the normalised innovation
-``nu_i / sqrt(S_i)``.  A PMU row (source ``"pmu"``) with ``|nu_i / sqrt(S_i)| > threshold``
-is flagged and left out of that step's update — unless more than ``max_flagged`` PMU rows
-exceed the threshold at once: that is a sudden change of the state (an event, a line trip),
-not bad data, and the process noise of the step is raised instead by covariance matching
-(``q dt`` grows until the mean squared normalised innovation of the PMU rows is 1).  The
-process noise ``q`` itself is identified on line when ``process_noise`` is None: at each
-step the covariance-matching estimate
+``nu_i = z_i - h_i(x_pred) - c_i`` with variance ``S_i = J_i P_pred J_i^T + s_i^2``; the
+normalised innovation is ``nu_i / sqrt(S_i)``.  More than ``max_flagged`` PMU rows (source
+``"pmu"``) with ``|nu_i| / sqrt(S_i)`` over ``threshold`` at once are a sudden change of the
+state (the wind onset, a line trip): the step's process noise is raised,
+``P_pred += f dt M diag(d) M^T`` with ``f`` from covariance matching (the mean of
+``nu_i^2 / S_i`` over the PMU rows made 1).  Otherwise the PMU row with the largest
+whitened residual ``r_i = (S^{-1} nu)_i / sqrt((S^{-1})_ii)`` (full ``S``; standard normal
+for clean data, and larger than ``nu_i / sqrt(S_i)`` for a gross error in row ``i``) is
+flagged and left out of the step when ``|r_i| > threshold`` — unless a step of one noise
+row explains the innovations better (generalized likelihood ratios,
+``max_j (g_j^T S^{-1} nu)^2 / (g_j^T S^{-1} g_j)`` over the columns ``g_j`` of ``J M``
+against ``r_i^2``), or, within ``settle`` steps of a sudden change, ``|r_i|`` does not exceed
+:data:`SETTLE_FACTOR` times the threshold: those are a sudden change too.  The first step
+(no prediction yet) flags nothing.
+With ``process_noise=None`` the noise rows ``d`` are identified on line by covariance
+matching of the state corrections (Myers & Tapley 1976) mapped to the noise rows:
+with ``J_s = \partial s / \partial x`` (the identity in voltage space),
 
-.. math:: \hat q = \frac{\sum_i (\nu_i^2 - s_i^2 - J_i P J_i^T)}{dt \sum_i \|J_i\|^2}
+.. math::
 
-over the unflagged PMU rows is smoothed, ``q <- (1 - a) q + a max(\hat q, q_min)``.  An
-alarm of the situational-awareness monitor (``step(..., alarm=True)``) multiplies the
+    \hat d_i = \frac{[J_s (x_k - x_{pred})]_i^2 + [J_s (P_k - P_{k-1}) J_s^T]_{ii}}{dt},
+    \qquad r_i \leftarrow (1 - a) r_i + a \hat d_i, \qquad d_i = \max(r_i, q_{min}),
+
+(``E[(x_k - x_pred)(x_k - x_pred)^T] = P_pred - P_k`` for a consistent filter, so the
+numerator estimates ``dt d_i``); at a sudden change the rows that moved take the change's
+level at once, ``r_i <- max(r_i, \hat d_i)``.  The level of all rows is then pulled to what
+the PMU innovations say (innovation-based covariance matching):
+``gamma <- gamma exp(a_g (mean_i nu_i^2 / S_i - 1))`` over the clean PMU rows, and
+``d = max(gamma r, q_min)`` (``innovation_rate`` ``a_g``; 0 switches it off).  With
+``hold_constant`` (default) the rows the physics holds constant — ``P``, ``Q`` of the buses
+without load, shunt or generator (:attr:`~pmuse_opt.network.Network.zero_injection_buses`)
+and the ``|V|^2`` set points of the PV buses and the slack — keep ``d_i = q_min`` (they are
+not identifiable from the data: their true drift is far below what one scan resolves).
+An alarm of the situational-awareness monitor (``step(..., alarm=True)``) multiplies the
 process noise of that step by ``alarm_inflation``.
 """
 
@@ -66,19 +96,24 @@ from dataclasses import dataclass, field
 from numbers import Integral, Real
 
 import numpy as np
-import scipy.sparse as sp
+from scipy.linalg.lapack import dpotrf, dtrtri
 
 from .build import build_model
 from .errors import MeasurementError, ModelError
 from .measurements import PHASOR_KINDS, MeasurementSet
 from .network import Network
-from .linalg.selinv import selected_inverse
 
-__all__ = ["Tracker", "TrackStep", "TRANSITIONS", "DENSE_MAX_N"]
+__all__ = ["Tracker", "TrackStep", "TRANSITIONS", "SPACES", "DENSE_MAX_N", "SETTLE_FACTOR",
+           "spec_rows"]
 
 TRANSITIONS = ("random-walk", "holt")
-#: unknowns up to which the gain is inverted densely (beyond: selected inversion).
-DENSE_MAX_N = 600
+SPACES = ("injection", "voltage")
+#: most unknowns (2N) of a tracked network: the covariance is dense.
+DENSE_MAX_N = 1200
+#: factor on the bad-data threshold within ``settle`` steps of a sudden change.
+SETTLE_FACTOR = 1.5
+#: steps after which the transition map ``M`` is relinearized even without nonlinear rows.
+RELINEARIZE_EVERY = 30
 
 
 @dataclass(frozen=True, eq=False)
@@ -93,29 +128,30 @@ class TrackStep:
     state : ndarray, (2N,)
         ``[v_re; v_im]``.
     covariance_diag : ndarray, (2N,)
-        Posterior variances of the coordinates (diagonal of ``G^{-1}``).
+        Posterior variances of the coordinates (diagonal of ``P``).
     innovation, normalized_innovation : ndarray, (len(layout),)
         ``nu_i`` and ``nu_i / sqrt(S_i)`` of the rows present at this step (NaN elsewhere).
     flagged : ndarray of bool, (len(layout),)
         PMU rows flagged as bad data and left out of this step.
     sudden_change : bool
-        Whether more than ``max_flagged`` PMU rows exceeded the threshold (the process
-        noise was raised instead of flagging).
+        Whether the step was taken for a change of state (module docstring: several PMU
+        rows over the threshold, or one explained better by a step of one noise row);
+        the process noise was raised instead of flagging.
     alarm : bool
         The monitor's alarm passed to :meth:`Tracker.step`.
     process_noise : float
-        ``q dt`` used in the prediction of this step, divided by ``dt`` (per second).
+        Mean of the noise rows ``d`` (p.u.^2 per second) times the step's factor (alarm
+        inflation, sudden-change raise).
     nees : float
-        ``(x - x_true)^T G (x - x_true)`` when ``truth`` was given (chi-square with 2N
+        ``(x - x_true)^T P^{-1} (x - x_true)`` when ``truth`` was given (chi-square with 2N
         degrees of freedom for a consistent filter), else NaN.
     iterations : int
-        Gauss–Newton iterations of the update.
+        Gauss–Newton iterations of the update (1 for a Kalman update of linear rows).
     """
 
     t: float
     V: np.ndarray = field(repr=False)
     state: np.ndarray = field(repr=False)
-    covariance_diag: np.ndarray = field(repr=False)
     innovation: np.ndarray = field(repr=False)
     normalized_innovation: np.ndarray = field(repr=False)
     flagged: np.ndarray = field(repr=False)
@@ -124,6 +160,38 @@ class TrackStep:
     process_noise: float = 0.0
     nees: float = float("nan")
     iterations: int = 0
+    _factors: tuple = field(default=(None, None), repr=False)
+
+    @property
+    def covariance_diag(self) -> np.ndarray:
+        """Posterior variances of the coordinates, ``diag(T^{-1} P_y T^{-T})`` (computed on
+        first access: it is not needed to run the filter)."""
+        cached = self.__dict__.get("_cov_diag")
+        if cached is None:
+            Py, Tinv = self._factors
+            cached = np.diag(Py).copy() if Tinv is None else _rowdiag(Tinv, Py)
+            object.__setattr__(self, "_cov_diag", cached)
+        return cached
+
+
+def spec_rows(net: Network) -> MeasurementSet:
+    """The power-flow specification rows of ``net`` (the noise rows of ``space="injection"``).
+
+    ``p_inj``, ``q_inj`` at PQ buses (type 1, and 4), ``p_inj``, ``vm2`` at PV buses (type
+    2), ``vm2`` at the slack, in ``net.bus_ids`` order: 2N - 1 rows (values 0, sigma 1).
+    """
+    types = {int(b): int(t) for b, t in zip(net.ppc["bus"][:, 0], net.ppc["bus"][:, 1])}
+    recs = []
+    for b in net.bus_ids:
+        b = int(b)
+        if b == net.slack_bus:
+            kinds = ("vm2",)
+        elif types.get(b, 1) == 2:
+            kinds = ("p_inj", "vm2")
+        else:
+            kinds = ("p_inj", "q_inj")
+        recs += [{"kind": k, "bus": b, "value": 0.0, "sigma": 1.0} for k in kinds]
+    return MeasurementSet.from_records(recs)
 
 
 def _positive(value, name, *, allow_none=False):
@@ -133,6 +201,11 @@ def _positive(value, name, *, allow_none=False):
             or not np.isfinite(value) or not value > 0:
         raise ModelError(f"Tracker `{name}` must be a positive finite number; got {value!r}")
     return float(value)
+
+
+def _rowdiag(A, B):
+    """``diag(A B A^T)`` for dense ``A`` (m x n) and ``B`` (n x n)."""
+    return np.einsum("ij,ij->i", A @ B, A)
 
 
 class Tracker:
@@ -146,21 +219,35 @@ class Tracker:
         :meth:`step` (e.g. ``MeasurementSet.concat([scada, pmu])``).  Must contain PMU
         phasors (they fix the angle reference); correlated pairs are not supported.
     transition : {"random-walk", "holt"}
-    process_noise : float, optional
-        ``q`` (p.u.^2 per coordinate per second); None: identified on line, starting at
-        ``q_init``.
+    process_noise : float or array_like, optional
+        The noise rows ``d`` (p.u.^2 per second): one number for every row, or one per row
+        (2N - 1 in injection space, in the order of :func:`spec_rows`; 2N in voltage
+        space).  None: identified on line, starting at ``q_init`` for every row.
+    space : {"injection", "voltage"}
+        Where the random walk lives (module docstring).
     x0 : ndarray (2N,), optional
         Initial state (default the flat start); its variance is ``p0`` per coordinate.
+    p0, q_init, q_min : float
+        Initial variance; initial and smallest identified noise rows.
     threshold : float
         Bad-data threshold on ``|normalised innovation|`` (default 4.5).
     max_flagged : int
-        More PMU rows over the threshold than this in one step is a sudden change.
+        More PMU rows over the threshold than this in one step is a sudden change
+        (default 1: one gross value is bad data, two at once are a change of state).
+    settle : int
+        Steps after a sudden change during which bad data needs ``SETTLE_FACTOR`` times
+        the threshold (default 15, 0.5 s at 30 Hz).
     beta : float
         Holt's trend smoothing in (0, 1].
     adapt_rate : float
         ``a`` of the on-line process-noise identification, in (0, 1].
     alarm_inflation : float
         Factor on the process noise of a step at which the monitor alarms (>= 1).
+    hold_constant : bool
+        Keep the noise of the zero-injection and ``|V|^2`` set-point rows at ``q_min``
+        (identified noise in injection space only).
+    innovation_rate : float
+        ``a_g`` in [0, 1] of the innovation-based level of the identified noise.
     max_iter : int
     tol : float
         Gauss–Newton stops when ``||dx||_inf < tol``.
@@ -172,8 +259,10 @@ class Tracker:
     """
 
     def __init__(self, net, layout=None, *, transition="random-walk", process_noise=None,
-                 x0=None, p0=1.0, q_init=1e-4, q_min=1e-8, threshold=4.5, max_flagged=3,
-                 beta=0.1, adapt_rate=0.02, alarm_inflation=10.0, max_iter=20, tol=1e-10):
+                 space="injection", x0=None, p0=1.0, q_init=1e-4, q_min=1e-10,
+                 threshold=4.5, max_flagged=1, beta=0.1, adapt_rate=0.02,
+                 alarm_inflation=10.0, max_iter=20, tol=1e-10, hold_constant=True,
+                 innovation_rate=0.01, settle=15):
         if layout is None and hasattr(net, "net") and hasattr(net, "layout"):
             net, layout = net.net, net.layout
         if not isinstance(net, Network):
@@ -188,10 +277,15 @@ class Tracker:
         if not layout.has_phasor:
             raise MeasurementError("Tracker `layout` has no PMU phasor: the angle reference "
                                    "would be free; expected at least one v_re/v_im/i_re/i_im")
-        if transition not in TRANSITIONS:
+        if 2 * net.n_bus > DENSE_MAX_N:
+            raise ModelError(f"Tracker keeps a dense covariance of the 2N = {2 * net.n_bus} "
+                             f"coordinates of {net.name}; at most {DENSE_MAX_N} (networks "
+                             f"of up to {DENSE_MAX_N // 2} buses)")
+        if not isinstance(transition, str) or transition not in TRANSITIONS:
             raise ModelError(f"Tracker `transition` must be one of {TRANSITIONS}; got "
                              f"{transition!r}")
-        self.q_fixed = _positive(process_noise, "process_noise", allow_none=True)
+        if not isinstance(space, str) or space not in SPACES:
+            raise ModelError(f"Tracker `space` must be one of {SPACES}; got {space!r}")
         self.p0 = _positive(p0, "p0")
         self.q_min = _positive(q_min, "q_min")
         q_init = _positive(q_init, "q_init")
@@ -202,40 +296,122 @@ class Tracker:
         for name, v in (("beta", beta), ("adapt_rate", adapt_rate)):
             if _positive(v, name) > 1:
                 raise ModelError(f"Tracker `{name}` must be in (0, 1]; got {v}")
-        for name, v, lo in (("max_flagged", max_flagged, 0), ("max_iter", max_iter, 1)):
+        for name, v, lo in (("max_flagged", max_flagged, 0), ("max_iter", max_iter, 1),
+                            ("settle", settle, 0)):
             if isinstance(v, (bool, np.bool_)) or not isinstance(v, Integral) or v < lo:
                 raise ModelError(f"Tracker `{name}` must be an integer >= {lo}; got {v!r}")
         self.tol = _positive(tol, "tol")
-        self.net, self.layout, self.transition = net, layout, transition
+        self.net, self.layout, self.transition, self.space = net, layout, transition, space
         self.beta, self.adapt_rate = float(beta), float(adapt_rate)
+        if isinstance(innovation_rate, (bool, np.bool_)) or not isinstance(innovation_rate, Real) \
+                or not 0 <= innovation_rate <= 1:
+            raise ModelError(f"Tracker `innovation_rate` must be a number in [0, 1]; got "
+                             f"{innovation_rate!r}")
+        self.innovation_rate = float(innovation_rate)
+        if not isinstance(hold_constant, (bool, np.bool_)):
+            raise ModelError(f"Tracker `hold_constant` must be True or False; got "
+                             f"{hold_constant!r}")
         self.max_flagged, self.max_iter = int(max_flagged), int(max_iter)
-        self.model = build_model(net, layout)
+        self.settle = int(settle)
         N = net.n_bus
         self.N, self.n, self.m = N, 2 * N, len(layout)
+        self.spec = spec_rows(net) if space == "injection" else None
+        self.n_noise = self.n - 1 if space == "injection" else self.n
+        if process_noise is None:
+            self.adaptive = True
+            self.d = np.full(self.n_noise, q_init)
+            self._d_raw = self.d.copy()
+        else:
+            self.adaptive = False
+            if isinstance(process_noise, Real) and not isinstance(process_noise,
+                                                                  (bool, np.bool_)):
+                self.d = np.full(self.n_noise, _positive(process_noise, "process_noise"))
+            else:
+                try:
+                    d = np.array(process_noise, dtype=float).reshape(-1)
+                except (TypeError, ValueError):
+                    raise ModelError(f"Tracker `process_noise` must be None, a number or "
+                                     f"{self.n_noise} numbers; got "
+                                     f"{type(process_noise).__name__}") from None
+                if d.size != self.n_noise or not np.all(np.isfinite(d)) or np.any(d < 0):
+                    raise ModelError(f"Tracker `process_noise` must have {self.n_noise} "
+                                     f"finite non-negative entries (the noise rows of "
+                                     f"space={space!r}); got {d.size}")
+                self.d = d
+        self.model = build_model(net, layout)
+        self._spec_model = build_model(net, self.spec) if self.spec is not None else None
         self.sigma2 = np.asarray(layout.sigma, dtype=float) ** 2
         self.is_pmu = np.asarray(layout.source == "pmu")
         self.is_linear = np.isin(layout.kind, PHASOR_KINDS)
-        self._L = self.model.jacobian(np.append(np.zeros(self.n), 1.0)).tocsr()  # linear rows
-        self._dense = self.n <= DENSE_MAX_N
+        self._L = self.model.jacobian(np.append(np.zeros(self.n), 1.0), dense=True)
+        self._h0 = self.model.evaluate(np.append(np.zeros(self.n), 1.0))  # 0 for phasors
         if x0 is None:
             x0 = net.flat_state()
-        x0 = np.asarray(x0, dtype=float)
+        try:
+            x0 = np.array(x0, dtype=float)
+        except (TypeError, ValueError):
+            raise ModelError(f"Tracker `x0` must be a real vector of length {self.n}; got "
+                             f"{type(x0).__name__}") from None
         if x0.shape != (self.n,) or not np.all(np.isfinite(x0)):
             raise ModelError(f"Tracker `x0` must be a finite vector of length {self.n}; got "
                              f"shape {x0.shape}")
-        self.x = x0.copy()
+        self.x = x0
+        # covariance in the coordinates y = T x of the transition (T = I in voltage space)
+        self.Py = np.eye(self.n) * self.p0
+        self.T = self.Tinv = None
+        self._Ly = self._L
         self.trend = np.zeros(self.n)
-        # 2x2 bus blocks of P: (v_re, v_re), (v_re, v_im), (v_im, v_im)
-        self.P11 = np.full(N, self.p0)
-        self.P22 = np.full(N, self.p0)
-        self.P12 = np.zeros(N)
-        self.q = self.q_fixed if self.q_fixed is not None else q_init
         self.t = None
-        idx = np.arange(N)
-        self._blk_rows = np.concatenate([idx, idx + N, idx, idx + N])
-        self._blk_cols = np.concatenate([idx, idx + N, idx + N, idx])
+        self._since_lin = 0
+        self._di = np.diag_indices(self.n)
+        self._rows_key = None
+        self._since_sudden = self.settle
+        self._gamma = 1.0
+        self._held = None
+        if self.spec is not None and hold_constant:
+            zi = np.isin(self.spec.bus, net.zero_injection_buses)
+            self._held = np.flatnonzero(zi | (self.spec.kind == "vm2"))
+            if self.adaptive:
+                self.d[self._held] = self.q_min
+        self._linearize(self.x)
 
     # ------------------------------------------------------------------ helpers
+    def _linearize(self, x):
+        """``T = [J_s; d theta_slack]`` at ``x`` and the covariance carried into the new
+        coordinates, ``P_y <- (T_new T_old^{-1}) P_y (T_new T_old^{-1})^T`` (voltage
+        space: nothing to do)."""
+        self._since_lin = 0
+        if self.space == "voltage":
+            return
+        N, sl = self.N, self.net.slack_index
+        Js = self._spec_model.jacobian(np.append(x, 1.0), dense=True)
+        r = np.zeros(self.n)
+        r[sl], r[N + sl] = -x[N + sl], x[sl]  # d(angle of the slack) times |V_s|^2
+        T = np.vstack([Js, r])
+        try:
+            Tinv = np.linalg.inv(T)
+        except np.linalg.LinAlgError:
+            raise ModelError("Tracker: the power-flow specification Jacobian is singular at "
+                             "the current state (a voltage collapsed?); expected a "
+                             "power-flow-like state") from None
+        A = T if self.Tinv is None else T @ self.Tinv
+        self.Py = A @ self.Py @ A.T
+        self.T, self.Tinv = T, Tinv
+        self._Ly = self._L @ Tinv
+        self._rows_key = None
+
+    def _to_y(self, J):
+        return J if self.Tinv is None else J @ self.Tinv
+
+    def _to_x(self, dy):
+        return dy if self.Tinv is None else self.Tinv @ dy
+
+    def _noise_diag(self, scale):
+        """``scale * diag(d)`` padded to the n coordinates of y (the slack angle: none)."""
+        q = np.zeros(self.n)
+        q[:self.n_noise] = scale * self.d
+        return q
+
     def _check_step(self, t, values, taken_at, truth):
         if isinstance(t, (bool, np.bool_)) or not isinstance(t, Real) or not np.isfinite(t):
             raise ModelError(f"Tracker.step `t` must be a finite number of seconds; got {t!r}")
@@ -249,51 +425,47 @@ class Tracker:
         if z.size != self.m:
             raise MeasurementError(f"Tracker.step `values` must have {self.m} entries (the "
                                    f"layout, NaN for an absent row); got {z.size}")
-        if np.any(np.isinf(z)):
+        present = np.isfinite(z)
+        if not present.all() and np.isinf(z).any():
             raise MeasurementError(f"Tracker.step `values` has an infinite entry (row "
                                    f"{int(np.flatnonzero(np.isinf(z))[0])}); expected finite "
                                    f"or NaN")
-        present = np.isfinite(z)
-        if not np.any(present & self.is_linear):
+        if not (present & self.is_linear).any():
             raise MeasurementError("Tracker.step needs at least one PMU phasor value per step "
                                    "(the angle reference); got none")
         if taken_at is None:
-            tau = np.zeros(self.m)
+            tau = None
         else:
-            ta = np.broadcast_to(np.asarray(taken_at, dtype=float), (self.m,))
+            try:
+                ta = np.broadcast_to(np.asarray(taken_at, dtype=float), (self.m,))
+            except (TypeError, ValueError):
+                raise MeasurementError(f"Tracker.step `taken_at` must be one time stamp or "
+                                       f"{self.m}; got {np.shape(taken_at)}") from None
             if np.any(~np.isfinite(ta[present])) or np.any(ta[present] > t + 1e-12):
                 raise MeasurementError(f"Tracker.step `taken_at` must be finite time stamps "
                                        f"not after t={t}; got {ta[present][:4]} ...")
-            tau = np.where(present, t - ta, 0.0)
+            tau = np.maximum(np.where(present, t - ta, 0.0), 0.0)
+            if not tau.any():
+                tau = None
         if truth is not None:
             truth = np.asarray(truth)
             if np.iscomplexobj(truth):
                 truth = np.concatenate([truth.real, truth.imag])
-            truth = truth.astype(float)
+            try:
+                truth = truth.astype(float)
+            except (TypeError, ValueError):
+                raise ModelError("Tracker.step `truth` must be numbers") from None
             if truth.shape != (self.n,) or not np.all(np.isfinite(truth)):
                 raise ModelError(f"Tracker.step `truth` must be N complex voltages or a 2N "
                                  f"state; got shape {np.shape(truth)}")
-        return float(t), z, present, np.maximum(tau, 0.0), truth
+        return float(t), z, present, tau, truth
 
-    def _prior_info(self):
-        det = self.P11 * self.P22 - self.P12 ** 2
-        return self.P22 / det, self.P11 / det, -self.P12 / det  # Lambda11, Lambda22, Lambda12
-
-    def _row_prior_var(self, J):
-        """``J_i P J_i^T`` for the block-diagonal ``P`` (J sparse csr or dense)."""
-        N = self.N
-        if sp.issparse(J):
-            Jr, Ji = J[:, :N], J[:, N:]
-            return (Jr.multiply(Jr) @ self.P11 + Ji.multiply(Ji) @ self.P22
-                    + 2 * (Jr.multiply(Ji) @ self.P12))
-        Jr, Ji = J[:, :N], J[:, N:]
-        return Jr ** 2 @ self.P11 + Ji ** 2 @ self.P22 + 2 * (Jr * Ji) @ self.P12
-
-    def _jac(self, x, rows):
-        z = np.append(x, 1.0)
-        h = self.model.evaluate(z)[rows]
-        J = self.model.jacobian(z, dense=self._dense)[rows]
-        return h, J
+    def _eval(self, x, rows, linear):
+        if linear:
+            J = self._L[rows]
+            return J @ x + self._h0[rows], J
+        zz = np.append(x, 1.0)
+        return self.model.evaluate(zz)[rows], self.model.jacobian(zz, dense=True)[rows]
 
     # ------------------------------------------------------------------ the step
     def step(self, t, values, *, taken_at=None, alarm=False, truth=None) -> TrackStep:
@@ -317,122 +489,187 @@ class Tracker:
         alarm = bool(alarm)
         dt = 0.0 if self.t is None else t - self.t
         rows = np.flatnonzero(present)
-        # ---- prediction
-        x_pred = self.x + self.trend * dt if self.transition == "holt" else self.x.copy()
-        q_step = self.q * (self.alarm_inflation if alarm else 1.0)
-        base11, base22, base12 = self.P11.copy(), self.P22.copy(), self.P12.copy()
-
-        def predict(qdt):
-            self.P11, self.P22, self.P12 = base11 + qdt, base22 + qdt, base12.copy()
-
-        predict(q_step * dt)
+        linear = bool(self.is_linear[rows].all())
+        k = self.n_noise
+        # ---- prediction (diagonal in y: the noise rows are coordinates of y)
+        x_pred = self.x + self.trend * dt if self.transition == "holt" else self.x
+        fac = self.alarm_inflation if alarm else 1.0
+        Py_prev = self.Py
+        Py_pred = Py_prev.copy()
+        if dt > 0:
+            Py_pred[self._di] += self._noise_diag(fac * dt)
         # ---- innovations at the prediction
-        h, J = self._jac(x_pred, rows)
-        Jn2 = np.asarray((J.multiply(J)).sum(axis=1)).ravel() if sp.issparse(J) \
-            else np.sum(J ** 2, axis=1)
+        if linear:
+            key = rows.tobytes()
+            if self._rows_key != key:   # the rows of the last linear step, cached
+                self._rows_key = key
+                self._rows_L, self._rows_h0 = self._L[rows], self._h0[rows]
+                self._rows_Ly = self._Ly[rows]
+            h = self._rows_L @ x_pred + self._rows_h0
+            J = None
+            Jy = self._rows_Ly
+        else:
+            zz = np.append(x_pred, 1.0)
+            h = self.model.evaluate(zz)[rows]
+            J = self.model.jacobian(zz, dense=True)[rows]
+            Jy = self._to_y(J)
         corr = np.zeros(rows.size)
-        if self.transition == "holt" and np.any(tau[rows] > 0):
-            corr = -tau[rows] * (J @ self.trend)
-        s2 = self.sigma2[rows] + self.q * tau[rows] * Jn2
+        s2 = self.sigma2[rows]
+        if tau is not None:
+            s2 = s2 + tau[rows] * ((Jy[:, :k] ** 2) @ self.d)
+            if self.transition == "holt":
+                corr = -tau[rows] * ((self._L[rows] if J is None else J) @ self.trend)
         nu = z[rows] - h - corr
-        S = self._row_prior_var(J) + s2
-        nin = nu / np.sqrt(S)
         pmu = self.is_pmu[rows]
-        over = pmu & (np.abs(nin) > self.threshold)
+        inno = self._innovations(Jy, Py_pred, s2, nu)
+        # several PMU rows far off at once: a change of state; else the largest whitened
+        # residual over the threshold is a gross error unless one noise row's step
+        # explains the innovations better
+        over = pmu & (np.abs(nu) > self.threshold * np.sqrt(inno["S"]))
         sudden = int(over.sum()) > self.max_flagged
+        worst = -1
+        if not sudden and dt > 0:   # the first step has no prediction to be off from
+            ar = np.where(pmu, np.abs(inno["r"]), 0.0)
+            worst = int(np.argmax(ar))
+            if ar[worst] > self.threshold:
+                # just after a change of state the evidence for bad data must be stronger
+                settling = self._since_sudden < self.settle
+                if (settling and ar[worst] <= SETTLE_FACTOR * self.threshold) \
+                        or self._change_explains_better(Jy, inno, pmu):
+                    sudden, worst = True, -1
+            else:
+                worst = -1
         flagged = np.zeros(rows.size, dtype=bool)
-        if sudden:
-            # covariance matching: raise q dt until mean(nu^2 / S) over the PMU rows is 1
-            Jp = J[pmu]
-            g = Jn2[pmu]
-            excess = np.sum(nu[pmu] ** 2 - S[pmu])
-            extra = max(excess / max(np.sum(g), 1e-300), 0.0)
-            predict(q_step * dt + extra)
-            S = self._row_prior_var(J) + s2
-            nin = nu / np.sqrt(S)
-            q_used = q_step + extra / max(dt, 1e-300)
-            del Jp
-        else:
-            flagged = over
-            q_used = q_step
-        # ---- on-line process noise (covariance matching over the clean PMU rows)
-        if self.q_fixed is None and dt > 0 and not sudden:
-            keep = pmu & ~flagged
-            JPJ = self._row_prior_var(J[keep]) - q_step * dt * Jn2[keep]  # J P_prev J^T
-            den = dt * np.sum(Jn2[keep])
-            if den > 0:
-                q_hat = np.sum(nu[keep] ** 2 - s2[keep] - JPJ) / den
-                a = self.adapt_rate
-                self.q = (1 - a) * self.q + a * max(q_hat, self.q_min)
-        # ---- iterated update (Gauss–Newton on the WLS with the prior rows)
+        raise_by = 0.0
+        if sudden and dt > 0:
+            # covariance matching: P_pred += f dt diag(d) with mean(nu^2 / S) over PMU rows 1
+            S = inno["S"]
+            g = dt * ((Jy[pmu, :k] ** 2) @ self.d)
+            raise_by = max(np.sum(nu[pmu] ** 2 - S[pmu]) / max(np.sum(g), 1e-300), 0.0)
+            Py_pred[self._di] += self._noise_diag(raise_by * dt)
+            inno = self._innovations(Jy, Py_pred, s2, nu)
+        elif worst >= 0:
+            flagged[worst] = True
+        nin = nu / np.sqrt(inno["S"])
         use = ~flagged
-        urows = rows[use]
-        w = 1.0 / s2[use]
-        zu, cu = z[urows], corr[use]
-        L11, L22, L12 = self._prior_info()
-        Lam = sp.csr_matrix((np.concatenate([L11, L22, L12, L12]),
-                             (self._blk_rows, self._blk_cols)), shape=(self.n, self.n))
-        if self._dense:
-            Lam = Lam.toarray()
-        x = x_pred.copy()
-        all_linear = bool(np.all(self.is_linear[urows]))
-        nit = 0
-        for nit in range(1, self.max_iter + 1):
-            if all_linear:
-                Ju = self._L[urows]
-                Ju = Ju.toarray() if self._dense else Ju
-                hu = Ju @ x
-            else:
-                hu, Ju = self._jac(x, urows)
-            JW = Ju.T * w if self._dense else Ju.T.multiply(w).tocsr()
-            G = JW @ Ju + Lam
-            rhs = JW @ (zu - hu - cu) + Lam @ (x_pred - x)
-            if self._dense:
-                try:
-                    cf = np.linalg.cholesky(G)
-                except np.linalg.LinAlgError:
-                    raise ModelError(f"Tracker.step at t={t}: the gain is not positive "
-                                     f"definite (the state is not observable from the "
-                                     f"prior and the rows present)") from None
-                dx = np.linalg.solve(cf.T, np.linalg.solve(cf, rhs))
-                inv = None
-            else:
-                try:
-                    inv = selected_inverse(sp.csc_matrix(G))
-                except np.linalg.LinAlgError as exc:
-                    raise ModelError(f"Tracker.step at t={t}: {exc}") from None
-                dx = inv.solver.solve(rhs)
-            x = x + dx
-            if all_linear or np.max(np.abs(dx)) < self.tol:
-                break
-        # ---- posterior blocks from G^{-1} at the solution
-        if not all_linear:
-            hu, Ju = self._jac(x, urows)
-            JW = Ju.T * w if self._dense else Ju.T.multiply(w).tocsr()
-            G = JW @ Ju + Lam
-        N = self.N
-        idx = np.arange(N)
-        if self._dense:
-            Ginv = np.linalg.inv(G)
-            diag = np.diag(Ginv).copy()
-            self.P11, self.P22, self.P12 = diag[:N], diag[N:], Ginv[idx, idx + N].copy()
+        # ---- update
+        if linear:
+            if flagged.any():
+                inno = self._innovations(Jy[use], Py_pred, s2[use], nu[use])
+            # S = C C^T: dy = (C^{-1} J P)^T C^{-1} nu, P_y = P_pred - (C^{-1} J P)^T (C^{-1} J P)
+            Wp = inno["Ci"] @ inno["JyP"]
+            dy = Wp.T @ inno["w"]
+            Py = Py_pred - Wp.T @ Wp
+            x = x_pred + self._to_x(dy)
+            nit = 1
         else:
-            inv = selected_inverse(sp.csc_matrix(G))
-            diag = inv.diagonal()
-            self.P11, self.P22 = diag[:N].copy(), diag[N:].copy()
-            self.P12 = inv.entries(idx, idx + N)
+            x, dy, Py, nit = self._iterate(t, x_pred, Py_pred, z, rows[use], corr[use],
+                                           s2[use])
+            Py = 0.5 * (Py + Py.T)
+        # ---- on-line process noise: covariance matching of the corrections, in y
+        if self.adaptive and dt > 0:
+            num = (dy[:k] ** 2 + np.diag(Py)[:k] - np.diag(Py_prev)[:k]) / dt
+            if sudden:   # the rows that moved take the change's level at once
+                self._d_raw = np.maximum(self._d_raw, num)
+            else:
+                a = self.adapt_rate
+                self._d_raw = (1 - a) * self._d_raw + a * num
+            if not sudden and self.innovation_rate > 0:
+                # level of d: the PMU innovations' mean square pulled to 1
+                r = np.mean(nin[pmu & use] ** 2)
+                self._gamma *= np.exp(self.innovation_rate * (r - 1.0))
+            self.d = np.maximum(self._gamma * self._d_raw, self.q_min)
+            if self._held is not None:
+                self.d[self._held] = self.q_min
         nees = float("nan")
         if truth is not None:
-            e = x - truth
-            nees = float(e @ (G @ e))
+            ey = (x - truth) if self.T is None else self.T @ (x - truth)
+            nees = float(ey @ np.linalg.solve(Py, ey))
         if self.transition == "holt" and dt > 0:
             self.trend = self.beta * (x - self.x) / dt + (1 - self.beta) * self.trend
-        self.x, self.t = x, t
+        self.x, self.Py, self.t = x, Py, t
+        self._since_sudden = 0 if sudden else self._since_sudden + 1
+        Tinv = self.Tinv
+        self._since_lin += 1
+        if not linear or self._since_lin >= RELINEARIZE_EVERY:
+            self._linearize(x)
         inn = np.full(self.m, np.nan)
         ninn = np.full(self.m, np.nan)
         flg = np.zeros(self.m, dtype=bool)
         inn[rows], ninn[rows], flg[rows] = nu, nin, flagged
-        return TrackStep(t=t, V=x[:N] + 1j * x[N:], state=x.copy(), covariance_diag=diag,
-                         innovation=inn, normalized_innovation=ninn, flagged=flg,
-                         sudden_change=bool(sudden), alarm=alarm, process_noise=float(q_used),
-                         nees=nees, iterations=nit)
+        N = self.N
+        return TrackStep(t=t, V=x[:N] + 1j * x[N:], state=x.copy(), innovation=inn,
+                         normalized_innovation=ninn, flagged=flg, sudden_change=bool(sudden),
+                         alarm=alarm, process_noise=float(self.d.sum() / self.n_noise
+                                                          * (fac + raise_by)),
+                         nees=nees, iterations=nit, _factors=(Py, Tinv))
+
+    def _innovations(self, Jy, Py_pred, s2, nu):
+        """``S = J_y P_pred J_y^T + diag(s^2)`` of the rows, its Cholesky factor's inverse
+        ``C^{-1}`` (``S = C C^T``), and the whitened normalised residuals
+        ``r_i = (S^{-1} nu)_i / sqrt((S^{-1})_ii)`` (standard normal for clean data)."""
+        JyP = Jy @ Py_pred
+        S = JyP @ Jy.T
+        S.flat[::S.shape[0] + 1] += s2
+        C, info = dpotrf(S, lower=1)
+        if info:
+            raise ModelError("Tracker.step: the innovation covariance is not positive "
+                             "definite") from None
+        Ci, info = dtrtri(C, lower=1)
+        Ci = np.tril(Ci)
+        w = Ci @ nu
+        u = Ci.T @ w
+        sinv = np.einsum("ij,ij->j", Ci, Ci)
+        return {"JyP": JyP, "S": np.diag(S).copy(), "Ci": Ci, "w": w, "u": u,
+                "r": u / np.sqrt(sinv)}
+
+    def _change_explains_better(self, Jy, inno, pmu):
+        """Whether a step of one noise row explains the innovations better than a gross
+        error in one PMU row (generalized likelihood ratios with the full ``S``):
+        ``max_j (g_j^T S^{-1} nu)^2 / (g_j^T S^{-1} g_j)`` over the columns ``g_j`` of
+        ``J_y`` against ``max_i r_i^2`` over the PMU rows."""
+        glr_bad = np.max(inno["r"][pmu] ** 2)
+        G = Jy[:, :self.n_noise]
+        CG = inno["Ci"] @ G
+        b = np.einsum("ij,ij->j", CG, CG)
+        ok = b > 1e-300
+        glr_change = np.max((G[:, ok].T @ inno["u"]) ** 2 / b[ok]) if ok.any() else 0.0
+        return bool(glr_change > glr_bad)
+
+    @property
+    def covariance(self) -> np.ndarray:
+        """The current posterior covariance ``P`` of ``x`` (dense 2N x 2N)."""
+        return self.Py if self.Tinv is None else self.Tinv @ self.Py @ self.Tinv.T
+
+    def _iterate(self, t, x_pred, Py_pred, z, urows, corr, s2):
+        """Gauss–Newton on the WLS with the prior (nonlinear rows present), in y."""
+        try:
+            Lam = np.linalg.inv(Py_pred)
+        except np.linalg.LinAlgError:
+            raise ModelError(f"Tracker.step at t={t}: the predicted covariance is "
+                             f"singular") from None
+        w = 1.0 / s2
+        zu = z[urows] - corr
+        x, dy = x_pred.copy(), np.zeros(self.n)
+        nit = 0
+        for nit in range(1, self.max_iter + 1):
+            zz = np.append(x, 1.0)
+            hu = self.model.evaluate(zz)[urows]
+            Jy = self._to_y(self.model.jacobian(zz, dense=True)[urows])
+            JW = Jy.T * w
+            G = JW @ Jy + Lam
+            rhs = JW @ (zu - hu) - Lam @ dy
+            try:
+                step = np.linalg.solve(G, rhs)
+            except np.linalg.LinAlgError:
+                raise ModelError(f"Tracker.step at t={t}: the gain is singular (the state "
+                                 f"is not observable from the prior and the rows "
+                                 f"present)") from None
+            dy = dy + step
+            dx = self._to_x(step)
+            x = x + dx
+            if np.max(np.abs(dx)) < self.tol:
+                break
+        Jy = self._to_y(self.model.jacobian(np.append(x, 1.0), dense=True)[urows])
+        Py = np.linalg.inv((Jy.T * w) @ Jy + Lam)
+        return x, dy, Py, nit

@@ -1,8 +1,11 @@
-"""pmuse_opt.tracking.Tracker against closed-form Kalman filters and the snapshot WLS.
+"""pmuse_opt.tracking.Tracker against closed-form Kalman filters, the snapshot WLS and the
+power flow.
 
-With PMU voltage phasors at every bus and nothing else, the update decouples into one
-scalar Kalman filter per coordinate, so the per-bus block prior is exact there and the
-tracker must reproduce the textbook recursion (an independent reference written here).
+With PMU voltage phasors at every bus and the random walk of the voltages
+(``space="voltage"``), the update decouples into one scalar Kalman filter per coordinate:
+the tracker must reproduce the textbook recursion (an independent reference written here).
+The injection-space transition is checked against the power flow (a load change moves the
+voltages as ``solve_power_flow`` says, to first order).
 """
 
 import numpy as np
@@ -11,7 +14,7 @@ from scipy import stats
 
 import pmuse_opt as po
 from pmuse_opt.errors import MeasurementError, ModelError
-from pmuse_opt.measurements import MeasurementSet
+from pmuse_opt.measurements import MeasurementSet, measurement_values
 from pmuse_opt.tracking import Tracker
 
 SIGMA = 0.002
@@ -55,7 +58,7 @@ def test_decoupled_pmu_layout_is_the_scalar_kalman_filter(case14):
     q, dt, n_steps = 1e-5, 1 / 30, 40
     walk = truth + np.cumsum(np.sqrt(q * dt) * rng.standard_normal((n_steps, truth.size)), 0)
     zs = walk + SIGMA * rng.standard_normal(walk.shape)
-    tr = Tracker(net, lay, process_noise=q, p0=1e-2, x0=net.flat_state())
+    tr = Tracker(net, lay, process_noise=q, p0=1e-2, x0=net.flat_state(), space="voltage")
     ref = _scalar_kf(zs, np.r_[0.0, np.full(n_steps - 1, dt)], q, SIGMA**2, 1e-2,
                      net.flat_state())
     for k in range(n_steps):
@@ -72,7 +75,7 @@ def test_aged_value_variance_grows_with_process_noise(case14):
     q, tau = 1e-4, 1.5
     rng = np.random.default_rng(2)
     zs = truth + SIGMA * rng.standard_normal((3, truth.size))
-    tr = Tracker(net, lay, process_noise=q, p0=1e-2)
+    tr = Tracker(net, lay, process_noise=q, p0=1e-2, space="voltage")
     taken = np.array([0.0, 0.5, 1.0])[:, None] - np.full((3, truth.size), tau)
     taken[:, 1:] += tau  # only row 0 is aged
     taus = np.array([[tau] + [0.0] * (truth.size - 1)] * 3)
@@ -88,7 +91,7 @@ def test_first_step_with_a_vague_prior_is_the_snapshot_wls(case14):
     V = po.solve_power_flow(net).V
     ms = po.synthesize(net, V, po.Plan(scada=True, pmu=(2, 6, 9)),
                        sigma={"default": 0.01, "v_re": SIGMA, "v_im": SIGMA,
-                                              "i_re": SIGMA, "i_im": SIGMA}, rng=np.random.default_rng(3))
+                              "i_re": SIGMA, "i_im": SIGMA}, rng=np.random.default_rng(3))
     ref = po.estimate(net, ms)
     tr = Tracker(net, ms, process_noise=1e-6, p0=1e6)
     out = tr.step(0.0, ms.value)
@@ -102,7 +105,7 @@ def test_nees_and_innovations_are_chi_square_and_normal(case14):
     truth = _truth(net)
     rng = np.random.default_rng(4)
     q, dt = 1e-5, 1 / 30
-    tr = Tracker(net, lay, process_noise=q, p0=1e-4, x0=truth)
+    tr = Tracker(net, lay, process_noise=q, p0=1e-4, x0=truth, space="voltage")
     x, nees, nins = truth.copy(), [], []
     for k in range(300):
         x = x + np.sqrt(q * dt) * rng.standard_normal(x.size) * (k > 0)
@@ -122,7 +125,7 @@ def test_gross_pmu_error_flagged_and_sudden_change_is_not(case14):
     truth = _truth(net)
     rng = np.random.default_rng(5)
     dt = 1 / 30
-    tr = Tracker(net, lay, process_noise=1e-6, p0=1e-4, x0=truth)
+    tr = Tracker(net, lay, process_noise=1e-6, p0=1e-4, x0=truth, space="voltage")
     for k in range(30):
         out = tr.step(k * dt, truth + SIGMA * rng.standard_normal(truth.size))
     z = truth + SIGMA * rng.standard_normal(truth.size)
@@ -146,13 +149,13 @@ def test_holt_follows_a_ramp_without_the_random_walk_lag(case14):
     errs = {}
     for tr_name in ("random-walk", "holt"):
         tr = Tracker(net, lay, transition=tr_name, process_noise=1e-7, p0=1e-4, x0=truth,
-                     beta=0.2)
+                     beta=0.2, space="voltage", threshold=1e3)  # the transitions only
         r = np.random.default_rng(7)
         for k in range(240):
             x = truth + rate * k * dt
             out = tr.step(k * dt, x + SIGMA * r.standard_normal(x.size))
         errs[tr_name] = np.sqrt(np.mean((out.state - x) ** 2))
-    # the random walk lags the ramp (its sudden-change rule only limits the lag)
+    # the random walk lags the ramp (no bad-data / sudden-change rule here to limit it)
     assert errs["random-walk"] > SIGMA, errs
     assert errs["holt"] < 0.25 * errs["random-walk"], errs
     del rng
@@ -166,6 +169,13 @@ def test_holt_follows_a_ramp_without_the_random_walk_lag(case14):
     (dict(max_iter=0), ModelError),
     (dict(alarm_inflation=0.5), ModelError),
     (dict(x0=np.zeros(3)), ModelError),
+    (dict(space="angles"), ModelError),
+    (dict(process_noise=np.ones(5)), ModelError),
+    (dict(process_noise=[1e-4] * 26 + [np.nan]), ModelError),
+    (dict(process_noise="1e-4"), ModelError),
+    (dict(innovation_rate=2.0), ModelError),
+    (dict(hold_constant="yes"), ModelError),
+    (dict(settle=-1), ModelError),
 ])
 def test_bad_options_raise_project_errors(case14, kw, exc):
     with pytest.raises(exc, match="Tracker"):
@@ -190,3 +200,130 @@ def test_bad_inputs_raise_project_errors(case14):
         tr.step(0.0, z)
     with pytest.raises(MeasurementError, match="taken_at"):
         tr.step(1.0, z, taken_at=2.0)
+
+
+def _spec_change(net, dPd, dQd):
+    """Change of the power-flow specification rows (spec_rows order) for load changes in
+    MW / MVAr: -dPd at every non-slack bus, -dQd at PQ buses, nothing at |V| rows."""
+    from pmuse_opt.tracking import spec_rows
+    spec = spec_rows(net)
+    base = net.ppc["baseMVA"]
+    pos = np.array([net.bus_index[int(b)] for b in spec.bus])
+    return np.where(spec.kind == "p_inj", -dPd[pos] / base,
+                    np.where(spec.kind == "q_inj", -dQd[pos] / base, 0.0))
+
+
+def test_injection_transition_follows_the_power_flow(case14):
+    """x_1 - x_0 = M ds to first order, with x_1 the power flow of the changed loads."""
+    net = case14
+    bus = net.ppc["bus"]
+    loads = bus[:, [2, 3]].copy()
+    V0 = po.solve_power_flow(net).V
+    x0 = np.concatenate([V0.real, V0.imag])
+    rng = np.random.default_rng(8)
+    dl = 0.2 * rng.standard_normal(loads.shape)   # MW / MVAr at every bus
+    V1 = po.solve_power_flow(net, loads=loads + dl).V
+    dx = np.concatenate([V1.real, V1.imag]) - x0
+    tr = Tracker(net, _voltage_layout(net), x0=x0, process_noise=1e-4)
+    ds = _spec_change(net, dl[:, 0], dl[:, 1])
+    pred = tr.Tinv[:, :-1] @ ds
+    assert np.max(np.abs(dx)) > 1e-4          # a change the test can see
+    np.testing.assert_allclose(pred, dx, rtol=0, atol=2e-2 * np.max(np.abs(dx)))
+
+
+def test_injection_random_walk_with_the_true_noise_is_consistent(case14):
+    """Loads doing the random walk the filter assumes (power flow per step): NEES inside
+    its 95 % chi-square band and standard-normal PMU innovations; the scans between PMU
+    frames are fused, not re-anchored (the error falls below the snapshot CRLB)."""
+    net = case14
+    from pmuse_opt.tracking import spec_rows
+    spec = spec_rows(net)
+    bus = net.ppc["bus"]
+    base = net.ppc["baseMVA"]
+    is_pq = bus[:, 1] == 1
+    non_slack = np.array([int(b) != net.slack_bus for b in net.bus_ids])
+    q, dt, n_steps = 1e-5, 0.1, 120         # p.u.^2 / s per load row
+    sd = np.sqrt(q * dt) * base              # MW per step
+    d = np.where(spec.kind == "vm2", 0.0, q)
+    rng = np.random.default_rng(9)
+    loads = bus[:, [2, 3]].copy()
+    V = po.solve_power_flow(net).V
+    plan = po.Plan(scada=True, pmu=(2, 9))
+    sig = {"default": 0.01, "v_re": SIGMA, "v_im": SIGMA, "i_re": SIGMA, "i_im": SIGMA}
+    lay = po.synthesize(net, V, plan, sigma=sig, rng=np.random.default_rng(0))
+    p0 = 1e-5   # the initial state drawn from the initial prior: consistent from step 0
+    x0 = np.concatenate([V.real, V.imag]) + np.sqrt(p0) * rng.standard_normal(2 * net.n_bus)
+    tr = Tracker(net, lay, process_noise=d, x0=x0, p0=p0)
+    nees, nins, errs = [], [], []
+    for k in range(n_steps):
+        if k:
+            loads[:, 0] += sd * rng.standard_normal(net.n_bus) * non_slack
+            loads[:, 1] += sd * rng.standard_normal(net.n_bus) * is_pq
+            V = po.solve_power_flow(net, loads=loads).V
+        z = measurement_values(net, V, lay.kind, lay.bus, lay.branch, lay.side) \
+            + lay.sigma * rng.standard_normal(len(lay))
+        if k % 10:
+            z[lay.source != "pmu"] = np.nan
+        out = tr.step(k * dt, z, truth=V)
+        nees.append(out.nees)
+        nins.append(out.normalized_innovation[lay.source == "pmu"])
+        errs.append(np.concatenate([out.V.real - V.real, out.V.imag - V.imag]))
+    lo, hi = stats.chi2.ppf([0.025, 0.975], 2 * net.n_bus)
+    nees = np.array(nees)
+    assert np.mean((nees > lo) & (nees < hi)) > 0.9
+    assert stats.kstest(np.concatenate(nins[1:]), "norm").pvalue > 1e-3
+    # information carried over time: below the snapshot bound of one scan + PMU frame
+    bound = np.sum(po.crlb(net, lay, V).covariance.diagonal())
+    assert np.mean(np.sum(np.array(errs[40:]) ** 2, 1)) < bound
+
+
+def test_network_beyond_the_dense_limit_is_refused(case14, monkeypatch):
+    import pmuse_opt.tracking as tracking
+    monkeypatch.setattr(tracking, "DENSE_MAX_N", 20)
+    with pytest.raises(ModelError, match="dense covariance"):
+        Tracker(case14, _voltage_layout(case14))
+
+
+def test_aged_injection_in_injection_space_has_variance_sigma2_plus_tau_d(case14):
+    """An injection row is a coordinate of the transition: aged by tau, its variance is
+    sigma^2 + tau d_j with d_j its own noise row (no other row contributes)."""
+    from pmuse_opt.tracking import spec_rows
+    net = case14
+    V = po.solve_power_flow(net).V
+    spec = spec_rows(net)
+    j = int(np.flatnonzero((spec.kind == "p_inj") & (spec.bus == 9))[0])
+    d = np.linspace(1e-5, 3e-5, len(spec))
+    tau, sig = 1.5, 0.01
+
+    def layout(s):
+        recs = [{"kind": "p_inj", "bus": 9, "value": 0.0, "sigma": s}]
+        recs += [{"kind": k, "bus": int(b), "value": 0.0, "sigma": SIGMA}
+                 for k in ("v_re", "v_im") for b in (1, 4, 9)]
+        return MeasurementSet.from_records(recs)
+
+    ref_lay = po.synthesize(net, V, "scada")  # only for the p_inj value at the truth
+    p9 = float(ref_lay.value[(ref_lay.kind == "p_inj") & (ref_lay.bus == 9)][0])
+    rng = np.random.default_rng(10)
+    x0 = np.concatenate([V.real, V.imag])
+    a = Tracker(net, layout(sig), process_noise=d, x0=x0, p0=1e-4)
+    b = Tracker(net, layout(np.sqrt(sig**2 + tau * d[j])), process_noise=d, x0=x0, p0=1e-4)
+    for k in range(3):
+        z = np.concatenate([[p9 + sig * rng.standard_normal()],
+                            [v + SIGMA * rng.standard_normal() for v in
+                             np.concatenate([V.real[[0, 3, 8]], V.imag[[0, 3, 8]]])]])
+        t = 0.5 * k
+        ta = np.full(z.size, t)
+        ta[0] = t - tau
+        sa = a.step(t, z, taken_at=ta)
+        sb = b.step(t, z)
+        np.testing.assert_allclose(sa.state, sb.state, rtol=0, atol=1e-12)
+
+
+def test_tracker_built_on_an_estimator_plan(case14):
+    """Tracker(estimator) takes the plan's network and layout."""
+    net = case14
+    lay = _voltage_layout(net)
+    z = _truth(net) + SIGMA * np.random.default_rng(11).standard_normal(2 * net.n_bus)
+    a = Tracker(po.Estimator(net, lay), process_noise=1e-5).step(0.0, z)
+    b = Tracker(net, lay, process_noise=1e-5).step(0.0, z)
+    np.testing.assert_allclose(a.state, b.state, rtol=0, atol=1e-12)

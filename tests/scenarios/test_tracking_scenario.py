@@ -59,6 +59,31 @@ def test_alarm_inflates_the_process_noise_of_that_frame():
             object.__setattr__(fr, "alarm", True)
         (est.scan(fr, None) if k == 0 else est.frame(fr))
     assert est.steps[2].alarm and not est.steps[2].sudden_change
-    assert est.steps[1].process_noise == 1e-4
+    np.testing.assert_allclose(est.steps[1].process_noise, 1e-4, rtol=1e-12)
     np.testing.assert_allclose(est.steps[2].process_noise, 1e-4 * est.tracker.alarm_inflation,
                                rtol=1e-15)
+
+
+def test_gross_pmu_error_is_flagged_and_the_wind_onset_is_not():
+    """A 20-sigma error on one PMU value at 1.5 s is flagged in that frame and left out;
+    the wind onset (from 2 s) is taken for a change of state, never for bad data."""
+    sc, st = short()
+    est = Tracking(_setup(st))
+    scans = set(int(f) for f in st.scada_frames)
+    k_bad, col = int(1.5 * sc.rate) + 1, 5
+    truth = np.concatenate([sc.V.real, sc.V.imag], 1)
+    for k in range(st.n_frames):
+        pm = st.pmu_values[k].copy()
+        if k == k_bad:
+            pm[col] += 20 * st.pmu.sigma[col]
+        fr = Frame(index=k, scan=st.last_scan(k), pmu_values=pm)
+        out = est.scan(fr, None) if k in scans else est.frame(fr)
+        if k == k_bad:
+            # left out: the estimate stays within the clean frames' error of the truth
+            assert np.max(np.abs(out.state - truth[k])) < 0.01
+    ns = len(st.scada)
+    flags = np.array([s.flagged[ns:] for s in est.steps])
+    assert flags[k_bad, col] and flags[k_bad].sum() == 1
+    onset = (sc.t >= 2.0) & (sc.t < 2.5)
+    assert not flags[onset].any()
+    assert flags.sum() == 1      # no false flag in the 90 clean frames

@@ -7,7 +7,8 @@ scan frame with its own estimate instead of the snapshot scan estimate ``v_s``
 (:meth:`Tracking.scan` returns it; :func:`~.runner.run_estimators` records which estimators
 answered their scan frames).  The monitor's alarm at the frame (``Frame.alarm``) inflates
 the tracker's process noise.  Options of the tracker are class attributes
-(:attr:`Tracking.options`).
+(:attr:`Tracking.options`); setting :attr:`Tracking.truth` to the true state of the next
+frame (a benchmark or a test does) fills in :attr:`pmuse_opt.tracking.TrackStep.nees`.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ __all__ = ["Tracking"]
 
 
 class Tracking(StreamEstimator):
-    """Iterated EKF with a per-bus block prior (:class:`pmuse_opt.tracking.Tracker`)."""
+    """Iterated EKF over the injections' random walk (:class:`pmuse_opt.tracking.Tracker`)."""
 
     name = "tracking"
     uses_monitor = True
@@ -39,6 +40,8 @@ class Tracking(StreamEstimator):
         self.tracker = Tracker(st.scenario.net, self._layout, **self.options)
         self._values = np.full(len(self._layout), np.nan)
         self.steps = []
+        #: true state of the coming frame (for NEES), or None.
+        self.truth = None
 
     def _step(self, frame: Frame, with_scan: bool) -> FrameEstimate:
         v = self._values
@@ -48,7 +51,7 @@ class Tracking(StreamEstimator):
             v[:self._ns] = np.nan
         v[self._ns:] = frame.pmu_values
         out = self.tracker.step(float(self._t[frame.index]), v,
-                                alarm=bool(getattr(frame, "alarm", False)))
+                                alarm=bool(getattr(frame, "alarm", False)), truth=self.truth)
         self.steps.append(out)
         return FrameEstimate(out.state, out.iterations, True)
 
