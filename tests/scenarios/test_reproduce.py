@@ -69,7 +69,7 @@ def test_fig9_intuitive_estimator_is_worst_at_the_wind_onset(quick_run):
     """Paper §III.B: pasting PMU voltages into the last estimate misses the onset."""
     _, s = quick_run
     errs = s["fig9"]["estimator_errors"]
-    assert set(errs) == {"intuitive", "linear-update", "hybrid", "proposed"}
+    assert set(errs) == {"intuitive", "linear-update", "hybrid", "proposed", "tracking"}
     onset = {n: e["wind_onset_2s"] for n, e in errs.items()}
     assert max(onset, key=onset.get) == "intuitive"
     # the others stay at the noise level (sigma_scada = 0.01 over 30 buses: ~0.01-0.02 p.u.)

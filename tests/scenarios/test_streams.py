@@ -63,7 +63,12 @@ def test_estimators_agree_at_scans_and_differ_between():
     sc, st, run = short_run()
     for k in st.scada_frames:
         for n in ESTIMATORS:
+            if n in run.answered_scan:   # the tracker fuses the scan with its prior
+                continue
             np.testing.assert_array_equal(run.states[n][k], run.states["proposed"][k])
+    assert run.answered_scan == ("tracking",)
+    k0 = int(st.scada_frames[1])
+    assert np.linalg.norm(run.states["tracking"][k0] - run.states["proposed"][k0]) > 1e-6
     k = 30
     assert np.linalg.norm(run.states["intuitive"][k] - run.states["proposed"][k]) > 1e-4
 

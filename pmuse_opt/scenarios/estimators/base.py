@@ -6,7 +6,9 @@ from it, and then, frame by frame:
 
 * at a SCADA scan, computes the *scan estimate* ``v_s`` (WLS on the fresh scan plus the
   PMU frame of that instant) and calls :meth:`StreamEstimator.scan` on every estimator: the
-  estimate of every estimator at a scan frame is ``v_s``;
+  estimate of an estimator at a scan frame is ``v_s``, unless it ``answers_scan`` (its
+  ``scan`` returns its own :class:`FrameEstimate`, e.g. the tracker fusing the scan with its
+  prior; :attr:`~.runner.StreamRun.answered_scan` lists them);
 * between scans, calls :meth:`StreamEstimator.frame`, which returns a :class:`FrameEstimate`.
 
 Adding an estimator means one module with a subclass and one line in
@@ -84,12 +86,15 @@ class Frame:
     scada_weight : float
         The monitor's factor for the weights of the (old) SCADA scan at this frame,
         ``scada_weight(age, lambda)`` of :mod:`pmuse_opt.monitor`.
+    alarm : bool
+        Whether the monitor alarmed an event at this frame.
     """
 
     index: int
     scan: int
     pmu_values: np.ndarray = field(repr=False)
     scada_weight: float = 1.0
+    alarm: bool = False
 
 
 @dataclass(frozen=True, eq=False)
@@ -118,8 +123,11 @@ class StreamEstimator(ABC):
     uses_solver : bool
         Whether ``method`` / ``max_iter`` of the run apply to it.
     uses_monitor : bool
-        Whether it reads ``Frame.scada_weight``; the monitor's time is then added to its
-        time per frame.
+        Whether it reads ``Frame.scada_weight`` or ``Frame.alarm``; the monitor's time is
+        then added to its time per frame.
+    answers_scan : bool
+        Whether :meth:`scan` returns its own :class:`FrameEstimate` for the scan frame
+        (e.g. a tracker fusing the scan with its prior) instead of taking ``v_s``.
     previous : ndarray
         Its estimate at the previous frame (``v_s`` right after a scan).
     scan_state : ndarray
@@ -129,17 +137,23 @@ class StreamEstimator(ABC):
     name: ClassVar[str] = ""
     uses_solver: ClassVar[bool] = False
     uses_monitor: ClassVar[bool] = False
+    answers_scan: ClassVar[bool] = False
 
     def __init__(self, setup: StreamSetup):
         self.setup = setup
         self.scan_state = setup.streams.scenario.net.flat_state()
         self.previous = self.scan_state
 
-    def scan(self, frame: Frame, scan_state: np.ndarray) -> None:
-        """Re-anchor at a SCADA scan: the estimate at this frame is ``scan_state``."""
+    def scan(self, frame: Frame, scan_state: np.ndarray) -> "FrameEstimate | None":
+        """Re-anchor at a SCADA scan: the estimate at this frame is ``scan_state``.
+
+        Returns None; an estimator with ``answers_scan`` overrides it and returns its own
+        estimate of the scan frame (the runner records that one).
+        """
         self.scan_state = scan_state
         self.previous = scan_state
         self.on_scan(frame)
+        return None
 
     def on_scan(self, frame: Frame) -> None:
         """Refresh what is reused until the next scan (default: nothing)."""

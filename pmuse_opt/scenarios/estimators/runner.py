@@ -90,6 +90,9 @@ class StreamRun:
         Solver of the estimators with ``uses_solver``.
     start : int
         First estimated frame (a scan frame); the monitor runs from frame 0.
+    answered_scan : tuple of str
+        Estimators that answered the scan frames with their own estimate
+        (``answers_scan``); the others report ``v_s`` there.
     """
 
     streams: Streams = field(repr=False)
@@ -102,6 +105,7 @@ class StreamRun:
     failures: dict = field(repr=False)
     method: str = "paper"
     start: int = 0
+    answered_scan: tuple = ()
 
     def voltages(self, name: str) -> np.ndarray:
         """Complex bus voltages ``v_x + j v_y`` of estimator ``name``, (n_frames, N)."""
@@ -251,7 +255,7 @@ def run_estimators(streams: Streams, *, names=None, method: str = "paper", monit
         if k < start:
             continue
         frame = Frame(index=k, scan=streams.last_scan(k), pmu_values=pm,
-                      scada_weight=float(st.weight))
+                      scada_weight=float(st.weight), alarm=bool(st.alarm))
         if is_scan[k]:
             t0 = time.perf_counter()
             target = np.concatenate([streams.scada_values[frame.scan], pm])
@@ -261,11 +265,16 @@ def run_estimators(streams: Streams, *, names=None, method: str = "paper", monit
             scan_time = time.perf_counter() - t0
             for n, est in estimators.items():
                 t0 = time.perf_counter()
-                est.scan(frame, v_s)
-                states[n][k] = v_s
+                own = est.scan(frame, v_s)
                 seconds[n][k] = scan_time + time.perf_counter() - t0
-                iters[n][k] = r.nit
-                failed[n][k] = not r.success
+                if own is None:
+                    states[n][k] = v_s
+                    iters[n][k] = r.nit
+                    failed[n][k] = not r.success
+                else:
+                    states[n][k] = own.state
+                    iters[n][k] = own.iterations
+                    failed[n][k] = not own.success
             continue
         for n, est in estimators.items():
             t0 = time.perf_counter()
@@ -279,4 +288,5 @@ def run_estimators(streams: Streams, *, names=None, method: str = "paper", monit
             seconds[n][start:] += msecs[start:] * ~is_scan[start:]
     return StreamRun(streams=streams, states=states, seconds=seconds, monitor=mstates,
                      monitor_seconds=msecs, scada_weight=wfac, iterations=iters,
-                     failures=failed, method=method, start=start)
+                     failures=failed, method=method, start=start,
+                     answered_scan=tuple(n for n, e in estimators.items() if e.answers_scan))
