@@ -1,14 +1,14 @@
-"""Benchmark: the ordering of the block graph (SuiteSparse's AMD), with and without the postorder.
+"""Benchmark: the ordering of the block graph, pmuse's AMD against SuiteSparse's.
 
 For each case (full SCADA plan + PMUs at every 100th bus, sigma 0.01, the Jacobian at the
 flat start, slack angle fixed) the block graph of :class:`pmuse_opt.linalg.BlockGainPlan`
 is ordered three ways, alternating, medians of ``--repeat``:
 
-* ``plan`` -- SuiteSparse's AMD as shipped inside ``qdldl`` (``block_ordering``:
-  ``qdldl.Solver`` of a diagonally dominant matrix with the graph's pattern, its
-  permutation read back; the constructor also factorizes, which is part of its cost)
-  followed by ``_postordered`` (what the plan uses);
-* ``AMD, no postorder`` -- ``block_ordering`` alone (same fill, another column order).
+* ``own`` -- ``linalg.block_ldl._amd`` followed by ``_postordered`` (what the plan uses);
+* ``own, no postorder`` -- ``_amd`` alone (same fill, another column order);
+* ``SuiteSparse`` -- SuiteSparse's AMD as shipped inside ``qdldl`` (``qdldl.Solver`` of a
+  diagonally dominant matrix with the graph's pattern, its permutation read back: the
+  constructor also factorizes, which is part of its cost).
 
 Columns: ordering ms, block entries of ``L`` (the fill), and the numeric block ``L D L^T``
 of the case's gain with that ordering (ms, median).
@@ -40,8 +40,9 @@ from pmuse_opt.linalg.normal import _BlockLDL, free_partners  # noqa: E402
 
 
 ORDERINGS = {
-    "plan": lambda p, a, n: ldl._postordered(p, a, ldl.block_ordering(p, a), n),
-    "AMD, no postorder": lambda p, a, n: ldl.block_ordering(p, a),
+    "own": lambda p, a, n: ldl._postordered(p, a, ldl._amd(p, a, n), n),
+    "own, no postorder": lambda p, a, n: ldl._amd(p, a, n),
+    "SuiteSparse (qdldl)": lambda p, a, n: ldl.suitesparse_amd(p, a),
 }
 
 
@@ -81,15 +82,15 @@ def run(case, repeat):
         for k, f in ORDERINGS.items():
             times[k].append(_ms(lambda: f(ptr, adj, bp.nb), 1))
     rows = []
-    saved = ldl.block_ordering, ldl._postordered
+    saved = ldl._amd, ldl._postordered
     for k, f in ORDERINGS.items():
         perm = f(ptr, adj, bp.nb)
-        ldl.block_ordering = lambda p, a, perm=perm: perm     # the plan with this ordering
+        ldl._amd = lambda p, a, n, perm=perm: perm            # the plan with this ordering
         ldl._postordered = lambda p, a, q, n: q
         try:
             plan = BlockGainPlan(A, partner)
         finally:
-            ldl.block_ordering, ldl._postordered = saved
+            ldl._amd, ldl._postordered = saved
         u = plan.values(A.data)
         F = _BlockLDL(plan)
         F.numeric(u)
