@@ -21,7 +21,6 @@ PACKAGES = ("pmuse_opt", "formulations")
 #: module-name prefix -> layer; the longest matching prefix wins
 LAYERS = {
     "pmuse_opt.errors": 0,
-    "pmuse_opt.kernels": 1,         # numpy/numba only
     "pmuse_opt.linalg": 1,          # factorizations: numpy/scipy/numba (+ qdldl, cvxopt)
     "pmuse_opt.model_kernels": 1,   # the quadratic model's compiled loops
     "pmuse_opt.network": 1,

@@ -15,7 +15,7 @@ What the paper leaves open and this module fixes (all parameters of
 * **Bounded window.** Step 1 uses the last ``window`` samples of ``[tau_init, t]``
   (``window = 300``, 10 s at 30 Hz) and is recomputed every ``every`` samples (15: twice a second
   at 30 Hz). One dimension costs about 0.6 ms (0.2 ms for the scenarios' 120-sample window:
-  the pairs of a window this short are compared directly, :mod:`pmuse_opt.kernels.monitor`,
+  the pairs of a window this short are compared directly, :mod:`pmuse_opt.monitor.kernels`,
   about three times faster than the KD-tree of :func:`correlation_dimension`, with the same
   counts), so the amortised cost per sample is about 0.04 ms against the 33 ms between samples
   of a 30 Hz stream. Estimates start once ``window`` samples exist since ``tau_init``.
@@ -75,7 +75,7 @@ import numpy as np
 
 from pmuse_opt.errors import MonitorError
 
-from ..kernels.monitor import far_pair_counts, nearest_outside, track_distances
+from .kernels import far_pair_counts, nearest_outside, track_distances
 from .alarm import AlarmRule
 from .dimension import _default_theiler
 from .embedding import (
@@ -310,7 +310,7 @@ class SituationalAwareness:
 
         The value of :func:`~.dimension.correlation_dimension` with ``radii`` and
         ``fit_range`` the band (NaN where it raises :class:`MonitorError`): the pairs of
-        delay vectors are counted directly (:func:`pmuse_opt.kernels.monitor.far_pair_counts`,
+        delay vectors are counted directly (:func:`pmuse_opt.monitor.kernels.far_pair_counts`,
         the same counts as its KD-tree on a window of ~100 vectors, without the tree), and
         ``log C`` is fitted by the same ``numpy.polyfit``.
         """
@@ -343,8 +343,8 @@ class SituationalAwareness:
 
         Rosenstein's curve ``y(k) = mean_i ln ||X_{i+k} - X_{j(i)+k}||`` with the nearest
         neighbours ``j(i)`` outside the Theiler window found by direct comparison
-        (:func:`pmuse_opt.kernels.monitor.nearest_outside`) instead of a KD-tree, the
-        distances computed as numpy does (:func:`~pmuse_opt.kernels.monitor.track_distances`)
+        (:func:`pmuse_opt.monitor.kernels.nearest_outside`) instead of a KD-tree, the
+        distances computed as numpy does (:func:`~pmuse_opt.monitor.kernels.track_distances`)
         and their logarithms averaged by numpy; the fit is the library's.
         """
         dt = float((times[-1] - times[0]) / (times.size - 1))

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from pmuse_opt.errors import MonitorError
-from pmuse_opt.kernels.monitor import far_pair_counts, nearest_outside, track_distances
+from pmuse_opt.monitor.kernels import far_pair_counts, nearest_outside, track_distances
 from pmuse_opt.monitor import SituationalAwareness, correlation_dimension, lyapunov_exponent
 from pmuse_opt.monitor.dimension import _pair_counts
 from pmuse_opt.monitor.embedding import delay_embed, nearest_outside_window
