@@ -770,10 +770,14 @@ class Estimator:
             per_row = sig is not None and sig.ndim == 2
             # unique keys: a hashed key shared with an earlier call can be released under us
             net_f, lay_f = client.scatter([self.net, self.layout], broadcast=True, hash=False)
+            # the values go to the workers as data, not inside the task graph (a year of
+            # case_ACTIVSg2000 made graphs of 137 MiB per task)
+            val_f = client.scatter([vals[a:a + chunk] for a in starts], hash=False)
+            sig_f = (client.scatter([sig[a:a + chunk] for a in starts], hash=False) if per_row
+                     else [sig] * len(starts))
             settings = self._settings()
-            futures = [client.submit(
-                _series_chunk, net_f, lay_f, settings, vals[a:a + chunk],
-                sig[a:a + chunk] if per_row else sig, x0, pure=False) for a in starts]
+            futures = [client.submit(_series_chunk, net_f, lay_f, settings, v, sg, x0,
+                                     pure=False) for v, sg in zip(val_f, sig_f)]
             at = {f.key: a for f, a in zip(futures, starts)}
             parts = {}
             bar = None

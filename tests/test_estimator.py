@@ -158,6 +158,10 @@ def test_series_on_a_dask_cluster_equals_serial(c30):
                       dashboard_address=None) as cluster, Client(cluster) as client:
         par = est.series(values, x0="warm", scheduler=client, chunk=2, progress=True)
         default = est.series(values, x0="flat", scheduler=client)
+        sig = sets[0].sigma * np.linspace(1.0, 2.0, 6)[:, None]   # per-snapshot sigmas
+        par_sig = est.series(values, sig, x0="flat", scheduler=client, chunk=4)
+    np.testing.assert_allclose(par_sig.V, est.series(values, sig, x0="flat").V, rtol=0,
+                               atol=1e-8)
     np.testing.assert_allclose(par.V, serial.V, rtol=0, atol=1e-8)
     np.testing.assert_allclose(default.V, serial.V, rtol=0, atol=1e-8)
     assert par.success.all() and par.V.shape == serial.V.shape
