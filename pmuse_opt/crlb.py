@@ -61,6 +61,7 @@ from .build import build_model, voltage_to_state
 from .errors import NotObservableError, SolverError
 from .measurements import MeasurementSet
 from .network import Network
+from .quadratic import QuadraticModel
 from .observability import rank_deficiency
 from .linalg import (PRECISE_WEIGHT_RATIO, IndefiniteFactor, SingularSystem,
                      precise_rows, selected_inverse, structural_gram)
@@ -185,7 +186,7 @@ def _reduction(N: int, s: int, V_s: complex, constrained: bool):
     return col, u
 
 
-def crlb(net, measurements: MeasurementSet, V, *, reference="auto") -> CRLB:
+def crlb(net, measurements: MeasurementSet, V, *, reference="auto", model=None) -> CRLB:
     r"""Cramér–Rao lower bound of the state error covariance at the true state ``V``.
 
     ``C = U (U^T J^T W^2 J U)^{-1} U^T`` (module docstring) with ``W = diag(1/sigma)`` and
@@ -202,6 +203,9 @@ def crlb(net, measurements: MeasurementSet, V, *, reference="auto") -> CRLB:
         As in :func:`pmuse_opt.estimate`: ``"auto"`` fixes the slack's angle (the
         constrained bound) when no PMU phasor is in the set, ``"slack"`` always, ``None``
         never.
+    model : QuadraticModel, optional
+        ``build_model(net, measurements)`` if already built (an Estimator's model,
+        :meth:`pmuse_opt.Estimator.crlb`); only its forms are used.
 
     Returns
     -------
@@ -232,8 +236,16 @@ def crlb(net, measurements: MeasurementSet, V, *, reference="auto") -> CRLB:
     if constrained and abs(V[s]) == 0:
         raise SolverError(f"`V` is 0 at the slack bus {net.slack_bus}: its angle, the "
                           "reference, is undefined")
+    if model is None:
+        model = build_model(net, measurements)
+    elif not isinstance(model, QuadraticModel) or model.n != 2 * N \
+            or model.m != len(measurements):
+        got = (f"n = {model.n}, m = {model.m}" if isinstance(model, QuadraticModel)
+               else type(model).__name__)
+        raise SolverError(f"`model` must be build_model(net, measurements), a QuadraticModel "
+                          f"with n = {2 * N}, m = {len(measurements)}; got {got}")
     x = voltage_to_state(V)
-    J = build_model(net, measurements).jacobian(np.append(x, 1.0))  # m x 2N, unweighted
+    J = model.jacobian(np.append(x, 1.0))  # m x 2N, unweighted
     w = 1.0 / measurements.sigma
     precise = precise_rows(w)   # the solvers' rule: such rows are constraints
     col, u = _reduction(N, s, V[s], constrained)

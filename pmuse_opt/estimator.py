@@ -625,6 +625,14 @@ class Estimator:
                     deficiency=report.deficiency, report=report)
         self.observable = True
 
+    def crlb(self, V):
+        """The Cramér–Rao bound of this layout at the true voltages ``V``
+        (:func:`pmuse_opt.crlb` with the Estimator's reference and its model, not built
+        again)."""
+        from .crlb import crlb
+
+        return crlb(self.net, self.layout, V, reference=self.reference, model=self.model)
+
     def frame_solver(self, **options) -> FrameSolver:
         """A :class:`~pmuse_opt.solvers.FrameSolver` for 30 Hz frames of this layout: the
         Estimator's model, fixed coordinates and :attr:`plan` (the symbolic work is

@@ -259,3 +259,16 @@ def test_frame_solver_shares_the_plan_and_equals_estimate_in_the_solver_frame(ca
         assert est.plan.normal(fs.free).analyses == 1
     with pytest.raises(SolverError, match="Estimator's"):
         est.frame_solver(plan=est.plan)
+
+
+def test_estimator_crlb_is_the_bound_of_its_layout(c30):
+    """Estimator.crlb(V): po.crlb of the layout with the Estimator's reference, on its model
+    (SCADA only: the constrained bound; with correlated PMU pairs: the whitened rows)."""
+    net, V = c30
+    for which in ("scada", "pairs"):
+        ms = _layouts(net, V, 4)[which]
+        est = Estimator(net, ms)
+        got, ref = est.crlb(V), po.crlb(net, ms, V)
+        np.testing.assert_allclose(got.variance, ref.variance, rtol=1e-12, atol=0)
+    with pytest.raises(SolverError, match="`model` must be build_model"):
+        po.crlb(net, ms, V, model=po.build_model(net, ms.subset(np.arange(5))))
