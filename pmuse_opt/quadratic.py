@@ -252,7 +252,6 @@ class QuadraticModel:
         # lazily built patterns) as they are; only the target is new
         new = object.__new__(type(self))
         new.__dict__.update({k: v for k, v in self.__dict__.items() if k in _FAMILY})
-        object.__setattr__(new, "b", None)
         object.__setattr__(new, "b", new._checked_target(b))
         return new
 

@@ -679,18 +679,6 @@ def superlu_pivots(G) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------- the step kernel
-def jac_matvec(A, x) -> np.ndarray:
-    """``A x`` for a Jacobian (dense, or scipy's CSR product)."""
-    return A @ x
-
-
-def jac_rmatvec(A, r) -> np.ndarray:
-    """``A^T r`` for a Jacobian (dense, or scipy's product with the CSC view ``A.T``; a
-    compiled loop was 5-60 us faster on a case2869pegase Jacobian, about 2 % of an
-    estimate: not worth its upkeep)."""
-    return A.T @ r
-
-
 class _NormalStep:
     """Factor of (K1): ``step(r) = (A^T A + lam I)^{-1} A^T r``."""
 
@@ -698,12 +686,12 @@ class _NormalStep:
         self._A, self._F = A, factor
 
     def step(self, r):
-        return self._F.solve(jac_rmatvec(self._A, r))
+        return self._F.solve(self._A.T @ r)
 
     def step_at(self, A, r):
         """``(A_0^T A_0 + lam I)^{-1} A^T r``: this factor with another Jacobian ``A``
         (a chord step)."""
-        return self._F.solve(jac_rmatvec(A, r))
+        return self._F.solve(A.T @ r)
 
 
 class IndefiniteFactor:

@@ -29,7 +29,7 @@ of ``S``) and the storage is ``nnz(L)``.
 :func:`hat_diagonal` uses it for the diagonal of the hat matrix
 ``K = A G^{-1} A^T`` (``K_ii = a_i^T G^{-1} a_i`` needs ``G^{-1}`` only on the pattern
 of ``G = A^T A``, which is contained in that of ``L + L^T``), compiled as well
-(:func:`_on_pattern` reads ``Z`` at the pattern of ``G``, :func:`_hat_pairs` sums the
+(:func:`_entries_kernel` reads ``Z`` at the pattern of ``G``, :func:`_hat_pairs` sums the
 pairs of every row).
 """
 
@@ -261,24 +261,6 @@ def _takahashi_kernel(indptr, indices, data, d, z, zd):
 
 
 @njit(cache=True)
-def _on_pattern(u_indptr, u_indices, ip, indptr, indices, z, zd, out):
-    """``out[q] = Z[ip[r], ip[c]]`` for every entry ``(r, c)`` of the upper CSC pattern;
-    -1, or the first column ``c`` with an entry that is not stored in ``Z``."""
-    for c in range(u_indptr.size - 1):
-        jc = ip[c]
-        for q in range(u_indptr[c], u_indptr[c + 1]):
-            ir = ip[u_indices[q]]
-            if ir == jc:
-                out[q] = zd[jc]
-                continue
-            pos = _position(indptr, indices, min(ir, jc), max(ir, jc))
-            if pos < 0:
-                return c
-            out[q] = z[pos]
-    return -1
-
-
-@njit(cache=True)
 def _hat_pairs(data, indptr, slots, zu, K):
     r"""``K_r = sum_{a <= b} (2 - [a = b]) A_ra A_rb Z_{c_a c_b}`` per row ``r`` of ``A``
     (CSR), ``Z_{c_a c_b} = zu[slots[k]]`` in the pair order of
@@ -343,9 +325,12 @@ def hat_diagonal(A, inverse: SelectedInverse | None = None):
                                      upper=True)
     L = inverse.L
     zu = np.empty(int(u_indptr[-1]))
-    bad = _on_pattern(u_indptr, u_indices, inverse.iperm, np.asarray(L.indptr, dtype=np.int64),
-                      np.asarray(L.indices, dtype=np.int64), inverse.z_lower, inverse.z_diag, zu)
+    cols = np.repeat(np.arange(u_indptr.size - 1, dtype=np.int64), np.diff(u_indptr))
+    bad = _entries_kernel(np.asarray(L.indptr, dtype=np.int64),
+                          np.asarray(L.indices, dtype=np.int64), inverse.z_lower,
+                          inverse.z_diag, inverse.iperm, np.asarray(u_indices, dtype=np.int64),
+                          cols, zu)
     if bad >= 0:
-        raise KeyError(f"column {bad} of A^T A has an entry outside the pattern of the "
-                       "factor: `inverse` is not of this matrix's gain")
+        raise KeyError(f"column {int(cols[bad])} of A^T A has an entry outside the pattern "
+                       "of the factor: `inverse` is not of this matrix's gain")
     return _hat_pairs(data, indptr, slots, zu, np.empty(m)), inverse

@@ -51,7 +51,7 @@ from ..quadratic import QuadraticModel
 import pmuse_opt.solvers.step_kernels as _sk
 from ._checks import check_weight_range, safe_norm
 from ..linalg.normal import (DampedSystem, NormalSolver, SingularSystem, free_partners,
-                             jac_rmatvec, precise_rows, use_dense)
+                             precise_rows, use_dense)
 
 __all__ = ["SolvePlan", "Problem", "History", "SolveResult", "Step", "run_iterations", "STATUS_MESSAGES",
            "convergence_order", "contraction", "check_termination", "gain_ratio",
@@ -554,6 +554,6 @@ def verify_stationary(problem: Problem, xf: np.ndarray) -> tuple[bool, dict]:
             y = np.full(xf.shape, np.inf)   # no step can be computed: not verified
         measure = float(np.linalg.norm(y))
         return measure <= 1e-6 * (1.0 + float(np.linalg.norm(xf))), {"gauss_newton_step": measure}
-    g = safe_norm(jac_rmatvec(A, eps))
+    g = safe_norm(A.T @ eps)
     a_norm = safe_norm(A.data if sp.issparse(A) else A)
     return g <= STATIONARY_RTOL * a_norm * cost, {"gradient_norm": g}

@@ -85,7 +85,7 @@ import numpy as np
 from ..errors import SolverError
 from ._core import Problem, Step, gain_ratio, run_iterations
 from ._checks import safe_norm
-from ..linalg.normal import SingularSystem, jac_matvec
+from ..linalg.normal import SingularSystem
 from .step_kernels import best_step
 
 #: an accepted step length ``t*`` below this raises the damping by (C2) (step 4)
@@ -133,7 +133,7 @@ def solve_curvilinear(problem: Problem, *, tol, xtol, max_iter, callback=None,
             except SingularSystem:
                 y = None
             if y is not None:
-                _, pred = best_step_length(eps, jac_matvec(A, y), problem.curvature(y), t_max)
+                _, pred = best_step_length(eps, A @ y, problem.curvature(y), t_max)
                 if np.sqrt(cost2) - pred <= 1e-14 * np.sqrt(cost2):
                     return Step(x, eps, stalled=True, counts={"chord_checks": 1})
         system = problem.system(A)
@@ -151,13 +151,13 @@ def solve_curvilinear(problem: Problem, *, tol, xtol, max_iter, callback=None,
                 rejects += 1
                 continue
             qy = problem.curvature(y)
-            e1 = jac_matvec(A, y)
+            e1 = A @ y
             t, pred_cost = best_step_length(eps, e1, qy, t_max)
             d, corrected = y, False
             if correction:
                 c = F.step(-qy)
                 dc = y + c
-                e1c = jac_matvec(A, dc)
+                e1c = A @ dc
                 if np.linalg.norm(c) <= alpha * np.linalg.norm(y) and eps @ e1c > 0:
                     e2c = problem.curvature(dc)
                     tc, pc = best_step_length(eps, e1c, e2c, t_max)
