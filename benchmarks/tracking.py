@@ -18,9 +18,14 @@ band; KS tests of the normalised PMU innovations (whole run, and the steady phas
 bad-data detection of a 20-sigma error on one PMU value in one frame of each seed (steady
 phase), false flags on clean data, and whether the wind onset (2-2.5 s) was flagged; the
 tracker's time per frame between scans (median, and x real time at 30 Hz; from the
-bad-data runs, which pass no truth), and what the tracker says to case2869pegase.
+bad-data runs, which pass no truth); then larger cases (``--large``, default case300 and
+case2869pegase; ``--large-seconds``, default 4 s): the information form (and the dense form
+where it is allowed) against the proposed and linear-update estimators: error, time per
+frame between scans, NEES.
 
-Run: ``python benchmarks/tracking.py [--seeds 20] [--seconds 16]``
+Run: ``python benchmarks/tracking.py [--seeds 20] [--seconds 16] [--large case300 ...]
+[--large-seconds 4]`` (``--seeds 0`` runs the larger cases only, ``--large`` with no case
+the case30 part only)
 """
 
 from __future__ import annotations
@@ -84,7 +89,57 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--seconds", type=float, default=16.0)
+    ap.add_argument("--large", nargs="*", default=["case300", "case2869pegase"],
+                    help="larger cases for the information form (PMUs at 10 %% of the buses)")
+    ap.add_argument("--large-seconds", type=float, default=4.0)
     a = ap.parse_args()
+    if a.seeds > 0:
+        case30(a)
+    for case in a.large:
+        large(case, a.large_seconds)
+
+
+def large(case, seconds):
+    """The tracker on a larger network (scenario_frame.py's streams: PMUs at a random 10 %
+    of the buses, seed 0, wind at the 4th bus): the information form (and the dense one
+    where it is allowed), against the proposed and linear-update estimators."""
+    from pmuse_opt.network import load_case
+    from pmuse_opt.tracking import DENSE_MAX_N
+    net = load_case(case)
+    rng = np.random.default_rng(0)
+    pmu = sorted(rng.choice(net.bus_ids, size=max(net.n_bus // 10, 4), replace=False).tolist())
+    sc = make_scenario(net, t_start=0.0, t_end=seconds, wind_bus=int(net.bus_ids[3]), seed=0)
+    st = make_streams(sc, pmu=pmu, seed=1)
+    truth = np.concatenate([sc.V.real, sc.V.imag], 1)
+    run = run_estimators(st, names=("linear-update", "proposed"), method="curvilinear",
+                         monitor_bus=int(pmu[0]))
+    alarms = np.array([m.alarm for m in run.monitor])
+    between = np.setdiff1d(np.arange(st.n_frames), st.scada_frames)
+    lo, hi = stats.chi2.ppf([0.025, 0.975], 2 * net.n_bus)
+    print(f"\n{case}: {net.n_bus} buses, {st.n_frames} frames ({seconds:g} s), PMUs at "
+          f"{len(pmu)} buses ({len(st.pmu)} rows), SCADA {len(st.scada)} rows every "
+          f"{st.scada_frames[1] - st.scada_frames[0] if st.scada_frames.size > 1 else '-'} "
+          "frames\n")
+    print("| estimator | RMS error per bus (all frames) | second half | median ms between "
+          "scans | x real time (30 Hz) | NEES in 95 % band |")
+    print("|---|---|---|---|---|---|")
+    for n in ("linear-update", "proposed"):
+        e = rms_bus(run.states[n][:, :2 * net.n_bus], truth)
+        ms_ = 1e3 * np.median(run.seconds[n][between])
+        print(f"| {n} | {np.mean(e):.2e} | {np.mean(e[e.size // 2:]):.2e} | {ms_:.2f} | "
+              f"{1000 / 30 / ms_:.1f} | - |")
+    forms = ("dense", "information") if 2 * net.n_bus <= DENSE_MAX_N else ("information",)
+    for form in forms:
+        states, secs_, steps = drive(st, alarms, {"form": form}, truth=truth)
+        e = rms_bus(states, truth)
+        ne = np.array([s.nees for s in steps])
+        print(f"| tracking, form={form} | {np.mean(e):.2e} | {np.mean(e[e.size // 2:]):.2e} | "
+              f"{1e3 * np.median(secs_):.2f} | {(1 / 30) / np.median(secs_):.1f} | "
+              f"{np.mean((ne > lo) & (ne < hi)):.2f} |")
+    print("(tracking timed with the truth passed, i.e. including its NEES)")
+
+
+def case30(a):
     phases = {"wind event (2-4 s)": (2, 4), "steady (6-14 s)": (6, 14),
               "all frames": (-1, 1e9)}
     names = FOUR + tuple(VARIANTS)
@@ -178,14 +233,6 @@ def main():
     print(f"tracker time per frame between scans (run without truth): median "
           f"{1e3 * np.median(secs):.3f} ms, x real time at 30 Hz: "
           f"{(1 / 30) / np.median(secs):.0f}")
-    from pmuse_opt.errors import ModelError
-    from pmuse_opt.network import load_case
-    from pmuse_opt.tracking import Tracker
-    big = load_case("case2869pegase")
-    try:
-        Tracker(big, MeasurementSet.concat([st.scada, st.pmu]))
-    except ModelError as exc:
-        print(f"case2869pegase: {exc}")
 
 
 if __name__ == "__main__":

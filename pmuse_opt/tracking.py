@@ -88,6 +88,29 @@ and the ``|V|^2`` set points of the PV buses and the slack — keep ``d_i = q_mi
 not identifiable from the data: their true drift is far below what one scan resolves).
 An alarm of the situational-awareness monitor (``step(..., alarm=True)``) multiplies the
 process noise of that step by ``alarm_inflation``.
+
+Information form (``form="information"``; the default beyond :data:`DENSE_MAX_N`)
+----------------------------------------------------------------------------------
+Nothing dense is formed.  One chordal pattern ``F`` (the Cholesky pattern of
+``struct(J^T J + T^T T)``, :class:`~pmuse_opt.linalg.chordal.ChordalPlan`) carries every
+matrix: the posterior information ``G = J^T S^{-1} J + Λ_pred`` (the gain matrix at the
+solution), the posterior covariance on ``F`` (its selected inverse), the process noise's
+covariance ``Q = T^{-1} diag(d) T^{-T}`` on ``F`` (the selected inverse of
+``T^T diag(d)^{-1} T``, every row floored at ``rho max(d)``, recomputed with the current
+``d`` at each relinearization and sudden change) and the predicted covariance
+``C = P + f dt Q`` on ``F``.  The prior is the maximum-determinant completion of ``C``
+(:meth:`~pmuse_opt.linalg.chordal.ChordalPlan.completion`): the information matrix
+``Λ_pred = (I + L') D' (I + L')^T`` on ``F`` whose inverse keeps every entry of ``C`` on
+``F``; it enters the WLS as the linear pseudo-measurements
+``D'^{1/2} (I + L')^T P (x - x_{pred}) = 0`` of the bus voltages, and Gauss–Newton (one
+step for linear rows) solves it on ``F``.  Exact when the information stays on ``F`` (no
+process noise, or decoupled layouts: the tests compare it with the dense form); otherwise
+the correlations outside ``F`` are the ones of the maximum-entropy prior.  The normalised
+innovations use ``S_ii = J_i C J_i^T + s_i^2``; bad data is the largest normalised
+residual at the posterior, ``r_i / sqrt(s_i^2 - J_i G^{-1} J_i^T)``, which equals the
+dense form's whitened innovation for linear rows; the dense form's one-noise-row GLR is
+not computed (it needs the full ``S``), the ``settle`` rule is.  NEES is
+``e^T G e``.
 """
 
 from __future__ import annotations
@@ -96,22 +119,28 @@ from dataclasses import dataclass, field
 from numbers import Integral, Real
 
 import numpy as np
+import scipy.sparse as sp
 from scipy.linalg.lapack import dpotrf, dtrtri
 
 from .build import build_model
 from .errors import MeasurementError, ModelError
+from .linalg.chordal import ChordalPlan, RowPairs
 from .measurements import PHASOR_KINDS, MeasurementSet
 from .network import Network
 
-__all__ = ["Tracker", "TrackStep", "TRANSITIONS", "SPACES", "DENSE_MAX_N", "SETTLE_FACTOR",
+__all__ = ["Tracker", "TrackStep", "TRANSITIONS", "FORMS", "SPACES", "DENSE_MAX_N", "SETTLE_FACTOR",
            "spec_rows"]
 
 TRANSITIONS = ("random-walk", "holt")
+FORMS = ("auto", "dense", "information")
 SPACES = ("injection", "voltage")
 #: most unknowns (2N) of a tracked network: the covariance is dense.
 DENSE_MAX_N = 1200
 #: factor on the bad-data threshold within ``settle`` steps of a sudden change.
 SETTLE_FACTOR = 1.5
+#: floors ``rho * max(d)`` tried in turn on the noise rows when ``T^T diag(d)^{-1} T`` is
+#: factored (information form): its condition number grows with ``max(d) / min(d)``.
+NOISE_FLOOR_RATIOS = (1e-6, 1e-5, 1e-4, 1e-3, 1e-2)
 #: steps after which the transition map ``M`` is relinearized even without nonlinear rows.
 RELINEARIZE_EVERY = 30
 
@@ -251,6 +280,9 @@ class Tracker:
     max_iter : int
     tol : float
         Gauss–Newton stops when ``||dx||_inf < tol``.
+    form : {"auto", "dense", "information"}
+        The dense covariance, or the information form on a chordal pattern (module
+        docstring); ``"auto"``: dense up to :data:`DENSE_MAX_N` coordinates.
 
     Raises
     ------
@@ -262,7 +294,7 @@ class Tracker:
                  space="injection", x0=None, p0=1.0, q_init=1e-4, q_min=1e-10,
                  threshold=4.5, max_flagged=1, beta=0.1, adapt_rate=0.02,
                  alarm_inflation=10.0, max_iter=20, tol=1e-10, hold_constant=True,
-                 innovation_rate=0.01, settle=15):
+                 innovation_rate=0.01, settle=15, form="auto"):
         if layout is None and hasattr(net, "net") and hasattr(net, "layout"):
             net, layout = net.net, net.layout
         if not isinstance(net, Network):
@@ -277,10 +309,16 @@ class Tracker:
         if not layout.has_phasor:
             raise MeasurementError("Tracker `layout` has no PMU phasor: the angle reference "
                                    "would be free; expected at least one v_re/v_im/i_re/i_im")
-        if 2 * net.n_bus > DENSE_MAX_N:
-            raise ModelError(f"Tracker keeps a dense covariance of the 2N = {2 * net.n_bus} "
-                             f"coordinates of {net.name}; at most {DENSE_MAX_N} (networks "
-                             f"of up to {DENSE_MAX_N // 2} buses)")
+        if not isinstance(form, str) or form not in FORMS:
+            raise ModelError(f"Tracker `form` must be one of {FORMS}; got {form!r}")
+        if form == "auto":
+            form = "dense" if 2 * net.n_bus <= DENSE_MAX_N else "information"
+        if form == "dense" and 2 * net.n_bus > DENSE_MAX_N:
+            raise ModelError(f"Tracker form='dense' keeps a dense covariance of the 2N = "
+                             f"{2 * net.n_bus} coordinates of {net.name}; at most "
+                             f"{DENSE_MAX_N} (networks of up to {DENSE_MAX_N // 2} buses); "
+                             f"use form='information'")
+        self.form = form
         if not isinstance(transition, str) or transition not in TRANSITIONS:
             raise ModelError(f"Tracker `transition` must be one of {TRANSITIONS}; got "
                              f"{transition!r}")
@@ -343,8 +381,9 @@ class Tracker:
         self.sigma2 = np.asarray(layout.sigma, dtype=float) ** 2
         self.is_pmu = np.asarray(layout.source == "pmu")
         self.is_linear = np.isin(layout.kind, PHASOR_KINDS)
-        self._L = self.model.jacobian(np.append(np.zeros(self.n), 1.0), dense=True)
         self._h0 = self.model.evaluate(np.append(np.zeros(self.n), 1.0))  # 0 for phasors
+        self._L = None if form == "information" else \
+            self.model.jacobian(np.append(np.zeros(self.n), 1.0), dense=True)
         if x0 is None:
             x0 = net.flat_state()
         try:
@@ -357,7 +396,7 @@ class Tracker:
                              f"shape {x0.shape}")
         self.x = x0
         # covariance in the coordinates y = T x of the transition (T = I in voltage space)
-        self.Py = np.eye(self.n) * self.p0
+        self.Py = np.eye(self.n) * self.p0 if form == "dense" else None
         self.T = self.Tinv = None
         self._Ly = self._L
         self.trend = np.zeros(self.n)
@@ -373,7 +412,10 @@ class Tracker:
             self._held = np.flatnonzero(zi | (self.spec.kind == "vm2"))
             if self.adaptive:
                 self.d[self._held] = self.q_min
-        self._linearize(self.x)
+        if form == "information":
+            self._init_information()
+        else:
+            self._linearize(self.x)
 
     # ------------------------------------------------------------------ helpers
     def _linearize(self, x):
@@ -486,6 +528,8 @@ class Tracker:
             True voltages (N complex) or state (2N) for :attr:`TrackStep.nees`.
         """
         t, z, present, tau, truth = self._check_step(t, values, taken_at, truth)
+        if self.form == "information":
+            return self._step_information(t, z, present, tau, bool(alarm), truth)
         alarm = bool(alarm)
         dt = 0.0 if self.t is None else t - self.t
         rows = np.flatnonzero(present)
@@ -638,7 +682,11 @@ class Tracker:
 
     @property
     def covariance(self) -> np.ndarray:
-        """The current posterior covariance ``P`` of ``x`` (dense 2N x 2N)."""
+        """The current posterior covariance ``P`` of ``x`` (dense 2N x 2N; the dense form only)."""
+        if self.form != "dense":
+            raise ModelError("Tracker.covariance: form='information' keeps the covariance "
+                             "on the chordal pattern only (TrackStep.covariance_diag has its "
+                             "diagonal); use form='dense' for the full matrix")
         return self.Py if self.Tinv is None else self.Tinv @ self.Py @ self.Tinv.T
 
     def _iterate(self, t, x_pred, Py_pred, z, urows, corr, s2):
@@ -673,3 +721,219 @@ class Tracker:
         Jy = self._to_y(self.model.jacobian(np.append(x, 1.0), dense=True)[urows])
         Py = np.linalg.inv((Jy.T * w) @ Jy + Lam)
         return x, dy, Py, nit
+
+    # ------------------------------------------------------------------ information form
+    def _init_information(self):
+        """The chordal pattern ``F`` of ``struct(J^T J + T^T T)`` (``J`` the layout's
+        Jacobian, ``T`` the transition's), the row pairs of ``J`` and ``T`` on ``F``, the
+        prior ``P_0 = p_0 I`` on ``F`` and the process noise's covariance on ``F``."""
+        rng = np.random.default_rng(0)
+        zr = np.append(rng.uniform(0.5, 1.5, self.n), 1.0)   # generic: no accidental zero
+        J = self.model.jacobian(zr)
+        pattern = abs(J).T @ abs(J) + sp.eye(self.n)
+        if self.spec is not None:
+            T = self._transition_matrix(zr[:-1])
+            pattern = pattern + abs(T).T @ abs(T)
+        self._plan = ChordalPlan(pattern)
+        self._jpairs = RowPairs(self._plan, J)
+        self._tpairs = RowPairs(self._plan, T) if self.spec is not None else None
+        self._J = J.copy()
+        self._J_at = None            # nonlinear rows of self._J evaluated at this state
+        self._zd, self._zl = self._plan.zeros()
+        self._zd += self.p0
+        self._G = None               # posterior information (diag, lower) on F
+        self._refresh_noise(self.x)
+
+    def _transition_matrix(self, x):
+        """``T = [ds/dx; d theta_slack/dx]`` (sparse, 2N x 2N) at ``x``."""
+        N, sl = self.N, self.net.slack_index
+        Js = sp.csr_matrix(self._spec_model.jacobian(np.append(x, 1.0)))
+        r = sp.csr_matrix(([-x[N + sl], x[sl]], ([0, 0], [sl, N + sl])), shape=(1, self.n))
+        T = sp.vstack([Js, r], format="csr")
+        T.sort_indices()
+        return T
+
+    def _refresh_noise(self, x):
+        r"""The process noise's covariance on ``F`` at ``x`` with the current rows ``d``:
+        ``Q = T^{-1} \mathrm{diag}(d, q_{min}) T^{-T}`` is the selected inverse of
+        ``B = T^T \mathrm{diag}(d, 0)^{-1} T`` with every row floored at ``rho max(d)``
+        (the slack angle's row, held by the dense form, walks with that floor;
+        ``rho`` the first of :data:`NOISE_FLOOR_RATIOS` whose ``B`` factors, kept in
+        :attr:`noise_floor`); voltage space: ``diag(d)``."""
+        self._since_lin = 0
+        if self.spec is None:
+            self._qd, self._ql = self._plan.zeros()
+            self._qd[self._plan.iperm] = self.d
+            return
+        T = self._transition_matrix(x)
+        self._T = T
+        dq = np.append(self.d, 0.0)
+        for rho in NOISE_FLOOR_RATIOS:
+            w = 1.0 / np.maximum(dq, rho * dq.max())
+            bd, bl = self._plan.zeros()
+            self._tpairs.scatter(T.data, w, bd, bl)
+            try:
+                Lx, dd = self._plan.factor(bd, bl)
+                break
+            except np.linalg.LinAlgError:
+                continue
+        else:
+            raise ModelError("Tracker: the power-flow specification Jacobian is singular at "
+                             "the current state (a voltage collapsed?); expected a "
+                             "power-flow-like state")
+        self.noise_floor = rho
+        self._qd, self._ql = self._plan.inverse(Lx, dd)
+
+    def _gain(self, Lam, w):
+        """``G = Λ + J^T diag(w) J`` on ``F``."""
+        gd, gl = Lam[0].copy(), Lam[1].copy()
+        self._jpairs.scatter(self._J.data, w, gd, gl)
+        return gd, gl
+
+    def _linear_rows(self, x, rows):
+        """``h`` and the Jacobian (self._J) at ``x`` for the rows: linear rows keep their
+        constant Jacobian; any nonlinear row re-evaluates the model."""
+        zz = np.append(x, 1.0)
+        if not self.is_linear[rows].all():
+            self._J = sp.csr_matrix(self.model.jacobian(zz))
+            self._J.sort_indices()
+            return self.model.evaluate(zz)[rows]
+        return (self._J @ x)[rows] + self._h0[rows]
+
+    def _step_information(self, t, z, present, tau, alarm, truth) -> TrackStep:
+        r"""One step in information form (module docstring, "Information form")."""
+        plan = self._plan
+        dt = 0.0 if self.t is None else t - self.t
+        rows = np.flatnonzero(present)
+        linear = bool(self.is_linear[rows].all())
+        x_pred = self.x + self.trend * dt if self.transition == "holt" else self.x
+        fac = self.alarm_inflation if alarm else 1.0
+        Cd, Cl = self._zd + (fac * dt) * self._qd, self._zl + (fac * dt) * self._ql
+        h = self._linear_rows(x_pred, rows)
+        Jd = self._J.data
+        s2 = self.sigma2[rows].copy()
+        corr = np.zeros(rows.size)
+        if tau is not None:
+            s2 += tau[rows] * self._jpairs.quad(Jd, rows, self._qd, self._ql)
+            if self.transition == "holt":
+                corr = -tau[rows] * (self._J @ self.trend)[rows]
+        nu = z[rows] - h - corr
+        pmu = self.is_pmu[rows]
+        S = self._jpairs.quad(Jd, rows, Cd, Cl) + s2
+        over = pmu & (np.abs(nu) > self.threshold * np.sqrt(S))
+        sudden = int(over.sum()) > self.max_flagged
+        raise_by = 0.0
+        if sudden and dt > 0:
+            g = dt * self._jpairs.quad(Jd, rows[pmu], self._qd, self._ql)
+            raise_by = max(np.sum(nu[pmu] ** 2 - S[pmu]) / max(np.sum(g), 1e-300), 0.0)
+            Cd, Cl = Cd + (raise_by * dt) * self._qd, Cl + (raise_by * dt) * self._ql
+            S = S + raise_by * g
+        nin = nu / np.sqrt(S)
+        try:
+            Lam = plan.completion_gram(Cd, Cl)
+        except np.linalg.LinAlgError:
+            raise ModelError(f"Tracker.step at t={t}: the predicted covariance has no "
+                             f"positive definite completion") from None
+        w = np.zeros(self.m)
+        w[rows] = 1.0 / s2
+        zc = np.zeros(self.m)
+        zc[rows] = z[rows] - corr
+        flagged = np.zeros(rows.size, dtype=bool)
+        x, G, fac_G, nit = self._update_information(t, x_pred, Lam, w, zc, rows, linear)
+        Z = plan.inverse(*fac_G)
+        if not sudden and dt > 0:
+            # largest normalised residual at the posterior: r_i / sqrt(s_i^2 - J_i Z J_i^T),
+            # the whitened innovation (S^{-1} nu)_i / sqrt((S^{-1})_ii) of the dense form
+            r = zc[rows] - self._linear_rows(x, rows)
+            om = s2 - self._jpairs.quad(self._J.data, rows, *Z)
+            ar = np.where(pmu & (om > 0), np.abs(r) / np.sqrt(np.maximum(om, 1e-300)), 0.0)
+            worst = int(np.argmax(ar))
+            if ar[worst] > self.threshold:
+                settling = self._since_sudden < self.settle
+                if settling and ar[worst] <= SETTLE_FACTOR * self.threshold:
+                    sudden = True
+                else:
+                    flagged[worst] = True
+                    w[rows[worst]] = 0.0
+                    self._linear_rows(x_pred, rows)
+                    x, G, fac_G, nit = self._update_information(t, x_pred, Lam, w, zc, rows,
+                                                                linear)
+                    Z = plan.inverse(*fac_G)
+        use = ~flagged
+        if self.adaptive and dt > 0:
+            k = self.n_noise
+            if self.spec is None:
+                dy = (x - x_pred)
+                dP = (Z[0] - self._zd)[plan.iperm]
+            else:
+                dy = self._T @ (x - x_pred)
+                dP = self._tpairs.quad(self._T.data, np.arange(k), Z[0] - self._zd,
+                                       Z[1] - self._zl)
+            num = (dy[:k] ** 2 + dP[:k]) / dt
+            if sudden:
+                self._d_raw = np.maximum(self._d_raw, num)
+            else:
+                a = self.adapt_rate
+                self._d_raw = (1 - a) * self._d_raw + a * num
+            if not sudden and self.innovation_rate > 0 and (pmu & use).any():
+                rr = np.mean(nin[pmu & use] ** 2)
+                self._gamma *= np.exp(self.innovation_rate * (rr - 1.0))
+            self.d = np.maximum(self._gamma * self._d_raw, self.q_min)
+            if self._held is not None:
+                self.d[self._held] = self.q_min
+        nees = float("nan")
+        if truth is not None:
+            e = x - truth
+            nees = float(e @ plan.matvec(*G, e))
+        if self.transition == "holt" and dt > 0:
+            self.trend = self.beta * (x - self.x) / dt + (1 - self.beta) * self.trend
+        self.x, self.t = x, t
+        self._zd, self._zl = Z
+        self._G = G
+        self._since_sudden = 0 if sudden else self._since_sudden + 1
+        self._since_lin += 1
+        if not linear or sudden or self._since_lin >= RELINEARIZE_EVERY:
+            self._refresh_noise(x)
+        inn = np.full(self.m, np.nan)
+        ninn = np.full(self.m, np.nan)
+        flg = np.zeros(self.m, dtype=bool)
+        inn[rows], ninn[rows], flg[rows] = nu, nin, flagged
+        N = self.N
+        out = TrackStep(t=t, V=x[:N] + 1j * x[N:], state=x.copy(), innovation=inn,
+                        normalized_innovation=ninn, flagged=flg, sudden_change=bool(sudden),
+                        alarm=alarm, process_noise=float(self.d.sum() / self.n_noise
+                                                         * (fac + raise_by)),
+                        nees=nees, iterations=nit)
+        object.__setattr__(out, "_cov_diag", Z[0][plan.iperm].copy())
+        return out
+
+    def _update_information(self, t, x_pred, Lam, w, zc, rows, linear):
+        r"""Gauss–Newton on ``sum_i w_i (z_i - h_i(x))^2 + (x - x_pred)^T Λ (x - x_pred)``
+        from ``x_pred``: the prior enters as the pseudo-measurements
+        ``D'^{1/2} (I + L')^T P (x - x_pred) = 0`` of the completion's factor, the gain is
+        ``G = Λ + J^T W J`` on ``F``; one step when every row is linear.  Returns the
+        state, ``G`` and its factor at the solution, and the iterations."""
+        plan = self._plan
+        x = x_pred.copy()
+        nit = 0
+        for nit in range(1, self.max_iter + 1):
+            h = self._linear_rows(x, rows)
+            res = np.zeros(self.m)
+            res[rows] = zc[rows] - h
+            G = self._gain(Lam, w)
+            rhs = self._J.T @ (w * res) - plan.matvec(*Lam, x - x_pred)
+            try:
+                fac = plan.factor(*G)
+            except np.linalg.LinAlgError:
+                raise ModelError(f"Tracker.step at t={t}: the gain is singular (the state "
+                                 f"is not observable from the prior and the rows "
+                                 f"present)") from None
+            dx = plan.solve(*fac, rhs)
+            x = x + dx
+            if linear or np.max(np.abs(dx)) < self.tol:
+                break
+        if not linear:
+            self._linear_rows(x, rows)
+            G = self._gain(Lam, w)
+            fac = plan.factor(*G)
+        return x, G, fac, nit

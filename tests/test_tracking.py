@@ -26,6 +26,14 @@ def _voltage_layout(net, sigma=SIGMA):
     return MeasurementSet.from_records(recs)
 
 
+@pytest.fixture(params=["dense", "information"])
+def form(request):
+    """Both forms of the filter: the dense covariance and the information form on the
+    chordal pattern (exact here: these layouts' information stays on the pattern, or the
+    tests' tolerances are the statistics' own)."""
+    return request.param
+
+
 @pytest.fixture(scope="module")
 def case14():
     return po.load_case("case14")
@@ -50,7 +58,7 @@ def _scalar_kf(zs, dts, q, s2, p0, x0, tau=None):
     return out
 
 
-def test_decoupled_pmu_layout_is_the_scalar_kalman_filter(case14):
+def test_decoupled_pmu_layout_is_the_scalar_kalman_filter(case14, form):
     net = case14
     lay = _voltage_layout(net)
     truth = _truth(net)
@@ -58,7 +66,8 @@ def test_decoupled_pmu_layout_is_the_scalar_kalman_filter(case14):
     q, dt, n_steps = 1e-5, 1 / 30, 40
     walk = truth + np.cumsum(np.sqrt(q * dt) * rng.standard_normal((n_steps, truth.size)), 0)
     zs = walk + SIGMA * rng.standard_normal(walk.shape)
-    tr = Tracker(net, lay, process_noise=q, p0=1e-2, x0=net.flat_state(), space="voltage")
+    tr = Tracker(net, lay, process_noise=q, p0=1e-2, x0=net.flat_state(), space="voltage",
+                 form=form)
     ref = _scalar_kf(zs, np.r_[0.0, np.full(n_steps - 1, dt)], q, SIGMA**2, 1e-2,
                      net.flat_state())
     for k in range(n_steps):
@@ -67,7 +76,7 @@ def test_decoupled_pmu_layout_is_the_scalar_kalman_filter(case14):
         np.testing.assert_allclose(out.covariance_diag, ref[k][1], rtol=1e-9)
 
 
-def test_aged_value_variance_grows_with_process_noise(case14):
+def test_aged_value_variance_grows_with_process_noise(case14, form):
     """A value taken tau s ago: variance sigma^2 + q tau ||J_i||^2 (||J_i|| = 1 for v_re)."""
     net = case14
     lay = _voltage_layout(net)
@@ -75,7 +84,7 @@ def test_aged_value_variance_grows_with_process_noise(case14):
     q, tau = 1e-4, 1.5
     rng = np.random.default_rng(2)
     zs = truth + SIGMA * rng.standard_normal((3, truth.size))
-    tr = Tracker(net, lay, process_noise=q, p0=1e-2, space="voltage")
+    tr = Tracker(net, lay, process_noise=q, p0=1e-2, space="voltage", form=form)
     taken = np.array([0.0, 0.5, 1.0])[:, None] - np.full((3, truth.size), tau)
     taken[:, 1:] += tau  # only row 0 is aged
     taus = np.array([[tau] + [0.0] * (truth.size - 1)] * 3)
@@ -85,7 +94,7 @@ def test_aged_value_variance_grows_with_process_noise(case14):
         np.testing.assert_allclose(out.state, ref[k][0], rtol=0, atol=1e-12)
 
 
-def test_first_step_with_a_vague_prior_is_the_snapshot_wls(case14):
+def test_first_step_with_a_vague_prior_is_the_snapshot_wls(case14, form):
     """p0 huge: the update is the WLS estimate of po.estimate (another solver)."""
     net = case14
     V = po.solve_power_flow(net).V
@@ -93,19 +102,19 @@ def test_first_step_with_a_vague_prior_is_the_snapshot_wls(case14):
                        sigma={"default": 0.01, "v_re": SIGMA, "v_im": SIGMA,
                               "i_re": SIGMA, "i_im": SIGMA}, rng=np.random.default_rng(3))
     ref = po.estimate(net, ms)
-    tr = Tracker(net, ms, process_noise=1e-6, p0=1e6)
+    tr = Tracker(net, ms, process_noise=1e-6, p0=1e6, form=form)
     out = tr.step(0.0, ms.value)
     x_ref = np.concatenate([ref.V.real, ref.V.imag])
     np.testing.assert_allclose(out.state, x_ref, atol=1e-6)
 
 
-def test_nees_and_innovations_are_chi_square_and_normal(case14):
+def test_nees_and_innovations_are_chi_square_and_normal(case14, form):
     net = case14
     lay = _voltage_layout(net)
     truth = _truth(net)
     rng = np.random.default_rng(4)
     q, dt = 1e-5, 1 / 30
-    tr = Tracker(net, lay, process_noise=q, p0=1e-4, x0=truth, space="voltage")
+    tr = Tracker(net, lay, process_noise=q, p0=1e-4, x0=truth, space="voltage", form=form)
     x, nees, nins = truth.copy(), [], []
     for k in range(300):
         x = x + np.sqrt(q * dt) * rng.standard_normal(x.size) * (k > 0)
@@ -119,13 +128,13 @@ def test_nees_and_innovations_are_chi_square_and_normal(case14):
     assert stats.kstest(np.concatenate(nins[1:]), "norm").pvalue > 1e-3
 
 
-def test_gross_pmu_error_flagged_and_sudden_change_is_not(case14):
+def test_gross_pmu_error_flagged_and_sudden_change_is_not(case14, form):
     net = case14
     lay = _voltage_layout(net)
     truth = _truth(net)
     rng = np.random.default_rng(5)
     dt = 1 / 30
-    tr = Tracker(net, lay, process_noise=1e-6, p0=1e-4, x0=truth, space="voltage")
+    tr = Tracker(net, lay, process_noise=1e-6, p0=1e-4, x0=truth, space="voltage", form=form)
     for k in range(30):
         out = tr.step(k * dt, truth + SIGMA * rng.standard_normal(truth.size))
     z = truth + SIGMA * rng.standard_normal(truth.size)
@@ -140,7 +149,7 @@ def test_gross_pmu_error_flagged_and_sudden_change_is_not(case14):
     assert out.process_noise > 1e-6
 
 
-def test_holt_follows_a_ramp_without_the_random_walk_lag(case14):
+def test_holt_follows_a_ramp_without_the_random_walk_lag(case14, form):
     net = case14
     lay = _voltage_layout(net)
     truth = _truth(net)
@@ -149,7 +158,7 @@ def test_holt_follows_a_ramp_without_the_random_walk_lag(case14):
     errs = {}
     for tr_name in ("random-walk", "holt"):
         tr = Tracker(net, lay, transition=tr_name, process_noise=1e-7, p0=1e-4, x0=truth,
-                     beta=0.2, space="voltage", threshold=1e3)  # the transitions only
+                     beta=0.2, space="voltage", threshold=1e3, form=form)  # the transitions only
         r = np.random.default_rng(7)
         for k in range(240):
             x = truth + rate * k * dt
@@ -231,7 +240,7 @@ def test_injection_transition_follows_the_power_flow(case14):
     np.testing.assert_allclose(pred, dx, rtol=0, atol=2e-2 * np.max(np.abs(dx)))
 
 
-def test_injection_random_walk_with_the_true_noise_is_consistent(case14):
+def test_injection_random_walk_with_the_true_noise_is_consistent(case14, form):
     """Loads doing the random walk the filter assumes (power flow per step): NEES inside
     its 95 % chi-square band and standard-normal PMU innovations; the scans between PMU
     frames are fused, not re-anchored (the error falls below the snapshot CRLB)."""
@@ -253,7 +262,7 @@ def test_injection_random_walk_with_the_true_noise_is_consistent(case14):
     lay = po.synthesize(net, V, plan, sigma=sig, rng=np.random.default_rng(0))
     p0 = 1e-5   # the initial state drawn from the initial prior: consistent from step 0
     x0 = np.concatenate([V.real, V.imag]) + np.sqrt(p0) * rng.standard_normal(2 * net.n_bus)
-    tr = Tracker(net, lay, process_noise=d, x0=x0, p0=p0)
+    tr = Tracker(net, lay, process_noise=d, x0=x0, p0=p0, form=form)
     nees, nins, errs = [], [], []
     for k in range(n_steps):
         if k:
@@ -278,13 +287,18 @@ def test_injection_random_walk_with_the_true_noise_is_consistent(case14):
 
 
 def test_network_beyond_the_dense_limit_is_refused(case14, monkeypatch):
+    """form='dense' beyond DENSE_MAX_N is refused; 'auto' takes the information form."""
     import pmuse_opt.tracking as tracking
     monkeypatch.setattr(tracking, "DENSE_MAX_N", 20)
     with pytest.raises(ModelError, match="dense covariance"):
-        Tracker(case14, _voltage_layout(case14))
+        Tracker(case14, _voltage_layout(case14), form="dense")
+    tr = Tracker(case14, _voltage_layout(case14))
+    assert tr.form == "information" and tr.Py is None
+    with pytest.raises(ModelError, match="chordal pattern"):
+        tr.covariance
 
 
-def test_aged_injection_in_injection_space_has_variance_sigma2_plus_tau_d(case14):
+def test_aged_injection_in_injection_space_has_variance_sigma2_plus_tau_d(case14, form):
     """An injection row is a coordinate of the transition: aged by tau, its variance is
     sigma^2 + tau d_j with d_j its own noise row (no other row contributes)."""
     from pmuse_opt.tracking import spec_rows
@@ -305,8 +319,9 @@ def test_aged_injection_in_injection_space_has_variance_sigma2_plus_tau_d(case14
     p9 = float(ref_lay.value[(ref_lay.kind == "p_inj") & (ref_lay.bus == 9)][0])
     rng = np.random.default_rng(10)
     x0 = np.concatenate([V.real, V.imag])
-    a = Tracker(net, layout(sig), process_noise=d, x0=x0, p0=1e-4)
-    b = Tracker(net, layout(np.sqrt(sig**2 + tau * d[j])), process_noise=d, x0=x0, p0=1e-4)
+    a = Tracker(net, layout(sig), process_noise=d, x0=x0, p0=1e-4, form=form)
+    b = Tracker(net, layout(np.sqrt(sig**2 + tau * d[j])), process_noise=d, x0=x0, p0=1e-4,
+                form=form)
     for k in range(3):
         z = np.concatenate([[p9 + sig * rng.standard_normal()],
                             [v + SIGMA * rng.standard_normal() for v in
@@ -327,3 +342,29 @@ def test_tracker_built_on_an_estimator_plan(case14):
     a = Tracker(po.Estimator(net, lay), process_noise=1e-5).step(0.0, z)
     b = Tracker(net, lay, process_noise=1e-5).step(0.0, z)
     np.testing.assert_allclose(a.state, b.state, rtol=0, atol=1e-12)
+
+
+def test_information_form_equals_the_dense_form_without_process_noise(case14):
+    """With (almost) no process noise the posterior information stays on the chordal
+    pattern (it is a gain matrix), so the completion is exact and the information form is
+    the dense filter: same states and variances over SCADA scans and PMU frames."""
+    net = case14
+    truth = _truth(net)
+    V = truth[:net.n_bus] + 1j * truth[net.n_bus:]
+    scada = po.synthesize(net, V, "scada", sigma=0.01, rng=0)
+    pmu = MeasurementSet.from_records([{"kind": k, "bus": b, "value": 0.0, "sigma": SIGMA}
+                                       for k in ("v_re", "v_im") for b in (2, 6, 9)])
+    lay = MeasurementSet.concat([scada, pmu])
+    ns = len(scada)
+    rng = np.random.default_rng(2)
+    tr = {f: Tracker(net, lay, process_noise=1e-12, form=f) for f in ("dense", "information")}
+    for k in range(12):
+        z = measurement_values(net, V, lay.kind, lay.bus, lay.branch, lay.side) \
+            + np.asarray(lay.sigma) * rng.standard_normal(len(lay))
+        if k % 5:
+            z[:ns] = np.nan
+        out = {f: tr[f].step(k / 30, z, truth=truth) for f in tr}
+        np.testing.assert_allclose(out["information"].state, out["dense"].state, atol=1e-9)
+        np.testing.assert_allclose(out["information"].covariance_diag,
+                                   out["dense"].covariance_diag, rtol=1e-6)
+        assert out["information"].nees == pytest.approx(out["dense"].nees, rel=1e-5)

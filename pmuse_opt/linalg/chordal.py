@@ -1,0 +1,529 @@
+r"""Symmetric matrices on one chordal pattern: factor, selected inverse, max-det completion.
+
+A :class:`ChordalPlan` fixes a fill-reducing ordering ``p`` (the package's AMD, postordered)
+of a symmetric pattern ``S`` and the pattern ``F`` of the Cholesky factor of
+``S[p][:, p]``.  ``F`` is *chordal* with ``0, 1, ..., n-1`` as a perfect elimination
+ordering: for every column ``j`` the set ``K_j = {j} \cup S_j``, ``S_j = struct(L[:, j])``,
+is a clique of ``F``.  Every matrix here is stored on ``F`` in the permuted order: its
+diagonal (``n``) and its strict lower triangle at the positions of ``L`` (``nnz(L)``).
+These operations (and the product ``(I + L) D (I + L)^T``, :meth:`ChordalPlan.gram`) keep
+a matrix on ``F`` without fill:
+
+* **factor** -- ``A = (I + L) D (I + L)^T`` for ``A`` with pattern in ``F`` (up-looking
+  ``LDL^T``, QDLDL's algorithm on the fixed symbolic pattern): no fill outside ``F``;
+* **selected inverse** -- ``Z = A^{-1}`` on ``F`` from the factor (Takahashi's recurrence,
+  :mod:`.selinv`);
+* **maximum-determinant completion** -- given the entries ``C_F`` of a covariance on ``F``,
+  the positive definite ``W`` that agrees with ``C`` on ``F`` and has maximal determinant
+  (Dempster's covariance selection: the Gaussian of maximal entropy with those
+  covariances) has an inverse ``Λ = W^{-1}`` that is *zero outside* ``F``, with the factor
+  ``Λ = (I + L') D' (I + L')^T`` given column by column by
+
+  .. math::  L'_{S_j j} = -C_{S_j S_j}^{-1} C_{S_j j}, \qquad
+             D'_j = \bigl(C_{jj} - C_{j S_j} C_{S_j S_j}^{-1} C_{S_j j}\bigr)^{-1}
+
+  (Dempster 1972; Grone, Johnson, Sá and Wolkowicz 1984; Vandenberghe and Andersen,
+  *Chordal Graphs and Semidefinite Optimization*, 2015, §10).  Within a fundamental
+  supernode (consecutive columns ``j, j+1, ..., j+k-1`` with nested structures) the ``k``
+  columns are the first ``k`` steps of the ``LDL^T`` factorization of ``C_{KK}^{-1}``,
+  ``K = K_j``: eliminating the first index of ``C_{KK}^{-1}`` leaves
+  ``C_{K \setminus j, K \setminus j}^{-1}`` (the Schur complement of an inverse is the
+  inverse of the sub-block), so one dense reverse-order Cholesky factorization of ``C_{KK}``
+per supernode serves all its columns (:func:`_completion`).
+
+These are the operations of an information filter that never forms a dense covariance
+(:mod:`pmuse_opt.tracking`, ``form="information"``): the posterior information is a gain
+matrix on ``F``; its covariance on ``F`` is the selected inverse; the prediction adds the
+process noise's covariance on ``F``; the completion turns the predicted covariance back into
+an information matrix on ``F`` -- the closest one (in Kullback–Leibler divergence) whose
+inverse keeps every predicted variance and every covariance on ``F``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+import scipy.sparse as sp
+
+from .block_ldl import _amd, _etree, _postordered, _symbolic, _symmetric_adjacency
+from .selinv import _takahashi_kernel
+
+__all__ = ["ChordalPlan", "RowPairs"]
+
+
+class ChordalPlan:
+    """Ordering and factor pattern ``F`` of a symmetric pattern (see the module docstring).
+
+    Parameters
+    ----------
+    pattern : sparse matrix, (n, n)
+        Its stored entries (both triangles or one; values ignored) and the diagonal form
+        the pattern ``S``.
+
+    Attributes
+    ----------
+    n, perm, iperm : int, ndarray, ndarray
+        Order, the ordering ``p`` (``A[p][:, p]`` is factored) and its inverse.
+    indptr, indices : ndarray
+        CSC of the strict lower triangle of ``F`` (permuted order, sorted rows).
+    nnz : int
+        ``nnz(L)``.
+    """
+
+    def __init__(self, pattern):
+        A = sp.csc_matrix(pattern)
+        n = A.shape[0]
+        if A.shape != (n, n) or n == 0:
+            raise ValueError(f"ChordalPlan: the pattern must be square and non-empty; got "
+                             f"{A.shape}")  # internal: the callers validate their inputs
+        U = sp.triu(A + A.T, k=1, format="csc")
+        U.sort_indices()
+        ptr, adj = _symmetric_adjacency(U.indptr.astype(np.int64), U.indices.astype(np.int64), n)
+        perm = _postordered(ptr, adj, _amd(ptr, adj, n), n)
+        iperm = np.empty(n, dtype=np.int64)
+        iperm[perm] = np.arange(n)
+        Up = sp.csc_matrix((np.ones(U.nnz), U.indices, U.indptr), shape=(n, n))
+        Up = Up[perm][:, perm]
+        Up = (sp.triu(Up + Up.T, k=1) + sp.eye(n)).tocsc()
+        Up.sort_indices()
+        Ap, Ai = Up.indptr.astype(np.int64), Up.indices.astype(np.int64)
+        etree, Lnz = _etree(Ap, Ai, n)
+        Lp, Li, Rp, Rc, Rs = _symbolic(Ap, Ai, n, etree, Lnz)
+        self.n, self.perm, self.iperm = n, np.asarray(perm, dtype=np.int64), iperm
+        self.indptr, self.indices = Lp, Li
+        self._rows = (Rp, Rc, Rs)
+        self.nnz = int(Lp[-1])
+        self.snodes = _supernodes(Lp, Li, n)
+
+    # ------------------------------------------------------------------ storage
+    def zeros(self):
+        """``(diag, lower)`` of the zero matrix on ``F``."""
+        return np.zeros(self.n), np.zeros(self.nnz)
+
+    def positions(self, rows, cols) -> np.ndarray:
+        """Storage of the entries ``(rows[t], cols[t])`` (original order): ``-1 - i`` for the
+        diagonal entry ``i`` (permuted), else the position in ``lower``.
+
+        Raises
+        ------
+        KeyError
+            If an entry lies outside ``F``.
+        """
+        rows = self.iperm[np.asarray(rows, dtype=np.int64).ravel()]
+        cols = self.iperm[np.asarray(cols, dtype=np.int64).ravel()]
+        out = np.empty(rows.size, dtype=np.int64)
+        bad = _positions(self.indptr, self.indices, rows, cols, out)
+        if bad >= 0:
+            raise KeyError(f"entry {bad} of the positions lies outside the factor's pattern")
+        return out
+
+    def to_csc(self, diag, lower) -> sp.csc_matrix:
+        """The symmetric matrix (original order, both triangles) of ``(diag, lower)``."""
+        n = self.n
+        col = np.repeat(np.arange(n), np.diff(self.indptr))
+        r = self.perm[np.r_[self.indices, col, np.arange(n)]]
+        c = self.perm[np.r_[col, self.indices, np.arange(n)]]
+        return sp.csc_matrix((np.r_[lower, lower, diag], (r, c)), shape=(n, n))
+
+    # ------------------------------------------------------------------ operations
+    def factor(self, diag, lower):
+        """``A = (I + L) D (I + L)^T`` of ``A = (diag, lower)`` on ``F``.
+
+        Returns
+        -------
+        Lx, d : ndarray
+            ``L`` on ``lower``'s positions and ``D``.
+
+        Raises
+        ------
+        numpy.linalg.LinAlgError
+            If a pivot is not positive (``A`` is not positive definite).
+        """
+        Lx = np.empty(self.nnz)
+        d = np.empty(self.n)
+        k = _ldl(self.indptr, self.indices, *self._rows, diag, lower, Lx, d)
+        if k >= 0:
+            raise np.linalg.LinAlgError(f"pivot {k} of the LDL^T factor is {d[k]:.3e}: the "
+                                        f"matrix is not positive definite")
+        return Lx, d
+
+    def solve(self, Lx, d, b) -> np.ndarray:
+        """``A^{-1} b`` (original order) from :meth:`factor`'s ``(Lx, d)``."""
+        y = np.asarray(b, dtype=float)[self.perm].copy()
+        _ldl_solve(self.indptr, self.indices, Lx, d, y)
+        out = np.empty(self.n)
+        out[self.perm] = y
+        return out
+
+    def inverse(self, Lx, d):
+        """``(diag, lower)`` of ``A^{-1}`` on ``F`` (Takahashi's recurrence)."""
+        zl, zd = np.zeros(self.nnz), np.zeros(self.n)
+        _takahashi_kernel(self.indptr, self.indices, Lx, d, zl, zd)
+        return zd, zl
+
+    def completion(self, diag, lower):
+        """Factor ``(L', D')`` of the inverse of the max-det completion of ``C = (diag,
+        lower)``, i.e. ``Λ = (I + L') D' (I + L')^T`` with ``Λ^{-1} = C`` on ``F``.
+
+        Raises
+        ------
+        numpy.linalg.LinAlgError
+            If a clique's block ``C_{KK}`` is not positive definite (``C`` has no positive
+            definite completion on ``F``).
+        """
+        return self._complete(diag, lower, False)[:2]
+
+    def completion_gram(self, diag, lower):
+        """``(diag, lower)`` of ``Λ`` itself: :meth:`completion` followed by :meth:`gram`,
+        fused (each supernode adds its columns to its clique while it has them)."""
+        return self._complete(diag, lower, True)[2:]
+
+    def _complete(self, diag, lower, with_gram):
+        Lx, d = np.empty(self.nnz), np.empty(self.n)
+        gd, gl = self.zeros()
+        j = _completion(self.indptr, self.indices, self.snodes, diag, lower, Lx, d, gd, gl,
+                        with_gram)
+        if j >= 0:
+            raise np.linalg.LinAlgError(f"the clique of column {j} of the covariance is not "
+                                        f"positive definite: no positive definite completion")
+        return Lx, d, gd, gl
+
+    def gram(self, Lx, d):
+        """``(diag, lower)`` of ``(I + L) D (I + L)^T`` on ``F`` (no fill: ``F`` is chordal)."""
+        zd, zl = np.zeros(self.n), np.zeros(self.nnz)
+        _gram(self.indptr, self.indices, Lx, d, zd, zl)
+        return zd, zl
+
+    def matvec(self, diag, lower, x) -> np.ndarray:
+        """``A x`` (original order) for ``A = (diag, lower)``."""
+        xp = np.asarray(x, dtype=float)[self.perm]
+        yp = diag * xp
+        _symv_lower(self.indptr, self.indices, lower, xp, yp)
+        out = np.empty(self.n)
+        out[self.perm] = yp
+        return out
+
+
+@njit(cache=True)
+def _supernodes(Lp, Li, n):
+    """Starts of the fundamental supernodes (and ``n``): column ``j + 1`` continues ``j``'s
+    when ``struct(L_j) = {j + 1} \\cup struct(L_{j+1})`` (for a factor's pattern: its first
+    row is ``j + 1`` and it has one entry more)."""
+    starts = np.empty(n + 1, dtype=np.int64)
+    k = 0
+    starts[0] = 0
+    k = 1
+    for j in range(n - 1):
+        cnt = Lp[j + 1] - Lp[j]
+        if not (cnt == Lp[j + 2] - Lp[j + 1] + 1 and cnt > 0 and Li[Lp[j]] == j + 1):
+            starts[k] = j + 1
+            k += 1
+    starts[k] = n
+    return starts[:k + 1].copy()
+
+
+@njit(cache=True)
+def _find(Lp, Li, col, row):
+    lo = Lp[col]
+    hi = Lp[col + 1]
+    while lo < hi:
+        mid = (lo + hi) // 2
+        r = Li[mid]
+        if r < row:
+            lo = mid + 1
+        elif r > row:
+            hi = mid
+        else:
+            return mid
+    return -1
+
+
+@njit(cache=True)
+def _positions(Lp, Li, rows, cols, out):
+    for t in range(rows.size):
+        i, j = rows[t], cols[t]
+        if i == j:
+            out[t] = -1 - i
+            continue
+        p = _find(Lp, Li, min(i, j), max(i, j))
+        if p < 0:
+            return t
+        out[t] = p
+    return -1
+
+
+@njit(cache=True)
+def _ldl(Lp, Li, Rp, Rc, Rs, diag, lower, Lx, d):
+    """Up-looking ``LDL^T`` (QDLDL's numeric phase) on the fixed pattern: row ``K`` of ``L``
+    from the triangular solve with the rows above; ``A``'s entries ``(K, c)`` are read at the
+    slots ``Rs`` of ``L``'s row ``K`` (``A``'s pattern lies in ``F``).  Returns the first
+    non-positive pivot, or -1."""
+    n = d.size
+    y = np.zeros(n)
+    for K in range(n):
+        for q in range(Rp[K], Rp[K + 1]):
+            y[Rc[q]] = lower[Rs[q]]
+        dk = diag[K]
+        for q in range(Rp[K], Rp[K + 1]):
+            c = Rc[q]
+            s = Rs[q]
+            yc = y[c]
+            y[c] = 0.0
+            for p in range(Lp[c], s):
+                y[Li[p]] -= Lx[p] * yc
+            lkc = yc / d[c]
+            Lx[s] = lkc
+            dk -= yc * lkc
+        d[K] = dk
+        if not dk > 0.0:
+            return K
+    return -1
+
+
+@njit(cache=True)
+def _ldl_solve(Lp, Li, Lx, d, y):
+    n = d.size
+    for c in range(n):
+        yc = y[c]
+        for p in range(Lp[c], Lp[c + 1]):
+            y[Li[p]] -= Lx[p] * yc
+    for c in range(n):
+        y[c] /= d[c]
+    for c in range(n - 1, -1, -1):
+        acc = y[c]
+        for p in range(Lp[c], Lp[c + 1]):
+            acc -= Lx[p] * y[Li[p]]
+        y[c] = acc
+
+
+@njit(cache=True)
+def _clique(Lp, Li, j, diag, lower, M, pos):
+    """``C_{KK}`` (dense, ``K = {j} \\cup struct(L_j)``) from the storage on ``F`` and the
+    storage of its lower entries in ``pos`` (``-1 - i`` for the diagonal entry ``i``); the
+    number of entries ``|K|``, or -1 if an entry is not stored."""
+    lo, hi = Lp[j], Lp[j + 1]
+    k = hi - lo + 1
+    M[0, 0] = diag[j]
+    pos[0, 0] = -1 - j
+    for a in range(lo, hi):
+        M[a - lo + 1, 0] = lower[a]
+        M[0, a - lo + 1] = lower[a]
+        pos[a - lo + 1, 0] = a
+    for b in range(lo, hi):
+        c = Li[b]
+        M[b - lo + 1, b - lo + 1] = diag[c]
+        pos[b - lo + 1, b - lo + 1] = -1 - c
+        p = Lp[c]
+        pend = Lp[c + 1]
+        for a in range(b + 1, hi):
+            r = Li[a]
+            while p < pend and Li[p] < r:
+                p += 1
+            if p == pend or Li[p] != r:
+                return -1
+            M[a - lo + 1, b - lo + 1] = lower[p]
+            M[b - lo + 1, a - lo + 1] = lower[p]
+            pos[a - lo + 1, b - lo + 1] = p
+            p += 1
+    return k
+
+
+@njit(cache=True)
+def _completion(Lp, Li, snodes, diag, lower, Lx, d, gd, gl, with_gram):
+    """The supernodal max-det completion of the module docstring; -1, or a failing column.
+
+    Per supernode ``j0 .. j1-1`` with clique ``K`` (``k = |K|``): ``C_{KK}^{-1} = \tilde L
+    \tilde L^T`` with ``\tilde L = U^{-T}`` for the reverse-order Cholesky ``C_{KK} = U U^T``
+    (``U`` upper: the Cholesky factor ``R`` of ``C`` in reversed order, ``U = J R J``), so
+    ``L'_{aj} = \tilde L_{aj} / \tilde L_{jj}`` and ``D'_j = \tilde L_{jj}^2`` for the
+    supernode's columns ``j`` -- the last ``j1 - j0`` rows of ``R^{-1}`` (back substitutions):
+    ``k^3 / 3 + (j1 - j0) k^2 / 2`` flops."""
+    kmax = 1
+    for j in range(d.size):
+        kmax = max(kmax, Lp[j + 1] - Lp[j] + 1)
+    buf = np.empty((kmax, kmax))
+    pos = np.empty((kmax, kmax), dtype=np.int64)
+    R = np.empty((kmax, kmax))
+    y = np.empty(kmax)
+    lt = np.empty((kmax, kmax))             # \tilde L[:, supernode columns] (natural order)
+    for s in range(snodes.size - 1):
+        j0, j1 = snodes[s], snodes[s + 1]
+        k = _clique(Lp, Li, j0, diag, lower, buf, pos)
+        if k < 0:
+            return j0
+        # Cholesky of the reversed clique: R R^T = C[rev, rev], R[a', b'] = C[k-1-a', k-1-b']
+        for c in range(k):
+            acc = buf[k - 1 - c, k - 1 - c]
+            for q in range(c):
+                acc -= R[c, q] * R[c, q]
+            if not acc > 0.0:
+                return j0
+            rc = np.sqrt(acc)
+            R[c, c] = rc
+            for r in range(c + 1, k):
+                acc = buf[k - 1 - r, k - 1 - c]
+                for q in range(c):
+                    acc -= R[r, q] * R[c, q]
+                R[r, c] = acc / rc
+        for i in range(j1 - j0):
+            ip = k - 1 - i                  # row ip of R^{-1}: R^T y = e_ip
+            y[ip] = 1.0 / R[ip, ip]
+            for a in range(ip - 1, -1, -1):
+                acc = 0.0
+                for q in range(a + 1, ip + 1):
+                    acc -= R[q, a] * y[q]
+                y[a] = acc / R[a, a]
+            # natural index of the clique a = k-1-a'; \tilde L[a, i] = y[a'] for a >= i
+            lii = y[ip]
+            col = j0 + i
+            d[col] = lii * lii
+            base = Lp[col]
+            for a in range(i + 1, k):
+                Lx[base + a - i - 1] = y[k - 1 - a] / lii
+            if with_gram:
+                for a in range(i):
+                    lt[a, i] = 0.0
+                for a in range(i, k):
+                    lt[a, i] = y[k - 1 - a]
+        if with_gram:
+            # Λ_KK += \tilde L_{K,cols} \tilde L_{K,cols}^T: columns j0..j1-1 of (I+L') D' (I+L')^T
+            ns = j1 - j0
+            for b in range(k):
+                for a in range(b, k):
+                    acc = 0.0
+                    for i in range(min(b + 1, ns)):
+                        acc += lt[a, i] * lt[b, i]
+                    q = pos[a, b]
+                    if q < 0:
+                        gd[-1 - q] += acc
+                    else:
+                        gl[q] += acc
+    return -1
+
+
+@njit(cache=True)
+def _gram(Lp, Li, Lx, d, zd, zl):
+    """``(I + L) D (I + L)^T`` onto ``F``: column ``j`` adds ``d_j l l^T``, ``l = (1, L_{S_j j})``,
+    on the clique ``K_j``."""
+    n = d.size
+    for j in range(n):
+        lo, hi = Lp[j], Lp[j + 1]
+        dj = d[j]
+        zd[j] += dj
+        for a in range(lo, hi):
+            la = Lx[a] * dj
+            zl[a] += la                      # (S_a, j)
+            zd[Li[a]] += la * Lx[a]
+        for b in range(lo, hi):
+            c = Li[b]
+            lb = Lx[b] * dj
+            p = Lp[c]
+            pend = Lp[c + 1]
+            for a in range(b + 1, hi):
+                r = Li[a]
+                while p < pend and Li[p] < r:
+                    p += 1
+                zl[p] += Lx[a] * lb          # (S_a, S_b), stored in column S_b
+                p += 1
+
+
+@njit(cache=True)
+def _symv_lower(Lp, Li, lower, x, y):
+    for c in range(x.size):
+        for p in range(Lp[c], Lp[c + 1]):
+            r = Li[p]
+            y[r] += lower[p] * x[c]
+            y[c] += lower[p] * x[r]
+
+
+class RowPairs:
+    """The pairs of entries of every row of a CSR matrix ``A`` (fixed pattern) located on a
+    plan's pattern ``F``: ``A^T diag(w) A`` scattered onto ``F`` and the quadratic forms
+    ``a_i^T C a_i`` of a matrix ``C`` stored on ``F`` (both need ``C`` only at the pairs of
+    a row's columns, which ``F`` holds when it contains the pattern of ``A^T A``).
+
+    Parameters
+    ----------
+    plan : ChordalPlan
+    A : scipy.sparse matrix (m, plan.n)
+        Its pattern (sorted CSR); the values passed later follow ``A.data``'s order.
+
+    Raises
+    ------
+    KeyError
+        If a pair of a row's columns lies outside ``F``.
+    """
+
+    def __init__(self, plan: ChordalPlan, A):
+        A = sp.csr_matrix(A)
+        A.sort_indices()
+        self.indptr = A.indptr.astype(np.int64)
+        self.indices = A.indices.astype(np.int64)
+        cnt = np.diff(self.indptr)
+        self.pair_ptr = np.r_[0, np.cumsum(cnt * (cnt + 1) // 2)].astype(np.int64)
+        ra, rb = _pair_columns(self.indptr, self.indices, self.pair_ptr)
+        self.pos = plan.positions(ra, rb)
+        self.shape = A.shape
+
+    def scatter(self, data, w, diag, lower) -> None:
+        """``(diag, lower) += A^T diag(w) A`` (rows with ``w_i = 0`` skipped)."""
+        _scatter(self.indptr, self.pair_ptr, self.pos, data, w, diag, lower)
+
+    def quad(self, data, rows, diag, lower) -> np.ndarray:
+        """``a_i^T C a_i`` for ``i`` in ``rows``, ``C = (diag, lower)``."""
+        rows = np.asarray(rows, dtype=np.int64)
+        out = np.empty(rows.size)
+        _quad(self.indptr, self.pair_ptr, self.pos, data, rows, diag, lower, out)
+        return out
+
+
+@njit(cache=True)
+def _pair_columns(indptr, indices, pair_ptr):
+    m = indptr.size - 1
+    ra = np.empty(pair_ptr[m], dtype=np.int64)
+    rb = np.empty(pair_ptr[m], dtype=np.int64)
+    for i in range(m):
+        t = pair_ptr[i]
+        for p in range(indptr[i], indptr[i + 1]):
+            for q in range(p, indptr[i + 1]):
+                ra[t] = indices[p]
+                rb[t] = indices[q]
+                t += 1
+    return ra, rb
+
+
+@njit(cache=True)
+def _scatter(indptr, pair_ptr, pos, data, w, diag, lower):
+    for i in range(indptr.size - 1):
+        wi = w[i]
+        if wi == 0.0:
+            continue
+        t = pair_ptr[i]
+        for p in range(indptr[i], indptr[i + 1]):
+            ap = wi * data[p]
+            for q in range(p, indptr[i + 1]):
+                v = ap * data[q]
+                s = pos[t]
+                if s < 0:
+                    diag[-1 - s] += v
+                else:
+                    lower[s] += v
+                t += 1
+
+
+@njit(cache=True)
+def _quad(indptr, pair_ptr, pos, data, rows, diag, lower, out):
+    for k in range(rows.size):
+        i = rows[k]
+        acc = 0.0
+        t = pair_ptr[i]
+        for p in range(indptr[i], indptr[i + 1]):
+            ap = data[p]
+            for q in range(p, indptr[i + 1]):
+                s = pos[t]
+                if s < 0:
+                    acc += ap * data[q] * diag[-1 - s]
+                else:
+                    acc += 2.0 * ap * data[q] * lower[s]
+                t += 1
+        out[k] = acc
