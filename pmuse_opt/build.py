@@ -12,14 +12,12 @@ State indices: ``x_k -> k``, ``y_k -> N + k`` (``k`` = position in ``bus_ids``),
 homogenising 1 -> ``2N``.  Every kind is built from the CSR rows of ``Ybus``, ``Yf`` and
 ``Yt``, so the cost is O(nnz) in the number of buses: the stored (symmetrised) triplets
 of each measurement are written directly by a compiled kernel
-(:func:`pmuse_opt.model_kernels.power_triplets`).  :func:`_raw_triplets` is the same
-model as raw products, vectorised per kind, for :meth:`QuadraticModel.from_triplets`.
+(:func:`pmuse_opt.model_kernels.power_triplets`).
 """
 
 from __future__ import annotations
 
 import numpy as np
-import scipy.sparse as sp
 
 from .errors import MeasurementError, ModelError
 from .measurements import BUS_KINDS, KINDS, MeasurementSet, measurement_values
@@ -44,98 +42,6 @@ def state_to_voltage(v) -> np.ndarray:
         v = v[:-1]
     N = v.size // 2
     return v[:N] + 1j * v[N:]
-
-
-def _rows_coo(Y: sp.csr_matrix, sel: np.ndarray):
-    """COO triplets (local row, column, G, B) of the rows ``sel`` of a complex CSR matrix."""
-    Y = Y.tocsr()
-    starts, ends = Y.indptr[sel], Y.indptr[sel + 1]
-    counts = ends - starts
-    local = np.repeat(np.arange(sel.size), counts)
-    pos = np.repeat(starts - np.cumsum(np.r_[0, counts[:-1]]), counts) + np.arange(counts.sum())
-    data = Y.data[pos]
-    return local, Y.indices[pos].astype(np.int64), data.real, data.imag
-
-
-def _power_triplets(rowid, k, col, g, b, N, reactive):
-    """Triplets of P (or Q) = Re/Im(V_k conj(sum_j Y_j V_j)) per COO entry of the rows."""
-    xk, yk, xj, yj = k, N + k, col, N + col
-    if not reactive:  # P = x_k (g x_j - b y_j) + y_k (b x_j + g y_j)
-        A = np.concatenate([xk, xk, yk, yk])
-        Bc = np.concatenate([xj, yj, xj, yj])
-        V = np.concatenate([g, -b, b, g])
-    else:  # Q = y_k (g x_j - b y_j) - x_k (b x_j + g y_j)
-        A = np.concatenate([yk, yk, xk, xk])
-        Bc = np.concatenate([xj, yj, xj, yj])
-        V = np.concatenate([g, -b, -b, -g])
-    return np.tile(rowid, 4), A, Bc, V
-
-
-def _current_linear(rowid, col, g, b, N, imag):
-    """Linear coefficients (row, index, value) of I_re (or I_im) per COO entry."""
-    if not imag:  # I_re = g x_j - b y_j
-        return np.concatenate([rowid, rowid]), np.concatenate([col, N + col]), np.concatenate([g, -b])
-    return np.concatenate([rowid, rowid]), np.concatenate([col, N + col]), np.concatenate([b, g])
-
-
-def _square_triplets(rowid, idx, val):
-    """Triplets of (sum_p c_p z_p)^2 for linear forms given as (row, index, coefficient)."""
-    order = np.argsort(rowid, kind="stable")
-    rowid, idx, val = rowid[order], idx[order], val[order]
-    uniq, start, counts = np.unique(rowid, return_index=True, return_counts=True)
-    per = np.repeat(counts, counts)  # for each entry, the size of its row
-    first = np.repeat(start, counts)
-    e = np.repeat(np.arange(rowid.size), per)
-    within = np.arange(e.size) - np.repeat(np.cumsum(per) - per, per)
-    partner = np.repeat(first, per) + within
-    return rowid[e], idx[e], idx[partner], val[e] * val[partner]
-
-
-def _raw_triplets(net, measurements):
-    """Raw triplets ``(rows, a, b, values)`` of every measurement, vectorised per kind.
-
-    The reference form of the model (summed and symmetrised by
-    :meth:`QuadraticModel.from_triplets`); :func:`build_model` uses it to report an
-    invalid input with the message of the triplet checks.
-    """
-    N = net.n_bus
-    hom = 2 * N
-    kinds = measurements.kind
-    parts = []
-    for kind in KINDS:
-        rows = np.flatnonzero(kinds == kind)
-        if rows.size == 0:
-            continue
-        if kind in BUS_KINDS:
-            k = net.bus_positions(measurements.bus[rows])
-            if kind in ("p_inj", "q_inj"):
-                loc, col, g, b = _rows_coo(net.Ybus, k)
-                parts.append(_power_triplets(rows[loc], k[loc], col, g, b, N, kind == "q_inj"))
-            elif kind == "vm2":
-                parts.append((np.r_[rows, rows], np.r_[k, N + k], np.r_[k, N + k],
-                              np.ones(2 * rows.size)))
-            else:
-                idx = k if kind == "v_re" else N + k
-                parts.append((rows, idx, np.full(rows.size, hom), np.ones(rows.size)))
-            continue
-        br = measurements.branch[rows]
-        side = measurements.side[rows]
-        for s, Y, ends in (("from", net.Yf, net.branch_from), ("to", net.Yt, net.branch_to)):
-            m = side == s
-            if not m.any():
-                continue
-            r_s, b_s = rows[m], br[m]
-            loc, col, g, b = _rows_coo(Y, b_s)
-            if kind in ("p_flow", "q_flow"):
-                parts.append(_power_triplets(r_s[loc], ends[b_s][loc], col, g, b, N,
-                                             kind == "q_flow"))
-            elif kind in ("i_re", "i_im"):
-                rr, ii, vv = _current_linear(r_s[loc], col, g, b, N, kind == "i_im")
-                parts.append((rr, ii, np.full(rr.size, hom), vv))
-            else:  # im2 = I_re^2 + I_im^2
-                for imag in (False, True):
-                    parts.append(_square_triplets(*_current_linear(r_s[loc], col, g, b, N, imag)))
-    return tuple(np.concatenate(c) for c in zip(*parts))
 
 
 def _bus_lookup(net, buses):
@@ -232,16 +138,21 @@ def build_model(net, measurements: MeasurementSet) -> QuadraticModel:
         out = power_triplets(N, code, pos, side, *((Y.indptr, Y.indices, Y.data) for Y in mats),
                              net.branch_from, net.branch_to,
                              canonical=all(Y.has_canonical_format for Y in mats))
-    if out is None:  # an invalid measurement or a non-finite product: report it
+    if out is None:  # an invalid measurement (named by check_against) or a non-finite product
         measurements.check_against(net)
-        rows, a, b, v = _raw_triplets(net, measurements)
-        model = QuadraticModel.from_triplets(2 * N, len(measurements), rows, a, b, v,
-                                             labels=measurements.label_view(),
-                                             target=measurements.value, pairs=pairs)
-    else:
-        model = QuadraticModel._from_stored(2 * N, len(measurements), *out,
-                                            labels=measurements.label_view(),
-                                            target=measurements.value, pairs=pairs)
+        for name, Y in (("Ybus", net.Ybus), ("Yf", net.Yf), ("Yt", net.Yt)):
+            Y = Y.tocsr()
+            bad = np.flatnonzero(~np.isfinite(Y.data))
+            if bad.size:
+                row = int(np.searchsorted(Y.indptr, bad[0], side="right")) - 1
+                raise ModelError(f"an entry of `net.{name}` in row {row} is not finite "
+                                 f"({Y.data[bad[0]]}): the measurements on such rows have no "
+                                 f"finite model")
+        raise ModelError("a triplet value of the model is not finite: a product of the "
+                         "admittances overflows float64")
+    model = QuadraticModel._from_stored(2 * N, len(measurements), *out,
+                                        labels=measurements.label_view(),
+                                        target=measurements.value, pairs=pairs)
     return _correlated_pairs(model, measurements) if measurements.has_pairs else model
 
 

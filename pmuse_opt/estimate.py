@@ -12,9 +12,8 @@ from .errors import SolverError
 from .estimator import EstimationResult, Estimator, _start
 from .measurements import MeasurementSet
 from .network import Network
-from .observability import rank_deficiency
 
-__all__ = ["estimate", "EstimationResult", "rank_deficiency"]
+__all__ = ["estimate", "EstimationResult"]
 
 
 def estimate(net, measurements: MeasurementSet, *, method: str | None = None, x0="flat",

@@ -95,7 +95,6 @@ from scipy.sparse.csgraph import connected_components, maximum_bipartite_matchin
 
 from .build import build_model
 from .errors import ModelError, ObservabilityError
-from .linalg.sparse import row_sumsq
 from .measurements import PHASOR_KINDS, SIGMA_MAX, SIGMA_MIN, MeasurementSet
 from .quadratic import QuadraticModel
 from .linalg import (ShiftedLDL, numerical_rank, smallest_eigenpairs,
@@ -257,11 +256,21 @@ class RestorationResult:
 
 
 # ---------------------------------------------------------------------------- linear algebra
-def _orthonormal(D: np.ndarray) -> np.ndarray:
-    if D.shape[1] == 0:
-        return D
-    Q, _ = np.linalg.qr(D)
-    return Q
+def _row_normalised(J):
+    """``(D J, r)`` with ``r_i = ||J_i||`` and ``D = diag(1/r_i)`` (zero rows stay zero)."""
+    rn = np.sqrt(np.asarray(J.multiply(J).sum(axis=1)).ravel())
+    return (sp.diags(np.where(rn > 0, 1.0 / np.where(rn > 0, rn, 1.0), 0.0)) @ J).tocsr(), rn
+
+
+def _free_columns(net, fix: bool, fixed=None) -> np.ndarray:
+    """The state coordinates that are not fixed: neither in ``fixed`` (int array) nor the
+    slack's ``v_im`` when ``fix``."""
+    mask = np.ones(2 * net.n_bus, dtype=bool)
+    if fix:
+        mask[net.n_bus + net.slack_index] = False
+    if fixed is not None:
+        mask[fixed] = False
+    return np.flatnonzero(mask)
 
 
 @dataclass
@@ -326,7 +335,7 @@ def _sparse_numerics(Jn: sp.csr_matrix, thr: float, scale: float, cond_rtol: flo
         D = np.zeros((n, int(is_null.sum())))
         D[Z] = Q[:, is_null]
         D[R] = -X @ Q[:, is_null]
-        null = _orthonormal(D)
+        null = np.linalg.qr(D)[0] if D.shape[1] else D
         sv = np.sort(np.concatenate([np.sqrt(np.maximum(mu[mu <= cond_rtol * scale], 0.0)),
                                      sv]))
     else:
@@ -413,8 +422,9 @@ def _check_inputs(net, measurements, x0, reference):
     return x, fix, ref
 
 
-def _pmu_rule_applies(measurements: MeasurementSet) -> bool:
-    """True if the topological rule of the module docstring is exact for this set."""
+def _pmu_rule_applies(net, measurements: MeasurementSet) -> bool:
+    """True if the topological rule of the module docstring is exact for this set: PMU
+    phasors only, in pairs, each current measured at a bus whose voltage is measured."""
     kind = measurements.kind
     if not np.isin(kind, PHASOR_KINDS).all():
         return False
@@ -423,12 +433,9 @@ def _pmu_rule_applies(measurements: MeasurementSet) -> bool:
         return False
     cur = {k: set(zip(measurements.branch[kind == k].tolist(),
                       measurements.side[kind == k].tolist())) for k in ("i_re", "i_im")}
-    return cur["i_re"] == cur["i_im"]
-
-
-def _current_own_buses_measured(net, measurements) -> bool:
-    kind = measurements.kind
-    volt = set(measurements.bus[kind == "v_re"].tolist())
+    if cur["i_re"] != cur["i_im"]:
+        return False
+    volt = vb["v_re"]
     cur = kind == "i_re"
     br, side = measurements.branch[cur], measurements.side[cur]
     own = np.where(side == "from", net.branch_from[br], net.branch_to[br])
@@ -483,16 +490,39 @@ def _weak_analysis(J: sp.csr_matrix, sigma: np.ndarray, free: np.ndarray, N: int
 
 
 # ---------------------------------------------------------------------------- front door
-def check_observability(net, measurements: MeasurementSet, *, x0="flat", reference="auto",
-                        model=None, method: str = "auto", null_rtol: float = 1e-6,
+def _estimator_parts(est, measurements, model, reference):
+    """``(net, layout, model, reference, fixed)`` of an :class:`pmuse_opt.Estimator`,
+    duck-typed (this module sits below :mod:`pmuse_opt.estimator`): ``fixed`` are the
+    coordinates its caller fixed (``Estimator(..., fixed=...)``), validated later."""
+    for name, given in (("measurements", measurements), ("model", model)):
+        if given is not None:
+            raise ObservabilityError(f"`{name}` must be omitted when the first argument is an "
+                                     f"Estimator (its layout and model are used); got "
+                                     f"{type(given).__name__}")
+    own = est.reference
+    if not (reference is own or (isinstance(reference, str) and reference in ("auto", own))):
+        raise ObservabilityError(f"`reference` must be left at 'auto' or be the Estimator's "
+                                 f"({own!r}); got {reference!r}")
+    return est.net, est.layout, est.model, own, getattr(est, "_user_fixed", ())
+
+
+def check_observability(net, measurements: MeasurementSet | None = None, *, x0="flat",
+                        reference="auto", model=None, method: str = "auto",
+                        null_rtol: float = 1e-6,
                         touch_tol: float = 1e-10, crit_tol: float = 1e-10,
                         weak_std: float | None = 0.05, cond_rtol: float = 1e-6) -> ObservabilityReport:
     r"""Which buses ``measurements`` determine at ``x0``, islands, critical and weak parts.
 
     Parameters
     ----------
-    net : Network
+    net : Network or Estimator
+        The network, or a :class:`pmuse_opt.Estimator`: then its network, meter layout,
+        model (no model is built), reference and the coordinates fixed by its ``fixed``
+        option (their columns removed as the slack's ``v_im``) are used, ``measurements``
+        and ``model`` must be omitted and ``reference`` left at ``"auto"`` (or be the
+        Estimator's).
     measurements : MeasurementSet
+        The meters (omitted with an Estimator).
     x0 : "flat" or array_like
         Where the Jacobian is taken: ``"flat"`` (``v = [1_N; 0_N]``, where
         :func:`pmuse_opt.estimate` starts) or a state of length 2N, or N complex voltages.
@@ -501,7 +531,7 @@ def check_observability(net, measurements: MeasurementSet, *, x0="flat", referen
         slack bus (state index ``N + slack_index``) when no PMU phasor is measured;
         ``None`` fixes nothing (then a SCADA-only set has the rotation as a null direction).
     model : QuadraticModel, optional
-        ``build_model(net, measurements)`` if already built (``estimate`` has it).
+        ``build_model(net, measurements)`` if already built.
     method : "auto", "dense" or "sparse"
         ``"auto"``: the topological rule where exact, else dense SVD for at most
         :data:`DENSE_MAX_COLUMNS` touched columns, else sparse.
@@ -530,7 +560,22 @@ def check_observability(net, measurements: MeasurementSet, *, x0="flat", referen
     ObservabilityError
         On an invalid argument (naming it).
     """
+    user = ()
+    if all(hasattr(net, a) for a in ("net", "layout", "model", "plan", "reference")):
+        net, measurements, model, reference, user = _estimator_parts(
+            net, measurements, model, reference)
     x, fix, ref = _check_inputs(net, measurements, x0, reference)
+    fixed = np.zeros(0, dtype=np.int64)
+    if len(user):
+        try:
+            fixed = np.asarray(user)
+        except Exception:  # noqa: BLE001 - ragged input
+            fixed = np.zeros((0, 0))
+        if (fixed.ndim != 1 or fixed.dtype.kind not in "iu" or fixed.min() < 0
+                or fixed.max() >= 2 * net.n_bus):
+            raise ObservabilityError(f"the Estimator's `fixed` coordinates must be state "
+                                     f"indices in 0..{2 * net.n_bus - 1}; got {user!r}")
+        ref += f"; coordinates {sorted(set(fixed.tolist()))} fixed by the caller"
     if not (isinstance(method, str) and method in ("auto", "dense", "sparse")):
         raise ObservabilityError(f"`method` must be 'auto', 'dense' or 'sparse'; got {method!r}")
     # relative tolerances lie in (0, 1): at 1 or above every singular value would be "zero"
@@ -549,22 +594,17 @@ def check_observability(net, measurements: MeasurementSet, *, x0="flat", referen
     elif model.n != 2 * N or model.m != len(measurements):
         raise ObservabilityError(f"`model` has n = {model.n}, m = {model.m}; the network and "
                                  f"measurements need n = {2 * N}, m = {len(measurements)}")
-    mask = np.ones(2 * N, dtype=bool)
-    if fix:
-        mask[N + net.slack_index] = False
-    free = np.flatnonzero(mask)
+    free = _free_columns(net, fix, fixed)
     J = model.jacobian(np.append(x, 1.0), free).tocsr()
     J.eliminate_zeros()
     m, n = J.shape
-    rn = np.sqrt(np.asarray(J.multiply(J).sum(axis=1)).ravel())
-    Jn = (sp.diags(np.where(rn > 0, 1.0 / np.where(rn > 0, rn, 1.0), 0.0)) @ J).tocsr()
+    Jn, rn = _row_normalised(J)
     colnnz = np.diff(Jn.tocsc().indptr)
     touched = np.flatnonzero(colnnz > 0)
     Jt = Jn[:, touched].tocsr()
     scale = float(Jt.multiply(Jt).sum(axis=0).max()) if touched.size else 1.0
     thr = null_rtol ** 2 * scale
-    topo = (method == "auto" and _pmu_rule_applies(measurements)
-            and _current_own_buses_measured(net, measurements))
+    topo = method == "auto" and _pmu_rule_applies(net, measurements)
     dense_path = method == "dense" or (method == "auto" and not topo
                                       and touched.size <= DENSE_MAX_COLUMNS
                                       and m * touched.size <= 2e7)
@@ -637,9 +677,7 @@ def observable_by_inertia(model, x0, free=None, *, cond_rtol: float = 1e-6,
     follows, the plan hands this Jacobian (at ``x0``) to that solve's first iteration
     (:meth:`~pmuse_opt.solvers.SolvePlan.hand_over`).
     """
-    if (isinstance(cond_rtol, (bool, np.bool_)) or not isinstance(cond_rtol, (int, float, np.number))
-            or not (np.isfinite(cond_rtol) and cond_rtol > 0)):
-        raise ObservabilityError(f"`cond_rtol` must be positive and finite; got {cond_rtol!r}")
+    _check_number("cond_rtol", cond_rtol, np.inf)
     if plan is not None and not isinstance(plan, SolvePlan):
         raise ObservabilityError(f"`plan` must be a pmuse_opt.solvers.SolvePlan; got "
                                  f"{type(plan).__name__}")
@@ -658,7 +696,8 @@ def observable_by_inertia(model, x0, free=None, *, cond_rtol: float = 1e-6,
         plan.hand_over(z, free, weights, J)
     if J.nnz == 0:
         return False
-    rn2 = row_sumsq(J.indptr, J.data)
+    with np.errstate(over="ignore"):  # a row norm beyond float64: d = 0 ("not shown")
+        rn2 = sp.csr_matrix((J.data ** 2, J.indices, J.indptr), shape=J.shape) @ np.ones(J.shape[1])
     d = np.where(rn2 > 0, 1.0 / np.where(rn2 > 0, rn2, 1.0), 0.0)
     if dense:
         Jd = J.toarray()
@@ -704,13 +743,11 @@ def _scheduled_injections(net):
 
 
 def _candidate_set(net, candidates, sigma) -> MeasurementSet:
+    """The candidates of :func:`restore_observability` (``candidates`` already checked)."""
     if isinstance(candidates, MeasurementSet):
         return candidates
     names = {"injections": ("p_inj", "q_inj"), "vm2": ("vm2",),
              "all": ("p_inj", "q_inj", "vm2")}
-    if not isinstance(candidates, str) or candidates not in names:
-        raise ObservabilityError(f"`candidates` must be 'injections', 'vm2', 'all' or a "
-                                 f"MeasurementSet; got {candidates!r}")
     p, q, vm = _scheduled_injections(net)
     vals = {"p_inj": p, "q_inj": q, "vm2": vm ** 2}
     recs = [{"kind": k, "bus": int(b), "value": float(vals[k][i]), "sigma": float(sigma),
@@ -769,14 +806,8 @@ def restore_observability(net, measurements: MeasurementSet, *, candidates="inje
         raise ObservabilityError("phasor candidates would change the reference of a set "
                                  "without phasors; pass reference=None or other candidates")
     x, fix, _ = _check_inputs(net, measurements, x0, reference)
-    N = net.n_bus
-    mask = np.ones(2 * N, dtype=bool)
-    if fix:
-        mask[N + net.slack_index] = False
-    free = np.flatnonzero(mask)
-    C = build_model(net, cand).jacobian(np.append(x, 1.0), free).tocsr()
-    rn = np.sqrt(np.asarray(C.multiply(C).sum(axis=1)).ravel())
-    Cn = sp.diags(np.where(rn > 0, 1.0 / np.where(rn > 0, rn, 1.0), 0.0)) @ C
+    free = _free_columns(net, fix)
+    Cn = _row_normalised(build_model(net, cand).jacobian(np.append(x, 1.0), free).tocsr())[0]
     Nb = before.null_space[free]  # orthonormal null basis over the free coordinates
     P = np.asarray((Cn @ Nb).todense())  # candidates x deficiency
     d = before.deficiency
@@ -808,8 +839,6 @@ def rank_deficiency(A, rtol: float = 1e-9) -> int | None:
     exact null direction, ``tests/test_estimate.py``): the null pivot is 1e-16–1e-15 of the
     largest on case300 and case1354pegase, the next one 1e-9–1e-6.
     """
-    A = sp.csr_matrix(A)
-    norms = np.sqrt(np.asarray(A.multiply(A).sum(axis=1)).ravel())
-    A = sp.diags(np.where(norms > 0, 1.0 / np.where(norms > 0, norms, 1.0), 0.0)) @ A
+    A = _row_normalised(sp.csr_matrix(A))[0]
     r = numerical_rank(A, rtol, dense_limit=_DENSE_RANK_LIMIT, pivot_rtol=_PIVOT_RTOL)
     return None if r is None else A.shape[1] - r

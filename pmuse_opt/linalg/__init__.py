@@ -30,7 +30,9 @@ object (:class:`NormalSolver`) is held by whoever reuses it -- a
 Modules: :mod:`.normal` (plans, factors, the damped step, the indefinite augmented
 systems), :mod:`.block_ldl` (the block plan and factorization, the block graph's
 ordering), :mod:`.sparse` (compiled products on a fixed pattern), :mod:`.selinv`
-(selected inversion), :mod:`.spectral` (rank, smallest eigenpairs, inverse diagonals: the
+(selected inversion), :mod:`.chordal` (matrices on one chordal pattern: factor, selected
+inverse and the maximum-determinant completion -- the tracker's information form),
+:mod:`.spectral` (rank, smallest eigenpairs, inverse diagonals: the
 observability analysis).
 """
 
@@ -38,7 +40,7 @@ from .normal import (BACKENDS, CHOLMOD_MIN_N, DENSE_MAX_ENTRIES, DENSE_MAX_FLOPS
                      PRECISE_WEIGHT_RATIO, BlockGainPlan, DampedSystem, GainPlan, IndefiniteFactor,
                      NormalFactor,
                      NormalSolver, SingularSystem, cholmod_available, free_partners, gram,
-                     make_plan, precise_rows, superlu_pivots, use_dense)
+                     make_plan, precise_rows, use_dense)
 from .selinv import SelectedInverse, hat_diagonal, selected_inverse, structural_gram
 from .spectral import ShiftedLDL, numerical_rank, smallest_eigenpairs, spd_inverse_diagonal
 
@@ -46,6 +48,6 @@ __all__ = ["BACKENDS", "CHOLMOD_MIN_N", "DENSE_MAX_ENTRIES", "DENSE_MAX_FLOPS", 
            "PRECISE_WEIGHT_RATIO", "BlockGainPlan", "DampedSystem", "GainPlan", "IndefiniteFactor",
            "NormalFactor",
            "NormalSolver", "SingularSystem", "cholmod_available", "free_partners", "gram",
-           "make_plan", "precise_rows", "superlu_pivots", "use_dense",
+           "make_plan", "precise_rows", "use_dense",
            "SelectedInverse", "hat_diagonal", "selected_inverse", "structural_gram",
            "ShiftedLDL", "numerical_rank", "smallest_eigenpairs", "spd_inverse_diagonal"]

@@ -47,7 +47,6 @@ solves twice with one factor).
 
   (eliminating ``nu`` gives back (K1)).  (K2) is symmetric indefinite, so it is
   factorized by LU with partial pivoting (SuperLU; dense LU for small systems).
-* :func:`superlu_pivots` (SuperLU) is kept for rank estimates.
 
 A singular system raises :class:`SingularSystem` (the one singular path): a failed
 factorization, a tiny pivot ratio (dense), a non-finite solution, or a solution whose
@@ -69,7 +68,7 @@ from .sparse import gram_plan, gram_values, sym_upper_matvec
 
 __all__ = ["DampedSystem", "GainPlan", "BlockGainPlan", "make_plan", "free_partners",
            "NormalFactor", "NormalSolver", "SingularSystem", "gram", "IndefiniteFactor",
-           "superlu_pivots", "use_dense", "DENSE_MAX_N", "DENSE_MAX_ENTRIES", "DENSE_MAX_FLOPS",
+           "use_dense", "DENSE_MAX_N", "DENSE_MAX_ENTRIES", "DENSE_MAX_FLOPS",
            "PRECISE_WEIGHT_RATIO", "precise_rows", "CHOLMOD_MIN_N",
            "cholmod_available"]
 
@@ -666,16 +665,6 @@ class NormalSolver:
 def NormalFactor(G, lam: float = 0.0):
     """One-off factor of ``G + lam I`` (no symbolic reuse); ``solve(rhs)``."""
     return NormalSolver().factor(G, lam)
-
-
-def superlu_pivots(G) -> np.ndarray:
-    """Absolute pivots of SuperLU's symmetric-mode factorization of ``G`` (rank estimate)."""
-    try:
-        lu = spla.splu(sp.csc_matrix(G), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-                       options={"SymmetricMode": True})
-    except RuntimeError as exc:
-        raise SingularSystem(str(exc)) from None
-    return np.abs(lu.U.diagonal())
 
 
 # ---------------------------------------------------------------------- the step kernel

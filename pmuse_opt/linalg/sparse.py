@@ -20,57 +20,23 @@ Index arrays are int64, values float64 (one compiled signature per kernel).
 from __future__ import annotations
 
 import numpy as np
+import scipy.sparse as sp
 from numba import njit
 
-__all__ = ["gram_plan", "gram_values", "sym_upper_matvec", "csr_transpose_pattern",
-           "row_sumsq"]
-
-
-@njit(cache=True)
-def _transpose(indptr, indices, n):
-    m = indptr.size - 1
-    counts = np.zeros(n + 1, dtype=np.int64)
-    for p in range(indptr[m]):
-        counts[indices[p] + 1] += 1
-    t_indptr = np.cumsum(counts)
-    fill = t_indptr[:-1].copy()
-    t_rows = np.empty(indptr[m], dtype=np.int64)
-    t_pos = np.empty(indptr[m], dtype=np.int64)
-    for r in range(m):
-        for p in range(indptr[r], indptr[r + 1]):
-            c = indices[p]
-            q = fill[c]
-            t_rows[q] = r
-            t_pos[q] = p
-            fill[c] = q + 1
-    return t_indptr, t_rows, t_pos
-
-
-@njit(cache=True)
-def _row_sumsq(indptr, data):
-    m = indptr.size - 1
-    out = np.zeros(m)
-    for r in range(m):
-        acc = 0.0
-        for p in range(indptr[r], indptr[r + 1]):
-            acc += data[p] * data[p]
-        out[r] = acc
-    return out
-
-
-def row_sumsq(indptr, data):
-    """``sum_j A_rj^2`` per row ``r`` of a CSR matrix (``indptr``, ``data``)."""
-    return _row_sumsq(np.asarray(indptr, dtype=np.int64), np.asarray(data, dtype=np.float64))
+__all__ = ["gram_plan", "gram_values", "sym_upper_matvec", "csr_transpose_pattern"]
 
 
 def csr_transpose_pattern(indptr, indices, n):
     """CSC of a CSR pattern: ``(t_indptr, t_rows, t_pos)`` with ``t_pos`` the CSR slots.
 
     Column ``j`` holds rows ``t_rows[t_indptr[j]:t_indptr[j+1]]`` (ascending), whose values
-    are ``data[t_pos[...]]`` of the CSR value array.
+    are ``data[t_pos[...]]`` of the CSR value array (scipy's transpose of the slot numbers).
     """
-    return _transpose(np.asarray(indptr, dtype=np.int64), np.asarray(indices, dtype=np.int64),
-                      int(n))
+    indptr = np.asarray(indptr, dtype=np.int64)
+    slots = np.arange(indptr[-1], dtype=np.int64)
+    T = sp.csr_matrix((slots, np.asarray(indices, dtype=np.int64), indptr),
+                      shape=(indptr.size - 1, int(n))).tocsc()
+    return T.indptr.astype(np.int64), T.indices.astype(np.int64), T.data
 
 
 @njit(cache=True)
@@ -141,7 +107,7 @@ def gram_plan(indptr, indices, n):
     counts = np.diff(indptr)
     if int(np.sum(counts * (counts + 1) // 2)) + int(n) >= 2 ** 31:
         raise ValueError("gram_plan: the product has 2^31 entries or more (int32 slots)")
-    t_indptr, t_rows, t_pos = _transpose(indptr, indices, int(n))
+    t_indptr, t_rows, t_pos = csr_transpose_pattern(indptr, indices, n)
     return _gram_plan(indptr, indices, t_indptr, t_rows, t_pos, int(n))
 
 

@@ -8,7 +8,7 @@ r"""Rank, smallest eigenpairs and inverse diagonals of gain matrices (observabil
   shift-invert Lanczos (ARPACK, ``(G + shift I)^{-1}``), dense ``eigh`` for small ``G``;
 * :func:`numerical_rank` -- the rank of ``A`` by a dense SVD (singular values above
   ``rtol s_max``) up to ``dense_limit`` columns, else by the pivots of SuperLU's
-  factorization of ``A^T A`` (:func:`~.normal.superlu_pivots`; an estimate);
+  symmetric-mode factorization of ``A^T A`` (an estimate);
 * :func:`spd_inverse_diagonal` -- ``diag(F^{-1})`` of a small dense SPD ``F`` by Cholesky.
 """
 
@@ -19,7 +19,7 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from .normal import SingularSystem, gram, superlu_pivots
+from .normal import gram
 
 __all__ = ["ShiftedLDL", "smallest_eigenpairs", "numerical_rank", "spd_inverse_diagonal"]
 
@@ -77,9 +77,11 @@ def numerical_rank(A, rtol: float, *, dense_limit: int, pivot_rtol: float) -> in
         s = np.linalg.svd(A.toarray(), compute_uv=False)
         return int(np.sum(s > rtol * s.max())) if s.size and s.max() > 0 else 0
     try:
-        d = superlu_pivots(gram(A))
-    except SingularSystem:
+        lu = spla.splu(sp.csc_matrix(gram(A)), permc_spec="MMD_AT_PLUS_A",
+                       diag_pivot_thresh=0.0, options={"SymmetricMode": True})
+    except RuntimeError:
         return None
+    d = np.abs(lu.U.diagonal())
     return int(np.sum(d > pivot_rtol * d.max()))
 
 
