@@ -849,10 +849,11 @@ class Tracker:
             ar = np.where(pmu & (om > 0), np.abs(r) / np.sqrt(np.maximum(om, 1e-300)), 0.0)
             worst = int(np.argmax(ar))
             if ar[worst] > self.threshold:
+                # within `settle` steps of a change an unconfirmed candidate is left alone:
+                # the test follows the update, so calling it a change could not raise this
+                # step's noise (it would only inflate the identified rows d)
                 settling = self._since_sudden < self.settle
-                if settling and ar[worst] <= SETTLE_FACTOR * self.threshold:
-                    sudden = True
-                else:
+                if not (settling and ar[worst] <= SETTLE_FACTOR * self.threshold):
                     flagged[worst] = True
                     w[rows[worst]] = 0.0
                     self._linear_rows(x_pred, rows)
