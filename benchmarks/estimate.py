@@ -192,8 +192,8 @@ def time_refs(ref: dict, k: int) -> dict[str, list[float]]:
     return out
 
 
-_po_estimate = importlib.import_module("pmuse_opt.estimate")  # the module (the package's
-# attribute ``estimate`` is the function)
+_po_estimate = importlib.import_module("pmuse_opt.estimator")  # where ``Estimator`` (which
+# ``pmuse_opt.estimate`` builds) looks ``solve`` up
 _SOLVE_WALL: list[float] = []
 _orig_solve = _po_estimate.solve
 
