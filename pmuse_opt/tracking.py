@@ -242,7 +242,8 @@ class Tracker:
 
     Parameters
     ----------
-    net : Network, or an object with ``net`` and ``layout`` attributes (an estimator plan)
+    net : Network, or an object with ``net`` and ``layout`` attributes (an
+        :class:`~pmuse_opt.Estimator`: its network, layout and model are used)
     layout : MeasurementSet
         Every row that may arrive at a step, in the order of the ``values`` vectors of
         :meth:`step` (e.g. ``MeasurementSet.concat([scada, pmu])``).  Must contain PMU
@@ -295,7 +296,9 @@ class Tracker:
                  threshold=4.5, max_flagged=1, beta=0.1, adapt_rate=0.02,
                  alarm_inflation=10.0, max_iter=20, tol=1e-10, hold_constant=True,
                  innovation_rate=0.01, settle=15, form="auto"):
+        model = None
         if layout is None and hasattr(net, "net") and hasattr(net, "layout"):
+            model = getattr(net, "model", None)    # an Estimator's model: not built again
             net, layout = net.net, net.layout
         if not isinstance(net, Network):
             raise ModelError(f"Tracker `net` must be a Network (or an estimator plan with "
@@ -376,7 +379,7 @@ class Tracker:
                                      f"finite non-negative entries (the noise rows of "
                                      f"space={space!r}); got {d.size}")
                 self.d = d
-        self.model = build_model(net, layout)
+        self.model = model if model is not None else build_model(net, layout)
         self._spec_model = build_model(net, self.spec) if self.spec is not None else None
         self.sigma2 = np.asarray(layout.sigma, dtype=float) ** 2
         self.is_pmu = np.asarray(layout.source == "pmu")

@@ -335,11 +335,14 @@ def test_aged_injection_in_injection_space_has_variance_sigma2_plus_tau_d(case14
 
 
 def test_tracker_built_on_an_estimator_plan(case14):
-    """Tracker(estimator) takes the plan's network and layout."""
+    """Tracker(estimator) takes the plan's network, layout and model (not built again)."""
     net = case14
     lay = _voltage_layout(net)
     z = _truth(net) + SIGMA * np.random.default_rng(11).standard_normal(2 * net.n_bus)
-    a = Tracker(po.Estimator(net, lay), process_noise=1e-5).step(0.0, z)
+    est = po.Estimator(net, lay)
+    ta = Tracker(est, process_noise=1e-5)
+    assert ta.model is est.model
+    a = ta.step(0.0, z)
     b = Tracker(net, lay, process_noise=1e-5).step(0.0, z)
     np.testing.assert_allclose(a.state, b.state, rtol=0, atol=1e-12)
 
