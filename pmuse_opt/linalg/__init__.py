@@ -20,7 +20,8 @@ whose sparsity pattern is fixed for a network and a meter layout:
    pattern, Takahashi's recurrence) and :func:`hat_diagonal` (the leverages), for bad
    data and the bounds.
 
-Backends: dense (LAPACK Cholesky, small systems, :func:`use_dense`), the 2x2 block
+Backends: dense (LAPACK Cholesky, compiled in :mod:`.dense` for small systems,
+:func:`use_dense`, and for the 30 Hz frame loop), the 2x2 block
 ``L D L^T`` (:mod:`.block_ldl`, compiled), QDLDL (``qdldl``), and CHOLMOD where the
 optional ``cvxopt`` is installed (large systems, :data:`CHOLMOD_MIN_N`).  The plan
 object (:class:`NormalSolver`) is held by whoever reuses it -- a

@@ -63,6 +63,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from ..errors import SolverError
+from .dense import dense_factor, dense_solve
 from .block_ldl import BlockPlan, block_numeric, block_solve, block_solve_checked
 from .sparse import gram_plan, gram_values, sym_upper_matvec
 
@@ -125,23 +126,27 @@ def gram(A):
 
 
 class _DenseFactor:
+    """:mod:`.dense`'s factor of ``G + lam I`` (one rule for dense systems, the frame loop's)."""
+
     def __init__(self, G, lam):
-        n = G.shape[0]
         M = G.toarray() if sp.issparse(G) else np.array(G, dtype=float, copy=True)
-        M[np.diag_indices(n)] += lam
-        try:
-            self._chol = sla.cho_factor(M, lower=False, check_finite=True)
-        except (sla.LinAlgError, ValueError) as exc:
-            raise SingularSystem(str(exc)) from None
-        d = np.abs(np.diag(self._chol[0]))
-        if d.min() <= 1e-7 * d.max():  # pivot ratio (d^2) 1e-14
-            raise SingularSystem(f"pivot ratio {(d.min() / d.max()) ** 2:.1e}")
+        if not np.all(np.isfinite(M)):
+            raise SingularSystem("non-finite gain matrix")
+        M = np.ascontiguousarray(M, dtype=np.float64)
+        self._L, flag = dense_factor(M, float(lam), np.empty(M.shape[0]))
+        if flag:
+            raise SingularSystem("dense Cholesky failed or pivot ratio <= 1e-14")
 
     def solve(self, rhs):
-        y = sla.cho_solve(self._chol, rhs, check_finite=False)
-        if not np.all(np.isfinite(y)):
-            raise SingularSystem("non-finite solution")
-        return y
+        rhs = np.asarray(rhs, dtype=np.float64)
+        cols = rhs.reshape(rhs.shape[0], -1)
+        y = np.empty_like(cols)
+        out = np.empty(cols.shape[0])
+        for j in range(cols.shape[1]):
+            if not dense_solve(self._L, np.ascontiguousarray(cols[:, j]), out):
+                raise SingularSystem("non-finite solution")
+            y[:, j] = out
+        return y.reshape(rhs.shape)
 
 
 def _checked(y, M, rhs, what):

@@ -11,8 +11,8 @@ Notation as in :mod:`pmuse_opt.solvers._core`: ``z = (x; 1)``, ``x_f`` the free 
 * residual ``eps = W b - W h(z)``; curvature ``q(y) = W h((y; 0))``;
 * Jacobian ``A[r, c] = w_r 2 sum_{k in slot(r, c)} v_k z_{b_k}`` on the fixed slots
   ``(r, a)``, ``a`` free; gain ``G = A^T A`` accumulated row by row (``sum_r nnz_r^2``
-  products, not ``m n^2``) into a dense ``n_f x n_f`` array, factorized by LAPACK's
-  Cholesky (``numpy.linalg.cholesky``).
+  products, not ``m n^2``) into a dense ``n_f x n_f`` array, factorized by the package's
+  dense backend (:mod:`pmuse_opt.linalg.dense`: LAPACK's Cholesky, compiled).
 
 Methods (``method`` code): ``0`` the curvilinear method of
 :mod:`pmuse_opt.solvers.curvilinear` (damped Gauss–Newton direction, geodesic correction,
@@ -36,6 +36,7 @@ import math
 import numpy as np
 from numba import njit
 
+from ..linalg.dense import dense_factor as _factor, dense_solve as _cho_solve
 from .step_kernels import (GO_ON, best_step, contraction, data_scale, dot, norm, safe_norm,
                            termination)
 
@@ -231,57 +232,6 @@ def rmatvec(j_row_ptr, j_col, Jd, r_, out):
         v = r_[r]
         for p in range(j_row_ptr[r], j_row_ptr[r + 1]):
             out[j_col[p]] += Jd[p] * v
-
-
-@njit(cache=True)
-def _factor(G, lam, diag):
-    """Cholesky factor ``L`` of ``G + lam I`` and a flag: 0 ok, 1 singular.
-
-    The damping is added to ``G``'s diagonal in place and the saved diagonal ``diag``
-    put back afterwards (``G`` is unchanged on return).
-    """
-    nf = G.shape[0]
-    for i in range(nf):
-        diag[i] = G[i, i]
-        G[i, i] = diag[i] + lam
-    ok = True
-    try:
-        L = np.linalg.cholesky(G)
-    except Exception:  # not positive definite (or not finite): singular
-        ok = False
-        L = G
-    for i in range(nf):
-        G[i, i] = diag[i]
-    if not ok:
-        return L, 1
-    dmin, dmax = np.inf, 0.0
-    for i in range(nf):
-        d = abs(L[i, i])
-        dmin = min(dmin, d)
-        dmax = max(dmax, d)
-    if not dmin > 1e-7 * dmax:  # pivot ratio (d^2) 1e-14, as the dense reference factor
-        return L, 1
-    return L, 0
-
-
-@njit(cache=True)
-def _cho_solve(L, rhs, out):
-    """``out = (L L^T)^{-1} rhs``; returns False if the solution is not finite."""
-    nf = rhs.size
-    for i in range(nf):
-        s = rhs[i]
-        for k in range(i):
-            s -= L[i, k] * out[k]
-        out[i] = s / L[i, i]
-    for i in range(nf - 1, -1, -1):
-        s = out[i]
-        for k in range(i + 1, nf):
-            s -= L[k, i] * out[k]
-        out[i] = s / L[i, i]
-    for i in range(nf):
-        if not np.isfinite(out[i]):
-            return False
-    return True
 
 
 @njit(cache=True)
