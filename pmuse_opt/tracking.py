@@ -616,18 +616,7 @@ class Tracker:
         # ---- on-line process noise: covariance matching of the corrections, in y
         if self.adaptive and dt > 0:
             num = (dy[:k] ** 2 + np.diag(Py)[:k] - np.diag(Py_prev)[:k]) / dt
-            if sudden:   # the rows that moved take the change's level at once
-                self._d_raw = np.maximum(self._d_raw, num)
-            else:
-                a = self.adapt_rate
-                self._d_raw = (1 - a) * self._d_raw + a * num
-            if not sudden and self.innovation_rate > 0:
-                # level of d: the PMU innovations' mean square pulled to 1
-                r = np.mean(nin[pmu & use] ** 2)
-                self._gamma *= np.exp(self.innovation_rate * (r - 1.0))
-            self.d = np.maximum(self._gamma * self._d_raw, self.q_min)
-            if self._held is not None:
-                self.d[self._held] = self.q_min
+            self._identify(num, sudden, nin[pmu & use])
         nees = float("nan")
         if truth is not None:
             ey = (x - truth) if self.T is None else self.T @ (x - truth)
@@ -650,6 +639,24 @@ class Tracker:
                          alarm=alarm, process_noise=float(self.d.sum() / self.n_noise
                                                           * (fac + raise_by)),
                          nees=nees, iterations=nit, _factors=(Py, Tinv))
+
+    def _identify(self, num, sudden, nin_clean):
+        """The on-line noise rows from this step's estimates ``num`` of ``d`` (module
+        docstring): smoothed (the rows that moved take a sudden change's level at once),
+        their level pulled by the clean PMU rows' normalised innovations, the held rows at
+        ``q_min``."""
+        if sudden:
+            self._d_raw = np.maximum(self._d_raw, num)
+        else:
+            a = self.adapt_rate
+            self._d_raw = (1 - a) * self._d_raw + a * num
+        if not sudden and self.innovation_rate > 0 and nin_clean.size:
+            # level of d: the PMU innovations' mean square pulled to 1
+            r = np.mean(nin_clean ** 2)
+            self._gamma *= np.exp(self.innovation_rate * (r - 1.0))
+        self.d = np.maximum(self._gamma * self._d_raw, self.q_min)
+        if self._held is not None:
+            self.d[self._held] = self.q_min
 
     def _innovations(self, Jy, Py_pred, s2, nu):
         """``S = J_y P_pred J_y^T + diag(s^2)`` of the rows, its Cholesky factor's inverse
@@ -874,17 +881,7 @@ class Tracker:
                 dP = self._tpairs.quad(self._T.data, np.arange(k), Z[0] - self._zd,
                                        Z[1] - self._zl)
             num = (dy[:k] ** 2 + dP[:k]) / dt
-            if sudden:
-                self._d_raw = np.maximum(self._d_raw, num)
-            else:
-                a = self.adapt_rate
-                self._d_raw = (1 - a) * self._d_raw + a * num
-            if not sudden and self.innovation_rate > 0 and (pmu & use).any():
-                rr = np.mean(nin[pmu & use] ** 2)
-                self._gamma *= np.exp(self.innovation_rate * (rr - 1.0))
-            self.d = np.maximum(self._gamma * self._d_raw, self.q_min)
-            if self._held is not None:
-                self.d[self._held] = self.q_min
+            self._identify(num, sudden, nin[pmu & use])
         nees = float("nan")
         if truth is not None:
             e = x - truth

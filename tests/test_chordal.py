@@ -92,12 +92,9 @@ def test_completion_of_a_dense_covariance_has_its_defining_properties():
     assert np.abs(Lam[~mask]).max() < 1e-12 * np.abs(Lam).max()
     # max det: a feasible completion (C itself) has a smaller determinant
     assert np.linalg.slogdet(W)[1] > np.linalg.slogdet(C)[1]
-    # the gram of the factor is Λ on F
-    gd, gl = plan.gram(Lc, dc)
+    # the product (I + L') D' (I + L')^T on F, fused with the completion
     Ld, Ll = _on_f(plan, Lam)
-    np.testing.assert_allclose(gd, Ld, atol=1e-10 * np.abs(Ld).max())
-    np.testing.assert_allclose(gl, Ll, atol=1e-10 * np.abs(Ld).max())
-    fd, fl = plan.completion_gram(*_on_f(plan, C))        # the fused kernel
+    fd, fl = plan.completion_gram(*_on_f(plan, C))
     np.testing.assert_allclose(fd, Ld, atol=1e-10 * np.abs(Ld).max())
     np.testing.assert_allclose(fl, Ll, atol=1e-10 * np.abs(Ld).max())
     assert P.size == n
@@ -108,7 +105,7 @@ def test_completion_of_an_inverse_on_the_pattern_gives_it_back():
     A = _gain_case14().toarray()
     plan = ChordalPlan(sp.csc_matrix(A))
     fac = plan.factor(*_on_f(plan, A))
-    gd, gl = plan.gram(*plan.completion(*plan.inverse(*fac)))
+    gd, gl = plan.completion_gram(*plan.inverse(*fac))
     Ad, Al = _on_f(plan, A)
     cond = np.linalg.cond(A)
     np.testing.assert_allclose(gd, Ad, atol=100 * cond * 2.2e-16 * np.abs(Ad).max())

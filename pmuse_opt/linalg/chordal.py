@@ -6,8 +6,8 @@ of a symmetric pattern ``S`` and the pattern ``F`` of the Cholesky factor of
 ordering: for every column ``j`` the set ``K_j = {j} \cup S_j``, ``S_j = struct(L[:, j])``,
 is a clique of ``F``.  Every matrix here is stored on ``F`` in the permuted order: its
 diagonal (``n``) and its strict lower triangle at the positions of ``L`` (``nnz(L)``).
-These operations (and the product ``(I + L) D (I + L)^T``, :meth:`ChordalPlan.gram`) keep
-a matrix on ``F`` without fill:
+These operations (and the product ``(I + L) D (I + L)^T`` of the completion's factor,
+:meth:`ChordalPlan.completion_gram`) keep a matrix on ``F`` without fill:
 
 * **factor** -- ``A = (I + L) D (I + L)^T`` for ``A`` with pattern in ``F`` (up-looking
   ``LDL^T``, QDLDL's algorithm on the fixed symbolic pattern): no fill outside ``F``;
@@ -46,7 +46,7 @@ from numba import njit
 import scipy.sparse as sp
 
 from .block_ldl import _amd, _etree, _postordered, _symbolic, _symmetric_adjacency
-from .selinv import _takahashi_kernel
+from .selinv import _position, _takahashi_kernel
 
 __all__ = ["ChordalPlan", "RowPairs"]
 
@@ -174,8 +174,8 @@ class ChordalPlan:
         return self._complete(diag, lower, False)[:2]
 
     def completion_gram(self, diag, lower):
-        """``(diag, lower)`` of ``Λ`` itself: :meth:`completion` followed by :meth:`gram`,
-        fused (each supernode adds its columns to its clique while it has them)."""
+        """``(diag, lower)`` of ``Λ = (I + L') D' (I + L')^T`` itself, on ``F`` (no fill:
+        ``F`` is chordal); each supernode adds its columns to its clique while it has them."""
         return self._complete(diag, lower, True)[2:]
 
     def _complete(self, diag, lower, with_gram):
@@ -187,12 +187,6 @@ class ChordalPlan:
             raise np.linalg.LinAlgError(f"the clique of column {j} of the covariance is not "
                                         f"positive definite: no positive definite completion")
         return Lx, d, gd, gl
-
-    def gram(self, Lx, d):
-        """``(diag, lower)`` of ``(I + L) D (I + L)^T`` on ``F`` (no fill: ``F`` is chordal)."""
-        zd, zl = np.zeros(self.n), np.zeros(self.nnz)
-        _gram(self.indptr, self.indices, Lx, d, zd, zl)
-        return zd, zl
 
     def matvec(self, diag, lower, x) -> np.ndarray:
         """``A x`` (original order) for ``A = (diag, lower)``."""
@@ -223,29 +217,13 @@ def _supernodes(Lp, Li, n):
 
 
 @njit(cache=True)
-def _find(Lp, Li, col, row):
-    lo = Lp[col]
-    hi = Lp[col + 1]
-    while lo < hi:
-        mid = (lo + hi) // 2
-        r = Li[mid]
-        if r < row:
-            lo = mid + 1
-        elif r > row:
-            hi = mid
-        else:
-            return mid
-    return -1
-
-
-@njit(cache=True)
 def _positions(Lp, Li, rows, cols, out):
     for t in range(rows.size):
         i, j = rows[t], cols[t]
         if i == j:
             out[t] = -1 - i
             continue
-        p = _find(Lp, Li, min(i, j), max(i, j))
+        p = _position(Lp, Li, min(i, j), max(i, j))
         if p < 0:
             return t
         out[t] = p
@@ -399,32 +377,6 @@ def _completion(Lp, Li, snodes, diag, lower, Lx, d, gd, gl, with_gram):
                     else:
                         gl[q] += acc
     return -1
-
-
-@njit(cache=True)
-def _gram(Lp, Li, Lx, d, zd, zl):
-    """``(I + L) D (I + L)^T`` onto ``F``: column ``j`` adds ``d_j l l^T``, ``l = (1, L_{S_j j})``,
-    on the clique ``K_j``."""
-    n = d.size
-    for j in range(n):
-        lo, hi = Lp[j], Lp[j + 1]
-        dj = d[j]
-        zd[j] += dj
-        for a in range(lo, hi):
-            la = Lx[a] * dj
-            zl[a] += la                      # (S_a, j)
-            zd[Li[a]] += la * Lx[a]
-        for b in range(lo, hi):
-            c = Li[b]
-            lb = Lx[b] * dj
-            p = Lp[c]
-            pend = Lp[c + 1]
-            for a in range(b + 1, hi):
-                r = Li[a]
-                while p < pend and Li[p] < r:
-                    p += 1
-                zl[p] += Lx[a] * lb          # (S_a, S_b), stored in column S_b
-                p += 1
 
 
 @njit(cache=True)
