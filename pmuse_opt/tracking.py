@@ -27,7 +27,10 @@ buses without one, and a bus without injection keeps its zero injection as a con
 relinearization, ``P_y <- (T' T^{-1}) P_y (T' T^{-1})^T``; ``P = T^{-1} P_y T^{-T}``.
 ``space="voltage"`` is the plain random walk of the coordinates, ``M = I`` (2N noise rows).
 ``transition="holt"`` adds Holt's trend: ``x_pred = x + b dt`` with
-``b <- beta (x_k - x_{k-1}) / dt + (1 - beta) b``; ``"random-walk"``: ``x_pred = x``.
+``b <- beta (x_k - x_{k-1}) / dt + (1 - beta) b`` after a step whose rows are all linear (a
+PMU frame; a scan corrects, after seconds of drift, directions the PMUs do not see, and that
+correction over one frame's ``dt`` made the trend recursion unstable: five-fold growth per
+scan on the paper's scenario); ``"random-walk"``: ``x_pred = x``.
 
 Update (iterated EKF as a WLS with the prior)
 ---------------------------------------------
@@ -621,7 +624,7 @@ class Tracker:
         if truth is not None:
             ey = (x - truth) if self.T is None else self.T @ (x - truth)
             nees = float(ey @ np.linalg.solve(Py, ey))
-        if self.transition == "holt" and dt > 0:
+        if self.transition == "holt" and dt > 0 and linear:
             self.trend = self.beta * (x - self.x) / dt + (1 - self.beta) * self.trend
         self.x, self.Py, self.t = x, Py, t
         self._since_sudden = 0 if sudden else self._since_sudden + 1
@@ -886,7 +889,7 @@ class Tracker:
         if truth is not None:
             e = x - truth
             nees = float(e @ plan.matvec(*G, e))
-        if self.transition == "holt" and dt > 0:
+        if self.transition == "holt" and dt > 0 and linear:
             self.trend = self.beta * (x - self.x) / dt + (1 - self.beta) * self.trend
         self.x, self.t = x, t
         self._zd, self._zl = Z

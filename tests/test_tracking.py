@@ -371,3 +371,32 @@ def test_information_form_equals_the_dense_form_without_process_noise(case14):
         np.testing.assert_allclose(out["information"].covariance_diag,
                                    out["dense"].covariance_diag, rtol=1e-6)
         assert out["information"].nees == pytest.approx(out["dense"].nees, rel=1e-5)
+
+
+@pytest.mark.parametrize("form", ["dense", "information"])
+def test_holt_trend_stays_bounded_with_sparse_scans(case14, form):
+    """Holt's trend learns from the PMU frames only: a SCADA scan corrects directions the
+    PMUs do not see after 2 s of drift, and that correction divided by one frame's dt made
+    the trend grow five-fold per scan (the paper's scenario diverged after 12 scans).  A
+    constant truth, PMUs at two buses, SCADA every 60 frames: the trend and the error stay
+    at the noise level."""
+    net = case14
+    truth = _truth(net)
+    V = truth[:net.n_bus] + 1j * truth[net.n_bus:]
+    scada = po.synthesize(net, V, "scada", sigma=0.01, rng=0)
+    pmu = MeasurementSet.from_records([{"kind": k, "bus": b, "value": 0.0, "sigma": SIGMA}
+                                       for k in ("v_re", "v_im") for b in (2, 9)])
+    lay = MeasurementSet.concat([scada, pmu])
+    ns = len(scada)
+    exact = measurement_values(net, V, lay.kind, lay.bus, lay.branch, lay.side)
+    rng = np.random.default_rng(5)
+    tr = Tracker(net, lay, transition="holt", form=form)
+    errs = []
+    for k in range(600):
+        z = exact + np.asarray(lay.sigma) * rng.standard_normal(len(lay))
+        if k % 60:
+            z[:ns] = np.nan
+        out = tr.step(k / 30, z)
+        errs.append(np.max(np.abs(out.state - truth)))
+    assert np.max(np.abs(tr.trend)) < 0.05            # p.u. per second
+    assert np.max(errs[300:]) < 0.05
