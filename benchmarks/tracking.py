@@ -6,8 +6,8 @@ scenario seed and the noise seed are both the seed.  The four estimators run thr
 :func:`run_estimators` with the curvilinear method; the tracker
 (:class:`pmuse_opt.scenarios.estimators.tracking.Tracking`) is driven frame by frame with
 the run's monitor alarms: the default (random walk of the bus injections, process noise
-identified on line) and, for reference, the random walk of the voltages with a fixed
-``q = 1e-3`` (the previous design).
+identified on line), the random walk of the voltages with a fixed ``q = 1e-3`` (the
+previous design), Holt's trend (``beta`` 0.1) and the information form.
 
 Printed: per-bus RMS error ``sqrt(mean_b |V_b - V_b^true|^2)`` per phase (wind event
 2-4 s, steady 6-14 s, all frames; mean over seeds, and the range); the snapshot CRLB (RMS
@@ -50,7 +50,9 @@ from pmuse_opt.scenarios.estimators.tracking import Tracking  # noqa: E402
 
 FOUR = ("intuitive", "linear-update", "hybrid", "proposed")
 VARIANTS = {"tracking (injections, on-line q)": {},
-            "tracking (voltages, q=1e-3)": {"space": "voltage", "process_noise": 1e-3}}
+            "tracking (voltages, q=1e-3)": {"space": "voltage", "process_noise": 1e-3},
+            "tracking (injections, Holt, beta 0.1)": {"transition": "holt"},
+            "tracking (injections, information form)": {"form": "information"}}
 
 
 def drive(st, alarms, options, inject=None, truth=None):
@@ -150,6 +152,7 @@ def case30(a):
     nees_in, nees_med, ks_all, ks_steady, det, false_fl, frames_fl, onset_fl = ([] for _ in
                                                                                range(8))
     secs, sudden_t = [], []
+    nees_var = {}
     for seed in range(a.seeds):
         sc = make_scenario("case30", t_end=a.seconds, seed=seed)
         st = make_streams(sc, seed=seed)
@@ -174,9 +177,12 @@ def case30(a):
             mb = (t[kb] >= lo) & (t[kb] < hi)
             bound[p].append(np.mean(cb[mb]))
             below[p].append(np.mean(e_main[kb][mb] < cb[mb]))
-        # consistency of the default tracker
+        # consistency of the default tracker (and the NEES band of every variant)
         s1 = steps[main_name]
         lo, hi = stats.chi2.ppf([0.025, 0.975], 2 * sc.net.n_bus)
+        for n in VARIANTS:
+            nv = np.array([s.nees for s in steps[n]])
+            nees_var.setdefault(n, []).append(np.mean((nv > lo) & (nv < hi)))
         ne = np.array([s.nees for s in s1])
         nees_in.append(np.mean((ne > lo) & (ne < hi)))
         nees_med.append(np.median(ne))
@@ -221,6 +227,8 @@ def case30(a):
     print(f"\n{main_name}: error / snapshot CRLB: " + ", ".join(
         f"{p} {np.mean(err[main_name][p]) / np.mean(bound[p]):.2f} (frames below it "
         f"{np.mean(below[p]):.2f})" for p in phases))
+    print("NEES in the 95 % band, by variant: " + ", ".join(
+        f"{n} {np.mean(v):.2f}" for n, v in nees_var.items()))
     print(f"consistency: frames with NEES in the 95 % band: {np.mean(nees_in):.3f} "
           f"(median NEES {np.median(nees_med):.1f}, {2 * sc.net.n_bus} dof); KS p-value of "
           f"normalised PMU innovations: whole run median {np.median(ks_all):.1e}, steady "
