@@ -748,6 +748,7 @@ class Tracker:
             T = self._transition_matrix(zr[:-1])
             pattern = pattern + abs(T).T @ abs(T)
         self._plan = ChordalPlan(pattern)
+        self._lcol = np.repeat(np.arange(self.n), np.diff(self._plan.indptr))
         self._jpairs = RowPairs(self._plan, J)
         self._tpairs = RowPairs(self._plan, T) if self.spec is not None else None
         self._J = J.copy()
@@ -868,11 +869,16 @@ class Tracker:
                 settling = self._since_sudden < self.settle
                 if not (settling and ar[worst] <= SETTLE_FACTOR * self.threshold):
                     flagged[worst] = True
-                    w[rows[worst]] = 0.0
-                    self._linear_rows(x_pred, rows)
-                    x, G, fac_G, nit = self._update_information(t, x_pred, Lam, w, zc, rows,
-                                                                linear)
-                    Z = plan.inverse(*fac_G)
+                    i = rows[worst]
+                    if linear:   # the row's removal, exact: a rank-one downdate
+                        x, G, Z = self._remove_row(i, w[i], r[worst], x, G, Z, fac_G)
+                        w[i] = 0.0
+                    else:
+                        w[i] = 0.0
+                        self._linear_rows(x_pred, rows)
+                        x, G, fac_G, nit = self._update_information(t, x_pred, Lam, w, zc,
+                                                                    rows, linear)
+                        Z = plan.inverse(*fac_G)
         use = ~flagged
         if self.adaptive and dt > 0:
             k = self.n_noise
@@ -910,6 +916,26 @@ class Tracker:
                         nees=nees, iterations=nit)
         object.__setattr__(out, "_cov_diag", Z[0][plan.iperm].copy())
         return out
+
+    def _remove_row(self, i, wi, ri, x, G, Z, fac_G):
+        r"""The posterior without row ``i`` (weight ``w_i``, residual ``r_i`` at ``x``) by
+        Sherman–Morrison: with ``u = G^{-1} a_i`` and ``c = w_i / (1 - w_i a_i^T u)``,
+        ``x' = x - c r_i u``, ``G' = G - w_i a_i a_i^T`` and ``Z' = Z + c u u^T`` on ``F``
+        (the selected inverse of ``G'``: entries of the rank-one update of ``G^{-1}``)."""
+        plan = self._plan
+        a = np.zeros(self.n)
+        lo, hi = self._J.indptr[i], self._J.indptr[i + 1]
+        a[self._J.indices[lo:hi]] = self._J.data[lo:hi]
+        u = plan.solve(*fac_G, a)
+        c = wi / (1.0 - wi * (a @ u))
+        wd = np.zeros(self.m)
+        wd[i] = -wi
+        gd, gl = G[0].copy(), G[1].copy()
+        self._jpairs.scatter(self._J.data, wd, gd, gl)
+        up = u[plan.perm]
+        zd = Z[0] + c * up ** 2
+        zl = Z[1] + c * up[plan.indices] * up[self._lcol]
+        return x - (c * ri) * u, (gd, gl), (zd, zl)
 
     def _update_information(self, t, x_pred, Lam, w, zc, rows, linear):
         r"""Gauss–Newton on ``sum_i w_i (z_i - h_i(x))^2 + (x - x_pred)^T Λ (x - x_pred)``

@@ -400,3 +400,32 @@ def test_holt_trend_stays_bounded_with_sparse_scans(case14, form):
         errs.append(np.max(np.abs(out.state - truth)))
     assert np.max(np.abs(tr.trend)) < 0.05            # p.u. per second
     assert np.max(errs[300:]) < 0.05
+
+
+def test_a_flagged_value_is_left_out_exactly(case14, form):
+    """A 20-sigma PMU value is flagged and the step is the step without it (the information
+    form removes the row by a rank-one downdate of its posterior): same state, variances and
+    next step as a tracker that never received the value."""
+    net = case14
+    truth = _truth(net)
+    V = truth[:net.n_bus] + 1j * truth[net.n_bus:]
+    scada = po.synthesize(net, V, "scada", sigma=0.01, rng=0)
+    pmu = MeasurementSet.from_records([{"kind": k, "bus": b, "value": 0.0, "sigma": SIGMA}
+                                       for k in ("v_re", "v_im") for b in (2, 6, 9)])
+    lay = MeasurementSet.concat([scada, pmu])
+    ns = len(scada)
+    exact = measurement_values(net, V, lay.kind, lay.bus, lay.branch, lay.side)
+    rng = np.random.default_rng(8)
+    a, b = (Tracker(net, lay, process_noise=1e-6, form=form) for _ in range(2))
+    for k in range(40):
+        z = exact + np.asarray(lay.sigma) * rng.standard_normal(len(lay))
+        if k % 30:
+            z[:ns] = np.nan
+        za, zb = z.copy(), z.copy()
+        if k in (20, 21):
+            za[ns + 4] += 20 * SIGMA
+            zb[ns + 4] = np.nan
+        sa, sb = a.step(k / 30, za), b.step(k / 30, zb)
+        assert sa.flagged[ns + 4] == (k in (20, 21)) and sa.flagged.sum() == (k in (20, 21))
+        np.testing.assert_allclose(sa.state, sb.state, rtol=0, atol=1e-10)
+        np.testing.assert_allclose(sa.covariance_diag, sb.covariance_diag, rtol=1e-8)
