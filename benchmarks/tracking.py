@@ -123,13 +123,13 @@ def large(case, seconds):
           f"{st.scada_frames[1] - st.scada_frames[0] if st.scada_frames.size > 1 else '-'} "
           "frames\n")
     print("| estimator | RMS error per bus (all frames) | second half | median ms between "
-          "scans | x real time (30 Hz) | NEES in 95 % band |")
-    print("|---|---|---|---|---|---|")
+          "scans | x real time (30 Hz) | NEES in 95 % band | frames with a flag |")
+    print("|---|---|---|---|---|---|---|")
     for n in ("linear-update", "proposed"):
         e = rms_bus(run.states[n][:, :2 * net.n_bus], truth)
         ms_ = 1e3 * np.median(run.seconds[n][between])
         print(f"| {n} | {np.mean(e):.2e} | {np.mean(e[e.size // 2:]):.2e} | {ms_:.2f} | "
-              f"{1000 / 30 / ms_:.1f} | - |")
+              f"{1000 / 30 / ms_:.1f} | - | - |")
     forms = ("dense", "information") if 2 * net.n_bus <= DENSE_MAX_N else ("information",)
     for form in forms:
         states, secs_, steps = drive(st, alarms, {"form": form}, truth=truth)
@@ -137,7 +137,8 @@ def large(case, seconds):
         ne = np.array([s.nees for s in steps])
         print(f"| tracking, form={form} | {np.mean(e):.2e} | {np.mean(e[e.size // 2:]):.2e} | "
               f"{1e3 * np.median(secs_):.2f} | {(1 / 30) / np.median(secs_):.1f} | "
-              f"{np.mean((ne > lo) & (ne < hi)):.2f} |")
+              f"{np.mean((ne > lo) & (ne < hi)):.2f} | "
+              f"{np.mean([s.flagged.any() for s in steps]):.2f} |")
     print("(tracking timed with the truth passed, i.e. including its NEES)")
 
 
