@@ -15,7 +15,13 @@ symbolic analysis, which live in the Estimator's :class:`~pmuse_opt.solvers.Solv
 (:attr:`Estimator.plan`, handed to every solve and to the observability test; nothing is
 kept anywhere else).
 The observability check runs once (below), and a warm start is solved undamped at first
-(:meth:`Estimator.estimate`), which saves one factorization per snapshot.  For a correlated pair
+(:meth:`Estimator.estimate`), which saves one factorization per snapshot.  A warm start is
+the last estimate itself, and in the solver's frame (step 1 below) it is the last solve's
+end point, bit for bit (the Estimator keeps it, so step 3 is not undone by a rotation
+that rounds): the plan then holds the Jacobian there and the factor that confirmed
+convergence there, and the solve starts with both (steps 6-7 of
+:mod:`pmuse_opt.solvers.curvilinear`): on case2869pegase one factorization and two
+Jacobians per warm snapshot instead of two and three.  For a correlated pair
 ``(p, i)`` (:attr:`MeasurementSet.partner`) the model's row ``i`` is
 ``(M_i - k M_p) / c`` with target ``(z_i - k z_p) / c``, ``k = rho s_i / s_p``,
 ``c = sqrt(1 - rho^2)`` (:func:`pmuse_opt.build_model`); new values get the same
@@ -314,8 +320,9 @@ class Estimator:
         factorization's analysis), made at the first estimate and reused by every later
         one, by the observability test and by the robust criteria's WLS start.
 
-    An Estimator keeps :attr:`last` and the model its last solve ran on: use one per
-    thread (a Dask series builds one per task).
+    An Estimator keeps :attr:`last`, the model its last solve ran on and that solve's
+    end point in the solver's frame: use one per thread (a Dask series builds one per
+    task).
 
     Raises
     ------
@@ -406,6 +413,8 @@ class Estimator:
         self.plan = SolvePlan(self.model)
         self._solved_model = self.model
         self._squared = None
+        # (estimate, the solver's end point it is the rotation of) of the last solve
+        self._end = None
 
     def __repr__(self) -> str:
         return (f"Estimator({self.net.name}, {len(self.layout)} meters, method={self.method!r}, "
@@ -517,7 +526,9 @@ class Estimator:
             Estimator (:attr:`last`; flat before the first), from which the curvilinear
             method starts undamped (``lam0=0`` unless given as an option: the start is
             near the minimiser, and the chord check then confirms convergence after two
-            factorizations instead of three); an array is the real Cartesian state
+            factorizations instead of three; the first step takes the factor that ended
+            the last solve, step 7 of :mod:`pmuse_opt.solvers.curvilinear`, which saves
+            one more); an array is the real Cartesian state
             ``[v_x; v_y]`` (length 2N) or complex voltages (length N).
 
         Returns
@@ -560,14 +571,24 @@ class Estimator:
         ``warm``: ``x`` is a previous estimate, near the minimiser: curvilinear starts
         undamped (``lam0=0``, unless the caller set ``lam0``), so that its chord check
         (step 6 of :mod:`pmuse_opt.solvers.curvilinear`) can confirm convergence after the
-        second step without a third factorization.  The damping still rises on a
+        second step without a third factorization, and its first step can take the
+        factor that ended the last solve (step 7).  The damping still rises on a
         rejected or singular step, and the minimiser is the same (to the solver's
         tolerance) as from the default damping.
+
+        When ``x`` is the last estimate itself (bit for bit), step 1 gives the last
+        solve's end point: it is taken as kept (step 3 undone exactly), so that the
+        plan's Jacobian and factor at that point are found.
         """
         net = self.net
         N, s = net.n_bus, net.slack_index
         fixed = list(self._fixed)
-        if self._fix:
+        end = self._end
+        if self._fix and end is not None and np.array_equal(x, end[0]):
+            # the last estimate itself (a warm start): step 1 of it is the solver's own
+            # end point, step 3 undone exactly (where the plan keeps its Jacobian)
+            x = end[1].copy()
+        elif self._fix:
             V0 = x[:N] + 1j * x[N:]
             if abs(V0[s]) > 0:  # step 1: the start in the frame where the slack's angle is 0
                 V0 = V0 * np.exp(-1j * np.angle(V0[s]))
@@ -594,14 +615,18 @@ class Estimator:
         info = dict(res.info)
         info["criterion"] = self.criterion
         info["reference"] = self._ref_msg
+        self._end = None
         if self._fix:
             V = state_to_voltage(xs)
-            if V[s].real < 0:
+            flipped = bool(V[s].real < 0)
+            if flipped:
                 # every measurement is homogeneous (no phasor): h(-x) = h(x), cost unchanged
                 V = -V
                 info["sign_flipped"] = True
             xs = voltage_to_state(V * np.exp(1j * np.deg2rad(self._theta)))  # step 3
             info["reference_angle"] = self._theta
+            if not flipped and np.all(np.isfinite(res.x)):
+                self._end = (xs.copy(), res.x.copy())
         return xs, res, info
 
     def _check(self, model, w, x, fixed, plan) -> None:
@@ -666,8 +691,13 @@ class Estimator:
             first, and one after a snapshot whose estimate is not finite, from flat);
             ``"flat"``: every snapshot from ``v = [1_N; 0_N]``.  Either way snapshot ``t``
             is the estimate :meth:`estimate` gives from the same start (to the solver's
-            tolerance: a warm start is solved undamped at first, ``lam0=0``, see
-            :meth:`estimate` with ``x0="warm"``).
+            tolerance: a warm start is solved undamped at first, ``lam0=0``, with the
+            factor that ended the last solve, see :meth:`estimate` with ``x0="warm"``;
+            ``benchmarks/series.py``, 30 SCADA snapshots: within 1.2e-10 of a one-shot
+            ``estimate`` on case2869pegase, 7.4e-9 on case9241pegase, where the rounding
+            of the residual leaves the state uncertain at about 1e-8 and a solve that
+            takes one more iteration than the other lands up to 2e-8 away, measured with
+            other noise draws before the factor was reused as well).
         progress : bool
             A tqdm progress bar (per snapshot; per chunk with a scheduler).
         scheduler : str or distributed.Client, optional

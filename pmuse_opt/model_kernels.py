@@ -16,10 +16,14 @@ sorted by ``(row, a, b)``.  Everything here is O(nnz) (plus small per-row sorts)
   of equal ``(row, a)``: the entries of ``B(z)[row, a] = (M_row z)_a``) and the Jacobian
   slots (``a < n``); :func:`slot_pattern` -- the CSR pattern of ``B``.
 * :func:`evaluate` -- ``h_i = sum_{a <= b} c_ab z_a z_b`` over the upper entries of a
-  row, with ``c_aa = M_aa`` and ``c_ab = M_ab + M_ba`` (``a < b``).
+  row, with ``c_aa = M_aa`` and ``c_ab = M_ab + M_ba`` (``a < b``);
+  :func:`directional_weighted` -- on the same entries, ``w_i sum c_ab (z_a y_b + y_a z_b)``
+  (``= w_i (J(z) y)_i``) and ``w_i sum c_ab y_a y_b`` (``= w_i h_i(y)``) in one pass.
 * :func:`slot_values` -- ``out_j = scale * sum_{k in slot s_j} vals_k z_{b_k}``: the
   values of ``B(z)`` (``scale = 1``) or of the Jacobian ``2 B(z)[:, :n]`` (``scale = 2``)
   on a fixed list of slots.
+* :func:`residual_jacobian` -- ``eps = wb - w h(z)`` and the values of ``2 W B(z)`` on
+  the Jacobian's free slots in one pass over the slots (``h_r = sum_a z_a B(z)[r, a]``);
 * :func:`restrict_columns` -- the pattern of ``J[:, free]`` and, for each of its entries,
   the slot it comes from (computed once per ``free``).
 
@@ -37,7 +41,8 @@ from numba import njit
 
 __all__ = ["as_int64", "as_float64", "check_triplets", "symmetrise_triplets",
            "power_triplets", "is_sorted_triplets", "is_symmetric_triplets", "model_pattern",
-           "slot_pattern", "evaluate", "evaluate_weighted", "slot_values", "row_slot_values", "restrict_columns",
+           "slot_pattern", "evaluate", "evaluate_weighted", "directional_weighted",
+           "residual_jacobian", "slot_values", "row_slot_values", "restrict_columns",
            "P_INJ", "Q_INJ", "VM2", "V_RE", "V_IM", "P_FLOW", "Q_FLOW", "IM2", "I_RE", "I_IM"]
 
 _SMALL = 32  # runs of up to this many entries are sorted by insertion, then merged
@@ -897,6 +902,38 @@ def evaluate(ptr, a, b, c, z):
     return _evaluate_weighted(ptr, a, b, c, as_float64(z), np.empty(0), np.empty(0), 0)
 
 
+@njit(cache=True)
+def _directional_weighted(ptr, a, b, c, z, y, w):
+    """``(w dh(z)[y], w h(y))`` per row in one pass (unsigned indices, as above)."""
+    one = np.uint64(1)
+    m = ptr.size - 1
+    e1 = np.empty(m, dtype=np.float64)
+    e2 = np.empty(m, dtype=np.float64)
+    k = np.uint64(ptr[0]) if m > 0 else np.uint64(0)
+    for r in range(m):
+        end = np.uint64(ptr[r + 1])
+        acc1 = 0.0
+        acc2 = 0.0
+        while k < end:
+            ak, bk = np.uint64(a[k]), np.uint64(b[k])
+            ya, yb = y[ak], y[bk]
+            acc1 += c[k] * (z[ak] * yb + ya * z[bk])
+            acc2 += c[k] * (ya * yb)
+            k += one
+        e1[r] = w[r] * acc1
+        e2[r] = w[r] * acc2
+    return e1, e2
+
+
+def directional_weighted(ptr, a, b, c, z, y, w):
+    """``e1_r = w_r sum_k c_k (z_{a_k} y_{b_k} + y_{a_k} z_{b_k})`` and
+    ``e2_r = w_r sum_k c_k y_{a_k} y_{b_k}`` over the entries of :func:`evaluate`, in one
+    pass: the weighted directional derivative ``W J(z) y = 2 W z^T M_r y`` and the
+    weighted curvature ``W h(y)``, so that ``w (b - h(z + t y)) = w b - w h(z) - t e1 -
+    t^2 e2`` exactly (in exact arithmetic)."""
+    return _directional_weighted(ptr, a, b, c, as_float64(z), as_float64(y), as_float64(w))
+
+
 @njit(cache=True, inline="always")
 def _slot_sum(slot_ptr, s, b, vals, z):
     """``sum_{k in slot s} vals_k z_{b_k}`` (``s`` unsigned)."""
@@ -943,6 +980,42 @@ def _row_slot_values(slot_ptr, slots, every, indptr, b, vals, z, scale, rowscale
             s = j if every else np.uint64(slots[j])
             out[j] = f * _slot_sum(slot_ptr, s, b, vals, z)
     return out
+
+
+@njit(cache=True)
+def _residual_jacobian(srow_ptr, slot_ptr, slot_col, b, vals, z, jcol, w, wb, nj):
+    m = srow_ptr.size - 1
+    eps = np.empty(m, dtype=np.float64)
+    out = np.empty(nj, dtype=np.float64)
+    j = np.uint64(0)
+    one = np.uint64(1)
+    for r in range(m):
+        f = 2.0 * w[r]
+        h = 0.0
+        for s in range(np.uint64(srow_ptr[r]), np.uint64(srow_ptr[r + 1])):
+            acc = _slot_sum(slot_ptr, s, b, vals, z)
+            a = np.uint64(slot_col[s])
+            h += z[a] * acc
+            if jcol[a]:
+                out[j] = f * acc
+                j += one
+        eps[r] = wb[r] - w[r] * h
+    return eps, out
+
+
+def residual_jacobian(srow_ptr, slot_ptr, slot_col, b, vals, z, jcol, w, wb, nj):
+    """The weighted residual and the weighted Jacobian's values in one pass over the
+    slots: with ``B_ra = (M_r z)_a`` (the slot sums),
+
+    ``eps_r = wb_r - w_r h_r``, ``h_r = z^T M_r z = sum_a z_a B_ra`` (Euler's identity
+    for a quadratic form, over every slot of the row, ``srow_ptr[r]:srow_ptr[r+1]``),
+    and ``out = 2 w_r B_ra`` for the slots whose column ``a = slot_col[s]`` has
+    ``jcol[a]`` (in slot order: the CSR data of the restricted Jacobian for an
+    increasing set of columns, ``nj`` entries, each the value :func:`row_slot_values`
+    gives bit for bit).  (Accumulating ``A^T eps`` in the same pass was measured: the
+    scatter costs as much as scipy's ``A.T @ eps``, so it is not done here.)"""
+    return _residual_jacobian(srow_ptr, slot_ptr, slot_col, b, vals, as_float64(z),
+                              jcol, as_float64(w), as_float64(wb), int(nj))
 
 
 def row_slot_values(slot_ptr, slots, indptr, b, vals, z, scale, rowscale):

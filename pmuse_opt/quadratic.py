@@ -193,7 +193,7 @@ def _checked_pairs(pairs, n: int) -> np.ndarray:
 #: what a :meth:`QuadraticModel.with_target` copy takes over: the fields but ``b``, and
 #: the lazily built patterns (one ``_free_cache`` dict for the whole family)
 _FAMILY = frozenset({"n", "m", "rows", "ia", "ib", "vals", "labels", "pairs",
-                     "_layout_known", "_pattern", "_b_pattern", "_free_cache"})
+                     "_layout_known", "_pattern", "_b_pattern", "_free_cache", "_slot_rows"})
 
 
 @dataclass(frozen=True, eq=False)
@@ -392,6 +392,12 @@ class QuadraticModel:
         L = self._pattern
         return _km.evaluate_weighted(L.up_ptr, L.ua, L.ub, L.uc, z, w, wb)
 
+    def _directional_weighted(self, z, y, w):
+        """``(w * (J(z) y), w * h(y))`` in one compiled pass over the forms, for the
+        solvers (``J(z) y = 2 z^T M_i y``; ``z``, ``y``, ``w`` are not checked: callers did)."""
+        L = self._pattern
+        return _km.directional_weighted(L.up_ptr, L.ua, L.ub, L.uc, z, y, w)
+
     @cached_property
     def _pattern(self) -> _Pattern:
         """Fixed patterns of ``h`` and of the Jacobian (see :class:`_Pattern`)."""
@@ -538,6 +544,40 @@ class QuadraticModel:
             data = _km.row_slot_values(L.slot_ptr, slots, indptr64, L.ib, L.vals, z, 2.0,
                                        row_scale)
         return data, indices, indptr
+
+    @cached_property
+    def _slot_rows(self):
+        """``(srow_ptr, slot_col, width)``: the slots of row ``r`` are
+        ``srow_ptr[r]:srow_ptr[r+1]`` (slots are runs of equal ``(row, a)``, in order),
+        ``slot_col[s]`` is the column ``a`` of slot ``s`` (int64), ``width`` the most
+        slots of a row."""
+        L = self._pattern
+        first = L.slot_ptr[:-1]
+        srow = np.searchsorted(L.rows[first], np.arange(self.m + 1)).astype(np.int64)
+        width = int(np.diff(srow).max()) if self.m else 0
+        return srow, np.ascontiguousarray(L.ia[first], dtype=np.int64), width
+
+    def _residual_jacobian(self, z, free, w, wb):
+        """``(eps, A)`` with ``eps = wb - w h(z)`` and ``A = W J(z)[:, free]``, in one
+        compiled pass over the slots (:func:`~pmuse_opt.model_kernels.residual_jacobian`),
+        for the solvers: ``free`` strictly increasing or None, ``z``, ``w``, ``wb`` not
+        checked (callers did).  ``A`` is the matrix of :meth:`_jacobian_shared`, bit for
+        bit; ``eps`` is summed as ``sum_a z_a (M_i z)_a`` and agrees with
+        :meth:`_evaluate_weighted` to rounding (measured on case2869pegase against a
+        long-double sum: both within 3e-10 per entry, 1.2e-9 and 1.4e-9 in norm)."""
+        L = self._pattern
+        srow, slot_col, _ = self._slot_rows
+        jcol = np.zeros(self.n + 1, dtype=np.bool_)
+        if free is None:
+            indices, indptr = L.j_cols, L.j_indptr
+            jcol[:self.n] = True
+        else:
+            indptr, indices, _, _ = self._free_pattern(free)
+            jcol[free] = True
+        eps, data = _km.residual_jacobian(srow, L.slot_ptr, slot_col, L.ib, L.vals, z, jcol,
+                                          w, wb, indices.size)
+        return eps, sp.csr_matrix((data, indices, indptr),
+                                  shape=(self.m, self.n if free is None else int(free.size)))
 
     def _jacobian_shared(self, z, free=None, row_scale=None) -> sp.csr_matrix:
         """:meth:`jacobian` (sparse) whose ``indices``/``indptr`` are the model's cached,

@@ -107,8 +107,10 @@ def solve(model: QuadraticModel, x0, *, weights=None, method: str = "curvilinear
     plan : SolvePlan, optional
         A :class:`SolvePlan` of ``model`` held by the caller: the products and the
         factorization's symbolic analysis of earlier solves on the same forms (and free
-        columns) are reused, and a Jacobian it was handed at ``x0`` is taken.  Default: a
-        new plan for this call (repeated solves: hold one, or use :class:`pmuse_opt.Estimator`).
+        columns) are reused, a Jacobian it was handed at ``x0`` is taken, and the
+        Jacobian at the final point (when the method computed it there) is handed to it
+        for a next solve that starts there.  Default: a new plan for this call (repeated
+        solves: hold one, or use :class:`pmuse_opt.Estimator`).
     **options
         Options of the method (e.g. ``step``, ``mu`` for ``"paper"``); an unknown one is
         refused with the list of those the method takes.
@@ -155,6 +157,8 @@ def solve(model: QuadraticModel, x0, *, weights=None, method: str = "curvilinear
                           callback=callback, **options)
     if method in CRITERIA["wls"] and res.status in (2, 3):
         res = _check_stationary(problem, res)
+    if plan is not None:  # the caller's plan: the next solve may start where this one ended
+        problem.hand_over_jacobian(res.x[problem.free])
     return res
 
 

@@ -9,7 +9,9 @@ Notation (used by every method module)
 * Jacobian   ``A = 2 W \tilde A [I \otimes z][I; 0]`` restricted to free columns, so that
   ``eps(x + y) = eps - A y - W \tilde A (y \otimes y)`` **exactly** (every residual is
   quadratic; ``y`` is zero on fixed coordinates);
-* curvature  ``q(y) = W \tilde A (y \otimes y)`` = ``w * model.evaluate((y; 0))``.
+* curvature  ``q(y) = W \tilde A (y \otimes y)`` = ``w * model.evaluate((y; 0))``;
+  :meth:`Problem.directional` gives ``A y`` and ``q(y)`` together, in one pass over the
+  forms.
 
 Termination (one test for all methods, see :func:`check_termination`).  Every test is
 relative to the data's scale, so that a uniform scaling of the weights (every sigma times
@@ -137,8 +139,18 @@ class SolvePlan:
     that pattern and the factorization's symbolic analysis, so that a second solve (a
     new snapshot, a frame, a bad-data round, the solve after the observability test)
     does only numeric work.  It also carries a Jacobian handed over by the caller that
-    computed it last (:meth:`hand_over`, e.g. the observability test at the start
-    point), which the next solve at that point takes instead of computing it again.
+    computed it last (:meth:`hand_over`), which the next solve at that point takes
+    instead of computing it again: the observability test's at the start point, and the
+    one :func:`pmuse_opt.solve` ends with (the Jacobian at its final point, which every
+    curvilinear solve computes for its last check), so that a solve started where the
+    previous one ended (a warm-started series: the same model forms, the same weights,
+    the start bit for bit the previous end) does not compute it again.  The Jacobian
+    ``W J(z)[:, free]`` depends on the forms, ``z``, ``free`` and ``w`` only, not on the
+    targets, and :meth:`take` compares all three.  In the same way it carries the factor
+    that confirmed a curvilinear solve's convergence at its end point
+    (:meth:`hand_over_factor`, step 7 of :mod:`pmuse_opt.solvers.curvilinear`), which
+    the next undamped solve starting there takes for its first step.  Both are taken
+    once; nothing else about a solve is kept.
 
     Nothing is kept anywhere else: :func:`pmuse_opt.solve` without a plan makes a
     private one for that call; the :class:`pmuse_opt.Estimator` and the
@@ -158,6 +170,7 @@ class SolvePlan:
         self._shape = (model.m, model.n)
         self._normals: dict = {}
         self._handed = None
+        self._factor = None
 
     def serves(self, model) -> bool:
         """Whether ``model`` has the forms this plan was made for (itself or a
@@ -186,19 +199,42 @@ class SolvePlan:
         :meth:`take` at the same ``z``, ``free`` and ``w`` (copies of the keys; the
         values are made read-only)."""
         J.data.flags.writeable = False
-        self._handed = (np.array(z, dtype=float), None if free is None else
-                        np.array(free, dtype=np.int64), np.array(w, dtype=float), J)
+        self._handed = _keyed(z, free, w, J)
 
     def take(self, z, free, w):
         """The handed-over Jacobian if it was computed at ``z``, ``free``, ``w`` (once),
         else None."""
         h, self._handed = self._handed, None
-        if h is None or not np.array_equal(h[0], z) or not np.array_equal(h[2], w):
-            return None
-        if (h[1] is None) != (free is None) or (free is not None
-                                                and not np.array_equal(h[1], free)):
-            return None
-        return h[3]
+        return _unkeyed(h, z, free, w)
+
+    def hand_over_factor(self, z, free, w, factor) -> None:
+        """Keep the factor that confirmed convergence at ``z`` (the curvilinear method's
+        chord check, step 6: a factor of ``A_0^T A_0`` at the previous iterate, within
+        ``1e-6 (1 + ||x||)`` of ``z``) for the next :meth:`take_factor` at the same
+        ``z``, ``free`` and ``w`` (step 7 of :mod:`pmuse_opt.solvers.curvilinear`)."""
+        self._factor = _keyed(z, free, w, factor)
+
+    def take_factor(self, z, free, w):
+        """The handed-over factor if it was handed over at ``z``, ``free``, ``w`` (once),
+        else None."""
+        h, self._factor = self._factor, None
+        return _unkeyed(h, z, free, w)
+
+
+def _keyed(z, free, w, value):
+    """``(z, free, w, value)`` with copies of the keys."""
+    return (np.array(z, dtype=float), None if free is None else np.array(free, dtype=np.int64),
+            np.array(w, dtype=float), value)
+
+
+def _unkeyed(h, z, free, w):
+    """The value of the record ``h`` of :func:`_keyed` if its keys equal ``z``, ``free``,
+    ``w`` (bit for bit), else None."""
+    if h is None or not np.array_equal(h[0], z) or not np.array_equal(h[2], w):
+        return None
+    if (h[1] is None) != (free is None) or (free is not None and not np.array_equal(h[1], free)):
+        return None
+    return h[3]
 
 
 class Problem:
@@ -258,11 +294,31 @@ class Problem:
                        plan.normal(None if fixed.size == 0 else self.free))
         self.precise = precise_rows(self.w)
         self._last_jacobian = None
+        self._trial_jacobian = None
         self._last_residual = None
+        self._data_scale = None
 
     @property
     def n_free(self) -> int:
         return int(self.free.size)
+
+    @property
+    def data_scale(self) -> float:
+        """:func:`data_scale` of this problem's ``wb``, ``w`` and precise rows (computed
+        once: the default ``tol`` and the final stationarity check both use it)."""
+        if self._data_scale is None:
+            self._data_scale = data_scale(self.wb, self.w, self.precise)
+        return self._data_scale
+
+    def hand_over_jacobian(self, xf: np.ndarray) -> None:
+        """Hand the last sparse Jacobian to the plan (:meth:`SolvePlan.hand_over`) when it
+        was computed at the free coordinates ``xf`` (the solve's final point); else
+        nothing."""
+        last = self._last_jacobian
+        if self.dense or last is None or not np.array_equal(last[0], xf):
+            return
+        self.plan.hand_over(self.z_of(xf), None if self.fixed.size == 0 else self.free,
+                            self.w, last[1])
 
     def z_of(self, xf: np.ndarray) -> np.ndarray:
         z = self.z0.copy()
@@ -279,6 +335,22 @@ class Problem:
         self._last_residual = (np.array(xf, dtype=float, copy=True), eps.copy())
         return eps
 
+    def trial_residual(self, xf: np.ndarray) -> np.ndarray:
+        """:meth:`residual` at a trial point; on the sparse path the Jacobian there comes
+        from the same pass over the forms (``h_i = sum_a z_a (M_i z)_a``, Euler's identity:
+        the residual agrees with :meth:`residual`'s to rounding), kept for
+        :meth:`jacobian` at that point (the next iteration's, once the point is
+        accepted)."""
+        if self.dense:
+            return self.residual(xf)
+        z = self.z_of(xf)
+        eps, J = self.model._residual_jacobian(
+            z, None if self.fixed.size == 0 else self.free, self.w, self.wb)
+        key = np.array(xf, dtype=float, copy=True)
+        self._last_residual = (key, eps.copy())
+        self._trial_jacobian = (key, J)
+        return eps
+
     def jacobian(self, xf: np.ndarray):
         """``A = 2 W \\tilde A [I (x) z][I; 0]`` on the free columns.
 
@@ -290,6 +362,10 @@ class Problem:
         last = self._last_jacobian
         if last is not None and np.array_equal(last[0], xf):
             return last[1]  # the same point again (the methods' last step, the final check)
+        trial = self._trial_jacobian
+        if trial is not None and np.array_equal(trial[0], xf):
+            self._last_jacobian, self._trial_jacobian = trial, None
+            return trial[1]  # computed with the residual at this (accepted) trial point
         free = None if self.fixed.size == 0 else self.free
         if self.dense:
             J = self.w[:, None] * self.model.jacobian(self.z_of(xf), free, dense=True)
@@ -320,6 +396,16 @@ class Problem:
         y = np.zeros(self.model.n + 1)
         y[self.free] = yf
         return self.model._evaluate_weighted(y, self.w)
+
+    def directional(self, xf: np.ndarray, yf: np.ndarray):
+        """``(A y, q(y))`` at the free coordinates ``xf`` for a step ``yf``, in one pass
+        over the forms: ``A y = W J(z) y = 2 W z^T M_i y`` (the Jacobian of
+        :meth:`jacobian` at ``xf`` times ``y``, without a pass over it) and ``q(y)`` of
+        :meth:`curvature`; so ``eps(x + t y) = eps - t A y - t^2 q(y)`` (eq. C1 of the
+        curvilinear method)."""
+        y = np.zeros(self.model.n + 1)
+        y[self.free] = yf
+        return self.model._directional_weighted(self.z_of(xf), y, self.w)
 
     @property
     def mu(self) -> float:
@@ -365,7 +451,7 @@ def default_tol(problem: "Problem") -> float:
     with every sigma scaled by 1e15 the flat start of case30 meets it (status 1 after 0
     iterations, 0.08 p.u. from the estimate at the original sigmas).
     """
-    return TOL_RTOL * data_scale(problem.wb, problem.w, problem.precise)
+    return TOL_RTOL * problem.data_scale
 
 
 def gain_ratio(cost2: float, new_cost2: float, linear_cost2: float) -> float:
@@ -540,7 +626,7 @@ def verify_stationary(problem: Problem, xf: np.ndarray) -> tuple[bool, dict]:
     """
     eps = problem.residual(xf)
     cost = safe_norm(eps)
-    if cost <= ROOT_RTOL * data_scale(problem.wb, problem.w, problem.precise):
+    if cost <= ROOT_RTOL * problem.data_scale:
         return True, {}
     A = problem.jacobian(xf)
     if problem.precise.any():

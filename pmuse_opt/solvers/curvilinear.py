@@ -68,12 +68,36 @@ iteration at ``x`` (``eps``, ``A`` at ``x``, damping ``lam >= 0``):
    ``O(||A - A_0||)`` relative, far below what the test resolves; otherwise the iteration
    goes on as usual (``info["chord_checks"]`` counts the stops decided this way).
 
+7. *A solve that starts where the last one ended.*  When step 6 ended a solve (status 3),
+   its factor (of ``A_0^T A_0``, the last full iteration's, at a point within
+   ``1e-6 (1 + ||x||)`` of the end) is handed to the caller's
+   :class:`~pmuse_opt.solvers.SolvePlan` with the end point and the weights.  A later
+   solve on the same plan that starts undamped (``lam0=0``: the warm start of
+   :class:`pmuse_opt.Estimator`) exactly at that point, with the same weights and free
+   coordinates (new targets: the next snapshot), takes its first step with that factor:
+   steps 1-3 with ``(A_0^T A_0)^{-1} A^T`` in place of ``(A^T A)^{-1} A^T`` (``A`` the
+   Jacobian at the start: the direction of step 6), the correction with the same factor,
+   the exact step length (C1) of each candidate, the new point accepted only if its true
+   ``||eps||`` is lower and ``t* >= 0.1``.  Otherwise (or on a singular solve) the
+   regular iteration follows from the same point; the termination test, step 6 and the
+   final stationarity check (:func:`pmuse_opt.solve`) use the Jacobian of the point
+   reached, so what is returned is tested as for any start.  The change of ``A`` over
+   ``1e-6 (1 + ||x||)`` is far smaller than the change over the first step, so the
+   direction is the Gauss–Newton one to that relative accuracy (measured on
+   case2869pegase, 30 warm snapshots of SCADA at sigma 0.01: the same 2 iterations and
+   the same step norms to 3 digits, one factorization per snapshot instead of two,
+   every snapshot within 1.2e-10 of a one-shot estimate from the same start;
+   ``info["start_chords"]`` counts the steps taken so).
+
 Near a solution with exact data, ``lam -> 0``, ``t* -> 1`` and ``c = O(||y||^2)``, so the
 iteration is Gauss–Newton plus a higher-order correction: quadratic convergence.  Far
 from it, the exact step length globalises the method (monotone descent) and the damping
-handles a rank-deficient ``A``.  Per iteration: one sparse factorization, two solves,
-three O(nnz) model evaluations; the final, confirming one is a solve and one evaluation
-(step 6).
+handles a rank-deficient ``A``.  Per iteration: one sparse factorization, two solves, two
+O(nnz) passes over the forms for ``A d`` and ``q(d)`` of the candidates
+(:meth:`~pmuse_opt.solvers.Problem.directional`, one pass each) and one for the residual
+at the trial point, which gives the Jacobian there in the same pass
+(:meth:`~pmuse_opt.solvers.Problem.trial_residual`); the final, confirming one is a
+solve and one pass (step 6).
 """
 
 from __future__ import annotations
@@ -114,11 +138,32 @@ def _f64(v) -> np.ndarray:
     return np.ascontiguousarray(v, dtype=np.float64)
 
 
+def _direction(problem: Problem, x, eps, y, solve, *, alpha, t_max, correction):
+    """Steps 2-3 from the direction ``y``: the geodesic correction ``c = solve(-q(y))``
+    with the same factor, both candidates scored by their exact step length.  Returns
+    ``(d, e1, t, pred_cost, corrected)`` with ``e1 = A d`` and ``pred_cost`` the exact
+    ``||eps(x + t d)||`` by (C1)."""
+    e1, qy = problem.directional(x, y)   # A y and q(y), one pass over the forms
+    t, pred_cost = best_step_length(eps, e1, qy, t_max)
+    d, corrected = y, False
+    if correction:
+        c = solve(-qy)
+        if np.linalg.norm(c) <= alpha * np.linalg.norm(y):
+            dc = y + c
+            e1c, e2c = problem.directional(x, dc)
+            if eps @ e1c > 0:
+                tc, pc = best_step_length(eps, e1c, e2c, t_max)
+                if pc < pred_cost:
+                    d, e1, t, pred_cost, corrected = dc, e1c, tc, pc, True
+    return d, e1, t, pred_cost, corrected
+
+
 def solve_curvilinear(problem: Problem, *, tol, xtol, max_iter, callback=None,
                       lam0=1e-12, alpha=0.75, t_max=2.0, max_rejects=40,
                       correction=True, chord=True):
     """The curvilinear method (module docstring); ``chord=False`` confirms convergence
-    with a fresh factorization instead of the chord step of step 6."""
+    with a fresh factorization instead of the chord step of step 6, and takes no first
+    step with a handed-over factor (step 7)."""
     if not t_max > 0 or max_rejects < 1:
         raise SolverError(f"curvilinear needs t_max > 0 and max_rejects >= 1; got "
                           f"t_max={t_max}, max_rejects={max_rejects}")
@@ -133,9 +178,27 @@ def solve_curvilinear(problem: Problem, *, tol, xtol, max_iter, callback=None,
             except SingularSystem:
                 y = None
             if y is not None:
-                _, pred = best_step_length(eps, A @ y, problem.curvature(y), t_max)
+                _, pred = best_step_length(eps, *problem.directional(x, y), t_max)
                 if np.sqrt(cost2) - pred <= 1e-14 * np.sqrt(cost2):
+                    st["end_factor"] = prev   # for a next solve from here (step 7)
                     return Step(x, eps, stalled=True, counts={"chord_checks": 1})
+        start = st.pop("start_factor", None)
+        if start is not None:  # step 7: the first step with the factor that ended the last solve
+            try:
+                d, e1, t, pred_cost, corrected = _direction(
+                    problem, x, eps, start.step_at(A, eps), lambda r: start.step_at(A, r),
+                    alpha=alpha, t_max=t_max, correction=correction)
+            except SingularSystem:
+                t = 0.0
+            if t >= SHORT_STEP and pred_cost < np.sqrt(cost2):
+                xn = x + t * d
+                en = problem.trial_residual(xn)
+                if float(en @ en) < cost2:
+                    if t * np.linalg.norm(d) <= 1e-6 * (1.0 + np.linalg.norm(xn)):
+                        st["chord"] = start
+                    return Step(xn, en, damping=0.0, record={"step_lengths": t},
+                                counts={"corrections_used": int(corrected), "start_chords": 1})
+            # not a good step: the regular iteration from the same point
         system = problem.system(A)
         scale = system.scale
         if "lam" not in st:
@@ -150,24 +213,13 @@ def solve_curvilinear(problem: Problem, *, tol, xtol, max_iter, callback=None,
                 st["lam"] = max(4 * st["lam"], 1e-10 * scale)
                 rejects += 1
                 continue
-            qy = problem.curvature(y)
-            e1 = A @ y
-            t, pred_cost = best_step_length(eps, e1, qy, t_max)
-            d, corrected = y, False
-            if correction:
-                c = F.step(-qy)
-                dc = y + c
-                e1c = A @ dc
-                if np.linalg.norm(c) <= alpha * np.linalg.norm(y) and eps @ e1c > 0:
-                    e2c = problem.curvature(dc)
-                    tc, pc = best_step_length(eps, e1c, e2c, t_max)
-                    if pc < pred_cost:
-                        d, e1, t, pred_cost, corrected = dc, e1c, tc, pc, True
+            d, e1, t, pred_cost, corrected = _direction(problem, x, eps, y, F.step, alpha=alpha,
+                                                        t_max=t_max, correction=correction)
             if np.sqrt(cost2) - pred_cost <= 1e-14 * np.sqrt(cost2):
                 break  # the exact model predicts no decrease beyond rounding: converged
             if t > 0.0 and pred_cost < np.sqrt(cost2):
                 xn = x + t * d
-                en = problem.residual(xn)
+                en = problem.trial_residual(xn)   # and the Jacobian at xn, same pass
                 new2 = float(en @ en)
                 if new2 < cost2:
                     rho = gain_ratio(cost2, new2, pred_cost ** 2)
@@ -209,7 +261,16 @@ def solve_curvilinear(problem: Problem, *, tol, xtol, max_iter, callback=None,
                             counts={"rejections": rejects, "polish": 1})
         return Step(x, eps, stalled=True, counts={"rejections": rejects})
 
-    return run_iterations(problem, one, tol=tol, xtol=xtol, max_iter=max_iter,
-                          callback=callback, method="curvilinear",
-                          state={"info": {"corrections_used": 0, "rejections": 0,
-                                          "chord_checks": 0, "step_lengths": np.zeros(0)}})
+    state = {"info": {"corrections_used": 0, "rejections": 0, "chord_checks": 0,
+                      "start_chords": 0, "step_lengths": np.zeros(0)}}
+    free = None if problem.fixed.size == 0 else problem.free
+    if chord and lam0 == 0.0 and not problem.precise.any():
+        start = problem.plan.take_factor(problem.z0, free, problem.w)  # step 7
+        if start is not None:
+            state["start_factor"] = start
+    res = run_iterations(problem, one, tol=tol, xtol=xtol, max_iter=max_iter,
+                         callback=callback, method="curvilinear", state=state)
+    end = state.get("end_factor")
+    if end is not None and res.status == 3:
+        problem.plan.hand_over_factor(problem.z_of(res.x[problem.free]), free, problem.w, end)
+    return res

@@ -93,12 +93,32 @@ def cubic_roots(a, b, c, d, out):
 def best_step(e0, e1, e2, t_max, roots):
     """Global minimiser on ``[0, t_max]`` of ``||e0 - t e1 - t^2 e2||`` and its value
     (candidates 0, ``t_max``, then the roots of the derivative in ``(0, t_max)``; the
-    first smallest wins)."""
-    c0 = dot(e0, e0)
-    c1 = -2.0 * dot(e0, e1)
-    c2 = dot(e1, e1) - 2.0 * dot(e0, e2)
-    c3 = 2.0 * dot(e1, e2)
-    c4 = dot(e2, e2)
+    first smallest wins).
+
+    The six dot products of the quartic's coefficients are summed in one pass over the
+    three vectors, each in its own accumulator in index order (the sums of :func:`dot`,
+    bit for bit; six independent chains instead of six passes, each bound by the latency
+    of its additions: 0.17 ms against 0.04 ms at m = 26 935, case2869pegase).
+    """
+    s00 = 0.0
+    s01 = 0.0
+    s11 = 0.0
+    s02 = 0.0
+    s12 = 0.0
+    s22 = 0.0
+    for i in range(e0.size):
+        a, b, c = e0[i], e1[i], e2[i]
+        s00 += a * a
+        s01 += a * b
+        s11 += b * b
+        s02 += a * c
+        s12 += b * c
+        s22 += c * c
+    c0 = s00
+    c1 = -2.0 * s01
+    c2 = s11 - 2.0 * s02
+    c3 = 2.0 * s12
+    c4 = s22
     best_t = 0.0
     best_v = c0
     v = c0 + t_max * (c1 + t_max * (c2 + t_max * (c3 + t_max * c4)))
@@ -131,8 +151,35 @@ def norm(v):
 
 @njit(cache=True)
 def safe_norm(v):
-    """``||v||_2`` scaled by ``max |v_i|`` ):
-    no overflow of the squares of a quantity that scales like ``w^2``."""
+    """``||v||_2`` without overflow or underflow of the squares of a quantity that scales
+    like ``w^2``.
+
+    First the plain sum of squares, in four interleaved accumulators (independent
+    addition chains: 0.05 ms instead of 0.23 ms for the 122 000 entries of
+    case2869pegase's Jacobian); its square root is the answer when the sum lies in
+    ``(1e-280, 1e280)``: then no square overflowed, and squares that underflowed (each
+    off by at most ``5e-324``, gradual underflow) move it by less than ``1e-30``
+    relative.  Otherwise (and for NaN) the norm is scaled by ``max |v_i|``:
+    ``top * sqrt(sum (v_i / top)^2)``.
+    """
+    n = v.size
+    s0 = 0.0
+    s1 = 0.0
+    s2 = 0.0
+    s3 = 0.0
+    i = 0
+    while i + 4 <= n:
+        s0 += v[i] * v[i]
+        s1 += v[i + 1] * v[i + 1]
+        s2 += v[i + 2] * v[i + 2]
+        s3 += v[i + 3] * v[i + 3]
+        i += 4
+    while i < n:
+        s0 += v[i] * v[i]
+        i += 1
+    s = (s0 + s1) + (s2 + s3)
+    if 1e-280 < s < 1e280:
+        return math.sqrt(s)
     top = 0.0
     for i in range(v.size):
         top = max(top, abs(v[i]))
