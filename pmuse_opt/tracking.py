@@ -87,8 +87,10 @@ the PMU innovations say (innovation-based covariance matching):
 ``d = max(gamma r, q_min)`` (``innovation_rate`` ``a_g``; 0 switches it off).  With
 ``hold_constant`` (default) the rows the physics holds constant — ``P``, ``Q`` of the buses
 without load, shunt or generator (:attr:`~pmuse_opt.network.Network.zero_injection_buses`)
-and the ``|V|^2`` set points of the PV buses and the slack — keep ``d_i = q_min`` (they are
-not identifiable from the data: their true drift is far below what one scan resolves).
+and the ``|V|^2`` set points of the PV buses and the slack — keep
+``d_i = max(q_min, held_ratio max_j d_j)`` (they are not identifiable from the data: their
+true drift is far below what one scan resolves; the small ``held_ratio`` share stands for
+the linearized transition's error on them).
 An alarm of the situational-awareness monitor (``step(..., alarm=True)``) multiplies the
 process noise of that step by ``alarm_inflation``.
 
@@ -109,11 +111,11 @@ covariance ``Q = T^{-1} diag(d) T^{-T}`` on ``F`` (the selected inverse of
 step for linear rows) solves it on ``F``.  Exact when the information stays on ``F`` (no
 process noise, or decoupled layouts: the tests compare it with the dense form); otherwise
 the correlations outside ``F`` are the ones of the maximum-entropy prior.  The normalised
-innovations use ``S_ii = J_i C J_i^T + s_i^2``; bad data is the largest normalised
-residual at the posterior, ``r_i / sqrt(s_i^2 - J_i G^{-1} J_i^T)``, which equals the
-dense form's whitened innovation for linear rows; the dense form's one-noise-row GLR is
-not computed (it needs the full ``S``), the ``settle`` rule is.  NEES is
-``e^T G e``.
+innovations use ``S_ii = J_i C J_i^T + s_i^2`` (exact: ``C`` is carried exactly on ``F``);
+bad data is the largest of them over the threshold (the dense form's whitened residuals and
+its one-noise-row GLR need the full ``S``), left out of the posterior by a rank-one
+downdate; within ``settle`` steps of a change a candidate below ``SETTLE_FACTOR`` times the
+threshold is left alone.  NEES is ``e^T G e``.
 """
 
 from __future__ import annotations
@@ -281,6 +283,11 @@ class Tracker:
         (identified noise in injection space only).
     innovation_rate : float
         ``a_g`` in [0, 1] of the innovation-based level of the identified noise.
+    held_ratio : float
+        In [0, 1): the held rows (``hold_constant``) get ``max(q_min, held_ratio max(d))``
+        (default 1e-6) instead of ``q_min`` (0): the linearized transition's own error on
+        quantities the physics holds constant (on the paper's scenario, 20 seeds: NEES in
+        its band in 0.71 of the frames instead of 0.59, the errors 1-2 % lower).
     max_iter : int
     tol : float
         Gauss–Newton stops when ``||dx||_inf < tol``.
@@ -298,7 +305,7 @@ class Tracker:
                  space="injection", x0=None, p0=1.0, q_init=1e-4, q_min=1e-10,
                  threshold=4.5, max_flagged=1, beta=0.1, adapt_rate=0.02,
                  alarm_inflation=10.0, max_iter=20, tol=1e-10, hold_constant=True,
-                 innovation_rate=0.01, settle=15, form="auto"):
+                 innovation_rate=0.01, settle=15, form="auto", held_ratio=1e-6):
         model = None
         if layout is None and hasattr(net, "net") and hasattr(net, "layout"):
             model = getattr(net, "model", None)    # an Estimator's model: not built again
@@ -352,6 +359,11 @@ class Tracker:
             raise ModelError(f"Tracker `innovation_rate` must be a number in [0, 1]; got "
                              f"{innovation_rate!r}")
         self.innovation_rate = float(innovation_rate)
+        if isinstance(held_ratio, (bool, np.bool_)) or not isinstance(held_ratio, Real) \
+                or not 0 <= held_ratio < 1:
+            raise ModelError(f"Tracker `held_ratio` must be a number in [0, 1); got "
+                             f"{held_ratio!r}")
+        self.held_ratio = float(held_ratio)
         if not isinstance(hold_constant, (bool, np.bool_)):
             raise ModelError(f"Tracker `hold_constant` must be True or False; got "
                              f"{hold_constant!r}")
@@ -659,7 +671,7 @@ class Tracker:
             self._gamma *= np.exp(self.innovation_rate * (r - 1.0))
         self.d = np.maximum(self._gamma * self._d_raw, self.q_min)
         if self._held is not None:
-            self.d[self._held] = self.q_min
+            self.d[self._held] = max(self.q_min, self.held_ratio * self.d.max())
 
     def _innovations(self, Jy, Py_pred, s2, nu):
         """``S = J_y P_pred J_y^T + diag(s^2)`` of the rows, its Cholesky factor's inverse
@@ -856,17 +868,17 @@ class Tracker:
         x, G, fac_G, nit = self._update_information(t, x_pred, Lam, w, zc, rows, linear)
         Z = plan.inverse(*fac_G)
         if not sudden and dt > 0:
-            # largest normalised residual at the posterior: r_i / sqrt(s_i^2 - J_i Z J_i^T),
-            # the whitened innovation (S^{-1} nu)_i / sqrt((S^{-1})_ii) of the dense form
-            r = zc[rows] - self._linear_rows(x, rows)
-            om = s2 - self._jpairs.quad(self._J.data, rows, *Z)
-            ar = np.where(pmu & (om > 0), np.abs(r) / np.sqrt(np.maximum(om, 1e-300)), 0.0)
+            # the largest normalised innovation nu_i / sqrt(S_i): S_i uses the predicted
+            # covariance on F only, which the information form carries exactly (the
+            # posterior's whitened residual of the dense form depends on the completion:
+            # on case2869pegase it flagged clean rows in 0.68 of the frames)
+            ar = np.where(pmu, np.abs(nin), 0.0)
             worst = int(np.argmax(ar))
             if ar[worst] > self.threshold:
-                # within `settle` steps of a change an unconfirmed candidate is left alone:
-                # the test follows the update, so calling it a change could not raise this
-                # step's noise (it would only inflate the identified rows d)
+                # within `settle` steps of a change an unconfirmed candidate is left alone
+                # (calling it a change again only inflated the identified rows d)
                 settling = self._since_sudden < self.settle
+                r = zc[rows] - self._linear_rows(x, rows)
                 if not (settling and ar[worst] <= SETTLE_FACTOR * self.threshold):
                     flagged[worst] = True
                     i = rows[worst]

@@ -185,6 +185,10 @@ def test_holt_follows_a_ramp_without_the_random_walk_lag(case14, form):
     (dict(innovation_rate=2.0), ModelError),
     (dict(hold_constant="yes"), ModelError),
     (dict(settle=-1), ModelError),
+    (dict(form="sparse"), ModelError),
+    (dict(held_ratio=1.0), ModelError),
+    (dict(held_ratio=-1e-6), ModelError),
+    (dict(held_ratio="1e-6"), ModelError),
 ])
 def test_bad_options_raise_project_errors(case14, kw, exc):
     with pytest.raises(exc, match="Tracker"):
