@@ -52,7 +52,8 @@ FOUR = ("intuitive", "linear-update", "hybrid", "proposed")
 VARIANTS = {"tracking (injections, on-line q)": {},
             "tracking (voltages, q=1e-3)": {"space": "voltage", "process_noise": 1e-3},
             "tracking (injections, Holt, beta 0.1)": {"transition": "holt"},
-            "tracking (injections, information form)": {"form": "information"}}
+            "tracking (injections, information form)": {"form": "information"},
+            "tracking (injections, held rows at q_min)": {"held_ratio": 0.0}}
 
 
 def drive(st, alarms, options, inject=None, truth=None):

@@ -98,7 +98,7 @@ Information form (``form="information"``; the default beyond :data:`DENSE_MAX_N`
 ----------------------------------------------------------------------------------
 Nothing dense is formed.  One chordal pattern ``F`` (the Cholesky pattern of
 ``struct(J^T J + T^T T)``, :class:`~pmuse_opt.linalg.chordal.ChordalPlan`) carries every
-matrix: the posterior information ``G = J^T S^{-1} J + Λ_pred`` (the gain matrix at the
+matrix: the posterior information ``G = J^T diag(s^{-2}) J + Λ_pred`` (the gain matrix at the
 solution), the posterior covariance on ``F`` (its selected inverse), the process noise's
 covariance ``Q = T^{-1} diag(d) T^{-T}`` on ``F`` (the selected inverse of
 ``T^T diag(d)^{-1} T``, every row floored at ``rho max(d)``, recomputed with the current
