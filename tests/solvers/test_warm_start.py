@@ -110,6 +110,7 @@ def test_a_solve_from_the_last_end_takes_its_factor_and_jacobian(case, monkeypat
     plan = SolvePlan(model)
     r = po.solve(model, net.flat_state(), weights=w, fixed=fixed, plan=plan)
     assert r.success and r.info["chord_checks"] == 1
+    saved = 0
     for ms in sets[1:]:
         m_t = model.with_target(ms.value)
         got = {}
@@ -121,10 +122,17 @@ def test_a_solve_from_the_last_end_takes_its_factor_and_jacobian(case, monkeypat
         (a, fa, ja), (b, fb, jb) = got["warm"], got["fresh"]
         assert a.success and b.success
         assert a.info["start_chords"] == 1 and b.info["start_chords"] == 0
-        assert fa == fb - 1 and ja == jb - 1
+        # the handed factor and Jacobian replace one of each when both paths take the same
+        # decisions; a trial step rejected near the optimum (the gain ratio is rounding
+        # there: it happens on one of these snapshots with one AMD ordering and not with
+        # another) changes the path, and then only the answer is compared
+        if a.info["rejections"] == b.info["rejections"] == 0:
+            assert fa == fb - 1 and ja == jb - 1
+            saved += 1
         assert abs(a.nit - b.nit) <= 1
         np.testing.assert_allclose(a.x, b.x, rtol=0, atol=1e-8)
         r = a
+    assert saved >= 1
 
 
 def test_warm_estimates_equal_one_shot_estimates_from_the_same_start(c118):
