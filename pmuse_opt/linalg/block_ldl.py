@@ -11,8 +11,10 @@ blocks throughout:
   2x2 entry of ``G`` it adds to: ``G_{IK} += d_r a_{rI} a_{rK}^T`` with ``a_{rI}`` the two
   entries of row ``r`` in block ``I`` (a quarter of the scalar plan's slots of
   :mod:`.sparse`; rows with the same blocks share one list of slots);
-* **the ordering** -- SuiteSparse's approximate minimum degree on the block graph (a quarter
-  of the scalar entries; :func:`suitesparse_amd`), then a postorder;
+* **the ordering** -- approximate minimum degree on the block graph (:func:`_amd`, the
+  algorithm of SuiteSparse's AMD, then a postorder, on a quarter of the scalar entries:
+  within 1 % of its fill, 2x faster than calling it through ``qdldl``,
+  ``benchmarks/block_ordering.py``);
 * **the factorization** ``P G P^T = L D L^T``, ``L`` unit block-lower-triangular and ``D``
   block diagonal, by the up-looking algorithm of QDLDL (Stellato, Goulart et al.,
   Apache-2.0; Davis, *Direct Methods for Sparse Linear Systems*, SIAM 2006, ch. 4)
@@ -27,10 +29,8 @@ blocks throughout:
 Why not QDLDL itself?  It cannot take an ordering (a new pattern pays AMD on the scalar
 matrix: 7.4 ms of its 9.9 ms first factorization on case2869pegase) and carries one
 index per value; ``benchmarks/factorization_backends.py`` compares both.  SuiteSparse's
-AMD is reachable from Python only inside ``qdldl.Solver`` (which also factorizes: 2.6 ms
-on case2869pegase's block graph, once per plan) or in the optional, GPL ``cvxopt``; the
-package's own AMD (265 lines, 0.8 ms there) went: it was 2 % of one estimate, paid once per
-plan (docs/factorization.md).
+AMD is reachable from Python only inside ``qdldl.Solver`` (which also factorizes: 5.0 ms
+on case2869pegase's block graph, against 2.0 ms here) or in the optional, GPL ``cvxopt``.
 
 Index arrays are int64, values float64; the hot loops cast indices to unsigned integers
 (numba then skips its negative-index test).
@@ -160,8 +160,8 @@ def _quotient(rb_ptr, rb_blk, tb_ptr, tb_row, nb):
 def suitesparse_amd(ptr, adj) -> np.ndarray:
     """SuiteSparse's AMD of a graph (full adjacency lists ``ptr, adj``, no diagonal), as
     shipped inside ``qdldl``: the permutation of ``qdldl.Solver`` on a diagonally dominant
-    matrix with the graph's pattern (the constructor also factorizes it).  The ordering of
-    :class:`BlockPlan` and :class:`~.chordal.ChordalPlan`."""
+    matrix with the graph's pattern (the constructor also factorizes it).  The reference
+    that :func:`_amd` is measured against (``benchmarks/block_ordering.py``, the tests)."""
     import qdldl
     import scipy.sparse as sp
 
@@ -199,6 +199,273 @@ def _symmetric_adjacency(qptr, qidx, nb):
                 adj[fill[B]] = K
                 fill[B] += 1
     return ptr, adj
+
+
+@njit(cache=True)
+def _amd(qptr, qadj, n, pool=-1):
+    r"""Approximate minimum degree ordering of a graph (full adjacency lists, no diagonal).
+
+    The quotient-graph algorithm of Amestoy, Davis and Duff (SIAM J. Matrix Anal. Appl.
+    17, 1996): eliminating the pivot ``p`` turns it into an *element* whose list ``L_p``
+    is the union of its variables and of the lists of its elements (which it absorbs);
+    each variable ``i`` of ``L_p`` then has the approximate external degree
+
+    .. math:: d_i = \min\bigl(n_{left} - |i|,\; d_i^{old} + |L_p \setminus i|,\;
+              |A_i \setminus L_p| + |L_p \setminus i|
+              + \sum_{e \in E_i \setminus p} |L_e \setminus L_p|\bigr)
+
+    (sizes weighted by the supervariables' sizes ``|i|``); elements inside ``L_p`` are
+    absorbed (aggressive absorption), variables of ``L_p`` with identical lists are merged
+    into supervariables (hashes, then an exact comparison).  No dense-row handling (a
+    network's block graph has none).  Returns the elimination order.
+
+    Lists, positions and variables are unsigned integers (numba then skips the
+    negative-index test: 1.89 -> 1.63 ms on case2869pegase's block graph, the same order).
+    """
+    # one pool of lists: a variable i holds its elements E_i (the first nel[i] entries)
+    # then its variables A_i in pool[start[i]:start[i] + ln[i]]; an element e its L_e
+    one = np.uint64(1)
+    zero = np.uint64(0)
+    nnz = qptr[n]
+    # the list pool (elements' lists are appended; compacted when full); ``pool`` >= 0
+    # sets its size instead (tests use a small one to exercise the compaction)
+    cap = np.uint64(2 * nnz + 8 * n + 64) if pool < 0 else np.uint64(max(pool, nnz))
+    pool = np.empty(cap, dtype=np.uint64)
+    start = np.empty(n, dtype=np.uint64)
+    ln = np.zeros(n, dtype=np.uint64)
+    nel = np.zeros(n, dtype=np.uint64)
+    top = zero
+    for i in range(n):
+        start[i] = top
+        for q in range(qptr[i], qptr[i + 1]):
+            pool[top] = np.uint64(qadj[q])
+            top += one
+        ln[i] = np.uint64(qptr[i + 1] - qptr[i])
+    nv = np.ones(n, dtype=np.int64)
+    status = np.zeros(n, dtype=np.int64)
+    elen = np.zeros(n, dtype=np.int64)
+    deg = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        deg[i] = np.int64(ln[i])
+    head = -np.ones(n + 1, dtype=np.int64)
+    nxt = -np.ones(n, dtype=np.int64)
+    prv = -np.ones(n, dtype=np.int64)
+    for i in range(n):
+        d = deg[i]
+        nxt[i] = head[d]
+        if head[d] >= 0:
+            prv[head[d]] = i
+        head[d] = i
+    w = np.zeros(n, dtype=np.int64)
+    wflg = np.zeros(n, dtype=np.int64)
+    mark = np.zeros(n, dtype=np.int64)
+    tag = 1
+    merged_into = -np.ones(n, dtype=np.int64)
+    order = np.empty(n, dtype=np.int64)
+    nord = 0
+    Lp = np.empty(n, dtype=np.uint64)
+    hsh = np.zeros(n, dtype=np.uint64)
+    mind = 0
+    nleft = n
+    while nleft > 0:
+        while head[mind] < 0:
+            mind += 1
+        p = np.uint64(head[mind])
+        head[mind] = nxt[p]
+        if nxt[p] >= 0:
+            prv[np.uint64(nxt[p])] = -1
+        nleft -= nv[p]
+        tag += 1
+        mark[p] = tag
+        nl = zero
+        degme = 0
+        s0 = start[p]
+        se = s0 + nel[p]
+        for q in range(s0, s0 + ln[p]):
+            x = pool[q]
+            if q < se:
+                if status[x] != 1:
+                    continue
+                for t in range(start[x], start[x] + ln[x]):
+                    v = pool[t]
+                    if status[v] == 0 and nv[v] > 0 and mark[v] != tag:
+                        mark[v] = tag
+                        Lp[nl] = v
+                        nl += one
+                        degme += nv[v]
+                status[x] = 2
+            else:
+                v = x
+                if status[v] == 0 and nv[v] > 0 and mark[v] != tag:
+                    mark[v] = tag
+                    Lp[nl] = v
+                    nl += one
+                    degme += nv[v]
+        if top + nl > cap:
+            newcap = np.uint64(2) * (top + nl) + np.uint64(64)
+            newpool = np.empty(newcap, dtype=np.uint64)
+            t2 = zero
+            for y in range(n):
+                if status[y] == 2 or (status[y] == 0 and nv[y] == 0):
+                    ln[y] = zero
+                    start[y] = t2
+                    continue
+                for t in range(ln[y]):
+                    newpool[t2 + t] = pool[start[y] + t]
+                start[y] = t2
+                t2 += ln[y]
+            pool = newpool
+            cap = newcap
+            top = t2
+        start[p] = top
+        for t in range(nl):
+            pool[top + t] = Lp[t]
+        ln[p] = nl
+        nel[p] = zero
+        top += nl
+        status[p] = 1
+        elen[p] = degme
+        order[nord] = np.int64(p)
+        nord += 1
+        tag += 1
+        wtag = tag
+        for a in range(nl):
+            i = Lp[a]
+            for q in range(start[i], start[i] + nel[i]):
+                e = pool[q]
+                if status[e] != 1 or e == p:
+                    continue
+                if wflg[e] != wtag:
+                    wflg[e] = wtag
+                    w[e] = elen[e] - nv[i]
+                else:
+                    w[e] -= nv[i]
+        for a in range(nl):
+            i = Lp[a]
+            d = deg[i]
+            if prv[i] >= 0:
+                nxt[np.uint64(prv[i])] = nxt[i]
+            else:
+                head[d] = nxt[i]
+            if nxt[i] >= 0:
+                prv[np.uint64(nxt[i])] = prv[i]
+            prv[i] = -1
+            nxt[i] = -1
+            s = start[i]
+            ext = 0
+            h = zero
+            kept = zero
+            for q in range(s, s + nel[i]):
+                e = pool[q]
+                if status[e] != 1 or e == p:
+                    continue
+                if wflg[e] == wtag and w[e] <= 0:
+                    status[e] = 2
+                    continue
+                we = w[e] if wflg[e] == wtag else elen[e]
+                ext += we
+                pool[s + kept] = e
+                kept += one
+                h += e
+            ne_i = kept
+            kv = zero
+            for q in range(s + nel[i], s + ln[i]):
+                v = pool[q]
+                if v == p or status[v] != 0 or nv[v] == 0 or mark[v] == tag - 1:
+                    continue
+                pool[s + ne_i + kv] = v
+                kv += one
+                ext += nv[v]
+                h += v
+            q = s + ne_i + kv
+            while q > s + ne_i:
+                pool[q] = pool[q - one]
+                q -= one
+            pool[s + ne_i] = p
+            nel[i] = ne_i + one
+            ln[i] = ne_i + one + kv
+            h += p
+            hsh[i] = h
+            dd = ext + degme - nv[i]
+            bound = deg[i] + degme - nv[i]
+            if bound < dd:
+                dd = bound
+            if dd > nleft - nv[i]:
+                dd = nleft - nv[i]
+            if dd < 0:
+                dd = 0
+            deg[i] = dd
+        for a in range(nl):
+            i = Lp[a]
+            if nv[i] == 0:
+                continue
+            for b in range(a + one, nl):
+                j = Lp[b]
+                if nv[j] == 0 or hsh[j] != hsh[i] or ln[j] != ln[i] or nel[j] != nel[i]:
+                    continue
+                tag += 1
+                for q in range(start[i], start[i] + ln[i]):
+                    mark[pool[q]] = tag
+                same = True
+                for q in range(start[j], start[j] + ln[j]):
+                    if mark[pool[q]] != tag:
+                        same = False
+                        break
+                if same:
+                    deg[i] -= nv[j]
+                    if deg[i] < 0:
+                        deg[i] = 0
+                    nv[i] += nv[j]
+                    nv[j] = 0
+                    merged_into[j] = np.int64(i)
+                    status[j] = 2
+        for a in range(nl):
+            i = Lp[a]
+            if nv[i] == 0:
+                continue
+            d = deg[i]
+            nxt[i] = head[d]
+            prv[i] = -1
+            if head[d] >= 0:
+                prv[head[d]] = np.int64(i)
+            head[d] = np.int64(i)
+            if d < mind:
+                mind = d
+        degme2 = 0
+        kk = zero
+        for t in range(start[p], start[p] + ln[p]):
+            v = pool[t]
+            if nv[v] > 0 and status[v] == 0:
+                pool[start[p] + kk] = v
+                kk += one
+                degme2 += nv[v]
+        ln[p] = kk
+        elen[p] = degme2
+    out = np.empty(n, dtype=np.int64)
+    child_head = -np.ones(n, dtype=np.int64)
+    child_next = -np.ones(n, dtype=np.int64)
+    for j in range(n):
+        r = merged_into[j]
+        if r >= 0:
+            child_next[j] = child_head[r]
+            child_head[r] = j
+    k = 0
+    stack = np.empty(n, dtype=np.int64)
+    for t in range(nord):
+        sp_ = 0
+        stack[sp_] = order[t]
+        sp_ += 1
+        while sp_ > 0:
+            sp_ -= 1
+            v = stack[sp_]
+            out[k] = v
+            k += 1
+            c = child_head[v]
+            while c >= 0:
+                stack[sp_] = c
+                sp_ += 1
+                c = child_next[c]
+    return out[:k]
 
 
 @njit(cache=True)
@@ -488,7 +755,7 @@ class BlockPlan:
         tb_loc = t_pos - u_ptr[tb_row]
         qptr, qidx = _quotient(u_ptr, u_blk, tb_ptr, tb_row, nb)
         sptr, sadj = _symmetric_adjacency(qptr, qidx, nb)
-        perm = _postordered(sptr, sadj, suitesparse_amd(sptr, sadj), nb)
+        perm = _postordered(sptr, sadj, _amd(sptr, sadj, nb), nb)
         self.Ap, self.Ai, self._codes, self._pair_start, ip = _block_plan(
             u_ptr, u_blk, tb_ptr, tb_row, tb_loc, perm, nb)
         self.P = np.empty(2 * nb, dtype=np.int64)

@@ -1,6 +1,6 @@
 r"""Symmetric matrices on one chordal pattern: factor, selected inverse, max-det completion.
 
-A :class:`ChordalPlan` fixes a fill-reducing ordering ``p`` (SuiteSparse's AMD, postordered)
+A :class:`ChordalPlan` fixes a fill-reducing ordering ``p`` (the package's AMD, postordered)
 of a symmetric pattern ``S`` and the pattern ``F`` of the Cholesky factor of
 ``S[p][:, p]``.  ``F`` is *chordal* with ``0, 1, ..., n-1`` as a perfect elimination
 ordering: for every column ``j`` the set ``K_j = {j} \cup S_j``, ``S_j = struct(L[:, j])``,
@@ -45,7 +45,7 @@ import numpy as np
 from numba import njit
 import scipy.sparse as sp
 
-from .block_ldl import _etree, _postordered, _symbolic, _symmetric_adjacency, suitesparse_amd
+from .block_ldl import _amd, _etree, _postordered, _symbolic, _symmetric_adjacency
 from .selinv import _position, _takahashi_kernel
 
 __all__ = ["ChordalPlan", "RowPairs"]
@@ -79,7 +79,7 @@ class ChordalPlan:
         U = sp.triu(A + A.T, k=1, format="csc")
         U.sort_indices()
         ptr, adj = _symmetric_adjacency(U.indptr.astype(np.int64), U.indices.astype(np.int64), n)
-        perm = _postordered(ptr, adj, suitesparse_amd(ptr, adj), n)
+        perm = _postordered(ptr, adj, _amd(ptr, adj, n), n)
         iperm = np.empty(n, dtype=np.int64)
         iperm[perm] = np.arange(n)
         Up = sp.csc_matrix((np.ones(U.nnz), U.indices, U.indptr), shape=(n, n))

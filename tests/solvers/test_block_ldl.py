@@ -290,10 +290,11 @@ def _graph(edges, n):
 
 @pytest.mark.parametrize("kind", ["grid", "random", "dense", "star", "path", "complete",
                                   "empty", "islands", "case300", "case1354pegase"])
-def test_ordering_is_a_permutation_and_the_postorder_keeps_the_fill(kind):
-    """The block graph's ordering (SuiteSparse's AMD through qdldl, postordered): a
-    permutation, and the postorder keeps the fill of the AMD order."""
-    from pmuse_opt.linalg.block_ldl import _postordered, suitesparse_amd
+def test_own_amd_is_a_permutation_and_fills_like_suitesparse(kind):
+    """The block graph's ordering (linalg.block_ldl._amd, postordered) against SuiteSparse's AMD
+    through qdldl: a permutation, and at most 3 % more fill (measured +0.6 % on
+    case2869pegase, +0.8 % on case9241pegase); the postorder keeps the fill."""
+    from pmuse_opt.linalg.block_ldl import _amd, _postordered, suitesparse_amd
 
     rng = np.random.default_rng(7)
     if kind == "grid":
@@ -323,10 +324,23 @@ def test_ordering_is_a_permutation_and_the_postorder_keeps_the_fill(kind):
         col = np.repeat(np.arange(bp.nb), np.diff(bp.Ap))
         ptr, adj = _graph(np.c_[bp.Ai, col], bp.nb)
     n = ptr.size - 1
-    raw = suitesparse_amd(ptr, adj)
-    assert np.array_equal(np.sort(raw), np.arange(n))
+    raw = _amd(ptr, adj, n)
     perm = _postordered(ptr, adj, raw, n)
     assert np.array_equal(np.sort(perm), np.arange(n))
     assert _fill(ptr, adj, perm) == _fill(ptr, adj, raw)
+    ref = _fill(ptr, adj, suitesparse_amd(ptr, adj)) if n > 1 else 0
+    assert _fill(ptr, adj, perm) <= 1.03 * ref + 2
 
 
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_amd_compaction_of_its_list_pool_keeps_the_order(seed):
+    """With the default pool the compaction never runs on these graphs; a pool of the
+    graph's size forces it (every new element's list then outgrows it): the same order."""
+    from pmuse_opt.linalg.block_ldl import _amd
+
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(50, 400))
+    ptr, adj = _graph(rng.integers(0, n, (int(rng.integers(2, 12)) * n, 2)), n)
+    ref = _amd(ptr, adj, n)
+    assert np.array_equal(np.sort(ref), np.arange(n))
+    np.testing.assert_array_equal(_amd(ptr, adj, n, adj.size + 1), ref)
