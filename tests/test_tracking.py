@@ -44,6 +44,17 @@ def _truth(net):
     return np.concatenate([V.real, V.imag])
 
 
+def _scada_and_pmus(net, buses):
+    """The power flow's state and voltages, a layout of full SCADA (sigma 0.01) plus PMU
+    voltages at ``buses``, and the number of SCADA rows."""
+    truth = _truth(net)
+    V = truth[:net.n_bus] + 1j * truth[net.n_bus:]
+    scada = po.synthesize(net, V, "scada", sigma=0.01, rng=0)
+    pmu = MeasurementSet.from_records([{"kind": k, "bus": b, "value": 0.0, "sigma": SIGMA}
+                                       for k in ("v_re", "v_im") for b in buses])
+    return truth, V, MeasurementSet.concat([scada, pmu]), len(scada)
+
+
 def _scalar_kf(zs, dts, q, s2, p0, x0, tau=None):
     """Textbook scalar Kalman filter per coordinate (random walk)."""
     x, P = x0.copy(), np.full(x0.size, p0)
@@ -356,13 +367,7 @@ def test_information_form_equals_the_dense_form_without_process_noise(case14):
     pattern (it is a gain matrix), so the completion is exact and the information form is
     the dense filter: same states and variances over SCADA scans and PMU frames."""
     net = case14
-    truth = _truth(net)
-    V = truth[:net.n_bus] + 1j * truth[net.n_bus:]
-    scada = po.synthesize(net, V, "scada", sigma=0.01, rng=0)
-    pmu = MeasurementSet.from_records([{"kind": k, "bus": b, "value": 0.0, "sigma": SIGMA}
-                                       for k in ("v_re", "v_im") for b in (2, 6, 9)])
-    lay = MeasurementSet.concat([scada, pmu])
-    ns = len(scada)
+    truth, V, lay, ns = _scada_and_pmus(net, (2, 6, 9))
     rng = np.random.default_rng(2)
     tr = {f: Tracker(net, lay, process_noise=1e-12, form=f) for f in ("dense", "information")}
     for k in range(12):
@@ -385,13 +390,7 @@ def test_holt_trend_stays_bounded_with_sparse_scans(case14, form):
     constant truth, PMUs at two buses, SCADA every 60 frames: the trend and the error stay
     at the noise level."""
     net = case14
-    truth = _truth(net)
-    V = truth[:net.n_bus] + 1j * truth[net.n_bus:]
-    scada = po.synthesize(net, V, "scada", sigma=0.01, rng=0)
-    pmu = MeasurementSet.from_records([{"kind": k, "bus": b, "value": 0.0, "sigma": SIGMA}
-                                       for k in ("v_re", "v_im") for b in (2, 9)])
-    lay = MeasurementSet.concat([scada, pmu])
-    ns = len(scada)
+    truth, V, lay, ns = _scada_and_pmus(net, (2, 9))
     exact = measurement_values(net, V, lay.kind, lay.bus, lay.branch, lay.side)
     rng = np.random.default_rng(5)
     tr = Tracker(net, lay, transition="holt", form=form)
@@ -411,13 +410,7 @@ def test_a_flagged_value_is_left_out_exactly(case14, form):
     form removes the row by a rank-one downdate of its posterior): same state, variances and
     next step as a tracker that never received the value."""
     net = case14
-    truth = _truth(net)
-    V = truth[:net.n_bus] + 1j * truth[net.n_bus:]
-    scada = po.synthesize(net, V, "scada", sigma=0.01, rng=0)
-    pmu = MeasurementSet.from_records([{"kind": k, "bus": b, "value": 0.0, "sigma": SIGMA}
-                                       for k in ("v_re", "v_im") for b in (2, 6, 9)])
-    lay = MeasurementSet.concat([scada, pmu])
-    ns = len(scada)
+    truth, V, lay, ns = _scada_and_pmus(net, (2, 6, 9))
     exact = measurement_values(net, V, lay.kind, lay.bus, lay.branch, lay.side)
     rng = np.random.default_rng(8)
     a, b = (Tracker(net, lay, process_noise=1e-6, form=form) for _ in range(2))
