@@ -18,10 +18,10 @@ band; KS tests of the normalised PMU innovations (whole run, and the steady phas
 bad-data detection of a 20-sigma error on one PMU value in one frame of each seed (steady
 phase), false flags on clean data, and whether the wind onset (2-2.5 s) was flagged; the
 tracker's time per frame between scans (median, and x real time at 30 Hz; from the
-bad-data runs, which pass no truth); then larger cases (``--large``, default case300 and
-case2869pegase; ``--large-seconds``, default 4 s): the information form (and the dense form
-where it is allowed) against the proposed and linear-update estimators: error, time per
-frame between scans, NEES.
+bad-data runs, which pass no truth); then larger cases (``--large``, default case57,
+case118, case300 and case2869pegase; ``--large-seconds``, default 4 s): the information
+form (and the dense form where it is allowed) against the proposed and linear-update
+estimators: error, time per frame between scans, NEES, frames with a flag.
 
 Run: ``python benchmarks/tracking.py [--seeds 20] [--seconds 16] [--large case300 ...]
 [--large-seconds 4]`` (``--seeds 0`` runs the larger cases only, ``--large`` with no case
@@ -92,7 +92,8 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--seconds", type=float, default=16.0)
-    ap.add_argument("--large", nargs="*", default=["case300", "case2869pegase"],
+    ap.add_argument("--large", nargs="*", default=["case57", "case118", "case300",
+                                                   "case2869pegase"],
                     help="larger cases for the information form (PMUs at 10 %% of the buses)")
     ap.add_argument("--large-seconds", type=float, default=4.0)
     a = ap.parse_args()

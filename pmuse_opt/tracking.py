@@ -94,8 +94,8 @@ the linearized transition's error on them).
 An alarm of the situational-awareness monitor (``step(..., alarm=True)``) multiplies the
 process noise of that step by ``alarm_inflation``.
 
-Information form (``form="information"``; the default beyond :data:`DENSE_MAX_N`)
-----------------------------------------------------------------------------------
+Information form (``form="information"``; the default beyond :data:`AUTO_DENSE_MAX_N`)
+--------------------------------------------------------------------------------------
 Nothing dense is formed.  One chordal pattern ``F`` (the Cholesky pattern of
 ``struct(J^T J + T^T T)``, :class:`~pmuse_opt.linalg.chordal.ChordalPlan`) carries every
 matrix: the posterior information ``G = J^T diag(s^{-2}) J + Λ_pred`` (the gain matrix at the
@@ -133,7 +133,8 @@ from .linalg.chordal import ChordalPlan, RowPairs
 from .measurements import PHASOR_KINDS, MeasurementSet
 from .network import Network
 
-__all__ = ["Tracker", "TrackStep", "TRANSITIONS", "FORMS", "SPACES", "DENSE_MAX_N", "SETTLE_FACTOR",
+__all__ = ["Tracker", "TrackStep", "TRANSITIONS", "FORMS", "SPACES", "DENSE_MAX_N",
+           "AUTO_DENSE_MAX_N", "SETTLE_FACTOR",
            "spec_rows"]
 
 TRANSITIONS = ("random-walk", "holt")
@@ -141,6 +142,10 @@ FORMS = ("auto", "dense", "information")
 SPACES = ("injection", "voltage")
 #: most unknowns (2N) of a tracked network: the covariance is dense.
 DENSE_MAX_N = 1200
+#: most unknowns (2N) for which ``form="auto"`` keeps the dense covariance (50 buses): on the
+#: scenario of ``benchmarks/tracking.py`` the dense form had the lower error on case30 and
+#: the information form on case57, case118 and case300 (where the dense one diverged).
+AUTO_DENSE_MAX_N = 100
 #: factor on the bad-data threshold within ``settle`` steps of a sudden change.
 SETTLE_FACTOR = 1.5
 #: floors ``rho * max(d)`` tried in turn on the noise rows when ``T^T diag(d)^{-1} T`` is
@@ -293,7 +298,7 @@ class Tracker:
         Gauss–Newton stops when ``||dx||_inf < tol``.
     form : {"auto", "dense", "information"}
         The dense covariance, or the information form on a chordal pattern (module
-        docstring); ``"auto"``: dense up to :data:`DENSE_MAX_N` coordinates.
+        docstring); ``"auto"``: dense up to :data:`AUTO_DENSE_MAX_N` coordinates (50 buses).
 
     Raises
     ------
@@ -325,7 +330,8 @@ class Tracker:
         if not isinstance(form, str) or form not in FORMS:
             raise ModelError(f"Tracker `form` must be one of {FORMS}; got {form!r}")
         if form == "auto":
-            form = "dense" if 2 * net.n_bus <= DENSE_MAX_N else "information"
+            form = "dense" if 2 * net.n_bus <= min(AUTO_DENSE_MAX_N, DENSE_MAX_N) \
+                else "information"
         if form == "dense" and 2 * net.n_bus > DENSE_MAX_N:
             raise ModelError(f"Tracker form='dense' keeps a dense covariance of the 2N = "
                              f"{2 * net.n_bus} coordinates of {net.name}; at most "

@@ -302,13 +302,18 @@ def test_injection_random_walk_with_the_true_noise_is_consistent(case14, form):
 
 
 def test_network_beyond_the_dense_limit_is_refused(case14, monkeypatch):
-    """form='dense' beyond DENSE_MAX_N is refused; 'auto' takes the information form."""
+    """form='dense' beyond DENSE_MAX_N is refused; 'auto' takes the information form beyond
+    AUTO_DENSE_MAX_N (and DENSE_MAX_N)."""
     import pmuse_opt.tracking as tracking
     monkeypatch.setattr(tracking, "DENSE_MAX_N", 20)
     with pytest.raises(ModelError, match="dense covariance"):
         Tracker(case14, _voltage_layout(case14), form="dense")
     tr = Tracker(case14, _voltage_layout(case14))
     assert tr.form == "information" and tr.Py is None
+    monkeypatch.setattr(tracking, "DENSE_MAX_N", 1200)
+    assert Tracker(case14, _voltage_layout(case14)).form == "dense"       # 28 <= 100
+    net57 = po.load_case("case57")
+    assert Tracker(net57, _voltage_layout(net57)).form == "information"   # 114 > 100
     with pytest.raises(ModelError, match="chordal pattern"):
         tr.covariance
 
