@@ -650,6 +650,13 @@ class Tracker:
         self._since_lin += 1
         if not linear or self._since_lin >= RELINEARIZE_EVERY:
             self._linearize(x)
+        return self._result(t, x, rows, nu, nin, flagged, sudden, alarm, fac + raise_by, nees,
+                            nit, _factors=(Py, Tinv))
+
+    def _result(self, t, x, rows, nu, nin, flagged, sudden, alarm, factor, nees, nit,
+                **extra) -> TrackStep:
+        """The :class:`TrackStep` of a step: the rows' innovations spread over the layout
+        (NaN where absent), the process noise times the step's ``factor``."""
         inn = np.full(self.m, np.nan)
         ninn = np.full(self.m, np.nan)
         flg = np.zeros(self.m, dtype=bool)
@@ -658,8 +665,8 @@ class Tracker:
         return TrackStep(t=t, V=x[:N] + 1j * x[N:], state=x.copy(), innovation=inn,
                          normalized_innovation=ninn, flagged=flg, sudden_change=bool(sudden),
                          alarm=alarm, process_noise=float(self.d.sum() / self.n_noise
-                                                          * (fac + raise_by)),
-                         nees=nees, iterations=nit, _factors=(Py, Tinv))
+                                                          * factor),
+                         nees=nees, iterations=nit, **extra)
 
     def _identify(self, num, sudden, nin_clean):
         """The on-line noise rows from this step's estimates ``num`` of ``d`` (module
@@ -770,10 +777,8 @@ class Tracker:
         self._jpairs = RowPairs(self._plan, J)
         self._tpairs = RowPairs(self._plan, T) if self.spec is not None else None
         self._J = J.copy()
-        self._J_at = None            # nonlinear rows of self._J evaluated at this state
         self._zd, self._zl = self._plan.zeros()
         self._zd += self.p0
-        self._G = None               # posterior information (diag, lower) on F
         self._refresh_noise(self.x)
 
     def _transition_matrix(self, x):
@@ -917,21 +922,12 @@ class Tracker:
             self.trend = self.beta * (x - self.x) / dt + (1 - self.beta) * self.trend
         self.x, self.t = x, t
         self._zd, self._zl = Z
-        self._G = G
         self._since_sudden = 0 if sudden else self._since_sudden + 1
         self._since_lin += 1
         if not linear or sudden or self._since_lin >= RELINEARIZE_EVERY:
             self._refresh_noise(x)
-        inn = np.full(self.m, np.nan)
-        ninn = np.full(self.m, np.nan)
-        flg = np.zeros(self.m, dtype=bool)
-        inn[rows], ninn[rows], flg[rows] = nu, nin, flagged
-        N = self.N
-        out = TrackStep(t=t, V=x[:N] + 1j * x[N:], state=x.copy(), innovation=inn,
-                        normalized_innovation=ninn, flagged=flg, sudden_change=bool(sudden),
-                        alarm=alarm, process_noise=float(self.d.sum() / self.n_noise
-                                                         * (fac + raise_by)),
-                        nees=nees, iterations=nit)
+        out = self._result(t, x, rows, nu, nin, flagged, sudden, alarm, fac + raise_by, nees,
+                           nit)
         object.__setattr__(out, "_cov_diag", Z[0][plan.iperm].copy())
         return out
 

@@ -117,14 +117,6 @@ class ChordalPlan:
             raise KeyError(f"entry {bad} of the positions lies outside the factor's pattern")
         return out
 
-    def to_csc(self, diag, lower) -> sp.csc_matrix:
-        """The symmetric matrix (original order, both triangles) of ``(diag, lower)``."""
-        n = self.n
-        col = np.repeat(np.arange(n), np.diff(self.indptr))
-        r = self.perm[np.r_[self.indices, col, np.arange(n)]]
-        c = self.perm[np.r_[col, self.indices, np.arange(n)]]
-        return sp.csc_matrix((np.r_[lower, lower, diag], (r, c)), shape=(n, n))
-
     # ------------------------------------------------------------------ operations
     def factor(self, diag, lower):
         """``A = (I + L) D (I + L)^T`` of ``A = (diag, lower)`` on ``F``.
@@ -415,7 +407,6 @@ class RowPairs:
         self.pair_ptr = np.r_[0, np.cumsum(cnt * (cnt + 1) // 2)].astype(np.int64)
         ra, rb = _pair_columns(self.indptr, self.indices, self.pair_ptr)
         self.pos = plan.positions(ra, rb)
-        self.shape = A.shape
 
     def scatter(self, data, w, diag, lower) -> None:
         """``(diag, lower) += A^T diag(w) A`` (rows with ``w_i = 0`` skipped)."""
