@@ -29,8 +29,9 @@ relinearization, ``P_y <- (T' T^{-1}) P_y (T' T^{-1})^T``; ``P = T^{-1} P_y T^{-
 ``transition="holt"`` adds Holt's trend: ``x_pred = x + b dt`` with
 ``b <- beta (x_k - x_{k-1}) / dt + (1 - beta) b`` after a step whose rows are all linear (a
 PMU frame; a scan corrects, after seconds of drift, directions the PMUs do not see, and that
-correction over one frame's ``dt`` made the trend recursion unstable: five-fold growth per
-scan on the paper's scenario); ``"random-walk"``: ``x_pred = x``.
+correction over one frame's ``dt`` made the trend recursion unstable: a gain of
+``1 - beta T_scan / dt`` per scan, -5 on the paper's scenario); ``"random-walk"``:
+``x_pred = x``.
 
 Update (iterated EKF as a WLS with the prior)
 ---------------------------------------------
