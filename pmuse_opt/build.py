@@ -26,7 +26,8 @@ from .model_kernels import power_triplets
 from .quadratic import QuadraticModel
 
 # measurement_values lives beside KINDS (pmuse_opt.measurements); re-exported here.
-__all__ = ["build_model", "measurement_values", "state_to_voltage", "voltage_to_state"]
+__all__ = ["build_model", "measurement_values", "state_to_voltage", "voltage_to_state",
+           "start_state"]
 
 
 def voltage_to_state(V) -> np.ndarray:
@@ -42,6 +43,36 @@ def state_to_voltage(v) -> np.ndarray:
         v = v[:-1]
     N = v.size // 2
     return v[:N] + 1j * v[N:]
+
+
+def start_state(net, x0, error) -> np.ndarray:
+    """The state ``[v_x; v_y]`` from a start ``x0``: ``"flat"`` (``[1_N; 0_N]``), a real
+    array of length 2N or N complex voltages, finite; else ``error`` (the caller's
+    exception class) naming what arrived."""
+    N = net.n_bus
+    if isinstance(x0, str):
+        if x0 != "flat":
+            raise error(f"`x0` must be 'flat' or an array; got {x0!r}")
+        return net.flat_state()
+    try:
+        x = np.asarray(x0)
+    except Exception:  # noqa: BLE001 - ragged input
+        raise error("`x0` must be 'flat' or an array of numbers") from None
+    if x.dtype.kind not in "iufc":
+        raise error(f"`x0` must be 'flat' or an array of numbers; got dtype {x.dtype}")
+    if np.iscomplexobj(x):
+        if x.shape != (N,):
+            raise error(f"a complex `x0` must hold the N = {N} bus voltages; got shape "
+                        f"{x.shape} (a real state [v_x; v_y] has length 2N = {2 * N})")
+        x = np.concatenate([x.real, x.imag])
+    x = x.astype(float)
+    if x.shape != (2 * N,):
+        raise error(f"`x0` must have length 2N = {2 * N} (or N = {N} complex); got shape "
+                    f"{np.shape(x0)}")
+    bad = np.flatnonzero(~np.isfinite(x))
+    if bad.size:
+        raise error(f"`x0` must be finite; entry {int(bad[0])} is {x[bad[0]]}")
+    return x
 
 
 def _bus_lookup(net, buses):

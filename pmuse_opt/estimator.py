@@ -68,7 +68,7 @@ from functools import cached_property
 
 import numpy as np
 
-from .build import build_model, state_to_voltage, voltage_to_state
+from .build import build_model, start_state, state_to_voltage, voltage_to_state
 from .errors import NotObservableError, SolverError
 from .measurements import SIGMA_MAX, SIGMA_MIN, SQUARED_KINDS, MeasurementSet
 from .network import Network
@@ -760,12 +760,7 @@ class Estimator:
         flat = self.net.flat_state()
         per_row = sig is not None and sig.ndim == 2
         x, warm = flat, False
-        bar = None
-        if progress:
-            from tqdm.auto import tqdm
-
-            bar = tqdm(total=T, desc="series", unit="snapshot")
-        try:
+        with _progress_bar(progress, T) as bar:
             for t in range(T):
                 t0 = time.perf_counter()
                 model, w = self._target(vals[t], sig[t] if per_row else sig)
@@ -776,11 +771,7 @@ class Estimator:
                 if x0 == "warm":
                     warm = bool(np.all(np.isfinite(xs)) and np.any(xs != 0))
                     x = xs if warm else flat
-                if bar is not None:
-                    bar.update(1)
-        finally:
-            if bar is not None:
-                bar.close()
+                bar.update(1)
         return SeriesResult(V=V, success=success, status=status, nit=nit, cost=cost,
                             seconds=secs, bus_ids=self.net.bus_ids.copy())
 
@@ -818,32 +809,26 @@ class Estimator:
                                      pure=False) for v, sg in zip(val_f, sig_f)]
             at = {f.key: a for f, a in zip(futures, starts)}
             parts = {}
-            bar = None
-            if progress:
-                from tqdm.auto import tqdm
-
-                bar = tqdm(total=T, desc="series", unit="snapshot")
-            try:
+            with _progress_bar(progress, T) as bar:
                 for fut in as_completed(futures):
                     part = fut.result()  # a worker's exception is re-raised here
                     parts[at[fut.key]] = part
-                    if bar is not None:
-                        bar.update(len(part))
-            finally:
-                if bar is not None:
-                    bar.close()
+                    bar.update(len(part))
         finally:
             if own is not None:
                 own.close()
         ordered = [parts[a] for a in starts]
-        return SeriesResult(
-            V=np.concatenate([p.V for p in ordered]),
-            success=np.concatenate([p.success for p in ordered]),
-            status=np.concatenate([p.status for p in ordered]),
-            nit=np.concatenate([p.nit for p in ordered]),
-            cost=np.concatenate([p.cost for p in ordered]),
-            seconds=np.concatenate([p.seconds for p in ordered]),
-            bus_ids=self.net.bus_ids.copy())
+        return SeriesResult(**{f: np.concatenate([getattr(p, f) for p in ordered])
+                               for f in ("V", "success", "status", "nit", "cost", "seconds")},
+                            bus_ids=self.net.bus_ids.copy())
+
+
+def _progress_bar(show: bool, total: int):
+    """A tqdm bar over ``total`` snapshots (a disabled one, which draws nothing, unless
+    ``show``); a context manager that closes it."""
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, desc="series", unit="snapshot", disable=not show)
 
 
 def _series_chunk(net, layout, settings, values, sigma, x0) -> SeriesResult:
@@ -882,30 +867,10 @@ def _check_rank(net, model, x, fixed, ref_msg) -> None:
 
 
 def _start(net, x0) -> np.ndarray:
-    """The starting state ``[v_x; v_y]`` from ``x0`` (validated)."""
+    """The starting state ``[v_x; v_y]`` from ``x0`` (validated,
+    :func:`~pmuse_opt.build.start_state`), not all zero."""
+    x = start_state(net, x0, SolverError)
     N = net.n_bus
-    if isinstance(x0, str):
-        if x0 != "flat":
-            raise SolverError(f"`x0` must be 'flat' or an array; got {x0!r}")
-        return net.flat_state()
-    try:
-        x = np.asarray(x0)
-    except Exception:  # noqa: BLE001 - ragged input
-        raise SolverError("`x0` must be 'flat' or an array of numbers") from None
-    if x.dtype.kind not in "biufc":
-        raise SolverError(f"`x0` must be 'flat' or an array of numbers; got dtype {x.dtype}")
-    if np.iscomplexobj(x):
-        if x.shape != (N,):
-            raise SolverError(f"a complex `x0` must hold the N = {N} bus voltages; got shape "
-                              f"{x.shape} (a real state [v_x; v_y] has length 2N = {2 * N})")
-        x = np.concatenate([x.real, x.imag])
-    x = x.astype(float)
-    if x.shape != (2 * N,):
-        raise SolverError(f"`x0` must have length 2N = {2 * N} (or N = {N} complex); "
-                          f"got shape {np.shape(x0)}")
-    bad = np.flatnonzero(~np.isfinite(x))
-    if bad.size:
-        raise SolverError(f"`x0` must be finite; entry {int(bad[0])} is {x[bad[0]]}")
     if np.max(np.hypot(x[:N], x[N:])) <= 1e-12:
         raise SolverError("`x0` is degenerate: every bus voltage is 0, where the Jacobian of "
                           "every power and magnitude measurement vanishes; start from 'flat'")

@@ -14,7 +14,7 @@ sorted by ``(row, a, b)``.  Everything here is O(nnz) (plus small per-row sorts)
   kinds, generated row by row from the admittance matrices (no raw triplet arrays).
 * :func:`model_pattern` -- the upper entries of each row (for ``h``), the slots (runs
   of equal ``(row, a)``: the entries of ``B(z)[row, a] = (M_row z)_a``) and the Jacobian
-  slots (``a < n``); :func:`slot_pattern` -- the CSR pattern of ``B``.
+  slots (``a < n``).
 * :func:`evaluate` -- ``h_i = sum_{a <= b} c_ab z_a z_b`` over the upper entries of a
   row, with ``c_aa = M_aa`` and ``c_ab = M_ab + M_ba`` (``a < b``);
   :func:`directional_weighted` -- on the same entries, ``w_i sum c_ab (z_a y_b + y_a z_b)``
@@ -24,6 +24,7 @@ sorted by ``(row, a, b)``.  Everything here is O(nnz) (plus small per-row sorts)
   on a fixed list of slots.
 * :func:`residual_jacobian` -- ``eps = wb - w h(z)`` and the values of ``2 W B(z)`` on
   the Jacobian's free slots in one pass over the slots (``h_r = sum_a z_a B(z)[r, a]``);
+  :func:`linearize` the same into given arrays (the compiled frame loop's);
 * :func:`restrict_columns` -- the pattern of ``J[:, free]`` and, for each of its entries,
   the slot it comes from (computed once per ``free``).
 
@@ -37,12 +38,13 @@ integers, which spares numba's negative-index test.
 from __future__ import annotations
 
 import numpy as np
+import scipy.sparse as sp
 from numba import njit
 
 __all__ = ["as_int64", "as_float64", "check_triplets", "symmetrise_triplets",
            "power_triplets", "is_sorted_triplets", "is_symmetric_triplets", "model_pattern",
-           "slot_pattern", "evaluate", "evaluate_weighted", "directional_weighted",
-           "residual_jacobian", "slot_values", "row_slot_values", "restrict_columns",
+           "evaluate", "evaluate_weighted", "directional_weighted",
+           "residual_jacobian", "linearize", "slot_values", "row_slot_values", "restrict_columns",
            "P_INJ", "Q_INJ", "VM2", "V_RE", "V_IM", "P_FLOW", "Q_FLOW", "IM2", "I_RE", "I_IM"]
 
 _SMALL = 32  # runs of up to this many entries are sorted by insertion, then merged
@@ -146,68 +148,6 @@ def check_triplets(n, m, rows, a, b, vals) -> int:
 
 
 @njit(cache=True)
-def _workspace(width):
-    """Scratch of :func:`_emit_row` for rows of up to ``width`` raw triplets."""
-    w = max(width, 1)
-    return (np.empty(w, dtype=np.int64), np.empty(w, dtype=np.int64),
-            np.empty(2 * w, dtype=np.int64), np.empty(2 * w, dtype=np.int64),
-            np.empty(2 * w, dtype=np.int64),
-            np.empty(2 * w, dtype=np.int64), np.empty(2 * w, dtype=np.float64))
-
-
-@njit(cache=True)
-def _emit_row(r, cnt, ra, rb, rv, N1, ws, out_r, out_a, out_b, out_v, p):
-    """Symmetrise the ``cnt`` raw triplets ``(ra, rb, rv)`` of row ``r`` (input order).
-
-    A stable sort by the pair key ``lo (n+1) + hi`` groups equal pairs in input order;
-    each run is summed in input order;
-    the nonzero sums and their twins are sorted by ``a (n+1) + b``.  Writes them from
-    position ``p`` and returns the position after them.
-    """
-    keys, idx, kbuf, ibuf, skey, spos, sval = ws
-    for q in range(cnt):
-        x, y = ra[q], rb[q]
-        keys[q] = x * N1 + y if x <= y else y * N1 + x
-        idx[q] = q
-    _sort_segment(keys, idx, 0, cnt, kbuf, ibuf)
-    c = 0
-    i = 0
-    while i < cnt:
-        key = keys[i]
-        j = i + 1
-        while j < cnt and keys[j] == key:
-            j += 1
-        total = rv[idx[i]]
-        for t in range(i + 1, j):  # in input order (the stable sort keeps it)
-            total += rv[idx[t]]
-        if total != 0.0:
-            lo, hi = key // N1, key % N1
-            if lo == hi:
-                skey[c] = key
-                sval[c] = total
-                c += 1
-            else:
-                half = 0.5 * total
-                skey[c] = key
-                sval[c] = half
-                skey[c + 1] = hi * N1 + lo
-                sval[c + 1] = half
-                c += 2
-        i = j
-    for q in range(c):
-        spos[q] = q
-    _sort_segment(skey, spos, 0, c, kbuf, ibuf)
-    for q in range(c):
-        key = skey[q]
-        out_r[p] = r
-        out_a[p] = key // N1
-        out_b[p] = key % N1
-        out_v[p] = sval[spos[q]]
-        p += 1
-    return p
-
-
-@njit(cache=True)
 def _row_order(m, rows):
     """``(start, perm, grouped, widest)``: a stable counting sort of the triplets by row."""
     nt = rows.size
@@ -234,22 +174,61 @@ def _row_order(m, rows):
 
 @njit(cache=True)
 def _symmetrise(n, start, perm, grouped, widest, a, b, vals, out_r, out_a, out_b, out_v):
-    m = start.size - 1
+    """Per row, the raw triplets ``start[r]:start[r+1]`` (of ``perm``, or in place when
+    ``grouped``): a stable sort by the pair key ``lo (n+1) + hi`` groups equal pairs in
+    input order; each run is summed in input order; the nonzero sums and their twins are
+    sorted by ``a (n+1) + b`` and written.  Returns the number of triplets written."""
     N1 = n + 1
     w = max(widest, 1)
-    ra = np.empty(w, dtype=np.int64)
-    rb = np.empty(w, dtype=np.int64)
-    rv = np.empty(w, dtype=np.float64)
-    ws = _workspace(widest)
+    keys, idx = np.empty(w, dtype=np.int64), np.empty(w, dtype=np.int64)
+    rv = np.empty(w, dtype=np.float64)  # the row's values, contiguous
+    kbuf, ibuf = np.empty(2 * w, dtype=np.int64), np.empty(2 * w, dtype=np.int64)
+    skey, spos = np.empty(2 * w, dtype=np.int64), np.empty(2 * w, dtype=np.int64)
+    sval = np.empty(2 * w, dtype=np.float64)
     p = 0
-    for r in range(m):
-        s, e = start[r], start[r + 1]
-        for q in range(e - s):
+    for r in range(start.size - 1):
+        s, cnt = start[r], start[r + 1] - start[r]
+        for q in range(cnt):
             k = s + q if grouped else perm[s + q]
-            ra[q] = a[k]
-            rb[q] = b[k]
+            x, y = a[k], b[k]
+            keys[q] = x * N1 + y if x <= y else y * N1 + x
+            idx[q] = q
             rv[q] = vals[k]
-        p = _emit_row(r, e - s, ra, rb, rv, N1, ws, out_r, out_a, out_b, out_v, p)
+        _sort_segment(keys, idx, 0, cnt, kbuf, ibuf)
+        c = 0
+        i = 0
+        while i < cnt:
+            key = keys[i]
+            j = i + 1
+            while j < cnt and keys[j] == key:
+                j += 1
+            total = rv[idx[i]]
+            for t in range(i + 1, j):  # in input order (the stable sort keeps it)
+                total += rv[idx[t]]
+            if total != 0.0:
+                lo, hi = key // N1, key % N1
+                if lo == hi:
+                    skey[c] = key
+                    sval[c] = total
+                    c += 1
+                else:
+                    half = 0.5 * total
+                    skey[c] = key
+                    sval[c] = half
+                    skey[c + 1] = hi * N1 + lo
+                    sval[c + 1] = half
+                    c += 2
+            i = j
+        for q in range(c):
+            spos[q] = q
+        _sort_segment(skey, spos, 0, c, kbuf, ibuf)
+        for q in range(c):
+            key = skey[q]
+            out_r[p] = r
+            out_a[p] = key // N1
+            out_b[p] = key % N1
+            out_v[p] = sval[spos[q]]
+            p += 1
     return p
 
 
@@ -290,142 +269,9 @@ P_INJ, Q_INJ, VM2, V_RE, V_IM, P_FLOW, Q_FLOW, IM2, I_RE, I_IM = range(10)
 
 
 @njit(cache=True)
-def _raw_width(code, pos, side, y_ptr, f_ptr, t_ptr):
-    widest = 0
-    total = 0
-    for i in range(code.size):
-        c = code[i]
-        if c == VM2:
-            w = 2
-        elif c == V_RE or c == V_IM:
-            w = 1
-        else:
-            if c == P_INJ or c == Q_INJ:
-                ptr = y_ptr
-            elif side[i] == 0:
-                ptr = f_ptr
-            else:
-                ptr = t_ptr
-            L = ptr[pos[i] + 1] - ptr[pos[i]]
-            if c == IM2:
-                w = 8 * L * L
-            elif c == I_RE or c == I_IM:
-                w = 2 * L
-            else:
-                w = 4 * L
-        widest = max(widest, w)
-        total += w
-    return widest, total
-
-
-@njit(cache=True)
-def _power_rows(N, code, pos, side, y_ptr, y_col, y_val, f_ptr, f_col, f_val,
-                t_ptr, t_col, t_val, bfrom, bto, widest, out_r, out_a, out_b, out_v):
-    m = code.size
-    N1 = 2 * N + 1
-    hom = 2 * N
-    w = max(widest, 1)
-    ra = np.empty(w, dtype=np.int64)
-    rb = np.empty(w, dtype=np.int64)
-    rv = np.empty(w, dtype=np.float64)
-    li = np.empty(w, dtype=np.int64)
-    lv = np.empty(w, dtype=np.float64)
-    ws = _workspace(widest)
-    p = 0
-    for i in range(m):
-        c = code[i]
-        q = 0
-        if c == VM2:
-            k = pos[i]
-            ra[0], rb[0], rv[0] = k, k, 1.0
-            ra[1], rb[1], rv[1] = N + k, N + k, 1.0
-            q = 2
-            if k < 0 or k >= N:
-                return -1
-        elif c == V_RE or c == V_IM:
-            k = pos[i]
-            ra[0], rb[0], rv[0] = (k if c == V_RE else N + k), hom, 1.0
-            q = 1
-            if k < 0 or k >= N:
-                return -1
-        else:
-            if c == P_INJ or c == Q_INJ:
-                ptr, col, val = y_ptr, y_col, y_val
-                row = pos[i]
-                k = row
-            else:
-                if side[i] == 0:
-                    ptr, col, val = f_ptr, f_col, f_val
-                    k = bfrom[pos[i]]
-                else:
-                    ptr, col, val = t_ptr, t_col, t_val
-                    k = bto[pos[i]]
-                row = pos[i]
-            s, e = ptr[row], ptr[row + 1]
-            if c == I_RE or c == I_IM:
-                for j in range(s, e):  # I_re = g x_j - b y_j ;  I_im = b x_j + g y_j
-                    ra[q], rb[q] = col[j], hom
-                    rv[q] = val[j].real if c == I_RE else val[j].imag
-                    q += 1
-                for j in range(s, e):
-                    ra[q], rb[q] = N + col[j], hom
-                    rv[q] = -val[j].imag if c == I_RE else val[j].real
-                    q += 1
-            elif c == IM2:  # |I|^2 = I_re^2 + I_im^2, each (sum_p c_p z_p)^2
-                if k < 0 or k >= N:
-                    return -1
-                for part in range(2):
-                    nl = 0
-                    for j in range(s, e):
-                        li[nl] = col[j]
-                        lv[nl] = val[j].real if part == 0 else val[j].imag
-                        nl += 1
-                    for j in range(s, e):
-                        li[nl] = N + col[j]
-                        lv[nl] = -val[j].imag if part == 0 else val[j].real
-                        nl += 1
-                    for u in range(nl):
-                        for t in range(nl):
-                            ra[q], rb[q], rv[q] = li[u], li[t], lv[u] * lv[t]
-                            q += 1
-            else:  # P = x_k I_re + y_k I_im ;  Q = y_k I_re - x_k I_im
-                if k < 0 or k >= N:
-                    return -1
-                xk, yk = k, N + k
-                reactive = c == Q_INJ or c == Q_FLOW
-                for tile in range(4):
-                    for j in range(s, e):
-                        cj, g, bj = col[j], val[j].real, val[j].imag
-                        if tile == 0:
-                            ra[q], rb[q], rv[q] = (yk if reactive else xk), cj, g
-                        elif tile == 1:
-                            ra[q], rb[q], rv[q] = (yk if reactive else xk), N + cj, -bj
-                        elif tile == 2:
-                            ra[q], rb[q] = (xk if reactive else yk), cj
-                            rv[q] = -bj if reactive else bj
-                        else:
-                            ra[q], rb[q] = (xk if reactive else yk), N + cj
-                            rv[q] = -g if reactive else g
-                        q += 1
-        for t in range(q):
-            if not np.isfinite(rv[t]):
-                return -2
-        p = _emit_row(i, q, ra, rb, rv, N1, ws, out_r, out_a, out_b, out_v, p)
-    return p
-
-
-@njit(cache=True, inline="always")
-def _put(out_r, out_a, out_b, out_v, p, r, a, b, v):
-    out_r[p] = r
-    out_a[p] = a
-    out_b[p] = b
-    out_v[p] = v
-    return p + 1
-
-
-@njit(cache=True)
 def _put_u(out_r, out_a, out_b, out_v, p, r, a, b, v):
-    """:func:`_put` with an unsigned cursor (numba skips the negative-index test)."""
+    """Write the triplet ``(r, a, b, v)`` at the unsigned cursor ``p`` (numba skips the
+    negative-index test) and return the next position."""
     out_r[p] = r
     out_a[p] = a
     out_b[p] = b
@@ -458,7 +304,7 @@ def _power_direct(N, code, pos, side, y_ptr, y_col, y_val, f_ptr, f_col, f_val,
     li = np.empty(widest, dtype=np.int64)
     c1 = np.empty(widest, dtype=np.float64)
     c2 = np.empty(widest, dtype=np.float64)
-    p = np.uint64(0)  # the output cursor, unsigned (no negative-index test in _put)
+    p = np.uint64(0)  # the output cursor, unsigned (no negative-index test in _put_u)
     for i in range(m):
         c = code[i]
         if c == VM2 or c == V_RE or c == V_IM:
@@ -628,28 +474,35 @@ def power_triplets(N, code, pos, side, ybus, yf, yt, bfrom, bto, *, canonical=Tr
     The result equals :func:`symmetrise_triplets` of the raw products in the order of the
     vectorised builder (per row: ``x_k (g_j x_j)`` for all ``j``, then ``x_k (-b_j y_j)``,
     ``y_k (b_j x_j)``, ``y_k (g_j y_j)``; for ``|I|^2`` every product of the terms of
-    ``I_re``, then of ``I_im``) within the rounding of the sums of repeated pairs.  With
-    ``canonical`` CSR matrices (sorted
-    columns, no duplicates) the entries are written directly in order: every kind is a
-    sum of outer products over ``l = (x_j..., y_j...)``, whose only repeated pairs are
-    known (``{x_k, y_k}`` in P and Q, ``{u, t}`` and ``{t, u}`` in ``|I|^2``) and summed
-    in input order; otherwise the raw products of each row are
-    generated and symmetrised by the general per-row sort.  Returns ``None`` if an index
-    is out of range or a product is not finite (the caller reports it).
+    ``I_re``, then of ``I_im``) within the rounding of the sums of repeated pairs.  The
+    entries are written directly in order: every kind is a sum of outer products over
+    ``l = (x_j..., y_j...)`` (the columns ``j`` of the admittance row, ascending), whose
+    only repeated pairs are known (``{x_k, y_k}`` in P and Q, ``{u, t}`` and ``{t, u}`` in
+    ``|I|^2``) and summed in input order.  That needs canonical CSR matrices (sorted
+    columns, no duplicates); with ``canonical=False`` copies of them are brought to that
+    form first (scipy's ``sum_duplicates``: a duplicated column's values are summed before
+    the products, which changes the result within the rounding of those sums).  Returns
+    ``None`` if an index is out of range or a product is not finite (the caller reports it).
     """
+    if not canonical:
+        ybus, yf, yt = (_canonical_csr(Y, N) for Y in (ybus, yf, yt))
     ro = _ro_i64
     args = (int(N), ro(code), ro(pos), ro(side), ro(ybus[0]), ro(ybus[1]), _ro_c128(ybus[2]),
             ro(yf[0]), ro(yf[1]), _ro_c128(yf[2]), ro(yt[0]), ro(yt[1]), _ro_c128(yt[2]),
             ro(bfrom), ro(bto))
-    if canonical:  # one pass into arrays of an upper bound, shrunk in place afterwards
-        out = _outputs(int(_direct_bound(args[1], args[2], args[3], args[4], args[7],
-                                         args[10])))
-        size = _power_direct(*args, *out)
-    else:
-        widest, raw = _raw_width(args[1], args[2], args[3], args[4], args[7], args[10])
-        out = _outputs(2 * int(raw))  # every raw product gives an entry and its twin at most
-        size = _power_rows(*args, int(widest), *out)
+    # one pass into arrays of an upper bound, shrunk in place afterwards
+    out = _outputs(int(_direct_bound(args[1], args[2], args[3], args[4], args[7], args[10])))
+    size = _power_direct(*args, *out)
     return None if size < 0 else _shrunk(out, size)
+
+
+def _canonical_csr(Y, N):
+    """``(indptr, indices, data)`` of a copy of the complex CSR matrix ``Y`` (``N``
+    columns) with sorted columns and duplicates summed."""
+    M = sp.csr_matrix((np.array(Y[2], dtype=np.complex128), np.array(Y[1]), np.array(Y[0])),
+                      shape=(len(Y[0]) - 1, int(N)))
+    M.sum_duplicates()
+    return M.indptr, M.indices, M.data
 
 
 @njit(cache=True)
@@ -763,25 +616,6 @@ def model_pattern(n, m, rows, a, b, vals):
 
 
 @njit(cache=True)
-def _slot_pattern(m, rows, a, slot_ptr):
-    ns = slot_ptr.size - 1
-    cols = np.empty(ns, dtype=np.int64)
-    indptr = np.zeros(m + 1, dtype=np.int64)
-    for s in range(ns):
-        k = slot_ptr[s]
-        cols[s] = a[k]
-        indptr[rows[k] + 1] += 1
-    for r in range(m):
-        indptr[r + 1] += indptr[r]
-    return indptr, cols
-
-
-def slot_pattern(m, rows, a, slot_ptr):
-    """CSR ``(indptr, cols)`` of all slots (the pattern of ``B(z)``)."""
-    return _slot_pattern(int(m), as_int64(rows), as_int64(a), as_int64(slot_ptr))
-
-
-@njit(cache=True)
 def _restrict_increasing(j_indptr, j_slots, j_cols, free, n):
     """:func:`_restrict` for strictly increasing ``free``: one pass, rows stay sorted."""
     m = j_indptr.size - 1
@@ -808,6 +642,8 @@ def _restrict_increasing(j_indptr, j_slots, j_cols, free, n):
 
 @njit(cache=True)
 def _restrict(j_indptr, j_slots, j_cols, free, n):
+    """:func:`restrict_columns` for any other ``free``: each row's entries gathered per
+    column of ``free`` (a counting sort), then sorted by their new column."""
     m = j_indptr.size - 1
     nf = free.size
     every = j_slots.size == 0  # every slot is a Jacobian slot: slot q is entry q
@@ -823,10 +659,6 @@ def _restrict(j_indptr, j_slots, j_cols, free, n):
         c = free[p]
         cpos[fill[c]] = p
         fill[c] += 1
-    increasing = True
-    for p in range(1, nf):
-        if free[p] <= free[p - 1]:
-            increasing = False
     indptr = np.zeros(m + 1, dtype=np.int64)
     for r in range(m):
         cnt = 0
@@ -851,8 +683,7 @@ def _restrict(j_indptr, j_slots, j_cols, free, n):
                 indices[e] = cpos[t]
                 slots[e] = s
                 e += 1
-        if not increasing:
-            _sort_segment(indices, slots, indptr[r], indptr[r + 1], kbuf, ibuf)
+        _sort_segment(indices, slots, indptr[r], indptr[r + 1], kbuf, ibuf)
     return indptr, indices, slots
 
 
@@ -955,22 +786,6 @@ def _slot_values(slot_ptr, slots, b, vals, z, scale):
 
 
 @njit(cache=True)
-def _all_slot_values(slot_ptr, b, vals, z):
-    one = np.uint64(1)
-    ns = slot_ptr.size - 1
-    out = np.empty(ns, dtype=np.float64)
-    k = np.uint64(slot_ptr[0]) if ns > 0 else np.uint64(0)
-    for s in range(ns):
-        end = np.uint64(slot_ptr[s + 1])
-        acc = 0.0
-        while k < end:
-            acc += vals[k] * z[np.uint64(b[k])]
-            k += one
-        out[s] = acc
-    return out
-
-
-@njit(cache=True)
 def _row_slot_values(slot_ptr, slots, every, indptr, b, vals, z, scale, rowscale):
     m = indptr.size - 1
     out = np.empty(indptr[m], dtype=np.float64)
@@ -982,14 +797,14 @@ def _row_slot_values(slot_ptr, slots, every, indptr, b, vals, z, scale, rowscale
     return out
 
 
-@njit(cache=True)
-def _residual_jacobian(srow_ptr, slot_ptr, slot_col, b, vals, z, jcol, w, wb, nj):
-    m = srow_ptr.size - 1
-    eps = np.empty(m, dtype=np.float64)
-    out = np.empty(nj, dtype=np.float64)
+@njit(cache=True, inline="always")
+def linearize(srow_ptr, slot_col, slot_ptr, b, vals, jcol, z, w, wb, eps, out):
+    """:func:`residual_jacobian` into the arrays ``eps`` (``m``) and ``out`` (the
+    Jacobian's entries), allocating nothing: the compiled frame loop
+    (:mod:`pmuse_opt.solvers.frame_kernels`) calls it at every iterate."""
     j = np.uint64(0)
     one = np.uint64(1)
-    for r in range(m):
+    for r in range(srow_ptr.size - 1):
         f = 2.0 * w[r]
         h = 0.0
         for s in range(np.uint64(srow_ptr[r]), np.uint64(srow_ptr[r + 1])):
@@ -1000,6 +815,13 @@ def _residual_jacobian(srow_ptr, slot_ptr, slot_col, b, vals, z, jcol, w, wb, nj
                 out[j] = f * acc
                 j += one
         eps[r] = wb[r] - w[r] * h
+
+
+@njit(cache=True)
+def _residual_jacobian(srow_ptr, slot_ptr, slot_col, b, vals, z, jcol, w, wb, nj):
+    eps = np.empty(srow_ptr.size - 1, dtype=np.float64)
+    out = np.empty(nj, dtype=np.float64)
+    linearize(srow_ptr, slot_col, slot_ptr, b, vals, jcol, z, w, wb, eps, out)
     return eps, out
 
 
@@ -1030,8 +852,6 @@ def row_slot_values(slot_ptr, slots, indptr, b, vals, z, scale, rowscale):
 
 def slot_values(slot_ptr, slots, b, vals, z, scale=1.0):
     """``out_j = scale * sum_{k in slot slots_j} vals_k z_{b_k}`` (``slots=None``: all)."""
-    z = as_float64(z)
     if slots is None:
-        out = _all_slot_values(slot_ptr, b, vals, z)
-        return out if scale == 1.0 else scale * out
-    return _slot_values(slot_ptr, slots, b, vals, z, float(scale))
+        slots = np.arange(slot_ptr.size - 1, dtype=np.int64)
+    return _slot_values(slot_ptr, slots, b, vals, as_float64(z), float(scale))

@@ -93,7 +93,7 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components, maximum_bipartite_matching
 
-from .build import build_model
+from .build import build_model, start_state
 from .errors import ModelError, ObservabilityError
 from .measurements import PHASOR_KINDS, SIGMA_MAX, SIGMA_MIN, MeasurementSet
 from .quadratic import QuadraticModel
@@ -386,31 +386,10 @@ def _check_inputs(net, measurements, x0, reference):
         raise ObservabilityError("`reference='slack'` conflicts with the PMU phasors among "
                                  "the measurements; use reference='auto' or None")
     N = net.n_bus
-    if isinstance(x0, str):
-        if x0 != "flat":
-            raise ObservabilityError(f"`x0` must be 'flat' or an array; got {x0!r}")
-        x = net.flat_state()
-    else:
-        try:
-            x = np.asarray(x0)
-        except Exception:  # noqa: BLE001 - ragged input
-            raise ObservabilityError(f"`x0` must be 'flat' or an array of 2N = {2 * N} real "
-                                     f"numbers (or N = {N} complex voltages)") from None
-        if x.dtype.kind not in "iufc":
-            raise ObservabilityError(f"`x0` must be 'flat' or an array of numbers; got dtype "
-                                     f"{x.dtype}")
-        if np.iscomplexobj(x) and x.shape == (N,):
-            x = np.concatenate([x.real, x.imag])
-        if x.shape != (2 * N,) or np.iscomplexobj(x):
-            raise ObservabilityError(f"`x0` must have length 2N = {2 * N} (or N = {N} "
-                                     f"complex); got shape {np.shape(x0)}")
-        x = np.asarray(x, dtype=float)
-        if not np.all(np.isfinite(x)):
-            raise ObservabilityError("`x0` must be finite")
+    x = start_state(net, x0, ObservabilityError)
     fix = reference == "slack" or (reference == "auto" and not measurements.has_phasor)
     s = net.slack_index
-    if fix:
-        x = x.copy()
+    if fix:  # x is a new array (start_state)
         x[N + s] = 0.0
         if x[s] == 0.0:
             x[s] = 1.0

@@ -119,8 +119,14 @@ def _count(v, name: str) -> int:
     return int(v)
 
 
-def _raise_triplet_error(n, m, rows, a, b, values):
-    """Raise the :class:`ModelError` of the first bad triplet array (rows, a, b, values)."""
+def _check_triplets(n, m, rows, a, b, values, names=("rows", "a", "b", "values")) -> None:
+    """:class:`ModelError` for triplet arrays (int64, float64) of unequal lengths, or naming
+    the first bad one (:func:`~pmuse_opt.model_kernels.check_triplets`)."""
+    if not (rows.size == a.size == b.size == values.size):
+        raise ModelError("triplet arrays must have equal lengths; got " + ", ".join(
+            f"{k}={x.size}" for k, x in zip(names, (rows, a, b, values))))
+    if not _km.check_triplets(n, m, rows, a, b, values):
+        return
     if rows.size and (rows.min() < 0 or rows.max() >= m):
         raise ModelError(f"triplet row index out of range 0..{m - 1}: "
                          f"found {int(rows.min())}..{int(rows.max())}")
@@ -298,11 +304,7 @@ class QuadraticModel:
             raise ModelError(f"`n` and `m` must be positive; got n={n}, m={m}")
         rows, a, b = _int_array(rows, "rows"), _int_array(a, "a"), _int_array(b, "b")
         values = _real_array(values, "values").ravel()
-        if not (rows.size == a.size == b.size == values.size):
-            raise ModelError(f"triplet arrays must have equal lengths; got rows={rows.size}, "
-                             f"a={a.size}, b={b.size}, values={values.size}")
-        if _km.check_triplets(n, m, rows, a, b, values):
-            _raise_triplet_error(n, m, rows, a, b, values)
+        _check_triplets(n, m, rows, a, b, values)
         if isinstance(labels, str) or not hasattr(labels, "__len__"):
             raise ModelError(f"`labels` must be a sequence of strings; got {labels!r}")
         if len(labels) and len(labels) != m:
@@ -405,12 +407,8 @@ class QuadraticModel:
         known = self.__dict__.get("_layout_known", False)
         if not known:  # built by the constructor directly: the kernels do no bounds checks
             r64, a64, b64 = (np.asarray(x, dtype=np.int64) for x in (rows, ia, ib))
-            v64 = np.asarray(vals, dtype=np.float64)
-            if not (r64.size == a64.size == b64.size == v64.size):
-                raise ModelError(f"triplet arrays must have equal lengths; got rows={r64.size}, "
-                                 f"ia={a64.size}, ib={b64.size}, vals={v64.size}")
-            if _km.check_triplets(self.n, self.m, r64, a64, b64, v64):
-                _raise_triplet_error(self.n, self.m, r64, a64, b64, v64)
+            _check_triplets(self.n, self.m, r64, a64, b64, np.asarray(vals, dtype=np.float64),
+                            ("rows", "ia", "ib", "vals"))
         if not known and not _km.is_sorted_triplets(self.n, rows, ia, ib):
             order = np.lexsort((ib, ia, rows))
             rows, ia, ib, vals = rows[order], ia[order], ib[order], vals[order]
@@ -432,11 +430,10 @@ class QuadraticModel:
 
     @cached_property
     def _b_pattern(self):
-        """CSR ``(indptr, cols)`` of ``B(z)``: one entry per slot."""
-        L = self._pattern
-        indptr, cols = _km.slot_pattern(self.m, L.rows, L.ia, L.slot_ptr)
-        idx = _index_dtype(max(L.slot_ptr.size, self.n + 2))
-        return indptr.astype(idx), cols.astype(idx)
+        """CSR ``(indptr, cols)`` of ``B(z)``, one entry per slot (:attr:`_slot_rows` in
+        scipy's index dtype)."""
+        idx = _index_dtype(max(self._pattern.slot_ptr.size, self.n + 2))
+        return tuple(x.astype(idx) for x in self._slot_rows)
 
     def _jacobian_values(self, z, slots=None) -> np.ndarray:
         """``2 (M_i z)_a`` on the Jacobian slots (or on the given ``slots``)."""
@@ -547,15 +544,13 @@ class QuadraticModel:
 
     @cached_property
     def _slot_rows(self):
-        """``(srow_ptr, slot_col, width)``: the slots of row ``r`` are
-        ``srow_ptr[r]:srow_ptr[r+1]`` (slots are runs of equal ``(row, a)``, in order),
-        ``slot_col[s]`` is the column ``a`` of slot ``s`` (int64), ``width`` the most
-        slots of a row."""
+        """``(srow_ptr, slot_col)``: the slots of row ``r`` are ``srow_ptr[r]:srow_ptr[r+1]``
+        (slots are runs of equal ``(row, a)``, in order), ``slot_col[s]`` is the column
+        ``a`` of slot ``s`` (int64): the CSR pattern of ``B(z)``."""
         L = self._pattern
         first = L.slot_ptr[:-1]
         srow = np.searchsorted(L.rows[first], np.arange(self.m + 1)).astype(np.int64)
-        width = int(np.diff(srow).max()) if self.m else 0
-        return srow, np.ascontiguousarray(L.ia[first], dtype=np.int64), width
+        return srow, np.ascontiguousarray(L.ia[first], dtype=np.int64)
 
     def _residual_jacobian(self, z, free, w, wb):
         """``(eps, A)`` with ``eps = wb - w h(z)`` and ``A = W J(z)[:, free]``, in one
@@ -566,7 +561,7 @@ class QuadraticModel:
         :meth:`_evaluate_weighted` to rounding (measured on case2869pegase against a
         long-double sum: both within 3e-10 per entry, 1.2e-9 and 1.4e-9 in norm)."""
         L = self._pattern
-        srow, slot_col, _ = self._slot_rows
+        srow, slot_col = self._slot_rows
         jcol = np.zeros(self.n + 1, dtype=np.bool_)
         if free is None:
             indices, indptr = L.j_cols, L.j_indptr

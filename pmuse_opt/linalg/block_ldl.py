@@ -43,8 +43,7 @@ from numba import njit
 
 from .sparse import csr_transpose_pattern
 
-__all__ = ["BlockPlan", "block_numeric", "block_solve", "block_solve_checked",
-           "suitesparse_amd"]
+__all__ = ["BlockPlan", "block_numeric", "block_solve_checked", "suitesparse_amd"]
 
 
 @njit(cache=True)
@@ -123,27 +122,19 @@ def _row_patterns(indptr, indices, blk, bpos, nb):
 @njit(cache=True)
 def _quotient(rb_ptr, rb_blk, tb_ptr, tb_row, nb):
     """Upper CSC pattern (natural numbering, diagonal included, unsorted) of the block
-    graph: blocks ``B <= C`` that share a row.  (Unsigned indices in the loops.)"""
+    graph: blocks ``B <= C`` that share a row.  One pass into an array of the bound
+    ``nb + sum_C (the lengths of the block lists of the rows of C)``.  (Unsigned indices
+    in the loops.)"""
     one = np.uint64(1)
+    bound = nb
+    for k in range(tb_row.size):
+        bound += rb_ptr[tb_row[k] + 1] - rb_ptr[tb_row[k]]
     stamp = np.full(nb, np.uint64(nb), dtype=np.uint64)
-    cnt = np.zeros(nb + 1, dtype=np.int64)
+    qptr = np.zeros(nb + 1, dtype=np.int64)
+    qidx = np.empty(bound, dtype=np.int64)
+    q = np.uint64(0)
     for C in range(np.uint64(nb)):
         stamp[C] = C
-        c = 1
-        for k in range(np.uint64(tb_ptr[C]), np.uint64(tb_ptr[C + one])):
-            r = np.uint64(tb_row[k])
-            for t in range(np.uint64(rb_ptr[r]), np.uint64(rb_ptr[r + one])):
-                B = np.uint64(rb_blk[t])
-                if B < C and stamp[B] != C:
-                    stamp[B] = C
-                    c += 1
-        cnt[C + one] = c
-    qptr = np.cumsum(cnt)
-    qidx = np.empty(qptr[nb], dtype=np.int64)
-    stamp[:] = np.uint64(nb)
-    for C in range(np.uint64(nb)):
-        stamp[C] = C
-        q = np.uint64(qptr[C])
         qidx[q] = C
         q += one
         for k in range(np.uint64(tb_ptr[C]), np.uint64(tb_ptr[C + one])):
@@ -154,7 +145,8 @@ def _quotient(rb_ptr, rb_blk, tb_ptr, tb_row, nb):
                     stamp[B] = C
                     qidx[q] = B
                     q += one
-    return qptr, qidx
+        qptr[C + one] = q
+    return qptr, qidx[:q].copy()
 
 
 def suitesparse_amd(ptr, adj) -> np.ndarray:
@@ -985,16 +977,9 @@ def _solve_padded(x, Lp, Li, Lx, Dinv):
 
 
 @njit(cache=True)
-def _solve(b, P, Lp, Li, Lx, Dinv):
-    x = _padded(b, P)
-    _solve_padded(x, Lp, Li, Lx, Dinv)
-    return _unpadded(x, P, b.size)
-
-
-@njit(cache=True)
 def _solve_checked(b, P, Lp, Li, Lx, Dinv, Ap, Ai, Ax, shift):
-    """:func:`_solve`, with ``||(G + shift I) x - b||`` and ``||b||`` (NaN if ``x`` is not
-    finite)."""
+    """``x = (L D L^T)^{-1} b`` with ``||(G + shift I) x - b||`` and ``||b||`` (NaN if ``x``
+    is not finite)."""
     bp = _padded(b, P)
     x = bp.copy()
     _solve_padded(x, Lp, Li, Lx, Dinv)
@@ -1010,11 +995,6 @@ def _solve_checked(b, P, Lp, Li, Lx, Dinv, Ap, Ai, Ax, shift):
             rr += d * d
             bb += bp[k] * bp[k]
     return out, np.sqrt(rr), np.sqrt(bb)
-
-
-def block_solve(st: BlockPlan, Lx, Dinv, b) -> np.ndarray:
-    """``x = G^{-1} b`` from the factor of :func:`block_numeric`."""
-    return _solve(np.asarray(b, dtype=np.float64), st.P, st.Lp, st.Li, Lx, Dinv)
 
 
 def block_solve_checked(st: BlockPlan, Lx, Dinv, Ax, b, shift: float = 0.0):

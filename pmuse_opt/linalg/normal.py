@@ -64,7 +64,7 @@ import scipy.sparse.linalg as spla
 
 from ..errors import SolverError
 from .dense import dense_factor, dense_solve
-from .block_ldl import BlockPlan, block_numeric, block_solve, block_solve_checked
+from .block_ldl import BlockPlan, block_numeric, block_solve_checked
 from .sparse import gram_plan, gram_values, sym_upper_matvec
 
 __all__ = ["DampedSystem", "GainPlan", "BlockGainPlan", "make_plan", "free_partners",
@@ -117,12 +117,10 @@ def gram(A):
     A sparse ``A`` is never densified (the ``m x n`` guard of :func:`use_dense` is the
     caller's); only the ``n x n`` product is, when small.
     """
-    if not sp.issparse(A):
-        return A.T @ A
     G = A.T @ A
-    if A.shape[1] <= DENSE_MAX_N:
-        return G.toarray()
-    return G.tocsc()
+    if not sp.issparse(A):
+        return G
+    return G.toarray() if A.shape[1] <= DENSE_MAX_N else G.tocsc()
 
 
 class _DenseFactor:
@@ -254,9 +252,6 @@ class _BlockLDL:
     def pivots(self) -> np.ndarray:
         """The scalar pivots of the real columns (the phantoms' unit pivots left out)."""
         return self._piv[self._bp.real]
-
-    def solve(self, rhs) -> np.ndarray:
-        return block_solve(self._bp, self._Lx, self._Dinv, rhs)
 
     def solve_checked(self, rhs, u, shift: float = 0.0):
         """``(x, ||(G + shift I) x - rhs||, ||rhs||)`` for the factored blocks ``u``, one

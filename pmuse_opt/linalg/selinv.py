@@ -323,14 +323,9 @@ def hat_diagonal(A, inverse: SelectedInverse | None = None):
         u = gram_values(data, indptr, slots, int(u_indptr[-1]))
         inverse = _factor_and_invert(sp.csc_matrix((u, u_indices, u_indptr), shape=(n, n)),
                                      upper=True)
-    L = inverse.L
-    zu = np.empty(int(u_indptr[-1]))
     cols = np.repeat(np.arange(u_indptr.size - 1, dtype=np.int64), np.diff(u_indptr))
-    bad = _entries_kernel(np.asarray(L.indptr, dtype=np.int64),
-                          np.asarray(L.indices, dtype=np.int64), inverse.z_lower,
-                          inverse.z_diag, inverse.iperm, np.asarray(u_indices, dtype=np.int64),
-                          cols, zu)
-    if bad >= 0:
-        raise KeyError(f"column {int(cols[bad])} of A^T A has an entry outside the pattern "
-                       "of the factor: `inverse` is not of this matrix's gain")
+    try:
+        zu = inverse.entries(u_indices, cols)
+    except KeyError as exc:
+        raise KeyError(f"A^T A: {exc.args[0]}: `inverse` is not of this matrix's gain") from None
     return _hat_pairs(data, indptr, slots, zu, np.empty(m)), inverse

@@ -42,16 +42,12 @@ def csr_transpose_pattern(indptr, indices, n):
 @njit(cache=True)
 def _gram_plan(indptr, indices, t_indptr, t_rows, t_pos, n):
     m = indptr.size - 1
+    pair_start = np.empty(m, dtype=np.int64)  # the first pair of each row
     n_pairs = 0
     for r in range(m):
+        pair_start[r] = n_pairs
         L = indptr[r + 1] - indptr[r]
         n_pairs += L * (L + 1) // 2
-    pair_start = np.empty(m, dtype=np.int64)
-    acc = 0
-    for r in range(m):
-        pair_start[r] = acc
-        L = indptr[r + 1] - indptr[r]
-        acc += L * (L + 1) // 2
     u_indptr = np.empty(n + 1, dtype=np.int64)
     u_indices = np.empty(n_pairs + n, dtype=np.int64)
     slots = np.empty(n_pairs, dtype=np.int32)  # positions < 2^31 (checked by the caller)

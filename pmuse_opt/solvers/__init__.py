@@ -10,7 +10,6 @@ work from one solve to the next.
 from __future__ import annotations
 
 import dataclasses
-import inspect
 from functools import partial
 from typing import Callable
 
@@ -18,7 +17,7 @@ import numpy as np
 
 from ..errors import SolverError
 from ..quadratic import QuadraticModel
-from ._checks import nonneg_int, nonneg_number, real_vector
+from ._checks import check_options, fixed_indices, nonneg_int, nonneg_number, real_vector
 from ._core import (STATIONARY_RTOL, STATUS_MESSAGES, History, SolvePlan, Problem, SolveResult,
                     convergence_order, default_tol, verify_stationary)
 from .als import solve_als
@@ -139,20 +138,13 @@ def solve(model: QuadraticModel, x0, *, weights=None, method: str = "curvilinear
     if max_iter is None:
         max_iter = DEFAULT_MAX_ITER.get(method, 200)
     max_iter = nonneg_int(max_iter, "max_iter")
-    fixed = _fixed_indices(fixed, model.n)
+    fixed = fixed_indices(fixed, model.n)
     if plan is not None and not isinstance(plan, SolvePlan):
         raise SolverError(f"`plan` must be a pmuse_opt.solvers.SolvePlan; got {type(plan).__name__}")
     problem = Problem(model, weights, x0, fixed, plan=plan)
     if tol is None:
         tol = default_tol(problem)
-    accepted = set(inspect.signature(METHODS[method]).parameters) - {
-        "problem", "tol", "xtol", "max_iter", "callback"} - set(
-        getattr(METHODS[method], "keywords", None) or {})  # bound by the registry's partial
-    unknown = sorted(set(options) - accepted)
-    if unknown:
-        raise SolverError(f"method {method!r} does not take option(s) {unknown}; it takes "
-                          f"{sorted(accepted) or 'no options'}")
-    _check_options(METHODS[method], options, method)
+    check_options(METHODS[method], options, method)
     res = METHODS[method](problem, tol=tol, xtol=xtol, max_iter=max_iter,
                           callback=callback, **options)
     if method in CRITERIA["wls"] and res.status in (2, 3):
@@ -160,39 +152,6 @@ def solve(model: QuadraticModel, x0, *, weights=None, method: str = "curvilinear
     if plan is not None:  # the caller's plan: the next solve may start where this one ended
         problem.hand_over_jacobian(res.x[problem.free])
     return res
-
-
-def _fixed_indices(fixed, n: int) -> np.ndarray:
-    """``fixed`` as int64 coordinates in ``0..n-1`` (duplicates allowed, kept once).
-
-    A boolean mask is refused (``[True, False, ...]`` would otherwise be read as the
-    indices 1 and 0), and so are strings, complex numbers, non-integral or non-finite
-    values and nested lists."""
-    if fixed is None:
-        return np.zeros(0, dtype=np.int64)
-    try:
-        arr = np.asarray(fixed)
-    except Exception:  # noqa: BLE001 - ragged input
-        raise SolverError(f"`fixed` must be a sequence of integer indices; got {fixed!r}") from None
-    if arr.dtype == bool:
-        raise SolverError("`fixed` must hold integer indices, not a boolean mask; pass "
-                          "np.flatnonzero(mask)")
-    if arr.ndim > 1:
-        raise SolverError(f"`fixed` must be a 1-D sequence of indices; got shape {arr.shape}")
-    if arr.size == 0:
-        return np.zeros(0, dtype=np.int64)
-    if arr.dtype.kind == "f":
-        bad = ~np.isfinite(arr) | (arr != np.round(arr))
-        if bad.any():
-            raise SolverError(f"`fixed` must hold integer indices; got {arr.ravel()[bad.ravel()][0]!r}")
-    elif arr.dtype.kind not in "iu":
-        raise SolverError(f"`fixed` must hold integer indices in 0..{n - 1}; got "
-                          f"{fixed!r} (dtype {arr.dtype})")
-    arr = arr.ravel()
-    bad = (arr < 0) | (arr >= n)
-    if bad.any():
-        raise SolverError(f"`fixed` indices must lie in 0..{n - 1}; got {arr[bad][0]!r}")
-    return arr.astype(np.int64)
 
 
 def _check_stationary(problem: Problem, res: SolveResult) -> SolveResult:
@@ -205,25 +164,3 @@ def _check_stationary(problem: Problem, res: SolveResult) -> SolveResult:
         return dataclasses.replace(res, info=info) if extra else res
     return dataclasses.replace(res, success=False, status=-3, message=STATUS_MESSAGES[-3],
                                info=info)
-
-
-def _check_options(fn, options: dict, method: str) -> None:
-    """Type checks by the signature's defaults: numbers finite and >= 0 (integers where
-    the default is an integer), flags bool, names str; the methods check values further."""
-    params = inspect.signature(fn).parameters
-    for name, value in options.items():
-        default = params[name].default
-        if isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_)) \
-                and abs(int(value)) > float(np.finfo(float).max):
-            raise SolverError(f"option `{name}` of method {method!r} must be a finite number; "
-                              f"got an integer beyond float64 ({str(value)[:20]}...)")
-        if isinstance(default, bool):
-            if not isinstance(value, (bool, np.bool_)):
-                raise SolverError(f"option `{name}` of method {method!r} must be True or False; "
-                                  f"got {value!r}")
-        elif isinstance(default, int):
-            nonneg_int(value, name)
-        elif isinstance(default, float):
-            nonneg_number(value, name)
-        elif isinstance(default, str) and not isinstance(value, str):
-            raise SolverError(f"option `{name}` of method {method!r} must be a string; got {value!r}")

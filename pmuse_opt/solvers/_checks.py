@@ -2,14 +2,16 @@
 
 from __future__ import annotations
 
+import inspect
+
 import numpy as np
 
 from ..errors import ModelError, SolverError
 import pmuse_opt.solvers.step_kernels as _sk
 from ..measurements import SIGMA_MAX, SIGMA_MIN
 
-__all__ = ["real_vector", "nonneg_number", "nonneg_int", "check_weight_range", "WEIGHT_MIN",
-           "WEIGHT_MAX", "safe_norm"]
+__all__ = ["real_vector", "nonneg_number", "nonneg_int", "fixed_indices", "check_options",
+           "check_weight_range", "WEIGHT_MIN", "WEIGHT_MAX", "safe_norm"]
 
 #: The representable range of a weight ``w = 1/sigma``: ``w^2`` (the weight of the normal
 #: equations ``A^T A``) a normal float64, ``2^-511 <= w <= 2^511`` — the sigmas of
@@ -77,3 +79,68 @@ def nonneg_int(v, name: str) -> int:
     if v < 0 or int(v) != v:
         raise SolverError(f"`{name}` must be a non-negative integer; got {v!r}")
     return int(v)
+
+
+def fixed_indices(fixed, n: int) -> np.ndarray:
+    """``fixed`` as int64 coordinates in ``0..n-1`` (duplicates allowed, kept once).
+
+    A boolean mask is refused (``[True, False, ...]`` would otherwise be read as the
+    indices 1 and 0), and so are strings, complex numbers, non-integral or non-finite
+    values and nested lists."""
+    if fixed is None:
+        return np.zeros(0, dtype=np.int64)
+    try:
+        arr = np.asarray(fixed)
+    except Exception:  # noqa: BLE001 - ragged input
+        raise SolverError(f"`fixed` must be a sequence of integer indices; got {fixed!r}") from None
+    if arr.dtype == bool:
+        raise SolverError("`fixed` must hold integer indices, not a boolean mask; pass "
+                          "np.flatnonzero(mask)")
+    if arr.ndim > 1:
+        raise SolverError(f"`fixed` must be a 1-D sequence of indices; got shape {arr.shape}")
+    if arr.size == 0:
+        return np.zeros(0, dtype=np.int64)
+    if arr.dtype.kind == "f":
+        bad = ~np.isfinite(arr) | (arr != np.round(arr))
+        if bad.any():
+            raise SolverError(f"`fixed` must hold integer indices; got {arr.ravel()[bad.ravel()][0]!r}")
+    elif arr.dtype.kind not in "iu":
+        raise SolverError(f"`fixed` must hold integer indices in 0..{n - 1}; got "
+                          f"{fixed!r} (dtype {arr.dtype})")
+    arr = arr.ravel()
+    bad = (arr < 0) | (arr >= n)
+    if bad.any():
+        raise SolverError(f"`fixed` indices must lie in 0..{n - 1}; got {arr[bad][0]!r}")
+    return arr.astype(np.int64)
+
+
+def check_options(fn, options: dict, method: str) -> dict:
+    """The options of the method function ``fn`` (its keywords but ``problem``, ``tol``,
+    ``xtol``, ``max_iter``, ``callback`` and those its ``partial`` binds) with their
+    defaults, after checking ``options``: an unknown one is refused with the list, and
+    types by the defaults: numbers finite and >= 0 (integers where the default is an
+    integer), flags bool, names str; the methods check values further."""
+    params = inspect.signature(fn).parameters
+    accepted = {k: p.default for k, p in params.items() if k not in (
+        "problem", "tol", "xtol", "max_iter", "callback", *(getattr(fn, "keywords", None) or {}))}
+    unknown = sorted(set(options) - set(accepted))
+    if unknown:
+        raise SolverError(f"method {method!r} does not take option(s) {unknown}; it takes "
+                          f"{sorted(accepted) or 'no options'}")
+    for name, value in options.items():
+        default = params[name].default
+        if isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_)) \
+                and abs(int(value)) > float(np.finfo(float).max):
+            raise SolverError(f"option `{name}` of method {method!r} must be a finite number; "
+                              f"got an integer beyond float64 ({str(value)[:20]}...)")
+        if isinstance(default, bool):
+            if not isinstance(value, (bool, np.bool_)):
+                raise SolverError(f"option `{name}` of method {method!r} must be True or False; "
+                                  f"got {value!r}")
+        elif isinstance(default, int):
+            nonneg_int(value, name)
+        elif isinstance(default, float):
+            nonneg_number(value, name)
+        elif isinstance(default, str) and not isinstance(value, str):
+            raise SolverError(f"option `{name}` of method {method!r} must be a string; got {value!r}")
+    return accepted

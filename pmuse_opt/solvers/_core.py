@@ -51,7 +51,7 @@ import scipy.sparse as sp
 from ..errors import SolverError
 from ..quadratic import QuadraticModel
 import pmuse_opt.solvers.step_kernels as _sk
-from ._checks import check_weight_range, safe_norm
+from ._checks import check_weight_range, fixed_indices, safe_norm
 from ..linalg.normal import (DampedSystem, NormalSolver, SingularSystem, free_partners,
                              precise_rows, use_dense)
 
@@ -264,16 +264,7 @@ class Problem:
         check_weight_range(model, self.w)
         self.wb = self.w * model.b
         n = model.n
-        try:
-            fixed = np.asarray(fixed, dtype=float).ravel()
-        except (TypeError, ValueError):
-            raise SolverError(f"`fixed` must be a sequence of integer indices; got {fixed!r}") from None
-        if fixed.size and (not np.all(np.isfinite(fixed)) or np.any(fixed != np.round(fixed))):
-            raise SolverError(f"`fixed` must hold integer indices; got {fixed.tolist()}")
-        if fixed.size and (fixed.min() < 0 or fixed.max() >= n):
-            bad = fixed[(fixed < 0) | (fixed >= n)][0]
-            raise SolverError(f"`fixed` indices must lie in 0..{n - 1}; got {int(bad)}")
-        fixed = np.unique(fixed.astype(np.int64))
+        fixed = np.unique(fixed_indices(fixed, n))
         mask = np.ones(n, dtype=bool)
         mask[fixed] = False
         if not mask.any():

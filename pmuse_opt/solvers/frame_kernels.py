@@ -26,7 +26,7 @@ tests relative to the data's scale, the norms without overflow).  A singular nor
 matrix is reported as in the reference: the damped Cholesky fails, or the pivot ratio
 ``min |L_jj| / max |L_jj| <= 1e-7``, or the solution is not finite.
 
-Index arrays are int64, values float64 (one compiled signature).
+Index arrays are int64, values float64, the free-column mask bool (one compiled signature).
 """
 
 from __future__ import annotations
@@ -37,6 +37,8 @@ import numpy as np
 from numba import njit
 
 from ..linalg.dense import dense_factor as _factor, dense_solve as _cho_solve
+from ..model_kernels import linearize
+from ..quadratic import QuadraticModel
 from .step_kernels import (GO_ON, best_step, contraction, data_scale, dot, norm, safe_norm,
                            termination)
 
@@ -54,130 +56,49 @@ _WEIGHT_MAX = 2.0 ** 511
 def frame_pattern(n, m, rows, ia, ib, vals, free):
     """Fixed arrays of :func:`solve_frame` for a model's triplets and (ascending) free columns.
 
-    Returns ``(b_row_ptr, b_a, bt_ptr, bt_b, bt_v, j_pos, j_row_ptr, j_col, c_row_ptr, c_a,
+    Returns ``(b_row_ptr, b_a, bt_ptr, bt_b, bt_v, jcol, j_row_ptr, j_col, c_row_ptr, c_a,
     c_b, c_v)``:
 
     * the slots ``(r, a)`` of ``B(z)[r, a] = (M_r z)_a = sum_k v_k z_{b_k}`` (every ``a``,
       the homogenising column included), row ``r`` holding ``b_row_ptr[r]:b_row_ptr[r+1]``,
       slot ``s`` the terms ``bt_ptr[s]:bt_ptr[s+1]``; one pass over them gives both
       ``h_r = sum_a z_a B[r, a]`` and the Jacobian ``2 B[r, a]``, ``a`` free;
-    * ``j_pos[s]``: the Jacobian entry of slot ``s`` (``-1`` if ``a`` is not free); the
-      Jacobian in CSR ``(j_row_ptr, j_col)`` over the free columns, ascending in each row;
+    * ``jcol[a]``: whether column ``a`` is free (its slots are the Jacobian's entries, in
+      slot order); the Jacobian in CSR ``(j_row_ptr, j_col)`` over the free columns,
+      ascending in each row;
     * the curvature terms: ``h_r((y; 0)) = sum c_v y_{c_a} y_{c_b}`` over the unordered
       pairs ``a <= b`` of free coordinates (``c_v = M_ab + M_ba``, or ``M_aa``), ``c_a``,
       ``c_b`` their positions among the free coordinates.
+
+    All are read off the patterns of ``QuadraticModel(n, m, rows, ia, ib, vals)``
+    (:mod:`pmuse_opt.model_kernels`: its slots are the slots of ``B``, its upper entries
+    the curvature terms), kept where the columns are free.
     """
-    rows = np.ascontiguousarray(rows, dtype=np.int64)
-    ia = np.ascontiguousarray(ia, dtype=np.int64)
-    ib = np.ascontiguousarray(ib, dtype=np.int64)
-    vals = np.ascontiguousarray(vals, dtype=np.float64)
-    free = np.ascontiguousarray(free, dtype=np.int64)
-    return _frame_pattern(int(n), int(m), rows, ia, ib, vals, free)
+    return _pattern_of(QuadraticModel(n=int(n), m=int(m), rows=rows, ia=ia, ib=ib,
+                                      vals=vals), free)
 
 
-@njit(cache=True)
-def _frame_pattern(n, m, rows, ia, ib, vals, free):
-    nt = rows.size
-    N1 = n + 1
-    pos = np.full(N1, -1, dtype=np.int64)
-    for j in range(free.size):
-        pos[free[j]] = j
-    # B slots: triplets sorted by (row, a, b)
-    key = np.empty(nt, dtype=np.int64)
-    for k in range(nt):
-        key[k] = (rows[k] * N1 + ia[k]) * N1 + ib[k]
-    o = np.argsort(key, kind="mergesort")
-    n_slots = 0
-    for i in range(nt):
-        if i == 0 or key[o[i]] // N1 != key[o[i - 1]] // N1:
-            n_slots += 1
-    b_row_ptr = np.zeros(m + 1, dtype=np.int64)
-    b_a = np.empty(n_slots, dtype=np.int64)
-    bt_ptr = np.zeros(n_slots + 1, dtype=np.int64)
-    bt_b = np.empty(nt, dtype=np.int64)
-    bt_v = np.empty(nt, dtype=np.float64)
-    j_pos = np.full(n_slots, -1, dtype=np.int64)
-    j_row_ptr = np.zeros(m + 1, dtype=np.int64)
-    s = -1
-    nj = 0
-    for i in range(nt):
-        k = o[i]
-        if i == 0 or key[k] // N1 != key[o[i - 1]] // N1:
-            s += 1
-            b_a[s] = ia[k]
-            b_row_ptr[rows[k] + 1] += 1
-            if pos[ia[k]] >= 0:
-                j_pos[s] = nj
-                nj += 1
-                j_row_ptr[rows[k] + 1] += 1
-        bt_b[i] = ib[k]
-        bt_v[i] = vals[k]
-        bt_ptr[s + 1] = i + 1
-    for r in range(m):
-        b_row_ptr[r + 1] += b_row_ptr[r]
-        j_row_ptr[r + 1] += j_row_ptr[r]
-    j_col = np.empty(nj, dtype=np.int64)
-    for s in range(n_slots):
-        if j_pos[s] >= 0:
-            j_col[j_pos[s]] = pos[b_a[s]]
-    # curvature: unordered pairs of free coordinates, values summed per (row, lo, hi)
-    ck = np.empty(nt, dtype=np.int64)
-    cv = np.empty(nt, dtype=np.float64)
-    nc = 0
-    for k in range(nt):
-        a, b = ia[k], ib[k]
-        if pos[a] >= 0 and pos[b] >= 0:
-            lo, hi = min(a, b), max(a, b)
-            ck[nc] = (rows[k] * N1 + lo) * N1 + hi
-            cv[nc] = vals[k]
-            nc += 1
-    ck = ck[:nc]
-    cv = cv[:nc]
-    oc = np.argsort(ck, kind="mergesort")
-    n_pairs = 0
-    for i in range(nc):
-        if i == 0 or ck[oc[i]] != ck[oc[i - 1]]:
-            n_pairs += 1
-    c_row_ptr = np.zeros(m + 1, dtype=np.int64)
-    c_a = np.empty(n_pairs, dtype=np.int64)
-    c_b = np.empty(n_pairs, dtype=np.int64)
-    c_v = np.zeros(n_pairs, dtype=np.float64)
-    q = -1
-    for i in range(nc):
-        kk = ck[oc[i]]
-        if i == 0 or kk != ck[oc[i - 1]]:
-            q += 1
-            r = kk // (N1 * N1)
-            c_a[q] = pos[(kk // N1) % N1]
-            c_b[q] = pos[kk % N1]
-            c_row_ptr[r + 1] += 1
-        c_v[q] += cv[oc[i]]
-    for r in range(m):
-        c_row_ptr[r + 1] += c_row_ptr[r]
-    return (b_row_ptr, b_a, bt_ptr, bt_b, bt_v, j_pos, j_row_ptr, j_col, c_row_ptr, c_a,
-            c_b, c_v)
+def _pattern_of(model, free):
+    """:func:`frame_pattern` of a model, from its cached patterns (built once per model)."""
+    L = model._pattern
+    b_row_ptr, b_a = model._slot_rows
+    free = np.asarray(free, dtype=np.int64)
+    pos = np.full(model.n + 1, -1, dtype=np.int64)
+    pos[free] = np.arange(free.size)
+    jc = pos[b_a]
+    is_j = jc >= 0  # the Jacobian's slots, in slot order (CSR order)
+    ca, cb = pos[L.ua], pos[L.ub]
+    keep = (ca >= 0) & (cb >= 0)  # the upper entries on two free coordinates
+
+    def row_ptr(ptr, sel):  # CSR row pointer of the selected entries of a row pointer
+        rows_of = np.repeat(np.arange(model.m), np.diff(ptr))[sel]
+        return np.r_[0, np.cumsum(np.bincount(rows_of, minlength=model.m))].astype(np.int64)
+
+    return (b_row_ptr, b_a, L.slot_ptr, L.ib, L.vals, pos >= 0, row_ptr(b_row_ptr, is_j),
+            jc[is_j], row_ptr(L.up_ptr, keep), ca[keep], cb[keep], L.uc[keep])
 
 
 # ---------------------------------------------------------------------- pieces
-@njit(cache=True)
-def linearize(b_row_ptr, b_a, bt_ptr, bt_b, bt_v, j_pos, z, w, wb, eps, Jd):
-    """``eps = W b - W h(z)`` and the weighted Jacobian values ``Jd`` in one pass over
-    the slots of ``B(z)`` (``h_r = sum_a z_a B[r, a]``, ``A[r, a] = 2 w_r B[r, a]``)."""
-    m = b_row_ptr.size - 1
-    for r in range(m):
-        wr = w[r]
-        h = 0.0
-        for s in range(b_row_ptr[r], b_row_ptr[r + 1]):
-            acc = 0.0
-            for k in range(bt_ptr[s], bt_ptr[s + 1]):
-                acc += bt_v[k] * z[bt_b[k]]
-            h += z[b_a[s]] * acc
-            p = j_pos[s]
-            if p >= 0:
-                Jd[p] = 2.0 * wr * acc
-        eps[r] = wb[r] - wr * h
-
-
 @njit(cache=True)
 def curvature(c_row_ptr, c_a, c_b, c_v, y, w, out):
     """``out = q(y) = W h((y; 0))`` for a step ``y`` on the free coordinates."""
@@ -270,7 +191,7 @@ def prepare_frame(x0, b, w, z, wb):
 
 # ---------------------------------------------------------------------- the solve
 @njit(cache=True)
-def solve_frame(method, z, free, wb, w, b_row_ptr, b_a, bt_ptr, bt_b, bt_v, j_pos, j_row_ptr,
+def solve_frame(method, z, free, wb, w, b_row_ptr, b_a, bt_ptr, bt_b, bt_v, jcol, j_row_ptr,
                 j_col, c_row_ptr, c_a, c_b, c_v, tol, xtol, max_iter, lam0, alpha, t_max,
                 max_rejects, correction):
     """Iterate from ``z = (x0; 1)`` to termination; ``z`` holds the final point on return.
@@ -303,7 +224,7 @@ def solve_frame(method, z, free, wb, w, b_row_ptr, b_a, bt_ptr, bt_b, bt_v, j_po
     roots = np.empty(3)
     for j in range(nf):
         x[j] = z[free[j]]
-    linearize(b_row_ptr, b_a, bt_ptr, bt_b, bt_v, j_pos, z, w, wb, eps, Jd)
+    linearize(b_row_ptr, b_a, bt_ptr, bt_b, bt_v, jcol, z, w, wb, eps, Jd)
     cost = norm(eps)
     xnorm = norm(x)
     st0 = st1 = st2 = st3 = 0.0
@@ -323,7 +244,7 @@ def solve_frame(method, z, free, wb, w, b_row_ptr, b_a, bt_ptr, bt_b, bt_v, j_po
             for j in range(nf):
                 xn[j] = x[j] + y[j]
             _set_free(z, free, xn)
-            linearize(b_row_ptr, b_a, bt_ptr, bt_b, bt_v, j_pos, z, w, wb, en, Jn)
+            linearize(b_row_ptr, b_a, bt_ptr, bt_b, bt_v, jcol, z, w, wb, en, Jn)
             accepted = True
         else:  # curvilinear
             if lam_state < 0.0:
@@ -367,7 +288,7 @@ def solve_frame(method, z, free, wb, w, b_row_ptr, b_a, bt_ptr, bt_b, bt_v, j_po
                     for j in range(nf):
                         xn[j] = x[j] + t * d[j]
                     _set_free(z, free, xn)
-                    linearize(b_row_ptr, b_a, bt_ptr, bt_b, bt_v, j_pos, z, w, wb, en, Jn)
+                    linearize(b_row_ptr, b_a, bt_ptr, bt_b, bt_v, jcol, z, w, wb, en, Jn)
                     new2 = dot(en, en)
                     if new2 < cost2:
                         # gain ratio against the exact model's prediction (curvilinear.py)

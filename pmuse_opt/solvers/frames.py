@@ -47,9 +47,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import SolverError
-from .frame_kernels import STATUS_FALLBACK, frame_pattern, prepare_frame, solve_frame
+from .frame_kernels import STATUS_FALLBACK, _pattern_of, prepare_frame, solve_frame
 from ..quadratic import QuadraticModel
-from ._checks import check_weight_range, nonneg_int, nonneg_number, real_vector
+from ._checks import check_options, check_weight_range, nonneg_int, nonneg_number, real_vector
 from ._core import STATUS_MESSAGES, TOL_RTOL, Problem, SolvePlan, data_scale, verify_stationary
 from ..linalg.normal import PRECISE_WEIGHT_RATIO, precise_rows, use_dense
 from .curvilinear import solve_curvilinear
@@ -60,8 +60,8 @@ __all__ = ["FrameSolver", "FrameResult", "FRAME_METHODS"]
 #: the methods a :class:`FrameSolver` runs -> (compiled method code, reference function)
 FRAME_METHODS = {"curvilinear": (0, solve_curvilinear), "gauss-newton": (1, solve_gauss_newton)}
 
-_CURVILINEAR_OPTIONS = {"lam0": 1e-12, "alpha": 0.75, "t_max": 2.0, "max_rejects": 40,
-                        "correction": True, "chord": True}
+#: the curvilinear options' defaults (the compiled Gauss-Newton path is passed them, unused)
+_CURVILINEAR_OPTIONS = check_options(solve_curvilinear, {}, "curvilinear")
 
 
 @dataclass(frozen=True, eq=False, slots=True)
@@ -140,23 +140,12 @@ class FrameSolver:
                               f"and the others: pmuse_opt.solve); got {method!r}")
         self.method = method
         self._code, self._reference = FRAME_METHODS[method]
-        allowed = _CURVILINEAR_OPTIONS if method == "curvilinear" else {}
-        unknown = sorted(set(options) - set(allowed))
-        if unknown:
-            raise SolverError(f"method {method!r} does not take option(s) {unknown}; it takes "
-                              f"{sorted(allowed) or 'no options'}")
-        opts = {**allowed, **options}
-        if method == "curvilinear":
-            for name in ("lam0", "alpha", "t_max"):
-                opts[name] = nonneg_number(opts[name], name)
-            for name in ("correction", "chord"):
-                if not isinstance(opts[name], (bool, np.bool_)):
-                    raise SolverError(f"option `{name}` must be True or False; got "
-                                      f"{opts[name]!r}")
-            opts["max_rejects"] = nonneg_int(opts["max_rejects"], "max_rejects")
-            if not opts["t_max"] > 0 or opts["max_rejects"] < 1:
-                raise SolverError(f"curvilinear needs t_max > 0 and max_rejects >= 1; got "
-                                  f"t_max={opts['t_max']}, max_rejects={opts['max_rejects']}")
+        # the method's own options, their names and types checked as solve() does
+        allowed = check_options(self._reference, options, method)
+        opts = {k: type(d)(options.get(k, d)) for k, d in allowed.items()}  # floats, int, bools
+        if method == "curvilinear" and (not opts["t_max"] > 0 or opts["max_rejects"] < 1):
+            raise SolverError(f"curvilinear needs t_max > 0 and max_rejects >= 1; got "
+                              f"t_max={opts['t_max']}, max_rejects={opts['max_rejects']}")
         self._options = opts
         self.xtol = nonneg_number(xtol, "xtol")
         self.max_iter = nonneg_int(max_iter, "max_iter")
@@ -170,8 +159,7 @@ class FrameSolver:
         self.dense_frames = 0
         self._z = np.empty(model.n + 1)
         self._wb = np.empty(model.m)
-        self._pattern = frame_pattern(model.n, model.m, model.rows, model.ia, model.ib,
-                                      model.vals, self.free)
+        self._pattern = _pattern_of(model, self.free)
         # larger frames: the method on a Problem with this solver's plan, whose products
         # are planned and whose gain matrix is analysed once for the whole stream
         # the model's cached patterns, built once

@@ -107,7 +107,20 @@ def _checked_point(A, eps, m: int, n: int):
     return A, eps
 
 
-class LavStepLP:
+class _StepLP:
+    """What both step LPs hold: the shape ``(m, n)``, the posed point and the counters."""
+
+    def __init__(self, m: int, n: int):
+        self.m, self.n = int(m), int(n)
+        self._A = self._eps = None
+        self.solves = self.pivots = self.ipm_solves = 0
+
+    def _check_posed(self) -> None:
+        if self._A is None:
+            raise SolverError("the LAV step LP has no point: call linearise(A, eps) first")
+
+
+class LavStepLP(_StepLP):
     r"""The LAV step LP ``min ||eps - A y||_1 s.t. ||y||_inf <= Delta`` of one run, held
     by one HiGHS instance in its dual form and re-solved from its last optimal basis
     (module docstring).
@@ -126,16 +139,11 @@ class LavStepLP:
     def __init__(self, m: int, n: int):
         import highspy
 
-        self.m, self.n = int(m), int(n)
+        super().__init__(m, n)
         self._hs = highspy
         self._h = _new_highs()
         self._basis = None
         self._radius = None
-        self._A = None
-        self._eps = None
-        self.solves = 0
-        self.pivots = 0
-        self.ipm_solves = 0
 
     def linearise(self, A, eps: np.ndarray) -> None:
         """Pose the LP at a new point: the values of ``A`` (sparse or dense) and ``eps``."""
@@ -173,8 +181,7 @@ class LavStepLP:
 
     def step(self, radius: float) -> tuple[np.ndarray, float]:
         """``(y, ||eps - A y||_1)`` of the posed LP with trust radius ``radius``."""
-        if self._A is None:
-            raise SolverError("the LAV step LP has no point: call linearise(A, eps) first")
+        self._check_posed()
         if not (np.isfinite(radius) and radius > 0):
             raise SolverError(f"the trust radius must be positive and finite; got {radius}")
         m, n = self.m, self.n
@@ -205,19 +212,12 @@ class LavStepLP:
         return y, float(np.sum(np.abs(self._eps - self._A @ y)))
 
 
-class LinprogStepLP:
+class LinprogStepLP(_StepLP):
     r"""The same step LP rebuilt from scratch at every call by
     :func:`scipy.optimize.linprog` (HiGHS as bundled with scipy), in the inequality form
     ``min 1^T t s.t. -t <= eps - A y <= t, ||y||_inf <= Delta`` (``2m`` rows): the
     cold-start reference, and the backend of the first version of this module
     (``lp="linprog"``).  Same interface as :class:`LavStepLP`."""
-
-    def __init__(self, m: int, n: int):
-        self.m, self.n = int(m), int(n)
-        self._A = self._eps = None
-        self.solves = 0
-        self.pivots = 0
-        self.ipm_solves = 0
 
     def linearise(self, A, eps: np.ndarray) -> None:
         self._A, self._eps = _checked_point(A, eps, self.m, self.n)
@@ -225,8 +225,7 @@ class LinprogStepLP:
     def step(self, radius: float) -> tuple[np.ndarray, float]:
         from scipy.optimize import linprog
 
-        if self._A is None:
-            raise SolverError("the LAV step LP has no point: call linearise(A, eps) first")
+        self._check_posed()
         A, eps, (m, n) = self._A, self._eps, self._A.shape
         eye = sp.identity(m, format="csr")
         A_ub = sp.vstack([sp.hstack([A, -eye]), sp.hstack([-A, -eye])], format="csc")

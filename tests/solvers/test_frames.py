@@ -220,12 +220,12 @@ def test_pattern_reproduces_the_model():
     net, pf, ms, model, w = case_model("case30")
     free = np.arange(model.n)
     pat = kf.frame_pattern(model.n, model.m, model.rows, model.ia, model.ib, model.vals, free)
-    (b_row_ptr, b_a, bt_ptr, bt_b, bt_v, j_pos, j_row_ptr, j_col, c_row_ptr, c_a, c_b,
+    (b_row_ptr, b_a, bt_ptr, bt_b, bt_v, jcol, j_row_ptr, j_col, c_row_ptr, c_a, c_b,
      c_v) = pat
     rng = np.random.default_rng(1)
     z = np.append(pf.state + 0.1 * rng.standard_normal(model.n), 1.0)
     eps, Jd = np.empty(model.m), np.empty(j_col.size)
-    kf.linearize(b_row_ptr, b_a, bt_ptr, bt_b, bt_v, j_pos, z, w, w * ms.value, eps, Jd)
+    kf.linearize(b_row_ptr, b_a, bt_ptr, bt_b, bt_v, jcol, z, w, w * ms.value, eps, Jd)
     np.testing.assert_allclose(eps, w * (ms.value - model.evaluate(z)), rtol=1e-12,
                                atol=1e-9)
     J = np.zeros((model.m, model.n))
