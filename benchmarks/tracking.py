@@ -53,7 +53,9 @@ VARIANTS = {"tracking (injections, on-line q)": {},
             "tracking (voltages, q=1e-3)": {"space": "voltage", "process_noise": 1e-3},
             "tracking (injections, Holt, beta 0.1)": {"transition": "holt"},
             "tracking (injections, information form)": {"form": "information"},
-            "tracking (injections, held rows at q_min)": {"held_ratio": 0.0}}
+            "tracking (injections, no held-row projection)": {"project_held": False},
+            "tracking (previous default: no projection, held_ratio 1e-6)":
+                {"project_held": False, "held_ratio": 1e-6}}
 
 
 def drive(st, alarms, options, inject=None, truth=None):

@@ -60,9 +60,27 @@ Innovations, bad data, process noise
 ``nu_i = z_i - h_i(x_pred) - c_i`` with variance ``S_i = J_i P_pred J_i^T + s_i^2``; the
 normalised innovation is ``nu_i / sqrt(S_i)``.  More than ``max_flagged`` PMU rows (source
 ``"pmu"``) with ``|nu_i| / sqrt(S_i)`` over ``threshold`` at once are a sudden change of the
-state (the wind onset, a line trip): the step's process noise is raised,
-``P_pred += f dt M diag(d) M^T`` with ``f`` from covariance matching (the mean of
-``nu_i^2 / S_i`` over the PMU rows made 1).  Otherwise the PMU row with the largest
+state (the wind onset, a line trip): the step's process noise is raised where a step of
+one noise row explains the innovations, by as much as they say,
+
+.. math::
+
+    P_{y,pred} \mathrel{+}= c\,\mathrm{diag}(w), \qquad
+    w_j \propto \exp\big(\tfrac12 a_j^2 / b_j\big), \quad
+    a_j = g_j^T S^{-1} \nu, \quad b_j = g_j^T S^{-1} g_j,
+
+``w`` the profile-likelihood weights of "one step, in row ``j``" over the rows that can step
+(``g_j`` the columns of ``J M``; the held rows cannot), ``c`` from covariance matching (the
+mean of ``nu_i^2 / S_i`` over the PMU rows made 1), both computed without the PMU row
+``i_0`` of the largest whitened residual.  A change the PMUs cannot place (two neighbouring
+injections they see alike) thus keeps its uncertainty between the candidates instead of
+being put where ``d`` happened to be larger.  If this leaves no other PMU row over the
+threshold, row ``i_0`` is tested against the raised ``S``: a whitened residual over
+:data:`SETTLE_FACTOR` times the threshold is bad data arriving with the change (flagged
+and left out).  Otherwise the change is not one row's (a common move, a trip) and the
+noise is raised in the shape of ``d``, ``P_pred += f dt M diag(d) M^T`` with ``f`` from the
+same matching over all rows — the only rule of the information form, which has the diagonal
+of ``S`` alone.  Otherwise (no sudden change) the PMU row with the largest
 whitened residual ``r_i = (S^{-1} nu)_i / sqrt((S^{-1})_ii)`` (full ``S``; standard normal
 for clean data, and larger than ``nu_i / sqrt(S_i)`` for a gross error in row ``i``) is
 flagged and left out of the step when ``|r_i| > threshold`` — unless a step of one noise
@@ -90,8 +108,30 @@ the PMU innovations say (innovation-based covariance matching):
 without load, shunt or generator (:attr:`~pmuse_opt.network.Network.zero_injection_buses`)
 and the ``|V|^2`` set points of the PV buses and the slack — keep
 ``d_i = max(q_min, held_ratio max_j d_j)`` (they are not identifiable from the data: their
-true drift is far below what one scan resolves; the small ``held_ratio`` share stands for
-the linearized transition's error on them).
+true drift is far below what one scan resolves; ``held_ratio`` is 0 by default).
+
+Held rows (``project_held``, dense form)
+----------------------------------------
+The update is linear in ``y = T x``, but ``s(x + dx) = s(x) + T dx + O(|dx|^2)``: at every
+step a held row moves by the second-order term (``|V_b|^2`` grows by ``|dV_b|^2``), and
+over a run that drift left the estimate's PV-bus ``|V|^2`` several of its standard
+deviations from the truth while the filter believed it pinned (the NEES excess after the
+wind event of the paper's scenario sat in those rows; ``tests/test_tracking.py`` has the
+case14 check).  At each relinearization (at most every :data:`RELINEARIZE_EVERY` steps)
+one Newton step along the held coordinates of ``y`` (the others fixed to first order)
+restores the belief,
+
+.. math::
+
+    x \leftarrow x - T^{-1}_{:,H} \big(s_H(x) - b_H\big), \qquad
+    b_H \leftarrow b_H + T_H (x_k - x_{k-1}) \text{ at every step},
+
+``H`` the held rows, ``b_H`` the filter's belief of them (``s_H`` of the first estimate,
+then moved by each step's linear change): the estimate projected on the constraint the
+transition assumes (estimate projection, Simon & Chia 2002).  Holt's trend learns from the
+estimate before the projection.  The slack angle (also held) is not projected: with it the
+dense form's error on case118 (``benchmarks/tracking.py --seeds 0``) was 9.5e-3 instead of
+1.1e-3.
 An alarm of the situational-awareness monitor (``step(..., alarm=True)``) multiplies the
 process noise of that step by ``alarm_inflation``.
 
@@ -143,10 +183,11 @@ FORMS = ("auto", "dense", "information")
 SPACES = ("injection", "voltage")
 #: most unknowns (2N) of a tracked network: the covariance is dense.
 DENSE_MAX_N = 1200
-#: most unknowns (2N) for which ``form="auto"`` keeps the dense covariance (50 buses): on the
-#: scenario of ``benchmarks/tracking.py`` the dense form had the lower error on case30 and
-#: the information form on case57, case118 and case300 (where the dense one diverged).
-AUTO_DENSE_MAX_N = 100
+#: most unknowns (2N) for which ``form="auto"`` keeps the dense covariance (100 buses): on
+#: the scenario of ``benchmarks/tracking.py`` the dense form had the lower error on case30
+#: and case57, the two forms the same on case118 (the information form 3x faster), the
+#: information form on case300.
+AUTO_DENSE_MAX_N = 200
 #: factor on the bad-data threshold within ``settle`` steps of a sudden change.
 SETTLE_FACTOR = 1.5
 #: floors ``rho * max(d)`` tried in turn on the noise rows when ``T^T diag(d)^{-1} T`` is
@@ -286,20 +327,22 @@ class Tracker:
         Factor on the process noise of a step at which the monitor alarms (>= 1).
     hold_constant : bool
         Keep the noise of the zero-injection and ``|V|^2`` set-point rows at ``q_min``
-        (identified noise in injection space only).
+        (identified noise in injection space only; see ``held_ratio``).
     innovation_rate : float
         ``a_g`` in [0, 1] of the innovation-based level of the identified noise.
     held_ratio : float
         In [0, 1): the held rows (``hold_constant``) get ``max(q_min, held_ratio max(d))``
-        (default 1e-6) instead of ``q_min`` (0): the linearized transition's own error on
-        quantities the physics holds constant (on the paper's scenario, 20 seeds: NEES in
-        its band in 0.71 of the frames instead of 0.59, the errors 1-2 % lower).
+        instead of ``q_min`` (default 0: ``q_min``).
+    project_held : bool
+        Dense form, injection space with ``hold_constant``: at each relinearization put the
+        held rows back where the filter believes them (module
+        docstring, "Held rows"); default True.  The information form does not project.
     max_iter : int
     tol : float
         Gauss–Newton stops when ``||dx||_inf < tol``.
     form : {"auto", "dense", "information"}
         The dense covariance, or the information form on a chordal pattern (module
-        docstring); ``"auto"``: dense up to :data:`AUTO_DENSE_MAX_N` coordinates (50 buses).
+        docstring); ``"auto"``: dense up to :data:`AUTO_DENSE_MAX_N` coordinates (100 buses).
 
     Raises
     ------
@@ -311,7 +354,8 @@ class Tracker:
                  space="injection", x0=None, p0=1.0, q_init=1e-4, q_min=1e-10,
                  threshold=4.5, max_flagged=1, beta=0.1, adapt_rate=0.02,
                  alarm_inflation=10.0, max_iter=20, tol=1e-10, hold_constant=True,
-                 innovation_rate=0.01, settle=15, form="auto", held_ratio=1e-6):
+                 innovation_rate=0.01, settle=15, form="auto", held_ratio=0.0,
+                 project_held=True):
         model = None
         if layout is None and hasattr(net, "net") and hasattr(net, "layout"):
             model = getattr(net, "model", None)    # an Estimator's model: not built again
@@ -371,9 +415,10 @@ class Tracker:
             raise ModelError(f"Tracker `held_ratio` must be a number in [0, 1); got "
                              f"{held_ratio!r}")
         self.held_ratio = float(held_ratio)
-        if not isinstance(hold_constant, (bool, np.bool_)):
-            raise ModelError(f"Tracker `hold_constant` must be True or False; got "
-                             f"{hold_constant!r}")
+        for name, v in (("hold_constant", hold_constant), ("project_held", project_held)):
+            if not isinstance(v, (bool, np.bool_)):
+                raise ModelError(f"Tracker `{name}` must be True or False; got {v!r}")
+        self.project_held = bool(project_held)
         self.max_flagged, self.max_iter = int(max_flagged), int(max_iter)
         self.settle = int(settle)
         N = net.n_bus
@@ -437,6 +482,8 @@ class Tracker:
             self._held = np.flatnonzero(zi | (self.spec.kind == "vm2"))
             if self.adaptive:
                 self.d[self._held] = self.q_min
+            self._held_model = build_model(net, self.spec.subset(self._held))
+        self._held_val = None
         if form == "information":
             self._init_information()
         else:
@@ -611,12 +658,10 @@ class Tracker:
         flagged = np.zeros(rows.size, dtype=bool)
         raise_by = 0.0
         if sudden and dt > 0:
-            # covariance matching: P_pred += f dt diag(d) with mean(nu^2 / S) over PMU rows 1
-            S = inno["S"]
-            g = dt * ((Jy[pmu, :k] ** 2) @ self.d)
-            raise_by = max(np.sum(nu[pmu] ** 2 - S[pmu]) / max(np.sum(g), 1e-300), 0.0)
-            Py_pred[self._di] += self._noise_diag(raise_by * dt)
-            inno = self._innovations(Jy, Py_pred, s2, nu)
+            Py_pred, inno, raise_by, bad = self._raise_for_change(Jy, Py_pred, s2, nu, pmu,
+                                                                   inno, dt)
+            if bad >= 0:
+                flagged[bad] = True
         elif worst >= 0:
             flagged[worst] = True
         nin = nu / np.sqrt(inno["S"])
@@ -635,6 +680,8 @@ class Tracker:
             x, dy, Py, nit = self._iterate(t, x_pred, Py_pred, z, rows[use], corr[use],
                                            s2[use])
             Py = 0.5 * (Py + Py.T)
+        relinearize = not linear or self._since_lin + 1 >= RELINEARIZE_EVERY
+        x_upd, x = x, self._project_held(x, relinearize)
         # ---- on-line process noise: covariance matching of the corrections, in y
         if self.adaptive and dt > 0:
             num = (dy[:k] ** 2 + np.diag(Py)[:k] - np.diag(Py_prev)[:k]) / dt
@@ -644,15 +691,33 @@ class Tracker:
             ey = (x - truth) if self.T is None else self.T @ (x - truth)
             nees = float(ey @ np.linalg.solve(Py, ey))
         if self.transition == "holt" and dt > 0 and linear:
-            self.trend = self.beta * (x - self.x) / dt + (1 - self.beta) * self.trend
+            self.trend = self.beta * (x_upd - self.x) / dt + (1 - self.beta) * self.trend
         self.x, self.Py, self.t = x, Py, t
         self._since_sudden = 0 if sudden else self._since_sudden + 1
         Tinv = self.Tinv
         self._since_lin += 1
-        if not linear or self._since_lin >= RELINEARIZE_EVERY:
+        if relinearize:
             self._linearize(x)
         return self._result(t, x, rows, nu, nin, flagged, sudden, alarm, fac + raise_by, nees,
                             nit, _factors=(Py, Tinv))
+
+    def _project_held(self, x, now):
+        """Hold the held rows where the filter believes them (module
+        docstring, "Held rows").  The belief ``b_H`` moves by ``T_H (x - x_prev)`` at every
+        step (the update's ``dy_H`` plus Holt's prediction); when ``now`` (a step followed
+        by a relinearization, so a PMU frame between them pays only that product) one
+        Newton step along the held coordinates of ``y`` puts ``s_H(x)`` at ``b_H``."""
+        if self._held is None or self.Tinv is None or not self.project_held:
+            return x
+        if self._held_val is not None:
+            self._held_val += self.T[self._held] @ (x - self.x)
+            if not now:
+                return x
+        h = self._held_model.evaluate(np.append(x, 1.0))
+        if self._held_val is None:
+            self._held_val = h
+            return x
+        return x - self.Tinv[:, self._held] @ (h - self._held_val)
 
     def _result(self, t, x, rows, nu, nin, flagged, sudden, alarm, factor, nees, nit,
                 **extra) -> TrackStep:
@@ -706,17 +771,60 @@ class Tracker:
         return {"JyP": JyP, "S": np.diag(S).copy(), "Ci": Ci, "w": w, "u": u,
                 "r": u / np.sqrt(sinv)}
 
-    def _change_explains_better(self, Jy, inno, pmu):
-        """Whether a step of one noise row explains the innovations better than a gross
-        error in one PMU row (generalized likelihood ratios with the full ``S``):
-        ``max_j (g_j^T S^{-1} nu)^2 / (g_j^T S^{-1} g_j)`` over the columns ``g_j`` of
-        ``J_y`` against ``max_i r_i^2`` over the PMU rows."""
-        glr_bad = np.max(inno["r"][pmu] ** 2)
+    def _raise_for_change(self, Jy, Py_pred, s2, nu, pmu, inno, dt):
+        """The process noise of a step with a sudden change (module docstring, "Innovations,
+        bad data, process noise"): where a step of one noise row explains the innovations,
+        sized by covariance matching, both without the PMU row ``i_0`` of the largest
+        whitened residual.  If that explains every other PMU row (none left over the
+        threshold), ``i_0`` is bad data when its whitened residual still exceeds
+        ``SETTLE_FACTOR`` times the threshold; otherwise the change is not one row's and
+        the noise is raised in the shape of ``d`` over all rows.  Returns the raised
+        ``P_y,pred``, its innovations, the raise relative to ``dt d`` and ``i_0`` or -1."""
+        k = self.n_noise
+        cand = int(np.argmax(np.where(pmu, np.abs(inno["r"]), 0.0)))
+        keep = np.arange(nu.size) != cand
+        ik = self._innovations(Jy[keep], Py_pred, s2[keep], nu[keep])
+        a, b, ok = self._one_row_steps(Jy[keep], ik)
+        if ok.any():
+            glr = np.where(ok, a ** 2 / np.where(ok, b, 1.0), -np.inf)
+            w = np.exp(0.5 * (glr - glr.max()))
+            w /= w.sum()
+            pk = pmu[keep]
+            excess = np.sum(nu[keep][pk] ** 2 - ik["S"][pk])
+            q = max(excess, 0.0) / max(np.sum((Jy[keep][pk, :k] ** 2) @ w), 1e-300) * w
+            P1 = Py_pred.copy()
+            P1[self._di[0][:k], self._di[1][:k]] += q
+            i1 = self._innovations(Jy, P1, s2, nu)
+            if np.all(np.abs(i1["r"][keep & pmu]) <= self.threshold):
+                bad = cand if abs(i1["r"][cand]) > SETTLE_FACTOR * self.threshold else -1
+                return P1, i1, np.sum(q) / max(dt * np.sum(self.d), 1e-300), bad
+        g = dt * ((Jy[pmu, :k] ** 2) @ self.d)
+        f = max(np.sum(nu[pmu] ** 2 - inno["S"][pmu]) / max(np.sum(g), 1e-300), 0.0)
+        P0 = Py_pred.copy()
+        P0[self._di] += self._noise_diag(f * dt)
+        return P0, self._innovations(Jy, P0, s2, nu), f, -1
+
+    def _one_row_steps(self, Jy, inno):
+        """``a_j = g_j^T S^{-1} nu`` and ``b_j = g_j^T S^{-1} g_j`` for the columns ``g_j``
+        of ``J_y`` (the noise rows), and which rows can step (``b_j > 0``, not held): a
+        step ``delta`` in row ``j`` has the likelihood ratio ``a_j^2 / b_j`` at its best
+        ``delta = a_j / b_j``."""
         G = Jy[:, :self.n_noise]
         CG = inno["Ci"] @ G
         b = np.einsum("ij,ij->j", CG, CG)
-        ok = b > 1e-300
-        glr_change = np.max((G[:, ok].T @ inno["u"]) ** 2 / b[ok]) if ok.any() else 0.0
+        ok = b > 1e-12 * max(b.max(), 1e-300)
+        if self._held is not None:
+            ok[self._held] = False
+        return G.T @ inno["u"], b, ok
+
+    def _change_explains_better(self, Jy, inno, pmu):
+        """Whether a step of one noise row explains the innovations better than a gross
+        error in one PMU row (generalized likelihood ratios with the full ``S``):
+        ``max_j (g_j^T S^{-1} nu)^2 / (g_j^T S^{-1} g_j)`` over the rows that can step
+        against ``max_i r_i^2`` over the PMU rows."""
+        glr_bad = np.max(inno["r"][pmu] ** 2)
+        a, b, ok = self._one_row_steps(Jy, inno)
+        glr_change = np.max(a[ok] ** 2 / b[ok]) if ok.any() else 0.0
         return bool(glr_change > glr_bad)
 
     @property
@@ -862,8 +970,8 @@ class Tracker:
         sudden = int(over.sum()) > self.max_flagged
         raise_by = 0.0
         if sudden and dt > 0:
-            g = dt * self._jpairs.quad(Jd, rows[pmu], self._qd, self._ql)
-            raise_by = max(np.sum(nu[pmu] ** 2 - S[pmu]) / max(np.sum(g), 1e-300), 0.0)
+            g = dt * self._jpairs.quad(Jd, rows, self._qd, self._ql)   # every row present
+            raise_by = max(np.sum(nu[pmu] ** 2 - S[pmu]) / max(np.sum(g[pmu]), 1e-300), 0.0)
             Cd, Cl = Cd + (raise_by * dt) * self._qd, Cl + (raise_by * dt) * self._ql
             S = S + raise_by * g
         nin = nu / np.sqrt(S)

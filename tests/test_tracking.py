@@ -200,6 +200,7 @@ def test_holt_follows_a_ramp_without_the_random_walk_lag(case14, form):
     (dict(held_ratio=1.0), ModelError),
     (dict(held_ratio=-1e-6), ModelError),
     (dict(held_ratio="1e-6"), ModelError),
+    (dict(project_held="yes"), ModelError),
 ])
 def test_bad_options_raise_project_errors(case14, kw, exc):
     with pytest.raises(exc, match="Tracker"):
@@ -311,9 +312,9 @@ def test_network_beyond_the_dense_limit_is_refused(case14, monkeypatch):
     tr = Tracker(case14, _voltage_layout(case14))
     assert tr.form == "information" and tr.Py is None
     monkeypatch.setattr(tracking, "DENSE_MAX_N", 1200)
-    assert Tracker(case14, _voltage_layout(case14)).form == "dense"       # 28 <= 100
-    net57 = po.load_case("case57")
-    assert Tracker(net57, _voltage_layout(net57)).form == "information"   # 114 > 100
+    assert Tracker(case14, _voltage_layout(case14)).form == "dense"       # 28 <= 200
+    net118 = po.load_case("case118")
+    assert Tracker(net118, _voltage_layout(net118)).form == "information"  # 236 > 200
     with pytest.raises(ModelError, match="chordal pattern"):
         tr.covariance
 
@@ -370,11 +371,13 @@ def test_tracker_built_on_an_estimator_plan(case14):
 def test_information_form_equals_the_dense_form_without_process_noise(case14):
     """With (almost) no process noise the posterior information stays on the chordal
     pattern (it is a gain matrix), so the completion is exact and the information form is
-    the dense filter: same states and variances over SCADA scans and PMU frames."""
+    the dense filter: same states and variances over SCADA scans and PMU frames (the dense
+    form without its held-row projection, which the information form does not make)."""
     net = case14
     truth, V, lay, ns = _scada_and_pmus(net, (2, 6, 9))
     rng = np.random.default_rng(2)
-    tr = {f: Tracker(net, lay, process_noise=1e-12, form=f) for f in ("dense", "information")}
+    tr = {f: Tracker(net, lay, process_noise=1e-12, form=f, project_held=f == "information")
+          for f in ("dense", "information")}
     for k in range(12):
         z = measurement_values(net, V, lay.kind, lay.bus, lay.branch, lay.side) \
             + np.asarray(lay.sigma) * rng.standard_normal(len(lay))
@@ -431,3 +434,96 @@ def test_a_flagged_value_is_left_out_exactly(case14, form):
         assert sa.flagged[ns + 4] == (k in (20, 21)) and sa.flagged.sum() == (k in (20, 21))
         np.testing.assert_allclose(sa.state, sb.state, rtol=0, atol=1e-10)
         np.testing.assert_allclose(sa.covariance_diag, sb.covariance_diag, rtol=1e-8)
+
+
+def _scada_pmu_2_9(net):
+    """Full SCADA (sigma 0.01) plus PMUs at buses 2 and 9 (sigma ``SIGMA``), laid out at the
+    power flow of ``net``."""
+    V = po.solve_power_flow(net).V
+    sig = {"default": 0.01, "v_re": SIGMA, "v_im": SIGMA, "i_re": SIGMA, "i_im": SIGMA}
+    return po.synthesize(net, V, po.Plan(scada=True, pmu=(2, 9)), sigma=sig,
+                         rng=np.random.default_rng(0))
+
+
+def _load_step_run(net, lay, bus, n, rng, bad=None):
+    """A fresh dense tracker over ``n`` frames of the power flow's truth with a 20 MW step
+    of the load at ``bus`` at frame 40 (SCADA every 30 frames; ``bad``: a layout row that
+    gets 20 sigma in that frame).  Returns the tracker, the last step and the truth."""
+    loads = net.ppc["bus"][:, [2, 3]].copy()
+    tr = Tracker(net, lay, form="dense")
+    for k in range(n):
+        if k == 40:
+            loads[list(net.bus_ids).index(bus), 0] += 20.0
+        V = po.solve_power_flow(net, loads=loads).V
+        z = measurement_values(net, V, lay.kind, lay.bus, lay.branch, lay.side) \
+            + np.asarray(lay.sigma) * rng.standard_normal(len(lay))
+        if k % 30:
+            z[lay.source != "pmu"] = np.nan
+        if k == 40 and bad is not None:
+            z[bad] += 20 * SIGMA
+        out = tr.step(k / 30, z)
+        assert out.sudden_change == (k == 40)
+    return tr, out, V
+
+
+def test_held_set_points_stay_where_the_power_flow_holds_them(case14):
+    """The update is linear in y = T x, so at every step the PV buses' |V|^2 of the estimate
+    moves by the second-order term |dV_b|^2 although the filter believes it held.  Loads
+    ramped 30 % up and back (a power flow per step, exact PMU values at buses 2 and 9, one
+    SCADA scan at the start): with the held-row projection the set points the power flow
+    holds are within 4 standard deviations of the filter's own at the end (without it one
+    was 11.6 of them away and NEES was 1 677 with 28 dof)."""
+    net = case14
+    from pmuse_opt.tracking import spec_rows
+    spec = spec_rows(net)
+    pv = np.array([list(net.bus_ids).index(b) for b in spec.bus[spec.kind == "vm2"]])
+    N = net.n_bus
+    loads = net.ppc["bus"][:, [2, 3]].copy()
+    lay = _scada_pmu_2_9(net)
+    tr = Tracker(net, lay, form="dense")
+    for k in range(151):
+        V = po.solve_power_flow(net, loads=loads * (1 + 0.3 * np.sin(np.pi * k / 150) ** 2)).V
+        z = measurement_values(net, V, lay.kind, lay.bus, lay.branch, lay.side)
+        if k:
+            z[lay.source != "pmu"] = np.nan
+        out = tr.step(k / 30, z, truth=V)
+    x, P = out.state, tr.covariance
+    G = np.zeros((pv.size, 2 * N))       # d|V_b|^2 / dx
+    G[np.arange(pv.size), pv], G[np.arange(pv.size), N + pv] = 2 * x[pv], 2 * x[N + pv]
+    zb = (x[pv] ** 2 + x[N + pv] ** 2 - np.abs(V[pv]) ** 2) / np.sqrt(
+        np.einsum("ij,jk,ik->i", G, P, G))
+    assert np.max(np.abs(zb)) < 4
+    assert out.nees < stats.chi2.ppf(0.999, 2 * N)
+
+
+@pytest.mark.parametrize("bus", [4, 10, 13, 14])
+def test_a_load_step_is_placed_where_it_happened(case14, bus):
+    """A 20 MW step of one load (the power flow's truth, PMUs at buses 2 and 9, SCADA every
+    30 frames): the sudden change's process noise goes where a step of one injection row
+    explains the innovations, so five frames later that injection is estimated to within
+    0.02 p.u. (a tenth of the step) and inside three of the filter's own standard
+    deviations.  (With the noise raised in the shape of the identified ``d`` instead, the
+    previous rule, the error was 0.046, 0.166 and 0.030 p.u. at buses 10, 13 and 14.)"""
+    from pmuse_opt.build import build_model
+    net = case14
+    p_b = MeasurementSet.from_records([{"kind": "p_inj", "bus": bus, "value": 0.0,
+                                        "sigma": 1.0}])
+    model = build_model(net, p_b)
+    tr, out, V = _load_step_run(net, _scada_pmu_2_9(net), bus, 46, np.random.default_rng(1))
+    x = np.append(out.state, 1.0)
+    err = model.evaluate(x)[0] - measurement_values(net, V, p_b.kind, p_b.bus, p_b.branch,
+                                                    p_b.side)[0]
+    g = model.jacobian(x, dense=True)[0]
+    assert abs(err) < 0.02
+    assert abs(err) < 3 * np.sqrt(g @ tr.covariance @ g)
+
+
+def test_gross_error_arriving_with_a_load_step_is_flagged(case14):
+    """A 20-sigma error on one PMU value in the very frame of a 20 MW load step: the frame
+    is a sudden change (the step) and that value alone is flagged (the step is placed
+    without it, and it stays far off once the step's process noise is in ``S``)."""
+    lay = _scada_pmu_2_9(case14)
+    rng = np.random.default_rng(1)
+    for bad in np.flatnonzero(lay.source == "pmu")[[0, 5, 11]]:
+        _, out, _ = _load_step_run(case14, lay, 13, 41, rng, bad=bad)
+        assert out.flagged[bad] and out.flagged.sum() == 1

@@ -1,0 +1,94 @@
+"""Where the tracker's covariance is dishonest on the paper's scenario (issue 25's NEES goal).
+
+case30 with the streams of ``benchmarks/tracking.py`` (PMUs 1, 10, 12, 27, SCADA every 2 s,
+wind from 2 s to 14 s, 16 s), seeds 0 .. ``--seeds`` - 1, the default tracker (dense form)
+driven with the run's monitor alarms.  Printed per phase (0-2 s: before the first scan
+interval ends; 2-4 s: the wind onset; 4-6; 6-14: steady; 14-16: after the wind): the share
+of frames whose NEES (60 dof) is inside its 95 % chi-square band, below it (the covariance
+too large) and above it (too small), and the median NEES; then, in the steady phase, NEES
+split into the held coordinates of ``y = T x`` (zero injections, ``|V|^2`` set points, the
+slack angle) and the others (the load rows), each with its own dof, from the filter's
+covariance in ``y``.
+
+Run: ``python benchmarks/tracking_consistency.py [--seeds 8] [--options '{"project_held":
+false}']`` (``--options``: Tracker keyword arguments as JSON).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+
+for _v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_v, "1")
+
+import numpy as np  # noqa: E402
+from scipy import stats  # noqa: E402
+
+from pmuse_opt.measurements import MeasurementSet  # noqa: E402
+from pmuse_opt.scenarios import make_scenario, make_streams, run_estimators  # noqa: E402
+from pmuse_opt.tracking import Tracker  # noqa: E402
+
+PHASES = {"0-2 s": (0, 2), "2-4 s (onset)": (2, 4), "4-6 s": (4, 6), "6-14 s (steady)": (6, 14),
+          "14-16 s (after)": (14, 16)}
+
+
+def run(seed, options):
+    sc = make_scenario("case30", t_end=16, seed=seed)
+    st = make_streams(sc, seed=seed)
+    truth = np.concatenate([sc.V.real, sc.V.imag], 1)
+    alarms = [m.alarm for m in run_estimators(st, names=("linear-update",),
+                                              method="curvilinear").monitor]
+    lay = MeasurementSet.concat([st.scada, st.pmu])
+    ns = len(st.scada)
+    tr = Tracker(sc.net, lay, form="dense", **options)
+    H = np.append(tr._held, tr.n - 1)
+    K = np.setdiff1d(np.arange(tr.n), H)
+    scans = set(int(f) for f in st.scada_frames)
+    v = np.full(len(lay), np.nan)
+    nees, split = np.empty(st.n_frames), []
+    for k in range(st.n_frames):
+        v[:ns] = st.scada_values[st.last_scan(k)] if k in scans else np.nan
+        v[ns:] = st.pmu_values[k]
+        nees[k] = tr.step(float(sc.t[k]), v, alarm=bool(alarms[k]), truth=truth[k]).nees
+        if 6 <= sc.t[k] < 14:
+            ey = tr.T @ (tr.x - truth[k])
+            split.append([ey[I] @ np.linalg.solve(tr.Py[np.ix_(I, I)], ey[I]) for I in (H, K)])
+    return sc.t, nees, np.array(split), H.size, K.size
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--seeds", type=int, default=8)
+    ap.add_argument("--options", default="{}", help="Tracker keyword arguments (JSON)")
+    a = ap.parse_args()
+    options = json.loads(a.options)
+    lo, hi = stats.chi2.ppf([0.025, 0.975], 60)
+    rows = {p: [] for p in PHASES}
+    held, load = [], []
+    for seed in range(a.seeds):
+        t, nees, split, nh, nk = run(seed, options)
+        for p, (t0, t1) in PHASES.items():
+            m = (t >= t0) & (t < t1)
+            e = nees[m]
+            rows[p].append([np.mean((e > lo) & (e < hi)), np.mean(e <= lo), np.mean(e >= hi),
+                            np.median(e)])
+        held.append(np.median(split[:, 0]))
+        load.append(np.median(split[:, 1]))
+        print(f"seed {seed} done", flush=True)
+    print(f"\n{a.seeds} seeds, options {options}; NEES of the default tracker, 60 dof, 95 % band "
+          f"[{lo:.1f}, {hi:.1f}]\n")
+    print("| phase | in band | below (covariance too large) | above (too small) | median NEES |")
+    print("|---|---|---|---|---|")
+    for p, r in rows.items():
+        r = np.mean(r, 0)
+        print(f"| {p} | {r[0]:.2f} | {r[1]:.2f} | {r[2]:.2f} | {r[3]:.1f} |")
+    print(f"\nsteady phase, NEES split in y (median over frames, mean over seeds): held rows "
+          f"{np.mean(held):.1f} ({nh} dof, chi-square median {stats.chi2.median(nh):.1f}); "
+          f"load rows {np.mean(load):.1f} ({nk} dof, chi-square median "
+          f"{stats.chi2.median(nk):.1f})")
+
+
+if __name__ == "__main__":
+    main()
