@@ -217,7 +217,8 @@ class TrackStep:
     sudden_change : bool
         Whether the step was taken for a change of state (module docstring: several PMU
         rows over the threshold, or one explained better by a step of one noise row);
-        the process noise was raised instead of flagging.
+        the process noise was raised.  The dense form may flag one PMU row in such a
+        step too: bad data arriving with a change that one noise row explains.
     alarm : bool
         The monitor's alarm passed to :meth:`Tracker.step`.
     process_noise : float
