@@ -7,14 +7,17 @@ scenario seed and the noise seed are both the seed.  The four estimators run thr
 (:class:`pmuse_opt.scenarios.estimators.tracking.Tracking`) is driven frame by frame with
 the run's monitor alarms: the default (random walk of the bus injections, process noise
 identified on line), the random walk of the voltages with a fixed ``q = 1e-3`` (the
-previous design), Holt's trend (``beta`` 0.1) and the information form.
+previous design), Holt's trend (``beta`` 0.1), the information form, without the held-row
+projection, the previous default's held rows, and faster noise identification
+(``adapt_rate`` 0.05 and 0.1).
 
 Printed: per-bus RMS error ``sqrt(mean_b |V_b - V_b^true|^2)`` per phase (wind event
 2-4 s, steady 6-14 s, all frames; mean over seeds, and the range); the snapshot CRLB (RMS
 per bus of ``crlb`` at the frame's true state, with the last scan and the frame's PMU
 values, every 10th frame) and the tracker's error against it; the fraction of frames
 whose NEES (``TrackStep.nees``, the filter's full covariance) lies in the 95 % chi-square
-band; KS tests of the normalised PMU innovations (whole run, and the steady phase);
+band (every variant); KS tests of the normalised PMU innovations (whole run, every variant;
+and the steady phase);
 bad-data detection of a 20-sigma error on one PMU value in one frame of each seed (steady
 phase), false flags on clean data, and whether the wind onset (2-2.5 s) was flagged; the
 tracker's time per frame between scans (median, and x real time at 30 Hz; from the
@@ -55,7 +58,9 @@ VARIANTS = {"tracking (injections, on-line q)": {},
             "tracking (injections, information form)": {"form": "information"},
             "tracking (injections, no held-row projection)": {"project_held": False},
             "tracking (previous default: no projection, held_ratio 1e-6)":
-                {"project_held": False, "held_ratio": 1e-6}}
+                {"project_held": False, "held_ratio": 1e-6},
+            "tracking (adapt_rate 0.05)": {"adapt_rate": 0.05},
+            "tracking (adapt_rate 0.1)": {"adapt_rate": 0.1}}
 
 
 def drive(st, alarms, options, inject=None, truth=None):
@@ -157,7 +162,7 @@ def case30(a):
     nees_in, nees_med, ks_all, ks_steady, det, false_fl, frames_fl, onset_fl = ([] for _ in
                                                                                range(8))
     secs, sudden_t = [], []
-    nees_var = {}
+    nees_var, ks_var = {}, {}
     for seed in range(a.seeds):
         sc = make_scenario("case30", t_end=a.seconds, seed=seed)
         st = make_streams(sc, seed=seed)
@@ -188,6 +193,8 @@ def case30(a):
         for n in VARIANTS:
             nv = np.array([s.nees for s in steps[n]])
             nees_var.setdefault(n, []).append(np.mean((nv > lo) & (nv < hi)))
+            nv_in = np.array([s.normalized_innovation[len(st.scada):] for s in steps[n][1:]])
+            ks_var.setdefault(n, []).append(stats.kstest(nv_in.ravel(), "norm").pvalue)
         ne = np.array([s.nees for s in s1])
         nees_in.append(np.mean((ne > lo) & (ne < hi)))
         nees_med.append(np.median(ne))
@@ -234,6 +241,10 @@ def case30(a):
         f"{np.mean(below[p]):.2f})" for p in phases))
     print("NEES in the 95 % band, by variant: " + ", ".join(
         f"{n} {np.mean(v):.2f}" for n, v in nees_var.items()))
+    print("KS of the normalised PMU innovations over the whole run, by variant (median p; "
+          "seeds with p > 0.05): " + ", ".join(
+              f"{n} {np.median(v):.1e}; {np.mean(np.array(v) > 0.05):.2f}"
+              for n, v in ks_var.items()))
     print(f"consistency: frames with NEES in the 95 % band: {np.mean(nees_in):.3f} "
           f"(median NEES {np.median(nees_med):.1f}, {2 * sc.net.n_bus} dof); KS p-value of "
           f"normalised PMU innovations: whole run median {np.median(ks_all):.1e}, steady "

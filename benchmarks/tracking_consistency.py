@@ -8,7 +8,8 @@ of frames whose NEES (60 dof) is inside its 95 % chi-square band, below it (the 
 too large) and above it (too small), and the median NEES; then, in the steady phase, NEES
 split into the held coordinates of ``y = T x`` (zero injections, ``|V|^2`` set points, the
 slack angle) and the others (the load rows), each with its own dof, from the filter's
-covariance in ``y``.
+covariance in ``y``; and the median identified noise row ``d`` of the load rows (p.u.^2/s)
+at 2, 6, 10, 14 and 16 s.
 
 Run: ``python benchmarks/tracking_consistency.py [--seeds 8] [--options '{"project_held":
 false}']`` (``--options``: Tracker keyword arguments as JSON).
@@ -47,15 +48,19 @@ def run(seed, options):
     K = np.setdiff1d(np.arange(tr.n), H)
     scans = set(int(f) for f in st.scada_frames)
     v = np.full(len(lay), np.nan)
-    nees, split = np.empty(st.n_frames), []
+    nees, split, dload = np.empty(st.n_frames), [], {}
+    at = {int(round(t * sc.rate)) - 1: t for t in (2, 6, 10, 14, 16)}
+    load = np.setdiff1d(np.arange(tr.n_noise), tr._held)
     for k in range(st.n_frames):
         v[:ns] = st.scada_values[st.last_scan(k)] if k in scans else np.nan
         v[ns:] = st.pmu_values[k]
         nees[k] = tr.step(float(sc.t[k]), v, alarm=bool(alarms[k]), truth=truth[k]).nees
+        if k in at:
+            dload[at[k]] = float(np.median(tr.d[load]))
         if 6 <= sc.t[k] < 14:
             ey = tr.T @ (tr.x - truth[k])
             split.append([ey[I] @ np.linalg.solve(tr.Py[np.ix_(I, I)], ey[I]) for I in (H, K)])
-    return sc.t, nees, np.array(split), H.size, K.size
+    return sc.t, nees, np.array(split), H.size, K.size, dload
 
 
 def main():
@@ -66,9 +71,10 @@ def main():
     options = json.loads(a.options)
     lo, hi = stats.chi2.ppf([0.025, 0.975], 60)
     rows = {p: [] for p in PHASES}
-    held, load = [], []
+    held, load, dl = [], [], []
     for seed in range(a.seeds):
-        t, nees, split, nh, nk = run(seed, options)
+        t, nees, split, nh, nk, dload = run(seed, options)
+        dl.append(dload)
         for p, (t0, t1) in PHASES.items():
             m = (t >= t0) & (t < t1)
             e = nees[m]
@@ -88,6 +94,8 @@ def main():
           f"{np.mean(held):.1f} ({nh} dof, chi-square median {stats.chi2.median(nh):.1f}); "
           f"load rows {np.mean(load):.1f} ({nk} dof, chi-square median "
           f"{stats.chi2.median(nk):.1f})")
+    print("median identified d of the load rows (p.u.^2/s, mean over seeds): " + ", ".join(
+        f"{t} s {np.mean([d[t] for d in dl]):.1e}" for t in dl[0]))
 
 
 if __name__ == "__main__":
