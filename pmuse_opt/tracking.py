@@ -703,22 +703,25 @@ class Tracker:
                             nit, _factors=(Py, Tinv))
 
     def _project_held(self, x, now):
-        """Hold the held rows where the filter believes them (module
-        docstring, "Held rows").  The belief ``b_H`` moves by ``T_H (x - x_prev)`` at every
-        step (the update's ``dy_H`` plus Holt's prediction); when ``now`` (a step followed
-        by a relinearization, so a PMU frame between them pays only that product) one
-        Newton step along the held coordinates of ``y`` puts ``s_H(x)`` at ``b_H``."""
+        """Hold the held rows where the filter believes them (module docstring, "Held
+        rows").  ``T`` is fixed between relinearizations, so the steps' linear changes
+        ``T_H (x_k - x_{k-1})`` since the last one sum to ``T_H (x - x_last)``; when ``now``
+        (a step followed by a relinearization; the PMU frames between pay nothing) the
+        belief ``b_H`` takes that sum and one Newton step along the held coordinates of
+        ``y`` puts ``s_H(x)`` at ``b_H``."""
         if self._held is None or self.Tinv is None or not self.project_held:
             return x
-        if self._held_val is not None:
-            self._held_val += self.T[self._held] @ (x - self.x)
-            if not now:
-                return x
-        h = self._held_model.evaluate(np.append(x, 1.0))
         if self._held_val is None:
-            self._held_val = h
+            self._held_val = self._held_model.evaluate(np.append(x, 1.0))
+            self._held_from = x
             return x
-        return x - self.Tinv[:, self._held] @ (h - self._held_val)
+        if not now:
+            return x
+        self._held_val = self._held_val + self.T[self._held] @ (x - self._held_from)
+        x = x - self.Tinv[:, self._held] @ (self._held_model.evaluate(np.append(x, 1.0))
+                                            - self._held_val)
+        self._held_from = x
+        return x
 
     def _result(self, t, x, rows, nu, nin, flagged, sudden, alarm, factor, nees, nit,
                 **extra) -> TrackStep:

@@ -24,6 +24,13 @@ def _on_f(plan, M):
     return M[P, P].copy(), M[P[plan.indices], P[col]].copy()
 
 
+def _unit_lower(plan, Lx):
+    """The dense unit lower triangle (permuted order) with ``Lx`` on the pattern ``F``."""
+    L = np.eye(plan.n)
+    L[plan.indices, np.repeat(np.arange(plan.n), np.diff(plan.indptr))] = Lx
+    return L
+
+
 def _mask(plan):
     n = plan.n
     col = np.repeat(np.arange(n), np.diff(plan.indptr))
@@ -53,9 +60,7 @@ def test_factor_solve_and_selected_inverse_equal_dense(which):
     plan = ChordalPlan(S)
     Lx, d = plan.factor(*_on_f(plan, A))
     n = plan.n
-    L = np.eye(n)
-    col = np.repeat(np.arange(n), np.diff(plan.indptr))
-    L[plan.indices, col] = Lx
+    L = _unit_lower(plan, Lx)
     P = plan.perm
     np.testing.assert_allclose(L @ np.diag(d) @ L.T, A[np.ix_(P, P)],
                                atol=1e-12 * np.abs(A).max())
@@ -80,9 +85,7 @@ def test_completion_of_a_dense_covariance_has_its_defining_properties():
     C = B @ B.T / 70 + 0.5 * np.eye(70)
     Lc, dc = plan.completion(*_on_f(plan, C))
     n = plan.n
-    L = np.eye(n)
-    col = np.repeat(np.arange(n), np.diff(plan.indptr))
-    L[plan.indices, col] = Lc
+    L = _unit_lower(plan, Lc)
     P = plan.perm
     iP = plan.iperm
     Lam = (L @ np.diag(dc) @ L.T)[np.ix_(iP, iP)]   # original order
