@@ -4,7 +4,7 @@ Claims (pmuse_opt.solvers._core, module docstring):
 
 * every termination test is relative to the weighted data, so scaling every sigma by
   ``c`` leaves the iterates of Gauss-Newton, curvilinear, LM (and LAV's minimiser)
-  unchanged in exact arithmetic: the estimate is the same for ``c`` from 1e-6 to 1e20
+  unchanged in exact arithmetic: the estimate is the same for ``c`` from 1e-140 to 1e152
   (before, ``c >= 1e15`` stopped at the flat start, status 1 after 0 iterations);
 * Algorithm I is not scale invariant by design (``mu = ||W Atil||`` scales like ``W``,
   ``A^T A`` like ``W^2``), but it no longer stops at iteration 0 with a wrong answer;
@@ -29,7 +29,7 @@ from pmuse_opt.solvers.curvilinear import best_step_length
 from pmuse_opt.solvers.step_kernels import real_cubic_roots
 from tests.conftest import case_truth
 
-SCALES = [1e-6, 1e-3, 1.0, 1e3, 1e6, 1e12, 1e15, 1e20]
+SCALES = [1e-140, 1e-6, 1e-3, 1.0, 1e3, 1e6, 1e12, 1e15, 1e20, 1e152]
 INVARIANT = ["curvilinear", "gauss-newton", "lm"]
 
 
