@@ -24,16 +24,18 @@ tracker's time per frame between scans (median, and x real time at 30 Hz; from t
 bad-data runs, which pass no truth); then larger cases (``--large``, default case57,
 case118, case300 and case2869pegase; ``--large-seconds``, default 4 s): the information
 form (and the dense form where it is allowed) against the proposed and linear-update
-estimators: error, time per frame between scans, NEES, frames with a flag.
+estimators: error, time per frame between scans, NEES, frames with a flag
+(``--large-options``: Tracker keyword arguments as JSON for those trackers).
 
 Run: ``python benchmarks/tracking.py [--seeds 20] [--seconds 16] [--large case300 ...]
-[--large-seconds 4]`` (``--seeds 0`` runs the larger cases only, ``--large`` with no case
-the case30 part only)
+[--large-seconds 4] [--large-options '{"adapt_rate": 0.1}']`` (``--seeds 0`` runs the
+larger cases only, ``--large`` with no case the case30 part only)
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 
 for _v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
@@ -103,14 +105,17 @@ def main():
                                                    "case2869pegase"],
                     help="larger cases for the information form (PMUs at 10 %% of the buses)")
     ap.add_argument("--large-seconds", type=float, default=4.0)
+    ap.add_argument("--large-options", default="{}",
+                    help="Tracker keyword arguments (JSON) for the larger cases' trackers")
     a = ap.parse_args()
     if a.seeds > 0:
         case30(a)
+    options = json.loads(a.large_options)
     for case in a.large:
-        large(case, a.large_seconds)
+        large(case, a.large_seconds, options)
 
 
-def large(case, seconds):
+def large(case, seconds, options):
     """The tracker on a larger network (scenario_frame.py's streams: PMUs at a random 10 %
     of the buses, seed 0, wind at the 4th bus): the information form (and the dense one
     where it is allowed), against the proposed and linear-update estimators."""
@@ -141,7 +146,7 @@ def large(case, seconds):
               f"{1000 / 30 / ms_:.1f} | - | - |")
     forms = ("dense", "information") if 2 * net.n_bus <= DENSE_MAX_N else ("information",)
     for form in forms:
-        states, secs_, steps = drive(st, alarms, {"form": form}, truth=truth)
+        states, secs_, steps = drive(st, alarms, {**options, "form": form}, truth=truth)
         e = rms_bus(states, truth)
         ne = np.array([s.nees for s in steps])
         print(f"| tracking, form={form} | {np.mean(e):.2e} | {np.mean(e[e.size // 2:]):.2e} | "

@@ -11,8 +11,16 @@ slack angle) and the others (the load rows), each with its own dof, from the fil
 covariance in ``y``; and the median identified noise row ``d`` of the load rows (p.u.^2/s)
 at 2, 6, 10, 14 and 16 s.
 
+With ``--oracle`` it also asks whether a random walk *can* be consistent here: the same table
+for a tracker told the true noise rows (``process_noise`` = the per-row variance per second
+of the true specification increments ``s(x_k) - s(x_{k-1})`` over 6-14 s of that seed,
+nothing identified), and the variance ratio of the scenario's two driving profiles (load
+scale, wind), ``var(sum of L increments) / (L var(one increment))`` over 6-14 s: 1 at every
+``L`` for a random walk, above 1 for a drift smoother than one (increments correlated in
+time), below 1 for a mean-reverting one.
+
 Run: ``python benchmarks/tracking_consistency.py [--seeds 8] [--options '{"project_held":
-false}']`` (``--options``: Tracker keyword arguments as JSON).
+false}'] [--oracle]`` (``--options``: Tracker keyword arguments as JSON).
 """
 
 from __future__ import annotations
@@ -35,7 +43,24 @@ PHASES = {"0-2 s": (0, 2), "2-4 s (onset)": (2, 4), "4-6 s": (4, 6), "6-14 s (st
           "14-16 s (after)": (14, 16)}
 
 
-def run(seed, options):
+STEADY = (6, 14)
+LAGS = (2, 15, 60)   # frames: 1/15 s, 0.5 s, 2 s (the scan interval)
+
+
+def variance_ratios(profile, t):
+    """``var(sum of L increments) / (L var(one increment))`` over the steady phase."""
+    inc = np.diff(profile)[(t[1:] >= STEADY[0]) & (t[1:] < STEADY[1])]
+    return [np.var(np.convolve(inc, np.ones(L), "valid")) / (L * np.var(inc)) for L in LAGS]
+
+
+def true_noise(sc, tr, truth):
+    """Per-row variance per second of the true specification increments, steady phase."""
+    s = np.array([tr._spec_model.evaluate(np.append(x, 1.0)) for x in truth])
+    inc = np.diff(s, axis=0)[(sc.t[1:] >= STEADY[0]) & (sc.t[1:] < STEADY[1])]
+    return np.maximum(np.var(inc, axis=0) * sc.rate, 1e-12)
+
+
+def run(seed, options, oracle=False):
     sc = make_scenario("case30", t_end=16, seed=seed)
     st = make_streams(sc, seed=seed)
     truth = np.concatenate([sc.V.real, sc.V.imag], 1)
@@ -44,6 +69,9 @@ def run(seed, options):
     lay = MeasurementSet.concat([st.scada, st.pmu])
     ns = len(st.scada)
     tr = Tracker(sc.net, lay, form="dense", **options)
+    if oracle:
+        tr = Tracker(sc.net, lay, form="dense", **{**options,
+                                                   "process_noise": true_noise(sc, tr, truth)})
     H = np.append(tr._held, tr.n - 1)
     K = np.setdiff1d(np.arange(tr.n), H)
     scans = set(int(f) for f in st.scada_frames)
@@ -60,20 +88,16 @@ def run(seed, options):
         if 6 <= sc.t[k] < 14:
             ey = tr.T @ (tr.x - truth[k])
             split.append([ey[I] @ np.linalg.solve(tr.Py[np.ix_(I, I)], ey[I]) for I in (H, K)])
-    return sc.t, nees, np.array(split), H.size, K.size, dload
+    return sc.t, nees, np.array(split), H.size, K.size, dload, sc
 
 
-def main():
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--seeds", type=int, default=8)
-    ap.add_argument("--options", default="{}", help="Tracker keyword arguments (JSON)")
-    a = ap.parse_args()
-    options = json.loads(a.options)
+def table(a, options, oracle):
     lo, hi = stats.chi2.ppf([0.025, 0.975], 60)
     rows = {p: [] for p in PHASES}
-    held, load, dl = [], [], []
+    held, load, dl, vr = [], [], [], []
     for seed in range(a.seeds):
-        t, nees, split, nh, nk, dload = run(seed, options)
+        t, nees, split, nh, nk, dload, sc = run(seed, options, oracle)
+        vr.append([variance_ratios(sc.load_scale, t), variance_ratios(sc.wind_mw, t)])
         dl.append(dload)
         for p, (t0, t1) in PHASES.items():
             m = (t >= t0) & (t < t1)
@@ -83,7 +107,8 @@ def main():
         held.append(np.median(split[:, 0]))
         load.append(np.median(split[:, 1]))
         print(f"seed {seed} done", flush=True)
-    print(f"\n{a.seeds} seeds, options {options}; NEES of the default tracker, 60 dof, 95 % band "
+    what = "told the true noise rows (oracle)" if oracle else "the default tracker"
+    print(f"\n{a.seeds} seeds, options {options}; NEES of {what}, 60 dof, 95 % band "
           f"[{lo:.1f}, {hi:.1f}]\n")
     print("| phase | in band | below (covariance too large) | above (too small) | median NEES |")
     print("|---|---|---|---|---|")
@@ -94,8 +119,32 @@ def main():
           f"{np.mean(held):.1f} ({nh} dof, chi-square median {stats.chi2.median(nh):.1f}); "
           f"load rows {np.mean(load):.1f} ({nk} dof, chi-square median "
           f"{stats.chi2.median(nk):.1f})")
-    print("median identified d of the load rows (p.u.^2/s, mean over seeds): " + ", ".join(
+    print(("median d of the load rows (p.u.^2/s, mean over seeds): " if oracle else
+           "median identified d of the load rows (p.u.^2/s, mean over seeds): ") + ", ".join(
         f"{t} s {np.mean([d[t] for d in dl]):.1e}" for t in dl[0]))
+    if oracle:
+        vr = np.mean(vr, 0)
+        print("\nvariance ratio of the true profiles, 6-14 s (1 for a random walk; mean over "
+              "seeds)\n")
+        print("| profile | " + " | ".join(f"L = {L} frames ({L / 30:.2g} s)" for L in LAGS)
+              + " |")
+        print("|---|" + "---|" * len(LAGS))
+        for name, r in zip(("load scale", "wind"), vr):
+            print(f"| {name} | " + " | ".join(f"{x:.2f}" for x in r) + " |")
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--seeds", type=int, default=8)
+    ap.add_argument("--options", default="{}", help="Tracker keyword arguments (JSON)")
+    ap.add_argument("--oracle", action="store_true",
+                    help="also the tracker told the true noise rows, and the profiles' "
+                         "variance ratios")
+    a = ap.parse_args()
+    options = json.loads(a.options)
+    table(a, options, False)
+    if a.oracle:
+        table(a, options, True)
 
 
 if __name__ == "__main__":
