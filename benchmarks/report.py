@@ -414,7 +414,8 @@ def main(argv=None) -> int:
         "build and the observability check; both from table 1a.",
         summary_table(summary))
     add("1a. One estimate against power-grid-model",
-        f"benchmarks/vs_power_grid_model.py --cases {' '.join(cfg['pgm_cases'])} --sets scada "
+        f".venv/bin/python benchmarks/vs_power_grid_model.py --cases "
+        f"{' '.join(cfg['pgm_cases'])} --sets scada "
         f"--repeat {rep}",
         f"Medians of {rep} repeats, alternating in one process (PGM NR, PGM IL, pmuse). "
         "PGM: `PowerGridModel(input)` + first `calculate_state_estimation` (tolerance 1e-8). "
@@ -424,7 +425,7 @@ def main(argv=None) -> int:
         "estimate (0 at a minimiser).",
         format_table(PGM_HEAD, pgm_rows))
     add("1b. One estimate against pandapower",
-        f"benchmarks/vs_pandapower.py --cases {' '.join(cfg['pp_cases'])} "
+        f".venv/bin/python benchmarks/vs_pandapower.py --cases {' '.join(cfg['pp_cases'])} "
         f"--repeat {cfg['pp_repeat']}",
         "pandapower `StateEstimation(...).estimate` (WLS, flat start): the first call of the "
         f"process, then the median of {cfg['pp_repeat']} warm calls; pmuse `estimate(..., "
@@ -436,7 +437,8 @@ def main(argv=None) -> int:
     log("2. series")
     body, ok = series_table(cfg, log)
     add("2. Time series: `Estimator.series` against power-grid-model's batch",
-        f"benchmarks/series.py --cases {' '.join(cfg['series_cases'])} --snapshots "
+        f".venv/bin/python benchmarks/series.py --cases {' '.join(cfg['series_cases'])} "
+        "--snapshots "
         f"{cfg['snapshots']} --repeat {cfg['series_repeat']}",
         f"{cfg['snapshots']} snapshots of the same full SCADA meters with new noise. PGM: one "
         "`PowerGridModel`, one `calculate_state_estimation(update_data=...)` with the "
@@ -449,7 +451,7 @@ def main(argv=None) -> int:
     log("3. ACTIVSg70k")
     body = activsg70k_table(cfg, log)
     if body is not None:
-        add("3. case_ACTIVSg70k", "PYTHONPATH=. benchmarks/activsg70k.py",
+        add("3. case_ACTIVSg70k", ".venv/bin/python benchmarks/activsg70k.py",
             "Full SCADA plan + PMUs at every 100th bus, from flat, one process, the estimate "
             "with the model build and the observability pre-check; peak RSS: `VmHWM` of the "
             "script's process. Goal: < 10 s, < 4 GB. With noise the largest errors are at "
@@ -461,7 +463,7 @@ def main(argv=None) -> int:
     log("4. frames")
     fa = " ".join(cfg["frame_args"])
     add("4. Streaming frames (30 Hz PMUs, SCADA every 2 s)",
-        f"PYTHONPATH=. benchmarks/scenario_frame.py {fa}",
+        f".venv/bin/python benchmarks/scenario_frame.py {fa}",
         "The proposed estimator per PMU frame between SCADA scans (the monitor's update "
         "included), IEEE 30 over the 40 s scenario of `pmuse reproduce` (1200 frames) and "
         "case2869pegase over 4 s (120 frames, PMUs at 10 % of the buses): the old path "
@@ -470,7 +472,8 @@ def main(argv=None) -> int:
         "real time (median), case2869pegase >= 1x. The scenario's truth (power flows) is "
         "built outside the timing.", frames_table(cfg, log))
     log("5. model build")
-    add("5. Model build", f"benchmarks/model_build.py {' '.join(cfg['build_cases'])}",
+    add("5. Model build",
+        f".venv/bin/python benchmarks/model_build.py {' '.join(cfg['build_cases'])}",
         "Full SCADA plan. `build_model`: median of up to 15 runs (6 s budget); build + first "
         "use: with the first `evaluate` and the first `jacobian(z, free)` (which build the "
         "fixed patterns); evaluate / jacobian: median of 50 later calls; peak: tracemalloc "

@@ -9,8 +9,9 @@ Protocol (PowerModels-style: the *problem* is written once, each *formulation* p
 * ``twin(state)`` is its closed-form twin or reference solver (an independent
   computation of the same quantity), returned as a :class:`TwinResult` by every
   formulation; :func:`register` refuses a class without one;
-* solver settings live in one table, :data:`TIGHT_OPTIONS` (one entry per solver), used by
-  every ``solve(..., tight=True)``;
+* solver settings live in one table, :data:`SOLVER_OPTIONS` (per solver, per class of
+  problem); its ``"step"`` entries are :data:`TIGHT_OPTIONS`, used by every
+  ``solve(..., tight=True)``;
 * which solvers *accept* a formulation (:data:`SOLVER_CONES`, :meth:`Formulation.solvers`)
   and which *serve* it, i.e. reach the tight tolerances in a fraction of a second on the
   cases of the cross-check (:data:`SOLVER_SERVES`, :meth:`Formulation.default_solvers`,
