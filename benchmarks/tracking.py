@@ -8,8 +8,8 @@ scenario seed and the noise seed are both the seed.  The four estimators run thr
 the run's monitor alarms: the default (random walk of the bus injections, process noise
 identified on line), the random walk of the voltages with a fixed ``q = 1e-3`` (the
 previous design), Holt's trend (``beta`` 0.1), the information form, without the held-row
-projection, the previous default's held rows, and faster noise identification
-(``adapt_rate`` 0.05 and 0.1).
+projection, the previous default's held rows, faster noise identification
+(``adapt_rate`` 0.05 and 0.1) and the local linear trend (``transition="trend"``).
 
 Printed: per-bus RMS error ``sqrt(mean_b |V_b - V_b^true|^2)`` per phase (wind event
 2-4 s, steady 6-14 s, all frames; mean over seeds, and the range); the snapshot CRLB (RMS
@@ -21,7 +21,7 @@ and the steady phase);
 bad-data detection of a 20-sigma error on one PMU value in one frame of each seed (steady
 phase), false flags on clean data, and whether the wind onset (2-2.5 s) was flagged; the
 tracker's time per frame between scans (median, and x real time at 30 Hz; from the
-bad-data runs, which pass no truth); then larger cases (``--large``, default case57,
+bad-data runs, which pass no truth) and every variant's (with the truth passed); then larger cases (``--large``, default case57,
 case118, case300 and case2869pegase; ``--large-seconds``, default 4 s): the information
 form (and the dense form where it is allowed) against the proposed and linear-update
 estimators: error, time per frame between scans, NEES, frames with a flag
@@ -62,7 +62,8 @@ VARIANTS = {"tracking (injections, on-line q)": {},
             "tracking (previous default: no projection, held_ratio 1e-6)":
                 {"project_held": False, "held_ratio": 1e-6},
             "tracking (adapt_rate 0.05)": {"adapt_rate": 0.05},
-            "tracking (adapt_rate 0.1)": {"adapt_rate": 0.1}}
+            "tracking (adapt_rate 0.1)": {"adapt_rate": 0.1},
+            "tracking (local linear trend)": {"transition": "trend"}}
 
 
 def drive(st, alarms, options, inject=None, truth=None):
@@ -167,7 +168,7 @@ def case30(a):
     nees_in, nees_med, ks_all, ks_steady, det, false_fl, frames_fl, onset_fl = ([] for _ in
                                                                                range(8))
     secs, sudden_t = [], []
-    nees_var, ks_var = {}, {}
+    nees_var, ks_var, secs_var = {}, {}, {}
     for seed in range(a.seeds):
         sc = make_scenario("case30", t_end=a.seconds, seed=seed)
         st = make_streams(sc, seed=seed)
@@ -179,6 +180,7 @@ def case30(a):
         steps = {}
         for n, opts in VARIANTS.items():
             res[n], s, steps[n] = drive(st, alarms, opts, truth=truth)
+            secs_var.setdefault(n, []).append(np.median(s))
         # snapshot CRLB every 10th frame: last scan + the frame's PMU values, at the truth
         ms = MeasurementSet.concat([st.scada, st.pmu])
         kb = np.arange(0, st.n_frames, 10)
@@ -259,6 +261,9 @@ def case30(a):
           f"clean data: flags per frame {np.mean(false_fl):.4f}, frames with a flag "
           f"{np.mean(frames_fl):.4f}; wind onset (2-2.5 s) flagged in {np.mean(onset_fl):.2f}"
           f" of the seeds; sudden changes at (s) {sudden_t[:3]} ...")
+    print("time per frame between scans by variant (truth passed: NEES included; median of "
+          "the seeds' medians, ms): " + ", ".join(
+              f"{n} {1e3 * np.median(v):.3f}" for n, v in secs_var.items()))
     print(f"tracker time per frame between scans (run without truth): median "
           f"{1e3 * np.median(secs):.3f} ms, x real time at 30 Hz: "
           f"{(1 / 30) / np.median(secs):.0f}")

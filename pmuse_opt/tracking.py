@@ -32,6 +32,22 @@ PMU frame; a scan corrects, after seconds of drift, directions the PMUs do not s
 correction over one frame's ``dt`` made the trend recursion unstable: a gain of
 ``1 - beta T_scan / dt`` per scan, -5 on the paper's scenario); ``"random-walk"``:
 ``x_pred = x``.
+``transition="trend"`` (dense form) is a local linear trend of the noise rows, the slope
+``v`` a state of the filter with its own covariance:
+
+.. math::
+
+    s_k = s_{k-1} + v_{k-1}\,dt + w_k, \quad v_k = v_{k-1} + u_k, \quad
+    u_k \sim N(0, \mathrm{diag}(d_v)\,dt),
+
+so ``x_pred = x + M v dt`` and the covariance of ``(y, v)`` is predicted by
+``F P F^T + dt diag(d, d_v)``, ``F = [[I, dt E], [0, I]]`` (``E`` puts the slopes on the
+noise rows; the held rows have no slope).  A scan's Gauss–Newton runs on the marginal of
+``y``; the slopes follow by conditioning, ``v += P_vy P_yy^{-1} dy``.  The slope noise
+``d_v`` is identified on line like ``d`` (``slope_noise=None``, from :data:`SLOPE_INIT`).
+The scenario's load scale drifts more smoothly than a random walk and its wind reverts to
+its mean (``benchmarks/tracking_consistency.py --oracle``): the trend carries that time
+correlation, at twice the dense state.
 
 Update (iterated EKF as a WLS with the prior)
 ---------------------------------------------
@@ -175,10 +191,10 @@ from .measurements import PHASOR_KINDS, MeasurementSet
 from .network import Network
 
 __all__ = ["Tracker", "TrackStep", "TRANSITIONS", "FORMS", "SPACES", "DENSE_MAX_N",
-           "AUTO_DENSE_MAX_N", "SETTLE_FACTOR",
+           "AUTO_DENSE_MAX_N", "SETTLE_FACTOR", "SLOPE_INIT", "P0_SLOPE",
            "spec_rows"]
 
-TRANSITIONS = ("random-walk", "holt")
+TRANSITIONS = ("random-walk", "holt", "trend")
 FORMS = ("auto", "dense", "information")
 SPACES = ("injection", "voltage")
 #: most unknowns (2N) of a tracked network: the covariance is dense.
@@ -195,6 +211,10 @@ SETTLE_FACTOR = 1.5
 NOISE_FLOOR_RATIOS = (1e-6, 1e-5, 1e-4, 1e-3, 1e-2)
 #: steps after which the transition map ``M`` is relinearized even without nonlinear rows.
 RELINEARIZE_EVERY = 30
+#: ``transition="trend"``: initial slope noise rows ``d_v`` when identified on line
+#: (p.u.^2 / s^3) and initial variance of the slopes ((p.u. / s)^2).
+SLOPE_INIT = 1e-5
+P0_SLOPE = 1e-3
 
 
 @dataclass(frozen=True, eq=False)
@@ -301,11 +321,15 @@ class Tracker:
         Every row that may arrive at a step, in the order of the ``values`` vectors of
         :meth:`step` (e.g. ``MeasurementSet.concat([scada, pmu])``).  Must contain PMU
         phasors (they fix the angle reference); correlated pairs are not supported.
-    transition : {"random-walk", "holt"}
+    transition : {"random-walk", "holt", "trend"}
+        ``"trend"``: the local linear trend (module docstring), dense form only.
     process_noise : float or array_like, optional
         The noise rows ``d`` (p.u.^2 per second): one number for every row, or one per row
         (2N - 1 in injection space, in the order of :func:`spec_rows`; 2N in voltage
         space).  None: identified on line, starting at ``q_init`` for every row.
+    slope_noise : float or array_like, optional
+        ``transition="trend"``: the slope noise rows ``d_v`` (p.u.^2 / s^3), as
+        ``process_noise``; None: identified on line from :data:`SLOPE_INIT`.
     space : {"injection", "voltage"}
         Where the random walk lives (module docstring).
     x0 : ndarray (2N,), optional
@@ -356,7 +380,7 @@ class Tracker:
                  threshold=4.5, max_flagged=1, beta=0.1, adapt_rate=0.02,
                  alarm_inflation=10.0, max_iter=20, tol=1e-10, hold_constant=True,
                  innovation_rate=0.01, settle=15, form="auto", held_ratio=0.0,
-                 project_held=True):
+                 project_held=True, slope_noise=None):
         model = None
         if layout is None and hasattr(net, "net") and hasattr(net, "layout"):
             model = getattr(net, "model", None)    # an Estimator's model: not built again
@@ -387,6 +411,11 @@ class Tracker:
         if not isinstance(transition, str) or transition not in TRANSITIONS:
             raise ModelError(f"Tracker `transition` must be one of {TRANSITIONS}; got "
                              f"{transition!r}")
+        if transition == "trend" and form != "dense":
+            raise ModelError(f"Tracker transition='trend' keeps the slopes in the dense "
+                             f"covariance: it needs form='dense' (networks of up to "
+                             f"{DENSE_MAX_N // 2} buses); got form={form!r} for "
+                             f"{net.name}")
         if not isinstance(space, str) or space not in SPACES:
             raise ModelError(f"Tracker `space` must be one of {SPACES}; got {space!r}")
         self.p0 = _positive(p0, "p0")
@@ -426,27 +455,21 @@ class Tracker:
         self.N, self.n, self.m = N, 2 * N, len(layout)
         self.spec = spec_rows(net) if space == "injection" else None
         self.n_noise = self.n - 1 if space == "injection" else self.n
-        if process_noise is None:
-            self.adaptive = True
+        self.adaptive = process_noise is None
+        if self.adaptive:
             self.d = np.full(self.n_noise, q_init)
             self._d_raw = self.d.copy()
         else:
-            self.adaptive = False
-            if isinstance(process_noise, Real) and not isinstance(process_noise,
-                                                                  (bool, np.bool_)):
-                self.d = np.full(self.n_noise, _positive(process_noise, "process_noise"))
-            else:
-                try:
-                    d = np.array(process_noise, dtype=float).reshape(-1)
-                except (TypeError, ValueError):
-                    raise ModelError(f"Tracker `process_noise` must be None, a number or "
-                                     f"{self.n_noise} numbers; got "
-                                     f"{type(process_noise).__name__}") from None
-                if d.size != self.n_noise or not np.all(np.isfinite(d)) or np.any(d < 0):
-                    raise ModelError(f"Tracker `process_noise` must have {self.n_noise} "
-                                     f"finite non-negative entries (the noise rows of "
-                                     f"space={space!r}); got {d.size}")
-                self.d = d
+            self.d = self._noise_rows(process_noise, "process_noise")
+        self.trend_kf = transition == "trend"
+        self.slope_adaptive = self.trend_kf and slope_noise is None
+        if slope_noise is not None and not self.trend_kf:
+            raise ModelError(f"Tracker `slope_noise` is for transition='trend'; got "
+                             f"transition={transition!r}")
+        if self.trend_kf:
+            self.ds = np.full(self.n_noise, SLOPE_INIT) if slope_noise is None else \
+                self._noise_rows(slope_noise, "slope_noise")
+            self._ds_raw = self.ds.copy()
         self.model = model if model is not None else build_model(net, layout)
         self._spec_model = build_model(net, self.spec) if self.spec is not None else None
         self.sigma2 = np.asarray(layout.sigma, dtype=float) ** 2
@@ -466,8 +489,10 @@ class Tracker:
             raise ModelError(f"Tracker `x0` must be a finite vector of length {self.n}; got "
                              f"shape {x0.shape}")
         self.x = x0
-        # covariance in the coordinates y = T x of the transition (T = I in voltage space)
+        # covariance in the coordinates y = T x of the transition (T = I in voltage space);
+        # transition="trend": of (y, v), the slopes v of the noise rows after y
         self.Py = np.eye(self.n) * self.p0 if form == "dense" else None
+        self.v = None
         self.T = self.Tinv = None
         self._Ly = self._L
         self.trend = np.zeros(self.n)
@@ -484,6 +509,14 @@ class Tracker:
             if self.adaptive:
                 self.d[self._held] = self.q_min
             self._held_model = build_model(net, self.spec.subset(self._held))
+        if self.trend_kf:
+            k = self.n_noise
+            self.v = np.zeros(k)
+            pv = np.full(k, P0_SLOPE)
+            if self._held is not None:    # the held rows have no slope
+                pv[self._held] = 0.0
+                self.ds[self._held] = self._ds_raw[self._held] = 0.0
+            self.Py = np.diag(np.concatenate([np.full(self.n, self.p0), pv]))
         self._held_val = None
         if form == "information":
             self._init_information()
@@ -491,6 +524,21 @@ class Tracker:
             self._linearize(self.x)
 
     # ------------------------------------------------------------------ helpers
+    def _noise_rows(self, value, name):
+        """One number for every noise row, or one per row (finite, non-negative)."""
+        if isinstance(value, Real) and not isinstance(value, (bool, np.bool_)):
+            return np.full(self.n_noise, _positive(value, name))
+        try:
+            d = np.array(value, dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            raise ModelError(f"Tracker `{name}` must be None, a number or {self.n_noise} "
+                             f"numbers; got {type(value).__name__}") from None
+        if d.size != self.n_noise or not np.all(np.isfinite(d)) or np.any(d < 0):
+            raise ModelError(f"Tracker `{name}` must have {self.n_noise} finite "
+                             f"non-negative entries (the noise rows of space="
+                             f"{self.space!r}); got {d.size}")
+        return d
+
     def _linearize(self, x):
         """``T = [J_s; d theta_slack]`` at ``x`` and the covariance carried into the new
         coordinates, ``P_y <- (T_new T_old^{-1}) P_y (T_new T_old^{-1})^T`` (voltage
@@ -510,7 +558,14 @@ class Tracker:
                              "the current state (a voltage collapsed?); expected a "
                              "power-flow-like state") from None
         A = T if self.Tinv is None else T @ self.Tinv
-        self.Py = A @ self.Py @ A.T
+        n = self.n
+        if self.trend_kf:   # the slopes are rates of the same rows: only y moves
+            P = self.Py = self.Py.copy()    # a step's result still holds the old one
+            P[:n, :n] = A @ P[:n, :n] @ A.T
+            P[:n, n:] = A @ P[:n, n:]
+            P[n:, :n] = P[:n, n:].T
+        else:
+            self.Py = A @ self.Py @ A.T
         self.T, self.Tinv = T, Tinv
         self._Ly = self._L @ Tinv
         self._rows_key = None
@@ -607,21 +662,29 @@ class Tracker:
         dt = 0.0 if self.t is None else t - self.t
         rows = np.flatnonzero(present)
         linear = bool(self.is_linear[rows].all())
-        k = self.n_noise
+        k, n = self.n_noise, self.n
         # ---- prediction (diagonal in y: the noise rows are coordinates of y)
         x_pred = self.x + self.trend * dt if self.transition == "holt" else self.x
         fac = self.alarm_inflation if alarm else 1.0
         Py_prev = self.Py
         Py_pred = Py_prev.copy()
+        if self.trend_kf and dt > 0:
+            # (y, v) <- F (y, v), F = [[I, dt E], [0, I]]: x moves along M v dt
+            x_pred = self.x + self._to_x(np.concatenate([self.v, np.zeros(n - k)]) * dt)
+            Py_pred[:k] += dt * Py_prev[n:]
+            Py_pred[:, :k] += dt * Py_pred[:, n:]
+        base = np.diag(Py_pred).copy()     # diag(F P F^T): the identification's reference
         if dt > 0:
             Py_pred[self._di] += self._noise_diag(fac * dt)
+            if self.trend_kf:
+                Py_pred[n + np.arange(k), n + np.arange(k)] += fac * dt * self.ds
         # ---- innovations at the prediction
         if linear:
             key = rows.tobytes()
             if self._rows_key != key:   # the rows of the last linear step, cached
                 self._rows_key = key
                 self._rows_L, self._rows_h0 = self._L[rows], self._h0[rows]
-                self._rows_Ly = self._Ly[rows]
+                self._rows_Ly = self._pad(self._Ly[rows])
             h = self._rows_L @ x_pred + self._rows_h0
             J = None
             Jy = self._rows_Ly
@@ -629,7 +692,7 @@ class Tracker:
             zz = np.append(x_pred, 1.0)
             h = self.model.evaluate(zz)[rows]
             J = self.model.jacobian(zz, dense=True)[rows]
-            Jy = self._to_y(J)
+            Jy = self._pad(self._to_y(J))
         corr = np.zeros(rows.size)
         s2 = self.sigma2[rows]
         if tau is not None:
@@ -675,22 +738,45 @@ class Tracker:
             Wp = inno["Ci"] @ inno["JyP"]
             dy = Wp.T @ inno["w"]
             Py = Py_pred - Wp.T @ Wp
-            x = x_pred + self._to_x(dy)
+            x = x_pred + self._to_x(dy[:n])
             nit = 1
+        elif self.trend_kf:
+            # Gauss-Newton on the marginal of y; the slopes by conditioning on it
+            Pyy = Py_pred[:n, :n]
+            x, dy, Pp, nit = self._iterate(t, x_pred, Pyy, z, rows[use], corr[use],
+                                           s2[use])
+            Kv = np.linalg.solve(Pyy, Py_pred[:n, n:]).T
+            dy = np.concatenate([dy, Kv @ dy])
+            Py = np.empty_like(Py_pred)
+            Py[:n, :n] = Pp
+            Py[n:, :n] = Kv @ Pp
+            Py[:n, n:] = Py[n:, :n].T
+            Py[n:, n:] = Py_pred[n:, n:] - Kv @ (Pyy - Pp) @ Kv.T
+            Py = 0.5 * (Py + Py.T)
         else:
             x, dy, Py, nit = self._iterate(t, x_pred, Py_pred, z, rows[use], corr[use],
                                            s2[use])
             Py = 0.5 * (Py + Py.T)
+        if self.trend_kf:
+            self.v = self.v + dy[n:]
         relinearize = not linear or self._since_lin + 1 >= RELINEARIZE_EVERY
         x_upd, x = x, self._project_held(x, relinearize)
         # ---- on-line process noise: covariance matching of the corrections, in y
-        if self.adaptive and dt > 0:
-            num = (dy[:k] ** 2 + np.diag(Py)[:k] - np.diag(Py_prev)[:k]) / dt
-            self._identify(num, sudden, nin[pmu & use])
+        if dt > 0:
+            dP = np.diag(Py) - base
+            if self.adaptive:
+                self._identify((dy[:k] ** 2 + dP[:k]) / dt, sudden, nin[pmu & use])
+            if self.slope_adaptive and not sudden:
+                a = self.adapt_rate
+                self._ds_raw = (1 - a) * self._ds_raw + a * (dy[n:] ** 2 + dP[n:]) / dt
+                self.ds = np.maximum(self._gamma * self._ds_raw, self.q_min)
+                if self._held is not None:
+                    self.ds[self._held] = 0.0
         nees = float("nan")
+        Pyy = Py[:n, :n]
         if truth is not None:
             ey = (x - truth) if self.T is None else self.T @ (x - truth)
-            nees = float(ey @ np.linalg.solve(Py, ey))
+            nees = float(ey @ np.linalg.solve(Pyy, ey))
         if self.transition == "holt" and dt > 0 and linear:
             self.trend = self.beta * (x_upd - self.x) / dt + (1 - self.beta) * self.trend
         self.x, self.Py, self.t = x, Py, t
@@ -700,7 +786,13 @@ class Tracker:
         if relinearize:
             self._linearize(x)
         return self._result(t, x, rows, nu, nin, flagged, sudden, alarm, fac + raise_by, nees,
-                            nit, _factors=(Py, Tinv))
+                            nit, _factors=(Pyy, Tinv))
+
+    def _pad(self, Jy):
+        """``[J_y, 0]``: the rows do not see the slopes (``transition="trend"``)."""
+        if not self.trend_kf:
+            return Jy
+        return np.hstack([Jy, np.zeros((Jy.shape[0], self.n_noise))])
 
     def _project_held(self, x, now):
         """Hold the held rows where the filter believes them (module docstring, "Held
@@ -763,12 +855,11 @@ class Tracker:
         JyP = Jy @ Py_pred
         S = JyP @ Jy.T
         S.flat[::S.shape[0] + 1] += s2
-        C, info = dpotrf(S, lower=1)
+        C, info = dpotrf(S, lower=1, clean=1)    # the upper triangle zeroed
         if info:
             raise ModelError("Tracker.step: the innovation covariance is not positive "
                              "definite") from None
-        Ci, info = dtrtri(C, lower=1)
-        Ci = np.tril(Ci)
+        Ci, info = dtrtri(C, lower=1)    # the inverse of a lower factor keeps C's zeros
         w = Ci @ nu
         u = Ci.T @ w
         sinv = np.einsum("ij,ij->j", Ci, Ci)
@@ -838,7 +929,8 @@ class Tracker:
             raise ModelError("Tracker.covariance: form='information' keeps the covariance "
                              "on the chordal pattern only (TrackStep.covariance_diag has its "
                              "diagonal); use form='dense' for the full matrix")
-        return self.Py if self.Tinv is None else self.Tinv @ self.Py @ self.Tinv.T
+        Py = self.Py[:self.n, :self.n]
+        return Py if self.Tinv is None else self.Tinv @ Py @ self.Tinv.T
 
     def _iterate(self, t, x_pred, Py_pred, z, urows, corr, s2):
         """Gauss–Newton on the WLS with the prior (nonlinear rows present), in y."""

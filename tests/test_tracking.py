@@ -15,7 +15,7 @@ from scipy import stats
 import pmuse_opt as po
 from pmuse_opt.errors import MeasurementError, ModelError
 from pmuse_opt.measurements import MeasurementSet, measurement_values
-from pmuse_opt.tracking import Tracker
+from pmuse_opt.tracking import P0_SLOPE, Tracker
 
 SIGMA = 0.002
 
@@ -67,6 +67,45 @@ def _scalar_kf(zs, dts, q, s2, p0, x0, tau=None):
         P = (1 - K) * P
         out.append((x.copy(), P.copy()))
     return out
+
+
+def _trend_kf(zs, dts, q, qv, s2, p0, pv0, x0):
+    """Textbook two-state (level, slope) Kalman filter per coordinate, the level measured."""
+    x, v = x0.copy(), np.zeros(x0.size)
+    P11, P12, P22 = np.full(x0.size, p0), np.zeros(x0.size), np.full(x0.size, pv0)
+    out = []
+    for z, dt in zip(zs, dts):
+        x = x + v * dt
+        P11, P12, P22 = P11 + 2 * dt * P12 + dt ** 2 * P22 + q * dt, P12 + dt * P22, \
+            P22 + qv * dt
+        S = P11 + s2
+        K1, K2 = P11 / S, P12 / S
+        r = z - x
+        x, v = x + K1 * r, v + K2 * r
+        P11, P12, P22 = (1 - K1) * P11, (1 - K1) * P12, P22 - K2 * P12
+        out.append((x.copy(), P11.copy()))
+    return out
+
+
+def test_trend_on_a_decoupled_layout_is_the_two_state_kalman_filter(case14):
+    """transition="trend" with every coordinate measured is the textbook local-linear-trend
+    filter of each coordinate (level and slope, fixed noise)."""
+    net = case14
+    lay = _voltage_layout(net)
+    truth = _truth(net)
+    rng = np.random.default_rng(2)
+    q, qv, dt, n_steps = 1e-6, 1e-4, 1 / 30, 60
+    x = truth + np.cumsum(np.cumsum(np.sqrt(qv * dt) * rng.standard_normal(
+        (n_steps, truth.size)), 0) * dt, 0)
+    zs = x + SIGMA * rng.standard_normal(x.shape)
+    tr = Tracker(net, lay, transition="trend", process_noise=q, slope_noise=qv, p0=1e-2,
+                 x0=net.flat_state(), space="voltage", form="dense")
+    ref = _trend_kf(zs, np.r_[0.0, np.full(n_steps - 1, dt)], q, qv, SIGMA ** 2, 1e-2,
+                    P0_SLOPE, net.flat_state())
+    for k in range(n_steps):
+        out = tr.step(k * dt, zs[k])
+        np.testing.assert_allclose(out.state, ref[k][0], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(out.covariance_diag, ref[k][1], rtol=1e-9)
 
 
 def test_decoupled_pmu_layout_is_the_scalar_kalman_filter(case14, form):
@@ -167,10 +206,11 @@ def test_holt_follows_a_ramp_without_the_random_walk_lag(case14, form):
     rng = np.random.default_rng(6)
     dt, rate = 1 / 30, 0.01  # p.u. per second on every coordinate
     errs = {}
-    for tr_name in ("random-walk", "holt"):
+    for tr_name in ("random-walk", "holt") + (("trend",) if form == "dense" else ()):
+        extra = {"slope_noise": 1e-8} if tr_name == "trend" else {}
         tr = Tracker(net, lay, transition=tr_name, process_noise=1e-7, p0=1e-4, x0=truth,
-                     beta=0.2, space="voltage", threshold=1e3, form=form)  # the transitions only
-        r = np.random.default_rng(7)
+                     beta=0.2, space="voltage", threshold=1e3, form=form, **extra)
+        r = np.random.default_rng(7)    # the transitions only: threshold 1e3
         for k in range(240):
             x = truth + rate * k * dt
             out = tr.step(k * dt, x + SIGMA * r.standard_normal(x.size))
@@ -178,6 +218,8 @@ def test_holt_follows_a_ramp_without_the_random_walk_lag(case14, form):
     # the random walk lags the ramp (no bad-data / sudden-change rule here to limit it)
     assert errs["random-walk"] > SIGMA, errs
     assert errs["holt"] < 0.25 * errs["random-walk"], errs
+    if form == "dense":   # a ramp is the local linear trend's own model: no lag either
+        assert errs["trend"] < 0.25 * errs["random-walk"], errs
     del rng
 
 
@@ -201,6 +243,10 @@ def test_holt_follows_a_ramp_without_the_random_walk_lag(case14, form):
     (dict(held_ratio=-1e-6), ModelError),
     (dict(held_ratio="1e-6"), ModelError),
     (dict(project_held="yes"), ModelError),
+    (dict(slope_noise=1e-6), ModelError),                      # without transition="trend"
+    (dict(transition="trend", slope_noise=-1.0), ModelError),
+    (dict(transition="trend", slope_noise=np.ones(3)), ModelError),
+    (dict(transition="trend", form="information"), ModelError),
 ])
 def test_bad_options_raise_project_errors(case14, kw, exc):
     with pytest.raises(exc, match="Tracker"):
