@@ -44,7 +44,9 @@ so ``x_pred = x + M v dt`` and the covariance of ``(y, v)`` is predicted by
 ``F P F^T + dt diag(d, d_v)``, ``F = [[I, dt E], [0, I]]`` (``E`` puts the slopes on the
 noise rows; the held rows have no slope).  A scan's Gauss–Newton runs on the marginal of
 ``y``; the slopes follow by conditioning, ``v += P_vy P_yy^{-1} dy``.  The slope noise
-``d_v`` is identified on line like ``d`` (``slope_noise=None``, from :data:`SLOPE_INIT`).
+``d_v`` is identified on line by the same covariance matching of the slopes' corrections
+(``slope_noise=None``, from :data:`SLOPE_INIT`; scaled by the innovation level, not
+updated at a sudden change, 0 on the held rows).
 The scenario's load scale drifts more smoothly than a random walk and its wind reverts to
 its mean (``benchmarks/tracking_consistency.py --oracle``): the trend carries that time
 correlation, at twice the dense state.
@@ -69,7 +71,11 @@ Aged measurements
 A value taken ``tau = t - taken_at`` seconds before the step is compared with the predicted
 measurement at its own time stamp, ``c_i = -tau J_i b`` (Holt; 0 for the random walk), and
 its variance grows with the process noise accumulated over ``tau`` through its Jacobian
-row, ``s_i^2 = sigma_i^2 + tau J_i M diag(d) M^T J_i^T``.
+row, ``s_i^2 = sigma_i^2 + tau J_i M diag(d) M^T J_i^T``.  ``transition="trend"``: the
+value is of ``y - tau E v``, so the slopes enter its Jacobian (``-tau J_i M``, the Kalman
+update of a PMU frame corrects them), ``c_i = -tau J_i M v`` and ``s_i^2`` also takes
+``tau^3 / 3 J_i M diag(d_v) M^T J_i^T``; an aged nonlinear row is refused (a scan's
+Gauss–Newton runs on the marginal of ``y``).
 
 Innovations, bad data, process noise
 ------------------------------------
@@ -329,7 +335,8 @@ class Tracker:
         space).  None: identified on line, starting at ``q_init`` for every row.
     slope_noise : float or array_like, optional
         ``transition="trend"``: the slope noise rows ``d_v`` (p.u.^2 / s^3), as
-        ``process_noise``; None: identified on line from :data:`SLOPE_INIT`.
+        ``process_noise``; None: identified on line from :data:`SLOPE_INIT`.  The held
+        rows (``hold_constant``) have no slope: their ``d_v`` is 0 whatever is given.
     space : {"injection", "voltage"}
         Where the random walk lives (module docstring).
     x0 : ndarray (2N,), optional
@@ -663,6 +670,12 @@ class Tracker:
         rows = np.flatnonzero(present)
         linear = bool(self.is_linear[rows].all())
         k, n = self.n_noise, self.n
+        if self.trend_kf and tau is not None and not linear:
+            raise MeasurementError(f"Tracker.step at t={t}: `taken_at` ages a step with "
+                                   f"nonlinear rows, which transition='trend' does not "
+                                   f"support (a scan's Gauss-Newton runs on the marginal "
+                                   f"of y; an aged row sees the slopes); expected "
+                                   f"taken_at=None or PMU phasor rows only")
         # ---- prediction (diagonal in y: the noise rows are coordinates of y)
         x_pred = self.x + self.trend * dt if self.transition == "holt" else self.x
         fac = self.alarm_inflation if alarm else 1.0
@@ -699,6 +712,15 @@ class Tracker:
             s2 = s2 + tau[rows] * ((Jy[:, :k] ** 2) @ self.d)
             if self.transition == "holt":
                 corr = -tau[rows] * ((self._L[rows] if J is None else J) @ self.trend)
+            elif self.trend_kf:
+                # an aged value is of y - tau E v (+ the noise over tau): the slopes are in
+                # its Jacobian, -tau J M, and its mean moved by -tau J M v
+                G = Jy[:, :k]
+                ta = tau[rows]
+                corr = -ta * (G @ self.v)
+                s2 = s2 + ta ** 3 / 3 * ((G ** 2) @ self.ds)
+                Jy = Jy.copy()
+                Jy[:, n:] = -ta[:, None] * G
         nu = z[rows] - h - corr
         pmu = self.is_pmu[rows]
         inno = self._innovations(Jy, Py_pred, s2, nu)

@@ -13,6 +13,7 @@ import pytest
 from scipy import stats
 
 import pmuse_opt as po
+from pmuse_opt.build import build_model
 from pmuse_opt.errors import MeasurementError, ModelError
 from pmuse_opt.measurements import MeasurementSet, measurement_values
 from pmuse_opt.tracking import P0_SLOPE, Tracker
@@ -106,6 +107,101 @@ def test_trend_on_a_decoupled_layout_is_the_two_state_kalman_filter(case14):
         out = tr.step(k * dt, zs[k])
         np.testing.assert_allclose(out.state, ref[k][0], rtol=0, atol=1e-12)
         np.testing.assert_allclose(out.covariance_diag, ref[k][1], rtol=1e-9)
+
+
+def test_trend_ages_a_value_along_its_slope(case14):
+    """A ramp (0.01 p.u./s on every coordinate) measured by PMU values taken tau = 0.5 s
+    before each frame: the value is of the state tau earlier, so the trend filter that
+    ages it along its slope (``-tau J M v``) does not lag by ``tau * rate`` = 0.005 p.u.
+    (the closed form of a filter that takes the value as the present state's); a scan with
+    an aged value is refused."""
+    net = case14
+    lay = _voltage_layout(net)
+    truth = _truth(net)
+    rng = np.random.default_rng(8)
+    dt, rate, tau = 1 / 30, 0.01, 0.5
+    tr = Tracker(net, lay, transition="trend", process_noise=1e-7, slope_noise=1e-8,
+                 p0=1e-4, x0=truth - rate * tau, space="voltage", threshold=1e3,
+                 form="dense")
+    errs = []
+    for k in range(240):
+        t = k * dt
+        z = truth + rate * (t - tau) + SIGMA * rng.standard_normal(truth.size)
+        out = tr.step(t, z, taken_at=t - tau)
+        if k >= 120:
+            errs.append(np.sqrt(np.mean((out.state - truth - rate * t) ** 2)))
+    assert np.mean(errs) < 0.5 * rate * tau, np.mean(errs)
+    truth_s, V, lay_s, ns = _scada_and_pmus(net, (1, 4, 6, 9))
+    tr = Tracker(net, lay_s, transition="trend", form="dense")
+    z = measurement_values(net, V, lay_s.kind, lay_s.bus, lay_s.branch, lay_s.side)
+    with pytest.raises(MeasurementError, match="taken_at"):
+        tr.step(0.0, z, taken_at=-0.1)
+
+
+@pytest.mark.parametrize("hold", [False, True])
+def test_trend_steps_equal_the_joint_iterated_kalman_filter(case14, hold):
+    """Injection space, PMU frames and SCADA scans: each step of transition="trend" (the
+    scan's Gauss-Newton on the marginal of y, the slopes by conditioning) equals the
+    iterated EKF written directly on the joint (y, v) in covariance form, in the step's own
+    coordinates (the relinearization after a scan runs after the comparison).  With
+    hold_constant the held rows' slopes and their covariance stay exactly zero (the scan's
+    state then differs by the held-row projection only, which the reference lacks)."""
+    net = case14
+    V = po.solve_power_flow(net).V
+    truth = np.concatenate([V.real, V.imag])
+    scada = po.synthesize(net, V, "scada", sigma=0.01, rng=0)
+    pmu = MeasurementSet.from_records([{"kind": k, "bus": b, "value": 0.0, "sigma": SIGMA}
+                                       for k in ("v_re", "v_im") for b in (1, 4, 6, 9)])
+    lay = MeasurementSet.concat([scada, pmu])
+    ns = len(scada)
+    model = build_model(net, lay)
+    h_true = model.evaluate(np.append(truth, 1.0))
+    rng = np.random.default_rng(0)
+    tr = Tracker(net, lay, transition="trend", process_noise=1e-5, slope_noise=1e-4,
+                 x0=truth, p0=1e-4, threshold=1e3, form="dense", hold_constant=hold)
+    n, k, dt = tr.n, tr.n_noise, 1 / 30
+    for j in range(12):
+        z = h_true + lay.sigma * rng.standard_normal(len(lay))
+        scan = j % 6 == 5
+        if not scan:
+            z[:ns] = np.nan
+        x0, P0, v0, Tinv = tr.x.copy(), tr.Py.copy(), tr.v.copy(), tr.Tinv.copy()
+        d, ds, dtj = tr.d.copy(), tr.ds.copy(), (0.0 if j == 0 else dt)
+        relinearize = tr._linearize
+        tr._linearize = lambda x: None      # compare in the step's coordinates
+        tr.step(j * dt, z)
+        tr._linearize = relinearize
+        # the reference: F P F^T + Q, then Gauss-Newton in covariance form on (y, v)
+        F = np.eye(n + k)
+        F[np.arange(k), n + np.arange(k)] = dtj
+        Pp = F @ P0 @ F.T + np.diag(np.concatenate([d, np.zeros(n - k), ds]) * dtj)
+        xp = x0 + Tinv[:, :k] @ v0 * dtj
+        rows = np.flatnonzero(np.isfinite(z))
+        R = np.diag(lay.sigma[rows] ** 2)
+        zeta = np.zeros(n + k)
+        for _ in range(30):
+            zz = np.append(xp + Tinv @ zeta[:n], 1.0)
+            H = np.hstack([np.asarray(model.jacobian(zz, dense=True))[rows] @ Tinv,
+                           np.zeros((rows.size, k))])
+            new = Pp @ H.T @ np.linalg.solve(H @ Pp @ H.T + R,
+                                             z[rows] - model.evaluate(zz)[rows] + H @ zeta)
+            done = np.max(np.abs(new - zeta)) < 1e-13
+            zeta = new
+            if done:
+                break
+        x = xp + Tinv @ zeta[:n]
+        H = np.hstack([np.asarray(model.jacobian(np.append(x, 1.0), dense=True))[rows]
+                       @ Tinv, np.zeros((rows.size, k))])
+        K = Pp @ H.T @ np.linalg.inv(H @ Pp @ H.T + R)
+        P = Pp - K @ H @ Pp
+        if not (hold and scan):
+            np.testing.assert_allclose(tr.x, x, rtol=0, atol=1e-10)
+        np.testing.assert_allclose(tr.v, v0 + zeta[n:], rtol=0, atol=1e-10)
+        np.testing.assert_allclose(tr.Py, P, rtol=0, atol=1e-8 * np.abs(P).max())
+        if hold:
+            assert not tr.v[tr._held].any() and not tr.Py[n + tr._held].any()
+        if scan:
+            tr._linearize(tr.x)
 
 
 def test_decoupled_pmu_layout_is_the_scalar_kalman_filter(case14, form):
@@ -550,7 +646,6 @@ def test_a_load_step_is_placed_where_it_happened(case14, bus):
     0.02 p.u. (a tenth of the step) and inside three of the filter's own standard
     deviations.  (With the noise raised in the shape of the identified ``d`` instead, the
     previous rule, the error was 0.046, 0.166 and 0.030 p.u. at buses 10, 13 and 14.)"""
-    from pmuse_opt.build import build_model
     net = case14
     p_b = MeasurementSet.from_records([{"kind": "p_inj", "bus": bus, "value": 0.0,
                                         "sigma": 1.0}])
