@@ -500,6 +500,7 @@ class Tracker:
         # transition="trend": of (y, v), the slopes v of the noise rows after y
         self.Py = np.eye(self.n) * self.p0 if form == "dense" else None
         self.v = None
+        self._jcols = self.n   # the measurement rows' nonzero columns in (y, v)
         self.T = self.Tinv = None
         self._Ly = self._L
         self.trend = np.zeros(self.n)
@@ -708,6 +709,7 @@ class Tracker:
             Jy = self._pad(self._to_y(J))
         corr = np.zeros(rows.size)
         s2 = self.sigma2[rows]
+        self._jcols = n
         if tau is not None:
             s2 = s2 + tau[rows] * ((Jy[:, :k] ** 2) @ self.d)
             if self.transition == "holt":
@@ -721,6 +723,7 @@ class Tracker:
                 s2 = s2 + ta ** 3 / 3 * ((G ** 2) @ self.ds)
                 Jy = Jy.copy()
                 Jy[:, n:] = -ta[:, None] * G
+                self._jcols = n + k
         nu = z[rows] - h - corr
         pmu = self.is_pmu[rows]
         inno = self._innovations(Jy, Py_pred, s2, nu)
@@ -874,8 +877,9 @@ class Tracker:
         """``S = J_y P_pred J_y^T + diag(s^2)`` of the rows, its Cholesky factor's inverse
         ``C^{-1}`` (``S = C C^T``), and the whitened normalised residuals
         ``r_i = (S^{-1} nu)_i / sqrt((S^{-1})_ii)`` (standard normal for clean data)."""
-        JyP = Jy @ Py_pred
-        S = JyP @ Jy.T
+        c = self._jcols    # the rows' columns beyond c are zero (the slopes of a trend)
+        JyP = Jy[:, :c] @ Py_pred[:c]
+        S = JyP[:, :c] @ Jy[:, :c].T
         S.flat[::S.shape[0] + 1] += s2
         C, info = dpotrf(S, lower=1, clean=1)    # the upper triangle zeroed
         if info:
