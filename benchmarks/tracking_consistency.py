@@ -19,8 +19,13 @@ scale, wind), ``var(sum of L increments) / (L var(one increment))`` over 6-14 s:
 ``L`` for a random walk, above 1 for a drift smoother than one (increments correlated in
 time), below 1 for a mean-reverting one.
 
+With ``--figure PATH`` it draws NEES over time on seed 0 (``--seeds 0``: the figure only) for the default tracker,
+``transition="trend"`` and the tracker told the true noise rows, against the 95 % band
+(docs/figures/tracking_nees.png).
+
 Run: ``python benchmarks/tracking_consistency.py [--seeds 8] [--options '{"project_held":
-false}'] [--oracle]`` (``--options``: Tracker keyword arguments as JSON).
+false}'] [--oracle] [--figure docs/figures/tracking_nees.png]`` (``--options``: Tracker
+keyword arguments as JSON).
 """
 
 from __future__ import annotations
@@ -140,11 +145,41 @@ def main():
     ap.add_argument("--oracle", action="store_true",
                     help="also the tracker told the true noise rows, and the profiles' "
                          "variance ratios")
+    ap.add_argument("--figure", default=None, help="PNG of NEES over time on seed 0")
     a = ap.parse_args()
     options = json.loads(a.options)
-    table(a, options, False)
-    if a.oracle:
-        table(a, options, True)
+    if a.seeds > 0:
+        table(a, options, False)
+        if a.oracle:
+            table(a, options, True)
+    if a.figure:
+        figure(a.figure, options)
+
+
+def figure(path, options):
+    """NEES over time on seed 0: the default, the trend, the tracker told the true noise."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    lo, hi = stats.chi2.ppf([0.025, 0.975], 60)
+    fig, ax = plt.subplots(figsize=(9, 4))
+    ax.axhspan(lo, hi, color="0.85", label="95 % band (60 dof)")
+    for label, opts, oracle in (("random walk, noise identified (the default)", options, False),
+                                ('local linear trend (transition="trend")',
+                                 {**options, "transition": "trend"}, False),
+                                ("random walk told the true noise rows", options, True)):
+        t, nees = run(0, opts, oracle)[:2]
+        ax.plot(t, nees, lw=0.9, label=label)
+    for t0 in (2, 14):
+        ax.axvline(t0, color="k", lw=0.6, ls=":")
+    ax.set_yscale("log")
+    ax.set_xlabel("t (s); wind on at 2 s, off at 14 s; SCADA every 2 s")
+    ax.set_ylabel("NEES")
+    ax.set_title("case30, the paper's scenario, seed 0: is the filter's covariance honest?")
+    ax.legend(loc="upper left", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    print(f"figure: {path}")
 
 
 if __name__ == "__main__":
