@@ -146,6 +146,8 @@ def large(case, seconds, options):
         print(f"| {n} | {np.mean(e):.2e} | {np.mean(e[e.size // 2:]):.2e} | {ms_:.2f} | "
               f"{1000 / 30 / ms_:.1f} | - | - |")
     forms = ("dense", "information") if 2 * net.n_bus <= DENSE_MAX_N else ("information",)
+    if options.get("transition") == "trend":    # dense only
+        forms = tuple(f for f in forms if f == "dense")
     for form in forms:
         states, secs_, steps = drive(st, alarms, {**options, "form": form}, truth=truth)
         e = rms_bus(states, truth)
