@@ -25,7 +25,8 @@ bad-data runs, which pass no truth) and every variant's (with the truth passed);
 case118, case300 and case2869pegase; ``--large-seconds``, default 4 s): the information
 form (and the dense form where it is allowed) against the proposed and linear-update
 estimators: error, time per frame between scans, NEES, frames with a flag
-(``--large-options``: Tracker keyword arguments as JSON for those trackers).
+(``--large-options``: Tracker keyword arguments as JSON for those trackers; with
+``transition="trend"`` the dense form only, so no tracker row where it is not allowed).
 
 Run: ``python benchmarks/tracking.py [--seeds 20] [--seconds 16] [--large case300 ...]
 [--large-seconds 4] [--large-options '{"adapt_rate": 0.1}']`` (``--seeds 0`` runs the

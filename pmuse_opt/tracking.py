@@ -42,14 +42,15 @@ correction over one frame's ``dt`` made the trend recursion unstable: a gain of
 
 so ``x_pred = x + M v dt`` and the covariance of ``(y, v)`` is predicted by
 ``F P F^T + dt diag(d, d_v)``, ``F = [[I, dt E], [0, I]]`` (``E`` puts the slopes on the
-noise rows; the held rows have no slope).  A scan's Gauss–Newton runs on the marginal of
-``y``; the slopes follow by conditioning, ``v += P_vy P_yy^{-1} dy``.  The slope noise
-``d_v`` is identified on line by the same covariance matching of the slopes' corrections
-(``slope_noise=None``, from :data:`SLOPE_INIT`; scaled by the innovation level, not
-updated at a sudden change, 0 on the held rows).
-The scenario's load scale drifts more smoothly than a random walk and its wind reverts to
-its mean (``benchmarks/tracking_consistency.py --oracle``): the trend carries that time
-correlation, at twice the dense state.
+noise rows; the held rows' slopes are kept at zero).  A scan's Gauss–Newton runs on the
+marginal of ``y``; the slopes follow by conditioning, ``v += P_vy P_yy^{-1} dy``.  The
+slope noise ``d_v`` is identified on line by the same covariance matching of the slopes'
+corrections against the propagated ``F P F^T`` (``slope_noise=None``, from
+:data:`SLOPE_INIT`; floored at ``q_min``, scaled by the innovation level when ``d`` is
+identified, not updated at a sudden change, 0 on the held rows).
+The scenario's load scale drifts more smoothly than a random walk
+(``benchmarks/tracking_consistency.py --oracle``): the trend carries that drift (not the
+wind's mean reversion), at twice the dense state.
 
 Update (iterated EKF as a WLS with the prior)
 ---------------------------------------------
@@ -74,8 +75,8 @@ its variance grows with the process noise accumulated over ``tau`` through its J
 row, ``s_i^2 = sigma_i^2 + tau J_i M diag(d) M^T J_i^T``.  ``transition="trend"``: the
 value is of ``y - tau E v``, so the slopes enter its Jacobian (``-tau J_i M``, the Kalman
 update of a PMU frame corrects them), ``c_i = -tau J_i M v`` and ``s_i^2`` also takes
-``tau^3 / 3 J_i M diag(d_v) M^T J_i^T``; an aged nonlinear row is refused (a scan's
-Gauss–Newton runs on the marginal of ``y``).
+``tau^3 / 3 J_i M diag(d_v) M^T J_i^T``; a step that ages any value while nonlinear rows
+are present (a scan) is refused (a scan's Gauss–Newton runs on the marginal of ``y``).
 
 Innovations, bad data, process noise
 ------------------------------------
@@ -406,6 +407,7 @@ class Tracker:
                                    "would be free; expected at least one v_re/v_im/i_re/i_im")
         if not isinstance(form, str) or form not in FORMS:
             raise ModelError(f"Tracker `form` must be one of {FORMS}; got {form!r}")
+        form_given = form
         if form == "auto":
             form = "dense" if 2 * net.n_bus <= min(AUTO_DENSE_MAX_N, DENSE_MAX_N) \
                 else "information"
@@ -421,8 +423,10 @@ class Tracker:
         if transition == "trend" and form != "dense":
             raise ModelError(f"Tracker transition='trend' keeps the slopes in the dense "
                              f"covariance: it needs form='dense' (networks of up to "
-                             f"{DENSE_MAX_N // 2} buses); got form={form!r} for "
-                             f"{net.name}")
+                             f"{DENSE_MAX_N // 2} buses); got form={form_given!r}"
+                             + (f" (the information form for the {net.n_bus} buses of "
+                                f"{net.name})" if form_given == "auto" else "")
+                             + "; pass form='dense'")
         if not isinstance(space, str) or space not in SPACES:
             raise ModelError(f"Tracker `space` must be one of {SPACES}; got {space!r}")
         self.p0 = _positive(p0, "p0")
