@@ -102,8 +102,10 @@ threshold, row ``i_0`` is tested against the raised ``S``: a whitened residual o
 :data:`SETTLE_FACTOR` times the threshold is bad data arriving with the change (flagged
 and left out).  Otherwise the change is not one row's (a common move, a trip) and the
 noise is raised in the shape of ``d``, ``P_pred += f dt M diag(d) M^T`` with ``f`` from the
-same matching over all rows — the only rule of the information form, which has the diagonal
-of ``S`` alone.  Otherwise (no sudden change) the PMU row with the largest
+same matching over all rows.  The information form, which keeps ``S``'s diagonal only,
+computes the same weights from the posterior of the unraised prior
+(``S^{-1} nu = R^{-1} (z - h(x_post))``) for :data:`LOCATE_CANDIDATES` candidate rows
+(``_locate_change``), on PMU frames, without the ``i_0`` test.  Otherwise (no sudden change) the PMU row with the largest
 whitened residual ``r_i = (S^{-1} nu)_i / sqrt((S^{-1})_ii)`` (full ``S``; standard normal
 for clean data, and larger than ``nu_i / sqrt(S_i)`` for a gross error in row ``i``) is
 flagged and left out of the step when ``|r_i| > threshold`` — unless a step of one noise
@@ -190,6 +192,7 @@ from numbers import Integral, Real
 import numpy as np
 import scipy.sparse as sp
 from scipy.linalg.lapack import dpotrf, dtrtri
+from scipy.sparse.linalg import splu
 
 from .build import build_model
 from .errors import MeasurementError, ModelError
@@ -216,6 +219,9 @@ SETTLE_FACTOR = 1.5
 #: floors ``rho * max(d)`` tried in turn on the noise rows when ``T^T diag(d)^{-1} T`` is
 #: factored (information form): its condition number grows with ``max(d) / min(d)``.
 NOISE_FLOOR_RATIOS = (1e-6, 1e-5, 1e-4, 1e-3, 1e-2)
+#: information form: the noise rows with the largest ``|a_j|`` whose ``b_j`` is computed
+#: when a sudden change is located (two sparse solves each).
+LOCATE_CANDIDATES = 32
 #: steps after which the transition map ``M`` is relinearized even without nonlinear rows.
 RELINEARIZE_EVERY = 30
 #: ``transition="trend"``: initial slope noise rows ``d_v`` when identified on line
@@ -1009,6 +1015,7 @@ class Tracker:
             pattern = pattern + abs(T).T @ abs(T)
         self._plan = ChordalPlan(pattern)
         self._lcol = np.repeat(np.arange(self.n), np.diff(self._plan.indptr))
+        self._locate = True
         self._jpairs = RowPairs(self._plan, J)
         self._tpairs = RowPairs(self._plan, T) if self.spec is not None else None
         self._J = J.copy()
@@ -1095,7 +1102,16 @@ class Tracker:
         over = pmu & (np.abs(nu) > self.threshold * np.sqrt(S))
         sudden = int(over.sum()) > self.max_flagged
         raise_by = 0.0
-        if sudden and dt > 0:
+        w = np.zeros(self.m)
+        w[rows] = 1.0 / s2
+        zc = np.zeros(self.m)
+        zc[rows] = z[rows] - corr
+        located = None
+        if sudden and dt > 0 and linear and self.spec is not None and self._locate:
+            located = self._locate_change(t, x_pred, Cd, Cl, S, s2, nu, rows, pmu, w, zc)
+        if located is not None:
+            Cd, Cl, S, raise_by = located
+        elif sudden and dt > 0:
             g = dt * self._jpairs.quad(Jd, rows, self._qd, self._ql)   # every row present
             raise_by = max(np.sum(nu[pmu] ** 2 - S[pmu]) / max(np.sum(g[pmu]), 1e-300), 0.0)
             Cd, Cl = Cd + (raise_by * dt) * self._qd, Cl + (raise_by * dt) * self._ql
@@ -1106,10 +1122,6 @@ class Tracker:
         except np.linalg.LinAlgError:
             raise ModelError(f"Tracker.step at t={t}: the predicted covariance has no "
                              f"positive definite completion") from None
-        w = np.zeros(self.m)
-        w[rows] = 1.0 / s2
-        zc = np.zeros(self.m)
-        zc[rows] = z[rows] - corr
         flagged = np.zeros(rows.size, dtype=bool)
         x, G, fac_G, nit = self._update_information(t, x_pred, Lam, w, zc, rows, linear)
         Z = plan.inverse(*fac_G)
@@ -1165,6 +1177,73 @@ class Tracker:
                            nit)
         object.__setattr__(out, "_cov_diag", Z[0][plan.iperm].copy())
         return out
+
+    def _locate_change(self, t, x_pred, Cd, Cl, S, s2, nu, rows, pmu, w, zc):
+        r"""The dense form's sudden-change rule in the information form (a PMU frame): the
+        step's process noise raised where a step of one noise row explains the innovations.
+
+        ``S^{-1} nu = R^{-1} (z - h(x_post))`` at the posterior of the unraised prior, so
+        ``a = (T^{-T} J^T S^{-1} nu)_{1..k}`` costs one solve with ``T^T``; for the
+        :data:`LOCATE_CANDIDATES` rows of the largest ``|a_j|`` (not held),
+        ``b_j = g_j^T R^{-1} g_j - c_j^T G^{-1} c_j`` with ``g_j = J T^{-1} e_j`` and
+        ``c_j = J^T R^{-1} g_j`` (``S^{-1} = R^{-1} - R^{-1} J G^{-1} J^T R^{-1}``).  The
+        weights ``exp(a_j^2 / 2 b_j)`` over the candidates, the size by covariance matching
+        over the PMU rows, ``C += sum_j q_j (T^{-1} e_j)(T^{-1} e_j)^T`` on ``F``.  Returns
+        the raised ``(C_d, C_l)``, ``S`` and the raise relative to ``dt d``, or None when the
+        raise leaves a PMU row over the threshold (the caller then raises in the shape of
+        ``d``)."""
+        plan, k = self._plan, self.n_noise
+        try:
+            Lam = plan.completion_gram(Cd, Cl)
+        except np.linalg.LinAlgError:
+            return None
+        x, _, fac_G, _ = self._update_information(t, x_pred, Lam, w, zc, rows, True)
+        u = np.zeros(self.m)
+        u[rows] = (zc[rows] - self._linear_rows(x, rows)) / s2
+        lu = splu(sp.csc_matrix(self._T))
+        a = lu.solve(self._J.T @ u, trans="T")[:k]
+        score = np.abs(a)
+        if self._held is not None:
+            score[self._held] = -1.0
+        cand = np.argsort(-score)[:LOCATE_CANDIDATES]
+        cand = cand[score[cand] > 0]
+        if cand.size == 0:
+            return None
+        cols, G, b = [], [], np.empty(cand.size)
+        for i, j in enumerate(cand):
+            e = np.zeros(self.n)
+            e[j] = 1.0
+            mj = lu.solve(e)
+            gj = (self._J @ mj)[rows]
+            gfull = np.zeros(self.m)
+            gfull[rows] = gj / s2
+            cj = self._J.T @ gfull
+            b[i] = gj @ (gj / s2) - cj @ plan.solve(*fac_G, cj)
+            cols.append(mj)
+            G.append(gj)
+        G = np.array(G)
+        ok = b > 1e-12 * max(b.max(), 1e-300)
+        if not ok.any():
+            return None
+        glr = np.where(ok, a[cand] ** 2 / np.where(ok, b, 1.0), -np.inf)
+        wt = np.exp(0.5 * (glr - glr.max()))
+        wt /= wt.sum()
+        excess = np.sum(nu[pmu] ** 2 - S[pmu])
+        denom = np.sum((G[:, pmu] ** 2).T @ wt)
+        if not excess > 0 or not denom > 0:
+            return None
+        q = excess / denom * wt
+        Cd, Cl, S = Cd.copy(), Cl.copy(), S + (G ** 2).T @ q
+        colp = self._lcol
+        for qj, mj in zip(q, cols):
+            if qj > 0:
+                mp = mj[plan.perm]
+                Cd += qj * mp ** 2
+                Cl += qj * mp[plan.indices] * mp[colp]
+        if np.any(np.abs(nu[pmu]) > self.threshold * np.sqrt(S[pmu])):
+            return None
+        dt_d = max((t - self.t) * np.sum(self.d), 1e-300)
+        return Cd, Cl, S, float(np.sum(q) / dt_d)
 
     def _remove_row(self, i, wi, ri, x, G, Z, fac_G):
         r"""The posterior without row ``i`` (weight ``w_i``, residual ``r_i`` at ``x``) by

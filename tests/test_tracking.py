@@ -587,12 +587,12 @@ def _scada_pmu_2_9(net):
                          rng=np.random.default_rng(0))
 
 
-def _load_step_run(net, lay, bus, n, rng, bad=None):
-    """A fresh dense tracker over ``n`` frames of the power flow's truth with a 20 MW step
-    of the load at ``bus`` at frame 40 (SCADA every 30 frames; ``bad``: a layout row that
-    gets 20 sigma in that frame).  Returns the tracker, the last step and the truth."""
+def _load_step_run(net, lay, bus, n, rng, bad=None, form="dense"):
+    """A fresh tracker over ``n`` frames of the power flow's truth with a 20 MW step of the
+    load at ``bus`` at frame 40 (SCADA every 30 frames; ``bad``: a layout row that gets 20
+    sigma in that frame).  Returns the tracker, the last step and the truth."""
     loads = net.ppc["bus"][:, [2, 3]].copy()
-    tr = Tracker(net, lay, form="dense")
+    tr = Tracker(net, lay, form=form)
     for k in range(n):
         if k == 40:
             loads[list(net.bus_ids).index(bus), 0] += 20.0
@@ -639,24 +639,31 @@ def test_held_set_points_stay_where_the_power_flow_holds_them(case14):
 
 
 @pytest.mark.parametrize("bus", [4, 10, 13, 14])
-def test_a_load_step_is_placed_where_it_happened(case14, bus):
+def test_a_load_step_is_placed_where_it_happened(case14, bus, form):
     """A 20 MW step of one load (the power flow's truth, PMUs at buses 2 and 9, SCADA every
     30 frames): the sudden change's process noise goes where a step of one injection row
     explains the innovations, so five frames later that injection is estimated to within
     0.02 p.u. (a tenth of the step) and inside three of the filter's own standard
     deviations.  (With the noise raised in the shape of the identified ``d`` instead, the
-    previous rule, the error was 0.046, 0.166 and 0.030 p.u. at buses 10, 13 and 14.)"""
+    previous rule, the error was 0.046, 0.166 and 0.030 p.u. at buses 10, 13 and 14 in the
+    dense form, 0.052, 0.181 and 0.030 in the information form.)"""
     net = case14
     p_b = MeasurementSet.from_records([{"kind": "p_inj", "bus": bus, "value": 0.0,
                                         "sigma": 1.0}])
     model = build_model(net, p_b)
-    tr, out, V = _load_step_run(net, _scada_pmu_2_9(net), bus, 46, np.random.default_rng(1))
+    tr, out, V = _load_step_run(net, _scada_pmu_2_9(net), bus, 46, np.random.default_rng(1),
+                                form=form)
     x = np.append(out.state, 1.0)
     err = model.evaluate(x)[0] - measurement_values(net, V, p_b.kind, p_b.bus, p_b.branch,
                                                     p_b.side)[0]
-    g = model.jacobian(x, dense=True)[0]
     assert abs(err) < 0.02
-    assert abs(err) < 3 * np.sqrt(g @ tr.covariance @ g)
+    if form == "dense":
+        g = model.jacobian(x, dense=True)[0]
+        var = g @ tr.covariance @ g
+    else:   # the injection's variance from the posterior covariance on F (its pairs are on F)
+        j = int(np.flatnonzero((tr.spec.kind == "p_inj") & (tr.spec.bus == bus))[0])
+        var = tr._tpairs.quad(tr._T.data, np.array([j]), tr._zd, tr._zl)[0]
+    assert abs(err) < 3 * np.sqrt(var)
 
 
 def test_gross_error_arriving_with_a_load_step_is_flagged(case14):
