@@ -318,6 +318,14 @@ def _positive(value, name, *, allow_none=False):
     return float(value)
 
 
+def _one_row_weights(a, b, ok):
+    """Profile-likelihood weights ``w_j ~ exp(a_j^2 / 2 b_j)`` of "one step, in noise row
+    j" over the rows ``ok`` (0 elsewhere), normalised to sum 1."""
+    glr = np.where(ok, a ** 2 / np.where(ok, b, 1.0), -np.inf)
+    w = np.exp(0.5 * (glr - glr.max()))
+    return w / w.sum()
+
+
 def _rowdiag(A, B):
     """``diag(A B A^T)`` for dense ``A`` (m x n) and ``B`` (n x n)."""
     return np.einsum("ij,ij->i", A @ B, A)
@@ -510,7 +518,6 @@ class Tracker:
         # transition="trend": of (y, v), the slopes v of the noise rows after y
         self.Py = np.eye(self.n) * self.p0 if form == "dense" else None
         self.v = None
-        self._jcols = self.n   # the measurement rows' nonzero columns in (y, v)
         self.T = self.Tinv = None
         self._Ly = self._L
         self.trend = np.zeros(self.n)
@@ -708,7 +715,7 @@ class Tracker:
             if self._rows_key != key:   # the rows of the last linear step, cached
                 self._rows_key = key
                 self._rows_L, self._rows_h0 = self._L[rows], self._h0[rows]
-                self._rows_Ly = self._pad(self._Ly[rows])
+                self._rows_Ly = self._Ly[rows]
             h = self._rows_L @ x_pred + self._rows_h0
             J = None
             Jy = self._rows_Ly
@@ -716,10 +723,9 @@ class Tracker:
             zz = np.append(x_pred, 1.0)
             h = self.model.evaluate(zz)[rows]
             J = self.model.jacobian(zz, dense=True)[rows]
-            Jy = self._pad(self._to_y(J))
+            Jy = self._to_y(J)
         corr = np.zeros(rows.size)
         s2 = self.sigma2[rows]
-        self._jcols = n
         if tau is not None:
             s2 = s2 + tau[rows] * ((Jy[:, :k] ** 2) @ self.d)
             if self.transition == "holt":
@@ -731,9 +737,7 @@ class Tracker:
                 ta = tau[rows]
                 corr = -ta * (G @ self.v)
                 s2 = s2 + ta ** 3 / 3 * ((G ** 2) @ self.ds)
-                Jy = Jy.copy()
-                Jy[:, n:] = -ta[:, None] * G
-                self._jcols = n + k
+                Jy = np.hstack([Jy, -ta[:, None] * G])
         nu = z[rows] - h - corr
         pmu = self.is_pmu[rows]
         inno = self._innovations(Jy, Py_pred, s2, nu)
@@ -823,12 +827,6 @@ class Tracker:
         return self._result(t, x, rows, nu, nin, flagged, sudden, alarm, fac + raise_by, nees,
                             nit, _factors=(Pyy, Tinv))
 
-    def _pad(self, Jy):
-        """``[J_y, 0]``: the rows do not see the slopes (``transition="trend"``)."""
-        if not self.trend_kf:
-            return Jy
-        return np.hstack([Jy, np.zeros((Jy.shape[0], self.n_noise))])
-
     def _project_held(self, x, now):
         """Hold the held rows where the filter believes them (module docstring, "Held
         rows").  ``T`` is fixed between relinearizations, so the steps' linear changes
@@ -887,9 +885,11 @@ class Tracker:
         """``S = J_y P_pred J_y^T + diag(s^2)`` of the rows, its Cholesky factor's inverse
         ``C^{-1}`` (``S = C C^T``), and the whitened normalised residuals
         ``r_i = (S^{-1} nu)_i / sqrt((S^{-1})_ii)`` (standard normal for clean data)."""
-        c = self._jcols    # the rows' columns beyond c are zero (the slopes of a trend)
-        JyP = Jy[:, :c] @ Py_pred[:c]
-        S = JyP[:, :c] @ Jy[:, :c].T
+        # transition="trend": J_y may stop before the slopes' columns (rows that do not
+        # see them); J_y P_pred then takes the first rows of P_pred only
+        c = Jy.shape[1]
+        JyP = Jy @ Py_pred[:c]
+        S = JyP[:, :c] @ Jy.T
         S.flat[::S.shape[0] + 1] += s2
         C, info = dpotrf(S, lower=1, clean=1)    # the upper triangle zeroed
         if info:
@@ -917,9 +917,7 @@ class Tracker:
         ik = self._innovations(Jy[keep], Py_pred, s2[keep], nu[keep])
         a, b, ok = self._one_row_steps(Jy[keep], ik)
         if ok.any():
-            glr = np.where(ok, a ** 2 / np.where(ok, b, 1.0), -np.inf)
-            w = np.exp(0.5 * (glr - glr.max()))
-            w /= w.sum()
+            w = _one_row_weights(a, b, ok)
             pk = pmu[keep]
             excess = np.sum(nu[keep][pk] ** 2 - ik["S"][pk])
             q = max(excess, 0.0) / max(np.sum((Jy[keep][pk, :k] ** 2) @ w), 1e-300) * w
@@ -1209,25 +1207,18 @@ class Tracker:
         cand = cand[score[cand] > 0]
         if cand.size == 0:
             return None
-        cols, G, b = [], [], np.empty(cand.size)
-        for i, j in enumerate(cand):
-            e = np.zeros(self.n)
-            e[j] = 1.0
-            mj = lu.solve(e)
-            gj = (self._J @ mj)[rows]
-            gfull = np.zeros(self.m)
-            gfull[rows] = gj / s2
-            cj = self._J.T @ gfull
-            b[i] = gj @ (gj / s2) - cj @ plan.solve(*fac_G, cj)
-            cols.append(mj)
-            G.append(gj)
-        G = np.array(G)
+        E = np.zeros((self.n, cand.size))
+        E[cand, np.arange(cand.size)] = 1.0
+        Mc = lu.solve(E)                          # the candidates' columns of T^{-1}
+        G = (self._J @ Mc)[rows].T                # g_j, one per row of G
+        Wg = np.zeros((self.m, cand.size))
+        Wg[rows] = G.T / s2[:, None]
+        Cj = self._J.T @ Wg                       # c_j = J^T R^{-1} g_j, one per column
+        b = np.sum(G * (G / s2), 1) - np.array([c @ plan.solve(*fac_G, c) for c in Cj.T])
         ok = b > 1e-12 * max(b.max(), 1e-300)
         if not ok.any():
             return None
-        glr = np.where(ok, a[cand] ** 2 / np.where(ok, b, 1.0), -np.inf)
-        wt = np.exp(0.5 * (glr - glr.max()))
-        wt /= wt.sum()
+        wt = _one_row_weights(a[cand], b, ok)
         excess = np.sum(nu[pmu] ** 2 - S[pmu])
         denom = np.sum((G[:, pmu] ** 2).T @ wt)
         if not excess > 0 or not denom > 0:
@@ -1235,7 +1226,7 @@ class Tracker:
         q = excess / denom * wt
         Cd, Cl, S = Cd.copy(), Cl.copy(), S + (G ** 2).T @ q
         colp = self._lcol
-        for qj, mj in zip(q, cols):
+        for qj, mj in zip(q, Mc.T):
             if qj > 0:
                 mp = mj[plan.perm]
                 Cd += qj * mp ** 2

@@ -54,7 +54,8 @@ def _run(page: str, index: int, ns: dict, *, stop: str | None = None) -> dict:
     if stop is not None:
         assert stop in src, f"{page}:{line}: the block no longer contains {stop!r}"
         src = src[:src.index(stop)]
-    # line numbers of a failure point into the page
+    # the repository's own README/docs text (never user input) run as a reader would paste
+    # it; line numbers of a failure point into the page
     exec(compile("\n" * (line - 1) + src, str(ROOT / page), "exec"), ns)
     return ns
 
