@@ -206,7 +206,8 @@ class Block(Backend):
         self.f.numeric(self.Ax)
 
     def solve(self, b):
-        return self.f.solve(b)
+        # the estimator's solve: the block solve plus its residual check (one product)
+        return self.f.solve_checked(b, self.Ax)[0]
 
     def nnz_L(self):
         bp = self.plan.bp

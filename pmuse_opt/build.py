@@ -89,8 +89,8 @@ def _kind_codes(kinds) -> np.ndarray:
     """Position in ``KINDS`` of each kind string (-1 for none of them).
 
     ASCII strings of up to 9 characters are packed 7 bits a character into one integer
-    (injective: numpy pads with NUL) and looked up by binary search: one pass over the
-    array instead of one string comparison per kind.
+    (injective: numpy pads with NUL), compared with each kind's integer instead of the
+    strings.
     """
     kinds = np.ascontiguousarray(kinds)
     w = kinds.dtype.itemsize // 4
@@ -102,15 +102,10 @@ def _kind_codes(kinds) -> np.ndarray:
             for i in range(w):
                 packed <<= 7
                 packed |= cp[:, i]
-            known = [(c, k) for c, k in enumerate(KINDS) if len(k) <= w]
-            if not known:  # too narrow for any kind
-                return code
-            keys = np.array([sum(ord(ch) << 7 * (w - 1 - i) for i, ch in enumerate(k))
-                             for _, k in known], dtype=np.int64)
-            order = np.argsort(keys)
-            keys, ids = keys[order], np.array([c for c, _ in known], dtype=np.int64)[order]
-            at = np.minimum(np.searchsorted(keys, packed), keys.size - 1)
-            return np.where(keys[at] == packed, ids[at], -1)
+            for c, k in enumerate(KINDS):
+                if len(k) <= w:  # a longer kind cannot occur in this dtype
+                    code[packed == sum(ord(ch) << 7 * (w - 1 - i) for i, ch in enumerate(k))] = c
+            return code
     for c, kind in enumerate(KINDS):  # other string arrays: compare kind by kind
         code[kinds.reshape(-1) == kind] = c
     return code
@@ -148,11 +143,6 @@ def build_model(net, measurements: MeasurementSet) -> QuadraticModel:
     The model is over ``z = (v_x; v_y; 1)`` of length ``2N + 1``; see the module docstring
     for the form of each kind.  Raises :class:`MeasurementError` for a measurement on an
     unknown bus or an unknown or out-of-service branch.
-
-    The triplets of each measurement are generated and symmetrised row by row in one
-    compiled pass (:func:`pmuse_opt.model_kernels.power_triplets`); they equal those of
-    :meth:`QuadraticModel.from_triplets` on the raw products of each kind within the
-    rounding of the sums of repeated pairs.
     """
     if not isinstance(net, Network):
         raise ModelError(f"`net` must be a Network (see load_case); got {type(net).__name__}")

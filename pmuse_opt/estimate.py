@@ -1,9 +1,6 @@
-"""State estimation of a network: :func:`estimate`, one snapshot of a meter layout.
-
-``estimate(net, ms, ...)`` is ``Estimator(net, ms, ...).estimate(x0=x0)``
-(:class:`pmuse_opt.estimator.Estimator`, which holds the model, the weights, the angle
-reference and the observability verdict of the layout, and serves further snapshots and
-time series; its module docstring describes the reference and the observability check).
+"""State estimation of a network: :func:`estimate`, one snapshot of a meter layout, by
+:class:`pmuse_opt.estimator.Estimator` (which serves further snapshots and time series;
+its module docstring describes the angle reference and the observability check).
 """
 
 from __future__ import annotations

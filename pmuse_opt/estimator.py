@@ -2,31 +2,31 @@ r"""The estimator of one network and one meter layout: built once, it serves sna
 
 :class:`Estimator` is made for a network and a meter layout (a :class:`MeasurementSet`
 whose values are the first snapshot's).  It builds the quadratic model of the meters once,
-the weights ``W = diag(1/sigma)``, the angle reference, and keeps the observability
-verdict of the layout; :meth:`Estimator.estimate` then estimates one snapshot (new
-values, new sigmas) and :meth:`Estimator.series` a time series of them.
-:func:`pmuse_opt.estimate` is ``Estimator(net, ms, ...).estimate(x0=...)``.
+the weights ``W = diag(1/sigma)`` and the angle reference, and keeps the observability
+verdict of the layout; :meth:`Estimator.estimate` estimates one snapshot (new values, new
+sigmas), :meth:`Estimator.series` a time series of them.  :func:`pmuse_opt.estimate` is
+``Estimator(net, ms, ...).estimate(x0=...)``.
 
 New values change only the model's target (:meth:`QuadraticModel.with_target`: the same
-forms, the same sparse pattern), so everything planned on the pattern is reused: the
-Jacobian's index arrays (the model's, shared by its copies: each snapshot's model is made
-from the one the last solve ran on), and the products ``A^T A`` and the factorization's
-symbolic analysis, which live in the Estimator's :class:`~pmuse_opt.solvers.SolvePlan`
-(:attr:`Estimator.plan`, handed to every solve and to the observability test; nothing is
-kept anywhere else).
-The observability check runs once (below), and a warm start is solved undamped at first
-(:meth:`Estimator.estimate`), which saves one factorization per snapshot.  A warm start is
-the last estimate itself, and in the solver's frame (step 1 below) it is the last solve's
-end point, bit for bit (the Estimator keeps it, so step 3 is not undone by a rotation
-that rounds): the plan then holds the Jacobian there and the factor that confirmed
-convergence there, and the solve starts with both (steps 6-7 of
-:mod:`pmuse_opt.solvers.curvilinear`): on case2869pegase one factorization and two
-Jacobians per warm snapshot instead of two and three.  For a correlated pair
-``(p, i)`` (:attr:`MeasurementSet.partner`) the model's row ``i`` is
-``(M_i - k M_p) / c`` with target ``(z_i - k z_p) / c``, ``k = rho s_i / s_p``,
-``c = sqrt(1 - rho^2)`` (:func:`pmuse_opt.build_model`); new values get the same
-transformation, and new sigmas that change ``s_i / s_p`` of a pair change the forms
-themselves, so the model is then built again for that snapshot.
+forms and sparse pattern), so everything planned on the pattern is reused: the Jacobian's
+index arrays (shared by the model's copies) and the products ``A^T A`` and symbolic
+analysis of :attr:`Estimator.plan` (a :class:`~pmuse_opt.solvers.SolvePlan`, handed to
+every solve and to the observability test).  For a correlated pair ``(p, i)``
+(:attr:`MeasurementSet.partner`) the model's row ``i`` is ``(M_i - k M_p) / c`` with target
+``(z_i - k z_p) / c``, ``k = rho s_i / s_p``, ``c = sqrt(1 - rho^2)``
+(:func:`pmuse_opt.build_model`); new values get the same transformation, and new sigmas
+that change ``s_i / s_p`` change the forms, so the model is then built again.
+
+Warm start
+----------
+A warm start (``x0="warm"``) is the last estimate, near the minimiser: the curvilinear
+method starts undamped (``lam0=0`` unless given as an option), so that its chord check
+(step 6 of :mod:`pmuse_opt.solvers.curvilinear`) confirms convergence after the second
+step without a third factorization, and its first step takes the factor that ended the
+last solve (step 7).  The damping still rises on a rejected or singular step, and the
+minimiser is the same, to the solver's tolerance, as from the default damping.  In the
+solver's frame (step 1 below) the last estimate is taken as the last solve's end point,
+kept bit for bit (step 3 undone exactly), where the plan holds its Jacobian and factor.
 
 Reference
 ---------
@@ -40,22 +40,19 @@ in the case's own angle reference, as pandapower uses its ``ext_grid`` angle:
 2. after solving, the sign is chosen so that ``v_re`` of the slack bus is positive
    (every measurement is unchanged by ``v -> -v``, so this is exact);
 3. the state is rotated by the slack's angle ``reference_angle`` (default the case's,
-   :attr:`Network.slack_angle`: 30 degrees on case118, -49.41 on case_ACTIVSg10k).
-   Every measurement is rotation invariant, so the cost and residuals are unchanged,
-   and exact SCADA data give the power-flow state itself.
+   :attr:`Network.slack_angle`).  Every measurement is rotation invariant, so the cost
+   and residuals are unchanged, and exact SCADA data give the power-flow state itself.
 
 ``reference="slack"`` always does this; ``reference=None`` never does (the estimate is
 then defined up to rotation); ``reference_angle=0`` gives the convention "slack angle 0".
 
 Observability
 -------------
-Whether the meters determine the state depends on the layout (kinds and places), not on
-the values, and not on the sigmas: the test is on the row-normalised Jacobian
+Whether the meters determine the state depends on the layout, not on the values or the
+sigmas: the test is on the row-normalised Jacobian
 (:func:`pmuse_opt.observability.observable_by_inertia`), whose rows the weights only
-scale, and the whitened row of a correlated pair is an invertible combination of the
-pair's rows.  So the Estimator checks once, at the start of its first estimate (the
-Jacobian's rank at that point; generically the rank of the layout), and keeps the
-verdict for every later snapshot and start.
+scale (a correlated pair's whitened row is an invertible combination of the pair's rows).
+So the Estimator checks once, at the start of its first estimate, and keeps the verdict.
 """
 
 from __future__ import annotations
@@ -73,9 +70,9 @@ from .errors import NotObservableError, SolverError
 from .measurements import SIGMA_MAX, SIGMA_MIN, SQUARED_KINDS, MeasurementSet
 from .network import Network
 from .observability import check_observability as observability_check
-from .observability import observable_by_inertia, rank_deficiency
+from .observability import observable_by_inertia
 from .solvers import (CRITERIA, FRAME_METHODS, METHODS, FrameSolver, SolvePlan, SolveResult,
-                      solve)
+                      fixed_indices, solve)
 
 __all__ = ["Estimator", "EstimationResult", "SeriesResult", "CONNECT_TIMEOUT"]
 
@@ -100,7 +97,7 @@ class EstimationResult(SolveResult):
     reference : "auto", "slack" or None
         The angle reference the estimate was computed with.
     buses, branches, measurements : pandas.DataFrame
-        Computed on first access (:attr:`buses`, :attr:`branches`, :attr:`measurements`).
+        The tables, computed on first access.
     """
 
     V: np.ndarray = field(default=None, repr=False)
@@ -255,8 +252,13 @@ class SeriesResult:
         if not isinstance(path, (str, os.PathLike)):
             raise SolverError(f"`path` must be a file path; got {type(path).__name__}")
         path = os.fspath(path)
-        parent = os.path.dirname(os.path.abspath(path))
-        os.makedirs(parent, exist_ok=True)
+        if not path or os.path.isdir(path):
+            raise SolverError(f"`path` must name a file; got {path!r}")
+        try:
+            os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+        except OSError as exc:
+            raise SolverError(f"`path` {path!r}: its directory cannot be created: "
+                              f"{exc.strerror}") from None
         self.to_frame().to_parquet(path, index=False)
         return path
 
@@ -269,7 +271,10 @@ class Estimator:
     ``||.||_1`` (LAV) or Huber's function.  Measurements whose sigma is far below the
     others (a zero-injection bus) are handled as constraints
     (:mod:`pmuse_opt.linalg.normal`).  See the module docstring for what is built once
-    and reused, the angle reference and the observability verdict.
+    and reused, the angle reference and the observability verdict.  All sigmas times
+    ``c`` give the same estimate (every test of :func:`pmuse_opt.solve` is relative to
+    their scale), except with ``"paper"``/``"paper-eq5"`` (the damping ``||W Atil||``
+    scales like ``W``, ``A^T A`` like ``W^2``) and ``"huber"`` (``huber_c`` in sigmas).
 
     Parameters
     ----------
@@ -291,14 +296,10 @@ class Estimator:
         Angle of the slack bus (degrees) when the reference is fixed; default the case's
         (:attr:`Network.slack_angle`).
     check_observability : bool
-        Check, at the start of the first estimate, that the meters determine the state
-        (:func:`pmuse_opt.check_observability`, with the reference fixed as here); raises
-        :class:`NotObservableError` naming the unobservable buses, with the full report
-        as its ``report``.  A sufficient test comes first
-        (:func:`pmuse_opt.observability.observable_by_inertia`: the pivots of one
-        ``L D L^T`` factorization of the row-normalised gain matrix, whose analysis the
-        solve then reuses); the full check runs only when that test does not pass.  The
-        verdict holds for every later snapshot (module docstring).
+        Check at the first estimate that the meters determine the state (module
+        docstring): :func:`pmuse_opt.observability.observable_by_inertia` first, then,
+        if it does not pass, :func:`pmuse_opt.check_observability` (reference fixed as
+        here), which raises :class:`NotObservableError` with the report as ``report``.
     **options
         Passed to :func:`pmuse_opt.solve` (``tol``, ``xtol``, ``max_iter``, ``callback``,
         ``fixed``, method options such as ``step="svd"``).
@@ -316,9 +317,8 @@ class Estimator:
     last : EstimationResult or None
         The last estimate of :meth:`estimate` (the start of ``x0="warm"``).
     plan : SolvePlan
-        The symbolic work on the layout's pattern (products ``A^T A``, the
-        factorization's analysis), made at the first estimate and reused by every later
-        one, by the observability test and by the robust criteria's WLS start.
+        The symbolic work on the layout's pattern (module docstring), made at the first
+        estimate and reused by every later solve and the observability test.
 
     An Estimator keeps :attr:`last`, the model its last solve ran on and that solve's
     end point in the solver's frame: use one per thread (a Dask series builds one per
@@ -327,12 +327,7 @@ class Estimator:
     Raises
     ------
     CaseError, MeasurementError, SolverError
-        For an invalid argument, naming it, before any work.  Termination does not
-        depend on the sigmas' common scale (every test of :func:`pmuse_opt.solve` is
-        relative to it): all sigmas times ``c`` give the same estimate, except for the
-        methods that are not scale invariant by design (``"paper"``/``"paper-eq5"``:
-        the damping ``||W Atil||`` scales like ``W``, ``A^T A`` like ``W^2``; ``"huber"``:
-        ``huber_c`` is in units of sigma).
+        For an invalid argument, naming it, before any work.
     """
 
     def __init__(self, net, layout: MeasurementSet, *, method: str | None = None,
@@ -423,65 +418,46 @@ class Estimator:
     # ------------------------------------------------------------------ snapshots
     def _settings(self) -> dict:
         """The constructor's keywords (to build the same Estimator on a Dask worker)."""
-        out = dict(self._options)
-        if self._user_fixed:
-            out["fixed"] = list(self._user_fixed)
-        out.update(method=self.method, criterion=self.criterion, reference=self.reference,
-                   reference_angle=self.reference_angle,
-                   check_observability=self.check_observability)
-        return out
+        return dict(self._options, fixed=list(self._user_fixed), method=self.method,
+                    criterion=self.criterion, reference=self.reference,
+                    reference_angle=self.reference_angle,
+                    check_observability=self.check_observability)
 
     def _target(self, values: np.ndarray, sigma: np.ndarray | None):
         """The model and weights of one snapshot (values and sigmas already validated);
         ``sigma=None`` keeps the layout's."""
-        lay = self.layout
-        if sigma is None or sigma is lay.sigma:
-            w = self.weights
-            same_pairs = True
-        else:
-            w = 1.0 / sigma
-            i, p = self._pair_i, self._pair_p
-            same_pairs = (i.size == 0 or np.array_equal(sigma[i] / sigma[p],
-                                                         lay.sigma[i] / lay.sigma[p]))
-        if not same_pairs:  # the whitened forms change with s_i / s_p: a new model
+        lay, i, p = self.layout, self._pair_i, self._pair_p
+        own = sigma is None or sigma is lay.sigma
+        w = self.weights if own else 1.0 / sigma
+        if not own and i.size and not np.array_equal(sigma[i] / sigma[p],
+                                                     lay.sigma[i] / lay.sigma[p]):
+            # the whitened forms change with s_i / s_p: a new model
             return build_model(self.net, lay.replace(value=values, sigma=sigma)), w
         if values is lay.value:
             return self.model, w
         b = values
-        if self._pair_i.size:
-            i, p = self._pair_i, self._pair_p
+        if i.size:
             b = np.array(values, dtype=float)
             b[i] = (values[i] - self._pair_k * values[p]) / self._pair_c
         # from the model last solved on: its copies share the patterns it computed
         return self._solved_model.with_target(b), w
 
-    def _checked_values(self, values, name: str = "values", T: int | None = None):
+    def _checked_values(self, values, T: int | None = None):
         """``values`` as a float array of shape (m,) (or (T, m) when ``T`` is given:
         any T >= 1), finite, squared magnitudes >= 0; else SolverError naming it."""
         m = len(self.layout)
-        a = _real_array(values, name)
+        a = _real_array(values, "values")
         if T is None and a.shape != (m,):
-            raise SolverError(f"`{name}` must have one entry per meter, shape ({m},); got "
+            raise SolverError(f"`values` must have one entry per meter, shape ({m},); got "
                               f"shape {a.shape}")
         if T is not None and (a.ndim != 2 or a.shape[1] != m or a.shape[0] < 1):
-            raise SolverError(f"`{name}` must have shape (T, {m}): one row of the {m} meters' "
+            raise SolverError(f"`values` must have shape (T, {m}): one row of the {m} meters' "
                               f"values per snapshot; got shape {a.shape}")
-        bad = ~np.isfinite(a)
-        if bad.any():
-            at = np.argwhere(bad)[0]
-            raise SolverError(f"`{name}` must be finite; entry {tuple(int(k) for k in at)} "
-                              f"({self.layout.describe(int(at[-1]))}) is {a[tuple(at)]}")
+        self._refuse(~np.isfinite(a), a, "`values` must be finite; entry {at} ({meter}) is {got}")
         if self._squared is None:  # rows holding squared magnitudes (first new values)
-            self._squared = np.flatnonzero(np.isin(self.layout.kind, SQUARED_KINDS))
-        if self._squared.size:
-            sq = a[..., self._squared]
-            neg = sq < 0
-            if neg.any():
-                at = np.argwhere(neg)[0]
-                row = int(self._squared[at[-1]])
-                at = tuple(int(k) for k in at[:-1]) + (row,)
-                raise SolverError(f"`{name}` entry {at} ({self.layout.describe(row)}) is a "
-                                  f"squared magnitude and must be >= 0; got {a[at]}")
+            self._squared = np.isin(self.layout.kind, SQUARED_KINDS)
+        self._refuse(self._squared & (a < 0), a, "`values` entry {at} ({meter}) is a squared "
+                     "magnitude and must be >= 0; got {got}")
         return a
 
     def _checked_sigma(self, sigma, T: int | None = None):
@@ -495,13 +471,18 @@ class Estimator:
             raise SolverError(f"`sigma` must have shape {want} (one per meter"
                               + ("" if T is None else ", or one row per snapshot")
                               + f"); got shape {a.shape}")
-        bad = ~(np.isfinite(a) & (a >= SIGMA_MIN) & (a <= SIGMA_MAX))
-        if bad.any():
-            at = np.argwhere(bad)[0]
-            raise SolverError(f"`sigma` entry {tuple(int(k) for k in at)} "
-                              f"({self.layout.describe(int(at[-1]))}) must be positive, finite "
-                              f"and within [{SIGMA_MIN:.4g}, {SIGMA_MAX:.4g}]; got {a[tuple(at)]}")
+        self._refuse(~(np.isfinite(a) & (a >= SIGMA_MIN) & (a <= SIGMA_MAX)), a,
+                     "`sigma` entry {at} ({meter}) must be positive, finite and within "
+                     f"[{SIGMA_MIN:.4g}, {SIGMA_MAX:.4g}]; got {{got}}")
         return a
+
+    def _refuse(self, bad: np.ndarray, a: np.ndarray, message: str) -> None:
+        """SolverError for the first True entry of ``bad``, if any: ``message`` (this
+        module's text) with its index ``at``, its ``meter`` and the value it ``got``."""
+        if bad.any():
+            at = tuple(int(k) for k in np.argwhere(bad)[0])
+            raise SolverError(message.format(at=at, meter=self.layout.describe(at[-1]),
+                                             got=a[at]))
 
     def _start_of(self, x0) -> np.ndarray:
         """The starting state from ``x0`` ("flat", "warm" or an array), validated."""
@@ -523,13 +504,9 @@ class Estimator:
             Their standard deviations; default the layout's.
         x0 : "flat", "warm" or array_like
             ``"flat"`` is ``v = [1_N; 0_N]``; ``"warm"`` the last estimate of this
-            Estimator (:attr:`last`; flat before the first), from which the curvilinear
-            method starts undamped (``lam0=0`` unless given as an option: the start is
-            near the minimiser, and the chord check then confirms convergence after two
-            factorizations instead of three; the first step takes the factor that ended
-            the last solve, step 7 of :mod:`pmuse_opt.solvers.curvilinear`, which saves
-            one more); an array is the real Cartesian state
-            ``[v_x; v_y]`` (length 2N) or complex voltages (length N).
+            Estimator (:attr:`last`; flat before the first; see the module docstring);
+            an array is the real Cartesian state ``[v_x; v_y]`` (length 2N) or complex
+            voltages (length N).
 
         Returns
         -------
@@ -551,51 +528,33 @@ class Estimator:
         warm = isinstance(x0, str) and x0 == "warm" and self.last is not None
         x = self._start_of(x0)
         model, w = self._target(vals, sig)
-        if values is None and sigma is None:
-            ms = lay
-        else:
-            ms = lay.replace(value=vals, sigma=lay.sigma if sig is None else sig)
+        ms = lay if values is None and sigma is None else lay.replace(
+            value=vals, sigma=lay.sigma if sig is None else sig)
         xs, res, info = self._solve(model, w, x, warm)
-        out = EstimationResult(x=xs, success=res.success, status=res.status,
-                               message=res.message, nit=res.nit, cost=res.cost,
-                               history=res.history, info=info, V=state_to_voltage(xs),
-                               bus_ids=self.net.bus_ids.copy(), net=self.net,
-                               measurement_set=ms, reference=self.reference)
-        self.last = out
-        return out
+        self.last = EstimationResult(x=xs, success=res.success, status=res.status,
+                                     message=res.message, nit=res.nit, cost=res.cost,
+                                     history=res.history, info=info, V=state_to_voltage(xs),
+                                     bus_ids=self.net.bus_ids.copy(), net=self.net,
+                                     measurement_set=ms, reference=self.reference)
+        return self.last
 
     def _solve(self, model, w, x, warm: bool = False):
-        """Steps 1-3 of the reference around one solve from the state ``x``; the
-        observability check first when it has not run yet.  Returns ``(x, res, info)``.
-
-        ``warm``: ``x`` is a previous estimate, near the minimiser: curvilinear starts
-        undamped (``lam0=0``, unless the caller set ``lam0``), so that its chord check
-        (step 6 of :mod:`pmuse_opt.solvers.curvilinear`) can confirm convergence after the
-        second step without a third factorization, and its first step can take the
-        factor that ended the last solve (step 7).  The damping still rises on a
-        rejected or singular step, and the minimiser is the same (to the solver's
-        tolerance) as from the default damping.
-
-        When ``x`` is the last estimate itself (bit for bit), step 1 gives the last
-        solve's end point: it is taken as kept (step 3 undone exactly), so that the
-        plan's Jacobian and factor at that point are found.
-        """
+        """Steps 1-3 of the reference around one solve from the state ``x`` (``warm``: a
+        previous estimate, module docstring); the observability check first when it has
+        not run yet.  Returns ``(x, res, info)``."""
         net = self.net
         N, s = net.n_bus, net.slack_index
         fixed = list(self._fixed)
         end = self._end
         if self._fix and end is not None and np.array_equal(x, end[0]):
-            # the last estimate itself (a warm start): step 1 of it is the solver's own
-            # end point, step 3 undone exactly (where the plan keeps its Jacobian)
-            x = end[1].copy()
+            x = end[1].copy()  # the last estimate: step 1 is the last solve's end point
         elif self._fix:
             V0 = x[:N] + 1j * x[N:]
             if abs(V0[s]) > 0:  # step 1: the start in the frame where the slack's angle is 0
                 V0 = V0 * np.exp(-1j * np.angle(V0[s]))
             x = voltage_to_state(V0)
             x[N + s] = 0.0
-        # a snapshot whose correlated pairs changed their sigma ratio has new forms: its
-        # own plan (None: the solve makes one)
+        # new forms (a pair's sigma ratio changed): the solve makes its own plan
         plan = self.plan if self.plan.serves(model) else None
         if self.check_observability and self.observable is None:
             self._check(model, w, x, fixed, plan)
@@ -612,9 +571,7 @@ class Estimator:
         if model.rows is self.model.rows:
             self._solved_model = model
         xs = res.x
-        info = dict(res.info)
-        info["criterion"] = self.criterion
-        info["reference"] = self._ref_msg
+        info = dict(res.info, criterion=self.criterion, reference=self._ref_msg)
         self._end = None
         if self._fix:
             V = state_to_voltage(xs)
@@ -630,16 +587,16 @@ class Estimator:
         return xs, res, info
 
     def _check(self, model, w, x, fixed, plan) -> None:
-        """The observability verdict of the layout at the state ``x`` (once)."""
+        """The observability verdict of the layout at the state ``x`` (once):
+        :func:`observable_by_inertia`, and the full check if it does not pass."""
         net, N = self.net, self.net.n_bus
-        if self._user_fixed:  # coordinates fixed by the caller: a rank test without them
-            _check_rank(net, model, x, fixed, self._ref_msg)
-        elif not observable_by_inertia(model, x, np.setdiff1d(np.arange(2 * N), fixed)
-                                       if fixed else None, weights=w, plan=plan):
+        free = np.setdiff1d(np.arange(2 * N), fixed_indices(fixed, 2 * N)) if fixed else None
+        if not observable_by_inertia(model, x, free, weights=w, plan=plan):
             # not shown observable by one factorization: the full check decides and reports
-            report = observability_check(net, self.layout, x0=x,
-                                         reference="slack" if self._fix else None,
-                                         model=model, weak_std=None)
+            report = (observability_check(self, x0=x, weak_std=None) if self._user_fixed
+                      else observability_check(net, self.layout, x0=x, model=model,
+                                               reference="slack" if self._fix else None,
+                                               weak_std=None))
             if not report.observable:
                 bus = report.unobservable_buses
                 raise NotObservableError(
@@ -652,21 +609,18 @@ class Estimator:
 
     def crlb(self, V):
         """The Cramér–Rao bound of this layout at the true voltages ``V``
-        (:func:`pmuse_opt.crlb` with the Estimator's reference and its model, not built
-        again)."""
+        (:func:`pmuse_opt.crlb` with the Estimator's reference and model)."""
         from .crlb import crlb
 
         return crlb(self.net, self.layout, V, reference=self.reference, model=self.model)
 
     def frame_solver(self, **options) -> FrameSolver:
-        """A :class:`~pmuse_opt.solvers.FrameSolver` for 30 Hz frames of this layout: the
-        Estimator's model, fixed coordinates and :attr:`plan` (the symbolic work is
-        shared with :meth:`estimate`).  Frames are solved in the solver's frame (slack
-        angle 0 when the reference is fixed; see the module docstring), with the targets
-        of :meth:`FrameSolver.solve`; ``options`` as FrameSolver's (``method``, ``xtol``,
-        ``max_iter``, curvilinear options; default the Estimator's method when it has a
-        frame path).  Correlated pairs: the targets must be whitened as the model's rows
-        (:func:`pmuse_opt.build_model`)."""
+        """A :class:`~pmuse_opt.solvers.FrameSolver` for 30 Hz frames of this layout on the
+        Estimator's model, fixed coordinates and :attr:`plan`.  Frames are solved in the
+        solver's frame (slack angle 0 when the reference is fixed, module docstring) with
+        the targets of :meth:`FrameSolver.solve`, whitened as the model's rows for
+        correlated pairs; ``options`` as FrameSolver's (default method the Estimator's
+        when it has a frame path)."""
         if "plan" in options or "fixed" in options:
             raise SolverError("`plan` and `fixed` of a frame solver are the Estimator's")
         if "method" not in options and self.method in FRAME_METHODS:
@@ -690,14 +644,8 @@ class Estimator:
             ``"warm"``: each snapshot starts from the previous snapshot's estimate (the
             first, and one after a snapshot whose estimate is not finite, from flat);
             ``"flat"``: every snapshot from ``v = [1_N; 0_N]``.  Either way snapshot ``t``
-            is the estimate :meth:`estimate` gives from the same start (to the solver's
-            tolerance: a warm start is solved undamped at first, ``lam0=0``, with the
-            factor that ended the last solve, see :meth:`estimate` with ``x0="warm"``;
-            ``benchmarks/series.py``, 30 SCADA snapshots: within 1.2e-10 of a one-shot
-            ``estimate`` on case2869pegase, 7.4e-9 on case9241pegase, where the rounding
-            of the residual leaves the state uncertain at about 1e-8 and a solve that
-            takes one more iteration than the other lands up to 2e-8 away, measured with
-            other noise draws before the factor was reused as well).
+            is the estimate :meth:`estimate` gives from the same start, to the solver's
+            tolerance (the warm start of the module docstring).
         progress : bool
             A tqdm progress bar (per snapshot; per chunk with a scheduler).
         scheduler : str or distributed.Client, optional
@@ -751,36 +699,28 @@ class Estimator:
     def _series(self, vals, sig, x0, progress) -> SeriesResult:
         """The snapshots one after another in this process (arguments validated)."""
         T, N = vals.shape[0], self.net.n_bus
-        V = np.empty((T, N), dtype=complex)
-        success = np.zeros(T, dtype=bool)
-        status = np.zeros(T, dtype=np.int64)
-        nit = np.zeros(T, dtype=np.int64)
-        cost = np.zeros(T)
-        secs = np.zeros(T)
         flat = self.net.flat_state()
         per_row = sig is not None and sig.ndim == 2
-        x, warm = flat, False
+        x, warm, rows = flat, False, []
         with _progress_bar(progress, T) as bar:
             for t in range(T):
                 t0 = time.perf_counter()
                 model, w = self._target(vals[t], sig[t] if per_row else sig)
                 xs, res, _ = self._solve(model, w, x, warm)
-                secs[t] = time.perf_counter() - t0
-                V[t] = xs[:N] + 1j * xs[N:]
-                success[t], status[t], nit[t], cost[t] = res.success, res.status, res.nit, res.cost
+                rows.append((xs[:N] + 1j * xs[N:], res.success, res.status, res.nit, res.cost,
+                             time.perf_counter() - t0))
                 if x0 == "warm":
                     warm = bool(np.all(np.isfinite(xs)) and np.any(xs != 0))
                     x = xs if warm else flat
                 bar.update(1)
-        return SeriesResult(V=V, success=success, status=status, nit=nit, cost=cost,
-                            seconds=secs, bus_ids=self.net.bus_ids.copy())
+        V, success, status, nit, cost, secs = (np.array(c) for c in zip(*rows))
+        return SeriesResult(V=V, success=success.astype(bool), status=status.astype(np.int64),
+                            nit=nit.astype(np.int64), cost=cost.astype(float), seconds=secs,
+                            bus_ids=self.net.bus_ids.copy())
 
     def _series_dask(self, vals, sig, x0, progress, scheduler, chunk, timeout) -> SeriesResult:
         """Chunks of snapshots as Dask tasks (arguments validated)."""
-        try:
-            from distributed import Client, as_completed
-        except ImportError:  # pragma: no cover - distributed is a dependency
-            raise SolverError("`scheduler` needs the `distributed` package") from None
+        from distributed import Client, as_completed
         own = None
         if isinstance(scheduler, Client):
             client = scheduler
@@ -799,8 +739,7 @@ class Estimator:
             per_row = sig is not None and sig.ndim == 2
             # unique keys: a hashed key shared with an earlier call can be released under us
             net_f, lay_f = client.scatter([self.net, self.layout], broadcast=True, hash=False)
-            # the values go to the workers as data, not inside the task graph (a year of
-            # case_ACTIVSg2000 made graphs of 137 MiB per task)
+            # the values go to the workers as data, not inside the task graph
             val_f = client.scatter([vals[a:a + chunk] for a in starts], hash=False)
             sig_f = (client.scatter([sig[a:a + chunk] for a in starts], hash=False) if per_row
                      else [sig] * len(starts))
@@ -845,25 +784,6 @@ def _real_array(a, name: str) -> np.ndarray:
     if arr.dtype.kind not in "biuf" or arr.dtype.kind == "b":
         raise SolverError(f"`{name}` must be an array of real numbers; got dtype {arr.dtype}")
     return arr.astype(float)
-
-
-def _check_rank(net, model, x, fixed, ref_msg) -> None:
-    """Rank test of the Jacobian without the user's ``fixed`` columns (row-normalised)."""
-    N = net.n_bus
-    try:
-        mask = np.ones(2 * N, dtype=bool)
-        mask[np.asarray(fixed, dtype=np.int64)] = False
-    except (IndexError, ValueError, TypeError):
-        raise SolverError(f"`fixed` must hold state indices in 0..{2 * N - 1}; got "
-                          f"{fixed!r}") from None
-    A = model.jacobian(np.append(x, 1.0), np.flatnonzero(mask))
-    deficiency = rank_deficiency(A)
-    if deficiency is None or deficiency > 0:
-        raise NotObservableError(
-            f"the measurements do not determine the state of {net.name}: the Jacobian "
-            f"at x0 ({A.shape[0]} measurements x {A.shape[1]} unknowns) has rank "
-            f"deficiency {'(unknown: the factorization broke down)' if deficiency is None else deficiency}"
-            f" (reference: {ref_msg})", deficiency=deficiency)
 
 
 def _start(net, x0) -> np.ndarray:

@@ -1,38 +1,17 @@
-r"""Kernels of the sparse quadratic model ``h_i(z) = z^T M_i z`` (:mod:`pmuse_opt.quadratic`).
+r"""Compiled kernels of the quadratic model ``h_i(z) = z^T M_i z`` (:mod:`pmuse_opt.quadratic`).
 
 The model stores the entries of the symmetric forms as triplets ``(row, a, b, value)``
-sorted by ``(row, a, b)``.  Everything here is O(nnz) (plus small per-row sorts):
-
-* :func:`symmetrise_triplets` -- raw, possibly duplicated and non-symmetric triplets to
-  the stored form: a stable counting sort by row, a stable sort of each row by the
-  unordered pair ``(lo, hi) = (min(a, b), max(a, b))``, duplicates summed, zero sums
-  dropped, and ``M[lo, hi] = M[hi, lo] = s / 2`` (the diagonal ``M[a, a] = s``) written
-  in ``(row, a, b)`` order.  The run ``v_0, ..., v_{k-1}`` of one pair is summed in input
-  order, so a value is within ``(k - 1) eps sum_j |v_j|`` of the exact sum (runs are short:
-  at most a few terms per pair for a network).
-* :func:`power_triplets` -- the same stored triplets for the power-system measurement
-  kinds, generated row by row from the admittance matrices (no raw triplet arrays).
-* :func:`model_pattern` -- the upper entries of each row (for ``h``), the slots (runs
-  of equal ``(row, a)``: the entries of ``B(z)[row, a] = (M_row z)_a``) and the Jacobian
-  slots (``a < n``).
-* :func:`evaluate` -- ``h_i = sum_{a <= b} c_ab z_a z_b`` over the upper entries of a
-  row, with ``c_aa = M_aa`` and ``c_ab = M_ab + M_ba`` (``a < b``);
-  :func:`directional_weighted` -- on the same entries, ``w_i sum c_ab (z_a y_b + y_a z_b)``
-  (``= w_i (J(z) y)_i``) and ``w_i sum c_ab y_a y_b`` (``= w_i h_i(y)``) in one pass.
-* :func:`slot_values` -- ``out_j = scale * sum_{k in slot s_j} vals_k z_{b_k}``: the
-  values of ``B(z)`` (``scale = 1``) or of the Jacobian ``2 B(z)[:, :n]`` (``scale = 2``)
-  on a fixed list of slots.
-* :func:`residual_jacobian` -- ``eps = wb - w h(z)`` and the values of ``2 W B(z)`` on
-  the Jacobian's free slots in one pass over the slots (``h_r = sum_a z_a B(z)[r, a]``);
-  :func:`linearize` the same into given arrays (the compiled frame loop's);
-* :func:`restrict_columns` -- the pattern of ``J[:, free]`` and, for each of its entries,
-  the slot it comes from (computed once per ``free``).
+sorted by ``(row, a, b)``.  Everything here is O(nnz) (plus small per-row sorts): the
+stored triplets from raw ones (:func:`symmetrise_triplets`) or from the admittance
+matrices (:func:`power_triplets`), the fixed patterns of ``h``, of
+``B(z)[row, a] = (M_row z)_a`` and of the Jacobian ``2 B(z)[:, :n]``
+(:func:`model_pattern`, :func:`restrict_columns`), and the values on them; each function
+states the sum it computes.
 
 Index arrays are int64, values float64 (one compiled signature per kernel): the thin
-wrappers cast (:func:`as_int64`, :func:`as_float64`; the inputs of
-:func:`power_triplets`, network arrays that are read-only, are passed as read-only
-views instead, so that they are never copied).  The hot loops index with unsigned
-integers, which spares numba's negative-index test.
+wrappers cast (:func:`as_int64`, :func:`as_float64`; the read-only network arrays given
+to :func:`power_triplets` are passed as read-only views, never copied).  The hot loops
+index with unsigned integers, which spares numba's negative-index test.
 """
 
 from __future__ import annotations
@@ -41,8 +20,7 @@ import numpy as np
 import scipy.sparse as sp
 from numba import njit
 
-__all__ = ["as_int64", "as_float64", "check_triplets", "symmetrise_triplets",
-           "power_triplets", "is_sorted_triplets", "is_symmetric_triplets", "model_pattern",
+__all__ = ["as_int64", "as_float64", "symmetrise_triplets", "power_triplets", "model_pattern",
            "evaluate", "evaluate_weighted", "directional_weighted",
            "residual_jacobian", "linearize", "slot_values", "row_slot_values", "restrict_columns",
            "P_INJ", "Q_INJ", "VM2", "V_RE", "V_IM", "P_FLOW", "Q_FLOW", "IM2", "I_RE", "I_IM"]
@@ -62,21 +40,13 @@ def as_float64(x):
     return a if a.flags.writeable else a.copy()
 
 
-def _readonly(a):
+def _readonly(x, dtype=np.int64):
+    """``x`` as a C-contiguous read-only ``dtype`` array (a view unless a cast is needed)."""
+    a = np.ascontiguousarray(x, dtype=dtype)
     if a.flags.writeable:
         a = a.view()
         a.flags.writeable = False
     return a
-
-
-def _ro_i64(x):
-    """``x`` as a C-contiguous read-only int64 array (a view unless a cast is needed)."""
-    return _readonly(np.ascontiguousarray(x, dtype=np.int64))
-
-
-def _ro_c128(x):
-    """``x`` as a C-contiguous read-only complex128 array."""
-    return _readonly(np.ascontiguousarray(x, dtype=np.complex128))
 
 
 # ---------------------------------------------------------------------- helpers
@@ -124,29 +94,6 @@ def _sort_segment(keys, idx, s, e, kbuf, ibuf):
 
 
 # ---------------------------------------------------------------------- construction
-@njit(cache=True)
-def _check(n, m, rows, a, b, vals):
-    for k in range(rows.size):
-        if rows[k] < 0 or rows[k] >= m:
-            return 1
-    for k in range(a.size):
-        if a[k] < 0 or a[k] > n:
-            return 2
-    for k in range(b.size):
-        if b[k] < 0 or b[k] > n:
-            return 3
-    for k in range(vals.size):
-        if not np.isfinite(vals[k]):
-            return 4
-    return 0
-
-
-def check_triplets(n, m, rows, a, b, vals) -> int:
-    """0 if ``0 <= rows < m``, ``0 <= a, b <= n`` and every value is finite, else the code
-    of the first failed test (1 rows, 2 ``a``, 3 ``b``, 4 values)."""
-    return int(_check(int(n), int(m), as_int64(rows), as_int64(a), as_int64(b), as_float64(vals)))
-
-
 @njit(cache=True)
 def _row_order(m, rows):
     """``(start, perm, grouped, widest)``: a stable counting sort of the triplets by row."""
@@ -238,8 +185,10 @@ def symmetrise_triplets(n, m, rows, a, b, vals):
     ``h_row += value z_a z_b`` for each raw triplet; the result holds, for every row and
     unordered pair ``lo <= hi`` with nonzero sum ``s`` (summed in input order),
     ``M[lo, hi] = M[hi, lo] = s / 2`` (``M[lo, lo] = s``), sorted by ``(row, a, b)``.
-    One pass into arrays of the bound ``2 len(rows)``, shrunk in place afterwards
-    (:func:`_shrunk`).  Inputs must pass :func:`check_triplets`.
+    The run ``v_0, ..., v_{k-1}`` of one pair is summed in input order, so a value is
+    within ``(k - 1) eps sum_j |v_j|`` of the exact sum.  One pass into arrays of the bound
+    ``2 len(rows)``, shrunk in place afterwards (:func:`_shrunk`).  The indices must lie
+    in range (``0 <= rows < m``, ``0 <= a, b <= n``: not checked here).
     """
     n, m = int(n), int(m)
     rows, a, b, vals = as_int64(rows), as_int64(a), as_int64(b), as_float64(vals)
@@ -270,8 +219,7 @@ P_INJ, Q_INJ, VM2, V_RE, V_IM, P_FLOW, Q_FLOW, IM2, I_RE, I_IM = range(10)
 
 @njit(cache=True)
 def _put_u(out_r, out_a, out_b, out_v, p, r, a, b, v):
-    """Write the triplet ``(r, a, b, v)`` at the unsigned cursor ``p`` (numba skips the
-    negative-index test) and return the next position."""
+    """Write the triplet ``(r, a, b, v)`` at the unsigned cursor ``p``; the next position."""
     out_r[p] = r
     out_a[p] = a
     out_b[p] = b
@@ -280,27 +228,12 @@ def _put_u(out_r, out_a, out_b, out_v, p, r, a, b, v):
 
 
 @njit(cache=True)
-def _power_direct(N, code, pos, side, y_ptr, y_col, y_val, f_ptr, f_col, f_val,
+def _power_direct(N, widest, code, pos, side, y_ptr, y_col, y_val, f_ptr, f_col, f_val,
                   t_ptr, t_col, t_val, bfrom, bto, out_r, out_a, out_b, out_v):
-    """Stored triplets of every row written directly in ``(a, b)`` order (canonical CSR).
-
-    Each kind is a sum of outer products over ``l = (x_j..., y_j...)`` (the columns ``j``
-    of the admittance row, ascending); the only coinciding pairs are known in advance, so
-    no sort is needed (see :func:`power_triplets`).
-    """
+    """Stored triplets of every row written directly in ``(a, b)`` order (canonical CSR;
+    see :func:`power_triplets`); ``widest`` is the longest ``l`` (:func:`_direct_bound`)."""
     m = code.size
     hom = 2 * N
-    widest = 1
-    for i in range(m):
-        c = code[i]
-        if c != VM2 and c != V_RE and c != V_IM:
-            if c == P_INJ or c == Q_INJ:
-                ptr = y_ptr
-            elif side[i] == 0:
-                ptr = f_ptr
-            else:
-                ptr = t_ptr
-            widest = max(widest, 2 * (ptr[pos[i] + 1] - ptr[pos[i]]))
     li = np.empty(widest, dtype=np.int64)
     c1 = np.empty(widest, dtype=np.float64)
     c2 = np.empty(widest, dtype=np.float64)
@@ -438,10 +371,12 @@ def _power_direct(N, code, pos, side, y_ptr, y_col, y_val, f_ptr, f_col, f_val,
 
 @njit(cache=True)
 def _direct_bound(code, pos, side, y_ptr, f_ptr, t_ptr):
-    """An upper bound of the entries :func:`_power_direct` writes (per row: 2 for the
-    bus kinds, ``2 nl`` for ``I_re``/``I_im``, ``nl^2`` for ``|I|^2``, ``4 nl + 2`` for P and
-    Q, with ``nl`` twice the length of the admittance row)."""
+    """``(bound, widest)``: an upper bound of the entries :func:`_power_direct` writes (per
+    row: 2 for the bus kinds, ``2 nl`` for ``I_re``/``I_im``, ``nl^2`` for ``|I|^2``,
+    ``4 nl + 2`` for P and Q, with ``nl`` twice the length of the admittance row) and the
+    largest ``nl`` (at least 1)."""
     total = 0
+    widest = 1
     for i in range(code.size):
         c = code[i]
         if c == VM2 or c == V_RE or c == V_IM:
@@ -454,13 +389,14 @@ def _direct_bound(code, pos, side, y_ptr, f_ptr, t_ptr):
         else:
             ptr = t_ptr
         nl = 2 * (ptr[pos[i] + 1] - ptr[pos[i]])
+        widest = max(widest, nl)
         if c == IM2:
             total += nl * nl
         elif c == I_RE or c == I_IM:
             total += 2 * nl
         else:
             total += 4 * nl + 2
-    return total
+    return total, widest
 
 
 def power_triplets(N, code, pos, side, ybus, yf, yt, bfrom, bto, *, canonical=True):
@@ -471,28 +407,25 @@ def power_triplets(N, code, pos, side, ybus, yf, yt, bfrom, bto, *, canonical=Tr
     ``ybus``, ``yf``, ``yt`` are ``(indptr, indices, data)`` of the complex CSR matrices,
     ``bfrom``/``bto`` the bus positions of the branch ends.
 
-    The result equals :func:`symmetrise_triplets` of the raw products in the order of the
-    vectorised builder (per row: ``x_k (g_j x_j)`` for all ``j``, then ``x_k (-b_j y_j)``,
-    ``y_k (b_j x_j)``, ``y_k (g_j y_j)``; for ``|I|^2`` every product of the terms of
-    ``I_re``, then of ``I_im``) within the rounding of the sums of repeated pairs.  The
-    entries are written directly in order: every kind is a sum of outer products over
-    ``l = (x_j..., y_j...)`` (the columns ``j`` of the admittance row, ascending), whose
-    only repeated pairs are known (``{x_k, y_k}`` in P and Q, ``{u, t}`` and ``{t, u}`` in
-    ``|I|^2``) and summed in input order.  That needs canonical CSR matrices (sorted
-    columns, no duplicates); with ``canonical=False`` copies of them are brought to that
-    form first (scipy's ``sum_duplicates``: a duplicated column's values are summed before
-    the products, which changes the result within the rounding of those sums).  Returns
-    ``None`` if an index is out of range or a product is not finite (the caller reports it).
+    Every kind is a sum of outer products over ``l = (x_j..., y_j...)`` (the columns ``j``
+    of the admittance row, ascending) whose only repeated pairs are known (``{x_k, y_k}``
+    in P and Q, ``{u, t}`` and ``{t, u}`` in ``|I|^2``, summed in input order), so the
+    entries are written in order without a sort; the result equals
+    :func:`symmetrise_triplets` of the raw products within the rounding of the sums of
+    repeated pairs.  That needs canonical CSR matrices (sorted columns, no duplicates);
+    with ``canonical=False`` copies are brought to that form first (scipy's
+    ``sum_duplicates``: within the rounding of those sums).  Returns ``None`` if an index
+    is out of range or a product is not finite (the caller reports it).
     """
     if not canonical:
         ybus, yf, yt = (_canonical_csr(Y, N) for Y in (ybus, yf, yt))
-    ro = _ro_i64
-    args = (int(N), ro(code), ro(pos), ro(side), ro(ybus[0]), ro(ybus[1]), _ro_c128(ybus[2]),
-            ro(yf[0]), ro(yf[1]), _ro_c128(yf[2]), ro(yt[0]), ro(yt[1]), _ro_c128(yt[2]),
-            ro(bfrom), ro(bto))
+    mats = [(_readonly(p), _readonly(c), _readonly(v, np.complex128)) for p, c, v in (ybus, yf, yt)]
+    code, pos, side, bfrom, bto = (_readonly(x) for x in (code, pos, side, bfrom, bto))
     # one pass into arrays of an upper bound, shrunk in place afterwards
-    out = _outputs(int(_direct_bound(args[1], args[2], args[3], args[4], args[7], args[10])))
-    size = _power_direct(*args, *out)
+    bound, widest = _direct_bound(code, pos, side, mats[0][0], mats[1][0], mats[2][0])
+    out = _outputs(int(bound))
+    size = _power_direct(int(N), widest, code, pos, side, *mats[0], *mats[1], *mats[2],
+                         bfrom, bto, *out)
     return None if size < 0 else _shrunk(out, size)
 
 
@@ -505,61 +438,11 @@ def _canonical_csr(Y, N):
     return M.indptr, M.indices, M.data
 
 
-@njit(cache=True)
-def _is_sorted(n, rows, a, b):
-    N1 = n + 1
-    for k in range(1, rows.size):
-        if rows[k] < rows[k - 1]:
-            return False
-        if rows[k] == rows[k - 1] and a[k] * N1 + b[k] <= a[k - 1] * N1 + b[k - 1]:
-            return False
-    return True
-
-
-def is_sorted_triplets(n, rows, a, b) -> bool:
-    """True if the triplets are strictly increasing in ``(row, a, b)`` (no duplicates)."""
-    return bool(_is_sorted(int(n), as_int64(rows), as_int64(a), as_int64(b)))
-
-
-@njit(cache=True)
-def _is_symmetric(n, rows, a, b, vals):
-    N1 = n + 1
-    nt = rows.size
-    s = 0
-    while s < nt:
-        e = s + 1
-        while e < nt and rows[e] == rows[s]:
-            e += 1
-        for k in range(s, e):
-            if a[k] == b[k]:
-                continue
-            key = b[k] * N1 + a[k]
-            lo, hi = s, e  # binary search of the twin (b, a) in the sorted row
-            while lo < hi:
-                mid = (lo + hi) // 2
-                if a[mid] * N1 + b[mid] < key:
-                    lo = mid + 1
-                else:
-                    hi = mid
-            if lo == e or a[lo] * N1 + b[lo] != key or vals[lo] != vals[k]:
-                return False
-        s = e
-    return True
-
-
-def is_symmetric_triplets(n, rows, a, b, vals) -> bool:
-    """True if every entry ``(a, b)`` of a row has a twin ``(b, a)`` of the same value
-    (triplets strictly sorted by ``(row, a, b)``)."""
-    return bool(_is_symmetric(int(n), as_int64(rows), as_int64(a), as_int64(b), as_float64(vals)))
-
-
 # ---------------------------------------------------------------------- patterns
 @njit(cache=True)
 def _pattern(n, m, rows, a, b, vals):
     # one pass; the outputs are allocated for the worst case (every entry upper, every
-    # entry its own slot) and returned as views of the used part: the untouched tail is
-    # never paged in (measured 1.3 ms against 2.0 ms for counting first on case2869pegase,
-    # and against 1.7 ms for numpy-allocated outputs shrunk in place)
+    # entry its own slot) and returned as views of the used part (the tail is never paged in)
     nt = rows.size
     up_ptr = np.zeros(m + 1, dtype=np.int64)
     ua = np.empty(nt, dtype=np.int64)
@@ -569,7 +452,6 @@ def _pattern(n, m, rows, a, b, vals):
     j_slots = np.empty(nt, dtype=np.int64)
     j_cols = np.empty(nt, dtype=np.int64)
     j_indptr = np.zeros(m + 1, dtype=np.int64)
-    # unsigned indices in the loop (numba then skips the negative-index test)
     one = np.uint64(1)
     ns = np.uint64(0)
     q = np.uint64(0)
@@ -617,7 +499,7 @@ def model_pattern(n, m, rows, a, b, vals):
 
 @njit(cache=True)
 def _restrict_increasing(j_indptr, j_slots, j_cols, free, n):
-    """:func:`_restrict` for strictly increasing ``free``: one pass, rows stay sorted."""
+    """:func:`restrict_columns` for strictly increasing ``free``: one pass, rows stay sorted."""
     m = j_indptr.size - 1
     every = j_slots.size == 0
     cmap = -np.ones(n, dtype=np.int64)
@@ -640,53 +522,6 @@ def _restrict_increasing(j_indptr, j_slots, j_cols, free, n):
     return indptr, indices[:e].copy(), slots[:e].copy()
 
 
-@njit(cache=True)
-def _restrict(j_indptr, j_slots, j_cols, free, n):
-    """:func:`restrict_columns` for any other ``free``: each row's entries gathered per
-    column of ``free`` (a counting sort), then sorted by their new column."""
-    m = j_indptr.size - 1
-    nf = free.size
-    every = j_slots.size == 0  # every slot is a Jacobian slot: slot q is entry q
-    # positions of each column in `free` (ascending), by a counting sort
-    cptr = np.zeros(n + 1, dtype=np.int64)
-    for p in range(nf):
-        cptr[free[p] + 1] += 1
-    for c in range(n):
-        cptr[c + 1] += cptr[c]
-    cpos = np.empty(nf, dtype=np.int64)
-    fill = cptr[:n].copy()
-    for p in range(nf):
-        c = free[p]
-        cpos[fill[c]] = p
-        fill[c] += 1
-    indptr = np.zeros(m + 1, dtype=np.int64)
-    for r in range(m):
-        cnt = 0
-        for q in range(j_indptr[r], j_indptr[r + 1]):
-            c = j_cols[q]
-            cnt += cptr[c + 1] - cptr[c]
-        indptr[r + 1] = indptr[r] + cnt
-    nnz = indptr[m]
-    indices = np.empty(nnz, dtype=np.int64)
-    slots = np.empty(nnz, dtype=np.int64)
-    widest = 0
-    for r in range(m):
-        widest = max(widest, indptr[r + 1] - indptr[r])
-    kbuf = np.empty(widest, dtype=np.int64)
-    ibuf = np.empty(widest, dtype=np.int64)
-    e = 0
-    for r in range(m):
-        for q in range(j_indptr[r], j_indptr[r + 1]):
-            s = q if every else j_slots[q]
-            c = j_cols[q]
-            for t in range(cptr[c], cptr[c + 1]):
-                indices[e] = cpos[t]
-                slots[e] = s
-                e += 1
-        _sort_segment(indices, slots, indptr[r], indptr[r + 1], kbuf, ibuf)
-    return indptr, indices, slots
-
-
 def restrict_columns(j_indptr, j_slots, j_cols, free, n):
     """Pattern of ``J[:, free]`` (any order, repeats allowed), rows sorted by new column.
 
@@ -695,17 +530,28 @@ def restrict_columns(j_indptr, j_slots, j_cols, free, n):
     ``indices[e]`` (a position in ``free``) and the value of slot ``slots[e]``.
     """
     free = as_int64(free)
-    args = (as_int64(j_indptr), as_int64(j_slots), as_int64(j_cols), free, int(n))
+    args = (as_int64(j_indptr), as_int64(j_slots), as_int64(j_cols))
     if free.size < 2 or bool(np.all(free[1:] > free[:-1])):
-        return _restrict_increasing(*args)
-    return _restrict(*args)
+        return _restrict_increasing(*args, free, int(n))
+    # the pattern on the distinct columns, then each entry once per position of its
+    # column in `free` (a row holds a column at most once: no ties in the final sort)
+    cols, where = np.unique(free, return_inverse=True)
+    indptr, k, slots = _restrict_increasing(*args, cols, int(n))
+    at = np.argsort(where, kind="stable")  # the positions in `free` of cols[0], cols[1], ...
+    start = np.searchsorted(where[at], np.arange(cols.size + 1))
+    count = start[k + 1] - start[k]
+    entry = np.repeat(np.arange(k.size), count)
+    new = at[np.repeat(start[k] - np.cumsum(count) + count, count) + np.arange(entry.size)]
+    row = np.repeat(np.arange(indptr.size - 1), np.diff(indptr))[entry]
+    order = np.lexsort((new, row))
+    return (np.searchsorted(row[order], np.arange(indptr.size)), new[order],
+            slots[entry[order]])
 
 
 # ---------------------------------------------------------------------- values
 @njit(cache=True)
 def _evaluate_weighted(ptr, a, b, c, z, w, wb, mode):
-    """``h`` (mode 0), ``w h`` (1) or ``wb - w h`` (2), per row in one pass.  Unsigned
-    indices throughout: numba then skips the negative-index wraparound test."""
+    """``h`` (mode 0), ``w h`` (1) or ``wb - w h`` (2), per row in one pass."""
     one = np.uint64(1)
     m = ptr.size - 1
     h = np.empty(m, dtype=np.float64)
@@ -735,7 +581,7 @@ def evaluate(ptr, a, b, c, z):
 
 @njit(cache=True)
 def _directional_weighted(ptr, a, b, c, z, y, w):
-    """``(w dh(z)[y], w h(y))`` per row in one pass (unsigned indices, as above)."""
+    """``(w dh(z)[y], w h(y))`` per row in one pass."""
     one = np.uint64(1)
     m = ptr.size - 1
     e1 = np.empty(m, dtype=np.float64)
@@ -817,14 +663,6 @@ def linearize(srow_ptr, slot_col, slot_ptr, b, vals, jcol, z, w, wb, eps, out):
         eps[r] = wb[r] - w[r] * h
 
 
-@njit(cache=True)
-def _residual_jacobian(srow_ptr, slot_ptr, slot_col, b, vals, z, jcol, w, wb, nj):
-    eps = np.empty(srow_ptr.size - 1, dtype=np.float64)
-    out = np.empty(nj, dtype=np.float64)
-    linearize(srow_ptr, slot_col, slot_ptr, b, vals, jcol, z, w, wb, eps, out)
-    return eps, out
-
-
 def residual_jacobian(srow_ptr, slot_ptr, slot_col, b, vals, z, jcol, w, wb, nj):
     """The weighted residual and the weighted Jacobian's values in one pass over the
     slots: with ``B_ra = (M_r z)_a`` (the slot sums),
@@ -834,10 +672,11 @@ def residual_jacobian(srow_ptr, slot_ptr, slot_col, b, vals, z, jcol, w, wb, nj)
     and ``out = 2 w_r B_ra`` for the slots whose column ``a = slot_col[s]`` has
     ``jcol[a]`` (in slot order: the CSR data of the restricted Jacobian for an
     increasing set of columns, ``nj`` entries, each the value :func:`row_slot_values`
-    gives bit for bit).  (Accumulating ``A^T eps`` in the same pass was measured: the
-    scatter costs as much as scipy's ``A.T @ eps``, so it is not done here.)"""
-    return _residual_jacobian(srow_ptr, slot_ptr, slot_col, b, vals, as_float64(z),
-                              jcol, as_float64(w), as_float64(wb), int(nj))
+    gives bit for bit)."""
+    eps, out = np.empty(srow_ptr.size - 1), np.empty(int(nj))
+    linearize(srow_ptr, slot_col, slot_ptr, b, vals, jcol, as_float64(z), as_float64(w),
+              as_float64(wb), eps, out)
+    return eps, out
 
 
 def row_slot_values(slot_ptr, slots, indptr, b, vals, z, scale, rowscale):

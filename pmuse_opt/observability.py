@@ -3,85 +3,76 @@ weak buses, and the pseudo-measurements that restore it.
 
 Let ``J`` be the Jacobian ``dh/dv`` of the measurement functions at ``x0`` (flat start by
 default) over the *free* state coordinates: ``v = [v_re; v_im]`` in ``net.bus_ids`` order,
-without the column of ``v_im`` at the slack bus when :func:`pmuse_opt.estimate` fixes it
-(``reference="auto"`` and no PMU phasor among the measurements).  Observability is a
-property of the measurement functions, not of their weights, so every test below runs on
-the row-normalised Jacobian ``Jn = D J`` with ``D = diag(1/||J_i||)``: a zero injection
-recorded with ``sigma = 1e-10`` is a very precise measurement, not an unobservable one.
+without the slack's ``v_im`` when :func:`pmuse_opt.estimate` fixes it (``reference="auto"``
+and no PMU phasor among the measurements).  Observability is a property of the measurement
+functions, not of their weights, so every test runs on the row-normalised ``Jn = D J``,
+``D = diag(1/||J_i||)``: a zero injection with ``sigma = 1e-10`` is a very precise
+measurement, not an unobservable one.
 
 Null space (rank revealing, sparse)
 -----------------------------------
-A state direction ``d`` is unobservable iff ``Jn d = 0``.  With ``G = Jn^T Jn`` and
+A direction ``d`` is unobservable iff ``Jn d = 0``.  With ``G = Jn^T Jn`` and
 ``scale = max_j G_jj`` (the largest squared column norm):
 
 1. Columns that no measurement touches are null directions (exact).
-2. A maximum bipartite matching of the pattern of ``Jn`` (Hopcroft–Karp,
-   ``scipy.sparse.csgraph.maximum_bipartite_matching``) puts the structurally unmatched
-   columns in a set ``Z``.  The remaining columns ``R`` are checked numerically: the
-   smallest eigenvalues of ``G_RR`` by shift-invert Lanczos (``scipy.sparse.linalg.eigsh``
-   with a sparse LDL^T factorization of ``G_RR + delta I`` by QDLDL).  An eigenvalue
-   ``<= null_rtol^2 * scale`` moves columns (chosen by a pivoted QR of its eigenvectors)
-   from ``R`` to ``Z``, until ``J_R`` has full column rank.
-3. Then every null vector is ``d = (d_Z, d_R = -X d_Z)`` with ``X = G_RR^{-1} G_RZ`` and
+2. A maximum bipartite matching of the pattern of ``Jn``
+   (``scipy.sparse.csgraph.maximum_bipartite_matching``) puts the structurally unmatched
+   columns in ``Z``.  The others, ``R``, are checked by the smallest eigenvalues of
+   ``G_RR`` (shift-invert Lanczos on a sparse LDL^T of ``G_RR + delta I``): columns chosen
+   by a pivoted QR of the eigenvectors of eigenvalues ``<= cond_rtol * scale`` move to
+   ``Z``, until ``G_RR`` is well conditioned (so that rounding in ``X`` cannot blur the
+   test of step 3).
+3. Every null vector is ``d = (d_Z, d_R = -X d_Z)`` with ``X = G_RR^{-1} G_RZ`` and
    ``S d_Z = 0`` for the Schur complement ``S = G_ZZ - G_RZ^T X = T^T T``,
-   ``T = J_Z - J_R X`` (dense, ``m x |Z|``): ``null(J) = [I; -X] null(S)`` exactly,
-   because ``J_R`` has full column rank.  Eigenvalues of ``S`` ``<= null_rtol^2 * scale``
-   are null.  So that rounding in ``X`` cannot blur that test, step 2 continues until
-   ``G_RR`` is well conditioned (smallest eigenvalue ``> cond_rtol * scale``), not only
-   nonsingular; ``S`` is formed from ``T``, not by the subtraction of two Gram matrices.
+   ``T = J_Z - J_R X`` (dense, ``m x |Z|``; ``S`` formed from ``T``, not as a difference of
+   Gram matrices): ``null(J) = [I; -X] null(S)`` exactly, since ``J_R`` has full column
+   rank.  Eigenvalues of ``S`` ``<= null_rtol^2 * scale`` are null.
 
 For at most :data:`DENSE_MAX_COLUMNS` touched columns a dense SVD of ``Jn`` does the same
 (singular values ``<= null_rtol * sqrt(scale)`` are zero).  ``deficiency`` is the dimension
-of the null space; a bus is unobservable when its two coordinates are not orthogonal to
-it: ``P_xx + P_yy > touch_tol`` with ``P`` the orthogonal projector on the null space
-(basis independent).
+of the null space; a bus is unobservable when ``P_xx + P_yy > touch_tol`` for the
+orthogonal projector ``P`` on the null space (basis independent).
 
 Topological fast path (exact)
 -----------------------------
-When every measurement is a PMU phasor, real and imaginary parts come in pairs, and each
-current phasor is measured at a bus whose voltage phasor is measured, the equations are
-``V_k`` (measured) and ``I = Y_kk V_k + Y_kt V_t`` with ``Y_kt != 0``: every touched bus is
-determined and every other bus is touched by no equation.  Step 2 and 3 are skipped.
+When every measurement is a PMU phasor, real and imaginary parts in pairs, and each current
+is measured at a bus whose voltage is measured, the equations are ``V_k`` and
+``I = Y_kk V_k + Y_kt V_t`` with ``Y_kt != 0``: every touched bus is determined and every
+other bus is touched by no equation.  Steps 2 and 3 are skipped.
 
 Islands
 -------
-An observable island is a connected component (``scipy.sparse.csgraph.connected_components``)
-of the graph whose vertices are the observable buses and whose edges are the in-service
-branches with both ends observable: exactly the branches whose flows the measurements
-determine (a flow is a function of its two end voltages only).  The islands partition
-the observable buses.
+The connected components of the graph of the observable buses and the in-service branches
+with both ends observable: exactly the branches whose flows the measurements determine.
+They partition the observable buses.
 
 Critical measurements
 ---------------------
-Measurement ``i`` is critical when removing it increases the deficiency (for an
-observable set: makes it unobservable), i.e. ``(I - H) e_i = 0`` for the orthogonal
-projector ``H`` on the range of ``Jn`` (``1 - h_ii = 0``).  Dense path: ``1 - h_ii`` from
-the SVD.  Sparse path: ``(I - H) r`` for six Gaussian probes ``r`` (fixed seed; each
-component is ``N(0, 1 - h_ii)``), their mean square estimating ``1 - h_ii``.  Critical
-means ``1 - h_ii <= crit_tol``.
+Measurement ``i`` is critical when removing it increases the deficiency, i.e.
+``1 - h_ii <= crit_tol`` for the orthogonal projector ``H`` on the range of ``Jn``.  Dense
+path: from the SVD.  Sparse path: the mean square of ``(I - H) r`` over six Gaussian probes
+``r`` (fixed seed; component ``i`` is ``N(0, 1 - h_ii)``).
 
 Weak buses (Cramér–Rao)
 -----------------------
 For an observable set the Fisher information is ``F = J^T W^2 J`` with ``W = diag(1/sigma)``
-capped at :data:`WEIGHT_CAP` times the median weight (a cap only removes information, so
-the variances below are upper bounds where it acts; it keeps the factorization of ``F``
-accurate beside quasi-exact measurements).  The Cramér–Rao standard deviation of bus ``k``
-is ``sqrt((F^{-1})_{xx} + (F^{-1})_{yy})`` (p.u., the rms of ``|dV_k|`` of an efficient
-estimator).  Dense path: exact.  Sparse path: the part along the ``k`` smallest
-eigenpairs ``(lambda_i, u_i)`` of ``F``, ``sum_i (u_ix^2 + u_iy^2) / lambda_i`` (a lower
-bound; each omitted direction contributes at most ``1/lambda_{k+1}``).  A bus is weakly
-observable when this exceeds ``weak_std``.
+capped at :data:`WEIGHT_CAP` times the median weight (a cap only removes information: the
+variances are upper bounds where it acts, and ``F`` factorizes accurately beside
+quasi-exact measurements).  The Cramér–Rao standard deviation of bus ``k`` is
+``sqrt((F^{-1})_{xx} + (F^{-1})_{yy})`` (p.u.).  Dense path: exact.  Sparse path: the part
+along the ``k`` smallest eigenpairs ``(lambda_i, u_i)`` of ``F``,
+``sum_i (u_ix^2 + u_iy^2) / lambda_i`` (a lower bound; each omitted direction adds at most
+``1/lambda_{k+1}``).  A bus is weakly observable when this exceeds ``weak_std``.
 
 Restoration
 -----------
-:func:`restore_observability` adds candidate pseudo-measurements ``c_j`` (rows of their
-normalised Jacobian) until ``[Jn; C]`` has full column rank: with ``N`` an orthonormal
-basis of the null space, a set of ``d = dim N`` candidates restores observability iff the
-``d x d`` matrix ``C_sel N`` is nonsingular, and no smaller set can (each row adds rank at
-most one).  A pivoted QR of ``(C N)^T`` picks them (JuliaGrid's ``restorationGram!`` works
-on the same projected Gram matrix ``(C N)(C N)^T``).  Each added pseudo-measurement is
-then critical: the estimate fits it exactly whatever its sigma, and it does not move the
-estimate of the already observable part.
+:func:`restore_observability` adds candidate pseudo-measurements (rows ``C`` of their
+normalised Jacobian) until ``[Jn; C]`` has full column rank: with ``N`` an orthonormal null
+basis, ``d = dim N`` candidates restore observability iff their ``d x d`` matrix
+``C_sel N`` is nonsingular, and no smaller set can.  A pivoted QR of ``(C N)^T`` picks them
+(JuliaGrid's ``restorationGram!`` works on the same ``(C N)(C N)^T``).  Each added
+pseudo-measurement is critical: the estimate fits it exactly whatever its sigma, and the
+estimate of the already observable part does not move.
 """
 
 from __future__ import annotations
@@ -210,8 +201,7 @@ class ObservabilityReport:
                      + (f": {cut(self.critical_labels)}" if self.critical.size else ""))
         return "\n".join(lines)
 
-    def __str__(self) -> str:
-        return self.render()
+    __str__ = render
 
 
 @dataclass(frozen=True)
@@ -251,8 +241,7 @@ class RestorationResult:
         lines.append(self.report.render())
         return "\n".join(lines)
 
-    def __str__(self) -> str:
-        return self.render()
+    __str__ = render
 
 
 # ---------------------------------------------------------------------------- linear algebra
@@ -273,45 +262,34 @@ def _free_columns(net, fix: bool, fixed=None) -> np.ndarray:
     return np.flatnonzero(mask)
 
 
-@dataclass
-class _Numerics:
-    """Intermediate results of the null-space computation on the touched columns."""
-
-    null: np.ndarray              # orthonormal basis, n_touched x d
-    sv: np.ndarray                # smallest singular values computed (ascending)
-    leverage_gap: np.ndarray      # estimate of 1 - h_ii per row
-
-
-def _dense_numerics(Jn: sp.csr_matrix, thr_s: float, crit_tol: float) -> _Numerics:
+def _dense_numerics(Jn: sp.csr_matrix, thr_s: float):
+    """``(null, sv, gap)`` on the touched columns: an orthonormal null basis, the smallest
+    singular values (ascending) and ``1 - h_ii`` per row, by a dense SVD."""
     A = Jn.toarray()
     m, n = A.shape
     U, s, Vt = np.linalg.svd(A, full_matrices=m < n)
     rank = int(np.sum(s > thr_s))
-    null = Vt[rank:].T
     gap = 1.0 - np.sum(U[:, :rank] ** 2, axis=1)
-    s_all = np.concatenate([s, np.zeros(max(n - m, 0))])
-    s_all = np.sort(s_all)
-    small = s_all[: max(6, int(np.sum(s_all <= 1e-3 * s_all.max()))) if s_all.size else 0]
-    return _Numerics(null=null, sv=small, leverage_gap=np.maximum(gap, 0.0))
+    s_all = np.sort(np.concatenate([s, np.zeros(max(n - m, 0))]))  # n >= 1 values
+    small = s_all[:max(6, int(np.sum(s_all <= 1e-3 * s_all.max())))]
+    return Vt[rank:].T, small, np.maximum(gap, 0.0)
 
 
 def _sparse_numerics(Jn: sp.csr_matrix, thr: float, scale: float, cond_rtol: float,
-                     topological: bool) -> _Numerics:
+                     topological: bool):
+    """:func:`_dense_numerics` by the sparse path of the module docstring."""
     m, n = Jn.shape
     Jc = Jn.tocsc()
     if topological:
         Z = np.zeros(0, dtype=np.int64)
     else:
-        pattern = sp.csr_matrix((np.ones(Jn.nnz), Jn.indices, Jn.indptr), shape=Jn.shape)
-        match = maximum_bipartite_matching(pattern, perm_type="row")
-        Z = np.flatnonzero(match < 0)
+        # an edge is an entry stored in the sparse representation, whatever its value
+        Z = np.flatnonzero(maximum_bipartite_matching(Jn, perm_type="row") < 0)
     shift = 1e-14 * scale
     sv = np.zeros(0)
     k = _LANCZOS_K
     while True:
-        inR = np.ones(n, dtype=bool)
-        inR[Z] = False
-        R = np.flatnonzero(inR)
+        R = np.setdiff1d(np.arange(n), Z)
         JR = Jc[:, R]
         GRR = (JR.T @ JR).tocsc()
         fac = ShiftedLDL(GRR, shift)
@@ -351,7 +329,7 @@ def _sparse_numerics(Jn: sp.csr_matrix, thr: float, scale: float, cond_rtol: flo
             c = Q[:, keep] @ ((Q[:, keep].T @ (T.T @ u)) / mu[keep])
             u = u - T @ c
         gap += u * u
-    return _Numerics(null=null, sv=sv, leverage_gap=gap / _CRIT_PROBES)
+    return null, sv, gap / _CRIT_PROBES
 
 
 # ---------------------------------------------------------------------------- helpers
@@ -372,10 +350,9 @@ def _check_number(name: str, v, hi: float) -> None:
 
 
 def _check_inputs(net, measurements, x0, reference):
-    for attr in ("bus_ids", "Ybus", "slack_index", "branch_from"):
-        if not hasattr(net, attr):
-            raise ObservabilityError(f"`net` must be a Network (pmuse_opt.load_case); got "
-                                     f"{type(net).__name__}")
+    if not all(hasattr(net, a) for a in ("bus_ids", "Ybus", "slack_index", "branch_from")):
+        raise ObservabilityError(f"`net` must be a Network (pmuse_opt.load_case); got "
+                                 f"{type(net).__name__}")
     if not isinstance(measurements, MeasurementSet):
         raise ObservabilityError(f"`measurements` must be a MeasurementSet; got "
                                  f"{type(measurements).__name__}")
@@ -404,21 +381,17 @@ def _check_inputs(net, measurements, x0, reference):
 def _pmu_rule_applies(net, measurements: MeasurementSet) -> bool:
     """True if the topological rule of the module docstring is exact for this set: PMU
     phasors only, in pairs, each current measured at a bus whose voltage is measured."""
-    kind = measurements.kind
+    ms, kind = measurements, measurements.kind
     if not np.isin(kind, PHASOR_KINDS).all():
         return False
-    vb = {k: set(measurements.bus[kind == k].tolist()) for k in ("v_re", "v_im")}
-    if vb["v_re"] != vb["v_im"]:
+    volt = set(ms.bus[kind == "v_re"].tolist())
+    cur = [set(zip(ms.branch[kind == k].tolist(), ms.side[kind == k].tolist()))
+           for k in ("i_re", "i_im")]
+    if volt != set(ms.bus[kind == "v_im"].tolist()) or cur[0] != cur[1]:
         return False
-    cur = {k: set(zip(measurements.branch[kind == k].tolist(),
-                      measurements.side[kind == k].tolist())) for k in ("i_re", "i_im")}
-    if cur["i_re"] != cur["i_im"]:
-        return False
-    volt = vb["v_re"]
-    cur = kind == "i_re"
-    br, side = measurements.branch[cur], measurements.side[cur]
+    br, side = ms.branch[kind == "i_re"], ms.side[kind == "i_re"]
     own = np.where(side == "from", net.branch_from[br], net.branch_to[br])
-    return bool(np.isin(net.bus_ids[own], list(volt)).all()) if own.size else True
+    return bool(np.isin(net.bus_ids[own], list(volt)).all())  # True for no current
 
 
 def _islands(net, observable_mask: np.ndarray) -> tuple:
@@ -429,35 +402,28 @@ def _islands(net, observable_mask: np.ndarray) -> tuple:
     adj = sp.coo_matrix((np.ones(ok.sum()), (f[ok], t[ok])), shape=(N, N))
     _, label = connected_components(adj, directed=False)
     obs = np.flatnonzero(observable_mask)
-    if obs.size == 0:
-        return ()
-    groups = {}
-    for k in obs:
-        groups.setdefault(label[k], []).append(k)
-    islands = [np.sort(net.bus_ids[np.array(g)]) for g in groups.values()]
-    islands.sort(key=lambda a: (-a.size, a[0]))
-    return tuple(islands)
+    islands = [np.sort(net.bus_ids[obs[label[obs] == g]]) for g in np.unique(label[obs])]
+    return tuple(sorted(islands, key=lambda a: (-a.size, a[0])))
 
 
 def _weak_analysis(J: sp.csr_matrix, sigma: np.ndarray, free: np.ndarray, N: int,
                    weak_std: float, dense: bool):
-    """Cramér–Rao standard deviation per bus (dense: exact; sparse: weakest directions)."""
+    """``(weak, std, truncated)``: the weak buses' positions, weakest first, and their
+    Cramér–Rao standard deviations (dense: exact; sparse: weakest directions)."""
     w = 1.0 / sigma
     w = np.minimum(w, WEIGHT_CAP * np.median(w))
     Jw = (sp.diags(w) @ J).tocsc()
     F = (Jw.T @ Jw).tocsc()
-    n = F.shape[0]
     if dense:
         var_free = spd_inverse_diagonal(F.toarray())
         if var_free is None:
-            return None
+            return np.zeros(0, dtype=np.int64), np.zeros(0), False
         truncated = False
     else:
         scale = F.diagonal().max()
         shift = 1e-14 * scale
         fac = ShiftedLDL(F, shift)
-        k = min(_WEAK_K, n - 1)
-        lam, U = smallest_eigenpairs(F, fac, shift, k, 1e-4)
+        lam, U = smallest_eigenpairs(F, fac, shift, min(_WEAK_K, F.shape[0] - 1), 1e-4)
         lam = np.maximum(lam, 1e-300)
         var_free = (U ** 2) @ (1.0 / lam)
         truncated = bool(1.0 / lam[-1] > weak_std ** 2)
@@ -465,7 +431,8 @@ def _weak_analysis(J: sp.csr_matrix, sigma: np.ndarray, free: np.ndarray, N: int
     var[free] = var_free
     std = np.sqrt(var[:N] + var[N:])
     weak = np.flatnonzero(std > weak_std)
-    return weak[np.argsort(-std[weak])], std, truncated
+    weak = weak[np.argsort(-std[weak])]
+    return weak, std[weak], truncated
 
 
 # ---------------------------------------------------------------------------- front door
@@ -495,28 +462,25 @@ def check_observability(net, measurements: MeasurementSet | None = None, *, x0="
     Parameters
     ----------
     net : Network or Estimator
-        The network, or a :class:`pmuse_opt.Estimator`: then its network, meter layout,
-        model (no model is built), reference and the coordinates fixed by its ``fixed``
-        option (their columns removed as the slack's ``v_im``) are used, ``measurements``
-        and ``model`` must be omitted and ``reference`` left at ``"auto"`` (or be the
-        Estimator's).
+        The network, or a :class:`pmuse_opt.Estimator`, whose network, layout, model,
+        reference and ``fixed`` coordinates (columns removed as the slack's ``v_im``) are
+        used: then omit ``measurements`` and ``model``, leave ``reference`` at ``"auto"``
+        (or the Estimator's).
     measurements : MeasurementSet
         The meters (omitted with an Estimator).
     x0 : "flat" or array_like
         Where the Jacobian is taken: ``"flat"`` (``v = [1_N; 0_N]``, where
         :func:`pmuse_opt.estimate` starts) or a state of length 2N, or N complex voltages.
     reference : "auto", "slack" or None
-        As in :func:`pmuse_opt.estimate`: ``"auto"`` removes the column of ``v_im`` at the
-        slack bus (state index ``N + slack_index``) when no PMU phasor is measured;
-        ``None`` fixes nothing (then a SCADA-only set has the rotation as a null direction).
+        As in :func:`pmuse_opt.estimate` (module docstring); ``None`` fixes nothing (then
+        a SCADA-only set has the rotation as a null direction).
     model : QuadraticModel, optional
         ``build_model(net, measurements)`` if already built.
     method : "auto", "dense" or "sparse"
         ``"auto"``: the topological rule where exact, else dense SVD for at most
         :data:`DENSE_MAX_COLUMNS` touched columns, else sparse.
     null_rtol : float
-        A singular value of the row-normalised Jacobian ``<= null_rtol * sqrt(scale)``
-        (``scale`` = largest squared column norm) is zero.
+        A singular value of ``Jn`` ``<= null_rtol * sqrt(scale)`` is zero.
     touch_tol : float
         A bus is unobservable when its diagonal of the null-space projector
         (``P_xx + P_yy``) exceeds this.
@@ -526,9 +490,9 @@ def check_observability(net, measurements: MeasurementSet | None = None, *, x0="
         Cramér–Rao standard deviation (p.u.) above which an observable bus is weak;
         ``None`` skips the Cramér–Rao analysis (one factorization and Lanczos run less).
     cond_rtol : float
-        Sparse path: columns move from ``R`` to ``Z`` until the smallest eigenvalue of
-        ``G_RR`` exceeds ``cond_rtol * scale``, so that ``X`` is accurate to about
-        ``eps / cond_rtol`` and the null test on ``S`` is not blurred by rounding.
+        Sparse path: ``G_RR`` is well conditioned when its smallest eigenvalue exceeds
+        ``cond_rtol * scale`` (step 2 of the module docstring; ``X`` accurate to about
+        ``eps / cond_rtol``).
 
     Returns
     -------
@@ -582,43 +546,32 @@ def check_observability(net, measurements: MeasurementSet | None = None, *, x0="
     touched = np.flatnonzero(colnnz > 0)
     Jt = Jn[:, touched].tocsr()
     scale = float(Jt.multiply(Jt).sum(axis=0).max()) if touched.size else 1.0
-    thr = null_rtol ** 2 * scale
     topo = method == "auto" and _pmu_rule_applies(net, measurements)
     dense_path = method == "dense" or (method == "auto" and not topo
                                       and touched.size <= DENSE_MAX_COLUMNS
                                       and m * touched.size <= 2e7)
     if touched.size == 0:
-        num = _Numerics(null=np.zeros((0, 0)), sv=np.zeros(0), leverage_gap=np.ones(m))
+        null, sv, gap = np.zeros((0, 0)), np.zeros(0), np.ones(m)
         used = "topological"
     elif dense_path:
-        num = _dense_numerics(Jt, null_rtol * np.sqrt(scale), crit_tol)
+        null, sv, gap = _dense_numerics(Jt, null_rtol * np.sqrt(scale))
         used = "dense"
     else:
-        num = _sparse_numerics(Jt, thr, scale, cond_rtol, topo)
+        null, sv, gap = _sparse_numerics(Jt, null_rtol ** 2 * scale, scale, cond_rtol, topo)
         used = "topological" if topo else "sparse"
     # null space in full coordinates: untouched free columns are unit vectors
-    untouched = free[colnnz == 0]
-    d_touched = num.null.shape[1]
-    rows_t = np.repeat(free[touched], d_touched)
-    cols_t = np.tile(np.arange(d_touched), touched.size)
-    vals_t = num.null.ravel()
-    keep = np.abs(vals_t) > 0
-    rows = np.concatenate([rows_t[keep], untouched])
-    cols = np.concatenate([cols_t[keep], d_touched + np.arange(untouched.size)])
-    vals = np.concatenate([vals_t[keep], np.ones(untouched.size)])
-    deficiency = d_touched + untouched.size
-    null_space = sp.csc_matrix((vals, (rows, cols)), shape=(2 * N, deficiency))
-    proj = np.asarray(null_space.multiply(null_space).sum(axis=1)).ravel()
-    bus_proj = proj[:N] + proj[N:]
-    unobs_mask = bus_proj > touch_tol
-    gap = num.leverage_gap
+    embed = sp.csc_matrix((np.ones(n), (free, np.arange(n))), shape=(2 * N, n))
+    null_space = sp.hstack([embed[:, touched] @ sp.csc_matrix(null), embed[:, colnnz == 0]],
+                           format="csc")
+    deficiency = null_space.shape[1]
+    proj = np.asarray(null_space.power(2).sum(axis=1)).ravel()
+    unobs_mask = proj[:N] + proj[N:] > touch_tol
     critical = np.flatnonzero((gap <= crit_tol) & (rn > 0))
-    weak_buses, weak_sd, truncated = np.zeros(0, dtype=np.int64), np.zeros(0), False
+    weak, weak_sd, truncated = np.zeros(0, dtype=np.int64), np.zeros(0), False
     if deficiency == 0 and n > 0 and weak_std is not None:
-        res = _weak_analysis(J, measurements.sigma, free, N, weak_std, used == "dense")
-        if res is not None:
-            weak_idx, std, truncated = res
-            weak_buses, weak_sd = net.bus_ids[weak_idx], std[weak_idx]
+        weak, weak_sd, truncated = _weak_analysis(J, measurements.sigma, free, N, weak_std,
+                                                  used == "dense")
+    weak_buses = net.bus_ids[weak]
     status = ("unobservable" if deficiency else
               "weakly observable" if weak_buses.size else "observable")
     return ObservabilityReport(
@@ -627,7 +580,7 @@ def check_observability(net, measurements: MeasurementSet | None = None, *, x0="
         islands=_islands(net, ~unobs_mask), critical=critical,
         critical_labels=tuple(measurements.describe(int(i)) for i in critical),
         redundancy=m / max(n, 1), weak_buses=weak_buses, weak_std=weak_sd,
-        weak_truncated=truncated, smallest_singular_values=np.sort(num.sv),
+        weak_truncated=truncated, smallest_singular_values=np.sort(sv),
         null_space=null_space,
         n_measurements=m, n_state=n, reference=ref, method=used, case=net.name)
 
@@ -636,24 +589,20 @@ def observable_by_inertia(model, x0, free=None, *, cond_rtol: float = 1e-6,
                           weights=None, plan=None) -> bool:
     r"""A sufficient test of observability: one factorization, no eigenvalue iteration.
 
-    With ``J_n`` the row-normalised Jacobian at ``x0`` on the columns ``free`` (as in
-    :func:`check_observability`) and ``scale`` its largest squared column norm, True
-    means
+    True means
 
-    .. math:: \lambda_{\min}(J_n^T J_n) > \mathrm{cond\_rtol} \cdot \mathrm{scale},
+    .. math:: \lambda_{\min}(J_n^T J_n) > \mathrm{cond\_rtol} \cdot \mathrm{scale}
 
-    i.e. that :func:`check_observability` finds no null direction: ``G - tau I`` with
-    ``tau = cond_rtol * scale`` has only positive pivots in its ``L D L^T`` factor
-    (Sylvester's law of inertia; Cholesky where the solvers go dense,
-    :func:`pmuse_opt.linalg.use_dense`).  False means "not
-    shown": run :func:`check_observability` for the answer and the report.  The
-    factorization's symbolic analysis goes into ``plan`` (a
-    :class:`pmuse_opt.solvers.SolvePlan` of ``model``, default a private one), so a solve
-    with that plan does not analyse the pattern again.  ``weights`` (positive, one per
-    measurement) scale the rows of ``J`` before the normalisation, which undoes them: the
-    answer does not depend on them (up to rounding, for weights whose squares times the row
-    norms stay within the floating-point range), but with the weights of the solve that
-    follows, the plan hands this Jacobian (at ``x0``) to that solve's first iteration
+    for the row-normalised Jacobian ``J_n`` at ``x0`` on the columns ``free`` and ``scale``
+    its largest squared column norm (so :func:`check_observability` finds no null
+    direction): ``G - tau I``, ``tau = cond_rtol * scale``, has only positive pivots in its
+    ``L D L^T`` factor (Sylvester's law of inertia; Cholesky where the solvers go dense,
+    :func:`pmuse_opt.linalg.use_dense`).  False means "not shown": run
+    :func:`check_observability`.  The symbolic analysis goes into ``plan`` (a
+    :class:`pmuse_opt.solvers.SolvePlan` of ``model``, default a private one) for the solve
+    that follows.  ``weights`` (positive, one per measurement) scale the rows before the
+    normalisation undoes them, so the answer does not depend on them (up to rounding), but
+    with the next solve's weights the plan hands this Jacobian at ``x0`` to that solve
     (:meth:`~pmuse_opt.solvers.SolvePlan.hand_over`).
     """
     _check_number("cond_rtol", cond_rtol, np.inf)
@@ -702,33 +651,27 @@ def observable_by_inertia(model, x0, free=None, *, cond_rtol: float = 1e-6,
 
 
 # ---------------------------------------------------------------------------- restoration
-def _scheduled_injections(net):
-    """Scheduled p_inj, q_inj (p.u.) per bus from the case tables, shunts at |V| = 1.
-
-    ``(PG - PD - GS) / baseMVA`` and ``(QG - QD + BS) / baseMVA`` over in-service
-    generators: the injection of :mod:`pmuse_opt.measurements` includes the shunt power.
-    """
-    bus, gen = np.asarray(net.ppc["bus"]), np.asarray(net.ppc["gen"])
-    row = {int(b): r for r, b in enumerate(bus[:, 0].astype(np.int64))}
-    r = np.array([row[int(b)] for b in net.bus_ids])
-    p = -bus[r, 2] - bus[r, 4]
-    q = -bus[r, 3] + bus[r, 5]
-    on = gen[:, 7] > 0
-    pos = net.bus_positions(gen[on, 0].astype(np.int64))
-    np.add.at(p, pos, gen[on, 1])
-    np.add.at(q, pos, gen[on, 2])
-    vm = bus[r, 7]
-    return p / net.base_mva, q / net.base_mva, vm
-
-
 def _candidate_set(net, candidates, sigma) -> MeasurementSet:
-    """The candidates of :func:`restore_observability` (``candidates`` already checked)."""
+    """The candidates of :func:`restore_observability` (``candidates`` already checked).
+
+    Scheduled injections per bus from the case tables, shunts at ``|V| = 1`` (the
+    injection of :mod:`pmuse_opt.measurements` includes the shunt power):
+    ``(PG - PD - GS) / baseMVA`` and ``(QG - QD + BS) / baseMVA`` over in-service
+    generators; ``vm2`` the case's VM squared.
+    """
     if isinstance(candidates, MeasurementSet):
         return candidates
     names = {"injections": ("p_inj", "q_inj"), "vm2": ("vm2",),
              "all": ("p_inj", "q_inj", "vm2")}
-    p, q, vm = _scheduled_injections(net)
-    vals = {"p_inj": p, "q_inj": q, "vm2": vm ** 2}
+    bus, gen = np.asarray(net.ppc["bus"]), np.asarray(net.ppc["gen"])
+    row = {int(b): r for r, b in enumerate(bus[:, 0].astype(np.int64))}
+    r = np.array([row[int(b)] for b in net.bus_ids])
+    p, q = -bus[r, 2] - bus[r, 4], -bus[r, 3] + bus[r, 5]
+    on = gen[:, 7] > 0
+    pos = net.bus_positions(gen[on, 0].astype(np.int64))
+    np.add.at(p, pos, gen[on, 1])
+    np.add.at(q, pos, gen[on, 2])
+    vals = {"p_inj": p / net.base_mva, "q_inj": q / net.base_mva, "vm2": bus[r, 7] ** 2}
     recs = [{"kind": k, "bus": int(b), "value": float(vals[k][i]), "sigma": float(sigma),
              "source": "scada"}
             for k in names[candidates] for i, b in enumerate(net.bus_ids)]
@@ -751,9 +694,8 @@ def restore_observability(net, measurements: MeasurementSet, *, candidates="inje
         squared), both (``"all"``), or an explicit set of candidates with their values
         (forecasts, say).
     sigma : float
-        Standard deviation (p.u.) recorded with named candidates.  A minimal restoring set
-        is critical, so the estimate fits it exactly whatever ``sigma`` is; ``sigma`` only
-        sets the uncertainty one attaches to the restored part.
+        Standard deviation (p.u.) recorded with named candidates: only the uncertainty
+        attached to the restored part (the estimate fits a critical set exactly).
     x0, reference, **check_options
         As in :func:`check_observability`.
 
@@ -803,10 +745,6 @@ def restore_observability(net, measurements: MeasurementSet, *, candidates="inje
     return RestorationResult(measurements=restored, added=added, report=report, before=before)
 
 
-_DENSE_RANK_LIMIT = 600
-_PIVOT_RTOL = 1e-13
-
-
 def rank_deficiency(A, rtol: float = 1e-9) -> int | None:
     """Number of numerically zero singular values of the sparse ``A`` (m x n).
 
@@ -814,10 +752,8 @@ def rank_deficiency(A, rtol: float = 1e-9) -> int | None:
     precise meter is not a rank deficiency).  Dense SVD (singular values below
     ``rtol * s_max``) for ``n <= 600``; otherwise the number of pivots of SuperLU's
     factorization of ``A^T A`` below ``1e-13`` times the largest (an estimate; None if the
-    factorization breaks down).  Measured on the SCADA plan without a reference (one
-    exact null direction, ``tests/test_estimate.py``): the null pivot is 1e-16–1e-15 of the
-    largest on case300 and case1354pegase, the next one 1e-9–1e-6.
+    factorization breaks down).
     """
     A = _row_normalised(sp.csr_matrix(A))[0]
-    r = numerical_rank(A, rtol, dense_limit=_DENSE_RANK_LIMIT, pivot_rtol=_PIVOT_RTOL)
+    r = numerical_rank(A, rtol, dense_limit=600, pivot_rtol=1e-13)
     return None if r is None else A.shape[1] - r

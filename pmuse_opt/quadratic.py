@@ -18,20 +18,11 @@ or :func:`~pmuse_opt.build.build_model`.  Symmetry is an invariant of the class:
 does not depend on the antisymmetric part of ``M_i`` but the Jacobian formula of the
 paper, ``A = 2 W \tilde A [I \otimes z][I_n; 0]``, is only right for symmetric ``M_i``.
 
-Neither ``\tilde A`` nor ``z \otimes z`` is ever formed densely.  The loops are compiled
-kernels (:mod:`pmuse_opt.model_kernels`) on patterns built once per model, at the first
-evaluation:
-
-* ``evaluate(z)`` is ``h_i = sum_{a <= b} c_ab z_a z_b`` over the upper entries of each
-  row (``c_aa = M_aa``, ``c_ab = M_ab + M_ba``), O(nnz);
-* ``bilinear(z)`` is the sparse ``m x (n+1)`` matrix ``B[i, a] = (M_i z)_a`` with a fixed
-  sparsity pattern (one entry per run of equal ``(row, a)``), and the Jacobian is
-  ``2 B[:, :n]``; ``jacobian(z, free)`` keeps the pattern of ``J[:, free]`` per ``free``;
-* ``kron_matrix()`` is ``\tilde A`` as a scipy.sparse CSR matrix of shape
-  ``m x (n+1)^2`` (column ``a (n+1) + b`` multiplies ``z_a z_b``, the ordering of
-  ``z \otimes z``);
-* ``spectral_norm(w)`` is ``||W \tilde A||_2`` by sparse ``eigsh`` on the Gram matrix of
-  the compressed (nonzero-column) ``W \tilde A``.
+Neither ``\tilde A`` nor ``z \otimes z`` is ever formed densely: ``h``, ``B(z)`` with
+``B[i, a] = (M_i z)_a`` and the Jacobian ``2 B(z)[:, :n]`` (:meth:`QuadraticModel.evaluate`,
+``bilinear``, ``jacobian``) are O(nnz) compiled kernels (:mod:`pmuse_opt.model_kernels`)
+on patterns built once per model, at the first evaluation; ``\tilde A`` itself is sparse
+(``kron_matrix``, ``spectral_norm``).
 """
 
 from __future__ import annotations
@@ -121,12 +112,10 @@ def _count(v, name: str) -> int:
 
 def _check_triplets(n, m, rows, a, b, values, names=("rows", "a", "b", "values")) -> None:
     """:class:`ModelError` for triplet arrays (int64, float64) of unequal lengths, or naming
-    the first bad one (:func:`~pmuse_opt.model_kernels.check_triplets`)."""
+    the first bad one: ``0 <= rows < m``, ``0 <= a, b <= n`` and finite values expected."""
     if not (rows.size == a.size == b.size == values.size):
         raise ModelError("triplet arrays must have equal lengths; got " + ", ".join(
             f"{k}={x.size}" for k, x in zip(names, (rows, a, b, values))))
-    if not _km.check_triplets(n, m, rows, a, b, values):
-        return
     if rows.size and (rows.min() < 0 or rows.max() >= m):
         raise ModelError(f"triplet row index out of range 0..{m - 1}: "
                          f"found {int(rows.min())}..{int(rows.max())}")
@@ -138,21 +127,35 @@ def _check_triplets(n, m, rows, a, b, values, names=("rows", "a", "b", "values")
     if not np.all(np.isfinite(values)):
         k = int(np.flatnonzero(~np.isfinite(values))[0])
         raise ModelError(f"triplet value {k} (row {int(rows[k])}) is not finite: {values[k]}")
-    raise ModelError("invalid triplets")  # not reached: check_triplets found a fault
+
+
+def _strictly_sorted(rows, ia, ib) -> bool:
+    """True if the triplets are strictly increasing in ``(row, a, b)`` (no duplicates)."""
+    dr, da, db = (np.diff(np.asarray(x, dtype=np.int64)) for x in (rows, ia, ib))
+    return bool(np.all((dr > 0) | ((dr == 0) & ((da > 0) | ((da == 0) & (db > 0))))))
+
+
+def _symmetric(n, m, rows, ia, ib, vals) -> bool:
+    """True if every entry ``(a, b)`` of a row has a twin ``(b, a)`` of the same value
+    (triplets strictly sorted by ``(row, a, b)``, found by binary search of their keys
+    ``(row (n+1) + a) (n+1) + b``, or ordered by ``(row, b, a)`` if a key would overflow)."""
+    N1 = n + 1
+    if m * N1 * N1 >= 2 ** 63:
+        twin = np.lexsort((ia, ib, rows))
+    else:
+        key = (rows * N1 + ia) * N1 + ib
+        twin = np.minimum(np.searchsorted(key, (rows * N1 + ib) * N1 + ia), max(key.size - 1, 0))
+    return bool(np.array_equal(rows[twin], rows) and np.array_equal(ia[twin], ib)
+                and np.array_equal(ib[twin], ia) and np.array_equal(vals[twin], vals))
 
 
 class _Pattern(NamedTuple):
-    """Fixed patterns of a model, built once (lazily) from its triplets.
-
-    ``h_i = sum c_k z_{a_k} z_{b_k}`` over ``up_ptr[i]:up_ptr[i+1]`` of ``(ua, ub, uc)``:
-    the entries ``a <= b`` of row ``i`` with ``c = M_aa`` on the diagonal and
-    ``M_ab + M_ba`` above it (every stored entry with its value if the triplets lack the
-    twin invariant).  ``rows, ia, ib, vals`` are the triplets sorted by ``(row, a, b)``.
-    A slot is a run of equal ``(row, a)``: one entry ``B[row, a]`` of ``B(z)``, holding
-    the triplets ``slot_ptr[s]:slot_ptr[s+1]``.  The Jacobian keeps the slots with
-    ``a < n`` (``j_slots``; ``None`` when that is every slot), CSR ``(j_cols, j_indptr)``
-    in the index dtype scipy.sparse keeps (int32 when it fits), so wrapping copies of
-    them costs no conversion; ``j_cols64``, ``j_indptr64`` are the int64 originals.
+    """Fixed patterns of a model, built once (lazily) from its triplets: the arrays of
+    :func:`~pmuse_opt.model_kernels.model_pattern` (the upper entries are every stored
+    entry if the triplets lack the twin invariant; ``j_slots`` is ``None`` when every slot
+    is a Jacobian slot), ``rows, ia, ib, vals`` the triplets sorted by ``(row, a, b)``, and
+    ``(j_cols, j_indptr)`` in the index dtype scipy.sparse keeps (int32 when it fits), so
+    wrapping copies of them costs no conversion (``j_cols64``, ``j_indptr64``: int64).
     """
 
     up_ptr: np.ndarray
@@ -232,7 +235,7 @@ class QuadraticModel:
         blocks (:mod:`pmuse_opt.linalg.block_ldl`).  It changes the elimination order, so
         results agree with the scalar path to rounding where the gain is regular; where it
         is singular (``reference=None`` without phasors) the stopping point can move
-        within the flat directions (measured on case300: 7e-9 against 7e-8).
+        within the flat directions.
     """
 
     n: int
@@ -311,11 +314,8 @@ class QuadraticModel:
             raise ModelError(f"`labels` must have one entry per form ({m}); got {len(labels)}")
         if target is not None:
             target = _real_array(target, "target")
-        # Symmetrise exactly: sum every product on its unordered pair (lo, hi) first, then
-        # store M[lo, hi] = M[hi, lo] = sum / 2 (the diagonal once).  Summing the two
-        # mirrored halves separately would let rounding make M slightly non-symmetric.
-        # O(nnz): a counting sort by row, a small stable sort per row (model_kernels), the
-        # sums of repeated pairs in input order.
+        # each product summed on its unordered pair, then halved: summing the two mirrored
+        # halves separately would let rounding make M slightly non-symmetric
         if pairs is not None:
             pairs = _checked_pairs(pairs, n)
         r, ia, ib, v = _km.symmetrise_triplets(n, m, rows, a, b, values)
@@ -409,15 +409,15 @@ class QuadraticModel:
             r64, a64, b64 = (np.asarray(x, dtype=np.int64) for x in (rows, ia, ib))
             _check_triplets(self.n, self.m, r64, a64, b64, np.asarray(vals, dtype=np.float64),
                             ("rows", "ia", "ib", "vals"))
-        if not known and not _km.is_sorted_triplets(self.n, rows, ia, ib):
+        if not known and not _strictly_sorted(rows, ia, ib):
             order = np.lexsort((ib, ia, rows))
             rows, ia, ib, vals = rows[order], ia[order], ib[order], vals[order]
         rows, ia, ib = (_km.as_int64(x) for x in (rows, ia, ib))
         vals = _km.as_float64(vals)
         up_ptr, ua, ub, uc, slot_ptr, j_slots, j_cols, j_indptr = _km.model_pattern(
             self.n, self.m, rows, ia, ib, vals)
-        if not (known or (_km.is_sorted_triplets(self.n, rows, ia, ib)
-                          and _km.is_symmetric_triplets(self.n, rows, ia, ib, vals))):
+        if not (known or (_strictly_sorted(rows, ia, ib)
+                          and _symmetric(self.n, self.m, rows, ia, ib, vals))):
             # no twin invariant: h_i = sum over every stored entry of the row
             up_ptr = np.searchsorted(rows, np.arange(self.m + 1)).astype(np.int64)
             ua, ub, uc = ia, ib, vals
@@ -558,8 +558,7 @@ class QuadraticModel:
         for the solvers: ``free`` strictly increasing or None, ``z``, ``w``, ``wb`` not
         checked (callers did).  ``A`` is the matrix of :meth:`_jacobian_shared`, bit for
         bit; ``eps`` is summed as ``sum_a z_a (M_i z)_a`` and agrees with
-        :meth:`_evaluate_weighted` to rounding (measured on case2869pegase against a
-        long-double sum: both within 3e-10 per entry, 1.2e-9 and 1.4e-9 in norm)."""
+        :meth:`_evaluate_weighted` to rounding."""
         L = self._pattern
         srow, slot_col = self._slot_rows
         jcol = np.zeros(self.n + 1, dtype=np.bool_)
@@ -584,7 +583,8 @@ class QuadraticModel:
 
     # ------------------------------------------------------------------ matrices
     def kron_matrix(self) -> sp.csr_matrix:
-        r"""``\tilde A`` as scipy.sparse CSR of shape ``m x (n+1)^2`` (never dense)."""
+        r"""``\tilde A`` as scipy.sparse CSR of shape ``m x (n+1)^2`` (never dense): column
+        ``a (n+1) + b`` multiplies ``z_a z_b``, the ordering of ``z \otimes z``."""
         N1 = self.n + 1
         return sp.csr_matrix((self.vals, (self.rows, self.ia * N1 + self.ib)),
                              shape=(self.m, N1 * N1))

@@ -230,6 +230,19 @@ def test_bad_arguments_are_solver_errors_naming_them(c30):
             fn()
 
 
+def test_series_to_parquet_bad_paths_are_solver_errors(c30, tmp_path):
+    """A directory for the file, or a parent that is a file, is refused by name (a builtin
+    FileExistsError escaped before)."""
+    net, V = c30
+    ms = _layouts(net, V, 1)["scada"]
+    res = Estimator(net, ms).series(ms.value[None, :])
+    (tmp_path / "plain").write_text("x")
+    with pytest.raises(SolverError, match="must name a file"):
+        res.to_parquet(tmp_path)
+    with pytest.raises(SolverError, match="cannot be created"):
+        res.to_parquet(tmp_path / "plain" / "series.parquet")
+
+
 @pytest.mark.parametrize("case", ["case30", "case300"])
 def test_frame_solver_shares_the_plan_and_equals_estimate_in_the_solver_frame(case):
     """Estimator.frame_solver: the Estimator's model, fixed slack coordinate and plan (one

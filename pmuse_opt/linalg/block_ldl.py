@@ -9,12 +9,9 @@ blocks throughout:
 
 * **the product** -- for each row of ``A``, its blocks and, for every pair of them, the
   2x2 entry of ``G`` it adds to: ``G_{IK} += d_r a_{rI} a_{rK}^T`` with ``a_{rI}`` the two
-  entries of row ``r`` in block ``I`` (a quarter of the scalar plan's slots of
-  :mod:`.sparse`; rows with the same blocks share one list of slots);
+  entries of row ``r`` in block ``I`` (rows with the same blocks share one list of slots);
 * **the ordering** -- approximate minimum degree on the block graph (:func:`_amd`, the
-  algorithm of SuiteSparse's AMD, then a postorder, on a quarter of the scalar entries:
-  within 1 % of its fill, 2x faster than calling it through ``qdldl``,
-  ``benchmarks/block_ordering.py``);
+  algorithm of SuiteSparse's AMD, then a postorder);
 * **the factorization** ``P G P^T = L D L^T``, ``L`` unit block-lower-triangular and ``D``
   block diagonal, by the up-looking algorithm of QDLDL (Stellato, Goulart et al.,
   Apache-2.0; Davis, *Direct Methods for Sparse Linear Systems*, SIAM 2006, ch. 4)
@@ -22,18 +19,12 @@ blocks throughout:
   G_{<K,K}`` runs along the block elimination tree, then ``L_{K,c} = y_c^T D_c^{-1}`` and
   ``D_K = G_{KK} - \sum_c L_{K,c} y_c``.  Each ``D_K`` is eliminated without pivoting, so
   its two scalar pivots are those of the scalar ``L D L^T`` in the expanded ordering:
-  their signs are the inertia (Sylvester's law), as with QDLDL.  The symbolic work (the
-  tree, the pattern of ``L``, every row's update order and the slot of each value) is done
-  once per pattern; the numeric phase is arithmetic on 2x2 blocks.
+  their signs are the inertia (Sylvester's law).  The symbolic work (the tree, the
+  pattern of ``L``, every row's update order and the slot of each value) is done once
+  per pattern; the numeric phase is arithmetic on 2x2 blocks.
 
-Why not QDLDL itself?  It cannot take an ordering (a new pattern pays AMD on the scalar
-matrix: 7.4 ms of its 9.9 ms first factorization on case2869pegase) and carries one
-index per value; ``benchmarks/factorization_backends.py`` compares both.  SuiteSparse's
-AMD is reachable from Python only inside ``qdldl.Solver`` (which also factorizes: 5.0 ms
-on case2869pegase's block graph, against 2.0 ms here) or in the optional, GPL ``cvxopt``.
-
-Index arrays are int64, values float64; the hot loops cast indices to unsigned integers
-(numba then skips its negative-index test).
+Index arrays are int64, values float64; the compiled loops cast indices to unsigned
+integers (numba then skips its negative-index test).
 """
 
 from __future__ import annotations
@@ -54,15 +45,12 @@ def _row_patterns(indptr, indices, blk, bpos, nb):
     Returns ``pid`` (the list of each row), the distinct lists ``(u_ptr, u_blk)`` (blocks
     in order of first appearance in the row) and, per stored entry of ``A``, its place
     ``2 * (local block) + (position in the block)``.  One pass over ``A``; equal lists are
-    found by hashing (FNV-1a) into an open-addressing table.  Unsigned indices throughout
-    (numba then skips the negative-index test: 1.0 -> 0.57 ms on case2869pegase).
+    found by hashing (FNV-1a) into an open-addressing table.
     """
     one = np.uint64(1)
     m = indptr.size - 1
     nnz = indptr[m]
-    widest = 0
-    for r in range(m):
-        widest = max(widest, indptr[r + 1] - indptr[r])
+    widest = np.max(indptr[1:] - indptr[:-1]) if m > 0 else 0
     size = 1
     while size < 2 * m + 2:
         size *= 2
@@ -123,12 +111,9 @@ def _row_patterns(indptr, indices, blk, bpos, nb):
 def _quotient(rb_ptr, rb_blk, tb_ptr, tb_row, nb):
     """Upper CSC pattern (natural numbering, diagonal included, unsorted) of the block
     graph: blocks ``B <= C`` that share a row.  One pass into an array of the bound
-    ``nb + sum_C (the lengths of the block lists of the rows of C)``.  (Unsigned indices
-    in the loops.)"""
+    ``nb + sum_C (the lengths of the block lists of the rows of C)``."""
     one = np.uint64(1)
-    bound = nb
-    for k in range(tb_row.size):
-        bound += rb_ptr[tb_row[k] + 1] - rb_ptr[tb_row[k]]
+    bound = nb + np.sum(rb_ptr[tb_row + 1] - rb_ptr[tb_row])
     stamp = np.full(nb, np.uint64(nb), dtype=np.uint64)
     qptr = np.zeros(nb + 1, dtype=np.int64)
     qidx = np.empty(bound, dtype=np.int64)
@@ -157,14 +142,9 @@ def suitesparse_amd(ptr, adj) -> np.ndarray:
     import qdldl
     import scipy.sparse as sp
 
-    ptr, adj = np.asarray(ptr, dtype=np.int64), np.asarray(adj, dtype=np.int64)
-    n = ptr.size - 1
-    col = np.repeat(np.arange(n), np.diff(ptr))
-    keep = adj < col
-    deg = np.diff(ptr)
-    Q = sp.csc_matrix((np.r_[-np.ones(int(keep.sum())), deg + 1.0],
-                       (np.r_[adj[keep], np.arange(n)], np.r_[col[keep], np.arange(n)])),
-                      shape=(n, n))
+    n = len(ptr) - 1
+    S = sp.csc_matrix((-np.ones(len(adj)), adj, ptr), shape=(n, n))   # symmetric
+    Q = (sp.triu(S, k=1) + sp.diags(np.diff(ptr) + 1.0)).tocsc()
     Q.sort_indices()
     return np.asarray(qdldl.Solver(Q, upper=True).factors()[2], dtype=np.int64)
 
@@ -210,9 +190,6 @@ def _amd(qptr, qadj, n, pool=-1):
     absorbed (aggressive absorption), variables of ``L_p`` with identical lists are merged
     into supervariables (hashes, then an exact comparison).  No dense-row handling (a
     network's block graph has none).  Returns the elimination order.
-
-    Lists, positions and variables are unsigned integers (numba then skips the
-    negative-index test: 1.89 -> 1.63 ms on case2869pegase's block graph, the same order).
     """
     # one pool of lists: a variable i holds its elements E_i (the first nel[i] entries)
     # then its variables A_i in pool[start[i]:start[i] + ln[i]]; an element e its L_e
@@ -223,22 +200,15 @@ def _amd(qptr, qadj, n, pool=-1):
     # sets its size instead (tests use a small one to exercise the compaction)
     cap = np.uint64(2 * nnz + 8 * n + 64) if pool < 0 else np.uint64(max(pool, nnz))
     pool = np.empty(cap, dtype=np.uint64)
-    start = np.empty(n, dtype=np.uint64)
-    ln = np.zeros(n, dtype=np.uint64)
+    pool[:nnz] = qadj[:nnz].astype(np.uint64)
+    start = qptr[:n].astype(np.uint64)
+    deg = qptr[1:n + 1] - qptr[:n]
+    ln = deg.astype(np.uint64)
     nel = np.zeros(n, dtype=np.uint64)
-    top = zero
-    for i in range(n):
-        start[i] = top
-        for q in range(qptr[i], qptr[i + 1]):
-            pool[top] = np.uint64(qadj[q])
-            top += one
-        ln[i] = np.uint64(qptr[i + 1] - qptr[i])
+    top = np.uint64(nnz)
     nv = np.ones(n, dtype=np.int64)
     status = np.zeros(n, dtype=np.int64)
     elen = np.zeros(n, dtype=np.int64)
-    deg = np.empty(n, dtype=np.int64)
-    for i in range(n):
-        deg[i] = np.int64(ln[i])
     head = -np.ones(n + 1, dtype=np.int64)
     nxt = -np.ones(n, dtype=np.int64)
     prv = -np.ones(n, dtype=np.int64)
@@ -275,19 +245,14 @@ def _amd(qptr, qadj, n, pool=-1):
         se = s0 + nel[p]
         for q in range(s0, s0 + ln[p]):
             x = pool[q]
+            lo, hi = q, q + one            # a variable of A_p, or the list of an element of E_p
             if q < se:
                 if status[x] != 1:
                     continue
-                for t in range(start[x], start[x] + ln[x]):
-                    v = pool[t]
-                    if status[v] == 0 and nv[v] > 0 and mark[v] != tag:
-                        mark[v] = tag
-                        Lp[nl] = v
-                        nl += one
-                        degme += nv[v]
+                lo, hi = start[x], start[x] + ln[x]
                 status[x] = 2
-            else:
-                v = x
+            for t in range(lo, hi):
+                v = pool[t]
                 if status[v] == 0 and nv[v] > 0 and mark[v] != tag:
                     mark[v] = tag
                     Lp[nl] = v
@@ -354,8 +319,7 @@ def _amd(qptr, qadj, n, pool=-1):
                 if wflg[e] == wtag and w[e] <= 0:
                     status[e] = 2
                     continue
-                we = w[e] if wflg[e] == wtag else elen[e]
-                ext += we
+                ext += w[e] if wflg[e] == wtag else elen[e]
                 pool[s + kept] = e
                 kept += one
                 h += e
@@ -378,15 +342,7 @@ def _amd(qptr, qadj, n, pool=-1):
             ln[i] = ne_i + one + kv
             h += p
             hsh[i] = h
-            dd = ext + degme - nv[i]
-            bound = deg[i] + degme - nv[i]
-            if bound < dd:
-                dd = bound
-            if dd > nleft - nv[i]:
-                dd = nleft - nv[i]
-            if dd < 0:
-                dd = 0
-            deg[i] = dd
+            deg[i] = max(0, min(ext + degme - nv[i], deg[i] + degme - nv[i], nleft - nv[i]))
         for a in range(nl):
             i = Lp[a]
             if nv[i] == 0:
@@ -404,9 +360,7 @@ def _amd(qptr, qadj, n, pool=-1):
                         same = False
                         break
                 if same:
-                    deg[i] -= nv[j]
-                    if deg[i] < 0:
-                        deg[i] = 0
+                    deg[i] = max(0, deg[i] - nv[j])
                     nv[i] += nv[j]
                     nv[j] = 0
                     merged_into[j] = np.int64(i)
@@ -443,10 +397,9 @@ def _amd(qptr, qadj, n, pool=-1):
             child_head[r] = j
     k = 0
     stack = np.empty(n, dtype=np.int64)
-    for t in range(nord):
-        sp_ = 0
-        stack[sp_] = order[t]
-        sp_ += 1
+    for t in range(nord):                   # each pivot, then the variables merged into it
+        stack[0] = order[t]
+        sp_ = 1
         while sp_ > 0:
             sp_ -= 1
             v = stack[sp_]
@@ -469,8 +422,7 @@ def _postordered(ptr, adj, perm, nb):
     them (SuiteSparse's AMD ends the same way).
     """
     ip = np.empty(nb, dtype=np.int64)
-    for k in range(nb):
-        ip[perm[k]] = k
+    ip[perm] = np.arange(nb)
     # the elimination tree of the permuted graph: Liu's algorithm with path compression
     # (ancestors), O(|E| log) without forming the permuted pattern
     parent = -np.ones(nb, dtype=np.int64)
@@ -520,18 +472,14 @@ def _postordered(ptr, adj, perm, nb):
 def _block_plan(rb_ptr, rb_blk, tb_ptr, tb_row, tb_loc, perm, nb):
     """The permuted block pattern (diagonal first in every column) and, for every pair
     ``a <= b`` of blocks of a row (rows in order, then ``b``, then ``a``), the code
-    ``2 e + flip`` of the block entry ``e`` it adds to (``flip``: as its transpose).
-    (Unsigned indices in the loops.)"""
+    ``2 e + flip`` of the block entry ``e`` it adds to (``flip``: as its transpose)."""
     one, two = np.uint64(1), np.uint64(2)
     m = rb_ptr.size - 1
     ip = np.empty(nb, dtype=np.int64)
-    for k in range(nb):
-        ip[perm[k]] = k
-    pair_start = np.empty(m + 1, dtype=np.int64)
-    pair_start[0] = 0
-    for r in range(m):
-        L = rb_ptr[r + 1] - rb_ptr[r]
-        pair_start[r + 1] = pair_start[r] + L * (L + 1) // 2
+    ip[perm] = np.arange(nb)
+    L = rb_ptr[1:] - rb_ptr[:-1]
+    pair_start = np.zeros(m + 1, dtype=np.int64)
+    pair_start[1:] = np.cumsum(L * (L + 1) // 2)
     codes = np.empty(pair_start[m], dtype=np.int64)
     Ap = np.zeros(nb + 1, dtype=np.int64)
     Ai = np.empty(pair_start[m] + nb, dtype=np.int64)   # at most one entry per pair
@@ -572,8 +520,7 @@ def _block_plan(rb_ptr, rb_blk, tb_ptr, tb_row, tb_loc, perm, nb):
 def _block_values(data, indptr, jloc, pid, u_ptr, pair_start, codes, d, use_d, phantom,
                   out):
     """Row ``r`` has the blocks of pattern ``pid[r]`` and its pair codes from
-    ``pair_start[pid[r]]``.  Indices cast to unsigned integers (no negative-index test in
-    the inner loops)."""
+    ``pair_start[pid[r]]``."""
     one, two, three = np.uint64(1), np.uint64(2), np.uint64(3)
     for q in range(out.size):
         out[q] = 0.0
@@ -612,7 +559,7 @@ def _block_values(data, indptr, jloc, pid, u_ptr, pair_start, codes, d, use_d, p
 
 @njit(cache=True)
 def _symv_padded(Ap, Ai, Ax, xp):
-    """``G xp`` in the padded, permuted numbering of the blocks (unsigned indices)."""
+    """``G xp`` in the padded, permuted numbering of the blocks."""
     one, two, three, four = np.uint64(1), np.uint64(2), np.uint64(3), np.uint64(4)
     nb = np.uint64(Ap.size - 1)
     yp = np.zeros(2 * (Ap.size - 1))
@@ -670,10 +617,7 @@ def _block_symv(Ap, Ai, Ax, P, x):
 def _block_to_scalar(Ap, Ai, Ax, P):
     """COO triplets (both triangles) of the scalar matrix of the blocks (phantoms out)."""
     nb = Ap.size - 1
-    nnz = 0
-    for K in range(nb):
-        for e in range(Ap[K], Ap[K + 1]):
-            nnz += 4 if Ai[e] == K else 8
+    nnz = 8 * Ap[nb]                        # a bound: 8 per block, 4 per diagonal block
     rows = np.empty(nnz, dtype=np.int64)
     cols = np.empty(nnz, dtype=np.int64)
     vals = np.empty(nnz)
@@ -728,17 +672,14 @@ class BlockPlan:
             raise ValueError("`partner` must be symmetric (partner[partner[k]] == k) "
                              "without self-pairs")
         lo = np.minimum(np.arange(n), np.where(partner >= 0, partner, n))
-        first = np.flatnonzero(lo == np.arange(n))           # one column per block
+        is_first = lo == np.arange(n)                          # one column per block
+        first = np.flatnonzero(is_first)
         nb = first.size
-        blk = np.empty(n, dtype=np.int64)
-        blk[first] = np.arange(nb)
-        has = partner[first] >= 0
-        blk[partner[first[has]]] = np.flatnonzero(has)
-        bpos = (lo != np.arange(n)).astype(np.int64)         # 1: the second of its pair
-        second = np.full(nb, -1, dtype=np.int64)
-        second[has] = partner[first[has]]
+        blk = (np.cumsum(is_first) - 1)[lo]                    # the block of each column
+        bpos = (~is_first).astype(np.int64)                    # 1: the second of its pair
+        second = partner[first]                                # -1: a phantom
         self.n, self.nb = n, nb
-        self.paired = float(2 * np.count_nonzero(has)) / max(n, 1)
+        self.paired = float(2 * np.count_nonzero(second >= 0)) / max(n, 1)
         # the rows' block lists (rows with the same blocks share one, and its pair codes)
         self._pid, u_ptr, u_blk, self._jloc = _row_patterns(indptr, indices, blk, bpos, nb)
         self._u_ptr = u_ptr
@@ -750,9 +691,7 @@ class BlockPlan:
         perm = _postordered(sptr, sadj, _amd(sptr, sadj, nb), nb)
         self.Ap, self.Ai, self._codes, self._pair_start, ip = _block_plan(
             u_ptr, u_blk, tb_ptr, tb_row, tb_loc, perm, nb)
-        self.P = np.empty(2 * nb, dtype=np.int64)
-        self.P[0::2] = first[perm]
-        self.P[1::2] = second[perm]
+        self.P = np.column_stack([first[perm], second[perm]]).ravel()
         self.size = 4 * int(self.Ap[-1])
         self.diag = 4 * self.Ap[ip[blk]] + 3 * bpos
         self.phantom = 4 * self.Ap[:-1][self.P[1::2] < 0] + 3
@@ -807,8 +746,7 @@ def _etree(Ap, Ai, nb):
 def _symbolic(Ap, Ai, nb, etree, Lnz):
     """Pattern of L (block CSC), each row's update order and the slots of its entries."""
     Lp = np.zeros(nb + 1, dtype=np.int64)
-    for c in range(nb):
-        Lp[c + 1] = Lp[c] + Lnz[c]
+    Lp[1:] = np.cumsum(Lnz)
     nnzL = Lp[nb]
     Li = np.empty(nnzL, dtype=np.int64)
     nxt = Lp[:-1].copy()
@@ -848,12 +786,9 @@ def _symbolic(Ap, Ai, nb, etree, Lnz):
 
 @njit(cache=True)
 def _numeric(Ax, Ap, Ai, Lp, Li, Rp, Rc, Rs, Lx, Dinv, piv, shift, P):
-    """Block up-looking L D L^T of ``G + shift I`` (the shift on the real columns, ``P``
-    padded positions ``>= 0``; phantoms keep their unit pivot).  Returns ``-1 - k`` at an
-    exactly zero scalar pivot ``k`` (padded numbering), else the number of positive
-    pivots (phantoms included).
-
-    Indices are cast to unsigned integers (no negative-index test in the inner loops)."""
+    """The kernel of :func:`block_numeric` (``P >= 0``: the real columns); ``-1 - k`` at an
+    exactly zero scalar pivot ``k`` (padded numbering), else the positive pivots' count
+    (phantoms, which keep their unit pivot, included)."""
     one, two, three, four = np.uint64(1), np.uint64(2), np.uint64(3), np.uint64(4)
     nb = np.uint64(Ap.size - 1)
     Y = np.zeros(4 * (Ap.size - 1))
@@ -978,8 +913,7 @@ def _solve_padded(x, Lp, Li, Lx, Dinv):
 
 @njit(cache=True)
 def _solve_checked(b, P, Lp, Li, Lx, Dinv, Ap, Ai, Ax, shift):
-    """``x = (L D L^T)^{-1} b`` with ``||(G + shift I) x - b||`` and ``||b||`` (NaN if ``x``
-    is not finite)."""
+    """The kernel of :func:`block_solve_checked`."""
     bp = _padded(b, P)
     x = bp.copy()
     _solve_padded(x, Lp, Li, Lx, Dinv)

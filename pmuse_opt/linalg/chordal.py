@@ -23,20 +23,14 @@ These operations (and the product ``(I + L) D (I + L)^T`` of the completion's fa
              D'_j = \bigl(C_{jj} - C_{j S_j} C_{S_j S_j}^{-1} C_{S_j j}\bigr)^{-1}
 
   (Dempster 1972; Grone, Johnson, Sá and Wolkowicz 1984; Vandenberghe and Andersen,
-  *Chordal Graphs and Semidefinite Optimization*, 2015, §10).  Within a fundamental
-  supernode (consecutive columns ``j, j+1, ..., j+k-1`` with nested structures) the ``k``
-  columns are the first ``k`` steps of the ``LDL^T`` factorization of ``C_{KK}^{-1}``,
-  ``K = K_j``: eliminating the first index of ``C_{KK}^{-1}`` leaves
-  ``C_{K \setminus j, K \setminus j}^{-1}`` (the Schur complement of an inverse is the
-  inverse of the sub-block), so one dense reverse-order Cholesky factorization of ``C_{KK}``
-per supernode serves all its columns (:func:`_completion`).
+  *Chordal Graphs and Semidefinite Optimization*, 2015, §10).  The ``k`` columns of a
+  fundamental supernode (``j, ..., j+k-1``, nested structures) are the first ``k`` steps
+  of the ``LDL^T`` factorization of ``C_{KK}^{-1}``, ``K = K_j`` (the Schur complement of
+  an inverse is the inverse of the sub-block): one dense factorization per supernode
+  (:func:`_completion`).
 
-These are the operations of an information filter that never forms a dense covariance
-(:mod:`pmuse_opt.tracking`, ``form="information"``): the posterior information is a gain
-matrix on ``F``; its covariance on ``F`` is the selected inverse; the prediction adds the
-process noise's covariance on ``F``; the completion turns the predicted covariance back into
-an information matrix on ``F`` -- the closest one (in Kullback–Leibler divergence) whose
-inverse keeps every predicted variance and every covariance on ``F``.
+These are the operations of the information filter of :mod:`pmuse_opt.tracking`
+(``form="information"``), which never forms a dense covariance.
 """
 
 from __future__ import annotations
@@ -80,11 +74,9 @@ class ChordalPlan:
         U.sort_indices()
         ptr, adj = _symmetric_adjacency(U.indptr.astype(np.int64), U.indices.astype(np.int64), n)
         perm = _postordered(ptr, adj, _amd(ptr, adj, n), n)
-        iperm = np.empty(n, dtype=np.int64)
-        iperm[perm] = np.arange(n)
-        Up = sp.csc_matrix((np.ones(U.nnz), U.indices, U.indptr), shape=(n, n))
-        Up = Up[perm][:, perm]
-        Up = (sp.triu(Up + Up.T, k=1) + sp.eye(n)).tocsc()
+        iperm = np.argsort(perm)
+        S = sp.csr_matrix((np.ones(adj.size), adj, ptr), shape=(n, n))[perm][:, perm]
+        Up = (sp.triu(S, k=1) + sp.eye(n)).tocsc()   # the permuted upper pattern
         Up.sort_indices()
         Ap, Ai = Up.indptr.astype(np.int64), Up.indices.astype(np.int64)
         etree, Lnz = _etree(Ap, Ai, n)
@@ -143,9 +135,7 @@ class ChordalPlan:
         """``A^{-1} b`` (original order) from :meth:`factor`'s ``(Lx, d)``."""
         y = np.asarray(b, dtype=float)[self.perm].copy()
         _ldl_solve(self.indptr, self.indices, Lx, d, y)
-        out = np.empty(self.n)
-        out[self.perm] = y
-        return out
+        return y[self.iperm]
 
     def inverse(self, Lx, d):
         """``(diag, lower)`` of ``A^{-1}`` on ``F`` (Takahashi's recurrence)."""
@@ -185,9 +175,7 @@ class ChordalPlan:
         xp = np.asarray(x, dtype=float)[self.perm]
         yp = diag * xp
         _symv_lower(self.indptr, self.indices, lower, xp, yp)
-        out = np.empty(self.n)
-        out[self.perm] = yp
-        return out
+        return yp[self.iperm]
 
 
 @njit(cache=True)
@@ -196,7 +184,6 @@ def _supernodes(Lp, Li, n):
     when ``struct(L_j) = {j + 1} \\cup struct(L_{j+1})`` (for a factor's pattern: its first
     row is ``j + 1`` and it has one entry more)."""
     starts = np.empty(n + 1, dtype=np.int64)
-    k = 0
     starts[0] = 0
     k = 1
     for j in range(n - 1):
@@ -224,10 +211,8 @@ def _positions(Lp, Li, rows, cols, out):
 
 @njit(cache=True)
 def _ldl(Lp, Li, Rp, Rc, Rs, diag, lower, Lx, d):
-    """Up-looking ``LDL^T`` (QDLDL's numeric phase) on the fixed pattern: row ``K`` of ``L``
-    from the triangular solve with the rows above; ``A``'s entries ``(K, c)`` are read at the
-    slots ``Rs`` of ``L``'s row ``K`` (``A``'s pattern lies in ``F``).  Returns the first
-    non-positive pivot, or -1."""
+    """Up-looking ``LDL^T`` (QDLDL's numeric phase) on ``F``, ``A``'s entries ``(K, c)`` read
+    at the slots ``Rs`` of ``L``'s row ``K``.  Returns the first non-positive pivot, or -1."""
     n = d.size
     y = np.zeros(n)
     for K in range(n):
@@ -268,15 +253,14 @@ def _ldl_solve(Lp, Li, Lx, d, y):
 
 @njit(cache=True)
 def _clique(Lp, Li, j, diag, lower, M, pos):
-    """``C_{KK}`` (dense, ``K = {j} \\cup struct(L_j)``) from the storage on ``F`` and the
-    storage of its lower entries in ``pos`` (``-1 - i`` for the diagonal entry ``i``); the
-    number of entries ``|K|``, or -1 if an entry is not stored."""
+    """The upper triangle of ``C_{KK}`` (dense, ``K = {j} \\cup struct(L_j)``) from the
+    storage on ``F`` and the storage of its lower entries in ``pos`` (``-1 - i`` for the
+    diagonal entry ``i``); the number of entries ``|K|``, or -1 if an entry is not stored."""
     lo, hi = Lp[j], Lp[j + 1]
     k = hi - lo + 1
     M[0, 0] = diag[j]
     pos[0, 0] = -1 - j
     for a in range(lo, hi):
-        M[a - lo + 1, 0] = lower[a]
         M[0, a - lo + 1] = lower[a]
         pos[a - lo + 1, 0] = a
     for b in range(lo, hi):
@@ -291,7 +275,6 @@ def _clique(Lp, Li, j, diag, lower, M, pos):
                 p += 1
             if p == pend or Li[p] != r:
                 return -1
-            M[a - lo + 1, b - lo + 1] = lower[p]
             M[b - lo + 1, a - lo + 1] = lower[p]
             pos[a - lo + 1, b - lo + 1] = p
             p += 1
@@ -308,9 +291,7 @@ def _completion(Lp, Li, snodes, diag, lower, Lx, d, gd, gl, with_gram):
     ``L'_{aj} = \tilde L_{aj} / \tilde L_{jj}`` and ``D'_j = \tilde L_{jj}^2`` for the
     supernode's columns ``j`` -- the last ``j1 - j0`` rows of ``R^{-1}`` (back substitutions):
     ``k^3 / 3 + (j1 - j0) k^2 / 2`` flops."""
-    kmax = 1
-    for j in range(d.size):
-        kmax = max(kmax, Lp[j + 1] - Lp[j] + 1)
+    kmax = np.max(Lp[1:] - Lp[:-1]) + 1
     buf = np.empty((kmax, kmax))
     pos = np.empty((kmax, kmax), dtype=np.int64)
     R = np.empty((kmax, kmax))
@@ -405,8 +386,11 @@ class RowPairs:
         self.indices = A.indices.astype(np.int64)
         cnt = np.diff(self.indptr)
         self.pair_ptr = np.r_[0, np.cumsum(cnt * (cnt + 1) // 2)].astype(np.int64)
-        ra, rb = _pair_columns(self.indptr, self.indices, self.pair_ptr)
-        self.pos = plan.positions(ra, rb)
+        # the pairs (p, q >= p) of entries of every row, p then q ascending
+        k = np.repeat(self.indptr[1:], cnt) - np.arange(self.indptr[-1])
+        p = np.repeat(np.arange(self.indptr[-1]), k)
+        q = p + np.arange(p.size) - np.repeat(np.cumsum(k) - k, k)
+        self.pos = plan.positions(self.indices[p], self.indices[q])
 
     def scatter(self, data, w, diag, lower) -> None:
         """``(diag, lower) += A^T diag(w) A`` (rows with ``w_i = 0`` skipped)."""
@@ -418,21 +402,6 @@ class RowPairs:
         out = np.empty(rows.size)
         _quad(self.indptr, self.pair_ptr, self.pos, data, rows, diag, lower, out)
         return out
-
-
-@njit(cache=True)
-def _pair_columns(indptr, indices, pair_ptr):
-    m = indptr.size - 1
-    ra = np.empty(pair_ptr[m], dtype=np.int64)
-    rb = np.empty(pair_ptr[m], dtype=np.int64)
-    for i in range(m):
-        t = pair_ptr[i]
-        for p in range(indptr[i], indptr[i + 1]):
-            for q in range(p, indptr[i + 1]):
-                ra[t] = indices[p]
-                rb[t] = indices[q]
-                t += 1
-    return ra, rb
 
 
 @njit(cache=True)

@@ -6,38 +6,22 @@ Every Gauss–Newton-type step solves the damped least-squares problem
           \iff (A^T A + \lambda I)\, y = A^T r                      (K1)
 
 with the weighted sparse Jacobian ``A`` (rows = measurements) and a weighted residual
-``r``.  :class:`DampedSystem` holds (K1) at one iterate; its :meth:`~DampedSystem.factor`
-gives an object whose ``step(r)`` returns ``y`` for any ``r`` (the curvilinear method
-solves twice with one factor).
+``r``.  :class:`DampedSystem` holds (K1) at one iterate; ``factor(lam).step(r)`` returns
+``y`` for any ``r`` (the curvilinear method solves twice with one factor).
 
-* Small systems (:func:`use_dense`: ``n <= DENSE_MAX_N``, ``m n <= DENSE_MAX_ENTRIES`` and
-  ``m n^2 <= DENSE_MAX_FLOPS``) use a dense Cholesky factorization: a fixed size bound, so
-  memory and time still grow linearly with the network; every case from case57 on is
-  factorized sparsely.
-* Larger ones are factorized sparsely on a plan made once per run for the Jacobian's fixed
-  pattern (see ``QuadraticModel.jacobian``; :meth:`NormalSolver.prepare`), which never
-  changes between iterates (structural patterns: no cancelled entries):
-
-  - a network's model names the pairs of unknowns of its buses (``QuadraticModel.pairs``):
-    the product ``A^T A`` is planned and filled in 2x2 blocks and factorized by the block
-    ``L D L^T`` of :mod:`pmuse_opt.linalg.block_ldl` (:class:`BlockGainPlan`, backend
-    ``"block"``; AMD on the block graph, symbolic factorization with the plan);
-  - other models use :class:`GainPlan` (the upper scalar pattern filled by a compiled
-    kernel) and QDLDL's LDL^T (the ``qdldl`` package, OSQP's factorization; the first
-    factorization analyses the pattern, later ones refactor), or from
-    :data:`CHOLMOD_MIN_N` unknowns CHOLMOD's supernodal Cholesky when the optional
-    ``cvxopt`` is installed.
-
-  One :class:`NormalSolver` per model pattern and set of free columns is held by the
-  caller's :class:`~pmuse_opt.solvers.SolvePlan` and reused by every solve with that plan.
-  A matrix given explicitly (:meth:`NormalSolver.factor`) is factorized once, with its
-  own analysis.
+* Small systems (:func:`use_dense`) use a dense Cholesky factorization.
+* Larger ones are factorized on a plan made once per run for the Jacobian's fixed
+  pattern (:meth:`NormalSolver.prepare`): the 2x2-block ``L D L^T`` of
+  :mod:`pmuse_opt.linalg.block_ldl` when the unknowns pair up (:class:`BlockGainPlan`,
+  ``QuadraticModel.pairs``), else the scalar :class:`GainPlan` with QDLDL's ``L D L^T``
+  or, from :data:`CHOLMOD_MIN_N` unknowns, CHOLMOD's supernodal Cholesky when the
+  optional ``cvxopt`` is installed.  One :class:`NormalSolver` per pattern and set of
+  free columns is held by the caller's :class:`~pmuse_opt.solvers.SolvePlan`.
 * **Precise measurements** (weights above ``PRECISE_WEIGHT_RATIO`` times the median, e.g.
   a zero-injection bus with sigma 1e-10 beside meters at 1e-2) would make ``A^T A``
-  numerically singular: their rows are ``w_e^2 ~ 1e20`` times the others, and a
-  Cholesky factor keeps only the constraint directions.  For them (K1) is solved in
-  Hachtel's augmented form, exactly the same minimiser: with ``J_e``, ``r_e`` the
-  *unweighted* rows and residuals, ``gamma`` the squared median weight and
+  numerically singular: their rows are ``w_e^2 ~ 1e20`` times the others.  For them (K1)
+  is solved in Hachtel's augmented form, exactly the same minimiser: with ``J_e``,
+  ``r_e`` the *unweighted* rows and residuals, ``gamma`` the squared median weight and
   ``omega = w_e^2 - gamma``,
 
   .. math:: \begin{bmatrix} A_n^T A_n + \gamma J_e^T J_e + \lambda I & J_e^T \\
@@ -45,12 +29,10 @@ solves twice with one factor).
             \begin{bmatrix} y \\ \nu \end{bmatrix} =
             \begin{bmatrix} A_n^T r_n + \gamma J_e^T r_e \\ r_e \end{bmatrix}   (K2)
 
-  (eliminating ``nu`` gives back (K1)).  (K2) is symmetric indefinite, so it is
-  factorized by LU with partial pivoting (SuperLU; dense LU for small systems).
+  (eliminating ``nu`` gives back (K1)), symmetric indefinite: :class:`IndefiniteFactor`.
 
-A singular system raises :class:`SingularSystem` (the one singular path): a failed
-factorization, a tiny pivot ratio (dense), a non-finite solution, or a solution whose
-residual exceeds ``1e-6`` of the right-hand side.
+A singular system raises :class:`SingularSystem`: a failed factorization, a tiny pivot
+ratio (dense), a non-finite solution, or a residual above ``1e-6`` of the right-hand side.
 """
 
 from __future__ import annotations
@@ -77,15 +59,10 @@ __all__ = ["DampedSystem", "GainPlan", "BlockGainPlan", "make_plan", "free_partn
 DENSE_MAX_N = 400
 #: ... at most this many Jacobian entries (m x n) ...
 DENSE_MAX_ENTRIES = 2_000_000
-#: ... and at most this many multiply-adds in the dense product ``A^T A`` (m n^2): beyond,
-#: the compiled sparse product and QDLDL are faster (measured 2026-12-18: case118, n = 235,
-#: m = 1098, 41 ms per estimate dense against 12.7 ms sparse; case30, m n^2 = 0.9e6,
-#: 3.1 ms dense against 3.7 ms sparse)
+#: ... and at most this many multiply-adds in the dense product ``A^T A`` (m n^2)
 DENSE_MAX_FLOPS = 4_000_000
-#: from this many unknowns on, the planned factorizations use CHOLMOD's supernodal
-#: Cholesky when the optional ``cvxopt`` package is installed (``pip install
-#: pmuse_opt[cholmod]``): 2.4x faster than QDLDL at case_ACTIVSg70k's 140 000 unknowns,
-#: slower below about 15 000 (benchmarks/factorization_backends.py, docs/factorization.md)
+#: from this many unknowns on, scalar plans use CHOLMOD's supernodal Cholesky when the
+#: optional ``cvxopt`` is installed (``pmuse_opt[cholmod]``; docs/factorization.md)
 CHOLMOD_MIN_N = 15_000
 #: the planned factorizations (:class:`NormalSolver`)
 BACKENDS = ("auto", "qdldl", "block", "cholmod")
@@ -112,11 +89,8 @@ class SingularSystem(Exception):
 
 
 def gram(A):
-    """``A^T A``: dense for a dense ``A`` or small ``n`` (``n <= DENSE_MAX_N``), else CSC.
-
-    A sparse ``A`` is never densified (the ``m x n`` guard of :func:`use_dense` is the
-    caller's); only the ``n x n`` product is, when small.
-    """
+    """``A^T A``: dense for a dense ``A`` or small ``n`` (``n <= DENSE_MAX_N``), else CSC
+    (a sparse ``A`` itself is never densified)."""
     G = A.T @ A
     if not sp.issparse(A):
         return G
@@ -124,7 +98,7 @@ def gram(A):
 
 
 class _DenseFactor:
-    """:mod:`.dense`'s factor of ``G + lam I`` (one rule for dense systems, the frame loop's)."""
+    """:mod:`.dense`'s factor of ``G + lam I`` (the frame loop's rule for dense systems)."""
 
     def __init__(self, G, lam):
         M = G.toarray() if sp.issparse(G) else np.array(G, dtype=float, copy=True)
@@ -197,8 +171,7 @@ class _Cholmod:
         self._numeric()
 
     def _call(self, fn, *args, **kwargs):
-        # cvxopt's options are one module-global dict: set ours for the call, then restore
-        # the caller's (under a lock, so that threads do not interleave)
+        # cvxopt's options are one module-global dict: ours for the call, under a lock
         opts = self._cholmod.options
         with _CHOLMOD_LOCK:
             saved = dict(opts)
@@ -231,31 +204,24 @@ BLOCK_MIN_PAIRED = 0.9
 
 
 class _BlockLDL:
-    """The 2x2-block ``L D L^T`` of :mod:`pmuse_opt.linalg.block_ldl` on a :class:`BlockGainPlan`.
-
-    The symbolic work was done by the plan; :meth:`numeric` refactors the values.  An
-    exactly zero pivot raises :class:`SingularSystem`, as QDLDL does; :meth:`pivots`
-    are the scalar pivots (their signs are the inertia).
-    """
+    """The 2x2-block ``L D L^T`` of :mod:`pmuse_opt.linalg.block_ldl` on a :class:`BlockGainPlan`
+    (whose symbolic work is done): :meth:`numeric` refactors, an exactly zero pivot raises
+    :class:`SingularSystem` (as QDLDL does)."""
 
     def __init__(self, plan: "BlockGainPlan"):
         self._bp = plan.bp
         self._Lx, self._Dinv, self._piv = self._bp.workspace()
-        self._positive = -1
 
     def numeric(self, u, shift: float = 0.0) -> None:
-        r = block_numeric(self._bp, u, self._Lx, self._Dinv, self._piv, shift)
-        self._positive = r
-        if r < 0:
+        if block_numeric(self._bp, u, self._Lx, self._Dinv, self._piv, shift) < 0:
             raise SingularSystem("block LDL^T: zero pivot")
 
     def pivots(self) -> np.ndarray:
-        """The scalar pivots of the real columns (the phantoms' unit pivots left out)."""
+        """The scalar pivots of the real columns (their signs are the inertia)."""
         return self._piv[self._bp.real]
 
     def solve_checked(self, rhs, u, shift: float = 0.0):
-        """``(x, ||(G + shift I) x - rhs||, ||rhs||)`` for the factored blocks ``u``, one
-        call."""
+        """``(x, ||(G + shift I) x - rhs||, ||rhs||)`` for the factored blocks ``u``."""
         return block_solve_checked(self._bp, self._Lx, self._Dinv, u, rhs, shift)
 
 
@@ -284,11 +250,10 @@ def _same_array(a, held) -> bool:
 class GainPlan:
     r"""The symbolic product ``A^T diag(d) A`` for one fixed CSR pattern of ``A``.
 
-    Built once per run (:meth:`NormalSolver.prepare`) from the Jacobian's pattern, which
-    does not change between iterates; :meth:`values` then gives the upper triangle of
-    ``A^T diag(d) A`` (CSC, the form QDLDL reads) in one compiled pass over the rows of
-    ``A`` (:func:`pmuse_opt.linalg.sparse.gram_values`): no symbolic work, no sort, no
-    cancelled entries, so the pattern handed to the factorization never changes.
+    Built once per run (:meth:`NormalSolver.prepare`); :meth:`values` then gives the
+    upper triangle of ``A^T diag(d) A`` (CSC, the form QDLDL reads) in one compiled pass
+    over the rows of ``A`` (:func:`pmuse_opt.linalg.sparse.gram_values`), on a pattern
+    that never changes (structural: no cancelled entries).
 
     Attributes
     ----------
@@ -325,10 +290,9 @@ class GainPlan:
             raise ValueError("GainPlan needs a CSR matrix with sorted indices and no "
                              "duplicate entries (scipy's canonical format)")
         self.shape = A.shape
-        # copies: the caller's arrays may change later (int64 ones would be shared)
+        # copies: the caller's arrays may change later; read-only ones (a model's cached
+        # Jacobian pattern) are kept too, and recognised later as the same objects
         self.indptr = np.array(A.indptr, dtype=np.int64, copy=True)
-        # read-only index arrays (a model's cached Jacobian pattern) are kept and
-        # recognised later as the same objects (or views of them)
         held = tuple(a.base if a.base is not None and _same_array(a, a.base) else a
                      for a in (A.indices, A.indptr))
         self._frozen = held if all(_frozen(a) for a in held) else None
@@ -366,13 +330,11 @@ class BlockGainPlan(GainPlan):
     r"""The product ``A^T diag(d) A`` as 2x2 blocks of paired columns, with its ordering.
 
     For a Jacobian whose columns come in pairs (a bus's ``Re V`` and ``Im V``,
-    ``partner``), the gain is planned on the blocks (:class:`pmuse_opt.linalg.block_ldl.BlockPlan`:
-    the pattern of the block graph, its AMD ordering, the elimination tree and pattern of
-    ``L``, and the slot of every product of two blocks of a row), a quarter of the scalar
-    plan's entries.  The values (:meth:`values`) are the 2x2 blocks (row-major) that the
-    block factorization reads; ``diag`` are the positions of the scalar diagonal; the
-    scalar matrix is :meth:`full` / :meth:`upper` (for the augmented system and the other
-    backends).
+    ``partner``) the gain is planned on the blocks
+    (:class:`pmuse_opt.linalg.block_ldl.BlockPlan`: block graph, AMD ordering, symbolic
+    factor).  :meth:`values` are the 2x2 blocks (row-major) the block factorization
+    reads; ``diag`` the positions of the scalar diagonal; :meth:`full` / :meth:`upper`
+    the scalar matrix.
     """
 
     blocked = True
@@ -416,14 +378,6 @@ class BlockGainPlan(GainPlan):
         n = self.shape[1]
         return sp.csc_matrix((u[where], indices, indptr), shape=(n, n))
 
-    @property
-    def u_indptr(self):
-        return self._scalar_upper()[0]
-
-    @property
-    def u_indices(self):
-        return self._scalar_upper()[1]
-
 
 def make_plan(A, partner=None) -> GainPlan:
     """:class:`BlockGainPlan` when at least ``BLOCK_MIN_PAIRED`` of the columns of ``A``
@@ -455,16 +409,14 @@ def free_partners(pairs, free=None):
 
 
 class _UpperFactor:
-    """Factor (block LDL^T, QDLDL or CHOLMOD) of a matrix given by its planned values
-    (the plan's upper triangle, or its 2x2 blocks); ``solve`` checks the residual.
+    """Factor of the planned values ``u`` (+ ``shift I``, block backend only); ``solve``
+    checks the residual.
 
     The numeric factor lives in the (shared) workspace of its :class:`NormalSolver`;
     if another factorization overwrote it since, ``solve`` refactors this matrix first.
     """
 
     def __init__(self, normal: "NormalSolver", u, shift: float = 0.0):
-        # the matrix is u + shift I (the shift only with the block backend, which adds it
-        # in its kernels; the others get u with the shift already in)
         self._normal, self._u, self._plan, self._shift = normal, u, normal.plan, shift
         self._generation = normal._generation
 
@@ -498,21 +450,16 @@ class NormalSolver:
     """Factorizations of ``G + lam I`` that reuse one symbolic analysis.
 
     :meth:`prepare` plans the products on a Jacobian's fixed pattern; then every
-    :meth:`factor_upper` (once per iteration or trial damping, the solves of a series, the
-    frames of a stream) refactors numerically.  Held by a
-    :class:`~pmuse_opt.solvers.SolvePlan`.  :meth:`factor` factors a matrix given
-    explicitly, once.
+    :meth:`factor_upper` (per iteration, trial damping, solve of a series, frame)
+    refactors numerically.  :meth:`factor` factors a matrix given explicitly, once.
     """
 
     def __init__(self, backend: str = "auto"):
         if backend not in BACKENDS:
             raise ValueError(f"backend must be one of {BACKENDS}; got {backend!r}")
-        # planned path: "auto" = the 2x2-block LDL^T when the columns pair up (a network's
-        # gain), else CHOLMOD for n >= CHOLMOD_MIN_N if installed, else QDLDL
-        self.backend = backend
+        self.backend = backend  # "auto": resolved at the first analysis (_numeric)
         #: the partner of every column (-1: none; :func:`free_partners`), set by
-        #: :meth:`SolvePlan.normal <pmuse_opt.solvers.SolvePlan.normal>` from
-        #: ``QuadraticModel.pairs``: the plan is then blocked
+        #: :meth:`~pmuse_opt.solvers.SolvePlan.normal`: the plan is then blocked
         self.partners = None
         self.plan = None        # GainPlan of the run's Jacobian pattern (prepare)
         self._plan_solver = None
@@ -522,11 +469,8 @@ class NormalSolver:
         self.factorizations = 0
 
     def prepare(self, A) -> None:
-        """Plan the products for the fixed pattern of ``A`` (:class:`GainPlan`).
-
-        The symbolic analysis of the factorization follows at the first
-        :meth:`factor_upper`, on the first matrix itself (a second ``prepare`` starts over).
-        """
+        """Plan the products for the fixed pattern of ``A`` (:func:`make_plan`); the
+        factorization's analysis follows at the first :meth:`factor_upper`."""
         with self._lock:
             self.plan = make_plan(A, self.partners if self.backend in ("auto", "block")
                                   else None)
@@ -538,12 +482,9 @@ class NormalSolver:
     def factor_upper(self, u, lam: float = 0.0):
         """Factor the matrix of upper-triangle values ``u`` (pattern of :attr:`plan`) + ``lam I``.
 
-        ``u`` is not modified, and must not be while the factor is in use (with the block
-        backend the factor keeps ``u`` itself and adds ``lam`` in its kernels; it refactors
-        from ``u`` when another factorization overwrote the workspace).  The first call
-        analyses the pattern (AMD ordering,
-        elimination tree; for a :class:`BlockGainPlan` the plan has done that) and later
-        calls refactor numerically.
+        ``u`` is not modified, and must not be while the factor is in use (the factor may
+        keep it, to refactor when another factorization overwrote the workspace).  The
+        first call analyses the pattern, later calls refactor numerically.
         """
         block = self.plan.blocked and self.backend in ("auto", "block")
         shift = 0.0
@@ -606,9 +547,9 @@ class NormalSolver:
         """Whether ``U + lam I`` (upper values ``u``) is positive definite, by inertia.
 
         Sylvester's law of inertia: the signs of the pivots ``D`` of ``L D L^T`` are the
-        signs of the eigenvalues (with CHOLMOD: whether ``L L^T`` exists).  The factor is
-        backward stable for these nearly definite matrices, so the answer is exact up to a perturbation of the order of
-        the rounding of ``||G||``.  A zero pivot counts as not definite.
+        signs of the eigenvalues (with CHOLMOD: whether ``L L^T`` exists), exact up to a
+        perturbation of the order of the rounding of ``||G||`` (backward stability).  A
+        zero pivot counts as not definite.
         """
         with self._lock:
             try:
@@ -637,13 +578,9 @@ class NormalSolver:
         return self.factor(gram(A), lam)
 
     def factor(self, G, lam: float = 0.0):
-        """Factor a matrix given explicitly, ``G + lam I``, once; returns an object with
-        ``solve(rhs)`` (residual-checked).
-
-        Dense (Cholesky) up to ``DENSE_MAX_N`` or for a dense ``G``, else QDLDL with its
-        own analysis: repeated factorizations of one pattern go through a plan
-        (:meth:`prepare`, :meth:`factor_upper`) instead.
-        """
+        """Factor a matrix given explicitly, ``G + lam I``, once; ``solve(rhs)``
+        (residual-checked).  Dense Cholesky up to ``DENSE_MAX_N`` or for a dense ``G``,
+        else QDLDL with its own analysis."""
         import qdldl
 
         self.factorizations += 1
@@ -716,10 +653,9 @@ class _AugmentedStep:
     def __init__(self, system, lam):
         s = system
         n = s.n
-        # Balance the blocks: constraint rows scaled by c = max diag K / max ||J_e row||
-        # (nu = c nu'), so that pivots of both blocks are comparable and a pivot test means
-        # something; without it the Schur complement J_e K^-1 J_e^T is ~1/||K|| and the
-        # pivots of the constraint block look singular.
+        # balance the blocks (constraint rows scaled by c = max diag K / max ||J_e row||,
+        # nu = c nu'): else the Schur complement J_e K^-1 J_e^T is ~1/||K|| and its pivots
+        # look singular to the pivot test
         self._c = c = (s.scale + lam) / s.je_norm
         if s.dense:
             K = np.array(s.G, dtype=float, copy=True)
@@ -758,8 +694,6 @@ class DampedSystem:
 
     Attributes
     ----------
-    G : ndarray or sparse matrix
-        ``A^T A`` (normal path) or ``A_n^T A_n + gamma J_e^T J_e`` (augmented path).
     scale : float
         ``max diag G`` (1 if zero): the scale of adaptive damping.
     """
@@ -771,9 +705,7 @@ class DampedSystem:
         w = np.asarray(w, dtype=float)
         precise = precise_rows(w) if precise is None else np.asarray(precise, dtype=bool)
         self.precise = precise
-        plan = normal.plan if not self.dense and normal.plan is not None else None
-        if plan is not None and not plan.matches(A):
-            plan = None
+        plan = normal.plan if normal.plan is not None and normal.plan.matches(A) else None
         self._plan, self._u, self._G = plan, None, None
         if not precise.any():
             if plan is not None:  # the compiled product on the run's fixed pattern
@@ -799,8 +731,7 @@ class DampedSystem:
                 if sp.issparse(self._G):
                     self._G = sp.csc_matrix(self._G)
             self.d = 1.0 / (self.w_e ** 2 - self.gamma)
-            sq = (np.asarray(self.Je) ** 2 if self.dense else self.Je.multiply(self.Je))
-            norms = np.sqrt(np.asarray(sq.sum(axis=1)).ravel())
+            norms = (np.linalg.norm(self.Je, axis=1) if self.dense else spla.norm(self.Je, axis=1))
             self.je_norm = float(norms.max()) if norms.size and norms.max() > 0 else 1.0
             diag = self._G.diagonal()
         self.scale = float(diag.max()) if diag.size and diag.max() > 0 else 1.0

@@ -2,35 +2,20 @@ r"""Selected inversion: entries of ``G^{-1}`` on the pattern of the sparse facto
 
 For a symmetric positive definite ``G`` (the gain matrix ``A^T A`` of a weighted
 Jacobian) with the ``LDL^T`` factorization ``P G P^T = (I + L) D (I + L)^T`` of QDLDL
-(``L`` strictly lower triangular, AMD ordering ``P``), the inverse
-``Z = (P G P^T)^{-1}`` satisfies
-
-.. math::  Z = D^{-1} (I + L)^{-1} - L^T Z ,
-
-where ``D^{-1} (I + L)^{-1}`` is lower triangular with diagonal ``1/d``.  Its entries
-``(j, i)`` with ``j <= i``, written for the lower triangle by symmetry and taken column by
-column from the last to the first, are Takahashi's recurrence (Takahashi, Fagan and Chen,
-1973; Erisman and Tinney, 1975): with ``S = struct(L[:, j])`` (the rows ``i > j`` with
-``L_ij`` stored),
+(``L`` strictly lower triangular, AMD ordering ``P``), the inverse ``Z = (P G P^T)^{-1}``
+satisfies ``Z = D^{-1} (I + L)^{-1} - L^T Z`` (the first term lower triangular with
+diagonal ``1/d``).  Taken column by column from the last, with ``S = struct(L[:, j])``,
+its lower triangle is Takahashi's recurrence (Takahashi, Fagan and Chen, 1973; Erisman
+and Tinney, 1975):
 
 .. math::  Z_{Sj} = -Z_{SS} L_{Sj}, \qquad
            Z_{jj} = 1/d_j - L_{Sj}^T Z_{Sj}.
 
-Every entry it reads lies on the pattern of ``L`` already computed: the pattern of a
-Cholesky factor is chordal, so for ``a, b`` in ``S`` with ``S_a > S_b`` the entry
-``(S_a, S_b)`` is stored in column ``S_b`` (``struct(L[:, S_b])`` contains the later
-rows of ``S``).  The compiled kernel :func:`_takahashi_kernel` runs the recurrence on the
-CSC arrays of ``L`` (sorted rows): for each pair ``b < a`` it finds ``Z_{S_a S_b}`` by a
-merge scan of column ``S_b`` and adds it to both ``Z_{S_a j}`` and ``Z_{S_b j}``.
-Nothing of size ``n x n`` is formed: the work is at most
-``sum_j sum_{b in S_j} |struct(L[:, b])|`` (the scan of column ``S_b`` stops at the last row
-of ``S``) and the storage is ``nnz(L)``.
-
-:func:`hat_diagonal` uses it for the diagonal of the hat matrix
-``K = A G^{-1} A^T`` (``K_ii = a_i^T G^{-1} a_i`` needs ``G^{-1}`` only on the pattern
-of ``G = A^T A``, which is contained in that of ``L + L^T``), compiled as well
-(:func:`_entries_kernel` reads ``Z`` at the pattern of ``G``, :func:`_hat_pairs` sums the
-pairs of every row).
+Every entry it reads lies on the pattern of ``L`` already computed (the pattern of a
+Cholesky factor is chordal: for ``a, b`` in ``S`` with ``S_a > S_b`` the entry ``(S_a,
+S_b)`` is stored in column ``S_b``), so nothing of size ``n x n`` is formed: the storage
+is ``nnz(L)``.  :func:`hat_diagonal` uses it for the diagonal of the hat matrix, which
+needs ``G^{-1}`` only on the pattern of ``G = A^T A`` (contained in that of ``L + L^T``).
 """
 
 from __future__ import annotations
@@ -80,9 +65,7 @@ class SelectedInverse:
 
     @property
     def iperm(self) -> np.ndarray:
-        ip = np.empty(self.n, dtype=np.int64)
-        ip[self.perm] = np.arange(self.n)
-        return ip
+        return np.argsort(self.perm)
 
     def diagonal(self) -> np.ndarray:
         """``diag(G^{-1})`` in the original order."""
@@ -222,13 +205,10 @@ def _takahashi(L: sp.csc_matrix, d: np.ndarray):
 
 @njit(cache=True)
 def _takahashi_kernel(indptr, indices, data, d, z, zd):
-    r"""Takahashi's recurrence in place: ``z`` (on ``L.data``'s positions) and ``zd``.
-
-    For ``j = n-1, ..., 0`` with ``S = struct(L[:, j])``:
-    ``Z_{S_a j} = -sum_b Z_{S_a S_b} L_{S_b j}`` and
-    ``Z_jj = 1/d_j - sum_a L_{S_a j} Z_{S_a j}``; ``Z_{S_a S_b}`` (``a > b``) is read from
-    column ``S_b`` by a merge scan.  Returns -1, or the column ``j`` whose ``Z[S, S]`` is
-    not stored (the pattern is not a factor's: nothing is read out of bounds).
+    r"""Takahashi's recurrence (module docstring) in place: ``z`` (on ``L.data``'s
+    positions) and ``zd``, ``Z_{S_a S_b}`` (``a > b``) read from column ``S_b`` by a merge
+    scan.  Returns -1, or the column ``j`` whose ``Z[S, S]`` is not stored (the pattern is
+    not a factor's: nothing is read out of bounds).
     """
     n = d.size
     for j in range(n - 1, -1, -1):
@@ -285,11 +265,9 @@ def hat_diagonal(A, inverse: SelectedInverse | None = None):
     r"""Diagonal of the hat matrix ``K = A (A^T A)^{-1} A^T`` without forming it.
 
     ``K_ii = a_i^T G^{-1} a_i = sum_{p, q} A_ip A_iq (G^{-1})_pq`` over the pairs of
-    nonzeros of row ``i``; every such pair lies on the pattern of ``G = A^T A``, where
-    :func:`selected_inverse` provides ``G^{-1}``.  The pairs are planned once
-    (:func:`pmuse_opt.linalg.sparse.gram_plan`: the upper pattern of ``A^T A + I`` and the
-    slot of every pair of a row in it), ``G^{-1}`` is read at the pattern's ``nnz(G)``
-    positions, and the sum runs over the slots (compiled).
+    nonzeros of row ``i``; every such pair lies on the pattern of ``G = A^T A`` (the slots
+    of :func:`pmuse_opt.linalg.sparse.gram_plan`), where :func:`selected_inverse` provides
+    ``G^{-1}``.
 
     Parameters
     ----------

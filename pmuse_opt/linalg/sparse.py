@@ -5,13 +5,11 @@ fixed pattern of the Jacobian ``A``, whatever its values.  :func:`gram_plan` com
 that pattern once (the upper triangle, diagonal included, in CSC with sorted rows: the
 form QDLDL reads) by Gustavson's column algorithm, together with the position ("slot") in
 it of every product of two entries of one row of ``A``.  :func:`gram_values` then fills the
-values at every iteration in one sequential pass over the rows,
+values at every iteration in one sequential pass over the rows, with no symbolic work:
 
 .. math:: G_{c_a c_b} \mathrel{+}= d_r A_{r c_a} A_{r c_b}, \qquad a \le b
-          \text{ entries of row } r,
+          \text{ entries of row } r.
 
-the flops of the product and nothing else: no symbolic work, allocation or sort, and
-(unlike a column-by-column product) no random access to the rows of ``A``.
 :func:`sym_upper_matvec` is ``y = G x`` from the upper triangle alone.
 
 Index arrays are int64, values float64 (one compiled signature per kernel).
@@ -41,13 +39,10 @@ def csr_transpose_pattern(indptr, indices, n):
 
 @njit(cache=True)
 def _gram_plan(indptr, indices, t_indptr, t_rows, t_pos, n):
-    m = indptr.size - 1
-    pair_start = np.empty(m, dtype=np.int64)  # the first pair of each row
-    n_pairs = 0
-    for r in range(m):
-        pair_start[r] = n_pairs
-        L = indptr[r + 1] - indptr[r]
-        n_pairs += L * (L + 1) // 2
+    L = indptr[1:] - indptr[:-1]
+    pairs = L * (L + 1) // 2
+    pair_start = np.cumsum(pairs) - pairs  # the first pair of each row
+    n_pairs = np.sum(pairs)
     u_indptr = np.empty(n + 1, dtype=np.int64)
     u_indices = np.empty(n_pairs + n, dtype=np.int64)
     slots = np.empty(n_pairs, dtype=np.int32)  # positions < 2^31 (checked by the caller)
@@ -125,10 +120,8 @@ def _pair_values(data, indptr, slots, d, use_d, out):
 
 
 def gram_values(data, indptr, slots, size, d=None, out=None):
-    r"""Values of ``G = A^T diag(d) A`` in the upper pattern of :func:`gram_plan`.
-
-    One pass over the rows of ``A`` (sequential reads), each product ``d_r a_{r,a} a_{r,b}``
-    added at its precomputed slot.
+    r"""Values of ``G = A^T diag(d) A`` in the upper pattern of :func:`gram_plan` (the
+    module docstring's sum, each product added at its precomputed slot).
 
     Parameters
     ----------

@@ -1,15 +1,6 @@
-r"""Rank, smallest eigenpairs and inverse diagonals of gain matrices (observability, bounds).
-
-* :class:`ShiftedLDL` -- QDLDL's ``L D L^T`` of ``G + shift I`` (a symmetric positive
-  semidefinite ``G`` made definite by a tiny shift), with iterative refinement towards
-  ``G^{-1} b``: the shift-invert operator of :func:`smallest_eigenpairs` and the solves of
-  the null-space computation of :func:`pmuse_opt.check_observability`;
-* :func:`smallest_eigenpairs` -- the ``k`` smallest eigenpairs of a sparse ``G`` by
-  shift-invert Lanczos (ARPACK, ``(G + shift I)^{-1}``), dense ``eigh`` for small ``G``;
-* :func:`numerical_rank` -- the rank of ``A`` by a dense SVD (singular values above
-  ``rtol s_max``) up to ``dense_limit`` columns, else by the pivots of SuperLU's
-  symmetric-mode factorization of ``A^T A`` (an estimate);
-* :func:`spd_inverse_diagonal` -- ``diag(F^{-1})`` of a small dense SPD ``F`` by Cholesky.
+r"""Rank, smallest eigenpairs and inverse diagonals of gain matrices (observability, bounds):
+:class:`ShiftedLDL`, :func:`smallest_eigenpairs`, :func:`numerical_rank`,
+:func:`spd_inverse_diagonal`.
 """
 
 from __future__ import annotations
@@ -25,7 +16,10 @@ __all__ = ["ShiftedLDL", "smallest_eigenpairs", "numerical_rank", "spd_inverse_d
 
 
 class ShiftedLDL:
-    """QDLDL factorization of a symmetric positive (semi)definite ``G + shift I``."""
+    """QDLDL factorization of a symmetric positive (semi)definite ``G + shift I`` (made
+    definite by a tiny shift), with iterative refinement towards ``G^{-1} b``: the
+    shift-invert operator of :func:`smallest_eigenpairs` and the solves of the null-space
+    computation of :func:`pmuse_opt.check_observability`."""
 
     def __init__(self, G: sp.csc_matrix, shift: float):
         import qdldl
@@ -70,8 +64,10 @@ def smallest_eigenpairs(G, factor: ShiftedLDL, shift: float, k: int, tol: float)
 
 
 def numerical_rank(A, rtol: float, *, dense_limit: int, pivot_rtol: float) -> int | None:
-    """The numerical rank of the sparse ``A`` (module docstring); None when SuperLU's
-    factorization breaks down (rank deficient by an unknown amount)."""
+    """The numerical rank of the sparse ``A``: by a dense SVD (singular values above
+    ``rtol s_max``) up to ``dense_limit`` columns, else by the pivots (above ``pivot_rtol``
+    times the largest) of SuperLU's symmetric-mode factorization of ``A^T A`` (an estimate);
+    None when that factorization breaks down (rank deficient by an unknown amount)."""
     n = A.shape[1]
     if n <= dense_limit:
         s = np.linalg.svd(A.toarray(), compute_uv=False)

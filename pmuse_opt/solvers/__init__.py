@@ -90,13 +90,12 @@ def solve(model: QuadraticModel, x0, *, weights=None, method: str = "curvilinear
         Coordinates of ``x`` kept at their ``x0`` values (e.g. a reference angle); integer
         indices, not a boolean mask (pass ``np.flatnonzero(mask)``).
     tol : float, optional
-        Stop when ``||eps|| <= tol`` (Algorithm I, step 1).  Default
-        ``1e-12 ||W b||`` (:func:`~._core.default_tol`: relative to the weighted data, so a
-        uniform scaling of the weights changes no termination test).
+        Stop when ``||eps|| <= tol`` (Algorithm I, step 1); default ``1e-12 ||W b||``
+        (:func:`~._core.default_tol`).
     xtol : float
         Stop when the estimated remaining error is small,
-        ``||x_{k+1} - x_k|| / (1 - rho) <= xtol (xtol + ||x_{k+1}||)``, with ``rho`` the
-        observed contraction of the last steps (see :func:`~._core.check_termination`).
+        ``||x_{k+1} - x_k|| / (1 - rho) <= xtol (xtol + ||x_{k+1}||)``, ``rho`` the
+        observed contraction (the termination tests: :mod:`pmuse_opt.solvers._core`).
     max_iter : int, optional
         Default 200 (5000 for ``"paper"``/``"paper-eq5"``, 500 for the ALS methods).
     callback : callable, optional
@@ -104,12 +103,11 @@ def solve(model: QuadraticModel, x0, *, weights=None, method: str = "curvilinear
     b : array_like, optional
         Targets replacing ``model.b``.
     plan : SolvePlan, optional
-        A :class:`SolvePlan` of ``model`` held by the caller: the products and the
-        factorization's symbolic analysis of earlier solves on the same forms (and free
-        columns) are reused, a Jacobian it was handed at ``x0`` is taken, and the
-        Jacobian at the final point (when the method computed it there) is handed to it
-        for a next solve that starts there.  Default: a new plan for this call (repeated
-        solves: hold one, or use :class:`pmuse_opt.Estimator`).
+        A :class:`SolvePlan` of ``model`` held by the caller: its symbolic work (and a
+        Jacobian handed over at ``x0``) is reused, and it is handed the Jacobian at the
+        final point for a next solve that starts there.
+        Default: a new plan for this call (repeated solves: hold one, or use
+        :class:`pmuse_opt.Estimator`).
     **options
         Options of the method (e.g. ``step``, ``mu`` for ``"paper"``); an unknown one is
         refused with the list of those the method takes.

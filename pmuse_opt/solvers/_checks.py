@@ -20,7 +20,7 @@ WEIGHT_MIN = 1.0 / SIGMA_MAX
 WEIGHT_MAX = 1.0 / SIGMA_MIN
 
 
-def check_weight_range(model, w: np.ndarray, name: str = "weights") -> None:
+def check_weight_range(model, w: np.ndarray) -> None:
     """Refuse (:class:`ModelError`, naming the measurement) a positive, finite weight
     outside ``[WEIGHT_MIN, WEIGHT_MAX]``: its square ``1/sigma^2`` would overflow to inf
     or underflow (subnormal, then 0).  ``w`` has been checked positive and finite."""
@@ -28,7 +28,7 @@ def check_weight_range(model, w: np.ndarray, name: str = "weights") -> None:
     if bad.size:
         k = int(bad[0])
         raise ModelError(
-            f"`{name}` must lie in the representable range [{WEIGHT_MIN:.4g}, {WEIGHT_MAX:.4g}] "
+            f"`weights` must lie in the representable range [{WEIGHT_MIN:.4g}, {WEIGHT_MAX:.4g}] "
             f"(1/sigma with sigma in [{SIGMA_MIN:.4g}, {SIGMA_MAX:.4g}]); measurement {k} "
             f"({model.label(k)}) has weight {w[k]:.6g} (sigma {1.0 / w[k]:.6g}), whose square "
             f"{'overflows' if w[k] > WEIGHT_MAX else 'underflows'} in float64")
@@ -72,11 +72,9 @@ def nonneg_number(v, name: str) -> float:
 
 def nonneg_int(v, name: str) -> int:
     """``v`` as an int >= 0 (an integral float is accepted; bool refused)."""
-    if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)):
-        raise SolverError(f"`{name}` must be a non-negative integer; got {v!r}")
-    if isinstance(v, (float, np.floating)) and not np.isfinite(v):
-        raise SolverError(f"`{name}` must be a non-negative integer; got {v!r}")
-    if v < 0 or int(v) != v:
+    if (isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating))
+            or (isinstance(v, (float, np.floating)) and not np.isfinite(v))
+            or v < 0 or int(v) != v):
         raise SolverError(f"`{name}` must be a non-negative integer; got {v!r}")
     return int(v)
 

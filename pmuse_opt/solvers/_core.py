@@ -9,34 +9,25 @@ Notation (used by every method module)
 * Jacobian   ``A = 2 W \tilde A [I \otimes z][I; 0]`` restricted to free columns, so that
   ``eps(x + y) = eps - A y - W \tilde A (y \otimes y)`` **exactly** (every residual is
   quadratic; ``y`` is zero on fixed coordinates);
-* curvature  ``q(y) = W \tilde A (y \otimes y)`` = ``w * model.evaluate((y; 0))``;
-  :meth:`Problem.directional` gives ``A y`` and ``q(y)`` together, in one pass over the
-  forms.
+* curvature  ``q(y) = W \tilde A (y \otimes y)`` = ``w * model.evaluate((y; 0))``.
 
-Termination (one test for all methods, see :func:`check_termination`).  Every test is
+Termination (one test for all methods, :func:`check_termination`).  Every test is
 relative to the data's scale, so that a uniform scaling of the weights (every sigma times
-``c``) changes none of them: ``eps``, ``A`` and ``q`` scale like ``c^-1``, the step
-``y`` and the state not at all.
+``c``) changes none of them:
 
-* status 1 — ``||eps|| <= tol`` (Algorithm I, step 1), with the default
-  ``tol = 1e-12 ||W b||`` (:func:`default_tol`: relative to the weighted data);
+* status 1 — ``||eps|| <= tol`` (Algorithm I, step 1), default :func:`default_tol`;
 * status 2 — ``||y|| / (1 - rho) <= xtol (xtol + ||x||)``: the estimated remaining error
-  is below ``xtol`` relative, with ``rho`` the observed contraction of the last steps
-  (median of the last three ratios ``||y_k|| / ||y_{k-1}||``, clipped to ``[0, 1 - 1e-6]``;
-  0 until three steps exist).  For a linearly convergent method such as Algorithm I,
-  ``||x_k - x*|| ~ ||y_k|| / (1 - rho)``, so a plain step test would stop far too early;
-  for a quadratically convergent one ``rho ~ 0`` and the test is the usual step test;
+  is below ``xtol`` relative, ``rho`` the observed contraction of the last steps
+  (:func:`contraction`).  For a linearly convergent method such as Algorithm I
+  ``||x_k - x*|| ~ ||y_k|| / (1 - rho)``; for a quadratically convergent one ``rho ~ 0``
+  and the test is the usual step test;
 * status 3 — no step decreases ``||eps||`` any more (rounding level) — success.
-  ``success`` means a stationary point of ``||eps||`` (with noisy data the WLS minimiser
-  has ``||eps|| > 0``); it does not mean a zero residual: check ``cost`` (a lifted
-  polynomial system can stall at a stationary point that is not a root);
+  ``success`` means a stationary point of ``||eps||``, not a zero residual: check
+  ``cost`` (a lifted polynomial system can stall at a stationary point that is not a root);
 * status 0 — ``max_iter`` reached;  status -1 — non-finite iterate;
   status -2 — a linear system of the step is singular;
   status -3 — :func:`pmuse_opt.solve` found that a point reported with status 2 or 3 is
-  not stationary (``||A^T eps|| > 1e-6 ||A||_F ||eps||``), e.g. a fixed point of ALS.
-
-The weights must lie in :data:`~._checks.WEIGHT_MIN` .. ``WEIGHT_MAX`` (``w^2`` a normal
-float64; :class:`Problem` refuses others, naming the measurement).
+  not stationary (:func:`verify_stationary`), e.g. a fixed point of ALS.
 """
 
 from __future__ import annotations
@@ -132,29 +123,18 @@ class SolveResult:
 class SolvePlan:
     r"""What repeated solves on one model's pattern share; held by the caller.
 
-    Every Gauss–Newton-type step factors ``A^T A + lam I`` for the weighted Jacobian
-    ``A``, whose sparsity pattern depends on the model's forms and the free columns
-    only, not on the targets, the weights or the iterate.  A plan keeps, per set of free
-    columns, the :class:`~pmuse_opt.linalg.NormalSolver` with the products planned on
-    that pattern and the factorization's symbolic analysis, so that a second solve (a
-    new snapshot, a frame, a bad-data round, the solve after the observability test)
-    does only numeric work.  It also carries a Jacobian handed over by the caller that
-    computed it last (:meth:`hand_over`), which the next solve at that point takes
-    instead of computing it again: the observability test's at the start point, and the
-    one :func:`pmuse_opt.solve` ends with (the Jacobian at its final point, which every
-    curvilinear solve computes for its last check), so that a solve started where the
-    previous one ended (a warm-started series: the same model forms, the same weights,
-    the start bit for bit the previous end) does not compute it again.  The Jacobian
-    ``W J(z)[:, free]`` depends on the forms, ``z``, ``free`` and ``w`` only, not on the
-    targets, and :meth:`take` compares all three.  In the same way it carries the factor
-    that confirmed a curvilinear solve's convergence at its end point
-    (:meth:`hand_over_factor`, step 7 of :mod:`pmuse_opt.solvers.curvilinear`), which
-    the next undamped solve starting there takes for its first step.  Both are taken
-    once; nothing else about a solve is kept.
-
-    Nothing is kept anywhere else: :func:`pmuse_opt.solve` without a plan makes a
-    private one for that call; the :class:`pmuse_opt.Estimator` and the
-    :class:`~pmuse_opt.solvers.FrameSolver` hold theirs.
+    The pattern of the weighted Jacobian ``A`` depends on the model's forms and the free
+    columns only.  Per set of free columns a plan keeps the
+    :class:`~pmuse_opt.linalg.NormalSolver` with the products planned on that pattern and
+    the factorization's symbolic analysis, so that a next solve (a snapshot, a frame, a
+    bad-data round) does only numeric work.  It also carries, each taken once, a Jacobian
+    ``W J(z)[:, free]`` handed over by whoever computed it last (:meth:`hand_over`: the
+    observability test's at the start point, the one a solve ends with) and the factor
+    that confirmed a curvilinear solve's convergence (:meth:`hand_over_factor`, step 7 of
+    :mod:`pmuse_opt.solvers.curvilinear`), both keyed by ``z``, ``free`` and ``w`` (not
+    the targets).  :func:`pmuse_opt.solve` without a plan makes a private one for that
+    call; the :class:`pmuse_opt.Estimator` and the :class:`~pmuse_opt.solvers.FrameSolver`
+    hold theirs.
 
     Parameters
     ----------
@@ -208,10 +188,9 @@ class SolvePlan:
         return _unkeyed(h, z, free, w)
 
     def hand_over_factor(self, z, free, w, factor) -> None:
-        """Keep the factor that confirmed convergence at ``z`` (the curvilinear method's
-        chord check, step 6: a factor of ``A_0^T A_0`` at the previous iterate, within
-        ``1e-6 (1 + ||x||)`` of ``z``) for the next :meth:`take_factor` at the same
-        ``z``, ``free`` and ``w`` (step 7 of :mod:`pmuse_opt.solvers.curvilinear`)."""
+        """Keep the factor that confirmed convergence at ``z`` (steps 6-7 of
+        :mod:`pmuse_opt.solvers.curvilinear`) for the next :meth:`take_factor` at the same
+        ``z``, ``free`` and ``w``."""
         self._factor = _keyed(z, free, w, factor)
 
     def take_factor(self, z, free, w):
@@ -248,8 +227,8 @@ class Problem:
     ----------
     model : QuadraticModel
     weights : ndarray, shape (m,)
-        Positive, finite, within ``[WEIGHT_MIN, WEIGHT_MAX]`` (else :class:`ModelError`
-        naming the measurement).
+        Positive, finite, within :data:`~._checks.WEIGHT_MIN` .. ``WEIGHT_MAX`` (``w^2`` a
+        normal float64; else :class:`ModelError` naming the measurement).
     x0 : ndarray, shape (n,)
     fixed : array of int
         Coordinates of ``x`` kept at their ``x0`` values.
@@ -271,18 +250,13 @@ class Problem:
             raise SolverError("`fixed` pins every coordinate: nothing left to solve for")
         self.fixed = fixed
         self.free = np.flatnonzero(mask)
+        self._cols = None if fixed.size == 0 else self.free  # the Jacobian's columns
         self.z0 = np.append(np.asarray(x0, dtype=float), 1.0)
         self._mu = None
         self.dense = use_dense(model.m, self.free.size)
-        # the products and the symbolic analysis, kept across iterations (and across
-        # the solves of whoever holds the plan)
-        if plan is None:
-            plan = SolvePlan(model)
-        else:
-            plan.check(model)
-        self.plan = plan
-        self.normal = (NormalSolver() if self.dense else
-                       plan.normal(None if fixed.size == 0 else self.free))
+        self.plan = SolvePlan(model) if plan is None else plan
+        self.plan.check(model)
+        self.normal = NormalSolver() if self.dense else self.plan.normal(self._cols)
         self.precise = precise_rows(self.w)
         self._last_jacobian = None
         self._trial_jacobian = None
@@ -308,8 +282,7 @@ class Problem:
         last = self._last_jacobian
         if self.dense or last is None or not np.array_equal(last[0], xf):
             return
-        self.plan.hand_over(self.z_of(xf), None if self.fixed.size == 0 else self.free,
-                            self.w, last[1])
+        self.plan.hand_over(self.z_of(xf), self._cols, self.w, last[1])
 
     def z_of(self, xf: np.ndarray) -> np.ndarray:
         z = self.z0.copy()
@@ -328,15 +301,11 @@ class Problem:
 
     def trial_residual(self, xf: np.ndarray) -> np.ndarray:
         """:meth:`residual` at a trial point; on the sparse path the Jacobian there comes
-        from the same pass over the forms (``h_i = sum_a z_a (M_i z)_a``, Euler's identity:
-        the residual agrees with :meth:`residual`'s to rounding), kept for
-        :meth:`jacobian` at that point (the next iteration's, once the point is
-        accepted)."""
+        from the same pass over the forms (Euler's identity ``h_i = sum_a z_a (M_i z)_a``)
+        and is kept for :meth:`jacobian` at that point, once it is accepted."""
         if self.dense:
             return self.residual(xf)
-        z = self.z_of(xf)
-        eps, J = self.model._residual_jacobian(
-            z, None if self.fixed.size == 0 else self.free, self.w, self.wb)
+        eps, J = self.model._residual_jacobian(self.z_of(xf), self._cols, self.w, self.wb)
         key = np.array(xf, dtype=float, copy=True)
         self._last_residual = (key, eps.copy())
         self._trial_jacobian = (key, J)
@@ -345,10 +314,9 @@ class Problem:
     def jacobian(self, xf: np.ndarray):
         """``A = 2 W \\tilde A [I (x) z][I; 0]`` on the free columns.
 
-        Dense (ndarray) when ``self.dense`` (:func:`~pmuse_opt.linalg.normal.use_dense`), where
-        scipy.sparse overhead dominates; else sparse CSR with the model's fixed pattern.
-        The last Jacobian is kept: asked again at the same point, the same object is
-        returned (treat it as read-only).
+        Dense (ndarray) when ``self.dense`` (:func:`~pmuse_opt.linalg.normal.use_dense`),
+        else sparse CSR with the model's fixed pattern.  Asked again at the same point,
+        the same object is returned (treat it as read-only).
         """
         last = self._last_jacobian
         if last is not None and np.array_equal(last[0], xf):
@@ -357,23 +325,19 @@ class Problem:
         if trial is not None and np.array_equal(trial[0], xf):
             self._last_jacobian, self._trial_jacobian = trial, None
             return trial[1]  # computed with the residual at this (accepted) trial point
-        free = None if self.fixed.size == 0 else self.free
         if self.dense:
-            J = self.w[:, None] * self.model.jacobian(self.z_of(xf), free, dense=True)
+            J = self.w[:, None] * self.model.jacobian(self.z_of(xf), self._cols, dense=True)
         else:  # W J in one pass, on the model's cached (read-only) index arrays
             z = self.z_of(xf)
-            J = self.plan.take(z, free, self.w)
+            J = self.plan.take(z, self._cols, self.w)
             if J is None:
-                J = self.model._jacobian_shared(z, free, self.w)
+                J = self.model._jacobian_shared(z, self._cols, self.w)
         self._last_jacobian = (np.array(xf, dtype=float, copy=True), J)
         return J
 
     def system(self, A) -> DampedSystem:
-        """The damped least-squares system (K1) at the Jacobian ``A`` of an iterate.
-
-        On the first sparse call the products ``A^T A`` are planned once for the whole
-        run on the Jacobian's fixed pattern (:meth:`NormalSolver.prepare`).
-        """
+        """The damped least-squares system (K1) at the Jacobian ``A`` of an iterate (the
+        first sparse call plans the products, :meth:`NormalSolver.prepare`)."""
         if not self.dense and self.normal.plan is None:
             self.normal.prepare(A)
         return DampedSystem(A, self.w, self.normal, self.precise)
@@ -390,10 +354,8 @@ class Problem:
 
     def directional(self, xf: np.ndarray, yf: np.ndarray):
         """``(A y, q(y))`` at the free coordinates ``xf`` for a step ``yf``, in one pass
-        over the forms: ``A y = W J(z) y = 2 W z^T M_i y`` (the Jacobian of
-        :meth:`jacobian` at ``xf`` times ``y``, without a pass over it) and ``q(y)`` of
-        :meth:`curvature`; so ``eps(x + t y) = eps - t A y - t^2 q(y)`` (eq. C1 of the
-        curvilinear method)."""
+        over the forms (``A y = 2 W z^T M_i y`` without forming ``A``), so that
+        ``eps(x + t y) = eps - t A y - t^2 q(y)`` (eq. C1 of the curvilinear method)."""
         y = np.zeros(self.model.n + 1)
         y[self.free] = yf
         return self.model._directional_weighted(self.z_of(xf), y, self.w)
@@ -417,16 +379,13 @@ ROOT_RTOL = 1e-8
 
 def data_scale(wb, w, precise=None) -> float:
     """The scale of the weighted data: ``||W b||`` over the rows that are not precise
-    (``precise``, a mask: constraints, :func:`~pmuse_opt.linalg.normal.precise_rows`), or ``||w||`` of
-    those rows when their targets are all 0 (the weighted residual of a unit error on
-    every row).
+    (the mask ``precise``, :func:`~pmuse_opt.linalg.normal.precise_rows`), or ``||w||`` of
+    those rows when their targets are all 0, without overflow
+    (:func:`~pmuse_opt.solvers.step_kernels.data_scale`).
 
     Scales like the weights, so tests against it are invariant under a uniform scaling
-    of the sigmas (the precise mask is a weight ratio, invariant too).  The precise rows
-    are left out: a meter of sigma 1e-20 and value 0.5 would make ``||W b||`` 5e19 and the
-    default ``tol`` 5e7 (measured: the start of case14 then met ``||eps|| <= tol`` after
-    one step, 0.03 p.u. from the truth with exact data).  The norm is taken without
-    overflow (:func:`~pmuse_opt.solvers.step_kernels.data_scale`).
+    of the sigmas.  The precise rows are left out: a meter of sigma 1e-20 and value 0.5
+    would make ``||W b||`` 5e19 and the default ``tol`` 5e7.
     """
     wb, w = np.asarray(wb, dtype=float), np.asarray(w, dtype=float)
     if precise is not None and precise.any() and not precise.all():
@@ -436,12 +395,8 @@ def data_scale(wb, w, precise=None) -> float:
 
 def default_tol(problem: "Problem") -> float:
     """The default ``tol`` of status 1: ``TOL_RTOL * data_scale`` (``1e-12 ||W b||``, the
-    rows that are not precise).
-
-    No absolute floor: ``1e-12 max(1, ||W b||)`` is absolute once ``||W b|| < 1``, and
-    with every sigma scaled by 1e15 the flat start of case30 meets it (status 1 after 0
-    iterations, 0.08 p.u. from the estimate at the original sigmas).
-    """
+    rows that are not precise), with no absolute floor (a floor would make the test
+    depend on the scale of the sigmas)."""
     return TOL_RTOL * problem.data_scale
 
 
@@ -473,8 +428,9 @@ class Step:
 
 
 def contraction(steps) -> float:
-    """Observed contraction ``rho`` of the last four step norms (see the module docstring;
-    the compiled :func:`~pmuse_opt.solvers.step_kernels.contraction` of the frame loop)."""
+    """Observed contraction ``rho`` of the last four step norms: the median of their three
+    ratios ``||y_k|| / ||y_{k-1}||``, clipped to ``[0, 1 - 1e-6]``; 0 until four steps exist
+    (the compiled :func:`~pmuse_opt.solvers.step_kernels.contraction` of the frame loop)."""
     s = np.asarray(steps[-4:], dtype=float)
     if s.size < 4:
         return 0.0
@@ -482,14 +438,10 @@ def contraction(steps) -> float:
 
 
 def check_termination(cost, step_norm, x_norm, *, tol, xtol, rho=0.0) -> int | None:
-    """The one termination test: a status code, or None to go on.
-
-    ``-1`` if ``cost`` or ``x_norm`` is not finite; ``1`` if ``cost <= tol``; ``2`` if
-    ``step_norm / (1 - rho) <= xtol (xtol + x_norm)`` (the estimated remaining error of
-    a method contracting at rate ``rho``, see the module docstring); else None.  The
-    compiled :func:`~pmuse_opt.solvers.step_kernels.termination`, which the frame loop
-    calls too.
-    """
+    """The one termination test (module docstring): ``-1`` if ``cost`` or ``x_norm`` is not
+    finite, ``1`` if ``cost <= tol``, ``2`` if ``step_norm / (1 - rho) <= xtol (xtol +
+    x_norm)``, else None (the compiled :func:`~pmuse_opt.solvers.step_kernels.termination`
+    of the frame loop)."""
     status = _sk.termination(float(cost), np.nan if step_norm is None else float(step_norm),
                              float(x_norm), float(tol), float(xtol), float(rho))
     return None if status == _sk.GO_ON else int(status)
@@ -507,12 +459,10 @@ def convergence_order(steps: np.ndarray, floor: float = 0.0) -> tuple[float, flo
     s = np.asarray(steps, dtype=float)
     s = s[np.isfinite(s) & (s > floor)]
     rate = float(np.median((s[1:] / s[:-1])[-5:])) if s.size >= 2 else float("nan")
-    orders = []
-    for k in range(1, s.size - 1):
-        num, den = np.log(s[k + 1] / s[k]), np.log(s[k] / s[k - 1])
-        if den < 0 and abs(den) > 1e-3:
-            orders.append(num / den)
-    order = float(np.median(orders[-3:])) if orders else float("nan")
+    num, den = np.log(s[2:] / s[1:-1]), np.log(s[1:-1] / s[:-2])
+    usable = den < -1e-3  # a decreasing step, not by rounding only
+    orders = num[usable] / den[usable]
+    order = float(np.median(orders[-3:])) if orders.size else float("nan")
     return order, rate
 
 
@@ -520,8 +470,8 @@ StepFn = Callable[[np.ndarray, np.ndarray, dict], Step]
 
 
 def make_result(problem: Problem, xf: np.ndarray, *, status: int, nit: int, cost: float,
-                history: History, method: str, info: Mapping[str, Any] | None = None,
-                message: str | None = None) -> SolveResult:
+                history: History, method: str,
+                info: Mapping[str, Any] | None = None) -> SolveResult:
     """The one constructor of :class:`SolveResult` (every method, adapters included).
 
     Adds ``method``, the measured ``order`` and ``rate`` (:func:`convergence_order` on
@@ -535,8 +485,8 @@ def make_result(problem: Problem, xf: np.ndarray, *, status: int, nit: int, cost
            "fixed": problem.fixed.copy(), "precise": np.flatnonzero(problem.precise)}
     out.update(info or {})
     return SolveResult(x=x, success=status in (1, 2, 3), status=status,
-                       message=STATUS_MESSAGES[status] if message is None else message,
-                       nit=nit, cost=cost, history=history, info=out)
+                       message=STATUS_MESSAGES[status], nit=nit, cost=cost,
+                       history=history, info=out)
 
 
 def run_iterations(problem: Problem, step_fn: StepFn, *, tol: float | None, xtol: float,
@@ -606,14 +556,10 @@ def verify_stationary(problem: Problem, xf: np.ndarray) -> tuple[bool, dict]:
     ``||A^T eps|| <= STATIONARY_RTOL ||A||_F ||eps||``, or a residual at rounding level
     (``||eps|| <= ROOT_RTOL * data_scale``, ``1e-8 ||W b||``: a root).  Both tests are
     invariant under a uniform scaling of the weights; the norms are taken without
-    overflow (``A^T eps`` scales like ``w^2``).  With precise measurements (treated as
-    constraints, whose weighted residuals are rounding amplified by their weights) the
-    test is that the Gauss–Newton step from the point is negligible,
-    ``||y|| <= 1e-6 (1 + ||x||)`` (the cost cannot resolve finer: its precise rows carry
-    rounding times their weights; measured, curvilinear stops 5e-8 from Gauss–Newton's
-    point on case30 at sigma 0.1 with zero injections at 1e-10).  Returns ``(ok, info)``
-    with ``gradient_norm`` or ``gauss_newton_step`` in ``info``.  A method whose steps
-    vanish elsewhere (ALS at a fixed point of its map that is not a root) fails it.
+    overflow (``A^T eps`` scales like ``w^2``).  With precise measurements (constraints,
+    whose weighted residuals are rounding amplified by their weights) the test is that
+    the Gauss–Newton step from the point is negligible, ``||y|| <= 1e-6 (1 + ||x||)``.
+    Returns ``(ok, info)`` with ``gradient_norm`` or ``gauss_newton_step`` in ``info``.
     """
     eps = problem.residual(xf)
     cost = safe_norm(eps)

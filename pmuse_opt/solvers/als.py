@@ -12,16 +12,14 @@ Each measurement is the bilinear form ``h_i = z_L^T M_i z_R`` evaluated at
 Readings and measured facts (``tests/solvers/test_front_door.py``,
 ``benchmarks/claims.py``): with symmetric ``M_i`` the left solve is
 exactly ``x_k + 2 y_GN`` (``B(z) = J/2``), so near a solution the error maps to about
-``-1`` times itself and ALS does not converge.  Averaging the *new* solution with the
-*current iterate*, ``(x_k + x_L)/2 = x_k + y_GN``, is Gauss–Newton; that reading is
-available as ``average="iterate"`` for ``"modified-als"``.
+``-1`` times itself and ALS does not converge.  (Averaging the *new* solution with the
+*current iterate*, ``(x_k + x_L)/2 = x_k + y_GN``, would be Gauss–Newton.)
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from ..errors import SolverError
 from ._core import Problem, Step, run_iterations
 from ..linalg.normal import SingularSystem
 
@@ -37,25 +35,15 @@ def _half_solve(problem: Problem, z_other: np.ndarray) -> np.ndarray:
     return problem.damped_step(Bf, rhs, 0.0)
 
 
-def solve_als(problem: Problem, *, tol, xtol, max_iter, callback=None, modified=False,
-              average="left-right"):
-    if average not in ("left-right", "iterate"):
-        raise SolverError(f"`average` must be 'left-right' or 'iterate'; got {average!r}")
-    name = "modified-als" if modified else "als"
-
+def solve_als(problem: Problem, *, tol, xtol, max_iter, callback=None, modified=False):
     def one(x, eps, st):
         try:
-            zk = problem.z_of(x)
-            xl = _half_solve(problem, zk)
-            if modified and average == "iterate":
-                xn = 0.5 * (x + xl)
-            else:
-                xr = _half_solve(problem, problem.z_of(xl))
-                xn = 0.5 * (xl + xr) if modified else xr
+            xl = _half_solve(problem, problem.z_of(x))
+            xr = _half_solve(problem, problem.z_of(xl))
         except SingularSystem:
             return Step(x, eps, singular=True)
+        xn = 0.5 * (xl + xr) if modified else xr
         return Step(xn, problem.residual(xn))
 
     return run_iterations(problem, one, tol=tol, xtol=xtol, max_iter=max_iter,
-                          callback=callback, method=name,
-                          state={"info": {"average": average} if modified else {}})
+                          callback=callback, method="modified-als" if modified else "als")

@@ -23,8 +23,8 @@ iteration at ``x`` (``eps``, ``A`` at ``x``, damping ``lam >= 0``):
    its global minimiser ``t*`` on ``[0, t_max]`` comes from the real roots of the cubic
    ``f'(t)``.  This costs one extra model evaluation (``q(d)``), not a line search.
    Both candidates ``y`` and ``y + c`` are scored this way and the one with the lower
-   exact cost ``f(t*)`` is taken (measured: the correction alone can steer into a
-   region where ``t*`` is tiny for many iterations).
+   exact cost ``f(t*)`` is taken (the correction alone can steer into a region where
+   ``t*`` stays tiny).
 4. *Acceptance and damping.*  The new point is accepted only if the true
    ``||eps(x + t* d)||`` is below ``||eps||`` — so ``||eps||`` never increases.
    ``lam`` follows the gain ratio ``rho`` of the actual decrease to the decrease that
@@ -32,12 +32,7 @@ iteration at ``x`` (``eps``, ``A`` at ``x``, damping ``lam >= 0``):
    ``rho < 0.25``: ``lam *= 2``, rejection: ``lam *= 4``); ``lam`` starts at
    ``1e-12 max diag(A^T A)`` and is set to 0 below ``1e-14 max diag``.  Since (C1) is
    exact along the line, ``rho`` is 1 up to rounding: the damping decays by 5x per
-   accepted step and only rejections and rounding raise it.  (Until 2026-12 the ratio
-   was taken against the *linear* prediction ``||eps - t* A d||``, which in a curved
-   valley under-predicts the decrease of a step whose length the quartic chose; the
-   damping then cycled back to ``1e-12 max diag`` every few steps and, on ill-conditioned
-   cases, crawled: case_ACTIVSg70k from flat took 26 iterations with exact data, 6 with
-   the exact ratio, ``benchmarks/activsg70k.py``.)
+   accepted step and only rejections and rounding raise it.
 
    Since ``rho`` cannot see it, a short step raises the damping instead: when the exact
    step length is ``t* < 0.1`` (:data:`SHORT_STEP`), the Gauss–Newton model holds over a
@@ -48,11 +43,8 @@ iteration at ``x`` (``eps``, ``A`` at ``x``, damping ``lam >= 0``):
 
    .. math:: \lambda \leftarrow \max\bigl(\lambda,\ (1/t^* - 1)\, d^T G d / d^T d\bigr).  (C2)
 
-   Without it the damping decayed to 0 while ``t*`` stayed at ``1e-3``: pandapower's
-   ``mv_oberrhein`` (0.5 MW noise, zero injections at sigma ``1e-6``) from flat crawled
-   from ``||eps|| = 2444`` to 2380 in 200 iterations (the first step puts the 20 kV
-   voltages near 0, behind two 150-degree transformers) and converges in 15 with (C2)
-   (``tests/test_mv_oberrhein.py``); with ``t* >= 0.1`` nothing changes.
+   Without it the damping can decay to 0 while ``t*`` stays at ``1e-3``
+   (``tests/test_mv_oberrhein.py``: pandapower's ``mv_oberrhein`` from flat).
 
 5. *Precise meters.*  When no step decreases ``||eps||`` any more but some measurements
    are precise (constraints, see :mod:`pmuse_opt.linalg.normal`), the cost cannot resolve the last digits
@@ -62,42 +54,29 @@ iteration at ``x`` (``eps``, ``A`` at ``x``, damping ``lam >= 0``):
 6. *Converged, checked without a new factorization.*  After an undamped step
    (``lam = 0``) shorter than ``1e-6 (1 + ||x||)``, the next iteration first takes the
    chord step ``y~ = (A_0^T A_0)^{-1} A^T eps`` with the previous factor (``A_0`` the
-   previous Jacobian): when the exact model predicts no decrease along it beyond
-   rounding, the method stops (status 3) without forming and factorizing the gain at the
-   new point.  Near the solution ``y~`` and the Gauss–Newton step differ by
-   ``O(||A - A_0||)`` relative, far below what the test resolves; otherwise the iteration
-   goes on as usual (``info["chord_checks"]`` counts the stops decided this way).
+   previous Jacobian, so ``y~`` is the Gauss–Newton step to ``O(||A - A_0||)``
+   relative): when the exact model predicts no decrease along it beyond rounding, the
+   method stops (status 3); otherwise the iteration goes on as usual
+   (``info["chord_checks"]`` counts the stops decided this way).
 
-7. *A solve that starts where the last one ended.*  When step 6 ended a solve (status 3),
-   its factor (of ``A_0^T A_0``, the last full iteration's, at a point within
-   ``1e-6 (1 + ||x||)`` of the end) is handed to the caller's
-   :class:`~pmuse_opt.solvers.SolvePlan` with the end point and the weights.  A later
-   solve on the same plan that starts undamped (``lam0=0``: the warm start of
-   :class:`pmuse_opt.Estimator`) exactly at that point, with the same weights and free
-   coordinates (new targets: the next snapshot), takes its first step with that factor:
-   steps 1-3 with ``(A_0^T A_0)^{-1} A^T`` in place of ``(A^T A)^{-1} A^T`` (``A`` the
-   Jacobian at the start: the direction of step 6), the correction with the same factor,
-   the exact step length (C1) of each candidate, the new point accepted only if its true
-   ``||eps||`` is lower and ``t* >= 0.1``.  Otherwise (or on a singular solve) the
-   regular iteration follows from the same point; the termination test, step 6 and the
-   final stationarity check (:func:`pmuse_opt.solve`) use the Jacobian of the point
-   reached, so what is returned is tested as for any start.  The change of ``A`` over
-   ``1e-6 (1 + ||x||)`` is far smaller than the change over the first step, so the
-   direction is the Gauss–Newton one to that relative accuracy (measured on
-   case2869pegase, 30 warm snapshots of SCADA at sigma 0.01: the same 2 iterations and
-   the same step norms to 3 digits, one factorization per snapshot instead of two,
-   every snapshot within 1.2e-10 of a one-shot estimate from the same start;
-   ``info["start_chords"]`` counts the steps taken so).
+7. *A solve that starts where the last one ended.*  When step 6 ended a solve, its factor
+   is handed to the caller's :class:`~pmuse_opt.solvers.SolvePlan` with the end point and
+   the weights.  A later solve on the same plan that starts undamped (``lam0=0``: the warm
+   start of :class:`pmuse_opt.Estimator`) exactly there, with the same weights and free
+   coordinates (new targets), takes its first step (steps 1-3) with that factor, accepted
+   only if its true ``||eps||`` is lower and ``t* >= 0.1``; otherwise the regular
+   iteration follows from the same point.  Termination, step 6 and the final
+   stationarity check use the Jacobian of the point reached, so what is returned is
+   tested as for any start (``info["start_chords"]`` counts the steps taken so).
 
 Near a solution with exact data, ``lam -> 0``, ``t* -> 1`` and ``c = O(||y||^2)``, so the
 iteration is Gauss–Newton plus a higher-order correction: quadratic convergence.  Far
 from it, the exact step length globalises the method (monotone descent) and the damping
 handles a rank-deficient ``A``.  Per iteration: one sparse factorization, two solves, two
 O(nnz) passes over the forms for ``A d`` and ``q(d)`` of the candidates
-(:meth:`~pmuse_opt.solvers.Problem.directional`, one pass each) and one for the residual
-at the trial point, which gives the Jacobian there in the same pass
-(:meth:`~pmuse_opt.solvers.Problem.trial_residual`); the final, confirming one is a
-solve and one pass (step 6).
+(:meth:`~pmuse_opt.solvers.Problem.directional`) and one for the residual at the trial
+point, which gives the Jacobian there in the same pass
+(:meth:`~pmuse_opt.solvers.Problem.trial_residual`).
 """
 
 from __future__ import annotations
@@ -130,12 +109,16 @@ def best_step_length(e0, e1, e2, t_max: float = 2.0) -> tuple[float, float]:
     """Global minimiser on ``[0, t_max]`` of ``||e0 - t e1 - t^2 e2||`` and its value (the
     compiled :func:`~pmuse_opt.solvers.step_kernels.best_step` that the frame loop calls
     too)."""
-    t, v = best_step(_f64(e0), _f64(e1), _f64(e2), float(t_max), np.empty(3))
+    e0, e1, e2 = (np.ascontiguousarray(v, dtype=np.float64) for v in (e0, e1, e2))
+    t, v = best_step(e0, e1, e2, float(t_max), np.empty(3))
     return float(t), float(v)
 
 
-def _f64(v) -> np.ndarray:
-    return np.ascontiguousarray(v, dtype=np.float64)
+def check_step_options(t_max, max_rejects) -> None:
+    """Refuse ``t_max <= 0`` or ``max_rejects < 1`` (also for :class:`~.frames.FrameSolver`)."""
+    if not t_max > 0 or max_rejects < 1:
+        raise SolverError(f"curvilinear needs t_max > 0 and max_rejects >= 1; got "
+                          f"t_max={t_max}, max_rejects={max_rejects}")
 
 
 def _direction(problem: Problem, x, eps, y, solve, *, alpha, t_max, correction):
@@ -164,9 +147,7 @@ def solve_curvilinear(problem: Problem, *, tol, xtol, max_iter, callback=None,
     """The curvilinear method (module docstring); ``chord=False`` confirms convergence
     with a fresh factorization instead of the chord step of step 6, and takes no first
     step with a handed-over factor (step 7)."""
-    if not t_max > 0 or max_rejects < 1:
-        raise SolverError(f"curvilinear needs t_max > 0 and max_rejects >= 1; got "
-                          f"t_max={t_max}, max_rejects={max_rejects}")
+    check_step_options(t_max, max_rejects)
 
     def one(x, eps, st):
         A = problem.jacobian(x)
@@ -223,9 +204,7 @@ def solve_curvilinear(problem: Problem, *, tol, xtol, max_iter, callback=None,
                 new2 = float(en @ en)
                 if new2 < cost2:
                     rho = gain_ratio(cost2, new2, pred_cost ** 2)
-                    if t < SHORT_STEP:
-                        # the model holds on a fraction t of the step: damp so that the
-                        # next one is about t times as long (step 4, eq. C2)
+                    if t < SHORT_STEP:  # step 4, eq. C2
                         s = _rayleigh(system, problem.w, e1) / float(np.linalg.norm(d))
                         lam_t = (1.0 / float(t) - 1.0) * s * s  # Python floats: inf, no warning
                         if lam_t < math.inf:
@@ -245,10 +224,7 @@ def solve_curvilinear(problem: Problem, *, tol, xtol, max_iter, callback=None,
             if np.linalg.norm(d) <= 1e-14 * (1.0 + np.linalg.norm(x)):
                 break  # rounding level: no representable step decreases ||eps||
             st["lam"] = max(4 * st["lam"], 1e-10 * scale)
-        if problem.precise.any():
-            # With precise meters the cost carries their rounding times their weights and
-            # cannot resolve the last digits of the constrained minimiser: finish with the
-            # exact Gauss-Newton step of the augmented system when it is small.
+        if problem.precise.any():  # step 5: a small exact Gauss-Newton step finishes
             try:
                 y = system.factor(0.0).step(eps)
             except SingularSystem:

@@ -1,9 +1,8 @@
 r"""One warm-started weighted least-squares solve of a small quadratic model, compiled whole.
 
-The dense path of :class:`pmuse_opt.solvers.frames.FrameSolver`: a stream of frames solves
-the same model with new targets ``b`` and weights ``w`` from the previous frame's state, so
-everything symbolic is fixed once (triplets sorted by row, the Jacobian slots) and one call
-of :func:`solve_frame` runs every iteration of a frame without returning to Python.
+The dense path of :class:`pmuse_opt.solvers.frames.FrameSolver`: everything symbolic is
+fixed once (:func:`frame_pattern`), and one call of :func:`solve_frame` runs every
+iteration of a frame without returning to Python.
 
 Notation as in :mod:`pmuse_opt.solvers._core`: ``z = (x; 1)``, ``x_f`` the free coordinates,
 
@@ -11,20 +10,15 @@ Notation as in :mod:`pmuse_opt.solvers._core`: ``z = (x; 1)``, ``x_f`` the free 
 * residual ``eps = W b - W h(z)``; curvature ``q(y) = W h((y; 0))``;
 * Jacobian ``A[r, c] = w_r 2 sum_{k in slot(r, c)} v_k z_{b_k}`` on the fixed slots
   ``(r, a)``, ``a`` free; gain ``G = A^T A`` accumulated row by row (``sum_r nnz_r^2``
-  products, not ``m n^2``) into a dense ``n_f x n_f`` array, factorized by the package's
-  dense backend (:mod:`pmuse_opt.linalg.dense`: LAPACK's Cholesky, compiled).
+  products, not ``m n^2``) into a dense ``n_f x n_f`` array, factorized by
+  :mod:`pmuse_opt.linalg.dense` (LAPACK's Cholesky, compiled).
 
-Methods (``method`` code): ``0`` the curvilinear method of
-:mod:`pmuse_opt.solvers.curvilinear` (damped Gauss–Newton direction, geodesic correction,
-exact step length from the quartic ``||eps - t e_1 - t^2 e_2||^2``, gain-ratio damping), ``1``
-Gauss–Newton of :mod:`pmuse_opt.solvers.gauss_newton`, each with the same decisions in the
-same order, the step length, the contraction and the termination test being the same
-compiled functions (:mod:`pmuse_opt.solvers.step_kernels`) and, for statuses 2
-and 3, the stationarity check of :func:`pmuse_opt.solve` (``||A^T eps|| <= 1e-6 ||A||_F
-||eps||`` unless ``||eps|| <= 1e-8 ||W b||``, ``||w||`` for ``b = 0``; else status -3: both
-tests relative to the data's scale, the norms without overflow).  A singular normal
-matrix is reported as in the reference: the damped Cholesky fails, or the pivot ratio
-``min |L_jj| / max |L_jj| <= 1e-7``, or the solution is not finite.
+Methods (``method`` code): ``0`` curvilinear (:mod:`pmuse_opt.solvers.curvilinear`),
+``1`` Gauss–Newton (:mod:`pmuse_opt.solvers.gauss_newton`), the step length, the
+contraction and the termination test being the same compiled functions
+(:mod:`pmuse_opt.solvers.step_kernels`); for statuses 2 and 3 the stationarity check of
+:func:`pmuse_opt.solve`.  A singular normal matrix is reported as in the reference (the
+dense backend's test, or a solution that is not finite).
 
 Index arrays are int64, values float64, the free-column mask bool (one compiled signature).
 """
@@ -39,6 +33,7 @@ from numba import njit
 from ..linalg.dense import dense_factor as _factor, dense_solve as _cho_solve
 from ..model_kernels import linearize
 from ..quadratic import QuadraticModel
+from ._checks import WEIGHT_MAX, WEIGHT_MIN
 from .step_kernels import (GO_ON, best_step, contraction, data_scale, dot, norm, safe_norm,
                            termination)
 
@@ -47,10 +42,6 @@ __all__ = ["solve_frame", "frame_pattern", "prepare_frame", "linearize", "curvat
 
 #: returned when the frame leaves the compiled path (the reference raises there)
 STATUS_FALLBACK = -99
-#: the representable weights, :data:`pmuse_opt.solvers._checks.WEIGHT_MIN` .. ``WEIGHT_MAX``
-#: (``w^2`` a normal float64; kernels import nothing of the package)
-_WEIGHT_MIN = 2.0 ** -511
-_WEIGHT_MAX = 2.0 ** 511
 
 
 def frame_pattern(n, m, rows, ia, ib, vals, free):
@@ -179,7 +170,7 @@ def prepare_frame(x0, b, w, z, wb):
         if not np.isfinite(b[i]):
             return 2, 0.0, 0.0, 0.0
         wi = w[i]
-        if not (wi >= _WEIGHT_MIN and wi <= _WEIGHT_MAX):
+        if not (wi >= WEIGHT_MIN and wi <= WEIGHT_MAX):
             return 3, 0.0, 0.0, 0.0
         wmin = min(wmin, wi)
         wmax = max(wmax, wi)

@@ -1,43 +1,28 @@
 r"""Warm-started solves of one model over a stream of frames: :class:`FrameSolver`.
 
-A stream (PMU frames at 30 Hz, the monitor's weight on an old SCADA scan) solves the same
-weighted least-squares problem
+A stream (PMU frames at 30 Hz, the monitor's weight on an old SCADA scan) solves
 
 .. math:: x_k = \arg\min_x \|W_k (b_k - \tilde A (z \otimes z))\|_2, \qquad z = (x; 1),
 
-at every frame ``k``, with new targets ``b_k`` and weights ``W_k`` and the previous frame's
-estimate as the start.  The forms ``\tilde A`` do not change, so everything symbolic is
-done once, when the solver is built; a frame only receives ``(x_{k-1}, b_k, w_k)``.
+at every frame ``k`` with new targets ``b_k`` and weights ``W_k``, from the previous
+frame's estimate.  The forms ``\tilde A`` do not change, so everything symbolic is done
+once, when the solver is built.
 
-* **Dense path** (:func:`~pmuse_opt.linalg.normal.use_dense` of the model: up to 400 free unknowns, e.g.
-  IEEE 30): the triplets sorted by row and the Jacobian slots are fixed at construction
-  (:func:`pmuse_opt.solvers.frame_kernels.frame_pattern`), and each frame is one compiled call
-  (:func:`pmuse_opt.solvers.frame_kernels.solve_frame`) running every iteration: the Jacobian on
-  its slots, ``A^T A`` accumulated row by row, LAPACK's Cholesky of the damped gain, the
-  steps, the termination test and the stationarity check, with no Python object per
-  iteration.
+* **Dense path** (:func:`~pmuse_opt.linalg.normal.use_dense` of the model: up to 400 free
+  unknowns, e.g. IEEE 30): one compiled call per frame (:mod:`.frame_kernels`), with the
+  same decisions in the same order as the method's module, so the same iterates up to
+  rounding; it confirms convergence with a fresh factorization, as ``chord=False`` does,
+  where the general path takes the chord step of curvilinear step 6 (both stop at the
+  same point).
 * **General path**, for larger models (e.g. case2869pegase) and for frames with *precise*
-  measurements (weights above :data:`~pmuse_opt.linalg.normal.PRECISE_WEIGHT_RATIO` times the median,
-  solved as constraints, eq. K2 of :mod:`pmuse_opt.linalg.normal`): the method's own implementation on a
-  :class:`~._core.Problem` of the model with the frame's targets.  The Jacobian's product
-  is planned and the gain matrix analysed once for the whole stream (the model's
-  the solver's :class:`~._core.SolvePlan`); per frame only the numeric work remains.
+  measurements (:func:`~pmuse_opt.linalg.normal.precise_rows`, constraints by eq. K2): the
+  method's own implementation on a :class:`~._core.Problem` with this solver's
+  :class:`~._core.SolvePlan`.
 
-Methods: ``"curvilinear"`` (:mod:`.curvilinear`, with its options ``lam0``, ``alpha``,
-``t_max``, ``max_rejects``, ``correction``, ``chord``) and ``"gauss-newton"``
-(:mod:`.gauss_newton`).  The dense path makes the same decisions in the same order as
-those modules, so its iterates are theirs up to rounding (one difference: it confirms
-convergence with a fresh factorization, as ``chord=False`` does, where the general path
-and :func:`pmuse_opt.solve` take the chord step of the previous factor, curvilinear
-step 6; both stop at the same point) (``tests/solvers/test_frames.py`` compares
-every frame of a stream with :func:`pmuse_opt.solve` from the same start: same statuses
-and iteration counts, states within 1e-10).  Termination is :func:`pmuse_opt.solve`'s: the
-statuses of :data:`~._core.STATUS_MESSAGES` with the same ``tol`` / ``xtol`` meaning
-(:func:`~._core.check_termination`), and for statuses 2 and 3 the stationarity check
-(``||A^T eps|| <= 1e-6 ||A||_F ||eps||`` unless ``||eps||`` is at rounding level; else
-status -3).  A frame that does not converge is reported with ``success=False``, its
-state the last iterate.  Algorithm I (``"paper"``) is not offered: its damping
-``||W \tilde A||_2`` depends on the weights of each frame; use :func:`pmuse_opt.solve`.
+Termination and the stationarity check of statuses 2 and 3 (else status -3) are
+:func:`pmuse_opt.solve`'s; a frame that does not converge is reported with
+``success=False``, its state the last iterate.  Algorithm I (``"paper"``) is not offered:
+its damping ``||W \tilde A||_2`` depends on each frame's weights; use :func:`pmuse_opt.solve`.
 """
 
 from __future__ import annotations
@@ -50,18 +35,16 @@ from ..errors import SolverError
 from .frame_kernels import STATUS_FALLBACK, _pattern_of, prepare_frame, solve_frame
 from ..quadratic import QuadraticModel
 from ._checks import check_options, check_weight_range, nonneg_int, nonneg_number, real_vector
-from ._core import STATUS_MESSAGES, TOL_RTOL, Problem, SolvePlan, data_scale, verify_stationary
+from ._core import (STATUS_MESSAGES, TOL_RTOL, Problem, SolvePlan, data_scale, default_tol,
+                    verify_stationary)
 from ..linalg.normal import PRECISE_WEIGHT_RATIO, precise_rows, use_dense
-from .curvilinear import solve_curvilinear
+from .curvilinear import check_step_options, solve_curvilinear
 from .gauss_newton import solve_gauss_newton
 
 __all__ = ["FrameSolver", "FrameResult", "FRAME_METHODS"]
 
 #: the methods a :class:`FrameSolver` runs -> (compiled method code, reference function)
 FRAME_METHODS = {"curvilinear": (0, solve_curvilinear), "gauss-newton": (1, solve_gauss_newton)}
-
-#: the curvilinear options' defaults (the compiled Gauss-Newton path is passed them, unused)
-_CURVILINEAR_OPTIONS = check_options(solve_curvilinear, {}, "curvilinear")
 
 
 @dataclass(frozen=True, eq=False, slots=True)
@@ -142,11 +125,12 @@ class FrameSolver:
         self._code, self._reference = FRAME_METHODS[method]
         # the method's own options, their names and types checked as solve() does
         allowed = check_options(self._reference, options, method)
-        opts = {k: type(d)(options.get(k, d)) for k, d in allowed.items()}  # floats, int, bools
-        if method == "curvilinear" and (not opts["t_max"] > 0 or opts["max_rejects"] < 1):
-            raise SolverError(f"curvilinear needs t_max > 0 and max_rejects >= 1; got "
-                              f"t_max={opts['t_max']}, max_rejects={opts['max_rejects']}")
-        self._options = opts
+        self._options = {k: type(d)(options.get(k, d)) for k, d in allowed.items()}
+        # the compiled loop's arguments: curvilinear's (defaults, unused, for Gauss-Newton)
+        o = {**check_options(solve_curvilinear, {}, "curvilinear"), **self._options}
+        check_step_options(o["t_max"], o["max_rejects"])
+        self._kernel_options = (o["lam0"], o["alpha"], o["t_max"], o["max_rejects"],
+                                bool(o["correction"]))
         self.xtol = nonneg_number(xtol, "xtol")
         self.max_iter = nonneg_int(max_iter, "max_iter")
         self.model = model
@@ -160,9 +144,7 @@ class FrameSolver:
         self._z = np.empty(model.n + 1)
         self._wb = np.empty(model.m)
         self._pattern = _pattern_of(model, self.free)
-        # larger frames: the method on a Problem with this solver's plan, whose products
-        # are planned and whose gain matrix is analysed once for the whole stream
-        # the model's cached patterns, built once
+        # the model's cached patterns (the general path's), built once
         z = np.append(np.zeros(model.n), 1.0)
         model.evaluate(z)
         model.jacobian(z, None if self.fixed.size == 0 else self.free)
@@ -231,11 +213,9 @@ class FrameSolver:
     # ------------------------------------------------------------------ paths
     def _solve_dense(self, w, wb, tol):
         z = self._z  # (x0; 1), filled by prepare_frame
-        o = self._options if self._code == 0 else _CURVILINEAR_OPTIONS
-        status, nit, cost = solve_frame(
-            self._code, z, self.free, wb, w, *self._pattern, float(tol), self.xtol,
-            self.max_iter, o["lam0"], o["alpha"], o["t_max"], o["max_rejects"],
-            bool(o["correction"]))
+        status, nit, cost = solve_frame(self._code, z, self.free, wb, w, *self._pattern,
+                                        float(tol), self.xtol, self.max_iter,
+                                        *self._kernel_options)
         if status == STATUS_FALLBACK:
             return None
         x = z[:-1].copy()
@@ -243,11 +223,10 @@ class FrameSolver:
                            nit=int(nit), cost=float(cost), dense=True)
 
     def _solve_general(self, x0, b, w, tol):
-        # the plan's symbolic analysis is done once per stream
         problem = Problem(self.model.with_target(b), w, x0, self.fixed, plan=self.plan)
-        opts = self._options if self._code == 0 else {}
+        tol = default_tol(problem) if tol is None else tol
         res = self._reference(problem, tol=tol, xtol=self.xtol, max_iter=self.max_iter,
-                              **opts)
+                              **self._options)
         status = res.status
         if status in (2, 3) and not verify_stationary(problem, res.x[problem.free])[0]:
             status = -3

@@ -13,15 +13,21 @@ from ._core import Problem, Step, run_iterations
 from ..linalg.normal import SingularSystem
 
 
-def solve_gauss_newton(problem: Problem, *, tol, xtol, max_iter, callback=None):
+def run_full_steps(problem: Problem, step, *, method: str, state=None, **driver):
+    """:func:`~._core.run_iterations` of the full steps ``x_{k+1} = x_k + y`` with
+    ``(y, damping, record) = step(A_k, eps_k)``; a singular system ends with status -2."""
     def one(x, eps, st):
-        A = problem.jacobian(x)
         try:
-            y = problem.damped_step(A, eps, 0.0)
+            y, damping, record = step(problem.jacobian(x), eps)
         except SingularSystem:
             return Step(x, eps, singular=True)
         xn = x + y
-        return Step(xn, problem.residual(xn), damping=0.0)
+        return Step(xn, problem.residual(xn), damping=damping, record=record)
 
-    return run_iterations(problem, one, tol=tol, xtol=xtol, max_iter=max_iter,
-                          callback=callback, method="gauss-newton")
+    return run_iterations(problem, one, method=method, state=state, **driver)
+
+
+def solve_gauss_newton(problem: Problem, *, tol, xtol, max_iter, callback=None):
+    return run_full_steps(problem, lambda A, eps: (problem.damped_step(A, eps, 0.0), 0.0, {}),
+                          method="gauss-newton", tol=tol, xtol=xtol, max_iter=max_iter,
+                          callback=callback)

@@ -6,30 +6,29 @@ With the weighted residuals ``eps = W b - W h(z)`` (units of sigma) the objectiv
            h_c(e) = \begin{cases} e^2/2 & |e| \le c \\ c|e| - c^2/2 & |e| > c \end{cases}
 
 (Huber, *Robust Statistics*, 1981; ``c = huber_c``, default 1.5: 95 % efficiency at the
-Gaussian).  Precise measurements (zero injections, :func:`~pmuse_opt.linalg.normal.precise_rows`) are
-constraints, not data that can be in error: they keep ``h(e) = e^2 / 2`` and weight 1.
-Each iteration takes the Gauss–Newton step of ``rho_c`` (Dutter's algorithm: the
-Hessian of ``h_c`` is 1 inside the corner and 0 outside),
+Gaussian).  Precise measurements (zero injections, :func:`~pmuse_opt.linalg.normal.precise_rows`)
+are constraints: they keep ``h(e) = e^2 / 2`` and weight 1.  Each iteration takes the
+Gauss–Newton step of ``rho_c`` (Dutter's algorithm: the Hessian of ``h_c`` is 1 inside
+the corner and 0 outside),
 
 .. math::  (A^T D A)\, y = A^T \psi_c(\varepsilon), \qquad
            D = \operatorname{diag}(|\varepsilon_i| \le c), \quad
            \psi_c(e) = \max(-c, \min(c, e)),
 
-(normal equations, :class:`~pmuse_opt.linalg.normal.NormalSolver`), or — with precise rows, too few
-inliers to determine the state, or ``step="irls"`` — the step of iteratively reweighted
-least squares with the weights ``omega_i = min(1, c / |eps_i|)`` (1 on precise rows),
+or — with precise rows, too few inliers to determine the state, an inlier set not the
+previous iterate's (the first one included), or ``step="irls"`` — the step of iteratively
+reweighted least squares with the weights ``omega_i = min(1, c / |eps_i|)`` (1 on
+precise rows),
 
 .. math::  (A^T \Omega A)\, y = A^T \Omega\, \varepsilon ,
 
-on the step kernel of every method (:class:`~pmuse_opt.linalg.normal.DampedSystem`: the normal
-equations, or Hachtel's augmented form (K2) when precise rows are present).  Both
-right-hand sides are ``A^T psi_c(eps)``, minus the gradient, and both matrices are
-positive definite, so ``y`` is a descent direction; a backtracking line search on
-``rho_c`` along the exact quadratic residual ``eps(x + t y) = eps - t A y - t^2 q(y)``
-(one model evaluation of ``q(y)`` per iteration, none per trial length) keeps the
-objective decreasing.  IRLS converges linearly (``Omega`` majorises ``rho_c``); the
-Newton step converges in a few iterations once the set of inliers stops changing
-(``benchmarks/bad_data.py --sections huber-speed``).
+on the step kernel of every method (:class:`~pmuse_opt.linalg.normal.DampedSystem`, eq.
+K2 with precise rows).  Both right-hand sides are ``A^T psi_c(eps)``, minus the gradient,
+and both matrices are positive definite, so ``y`` is a descent direction; a backtracking
+line search on ``rho_c`` along the exact quadratic residual
+``eps(x + t y) = eps - t A y - t^2 q(y)`` (one evaluation of ``q(y)`` per iteration)
+keeps the objective decreasing.  IRLS converges linearly; the Newton step in a few
+iterations once the set of inliers stops changing.
 
 ``info``: ``objective`` (``rho_c`` at the result), ``huber_c``, ``rejected`` (rows with
 ``|eps_i| > threshold``: the measurements the robust fit treats as gross errors),
@@ -80,10 +79,10 @@ def huber_step(A, eps: np.ndarray, c: float, *, max_iter: int = 100) -> tuple[np
         g = A.T @ np.clip(r, -c, c)           # minus the gradient
         Ad = _scale_rows(A, inl)
         G = gram(Ad)
-        ridge = 1e-12 * (float(np.max(np.abs(G.diagonal()))) if hasattr(G, "diagonal") else 1.0)
         try:
             d = NormalFactor(G, 0.0).solve(g)
         except SingularSystem:  # too few residuals inside [-c, c]: regularise
+            ridge = 1e-12 * float(np.max(np.abs(G.diagonal())))
             d = NormalFactor(G, ridge + 1e-8 * float(np.abs(g).max() or 1.0)).solve(g)
         Adv = A @ d
         t = 1.0
@@ -128,11 +127,6 @@ def solve_huber(problem: Problem, *, tol, xtol, max_iter, callback=None,
     state = {"info": {}}
     precise = problem.precise
 
-    def weights(eps):
-        om = huber_weights(eps, c)
-        om[precise] = 1.0
-        return om
-
     def objective(eps):
         if not precise.any():
             return huber_objective(eps, c)
@@ -157,9 +151,8 @@ def solve_huber(problem: Problem, *, tol, xtol, max_iter, callback=None,
     def one(x, eps, st):
         A = problem.jacobian(x)
         y = newton_step(A, eps, st) if step == "newton" else None
-        if y is None:
-            om = weights(eps)
-            s = np.sqrt(om)
+        if y is None:  # IRLS, weight 1 on precise rows
+            s = np.sqrt(np.where(precise, 1.0, huber_weights(eps, c)))
             try:
                 y = DampedSystem(_scale_rows(A, s), problem.w * s, problem.normal,
                                  precise).factor(0.0).step(s * eps)

@@ -8,48 +8,38 @@ estimation*, 1991).  At the iterate ``x_k`` with Jacobian ``A`` the step solves 
 .. math::  \min_{y, u, v}\ 1^T u + 1^T v \quad \text{s.t.}\quad A y + u - v = \varepsilon,
            \qquad u, v \ge 0, \qquad \|y\|_\infty \le \Delta_k ,
 
-i.e. ``min ||eps - A y||_1`` in an infinity-norm trust region (``u - v = eps - A y`` is
-the linearised residual).  It is solved in its dual form
+i.e. ``min ||eps - A y||_1`` in an infinity-norm trust region, in its dual form
 
 .. math::  \max_{\lambda, s^\pm}\ \varepsilon^T \lambda - \Delta_k 1^T (s^+ + s^-)
            \quad \text{s.t.}\quad A^T \lambda - s^+ + s^- = 0, \qquad
            -1 \le \lambda \le 1, \qquad s^\pm \ge 0
 
-(``= max eps^T lambda - Delta ||A^T lambda||_1``, equal optimal values), whose basis has
-``n`` rows instead of ``m``; ``y`` is minus the multiplier of its ``n`` equality rows.
-One HiGHS instance (:class:`LavStepLP`, ``highspy``) holds it for the whole run: every
-iteration passes the new values of ``A`` and ``eps`` and re-solves by the simplex method
-from the previous optimal basis, so that near the solution, where the set of
-interpolated measurements (the ``n`` zero residuals of a LAV vertex, the basic
-``lambda``) no longer changes, a re-solve takes no pivot at all; a change of the trust
-radius only changes the costs of ``s^+-``.  The first LP (no basis yet) is solved by the
-interior-point method with crossover to an optimal basis, which is also the fallback if
-the simplex method breaks down.  ``benchmarks/bad_data.py --sections lav-speed`` measures
-this against re-building the primal LP with :func:`scipy.optimize.linprog` every time.
+(equal optimal values), whose basis has ``n`` rows instead of ``m``; ``y`` is minus the
+multiplier of its ``n`` equality rows.  One HiGHS instance (:class:`LavStepLP`) holds it
+for the whole run and re-solves it by the simplex method from the previous optimal basis:
+near the solution, where the ``n`` interpolated measurements of the LAV vertex (the basic
+``lambda``) no longer change, a re-solve takes no pivot, and a new trust radius only
+changes the costs of ``s^+-``.  The first LP is solved by the interior-point method with
+crossover, which is also the fallback if the simplex method breaks down.  Option
+``lp="linprog"`` rebuilds every LP cold through :func:`scipy.optimize.linprog` instead
+(:class:`LinprogStepLP`, the reference; ``benchmarks/bad_data.py --sections lav-speed``).
 
 The step is accepted when the gain ratio ``(f(x) - f(x + y)) / (f(x) - ||eps - A y||_1)``
 exceeds 0.1, with ``f(x + y)`` from the exact residual; the radius doubles after a
 very good step that reached the boundary (ratio > 0.75) and is quartered after a poor
 one (ratio < 0.25) or a rejection.  It stops when the LP predicts no decrease
-(status 3: a stationary point of the piecewise-linear model — at the LAV solution ``n``
-residuals are zero and the LP step is zero).
+(status 3: at the LAV solution ``n`` residuals are zero and the LP step is zero).
 
-The result's ``cost`` is ``||eps||_2`` as for every method; ``info["objective"]`` is
-``||eps||_1``, ``info["rejected"]`` the rows with ``|eps_i| > threshold`` (the
-measurements the LAV fit rejects), ``info["radius"]`` the final trust radius,
-``info["lp_solves"]`` the number of LPs, ``info["simplex_iterations"]`` their simplex
-pivots and ``info["ipm_solves"]`` how many were solved by the interior-point method.
-Option ``lp="linprog"`` solves every LP cold through :func:`scipy.optimize.linprog`
-instead (:class:`LinprogStepLP`: the reference the warm-started one is measured against).
+The result's ``cost`` is ``||eps||_2`` as for every method; ``info``: ``objective``
+(``||eps||_1``), ``rejected`` (the rows with ``|eps_i| > threshold``), ``radius`` (the
+final trust radius), ``lp_solves``, ``simplex_iterations`` and ``ipm_solves``.
 
 Scale: HiGHS's tolerances are absolute (feasibility 1e-7, costs beyond 1e20 infinite),
 while ``eps`` and ``A`` scale like the weights.  The LP is therefore posed with ``A / s``
 and ``eps / s`` (the same minimiser ``y``), ``s = 2^round(log2(0.01 median w))`` — a power
-of 2, so exact, and 1 for meters of the default sigma 0.01 p.u.
-(:data:`pmuse_opt.measurements.DEFAULT_RECORD_SIGMA`): every sigma times ``c`` poses the
-same LP up to a power of 2, instead of costs below HiGHS's tolerances (``c = 1e20``:
-no step, status 3 at the start) or beyond its infinity (``c = 1e-60``: an empty LP).
-The stopping test ``pred <= 1e-12 f(x)`` is relative.
+of 2, so exact, and 1 at the default sigma 0.01 p.u.: every sigma times ``c`` poses the
+same LP up to a power of 2 (instead of costs below HiGHS's tolerances, ``c = 1e20``, or
+beyond its infinity, ``c = 1e-60``).  The stopping test ``pred <= 1e-12 f(x)`` is relative.
 """
 
 from __future__ import annotations
@@ -69,29 +59,29 @@ _BANNER_SILENCED = False
 
 
 def _new_highs():
-    """A silent ``highspy.Highs``.  HiGHS writes a banner on the C-level stdout when the
-    first instance of a process is made (before any option can be set); that one
-    construction runs with file descriptor 1 pointed at ``os.devnull``."""
+    """A silent ``highspy.Highs``.  Older HiGHS releases (not 1.16) write a banner on the
+    C-level stdout when a process makes its first instance, before any option can be set:
+    that construction runs with file descriptor 1 pointed at ``os.devnull``."""
     global _BANNER_SILENCED
     import highspy
 
-    h = None
+    saved = None
     if not _BANNER_SILENCED:
         _BANNER_SILENCED = True
         try:
             saved = os.dup(1)
         except OSError:  # no file descriptor 1 to redirect: nothing to silence
-            saved = None
-        if saved is not None:
-            try:
-                with open(os.devnull, "w") as null:
-                    os.dup2(null.fileno(), 1)
-                    h = highspy.Highs()
-            finally:
-                os.dup2(saved, 1)
-                os.close(saved)
-    if h is None:
+            pass
+    if saved is None:
         h = highspy.Highs()
+    else:
+        try:
+            with open(os.devnull, "w") as null:
+                os.dup2(null.fileno(), 1)
+                h = highspy.Highs()
+        finally:
+            os.dup2(saved, 1)
+            os.close(saved)
     h.setOptionValue("output_flag", False)
     h.setOptionValue("solver", "simplex")
     return h
@@ -115,9 +105,11 @@ class _StepLP:
         self._A = self._eps = None
         self.solves = self.pivots = self.ipm_solves = 0
 
-    def _check_posed(self) -> None:
+    def _check_posed(self, radius) -> None:
         if self._A is None:
             raise SolverError("the LAV step LP has no point: call linearise(A, eps) first")
+        if not (np.isfinite(radius) and radius > 0):
+            raise SolverError(f"the trust radius must be positive and finite; got {radius}")
 
 
 class LavStepLP(_StepLP):
@@ -181,9 +173,7 @@ class LavStepLP(_StepLP):
 
     def step(self, radius: float) -> tuple[np.ndarray, float]:
         """``(y, ||eps - A y||_1)`` of the posed LP with trust radius ``radius``."""
-        self._check_posed()
-        if not (np.isfinite(radius) and radius > 0):
-            raise SolverError(f"the trust radius must be positive and finite; got {radius}")
+        self._check_posed(radius)
         m, n = self.m, self.n
         if radius != self._radius:
             self._h.changeColsCost(2 * n, np.arange(m, m + 2 * n, dtype=np.int32),
@@ -194,10 +184,7 @@ class LavStepLP(_StepLP):
         if self._basis is not None:
             ok = self._run("simplex")
             pivots = max(0, int(self._h.getInfo().simplex_iteration_count))
-        if not ok:
-            # the first LP, or the simplex method broke down from the previous basis: the
-            # interior-point method from scratch, with crossover to an optimal basis that
-            # warm-starts the next LPs
+        if not ok:  # the first LP, or a simplex breakdown: IPM with crossover to a basis
             self._h.setBasis()
             ok = self._run("ipm")
             self.ipm_solves += 1
@@ -216,8 +203,7 @@ class LinprogStepLP(_StepLP):
     r"""The same step LP rebuilt from scratch at every call by
     :func:`scipy.optimize.linprog` (HiGHS as bundled with scipy), in the inequality form
     ``min 1^T t s.t. -t <= eps - A y <= t, ||y||_inf <= Delta`` (``2m`` rows): the
-    cold-start reference, and the backend of the first version of this module
-    (``lp="linprog"``).  Same interface as :class:`LavStepLP`."""
+    cold-start reference (``lp="linprog"``).  Same interface as :class:`LavStepLP`."""
 
     def linearise(self, A, eps: np.ndarray) -> None:
         self._A, self._eps = _checked_point(A, eps, self.m, self.n)
@@ -225,7 +211,7 @@ class LinprogStepLP(_StepLP):
     def step(self, radius: float) -> tuple[np.ndarray, float]:
         from scipy.optimize import linprog
 
-        self._check_posed()
+        self._check_posed(radius)
         A, eps, (m, n) = self._A, self._eps, self._A.shape
         eye = sp.identity(m, format="csr")
         A_ub = sp.vstack([sp.hstack([A, -eye]), sp.hstack([-A, -eye])], format="csc")
@@ -245,12 +231,16 @@ class LinprogStepLP(_StepLP):
 STEP_LPS = {"highspy": LavStepLP, "linprog": LinprogStepLP}
 
 
+def _step_lp(lp: str, m: int, n: int) -> _StepLP:
+    if lp not in STEP_LPS:
+        raise SolverError(f"`lp` (the LAV step LP) must be one of {sorted(STEP_LPS)}; "
+                          f"got {lp!r}")
+    return STEP_LPS[lp](m, n)
+
+
 def lav_step(A, eps: np.ndarray, radius: float, *, lp: str = "highspy") -> tuple[np.ndarray, float]:
     """``argmin_{||y||_inf <= radius} ||eps - A y||_1`` and its optimal value (one LP, HiGHS)."""
-    if lp not in STEP_LPS:
-        raise SolverError(f"`lp` must be one of {sorted(STEP_LPS)}; got {lp!r}")
-    m, n = A.shape
-    solver = STEP_LPS[lp](m, n)
+    solver = _step_lp(lp, *A.shape)
     solver.linearise(A, eps)
     return solver.step(float(radius))
 
@@ -269,10 +259,7 @@ def solve_lav(problem: Problem, *, tol, xtol, max_iter, callback=None, radius: f
         raise SolverError(f"`radius` must be positive and finite (p.u. of the state); got {radius}")
     if not (np.isfinite(threshold) and threshold > 0):
         raise SolverError(f"`threshold` must be positive and finite; got {threshold}")
-    if lp not in STEP_LPS:
-        raise SolverError(f"option `lp` of method 'lav' must be one of {sorted(STEP_LPS)}; "
-                          f"got {lp!r}")
-    lp = STEP_LPS[lp](problem.model.m, problem.n_free)
+    lp = _step_lp(lp, problem.model.m, problem.n_free)
     state = {"radius": float(radius), "info": {}}
     # the LP's scale (module docstring): 1 at sigma 0.01, a power of 2 otherwise
     s = 2.0 ** round(float(np.log2(0.01 * np.median(problem.w))))

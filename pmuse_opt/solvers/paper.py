@@ -25,8 +25,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import SolverError
-from ._core import Problem, Step, run_iterations
-from ..linalg.normal import SingularSystem
+from ._core import Problem
+from .gauss_newton import run_full_steps
 
 
 def step_svd(A, eps, mu):
@@ -55,19 +55,11 @@ def solve_paper(problem: Problem, *, tol, xtol, max_iter, callback=None, step="s
                 mu=None):
     mu, state = constant_damping(problem, step, mu, "paper")
 
-    def one(x, eps, st):
-        A = problem.jacobian(x)
-        record = {}
-        try:
-            if step == "svd":
-                y, s = step_svd(A, eps, mu)
-                record["s_min"] = float(s.min())
-            else:
-                y = problem.damped_step(A, eps, mu)
-        except SingularSystem:
-            return Step(x, eps, singular=True)
-        xn = x + y
-        return Step(xn, problem.residual(xn), damping=mu, record=record)
+    def paper_step(A, eps):
+        if step == "sparse":
+            return problem.damped_step(A, eps, mu), mu, {}
+        y, s = step_svd(A, eps, mu)
+        return y, mu, {"s_min": float(s.min())}
 
-    return run_iterations(problem, one, tol=tol, xtol=xtol, max_iter=max_iter,
-                          callback=callback, method="paper", state=state)
+    return run_full_steps(problem, paper_step, method="paper", state=state, tol=tol,
+                          xtol=xtol, max_iter=max_iter, callback=callback)

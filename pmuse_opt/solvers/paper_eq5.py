@@ -24,8 +24,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import brentq
 
-from ._core import Problem, Step, run_iterations
-from ..linalg.normal import SingularSystem
+from ._core import Problem
+from .gauss_newton import run_full_steps
 from .paper import constant_damping
 
 
@@ -77,17 +77,10 @@ def solve_paper_eq5(problem: Problem, *, tol, xtol, max_iter, callback=None, ste
                     mu=None):
     mu, state = constant_damping(problem, step, mu, "paper-eq5")
 
-    def one(x, eps, st):
-        A = problem.jacobian(x)
-        try:
-            if step == "svd":
-                y, lam = eq5_step_svd(A, eps, mu)
-            else:
-                y, lam = eq5_step_sparse(problem, A, eps, mu)
-        except SingularSystem:
-            return Step(x, eps, singular=True)
-        xn = x + y
-        return Step(xn, problem.residual(xn), damping=lam)
+    def eq5_step(A, eps):
+        if step == "svd":
+            return (*eq5_step_svd(A, eps, mu), {})
+        return (*eq5_step_sparse(problem, A, eps, mu), {})
 
-    return run_iterations(problem, one, tol=tol, xtol=xtol, max_iter=max_iter,
-                          callback=callback, method="paper-eq5", state=state)
+    return run_full_steps(problem, eq5_step, method="paper-eq5", state=state, tol=tol,
+                          xtol=xtol, max_iter=max_iter, callback=callback)

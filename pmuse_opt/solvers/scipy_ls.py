@@ -52,13 +52,8 @@ def solve_scipy(problem: Problem, *, tol, xtol, max_iter, callback=None, variant
                 callback(len(points) - 1, problem.full(x),
                          float(np.linalg.norm(problem.residual(x))))
         A = problem.jacobian(x)  # the cached object: scaled into a new one (if s != 1)
-        if dense:
-            if sp.issparse(A):
-                M = A.toarray()
-                M *= inv_s
-                return M
-            return A if inv_s == 1.0 else A * inv_s
-        return sp.csr_matrix(A) if inv_s == 1.0 else sp.csr_matrix(A) * inv_s
+        A = (A.toarray() if sp.issparse(A) else A) if dense else sp.csr_matrix(A)
+        return A if inv_s == 1.0 else A * inv_s
 
     info = {"nfev": 0, "scipy_status": None}
     if max_iter == 0:

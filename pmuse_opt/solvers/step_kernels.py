@@ -1,23 +1,10 @@
 r"""The compiled pieces of a step that every method shares: one implementation, two callers.
 
 The Python methods (:mod:`pmuse_opt.solvers.curvilinear`, the termination test of
-:mod:`pmuse_opt.solvers._core`) and the compiled 30 Hz frame loop
-(:mod:`pmuse_opt.solvers.frame_kernels`) call these same functions, so the step length,
-the contraction estimate and the termination test cannot drift apart between the paths:
-
-* :func:`best_step` -- the global minimiser on ``[0, t_max]`` of the exact quartic
-  ``||e_0 - t e_1 - t^2 e_2||^2`` (candidates 0, ``t_max`` and the real roots in
-  ``(0, t_max)`` of its derivative, :func:`cubic_roots`; the first smallest wins);
-* :func:`cubic_roots` -- the real roots of ``a t^3 + b t^2 + c t + d``, the coefficients
-  divided by the power of 2 above their largest magnitude first (exact, so the degenerate
-  tests are relative and the roots scale-free), Cardano for one real root, the
-  trigonometric form with one Newton polish each for three;
-* :func:`contraction` -- the observed contraction ``rho`` of the last four step norms (the
-  median of their three ratios, clipped to ``[0, 1 - 1e-6]``);
-* :func:`termination` -- the one termination test: ``-1`` non-finite, ``1`` if
-  ``||eps|| <= tol``, ``2`` if ``||y|| / (1 - rho) <= xtol (xtol + ||x||)``, else
-  :data:`GO_ON`;
-* :func:`safe_norm`, :func:`data_scale` -- norms without overflow of the squares.
+:mod:`pmuse_opt.solvers._core`) and the compiled frame loop
+(:mod:`pmuse_opt.solvers.frame_kernels`) call these same functions, so the step length
+(:func:`best_step`), the contraction estimate (:func:`contraction`) and the termination
+test (:func:`termination`) cannot drift apart between the paths.
 """
 
 from __future__ import annotations
@@ -46,7 +33,9 @@ def dot(a, b):
 def cubic_roots(a, b, c, d, out):
     """Real roots of ``a t^3 + b t^2 + c t + d`` into ``out``; returns their count.
 
-    The rule of the module docstring.
+    The coefficients are divided by the power of 2 above their largest magnitude first
+    (exact, so the degenerate tests are relative and the roots scale-free); Cardano for
+    one real root, the trigonometric form with one Newton polish each for three.
     """
     top = max(max(abs(a), abs(b)), max(abs(c), abs(d)))
     if top == 0.0:
@@ -91,14 +80,12 @@ def cubic_roots(a, b, c, d, out):
 
 @njit(cache=True)
 def best_step(e0, e1, e2, t_max, roots):
-    """Global minimiser on ``[0, t_max]`` of ``||e0 - t e1 - t^2 e2||`` and its value
-    (candidates 0, ``t_max``, then the roots of the derivative in ``(0, t_max)``; the
-    first smallest wins).
+    """Global minimiser on ``[0, t_max]`` of the exact quartic ``||e0 - t e1 - t^2 e2||^2``
+    and the norm there (candidates 0, ``t_max``, then the roots of the derivative in
+    ``(0, t_max)``, :func:`cubic_roots`; the first smallest wins).
 
-    The six dot products of the quartic's coefficients are summed in one pass over the
-    three vectors, each in its own accumulator in index order (the sums of :func:`dot`,
-    bit for bit; six independent chains instead of six passes, each bound by the latency
-    of its additions: 0.17 ms against 0.04 ms at m = 26 935, case2869pegase).
+    The six dot products of the coefficients are summed in one pass, each in its own
+    accumulator in index order (the sums of :func:`dot`, bit for bit).
     """
     s00 = 0.0
     s01 = 0.0
@@ -136,7 +123,8 @@ def best_step(e0, e1, e2, t_max, roots):
 
 @njit(cache=True)
 def contraction(s0, s1, s2, s3, count):
-    """The contraction of the last four step norms ``s0..s3`` (``count`` steps so far)."""
+    """The contraction of the last four step norms ``s0..s3`` (``count`` steps so far):
+    the median of their three ratios, clipped to ``[0, 1 - 1e-6]``."""
     if count < 4 or not (s0 > 0 and s1 > 0 and s2 > 0):
         return 0.0
     r1, r2, r3 = s1 / s0, s2 / s1, s3 / s2
@@ -154,13 +142,10 @@ def safe_norm(v):
     """``||v||_2`` without overflow or underflow of the squares of a quantity that scales
     like ``w^2``.
 
-    First the plain sum of squares, in four interleaved accumulators (independent
-    addition chains: 0.05 ms instead of 0.23 ms for the 122 000 entries of
-    case2869pegase's Jacobian); its square root is the answer when the sum lies in
-    ``(1e-280, 1e280)``: then no square overflowed, and squares that underflowed (each
-    off by at most ``5e-324``, gradual underflow) move it by less than ``1e-30``
-    relative.  Otherwise (and for NaN) the norm is scaled by ``max |v_i|``:
-    ``top * sqrt(sum (v_i / top)^2)``.
+    First the plain sum of squares (four interleaved accumulators); its square root is
+    the answer when the sum lies in ``(1e-280, 1e280)``: then no square overflowed, and
+    squares that underflowed move it by less than ``1e-30`` relative.  Otherwise (and for
+    NaN) the norm is scaled by ``max |v_i|``: ``top * sqrt(sum (v_i / top)^2)``.
     """
     n = v.size
     s0 = 0.0
@@ -201,7 +186,9 @@ def data_scale(wb, w):
 
 @njit(cache=True)
 def termination(cost, step_norm, x_norm, tol, xtol, rho):
-    """The termination status (module docstring); ``step_norm`` NaN before the first step."""
+    """The termination status: ``-1`` non-finite, ``1`` if ``cost <= tol``, ``2`` if
+    ``step_norm / (1 - rho) <= xtol (xtol + x_norm)``, else :data:`GO_ON` (``step_norm``
+    NaN before the first step)."""
     if not (np.isfinite(cost) and np.isfinite(x_norm)):
         return -1
     if cost <= tol:
