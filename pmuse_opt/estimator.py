@@ -379,7 +379,16 @@ class Estimator:
         if "plan" in options:
             raise SolverError("`plan` is not an option of an Estimator: it holds its own "
                               "(Estimator.plan)")
-        self._user_fixed = list(options.pop("fixed", ()) or ())
+        # the slack's index is appended below: a boolean mask would become the indices 1
+        # and 0 next to it, and an ndarray has no truth value (the indices themselves are
+        # checked where they are used, naming them)
+        fixed = options.pop("fixed", None)
+        fixed = [] if fixed is None else fixed.tolist() if isinstance(fixed, np.ndarray) else fixed
+        if (isinstance(fixed, (str, bytes)) or not hasattr(fixed, "__iter__")
+                or any(isinstance(f, (bool, np.bool_)) for f in fixed)):
+            raise SolverError(f"`fixed` must be a sequence of integer state indices, not a "
+                              f"boolean mask (pass np.flatnonzero(mask)); got {fixed!r:.80}")
+        self._user_fixed = list(fixed)
         self._fixed = list(self._user_fixed) + ([N + s] if self._fix else [])
         self._options = options
         if self._fix:

@@ -488,7 +488,7 @@ def model_pattern(n, m, rows, a, b, vals):
 
     Returns ``(up_ptr, ua, ub, uc, slot_ptr, j_slots, j_cols, j_indptr)``: the upper
     entries (``a <= b``, in order) of row ``r`` are ``up_ptr[r]:up_ptr[r+1]`` of
-    ``(ua, ub, uc)`` with ``uc = M_aa`` on the diagonal and ``M_ab + M_ab`` (the entry and
+    ``(ua, ub, uc)`` with ``uc = M_aa`` on the diagonal and ``M_ab + M_ba`` (the entry and
     its twin) above it; slot ``s`` (a run of equal ``(row, a)``: one entry ``B[row, a]``
     of ``B(z) = [M_row z]_a``) holds the triplets ``slot_ptr[s]:slot_ptr[s+1]``; the
     Jacobian keeps the slots with ``a < n``, listed in ``j_slots`` (empty when that is

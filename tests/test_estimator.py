@@ -285,3 +285,45 @@ def test_estimator_crlb_is_the_bound_of_its_layout(c30):
         np.testing.assert_allclose(got.variance, ref.variance, rtol=1e-12, atol=0)
     with pytest.raises(SolverError, match="`model` must be build_model"):
         po.crlb(net, ms, V, model=po.build_model(net, ms.subset(np.arange(5))))
+
+
+def test_fixed_is_validated_when_the_estimator_is_built(c30):
+    """`fixed` is checked before the slack's index is appended: a boolean mask is refused
+    (it became the indices 1 and 0), a scalar by name (a builtin TypeError), an index array
+    is taken (a builtin ValueError: an ndarray has no truth value)."""
+    net, V = c30
+    ms = _layouts(net, V, 1)["scada"]
+    N = net.n_bus
+    with pytest.raises(SolverError, match="boolean mask"):
+        Estimator(net, ms, fixed=[True, False])
+    with pytest.raises(SolverError, match="boolean mask"):
+        Estimator(net, ms, fixed=np.zeros(2 * N, dtype=bool))
+    with pytest.raises(SolverError, match="`fixed` must be a sequence"):
+        Estimator(net, ms, fixed=3)
+    res = Estimator(net, ms, fixed=np.array([3, 5])).estimate()
+    np.testing.assert_array_equal(res.info["fixed"], [3, 5, N + net.slack_index])
+
+
+def test_fixed_estimator_refuses_a_numerically_unobservable_bus():
+    """Bus 8 of case14 tied by a branch of 1e6 times its impedance, its meters and the
+    branch's flows removed: only the injections at bus 7 see it, 1e-7 relative to their
+    other entries.  With `fixed=` the Estimator ran a rank test at 1e-9 and returned
+    status 3 with |V_8| ~ 8000 p.u.; now it applies check_observability, as without."""
+    net0 = po.load_case("case14")
+    ppc = {k: (np.array(v, dtype=float) if k in ("bus", "gen", "branch") else v)
+           for k, v in net0.ppc.items() if k in ("baseMVA", "bus", "gen", "branch")}
+    br = ppc["branch"]
+    k = int(np.flatnonzero((br[:, 0] == 7) & (br[:, 1] == 8))[0])
+    br[k, 2:4] *= 1e6
+    br[k, 4] = 0.0
+    ppc["bus"][ppc["bus"][:, 0] == 8, 1:4] = [1, 0.0, 0.0]  # a PQ bus, no load
+    ppc["gen"] = ppc["gen"][ppc["gen"][:, 0] != 8]
+    net = po.load_case(ppc)
+    ms = po.synthesize(net, po.solve_power_flow(net).V, "scada", sigma=0.01, rng=0)
+    desc = [ms.describe(i) for i in range(len(ms))]
+    keep = [i for i, d in enumerate(desc) if not (d.endswith("bus 8") or f"branch {k} " in d)]
+    layout = ms.subset(keep)
+    for fixed in ([], [0]):
+        with pytest.raises(NotObservableError, match="bus\\(es\\) 8") as err:
+            Estimator(net, layout, fixed=fixed).estimate()
+        assert err.value.report is not None and err.value.report.deficiency == 2

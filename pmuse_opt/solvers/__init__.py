@@ -82,7 +82,7 @@ def solve(model: QuadraticModel, x0, *, weights=None, method: str = "curvilinear
     method : str
         One of :data:`METHODS`: ``"paper"`` (Algorithm I, options ``step="svd"|"sparse"``,
         ``mu``), ``"paper-eq5"`` (problem (5) as printed), ``"gauss-newton"``, ``"als"``,
-        ``"modified-als"`` (option ``average``), ``"lm"``, ``"curvilinear"`` (default),
+        ``"modified-als"``, ``"lm"``, ``"curvilinear"`` (default),
         ``"scipy-lm"``, ``"scipy-trf"`` minimise ``||eps||_2``; ``"lav"`` minimises
         ``||eps||_1`` and ``"huber"`` Huber's function (option ``huber_c``), see
         :data:`CRITERIA`.

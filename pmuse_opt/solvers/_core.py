@@ -228,7 +228,7 @@ class Problem:
     model : QuadraticModel
     weights : ndarray, shape (m,)
         Positive, finite, within :data:`~._checks.WEIGHT_MIN` .. ``WEIGHT_MAX`` (``w^2`` a
-        normal float64; else :class:`ModelError` naming the measurement).
+        normal float64; else :class:`~pmuse_opt.errors.ModelError` naming the measurement).
     x0 : ndarray, shape (n,)
     fixed : array of int
         Coordinates of ``x`` kept at their ``x0`` values.

@@ -231,16 +231,25 @@ class LinprogStepLP(_StepLP):
 STEP_LPS = {"highspy": LavStepLP, "linprog": LinprogStepLP}
 
 
-def _step_lp(lp: str, m: int, n: int) -> _StepLP:
-    if lp not in STEP_LPS:
+def _step_lp(lp: str, m: int | None = None, n: int | None = None):
+    """The step LP class ``STEP_LPS[lp]``, or its instance for an ``m x n`` LP."""
+    if not isinstance(lp, str) or lp not in STEP_LPS:
         raise SolverError(f"`lp` (the LAV step LP) must be one of {sorted(STEP_LPS)}; "
                           f"got {lp!r}")
-    return STEP_LPS[lp](m, n)
+    return STEP_LPS[lp] if m is None else STEP_LPS[lp](m, n)
 
 
 def lav_step(A, eps: np.ndarray, radius: float, *, lp: str = "highspy") -> tuple[np.ndarray, float]:
     """``argmin_{||y||_inf <= radius} ||eps - A y||_1`` and its optimal value (one LP, HiGHS)."""
-    solver = _step_lp(lp, *A.shape)
+    cls = _step_lp(lp)  # before A is looked at
+    try:
+        shape = np.shape(A)
+    except ValueError:  # ragged nested lists
+        shape = None
+    if shape is None or len(shape) != 2:
+        raise SolverError(f"`A` must be a 2-D matrix (m x n); got {type(A).__name__} "
+                          f"of shape {shape}")
+    solver = cls(*shape)
     solver.linearise(A, eps)
     return solver.step(float(radius))
 

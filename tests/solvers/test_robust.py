@@ -284,3 +284,15 @@ def test_invalid_options(fn, kw, match):
     *_, prob = _problem("case14", pmu=PMU["case14"])
     with pytest.raises(SolverError, match=match):
         fn(prob, **OPTS, **kw)
+
+
+def test_lav_step_checks_lp_then_the_shape_of_a_by_name():
+    """`lp` is refused before `A` is looked at (a list `A` made an AttributeError), a 1-D
+    `A` by name, and a nested list is a matrix: with A = I the step is eps, value 0."""
+    with pytest.raises(SolverError, match="`lp`"):
+        lav_step([[1.0, 0.0]], np.ones(1), 1.0, lp="simplex")
+    with pytest.raises(SolverError, match="`A` must be a 2-D matrix"):
+        lav_step([1.0, 0.0], np.ones(2), 1.0)
+    y, value = lav_step([[1.0, 0.0], [0.0, 1.0]], np.array([0.5, -0.25]), 1.0)
+    np.testing.assert_allclose(y, [0.5, -0.25], atol=1e-9)
+    np.testing.assert_allclose(value, 0.0, atol=1e-9)
