@@ -9,7 +9,8 @@ the run's monitor alarms: the default (random walk of the bus injections, proces
 identified on line), the random walk of the voltages with a fixed ``q = 1e-3`` (the
 previous design), Holt's trend (``beta`` 0.1), the information form, without the held-row
 projection, the previous default's held rows, faster noise identification
-(``adapt_rate`` 0.05 and 0.1) and the local linear trend (``transition="trend"``).
+(``adapt_rate`` 0.05 and 0.1), the local linear trend (``transition="trend"``) and the trend
+with ``q_init`` 1e-5, ``adapt_rate`` 0.05 and ``relinearize_settle``.
 
 Printed: per-bus RMS error ``sqrt(mean_b |V_b - V_b^true|^2)`` per phase (wind event
 2-4 s, steady 6-14 s, all frames; mean over seeds, and the range); the snapshot CRLB (RMS
@@ -64,7 +65,10 @@ VARIANTS = {"tracking (injections, on-line q)": {},
                 {"project_held": False, "held_ratio": 1e-6},
             "tracking (adapt_rate 0.05)": {"adapt_rate": 0.05},
             "tracking (adapt_rate 0.1)": {"adapt_rate": 0.1},
-            "tracking (local linear trend)": {"transition": "trend"}}
+            "tracking (local linear trend)": {"transition": "trend"},
+            "tracking (trend, q_init 1e-5, adapt_rate 0.05, relinearize_settle)":
+                {"transition": "trend", "q_init": 1e-5, "adapt_rate": 0.05,
+                 "relinearize_settle": True}}
 
 
 def drive(st, alarms, options, inject=None, truth=None):

@@ -17,7 +17,8 @@ transition keeps (``space="injection"``, the default):
         \end{bmatrix}^{-1}_{:, 1..2N-1},
 
 so that ``P_pred = P + dt M diag(d) M^T`` (``M`` relinearized at every update that had
-nonlinear rows, e.g. each SCADA scan, and every :data:`RELINEARIZE_EVERY` steps).  Loads
+nonlinear rows, e.g. each SCADA scan, and every :data:`RELINEARIZE_EVERY` steps; with
+``relinearize_settle`` at every step of a sudden change's settle window).  Loads
 drift, voltages follow through the power-flow equations: a change seen by a PMU moves the
 buses without one, and a bus without injection keeps its zero injection as a constraint
 (``hold_constant``).  The filter keeps the covariance in the coordinates ``y = T x``,
@@ -384,6 +385,12 @@ class Tracker:
         Dense form, injection space with ``hold_constant``: at each relinearization put the
         held rows back where the filter believes them (module
         docstring, "Held rows"); default True.  The information form does not project.
+    relinearize_settle : bool
+        Dense form: relinearize ``T`` at every step from a sudden change until ``settle``
+        steps after it (else every :data:`RELINEARIZE_EVERY` steps and at nonlinear
+        steps).  After a fast change of state the held rows' linearization error
+        ``s_H(x) - s_H(x_lin) - T_H (x - x_lin)`` otherwise enters the filter as an
+        error in coordinates it holds nearly fixed (an optimistic covariance).
     max_iter : int
     tol : float
         Gauss–Newton stops when ``||dx||_inf < tol``.
@@ -402,7 +409,7 @@ class Tracker:
                  threshold=4.5, max_flagged=1, beta=0.1, adapt_rate=0.02,
                  alarm_inflation=10.0, max_iter=20, tol=1e-10, hold_constant=True,
                  innovation_rate=0.01, settle=15, form="auto", held_ratio=0.0,
-                 project_held=True, slope_noise=None):
+                 project_held=True, slope_noise=None, relinearize_settle=False):
         model = None
         if layout is None and hasattr(net, "net") and hasattr(net, "layout"):
             model = getattr(net, "model", None)    # an Estimator's model: not built again
@@ -470,10 +477,16 @@ class Tracker:
             raise ModelError(f"Tracker `held_ratio` must be a number in [0, 1); got "
                              f"{held_ratio!r}")
         self.held_ratio = float(held_ratio)
-        for name, v in (("hold_constant", hold_constant), ("project_held", project_held)):
+        for name, v in (("hold_constant", hold_constant), ("project_held", project_held),
+                        ("relinearize_settle", relinearize_settle)):
             if not isinstance(v, (bool, np.bool_)):
                 raise ModelError(f"Tracker `{name}` must be True or False; got {v!r}")
         self.project_held = bool(project_held)
+        self.relinearize_settle = bool(relinearize_settle)
+        if self.relinearize_settle and (form != "dense" or space != "injection"):
+            raise ModelError(f"Tracker `relinearize_settle` relinearizes the dense form's "
+                             f"injection coordinates; got form={form!r}, space={space!r}"
+                             f" (expected form='dense', space='injection')")
         self.max_flagged, self.max_iter = int(max_flagged), int(max_iter)
         self.settle = int(settle)
         N = net.n_bus
@@ -798,7 +811,9 @@ class Tracker:
             Py = 0.5 * (Py + Py.T)
         if self.trend_kf:
             self.v = self.v + dy[n:]
-        relinearize = not linear or self._since_lin + 1 >= RELINEARIZE_EVERY
+        relinearize = (not linear or self._since_lin + 1 >= RELINEARIZE_EVERY
+                       or (self.relinearize_settle and (sudden or self._since_sudden
+                                                        < self.settle)))
         x_upd, x = x, self._project_held(x, relinearize)
         # ---- on-line process noise: covariance matching of the corrections, in y
         if dt > 0:

@@ -339,6 +339,9 @@ def test_holt_follows_a_ramp_without_the_random_walk_lag(case14, form):
     (dict(held_ratio=-1e-6), ModelError),
     (dict(held_ratio="1e-6"), ModelError),
     (dict(project_held="yes"), ModelError),
+    (dict(relinearize_settle=1), ModelError),
+    (dict(relinearize_settle=True, form="information"), ModelError),
+    (dict(relinearize_settle=True, space="voltage"), ModelError),
     (dict(slope_noise=1e-6), ModelError),                      # without transition="trend"
     (dict(transition="trend", slope_noise=-1.0), ModelError),
     (dict(transition="trend", slope_noise=np.ones(3)), ModelError),
@@ -675,3 +678,37 @@ def test_gross_error_arriving_with_a_load_step_is_flagged(case14):
     for bad in np.flatnonzero(lay.source == "pmu")[[0, 5, 11]]:
         _, out, _ = _load_step_run(case14, lay, 13, 41, rng, bad=bad)
         assert out.flagged[bad] and out.flagged.sum() == 1
+
+
+@pytest.mark.parametrize("transition", ["random-walk", "trend"])
+def test_relinearizing_through_the_settle_window_keeps_nees_honest(case14, transition):
+    """A 60 MW load ramp at bus 4 over 9 frames (the power flow's truth, noisy PMUs at
+    buses 2 and 9, SCADA every 30 frames): with ``relinearize_settle`` the filter's NEES in
+    the 20 frames from the ramp's start stays under the 99.9 % chi-square quantile (28 dof)
+    in every frame.  Without it the held rows' linearization error ``s_H(x) - s_H(x_lin) -
+    T_H (x - x_lin)`` sits in coordinates the filter holds nearly fixed: most of those
+    frames are above the band (median NEES about 400 in a run of six seeds)."""
+    net = case14
+    lay = _scada_pmu_2_9(net)
+    loads0 = net.ppc["bus"][:, [2, 3]].copy()
+    b4 = list(net.bus_ids).index(4)
+    hi = stats.chi2.ppf(0.999, 2 * net.n_bus)
+    for relin, expect_honest in ((True, True), (False, False)):
+        rng = np.random.default_rng(3)
+        tr = Tracker(net, lay, form="dense", transition=transition, relinearize_settle=relin)
+        nees = []
+        for k in range(60):
+            loads = loads0.copy()
+            loads[b4, 0] += 60.0 * min(1.0, max(0.0, (k - 39) / 9))
+            V = po.solve_power_flow(net, loads=loads).V
+            z = measurement_values(net, V, lay.kind, lay.bus, lay.branch, lay.side) \
+                + np.asarray(lay.sigma) * rng.standard_normal(len(lay))
+            if k % 30:
+                z[lay.source != "pmu"] = np.nan
+            out = tr.step(k / 30, z, truth=V)
+            if k >= 40:
+                nees.append(out.nees)
+        if expect_honest:
+            assert max(nees) < hi
+        else:   # the same run without it: the test would fail
+            assert np.median(nees) > hi
