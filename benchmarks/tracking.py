@@ -114,6 +114,9 @@ def main():
     ap.add_argument("--large-options", default="{}",
                     help="Tracker keyword arguments (JSON) for the larger cases' trackers")
     a = ap.parse_args()
+    if a.seeds > 0 and a.seconds < 7:
+        ap.error(f"--seconds must be at least 7 for the case30 part (its bad-data trial is a "
+                 f"frame of the steady phase, from 6 s); got {a.seconds:g}")
     if a.seeds > 0:
         case30(a)
     options = json.loads(a.large_options)
