@@ -384,11 +384,12 @@ class Estimator:
         # checked where they are used, naming them)
         fixed = options.pop("fixed", None)
         fixed = [] if fixed is None else fixed.tolist() if isinstance(fixed, np.ndarray) else fixed
-        if (isinstance(fixed, (str, bytes)) or not hasattr(fixed, "__iter__")
-                or any(isinstance(f, (bool, np.bool_)) for f in fixed)):
+        if not isinstance(fixed, (str, bytes)) and hasattr(fixed, "__iter__"):
+            fixed = list(fixed)     # once: an iterator is read here only
+        if not isinstance(fixed, list) or any(isinstance(f, (bool, np.bool_)) for f in fixed):
             raise SolverError(f"`fixed` must be a sequence of integer state indices, not a "
                               f"boolean mask (pass np.flatnonzero(mask)); got {fixed!r:.80}")
-        self._user_fixed = list(fixed)
+        self._user_fixed = fixed
         self._fixed = list(self._user_fixed) + ([N + s] if self._fix else [])
         self._options = options
         if self._fix:
