@@ -34,7 +34,6 @@ Run:  OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 PYTHONPATH=. .venv/bin/python \\
 from __future__ import annotations
 
 import os
-import sys
 import time
 
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
@@ -163,7 +162,7 @@ def main(quick: bool = False):
     for f in forms.values():
         if isinstance(f, F.Eq5Literal):
             f.objective_divisor = F.Eq5Literal.objective_divisor
-    print(f"| tree | SCS with TIGHT_OPTIONS['SCS'] (second solver) | "
+    print("| tree | SCS with TIGHT_OPTIONS['SCS'] (second solver) | "
           + " | ".join(cell(scs, cases, n) for n in NAMES) + " |")
     print(f"\nTIGHT = {TIGHT}\n")
     print("## The winning settings per case (goal: <= 1e-8 trust-region and tikhonov, "
@@ -194,7 +193,15 @@ def log(case: str = "case30", k: int = 3):
 
 
 if __name__ == "__main__":
-    if "--log" in sys.argv:
+    import argparse
+
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="fewer cases and settings")
+    ap.add_argument("--log", action="store_true",
+                    help="Clarabel's iteration log for one state instead of the tables")
+    args = ap.parse_args()
+    if args.log:
         log()
     else:
-        main(quick="--quick" in sys.argv)
+        main(quick=args.quick)

@@ -8,7 +8,6 @@ Run with threads pinned:
 
 from __future__ import annotations
 
-import sys
 import time
 
 import numpy as np
@@ -73,4 +72,11 @@ def sdp():
 
 
 if __name__ == "__main__":
-    main(quick="--quick" in sys.argv, sdp_only="--sdp" in sys.argv)
+    import argparse
+
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="smaller problems, fewer re-solves")
+    ap.add_argument("--sdp", action="store_true", help="the Shor SDP results only")
+    args = ap.parse_args()
+    main(quick=args.quick, sdp_only=args.sdp)

@@ -151,10 +151,15 @@ GOALS = {"case2869pegase": 0.015, "case13659pegase": 0.080}  # median build, sec
 
 
 def main(argv: list[str]) -> None:
-    repeat = 15
-    if argv[:1] == ["--repeat"]:
-        repeat, argv = int(argv[1]), argv[2:]
-    cases = argv or list(CASES)
+    import argparse
+
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--repeat", type=int, default=15, help="build runs per case (default 15)")
+    ap.add_argument("cases", nargs="*", help=f"MATPOWER case names (default: {' '.join(CASES)})")
+    args = ap.parse_args(argv)
+    if args.repeat < 1:
+        ap.error("--repeat must be at least 1")
+    repeat, cases = args.repeat, args.cases or list(CASES)
     print(f"# model_build benchmark ({machine_line()})")
     print(f"# plan: full SCADA (P/Q injections, P/Q flows both ends, |V|^2), sigma 0.01, rng "
           f"2024; build and build+first = median (best) of up to {repeat} runs; first = "

@@ -67,6 +67,12 @@ def quick_start():
 
 def test_readme_has_the_blocks_this_file_runs():
     assert len(_python_blocks("README.md")) == 3
+
+
+def test_readme_is_a_front_page_of_at_most_150_lines():
+    """Issue 24: the README is a front page (at most 150 lines); the rest lives in docs/."""
+    n = len((ROOT / "README.md").read_text(encoding="utf-8").splitlines())
+    assert n <= 150, f"README.md has {n} lines"
     assert len(_python_blocks("docs/observability.md")) == 1
 
 

@@ -40,7 +40,7 @@ import numpy as np
 import formulations  # the cross-validation layer (a sweep sits above it)
 
 from ..errors import PmuseError, SweepError
-from ..measurements import KINDS, synthesize
+from ..measurements import KINDS, SIGMA_MAX, SIGMA_MIN, synthesize
 from ..network import available_cases, load_case, solve_power_flow
 from ..observability import check_observability
 from ..placement import place_pmus
@@ -53,8 +53,9 @@ __all__ = ["SweepSpec", "Placement", "GrossError", "Run", "load_spec", "CRITERIA
 MAX_RUNS = 1_000_000
 #: largest seed (the ``seed`` column is int64).
 MAX_SEED = 2**63 - 1
-#: the range of ``sigma`` (p.u.) whose weight ``1/sigma^2`` is a normal double.
-SIGMA_RANGE = (math.sqrt(1.0 / np.finfo(float).max), math.sqrt(1.0 / np.finfo(float).tiny))
+#: the range of ``sigma`` (p.u.) whose weight ``1/sigma^2`` is a normal double: the one every
+#: :class:`~pmuse_opt.MeasurementSet` enforces, so a sigma the spec accepts is one its runs take.
+SIGMA_RANGE = (SIGMA_MIN, SIGMA_MAX)
 
 #: criteria of :func:`pmuse_opt.estimate` (``criterion=`` is passed only when not "wls";
 #: a robust criterion runs with its own method, ``pmuse_opt.solvers.CRITERIA``).
@@ -196,7 +197,11 @@ class SweepSpec:
 
     def methods_of(self, criterion: str) -> tuple:
         """The methods run for a criterion: ``methods`` for WLS, the criterion's own
-        method(s) (``pmuse_opt.solvers.CRITERIA``) for a robust one."""
+        method(s) (``pmuse_opt.solvers.CRITERIA``) for a robust one; a criterion not in
+        ``criteria`` is refused with :class:`SweepError`."""
+        if not isinstance(criterion, str) or criterion not in self.criteria:
+            raise SweepError(f"`criterion` must be one of the spec's criteria "
+                             f"{list(self.criteria)}; got {criterion!r}")
         if criterion == "wls":
             return self.methods
         return _robust_methods(criterion)

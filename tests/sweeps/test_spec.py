@@ -271,3 +271,16 @@ def test_a_refused_spec_runs_nothing(tmp_path):
         run_sweep(BASE | {"placements": [{"name": "s"}, {"name": "x", "pmu": [999]}]},
                   tmp_path, workers=0, progress=False)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_sigma_the_spec_accepts_is_one_a_measurement_set_takes():
+    """Between sqrt(1/float64 max) ~ 7.46e-155 and 2^-511 ~ 1.49e-154 the spec used to accept
+    a sigma that every run then failed on (the MeasurementSet refuses it): the two ranges
+    are one.  The reference is the MeasurementSet's own refusal of the same sigma."""
+    net = po.load_case("case14")
+    pf = po.solve_power_flow(net)
+    for s in (1e-154, 7.5e-155, 1e154):
+        with pytest.raises(po.MeasurementError, match="sigma"):
+            po.synthesize(net, pf.V, "scada", sigma=s, rng=0)
+        with pytest.raises(SweepError, match=r"`sigmas\[0\]`"):
+            load_spec(BASE | {"sigmas": [s]})
