@@ -187,18 +187,20 @@ threshold is left alone.  NEES is ``e^T G e``.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from numbers import Integral, Real
 
 import numpy as np
 import scipy.sparse as sp
+from numba import njit
 from scipy.linalg.lapack import dpotrf, dtrtri
 from scipy.sparse.linalg import splu
 
 from .build import build_model
 from .errors import MeasurementError, ModelError
 from .linalg.chordal import ChordalPlan, RowPairs
-from .measurements import PHASOR_KINDS, MeasurementSet
+from .measurements import PHASOR_KINDS, SQUARED_KINDS, MeasurementSet
 from .network import Network
 
 __all__ = ["Tracker", "TrackStep", "TRANSITIONS", "FORMS", "SPACES", "DENSE_MAX_N",
@@ -325,6 +327,79 @@ def _one_row_weights(a, b, ok):
     glr = np.where(ok, a ** 2 / np.where(ok, b, 1.0), -np.inf)
     w = np.exp(0.5 * (glr - glr.max()))
     return w / w.sum()
+
+
+@dataclass(frozen=True, eq=False)
+class _Rows:
+    """The rows present at a step (:meth:`Tracker._pattern`)."""
+
+    key: bytes
+    rows: np.ndarray
+    linear: bool
+    has_phasor: bool
+    pmu: np.ndarray
+    all_pmu: bool
+    s2: np.ndarray
+
+
+@njit(cache=True)
+def _trend_predict(P, n, k, dt):
+    r"""``F P F^T`` for ``F = [[I, dt E], [0, I]]`` (``E`` takes the ``k`` slopes, rows
+    ``n..n+k-1`` of ``P``, onto the first ``k`` rows of ``y``), as a new array in one pass:
+    the rows ``X = P + dt E P_{s,:}``, then the columns ``X + dt X_{:,s} E^T``, i.e. the
+    operations of ``X[:k] += dt * P[n:]; X[:, :k] += dt * X[:, n:]`` on a copy ``X``
+    (unsigned indices: no negative-index test in the loops)."""
+    m, n, k = np.uint64(P.shape[0]), np.uint64(n), np.uint64(k)
+    out = np.empty_like(P)
+    for i in range(k):          # the noise rows: their slopes' rows added, then the columns
+        for j in range(k):
+            out[i, j] = (P[i, j] + dt * P[n + i, j]) + dt * (P[i, n + j] + dt * P[n + i, n + j])
+        for j in range(k, m):
+            out[i, j] = P[i, j] + dt * P[n + i, j]
+    for i in range(k, m):       # the other rows: the columns only
+        for j in range(k):
+            out[i, j] = P[i, j] + dt * P[i, n + j]
+        for j in range(k, m):
+            out[i, j] = P[i, j]
+    return out
+
+
+def _finite(v):
+    """Whether the real number ``v`` is finite (an int beyond the float range is not)."""
+    try:
+        return math.isfinite(v)
+    except (OverflowError, TypeError, ValueError):
+        return False
+
+
+def _real_array(value):
+    """``value`` as a new float array, or None when it is not real numbers (complex, text,
+    objects without a float value, ints beyond the float range)."""
+    try:
+        a = np.asarray(value)
+        if a.dtype.kind in "cUSVMm":
+            return None
+        return np.array(a, dtype=float)
+    except (TypeError, ValueError, OverflowError):
+        return None
+
+
+def _kind_note(value):
+    """What an array that is not real numbers holds, for the message (or empty)."""
+    try:
+        kind = np.asarray(value).dtype.kind
+    except (TypeError, ValueError):
+        return " (not an array of numbers)"
+    return {"c": " (complex)", "U": " (text)", "S": " (text)", "V": " (records)",
+            "M": " (dates)", "m": " (time deltas)",
+            "O": " (objects without a float value, or ints beyond the float range)"}.get(kind, "")
+
+
+def _diag_view(A):
+    """A writeable view of the diagonal of the square array ``A``."""
+    if A.flags.c_contiguous:
+        return A.reshape(-1)[::A.shape[0] + 1]
+    return np.einsum("ii->i", A)
 
 
 def _rowdiag(A, B):
@@ -513,16 +588,19 @@ class Tracker:
         self.sigma2 = np.asarray(layout.sigma, dtype=float) ** 2
         self.is_pmu = np.asarray(layout.source == "pmu")
         self.is_linear = np.isin(layout.kind, PHASOR_KINDS)
+        self._squared = np.isin(layout.kind, SQUARED_KINDS)  # vm2, im2: values >= 0
         self._h0 = self.model.evaluate(np.append(np.zeros(self.n), 1.0))  # 0 for phasors
         self._L = None if form == "information" else \
             self.model.jacobian(np.append(np.zeros(self.n), 1.0), dense=True)
         if x0 is None:
             x0 = net.flat_state()
-        try:
-            x0 = np.array(x0, dtype=float)
-        except (TypeError, ValueError):
-            raise ModelError(f"Tracker `x0` must be a real vector of length {self.n}; got "
-                             f"{type(x0).__name__}") from None
+        x0 = np.asarray(x0)
+        if np.iscomplexobj(x0) and x0.shape == (self.n // 2,):  # N complex voltages
+            x0 = np.concatenate([x0.real, x0.imag])
+        if x0.dtype.kind not in "iuf":  # complex of another length, bool, str, object
+            raise ModelError(f"Tracker `x0` must be a real vector of length {self.n} (or "
+                             f"{self.n // 2} complex voltages); got dtype {x0.dtype}")
+        x0 = x0.astype(float)
         if x0.shape != (self.n,) or not np.all(np.isfinite(x0)):
             raise ModelError(f"Tracker `x0` must be a finite vector of length {self.n}; got "
                              f"shape {x0.shape}")
@@ -532,12 +610,13 @@ class Tracker:
         self.Py = np.eye(self.n) * self.p0 if form == "dense" else None
         self.v = None
         self.T = self.Tinv = None
-        self._Ly = self._L
         self.trend = np.zeros(self.n)
         self.t = None
         self._since_lin = 0
         self._di = np.diag_indices(self.n)
         self._rows_key = None
+        self._patterns = {}
+        self._nan_m = np.full(self.m, np.nan)
         self._since_sudden = self.settle
         self._gamma = 1.0
         self._held = None
@@ -550,6 +629,7 @@ class Tracker:
         if self.trend_kf:
             k = self.n_noise
             self.v = np.zeros(k)
+            self._vz = np.zeros(self.n)     # [v; 0] of the prediction
             pv = np.full(k, P0_SLOPE)
             if self._held is not None:    # the held rows have no slope
                 pv[self._held] = 0.0
@@ -605,8 +685,7 @@ class Tracker:
         else:
             self.Py = A @ self.Py @ A.T
         self.T, self.Tinv = T, Tinv
-        self._Ly = self._L @ Tinv
-        self._rows_key = None
+        self._rows_key = None   # the rows' J_y = J T^{-1} are recomputed at their next step
 
     def _to_y(self, J):
         return J if self.Tinv is None else J @ self.Tinv
@@ -620,35 +699,73 @@ class Tracker:
         q[:self.n_noise] = scale * self.d
         return q
 
+    def _pattern(self, present):
+        """The rows present at a step (cached by the pattern ``present``: the PMU frames
+        between scans repeat one): their indices, whether they are all linear and any is a
+        phasor, which are PMU rows (and whether all are), and their ``sigma^2`` (read-only
+        arrays)."""
+        key = present.tobytes()
+        pat = self._patterns.get(key)
+        if pat is None:
+            if len(self._patterns) >= 8:
+                self._patterns.clear()
+            rows = np.flatnonzero(present)
+            lin = self.is_linear[rows]
+            pmu = self.is_pmu[rows]
+            pat = _Rows(key, rows, bool(lin.all()), bool(lin.any()), pmu, bool(pmu.all()),
+                        self.sigma2[rows])
+            for a in (pat.rows, pat.pmu, pat.s2):
+                a.setflags(write=False)
+            self._patterns[key] = pat
+        return pat
+
     def _check_step(self, t, values, taken_at, truth):
-        if isinstance(t, (bool, np.bool_)) or not isinstance(t, Real) or not np.isfinite(t):
+        if type(t) is float:    # the common case, checked without the numbers ABC
+            if not math.isfinite(t):
+                raise ModelError(f"Tracker.step `t` must be a finite number of seconds; got "
+                                 f"{t!r}")
+        elif isinstance(t, (bool, np.bool_)) or not isinstance(t, Real) or not _finite(t):
             raise ModelError(f"Tracker.step `t` must be a finite number of seconds; got {t!r}")
         if self.t is not None and not t > self.t:
             raise ModelError(f"Tracker.step `t` must increase; got {t} after {self.t}")
-        try:
-            z = np.array(values, dtype=float).reshape(-1)
-        except (TypeError, ValueError):
-            raise MeasurementError(f"Tracker.step `values` must be numbers; got "
-                                   f"{type(values).__name__}") from None
-        if z.size != self.m:
-            raise MeasurementError(f"Tracker.step `values` must have {self.m} entries (the "
-                                   f"layout, NaN for an absent row); got {z.size}")
+        z = _real_array(values)
+        if z is None:
+            raise MeasurementError(f"Tracker.step `values` must be real numbers; got "
+                                   f"{type(values).__name__}"
+                                   + _kind_note(values))
+        if np.asarray(values).dtype.kind == "b":  # True/False are no readings
+            raise MeasurementError("Tracker.step `values` must be real numbers; got a bool "
+                                   "array")
+        if z.shape != (self.m,):  # a (1, m) or (2, m/2) array is not one snapshot's rows
+            raise MeasurementError(f"Tracker.step `values` must have {self.m} entries in one "
+                                   f"dimension, shape ({self.m},) (the layout, NaN for an "
+                                   f"absent row); got shape {z.shape}")
         present = np.isfinite(z)
-        if not present.all() and np.isinf(z).any():
+        if np.count_nonzero(present) < self.m and np.count_nonzero(np.isinf(z)):
             raise MeasurementError(f"Tracker.step `values` has an infinite entry (row "
                                    f"{int(np.flatnonzero(np.isinf(z))[0])}); expected finite "
                                    f"or NaN")
-        if not (present & self.is_linear).any():
+        neg = np.flatnonzero(present & self._squared & (z < 0))
+        if neg.size:
+            raise MeasurementError(f"Tracker.step `values` row {int(neg[0])} "
+                                   f"({self.layout.describe(int(neg[0]))}) is a squared "
+                                   f"magnitude and must be >= 0; got {z[neg[0]]}")
+        pat = self._pattern(present)
+        if not pat.has_phasor:
             raise MeasurementError("Tracker.step needs at least one PMU phasor value per step "
                                    "(the angle reference); got none")
         if taken_at is None:
             tau = None
         else:
+            ta = _real_array(taken_at)
+            if ta is None:
+                raise MeasurementError(f"Tracker.step `taken_at` must be real time stamps; got "
+                                       f"{type(taken_at).__name__}" + _kind_note(taken_at))
             try:
-                ta = np.broadcast_to(np.asarray(taken_at, dtype=float), (self.m,))
-            except (TypeError, ValueError):
+                ta = np.broadcast_to(ta, (self.m,))
+            except ValueError:
                 raise MeasurementError(f"Tracker.step `taken_at` must be one time stamp or "
-                                       f"{self.m}; got {np.shape(taken_at)}") from None
+                                       f"{self.m}; got {np.shape(ta)}") from None
             if np.any(~np.isfinite(ta[present])) or np.any(ta[present] > t + 1e-12):
                 raise MeasurementError(f"Tracker.step `taken_at` must be finite time stamps "
                                        f"not after t={t}; got {ta[present][:4]} ...")
@@ -656,17 +773,19 @@ class Tracker:
             if not tau.any():
                 tau = None
         if truth is not None:
-            truth = np.asarray(truth)
-            if np.iscomplexobj(truth):
-                truth = np.concatenate([truth.real, truth.imag])
             try:
-                truth = truth.astype(float)
-            except (TypeError, ValueError):
-                raise ModelError("Tracker.step `truth` must be numbers") from None
+                truth = np.asarray(truth)
+                if np.iscomplexobj(truth):
+                    truth = np.concatenate([truth.real, truth.imag])
+                truth = None if truth.dtype.kind in "USV" else truth.astype(float)
+            except (TypeError, ValueError, OverflowError):
+                truth = None
+            if truth is None:
+                raise ModelError("Tracker.step `truth` must be numbers")
             if truth.shape != (self.n,) or not np.all(np.isfinite(truth)):
                 raise ModelError(f"Tracker.step `truth` must be N complex voltages or a 2N "
                                  f"state; got shape {np.shape(truth)}")
-        return float(t), z, present, tau, truth
+        return float(t), z, present, pat, tau, truth
 
     def _eval(self, x, rows, linear):
         if linear:
@@ -692,14 +811,25 @@ class Tracker:
             The monitor's alarm at this step (inflates the process noise).
         truth : array_like, optional
             True voltages (N complex) or state (2N) for :attr:`TrackStep.nees`.
+
+        Raises
+        ------
+        ModelError
+            ``t`` not a finite real number or not after the previous step's, ``truth`` not
+            N voltages or 2N finite numbers, or a numerical failure of the update.
+        MeasurementError
+            ``values`` not ``len(layout)`` real numbers (NaN for an absent row; no
+            infinity) with at least one PMU phasor, or ``taken_at`` not real time stamps
+            (one, or one per row) none after ``t``; all checked before any work.
         """
-        t, z, present, tau, truth = self._check_step(t, values, taken_at, truth)
+        if alarm is not False and alarm is not True and not isinstance(alarm, np.bool_):
+            raise ModelError(f"Tracker.step `alarm` must be True or False; got {alarm!r:.60}")
+        t, z, present, pat, tau, truth = self._check_step(t, values, taken_at, truth)
         if self.form == "information":
             return self._step_information(t, z, present, tau, bool(alarm), truth)
         alarm = bool(alarm)
         dt = 0.0 if self.t is None else t - self.t
-        rows = np.flatnonzero(present)
-        linear = bool(self.is_linear[rows].all())
+        rows, linear, pmu = pat.rows, pat.linear, pat.pmu
         k, n = self.n_noise, self.n
         if self.trend_kf and tau is not None and not linear:
             raise MeasurementError(f"Tracker.step at t={t}: `taken_at` ages a step with "
@@ -710,26 +840,33 @@ class Tracker:
         # ---- prediction (diagonal in y: the noise rows are coordinates of y)
         x_pred = self.x + self.trend * dt if self.transition == "holt" else self.x
         fac = self.alarm_inflation if alarm else 1.0
-        Py_prev = self.Py
-        Py_pred = Py_prev.copy()
         if self.trend_kf and dt > 0:
             # (y, v) <- F (y, v), F = [[I, dt E], [0, I]]: x moves along M v dt
-            x_pred = self.x + self._to_x(np.concatenate([self.v, np.zeros(n - k)]) * dt)
-            Py_pred[:k] += dt * Py_prev[n:]
-            Py_pred[:, :k] += dt * Py_pred[:, n:]
-        base = np.diag(Py_pred).copy()     # diag(F P F^T): the identification's reference
+            vz = self._vz      # [v; 0]
+            vz[:k] = self.v
+            x_pred = self.x + self._to_x(vz * dt)
+            Py_pred = _trend_predict(self.Py, n, k, dt)
+        else:
+            Py_pred = self.Py.copy()
+        # Py_pred is this step's own array from here: updated in place below
+        base = Py_pred.diagonal().copy()   # diag(F P F^T): the identification's reference
         if dt > 0:
-            Py_pred[self._di] += self._noise_diag(fac * dt)
+            # on the diagonal: += dt diag(d, 0) (and dt diag(d_v) on the slopes)
+            dg = _diag_view(Py_pred)
+            dg[:k] += (fac * dt) * self.d
             if self.trend_kf:
-                Py_pred[n + np.arange(k), n + np.arange(k)] += fac * dt * self.ds
+                dg[n:] += fac * dt * self.ds
         # ---- innovations at the prediction
         if linear:
-            key = rows.tobytes()
-            if self._rows_key != key:   # the rows of the last linear step, cached
-                self._rows_key = key
+            if self._rows_key != pat.key:   # the rows of the last linear step, cached
+                self._rows_key = pat.key
                 self._rows_L, self._rows_h0 = self._L[rows], self._h0[rows]
-                self._rows_Ly = self._Ly[rows]
-            h = self._rows_L @ x_pred + self._rows_h0
+                if not self._rows_h0.any():  # phasors: h = L x
+                    self._rows_h0 = None
+                self._rows_Ly = self._to_y(self._rows_L)
+            h = self._rows_L @ x_pred
+            if self._rows_h0 is not None:
+                h += self._rows_h0
             J = None
             Jy = self._rows_Ly
         else:
@@ -737,9 +874,11 @@ class Tracker:
             h = self.model.evaluate(zz)[rows]
             J = self.model.jacobian(zz, dense=True)[rows]
             Jy = self._to_y(J)
-        corr = np.zeros(rows.size)
-        s2 = self.sigma2[rows]
-        if tau is not None:
+        s2 = pat.s2
+        if tau is None:
+            nu = z[rows] - h
+        else:
+            corr = np.zeros(rows.size)
             s2 = s2 + tau[rows] * ((Jy[:, :k] ** 2) @ self.d)
             if self.transition == "holt":
                 corr = -tau[rows] * ((self._L[rows] if J is None else J) @ self.trend)
@@ -751,18 +890,20 @@ class Tracker:
                 corr = -ta * (G @ self.v)
                 s2 = s2 + ta ** 3 / 3 * ((G ** 2) @ self.ds)
                 Jy = np.hstack([Jy, -ta[:, None] * G])
-        nu = z[rows] - h - corr
-        pmu = self.is_pmu[rows]
+            nu = z[rows] - h - corr
         inno = self._innovations(Jy, Py_pred, s2, nu)
         # several PMU rows far off at once: a change of state; else the largest whitened
         # residual over the threshold is a gross error unless one noise row's step
         # explains the innovations better
-        over = pmu & (np.abs(nu) > self.threshold * np.sqrt(inno["S"]))
-        sudden = int(over.sum()) > self.max_flagged
+        sqS = np.sqrt(inno["S"])
+        over = np.abs(nu) > self.threshold * sqS
+        if not pat.all_pmu:
+            over &= pmu
+        sudden = np.count_nonzero(over) > self.max_flagged
         worst = -1
         if not sudden and dt > 0:   # the first step has no prediction to be off from
-            ar = np.where(pmu, np.abs(inno["r"]), 0.0)
-            worst = int(np.argmax(ar))
+            ar = np.abs(inno["r"]) if pat.all_pmu else np.where(pmu, np.abs(inno["r"]), 0.0)
+            worst = int(ar.argmax())
             if ar[worst] > self.threshold:
                 # just after a change of state the evidence for bad data must be stronger
                 settling = self._since_sudden < self.settle
@@ -773,30 +914,34 @@ class Tracker:
                 worst = -1
         flagged = np.zeros(rows.size, dtype=bool)
         raise_by = 0.0
+        bad = -1
         if sudden and dt > 0:
             Py_pred, inno, raise_by, bad = self._raise_for_change(Jy, Py_pred, s2, nu, pmu,
                                                                    inno, dt)
+            sqS = np.sqrt(inno["S"])
             if bad >= 0:
                 flagged[bad] = True
         elif worst >= 0:
             flagged[worst] = True
-        nin = nu / np.sqrt(inno["S"])
+        nin = nu / sqS
+        any_flagged = bad >= 0 or worst >= 0
         use = ~flagged
         # ---- update
         if linear:
-            if flagged.any():
+            if any_flagged:
                 inno = self._innovations(Jy[use], Py_pred, s2[use], nu[use])
             # S = C C^T: dy = (C^{-1} J P)^T C^{-1} nu, P_y = P_pred - (C^{-1} J P)^T (C^{-1} J P)
             Wp = inno["Ci"] @ inno["JyP"]
             dy = Wp.T @ inno["w"]
-            Py = Py_pred - Wp.T @ Wp
+            Py = Py_pred    # this step's own copy (or _raise_for_change's)
+            Py -= Wp.T @ Wp
             x = x_pred + self._to_x(dy[:n])
             nit = 1
         elif self.trend_kf:
             # Gauss-Newton on the marginal of y; the slopes by conditioning on it
             Pyy = Py_pred[:n, :n]
-            x, dy, Pp, nit = self._iterate(t, x_pred, Pyy, z, rows[use], corr[use],
-                                           s2[use])
+            x, dy, Pp, nit = self._iterate(t, x_pred, Pyy, z, rows[use],
+                                           0.0 if tau is None else corr[use], s2[use])
             Kv = np.linalg.solve(Pyy, Py_pred[:n, n:]).T
             dy = np.concatenate([dy, Kv @ dy])
             Py = np.empty_like(Py_pred)
@@ -806,8 +951,8 @@ class Tracker:
             Py[n:, n:] = Py_pred[n:, n:] - Kv @ (Pyy - Pp) @ Kv.T
             Py = 0.5 * (Py + Py.T)
         else:
-            x, dy, Py, nit = self._iterate(t, x_pred, Py_pred, z, rows[use], corr[use],
-                                           s2[use])
+            x, dy, Py, nit = self._iterate(t, x_pred, Py_pred, z, rows[use],
+                                           0.0 if tau is None else corr[use], s2[use])
             Py = 0.5 * (Py + Py.T)
         if self.trend_kf:
             self.v = self.v + dy[n:]
@@ -817,9 +962,11 @@ class Tracker:
         x_upd, x = x, self._project_held(x, relinearize)
         # ---- on-line process noise: covariance matching of the corrections, in y
         if dt > 0:
-            dP = np.diag(Py) - base
+            dP = Py.diagonal() - base
             if self.adaptive:
-                self._identify((dy[:k] ** 2 + dP[:k]) / dt, sudden, nin[pmu & use])
+                self._identify((dy[:k] ** 2 + dP[:k]) / dt, sudden,
+                               nin[pmu & use] if any_flagged else
+                               nin if pat.all_pmu else nin[pmu])
             if self.slope_adaptive and not sudden:
                 a = self.adapt_rate
                 self._ds_raw = (1 - a) * self._ds_raw + a * (dy[n:] ** 2 + dP[n:]) / dt
@@ -867,14 +1014,16 @@ class Tracker:
                 **extra) -> TrackStep:
         """The :class:`TrackStep` of a step: the rows' innovations spread over the layout
         (NaN where absent), the process noise times the step's ``factor``."""
-        inn = np.full(self.m, np.nan)
-        ninn = np.full(self.m, np.nan)
+        inn = self._nan_m.copy()
+        ninn = self._nan_m.copy()
         flg = np.zeros(self.m, dtype=bool)
         inn[rows], ninn[rows], flg[rows] = nu, nin, flagged
         N = self.N
-        return TrackStep(t=t, V=x[:N] + 1j * x[N:], state=x.copy(), innovation=inn,
+        V = np.empty(N, dtype=complex)
+        V.real, V.imag = x[:N], x[N:]
+        return TrackStep(t=t, V=V, state=x.copy(), innovation=inn,
                          normalized_innovation=ninn, flagged=flg, sudden_change=bool(sudden),
-                         alarm=alarm, process_noise=float(self.d.sum() / self.n_noise
+                         alarm=alarm, process_noise=float(np.add.reduce(self.d) / self.n_noise
                                                           * factor),
                          nees=nees, iterations=nit, **extra)
 
@@ -890,11 +1039,13 @@ class Tracker:
             self._d_raw = (1 - a) * self._d_raw + a * num
         if not sudden and self.innovation_rate > 0 and nin_clean.size:
             # level of d: the PMU innovations' mean square pulled to 1
-            r = np.mean(nin_clean ** 2)
+            r = np.add.reduce(nin_clean ** 2) / nin_clean.size   # np.mean's sum, faster
             self._gamma *= np.exp(self.innovation_rate * (r - 1.0))
         self.d = np.maximum(self._gamma * self._d_raw, self.q_min)
         if self._held is not None:
-            self.d[self._held] = max(self.q_min, self.held_ratio * self.d.max())
+            # held_ratio 0: max(q_min, 0 max(d)) is q_min whatever d holds
+            self.d[self._held] = self.q_min if self.held_ratio == 0 else \
+                max(self.q_min, self.held_ratio * self.d.max())
 
     def _innovations(self, Jy, Py_pred, s2, nu):
         """``S = J_y P_pred J_y^T + diag(s^2)`` of the rows, its Cholesky factor's inverse
@@ -905,7 +1056,7 @@ class Tracker:
         c = Jy.shape[1]
         JyP = Jy @ Py_pred[:c]
         S = JyP[:, :c] @ Jy.T
-        S.flat[::S.shape[0] + 1] += s2
+        _diag_view(S)[:] += s2
         C, info = dpotrf(S, lower=1, clean=1)    # the upper triangle zeroed
         if info:
             raise ModelError("Tracker.step: the innovation covariance is not positive "
@@ -914,7 +1065,7 @@ class Tracker:
         w = Ci @ nu
         u = Ci.T @ w
         sinv = np.einsum("ij,ij->j", Ci, Ci)
-        return {"JyP": JyP, "S": np.diag(S).copy(), "Ci": Ci, "w": w, "u": u,
+        return {"JyP": JyP, "S": S.diagonal().copy(), "Ci": Ci, "w": w, "u": u,
                 "r": u / np.sqrt(sinv)}
 
     def _raise_for_change(self, Jy, Py_pred, s2, nu, pmu, inno, dt):

@@ -372,6 +372,30 @@ def test_bad_inputs_raise_project_errors(case14):
         tr.step(1.0, z, taken_at=2.0)
 
 
+@pytest.mark.parametrize("args, kw, exc, match", [
+    ((10 ** 400,), {}, ModelError, "`t` must be a finite number"),       # beyond float
+    ((np.float64(np.nan),), {}, ModelError, "`t` must be a finite number"),
+    ((1.0, "complex"), {}, MeasurementError, r"`values` must be real numbers.*complex"),
+    ((1.0, "text"), {}, MeasurementError, r"`values` must be real numbers.*text"),
+    ((1.0, "huge"), {}, MeasurementError, r"`values` must be real numbers.*beyond"),
+    ((1.0,), dict(taken_at=10 ** 400), MeasurementError, "`taken_at` must be real time"),
+    ((1.0,), dict(taken_at=[0.5, 0.5]), MeasurementError, "`taken_at` must be one time"),
+    ((1.0,), dict(truth=[10 ** 400] * 3), ModelError, "`truth` must be numbers"),
+    ((1.0,), dict(truth=["1"] * 28), ModelError, "`truth` must be numbers"),
+])
+def test_bad_step_inputs_raise_project_errors(case14, args, kw, exc, match):
+    """Values that do not convert to real floats are refused by name (before, an int beyond
+    the float range escaped as OverflowError/TypeError and complex values lost their
+    imaginary part silently)."""
+    tr = Tracker(case14, _voltage_layout(case14), process_noise=1e-6)
+    z = _truth(case14)
+    tr.step(0.0, z)
+    values = {"complex": z + 1j, "text": z.astype(str), "huge": [10 ** 400] + list(z[1:])}
+    t, v = (args + (z,))[:2]
+    with pytest.raises(exc, match=match):
+        tr.step(t, values.get(v, v) if isinstance(v, str) else v, **kw)
+
+
 def _spec_change(net, dPd, dQd):
     """Change of the power-flow specification rows (spec_rows order) for load changes in
     MW / MVAr: -dPd at every non-slack bus, -dQd at PQ buses, nothing at |V| rows."""
