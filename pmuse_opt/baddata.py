@@ -46,6 +46,7 @@ the slack.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -55,7 +56,7 @@ from scipy import stats
 from .errors import BadDataError, NotObservableError, PmuseError
 from .estimate import EstimationResult, estimate
 from .estimator import Estimator
-from .measurements import MeasurementSet
+from .measurements import MeasurementSet, _float
 from .network import Network
 from .residuals import CRITICAL_TOL, PAIR_TOL, NormalisedResiduals, normalised_residuals
 
@@ -154,6 +155,9 @@ class BadDataReport:
 
     def describe(self, measurements: MeasurementSet) -> list[str]:
         """One line per removed measurement: label and normalised residual when removed."""
+        if not isinstance(measurements, MeasurementSet):
+            raise BadDataError(f"`measurements` must be the MeasurementSet the report was made "
+                               f"from; got {type(measurements).__name__}")
         out = []
         for rd in self.rounds:
             if rd.removed >= 0:
@@ -163,7 +167,36 @@ class BadDataReport:
 
 
 def chi_square_test(J: float, dof: int, alpha: float) -> tuple[float, bool]:
-    """``(p_value, alarm)`` of the chi-square test of ``J`` with ``dof`` degrees of freedom."""
+    r"""``(p_value, alarm)`` of the chi-square test of ``J`` with ``dof`` degrees of freedom.
+
+    ``p = P(chi^2_dof > J)`` (:func:`scipy.stats.chi2.sf`), ``alarm = p < alpha``; with
+    ``dof = 0`` (no redundancy) the test is not defined: ``(nan, False)``.
+
+    Raises
+    ------
+    BadDataError
+        ``J`` not a finite number >= 0, ``dof`` not an integer in ``0..2**53`` (a bool is
+        refused),
+        ``alpha`` not in (0, 1); named.
+    """
+    if isinstance(J, (bool, np.bool_)) or not isinstance(J, (int, float, np.integer,
+                                                             np.floating)) \
+            or not (J >= 0 and math.isfinite(_float(J))):
+        raise BadDataError(f"`J` (the weighted sum of squared residuals) must be a finite "
+                           f"number >= 0; got {J!r:.60}")
+    if isinstance(dof, (bool, np.bool_)) or not isinstance(dof, (int, np.integer)) \
+            or not 0 <= dof <= 2 ** 53:
+        raise BadDataError(f"`dof` (degrees of freedom) must be an integer in 0..2**53; got "
+                           f"{dof!r:.60}")
+    if isinstance(alpha, (bool, np.bool_)) or not isinstance(alpha, (int, float, np.integer,
+                                                                     np.floating)) \
+            or not (0 < alpha < 1):
+        raise BadDataError(f"`alpha` must be a number in (0, 1); got {alpha!r}")
+    return _chi_square(float(J), int(dof), float(alpha))
+
+
+def _chi_square(J: float, dof: int, alpha: float) -> tuple[float, bool]:
+    """:func:`chi_square_test` of checked arguments (``dof <= 0``: not defined)."""
     if dof <= 0:
         return float("nan"), False
     p = float(stats.chi2.sf(J, dof))
@@ -185,7 +218,7 @@ def _check_options(net, measurements, alpha, threshold, max_removed, critical_to
             raise BadDataError(f"`{name}` must be a number in ({lo:g}, {hi:g}); got {v!r}")
     if isinstance(threshold, (bool, np.bool_)) or not isinstance(
             threshold, (int, float, np.integer, np.floating)) \
-            or not (0 < threshold < float(np.finfo(float).max)):
+            or not (0 < threshold and math.isfinite(_float(threshold))):
         raise BadDataError(f"`threshold` must be a positive finite number; got {threshold!r}")
     if max_removed is not None and (isinstance(max_removed, (bool, np.bool_))
                                     or not isinstance(max_removed, (int, np.integer))
@@ -293,7 +326,7 @@ def identify_bad_data(net, measurements: MeasurementSet, *, alpha: float = 0.01,
         nr = normalised_residuals(net, current, res, critical_tol=critical_tol, model=model)
         J = float(np.sum(nr.residual ** 2))
         dof = int(kept.size - nr.n_free)
-        p, alarm = chi_square_test(J, dof, alpha)
+        p, alarm = _chi_square(J, dof, alpha)
         rn = nr.normalised
         defined = np.isfinite(rn)
         if defined.any():

@@ -31,18 +31,43 @@ __all__ = ["build_model", "measurement_values", "state_to_voltage", "voltage_to_
 
 
 def voltage_to_state(V) -> np.ndarray:
-    """``v = [Re V; Im V]``."""
-    V = np.asarray(V)
-    return np.concatenate([V.real, V.imag])
+    """``v = [Re V; Im V]`` of a 1-D array of (complex) voltages; non-finite entries
+    propagate.  Anything else (strings, objects, ``None``, a 0-D or 2-D array) is refused
+    with :class:`ModelError` naming ``V``."""
+    V = _numeric_vector(V, "V", "an array of bus voltages", "iufc")
+    return np.concatenate([V.real, V.imag]).astype(float)
 
 
 def state_to_voltage(v) -> np.ndarray:
-    """``V = v_x + j v_y`` from ``v = [v_x; v_y]`` (a trailing homogenising 1 is dropped)."""
-    v = np.asarray(v, dtype=float)
+    """``V = v_x + j v_y`` from ``v = [v_x; v_y]`` (length 2N; or 2N + 1 whose last entry
+    is the homogenising 1, which is dropped); non-finite entries propagate.  A complex,
+    non-numeric or not 1-D ``v``, or an odd length whose last entry is not 1, is refused
+    with :class:`ModelError` naming ``v``."""
+    v = _numeric_vector(v, "v", "a real state [v_x; v_y]", "iuf").astype(float)
     if v.size % 2 == 1:
+        if v[-1] != 1.0:
+            raise ModelError(f"`v` has odd length {v.size}: a state [v_x; v_y] has even length "
+                             f"2N, and 2N + 1 only with the homogenising 1 last; got last "
+                             f"entry {float(v[-1])}")
         v = v[:-1]
     N = v.size // 2
     return v[:N] + 1j * v[N:]
+
+
+def _numeric_vector(a, name: str, what: str, kinds: str) -> np.ndarray:
+    """``a`` as a 1-D numeric array of dtype kind in ``kinds``, or ModelError naming it."""
+    try:
+        arr = np.asarray(a)
+    except Exception:  # noqa: BLE001 - ragged input
+        raise ModelError(f"`{name}` must be {what}; got {type(a).__name__}") from None
+    if arr.dtype.kind not in kinds:
+        raise ModelError(f"`{name}` must be {what}"
+                         + ("" if "c" in kinds else " (real: pass voltage_to_state(V) for "
+                            "complex voltages)")
+                         + f"; got {type(a).__name__} of dtype {arr.dtype}")
+    if arr.ndim != 1:
+        raise ModelError(f"`{name}` must be {what}, one-dimensional; got shape {arr.shape}")
+    return arr
 
 
 def start_state(net, x0, error) -> np.ndarray:

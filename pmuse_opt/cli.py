@@ -104,9 +104,12 @@ def _cmd_estimate(args) -> int:
                 raise po.PmuseError(f"--{flag.replace('_', '-')} is for synthesised meters; "
                                     f"it does not go with --measurements")
         pf = None
-        ms = po.read_measurements(args.measurements, net)
+        ms = po.read_measurements(args.measurements, net,
+                                  repeated="keep" if args.keep_repeated else "refuse")
         print(f"read {len(ms)} measurements from {args.measurements}")
     else:
+        if args.keep_repeated:
+            raise po.PmuseError("--keep-repeated goes with --measurements only")
         pf = po.solve_power_flow(net)
         ms = po.synthesize(net, pf.V, "scada", pmu=args.pmu,
                            sigma=0.01 if args.sigma is None else args.sigma,
@@ -268,6 +271,9 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--measurements", default=None, metavar="FILE",
                    help="read the meters from a CSV or Parquet file in physical units "
                    "(pmuse_opt.read_measurements) instead of synthesising them")
+    e.add_argument("--keep-repeated", action="store_true",
+                   help="with --measurements: take two rows equal in every column as two "
+                   "meters (refused by default: a meter listed twice would count twice)")
     e.add_argument("--out", default=None, metavar="DIR",
                    help="write buses, branches and measurements tables (.parquet and .csv)")
     e.add_argument("--plot", default=None, metavar="FILE.png",

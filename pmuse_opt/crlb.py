@@ -60,7 +60,7 @@ import scipy.sparse as sp
 from .build import build_model, voltage_to_state
 from .errors import NotObservableError, SolverError
 from .measurements import MeasurementSet
-from .network import Network
+from .network import Network, check_bus_voltages
 from .quadratic import QuadraticModel
 from .observability import rank_deficiency
 from .linalg import (PRECISE_WEIGHT_RATIO, IndefiniteFactor, SingularSystem,
@@ -159,21 +159,6 @@ class CRLB:
         return u[:, None] * X[col, :] * u[idx][None, :]
 
 
-def _check_voltage(net: Network, V) -> np.ndarray:
-    try:
-        V = np.asarray(V)
-    except Exception:  # noqa: BLE001 - ragged input
-        raise SolverError("`V` must be a complex array of bus voltages") from None
-    if V.shape != (net.n_bus,) or V.dtype.kind not in "fc":
-        raise SolverError(f"`V` must be a complex array of shape ({net.n_bus},) (the true bus "
-                          f"voltages in net.bus_ids order); got {V.dtype} {V.shape}")
-    V = V.astype(complex)
-    bad = np.flatnonzero(~np.isfinite(V))
-    if bad.size:
-        raise SolverError(f"`V` must be finite; bus {int(net.bus_ids[bad[0]])} is {V[bad[0]]}")
-    return V
-
-
 def _reduction(N: int, s: int, V_s: complex, constrained: bool):
     """``U`` as (reduced column, factor) per state coordinate (one non-zero per row)."""
     col = np.arange(2 * N)
@@ -229,7 +214,7 @@ def crlb(net, measurements: MeasurementSet, V, *, reference="auto", model=None) 
     if reference == "slack" and measurements.has_phasor:
         raise SolverError("`reference='slack'` conflicts with the PMU phasors among the "
                           "measurements (they fix the angle themselves); use 'auto' or None")
-    V = _check_voltage(net, V)
+    V = check_bus_voltages(net, V, SolverError)
     measurements.check_against(net)
     N, s = net.n_bus, net.slack_index
     constrained = reference == "slack" or (reference == "auto" and not measurements.has_phasor)

@@ -67,12 +67,12 @@ import numpy as np
 
 from .build import build_model, start_state, state_to_voltage, voltage_to_state
 from .errors import NotObservableError, SolverError
-from .measurements import SIGMA_MAX, SIGMA_MIN, SQUARED_KINDS, MeasurementSet
+from .measurements import SIGMA_MAX, SIGMA_MIN, SQUARED_KINDS, MeasurementSet, _float
 from .network import Network
 from .observability import check_observability as observability_check
 from .observability import observable_by_inertia
 from .solvers import (CRITERIA, FRAME_METHODS, METHODS, FrameSolver, SolvePlan, SolveResult,
-                      fixed_indices, solve)
+                      check_solve_arguments, fixed_indices, solve)
 
 __all__ = ["Estimator", "EstimationResult", "SeriesResult", "CONNECT_TIMEOUT"]
 
@@ -122,25 +122,27 @@ class EstimationResult(SolveResult):
         selected inversion; NaN where the gain is singular.
         """
         from .crlb import crlb
-        from .tables import bus_table
+        from .tables import _bus_table
 
         self._need_net()
+        if not np.all(np.isfinite(self.V)):  # a failed estimate: NaN rows, no bound
+            return _bus_table(self.net, self.V)
         try:
             bound = crlb(self.net, self.measurement_set, self.V, reference=self.reference)
         except NotObservableError:
-            return bus_table(self.net, self.V)
-        return bus_table(self.net, self.V, vm_std=np.sqrt(bound.magnitude_variance),
-                         va_std=np.sqrt(bound.angle_variance))
+            return _bus_table(self.net, self.V)
+        return _bus_table(self.net, self.V, vm_std=np.sqrt(bound.magnitude_variance),
+                          va_std=np.sqrt(bound.angle_variance))
 
     @cached_property
     def branches(self):
         """Per branch-table row: ``from_bus, to_bus, circuit, in_service, p_from_mw,
         q_from_mvar, p_to_mw, q_to_mvar, loss_mw, loss_mvar, i_from_ka, i_to_ka``
         (:func:`pmuse_opt.tables.branch_table`)."""
-        from .tables import branch_table
+        from .tables import _branch_table
 
         self._need_net()
-        return branch_table(self.net, self.V)
+        return _branch_table(self.net, self.V)
 
     @cached_property
     def measurements(self):
@@ -302,7 +304,9 @@ class Estimator:
         here), which raises :class:`NotObservableError` with the report as ``report``.
     **options
         Passed to :func:`pmuse_opt.solve` (``tol``, ``xtol``, ``max_iter``, ``callback``,
-        ``fixed``, method options such as ``step="svd"``).
+        ``fixed``, method options such as ``step="svd"``), and checked here as ``solve``
+        checks them (:func:`pmuse_opt.solvers.check_solve_arguments`); ``model``, ``x0``,
+        ``weights``, ``b`` and ``plan`` are the Estimator's own and refused.
 
     Attributes
     ----------
@@ -351,7 +355,8 @@ class Estimator:
         if method not in CRITERIA[criterion]:
             raise SolverError(f"method {method!r} does not minimise criterion {criterion!r}; "
                               f"use one of {CRITERIA[criterion]}")
-        if reference not in ("auto", "slack", None):
+        if not (reference is None or (isinstance(reference, str)
+                                      and reference in ("auto", "slack"))):
             raise SolverError(f"`reference` must be 'auto', 'slack' or None; got "
                               f"{reference!r}")
         if not isinstance(check_observability, (bool, np.bool_)):
@@ -360,11 +365,12 @@ class Estimator:
         if reference_angle is None:
             theta = net.slack_angle
         elif (isinstance(reference_angle, (int, float, np.integer, np.floating))
-              and not isinstance(reference_angle, bool) and np.isfinite(reference_angle)):
+              and not isinstance(reference_angle, (bool, np.bool_))
+              and math.isfinite(_float(reference_angle))):  # NaN, inf, 10**400 fail
             theta = float(reference_angle)
         else:
             raise SolverError(f"`reference_angle` must be a finite angle in degrees or None; "
-                              f"got {reference_angle!r}")
+                              f"got {reference_angle!r:.60}")
         if reference == "slack" and layout.has_phasor:
             raise SolverError("`reference='slack'` conflicts with the PMU phasors among the "
                               "measurements (they fix the angle and sign themselves); use "
@@ -379,6 +385,12 @@ class Estimator:
         if "plan" in options:
             raise SolverError("`plan` is not an option of an Estimator: it holds its own "
                               "(Estimator.plan)")
+        own = sorted(set(options) & {"model", "x0", "weights", "b"})
+        if own:  # `b` would silently replace every snapshot's values
+            raise SolverError(f"{', '.join(f'`{k}`' for k in own)} cannot be passed as "
+                              f"option(s) of an Estimator: it builds the model and weights "
+                              f"from `layout`; give the values and sigmas to "
+                              f"Estimator.estimate(values, sigma, x0=...)")
         # the slack's index is appended below: a boolean mask would become the indices 1
         # and 0 next to it, and an ndarray has no truth value (the indices themselves are
         # checked where they are used, naming them)
@@ -391,6 +403,9 @@ class Estimator:
                               f"boolean mask (pass np.flatnonzero(mask)); got {fixed!r:.80}")
         self._user_fixed = fixed
         self._fixed = list(self._user_fixed) + ([N + s] if self._fix else [])
+        # what solve checks, checked here once, before the model is built and the first
+        # estimate's observability test (the methods check option values further)
+        check_solve_arguments(method, 2 * N, fixed=self._user_fixed, **options)
         self._options = options
         if self._fix:
             self._ref_msg = (f"slack bus {net.slack_bus} at {theta:g} degrees"

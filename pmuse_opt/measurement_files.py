@@ -62,7 +62,9 @@ may appear once.  Refused, besides unknown kinds, buses, branches and units: an
 for a unit error), a ``sigma_angle`` above 1 rad (the first-order covariance above is
 meaningless there: ``E cos e = exp(-sigma_angle^2 / 2)`` is already 0.61), a ``vm`` or
 ``im`` of 0 (its square's first-order sigma ``2 |v| sigma`` would be 0: give such a
-reading as ``vm2``/``im2``), and a ``partner`` that is the row itself, is in a pair
+reading as ``vm2``/``im2``), a row equal to an earlier one in every column (the same
+meter listed twice would count twice; two meters of one quantity differ at least in
+their value or time stamp), and a ``partner`` that is the row itself, is in a pair
 already, or has ``|rho| >= 1``.
 """
 
@@ -243,8 +245,27 @@ def _units(row, kind, unit, angle_unit):
     return mag, ang
 
 
+def _refuse_repeated_rows(frame, fname, line0) -> None:
+    """A row equal to an earlier one in every column (blanks equal) is most often the same
+    meter listed twice, which would count twice: MeasurementError naming both rows and
+    ``repeated="keep"`` (two meters of one quantity whose readings are equal)."""
+    try:
+        repeated = np.flatnonzero(frame.duplicated(keep="first").to_numpy())
+    except TypeError:  # unhashable cells (lists in a DataFrame): the rows' checks name them
+        return
+    if repeated.size:
+        i = int(repeated[0])
+        in_pair = np.flatnonzero(frame.duplicated(keep=False).to_numpy()[:i])
+        j = next(int(j) for j in in_pair if frame.iloc[[j, i]].duplicated().iloc[1])
+        first = _Row({}, j, fname, line0).where
+        _Row({}, i, fname, line0).fail(
+            f"repeats {first} in every column: a meter listed twice would count twice "
+            f"(twice its weight): remove the copy, or pass repeated='keep' (pmuse: "
+            f"--keep-repeated) if these are two meters of one quantity that read the same")
+
+
 def read_measurements(source, net: Network, *, unit: str = "pu", angle_unit: str = "deg",
-                      correlated: bool = True) -> MeasurementSet:
+                      correlated: bool = True, repeated: str = "refuse") -> MeasurementSet:
     r"""Read meters in physical units into a :class:`MeasurementSet` (module docstring).
 
     Parameters
@@ -261,6 +282,11 @@ def read_measurements(source, net: Network, *, unit: str = "pu", angle_unit: str
         Keep the cross term of a polar phasor's Cartesian errors (a correlated pair:
         ``W``'s 2x2 block is the inverse Cholesky factor of the linearised covariance
         ``C = J diag(s_m^2, s_a^2) J^T``); False: the diagonal approximation.
+    repeated : "refuse" or "keep"
+        A row equal to an earlier one in every column: refused by default (the same meter
+        listed twice would count with twice its weight); ``"keep"`` takes both, for two
+        redundant meters whose readings are equal (readings rounded to the meters'
+        resolution can be).
 
     Returns
     -------
@@ -279,10 +305,12 @@ def read_measurements(source, net: Network, *, unit: str = "pu", angle_unit: str
     if _UNIT_NAMES.get(str(unit).lower()) not in ("MW", "MVAr", "kV", "A", "kA", "pu"):
         raise MeasurementError(f"`unit` must be one of MW, MVAr, kV, A, kA, pu; got {unit!r}")
     unit = _UNIT_NAMES[str(unit).lower()]
-    if angle_unit not in ("deg", "rad"):
+    if not (isinstance(angle_unit, str) and angle_unit in ("deg", "rad")):
         raise MeasurementError(f"`angle_unit` must be 'deg' or 'rad'; got {angle_unit!r}")
     if not isinstance(correlated, (bool, np.bool_)):
         raise MeasurementError(f"`correlated` must be True or False; got {correlated!r}")
+    if not (isinstance(repeated, str) and repeated in ("refuse", "keep")):
+        raise MeasurementError(f"`repeated` must be 'refuse' or 'keep'; got {repeated!r}")
     frame, fname, line0 = _load(source)
     frame = _check_columns(frame, fname)
     for col in ("kind", "value", "sigma"):
@@ -301,6 +329,8 @@ def read_measurements(source, net: Network, *, unit: str = "pu", angle_unit: str
     origin: list[str] = []           # out index -> where its file row is (for errors)
     partner_in: dict[int, tuple[int, str]] = {}  # out index -> (its `partner`, its row)
     first_out: dict[int, int] = {}   # file row -> its first out index
+    if repeated == "refuse":
+        _refuse_repeated_rows(frame, fname, line0)
     records = frame.to_dict(orient="records")  # one conversion, not a Series per row
     for i in range(len(frame)):
         row = _Row(records[i], i, fname, line0)

@@ -27,7 +27,8 @@ import scipy.sparse.csgraph  # noqa: F401 - sp.csgraph
 from .errors import CaseError, PowerFlowError
 
 __all__ = ["Network", "PowerFlowResult", "load_case", "solve_power_flow", "available_cases",
-           "ADMITTANCE_SPREAD_LIMIT", "TRUSTED_STATE_ERROR", "branch_admittance_scale"]
+           "ADMITTANCE_SPREAD_LIMIT", "TRUSTED_STATE_ERROR", "branch_admittance_scale",
+           "check_bus_voltages"]
 
 # MATPOWER column indices (0-based), named as in pypower.idx_bus / idx_brch.
 _BUS_I, _BUS_TYPE, _VM, _VA = 0, 1, 7, 8
@@ -164,8 +165,11 @@ class Network:
 
         ``shunts_count=False`` also requires no shunt (GS = BS = 0), so that the injection is
         exactly zero; ``True`` counts a bus with only a shunt as well (a rule some PMU
-        placement papers use).
+        placement papers use).  A ``shunts_count`` other than True or False is refused
+        (:class:`CaseError`).
         """
+        if not isinstance(shunts_count, (bool, np.bool_)):
+            raise CaseError(f"`shunts_count` must be True or False; got {shunts_count!r}")
         bus, gen = np.asarray(self.ppc["bus"]), np.asarray(self.ppc["gen"])
         ids = bus[:, _BUS_I].astype(np.int64)
         empty = np.all(bus[:, 2:4] == 0, axis=1) & (bus[:, _BUS_TYPE] != _ISOLATED)
@@ -203,8 +207,11 @@ class Network:
     def branch_flows(self, V):
         """Currents and powers at both ends of every branch at voltages ``V`` (p.u.):
         ``(I_f, I_t, S_f, S_t)`` with ``I_f = Yf V``, ``S_f = V_f conj(I_f)`` (zero rows for
-        out-of-service branches and ends at isolated buses)."""
-        V = np.asarray(V, dtype=complex)
+        out-of-service branches and ends at isolated buses).
+
+        ``V``'s type and shape are checked (:func:`check_bus_voltages`, :class:`CaseError`);
+        non-finite voltages propagate (a failed estimate's tables show NaN)."""
+        V = check_bus_voltages(self, V, CaseError, finite=False)
         If, It = self.Yf @ V, self.Yt @ V
         Vf = np.where(self.branch_from >= 0, V[np.maximum(self.branch_from, 0)], 0)
         Vt = np.where(self.branch_to >= 0, V[np.maximum(self.branch_to, 0)], 0)
@@ -753,6 +760,33 @@ def solve_power_flow(net: Network, *, loads: np.ndarray | None = None,
     rows = np.array([lookup[int(b)] for b in net.bus_ids])
     V = bus[rows, _VM] * np.exp(1j * np.deg2rad(bus[rows, _VA]))
     return PowerFlowResult(V=V, ppc=result, seconds=seconds)
+
+
+def check_bus_voltages(net: Network, V, error=CaseError, name: str = "V", *,
+                       finite: bool = True) -> np.ndarray:
+    """``V`` as the complex bus voltages of ``net``: an array of numbers (real ones are
+    voltages of angle 0) of shape ``(net.n_bus,)`` in ``net.bus_ids`` order, finite unless
+    ``finite=False``; else ``error`` (the caller's exception class) naming ``name``, what
+    was expected and what arrived (the first non-finite bus by its id)."""
+    if isinstance(V, np.ndarray) and V.dtype == np.complex128 and V.shape == (net.n_bus,) \
+            and (not finite or np.isfinite(V).all()):
+        return V
+    try:
+        arr = np.asarray(V)
+    except Exception:  # noqa: BLE001 - numpy raises assorted types on ragged input
+        raise error(f"`{name}` must be an array of the {net.n_bus} complex bus voltages of "
+                    f"{net.name}; got {type(V).__name__}") from None
+    if arr.dtype.kind not in "iufc":
+        raise error(f"`{name}` must be an array of the {net.n_bus} complex bus voltages of "
+                    f"{net.name}; got {type(V).__name__} of dtype {arr.dtype}")
+    if arr.shape != (net.n_bus,):
+        raise error(f"`{name}` must have shape ({net.n_bus},): one complex voltage per bus of "
+                    f"{net.name} in net.bus_ids order; got shape {arr.shape}")
+    arr = arr.astype(complex)
+    bad = np.flatnonzero(~np.isfinite(arr)) if finite else ()
+    if len(bad):
+        raise error(f"`{name}` must be finite; bus {int(net.bus_ids[bad[0]])} is {arr[bad[0]]}")
+    return arr
 
 
 def _finite_array(value, name: str) -> np.ndarray:

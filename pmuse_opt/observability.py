@@ -604,8 +604,16 @@ def observable_by_inertia(model, x0, free=None, *, cond_rtol: float = 1e-6,
     normalisation undoes them, so the answer does not depend on them (up to rounding), but
     with the next solve's weights the plan hands this Jacobian at ``x0`` to that solve
     (:meth:`~pmuse_opt.solvers.SolvePlan.hand_over`).
+
+    Raises
+    ------
+    ObservabilityError
+        ``model`` not a QuadraticModel, ``x0`` not ``model.n`` finite numbers, ``free``,
+        ``weights`` or ``plan`` not of ``model``, ``cond_rtol`` not positive; named.
     """
     _check_number("cond_rtol", cond_rtol, np.inf)
+    if not isinstance(model, QuadraticModel):
+        raise ObservabilityError(f"`model` must be a QuadraticModel; got {type(model).__name__}")
     if plan is not None and not isinstance(plan, SolvePlan):
         raise ObservabilityError(f"`plan` must be a pmuse_opt.solvers.SolvePlan; got "
                                  f"{type(plan).__name__}")
@@ -614,8 +622,15 @@ def observable_by_inertia(model, x0, free=None, *, cond_rtol: float = 1e-6,
             plan.check(model)
         weights = None if weights is None else model.check_weights(weights)
         z = model.homogenise(x0)
+        bad = np.flatnonzero(~np.isfinite(z))
+        if bad.size:  # the Jacobian at a non-finite point says nothing ("not shown")
+            raise ObservabilityError(f"`x0` must be finite; entry {int(bad[0])} is "
+                                     f"{z[bad[0]]}")
         if free is not None:
             free = model._check_free(np.asarray(free, dtype=np.int64))
+    except OverflowError:  # inf or an int beyond int64 among `free`
+        raise ObservabilityError(f"`free` must hold state coordinates in 0..{model.n - 1}; "
+                                 f"got {free!r:.60}") from None
     except (ModelError, TypeError, ValueError) as exc:  # SolverError is a ValueError
         raise ObservabilityError(str(exc)) from None
     dense = use_dense(model.m, model.n if free is None else free.size)  # the solvers' rule
@@ -753,7 +768,30 @@ def rank_deficiency(A, rtol: float = 1e-9) -> int | None:
     ``rtol * s_max``) for ``n <= 600``; otherwise the number of pivots of SuperLU's
     factorization of ``A^T A`` below ``1e-13`` times the largest (an estimate; None if the
     factorization breaks down).
+
+    Raises
+    ------
+    ObservabilityError
+        ``A`` not a non-empty, finite, real 2-D matrix (dense or scipy.sparse), or
+        ``rtol`` not in (0, 1); named.
     """
-    A = _row_normalised(sp.csr_matrix(A))[0]
+    _check_number("rtol", rtol, 1.0)
+    if not sp.issparse(A):
+        try:
+            A = np.asarray(A)
+        except Exception:  # noqa: BLE001 - ragged input
+            raise ObservabilityError(f"`A` must be a 2-D matrix of real numbers; got "
+                                     f"{type(A).__name__}") from None
+    if A.ndim != 2 or A.dtype.kind not in "iuf":
+        raise ObservabilityError(f"`A` must be a 2-D matrix of real numbers (dense or "
+                                 f"scipy.sparse); got {type(A).__name__} of dtype {A.dtype}, "
+                                 f"shape {A.shape}")
+    if 0 in A.shape:
+        raise ObservabilityError(f"`A` must have at least one row and one column; got shape "
+                                 f"{A.shape}")
+    A = sp.csr_matrix(A, dtype=float)
+    if not np.all(np.isfinite(A.data)):
+        raise ObservabilityError("`A` must be finite; it holds a NaN or an infinity")
+    A = _row_normalised(A)[0]
     r = numerical_rank(A, rtol, dense_limit=600, pivot_rtol=1e-13)
     return None if r is None else A.shape[1] - r

@@ -76,7 +76,15 @@ class NormalisedResiduals:
 
         Column ``i`` of ``I - K`` from one solve with the factor of ``G``:
         ``(I - K) e_i = e_i - A G^{-1} a_i``.  NaN where ``j`` is critical.
+
+        ``i`` is a row ``0..m-1`` (an integer; a negative one or a bool is refused with
+        :class:`BadDataError`).
         """
+        m = self.residual.size
+        if isinstance(i, (bool, np.bool_)) or not isinstance(i, (int, np.integer)) \
+                or not 0 <= i < m:
+            raise BadDataError(f"`i` must be a measurement row in 0..{m - 1}; got {i!r}")
+        i = int(i)
         A = self._A
         a = np.asarray(A[i].toarray()).ravel()
         col = -(A @ self._inverse.solver.solve(a))

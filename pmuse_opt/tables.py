@@ -31,17 +31,62 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from .network import Network
+from .errors import SolverError
+from .network import Network, check_bus_voltages
 
 __all__ = ["bus_table", "branch_table"]
+
+
+def _check_net(net) -> None:
+    if not isinstance(net, Network):
+        raise SolverError(f"`net` must be a Network (see load_case); got {type(net).__name__}")
+
+
+def _check_std(net: Network, std, name: str) -> np.ndarray:
+    """A per-bus standard deviation: real, shape (n_bus,), each >= 0 and finite, or NaN
+    (unknown, as where the gain is singular); else SolverError naming it and the bus."""
+    try:
+        a = np.asarray(std)
+    except Exception:  # noqa: BLE001 - ragged input
+        raise SolverError(f"`{name}` must be an array of standard deviations, one per bus; "
+                          f"got {type(std).__name__}") from None
+    if a.dtype.kind not in "iuf":
+        raise SolverError(f"`{name}` must be an array of real standard deviations, one per "
+                          f"bus; got dtype {a.dtype}")
+    if a.shape != (net.n_bus,):
+        raise SolverError(f"`{name}` must have shape ({net.n_bus},), one per bus of {net.name}; "
+                          f"got shape {a.shape}")
+    a = a.astype(float)
+    bad = np.flatnonzero(~(np.isnan(a) | ((a >= 0) & np.isfinite(a))))
+    if bad.size:
+        raise SolverError(f"`{name}` must be >= 0 and finite (NaN where unknown); bus "
+                          f"{int(net.bus_ids[bad[0]])} has {a[bad[0]]}")
+    return a
+
 
 def bus_table(net: Network, V, *, vm_std=None, va_std=None) -> pd.DataFrame:
     """One row per bus: ``bus, vm, va_deg, vm_std, va_std_deg, p_inj_mw, q_inj_mvar``.
 
     ``vm_std`` (p.u.) and ``va_std`` (radians) are the standard deviations of the
     magnitude and angle when known (NaN otherwise).
+
+    Raises
+    ------
+    SolverError
+        Naming the argument: ``net`` not a Network, ``V`` not ``n_bus`` finite voltages
+        (:func:`pmuse_opt.network.check_bus_voltages`), a standard deviation of the wrong
+        shape, negative or infinite.
     """
-    V = np.asarray(V, dtype=complex)
+    _check_net(net)
+    V = check_bus_voltages(net, V, SolverError)
+    vm_std = None if vm_std is None else _check_std(net, vm_std, "vm_std")
+    va_std = None if va_std is None else _check_std(net, va_std, "va_std")
+    return _bus_table(net, V, vm_std, va_std)
+
+
+def _bus_table(net: Network, V: np.ndarray, vm_std=None, va_std=None) -> pd.DataFrame:
+    """:func:`bus_table` of checked arguments (non-finite voltages give NaN rows: the
+    tables of a failed estimate)."""
     S = V * np.conj(net.Ybus @ V) * net.base_mva
     nan = np.full(V.size, np.nan)
     return pd.DataFrame({
@@ -58,7 +103,19 @@ def bus_table(net: Network, V, *, vm_std=None, va_std=None) -> pd.DataFrame:
 def branch_table(net: Network, V) -> pd.DataFrame:
     """One row per branch-table row (module docstring): ``from_bus, to_bus, circuit,
     in_service, p_from_mw, q_from_mvar, p_to_mw, q_to_mvar, loss_mw, loss_mvar,
-    i_from_ka, i_to_ka``."""
+    i_from_ka, i_to_ka``.
+
+    Raises
+    ------
+    SolverError
+        ``net`` not a Network or ``V`` not ``n_bus`` finite voltages, named.
+    """
+    _check_net(net)
+    return _branch_table(net, check_bus_voltages(net, V, SolverError))
+
+
+def _branch_table(net: Network, V: np.ndarray) -> pd.DataFrame:
+    """:func:`branch_table` of checked arguments (non-finite voltages give NaN rows)."""
     If, It, Sf, St = net.branch_flows(V)
     Sf, St = Sf * net.base_mva, St * net.base_mva
     f, t = net.branch_from, net.branch_to

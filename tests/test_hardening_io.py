@@ -185,6 +185,7 @@ def test_plot_residual_keeps_undefined_buses_undefined(case14):
     (["--plot", "{tmp}/q.png", "--quantity", "residual", "--criterion", "lav"],
      "--quantity residual needs --criterion wls"),
     (["--quantity", "va"], "give --plot FILE.png too"),
+    (["--keep-repeated"], "--keep-repeated goes with --measurements only"),
 ])
 def test_cli_estimate_bad_outputs_and_flags(extra, match, tmp_path, capsys):
     (tmp_path / "afile").write_text("x")
@@ -296,3 +297,21 @@ def test_monitor_short_window_gets_a_valid_default():
     assert SituationalAwareness(window=300).min_exponent_samples == 150
     with pytest.raises(MonitorError, match="min_exponent_samples"):
         SituationalAwareness(window=40, min_exponent_samples=20)
+
+
+def test_cli_estimate_repeated_meter_rows(tmp_path, capsys):
+    """A file listing one meter twice is refused, naming both rows and the flag that keeps
+    them; with --keep-repeated the two rows are two meters (one more than the file without
+    the copy reads)."""
+    net = po.load_case("case14")
+    pf = po.solve_power_flow(net)
+    frame = po.synthesize(net, pf.V, "scada", sigma=0.01, rng=0).to_frame(net)
+    pd.concat([frame, frame.iloc[[0]]], ignore_index=True).to_csv(tmp_path / "m.csv",
+                                                                    index=False)
+    assert main(["estimate", "case14", "--measurements", str(tmp_path / "m.csv")]) == 2
+    err = capsys.readouterr().err
+    assert re.search(r"repeats row 0 of m\.csv \(line 2\) in every column.*--keep-repeated",
+                     err), err
+    assert main(["estimate", "case14", "--measurements", str(tmp_path / "m.csv"),
+                 "--keep-repeated", "--rows", "1"]) == 0
+    assert f"read {len(frame) + 1} measurements" in capsys.readouterr().out

@@ -99,8 +99,12 @@ def test_invalid_combinations_name_the_argument():
         check_observability(est, reference=None)
     with pytest.raises(ObservabilityError, match="`x0` must have length"):
         check_observability(est, x0=np.ones(3))
-    for bad in ([2 * net.n_bus], [1.5], [[1, 2]]):
-        with pytest.raises(ObservabilityError, match="`fixed` coordinates must be state"):
-            check_observability(po.Estimator(net, ms, fixed=bad))
+    # an Estimator refuses bad `fixed` coordinates itself, when it is built (before its
+    # model), so check_observability never sees one
+    for bad, match in (([2 * net.n_bus], r"`fixed` indices must lie in 0\.\.59"),
+                       ([1.5], r"`fixed` must hold integer indices; got 1\.5"),
+                       ([[1, 2]], r"`fixed` must be a 1-D sequence of indices")):
+        with pytest.raises(po.SolverError, match=match):
+            po.Estimator(net, ms, fixed=bad)
     with pytest.raises(ObservabilityError, match="`measurements` must be a MeasurementSet"):
         check_observability(net)

@@ -62,7 +62,7 @@ def real_array(value, name: str) -> np.ndarray:
     if arr.dtype.kind not in "iuf":
         try:
             arr = arr.astype(float)
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             raise ModelError(f"`{name}` must be an array of real numbers; got {value!r} "
                              f"(dtype {arr.dtype})") from None
     return arr.astype(float)

@@ -64,7 +64,10 @@ from ..solvers import METHODS, solve
 from .lift import LiftedSystem, _build, as_system
 from .polynomial import PolynomialSystem, check_flag, real_array
 
-__all__ = ["RootsResult", "real_roots", "root_box", "smale_alpha", "ALPHA_0"]
+__all__ = ["RootsResult", "real_roots", "root_box", "smale_alpha", "ALPHA_0", "MAX_STARTS"]
+
+#: Most quasi-random starts :func:`real_roots` takes as a count (each is one solve).
+MAX_STARTS = 1_000_000
 
 
 @dataclass(frozen=True)
@@ -476,7 +479,10 @@ def _positive_number(value, name: str, upper: float | None = None) -> float:
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer,
                                                                       np.floating)):
         raise ModelError(f"`{name}` must be a positive number; got {value!r}")
-    v = float(value)
+    try:
+        v = float(value)
+    except OverflowError:  # an int beyond float64, e.g. 10**400
+        v = float("inf")
     if not (np.isfinite(v) and v > 0.0) or (upper is not None and v > upper):
         bound = f" and at most {upper:.6g}" if upper is not None else ""
         raise ModelError(f"`{name}` must be finite, positive{bound}; got {value!r}")
@@ -524,7 +530,8 @@ def real_roots(equations=None, variables=None, *, starts=None, seed: int = 0,
     starts : int or array_like, optional
         Number of quasi-random starts of the first round (default ``d + 2`` for one
         equation of degree ``d`` in one unknown, then deflation rounds;
-        ``max(32, 8 * Bezout number)`` otherwise), or explicit finite starts of shape
+        ``max(32, 8 * Bezout number)`` otherwise; at most :data:`MAX_STARTS`), or explicit
+        finite starts of shape
         ``(k, n_original)`` (new variables consistent) or ``(k, model.n)`` (full lifted
         states).
     seed : int
@@ -617,6 +624,9 @@ def real_roots(equations=None, variables=None, *, starts=None, seed: int = 0,
         starts = bezout + 2 if univariate else max(32, 8 * bezout)
     if np.ndim(starts) == 0 and not isinstance(starts, str):
         k = _count(starts, "starts", 1)
+        if k > MAX_STARTS:
+            raise ModelError(f"`starts` must be at most {MAX_STARTS} (a start is one solve of "
+                             f"the lifted system); got {k if k < 10**20 else str(k)[:20] + '...'}")
         X0 = _halton(n0, k, [seed, 0], bounds)
         Z0 = lifted.lift_point(X0)
     else:

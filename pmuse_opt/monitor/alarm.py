@@ -151,8 +151,20 @@ class AlarmRule:
         self._streak = 0
 
     def test(self, d: float) -> bool:
-        """Judge the estimate ``d`` (NaN is ignored); True if it completes an alarm."""
-        if np.isnan(d):
+        """Judge the estimate ``d`` (a real number; NaN is ignored); True if it completes
+        an alarm.  A string, bool, complex number or array is refused with
+        :class:`MonitorError`."""
+        if type(d) is not float:
+            if isinstance(d, (bool, np.bool_)) or not isinstance(d, (int, float, np.integer,
+                                                                     np.floating)):
+                raise MonitorError(f"`d` (a correlation-dimension estimate) must be a real "
+                                   f"number or NaN; got {d!r:.60}")
+            try:
+                d = float(d)
+            except OverflowError:  # an int beyond float64
+                raise MonitorError(f"`d` must be a real number within float64; got an "
+                                   f"integer of {len(str(d))} digits") from None
+        if d != d:  # NaN
             return False
         if not self._warm:
             self._history.append(d)

@@ -18,6 +18,7 @@ stretch of trajectory are not mistaken for neighbours on the attractor.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from numbers import Integral, Real
 
@@ -105,6 +106,14 @@ def _positive_int(value, name: str, minimum: int = 1) -> int:
     return int(value)
 
 
+def _finite(value) -> bool:
+    """A Real ``value`` is finite in float64 (an int beyond it, e.g. 10**400, is not)."""
+    try:
+        return math.isfinite(float(value))
+    except OverflowError:
+        return False
+
+
 def _real(value, name: str, *, low: float | None = None, high: float | None = None,
           low_open: bool = True, high_open: bool = True) -> float:
     """Validate a finite real number (not a bool, not a string, not complex) in a range.
@@ -113,7 +122,10 @@ def _real(value, name: str, *, low: float | None = None, high: float | None = No
     """
     ok = not isinstance(value, (bool, np.bool_)) and isinstance(value, Real)
     if ok:
-        v = float(value)
+        try:
+            v = float(value)
+        except OverflowError:  # an int beyond float64, e.g. 10**400
+            v = math.inf
         ok = np.isfinite(v) and (low is None or (v > low if low_open else v >= low)) \
             and (high is None or (v < high if high_open else v <= high))
     if not ok:
@@ -250,6 +262,9 @@ def average_mutual_information(x, max_lag: int, *, bins: int | None = None) -> n
     if bins is None:
         bins = int(np.ceil(np.log2(arr.size))) + 1
     bins = _positive_int(bins, "bins", minimum=2)
+    if bins > arr.size:  # more cells per axis than samples (and bins^2 counters)
+        raise MonitorError(f"`bins` must be at most n = {arr.size} (cells per axis of the "
+                           f"joint histogram); got {bins if bins < 10**20 else '10**20 or more'}")
     lo, hi = float(arr.min()), float(arr.max())
     if hi == lo:
         return np.zeros(max_lag + 1)

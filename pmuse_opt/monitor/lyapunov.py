@@ -27,6 +27,7 @@ from .dimension import _default_theiler, most_linear_window
 from .embedding import (
     _as_series,
     _embedded_length,
+    _finite,
     _pair,
     _positive_int,
     _real,
@@ -188,7 +189,7 @@ def lyapunov_exponent(x, *, dim: int, lag: int = 1, theiler: int | None = None,
     dim = _positive_int(dim, "dim")
     lag = _positive_int(lag, "lag")
     if isinstance(dt, (bool, np.bool_)) or not isinstance(dt, Real) \
-            or not (np.isfinite(dt) and dt > 0):
+            or not (dt > 0 and _finite(dt)):
         raise MonitorError(f"`dt` must be a positive finite number; got {dt!r}")
     if theiler is not None:
         theiler = _positive_int(theiler, "theiler", minimum=0)

@@ -80,6 +80,7 @@ from .alarm import AlarmRule
 from .dimension import _default_theiler
 from .embedding import (
     _COMPLEX_HINT,
+    _finite,
     _numeric_array,
     _pair,
     _positive_int,
@@ -93,7 +94,7 @@ __all__ = ["scada_weight", "MonitorState", "SituationalAwareness"]
 
 def _nonnegative_real(value, name: str) -> float:
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, Real) \
-            or not np.isfinite(value) or value < 0:
+            or not _finite(value) or value < 0:
         raise MonitorError(f"`{name}` must be a non-negative finite number; got {value!r}")
     return float(value)
 
@@ -146,7 +147,7 @@ def scada_weight(age, exponent, *, baseline_rate: float = 0.01, pending_rate: fl
         raise MonitorError(f"`min_weight` must lie in (0, 1]; got {min_weight!r}")
     if exponent is not None and (isinstance(exponent, (bool, np.bool_))
                                  or not isinstance(exponent, Real)
-                                 or np.isinf(exponent)):
+                                 or not (_finite(exponent) or exponent != exponent)):  # NaN ok
         raise MonitorError(f"`exponent` must be a finite real number, None or NaN; "
                            f"got {exponent!r}")
     rate = _decay_rate(exponent, baseline_rate, pending_rate)
@@ -280,8 +281,12 @@ class SituationalAwareness:
         self.baseline_rate = float(baseline_rate)
         self.pending_rate = float(pending_rate)
         self.min_weight = float(min_weight)
-        self._values = np.empty(self.window)
-        self._times = np.empty(self.window)
+        try:
+            self._values = np.empty(self.window)
+            self._times = np.empty(self.window)
+        except (ValueError, MemoryError):  # e.g. window = 10**400 or 10**12
+            raise MonitorError(f"`window` = {self.window} samples do not fit in memory (two "
+                               f"float64 buffers of that length)") from None
         self._count = 0            # samples ever received
         self._since = 0            # samples since tau_init
         self._t_first = np.nan
@@ -391,7 +396,8 @@ class SituationalAwareness:
             Sample value: a finite real number (a complex phasor sample is refused: feed one
             real channel, e.g. ``abs(z)`` or ``z.imag``, one monitor per channel).
         scada : bool
-            Whether a new set of SCADA measurements arrived at ``t`` (resets their age).
+            Whether a new set of SCADA measurements arrived at ``t`` (resets their age);
+            True or False (anything else is refused with :class:`MonitorError`).
 
         Returns
         -------
@@ -410,6 +416,8 @@ class SituationalAwareness:
             if isinstance(value, (bool, np.bool_)) or not isinstance(value, Real) \
                     or not np.isfinite(value):
                 raise MonitorError(f"`value` must be a finite real number; got {value!r}")
+        if scada is not False and scada is not True and not isinstance(scada, np.bool_):
+            raise MonitorError(f"`scada` must be True or False; got {scada!r}")
         t = float(t)
         if self._count == 0:
             self._t_first = t

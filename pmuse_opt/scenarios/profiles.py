@@ -46,21 +46,86 @@ def _ar1(n: int, sd: float, rho: float, rng) -> np.ndarray:
     return lfilter([1.0], [1.0, -rho], e)
 
 
+def _times(t) -> np.ndarray:
+    """``t`` as a non-empty, finite, 1-D float array of times (s), non-decreasing."""
+    try:
+        arr = np.asarray(t)
+    except Exception:  # noqa: BLE001 - ragged input
+        raise ScenarioError(f"`t` must be a 1-D array of times in seconds; got "
+                            f"{type(t).__name__}") from None
+    if arr.dtype.kind not in "iuf" or arr.ndim != 1 or arr.size == 0:
+        raise ScenarioError(f"`t` must be a non-empty 1-D array of real times in seconds; got "
+                            f"{type(t).__name__} of dtype {arr.dtype}, shape {arr.shape}")
+    arr = arr.astype(float)
+    bad = np.flatnonzero(~np.isfinite(arr))
+    if bad.size:
+        raise ScenarioError(f"`t` must be finite; t[{int(bad[0])}] is {arr[bad[0]]}")
+    back = np.flatnonzero(np.diff(arr) < 0)
+    if back.size:
+        k = int(back[0]) + 1
+        raise ScenarioError(f"`t` must not decrease; t[{k}] = {arr[k]} follows "
+                            f"t[{k - 1}] = {arr[k - 1]}")
+    return arr
+
+
+def _generator(rng, name: str = "rng") -> np.random.Generator:
+    """``np.random.default_rng(rng)`` for None, an int >= 0 or a Generator; else
+    ScenarioError naming ``rng``."""
+    if rng is None or isinstance(rng, np.random.Generator):
+        return np.random.default_rng(rng)
+    return np.random.default_rng(check_int(rng, name))
+
+
+def _rho(rho) -> float:
+    """An AR(1) coefficient in (-1, 1)."""
+    rho = check_real(rho, "rho")
+    if not -1.0 < rho < 1.0:
+        raise ScenarioError(f"`rho` (the AR(1) coefficient) must lie in (-1, 1); got {rho!r}")
+    return rho
+
+
 def load_profile(t, *, ramp=0.002, cycle=0.01, period=3.0, noise=0.002, rho=0.95, rng=None):
-    """Load scale factor at times ``t`` (slow increase, periodic cycle, AR(1) noise)."""
-    t = np.asarray(t, dtype=float)
-    ar = _ar1(t.size, noise, rho, np.random.default_rng(rng))
+    """Load scale factor at times ``t`` (slow increase, periodic cycle, AR(1) noise).
+
+    ``scale(t) = 1 + ramp (t - t_0) + cycle sin(2 pi t / period) + a(t)``, ``a`` an AR(1)
+    path of coefficient ``rho`` in (-1, 1) and marginal standard deviation ``noise``.
+    ``t`` is a non-empty, finite, non-decreasing 1-D array; ``period > 0``,
+    ``noise >= 0``; ``rng`` None, an int >= 0 or a numpy Generator.  Anything else is
+    refused with :class:`ScenarioError` naming it.
+    """
+    t = _times(t)
+    for name, value in dict(ramp=ramp, cycle=cycle).items():
+        check_real(value, name)
+    check_real(period, "period", positive=True)
+    check_real(noise, "noise", nonnegative=True)
+    rho = _rho(rho)
+    ar = _ar1(t.size, noise, rho, _generator(rng))
     return 1.0 + ramp * (t - t[0]) + cycle * np.sin(2 * np.pi * t / period) + ar
 
 
 def wind_profile(t, *, wind_mw=40.0, wind_on=2.0, wind_off=14.0, wind_rise=0.3, gust=0.1,
                  rho=0.9, rng=None):
-    """Wind injection (MW) at times ``t``: a smooth on/off window with AR(1) gusts."""
-    t = np.asarray(t, dtype=float)
+    """Wind injection (MW) at times ``t``: a smooth on/off window with AR(1) gusts.
+
+    ``wind(t) = wind_mw s(t) (1 + g(t))``, ``s`` the raised-cosine switch of ``wind_rise``
+    seconds at ``wind_on`` and ``wind_off``, ``g`` an AR(1) path of coefficient ``rho`` in
+    (-1, 1) and standard deviation ``gust``.  ``t`` as :func:`load_profile`'s;
+    ``wind_rise > 0``, ``gust >= 0``, ``wind_off > wind_on``; else :class:`ScenarioError`.
+    """
+    t = _times(t)
+    for name, value in dict(wind_mw=wind_mw, wind_on=wind_on, wind_off=wind_off).items():
+        check_real(value, name)
+    check_real(wind_rise, "wind_rise", positive=True)
+    check_real(gust, "gust", nonnegative=True)
+    if not wind_off > wind_on:
+        raise ScenarioError(f"`wind_off` must exceed `wind_on`; got wind_on={wind_on}, "
+                            f"wind_off={wind_off}")
+    rho = _rho(rho)
+    rng = _generator(rng)
     on = np.clip((t - wind_on) / wind_rise, 0, 1)
     off = np.clip((wind_off - t) / wind_rise, 0, 1)
     s = np.minimum(0.5 - 0.5 * np.cos(np.pi * on), 0.5 - 0.5 * np.cos(np.pi * off))
-    return wind_mw * s * (1 + _ar1(t.size, gust, rho, np.random.default_rng(rng)))
+    return wind_mw * s * (1 + _ar1(t.size, gust, rho, rng))
 
 
 @dataclass(frozen=True, eq=False)
@@ -95,7 +160,8 @@ class Scenario:
         return float(self.params["rate"])
 
     def state(self, k: int) -> np.ndarray:
-        """Cartesian truth ``[v_x; v_y]`` at instant ``k``."""
+        """Cartesian truth ``[v_x; v_y]`` at instant ``k`` (``0 <= k < len(t)``)."""
+        k = check_int(k, "k", 0, self.t.size - 1)
         return np.concatenate([self.V[k].real, self.V[k].imag])
 
 

@@ -49,14 +49,23 @@ class Streams:
         return int(self.pmu_values.shape[0])
 
     def last_scan(self, k: int) -> int:
-        """Index of the most recent SCADA scan at frame ``k`` (-1 before the first)."""
+        """Index of the most recent SCADA scan at frame ``k`` (-1 before the first);
+        ``0 <= k < n_frames``."""
+        return self._last_scan(check_int(k, "k", 0, self.n_frames - 1))
+
+    def _last_scan(self, k: int) -> int:
+        """:meth:`last_scan` of a checked frame index (the runners' per-frame path)."""
         return int(np.searchsorted(self.scada_frames, k, side="right") - 1)
 
     def pmu_at(self, k: int) -> MeasurementSet:
+        """The PMU frame ``k`` (``0 <= k < n_frames``) as a MeasurementSet."""
+        k = check_int(k, "k", 0, self.n_frames - 1)
         return self.pmu.replace(value=self.pmu_values[k],
                                 t=np.full(len(self.pmu), self.scenario.t[k]))
 
     def scada_at(self, s: int) -> MeasurementSet:
+        """The SCADA scan ``s`` (``0 <= s < len(scada_frames)``) as a MeasurementSet."""
+        s = check_int(s, "s", 0, self.scada_frames.size - 1)
         k = int(self.scada_frames[s])
         return self.scada.replace(value=self.scada_values[s],
                                   t=np.full(len(self.scada), self.scenario.t[k]))

@@ -34,7 +34,7 @@ from .frames import FRAME_METHODS, FrameResult, FrameSolver
 __all__ = ["solve", "METHODS", "CRITERIA", "SolveResult", "History", "Problem", "STATUS_MESSAGES",
            "convergence_order", "DEFAULT_MAX_ITER", "step_svd", "eq5_step_svd",
            "SolvePlan", "FrameSolver", "FrameResult", "FRAME_METHODS",
-           "verify_stationary", "STATIONARY_RTOL"]
+           "verify_stationary", "STATIONARY_RTOL", "check_solve_arguments"]
 
 #: name -> function(problem, *, tol, xtol, max_iter, callback, **options)
 METHODS: dict[str, Callable[..., SolveResult]] = {
@@ -129,20 +129,14 @@ def solve(model: QuadraticModel, x0, *, weights=None, method: str = "curvilinear
     if not np.all(np.isfinite(x0)):
         raise SolverError(f"`x0` must be finite; entry {int(np.flatnonzero(~np.isfinite(x0))[0])} "
                           f"is {x0[np.flatnonzero(~np.isfinite(x0))[0]]}")
-    if callback is not None and not callable(callback):
-        raise SolverError(f"`callback` must be callable; got {type(callback).__name__}")
-    tol = None if tol is None else nonneg_number(tol, "tol")
-    xtol = nonneg_number(xtol, "xtol")
-    if max_iter is None:
-        max_iter = DEFAULT_MAX_ITER.get(method, 200)
-    max_iter = nonneg_int(max_iter, "max_iter")
-    fixed = fixed_indices(fixed, model.n)
+    tol, xtol, max_iter, fixed = check_solve_arguments(
+        method, model.n, tol=tol, xtol=xtol, max_iter=max_iter, callback=callback, fixed=fixed,
+        **options)
     if plan is not None and not isinstance(plan, SolvePlan):
         raise SolverError(f"`plan` must be a pmuse_opt.solvers.SolvePlan; got {type(plan).__name__}")
     problem = Problem(model, weights, x0, fixed, plan=plan)
     if tol is None:
         tol = default_tol(problem)
-    check_options(METHODS[method], options, method)
     res = METHODS[method](problem, tol=tol, xtol=xtol, max_iter=max_iter,
                           callback=callback, **options)
     if method in CRITERIA["wls"] and res.status in (2, 3):
@@ -150,6 +144,46 @@ def solve(model: QuadraticModel, x0, *, weights=None, method: str = "curvilinear
     if plan is not None:  # the caller's plan: the next solve may start where this one ended
         problem.hand_over_jacobian(res.x[problem.free])
     return res
+
+
+def check_solve_arguments(method: str, n: int, *, tol=None, xtol=1e-12, max_iter=None,
+                          callback=None, fixed=(), **options):
+    """The checks :func:`solve` makes of its arguments but the model, ``x0``, ``weights``,
+    ``b`` and ``plan``, without a model: callers that solve later (an
+    :class:`~pmuse_opt.Estimator` at its first estimate) run them when they are built, before
+    any work.
+
+    ``method`` must be a key of :data:`METHODS`; ``tol`` None or a finite number >= 0,
+    ``xtol`` a finite number >= 0, ``max_iter`` None or an integer >= 0, ``callback`` None
+    or callable, ``fixed`` integer indices in ``0..n-1`` (not a boolean mask), and
+    ``options`` those the method takes, typed by their defaults
+    (:func:`~._checks.check_options`); the methods check option values further.
+
+    Returns
+    -------
+    tol : float or None
+    xtol : float
+    max_iter : int
+        The method's default (:data:`DEFAULT_MAX_ITER`, else 200) for None.
+    fixed : ndarray of int64
+
+    Raises
+    ------
+    SolverError
+        Naming the argument, what was expected and what arrived.
+    """
+    if not isinstance(method, str) or method not in METHODS:
+        raise SolverError(f"`method` must be one of {sorted(METHODS)}; got {method!r}")
+    if callback is not None and not callable(callback):
+        raise SolverError(f"`callback` must be callable; got {type(callback).__name__}")
+    tol = None if tol is None else nonneg_number(tol, "tol")
+    xtol = nonneg_number(xtol, "xtol")
+    if max_iter is None:
+        max_iter = DEFAULT_MAX_ITER.get(method, 200)
+    max_iter = nonneg_int(max_iter, "max_iter")
+    fixed = fixed_indices(fixed, n)
+    check_options(METHODS[method], options, method)
+    return tol, xtol, max_iter, fixed
 
 
 def _check_stationary(problem: Problem, res: SolveResult) -> SolveResult:

@@ -101,14 +101,15 @@ def fixed_indices(fixed, n: int) -> np.ndarray:
     if arr.dtype.kind == "f":
         bad = ~np.isfinite(arr) | (arr != np.round(arr))
         if bad.any():
-            raise SolverError(f"`fixed` must hold integer indices; got {arr.ravel()[bad.ravel()][0]!r}")
+            raise SolverError(f"`fixed` must hold integer indices; got "
+                              f"{float(arr.ravel()[bad.ravel()][0])!r}")
     elif arr.dtype.kind not in "iu":
         raise SolverError(f"`fixed` must hold integer indices in 0..{n - 1}; got "
                           f"{fixed!r} (dtype {arr.dtype})")
     arr = arr.ravel()
     bad = (arr < 0) | (arr >= n)
     if bad.any():
-        raise SolverError(f"`fixed` indices must lie in 0..{n - 1}; got {arr[bad][0]!r}")
+        raise SolverError(f"`fixed` indices must lie in 0..{n - 1}; got {int(arr[bad][0])}")
     return arr.astype(np.int64)
 
 

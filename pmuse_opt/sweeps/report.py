@@ -221,8 +221,11 @@ def sweep_report(out, *, write: bool = True, plots: bool = True) -> SweepReport:
     Raises
     ------
     SweepError
-        If ``out`` holds no recorded rows.
+        If ``out`` holds no recorded rows, or ``write``/``plots`` is not True or False.
     """
+    for name, flag in (("write", write), ("plots", plots)):
+        if not isinstance(flag, (bool, np.bool_)):
+            raise SweepError(f"`{name}` must be True or False; got {flag!r:.60}")
     if not isinstance(out, (str, os.PathLike)) or not os.path.isdir(out):
         raise SweepError(f"`out` must be the directory of a sweep; got {out!r}")
     out = os.fspath(out)

@@ -180,6 +180,9 @@ def execute_run(run: Run) -> dict:
     sets ``formulation_status = "error"`` and ``formulation_error``, and leaves the
     estimate's ``status`` alone.
     """
+    if not isinstance(run, Run):  # a bad argument, not a failing run
+        raise SweepError(f"`run` must be a pmuse_opt.sweeps.Run (SweepSpec.runs()); got "
+                         f"{type(run).__name__}")
     t0 = time.perf_counter()
     row = _base_row(run)
     try:
@@ -358,8 +361,13 @@ def read_rows(out: str):
     Raises
     ------
     SweepError
-        Naming a chunk ``out/runs/part-NNNNN.parquet`` that cannot be read, with what to do.
+        ``out`` not a path (or a file, not a directory), or naming a chunk
+        ``out/runs/part-NNNNN.parquet`` that cannot be read, with what to do.
     """
+    if not isinstance(out, (str, os.PathLike)) or not os.fspath(out):
+        raise SweepError(f"`out` must be the directory of a sweep; got {out!r}")
+    if os.path.exists(out) and not os.path.isdir(out):
+        raise SweepError(f"`out` {os.fspath(out)!r} is a file, not the directory of a sweep")
     parts = _parts(out)
     schema = _schema()
     if not parts:
@@ -457,9 +465,10 @@ def run_sweep(spec, out, *, workers=None, scheduler=None, client=None, chunk_siz
     ------
     SweepError
         For an invalid spec or argument, an unreachable scheduler, or a recorded chunk that
-        cannot be read; all before any run starts.
+        cannot be read; all before any run starts (the arguments, flags included, before
+        the spec, whose validation loads every case and solves its power flow).
     """
-    spec = load_spec(spec)
+    # the arguments first: load_spec loads every case and solves its power flow
     if sum(x is not None for x in (workers, scheduler, client)) > 1:
         raise SweepError("give at most one of `workers`, `scheduler` and `client`")
     if workers is not None and (not isinstance(workers, int) or isinstance(workers, bool)
@@ -474,8 +483,16 @@ def run_sweep(spec, out, *, workers=None, scheduler=None, client=None, chunk_siz
             or not (0 < connect_timeout < math.inf)):
         raise SweepError(f"`connect_timeout` must be a positive number of seconds; got "
                          f"{connect_timeout!r}")
+    for name, flag in (("progress", progress), ("retry_errors", retry_errors)):
+        if not isinstance(flag, (bool, np.bool_)):
+            raise SweepError(f"`{name}` must be True or False; got {flag!r}")
+    if client is not None:
+        if not isinstance(client, Client):
+            raise SweepError(f"`client` must be a distributed.Client; got "
+                             f"{type(client).__name__}")
     if not isinstance(out, (str, os.PathLike)):
         raise SweepError(f"`out` must be a directory path; got {out!r}")
+    spec = load_spec(spec)
     out = os.fspath(out)
     try:
         os.makedirs(out, exist_ok=True)

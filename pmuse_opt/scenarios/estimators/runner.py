@@ -254,7 +254,7 @@ def run_estimators(streams: Streams, *, names=None, method: str = "paper", monit
         wfac[k] = st.weight
         if k < start:
             continue
-        frame = Frame(index=k, scan=streams.last_scan(k), pmu_values=pm,
+        frame = Frame(index=k, scan=streams._last_scan(k), pmu_values=pm,
                       scada_weight=float(st.weight), alarm=bool(st.alarm))
         if is_scan[k]:
             t0 = time.perf_counter()
