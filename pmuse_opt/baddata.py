@@ -175,10 +175,14 @@ def chi_square_test(J: float, dof: int, alpha: float) -> tuple[float, bool]:
     Raises
     ------
     BadDataError
-        ``J`` not a finite number >= 0, ``dof`` not an integer in ``0..2**53`` (a bool is
-        refused),
+        ``J`` not a finite number >= 0 (a 0-d array is taken), ``dof`` not an integer in
+        ``0..2**53`` (an integral float is taken; a bool is refused),
         ``alpha`` not in (0, 1); named.
     """
+    if isinstance(J, np.ndarray) and J.ndim == 0 and J.dtype.kind in "iuf":
+        J = J.item()  # a 0-d array (e.g. r @ r of 0-d operands) is its number
+    if isinstance(dof, (float, np.floating)) and math.isfinite(dof) and float(dof).is_integer():
+        dof = int(dof)  # an integral float (m - n computed in floats) is that integer
     if isinstance(J, (bool, np.bool_)) or not isinstance(J, (int, float, np.integer,
                                                              np.floating)) \
             or not (J >= 0 and math.isfinite(_float(J))):

@@ -40,12 +40,13 @@ def voltage_to_state(V) -> np.ndarray:
 
 def state_to_voltage(v) -> np.ndarray:
     """``V = v_x + j v_y`` from ``v = [v_x; v_y]`` (length 2N; or 2N + 1 whose last entry
-    is the homogenising 1, which is dropped); non-finite entries propagate.  A complex,
-    non-numeric or not 1-D ``v``, or an odd length whose last entry is not 1, is refused
-    with :class:`ModelError` naming ``v``."""
+    is the homogenising 1, which is dropped); non-finite entries propagate (a NaN last
+    entry too: a failed solve's state).  A complex, non-numeric or not 1-D ``v``, or an odd
+    length whose last entry is a number other than 1 (scale a homogenised ``z`` by
+    ``1 / z[-1]`` first), is refused with :class:`ModelError` naming ``v``."""
     v = _numeric_vector(v, "v", "a real state [v_x; v_y]", "iuf").astype(float)
     if v.size % 2 == 1:
-        if v[-1] != 1.0:
+        if v[-1] != 1.0 and not np.isnan(v[-1]):  # NaN: a failed solve's, propagated
             raise ModelError(f"`v` has odd length {v.size}: a state [v_x; v_y] has even length "
                              f"2N, and 2N + 1 only with the homogenising 1 last; got last "
                              f"entry {float(v[-1])}")

@@ -585,6 +585,31 @@ def check_observability(net, measurements: MeasurementSet | None = None, *, x0="
         n_measurements=m, n_state=n, reference=ref, method=used, case=net.name)
 
 
+
+def _free_indices(free, n: int) -> np.ndarray:
+    """``free`` as state coordinates (integers; integral floats allowed) for
+    :meth:`QuadraticModel._check_free`, which checks their range; a boolean mask (it would
+    be read as the indices 0 and 1) or a fraction is refused with ObservabilityError."""
+    what = f"`free` must hold state coordinates in 0..{n - 1}"
+    try:
+        arr = np.asarray(free)
+    except Exception:  # noqa: BLE001 - ragged input
+        raise ObservabilityError(f"{what}; got {type(free).__name__}") from None
+    if arr.dtype.kind == "b":
+        raise ObservabilityError(f"{what}, not a boolean mask (pass np.flatnonzero(mask)); "
+                                 f"got {free!r:.60}")
+    if arr.dtype.kind == "f":
+        if not np.all(np.isfinite(arr) & (arr == np.round(arr)) & (np.abs(arr) < 2.0 ** 62)):
+            raise ObservabilityError(f"{what} (integers); got {free!r:.60}")
+        return arr.astype(np.int64)
+    if arr.dtype.kind == "O":
+        try:
+            return arr.astype(np.int64)
+        except (OverflowError, TypeError, ValueError):  # 10**400, text, None
+            raise ObservabilityError(f"{what}; got {free!r:.60}") from None
+    return arr
+
+
 def observable_by_inertia(model, x0, free=None, *, cond_rtol: float = 1e-6,
                           weights=None, plan=None) -> bool:
     r"""A sufficient test of observability: one factorization, no eigenvalue iteration.
@@ -608,8 +633,9 @@ def observable_by_inertia(model, x0, free=None, *, cond_rtol: float = 1e-6,
     Raises
     ------
     ObservabilityError
-        ``model`` not a QuadraticModel, ``x0`` not ``model.n`` finite numbers, ``free``,
-        ``weights`` or ``plan`` not of ``model``, ``cond_rtol`` not positive; named.
+        ``model`` not a QuadraticModel, ``x0`` not ``model.n`` finite numbers, ``free``
+        (integer state coordinates, not a boolean mask), ``weights`` or ``plan`` not of
+        ``model``, ``cond_rtol`` not positive; named.
     """
     _check_number("cond_rtol", cond_rtol, np.inf)
     if not isinstance(model, QuadraticModel):
@@ -627,12 +653,13 @@ def observable_by_inertia(model, x0, free=None, *, cond_rtol: float = 1e-6,
             raise ObservabilityError(f"`x0` must be finite; entry {int(bad[0])} is "
                                      f"{z[bad[0]]}")
         if free is not None:
-            free = model._check_free(np.asarray(free, dtype=np.int64))
+            free = model._check_free(_free_indices(free, model.n))
     except OverflowError:  # inf or an int beyond int64 among `free`
         raise ObservabilityError(f"`free` must hold state coordinates in 0..{model.n - 1}; "
                                  f"got {free!r:.60}") from None
     except (ModelError, TypeError, ValueError) as exc:  # SolverError is a ValueError
-        raise ObservabilityError(str(exc)) from None
+        # the model's checks name its own argument `x`: here it is `x0`
+        raise ObservabilityError(str(exc).replace("`x` ", "`x0` ", 1)) from None
     dense = use_dense(model.m, model.n if free is None else free.size)  # the solvers' rule
     J = model._jacobian_shared(z, free, weights)
     if plan is not None and not dense and weights is not None:
@@ -772,7 +799,7 @@ def rank_deficiency(A, rtol: float = 1e-9) -> int | None:
     Raises
     ------
     ObservabilityError
-        ``A`` not a non-empty, finite, real 2-D matrix (dense or scipy.sparse), or
+        ``A`` not a non-empty, finite, real (or boolean) 2-D matrix (dense or scipy.sparse), or
         ``rtol`` not in (0, 1); named.
     """
     _check_number("rtol", rtol, 1.0)
@@ -782,7 +809,7 @@ def rank_deficiency(A, rtol: float = 1e-9) -> int | None:
         except Exception:  # noqa: BLE001 - ragged input
             raise ObservabilityError(f"`A` must be a 2-D matrix of real numbers; got "
                                      f"{type(A).__name__}") from None
-    if A.ndim != 2 or A.dtype.kind not in "iuf":
+    if A.ndim != 2 or A.dtype.kind not in "biuf":  # a boolean pattern is 0/1
         raise ObservabilityError(f"`A` must be a 2-D matrix of real numbers (dense or "
                                  f"scipy.sparse); got {type(A).__name__} of dtype {A.dtype}, "
                                  f"shape {A.shape}")

@@ -430,8 +430,9 @@ class Tracker:
         rows (``hold_constant``) have no slope: their ``d_v`` is 0 whatever is given.
     space : {"injection", "voltage"}
         Where the random walk lives (module docstring).
-    x0 : ndarray (2N,), optional
-        Initial state (default the flat start); its variance is ``p0`` per coordinate.
+    x0 : ndarray (2N,) or (N,) complex, optional
+        Initial state ``[v_x; v_y]`` or the N complex bus voltages (default the flat
+        start); its variance is ``p0`` per coordinate.
     p0, q_init, q_min : float
         Initial variance; initial and smallest identified noise rows.
     threshold : float

@@ -270,18 +270,28 @@ def streams14():
     return sc, make_streams(sc, pmu=(1, 6, 9), scada_period=0.2)
 
 
-@pytest.mark.parametrize("k", [5, -1, "a", 1.5, True])
+@pytest.mark.parametrize("k", [5, -6, "a", 1.5, True])
 def test_scenario_and_stream_indices(streams14, k):
     sc, st = streams14
-    with pytest.raises(ScenarioError, match=r"`k` must be an integer in \[0, 4\]"):
+    with pytest.raises(ScenarioError, match=r"`k` must be an integer index in \[-5, 4\]"):
         sc.state(k)
-    with pytest.raises(ScenarioError, match=r"`k` must be an integer in \[0, 4\]"):
+    with pytest.raises(ScenarioError, match=r"`k` must be an integer index in \[-5, 4\]"):
         st.pmu_at(k)
-    with pytest.raises(ScenarioError, match=r"`k` must be an integer in \[0, 4\]"):
+    with pytest.raises(ScenarioError, match=r"`k` must be an integer index in \[-5, 4\]"):
         st.last_scan(k)
     n_scans = st.scada_frames.size
-    with pytest.raises(ScenarioError, match=rf"`s` must be an integer in \[0, {n_scans - 1}\]"):
-        st.scada_at(k if k != 5 else n_scans)
+    with pytest.raises(ScenarioError, match=rf"`s` must be an integer index in "
+                                            rf"\[{-n_scans}, {n_scans - 1}\]"):
+        st.scada_at({5: n_scans, -6: -n_scans - 1}.get(k, k))
+
+
+def test_negative_indices_count_from_the_end(streams14):
+    """As in Python: -1 is the last frame / scan (the reference is the arrays themselves)."""
+    sc, st = streams14
+    np.testing.assert_array_equal(sc.state(-1), np.concatenate([sc.V[-1].real, sc.V[-1].imag]))
+    np.testing.assert_array_equal(st.pmu_at(-1).value, st.pmu_values[-1])
+    np.testing.assert_array_equal(st.scada_at(-1).value, st.scada_values[-1])
+    assert st.last_scan(-1) == st.scada_frames.size - 1
 
 
 @pytest.mark.parametrize("t, match", [
@@ -516,3 +526,56 @@ def test_tracker_x0_complex_voltages_or_refused(tracked14):
     with pytest.raises(ModelError, match=r"Tracker `x0` must be a real vector of length 28 "
                                          r"\(or 14 complex voltages\); got dtype complex128"):
         po.Tracker(net, ms, x0=np.ones(28, complex))
+
+
+# ---------------------------------------------------------------------- review of the audit
+def test_observable_by_inertia_refuses_a_mask_or_fractions_for_free(s14):
+    """A boolean mask was read as the indices 0 and 1 (a silent "not shown" for an
+    observable layout) and 1.7 as coordinate 1; both are refused, naming `free`."""
+    net, _, ms = s14
+    model = po.build_model(net, ms)
+    mask = np.ones(2 * net.n_bus, dtype=bool)
+    with pytest.raises(ObservabilityError, match=r"`free` must hold state coordinates in "
+                                                 r"0\.\.27, not a boolean mask"):
+        observable_by_inertia(model, net.flat_state(), mask)
+    with pytest.raises(ObservabilityError, match=r"`free` .*\(integers\); got \[0\.0, 1\.7\]"):
+        observable_by_inertia(model, net.flat_state(), [0.0, 1.7])
+    with pytest.raises(ObservabilityError, match=r"`x0` must be real"):
+        observable_by_inertia(model, np.ones(2 * net.n_bus, complex))
+
+
+def test_rank_deficiency_takes_a_boolean_pattern():
+    """A 0/1 pattern (structural observability) as bool, dense or sparse: [[1,0,0],[0,1,0]]
+    has rank 2 of 3 columns, deficiency 1 (closed form); 2ca44c1 answered it too."""
+    A = np.array([[True, False, False], [False, True, False]])
+    assert rank_deficiency(A) == 1
+    assert rank_deficiency(sp.csr_matrix(A)) == 1
+
+
+def test_chi_square_test_takes_an_integral_float_dof_and_a_0d_J():
+    """dof = 2: P(chi^2_2 > J) = exp(-J / 2) in closed form."""
+    for J, dof in ((10.0, 2.0), (np.array(10.0), np.float64(2.0))):
+        p, alarm = chi_square_test(J, dof, 0.01)
+        np.testing.assert_allclose(p, np.exp(-5.0), rtol=1e-12)
+        assert alarm is True
+    with pytest.raises(BadDataError, match=r"`dof` .* got 2\.5"):
+        chi_square_test(10.0, 2.5, 0.01)
+
+
+def test_state_to_voltage_propagates_a_failed_homogenised_state():
+    """A NaN homogenising entry (a failed solve's all-NaN z) propagates, as the docstring
+    says of non-finite entries; a number other than 1 there is still refused."""
+    V = po.state_to_voltage(np.full(29, NAN))
+    assert V.shape == (14,) and np.isnan(V).all()
+    with pytest.raises(ModelError, match=r"`v` has odd length 29.*last entry 2\.0"):
+        po.state_to_voltage(np.r_[np.ones(28), 2.0])
+
+
+def test_profiles_take_what_default_rng_takes():
+    """A SeedSequence or a BitGenerator seeds the profiles as numpy's default_rng does (the
+    reference: the same profile from the Generator default_rng builds of it)."""
+    t = np.linspace(0.0, 1.0, 11)
+    for seed in (np.random.SeedSequence(7), np.random.PCG64(7)):
+        ref = load_profile(t, rng=np.random.default_rng(np.random.SeedSequence(7)))
+        np.testing.assert_array_equal(load_profile(t, rng=seed), ref)
+        assert wind_profile(t, wind_on=0.1, wind_off=0.9, rng=seed).shape == t.shape

@@ -344,7 +344,7 @@ def test_inertia_test_validates_weights_and_x0():
         observable_by_inertia(model, net.flat_state(), weights=-np.ones(model.m))
     with pytest.raises(ObservabilityError, match=r"`weights` must have one entry"):
         observable_by_inertia(model, net.flat_state(), weights=np.ones(3))
-    with pytest.raises(ObservabilityError, match=r"`x` must have shape"):
+    with pytest.raises(ObservabilityError, match=r"`x0` must have shape"):
         observable_by_inertia(model, np.ones(5))
     with pytest.raises(ObservabilityError, match=r"`free` indices"):
         observable_by_inertia(model, net.flat_state(), np.array([0, 10_000]))

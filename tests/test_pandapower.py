@@ -136,3 +136,18 @@ def test_branch_result_tables_equal_pandapower_estimator():
         # MW, MVAr, kA, p.u., degrees at two estimates 1e-8 p.u. apart (measured 2e-8)
         np.testing.assert_allclose(ours[cols].to_numpy(float), ref[cols].to_numpy(float),
                                    rtol=0, atol=1e-6)
+
+
+def test_a_failed_estimate_writes_nan_tables():
+    """A failed estimate (non-finite voltages) writes NaN rows, as its own `buses` and
+    `branches` tables do; it is not an error (2ef6979's finite check in the public
+    branch_table raised SolverError naming `V` here)."""
+    import dataclasses
+
+    net = solved(pn.case14)
+    pnet, _ = from_pandapower(net)
+    ms = po.synthesize(pnet, po.solve_power_flow(pnet).V, "scada", sigma=0.01, rng=0)
+    bad = dataclasses.replace(po.estimate(pnet, ms), V=np.full(pnet.n_bus, np.nan + 0j))
+    table = to_pandapower(net, bad, pnet)
+    assert table.vm_pu.isna().all() and table.p_mw.isna().all()
+    assert net.res_line_est.p_from_mw.isna().all() and net.res_trafo_est.p_hv_mw.isna().all()

@@ -85,8 +85,8 @@ import numpy as np
 
 from ..errors import CaseError, MeasurementError
 from ..measurements import MeasurementSet
-from ..tables import branch_table
-from ..network import Network, _network_from_ppc
+from ..tables import _branch_table
+from ..network import Network, _network_from_ppc, check_bus_voltages
 
 __all__ = ["from_pandapower", "to_pandapower"]
 
@@ -492,7 +492,8 @@ def to_pandapower(pp_net, result, net=None):
     ``-S sn`` with ``S = V conj(Ybus V)`` of the estimate (bus shunts excluded, they are
     in ``Ybus``) at the group's main bus and 0 at the buses merged into it, plus each bus's
     own in-service shunt power ``(p + j q) |V|^2`` (shunt, ward and xward impedance parts),
-    NaN for buses out of service or not supplied.  ``net`` is the Network
+    NaN for buses out of service or not supplied; a failed estimate (non-finite ``V``)
+    gives NaN rows, as its own tables do.  ``net`` is the Network
     of :func:`from_pandapower` (rebuilt if omitted).  ``pp_net`` is converted again, so the
     mapping is that of the net as it is now; an estimate or ``net`` whose bus ids or branch
     ends differ from that conversion (say the bus index was renumbered after
@@ -536,6 +537,8 @@ def to_pandapower(pp_net, result, net=None):
     if V.shape != (net.n_bus,):
         raise CaseError(f"`result` does not belong to this net: {V.shape[0]} voltages for "
                         f"{net.n_bus} buses of the converted network")
+    # a failed estimate's NaN voltages give NaN rows (as its own tables do), not an error
+    V = check_bus_voltages(net, V, CaseError, "result.V", finite=False)
     _same_buses("`result`", np.asarray(result.bus_ids), net.bus_ids)
     sn = float(pp_net.sn_mva)
     # load convention, bus shunts excluded (they are in Ybus): -V conj(Ybus V) sn
@@ -559,7 +562,7 @@ def to_pandapower(pp_net, result, net=None):
         p[j], q[j] = s_b.real, s_b.imag
     out = pd.DataFrame({"vm_pu": vm, "va_degree": va, "p_mw": p, "q_mvar": q}, index=idx)
     pp_net["res_bus_est"] = out
-    flows = branch_table(net, V)
+    flows = _branch_table(net, V)
     for etype, ends in (("line", ("from", "to")), ("trafo", ("hv", "lv"))):
         if etype not in pp_net or not hasattr(pp_net[etype], "index"):
             continue

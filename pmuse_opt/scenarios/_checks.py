@@ -10,7 +10,7 @@ import numpy as np
 
 from ..errors import ScenarioError
 
-__all__ = ["check_int", "check_real", "check_flag"]
+__all__ = ["check_int", "check_index", "check_real", "check_flag"]
 
 
 
@@ -29,6 +29,16 @@ def check_int(value, name: str, low: int = 0, high: int | None = None) -> int:
         bound = f">= {low}" if high is None else f"in [{low}, {high}]"
         raise ScenarioError(f"`{name}` must be an integer {bound}; got {value!r}")
     return int(value)
+
+
+def check_index(value, name: str, n: int) -> int:
+    """``value`` as an index into ``n`` items, negative ones counted from the end as in
+    Python (``-1`` is the last): an int in ``[-n, n - 1]``, returned in ``[0, n - 1]``."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, Integral) \
+            or not -n <= value < n:
+        raise ScenarioError(f"`{name}` must be an integer index in [{-n}, {n - 1}] (negative "
+                            f"from the end); got {value!r}")
+    return int(value) % n
 
 
 def check_real(value, name: str, *, positive: bool = False, nonnegative: bool = False) -> float:

@@ -27,7 +27,7 @@ from tqdm.auto import tqdm
 
 from ..errors import ScenarioError
 from ..network import Network, load_case, solve_power_flow
-from ._checks import check_flag, check_int, check_real
+from ._checks import check_flag, check_index, check_int, check_real
 
 __all__ = ["Scenario", "make_scenario", "load_profile", "wind_profile"]
 
@@ -69,9 +69,10 @@ def _times(t) -> np.ndarray:
 
 
 def _generator(rng, name: str = "rng") -> np.random.Generator:
-    """``np.random.default_rng(rng)`` for None, an int >= 0 or a Generator; else
-    ScenarioError naming ``rng``."""
-    if rng is None or isinstance(rng, np.random.Generator):
+    """``np.random.default_rng(rng)`` for None, an int >= 0, a Generator, a BitGenerator or
+    a SeedSequence; else ScenarioError naming ``rng``."""
+    if rng is None or isinstance(rng, (np.random.Generator, np.random.BitGenerator,
+                                       np.random.SeedSequence)):
         return np.random.default_rng(rng)
     return np.random.default_rng(check_int(rng, name))
 
@@ -90,7 +91,8 @@ def load_profile(t, *, ramp=0.002, cycle=0.01, period=3.0, noise=0.002, rho=0.95
     ``scale(t) = 1 + ramp (t - t_0) + cycle sin(2 pi t / period) + a(t)``, ``a`` an AR(1)
     path of coefficient ``rho`` in (-1, 1) and marginal standard deviation ``noise``.
     ``t`` is a non-empty, finite, non-decreasing 1-D array; ``period > 0``,
-    ``noise >= 0``; ``rng`` None, an int >= 0 or a numpy Generator.  Anything else is
+    ``noise >= 0``; ``rng`` None, an int >= 0 or a numpy Generator, BitGenerator or
+    SeedSequence.  Anything else is
     refused with :class:`ScenarioError` naming it.
     """
     t = _times(t)
@@ -160,8 +162,9 @@ class Scenario:
         return float(self.params["rate"])
 
     def state(self, k: int) -> np.ndarray:
-        """Cartesian truth ``[v_x; v_y]`` at instant ``k`` (``0 <= k < len(t)``)."""
-        k = check_int(k, "k", 0, self.t.size - 1)
+        """Cartesian truth ``[v_x; v_y]`` at instant ``k`` (``-len(t) <= k < len(t)``,
+        negative from the end)."""
+        k = check_index(k, "k", self.t.size)
         return np.concatenate([self.V[k].real, self.V[k].imag])
 
 

@@ -15,7 +15,7 @@ import numpy as np
 
 from ..errors import ScenarioError
 from ..measurements import MeasurementSet, Plan, measurement_values, synthesize
-from ._checks import check_int, check_real
+from ._checks import check_index, check_int, check_real
 from .profiles import Scenario
 
 __all__ = ["Streams", "make_streams"]
@@ -50,22 +50,24 @@ class Streams:
 
     def last_scan(self, k: int) -> int:
         """Index of the most recent SCADA scan at frame ``k`` (-1 before the first);
-        ``0 <= k < n_frames``."""
-        return self._last_scan(check_int(k, "k", 0, self.n_frames - 1))
+        ``-n_frames <= k < n_frames`` (negative from the end)."""
+        return self._last_scan(check_index(k, "k", self.n_frames))
 
     def _last_scan(self, k: int) -> int:
         """:meth:`last_scan` of a checked frame index (the runners' per-frame path)."""
         return int(np.searchsorted(self.scada_frames, k, side="right") - 1)
 
     def pmu_at(self, k: int) -> MeasurementSet:
-        """The PMU frame ``k`` (``0 <= k < n_frames``) as a MeasurementSet."""
-        k = check_int(k, "k", 0, self.n_frames - 1)
+        """The PMU frame ``k`` (``-n_frames <= k < n_frames``, negative from the end) as a
+        MeasurementSet."""
+        k = check_index(k, "k", self.n_frames)
         return self.pmu.replace(value=self.pmu_values[k],
                                 t=np.full(len(self.pmu), self.scenario.t[k]))
 
     def scada_at(self, s: int) -> MeasurementSet:
-        """The SCADA scan ``s`` (``0 <= s < len(scada_frames)``) as a MeasurementSet."""
-        s = check_int(s, "s", 0, self.scada_frames.size - 1)
+        """The SCADA scan ``s`` (``-len(scada_frames) <= s < len(scada_frames)``, negative
+        from the end) as a MeasurementSet."""
+        s = check_index(s, "s", self.scada_frames.size)
         k = int(self.scada_frames[s])
         return self.scada.replace(value=self.scada_values[s],
                                   t=np.full(len(self.scada), self.scenario.t[k]))
