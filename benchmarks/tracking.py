@@ -22,7 +22,8 @@ and the steady phase);
 bad-data detection of a 20-sigma error on one PMU value in one frame of each seed (steady
 phase), false flags on clean data, and whether the wind onset (2-2.5 s) was flagged; the
 tracker's time per frame between scans (median, and x real time at 30 Hz; from the
-bad-data runs, which pass no truth) and every variant's (with the truth passed); then larger cases (``--large``, default case57,
+bad-data runs, which pass no truth) and every variant's (with the truth passed) -- one run's
+times move with the machine's speed, ``benchmarks/tracking_time.py`` alternates the variants; then larger cases (``--large``, default case57,
 case118, case300 and case2869pegase; ``--large-seconds``, default 4 s): the information
 form (and the dense form where it is allowed) against the proposed and linear-update
 estimators: error, time per frame between scans, NEES, frames with a flag
