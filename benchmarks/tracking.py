@@ -30,7 +30,10 @@ estimators: error, time per frame between scans, NEES, frames with a flag
 (``--large-options``: Tracker keyword arguments as JSON for those trackers; with
 ``transition="trend"`` the dense form only, so no tracker row where it is not allowed).
 
-Run: ``python benchmarks/tracking.py [--seeds 20] [--seconds 16] [--large case300 ...]
+``--main VARIANT`` (a variant's name as printed) makes that variant the one of the CRLB
+ratio, the consistency lines, the bad-data trials and the time without truth.
+
+Run: ``python benchmarks/tracking.py [--seeds 20] [--seconds 16] [--main VARIANT] [--large case300 ...]
 [--large-seconds 4] [--large-options '{"adapt_rate": 0.1}']`` (``--seeds 0`` runs the
 larger cases only, ``--large`` with no case the case30 part only)
 """
@@ -114,6 +117,9 @@ def main():
     ap.add_argument("--large-seconds", type=float, default=4.0)
     ap.add_argument("--large-options", default="{}",
                     help="Tracker keyword arguments (JSON) for the larger cases' trackers")
+    ap.add_argument("--main", default=None, choices=list(VARIANTS), metavar="VARIANT",
+                    help="the variant whose CRLB ratio, consistency, bad-data trials and time "
+                    "without truth are printed (default: the first, the library's default)")
     a = ap.parse_args()
     if a.seeds > 0 and a.seconds < 7:
         ap.error(f"--seconds must be at least 7 for the case30 part (its bad-data trial is a "
@@ -172,7 +178,7 @@ def case30(a):
     phases = {"wind event (2-4 s)": (2, 4), "steady (6-14 s)": (6, 14),
               "all frames": (-1, 1e9)}
     names = FOUR + tuple(VARIANTS)
-    main_name = next(iter(VARIANTS))
+    main_name = a.main if a.main is not None else next(iter(VARIANTS))
     err = {n: {p: [] for p in phases} for n in names}
     bound = {p: [] for p in phases}
     below = {p: [] for p in phases}
@@ -232,7 +238,8 @@ def case30(a):
         if k in set(int(f) for f in st.scada_frames):
             k += 1
         col = int(rng.integers(len(st.pmu)))
-        _, s, s3 = drive(st, alarms, {}, inject=(k, col, 20 * st.pmu.sigma[col]))
+        _, s, s3 = drive(st, alarms, VARIANTS[main_name],
+                         inject=(k, col, 20 * st.pmu.sigma[col]))
         det.append(bool(s3[k].flagged[ns + col]))
         secs.append(np.median(s))   # timed without a truth (no NEES to compute)
         print(f"seed {seed} done", flush=True)
