@@ -56,7 +56,7 @@ from scipy import stats
 from .errors import BadDataError, NotObservableError, PmuseError
 from .estimate import EstimationResult, estimate
 from .estimator import Estimator
-from .measurements import MeasurementSet, _float
+from .measurements import MeasurementSet, float_or_inf
 from .network import Network
 from .residuals import CRITICAL_TOL, PAIR_TOL, NormalisedResiduals, normalised_residuals
 
@@ -185,7 +185,7 @@ def chi_square_test(J: float, dof: int, alpha: float) -> tuple[float, bool]:
         dof = int(dof)  # an integral float (m - n computed in floats) is that integer
     if isinstance(J, (bool, np.bool_)) or not isinstance(J, (int, float, np.integer,
                                                              np.floating)) \
-            or not (J >= 0 and math.isfinite(_float(J))):
+            or not (J >= 0 and math.isfinite(float_or_inf(J))):
         raise BadDataError(f"`J` (the weighted sum of squared residuals) must be a finite "
                            f"number >= 0; got {J!r:.60}")
     if isinstance(dof, (bool, np.bool_)) or not isinstance(dof, (int, np.integer)) \
@@ -222,7 +222,7 @@ def _check_options(net, measurements, alpha, threshold, max_removed, critical_to
             raise BadDataError(f"`{name}` must be a number in ({lo:g}, {hi:g}); got {v!r}")
     if isinstance(threshold, (bool, np.bool_)) or not isinstance(
             threshold, (int, float, np.integer, np.floating)) \
-            or not (0 < threshold and math.isfinite(_float(threshold))):
+            or not (0 < threshold and math.isfinite(float_or_inf(threshold))):
         raise BadDataError(f"`threshold` must be a positive finite number; got {threshold!r}")
     if max_removed is not None and (isinstance(max_removed, (bool, np.bool_))
                                     or not isinstance(max_removed, (int, np.integer))

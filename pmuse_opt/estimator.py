@@ -67,7 +67,7 @@ import numpy as np
 
 from .build import build_model, start_state, state_to_voltage, voltage_to_state
 from .errors import NotObservableError, SolverError
-from .measurements import SIGMA_MAX, SIGMA_MIN, SQUARED_KINDS, MeasurementSet, _float
+from .measurements import SIGMA_MAX, SIGMA_MIN, SQUARED_KINDS, MeasurementSet, float_or_inf
 from .network import Network
 from .observability import check_observability as observability_check
 from .observability import observable_by_inertia
@@ -366,7 +366,7 @@ class Estimator:
             theta = net.slack_angle
         elif (isinstance(reference_angle, (int, float, np.integer, np.floating))
               and not isinstance(reference_angle, (bool, np.bool_))
-              and math.isfinite(_float(reference_angle))):  # NaN, inf, 10**400 fail
+              and math.isfinite(float_or_inf(reference_angle))):  # NaN, inf, 10**400 fail
             theta = float(reference_angle)
         else:
             raise SolverError(f"`reference_angle` must be a finite angle in degrees or None; "

@@ -465,7 +465,7 @@ def _is_real_number(v) -> bool:
             and not isinstance(v, (bool, np.bool_)))
 
 
-def _float(v) -> float:
+def float_or_inf(v) -> float:
     """``float(v)`` of a real number; an integer too large for float64 (``10**400``) is
     ``+-inf`` instead of an ``OverflowError``, so the finiteness checks refuse it."""
     try:
@@ -493,7 +493,7 @@ def _as_float(v, i, fieldname, kind) -> float:
     if not _is_real_number(v):
         raise MeasurementError(f"record {i} ({kind}): field `{fieldname}` must be a real number; "
                                f"got {v!r} ({type(v).__name__})")
-    f = _float(v)
+    f = float_or_inf(v)
     if not math.isfinite(f):
         raise MeasurementError(f"record {i} ({kind}): field `{fieldname}` must be finite; "
                                f"got {v if isinstance(v, (float, np.floating)) else f}")
@@ -698,7 +698,7 @@ def _bus_ids(buses, name: str) -> tuple:
         raise MeasurementError(f"`{name}` must be a sequence of bus ids; got {buses!r}") from None
     out = []
     for b in items:
-        if (not _is_real_number(b) or not math.isfinite(_float(b)) or _float(b) != int(b)
+        if (not _is_real_number(b) or not math.isfinite(float_or_inf(b)) or float_or_inf(b) != int(b)
                 or abs(int(b)) >= _INT_LIMIT):
             raise MeasurementError(f"`{name}` must hold integer bus ids; got {b!r}")
         out.append(int(b))
@@ -719,7 +719,7 @@ def _check_sigma_spec(sigma, name: str) -> None:
 
 
 def _sigma_value(s, name: str) -> float:
-    if not _is_real_number(s) or not math.isfinite(_float(s)) or float(s) < 0:
+    if not _is_real_number(s) or not math.isfinite(float_or_inf(s)) or float(s) < 0:
         raise MeasurementError(f"`{name}` must be a finite number >= 0; got {s!r}")
     return float(s)
 
@@ -794,17 +794,17 @@ def synthesize(net, V, plan="scada", *, sigma=0.0, rng=None, record_sigma=None,
     _check_sigma_spec(sigma, "sigma")
     if record_sigma is not None:
         _check_sigma_spec(record_sigma, "record_sigma")
-    if t is not None and (not _is_real_number(t) or not math.isfinite(_float(t))):
+    if t is not None and (not _is_real_number(t) or not math.isfinite(float_or_inf(t))):
         raise MeasurementError(f"`t` must be a finite number of seconds; got {t!r}")
     if not isinstance(zero_injection, (bool, np.bool_)):
         raise MeasurementError(f"`zero_injection` must be True or False; got {zero_injection!r}")
     if not (_is_real_number(zero_injection_sigma)
-            and SIGMA_MIN <= _float(zero_injection_sigma) <= SIGMA_MAX):
+            and SIGMA_MIN <= float_or_inf(zero_injection_sigma) <= SIGMA_MAX):
         raise MeasurementError(f"`zero_injection_sigma` must be a positive number in "
                                f"[{SIGMA_MIN:.4g}, {SIGMA_MAX:.4g}] (1/sigma^2 a normal float64); "
                                f"got {zero_injection_sigma!r}")
     if not (rng is None or isinstance(rng, np.random.Generator)
-            or (_is_real_number(rng) and math.isfinite(_float(rng)) and _float(rng) == int(rng)
+            or (_is_real_number(rng) and math.isfinite(float_or_inf(rng)) and float_or_inf(rng) == int(rng)
                 and int(rng) >= 0)):
         raise MeasurementError(f"`rng` must be None, a non-negative integer seed or a "
                                f"numpy Generator; got {rng!r}")

@@ -59,7 +59,7 @@ from scipy.optimize import Bounds, LinearConstraint, milp
 from scipy.sparse.csgraph import maximum_bipartite_matching
 
 from .errors import ObservabilityError
-from .measurements import MeasurementSet, _float
+from .measurements import MeasurementSet, float_or_inf
 
 __all__ = ["Placement", "place_pmus", "observed_buses", "zero_injection_buses"]
 
@@ -315,10 +315,10 @@ def place_pmus(net, *, zero_injection=True, existing=None, budget: int | None = 
         raise ObservabilityError(f"`budget` must be a non-negative integer (or None); got "
                                  f"{budget!r}")
     if isinstance(time_limit, (bool, np.bool_)) or not isinstance(time_limit, Real) \
-            or not 0 < _float(time_limit):  # NaN fails
+            or not 0 < float_or_inf(time_limit):  # NaN fails
         raise ObservabilityError(f"`time_limit` must be a positive number of seconds; got "
                                  f"{time_limit!r:.60}")
-    time_limit = _float(time_limit)  # an int beyond float64 (10**400) is no limit, as inf
+    time_limit = float_or_inf(time_limit)  # an int beyond float64 (10**400) is no limit, as inf
     ex = _existing_buses(net, existing)
     A = _closed_neighbourhood(net)
     zpos = net.bus_positions(zi).astype(np.int64) if zi.size else np.zeros(0, dtype=np.int64)

@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from .errors import PmuseError
-from .measurements import BRANCH_KINDS, PHASOR_KINDS, _float
+from .measurements import BRANCH_KINDS, PHASOR_KINDS, float_or_inf
 from .network import Network
 
 __all__ = ["plot_network", "QUANTITIES"]
@@ -122,11 +122,11 @@ def plot_network(net, result=None, *, quantity: str | None = None, ax=None, meas
     if threshold is not None and not (isinstance(threshold, (int, float, np.integer,
                                                              np.floating))
                                       and not isinstance(threshold, (bool, np.bool_))
-                                      and 0 < _float(threshold)):  # NaN fails
+                                      and 0 < float_or_inf(threshold)):  # NaN fails
         raise PlotError(f"`threshold` must be a positive number or None; got "
                         f"{threshold!r:.60}")
     if threshold is not None:  # an int beyond float64 (10**400) flags nothing, as inf
-        threshold = _float(threshold)
+        threshold = float_or_inf(threshold)
     if ax is None:
         size = 7.0 if net.n_bus <= 300 else 10.0
         fig, ax = plt.subplots(figsize=(size * 1.25, size), layout="constrained")

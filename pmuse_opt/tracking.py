@@ -200,7 +200,7 @@ from scipy.sparse.linalg import splu
 from .build import build_model
 from .errors import MeasurementError, ModelError
 from .linalg.chordal import ChordalPlan, RowPairs
-from .measurements import PHASOR_KINDS, SQUARED_KINDS, MeasurementSet
+from .measurements import PHASOR_KINDS, SQUARED_KINDS, MeasurementSet, float_or_inf
 from .network import Network
 
 __all__ = ["Tracker", "TrackStep", "TRANSITIONS", "FORMS", "SPACES", "DENSE_MAX_N",
@@ -362,14 +362,6 @@ def _trend_predict(P, n, k, dt):
         for j in range(k, m):
             out[i, j] = P[i, j]
     return out
-
-
-def _finite(v):
-    """Whether the real number ``v`` is finite (an int beyond the float range is not)."""
-    try:
-        return math.isfinite(v)
-    except (OverflowError, TypeError, ValueError):
-        return False
 
 
 def _real_array(value):
@@ -725,7 +717,8 @@ class Tracker:
             if not math.isfinite(t):
                 raise ModelError(f"Tracker.step `t` must be a finite number of seconds; got "
                                  f"{t!r}")
-        elif isinstance(t, (bool, np.bool_)) or not isinstance(t, Real) or not _finite(t):
+        elif isinstance(t, (bool, np.bool_)) or not isinstance(t, Real) \
+                or not math.isfinite(float_or_inf(t)):
             raise ModelError(f"Tracker.step `t` must be a finite number of seconds; got {t!r}")
         if self.t is not None and not t > self.t:
             raise ModelError(f"Tracker.step `t` must increase; got {t} after {self.t}")

@@ -60,6 +60,7 @@ import sympy
 from scipy.stats import qmc
 
 from ..errors import ModelError, SolverError
+from ..measurements import float_or_inf
 from ..solvers import METHODS, solve
 from .lift import LiftedSystem, _build, as_system
 from .polynomial import PolynomialSystem, check_flag, real_array
@@ -479,10 +480,7 @@ def _positive_number(value, name: str, upper: float | None = None) -> float:
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer,
                                                                       np.floating)):
         raise ModelError(f"`{name}` must be a positive number; got {value!r}")
-    try:
-        v = float(value)
-    except OverflowError:  # an int beyond float64, e.g. 10**400
-        v = float("inf")
+    v = float_or_inf(value)  # an int beyond float64 (10**400) is inf
     if not (np.isfinite(v) and v > 0.0) or (upper is not None and v > upper):
         bound = f" and at most {upper:.6g}" if upper is not None else ""
         raise ModelError(f"`{name}` must be finite, positive{bound}; got {value!r}")

@@ -18,7 +18,6 @@ stretch of trajectory are not mistaken for neighbours on the attractor.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from numbers import Integral, Real
 
@@ -26,6 +25,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from pmuse_opt.errors import MonitorError
+from pmuse_opt.measurements import float_or_inf
 
 __all__ = [
     "delay_embed",
@@ -106,14 +106,6 @@ def _positive_int(value, name: str, minimum: int = 1) -> int:
     return int(value)
 
 
-def _finite(value) -> bool:
-    """A Real ``value`` is finite in float64 (an int beyond it, e.g. 10**400, is not)."""
-    try:
-        return math.isfinite(float(value))
-    except OverflowError:
-        return False
-
-
 def _real(value, name: str, *, low: float | None = None, high: float | None = None,
           low_open: bool = True, high_open: bool = True) -> float:
     """Validate a finite real number (not a bool, not a string, not complex) in a range.
@@ -122,10 +114,7 @@ def _real(value, name: str, *, low: float | None = None, high: float | None = No
     """
     ok = not isinstance(value, (bool, np.bool_)) and isinstance(value, Real)
     if ok:
-        try:
-            v = float(value)
-        except OverflowError:  # an int beyond float64, e.g. 10**400
-            v = math.inf
+        v = float_or_inf(value)  # an int beyond float64 (10**400) is inf
         ok = np.isfinite(v) and (low is None or (v > low if low_open else v >= low)) \
             and (high is None or (v < high if high_open else v <= high))
     if not ok:

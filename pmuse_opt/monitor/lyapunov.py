@@ -16,18 +16,19 @@ O(n theiler) for the neighbour query and O(n) for the curve.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from numbers import Real
 
 import numpy as np
 
 from pmuse_opt.errors import MonitorError
+from pmuse_opt.measurements import float_or_inf
 
 from .dimension import _default_theiler, most_linear_window
 from .embedding import (
     _as_series,
     _embedded_length,
-    _finite,
     _pair,
     _positive_int,
     _real,
@@ -189,7 +190,7 @@ def lyapunov_exponent(x, *, dim: int, lag: int = 1, theiler: int | None = None,
     dim = _positive_int(dim, "dim")
     lag = _positive_int(lag, "lag")
     if isinstance(dt, (bool, np.bool_)) or not isinstance(dt, Real) \
-            or not (dt > 0 and _finite(dt)):
+            or not (dt > 0 and math.isfinite(float_or_inf(dt))):
         raise MonitorError(f"`dt` must be a positive finite number; got {dt!r}")
     if theiler is not None:
         theiler = _positive_int(theiler, "theiler", minimum=0)

@@ -74,13 +74,13 @@ from numbers import Real
 import numpy as np
 
 from pmuse_opt.errors import MonitorError
+from pmuse_opt.measurements import float_or_inf
 
 from .kernels import far_pair_counts, nearest_outside, track_distances
 from .alarm import AlarmRule
 from .dimension import _default_theiler
 from .embedding import (
     _COMPLEX_HINT,
-    _finite,
     _numeric_array,
     _pair,
     _positive_int,
@@ -94,7 +94,7 @@ __all__ = ["scada_weight", "MonitorState", "SituationalAwareness"]
 
 def _nonnegative_real(value, name: str) -> float:
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, Real) \
-            or not _finite(value) or value < 0:
+            or not math.isfinite(float_or_inf(value)) or value < 0:
         raise MonitorError(f"`{name}` must be a non-negative finite number; got {value!r}")
     return float(value)
 
@@ -147,7 +147,8 @@ def scada_weight(age, exponent, *, baseline_rate: float = 0.01, pending_rate: fl
         raise MonitorError(f"`min_weight` must lie in (0, 1]; got {min_weight!r}")
     if exponent is not None and (isinstance(exponent, (bool, np.bool_))
                                  or not isinstance(exponent, Real)
-                                 or not (_finite(exponent) or exponent != exponent)):  # NaN ok
+                                 or not (math.isfinite(float_or_inf(exponent))
+                                         or exponent != exponent)):  # NaN ok
         raise MonitorError(f"`exponent` must be a finite real number, None or NaN; "
                            f"got {exponent!r}")
     rate = _decay_rate(exponent, baseline_rate, pending_rate)

@@ -9,17 +9,10 @@ from numbers import Integral, Real
 import numpy as np
 
 from ..errors import ScenarioError
+from ..measurements import float_or_inf
 
 __all__ = ["check_int", "check_index", "check_real", "check_flag"]
 
-
-
-def _finite(value) -> bool:
-    """A Real ``value`` is finite in float64 (an int beyond it, e.g. 10**400, is not)."""
-    try:
-        return math.isfinite(float(value))
-    except OverflowError:
-        return False
 
 
 def check_int(value, name: str, low: int = 0, high: int | None = None) -> int:
@@ -44,7 +37,7 @@ def check_index(value, name: str, n: int) -> int:
 def check_real(value, name: str, *, positive: bool = False, nonnegative: bool = False) -> float:
     """``value`` as a finite float, optionally ``> 0`` or ``>= 0``."""
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, Real) \
-            or not _finite(value):
+            or not math.isfinite(float_or_inf(value)):
         raise ScenarioError(f"`{name}` must be a finite real number; got {value!r}")
     if positive and not value > 0:
         raise ScenarioError(f"`{name}` must be positive; got {value!r}")
