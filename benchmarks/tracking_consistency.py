@@ -1,11 +1,14 @@
 """Where the tracker's covariance is dishonest on the paper's scenario (issue 25's NEES goal).
 
 case30 with the streams of ``benchmarks/tracking.py`` (PMUs 1, 10, 12, 27, SCADA every 2 s,
-wind from 2 s to 14 s, 16 s), seeds 0 .. ``--seeds`` - 1, the default tracker (dense form)
+wind from 2 s to 14 s, 16 s), seeds ``--first-seed`` .. ``--first-seed`` + ``--seeds`` - 1
+(default 0 .. 7), the default tracker (dense form)
 driven with the run's monitor alarms.  Printed per phase (0-2 s: before the first scan
 interval ends; 2-4 s: the wind onset; 4-6; 6-14: steady; 14-16: after the wind): the share
 of frames whose NEES (60 dof) is inside its 95 % chi-square band, below it (the covariance
-too large) and above it (too small), and the median NEES; then, in the steady phase, NEES
+too large) and above it (too small), and the median NEES; the share in band over all frames
+and the Kolmogorov–Smirnov p-value of the clean normalised PMU innovations over the run (as
+``benchmarks/tracking.py`` computes both); then, in the steady phase, NEES
 split into the held coordinates of ``y = T x`` (zero injections, ``|V|^2`` set points, the
 slack angle) and the others (the load rows), each with its own dof, from the filter's
 covariance in ``y``; and the median identified noise row ``d`` of the load rows (p.u.^2/s)
@@ -23,7 +26,7 @@ With ``--figure PATH`` it draws NEES over time on seed 0 (``--seeds 0``: the fig
 ``transition="trend"`` and the tracker told the true noise rows, against the 95 % band
 (docs/figures/tracking_nees.png).
 
-Run: ``python benchmarks/tracking_consistency.py [--seeds 8] [--options '{"project_held":
+Run: ``python benchmarks/tracking_consistency.py [--seeds 8] [--first-seed 0] [--options '{"project_held":
 false}'] [--oracle] [--figure docs/figures/tracking_nees.png]`` (``--options``: Tracker
 keyword arguments as JSON).
 """
@@ -81,27 +84,33 @@ def run(seed, options, oracle=False):
     K = np.setdiff1d(np.arange(tr.n), H)
     scans = set(int(f) for f in st.scada_frames)
     v = np.full(len(lay), np.nan)
-    nees, split, dload = np.empty(st.n_frames), [], {}
+    nees, split, dload, inno = np.empty(st.n_frames), [], {}, []
     at = {int(round(t * sc.rate)) - 1: t for t in (2, 6, 10, 14, 16)}
     load = np.setdiff1d(np.arange(tr.n_noise), tr._held)
     for k in range(st.n_frames):
         v[:ns] = st.scada_values[st.last_scan(k)] if k in scans else np.nan
         v[ns:] = st.pmu_values[k]
-        nees[k] = tr.step(float(sc.t[k]), v, alarm=bool(alarms[k]), truth=truth[k]).nees
+        r = tr.step(float(sc.t[k]), v, alarm=bool(alarms[k]), truth=truth[k])
+        nees[k] = r.nees
+        if k:
+            inno.append(r.normalized_innovation[ns:])
         if k in at:
             dload[at[k]] = float(np.median(tr.d[load]))
         if 6 <= sc.t[k] < 14:
             ey = tr.T @ (tr.x - truth[k])
             split.append([ey[I] @ np.linalg.solve(tr.Py[np.ix_(I, I)], ey[I]) for I in (H, K)])
-    return sc.t, nees, np.array(split), H.size, K.size, dload, sc
+    ks = stats.kstest(np.ravel(inno), "norm").pvalue
+    return sc.t, nees, np.array(split), H.size, K.size, dload, sc, ks
 
 
 def table(a, options, oracle):
     lo, hi = stats.chi2.ppf([0.025, 0.975], 60)
     rows = {p: [] for p in PHASES}
-    held, load, dl, vr = [], [], [], []
-    for seed in range(a.seeds):
-        t, nees, split, nh, nk, dload, sc = run(seed, options, oracle)
+    held, load, dl, vr, every, ks = [], [], [], [], [], []
+    for seed in range(a.first_seed, a.first_seed + a.seeds):
+        t, nees, split, nh, nk, dload, sc, p = run(seed, options, oracle)
+        every.append(np.mean((nees > lo) & (nees < hi)))
+        ks.append(p)
         vr.append([variance_ratios(sc.load_scale, t), variance_ratios(sc.wind_mw, t)])
         dl.append(dload)
         for p, (t0, t1) in PHASES.items():
@@ -120,6 +129,10 @@ def table(a, options, oracle):
     for p, r in rows.items():
         r = np.mean(r, 0)
         print(f"| {p} | {r[0]:.2f} | {r[1]:.2f} | {r[2]:.2f} | {r[3]:.1f} |")
+    print(f"\nall frames: in band {np.mean(every):.3f} (seeds {np.min(every):.2f} - "
+          f"{np.max(every):.2f}); KS of the clean normalised PMU innovations over the run: "
+          f"median p {np.median(ks):.2g}, p > 0.05 in {np.sum(np.array(ks) > 0.05)} of "
+          f"{len(ks)} seeds")
     print(f"\nsteady phase, NEES split in y (median over frames, mean over seeds): held rows "
           f"{np.mean(held):.1f} ({nh} dof, chi-square median {stats.chi2.median(nh):.1f}); "
           f"load rows {np.mean(load):.1f} ({nk} dof, chi-square median "
@@ -141,6 +154,8 @@ def table(a, options, oracle):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, default=8)
+    ap.add_argument("--first-seed", type=int, default=0,
+                    help="seeds --first-seed .. --first-seed + --seeds - 1")
     ap.add_argument("--options", default="{}", help="Tracker keyword arguments (JSON)")
     ap.add_argument("--oracle", action="store_true",
                     help="also the tracker told the true noise rows, and the profiles' "
