@@ -6,9 +6,12 @@ wind from 2 s to 14 s, 16 s), seeds ``--first-seed`` .. ``--first-seed`` + ``--s
 driven with the run's monitor alarms.  Printed per phase (0-2 s: before the first scan
 interval ends; 2-4 s: the wind onset; 4-6; 6-14: steady; 14-16: after the wind): the share
 of frames whose NEES (60 dof) is inside its 95 % chi-square band, below it (the covariance
-too large) and above it (too small), and the median NEES; the share in band over all frames
-and the Kolmogorov–Smirnov p-value of the clean normalised PMU innovations over the run (as
-``benchmarks/tracking.py`` computes both); then, in the steady phase, NEES
+too large) and above it (too small), the median NEES and the standard deviation of the
+normalised PMU innovations (1 when their variance ``S`` is honest; below 1, ``S`` too large);
+the share in band over all frames and the Kolmogorov–Smirnov p-value of the clean normalised
+PMU innovations over the run (as ``benchmarks/tracking.py`` computes both), the same without
+each phase's frames (which phase makes the test fail), and the RMS error per bus
+``sqrt(mean_b |V_b - V_b,true|^2)`` (mean over frames, then seeds); then, in the steady phase, NEES
 split into the held coordinates of ``y = T x`` (zero injections, ``|V|^2`` set points, the
 slack angle) and the others (the load rows), each with its own dof, from the filter's
 covariance in ``y``; and the median identified noise row ``d`` of the load rows (p.u.^2/s)
@@ -85,6 +88,7 @@ def run(seed, options, oracle=False):
     scans = set(int(f) for f in st.scada_frames)
     v = np.full(len(lay), np.nan)
     nees, split, dload, inno = np.empty(st.n_frames), [], {}, []
+    rms = np.empty(st.n_frames)
     at = {int(round(t * sc.rate)) - 1: t for t in (2, 6, 10, 14, 16)}
     load = np.setdiff1d(np.arange(tr.n_noise), tr._held)
     for k in range(st.n_frames):
@@ -92,6 +96,7 @@ def run(seed, options, oracle=False):
         v[ns:] = st.pmu_values[k]
         r = tr.step(float(sc.t[k]), v, alarm=bool(alarms[k]), truth=truth[k])
         nees[k] = r.nees
+        rms[k] = np.sqrt(np.mean(np.abs(r.V - sc.V[k]) ** 2))
         if k:
             inno.append(r.normalized_innovation[ns:])
         if k in at:
@@ -99,40 +104,56 @@ def run(seed, options, oracle=False):
         if 6 <= sc.t[k] < 14:
             ey = tr.T @ (tr.x - truth[k])
             split.append([ey[I] @ np.linalg.solve(tr.Py[np.ix_(I, I)], ey[I]) for I in (H, K)])
+    inno = np.array(inno)
     ks = stats.kstest(np.ravel(inno), "norm").pvalue
-    return sc.t, nees, np.array(split), H.size, K.size, dload, sc, ks
+    # per phase: the innovations' sd, and the KS p-value over the run without the phase
+    ti = sc.t[1:]
+    sd, ks_wo = {}, {}
+    for p, (t0, t1) in PHASES.items():
+        m = (ti >= t0) & (ti < t1)
+        sd[p] = float(np.std(inno[m]))
+        ks_wo[p] = stats.kstest(np.ravel(inno[~m]), "norm").pvalue
+    return sc.t, nees, np.array(split), H.size, K.size, dload, sc, ks, \
+        float(np.mean(rms)), sd, ks_wo
 
 
 def table(a, options, oracle):
     lo, hi = stats.chi2.ppf([0.025, 0.975], 60)
     rows = {p: [] for p in PHASES}
-    held, load, dl, vr, every, ks = [], [], [], [], [], []
+    held, load, dl, vr, every, ks, rms, ks_wo = [], [], [], [], [], [], [], []
     for seed in range(a.first_seed, a.first_seed + a.seeds):
-        t, nees, split, nh, nk, dload, sc, p = run(seed, options, oracle)
+        t, nees, split, nh, nk, dload, sc, p, e, sd, kw = run(seed, options, oracle)
         every.append(np.mean((nees > lo) & (nees < hi)))
         ks.append(p)
+        rms.append(e)
+        ks_wo.append(kw)
         vr.append([variance_ratios(sc.load_scale, t), variance_ratios(sc.wind_mw, t)])
         dl.append(dload)
         for p, (t0, t1) in PHASES.items():
             m = (t >= t0) & (t < t1)
             e = nees[m]
             rows[p].append([np.mean((e > lo) & (e < hi)), np.mean(e <= lo), np.mean(e >= hi),
-                            np.median(e)])
+                            np.median(e), sd[p]])
         held.append(np.median(split[:, 0]))
         load.append(np.median(split[:, 1]))
         print(f"seed {seed} done", flush=True)
     what = "told the true noise rows (oracle)" if oracle else "the default tracker"
     print(f"\n{a.seeds} seeds, options {options}; NEES of {what}, 60 dof, 95 % band "
           f"[{lo:.1f}, {hi:.1f}]\n")
-    print("| phase | in band | below (covariance too large) | above (too small) | median NEES |")
-    print("|---|---|---|---|---|")
+    print("| phase | in band | below (covariance too large) | above (too small) | median NEES "
+          "| sd of the PMU innovations |")
+    print("|---|---|---|---|---|---|")
     for p, r in rows.items():
         r = np.mean(r, 0)
-        print(f"| {p} | {r[0]:.2f} | {r[1]:.2f} | {r[2]:.2f} | {r[3]:.1f} |")
+        print(f"| {p} | {r[0]:.2f} | {r[1]:.2f} | {r[2]:.2f} | {r[3]:.1f} | {r[4]:.3f} |")
     print(f"\nall frames: in band {np.mean(every):.3f} (seeds {np.min(every):.2f} - "
           f"{np.max(every):.2f}); KS of the clean normalised PMU innovations over the run: "
           f"median p {np.median(ks):.2g}, p > 0.05 in {np.sum(np.array(ks) > 0.05)} of "
           f"{len(ks)} seeds")
+    print("KS over the run without one phase's frames: " + "; ".join(
+        f"{p}: median p {np.median([k[p] for k in ks_wo]):.2g}, > 0.05 in "
+        f"{sum(k[p] > 0.05 for k in ks_wo)}" for p in PHASES))
+    print(f"RMS error per bus (mean over frames, then seeds): {np.mean(rms):.3e}")
     print(f"\nsteady phase, NEES split in y (median over frames, mean over seeds): held rows "
           f"{np.mean(held):.1f} ({nh} dof, chi-square median {stats.chi2.median(nh):.1f}); "
           f"load rows {np.mean(load):.1f} ({nk} dof, chi-square median "

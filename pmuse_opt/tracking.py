@@ -48,7 +48,17 @@ marginal of ``y``; the slopes follow by conditioning, ``v += P_vy P_yy^{-1} dy``
 slope noise ``d_v`` is identified on line by the same covariance matching of the slopes'
 corrections against the propagated ``F P F^T`` (``slope_noise=None``, from
 :data:`SLOPE_INIT`; floored at ``q_min``, scaled by the innovation level when ``d`` is
-identified, not updated at a sudden change, 0 on the held rows).
+identified, not updated at a sudden change, 0 on the held rows).  The slopes' prior is
+:data:`P0_SLOPE` and :data:`SLOPE_INIT` for every row, or, with ``slope_horizon`` ``tau``,
+the one under which each row's unknown initial slope moves it over ``tau`` by as much as
+its initial random walk ``d_0`` does, and the slope noise by as much again:
+
+.. math::
+
+    P_{v,0} \tau^2 = d_0 \tau, \quad d_{v,0} \tau^3 / 3 = d_0 \tau
+    \quad\Longrightarrow\quad P_{v,0} = d_0 / \tau, \quad d_{v,0} = 3 d_0 / \tau^2
+
+(``d_0`` = ``q_init`` when identified, else the given ``process_noise`` row).
 The scenario's load scale drifts more smoothly than a random walk
 (``benchmarks/tracking_consistency.py --oracle``): the trend carries that drift (not the
 wind's mean reversion), at twice the dense state.
@@ -420,6 +430,11 @@ class Tracker:
         ``transition="trend"``: the slope noise rows ``d_v`` (p.u.^2 / s^3), as
         ``process_noise``; None: identified on line from :data:`SLOPE_INIT`.  The held
         rows (``hold_constant``) have no slope: their ``d_v`` is 0 whatever is given.
+    slope_horizon : float, optional
+        ``transition="trend"``: the horizon ``tau`` (s) of the slopes' prior (module
+        docstring): initial slope variance ``d_0 / tau`` and, when ``slope_noise`` is None,
+        initial slope noise ``3 d_0 / tau^2`` per row.  None (default): :data:`P0_SLOPE`
+        and :data:`SLOPE_INIT` for every row.
     space : {"injection", "voltage"}
         Where the random walk lives (module docstring).
     x0 : ndarray (2N,) or (N,) complex, optional
@@ -477,7 +492,8 @@ class Tracker:
                  threshold=4.5, max_flagged=1, beta=0.1, adapt_rate=0.02,
                  alarm_inflation=10.0, max_iter=20, tol=1e-10, hold_constant=True,
                  innovation_rate=0.01, settle=15, form="auto", held_ratio=0.0,
-                 project_held=True, slope_noise=None, relinearize_settle=False):
+                 project_held=True, slope_noise=None, relinearize_settle=False,
+                 slope_horizon=None):
         model = None
         if layout is None and hasattr(net, "net") and hasattr(net, "layout"):
             model = getattr(net, "model", None)    # an Estimator's model: not built again
@@ -569,13 +585,20 @@ class Tracker:
             self.d = self._noise_rows(process_noise, "process_noise")
         self.trend_kf = transition == "trend"
         self.slope_adaptive = self.trend_kf and slope_noise is None
-        if slope_noise is not None and not self.trend_kf:
-            raise ModelError(f"Tracker `slope_noise` is for transition='trend'; got "
-                             f"transition={transition!r}")
+        for name, v in (("slope_noise", slope_noise), ("slope_horizon", slope_horizon)):
+            if v is not None and not self.trend_kf:
+                raise ModelError(f"Tracker `{name}` is for transition='trend'; got "
+                                 f"transition={transition!r}")
+        tau = _positive(slope_horizon, "slope_horizon", allow_none=True)
         if self.trend_kf:
-            self.ds = np.full(self.n_noise, SLOPE_INIT) if slope_noise is None else \
-                self._noise_rows(slope_noise, "slope_noise")
+            # the slopes' prior: the constants, or d_0 / tau and 3 d_0 / tau^2 per row
+            d0 = self.d.copy()
+            if slope_noise is not None:
+                self.ds = self._noise_rows(slope_noise, "slope_noise")
+            else:
+                self.ds = np.full(self.n_noise, SLOPE_INIT) if tau is None else 3 * d0 / tau ** 2
             self._ds_raw = self.ds.copy()
+            pv = np.full(self.n_noise, P0_SLOPE) if tau is None else d0 / tau
         self.model = model if model is not None else build_model(net, layout)
         self._spec_model = build_model(net, self.spec) if self.spec is not None else None
         self.sigma2 = np.asarray(layout.sigma, dtype=float) ** 2
@@ -623,7 +646,6 @@ class Tracker:
             k = self.n_noise
             self.v = np.zeros(k)
             self._vz = np.zeros(self.n)     # [v; 0] of the prediction
-            pv = np.full(k, P0_SLOPE)
             if self._held is not None:    # the held rows have no slope
                 pv[self._held] = 0.0
                 self.ds[self._held] = self._ds_raw[self._held] = 0.0

@@ -16,7 +16,7 @@ import pmuse_opt as po
 from pmuse_opt.build import build_model
 from pmuse_opt.errors import MeasurementError, ModelError
 from pmuse_opt.measurements import MeasurementSet, measurement_values
-from pmuse_opt.tracking import P0_SLOPE, Tracker
+from pmuse_opt.tracking import P0_SLOPE, Tracker, spec_rows
 
 SIGMA = 0.002
 
@@ -88,9 +88,11 @@ def _trend_kf(zs, dts, q, qv, s2, p0, pv0, x0):
     return out
 
 
-def test_trend_on_a_decoupled_layout_is_the_two_state_kalman_filter(case14):
+@pytest.mark.parametrize("horizon", [None, 2.0])
+def test_trend_on_a_decoupled_layout_is_the_two_state_kalman_filter(case14, horizon):
     """transition="trend" with every coordinate measured is the textbook local-linear-trend
-    filter of each coordinate (level and slope, fixed noise)."""
+    filter of each coordinate (level and slope, fixed noise); with ``slope_horizon`` tau the
+    slopes start at the variance q / tau (module docstring), else at P0_SLOPE."""
     net = case14
     lay = _voltage_layout(net)
     truth = _truth(net)
@@ -100,13 +102,30 @@ def test_trend_on_a_decoupled_layout_is_the_two_state_kalman_filter(case14):
         (n_steps, truth.size)), 0) * dt, 0)
     zs = x + SIGMA * rng.standard_normal(x.shape)
     tr = Tracker(net, lay, transition="trend", process_noise=q, slope_noise=qv, p0=1e-2,
-                 x0=net.flat_state(), space="voltage", form="dense")
+                 x0=net.flat_state(), space="voltage", form="dense", slope_horizon=horizon)
     ref = _trend_kf(zs, np.r_[0.0, np.full(n_steps - 1, dt)], q, qv, SIGMA ** 2, 1e-2,
-                    P0_SLOPE, net.flat_state())
+                    P0_SLOPE if horizon is None else q / horizon, net.flat_state())
     for k in range(n_steps):
         out = tr.step(k * dt, zs[k])
         np.testing.assert_allclose(out.state, ref[k][0], rtol=0, atol=1e-12)
         np.testing.assert_allclose(out.covariance_diag, ref[k][1], rtol=1e-9)
+
+
+def test_slope_horizon_sets_the_slopes_prior(case14):
+    """With ``slope_horizon`` tau and the noise identified from ``q_init``, every row that is
+    not held starts with slope variance q_init / tau and slope noise 3 q_init / tau^2 (the
+    trend moves it over tau by q_init tau from each); the held rows have no slope."""
+    net = case14
+    lay = _scada_and_pmus(net, (2, 9))[2]
+    q, tau = 1e-6, 2.0
+    tr = Tracker(net, lay, transition="trend", q_init=q, slope_horizon=tau, form="dense")
+    spec = spec_rows(net)
+    held = np.isin(spec.bus, net.zero_injection_buses) | (spec.kind == "vm2")
+    n = 2 * net.n_bus
+    pv = np.diag(tr.Py)[n:]
+    np.testing.assert_allclose(pv[~held], q / tau, rtol=1e-12)
+    np.testing.assert_allclose(tr.ds[~held], 3 * q / tau ** 2, rtol=1e-12)
+    assert not pv[held].any() and not tr.ds[held].any()
 
 
 def test_trend_ages_a_value_along_its_slope(case14):
@@ -346,6 +365,11 @@ def test_holt_follows_a_ramp_without_the_random_walk_lag(case14, form):
     (dict(transition="trend", slope_noise=-1.0), ModelError),
     (dict(transition="trend", slope_noise=np.ones(3)), ModelError),
     (dict(transition="trend", form="information"), ModelError),
+    (dict(slope_horizon=2.0), ModelError),                     # without transition="trend"
+    (dict(transition="trend", slope_horizon=0.0), ModelError),
+    (dict(transition="trend", slope_horizon=-2.0), ModelError),
+    (dict(transition="trend", slope_horizon="2"), ModelError),
+    (dict(transition="trend", slope_horizon=np.inf), ModelError),
 ])
 def test_bad_options_raise_project_errors(case14, kw, exc):
     with pytest.raises(exc, match="Tracker"):
