@@ -33,6 +33,19 @@ VARIANTS = {"random walk (default)": {},
             "trend, q_init 1e-5, adapt_rate 0.05, relinearize_settle":
                 {"transition": "trend", "q_init": 1e-5, "adapt_rate": 0.05,
                  "relinearize_settle": True},
+            "trend, q_init 1e-6, adapt_rate 0.05, relinearize_settle, slope_horizon 2":
+                {"transition": "trend", "q_init": 1e-6, "adapt_rate": 0.05,
+                 "relinearize_settle": True, "slope_horizon": 2.0},
+            "the same, linearization_tol 1":
+                {"transition": "trend", "q_init": 1e-6, "adapt_rate": 0.05,
+                 "relinearize_settle": True, "slope_horizon": 2.0, "linearization_tol": 1.0},
+            "the same, linearization_tol 1, scan_matching scale":
+                {"transition": "trend", "q_init": 1e-6, "adapt_rate": 0.05,
+                 "relinearize_settle": True, "slope_horizon": 2.0, "linearization_tol": 1.0,
+                 "scan_matching": "scale"},
+            "the same without relinearize_settle":
+                {"transition": "trend", "q_init": 1e-6, "adapt_rate": 0.05,
+                 "slope_horizon": 2.0, "linearization_tol": 1.0, "scan_matching": "scale"},
             "information form": {"form": "information"}}
 
 

@@ -18,7 +18,8 @@ transition keeps (``space="injection"``, the default):
 
 so that ``P_pred = P + dt M diag(d) M^T`` (``M`` relinearized at every update that had
 nonlinear rows, e.g. each SCADA scan, and every :data:`RELINEARIZE_EVERY` steps; with
-``relinearize_settle`` at every step of a sudden change's settle window).  Loads
+``relinearize_settle`` at every step of a sudden change's settle window; with
+``linearization_tol`` after every step whose linearization error is large, below).  Loads
 drift, voltages follow through the power-flow equations: a change seen by a PMU moves the
 buses without one, and a bus without injection keeps its zero injection as a constraint
 (``hold_constant``).  The filter keeps the covariance in the coordinates ``y = T x``,
@@ -136,7 +137,23 @@ with ``J_s = \partial s / \partial x`` (the identity in voltage space),
 
 (``E[(x_k - x_pred)(x_k - x_pred)^T] = P_pred - P_k`` for a consistent filter, so the
 numerator estimates ``dt d_i``); at a sudden change the rows that moved take the change's
-level at once, ``r_i <- max(r_i, \hat d_i)``.  The level of all rows is then pulled to what
+level at once, ``r_i <- max(r_i, \hat d_i)``.  At a scan the correction ``dy_i`` of a row
+the PMUs barely see carries the variance accumulated since the previous scan,
+``Delta_i = [P_pred - P_k]_ii`` (tens of frames' ``dt d_i``), and ``\hat d_i`` is one
+chi-square(1) sample of it minus its mean, divided by one frame's ``dt``: its median is
+``-0.55 Delta_i / dt``, so at most scans the smoothed ``r_i`` of those rows went negative and
+``d_i`` sat at ``q_min`` (a third to a half of the load rows of the paper's scenario in
+every phase after the first scan; 14-18 % with the rule below).
+With ``scan_matching="scale"`` a step with nonlinear rows takes instead the estimate of the
+scale of that variance, ``dy_i \sim N(0, c_i Delta_i)`` with ``Delta_i`` grown by ``d_i``:
+
+.. math::
+
+    \hat d_i = d_i \, \frac{dy_i^2}{\Delta_i}, \qquad
+    \Delta_i = [P_{y,pred} - P_{y,k}]_{ii} > 0 \quad (\hat d_i = d_i \text{ otherwise}),
+
+(positive, mean ``d_i`` for a consistent filter; the slopes' ``d_v`` alike), smoothed as
+above; the PMU frames keep Myers–Tapley's rule.  The level of all rows is then pulled to what
 the PMU innovations say (innovation-based covariance matching):
 ``gamma <- gamma exp(a_g (mean_i nu_i^2 / S_i - 1))`` over the clean PMU rows, and
 ``d = max(gamma r, q_min)`` (``innovation_rate`` ``a_g``; 0 switches it off).  With
@@ -168,6 +185,21 @@ transition assumes (estimate projection, Simon & Chia 2002).  Holt's trend learn
 estimate before the projection.  The slack angle (also held) is not projected: with it the
 dense form's error on case118 (``benchmarks/tracking.py --seeds 0``) was 9.5e-3 instead of
 1.1e-3.
+``T`` is fixed between relinearizations, but ``s`` is quadratic in the Cartesian
+voltages, so the error of the linear coordinates is known exactly,
+
+.. math::
+
+    e = s(x) - s(x_l) - T_s (x - x_l)
+
+(``x_l`` the state of the last linearization).  During a fast change that no sudden-change
+test catches (the wind's 0.3 s raised-cosine ramps of the paper's scenario: 0.07 p.u. a
+frame at most, under the threshold) ``e`` grows with ``|x - x_l|^2`` and is an error in
+the held coordinates the filter believes pinned: on one seed their NEES was 143 and 371
+(17 dof) in the last two frames of the ramp-down, before the scan at 14 s relinearized.  With
+``linearization_tol`` (dense form, injection space) a step after which
+``sum_i e_i^2 / P_{y,ii} > linearization_tol`` (the error in units of the filter's own
+variances of ``y``) relinearizes ``T`` and projects the held rows as a scan does.
 An alarm of the situational-awareness monitor (``step(..., alarm=True)``) multiplies the
 process noise of that step by ``alarm_inflation``.
 
@@ -213,11 +245,13 @@ from .linalg.chordal import ChordalPlan, RowPairs
 from .measurements import PHASOR_KINDS, SQUARED_KINDS, MeasurementSet, float_or_inf
 from .network import Network
 
-__all__ = ["Tracker", "TrackStep", "TRANSITIONS", "FORMS", "SPACES", "DENSE_MAX_N",
+__all__ = ["Tracker", "TrackStep", "TRANSITIONS", "FORMS", "SPACES", "SCAN_MATCHINGS",
+           "DENSE_MAX_N",
            "AUTO_DENSE_MAX_N", "SETTLE_FACTOR", "SLOPE_INIT", "P0_SLOPE",
            "spec_rows"]
 
 TRANSITIONS = ("random-walk", "holt", "trend")
+SCAN_MATCHINGS = ("additive", "scale")
 FORMS = ("auto", "dense", "information")
 SPACES = ("injection", "voltage")
 #: most unknowns (2N) of a tracked network: the covariance is dense.
@@ -474,6 +508,17 @@ class Tracker:
         steps).  After a fast change of state the held rows' linearization error
         ``s_H(x) - s_H(x_lin) - T_H (x - x_lin)`` otherwise enters the filter as an
         error in coordinates it holds nearly fixed (an optimistic covariance).
+    linearization_tol : float, optional
+        Dense form, injection space: also relinearize ``T`` (and project the held rows)
+        after a step whose linearization error since the last linearization,
+        ``e = s(x) - s(x_l) - T_s (x - x_l)``, has ``sum_i e_i^2 / P_{y,ii}`` over this
+        value (module docstring, "Held rows"); None (default): never.
+    scan_matching : {"additive", "scale"}
+        How a step with nonlinear rows (a scan) enters the on-line identification of the
+        noise rows ``d`` (and ``d_v``): ``"additive"`` (default), Myers–Tapley's rule as at
+        every step; ``"scale"``, ``d_i dy_i^2 / Delta_i`` with ``Delta_i`` the variance the
+        step removed from row ``i`` (module docstring, "Innovations, bad data, process
+        noise").
     max_iter : int
     tol : float
         Gauss–Newton stops when ``||dx||_inf < tol``.
@@ -493,7 +538,7 @@ class Tracker:
                  alarm_inflation=10.0, max_iter=20, tol=1e-10, hold_constant=True,
                  innovation_rate=0.01, settle=15, form="auto", held_ratio=0.0,
                  project_held=True, slope_noise=None, relinearize_settle=False,
-                 slope_horizon=None):
+                 slope_horizon=None, linearization_tol=None, scan_matching="additive"):
         model = None
         if layout is None and hasattr(net, "net") and hasattr(net, "layout"):
             model = getattr(net, "model", None)    # an Estimator's model: not built again
@@ -571,6 +616,21 @@ class Tracker:
             raise ModelError(f"Tracker `relinearize_settle` relinearizes the dense form's "
                              f"injection coordinates; got form={form!r}, space={space!r}"
                              f" (expected form='dense', space='injection')")
+        if linearization_tol is not None:
+            linearization_tol = _positive(linearization_tol, "linearization_tol")
+            if form != "dense" or space != "injection":
+                raise ModelError(f"Tracker `linearization_tol` tests the dense form's "
+                                 f"injection coordinates; got form={form!r}, "
+                                 f"space={space!r} (expected form='dense', "
+                                 f"space='injection')")
+        self.linearization_tol = linearization_tol
+        if not isinstance(scan_matching, str) or scan_matching not in SCAN_MATCHINGS:
+            raise ModelError(f"Tracker `scan_matching` must be one of {SCAN_MATCHINGS}; got "
+                             f"{scan_matching!r}")
+        if scan_matching != "additive" and form != "dense":
+            raise ModelError(f"Tracker `scan_matching={scan_matching!r}` is of the dense "
+                             f"form; got form={form!r} (expected form='dense')")
+        self.scan_matching = scan_matching
         self.max_flagged, self.max_iter = int(max_flagged), int(max_iter)
         self.settle = int(settle)
         N = net.n_bus
@@ -692,6 +752,8 @@ class Tracker:
                              "power-flow-like state") from None
         A = T if self.Tinv is None else T @ self.Tinv
         n = self.n
+        if self.linearization_tol is not None:
+            self._x_lin, self._s_lin = x.copy(), self._spec_model.evaluate(np.append(x, 1.0))
         if self.trend_kf:   # the slopes are rates of the same rows: only y moves
             P = self.Py = self.Py.copy()    # a step's result still holds the old one
             P[:n, :n] = A @ P[:n, :n] @ A.T
@@ -942,6 +1004,8 @@ class Tracker:
         nin = nu / sqS
         any_flagged = bad >= 0 or worst >= 0
         use = ~flagged
+        scale = self.scan_matching == "scale" and not linear
+        pred_diag = Py_pred.diagonal().copy() if scale else None
         # ---- update
         if linear:
             if any_flagged:
@@ -975,17 +1039,25 @@ class Tracker:
         relinearize = (not linear or self._since_lin + 1 >= RELINEARIZE_EVERY
                        or (self.relinearize_settle and (sudden or self._since_sudden
                                                         < self.settle)))
+        if not relinearize and self.linearization_tol is not None:
+            relinearize = self._remainder_large(x, Py)
         x_upd, x = x, self._project_held(x, relinearize)
         # ---- on-line process noise: covariance matching of the corrections, in y
         if dt > 0:
             dP = Py.diagonal() - base
+            if scale:
+                # the scale of the variance the scan removed: d_i dy_i^2 / Delta_i
+                dl = pred_diag - Py.diagonal()
+                ok = dl > 0
+                ratio = np.where(ok, dy ** 2 / np.where(ok, dl, 1.0), 1.0)
             if self.adaptive:
-                self._identify((dy[:k] ** 2 + dP[:k]) / dt, sudden,
-                               nin[pmu & use] if any_flagged else
+                self._identify(self.d * ratio[:k] if scale else (dy[:k] ** 2 + dP[:k]) / dt,
+                               sudden, nin[pmu & use] if any_flagged else
                                nin if pat.all_pmu else nin[pmu])
             if self.slope_adaptive and not sudden:
                 a = self.adapt_rate
-                self._ds_raw = (1 - a) * self._ds_raw + a * (dy[n:] ** 2 + dP[n:]) / dt
+                self._ds_raw = (1 - a) * self._ds_raw + a * (
+                    self.ds * ratio[n:] if scale else (dy[n:] ** 2 + dP[n:]) / dt)
                 self.ds = np.maximum(self._gamma * self._ds_raw, self.q_min)
                 if self._held is not None:
                     self.ds[self._held] = 0.0
@@ -1004,6 +1076,17 @@ class Tracker:
             self._linearize(x)
         return self._result(t, x, rows, nu, nin, flagged, sudden, alarm, fac + raise_by, nees,
                             nit, _factors=(Pyy, Tinv))
+
+    def _remainder_large(self, x, Py):
+        r"""Whether the linearization error since the last linearization at ``x_l``,
+        ``e = s(x) - s(x_l) - T_s (x - x_l)`` (exact: ``s`` is quadratic in the Cartesian
+        voltages), is large against the posterior variances of ``y``:
+        ``sum_i e_i^2 / P_{y,ii} > linearization_tol`` (module docstring, "Held rows")."""
+        k = self.n_noise
+        e = (self._spec_model.evaluate(np.append(x, 1.0)) - self._s_lin
+             - self.T[:k] @ (x - self._x_lin))
+        return bool(np.sum(e * e / np.maximum(Py.diagonal()[:k], 1e-300))
+                    > self.linearization_tol)
 
     def _project_held(self, x, now):
         """Hold the held rows where the filter believes them (module docstring, "Held
