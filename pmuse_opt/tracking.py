@@ -612,17 +612,14 @@ class Tracker:
                 raise ModelError(f"Tracker `{name}` must be True or False; got {v!r}")
         self.project_held = bool(project_held)
         self.relinearize_settle = bool(relinearize_settle)
-        if self.relinearize_settle and (form != "dense" or space != "injection"):
-            raise ModelError(f"Tracker `relinearize_settle` relinearizes the dense form's "
-                             f"injection coordinates; got form={form!r}, space={space!r}"
-                             f" (expected form='dense', space='injection')")
         if linearization_tol is not None:
             linearization_tol = _positive(linearization_tol, "linearization_tol")
-            if form != "dense" or space != "injection":
-                raise ModelError(f"Tracker `linearization_tol` tests the dense form's "
-                                 f"injection coordinates; got form={form!r}, "
-                                 f"space={space!r} (expected form='dense', "
-                                 f"space='injection')")
+        for name, on in (("relinearize_settle", self.relinearize_settle),
+                         ("linearization_tol", linearization_tol is not None)):
+            if on and (form != "dense" or space != "injection"):
+                raise ModelError(f"Tracker `{name}` relinearizes the dense form's injection "
+                                 f"coordinates; got form={form!r}, space={space!r} "
+                                 f"(expected form='dense', space='injection')")
         self.linearization_tol = linearization_tol
         if not isinstance(scan_matching, str) or scan_matching not in SCAN_MATCHINGS:
             raise ModelError(f"Tracker `scan_matching` must be one of {SCAN_MATCHINGS}; got "

@@ -420,6 +420,27 @@ def test_bad_step_inputs_raise_project_errors(case14, args, kw, exc, match):
         tr.step(t, values.get(v, v) if isinstance(v, str) else v, **kw)
 
 
+def _load_walk(net, lay, q, dt, n_steps, rng):
+    """Loads doing a random walk of ``q`` p.u.^2/s per row (``P`` at every bus but the slack,
+    ``Q`` at the PQ buses; a power flow per step of ``dt`` s): yields the truth ``V`` and
+    noisy values of ``lay`` per step, the SCADA rows NaN but at every 10th step."""
+    bus, base = net.ppc["bus"], net.ppc["baseMVA"]
+    is_pq = bus[:, 1] == 1
+    non_slack = np.array([int(b) != net.slack_bus for b in net.bus_ids])
+    sd = np.sqrt(q * dt) * base              # MW per step
+    loads, V = bus[:, [2, 3]].copy(), po.solve_power_flow(net).V
+    for k in range(n_steps):
+        if k:
+            loads[:, 0] += sd * rng.standard_normal(net.n_bus) * non_slack
+            loads[:, 1] += sd * rng.standard_normal(net.n_bus) * is_pq
+            V = po.solve_power_flow(net, loads=loads).V
+        z = measurement_values(net, V, lay.kind, lay.bus, lay.branch, lay.side) \
+            + lay.sigma * rng.standard_normal(len(lay))
+        if k % 10:
+            z[lay.source != "pmu"] = np.nan
+        yield V, z
+
+
 def _spec_change(net, dPd, dQd):
     """Change of the power-flow specification rows (spec_rows order) for load changes in
     MW / MVAr: -dPd at every non-slack bus, -dQd at PQ buses, nothing at |V| rows."""
@@ -456,15 +477,9 @@ def test_injection_random_walk_with_the_true_noise_is_consistent(case14, form):
     net = case14
     from pmuse_opt.tracking import spec_rows
     spec = spec_rows(net)
-    bus = net.ppc["bus"]
-    base = net.ppc["baseMVA"]
-    is_pq = bus[:, 1] == 1
-    non_slack = np.array([int(b) != net.slack_bus for b in net.bus_ids])
     q, dt, n_steps = 1e-5, 0.1, 120         # p.u.^2 / s per load row
-    sd = np.sqrt(q * dt) * base              # MW per step
     d = np.where(spec.kind == "vm2", 0.0, q)
     rng = np.random.default_rng(9)
-    loads = bus[:, [2, 3]].copy()
     V = po.solve_power_flow(net).V
     plan = po.Plan(scada=True, pmu=(2, 9))
     sig = {"default": 0.01, "v_re": SIGMA, "v_im": SIGMA, "i_re": SIGMA, "i_im": SIGMA}
@@ -473,15 +488,7 @@ def test_injection_random_walk_with_the_true_noise_is_consistent(case14, form):
     x0 = np.concatenate([V.real, V.imag]) + np.sqrt(p0) * rng.standard_normal(2 * net.n_bus)
     tr = Tracker(net, lay, process_noise=d, x0=x0, p0=p0, form=form)
     nees, nins, errs = [], [], []
-    for k in range(n_steps):
-        if k:
-            loads[:, 0] += sd * rng.standard_normal(net.n_bus) * non_slack
-            loads[:, 1] += sd * rng.standard_normal(net.n_bus) * is_pq
-            V = po.solve_power_flow(net, loads=loads).V
-        z = measurement_values(net, V, lay.kind, lay.bus, lay.branch, lay.side) \
-            + lay.sigma * rng.standard_normal(len(lay))
-        if k % 10:
-            z[lay.source != "pmu"] = np.nan
+    for k, (V, z) in enumerate(_load_walk(net, lay, q, dt, n_steps, rng)):
         out = tr.step(k * dt, z, truth=V)
         nees.append(out.nees)
         nins.append(out.normalized_innovation[lay.source == "pmu"])

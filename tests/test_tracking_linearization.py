@@ -10,6 +10,8 @@ from pmuse_opt.errors import ModelError
 from pmuse_opt.measurements import measurement_values
 from pmuse_opt.tracking import Tracker
 
+from .test_tracking import _load_walk
+
 SIGMA = 0.002
 
 
@@ -76,28 +78,10 @@ def test_scale_matching_at_scans_identifies_the_true_load_noise(case14):
     step's dt: 3.1 and 2.9 times the truth, and 1e-10 (q_min, 60 % of the rows floored) in
     the third seed."""
     net = case14
-    bus, base = net.ppc["bus"], net.ppc["baseMVA"]
-    is_pq = bus[:, 1] == 1
-    non_slack = np.array([int(b) != net.slack_bus for b in net.bus_ids])
     q, dt = 1e-5, 0.1
-    sd = np.sqrt(q * dt) * base
     lay = _scada_pmu_2_9(net)
-    V0 = po.solve_power_flow(net).V
-    runs = []    # per seed: the truth's measurement values of 200 steps (power flows)
-    for seed in range(3):
-        rng = np.random.default_rng(seed)
-        loads, V, zs = bus[:, [2, 3]].copy(), V0, []
-        for k in range(200):
-            if k:
-                loads[:, 0] += sd * rng.standard_normal(net.n_bus) * non_slack
-                loads[:, 1] += sd * rng.standard_normal(net.n_bus) * is_pq
-                V = po.solve_power_flow(net, loads=loads).V
-            z = measurement_values(net, V, lay.kind, lay.bus, lay.branch, lay.side) \
-                + lay.sigma * rng.standard_normal(len(lay))
-            if k % 10:
-                z[lay.source != "pmu"] = np.nan
-            zs.append(z)
-        runs.append(zs)
+    runs = [[z for _, z in _load_walk(net, lay, q, dt, 200, np.random.default_rng(seed))]
+            for seed in range(3)]      # the truth's noisy values, 200 steps per seed
     for matching, ok in (("scale", True), ("additive", False)):
         ratios = []
         for zs in runs:
