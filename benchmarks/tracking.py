@@ -72,7 +72,14 @@ VARIANTS = {"tracking (injections, on-line q)": {},
             "tracking (local linear trend)": {"transition": "trend"},
             "tracking (trend, q_init 1e-5, adapt_rate 0.05, relinearize_settle)":
                 {"transition": "trend", "q_init": 1e-5, "adapt_rate": 0.05,
-                 "relinearize_settle": True}}
+                 "relinearize_settle": True},
+            "tracking (trend, q_init 1e-6, adapt_rate 0.05, relinearize_settle, slope_horizon 2)":
+                {"transition": "trend", "q_init": 1e-6, "adapt_rate": 0.05,
+                 "relinearize_settle": True, "slope_horizon": 2.0},
+            "tracking (trend, q_init 1e-6, adapt_rate 0.05, slope_horizon 2, "
+            "linearization_tol 1, scan_matching scale)":
+                {"transition": "trend", "q_init": 1e-6, "adapt_rate": 0.05,
+                 "slope_horizon": 2.0, "linearization_tol": 1.0, "scan_matching": "scale"}}
 
 
 def drive(st, alarms, options, inject=None, truth=None):
