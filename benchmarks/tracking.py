@@ -79,7 +79,11 @@ VARIANTS = {"tracking (injections, on-line q)": {},
             "tracking (trend, q_init 1e-6, adapt_rate 0.05, slope_horizon 2, "
             "linearization_tol 1, scan_matching scale)":
                 {"transition": "trend", "q_init": 1e-6, "adapt_rate": 0.05,
-                 "slope_horizon": 2.0, "linearization_tol": 1.0, "scan_matching": "scale"}}
+                 "slope_horizon": 2.0, "linearization_tol": 1.0, "scan_matching": "scale"},
+            "tracking (the same, noise_prior load)":
+                {"transition": "trend", "q_init": 1e-6, "adapt_rate": 0.05,
+                 "slope_horizon": 2.0, "linearization_tol": 1.0, "scan_matching": "scale",
+                 "noise_prior": "load"}}
 
 
 def drive(st, alarms, options, inject=None, truth=None):

@@ -136,7 +136,8 @@ def table(a, options, oracle):
                             np.median(e), sd[p]])
         held.append(np.median(split[:, 0]))
         load.append(np.median(split[:, 1]))
-        print(f"seed {seed} done", flush=True)
+        print(f"seed {seed} done: in band {every[-1]:.3f}, KS p {ks[-1]:.2g}, median NEES "
+              f"{np.median(nees):.1f}, RMS error {rms[-1]:.3e}", flush=True)
     what = "told the true noise rows (oracle)" if oracle else "the default tracker"
     print(f"\n{a.seeds} seeds, options {options}; NEES of {what}, 60 dof, 95 % band "
           f"[{lo:.1f}, {hi:.1f}]\n")

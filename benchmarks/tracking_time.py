@@ -46,6 +46,10 @@ VARIANTS = {"random walk (default)": {},
             "the same without relinearize_settle":
                 {"transition": "trend", "q_init": 1e-6, "adapt_rate": 0.05,
                  "slope_horizon": 2.0, "linearization_tol": 1.0, "scan_matching": "scale"},
+            "the same, noise_prior load":
+                {"transition": "trend", "q_init": 1e-6, "adapt_rate": 0.05,
+                 "slope_horizon": 2.0, "linearization_tol": 1.0, "scan_matching": "scale",
+                 "noise_prior": "load"},
             "information form": {"form": "information"}}
 
 

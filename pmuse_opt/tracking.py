@@ -136,14 +136,30 @@ with ``J_s = \partial s / \partial x`` (the identity in voltage space),
     \qquad r_i \leftarrow (1 - a) r_i + a \hat d_i, \qquad d_i = \max(r_i, q_{min}),
 
 (``E[(x_k - x_pred)(x_k - x_pred)^T] = P_pred - P_k`` for a consistent filter, so the
-numerator estimates ``dt d_i``); at a sudden change the rows that moved take the change's
-level at once, ``r_i <- max(r_i, \hat d_i)``.  At a scan the correction ``dy_i`` of a row
-the PMUs barely see carries the variance accumulated since the previous scan,
-``Delta_i = [P_pred - P_k]_ii`` (tens of frames' ``dt d_i``), and ``\hat d_i`` is one
-chi-square(1) sample of it minus its mean, divided by one frame's ``dt``: its median is
-``-0.55 Delta_i / dt``, so at most scans the smoothed ``r_i`` of those rows went negative and
-``d_i`` sat at ``q_min`` (a third to a half of the load rows of the paper's scenario in
-every phase after the first scan; 14-18 % with the rule below).
+numerator estimates ``dt d_i``), from ``r_i = q_init`` on every row or, with
+``noise_prior="load"`` (injection space), from a prior shaped by the loads,
+
+.. math::
+
+    r_{i,0} = q_{init} \, L_i^2 / \overline{L^2}, \qquad d_{i,0} = \max(r_{i,0}, q_{min}),
+
+``L_i`` the case's load of row ``i`` (``PD`` or ``QD`` of its bus in p.u.; 0 for the
+``|V|^2`` rows and the buses without load) and ``\overline{L^2}`` the mean of ``L_i^2`` over
+the rows with a load.  A load is its nominal value times a relative demand,
+``s_i = -L_i \lambda_i(t)``: relative fluctuations of one size move the rows in proportion to
+``L_i``, their variances in proportion to ``L_i^2``.  This matters for the rows the PMUs do
+not see: between scans nothing identifies them, and a scan (SCADA of sigma 0.01 p.u. against
+a median drift of 3.5e-4 p.u. in 2 s on the paper's scenario) resolves their rate only over
+tens of seconds, so they keep their prior (and, with ``slope_horizon``, the slopes' prior
+tied to it) for most of a run.  Rows without a load (a generator's ``P``, a bus with only a
+shunt) start at ``q_min``: their drift must be identified.  At a sudden change the rows
+that moved take the change's level at once, ``r_i <- max(r_i, \hat d_i)``.  At a scan the
+correction ``dy_i`` of a row the PMUs barely see carries the variance accumulated since
+the previous scan, ``Delta_i = [P_pred - P_k]_ii`` (tens of frames' ``dt d_i``), and
+``\hat d_i`` is one chi-square(1) sample of it minus its mean, divided by one frame's
+``dt``: its median is ``-0.55 Delta_i / dt``, so at most scans the smoothed ``r_i`` of
+those rows went negative and ``d_i`` sat at ``q_min`` (a third to a half of the load rows of
+the paper's scenario in every phase after the first scan; 14-18 % with the rule below).
 With ``scan_matching="scale"`` a step with nonlinear rows takes instead the estimate of the
 scale of that variance, ``dy_i \sim N(0, c_i Delta_i)`` with ``Delta_i`` grown by ``d_i``:
 
@@ -246,12 +262,14 @@ from .measurements import PHASOR_KINDS, SQUARED_KINDS, MeasurementSet, float_or_
 from .network import Network
 
 __all__ = ["Tracker", "TrackStep", "TRANSITIONS", "FORMS", "SPACES", "SCAN_MATCHINGS",
+           "NOISE_PRIORS",
            "DENSE_MAX_N",
            "AUTO_DENSE_MAX_N", "SETTLE_FACTOR", "SLOPE_INIT", "P0_SLOPE",
            "spec_rows"]
 
 TRANSITIONS = ("random-walk", "holt", "trend")
 SCAN_MATCHINGS = ("additive", "scale")
+NOISE_PRIORS = ("uniform", "load")
 FORMS = ("auto", "dense", "information")
 SPACES = ("injection", "voltage")
 #: most unknowns (2N) of a tracked network: the covariance is dense.
@@ -354,6 +372,23 @@ def spec_rows(net: Network) -> MeasurementSet:
             kinds = ("p_inj", "q_inj")
         recs += [{"kind": k, "bus": b, "value": 0.0, "sigma": 1.0} for k in kinds]
     return MeasurementSet.from_records(recs)
+
+
+def _load_shape(net: Network, spec: MeasurementSet) -> np.ndarray:
+    r"""``L_i^2 / \overline{L^2}`` of the noise rows ``spec`` (:func:`spec_rows`): ``L_i``
+    the case's ``PD`` (``p_inj`` rows) or ``QD`` (``q_inj`` rows) of the row's bus in p.u.,
+    0 for the ``|V|^2`` rows; ``\overline{L^2}`` the mean over the rows with ``L_i != 0``
+    (``noise_prior="load"``).  A case without any load is refused (:class:`ModelError`)."""
+    bus = np.asarray(net.ppc["bus"], dtype=float)
+    loads = {int(b): (pd, qd) for b, pd, qd in zip(bus[:, 0], bus[:, 2], bus[:, 3])}
+    L = np.array([loads[int(b)][0] if k == "p_inj" else loads[int(b)][1] if k == "q_inj"
+                  else 0.0 for k, b in zip(spec.kind, spec.bus)]) / net.base_mva
+    w = L * L
+    if not np.any(w > 0):
+        raise ModelError(f"Tracker `noise_prior='load'` shapes the noise rows by the loads "
+                         f"(PD, QD) of {net.name}; expected at least one bus with a load, "
+                         f"got none")
+    return w / w[w > 0].mean()
 
 
 def _positive(value, name, *, allow_none=False):
@@ -476,6 +511,12 @@ class Tracker:
         start); its variance is ``p0`` per coordinate.
     p0, q_init, q_min : float
         Initial variance; initial and smallest identified noise rows.
+    noise_prior : {"uniform", "load"}
+        Where the identified noise rows start (``process_noise=None``): ``"uniform"``
+        (default), ``q_init`` on every row; ``"load"`` (injection space), ``q_init`` times the
+        row's squared load over the mean squared load of the loaded rows, ``q_min`` for a
+        row without load (module docstring, "Innovations, bad data, process noise").  With
+        ``slope_horizon`` the slopes' prior follows the rows' own ``d_0``.
     threshold : float
         Bad-data threshold on ``|normalised innovation|`` (default 4.5).
     max_flagged : int
@@ -538,7 +579,8 @@ class Tracker:
                  alarm_inflation=10.0, max_iter=20, tol=1e-10, hold_constant=True,
                  innovation_rate=0.01, settle=15, form="auto", held_ratio=0.0,
                  project_held=True, slope_noise=None, relinearize_settle=False,
-                 slope_horizon=None, linearization_tol=None, scan_matching="additive"):
+                 slope_horizon=None, linearization_tol=None, scan_matching="additive",
+                 noise_prior="uniform"):
         model = None
         if layout is None and hasattr(net, "net") and hasattr(net, "layout"):
             model = getattr(net, "model", None)    # an Estimator's model: not built again
@@ -628,6 +670,16 @@ class Tracker:
             raise ModelError(f"Tracker `scan_matching={scan_matching!r}` is of the dense "
                              f"form; got form={form!r} (expected form='dense')")
         self.scan_matching = scan_matching
+        if not isinstance(noise_prior, str) or noise_prior not in NOISE_PRIORS:
+            raise ModelError(f"Tracker `noise_prior` must be one of {NOISE_PRIORS}; got "
+                             f"{noise_prior!r}")
+        if noise_prior != "uniform" and (space != "injection" or process_noise is not None):
+            raise ModelError(f"Tracker `noise_prior={noise_prior!r}` shapes the initial "
+                             f"identified noise rows of the injection space; got space="
+                             f"{space!r}, process_noise "
+                             f"{'given' if process_noise is not None else 'None'} "
+                             f"(expected space='injection', process_noise=None)")
+        self.noise_prior = noise_prior
         self.max_flagged, self.max_iter = int(max_flagged), int(max_iter)
         self.settle = int(settle)
         N = net.n_bus
@@ -636,7 +688,8 @@ class Tracker:
         self.n_noise = self.n - 1 if space == "injection" else self.n
         self.adaptive = process_noise is None
         if self.adaptive:
-            self.d = np.full(self.n_noise, q_init)
+            self.d = np.full(self.n_noise, q_init) if noise_prior == "uniform" else \
+                np.maximum(q_init * _load_shape(net, self.spec), self.q_min)
             self._d_raw = self.d.copy()
         else:
             self.d = self._noise_rows(process_noise, "process_noise")
