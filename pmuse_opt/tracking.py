@@ -149,8 +149,8 @@ the rows with a load.  A load is its nominal value times a relative demand,
 ``s_i = -L_i \lambda_i(t)``: relative fluctuations of one size move the rows in proportion to
 ``L_i``, their variances in proportion to ``L_i^2``.  This matters for the rows the PMUs do
 not see: between scans nothing identifies them, and a scan (SCADA of sigma 0.01 p.u. against
-a median drift of 3.5e-4 p.u. in 2 s on the paper's scenario) resolves their rate only over
-tens of seconds, so they keep their prior (and, with ``slope_horizon``, the slopes' prior
+a median drift of 3.5e-4 p.u. in 2 s on the paper's scenario; docs/tracking.md, "Consistency
+per phase") resolves their rate only over tens of seconds, so they keep their prior (and, with ``slope_horizon``, the slopes' prior
 tied to it) for most of a run.  Rows without a load (a generator's ``P``, a bus with only a
 shunt) start at ``q_min``: their drift must be identified.  At a sudden change the rows
 that moved take the change's level at once, ``r_i <- max(r_i, \hat d_i)``.  At a scan the
@@ -212,7 +212,8 @@ voltages, so the error of the linear coordinates is known exactly,
 test catches (the wind's 0.3 s raised-cosine ramps of the paper's scenario: 0.07 p.u. a
 frame at most, under the threshold) ``e`` grows with ``|x - x_l|^2`` and is an error in
 the held coordinates the filter believes pinned: on one seed their NEES was 143 and 371
-(17 dof) in the last two frames of the ramp-down, before the scan at 14 s relinearized.  With
+(17 dof) in the last two frames of the ramp-down, before the scan at 14 s relinearized
+(docs/tracking.md, "Consistency per phase").  With
 ``linearization_tol`` (dense form, injection space) a step after which
 ``sum_i e_i^2 / P_{y,ii} > linearization_tol`` (the error in units of the filter's own
 variances of ``y``) relinearizes ``T`` and projects the held rows as a scan does.
