@@ -60,6 +60,10 @@ from pmuse_opt.scenarios.estimators import Frame, StreamSetup  # noqa: E402
 from pmuse_opt.scenarios.estimators.tracking import Tracking  # noqa: E402
 
 FOUR = ("intuitive", "linear-update", "hybrid", "proposed")
+#: the trend with the priors of the consistency goal, then its options added one by one
+TREND_PRIORS = {"transition": "trend", "q_init": 1e-6, "adapt_rate": 0.05, "slope_horizon": 2.0}
+TREND_SCALE = {**TREND_PRIORS, "linearization_tol": 1.0, "scan_matching": "scale"}
+CLOSEST = {**TREND_SCALE, "noise_prior": "load"}    # the closest to the consistency goal
 VARIANTS = {"tracking (injections, on-line q)": {},
             "tracking (voltages, q=1e-3)": {"space": "voltage", "process_noise": 1e-3},
             "tracking (injections, Holt, beta 0.1)": {"transition": "holt"},
@@ -74,16 +78,10 @@ VARIANTS = {"tracking (injections, on-line q)": {},
                 {"transition": "trend", "q_init": 1e-5, "adapt_rate": 0.05,
                  "relinearize_settle": True},
             "tracking (trend, q_init 1e-6, adapt_rate 0.05, relinearize_settle, slope_horizon 2)":
-                {"transition": "trend", "q_init": 1e-6, "adapt_rate": 0.05,
-                 "relinearize_settle": True, "slope_horizon": 2.0},
+                {**TREND_PRIORS, "relinearize_settle": True},
             "tracking (trend, q_init 1e-6, adapt_rate 0.05, slope_horizon 2, "
-            "linearization_tol 1, scan_matching scale)":
-                {"transition": "trend", "q_init": 1e-6, "adapt_rate": 0.05,
-                 "slope_horizon": 2.0, "linearization_tol": 1.0, "scan_matching": "scale"},
-            "tracking (the same, noise_prior load)":
-                {"transition": "trend", "q_init": 1e-6, "adapt_rate": 0.05,
-                 "slope_horizon": 2.0, "linearization_tol": 1.0, "scan_matching": "scale",
-                 "noise_prior": "load"}}
+            "linearization_tol 1, scan_matching scale)": TREND_SCALE,
+            "tracking (the same, noise_prior load)": CLOSEST}
 
 
 def drive(st, alarms, options, inject=None, truth=None):
@@ -98,7 +96,7 @@ def drive(st, alarms, options, inject=None, truth=None):
     finally:
         Tracking.options = {}
     scans = set(int(f) for f in st.scada_frames)
-    states, secs, nees = np.empty((st.n_frames, 2 * net.n_bus)), [], []
+    states, secs = np.empty((st.n_frames, 2 * net.n_bus)), []
     for k in range(st.n_frames):
         pm = st.pmu_values[k].copy()
         if inject is not None and inject[0] == k:

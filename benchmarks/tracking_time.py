@@ -24,32 +24,23 @@ for _v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 import numpy as np  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from tracking import FOUR, drive  # noqa: E402  (benchmarks/tracking.py)
+from tracking import CLOSEST, FOUR, TREND_PRIORS, TREND_SCALE, drive  # noqa: E402
+from tracking import VARIANTS as BENCH  # noqa: E402  (benchmarks/tracking.py)
 
 from pmuse_opt.scenarios import make_scenario, make_streams, run_estimators  # noqa: E402
 
 VARIANTS = {"random walk (default)": {},
             "trend": {"transition": "trend"},
             "trend, q_init 1e-5, adapt_rate 0.05, relinearize_settle":
-                {"transition": "trend", "q_init": 1e-5, "adapt_rate": 0.05,
-                 "relinearize_settle": True},
+                BENCH["tracking (trend, q_init 1e-5, adapt_rate 0.05, relinearize_settle)"],
             "trend, q_init 1e-6, adapt_rate 0.05, relinearize_settle, slope_horizon 2":
-                {"transition": "trend", "q_init": 1e-6, "adapt_rate": 0.05,
-                 "relinearize_settle": True, "slope_horizon": 2.0},
+                {**TREND_PRIORS, "relinearize_settle": True},
             "the same, linearization_tol 1":
-                {"transition": "trend", "q_init": 1e-6, "adapt_rate": 0.05,
-                 "relinearize_settle": True, "slope_horizon": 2.0, "linearization_tol": 1.0},
+                {**TREND_PRIORS, "relinearize_settle": True, "linearization_tol": 1.0},
             "the same, linearization_tol 1, scan_matching scale":
-                {"transition": "trend", "q_init": 1e-6, "adapt_rate": 0.05,
-                 "relinearize_settle": True, "slope_horizon": 2.0, "linearization_tol": 1.0,
-                 "scan_matching": "scale"},
-            "the same without relinearize_settle":
-                {"transition": "trend", "q_init": 1e-6, "adapt_rate": 0.05,
-                 "slope_horizon": 2.0, "linearization_tol": 1.0, "scan_matching": "scale"},
-            "the same, noise_prior load":
-                {"transition": "trend", "q_init": 1e-6, "adapt_rate": 0.05,
-                 "slope_horizon": 2.0, "linearization_tol": 1.0, "scan_matching": "scale",
-                 "noise_prior": "load"},
+                {**TREND_SCALE, "relinearize_settle": True},
+            "the same without relinearize_settle": TREND_SCALE,
+            "the same, noise_prior load": CLOSEST,
             "information form": {"form": "information"}}
 
 

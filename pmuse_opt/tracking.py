@@ -392,6 +392,13 @@ def _load_shape(net: Network, spec: MeasurementSet) -> np.ndarray:
     return w / w[w > 0].mean()
 
 
+def _choice(value, name, choices):
+    """``value`` if it is one of the strings ``choices``, else ModelError naming ``name``."""
+    if not isinstance(value, str) or value not in choices:
+        raise ModelError(f"Tracker `{name}` must be one of {choices}; got {value!r}")
+    return value
+
+
 def _positive(value, name, *, allow_none=False):
     if value is None and allow_none:
         return None
@@ -598,8 +605,7 @@ class Tracker:
         if not layout.has_phasor:
             raise MeasurementError("Tracker `layout` has no PMU phasor: the angle reference "
                                    "would be free; expected at least one v_re/v_im/i_re/i_im")
-        if not isinstance(form, str) or form not in FORMS:
-            raise ModelError(f"Tracker `form` must be one of {FORMS}; got {form!r}")
+        _choice(form, "form", FORMS)
         form_given = form
         if form == "auto":
             form = "dense" if 2 * net.n_bus <= min(AUTO_DENSE_MAX_N, DENSE_MAX_N) \
@@ -610,9 +616,7 @@ class Tracker:
                              f"{DENSE_MAX_N} (networks of up to {DENSE_MAX_N // 2} buses); "
                              f"use form='information'")
         self.form = form
-        if not isinstance(transition, str) or transition not in TRANSITIONS:
-            raise ModelError(f"Tracker `transition` must be one of {TRANSITIONS}; got "
-                             f"{transition!r}")
+        _choice(transition, "transition", TRANSITIONS)
         if transition == "trend" and form != "dense":
             raise ModelError(f"Tracker transition='trend' keeps the slopes in the dense "
                              f"covariance: it needs form='dense' (networks of up to "
@@ -620,8 +624,7 @@ class Tracker:
                              + (f" (the information form for the {net.n_bus} buses of "
                                 f"{net.name})" if form_given == "auto" else "")
                              + "; pass form='dense'")
-        if not isinstance(space, str) or space not in SPACES:
-            raise ModelError(f"Tracker `space` must be one of {SPACES}; got {space!r}")
+        _choice(space, "space", SPACES)
         self.p0 = _positive(p0, "p0")
         self.q_min = _positive(q_min, "q_min")
         q_init = _positive(q_init, "q_init")
@@ -664,16 +667,12 @@ class Tracker:
                                  f"coordinates; got form={form!r}, space={space!r} "
                                  f"(expected form='dense', space='injection')")
         self.linearization_tol = linearization_tol
-        if not isinstance(scan_matching, str) or scan_matching not in SCAN_MATCHINGS:
-            raise ModelError(f"Tracker `scan_matching` must be one of {SCAN_MATCHINGS}; got "
-                             f"{scan_matching!r}")
+        _choice(scan_matching, "scan_matching", SCAN_MATCHINGS)
         if scan_matching != "additive" and form != "dense":
             raise ModelError(f"Tracker `scan_matching={scan_matching!r}` is of the dense "
                              f"form; got form={form!r} (expected form='dense')")
         self.scan_matching = scan_matching
-        if not isinstance(noise_prior, str) or noise_prior not in NOISE_PRIORS:
-            raise ModelError(f"Tracker `noise_prior` must be one of {NOISE_PRIORS}; got "
-                             f"{noise_prior!r}")
+        _choice(noise_prior, "noise_prior", NOISE_PRIORS)
         if noise_prior != "uniform" and (space != "injection" or process_noise is not None):
             raise ModelError(f"Tracker `noise_prior={noise_prior!r}` shapes the initial "
                              f"identified noise rows of the injection space; got space="
