@@ -388,6 +388,14 @@ class QuadraticModel:
         L = self._pattern
         return _km.evaluate(L.up_ptr, L.ua, L.ub, L.uc, z)
 
+    @property
+    def forms(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        r"""The stored forms ``(ptr, a, b, c)`` of ``h`` as the compiled kernels take them
+        (:func:`~pmuse_opt.model_kernels.evaluate`): ``h_r(z) = sum_q c_q z_{a_q} z_{b_q}``
+        over ``q`` in ``ptr[r]:ptr[r + 1]`` (a symmetric pair once); not to be written."""
+        L = self._pattern
+        return L.up_ptr, L.ua, L.ub, L.uc
+
     def _evaluate_weighted(self, z, w, wb=None) -> np.ndarray:
         """``w * h(z)`` or ``wb - w * h(z)`` in one compiled pass, for the solvers (``z``,
         ``w`` and ``wb`` are not checked: callers did)."""

@@ -206,9 +206,10 @@ voltages, so the error of the linear coordinates is known exactly,
 
 .. math::
 
-    e = s(x) - s(x_l) - T_s (x - x_l)
+    e = s(x) - s(x_l) - T_s (x - x_l) = s_2(x - x_l)
 
-(``x_l`` the state of the last linearization).  During a fast change that no sudden-change
+(``x_l`` the state of the last linearization, ``s_2`` the quadratic part of ``s``: the
+constant and linear terms cancel).  During a fast change that no sudden-change
 test catches (the wind's 0.3 s raised-cosine ramps of the paper's scenario: 0.07 p.u. a
 frame at most, under the threshold) ``e`` grows with ``|x - x_l|^2`` and is an error in
 the held coordinates the filter believes pinned: on one seed their NEES was 143 and 371
@@ -427,15 +428,18 @@ class _Rows:
     pmu: np.ndarray
     all_pmu: bool
     s2: np.ndarray
+    squared: np.ndarray
 
 
 @njit(cache=True)
-def _trend_predict(P, n, k, dt):
-    r"""``F P F^T`` for ``F = [[I, dt E], [0, I]]`` (``E`` takes the ``k`` slopes, rows
-    ``n..n+k-1`` of ``P``, onto the first ``k`` rows of ``y``), as a new array in one pass:
+def _trend_predict(P, n, k, dt, q, d, ds):
+    r"""``F P F^T + q diag(d, 0, d_v)`` for ``F = [[I, dt E], [0, I]]`` (``E`` takes the
+    ``k`` slopes, rows ``n..n+k-1`` of ``P``, onto the first ``k`` rows of ``y``), as a new
+    array in one pass, and the diagonal of ``F P F^T`` (the identification's reference):
     the rows ``X = P + dt E P_{s,:}``, then the columns ``X + dt X_{:,s} E^T``, i.e. the
-    operations of ``X[:k] += dt * P[n:]; X[:, :k] += dt * X[:, n:]`` on a copy ``X``
-    (unsigned indices: no negative-index test in the loops)."""
+    operations of ``X[:k] += dt * P[n:]; X[:, :k] += dt * X[:, n:]`` on a copy ``X``, then
+    ``q d`` and ``q d_v`` added to the diagonal (unsigned indices: no negative-index test
+    in the loops)."""
     m, n, k = np.uint64(P.shape[0]), np.uint64(n), np.uint64(k)
     out = np.empty_like(P)
     for i in range(k):          # the noise rows: their slopes' rows added, then the columns
@@ -448,7 +452,106 @@ def _trend_predict(P, n, k, dt):
             out[i, j] = P[i, j] + dt * P[i, n + j]
         for j in range(k, m):
             out[i, j] = P[i, j]
-    return out
+    base = np.empty(m)
+    for i in range(m):
+        base[i] = out[i, i]
+    for i in range(k):
+        out[i, i] += q * d[i]
+        out[n + i, n + i] += q * ds[i]
+    return out, base
+
+
+@njit(cache=True)
+def _walk_predict(P, q, d):
+    """``P + q diag(d, 0)`` (``d`` on the first ``d.size`` coordinates) as a new array,
+    and the diagonal of ``P``."""
+    out = P.copy()
+    base = np.empty(P.shape[0])
+    for i in range(P.shape[0]):
+        base[i] = out[i, i]
+    for i in range(d.size):
+        out[i, i] += q * d[i]
+    return out, base
+
+
+@njit(cache=True)
+def _whiten(Ci, u, S):
+    r"""The whitened residuals ``r_j = u_j / sqrt((S^{-1})_jj)`` from ``u = S^{-1} nu``
+    and the inverse ``C^{-1}`` of the lower Cholesky factor of ``S`` (zeros above the
+    diagonal), ``(S^{-1})_jj = sum_{i >= j} (C^{-1})_ij^2``, and ``S``'s diagonal and its
+    square root, in one pass."""
+    m = u.size
+    r = np.empty(m)
+    sd = np.empty(m)
+    sq = np.empty(m)
+    for j in range(m):
+        ss = 0.0
+        for i in range(j, m):
+            ss += Ci[i, j] * Ci[i, j]
+        r[j] = u[j] / np.sqrt(ss)
+        sd[j] = S[j, j]
+        sq[j] = np.sqrt(S[j, j])
+    return r, sd, sq
+
+
+@njit(cache=True)
+def _match_rows(raw, a, g, floor, held, hv, P, base, dy, dt, off):
+    r"""One step of the on-line identification of noise rows from Myers–Tapley's additive
+    estimates ``num_i = (dy_j^2 + P_jj - base_j) / dt`` (``j = off + i``: ``P`` the
+    posterior, ``base`` the diagonal of the propagated prior): the smoothed rows
+    ``raw' = (1 - a) raw + a num`` and ``d = max(g raw', floor)`` with ``d[held] = hv``.
+    Returns ``(raw', d)``, new arrays: the operations of the numpy expressions they
+    replace, in one pass."""
+    m = raw.size
+    new = np.empty(m)
+    d = np.empty(m)
+    b = 1.0 - a
+    for i in range(m):
+        j = off + i
+        num = (dy[j] * dy[j] + (P[j, j] - base[j])) / dt
+        ri = b * raw[i] + a * num
+        new[i] = ri
+        v = g * ri
+        d[i] = floor if v < floor else v     # np.maximum (NaN kept)
+    for h in held:
+        d[h] = hv
+    return new, d
+
+
+@njit(cache=True)
+def _finite(z):
+    """``isfinite(z)`` and the index of the first infinite entry (-1: none)."""
+    present = np.empty(z.size, dtype=np.bool_)
+    first_inf = -1
+    for i in range(z.size):
+        v = z[i]
+        f = np.isfinite(v)
+        present[i] = f
+        if not f and first_inf < 0 and v == v:
+            first_inf = i
+    return present, first_inf
+
+
+@njit(cache=True)
+def _remainder_ratio(ptr, a, b, c, x, xl, P):
+    r"""``sum_r e_r^2 / max(P_rr, 1e-300)`` over the rows ``r`` of a quadratic model
+    (its stored forms ``ptr, a, b, c`` as :func:`~pmuse_opt.model_kernels.evaluate` takes
+    them: ``h_r(z) = sum_q c_q z_{a_q} z_{b_q}`` over ``z = (x; 1)``), where
+    ``e = h(x) - h(x_l) - J_h(x_l) (x - x_l)``: for a quadratic ``h`` exactly its quadratic
+    part at ``d = x - x_l``, ``e_r = sum_q c_q z_{a_q} z_{b_q}`` with ``z = (d; 0)`` (the
+    constant and linear terms cancel), in one pass without forming ``e``."""
+    n = x.size
+    d = np.zeros(n + 1)
+    for i in range(n):
+        d[i] = x[i] - xl[i]
+    total = 0.0
+    for r in range(ptr.size - 1):
+        acc = 0.0
+        for q in range(ptr[r], ptr[r + 1]):
+            acc += c[q] * (d[a[q]] * d[b[q]])
+        p = P[r, r]
+        total += acc * acc / (p if p > 1e-300 else 1e-300)
+    return total
 
 
 def _real_array(value):
@@ -752,6 +855,8 @@ class Tracker:
             if self.adaptive:
                 self.d[self._held] = self.q_min
             self._held_model = build_model(net, self.spec.subset(self._held))
+        self._held_rows = np.zeros(0, dtype=np.int64) if self._held is None else \
+            self._held.astype(np.int64)
         if self.trend_kf:
             k = self.n_noise
             self.v = np.zeros(k)
@@ -761,6 +866,8 @@ class Tracker:
                 self.ds[self._held] = self._ds_raw[self._held] = 0.0
             self.Py = np.diag(np.concatenate([np.full(self.n, self.p0), pv]))
         self._held_val = None
+        if self.linearization_tol is not None:   # s's stored forms, for _remainder_ratio
+            self._spec_quad = self._spec_model.forms
         if form == "information":
             self._init_information()
         else:
@@ -803,7 +910,7 @@ class Tracker:
         A = T if self.Tinv is None else T @ self.Tinv
         n = self.n
         if self.linearization_tol is not None:
-            self._x_lin, self._s_lin = x.copy(), self._spec_model.evaluate(np.append(x, 1.0))
+            self._x_lin = x.copy()
         if self.trend_kf:   # the slopes are rates of the same rows: only y moves
             P = self.Py = self.Py.copy()    # a step's result still holds the old one
             P[:n, :n] = A @ P[:n, :n] @ A.T
@@ -829,8 +936,8 @@ class Tracker:
     def _pattern(self, present):
         """The rows present at a step (cached by the pattern ``present``: the PMU frames
         between scans repeat one): their indices, whether they are all linear and any is a
-        phasor, which are PMU rows (and whether all are), and their ``sigma^2`` (read-only
-        arrays)."""
+        phasor, which are PMU rows (and whether all are), their ``sigma^2`` and which are
+        squared magnitudes (read-only arrays)."""
         key = present.tobytes()
         pat = self._patterns.get(key)
         if pat is None:
@@ -840,8 +947,8 @@ class Tracker:
             lin = self.is_linear[rows]
             pmu = self.is_pmu[rows]
             pat = _Rows(key, rows, bool(lin.all()), bool(lin.any()), pmu, bool(pmu.all()),
-                        self.sigma2[rows])
-            for a in (pat.rows, pat.pmu, pat.s2):
+                        self.sigma2[rows], rows[self._squared[rows]])
+            for a in (pat.rows, pat.pmu, pat.s2, pat.squared):
                 a.setflags(write=False)
             self._patterns[key] = pat
         return pat
@@ -868,17 +975,17 @@ class Tracker:
             raise MeasurementError(f"Tracker.step `values` must have {self.m} entries in one "
                                    f"dimension, shape ({self.m},) (the layout, NaN for an "
                                    f"absent row); got shape {z.shape}")
-        present = np.isfinite(z)
-        if np.count_nonzero(present) < self.m and np.count_nonzero(np.isinf(z)):
+        present, first_inf = _finite(z)
+        if first_inf >= 0:
             raise MeasurementError(f"Tracker.step `values` has an infinite entry (row "
-                                   f"{int(np.flatnonzero(np.isinf(z))[0])}); expected finite "
-                                   f"or NaN")
-        neg = np.flatnonzero(present & self._squared & (z < 0))
-        if neg.size:
-            raise MeasurementError(f"Tracker.step `values` row {int(neg[0])} "
-                                   f"({self.layout.describe(int(neg[0]))}) is a squared "
-                                   f"magnitude and must be >= 0; got {z[neg[0]]}")
+                                   f"{first_inf}); expected finite or NaN")
         pat = self._pattern(present)
+        if pat.squared.size:    # the rows present that are squared magnitudes
+            neg = pat.squared[z[pat.squared] < 0]
+            if neg.size:
+                raise MeasurementError(f"Tracker.step `values` row {int(neg[0])} "
+                                       f"({self.layout.describe(int(neg[0]))}) is a squared "
+                                       f"magnitude and must be >= 0; got {z[neg[0]]}")
         if not pat.has_phasor:
             raise MeasurementError("Tracker.step needs at least one PMU phasor value per step "
                                    "(the angle reference); got none")
@@ -968,22 +1075,20 @@ class Tracker:
         # ---- prediction (diagonal in y: the noise rows are coordinates of y)
         x_pred = self.x + self.trend * dt if self.transition == "holt" else self.x
         fac = self.alarm_inflation if alarm else 1.0
+        # Py_pred is this step's own array from here: updated in place below; base is
+        # diag(F P F^T), the identification's reference; on the diagonal
+        # += fac dt diag(d, 0) (and fac dt diag(d_v) on the slopes)
         if self.trend_kf and dt > 0:
             # (y, v) <- F (y, v), F = [[I, dt E], [0, I]]: x moves along M v dt
             vz = self._vz      # [v; 0]
             vz[:k] = self.v
             x_pred = self.x + self._to_x(vz * dt)
-            Py_pred = _trend_predict(self.Py, n, k, dt)
+            Py_pred, base = _trend_predict(self.Py, n, k, dt, fac * dt, self.d, self.ds)
+        elif dt > 0:
+            Py_pred, base = _walk_predict(self.Py, fac * dt, self.d)
         else:
             Py_pred = self.Py.copy()
-        # Py_pred is this step's own array from here: updated in place below
-        base = Py_pred.diagonal().copy()   # diag(F P F^T): the identification's reference
-        if dt > 0:
-            # on the diagonal: += dt diag(d, 0) (and dt diag(d_v) on the slopes)
-            dg = _diag_view(Py_pred)
-            dg[:k] += (fac * dt) * self.d
-            if self.trend_kf:
-                dg[n:] += fac * dt * self.ds
+            base = Py_pred.diagonal().copy()
         # ---- innovations at the prediction
         if linear:
             if self._rows_key != pat.key:   # the rows of the last linear step, cached
@@ -1023,7 +1128,7 @@ class Tracker:
         # several PMU rows far off at once: a change of state; else the largest whitened
         # residual over the threshold is a gross error unless one noise row's step
         # explains the innovations better
-        sqS = np.sqrt(inno["S"])
+        sqS = inno["sqS"]
         over = np.abs(nu) > self.threshold * sqS
         if not pat.all_pmu:
             over &= pmu
@@ -1046,7 +1151,7 @@ class Tracker:
         if sudden and dt > 0:
             Py_pred, inno, raise_by, bad = self._raise_for_change(Jy, Py_pred, s2, nu, pmu,
                                                                    inno, dt)
-            sqS = np.sqrt(inno["S"])
+            sqS = inno["sqS"]
             if bad >= 0:
                 flagged[bad] = True
         elif worst >= 0:
@@ -1094,23 +1199,34 @@ class Tracker:
         x_upd, x = x, self._project_held(x, relinearize)
         # ---- on-line process noise: covariance matching of the corrections, in y
         if dt > 0:
-            dP = Py.diagonal() - base
+            # Myers-Tapley's estimates smoothed (no sudden change, no scan's scale rule):
+            # one compiled pass per set of rows (_match_rows)
+            additive = not scale and not sudden
+            if not additive:
+                dP = Py.diagonal() - base
             if scale:
                 # the scale of the variance the scan removed: d_i dy_i^2 / Delta_i
                 dl = pred_diag - Py.diagonal()
                 ok = dl > 0
                 ratio = np.where(ok, dy ** 2 / np.where(ok, dl, 1.0), 1.0)
             if self.adaptive:
-                self._identify(self.d * ratio[:k] if scale else (dy[:k] ** 2 + dP[:k]) / dt,
-                               sudden, nin[pmu & use] if any_flagged else
-                               nin if pat.all_pmu else nin[pmu])
+                nin_clean = nin[pmu & use] if any_flagged else nin if pat.all_pmu else nin[pmu]
+                if additive:
+                    self._identify_additive(Py, base, dy, dt, nin_clean)
+                else:
+                    self._identify(self.d * ratio[:k] if scale else (dy[:k] ** 2 + dP[:k]) / dt,
+                                   sudden, nin_clean)
             if self.slope_adaptive and not sudden:
                 a = self.adapt_rate
-                self._ds_raw = (1 - a) * self._ds_raw + a * (
-                    self.ds * ratio[n:] if scale else (dy[n:] ** 2 + dP[n:]) / dt)
-                self.ds = np.maximum(self._gamma * self._ds_raw, self.q_min)
-                if self._held is not None:
-                    self.ds[self._held] = 0.0
+                if additive:
+                    self._ds_raw, self.ds = _match_rows(self._ds_raw, a, self._gamma,
+                                                        self.q_min, self._held_rows, 0.0, Py,
+                                                        base, dy, dt, n)
+                else:
+                    self._ds_raw = (1 - a) * self._ds_raw + a * (self.ds * ratio[n:])   # scale
+                    self.ds = np.maximum(self._gamma * self._ds_raw, self.q_min)
+                    if self._held is not None:
+                        self.ds[self._held] = 0.0
         nees = float("nan")
         Pyy = Py[:n, :n]
         if truth is not None:
@@ -1130,12 +1246,10 @@ class Tracker:
     def _remainder_large(self, x, Py):
         r"""Whether the linearization error since the last linearization at ``x_l``,
         ``e = s(x) - s(x_l) - T_s (x - x_l)`` (exact: ``s`` is quadratic in the Cartesian
-        voltages), is large against the posterior variances of ``y``:
+        voltages, so ``e`` is its quadratic part at ``x - x_l``, :func:`_remainder_ratio`),
+        is large against the posterior variances of ``y``:
         ``sum_i e_i^2 / P_{y,ii} > linearization_tol`` (module docstring, "Held rows")."""
-        k = self.n_noise
-        e = (self._spec_model.evaluate(np.append(x, 1.0)) - self._s_lin
-             - self.T[:k] @ (x - self._x_lin))
-        return bool(np.sum(e * e / np.maximum(Py.diagonal()[:k], 1e-300))
+        return bool(_remainder_ratio(*self._spec_quad, x, self._x_lin, Py)
                     > self.linearization_tol)
 
     def _project_held(self, x, now):
@@ -1196,16 +1310,34 @@ class Tracker:
             self.d[self._held] = self.q_min if self.held_ratio == 0 else \
                 max(self.q_min, self.held_ratio * self.d.max())
 
+    def _identify_additive(self, Py, base, dy, dt, nin_clean):
+        r""":meth:`_identify` (no sudden change) for Myers–Tapley's estimates
+        ``(dy_i^2 + P_{y,ii} - base_i) / dt`` of a step (``base`` the diagonal of the
+        propagated prior ``F P F^T``): the level ``gamma`` first (it does not depend on
+        the rows), then the rows smoothed and floored in one pass (:func:`_match_rows`)."""
+        if self.innovation_rate > 0 and nin_clean.size:
+            r = np.add.reduce(nin_clean ** 2) / nin_clean.size   # np.mean's sum, faster
+            self._gamma *= np.exp(self.innovation_rate * (r - 1.0))
+        at_floor = self.held_ratio == 0    # the held rows at q_min
+        self._d_raw, self.d = _match_rows(self._d_raw, self.adapt_rate, self._gamma,
+                                          self.q_min,
+                                          self._held_rows if at_floor else self._held_rows[:0],
+                                          self.q_min, Py, base, dy, dt, 0)
+        if not at_floor and self._held is not None:
+            self.d[self._held] = max(self.q_min, self.held_ratio * self.d.max())
+
     def _innovations(self, Jy, Py_pred, s2, nu):
         """``S = J_y P_pred J_y^T + diag(s^2)`` of the rows, its Cholesky factor's inverse
-        ``C^{-1}`` (``S = C C^T``), and the whitened normalised residuals
-        ``r_i = (S^{-1} nu)_i / sqrt((S^{-1})_ii)`` (standard normal for clean data)."""
+        ``C^{-1}`` (``S = C C^T``), ``w = C^{-1} nu``, ``u = S^{-1} nu``, the whitened
+        normalised residuals ``r_i = u_i / sqrt((S^{-1})_ii)`` (standard normal for clean
+        data), and ``S_ii`` with its square root (:func:`_whiten`)."""
         # transition="trend": J_y may stop before the slopes' columns (rows that do not
         # see them); J_y P_pred then takes the first rows of P_pred only
         c = Jy.shape[1]
         JyP = Jy @ Py_pred[:c]
         S = JyP[:, :c] @ Jy.T
-        _diag_view(S)[:] += s2
+        dS = _diag_view(S)
+        dS += s2     # in place on S's diagonal
         C, info = dpotrf(S, lower=1, clean=1)    # the upper triangle zeroed
         if info:
             raise ModelError("Tracker.step: the innovation covariance is not positive "
@@ -1213,9 +1345,8 @@ class Tracker:
         Ci, info = dtrtri(C, lower=1)    # the inverse of a lower factor keeps C's zeros
         w = Ci @ nu
         u = Ci.T @ w
-        sinv = np.einsum("ij,ij->j", Ci, Ci)
-        return {"JyP": JyP, "S": S.diagonal().copy(), "Ci": Ci, "w": w, "u": u,
-                "r": u / np.sqrt(sinv)}
+        r, Sd, sqS = _whiten(Ci, u, S)
+        return {"JyP": JyP, "S": Sd, "sqS": sqS, "Ci": Ci, "w": w, "u": u, "r": r}
 
     def _raise_for_change(self, Jy, Py_pred, s2, nu, pmu, inno, dt):
         """The process noise of a step with a sudden change (module docstring, "Innovations,

@@ -105,3 +105,34 @@ def test_scale_matching_at_scans_identifies_the_true_load_noise(case14):
 def test_bad_new_options_raise_model_error(case14, kw):
     with pytest.raises(ModelError, match=next(iter(kw))):
         Tracker(case14, _scada_pmu_2_9(case14), **kw)
+
+
+def test_remainder_ratio_is_the_exact_linearization_error(case14):
+    """The compiled test of ``linearization_tol`` (the quadratic part of ``s`` at
+    ``x - x_l`` through the model's stored forms) against its definition from the public
+    model: ``e = s(x) - s(x_l) - J_s(x_l) (x - x_l)``, ``sum_i e_i^2 / P_ii``."""
+    from pmuse_opt.build import build_model
+    from pmuse_opt.tracking import _remainder_ratio, spec_rows
+    net = case14
+    model = build_model(net, spec_rows(net))
+    rng = np.random.default_rng(3)
+    V = po.solve_power_flow(net).V
+    x_l = np.concatenate([V.real, V.imag])
+    n, k = x_l.size, model.m
+    P = np.diag(rng.uniform(1e-6, 1e-3, n + k))     # the trend's (y, v) covariance: larger
+    for scale in (1e-4, 1e-2, 0.1):
+        x = x_l + scale * rng.standard_normal(n)
+        z, z_l = np.append(x, 1.0), np.append(x_l, 1.0)
+        J = model.jacobian(z_l, dense=True)[:, :n]
+        e = model.evaluate(z) - model.evaluate(z_l) - J @ (x - x_l)
+        p = P.diagonal()[:k]
+        ref = np.sum(e ** 2 / p)
+        # the definition cancels O(1) terms: its rounding, a few eps of the sums of the
+        # terms' magnitudes per row
+        ptr, a, b, c = model.forms
+        rows = np.repeat(np.arange(k), np.diff(ptr))
+        mag = np.bincount(rows, np.abs(c) * (np.abs(z[a] * z[b]) + np.abs(z_l[a] * z_l[b])),
+                          minlength=k)
+        de = 8 * np.finfo(float).eps * (mag + np.abs(J) @ np.abs(x - x_l))
+        bound = np.sum((2 * np.abs(e) * de + de ** 2) / p) + 1e-12 * ref
+        assert abs(_remainder_ratio(*model.forms, x, x_l, P) - ref) <= bound
