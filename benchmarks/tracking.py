@@ -63,7 +63,8 @@ FOUR = ("intuitive", "linear-update", "hybrid", "proposed")
 #: the trend with the priors of the consistency goal, then its options added one by one
 TREND_PRIORS = {"transition": "trend", "q_init": 1e-6, "adapt_rate": 0.05, "slope_horizon": 2.0}
 TREND_SCALE = {**TREND_PRIORS, "linearization_tol": 1.0, "scan_matching": "scale"}
-CLOSEST = {**TREND_SCALE, "noise_prior": "load"}    # the closest to the consistency goal
+LOAD_PRIOR = {**TREND_SCALE, "noise_prior": "load"}
+CLOSEST = {**LOAD_PRIOR, "noise_split": "prior"}    # the closest to the consistency goal
 VARIANTS = {"tracking (injections, on-line q)": {},
             "tracking (voltages, q=1e-3)": {"space": "voltage", "process_noise": 1e-3},
             "tracking (injections, Holt, beta 0.1)": {"transition": "holt"},
@@ -81,7 +82,8 @@ VARIANTS = {"tracking (injections, on-line q)": {},
                 {**TREND_PRIORS, "relinearize_settle": True},
             "tracking (trend, q_init 1e-6, adapt_rate 0.05, slope_horizon 2, "
             "linearization_tol 1, scan_matching scale)": TREND_SCALE,
-            "tracking (the same, noise_prior load)": CLOSEST}
+            "tracking (the same, noise_prior load)": LOAD_PRIOR,
+            "tracking (the same, noise_split prior)": CLOSEST}
 
 
 def drive(st, alarms, options, inject=None, truth=None):

@@ -24,7 +24,7 @@ for _v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 import numpy as np  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from tracking import CLOSEST, FOUR, TREND_PRIORS, TREND_SCALE, drive  # noqa: E402
+from tracking import CLOSEST, FOUR, LOAD_PRIOR, TREND_PRIORS, TREND_SCALE, drive  # noqa: E402
 from tracking import VARIANTS as BENCH  # noqa: E402  (benchmarks/tracking.py)
 
 from pmuse_opt.scenarios import make_scenario, make_streams, run_estimators  # noqa: E402
@@ -40,7 +40,8 @@ VARIANTS = {"random walk (default)": {},
             "the same, linearization_tol 1, scan_matching scale":
                 {**TREND_SCALE, "relinearize_settle": True},
             "the same without relinearize_settle": TREND_SCALE,
-            "the same, noise_prior load": CLOSEST,
+            "the same, noise_prior load": LOAD_PRIOR,
+            "the same, noise_split prior": CLOSEST,
             "information form": {"form": "information"}}
 
 

@@ -178,6 +178,30 @@ without load, shunt or generator (:attr:`~pmuse_opt.network.Network.zero_injecti
 and the ``|V|^2`` set points of the PV buses and the slack — keep
 ``d_i = max(q_min, held_ratio max_j d_j)`` (they are not identifiable from the data: their
 true drift is far below what one scan resolves; ``held_ratio`` is 0 by default).
+With ``noise_split="prior"`` (dense form) a PMU frame (no sudden change) moves each row only
+by the share of the frame's information about the row's own step ``w_i`` that the other rows'
+steps leave to it, and pulls the rest of the row back to its prior level ``r_{i,0}`` (the
+initial ``r_i``, ``noise_prior``'s):
+
+.. math::
+
+    r_i \leftarrow (1 - a) r_i + a \big(e_i \hat d_i + (1 - e_i) r_{i,0}\big), \qquad
+    e_i = \frac{g_i^T S^{-1} g_i}{c_i / (1 + dt\,d_i c_i)}, \quad
+    c_i = g_i^T S_0^{-1} g_i, \quad S_0 = S - dt\,G\,\mathrm{diag}(d)\,G^T,
+
+``g_i`` the columns of ``G = J M`` (the PMU rows' Jacobian in the noise rows), ``S`` the
+frame's innovation covariance and ``S_0`` the same without this step's process noise:
+``g_i^T S^{-1} g_i`` is the information about ``w_i`` with every row's step unknown,
+``c_i / (1 + dt d_i c_i)`` the same with only row ``i``'s (the others' known), so
+``e_i`` in [0, 1] is 1 for a row the PMUs see apart from the others and about
+``d_i / \sum_j d_j`` for one of rows they see along one direction (``e_i = 1`` for a row
+the frame does not see: scans identify those).  Myers–Tapley's estimate of any split of such
+a cluster's total is close to a fixed point (each row takes a share of every correction);
+the rule keeps the total in the rows that carry it and returns the others to their prior
+(the wind bus 4 and its neighbours 3, 5, 7, 8 of the paper's scenario; docs/tracking.md,
+"Consistency per phase").  ``e`` is recomputed every :data:`SPLIT_EVERY` PMU frames (one
+Cholesky factor of ``S_0`` and two products with ``G``) and reused between; scans and sudden
+changes keep their rules.
 
 Held rows (``project_held``, dense form)
 ----------------------------------------
@@ -254,7 +278,7 @@ from numbers import Integral, Real
 import numpy as np
 import scipy.sparse as sp
 from numba import njit
-from scipy.linalg.lapack import dpotrf, dtrtri
+from scipy.linalg.lapack import dpotrf, dtrtri, dtrtrs
 from scipy.sparse.linalg import splu
 
 from .build import build_model
@@ -264,7 +288,7 @@ from .measurements import PHASOR_KINDS, SQUARED_KINDS, MeasurementSet, float_or_
 from .network import Network
 
 __all__ = ["Tracker", "TrackStep", "TRANSITIONS", "FORMS", "SPACES", "SCAN_MATCHINGS",
-           "NOISE_PRIORS",
+           "NOISE_PRIORS", "NOISE_SPLITS", "SPLIT_EVERY",
            "DENSE_MAX_N",
            "AUTO_DENSE_MAX_N", "SETTLE_FACTOR", "SLOPE_INIT", "P0_SLOPE",
            "spec_rows"]
@@ -272,6 +296,10 @@ __all__ = ["Tracker", "TrackStep", "TRANSITIONS", "FORMS", "SPACES", "SCAN_MATCH
 TRANSITIONS = ("random-walk", "holt", "trend")
 SCAN_MATCHINGS = ("additive", "scale")
 NOISE_PRIORS = ("uniform", "load")
+NOISE_SPLITS = ("none", "prior")
+#: ``noise_split="prior"``: PMU frames between recomputations of the rows' shares ``e``
+#: (one frame in 15 pays for it; 0.5 s at 30 Hz, ``e`` moves with ``d`` and ``P``).
+SPLIT_EVERY = 15
 FORMS = ("auto", "dense", "information")
 SPACES = ("injection", "voltage")
 #: most unknowns (2N) of a tracked network: the covariance is dense.
@@ -519,6 +547,25 @@ def _match_rows(raw, a, g, floor, held, hv, P, base, dy, dt, off):
 
 
 @njit(cache=True)
+def _match_rows_split(raw, a, g, floor, held, hv, P, base, dy, dt, e, r0):
+    r""":func:`_match_rows` (``off`` 0) with the rows' shares ``e`` (``noise_split``):
+    ``raw' = (1 - a) raw + a (e num + (1 - e) r0)``, ``r0`` the rows' prior level."""
+    m = raw.size
+    new = np.empty(m)
+    d = np.empty(m)
+    b = 1.0 - a
+    for i in range(m):
+        num = (dy[i] * dy[i] + (P[i, i] - base[i])) / dt
+        ri = b * raw[i] + a * (e[i] * num + (1.0 - e[i]) * r0[i])
+        new[i] = ri
+        v = g * ri
+        d[i] = floor if v < floor else v
+    for h in held:
+        d[h] = hv
+    return new, d
+
+
+@njit(cache=True)
 def _finite(z):
     """``isfinite(z)`` and the index of the first infinite entry (-1: none)."""
     present = np.empty(z.size, dtype=np.bool_)
@@ -628,6 +675,13 @@ class Tracker:
         row's squared load over the mean squared load of the loaded rows, ``q_min`` for a
         row without load (module docstring, "Innovations, bad data, process noise").  With
         ``slope_horizon`` the slopes' prior follows the rows' own ``d_0``.
+    noise_split : {"none", "prior"}
+        ``"none"`` (default): every row of the on-line identification moves at
+        ``adapt_rate``.  ``"prior"`` (dense form, identified noise): on PMU frames a row
+        learns at ``adapt_rate`` times its share ``e_i`` of what the frame tells about its
+        own step apart from the other rows', and returns to its prior level at
+        ``adapt_rate`` times ``1 - e_i`` (module docstring, "Innovations, bad data, process
+        noise").
     threshold : float
         Bad-data threshold on ``|normalised innovation|`` (default 4.5).
     max_flagged : int
@@ -691,7 +745,7 @@ class Tracker:
                  innovation_rate=0.01, settle=15, form="auto", held_ratio=0.0,
                  project_held=True, slope_noise=None, relinearize_settle=False,
                  slope_horizon=None, linearization_tol=None, scan_matching="additive",
-                 noise_prior="uniform"):
+                 noise_prior="uniform", noise_split="none"):
         model = None
         if layout is None and hasattr(net, "net") and hasattr(net, "layout"):
             model = getattr(net, "model", None)    # an Estimator's model: not built again
@@ -783,6 +837,13 @@ class Tracker:
                              f"{'given' if process_noise is not None else 'None'} "
                              f"(expected space='injection', process_noise=None)")
         self.noise_prior = noise_prior
+        _choice(noise_split, "noise_split", NOISE_SPLITS)
+        if noise_split != "none" and (form != "dense" or process_noise is not None):
+            raise ModelError(f"Tracker `noise_split={noise_split!r}` splits the identified "
+                             f"noise rows of the dense form; got form={form!r}, process_noise "
+                             f"{'given' if process_noise is not None else 'None'} "
+                             f"(expected form='dense', process_noise=None)")
+        self.noise_split = noise_split
         self.max_flagged, self.max_iter = int(max_flagged), int(max_iter)
         self.settle = int(settle)
         N = net.n_bus
@@ -794,8 +855,11 @@ class Tracker:
             self.d = np.full(self.n_noise, q_init) if noise_prior == "uniform" else \
                 np.maximum(q_init * _load_shape(net, self.spec), self.q_min)
             self._d_raw = self.d.copy()
+            self._r0 = self.d.copy()       # the rows' prior level (noise_split)
         else:
             self.d = self._noise_rows(process_noise, "process_noise")
+        self._e = None                     # noise_split: the rows' shares, and their age
+        self._e_age = SPLIT_EVERY
         self.trend_kf = transition == "trend"
         self.slope_adaptive = self.trend_kf and slope_noise is None
         for name, v in (("slope_noise", slope_noise), ("slope_horizon", slope_horizon)):
@@ -1191,6 +1255,12 @@ class Tracker:
             Py = 0.5 * (Py + Py.T)
         if self.trend_kf:
             self.v = self.v + dy[n:]
+        split = self.noise_split != "none" and linear and dt > 0 and not sudden
+        if split:
+            self._e_age += 1
+            if self._e_age >= SPLIT_EVERY:
+                self._e = self._shares(Jy[use] if any_flagged else Jy, inno, fac * dt)
+                self._e_age = 0
         relinearize = (not linear or self._since_lin + 1 >= RELINEARIZE_EVERY
                        or (self.relinearize_settle and (sudden or self._since_sudden
                                                         < self.settle)))
@@ -1212,7 +1282,8 @@ class Tracker:
             if self.adaptive:
                 nin_clean = nin[pmu & use] if any_flagged else nin if pat.all_pmu else nin[pmu]
                 if additive:
-                    self._identify_additive(Py, base, dy, dt, nin_clean)
+                    self._identify_additive(Py, base, dy, dt, nin_clean,
+                                            self._e if split else None)
                 else:
                     self._identify(self.d * ratio[:k] if scale else (dy[:k] ** 2 + dP[:k]) / dt,
                                    sudden, nin_clean)
@@ -1290,6 +1361,27 @@ class Tracker:
                                                           * factor),
                          nees=nees, iterations=nit, **extra)
 
+    def _shares(self, Jy, inno, ddt):
+        r"""The rows' shares ``e_i = g_i^T S^{-1} g_i / (c_i / (1 + ddt d_i c_i))`` in
+        [0, 1] of what a PMU frame tells about their own steps (module docstring,
+        ``noise_split``): ``c_i = g_i^T S_0^{-1} g_i``, ``S_0 = S - G diag(ddt d) G^T``,
+        ``G`` the noise rows' columns of ``J_y``; 1 for a row the frame does not see, and
+        every row's (None) if ``S_0`` is not positive definite."""
+        G = Jy[:, :self.n_noise]
+        Dd = ddt * self.d
+        C0, info = dpotrf(inno["Sm"] - (G * Dd) @ G.T, lower=1, clean=1)
+        if info:
+            return None
+        X, info = dtrtrs(C0, G, lower=1)
+        if info:
+            return None
+        c = np.einsum("ij,ij->j", X, X)
+        CG = inno["Ci"] @ G
+        b = np.einsum("ij,ij->j", CG, CG)
+        own = c / (1.0 + Dd * c)
+        ok = own > 1e-12 * max(own.max(), 1e-300)
+        return np.clip(np.where(ok, b / np.where(ok, own, 1.0), 1.0), 0.0, 1.0)
+
     def _identify(self, num, sudden, nin_clean):
         """The on-line noise rows from this step's estimates ``num`` of ``d`` (module
         docstring): smoothed (the rows that moved take a sudden change's level at once),
@@ -1310,19 +1402,26 @@ class Tracker:
             self.d[self._held] = self.q_min if self.held_ratio == 0 else \
                 max(self.q_min, self.held_ratio * self.d.max())
 
-    def _identify_additive(self, Py, base, dy, dt, nin_clean):
+    def _identify_additive(self, Py, base, dy, dt, nin_clean, e=None):
         r""":meth:`_identify` (no sudden change) for Myers–Tapley's estimates
         ``(dy_i^2 + P_{y,ii} - base_i) / dt`` of a step (``base`` the diagonal of the
         propagated prior ``F P F^T``): the level ``gamma`` first (it does not depend on
-        the rows), then the rows smoothed and floored in one pass (:func:`_match_rows`)."""
+        the rows), then the rows smoothed and floored in one pass (:func:`_match_rows`;
+        with the rows' shares ``e``, ``noise_split``, :func:`_match_rows_split`)."""
         if self.innovation_rate > 0 and nin_clean.size:
             r = np.add.reduce(nin_clean ** 2) / nin_clean.size   # np.mean's sum, faster
             self._gamma *= np.exp(self.innovation_rate * (r - 1.0))
         at_floor = self.held_ratio == 0    # the held rows at q_min
-        self._d_raw, self.d = _match_rows(self._d_raw, self.adapt_rate, self._gamma,
-                                          self.q_min,
-                                          self._held_rows if at_floor else self._held_rows[:0],
-                                          self.q_min, Py, base, dy, dt, 0)
+        held = self._held_rows if at_floor else self._held_rows[:0]
+        if e is None:
+            self._d_raw, self.d = _match_rows(self._d_raw, self.adapt_rate, self._gamma,
+                                              self.q_min, held, self.q_min, Py, base, dy,
+                                              dt, 0)
+        else:
+            self._d_raw, self.d = _match_rows_split(self._d_raw, self.adapt_rate,
+                                                    self._gamma, self.q_min, held,
+                                                    self.q_min, Py, base, dy, dt, e,
+                                                    self._r0)
         if not at_floor and self._held is not None:
             self.d[self._held] = max(self.q_min, self.held_ratio * self.d.max())
 
@@ -1346,7 +1445,7 @@ class Tracker:
         w = Ci @ nu
         u = Ci.T @ w
         r, Sd, sqS = _whiten(Ci, u, S)
-        return {"JyP": JyP, "S": Sd, "sqS": sqS, "Ci": Ci, "w": w, "u": u, "r": r}
+        return {"JyP": JyP, "S": Sd, "sqS": sqS, "Sm": S, "Ci": Ci, "w": w, "u": u, "r": r}
 
     def _raise_for_change(self, Jy, Py_pred, s2, nu, pmu, inno, dt):
         """The process noise of a step with a sudden change (module docstring, "Innovations,
