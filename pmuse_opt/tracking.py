@@ -110,12 +110,27 @@ mean of ``nu_i^2 / S_i`` over the PMU rows made 1), both computed without the PM
 ``i_0`` of the largest whitened residual.  A change the PMUs cannot place (two neighbouring
 injections they see alike) thus keeps its uncertainty between the candidates instead of
 being put where ``d`` happened to be larger.  If this leaves no other PMU row over the
-threshold, row ``i_0`` is tested against the raised ``S``: a whitened residual over
-:data:`SETTLE_FACTOR` times the threshold is bad data arriving with the change (flagged
-and left out).  Otherwise the change is not one row's (a common move, a trip) and the
-noise is raised in the shape of ``d``, ``P_pred += f dt M diag(d) M^T`` with ``f`` from the
-same matching over all rows.  The information form, which keeps ``S``'s diagonal only,
-computes the same weights from the posterior of the unraised prior
+threshold (their whitened residuals against the raised ``S`` computed without row ``i_0``
+too: a gross error in ``i_0`` leaks into the others' through ``S^{-1}``, on case14 0.28 of
+it into a neighbouring current's), row ``i_0`` is tested against the raised ``S``: a
+whitened residual over :data:`SETTLE_FACTOR` times the threshold is bad data arriving with
+the change (flagged and left out).  If it leaves one, the same is tried once without the
+PMU row ``i_1`` of the best pair "a gross error ``epsilon`` in row ``i`` and a step
+``delta`` of noise row ``j``" (when ``i_1 != i_0``): with a tight prior the change's own
+whitened residual on a clean row can exceed the gross error's (case14, a 20 MW step with
+the trend's prior: -26.8 against 18.9), and ``i_0`` is then that clean row.  The pair's
+likelihood ratio is ``r_i^2`` plus the one-row ratio of the data without row ``i``,
+
+.. math::
+
+    \Lambda_{ij} = \frac{u_i^2 b_j - 2 u_i a_j h_{ij} + a_j^2 s_i}{s_i b_j - h_{ij}^2},
+    \qquad u = S^{-1} \nu, \quad s_i = (S^{-1})_{ii}, \quad h_{ij} = (S^{-1} g_j)_i,
+
+maximised over the PMU rows and the rows that can step.  Otherwise the change is not one
+row's (a common move, a trip) and the noise is raised in the shape of ``d``,
+``P_pred += f dt M diag(d) M^T`` with ``f`` from the same matching over all rows.  The
+information form, which keeps ``S``'s diagonal only, computes the same weights from the
+posterior of the unraised prior
 (``S^{-1} nu = R^{-1} (z - h(x_post))``) for :data:`LOCATE_CANDIDATES` candidate rows
 (``_locate_change``), on PMU frames, without the ``i_0`` test.  Otherwise (no sudden change) the PMU row with the largest
 whitened residual ``r_i = (S^{-1} nu)_i / sqrt((S^{-1})_ii)`` (full ``S``; standard normal
@@ -1453,30 +1468,88 @@ class Tracker:
         sized by covariance matching, both without the PMU row ``i_0`` of the largest
         whitened residual.  If that explains every other PMU row (none left over the
         threshold), ``i_0`` is bad data when its whitened residual still exceeds
-        ``SETTLE_FACTOR`` times the threshold; otherwise the change is not one row's and
-        the noise is raised in the shape of ``d`` over all rows.  Returns the raised
-        ``P_y,pred``, its innovations, the raise relative to ``dt d`` and ``i_0`` or -1."""
+        ``SETTLE_FACTOR`` times the threshold (the others judged without ``i_0``'s value).
+        If it does not, the same is tried once without the PMU row ``i_1`` of the best pair
+        "a gross error in ``i_1`` and a step of one noise row" (:meth:`_joint_candidate`; a
+        change whose whitened signature exceeds the gross error's puts ``i_0`` on a clean
+        row).  Otherwise the change is not one row's and the noise is raised in the shape
+        of ``d`` over all rows.  Returns the raised ``P_y,pred``, its innovations, the
+        raise relative to ``dt d`` and the flagged row or -1."""
         k = self.n_noise
         cand = int(np.argmax(np.where(pmu, np.abs(inno["r"]), 0.0)))
-        keep = np.arange(nu.size) != cand
-        ik = self._innovations(Jy[keep], Py_pred, s2[keep], nu[keep])
-        a, b, ok = self._one_row_steps(Jy[keep], ik)
-        if ok.any():
-            w = _one_row_weights(a, b, ok)
-            pk = pmu[keep]
-            excess = np.sum(nu[keep][pk] ** 2 - ik["S"][pk])
-            q = max(excess, 0.0) / max(np.sum((Jy[keep][pk, :k] ** 2) @ w), 1e-300) * w
-            P1 = Py_pred.copy()
-            P1[self._di[0][:k], self._di[1][:k]] += q
-            i1 = self._innovations(Jy, P1, s2, nu)
-            if np.all(np.abs(i1["r"][keep & pmu]) <= self.threshold):
-                bad = cand if abs(i1["r"][cand]) > SETTLE_FACTOR * self.threshold else -1
-                return P1, i1, np.sum(q) / max(dt * np.sum(self.d), 1e-300), bad
+        out = self._raise_one_row(Jy, Py_pred, s2, nu, pmu, dt, cand)
+        if out is None:
+            alt = self._joint_candidate(Jy, inno, pmu)
+            if alt >= 0 and alt != cand:
+                out = self._raise_one_row(Jy, Py_pred, s2, nu, pmu, dt, alt)
+        if out is not None:
+            return out
         g = dt * ((Jy[pmu, :k] ** 2) @ self.d)
         f = max(np.sum(nu[pmu] ** 2 - inno["S"][pmu]) / max(np.sum(g), 1e-300), 0.0)
         P0 = Py_pred.copy()
         P0[self._di] += self._noise_diag(f * dt)
         return P0, self._innovations(Jy, P0, s2, nu), f, -1
+
+    def _raise_one_row(self, Jy, Py_pred, s2, nu, pmu, dt, cand):
+        """The one-row raise of :meth:`_raise_for_change` without the PMU row ``cand``:
+        ``(P_1, innovations, raise relative to dt d, cand or -1)`` when no other PMU row
+        is left over the threshold against the raised ``S`` (their whitened residuals
+        without row ``cand``), else None; ``cand`` is flagged when its whitened residual
+        against the raised ``S`` (every row) exceeds ``SETTLE_FACTOR`` times the
+        threshold."""
+        k = self.n_noise
+        keep = np.arange(nu.size) != cand
+        ik = self._innovations(Jy[keep], Py_pred, s2[keep], nu[keep])
+        a, b, ok = self._one_row_steps(Jy[keep], ik)
+        if not ok.any():
+            return None
+        w = _one_row_weights(a, b, ok)
+        pk = pmu[keep]
+        excess = np.sum(nu[keep][pk] ** 2 - ik["S"][pk])
+        q = max(excess, 0.0) / max(np.sum((Jy[keep][pk, :k] ** 2) @ w), 1e-300) * w
+        P1 = Py_pred.copy()
+        P1[self._di[0][:k], self._di[1][:k]] += q
+        # the other rows are judged without the candidate's value: a gross error there
+        # leaks into their whitened residuals through S^{-1} (case14: 0.28 of it)
+        iw = self._innovations(Jy[keep], P1, s2[keep], nu[keep])
+        if not np.all(np.abs(iw["r"][pk]) <= self.threshold):
+            return None
+        i1 = self._innovations(Jy, P1, s2, nu)
+        bad = cand if abs(i1["r"][cand]) > SETTLE_FACTOR * self.threshold else -1
+        return P1, i1, np.sum(q) / max(dt * np.sum(self.d), 1e-300), bad
+
+    def _joint_candidate(self, Jy, inno, pmu):
+        r"""The PMU row ``i`` of the best pair "a gross error ``epsilon`` in row ``i`` and a
+        step ``delta`` of noise row ``j``", ``nu = e_i epsilon + g_j delta + noise(S)``: the
+        generalized likelihood ratio of the pair,
+
+        .. math::
+
+            \Lambda_{ij} = \frac{u_i^2 b_j - 2 u_i a_j h_{ij} + a_j^2 s_i}
+                                {s_i b_j - h_{ij}^2}, \qquad
+            u = S^{-1} \nu,\; s_i = (S^{-1})_{ii},\; a_j = g_j^T u,\;
+            b_j = g_j^T S^{-1} g_j,\; h_{ij} = (S^{-1} g_j)_i
+
+        (``r_i^2`` plus the one-row GLR of the data without row ``i``; ``max(r_i^2, a_j^2 /
+        b_j)`` where ``e_i`` and ``g_j`` are collinear in the metric ``S^{-1}``), maximised
+        over the PMU rows ``i`` and the noise rows ``j`` that can step; -1 if none can."""
+        a, b, ok = self._one_row_steps(Jy, inno)
+        if not ok.any():
+            return -1
+        Ci = inno["Ci"]
+        G = Jy[:, :self.n_noise][:, ok]
+        a, b = a[ok], b[ok]
+        H = Ci.T @ (Ci @ G)                   # S^{-1} G
+        s = np.einsum("ij,ij->j", Ci, Ci)     # diag(S^{-1}) (S^{-1} = C^{-T} C^{-1})
+        u = inno["u"]
+        rows = np.flatnonzero(pmu)
+        ui, si, h = u[rows, None], s[rows, None], H[rows]
+        den = si * b - h * h
+        num = ui * ui * b - 2.0 * ui * a * h + a * a * si
+        apart = den > 1e-12 * si * b
+        lam = np.where(apart, num / np.where(apart, den, 1.0),
+                       np.maximum(ui * ui / si, a * a / b))
+        return int(rows[np.argmax(lam.max(axis=1))])
 
     def _one_row_steps(self, Jy, inno):
         """``a_j = g_j^T S^{-1} nu`` and ``b_j = g_j^T S^{-1} g_j`` for the columns ``g_j``

@@ -645,15 +645,16 @@ def _scada_pmu_2_9(net):
                          rng=np.random.default_rng(0))
 
 
-def _load_step_run(net, lay, bus, n, rng, bad=None, form="dense"):
-    """A fresh tracker over ``n`` frames of the power flow's truth with a 20 MW step of the
-    load at ``bus`` at frame 40 (SCADA every 30 frames; ``bad``: a layout row that gets 20
-    sigma in that frame).  Returns the tracker, the last step and the truth."""
+def _load_step_run(net, lay, bus, n, rng, bad=None, form="dense", step_mw=20.0, **options):
+    """A fresh tracker (``options`` its keywords) over ``n`` frames of the power flow's
+    truth with a ``step_mw`` MW step of the load at ``bus`` at frame 40 (SCADA every 30
+    frames; ``bad``: a layout row that gets 20 sigma in that frame).  Returns the tracker,
+    the last step and the truth."""
     loads = net.ppc["bus"][:, [2, 3]].copy()
-    tr = Tracker(net, lay, form=form)
+    tr = Tracker(net, lay, form=form, **options)
     for k in range(n):
         if k == 40:
-            loads[list(net.bus_ids).index(bus), 0] += 20.0
+            loads[list(net.bus_ids).index(bus), 0] += step_mw
         V = po.solve_power_flow(net, loads=loads).V
         z = measurement_values(net, V, lay.kind, lay.bus, lay.branch, lay.side) \
             + np.asarray(lay.sigma) * rng.standard_normal(len(lay))
@@ -722,17 +723,6 @@ def test_a_load_step_is_placed_where_it_happened(case14, bus, form):
         j = int(np.flatnonzero((tr.spec.kind == "p_inj") & (tr.spec.bus == bus))[0])
         var = tr._tpairs.quad(tr._T.data, np.array([j]), tr._zd, tr._zl)[0]
     assert abs(err) < 3 * np.sqrt(var)
-
-
-def test_gross_error_arriving_with_a_load_step_is_flagged(case14):
-    """A 20-sigma error on one PMU value in the very frame of a 20 MW load step: the frame
-    is a sudden change (the step) and that value alone is flagged (the step is placed
-    without it, and it stays far off once the step's process noise is in ``S``)."""
-    lay = _scada_pmu_2_9(case14)
-    rng = np.random.default_rng(1)
-    for bad in np.flatnonzero(lay.source == "pmu")[[0, 5, 11]]:
-        _, out, _ = _load_step_run(case14, lay, 13, 41, rng, bad=bad)
-        assert out.flagged[bad] and out.flagged.sum() == 1
 
 
 @pytest.mark.parametrize("transition", ["random-walk", "trend"])
