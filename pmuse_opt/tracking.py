@@ -205,7 +205,8 @@ initial ``r_i``, ``noise_prior``'s):
     c_i = g_i^T S_0^{-1} g_i, \quad S_0 = S - dt\,G\,\mathrm{diag}(d)\,G^T,
 
 ``g_i`` the columns of ``G = J M`` (the PMU rows' Jacobian in the noise rows), ``S`` the
-frame's innovation covariance and ``S_0`` the same without this step's process noise:
+frame's innovation covariance and ``S_0`` the same without this step's process noise
+(``dt`` times ``alarm_inflation`` at an alarm):
 ``g_i^T S^{-1} g_i`` is the information about ``w_i`` with every row's step unknown,
 ``c_i / (1 + dt d_i c_i)`` the same with only row ``i``'s (the others' known), so
 ``e_i`` in [0, 1] is 1 for a row the PMUs see apart from the others and about
@@ -612,7 +613,8 @@ def _remainder_ratio(ptr, a, b, c, x, xl, P):
         for q in range(ptr[r], ptr[r + 1]):
             acc += c[q] * (d[a[q]] * d[b[q]])
         p = P[r, r]
-        total += acc * acc / (p if p > 1e-300 else 1e-300)
+        # np.maximum(p, 1e-300): a NaN variance stays NaN (the ratio is then no test)
+        total += acc * acc / (p if (p > 1e-300 or p != p) else 1e-300)
     return total
 
 
@@ -855,7 +857,10 @@ class Tracker:
         _choice(noise_split, "noise_split", NOISE_SPLITS)
         if noise_split != "none" and (form != "dense" or process_noise is not None):
             raise ModelError(f"Tracker `noise_split={noise_split!r}` splits the identified "
-                             f"noise rows of the dense form; got form={form!r}, process_noise "
+                             f"noise rows of the dense form; got form={form_given!r}"
+                             + (f" (the information form for the {net.n_bus} buses of "
+                                f"{net.name})" if form_given == "auto" else "")
+                             + f", process_noise "
                              f"{'given' if process_noise is not None else 'None'} "
                              f"(expected form='dense', process_noise=None)")
         self.noise_split = noise_split
@@ -1499,6 +1504,8 @@ class Tracker:
         threshold."""
         k = self.n_noise
         keep = np.arange(nu.size) != cand
+        if not keep.any():     # the candidate alone: no other row to place a step with
+            return None
         ik = self._innovations(Jy[keep], Py_pred, s2[keep], nu[keep])
         a, b, ok = self._one_row_steps(Jy[keep], ik)
         if not ok.any():
