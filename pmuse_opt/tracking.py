@@ -437,6 +437,12 @@ def _load_shape(net: Network, spec: MeasurementSet) -> np.ndarray:
     return w / w[w > 0].mean()
 
 
+def _form_note(form_given, net):
+    """What ``form="auto"`` chose for ``net``, for the errors of the dense-only options."""
+    return (f" (the information form for the {net.n_bus} buses of {net.name})"
+            if form_given == "auto" else "")
+
+
 def _choice(value, name, choices):
     """``value`` if it is one of the strings ``choices``, else ModelError naming ``name``."""
     if not isinstance(value, str) or value not in choices:
@@ -539,13 +545,14 @@ def _whiten(Ci, u, S):
 
 
 @njit(cache=True)
-def _match_rows(raw, a, g, floor, held, hv, P, base, dy, dt, off):
+def _match_rows(raw, a, g, floor, held, hv, P, base, dy, dt, off, e, r0):
     r"""One step of the on-line identification of noise rows from Myers–Tapley's additive
     estimates ``num_i = (dy_j^2 + P_jj - base_j) / dt`` (``j = off + i``: ``P`` the
-    posterior, ``base`` the diagonal of the propagated prior): the smoothed rows
-    ``raw' = (1 - a) raw + a num`` and ``d = max(g raw', floor)`` with ``d[held] = hv``.
-    Returns ``(raw', d)``, new arrays: the operations of the numpy expressions they
-    replace, in one pass."""
+    posterior, ``base`` the diagonal of the propagated prior) with the rows' shares ``e``
+    (``noise_split``; 1 without it): the smoothed rows
+    ``raw' = (1 - a) raw + a (e num + (1 - e) r0)`` (``r0`` the rows' prior level) and
+    ``d = max(g raw', floor)`` with ``d[held] = hv``.  Returns ``(raw', d)``, new arrays:
+    the operations of the numpy expressions they replace, in one pass."""
     m = raw.size
     new = np.empty(m)
     d = np.empty(m)
@@ -553,29 +560,10 @@ def _match_rows(raw, a, g, floor, held, hv, P, base, dy, dt, off):
     for i in range(m):
         j = off + i
         num = (dy[j] * dy[j] + (P[j, j] - base[j])) / dt
-        ri = b * raw[i] + a * num
-        new[i] = ri
-        v = g * ri
-        d[i] = floor if v < floor else v     # np.maximum (NaN kept)
-    for h in held:
-        d[h] = hv
-    return new, d
-
-
-@njit(cache=True)
-def _match_rows_split(raw, a, g, floor, held, hv, P, base, dy, dt, e, r0):
-    r""":func:`_match_rows` (``off`` 0) with the rows' shares ``e`` (``noise_split``):
-    ``raw' = (1 - a) raw + a (e num + (1 - e) r0)``, ``r0`` the rows' prior level."""
-    m = raw.size
-    new = np.empty(m)
-    d = np.empty(m)
-    b = 1.0 - a
-    for i in range(m):
-        num = (dy[i] * dy[i] + (P[i, i] - base[i])) / dt
         ri = b * raw[i] + a * (e[i] * num + (1.0 - e[i]) * r0[i])
         new[i] = ri
         v = g * ri
-        d[i] = floor if v < floor else v
+        d[i] = floor if v < floor else v     # np.maximum (NaN kept)
     for h in held:
         d[h] = hv
     return new, d
@@ -795,9 +783,7 @@ class Tracker:
             raise ModelError(f"Tracker transition='trend' keeps the slopes in the dense "
                              f"covariance: it needs form='dense' (networks of up to "
                              f"{DENSE_MAX_N // 2} buses); got form={form_given!r}"
-                             + (f" (the information form for the {net.n_bus} buses of "
-                                f"{net.name})" if form_given == "auto" else "")
-                             + "; pass form='dense'")
+                             f"{_form_note(form_given, net)}; pass form='dense'")
         _choice(space, "space", SPACES)
         self.p0 = _positive(p0, "p0")
         self.q_min = _positive(q_min, "q_min")
@@ -858,9 +844,7 @@ class Tracker:
         if noise_split != "none" and (form != "dense" or process_noise is not None):
             raise ModelError(f"Tracker `noise_split={noise_split!r}` splits the identified "
                              f"noise rows of the dense form; got form={form_given!r}"
-                             + (f" (the information form for the {net.n_bus} buses of "
-                                f"{net.name})" if form_given == "auto" else "")
-                             + f", process_noise "
+                             f"{_form_note(form_given, net)}, process_noise "
                              f"{'given' if process_noise is not None else 'None'} "
                              f"(expected form='dense', process_noise=None)")
         self.noise_split = noise_split
@@ -880,6 +864,8 @@ class Tracker:
             self.d = self._noise_rows(process_noise, "process_noise")
         self._e = None                     # noise_split: the rows' shares, and their age
         self._e_age = SPLIT_EVERY
+        # _match_rows without noise_split: every share 1 (the prior's level then unused)
+        self._no_split = (np.ones(self.n_noise), np.zeros(self.n_noise))
         self.trend_kf = transition == "trend"
         self.slope_adaptive = self.trend_kf and slope_noise is None
         for name, v in (("slope_noise", slope_noise), ("slope_horizon", slope_horizon)):
@@ -1170,9 +1156,8 @@ class Tracker:
             Py_pred, base = _trend_predict(self.Py, n, k, dt, fac * dt, self.d, self.ds)
         elif dt > 0:
             Py_pred, base = _walk_predict(self.Py, fac * dt, self.d)
-        else:
-            Py_pred = self.Py.copy()
-            base = Py_pred.diagonal().copy()
+        else:   # the first step: no prediction, nothing identified (base unused)
+            Py_pred, base = self.Py.copy(), None
         # ---- innovations at the prediction
         if linear:
             if self._rows_key != pat.key:   # the rows of the last linear step, cached
@@ -1312,7 +1297,7 @@ class Tracker:
                 if additive:
                     self._ds_raw, self.ds = _match_rows(self._ds_raw, a, self._gamma,
                                                         self.q_min, self._held_rows, 0.0, Py,
-                                                        base, dy, dt, n)
+                                                        base, dy, dt, n, *self._no_split)
                 else:
                     self._ds_raw = (1 - a) * self._ds_raw + a * (self.ds * ratio[n:])   # scale
                     self.ds = np.maximum(self._gamma * self._ds_raw, self.q_min)
@@ -1426,22 +1411,17 @@ class Tracker:
         r""":meth:`_identify` (no sudden change) for Myers–Tapley's estimates
         ``(dy_i^2 + P_{y,ii} - base_i) / dt`` of a step (``base`` the diagonal of the
         propagated prior ``F P F^T``): the level ``gamma`` first (it does not depend on
-        the rows), then the rows smoothed and floored in one pass (:func:`_match_rows`;
-        with the rows' shares ``e``, ``noise_split``, :func:`_match_rows_split`)."""
+        the rows), then the rows smoothed and floored in one pass (:func:`_match_rows`,
+        with the rows' shares ``e`` of ``noise_split`` if given)."""
         if self.innovation_rate > 0 and nin_clean.size:
             r = np.add.reduce(nin_clean ** 2) / nin_clean.size   # np.mean's sum, faster
             self._gamma *= np.exp(self.innovation_rate * (r - 1.0))
         at_floor = self.held_ratio == 0    # the held rows at q_min
         held = self._held_rows if at_floor else self._held_rows[:0]
-        if e is None:
-            self._d_raw, self.d = _match_rows(self._d_raw, self.adapt_rate, self._gamma,
-                                              self.q_min, held, self.q_min, Py, base, dy,
-                                              dt, 0)
-        else:
-            self._d_raw, self.d = _match_rows_split(self._d_raw, self.adapt_rate,
-                                                    self._gamma, self.q_min, held,
-                                                    self.q_min, Py, base, dy, dt, e,
-                                                    self._r0)
+        e, r0 = self._no_split if e is None else (e, self._r0)
+        self._d_raw, self.d = _match_rows(self._d_raw, self.adapt_rate, self._gamma,
+                                          self.q_min, held, self.q_min, Py, base, dy, dt, 0,
+                                          e, r0)
         if not at_floor and self._held is not None:
             self.d[self._held] = max(self.q_min, self.held_ratio * self.d.max())
 
