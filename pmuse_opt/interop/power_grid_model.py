@@ -343,7 +343,7 @@ def _check_ids(data):
     return where
 
 
-def _ref(err, comp, t, field, ids, allowed, r_mask=None):
+def _ref(err, comp, t, field, ids, allowed):
     """Rows of ``t[field]`` as (component, row) of the referenced object."""
     out_c, out_r = [], []
     for r, i in enumerate(t[field].tolist()):
@@ -777,7 +777,7 @@ _SIGMA_FIELDS = {"sym_voltage_sensor": ("u_sigma",),
                  "sym_current_sensor": ("i_sigma", "i_angle_sigma")}
 
 
-def _scenarios(pgm, comp, upd, n_input):
+def _scenarios(pgm, comp, upd):
     """(T, list of per-scenario structured arrays) of one component's batch update."""
     from power_grid_model import DatasetType
 
@@ -822,7 +822,7 @@ def _batch_values(pgm, data, ids, parts, s_base, update_data, rows):
                     f"the Network")
         if comp not in data or data[comp].size == 0:
             raise E(f"`update_data`: component {comp!r} is not in `input_data`")
-        n_t, lst = _scenarios(pgm, comp, upd, data[comp].size)
+        n_t, lst = _scenarios(pgm, comp, upd)
         if T is not None and n_t != T:
             raise E(f"`update_data`: component {comp!r} has {n_t} scenarios, another "
                     f"component {T}")
