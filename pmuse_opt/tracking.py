@@ -241,6 +241,25 @@ transition assumes (estimate projection, Simon & Chia 2002).  Holt's trend learn
 estimate before the projection.  The slack angle (also held) is not projected: with it the
 dense form's error on case118 (``benchmarks/tracking.py --seeds 0``) was 9.5e-3 instead of
 1.1e-3.
+A sudden change placed in one noise row moves the state far in one frame, and the other
+rows then move by that step's second-order term while the filter believes them where its
+prior holds them (case14, a 20 MW load step at bus 14 with PMUs at buses 2 and 9 and the
+priors of ``benchmarks/tracking.py``'s closest variant: ``Q`` at bus 14 off by 0.0143 p.u.,
+7.7 of its standard deviations, and a second change declared three frames later).  So
+after an accepted one-row raise (:meth:`Tracker._raise_for_change`) the update of a PMU
+frame is redone with the step's remainder at the linear update ``x_1`` taken off the
+prior's mean, with the same gain,
+
+.. math::
+
+    \rho = s(x_1) - s(x_{pred}) - T_s (x_1 - x_{pred}), \qquad
+    a = a_{pred} + K \nu - (I - K H) [\rho; 0]
+
+(``a`` = ``y``, or ``(y, v)`` with the trend; exact ``rho``: ``s`` is quadratic): one
+Gauss–Newton correction of the WLS whose prior is on the exact ``s(x) - s(x_pred)``, with
+``T`` kept as its Jacobian.  A row the prior holds tightly takes the whole ``-rho_i``, a
+row the frame measures keeps what the frame says; the covariance, the identification of
+``d`` and the held rows' belief ``b_H`` keep the linear update's.
 ``T`` is fixed between relinearizations, but ``s`` is quadratic in the Cartesian
 voltages, so the error of the linear coordinates is known exactly,
 
@@ -936,6 +955,7 @@ class Tracker:
                 self.ds[self._held] = self._ds_raw[self._held] = 0.0
             self.Py = np.diag(np.concatenate([np.full(self.n, self.p0), pv]))
         self._held_val = None
+        self._one_row = False     # the last sudden change's raise was one row's
         if self.linearization_tol is not None:   # s's stored forms, for _remainder_ratio
             self._spec_quad = self._spec_model.forms
         if form == "information":
@@ -1217,6 +1237,7 @@ class Tracker:
         flagged = np.zeros(rows.size, dtype=bool)
         raise_by = 0.0
         bad = -1
+        dv = None     # the slopes' correction when it is not dy's (_change_remainder)
         if sudden and dt > 0:
             Py_pred, inno, raise_by, bad = self._raise_for_change(Jy, Py_pred, s2, nu, pmu,
                                                                    inno, dt)
@@ -1241,6 +1262,14 @@ class Tracker:
             Py -= Wp.T @ Wp
             x = x_pred + self._to_x(dy[:n])
             nit = 1
+            if sudden and dt > 0 and self._one_row and self.spec is not None:
+                # the step's second-order term out of the rows its prior holds (module
+                # docstring, "Held rows"); the identification keeps the linear dy
+                x_lin = x
+                x, dv = self._change_remainder(x_pred, x, dy, Wp, inno["Ci"],
+                                               Jy[use] if any_flagged else Jy)
+                if self._held_val is not None:   # not a linear change of the held rows
+                    self._held_from = self._held_from + (x - x_lin)
         elif self.trend_kf:
             # Gauss-Newton on the marginal of y; the slopes by conditioning on it
             Pyy = Py_pred[:n, :n]
@@ -1259,7 +1288,7 @@ class Tracker:
                                            0.0 if tau is None else corr[use], s2[use])
             Py = 0.5 * (Py + Py.T)
         if self.trend_kf:
-            self.v = self.v + dy[n:]
+            self.v = self.v + (dy[n:] if dv is None else dv)
         split = self.noise_split != "none" and linear and dt > 0 and not sudden
         if split:
             self._e_age += 1
@@ -1318,6 +1347,29 @@ class Tracker:
             self._linearize(x)
         return self._result(t, x, rows, nu, nin, flagged, sudden, alarm, fac + raise_by, nees,
                             nit, _factors=(Pyy, Tinv))
+
+    def _change_remainder(self, x_pred, x, dy, Wp, Ci, Jy):
+        r"""The update of a PMU frame with an accepted one-row sudden change redone with
+        the step's nonlinear remainder (module docstring, "Held rows"): the prior's mean
+        in ``y`` shifted by ``-rho``, ``rho = s(x_1) - s(x_pred) - T_s (x_1 - x_pred)`` at
+        the linear update ``x_1``, and the Kalman update of the same ``K`` (one
+        Gauss–Newton correction with ``T`` kept, the covariance the linear update's):
+
+        .. math::
+
+            a = a_{pred} + K \nu - (I - K H) [\rho; 0], \qquad
+            K = P_{pred} H^T S^{-1} = W^T C^{-1}
+
+        (``a`` = ``(y, v)``, ``H`` = ``Jy``, ``W = C^{-1} H P_pred``, ``S = C C^T``).
+        Returns the corrected state ``x`` and the correction of the slopes (None without
+        the trend)."""
+        k, n = self.n_noise, self.n
+        sm = self._spec_model
+        full = np.zeros(dy.size)
+        full[:k] = (sm.evaluate(np.append(x, 1.0)) - sm.evaluate(np.append(x_pred, 1.0))
+                    - self.T[:k] @ (x - x_pred))
+        da = dy - full + Wp.T @ (Ci @ (Jy @ full[:Jy.shape[1]]))
+        return x_pred + self._to_x(da[:n]), (da[n:] if self.trend_kf else None)
 
     def _remainder_large(self, x, Py):
         r"""Whether the linearization error since the last linearization at ``x_l``,
@@ -1461,6 +1513,7 @@ class Tracker:
         of ``d`` over all rows.  Returns the raised ``P_y,pred``, its innovations, the
         raise relative to ``dt d`` and the flagged row or -1."""
         k = self.n_noise
+        self._one_row = False
         cand = int(np.argmax(np.where(pmu, np.abs(inno["r"]), 0.0)))
         out = self._raise_one_row(Jy, Py_pred, s2, nu, pmu, dt, cand)
         if out is None:
@@ -1502,6 +1555,7 @@ class Tracker:
         if not np.all(np.abs(iw["r"][pk]) <= self.threshold):
             return None
         i1 = self._innovations(Jy, P1, s2, nu)
+        self._one_row = True
         bad = cand if abs(i1["r"][cand]) > SETTLE_FACTOR * self.threshold else -1
         return P1, i1, np.sum(q) / max(dt * np.sum(self.d), 1e-300), bad
 

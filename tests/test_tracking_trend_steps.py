@@ -1,10 +1,14 @@
-"""A gross error arriving with a load step, in both transitions of the dense tracker, and the
-bad-data candidate of a sudden change ("a gross error in one PMU row and a step of one noise
-row") against its definition by weighted least squares."""
+"""A gross error arriving with a load step, in both transitions of the dense tracker, the
+rows a load step leaves where they were, and the bad-data candidate of a sudden change ("a
+gross error in one PMU row and a step of one noise row") against its definition by weighted
+least squares."""
 
 import numpy as np
 import pytest
 
+import pmuse_opt as po
+from pmuse_opt.build import build_model
+from pmuse_opt.measurements import MeasurementSet, measurement_values
 from pmuse_opt.tracking import Tracker
 
 from .test_tracking import SIGMA, _load_step_run, _scada_pmu_2_9, case14  # noqa: F401
@@ -37,6 +41,46 @@ def test_gross_error_arriving_with_a_load_step_is_flagged(case14, step_mw, optio
         _, out, _ = _load_step_run(case14, lay, 13, 41, rng, bad=bad, step_mw=step_mw,
                                    **options)
         assert out.flagged[bad] and out.flagged.sum() == 1
+
+
+@pytest.mark.parametrize("options", [{"transition": "random-walk"}, CLOSEST],
+                         ids=["random-walk", "trend-closest"])
+@pytest.mark.parametrize("bus", [4, 10, 13, 14])
+def test_a_load_step_leaves_the_reactive_injection_where_it_was(case14, bus, options):
+    """A 20 MW step of the active load at one bus (case14, PMUs at buses 2 and 9, full SCADA
+    every 30 frames, the power flow's truth): the reactive injection at that bus does not
+    move (its load's ``Q`` is unchanged), so in the step's frame its estimate moves by no
+    more than a Kalman correction of that row does, within three of its standard deviations
+    before the step, and no second sudden change is declared in the five frames after.  The
+    linear update moves ``x`` along ``T^{-1}`` of the step and leaves the step's
+    second-order term in the other rows: with the closest variant's priors ``Q`` at bus 14
+    moved by 7.9 and at bus 10 by 3.9 of those deviations, and a second change was
+    declared three frames after the step at bus 14."""
+    net = case14
+    lay = _scada_pmu_2_9(net)
+    q_b = MeasurementSet.from_records([{"kind": "q_inj", "bus": bus, "value": 0.0,
+                                        "sigma": 1.0}])
+    model = build_model(net, q_b)
+    rng = np.random.default_rng(1)
+    loads = net.ppc["bus"][:, [2, 3]].copy()
+    tr = Tracker(net, lay, form="dense", **options)
+    for k in range(46):      # as _load_step_run, with the frames around the step kept
+        if k == 40:
+            loads[list(net.bus_ids).index(bus), 0] += 20.0
+        V = po.solve_power_flow(net, loads=loads).V
+        z = measurement_values(net, V, lay.kind, lay.bus, lay.branch, lay.side) \
+            + np.asarray(lay.sigma) * rng.standard_normal(len(lay))
+        if k % 30:
+            z[lay.source != "pmu"] = np.nan
+        out = tr.step(k / 30, z)
+        assert out.sudden_change == (k == 40)
+        x = np.append(out.state, 1.0)
+        if k == 39:
+            q39 = model.evaluate(x)[0]
+            g = model.jacobian(x, dense=True)[0]
+            sd39 = np.sqrt(g @ tr.covariance @ g)
+        elif k == 40:
+            assert abs(model.evaluate(x)[0] - q39) < 3 * sd39
 
 
 def _pair_glr(Sm, nu, gi, i):
