@@ -23,7 +23,8 @@ test: $(STAMP)
 # the unsigned-index kernels fails loudly instead of corrupting memory.  CI runs it.
 KERNEL_TESTS := tests/test_model_kernels.py tests/test_quadratic.py tests/solvers/test_block_ldl.py tests/test_selinv.py \
                 tests/test_chordal.py tests/test_tracking.py tests/test_tracking_linearization.py \
-                tests/test_tracking_split.py tests/solvers/test_warm_start.py \
+                tests/test_tracking_split.py tests/test_tracking_common_mode.py \
+                tests/solvers/test_warm_start.py \
                 tests/solvers/test_linalg.py tests/solvers/test_frames.py \
                 tests/scenarios/test_frame_speedpath.py tests/monitor/test_procedure_fastpath.py
 test-kernels: $(STAMP)

@@ -83,7 +83,8 @@ VARIANTS = {"tracking (injections, on-line q)": {},
             "tracking (trend, q_init 1e-6, adapt_rate 0.05, slope_horizon 2, "
             "linearization_tol 1, scan_matching scale)": TREND_SCALE,
             "tracking (the same, noise_prior load)": LOAD_PRIOR,
-            "tracking (the same, noise_split prior)": CLOSEST}
+            "tracking (the same, noise_split prior)": CLOSEST,
+            "tracking (the same, common_mode load)": {**CLOSEST, "common_mode": "load"}}
 
 
 def drive(st, alarms, options, inject=None, truth=None):

@@ -42,6 +42,7 @@ VARIANTS = {"random walk (default)": {},
             "the same without relinearize_settle": TREND_SCALE,
             "the same, noise_prior load": LOAD_PRIOR,
             "the same, noise_split prior": CLOSEST,
+            "the same, common_mode load": {**CLOSEST, "common_mode": "load"},
             "information form": {"form": "information"}}
 
 

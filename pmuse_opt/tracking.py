@@ -219,6 +219,47 @@ the rule keeps the total in the rows that carry it and returns the others to the
 Cholesky factor of ``S_0`` and two products with ``G``) and reused between; scans and sudden
 changes keep their rules.
 
+The loads' common slope (``common_mode="load"``, the trend)
+---------------------------------------------------------
+Loads move together (a system load profile: every load of the paper's scenario scales by
+one factor).  With diagonal slope noise a row the PMUs do not see cannot learn that the
+rows they see are ramping: on case14 with PMUs at buses 2 and 9 and every load ramped 30 %
+up and back over 5 s, the closest variant of docs/tracking.md (slope priors tuned to the
+paper's slow drift) ended with ``P`` at bus 5 12.7 of its standard deviations off (its
+true peak slope 70 times its slope prior's standard deviation) and NEES 328 (28 dof).
+``common_mode="load"`` adds the loads' common slope to the slopes' noise,
+
+.. math::
+
+    u_k \sim N\big(0, (\mathrm{diag}(d_v) + q_s\,c\,c^T)\,dt\big), \qquad
+    c_i = -L_i
+
+(``L_i`` the case's ``PD`` or ``QD`` of row ``i``'s bus in p.u., 0 for the ``|V|^2`` and
+held rows; ``q_s`` the variance rate of the relative demand's common slope), so a common
+ramp seen at the PMU rows moves every load's slope in proportion to its load.  Each PMU
+frame (no sudden change) tests the common move: ``g = J_y c`` (the frame's signature of
+every load moving along ``c``) and
+
+.. math::
+
+    u = \frac{(g^T S^{-1} \nu)^2}{g^T S^{-1} g}, \qquad
+    \log q_s \leftarrow \log q_s + a\,\big(\min(u, u_{cap}) - u_0\big), \qquad
+    q_s \ge q_{floor}
+
+(chi-square(1) for a consistent filter: ``(g^T S^{-1} g)(u - 1) / 2`` is the frame's
+log-likelihood derivative along ``S + beta g g^T``; ``a`` = ``adapt_rate``, ``u_0`` =
+:data:`COMMON_TARGET`, ``u_cap`` = :data:`COMMON_CAP`, ``q_floor`` = :data:`COMMON_FLOOR`,
+also the start).  The target is above 1: with ``u_0`` = 1 (the likelihood's own fixed
+point) ``q_s`` grew to 1e-4 to 6e-4 on the paper's scenario and the steady phase's NEES
+fell below its band (the frames' innovations ask for the common slope, the error over the
+2 s between scans does not: the load scale's cycle and AR(1) part are not a random-walk
+slope); with ``q_s`` held at the floor the mean ``u`` over a run is 1.54-1.73 there (the
+closest variant, seeds 0-7) and 8.8 on the case14 ramp, which the target separates (the
+ramp ends with NEES 19.5; the paper's scenario keeps the closest variant's numbers).  The
+slopes' own rows are identified apart from the common part (``dt q_s c_i^2`` is taken off
+their Myers–Tapley estimates), and an aged value's variance takes
+``tau^3 / 3 q_s (J_i M c)^2``.
+
 Held rows (``project_held``, dense form)
 ----------------------------------------
 The update is linear in ``y = T x``, but ``s(x + dx) = s(x) + T dx + O(|dx|^2)``: at every
@@ -323,7 +364,8 @@ from .measurements import PHASOR_KINDS, SQUARED_KINDS, MeasurementSet, float_or_
 from .network import Network
 
 __all__ = ["Tracker", "TrackStep", "TRANSITIONS", "FORMS", "SPACES", "SCAN_MATCHINGS",
-           "NOISE_PRIORS", "NOISE_SPLITS", "SPLIT_EVERY",
+           "NOISE_PRIORS", "NOISE_SPLITS", "SPLIT_EVERY", "COMMON_MODES", "COMMON_TARGET",
+           "COMMON_CAP", "COMMON_FLOOR",
            "DENSE_MAX_N",
            "AUTO_DENSE_MAX_N", "SETTLE_FACTOR", "SLOPE_INIT", "P0_SLOPE",
            "spec_rows"]
@@ -335,6 +377,17 @@ NOISE_SPLITS = ("none", "prior")
 #: ``noise_split="prior"``: PMU frames between recomputations of the rows' shares ``e``
 #: (one frame in 15 pays for it; 0.5 s at 30 Hz, ``e`` moves with ``d`` and ``P``).
 SPLIT_EVERY = 15
+COMMON_MODES = ("none", "load")
+#: ``common_mode="load"``: the mean of the common mode's normalised innovation square ``u``
+#: (chi-square(1), mean 1, for a consistent filter) above which its slope noise ``q_s``
+#: grows.  With ``q_s`` at its floor the paper's scenario (the closest variant, seeds 0-7)
+#: has a mean ``u`` of 1.54-1.73, case14's 30 % ramp of every load over 5 s 8.8.
+COMMON_TARGET = 2.5
+#: ``common_mode="load"``: the cap on one frame's ``u`` in the update of ``log q_s``.
+COMMON_CAP = 21.0
+#: ``common_mode="load"``: the common slope noise ``q_s``'s start and floor (1 / s^3: the
+#: variance of the relative demand's slope, (1 / s)^2, per second).
+COMMON_FLOOR = 1e-8
 FORMS = ("auto", "dense", "information")
 SPACES = ("injection", "voltage")
 #: most unknowns (2N) of a tracked network: the covariance is dense.
@@ -456,6 +509,23 @@ def _load_shape(net: Network, spec: MeasurementSet) -> np.ndarray:
     return w / w[w > 0].mean()
 
 
+def _load_pattern(net: Network, spec: MeasurementSet) -> np.ndarray:
+    r"""The loads' common mode ``c`` in the noise rows ``spec`` (:func:`spec_rows`),
+    ``c_i = -L_i``: ``L_i`` the case's ``PD`` (``p_inj`` rows) or ``QD`` (``q_inj`` rows) of
+    the row's bus in p.u., 0 for the ``|V|^2`` rows; every load scaled by ``1 + lambda``
+    (the generators' ``P`` held) moves the specification by ``lambda c``
+    (``common_mode="load"``).  A case without any load is refused (:class:`ModelError`)."""
+    bus = np.asarray(net.ppc["bus"], dtype=float)
+    loads = {int(b): (pd, qd) for b, pd, qd in zip(bus[:, 0], bus[:, 2], bus[:, 3])}
+    L = np.array([loads[int(b)][0] if k == "p_inj" else loads[int(b)][1] if k == "q_inj"
+                  else 0.0 for k, b in zip(spec.kind, spec.bus)]) / net.base_mva
+    if not np.any(L != 0):
+        raise ModelError(f"Tracker `common_mode='load'` moves the loads (PD, QD) of "
+                         f"{net.name} together; expected at least one bus with a load, "
+                         f"got none")
+    return -L
+
+
 def _form_note(form_given, net):
     """What ``form="auto"`` chose for ``net``, for the errors of the dense-only options."""
     return (f" (the information form for the {net.n_bus} buses of {net.name})"
@@ -528,6 +598,20 @@ def _trend_predict(P, n, k, dt, q, d, ds):
         out[i, i] += q * d[i]
         out[n + i, n + i] += q * ds[i]
     return out, base
+
+
+@njit(cache=True)
+def _add_common(P, base, n, c, q):
+    r"""``P[n:, n:] += q c c^T`` and ``base[n:] += q c^2``, in place (the loads' common
+    slope of ``common_mode="load"``; the rows with ``c_i = 0`` skipped): the operations of
+    ``P[n:, n:] += q * np.outer(c, c); base[n:] += q * c ** 2`` in one pass."""
+    k = c.size
+    for i in range(k):
+        qi = q * c[i]
+        if qi != 0.0:
+            for j in range(k):
+                P[n + i, n + j] += qi * c[j]
+            base[n + i] += qi * c[i]
 
 
 @njit(cache=True)
@@ -706,6 +790,14 @@ class Tracker:
         own step apart from the other rows', and returns to its prior level at
         ``adapt_rate`` times ``1 - e_i`` (module docstring, "Innovations, bad data, process
         noise").
+    common_mode : {"none", "load"}
+        ``"none"`` (default): the slopes' noise is diagonal.  ``"load"``
+        (``transition="trend"``, injection space): the slopes' noise also has the rank-one
+        part ``q_s c c^T`` of every load moving together (``c`` the case's ``-PD``,
+        ``-QD`` in p.u.), ``q_s`` raised from :data:`COMMON_FLOOR` when the PMU frames'
+        innovations along the loads' common move exceed :data:`COMMON_TARGET` times their
+        model variance (module docstring, "The loads' common slope"); the attribute
+        ``common_noise`` holds the current ``q_s`` (0 without the option).
     threshold : float
         Bad-data threshold on ``|normalised innovation|`` (default 4.5).
     max_flagged : int
@@ -769,7 +861,7 @@ class Tracker:
                  innovation_rate=0.01, settle=15, form="auto", held_ratio=0.0,
                  project_held=True, slope_noise=None, relinearize_settle=False,
                  slope_horizon=None, linearization_tol=None, scan_matching="additive",
-                 noise_prior="uniform", noise_split="none"):
+                 noise_prior="uniform", noise_split="none", common_mode="none"):
         model = None
         if layout is None and hasattr(net, "net") and hasattr(net, "layout"):
             model = getattr(net, "model", None)    # an Estimator's model: not built again
@@ -867,6 +959,13 @@ class Tracker:
                              f"{'given' if process_noise is not None else 'None'} "
                              f"(expected form='dense', process_noise=None)")
         self.noise_split = noise_split
+        _choice(common_mode, "common_mode", COMMON_MODES)
+        if common_mode != "none" and (transition != "trend" or space != "injection"):
+            raise ModelError(f"Tracker `common_mode={common_mode!r}` adds the loads' common "
+                             f"slope to the local linear trend of the injection space; got "
+                             f"transition={transition!r}, space={space!r} (expected "
+                             f"transition='trend', space='injection')")
+        self.common_mode = common_mode
         self.max_flagged, self.max_iter = int(max_flagged), int(max_iter)
         self.settle = int(settle)
         N = net.n_bus
@@ -956,6 +1055,13 @@ class Tracker:
             self.Py = np.diag(np.concatenate([np.full(self.n, self.p0), pv]))
         self._held_val = None
         self._one_row = False     # the last sudden change's raise was one row's
+        # common_mode="load": the loads' pattern c (held rows 0) and the slope noise q_s
+        self._c, self.common_noise = None, 0.0
+        if common_mode == "load":
+            self._c = _load_pattern(net, self.spec)
+            if self._held is not None:
+                self._c[self._held] = 0.0
+            self.common_noise = COMMON_FLOOR
         if self.linearization_tol is not None:   # s's stored forms, for _remainder_ratio
             self._spec_quad = self._spec_model.forms
         if form == "information":
@@ -1174,6 +1280,10 @@ class Tracker:
             vz[:k] = self.v
             x_pred = self.x + self._to_x(vz * dt)
             Py_pred, base = _trend_predict(self.Py, n, k, dt, fac * dt, self.d, self.ds)
+            if self._c is not None:
+                # the loads' common slope: + fac dt q_s c c^T on the slopes; base takes its
+                # diagonal, so that the slopes' own rows d_v are identified apart from it
+                _add_common(Py_pred, base, n, self._c, fac * dt * self.common_noise)
         elif dt > 0:
             Py_pred, base = _walk_predict(self.Py, fac * dt, self.d)
         else:   # the first step: no prediction, nothing identified (base unused)
@@ -1211,6 +1321,8 @@ class Tracker:
                 ta = tau[rows]
                 corr = -ta * (G @ self.v)
                 s2 = s2 + ta ** 3 / 3 * ((G ** 2) @ self.ds)
+                if self._c is not None:
+                    s2 = s2 + ta ** 3 / 3 * self.common_noise * (G @ self._c) ** 2
                 Jy = np.hstack([Jy, -ta[:, None] * G])
             nu = z[rows] - h - corr
         inno = self._innovations(Jy, Py_pred, s2, nu)
@@ -1255,6 +1367,8 @@ class Tracker:
         if linear:
             if any_flagged:
                 inno = self._innovations(Jy[use], Py_pred, s2[use], nu[use])
+            if self._c is not None and dt > 0 and not sudden:
+                self._identify_common(Jy[use] if any_flagged else Jy, inno)
             # S = C C^T: dy = (C^{-1} J P)^T C^{-1} nu, P_y = P_pred - (C^{-1} J P)^T (C^{-1} J P)
             Wp = inno["Ci"] @ inno["JyP"]
             dy = Wp.T @ inno["w"]
@@ -1458,6 +1572,32 @@ class Tracker:
             # held_ratio 0: max(q_min, 0 max(d)) is q_min whatever d holds
             self.d[self._held] = self.q_min if self.held_ratio == 0 else \
                 max(self.q_min, self.held_ratio * self.d.max())
+
+    def _identify_common(self, Jy, inno):
+        r"""The loads' common slope noise ``q_s`` from a PMU frame (``common_mode="load"``):
+        ``g = J_y c`` is the frame's signature of every load moving along ``c``, and
+        ``u = (g^T S^{-1} \nu)^2 / (g^T S^{-1} g)`` its normalised innovation square
+        (chi-square(1) for a consistent filter; the derivative of the frame's
+        log-likelihood along ``S + beta g g^T`` is ``(g^T S^{-1} g)(u - 1) / 2``).  ``q_s``
+        follows a Robbins–Monro step in ``log q_s``,
+
+        .. math::
+
+            \log q_s \leftarrow \log q_s + a\,(\min(u, u_{cap}) - u_0), \qquad
+            q_s \ge q_{floor},
+
+        ``a`` the ``adapt_rate``, ``u_0`` :data:`COMMON_TARGET`, ``u_cap``
+        :data:`COMMON_CAP`, ``q_floor`` :data:`COMMON_FLOOR`: the common slope is raised
+        only while the frames' innovation along the loads' common move has a mean square
+        above ``u_0`` times its model variance, and falls back to its floor otherwise."""
+        Cg = inno["Ci"] @ (Jy[:, :self.n_noise] @ self._c)
+        b = Cg @ Cg
+        if not b > 0:      # the frame does not see the common mode
+            return
+        u = (Cg @ inno["w"]) ** 2 / b
+        q = self.common_noise * math.exp(self.adapt_rate * (min(u, COMMON_CAP)
+                                                            - COMMON_TARGET))
+        self.common_noise = max(q, COMMON_FLOOR)
 
     def _identify_additive(self, Py, base, dy, dt, nin_clean, e=None):
         r""":meth:`_identify` (no sudden change) for Myers–Tapley's estimates

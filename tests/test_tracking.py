@@ -157,14 +157,18 @@ def test_trend_ages_a_value_along_its_slope(case14):
         tr.step(0.0, z, taken_at=-0.1)
 
 
+@pytest.mark.parametrize("common", [False, True], ids=["diagonal", "common-mode"])
 @pytest.mark.parametrize("hold", [False, True])
-def test_trend_steps_equal_the_joint_iterated_kalman_filter(case14, hold):
+def test_trend_steps_equal_the_joint_iterated_kalman_filter(case14, hold, common):
     """Injection space, PMU frames and SCADA scans: each step of transition="trend" (the
     scan's Gauss-Newton on the marginal of y, the slopes by conditioning) equals the
     iterated EKF written directly on the joint (y, v) in covariance form, in the step's own
     coordinates (the relinearization after a scan runs after the comparison).  With
     hold_constant the held rows' slopes and their covariance stay exactly zero (the scan's
-    state then differs by the held-row projection only, which the reference lacks)."""
+    state then differs by the held-row projection only, which the reference lacks).  With
+    ``common_mode="load"`` the slopes' noise of the reference is diag(d_v) + q_s c c^T (c
+    the case's -PD, -QD in p.u., 0 on the held rows; q_s the tracker's value at the step's
+    start, set to 1e-3, as large as the rows' own: c_i^2 ~ 0.1)."""
     net = case14
     V = po.solve_power_flow(net).V
     truth = np.concatenate([V.real, V.imag])
@@ -177,8 +181,19 @@ def test_trend_steps_equal_the_joint_iterated_kalman_filter(case14, hold):
     h_true = model.evaluate(np.append(truth, 1.0))
     rng = np.random.default_rng(0)
     tr = Tracker(net, lay, transition="trend", process_noise=1e-5, slope_noise=1e-4,
-                 x0=truth, p0=1e-4, threshold=1e3, form="dense", hold_constant=hold)
+                 x0=truth, p0=1e-4, threshold=1e3, form="dense", hold_constant=hold,
+                 common_mode="load" if common else "none")
     n, k, dt = tr.n, tr.n_noise, 1 / 30
+    c = np.zeros(k)
+    if common:
+        tr.common_noise = 1e-3
+        loads = {int(b): (p, q) for b, p, q in net.ppc["bus"][:, [0, 2, 3]]}
+        spec = spec_rows(net)
+        c = np.array([-loads[int(b)][0] if kd == "p_inj" else -loads[int(b)][1]
+                      if kd == "q_inj" else 0.0 for kd, b in zip(spec.kind, spec.bus)]) \
+            / net.base_mva
+        if hold:
+            c[tr._held] = 0.0
     for j in range(12):
         z = h_true + lay.sigma * rng.standard_normal(len(lay))
         scan = j % 6 == 5
@@ -186,6 +201,7 @@ def test_trend_steps_equal_the_joint_iterated_kalman_filter(case14, hold):
             z[:ns] = np.nan
         x0, P0, v0, Tinv = tr.x.copy(), tr.Py.copy(), tr.v.copy(), tr.Tinv.copy()
         d, ds, dtj = tr.d.copy(), tr.ds.copy(), (0.0 if j == 0 else dt)
+        q = tr.common_noise
         relinearize = tr._linearize
         tr._linearize = lambda x: None      # compare in the step's coordinates
         tr.step(j * dt, z)
@@ -194,6 +210,7 @@ def test_trend_steps_equal_the_joint_iterated_kalman_filter(case14, hold):
         F = np.eye(n + k)
         F[np.arange(k), n + np.arange(k)] = dtj
         Pp = F @ P0 @ F.T + np.diag(np.concatenate([d, np.zeros(n - k), ds]) * dtj)
+        Pp[n:, n:] += q * dtj * np.outer(c, c)
         xp = x0 + Tinv[:, :k] @ v0 * dtj
         rows = np.flatnonzero(np.isfinite(z))
         R = np.diag(lay.sigma[rows] ** 2)
@@ -667,6 +684,21 @@ def _load_step_run(net, lay, bus, n, rng, bad=None, form="dense", step_mw=20.0, 
     return tr, out, V
 
 
+def _ramp(net, lay, **options):
+    """Every load ramped 30 % up and back over 5 s (a power flow per frame, exact PMU
+    values at buses 2 and 9, one SCADA scan at the start) through a dense tracker with
+    ``options``: the tracker, its last step and the truth."""
+    loads = net.ppc["bus"][:, [2, 3]].copy()
+    tr = Tracker(net, lay, form="dense", **options)
+    for k in range(151):
+        V = po.solve_power_flow(net, loads=loads * (1 + 0.3 * np.sin(np.pi * k / 150) ** 2)).V
+        z = measurement_values(net, V, lay.kind, lay.bus, lay.branch, lay.side)
+        if k:
+            z[lay.source != "pmu"] = np.nan
+        out = tr.step(k / 30, z, truth=V)
+    return tr, out, V
+
+
 def test_held_set_points_stay_where_the_power_flow_holds_them(case14):
     """The update is linear in y = T x, so at every step the PV buses' |V|^2 of the estimate
     moves by the second-order term |dV_b|^2 although the filter believes it held.  Loads
@@ -679,15 +711,7 @@ def test_held_set_points_stay_where_the_power_flow_holds_them(case14):
     spec = spec_rows(net)
     pv = np.array([list(net.bus_ids).index(b) for b in spec.bus[spec.kind == "vm2"]])
     N = net.n_bus
-    loads = net.ppc["bus"][:, [2, 3]].copy()
-    lay = _scada_pmu_2_9(net)
-    tr = Tracker(net, lay, form="dense")
-    for k in range(151):
-        V = po.solve_power_flow(net, loads=loads * (1 + 0.3 * np.sin(np.pi * k / 150) ** 2)).V
-        z = measurement_values(net, V, lay.kind, lay.bus, lay.branch, lay.side)
-        if k:
-            z[lay.source != "pmu"] = np.nan
-        out = tr.step(k / 30, z, truth=V)
+    tr, out, V = _ramp(net, _scada_pmu_2_9(net))
     x, P = out.state, tr.covariance
     G = np.zeros((pv.size, 2 * N))       # d|V_b|^2 / dx
     G[np.arange(pv.size), pv], G[np.arange(pv.size), N + pv] = 2 * x[pv], 2 * x[N + pv]
