@@ -254,8 +254,11 @@ point) ``q_s`` grew to 1e-4 to 6e-4 on the paper's scenario and the steady phase
 fell below its band (the frames' innovations ask for the common slope, the error over the
 2 s between scans does not: the load scale's cycle and AR(1) part are not a random-walk
 slope); with ``q_s`` held at the floor the mean ``u`` over a run is 1.54-1.73 there (the
-closest variant, seeds 0-7) and 8.8 on the case14 ramp, which the target separates (the
-ramp ends with NEES 19.5; the paper's scenario keeps the closest variant's numbers).  The
+closest variant, seeds 0-7) and 8.8 on the case14 ramp, which the target separates (with
+the ramp's exact values its last frame's NEES is 19.5 and 21 % of its frames are over
+the 99.9 % quantile, against 328 and 97 % without the option; with the layout's noise on
+the values (seeds 0-5) the share over the quantile fell on 2 seeds and stayed on 4; the
+paper's scenario keeps the closest variant's numbers).  The
 slopes' own rows are identified apart from the common part (``dt q_s c_i^2`` is taken off
 their Myers–Tapley estimates), and an aged value's variance takes
 ``tau^3 / 3 q_s (J_i M c)^2``.
@@ -492,15 +495,21 @@ def spec_rows(net: Network) -> MeasurementSet:
     return MeasurementSet.from_records(recs)
 
 
+def _load_rows(net: Network, spec: MeasurementSet) -> np.ndarray:
+    """``L_i``: the case's ``PD`` (``p_inj`` rows) or ``QD`` (``q_inj`` rows) of the bus of
+    each noise row of ``spec`` in p.u., 0 for the ``|V|^2`` rows."""
+    bus = np.asarray(net.ppc["bus"], dtype=float)
+    loads = {int(b): (pd, qd) for b, pd, qd in zip(bus[:, 0], bus[:, 2], bus[:, 3])}
+    return np.array([loads[int(b)][0] if k == "p_inj" else loads[int(b)][1] if k == "q_inj"
+                     else 0.0 for k, b in zip(spec.kind, spec.bus)]) / net.base_mva
+
+
 def _load_shape(net: Network, spec: MeasurementSet) -> np.ndarray:
     r"""``L_i^2 / \overline{L^2}`` of the noise rows ``spec`` (:func:`spec_rows`): ``L_i``
     the case's ``PD`` (``p_inj`` rows) or ``QD`` (``q_inj`` rows) of the row's bus in p.u.,
     0 for the ``|V|^2`` rows; ``\overline{L^2}`` the mean over the rows with ``L_i != 0``
     (``noise_prior="load"``).  A case without any load is refused (:class:`ModelError`)."""
-    bus = np.asarray(net.ppc["bus"], dtype=float)
-    loads = {int(b): (pd, qd) for b, pd, qd in zip(bus[:, 0], bus[:, 2], bus[:, 3])}
-    L = np.array([loads[int(b)][0] if k == "p_inj" else loads[int(b)][1] if k == "q_inj"
-                  else 0.0 for k, b in zip(spec.kind, spec.bus)]) / net.base_mva
+    L = _load_rows(net, spec)
     w = L * L
     if not np.any(w > 0):
         raise ModelError(f"Tracker `noise_prior='load'` shapes the noise rows by the loads "
@@ -515,10 +524,7 @@ def _load_pattern(net: Network, spec: MeasurementSet) -> np.ndarray:
     the row's bus in p.u., 0 for the ``|V|^2`` rows; every load scaled by ``1 + lambda``
     (the generators' ``P`` held) moves the specification by ``lambda c``
     (``common_mode="load"``).  A case without any load is refused (:class:`ModelError`)."""
-    bus = np.asarray(net.ppc["bus"], dtype=float)
-    loads = {int(b): (pd, qd) for b, pd, qd in zip(bus[:, 0], bus[:, 2], bus[:, 3])}
-    L = np.array([loads[int(b)][0] if k == "p_inj" else loads[int(b)][1] if k == "q_inj"
-                  else 0.0 for k, b in zip(spec.kind, spec.bus)]) / net.base_mva
+    L = _load_rows(net, spec)
     if not np.any(L != 0):
         raise ModelError(f"Tracker `common_mode='load'` moves the loads (PD, QD) of "
                          f"{net.name} together; expected at least one bus with a load, "
@@ -796,8 +802,9 @@ class Tracker:
         part ``q_s c c^T`` of every load moving together (``c`` the case's ``-PD``,
         ``-QD`` in p.u.), ``q_s`` raised from :data:`COMMON_FLOOR` when the PMU frames'
         innovations along the loads' common move exceed :data:`COMMON_TARGET` times their
-        model variance (module docstring, "The loads' common slope"); the attribute
-        ``common_noise`` holds the current ``q_s`` (0 without the option).
+        model variance (module docstring, "The loads' common slope"); the property
+        ``common_noise`` holds the current ``q_s`` (0 without the option; a value set there
+        must be a positive finite number, :class:`ModelError` otherwise).
     threshold : float
         Bad-data threshold on ``|normalised innovation|`` (default 4.5).
     max_flagged : int
@@ -1056,18 +1063,31 @@ class Tracker:
         self._held_val = None
         self._one_row = False     # the last sudden change's raise was one row's
         # common_mode="load": the loads' pattern c (held rows 0) and the slope noise q_s
-        self._c, self.common_noise = None, 0.0
+        self._c, self._q_s = None, 0.0
         if common_mode == "load":
             self._c = _load_pattern(net, self.spec)
-            if self._held is not None:
+            if self._held is not None:    # a no-op today: held rows have no load
                 self._c[self._held] = 0.0
-            self.common_noise = COMMON_FLOOR
+            self._q_s = COMMON_FLOOR
         if self.linearization_tol is not None:   # s's stored forms, for _remainder_ratio
             self._spec_quad = self._spec_model.forms
         if form == "information":
             self._init_information()
         else:
             self._linearize(self.x)
+
+    @property
+    def common_noise(self) -> float:
+        """The loads' common slope noise ``q_s`` (1 / s^3) of ``common_mode="load"`` (0
+        without the option); settable to a positive finite number."""
+        return self._q_s
+
+    @common_noise.setter
+    def common_noise(self, value):
+        if self._c is None:
+            raise ModelError(f"Tracker `common_noise` is the slope noise of "
+                             f"common_mode='load'; got common_mode={self.common_mode!r}")
+        self._q_s = _positive(value, "common_noise")
 
     # ------------------------------------------------------------------ helpers
     def _noise_rows(self, value, name):
@@ -1579,7 +1599,7 @@ class Tracker:
         ``u = (g^T S^{-1} \nu)^2 / (g^T S^{-1} g)`` its normalised innovation square
         (chi-square(1) for a consistent filter; the derivative of the frame's
         log-likelihood along ``S + beta g g^T`` is ``(g^T S^{-1} g)(u - 1) / 2``).  ``q_s``
-        follows a Robbins–Monro step in ``log q_s``,
+        follows a constant-gain stochastic-approximation step in ``log q_s``,
 
         .. math::
 
@@ -1597,7 +1617,7 @@ class Tracker:
         u = (Cg @ inno["w"]) ** 2 / b
         q = self.common_noise * math.exp(self.adapt_rate * (min(u, COMMON_CAP)
                                                             - COMMON_TARGET))
-        self.common_noise = max(q, COMMON_FLOOR)
+        self._q_s = max(q, COMMON_FLOOR)
 
     def _identify_additive(self, Py, base, dy, dt, nin_clean, e=None):
         r""":meth:`_identify` (no sudden change) for Myers–Tapley's estimates

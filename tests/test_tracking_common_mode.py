@@ -41,9 +41,10 @@ def test_the_common_mode_is_the_case_load_table(case14, layout14):
 
 def test_a_common_ramp_reaches_the_loads_the_pmus_do_not_see(case14, layout14):
     """The closest variant's slope prior is tuned to the paper's slow drift: every load
-    ramped 30 % over 2.5 s leaves P at bus 5 (no PMU near it) far off and the final NEES
-    above the 99.9 % quantile of 28 dof (328).  With the loads' common slope the ramp seen
-    at buses 2 and 9 moves every load's slope: NEES under the quantile, P at bus 5 within
+    ramped 30 % over 2.5 s (exact PMU values, :func:`_ramp`) leaves P at bus 5 (no PMU near
+    it) far off and the final NEES (328) above the 99.9 % quantile of 28 dof (56.9).  With
+    the loads' common slope the ramp seen at buses 2 and 9 moves every load's slope: the
+    final NEES under the quantile, P at bus 5 within
     three of its standard deviations of the power flow's value, the PV set points within
     four."""
     net = case14
@@ -76,7 +77,8 @@ def test_a_common_ramp_reaches_the_loads_the_pmus_do_not_see(case14, layout14):
 def test_the_common_slope_stays_at_its_floor_without_a_common_move(case14, layout14):
     """Constant loads (the power flow's truth, noisy PMUs at 2 and 9, SCADA every 30
     frames): the common mode's normalised innovation square is chi-square(1), mean 1,
-    below the target 2.5, so q_s never leaves its floor."""
+    below the target 2.5, so q_s ends at its floor (over the run it left it by at most
+    1.43 times, in 14 of the 87 PMU frames)."""
     rng = np.random.default_rng(4)
     V = po.solve_power_flow(case14).V
     lay = layout14
@@ -88,6 +90,115 @@ def test_the_common_slope_stays_at_its_floor_without_a_common_move(case14, layou
             z[lay.source != "pmu"] = np.nan
         tr.step(k / 30, z)
     assert tr.common_noise < 10 * COMMON_FLOOR
+
+
+@pytest.mark.parametrize("value", [float("nan"), float("inf"), -1.0, 0.0])
+def test_a_bad_common_noise_is_refused(case14, layout14, value):
+    tr = Tracker(case14, layout14, form="dense", common_mode="load", **CLOSEST)
+    with pytest.raises(ModelError, match="common_noise"):
+        tr.common_noise = value
+
+
+def _c(net, spec_kind, spec_bus):
+    """The case's -PD, -QD in p.u. on the noise rows (0 on the |V|^2 rows), from its table."""
+    loads = {int(b): (p, q) for b, p, q in net.ppc["bus"][:, [0, 2, 3]]}
+    return np.array([-loads[int(b)][0] if kd == "p_inj" else -loads[int(b)][1]
+                     if kd == "q_inj" else 0.0 for kd, b in zip(spec_kind, spec_bus)]) \
+        / net.base_mva
+
+
+def test_the_slopes_own_noise_is_identified_apart_from_the_common_part(case14, layout14):
+    """PMU frames of a constant truth, the slopes' noise identified (``slope_noise=None``),
+    ``q_s`` 1e-3 at each step's start (``c_i^2 q_s`` ~ 1e-4, ten times the rows' own
+    ``d_v``): after each step the rows' smoothed estimates are Myers–Tapley's
+    ``d_v,i + (dv_i^2 - (P_pred - P)_ii) / dt`` of the filter written out on (y, v), whose
+    prediction carries ``dt q_s c c^T``; without taking the common part off, every loaded
+    row's estimate is ``q_s c_i^2`` larger."""
+    net, lay = case14, layout14
+    V = po.solve_power_flow(net).V
+    truth = np.concatenate([V.real, V.imag])
+    model = build_model(net, lay)
+    h_true = model.evaluate(np.append(truth, 1.0))
+    tr = Tracker(net, lay, form="dense", transition="trend", process_noise=1e-5,
+                 common_mode="load", x0=truth, p0=1e-4, threshold=1e3)
+    n, k, dt, a = tr.n, tr.n_noise, 1 / 30, tr.adapt_rate
+    c = _c(net, tr.spec.kind, tr.spec.bus)
+    c[tr._held] = 0.0
+    rng = np.random.default_rng(2)
+    pmu = np.asarray(lay.source == "pmu")
+    for j in range(6):
+        z = h_true + np.asarray(lay.sigma) * rng.standard_normal(len(lay))
+        if j:
+            z[~pmu] = np.nan
+            tr.common_noise = 1e-3
+        x0, P0, v0, Tinv = tr.x.copy(), tr.Py.copy(), tr.v.copy(), tr.Tinv.copy()
+        d, ds, raw0, q = tr.d.copy(), tr.ds.copy(), tr._ds_raw.copy(), tr.common_noise
+        tr.step(j * dt, z)
+        if not j:
+            continue
+        F = np.eye(n + k)
+        F[np.arange(k), n + np.arange(k)] = dt
+        Pp = F @ P0 @ F.T + np.diag(np.concatenate([d, np.zeros(n - k), ds]) * dt)
+        Pp[n:, n:] += q * dt * np.outer(c, c)
+        xp = x0 + Tinv[:, :k] @ v0 * dt
+        rows = np.flatnonzero(pmu)
+        zz = np.append(xp, 1.0)
+        H = np.hstack([model.jacobian(zz, dense=True)[rows] @ Tinv, np.zeros((rows.size, k))])
+        S = H @ Pp @ H.T + np.diag(np.asarray(lay.sigma)[rows] ** 2)
+        K = Pp @ H.T @ np.linalg.inv(S)
+        zeta = K @ (z[rows] - model.evaluate(zz)[rows])
+        P = Pp - K @ H @ Pp
+        est = ds + (zeta[n:] ** 2 - (np.diag(Pp) - np.diag(P))[n:]) / dt
+        want = (1 - a) * raw0 + a * est
+        want[tr._held] = tr._ds_raw[tr._held]      # the held rows' slopes carry no noise
+        np.testing.assert_allclose(tr._ds_raw, want, rtol=0, atol=1e-9 * np.abs(want).max())
+
+
+def test_an_aged_value_takes_the_common_slope_over_its_age(case14, layout14):
+    """A PMU frame whose values are ``tau`` = 0.1 s old (q_s 1e-3): each normalised
+    innovation is ``nu_i / sqrt(S_ii)`` with ``S`` the filter's on (y, v) written out,
+    ``H_i = [J_i T^{-1}, -tau G_i]`` (``G = J M``, the noise rows' columns), the value's mean
+    ``h_i(x_pred) - tau G_i v``, and its own variance
+    ``sigma_i^2 + tau G_i^2 d + tau^3 / 3 (G_i^2 d_v + q_s (G_i c)^2)``."""
+    net, lay = case14, layout14
+    V = po.solve_power_flow(net).V
+    truth = np.concatenate([V.real, V.imag])
+    model = build_model(net, lay)
+    h_true = model.evaluate(np.append(truth, 1.0))
+    tr = Tracker(net, lay, form="dense", transition="trend", process_noise=1e-5,
+                 slope_noise=1e-4, common_mode="load", x0=truth, p0=1e-4, threshold=1e3)
+    n, k, dt, tau = tr.n, tr.n_noise, 1 / 30, 0.1
+    c = _c(net, tr.spec.kind, tr.spec.bus)
+    c[tr._held] = 0.0
+    rng = np.random.default_rng(3)
+    pmu = np.asarray(lay.source == "pmu")
+    for j in range(4):
+        z = h_true + np.asarray(lay.sigma) * rng.standard_normal(len(lay))
+        if j:
+            z[~pmu] = np.nan
+        tr.step(j * dt, z)
+    tr.common_noise = 1e-3
+    x0, P0, v0, Tinv = tr.x.copy(), tr.Py.copy(), tr.v.copy(), tr.Tinv.copy()
+    d, ds, q, t = tr.d.copy(), tr.ds.copy(), tr.common_noise, 4 * dt
+    z = h_true + np.asarray(lay.sigma) * rng.standard_normal(len(lay))
+    z[~pmu] = np.nan
+    out = tr.step(t, z, taken_at=t - tau)
+    F = np.eye(n + k)
+    F[np.arange(k), n + np.arange(k)] = dt
+    Pp = F @ P0 @ F.T + np.diag(np.concatenate([d, np.zeros(n - k), ds]) * dt)
+    Pp[n:, n:] += q * dt * np.outer(c, c)
+    xp = x0 + Tinv[:, :k] @ v0 * dt
+    rows = np.flatnonzero(pmu)
+    zz = np.append(xp, 1.0)
+    Jy = model.jacobian(zz, dense=True)[rows] @ Tinv
+    G = Jy[:, :k]
+    H = np.hstack([Jy, -tau * G])
+    s2 = (np.asarray(lay.sigma)[rows] ** 2 + tau * (G ** 2) @ d
+          + tau ** 3 / 3 * ((G ** 2) @ ds + q * (G @ c) ** 2))
+    S = H @ Pp @ H.T + np.diag(s2)
+    nu = z[rows] - model.evaluate(zz)[rows] + tau * G @ v0
+    np.testing.assert_allclose(out.normalized_innovation[rows], nu / np.sqrt(np.diag(S)),
+                               rtol=1e-8, atol=0)
 
 
 @pytest.mark.parametrize("options, names", [

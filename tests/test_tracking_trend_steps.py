@@ -5,6 +5,7 @@ least squares."""
 
 import numpy as np
 import pytest
+from scipy import stats
 
 import pmuse_opt as po
 from pmuse_opt.build import build_model
@@ -72,8 +73,10 @@ def test_a_load_step_leaves_the_reactive_injection_where_it_was(case14, bus, opt
             + np.asarray(lay.sigma) * rng.standard_normal(len(lay))
         if k % 30:
             z[lay.source != "pmu"] = np.nan
-        out = tr.step(k / 30, z)
+        out = tr.step(k / 30, z, truth=V)
         assert out.sudden_change == (k == 40)
+        if k >= 40:      # the state consistent with its covariance through the change
+            assert out.nees < stats.chi2.ppf(0.999, 2 * net.n_bus), (k, out.nees)
         x = np.append(out.state, 1.0)
         if k == 39:
             q39 = model.evaluate(x)[0]
