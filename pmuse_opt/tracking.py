@@ -87,8 +87,13 @@ its variance grows with the process noise accumulated over ``tau`` through its J
 row, ``s_i^2 = sigma_i^2 + tau J_i M diag(d) M^T J_i^T``.  ``transition="trend"``: the
 value is of ``y - tau E v``, so the slopes enter its Jacobian (``-tau J_i M``, the Kalman
 update of a PMU frame corrects them), ``c_i = -tau J_i M v`` and ``s_i^2`` also takes
-``tau^3 / 3 J_i M diag(d_v) M^T J_i^T``; a step that ages any value while nonlinear rows
-are present (a scan) is refused (a scan's Gauss–Newton runs on the marginal of ``y``).
+``tau^3 / 3 J_i M diag(d_v) M^T J_i^T`` (``s_i^2`` and, for the innovations' tests, ``c_i``
+at the prediction).  A scan (nonlinear rows present) runs its Gauss–Newton on the marginal
+of ``y`` (the slopes by conditioning on it) when nothing is aged; when a value is aged it
+runs on the joint ``(y, v)`` (:meth:`Tracker._iterate_joint`): the aged row's prediction
+``h_i(x) - tau_i G_i(x) v`` with ``G = J(x) M`` at the iterate (``h(x - tau M v)`` to
+first order in ``tau M v``) and Jacobian ``[J_i T^{-1}, -tau_i G_i]`` (the derivative of
+``G`` along ``y`` dropped), the same ``s_i^2``.
 
 Innovations, bad data, process noise
 ------------------------------------
@@ -1282,12 +1287,6 @@ class Tracker:
         dt = 0.0 if self.t is None else t - self.t
         rows, linear, pmu = pat.rows, pat.linear, pat.pmu
         k, n = self.n_noise, self.n
-        if self.trend_kf and tau is not None and not linear:
-            raise MeasurementError(f"Tracker.step at t={t}: `taken_at` ages a step with "
-                                   f"nonlinear rows, which transition='trend' does not "
-                                   f"support (a scan's Gauss-Newton runs on the marginal "
-                                   f"of y; an aged row sees the slopes); expected "
-                                   f"taken_at=None or PMU phasor rows only")
         # ---- prediction (diagonal in y: the noise rows are coordinates of y)
         x_pred = self.x + self.trend * dt if self.transition == "holt" else self.x
         fac = self.alarm_inflation if alarm else 1.0
@@ -1404,6 +1403,11 @@ class Tracker:
                                                Jy[use] if any_flagged else Jy)
                 if self._held_val is not None:   # not a linear change of the held rows
                     self._held_from = self._held_from + (x - x_lin)
+        elif self.trend_kf and tau is not None:
+            # an aged value in a scan sees the slopes: Gauss-Newton on the joint (y, v)
+            x, dy, Py, nit = self._iterate_joint(t, x_pred, Py_pred, z, rows[use],
+                                                 tau[rows][use], s2[use])
+            Py = 0.5 * (Py + Py.T)
         elif self.trend_kf:
             # Gauss-Newton on the marginal of y; the slopes by conditioning on it
             Pyy = Py_pred[:n, :n]
@@ -1817,6 +1821,64 @@ class Tracker:
         Jy = self._to_y(self.model.jacobian(np.append(x, 1.0), dense=True)[urows])
         Py = np.linalg.inv((Jy.T * w) @ Jy + Lam)
         return x, dy, Py, nit
+
+    def _iterate_joint(self, t, x_pred, Pp, z, urows, ta, s2):
+        r"""Gauss–Newton on the joint ``a = (y, v)`` of ``transition="trend"`` for a step
+        with nonlinear rows and aged values (module docstring, "Aged measurements"), in
+        the step's coordinates ``y = T x`` (``T`` fixed), as the iterated EKF in
+        covariance form: with ``zeta`` the correction of ``a`` from the prediction
+        ``(y_pred, v)``, ``x = x_pred + T^{-1} zeta_y`` and ``G = J(x) T^{-1} E`` (the
+        noise rows' columns of the rows' ``J_y`` at the iterate), row ``i`` aged by
+        ``tau_i`` is predicted by
+
+        .. math::
+
+            m_i(a) = h_i(x) - \tau_i G_i(x) (v + \zeta_v), \qquad
+            H = [J(x) T^{-1},\; -\operatorname{diag}(\tau) G(x)],
+
+            \zeta \leftarrow P_{pred} H^T (H P_{pred} H^T + \operatorname{diag}(s^2))^{-1}
+            (z - m(a) + H \zeta)
+
+        (``H`` drops ``-tau_i (dG_i / dy) v``, whose size against ``J_i`` is that of
+        ``tau |M v|`` against ``|x|`` (the change of ``x`` over ``tau``): the iteration's
+        fixed point is the minimiser of the WLS with the prior up to that relative error
+        times the rows' residuals; a row with ``tau_i = 0`` has the scan's own
+        ``[J_y, 0]``), until ``max |T^{-1} dzeta_y|`` and
+        ``max |dzeta_v| max(tau)`` are below ``tol``; the posterior
+        ``P = P_pred - P_pred H^T S^{-1} H P_pred`` at the solution.  ``s^2`` are the aged
+        variances of the prediction.  The covariance form keeps the held rows' zero slopes
+        and covariance (``hold_constant``) exactly zero.  Returns ``x``, ``zeta``, ``P``
+        and the iterations."""
+        n, k = self.n, self.n_noise
+        zu = z[urows]
+        tmax = float(ta.max()) if ta.size else 0.0
+        v0 = self.v
+        zeta = np.zeros(n + k)
+        x = x_pred
+        nit = 0
+
+        def rows_at(x, zeta):
+            zz = np.append(x, 1.0)
+            Jy = self._to_y(self.model.jacobian(zz, dense=True)[urows])
+            G = Jy[:, :k]
+            H = np.hstack([Jy, -ta[:, None] * G])
+            m = self.model.evaluate(zz)[urows] - ta * (G @ (v0 + zeta[n:]))
+            return H, m
+
+        for nit in range(1, self.max_iter + 1):
+            H, m = rows_at(x, zeta)
+            inno = self._innovations(H, Pp, s2, zu - m + H @ zeta)
+            new = inno["JyP"].T @ inno["u"]
+            step = new - zeta
+            zeta = new
+            dx = self._to_x(step[:n])
+            x = x_pred + self._to_x(zeta[:n])
+            if max(np.max(np.abs(dx)), np.max(np.abs(step[n:])) * tmax) < self.tol:
+                break
+        H, _ = rows_at(x, zeta)
+        inno = self._innovations(H, Pp, s2, np.zeros(urows.size))
+        Wp = inno["Ci"] @ inno["JyP"]
+        return x, zeta, Pp - Wp.T @ Wp, nit
 
     # ------------------------------------------------------------------ information form
     def _init_information(self):

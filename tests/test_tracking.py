@@ -132,8 +132,10 @@ def test_trend_ages_a_value_along_its_slope(case14):
     """A ramp (0.01 p.u./s on every coordinate) measured by PMU values taken tau = 0.5 s
     before each frame: the value is of the state tau earlier, so the trend filter that
     ages it along its slope (``-tau J M v``) does not lag by ``tau * rate`` = 0.005 p.u.
-    (the closed form of a filter that takes the value as the present state's); a scan with
-    an aged value is refused."""
+    (the closed form of a filter that takes the value as the present state's).  A scan
+    with an aged value, formerly refused, is taken (its Gauss-Newton on the joint (y, v),
+    tests/test_tracking_trend_aging.py): exact values of the power flow aged 0.1 s with the
+    slopes' prior at 0 give the truth to within the filter's own covariance."""
     net = case14
     lay = _voltage_layout(net)
     truth = _truth(net)
@@ -153,8 +155,19 @@ def test_trend_ages_a_value_along_its_slope(case14):
     truth_s, V, lay_s, ns = _scada_and_pmus(net, (1, 4, 6, 9))
     tr = Tracker(net, lay_s, transition="trend", form="dense")
     z = measurement_values(net, V, lay_s.kind, lay_s.bus, lay_s.branch, lay_s.side)
-    with pytest.raises(MeasurementError, match="taken_at"):
-        tr.step(0.0, z, taken_at=-0.1)
+    out = tr.step(0.0, z, taken_at=-0.1, truth=V)
+    assert out.nees < stats.chi2.ppf(0.999, 2 * net.n_bus), out.nees
+
+
+def _common_c(net):
+    """The loads' common mode on the noise rows of :func:`spec_rows`, from the case's bus
+    table: ``-PD`` on the ``p_inj`` rows, ``-QD`` on the ``q_inj`` rows (p.u.), 0 on the
+    ``|V|^2`` rows."""
+    loads = {int(b): (p, q) for b, p, q in net.ppc["bus"][:, [0, 2, 3]]}
+    spec = spec_rows(net)
+    return np.array([-loads[int(b)][0] if kd == "p_inj" else -loads[int(b)][1]
+                     if kd == "q_inj" else 0.0 for kd, b in zip(spec.kind, spec.bus)]) \
+        / net.base_mva
 
 
 @pytest.mark.parametrize("common", [False, True], ids=["diagonal", "common-mode"])
@@ -187,11 +200,7 @@ def test_trend_steps_equal_the_joint_iterated_kalman_filter(case14, hold, common
     c = np.zeros(k)
     if common:
         tr.common_noise = 1e-3
-        loads = {int(b): (p, q) for b, p, q in net.ppc["bus"][:, [0, 2, 3]]}
-        spec = spec_rows(net)
-        c = np.array([-loads[int(b)][0] if kd == "p_inj" else -loads[int(b)][1]
-                      if kd == "q_inj" else 0.0 for kd, b in zip(spec.kind, spec.bus)]) \
-            / net.base_mva
+        c = _common_c(net)
         if hold:
             c[tr._held] = 0.0
     for j in range(12):

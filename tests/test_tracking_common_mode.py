@@ -12,7 +12,7 @@ from pmuse_opt.measurements import measurement_values
 from pmuse_opt.tracking import COMMON_FLOOR, Tracker, spec_rows
 
 from .test_tracking_noise_prior import _row, case14  # noqa: F401
-from .test_tracking import _ramp
+from .test_tracking import _common_c, _ramp
 from .test_tracking_trend_steps import CLOSEST
 
 SIGMA = 0.002
@@ -99,14 +99,6 @@ def test_a_bad_common_noise_is_refused(case14, layout14, value):
         tr.common_noise = value
 
 
-def _c(net, spec_kind, spec_bus):
-    """The case's -PD, -QD in p.u. on the noise rows (0 on the |V|^2 rows), from its table."""
-    loads = {int(b): (p, q) for b, p, q in net.ppc["bus"][:, [0, 2, 3]]}
-    return np.array([-loads[int(b)][0] if kd == "p_inj" else -loads[int(b)][1]
-                     if kd == "q_inj" else 0.0 for kd, b in zip(spec_kind, spec_bus)]) \
-        / net.base_mva
-
-
 def test_the_slopes_own_noise_is_identified_apart_from_the_common_part(case14, layout14):
     """PMU frames of a constant truth, the slopes' noise identified (``slope_noise=None``),
     ``q_s`` 1e-3 at each step's start (``c_i^2 q_s`` ~ 1e-4, ten times the rows' own
@@ -122,7 +114,7 @@ def test_the_slopes_own_noise_is_identified_apart_from_the_common_part(case14, l
     tr = Tracker(net, lay, form="dense", transition="trend", process_noise=1e-5,
                  common_mode="load", x0=truth, p0=1e-4, threshold=1e3)
     n, k, dt, a = tr.n, tr.n_noise, 1 / 30, tr.adapt_rate
-    c = _c(net, tr.spec.kind, tr.spec.bus)
+    c = _common_c(net)
     c[tr._held] = 0.0
     rng = np.random.default_rng(2)
     pmu = np.asarray(lay.source == "pmu")
@@ -168,7 +160,7 @@ def test_an_aged_value_takes_the_common_slope_over_its_age(case14, layout14):
     tr = Tracker(net, lay, form="dense", transition="trend", process_noise=1e-5,
                  slope_noise=1e-4, common_mode="load", x0=truth, p0=1e-4, threshold=1e3)
     n, k, dt, tau = tr.n, tr.n_noise, 1 / 30, 0.1
-    c = _c(net, tr.spec.kind, tr.spec.bus)
+    c = _common_c(net)
     c[tr._held] = 0.0
     rng = np.random.default_rng(3)
     pmu = np.asarray(lay.source == "pmu")
