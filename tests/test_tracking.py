@@ -181,7 +181,9 @@ def test_trend_steps_equal_the_joint_iterated_kalman_filter(case14, hold, common
     state then differs by the held-row projection only, which the reference lacks).  With
     ``common_mode="load"`` the slopes' noise of the reference is diag(d_v) + q_s c c^T (c
     the case's -PD, -QD in p.u., 0 on the held rows; q_s the tracker's value at the step's
-    start, set to 1e-3, as large as the rows' own: c_i^2 ~ 0.1)."""
+    start, set to 1e-3, as large as the rows' own: c_i^2 ~ 0.1).  At steps 3 (a PMU frame)
+    and 5 (a scan) the monitor alarms: every noise term of the prediction takes
+    ``alarm_inflation``."""
     net = case14
     V = po.solve_power_flow(net).V
     truth = np.concatenate([V.real, V.imag])
@@ -213,13 +215,15 @@ def test_trend_steps_equal_the_joint_iterated_kalman_filter(case14, hold, common
         q = tr.common_noise
         relinearize = tr._linearize
         tr._linearize = lambda x: None      # compare in the step's coordinates
-        tr.step(j * dt, z)
+        alarm = j in (3, 5)      # the monitor's alarm inflates every noise term by its factor
+        tr.step(j * dt, z, alarm=alarm)
         tr._linearize = relinearize
         # the reference: F P F^T + Q, then Gauss-Newton in covariance form on (y, v)
         F = np.eye(n + k)
         F[np.arange(k), n + np.arange(k)] = dtj
-        Pp = F @ P0 @ F.T + np.diag(np.concatenate([d, np.zeros(n - k), ds]) * dtj)
-        Pp[n:, n:] += q * dtj * np.outer(c, c)
+        fac = tr.alarm_inflation if alarm else 1.0
+        Pp = F @ P0 @ F.T + fac * np.diag(np.concatenate([d, np.zeros(n - k), ds]) * dtj)
+        Pp[n:, n:] += fac * q * dtj * np.outer(c, c)
         xp = x0 + Tinv[:, :k] @ v0 * dtj
         rows = np.flatnonzero(np.isfinite(z))
         R = np.diag(lay.sigma[rows] ** 2)
