@@ -1070,9 +1070,7 @@ class Tracker:
         # common_mode="load": the loads' pattern c (held rows 0) and the slope noise q_s
         self._c, self._q_s = None, 0.0
         if common_mode == "load":
-            self._c = _load_pattern(net, self.spec)
-            if self._held is not None:    # a no-op today: held rows have no load
-                self._c[self._held] = 0.0
+            self._c = _load_pattern(net, self.spec)     # 0 on the held rows: no load there
             self._q_s = COMMON_FLOOR
         if self.linearization_tol is not None:   # s's stored forms, for _remainder_ratio
             self._spec_quad = self._spec_model.forms
@@ -1405,7 +1403,7 @@ class Tracker:
                     self._held_from = self._held_from + (x - x_lin)
         elif self.trend_kf and tau is not None:
             # an aged value in a scan sees the slopes: Gauss-Newton on the joint (y, v)
-            x, dy, Py, nit = self._iterate_joint(t, x_pred, Py_pred, z, rows[use],
+            x, dy, Py, nit = self._iterate_joint(x_pred, Py_pred, z, rows[use],
                                                  tau[rows][use], s2[use])
             Py = 0.5 * (Py + Py.T)
         elif self.trend_kf:
@@ -1822,7 +1820,7 @@ class Tracker:
         Py = np.linalg.inv((Jy.T * w) @ Jy + Lam)
         return x, dy, Py, nit
 
-    def _iterate_joint(self, t, x_pred, Pp, z, urows, ta, s2):
+    def _iterate_joint(self, x_pred, Pp, z, urows, ta, s2):
         r"""Gauss–Newton on the joint ``a = (y, v)`` of ``transition="trend"`` for a step
         with nonlinear rows and aged values (module docstring, "Aged measurements"), in
         the step's coordinates ``y = T x`` (``T`` fixed), as the iterated EKF in
@@ -1855,7 +1853,6 @@ class Tracker:
         v0 = self.v
         zeta = np.zeros(n + k)
         x = x_pred
-        nit = 0
 
         def rows_at(x, zeta):
             zz = np.append(x, 1.0)
@@ -1869,11 +1866,10 @@ class Tracker:
             H, m = rows_at(x, zeta)
             inno = self._innovations(H, Pp, s2, zu - m + H @ zeta)
             new = inno["JyP"].T @ inno["u"]
-            step = new - zeta
+            dzv = np.max(np.abs(new[n:] - zeta[n:])) * tmax
             zeta = new
-            dx = self._to_x(step[:n])
-            x = x_pred + self._to_x(zeta[:n])
-            if max(np.max(np.abs(dx)), np.max(np.abs(step[n:])) * tmax) < self.tol:
+            x, x_old = x_pred + self._to_x(zeta[:n]), x
+            if max(np.max(np.abs(x - x_old)), dzv) < self.tol:
                 break
         H, _ = rows_at(x, zeta)
         inno = self._innovations(H, Pp, s2, np.zeros(urows.size))

@@ -159,6 +159,19 @@ def test_trend_ages_a_value_along_its_slope(case14):
     assert out.nees < stats.chi2.ppf(0.999, 2 * net.n_bus), out.nees
 
 
+def _trend_prediction(x0, P0, v0, Tinv, d, ds, dt, q=0.0, c=None, fac=1.0):
+    """The trend's prediction written out on ``(y, v)`` (``n + k`` coordinates, ``k`` noise
+    rows): ``F P0 F^T + fac dt (diag(d, 0, d_v) + q [0; c] [0; c]^T)`` with
+    ``F = [[I, dt E], [0, I]]``, and the state ``x0 + T^{-1} E v0 dt``."""
+    n, k = Tinv.shape[0], d.size
+    F = np.eye(n + k)
+    F[np.arange(k), n + np.arange(k)] = dt
+    Pp = F @ P0 @ F.T + fac * np.diag(np.concatenate([d, np.zeros(n - k), ds]) * dt)
+    if c is not None:
+        Pp[n:, n:] += fac * q * dt * np.outer(c, c)
+    return x0 + Tinv[:, :k] @ v0 * dt, Pp
+
+
 def _common_c(net):
     """The loads' common mode on the noise rows of :func:`spec_rows`, from the case's bus
     table: ``-PD`` on the ``p_inj`` rows, ``-QD`` on the ``q_inj`` rows (p.u.), 0 on the
@@ -203,8 +216,6 @@ def test_trend_steps_equal_the_joint_iterated_kalman_filter(case14, hold, common
     if common:
         tr.common_noise = 1e-3
         c = _common_c(net)
-        if hold:
-            c[tr._held] = 0.0
     for j in range(12):
         z = h_true + lay.sigma * rng.standard_normal(len(lay))
         scan = j % 6 == 5
@@ -219,12 +230,8 @@ def test_trend_steps_equal_the_joint_iterated_kalman_filter(case14, hold, common
         tr.step(j * dt, z, alarm=alarm)
         tr._linearize = relinearize
         # the reference: F P F^T + Q, then Gauss-Newton in covariance form on (y, v)
-        F = np.eye(n + k)
-        F[np.arange(k), n + np.arange(k)] = dtj
-        fac = tr.alarm_inflation if alarm else 1.0
-        Pp = F @ P0 @ F.T + fac * np.diag(np.concatenate([d, np.zeros(n - k), ds]) * dtj)
-        Pp[n:, n:] += fac * q * dtj * np.outer(c, c)
-        xp = x0 + Tinv[:, :k] @ v0 * dtj
+        xp, Pp = _trend_prediction(x0, P0, v0, Tinv, d, ds, dtj, q, c,
+                                   tr.alarm_inflation if alarm else 1.0)
         rows = np.flatnonzero(np.isfinite(z))
         R = np.diag(lay.sigma[rows] ** 2)
         zeta = np.zeros(n + k)
@@ -675,10 +682,12 @@ def _scada_pmu_2_9(net):
                          rng=np.random.default_rng(0))
 
 
-def _load_step_run(net, lay, bus, n, rng, bad=None, form="dense", step_mw=20.0, **options):
+def _load_step_run(net, lay, bus, n, rng, bad=None, form="dense", step_mw=20.0, each=None,
+                   **options):
     """A fresh tracker (``options`` its keywords) over ``n`` frames of the power flow's
     truth with a ``step_mw`` MW step of the load at ``bus`` at frame 40 (SCADA every 30
-    frames; ``bad``: a layout row that gets 20 sigma in that frame).  Returns the tracker,
+    frames; ``bad``: a layout row that gets 20 sigma in that frame; ``each(k, tracker,
+    step)`` called after every frame, the truth passed for NEES).  Returns the tracker,
     the last step and the truth."""
     loads = net.ppc["bus"][:, [2, 3]].copy()
     tr = Tracker(net, lay, form=form, **options)
@@ -692,8 +701,10 @@ def _load_step_run(net, lay, bus, n, rng, bad=None, form="dense", step_mw=20.0, 
             z[lay.source != "pmu"] = np.nan
         if k == 40 and bad is not None:
             z[bad] += 20 * SIGMA
-        out = tr.step(k / 30, z)
+        out = tr.step(k / 30, z, truth=V)
         assert out.sudden_change == (k == 40)
+        if each is not None:
+            each(k, tr, out)
     return tr, out, V
 
 

@@ -12,7 +12,7 @@ from pmuse_opt.measurements import measurement_values
 from pmuse_opt.tracking import COMMON_FLOOR, Tracker, spec_rows
 
 from .test_tracking_noise_prior import _row, case14  # noqa: F401
-from .test_tracking import _common_c, _ramp
+from .test_tracking import _common_c, _ramp, _trend_prediction
 from .test_tracking_trend_steps import CLOSEST
 
 SIGMA = 0.002
@@ -115,7 +115,6 @@ def test_the_slopes_own_noise_is_identified_apart_from_the_common_part(case14, l
                  common_mode="load", x0=truth, p0=1e-4, threshold=1e3)
     n, k, dt, a = tr.n, tr.n_noise, 1 / 30, tr.adapt_rate
     c = _common_c(net)
-    c[tr._held] = 0.0
     rng = np.random.default_rng(2)
     pmu = np.asarray(lay.source == "pmu")
     for j in range(6):
@@ -128,11 +127,7 @@ def test_the_slopes_own_noise_is_identified_apart_from_the_common_part(case14, l
         tr.step(j * dt, z)
         if not j:
             continue
-        F = np.eye(n + k)
-        F[np.arange(k), n + np.arange(k)] = dt
-        Pp = F @ P0 @ F.T + np.diag(np.concatenate([d, np.zeros(n - k), ds]) * dt)
-        Pp[n:, n:] += q * dt * np.outer(c, c)
-        xp = x0 + Tinv[:, :k] @ v0 * dt
+        xp, Pp = _trend_prediction(x0, P0, v0, Tinv, d, ds, dt, q, c)
         rows = np.flatnonzero(pmu)
         zz = np.append(xp, 1.0)
         H = np.hstack([model.jacobian(zz, dense=True)[rows] @ Tinv, np.zeros((rows.size, k))])
@@ -159,9 +154,8 @@ def test_an_aged_value_takes_the_common_slope_over_its_age(case14, layout14):
     h_true = model.evaluate(np.append(truth, 1.0))
     tr = Tracker(net, lay, form="dense", transition="trend", process_noise=1e-5,
                  slope_noise=1e-4, common_mode="load", x0=truth, p0=1e-4, threshold=1e3)
-    n, k, dt, tau = tr.n, tr.n_noise, 1 / 30, 0.1
+    k, dt, tau = tr.n_noise, 1 / 30, 0.1
     c = _common_c(net)
-    c[tr._held] = 0.0
     rng = np.random.default_rng(3)
     pmu = np.asarray(lay.source == "pmu")
     for j in range(4):
@@ -175,11 +169,7 @@ def test_an_aged_value_takes_the_common_slope_over_its_age(case14, layout14):
     z = h_true + np.asarray(lay.sigma) * rng.standard_normal(len(lay))
     z[~pmu] = np.nan
     out = tr.step(t, z, taken_at=t - tau)
-    F = np.eye(n + k)
-    F[np.arange(k), n + np.arange(k)] = dt
-    Pp = F @ P0 @ F.T + np.diag(np.concatenate([d, np.zeros(n - k), ds]) * dt)
-    Pp[n:, n:] += q * dt * np.outer(c, c)
-    xp = x0 + Tinv[:, :k] @ v0 * dt
+    xp, Pp = _trend_prediction(x0, P0, v0, Tinv, d, ds, dt, q, c)
     rows = np.flatnonzero(pmu)
     zz = np.append(xp, 1.0)
     Jy = model.jacobian(zz, dense=True)[rows] @ Tinv

@@ -13,7 +13,8 @@ from pmuse_opt.build import build_model
 from pmuse_opt.measurements import MeasurementSet, measurement_values
 from pmuse_opt.tracking import Tracker
 
-from .test_tracking import SIGMA, _common_c, _scada_pmu_2_9, case14  # noqa: F401
+from .test_tracking import (SIGMA, _common_c, _scada_pmu_2_9, _trend_prediction,  # noqa: F401
+                            case14)
 
 
 def _iekf_aged(model, rows, z, tau, sig2, xp, v0, Pp, Tinv, k, q_noise):
@@ -79,8 +80,6 @@ def test_aged_scan_equals_the_joint_iterated_kalman_filter(case14, hold, common)
     if common:
         tr.common_noise = 1e-3
         c = _common_c(net)
-        if hold:
-            c[tr._held] = 0.0
     gaps = []
     for j in range(12):
         t = j * dt
@@ -103,11 +102,7 @@ def test_aged_scan_equals_the_joint_iterated_kalman_filter(case14, hold, common)
         tr._linearize = lambda x: None      # compare in the step's coordinates
         tr.step(t, z, taken_at=t - tau)
         tr._linearize = relinearize
-        F = np.eye(n + k)
-        F[np.arange(k), n + np.arange(k)] = dtj
-        Pp = F @ P0 @ F.T + np.diag(np.concatenate([d, np.zeros(n - k), ds]) * dtj)
-        Pp[n:, n:] += q * dtj * np.outer(c, c)
-        xp = x0 + Tinv[:, :k] @ v0 * dtj
+        xp, Pp = _trend_prediction(x0, P0, v0, Tinv, d, ds, dtj, q, c)
         rows = np.flatnonzero(np.isfinite(z))
         ta = tau[rows]
 

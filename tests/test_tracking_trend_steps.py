@@ -7,9 +7,8 @@ import numpy as np
 import pytest
 from scipy import stats
 
-import pmuse_opt as po
 from pmuse_opt.build import build_model
-from pmuse_opt.measurements import MeasurementSet, measurement_values
+from pmuse_opt.measurements import MeasurementSet
 from pmuse_opt.tracking import Tracker
 
 from .test_tracking import SIGMA, _load_step_run, _scada_pmu_2_9, case14  # noqa: F401
@@ -62,28 +61,19 @@ def test_a_load_step_leaves_the_reactive_injection_where_it_was(case14, bus, opt
     q_b = MeasurementSet.from_records([{"kind": "q_inj", "bus": bus, "value": 0.0,
                                         "sigma": 1.0}])
     model = build_model(net, q_b)
-    rng = np.random.default_rng(1)
-    loads = net.ppc["bus"][:, [2, 3]].copy()
-    tr = Tracker(net, lay, form="dense", **options)
-    for k in range(46):      # as _load_step_run, with the frames around the step kept
-        if k == 40:
-            loads[list(net.bus_ids).index(bus), 0] += 20.0
-        V = po.solve_power_flow(net, loads=loads).V
-        z = measurement_values(net, V, lay.kind, lay.bus, lay.branch, lay.side) \
-            + np.asarray(lay.sigma) * rng.standard_normal(len(lay))
-        if k % 30:
-            z[lay.source != "pmu"] = np.nan
-        out = tr.step(k / 30, z, truth=V)
-        assert out.sudden_change == (k == 40)
+    before = {}
+
+    def check(k, tr, out):
         if k >= 40:      # the state consistent with its covariance through the change
             assert out.nees < stats.chi2.ppf(0.999, 2 * net.n_bus), (k, out.nees)
         x = np.append(out.state, 1.0)
         if k == 39:
-            q39 = model.evaluate(x)[0]
             g = model.jacobian(x, dense=True)[0]
-            sd39 = np.sqrt(g @ tr.covariance @ g)
+            before.update(q=model.evaluate(x)[0], sd=np.sqrt(g @ tr.covariance @ g))
         elif k == 40:
-            assert abs(model.evaluate(x)[0] - q39) < 3 * sd39
+            assert abs(model.evaluate(x)[0] - before["q"]) < 3 * before["sd"]
+
+    _load_step_run(net, lay, bus, 46, np.random.default_rng(1), each=check, **options)
 
 
 def _pair_glr(Sm, nu, gi, i):
