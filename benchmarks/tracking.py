@@ -5,12 +5,16 @@ case30, PMUs at 1, 10, 12, 27 (sigma 0.002), SCADA every 2 s (sigma 0.01), wind 
 scenario seed and the noise seed are both the seed.  The four estimators run through
 :func:`run_estimators` with the curvilinear method; the tracker
 (:class:`pmuse_opt.scenarios.estimators.tracking.Tracking`) is driven frame by frame with
-the run's monitor alarms: the default (random walk of the bus injections, process noise
-identified on line), the random walk of the voltages with a fixed ``q = 1e-3`` (the
+the run's monitor alarms: the scenario's default (``Tracking.options`` None: the local
+linear trend of :data:`pmuse_opt.tracking.CONSISTENCY_OPTIONS` on case30), the Tracker's own
+defaults (random walk of the bus injections, process noise identified on line), the random
+walk of the voltages with a fixed ``q = 1e-3`` (the
 previous design), Holt's trend (``beta`` 0.1), the information form, without the held-row
 projection, the previous default's held rows, faster noise identification
 (``adapt_rate`` 0.05 and 0.1), the local linear trend (``transition="trend"``) and the trend
-with ``q_init`` 1e-5, ``adapt_rate`` 0.05 and ``relinearize_settle``.
+with ``q_init`` 1e-5, ``adapt_rate`` 0.05 and ``relinearize_settle``, then the options of
+the scenario's default added one by one (``noise_split`` is the last before ``common_mode``,
+which the default adds).
 
 Printed: per-bus RMS error ``sqrt(mean_b |V_b - V_b^true|^2)`` per phase (wind event
 2-4 s, steady 6-14 s, all frames; mean over seeds, and the range); the snapshot CRLB (RMS
@@ -25,7 +29,8 @@ tracker's time per frame between scans (median, and x real time at 30 Hz; from t
 bad-data runs, which pass no truth) and every variant's (with the truth passed) -- one run's
 times move with the machine's speed, ``benchmarks/tracking_time.py`` alternates the variants; then larger cases (``--large``, default case57,
 case118, case300 and case2869pegase; ``--large-seconds``, default 4 s): the information
-form (and the dense form where it is allowed) against the proposed and linear-update
+form (and the dense form where it is allowed; and the scenario's default where it is not
+the Tracker's defaults, up to 100 buses) against the proposed and linear-update
 estimators: error, time per frame between scans, NEES, frames with a flag
 (``--large-options``: Tracker keyword arguments as JSON for those trackers; with
 ``transition="trend"`` the dense form only, so no tracker row where it is not allowed).
@@ -57,15 +62,19 @@ from pmuse_opt.crlb import crlb  # noqa: E402
 from pmuse_opt.measurements import MeasurementSet  # noqa: E402
 from pmuse_opt.scenarios import make_scenario, make_streams, run_estimators  # noqa: E402
 from pmuse_opt.scenarios.estimators import Frame, StreamSetup  # noqa: E402
-from pmuse_opt.scenarios.estimators.tracking import Tracking  # noqa: E402
+from pmuse_opt.scenarios.estimators.tracking import Tracking, default_options  # noqa: E402
+from pmuse_opt.tracking import CONSISTENCY_OPTIONS  # noqa: E402
 
 FOUR = ("intuitive", "linear-update", "hybrid", "proposed")
 #: the trend with the priors of the consistency goal, then its options added one by one
 TREND_PRIORS = {"transition": "trend", "q_init": 1e-6, "adapt_rate": 0.05, "slope_horizon": 2.0}
 TREND_SCALE = {**TREND_PRIORS, "linearization_tol": 1.0, "scan_matching": "scale"}
 LOAD_PRIOR = {**TREND_SCALE, "noise_prior": "load"}
-CLOSEST = {**LOAD_PRIOR, "noise_split": "prior"}    # the closest to the consistency goal
-VARIANTS = {"tracking (injections, on-line q)": {},
+CLOSEST = {**LOAD_PRIOR, "noise_split": "prior"}
+# the chain of options ends at the scenario's default
+assert {**CLOSEST, "common_mode": "load"} == dict(CONSISTENCY_OPTIONS)
+VARIANTS = {"tracking (the scenario's default: CONSISTENCY_OPTIONS)": None,
+            "tracking (random walk: the Tracker's defaults, injections, on-line q)": {},
             "tracking (voltages, q=1e-3)": {"space": "voltage", "process_noise": 1e-3},
             "tracking (injections, Holt, beta 0.1)": {"transition": "holt"},
             "tracking (injections, information form)": {"form": "information"},
@@ -83,8 +92,7 @@ VARIANTS = {"tracking (injections, on-line q)": {},
             "tracking (trend, q_init 1e-6, adapt_rate 0.05, slope_horizon 2, "
             "linearization_tol 1, scan_matching scale)": TREND_SCALE,
             "tracking (the same, noise_prior load)": LOAD_PRIOR,
-            "tracking (the same, noise_split prior)": CLOSEST,
-            "tracking (the same, common_mode load)": {**CLOSEST, "common_mode": "load"}}
+            "tracking (the same, noise_split prior)": CLOSEST}
 
 
 def drive(st, alarms, options, inject=None, truth=None):
@@ -97,7 +105,7 @@ def drive(st, alarms, options, inject=None, truth=None):
     try:
         est = Tracking(setup)
     finally:
-        Tracking.options = {}
+        Tracking.options = None
     scans = set(int(f) for f in st.scada_frames)
     states, secs = np.empty((st.n_frames, 2 * net.n_bus)), []
     for k in range(st.n_frames):
@@ -131,7 +139,7 @@ def main():
                     help="Tracker keyword arguments (JSON) for the larger cases' trackers")
     ap.add_argument("--main", default=None, choices=list(VARIANTS), metavar="VARIANT",
                     help="the variant whose CRLB ratio, consistency, bad-data trials and time "
-                    "without truth are printed (default: the first, the library's default)")
+                    "without truth are printed (default: the first, the scenario's default)")
     a = ap.parse_args()
     if a.seeds > 0 and a.seconds < 7:
         ap.error(f"--seconds must be at least 7 for the case30 part (its bad-data trial is a "
@@ -175,11 +183,14 @@ def large(case, seconds, options):
     forms = ("dense", "information") if 2 * net.n_bus <= DENSE_MAX_N else ("information",)
     if options.get("transition") == "trend":    # dense only
         forms = tuple(f for f in forms if f == "dense")
-    for form in forms:
-        states, secs_, steps = drive(st, alarms, {**options, "form": form}, truth=truth)
+    rows = [(f"tracking, form={form}", {**options, "form": form}) for form in forms]
+    if not options and default_options(net):     # the scenario's default differs here
+        rows.append(("tracking, the scenario's default (CONSISTENCY_OPTIONS)", None))
+    for label, opts in rows:
+        states, secs_, steps = drive(st, alarms, opts, truth=truth)
         e = rms_bus(states, truth)
         ne = np.array([s.nees for s in steps])
-        print(f"| tracking, form={form} | {np.mean(e):.2e} | {np.mean(e[e.size // 2:]):.2e} | "
+        print(f"| {label} | {np.mean(e):.2e} | {np.mean(e[e.size // 2:]):.2e} | "
               f"{1e3 * np.median(secs_):.2f} | {(1 / 30) / np.median(secs_):.1f} | "
               f"{np.mean((ne > lo) & (ne < hi)):.2f} | "
               f"{np.mean([s.flagged.any() for s in steps]):.2f} |")

@@ -2,8 +2,10 @@
 
 case30 with the streams of ``benchmarks/tracking.py`` (PMUs 1, 10, 12, 27, SCADA every 2 s,
 wind from 2 s to 14 s, 16 s), seeds ``--first-seed`` .. ``--first-seed`` + ``--seeds`` - 1
-(default 0 .. 7), the default tracker (dense form)
-driven with the run's monitor alarms.  Printed per phase (0-2 s: before the first scan
+(default 0 .. 7), the Tracker (dense form) with its own defaults (the random walk) and
+``--options`` (the scenario's ``"tracking"`` estimator runs with
+:data:`~pmuse_opt.tracking.CONSISTENCY_OPTIONS` on case30), driven with the run's monitor
+alarms.  Printed per phase (0-2 s: before the first scan
 interval ends; 2-4 s: the wind onset; 4-6; 6-14: steady; 14-16: after the wind): the share
 of frames whose NEES (60 dof) is inside its 95 % chi-square band, below it (the covariance
 too large) and above it (too small), the median NEES and the standard deviation of the
@@ -25,8 +27,9 @@ scale, wind), ``var(sum of L increments) / (L var(one increment))`` over 6-14 s:
 ``L`` for a random walk, above 1 for a drift smoother than one (increments correlated in
 time), below 1 for a mean-reverting one.
 
-With ``--figure PATH`` it draws NEES over time on seed 0 (``--seeds 0``: the figure only) for the default tracker,
-``transition="trend"`` and the tracker told the true noise rows, against the 95 % band
+With ``--figure PATH`` it draws NEES over time on seed 0 (``--seeds 0``: the figure only) for the Tracker's defaults,
+``transition="trend"``, the tracker told the true noise rows and the scenario's default
+(:data:`~pmuse_opt.tracking.CONSISTENCY_OPTIONS`), against the 95 % band
 (docs/figures/tracking_nees.png).
 
 Run: ``python benchmarks/tracking_consistency.py [--seeds 8] [--first-seed 0] [--options '{"project_held":
@@ -48,7 +51,7 @@ from scipy import stats  # noqa: E402
 
 from pmuse_opt.measurements import MeasurementSet  # noqa: E402
 from pmuse_opt.scenarios import make_scenario, make_streams, run_estimators  # noqa: E402
-from pmuse_opt.tracking import Tracker  # noqa: E402
+from pmuse_opt.tracking import CONSISTENCY_OPTIONS, Tracker  # noqa: E402
 
 PHASES = {"0-2 s": (0, 2), "2-4 s (onset)": (2, 4), "4-6 s": (4, 6), "6-14 s (steady)": (6, 14),
           "14-16 s (after)": (14, 16)}
@@ -194,17 +197,20 @@ def main():
 
 
 def figure(path, options):
-    """NEES over time on seed 0: the default, the trend, the tracker told the true noise."""
+    """NEES over time on seed 0: the Tracker's defaults, the trend, the tracker told the true
+    noise, the scenario's default."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     lo, hi = stats.chi2.ppf([0.025, 0.975], 60)
     fig, ax = plt.subplots(figsize=(9, 4))
     ax.axhspan(lo, hi, color="0.85", label="95 % band (60 dof)")
-    for label, opts, oracle in (("random walk, noise identified (the default)", options, False),
+    for label, opts, oracle in (("random walk, noise identified (the Tracker's defaults)", options, False),
                                 ('local linear trend (transition="trend")',
                                  {**options, "transition": "trend"}, False),
-                                ("random walk told the true noise rows", options, True)):
+                                ("random walk told the true noise rows", options, True),
+                                ("the scenario's default (CONSISTENCY_OPTIONS)",
+                                 dict(CONSISTENCY_OPTIONS), False)):
         t, nees = run(0, opts, oracle)[:2]
         ax.plot(t, nees, lw=0.9, label=label)
     for t0 in (2, 14):

@@ -6,7 +6,8 @@ little.  This script drives each variant through ``benchmarks/tracking.py``'s ``
 scenario protocol, the run's monitor alarms, no truth: no NEES) over the same frames, the
 variants taking turns within every round (the order rotating from round to round), and
 prints per variant the median over rounds of each round's median time per frame between
-scans, its range, x real time at 30 Hz and the ratio to the default.
+scans, its range, x real time at 30 Hz and the ratio to the first row (the Tracker's
+defaults, the random walk; the scenario's default is the last trend row).
 
 Run: ``python benchmarks/tracking_time.py [--rounds 6] [--seeds 2]`` (a round drives every
 variant on one seed: seed ``round % seeds``; the scenario is built before the timing).
@@ -29,7 +30,7 @@ from tracking import VARIANTS as BENCH  # noqa: E402  (benchmarks/tracking.py)
 
 from pmuse_opt.scenarios import make_scenario, make_streams, run_estimators  # noqa: E402
 
-VARIANTS = {"random walk (default)": {},
+VARIANTS = {"random walk (the Tracker's defaults)": {},
             "trend": {"transition": "trend"},
             "trend, q_init 1e-5, adapt_rate 0.05, relinearize_settle":
                 BENCH["tracking (trend, q_init 1e-5, adapt_rate 0.05, relinearize_settle)"],
@@ -42,7 +43,7 @@ VARIANTS = {"random walk (default)": {},
             "the same without relinearize_settle": TREND_SCALE,
             "the same, noise_prior load": LOAD_PRIOR,
             "the same, noise_split prior": CLOSEST,
-            "the same, common_mode load": {**CLOSEST, "common_mode": "load"},
+            "the same, common_mode load (the scenario's default)": None,
             "information form": {"form": "information"}}
 
 
@@ -69,7 +70,7 @@ def main():
     base = np.median(med[names[0]])
     print(f"IEEE 30, paper scenario, 16 s, {a.rounds} rounds alternating over seeds "
           f"0..{a.seeds - 1}; ms per frame between scans (median of the rounds' medians)\n")
-    print("| variant | ms a frame | range over rounds | x real time at 30 Hz | to the default |")
+    print("| variant | ms a frame | range over rounds | x real time at 30 Hz | to the random walk |")
     print("|---|---|---|---|---|")
     for n in names:
         m = np.median(med[n])

@@ -358,6 +358,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from numbers import Integral, Real
+from types import MappingProxyType
 
 import numpy as np
 import scipy.sparse as sp
@@ -376,7 +377,7 @@ __all__ = ["Tracker", "TrackStep", "TRANSITIONS", "FORMS", "SPACES", "SCAN_MATCH
            "COMMON_CAP", "COMMON_FLOOR",
            "DENSE_MAX_N",
            "AUTO_DENSE_MAX_N", "SETTLE_FACTOR", "SLOPE_INIT", "P0_SLOPE",
-           "spec_rows"]
+           "CONSISTENCY_OPTIONS", "spec_rows"]
 
 TRANSITIONS = ("random-walk", "holt", "trend")
 SCAN_MATCHINGS = ("additive", "scale")
@@ -419,6 +420,18 @@ RELINEARIZE_EVERY = 30
 #: (p.u.^2 / s^3) and initial variance of the slopes ((p.u. / s)^2).
 SLOPE_INIT = 1e-5
 P0_SLOPE = 1e-3
+#: The dense form's options closest to the consistency goal (``Tracker(net, layout,
+#: **CONSISTENCY_OPTIONS)``): the local linear trend with priors tied to the level noise,
+#: relinearization on the linearization error, scale matching at the scans, load-shaped
+#: noise priors, each noise row learning by its own share and the loads' common slope.
+#: Tuned on seeds 0-7 of the paper's scenario, confirmed on held-out seeds
+#: (``benchmarks/tracking_consistency.py``; docs/tracking.md, "Consistency per phase").
+#: The scenario's ``"tracking"`` estimator runs with them wherever ``form="auto"`` is
+#: dense; :class:`Tracker`'s own defaults stay the random walk, which serves both forms.
+CONSISTENCY_OPTIONS = MappingProxyType({
+    "transition": "trend", "q_init": 1e-6, "adapt_rate": 0.05, "slope_horizon": 2.0,
+    "linearization_tol": 1.0, "scan_matching": "scale", "noise_prior": "load",
+    "noise_split": "prior", "common_mode": "load"})
 
 
 @dataclass(frozen=True, eq=False)

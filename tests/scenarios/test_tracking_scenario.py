@@ -3,13 +3,15 @@
 import functools
 
 import numpy as np
+import pytest
 
 from pmuse_opt.build import build_model
+from pmuse_opt.errors import ScenarioError
 from pmuse_opt.measurements import MeasurementSet
 from pmuse_opt.scenarios import make_scenario, make_streams
 from pmuse_opt.scenarios.estimators import Frame, StreamSetup
-from pmuse_opt.scenarios.estimators.tracking import Tracking
-from pmuse_opt.tracking import Tracker
+from pmuse_opt.scenarios.estimators.tracking import Tracking, default_options
+from pmuse_opt.tracking import AUTO_DENSE_MAX_N, CONSISTENCY_OPTIONS, Tracker
 
 
 @functools.lru_cache(maxsize=None)
@@ -26,10 +28,13 @@ def _setup(st):
 
 
 def test_protocol_run_equals_the_tracker_fed_directly():
-    """Scan frames carry SCADA + PMU, the others PMU only (NaN SCADA), same time stamps."""
+    """Scan frames carry SCADA + PMU, the others PMU only (NaN SCADA), same time stamps;
+    on IEEE 30 the scenario's tracker is the Tracker with CONSISTENCY_OPTIONS."""
     sc, st = short()
     est = Tracking(_setup(st))
-    ref = Tracker(sc.net, MeasurementSet.concat([st.scada, st.pmu]))
+    assert est.tracker_options == dict(CONSISTENCY_OPTIONS)
+    assert est.tracker.transition == "trend" and est.tracker.form == "dense"
+    ref = Tracker(sc.net, MeasurementSet.concat([st.scada, st.pmu]), **CONSISTENCY_OPTIONS)
     scans = set(int(f) for f in st.scada_frames)
     ns = len(st.scada)
     truth = np.concatenate([sc.V.real, sc.V.imag], 1)
@@ -52,7 +57,8 @@ def test_alarm_inflates_the_process_noise_of_that_frame():
     try:
         est = Tracking(_setup(st))
     finally:
-        Tracking.options = {}
+        Tracking.options = None
+    assert est.tracker.transition == "random-walk"
     for k in range(3):
         fr = Frame(index=k, scan=0, pmu_values=st.pmu_values[k])
         if k == 2:
@@ -87,3 +93,26 @@ def test_gross_pmu_error_is_flagged_and_the_wind_onset_is_not():
     onset = (sc.t >= 2.0) & (sc.t < 2.5)
     assert not flags[onset].any()
     assert flags.sum() == 1      # no false flag in the 90 clean frames
+
+
+def test_default_options_follow_the_form_auto_would_choose():
+    """The consistency options (dense only) up to AUTO_DENSE_MAX_N coordinates, the
+    Tracker's own defaults beyond, where form="auto" is the information form."""
+    import pmuse_opt as po
+    small, large = po.load_case("case30"), po.load_case("case118")
+    assert 2 * small.n_bus <= AUTO_DENSE_MAX_N < 2 * large.n_bus
+    assert default_options(small) == dict(CONSISTENCY_OPTIONS)
+    assert default_options(large) == {}
+    # the large network's tracker is then built in the information form
+    lay = po.synthesize(large, np.ones(large.n_bus, complex), po.Plan(pmu=(1, 10)))
+    assert Tracker(large, lay, **default_options(large)).form == "information"
+
+
+def test_options_that_are_not_a_mapping_are_refused_by_name():
+    sc, st = short()
+    Tracking.options = ["transition", "trend"]
+    try:
+        with pytest.raises(ScenarioError, match="Tracking.options"):
+            Tracking(_setup(st))
+    finally:
+        Tracking.options = None

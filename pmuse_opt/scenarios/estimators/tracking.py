@@ -6,30 +6,45 @@ scan it updates with the scan *and* the PMU frame, fused with its prior: it answ
 scan frame with its own estimate instead of the snapshot scan estimate ``v_s``
 (:meth:`Tracking.scan` returns it; :func:`~.runner.run_estimators` records which estimators
 answered their scan frames).  The monitor's alarm at the frame (``Frame.alarm``) inflates
-the tracker's process noise.  Options of the tracker are class attributes
-(:attr:`Tracking.options`); setting :attr:`Tracking.truth` to the true state of the next
+the tracker's process noise.  Options of the tracker are a class attribute
+(:attr:`Tracking.options`).  By default (``None``) the tracker runs with
+:data:`pmuse_opt.tracking.CONSISTENCY_OPTIONS` (the local linear trend closest to the
+consistency goal, dense form) wherever ``form="auto"`` would keep the dense covariance
+(up to :data:`~pmuse_opt.tracking.AUTO_DENSE_MAX_N` coordinates, 100 buses), and with
+:class:`~pmuse_opt.tracking.Tracker`'s own defaults (the random walk) beyond, where the
+information form serves; a dict replaces that choice (``{}``: the Tracker's defaults at
+every size).  Setting :attr:`Tracking.truth` to the true state of the next
 frame (a benchmark or a test does) fills in :attr:`pmuse_opt.tracking.TrackStep.nees`.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+
 import numpy as np
 
+from ...errors import ScenarioError
 from ...measurements import MeasurementSet
-from ...tracking import Tracker
+from ...tracking import AUTO_DENSE_MAX_N, CONSISTENCY_OPTIONS, Tracker
 from .base import Frame, FrameEstimate, StreamEstimator, StreamSetup
 
-__all__ = ["Tracking"]
+__all__ = ["Tracking", "default_options"]
+
+
+def default_options(net) -> dict:
+    """:data:`~pmuse_opt.tracking.CONSISTENCY_OPTIONS` if ``form="auto"`` keeps ``net``'s
+    2N coordinates dense (2N <= :data:`~pmuse_opt.tracking.AUTO_DENSE_MAX_N`), else ``{}``."""
+    return dict(CONSISTENCY_OPTIONS) if 2 * net.n_bus <= AUTO_DENSE_MAX_N else {}
 
 
 class Tracking(StreamEstimator):
-    """Iterated EKF over the injections' random walk (:class:`pmuse_opt.tracking.Tracker`)."""
+    """Iterated EKF over the bus injections (:class:`pmuse_opt.tracking.Tracker`)."""
 
     name = "tracking"
     uses_monitor = True
     answers_scan = True
-    #: keyword arguments of :class:`~pmuse_opt.tracking.Tracker`.
-    options: dict = {}
+    #: keyword arguments of :class:`~pmuse_opt.tracking.Tracker`; None: :func:`default_options`.
+    options: dict | None = None
 
     def __init__(self, setup: StreamSetup):
         super().__init__(setup)
@@ -37,7 +52,14 @@ class Tracking(StreamEstimator):
         self._layout = MeasurementSet.concat([st.scada, st.pmu])
         self._ns = setup.n_scada
         self._t = st.scenario.t
-        self.tracker = Tracker(st.scenario.net, self._layout, **self.options)
+        net = st.scenario.net
+        if self.options is not None and not isinstance(self.options, Mapping):
+            raise ScenarioError(f"Tracking.options must be None or a mapping of Tracker "
+                                f"keyword arguments; got {type(self.options).__name__}")
+        #: the options the tracker was built with
+        self.tracker_options = dict(default_options(net) if self.options is None
+                                    else self.options)
+        self.tracker = Tracker(net, self._layout, **self.tracker_options)
         self._values = np.full(len(self._layout), np.nan)
         self.steps = []
         #: true state of the coming frame (for NEES), or None.
