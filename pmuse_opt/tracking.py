@@ -93,7 +93,14 @@ of ``y`` (the slopes by conditioning on it) when nothing is aged; when a value i
 runs on the joint ``(y, v)`` (:meth:`Tracker._iterate_joint`): the aged row's prediction
 ``h_i(x) - tau_i G_i(x) v`` with ``G = J(x) M`` at the iterate (``h(x - tau M v)`` to
 first order in ``tau M v``) and Jacobian ``[J_i T^{-1}, -tau_i G_i]`` (the derivative of
-``G`` along ``y`` dropped), the same ``s_i^2``.
+``G`` along ``y`` dropped), the same ``s_i^2``.  Each aged row's noise is taken
+independent of the other rows' and of the prior (``s_i^2`` is the diagonal only: the
+noise over ``tau`` is shared by the rows, through ``G``, and is partly in ``P_pred`` when
+``tau`` overlaps the step): one coordinate of a random walk (rate ``q``) measured once
+with ``tau <= dt`` has the error variance ``P + 2 K (1 - K) q tau`` after the update,
+``P`` the filter's (twice ``P`` for ``tau = dt``, an exact previous state and an exact
+value, ``K = 1/2``).  An ``alarm`` inflates the prediction's noise only: the aged
+variance keeps ``d`` and ``d_v``.
 
 Innovations, bad data, process noise
 ------------------------------------
@@ -1855,7 +1862,10 @@ class Tracker:
         fixed point is the minimiser of the WLS with the prior up to that relative error
         times the rows' residuals; a row with ``tau_i = 0`` has the scan's own
         ``[J_y, 0]``), until ``max |T^{-1} dzeta_y|`` and
-        ``max |dzeta_v| max(tau)`` are below ``tol``; the posterior
+        ``max |dzeta_v| max(tau)`` are below ``tol`` (the residual
+        ``z - m(a) + H zeta = z - h(x) + tau G(x) v + J_y(x) zeta_y`` does not depend on
+        ``zeta_v``: each iterate is a function of the last ``x``, so the test on ``zeta_v``
+        follows the one on ``x``); the posterior
         ``P = P_pred - P_pred H^T S^{-1} H P_pred`` at the solution.  ``s^2`` are the aged
         variances of the prediction.  The covariance form keeps the held rows' zero slopes
         and covariance (``hold_constant``) exactly zero.  Returns ``x``, ``zeta``, ``P``

@@ -126,6 +126,59 @@ def test_aged_scan_equals_the_joint_iterated_kalman_filter(case14, hold, common)
     assert min(gaps) > 1e-3, gaps
 
 
+@pytest.mark.parametrize("alarm", [False, True], ids=["quiet", "alarm"])
+def test_a_bad_pmu_value_in_an_aged_scan_is_left_out_of_the_joint_update(case14, alarm):
+    """A scan whose SCADA rows are 0 to 1 s old (two of them missing: NaN value and time
+    stamp) and whose PMU rows are fresh (tau = 0), one PMU value 20 sigma off: that row
+    alone is flagged, and the joint update equals :func:`_iekf_aged` over the other rows
+    (each aged row with its own tau).  At an alarm the prediction's noise terms take
+    ``alarm_inflation``; the aged rows' variance keeps the rates ``d``, ``d_v``.  No other
+    test has a flagged row or an alarm at an aged scan: passing the flagged row's tau (or
+    the row itself) to the joint update, or the alarm's factor on the aged variance, passed
+    every test."""
+    net = case14
+    lay = _scada_pmu_2_9(net)
+    model = build_model(net, lay)
+    V = po.solve_power_flow(net).V
+    h_true = measurement_values(net, V, lay.kind, lay.bus, lay.branch, lay.side)
+    pmu = np.asarray(lay.source == "pmu")
+    bad = int(np.flatnonzero(pmu & (lay.kind == "v_re"))[1])
+    rng = np.random.default_rng(7)
+    tr = Tracker(net, lay, transition="trend", process_noise=1e-5, slope_noise=1e-4,
+                 x0=np.concatenate([V.real, V.imag]), p0=1e-4, form="dense",
+                 hold_constant=False)
+    n, k, dt = tr.n, tr.n_noise, 1 / 30
+    for j in range(5):
+        z = h_true + lay.sigma * rng.standard_normal(len(lay))
+        z[~pmu] = np.nan
+        tr.step(j * dt, z)
+    t = 5 * dt
+    z = h_true + lay.sigma * rng.standard_normal(len(lay))
+    z[bad] += 20 * SIGMA
+    tau = np.where(pmu, 0.0, rng.uniform(0.0, 1.0, len(lay)))
+    taken = t - tau
+    gone = np.flatnonzero(~pmu)[[3, 17]]      # two SCADA rows missing, no time stamp
+    z[gone], taken[gone] = np.nan, np.nan
+    x0, P0, v0, Tinv = tr.x.copy(), tr.Py.copy(), tr.v.copy(), tr.Tinv.copy()
+    d, ds = tr.d.copy(), tr.ds.copy()
+    tr._linearize = lambda x: None      # compare in the step's coordinates
+    out = tr.step(t, z, taken_at=taken, alarm=alarm)
+    assert np.flatnonzero(out.flagged).tolist() == [bad]
+    assert not out.sudden_change
+    xp, Pp = _trend_prediction(x0, P0, v0, Tinv, d, ds, dt,
+                               fac=tr.alarm_inflation if alarm else 1.0)
+    rows = np.flatnonzero(np.isfinite(z) & (np.arange(len(lay)) != bad))
+    ta = tau[rows]
+
+    def q_noise(G):
+        return ta * ((G ** 2) @ d) + ta ** 3 / 3 * ((G ** 2) @ ds)
+
+    x, zeta, P = _iekf_aged(model, rows, z, ta, lay.sigma[rows] ** 2, xp, v0, Pp, Tinv, k,
+                            q_noise)
+    np.testing.assert_allclose(tr.x, x, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(tr.v, v0 + zeta[n:], rtol=0, atol=1e-10)
+    np.testing.assert_allclose(tr.Py, P, rtol=0, atol=1e-8 * np.abs(P).max())
+
 def _ramp_with_old_scans(net, lay, aged, rate=0.05, lag=1.0, n=181):
     """Every load ramped ``rate`` per second (a power flow per frame at 30 frames/s, the
     layout's noise on the values, PMUs at buses 2 and 9); a SCADA scan every 60 frames
