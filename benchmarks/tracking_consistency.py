@@ -74,14 +74,19 @@ def true_noise(sc, tr, truth):
     return np.maximum(np.var(inc, axis=0) * sc.rate, 1e-12)
 
 
-def run(seed, options, oracle=False):
+def streams(seed):
+    """The scenario of ``seed``: ``(scenario, streams, truth, alarms, layout, n_scada)``, the
+    alarms those of the run's monitor (the linear-update estimator's run)."""
     sc = make_scenario("case30", t_end=16, seed=seed)
     st = make_streams(sc, seed=seed)
     truth = np.concatenate([sc.V.real, sc.V.imag], 1)
     alarms = [m.alarm for m in run_estimators(st, names=("linear-update",),
                                               method="curvilinear").monitor]
-    lay = MeasurementSet.concat([st.scada, st.pmu])
-    ns = len(st.scada)
+    return sc, st, truth, alarms, MeasurementSet.concat([st.scada, st.pmu]), len(st.scada)
+
+
+def run(seed, options, oracle=False):
+    sc, st, truth, alarms, lay, ns = streams(seed)
     tr = Tracker(sc.net, lay, form="dense", **options)
     if oracle:
         tr = Tracker(sc.net, lay, form="dense", **{**options,
