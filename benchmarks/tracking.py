@@ -154,7 +154,9 @@ def main():
 def large(case, seconds, options):
     """The tracker on a larger network (scenario_frame.py's streams: PMUs at a random 10 %
     of the buses, seed 0, wind at the 4th bus): the information form (and the dense one
-    where it is allowed), against the proposed and linear-update estimators."""
+    where it is allowed), against the proposed and linear-update estimators.  Every tracker
+    runs through the scenario's estimator, which lists the wind bus in ``injection_buses``
+    where the case has no injection there (bus 4 of case57)."""
     from pmuse_opt.network import load_case
     from pmuse_opt.tracking import DENSE_MAX_N
     net = load_case(case)

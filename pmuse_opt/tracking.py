@@ -201,7 +201,8 @@ the PMU innovations say (innovation-based covariance matching):
 ``gamma <- gamma exp(a_g (mean_i nu_i^2 / S_i - 1))`` over the clean PMU rows, and
 ``d = max(gamma r, q_min)`` (``innovation_rate`` ``a_g``; 0 switches it off).  With
 ``hold_constant`` (default) the rows the physics holds constant — ``P``, ``Q`` of the buses
-without load, shunt or generator (:attr:`~pmuse_opt.network.Network.zero_injection_buses`)
+without load, shunt or generator (:attr:`~pmuse_opt.network.Network.zero_injection_buses`,
+except the ``injection_buses`` given: an injection the tables do not list)
 and the ``|V|^2`` set points of the PV buses and the slack — keep
 ``d_i = max(q_min, held_ratio max_j d_j)`` (they are not identifiable from the data: their
 true drift is far below what one scan resolves; ``held_ratio`` is 0 by default).
@@ -570,6 +571,23 @@ def _choice(value, name, choices):
     return value
 
 
+def _injection_buses(value, net):
+    """The external bus ids of ``injection_buses`` (a sequence of buses of ``net``) as an
+    int64 array; ModelError naming the item otherwise."""
+    if isinstance(value, (str, bytes)) or not hasattr(value, "__iter__"):
+        raise ModelError(f"Tracker `injection_buses` must be a sequence of bus ids of "
+                         f"{net.name}; got {type(value).__name__}")
+    ids = []
+    for b in value:
+        if isinstance(b, (bool, np.bool_)) or not isinstance(b, Integral) \
+                or int(b) not in net.bus_index:
+            raise ModelError(f"Tracker `injection_buses` must hold bus ids of {net.name} "
+                             f"(integers {int(net.bus_ids.min())}..{int(net.bus_ids.max())}); "
+                             f"got {b!r}")
+        ids.append(int(b))
+    return np.unique(np.array(ids, dtype=np.int64))
+
+
 def _positive(value, name, *, allow_none=False):
     if value is None and allow_none:
         return None
@@ -830,6 +848,12 @@ class Tracker:
         model variance (module docstring, "The loads' common slope"); the property
         ``common_noise`` holds the current ``q_s`` (0 without the option; a value set there
         must be a positive finite number, :class:`ModelError` otherwise).
+    injection_buses : sequence of int
+        External ids of buses with an injection the case's tables do not list (a wind
+        farm connected at a bus without load or generator): ``hold_constant`` does not
+        hold their ``P`` and ``Q`` rows, which are identified as the other rows are
+        (default none).  An id that is not a bus of ``net`` is refused
+        (:class:`ModelError`).
     threshold : float
         Bad-data threshold on ``|normalised innovation|`` (default 4.5).
     max_flagged : int
@@ -893,7 +917,8 @@ class Tracker:
                  innovation_rate=0.01, settle=15, form="auto", held_ratio=0.0,
                  project_held=True, slope_noise=None, relinearize_settle=False,
                  slope_horizon=None, linearization_tol=None, scan_matching="additive",
-                 noise_prior="uniform", noise_split="none", common_mode="none"):
+                 noise_prior="uniform", noise_split="none", common_mode="none",
+                 injection_buses=()):
         model = None
         if layout is None and hasattr(net, "net") and hasattr(net, "layout"):
             model = getattr(net, "model", None)    # an Estimator's model: not built again
@@ -998,6 +1023,7 @@ class Tracker:
                              f"transition={transition!r}, space={space!r} (expected "
                              f"transition='trend', space='injection')")
         self.common_mode = common_mode
+        self.injection_buses = _injection_buses(injection_buses, net)
         self.max_flagged, self.max_iter = int(max_flagged), int(max_iter)
         self.settle = int(settle)
         N = net.n_bus
@@ -1070,7 +1096,8 @@ class Tracker:
         self._gamma = 1.0
         self._held = None
         if self.spec is not None and hold_constant:
-            zi = np.isin(self.spec.bus, net.zero_injection_buses)
+            zi = np.isin(self.spec.bus, np.setdiff1d(net.zero_injection_buses,
+                                                     self.injection_buses))
             self._held = np.flatnonzero(zi | (self.spec.kind == "vm2"))
             if self.adaptive:
                 self.d[self._held] = self.q_min

@@ -13,8 +13,16 @@ consistency goal, dense form) wherever ``form="auto"`` would keep the dense cova
 (up to :data:`~pmuse_opt.tracking.AUTO_DENSE_MAX_N` coordinates, 100 buses), and with
 :class:`~pmuse_opt.tracking.Tracker`'s own defaults (the random walk) beyond, where the
 information form serves; a dict replaces that choice (``{}``: the Tracker's defaults at
-every size).  Setting :attr:`Tracking.truth` to the true state of the next
-frame (a benchmark or a test does) fills in :attr:`pmuse_opt.tracking.TrackStep.nees`.
+every size).  The scenario's wind turbine is an injection the operator knows of: when its
+bus (``Scenario.params["wind_bus"]``) is a zero-injection bus of the case
+(:attr:`~pmuse_opt.network.Network.zero_injection_buses`: no load, shunt or generator in
+the tables, e.g. bus 4 of IEEE 57) the tracker is told so, ``injection_buses=(wind_bus,)``
+(unless the options name ``injection_buses`` themselves): otherwise ``hold_constant``
+holds the wind's ``P`` and ``Q`` at zero and the wind is put into the neighbouring loads
+(IEEE 57, 4 s, seeds 0-5 of ``benchmarks/tracking.py``'s larger-case streams: the
+scenario's default's error 2.1e-3 instead of 3.7e-3).  Setting :attr:`Tracking.truth` to
+the true state of the next frame (a benchmark or a test does) fills in
+:attr:`pmuse_opt.tracking.TrackStep.nees`.
 """
 
 from __future__ import annotations
@@ -59,6 +67,10 @@ class Tracking(StreamEstimator):
         #: the options the tracker was built with
         self.tracker_options = dict(default_options(net) if self.options is None
                                     else self.options)
+        wind = getattr(st.scenario, "params", {}).get("wind_bus")
+        if wind is not None and "injection_buses" not in self.tracker_options \
+                and int(wind) in set(net.zero_injection_buses.tolist()):
+            self.tracker_options["injection_buses"] = (int(wind),)
         self.tracker = Tracker(net, self._layout, **self.tracker_options)
         self._values = np.full(len(self._layout), np.nan)
         self.steps = []
