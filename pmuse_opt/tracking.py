@@ -371,6 +371,7 @@ from types import MappingProxyType
 import numpy as np
 import scipy.sparse as sp
 from numba import njit
+from scipy.linalg.blas import dsyrk
 from scipy.linalg.lapack import dpotrf, dtrtri, dtrtrs
 from scipy.sparse.linalg import splu
 
@@ -620,14 +621,17 @@ class _Rows:
 
 
 @njit(cache=True)
-def _trend_predict(P, n, k, dt, q, d, ds):
-    r"""``F P F^T + q diag(d, 0, d_v)`` for ``F = [[I, dt E], [0, I]]`` (``E`` takes the
-    ``k`` slopes, rows ``n..n+k-1`` of ``P``, onto the first ``k`` rows of ``y``), as a new
-    array in one pass, and the diagonal of ``F P F^T`` (the identification's reference):
-    the rows ``X = P + dt E P_{s,:}``, then the columns ``X + dt X_{:,s} E^T``, i.e. the
-    operations of ``X[:k] += dt * P[n:]; X[:, :k] += dt * X[:, n:]`` on a copy ``X``, then
-    ``q d`` and ``q d_v`` added to the diagonal (unsigned indices: no negative-index test
-    in the loops)."""
+def _trend_predict(P, n, k, dt, q, d, ds, c, qc):
+    r"""``F P F^T + q diag(d, 0, d_v) + qc [0; c] [0; c]^T`` for ``F = [[I, dt E], [0, I]]``
+    (``E`` takes the ``k`` slopes, rows ``n..n+k-1`` of ``P``, onto the first ``k`` rows
+    of ``y``; ``c`` the loads' common mode on the slopes, ``common_mode="load"``, empty
+    without it), as a new array in one pass, and the diagonal of
+    ``F P F^T + qc [0; c] [0; c]^T`` (the identification's reference: the slopes' own rows
+    ``d_v`` are identified apart from the common part): the rows ``X = P + dt E P_{s,:}``,
+    then the columns ``X + dt X_{:,s} E^T``, i.e. the operations of
+    ``X[:k] += dt * P[n:]; X[:, :k] += dt * X[:, n:]`` on a copy ``X``, then ``q d`` and
+    ``q d_v`` added to the diagonal and ``X[n:, n:] += qc * np.outer(c, c)`` (the rows
+    with ``c_i = 0`` skipped; unsigned indices: no negative-index test in the loops)."""
     m, n, k = np.uint64(P.shape[0]), np.uint64(n), np.uint64(k)
     out = np.empty_like(P)
     for i in range(k):          # the noise rows: their slopes' rows added, then the columns
@@ -646,21 +650,31 @@ def _trend_predict(P, n, k, dt, q, d, ds):
     for i in range(k):
         out[i, i] += q * d[i]
         out[n + i, n + i] += q * ds[i]
+    for i in range(c.size):     # the loads' common slope
+        qi = qc * c[i]
+        if qi != 0.0:
+            for j in range(c.size):
+                out[n + i, n + j] += qi * c[j]
+            base[n + i] += qi * c[i]
     return out, base
 
 
 @njit(cache=True)
-def _add_common(P, base, n, c, q):
-    r"""``P[n:, n:] += q c c^T`` and ``base[n:] += q c^2``, in place (the loads' common
-    slope of ``common_mode="load"``; the rows with ``c_i = 0`` skipped): the operations of
-    ``P[n:, n:] += q * np.outer(c, c); base[n:] += q * c ** 2`` in one pass."""
-    k = c.size
-    for i in range(k):
-        qi = q * c[i]
-        if qi != 0.0:
-            for j in range(k):
-                P[n + i, n + j] += qi * c[j]
-            base[n + i] += qi * c[i]
+def _trend_state(x, Tinv, v, dt):
+    r"""``x + T^{-1} [v; 0] dt`` (the trend's predicted state: ``y`` moves by ``E v dt``) as a
+    new array, in one pass over the first ``v.size`` columns of ``T^{-1}``."""
+    out = x.copy()
+    for i in range(x.size):
+        acc = 0.0
+        for j in range(v.size):
+            acc += Tinv[i, j] * (v[j] * dt)
+        out[i] += acc
+    return out
+
+
+#: an empty pattern (``_trend_predict`` without the common mode)
+_NO_ROWS = np.zeros(0)
+_NO_ROWS.setflags(write=False)
 
 
 @njit(cache=True)
@@ -677,23 +691,84 @@ def _walk_predict(P, q, d):
 
 
 @njit(cache=True)
-def _whiten(Ci, u, S):
-    r"""The whitened residuals ``r_j = u_j / sqrt((S^{-1})_jj)`` from ``u = S^{-1} nu``
-    and the inverse ``C^{-1}`` of the lower Cholesky factor of ``S`` (zeros above the
-    diagonal), ``(S^{-1})_jj = sum_{i >= j} (C^{-1})_ij^2``, and ``S``'s diagonal and its
-    square root, in one pass."""
-    m = u.size
+def _whiten(Ci, nu, S):
+    r"""From the inverse ``C^{-1}`` of the lower Cholesky factor of ``S`` (``S = C C^T``;
+    lower triangular, the upper triangle not read): ``w = C^{-1} nu``,
+    ``u = C^{-T} w = S^{-1} nu``, the whitened residuals ``r_j = u_j / sqrt((S^{-1})_jj)``
+    with ``(S^{-1})_jj = sum_{i >= j} (C^{-1})_ij^2``, and ``S``'s diagonal and its square
+    root, in one pass over ``C^{-1}``'s columns (the operations of ``w = Ci @ nu;
+    u = Ci.T @ w`` and the sums)."""
+    m = nu.size
+    w = np.zeros(m)
+    for q in range(m):          # w += C^{-1}[:, q] nu_q (column q is zero above row q)
+        a = nu[q]
+        for i in range(q, m):
+            w[i] += Ci[i, q] * a
+    u = np.empty(m)
     r = np.empty(m)
     sd = np.empty(m)
     sq = np.empty(m)
     for j in range(m):
+        acc = 0.0
         ss = 0.0
         for i in range(j, m):
+            acc += Ci[i, j] * w[i]
             ss += Ci[i, j] * Ci[i, j]
-        r[j] = u[j] / np.sqrt(ss)
+        u[j] = acc
+        r[j] = acc / np.sqrt(ss)
         sd[j] = S[j, j]
         sq[j] = np.sqrt(S[j, j])
-    return r, sd, sq
+    return w, u, r, sd, sq
+
+
+@njit(cache=True)
+def _screen(nu, sqS, r, pmu, thr):
+    r"""The step's tests on its innovations in one pass: the number of PMU rows (``pmu``)
+    with ``|nu_i| > thr sqrt(S_ii)`` (``sqS``), and the PMU row ``i`` of the largest
+    whitened residual ``|r_i|`` with that value (the first of equal ones, a NaN the
+    largest, as in ``np.argmax``: row 0 and 0.0 when no row is a PMU row; -1 without
+    rows): the operations of ``count_nonzero(pmu & (|nu| > thr sqS))`` and
+    ``argmax(where(pmu, |r|, 0))``."""
+    count = 0
+    worst = -1
+    best = 0.0
+    for i in range(nu.size):
+        a = abs(r[i]) if pmu[i] else 0.0
+        if pmu[i] and abs(nu[i]) > thr * sqS[i]:
+            count += 1
+        if worst < 0 or (best == best and (a > best or a != a)):
+            worst, best = i, a
+    return count, worst, best
+
+
+@njit(cache=True)
+def _spread(m, rows, nu, nin, flagged, x):
+    """The rows' ``nu``, ``nin`` and ``flagged`` spread over the ``m`` rows of the layout
+    (NaN, NaN and False elsewhere), the complex voltages ``x[:N] + j x[N:]`` and a copy
+    of ``x``, in one pass (:meth:`Tracker._result`)."""
+    inn = np.full(m, np.nan)
+    ninn = np.full(m, np.nan)
+    flg = np.zeros(m, dtype=np.bool_)
+    for j in range(rows.size):
+        i = rows[j]
+        inn[i] = nu[j]
+        ninn[i] = nin[j]
+        flg[i] = flagged[j]
+    N = x.size // 2
+    V = np.empty(N, dtype=np.complex128)
+    for i in range(N):
+        V[i] = complex(x[i], x[N + i])
+    return inn, ninn, flg, V, x.copy()
+
+
+@njit(cache=True)
+def _mirror_upper(P):
+    """``P``'s upper triangle copied onto its lower one, in place, row by row (after BLAS
+    ``dsyrk`` updated one triangle)."""
+    m = P.shape[0]
+    for i in range(1, m):
+        for j in range(i):
+            P[i, j] = P[j, i]
 
 
 @njit(cache=True)
@@ -1091,7 +1166,6 @@ class Tracker:
         self._di = np.diag_indices(self.n)
         self._rows_key = None
         self._patterns = {}
-        self._nan_m = np.full(self.m, np.nan)
         self._since_sudden = self.settle
         self._gamma = 1.0
         self._held = None
@@ -1340,14 +1414,18 @@ class Tracker:
         # += fac dt diag(d, 0) (and fac dt diag(d_v) on the slopes)
         if self.trend_kf and dt > 0:
             # (y, v) <- F (y, v), F = [[I, dt E], [0, I]]: x moves along M v dt
-            vz = self._vz      # [v; 0]
-            vz[:k] = self.v
-            x_pred = self.x + self._to_x(vz * dt)
-            Py_pred, base = _trend_predict(self.Py, n, k, dt, fac * dt, self.d, self.ds)
-            if self._c is not None:
-                # the loads' common slope: + fac dt q_s c c^T on the slopes; base takes its
-                # diagonal, so that the slopes' own rows d_v are identified apart from it
-                _add_common(Py_pred, base, n, self._c, fac * dt * self.common_noise)
+            if self.Tinv is None:
+                vz = self._vz      # [v; 0]
+                vz[:k] = self.v
+                x_pred = self.x + vz * dt
+            else:
+                x_pred = _trend_state(self.x, self.Tinv, self.v, dt)
+            # the loads' common slope (common_mode="load"): + fac dt q_s c c^T on the
+            # slopes; base takes its diagonal, so that the slopes' own rows d_v are
+            # identified apart from it
+            Py_pred, base = _trend_predict(self.Py, n, k, dt, fac * dt, self.d, self.ds,
+                                           _NO_ROWS if self._c is None else self._c,
+                                           fac * dt * self._q_s)
         elif dt > 0:
             Py_pred, base = _walk_predict(self.Py, fac * dt, self.d)
         else:   # the first step: no prediction, nothing identified (base unused)
@@ -1360,6 +1438,9 @@ class Tracker:
                 if not self._rows_h0.any():  # phasors: h = L x
                     self._rows_h0 = None
                 self._rows_Ly = self._to_y(self._rows_L)
+                # common_mode="load": the rows' signature g = J_y c of the common move
+                self._rows_gc = None if self._c is None else \
+                    self._rows_Ly[:, :k] @ self._c
             h = self._rows_L @ x_pred
             if self._rows_h0 is not None:
                 h += self._rows_h0
@@ -1394,22 +1475,20 @@ class Tracker:
         # residual over the threshold is a gross error unless one noise row's step
         # explains the innovations better
         sqS = inno["sqS"]
-        over = np.abs(nu) > self.threshold * sqS
-        if not pat.all_pmu:
-            over &= pmu
-        sudden = np.count_nonzero(over) > self.max_flagged
-        worst = -1
+        # the PMU rows over the threshold, and the largest whitened residual's row
+        n_over, worst, r_worst = _screen(nu, sqS, inno["r"], pmu, self.threshold)
+        sudden = n_over > self.max_flagged
         if not sudden and dt > 0:   # the first step has no prediction to be off from
-            ar = np.abs(inno["r"]) if pat.all_pmu else np.where(pmu, np.abs(inno["r"]), 0.0)
-            worst = int(ar.argmax())
-            if ar[worst] > self.threshold:
+            if r_worst > self.threshold:
                 # just after a change of state the evidence for bad data must be stronger
                 settling = self._since_sudden < self.settle
-                if (settling and ar[worst] <= SETTLE_FACTOR * self.threshold) \
+                if (settling and r_worst <= SETTLE_FACTOR * self.threshold) \
                         or self._change_explains_better(Jy, inno, pmu):
                     sudden, worst = True, -1
             else:
                 worst = -1
+        else:
+            worst = -1
         flagged = np.zeros(rows.size, dtype=bool)
         raise_by = 0.0
         bad = -1
@@ -1432,12 +1511,20 @@ class Tracker:
             if any_flagged:
                 inno = self._innovations(Jy[use], Py_pred, s2[use], nu[use])
             if self._c is not None and dt > 0 and not sudden:
-                self._identify_common(Jy[use] if any_flagged else Jy, inno)
+                if any_flagged:
+                    self._identify_common(Jy[use], inno)
+                else:   # the rows' signature J_y c, cached with their J_y
+                    self._identify_common(Jy, inno, self._rows_gc)
             # S = C C^T: dy = (C^{-1} J P)^T C^{-1} nu, P_y = P_pred - (C^{-1} J P)^T (C^{-1} J P)
-            Wp = inno["Ci"] @ inno["JyP"]
+            # W = C^{-1} J P in Fortran order: contiguous for dsyrk below
+            Wp = np.matmul(inno["Ci"], inno["JyP"], out=np.empty(inno["JyP"].shape, order="F"))
             dy = Wp.T @ inno["w"]
-            Py = Py_pred    # this step's own copy (or _raise_for_change's)
-            Py -= Wp.T @ Wp
+            # P_y = P_pred - W^T W: BLAS dsyrk on the upper triangle, in place on this
+            # step's own P_pred (or _raise_for_change's; Py.T is its memory in Fortran
+            # order, whose lower triangle is the upper one; the returned array is the
+            # result either way), then mirrored
+            Py = dsyrk(-1.0, Wp, beta=1.0, c=Py_pred.T, trans=1, lower=1, overwrite_c=1).T
+            _mirror_upper(Py)
             x = x_pred + self._to_x(dy[:n])
             nit = 1
             if sudden and dt > 0 and self._one_row and self.spec is not None:
@@ -1588,14 +1675,8 @@ class Tracker:
                 **extra) -> TrackStep:
         """The :class:`TrackStep` of a step: the rows' innovations spread over the layout
         (NaN where absent), the process noise times the step's ``factor``."""
-        inn = self._nan_m.copy()
-        ninn = self._nan_m.copy()
-        flg = np.zeros(self.m, dtype=bool)
-        inn[rows], ninn[rows], flg[rows] = nu, nin, flagged
-        N = self.N
-        V = np.empty(N, dtype=complex)
-        V.real, V.imag = x[:N], x[N:]
-        return TrackStep(t=t, V=V, state=x.copy(), innovation=inn,
+        inn, ninn, flg, V, state = _spread(self.m, rows, nu, nin, flagged, x)
+        return TrackStep(t=t, V=V, state=state, innovation=inn,
                          normalized_innovation=ninn, flagged=flg, sudden_change=bool(sudden),
                          alarm=alarm, process_noise=float(np.add.reduce(self.d) / self.n_noise
                                                           * factor),
@@ -1642,7 +1723,7 @@ class Tracker:
             self.d[self._held] = self.q_min if self.held_ratio == 0 else \
                 max(self.q_min, self.held_ratio * self.d.max())
 
-    def _identify_common(self, Jy, inno):
+    def _identify_common(self, Jy, inno, g=None):
         r"""The loads' common slope noise ``q_s`` from a PMU frame (``common_mode="load"``):
         ``g = J_y c`` is the frame's signature of every load moving along ``c``, and
         ``u = (g^T S^{-1} \nu)^2 / (g^T S^{-1} g)`` its normalised innovation square
@@ -1658,8 +1739,9 @@ class Tracker:
         ``a`` the ``adapt_rate``, ``u_0`` :data:`COMMON_TARGET`, ``u_cap``
         :data:`COMMON_CAP`, ``q_floor`` :data:`COMMON_FLOOR`: the common slope is raised
         only while the frames' innovation along the loads' common move has a mean square
-        above ``u_0`` times its model variance, and falls back to its floor otherwise."""
-        Cg = inno["Ci"] @ (Jy[:, :self.n_noise] @ self._c)
+        above ``u_0`` times its model variance, and falls back to its floor otherwise.
+        ``g`` is computed from ``Jy`` unless given (the cached ``J_y c`` of the rows)."""
+        Cg = inno["Ci"] @ (Jy[:, :self.n_noise] @ self._c if g is None else g)
         b = Cg @ Cg
         if not b > 0:      # the frame does not see the common mode
             return
@@ -1690,7 +1772,8 @@ class Tracker:
         """``S = J_y P_pred J_y^T + diag(s^2)`` of the rows, its Cholesky factor's inverse
         ``C^{-1}`` (``S = C C^T``), ``w = C^{-1} nu``, ``u = S^{-1} nu``, the whitened
         normalised residuals ``r_i = u_i / sqrt((S^{-1})_ii)`` (standard normal for clean
-        data), and ``S_ii`` with its square root (:func:`_whiten`)."""
+        data), and ``S_ii`` with its square root (``w``, ``u`` and ``r`` in one pass,
+        :func:`_whiten`)."""
         # transition="trend": J_y may stop before the slopes' columns (rows that do not
         # see them); J_y P_pred then takes the first rows of P_pred only
         c = Jy.shape[1]
@@ -1703,9 +1786,7 @@ class Tracker:
             raise ModelError("Tracker.step: the innovation covariance is not positive "
                              "definite") from None
         Ci, info = dtrtri(C, lower=1)    # the inverse of a lower factor keeps C's zeros
-        w = Ci @ nu
-        u = Ci.T @ w
-        r, Sd, sqS = _whiten(Ci, u, S)
+        w, u, r, Sd, sqS = _whiten(Ci, nu, S)
         return {"JyP": JyP, "S": Sd, "sqS": sqS, "Sm": S, "Ci": Ci, "w": w, "u": u, "r": r}
 
     def _raise_for_change(self, Jy, Py_pred, s2, nu, pmu, inno, dt):
