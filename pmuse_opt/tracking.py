@@ -364,6 +364,7 @@ threshold is left alone.  NEES is ``e^T G e``.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from numbers import Integral, Real
 from types import MappingProxyType
@@ -575,9 +576,12 @@ def _choice(value, name, choices):
 def _injection_buses(value, net):
     """The external bus ids of ``injection_buses`` (a sequence of buses of ``net``) as an
     int64 array; ModelError naming the item otherwise."""
-    if isinstance(value, (str, bytes)) or not hasattr(value, "__iter__"):
+    if isinstance(value, (str, bytes, Mapping)) or not hasattr(value, "__iter__") \
+            or (isinstance(value, np.ndarray) and value.ndim != 1):
+        what = f"array of shape {value.shape}" if isinstance(value, np.ndarray) else \
+            type(value).__name__
         raise ModelError(f"Tracker `injection_buses` must be a sequence of bus ids of "
-                         f"{net.name}; got {type(value).__name__}")
+                         f"{net.name}; got {what}")
     ids = []
     for b in value:
         if isinstance(b, (bool, np.bool_)) or not isinstance(b, Integral) \
@@ -927,7 +931,10 @@ class Tracker:
         External ids of buses with an injection the case's tables do not list (a wind
         farm connected at a bus without load or generator): ``hold_constant`` does not
         hold their ``P`` and ``Q`` rows, which are identified as the other rows are
-        (default none).  An id that is not a bus of ``net`` is refused
+        (default none; with ``noise_prior="load"`` they start at ``q_min``, having no
+        load to shape them).  Where nothing is held (``space="voltage"``,
+        ``hold_constant=False``) it changes nothing.  An id that is not a bus of ``net``,
+        or anything but a one-dimensional sequence of ids, is refused
         (:class:`ModelError`).
     threshold : float
         Bad-data threshold on ``|normalised innovation|`` (default 4.5).

@@ -805,3 +805,93 @@ def test_relinearizing_through_the_settle_window_keeps_nees_honest(case14, trans
             assert max(nees) < hi
         else:   # the same run without it: the test would fail
             assert np.median(nees) > hi
+
+
+def test_the_innovation_screen_is_numpy_count_and_argmax():
+    """The step's innovation tests (one compiled pass) against the numpy expressions they
+    stand for: ``count_nonzero(pmu & (|nu| > thr sqrt(S)))`` and, with its value,
+    ``argmax(where(pmu, |r|, 0))`` (the first of equal values, a NaN the largest), over
+    random rows with ties, NaN residuals on PMU rows and frames with no PMU row; -1 and 0
+    without rows."""
+    from pmuse_opt.tracking import _screen
+    rng = np.random.default_rng(11)
+    thr = 4.5
+    for trial in range(60):
+        m = int(rng.integers(1, 12))
+        nu = rng.normal(0.0, 5.0, m)
+        sqS = rng.uniform(0.5, 2.0, m)
+        r = np.round(rng.normal(0.0, 5.0, m))       # rounded: equal values
+        pmu = rng.random(m) < 0.6
+        if trial % 3 == 1:                          # a NaN residual on a PMU row
+            i = int(rng.integers(m))
+            r[i], pmu[i] = np.nan, True
+            if trial % 2 and m > 2:                 # and a second, later one
+                r[m - 1], pmu[m - 1] = np.nan, True
+        if trial % 10 == 5:
+            pmu[:] = False
+        ar = np.where(pmu, np.abs(r), 0.0)
+        count, worst, best = _screen(nu, sqS, r, pmu, thr)
+        assert count == np.count_nonzero(pmu & (np.abs(nu) > thr * sqS))
+        assert worst == int(np.argmax(ar))
+        np.testing.assert_equal(best, ar[worst])
+    assert _screen(np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0, bool), thr) \
+        == (0, -1, 0.0)
+
+
+def test_the_common_slope_noise_takes_its_step_from_the_frames_signature(case14):
+    """``common_mode="load"``, PMU frames before and after a scan's relinearization:
+    ``q_s <- max(q_s exp(a (min(u, u_cap) - u_0)), q_floor)`` with ``u = (g^T S^{-1} nu)^2 / (g^T S^{-1} g)`` and the frame's signature
+    ``g = J T^{-1} E c`` of the loads' common move (``c`` from the case's bus table), all
+    written out here from the prediction on (y, v); ``a`` 0.5 so that ``u`` shows."""
+    from pmuse_opt.tracking import COMMON_CAP, COMMON_FLOOR, COMMON_TARGET
+    net = case14
+    lay = _scada_pmu_2_9(net)
+    model = build_model(net, lay)
+    truth = _truth(net)
+    h_true = model.evaluate(np.append(truth, 1.0))
+    pmu = np.asarray(lay.source == "pmu")
+    rows = np.flatnonzero(pmu)
+    rng = np.random.default_rng(8)
+    tr = Tracker(net, lay, form="dense", transition="trend", process_noise=1e-5,
+                 slope_noise=1e-4, common_mode="load", adapt_rate=0.5, x0=truth, p0=1e-4,
+                 threshold=1e3)
+    dt, c, k = 1 / 30, _common_c(net), tr.n_noise
+    us = []
+    for j in range(8):          # scans at 0 and 4 (each followed by a relinearization)
+        z = h_true + np.asarray(lay.sigma) * rng.standard_normal(len(lay))
+        if j % 4:
+            z[~pmu] = np.nan
+            tr.common_noise = 1e-2
+        x0, P0, v0, Tinv = tr.x.copy(), tr.Py.copy(), tr.v.copy(), tr.Tinv.copy()
+        d, ds, q = tr.d.copy(), tr.ds.copy(), tr.common_noise
+        out = tr.step(j * dt, z)
+        if not j % 4:
+            continue
+        assert not out.sudden_change and not out.flagged.any()
+        xp, Pp = _trend_prediction(x0, P0, v0, Tinv, d, ds, dt, q, c)
+        zz = np.append(xp, 1.0)
+        Hy = model.jacobian(zz, dense=True)[rows] @ Tinv
+        H = np.hstack([Hy, np.zeros((rows.size, k))])
+        S = H @ Pp @ H.T + np.diag(np.asarray(lay.sigma)[rows] ** 2)
+        nu = z[rows] - model.evaluate(zz)[rows]
+        g = Hy[:, :k] @ c
+        u = (g @ np.linalg.solve(S, nu)) ** 2 / (g @ np.linalg.solve(S, g))
+        us.append(u)
+        want = max(q * np.exp(0.5 * (min(u, COMMON_CAP) - COMMON_TARGET)), COMMON_FLOOR)
+        np.testing.assert_allclose(tr.common_noise, want, rtol=1e-8)
+    assert max(us) > 0.1        # the frames see the common mode
+
+
+def test_a_steps_state_is_its_own_copy(case14):
+    """``TrackStep.state`` is the step's copy: writing into it leaves the tracker's state
+    (and so its next step) alone."""
+    net = case14
+    lay = _scada_pmu_2_9(net)
+    truth = _truth(net)
+    z = build_model(net, lay).evaluate(np.append(truth, 1.0))
+    for kw in (dict(transition="trend"), dict(form="information")):
+        tr = Tracker(net, lay, x0=truth, **kw)
+        out = tr.step(0.0, z)
+        x = tr.x.copy()
+        out.state[:] = 0.0
+        np.testing.assert_array_equal(tr.x, x)

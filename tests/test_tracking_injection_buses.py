@@ -56,6 +56,8 @@ def test_a_listed_bus_is_not_held(case57, layout57):
 
 @pytest.mark.parametrize("value, words", [
     (4, "sequence of bus ids"), ("4", "sequence of bus ids"), ([999], "got 999"),
+    (np.array(4), "sequence of bus ids"), (np.array([[4]]), "sequence of bus ids"),
+    ({4: "wind"}, "sequence of bus ids"), (None, "sequence of bus ids"),
     ([4.0], "got 4.0"), ([True], "got True")])
 def test_injection_buses_are_validated(case57, layout57, value, words):
     with pytest.raises(ModelError, match=words):
