@@ -198,13 +198,7 @@ def test_trend_steps_equal_the_joint_iterated_kalman_filter(case14, hold, common
     and 5 (a scan) the monitor alarms: every noise term of the prediction takes
     ``alarm_inflation``."""
     net = case14
-    V = po.solve_power_flow(net).V
-    truth = np.concatenate([V.real, V.imag])
-    scada = po.synthesize(net, V, "scada", sigma=0.01, rng=0)
-    pmu = MeasurementSet.from_records([{"kind": k, "bus": b, "value": 0.0, "sigma": SIGMA}
-                                       for k in ("v_re", "v_im") for b in (1, 4, 6, 9)])
-    lay = MeasurementSet.concat([scada, pmu])
-    ns = len(scada)
+    truth, V, lay, ns = _scada_and_pmus(net, (1, 4, 6, 9))
     model = build_model(net, lay)
     h_true = model.evaluate(np.append(truth, 1.0))
     rng = np.random.default_rng(0)

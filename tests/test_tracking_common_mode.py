@@ -12,7 +12,7 @@ from pmuse_opt.measurements import measurement_values
 from pmuse_opt.tracking import COMMON_FLOOR, Tracker, spec_rows
 
 from .test_tracking_noise_prior import _row, case14  # noqa: F401
-from .test_tracking import _common_c, _ramp, _trend_prediction
+from .test_tracking import _common_c, _ramp, _trend_prediction, _truth
 from .test_tracking_trend_steps import CLOSEST
 
 SIGMA = 0.002
@@ -107,8 +107,7 @@ def test_the_slopes_own_noise_is_identified_apart_from_the_common_part(case14, l
     prediction carries ``dt q_s c c^T``; without taking the common part off, every loaded
     row's estimate is ``q_s c_i^2`` larger."""
     net, lay = case14, layout14
-    V = po.solve_power_flow(net).V
-    truth = np.concatenate([V.real, V.imag])
+    truth = _truth(net)
     model = build_model(net, lay)
     h_true = model.evaluate(np.append(truth, 1.0))
     tr = Tracker(net, lay, form="dense", transition="trend", process_noise=1e-5,
@@ -148,8 +147,7 @@ def test_an_aged_value_takes_the_common_slope_over_its_age(case14, layout14):
     ``h_i(x_pred) - tau G_i v``, and its own variance
     ``sigma_i^2 + tau G_i^2 d + tau^3 / 3 (G_i^2 d_v + q_s (G_i c)^2)``."""
     net, lay = case14, layout14
-    V = po.solve_power_flow(net).V
-    truth = np.concatenate([V.real, V.imag])
+    truth = _truth(net)
     model = build_model(net, lay)
     h_true = model.evaluate(np.append(truth, 1.0))
     tr = Tracker(net, lay, form="dense", transition="trend", process_noise=1e-5,

@@ -10,11 +10,11 @@ from scipy import stats
 
 import pmuse_opt as po
 from pmuse_opt.build import build_model
-from pmuse_opt.measurements import MeasurementSet, measurement_values
+from pmuse_opt.measurements import measurement_values
 from pmuse_opt.tracking import Tracker
 
-from .test_tracking import (SIGMA, _common_c, _scada_pmu_2_9, _trend_prediction,  # noqa: F401
-                            case14)
+from .test_tracking import (SIGMA, _common_c, _scada_and_pmus, _scada_pmu_2_9,  # noqa: F401
+                            _trend_prediction, case14)
 
 
 def _iekf_aged(model, rows, z, tau, sig2, xp, v0, Pp, Tinv, k, q_noise):
@@ -63,17 +63,12 @@ def test_aged_scan_equals_the_joint_iterated_kalman_filter(case14, hold, common)
     slopes' columns and mean left out of the aged rows (tau G = 0) puts the scans' state
     more than 1e-3 away (3.3e-3 to 7.2e-3 here), against the tolerance 1e-10."""
     net = case14
-    V0 = po.solve_power_flow(net).V
-    scada = po.synthesize(net, V0, "scada", sigma=0.01, rng=0)
-    pmu = MeasurementSet.from_records([{"kind": kd, "bus": b, "value": 0.0, "sigma": SIGMA}
-                                       for kd in ("v_re", "v_im") for b in (1, 4, 6, 9)])
-    lay = MeasurementSet.concat([scada, pmu])
-    ns = len(scada)
+    truth0, V0, lay, ns = _scada_and_pmus(net, (1, 4, 6, 9))
     model = build_model(net, lay)
     loads0 = net.ppc["bus"][:, [2, 3]].copy()
     rng = np.random.default_rng(0)
     tr = Tracker(net, lay, transition="trend", process_noise=1e-5, slope_noise=1e-4,
-                 x0=np.concatenate([V0.real, V0.imag]), p0=1e-4, threshold=1e3,
+                 x0=truth0, p0=1e-4, threshold=1e3,
                  form="dense", hold_constant=hold, common_mode="load" if common else "none")
     n, k, dt = tr.n, tr.n_noise, 1 / 30
     c = np.zeros(k)

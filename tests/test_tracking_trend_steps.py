@@ -9,14 +9,13 @@ from scipy import stats
 
 from pmuse_opt.build import build_model
 from pmuse_opt.measurements import MeasurementSet
-from pmuse_opt.tracking import Tracker
+from pmuse_opt.tracking import CONSISTENCY_OPTIONS, Tracker
 
 from .test_tracking import SIGMA, _load_step_run, _scada_pmu_2_9, case14  # noqa: F401
 
-#: the closest-to-consistency variant of ``benchmarks/tracking.py`` (its tighter prior)
-CLOSEST = {"transition": "trend", "q_init": 1e-6, "adapt_rate": 0.05, "slope_horizon": 2.0,
-           "linearization_tol": 1.0, "scan_matching": "scale", "noise_prior": "load",
-           "noise_split": "prior"}
+#: the closest-to-consistency variant without its common mode (``CONSISTENCY_OPTIONS``
+#: but ``common_mode``; ``benchmarks/tracking.py``'s CLOSEST)
+CLOSEST = {k: v for k, v in CONSISTENCY_OPTIONS.items() if k != "common_mode"}
 
 
 @pytest.mark.parametrize("step_mw, options", [
