@@ -207,6 +207,14 @@ def _chi_square(J: float, dof: int, alpha: float) -> tuple[float, bool]:
     return p, bool(p < alpha)
 
 
+def _pairs_whole(ms: MeasurementSet, kept: np.ndarray) -> bool:
+    """Whether ``kept`` holds both rows or neither of every correlated pair of ``ms``."""
+    i = np.flatnonzero(ms.partner >= 0)
+    keep = np.zeros(len(ms), dtype=bool)
+    keep[kept] = True
+    return bool(np.array_equal(keep[i], keep[ms.partner[i]]))
+
+
 def _check_options(net, measurements, alpha, threshold, max_removed, critical_tol):
     if not isinstance(measurements, MeasurementSet):
         raise BadDataError(f"`measurements` must be a MeasurementSet; got "
@@ -326,7 +334,10 @@ def identify_bad_data(net, measurements: MeasurementSet, *, alpha: float = 0.01,
     message = ""
     identified = True
     while True:
-        model = model_full if kept.size == m0 else model_full.subset(kept)
+        # a pair one of whose rows is gone is an ordinary row in `current`, whitened in
+        # model_full: its model is built anew
+        model = model_full if kept.size == m0 else (
+            model_full.subset(kept) if _pairs_whole(measurements, kept) else None)
         nr = normalised_residuals(net, current, res, critical_tol=critical_tol, model=model)
         J = float(np.sum(nr.residual ** 2))
         dof = int(kept.size - nr.n_free)

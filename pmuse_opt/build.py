@@ -26,8 +26,8 @@ from .model_kernels import power_triplets
 from .quadratic import QuadraticModel
 
 # measurement_values lives beside KINDS (pmuse_opt.measurements); re-exported here.
-__all__ = ["build_model", "measurement_values", "state_to_voltage", "voltage_to_state",
-           "start_state"]
+__all__ = ["build_model", "model_targets", "measurement_values", "state_to_voltage",
+           "voltage_to_state", "start_state"]
 
 
 def voltage_to_state(V) -> np.ndarray:
@@ -228,8 +228,21 @@ def _correlated_pairs(model: QuadraticModel, ms: MeasurementSet) -> QuadraticMod
     b = np.concatenate([model.ib, model.ib[take]])
     v = np.concatenate([model.vals * scale[model.rows], model.vals[take]
                         * coef[src[model.rows[take]]]])
-    target = np.asarray(ms.value, dtype=float) * scale
-    target[i] += coef[i] * ms.value[p]
     return QuadraticModel.from_triplets(model.n, model.m, rows, a, b, v,
-                                        labels=ms.label_view(), target=target,
+                                        labels=ms.label_view(), target=model_targets(ms),
                                         pairs=model.pairs)
+
+
+def model_targets(ms: MeasurementSet, values=None) -> np.ndarray:
+    r"""The targets ``b`` of ``build_model(net, ms)`` for the readings ``values`` (default
+    ``ms.value``, in ``ms``'s order): the readings, but the second row ``i`` of a correlated
+    pair ``(p, i)`` is whitened, ``(z_i - k z_p) / c`` with ``k = rho s_i / s_p`` and
+    ``c = sqrt(1 - rho^2)`` (:func:`_correlated_pairs`), so that ``(b - h(x)) / sigma`` is
+    the whitened residual of every row."""
+    z = np.array(ms.value if values is None else values, dtype=float)
+    i = np.flatnonzero(ms.partner >= 0)
+    if i.size:
+        p = ms.partner[i]
+        k = ms.rho[i] * ms.sigma[i] / ms.sigma[p]
+        z[i] = (z[i] - k * z[p]) / np.sqrt(1.0 - ms.rho[i] ** 2)
+    return z

@@ -65,7 +65,7 @@ from functools import cached_property
 
 import numpy as np
 
-from .build import build_model, start_state, state_to_voltage, voltage_to_state
+from .build import build_model, model_targets, start_state, state_to_voltage, voltage_to_state
 from .errors import NotObservableError, SolverError
 from .measurements import SIGMA_MAX, SIGMA_MIN, SQUARED_KINDS, MeasurementSet, float_or_inf
 from .network import Network
@@ -425,9 +425,6 @@ class Estimator:
         # correlated pairs (p, i): row i = (h_i - k h_p) / c, target (z_i - k z_p) / c
         self._pair_i = np.flatnonzero(layout.partner >= 0)
         self._pair_p = layout.partner[self._pair_i]
-        self._pair_c = np.sqrt(1.0 - layout.rho[self._pair_i] ** 2)
-        self._pair_k = layout.rho[self._pair_i] * layout.sigma[self._pair_i] / layout.sigma[
-            self._pair_p]
         self.observable = None
         self.last = None
         self.plan = SolvePlan(self.model)
@@ -460,10 +457,7 @@ class Estimator:
             return build_model(self.net, lay.replace(value=values, sigma=sigma)), w
         if values is lay.value:
             return self.model, w
-        b = values
-        if i.size:
-            b = np.array(values, dtype=float)
-            b[i] = (values[i] - self._pair_k * values[p]) / self._pair_c
+        b = model_targets(lay, values) if i.size else values
         # from the model last solved on: its copies share the patterns it computed
         return self._solved_model.with_target(b), w
 

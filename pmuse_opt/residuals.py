@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .build import build_model
+from .build import build_model, model_targets
 from .errors import BadDataError, NotObservableError
 from .measurements import MeasurementSet
 from .network import Network
@@ -183,7 +183,7 @@ def normalised_residuals(net, measurements: MeasurementSet, result, *,
     free = np.setdiff1d(np.arange(model.n), dropped)
     z = np.append(x, 1.0)
     w = 1.0 / measurements.sigma
-    eps = w * (measurements.value - model.evaluate(z))
+    eps = w * (model_targets(measurements) - model.evaluate(z))  # whitened pairs
     J = model.jacobian(z, free)
     J.data *= np.repeat(w, np.diff(J.indptr))
     try:
