@@ -655,7 +655,10 @@ class Estimator:
         Parameters
         ----------
         values : array_like, shape (T, m)
-            One row of the meters' values per snapshot (per unit, the layout's order).
+            One row of the meters' values per snapshot, as the layout holds them: per
+            unit, the model's kinds (``vm2 = |V|^2``, a polar phasor's two Cartesian
+            rows), the layout's order; ``read_measurements(frame_t, net).value`` gives
+            them from a snapshot's file rows in physical units.
         sigma : array_like, shape (m,) or (T, m), optional
             Standard deviations for every snapshot, or one row per snapshot; default the
             layout's.

@@ -59,7 +59,9 @@ Every row is validated before anything is converted; an error names the row (its
 allowed) and comma-separated; blanks around column names and cells are ignored, a column
 may appear once.  Refused, besides unknown kinds, buses, branches and units: an
 ``angle`` beyond one turn (``|angle| <= 360 deg`` or ``2 pi rad``; a larger one is taken
-for a unit error), a ``sigma_angle`` above 1 rad (the first-order covariance above is
+for a unit error), a bus voltage above :data:`VM_MAX` (2 p.u.; a ``vm2`` above 4, a
+``v_re``/``v_im`` part above 2: kV read as p.u.) or a reading in kV below :data:`VM_MIN_KV`
+(0.1) of its bus's base kV (p.u. labelled kV), a ``sigma_angle`` above 1 rad (the first-order covariance above is
 meaningless there: ``E cos e = exp(-sigma_angle^2 / 2)`` is already 0.61), a ``vm`` or
 ``im`` of 0 (its square's first-order sigma ``2 |v| sigma`` would be 0: give such a
 reading as ``vm2``/``im2``), a row equal to an earlier one in every column (the same
@@ -102,6 +104,10 @@ _PHYSICAL_UNITS = {  # kind -> units its value may be given in
 _UNIT_NAMES = {"mw": "MW", "mvar": "MVAr", "kv": "kV", "a": "A", "ka": "kA", "pu": "pu",
                "p.u.": "pu", "deg": "deg", "rad": "rad"}
 _MAX_SIGMA_ANGLE = 1.0  # rad: beyond, the first-order covariance is meaningless
+#: a bus voltage magnitude above this (p.u.) is taken for a unit error (kV read as p.u.)
+VM_MAX = 2.0
+#: a reading in kV below this share of its bus's base kV is taken for p.u. labelled kV
+VM_MIN_KV = 0.1
 
 
 # ---------------------------------------------------------------------- reading
@@ -119,7 +125,7 @@ def _load(source):
                                                  "source": str}, keep_default_na=True,
                                     float_precision="round_trip", encoding="utf-8-sig",
                                     skipinitialspace=True)
-                return frame, os.path.basename(path), 2
+                return frame, os.path.basename(path), _data_lines(path, len(frame))
             if low.endswith((".parquet", ".pq")):
                 return pd.read_parquet(path), os.path.basename(path), None
         except MeasurementError:
@@ -133,6 +139,16 @@ def _load(source):
         raise MeasurementError(f"`source` {path!r} must be a .csv or .parquet file")
     raise MeasurementError(f"`source` must be a CSV or Parquet path or a pandas DataFrame; "
                            f"got {type(source).__name__}")
+
+
+def _data_lines(path, n_rows):
+    """The file line (1-based) of each data row of a CSV file: pandas skips blank lines,
+    so row ``i`` is on line ``i + 2`` only without them.  Lines that hold nothing but
+    blanks are skipped here too; if the count does not come out at ``n_rows`` (a quoted
+    cell over several lines), ``i + 2``."""
+    with open(path, encoding="utf-8-sig", newline="") as fh:
+        numbers = [k for k, line in enumerate(fh, start=1) if line.strip()]
+    return numbers[1:] if len(numbers) == n_rows + 1 else 2
 
 
 def _check_columns(frame, fname):
@@ -172,7 +188,11 @@ class _Row:
         self.i = i
         where = f"row {i}"
         if fname is not None:
-            where += f" of {fname}" + (f" (line {i + line0})" if line0 is not None else "")
+            if line0 is not None:
+                line = line0[i] if isinstance(line0, list) else i + line0
+                where += f" of {fname} (line {line})"
+            else:
+                where += f" of {fname}"
         self.where = where
         self.kind = None
 
@@ -190,10 +210,15 @@ class _Row:
             return False
         return not (isinstance(v, str) and v.strip() == "")
 
+    def _missing(self, col):
+        if col in self.rec:
+            return f"`{col}` is empty (a blank or NaN cell, or a short row); it is required"
+        return f"column `{col}` is required"
+
     def text(self, col, default=None):
         if not self.has(col):
             if default is None:
-                self.fail(f"column `{col}` is required")
+                self.fail(self._missing(col))
             return default
         v = self.rec[col]
         if not isinstance(v, str):
@@ -203,7 +228,7 @@ class _Row:
     def number(self, col, default=None, *, allow_nan=False):
         if not self.has(col):
             if default is None and not allow_nan:
-                self.fail(f"column `{col}` is required")
+                self.fail(self._missing(col))
             return math.nan if default is None else default
         v = self.rec[col]
         if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer,
@@ -243,6 +268,23 @@ def _units(row, kind, unit, angle_unit):
                  f"got {mag!r}")
     ang = angs[0] if angs else angle_unit
     return mag, ang
+
+
+def _check_voltage_scale(row, kind, v, value, mag_unit, scale) -> None:
+    """Refuse a bus voltage whose size says its unit is wrong: above :data:`VM_MAX` p.u.
+    (``vm2`` above its square; a ``v_re``/``v_im`` part above it), or, given in kV, below
+    :data:`VM_MIN_KV` of the bus's base kV (a per-unit value labelled kV)."""
+    if kind not in ("vm", "vm2", "v_phasor", "v_re", "v_im"):
+        return
+    size = math.sqrt(v) if kind == "vm2" and v >= 0 else abs(v)
+    if size > VM_MAX:
+        hint = (f" (base {scale:.6g} kV)" if mag_unit == "kV" else
+                "; a value in kV needs unit = 'kV'")
+        row.fail(f"`value` = {value} {mag_unit} is a voltage of {size:.4g} p.u., above "
+                 f"{VM_MAX:g} p.u.{hint}: is the unit right?")
+    if mag_unit == "kV" and kind in ("vm", "v_phasor") and size < VM_MIN_KV:
+        row.fail(f"`value` = {value} kV is {size:.3g} of the bus's base {scale:.6g} kV, "
+                 f"below {VM_MIN_KV:g} p.u.: is it a per-unit value (unit = 'pu')?")
 
 
 def _refuse_repeated_rows(frame, fname, line0) -> None:
@@ -409,6 +451,7 @@ def read_measurements(source, net: Network, *, unit: str = "pu", angle_unit: str
         else:
             scale = 1.0
         v, s = value / scale, sigma / scale
+        _check_voltage_scale(row, kind, v, value, mag_unit, scale)
         if kind in ("vm2", "im2") and not v >= 0:
             row.fail(f"`value` (a magnitude) must be >= 0; got {value}")
         if kind in ("vm", "im") and not v > 0:

@@ -97,9 +97,16 @@ def test_zero_magnitude_reading_is_named_not_a_zero_sigma(case14):
 
 def test_record_errors_name_the_file_row(tmp_path, case14):
     p = tmp_path / "m.csv"
+    # a current magnitude whose square overflows (voltages that large are refused sooner,
+    # by their scale: below)
+    pd.concat([_one(), _one(kind="im", bus=None, branch=0, side="from", unit="pu",
+                            value=1e200, sigma=1.0)]).to_csv(p, index=False)
+    with pytest.raises(MeasurementError, match=r"^row 1 of m.csv \(line 3\): .*im2.*finite"):
+        read_measurements(p, case14[0])
     pd.concat([_one(), _one(kind="vm", unit="pu", value=1e200, sigma=1.0)]).to_csv(p,
                                                                                    index=False)
-    with pytest.raises(MeasurementError, match=r"^row 1 of m.csv \(line 3\): .*vm2.*finite"):
+    with pytest.raises(MeasurementError, match=r"^row 1 of m.csv \(line 3\) \(vm\): .*above "
+                                               r"2 p.u."):
         read_measurements(p, case14[0])
 
 

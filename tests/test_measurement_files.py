@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import copy
 import math
+import re
 
 import numpy as np
 import pandas as pd
@@ -195,6 +196,8 @@ def _one(**row):
     (dict(sigma=0.0), "sigma"),
     (dict(sigma=-1.0), "sigma"),
     (dict(value=np.inf), "finite"),
+    (dict(value=np.nan), "`value` is empty"),
+    (dict(sigma=None), "no column `sigma`"),
     (dict(unit="kV"), "unit"),
     (dict(unit="furlongs"), "unknown unit"),
     (dict(kind="p_flow", bus=None, from_bus=1, to_bus=2, side="sideways"), "side"),
@@ -361,3 +364,54 @@ def test_magnitudes_squared_to_first_order_match_the_direct_objective():
     diff = np.max(np.abs(direct[:N] + 1j * direct[N:] - est.V))
     assert diff < 5 * sigma ** 2, diff
     assert diff > 0  # the two objectives do differ (at second order)
+
+
+@pytest.mark.parametrize("row, match", [
+    (dict(value=135.0, sigma=0.5), "135.0 pu is a voltage of 135 p.u., above 2 p.u.; a value "
+                                   "in kV needs unit = 'kV'"),
+    (dict(value=135.0, sigma=0.5, unit="pu"), "above 2 p.u."),
+    (dict(kind="vm2", value=5.0, sigma=0.01), "voltage of 2.236 p.u."),
+    (dict(kind="v_phasor", value=140.0, sigma=0.5, angle=-3.0, sigma_angle=0.01,
+          unit="pu deg"), "above 2 p.u."),
+    (dict(kind="v_re", value=-2.5, sigma=0.01), "above 2 p.u."),
+    (dict(value=1.0, sigma=0.004, unit="kV"), "per-unit value"),
+    (dict(kind="v_phasor", value=1.02, sigma=0.004, angle=-3.0, sigma_angle=0.01,
+          unit="kV deg"), "per-unit value"),
+])
+def test_voltages_of_the_wrong_scale_are_refused(row, match):
+    # case30's bus 3 has base kV 135: a reading in kV taken for p.u. (a missing or wrong
+    # unit) is a voltage of about 135 p.u., a p.u. reading labelled kV one of 0.0076 p.u.
+    net = po.load_case("case30")
+    base = dict(kind="vm", bus=3, unit=None)
+    base.update(row)
+    frame = pd.DataFrame([{k: v for k, v in base.items() if v is not None}])
+    with pytest.raises(MeasurementError, match=r"row 0\b.*" + re.escape(match)):
+        read_measurements(frame, net)
+
+
+def test_voltages_of_the_right_scale_are_read():
+    net = po.load_case("case30")
+    kv = float(net.ppc["bus"][2, 9])
+    frame = pd.DataFrame([
+        dict(kind="vm", bus=3, value=1.95, sigma=0.004, unit="pu"),
+        dict(kind="vm", bus=3, value=0.2, sigma=0.004),
+        dict(kind="vm", bus=3, value=0.98 * kv, sigma=0.5, unit="kV"),
+        dict(kind="vm2", bus=3, value=0.0, sigma=0.01),
+        dict(kind="v_phasor", bus=3, value=1.9 * kv, angle=-3.0, sigma=0.5,
+             sigma_angle=0.01, unit="kV deg"),
+    ])
+    ms = read_measurements(frame, net)
+    np.testing.assert_allclose(ms.value[:4], [1.95 ** 2, 0.04, 0.98 ** 2, 0.0], rtol=1e-12)
+
+
+@pytest.mark.parametrize("eol", ["\n", "\r\n"])
+def test_the_line_of_a_bad_row_counts_blank_lines(tmp_path, eol):
+    # pandas skips blank lines, so the row's position alone misses them
+    text = eol.join(["kind,bus,value,sigma,unit", "", "p_inj,1,1.0,0.1,MW", "   ",
+                     "p_inj,2,1.0,0.1,MW", "", "p_inj,999,1.0,0.1,MW", ""])
+    path = tmp_path / "meters.csv"
+    path.write_bytes(text.encode())
+    line = 1 + text.split(eol).index("p_inj,999,1.0,0.1,MW")
+    assert line == 7
+    with pytest.raises(MeasurementError, match=r"row 2 of meters.csv \(line 7\)"):
+        read_measurements(path, po.load_case("case14"))
