@@ -15,7 +15,7 @@ import numpy as np
 import formulations
 import pmuse_opt as po
 
-from .errors import PmuseError
+from .errors import NotObservableError, PmuseError
 from .scenarios.reproduce import reproduce
 from .solvers import CRITERIA, METHODS
 from .sweeps.cli import add_commands as add_sweep_commands
@@ -95,21 +95,29 @@ def _check_outputs(args) -> None:
         raise po.PmuseError("--quantity colours the --plot; give --plot FILE.png too")
 
 
+def _meter_file(args, net, synthetic_flags):
+    """The meters of ``--measurements`` (None without it); the flags of synthesised
+    meters are refused with it, ``--keep-repeated`` without it."""
+    if args.measurements is None:
+        if args.keep_repeated:
+            raise po.PmuseError("--keep-repeated goes with --measurements only")
+        return None
+    for flag in synthetic_flags:
+        if getattr(args, flag) not in (None, [], False):
+            raise po.PmuseError(f"--{flag.replace('_', '-')} is for synthesised meters; "
+                                f"it does not go with --measurements")
+    ms = po.read_measurements(args.measurements, net,
+                              repeated="keep" if args.keep_repeated else "refuse")
+    print(f"read {len(ms)} measurements from {args.measurements}")
+    return ms
+
+
 def _cmd_estimate(args) -> int:
     _check_outputs(args)
     net = po.load_case(args.case)
-    if args.measurements is not None:
-        for flag in ("pmu", "inject", "sigma", "seed", "zero_injection"):
-            if getattr(args, flag) not in (None, [], False):
-                raise po.PmuseError(f"--{flag.replace('_', '-')} is for synthesised meters; "
-                                    f"it does not go with --measurements")
-        pf = None
-        ms = po.read_measurements(args.measurements, net,
-                                  repeated="keep" if args.keep_repeated else "refuse")
-        print(f"read {len(ms)} measurements from {args.measurements}")
-    else:
-        if args.keep_repeated:
-            raise po.PmuseError("--keep-repeated goes with --measurements only")
+    ms = _meter_file(args, net, ("pmu", "inject", "sigma", "seed", "zero_injection"))
+    pf = None
+    if ms is None:
         pf = po.solve_power_flow(net)
         ms = po.synthesize(net, pf.V, "scada", pmu=args.pmu,
                            sigma=0.01 if args.sigma is None else args.sigma,
@@ -198,8 +206,11 @@ def format_estimate(net, V_true, res, max_rows: int = 40) -> str:
 
 def _cmd_observability(args) -> int:
     net = po.load_case(args.case)
-    pf = po.solve_power_flow(net)
-    ms = po.synthesize(net, pf.V, "scada", pmu=args.pmu, zero_injection=args.zero_injection)
+    ms = _meter_file(args, net, ("pmu", "zero_injection"))
+    if ms is None:
+        pf = po.solve_power_flow(net)
+        ms = po.synthesize(net, pf.V, "scada", pmu=args.pmu,
+                           zero_injection=args.zero_injection)
     if args.drop:
         ms = ms.drop_buses(net, args.drop)
         print(f"dropped the measurements at bus(es) {', '.join(map(str, args.drop))}: "
@@ -286,10 +297,16 @@ def build_parser() -> argparse.ArgumentParser:
 
     o = sub.add_parser("observability", help="which buses the measurements determine: "
                        "unobservable and weak buses, islands, critical measurements",
-                       description="Synthesise the full SCADA plan (+ PMUs) of CASE, optionally "
-                       "drop the measurements at some buses, and print the observability "
-                       "report (exit code 1 if unobservable).")
+                       description="Synthesise the full SCADA plan (+ PMUs) of CASE, or read "
+                       "a meter file (--measurements), optionally drop the measurements at "
+                       "some buses, and print the observability report (exit code 1 if "
+                       "unobservable).")
     o.add_argument("case")
+    o.add_argument("--measurements", default=None, metavar="FILE",
+                   help="meters from a CSV or Parquet file (docs/measurements.md) instead "
+                   "of the synthesised plan")
+    o.add_argument("--keep-repeated", action="store_true",
+                   help="with --measurements: keep rows equal in every column")
     o.add_argument("--pmu", type=_bus_list, default=None, help="PMU buses, e.g. 1,10,12,27")
     o.add_argument("--drop", type=_bus_list, default=None,
                    help="remove every measurement at these buses, e.g. 5,6,7")
@@ -350,6 +367,12 @@ def main(argv=None) -> int:
         return int(args.func(args))
     except PmuseError as exc:
         print(f"pmuse {args.command}: error: {exc}", file=sys.stderr)
+        report = getattr(exc, "report", None)
+        if isinstance(exc, NotObservableError) and report is not None:
+            where = getattr(args, "measurements", None) or "FILE"
+            print(f"\nthe exception's report:\n{report.render(max_items=20)}\n\n(`pmuse "
+                  f"observability {getattr(args, 'case', 'CASE')} --measurements {where} "
+                  f"--restore` proposes pseudo-measurements)", file=sys.stderr)
         return 2
     except BrokenPipeError:  # output piped into `head` and closed: not an error
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())

@@ -81,6 +81,35 @@ def test_observability_names_the_buses_and_restores(capsys):
     assert "p_inj at bus 7" in out and "deficiency 2 -> 0" in out
 
 
+def _meter_file(tmp_path, drop):
+    import pmuse_opt as po
+    net = po.load_case("case30")
+    ms = po.synthesize(net, po.solve_power_flow(net).V, "scada", rng=0)
+    path = tmp_path / "meters.csv"
+    (ms.drop_buses(net, drop) if drop else ms).to_frame(net).to_csv(path, index=False)
+    return str(path)
+
+
+def test_observability_of_a_meter_file(tmp_path, capsys):
+    """The same drop as above, written to a file and read back: the same verdict."""
+    path = _meter_file(tmp_path, [5, 6, 7, 8])
+    rc = main(["observability", "case30", "--measurements", path])
+    out = capsys.readouterr().out
+    assert rc == 1 and "unobservable buses: 7" in out and f"from {path}" in out
+    assert main(["observability", "case30", "--measurements", _meter_file(tmp_path, [])]) == 0
+    assert main(["observability", "case30", "--measurements", path, "--pmu", "1"]) == 2
+    assert "--pmu is for synthesised meters" in capsys.readouterr().err
+
+
+def test_an_unobservable_meter_file_prints_the_report(tmp_path, capsys):
+    path = _meter_file(tmp_path, [5, 6, 7, 8])
+    rc = main(["estimate", "case30", "--measurements", path])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert "do not determine the state" in err and "unobservable buses: 7" in err
+    assert f"pmuse observability case30 --measurements {path} --restore" in err
+
+
 def test_place_pmus_prints_the_optimum(capsys):
     assert main(["place-pmus", "case14", "--zero-injection", "no"]) == 0
     out = capsys.readouterr().out
