@@ -5,6 +5,8 @@ r"""Adaptive Levenberg–Marquardt (``method="lm"``).
 ``rho = (||eps||^2 - ||eps(x + y)||^2) / (||eps||^2 - ||eps - A y||^2)``:
 accepted: ``lam *= max(1/3, 1 - (2 rho - 1)^3)``, ``nu = 2``; rejected:
 ``lam *= nu``, ``nu *= 2``.  ``lam_0 = tau * max diag(A^T A)`` with ``tau = 1e-3``.
+A step whose predicted decrease is below what the computed cost resolves
+(:data:`PRED_RTOL`) is accepted when the gradient ``A^T eps`` shrinks (:func:`_rounding_tie`).
 Algorithm I is this method with ``lam`` frozen at ``mu = ||W \tilde A||_2``.
 """
 
@@ -15,6 +17,32 @@ import numpy as np
 from ..errors import SolverError
 from ._core import Problem, Step, gain_ratio, run_iterations
 from ..linalg.normal import SingularSystem
+
+
+#: a predicted decrease below this share of ``||eps||^2`` is below what the cost resolves
+PRED_RTOL = 1e-10
+
+
+def _rounding_tie(A, eps, en, y, c2, new2) -> bool:
+    """A step the cost cannot judge, taken: the linear model predicts a decrease
+    ``||eps||^2 - ||eps - A y||^2 = 2 eps^T A y - ||A y||^2`` (the second form: the first
+    cancels to rounding there) in ``(0, PRED_RTOL ||eps||^2]``, below the rounding of the
+    computed cost (each residual sums model terms of size ``|V|^2 |Y| / sigma``, so
+    ``||eps(x + y)||^2`` is off by hundreds of ulps: on case14 a step of 3.7e-9 toward the
+    minimiser came out 3.9e-12 *above* the cost), and the gradient ``A^T eps`` shrinks.
+    Without it LM stopped where the cost stops resolving the state (status 3, 1.1e-9 from
+    the minimiser on case14, whether it did depending on the last bits); with it the
+    iteration goes on to the step test (status 2), 6e-13 from Gauss-Newton's minimiser."""
+    Ay = A @ y
+    pred = 2.0 * float(eps @ Ay) - float(Ay @ Ay)   # = c2 - ||eps - A y||^2, no cancellation
+    if not 0.0 < pred <= PRED_RTOL * c2:
+        return False
+    g0, g1 = A.T @ eps, A.T @ en
+    scale = max(float(np.max(np.abs(g0), initial=0.0)), float(np.max(np.abs(g1), initial=0.0)))
+    if not 0.0 < scale < np.inf:
+        return False
+    g0, g1 = g0 / scale, g1 / scale     # squares of sigma-scaled gradients overflow
+    return bool(g1 @ g1 < g0 @ g0)
 
 
 def solve_lm(problem: Problem, *, tol, xtol, max_iter, callback=None, tau=1e-3,
@@ -42,7 +70,7 @@ def solve_lm(problem: Problem, *, tol, xtol, max_iter, callback=None, tau=1e-3,
             en = problem.residual(xn)
             new2 = float(en @ en)
             rho = gain_ratio(c2, new2, float(np.sum((eps - A @ y) ** 2)))
-            if new2 < c2 and rho > 0:
+            if (new2 < c2 and rho > 0) or _rounding_tie(A, eps, en, y, c2, new2):
                 lam_used = st["lam"]
                 st["lam"] *= max(1 / 3, 1 - (2 * rho - 1) ** 3)
                 st["nu"] = 2.0

@@ -92,6 +92,25 @@ def test_noisy_estimate_is_the_same_at_every_scale(method, case14_noisy):
             np.testing.assert_allclose(res.cost * c, ref.cost, rtol=1e-9)
 
 
+@pytest.mark.parametrize("case, seed", [("case14", 5), ("case14", 6), ("case30", 0),
+                                        ("case30", 1), ("case57", 2)])
+def test_lm_reaches_the_gauss_newton_minimiser(case, seed):
+    """Near the minimiser the computed cost cannot judge a step: its rounding (hundreds of
+    ulps, each residual a sum of terms of size |V|^2 |Y| / sigma) exceeds the predicted
+    decrease, and LM stopped at status 3 about 1e-9 from the minimiser (case14, seed 5),
+    iteration-for-iteration luck deciding whether it did; a step the linear model and the
+    gradient call a decrease at that level is now taken (``lm._rounding_tie``).  Reference:
+    Gauss-Newton's minimiser (step test), within the conditioning tolerance."""
+    net, pf = case_truth(case)
+    ms = po.synthesize(net, pf.V, "scada", sigma=0.01, rng=seed)
+    gn = po.estimate(net, ms, method="gauss-newton")
+    lm = po.estimate(net, ms, method="lm")
+    assert gn.success and lm.success
+    atol = _agreement_tolerance(net, ms, gn.V)
+    assert atol < 1e-10
+    np.testing.assert_allclose(lm.V, gn.V, rtol=0, atol=atol)
+
+
 def test_lav_minimiser_is_the_same_at_every_scale(case14_noisy):
     """The LAV step LP is posed at a fixed scale (HiGHS's tolerances are absolute): at
     c = 1e20 it used to predict no decrease at the start (status 3, 0 iterations)."""
