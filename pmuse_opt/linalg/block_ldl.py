@@ -701,15 +701,13 @@ class BlockPlan:
         self.real = self.P >= 0                       # padded positions that are columns
         self.nnz_l = int(self.Lp[-1])                 # 2x2 blocks of L
 
-    def values(self, data, indptr, d=None, out=None) -> np.ndarray:
+    def values(self, data, indptr, d=None) -> np.ndarray:
         """The blocks of ``A^T diag(d) A`` for the values ``data`` of ``A``."""
-        if out is None:
-            out = np.empty(self.size)
         use_d = d is not None
         dd = np.asarray(d, dtype=np.float64) if use_d else np.empty(0)
         return _block_values(np.asarray(data, dtype=np.float64), indptr, self._jloc,
                              self._pid, self._u_ptr, self._pair_start, self._codes, dd,
-                             use_d, self.phantom, out)
+                             use_d, self.phantom, np.empty(self.size))
 
     def matvec(self, Ax, x) -> np.ndarray:
         """``G x`` for the matrix of the blocks ``Ax``."""

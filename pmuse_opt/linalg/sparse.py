@@ -119,7 +119,7 @@ def _pair_values(data, indptr, slots, d, use_d, out):
     return out
 
 
-def gram_values(data, indptr, slots, size, d=None, out=None):
+def gram_values(data, indptr, slots, size, d=None):
     r"""Values of ``G = A^T diag(d) A`` in the upper pattern of :func:`gram_plan` (the
     module docstring's sum, each product added at its precomputed slot).
 
@@ -133,11 +133,8 @@ def gram_values(data, indptr, slots, size, d=None, out=None):
         Number of entries of the pattern (``u_indptr[-1]``).
     d : ndarray, optional
         Row weights (default ones).
-    out : ndarray, optional
-        Output buffer of length ``size``.
     """
-    if out is None:
-        out = np.empty(int(size))
+    out = np.empty(int(size))
     use_d = d is not None
     dd = np.asarray(d, dtype=np.float64) if use_d else np.empty(0)
     return _pair_values(np.asarray(data, dtype=np.float64), indptr, slots, dd, use_d, out)
@@ -163,8 +160,7 @@ def _sym_upper_matvec(u_indptr, u_indices, u_data, x, y):
     return y
 
 
-def sym_upper_matvec(u_indptr, u_indices, u_data, x, out=None):
+def sym_upper_matvec(u_indptr, u_indices, u_data, x):
     """``y = G x`` for the symmetric ``G`` given by its upper triangle (CSC)."""
     x = np.asarray(x, dtype=np.float64)
-    y = np.empty(x.size) if out is None else out
-    return _sym_upper_matvec(u_indptr, u_indices, u_data, x, y)
+    return _sym_upper_matvec(u_indptr, u_indices, u_data, x, np.empty(x.size))
