@@ -11,7 +11,9 @@ of frames whose NEES (60 dof) is inside its 95 % chi-square band, below it (the 
 too large) and above it (too small), the median NEES and the standard deviation of the
 normalised PMU innovations (1 when their variance ``S`` is honest; below 1, ``S`` too large);
 the share in band over all frames and the Kolmogorov–Smirnov p-value of the clean normalised
-PMU innovations over the run (as ``benchmarks/tracking.py`` computes both), the same without
+PMU innovations over the run (as ``benchmarks/tracking.py`` computes both; with the seeds'
+p-values taken together: the binomial probability of the count passing, Fisher's combination
+and a KS test of the p-values against uniform), the same without
 each phase's frames (which phase makes the test fail), and the RMS error per bus
 ``sqrt(mean_b |V_b - V_b,true|^2)`` (mean over frames, then seeds); then, in the steady phase, NEES
 split into the held coordinates of ``y = T x`` (zero injections, ``|V|^2`` set points, the
@@ -159,6 +161,14 @@ def table(a, options, oracle):
           f"{np.max(every):.2f}); KS of the clean normalised PMU innovations over the run: "
           f"median p {np.median(ks):.2g}, p > 0.05 in {np.sum(np.array(ks) > 0.05)} of "
           f"{len(ks)} seeds")
+    if len(ks) > 1:
+        # an honest filter passes a 5 % test in 95 % of the seeds on average: the count alone
+        # says little; the seeds' p-values are uniform on (0, 1) when the innovations are
+        n_pass = int(np.sum(np.array(ks) > 0.05))
+        print(f"  the seeds' KS p-values together: {n_pass} or fewer passing has probability "
+              f"{stats.binom.cdf(n_pass, len(ks), 0.95):.2f} for standard normal innovations; "
+              f"Fisher's combination p = {stats.combine_pvalues(ks, method='fisher').pvalue:.3g}, "
+              f"KS of the p-values against uniform p = {stats.kstest(ks, 'uniform').pvalue:.3g}")
     print("KS over the run without one phase's frames: " + "; ".join(
         f"{p}: median p {np.median([k[p] for k in ks_wo]):.2g}, > 0.05 in "
         f"{sum(k[p] > 0.05 for k in ks_wo)}" for p in PHASES))

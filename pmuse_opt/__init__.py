@@ -11,7 +11,7 @@ from .network import Network, PowerFlowResult, available_cases, load_case, solve
 from .measurements import KINDS, MeasurementSet, Plan, synthesize
 from .measurement_files import read_measurements
 from .quadratic import QuadraticModel
-from .build import build_model, state_to_voltage, voltage_to_state
+from .build import build_model, model_targets, state_to_voltage, voltage_to_state
 from .solvers import CRITERIA, METHODS, SolveResult, solve
 from .estimate import EstimationResult, estimate
 from .estimator import Estimator, SeriesResult
@@ -34,7 +34,7 @@ __all__ = [
     "BadDataError", "SweepError",
     "Network", "PowerFlowResult", "available_cases", "load_case", "solve_power_flow",
     "KINDS", "MeasurementSet", "Plan", "synthesize", "read_measurements", "plot_network",
-    "QuadraticModel", "build_model", "state_to_voltage", "voltage_to_state",
+    "QuadraticModel", "build_model", "model_targets", "state_to_voltage", "voltage_to_state",
     "METHODS", "CRITERIA", "SolveResult", "solve", "EstimationResult", "estimate",
     "Estimator", "SeriesResult",
     "BadDataReport", "identify_bad_data", "CRLB", "crlb",

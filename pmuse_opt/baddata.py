@@ -270,10 +270,12 @@ def identify_bad_data(net, measurements: MeasurementSet, *, alpha: float = 0.01,
 
     The first estimate is an :class:`~pmuse_opt.Estimator`'s of the input set, whose model
     the residual analysis of every round uses (restricted to the kept rows:
-    :meth:`QuadraticModel.subset`); every later estimate starts at the last one, without
-    the observability check (removing a non-critical measurement keeps the state
-    observable) and, for ``method="curvilinear"``, undamped (``lam0=0`` unless given: the
-    start is near the minimiser, as for ``Estimator.estimate(x0="warm")``).
+    :meth:`QuadraticModel.subset`; a round in which a correlated pair has lost one of its
+    rows builds its own model, where the other row is an ordinary one); every later
+    estimate starts at the last one, without the observability check (removing a
+    non-critical measurement keeps the state observable) and, for
+    ``method="curvilinear"``, undamped (``lam0=0`` unless given: the start is near the
+    minimiser, as for ``Estimator.estimate(x0="warm")``).
 
     Parameters
     ----------

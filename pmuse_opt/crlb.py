@@ -121,7 +121,9 @@ class CRLB:
 
     def linear_error(self, noise) -> np.ndarray:
         r"""The first-order error ``delta = C J^T W^2 e`` of the (constrained) WLS estimate
-        for the measurement errors ``e`` (length m, in measurement order).
+        for the measurement errors ``e`` (length m, in measurement order; for a
+        correlated pair's second row the whitened error, ``model_targets(ms, e)``, as the
+        model's rows are whitened).
 
         ``E[delta delta^T] = C`` for Gaussian ``e`` with the recorded sigmas, and
         ``x_hat - x = delta + O(||e||^2)``: ``||delta||^2`` is a control variate for the

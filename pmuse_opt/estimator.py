@@ -638,8 +638,9 @@ class Estimator:
         Estimator's model, fixed coordinates and :attr:`plan`.  Frames are solved in the
         solver's frame (slack angle 0 when the reference is fixed, module docstring) with
         the targets of :meth:`FrameSolver.solve`, whitened as the model's rows for
-        correlated pairs; ``options`` as FrameSolver's (default method the Estimator's
-        when it has a frame path)."""
+        correlated pairs (``pmuse_opt.model_targets(layout, values)``: raw readings of a
+        pair give a wrong estimate); ``options`` as FrameSolver's (default method the
+        Estimator's when it has a frame path)."""
         if "plan" in options or "fixed" in options:
             raise SolverError("`plan` and `fixed` of a frame solver are the Estimator's")
         if "method" not in options and self.method in FRAME_METHODS:
@@ -658,7 +659,10 @@ class Estimator:
             One row of the meters' values per snapshot, as the layout holds them: per
             unit, the model's kinds (``vm2 = |V|^2``, a polar phasor's two Cartesian
             rows), the layout's order; ``read_measurements(frame_t, net).value`` gives
-            them from a snapshot's file rows in physical units.
+            them from a snapshot's file rows in physical units.  The covariance stays
+            the layout's (``sigma`` below): a polar phasor's Cartesian sigmas and
+            correlation depend on its reading, so they are the first snapshot's unless
+            given.
         sigma : array_like, shape (m,) or (T, m), optional
             Standard deviations for every snapshot, or one row per snapshot; default the
             layout's.

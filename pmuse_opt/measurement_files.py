@@ -59,9 +59,10 @@ Every row is validated before anything is converted; an error names the row (its
 allowed) and comma-separated; blanks around column names and cells are ignored, a column
 may appear once.  Refused, besides unknown kinds, buses, branches and units: an
 ``angle`` beyond one turn (``|angle| <= 360 deg`` or ``2 pi rad``; a larger one is taken
-for a unit error), a bus voltage above :data:`VM_MAX` (2 p.u.; a ``vm2`` above 4, a
-``v_re``/``v_im`` part above 2: kV read as p.u.) or a reading in kV below :data:`VM_MIN_KV`
-(0.1) of its bus's base kV (p.u. labelled kV), a ``sigma_angle`` above 1 rad (the first-order covariance above is
+for a unit error), a bus voltage above :data:`VM_MAX` (3 p.u.; a ``vm2`` above 9, a
+``v_re``/``v_im`` part above 3: kV read as p.u., caught where the base kV exceeds 3) or a
+``vm``/``v_phasor`` reading in kV below :data:`VM_MIN_KV` (0.1) of its bus's base kV (p.u.
+labelled kV; a bus that low is given in p.u.), a ``sigma_angle`` above 1 rad (the first-order covariance above is
 meaningless there: ``E cos e = exp(-sigma_angle^2 / 2)`` is already 0.61), a ``vm`` or
 ``im`` of 0 (its square's first-order sigma ``2 |v| sigma`` would be 0: give such a
 reading as ``vm2``/``im2``), a row equal to an earlier one in every column (the same
@@ -72,6 +73,7 @@ already, or has ``|rho| >= 1``.
 
 from __future__ import annotations
 
+import csv
 import math
 import os
 import re
@@ -105,7 +107,7 @@ _UNIT_NAMES = {"mw": "MW", "mvar": "MVAr", "kv": "kV", "a": "A", "ka": "kA", "pu
                "p.u.": "pu", "deg": "deg", "rad": "rad"}
 _MAX_SIGMA_ANGLE = 1.0  # rad: beyond, the first-order covariance is meaningless
 #: a bus voltage magnitude above this (p.u.) is taken for a unit error (kV read as p.u.)
-VM_MAX = 2.0
+VM_MAX = 3.0
 #: a reading in kV below this share of its bus's base kV is taken for p.u. labelled kV
 VM_MIN_KV = 0.1
 
@@ -142,13 +144,22 @@ def _load(source):
 
 
 def _data_lines(path, n_rows):
-    """The file line (1-based) of each data row of a CSV file: pandas skips blank lines,
-    so row ``i`` is on line ``i + 2`` only without them.  Lines that hold nothing but
-    blanks are skipped here too; if the count does not come out at ``n_rows`` (a quoted
-    cell over several lines), ``i + 2``."""
+    """The file line (1-based) where each data row of a CSV file starts: pandas skips blank
+    lines, so row ``i`` is on line ``i + 2`` only without them, and a quoted cell may span
+    lines.  The records are counted as :mod:`csv` reads them (quotes as pandas reads
+    them), a record of one cell of blanks and tabs skipped as pandas skips it; if the
+    count does not come out at ``n_rows``, ``i + 2``."""
+    starts, end = [], 0
     with open(path, encoding="utf-8-sig", newline="") as fh:
-        numbers = [k for k, line in enumerate(fh, start=1) if line.strip()]
-    return numbers[1:] if len(numbers) == n_rows + 1 else 2
+        reader = csv.reader(fh, skipinitialspace=True)
+        try:
+            for rec in reader:
+                begin, end = end + 1, reader.line_num
+                if len(rec) > 1 or (rec and rec[0].strip(" \t")):
+                    starts.append(begin)
+        except csv.Error:  # a cell beyond csv's field size limit, which pandas read
+            return 2
+    return starts[1:] if len(starts) == n_rows + 1 else 2
 
 
 def _check_columns(frame, fname):
@@ -451,7 +462,6 @@ def read_measurements(source, net: Network, *, unit: str = "pu", angle_unit: str
         else:
             scale = 1.0
         v, s = value / scale, sigma / scale
-        _check_voltage_scale(row, kind, v, value, mag_unit, scale)
         if kind in ("vm2", "im2") and not v >= 0:
             row.fail(f"`value` (a magnitude) must be >= 0; got {value}")
         if kind in ("vm", "im") and not v > 0:
@@ -466,6 +476,7 @@ def read_measurements(source, net: Network, *, unit: str = "pu", angle_unit: str
                 row.fail(f"`sigma_angle` must be positive; got {sa}")
             if not v > 0:
                 row.fail(f"`value` (the phasor's magnitude) must be positive; got {value}")
+            _check_voltage_scale(row, kind, v, value, mag_unit, scale)
             turn = 360.0 if ang_unit == "deg" else 2.0 * math.pi
             if not abs(a) <= turn:
                 row.fail(f"`angle` = {a} {ang_unit} is more than one turn (|angle| <= "
@@ -494,6 +505,7 @@ def read_measurements(source, net: Network, *, unit: str = "pu", angle_unit: str
         for col in ("angle", "sigma_angle"):
             if row.has(col):
                 row.fail(f"`{col}` belongs to v_phasor/i_phasor rows only")
+        _check_voltage_scale(row, kind, v, value, mag_unit, scale)
         first_out[i] = len(out)
         origin.append(row.where)
         if kind in ("vm", "im"):

@@ -106,7 +106,7 @@ def test_record_errors_name_the_file_row(tmp_path, case14):
     pd.concat([_one(), _one(kind="vm", unit="pu", value=1e200, sigma=1.0)]).to_csv(p,
                                                                                    index=False)
     with pytest.raises(MeasurementError, match=r"^row 1 of m.csv \(line 3\) \(vm\): .*above "
-                                               r"2 p.u."):
+                                               r"3 p.u."):
         read_measurements(p, case14[0])
 
 

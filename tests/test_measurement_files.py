@@ -197,6 +197,7 @@ def _one(**row):
     (dict(sigma=-1.0), "sigma"),
     (dict(value=np.inf), "finite"),
     (dict(value=np.nan), "`value` is empty"),
+    (dict(kind=" "), "`kind` is empty"),
     (dict(sigma=None), "no column `sigma`"),
     (dict(unit="kV"), "unit"),
     (dict(unit="furlongs"), "unknown unit"),
@@ -367,14 +368,20 @@ def test_magnitudes_squared_to_first_order_match_the_direct_objective():
 
 
 @pytest.mark.parametrize("row, match", [
-    (dict(value=135.0, sigma=0.5), "135.0 pu is a voltage of 135 p.u., above 2 p.u.; a value "
+    (dict(value=135.0, sigma=0.5), "135.0 pu is a voltage of 135 p.u., above 3 p.u.; a value "
                                    "in kV needs unit = 'kV'"),
-    (dict(value=135.0, sigma=0.5, unit="pu"), "above 2 p.u."),
-    (dict(kind="vm2", value=5.0, sigma=0.01), "voltage of 2.236 p.u."),
+    (dict(value=135.0, sigma=0.5, unit="pu"), "above 3 p.u."),
+    (dict(value=3.0001, sigma=0.01, unit="pu"), "above 3 p.u."),
+    (dict(kind="vm2", value=9.5, sigma=0.01), "voltage of 3.082 p.u."),
     (dict(kind="v_phasor", value=140.0, sigma=0.5, angle=-3.0, sigma_angle=0.01,
-          unit="pu deg"), "above 2 p.u."),
-    (dict(kind="v_re", value=-2.5, sigma=0.01), "above 2 p.u."),
+          unit="pu deg"), "above 3 p.u."),
+    (dict(kind="v_re", value=-3.5, sigma=0.01), "above 3 p.u."),
     (dict(value=1.0, sigma=0.004, unit="kV"), "per-unit value"),
+    (dict(value=0.099 * 135, sigma=0.004, unit="kV"), "per-unit value"),
+    # the sign checks come first: their message names the cause
+    (dict(kind="vm2", value=-5.0, sigma=0.01), "must be >= 0"),
+    (dict(kind="v_phasor", value=-1.0, sigma=0.004, angle=-3.0, sigma_angle=0.01,
+          unit="kV deg"), "must be positive"),
     (dict(kind="v_phasor", value=1.02, sigma=0.004, angle=-3.0, sigma_angle=0.01,
           unit="kV deg"), "per-unit value"),
 ])
@@ -393,15 +400,19 @@ def test_voltages_of_the_right_scale_are_read():
     net = po.load_case("case30")
     kv = float(net.ppc["bus"][2, 9])
     frame = pd.DataFrame([
-        dict(kind="vm", bus=3, value=1.95, sigma=0.004, unit="pu"),
+        dict(kind="vm", bus=3, value=3.0, sigma=0.004, unit="pu"),
         dict(kind="vm", bus=3, value=0.2, sigma=0.004),
         dict(kind="vm", bus=3, value=0.98 * kv, sigma=0.5, unit="kV"),
+        dict(kind="vm", bus=3, value=0.101 * kv, sigma=0.5, unit="kV"),
         dict(kind="vm2", bus=3, value=0.0, sigma=0.01),
-        dict(kind="v_phasor", bus=3, value=1.9 * kv, angle=-3.0, sigma=0.5,
+        dict(kind="vm2", bus=3, value=9.0, sigma=0.01),
+        dict(kind="v_re", bus=3, value=0.01, sigma=0.01),    # a part: no lower bound
+        dict(kind="v_phasor", bus=3, value=2.9 * kv, angle=-3.0, sigma=0.5,
              sigma_angle=0.01, unit="kV deg"),
     ])
     ms = read_measurements(frame, net)
-    np.testing.assert_allclose(ms.value[:4], [1.95 ** 2, 0.04, 0.98 ** 2, 0.0], rtol=1e-12)
+    np.testing.assert_allclose(ms.value[:7], [9.0, 0.04, 0.98 ** 2, 0.101 ** 2, 0.0, 9.0, 0.01],
+                               rtol=1e-12)
 
 
 @pytest.mark.parametrize("eol", ["\n", "\r\n"])
@@ -414,4 +425,19 @@ def test_the_line_of_a_bad_row_counts_blank_lines(tmp_path, eol):
     line = 1 + text.split(eol).index("p_inj,999,1.0,0.1,MW")
     assert line == 7
     with pytest.raises(MeasurementError, match=r"row 2 of meters.csv \(line 7\)"):
+        read_measurements(path, po.load_case("case14"))
+
+
+@pytest.mark.parametrize("eol", ["\n", "\r\n"])
+def test_the_line_of_a_bad_row_after_a_quoted_cell_over_two_lines(tmp_path, eol):
+    # a quoted cell holding a line break makes one row of two lines; a tab-only line is
+    # blank to pandas; the row's line is where it starts
+    text = eol.join(["kind,bus,value,sigma,unit,source", 'p_inj,1,1.0,0.1,MW,"scada', '"',
+                     "\t", "", "p_inj,999,1.0,0.1,MW,scada", ""])
+    path = tmp_path / "meters.csv"
+    path.write_bytes(text.encode())
+    assert pd.read_csv(path).shape[0] == 2
+    line = 1 + text.split(eol).index("p_inj,999,1.0,0.1,MW,scada")
+    assert line == 6
+    with pytest.raises(MeasurementError, match=r"row 1 of meters.csv \(line 6\)"):
         read_measurements(path, po.load_case("case14"))

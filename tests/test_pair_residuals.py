@@ -98,3 +98,20 @@ def test_clean_polar_pairs_whitened_residuals_are_standard():
     for key, v in rn2.items():
         # E r_N^2 = 1; the mean of n chi-square(1) has sd sqrt(2 / n)
         assert abs(np.mean(v) - 1.0) < 4 * np.sqrt(2.0 / len(v)), (key, np.mean(v), len(v))
+
+
+def test_model_targets_are_the_models_and_serve_the_frame_solver():
+    # the whitened targets are build_model's own, and a frame of raw readings passed
+    # through model_targets gives the Estimator's estimate (raw readings would not)
+    net, ms = _noisy_polar(1)
+    np.testing.assert_array_equal(po.model_targets(ms), po.build_model(net, ms).b)
+    est = po.Estimator(net, ms)
+    ref = est.estimate()
+    fs = est.frame_solver()
+    x0 = net.flat_state()
+    good = fs.solve(x0, po.model_targets(ms, ms.value), 1.0 / ms.sigma)
+    raw = fs.solve(x0, ms.value, 1.0 / ms.sigma)
+    V = good.x[:net.n_bus] + 1j * good.x[net.n_bus:]
+    np.testing.assert_allclose(V, ref.V, rtol=0, atol=1e-9)
+    Vraw = raw.x[:net.n_bus] + 1j * raw.x[net.n_bus:]
+    assert np.abs(Vraw - ref.V).max() > 1e-3

@@ -157,7 +157,8 @@ class FrameSolver:
         x0 : ndarray, shape (n,)
             Start (the previous frame's estimate).
         b : ndarray, shape (m,)
-            The frame's targets.
+            The frame's targets, as the model's rows hold them (a correlated pair's
+            second row whitened: ``pmuse_opt.model_targets(ms, values)``).
         weights : ndarray, shape (m,), optional
             ``1 / sigma`` of the frame (default ones).
         tol : float, optional
