@@ -237,7 +237,9 @@ def plot_network(net, result=None, *, quantity: str | None = None, ax=None, meas
 
     ax.set_title(f"{net.name}: {clabel}" + (f", {len(measurements)} meters"
                                             if measurements is not None else ""))
-    ax.legend(handles=handles, loc="upper left", fontsize=8, framealpha=0.85)
+    # below the axes: inside, it hid the buses of a corner (case30's bus 13)
+    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.01),
+              ncol=min(3, len(handles)), fontsize=8, frameon=False)
     ax.set_aspect("equal", adjustable="datalim")
     ax.autoscale_view()
     ax.set_xticks([])
@@ -273,18 +275,35 @@ def _bus_max(net, ms, values) -> np.ndarray:
     return np.where(np.isfinite(out), out, np.nan)
 
 
+#: where a label may go, in order: (dx, dy) points from its bus and the alignment
+_LABEL_SPOTS = ((-4, 4, "right", "bottom"), (4, 4, "left", "bottom"),
+                (-4, -4, "right", "top"), (4, -4, "left", "top"))
+
+
 def _place_labels(ax, fig, xy, order, bus_ids):
+    """Label the buses of ``order`` (at most :data:`_MAX_LABELS` tried), each at the first
+    spot of :data:`_LABEL_SPOTS` whose box covers no marker drawn (buses, PMU rings, SCADA
+    squares, flow ticks, crosses) and no label placed; a bus with no free spot goes
+    unlabelled."""
     seen, boxes = set(), []
     renderer = fig.canvas.get_renderer()
+    marks = [c.get_offset_transform().transform(c.get_offsets())
+             for c in ax.collections if len(c.get_offsets())]
+    marks = np.vstack(marks) if marks else np.empty((0, 2))
     for k in order:
         if k in seen or len(seen) >= _MAX_LABELS:
             continue
         seen.add(k)
-        t = ax.annotate(str(int(bus_ids[k])), xy[k], xytext=(4, 4), textcoords="offset points",
-                        fontsize=7, zorder=7,
-                        bbox=dict(boxstyle="round,pad=0.15", fc="w", ec="none", alpha=0.7))
-        box = t.get_window_extent(renderer).expanded(1.2, 1.4)  # the text and its pad
-        if any(box.overlaps(b) for b in boxes):
-            t.remove()
-            continue
-        boxes.append(box)
+        for dx, dy, ha, va in _LABEL_SPOTS:
+            t = ax.annotate(str(int(bus_ids[k])), xy[k], xytext=(dx, dy),
+                            textcoords="offset points", ha=ha, va=va, fontsize=7, zorder=7,
+                            bbox=dict(boxstyle="round,pad=0.15", fc="w", ec="none",
+                                      alpha=0.7))
+            box = t.get_window_extent(renderer).expanded(1.2, 1.4)  # the text and its pad
+            covered = np.any((marks[:, 0] > box.x0) & (marks[:, 0] < box.x1)
+                             & (marks[:, 1] > box.y0) & (marks[:, 1] < box.y1))
+            if covered or any(box.overlaps(b) for b in boxes):
+                t.remove()
+                continue
+            boxes.append(box)
+            break

@@ -169,6 +169,35 @@ def test_plot_network_case118(tmp_path):
         po.plot_network(net, quantity="vm")
 
 
+def test_plot_labels_and_legend_hide_no_bus_or_meter():
+    # case30 with SCADA at every bus: a label once covered the SCADA square of its bus (up
+    # and to the right) and the legend inside the axes hid bus 13 in a corner
+    import matplotlib
+
+    matplotlib.use("Agg")
+    net = po.load_case("case30")
+    pf = po.solve_power_flow(net)
+    ms = po.synthesize(net, pf.V, "scada", pmu=[1, 10, 12, 27], sigma=0.01, rng=0)
+    res = po.estimate(net, ms)
+    fig = po.plot_network(net, res, quantity="vm", measurements=ms)
+    ax = fig.axes[0]
+    fig.canvas.draw()
+    r = fig.canvas.get_renderer()
+    labels = [t.get_window_extent(r) for t in ax.texts]
+    assert len(labels) >= 5
+    # every marker drawn (buses, PMU rings, SCADA squares, flow ticks), in display points
+    points = np.vstack([c.get_offset_transform().transform(c.get_offsets())
+                        for c in ax.collections if len(c.get_offsets())])
+    assert len(points) > 2 * net.n_bus
+    for box in labels:
+        inside = (points[:, 0] > box.x0) & (points[:, 0] < box.x1) \
+            & (points[:, 1] > box.y0) & (points[:, 1] < box.y1)
+        assert not inside.any(), (box, points[inside])
+    legend = ax.get_legend().get_window_extent(r)
+    assert legend.y1 <= ax.get_window_extent(r).y0 + 1   # below the map
+    matplotlib.pyplot.close(fig)
+
+
 def test_table_writers_refuse_a_file_path(tmp_path):
     net = po.load_case("case14")
     pf = po.solve_power_flow(net)
