@@ -445,15 +445,20 @@ class Estimator:
                     reference_angle=self.reference_angle,
                     check_observability=self.check_observability)
 
+    def _new_forms(self, sigma) -> bool:
+        """Whether ``sigma`` changes a correlated pair's ratio ``s_i / s_p``, on which its
+        whitened forms depend (then a snapshot needs a model of its own)."""
+        lay, i, p = self.layout, self._pair_i, self._pair_p
+        return bool(sigma is not None and sigma is not lay.sigma and i.size
+                    and not np.array_equal(sigma[i] / sigma[p], lay.sigma[i] / lay.sigma[p]))
+
     def _target(self, values: np.ndarray, sigma: np.ndarray | None):
         """The model and weights of one snapshot (values and sigmas already validated);
         ``sigma=None`` keeps the layout's."""
-        lay, i, p = self.layout, self._pair_i, self._pair_p
+        lay, i = self.layout, self._pair_i
         own = sigma is None or sigma is lay.sigma
         w = self.weights if own else 1.0 / sigma
-        if not own and i.size and not np.array_equal(sigma[i] / sigma[p],
-                                                     lay.sigma[i] / lay.sigma[p]):
-            # the whitened forms change with s_i / s_p: a new model
+        if self._new_forms(sigma):
             return build_model(self.net, lay.replace(value=values, sigma=sigma)), w
         if values is lay.value:
             return self.model, w
@@ -728,10 +733,18 @@ class Estimator:
         flat = self.net.flat_state()
         per_row = sig is not None and sig.ndim == 2
         x, warm, rows = flat, False, []
+        shared = None   # one sigma for every snapshot that changes a pair's forms: one model
+        if not per_row and self._new_forms(sig):
+            lay = self.layout.replace(sigma=sig)
+            shared = lay, build_model(self.net, lay), 1.0 / sig
         with _progress_bar(progress, T) as bar:
             for t in range(T):
                 t0 = time.perf_counter()
-                model, w = self._target(vals[t], sig[t] if per_row else sig)
+                if shared is None:
+                    model, w = self._target(vals[t], sig[t] if per_row else sig)
+                else:
+                    model, w = shared[1].with_target(model_targets(shared[0], vals[t])), \
+                        shared[2]
                 xs, res, _ = self._solve(model, w, x, warm)
                 rows.append((xs[:N] + 1j * xs[N:], res.success, res.status, res.nit, res.cost,
                              time.perf_counter() - t0))

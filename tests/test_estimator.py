@@ -115,6 +115,26 @@ def test_series_snapshots_equal_one_shot_estimates_from_the_same_start(c30, whic
     assert np.all(warm.seconds > 0)
 
 
+def test_series_with_one_sigma_that_changes_the_pairs_builds_one_model(c30, monkeypatch):
+    # one (m,) sigma whose pair ratios differ from the layout's: every snapshot equals a
+    # fresh estimate with that sigma, and the series builds the model once, not per snapshot
+    import pmuse_opt.estimator as estimator_module
+
+    net, V = c30
+    sets, values = _series_data(net, V, 4, which="pairs")
+    sig = sets[0].sigma * np.random.default_rng(11).uniform(0.5, 2.0, len(sets[0]))
+    est = Estimator(net, sets[0])
+    calls = []
+    real = estimator_module.build_model
+    monkeypatch.setattr(estimator_module, "build_model",
+                        lambda *a, **k: calls.append(1) or real(*a, **k))
+    got = est.series(values, sig, x0="flat")
+    assert len(calls) == 1 and got.success.all()
+    for t in range(4):
+        ref = po.estimate(net, sets[0].replace(value=values[t], sigma=sig))
+        np.testing.assert_allclose(got.V[t], ref.V, rtol=0, atol=1e-8)
+
+
 def test_series_exact_data_give_the_truth_and_tables(c30, tmp_path):
     net, V = c30
     exact = po.synthesize(net, V, "scada", sigma=0.0, record_sigma=SIGMA)
