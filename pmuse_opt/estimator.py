@@ -470,7 +470,7 @@ class Estimator:
         """``values`` as a float array of shape (m,) (or (T, m) when ``T`` is given:
         any T >= 1), finite, squared magnitudes >= 0; else SolverError naming it."""
         m = len(self.layout)
-        a = _real_array(values, "values")
+        a = _real_array(self.layout.aligned(values, "values", SolverError), "values")
         if T is None and a.shape != (m,):
             raise SolverError(f"`values` must have one entry per meter, shape ({m},); got "
                               f"shape {a.shape}")
@@ -488,7 +488,7 @@ class Estimator:
         """``sigma`` of shape (m,) (or (T, m) when ``T`` is given), each within
         ``[SIGMA_MIN, SIGMA_MAX]``; else SolverError naming it."""
         m = len(self.layout)
-        a = _real_array(sigma, "sigma")
+        a = _real_array(self.layout.aligned(sigma, "sigma", SolverError), "sigma")
         ok = a.shape == (m,) or (T is not None and a.shape == (T, m))
         if not ok:
             want = f"({m},)" + ("" if T is None else f" or ({T}, {m})")

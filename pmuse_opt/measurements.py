@@ -320,6 +320,38 @@ class MeasurementSet:
             return f"{k} at bus {self.bus[i]}"
         return f"{k} on branch {self.branch[i]} ({self.side[i]})"
 
+    def aligned(self, values, what: str = "values", error=MeasurementError):
+        """``values`` in the set's row order: a pandas Series (index) or DataFrame
+        (columns) labelled with :meth:`labels` is reordered by its labels; one with the
+        default positional labels (a RangeIndex), and anything else, is returned as it is.
+        A label that is not a meter of the set, a meter missing, or labels that repeat
+        (a meter listed twice) raise ``error`` naming it: a labelled object is never read
+        by position."""
+        if not type(values).__module__.startswith("pandas"):
+            return values
+        frame = getattr(values, "columns", None) is not None
+        names = values.columns if frame else getattr(values, "index", None)
+        if names is None or type(names).__name__ == "RangeIndex":
+            return values
+        mine = self.labels()
+        if list(names) == list(mine):
+            return values.to_numpy()
+        where = "columns" if frame else "index"
+        if len(set(mine)) != len(mine):
+            raise error(f"`{what}` is labelled, but the layout's labels repeat (a meter "
+                        f"listed twice): pass the values by position (.to_numpy())")
+        unknown = [n for n in names if n not in set(mine)]
+        if unknown:
+            raise error(f"`{what}` {where} has {unknown[0]!r}, which is not a meter of the "
+                        f"layout (its labels: MeasurementSet.labels())")
+        if len(set(names)) != len(names):
+            raise error(f"`{what}` {where} lists a meter twice")
+        missing = [n for n in mine if n not in set(names)]
+        if missing:
+            raise error(f"`{what}` {where} lacks the meter {missing[0]!r}")
+        out = values[list(mine)] if frame else values.reindex(list(mine))
+        return out.to_numpy()
+
     def label_view(self) -> "MeasurementLabels":
         """The labels as a lazy read-only sequence (no string is built until it is read)."""
         return MeasurementLabels(self)

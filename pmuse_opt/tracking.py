@@ -444,6 +444,11 @@ CONSISTENCY_OPTIONS = MappingProxyType({
     "noise_split": "prior", "common_mode": "load"})
 
 
+class _NotConverged(Exception):
+    """A scan's Gauss–Newton reached ``max_iter`` (:meth:`Tracker.step` retakes the step
+    without the scan's rows)."""
+
+
 @dataclass(frozen=True, eq=False)
 class TrackStep:
     """The filter's answer at one step.
@@ -460,7 +465,8 @@ class TrackStep:
     innovation, normalized_innovation : ndarray, (len(layout),)
         ``nu_i`` and ``nu_i / sqrt(S_i)`` of the rows present at this step (NaN elsewhere).
     flagged : ndarray of bool, (len(layout),)
-        PMU rows flagged as bad data and left out of this step.
+        PMU rows flagged as bad data and left out of this step (and the rows of a scan
+        that did not converge, ``converged``).
     sudden_change : bool
         Whether the step was taken for a change of state (module docstring: several PMU
         rows over the threshold, or one explained better by a step of one noise row);
@@ -476,6 +482,11 @@ class TrackStep:
         degrees of freedom for a consistent filter), else NaN.
     iterations : int
         Gauss–Newton iterations of the update (1 for a Kalman update of linear rows).
+    converged : bool
+        False when a scan's Gauss–Newton did not converge in ``max_iter`` iterations: its
+        rows do not fit the prediction (a unit error, a sign convention, a wrong layout).
+        The step was then taken again from the same state with the step's PMU rows only,
+        and the scan's rows are ``flagged`` (left out).
     """
 
     t: float
@@ -489,6 +500,7 @@ class TrackStep:
     process_noise: float = 0.0
     nees: float = float("nan")
     iterations: int = 0
+    converged: bool = True
     _factors: tuple = field(default=(None, None), repr=False)
 
     @property
@@ -1013,7 +1025,9 @@ class Tracker:
                                    f"{type(layout).__name__}")
         if layout.has_pairs:
             raise MeasurementError("Tracker `layout` has correlated pairs (partner/rho); the "
-                                   "tracker weighs rows independently, expected none")
+                                   "tracker weighs rows independently, expected none (polar "
+                                   "PMU phasors: read_measurements(..., correlated=False) "
+                                   "keeps their marginal sigmas)")
         if not layout.has_phasor:
             raise MeasurementError("Tracker `layout` has no PMU phasor: the angle reference "
                                    "would be free; expected at least one v_re/v_im/i_re/i_im")
@@ -1309,7 +1323,10 @@ class Tracker:
                 or not math.isfinite(float_or_inf(t)):
             raise ModelError(f"Tracker.step `t` must be a finite number of seconds; got {t!r}")
         if self.t is not None and not t > self.t:
-            raise ModelError(f"Tracker.step `t` must increase; got {t} after {self.t}")
+            raise ModelError(f"Tracker.step `t` must increase; got {t} after {self.t} (a "
+                             f"scan that comes with a PMU frame goes in the frame's `values`, "
+                             f"one step)")
+        values = self.layout.aligned(values, "Tracker.step values")
         z = _real_array(values)
         if z is None:
             raise MeasurementError(f"Tracker.step `values` must be real numbers; got "
@@ -1335,7 +1352,8 @@ class Tracker:
                                        f"magnitude and must be >= 0; got {z[neg[0]]}")
         if not pat.has_phasor:
             raise MeasurementError("Tracker.step needs at least one PMU phasor value per step "
-                                   "(the angle reference); got none")
+                                   "(the angle reference); got none (a scan without PMU "
+                                   "values goes with the next PMU frame, aged by `taken_at`)")
         if taken_at is None:
             tau = None
         else:
@@ -1364,9 +1382,11 @@ class Tracker:
                 truth = None
             if truth is None:
                 raise ModelError("Tracker.step `truth` must be numbers")
-            if truth.shape != (self.n,) or not np.all(np.isfinite(truth)):
+            if truth.shape != (self.n,):
                 raise ModelError(f"Tracker.step `truth` must be N complex voltages or a 2N "
                                  f"state; got shape {np.shape(truth)}")
+            if not np.all(np.isfinite(truth)):
+                raise ModelError("Tracker.step `truth` must be finite; got NaN or infinity")
         return float(t), z, present, pat, tau, truth
 
     def _eval(self, x, rows, linear):
@@ -1407,9 +1427,35 @@ class Tracker:
         if alarm is not False and alarm is not True and not isinstance(alarm, np.bool_):
             raise ModelError(f"Tracker.step `alarm` must be True or False; got {alarm!r:.60}")
         t, z, present, pat, tau, truth = self._check_step(t, values, taken_at, truth)
-        if self.form == "information":
-            return self._step_information(t, z, present, tau, bool(alarm), truth)
         alarm = bool(alarm)
+        if pat.linear:      # a PMU frame: a Kalman update, nothing to converge
+            return self._one_step(t, z, present, pat, tau, alarm, truth)
+        saved = self._saved_state()
+        try:
+            return self._one_step(t, z, present, pat, tau, alarm, truth)
+        except _NotConverged:
+            # the scan's rows do not fit the prediction (a unit error, a wrong sign): the
+            # step is taken again from the same state with its PMU rows only, and the
+            # scan's rows are reported as left out
+            self.__dict__.update(saved)
+            scan = present & ~self.is_linear
+            z = np.where(scan, np.nan, z)
+            present = present & ~scan
+            res = self._one_step(t, z, present, self._pattern(present), tau, alarm, truth)
+            res.flagged[scan] = True
+            object.__setattr__(res, "converged", False)   # the frozen result, built here
+            return res
+
+    def _saved_state(self) -> dict:
+        """The attributes, arrays and containers copied, to roll a step back (0.1 ms on
+        case30, 0.9 ms on case2869pegase's information form: a scan's cost is far more)."""
+        return {key: value.copy() if isinstance(value, (np.ndarray, list, dict, set))
+                else value for key, value in self.__dict__.items()}
+
+    def _one_step(self, t, z, present, pat, tau, alarm, truth) -> TrackStep:
+        """One step of the form (arguments checked)."""
+        if self.form == "information":
+            return self._step_information(t, z, present, tau, alarm, truth)
         dt = 0.0 if self.t is None else t - self.t
         rows, linear, pmu = pat.rows, pat.linear, pat.pmu
         k, n = self.n_noise, self.n
@@ -1951,6 +1997,8 @@ class Tracker:
             x = x + dx
             if np.max(np.abs(dx)) < self.tol:
                 break
+        else:
+            raise _NotConverged
         Jy = self._to_y(self.model.jacobian(np.append(x, 1.0), dense=True)[urows])
         Py = np.linalg.inv((Jy.T * w) @ Jy + Lam)
         return x, dy, Py, nit
@@ -2009,6 +2057,8 @@ class Tracker:
             x, x_old = x_pred + self._to_x(zeta[:n]), x
             if max(np.max(np.abs(x - x_old)), dzv) < self.tol:
                 break
+        else:
+            raise _NotConverged
         H, _ = rows_at(x, zeta)
         inno = self._innovations(H, Pp, s2, np.zeros(urows.size))
         Wp = inno["Ci"] @ inno["JyP"]
@@ -2296,6 +2346,8 @@ class Tracker:
             x = x + dx
             if linear or np.max(np.abs(dx)) < self.tol:
                 break
+        else:
+            raise _NotConverged
         if not linear:
             self._linear_rows(x, rows)
             G = self._gain(Lam, w)

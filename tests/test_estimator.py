@@ -347,3 +347,28 @@ def test_fixed_estimator_refuses_a_numerically_unobservable_bus():
         with pytest.raises(NotObservableError, match="bus\\(es\\) 8") as err:
             Estimator(net, layout, fixed=fixed).estimate()
         assert err.value.report is not None and err.value.report.deficiency == 2
+
+
+def test_labelled_values_are_taken_by_label(c30):
+    # a pandas Series / DataFrame labelled with the layout's labels is read by label, in any
+    # order; positional (RangeIndex) ones by position; a wrong label is refused by name
+    net, V = c30
+    sets, values = _series_data(net, V, 3)
+    lay = sets[0]
+    est = Estimator(net, lay)
+    ref = est.estimate(values[1])
+    labels = list(lay.labels())
+    order = np.random.default_rng(3).permutation(len(labels))
+    s = pd.Series(values[1], index=labels).iloc[order]
+    np.testing.assert_array_equal(est.estimate(s).V, ref.V)
+    np.testing.assert_array_equal(est.estimate(pd.Series(values[1])).V, ref.V)
+    frame = pd.DataFrame(values, columns=labels).iloc[:, order]
+    np.testing.assert_array_equal(est.series(frame).V, est.series(values).V)
+    sig = pd.Series(lay.sigma * 2, index=labels).iloc[order]
+    np.testing.assert_allclose(est.estimate(values[1], sig).V,
+                               est.estimate(values[1], lay.sigma * 2).V, rtol=0, atol=1e-14)
+    bad = pd.Series(values[1], index=labels[:-1] + ["p_inj at bus 999"])
+    with pytest.raises(po.SolverError, match="'p_inj at bus 999', which is not a meter"):
+        est.estimate(bad)
+    with pytest.raises(po.SolverError, match="lacks the meter"):
+        est.estimate(pd.Series(values[1][:-1], index=labels[:-1]))

@@ -9,6 +9,7 @@ voltages as ``solve_power_flow`` says, to first order).
 """
 
 import numpy as np
+import pandas as pd
 import pytest
 from scipy import stats
 
@@ -418,11 +419,18 @@ def test_bad_inputs_raise_project_errors(case14):
     z = _truth(net)
     with pytest.raises(MeasurementError, match="entries"):
         tr.step(0.0, z[:-1])
-    with pytest.raises(MeasurementError, match="PMU phasor value"):
+    with pytest.raises(MeasurementError, match="PMU phasor value.*next PMU frame, aged by "
+                                               "`taken_at`"):
         tr.step(0.0, np.full(z.size, np.nan))
     tr.step(0.0, z)
-    with pytest.raises(ModelError, match="increase"):
+    with pytest.raises(ModelError, match="increase.*goes in the frame's `values`, one step"):
         tr.step(0.0, z)
+    with pytest.raises(ModelError, match="`truth` must be finite"):
+        tr.step(1.0, z, truth=np.full(net.n_bus, np.nan + 0j))
+    pairs = po.read_measurements(pd.DataFrame([dict(kind="v_phasor", bus=2, value=1.0, angle=-5.0,
+                                                    sigma=0.002, sigma_angle=0.01)]), net)
+    with pytest.raises(MeasurementError, match="correlated=False"):
+        Tracker(net, pairs)
     with pytest.raises(MeasurementError, match="taken_at"):
         tr.step(1.0, z, taken_at=2.0)
 
@@ -889,3 +897,50 @@ def test_a_steps_state_is_its_own_copy(case14):
         x = tr.x.copy()
         out.state[:] = 0.0
         np.testing.assert_array_equal(tr.x, x)
+
+
+@pytest.mark.parametrize("form, options", [("dense", {}), ("information", {}),
+                                           ("dense", {"transition": "trend"})])
+def test_a_scan_that_does_not_converge_is_left_out(case14, form, options):
+    """A scan in the wrong units (every power in MW given as p.u., 100 times too large):
+    its Gauss-Newton cannot fit it and ran to max_iter, the state going to |V| ~ 9 and the
+    filter failing a few steps later.  Now the step is retaken from the same state with its
+    PMU rows only: ``converged`` False, the scan's rows flagged, and the state, variances and
+    every later step those of a tracker that received that frame without its scan."""
+    net = case14
+    truth, V, lay, ns = _scada_and_pmus(net, (2, 6, 9))
+    exact = measurement_values(net, V, lay.kind, lay.bus, lay.branch, lay.side)
+    powers = np.isin(np.asarray(lay.kind), ["p_inj", "q_inj", "p_flow", "q_flow"])
+    rng = np.random.default_rng(4)
+    a, b = (Tracker(net, lay, process_noise=1e-6, form=form, **options) for _ in range(2))
+    for k in range(75):
+        z = exact + np.asarray(lay.sigma) * rng.standard_normal(len(lay))
+        if k % 30:
+            z[:ns] = np.nan
+        za, zb = z.copy(), z.copy()
+        if k == 30:
+            za[powers] *= 100.0
+            zb[:ns] = np.nan
+        sa, sb = a.step(k / 30, za), b.step(k / 30, zb)
+        assert sa.converged == (k != 30) and sb.converged
+        if k == 30:
+            assert sa.flagged[:ns].all() and not sa.flagged[ns:].any()
+        np.testing.assert_allclose(sa.state, sb.state, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(sa.covariance_diag, sb.covariance_diag, rtol=1e-10)
+    # and the scan after it is taken: the filter is where the truth is
+    assert np.abs(sa.V - V).max() < 5e-3
+
+
+def test_a_labelled_series_is_read_by_label(case14):
+    # a pandas Series with the layout's labels, in another order, is the same step as the
+    # array in layout order (it was read by position: a swap of two meters)
+    net = case14
+    truth, V, lay, ns = _scada_and_pmus(net, (2, 6, 9))
+    exact = measurement_values(net, V, lay.kind, lay.bus, lay.branch, lay.side)
+    a, b = (Tracker(net, lay, process_noise=1e-6) for _ in range(2))
+    order = np.random.default_rng(0).permutation(len(lay))
+    sa = a.step(0.0, exact)
+    sb = b.step(0.0, pd.Series(exact, index=list(lay.labels())).iloc[order])
+    np.testing.assert_array_equal(sa.state, sb.state)
+    with pytest.raises(MeasurementError, match="not a meter of the layout"):
+        b.step(1 / 30, pd.Series(exact, index=[f"x{i}" for i in range(len(lay))]))
