@@ -213,6 +213,8 @@ def autocorrelation_time(x, *, level: float = float(np.exp(-1.0))) -> int:
     """
     arr = _as_series(x, min_length=3)
     level = _real(level, "level", low=0.0, high=1.0)
+    if arr.min() == arr.max():   # the mean's rounding would be its 'autocorrelation'
+        raise MonitorError("`x` must not be constant; got a series with zero variance")
     y = arr - arr.mean()
     n = y.size
     nfft = 1 << int(np.ceil(np.log2(2 * n)))
@@ -294,6 +296,8 @@ def mutual_information_lag(x, *, max_lag: int | None = None, bins: int | None = 
         Lag >= 1 in samples.
     """
     arr = _as_series(x, min_length=8)
+    if arr.min() == arr.max():   # I(tau) = 0 at every lag: no lag to choose
+        raise MonitorError("`x` must not be constant; got a series with zero variance")
     if max_lag is None:
         max_lag = max(2, min(arr.size // 10, 500))
     ami = average_mutual_information(arr, max_lag, bins=bins)

@@ -11,6 +11,7 @@ from pmuse_opt.monitor import (
     average_mutual_information,
     delay_embed,
     false_nearest_neighbours,
+    mutual_information_lag,
 )
 
 
@@ -58,6 +59,17 @@ def test_mutual_information_lag_of_lorenz(lorenz):
     # first AMI minimum of Lorenz x at dt = 0.01 is about 0.16-0.18 time units
     _, lag = lorenz
     assert 14 <= lag <= 20
+
+
+@pytest.mark.parametrize("value", [0.3, 0.5, 0.1, 0.0, -7.25])
+def test_a_constant_series_has_no_autocorrelation_time_and_no_lag(value):
+    # the constant's mean rounds (0.3 * n / n != 0.3): its 'autocorrelation' was rounding
+    # noise, 228 for 0.3 and 1 for 0.5; the mutual information is 0 at every lag
+    x = np.full(360, value)
+    with pytest.raises(MonitorError, match="must not be constant"):
+        autocorrelation_time(x)
+    with pytest.raises(MonitorError, match="must not be constant"):
+        mutual_information_lag(x)
 
 
 def test_autocorrelation_time_of_ar1():
