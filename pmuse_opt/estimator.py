@@ -225,9 +225,9 @@ class SeriesResult:
     """
 
     V: np.ndarray = field(repr=False)
-    success: np.ndarray
-    status: np.ndarray
-    nit: np.ndarray
+    success: np.ndarray = field(repr=False)
+    status: np.ndarray = field(repr=False)
+    nit: np.ndarray = field(repr=False)
     cost: np.ndarray = field(repr=False)
     seconds: np.ndarray = field(repr=False)
     bus_ids: np.ndarray = field(repr=False)
@@ -235,9 +235,18 @@ class SeriesResult:
     def __len__(self) -> int:
         return int(self.V.shape[0])
 
+    def __repr__(self) -> str:
+        T, N = self.V.shape
+        ok = int(np.count_nonzero(self.success))
+        nit = f", iterations {int(self.nit.min())}-{int(self.nit.max())}" if T else ""
+        return (f"SeriesResult({T} snapshots x {N} buses, {ok} of {T} successful{nit}, "
+                f"{float(np.sum(self.seconds)):.3g} s)")
+
     def to_frame(self):
         """Long table, one row per snapshot and bus: ``snapshot, bus, vm, va_deg``
-        (``vm = |V|`` in p.u., ``va_deg`` the angle in degrees)."""
+        (``vm = |V|`` in p.u., ``va_deg`` the angle in degrees), then the snapshot's
+        ``success`` and ``cost`` (``||eps||``) on each of its rows, so that a filter on the
+        table keeps the estimates that converged or fit."""
         import pandas as pd
 
         T, N = self.V.shape
@@ -246,6 +255,8 @@ class SeriesResult:
             "bus": np.tile(np.asarray(self.bus_ids, dtype=np.int64), T),
             "vm": np.abs(self.V).ravel(),
             "va_deg": np.rad2deg(np.angle(self.V)).ravel(),
+            "success": np.repeat(np.asarray(self.success, dtype=bool), N),
+            "cost": np.repeat(np.asarray(self.cost, dtype=float), N),
         })
 
     def to_parquet(self, path) -> str:
@@ -670,7 +681,9 @@ class Estimator:
             given.
         sigma : array_like, shape (m,) or (T, m), optional
             Standard deviations for every snapshot, or one row per snapshot; default the
-            layout's.
+            layout's.  A reading missing from a snapshot (``values`` must be finite) is
+            left out in effect by a large sigma in that snapshot's row (1e6 times the
+            others: its weight is then below the others' rounding).
         x0 : "warm" or "flat"
             ``"warm"``: each snapshot starts from the previous snapshot's estimate (the
             first, and one after a snapshot whose estimate is not finite, from flat);

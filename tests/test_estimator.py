@@ -143,8 +143,11 @@ def test_series_exact_data_give_the_truth_and_tables(c30, tmp_path):
     res = est.series(values, exact.sigma, progress=True)
     np.testing.assert_allclose(res.V, np.broadcast_to(V, res.V.shape), rtol=0, atol=1e-8)
     frame = res.to_frame()
-    assert list(frame.columns) == ["snapshot", "bus", "vm", "va_deg"]
+    assert list(frame.columns) == ["snapshot", "bus", "vm", "va_deg", "success", "cost"]
     assert len(frame) == 3 * net.n_bus
+    assert frame["success"].all()
+    np.testing.assert_array_equal(frame["cost"].to_numpy(), np.repeat(res.cost, net.n_bus))
+    assert repr(res).startswith("SeriesResult(3 snapshots x 30 buses, 3 of 3 successful")
     np.testing.assert_array_equal(frame["snapshot"].to_numpy(), np.repeat(np.arange(3), net.n_bus))
     np.testing.assert_array_equal(frame["bus"].to_numpy(), np.tile(net.bus_ids, 3))
     truth = po.solve_power_flow(net)
@@ -347,6 +350,19 @@ def test_fixed_estimator_refuses_a_numerically_unobservable_bus():
         with pytest.raises(NotObservableError, match="bus\\(es\\) 8") as err:
             Estimator(net, layout, fixed=fixed).estimate()
         assert err.value.report is not None and err.value.report.deficiency == 2
+
+
+def test_a_huge_sigma_leaves_a_reading_out_of_a_snapshot(c30):
+    # the documented way to mark a reading missing from one snapshot of a series
+    net, V = c30
+    sets, values = _series_data(net, V, 2)
+    lay = sets[0]
+    sig = np.tile(lay.sigma, (2, 1))
+    sig[1, 5] *= 1e6
+    got = Estimator(net, lay).series(values, sig, x0="flat")
+    keep = np.arange(len(lay)) != 5
+    ref = po.estimate(net, lay.replace(value=values[1]).subset(np.flatnonzero(keep)))
+    np.testing.assert_allclose(got.V[1], ref.V, rtol=0, atol=1e-9)
 
 
 def test_labelled_values_are_taken_by_label(c30):
