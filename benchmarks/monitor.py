@@ -24,10 +24,14 @@
    slope over the first 0.25 time units, the exponent fitted from ``k = 0`` and the automatic
    fit, for 5 initial conditions (n = 10 000, dt = 0.01; reference: 2.05 and 0.906).
 
+5. Rosenstein's exponent of stationary noise (optional, ``--noise-exponents TRIALS``): white
+   noise and AR(1) noise with and without a cycle, 10 s at 30 Hz: whether a positive
+   exponent (the paper's "period 1") tells chaos from noise.
+
 BLAS threads are pinned to one before numpy is imported. Run from the repository root:
 
     PYTHONPATH=. .venv/bin/python benchmarks/monitor.py [--repeats 5] [--detection-trials 200] \
-        [--fit-ranges] [--only-extras]
+        [--fit-ranges] [--noise-exponents 40] [--only-extras]
 """
 
 from __future__ import annotations
@@ -192,6 +196,39 @@ def bench_fit_ranges(ics: int = 5) -> None:
               f"{from_zero:.3f} | {ly.value:.3f} | {ly.fit_range[0] * 0.01:.2f} |")
 
 
+def bench_noise_exponents(trials: int = 40) -> None:
+    """Section 5: Rosenstein's exponent of stationary *noise*, 10 s at 30 Hz (the span the
+    scenario's monitor fits after an alarm), dim 3, lag by mutual information: white noise,
+    the scenario's AR(1) load noise (rho 0.95 a sample) and the AR(1) noise on the load's
+    3 s cycle.  None of them is chaotic: the share of positive exponents says whether a
+    positive exponent tells chaos from noise."""
+    print("\n## Rosenstein's exponent of stationary noise (10 s at 30 Hz, dim 3)\n")
+    print("| stream | median exponent (1/s) | 10-90 % | positive | trials |")
+    print("|---|---|---|---|---|")
+    rng = np.random.default_rng(11)
+    t = np.arange(300) / 30.0
+    for name in ("white noise", "AR(1), rho 0.95", "3 s cycle + AR(1), rho 0.95"):
+        vals = []
+        for _ in range(trials):
+            e = rng.standard_normal(t.size)
+            if name == "white noise":
+                x = e
+            else:
+                x = np.empty(t.size)
+                x[0] = e[0]
+                for i in range(1, t.size):
+                    x[i] = 0.95 * x[i - 1] + np.sqrt(1 - 0.95 ** 2) * e[i]
+                if name.startswith("3 s"):
+                    x = x + 2.0 * np.sin(2 * np.pi * t / 3.0)
+            lag = mutual_information_lag(x)
+            vals.append(lyapunov_exponent(x, dim=3, lag=lag, dt=1 / 30).value)
+        v = np.array(vals)
+        ok = np.isfinite(v)
+        print(f"| {name} | {np.median(v[ok]):.2f} | {np.quantile(v[ok], 0.1):.2f} to "
+              f"{np.quantile(v[ok], 0.9):.2f} | {np.mean(v[ok] > 0):.2f} | {ok.sum()} of "
+              f"{trials} |")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--worker", default=None)
@@ -200,6 +237,8 @@ def main() -> None:
     parser.add_argument("--stream-seconds", type=float, default=120.0)
     parser.add_argument("--detection-trials", type=int, default=0)
     parser.add_argument("--fit-ranges", action="store_true")
+    parser.add_argument("--noise-exponents", type=int, default=0,
+                        help="section 5: this many trials of each stationary noise stream")
     parser.add_argument("--only-extras", action="store_true",
                         help="skip sections 1 and 2 (nolds comparison, update cost)")
     args = parser.parse_args()
@@ -213,6 +252,8 @@ def main() -> None:
         bench_detection(args.detection_trials)
     if args.fit_ranges:
         bench_fit_ranges()
+    if args.noise_exponents:
+        bench_noise_exponents(args.noise_exponents)
 
 
 if __name__ == "__main__":
