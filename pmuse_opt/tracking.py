@@ -444,6 +444,14 @@ CONSISTENCY_OPTIONS = MappingProxyType({
     "noise_split": "prior", "common_mode": "load"})
 
 
+class _LeaveOut(Exception):
+    """Rows of a scan to leave out as gross errors (:meth:`Tracker._screen_scan`)."""
+
+    def __init__(self, rows):
+        super().__init__()
+        self.rows = rows
+
+
 class _NotConverged(Exception):
     """A scan's Gauss–Newton reached ``max_iter`` (:meth:`Tracker.step` retakes the step
     without the scan's rows)."""
@@ -465,8 +473,10 @@ class TrackStep:
     innovation, normalized_innovation : ndarray, (len(layout),)
         ``nu_i`` and ``nu_i / sqrt(S_i)`` of the rows present at this step (NaN elsewhere).
     flagged : ndarray of bool, (len(layout),)
-        PMU rows flagged as bad data and left out of this step (and the rows of a scan
-        that did not converge, ``converged``).
+        Rows flagged as bad data and left out of this step: a PMU row over the threshold,
+        a scan's other row over it at the prediction (at most ``max_flagged`` of them,
+        :meth:`Tracker._screen_scan`), or every row of a scan that did not converge
+        (``converged``).
     sudden_change : bool
         Whether the step was taken for a change of state (module docstring: several PMU
         rows over the threshold, or one explained better by a step of one noise row);
@@ -1431,20 +1441,42 @@ class Tracker:
         if pat.linear:      # a PMU frame: a Kalman update, nothing to converge
             return self._one_step(t, z, present, pat, tau, alarm, truth)
         saved = self._saved_state()
+        out = np.zeros(self.m, dtype=bool)      # rows left out of the scan
+        converged = True
         try:
-            return self._one_step(t, z, present, pat, tau, alarm, truth)
+            try:
+                return self._one_step(t, z, present, pat, tau, alarm, truth)
+            except _LeaveOut as leave:
+                # a gross error in a scan's row: the step taken again without it
+                self.__dict__.update(saved)
+                out[leave.rows] = True
+                z, present = np.where(out, np.nan, z), present & ~out
+                res = self._one_step(t, z, present, self._pattern(present), tau, alarm,
+                                     truth)
         except _NotConverged:
             # the scan's rows do not fit the prediction (a unit error, a wrong sign): the
             # step is taken again from the same state with its PMU rows only, and the
             # scan's rows are reported as left out
             self.__dict__.update(saved)
             scan = present & ~self.is_linear
-            z = np.where(scan, np.nan, z)
-            present = present & ~scan
+            out |= scan
+            z, present = np.where(scan, np.nan, z), present & ~scan
             res = self._one_step(t, z, present, self._pattern(present), tau, alarm, truth)
-            res.flagged[scan] = True
-            object.__setattr__(res, "converged", False)   # the frozen result, built here
-            return res
+            converged = False
+        res.flagged[out] = True
+        object.__setattr__(res, "converged", converged)   # the frozen result, built here
+        return res
+
+    def _screen_scan(self, nu, sqS, pmu, rows):
+        """A scan's rows other than PMU phasors, screened at the prediction: at most
+        ``max_flagged`` of them with ``|nu_i| / sqrt(S_i)`` over ``threshold`` are gross
+        errors, left out by :meth:`step` (:class:`_LeaveOut`); more than that, the scan
+        says the state moved, and they stay.  ``nu_i`` and ``S_i`` are the row's own (at
+        the prediction, before any row is fitted), so one bad value does not show in the
+        others."""
+        over = np.flatnonzero(~pmu & (np.abs(nu) > self.threshold * sqS))
+        if 0 < over.size <= self.max_flagged:
+            raise _LeaveOut(rows[over])
 
     def _saved_state(self) -> dict:
         """The attributes, arrays and containers copied, to roll a step back (0.1 ms on
@@ -1528,6 +1560,8 @@ class Tracker:
         # residual over the threshold is a gross error unless one noise row's step
         # explains the innovations better
         sqS = inno["sqS"]
+        if not linear and dt > 0:
+            self._screen_scan(nu, sqS, pmu, rows)
         # the PMU rows over the threshold, and the largest whitened residual's row
         n_over, worst, r_worst = _screen(nu, sqS, inno["r"], pmu, self.threshold)
         sudden = n_over > self.max_flagged
@@ -2179,6 +2213,8 @@ class Tracker:
             raise_by = max(np.sum(nu[pmu] ** 2 - S[pmu]) / max(np.sum(g[pmu]), 1e-300), 0.0)
             Cd, Cl = Cd + (raise_by * dt) * self._qd, Cl + (raise_by * dt) * self._ql
             S = S + raise_by * g
+        if not linear and dt > 0 and not sudden:
+            self._screen_scan(nu, np.sqrt(S), pmu, rows)
         nin = nu / np.sqrt(S)
         try:
             Lam = plan.completion_gram(Cd, Cl)

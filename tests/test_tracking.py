@@ -944,3 +944,30 @@ def test_a_labelled_series_is_read_by_label(case14):
     np.testing.assert_array_equal(sa.state, sb.state)
     with pytest.raises(MeasurementError, match="not a meter of the layout"):
         b.step(1 / 30, pd.Series(exact, index=[f"x{i}" for i in range(len(lay))]))
+
+
+@pytest.mark.parametrize("form, options", [("dense", {}), ("information", {}),
+                                           ("dense", {"transition": "trend"})])
+def test_a_gross_scada_value_is_left_out_of_its_scan(case14, form, options):
+    """A 30-sigma error in one SCADA value of a scan is screened at the prediction (its own
+    normalised innovation) and left out: the step, and every later one, equals a tracker's
+    that got the scan without that value; the clean scans of the run flag nothing."""
+    net = case14
+    truth, V, lay, ns = _scada_and_pmus(net, (2, 6, 9))
+    exact = measurement_values(net, V, lay.kind, lay.bus, lay.branch, lay.side)
+    bad = int(np.flatnonzero(np.asarray(lay.kind) == "p_inj")[3])
+    rng = np.random.default_rng(6)
+    a, b = (Tracker(net, lay, process_noise=1e-6, form=form, **options) for _ in range(2))
+    for k in range(125):
+        z = exact + np.asarray(lay.sigma) * rng.standard_normal(len(lay))
+        if k % 30:
+            z[:ns] = np.nan
+        za, zb = z.copy(), z.copy()
+        if k == 60:
+            za[bad] += 30 * lay.sigma[bad]
+            zb[bad] = np.nan
+        sa, sb = a.step(k / 30, za), b.step(k / 30, zb)
+        assert sa.converged
+        assert sa.flagged[:ns].sum() == (k == 60) and sa.flagged[bad] == (k == 60)
+        np.testing.assert_allclose(sa.state, sb.state, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(sa.covariance_diag, sb.covariance_diag, rtol=1e-10)
