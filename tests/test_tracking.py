@@ -899,34 +899,49 @@ def test_a_steps_state_is_its_own_copy(case14):
         np.testing.assert_array_equal(tr.x, x)
 
 
-@pytest.mark.parametrize("form, options", [("dense", {}), ("information", {}),
-                                           ("dense", {"transition": "trend"})])
+TWIN_FORMS = [("dense", {}), ("information", {}), ("dense", {"transition": "trend"})]
+
+
+def _twin_run(net, form, options, n, seed, spoil, check):
+    """Two trackers over the same noisy frames of case14's power flow (full SCADA every 30
+    frames, PMUs at 2, 6, 9): ``spoil(k, za, zb, lay, ns)`` edits frame ``k`` of each (a
+    spoiled value for one, its absence for the other); ``check(k, sa, sb, ns)`` judges their
+    steps, whose states and variances must agree.  Returns the last steps and the truth."""
+    truth, V, lay, ns = _scada_and_pmus(net, (2, 6, 9))
+    exact = measurement_values(net, V, lay.kind, lay.bus, lay.branch, lay.side)
+    rng = np.random.default_rng(seed)
+    a, b = (Tracker(net, lay, process_noise=1e-6, form=form, **options) for _ in range(2))
+    for k in range(n):
+        z = exact + np.asarray(lay.sigma) * rng.standard_normal(len(lay))
+        if k % 30:
+            z[:ns] = np.nan
+        za, zb = z.copy(), z.copy()
+        spoil(k, za, zb, lay, ns)
+        sa, sb = a.step(k / 30, za), b.step(k / 30, zb)
+        check(k, sa, sb, ns)
+        np.testing.assert_allclose(sa.state, sb.state, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(sa.covariance_diag, sb.covariance_diag, rtol=1e-10)
+    return sa, sb, V
+
+
+@pytest.mark.parametrize("form, options", TWIN_FORMS)
 def test_a_scan_that_does_not_converge_is_left_out(case14, form, options):
     """A scan in the wrong units (every power in MW given as p.u., 100 times too large):
     its Gauss-Newton cannot fit it and ran to max_iter, the state going to |V| ~ 9 and the
     filter failing a few steps later.  Now the step is retaken from the same state with its
     PMU rows only: ``converged`` False, the scan's rows flagged, and the state, variances and
     every later step those of a tracker that received that frame without its scan."""
-    net = case14
-    truth, V, lay, ns = _scada_and_pmus(net, (2, 6, 9))
-    exact = measurement_values(net, V, lay.kind, lay.bus, lay.branch, lay.side)
-    powers = np.isin(np.asarray(lay.kind), ["p_inj", "q_inj", "p_flow", "q_flow"])
-    rng = np.random.default_rng(4)
-    a, b = (Tracker(net, lay, process_noise=1e-6, form=form, **options) for _ in range(2))
-    for k in range(75):
-        z = exact + np.asarray(lay.sigma) * rng.standard_normal(len(lay))
-        if k % 30:
-            z[:ns] = np.nan
-        za, zb = z.copy(), z.copy()
+    def spoil(k, za, zb, lay, ns):
         if k == 30:
-            za[powers] *= 100.0
+            za[np.isin(np.asarray(lay.kind), ["p_inj", "q_inj", "p_flow", "q_flow"])] *= 100.0
             zb[:ns] = np.nan
-        sa, sb = a.step(k / 30, za), b.step(k / 30, zb)
+
+    def check(k, sa, sb, ns):
         assert sa.converged == (k != 30) and sb.converged
         if k == 30:
             assert sa.flagged[:ns].all() and not sa.flagged[ns:].any()
-        np.testing.assert_allclose(sa.state, sb.state, rtol=0, atol=1e-12)
-        np.testing.assert_allclose(sa.covariance_diag, sb.covariance_diag, rtol=1e-10)
+
+    sa, _, V = _twin_run(case14, form, options, 75, 4, spoil, check)
     # and the scan after it is taken: the filter is where the truth is
     assert np.abs(sa.V - V).max() < 5e-3
 
@@ -946,28 +961,22 @@ def test_a_labelled_series_is_read_by_label(case14):
         b.step(1 / 30, pd.Series(exact, index=[f"x{i}" for i in range(len(lay))]))
 
 
-@pytest.mark.parametrize("form, options", [("dense", {}), ("information", {}),
-                                           ("dense", {"transition": "trend"})])
+@pytest.mark.parametrize("form, options", TWIN_FORMS)
 def test_a_gross_scada_value_is_left_out_of_its_scan(case14, form, options):
     """A 30-sigma error in one SCADA value of a scan is screened at the prediction (its own
     normalised innovation) and left out: the step, and every later one, equals a tracker's
     that got the scan without that value; the clean scans of the run flag nothing."""
-    net = case14
-    truth, V, lay, ns = _scada_and_pmus(net, (2, 6, 9))
-    exact = measurement_values(net, V, lay.kind, lay.bus, lay.branch, lay.side)
-    bad = int(np.flatnonzero(np.asarray(lay.kind) == "p_inj")[3])
-    rng = np.random.default_rng(6)
-    a, b = (Tracker(net, lay, process_noise=1e-6, form=form, **options) for _ in range(2))
-    for k in range(125):
-        z = exact + np.asarray(lay.sigma) * rng.standard_normal(len(lay))
-        if k % 30:
-            z[:ns] = np.nan
-        za, zb = z.copy(), z.copy()
+    bad = []
+
+    def spoil(k, za, zb, lay, ns):
+        if not bad:
+            bad.append(int(np.flatnonzero(np.asarray(lay.kind) == "p_inj")[3]))
         if k == 60:
-            za[bad] += 30 * lay.sigma[bad]
-            zb[bad] = np.nan
-        sa, sb = a.step(k / 30, za), b.step(k / 30, zb)
+            za[bad[0]] += 30 * lay.sigma[bad[0]]
+            zb[bad[0]] = np.nan
+
+    def check(k, sa, sb, ns):
         assert sa.converged
-        assert sa.flagged[:ns].sum() == (k == 60) and sa.flagged[bad] == (k == 60)
-        np.testing.assert_allclose(sa.state, sb.state, rtol=0, atol=1e-12)
-        np.testing.assert_allclose(sa.covariance_diag, sb.covariance_diag, rtol=1e-10)
+        assert sa.flagged[:ns].sum() == (k == 60) and sa.flagged[bad[0]] == (k == 60)
+
+    _twin_run(case14, form, options, 125, 6, spoil, check)
