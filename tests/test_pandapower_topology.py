@@ -311,6 +311,23 @@ def test_branch_conductance_is_refused():
         from_pandapower(_net("example_simple"))  # pfe_kw = 14
 
 
+@pytest.mark.parametrize("out", ["line", "trafo"])
+def test_branch_conductance_is_refused_with_a_branch_out_of_service(out):
+    # pandapower 3.5 then gives branch_g per in-service row, not per row of its full branch
+    # table: the check was skipped and the iron losses dropped (the estimate from exact
+    # meters 1.9e-5 p.u. off pandapower's, which was 1.5e-12 off the power flow)
+    net = _net("example_simple")  # pfe_kw = 14 on trafo 0
+    if out == "line":
+        net.line.loc[net.line.index[-1], "in_service"] = False
+        match = "trafo 0 has a shunt conductance"
+    else:
+        net.trafo.loc[0, "in_service"] = False
+        net.line.loc[net.line.index[0], "g_us_per_km"] = 5.0
+        match = f"line {net.line.index[0]} has a shunt conductance"
+    with pytest.raises(CaseError, match=match):
+        from_pandapower(net)
+
+
 # --- inputs that are not nets, and nets changed after the conversion --------------------
 
 @pytest.mark.parametrize("bad", [None, {"bus": 1}, 42, "case14"])

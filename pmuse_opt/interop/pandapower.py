@@ -231,16 +231,26 @@ def _element_of(pp_net, ranges: dict, row: int) -> str:
 def _refuse_unrepresented(pp_net, ppc, ranges: dict, branch_is: np.ndarray) -> None:
     """Refuse in-service branch terms that the 13 MATPOWER branch columns cannot hold.
 
-    ``to_ppc`` moves them out of ``ppci["branch"]`` into ``ppci["branch_g"]`` etc. (rows of
-    pandapower's full branch table); dropping them would change ``Ybus`` and the flows.
+    ``to_ppc`` moves them out of ``ppci["branch"]`` into ``ppci["branch_g"]`` etc.; dropping
+    them would change ``Ybus`` and the flows.  pandapower gives one entry per row of its full
+    branch table, or (pandapower 3.5: when a branch is out of service) one per row of
+    ``ppci["branch"]``, the in-service rows; any other length is refused, not skipped.
     """
+    full_rows = np.flatnonzero(branch_is)
     for col, what in _EXTRA_COLUMNS.items():
         if col not in ppc:
             continue
-        vals = np.asarray(ppc[col])
-        if vals.shape != branch_is.shape:
-            continue
-        bad = np.flatnonzero(branch_is & (vals != 0))
+        vals = np.asarray(ppc[col]).ravel()
+        if vals.shape == branch_is.shape:
+            bad = np.flatnonzero(branch_is & (vals != 0))
+        elif vals.shape == full_rows.shape:
+            bad = full_rows[np.flatnonzero(vals != 0)]
+            vals = np.zeros(branch_is.shape, dtype=vals.dtype)
+            vals[full_rows] = np.asarray(ppc[col]).ravel()
+        else:
+            raise CaseError(f"`pp_net`: pandapower's converted case has {what} for "
+                            f"{vals.size} branches, but {branch_is.size} branch rows "
+                            f"({full_rows.size} in service); cannot tell which elements have it")
         if bad.size:
             raise CaseError(f"`pp_net`: {_element_of(pp_net, ranges, int(bad[0]))} has {what} "
                             f"({complex(vals[bad[0]]).real:g} p.u.), which the MATPOWER branch "

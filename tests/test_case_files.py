@@ -1,0 +1,129 @@
+"""MATPOWER .m files as users write them: comments, MATLAB syntax, and code after the tables.
+
+The reference is pypower's own case9 (``pypower.api.case9``) and its ``makeYbus``: the
+file variants below are case9 written out as text, and each must load to that network --
+or be refused with a CaseError naming the line, where MATPOWER would run code that the
+parser does not.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import pmuse_opt as po
+
+pypower_api = pytest.importorskip("pypower.api")
+from pypower.makeYbus import makeYbus  # noqa: E402
+
+
+def _fmt(v):
+    v = float(v)
+    return str(int(v)) if v == int(v) else repr(v)
+
+
+def _case9_text(name="c9", sep="\t"):
+    ppc = pypower_api.case9()
+    lines = [f"function mpc = {name}", "%% MATPOWER Case Format : Version 2",
+             "mpc.version = '2';", "mpc.baseMVA = 100;", ""]
+    for t in ("bus", "gen", "branch"):
+        lines.append(f"mpc.{t} = [")
+        lines += [sep + sep.join(_fmt(v) for v in row) + ";" for row in ppc[t]]
+        lines += ["];", ""]
+    return "\n".join(lines) + "\n"
+
+
+def _reference_ybus():
+    ppc = pypower_api.case9()  # buses 1..9 in order: external = internal + 1
+    bus = ppc["bus"].astype(float)
+    branch = ppc["branch"].astype(float)
+    bus[:, 0] -= 1
+    branch[:, :2] -= 1
+    return makeYbus(ppc["baseMVA"], bus, branch)[0].toarray()
+
+
+def _load(tmp_path, text, name="c9"):
+    path = tmp_path / f"{name}.m"
+    path.write_text(text)
+    return po.load_case(str(path))
+
+
+def _branch_rows(text):
+    lines = text.split("\n")
+    start = lines.index("mpc.branch = [") + 1
+    return lines, start
+
+
+def _variants():
+    base = _case9_text()
+    lines, b = _branch_rows(base)
+
+    def edit(f):
+        new = list(lines)
+        f(new)
+        return "\n".join(new)
+
+    def bracket_comment(L):  # '];' in a trailing comment ended the table (8 branches)
+        L[b + 7] += "\t% data from [3];"
+
+    def two_rows(L):
+        L[b] = L[b] + " " + L[b + 1].strip()
+        del L[b + 1]
+
+    def continuation(L):
+        cells = L[b].split("\t")
+        L[b] = "\t".join(cells[:6]) + " ... r, x, b and ratings\n\t" + "\t".join(cells[6:])
+
+    def commas(L):
+        L[b + 2] = L[b + 2].strip().replace("\t", ", ")
+
+    return {
+        "comment lines": base.replace("mpc.branch = [\n", "mpc.branch = [\n% lines\n  %% more\n"),
+        "bracket in a comment": edit(bracket_comment),
+        "block comment with a row": base.replace(
+            "mpc.branch = [\n", "mpc.branch = [\n%{\n\t1\t2\t0\t0.1\t0\t0\t0\t0\t0\t0\t1\t-360\t360;\n%}\n"),
+        "two rows on a line": edit(two_rows),
+        "continuation": edit(continuation),
+        "commas": edit(commas),
+        "function [mpc]": base.replace("function mpc = c9", "function [mpc] = c9"),
+        "function c9()": base.replace("function mpc = c9", "function mpc = c9()"),
+        "crlf": base.replace("\n", "\r\n"),
+        "unread column edited": base + "\n[GEN_BUS, PG, QG, QMAX, QMIN, VG, MBASE, GEN_STATUS, "
+                                       "PMAX, PMIN] = idx_gen;\nfixed = 0;\nif fixed\n"
+                                       "    mpc.gen(:, [PMAX, QMAX]) = 0;\nend\n",
+    }
+
+
+@pytest.mark.parametrize("variant", list(_variants()))
+def test_matlab_syntax_loads_the_network_matpower_loads(tmp_path, variant):
+    net = _load(tmp_path, _variants()[variant])
+    assert net.n_bus == 9 and net.n_branch == 9
+    np.testing.assert_array_equal(net.bus_ids, np.arange(1, 10))
+    np.testing.assert_allclose(net.Ybus.toarray(), _reference_ybus(), rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("extra, match", [
+    ("mpc.bus(5, 3) = 200;", r"line \d+ .* changes `mpc.bus` after its table: 'mpc.bus\(5, 3\)"),
+    ("mpc.branch(end+1, :) = [1 5 0 0.1 0 0 0 0 0 0 1 -360 360];", r"changes `mpc.branch`"),
+    ("Vbase = mpc.bus(1, 10) * 1e3; Sbase = mpc.baseMVA * 1e6;\n"
+     "mpc.branch(:, [BR_R BR_X]) = mpc.branch(:, [BR_R BR_X]) / (Vbase^2 / Sbase);",
+     r"changes `mpc.branch`"),
+    ("mpc.baseMVA = 200;", r"assigns `mpc.baseMVA` again \(first on line 4\)"),
+    ("mpc = scale_load(2, mpc);", r"assigns `mpc` itself"),
+])
+def test_code_that_changes_the_tables_is_refused(tmp_path, extra, match):
+    with pytest.raises(po.CaseError, match=match):
+        _load(tmp_path, _case9_text() + "\n" + extra + "\n")
+
+
+def test_expression_base_is_refused(tmp_path):
+    with pytest.raises(po.CaseError, match=r"line 4 .* `mpc.baseMVA` an expression"):
+        _load(tmp_path, _case9_text().replace("mpc.baseMVA = 100;", "mpc.baseMVA = 50/3;"))
+
+
+@pytest.mark.parametrize("name, line", [("case33bw", 122), ("case69", 209), ("case15nbr", 77)])
+def test_shipped_cases_that_convert_units_in_code_are_refused(name, line):
+    # they give R, X in ohms and loads in kW and convert them in MATLAB after the tables;
+    # read literally, case33bw's power flow did not converge (MATPOWER's: min |V| 0.9131)
+    with pytest.raises(po.CaseError, match=rf"line {line} of .*{name}\.m' changes `mpc\."):
+        po.load_case(name)
