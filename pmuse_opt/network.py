@@ -398,7 +398,8 @@ def _validate_tables(name: str, ppc: dict, *, min_bus_id: int = 1) -> None:
 
     Refused, in this order: ``baseMVA`` not positive and finite; a non-finite entry in a
     column that is read; a non-integer bus number; bus numbers below ``min_bus_id``
-    (MATPOWER numbers buses from 1) or repeated; a bus type outside 1-4; ``VM <= 0``;
+    (MATPOWER numbers buses from 1) or repeated; a bus type outside 1-4; ``VM <= 0``
+    at a bus that is not isolated;
     a branch status or generator status other than 0 or 1 (the admittance matrix
     multiplies by the status, so ``-1`` or ``0.5`` would be an out-of-service flag that
     scales the admittance); a negative tap (``TAP = 0`` means ratio 1, as in MATPOWER);
@@ -446,7 +447,7 @@ def _validate_tables(name: str, ppc: dict, *, min_bus_id: int = 1) -> None:
     if bad.size:
         raise CaseError(f"{_where(name, 'bus', int(bad[0]), 'BUS_TYPE')} must be "
                         f"1 (PQ), 2 (PV), 3 (reference) or 4 (isolated); got {bus[bad[0], 1]}")
-    bad = np.flatnonzero(bus[:, _VM] <= 0)
+    bad = np.flatnonzero((bus[:, _VM] <= 0) & (bus[:, _BUS_TYPE] != 4))  # isolated: dropped
     if bad.size:
         raise CaseError(f"{_where(name, 'bus', int(bad[0]), 'VM')} must be positive; "
                         f"got {bus[bad[0], _VM]}")
@@ -712,6 +713,8 @@ def _ppc_from_source(name_or_path) -> tuple[str, dict]:
             raise CaseError(f"case dict lacks the field {missing[0]!r}; "
                             "expected 'baseMVA', 'bus', 'gen' and 'branch'")
         base = name_or_path["baseMVA"]
+        if isinstance(base, np.ndarray) and base.size == 1 and base.dtype.kind in "iuf":
+            base = base.reshape(()).item()   # scipy.io.loadmat gives array([[100.]])
         if isinstance(base, bool) or not isinstance(base, (int, float, np.integer, np.floating)):
             raise CaseError(f"case {name!r}: `baseMVA` must be a number; got {base!r}")
         try:
@@ -776,7 +779,10 @@ def load_case(name_or_path) -> Network:
     -------
     Network
         Admittance matrices from pypower's ``makeYbus`` in the bus order of the case
-        (isolated buses removed).
+        (isolated buses removed).  Only ``baseMVA``, ``bus``, ``gen`` and ``branch`` are
+        read: DC lines (``mpc.dcline``) are left out, as MATPOWER's ``runpf`` leaves them
+        out unless ``toggle_dcline(mpc, 'on')`` is called (case_RTS_GMLC and
+        case_SyntheticUSA have them); model a DC line's transfer as injections at its ends.
 
     Raises
     ------
@@ -945,7 +951,14 @@ def solve_power_flow(net: Network, *, loads: np.ndarray | None = None,
         warnings.simplefilter("ignore")
         import contextlib
         with contextlib.redirect_stdout(devnull):
-            result, success = runpf(ppc, opt)
+            try:
+                result, success = runpf(ppc, opt)
+            except (RuntimeError, np.linalg.LinAlgError, FloatingPointError) as exc:
+                # SuperLU's "factor is exactly singular" or "failed to factorize": the
+                # Newton step's Jacobian at an iterate far from any solution
+                raise PowerFlowError(f"the power flow of {net.name} failed: the Newton "
+                                     f"Jacobian could not be factorized ({exc}); the loads "
+                                     f"may be beyond what the network can carry") from None
     seconds = time.perf_counter() - t0
     if not success:
         raise PowerFlowError(f"the power flow of {net.name} did not converge in {max_it} "

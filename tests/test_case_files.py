@@ -127,3 +127,26 @@ def test_shipped_cases_that_convert_units_in_code_are_refused(name, line):
     # read literally, case33bw's power flow did not converge (MATPOWER's: min |V| 0.9131)
     with pytest.raises(po.CaseError, match=rf"line {line} of .*{name}\.m' changes `mpc\."):
         po.load_case(name)
+
+
+def test_an_isolated_bus_may_have_vm_zero_and_basemva_may_be_a_loadmat_array():
+    # type-4 buses are dropped, so their VM is not read (pypower accepts 0 there); and
+    # scipy.io.loadmat gives baseMVA as array([[100.]])
+    ppc = pypower_api.case9()
+    ppc["bus"] = np.vstack([ppc["bus"], [10, 4, 0, 0, 0, 0, 1, 0.0, 0, 345, 1, 1.1, 0.9]])
+    ppc["baseMVA"] = np.array([[100.0]])
+    net = po.load_case(ppc)
+    assert net.n_bus == 9 and net.base_mva == 100.0
+    np.testing.assert_allclose(net.Ybus.toarray(), _reference_ybus(), rtol=0, atol=1e-12)
+
+
+def test_a_failed_factorization_in_the_power_flow_is_a_power_flow_error(monkeypatch):
+    # SuperLU's RuntimeError (seen on case8387pegase with a thousandth of its loads)
+    import pypower.runpf
+
+    def fail(*args, **kwargs):
+        raise RuntimeError("Factor is exactly singular")
+
+    monkeypatch.setattr(pypower.runpf, "runpf", fail)
+    with pytest.raises(po.PowerFlowError, match="could not be factorized"):
+        po.solve_power_flow(po.load_case("case9"))
