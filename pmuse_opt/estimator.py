@@ -638,8 +638,9 @@ class Estimator:
                     f"the measurements do not determine the state of {net.name}: rank "
                     f"deficiency {report.deficiency}; {bus.size} unobservable bus(es) "
                     f"{', '.join(map(str, bus[:10]))}{' ...' if bus.size > 10 else ''} "
-                    f"(reference: {self._ref_msg}; the report is the exception's `.report`)",
-                    deficiency=report.deficiency, report=report)
+                    f"(reference: {self._ref_msg}; the report is the exception's `.report`)"
+                    + _islands_note(net, self.layout), deficiency=report.deficiency,
+                    report=report)
         self.observable = True
 
     def crlb(self, V):
@@ -836,6 +837,25 @@ def _real_array(a, name: str) -> np.ndarray:
     if arr.dtype.kind not in "biuf" or arr.dtype.kind == "b":
         raise SolverError(f"`{name}` must be an array of real numbers; got dtype {arr.dtype}")
     return arr.astype(float)
+
+
+def _islands_note(net, layout) -> str:
+    """A note for the unobservable error of a network in several islands (each with its
+    own reference bus): only one angle is fixed without a PMU phasor in each."""
+    import scipy.sparse as sp
+
+    on = net.branch_in_service & (net.branch_from >= 0) & (net.branch_to >= 0)
+    N = net.n_bus
+    graph = sp.csr_matrix((np.ones(int(on.sum())), (net.branch_from[on], net.branch_to[on])),
+                          shape=(N, N))
+    k, comp = sp.csgraph.connected_components(graph, directed=False)
+    if k < 2:
+        return ""
+    bus = layout.bus[np.isin(layout.kind, ("v_re", "v_im")) & (layout.bus >= 0)]
+    seen = {int(comp[net.bus_index[int(b)]]) for b in bus}
+    return (f"; the network is {k} islands, {len(seen)} of them with a PMU voltage phasor: "
+            f"an island without one has no angle of its own (put a PMU in each, or "
+            f"estimate the islands as separate cases)")
 
 
 def _start(net, x0) -> np.ndarray:

@@ -150,3 +150,23 @@ def test_a_failed_factorization_in_the_power_flow_is_a_power_flow_error(monkeypa
     monkeypatch.setattr(pypower.runpf, "runpf", fail)
     with pytest.raises(po.PowerFlowError, match="could not be factorized"):
         po.solve_power_flow(po.load_case("case9"))
+
+
+def test_two_islands_without_pmus_say_why_they_are_unobservable():
+    # two copies of case9 side by side, each with its own reference bus: the power flow
+    # solves both, but SCADA fixes one angle only; the error says the network is islands
+    a, b = pypower_api.case9(), pypower_api.case9()
+    for key in ("bus", "gen", "branch"):
+        b[key] = b[key].copy()
+    b["bus"][:, 0] += 100
+    b["gen"][:, 0] += 100
+    b["branch"][:, :2] += 100
+    ppc = {"baseMVA": 100.0, **{k: np.vstack([a[k], b[k]]) for k in ("bus", "gen", "branch")}}
+    net = po.load_case(ppc)
+    pf = po.solve_power_flow(net)
+    ms = po.synthesize(net, pf.V, "scada")
+    with pytest.raises(po.NotObservableError, match="the network is 2 islands, 0 of them "
+                                                    "with a PMU voltage phasor"):
+        po.estimate(net, ms)
+    both = po.synthesize(net, pf.V, "scada", pmu=[1, 101])
+    np.testing.assert_allclose(po.estimate(net, both).V, pf.V, rtol=0, atol=1e-8)
