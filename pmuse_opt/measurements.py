@@ -333,24 +333,41 @@ class MeasurementSet:
         names = values.columns if frame else getattr(values, "index", None)
         if names is None or type(names).__name__ == "RangeIndex":
             return values
-        mine = self.labels()
-        if list(names) == list(mine):
+        mine = self._label_index()
+        if names.equals(mine):
             return values.to_numpy()
         where = "columns" if frame else "index"
-        if len(set(mine)) != len(mine):
+        if not mine.is_unique:
             raise error(f"`{what}` is labelled, but the layout's labels repeat (a meter "
                         f"listed twice): pass the values by position (.to_numpy())")
-        unknown = [n for n in names if n not in set(mine)]
-        if unknown:
-            raise error(f"`{what}` {where} has {unknown[0]!r}, which is not a meter of the "
-                        f"layout (its labels: MeasurementSet.labels())")
-        if len(set(names)) != len(names):
+        pos = mine.get_indexer(names)       # each label's row in the set, -1 if none
+        unknown = np.flatnonzero(pos < 0)
+        if unknown.size:
+            bad = names[int(unknown[0])]
+            bad = bad.item() if isinstance(bad, np.generic) else bad
+            raise error(f"`{what}` {where} has {bad!r}, which is not a meter "
+                        f"of the layout (its labels: MeasurementSet.labels())")
+        if not names.is_unique:
             raise error(f"`{what}` {where} lists a meter twice")
-        missing = [n for n in mine if n not in set(names)]
-        if missing:
-            raise error(f"`{what}` {where} lacks the meter {missing[0]!r}")
-        out = values[list(mine)] if frame else values.reindex(list(mine))
-        return out.to_numpy()
+        if len(names) != len(mine):
+            seen = np.zeros(len(mine), dtype=bool)
+            seen[pos] = True
+            raise error(f"`{what}` {where} lacks the meter {mine[int(np.argmin(seen))]!r}")
+        order = np.empty(len(mine), dtype=np.int64)
+        order[pos] = np.arange(len(names))  # the set's row j is the label order[j]
+        a = values.to_numpy()
+        return a[:, order] if frame else a[order]
+
+    def _label_index(self):
+        """:meth:`labels` as a pandas Index, built once (the set and its arrays are
+        read-only): :meth:`aligned` runs at every step of a stream."""
+        idx = self.__dict__.get("_labels_index")
+        if idx is None:
+            import pandas as pd
+
+            idx = pd.Index(self.labels(), dtype=object)
+            self.__dict__["_labels_index"] = idx
+        return idx
 
     def label_view(self) -> "MeasurementLabels":
         """The labels as a lazy read-only sequence (no string is built until it is read)."""

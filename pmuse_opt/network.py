@@ -538,22 +538,100 @@ _UNREAD_COLUMNS = {
 }
 
 
-def _code_of(line: str) -> str:
-    """A MATLAB line without its comment (``%`` outside a quoted string)."""
-    if "%" not in line:
-        return line
+def _code_of(line: str) -> tuple[str, bool]:
+    """A MATLAB line's code: the text before its comment (``%`` outside a quoted string) or
+    before a ``...`` continuation (outside a quoted string, the rest of the line being a
+    comment), and whether the line continues on the next.  A ``'`` right after a name, a
+    number, a closing bracket, ``.`` or another ``'`` is MATLAB's transpose, not a quote."""
+    if "%" not in line and "..." not in line:
+        return line, False
     if "'" not in line and '"' not in line:
-        return line[:line.index("%")]
-    quote = None
-    for i, ch in enumerate(line):
+        i, j = line.find("%"), line.find("...")
+        if j >= 0 and (i < 0 or j < i):
+            return line[:j], True
+        return (line, False) if i < 0 else (line[:i], False)
+    quote, i, n = None, 0, len(line)
+    while i < n:
+        ch = line[i]
         if quote:
             if ch == quote:
-                quote = None
-        elif ch in "'\"":
+                if i + 1 < n and line[i + 1] == quote:   # '' or "" inside a string
+                    i += 1
+                else:
+                    quote = None
+        elif ch == '"' or (ch == "'" and not (i and (line[i - 1].isalnum()
+                                                      or line[i - 1] in "_)]}.'"))):
             quote = ch
         elif ch == "%":
-            return line[:i]
-    return line
+            return line[:i], False
+        elif line.startswith("...", i):
+            return line[:i], True
+        i += 1
+    return line, False
+
+
+def _masked(code: str) -> str:
+    """``code`` (no comment) with the text inside its quoted strings blanked, the same
+    length: brackets, ``=`` and names in a string are not code."""
+    if "'" not in code and '"' not in code:
+        return code
+    out, quote, i, n = list(code), None, 0, len(code)
+    while i < n:
+        ch = code[i]
+        if quote:
+            if ch == quote:
+                if i + 1 < n and code[i + 1] == quote:
+                    out[i] = out[i + 1] = " "
+                    i += 1
+                else:
+                    quote = None
+            else:
+                out[i] = " "
+        elif ch == '"' or (ch == "'" and not (i and (code[i - 1].isalnum()
+                                                      or code[i - 1] in "_)]}.'"))):
+            quote = ch
+        i += 1
+    return "".join(out)
+
+
+def _close_of(text: str, i: int) -> int:
+    """The index of the bracket closing the one at ``text[i]`` (-1 when none)."""
+    depth = 0
+    for j in range(i, len(text)):
+        if text[j] in "([{":
+            depth += 1
+        elif text[j] in ")]}":
+            depth -= 1
+            if depth == 0:
+                return j
+    return -1
+
+
+_MPC_REF = re.compile(r"(?<![\w.])mpc\s*\.\s*(?:([A-Za-z]\w*)\s*)?")
+_ASSIGNS = re.compile(r"\s*=(?!=)")
+
+
+def _writes_of(masked: str, at_start_ok: bool):
+    """The writes of ``masked`` (a logical line, strings blanked) to ``mpc``'s fields other
+    than a literal assignment at the line's start: ``(what, field, index)`` for each
+    ``mpc.f(...) = ``/``mpc.f{...} = `` (index the text in the brackets), ``mpc.(expr) =``
+    (field None) and ``mpc.f =`` elsewhere in the line (index None)."""
+    for m in _MPC_REF.finditer(masked):
+        field, j = m.group(1), m.end()
+        if field is None:
+            if j < len(masked) and masked[j] == "(":
+                k = _close_of(masked, j)
+                if k < 0 or _ASSIGNS.match(masked, k + 1):
+                    yield ("dynamic", None, None)
+            continue
+        if j < len(masked) and masked[j] in "({":
+            k = _close_of(masked, j)
+            if k < 0:
+                yield ("indexed", field, None)
+            elif _ASSIGNS.match(masked, k + 1):
+                yield ("indexed", field, masked[j + 1:k])
+        elif _ASSIGNS.match(masked, j) and not (at_start_ok and m.start() == 0):
+            yield ("field", field, None)
 
 
 def _split_args(text: str) -> list[str]:
@@ -623,11 +701,11 @@ def _literal_case_text(path: str, name: str) -> str:
             continue
         if block:
             continue
-        code = _code_of(line)
+        code, continued = _code_of(line)
         if start is None:
             start = n
-        if "..." in code:
-            pending += code[:code.index("...")] + " "
+        if continued:
+            pending += code + " "
             continue
         logical.append((start, (pending + code).strip()))
         pending, start = "", None
@@ -659,13 +737,21 @@ def _literal_case_text(path: str, name: str) -> str:
                 out.append(f"function mpc = {m.group(1)}")
                 function = True
                 continue
-            m = _INDEXED.match(code)
-            if m is not None:
-                if _writes_read_column(m.group(1), m.group(2)):
-                    refuse(n, f"changes `mpc.{m.group(1)}` after its table: {code!r}")
-                continue
-            if re.match(r"\[?\s*mpc\s*\]?\s*=(?!=)", code):
+            masked = _masked(code)
+            for what, fld, index in _writes_of(masked, True):
+                if what == "dynamic":
+                    refuse(n, f"assigns a field of `mpc` by a computed name: {code!r}")
+                if fld not in ("baseMVA", "bus", "gen", "branch"):
+                    continue
+                if what == "field":
+                    refuse(n, f"assigns `mpc.{fld}` inside other code: {code!r}")
+                if fld == "baseMVA" or index is None or _writes_read_column(fld, index):
+                    refuse(n, f"changes `mpc.{fld}` after its table: {code!r}")
+            if re.match(r"\[?\s*mpc\s*\]?\s*=(?!=)", code) or \
+                    re.search(r"(?:^|[;,])\s*\[[^\]]*(?<![\w.])mpc\b[^\]]*\]\s*=(?!=)", masked):
                 refuse(n, f"assigns `mpc` itself: {code!r}")
+            if _INDEXED.match(code) is not None:
+                continue
             m = _ASSIGN.match(code)
             if m is None:
                 continue  # other code: variables, control flow, idx_bus, ...
@@ -677,6 +763,7 @@ def _literal_case_text(path: str, name: str) -> str:
             fields.setdefault(field, n)
             if value.startswith("[") or value.startswith("{"):
                 closing = "]" if value[0] == "[" else "}"
+                table_at, table_read = len(out), read
                 out.append(f"mpc.{field} = {value[0]}")
                 code = value[1:]
             elif _SCALAR.match(value):
@@ -686,12 +773,19 @@ def _literal_case_text(path: str, name: str) -> str:
                 refuse(n, f"assigns `mpc.{field}` an expression, not a literal: {code!r}")
             else:
                 continue
-        end = code.find(closing)
+        end = (code if "'" not in code and '"' not in code else _masked(code)).find(closing)
         if end < 0:
             rows(code)
             continue
         rows(code[:end])
         rest = code[end + 1:].strip()
+        if not table_read and (re.fullmatch(r"'\s*;?", rest) or (
+                len(out) == table_at + 1 and rest in ("", ";"))):
+            # a transposed or empty table this package does not read (mpc.gencost = [...]',
+            # mpc.dcline = [], on which the parser failed)
+            del out[table_at:]
+            closing = None
+            continue
         if rest not in ("", ";"):
             refuse(n, f"has code after the closing {closing!r} of a table: {rest!r}")
         out.append(closing + ";")

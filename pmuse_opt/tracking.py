@@ -1367,7 +1367,7 @@ class Tracker:
         if taken_at is None:
             tau = None
         else:
-            ta = _real_array(taken_at)
+            ta = _real_array(self.layout.aligned(taken_at, "Tracker.step taken_at"))
             if ta is None:
                 raise MeasurementError(f"Tracker.step `taken_at` must be real time stamps; got "
                                        f"{type(taken_at).__name__}" + _kind_note(taken_at))
@@ -1560,11 +1560,13 @@ class Tracker:
         # residual over the threshold is a gross error unless one noise row's step
         # explains the innovations better
         sqS = inno["sqS"]
-        if not linear and dt > 0:
-            self._screen_scan(nu, sqS, pmu, rows)
         # the PMU rows over the threshold, and the largest whitened residual's row
         n_over, worst, r_worst = _screen(nu, sqS, inno["r"], pmu, self.threshold)
         sudden = n_over > self.max_flagged
+        if not linear and dt > 0 and not sudden:
+            # (as the information form: when the PMU rows say the state moved, a scan's
+            # rows far from the prediction are its evidence, not gross errors)
+            self._screen_scan(nu, sqS, pmu, rows)
         if not sudden and dt > 0:   # the first step has no prediction to be off from
             if r_worst > self.threshold:
                 # just after a change of state the evidence for bad data must be stronger

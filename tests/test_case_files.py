@@ -88,6 +88,17 @@ def _variants():
         "function [mpc]": base.replace("function mpc = c9", "function [mpc] = c9"),
         "function c9()": base.replace("function mpc = c9", "function mpc = c9()"),
         "crlf": base.replace("\n", "\r\n"),
+        # '...' and '%' inside a string are text, not a continuation or a comment (the
+        # string's '...' joined the next line: the names' table lost a row)
+        "strings with ... and %": base + "\nmpc.bus_name = {\n" + "".join(
+            f"\t'Bus {i}{' ... HV' if i == 3 else ' 100%' if i == 4 else ''}';\n"
+            for i in range(1, 10)) + "};\n",
+        # a transposed table that is not read (MATLAB's ]'), here the generator costs
+        "transposed gencost": base + "\nmpc.gencost = [\n\t2\t2\t2\n\t0\t0\t0\n"
+                                     "\t0\t0\t0\n\t3\t3\t3\n\t0.11\t0.085\t0.1225\n"
+                                     "\t5\t1.2\t1\n\t150\t600\t335\n]';\n",
+        # an empty table that is not read ("max() arg is an empty sequence" from the parser)
+        "empty dcline": base + "\nmpc.dcline = [];\nmpc.areas = [\n];\n",
         "unread column edited": base + "\n[GEN_BUS, PG, QG, QMAX, QMIN, VG, MBASE, GEN_STATUS, "
                                        "PMAX, PMIN] = idx_gen;\nfixed = 0;\nif fixed\n"
                                        "    mpc.gen(:, [PMAX, QMAX]) = 0;\nend\n",
@@ -110,10 +121,27 @@ def test_matlab_syntax_loads_the_network_matpower_loads(tmp_path, variant):
      r"changes `mpc.branch`"),
     ("mpc.baseMVA = 200;", r"assigns `mpc.baseMVA` again \(first on line 4\)"),
     ("mpc = scale_load(2, mpc);", r"assigns `mpc` itself"),
+    # writes that do not start their line, or not by a plain field name, were left out
+    ("for i = 1:3, mpc.bus(i, 3) = 0; end", r"changes `mpc.bus` after its table"),
+    ("if true, mpc.gen(1, 2) = 0; end", r"changes `mpc.gen` after its table"),
+    ("x = 1; mpc.branch(2, 4) = 1;", r"changes `mpc.branch` after its table"),
+    ("mpc.baseMVA(1) = 10;", r"changes `mpc.baseMVA` after its table"),
+    ("mpc.('baseMVA') = 10;", r"assigns a field of `mpc` by a computed name"),
+    ("if true, mpc.baseMVA = 10; end", r"assigns `mpc.baseMVA` inside other code"),
+    ("[mpc.bus] = deal(zeros(9, 13));", r"assigns `mpc` itself"),
 ])
 def test_code_that_changes_the_tables_is_refused(tmp_path, extra, match):
     with pytest.raises(po.CaseError, match=match):
         _load(tmp_path, _case9_text() + "\n" + extra + "\n")
+
+
+def test_code_after_a_tables_closing_bracket_is_refused(tmp_path):
+    # a write of a read column on the table's closing line: MATPOWER runs it
+    text = _case9_text()
+    i = text.index("];", text.index("mpc.branch = ["))
+    text = text[:i] + "]; mpc.branch(2, 4) = 1;" + text[i + 2:]
+    with pytest.raises(po.CaseError, match=r"has code after the closing '\]' of a table"):
+        _load(tmp_path, text)
 
 
 def test_expression_base_is_refused(tmp_path):

@@ -961,6 +961,80 @@ def test_a_labelled_series_is_read_by_label(case14):
         b.step(1 / 30, pd.Series(exact, index=[f"x{i}" for i in range(len(lay))]))
 
 
+@pytest.mark.parametrize("form", ["dense", "information"])
+def test_a_scan_with_a_sudden_change_keeps_the_rows_that_see_it(case14, form):
+    """A load step of 5 MW at bus 14 in the frame of a scan: the PMU rows declare a sudden
+    change, and the scan's rows that see the step (bus 14's injection) are evidence of it,
+    not gross errors.  The dense form screened the scan before it looked at the PMU rows
+    and left bus 14's injection out, flagged as bad data; the information form kept it."""
+    pp = pytest.importorskip("pypower.api")
+    net = case14
+    V0 = po.solve_power_flow(net).V
+    scada = po.synthesize(net, V0, "scada", sigma=0.01, rng=0)
+    pmu = MeasurementSet.from_records([{"kind": k, "bus": b, "value": 0.0, "sigma": 1e-3}
+                                       for k in ("v_re", "v_im") for b in (2, 6, 9)])
+    lay = MeasurementSet.concat([scada, pmu])
+    ns, sig = len(scada), np.asarray(lay.sigma)
+    loads = pp.case14()["bus"][:, 2:4].copy()
+    loads[13, 0] += 5.0
+    V1 = po.solve_power_flow(net, loads=loads).V
+    e0, e1 = (measurement_values(net, V, lay.kind, lay.bus, lay.branch, lay.side)
+              for V in (V0, V1))
+    rng = np.random.default_rng(3)
+    tr = Tracker(net, lay, form=form)
+    for k in range(31):
+        z = (e0 if k < 30 else e1) + sig * rng.standard_normal(len(lay))
+        if k % 30:
+            z[:ns] = np.nan
+        out = tr.step(k / 30, z)
+    assert out.sudden_change and out.converged
+    assert not out.flagged[:ns].any()
+    assert np.abs(out.V - V1).max() < 3e-3
+
+
+def test_labelled_time_stamps_are_read_by_label_with_the_values(case14):
+    # `taken_at` as a Series labelled like the values, both in another order: the values
+    # were reordered by label but the time stamps read by position (each value aged by
+    # another meter's age: 1.3e-3 p.u. off the positional step)
+    net = case14
+    truth, V, lay, ns = _scada_and_pmus(net, (2, 6, 9))
+    exact = measurement_values(net, V, lay.kind, lay.bus, lay.branch, lay.side)
+    labels = list(lay.labels())
+    rng = np.random.default_rng(1)
+    order = rng.permutation(len(lay))
+    z = exact + np.asarray(lay.sigma) * rng.standard_normal(len(lay))
+    ta = np.full(len(lay), 1.0)
+    ta[:ns] = np.linspace(0.0, 0.9, ns)
+    a, b = (Tracker(net, lay, process_noise=1e-4) for _ in range(2))
+    a.step(0.0, exact), b.step(0.0, exact)
+    sa = a.step(1.0, z, taken_at=ta)
+    sb = b.step(1.0, pd.Series(z, index=labels).iloc[order],
+                taken_at=pd.Series(ta, index=labels).iloc[order])
+    np.testing.assert_array_equal(sa.state, sb.state)
+
+
+def test_a_large_labelled_series_is_aligned_in_linear_time():
+    # 8607 meters in reverse order: a set of the labels was built for each label (9 s;
+    # case2869pegase's SCADA, 26935 meters, 88 s a step); now a pandas indexer
+    import time
+
+    recs = [{"kind": k, "bus": b, "value": 0.0, "sigma": 0.01}
+            for b in range(1, 2870) for k in ("p_inj", "q_inj", "vm2")]
+    lay = MeasurementSet.from_records(recs)
+    values = np.arange(len(lay), dtype=float)
+    s = pd.Series(values, index=list(lay.labels())).iloc[::-1]
+    t0 = time.perf_counter()
+    out = lay.aligned(s)
+    assert time.perf_counter() - t0 < 1.0
+    np.testing.assert_array_equal(out, values)
+    with pytest.raises(MeasurementError, match="lacks the meter 'p_inj at bus 1'"):
+        lay.aligned(s.iloc[:-1])
+    with pytest.raises(MeasurementError, match="has 'x', which is not a meter"):
+        lay.aligned(pd.concat([s, pd.Series([1.0], index=["x"])]))
+    with pytest.raises(MeasurementError, match="lists a meter twice"):
+        lay.aligned(pd.concat([s, s.iloc[:1]]))
+
+
 @pytest.mark.parametrize("form, options", TWIN_FORMS)
 def test_a_gross_scada_value_is_left_out_of_its_scan(case14, form, options):
     """A 30-sigma error in one SCADA value of a scan is screened at the prediction (its own
