@@ -48,8 +48,11 @@ def test_rows_equal_direct_crosscheck(tmp_path):
     assert sorted(df.groupby("formulation").size().items()) == [
         ("eq5-literal", 4), ("tikhonov", 4), ("trust-region", 4)]
     # the deviations are solver-rounding figures (1e-14 .. 1e-8) and two identical direct
-    # calls already differ by up to ~1e-3 of them (formulations.crosscheck is not
-    # bit-reproducible); the closed-form step norm pins the data to 1e-9
+    # calls differ by a part of them (formulations.crosscheck is not bit-reproducible: up
+    # to 1e-3 of them with one set of wheels, 1.6e-2 of a 2.2e-13 figure with numpy 2.4.6
+    # and Clarabel 0.11.1): the row and the direct call must give the same rounding level
+    # (within a factor 2), the closed-form step norm pins the data and the formulation to
+    # 1e-9
     for row in df.itertuples():
         rep = _direct(row)
         steps = rep.select(row.formulation, "CLARABEL")
@@ -57,10 +60,9 @@ def test_rows_equal_direct_crosscheck(tmp_path):
             rep.statuses(row.formulation, "CLARABEL"))
         np.testing.assert_allclose(row.formulation_step_norm,
                                    max(r.step_norm for r in steps), rtol=1e-9)
-        np.testing.assert_allclose(row.formulation_rel_dev,
-                                   rep.max_rel(row.formulation, "CLARABEL"), rtol=1e-2)
-        np.testing.assert_allclose(row.formulation_abs_dev,
-                                   rep.max_abs(row.formulation, "CLARABEL"), rtol=1e-2)
+        for got, want in ((row.formulation_rel_dev, rep.max_rel(row.formulation, "CLARABEL")),
+                          (row.formulation_abs_dev, rep.max_abs(row.formulation, "CLARABEL"))):
+            assert want < 1e-7 and 0.5 <= got / want <= 2.0, (row.formulation, got, want)
         assert row.formulation_iterations == 2 and row.formulation_error is None
     # the same estimate is repeated per formulation: the report counts it once
     rep = sweep_report(tmp_path, write=False)
