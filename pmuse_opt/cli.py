@@ -15,6 +15,7 @@ import numpy as np
 import formulations
 import pmuse_opt as po
 
+from .baddata import chi_square_test
 from .errors import NotObservableError, PmuseError
 from .scenarios.reproduce import reproduce
 from .solvers import CRITERIA, METHODS
@@ -176,7 +177,26 @@ def format_bus_table(res, max_rows: int = 40) -> str:
                       f"success     {res.success} (status {res.status}: {res.message})",
                       f"iterations  {res.nit}",
                       f"||eps||     {res.cost:.6e}",
-                      f"reference   {res.info.get('reference')}"])
+                      f"reference   {res.info.get('reference')}"] + _fit_line(res))
+
+
+def _fit_line(res) -> list[str]:
+    """The chi-square test of the WLS fit (``||eps||^2`` on ``m - n`` degrees of freedom): a
+    file in the wrong units or sign convention fits far worse than its sigmas say."""
+    ms = res.measurement_set
+    if res.info.get("criterion", "wls") != "wls" or ms is None or not res.success:
+        return []
+    n = 2 * res.net.n_bus - (0 if ms.has_phasor else 1)
+    dof = len(ms) - n
+    if dof <= 0:
+        return []
+    J = float(res.cost) ** 2
+    p, alarm = chi_square_test(J, dof, 0.01)
+    verdict = ("a gross error, or meters in other units or sign conventions than "
+               "docs/measurements.md says (identify with --bad-data)" if alarm
+               else "consistent with the sigmas")
+    return [f"fit         ||eps||^2 = {J:.4g} on {dof} degrees of freedom, chi-square p = "
+            f"{p:.2g}: {verdict}"]
 
 
 def format_estimate(net, V_true, res, max_rows: int = 40) -> str:

@@ -110,6 +110,23 @@ def test_an_unobservable_meter_file_prints_the_report(tmp_path, capsys):
     assert f"pmuse observability case30 --measurements {path} --restore" in err
 
 
+def test_the_fit_line_says_when_a_file_does_not_fit(tmp_path, capsys):
+    # the same meters, once as written and once with every power's sign flipped (a load
+    # convention): the chi-square test of the fit tells them apart
+    import pandas as pd
+
+    good = _meter_file(tmp_path, [])
+    flipped = str(tmp_path / "flipped.csv")
+    df = pd.read_csv(good)
+    powers = df.kind.isin(["p_inj", "q_inj", "p_flow", "q_flow"])
+    df.loc[powers, "value"] *= -1
+    df.to_csv(flipped, index=False)
+    assert main(["estimate", "case30", "--measurements", good]) == 0
+    assert "consistent with the sigmas" in capsys.readouterr().out
+    main(["estimate", "case30", "--measurements", flipped])
+    assert "a gross error, or meters in other units or sign" in capsys.readouterr().out
+
+
 def test_place_pmus_prints_the_optimum(capsys):
     assert main(["place-pmus", "case14", "--zero-injection", "no"]) == 0
     out = capsys.readouterr().out
