@@ -444,6 +444,28 @@ CONSISTENCY_OPTIONS = MappingProxyType({
     "noise_split": "prior", "common_mode": "load"})
 
 
+#: a PMU voltage phasor below this magnitude (p.u.) is a dropout, not a reading
+DROPOUT_VM = 0.1
+
+
+def _dropout_groups(net, layout, linear):
+    """For each bus with a PMU voltage phasor (``v_re`` and ``v_im`` rows): its two rows and
+    every phasor row located there (the voltage and the currents metered at that bus)."""
+    kind = np.asarray(layout.kind)
+    at = layout.located_at(net)
+    re_rows = np.flatnonzero(kind == "v_re")
+    im_of = {int(at[i]): int(i) for i in np.flatnonzero(kind == "v_im")}
+    re_row, im_row, rows_of = [], [], []
+    for i in re_rows:
+        j = im_of.get(int(at[i]))
+        if j is None:
+            continue
+        re_row.append(int(i))
+        im_row.append(j)
+        rows_of.append(np.flatnonzero(linear & (at == at[i])))
+    return np.array(re_row, dtype=np.int64), np.array(im_row, dtype=np.int64), rows_of
+
+
 class _LeaveOut(Exception):
     """Rows of a scan to leave out as gross errors (:meth:`Tracker._screen_scan`)."""
 
@@ -1170,6 +1192,7 @@ class Tracker:
         self.is_pmu = np.asarray(layout.source == "pmu")
         self.is_linear = np.isin(layout.kind, PHASOR_KINDS)
         self._squared = np.isin(layout.kind, SQUARED_KINDS)  # vm2, im2: values >= 0
+        self._dropouts = _dropout_groups(net, layout, self.is_linear)
         self._h0 = self.model.evaluate(np.append(np.zeros(self.n), 1.0))  # 0 for phasors
         self._L = None if form == "information" else \
             self.model.jacobian(np.append(np.zeros(self.n), 1.0), dense=True)
@@ -1415,7 +1438,10 @@ class Tracker:
         t : float
             Time of the step (s), increasing.
         values : array_like, (len(layout),)
-            Measured values in layout order; NaN marks a row absent at this step.
+            Measured values in layout order; NaN marks a row absent at this step.  A PMU
+            whose voltage phasor reads below :data:`DROPOUT_VM` p.u. (a dropout filled
+            with zeros) is absent: its phasor rows (the voltage and the currents metered at
+            its bus) are left out and ``flagged``.
         taken_at : float or array_like, optional
             Time stamp of each value (default ``t``); older values are aged (module
             docstring).
@@ -1431,13 +1457,45 @@ class Tracker:
             N voltages or 2N finite numbers, or a numerical failure of the update.
         MeasurementError
             ``values`` not ``len(layout)`` real numbers (NaN for an absent row; no
-            infinity) with at least one PMU phasor, or ``taken_at`` not real time stamps
-            (one, or one per row) none after ``t``; all checked before any work.
+            infinity) with at least one PMU phasor that is not a dropout, or ``taken_at``
+            not real time stamps (one, or one per row) none after ``t``; all checked
+            before any work.
         """
         if alarm is not False and alarm is not True and not isinstance(alarm, np.bool_):
             raise ModelError(f"Tracker.step `alarm` must be True or False; got {alarm!r:.60}")
         t, z, present, pat, tau, truth = self._check_step(t, values, taken_at, truth)
         alarm = bool(alarm)
+        dropped = self._dropout_rows(z, present, t)
+        if dropped is not None:
+            z, present = np.where(dropped, np.nan, z), present & ~dropped
+            pat = self._pattern(present)
+        res = self._steps(t, z, present, pat, tau, alarm, truth)
+        if dropped is not None:
+            res.flagged[dropped] = True
+        return res
+
+    def _dropout_rows(self, z, present, t):
+        """The phasor rows of the PMUs whose voltage phasor reads below
+        :data:`DROPOUT_VM` p.u. in this frame (a dropout filled with zeros: no bus of a
+        network in service is at that voltage), or None.  They are left out, and flagged."""
+        re_row, im_row, rows_of = self._dropouts
+        if re_row.size == 0:
+            return None
+        ok = present[re_row] & present[im_row]
+        low = ok & (np.hypot(z[re_row], z[im_row]) < DROPOUT_VM)
+        if not low.any():
+            return None
+        out = np.zeros(self.m, dtype=bool)
+        for g in np.flatnonzero(low):
+            out[rows_of[g]] = True
+        if not (present & ~out & self.is_linear).any():
+            raise MeasurementError(f"Tracker.step at t={t}: every PMU voltage phasor present "
+                                   f"reads below {DROPOUT_VM} p.u. (a dropout filled with "
+                                   f"zeros?); mark missing values NaN")
+        return out
+
+    def _steps(self, t, z, present, pat, tau, alarm, truth) -> TrackStep:
+        """The step, with the rows a scan cannot keep left out (see :meth:`step`)."""
         if pat.linear:      # a PMU frame: a Kalman update, nothing to converge
             return self._one_step(t, z, present, pat, tau, alarm, truth)
         saved = self._saved_state()

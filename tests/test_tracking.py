@@ -1054,3 +1054,32 @@ def test_a_gross_scada_value_is_left_out_of_its_scan(case14, form, options):
         assert sa.flagged[:ns].sum() == (k == 60) and sa.flagged[bad[0]] == (k == 60)
 
     _twin_run(case14, form, options, 125, 6, spoil, check)
+
+
+@pytest.mark.parametrize("form", ["dense", "information"])
+def test_a_pmu_dropout_filled_with_zeros_is_left_out(case14, form):
+    """A PMU whose values are zero for a frame (a dropout filled with zeros) was taken for a
+    change of state (error 9e-2, seconds to recover).  Its voltage phasor reads 0 p.u.: its
+    rows are left out and flagged, the step equal to a tracker's that got NaN there; when
+    every PMU drops out the step is refused by name, before any work."""
+    truth, V, lay, ns = _scada_and_pmus(case14, (2, 6, 9))
+    bus6 = np.flatnonzero((np.asarray(lay.source) == "pmu") & (lay.bus == 6))
+    assert bus6.size == 2
+
+    def spoil(k, za, zb, lay, ns):
+        if k == 40:
+            za[bus6] = 0.0
+            zb[bus6] = np.nan
+
+    def check(k, sa, sb, ns):
+        assert sa.flagged[bus6].all() == (k == 40) and not sb.flagged.any()
+        assert not sa.sudden_change
+
+    sa, _, V = _twin_run(case14, form, {}, 50, 2, spoil, check)
+    tr = Tracker(case14, lay, process_noise=1e-6, form=form)
+    z = measurement_values(case14, V, lay.kind, lay.bus, lay.branch, lay.side)
+    tr.step(0.0, z)
+    z[ns:] = 0.0
+    with pytest.raises(MeasurementError, match="every PMU voltage phasor present reads below"):
+        tr.step(1 / 30, z)
+    assert tr.t == 0.0
