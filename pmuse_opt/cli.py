@@ -186,8 +186,10 @@ def _fit_line(res) -> list[str]:
     ms = res.measurement_set
     if res.info.get("criterion", "wls") != "wls" or ms is None or not res.success:
         return []
-    n = 2 * res.net.n_bus - (0 if ms.has_phasor else 1)
-    dof = len(ms) - n
+    n = res.info.get("n_free")
+    if n is None:
+        return []
+    dof = len(ms) - int(n)
     if dof <= 0:
         return []
     J = float(res.cost) ** 2

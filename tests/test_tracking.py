@@ -1013,20 +1013,22 @@ def test_labelled_time_stamps_are_read_by_label_with_the_values(case14):
     np.testing.assert_array_equal(sa.state, sb.state)
 
 
-def test_a_large_labelled_series_is_aligned_in_linear_time():
-    # 8607 meters in reverse order: a set of the labels was built for each label (9 s;
-    # case2869pegase's SCADA, 26935 meters, 88 s a step); now a pandas indexer
-    import time
-
+def test_a_large_labelled_series_is_aligned_from_labels_built_once(monkeypatch):
+    # 8607 meters in reverse order (a set of the labels was once built for each label, and
+    # the labels for each call: aligned runs at every step of a stream; the timing is a
+    # review's, not a test's): the values come back in layout order, and however many
+    # calls, the layout's labels are built once
     recs = [{"kind": k, "bus": b, "value": 0.0, "sigma": 0.01}
             for b in range(1, 2870) for k in ("p_inj", "q_inj", "vm2")]
     lay = MeasurementSet.from_records(recs)
     values = np.arange(len(lay), dtype=float)
     s = pd.Series(values, index=list(lay.labels())).iloc[::-1]
-    t0 = time.perf_counter()
-    out = lay.aligned(s)
-    assert time.perf_counter() - t0 < 1.0
-    np.testing.assert_array_equal(out, values)
+    built = []
+    real = MeasurementSet.labels
+    monkeypatch.setattr(MeasurementSet, "labels", lambda self: built.append(1) or real(self))
+    for _ in range(3):
+        np.testing.assert_array_equal(lay.aligned(s), values)
+    assert len(built) == 1
     with pytest.raises(MeasurementError, match="lacks the meter 'p_inj at bus 1'"):
         lay.aligned(s.iloc[:-1])
     with pytest.raises(MeasurementError, match="has 'x', which is not a meter"):
