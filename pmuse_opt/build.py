@@ -112,12 +112,9 @@ def _bus_lookup(net, buses):
 
 
 def _kind_codes(kinds) -> np.ndarray:
-    """Position in ``KINDS`` of each kind string (-1 for none of them).
-
-    ASCII strings of up to 9 characters are packed 7 bits a character into one integer
-    (injective: numpy pads with NUL), compared with each kind's integer instead of the
-    strings.
-    """
+    """Position in ``KINDS`` of each kind string (-1 for none of them): ASCII strings of up
+    to 9 characters are packed 7 bits a character into one integer (injective: numpy pads
+    with NUL), compared with each kind's integer instead of the strings."""
     kinds = np.ascontiguousarray(kinds)
     w = kinds.dtype.itemsize // 4
     code = np.full(kinds.size, -1, dtype=np.int64)
@@ -138,12 +135,9 @@ def _kind_codes(kinds) -> np.ndarray:
 
 
 def _coded(net, measurements):
-    """Kind codes, positions and sides of the measurements, or None if one is invalid.
-
-    ``pos`` is the bus position (bus kinds) or the branch row (branch kinds); the tests
-    are those of :meth:`MeasurementSet.check_against` (known bus, branch row in range and
-    in service), vectorised.
-    """
+    """Kind codes, positions (``pos``: bus position or branch row) and sides of the
+    measurements, or None if one fails a test of :meth:`MeasurementSet.check_against`
+    (known bus, branch row in range and in service), here vectorised."""
     code = _kind_codes(measurements.kind)
     if (code < 0).any():
         return None
@@ -163,12 +157,10 @@ def _coded(net, measurements):
 
 
 def build_model(net, measurements: MeasurementSet) -> QuadraticModel:
-    """The :class:`QuadraticModel` of ``measurements`` on ``net``, rows in measurement order.
-
-    Its target ``b`` is ``measurements.value``.
-    The model is over ``z = (v_x; v_y; 1)`` of length ``2N + 1``; see the module docstring
-    for the form of each kind.  Raises :class:`MeasurementError` for a measurement on an
-    unknown bus or an unknown or out-of-service branch.
+    """The :class:`QuadraticModel` of ``measurements`` on ``net``, rows in measurement order,
+    over ``z = (v_x; v_y; 1)`` of length ``2N + 1`` (the form of each kind: module
+    docstring), with the targets :func:`model_targets`.  Raises :class:`MeasurementError`
+    for a measurement on an unknown bus or an unknown or out-of-service branch.
     """
     if not isinstance(net, Network):
         raise ModelError(f"`net` must be a Network (see load_case); got {type(net).__name__}")
@@ -235,9 +227,8 @@ def _correlated_pairs(model: QuadraticModel, ms: MeasurementSet) -> QuadraticMod
 
 def model_targets(ms: MeasurementSet, values=None) -> np.ndarray:
     r"""The targets ``b`` of ``build_model(net, ms)`` for the readings ``values`` (default
-    ``ms.value``, in ``ms``'s order): the readings, but the second row ``i`` of a correlated
-    pair ``(p, i)`` is whitened, ``(z_i - k z_p) / c`` with ``k = rho s_i / s_p`` and
-    ``c = sqrt(1 - rho^2)`` (:func:`_correlated_pairs`), so that ``(b - h(x)) / sigma`` is
+    ``ms.value``, in ``ms``'s order): the readings, a correlated pair's second row whitened
+    to ``(z_i - k z_p) / c`` (:func:`_correlated_pairs`), so that ``(b - h(x)) / sigma`` is
     the whitened residual of every row."""
     z = np.array(ms.value if values is None else values, dtype=float)
     i = np.flatnonzero(ms.partner >= 0)

@@ -20,32 +20,26 @@ def estimate(net, measurements: MeasurementSet, *, method: str | None = None, x0
 
     Minimises ``rho(W (b - h(v)))`` with ``W = diag(1/sigma)`` over the Cartesian state
     ``v = [v_x; v_y]`` (eqs. 2-4), ``rho`` the criterion: ``||.||_2^2`` (WLS),
-    ``||.||_1`` (LAV) or Huber's function.  The same as
-    ``Estimator(net, measurements, method=..., criterion=..., reference=...,
-    reference_angle=..., check_observability=..., **options).estimate(x0=x0)``; build
-    the :class:`~pmuse_opt.estimator.Estimator` once to estimate further snapshots of the
-    same meters.
+    ``||.||_1`` (LAV) or Huber's function.  The same as ``Estimator(net, measurements,
+    ...).estimate(x0=x0)`` with the other keywords; build the
+    :class:`~pmuse_opt.estimator.Estimator` once to estimate further snapshots of the same
+    meters.
 
     Parameters
     ----------
     net : Network
     measurements : MeasurementSet
-    method : str, optional
-        A method of :func:`pmuse_opt.solve` that minimises ``criterion``; default
-        ``"curvilinear"`` for WLS and the criterion's own method otherwise.
+    method, criterion, reference, reference_angle, check_observability, **options
+        See :class:`~pmuse_opt.estimator.Estimator` (``options`` go to
+        :func:`pmuse_opt.solve`).
     x0 : "flat" or array_like
         ``"flat"`` is ``v = [1_N; 0_N]``; an array is the real Cartesian state
         ``[v_x; v_y]`` (length 2N) or complex voltages (length N).
-    criterion, reference, reference_angle, check_observability, **options
-        See :class:`~pmuse_opt.estimator.Estimator` (``options`` go to
-        :func:`pmuse_opt.solve`: ``tol``, ``xtol``, ``max_iter``, ``callback``, ``fixed``,
-        method options such as ``step="svd"``).
 
     Returns
     -------
     EstimationResult
-        ``info["reference"]`` says how the reference was fixed; ``info["fixed"]`` are
-        the fixed coordinates in the solver's frame (slack angle 0 before step 3).
+        As :meth:`Estimator.estimate <pmuse_opt.estimator.Estimator.estimate>` returns it.
 
     Raises
     ------

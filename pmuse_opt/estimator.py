@@ -1,21 +1,16 @@
 r"""The estimator of one network and one meter layout: built once, it serves snapshots.
 
-:class:`Estimator` is made for a network and a meter layout (a :class:`MeasurementSet`
-whose values are the first snapshot's).  It builds the quadratic model of the meters once,
-the weights ``W = diag(1/sigma)`` and the angle reference, and keeps the observability
-verdict of the layout; :meth:`Estimator.estimate` estimates one snapshot (new values, new
-sigmas), :meth:`Estimator.series` a time series of them.  :func:`pmuse_opt.estimate` is
-``Estimator(net, ms, ...).estimate(x0=...)``.
+:class:`Estimator` builds, for a network and a meter layout (a :class:`MeasurementSet`
+whose values are the first snapshot's), the quadratic model of the meters, the weights
+``W = diag(1/sigma)`` and the angle reference once, and keeps the layout's observability
+verdict.  :func:`pmuse_opt.estimate` is ``Estimator(net, ms, ...).estimate(x0=...)``.
 
-New values change only the model's target (:meth:`QuadraticModel.with_target`: the same
-forms and sparse pattern), so everything planned on the pattern is reused: the Jacobian's
-index arrays (shared by the model's copies) and the products ``A^T A`` and symbolic
-analysis of :attr:`Estimator.plan` (a :class:`~pmuse_opt.solvers.SolvePlan`, handed to
-every solve and to the observability test).  For a correlated pair ``(p, i)``
-(:attr:`MeasurementSet.partner`) the model's row ``i`` is ``(M_i - k M_p) / c`` with target
-``(z_i - k z_p) / c``, ``k = rho s_i / s_p``, ``c = sqrt(1 - rho^2)``
-(:func:`pmuse_opt.build_model`); new values get the same transformation, and new sigmas
-that change ``s_i / s_p`` change the forms, so the model is then built again.
+New values change only the model's target (:meth:`QuadraticModel.with_target`), so all
+that is planned on its sparse pattern is reused: the Jacobian's index arrays (shared by
+the model's copies) and the ``A^T A`` products and symbolic analysis of
+:attr:`Estimator.plan`, handed to every solve and to the observability test.  A correlated
+pair's targets are whitened as its rows (:func:`pmuse_opt.model_targets`); new
+sigmas that change its ratio ``s_i / s_p`` change its forms, so the model is built again.
 
 Warm start
 ----------
@@ -25,34 +20,34 @@ method starts undamped (``lam0=0`` unless given as an option), so that its chord
 step without a third factorization, and its first step takes the factor that ended the
 last solve (step 7).  The damping still rises on a rejected or singular step, and the
 minimiser is the same, to the solver's tolerance, as from the default damping.  In the
-solver's frame (step 1 below) the last estimate is taken as the last solve's end point,
-kept bit for bit (step 3 undone exactly), where the plan holds its Jacobian and factor.
+solver's frame (step 1 below) the start is the last solve's end point, kept bit for bit
+(step 3 undone exactly), where the plan holds its Jacobian and factor.
 
 Reference
 ---------
 SCADA measurements (powers, squared magnitudes) are invariant under every rotation
-``V -> e^{j theta} V``, in particular under ``V -> -V``.  A PMU phasor fixes both.
-With ``reference="auto"`` and no phasor among the measurements the estimate is given
-in the case's own angle reference, as pandapower uses its ``ext_grid`` angle:
+``V -> e^{j theta} V``, ``V -> -V`` included; a PMU phasor fixes both.  With
+``reference="auto"`` and no phasor among the meters the estimate is given in the case's
+own angle reference, as pandapower uses its ``ext_grid`` angle:
 
 1. the start is rotated so that the slack bus has angle 0, and ``v_im`` of the slack
    bus is fixed to 0 (fixes the rotation up to sign);
 2. after solving, the sign is chosen so that ``v_re`` of the slack bus is positive
-   (every measurement is unchanged by ``v -> -v``, so this is exact);
+   (exact: every measurement is unchanged by ``v -> -v``);
 3. the state is rotated by the slack's angle ``reference_angle`` (default the case's,
-   :attr:`Network.slack_angle`).  Every measurement is rotation invariant, so the cost
-   and residuals are unchanged, and exact SCADA data give the power-flow state itself.
+   :attr:`Network.slack_angle`): cost and residuals are unchanged, and exact SCADA data
+   give the power-flow state itself.
 
-``reference="slack"`` always does this; ``reference=None`` never does (the estimate is
-then defined up to rotation); ``reference_angle=0`` gives the convention "slack angle 0".
+``reference="slack"`` always does this, ``reference=None`` never (the estimate is then
+defined up to rotation); ``reference_angle=0`` gives the convention "slack angle 0".
 
 Observability
 -------------
 Whether the meters determine the state depends on the layout, not on the values or the
-sigmas: the test is on the row-normalised Jacobian
-(:func:`pmuse_opt.observability.observable_by_inertia`), whose rows the weights only
-scale (a correlated pair's whitened row is an invertible combination of the pair's rows).
-So the Estimator checks once, at the start of its first estimate, and keeps the verdict.
+sigmas: the test (:func:`pmuse_opt.observability.observable_by_inertia`) is on the
+row-normalised Jacobian, whose rows the weights only scale (a correlated pair's whitened
+row is an invertible combination of the pair's rows).  So it runs once, at the first
+estimate, and the verdict is kept.
 """
 
 from __future__ import annotations
@@ -113,14 +108,9 @@ class EstimationResult(SolveResult):
 
     @cached_property
     def buses(self):
-        r"""Per bus: ``bus, vm, va_deg, vm_std, va_std_deg, p_inj_mw, q_inj_mvar``.
-
-        ``vm_std`` and ``va_std_deg`` are the standard deviations of ``|V|`` and the angle
-        from the inverse gain at the estimate, ``C = U (U^T J^T W^2 J U)^{-1} U^T`` with the
-        angle reference handled as :func:`pmuse_opt.crlb` does (the slack's angle fixed when
-        no PMU phasor is among the meters: its ``va_std_deg`` is 0), diagonal blocks by
-        selected inversion; NaN where the gain is singular.
-        """
+        r"""Per bus: ``bus, vm, va_deg, vm_std, va_std_deg, p_inj_mw, q_inj_mvar``; the
+        standard deviations from the inverse gain ``C = U (U^T J^T W^2 J U)^{-1} U^T`` at the
+        estimate (docs/measurements.md, 'Result tables'), NaN where the gain is singular."""
         from .crlb import crlb
         from .tables import _bus_table
 
@@ -148,10 +138,7 @@ class EstimationResult(SolveResult):
     def measurements(self):
         """Per meter: the meter's columns (:meth:`MeasurementSet.to_frame`, per unit) plus
         ``estimated`` (its value at the estimate), ``residual`` (``value - estimated``) and
-        ``normalized_residual`` (:func:`pmuse_opt.baddata.normalised_residuals`: NaN for a
-        critical meter, whose residual is zero whatever its error, and for the robust
-        criteria, where it is not defined; for a correlated pair's second row it is that of
-        its whitened residual)."""
+        ``normalized_residual`` (NaN where undefined: docs/measurements.md, 'Result tables')."""
         from .measurements import measurement_values
         from .residuals import normalised_residuals
 
@@ -219,8 +206,7 @@ class SeriesResult:
     cost : ndarray of float, shape (T,)
         ``||eps||`` (the weighted residual norm) at each estimate.
     seconds : ndarray of float, shape (T,)
-        Wall time of each snapshot's estimate (for a chunk run on a Dask worker, the time
-        on that worker).
+        Wall time of each snapshot's estimate (with a scheduler, on its Dask worker).
     bus_ids : ndarray of int, shape (N,)
     """
 
@@ -243,10 +229,9 @@ class SeriesResult:
                 f"{float(np.sum(self.seconds)):.3g} s)")
 
     def to_frame(self):
-        """Long table, one row per snapshot and bus: ``snapshot, bus, vm, va_deg``
-        (``vm = |V|`` in p.u., ``va_deg`` the angle in degrees), then the snapshot's
-        ``success`` and ``cost`` (``||eps||``) on each of its rows, so that a filter on the
-        table keeps the estimates that converged or fit."""
+        """Long table, one row per snapshot and bus: ``snapshot, bus, vm`` (``|V|``, p.u.),
+        ``va_deg``, and the snapshot's ``success`` and ``cost`` (``||eps||``), so that a
+        filter on the table keeps the estimates that converged or fit."""
         import pandas as pd
 
         T, N = self.V.shape
@@ -277,17 +262,14 @@ class SeriesResult:
 
 
 class Estimator:
-    r"""The state estimator of one network and one meter layout, built once.
+    r"""The state estimator of one network and one meter layout, built once (module docstring).
 
-    Minimises ``rho(W (b - h(v)))`` with ``W = diag(1/sigma)`` over the Cartesian state
-    ``v = [v_x; v_y]`` (eqs. 2-4), ``rho`` the criterion: ``||.||_2^2`` (WLS),
-    ``||.||_1`` (LAV) or Huber's function.  Measurements whose sigma is far below the
-    others (a zero-injection bus) are handled as constraints
-    (:mod:`pmuse_opt.linalg.normal`).  See the module docstring for what is built once
-    and reused, the angle reference and the observability verdict.  All sigmas times
-    ``c`` give the same estimate (every test of :func:`pmuse_opt.solve` is relative to
-    their scale), except with ``"paper"``/``"paper-eq5"`` (the damping ``||W Atil||``
-    scales like ``W``, ``A^T A`` like ``W^2``) and ``"huber"`` (``huber_c`` in sigmas).
+    Minimises ``rho(W (b - h(v)))`` over ``v = [v_x; v_y]`` as :func:`pmuse_opt.estimate`
+    states; meters whose sigma is far below the others' (a zero-injection bus) are
+    constraints (:mod:`pmuse_opt.linalg.normal`).  All sigmas times ``c`` give the same
+    estimate (every test of :func:`pmuse_opt.solve` is relative to their scale), except
+    with ``"paper"``/``"paper-eq5"`` (the damping ``||W Atil||`` scales like ``W``,
+    ``A^T A`` like ``W^2``) and ``"huber"`` (``huber_c`` in sigmas).
 
     Parameters
     ----------
@@ -310,14 +292,13 @@ class Estimator:
         (:attr:`Network.slack_angle`).
     check_observability : bool
         Check at the first estimate that the meters determine the state (module
-        docstring): :func:`pmuse_opt.observability.observable_by_inertia` first, then,
-        if it does not pass, :func:`pmuse_opt.check_observability` (reference fixed as
-        here), which raises :class:`NotObservableError` with the report as ``report``.
+        docstring); where :func:`~pmuse_opt.observability.observable_by_inertia` does not
+        show it, :func:`pmuse_opt.check_observability` (reference fixed as here) decides,
+        and the :class:`NotObservableError` carries its report as ``report``.
     **options
         Passed to :func:`pmuse_opt.solve` (``tol``, ``xtol``, ``max_iter``, ``callback``,
-        ``fixed``, method options such as ``step="svd"``), and checked here as ``solve``
-        checks them (:func:`pmuse_opt.solvers.check_solve_arguments`); ``model``, ``x0``,
-        ``weights``, ``b`` and ``plan`` are the Estimator's own and refused.
+        ``fixed``, method options such as ``step="svd"``) and checked here as ``solve``
+        checks them; ``model``, ``x0``, ``weights``, ``b`` and ``plan`` are refused.
 
     Attributes
     ----------
@@ -327,17 +308,15 @@ class Estimator:
     weights : ndarray
         ``1 / layout.sigma``.
     observable : bool or None
-        True once the check passed, None before the first estimate (or when
-        ``check_observability=False``).
+        True once the check passed, None before (or with ``check_observability=False``).
     last : EstimationResult or None
         The last estimate of :meth:`estimate` (the start of ``x0="warm"``).
     plan : SolvePlan
         The symbolic work on the layout's pattern (module docstring), made at the first
         estimate and reused by every later solve and the observability test.
 
-    An Estimator keeps :attr:`last`, the model its last solve ran on and that solve's
-    end point in the solver's frame: use one per thread (a Dask series builds one per
-    task).
+    An Estimator keeps :attr:`last`, the last solve's model and end point: use one per
+    thread (a Dask series builds one per task).
 
     Raises
     ------
@@ -414,8 +393,7 @@ class Estimator:
                               f"boolean mask (pass np.flatnonzero(mask)); got {fixed!r:.80}")
         self._user_fixed = fixed
         self._fixed = list(self._user_fixed) + ([N + s] if self._fix else [])
-        # what solve checks, checked here once, before the model is built and the first
-        # estimate's observability test (the methods check option values further)
+        # solve's checks, once, before the model is built (the methods check values further)
         check_solve_arguments(method, 2 * N, fixed=self._user_fixed, **options)
         self._options = options
         if self._fix:
@@ -627,7 +605,6 @@ class Estimator:
         net, N = self.net, self.net.n_bus
         free = np.setdiff1d(np.arange(2 * N), fixed_indices(fixed, 2 * N)) if fixed else None
         if not observable_by_inertia(model, x, free, weights=w, plan=plan):
-            # not shown observable by one factorization: the full check decides and reports
             report = (observability_check(self, x0=x, weak_std=None) if self._user_fixed
                       else observability_check(net, self.layout, x0=x, model=model,
                                                reference="slack" if self._fix else None,
@@ -652,12 +629,11 @@ class Estimator:
 
     def frame_solver(self, **options) -> FrameSolver:
         """A :class:`~pmuse_opt.solvers.FrameSolver` for 30 Hz frames of this layout on the
-        Estimator's model, fixed coordinates and :attr:`plan`.  Frames are solved in the
-        solver's frame (slack angle 0 when the reference is fixed, module docstring) with
-        the targets of :meth:`FrameSolver.solve`, whitened as the model's rows for
-        correlated pairs (``pmuse_opt.model_targets(layout, values)``: raw readings of a
-        pair give a wrong estimate); ``options`` as FrameSolver's (default method the
-        Estimator's when it has a frame path)."""
+        Estimator's model, fixed coordinates and :attr:`plan`, in the solver's frame (step
+        1 of the module docstring).  Its targets must be whitened as the model's rows
+        (``pmuse_opt.model_targets(layout, values)``: a pair's raw readings give a wrong
+        estimate); ``options`` as FrameSolver's (default method the Estimator's if it has a
+        frame path)."""
         if "plan" in options or "fixed" in options:
             raise SolverError("`plan` and `fixed` of a frame solver are the Estimator's")
         if "method" not in options and self.method in FRAME_METHODS:
@@ -673,24 +649,20 @@ class Estimator:
         Parameters
         ----------
         values : array_like, shape (T, m)
-            One row of the meters' values per snapshot, as the layout holds them: per
-            unit, the model's kinds (``vm2 = |V|^2``, a polar phasor's two Cartesian
-            rows), the layout's order; ``read_measurements(frame_t, net).value`` gives
-            them from a snapshot's file rows in physical units.  The covariance stays
-            the layout's (``sigma`` below): a polar phasor's Cartesian sigmas and
-            correlation depend on its reading, so they are the first snapshot's unless
-            given.
+            One row of the meters' per-unit model values per snapshot, in the layout's
+            order (docs/measurements.md, 'One file is one snapshot').  A polar phasor's
+            Cartesian sigmas and correlation, which depend on its reading, stay the
+            first snapshot's unless ``sigma`` is given.
         sigma : array_like, shape (m,) or (T, m), optional
             Standard deviations for every snapshot, or one row per snapshot; default the
             layout's.  A reading missing from a snapshot (``values`` must be finite) is
-            left out in effect by a large sigma in that snapshot's row (1e6 times the
-            others: its weight is then below the others' rounding).
+            left out in effect by a sigma 1e6 times the others' in its row (its weight is
+            then below their rounding).
         x0 : "warm" or "flat"
-            ``"warm"``: each snapshot starts from the previous snapshot's estimate (the
-            first, and one after a snapshot whose estimate is not finite, from flat);
-            ``"flat"``: every snapshot from ``v = [1_N; 0_N]``.  Either way snapshot ``t``
-            is the estimate :meth:`estimate` gives from the same start, to the solver's
-            tolerance (the warm start of the module docstring).
+            ``"warm"``: each snapshot starts from the previous one's estimate (the first,
+            and one after a non-finite estimate, from flat); ``"flat"``: every snapshot
+            from ``v = [1_N; 0_N]``.  Either way snapshot ``t`` is, to the solver's
+            tolerance, what :meth:`estimate` gives from the same start (module docstring).
         progress : bool
             A tqdm progress bar (per snapshot; per chunk with a scheduler).
         scheduler : str or distributed.Client, optional
@@ -834,7 +806,7 @@ def _real_array(a, name: str) -> np.ndarray:
         arr = np.asarray(a)
     except Exception:  # noqa: BLE001 - ragged input
         raise SolverError(f"`{name}` must be an array of real numbers") from None
-    if arr.dtype.kind not in "biuf" or arr.dtype.kind == "b":
+    if arr.dtype.kind not in "iuf":
         raise SolverError(f"`{name}` must be an array of real numbers; got dtype {arr.dtype}")
     return arr.astype(float)
 
