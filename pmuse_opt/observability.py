@@ -1,13 +1,12 @@
 r"""Observability of a measurement set: unobservable buses, islands, critical measurements,
-weak buses, and the pseudo-measurements that restore it.
+weak buses, and the pseudo-measurements that restore it (user guide: docs/observability.md).
 
 Let ``J`` be the Jacobian ``dh/dv`` of the measurement functions at ``x0`` (flat start by
 default) over the *free* state coordinates: ``v = [v_re; v_im]`` in ``net.bus_ids`` order,
 without the slack's ``v_im`` when :func:`pmuse_opt.estimate` fixes it (``reference="auto"``
-and no PMU phasor among the measurements).  Observability is a property of the measurement
-functions, not of their weights, so every test runs on the row-normalised ``Jn = D J``,
-``D = diag(1/||J_i||)``: a zero injection with ``sigma = 1e-10`` is a very precise
-measurement, not an unobservable one.
+and no PMU phasor among the measurements).  Observability does not depend on the weights (a
+zero injection with ``sigma = 1e-10`` is precise, not unobservable), so every test runs on
+the row-normalised ``Jn = D J``, ``D = diag(1/||J_i||)``.
 
 Null space (rank revealing, sparse)
 -----------------------------------
@@ -15,8 +14,7 @@ A direction ``d`` is unobservable iff ``Jn d = 0``.  With ``G = Jn^T Jn`` and
 ``scale = max_j G_jj`` (the largest squared column norm):
 
 1. Columns that no measurement touches are null directions (exact).
-2. A maximum bipartite matching of the pattern of ``Jn``
-   (``scipy.sparse.csgraph.maximum_bipartite_matching``) puts the structurally unmatched
+2. A maximum bipartite matching of the pattern of ``Jn`` puts the structurally unmatched
    columns in ``Z``.  The others, ``R``, are checked by the smallest eigenvalues of
    ``G_RR`` (shift-invert Lanczos on a sparse LDL^T of ``G_RR + delta I``): columns chosen
    by a pivoted QR of the eigenvectors of eigenvalues ``<= cond_rtol * scale`` move to
@@ -33,18 +31,13 @@ For at most :data:`DENSE_MAX_COLUMNS` touched columns a dense SVD of ``Jn`` does
 of the null space; a bus is unobservable when ``P_xx + P_yy > touch_tol`` for the
 orthogonal projector ``P`` on the null space (basis independent).
 
-Topological fast path (exact)
------------------------------
-When every measurement is a PMU phasor, real and imaginary parts in pairs, and each current
-is measured at a bus whose voltage is measured, the equations are ``V_k`` and
-``I = Y_kk V_k + Y_kt V_t`` with ``Y_kt != 0``: every touched bus is determined and every
-other bus is touched by no equation.  Steps 2 and 3 are skipped.
+Topological fast path (exact): when every measurement is a PMU phasor, real and imaginary
+parts in pairs, and each current is measured at a bus whose voltage is measured, the
+equations are ``V_k`` and ``I = Y_kk V_k + Y_kt V_t`` with ``Y_kt != 0``: every touched bus
+is determined and every other bus is touched by no equation.  Steps 2 and 3 are skipped.
 
-Islands
--------
-The connected components of the graph of the observable buses and the in-service branches
-with both ends observable: exactly the branches whose flows the measurements determine.
-They partition the observable buses.
+Islands: the connected components of the observable buses over the in-service branches
+with both ends observable, exactly the branches whose flows the measurements determine.
 
 Critical measurements
 ---------------------
@@ -64,15 +57,12 @@ along the ``k`` smallest eigenpairs ``(lambda_i, u_i)`` of ``F``,
 ``sum_i (u_ix^2 + u_iy^2) / lambda_i`` (a lower bound; each omitted direction adds at most
 ``1/lambda_{k+1}``).  A bus is weakly observable when this exceeds ``weak_std``.
 
-Restoration
------------
-:func:`restore_observability` adds candidate pseudo-measurements (rows ``C`` of their
-normalised Jacobian) until ``[Jn; C]`` has full column rank: with ``N`` an orthonormal null
-basis, ``d = dim N`` candidates restore observability iff their ``d x d`` matrix
-``C_sel N`` is nonsingular, and no smaller set can.  A pivoted QR of ``(C N)^T`` picks them
-(JuliaGrid's ``restorationGram!`` works on the same ``(C N)(C N)^T``).  Each added
-pseudo-measurement is critical: the estimate fits it exactly whatever its sigma, and the
-estimate of the already observable part does not move.
+Restoration: :func:`restore_observability` adds candidate pseudo-measurements (rows ``C``
+of their normalised Jacobian) until ``[Jn; C]`` has full column rank: with ``N`` an
+orthonormal null basis, ``d = dim N`` candidates do iff their ``d x d`` matrix ``C_sel N`` is
+nonsingular.  A pivoted QR of ``(C N)^T`` picks them (JuliaGrid's ``restorationGram!`` works
+on the same ``(C N)(C N)^T``); docs/observability.md, "Restoration", says why no smaller set
+exists and why the observable part of the estimate does not move.
 """
 
 from __future__ import annotations
@@ -140,7 +130,7 @@ class ObservabilityReport:
         more weak buses may exist than are listed.
     smallest_singular_values : ndarray of float
         Smallest singular values of the row-normalised Jacobian (null ones included),
-        ascending, as computed (dense: all below ``1e-3 * sqrt(scale)`` or the 6 smallest;
+        ascending, as computed (dense: the 6 smallest and all below ``1e-3`` times the largest;
         sparse: the Lanczos ones).
     null_space : scipy.sparse.csc_matrix
         Orthonormal basis of the null space, ``2N x deficiency`` in full state coordinates
@@ -339,8 +329,8 @@ def _is_number(v) -> bool:
 
 
 def _check_number(name: str, v, hi: float) -> None:
-    """``v`` a real number (not a bool) with ``0 < v < hi`` (ObservabilityError otherwise);
-    compared without ``float()``, which an integer such as ``10**400`` overflows."""
+    """``v`` a real number (not a bool) with ``0 < v < hi`` (ObservabilityError otherwise,
+    also for an integer such as ``10**400`` that ``float()`` overflows)."""
     try:
         ok = _is_number(v) and 0 < float(v) < hi
     except OverflowError:  # an int beyond float64
@@ -379,8 +369,7 @@ def _check_inputs(net, measurements, x0, reference):
 
 
 def _pmu_rule_applies(net, measurements: MeasurementSet) -> bool:
-    """True if the topological rule of the module docstring is exact for this set: PMU
-    phasors only, in pairs, each current measured at a bus whose voltage is measured."""
+    """True if the topological rule of the module docstring is exact for this set."""
     ms, kind = measurements, measurements.kind
     if not np.isin(kind, PHASOR_KINDS).all():
         return False
@@ -462,15 +451,14 @@ def check_observability(net, measurements: MeasurementSet | None = None, *, x0="
     Parameters
     ----------
     net : Network or Estimator
-        The network, or a :class:`pmuse_opt.Estimator`, whose network, layout, model,
-        reference and ``fixed`` coordinates (columns removed as the slack's ``v_im``) are
-        used: then omit ``measurements`` and ``model``, leave ``reference`` at ``"auto"``
-        (or the Estimator's).
+        The network, or a :class:`pmuse_opt.Estimator`: its network, layout, model, reference
+        and ``fixed`` coordinates (removed as the slack's ``v_im``) are used; then omit
+        ``measurements`` and ``model`` and leave ``reference`` at ``"auto"`` (or its own).
     measurements : MeasurementSet
         The meters (omitted with an Estimator).
     x0 : "flat" or array_like
-        Where the Jacobian is taken: ``"flat"`` (``v = [1_N; 0_N]``, where
-        :func:`pmuse_opt.estimate` starts) or a state of length 2N, or N complex voltages.
+        Where the Jacobian is taken: ``"flat"`` (``v = [1_N; 0_N]``, where ``estimate``
+        starts), a state of length 2N or N complex voltages.
     reference : "auto", "slack" or None
         As in :func:`pmuse_opt.estimate` (module docstring); ``None`` fixes nothing (then
         a SCADA-only set has the rotation as a null direction).
@@ -491,8 +479,7 @@ def check_observability(net, measurements: MeasurementSet | None = None, *, x0="
         ``None`` skips the Cramér–Rao analysis (one factorization and Lanczos run less).
     cond_rtol : float
         Sparse path: ``G_RR`` is well conditioned when its smallest eigenvalue exceeds
-        ``cond_rtol * scale`` (step 2 of the module docstring; ``X`` accurate to about
-        ``eps / cond_rtol``).
+        ``cond_rtol * scale`` (step 2 of the module docstring; ``X`` good to ``eps / cond_rtol``).
 
     Returns
     -------
@@ -585,7 +572,6 @@ def check_observability(net, measurements: MeasurementSet | None = None, *, x0="
         n_measurements=m, n_state=n, reference=ref, method=used, case=net.name)
 
 
-
 def _free_indices(free, n: int) -> np.ndarray:
     """``free`` as state coordinates (integers; integral floats allowed) for
     :meth:`QuadraticModel._check_free`, which checks their range; a boolean mask (it would
@@ -618,17 +604,16 @@ def observable_by_inertia(model, x0, free=None, *, cond_rtol: float = 1e-6,
 
     .. math:: \lambda_{\min}(J_n^T J_n) > \mathrm{cond\_rtol} \cdot \mathrm{scale}
 
-    for the row-normalised Jacobian ``J_n`` at ``x0`` on the columns ``free`` and ``scale``
-    its largest squared column norm (so :func:`check_observability` finds no null
-    direction): ``G - tau I``, ``tau = cond_rtol * scale``, has only positive pivots in its
-    ``L D L^T`` factor (Sylvester's law of inertia; Cholesky where the solvers go dense,
+    for the row-normalised Jacobian ``J_n`` at ``x0`` on the columns ``free``, ``scale`` its
+    largest squared column norm (then :func:`check_observability` finds no null direction):
+    the ``L D L^T`` factor of ``G - tau I``, ``tau = cond_rtol * scale``, has only positive
+    pivots (Sylvester's law of inertia; Cholesky where the solvers go dense,
     :func:`pmuse_opt.linalg.use_dense`).  False means "not shown": run
     :func:`check_observability`.  The symbolic analysis goes into ``plan`` (a
-    :class:`pmuse_opt.solvers.SolvePlan` of ``model``, default a private one) for the solve
-    that follows.  ``weights`` (positive, one per measurement) scale the rows before the
-    normalisation undoes them, so the answer does not depend on them (up to rounding), but
-    with the next solve's weights the plan hands this Jacobian at ``x0`` to that solve
-    (:meth:`~pmuse_opt.solvers.SolvePlan.hand_over`).
+    :class:`pmuse_opt.solvers.SolvePlan` of ``model``, default a private one) for the next
+    solve.  ``weights`` (positive, one per measurement) do not change the answer (the
+    normalisation undoes them, up to rounding); with the next solve's weights the plan hands
+    this Jacobian at ``x0`` to that solve (:meth:`~pmuse_opt.solvers.SolvePlan.hand_over`).
 
     Raises
     ------
@@ -694,13 +679,10 @@ def observable_by_inertia(model, x0, free=None, *, cond_rtol: float = 1e-6,
 
 # ---------------------------------------------------------------------------- restoration
 def _candidate_set(net, candidates, sigma) -> MeasurementSet:
-    """The candidates of :func:`restore_observability` (``candidates`` already checked).
-
-    Scheduled injections per bus from the case tables, shunts at ``|V| = 1`` (the
-    injection of :mod:`pmuse_opt.measurements` includes the shunt power):
-    ``(PG - PD - GS) / baseMVA`` and ``(QG - QD + BS) / baseMVA`` over in-service
-    generators; ``vm2`` the case's VM squared.
-    """
+    """The candidates of :func:`restore_observability` (``candidates`` already checked):
+    ``(PG - PD - GS) / baseMVA`` and ``(QG - QD + BS) / baseMVA`` per bus over in-service
+    generators (the injections of :mod:`pmuse_opt.measurements` include the shunt power, here
+    at ``|V| = 1``) and ``vm2 = VM^2`` from the case tables."""
     if isinstance(candidates, MeasurementSet):
         return candidates
     names = {"injections": ("p_inj", "q_inj"), "vm2": ("vm2",),
@@ -761,9 +743,10 @@ def restore_observability(net, measurements: MeasurementSet, *, candidates="inje
                                  f"MeasurementSet; got {candidates!r}")
     before = check_observability(net, measurements, x0=x0, reference=reference,
                                  **check_options)
+    unchanged = RestorationResult(measurements=measurements, added=None, report=before,
+                                  before=before)
     if before.observable:
-        return RestorationResult(measurements=measurements, added=None, report=before,
-                                 before=before)
+        return unchanged
     cand = _candidate_set(net, candidates, sigma)
     if cand.has_phasor and not measurements.has_phasor and reference == "auto":
         raise ObservabilityError("phasor candidates would change the reference of a set "
@@ -779,8 +762,7 @@ def restore_observability(net, measurements: MeasurementSet, *, candidates="inje
     ok = int(np.sum(diag > 1e-6 * max(diag.max(), 1e-300))) if diag.size else 0
     chosen = np.sort(piv[:min(ok, d)])
     if chosen.size == 0:
-        return RestorationResult(measurements=measurements, added=None, report=before,
-                                 before=before)
+        return unchanged
     added = cand.subset(chosen)
     restored = MeasurementSet.concat([measurements, added])
     report = check_observability(net, restored, x0=x0, reference=reference, **check_options)
@@ -790,11 +772,10 @@ def restore_observability(net, measurements: MeasurementSet, *, candidates="inje
 def rank_deficiency(A, rtol: float = 1e-9) -> int | None:
     """Number of numerically zero singular values of the sparse ``A`` (m x n).
 
-    The rows are normalised first (observability does not depend on the weights: a
-    precise meter is not a rank deficiency).  Dense SVD (singular values below
-    ``rtol * s_max``) for ``n <= 600``; otherwise the number of pivots of SuperLU's
-    factorization of ``A^T A`` below ``1e-13`` times the largest (an estimate; None if the
-    factorization breaks down).
+    The rows are normalised first (a precise meter is not a rank deficiency).  Dense SVD
+    (singular values below ``rtol * s_max``) for ``n <= 600``; otherwise the number of
+    pivots of SuperLU's factorization of ``A^T A`` below ``1e-13`` times the largest (an
+    estimate; None if the factorization breaks down).
 
     Raises
     ------

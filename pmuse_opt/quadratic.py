@@ -18,11 +18,10 @@ or :func:`~pmuse_opt.build.build_model`.  Symmetry is an invariant of the class:
 does not depend on the antisymmetric part of ``M_i`` but the Jacobian formula of the
 paper, ``A = 2 W \tilde A [I \otimes z][I_n; 0]``, is only right for symmetric ``M_i``.
 
-Neither ``\tilde A`` nor ``z \otimes z`` is ever formed densely: ``h``, ``B(z)`` with
-``B[i, a] = (M_i z)_a`` and the Jacobian ``2 B(z)[:, :n]`` (:meth:`QuadraticModel.evaluate`,
-``bilinear``, ``jacobian``) are O(nnz) compiled kernels (:mod:`pmuse_opt.model_kernels`)
-on patterns built once per model, at the first evaluation; ``\tilde A`` itself is sparse
-(``kron_matrix``, ``spectral_norm``).
+Neither ``\tilde A`` nor ``z \otimes z`` is formed densely: ``h``, ``B(z)`` with
+``B[i, a] = (M_i z)_a`` and the Jacobian ``2 B(z)[:, :n]`` (``evaluate``, ``bilinear``,
+``jacobian``) are O(nnz) compiled kernels (:mod:`pmuse_opt.model_kernels`) on patterns built
+at the first evaluation; ``\tilde A`` itself is sparse (``kron_matrix``, ``spectral_norm``).
 """
 
 from __future__ import annotations
@@ -62,16 +61,21 @@ def _as_labels(labels):
     return labels
 
 
+def _asarray(x, message: str) -> np.ndarray:
+    """``np.asarray(x)``, or :class:`ModelError` with ``message`` if ``x`` is ragged."""
+    try:
+        return np.asarray(x)
+    except Exception:  # noqa: BLE001 - numpy raises assorted types on ragged input
+        raise ModelError(message) from None
+
+
 def _real_array(x, name: str) -> np.ndarray:
     """``x`` as a float64 array; complex (whose imaginary part numpy would drop with a mere
     warning), bool, string and object arrays are refused (:class:`ModelError`)."""
     if type(x) is np.ndarray and x.dtype == np.float64:
         return x
-    try:
-        arr = np.asarray(x)
-    except Exception:  # noqa: BLE001 - numpy raises assorted types on ragged input
-        raise ModelError(f"`{name}` must be an array of real numbers; got "
-                         f"{type(x).__name__} that is not a regular array") from None
+    arr = _asarray(x, f"`{name}` must be an array of real numbers; got {type(x).__name__} "
+                      "that is not a regular array")
     if arr.dtype.kind == "c":
         raise ModelError(f"`{name}` must be real; got a complex array")
     if arr.dtype.kind not in "iuf":
@@ -82,11 +86,8 @@ def _real_array(x, name: str) -> np.ndarray:
 def _int_array(x, name: str) -> np.ndarray:
     """``x`` as a flat int64 array of indices (integral floats accepted); bool, string,
     object, non-integral, non-finite or beyond-int64 entries are refused."""
-    try:
-        arr = np.asarray(x)
-    except Exception:  # noqa: BLE001 - ragged input
-        raise ModelError(f"`{name}` must be an array of integer indices; got "
-                         f"{type(x).__name__} that is not a regular array") from None
+    arr = _asarray(x, f"`{name}` must be an array of integer indices; got {type(x).__name__} "
+                      "that is not a regular array")
     k = arr.dtype.kind
     if k == "u" and arr.size and int(arr.max()) > np.iinfo(np.int64).max:
         raise ModelError(f"`{name}` holds an index beyond int64: {int(arr.max())}")
@@ -176,10 +177,7 @@ class _Pattern(NamedTuple):
 
 def _checked_pairs(pairs, n: int) -> np.ndarray:
     """``pairs`` as a read-only int64 array, or :class:`ModelError` naming the bad entry."""
-    try:
-        p = np.asarray(pairs)
-    except Exception:  # noqa: BLE001 - ragged input
-        raise ModelError("`pairs` must be an array of integers") from None
+    p = _asarray(pairs, "`pairs` must be an array of integers")
     if p.dtype.kind not in "iu" or p.shape != (n,):
         raise ModelError(f"`pairs` must hold one integer per unknown ({n}); got dtype "
                          f"{p.dtype}, shape {p.shape}")
@@ -256,10 +254,8 @@ class QuadraticModel:
     def with_target(self, b) -> "QuadraticModel":
         """The same forms with new target values ``b`` (shares the sparse pattern and the
         cached column restrictions of the Jacobian)."""
-        self.__dict__.setdefault("_free_cache", {})  # one dict for the whole family
-        # the forms and pairs were checked when this model was made: copy them (and the
-        # lazily built patterns) as they are; only the target is new
-        new = object.__new__(type(self))
+        self.__dict__.setdefault("_free_cache", {})  # shared by the family (_FAMILY)
+        new = object.__new__(type(self))  # no __post_init__: forms and pairs were checked
         new.__dict__.update({k: v for k, v in self.__dict__.items() if k in _FAMILY})
         object.__setattr__(new, "b", new._checked_target(b))
         return new
@@ -314,10 +310,10 @@ class QuadraticModel:
             raise ModelError(f"`labels` must have one entry per form ({m}); got {len(labels)}")
         if target is not None:
             target = _real_array(target, "target")
-        # each product summed on its unordered pair, then halved: summing the two mirrored
-        # halves separately would let rounding make M slightly non-symmetric
         if pairs is not None:
             pairs = _checked_pairs(pairs, n)
+        # each product summed on its unordered pair, then halved: summing the two mirrored
+        # halves separately would let rounding make M slightly non-symmetric
         r, ia, ib, v = _km.symmetrise_triplets(n, m, rows, a, b, values)
         return cls._from_stored(n, m, r, ia, ib, v, labels=labels, target=target,
                                 pairs=pairs)
@@ -496,8 +492,7 @@ class QuadraticModel:
             pattern of ``J[:, free]`` is computed once per distinct ``free`` and cached
             (a few per model).
         dense : bool
-            Return a dense ndarray (for small models, where scipy.sparse overhead
-            dominates) instead of a CSR matrix with the model's fixed pattern.
+            Return a dense ndarray instead (small models, where scipy.sparse overhead dominates).
         row_scale : array_like, shape (m,), optional
             Multiply row ``i`` by ``row_scale[i]`` (``W J`` for the weights ``W``), in
             the same pass.
@@ -523,10 +518,7 @@ class QuadraticModel:
     def _check_free(self, free):
         if free is None:
             return None
-        try:
-            free = np.asarray(free)
-        except Exception:  # noqa: BLE001 - ragged input
-            raise ModelError("`free` must be a 1-D array of column indices") from None
+        free = _asarray(free, "`free` must be a 1-D array of column indices")
         if free.ndim != 1 or free.dtype.kind not in "iu":
             raise ModelError(f"`free` must be a 1-D array of column indices; got "
                              f"{free.dtype} with shape {free.shape}")
