@@ -1,27 +1,23 @@
 r"""The gain matrix of a network in 2x2 blocks, and its block ``L D L^T`` factorization.
 
-Every bus contributes two unknowns, ``Re V`` and ``Im V``, that appear in the same
-measurements: the gain ``G = A^T diag(d) A`` is made of dense 2x2 blocks, one per pair of
-buses that share a measurement (``QuadraticModel.pairs`` names the pairs; an unknown
-without a partner, such as the slack's ``Re V`` when its ``Im V`` is fixed, gets a
-decoupled *phantom* partner with a unit diagonal).  :class:`BlockPlan` works on the
-blocks throughout:
+A bus's two unknowns, ``Re V`` and ``Im V``, appear in the same measurements: the gain
+``G = A^T diag(d) A`` is made of dense 2x2 blocks, one per pair of buses that share a
+measurement (``QuadraticModel.pairs``; an unknown without a partner, such as the slack's
+``Re V``, gets a decoupled *phantom* partner with a unit diagonal).  :class:`BlockPlan`:
 
-* **the product** -- for each row of ``A``, its blocks and, for every pair of them, the
-  2x2 entry of ``G`` it adds to: ``G_{IK} += d_r a_{rI} a_{rK}^T`` with ``a_{rI}`` the two
-  entries of row ``r`` in block ``I`` (rows with the same blocks share one list of slots);
-* **the ordering** -- approximate minimum degree on the block graph (:func:`_amd`, the
-  algorithm of SuiteSparse's AMD, then a postorder);
-* **the factorization** ``P G P^T = L D L^T``, ``L`` unit block-lower-triangular and ``D``
-  block diagonal, by the up-looking algorithm of QDLDL (Stellato, Goulart et al.,
-  Apache-2.0; Davis, *Direct Methods for Sparse Linear Systems*, SIAM 2006, ch. 4)
-  carried out on blocks: for block row ``K`` the triangular solve ``L_{<K} D_{<K} y =
-  G_{<K,K}`` runs along the block elimination tree, then ``L_{K,c} = y_c^T D_c^{-1}`` and
-  ``D_K = G_{KK} - \sum_c L_{K,c} y_c``.  Each ``D_K`` is eliminated without pivoting, so
-  its two scalar pivots are those of the scalar ``L D L^T`` in the expanded ordering:
-  their signs are the inertia (Sylvester's law).  The symbolic work (the tree, the
-  pattern of ``L``, every row's update order and the slot of each value) is done once
-  per pattern; the numeric phase is arithmetic on 2x2 blocks.
+* **the product** -- per row of ``A``, the 2x2 entry of ``G`` each pair of its blocks adds
+  to, ``G_{IK} += d_r a_{rI} a_{rK}^T`` (``a_{rI}``: the two entries of row ``r`` in block
+  ``I``; rows with the same blocks share one list of slots);
+* **the ordering** -- approximate minimum degree on the block graph (:func:`_amd`, then a
+  postorder; docs/factorization.md, "The ordering");
+* **the factorization** ``P G P^T = L D L^T`` (``L`` unit block-lower-triangular, ``D``
+  block diagonal): QDLDL's up-looking algorithm (Stellato, Goulart et al., Apache-2.0;
+  Davis, *Direct Methods for Sparse Linear Systems*, SIAM 2006, ch. 4) on blocks.  For
+  block row ``K`` the triangular solve ``L_{<K} D_{<K} y = G_{<K,K}`` runs along the block
+  elimination tree, then ``L_{K,c} = y_c^T D_c^{-1}``, ``D_K = G_{KK} - \sum_c L_{K,c}
+  y_c``.  Each ``D_K`` is eliminated without pivoting, so its two scalar pivots are those
+  of the scalar ``L D L^T`` in the expanded ordering: their signs are the inertia
+  (Sylvester's law).  The symbolic work is done once per pattern.
 
 Index arrays are int64, values float64; the compiled loops cast indices to unsigned
 integers (numba then skips its negative-index test).
@@ -39,14 +35,11 @@ __all__ = ["BlockPlan", "block_numeric", "block_solve_checked", "suitesparse_amd
 
 @njit(cache=True)
 def _row_patterns(indptr, indices, blk, bpos, nb):
-    """The block lists of the rows, with rows of the same list sharing one (a network's
-    flow rows come in fours and its injection rows in pairs with the same buses).
-
-    Returns ``pid`` (the list of each row), the distinct lists ``(u_ptr, u_blk)`` (blocks
-    in order of first appearance in the row) and, per stored entry of ``A``, its place
-    ``2 * (local block) + (position in the block)``.  One pass over ``A``; equal lists are
-    found by hashing (FNV-1a) into an open-addressing table.
-    """
+    """The rows' block lists, shared by rows with the same list (a network's flow rows come
+    in fours, its injection rows in pairs): ``pid`` (each row's list), the distinct lists
+    ``(u_ptr, u_blk)`` (blocks in order of first appearance) and, per entry of ``A``, its
+    place ``2 * (local block) + (position in the block)``.  One pass over ``A``, equal lists
+    found by hashing (FNV-1a) into an open-addressing table."""
     one = np.uint64(1)
     m = indptr.size - 1
     nnz = indptr[m]
@@ -110,8 +103,7 @@ def _row_patterns(indptr, indices, blk, bpos, nb):
 @njit(cache=True)
 def _quotient(rb_ptr, rb_blk, tb_ptr, tb_row, nb):
     """Upper CSC pattern (natural numbering, diagonal included, unsorted) of the block
-    graph: blocks ``B <= C`` that share a row.  One pass into an array of the bound
-    ``nb + sum_C (the lengths of the block lists of the rows of C)``."""
+    graph: blocks ``B <= C`` that share a row."""
     one = np.uint64(1)
     bound = nb + np.sum(rb_ptr[tb_row + 1] - rb_ptr[tb_row])
     stamp = np.full(nb, np.uint64(nb), dtype=np.uint64)
@@ -135,10 +127,9 @@ def _quotient(rb_ptr, rb_blk, tb_ptr, tb_row, nb):
 
 
 def suitesparse_amd(ptr, adj) -> np.ndarray:
-    """SuiteSparse's AMD of a graph (full adjacency lists ``ptr, adj``, no diagonal), as
-    shipped inside ``qdldl``: the permutation of ``qdldl.Solver`` on a diagonally dominant
-    matrix with the graph's pattern (the constructor also factorizes it).  The reference
-    that :func:`_amd` is measured against (``benchmarks/block_ordering.py``, the tests)."""
+    """SuiteSparse's AMD of a graph (full adjacency lists, no diagonal) through ``qdldl``:
+    the permutation of ``qdldl.Solver`` on a diagonally dominant matrix of the graph's
+    pattern (which it also factorizes).  The reference :func:`_amd` is tested against."""
     import qdldl
     import scipy.sparse as sp
 
@@ -189,15 +180,15 @@ def _amd(qptr, qadj, n, pool=-1):
     (sizes weighted by the supervariables' sizes ``|i|``); elements inside ``L_p`` are
     absorbed (aggressive absorption), variables of ``L_p`` with identical lists are merged
     into supervariables (hashes, then an exact comparison).  No dense-row handling (a
-    network's block graph has none).  Returns the elimination order.
+    network's block graph has none).  Returns the elimination order.  ``pool >= 0`` sets
+    the size of the list pool (tests use a small one to exercise its compaction).
     """
-    # one pool of lists: a variable i holds its elements E_i (the first nel[i] entries)
-    # then its variables A_i in pool[start[i]:start[i] + ln[i]]; an element e its L_e
+    # one pool of lists, compacted when full: a variable i holds its elements E_i (the
+    # first nel[i] entries) then its variables A_i in pool[start[i]:start[i] + ln[i]];
+    # an element e its L_e (appended)
     one = np.uint64(1)
     zero = np.uint64(0)
     nnz = qptr[n]
-    # the list pool (elements' lists are appended; compacted when full); ``pool`` >= 0
-    # sets its size instead (tests use a small one to exercise the compaction)
     cap = np.uint64(2 * nnz + 8 * n + 64) if pool < 0 else np.uint64(max(pool, nnz))
     pool = np.empty(cap, dtype=np.uint64)
     pool[:nnz] = qadj[:nnz].astype(np.uint64)
@@ -415,16 +406,13 @@ def _amd(qptr, qadj, n, pool=-1):
 
 @njit(cache=True)
 def _postordered(ptr, adj, perm, nb):
-    """``perm`` followed by a postorder of the elimination tree of the permuted graph.
-
-    Any topological order of the tree gives the same factor; the postorder puts every
-    subtree's columns next to each other, the order in which the factorization then reads
-    them (SuiteSparse's AMD ends the same way).
-    """
+    """``perm`` followed by a postorder of the elimination tree of the permuted graph: the
+    same factor, with every subtree's columns next to each other, in the order the
+    factorization reads them (as SuiteSparse's AMD ends)."""
     ip = np.empty(nb, dtype=np.int64)
     ip[perm] = np.arange(nb)
-    # the elimination tree of the permuted graph: Liu's algorithm with path compression
-    # (ancestors), O(|E| log) without forming the permuted pattern
+    # the elimination tree: Liu's algorithm with path compression, O(|E| log), without
+    # forming the permuted pattern
     parent = -np.ones(nb, dtype=np.int64)
     anc = -np.ones(nb, dtype=np.int64)
     for K in range(nb):
@@ -470,9 +458,9 @@ def _postordered(ptr, adj, perm, nb):
 
 @njit(cache=True)
 def _block_plan(rb_ptr, rb_blk, tb_ptr, tb_row, tb_loc, perm, nb):
-    """The permuted block pattern (diagonal first in every column) and, for every pair
-    ``a <= b`` of blocks of a row (rows in order, then ``b``, then ``a``), the code
-    ``2 e + flip`` of the block entry ``e`` it adds to (``flip``: as its transpose)."""
+    """The permuted block pattern (diagonal first in every column) and, per pair ``a <= b``
+    of blocks of a row (rows, then ``b``, then ``a``), the code ``2 e + flip`` of the block
+    entry ``e`` it adds to (``flip``: as its transpose)."""
     one, two = np.uint64(1), np.uint64(2)
     m = rb_ptr.size - 1
     ip = np.empty(nb, dtype=np.int64)
@@ -519,8 +507,7 @@ def _block_plan(rb_ptr, rb_blk, tb_ptr, tb_row, tb_loc, perm, nb):
 @njit(cache=True)
 def _block_values(data, indptr, jloc, pid, u_ptr, pair_start, codes, d, use_d, phantom,
                   out):
-    """Row ``r`` has the blocks of pattern ``pid[r]`` and its pair codes from
-    ``pair_start[pid[r]]``."""
+    """Row ``r`` has the blocks of pattern ``pid[r]``, its pair codes from ``pair_start``."""
     one, two, three = np.uint64(1), np.uint64(2), np.uint64(3)
     for q in range(out.size):
         out[q] = 0.0
@@ -653,11 +640,10 @@ class BlockPlan:
     partner : ndarray of int, shape (n,)
         The column paired with each column (``-1``: none; symmetric).
 
-    Block ``k`` (in the elimination order) holds the columns ``P[2k]`` and ``P[2k+1]``
-    (``-1`` for a phantom).  :meth:`values` gives ``A^T diag(d) A`` as 2x2 blocks
-    (row-major) in the pattern ``Ap, Ai`` (block CSC, upper triangle of the permuted
-    matrix, diagonal block first in each column); ``diag`` are the positions of the
-    scalar diagonal entries of the columns among those values.
+    Block ``k`` (elimination order) holds the columns ``P[2k]``, ``P[2k+1]`` (``-1``: a
+    phantom).  :meth:`values` gives ``A^T diag(d) A`` as 2x2 blocks (row-major) on the
+    pattern ``Ap, Ai`` (block CSC, upper triangle of the permuted matrix, diagonal block
+    first); ``diag`` are the positions of the columns' scalar diagonal among them.
     """
 
     def __init__(self, indptr, indices, n: int, partner):
@@ -680,7 +666,6 @@ class BlockPlan:
         second = partner[first]                                # -1: a phantom
         self.n, self.nb = n, nb
         self.paired = float(2 * np.count_nonzero(second >= 0)) / max(n, 1)
-        # the rows' block lists (rows with the same blocks share one, and its pair codes)
         self._pid, u_ptr, u_blk, self._jloc = _row_patterns(indptr, indices, blk, bpos, nb)
         self._u_ptr = u_ptr
         # for every block, the row patterns it occurs in and its local index there
@@ -695,9 +680,7 @@ class BlockPlan:
         self.size = 4 * int(self.Ap[-1])
         self.diag = 4 * self.Ap[ip[blk]] + 3 * bpos
         self.phantom = 4 * self.Ap[:-1][self.P[1::2] < 0] + 3
-        etree, Lnz = _etree(self.Ap, self.Ai, nb)
-        self.Lp, self.Li, self.Rp, self.Rc, self.Rs = _symbolic(self.Ap, self.Ai, nb, etree,
-                                                                Lnz)
+        self.Lp, self.Li, self.Rp, self.Rc, self.Rs = _symbolic(self.Ap, self.Ai, nb)
         self.real = self.P >= 0                       # padded positions that are columns
         self.nnz_l = int(self.Lp[-1])                 # 2x2 blocks of L
 
@@ -741,8 +724,9 @@ def _etree(Ap, Ai, nb):
 
 
 @njit(cache=True)
-def _symbolic(Ap, Ai, nb, etree, Lnz):
+def _symbolic(Ap, Ai, nb):
     """Pattern of L (block CSC), each row's update order and the slots of its entries."""
+    etree, Lnz = _etree(Ap, Ai, nb)
     Lp = np.zeros(nb + 1, dtype=np.int64)
     Lp[1:] = np.cumsum(Lnz)
     nnzL = Lp[nb]
@@ -784,9 +768,8 @@ def _symbolic(Ap, Ai, nb, etree, Lnz):
 
 @njit(cache=True)
 def _numeric(Ax, Ap, Ai, Lp, Li, Rp, Rc, Rs, Lx, Dinv, piv, shift, P):
-    """The kernel of :func:`block_numeric` (``P >= 0``: the real columns); ``-1 - k`` at an
-    exactly zero scalar pivot ``k`` (padded numbering), else the positive pivots' count
-    (phantoms, which keep their unit pivot, included)."""
+    """The kernel of :func:`block_numeric`: ``-1 - k`` at an exactly zero scalar pivot ``k``
+    (padded numbering), else the positive pivots' count (phantoms' unit pivots included)."""
     one, two, three, four = np.uint64(1), np.uint64(2), np.uint64(3), np.uint64(4)
     nb = np.uint64(Ap.size - 1)
     Y = np.zeros(4 * (Ap.size - 1))
@@ -867,10 +850,9 @@ def _numeric(Ax, Ap, Ai, Lp, Li, Rp, Rc, Rs, Lx, Dinv, piv, shift, P):
 
 
 def block_numeric(st: BlockPlan, Ax, Lx, Dinv, piv, shift: float = 0.0) -> int:
-    """Factor the blocks ``Ax`` (plus ``shift`` on the diagonal of the real columns) into
-    ``Lx``, ``Dinv`` (inverses of the D blocks) and the scalar pivots ``piv`` (padded
-    numbering).  Returns the number of positive pivots of the real columns, or ``-1`` when
-    a scalar pivot is exactly zero."""
+    """Factor the blocks ``Ax`` (+ ``shift`` on the real columns' diagonal) into ``Lx``,
+    ``Dinv`` (the D blocks' inverses) and the scalar pivots ``piv`` (padded numbering).
+    Returns the real columns' number of positive pivots, or ``-1`` at an exactly zero one."""
     r = int(_numeric(Ax, st.Ap, st.Ai, st.Lp, st.Li, st.Rp, st.Rc, st.Rs, Lx, Dinv, piv,
                      float(shift), st.P))
     return -1 if r < 0 else r - int(st.phantom.size)
@@ -930,8 +912,8 @@ def _solve_checked(b, P, Lp, Li, Lx, Dinv, Ap, Ai, Ax, shift):
 
 
 def block_solve_checked(st: BlockPlan, Lx, Dinv, Ax, b, shift: float = 0.0):
-    """``(x, ||(G + shift I) x - b||, ||b||)`` with ``x = (G + shift I)^{-1} b`` from the
-    factor of :func:`block_numeric` of the blocks ``Ax`` (the norms NaN if ``x`` is not
-    finite): the solve and its residual check in one compiled call."""
+    """``(x, ||(G + shift I) x - b||, ||b||)``, ``x = (G + shift I)^{-1} b`` by the factor of
+    the blocks ``Ax`` (:func:`block_numeric`), in one compiled call (norms NaN if ``x`` is
+    not finite)."""
     return _solve_checked(np.asarray(b, dtype=np.float64), st.P, st.Lp, st.Li, Lx, Dinv,
                           st.Ap, st.Ai, np.asarray(Ax, dtype=np.float64), float(shift))

@@ -1,23 +1,22 @@
 r"""Symmetric matrices on one chordal pattern: factor, selected inverse, max-det completion.
 
 A :class:`ChordalPlan` fixes a fill-reducing ordering ``p`` (the package's AMD, postordered)
-of a symmetric pattern ``S`` and the pattern ``F`` of the Cholesky factor of
-``S[p][:, p]``.  ``F`` is *chordal* with ``0, 1, ..., n-1`` as a perfect elimination
-ordering: for every column ``j`` the set ``K_j = {j} \cup S_j``, ``S_j = struct(L[:, j])``,
-is a clique of ``F``.  Every matrix here is stored on ``F`` in the permuted order: its
-diagonal (``n``) and its strict lower triangle at the positions of ``L`` (``nnz(L)``).
-These operations (and the product ``(I + L) D (I + L)^T`` of the completion's factor,
-:meth:`ChordalPlan.completion_gram`) keep a matrix on ``F`` without fill:
+of a symmetric pattern ``S`` and the pattern ``F`` of the Cholesky factor of ``S[p][:, p]``:
+*chordal*, with ``0, ..., n-1`` a perfect elimination ordering (for every column ``j``,
+``K_j = {j} \cup S_j``, ``S_j = struct(L[:, j])``, is a clique of ``F``).  Every matrix
+here is stored on ``F`` in the permuted order: its diagonal (``n``) and its strict lower
+triangle at the positions of ``L`` (``nnz(L)``).  These operations (and the product
+``(I + L) D (I + L)^T`` of the completion's factor, :meth:`ChordalPlan.completion_gram`)
+keep a matrix on ``F`` without fill:
 
-* **factor** -- ``A = (I + L) D (I + L)^T`` for ``A`` with pattern in ``F`` (up-looking
-  ``LDL^T``, QDLDL's algorithm on the fixed symbolic pattern): no fill outside ``F``;
-* **selected inverse** -- ``Z = A^{-1}`` on ``F`` from the factor (Takahashi's recurrence,
-  :mod:`.selinv`);
-* **maximum-determinant completion** -- given the entries ``C_F`` of a covariance on ``F``,
-  the positive definite ``W`` that agrees with ``C`` on ``F`` and has maximal determinant
-  (Dempster's covariance selection: the Gaussian of maximal entropy with those
-  covariances) has an inverse ``Λ = W^{-1}`` that is *zero outside* ``F``, with the factor
-  ``Λ = (I + L') D' (I + L')^T`` given column by column by
+* **factor** -- ``A = (I + L) D (I + L)^T`` for ``A`` on ``F`` (QDLDL's up-looking
+  ``LDL^T`` on the fixed symbolic pattern);
+* **selected inverse** -- ``Z = A^{-1}`` on ``F`` (Takahashi's recurrence, :mod:`.selinv`);
+* **maximum-determinant completion** -- of the entries ``C_F`` of a covariance on ``F``,
+  the positive definite ``W`` that agrees with ``C`` on ``F`` with maximal determinant
+  (Dempster's covariance selection: the Gaussian of maximal entropy) has an inverse
+  ``Λ = W^{-1}`` that is *zero outside* ``F``, with the factor ``Λ = (I + L') D' (I +
+  L')^T`` given column by column by
 
   .. math::  L'_{S_j j} = -C_{S_j S_j}^{-1} C_{S_j j}, \qquad
              D'_j = \bigl(C_{jj} - C_{j S_j} C_{S_j S_j}^{-1} C_{S_j j}\bigr)^{-1}
@@ -29,8 +28,7 @@ These operations (and the product ``(I + L) D (I + L)^T`` of the completion's fa
   an inverse is the inverse of the sub-block): one dense factorization per supernode
   (:func:`_completion`).
 
-These are the operations of the information filter of :mod:`pmuse_opt.tracking`
-(``form="information"``), which never forms a dense covariance.
+They serve the information filter of :mod:`pmuse_opt.tracking` (``form="information"``).
 """
 
 from __future__ import annotations
@@ -39,7 +37,7 @@ import numpy as np
 from numba import njit
 import scipy.sparse as sp
 
-from .block_ldl import _amd, _etree, _postordered, _symbolic, _symmetric_adjacency
+from .block_ldl import _amd, _postordered, _symbolic, _symmetric_adjacency
 from .selinv import _position, _takahashi_kernel
 
 __all__ = ["ChordalPlan", "RowPairs"]
@@ -51,8 +49,7 @@ class ChordalPlan:
     Parameters
     ----------
     pattern : sparse matrix, (n, n)
-        Its stored entries (both triangles or one; values ignored) and the diagonal form
-        the pattern ``S``.
+        Its stored entries (one or both triangles; values ignored) and the diagonal: ``S``.
 
     Attributes
     ----------
@@ -79,8 +76,7 @@ class ChordalPlan:
         Up = (sp.triu(S, k=1) + sp.eye(n)).tocsc()   # the permuted upper pattern
         Up.sort_indices()
         Ap, Ai = Up.indptr.astype(np.int64), Up.indices.astype(np.int64)
-        etree, Lnz = _etree(Ap, Ai, n)
-        Lp, Li, Rp, Rc, Rs = _symbolic(Ap, Ai, n, etree, Lnz)
+        Lp, Li, Rp, Rc, Rs = _symbolic(Ap, Ai, n)
         self.n, self.perm, self.iperm = n, np.asarray(perm, dtype=np.int64), iperm
         self.indptr, self.indices = Lp, Li
         self._rows = (Rp, Rc, Rs)
@@ -116,7 +112,7 @@ class ChordalPlan:
         Returns
         -------
         Lx, d : ndarray
-            ``L`` on ``lower``'s positions and ``D``.
+            ``L`` on ``lower``'s positions, and ``D``.
 
         Raises
         ------
@@ -156,8 +152,8 @@ class ChordalPlan:
         return self._complete(diag, lower, False)[:2]
 
     def completion_gram(self, diag, lower):
-        """``(diag, lower)`` of ``Λ = (I + L') D' (I + L')^T`` itself, on ``F`` (no fill:
-        ``F`` is chordal); each supernode adds its columns to its clique while it has them."""
+        """``(diag, lower)`` of ``Λ = (I + L') D' (I + L')^T`` itself, on ``F`` (chordal: no
+        fill); each supernode adds its columns to its clique."""
         return self._complete(diag, lower, True)[2:]
 
     def _complete(self, diag, lower, with_gram):
@@ -181,8 +177,7 @@ class ChordalPlan:
 @njit(cache=True)
 def _supernodes(Lp, Li, n):
     """Starts of the fundamental supernodes (and ``n``): column ``j + 1`` continues ``j``'s
-    when ``struct(L_j) = {j + 1} \\cup struct(L_{j+1})`` (for a factor's pattern: its first
-    row is ``j + 1`` and it has one entry more)."""
+    when ``struct(L_j) = {j + 1} \\cup struct(L_{j+1})`` (first row ``j + 1``, one entry more)."""
     starts = np.empty(n + 1, dtype=np.int64)
     starts[0] = 0
     k = 1
@@ -211,8 +206,8 @@ def _positions(Lp, Li, rows, cols, out):
 
 @njit(cache=True)
 def _ldl(Lp, Li, Rp, Rc, Rs, diag, lower, Lx, d):
-    """Up-looking ``LDL^T`` (QDLDL's numeric phase) on ``F``, ``A``'s entries ``(K, c)`` read
-    at the slots ``Rs`` of ``L``'s row ``K``.  Returns the first non-positive pivot, or -1."""
+    """Up-looking ``LDL^T`` (QDLDL's numeric phase) on ``F`` (``A_{Kc}`` at the slots ``Rs`` of
+    row ``K``); the first non-positive pivot, or -1."""
     n = d.size
     y = np.zeros(n)
     for K in range(n):
@@ -253,9 +248,9 @@ def _ldl_solve(Lp, Li, Lx, d, y):
 
 @njit(cache=True)
 def _clique(Lp, Li, j, diag, lower, M, pos):
-    """The upper triangle of ``C_{KK}`` (dense, ``K = {j} \\cup struct(L_j)``) from the
-    storage on ``F`` and the storage of its lower entries in ``pos`` (``-1 - i`` for the
-    diagonal entry ``i``); the number of entries ``|K|``, or -1 if an entry is not stored."""
+    """The upper triangle of ``C_{KK}`` (dense, ``K = {j} \\cup struct(L_j)``) and in ``pos``
+    the storage of its lower entries (``-1 - i``: diagonal ``i``); ``|K|``, or -1 if an entry
+    is not stored."""
     lo, hi = Lp[j], Lp[j + 1]
     k = hi - lo + 1
     M[0, 0] = diag[j]
@@ -363,9 +358,8 @@ def _symv_lower(Lp, Li, lower, x, y):
 
 class RowPairs:
     """The pairs of entries of every row of a CSR matrix ``A`` (fixed pattern) located on a
-    plan's pattern ``F``: ``A^T diag(w) A`` scattered onto ``F`` and the quadratic forms
-    ``a_i^T C a_i`` of a matrix ``C`` stored on ``F`` (both need ``C`` only at the pairs of
-    a row's columns, which ``F`` holds when it contains the pattern of ``A^T A``).
+    plan's ``F`` (which holds them when it contains the pattern of ``A^T A``): ``A^T diag(w)
+    A`` scattered onto ``F``, and the forms ``a_i^T C a_i`` of a ``C`` stored on ``F``.
 
     Parameters
     ----------

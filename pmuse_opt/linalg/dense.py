@@ -1,13 +1,11 @@
 r"""The dense backend: LAPACK's Cholesky factorization, compiled, with the package's
 singularity rule.
 
-``G + lam I = L L^T`` (``numpy.linalg.cholesky`` inside numba, i.e. LAPACK ``potrf``); the
-system counts as singular when the factorization fails (not positive definite, or not
-finite) or the pivot ratio ``min |L_jj| / max |L_jj| <= 1e-7`` (``d^2`` 1e-14), or the
-solution is not finite.  Used by :class:`~pmuse_opt.linalg.normal.NormalSolver` for small
-systems (:func:`~pmuse_opt.linalg.normal.use_dense`) and by the compiled 30 Hz frame loop
-(:mod:`pmuse_opt.solvers.frame_kernels`), which calls these functions from its own
-compiled code.
+``G + lam I = L L^T`` (``numpy.linalg.cholesky`` inside numba: LAPACK ``potrf``) is singular
+when the factorization fails (not positive definite, or not finite), the pivot ratio
+``min |L_jj| / max |L_jj| <= 1e-7`` (``d^2`` 1e-14) or the solution is not finite.  Used by
+:class:`~pmuse_opt.linalg.normal.NormalSolver` for small systems and from the compiled
+30 Hz frame loop (:mod:`pmuse_opt.solvers.frame_kernels`).
 """
 
 from __future__ import annotations
@@ -20,11 +18,8 @@ __all__ = ["dense_factor", "dense_solve"]
 
 @njit(cache=True)
 def dense_factor(G, lam, diag):
-    """Cholesky factor ``L`` of ``G + lam I`` and a flag: 0 ok, 1 singular.
-
-    The damping is added to ``G``'s diagonal in place and the saved diagonal ``diag``
-    put back afterwards (``G`` is unchanged on return).
-    """
+    """Cholesky factor ``L`` of ``G + lam I`` and a flag: 0 ok, 1 singular.  The damping is
+    added to ``G``'s diagonal in place, then the diagonal saved in ``diag`` put back."""
     nf = G.shape[0]
     for i in range(nf):
         diag[i] = G[i, i]

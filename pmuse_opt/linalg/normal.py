@@ -9,20 +9,17 @@ with the weighted sparse Jacobian ``A`` (rows = measurements) and a weighted res
 ``r``.  :class:`DampedSystem` holds (K1) at one iterate; ``factor(lam).step(r)`` returns
 ``y`` for any ``r`` (the curvilinear method solves twice with one factor).
 
-* Small systems (:func:`use_dense`) use a dense Cholesky factorization.
-* Larger ones are factorized on a plan made once per run for the Jacobian's fixed
-  pattern (:meth:`NormalSolver.prepare`): the 2x2-block ``L D L^T`` of
-  :mod:`pmuse_opt.linalg.block_ldl` when the unknowns pair up (:class:`BlockGainPlan`,
-  ``QuadraticModel.pairs``), else the scalar :class:`GainPlan` with QDLDL's ``L D L^T``
-  or, from :data:`CHOLMOD_MIN_N` unknowns, CHOLMOD's supernodal Cholesky when the
-  optional ``cvxopt`` is installed.  One :class:`NormalSolver` per pattern and set of
-  free columns is held by the caller's :class:`~pmuse_opt.solvers.SolvePlan`.
+* Small systems (:func:`use_dense`) are factorized dense; larger ones on a plan made once
+  for the Jacobian's fixed pattern (:meth:`NormalSolver.prepare`, held by the caller's
+  :class:`~pmuse_opt.solvers.SolvePlan`): :class:`BlockGainPlan` when the unknowns pair
+  up, else :class:`GainPlan` with QDLDL or CHOLMOD (docs/factorization.md,
+  "Recommendation, and what the code does").
 * **Precise measurements** (weights above ``PRECISE_WEIGHT_RATIO`` times the median, e.g.
-  a zero-injection bus with sigma 1e-10 beside meters at 1e-2) would make ``A^T A``
-  numerically singular: their rows are ``w_e^2 ~ 1e20`` times the others.  For them (K1)
-  is solved in Hachtel's augmented form, exactly the same minimiser: with ``J_e``,
-  ``r_e`` the *unweighted* rows and residuals, ``gamma`` the squared median weight and
-  ``omega = w_e^2 - gamma``,
+  a zero injection with sigma 1e-10 beside meters at 1e-2) would make ``A^T A``
+  numerically singular (their rows are ``w_e^2 ~ 1e20`` times the others): for them (K1)
+  is solved in Hachtel's augmented form, the same minimiser.  With ``J_e``, ``r_e`` the
+  *unweighted* rows and residuals, ``gamma`` the squared median weight and ``omega = w_e^2
+  - gamma``,
 
   .. math:: \begin{bmatrix} A_n^T A_n + \gamma J_e^T J_e + \lambda I & J_e^T \\
                             J_e & -\Omega^{-1} \end{bmatrix}
@@ -62,7 +59,7 @@ DENSE_MAX_ENTRIES = 2_000_000
 #: ... and at most this many multiply-adds in the dense product ``A^T A`` (m n^2)
 DENSE_MAX_FLOPS = 4_000_000
 #: from this many unknowns on, scalar plans use CHOLMOD's supernodal Cholesky when the
-#: optional ``cvxopt`` is installed (``pmuse_opt[cholmod]``; docs/factorization.md)
+#: optional ``cvxopt`` is installed (``pmuse_opt[cholmod]``)
 CHOLMOD_MIN_N = 15_000
 #: the planned factorizations (:class:`NormalSolver`)
 BACKENDS = ("auto", "qdldl", "block", "cholmod")
@@ -72,9 +69,8 @@ PRECISE_WEIGHT_RATIO = 1e3
 
 
 def use_dense(m: int, n: int) -> bool:
-    """True when an ``m x n`` Jacobian and its ``n x n`` normal matrix are handled densely
-    (small systems: ``n <= DENSE_MAX_N``, ``m n <= DENSE_MAX_ENTRIES``,
-    ``m n^2 <= DENSE_MAX_FLOPS``)."""
+    """True when an ``m x n`` Jacobian and its normal matrix are handled densely (``n <=
+    DENSE_MAX_N``, ``m n <= DENSE_MAX_ENTRIES``, ``m n^2 <= DENSE_MAX_FLOPS``)."""
     return n <= DENSE_MAX_N and m * n <= DENSE_MAX_ENTRIES and m * n * n <= DENSE_MAX_FLOPS
 
 
@@ -152,12 +148,9 @@ def cholmod_available() -> bool:
 
 
 class _Cholmod:
-    """CHOLMOD's supernodal ``L L^T`` (through cvxopt) of a matrix given by its upper triangle.
-
-    The symbolic factor (AMD ordering, supernodes) is computed once; :meth:`numeric`
-    swaps the values and refactors; a matrix that is not positive definite raises
-    :class:`SingularSystem` (``L L^T`` does not exist).
-    """
+    """CHOLMOD's supernodal ``L L^T`` (through cvxopt) of a matrix given by its upper triangle:
+    the symbolic factor once, :meth:`numeric` swaps the values and refactors (a matrix that
+    is not positive definite raises :class:`SingularSystem`)."""
 
     def __init__(self, plan: "GainPlan", u):
         from cvxopt import cholmod, matrix, spmatrix
@@ -204,9 +197,8 @@ BLOCK_MIN_PAIRED = 0.9
 
 
 class _BlockLDL:
-    """The 2x2-block ``L D L^T`` of :mod:`pmuse_opt.linalg.block_ldl` on a :class:`BlockGainPlan`
-    (whose symbolic work is done): :meth:`numeric` refactors, an exactly zero pivot raises
-    :class:`SingularSystem` (as QDLDL does)."""
+    """The 2x2-block ``L D L^T`` (:mod:`.block_ldl`) on a :class:`BlockGainPlan`: :meth:`numeric`
+    refactors, an exactly zero pivot raises :class:`SingularSystem` (as QDLDL does)."""
 
     def __init__(self, plan: "BlockGainPlan"):
         self._bp = plan.bp
@@ -226,8 +218,8 @@ class _BlockLDL:
 
 
 def _frozen(a: np.ndarray) -> bool:
-    """Whether ``a`` and every base of it are read-only numpy arrays (the model's cached
-    index arrays: frozen right after they are made, never unfrozen)."""
+    """Whether ``a`` and all its bases are read-only numpy arrays (the model's cached index
+    arrays: frozen when made, never unfrozen)."""
     b = a
     while isinstance(b, np.ndarray):
         if b.flags.writeable:
@@ -237,9 +229,8 @@ def _frozen(a: np.ndarray) -> bool:
 
 
 def _same_array(a, held) -> bool:
-    """``a`` is the read-only array ``held`` (which the plan keeps alive) or a view of it
-    with the same memory, shape and strides (scipy wraps the arrays it is given in
-    views): then it holds the same values."""
+    """``a`` is the read-only array ``held`` (kept alive by the plan) or a view of it with the
+    same memory, shape and strides (scipy wraps its inputs in views): the same values."""
     if a is held:
         return True
     return (isinstance(a, np.ndarray) and a.base is held and a.dtype == held.dtype
@@ -250,19 +241,17 @@ def _same_array(a, held) -> bool:
 class GainPlan:
     r"""The symbolic product ``A^T diag(d) A`` for one fixed CSR pattern of ``A``.
 
-    Built once per run (:meth:`NormalSolver.prepare`); :meth:`values` then gives the
-    upper triangle of ``A^T diag(d) A`` (CSC, the form QDLDL reads) in one compiled pass
-    over the rows of ``A`` (:func:`pmuse_opt.linalg.sparse.gram_values`), on a pattern
-    that never changes (structural: no cancelled entries).
+    Built once per run (:meth:`NormalSolver.prepare`); :meth:`values` gives the upper
+    triangle of ``A^T diag(d) A`` (CSC, as QDLDL reads it) in one compiled pass over the
+    rows (:func:`.sparse.gram_values`) on a fixed, structural pattern.
 
     Attributes
     ----------
     u_indptr, u_indices : ndarray of int64
-        The upper-triangular structural pattern of ``A^T A + I``; the diagonal is the
-        last entry of each column.
+        The upper structural pattern of ``A^T A + I`` (diagonal last in each column).
     diag : ndarray of int64
-        The positions of the diagonal entries among the values (:meth:`values`); for
-        :class:`BlockGainPlan` among its 2x2 blocks.
+        The positions of the diagonal among the values (:meth:`values`; for
+        :class:`BlockGainPlan` among its 2x2 blocks).
     """
 
     def __init__(self, A: sp.csr_matrix):
@@ -312,10 +301,8 @@ class GainPlan:
         return sp.csc_matrix((u, self.u_indices, self.u_indptr), shape=(n, n))
 
     def structural(self) -> np.ndarray:
-        """Upper values of ``P^T P + I`` (``P`` the pattern's ones): positive definite.
-
-        Analysed when the first matrix fails to factor, so that later ones can refactor.
-        """
+        """Upper values of ``P^T P + I`` (``P`` the pattern's ones), positive definite: analysed
+        when the first matrix fails to factor, so that later ones can refactor."""
         u = self.values(np.ones(self.indices.size))
         u[self.diag] += 1.0
         return u
@@ -327,14 +314,10 @@ class GainPlan:
 
 
 class BlockGainPlan(GainPlan):
-    r"""The product ``A^T diag(d) A`` as 2x2 blocks of paired columns, with its ordering.
-
-    For a Jacobian whose columns come in pairs (a bus's ``Re V`` and ``Im V``,
-    ``partner``) the gain is planned on the blocks
-    (:class:`pmuse_opt.linalg.block_ldl.BlockPlan`: block graph, AMD ordering, symbolic
-    factor).  :meth:`values` are the 2x2 blocks (row-major) the block factorization
-    reads; ``diag`` the positions of the scalar diagonal; :meth:`full` / :meth:`upper`
-    the scalar matrix.
+    r"""The product ``A^T diag(d) A`` as 2x2 blocks of the paired columns (``partner``: a
+    bus's ``Re V`` and ``Im V``), with its ordering and symbolic factor
+    (:class:`.block_ldl.BlockPlan`).  :meth:`values` are the 2x2 blocks (row-major);
+    :meth:`full` / :meth:`upper` the scalar matrix.
     """
 
     blocked = True
@@ -380,8 +363,8 @@ class BlockGainPlan(GainPlan):
 
 
 def make_plan(A, partner=None) -> GainPlan:
-    """:class:`BlockGainPlan` when at least ``BLOCK_MIN_PAIRED`` of the columns of ``A``
-    have a partner (``partner``, see :func:`free_partners`), else :class:`GainPlan`."""
+    """:class:`BlockGainPlan` when at least ``BLOCK_MIN_PAIRED`` of the columns have a
+    ``partner`` (:func:`free_partners`), else :class:`GainPlan`."""
     if partner is not None:
         partner = np.asarray(partner, dtype=np.int64)
         if partner.shape == (A.shape[1],) and np.count_nonzero(partner >= 0) >= \
@@ -391,11 +374,8 @@ def make_plan(A, partner=None) -> GainPlan:
 
 
 def free_partners(pairs, free=None):
-    """The partner of each free column in the free numbering (``-1``: none or fixed).
-
-    ``pairs`` is ``QuadraticModel.pairs`` (partner of every unknown or ``-1``), ``free``
-    the free unknowns (sorted; default all).
-    """
+    """The partner of each free column in the free numbering (``-1``: none or fixed), from
+    ``pairs`` (``QuadraticModel.pairs``) and the sorted ``free`` unknowns (default all)."""
     if pairs is None:
         return None
     pairs = np.asarray(pairs, dtype=np.int64)
@@ -410,9 +390,7 @@ def free_partners(pairs, free=None):
 
 class _UpperFactor:
     """Factor of the planned values ``u`` (+ ``shift I``, block backend only); ``solve``
-    checks the residual.
-
-    The numeric factor lives in the (shared) workspace of its :class:`NormalSolver`;
+    checks the residual.  The factor lives in its :class:`NormalSolver`'s shared workspace:
     if another factorization overwrote it since, ``solve`` refactors this matrix first.
     """
 
@@ -447,11 +425,9 @@ class _UpperFactor:
 
 
 class NormalSolver:
-    """Factorizations of ``G + lam I`` that reuse one symbolic analysis.
-
-    :meth:`prepare` plans the products on a Jacobian's fixed pattern; then every
-    :meth:`factor_upper` (per iteration, trial damping, solve of a series, frame)
-    refactors numerically.  :meth:`factor` factors a matrix given explicitly, once.
+    """Factorizations of ``G + lam I`` that reuse one symbolic analysis: :meth:`prepare` plans
+    the products on a Jacobian's fixed pattern, then every :meth:`factor_upper` (iteration,
+    trial damping, frame) refactors numerically; :meth:`factor` factors a given matrix once.
     """
 
     def __init__(self, backend: str = "auto"):
@@ -483,8 +459,7 @@ class NormalSolver:
         """Factor the matrix of upper-triangle values ``u`` (pattern of :attr:`plan`) + ``lam I``.
 
         ``u`` is not modified, and must not be while the factor is in use (the factor may
-        keep it, to refactor when another factorization overwrote the workspace).  The
-        first call analyses the pattern, later calls refactor numerically.
+        keep it, to refactor when another factorization overwrote the workspace).
         """
         block = self.plan.blocked and self.backend in ("auto", "block")
         shift = 0.0
@@ -504,8 +479,7 @@ class NormalSolver:
             return _UpperFactor(self, u, shift)
 
     def _numeric(self, u, shift: float = 0.0) -> None:
-        """Factor ``u`` (+ ``shift I``, block backend only) into the workspace (analysing
-        the pattern on the first call)."""
+        """Factor ``u`` (+ ``shift I``, block only) into the workspace (first call: analyse)."""
         import qdldl
 
         plan = self.plan
@@ -546,10 +520,10 @@ class NormalSolver:
     def positive_definite(self, u, lam: float = 0.0) -> bool:
         """Whether ``U + lam I`` (upper values ``u``) is positive definite, by inertia.
 
-        Sylvester's law of inertia: the signs of the pivots ``D`` of ``L D L^T`` are the
-        signs of the eigenvalues (with CHOLMOD: whether ``L L^T`` exists), exact up to a
-        perturbation of the order of the rounding of ``||G||`` (backward stability).  A
-        zero pivot counts as not definite.
+        Sylvester's law: the signs of the pivots ``D`` of ``L D L^T`` are those of the
+        eigenvalues (with CHOLMOD: whether ``L L^T`` exists), exact up to a perturbation of
+        the order of the rounding of ``||G||`` (backward stability); a zero pivot counts as
+        not definite.
         """
         with self._lock:
             try:
@@ -567,10 +541,8 @@ class NormalSolver:
         return self._plan_solver.factors()[1]
 
     def factor_rows(self, A, d=None, lam: float = 0.0):
-        """Factor ``A^T diag(d) A + lam I`` (``d`` default ones); ``solve(rhs)``.
-
-        Uses the plan when ``A`` has its pattern, else forms the product by scipy.
-        """
+        """Factor ``A^T diag(d) A + lam I`` (``d`` default ones); ``solve(rhs)``.  By the plan
+        when ``A`` has its pattern, else the product by scipy."""
         if self.plan is not None and self.plan.matches(A):
             return self.factor_upper(self.plan.values(A.data, d), lam)
         if d is not None:
@@ -578,9 +550,8 @@ class NormalSolver:
         return self.factor(gram(A), lam)
 
     def factor(self, G, lam: float = 0.0):
-        """Factor a matrix given explicitly, ``G + lam I``, once; ``solve(rhs)``
-        (residual-checked).  Dense Cholesky up to ``DENSE_MAX_N`` or for a dense ``G``,
-        else QDLDL with its own analysis."""
+        """Factor a given ``G + lam I`` once; ``solve(rhs)`` (residual-checked).  Dense Cholesky
+        up to ``DENSE_MAX_N`` or for a dense ``G``, else QDLDL with its own analysis."""
         import qdldl
 
         self.factorizations += 1
@@ -621,11 +592,10 @@ class _NormalStep:
 
 
 class IndefiniteFactor:
-    """LU with partial pivoting of a symmetric indefinite matrix (Hachtel's augmented
-    systems K2, the bounds' augmented Fisher matrix): LAPACK's for a dense ``M`` (a pivot
-    ratio at most ``1e-14`` counts as singular), SuperLU's (COLAMD ordering) for a sparse
-    one; :class:`SingularSystem` when the factorization fails.  ``solve(rhs)`` takes one
-    right-hand side or a matrix of them."""
+    """LU with partial pivoting of a symmetric indefinite matrix (Hachtel's K2, the bounds'
+    augmented Fisher matrix): LAPACK's for a dense ``M`` (pivot ratio ``<= 1e-14``: singular),
+    SuperLU's (COLAMD) for a sparse one; :class:`SingularSystem` when it fails.
+    ``solve(rhs)`` takes one right-hand side or a matrix of them."""
 
     def __init__(self, M):
         if sp.issparse(M):
@@ -750,9 +720,7 @@ class DampedSystem:
 
     def factor(self, lam: float = 0.0):
         """Factor for damping ``lam``; ``.step(r)`` solves the damped problem for ``r``.
-
-        Raises :class:`SingularSystem` when the system is numerically singular.
-        """
+        Raises :class:`SingularSystem` when the system is numerically singular."""
         if self.augmented:
             return _AugmentedStep(self, lam)
         if self._u is not None:

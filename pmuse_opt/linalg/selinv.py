@@ -1,21 +1,19 @@
 r"""Selected inversion: entries of ``G^{-1}`` on the pattern of the sparse factor of ``G``.
 
-For a symmetric positive definite ``G`` (the gain matrix ``A^T A`` of a weighted
-Jacobian) with the ``LDL^T`` factorization ``P G P^T = (I + L) D (I + L)^T`` of QDLDL
-(``L`` strictly lower triangular, AMD ordering ``P``), the inverse ``Z = (P G P^T)^{-1}``
-satisfies ``Z = D^{-1} (I + L)^{-1} - L^T Z`` (the first term lower triangular with
-diagonal ``1/d``).  Taken column by column from the last, with ``S = struct(L[:, j])``,
-its lower triangle is Takahashi's recurrence (Takahashi, Fagan and Chen, 1973; Erisman
-and Tinney, 1975):
+For a symmetric positive definite ``G`` (a gain ``A^T A``) with QDLDL's factorization
+``P G P^T = (I + L) D (I + L)^T`` (``L`` strictly lower triangular, AMD ordering ``P``),
+``Z = (P G P^T)^{-1}`` satisfies ``Z = D^{-1} (I + L)^{-1} - L^T Z`` (the first term lower
+triangular with diagonal ``1/d``).  Column by column from the last, with ``S =
+struct(L[:, j])``, its lower triangle is Takahashi's recurrence (Takahashi, Fagan and Chen,
+1973; Erisman and Tinney, 1975):
 
 .. math::  Z_{Sj} = -Z_{SS} L_{Sj}, \qquad
            Z_{jj} = 1/d_j - L_{Sj}^T Z_{Sj}.
 
-Every entry it reads lies on the pattern of ``L`` already computed (the pattern of a
-Cholesky factor is chordal: for ``a, b`` in ``S`` with ``S_a > S_b`` the entry ``(S_a,
-S_b)`` is stored in column ``S_b``), so nothing of size ``n x n`` is formed: the storage
-is ``nnz(L)``.  :func:`hat_diagonal` uses it for the diagonal of the hat matrix, which
-needs ``G^{-1}`` only on the pattern of ``G = A^T A`` (contained in that of ``L + L^T``).
+Every entry it reads is on the pattern of ``L``, already computed (a Cholesky pattern is
+chordal: for ``S_a > S_b`` in ``S`` the entry ``(S_a, S_b)`` is stored in column ``S_b``):
+the storage is ``nnz(L)``.  :func:`hat_diagonal` needs ``G^{-1}`` only on the pattern of
+``G = A^T A`` (within that of ``L + L^T``).
 """
 
 from __future__ import annotations
@@ -77,8 +75,7 @@ class SelectedInverse:
         Raises
         ------
         KeyError
-            If a position is outside the pattern of ``L + L^T + I`` (the entry is not
-            computed by selected inversion).
+            If a position is outside the pattern of ``L + L^T + I`` (not computed).
         """
         rows = np.asarray(rows, dtype=np.int64).ravel()
         cols = np.asarray(cols, dtype=np.int64).ravel()
@@ -93,8 +90,8 @@ class SelectedInverse:
 
 @njit(cache=True)
 def _position(indptr, indices, col, row):
-    """Position in ``L.data`` of the entry ``(row, col)``, ``row > col`` (binary search in
-    the sorted rows of column ``col``); -1 if it is not stored."""
+    """Position in ``L.data`` of the entry ``(row, col)``, ``row > col`` (binary search); -1
+    if it is not stored."""
     lo = indptr[col]
     hi = indptr[col + 1]
     while lo < hi:
@@ -127,12 +124,9 @@ def _entries_kernel(indptr, indices, z, zd, ip, rows, cols, out):
 
 
 def structural_gram(A) -> sp.csc_matrix:
-    """``A^T A`` (CSC, sorted) on the *structural* pattern of the product.
-
-    Entries that cancel numerically are kept as explicit zeros, so that the factor's
-    pattern (and with it the selected inverse) covers every pair of columns that share
-    a row of ``A``.
-    """
+    """``A^T A`` (CSC, sorted) on the *structural* pattern of the product: entries that cancel
+    are kept as explicit zeros, so that the factor's pattern (and the selected inverse)
+    covers every pair of columns that share a row of ``A``."""
     A = sp.csr_matrix(A)
     P = sp.csr_matrix((np.ones(A.nnz), A.indices, A.indptr), shape=A.shape)
     S = (P.T @ P).tocoo()
@@ -205,11 +199,10 @@ def _takahashi(L: sp.csc_matrix, d: np.ndarray):
 
 @njit(cache=True)
 def _takahashi_kernel(indptr, indices, data, d, z, zd):
-    r"""Takahashi's recurrence (module docstring) in place: ``z`` (on ``L.data``'s
-    positions) and ``zd``, ``Z_{S_a S_b}`` (``a > b``) read from column ``S_b`` by a merge
-    scan.  Returns -1, or the column ``j`` whose ``Z[S, S]`` is not stored (the pattern is
-    not a factor's: nothing is read out of bounds).
-    """
+    r"""Takahashi's recurrence (module docstring) in place into ``z`` (``L.data``'s positions)
+    and ``zd``, ``Z_{S_a S_b}`` (``a > b``) read from column ``S_b`` by a merge scan.  -1, or
+    the column ``j`` whose ``Z[S, S]`` is not stored (not a factor's pattern; nothing is read
+    out of bounds)."""
     n = d.size
     for j in range(n - 1, -1, -1):
         lo = indptr[j]
@@ -242,9 +235,8 @@ def _takahashi_kernel(indptr, indices, data, d, z, zd):
 
 @njit(cache=True)
 def _hat_pairs(data, indptr, slots, zu, K):
-    r"""``K_r = sum_{a <= b} (2 - [a = b]) A_ra A_rb Z_{c_a c_b}`` per row ``r`` of ``A``
-    (CSR), ``Z_{c_a c_b} = zu[slots[k]]`` in the pair order of
-    :func:`pmuse_opt.linalg.sparse.gram_plan` (rows, then ``b``, then ``a <= b``)."""
+    r"""``K_r = sum_{a <= b} (2 - [a = b]) A_ra A_rb Z_{c_a c_b}`` per row ``r`` of ``A`` (CSR),
+    ``Z_{c_a c_b} = zu[slots[k]]`` in the pair order of :func:`.sparse.gram_plan`."""
     k = 0
     for r in range(indptr.size - 1):
         s = indptr[r]
@@ -265,9 +257,8 @@ def hat_diagonal(A, inverse: SelectedInverse | None = None):
     r"""Diagonal of the hat matrix ``K = A (A^T A)^{-1} A^T`` without forming it.
 
     ``K_ii = a_i^T G^{-1} a_i = sum_{p, q} A_ip A_iq (G^{-1})_pq`` over the pairs of
-    nonzeros of row ``i``; every such pair lies on the pattern of ``G = A^T A`` (the slots
-    of :func:`pmuse_opt.linalg.sparse.gram_plan`), where :func:`selected_inverse` provides
-    ``G^{-1}``.
+    nonzeros of row ``i``, which lie on the pattern of ``G = A^T A`` (the slots of
+    :func:`.sparse.gram_plan`), where :func:`selected_inverse` provides ``G^{-1}``.
 
     Parameters
     ----------
@@ -275,8 +266,7 @@ def hat_diagonal(A, inverse: SelectedInverse | None = None):
         Full column rank (the weighted Jacobian on the free coordinates).
     inverse : SelectedInverse, optional
         Of :func:`structural_gram` ``(A)``, or of any matrix whose factor's pattern covers
-        that of ``A^T A``; computed if not given (from the upper triangle of ``A^T A``
-        on its structural pattern).
+        that of ``A^T A``; computed if not given.
 
     Returns
     -------

@@ -1,16 +1,12 @@
 r"""Gain matrices on a fixed pattern: ``G = A^T diag(d) A`` into a precomputed upper CSC pattern.
 
 The normal matrix of a Gauss–Newton step has the structural pattern of ``A^T A`` for the
-fixed pattern of the Jacobian ``A``, whatever its values.  :func:`gram_plan` computes
-that pattern once (the upper triangle, diagonal included, in CSC with sorted rows: the
-form QDLDL reads) by Gustavson's column algorithm, together with the position ("slot") in
-it of every product of two entries of one row of ``A``.  :func:`gram_values` then fills the
-values at every iteration in one sequential pass over the rows, with no symbolic work:
+fixed pattern of the Jacobian ``A``.  :func:`gram_plan` computes it once (Gustavson's
+column algorithm) with the position ("slot") in it of every product of two entries of a
+row; :func:`gram_values` then fills the values in one pass over the rows:
 
 .. math:: G_{c_a c_b} \mathrel{+}= d_r A_{r c_a} A_{r c_b}, \qquad a \le b
           \text{ entries of row } r.
-
-:func:`sym_upper_matvec` is ``y = G x`` from the upper triangle alone.
 
 Index arrays are int64, values float64 (one compiled signature per kernel).
 """
@@ -25,11 +21,8 @@ __all__ = ["gram_plan", "gram_values", "sym_upper_matvec", "csr_transpose_patter
 
 
 def csr_transpose_pattern(indptr, indices, n):
-    """CSC of a CSR pattern: ``(t_indptr, t_rows, t_pos)`` with ``t_pos`` the CSR slots.
-
-    Column ``j`` holds rows ``t_rows[t_indptr[j]:t_indptr[j+1]]`` (ascending), whose values
-    are ``data[t_pos[...]]`` of the CSR value array (scipy's transpose of the slot numbers).
-    """
+    """CSC of a CSR pattern: ``(t_indptr, t_rows, t_pos)``, column ``j`` holding the rows
+    ``t_rows[t_indptr[j]:t_indptr[j+1]]`` (ascending) with the values ``data[t_pos[...]]``."""
     indptr = np.asarray(indptr, dtype=np.int64)
     slots = np.arange(indptr[-1], dtype=np.int64)
     T = sp.csr_matrix((slots, np.asarray(indices, dtype=np.int64), indptr),
@@ -90,8 +83,7 @@ def gram_plan(indptr, indices, n):
     slots)``: the upper triangle of the structural pattern of ``A^T A + I`` (rows sorted
     within each column, so the diagonal is the last entry of its column), and for every
     pair ``a <= b`` of entries of a row (rows in order, then ``b``, then ``a``) the
-    position of ``(c_a, c_b)`` in that pattern.  The pattern is structural: products of
-    stored entries never cancel in it.
+    position of ``(c_a, c_b)`` in that pattern.  The pattern is structural (no cancellation).
     """
     indptr = np.asarray(indptr, dtype=np.int64)
     indices = np.asarray(indices, dtype=np.int64)
@@ -120,8 +112,8 @@ def _pair_values(data, indptr, slots, d, use_d, out):
 
 
 def gram_values(data, indptr, slots, size, d=None):
-    r"""Values of ``G = A^T diag(d) A`` in the upper pattern of :func:`gram_plan` (the
-    module docstring's sum, each product added at its precomputed slot).
+    r"""Values of ``G = A^T diag(d) A`` in the upper pattern of :func:`gram_plan` (the module
+    docstring's sum).
 
     Parameters
     ----------

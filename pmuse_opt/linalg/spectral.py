@@ -1,7 +1,4 @@
-r"""Rank, smallest eigenpairs and inverse diagonals of gain matrices (observability, bounds):
-:class:`ShiftedLDL`, :func:`smallest_eigenpairs`, :func:`numerical_rank`,
-:func:`spd_inverse_diagonal`.
-"""
+r"""Rank, smallest eigenpairs and inverse diagonals of gain matrices (observability, bounds)."""
 
 from __future__ import annotations
 
@@ -16,10 +13,9 @@ __all__ = ["ShiftedLDL", "smallest_eigenpairs", "numerical_rank", "spd_inverse_d
 
 
 class ShiftedLDL:
-    """QDLDL factorization of a symmetric positive (semi)definite ``G + shift I`` (made
-    definite by a tiny shift), with iterative refinement towards ``G^{-1} b``: the
-    shift-invert operator of :func:`smallest_eigenpairs` and the solves of the null-space
-    computation of :func:`pmuse_opt.check_observability`."""
+    """QDLDL factorization of ``G + shift I`` (``G`` symmetric positive semidefinite, the
+    shift tiny), refined towards ``G^{-1} b``: the shift-invert operator of
+    :func:`smallest_eigenpairs`, the null-space solves of :func:`pmuse_opt.check_observability`."""
 
     def __init__(self, G: sp.csc_matrix, shift: float):
         import qdldl
