@@ -1,16 +1,13 @@
 r"""Compiled kernels of the quadratic model ``h_i(z) = z^T M_i z`` (:mod:`pmuse_opt.quadratic`).
 
-The model stores the entries of the symmetric forms as triplets ``(row, a, b, value)``
-sorted by ``(row, a, b)``.  Everything here is O(nnz) (plus small per-row sorts): the
-stored triplets from raw ones (:func:`symmetrise_triplets`) or from the admittance
-matrices (:func:`power_triplets`), the fixed patterns of ``h``, of
-``B(z)[row, a] = (M_row z)_a`` and of the Jacobian ``2 B(z)[:, :n]``
-(:func:`model_pattern`, :func:`restrict_columns`), and the values on them; each function
-states the sum it computes.
+The forms are stored as triplets ``(row, a, b, value)`` sorted by ``(row, a, b)``.
+Everything here is O(nnz) (plus small per-row sorts): the stored triplets, the fixed
+patterns of ``h``, of ``B(z)[row, a] = (M_row z)_a`` and of the Jacobian ``2 B(z)[:, :n]``,
+and the values on them.
 
 Index arrays are int64, values float64 (one compiled signature per kernel): the thin
-wrappers cast (:func:`as_int64`, :func:`as_float64`; the read-only network arrays given
-to :func:`power_triplets` are passed as read-only views, never copied).  The hot loops
+wrappers cast (:func:`as_int64`, :func:`as_float64`; the network arrays given to
+:func:`power_triplets` are passed as read-only views, never copied).  The hot loops
 index with unsigned integers, which spares numba's negative-index test.
 """
 
@@ -121,10 +118,10 @@ def _row_order(m, rows):
 
 @njit(cache=True)
 def _symmetrise(n, start, perm, grouped, widest, a, b, vals, out_r, out_a, out_b, out_v):
-    """Per row, the raw triplets ``start[r]:start[r+1]`` (of ``perm``, or in place when
-    ``grouped``): a stable sort by the pair key ``lo (n+1) + hi`` groups equal pairs in
-    input order; each run is summed in input order; the nonzero sums and their twins are
-    sorted by ``a (n+1) + b`` and written.  Returns the number of triplets written."""
+    """:func:`symmetrise_triplets` of the rows ``start[r]:start[r+1]`` (of ``perm``, or in
+    place when ``grouped``): a stable sort by ``lo (n+1) + hi`` groups equal pairs in
+    input order, the nonzero sums and their twins are sorted by ``a (n+1) + b`` and
+    written.  Returns the number of triplets written."""
     N1 = n + 1
     w = max(widest, 1)
     keys, idx = np.empty(w, dtype=np.int64), np.empty(w, dtype=np.int64)
@@ -183,17 +180,16 @@ def symmetrise_triplets(n, m, rows, a, b, vals):
     """Stored triplets ``(rows, ia, ib, vals)`` of the symmetrised, summed raw triplets.
 
     ``h_row += value z_a z_b`` for each raw triplet; the result holds, for every row and
-    unordered pair ``lo <= hi`` with nonzero sum ``s`` (summed in input order),
-    ``M[lo, hi] = M[hi, lo] = s / 2`` (``M[lo, lo] = s``), sorted by ``(row, a, b)``.
-    The run ``v_0, ..., v_{k-1}`` of one pair is summed in input order, so a value is
-    within ``(k - 1) eps sum_j |v_j|`` of the exact sum.  One pass into arrays of the bound
-    ``2 len(rows)``, shrunk in place afterwards (:func:`_shrunk`).  The indices must lie
-    in range (``0 <= rows < m``, ``0 <= a, b <= n``: not checked here).
+    unordered pair ``lo <= hi`` with nonzero sum ``s``, ``M[lo, hi] = M[hi, lo] = s / 2``
+    (``M[lo, lo] = s``), sorted by ``(row, a, b)``.  The run ``v_0, ..., v_{k-1}`` of one
+    pair is summed in input order, so a value is within ``(k - 1) eps sum_j |v_j|`` of the
+    exact sum.  The indices must lie in range (``0 <= rows < m``, ``0 <= a, b <= n``: not
+    checked here).
     """
     n, m = int(n), int(m)
     rows, a, b, vals = as_int64(rows), as_int64(a), as_int64(b), as_float64(vals)
     start, perm, grouped, widest = _row_order(m, rows)
-    out = _outputs(2 * rows.size)
+    out = _outputs(2 * rows.size)  # one pass into arrays of a bound, shrunk afterwards
     size = _symmetrise(n, start, perm, grouped, widest, a, b, vals, *out)
     return _shrunk(out, size)
 
@@ -327,17 +323,12 @@ def _power_direct(N, widest, code, pos, side, y_ptr, y_col, y_val, f_ptr, f_col,
             while t < nl or not done_lo or not done_hi:
                 # next variable a in ascending order over l and {s1, s2}
                 if not done_lo and (t >= nl or lo_s <= li[t]):
-                    a = lo_s
-                    done_lo = True
-                    if t < nl and li[t] == a:
-                        t += 1
+                    a, done_lo = lo_s, True
                 elif not done_hi and (t >= nl or hi_s <= li[t]):
-                    a = hi_s
-                    done_hi = True
-                    if t < nl and li[t] == a:
-                        t += 1
+                    a, done_hi = hi_s, True
                 else:
                     a = li[t]
+                if t < nl and li[t] == a:
                     t += 1
                 if a == s1 or a == s2:
                     cc = c1 if a == s1 else c2
@@ -356,16 +347,11 @@ def _power_direct(N, widest, code, pos, side, y_ptr, y_col, y_val, f_ptr, f_col,
                             p = _put_u(out_r, out_a, out_b, out_v, p, i, a, bvar, v)
                 else:  # a = l_u outside {s1, s2}: the twins (a, s1), (a, s2), ascending
                     u = t - 1
-                    if s1 < s2:
-                        if c1[u] != 0.0:
-                            p = _put_u(out_r, out_a, out_b, out_v, p, i, a, s1, 0.5 * c1[u])
-                        if c2[u] != 0.0:
-                            p = _put_u(out_r, out_a, out_b, out_v, p, i, a, s2, 0.5 * c2[u])
-                    else:
-                        if c2[u] != 0.0:
-                            p = _put_u(out_r, out_a, out_b, out_v, p, i, a, s2, 0.5 * c2[u])
-                        if c1[u] != 0.0:
-                            p = _put_u(out_r, out_a, out_b, out_v, p, i, a, s1, 0.5 * c1[u])
+                    lo_c, hi_c = (c1[u], c2[u]) if s1 < s2 else (c2[u], c1[u])
+                    if lo_c != 0.0:
+                        p = _put_u(out_r, out_a, out_b, out_v, p, i, a, lo_s, 0.5 * lo_c)
+                    if hi_c != 0.0:
+                        p = _put_u(out_r, out_a, out_b, out_v, p, i, a, hi_s, 0.5 * hi_c)
     return np.int64(p)
 
 
@@ -421,7 +407,6 @@ def power_triplets(N, code, pos, side, ybus, yf, yt, bfrom, bto, *, canonical=Tr
         ybus, yf, yt = (_canonical_csr(Y, N) for Y in (ybus, yf, yt))
     mats = [(_readonly(p), _readonly(c), _readonly(v, np.complex128)) for p, c, v in (ybus, yf, yt)]
     code, pos, side, bfrom, bto = (_readonly(x) for x in (code, pos, side, bfrom, bto))
-    # one pass into arrays of an upper bound, shrunk in place afterwards
     bound, widest = _direct_bound(code, pos, side, mats[0][0], mats[1][0], mats[2][0])
     out = _outputs(int(bound))
     size = _power_direct(int(N), widest, code, pos, side, *mats[0], *mats[1], *mats[2],
@@ -567,8 +552,7 @@ def _evaluate_weighted(ptr, a, b, c, z, w, wb, mode):
 
 
 def evaluate_weighted(ptr, a, b, c, z, w, wb=None):
-    """``w_r h_r`` (``wb=None``) or ``wb_r - w_r h_r``, ``h`` as in :func:`evaluate`: a
-    weighted residual in one pass."""
+    """``w_r h_r`` (``wb=None``) or ``wb_r - w_r h_r`` (``h`` of :func:`evaluate`)."""
     use = wb is not None
     return _evaluate_weighted(ptr, a, b, c, as_float64(z), as_float64(w),
                               as_float64(wb) if use else np.empty(0), 2 if use else 1)
@@ -645,9 +629,8 @@ def _row_slot_values(slot_ptr, slots, every, indptr, b, vals, z, scale, rowscale
 
 @njit(cache=True, inline="always")
 def linearize(srow_ptr, slot_col, slot_ptr, b, vals, jcol, z, w, wb, eps, out):
-    """:func:`residual_jacobian` into the arrays ``eps`` (``m``) and ``out`` (the
-    Jacobian's entries), allocating nothing: the compiled frame loop
-    (:mod:`pmuse_opt.solvers.frame_kernels`) calls it at every iterate."""
+    """:func:`residual_jacobian` into ``eps`` and ``out``, allocating nothing (the
+    compiled frame loop calls it at every iterate)."""
     j = np.uint64(0)
     one = np.uint64(1)
     for r in range(srow_ptr.size - 1):

@@ -13,13 +13,12 @@ import dataclasses
 from functools import partial
 from typing import Callable
 
-import numpy as np
-
 from ..errors import SolverError
 from ..quadratic import QuadraticModel
-from ._checks import check_options, fixed_indices, nonneg_int, nonneg_number, real_vector
+from ._checks import (check_finite, check_model, check_options, fixed_indices, nonneg_int,
+                      nonneg_number, real_vector)
 from ._core import (STATIONARY_RTOL, STATUS_MESSAGES, History, SolvePlan, Problem, SolveResult,
-                    convergence_order, default_tol, verify_stationary)
+                    check_plan, convergence_order, default_tol, verify_stationary)
 from .als import solve_als
 from .curvilinear import solve_curvilinear
 from .gauss_newton import solve_gauss_newton
@@ -51,10 +50,8 @@ METHODS: dict[str, Callable[..., SolveResult]] = {
     "huber": solve_huber,
 }
 
-#: criterion -> the methods that minimise it.  ``"wls"`` (``||eps||_2``) is minimised
-#: by every method of the first group; ``"lav"`` (``||eps||_1``, successive linear
-#: programs) and ``"huber"`` (Huber's function with ``huber_c`` in units of sigma,
-#: iteratively reweighted least squares) by their own.
+#: criterion -> the methods that minimise it: ``"wls"`` (``||eps||_2``) by all but
+#: ``"lav"`` (``||eps||_1``) and ``"huber"`` (Huber's function), which have their own.
 CRITERIA: dict[str, tuple[str, ...]] = {
     "wls": tuple(m for m in METHODS if m not in ("lav", "huber")),
     "lav": ("lav",),
@@ -116,24 +113,19 @@ def solve(model: QuadraticModel, x0, *, weights=None, method: str = "curvilinear
     -------
     SolveResult
     """
-    if not isinstance(model, QuadraticModel):
-        raise SolverError(f"`model` must be a QuadraticModel; got {type(model).__name__}")
-    if not isinstance(method, str) or method not in METHODS:
-        raise SolverError(f"`method` must be one of {sorted(METHODS)}; got {method!r}")
+    check_model(model)
+    _check_method(method)
     if b is not None:
         model = model.with_target(b)
     x0 = real_vector(x0, "x0")
     if x0.shape != (model.n,):
         raise SolverError(f"`x0` must have shape ({model.n},) (the unknowns without the "
                           f"homogenising 1); got {x0.shape}")
-    if not np.all(np.isfinite(x0)):
-        raise SolverError(f"`x0` must be finite; entry {int(np.flatnonzero(~np.isfinite(x0))[0])} "
-                          f"is {x0[np.flatnonzero(~np.isfinite(x0))[0]]}")
+    check_finite(x0, "x0")
     tol, xtol, max_iter, fixed = check_solve_arguments(
         method, model.n, tol=tol, xtol=xtol, max_iter=max_iter, callback=callback, fixed=fixed,
         **options)
-    if plan is not None and not isinstance(plan, SolvePlan):
-        raise SolverError(f"`plan` must be a pmuse_opt.solvers.SolvePlan; got {type(plan).__name__}")
+    check_plan(plan)
     problem = Problem(model, weights, x0, fixed, plan=plan)
     if tol is None:
         tol = default_tol(problem)
@@ -148,16 +140,14 @@ def solve(model: QuadraticModel, x0, *, weights=None, method: str = "curvilinear
 
 def check_solve_arguments(method: str, n: int, *, tol=None, xtol=1e-12, max_iter=None,
                           callback=None, fixed=(), **options):
-    """The checks :func:`solve` makes of its arguments but the model, ``x0``, ``weights``,
-    ``b`` and ``plan``, without a model: callers that solve later (an
-    :class:`~pmuse_opt.Estimator` at its first estimate) run them when they are built, before
-    any work.
+    """The checks :func:`solve` makes of the other arguments than the model, ``x0``,
+    ``weights``, ``b`` and ``plan``, for callers that solve later (an
+    :class:`~pmuse_opt.Estimator` runs them when it is built).
 
-    ``method`` must be a key of :data:`METHODS`; ``tol`` None or a finite number >= 0,
-    ``xtol`` a finite number >= 0, ``max_iter`` None or an integer >= 0, ``callback`` None
-    or callable, ``fixed`` integer indices in ``0..n-1`` (not a boolean mask), and
-    ``options`` those the method takes, typed by their defaults
-    (:func:`~._checks.check_options`); the methods check option values further.
+    ``method`` a key of :data:`METHODS`; ``tol`` None or a finite number >= 0, ``xtol`` a
+    finite number >= 0, ``max_iter`` None or an integer >= 0, ``callback`` None or
+    callable, ``fixed`` as :func:`~._checks.fixed_indices`, ``options`` as
+    :func:`~._checks.check_options`.
 
     Returns
     -------
@@ -172,8 +162,7 @@ def check_solve_arguments(method: str, n: int, *, tol=None, xtol=1e-12, max_iter
     SolverError
         Naming the argument, what was expected and what arrived.
     """
-    if not isinstance(method, str) or method not in METHODS:
-        raise SolverError(f"`method` must be one of {sorted(METHODS)}; got {method!r}")
+    _check_method(method)
     if callback is not None and not callable(callback):
         raise SolverError(f"`callback` must be callable; got {type(callback).__name__}")
     tol = None if tol is None else nonneg_number(tol, "tol")
@@ -184,6 +173,11 @@ def check_solve_arguments(method: str, n: int, *, tol=None, xtol=1e-12, max_iter
     fixed = fixed_indices(fixed, n)
     check_options(METHODS[method], options, method)
     return tol, xtol, max_iter, fixed
+
+
+def _check_method(method) -> None:
+    if not isinstance(method, str) or method not in METHODS:
+        raise SolverError(f"`method` must be one of {sorted(METHODS)}; got {method!r}")
 
 
 def _check_stationary(problem: Problem, res: SolveResult) -> SolveResult:

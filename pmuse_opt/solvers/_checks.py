@@ -9,9 +9,11 @@ import numpy as np
 from ..errors import ModelError, SolverError
 import pmuse_opt.solvers.step_kernels as _sk
 from ..measurements import SIGMA_MAX, SIGMA_MIN
+from ..quadratic import QuadraticModel
 
 __all__ = ["real_vector", "nonneg_number", "nonneg_int", "fixed_indices", "check_options",
-           "check_weight_range", "WEIGHT_MIN", "WEIGHT_MAX", "safe_norm"]
+           "check_weight_range", "WEIGHT_MIN", "WEIGHT_MAX", "safe_norm", "check_model",
+           "check_finite", "check_positive"]
 
 #: The representable range of a weight ``w = 1/sigma``: ``w^2`` (the weight of the normal
 #: equations ``A^T A``) a normal float64, ``2^-511 <= w <= 2^511`` — the sigmas of
@@ -35,10 +37,29 @@ def check_weight_range(model, w: np.ndarray) -> None:
 
 
 def safe_norm(v) -> float:
-    """``||v||_2`` without overflow or underflow of the squares (scaled by ``max |v_i|``;
-    for quantities that scale like ``w^2``, e.g. a gradient ``A^T eps``, whose squares
-    scale like ``w^4``): the compiled :func:`~pmuse_opt.solvers.step_kernels.safe_norm`."""
+    """``||v||_2`` without overflow or underflow of the squares (e.g. of a gradient
+    ``A^T eps``, which scales like ``w^2``): :func:`~pmuse_opt.solvers.step_kernels.safe_norm`."""
     return float(_sk.safe_norm(np.ascontiguousarray(v, dtype=np.float64).ravel()))
+
+
+def check_model(model) -> None:
+    """Refuse a ``model`` that is not a :class:`~pmuse_opt.QuadraticModel`."""
+    if not isinstance(model, QuadraticModel):
+        raise SolverError(f"`model` must be a QuadraticModel; got {type(model).__name__}")
+
+
+def check_finite(x: np.ndarray, name: str) -> None:
+    """Refuse an array ``x`` with a non-finite entry, naming the first."""
+    bad = np.flatnonzero(~np.isfinite(x))
+    if bad.size:
+        raise SolverError(f"`{name}` must be finite; entry {int(bad[0])} is {x[bad[0]]}")
+
+
+def check_positive(v, name: str, unit: str = "") -> None:
+    """Refuse an option ``v`` that is not positive and finite (``unit``: a note after
+    "finite" in the message)."""
+    if not (np.isfinite(v) and v > 0):
+        raise SolverError(f"`{name}` must be positive and finite{unit}; got {v}")
 
 
 def real_vector(x, name: str) -> np.ndarray:

@@ -42,7 +42,7 @@ import scipy.sparse as sp
 from ..errors import SolverError
 from ..quadratic import QuadraticModel
 import pmuse_opt.solvers.step_kernels as _sk
-from ._checks import check_weight_range, fixed_indices, safe_norm
+from ._checks import check_model, check_weight_range, fixed_indices, safe_norm
 from ..linalg.normal import (DampedSystem, NormalSolver, SingularSystem, free_partners,
                              precise_rows, use_dense)
 
@@ -123,18 +123,13 @@ class SolveResult:
 class SolvePlan:
     r"""What repeated solves on one model's pattern share; held by the caller.
 
-    The pattern of the weighted Jacobian ``A`` depends on the model's forms and the free
-    columns only.  Per set of free columns a plan keeps the
-    :class:`~pmuse_opt.linalg.NormalSolver` with the products planned on that pattern and
-    the factorization's symbolic analysis, so that a next solve (a snapshot, a frame, a
-    bad-data round) does only numeric work.  It also carries, each taken once, a Jacobian
-    ``W J(z)[:, free]`` handed over by whoever computed it last (:meth:`hand_over`: the
-    observability test's at the start point, the one a solve ends with) and the factor
-    that confirmed a curvilinear solve's convergence (:meth:`hand_over_factor`, step 7 of
-    :mod:`pmuse_opt.solvers.curvilinear`), both keyed by ``z``, ``free`` and ``w`` (not
-    the targets).  :func:`pmuse_opt.solve` without a plan makes a private one for that
-    call; the :class:`pmuse_opt.Estimator` and the :class:`~pmuse_opt.solvers.FrameSolver`
-    hold theirs.
+    The pattern of the weighted Jacobian ``A`` depends on the forms and the free columns
+    only.  Per set of free columns a plan keeps the :class:`~pmuse_opt.linalg.NormalSolver`
+    (products planned, symbolic analysis done), so that a next solve (a snapshot, a frame,
+    a bad-data round) does only numeric work.  It also carries, each taken once and keyed
+    by ``z``, ``free`` and ``w`` (not the targets), a handed-over Jacobian
+    (:meth:`hand_over`) and factor (:meth:`hand_over_factor`).  :func:`pmuse_opt.solve`
+    without a plan makes a private one.
 
     Parameters
     ----------
@@ -144,8 +139,7 @@ class SolvePlan:
     """
 
     def __init__(self, model: QuadraticModel):
-        if not isinstance(model, QuadraticModel):
-            raise SolverError(f"`model` must be a QuadraticModel; got {type(model).__name__}")
+        check_model(model)
         self._rows, self._pairs = model.rows, model.pairs
         self._shape = (model.m, model.n)
         self._normals: dict = {}
@@ -153,8 +147,7 @@ class SolvePlan:
         self._factor = None
 
     def serves(self, model) -> bool:
-        """Whether ``model`` has the forms this plan was made for (itself or a
-        ``with_target`` copy: the very same triplet arrays)."""
+        """Whether ``model`` is the plan's model or a ``with_target`` copy (the same arrays)."""
         return (isinstance(model, QuadraticModel) and model.rows is self._rows
                 and (model.m, model.n) == self._shape)
 
@@ -175,29 +168,32 @@ class SolvePlan:
         return ns
 
     def hand_over(self, z, free, w, J) -> None:
-        """Keep the sparse weighted Jacobian ``J = W J(z)[:, free]`` for the next
-        :meth:`take` at the same ``z``, ``free`` and ``w`` (copies of the keys; the
-        values are made read-only)."""
+        """Keep ``J = W J(z)[:, free]`` (sparse, made read-only) for the next :meth:`take`
+        at the same ``z``, ``free`` and ``w``: the observability test's, or a solve's last."""
         J.data.flags.writeable = False
         self._handed = _keyed(z, free, w, J)
 
     def take(self, z, free, w):
-        """The handed-over Jacobian if it was computed at ``z``, ``free``, ``w`` (once),
-        else None."""
+        """The handed-over Jacobian if keyed by ``z``, ``free``, ``w`` (once), else None."""
         h, self._handed = self._handed, None
         return _unkeyed(h, z, free, w)
 
     def hand_over_factor(self, z, free, w, factor) -> None:
         """Keep the factor that confirmed convergence at ``z`` (steps 6-7 of
-        :mod:`pmuse_opt.solvers.curvilinear`) for the next :meth:`take_factor` at the same
-        ``z``, ``free`` and ``w``."""
+        :mod:`pmuse_opt.solvers.curvilinear`) for the next :meth:`take_factor`."""
         self._factor = _keyed(z, free, w, factor)
 
     def take_factor(self, z, free, w):
-        """The handed-over factor if it was handed over at ``z``, ``free``, ``w`` (once),
-        else None."""
+        """The handed-over factor if keyed by ``z``, ``free``, ``w`` (once), else None."""
         h, self._factor = self._factor, None
         return _unkeyed(h, z, free, w)
+
+
+def check_plan(plan) -> None:
+    """Refuse a ``plan`` that is neither None nor a :class:`SolvePlan`."""
+    if plan is not None and not isinstance(plan, SolvePlan):
+        raise SolverError(f"`plan` must be a pmuse_opt.solvers.SolvePlan; got "
+                          f"{type(plan).__name__}")
 
 
 def _keyed(z, free, w, value):
@@ -219,9 +215,8 @@ def _unkeyed(h, z, free, w):
 class Problem:
     """A weighted quadratic least-squares problem with some coordinates fixed.
 
-    The shared pieces of every method: residual, Jacobian, curvature, and the one
-    step kernel :meth:`system` / :meth:`damped_step` (eq. K1 of
-    :mod:`pmuse_opt.linalg.normal`, with precise measurements as constraints, K2).
+    Residual, Jacobian, curvature, and the one step kernel :meth:`system` (eq. K1 of
+    :mod:`pmuse_opt.linalg.normal`, precise measurements as constraints by K2).
 
     Parameters
     ----------
@@ -269,16 +264,15 @@ class Problem:
 
     @property
     def data_scale(self) -> float:
-        """:func:`data_scale` of this problem's ``wb``, ``w`` and precise rows (computed
-        once: the default ``tol`` and the final stationarity check both use it)."""
+        """:func:`data_scale` of this problem (computed once: the default ``tol`` and the
+        stationarity check use it)."""
         if self._data_scale is None:
             self._data_scale = data_scale(self.wb, self.w, self.precise)
         return self._data_scale
 
     def hand_over_jacobian(self, xf: np.ndarray) -> None:
-        """Hand the last sparse Jacobian to the plan (:meth:`SolvePlan.hand_over`) when it
-        was computed at the free coordinates ``xf`` (the solve's final point); else
-        nothing."""
+        """Hand the last sparse Jacobian to the plan (:meth:`SolvePlan.hand_over`) if it
+        was computed at ``xf`` (the solve's final point)."""
         last = self._last_jacobian
         if self.dense or last is None or not np.array_equal(last[0], xf):
             return
@@ -394,9 +388,8 @@ def data_scale(wb, w, precise=None) -> float:
 
 
 def default_tol(problem: "Problem") -> float:
-    """The default ``tol`` of status 1: ``TOL_RTOL * data_scale`` (``1e-12 ||W b||``, the
-    rows that are not precise), with no absolute floor (a floor would make the test
-    depend on the scale of the sigmas)."""
+    """The default ``tol`` of status 1, ``TOL_RTOL * data_scale``, with no absolute floor
+    (a floor would make the test depend on the scale of the sigmas)."""
     return TOL_RTOL * problem.data_scale
 
 
@@ -413,9 +406,8 @@ def gain_ratio(cost2: float, new_cost2: float, linear_cost2: float) -> float:
 class Step:
     """What a method's step function returns to the driver.
 
-    ``record`` holds per-iteration numbers of the method (e.g. ``{"step_length": t}``);
-    the driver collects each key into an array in ``info`` (one entry per accepted step).
-    ``counts`` are added up into ``info`` (e.g. ``{"rejections": 2}``).
+    ``record``: per-step numbers (``{"step_length": t}``), collected into arrays in ``info``
+    (one entry per accepted step); ``counts`` are added up into ``info``.
     """
 
     x: np.ndarray            # new free coordinates
@@ -428,8 +420,7 @@ class Step:
 
 
 def contraction(steps) -> float:
-    """Observed contraction ``rho`` of the last four step norms: the median of their three
-    ratios ``||y_k|| / ||y_{k-1}||``, clipped to ``[0, 1 - 1e-6]``; 0 until four steps exist
+    """Observed contraction ``rho`` of the last four step norms; 0 until four steps exist
     (the compiled :func:`~pmuse_opt.solvers.step_kernels.contraction` of the frame loop)."""
     s = np.asarray(steps[-4:], dtype=float)
     if s.size < 4:
@@ -438,10 +429,8 @@ def contraction(steps) -> float:
 
 
 def check_termination(cost, step_norm, x_norm, *, tol, xtol, rho=0.0) -> int | None:
-    """The one termination test (module docstring): ``-1`` if ``cost`` or ``x_norm`` is not
-    finite, ``1`` if ``cost <= tol``, ``2`` if ``step_norm / (1 - rho) <= xtol (xtol +
-    x_norm)``, else None (the compiled :func:`~pmuse_opt.solvers.step_kernels.termination`
-    of the frame loop)."""
+    """The status (-1, 1 or 2) of the module docstring's test, else None: the compiled
+    :func:`~pmuse_opt.solvers.step_kernels.termination` of the frame loop."""
     status = _sk.termination(float(cost), np.nan if step_norm is None else float(step_norm),
                              float(x_norm), float(tol), float(xtol), float(rho))
     return None if status == _sk.GO_ON else int(status)

@@ -9,11 +9,10 @@ Each measurement is the bilinear form ``h_i = z_L^T M_i z_R`` evaluated at
 * ``"als"`` takes ``x_{k+1} = x_R``; ``"modified-als"`` (the paper's modification)
   takes the average of the left and right solutions, ``(x_L + x_R) / 2``.
 
-Readings and measured facts (``tests/solvers/test_front_door.py``,
-``benchmarks/claims.py``): with symmetric ``M_i`` the left solve is
-exactly ``x_k + 2 y_GN`` (``B(z) = J/2``), so near a solution the error maps to about
-``-1`` times itself and ALS does not converge.  (Averaging the *new* solution with the
-*current iterate*, ``(x_k + x_L)/2 = x_k + y_GN``, would be Gauss–Newton.)
+With symmetric ``M_i`` the left solve is exactly ``x_k + 2 y_GN`` (``B(z) = J/2``), so near
+a solution the error maps to about ``-1`` times itself and ALS does not converge
+(docs/claims.md, "Algorithm I").  (Averaging the *new* solution with the *current
+iterate*, ``(x_k + x_L)/2 = x_k + y_GN``, would be Gauss–Newton.)
 """
 
 from __future__ import annotations

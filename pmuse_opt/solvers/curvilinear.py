@@ -60,23 +60,20 @@ iteration at ``x`` (``eps``, ``A`` at ``x``, damping ``lam >= 0``):
    (``info["chord_checks"]`` counts the stops decided this way).
 
 7. *A solve that starts where the last one ended.*  When step 6 ended a solve, its factor
-   is handed to the caller's :class:`~pmuse_opt.solvers.SolvePlan` with the end point and
-   the weights.  A later solve on the same plan that starts undamped (``lam0=0``: the warm
-   start of :class:`pmuse_opt.Estimator`) exactly there, with the same weights and free
-   coordinates (new targets), takes its first step (steps 1-3) with that factor, accepted
-   only if its true ``||eps||`` is lower and ``t* >= 0.1``; otherwise the regular
-   iteration follows from the same point.  Termination, step 6 and the final
-   stationarity check use the Jacobian of the point reached, so what is returned is
-   tested as for any start (``info["start_chords"]`` counts the steps taken so).
+   is handed to the caller's :class:`~pmuse_opt.solvers.SolvePlan`.  A later solve that
+   starts undamped (``lam0=0``: the warm start of :class:`pmuse_opt.Estimator`) exactly
+   there, with the same weights and free coordinates (new targets), takes its first step
+   (steps 1-3) with that factor, accepted only if its true ``||eps||`` is lower and
+   ``t* >= 0.1``; else the regular iteration follows.  Termination, step 6 and the
+   stationarity check use the Jacobian of the point reached, so the result is tested as
+   for any start (``info["start_chords"]`` counts these steps).
 
 Near a solution with exact data, ``lam -> 0``, ``t* -> 1`` and ``c = O(||y||^2)``, so the
 iteration is Gauss–Newton plus a higher-order correction: quadratic convergence.  Far
 from it, the exact step length globalises the method (monotone descent) and the damping
 handles a rank-deficient ``A``.  Per iteration: one sparse factorization, two solves, two
-O(nnz) passes over the forms for ``A d`` and ``q(d)`` of the candidates
-(:meth:`~pmuse_opt.solvers.Problem.directional`) and one for the residual at the trial
-point, which gives the Jacobian there in the same pass
-(:meth:`~pmuse_opt.solvers.Problem.trial_residual`).
+O(nnz) passes for ``A d`` and ``q(d)`` of the candidates and one for the residual and
+Jacobian at the trial point (:meth:`~pmuse_opt.solvers.Problem.trial_residual`).
 """
 
 from __future__ import annotations
@@ -106,9 +103,8 @@ def _rayleigh(system, w, e1) -> float:
 
 
 def best_step_length(e0, e1, e2, t_max: float = 2.0) -> tuple[float, float]:
-    """Global minimiser on ``[0, t_max]`` of ``||e0 - t e1 - t^2 e2||`` and its value (the
-    compiled :func:`~pmuse_opt.solvers.step_kernels.best_step` that the frame loop calls
-    too)."""
+    """Global minimiser on ``[0, t_max]`` of ``||e0 - t e1 - t^2 e2||`` and its value
+    (the compiled :func:`~pmuse_opt.solvers.step_kernels.best_step`)."""
     e0, e1, e2 = (np.ascontiguousarray(v, dtype=np.float64) for v in (e0, e1, e2))
     t, v = best_step(e0, e1, e2, float(t_max), np.empty(3))
     return float(t), float(v)

@@ -2,23 +2,16 @@ r"""One warm-started weighted least-squares solve of a small quadratic model, co
 
 The dense path of :class:`pmuse_opt.solvers.frames.FrameSolver`: everything symbolic is
 fixed once (:func:`frame_pattern`), and one call of :func:`solve_frame` runs every
-iteration of a frame without returning to Python.
+iteration of a frame without returning to Python.  Notation of :mod:`~pmuse_opt.solvers._core`;
+the Jacobian ``A[r, a] = 2 w_r (M_r z)_a`` is held on the fixed slots ``(r, a)``, ``a``
+free, and the gain ``G = A^T A`` accumulated row by row (``sum_r nnz_r^2`` products, not
+``m n^2``) into a dense array, factorized by :mod:`pmuse_opt.linalg.dense` (LAPACK's
+Cholesky, compiled).
 
-Notation as in :mod:`pmuse_opt.solvers._core`: ``z = (x; 1)``, ``x_f`` the free coordinates,
-
-* forms ``h_r(z) = sum_k v_k z_{a_k} z_{b_k}`` over the (symmetric) triplets of row ``r``;
-* residual ``eps = W b - W h(z)``; curvature ``q(y) = W h((y; 0))``;
-* Jacobian ``A[r, c] = w_r 2 sum_{k in slot(r, c)} v_k z_{b_k}`` on the fixed slots
-  ``(r, a)``, ``a`` free; gain ``G = A^T A`` accumulated row by row (``sum_r nnz_r^2``
-  products, not ``m n^2``) into a dense ``n_f x n_f`` array, factorized by
-  :mod:`pmuse_opt.linalg.dense` (LAPACK's Cholesky, compiled).
-
-Methods (``method`` code): ``0`` curvilinear (:mod:`pmuse_opt.solvers.curvilinear`),
-``1`` Gauss–Newton (:mod:`pmuse_opt.solvers.gauss_newton`), the step length, the
-contraction and the termination test being the same compiled functions
-(:mod:`pmuse_opt.solvers.step_kernels`); for statuses 2 and 3 the stationarity check of
-:func:`pmuse_opt.solve`.  A singular normal matrix is reported as in the reference (the
-dense backend's test, or a solution that is not finite).
+Methods (``method`` code): ``0`` curvilinear, ``1`` Gauss–Newton, with the step length,
+contraction and termination test of :mod:`~pmuse_opt.solvers.step_kernels`; for statuses
+2 and 3 the stationarity check of :func:`pmuse_opt.solve`.  A singular normal matrix is
+reported as in the reference (the dense backend's test, or a solution that is not finite).
 
 Index arrays are int64, values float64, the free-column mask bool (one compiled signature).
 """
@@ -61,9 +54,8 @@ def frame_pattern(n, m, rows, ia, ib, vals, free):
       pairs ``a <= b`` of free coordinates (``c_v = M_ab + M_ba``, or ``M_aa``), ``c_a``,
       ``c_b`` their positions among the free coordinates.
 
-    All are read off the patterns of ``QuadraticModel(n, m, rows, ia, ib, vals)``
-    (:mod:`pmuse_opt.model_kernels`: its slots are the slots of ``B``, its upper entries
-    the curvature terms), kept where the columns are free.
+    All are read off the model's patterns (:func:`~pmuse_opt.model_kernels.model_pattern`),
+    kept where the columns are free.
     """
     return _pattern_of(QuadraticModel(n=int(n), m=int(m), rows=rows, ia=ia, ib=ib,
                                       vals=vals), free)
@@ -267,12 +259,8 @@ def solve_frame(method, z, free, wb, w, b_row_ptr, b_a, bt_ptr, bt_b, bt_v, jcol
                         if pc < pred:
                             use_c = True
                             t, pred = tc, pc
-                if use_c:
-                    for j in range(nf):
-                        d[j] = dc[j]
-                else:
-                    for j in range(nf):
-                        d[j] = y[j]
+                for j in range(nf):
+                    d[j] = dc[j] if use_c else y[j]
                 if sc - pred <= 1e-14 * sc:
                     break  # the exact model predicts no decrease beyond rounding
                 if t > 0.0 and pred < sc:

@@ -8,15 +8,13 @@ at every frame ``k`` with new targets ``b_k`` and weights ``W_k``, from the prev
 frame's estimate.  The forms ``\tilde A`` do not change, so everything symbolic is done
 once, when the solver is built.
 
-* **Dense path** (:func:`~pmuse_opt.linalg.normal.use_dense` of the model: up to 400 free
-  unknowns, e.g. IEEE 30): one compiled call per frame (:mod:`.frame_kernels`), with the
-  same decisions in the same order as the method's module, so the same iterates up to
-  rounding; it confirms convergence with a fresh factorization, as ``chord=False`` does,
-  where the general path takes the chord step of curvilinear step 6 (both stop at the
-  same point).
-* **General path**, for larger models (e.g. case2869pegase) and for frames with *precise*
-  measurements (:func:`~pmuse_opt.linalg.normal.precise_rows`, constraints by eq. K2): the
-  method's own implementation on a :class:`~._core.Problem` with this solver's
+* **Dense path** (:func:`~pmuse_opt.linalg.normal.use_dense`: up to 400 free unknowns,
+  e.g. IEEE 30): one compiled call per frame (:mod:`.frame_kernels`), the method's
+  decisions in the same order, so the same iterates up to rounding; it confirms
+  convergence with a fresh factorization (as ``chord=False``), the general path with the
+  chord step of curvilinear step 6 (both stop at the same point).
+* **General path**, for larger models and for frames with *precise* measurements
+  (constraints, eq. K2): the method's own implementation with this solver's
   :class:`~._core.SolvePlan`.
 
 Termination and the stationarity check of statuses 2 and 3 (else status -3) are
@@ -34,9 +32,10 @@ import numpy as np
 from ..errors import SolverError
 from .frame_kernels import STATUS_FALLBACK, _pattern_of, prepare_frame, solve_frame
 from ..quadratic import QuadraticModel
-from ._checks import check_options, check_weight_range, nonneg_int, nonneg_number, real_vector
-from ._core import (STATUS_MESSAGES, TOL_RTOL, Problem, SolvePlan, data_scale, default_tol,
-                    verify_stationary)
+from ._checks import (check_finite, check_model, check_options, check_weight_range, nonneg_int,
+                      nonneg_number, real_vector)
+from ._core import (STATUS_MESSAGES, TOL_RTOL, Problem, SolvePlan, check_plan, data_scale,
+                    default_tol, verify_stationary)
 from ..linalg.normal import PRECISE_WEIGHT_RATIO, precise_rows, use_dense
 from .curvilinear import check_step_options, solve_curvilinear
 from .gauss_newton import solve_gauss_newton
@@ -113,17 +112,13 @@ class FrameSolver:
     def __init__(self, model: QuadraticModel, *, method: str = "curvilinear", fixed=(),
                  xtol: float = 1e-12, max_iter: int = 200, plan: SolvePlan | None = None,
                  **options):
-        if not isinstance(model, QuadraticModel):
-            raise SolverError(f"`model` must be a QuadraticModel; got {type(model).__name__}")
-        if plan is not None and not isinstance(plan, SolvePlan):
-            raise SolverError(f"`plan` must be a pmuse_opt.solvers.SolvePlan; got "
-                              f"{type(plan).__name__}")
+        check_model(model)
+        check_plan(plan)
         if not isinstance(method, str) or method not in FRAME_METHODS:
             raise SolverError(f"`method` must be one of {sorted(FRAME_METHODS)} (Algorithm I "
                               f"and the others: pmuse_opt.solve); got {method!r}")
         self.method = method
         self._code, self._reference = FRAME_METHODS[method]
-        # the method's own options, their names and types checked as solve() does
         allowed = check_options(self._reference, options, method)
         self._options = {k: type(d)(options.get(k, d)) for k, d in allowed.items()}
         # the compiled loop's arguments: curvilinear's (defaults, unused, for Gauss-Newton)
@@ -183,8 +178,7 @@ class FrameSolver:
         code, wb_norm, wmin, wmax = prepare_frame(x0, b, w, self._z, wb)
         if code:
             self._refuse(code, x0, b, w)
-        if tol is not None:
-            tol = nonneg_number(tol, "tol")
+        tol = None if tol is None else nonneg_number(tol, "tol")
         self.frames += 1
         # precise rows are constraints (K2): the general path handles them
         has_precise = wmax > PRECISE_WEIGHT_RATIO * wmin and bool(precise_rows(w).any())
@@ -202,8 +196,7 @@ class FrameSolver:
     def _refuse(self, code, x0, b, w):
         """Raise the error of the first invalid input (``prepare_frame``'s ``code``)."""
         if code == 1:
-            k = int(np.flatnonzero(~np.isfinite(x0))[0])
-            raise SolverError(f"`x0` must be finite; entry {k} is {x0[k]}")
+            check_finite(x0, "x0")
         if code == 2:
             k = int(np.flatnonzero(~np.isfinite(b))[0])
             raise SolverError(f"`b` must be finite; entry {k} ({self.model.label(k)}) is {b[k]}")

@@ -43,6 +43,7 @@ from dataclasses import replace
 import numpy as np
 
 from ..errors import SolverError
+from ._checks import check_positive
 from ._core import Problem, Step, run_iterations
 from ..linalg.normal import DampedSystem, NormalFactor, SingularSystem, gram
 
@@ -109,21 +110,14 @@ def _scale_rows(A, s):
 
 def solve_huber(problem: Problem, *, tol, xtol, max_iter, callback=None,
                 huber_c: float = 1.5, threshold: float = 3.0, step: str = "newton"):
-    """Huber M-estimate with a line search (module docstring).
-
-    ``step="newton"`` (default) takes the Gauss–Newton step of ``rho_c`` (inlier rows
-    only in the matrix, the clipped residual on the right), ``step="irls"`` the
-    reweighted least-squares step; with precise rows, or too few inliers to determine
-    the state, the Newton step falls back to IRLS.
-    """
+    """Huber M-estimate with a line search (module docstring): ``step="newton"`` (default;
+    IRLS in the cases the module docstring lists) or ``step="irls"`` throughout."""
     if step not in ("newton", "irls"):
         raise SolverError(f"option `step` of method 'huber' must be 'newton' or 'irls'; "
                           f"got {step!r}")
     c = float(huber_c)
-    if not (np.isfinite(c) and c > 0):
-        raise SolverError(f"`huber_c` must be positive and finite (units of sigma); got {huber_c}")
-    if not (np.isfinite(threshold) and threshold > 0):
-        raise SolverError(f"`threshold` must be positive and finite; got {threshold}")
+    check_positive(huber_c, "huber_c", " (units of sigma)")
+    check_positive(threshold, "threshold")
     state = {"info": {}}
     precise = problem.precise
 

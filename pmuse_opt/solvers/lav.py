@@ -16,13 +16,10 @@ i.e. ``min ||eps - A y||_1`` in an infinity-norm trust region, in its dual form
 
 (equal optimal values), whose basis has ``n`` rows instead of ``m``; ``y`` is minus the
 multiplier of its ``n`` equality rows.  One HiGHS instance (:class:`LavStepLP`) holds it
-for the whole run and re-solves it by the simplex method from the previous optimal basis:
-near the solution, where the ``n`` interpolated measurements of the LAV vertex (the basic
-``lambda``) no longer change, a re-solve takes no pivot, and a new trust radius only
-changes the costs of ``s^+-``.  The first LP is solved by the interior-point method with
-crossover, which is also the fallback if the simplex method breaks down.  Option
-``lp="linprog"`` rebuilds every LP cold through :func:`scipy.optimize.linprog` instead
-(:class:`LinprogStepLP`, the reference; ``benchmarks/bad_data.py --sections lav-speed``).
+for the whole run, warm-started (docs/bad_data.md, "What is computed"): near the solution
+the basic ``lambda`` (the LAV vertex) no longer changes and a re-solve takes no pivot; a
+new trust radius only changes the costs of ``s^+-``.  The interior-point method is also
+the fallback if the simplex method breaks down.  ``lp="linprog"``: :class:`LinprogStepLP`.
 
 The step is accepted when the gain ratio ``(f(x) - f(x + y)) / (f(x) - ||eps - A y||_1)``
 exceeds 0.1, with ``f(x + y)`` from the exact residual; the radius doubles after a
@@ -51,6 +48,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..errors import SolverError
+from ._checks import check_positive
 from ._core import Problem, Step, run_iterations
 
 __all__ = ["solve_lav", "lav_step", "LavStepLP", "LinprogStepLP", "STEP_LPS"]
@@ -113,9 +111,8 @@ class _StepLP:
 
 
 class LavStepLP(_StepLP):
-    r"""The LAV step LP ``min ||eps - A y||_1 s.t. ||y||_inf <= Delta`` of one run, held
-    by one HiGHS instance in its dual form and re-solved from its last optimal basis
-    (module docstring).
+    r"""The LAV step LP of one run in its dual form (module docstring), re-solved from
+    its last optimal basis.
 
     Parameters
     ----------
@@ -240,7 +237,7 @@ def _step_lp(lp: str, m: int | None = None, n: int | None = None):
 
 
 def lav_step(A, eps: np.ndarray, radius: float, *, lp: str = "highspy") -> tuple[np.ndarray, float]:
-    """``argmin_{||y||_inf <= radius} ||eps - A y||_1`` and its optimal value (one LP, HiGHS)."""
+    """``argmin_{||y||_inf <= radius} ||eps - A y||_1`` and its optimal value (one LP)."""
     cls = _step_lp(lp)  # before A is looked at
     try:
         shape = np.shape(A)
@@ -264,10 +261,8 @@ def solve_lav(problem: Problem, *, tol, xtol, max_iter, callback=None, radius: f
     ``"highspy"`` (:class:`LavStepLP`, warm-started) or ``"linprog"``
     (:class:`LinprogStepLP`, rebuilt every time).
     """
-    if not (np.isfinite(radius) and radius > 0):
-        raise SolverError(f"`radius` must be positive and finite (p.u. of the state); got {radius}")
-    if not (np.isfinite(threshold) and threshold > 0):
-        raise SolverError(f"`threshold` must be positive and finite; got {threshold}")
+    check_positive(radius, "radius", " (p.u. of the state)")
+    check_positive(threshold, "threshold")
     lp = _step_lp(lp, problem.model.m, problem.n_free)
     state = {"radius": float(radius), "info": {}}
     # the LP's scale (module docstring): 1 at sigma 0.01, a power of 2 otherwise

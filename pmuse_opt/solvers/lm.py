@@ -23,16 +23,14 @@ from ..linalg.normal import SingularSystem
 PRED_RTOL = 1e-10
 
 
-def _rounding_tie(A, eps, en, y, c2, new2) -> bool:
+def _rounding_tie(A, eps, en, y, c2) -> bool:
     """A step the cost cannot judge, taken: the linear model predicts a decrease
     ``||eps||^2 - ||eps - A y||^2 = 2 eps^T A y - ||A y||^2`` (the second form: the first
     cancels to rounding there) in ``(0, PRED_RTOL ||eps||^2]``, below the rounding of the
     computed cost (each residual sums model terms of size ``|V|^2 |Y| / sigma``, so
-    ``||eps(x + y)||^2`` is off by hundreds of ulps: on case14 a step of 3.7e-9 toward the
-    minimiser came out 3.9e-12 *above* the cost), and the gradient ``A^T eps`` shrinks.
-    Without it LM stopped where the cost stops resolving the state (status 3, 1.1e-9 from
-    the minimiser on case14, whether it did depending on the last bits); with it the
-    iteration goes on to the step test (status 2), 6e-13 from Gauss-Newton's minimiser."""
+    ``||eps(x + y)||^2`` is off by hundreds of ulps), and the gradient ``A^T eps`` shrinks.
+    Without it LM could stop (status 3) where the cost stops resolving the state, about
+    1e-9 from the minimiser (CHANGELOG.md); with it the iteration goes on to the step test."""
     Ay = A @ y
     pred = 2.0 * float(eps @ Ay) - float(Ay @ Ay)   # = c2 - ||eps - A y||^2, no cancellation
     if not 0.0 < pred <= PRED_RTOL * c2:
@@ -70,7 +68,7 @@ def solve_lm(problem: Problem, *, tol, xtol, max_iter, callback=None, tau=1e-3,
             en = problem.residual(xn)
             new2 = float(en @ en)
             rho = gain_ratio(c2, new2, float(np.sum((eps - A @ y) ** 2)))
-            if (new2 < c2 and rho > 0) or _rounding_tie(A, eps, en, y, c2, new2):
+            if (new2 < c2 and rho > 0) or _rounding_tie(A, eps, en, y, c2):
                 lam_used = st["lam"]
                 st["lam"] *= max(1 / 3, 1 - (2 * rho - 1) ** 3)
                 st["nu"] = 2.0

@@ -11,13 +11,10 @@ the constant damping ``mu = ||W \tilde A||_2`` (spectral norm of the whole model
 ``step="svd"`` computes (8) from a dense SVD (small models); ``step="sparse"`` solves
 the identical normal equations with a sparse factorization (any size).
 
-Measured behaviour (``benchmarks/paper_rate.py``, ``docs/claims.md``): because
-``mu`` is fixed, the local rate is linear, ``mu / (s_min^2 + mu)`` with ``s_min`` the
-smallest singular value of ``A`` at the solution — not quadratic as the paper states;
-and (8) solves the *squared* Tikhonov problem, for which the paper's descent argument
-does not hold (``||eps||`` can increase).  The departure from the paper: besides step 1
-we also stop when the step is below ``xtol`` (with noisy data ``||eps||`` never reaches
-any small ``tol``).
+Measured (docs/claims.md, "Algorithm I"): with ``mu`` fixed the local rate is linear,
+``mu / (s_min^2 + mu)``, and (8), the *squared* Tikhonov problem, can increase ``||eps||``.
+The departure from the paper: besides step 1 we also stop when the step is below ``xtol``
+(with noisy data ``||eps||`` never reaches any small ``tol``).
 """
 
 from __future__ import annotations
@@ -25,6 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import SolverError
+from ._checks import check_positive
 from ._core import Problem
 from .gauss_newton import run_full_steps
 
@@ -45,8 +43,7 @@ def constant_damping(problem: Problem, step: str, mu, method: str) -> tuple[floa
         except (TypeError, ValueError):
             raise SolverError(f"`mu` must be a positive number for method {method!r}; "
                               f"got {mu!r}") from None
-        if not (np.isfinite(mu) and mu > 0):
-            raise SolverError(f"`mu` must be positive and finite for method {method!r}; got {mu}")
+        check_positive(mu, "mu", f" for method {method!r}")
     mu = problem.mu if mu is None else mu
     return mu, {"info": {"mu": mu, "step": step}}
 

@@ -35,8 +35,6 @@ def solve_scipy(problem: Problem, *, tol, xtol, max_iter, callback=None, variant
     if tol is None:
         tol = default_tol(problem)
     inv_s = 2.0 ** -round(float(np.log2(data_scale(problem.wb, problem.w))))
-    # MINPACK needs a dense Jacobian; TRF uses the exact trust-region solver on small
-    # problems (dense) and LSMR on the sparse Jacobian beyond 2000 unknowns.
     dense = variant == "lm" or problem.n_free <= 2000
     points = [x0]
     times = [time.perf_counter()]

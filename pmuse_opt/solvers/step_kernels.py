@@ -1,10 +1,8 @@
 r"""The compiled pieces of a step that every method shares: one implementation, two callers.
 
-The Python methods (:mod:`pmuse_opt.solvers.curvilinear`, the termination test of
-:mod:`pmuse_opt.solvers._core`) and the compiled frame loop
-(:mod:`pmuse_opt.solvers.frame_kernels`) call these same functions, so the step length
-(:func:`best_step`), the contraction estimate (:func:`contraction`) and the termination
-test (:func:`termination`) cannot drift apart between the paths.
+The Python methods (:mod:`~pmuse_opt.solvers.curvilinear`, :mod:`~pmuse_opt.solvers._core`)
+and the compiled frame loop (:mod:`~pmuse_opt.solvers.frame_kernels`) call these same
+functions, so the step length, the contraction and the termination test cannot drift apart.
 """
 
 from __future__ import annotations
@@ -87,12 +85,7 @@ def best_step(e0, e1, e2, t_max, roots):
     The six dot products of the coefficients are summed in one pass, each in its own
     accumulator in index order (the sums of :func:`dot`, bit for bit).
     """
-    s00 = 0.0
-    s01 = 0.0
-    s11 = 0.0
-    s02 = 0.0
-    s12 = 0.0
-    s22 = 0.0
+    s00 = s01 = s11 = s02 = s12 = s22 = 0.0
     for i in range(e0.size):
         a, b, c = e0[i], e1[i], e2[i]
         s00 += a * a
@@ -148,10 +141,7 @@ def safe_norm(v):
     NaN) the norm is scaled by ``max |v_i|``: ``top * sqrt(sum (v_i / top)^2)``.
     """
     n = v.size
-    s0 = 0.0
-    s1 = 0.0
-    s2 = 0.0
-    s3 = 0.0
+    s0 = s1 = s2 = s3 = 0.0
     i = 0
     while i + 4 <= n:
         s0 += v[i] * v[i]
