@@ -295,6 +295,9 @@ def run_solver(prob: cp.Problem, solver: str, options: dict, *, accept_inaccurat
             # re-used).  cvxpy's warm start updates Clarabel's data in place and keeps the
             # equilibration of the first data, so a result depended on the solves before it.
             prob.solve(solver=solver, warm_start=solver != "CLARABEL", **options)
+    except TypeError as exc:   # a setting the solver's interface does not take
+        raise FormulationError(f"{what}: solver {solver} refused the settings "
+                               f"{sorted(options)} ({exc})", solver=solver) from None
     except cp.error.SolverError as exc:
         wall = time.perf_counter() - t0
         raise FormulationError(f"{what}: solver {solver} failed ({exc}) after {wall:.3g} s",

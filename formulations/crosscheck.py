@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 import pmuse_opt
+from pmuse_opt.errors import SolverError
 from pmuse_opt.solvers import Problem
 
 from ._registry import SOLVER_CONES, TIME_LIMIT_OPTION, TwinResult, get, names as registry_names
@@ -102,7 +103,8 @@ class CrosscheckReport:
                 f"{_seconds(_median([r.solve_time for r in rows]), 10)} "
                 f"{_seconds(_median([r.compile_time for r in rows]), 8)}  {st}")
         lines.append("(a formulation whose minimiser is not unique, such as the LP lav-step, is "
-                     "compared by its optimal value)")
+                     "compared by its optimal value; twin-failed: the closed-form twin found "
+                     "no minimiser, nothing compared)")
         lines.append("deviations: abs = max|y - y_twin|, rel = ||y - y_twin||/||y_twin|| (original "
                      "units); times: median wall time of later (DPP) solves vs the first")
         lines.append("a solve that failed or hit the time cap (status user_limit) counts as "
@@ -186,16 +188,17 @@ def _check_iterations(iterations) -> int:
     return int(iterations)
 
 
-def _twin_step(form, state) -> np.ndarray:
-    """The twin's step, or its optimal value (as a 1-vector) when the minimiser is not
-    unique (``form.unique`` False: an LP whose optimum may be a whole face)."""
+def _twin_step(form, state) -> tuple[np.ndarray, bool]:
+    """``(the twin's step, True)``, or ``(its optimal value as a 1-vector, False)`` when
+    the minimiser is not unique (``form.unique`` False: an LP whose optimum may be a whole
+    face; or the twin's ``info["unique"]`` False at this state)."""
     tw = form.twin(state)
     if not isinstance(tw, TwinResult):
         raise FormulationError(f"formulation {form.name!r}: `twin` returned "
                                f"{type(tw).__name__}, expected a TwinResult")
-    if not form.unique:
-        return np.array([float(tw.objective)])
-    return np.asarray(tw.value, dtype=float)
+    if not form.unique or not tw.info.get("unique", True):
+        return np.array([float(tw.objective)]), False
+    return np.asarray(tw.value, dtype=float), True
 
 
 DEFAULT_TIME_LIMIT = 10.0
@@ -246,12 +249,23 @@ def crosscheck(model, x0, *, weights, iterations: int = 10, solvers=None, names=
         One row per (iterate, formulation, solver).
     """
     iterations = _check_iterations(iterations)
+    if isinstance(names, str) or not (names is None or hasattr(names, "__iter__")):
+        raise FormulationError(f"`names` must be None or a sequence of step formulation "
+                               f"names; got {names!r} (one name: pass ({names!r},))")
     sel = registry_names("step") if names is None else tuple(names)
     for nm in sel:
         if get(nm).kind != "step":
             raise FormulationError(f"crosscheck compares step formulations; {nm!r} is a "
                                    f"{get(nm).kind!r} formulation")
     solvers = _check_solvers(solvers)
+    # a formulation the caller names must be solved by something; of the default set
+    # (names None) those no given solver accepts are left out, but not every one
+    unserved = [nm for nm in sel if not _pair_solvers(get(nm), solvers)]
+    if unserved and (names is not None or len(unserved) == len(sel)):
+        nm = unserved[0]
+        raise FormulationError(f"no solver of {list(solvers or ())} accepts the "
+                               f"{get(nm).cone} {nm!r} (solvers that do: "
+                               f"{list(get(nm).solvers())})")
     time_limit = _check_time_limit(time_limit)
     x0 = np.asarray(x0, dtype=float)
     problem = Problem(model, weights, x0, fixed)   # validates weights and fixed
@@ -268,14 +282,21 @@ def crosscheck(model, x0, *, weights, iterations: int = 10, solvers=None, names=
         state = StepState.from_problem(problem, x[problem.free])
         for nm in sel:
             cls = get(nm)
-            twin = None
+            twin = twin_failed = None
             for s in _pair_solvers(cls, solvers):
                 opts = {} if time_limit is None else {TIME_LIMIT_OPTION[s]: time_limit}
                 form = forms.get((nm, s))
                 if form is None:
                     form = forms[(nm, s)] = cls.for_state(state, posing=posing)
-                if twin is None:
-                    twin = _twin_step(form, state)
+                if twin is None and twin_failed is None:
+                    try:
+                        twin, unique = _twin_step(form, state)
+                    except SolverError as exc:   # the twin found no minimiser: say so
+                        twin_failed = str(exc)
+                if twin_failed is not None:
+                    rows.append(CrosscheckRow(nm, s, k, np.nan, np.nan, "twin-failed",
+                                              np.nan, np.nan, np.nan, False, np.nan))
+                    continue
                 try:
                     res = form.solve(state, s, tight=tight, accept_inaccurate=True, **opts)
                 except FormulationError as exc:
@@ -286,7 +307,7 @@ def crosscheck(model, x0, *, weights, iterations: int = 10, solvers=None, names=
                                               bool(exc.first_solve),
                                               float(np.linalg.norm(twin))))
                     continue
-                got = res.y if cls.unique else np.array([float(res.objective)])
+                got = res.y if unique else np.array([float(res.objective)])
                 ab, rel = deviation(got, twin)
                 rows.append(CrosscheckRow(nm, s, k, ab, rel, res.status, res.wall_time,
                                           res.solve_time, res.compile_time, res.first_solve,

@@ -13,14 +13,14 @@ estimation with line measurements*, IEEE TCNS 2018) use a weighted least-absolut
    \text{WLAV:}\quad \min_{Z \succeq 0,\ Z_{nn} = 1}\ \sum_i w_i \big|\mathrm{tr}(M_i Z) - b_i\big|
                     + \eta\, \mathrm{tr}(M_0 Z).
 
-Choice of ``M_0`` (documented, overridable): the identity on the state coordinates and 0
-on the homogenising one, i.e. ``tr(M_0 Z) = sum_k Z_kk`` — for PSD ``Z`` this is the
-nuclear norm of the voltage block, the convex surrogate of its rank (Fazel 2002), and in
-the rank-one case it is ``sum_k |V_k|^2``.  It needs no case data (formulations read a
-model, not the network).  Its price is a shrinkage bias of the voltage magnitudes of order
-``eta / (w^2 |M|^2)``, which the polishing step removes.  Any sparse ``M_0`` on the
-pattern of the chordal extension can be passed instead (e.g. a Laplacian of the branch
-graph, as in Madani et al.).
+Choice of ``M_0`` (``M0``, overridable): by default ``"laplacian"``, the Laplacian of the
+bus graph on ``v_re`` and on ``v_im`` (:func:`voltage_laplacian`, as in Madani et al.:
+``tr(M_0 z z^T) = sum_{(k,j)} |V_k - V_j|^2``); ``"trace"`` is the identity on the state
+coordinates and 0 on the homogenising one, ``tr(M_0 Z) = sum_k Z_kk`` -- for PSD ``Z`` the
+nuclear norm of the voltage block, the convex surrogate of its rank (Fazel 2002), in the
+rank-one case ``sum_k |V_k|^2``.  Either biases the estimate, by an amount of order
+``eta / (w^2 |M|^2)``, which the polishing step removes.  Any sparse ``M_0`` on the pattern
+of the chordal extension can be passed instead.
 
 ``eta`` is a ``cp.Parameter`` expressed relative to the data term: ``eta = penalty * m /
 n`` (the data term is about ``m`` at the WLS optimum, the trace about ``n / 2``).  The

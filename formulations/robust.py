@@ -25,7 +25,9 @@ from __future__ import annotations
 
 import cvxpy as cp
 import numpy as np
+import scipy.sparse as sp
 
+from pmuse_opt.linalg.normal import NormalFactor, SingularSystem, gram
 from pmuse_opt.solvers.huber import huber_objective, huber_step
 from pmuse_opt.solvers.lav import lav_step
 
@@ -144,7 +146,17 @@ class HuberStep(_RobustStep):
         return self._solve(state, solver, beta, 1.0, tight, accept_inaccurate, options)
 
     def twin(self, state: StepState) -> TwinResult:
+        """``huber_step``'s minimiser; ``info["unique"]`` is False when the rows inside
+        ``[-c, c]`` there do not determine ``y`` (their Gram matrix is singular): the
+        minimiser may then be a whole face, and :func:`crosscheck` compares optimal values."""
         y, it = huber_step(state.A, state.eps, self.huber_c)
-        return TwinResult(value=y, objective=huber_objective(state.eps - state.A @ y,
-                                                             self.huber_c),
-                          source=self.twin_name, info={"newton_iterations": it})
+        r = state.eps - state.A @ y
+        inside = (np.abs(r) <= self.huber_c).astype(float)
+        try:
+            NormalFactor(gram(sp.diags(inside) @ state.A), 0.0)
+            unique = True
+        except SingularSystem:
+            unique = False
+        return TwinResult(value=y, objective=huber_objective(r, self.huber_c),
+                          source=self.twin_name,
+                          info={"newton_iterations": it, "unique": unique})

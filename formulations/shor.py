@@ -225,6 +225,19 @@ def check_sdp_state(state, model: QuadraticModel, what: str) -> np.ndarray:
     if mdl.n != model.n or mdl.m != model.m or mdl.nnz != model.nnz:
         raise FormulationError(f"`state.model` (n={mdl.n}, m={mdl.m}) does not have the forms "
                                f"this {what} was built for (n={model.n}, m={model.m})")
+    if mdl is not model and not all(
+            getattr(mdl, k) is getattr(model, k) or np.array_equal(getattr(mdl, k),
+                                                                   getattr(model, k))
+            for k in ("rows", "ia", "ib", "vals")):
+        # same sizes, other forms (e.g. another PMU bus with as many branches, or the
+        # rows in another order): the built problem would pair model's forms with
+        # state.model's targets and return a number that bounds nothing
+        k = int(np.flatnonzero((mdl.rows != model.rows) | (mdl.ia != model.ia)
+                               | (mdl.ib != model.ib) | (mdl.vals != model.vals))[0])
+        raise FormulationError(f"`state.model` has the sizes (n={mdl.n}, m={mdl.m}) of the "
+                               f"model this {what} was built for but other forms (first "
+                               f"difference at triplet {k}, measurement {int(mdl.rows[k])}); "
+                               "build the formulation for it, or pass model.with_target(b)")
     return model.check_weights(state.weights)
 
 

@@ -62,42 +62,89 @@ def huber_weights(eps: np.ndarray, c: float) -> np.ndarray:
     return np.where(a <= c, 1.0, c / np.maximum(a, c))
 
 
-def huber_step(A, eps: np.ndarray, c: float, *, max_iter: int = 100) -> tuple[np.ndarray, int]:
-    r"""``argmin_y rho_c(eps - A y)``, the step of the linearised Huber problem (exact).
+def huber_step(A, eps: np.ndarray, c: float, *, max_iter: int = 200) -> tuple[np.ndarray, int]:
+    r"""``argmin_y rho_c(eps - A y)``, the step of the linearised Huber problem.
 
-    ``rho_c(eps - A y)`` is convex and piecewise quadratic; Newton's method with the
-    active set ``D = {i : |r_i| <= c}`` (``(A^T D A) d = A^T psi(r)``, ``psi`` the clipped
-    residual) and a backtracking line search reaches the minimiser in finitely many
-    steps (Madsen and Nielsen, 1990).  Returns ``(y, iterations)``; the closed-form twin
-    of the ``"huber-step"`` formulation.
+    ``rho_c(eps - A y)`` is convex, piecewise quadratic and continuously differentiable.
+    Newton's method with the active set ``D = {i : |r_i| <= c}``, ``(A^T D A) d =
+    A^T psi(r)`` (``psi`` the clipped residual; a ridge of ``1e-10`` times the mean
+    diagonal of ``A^T A`` when too few rows are inside), each step followed by the exact
+    minimisation of the one-dimensional piecewise quadratic along ``d``
+    (:func:`_exact_line`), reaches the minimiser in finitely many steps when the inlier
+    rows have full rank there (Madsen and Nielsen, 1990).  It stops when the gradient
+    ``A^T psi(r)`` is below ``1e-12`` of its value at ``y = 0`` (entrywise maximum).
+    Returns ``(y, iterations)``; the twin of the ``"huber-step"`` formulation.
+
+    Raises
+    ------
+    SolverError
+        The gradient test is not met after ``max_iter`` steps (a nearly degenerate
+        problem, such as zero-injection rows with weights 1e10 outside ``[-c, c]``): the
+        point is not a minimiser and is not returned.
     """
     n = A.shape[1]
     y = np.zeros(n)
     r = np.asarray(eps, dtype=float).copy()
-    f = huber_objective(r, c)
-    for it in range(1, max_iter + 1):
-        inl = (np.abs(r) <= c).astype(float)
+    g_start = float(np.abs(A.T @ np.clip(r, -c, c)).max()) or 1.0
+    ridge = 1e-10 * float(np.mean(gram(A).diagonal()))
+    g_max = np.inf
+    for it in range(max_iter + 1):
         g = A.T @ np.clip(r, -c, c)           # minus the gradient
-        Ad = _scale_rows(A, inl)
-        G = gram(Ad)
+        g_max = float(np.abs(g).max())
+        if g_max <= 1e-12 * g_start:
+            return y, it
+        if it == max_iter:
+            break
+        G = gram(_scale_rows(A, (np.abs(r) <= c).astype(float)))
         try:
             d = NormalFactor(G, 0.0).solve(g)
-        except SingularSystem:  # too few residuals inside [-c, c]: regularise
-            ridge = 1e-12 * float(np.max(np.abs(G.diagonal())))
-            d = NormalFactor(G, ridge + 1e-8 * float(np.abs(g).max() or 1.0)).solve(g)
-        Adv = A @ d
-        t = 1.0
-        while True:
-            r_t = r - t * Adv
-            f_t = huber_objective(r_t, c)
-            if f_t <= f - 1e-12 * t * float(g @ d) or t < 1e-12:
-                break
-            t *= 0.5
-        y, r, done = y + t * d, r_t, f - f_t <= 1e-15 * f  # relative: no absolute floor
-        f = f_t
-        if done or (t == 1.0 and np.array_equal(np.abs(r) <= c, inl.astype(bool))):
-            return y, it
-    return y, max_iter
+        except SingularSystem:  # too few residuals inside [-c, c]
+            d = NormalFactor(G, ridge).solve(g)
+        Ad = A @ d
+        t = _exact_line(r, Ad, c)
+        y, r = y + t * d, r - t * Ad
+    raise SolverError(f"huber_step: no minimiser after {max_iter} Newton steps (gradient "
+                      f"{g_max:.3g}, {g_max / g_start:.3g} of the start's)")
+
+
+def _exact_line(r, a, c) -> float:
+    """``argmin_{t >= 0} sum_i h_c(r_i - t a_i)`` for a descent direction (``phi'(0) < 0``).
+
+    ``phi'(t) = -sum_i a_i psi_c(r_i - t a_i)`` is nondecreasing and piecewise linear with
+    breaks where ``r_i - t a_i = +-c``: a bisection over the sorted breaks finds the piece
+    holding its zero, on which ``phi'`` is linear with slope ``sum_{inside} a_i^2``."""
+    keep = a != 0
+    r, a = r[keep], a[keep]
+
+    def slope(t):
+        return -float(a @ np.clip(r - t * a, -c, c))
+
+    def root_on(t_lo, t_mid):
+        inside = np.abs(r - t_mid * a) <= c
+        q = float(a[inside] @ a[inside])
+        return t_lo - slope(t_lo) / q if q > 0 else np.inf
+
+    if not r.size or slope(0.0) >= 0:
+        return 0.0
+    breaks = np.concatenate([(r - c) / a, (r + c) / a])
+    breaks = np.unique(breaks[breaks > 0])
+    if not breaks.size or slope(breaks[-1]) < 0:
+        t0 = breaks[-1] if breaks.size else 0.0
+        t = root_on(t0, t0 + 1.0)
+        if not np.isfinite(t):
+            raise SolverError("huber_step: the objective decreases without bound along "
+                              "the step (no row inside [-c, c] along it)")
+        return t
+    lo, hi = 0, breaks.size - 1          # the first break with slope >= 0
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if slope(breaks[mid]) >= 0:
+            hi = mid
+        else:
+            lo = mid + 1
+    t_hi = breaks[lo]
+    t_lo = breaks[lo - 1] if lo > 0 else 0.0
+    return min(max(root_on(t_lo, 0.5 * (t_lo + t_hi)), t_lo), t_hi)
 
 
 def _scale_rows(A, s):

@@ -12,6 +12,7 @@ import pytest
 import formulations as F
 import pmuse_opt as po
 from pmuse_opt.solvers._core import Problem
+from pmuse_opt.solvers.huber import huber_objective
 
 from ..conftest import PMU, case_truth
 
@@ -92,3 +93,84 @@ def test_shape_and_option_errors():
         F.HuberStep(3, 5, huber_c=0.0)
     with pytest.raises(F.FormulationError, match="OSQP|cone|solver"):
         F.LavStep.for_state(st).solve(st, "NOPE")
+
+
+def _flat_state(sigma, pmu, seed, zero_injection=False):
+    net, pf = case_truth("case14")
+    ms = po.synthesize(net, pf.V, "scada", pmu=pmu, sigma=sigma, rng=seed,
+                       zero_injection=zero_injection)
+    fixed = [net.n_bus + net.slack_index] if zero_injection else ()
+    prob = Problem(po.build_model(net, ms), 1.0 / ms.sigma, net.flat_state(), fixed)
+    return F.StepState.from_problem(prob, prob.z0[:-1][prob.free])
+
+
+@pytest.mark.parametrize("sigma, pmu, seed", [(1e-4, [1, 6, 9], 1), (1e-3, [2], 5),
+                                              (0.01, [1, 6, 9], 1)])
+def test_huber_twin_reaches_the_minimum_where_few_rows_are_inside(sigma, pmu, seed):
+    """At the flat start with small sigmas most residuals are outside [-c, c]: the inlier
+    Gram matrix is singular along the way.  The twin (finite Newton with an exact line
+    search) must reach the minimum that Clarabel's QP and scipy's L-BFGS-B (started from
+    the twin's point, the gradient test 1e-12) find; the earlier twin stopped at 65 906
+    against 30 557 (first case) and 9 971 against 2 467 (second) without a word."""
+    from scipy.optimize import minimize
+
+    st = _flat_state(sigma, pmu, seed)
+    form = F.HuberStep.for_state(st)
+    twin = form.twin(st)
+    A, eps = st.dense, st.eps
+
+    def f(y):
+        return huber_objective(eps - A @ y, 1.5)
+
+    def grad(y):
+        return -A.T @ np.clip(eps - A @ y, -1.5, 1.5)
+
+    ref = minimize(f, twin.value, jac=grad, method="L-BFGS-B",
+                   options=dict(maxiter=20000, ftol=1e-16, gtol=1e-12))
+    clarabel = form.solve(st, "CLARABEL")
+    assert twin.objective == pytest.approx(f(clarabel.y), rel=1e-9)
+    assert twin.objective <= ref.fun * (1 + 1e-12)
+    # first-order optimality: A^T psi(r) = 0 up to rounding of the start's gradient
+    g0 = np.abs(grad(np.zeros_like(twin.value))).max()
+    assert np.abs(grad(twin.value)).max() <= 1e-11 * g0
+
+
+def test_huber_twin_refuses_a_point_it_cannot_show_optimal():
+    """Zero-injection rows (sigma 1e-10 against 0.01) outside [-c, c] at the flat start:
+    the finite Newton steps stall (Clarabel's minimum 178.17, the twin's point above
+    2 800).  The twin raises instead of returning that point, and the cross-check reports
+    the formulation as twin-failed with no deviation, not as a deviation of every solver."""
+    st = _flat_state(0.01, None, 1, zero_injection=True)
+    with pytest.raises(po.SolverError, match="no minimiser"):
+        F.HuberStep.for_state(st).twin(st)
+    net, pf = case_truth("case14")
+    ms = po.synthesize(net, pf.V, "scada", sigma=0.01, rng=1, zero_injection=True)
+    rep = F.crosscheck(po.build_model(net, ms), net.flat_state(), weights=1.0 / ms.sigma,
+                       iterations=1, names=("huber-step",), solvers=("CLARABEL",),
+                       fixed=[net.n_bus + net.slack_index])
+    (row,) = rep.rows
+    assert row.status == "twin-failed" and np.isnan(row.rel_dev)
+    assert "twin-failed" in rep.render()
+
+
+def test_crosscheck_arguments_that_would_compare_nothing_are_refused():
+    net, pf = case_truth("case14")
+    ms = po.synthesize(net, pf.V, "scada", pmu=PMU["case14"], sigma=0.01, rng=0)
+    model, x0, w = po.build_model(net, ms), net.flat_state(), 1.0 / ms.sigma
+    # a string was split into one-letter names ("unknown formulation 't'")
+    with pytest.raises(F.FormulationError, match=r"one name: pass \('tikhonov',\)"):
+        F.crosscheck(model, x0, weights=w, iterations=1, names="tikhonov")
+    # HiGHS takes LPs only: a QP named with it gave an empty report and no error
+    with pytest.raises(F.FormulationError, match="no solver of \\['HIGHS'\\] accepts the QP"):
+        F.crosscheck(model, x0, weights=w, iterations=1, names=("tikhonov",),
+                     solvers=("HIGHS",))
+    # the default set with HiGHS keeps the LP it can solve
+    rep = F.crosscheck(model, x0, weights=w, iterations=1, solvers=("HIGHS",))
+    assert {r.formulation for r in rep.rows} == {"lav-step"}
+
+
+def test_a_setting_the_solver_does_not_take_is_a_formulation_error():
+    st = _states(1)[0]
+    with pytest.raises(F.FormulationError,
+                       match="refused the settings .*unrecognized solver setting 'foo'"):
+        F.HuberStep.for_state(st).solve(st, "CLARABEL", foo=1)

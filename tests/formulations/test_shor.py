@@ -65,3 +65,24 @@ def test_example_sdp_certificate_dense_and_chordal_agree():
     np.testing.assert_allclose(rc["bound"], rd["bound"], rtol=1e-5)
     assert rd["blocks"] == 1 and rc["blocks"] > 1
     assert rc["rank"] > 1 and 0 < rc["rank_ratio"] < 0.1
+
+
+def test_resolve_refuses_a_model_with_the_same_sizes_but_other_forms():
+    # PMU at bus 1 or at bus 3 of case14: the same n, m and nnz, other forms.  Re-solving
+    # the problem built for one with the other's model paired the built forms with the
+    # new targets: a "bound" of 2378 above the WLS minimum 116 with status optimal.
+    net = pmuse_opt.load_case("case14")
+    V = pmuse_opt.solve_power_flow(net).V
+    ms1, ms3 = (pmuse_opt.synthesize(net, V, "scada", pmu=[b], sigma=0.01, rng=3)
+                for b in (1, 3))
+    m1, m3 = pmuse_opt.build_model(net, ms1), pmuse_opt.build_model(net, ms3)
+    assert (m1.n, m1.m, m1.nnz) == (m3.n, m3.m, m3.nnz)
+    state = F.SDPState(m3, 1.0 / ms3.sigma)
+    for form in (F.ShorSDP(m1, sparsity="chordal"), F.SOCPRelaxation(m1),
+                 F.PenalizedSDP(m1)):
+        with pytest.raises(F.FormulationError, match="other forms"):
+            form.solve(state)
+    # a copy with new targets is the documented way and still accepted
+    form = F.ShorSDP(m1, sparsity="chordal")
+    res = form.solve(F.SDPState(m1.with_target(m1.b * 1.001), 1.0 / ms1.sigma))
+    assert res.status == "optimal"
