@@ -356,6 +356,6 @@ def get(name: str) -> Callable[..., Formulation]:
     """The formulation class registered as ``name``."""
     try:
         return _REGISTRY[name]
-    except KeyError:
+    except (KeyError, TypeError):   # TypeError: an unhashable name, e.g. a list
         raise FormulationError(f"unknown formulation {name!r}; registered: {list(_REGISTRY)}") \
             from None

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pmuse_opt.errors import PmuseError
 
-__all__ = ["FormulationError"]
+__all__ = ["FormulationError", "real_number"]
 
 
 class FormulationError(PmuseError):
@@ -35,3 +35,18 @@ class FormulationError(PmuseError):
         self.solve_time = t.get("solve_time")
         self.compile_time = t.get("compile_time")
         self.first_solve = None
+
+
+def real_number(value, name: str, *, positive: bool = True) -> float:
+    """``value`` as a finite float, positive (or ``>= 0`` with ``positive=False``), else
+    :class:`FormulationError` naming ``name`` (bools, strings and arrays are refused)."""
+    from numbers import Real
+
+    import numpy as np
+
+    ok = isinstance(value, Real) and not isinstance(value, (bool, np.bool_)) \
+        and bool(np.isfinite(value)) and (value > 0 if positive else value >= 0)
+    if not ok:
+        what = "positive and finite" if positive else "a finite number >= 0"
+        raise FormulationError(f"`{name}` must be {what}; got {value!r}")
+    return float(value)

@@ -49,7 +49,7 @@ from pmuse_opt.quadratic import QuadraticModel
 
 from ._registry import Formulation, TwinResult, register, solver_options
 from .chordal import CliqueTree, clique_tree
-from .errors import FormulationError
+from .errors import FormulationError, real_number
 from .shor import (ChordalLifting, SDPResult, SDPState, check_sdp_state,
                    local_twin, round_blocks)
 
@@ -121,8 +121,7 @@ class PenalizedSDP(Formulation):
             raise FormulationError(f"`model` must be a QuadraticModel; got {type(model).__name__}")
         if tree is not None and not isinstance(tree, CliqueTree):
             raise FormulationError(f"`tree` must be a CliqueTree; got {type(tree).__name__}")
-        if not rank_tol > 0:
-            raise FormulationError(f"`rank_tol` must be positive; got {rank_tol!r}")
+        real_number(rank_tol, "rank_tol")
         self.model = model
         self.rank_tol = float(rank_tol)
         if tree is None:
@@ -139,10 +138,7 @@ class PenalizedSDP(Formulation):
 
     def set_penalty(self, penalty: float) -> None:
         """Set the relative penalty weight (a parameter update, no recompilation)."""
-        penalty = float(penalty)
-        if not np.isfinite(penalty) or penalty < 0:
-            raise FormulationError(f"`penalty` must be a finite number >= 0; got {penalty!r}")
-        self.penalty = penalty
+        self.penalty = real_number(penalty, "penalty", positive=False)
 
     def _penalty_vector(self, M0) -> np.ndarray:
         """``c0`` with ``tr(M0 Z) = c0 @ u`` over the pattern entries ``u``."""
@@ -289,8 +285,7 @@ def lav_polish(model: QuadraticModel, x0, *, weights, radius: float = 0.1,
     x = np.asarray(x0, dtype=float)
     if x.shape != (model.n,):
         raise FormulationError(f"`x0` must have shape ({model.n},); got {x.shape}")
-    if not radius > 0:
-        raise FormulationError(f"`radius` must be positive; got {radius!r}")
+    real_number(radius, "radius")
 
     def lav(xx):
         return float(np.abs(w * (model.b - model.evaluate(np.append(xx, 1.0)))).sum())

@@ -32,7 +32,7 @@ from pmuse_opt.solvers.huber import huber_objective, huber_step
 from pmuse_opt.solvers.lav import lav_step
 
 from ._registry import Formulation, TwinResult, register
-from .errors import FormulationError
+from .errors import FormulationError, real_number
 from .steps import POSINGS, StepResult, StepState
 
 __all__ = ["LavStep", "HuberStep"]
@@ -99,10 +99,7 @@ class LavStep(_RobustStep):
 
     @staticmethod
     def _radius(state, radius):
-        r = state.radius if radius is None else float(radius)
-        if not (np.isfinite(r) and r > 0):
-            raise FormulationError(f"`radius` must be positive and finite; got {r}")
-        return r
+        return real_number(state.radius if radius is None else radius, "radius")
 
     def solve(self, state: StepState, solver: str = "CLARABEL", *, radius: float | None = None,
               tight: bool = True, accept_inaccurate: bool = False, **options) -> StepResult:
@@ -127,9 +124,7 @@ class HuberStep(_RobustStep):
 
     def __init__(self, n: int, m: int | None = None, *, posing: str = "direct",
                  huber_c: float = 1.5):
-        if not (np.isfinite(huber_c) and huber_c > 0):
-            raise FormulationError(f"`huber_c` must be positive and finite; got {huber_c}")
-        self.huber_c = float(huber_c)
+        self.huber_c = real_number(huber_c, "huber_c")
         super().__init__(n, m, posing=posing)
 
     def _objective_constraints(self):

@@ -62,7 +62,7 @@ import scipy.sparse as sp
 from pmuse_opt.solvers import Problem, eq5_step_svd, step_svd
 
 from ._registry import Formulation, TwinResult, register
-from .errors import FormulationError
+from .errors import FormulationError, real_number
 
 __all__ = ["StepState", "StepResult", "StepFormulation", "TrustRegion", "Tikhonov",
            "Eq5Literal", "POSINGS", "FACTORS", "CONES", "deviation"]
@@ -98,10 +98,14 @@ class StepState:
         if eps.shape != (A.shape[0],):
             raise FormulationError(f"`eps` must have one entry per row of `A` ({A.shape[0]}); "
                                    f"got shape {eps.shape}")
-        if not (np.isfinite(self.mu) and self.mu > 0):
-            raise FormulationError(f"`mu` must be positive and finite; got {self.mu}")
+        if not np.isfinite(eps).all():
+            raise FormulationError(f"`eps` must be finite; entry {int(np.flatnonzero(~np.isfinite(eps))[0])} "
+                                   "is not")
+        data = A.data if sp.issparse(A) else A
+        if not np.isfinite(data).all():
+            raise FormulationError("`A` must be finite; it holds NaN or inf")
         object.__setattr__(self, "eps", eps)
-        object.__setattr__(self, "mu", float(self.mu))
+        object.__setattr__(self, "mu", real_number(self.mu, "mu"))
 
     @classmethod
     def from_problem(cls, problem: Problem, xf) -> "StepState":
@@ -247,11 +251,12 @@ class StepFormulation(Formulation):
             raise FormulationError(f"`factor` must be one of {FACTORS}; got {factor!r}")
         if cones not in CONES:
             raise FormulationError(f"`cones` must be one of {CONES}; got {cones!r}")
+        if isinstance(n, (bool, np.bool_)) or not isinstance(n, (int, np.integer)) or n < 1:
+            raise FormulationError(f"`n` must be a positive integer; got {n!r}")
         n = int(n)
-        if n < 1:
-            raise FormulationError(f"`n` must be a positive integer; got {n}")
         if posing == "direct":
-            if m is None or int(m) < 1:
+            if isinstance(m, (bool, np.bool_)) or not isinstance(m, (int, np.integer)) \
+                    or m < 1:
                 raise FormulationError(f"posing='direct' needs the number of rows `m`; got {m!r}")
             rows = int(m)
         else:
@@ -414,8 +419,8 @@ class TrustRegion(StepFormulation):
         return state.radius if self._radius is None else self._radius
 
     def solve(self, state, solver="CLARABEL", *, radius: float | None = None, **kw):
-        if radius is not None and not (np.isfinite(radius) and radius > 0):
-            raise FormulationError(f"`radius` must be positive and finite; got {radius}")
+        if radius is not None:
+            radius = real_number(radius, "radius")
         self._radius = radius
         try:
             return super().solve(state, solver, **kw)

@@ -174,3 +174,18 @@ def test_a_setting_the_solver_does_not_take_is_a_formulation_error():
     with pytest.raises(F.FormulationError,
                        match="refused the settings .*unrecognized solver setting 'foo'"):
         F.HuberStep.for_state(st).solve(st, "CLARABEL", foo=1)
+
+
+@pytest.mark.parametrize("make, match", [
+    (lambda st: F.StepState(st.A, st.eps, "1"), "`mu`"),
+    (lambda st: F.StepState(st.A, np.where(np.arange(st.eps.size) == 3, np.nan, st.eps),
+                            st.mu), "`eps` must be finite; entry 3"),
+    (lambda st: F.LavStep.for_state(st).solve(st, radius="1"), "`radius`"),
+    (lambda st: F.HuberStep(st.shape[1], huber_c="a"), "`huber_c`"),
+    (lambda st: F.Tikhonov("a"), "`n`"),
+    (lambda st: F.get(["x"]), "unknown formulation"),
+])
+def test_non_numbers_get_the_formulations_error(make, match):
+    st = _states(1)[0]
+    with pytest.raises(F.FormulationError, match=match):
+        make(st)
