@@ -134,6 +134,10 @@ def _cmd_estimate(args) -> int:
             print(f"injected {k:+g} sigma into measurement {row} ({ms.describe(row)})")
         ms = ms.replace(value=value)
     if args.bad_data:
+        if args.criterion != "wls":
+            raise po.PmuseError(f"--bad-data identifies gross errors of the WLS fit; it does "
+                                f"not go with --criterion {args.criterion} (whose robust fit "
+                                f"reports the meters it rejects: leave out --bad-data)")
         report = po.identify_bad_data(net, ms, method=args.method or "curvilinear",
                                       max_iter=args.max_iter)
         res = report.estimate
@@ -336,7 +340,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="add exact zero-injection pseudo-measurements")
     o.add_argument("--restore", action="store_true",
                    help="if unobservable, add a minimal set of pseudo-measurements")
-    o.add_argument("--rows", type=_nonneg_int, default=20, help="items listed per field")
+    o.add_argument("--rows", type=_nonneg_int, default=20,
+                   help="items listed per field (0 = all)")
     o.set_defaults(func=_cmd_observability)
 
     pp = sub.add_parser("place-pmus", help="the minimum number of PMUs that make every bus "

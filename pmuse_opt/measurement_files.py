@@ -105,6 +105,7 @@ _PHYSICAL_UNITS = {  # kind -> units its value may be given in
 }
 _UNIT_NAMES = {"mw": "MW", "mvar": "MVAr", "kv": "kV", "a": "A", "ka": "kA", "pu": "pu",
                "p.u.": "pu", "deg": "deg", "rad": "rad"}
+_DECIMAL = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?")  # a CSV number
 _MAX_SIGMA_ANGLE = 1.0  # rad: beyond, the first-order covariance is meaningless
 #: a bus voltage magnitude above this (p.u.) is taken for a unit error (kV read as p.u.)
 VM_MAX = 3.0
@@ -137,10 +138,32 @@ def _load(source):
                                    f"byte {exc.start}); save it as UTF-8") from None
         except Exception as exc:  # the reader's own error, named with the file
             raise MeasurementError(f"`source` {path!r} could not be read: "
-                                   f"{type(exc).__name__}: {exc}") from None
+                                   f"{type(exc).__name__}: {exc}"
+                                   f"{_separator_hint(_header_line(path))}") from None
         raise MeasurementError(f"`source` {path!r} must be a .csv or .parquet file")
     raise MeasurementError(f"`source` must be a CSV or Parquet path or a pandas DataFrame; "
                            f"got {type(source).__name__}")
+
+
+def _header_line(path) -> str:
+    """The first line of a text file ('' if it cannot be read)."""
+    try:
+        with open(path, encoding="utf-8-sig", errors="replace") as fh:
+            return fh.readline()
+    except OSError:
+        return ""
+
+
+def _separator_hint(header) -> str:
+    """A hint when the header ``header`` (text) is separated by ';' or tabs, not commas."""
+    if not isinstance(header, str) or "," in header:
+        return ""
+    for sep, name in ((";", "';'"), ("\t", "tabs")):
+        if sep in header:
+            return (f"; the file looks separated by {name}: read_measurements reads comma-"
+                    f"separated files with decimal points (or pass pandas.read_csv(path, "
+                    f"sep={sep!r}, decimal=...))")
+    return ""
 
 
 def _data_lines(path, n_rows):
@@ -180,10 +203,7 @@ def _check_columns(frame, fname):
                                f"give each column once")
     unknown = [c for c in names if c not in COLUMNS]
     if unknown:
-        hint = ""
-        if len(names) == 1 and isinstance(names[0], str) and ";" in names[0]:
-            hint = ("; the file looks separated by ';': read_measurements reads comma-"
-                    "separated files (or pass pandas.read_csv(path, sep=';'))")
+        hint = _separator_hint(names[0]) if len(names) == 1 else ""
         raise MeasurementError(f"unknown column(s) {unknown} in `source`; the schema has "
                                f"{list(COLUMNS)}{hint}")
     frame = frame.copy(deep=False)
@@ -206,6 +226,7 @@ class _Row:
                 where += f" of {fname}"
         self.where = where
         self.kind = None
+        self.csv = fname is not None and line0 is not None  # read from a CSV file
 
     def fail(self, msg):
         k = f" ({self.kind})" if self.kind else ""
@@ -242,6 +263,10 @@ class _Row:
                 self.fail(self._missing(col))
             return math.nan if default is None else default
         v = self.rec[col]
+        if isinstance(v, str) and self.csv and _DECIMAL.fullmatch(v.strip()):
+            # a number in a CSV column that pandas read as text because of another row's
+            # cell: that row is the one to name, not this one
+            v = float(v.strip())
         if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer,
                                                                   np.floating)):
             self.fail(f"column `{col}` must be a number; got {v!r}")
@@ -298,10 +323,32 @@ def _check_voltage_scale(row, kind, v, value, mag_unit, scale) -> None:
                  f"below {VM_MIN_KV:g} p.u.: is it a per-unit value (unit = 'pu')?")
 
 
+def _as_read(frame):
+    """``frame`` with its text cells as the row checks read them: surrounding blanks
+    stripped (a cell of blanks empty) and the ``unit`` cells' names canonical (``mw`` is
+    ``MW``), so that two rows the reader takes for the same meter compare equal."""
+    def norm(v, unit=False):
+        if not isinstance(v, str):
+            return v
+        v = v.strip()
+        if not v:
+            return None
+        if unit:
+            parts = v.replace(",", " ").replace("/", " ").split()
+            v = " ".join(_UNIT_NAMES.get(p.lower(), p) for p in parts)
+        return v
+    out = frame.copy(deep=False)
+    for col in out.columns:
+        if out[col].dtype == object:
+            out[col] = out[col].map(lambda v, u=(col == "unit"): norm(v, u))
+    return out
+
+
 def _refuse_repeated_rows(frame, fname, line0) -> None:
     """A row equal to an earlier one in every column (blanks equal) is most often the same
     meter listed twice, which would count twice: MeasurementError naming both rows and
     ``repeated="keep"`` (two meters of one quantity whose readings are equal)."""
+    frame = _as_read(frame)  # compared as the rows are read: blanks stripped, units named
     try:
         repeated = np.flatnonzero(frame.duplicated(keep="first").to_numpy())
     except TypeError:  # unhashable cells (lists in a DataFrame): the rows' checks name them

@@ -163,10 +163,13 @@ class ObservabilityReport:
     case: str = ""
 
     def render(self, max_items: int = 20) -> str:
-        """A human-readable summary (what ``pmuse observability`` prints)."""
+        """A human-readable summary (what ``pmuse observability`` prints); at most
+        ``max_items`` items per field, all of them for ``max_items <= 0``."""
 
         def cut(items):
             items = [str(i) for i in items]
+            if max_items <= 0:
+                return ", ".join(items)
             more = len(items) - max_items
             return ", ".join(items[:max_items]) + (f", ... ({more} more)" if more > 0 else "")
 

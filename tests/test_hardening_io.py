@@ -322,3 +322,70 @@ def test_cli_estimate_repeated_meter_rows(tmp_path, capsys):
     assert main(["estimate", "case14", "--measurements", str(tmp_path / "m.csv"),
                  "--keep-repeated", "--rows", "1"]) == 0
     assert f"read {len(frame) + 1} measurements" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("copy", [
+    "p_inj ,2,18.3,1,MW",     # a blank before the comma: the reader strips it
+    "p_inj,2,18.3,1,MW ",
+    "p_inj,2,18.3,1,mw",      # the same unit, spelt in lower case
+])
+def test_repeated_row_refused_whatever_its_blanks(tmp_path, copy):
+    """A copy of a row that differs only in what the reader ignores (blanks around a cell,
+    the case of a unit's name) is the same meter listed twice: refused like an exact copy."""
+    net = po.load_case("case14")
+    path = tmp_path / "m.csv"
+    path.write_text("kind,bus,value,sigma,unit\np_inj,2,18.3,1,MW\n" + copy + "\n")
+    with pytest.raises(MeasurementError, match=r"row 1 of m\.csv \(line 3\).*repeats row 0"):
+        read_measurements(path, net)
+    assert len(read_measurements(path, net, repeated="keep")) == 2
+
+
+def test_cli_observability_rows_zero_lists_all(capsys):
+    """`--rows 0` lists every item, as `pmuse estimate --rows 0` prints every bus: it once
+    printed 'unobservable buses: , ... (1 more)', hiding the bus."""
+    assert main(["observability", "case30", "--drop", "5,6,7", "--rows", "0"]) == 1
+    out = capsys.readouterr().out
+    assert "1 unobservable buses: 7\n" in out, out
+    assert "sizes 29\n" in out and "more)" not in out, out
+
+
+@pytest.mark.parametrize("text, sep", [
+    ("kind;bus;value;sigma\np_inj;2;18,3;1\nvm;2;1,045;0,01\n", "';'"),  # decimal commas
+    ("kind\tbus\tvalue\tsigma\np_inj\t2\t18.3\t1\n", "tabs"),
+])
+def test_csv_with_another_separator_says_so(tmp_path, text, sep):
+    """A European spreadsheet's export (';' with decimal commas) once gave only pandas'
+    'Error tokenizing data. C error: Expected 4 fields', a tab-separated file an unknown
+    column without the hint; both now name the separator."""
+    path = tmp_path / "m.csv"
+    path.write_text(text)
+    with pytest.raises(MeasurementError, match=f"separated by {sep}"):
+        read_measurements(path, po.load_case("case14"))
+
+
+def test_cli_bad_data_with_a_robust_criterion_is_refused(capsys):
+    """`--bad-data` runs the WLS identification: with `--criterion lav` it once ignored the
+    criterion silently (and printed method curvilinear)."""
+    assert main(["estimate", "case14", "--bad-data", "--criterion", "lav"]) == 2
+    assert "--bad-data identifies gross errors of the WLS fit" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("cell, col", [("?", "value"), ("x5", "bus"), ("1.0 MW", "value")])
+def test_a_text_cell_in_a_number_column_is_named_at_its_row(tmp_path, cell, col):
+    """One text cell makes pandas read the whole CSV column as text: the error once named
+    row 0 and its good number ("column `value` must be a number; got '18.3'")."""
+    rows = [dict(bus="2", value="18.3"), dict(bus="3", value="-94.2"),
+            dict(bus="4", value="-47.8")]
+    rows[2][col] = cell
+    path = tmp_path / "m.csv"
+    path.write_text("kind,bus,value,sigma,unit\n"
+                    + "".join(f"p_inj,{r['bus']},{r['value']},1,MW\n" for r in rows))
+    with pytest.raises(MeasurementError, match=rf"row 2 of m\.csv \(line 4\) \(p_inj\): "
+                                               rf"column `{col}` must be a number; got "
+                                               rf"'{re.escape(cell)}'"):
+        read_measurements(path, po.load_case("case14"))
+    # a DataFrame's text cells are refused where they are, as before
+    frame = pd.DataFrame([dict(kind="p_inj", bus=2, value="18.3", sigma=1.0, unit="MW")])
+    with pytest.raises(MeasurementError, match=r"row 0 \(p_inj\): column `value` must be a "
+                                               r"number; got '18.3'"):
+        read_measurements(frame, po.load_case("case14"))
