@@ -57,7 +57,7 @@ import numpy as np
 
 from pmuse_opt.errors import MonitorError
 
-from .embedding import _positive_int, _real
+from .embedding import _NON_NUMBERS, _positive_int, _real
 
 __all__ = ["AlarmRule", "SCALES", "expected_tests_to_alarm"]
 
@@ -155,7 +155,7 @@ class AlarmRule:
         an alarm.  A string, bool, complex number or array is refused with
         :class:`MonitorError`."""
         if type(d) is not float:
-            if isinstance(d, (bool, np.bool_)) or not isinstance(d, (int, float, np.integer,
+            if isinstance(d, _NON_NUMBERS) or not isinstance(d, (int, float, np.integer,
                                                                      np.floating)):
                 raise MonitorError(f"`d` (a correlation-dimension estimate) must be a real "
                                    f"number or NaN; got {d!r:.60}")

@@ -264,11 +264,13 @@ def correlation_dimension(x, *, dim: int, lag: int = 1, theiler: int | None = No
     Notes
     -----
     Automatic scaling range: among the usable radii (``min_pairs`` pairs at least,
-    ``C <= max_csum``), the window spanning ``min_decades`` decades on which ``log C`` is most
-    linear (smallest RMS residual); if the usable radii span less than that, all of them are
-    fitted. This rule reproduced Hénon (1.21), Lorenz (2.05) and the growth of ``D2`` with
-    ``dim`` for white noise on series of 6 000–12 000 points. The spread over initial
-    conditions is that of the data, not of the rule: over 20 random initial conditions at
+    ``C <= max_csum``, at least twice the series' resolution: the smallest gap between two
+    distinct sample values, below which ``C`` counts only coincident vectors and is flat), the
+    window spanning ``min_decades`` decades on which ``log C`` is most linear (smallest RMS
+    residual); if the usable radii span less than that, all of them are fitted. This rule
+    reproduced Hénon (1.21), Lorenz (2.05) and the growth of ``D2`` with ``dim`` for white
+    noise on series of 6 000–12 000 points. The spread over initial conditions is that of the
+    data, not of the rule: over 20 random initial conditions at
     n = 10 000, Hénon gave 1.17–1.24 (17 of 20 within 1.21 +- 0.03; the local slope of Hénon's
     ``log C`` oscillates) and Lorenz 1.94–2.16 (17 of 20 within 2.05 +- 0.1); windows of 1.5 or
     2 decades, or a flatness-of-local-slope criterion, did no better on both at once.
@@ -318,11 +320,17 @@ def correlation_dimension(x, *, dim: int, lag: int = 1, theiler: int | None = No
         slope, intercept = np.polyfit(u, v, 1)
         rms = float(np.sqrt(np.mean((v - slope * u - intercept) ** 2)))
         return DimensionResult(float(slope), (lo, hi), r, csum, rms, dim, lag, theiler)
-    use = np.flatnonzero((counts >= min_pairs) & (csum <= max_csum))
+    # Below the series' resolution (the smallest gap between two distinct sample values) only
+    # coincident delay vectors are within eps: C is flat there (slope 0, zero residual) and a
+    # quantised series would be fitted on that plateau.  Radii below twice it are not used.
+    levels = np.unique(arr)
+    resolution = float(np.min(np.diff(levels))) if levels.size > 1 else 0.0
+    use = np.flatnonzero((counts >= min_pairs) & (csum <= max_csum) & (r >= 2.0 * resolution))
     if use.size < 2:
-        raise MonitorError(f"no radius has between {min_pairs} pairs and C = {max_csum}; "
-                           f"the series (n = {arr.size}) is too short or `radii` misses the "
-                           f"scaling range")
+        raise MonitorError(f"no radius has between {min_pairs} pairs and C = {max_csum} above "
+                           f"twice the series' resolution ({resolution:g}); the series (n = "
+                           f"{arr.size}) is too short, too coarsely quantised, or `radii` "
+                           f"misses the scaling range")
     use = np.arange(use[0], use[-1] + 1)
     u, v = log_r[use], np.log(csum[use])
     span = min(min_decades * np.log(10.0), u[-1] - u[0])

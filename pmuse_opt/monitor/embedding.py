@@ -37,6 +37,10 @@ __all__ = [
 ]
 
 
+#: Not numbers although numbers.Real/Integral accept them: bools, and np.timedelta64 (a numpy
+#: signed integer, so an Integral, whose float() and comparisons with floats raise TypeError).
+_NON_NUMBERS = (bool, np.bool_, np.timedelta64)
+
 _COMPLEX_HINT = ("a complex PMU phasor z is two real channels: pass one of them as the series, "
                  "np.abs(z), np.angle(z), z.real or z.imag (the paper monitors the imaginary "
                  "part of a bus voltage), or monitor each channel separately")
@@ -98,7 +102,7 @@ def _as_series(x, name: str = "x", min_length: int = 2) -> np.ndarray:
 
 def _positive_int(value, name: str, minimum: int = 1) -> int:
     """Validate an integer argument ``>= minimum`` (bools and integral floats refused)."""
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, Integral):
+    if isinstance(value, _NON_NUMBERS) or not isinstance(value, Integral):
         raise MonitorError(f"`{name}` must be an integer >= {minimum}; got {value!r}")
     if value < minimum:
         kind = "a positive integer" if minimum == 1 else f"an integer >= {minimum}"
@@ -112,7 +116,7 @@ def _real(value, name: str, *, low: float | None = None, high: float | None = No
 
     ``low``/``high`` bound it (open ends unless ``low_open``/``high_open`` is False).
     """
-    ok = not isinstance(value, (bool, np.bool_)) and isinstance(value, Real)
+    ok = not isinstance(value, _NON_NUMBERS) and isinstance(value, Real)
     if ok:
         v = float_or_inf(value)  # an int beyond float64 (10**400) is inf
         ok = np.isfinite(v) and (low is None or (v > low if low_open else v >= low)) \
@@ -140,7 +144,7 @@ def _pair(value, name: str, *, integer: bool = False) -> tuple:
         raise MonitorError(f"`{name}` must be a pair (lo, hi) of {what}; got {len(items)} "
                            f"items: {value!r}")
     for v in items:
-        bad = isinstance(v, (bool, np.bool_)) or not isinstance(v, Integral if integer else Real)
+        bad = isinstance(v, _NON_NUMBERS) or not isinstance(v, Integral if integer else Real)
         if not bad and not integer:
             bad = not np.isfinite(float(v))
         if bad:

@@ -27,6 +27,7 @@ from pmuse_opt.measurements import float_or_inf
 
 from .dimension import _default_theiler, most_linear_window
 from .embedding import (
+    _NON_NUMBERS,
     _as_series,
     _embedded_length,
     _pair,
@@ -189,7 +190,7 @@ def lyapunov_exponent(x, *, dim: int, lag: int = 1, theiler: int | None = None,
     arr = _as_series(x, min_length=10)
     dim = _positive_int(dim, "dim")
     lag = _positive_int(lag, "lag")
-    if isinstance(dt, (bool, np.bool_)) or not isinstance(dt, Real) \
+    if isinstance(dt, _NON_NUMBERS) or not isinstance(dt, Real) \
             or not (dt > 0 and math.isfinite(float_or_inf(dt))):
         raise MonitorError(f"`dt` must be a positive finite number; got {dt!r}")
     if theiler is not None:

@@ -80,6 +80,7 @@ from .kernels import far_pair_counts, nearest_outside, track_distances
 from .alarm import AlarmRule
 from .dimension import _default_theiler
 from .embedding import (
+    _NON_NUMBERS,
     _COMPLEX_HINT,
     _numeric_array,
     _pair,
@@ -93,7 +94,7 @@ __all__ = ["scada_weight", "MonitorState", "SituationalAwareness"]
 
 
 def _nonnegative_real(value, name: str) -> float:
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, Real) \
+    if isinstance(value, _NON_NUMBERS) or not isinstance(value, Real) \
             or not math.isfinite(float_or_inf(value)) or value < 0:
         raise MonitorError(f"`{name}` must be a non-negative finite number; got {value!r}")
     return float(value)
@@ -142,10 +143,10 @@ def scada_weight(age, exponent, *, baseline_rate: float = 0.01, pending_rate: fl
         raise MonitorError(f"`age` must be finite and non-negative; got {age!r}")
     baseline_rate = _nonnegative_real(baseline_rate, "baseline_rate")
     pending_rate = _nonnegative_real(pending_rate, "pending_rate")
-    if isinstance(min_weight, (bool, np.bool_)) or not isinstance(min_weight, Real) \
+    if isinstance(min_weight, _NON_NUMBERS) or not isinstance(min_weight, Real) \
             or not 0.0 < min_weight <= 1.0:
         raise MonitorError(f"`min_weight` must lie in (0, 1]; got {min_weight!r}")
-    if exponent is not None and (isinstance(exponent, (bool, np.bool_))
+    if exponent is not None and (isinstance(exponent, _NON_NUMBERS)
                                  or not isinstance(exponent, Real)
                                  or not (math.isfinite(float_or_inf(exponent))
                                          or exponent != exponent)):  # NaN ok
@@ -406,7 +407,8 @@ class SituationalAwareness:
         """
         # plain finite floats (the common case) skip the abstract-type checks
         if type(t) is not float or not math.isfinite(t):
-            if isinstance(t, (bool, np.bool_)) or not isinstance(t, Real) or not np.isfinite(t):
+            if isinstance(t, _NON_NUMBERS) or not isinstance(t, Real) \
+                    or not math.isfinite(float_or_inf(t)):
                 raise MonitorError(f"`t` must be a finite real number; got {t!r}")
         if t <= self._t_last:
             raise MonitorError(f"`t` must increase strictly; got {t} after {self._t_last}")
@@ -414,8 +416,8 @@ class SituationalAwareness:
             if isinstance(value, (complex, np.complexfloating)):
                 raise MonitorError(f"`value` must be a finite real number; got the complex "
                                    f"sample {value!r}: {_COMPLEX_HINT}")
-            if isinstance(value, (bool, np.bool_)) or not isinstance(value, Real) \
-                    or not np.isfinite(value):
+            if isinstance(value, _NON_NUMBERS) or not isinstance(value, Real) \
+                    or not math.isfinite(float_or_inf(value)):
                 raise MonitorError(f"`value` must be a finite real number; got {value!r}")
         if scada is not False and scada is not True and not isinstance(scada, np.bool_):
             raise MonitorError(f"`scada` must be True or False; got {scada!r}")
@@ -436,9 +438,14 @@ class SituationalAwareness:
         updated = False
         if self._since >= self.window and (self._since - self.window) % self.every == 0:
             values, times = self._recent()
-            if self.lag is None or self.theiler is None:
-                self._calibrate(values)
-            self._dimension = self._dimension_now(values)
+            if values.min() == values.max():
+                # a flat window (a held PMU value): no lag or Theiler window to calibrate and
+                # no dimension (NaN, ignored by the alarm rule) until the signal moves
+                self._dimension = np.nan
+            else:
+                if self.lag is None or self.theiler is None:
+                    self._calibrate(values)
+                self._dimension = self._dimension_now(values)
             updated = True
             if self._significant(self._dimension):
                 alarm = True

@@ -10,6 +10,7 @@ from scipy.spatial.distance import pdist, squareform
 
 from pmuse_opt.errors import MonitorError
 from pmuse_opt.monitor import correlation_dimension, correlation_sum, delay_embed
+from pmuse_opt.monitor.synthetic import henon_series
 
 
 def _brute_force_csum(x, radii, dim, lag, theiler):
@@ -110,3 +111,13 @@ def test_correlation_dimension_rejects_bad_input(henon, kwargs, message):
 def test_correlation_dimension_rejects_constant_series():
     with pytest.raises(MonitorError, match="must not be constant"):
         correlation_dimension(np.ones(500), dim=2)
+
+
+def test_quantised_series_is_not_fitted_on_the_coincidence_plateau():
+    # Hénon rounded to 0.003 (846 levels): below the resolution C(eps) counts only coincident
+    # delay vectors and is flat; the fit must stay on the scaling range (D2 = 1.21), not
+    # return the plateau's slope 0.
+    x = np.round(henon_series(6000) / 0.003) * 0.003
+    res = correlation_dimension(x, dim=2)
+    assert res.fit_range[0] >= 2 * 0.003 * (1 - 1e-9)
+    np.testing.assert_allclose(res.value, 1.21, atol=0.05)

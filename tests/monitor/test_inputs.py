@@ -252,3 +252,28 @@ def test_update_refuses_bad_samples(value, message):
 def test_scada_weight_refuses_bad_ages(age, message):
     with pytest.raises(MonitorError, match=message):
         scada_weight(age, 0.1)
+
+
+def test_timedelta64_is_refused_by_name():
+    # np.timedelta64 is a numpy signed integer (numbers.Integral): it passed the type checks
+    # and then raised numpy's UFuncTypeError / TypeError, or was taken as a sample value
+    from pmuse_opt.monitor import SituationalAwareness, correlation_dimension, lyapunov_exponent
+    from pmuse_opt.monitor.synthetic import henon_series
+    td = np.timedelta64(33, "ms")
+    x = henon_series(500)
+    with pytest.raises(MonitorError, match="`t`"):
+        SituationalAwareness().update(td, 1.0)
+    with pytest.raises(MonitorError, match="`value`"):
+        SituationalAwareness().update(0.0, td)
+    with pytest.raises(MonitorError, match="`dt`"):
+        lyapunov_exponent(x, dim=2, dt=td)
+    with pytest.raises(MonitorError, match="`lag`"):
+        correlation_dimension(x, dim=2, lag=np.timedelta64(1, "s"))
+
+
+def test_update_refuses_an_int_beyond_float64_by_name():
+    from pmuse_opt.monitor import SituationalAwareness
+    with pytest.raises(MonitorError, match="`t`"):
+        SituationalAwareness().update(10**400, 1.0)
+    with pytest.raises(MonitorError, match="`value`"):
+        SituationalAwareness().update(0.0, 10**400)

@@ -151,3 +151,15 @@ def test_scada_weight_formula():
 def test_scada_weight_rejects_bad_input(args, message):
     with pytest.raises(MonitorError, match=message):
         scada_weight(*args)
+
+
+def test_a_flat_start_gives_nan_dimensions_not_an_error():
+    # a stream whose first window is constant (a held value) used to raise
+    # "`x` must not be constant" from update(); the lag is calibrated once the signal moves
+    s = regime_change_stream(0)
+    m = SituationalAwareness(window=120, every=6, min_history=6, persistence=2)
+    flat = [m.update(i / 30, 1.0) for i in range(150)]
+    assert all(np.isnan(st.dimension) for st in flat) and not any(st.alarm for st in flat)
+    assert m.lag is None
+    states = [m.update(10.0 + t, float(v)) for t, v in zip(s.t, s.values)]
+    assert m.lag is not None and np.isfinite(states[-1].dimension)
