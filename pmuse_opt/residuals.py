@@ -9,7 +9,12 @@ hat matrix ``K = A G^{-1} A^T``:
   (:mod:`pmuse_opt.linalg.selinv`), never from a dense inverse;
 * the normalised residual ``r^N_i = |r_i / sigma_i| / sqrt(1 - K_ii)``; a measurement with
   ``1 - K_ii <= critical_tol`` is *critical* (its residual is zero whatever its error), its
-  ``r^N_i`` is undefined and reported as NaN.
+  ``r^N_i`` is undefined and reported as NaN;
+* precise rows (weights above ``PRECISE_WEIGHT_RATIO`` times the median: zero injections
+  with ``sigma`` 1e-10) are constraints, as in the solvers: ``G^{-1}`` is replaced by the
+  constrained covariance ``E`` (:func:`~pmuse_opt.linalg.selinv.constrained_hat_diagonal`;
+  the gain with their weights is too ill-conditioned to factor), their own leverage is 1 and
+  their ``r^N`` NaN; they are not listed as critical.
 
 The bad-data identification (:mod:`pmuse_opt.baddata`) and the per-meter table of an
 estimate (:attr:`pmuse_opt.EstimationResult.measurements`) read them from here.  The rotation
@@ -29,7 +34,8 @@ from .errors import BadDataError, NotObservableError
 from .measurements import MeasurementSet
 from .network import Network
 from .quadratic import QuadraticModel
-from .linalg.selinv import hat_diagonal
+from .linalg.normal import precise_rows
+from .linalg.selinv import constrained_hat_diagonal, hat_diagonal
 
 __all__ = ["NormalisedResiduals", "normalised_residuals", "CRITICAL_TOL", "PAIR_TOL"]
 
@@ -70,6 +76,8 @@ class NormalisedResiduals:
     seconds: float
     _inverse: object = field(default=None, repr=False, compare=False)
     _A: object = field(default=None, repr=False, compare=False)
+    _W: object = field(default=None, repr=False, compare=False)
+    _precise: object = field(default=None, repr=False, compare=False)
 
     def correlations(self, i: int) -> np.ndarray:
         r"""Correlations ``Omega_ij / sqrt(Omega_ii Omega_jj)`` of residual ``i`` with all.
@@ -87,11 +95,17 @@ class NormalisedResiduals:
         i = int(i)
         A = self._A
         a = np.asarray(A[i].toarray()).ravel()
-        col = -(A @ self._inverse.solver.solve(a))
+        Ea = self._inverse.solver.solve(a)
+        if self._W is not None:   # precise rows as constraints: E a (linalg.selinv)
+            Ea = Ea - self._W @ (self._W.T @ a)
+        col = -(A @ Ea)
         col[i] += 1.0
         om = 1.0 - self.leverage
+        ok = om > CRITICAL_TOL
+        if self._precise is not None:
+            ok &= ~self._precise
         with np.errstate(invalid="ignore", divide="ignore"):
-            rho = np.where(om > CRITICAL_TOL, col / np.sqrt(np.abs(om * om[i])), np.nan)
+            rho = np.where(ok, col / np.sqrt(np.abs(om * om[i])), np.nan)
         return rho
 
 
@@ -186,16 +200,25 @@ def normalised_residuals(net, measurements: MeasurementSet, result, *,
     eps = w * (model_targets(measurements) - model.evaluate(z))  # whitened pairs
     J = model.jacobian(z, free)
     J.data *= np.repeat(w, np.diff(J.indptr))
+    precise = precise_rows(w)   # the solvers' rule: these rows are constraints
+    if not precise.any() or precise.all():
+        precise[:] = False
+    W = None
     try:
-        K, inverse = hat_diagonal(J)
+        if precise.any():
+            K = np.ones(w.size)
+            K[~precise], inverse, W = constrained_hat_diagonal(J[~precise], J[precise])
+        else:
+            K, inverse = hat_diagonal(J)
     except np.linalg.LinAlgError as exc:
         raise NotObservableError(f"the gain matrix at the estimate is singular ({exc}): the "
                                  "measurements do not determine the state") from None
     om = 1.0 - K
-    critical = np.flatnonzero(~(om > critical_tol))
+    ok = (om > critical_tol) & ~precise
+    critical = np.flatnonzero(~ok & ~precise)
     rn = np.full(om.size, np.nan)
-    ok = om > critical_tol
     rn[ok] = np.abs(eps[ok]) / np.sqrt(om[ok])
     return NormalisedResiduals(residual=eps, leverage=K, normalised=rn, critical=critical,
                                n_free=int(free.size), dropped=dropped,
-                               seconds=time.perf_counter() - t0, _inverse=inverse, _A=J)
+                               seconds=time.perf_counter() - t0, _inverse=inverse, _A=J,
+                               _W=W, _precise=precise)

@@ -23,10 +23,12 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 import scipy.sparse as sp
+import scipy.sparse.linalg as spla
 
 from .sparse import gram_plan, gram_values
 
-__all__ = ["SelectedInverse", "selected_inverse", "structural_gram", "hat_diagonal"]
+__all__ = ["SelectedInverse", "selected_inverse", "structural_gram", "hat_diagonal",
+           "constrained_hat_diagonal"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -297,3 +299,49 @@ def hat_diagonal(A, inverse: SelectedInverse | None = None):
     except KeyError as exc:
         raise KeyError(f"A^T A: {exc.args[0]}: `inverse` is not of this matrix's gain") from None
     return _hat_pairs(data, indptr, slots, zu, np.empty(m)), inverse
+
+
+def constrained_hat_diagonal(A, C):
+    r"""``K_ii = a_i^T E a_i`` for the rows of ``A`` when the rows of ``C`` are constraints.
+
+    ``E`` is the covariance of the WLS step ``min ||A y - r||`` subject to ``C y = c``: on
+    the null space of ``C``, ``E = Z (Z^T A^T A Z)^{-1} Z^T`` (the limit of the gain's
+    inverse as the weights of ``C``'s rows grow; zero-injection rows with ``sigma`` 1e-10
+    are such rows, and ``A^T A + w^2 C^T C`` is then too ill-conditioned to factor).  With
+    ``C`` scaled to ``A``'s row norms (``E`` does not change) and ``G_a = A^T A + C^T C``
+    (positive definite when ``A`` and ``C`` together determine ``y``),
+
+    .. math::  E = G_a^{-1} - X S^{-1} X^T, \qquad X = G_a^{-1} C^T, \quad S = C X
+
+    (the inverse's ``(1, 1)`` block of ``[[G_a, C^T], [C, 0]]``; adding ``C^T C`` to the
+    ``(1, 1)`` block does not change it), so ``K_ii = (a_i^T G_a^{-1} a_i)
+    - ||(A X S^{-1/2})_i||^2``: :func:`hat_diagonal` of ``[A; C]`` and ``p = rows(C)``
+    solves with its factor.  Dependent rows of ``C`` (eigenvalues of ``S`` below ``1e-12``
+    of the largest) are dropped.
+
+    Returns
+    -------
+    K : ndarray, shape (rows(A),)
+    inverse : SelectedInverse
+        Of ``G_a``.
+    W : ndarray, shape (n, rank C)
+        ``X S^{-1/2}``: ``E v = G_a^{-1} v - W (W^T v)``.
+
+    Raises
+    ------
+    numpy.linalg.LinAlgError
+        If ``G_a`` is not positive definite (``A`` and ``C`` do not determine ``y``).
+    """
+    A, C = sp.csr_matrix(A), sp.csr_matrix(C)
+    typical = float(np.median(spla.norm(A, axis=1))) if A.shape[0] else 1.0
+    cn = spla.norm(C, axis=1)
+    C = sp.diags(np.where(cn > 0, typical / np.where(cn > 0, cn, 1.0), 0.0)) @ C
+    K_all, inverse = hat_diagonal(sp.vstack([A, C], format="csr"))
+    Ct = C.T.toarray()
+    X = np.column_stack([inverse.solver.solve(Ct[:, k]) for k in range(Ct.shape[1])]) \
+        if Ct.shape[1] else np.zeros((A.shape[1], 0))
+    lam, Q = np.linalg.eigh(0.5 * (C @ X + (C @ X).T))
+    keep = lam > 1e-12 * (lam.max() if lam.size else 0.0)
+    W = X @ (Q[:, keep] / np.sqrt(lam[keep]))
+    AW = A @ W
+    return K_all[:A.shape[0]] - np.einsum("ij,ij->i", AW, AW), inverse, W
