@@ -25,7 +25,7 @@ does the same for any polynomial system (parsed and validated into a
   (``tests/lifting/test_lift.py::test_freeing_the_homogenising_one_breaks_algorithm_one``).
   :meth:`LiftedSystem.dense_forms` can append the constraint to reproduce eq. (9) literally.
 
-At ``z = lift_point(x)`` the defining rows are exactly zero and the remaining rows equal
+At ``z = lift_point(x, homogenise=True)`` the defining rows are exactly zero and the remaining rows equal
 the original polynomials (``model.evaluate(z) - model.b == (0, f(x))``).
 """
 

@@ -21,7 +21,8 @@ numbers.  Any other token -- a function call (``sin(x)``), an undeclared name, `
 ``,``, brackets, quotes -- is refused with :class:`~pmuse_opt.errors.ModelError` naming
 the token and its position.  A power of a variable that is not an integer in
 ``0 .. MAX_DEGREE``, a total degree above :data:`MAX_DEGREE` and a numeric power outside
-the floating-point range (``9**9**9``) are refused before sympy expands them.
+the floating-point range (``9**9**9``) are refused before sympy expands them.  A non-zero coefficient
+whose float underflows to 0 (``x**2 + 1e-400``) is refused too, not dropped.
 """
 
 from __future__ import annotations
@@ -183,8 +184,13 @@ def _parse_equation(k: int, eq, variables: tuple):
         if c.imag != 0.0:
             raise ModelError(f"equation {k} ({text!r}) has a complex coefficient {coef} "
                              "(only real coefficients are supported)")
-        if c.real != 0.0:
-            terms.append((tuple(int(e) for e in exps), float(c.real)))
+        if c.real == 0.0 and coef.is_zero:  # the zero polynomial's only term
+            continue
+        if c.real == 0.0:  # a non-zero exact coefficient whose float underflowed
+            raise ModelError(f"equation {k} ({text!r}) has a coefficient {coef} that is "
+                             "outside the floating-point range (it rounds to 0; rescale "
+                             "the equation)")
+        terms.append((tuple(int(e) for e in exps), float(c.real)))
     if not terms:
         raise ModelError(f"equation {k} ({text!r}) is identically zero")
     return eq, terms

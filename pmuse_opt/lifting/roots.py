@@ -36,7 +36,8 @@ r"""Real roots of a polynomial system by multistart on its quadratic lifting.
    Smale's uniqueness radius ``(3 - sqrt 7) / (2 gamma)`` of each other are one root (so
    ``x^2 - 1e-20`` gives both roots ``±1e-10``);
 6. **multiple roots**: for one unknown, the exact square-free factorisation
-   ``f = c prod_k g_k^k`` (``sympy.sqf_list`` over the rationals) gives the roots of
+   ``f = c prod_k g_k^k`` (``sympy.sqf_list`` over the rationals: the parsed coefficients when they are
+   exact, ``1/3`` and not its float, else the floats read as rationals; Sturm's counts too) gives the roots of
    multiplicity ``k`` as the simple roots of ``g_k``, found by steps 1-5 on ``g_k`` and
    reported with ``multiplicity = k``.  Points where ``f`` vanishes to rounding but that are
    not certified (several unknowns with a singular Jacobian, scaled ``s_min <= 1e-4``; or
@@ -403,11 +404,31 @@ def _alpha_gamma(system: PolynomialSystem, x: np.ndarray) -> tuple:
 
 
 # ---------------------------------------------------------------------- univariate helpers
-def _sturm_count(coef: np.ndarray) -> int:
+def _rational(v):
+    """``v`` exactly as a sympy Rational (an exact sympy Rational is kept as it is)."""
+    return v if isinstance(v, sympy.Rational) else sympy.Rational(float(v))
+
+
+def _exact_coefficients(system: PolynomialSystem) -> list:
+    """Coefficients, highest degree first, of one equation in one unknown as exact
+    rationals: those of the parsed expression when they are all rational (``1/3`` stays
+    ``1/3`` instead of its float), else the floats read as rationals."""
+    try:
+        poly = sympy.Poly(sympy.expand(system.equations[0]), *system.variables)
+        exact = poly.all_coeffs()
+    except Exception:  # an expression sympy cannot read back: use the floats
+        exact = None
+    if exact and all(isinstance(v, sympy.Rational) for v in exact) \
+            and len(exact) == int(system.degrees[0]) + 1:
+        return list(exact)
+    return [_rational(v) for v in system.univariate_coefficients()]
+
+
+def _sturm_count(coef) -> int:
     """Number of distinct real roots of the polynomial with these (float) coefficients,
     exactly: Sturm's theorem (``sympy.Poly.count_roots``) on the floats as rationals."""
     x = sympy.Dummy("x")
-    return int(sympy.Poly([sympy.Rational(float(v)) for v in coef], x).count_roots())
+    return int(sympy.Poly([_rational(v) for v in coef], x).count_roots())
 
 
 def _deflate(coef: np.ndarray, roots) -> np.ndarray:
@@ -431,7 +452,7 @@ def _square_free_factors(coef: np.ndarray):
     rounded to floats, highest degree first), or None when a factor's coefficients leave the
     floating-point range."""
     x = sympy.Dummy("x")
-    _, parts = sympy.Poly([sympy.Rational(float(v)) for v in coef], x).sqf_list()
+    _, parts = sympy.Poly([_rational(v) for v in coef], x).sqf_list()
     out = []
     for g, k in parts:
         if g.degree() < 1:
@@ -451,7 +472,7 @@ def _interval_counter(coef: np.ndarray):
     polynomial with these (float) coefficients read as rationals, exactly (Sturm's theorem:
     the drop in sign changes of the Sturm sequence, computed once)."""
     x = sympy.Dummy("x")
-    seq = sympy.Poly([sympy.Rational(float(v)) for v in coef], x).sturm()
+    seq = sympy.Poly([_rational(v) for v in coef], x).sturm()
 
     def changes(t) -> int:
         signs = [sympy.sign(p.eval(t)) for p in seq]
@@ -463,6 +484,19 @@ def _interval_counter(coef: np.ndarray):
         return changes(c - r) - changes(c + r)
 
     return count
+
+
+def _same_root(count, x: float, beta: float, r: float, beta_r: float) -> bool:
+    """One unknown: the certified points ``x`` and ``r`` converge to the same root when the
+    hull of their alpha balls (radius ``2 beta``, each holding a root) holds exactly one
+    distinct real root of ``f`` (Sturm).  Where ``f`` is computed with large cancellation
+    (Wilkinson's polynomial) the balls are much wider than ``dedup_tol``."""
+    if not (beta > 0.0 or beta_r > 0.0):
+        return False
+    lo = min(x - 2.0 * beta, r - 2.0 * beta_r)
+    hi = max(x + 2.0 * beta, r + 2.0 * beta_r)
+    half = 0.5 * (hi - lo) * (1.0 + 1e-9)
+    return count(0.5 * (lo + hi), half) == 1
 
 
 def _lift_univariate(variable, coef: np.ndarray) -> LiftedSystem:
@@ -654,7 +688,7 @@ def real_roots(equations=None, variables=None, *, starts=None, seed: int = 0,
 
     def counter():
         if not sturm:
-            sturm.append(_interval_counter(system.univariate_coefficients()))
+            sturm.append(_interval_counter(_exact_coefficients(system)))
         return sturm[0]
 
     def run_round(lifting: LiftedSystem, X0, Z0, cert: PolynomialSystem, multiplicity: int):
@@ -695,7 +729,8 @@ def real_roots(equations=None, variables=None, *, starts=None, seed: int = 0,
                 if square and root["gamma"] > 0:
                     # Smale: no other root within (3 - sqrt 7) / (2 gamma) of a simple root
                     radius = min(radius, _UNIQUE / root["gamma"] + 2.0 * (beta + root["beta"]))
-                if _norm(x - root["x"]) <= radius:
+                if _norm(x - root["x"]) <= radius or (univariate and _same_root(
+                        counter(), x[0], beta, root["x"][0], root["beta"])):
                     root["hits"] += 1
                     break
             else:
@@ -735,9 +770,10 @@ def real_roots(equations=None, variables=None, *, starts=None, seed: int = 0,
         return rounds
 
     expected, rounds = None, 0
-    factors = _square_free_factors(system.univariate_coefficients()) if univariate else None
+    exact = _exact_coefficients(system) if univariate else None
+    factors = _square_free_factors(exact) if univariate else None
     if univariate and deflate:
-        expected = _sturm_count(system.univariate_coefficients())
+        expected = _sturm_count(exact)
     if factors is None or all(k == 1 for _, k in factors):
         target = expected
         rounds += multistart(lifted, system, 1, X0, Z0, target)

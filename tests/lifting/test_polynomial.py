@@ -225,3 +225,12 @@ def test_single_point_methods_need_one_finite_point():
         ps.univariate_coefficients()
     with pytest.raises(ModelError, match="finite numbers"):
         PolynomialSystem.from_coefficients([1.0, np.inf])
+
+
+@pytest.mark.parametrize("text", ["x**2 + 1e-400", "x**2 + 1e-200*1e-200", "x*1e-400"])
+def test_a_coefficient_that_underflows_is_refused_not_dropped(text):
+    """x^2 + 1e-400 has no real root (1e-400 > 0); dropping the constant because its float
+    is 0 would give the double root 0.  Like 1e309, it is outside the floating-point range."""
+    with pytest.raises(ModelError, match="outside the floating-point range"):
+        PolynomialSystem.from_equations(text, "x")
+    assert PolynomialSystem.from_equations("x**2 + 1e-320", "x").terms[0][-1] == ((0,), 1e-320)

@@ -148,15 +148,15 @@ def test_a_singular_root_of_a_system_is_flagged():
 
 
 def test_wilkinson_30_raises_no_numpy_error():
-    """prod_{k=1}^{30} (x - k) in floats: coefficients up to 30! (rounded), so its exact real
-    roots are perturbed; every certified root must contain an exact root of the float
-    polynomial (Sturm count of sympy on the rationals of the floats), and lie within 1e-3
-    of one of numpy.roots' real roots or of an integer."""
+    """prod_{k=1}^{30} (x - k), exact integers evaluated in floats (coefficients up to 30!,
+    rounded): ``expected`` is the Sturm count of the exact input (30), every certified root
+    must contain an exact root (an integer), and lie within 1e-3 of one of numpy.roots'
+    real roots or of an integer."""
     w = sympy.expand(sympy.Mul(*[X - k for k in range(1, 31)]))
     res = real_roots(w, X, starts=8, max_rounds=2)
     coef = res.lifted.polynomials.univariate_coefficients()
-    P = sympy.Poly([sympy.Rational(float(v)) for v in coef], X)
-    assert res.expected == P.count_roots()
+    P = sympy.Poly(w, X)
+    assert res.expected == P.count_roots() == 30
     for r, ok in zip(res.roots[:, 0], res.certified):
         if ok:
             lo, hi = sympy.Rational(r) - sympy.Rational(1, 10**9), sympy.Rational(r) + sympy.Rational(1, 10**9)
@@ -429,3 +429,35 @@ def test_alpha_needs_a_square_system_and_a_finite_point():
         smale_alpha("x**2 - 2", [1.0])
     with pytest.raises(ModelError, match="PolynomialSystem or a LiftedSystem"):
         root_box(None)
+
+
+@pytest.mark.parametrize("text, roots, mult", [
+    ("(x-1/3)**2", [1 / 3], [2]),
+    ("x**2 - 2/3*x + 1/9", [1 / 3], [2]),
+    ("(x-1/7)**2*(x+1)", [-1.0, 1 / 7], [1, 2]),
+    ("(x-1/5)**2*(x-2)**2", [0.2, 2.0], [2, 2]),
+])
+def test_exact_rational_multiple_roots_are_not_lost_to_float_rounding(text, roots, mult):
+    """(x - 1/3)^2 is parsed exactly (Rational 1/3); its floats 1, -0.666..., 0.111... read
+    as rationals have no real root, so Sturm and the square-free factorisation must use
+    the exact coefficients (sympy.real_roots: 1/3 twice)."""
+    exact = sympy.Poly(sympy.sympify(text.replace("^", "**")), X)
+    assert sorted(set(float(r) for r in sympy.real_roots(exact))) == pytest.approx(roots)
+    res = real_roots(text, "x")
+    np.testing.assert_allclose(res.roots[:, 0], roots, rtol=1e-12)
+    assert res.multiplicity.tolist() == mult and res.certified.all() and res.complete
+
+
+def test_wilkinson_20_reports_each_root_once():
+    """prod_{k=1}^{20} (x - k) from float coefficients: near 20 the computed f is rounding
+    noise over a width ~0.025 (beta), so polished points scatter there; every alpha ball
+    holds the same single root (Sturm), so they are one root, not up to nine "distinct"
+    certified roots 2e-5 apart.  The exact real roots of the float polynomial lie within
+    1e-3 of the integers 1..20 (mpmath.polyroots at 80 digits), so the certified roots
+    must round to distinct integers."""
+    res = real_roots(PolynomialSystem.from_coefficients(np.poly(np.arange(1, 21)), "x"))
+    r = res.roots[res.certified, 0]
+    assert r.size >= 1
+    nearest = np.round(r).astype(int)
+    assert np.all(np.abs(r - nearest) < 1e-3)
+    assert len(set(nearest.tolist())) == r.size
