@@ -47,7 +47,7 @@ MAX_NESTING = 64
 #: ``> e^-745``; ``9**9**9`` would take sympy minutes to compute exactly).
 LOG_RANGE = 745.0
 
-_NUMBER = re.compile(r"(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?")
+_NUMBER = re.compile(r"(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")  # ASCII digits only
 _NAME = re.compile(r"[^\W\d]\w*")
 _OPERATORS = ("**", "==", "+", "-", "*", "/", "^", "(", ")", "=")
 _CONSTANTS = {"pi": sympy.pi, "E": sympy.E}
@@ -70,7 +70,7 @@ def _tokens(text: str):
             i += 1
             continue
         m = _NUMBER.match(text, i)
-        if m and (ch.isdigit() or ch == "."):
+        if m and (ch in "0123456789" or ch == "."):
             j = m.end()
             if j < n and (text[j].isalnum() or text[j] in "_."):
                 k = j

@@ -393,7 +393,11 @@ class SituationalAwareness:
         Parameters
         ----------
         t : float
-            Sample time, strictly increasing.
+            Sample time, strictly increasing, evenly spaced: the delay embedding works on
+            sample indices and the exponent is scaled by the window's mean step, so a gap
+            joins the samples on either side (a 2 s gap in a 30 Hz stream changed one
+            window's exponent by the factor 4/6, the alarm times not); feed a dropout's
+            frames as held or interpolated values.
         value : float
             Sample value: a finite real number (a complex phasor sample is refused: feed one
             real channel, e.g. ``abs(z)`` or ``z.imag``, one monitor per channel).

@@ -73,6 +73,8 @@ def test_the_issue_string_prints_nothing(capfd):
     ("x + 'a'", "unexpected character `'` at position 4"),
     ("x, 1", "unexpected character `,` at position 1"),
     ("x[0]", "unexpected character `[` at position 1"),
+    ("x - \u0663", "unexpected character `\u0663` at position 4"),   # Arabic-Indic three
+    ("x - \uff13", "unexpected character `\uff13` at position 4"),   # fullwidth three
     ("_x + 1", "the name `_x` at position 0 is not in `variables`"),
     ("2x", "malformed number `2x` at position 0"),
     ("2 x", "unexpected `x` at position 2"),
