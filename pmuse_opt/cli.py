@@ -83,10 +83,12 @@ def _check_outputs(args) -> None:
         if os.path.isdir(args.plot):
             raise po.PmuseError(f"--plot {args.plot!r} is a directory")
         parent = os.path.dirname(args.plot) or "."
-        if not os.path.isdir(parent):
+        # the --out directory is created (and checked above) before the picture is written
+        into_out = args.out is not None and os.path.abspath(parent) == os.path.abspath(args.out)
+        if not into_out and not os.path.isdir(parent):
             raise po.PmuseError(f"--plot {args.plot!r}: the directory {parent!r} does not "
                                 f"exist")
-        if not os.access(parent, os.W_OK | os.X_OK):
+        if os.path.isdir(parent) and not os.access(parent, os.W_OK | os.X_OK):
             raise po.PmuseError(f"--plot {args.plot!r}: the directory {parent!r} is not "
                                 f"writable")
         if args.quantity == "residual" and args.criterion != "wls":

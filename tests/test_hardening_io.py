@@ -205,6 +205,14 @@ def test_cli_estimate_bad_outputs_and_flags(extra, match, tmp_path, capsys):
     assert not (tmp_path / "q.png").exists()
 
 
+def test_cli_plot_into_a_new_out_directory(tmp_path, capsys):
+    """`--plot DIR/net.png --out DIR` on a fresh run: --out creates DIR before the picture
+    is written (it was refused: "the directory ... does not exist")."""
+    out = tmp_path / "run1"
+    assert main(["estimate", "case14", "--out", str(out), "--plot", str(out / "net.png")]) == 0
+    assert (out / "net.png").stat().st_size > 0 and (out / "buses.parquet").exists()
+
+
 # ---------------------------------------------------------------------- power-grid-model
 def _pgm_input():
     pgm = pytest.importorskip("power_grid_model")
