@@ -252,7 +252,19 @@ def crlb(net, measurements: MeasurementSet, V, *, reference="auto", model=None) 
     K = sp.bmat([[An.T @ An, Je.T], [Je, sp.diags(-measurements.sigma[precise] ** 2)]],
                 format="csc")
     F = (J.T @ sp.diags(w ** 2) @ J).tocsr()
-    pattern = (abs(F) + sp.eye(2 * N, format="csr")).tocoo()
+    # the pattern is structural: a numerical F loses entries that cancel (a bus between two
+    # zero injections: its v_re-v_im entry is +-1e20 terms summing to rounding, or to 0,
+    # which sparse products and sums drop), yet C is not zero there; each bus's 2x2 block
+    # is kept, as the polar variances below read its v_re-v_im covariance
+    S = J.tocsr(copy=True)
+    S.data = np.ones_like(S.data)
+    k = np.arange(N)
+    blocks = sp.csr_matrix((np.ones(4 * N), (np.r_[k, k, N + k, N + k], np.r_[k, N + k, k, N + k])),
+                           shape=(2 * N, 2 * N))
+    gram = S.T @ S
+    # the selected inverse knows the entries on its factor's pattern only (that of gram)
+    pattern = (gram + (blocks if K.shape[0] <= DENSE_MAX_N or precise.any()
+                       else sp.eye(2 * N, format="csr"))).tocoo()
     pr, pc = pattern.row, pattern.col
     if K.shape[0] <= DENSE_MAX_N:
         try:

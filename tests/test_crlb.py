@@ -188,3 +188,35 @@ def test_linear_error_is_the_first_order_wls_error(plan, zi, sigma, rtol, monkey
         monkeypatch.setattr(crlb_module, "DENSE_MAX_N", dense_max)
         delta = crlb(net, ms, pf.V).linear_error(noise)
         assert np.linalg.norm(delta - err) <= rtol * np.linalg.norm(err)
+
+
+def _polar_from(C, V):
+    """Per-bus |V| and angle variances from a dense covariance of ``[v_re; v_im]``."""
+    N = V.size
+    a, b, r2 = V.real, V.imag, np.abs(V) ** 2
+    vr, vi, c = np.diag(C)[:N], np.diag(C)[N:], np.diag(C[:N, N:])
+    return (a * a * vr + 2 * a * b * c + b * b * vi) / r2, (b * b * vr - 2 * a * b * c + a * a * vi) / r2 ** 2
+
+
+@pytest.mark.parametrize("degrees", [0.0, 45.0])
+def test_zero_injection_polar_variances_keep_the_cross_term(degrees, monkeypatch):
+    """Next to a zero-injection bus the v_re-v_im entry of F is +-1e20 terms cancelling to
+    rounding (or to 0, dropped by sparse sums): the polar variances must still use the
+    v_re-v_im covariance of C (found by a user review: at a 45-degree frame vm_std was 21 %
+    and va_std 59 % off at case30's buses 4 and 7, and 0.7 % at 0 degrees)."""
+    net, pf = case_truth("case30")
+    V = pf.V * np.exp(1j * np.deg2rad(degrees))
+    ms = po.synthesize(net, pf.V, "scada", sigma=0.01, rng=3, zero_injection=True)
+    precise = ms.source == "pseudo"
+    C = reference_bound(net, ms, V, fix_angle=True, precise=precise)
+    mag, ang = _polar_from(C, V)
+    for dense_max in (crlb_module.DENSE_MAX_N, 10):   # dense, and blocked SuperLU solves
+        monkeypatch.setattr(crlb_module, "DENSE_MAX_N", dense_max)
+        bound = crlb(net, ms, V)
+        np.testing.assert_allclose(bound.magnitude_variance, mag, rtol=1e-5)
+        s = net.slack_index
+        np.testing.assert_allclose(np.delete(bound.angle_variance, s), np.delete(ang, s), rtol=1e-5)
+    # the result table: rotation-invariant standard deviations
+    std = [po.estimate(net, ms, reference_angle=d).buses[["vm_std", "va_std_deg"]].to_numpy()
+           for d in (0.0, degrees)]
+    np.testing.assert_allclose(std[1], std[0], rtol=1e-6)
