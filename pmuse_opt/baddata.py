@@ -310,6 +310,12 @@ def identify_bad_data(net, measurements: MeasurementSet, *, alpha: float = 0.01,
     t_start = time.perf_counter()
     _check_options(net, measurements, alpha, threshold, max_removed, critical_tol)
     options = dict(options)
+    criterion = options.get("criterion", "wls")
+    if criterion != "wls":  # the hat matrix and the chi-square test are those of WLS
+        raise BadDataError(f"`criterion` must be 'wls' (the normalised residuals and the "
+                           f"chi-square test are those of the WLS estimate; a robust fit "
+                           f"reports its own gross errors in info['rejected']); got "
+                           f"{criterion!r}")
     x0 = options.pop("x0", "flat")
     if isinstance(x0, str) and x0 != "flat":
         raise BadDataError(f"`x0` must be 'flat' or an array (the start of the first "

@@ -339,3 +339,13 @@ def test_interacting_conforming_errors_characterisation():
     # a warning that the result is suspect, not a wrong estimate: still within 1.5x clean
     clean = np.linalg.norm(po.estimate(net, ms).V - pf.V)
     assert np.linalg.norm(rep.estimate.V - pf.V) <= 1.5 * clean
+
+
+@pytest.mark.parametrize("criterion", ["lav", "huber"])
+def test_robust_criterion_is_refused(criterion):
+    # the normalised residuals and the chi-square test are those of the WLS estimate: on
+    # LAV residuals they removed good measurements from clean case30 sets (6 in 12)
+    net, pf = case_truth("case14")
+    ms = po.synthesize(net, pf.V, "scada", sigma=0.01, rng=1)
+    with pytest.raises(BadDataError, match="criterion"):
+        po.identify_bad_data(net, ms, method=criterion, criterion=criterion)

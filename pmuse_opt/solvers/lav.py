@@ -26,6 +26,9 @@ exceeds 0.1, with ``f(x + y)`` from the exact residual; the radius doubles after
 very good step that reached the boundary (ratio > 0.75) and is quartered after a poor
 one (ratio < 0.25) or a rejection.  It stops when the LP predicts no decrease
 (status 3: at the LAV solution ``n`` residuals are zero and the LP step is zero).
+If ``max_rejections`` reductions of the radius in one iteration find no accepted step
+while the LP still predicts a decrease, the run stops there with ``success=False``
+(status -3): that point is not a minimiser.
 
 The result's ``cost`` is ``||eps||_2`` as for every method; ``info``: ``objective``
 (``||eps||_1``), ``rejected`` (the rows with ``|eps_i| > threshold``), ``radius`` (the
@@ -295,6 +298,8 @@ def solve_lav(problem: Problem, *, tol, xtol, max_iter, callback=None, radius: f
                             counts={"rejections": rejections})
             st["radius"] = 0.25 * ynorm
             rejections += 1
+        # the LP still predicts a decrease: not a minimiser (reported after the run)
+        st["exhausted"] = True
         return Step(x, eps, stalled=True, counts={"rejections": rejections})
 
     res = run_iterations(problem, one, tol=tol, xtol=xtol, max_iter=max_iter,
@@ -305,4 +310,10 @@ def solve_lav(problem: Problem, *, tol, xtol, max_iter, callback=None, radius: f
                 rejected=np.flatnonzero(np.abs(eps) > threshold), radius=state["radius"],
                 lp_solves=lp.solves, simplex_iterations=lp.pivots,
                 ipm_solves=lp.ipm_solves)
+    if state.get("exhausted"):
+        return replace(res, info=info, success=False, status=-3,
+                       message=f"every step of the last iteration was rejected "
+                               f"({max_rejections + 1} tries, max_rejections = "
+                               f"{max_rejections}) while the LP still predicts a decrease: "
+                               "not a LAV minimiser (raise max_rejections)")
     return replace(res, info=info)

@@ -296,3 +296,20 @@ def test_lav_step_checks_lp_then_the_shape_of_a_by_name():
     y, value = lav_step([[1.0, 0.0], [0.0, 1.0]], np.array([0.5, -0.25]), 1.0)
     np.testing.assert_allclose(y, [0.5, -0.25], atol=1e-9)
     np.testing.assert_allclose(value, 0.0, atol=1e-9)
+
+
+def test_lav_out_of_radius_reductions_is_not_a_success():
+    # from a far start with a large radius and no reduction allowed, the first poor step
+    # ends the run: that point is not a LAV minimiser and must not be reported as one
+    net, pf, ms, model, _ = _problem("case30", seed=1)
+    N = net.n_bus
+    fixed = [N + net.slack_index]
+    rng = np.random.default_rng(0)
+    x0 = np.r_[rng.uniform(0.3, 1.5, N), rng.uniform(-1, 1, N)]
+    x0[N + net.slack_index] = 0.0
+    ref = po.solve(model, x0, weights=1 / ms.sigma, method="lav", fixed=fixed)
+    cut = po.solve(model, x0, weights=1 / ms.sigma, method="lav", fixed=fixed,
+                   max_rejections=0, radius=10.0)
+    assert ref.success
+    assert cut.info["objective"] > 2 * ref.info["objective"]
+    assert not cut.success and cut.status == -3
