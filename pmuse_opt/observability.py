@@ -570,7 +570,10 @@ def check_observability(net, measurements: MeasurementSet | None = None, *, x0="
         islands=_islands(net, ~unobs_mask), critical=critical,
         critical_labels=tuple(measurements.describe(int(i)) for i in critical),
         redundancy=m / max(n, 1), weak_buses=weak_buses, weak_std=weak_sd,
-        weak_truncated=truncated, smallest_singular_values=np.sort(sv),
+        weak_truncated=truncated,
+        # an untouched free column is a null direction: its singular value 0 is listed too
+        smallest_singular_values=np.sort(np.concatenate([np.zeros(int(np.sum(colnnz == 0))),
+                                                         sv])),
         null_space=null_space,
         n_measurements=m, n_state=n, reference=ref, method=used, case=net.name)
 
@@ -683,9 +686,10 @@ def observable_by_inertia(model, x0, free=None, *, cond_rtol: float = 1e-6,
 # ---------------------------------------------------------------------------- restoration
 def _candidate_set(net, candidates, sigma) -> MeasurementSet:
     """The candidates of :func:`restore_observability` (``candidates`` already checked):
-    ``(PG - PD - GS) / baseMVA`` and ``(QG - QD + BS) / baseMVA`` per bus over in-service
-    generators (the injections of :mod:`pmuse_opt.measurements` include the shunt power, here
-    at ``|V| = 1``) and ``vm2 = VM^2`` from the case tables."""
+    ``(PG - PD) / baseMVA`` and ``(QG - QD) / baseMVA`` per bus over in-service generators
+    (the injection ``V conj(Ybus V)`` of :mod:`pmuse_opt.measurements`: the bus shunts are in
+    ``Ybus``, so their power is not part of it, as in MATPOWER's ``Sbus``) and
+    ``vm2 = VM^2`` from the case tables."""
     if isinstance(candidates, MeasurementSet):
         return candidates
     names = {"injections": ("p_inj", "q_inj"), "vm2": ("vm2",),
@@ -693,7 +697,7 @@ def _candidate_set(net, candidates, sigma) -> MeasurementSet:
     bus, gen = np.asarray(net.ppc["bus"]), np.asarray(net.ppc["gen"])
     row = {int(b): r for r, b in enumerate(bus[:, 0].astype(np.int64))}
     r = np.array([row[int(b)] for b in net.bus_ids])
-    p, q = -bus[r, 2] - bus[r, 4], -bus[r, 3] + bus[r, 5]
+    p, q = -bus[r, 2], -bus[r, 3]  # shunts are in Ybus: not part of the injection
     on = gen[:, 7] > 0
     pos = net.bus_positions(gen[on, 0].astype(np.int64))
     np.add.at(p, pos, gen[on, 1])
@@ -716,8 +720,8 @@ def restore_observability(net, measurements: MeasurementSet, *, candidates="inje
     measurements : MeasurementSet
     candidates : "injections", "vm2", "all" or MeasurementSet
         Where pseudo-measurements may be placed: P and Q injections at every bus
-        (``"injections"``, values scheduled from the case tables: generation minus load
-        minus shunt power at ``|V| = 1``), squared magnitudes (``"vm2"``, the case's VM
+        (``"injections"``, values scheduled from the case tables: generation minus load;
+        the bus shunts are in ``Ybus``, so a bus with only a shunt gets 0), squared magnitudes (``"vm2"``, the case's VM
         squared), both (``"all"``), or an explicit set of candidates with their values
         (forecasts, say).
     sigma : float

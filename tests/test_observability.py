@@ -348,3 +348,32 @@ def test_inertia_test_validates_weights_and_x0():
         observable_by_inertia(model, np.ones(5))
     with pytest.raises(ObservabilityError, match=r"`free` indices"):
         observable_by_inertia(model, net.flat_state(), np.array([0, 10_000]))
+
+
+def test_injection_candidates_are_the_injections_the_model_measures():
+    """The scheduled pseudo-injections are V conj(Ybus V) = Sg - Sd, as `synthesize` records
+    p_inj/q_inj: the bus shunts are in Ybus (case118 bus 5: BS = -40 MVAr, no load, no
+    generator, so its injection is exactly 0; case14 bus 9: BS = 19 MVAr)."""
+    from pmuse_opt.observability import _candidate_set
+
+    for case, bus in (("case118", 5), ("case14", 9)):
+        net = po.load_case(case)
+        V = po.solve_power_flow(net).V
+        cand = _candidate_set(net, "injections", 1.0)
+        truth = po.synthesize(net, V, "scada")
+        for kind in ("p_inj", "q_inj"):
+            c = cand.value[(cand.kind == kind) & (cand.bus == bus)][0]
+            t = truth.value[(truth.kind == kind) & (truth.bus == bus)][0]
+            assert abs(c - t) < 1e-9, (case, bus, kind, c, t)
+
+
+def test_smallest_singular_values_list_the_null_ones():
+    """The docs: `smallest_singular_values` include the null ones.  A bus without any
+    measurement gives untouched columns, which are null directions too (case30 with every
+    meter at buses 5-8 dropped: deficiency 2 at bus 7)."""
+    net = po.load_case("case30")
+    ms = po.synthesize(net, po.solve_power_flow(net).V, "scada").drop_buses(net, [5, 6, 7, 8])
+    for method in ("dense", "sparse"):
+        rep = check_observability(net, ms, method=method)
+        assert rep.deficiency == 2
+        assert np.sum(rep.smallest_singular_values <= 1e-12) >= rep.deficiency, method
