@@ -257,7 +257,11 @@ class SeriesResult:
         except OSError as exc:
             raise SolverError(f"`path` {path!r}: its directory cannot be created: "
                               f"{exc.strerror}") from None
-        self.to_frame().to_parquet(path, index=False)
+        try:
+            self.to_frame().to_parquet(path, index=False)
+        except OSError as exc:
+            raise SolverError(f"`path` {path!r} cannot be written: {exc.strerror or exc}") \
+                from None
         return path
 
 
@@ -651,13 +655,17 @@ class Estimator:
         values : array_like, shape (T, m)
             One row of the meters' per-unit model values per snapshot, in the layout's
             order (docs/measurements.md, 'One file is one snapshot').  A polar phasor's
-            Cartesian sigmas and correlation, which depend on its reading, stay the
-            first snapshot's unless ``sigma`` is given.
+            Cartesian sigmas and correlation depend on its reading: its correlation
+            ``rho`` stays the first snapshot's (``sigma`` changes the sigmas only), which
+            is wrong once the phasor's angle has turned far from the layout's (a user
+            review: 1.2 rad off, MSE 1.18x the bound against 1.055x estimated one by one);
+            for such a stream estimate each snapshot's own ``read_measurements`` set.
         sigma : array_like, shape (m,) or (T, m), optional
             Standard deviations for every snapshot, or one row per snapshot; default the
             layout's.  A reading missing from a snapshot (``values`` must be finite) is
             left out in effect by a sigma 1e6 times the others' in its row (its weight is
-            then below their rounding).
+            then below their rounding); for a correlated pair give both rows the large
+            sigma (the whitened second row keeps weighing its partner by ``rho``).
         x0 : "warm" or "flat"
             ``"warm"``: each snapshot starts from the previous one's estimate (the first,
             and one after a non-finite estimate, from flat); ``"flat"``: every snapshot

@@ -264,6 +264,9 @@ def test_series_to_parquet_bad_paths_are_solver_errors(c30, tmp_path):
         res.to_parquet(tmp_path)
     with pytest.raises(SolverError, match="cannot be created"):
         res.to_parquet(tmp_path / "plain" / "series.parquet")
+    # a directory that exists but takes no files (a user review: builtin FileNotFoundError)
+    with pytest.raises(SolverError, match="cannot be written"):
+        res.to_parquet("/proc/series.parquet")
 
 
 @pytest.mark.parametrize("case", ["case30", "case300"])
