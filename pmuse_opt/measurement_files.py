@@ -105,7 +105,8 @@ _PHYSICAL_UNITS = {  # kind -> units its value may be given in
 }
 _UNIT_NAMES = {"mw": "MW", "mvar": "MVAr", "kv": "kV", "a": "A", "ka": "kA", "pu": "pu",
                "p.u.": "pu", "deg": "deg", "rad": "rad"}
-_DECIMAL = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?")  # a CSV number
+_DECIMAL = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")  # a CSV number
+#   (ASCII digits only: float() also reads Arabic-Indic and fullwidth digits, pandas does not)
 _MAX_SIGMA_ANGLE = 1.0  # rad: beyond, the first-order covariance is meaningless
 #: a bus voltage magnitude above this (p.u.) is taken for a unit error (kV read as p.u.)
 VM_MAX = 3.0

@@ -83,7 +83,8 @@ class NormalisedResiduals:
         r"""Correlations ``Omega_ij / sqrt(Omega_ii Omega_jj)`` of residual ``i`` with all.
 
         Column ``i`` of ``I - K`` from one solve with the factor of ``G``:
-        ``(I - K) e_i = e_i - A G^{-1} a_i``.  NaN where ``j`` is critical.
+        ``(I - K) e_i = e_i - A G^{-1} a_i``.  NaN where ``j`` is critical or precise, and
+        everywhere when ``i`` is.
 
         ``i`` is a row ``0..m-1`` (an integer; a negative one or a bool is refused with
         :class:`BadDataError`).
@@ -104,6 +105,8 @@ class NormalisedResiduals:
         ok = om > CRITICAL_TOL
         if self._precise is not None:
             ok &= ~self._precise
+        if not ok[i]:   # residual i is zero whatever its error: no correlation defined
+            return np.full(m, np.nan)
         with np.errstate(invalid="ignore", divide="ignore"):
             rho = np.where(ok, col / np.sqrt(np.abs(om * om[i])), np.nan)
         return rho

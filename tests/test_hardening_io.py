@@ -397,3 +397,25 @@ def test_a_text_cell_in_a_number_column_is_named_at_its_row(tmp_path, cell, col)
     with pytest.raises(MeasurementError, match=r"row 0 \(p_inj\): column `value` must be a "
                                                r"number; got '18.3'"):
         read_measurements(frame, po.load_case("case14"))
+
+
+@pytest.mark.parametrize("blank", ["", "  "])
+def test_a_cell_of_blanks_repeats_a_missing_cell(blank):
+    """A DataFrame's `unit` of blanks (or '') and a missing one (None) are both read as no
+    unit: the rows are the same meter listed twice."""
+    frame = pd.DataFrame([dict(kind="p_inj", bus=2, value=0.183, sigma=0.01, unit=None),
+                          dict(kind="p_inj", bus=2, value=0.183, sigma=0.01, unit=blank)])
+    with pytest.raises(MeasurementError, match=r"row 1: repeats row 0"):
+        read_measurements(frame, po.load_case("case14"))
+
+
+@pytest.mark.parametrize("cell", ["\u0669\u0664.2", "\uff19\uff14.2"])  # Arabic-Indic, fullwidth
+def test_non_ascii_digits_in_a_text_column_are_refused(tmp_path, cell):
+    """pandas reads only ASCII digits; a column holding another script's digits is text, and
+    float() of the cell would read it (94.2) silently where pandas and the parser refuse it."""
+    path = tmp_path / "m.csv"
+    path.write_text("kind,bus,value,sigma,unit\np_inj,2,18.3,1,MW\np_inj,3," + cell + ",1,MW\n",
+                    encoding="utf-8")
+    with pytest.raises(MeasurementError, match=r"row 1 of m\.csv \(line 3\) \(p_inj\): column "
+                                               r"`value` must be a number"):
+        read_measurements(path, po.load_case("case14"))

@@ -66,3 +66,33 @@ def test_bad_data_with_zero_injections(zi_case):
     v[k] += 20 * ms.sigma[k]
     rep = po.identify_bad_data(net, ms.replace(value=v))
     assert rep.bad == (k,)
+
+
+def test_correlations_of_a_precise_row_are_undefined(zi_case):
+    """A precise row's residual is zero whatever its error (leverage 1): its correlations
+    are NaN, as those of the others with it; they were +-inf (a division by 1 - K_ii = 0)."""
+    net, ms = zi_case
+    nr = normalised_residuals(net, ms, po.estimate(net, ms))
+    p = precise_rows(1.0 / ms.sigma)
+    assert np.isnan(nr.correlations(int(np.flatnonzero(p)[0]))).all()
+    rho = nr.correlations(int(np.flatnonzero(~p)[0]))
+    assert np.isnan(rho[p]).all() and np.isfinite(rho[~p]).sum() > 0
+
+
+def test_dependent_precise_rows_are_dropped():
+    """Dependent rows of C (a constraint listed twice, or a combination of others) make
+    S = C G_a^-1 C^T singular: they are dropped (eigenvalues below 1e-12 of the largest),
+    K equals the null-space reference, for a dense A as for a sparse one."""
+    import scipy.sparse as sp
+    from pmuse_opt.linalg.selinv import constrained_hat_diagonal
+    rng = np.random.default_rng(1)
+    A = rng.standard_normal((30, 6))
+    C0 = rng.standard_normal((2, 6))
+    C = np.vstack([C0, 2.0 * C0[0], 4.0 * C0[1], 8.0 * C0[0], C0[0] + C0[1]])
+    Z = sla.null_space(C0)
+    E = Z @ np.linalg.solve(Z.T @ A.T @ A @ Z, Z.T)
+    ref = np.einsum("ij,jk,ik->i", A, E, A)
+    for a, c in ((A, C), (sp.csr_matrix(A), sp.csr_matrix(C))):
+        K, _, W = constrained_hat_diagonal(a, c)
+        assert W.shape == (6, 2)
+        np.testing.assert_allclose(K, ref, atol=1e-9)

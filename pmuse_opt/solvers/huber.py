@@ -72,7 +72,8 @@ def huber_step(A, eps: np.ndarray, c: float, *, max_iter: int = 200) -> tuple[np
     minimisation of the one-dimensional piecewise quadratic along ``d``
     (:func:`_exact_line`), reaches the minimiser in finitely many steps when the inlier
     rows have full rank there (Madsen and Nielsen, 1990).  It stops when the gradient
-    ``A^T psi(r)`` is below ``1e-12`` of its value at ``y = 0`` (entrywise maximum).
+    ``A^T psi(r)`` is below ``1e-12`` of its value at ``y = 0`` (entrywise maximum) or below
+    its rounding level ``8 eps max_j (|A|^T |psi(r)|)_j``.
     Returns ``(y, iterations)``; the twin of the ``"huber-step"`` formulation.
 
     Raises
@@ -87,11 +88,17 @@ def huber_step(A, eps: np.ndarray, c: float, *, max_iter: int = 200) -> tuple[np
     r = np.asarray(eps, dtype=float).copy()
     g_start = float(np.abs(A.T @ np.clip(r, -c, c)).max()) or 1.0
     ridge = 1e-10 * float(np.mean(gram(A).diagonal()))
+    abs_A = abs(A)
     g_max = np.inf
     for it in range(max_iter + 1):
-        g = A.T @ np.clip(r, -c, c)           # minus the gradient
+        psi = np.clip(r, -c, c)
+        g = A.T @ psi                         # minus the gradient
         g_max = float(np.abs(g).max())
-        if g_max <= 1e-12 * g_start:
+        # the rounding level of A^T psi: at a start that is already (nearly) the minimiser
+        # (g_start itself at rounding level, e.g. at a converged WLS iterate with every
+        # residual inside [-c, c]) the relative test alone cannot be met
+        floor = 8.0 * np.finfo(float).eps * float(np.max(abs_A.T @ np.abs(psi), initial=0.0))
+        if g_max <= max(1e-12 * g_start, floor):
             return y, it
         if it == max_iter:
             break

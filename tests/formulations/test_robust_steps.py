@@ -189,3 +189,51 @@ def test_non_numbers_get_the_formulations_error(make, match):
     st = _states(1)[0]
     with pytest.raises(F.FormulationError, match=match):
         make(st)
+
+
+def test_huber_twin_at_a_converged_wls_estimate():
+    """At the WLS estimate with every weighted residual inside [-c, c] (over-stated sigma),
+    y = 0 is nearly the Huber minimiser: the gradient at y = 0 is itself at rounding level,
+    so 1e-12 of it cannot be reached and the twin raised "no minimiser" (crosscheck:
+    twin-failed) where one Newton step reaches the minimum Clarabel finds."""
+    net, pf = case_truth("case14")
+    ms = po.synthesize(net, pf.V, "scada", pmu=[1, 6, 9], sigma=0.002, record_sigma=0.01,
+                       rng=0)
+    res = po.estimate(net, ms)
+    prob = Problem(po.build_model(net, ms), 1.0 / ms.sigma, res.x, ())
+    st = F.StepState.from_problem(prob, res.x[prob.free])
+    assert np.abs(st.eps).max() < 1.5
+    form = F.HuberStep.for_state(st)
+    twin = form.twin(st)
+    assert twin.objective == pytest.approx(form.solve(st, "CLARABEL").objective, rel=1e-6)
+    # a minimiser at the start: y = 0 returned, not a SolverError
+    rng = np.random.default_rng(0)
+    A = rng.standard_normal((20, 4))
+    Q = np.linalg.qr(A)[0]
+    e = 0.3 * rng.standard_normal(20)
+    from pmuse_opt.solvers.huber import huber_step
+    y, _ = huber_step(A, e - Q @ (Q.T @ e), 1.5)
+    assert np.abs(y).max() < 1e-12
+
+
+def test_huber_twin_says_when_its_minimiser_is_not_unique():
+    """Every row outside [-c, c] at the minimiser: the objective is flat on a face
+    (c|10 - y1| + c|10 + y1| for |y1| < 8.5), the inlier Gram matrix singular, and the
+    cross-check must compare optimal values (info["unique"] False)."""
+    A = np.array([[1.0, 0.0], [1.0, 0.0], [0.0, 1.0], [0.0, 1.0]])
+    st = F.StepState(A, np.array([10.0, -10.0, 10.0, -10.0]), 1.0)
+    tw = F.HuberStep(2, 4).twin(st)
+    assert tw.info["unique"] is False
+    assert tw.objective == pytest.approx(4 * (1.5 * 10 - 0.5 * 1.5 ** 2))
+    st = F.StepState(A, np.array([1.0, 0.5, -1.0, 0.2]), 1.0)
+    assert F.HuberStep(2, 4).twin(st).info["unique"] is True
+
+
+def test_step_state_refuses_a_non_finite_matrix():
+    import scipy.sparse as sp
+    st = _states(1)[0]
+    A = st.dense.copy()
+    A[2, 1] = np.inf
+    for a in (A, sp.csr_matrix(A)):
+        with pytest.raises(F.FormulationError, match="`A` must be finite"):
+            F.StepState(a, st.eps, st.mu)

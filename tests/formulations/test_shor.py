@@ -86,3 +86,15 @@ def test_resolve_refuses_a_model_with_the_same_sizes_but_other_forms():
     form = F.ShorSDP(m1, sparsity="chordal")
     res = form.solve(F.SDPState(m1.with_target(m1.b * 1.001), 1.0 / ms1.sigma))
     assert res.status == "optimal"
+
+
+def test_resolve_refuses_a_model_with_other_values_on_the_same_pattern():
+    # the same triplet pattern (rows, ia, ib) with other values, e.g. other line parameters
+    import dataclasses
+    net = pmuse_opt.load_case("case14")
+    V = pmuse_opt.solve_power_flow(net).V
+    ms = pmuse_opt.synthesize(net, V, "scada", pmu=[1], sigma=0.01, rng=3)
+    m1 = pmuse_opt.build_model(net, ms)
+    m2 = dataclasses.replace(m1, vals=m1.vals * 1.01)
+    with pytest.raises(F.FormulationError, match="other forms"):
+        F.ShorSDP(m1, sparsity="chordal").solve(F.SDPState(m2, 1.0 / ms.sigma))
