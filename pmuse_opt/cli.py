@@ -62,7 +62,11 @@ def _injection(text: str) -> tuple[int, float]:
 
 
 def _check_outputs(args) -> None:
-    """--out and --plot can be written (checked before any work)."""
+    """--out and --plot can be written, --bad-data goes with WLS (checked before any work)."""
+    if getattr(args, "bad_data", False) and args.criterion != "wls":
+        raise po.PmuseError(f"--bad-data identifies gross errors of the WLS fit; it does not "
+                            f"go with --criterion {args.criterion} (whose robust fit reports "
+                            f"the meters it rejects: leave out --bad-data)")
     if args.out is not None:
         out = args.out
         if not out.strip():
@@ -136,10 +140,6 @@ def _cmd_estimate(args) -> int:
             print(f"injected {k:+g} sigma into measurement {row} ({ms.describe(row)})")
         ms = ms.replace(value=value)
     if args.bad_data:
-        if args.criterion != "wls":
-            raise po.PmuseError(f"--bad-data identifies gross errors of the WLS fit; it does "
-                                f"not go with --criterion {args.criterion} (whose robust fit "
-                                f"reports the meters it rejects: leave out --bad-data)")
         report = po.identify_bad_data(net, ms, method=args.method or "curvilinear",
                                       max_iter=args.max_iter)
         res = report.estimate

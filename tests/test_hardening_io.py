@@ -374,8 +374,11 @@ def test_csv_with_another_separator_says_so(tmp_path, text, sep):
 def test_cli_bad_data_with_a_robust_criterion_is_refused(capsys):
     """`--bad-data` runs the WLS identification: with `--criterion lav` it once ignored the
     criterion silently (and printed method curvilinear)."""
-    assert main(["estimate", "case14", "--bad-data", "--criterion", "lav"]) == 2
-    assert "--bad-data identifies gross errors of the WLS fit" in capsys.readouterr().err
+    assert main(["estimate", "case14", "--bad-data", "--criterion", "lav", "--inject",
+                 "3:20"]) == 2
+    out, err = capsys.readouterr()
+    assert "--bad-data identifies gross errors of the WLS fit" in err
+    assert "injected" not in out   # refused before any work
 
 
 @pytest.mark.parametrize("cell, col", [("?", "value"), ("x5", "bus"), ("1.0 MW", "value")])
