@@ -106,7 +106,10 @@ def make_streams(scenario: Scenario, *, pmu=(1, 10, 12, 27), scada_period=2.0,
         raise ScenarioError(f"`scada_period` = {scada_period} s is shorter than one PMU frame "
                             f"(1 / {scenario.rate} Hz = {1.0 / scenario.rate:.6g} s); a scan "
                             f"falls at most once per frame")
-    if isinstance(pmu, (str, bytes)) or not hasattr(pmu, "__iter__") or not len(tuple(pmu)):
+    if isinstance(pmu, (str, bytes)) or not hasattr(pmu, "__iter__"):
+        raise ScenarioError(f"`pmu` must be a non-empty sequence of bus ids; got {pmu!r}")
+    pmu = tuple(pmu)  # once: an iterator is consumed by reading it
+    if not pmu:
         raise ScenarioError(f"`pmu` must be a non-empty sequence of bus ids; got {pmu!r}")
     net, t = scenario.net, scenario.t
     rng = np.random.default_rng(seed)

@@ -107,16 +107,23 @@ class StreamRun:
     start: int = 0
     answered_scan: tuple = ()
 
+    def _states_of(self, name) -> np.ndarray:
+        """``states[name]``; ScenarioError naming ``name`` if this run has no such estimator."""
+        if not isinstance(name, str) or name not in self.states:
+            raise ScenarioError(f"estimator {name!r} is not in this run; it ran "
+                                f"{tuple(self.states)}")
+        return self.states[name]
+
     def voltages(self, name: str) -> np.ndarray:
         """Complex bus voltages ``v_x + j v_y`` of estimator ``name``, (n_frames, N)."""
-        s = self.states[name]
+        s = self._states_of(name)
         N = s.shape[1] // 2
         return s[:, :N] + 1j * s[:, N:]
 
     def error_to_truth(self, name: str) -> np.ndarray:
         """``||v_est - v_true||_2`` per frame (Cartesian, p.u.; NaN before ``start``)."""
         truth = np.concatenate([self.streams.scenario.V.real, self.streams.scenario.V.imag], 1)
-        return np.linalg.norm(self.states[name] - truth, axis=1)
+        return np.linalg.norm(self._states_of(name) - truth, axis=1)
 
 
 def _check_names(names) -> tuple:
