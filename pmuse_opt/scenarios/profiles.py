@@ -228,7 +228,9 @@ def make_scenario(case="case30", *, t_start=0.0, t_end=20.0, rate=30.0, wind_bus
                             f"{type(case).__name__}")
     net = case if isinstance(case, Network) else load_case(case)
     rng = np.random.default_rng(seed)
-    t = t_start + np.arange(int(round((t_end - t_start) * rate))) / rate
+    # every instant t_start + k / rate < t_end (a count within 1e-6 of an integer is that
+    # integer: 16 s at 30 Hz is 480 instants, 0.95 s is 29)
+    t = t_start + np.arange(int(np.ceil((t_end - t_start) * rate - 1e-6))) / rate
     scale = load_profile(t, ramp=ramp, cycle=cycle, period=period, noise=load_noise, rng=rng)
     wind = wind_profile(t, wind_mw=wind_mw, wind_on=wind_on, wind_off=wind_off,
                         wind_rise=wind_rise, gust=gust, rng=rng)
