@@ -75,7 +75,10 @@ def _summary(df):
     rows = []
     for key, g in df.groupby(list(GROUP_KEYS), sort=True, dropna=False):
         ok = g[g.status == "ok"]
-        good = ok[ok.success.eq(True)] if "success" in ok else ok
+        # `success` is recorded only with the metric "success": without it, every ok run
+        # counts (an unrecorded success is not a failure)
+        recorded = ok.success.notna().any()
+        good = ok[ok.success.eq(True)] if recorded else ok
         sq = good.sq_error.dropna().to_numpy(float)
         tr = good.crlb_trace.dropna()
         trace = float(tr.iloc[0]) if len(tr) else np.nan
@@ -88,13 +91,41 @@ def _summary(df):
         bad = ok.bad_identified.dropna()
         rows.append(dict(zip(GROUP_KEYS, key)) | {
             "runs": len(g), "errors": int((g.status != "ok").sum()),
-            "success_rate": float(ok.success.eq(True).mean()) if len(ok) else np.nan,
+            "success_rate": (float(ok.success.eq(True).mean()) if len(ok) and recorded
+                             else np.nan),
             "mean_nit": float(good.nit.mean()) if len(good) else np.nan,
             "mse": mse, "crlb_trace": trace, "mse_ratio": mse / trace,
             "ratio_se": se, "cv_ratio": cv, "cv_se": cv_se,
             "median_t_estimate": float(ok.t_estimate.median()) if len(ok) else np.nan,
             "bad_identified_rate": float(bad.astype(bool).mean()) if len(bad) else np.nan})
     return pd.DataFrame(rows)
+
+
+#: columns that define a group's runs beyond its name (GROUP_KEYS holds the names only).
+_DEFINITION_KEYS = ("placement_spec", "gross_spec", "zero_injection")
+
+
+def _check_one_definition(df) -> None:
+    """SweepError if a group mixes runs of different definitions (specs that share ``out``
+    with the same placement or gross-error name but another definition, another
+    ``zero_injection``, or other options or metrics, which repeat a seed): the summary
+    would average them as one sample (and take the bound of one of them)."""
+    for key, g in df.groupby(list(GROUP_KEYS), sort=True, dropna=False):
+        label = ", ".join(f"{k}={v!r}" for k, v in zip(GROUP_KEYS, key))
+        for col in _DEFINITION_KEYS:
+            vals = g[col].dropna().unique()
+            if len(vals) > 1:
+                raise SweepError(f"the rows of the group ({label}) have {len(vals)} different "
+                                 f"`{col}` values {sorted(map(str, vals))[:3]}: the sweeps "
+                                 "recorded in this `out` define it differently; give each "
+                                 "spec its own --out")
+        dup = g.duplicated(subset=["seed", "formulation"], keep=False)
+        if dup.any():
+            seed = int(g[dup].seed.iloc[0])
+            raise SweepError(f"the group ({label}) holds seed {seed} {int(dup.sum())} times "
+                             "(runs with other estimate options, bad-data options or "
+                             "metrics recorded in the same `out`): its rows are not one Monte "
+                             "Carlo sample; give each spec its own --out")
 
 
 def _formulation_summary(df):
@@ -158,21 +189,22 @@ def _markdown(table) -> str:
 
 def _plots(table, out: str) -> list[str]:
     files = []
-    t = table[table.gross_error == table.gross_error.iloc[0]]
-    panels = list(t.groupby(["case", "placement"], sort=True))
+    t = table
+    panels = list(t.groupby(["case", "placement", "gross_error"], sort=True))
     fig = Figure(figsize=(4.2 * len(panels), 3.9))
     axes = fig.subplots(1, len(panels), squeeze=False)
     combos = sorted(set(zip(t.method, t.criterion)))
     colour = {c: f"C{i % 10}" for i, c in enumerate(combos)}
     marker = {c: "osd^v<>"[i % 7] for i, c in enumerate(combos)}
-    for ax, ((case, pl), g) in zip(axes[0], panels):
+    for ax, ((case, pl, ge), g) in zip(axes[0], panels):
         for (method, crit), h in g.groupby(["method", "criterion"], sort=True):
             h = h.sort_values("sigma")
             ax.loglog(h.sigma, np.sqrt(h.mse), "-", marker=marker[method, crit], ms=4,
                       mfc="none", color=colour[method, crit], label=f"{method} / {crit}")
         b = g.drop_duplicates("sigma").sort_values("sigma")
         ax.loglog(b.sigma, np.sqrt(b.crlb_trace), "k--", lw=1, label="sqrt(CRLB trace)")
-        ax.set(title=f"{case}, {pl}", xlabel="sigma (p.u.)", ylabel="RMSE ||x_hat - x|| (p.u.)")
+        ax.set(title=f"{case}, {pl}" + ("" if ge == "none" else f", {ge}"),
+               xlabel="sigma (p.u.)", ylabel="RMSE ||x_hat - x|| (p.u.)")
         ax.grid(True, which="both", lw=0.3)
     handles, labels = {}, {}
     for ax in axes[0]:
@@ -232,6 +264,7 @@ def sweep_report(out, *, write: bool = True, plots: bool = True) -> SweepReport:
     df = read_rows(out).to_pandas()
     if df.empty:
         raise SweepError(f"`out` {out!r} holds no recorded runs (runs/part-*.parquet)")
+    _check_one_definition(df)
     forms = _formulation_summary(df)
     # one estimate per (group, seed): a formulation sweep repeats it per formulation
     runs = df.drop_duplicates(subset=list(GROUP_KEYS) + ["seed"]) if forms is not None else df

@@ -242,7 +242,9 @@ def _execute(run: Run, row: dict) -> None:
         _record_bad_data(row, removed, set(bad_rows), identified)
     elif "bad_data" in metrics:
         t = time.perf_counter()
-        rep = identify_bad_data(net, ms, method=run.method, **dict(run.bad_data_options))
+        # the spec's [estimate] options hold for the identification's estimates too
+        rep = identify_bad_data(net, ms, method=run.method, **dict(run.estimate_options),
+                                **dict(run.bad_data_options))
         row["t_bad_data"] = time.perf_counter() - t
         _record_bad_data(row, set(int(r) for r in rep.bad), set(bad_rows), bool(rep.identified))
     if run.formulation:

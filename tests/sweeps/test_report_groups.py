@@ -1,0 +1,82 @@
+"""sweep_report: groups without the metric "success", groups mixing definitions, and the
+error-vs-sigma figure with gross errors (review)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from matplotlib.figure import Figure
+
+from pmuse_opt import SweepError
+from pmuse_opt.sweeps import read_rows, run_sweep, sweep_report
+
+BASE = {"name": "g", "cases": ["case14"], "sigmas": [0.01, 0.02], "seeds": 3}
+
+
+def test_report_without_the_success_metric_keeps_the_mse(tmp_path):
+    run_sweep(BASE | {"metrics": ["error", "crlb"]}, tmp_path, workers=0, progress=False)
+    df = read_rows(tmp_path).to_pandas()
+    t = sweep_report(tmp_path, write=False).table
+    for r in t.itertuples():
+        g = df[df.sigma == r.sigma]
+        assert r.mse == pytest.approx(g.sq_error.mean(), rel=1e-12)
+        assert r.mse_ratio == pytest.approx(g.sq_error.mean() / g.crlb_trace.iloc[0], rel=1e-12)
+        assert np.isnan(r.success_rate)  # not recorded, not 0 %
+
+
+@pytest.mark.parametrize("other", [{"zero_injection": True},
+                                   {"estimate": {"max_iter": 50}},
+                                   {"placements": [{"name": "scada", "pmu": [2]}]}])
+def test_report_refuses_groups_mixing_two_specs(tmp_path, other):
+    run_sweep(BASE, tmp_path, workers=0, progress=False)
+    run_sweep(BASE | other, tmp_path, workers=0, progress=False)
+    with pytest.raises(SweepError, match="own --out"):
+        sweep_report(tmp_path, write=False)
+
+
+def test_report_seeds_split_over_two_specs_is_one_group(tmp_path):
+    run_sweep(BASE | {"seeds": {"start": 0, "count": 2}}, tmp_path, workers=0, progress=False)
+    run_sweep(BASE | {"seeds": {"start": 2, "count": 2}}, tmp_path, workers=0, progress=False)
+    assert (sweep_report(tmp_path, write=False).table.runs == 4).all()
+
+
+def test_error_vs_sigma_has_a_panel_per_gross_error(tmp_path, monkeypatch):
+    spec = BASE | {"gross_errors": [{"name": "none"},
+                                    {"name": "bad50", "size": 50, "count": 3}]}
+    run_sweep(spec, tmp_path, workers=0, progress=False)
+    figs, save = [], Figure.savefig
+    monkeypatch.setattr(Figure, "savefig", lambda self, *a, **k: (figs.append(self),
+                                                                    save(self, *a, **k)))
+    t = sweep_report(tmp_path).table
+    axes = figs[0].axes
+    titles = [ax.get_title() for ax in axes if ax.get_title()]
+    assert titles == ["case14, scada, bad50", "case14, scada"]
+    clean = t[t.gross_error == "none"].sort_values("sigma")
+    line = axes[1].get_lines()[0]
+    np.testing.assert_allclose(line.get_ydata(), np.sqrt(clean.mse))
+
+
+def test_bad_data_identification_takes_the_estimate_options(tmp_path):
+    import zlib
+
+    import pmuse_opt as po
+    from pmuse_opt.baddata import identify_bad_data
+    from pmuse_opt.sweeps import load_spec
+
+    spec = BASE | {"sigmas": [0.01], "seeds": 2, "metrics": ["success", "bad_data"],
+                   "estimate": {"max_iter": 1},
+                   "gross_errors": [{"name": "g", "size": 20, "rows": [5]}]}
+    run_sweep(spec, tmp_path, workers=0, progress=False)
+    df = read_rows(tmp_path).to_pandas().set_index("run_id")
+    net = po.load_case("case14")
+    V = po.solve_power_flow(net).V
+    for run in load_spec(spec).runs():
+        rng = np.random.default_rng([run.seed, zlib.crc32(run.noise_key().encode())])
+        ms = po.synthesize(net, V, "scada", sigma=0.01, rng=rng)
+        v = ms.value.copy()
+        v[5] += 20 * ms.sigma[5]
+        rep = identify_bad_data(net, ms.replace(value=v), method="curvilinear", max_iter=1)
+        row = df.loc[run.run_id]
+        assert not row.success
+        assert row.bad_removed == str(sorted(int(i) for i in rep.bad))
+        assert row.bad_identified == (rep.identified and list(rep.bad) == [5])
