@@ -180,6 +180,7 @@ def _network(pp_net) -> _Conversion:
         raise CaseError(f"pandapower's to_ppc could not convert `pp_net`: "
                         f"{type(exc).__name__}: {exc}") from None
     _refuse_unrepresented(pp_net, ppc, ranges, branch_is)
+    _refuse_devices(pp_net)
     n_rows = ppc["bus"].shape[0]
     if n_rows == 0:
         raise CaseError("`pp_net` has no supplied in-service bus (pandapower's to_ppc left "
@@ -218,6 +219,26 @@ _EXTRA_COLUMNS = {
     "branch_r_asym": "an asymmetric resistance", "branch_x_asym": "an asymmetric reactance",
     "branch_g_asym": "an asymmetric conductance", "branch_b_asym": "an asymmetric susceptance",
 }
+
+
+#: pandapower tables that ``to_ppc`` keeps outside the MATPOWER bus/branch/gen tables
+#: (``ppc["tcsc"]``, ``ppc["svc"]``, ...): a pmuse Network would silently lack them
+_DEVICES = ("tcsc", "svc", "ssc", "vsc", "b2b_vsc")
+
+
+def _refuse_devices(pp_net) -> None:
+    """Refuse in-service FACTS / converter elements, which ``Ybus`` would silently miss."""
+    for table in _DEVICES:
+        if table not in pp_net or not hasattr(pp_net[table], "index") or len(pp_net[table]) == 0:
+            continue
+        t = pp_net[table]
+        on = t.in_service.values.astype(bool) if "in_service" in t.columns \
+            else np.ones(len(t), dtype=bool)
+        if on.any():
+            raise CaseError(f"`pp_net`: {table} {t.index[on][0]} is in service, but a pmuse "
+                            "Network (MATPOWER bus and branch tables) does not represent "
+                            f"pandapower's {table} elements; take it out of service or leave "
+                            "it out")
 
 
 def _element_of(pp_net, ranges: dict, row: int) -> str:
