@@ -55,7 +55,7 @@ from __future__ import annotations
 import math
 import os
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 
 import numpy as np
@@ -263,6 +263,11 @@ class SeriesResult:
             raise SolverError(f"`path` {path!r} cannot be written: {exc.strerror or exc}") \
                 from None
         return path
+
+
+#: median ``|V|`` (p.u.) below which a converged estimate is the trivial stationary point
+#: ``V = 0`` of the quadratic measurement functions, reported as ``success=False``
+COLLAPSED_VM = 0.1
 
 
 class Estimator:
@@ -585,6 +590,15 @@ class Estimator:
         if warm and self.method == "curvilinear" and "lam0" not in options:
             options = dict(options, lam0=0.0)
         res = solve(model, x, weights=w, method=self.method, fixed=fixed, plan=plan, **options)
+        V_end = np.hypot(res.x[:N], res.x[N:])
+        if res.success and np.median(V_end) < COLLAPSED_VM:
+            # every measurement is quadratic in v, so J(0) = 0 and v = 0 is stationary: a
+            # point there "converges" (a user's 5-bus PGM net from flat, |V| 0-0.15 p.u.)
+            res = replace(res, success=False, message=(
+                f"{res.message}; but the estimate is the trivial stationary point near V = 0 "
+                f"(median |V| {np.median(V_end):.3g} p.u.; every measurement is quadratic in "
+                "V, so its Jacobian vanishes there): not an estimate; start from the case's "
+                "voltages (x0) or check the meters' units and signs"))
         if model.rows is self.model.rows:
             self._solved_model = model
         xs = res.x
