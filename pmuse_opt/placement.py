@@ -76,7 +76,8 @@ class Placement:
         The PMUs the programme added (``buses`` minus ``existing``).
     existing : ndarray of int
     zero_injection : ndarray of int
-        Zero-injection buses the programme used.
+        Zero-injection buses the programme could use (every one ``zero_injection`` selects,
+        whether or not a constraint of it binds).
     observed : ndarray of int
         Buses observed by the placement (all buses unless ``budget`` binds):
         :func:`observed_buses` of ``buses`` with ``zero_injection``.
@@ -105,7 +106,7 @@ class Placement:
         """A summary (what ``pmuse place-pmus`` prints)."""
         lines = [f"{self.case}: {self.count} PMUs ({self.new.size} new, "
                  f"{self.existing.size} existing), {len(self.zero_injection)} zero-injection "
-                 f"buses used, {self.observed.size}/{self.n_bus} buses observed"
+                 f"buses considered, {self.observed.size}/{self.n_bus} buses observed"
                  + ("" if self.optimal else f" (not proven optimal: {self.message})"),
                  "PMU buses: " + ", ".join(str(b) for b in self.buses)]
         return "\n".join(lines)
