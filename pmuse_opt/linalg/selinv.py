@@ -340,7 +340,8 @@ def constrained_hat_diagonal(A, C):
     Ct = C.T.toarray()
     X = np.column_stack([inverse.solver.solve(Ct[:, k]) for k in range(Ct.shape[1])]) \
         if Ct.shape[1] else np.zeros((A.shape[1], 0))
-    lam, Q = np.linalg.eigh(0.5 * (C @ X + (C @ X).T))
+    S = C @ X
+    lam, Q = np.linalg.eigh(0.5 * (S + S.T))
     keep = lam > 1e-12 * (lam.max() if lam.size else 0.0)
     W = X @ (Q[:, keep] / np.sqrt(lam[keep]))
     AW = A @ W

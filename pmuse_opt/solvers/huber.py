@@ -87,7 +87,9 @@ def huber_step(A, eps: np.ndarray, c: float, *, max_iter: int = 200) -> tuple[np
     y = np.zeros(n)
     r = np.asarray(eps, dtype=float).copy()
     g_start = float(np.abs(A.T @ np.clip(r, -c, c)).max()) or 1.0
-    ridge = 1e-10 * float(np.mean(gram(A).diagonal()))
+    # 1e-10 of the mean diagonal of A^T A, ||A||_F^2 / n (the gain itself is not needed)
+    sq = A.multiply(A).sum() if hasattr(A, "multiply") else np.sum(np.square(A))
+    ridge = 1e-10 * float(sq) / max(n, 1)
     abs_A = abs(A)
     g_max = np.inf
     for it in range(max_iter + 1):

@@ -431,17 +431,22 @@ def test_alpha_needs_a_square_system_and_a_finite_point():
         root_box(None)
 
 
-@pytest.mark.parametrize("text, roots, mult", [
-    ("(x-1/3)**2", [1 / 3], [2]),
-    ("x**2 - 2/3*x + 1/9", [1 / 3], [2]),
-    ("(x-1/7)**2*(x+1)", [-1.0, 1 / 7], [1, 2]),
-    ("(x-1/5)**2*(x-2)**2", [0.2, 2.0], [2, 2]),
+_R = sympy.Rational
+
+
+@pytest.mark.parametrize("text, reference, roots, mult", [
+    ("(x-1/3)**2", (X - _R(1, 3)) ** 2, [1 / 3], [2]),
+    ("x**2 - 2/3*x + 1/9", X ** 2 - _R(2, 3) * X + _R(1, 9), [1 / 3], [2]),
+    ("(x-1/7)**2*(x+1)", (X - _R(1, 7)) ** 2 * (X + 1), [-1.0, 1 / 7], [1, 2]),
+    ("(x-1/5)**2*(x-2)**2", (X - _R(1, 5)) ** 2 * (X - 2) ** 2, [0.2, 2.0], [2, 2]),
 ])
-def test_exact_rational_multiple_roots_are_not_lost_to_float_rounding(text, roots, mult):
+def test_exact_rational_multiple_roots_are_not_lost_to_float_rounding(text, reference, roots,
+                                                                       mult):
     """(x - 1/3)^2 is parsed exactly (Rational 1/3); its floats 1, -0.666..., 0.111... read
     as rationals have no real root, so Sturm and the square-free factorisation must use
-    the exact coefficients (sympy.real_roots: 1/3 twice)."""
-    exact = sympy.Poly(sympy.sympify(text.replace("^", "**")), X)
+    the exact coefficients (sympy.real_roots of the same polynomial built from sympy
+    objects, not from the text: 1/3 twice)."""
+    exact = sympy.Poly(reference, X)
     assert sorted(set(float(r) for r in sympy.real_roots(exact))) == pytest.approx(roots)
     res = real_roots(text, "x")
     np.testing.assert_allclose(res.roots[:, 0], roots, rtol=1e-12)
