@@ -86,7 +86,7 @@ class Network:
         External (MATPOWER) bus numbers, in the order of the state vector.
     slack_bus : int
         External id of the reference bus: the first type-3 bus with an in-service
-        generator (the one pypower's power flow holds).
+        generator (pypower's power flow holds the angle of every such bus).
     Ybus, Yf, Yt : scipy.sparse.csr_matrix
         Bus admittance matrix (N x N) and branch from/to admittance matrices (L x N),
         columns in ``bus_ids`` order, rows of Yf/Yt in branch-table order; out-of-service
@@ -224,7 +224,9 @@ class Network:
     def base_kv(self) -> np.ndarray:
         """Base voltage of every bus in kV (line to line; the case's BASE_KV, 0 where the
         case gives none, as MATPOWER's case14 does), ``bus_ids`` order."""
-        kv = np.array(self.ppc["bus"][:, 9], dtype=float)
+        bus = np.asarray(self.ppc["bus"])
+        row = {int(b): r for r, b in enumerate(bus[:, _BUS_I].astype(np.int64))}
+        kv = np.array(bus[[row[int(b)] for b in self.bus_ids], 9], dtype=float)
         kv.setflags(write=False)
         return kv
 
@@ -897,7 +899,7 @@ def load_case(name_or_path) -> Network:
         (about 6.7e3) times the case's median, for which the estimator's gain matrix
         would be too ill-conditioned to give the state to :data:`TRUSTED_STATE_ERROR`;
         no reference (type 3) bus with an in-service generator; a bus not connected to
-        a reference bus by in-service branches.
+        such a reference bus by in-service branches.
     """
     name, ppc = _ppc_from_source(name_or_path)
     return _network_from_ppc(name, ppc)
@@ -926,6 +928,12 @@ def _network_from_ppc(name: str, ppc: dict, *, min_bus_id: int = 1) -> Network:
     br_int[:, _F_BUS] = np.where(f < 0, 0, f)
     br_int[:, _T_BUS] = np.where(t < 0, 0, t)
     br_int[(f < 0) | (t < 0), _BR_STATUS] = 0
+    # an out-of-service row adds nothing, but makeYbus divides its status 0 by its
+    # impedance and TAP^2: a zero impedance (a bus tie left open) or a TAP whose square
+    # underflows would put 0/0 = NaN in Ybus: every such row is given R = 0, X = 1, TAP = 0
+    # here (net.branch keeps the case's values)
+    off = br_int[:, _BR_STATUS] == 0
+    br_int[off, _BR_R], br_int[off, _BR_X], br_int[off, _TAP] = 0.0, 1.0, 0.0
     Ybus, Yf, Yt = makeYbus(ppc["baseMVA"], bus_int, br_int)
     # pypower's bustypes keeps as reference only a type-3 bus with an in-service
     # generator (else it takes the first PV bus): the slack must be that bus.
@@ -945,14 +953,16 @@ def _network_from_ppc(name: str, ppc: dict, *, min_bus_id: int = 1) -> Network:
     n = bus_ids.size
     graph = sp.csr_matrix((np.ones(int(on.sum())), (f[on], t[on])), shape=(n, n))
     _, comp = sp.csgraph.connected_components(graph, directed=False)
-    ref_comps = np.unique(comp[np.isin(bus_ids, type3)])
+    # (a type-3 bus without an in-service generator is a PQ bus to the power flow)
+    ref_comps = np.unique(comp[np.isin(bus_ids, refs)])
     stray = np.flatnonzero(~np.isin(comp, ref_comps))
     if stray.size:
         shown = ", ".join(str(int(b)) for b in bus_ids[stray[:10]])
         raise CaseError(f"case {name!r}: {stray.size} bus(es) ({shown}"
                         f"{', ...' if stray.size > 10 else ''}) are not connected to a "
-                        "reference (type 3) bus by in-service branches; mark them isolated "
-                        "(BUS_TYPE = 4) or put a branch to them in service")
+                        "reference (type 3) bus with an in-service generator by in-service "
+                        "branches; mark them isolated (BUS_TYPE = 4) or put a branch to them "
+                        "in service")
     return Network(
         name=name,
         base_mva=float(ppc["baseMVA"]),
