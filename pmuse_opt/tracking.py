@@ -152,7 +152,11 @@ row explains the innovations better (generalized likelihood ratios,
 ``max_j (g_j^T S^{-1} nu)^2 / (g_j^T S^{-1} g_j)`` over the columns ``g_j`` of ``J M``
 against ``r_i^2``), or, within ``settle`` steps of a sudden change, ``|r_i|`` does not exceed
 :data:`SETTLE_FACTOR` times the threshold: those are a sudden change too.  The first step
-(no prediction yet) flags nothing.
+(no prediction yet) flags nothing.  When the layout has nonlinear rows, nothing below is
+identified from the steps up to and including the first one with nonlinear rows (a scan)
+or whose PMU rows alone observe the network (structural rank 2N): before it the state is
+not determined, and its corrections are of the initial prior ``p0``, not of the process
+noise (from them every row went to ``q_min``).
 With ``process_noise=None`` the noise rows ``d`` are identified on line by covariance
 matching of the state corrections (Myers & Tapley 1976) mapped to the noise rows:
 with ``J_s = \partial s / \partial x`` (the identity in voltage space),
@@ -293,11 +297,13 @@ restores the belief,
     b_H \leftarrow b_H + T_H (x_k - x_{k-1}) \text{ at every step},
 
 ``H`` the held rows, ``b_H`` the filter's belief of them (``s_H`` of the first estimate,
-then moved by each step's linear change): the estimate projected on the constraint the
-transition assumes (estimate projection, Simon & Chia 2002).  Holt's trend learns from the
-estimate before the projection.  The slack angle (also held) is not projected: with it the
-dense form's error on case118 (``benchmarks/tracking.py --seeds 0``) was 9.5e-3 instead of
-1.1e-3.
+or, when the layout has nonlinear rows, of the first step's that determined the state, as
+above: before it the estimate may be the flat start's; then moved by each step's linear
+change): the estimate projected on the constraint the transition assumes (estimate
+projection, Simon & Chia 2002).  Holt's trend learns from the estimate before the
+projection.  The slack angle (also held) is not
+projected: with it the dense form's error on case118 (``benchmarks/tracking.py --seeds 0``)
+was 9.5e-3 instead of 1.1e-3.
 A sudden change placed in one noise row moves the state far in one frame, and the other
 rows then move by that step's second-order term while the filter believes them where its
 prior holds them (case14, a 20 MW load step at bus 14 with PMUs at buses 2 and 9 and the
@@ -374,6 +380,7 @@ import scipy.sparse as sp
 from numba import njit
 from scipy.linalg.blas import dsyrk
 from scipy.linalg.lapack import dpotrf, dtrtri, dtrtrs
+from scipy.sparse.csgraph import structural_rank
 from scipy.sparse.linalg import splu
 
 from .build import build_model
@@ -1222,6 +1229,9 @@ class Tracker:
         self._patterns = {}
         self._since_sudden = self.settle
         self._gamma = 1.0
+        # the initial prior not yet resolved: until the first step with nonlinear rows (a
+        # scan) or whose PMU rows observe the network, when the layout has nonlinear rows
+        self._unresolved = not self.is_linear.all()
         self._held = None
         if self.spec is not None and hold_constant:
             zi = np.isin(self.spec.bus, np.setdiff1d(net.zero_injection_buses,
@@ -1422,6 +1432,12 @@ class Tracker:
                 raise ModelError("Tracker.step `truth` must be finite; got NaN or infinity")
         return float(t), z, present, pat, tau, truth
 
+    def _observes(self, rows):
+        """Whether the linear rows ``rows`` alone determine the state: the structural rank
+        of their (constant) Jacobian is 2N (the PMUs observe the network)."""
+        J = self._L[rows] if self._L is not None else self._J[rows]
+        return bool(structural_rank(sp.csr_matrix(J)) == self.n)
+
     def _eval(self, x, rows, linear):
         if linear:
             J = self._L[rows]
@@ -1549,6 +1565,7 @@ class Tracker:
         dt = 0.0 if self.t is None else t - self.t
         rows, linear, pmu = pat.rows, pat.linear, pat.pmu
         k, n = self.n_noise, self.n
+        resolving = self._unresolved and (not linear or self._observes(rows))
         # ---- prediction (diagonal in y: the noise rows are coordinates of y)
         x_pred = self.x + self.trend * dt if self.transition == "holt" else self.x
         fac = self.alarm_inflation if alarm else 1.0
@@ -1657,7 +1674,7 @@ class Tracker:
         if linear:
             if any_flagged:
                 inno = self._innovations(Jy[use], Py_pred, s2[use], nu[use])
-            if self._c is not None and dt > 0 and not sudden:
+            if self._c is not None and dt > 0 and not sudden and not self._unresolved:
                 if any_flagged:
                     self._identify_common(Jy[use], inno)
                 else:   # the rows' signature J_y c, cached with their J_y
@@ -1717,9 +1734,12 @@ class Tracker:
                                                         < self.settle)))
         if not relinearize and self.linearization_tol is not None:
             relinearize = self._remainder_large(x, Py)
-        x_upd, x = x, self._project_held(x, relinearize)
-        # ---- on-line process noise: covariance matching of the corrections, in y
-        if dt > 0:
+        # the held rows' belief starts at the first estimate that resolved the initial prior
+        x_upd, x = x, x if self._unresolved and not resolving else \
+            self._project_held(x, relinearize)
+        # ---- on-line process noise: covariance matching of the corrections, in y (not
+        # while the corrections resolve the initial prior: they are of p0, not of d)
+        if dt > 0 and not self._unresolved:
             # Myers-Tapley's estimates smoothed (no sudden change, no scan's scale rule):
             # one compiled pass per set of rows (_match_rows)
             additive = not scale and not sudden
@@ -1757,6 +1777,7 @@ class Tracker:
         if self.transition == "holt" and dt > 0 and linear:
             self.trend = self.beta * (x_upd - self.x) / dt + (1 - self.beta) * self.trend
         self.x, self.Py, self.t = x, Py, t
+        self._unresolved = self._unresolved and not resolving
         self._since_sudden = 0 if sudden else self._since_sudden + 1
         Tinv = self.Tinv
         self._since_lin += 1
@@ -2195,7 +2216,7 @@ class Tracker:
         ``B = T^T \mathrm{diag}(d, 0)^{-1} T`` with every row floored at ``rho max(d)``
         (the slack angle's row, held by the dense form, walks with that floor;
         ``rho`` the first of :data:`NOISE_FLOOR_RATIOS` whose ``B`` factors, kept in
-        :attr:`noise_floor`); voltage space: ``diag(d)``."""
+        :attr:`noise_floor`; ``Q = 0`` when every row is 0); voltage space: ``diag(d)``."""
         self._since_lin = 0
         if self.spec is None:
             self._qd, self._ql = self._plan.zeros()
@@ -2204,6 +2225,10 @@ class Tracker:
         T = self._transition_matrix(x)
         self._T = T
         dq = np.append(self.d, 0.0)
+        if not dq.max() > 0:    # process_noise all zero: no noise to floor, Q = 0
+            self.noise_floor = None
+            self._qd, self._ql = self._plan.zeros()
+            return
         for rho in NOISE_FLOOR_RATIOS:
             w = 1.0 / np.maximum(dq, rho * dq.max())
             bd, bl = self._plan.zeros()
@@ -2309,7 +2334,7 @@ class Tracker:
                                                                     rows, linear)
                         Z = plan.inverse(*fac_G)
         use = ~flagged
-        if self.adaptive and dt > 0:
+        if self.adaptive and dt > 0 and not self._unresolved:
             k = self.n_noise
             if self.spec is None:
                 dy = (x - x_pred)
@@ -2327,6 +2352,7 @@ class Tracker:
         if self.transition == "holt" and dt > 0 and linear:
             self.trend = self.beta * (x - self.x) / dt + (1 - self.beta) * self.trend
         self.x, self.t = x, t
+        self._unresolved = self._unresolved and not (not linear or self._observes(rows))
         self._zd, self._zl = Z
         self._since_sudden = 0 if sudden else self._since_sudden + 1
         self._since_lin += 1

@@ -17,7 +17,7 @@ import pmuse_opt as po
 from pmuse_opt.build import build_model
 from pmuse_opt.errors import MeasurementError, ModelError
 from pmuse_opt.measurements import MeasurementSet, measurement_values
-from pmuse_opt.tracking import P0_SLOPE, Tracker, spec_rows
+from pmuse_opt.tracking import CONSISTENCY_OPTIONS, P0_SLOPE, Tracker, spec_rows
 
 SIGMA = 0.002
 
@@ -1085,3 +1085,70 @@ def test_a_pmu_dropout_filled_with_zeros_is_left_out(case14, form):
     with pytest.raises(MeasurementError, match="every PMU voltage phasor present reads below"):
         tr.step(1 / 30, z)
     assert tr.t == 0.0
+
+
+
+@pytest.mark.parametrize("form, options, q", [("dense", {}, 1e-5), ("information", {}, 1e-5),
+                                              ("dense", dict(CONSISTENCY_OPTIONS), 0.0)])
+def test_a_stream_that_starts_between_scans_is_consistent_from_its_first_scan(case14, form,
+                                                                              options, q):
+    """A stream that starts between scans: 15 PMU frames (buses 2, 6, 9, which do not
+    observe case14) from the flat start, then full SCADA every 60 frames; the loads do a
+    random walk of ``q`` p.u.^2/s per row (a power flow per frame).  The first scan resolves
+    the initial prior: its corrections are of ``p0``, not of the process noise, and the
+    estimate before it is the flat start.  Identifying ``d`` from that scan put every row at
+    ``q_min`` (information form: NEES up to 621, 28 dof), and the held rows' belief taken
+    from the flat-start estimate was projected onto at the scan (dense: NEES up to 3 047;
+    26 118 with CONSISTENCY_OPTIONS).  The power flow's truth and the
+    chi-square quantile are the reference: NEES under its 99.9 % quantile from the first
+    scan on for 4 s, as when the stream starts with a scan."""
+    net = case14
+    truth, V, lay, ns = _scada_and_pmus(net, (2, 6, 9))
+    bus, base = net.ppc["bus"], net.ppc["baseMVA"]
+    moves = np.stack([[int(b) != net.slack_bus for b in net.bus_ids], bus[:, 1] == 1], 1)
+    rng = np.random.default_rng(1)
+    frames, loads = [], bus[:, [2, 3]].copy()
+    for k in range(15 + 121):
+        loads = loads + np.sqrt(q / 30) * base * rng.standard_normal(loads.shape) * moves
+        V = po.solve_power_flow(net, loads=loads).V
+        frames.append((V, measurement_values(net, V, lay.kind, lay.bus, lay.branch, lay.side)
+                       + np.asarray(lay.sigma) * rng.standard_normal(len(lay))))
+    q999 = stats.chi2.ppf(0.999, 2 * net.n_bus)
+    for start in (0, 15):
+        tr = Tracker(net, lay, form=form, **options)
+        nees = []
+        for k in range(start + 121):
+            V, z = frames[k]
+            z = z.copy()
+            if (k - start) % 60:
+                z[:ns] = np.nan
+            out = tr.step(k / 30, z, truth=V)
+            if k >= start:
+                nees.append(out.nees)
+        assert max(nees) < q999, (start, max(nees))
+        assert np.sqrt(np.mean(np.abs(out.V - V) ** 2)) < 2e-3
+
+
+def test_the_information_form_takes_a_process_noise_of_zeros(case14):
+    """``process_noise`` of zeros (one per row: "finite non-negative entries") is a filter
+    without process noise.  The information form floors every row at ``rho max(d)`` to
+    factor ``T^T diag(d)^{-1} T``: with every row 0 nothing factored, and the tracker refused
+    to start with "the power-flow specification Jacobian is singular ... (a voltage
+    collapsed?)".  Now ``Q = 0``, and the information form is the dense filter (exact
+    without process noise): same states and variances over scans and PMU frames."""
+    net = case14
+    truth, V, lay, ns = _scada_and_pmus(net, (2, 6, 9))
+    exact = measurement_values(net, V, lay.kind, lay.bus, lay.branch, lay.side)
+    rng = np.random.default_rng(5)
+    zeros = np.zeros(2 * net.n_bus - 1)
+    tr = {f: Tracker(net, lay, process_noise=zeros, form=f, project_held=False)
+          for f in ("dense", "information")}
+    for k in range(40):
+        z = exact + np.asarray(lay.sigma) * rng.standard_normal(len(lay))
+        if k % 15:
+            z[:ns] = np.nan
+        out = {f: tr[f].step(k / 30, z, truth=truth) for f in tr}
+        np.testing.assert_allclose(out["information"].state, out["dense"].state, atol=1e-9)
+        np.testing.assert_allclose(out["information"].covariance_diag,
+                                   out["dense"].covariance_diag, rtol=1e-6)
+    assert out["dense"].nees < stats.chi2.ppf(0.999, 2 * net.n_bus)
