@@ -208,8 +208,9 @@ the PMU innovations say (innovation-based covariance matching):
 without load, shunt or generator (:attr:`~pmuse_opt.network.Network.zero_injection_buses`,
 except the ``injection_buses`` given: an injection the tables do not list)
 and the ``|V|^2`` set points of the PV buses and the slack — keep
-``d_i = max(q_min, held_ratio max_j d_j)`` (they are not identifiable from the data: their
-true drift is far below what one scan resolves; ``held_ratio`` is 0 by default).
+``d_i = 0`` (no drift: they are not identifiable from the data, their true drift being far
+below what one scan resolves; ``q_min`` where the dense form's held-row projection does not
+hold them, see below), or ``max(q_min, held_ratio max_j d_j)`` with ``held_ratio`` above 0.
 With ``noise_split="prior"`` (dense form) a PMU frame (no sudden change) moves each row only
 by the share of the frame's information about the row's own step ``w_i`` that the other rows'
 steps leave to it, and pulls the rest of the row back to its prior level ``r_{i,0}`` (the
@@ -1002,13 +1003,14 @@ class Tracker:
     alarm_inflation : float
         Factor on the process noise of a step at which the monitor alarms (>= 1).
     hold_constant : bool
-        Keep the noise of the zero-injection and ``|V|^2`` set-point rows at ``q_min``
-        (identified noise in injection space only; see ``held_ratio``).
+        Keep the noise of the zero-injection and ``|V|^2`` set-point rows at 0 (``q_min``
+        without the dense form's ``project_held``; identified noise in injection space
+        only; see ``held_ratio``).
     innovation_rate : float
         ``a_g`` in [0, 1] of the innovation-based level of the identified noise.
     held_ratio : float
         In [0, 1): the held rows (``hold_constant``) get ``max(q_min, held_ratio max(d))``
-        instead of ``q_min`` (default 0: ``q_min``).
+        instead of 0 or ``q_min`` (``hold_constant``; default 0).
     project_held : bool
         Dense form, injection space with ``hold_constant``: at each relinearization put the
         held rows back where the filter believes them (module
@@ -1233,12 +1235,15 @@ class Tracker:
         # scan) or whose PMU rows observe the network, when the layout has nonlinear rows
         self._unresolved = not self.is_linear.all()
         self._held = None
+        # the held rows' noise (held_ratio 0): none where the dense form's projection holds
+        # them where they are held; without it their linearization error walks at q_min
+        self._held_q = 0.0 if self.project_held and self.form == "dense" else self.q_min
         if self.spec is not None and hold_constant:
             zi = np.isin(self.spec.bus, np.setdiff1d(net.zero_injection_buses,
                                                      self.injection_buses))
             self._held = np.flatnonzero(zi | (self.spec.kind == "vm2"))
             if self.adaptive:
-                self.d[self._held] = self.q_min
+                self.d[self._held] = self._held_q
             self._held_model = build_model(net, self.spec.subset(self._held))
         self._held_rows = np.zeros(0, dtype=np.int64) if self._held is None else \
             self._held.astype(np.int64)
@@ -1874,8 +1879,8 @@ class Tracker:
     def _identify(self, num, sudden, nin_clean):
         """The on-line noise rows from this step's estimates ``num`` of ``d`` (module
         docstring): smoothed (the rows that moved take a sudden change's level at once),
-        their level pulled by the clean PMU rows' normalised innovations, the held rows at
-        ``q_min``."""
+        their level pulled by the clean PMU rows' normalised innovations, the held rows at 0
+        or ``q_min`` (``hold_constant``), or ``held_ratio``'s level."""
         if sudden:
             self._d_raw = np.maximum(self._d_raw, num)
         else:
@@ -1887,8 +1892,7 @@ class Tracker:
             self._gamma *= np.exp(self.innovation_rate * (r - 1.0))
         self.d = np.maximum(self._gamma * self._d_raw, self.q_min)
         if self._held is not None:
-            # held_ratio 0: max(q_min, 0 max(d)) is q_min whatever d holds
-            self.d[self._held] = self.q_min if self.held_ratio == 0 else \
+            self.d[self._held] = self._held_q if self.held_ratio == 0 else \
                 max(self.q_min, self.held_ratio * self.d.max())
 
     def _identify_common(self, Jy, inno, g=None):
@@ -1927,11 +1931,11 @@ class Tracker:
         if self.innovation_rate > 0 and nin_clean.size:
             r = np.add.reduce(nin_clean ** 2) / nin_clean.size   # np.mean's sum, faster
             self._gamma *= np.exp(self.innovation_rate * (r - 1.0))
-        at_floor = self.held_ratio == 0    # the held rows at q_min
+        at_floor = self.held_ratio == 0    # the held rows at _held_q
         held = self._held_rows if at_floor else self._held_rows[:0]
         e, r0 = self._no_split if e is None else (e, self._r0)
         self._d_raw, self.d = _match_rows(self._d_raw, self.adapt_rate, self._gamma,
-                                          self.q_min, held, self.q_min, Py, base, dy, dt, 0,
+                                          self.q_min, held, self._held_q, Py, base, dy, dt, 0,
                                           e, r0)
         if not at_floor and self._held is not None:
             self.d[self._held] = max(self.q_min, self.held_ratio * self.d.max())

@@ -36,7 +36,7 @@ def _rows(net, bus):
 
 def test_a_listed_bus_is_not_held(case57, layout57):
     """Bus 4 of IEEE 57 has PD = QD = 0, no shunt and no generator in the case's tables (a
-    zero-injection bus): held by default (q_min, no slope), identified from q_init (with
+    zero-injection bus): held by default (no noise, no slope), identified from q_init (with
     the trend's slope prior q_init / tau) once listed; the other held rows stay held."""
     bus = np.asarray(case57.ppc["bus"])
     row4 = bus[bus[:, 0] == 4][0]
@@ -47,7 +47,10 @@ def test_a_listed_bus_is_not_held(case57, layout57):
     free = Tracker(case57, layout57, injection_buses=[4], **kw)
     assert set(r4) <= set(held._held) and not set(r4) & set(free._held)
     assert set(free._held) == set(held._held) - set(r4)
-    np.testing.assert_array_equal(held.d[r4], held.q_min)
+    np.testing.assert_array_equal(held.d[r4], 0.0)
+    # without the projection that holds them, their linearization error walks at q_min
+    loose = Tracker(case57, layout57, project_held=False, **kw)
+    np.testing.assert_array_equal(loose.d[r4], loose.q_min)
     np.testing.assert_array_equal(free.d[r4], 1e-6)
     n = free.n
     np.testing.assert_allclose(np.diag(free.Py)[n + r4], 1e-6 / 2.0, rtol=1e-12)
