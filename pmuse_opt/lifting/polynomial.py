@@ -152,8 +152,11 @@ def _parse_equation(k: int, eq, variables: tuple):
     varset = frozenset(variables)
     unknown = sorted(str(s) for s in eq.free_symbols - varset)
     if unknown:
+        same = sorted(set(unknown) & {str(v) for v in variables})
+        hint = (f" (a Symbol named {same} with other assumptions than the declared one, e.g. "
+                "real=True: pass the Symbols of the equations as `variables`)" if same else "")
         raise ModelError(f"equation {k} ({text!r}) uses symbol(s) {unknown} that are not in "
-                         f"`variables` {[str(v) for v in variables]}")
+                         f"`variables` {[str(v) for v in variables]}{hint}")
     try:
         polynomial = eq.is_polynomial(*variables)
     except Exception as exc:  # sympy's assumption system on exotic input
@@ -291,7 +294,8 @@ class PolynomialSystem:
     def from_terms(cls, terms, variables) -> "PolynomialSystem":
         """A system from its terms: ``terms[i]`` is a sequence of ``(exponents, coefficient)``.
 
-        Repeated exponents in one equation are summed; zero coefficients are dropped.
+        Repeated exponents in one equation are summed (correctly rounded, ``math.fsum``);
+        zero coefficients are dropped.
 
         Raises
         ------
@@ -328,8 +332,16 @@ class PolynomialSystem:
                     raise ModelError(f"term {t} of equation {i}: the coefficient must be "
                                      f"one finite real number; got {pair[1]!r}")
                 key = tuple(int(v) for v in e)
-                merged[key] = merged.get(key, 0.0) + float(c)
-            kept = [(e, c) for e, c in merged.items() if c != 0.0]
+                merged.setdefault(key, []).append(float(c))
+            kept = []
+            for e, cs in merged.items():
+                try:  # the correctly rounded sum: 1e16 + 1 - 1e16 is 1, not 0
+                    c = math.fsum(cs)
+                except OverflowError:
+                    raise ModelError(f"equation {i}: the coefficients of the exponents {e} "
+                                     "overflow the floating-point range when summed") from None
+                if c != 0.0:
+                    kept.append((e, c))
             if not kept:
                 raise ModelError(f"equation {i} has no non-zero term")
             checked.append(kept)

@@ -115,6 +115,44 @@ def test_from_terms_merges_and_drops():
     assert sympy.simplify(ps.equations[0] - (3 * X**2 - 3)) == 0
 
 
+@pytest.mark.parametrize("coefs", [
+    [1e16, 1.0, -1e16],         # summed left to right: 1e16 + 1 rounds to 1e16, the 1 is lost
+    [0.1, 0.2, -0.3],           # left to right 5.55e-17, twice the sum of the three floats
+    [1e-3] * 10 + [-1e-2],
+])
+def test_from_terms_sums_repeated_exponents_exactly_rounded(coefs):
+    """The coefficient of repeated exponents is the sum of the given floats, correctly
+    rounded (reference: exact rational arithmetic with fractions.Fraction), and the system
+    is the same as its text: 1e16*x**2 + x**2 - 1e16*x**2 + x - 1 has the roots
+    (-1 +- sqrt 5) / 2, not +-1."""
+    from fractions import Fraction
+    exact = float(sum(Fraction(c) for c in coefs))
+    ps = PolynomialSystem.from_terms([[((2,), c) for c in coefs] + [((1,), 1.0), ((0,), -1.0)]], "x")
+    assert dict(ps.terms[0]).get((2,), 0.0) == exact
+    if coefs[0] == 1e16:
+        roots = np.sort(np.roots(ps.univariate_coefficients()))
+        np.testing.assert_allclose(roots, [(-1 - 5 ** 0.5) / 2, (-1 + 5 ** 0.5) / 2], rtol=1e-14)
+        text = PolynomialSystem.from_equations("1e16*x**2 + x**2 - 1e16*x**2 + x - 1",
+                                                "x")
+        assert text.terms == ps.terms
+
+
+def test_from_terms_names_the_equation_whose_sum_overflows():
+    with pytest.raises(ModelError, match="equation 1: the coefficients of the exponents "
+                                         r"\(1,\) overflow"):
+        PolynomialSystem.from_terms([[((1,), 1.0)], [((1,), 1e308), ((1,), 1e308)]], "x")
+
+
+def test_a_symbol_with_other_assumptions_is_named_as_such():
+    """sympy.Symbol('x', real=True) is not sympy.Symbol('x'): the message says so instead
+    of "symbol(s) ['x'] not in `variables` ['x']"; the same Symbols as variables work."""
+    xr = sympy.Symbol("x", real=True)
+    with pytest.raises(ModelError, match="other assumptions"):
+        PolynomialSystem.from_equations(xr**2 - 2, "x")
+    ps = PolynomialSystem.from_equations(xr**2 - 2, [xr])
+    np.testing.assert_allclose(ps.evaluate([2 ** 0.5]), [0.0], atol=1e-15)
+
+
 def test_arrays_are_read_only():
     ps = PolynomialSystem.from_equations("x**3 - 5*x", "x")
     with pytest.raises(ValueError):
