@@ -5,7 +5,8 @@ Notation: ``r = z - h(x_hat)`` are the residuals of the WLS estimate, ``R = diag
 ``G = H^T R^{-1} H`` the gain matrix.  With the weighted Jacobian ``A = R^{-1/2} H``
 (``G = A^T A``) and the hat matrix ``K = A G^{-1} A^T``:
 
-* **chi-square test** (detection): ``J = sum_i (r_i / sigma_i)^2`` is chi-square with
+* **chi-square test** (detection): ``J = sum_i (r_i / sigma_i)^2`` over the rows that are not
+  precise (precise rows are constraints, :mod:`pmuse_opt.residuals`) is chi-square with
   ``m - n`` degrees of freedom for Gaussian errors (``n`` free state coordinates);
   alarm when the p-value ``P(chi2_{m-n} >= J) < alpha``;
 * **residual covariance** ``Omega = R - H G^{-1} H^T``, so that
@@ -347,7 +348,8 @@ def identify_bad_data(net, measurements: MeasurementSet, *, alpha: float = 0.01,
         model = model_full if kept.size == m0 else (
             model_full.subset(kept) if _pairs_whole(measurements, kept) else None)
         nr = normalised_residuals(net, current, res, critical_tol=critical_tol, model=model)
-        J = float(np.sum(nr.residual ** 2))
+        # precise rows are constraints: their eps is rounding over a tiny sigma, not a residual
+        J = float(np.sum(nr.residual[~nr._precise] ** 2))
         dof = int(kept.size - nr.n_free)
         p, alarm = _chi_square(J, dof, alpha)
         rn = nr.normalised

@@ -187,8 +187,9 @@ def format_bus_table(res, max_rows: int = 40) -> str:
 
 
 def _fit_line(res) -> list[str]:
-    """The chi-square test of the WLS fit (``||eps||^2`` on ``m - n`` degrees of freedom): a
-    file in the wrong units or sign convention fits far worse than its sigmas say."""
+    """The chi-square test of the WLS fit (``||eps||^2`` without the precise rows, which are
+    constraints, on ``m - n`` degrees of freedom): a file in the wrong units or sign
+    convention fits far worse than its sigmas say."""
     ms = res.measurement_set
     if res.info.get("criterion", "wls") != "wls" or ms is None or not res.success:
         return []
@@ -199,6 +200,11 @@ def _fit_line(res) -> list[str]:
     if dof <= 0:
         return []
     J = float(res.cost) ** 2
+    precise = np.asarray(res.info.get("precise", ()), dtype=np.int64)
+    if precise.size:  # constraints: their eps is rounding over a tiny sigma, not a residual
+        eps = (po.model_targets(ms) - po.build_model(res.net, ms).evaluate(res.z)) / ms.sigma
+        eps[precise] = 0.0
+        J = float(eps @ eps)
     p, alarm = chi_square_test(J, dof, 0.01)
     verdict = ("a gross error, or meters in other units or sign conventions than "
                "docs/measurements.md says (identify with --bad-data)" if alarm

@@ -349,3 +349,46 @@ def test_robust_criterion_is_refused(criterion):
     ms = po.synthesize(net, pf.V, "scada", sigma=0.01, rng=1)
     with pytest.raises(BadDataError, match="criterion"):
         po.identify_bad_data(net, ms, method=criterion, criterion=criterion)
+
+
+def _pypower_chi_square(name, ms, V, precise):
+    """``sum ((z - h(V)) / sigma)^2`` over the rows not in ``precise``, with h from pypower's
+    makeYbus (SCADA kinds: injections, |V|^2, flows; independent reference)."""
+    from pypower.api import ext2int, makeYbus, ppoption, runpf
+    import pypower.api as ppapi
+
+    ppc = runpf(getattr(ppapi, name)(), ppoption(VERBOSE=0, OUT_ALL=0))[0]
+    i2 = ext2int(ppc)
+    Yb, Yf, Yt = (Y.tocsr() for Y in makeYbus(i2["baseMVA"], i2["bus"], i2["branch"]))
+    f, t = i2["branch"][:, 0].astype(int), i2["branch"][:, 1].astype(int)
+    S = V * np.conj(Yb @ V)
+    Sf, St = V[f] * np.conj(Yf @ V), V[t] * np.conj(Yt @ V)
+    pos = {int(b): k for k, b in enumerate(ppc["bus"][:, 0].astype(int))}
+    h = np.empty(len(ms))
+    for i, (k, b, br, sd) in enumerate(zip(ms.kind, ms.bus, ms.branch, ms.side)):
+        if k in ("p_inj", "q_inj", "vm2"):
+            s = S[pos[int(b)]]
+            h[i] = {"p_inj": s.real, "q_inj": s.imag, "vm2": abs(V[pos[int(b)]]) ** 2}[k]
+        else:
+            s = Sf[br] if sd == "from" else St[br]
+            h[i] = s.real if k == "p_flow" else s.imag
+    e = (ms.value - h) / ms.sigma
+    return float(np.sum(np.delete(e, precise) ** 2))
+
+
+@pytest.mark.parametrize("zero_sigma", [1e-10, 1e-16])
+def test_chi_square_leaves_out_precise_rows(zero_sigma):
+    # zero injections are constraints: their eps is rounding over sigma.  With sigma 1e-16
+    # it was counted: J = 2 922 instead of 164 on m - n = 195, an alarm on clean data
+    net, pf = case_truth("case30")
+    ms = po.synthesize(net, pf.V, "scada", sigma=0.01, rng=1, zero_injection=True,
+                       zero_injection_sigma=zero_sigma)
+    precise = np.flatnonzero(ms.source == "pseudo")
+    assert precise.size == 10
+    rep = identify_bad_data(net, ms)
+    rd = rep.rounds[0]
+    J = _pypower_chi_square("case30", ms, rep.estimate.V, precise)
+    assert rd.dof == len(ms) - (2 * net.n_bus - 1)
+    assert abs(rd.chi2 - J) < 1e-6 * J
+    assert rd.p_value == pytest.approx(stats.chi2.sf(J, rd.dof), rel=1e-6)
+    assert not rd.alarm and rep.identified and rep.bad == ()

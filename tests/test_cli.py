@@ -131,3 +131,27 @@ def test_place_pmus_prints_the_optimum(capsys):
     assert main(["place-pmus", "case14", "--zero-injection", "no"]) == 0
     out = capsys.readouterr().out
     assert "case14: 4 PMUs" in out
+
+
+def test_fit_line_leaves_out_precise_rows(tmp_path, capsys):
+    # zero injections with sigma 1e-16 in a meter file are constraints: the fit line's
+    # ||eps||^2 counted their rounding over sigma (2 922 instead of 164 on 195 degrees of
+    # freedom: 'a gross error')
+    import numpy as np
+
+    import pmuse_opt as po
+    from tests.test_baddata import _pypower_chi_square
+
+    net = po.load_case("case30")
+    ms = po.synthesize(net, po.solve_power_flow(net).V, "scada", sigma=0.01, rng=1,
+                       zero_injection=True, zero_injection_sigma=1e-16)
+    path = str(tmp_path / "meters.csv")
+    ms.to_frame(net).to_csv(path, index=False)
+    assert main(["estimate", "case30", "--measurements", path, "--rows", "1"]) == 0
+    out = capsys.readouterr().out
+    J = float(out.split("||eps||^2 = ")[1].split()[0])
+    ms_read = po.read_measurements(path, net)
+    res = po.estimate(net, ms_read)
+    precise = np.flatnonzero(ms_read.source == "pseudo")
+    assert abs(J - _pypower_chi_square("case30", ms_read, res.V, precise)) < 1e-3 * J
+    assert "consistent with the sigmas" in out
