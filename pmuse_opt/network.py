@@ -47,7 +47,7 @@ _USED_COLUMNS = {
     "branch": {0: "F_BUS", 1: "T_BUS", 2: "BR_R", 3: "BR_X", 4: "BR_B", 8: "TAP",
                9: "SHIFT", 10: "BR_STATUS"},
 }
-_MIN_COLUMNS = {"bus": 13, "gen": 10, "branch": 11}
+_MIN_COLUMNS = {"bus": 13, "gen": 10, "branch": 11, "bus_geo": 2}
 
 
 def _plain(v):
@@ -821,6 +821,13 @@ def _ppc_from_source(name_or_path) -> tuple[str, dict]:
         ppc = {"baseMVA": base}
         for table in ("bus", "gen", "branch"):
             ppc[table] = _table(name_or_path[table], table, name)
+        if name_or_path.get("bus_geo") is not None:  # drawing positions (plot_network)
+            geo = _table(name_or_path["bus_geo"], "bus_geo", name)
+            if geo.shape != (ppc["bus"].shape[0], 2) or not np.all(np.isfinite(geo)):
+                raise CaseError(f"case {name!r}: `bus_geo` must hold one finite (x, y) row "
+                                f"per row of `bus` ({ppc['bus'].shape[0]} x 2); got shape "
+                                f"{geo.shape}")
+            ppc["bus_geo"] = geo
         return name, ppc
     if not isinstance(name_or_path, (str, os.PathLike)):
         raise CaseError(f"`name_or_path` must be a case name, a path to a .m file or a "
@@ -876,7 +883,8 @@ def load_case(name_or_path) -> Network:
     Network
         Admittance matrices from pypower's ``makeYbus`` in the bus order of the case
         (isolated buses removed).  Only ``baseMVA``, ``bus``, ``gen`` and ``branch`` are
-        read: DC lines (``mpc.dcline``) are left out, as MATPOWER's ``runpf`` leaves them
+        read (and a dict's ``bus_geo``, one ``(x, y)`` row per bus-table row, the
+        positions :func:`pmuse_opt.plot_network` draws): DC lines (``mpc.dcline``) are left out, as MATPOWER's ``runpf`` leaves them
         out unless ``toggle_dcline(mpc, 'on')`` is called (case_RTS_GMLC and
         case_SyntheticUSA have them); model a DC line's transfer as injections at its ends.
 

@@ -1,8 +1,8 @@
 """A picture of the network and an estimate: :func:`plot_network`.
 
 Buses are drawn at the case's coordinates when it has them (``net.ppc["bus_geo"]``, one
-``(x, y)`` row per bus, as :func:`pmuse_opt.from_pandapower` takes them from pandapower's
-``bus_geodata``), else at a force-directed layout computed once per network
+``(x, y)`` row per bus-table row, as :func:`pmuse_opt.load_case` takes them from a case
+dict's ``bus_geo``), else at a force-directed layout computed once per network
 (:attr:`Network.layout`).  Branches are grey lines; buses are coloured by the chosen
 quantity with a colour bar; meters are marked (a PMU by a ring around its bus, a SCADA
 bus meter by a dot, a flow meter by a tick on the branch near its metered end); meters
@@ -34,7 +34,13 @@ def _positions(net: Network) -> np.ndarray:
     geo = net.ppc.get("bus_geo") if hasattr(net.ppc, "get") else None
     if geo is not None:
         xy = np.asarray(geo, dtype=float)
-        if xy.shape == (net.n_bus, 2) and np.all(np.isfinite(xy)):
+        bus = np.asarray(net.ppc["bus"])
+        if not np.all(np.isfinite(xy)):
+            return net.layout
+        if xy.shape == (bus.shape[0], 2):
+            # one row per bus-table row: the state leaves the isolated (type 4) ones out
+            return xy[bus[:, 1] != 4]
+        if xy.shape == (net.n_bus, 2):  # one per bus of the state (set by hand)
             return xy
     return net.layout
 
@@ -163,7 +169,8 @@ def plot_network(net, result=None, *, quantity: str | None = None, ax=None, meas
     if quantity == "vm":
         c, cmap, clabel = np.abs(result.V), "viridis", "|V| (p.u.)"
     elif quantity == "va":
-        c, cmap, clabel = np.rad2deg(np.angle(result.V)), "twilight_shifted", "angle (deg)"
+        # not a cyclic map: the colour bar spans min..max, whose ends it would draw alike
+        c, cmap, clabel = np.rad2deg(np.angle(result.V)), "plasma", "angle (deg)"
     elif quantity == "residual":
         c = _bus_max(net, measurements, rn)
         cmap, clabel = "magma_r", "largest normalised residual at the bus"

@@ -198,6 +198,67 @@ def test_plot_labels_and_legend_hide_no_bus_or_meter():
     matplotlib.pyplot.close(fig)
 
 
+def _renumbered_case14_with_isolated_bus_first():
+    from pypower.api import case14
+
+    c = case14()
+    ids = {int(b): 1000 + 7 * int(b) ** 2 for b in c["bus"][:, 0]}
+    for table, cols in (("bus", [0]), ("gen", [0]), ("branch", [0, 1])):
+        for j in cols:
+            c[table][:, j] = [ids[int(b)] for b in c[table][:, j]]
+    iso = c["bus"][-1].copy()
+    iso[0], iso[1], iso[2], iso[3] = 5, 4, 0, 0
+    c["bus"] = np.vstack([iso, c["bus"][::-1]])
+    return c
+
+
+def test_plot_uses_a_case_dicts_bus_geo_with_an_isolated_bus_first():
+    # a case dict's bus_geo (one row per bus-table row) was dropped by load_case, and one
+    # of n_bus rows ignored with a type-4 row in the table: the spring layout was drawn
+    import matplotlib
+
+    matplotlib.use("Agg")
+    c = _renumbered_case14_with_isolated_bus_first()
+    geo = np.c_[c["bus"][:, 0], np.sqrt(c["bus"][:, 0])]   # x = the bus number
+    c["bus_geo"] = geo
+    net = po.load_case(c)
+    pf = po.solve_power_flow(net)
+    res = po.estimate(net, po.synthesize(net, pf.V, "scada", sigma=0.01, rng=0))
+    fig = po.plot_network(net, res, quantity="vm")
+    ax = fig.axes[0]
+    buses = ax.collections[1]
+    want = {int(b): (x, y) for b, (x, y) in zip(c["bus"][:, 0], geo) if b != 5}
+    drawn = {int(b): tuple(p) for b, p in zip(net.bus_ids, buses.get_offsets())}
+    assert drawn.keys() == want.keys()
+    for b, p in drawn.items():
+        assert p == pytest.approx(want[b])
+    for t in ax.texts:   # each label at its own bus
+        assert tuple(t.xy) == pytest.approx(want[int(t.get_text())])
+    matplotlib.pyplot.close(fig)
+    c["bus_geo"] = geo[1:]
+    with pytest.raises(po.CaseError, match="bus_geo"):
+        po.load_case(c)
+
+
+def test_plot_angle_colours_tell_the_extremes_apart():
+    # the angle map was cyclic (twilight_shifted) on a min..max colour bar: case30's most
+    # negative angle and its largest were drawn in nearly the same dark colour
+    import matplotlib
+
+    matplotlib.use("Agg")
+    net = po.load_case("case30")
+    pf = po.solve_power_flow(net)
+    res = po.estimate(net, po.synthesize(net, pf.V, "scada", sigma=0.01, rng=0))
+    fig = po.plot_network(net, res, quantity="va", labels=False)
+    sc = fig.axes[0].collections[1]
+    va = np.rad2deg(np.angle(pf.V))
+    assert np.abs(np.asarray(sc.get_array()) - va).max() < 1.0   # the buses' own angles
+    rgba = sc.to_rgba(np.asarray(sc.get_array()))
+    lo, hi = int(np.argmin(va)), int(np.argmax(va))
+    assert np.linalg.norm(rgba[lo, :3] - rgba[hi, :3]) > 0.5
+    matplotlib.pyplot.close(fig)
+
+
 def test_table_writers_refuse_a_file_path(tmp_path):
     net = po.load_case("case14")
     pf = po.solve_power_flow(net)
