@@ -506,11 +506,15 @@ class Estimator:
             raise SolverError(message.format(at=at, meter=self.layout.describe(at[-1]),
                                              got=a[at]))
 
+    def _warm(self) -> bool:
+        """Whether :attr:`last` can start the next solve (``x0="warm"``): there is one, and
+        it is finite and not the degenerate ``V = 0`` (:func:`_start` refuses that)."""
+        return self.last is not None and _can_start(self.last.x)
+
     def _start_of(self, x0) -> np.ndarray:
         """The starting state from ``x0`` ("flat", "warm" or an array), validated."""
         if isinstance(x0, str) and x0 == "warm":
-            return (self.net.flat_state() if self.last is None
-                    else _start(self.net, self.last.V))
+            return _start(self.net, self.last.V) if self._warm() else self.net.flat_state()
         if isinstance(x0, str) and x0 != "flat":
             raise SolverError(f"`x0` must be 'flat', 'warm' or an array; got {x0!r}")
         return _start(self.net, x0)
@@ -526,7 +530,8 @@ class Estimator:
             Their standard deviations; default the layout's.
         x0 : "flat", "warm" or array_like
             ``"flat"`` is ``v = [1_N; 0_N]``; ``"warm"`` the last estimate of this
-            Estimator (:attr:`last`; flat before the first; see the module docstring);
+            Estimator (:attr:`last`; flat before the first and after a degenerate one,
+            every ``|V| <= 1e-12``; see the module docstring);
             an array is the real Cartesian state ``[v_x; v_y]`` (length 2N) or complex
             voltages (length N).
 
@@ -547,7 +552,7 @@ class Estimator:
         lay = self.layout
         vals = lay.value if values is None else self._checked_values(values)
         sig = None if sigma is None else self._checked_sigma(sigma)
-        warm = isinstance(x0, str) and x0 == "warm" and self.last is not None
+        warm = isinstance(x0, str) and x0 == "warm" and self._warm()
         x = self._start_of(x0)
         model, w = self._target(vals, sig)
         ms = lay if values is None and sigma is None else lay.replace(
@@ -682,7 +687,8 @@ class Estimator:
             sigma (the whitened second row keeps weighing its partner by ``rho``).
         x0 : "warm" or "flat"
             ``"warm"``: each snapshot starts from the previous one's estimate (the first,
-            and one after a non-finite estimate, from flat); ``"flat"``: every snapshot
+            and one after a non-finite or degenerate estimate, every ``|V| <= 1e-12``,
+            from flat); ``"flat"``: every snapshot
             from ``v = [1_N; 0_N]``.  Either way snapshot ``t`` is, to the solver's
             tolerance, what :meth:`estimate` gives from the same start (module docstring).
         progress : bool
@@ -757,7 +763,7 @@ class Estimator:
                 rows.append((xs[:N] + 1j * xs[N:], res.success, res.status, res.nit, res.cost,
                              time.perf_counter() - t0))
                 if x0 == "warm":
-                    warm = bool(np.all(np.isfinite(xs)) and np.any(xs != 0))
+                    warm = _can_start(xs)
                     x = xs if warm else flat
                 bar.update(1)
         V, success, status, nit, cost, secs = (np.array(c) for c in zip(*rows))
@@ -856,11 +862,17 @@ def _start(net, x0) -> np.ndarray:
     """The starting state ``[v_x; v_y]`` from ``x0`` (validated,
     :func:`~pmuse_opt.build.start_state`), not all zero."""
     x = start_state(net, x0, SolverError)
-    N = net.n_bus
-    if np.max(np.hypot(x[:N], x[N:])) <= 1e-12:
+    if not _can_start(x):
         raise SolverError("`x0` is degenerate: every bus voltage is 0, where the Jacobian of "
                           "every power and magnitude measurement vanishes; start from 'flat'")
     return x
+
+
+def _can_start(x) -> bool:
+    """Whether the state ``[v_x; v_y]`` can start a solve: finite, and some bus voltage
+    above 1e-12 p.u. (at ``V = 0`` the Jacobian of every quadratic measurement vanishes)."""
+    N = x.size // 2
+    return bool(np.all(np.isfinite(x)) and np.max(np.hypot(x[:N], x[N:])) > 1e-12)
 
 
 def connect(scheduler: str, timeout: float, error=SolverError, raise_hint="the timeout"):

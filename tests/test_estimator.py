@@ -391,3 +391,44 @@ def test_labelled_values_are_taken_by_label(c30):
         est.estimate(bad)
     with pytest.raises(po.SolverError, match="lacks the meter"):
         est.estimate(pd.Series(values[1][:-1], index=labels[:-1]))
+
+
+def _runpf_truth(net, level):
+    """pypower's own power flow of the case with every load and generation times ``level``
+    (bus voltages in ``net.bus_ids`` order)."""
+    import copy
+
+    from pypower.api import ppoption, runpf
+
+    ppc = copy.deepcopy(dict(net.ppc))
+    for key in ("bus", "gen", "branch"):
+        ppc[key] = np.array(ppc[key], dtype=float)
+    ppc["bus"][:, 2:4] *= level    # PD, QD
+    ppc["gen"][:, 1] *= level      # PG
+    result, ok = runpf(ppc, ppoption(VERBOSE=0, OUT_ALL=0, PF_TOL=1e-12))
+    assert ok
+    bus = result["bus"]
+    V = dict(zip(bus[:, 0].astype(int), bus[:, 7] * np.exp(1j * np.deg2rad(bus[:, 8]))))
+    return np.array([V[int(b)] for b in net.bus_ids])
+
+
+def test_a_snapshot_estimated_at_v_zero_does_not_start_the_next(c30):
+    # a snapshot of zeros (a dropped telemetry frame) ends at the trivial point V ~ 0
+    # (success False); the next "warm" snapshot starts from flat, as from a first one:
+    # estimate(x0="warm") raised "`x0` is degenerate", the series started from V ~ 0
+    net, _ = c30
+    truths = [_runpf_truth(net, lv) for lv in (0.9, 1.1)]
+    exact = [po.synthesize(net, V, "scada", sigma=0.0, record_sigma=SIGMA) for V in truths]
+    values = np.stack([exact[0].value, np.zeros(len(exact[0])), exact[1].value])
+    est = Estimator(net, exact[0])
+    est.estimate(values[0])
+    dead = est.estimate(values[1], x0="warm")
+    assert not dead.success and np.abs(dead.V).max() <= 1e-12
+    after = est.estimate(values[2], x0="warm")
+    assert after.success
+    np.testing.assert_allclose(after.V, truths[1], rtol=0, atol=1e-8)
+    res = est.series(values)
+    assert res.success.tolist() == [True, False, True]
+    np.testing.assert_allclose(res.V[2], truths[1], rtol=0, atol=1e-8)
+    # the same start as a first snapshot's: the iterations of a flat start
+    assert res.nit[2] == po.estimate(net, exact[1]).nit
