@@ -607,6 +607,16 @@ def test_tracker_built_on_an_estimator_plan(case14):
     np.testing.assert_allclose(a.state, b.state, rtol=0, atol=1e-12)
 
 
+def _step_both_forms(tr, t, z, truth):
+    """One step of the dense and the information form (``tr``: a dict of both) with the
+    same values: their states agree to 1e-9 and their variances to 1e-6 (relative)."""
+    out = {f: tr[f].step(t, z, truth=truth) for f in tr}
+    np.testing.assert_allclose(out["information"].state, out["dense"].state, atol=1e-9)
+    np.testing.assert_allclose(out["information"].covariance_diag,
+                               out["dense"].covariance_diag, rtol=1e-6)
+    return out
+
+
 def test_information_form_equals_the_dense_form_without_process_noise(case14):
     """With (almost) no process noise the posterior information stays on the chordal
     pattern (it is a gain matrix), so the completion is exact and the information form is
@@ -622,10 +632,7 @@ def test_information_form_equals_the_dense_form_without_process_noise(case14):
             + np.asarray(lay.sigma) * rng.standard_normal(len(lay))
         if k % 5:
             z[:ns] = np.nan
-        out = {f: tr[f].step(k / 30, z, truth=truth) for f in tr}
-        np.testing.assert_allclose(out["information"].state, out["dense"].state, atol=1e-9)
-        np.testing.assert_allclose(out["information"].covariance_diag,
-                                   out["dense"].covariance_diag, rtol=1e-6)
+        out = _step_both_forms(tr, k / 30, z, truth)
         assert out["information"].nees == pytest.approx(out["dense"].nees, rel=1e-5)
 
 
@@ -1147,8 +1154,5 @@ def test_the_information_form_takes_a_process_noise_of_zeros(case14):
         z = exact + np.asarray(lay.sigma) * rng.standard_normal(len(lay))
         if k % 15:
             z[:ns] = np.nan
-        out = {f: tr[f].step(k / 30, z, truth=truth) for f in tr}
-        np.testing.assert_allclose(out["information"].state, out["dense"].state, atol=1e-9)
-        np.testing.assert_allclose(out["information"].covariance_diag,
-                                   out["dense"].covariance_diag, rtol=1e-6)
+        out = _step_both_forms(tr, k / 30, z, truth)
     assert out["dense"].nees < stats.chi2.ppf(0.999, 2 * net.n_bus)
