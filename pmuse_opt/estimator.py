@@ -530,8 +530,8 @@ class Estimator:
             Their standard deviations; default the layout's.
         x0 : "flat", "warm" or array_like
             ``"flat"`` is ``v = [1_N; 0_N]``; ``"warm"`` the last estimate of this
-            Estimator (:attr:`last`; flat before the first and after a degenerate one,
-            every ``|V| <= 1e-12``; see the module docstring);
+            Estimator (:attr:`last`; flat before the first and after a non-finite or
+            degenerate one, every ``|V| <= 1e-12``; see the module docstring);
             an array is the real Cartesian state ``[v_x; v_y]`` (length 2N) or complex
             voltages (length N).
 

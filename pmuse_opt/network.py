@@ -907,7 +907,8 @@ def load_case(name_or_path) -> Network:
         (about 6.7e3) times the case's median, for which the estimator's gain matrix
         would be too ill-conditioned to give the state to :data:`TRUSTED_STATE_ERROR`;
         no reference (type 3) bus with an in-service generator; a bus not connected to
-        such a reference bus by in-service branches.
+        such a reference bus by in-service branches; a dict's ``bus_geo`` that is not one
+        finite ``(x, y)`` row per bus-table row.
     """
     name, ppc = _ppc_from_source(name_or_path)
     return _network_from_ppc(name, ppc)

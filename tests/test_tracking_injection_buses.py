@@ -112,3 +112,30 @@ def test_scenario_tracker_follows_the_wind_at_a_zero_injection_bus(case57, wind5
                                        atol=1e-6)   # the power flow's injection
             err.append(spec.evaluate(np.append(out.state, 1.0))[p4] - spec.evaluate(truth)[p4])
     assert np.sqrt(np.mean(np.square(err[-int(sc.rate):]))) < 0.1
+
+
+@pytest.mark.parametrize("options", [{}, dict(CONSISTENCY_OPTIONS)], ids=["random walk",
+                                                                           "closest variant"])
+def test_held_rows_keep_no_noise_through_the_identification(wind57, options):
+    """The held rows (zero injections, |V|^2 set points) have no process noise where the
+    dense form's projection holds them, and keep none through the on-line identification of
+    PMU frames, a scan (frame 60) and the wind's onset (2 s); without the projection they
+    walk at q_min.  The other rows are identified (they move off their start)."""
+    sc, st, setup = wind57
+    lay = MeasurementSet.concat([st.scada, st.pmu])
+    ns = len(st.scada)
+    scans = set(int(f) for f in st.scada_frames)
+    trackers = {held: Tracker(sc.net, lay, form="dense", injection_buses=(4,),
+                              project_held=held, **options) for held in (True, False)}
+    d0 = trackers[True].d.copy()
+    v = np.full(len(lay), np.nan)
+    for k in range(75):
+        v[:ns] = st.scada_values[st.last_scan(k)] if k in scans else np.nan
+        v[ns:] = st.pmu_values[k]
+        for tr in trackers.values():
+            tr.step(float(sc.t[k]), v)
+        held = trackers[True]._held     # after every step: the scan's and the PMU frames'
+        np.testing.assert_array_equal(trackers[True].d[held], 0.0)
+        np.testing.assert_array_equal(trackers[False].d[held], trackers[False].q_min)
+    free = np.setdiff1d(np.arange(trackers[True].n_noise), held)
+    assert np.any(trackers[True].d[free] != d0[free])

@@ -30,6 +30,7 @@ from __future__ import annotations
 import itertools
 import math
 from dataclasses import dataclass
+from fractions import Fraction
 from functools import cached_property
 from math import comb
 
@@ -338,8 +339,14 @@ class PolynomialSystem:
                 try:  # the correctly rounded sum: 1e16 + 1 - 1e16 is 1, not 0
                     c = math.fsum(cs)
                 except OverflowError:
-                    raise ModelError(f"equation {i}: the coefficients of the exponents {e} "
-                                     "overflow the floating-point range when summed") from None
+                    # fsum refuses an intermediate overflow (1e308 + 1e308 - 1e308) even
+                    # when the sum is finite: the exact sum, rounded once, decides
+                    try:
+                        c = float(sum(map(Fraction, cs)))
+                    except OverflowError:
+                        raise ModelError(f"equation {i}: the coefficients of the exponents "
+                                         f"{e} overflow the floating-point range when "
+                                         "summed") from None
                 if c != 0.0:
                     kept.append((e, c))
             if not kept:

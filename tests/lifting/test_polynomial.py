@@ -272,3 +272,17 @@ def test_a_coefficient_that_underflows_is_refused_not_dropped(text):
     with pytest.raises(ModelError, match="outside the floating-point range"):
         PolynomialSystem.from_equations(text, "x")
     assert PolynomialSystem.from_equations("x**2 + 1e-320", "x").terms[0][-1] == ((0,), 1e-320)
+
+
+def test_from_terms_sums_a_finite_total_through_an_intermediate_overflow():
+    """1e308 + 1e308 - 1e308 is 1e308 (reference: exact rational arithmetic with
+    fractions.Fraction), although the partial sums overflow (left to right and inside
+    math.fsum, which raises "intermediate overflow"): 1e308 x**2 - 1e308 = 0 is a system
+    with the roots +-1, not an overflow."""
+    from fractions import Fraction
+    coefs = [1e308, 1e308, -1e308]
+    exact = float(sum(Fraction(c) for c in coefs))
+    ps = PolynomialSystem.from_terms([[((2,), c) for c in coefs] + [((0,), -1e308)]], "x")
+    assert dict(ps.terms[0])[(2,)] == exact == 1e308
+    np.testing.assert_allclose(np.sort(np.roots(ps.univariate_coefficients())), [-1.0, 1.0],
+                               rtol=1e-14)
