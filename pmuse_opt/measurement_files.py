@@ -11,9 +11,10 @@ kind          ``p_inj``, ``q_inj``, ``p_flow``, ``q_flow``, ``vm``, ``im``,
               (``vm2``, ``im2``, ``v_re``, ``v_im``, ``i_re``, ``i_im``)
 bus           bus id (bus kinds)
 from_bus,     the branch (branch kinds), as written in the case's branch table;
-to_bus,       ``circuit`` (default 1) tells parallel branches apart
-circuit       (:func:`pmuse_opt.tables.branch_circuits`); ``branch`` (0-based row
-              of the branch table) may be given instead
+to_bus,       ``circuit`` tells parallel branches apart
+circuit       (:func:`pmuse_opt.tables.branch_circuits`; default 1, required on a pair
+              with parallel branches); ``branch`` (0-based row of the branch table)
+              may be given instead
 side          ``from`` or ``to``: the end where the meter sits (branch kinds)
 value         the measured value (the magnitude for ``v_phasor``/``i_phasor``)
 angle         the phasor's angle (``v_phasor``, ``i_phasor``)
@@ -77,6 +78,7 @@ import csv
 import math
 import os
 import re
+from collections import Counter
 from typing import Any
 
 import numpy as np
@@ -423,6 +425,7 @@ def read_measurements(source, net: Network, *, unit: str = "pu", angle_unit: str
     circuits = net.branch_circuit
     key_to_row = {(int(f), int(t), int(c)): r for r, (f, t, c) in
                   enumerate(zip(net.branch[:, 0], net.branch[:, 1], circuits))}
+    n_circuits = Counter(k[:2] for k in key_to_row)     # branches per (from, to)
     kv = net.base_kv
     pos = net.bus_index
     base = float(net.base_mva)
@@ -459,7 +462,7 @@ def read_measurements(source, net: Network, *, unit: str = "pu", angle_unit: str
                     row.fail(f"a bus meter takes `bus`, not `{col}`")
             bus = row.integer("bus")
             if bus not in pos:
-                row.fail(f"`bus` = {bus} is not a bus of {net.name}")
+                row.fail(f"`bus` = {net.not_a_bus(bus)}")
             rec["bus"] = bus
             end_bus = pos[bus]
         else:
@@ -480,6 +483,10 @@ def read_measurements(source, net: Network, *, unit: str = "pu", angle_unit: str
                              f"{net.name} (0..{net.n_branch - 1})")
             else:
                 f, tb = row.integer("from_bus"), row.integer("to_bus")
+                n_c = n_circuits.get((f, tb), 0)
+                if n_c > 1 and not row.has("circuit"):
+                    row.fail(f"{f} -> {tb} has circuits 1..{n_c} in {net.name} (parallel "
+                             f"branches): give `circuit`, or `branch`")
                 c = row.integer("circuit", 1)
                 br = key_to_row.get((f, tb, c))
                 if br is None:
@@ -487,8 +494,7 @@ def read_measurements(source, net: Network, *, unit: str = "pu", angle_unit: str
                     if (tb, f, c) in key_to_row:
                         hint = (f"; the case has it as {tb} -> {f}: swap `from_bus` and "
                                 f"`to_bus` and the `side`")
-                    elif any(k[:2] == (f, tb) for k in key_to_row):
-                        n_c = sum(1 for k in key_to_row if k[:2] == (f, tb))
+                    elif n_c:
                         hint = f"; {f} -> {tb} has circuits 1..{n_c}"
                     row.fail(f"no branch {f} -> {tb} circuit {c} in {net.name}{hint}")
             if not net.branch_in_service[br]:

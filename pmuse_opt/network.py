@@ -126,6 +126,21 @@ class Network:
         """Map from external bus id to its position in the state."""
         return {int(b): k for k, b in enumerate(self.bus_ids)}
 
+    def not_a_bus(self, b) -> str:
+        """Why external id ``b`` has no position in the state (for an error message): an
+        isolated (type 4) bus of the case's bus table, or no bus of the case."""
+        bus = np.asarray(self.ppc["bus"])
+        iso = bus[bus[:, _BUS_TYPE] == _ISOLATED, _BUS_I]
+        try:
+            isolated = bool(np.any(iso == float(b)))
+        except (TypeError, ValueError):
+            isolated = False
+        if isolated:
+            return (f"{_plain(b)} is an isolated (type 4) bus of {self.name}: it is not in "
+                    f"the state and takes no meter")
+        return (f"{_plain(b)} is not a bus of {self.name} (bus ids range "
+                f"{int(self.bus_ids.min())}..{int(self.bus_ids.max())})")
+
     @cached_property
     def branch_in_service(self) -> np.ndarray:
         """Boolean mask over branch rows."""
@@ -194,10 +209,7 @@ class Network:
             try:
                 out[k] = lookup[int(b)]
             except (KeyError, TypeError, ValueError):
-                raise CaseError(
-                    f"`{what}` {_plain(b)} is not a bus of {self.name} "
-                    f"(bus ids range {int(self.bus_ids.min())}..{int(self.bus_ids.max())})"
-                ) from None
+                raise CaseError(f"`{what}` {self.not_a_bus(b)}") from None
         return out
 
     def incident_branches(self, bus: int) -> list[tuple[int, str]]:

@@ -196,3 +196,64 @@ def test_island_whose_only_type3_bus_has_no_generator_is_refused():
     with pytest.raises(po.CaseError, match=r"2 bus\(es\) \(7, 8\) are not connected to a "
                                            r"reference \(type 3\) bus with an in-service"):
         po.load_case(ppc)
+
+
+def test_a_meter_on_the_isolated_bus_is_refused_as_isolated():
+    """Bus 5 is in the case's bus table as type 4: a meter or a PMU there is refused saying
+    so, not as a bus the case does not have (a bus id the case lacks keeps that message)."""
+    ppc, _ = _awkward_case14(tie=False)
+    assert ppc["bus"][0, 0] == 5 and ppc["bus"][0, 1] == 4
+    net = po.load_case(ppc)
+    row = {"kind": "vm", "bus": 5, "value": 345.0, "sigma": 1.0, "unit": "kV"}
+    with pytest.raises(po.MeasurementError, match=r"row 0 \(vm\): `bus` = 5 is an isolated "
+                                                  r"\(type 4\) bus of "):
+        po.read_measurements(pd.DataFrame([row]), net)
+    with pytest.raises(po.MeasurementError, match=r"`bus` = 6 is not a bus of .* \(bus ids "
+                                                  r"range 1007\.\."):
+        po.read_measurements(pd.DataFrame([dict(row, bus=6)]), net)
+    with pytest.raises(po.PmuseError, match=r"`existing PMU bus` 5 is an isolated \(type 4\)"):
+        po.place_pmus(net, existing=[5])
+
+
+def test_a_flow_meter_on_a_parallel_pair_needs_its_circuit():
+    """The awkward case has two branches 1028 -> 1112 (circuits 1 and 2, different
+    impedances).  A meter row without `circuit` on that pair is ambiguous: read as circuit 1
+    it moved the second line's meters onto the first, and these exact meters gave a state
+    7e-3 p.u. and 0.38 degrees from runpf's (on a case whose parallel lines differ less, the
+    chi-square test of the fit did not see it).  It is refused, naming the row; with
+    `circuit` the exact meters give runpf's state."""
+    ppc, new = _awkward_case14(tie=False)
+    net = po.load_case(ppc)
+    pf = _truth(ppc)
+    V, kv = _voltages(net, pf)
+    b = pf["branch"]
+    f, t = new[2], new[4]
+    pair = np.flatnonzero((b[:, 0] == f) & (b[:, 1] == t))
+    assert pair.size == 2 and list(net.branch_circuit[pair]) == [1, 2]
+    rows = []
+    for k, bid in enumerate(net.bus_ids):
+        rows.append({"kind": "vm", "bus": int(bid), "value": abs(V[k]) * kv[int(bid)],
+                     "sigma": 0.5, "unit": "kV"})
+    for r in np.flatnonzero(b[:, 10] > 0):
+        for kind, side, j, unit in (("p_flow", "from", 13, "MW"), ("q_flow", "from", 14, "MVAr"),
+                                    ("p_flow", "to", 15, "MW"), ("q_flow", "to", 16, "MVAr")):
+            rows.append({"kind": kind, "from_bus": int(b[r, 0]), "to_bus": int(b[r, 1]),
+                         "circuit": int(net.branch_circuit[r]), "side": side,
+                         "value": b[r, j], "sigma": 0.5, "unit": unit})
+    frame = pd.DataFrame(rows)
+    est = po.estimate(net, po.read_measurements(frame, net))
+    assert est.success
+    np.testing.assert_allclose(est.V, V, rtol=0, atol=1e-8)
+    on_pair = (frame["from_bus"] == f) & (frame["to_bus"] == t)
+    first = int(np.flatnonzero(on_pair)[0])
+    no_circuit = frame.copy()
+    no_circuit.loc[on_pair, "circuit"] = np.nan
+    with pytest.raises(po.MeasurementError, match=rf"row {first} \(p_flow\): {f} -> {t} has "
+                                                  rf"circuits 1\.\.2 in .*give `circuit`"):
+        po.read_measurements(no_circuit, net)
+    # a branch with one circuit still takes the default
+    single = (frame["from_bus"].notna() & ~on_pair).to_numpy()
+    no_circuit.loc[single, "circuit"] = np.nan
+    no_circuit = no_circuit[~on_pair]
+    assert po.read_measurements(no_circuit, net).branch.tolist() == \
+        po.read_measurements(frame[~on_pair], net).branch.tolist()
