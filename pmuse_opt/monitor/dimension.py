@@ -88,12 +88,15 @@ def _pair_counts(points: np.ndarray, radii: np.ndarray, theiler: int) -> tuple[n
     m = points.shape[0]
     tree = cKDTree(points)
     ordered = np.asarray(tree.count_neighbors(tree, radii), dtype=np.int64)
-    # ordered counts every pair twice and every point with itself once (offset 0)
+    # ordered counts every pair twice and every point with itself once (offset 0); the tree
+    # compares squared distances with squared radii, so the near-diagonal pairs are too (the
+    # square root of a squared distance can round onto a radius the tree found it beyond)
     near = np.full(radii.size, m, dtype=np.int64)
+    r2 = radii * radii
     for k in range(1, min(theiler, m - 1) + 1):
-        d = np.sqrt(np.sum((points[k:] - points[:-k]) ** 2, axis=1))
-        d.sort()
-        near += 2 * np.searchsorted(d, radii, side="right")
+        d2 = np.sum((points[k:] - points[:-k]) ** 2, axis=1)
+        d2.sort()
+        near += 2 * np.searchsorted(d2, r2, side="right")
     counts = (ordered - near) // 2
     n_allowed = (m - theiler) * (m - theiler - 1) // 2 if m > theiler + 1 else 0
     return counts, int(n_allowed)
@@ -267,7 +270,8 @@ def correlation_dimension(x, *, dim: int, lag: int = 1, theiler: int | None = No
     ``C <= max_csum``, at least twice the series' resolution: the smallest gap between two
     distinct sample values, below which ``C`` counts only coincident vectors and is flat), the
     window spanning ``min_decades`` decades on which ``log C`` is most linear (smallest RMS
-    residual); if the usable radii span less than that, all of them are fitted. This rule
+    residual); if the usable radii span less than that, all of them are fitted (at least 4
+    radii are needed, else :class:`MonitorError`). This rule
     reproduced Hénon (1.21), Lorenz (2.05) and the growth of ``D2`` with ``dim`` for white
     noise on series of 6 000–12 000 points. The spread over initial conditions is that of the
     data, not of the rule: over 20 random initial conditions at
@@ -326,11 +330,11 @@ def correlation_dimension(x, *, dim: int, lag: int = 1, theiler: int | None = No
     levels = np.unique(arr)
     resolution = float(np.min(np.diff(levels))) if levels.size > 1 else 0.0
     use = np.flatnonzero((counts >= min_pairs) & (csum <= max_csum) & (r >= 2.0 * resolution))
-    if use.size < 2:
-        raise MonitorError(f"no radius has between {min_pairs} pairs and C = {max_csum} above "
-                           f"twice the series' resolution ({resolution:g}); the series (n = "
-                           f"{arr.size}) is too short, too coarsely quantised, or `radii` "
-                           f"misses the scaling range")
+    if use.size == 0 or use[-1] - use[0] < 3:  # most_linear_window fits 4 radii at least
+        raise MonitorError(f"fewer than 4 radii have between {min_pairs} pairs and C = "
+                           f"{max_csum} above twice the series' resolution ({resolution:g}); "
+                           f"the series (n = {arr.size}) is too short, too coarsely quantised, "
+                           f"or `radii` misses the scaling range")
     use = np.arange(use[0], use[-1] + 1)
     u, v = log_r[use], np.log(csum[use])
     span = min(min_decades * np.log(10.0), u[-1] - u[0])

@@ -11,7 +11,9 @@ samples.  At that size a KD-tree costs more to build and traverse than comparing
   squared radii, as :class:`scipy.spatial.cKDTree` does for ``p = 2``);
 * :func:`nearest_outside` -- for each of the first ``n`` vectors, its nearest neighbour
   among them with ``|i - j| > theiler`` (``-1`` if none; ties go to the lowest index), as
-  :func:`pmuse_opt.monitor.embedding.nearest_outside_window`;
+  :func:`pmuse_opt.monitor.embedding.nearest_outside_window` except among equidistant
+  neighbours, which the KD-tree there returns in its own order (a quantised series has many:
+  the exponents of 24 windows of a stream quantised to 0.1 then differed by up to 0.03 per s);
 * :func:`track_distances` -- ``||X_{i+k} - X_{j+k}||`` for the pairs and ``k = 0..horizon``
   (Rosenstein's divergence curve before its logarithm and mean), each squared norm summed
   in order (the compiled code may contract products and sums differently from numpy, so

@@ -352,7 +352,9 @@ class SituationalAwareness:
         neighbours ``j(i)`` outside the Theiler window found by direct comparison
         (:func:`pmuse_opt.monitor.kernels.nearest_outside`) instead of a KD-tree, the
         distances computed as numpy does (:func:`~pmuse_opt.monitor.kernels.track_distances`)
-        and their logarithms averaged by numpy; the fit is the library's.
+        and their logarithms averaged by numpy; the fit is the library's. Among equidistant
+        neighbours (a quantised series) the two may choose differently, and the exponents then
+        differ (by up to 0.03 per s, on exponents of 0.01-0.67, on a stream quantised to 0.1).
         """
         dt = float((times[-1] - times[0]) / (times.size - 1))
         if values.size < 10 or not (np.isfinite(dt) and dt > 0):

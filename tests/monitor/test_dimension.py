@@ -36,6 +36,17 @@ def test_correlation_sum_is_one_beyond_the_diameter():
     np.testing.assert_allclose(correlation_sum(x, [10.0], dim=3, lag=2, theiler=5), [1.0])
 
 
+def test_near_diagonal_pairs_on_a_radius_are_subtracted_as_the_tree_counted_them():
+    # ramp 0.1 k, dim 2, theiler 1: the allowed pairs (offset >= 2) are 0.2 sqrt(2) (j - i)
+    # apart, so C = 0 below 0.28 and C(0.3) = 47 / 1128 (the 47 pairs at offset 2 of the 49
+    # vectors, out of 48 * 47 / 2 allowed ones); the offset-1 pairs (excluded) lie on the
+    # radius 0.1 sqrt(2), where a square root rounded some inside, a squared distance not:
+    # C was -0.0035
+    x = 0.1 * np.arange(50.0)
+    c = correlation_sum(x, [0.1 * np.sqrt(2.0), 0.3], dim=2, lag=1, theiler=1)
+    np.testing.assert_allclose(c, [0.0, 47 / 1128], rtol=0, atol=1e-15)
+
+
 def test_henon_correlation_dimension(henon):
     # Grassberger & Procaccia (1983): D2 = 1.21 +- 0.01 for the Hénon attractor
     res = correlation_dimension(henon, dim=2)
@@ -121,3 +132,12 @@ def test_quantised_series_is_not_fitted_on_the_coincidence_plateau():
     res = correlation_dimension(x, dim=2)
     assert res.fit_range[0] >= 2 * 0.003 * (1 - 1e-9)
     np.testing.assert_allclose(res.value, 1.21, atol=0.05)
+
+
+def test_too_few_usable_radii_is_refused_as_a_too_short_series():
+    # white noise, n = 200, dim 2: two or three default radii hold 1000 pairs with C <= 0.1;
+    # the automatic rule fits 4 at least and said "no window spans 0.230259 ...; the usable
+    # range spans 0.230259", which names neither the series nor its length
+    x = np.random.default_rng(0).standard_normal(200)
+    with pytest.raises(MonitorError, match=r"fewer than 4 radii .*\(n = 200\) is too short"):
+        correlation_dimension(x, dim=2)
