@@ -901,14 +901,21 @@ def _solve_checked(b, P, Lp, Li, Lx, Dinv, Ap, Ai, Ax, shift):
     if not np.all(np.isfinite(out)):
         return out, np.nan, np.nan
     yp = _symv_padded(Ap, Ai, Ax, x)
+    # the norms scaled by max |b| (b scales like w^2: its squares may overflow)
+    top = 0.0
+    for k in range(P.size):
+        if P[k] >= 0:
+            top = max(top, abs(bp[k]))
+    if top == 0.0:
+        top = 1.0
     rr = 0.0
     bb = 0.0
     for k in range(P.size):
         if P[k] >= 0:
-            d = (yp[k] + shift * x[k]) - bp[k]
+            d = ((yp[k] + shift * x[k]) - bp[k]) / top
             rr += d * d
-            bb += bp[k] * bp[k]
-    return out, np.sqrt(rr), np.sqrt(bb)
+            bb += (bp[k] / top) * (bp[k] / top)
+    return out, top * np.sqrt(rr), top * np.sqrt(bb)
 
 
 def block_solve_checked(st: BlockPlan, Lx, Dinv, Ax, b, shift: float = 0.0):

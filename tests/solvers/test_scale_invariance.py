@@ -250,3 +250,21 @@ def test_raw_weights_outside_the_range_are_refused(weight, what):
             po.solve(model, net.flat_state(), weights=w)
         with pytest.raises(po.ModelError, match=rf"measurement 3 \(.*bus 4\).*{what}"):
             FrameSolver(model).solve(net.flat_state(), ms.value, w)
+
+
+@pytest.mark.parametrize("method", INVARIANT)
+def test_case118_exact_data_at_tiny_sigmas_give_the_pypower_state(method):
+    """On case118 (2x2 block factorization) every sigma times 1e-90 or 1e-140 failed at
+    iteration 0 ("singular"): the solve's residual check summed squares of a right-hand
+    side of order w^2 (~1e187), which overflowed.  Reference: pypower's runpf."""
+    from pypower.api import case118, ppoption, runpf
+
+    r, ok = runpf(case118(), ppoption(VERBOSE=0, OUT_ALL=0))
+    assert ok
+    V_ref = r["bus"][:, 7] * np.exp(1j * np.deg2rad(r["bus"][:, 8]))
+    net, pf = case_truth("case118")
+    ms = po.synthesize(net, pf.V, "scada")
+    for c in (1e-90, 1e-140):
+        res = po.estimate(net, _scaled(ms, c), method=method)
+        assert res.success and res.nit > 0, (c, res.status, res.message)
+        np.testing.assert_allclose(res.V, V_ref, rtol=0, atol=1e-8, err_msg=f"c={c}")
