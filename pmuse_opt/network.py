@@ -126,6 +126,13 @@ class Network:
         """Map from external bus id to its position in the state."""
         return {int(b): k for k, b in enumerate(self.bus_ids)}
 
+    @cached_property
+    def bus_rows(self) -> np.ndarray:
+        """Row of the case's bus table of each bus of the state (``bus_ids`` order: the
+        table's order without its isolated, type 4, rows)."""
+        bus = np.asarray(self.ppc["bus"])
+        return _freeze(np.flatnonzero(bus[:, _BUS_TYPE] != _ISOLATED))
+
     def not_a_bus(self, b) -> str:
         """Why external id ``b`` has no position in the state (for an error message): an
         isolated (type 4) bus of the case's bus table, or no bus of the case."""
@@ -236,9 +243,7 @@ class Network:
     def base_kv(self) -> np.ndarray:
         """Base voltage of every bus in kV (line to line; the case's BASE_KV, 0 where the
         case gives none, as MATPOWER's case14 does), ``bus_ids`` order."""
-        bus = np.asarray(self.ppc["bus"])
-        row = {int(b): r for r, b in enumerate(bus[:, _BUS_I].astype(np.int64))}
-        kv = np.array(bus[[row[int(b)] for b in self.bus_ids], 9], dtype=float)
+        kv = np.array(np.asarray(self.ppc["bus"])[self.bus_rows, 9], dtype=float)
         kv.setflags(write=False)
         return kv
 

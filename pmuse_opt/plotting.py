@@ -34,12 +34,11 @@ def _positions(net: Network) -> np.ndarray:
     geo = net.ppc.get("bus_geo") if hasattr(net.ppc, "get") else None
     if geo is not None:
         xy = np.asarray(geo, dtype=float)
-        bus = np.asarray(net.ppc["bus"])
         if not np.all(np.isfinite(xy)):
             return net.layout
-        if xy.shape == (bus.shape[0], 2):
+        if xy.shape == (np.shape(net.ppc["bus"])[0], 2):
             # one row per bus-table row: the state leaves the isolated (type 4) ones out
-            return xy[bus[:, 1] != 4]
+            return xy[net.bus_rows]
         if xy.shape == (net.n_bus, 2):  # one per bus of the state (set by hand)
             return xy
     return net.layout

@@ -1437,9 +1437,14 @@ class Tracker:
                 raise ModelError("Tracker.step `truth` must be finite; got NaN or infinity")
         return float(t), z, present, pat, tau, truth
 
-    def _observes(self, rows):
-        """Whether the linear rows ``rows`` alone determine the state: the structural rank
-        of their (constant) Jacobian is 2N (the PMUs observe the network)."""
+    def _resolves(self, rows, linear) -> bool:
+        """Whether this step resolves the initial prior (``_unresolved`` until then): its
+        rows are nonlinear (a scan), or linear rows whose (constant) Jacobian has structural
+        rank 2N (the PMUs alone observe the network)."""
+        if not self._unresolved:
+            return False
+        if not linear:
+            return True
         J = self._L[rows] if self._L is not None else self._J[rows]
         return bool(structural_rank(sp.csr_matrix(J)) == self.n)
 
@@ -1570,7 +1575,7 @@ class Tracker:
         dt = 0.0 if self.t is None else t - self.t
         rows, linear, pmu = pat.rows, pat.linear, pat.pmu
         k, n = self.n_noise, self.n
-        resolving = self._unresolved and (not linear or self._observes(rows))
+        resolving = self._resolves(rows, linear)
         # ---- prediction (diagonal in y: the noise rows are coordinates of y)
         x_pred = self.x + self.trend * dt if self.transition == "holt" else self.x
         fac = self.alarm_inflation if alarm else 1.0
@@ -2356,7 +2361,7 @@ class Tracker:
         if self.transition == "holt" and dt > 0 and linear:
             self.trend = self.beta * (x - self.x) / dt + (1 - self.beta) * self.trend
         self.x, self.t = x, t
-        self._unresolved = self._unresolved and not (not linear or self._observes(rows))
+        self._unresolved = self._unresolved and not self._resolves(rows, linear)
         self._zd, self._zl = Z
         self._since_sudden = 0 if sudden else self._since_sudden + 1
         self._since_lin += 1

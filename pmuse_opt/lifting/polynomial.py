@@ -295,7 +295,7 @@ class PolynomialSystem:
     def from_terms(cls, terms, variables) -> "PolynomialSystem":
         """A system from its terms: ``terms[i]`` is a sequence of ``(exponents, coefficient)``.
 
-        Repeated exponents in one equation are summed (correctly rounded, ``math.fsum``);
+        Repeated exponents in one equation are summed (exactly, rounded once);
         zero coefficients are dropped.
 
         Raises
@@ -336,17 +336,12 @@ class PolynomialSystem:
                 merged.setdefault(key, []).append(float(c))
             kept = []
             for e, cs in merged.items():
-                try:  # the correctly rounded sum: 1e16 + 1 - 1e16 is 1, not 0
-                    c = math.fsum(cs)
+                try:  # the exact sum rounded once: 1e16 + 1 - 1e16 is 1 (0 left to right),
+                    # 1e308 + 1e308 - 1e308 is 1e308 (inf left to right; math.fsum refuses it)
+                    c = cs[0] if len(cs) == 1 else float(sum(map(Fraction, cs)))
                 except OverflowError:
-                    # fsum refuses an intermediate overflow (1e308 + 1e308 - 1e308) even
-                    # when the sum is finite: the exact sum, rounded once, decides
-                    try:
-                        c = float(sum(map(Fraction, cs)))
-                    except OverflowError:
-                        raise ModelError(f"equation {i}: the coefficients of the exponents "
-                                         f"{e} overflow the floating-point range when "
-                                         "summed") from None
+                    raise ModelError(f"equation {i}: the coefficients of the exponents {e} "
+                                     "overflow the floating-point range when summed") from None
                 if c != 0.0:
                     kept.append((e, c))
             if not kept:
