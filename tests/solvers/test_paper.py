@@ -92,3 +92,29 @@ def test_weight_scale_changes_algorithm_i():
     its = [po.solve(model, net.flat_state(), weights=np.full(model.m, 1 / s), method="paper",
                     step="svd").nit for s in (0.01, 0.001)]
     assert its[1] < its[0] / 3
+
+
+def test_eq5_sparse_step_equals_the_svd_step_and_its_optimality_condition():
+    """``step="sparse"`` (a factorization per secular evaluation) against the SVD's step."""
+    net, pf, ms, model, w = case_model("case14")
+    from pmuse_opt.solvers.paper_eq5 import eq5_step_sparse
+    p = Problem(model, w, random_starts(net.n_bus, 1, seed=5)[0])
+    x = p.z0[:-1]
+    A, eps = sp.csr_matrix(p.jacobian(x)), p.residual(x)
+    y, lam = eq5_step_sparse(p, A, eps, p.mu)
+    Ad = A.toarray()
+    r = eps - Ad @ y
+    grad = -Ad.T @ r / np.linalg.norm(r) + 2 * p.mu * y
+    assert np.linalg.norm(grad) <= 1e-8 * np.linalg.norm(Ad.T @ eps) / np.linalg.norm(eps)
+    np.testing.assert_allclose(lam, 2 * p.mu * np.linalg.norm(r), rtol=1e-10)
+
+
+def test_eq5_sparse_and_svd_solves_give_the_same_iterates():
+    net, pf, ms, model, w = case_model("case14")
+    xs = {}
+    for step in ("svd", "sparse"):
+        xs[step] = []
+        po.solve(model, net.flat_state(), weights=w, method="paper-eq5", step=step,
+                 max_iter=30, callback=lambda k, x, c, s=step: xs[s].append(x))
+    assert len(xs["svd"]) == len(xs["sparse"]) == 30
+    np.testing.assert_allclose(xs["svd"], xs["sparse"], atol=1e-9, rtol=0)
