@@ -216,6 +216,18 @@ def _pairs_whole(ms: MeasurementSet, kept: np.ndarray) -> bool:
     return bool(np.array_equal(keep[i], keep[ms.partner[i]]))
 
 
+def _unchecked(nr, n_def: int) -> str:
+    """What "no gross error" could not check: critical and precise rows (no ``r^N``)."""
+    n_crit = int(nr.critical.size)
+    n_prec = 0 if nr._precise is None else int(np.count_nonzero(nr._precise))
+    if not n_crit and not n_prec:
+        return ""
+    parts = ([f"{n_crit} critical"] if n_crit else []) + ([f"{n_prec} precise"] if n_prec else [])
+    return (f" (over the {n_def} measurements with a normalised residual; "
+            + " and ".join(parts) + " cannot be checked: their residual does not show "
+            "their error)")
+
+
 def _check_options(net, measurements, alpha, threshold, max_removed, critical_tol):
     if not isinstance(measurements, MeasurementSet):
         raise BadDataError(f"`measurements` must be a MeasurementSet; got "
@@ -377,7 +389,7 @@ def identify_bad_data(net, measurements: MeasurementSet, *, alpha: float = 0.01,
                 identified = False
             else:
                 message = (f"no gross error: chi-square p = {p:.3f}, largest normalised residual "
-                           f"{largest_value:.2f} <= {limit:.2f}")
+                           f"{largest_value:.2f} <= {limit:.2f}" + _unchecked(nr, n_def))
         elif max_removed is not None and len(bad) >= max_removed:
             message = (f"max_removed = {max_removed} reached; {measurements.describe(largest)} "
                        f"still has normalised residual {largest_value:.2f} > {limit:.2f}")

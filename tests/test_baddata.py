@@ -140,6 +140,26 @@ def test_critical_measurements_have_leverage_one_and_no_normalised_residual():
     rep = identify_bad_data(net, ms.replace(value=v))
     assert rep.bad == ()
     assert set(rep.critical_measurements) == set(nr.critical.tolist())
+    # the verdict says what it could not check
+    assert rep.message.startswith("no gross error")
+    assert "2 critical cannot be checked" in rep.message
+    assert f"over the {len(ms) - 2} measurements" in rep.message
+
+
+def test_a_verdict_without_critical_or_precise_rows_names_none():
+    net, pf = case_truth("case30")
+    ms = po.synthesize(net, pf.V, "scada", pmu=PMU["case30"], sigma=0.01, rng=6)
+    rep = identify_bad_data(net, ms)
+    assert rep.message.startswith("no gross error") and "cannot be checked" not in rep.message
+    # zero injections given as precise rows (constraints): counted apart
+    zi = po.zero_injection_buses(net)
+    rows = np.flatnonzero(np.isin(ms.kind, ["p_inj", "q_inj"]) & np.isin(ms.bus, zi))
+    assert rows.size
+    sigma = ms.sigma.copy()
+    sigma[rows] = 1e-16
+    rep = identify_bad_data(net, ms.replace(sigma=sigma))
+    assert rep.message.startswith("no gross error")
+    assert f"{rows.size} precise cannot be checked" in rep.message
 
 
 def test_critical_pair_is_reported_and_not_removed():
