@@ -241,6 +241,11 @@ def _check_options(net, measurements, alpha, threshold, max_removed, critical_to
                                                                  np.floating)) \
                 or not (lo < v < hi):
             raise BadDataError(f"`{name}` must be a number in ({lo:g}, {hi:g}); got {v!r}")
+    if not math.isfinite(stats.norm.isf(alpha / (2 * max(len(measurements), 1)))):
+        # the round's limit Phi^-1(1 - alpha / (2 m')) would be infinite: nothing removed
+        raise BadDataError(f"`alpha` = {alpha!r} is too small: the limit "
+                           f"Phi^-1(1 - alpha / (2 m)) with m = {len(measurements)} is not "
+                           "finite in double precision")
     if isinstance(threshold, (bool, np.bool_)) or not isinstance(
             threshold, (int, float, np.integer, np.floating)) \
             or not (0 < threshold and math.isfinite(float_or_inf(threshold))):

@@ -315,7 +315,8 @@ def test_scada_only_identification_with_rotated_slack():
 
 
 @pytest.mark.parametrize("kw,match", [
-    ({"alpha": 0.0}, "alpha"), ({"alpha": 1.5}, "alpha"), ({"threshold": -1.0}, "threshold"),
+    ({"alpha": 0.0}, "alpha"), ({"alpha": 1.5}, "alpha"), ({"alpha": 5e-324}, "too small"),
+    ({"threshold": -1.0}, "threshold"),
     ({"threshold": float("nan")}, "threshold"), ({"max_removed": -1}, "max_removed"),
     ({"max_removed": 1.5}, "max_removed"), ({"critical_tol": 2.0}, "critical_tol"),
     ({"x0": "warm"}, "x0"), ({"x0": [1.0, 2.0]}, "x0")])
