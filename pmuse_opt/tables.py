@@ -10,7 +10,8 @@ Powers in MW / MVAr (per unit times ``net.base_mva``), angles in degrees, curren
 ``I_base = S_base / (sqrt(3) V_base)`` with the bus's base kV (NaN where the case gives
 base kV 0, as MATPOWER's case14 does at every bus).
 
-Branch quantities (pypower's ``Yf``, ``Yt``; out-of-service branches are zero rows)
+Branch quantities (pypower's ``Yf``, ``Yt``; out-of-service branches are zero rows, their
+currents 0 kA also where an end has no base kV)
 
 .. math:: S_f = V_f \overline{(Y_f V)}, \qquad S_t = V_t \overline{(Y_t V)}, \qquad
           \mathrm{loss} = S_f + S_t,
@@ -122,13 +123,17 @@ def _branch_table(net: Network, V: np.ndarray) -> pd.DataFrame:
     ib = net.current_base_ka
     ib_f = np.where(f >= 0, ib[np.maximum(f, 0)], np.nan)
     ib_t = np.where(t >= 0, ib[np.maximum(t, 0)], np.nan)
+    on = np.asarray(net.branch_in_service, dtype=bool)
     return pd.DataFrame({
         "from_bus": net.branch[:, 0].astype(np.int64),
         "to_bus": net.branch[:, 1].astype(np.int64),
         "circuit": net.branch_circuit,
-        "in_service": np.asarray(net.branch_in_service, dtype=bool),
+        "in_service": on,
         "p_from_mw": Sf.real, "q_from_mvar": Sf.imag,
         "p_to_mw": St.real, "q_to_mvar": St.imag,
         "loss_mw": (Sf + St).real, "loss_mvar": (Sf + St).imag,
-        "i_from_ka": np.abs(If) * ib_f, "i_to_ka": np.abs(It) * ib_t,
+        # an open branch carries no current, whatever its ends' base kV (an isolated or
+        # base-kV-0 end has none)
+        "i_from_ka": np.where(on, np.abs(If) * ib_f, 0.0),
+        "i_to_ka": np.where(on, np.abs(It) * ib_t, 0.0),
     })

@@ -133,6 +133,11 @@ def test_currents_and_kv_meters_with_an_isolated_bus_first():
     np.testing.assert_allclose(res.branches["i_to_ka"][on],
                                np.abs(b[on, 15] + 1j * b[on, 16]) / (np.sqrt(3) * kvt * vt),
                                rtol=1e-8)
+    # open branches carry no current (runpf's flows there are 0), also the one ending at
+    # the isolated bus, which has no voltage in the state
+    assert np.all(b[~on, 13:17] == 0) and (b[~on, 0] == 5).any()
+    np.testing.assert_array_equal(res.branches["i_from_ka"][~on], 0.0)
+    np.testing.assert_array_equal(res.branches["i_to_ka"][~on], 0.0)
     np.testing.assert_array_equal(net.base_kv, [kv[int(b)] for b in net.bus_ids])
     # the same state from |V| meters in kV (each bus's own base kV) and P/Q meters in MW/MVAr
     rows = []
