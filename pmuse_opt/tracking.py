@@ -938,7 +938,8 @@ class Tracker:
     transition : {"random-walk", "holt", "trend"}
         ``"trend"``: the local linear trend (module docstring), dense form only.
     process_noise : float or array_like, optional
-        The noise rows ``d`` (p.u.^2 per second): one number for every row, or one per row
+        The noise rows ``d`` (p.u.^2 per second, finite, non-negative): one number for every
+        row, or one per row
         (2N - 1 in injection space, in the order of :func:`spec_rows`; 2N in voltage
         space).  None: identified on line, starting at ``q_init`` for every row.
     slope_noise : float or array_like, optional
@@ -1055,6 +1056,10 @@ class Tracker:
                  noise_prior="uniform", noise_split="none", common_mode="none",
                  injection_buses=()):
         model = None
+        if layout is not None and hasattr(net, "net") and hasattr(net, "layout"):
+            raise ModelError(f"Tracker: a {type(net).__name__} carries its network and "
+                             "layout; pass it alone (Tracker(estimator, ...)) or a Network "
+                             "and a layout")
         if layout is None and hasattr(net, "net") and hasattr(net, "layout"):
             model = getattr(net, "model", None)    # an Estimator's model: not built again
             net, layout = net.net, net.layout
@@ -1286,7 +1291,10 @@ class Tracker:
     def _noise_rows(self, value, name):
         """One number for every noise row, or one per row (finite, non-negative)."""
         if isinstance(value, Real) and not isinstance(value, (bool, np.bool_)):
-            return np.full(self.n_noise, _positive(value, name))
+            if not (np.isfinite(value) and value >= 0):   # 0 as an array of zeros is
+                raise ModelError(f"Tracker `{name}` must be a finite non-negative number; "
+                                 f"got {value!r}")
+            return np.full(self.n_noise, float(value))
         try:
             d = np.array(value, dtype=float).reshape(-1)
         except (TypeError, ValueError):

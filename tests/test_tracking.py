@@ -408,6 +408,32 @@ def test_bad_options_raise_project_errors(case14, kw, exc):
         Tracker(case14, _voltage_layout(case14), **kw)
 
 
+def test_scalar_zero_process_noise_is_an_array_of_zeros(case14, form):
+    """One number for every row, 0 included, as the docstring says of an array."""
+    net = case14
+    lay = _voltage_layout(net)
+    z = _truth(net)
+    a = Tracker(net, lay, process_noise=0.0, p0=1e-2, space="voltage", form=form)
+    b = Tracker(net, lay, process_noise=np.zeros(2 * net.n_bus), p0=1e-2, space="voltage",
+                form=form)
+    for k in range(3):
+        sa, sb = a.step(k / 30, z), b.step(k / 30, z)
+        np.testing.assert_array_equal(sa.V, sb.V)
+        np.testing.assert_array_equal(sa.covariance_diag, sb.covariance_diag)
+    for bad in (np.nan, np.inf, -1e-300):
+        with pytest.raises(ModelError, match="process_noise.*non-negative"):
+            Tracker(net, lay, process_noise=bad, space="voltage")
+
+
+def test_an_estimator_with_a_layout_is_refused_by_name(case14):
+    lay = _voltage_layout(case14)
+    est = po.Estimator(case14, lay)
+    with pytest.raises(ModelError, match="Estimator carries its network and layout; pass "
+                                         "it alone"):
+        Tracker(est, lay)
+    assert Tracker(est).layout is est.layout
+
+
 def test_bad_inputs_raise_project_errors(case14):
     net = case14
     with pytest.raises(ModelError, match="Network"):
