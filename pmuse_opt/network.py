@@ -737,10 +737,21 @@ def _literal_case_text(path: str, name: str) -> str:
                         "not run MATLAB code: run the file in MATPOWER or Octave and save the "
                         "case with savecase, or pass the case as a dict")
 
-    def rows(body):
+    def rows(body, n):
         if closing == "]":
-            out.extend(r.replace(",", " ").strip() + ";" for r in body.split(";")
-                       if r.replace(",", " ").strip())
+            for r in body.split(";"):
+                r = r.replace(",", " ").strip()
+                if not r:
+                    continue
+                if table_read:   # a ragged row: the parser's message named no row
+                    width = len(r.split())
+                    shape.setdefault("width", width)
+                    shape["row"] = shape.get("row", 0) + 1
+                    if width != shape["width"]:
+                        raise CaseError(f"case {name!r}: line {n} of {path!r}: row "
+                                        f"{shape['row']} of `mpc.{table_field}` has {width} "
+                                        f"values where its first row has {shape['width']}")
+                out.append(r + ";")
         elif body.strip():
             out.append(body.strip())
 
@@ -782,7 +793,7 @@ def _literal_case_text(path: str, name: str) -> str:
             fields.setdefault(field, n)
             if value.startswith("[") or value.startswith("{"):
                 closing = "]" if value[0] == "[" else "}"
-                table_at, table_read = len(out), read
+                table_at, table_read, table_field, shape = len(out), read, field, {}
                 out.append(f"mpc.{field} = {value[0]}")
                 code = value[1:]
             elif _SCALAR.match(value):
@@ -794,9 +805,9 @@ def _literal_case_text(path: str, name: str) -> str:
                 continue
         end = (code if "'" not in code and '"' not in code else _masked(code)).find(closing)
         if end < 0:
-            rows(code)
+            rows(code, n)
             continue
-        rows(code[:end])
+        rows(code[:end], n)
         rest = code[end + 1:].strip()
         if not table_read and (re.fullmatch(r"'\s*;?", rest) or (
                 len(out) == table_at + 1 and rest in ("", ";"))):

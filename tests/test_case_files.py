@@ -144,6 +144,20 @@ def test_code_after_a_tables_closing_bracket_is_refused(tmp_path):
         _load(tmp_path, text)
 
 
+@pytest.mark.parametrize("table", ["bus", "gen", "branch"])
+def test_a_short_row_is_named_by_table_line_and_row(tmp_path, table):
+    """MATLAB refuses a ragged matrix (vertical dimensions mismatch); the parser's own
+    message ("inhomogeneous shape") named no table, line or row."""
+    lines = _case9_text().split("\n")
+    first = lines.index(f"mpc.{table} = [") + 1
+    lines[first + 1] = lines[first + 1].rsplit("\t", 1)[0] + ";"   # row 2 loses its last value
+    width = len(pypower_api.case9()[table][0])
+    with pytest.raises(po.CaseError, match=rf"line {first + 2} of .*: row 2 of `mpc.{table}` "
+                                           rf"has {width - 1} values where its first row has "
+                                           rf"{width}"):
+        _load(tmp_path, "\n".join(lines))
+
+
 def test_expression_base_is_refused(tmp_path):
     with pytest.raises(po.CaseError, match=r"line 4 .* `mpc.baseMVA` an expression"):
         _load(tmp_path, _case9_text().replace("mpc.baseMVA = 100;", "mpc.baseMVA = 50/3;"))
