@@ -1086,6 +1086,15 @@ def solve_power_flow(net: Network, *, loads: np.ndarray | None = None,
             raise CaseError(f"`gen_p` must have shape ({ppc['gen'].shape[0]},); "
                                  f"got {gen_p.shape}")
         ppc["gen"][:, 1] = gen_p
+    # pypower's ext2int allocates an array of max(BUS_I) + 1 entries (MATPOWER's is sparse):
+    # ids near 2^40 raised MemoryError.  The power flow runs on the bus table's rows
+    # numbered 1..n; the result's tables get the case's ids back.
+    ids = ppc["bus"][:, _BUS_I].copy()
+    row_of = {int(b): k + 1 for k, b in enumerate(ids)}
+    ppc["bus"][:, _BUS_I] = np.arange(1, ids.size + 1)
+    ppc["gen"][:, _GEN_BUS] = [row_of[int(b)] for b in ppc["gen"][:, _GEN_BUS]]
+    for j in (_F_BUS, _T_BUS):
+        ppc["branch"][:, j] = [row_of[int(b)] for b in ppc["branch"][:, j]]
     opt = ppoption(VERBOSE=0, OUT_ALL=0, PF_TOL=tol, PF_MAX_IT=max_it)
     t0 = time.perf_counter()
     with warnings.catch_warnings(), open(os.devnull, "w") as devnull:
@@ -1106,7 +1115,10 @@ def solve_power_flow(net: Network, *, loads: np.ndarray | None = None,
                              f"Newton iterations (tolerance {tol:g} p.u.)")
     bus = result["bus"]
     lookup = {int(b): k for k, b in enumerate(bus[:, _BUS_I].astype(np.int64))}
-    rows = np.array([lookup[int(b)] for b in net.bus_ids])
+    rows = np.array([lookup[row_of[int(b)]] for b in net.bus_ids])
+    for table, cols in (("bus", (_BUS_I,)), ("gen", (_GEN_BUS,)), ("branch", (_F_BUS, _T_BUS))):
+        for j in cols:
+            result[table][:, j] = ids[result[table][:, j].astype(np.int64) - 1]
     V = bus[rows, _VM] * np.exp(1j * np.deg2rad(bus[rows, _VA]))
     return PowerFlowResult(V=V, ppc=result, seconds=seconds)
 

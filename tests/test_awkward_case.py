@@ -262,3 +262,24 @@ def test_a_flow_meter_on_a_parallel_pair_needs_its_circuit():
     no_circuit = no_circuit[~on_pair]
     assert po.read_measurements(no_circuit, net).branch.tolist() == \
         po.read_measurements(frame[~on_pair], net).branch.tolist()
+
+
+def test_power_flow_with_bus_ids_near_2_to_the_40():
+    """pypower's ext2int allocates max(BUS_I) + 1 entries; the ids are the user's labels."""
+    ppc = copy.deepcopy(case14())
+    ppc.pop("gencost", None)
+    big = {int(b): 2 ** 40 + 977 * int(b) ** 2 for b in ppc["bus"][:, 0]}
+    relabel = np.vectorize(lambda b: big[int(b)])
+    mine = copy.deepcopy(ppc)
+    for table, cols in (("bus", [0]), ("gen", [0]), ("branch", [0, 1])):
+        for j in cols:
+            mine[table][:, j] = relabel(mine[table][:, j])
+    pf = po.solve_power_flow(po.load_case(mine))
+    ref = _truth(ppc)
+    np.testing.assert_allclose(pf.V, ref["bus"][:, 7] * np.exp(1j * np.deg2rad(ref["bus"][:, 8])),
+                               rtol=0, atol=1e-9)
+    # the result's tables carry the case's own ids, and runpf's flows
+    np.testing.assert_array_equal(pf.ppc["bus"][:, 0], mine["bus"][:, 0])
+    np.testing.assert_array_equal(pf.ppc["branch"][:, :2], mine["branch"][:, :2])
+    np.testing.assert_array_equal(pf.ppc["gen"][:, 0], mine["gen"][:, 0])
+    np.testing.assert_allclose(pf.ppc["branch"][:, 13:17], ref["branch"][:, 13:17], atol=1e-6)
