@@ -48,6 +48,9 @@ def plot_network(net, result=None, *, quantity: str | None = None, ax=None, meas
                  threshold: float | None = None, labels: bool = True):
     """Draw ``net`` with its buses coloured by ``quantity``.
 
+    In-service branches are grey lines; parallel circuits bow apart, each with its own
+    flow meters (a tick near the metered end).
+
     Parameters
     ----------
     net : Network
@@ -140,7 +143,10 @@ def plot_network(net, result=None, *, quantity: str | None = None, ax=None, meas
     xy = _positions(net)
     span = float(np.ptp(xy, axis=0).max()) or 1.0
     on = np.flatnonzero(net.branch_in_service & (net.branch_from >= 0) & (net.branch_to >= 0))
-    segs = np.stack([xy[net.branch_from[on]], xy[net.branch_to[on]]], axis=1)
+    bow = _bows(net, xy, on, span)
+    mid = 0.5 * (xy[net.branch_from] + xy[net.branch_to]) + bow
+    # parallel circuits bow apart (through their own midpoints), each one's meters on it
+    segs = [np.stack([xy[net.branch_from[k]], mid[k], xy[net.branch_to[k]]]) for k in on]
     lw = 0.8 if net.n_bus <= 300 else 0.25
     ax.add_collection(LineCollection(segs, colors="0.65", linewidths=lw, zorder=1))
     big = net.n_bus > 300
@@ -220,14 +226,13 @@ def plot_network(net, result=None, *, quantity: str | None = None, ax=None, meas
             br = measurements.branch[rows]
             at_from = measurements.side[rows] == "from"
             a = np.where(at_from, net.branch_from[br], net.branch_to[br])
-            b = np.where(at_from, net.branch_to[br], net.branch_from[br])
-            ticks = xy[a] + 0.22 * (xy[b] - xy[a])
+            ticks = xy[a] + 0.44 * (mid[br] - xy[a])
             if not big:
                 ax.scatter(ticks[:, 0], ticks[:, 1], s=8, c="0.25", marker="|", zorder=2)
                 handles.append(Line2D([], [], marker="|", ls="", color="0.25", ms=6,
                                       label="flow meter (near its end)"))
     if flagged_rows.size:
-        pos_of = _meter_positions(net, measurements, xy)
+        pos_of = _meter_positions(net, measurements, xy, mid)
         f = pos_of[flagged_rows]
         ax.scatter(f[:, 0], f[:, 1], s=s_bus * 4, marker="X", c="red", edgecolors="w",
                    linewidths=0.6, zorder=6)
@@ -264,12 +269,34 @@ def plot_network(net, result=None, *, quantity: str | None = None, ax=None, meas
     return fig
 
 
-def _meter_positions(net, ms, xy) -> np.ndarray:
+def _bows(net, xy, on, span) -> np.ndarray:
+    """Per branch the offset of its drawn midpoint: 0 for a single circuit; the ``n``
+    circuits between two buses at ``(k - (n - 1) / 2) * 0.2 * length`` across the pair's
+    line (``k`` their order in the branch table; ``0.01 * span`` for two buses drawn at
+    one point), so that none hides another."""
+    bow = np.zeros((net.n_branch, 2))
+    pairs = {}
+    for k in on:
+        f, t = int(net.branch_from[k]), int(net.branch_to[k])
+        pairs.setdefault((min(f, t), max(f, t)), []).append(int(k))
+    for (f, t), ks in pairs.items():
+        if len(ks) < 2:
+            continue
+        d = xy[t] - xy[f]
+        length = float(np.hypot(*d))
+        normal = np.array([-d[1], d[0]]) / length if length > 0 else np.array([0.0, 1.0])
+        step = 0.2 * length if length > 0 else 0.01 * span
+        for j, k in enumerate(ks):
+            bow[k] = (j - (len(ks) - 1) / 2) * step * normal
+    return bow
+
+
+def _meter_positions(net, ms, xy, mid) -> np.ndarray:
+    """Where each meter is drawn: its bus, or on its branch's path near the metered end."""
     is_branch = np.isin(ms.kind, BRANCH_KINDS)
     at = xy[ms.located_at(net)].copy()
     br = ms.branch[is_branch]
-    other = np.where(ms.side[is_branch] == "from", net.branch_to[br], net.branch_from[br])
-    at[is_branch] += 0.22 * (xy[other] - at[is_branch])
+    at[is_branch] += 0.44 * (mid[br] - at[is_branch])
     return at
 
 

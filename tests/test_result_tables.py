@@ -169,6 +169,52 @@ def test_plot_network_case118(tmp_path):
         po.plot_network(net, quantity="vm")
 
 
+def test_parallel_circuits_are_drawn_apart_with_their_own_meters():
+    """case118's seven double circuits: each drawn through its own midpoint, none on
+    another, and a flagged flow meter of the second circuit marked on its own path."""
+    import matplotlib
+    from collections import Counter
+
+    matplotlib.use("Agg")
+    net = po.load_case("case118")
+    pf = po.solve_power_flow(net)
+    ms = po.synthesize(net, pf.V, "scada", pmu=[1, 12, 49, 80], sigma=0.01, rng=3)
+    f, t = net.branch_from, net.branch_to
+    count = Counter(tuple(sorted(p)) for p in zip(f.tolist(), t.tolist()))
+    double = [k for k in range(net.n_branch) if count[tuple(sorted((f[k], t[k])))] == 2]
+    assert len(double) == 14
+    second = max(k for k in double if tuple(sorted((f[k], t[k]))) == tuple(sorted((f[double[0]],
+                                                                                    t[double[0]]))))
+    v = ms.value.copy()
+    row = int(np.flatnonzero((ms.kind == "p_flow") & (ms.branch == second)
+                             & (ms.side == "from"))[0])
+    v[row] += 40 * ms.sigma[row]
+    res = po.estimate(net, ms.replace(value=v))
+    fig = po.plot_network(net, res, labels=False)
+    ax = fig.axes[0]
+    lines = ax.collections[0].get_paths()
+    on = np.flatnonzero(net.branch_in_service)
+    path = {int(k): p.vertices for k, p in zip(on, lines)}
+    xy = ax.collections[1].get_offsets()
+    for k in double:
+        a, b = xy[f[k]], xy[t[k]]
+        assert np.allclose(path[k][0], a) and np.allclose(path[k][-1], b)
+        # the midpoint off the straight line by 0.1 of its length, each circuit to its side
+        d, e = b - a, path[k][1] - a
+        off = (d[0] * e[1] - d[1] * e[0]) / (d @ d)
+        assert abs(off) == pytest.approx(0.1, rel=1e-9)
+    # the flagged meter's mark lies on the second circuit's path, not on the first's
+    mark = next(c for c in ax.collections if len(c.get_facecolor())
+                and np.allclose(c.get_facecolor()[0][:3], [1.0, 0.0, 0.0])).get_offsets()
+    p0, p1 = path[second][0], path[second][1]
+    first = next(k for k in double if k != second and {f[k], t[k]} == {f[second], t[second]})
+    q0, q1 = (path[first][0], path[first][1]) if f[first] == f[second] else \
+        (path[first][-1], path[first][1])
+    assert np.isclose(mark, p0 + 0.44 * (p1 - p0)).all(axis=1).any(), mark
+    assert not np.isclose(mark, q0 + 0.44 * (q1 - q0)).all(axis=1).any()
+    matplotlib.pyplot.close(fig)
+
+
 def test_plot_labels_and_legend_hide_no_bus_or_meter():
     # case30 with SCADA at every bus: a label once covered the SCADA square of its bus (up
     # and to the right) and the legend inside the axes hid bus 13 in a corner
