@@ -6,7 +6,11 @@ and compare with the closed form.  Registered formulations (``names()``):
 * ``"trust-region"`` — eq. (6), twin step (8);
 * ``"tikhonov"`` — ``min ||eps - A y||^2 + mu ||y||^2``, twin step (8);
 * ``"eq5-literal"`` — eq. (5) as printed, twin the secular step of ``"paper-eq5"``;
-* ``"shor-sdp"`` — Shor's SDP relaxation of the WLS problem (lower bound, rank, rank-one point).
+* ``"lav-step"``, ``"huber-step"`` — the LAV trust-region LP and the linearised Huber QP
+  (:mod:`formulations.robust`);
+* ``"shor-sdp"`` — Shor's SDP relaxation of the WLS problem (lower bound, rank, rank-one point);
+* ``"shor-socp"`` — its SOCP relaxation by 2x2 minors (a weaker bound);
+* ``"penalized-sdp"``, ``"penalized-sdp-wlav"`` — penalised SDP estimators (WLS, WLAV).
 
 Every formulation is built once with ``cp.Parameter`` s (asserted DPP) and re-solved with
 ``solve(state, solver=...)``; statuses other than optimal raise :class:`FormulationError`.

@@ -100,10 +100,30 @@ class CliqueTree:
                      for c, p in zip(self.cliques, self.parent))
 
     def check(self, model: QuadraticModel | None = None) -> None:
-        """Raise :class:`FormulationError` unless the cliques cover every node and every
-        measurement edge of ``model``, and the tree has the running-intersection property."""
+        """Raise :class:`FormulationError` unless the cliques are sorted node indices below
+        ``n_nodes`` that hold the homogenising node ``n_nodes - 1`` each and cover every
+        node and every measurement edge of ``model`` (``n_nodes == model.n + 1``), and the
+        tree has the running-intersection property."""
+        hub = self.n_nodes - 1
+        if model is not None and self.n_nodes != model.n + 1:
+            raise FormulationError(f"clique tree has {self.n_nodes} nodes; the model has "
+                                   f"n + 1 = {model.n + 1}")
+        parent = np.asarray(self.parent)
+        if parent.shape != (len(self.cliques),) or not np.all((parent >= -1)
+                                                              & (parent < len(self.cliques))):
+            raise FormulationError(f"clique tree has {len(self.cliques)} cliques; `parent` "
+                                   f"must hold one index in -1..{len(self.cliques) - 1} each; "
+                                   f"got {parent.tolist()}")
         covered = np.zeros(self.n_nodes, bool)
-        for c in self.cliques:
+        for k, c in enumerate(self.cliques):
+            c = np.asarray(c)
+            if c.ndim != 1 or c.size == 0 or c.min() < 0 or c.max() > hub \
+                    or np.any(np.diff(c) <= 0):
+                raise FormulationError(f"clique {k} must hold sorted distinct node indices "
+                                       f"0..{hub}; got {c.tolist()}")
+            if c[-1] != hub:
+                # the rounding reads each block's z_C from its row of the homogenising node
+                raise FormulationError(f"clique {k} lacks the homogenising node {hub}")
             covered[c] = True
         if not covered.all():
             raise FormulationError(f"clique tree misses node {int(np.flatnonzero(~covered)[0])}")

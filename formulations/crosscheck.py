@@ -39,7 +39,8 @@ __all__ = ["CrosscheckRow", "CrosscheckReport", "crosscheck", "crosscheck_case",
 @dataclass(frozen=True)
 class CrosscheckRow:
     """One (formulation, solver, iteration) solve; NaN deviations if it failed (its
-    ``status`` says why, e.g. ``user_limit`` at the time cap); times always measured."""
+    ``status`` says why, e.g. ``user_limit`` at the time cap); times always measured.
+    ``step_norm`` is ``||y_twin||``, also where optimal values are compared."""
 
     formulation: str
     solver: str
@@ -188,17 +189,19 @@ def _check_iterations(iterations) -> int:
     return int(iterations)
 
 
-def _twin_step(form, state) -> tuple[np.ndarray, bool]:
-    """``(the twin's step, True)``, or ``(its optimal value as a 1-vector, False)`` when
-    the minimiser is not unique (``form.unique`` False: an LP whose optimum may be a whole
-    face; or the twin's ``info["unique"]`` False at this state)."""
+def _twin_step(form, state) -> tuple[np.ndarray, bool, float]:
+    """``(the twin's step, True, ||step||)``, or ``(its optimal value as a 1-vector, False,
+    ||step||)`` when the minimiser is not unique (``form.unique`` False: an LP whose
+    optimum may be a whole face; or the twin's ``info["unique"]`` False at this state)."""
     tw = form.twin(state)
     if not isinstance(tw, TwinResult):
         raise FormulationError(f"formulation {form.name!r}: `twin` returned "
                                f"{type(tw).__name__}, expected a TwinResult")
+    y = np.asarray(tw.value, dtype=float)
+    norm = float(np.linalg.norm(y))
     if not form.unique or not tw.info.get("unique", True):
-        return np.array([float(tw.objective)]), False
-    return np.asarray(tw.value, dtype=float), True
+        return np.array([float(tw.objective)]), False, norm
+    return y, True, norm
 
 
 DEFAULT_TIME_LIMIT = 10.0
@@ -290,7 +293,7 @@ def crosscheck(model, x0, *, weights, iterations: int = 10, solvers=None, names=
                     form = forms[(nm, s)] = cls.for_state(state, posing=posing)
                 if twin is None and twin_failed is None:
                     try:
-                        twin, unique = _twin_step(form, state)
+                        twin, unique, step_norm = _twin_step(form, state)
                     except SolverError as exc:   # the twin found no minimiser: say so
                         twin_failed = str(exc)
                 if twin_failed is not None:
@@ -305,13 +308,13 @@ def crosscheck(model, x0, *, weights, iterations: int = 10, solvers=None, names=
                     rows.append(CrosscheckRow(nm, s, k, np.nan, np.nan, exc.status or "error",
                                               exc.wall_time, exc.solve_time, exc.compile_time,
                                               bool(exc.first_solve),
-                                              float(np.linalg.norm(twin))))
+                                              step_norm))
                     continue
                 got = res.y if unique else np.array([float(res.objective)])
                 ab, rel = deviation(got, twin)
                 rows.append(CrosscheckRow(nm, s, k, ab, rel, res.status, res.wall_time,
                                           res.solve_time, res.compile_time, res.first_solve,
-                                          float(np.linalg.norm(twin))))
+                                          step_norm))
     return CrosscheckReport(rows=tuple(rows), title=title)
 
 

@@ -158,6 +158,10 @@ class PenalizedSDP(Formulation):
             raise FormulationError(f"`M0` must be a scipy.sparse matrix of shape ({n1}, {n1}); "
                                    f"got {type(M0).__name__} {getattr(M0, 'shape', None)}")
         M0 = sp.coo_matrix(M0)
+        if not np.isfinite(M0.data).all():
+            k = int(np.flatnonzero(~np.isfinite(M0.data))[0])
+            raise FormulationError(f"`M0` must be finite; entry ({M0.row[k]}, {M0.col[k]}) is "
+                                   f"{M0.data[k]}")
         if abs(M0 - M0.T).max() > 1e-12 * max(abs(M0).max(), 1.0):
             raise FormulationError("`M0` must be symmetric")
         a, b, v = M0.row.astype(np.int64), M0.col.astype(np.int64), M0.data
@@ -286,6 +290,10 @@ def lav_polish(model: QuadraticModel, x0, *, weights, radius: float = 0.1,
     if x.shape != (model.n,):
         raise FormulationError(f"`x0` must have shape ({model.n},); got {x.shape}")
     real_number(radius, "radius")
+    real_number(tol, "tol", positive=False)
+    if isinstance(max_iter, (bool, np.bool_)) or not isinstance(max_iter, (int, np.integer)) \
+            or max_iter < 1:
+        raise FormulationError(f"`max_iter` must be a positive integer; got {max_iter!r}")
 
     def lav(xx):
         return float(np.abs(w * (model.b - model.evaluate(np.append(xx, 1.0)))).sum())

@@ -48,9 +48,10 @@ class _RobustStep(Formulation):
         super().__init__()
         if posing not in POSINGS:
             raise FormulationError(f"`posing` must be one of {POSINGS}; got {posing!r}")
-        if m is None or int(m) < 1 or int(n) < 1:
-            raise FormulationError(f"formulation {self.name!r} needs the shape of A (m, n); "
-                                   f"got m={m!r}, n={n!r}")
+        if not all(isinstance(k, (int, np.integer)) and not isinstance(k, (bool, np.bool_))
+                   and k >= 1 for k in (m, n)):
+            raise FormulationError(f"formulation {self.name!r} needs the shape of A (m, n) "
+                                   f"as positive integers; got m={m!r}, n={n!r}")
         self.n, self.m, self.posing = int(n), int(m), "direct"
         self.P = cp.Parameter((self.m, self.n), name="P")     # A beta / alpha
         self.c = cp.Parameter(self.m, name="c")               # eps / alpha

@@ -56,7 +56,7 @@ from pmuse_opt.quadratic import QuadraticModel
 
 from ._registry import Formulation, TwinResult, register, solver_options
 from .chordal import CliqueTree, clique_tree
-from .errors import FormulationError
+from .errors import FormulationError, real_number
 
 __all__ = ["ShorSDP", "SDPState", "SDPResult", "Certificate", "certificate", "SPARSITIES",
            "ChordalLifting", "round_blocks"]
@@ -289,8 +289,7 @@ class ShorSDP(Formulation):
         if tree is not None and (not isinstance(tree, CliqueTree) or sparsity != "chordal"):
             raise FormulationError("`tree` must be a CliqueTree and needs sparsity='chordal'; "
                                    f"got {type(tree).__name__} with sparsity={sparsity!r}")
-        if not rank_tol > 0:
-            raise FormulationError(f"`rank_tol` must be positive; got {rank_tol!r}")
+        real_number(rank_tol, "rank_tol")
         self.model = model
         self.sparsity = sparsity
         self.rank_tol = float(rank_tol)

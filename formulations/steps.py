@@ -144,6 +144,9 @@ class StepState:
                 R = L.T
                 c = sla.solve_triangular(L, self.A.T @ self.eps, lower=True)
             c_perp = np.sqrt(max(self.eps_norm**2 - float(c @ c), 0.0))
+            if R.shape[0] < R.shape[1]:    # fewer rows than unknowns: R is m x n, pad to n x n
+                pad = R.shape[1] - R.shape[0]
+                R, c = np.vstack([R, np.zeros((pad, R.shape[1]))]), np.r_[c, np.zeros(pad)]
             self._cache[factor] = (R, c, c_perp)
         return self._cache[factor]
 

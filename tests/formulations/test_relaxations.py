@@ -211,3 +211,58 @@ def test_inputs_are_validated():
         F.SOCPRelaxation(model).solve(F.SDPState(other, w2))
     with pytest.raises(F.FormulationError, match="x0"):
         F.ShorSDP(model).twin(F.SDPState(model, w))
+
+
+def _tree_without_hub_in(model, k):
+    """The clique tree of ``model`` with the homogenising node taken out of clique ``k``."""
+    t = F.clique_tree(model)
+    cl = list(t.cliques)
+    cl[k] = cl[k][:-1]
+    return F.CliqueTree(n_nodes=t.n_nodes, cliques=tuple(cl), parent=t.parent,
+                        ordering=t.ordering, merged=t.merged)
+
+
+def test_a_given_tree_must_hold_the_homogenising_node_in_every_clique():
+    # case9 exact data, clique [3, 7, 12, 16, 17] without the hub 18: still a chordal
+    # cover of the pattern (bound ~1e-11, rank 1), but the rounding took coordinate 17
+    # (v_im at bus 8, -0.065 in the power flow) for the hub: x was 0.34 p.u. from the
+    # truth and objective_at_x 4.6e6 on noise-free data
+    _, V, _, model, w = _setup("case9", 0.0)
+    tree = _tree_without_hub_in(model, 4)
+    assert 17 in tree.cliques[4] and tree.n_nodes - 1 not in tree.cliques[4]
+    with pytest.raises(F.FormulationError, match="clique 4 lacks the homogenising node 18"):
+        F.ShorSDP(model, sparsity="chordal", tree=tree)
+    with pytest.raises(F.FormulationError, match="homogenising"):
+        F.PenalizedSDP(model, tree=tree)
+    # the tree of the model itself: rounds to the power flow
+    res = F.ShorSDP(model, sparsity="chordal", tree=F.clique_tree(model)).solve(
+        F.SDPState(model, w))
+    assert np.max(np.abs(res.x - _truth(V))) < 1e-5
+
+
+def test_a_given_tree_must_have_the_nodes_of_the_model():
+    # a tree of another size (here one clique of n + 3 nodes) raised an IndexError, or
+    # with fewer nodes aliased the entry keys a * n_nodes + b of the model
+    _, _, _, model, _ = _setup("case9", 0.0)
+    for n_nodes in (model.n + 3, model.n):
+        tree = F.CliqueTree(n_nodes=n_nodes, cliques=(np.arange(n_nodes),),
+                            parent=np.array([-1]), ordering="min-degree", merged=0)
+        with pytest.raises(F.FormulationError, match=f"{n_nodes} nodes; the model has"):
+            F.ShorSDP(model, sparsity="chordal", tree=tree)
+
+
+def test_more_arguments_are_validated():
+    _, V, _, model, w = _setup("case9", 0.0)
+    n1 = model.n + 1
+    for bad in (np.inf, "1e-6"):
+        with pytest.raises(F.FormulationError, match="rank_tol"):
+            F.ShorSDP(model, rank_tol=bad)
+    # a NaN M0 passed the symmetry test (NaN > tol is False) and cvxpy raised a ValueError
+    # at the solve
+    M0 = sp.diags(np.r_[np.full(n1 - 1, np.nan), 0.0]).tocsr()
+    with pytest.raises(F.FormulationError, match="`M0` must be finite"):
+        F.PenalizedSDP(model, M0=M0)
+    for kw, match in [(dict(tol=np.nan), "`tol`"), (dict(tol=-1.0), "`tol`"),
+                      (dict(max_iter=0), "`max_iter`"), (dict(max_iter=2.5), "`max_iter`")]:
+        with pytest.raises(F.FormulationError, match=match):
+            F.lav_polish(model, _truth(V), weights=w, **kw)

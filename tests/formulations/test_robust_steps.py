@@ -169,6 +169,27 @@ def test_crosscheck_arguments_that_would_compare_nothing_are_refused():
     assert {r.formulation for r in rep.rows} == {"lav-step"}
 
 
+def test_crosscheck_step_norm_of_the_lp_is_the_norm_of_its_step():
+    """``step_norm`` is ``||y_twin||`` (docs/sweeps.md: ``formulation_step_norm``); for the
+    LP, compared by its optimal value, it was that value: 205 at the flat start of case14
+    where the step has length 0.91 inside the box ``||y||_inf <= Delta = 0.39``."""
+    from scipy.optimize import linprog
+    net, pf = case_truth("case14")
+    ms = po.synthesize(net, pf.V, "scada", pmu=PMU["case14"], sigma=0.0)
+    model, x0, w = po.build_model(net, ms), net.flat_state(), 1.0 / ms.sigma
+    rep = F.crosscheck(model, x0, weights=w, iterations=1, names=("lav-step",),
+                       solvers=("HIGHS",))
+    (row,) = rep.rows
+    st = F.StepState.from_problem(Problem(model, w, x0, ()), x0)
+    A, m, n, D = st.dense, st.shape[0], st.shape[1], st.radius
+    lp = linprog(np.r_[np.zeros(n), np.ones(m)], A_ub=np.block([[-A, -np.eye(m)], [A, -np.eye(m)]]),
+                 b_ub=np.r_[-st.eps, st.eps], bounds=[(-D, D)] * n + [(0, None)] * m,
+                 method="highs-ipm")
+    assert lp.status == 0 and row.step_norm <= np.sqrt(n) * D
+    # the optimum may be a face: the interior-point and simplex steps differ by 4e-5 here
+    np.testing.assert_allclose(row.step_norm, np.linalg.norm(lp.x[:n]), rtol=1e-2)
+
+
 def test_a_setting_the_solver_does_not_take_is_a_formulation_error():
     st = _states(1)[0]
     with pytest.raises(F.FormulationError,
@@ -183,6 +204,10 @@ def test_a_setting_the_solver_does_not_take_is_a_formulation_error():
     (lambda st: F.LavStep.for_state(st).solve(st, radius="1"), "`radius`"),
     (lambda st: F.HuberStep(st.shape[1], huber_c="a"), "`huber_c`"),
     (lambda st: F.Tikhonov("a"), "`n`"),
+    # LavStep("18", 67) and LavStep(18.7, 67) were built (int() of them), m=nan a ValueError
+    (lambda st: F.LavStep(str(st.shape[1]), st.shape[0]), "positive integers"),
+    (lambda st: F.LavStep(st.shape[1] + 0.7, st.shape[0]), "positive integers"),
+    (lambda st: F.HuberStep(st.shape[1], float("nan")), "positive integers"),
     (lambda st: F.get(["x"]), "unknown formulation"),
 ])
 def test_non_numbers_get_the_formulations_error(make, match):

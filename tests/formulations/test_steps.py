@@ -92,6 +92,21 @@ def test_trust_region_with_a_smaller_radius_is_not_step8():
     assert F.deviation(res.y, y8)[1] > 0.1
 
 
+@pytest.mark.parametrize("name", ["trust-region", "tikhonov"])
+def test_reduced_posing_of_a_matrix_with_fewer_rows_than_unknowns(name):
+    """m < n (fewer measurements than unknowns: the damped step is still defined).  The
+    reduced posing set the n x n parameter to the m x n factor R: cvxpy's ValueError."""
+    rng = np.random.default_rng(3)
+    A, eps, mu = 50.0 * rng.standard_normal((6, 10)), 10.0 * rng.standard_normal(6), 30.0
+    s = F.StepState(A, eps, mu)
+    # step (8) by a dense least squares: min ||(eps; 0) - (A; sqrt(mu) I) y||
+    y8 = np.linalg.lstsq(np.vstack([A, np.sqrt(mu) * np.eye(10)]), np.r_[eps, np.zeros(10)],
+                         rcond=None)[0]
+    res = F.get(name).for_state(s).solve(s, "CLARABEL")
+    assert res.status == "optimal"
+    assert F.deviation(res.y, y8)[1] <= 1e-8
+
+
 def _case(name, pmu):
     net = pmuse_opt.load_case(name)
     ms = pmuse_opt.synthesize(net, pmuse_opt.solve_power_flow(net).V, "scada", pmu=list(pmu))
