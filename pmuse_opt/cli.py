@@ -16,10 +16,13 @@ import formulations
 import pmuse_opt as po
 
 from .baddata import chi_square_test
-from .errors import NotObservableError, PmuseError
+from .errors import MeasurementError, NotObservableError, PmuseError
 from .scenarios.reproduce import reproduce
 from .solvers import CRITERIA, METHODS
 from .sweeps.cli import add_commands as add_sweep_commands
+
+#: ``pmuse crosscheck``'s default PMU buses: the paper's IEEE 30 placement
+PAPER_PMU = (1, 10, 12, 27)
 
 __all__ = ["main"]
 
@@ -270,8 +273,16 @@ def _cmd_place_pmus(args) -> int:
 def _cmd_crosscheck(args) -> int:
     solvers = None if args.solvers is None else tuple(args.solvers.split(","))
     time_limit = None if args.time_limit == 0 else args.time_limit
-    report = formulations.crosscheck_case(args.case, args.pmu, args.iterations, solvers,
-                                          args.sigma, time_limit=time_limit)
+    pmu = PAPER_PMU if args.pmu is None else args.pmu
+    try:
+        report = formulations.crosscheck_case(args.case, pmu, args.iterations, solvers,
+                                              args.sigma, time_limit=time_limit)
+    except MeasurementError as exc:
+        if args.pmu is None and "PMU bus" in str(exc):
+            raise MeasurementError(f"{exc}; --pmu was not given, and its default is the "
+                                   f"paper's IEEE 30 set {','.join(map(str, PAPER_PMU))}: "
+                                   "give your case's PMU buses with --pmu") from None
+        raise
     print(report.render())
     return 0
 
@@ -369,7 +380,9 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Run Algorithm I on CASE and, at every iteration, solve "
                        "each step formulation with each solver; print deviations and times.")
     c.add_argument("case")
-    c.add_argument("--pmu", type=_bus_list, default=[1, 10, 12, 27])
+    c.add_argument("--pmu", type=_bus_list, default=None,
+                   help="PMU buses, e.g. 1,10,12,27 (default: %s, the paper's IEEE 30 set)"
+                   % ",".join(map(str, PAPER_PMU)))
     c.add_argument("--iterations", type=int, default=10)
     c.add_argument("--solvers", default=None,
                    help="comma-separated solvers, each used on every formulation it accepts "

@@ -49,6 +49,27 @@ def test_crosscheck_table(capsys):
     assert all(float(r[3]) < 1e-8 for r in rows if r[1] in ("CLARABEL", "OSQP"))
 
 
+def test_crosscheck_default_pmus_not_in_a_users_case_say_they_are_the_default(capsys,
+                                                                              tmp_path):
+    """The default --pmu is the paper's IEEE 30 set; on a case without bus 1 the error said
+    only that bus 1 is not a bus of the case."""
+    from pypower.api import case9
+
+    c = case9()
+    for table, cols in (("bus", [0]), ("gen", [0]), ("branch", [0, 1])):
+        c[table][:, cols] += 10
+    path = tmp_path / "mine.m"
+    lines = ["function mpc = mine", "mpc.version = '2';", "mpc.baseMVA = 100;"]
+    for table in ("bus", "gen", "branch"):
+        lines += [f"mpc.{table} = ["] + [" ".join(repr(float(v)) for v in row) + ";"
+                                           for row in c[table]] + ["];"]
+    path.write_text("\n".join(lines) + "\n")
+    assert main(["crosscheck", str(path), "--iterations", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "--pmu was not given, and its default is the paper's IEEE 30 set 1,10,12,27" in err
+    assert main(["crosscheck", str(path), "--iterations", "1", "--pmu", "11"]) == 0
+
+
 def test_bad_data_is_found_and_named(capsys):
     """A 25-sigma error on p_inj at bus 13 of case30: the one removed measurement."""
     rc = main(["estimate", "case30", "--pmu", "1,10,12,27", "--inject", "12:25",
