@@ -8,8 +8,9 @@ at every frame ``k`` with new targets ``b_k`` and weights ``W_k``, from the prev
 frame's estimate.  The forms ``\tilde A`` do not change, so everything symbolic is done
 once, when the solver is built.
 
-* **Dense path** (:func:`~pmuse_opt.linalg.normal.use_dense`: up to 400 free unknowns,
-  e.g. IEEE 30): one compiled call per frame (:mod:`.frame_kernels`), the method's
+* **Dense path** (:func:`~pmuse_opt.linalg.normal.use_dense`: up to 400 free unknowns
+  and ``m n^2`` up to 4e6, e.g. IEEE 30 with its full SCADA plan, not IEEE 57): one
+  compiled call per frame (:mod:`.frame_kernels`), the method's
   decisions in the same order, so the same iterates up to rounding; it confirms
   convergence with a fresh factorization (as ``chord=False``), the general path with the
   chord step of curvilinear step 6 (both stop at the same point).

@@ -23,11 +23,14 @@ from typing import ClassVar
 
 import numpy as np
 
+from ...build import model_targets
+from ...measurements import MeasurementSet
 from ...quadratic import QuadraticModel
 from ...solvers.frames import FRAME_METHODS, FrameSolver
 from ..streams import Streams
 
-__all__ = ["StreamSetup", "Frame", "FrameEstimate", "StreamEstimator", "frame_solver"]
+__all__ = ["StreamSetup", "Frame", "FrameEstimate", "StreamEstimator", "frame_solver",
+           "targets_of"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -39,7 +42,9 @@ class StreamSetup:
     streams : Streams
     model : QuadraticModel
         The SCADA + PMU model: rows ``0 .. n_scada - 1`` are the SCADA scan, the others the
-        PMU frame (``MeasurementSet.concat([streams.scada, streams.pmu])``).
+        PMU frame (``MeasurementSet.concat([streams.scada, streams.pmu])``); its targets
+        are the readings through :func:`targets_of` (a correlated pair's second row
+        whitened, as :func:`pmuse_opt.model_targets`).
     w_scada, w_pmu : ndarray
         Weights ``1 / sigma`` of the SCADA and PMU rows.
     method : str
@@ -167,6 +172,15 @@ class StreamEstimator(ABC):
     @abstractmethod
     def update(self, frame: Frame) -> FrameEstimate:
         """The estimate at ``frame`` from :attr:`previous`, :attr:`scan_state` and the frame."""
+
+
+def targets_of(ms: MeasurementSet):
+    """The map from readings of ``ms`` (its row order) to the targets of its model rows:
+    :func:`pmuse_opt.model_targets` (a correlated pair's second row whitened) when ``ms``
+    has pairs, else the readings themselves (no copy, on the per-frame path)."""
+    if ms.has_pairs:
+        return lambda values: model_targets(ms, values)
+    return lambda values: values
 
 
 def frame_solver(setup: StreamSetup, model: QuadraticModel) -> FrameSolver | None:

@@ -22,7 +22,7 @@ import numpy as np
 from ...build import build_model
 from ...measurements import MeasurementSet, measurement_values
 from ...solvers import SolvePlan, solve
-from .base import Frame, FrameEstimate, StreamEstimator, StreamSetup, frame_solver
+from .base import Frame, FrameEstimate, StreamEstimator, StreamSetup, frame_solver, targets_of
 
 __all__ = ["Hybrid"]
 
@@ -41,30 +41,34 @@ class Hybrid(StreamEstimator):
         pmu_buses = set(pmu.bus[pmu.kind == "v_re"].tolist())
         non_pmu = [int(b) for b in net.bus_ids if b not in pmu_buses]
         sigma = float(np.median(scada.sigma))
-        self._pseudo = MeasurementSet.from_records(
-            [{"kind": k, "bus": b, "value": 0.0, "sigma": sigma}
-             for k in ("p_inj", "q_inj", "vm2") for b in non_pmu])
-        self._model = build_model(net, MeasurementSet.concat([self._pseudo, pmu]))
-        self._weights = np.concatenate([1.0 / self._pseudo.sigma, setup.w_pmu])
+        records = [{"kind": k, "bus": b, "value": 0.0, "sigma": sigma}
+                   for k in ("p_inj", "q_inj", "vm2") for b in non_pmu]
+        # PMUs at every bus: no pseudo-measurement, the PMU frame alone
+        self._pseudo = MeasurementSet.from_records(records) if records else None
+        self._n_pseudo = len(records)
+        self._model = build_model(net, pmu if self._pseudo is None
+                                  else MeasurementSet.concat([self._pseudo, pmu]))
+        self._weights = np.concatenate([np.full(self._n_pseudo, 1.0 / sigma), setup.w_pmu])
         self._pseudo_values = None
         self._solver = frame_solver(setup, self._model)
         self._plan = SolvePlan(self._model)  # the frames through solve() share it
         self._target = np.empty(self._model.m)
+        self._pmu_targets = targets_of(pmu)  # correlated pairs whitened
 
     def on_scan(self, frame: Frame) -> None:
         v, n = self.scan_state, self._net.n_bus
         p = self._pseudo
-        self._pseudo_values = measurement_values(self._net, v[:n] + 1j * v[n:], p.kind, p.bus,
-                                                 p.branch, p.side)
-        self._target[:len(p)] = self._pseudo_values
+        self._pseudo_values = np.zeros(0) if p is None else measurement_values(
+            self._net, v[:n] + 1j * v[n:], p.kind, p.bus, p.branch, p.side)
+        self._target[:self._n_pseudo] = self._pseudo_values
 
     def update(self, frame: Frame) -> FrameEstimate:
         if self._solver is None:
-            target = np.concatenate([self._pseudo_values, frame.pmu_values])
+            target = np.concatenate([self._pseudo_values, self._pmu_targets(frame.pmu_values)])
             r = solve(self._model.with_target(target), self.previous, weights=self._weights,
                       method=self.setup.method, max_iter=self.setup.max_iter,
                       xtol=self.setup.xtol, plan=self._plan)
             return FrameEstimate(r.x, r.nit, bool(r.success))
-        self._target[len(self._pseudo):] = frame.pmu_values
+        self._target[self._n_pseudo:] = self._pmu_targets(frame.pmu_values)
         r = self._solver.solve(self.previous, self._target, self._weights)
         return FrameEstimate(r.x, r.nit, r.success)

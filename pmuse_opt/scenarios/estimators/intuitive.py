@@ -23,12 +23,14 @@ class Intuitive(StreamEstimator):
         pmu = setup.streams.pmu
         net = setup.streams.scenario.net
         self._n_bus = net.n_bus
-        self._positions = net.bus_positions(pmu.bus[pmu.kind == "v_re"])
+        # each part at the bus of its own row (a set may list v_im in another bus order)
+        self._pos_re = net.bus_positions(pmu.bus[pmu.kind == "v_re"])
+        self._pos_im = net.bus_positions(pmu.bus[pmu.kind == "v_im"])
         self._col_re = np.flatnonzero(pmu.kind == "v_re")
         self._col_im = np.flatnonzero(pmu.kind == "v_im")
 
     def update(self, frame: Frame) -> FrameEstimate:
         v = self.scan_state.copy()
-        v[self._positions] = frame.pmu_values[self._col_re]
-        v[self._n_bus + self._positions] = frame.pmu_values[self._col_im]
+        v[self._pos_re] = frame.pmu_values[self._col_re]
+        v[self._n_bus + self._pos_im] = frame.pmu_values[self._col_im]
         return FrameEstimate(v)

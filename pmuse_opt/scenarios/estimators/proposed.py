@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from ...solvers import SolvePlan, solve
-from .base import Frame, FrameEstimate, StreamEstimator, StreamSetup, frame_solver
+from .base import Frame, FrameEstimate, StreamEstimator, StreamSetup, frame_solver, targets_of
 
 __all__ = ["Proposed"]
 
@@ -40,20 +40,23 @@ class Proposed(StreamEstimator):
         self._weights = np.concatenate([setup.w_scada, setup.w_pmu])
         self._scan = -1          # the scan whose values are in the target buffer
         self._factor = None      # the factor applied to the SCADA weights in the buffer
+        self._scada_targets = targets_of(setup.streams.scada)  # correlated pairs whitened
+        self._pmu_targets = targets_of(setup.streams.pmu)
 
     def update(self, frame: Frame) -> FrameEstimate:
         s = self.setup
         if self._solver is None:
-            target = np.concatenate([s.streams.scada_values[frame.scan], frame.pmu_values])
+            target = np.concatenate([self._scada_targets(s.streams.scada_values[frame.scan]),
+                                     self._pmu_targets(frame.pmu_values)])
             weights = np.concatenate([s.w_scada * frame.scada_weight, s.w_pmu])
             r = solve(s.model.with_target(target), self.previous, weights=weights,
                       method=s.method, max_iter=s.max_iter, xtol=s.xtol, plan=self._plan)
             return FrameEstimate(r.x, r.nit, bool(r.success))
         ns, b, w = self._ns, self._target, self._weights
         if frame.scan != self._scan:
-            b[:ns] = s.streams.scada_values[frame.scan]
+            b[:ns] = self._scada_targets(s.streams.scada_values[frame.scan])
             self._scan = frame.scan
-        b[ns:] = frame.pmu_values
+        b[ns:] = self._pmu_targets(frame.pmu_values)
         if frame.scada_weight != self._factor:
             np.multiply(s.w_scada, frame.scada_weight, out=w[:ns])
             self._factor = frame.scada_weight

@@ -20,7 +20,7 @@ from numbers import Integral
 import numpy as np
 from tqdm.auto import tqdm
 
-from ...build import build_model
+from ...build import build_model, model_targets
 from ...errors import ScenarioError
 from ...measurements import MeasurementSet
 from ...monitor import SituationalAwareness
@@ -142,12 +142,41 @@ def _check_names(names) -> tuple:
     return names
 
 
+def _check_stream_arrays(streams: Streams) -> None:
+    """The arrays of a (possibly hand-built) :class:`Streams` against its measurement sets
+    and scenario: shapes, finite values (no estimator takes a missing value, so a dropped
+    frame given as NaN is refused), and scan frames that are integers, strictly increasing
+    and within the stream."""
+    n_frames = streams.scenario.t.size
+    for what, values, ms, rows, row in (
+            ("pmu_values", streams.pmu_values, streams.pmu, n_frames, "frame"),
+            ("scada_values", streams.scada_values, streams.scada,
+             np.size(streams.scada_frames), "scan")):
+        values = np.asarray(values)
+        if values.dtype.kind not in "iuf" or values.shape != (rows, len(ms)):
+            raise ScenarioError(f"`streams.{what}` must be a real array of shape ({rows}, "
+                                f"{len(ms)}) (one row per {row}, one column per measurement); "
+                                f"got {values.dtype} {values.shape}")
+        bad = np.argwhere(~np.isfinite(values))
+        if bad.size:
+            k, j = (int(i) for i in bad[0])
+            raise ScenarioError(f"`streams.{what}` must be finite; {row} {k}, {ms.describe(j)} "
+                                f"is {values[k, j]} (the estimators take no missing values)")
+    frames = np.asarray(streams.scada_frames)
+    if frames.ndim != 1 or frames.dtype.kind not in "iu" or (
+            frames.size and (frames.min() < 0 or frames.max() >= n_frames
+                             or np.any(np.diff(frames) <= 0))):
+        raise ScenarioError(f"`streams.scada_frames` must be strictly increasing integer frame "
+                            f"indices in [0, {n_frames - 1}]; got {frames!r}")
+
+
 def _checked(streams, names, method, monitor, monitor_bus, max_iter, start, progress):
     """Validate the arguments of :func:`run_estimators`; return names, start, the PMU column
     of the monitored signal and the monitor."""
     if not isinstance(streams, Streams):
         raise ScenarioError(f"`streams` must be a Streams (from make_streams); got "
                             f"{type(streams).__name__}")
+    _check_stream_arrays(streams)
     names = _check_names(names)
     if not isinstance(method, str) or method not in METHODS:
         raise ScenarioError(f"`method` must be one of {sorted(METHODS)}; got {method!r}")
@@ -188,7 +217,9 @@ def run_estimators(streams: Streams, *, names=None, method: str = "paper", monit
     Parameters
     ----------
     streams : Streams
-        Must start with a SCADA scan at frame 0.
+        Must start with a SCADA scan at frame 0; a hand-built one (``dataclasses.replace``)
+        needs one finite row of ``pmu_values`` per instant of its scenario, one of
+        ``scada_values`` per scan, and strictly increasing ``scada_frames``.
     names : sequence of str, optional
         Estimators to run, names of :data:`~.registry.ESTIMATORS` (default all).
     method : str
@@ -232,7 +263,8 @@ def run_estimators(streams: Streams, *, names=None, method: str = "paper", monit
                                               max_iter, start, progress)
     # Models built once; only targets and weights change from frame to frame.
     net, pmu, scada = streams.scenario.net, streams.pmu, streams.scada
-    model = build_model(net, MeasurementSet.concat([scada, pmu]))
+    ms_scan = MeasurementSet.concat([scada, pmu])
+    model = build_model(net, ms_scan)
     setup = StreamSetup(streams=streams, model=model, w_scada=1.0 / scada.sigma,
                         w_pmu=1.0 / pmu.sigma, method=method, max_iter=max_iter,
                         fast_frames=bool(fast_frames), xtol=xtol)
@@ -265,7 +297,9 @@ def run_estimators(streams: Streams, *, names=None, method: str = "paper", monit
                       scada_weight=float(st.weight), alarm=bool(st.alarm))
         if is_scan[k]:
             t0 = time.perf_counter()
-            target = np.concatenate([streams.scada_values[frame.scan], pm])
+            # the model's targets: a correlated pair's second row whitened
+            target = model_targets(ms_scan, np.concatenate([streams.scada_values[frame.scan],
+                                                            pm]))
             r = solve(model.with_target(target), v_s, weights=w_scan, method="curvilinear",
                       plan=scan_plan)
             v_s = r.x

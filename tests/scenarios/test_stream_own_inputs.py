@@ -1,0 +1,215 @@
+"""Streams a researcher builds or edits (``dataclasses.replace``) on another case: IEEE 14,
+PMUs at 2, 6 and 9, SCADA every second."""
+
+import dataclasses
+import functools
+
+import numpy as np
+import pytest
+
+from pmuse_opt.errors import ScenarioError
+from pmuse_opt.scenarios import make_scenario, make_streams, monitor_states, run_estimators
+
+
+@functools.lru_cache(maxsize=None)
+def case14_stream():
+    sc = make_scenario("case14", t_start=0.0, t_end=2.0, wind_bus=4, wind_on=0.5,
+                       wind_off=1.5, seed=1)
+    return sc, make_streams(sc, pmu=(2, 6, 9), scada_period=1.0, seed=3)
+
+
+def test_intuitive_pastes_each_phasor_part_at_its_own_bus():
+    """A PMU set listing its v_im rows in another bus order than its v_re rows: the intuitive
+    estimate at a PMU bus is that bus's measured phasor (closed form, rows looked up by
+    kind and bus), within a few sigma of the power-flow truth."""
+    sc, st = case14_stream()
+    p = st.pmu
+    order = np.r_[np.flatnonzero(p.kind == "v_re"), np.flatnonzero(p.kind == "v_im")[::-1],
+                  np.flatnonzero(~np.isin(p.kind, ("v_re", "v_im")))]
+    own = dataclasses.replace(st, pmu=p.subset(order), pmu_values=st.pmu_values[:, order])
+    run = run_estimators(own, names=("intuitive",), method="curvilinear", monitor_bus=9)
+    net, N, k = sc.net, sc.net.n_bus, 10
+    for b in (2, 6, 9):
+        i = net.bus_index[b]
+        re = own.pmu_values[k][(own.pmu.kind == "v_re") & (own.pmu.bus == b)][0]
+        im = own.pmu_values[k][(own.pmu.kind == "v_im") & (own.pmu.bus == b)][0]
+        np.testing.assert_allclose(run.states["intuitive"][k][[i, N + i]], [re, im],
+                                   rtol=0, atol=1e-15)
+        assert abs(run.states["intuitive"][k][N + i] - sc.V[k, i].imag) < 5 * 0.002
+
+
+def _with(st, **arrays):
+    return dataclasses.replace(st, **arrays)
+
+
+def _nan_at(a, k, j):
+    a = np.array(a, dtype=float)
+    a[k, j] = np.nan
+    return a
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda st: {"pmu_values": _nan_at(st.pmu_values, 10, 0)},
+     r"`streams.pmu_values` must be finite; frame 10, v_re at bus 2 is nan"),
+    (lambda st: {"pmu_values": _nan_at(st.pmu_values, 30, 7)},
+     r"`streams.pmu_values` must be finite; frame 30, i_re on branch"),
+    (lambda st: {"scada_values": _nan_at(st.scada_values, 1, 3)},
+     r"`streams.scada_values` must be finite; scan 1, p_inj at bus 4 is nan"),
+    (lambda st: {"pmu_values": st.pmu_values[:50]},
+     r"`streams.pmu_values` must be a real array of shape \(60, 30\).*got float64 \(50, 30\)"),
+    (lambda st: {"scada_values": st.scada_values[:1]},
+     r"`streams.scada_values` must be a real array of shape \(2, 122\)"),
+    (lambda st: {"scada_frames": np.array([0, 30, 15]),
+                 "scada_values": st.scada_values[[0, 1, 1]]},
+     r"`streams.scada_frames` must be strictly increasing integer frame indices in \[0, 59\]"),
+    (lambda st: {"scada_frames": np.array([0, 30, 30]),
+                 "scada_values": st.scada_values[[0, 1, 1]]},
+     r"`streams.scada_frames` must be strictly increasing"),
+    (lambda st: {"scada_frames": np.array([0, 30, -1]),
+                 "scada_values": st.scada_values[[0, 1, 1]]},
+     r"`streams.scada_frames` must be strictly increasing"),
+    (lambda st: {"scada_frames": np.array([0, 100])},
+     r"`streams.scada_frames` must be strictly increasing integer frame indices in \[0, 59\]"),
+    (lambda st: {"scada_frames": np.array([0.0, 30.0])},
+     r"`streams.scada_frames` must be strictly increasing integer"),
+], ids=["nan-pmu", "nan-pmu-at-scan", "nan-scada", "pmu-rows", "scada-rows", "unsorted-scans",
+        "repeated-scan", "negative-scan", "scan-past-end", "float-scans"])
+def test_bad_stream_arrays_are_refused_before_the_first_frame(edit, message):
+    """A dropped frame given as NaN, scans out of order or out of the stream, arrays of the
+    wrong shape: ScenarioError naming the item (before: NaN pasted into the intuitive
+    estimate with success, an internal SingularSystem or a SolverError mid-run, scans used
+    out of order silently, IndexError)."""
+    sc, st = case14_stream()
+    bad = _with(st, **edit(st))
+    with pytest.raises(ScenarioError, match=message):
+        run_estimators(bad, names=("intuitive", "linear-update"), method="curvilinear",
+                       monitor_bus=9)
+    with pytest.raises(ScenarioError, match=message):
+        monitor_states(bad, monitor_bus=9)
+
+
+def _phasors(net, ms, v):
+    """PMU phasors of the Cartesian state ``v`` by hand: ``V``, ``I_f = Yf V``, ``I_t = Yt V``."""
+    N = net.n_bus
+    V = v[:N] + 1j * v[N:]
+    If, It = net.Yf @ V, net.Yt @ V
+    out = np.empty(len(ms))
+    for j, (kd, b, br, sd) in enumerate(zip(ms.kind, ms.bus, ms.branch, ms.side)):
+        if kd in ("v_re", "v_im"):
+            z = V[net.bus_index[int(b)]]
+        else:
+            z = (If if sd == "from" else It)[br]
+        out[j] = z.real if kd in ("v_re", "i_re") else z.imag
+    return out
+
+
+def test_hybrid_with_a_pmu_at_every_bus_is_the_linear_pmu_fit():
+    """No bus is left for pseudo-measurements: the hybrid estimate is the weighted linear
+    least-squares fit of the PMU frame alone (numpy's lstsq of ``W L v = W m``; before: a
+    MeasurementError about empty records)."""
+    sc, _ = case14_stream()
+    net = sc.net
+    st = make_streams(sc, pmu=tuple(int(b) for b in net.bus_ids), scada_period=1.0, seed=5)
+    run = run_estimators(st, names=("hybrid",), method="curvilinear", monitor_bus=9)
+    n = 2 * net.n_bus
+    L = np.column_stack([_phasors(net, st.pmu, e) for e in np.eye(n)])  # linear in v
+    w = 1.0 / st.pmu.sigma
+    for k in (7, 45):
+        ref = np.linalg.lstsq(w[:, None] * L, w * st.pmu_values[k], rcond=None)[0]
+        np.testing.assert_allclose(run.states["hybrid"][k], ref, rtol=0, atol=1e-9)
+        assert not run.failures["hybrid"][k]
+
+
+def _whitener(ms):
+    """``C^{-1/2}`` (inverse Cholesky factor, numpy) of the measurement errors' covariance,
+    correlated pairs included."""
+    C = np.diag(ms.sigma ** 2)
+    for i in np.flatnonzero(ms.partner >= 0):
+        j = ms.partner[i]
+        C[i, j] = C[j, i] = ms.rho[i] * ms.sigma[i] * ms.sigma[j]
+    return np.linalg.inv(np.linalg.cholesky(C))
+
+
+def test_correlated_pmu_phasors_are_whitened_in_every_target():
+    """PMU phasors with correlated Cartesian parts (partner/rho, as read from polar data):
+    the scan estimate, the proposed and the linear-update estimates are the generalized
+    least-squares answers with the pairs' covariance (scipy's least_squares / numpy's lstsq
+    on ``C^{-1/2}``-whitened residuals of the direct complex evaluation).  Before, the raw
+    readings were the targets of whitened rows: 0.82 p.u. off the truth at the scan."""
+    from scipy.optimize import least_squares
+
+    from pmuse_opt.measurements import MeasurementSet, measurement_values
+
+    sc, st = case14_stream()
+    net, N, p = sc.net, sc.net.n_bus, st.pmu
+    partner, rho = np.full(len(p), -1), np.zeros(len(p))
+    for b in (2, 6, 9):
+        partner[(p.kind == "v_im") & (p.bus == b)] = np.flatnonzero((p.kind == "v_re")
+                                                                    & (p.bus == b))[0]
+        rho[(p.kind == "v_im") & (p.bus == b)] = 0.8
+    pairs = dataclasses.replace(p, partner=partner, rho=rho)
+    own = dataclasses.replace(st, pmu=pairs)
+    run = run_estimators(own, names=("linear-update", "proposed"), method="curvilinear",
+                         monitor_bus=9)
+    ms = MeasurementSet.concat([st.scada, pairs])
+
+    def h(ms_, v):
+        return measurement_values(net, v[:N] + 1j * v[N:], ms_.kind, ms_.bus, ms_.branch,
+                                  ms_.side)
+
+    def gls(W, target, x0):
+        return least_squares(lambda v: W @ (target - h(ms, v)), x0, method="lm",
+                             xtol=1e-15, ftol=1e-15, gtol=1e-15).x
+
+    W = _whitener(ms)
+    v_s = gls(W, np.concatenate([st.scada_values[0], st.pmu_values[0]]), sc.state(0))
+    np.testing.assert_allclose(run.states["proposed"][0], v_s, rtol=0, atol=1e-8)
+    assert np.abs(run.states["proposed"][0] - sc.state(0)).max() < 0.01
+    k = 10
+    Wk = W.copy()
+    Wk[:len(st.scada)] *= run.scada_weight[k]
+    ref = gls(Wk, np.concatenate([st.scada_values[0], st.pmu_values[k]]), v_s)
+    np.testing.assert_allclose(run.states["proposed"][k], ref, rtol=0, atol=1e-8)
+    # linear update: [W_s J_s; W_p L] dv = [0; W_p (m - L v_s)], Jacobians by central
+    # differences (exact for these quadratic and linear functions up to rounding)
+    eye = np.eye(2 * N) * 1e-5
+    J = np.column_stack([(h(ms, v_s + e) - h(ms, v_s - e)) / 2e-5 for e in eye])
+    ns = len(st.scada)
+    A = np.vstack([J[:ns] / st.scada.sigma[:, None], _whitener(pairs) @ J[ns:]])
+    rhs = np.concatenate([np.zeros(ns), _whitener(pairs) @ (st.pmu_values[k] - h(pairs, v_s))])
+    dv = np.linalg.lstsq(A, rhs, rcond=None)[0]
+    np.testing.assert_allclose(run.states["linear-update"][k], v_s + dv, rtol=0, atol=1e-7)
+
+
+def test_linear_update_linearizes_a_pmu_row_that_is_not_a_phasor():
+    """A PMU set with a power flow and a squared magnitude beside the phasors: the linear
+    update is numpy's lstsq of ``[W_s J_s; W_p L] dv = [0; W_p (m - h_p(v_s))]`` with both
+    Jacobians at the scan estimate (central differences of the direct complex evaluation).
+    Before, ``L`` was taken at the flat start: 0.21 p.u. off that step."""
+    from pmuse_opt.measurements import MeasurementSet, measurement_values
+
+    sc, st = case14_stream()
+    net, N = sc.net, sc.net.n_bus
+    extra = MeasurementSet.from_records([
+        {"kind": "p_flow", "branch": 0, "side": "from", "value": 0.0, "sigma": 0.002,
+         "source": "pmu"},
+        {"kind": "vm2", "bus": 4, "value": 0.0, "sigma": 0.002, "source": "pmu"}])
+    pmu = MeasurementSet.concat([st.pmu, extra])
+
+    def h(ms, v):
+        return measurement_values(net, v[:N] + 1j * v[N:], ms.kind, ms.bus, ms.branch,
+                                  ms.side)
+
+    extra_values = np.array([h(extra, sc.state(k)) for k in range(sc.t.size)])
+    extra_values += 0.002 * np.random.default_rng(0).standard_normal(extra_values.shape)
+    own = dataclasses.replace(st, pmu=pmu, pmu_values=np.hstack([st.pmu_values, extra_values]))
+    run = run_estimators(own, names=("linear-update",), method="curvilinear", monitor_bus=9)
+    v_s, k = run.states["linear-update"][30], 45
+    eye = np.eye(2 * N) * 1e-5
+    Js = np.column_stack([(h(st.scada, v_s + e) - h(st.scada, v_s - e)) / 2e-5 for e in eye])
+    L = np.column_stack([(h(pmu, v_s + e) - h(pmu, v_s - e)) / 2e-5 for e in eye])
+    ws, wp = 1 / st.scada.sigma, 1 / pmu.sigma
+    A = np.vstack([ws[:, None] * Js, wp[:, None] * L])
+    rhs = np.concatenate([np.zeros(len(ws)), wp * (own.pmu_values[k] - h(pmu, v_s))])
+    dv = np.linalg.lstsq(A, rhs, rcond=None)[0]
+    np.testing.assert_allclose(run.states["linear-update"][k], v_s + dv, rtol=0, atol=1e-7)
