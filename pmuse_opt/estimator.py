@@ -684,7 +684,10 @@ class Estimator:
             layout's.  A reading missing from a snapshot (``values`` must be finite) is
             left out in effect by a sigma 1e6 times the others' in its row (its weight is
             then below their rounding); for a correlated pair give both rows the large
-            sigma (the whitened second row keeps weighing its partner by ``rho``).
+            sigma (the whitened second row keeps weighing its partner by ``rho``).  Not a
+            critical reading (``check_observability(...).critical``): without it the state
+            is not determined, so its value is still fitted exactly, whatever its sigma,
+            and the snapshot's estimate follows the placeholder with ``success`` True.
         x0 : "warm" or "flat"
             ``"warm"``: each snapshot starts from the previous one's estimate (the first,
             and one after a non-finite or degenerate estimate, every ``|V| <= 1e-12``,

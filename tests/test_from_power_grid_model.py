@@ -9,6 +9,8 @@ generic branches otherwise), independently of the importer.
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -383,6 +385,63 @@ def test_batch_values_per_scenario():
     ld = initialize_array(DatasetType.update, CT.sym_load, (T, data[CT.sym_load].size))
     with pytest.raises(MeasurementError, match="sym_load"):
         from_power_grid_model(data, update_data={CT.sym_load: ld})
+
+
+def test_nodes_with_loads_of_unknown_power_are_not_zero_injections():
+    """A state-estimation input may leave the loads' and generators' powers NaN (they are
+    read as 0); such a node's injection is still unknown, and PGM takes only nodes without
+    load, generator or source as zero injections.  Reference: those nodes from the input
+    arrays, and the rank of the Kirchhoff equations ``Ybus[z, U] V_U = -Ybus[z, known]
+    V_known`` of these zero injections over the buses ``U`` that the PMUs of ``place_pmus``
+    do not cover (every bus determined: full column rank)."""
+    data, info = pgm_network("case14", seed=1)
+    out, _ = power_flow(data)
+    add_sensors(data, info, out)
+    for comp in (CT.sym_load, CT.sym_gen):
+        data[comp]["p_specified"] = data[comp]["q_specified"] = np.nan
+    net, ms = from_power_grid_model(data)
+    nid = data[CT.node]["id"]
+    fed = np.concatenate([data[c]["node"][data[c]["status"] == 1]
+                          for c in (CT.source, CT.sym_load, CT.sym_gen)])
+    zi = np.setdiff1d(nid, fed) + max(0, 1 - int(nid.min()))   # PGM's zero injections
+    assert zi.size and zi.size < 4
+    np.testing.assert_array_equal(np.sort(po.zero_injection_buses(net)), zi)
+    np.testing.assert_array_equal(np.sort(ms.bus[ms.source == "pseudo"]), np.repeat(zi, 2))
+    Y = net.Ybus.toarray()
+
+    def observes(pos):
+        covered = (np.abs(Y[list(pos)]) > 0).any(axis=0)
+        M = Y[np.ix_(net.bus_positions(zi), np.flatnonzero(~covered))]
+        return np.linalg.matrix_rank(M) == M.shape[1]
+
+    pl = po.place_pmus(net)
+    assert observes(net.bus_positions(pl.buses))
+    # and minimal: no placement of one PMU fewer observes every bus (exhaustive)
+    assert not any(observes(c) for c in itertools.combinations(range(net.n_bus), pl.count - 1))
+
+
+def test_a_node_cut_off_from_the_source_is_named_by_its_node_id():
+    """Opening every branch to a node: PGM's power flow leaves it at u = 0 (reference);
+    the refusal names that node by its PGM id (node ids 0..13 here, so the bus id would be
+    the id + 1) and not by MATPOWER's remedies."""
+    data, info = pgm_network("case14", id_offset=-1)
+    nid = data[CT.node]["id"]
+    cut = int(nid[-1])
+    opened = [cut]
+    for comp in (CT.line, CT.generic_branch, CT.transformer):
+        t = data[comp]
+        at = (t["from_node"] == cut) | (t["to_node"] == cut)
+        t["from_status"][at] = t["to_status"][at] = 0
+        opened += t["id"][at].tolist()
+    out, _ = power_flow(data)
+    assert out[CT.node]["u_pu"][-1] == 0.0 and np.all(out[CT.node]["u_pu"][:-1] > 0.5)
+    add_sensors(data, info, out)
+    for comp in (CT.sym_voltage_sensor, CT.sym_power_sensor):   # meters on what was cut
+        data[comp] = data[comp][~np.isin(data[comp]["measured_object"], opened)]
+    with pytest.raises(CaseError, match=rf"node id {cut} \(row {nid.size - 1}\) has no path") \
+            as exc:
+        from_power_grid_model(data)
+    assert "BUS_TYPE" not in str(exc.value)
 
 
 def _small():

@@ -311,6 +311,18 @@ def test_branch_conductance_is_refused():
         from_pandapower(_net("example_simple"))  # pfe_kw = 14
 
 
+def test_magnetising_current_alone_is_named_in_the_refusal():
+    """pfe_kw = 0 but i0_percent > 0: pandapower's own conversion gives the transformer a
+    shunt conductance (branch_g), so the refusal must name i0_percent, not only pfe_kw."""
+    net = _net("example_simple")
+    net.trafo["pfe_kw"] = 0.0
+    net.trafo["i0_percent"] = 0.3
+    to_ppc = pytest.importorskip("pandapower.converter.pypower.to_ppc").to_ppc
+    assert np.any(np.asarray(to_ppc(net, init="flat")["branch_g"]) != 0)
+    with pytest.raises(CaseError, match="trafo 0 has a shunt conductance.*i0_percent"):
+        from_pandapower(net)
+
+
 @pytest.mark.parametrize("out", ["line", "trafo"])
 def test_branch_conductance_is_refused_with_a_branch_out_of_service(out):
     # pandapower 3.5 then gives branch_g per in-service row, not per row of its full branch

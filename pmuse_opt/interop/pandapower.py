@@ -215,7 +215,8 @@ def _network(pp_net) -> _Conversion:
 
 
 _EXTRA_COLUMNS = {
-    "branch_g": "a shunt conductance (line g_us_per_km, trafo iron losses pfe_kw)",
+    "branch_g": "a shunt conductance (line g_us_per_km; trafo magnetising branch: pfe_kw, or "
+                "i0_percent, whose pi equivalent has a conductance even with pfe_kw = 0)",
     "branch_r_asym": "an asymmetric resistance", "branch_x_asym": "an asymmetric reactance",
     "branch_g_asym": "an asymmetric conductance", "branch_b_asym": "an asymmetric susceptance",
 }

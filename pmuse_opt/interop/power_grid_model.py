@@ -56,10 +56,16 @@ Branch rows are, in this order, the ``line`` rows, the ``generic_branch`` rows a
 
 * ``source`` (status 1): the first is the reference bus (type 3) with ``VM = u_ref`` and
   ``VA = u_ref_angle`` (degrees); further source nodes are PV buses; each source is a
-  generator row.  The source impedance (``sk``, ``rx_ratio``) is not represented: it is
-  outside the network the estimator sees (the source's injection is a free unknown).
+  generator row.  A node without a path to the reference over branches in service at both
+  ends (PGM leaves it at ``u = 0``) is refused, naming its node id.  The source impedance
+  (``sk``, ``rx_ratio``) is not represented: it is outside the network the estimator sees
+  (the source's injection is a free unknown).
 * ``sym_load`` / ``sym_gen`` (status 1): ``PD, QD`` (MW, MVAr) = loads minus generators,
   ``p_specified, q_specified`` (W, var), NaN read as 0.  They do not enter the estimate.
+  A node without source where they give ``PD = QD = 0`` (NaN powers, as a state-estimation
+  input may leave them, or powers that cancel) gets a generator row with ``PG = QG = 0``:
+  it is then not a zero-injection bus of the Network (:func:`pmuse_opt.place_pmus`,
+  ``synthesize(zero_injection=True)``), as it is not one of PGM's.
 * ``shunt`` (status 1): ``GS = g1 u_rated^2 / 1e6``, ``BS = b1 u_rated^2 / 1e6`` (MW, MVAr
   at 1 p.u.), in the admittance matrix as in PGM.
 
@@ -460,6 +466,27 @@ def _network(pgm, data, ids, s_base, freq):
     if not (bus_type == 3).any():
         raise CaseError("`input_data` has no in-service `source`: the reference bus of the "
                         "network is PGM's source")
+    # every node must be tied to the reference source (load_case refuses a bus that is not,
+    # but names it by its bus id, the node id shifted, and by MATPOWER's remedies)
+    import scipy.sparse as sp
+    from scipy.sparse.csgraph import connected_components
+
+    tied = [(b[0], b[1]) for b in rows_br if b[5] and b[6]]
+    ends = np.array(tied, dtype=np.int64).reshape(-1, 2)
+    _, comp = connected_components(sp.coo_matrix((np.ones(len(tied)), (ends[:, 0], ends[:, 1])),
+                                                 shape=(n, n)), directed=False)
+    ref = int(np.flatnonzero(bus_type == 3)[0])
+    cut = np.flatnonzero(comp != comp[ref])
+    if cut.size:
+        nid = node["id"]
+        raise CaseError(f"`input_data`: node id {int(nid[cut[0]])} (row {int(cut[0])})"
+                        + (f" and {cut.size - 1} other node(s)" if cut.size > 1 else "")
+                        + (" has" if cut.size == 1 else " have")
+                        + f" no path to the reference source's node id {int(nid[ref])} "
+                        "over branches in service at both ends (power-grid-model leaves such "
+                        "a node at u = 0, or solves it from a source of its own); a pmuse "
+                        "Network is the reference's island: leave those nodes out or put a "
+                        "branch to them in service")
     mva = s_base / 1e6
     bus = np.zeros((n, 13))
     bus[:, 0] = bus_id
@@ -471,6 +498,14 @@ def _network(pgm, data, ids, s_base, freq):
     bus[:, 9] = u / 1e3
     bus[:, 10] = 1
     bus[:, 11], bus[:, 12] = 2.0, 0.0
+    # an in-service load or generator makes its node's injection unknown even where its
+    # powers are not given (NaN, read as 0) or cancel: a generator row with PG = QG = 0 keeps
+    # such a node out of Network.zero_injection_buses (place_pmus, synthesize), as PGM keeps
+    # it out of its zero injections
+    sourced = {int(g[0]) for g in gen}
+    for k in np.flatnonzero(connected & (pd_ == 0) & (qd_ == 0)):
+        if int(bus_id[k]) not in sourced:
+            gen.append([bus_id[k], 0, 0, 0, 0, 1.0, s_base / 1e6, 1, 0, 0])
     gen_t = np.zeros((len(gen), 21))
     gen_t[:, :10] = np.array(gen)
     ppc = {"name": "power_grid_model", "baseMVA": mva, "bus": bus, "gen": gen_t, "branch": br}
