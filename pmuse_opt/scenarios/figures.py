@@ -480,11 +480,15 @@ class Fig9:
 
     def summary(self) -> dict:
         """The JSON-able numbers (``summary.json["fig9"]``)."""
-        onset = {n: e["wind_onset_2s"] for n, e in self.errors.items()}
-        event = {n: e["wind_event"] for n, e in self.errors.items()}
+        # among the curves with a mean (NaN where a window has frames a run did not
+        # estimate); None if none has one
+        onset = {n: e["wind_onset_2s"] for n, e in self.errors.items()
+                 if np.isfinite(e["wind_onset_2s"])}
+        event = {n: e["wind_event"] for n, e in self.errors.items()
+                 if np.isfinite(e["wind_event"])}
         return {"estimator_errors": self.errors,
-                "best_during_wind_event": min(event, key=event.get),
-                "best_at_wind_onset": min(onset, key=onset.get),
+                "best_during_wind_event": min(event, key=event.get, default=None),
+                "best_at_wind_onset": min(onset, key=onset.get, default=None),
                 "change_of_voltage_end_of_interval":
                     {n: float(c[-1]) for n, c in self.change_of_voltage.items()},
                 "interval_frames": list(self.interval_frames)}
@@ -494,7 +498,8 @@ def fig9_data(runs: dict, scenario: Scenario, streams: Streams) -> Fig9:
     """Change of voltage at the wind onset and error tables of every run in ``runs``.
 
     ``runs`` maps a solver label to a :class:`StreamRun` over ``streams``; the first is the
-    main run (its estimators carry their bare names).
+    main run (its estimators carry their bare names).  Runs over other streams, or streams
+    not made from ``scenario``, are a :class:`ScenarioError`.
     """
     if not isinstance(runs, dict) or not runs \
             or not all(isinstance(r, StreamRun) for r in runs.values()):
@@ -502,13 +507,27 @@ def fig9_data(runs: dict, scenario: Scenario, streams: Streams) -> Fig9:
     if not isinstance(scenario, Scenario) or not isinstance(streams, Streams):
         raise ScenarioError(f"fig9_data needs the Scenario and the Streams of the runs; got "
                             f"{type(scenario).__name__} and {type(streams).__name__}")
+    # the truth of the change of voltage (scenario), the scans (streams) and each run's own
+    # truth (its errors) must be one scenario's
+    if streams.scenario is not scenario and not (
+            np.array_equal(streams.scenario.t, scenario.t)
+            and np.array_equal(streams.scenario.V, scenario.V)):
+        raise ScenarioError("`streams` were not made from `scenario` (other times or voltages)")
+    for label, run in runs.items():
+        if run.streams is not streams and not (
+                np.array_equal(run.streams.scada_frames, streams.scada_frames)
+                and np.array_equal(run.streams.scenario.t, scenario.t)
+                and np.array_equal(run.streams.scenario.V, scenario.V)):
+            raise ScenarioError(f"`runs[{label!r}]` ran over other streams than `streams` "
+                                "(another scenario or other SCADA scans)")
     main_label = next(iter(runs))
     main = runs[main_label]
     on, off = (float(e) for e in scenario.events)
     frames = streams.scada_frames
-    s = int(np.searchsorted(scenario.t[frames], on - 1e-9))
-    if s >= frames.size:
-        raise ScenarioError(f"no SCADA scan at or after the wind onset {on} s")
+    # the last scan at or before the onset: the interval [k0, k1) contains it
+    s = int(np.searchsorted(scenario.t[frames], on + 1e-9, side="right")) - 1
+    if s < 0:
+        raise ScenarioError(f"no SCADA scan at or before the wind onset {on} s")
     k0 = int(frames[s])
     k1 = int(frames[s + 1]) if s + 1 < frames.size else scenario.t.size
     N = scenario.net.n_bus

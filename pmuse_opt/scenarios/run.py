@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import ScenarioError
-from ..solvers import METHODS
+from ..solvers import CRITERIA
 from ._checks import check_flag, check_int
 from .estimators import StreamRun, run_estimators
 from .profiles import Scenario, make_scenario
@@ -61,10 +61,11 @@ def run_scenario(*, method: str = "paper", compare: str | None = "curvilinear",
     Parameters
     ----------
     method : str
-        Solver of the hybrid and proposed estimators in the main run (default Algorithm I).
+        Solver of the hybrid and proposed estimators in the main run (default Algorithm I),
+        a WLS method (``pmuse_opt.solvers.CRITERIA["wls"]``).
     compare : str or None
-        A second solver for the hybrid and proposed estimators (default ``"curvilinear"``);
-        None (or equal to ``method``) skips the second run.
+        A second solver for the hybrid and proposed estimators (default ``"curvilinear"``),
+        a WLS method; None (or equal to ``method``) skips the second run.
     seed : int
         Seed of the scenario (load noise, gusts); the streams use ``seed + 1``.
     progress : bool
@@ -73,10 +74,17 @@ def run_scenario(*, method: str = "paper", compare: str | None = "curvilinear",
     Returns
     -------
     ScenarioRun
+
+    Raises
+    ------
+    ScenarioError
+        On an invalid argument, before the scenario is made.
     """
     for name, value in (("method", method), ("compare", compare)):
-        if not (value is None and name == "compare") and value not in METHODS:
-            raise ScenarioError(f"`{name}` must be one of {sorted(METHODS)}"
+        # a WLS method (the estimators' objective), checked here, before the scenario is made
+        if not (value is None and name == "compare") and value not in CRITERIA["wls"]:
+            raise ScenarioError(f"`{name}` must be a WLS method, one of "
+                                f"{sorted(CRITERIA['wls'])}"
                                 f"{' or None' if name == 'compare' else ''}; got {value!r}")
     seed = check_int(seed, "seed")
     progress = check_flag(progress, "progress")

@@ -10,8 +10,9 @@ their ratio ``MSE / tr C`` (1 for an efficient estimator) with its standard erro
 because only the nonlinear remainder varies (meaningless for a gross-error group:
 ``delta`` holds the Gaussian noise only); the median estimate time and, when
 recorded, the bad-data identification rate.  Plots (matplotlib, Agg): RMSE against sigma with
-``sqrt(tr C)`` per case and placement, one line per method/criterion; mean iterations and
-success rate per method and case.
+``sqrt(tr C)`` per case and placement, one line per method/criterion; mean iterations (of
+the successful runs) and success rate (of the runs without an error) per method and case,
+over every group.
 
 A sweep with ``formulations`` has one row per (run, formulation) whose estimate columns
 repeat; the summary above counts each estimate once (the rows are de-duplicated on the
@@ -187,7 +188,27 @@ def _markdown(table) -> str:
     return "\n".join(lines)
 
 
-def _plots(table, out: str) -> list[str]:
+def _per_case_method(table):
+    """Mean iterations of the successful runs and success rate of the runs that did not
+    raise, per case, method and criterion, over every group of ``table`` (a group's
+    ``mean_nit`` weighted by its successful runs, its ``success_rate`` by its runs without
+    an error); NaN where nothing was recorded."""
+    nit, succ = {}, {}
+    for key, g in table.groupby(["case", "method", "criterion"], sort=True):
+        done = (g.runs - g.errors).to_numpy(float)
+        rate = g.success_rate.to_numpy(float)
+        good = done * np.where(np.isnan(rate), 1.0, rate)
+        w = good * np.isfinite(g.mean_nit.to_numpy(float))
+        nit[key] = (float(np.sum(w * g.mean_nit.fillna(0).to_numpy(float)) / w.sum())
+                    if w.sum() > 0 else np.nan)
+        d = done * ~np.isnan(rate)
+        succ[key] = float(np.sum(d * np.nan_to_num(rate)) / d.sum()) if d.sum() > 0 else np.nan
+    return pd.Series(nit), pd.Series(succ)
+
+
+def _plots(table, out: str, every=None) -> list[str]:
+    """The two figures: ``error_vs_sigma.png`` from ``table`` (groups with a finite MSE),
+    ``iterations_success.png`` from ``every`` group (default ``table``)."""
     files = []
     t = table
     panels = list(t.groupby(["case", "placement", "gross_error"], sort=True))
@@ -217,10 +238,7 @@ def _plots(table, out: str) -> list[str]:
     fig.savefig(path, dpi=120)
     files.append(path)
 
-    agg = table.groupby(["case", "method", "criterion"], sort=True).apply(
-        lambda g: np.average(g.mean_nit.fillna(0), weights=g.runs), include_groups=False)
-    succ = table.groupby(["case", "method", "criterion"], sort=True).apply(
-        lambda g: np.average(g.success_rate.fillna(0), weights=g.runs), include_groups=False)
+    agg, succ = _per_case_method(table if every is None else every)
     labels = [f"{c}\n{m}/{k}" for c, m, k in agg.index]
     fig = Figure(figsize=(max(6, 1.1 * len(labels) * 2), 3.6))
     a1, a2 = fig.subplots(1, 2)
@@ -289,6 +307,6 @@ def sweep_report(out, *, write: bool = True, plots: bool = True) -> SweepReport:
         files.append(path)
         ok = table[np.isfinite(table.mse.to_numpy(float))]
         if plots and len(ok):
-            files += _plots(ok, out)
+            files += _plots(ok, out, table)
     return SweepReport(table=table, markdown=md, errors=errs, files=tuple(files),
                        formulations=forms)

@@ -12,9 +12,10 @@ injections that select the same measurements count as duplicates, since their ru
 repeat each other), the product may hold at most :data:`MAX_RUNS` runs, and every item is
 resolved against every case, each case loaded and solved once: the PMU buses exist, a
 per-case placement names exactly the sweep's cases, the gross-error rows lie within the
-run's measurement set and a random ``count`` within its eligible rows.  What is left to the
-runs is what depends on the noise or the solver (an unobservable placement, a noise draw that
-makes a squared magnitude negative, a solver that fails).  ``docs/sweeps.md`` documents every
+run's measurement set and a random ``count`` within its eligible rows, and every placement
+observes every case from the flat start (unless ``[estimate] check_observability = false``).
+What is left to the runs is what depends on the noise or the solver (a noise draw that makes
+a squared magnitude negative, a solver that fails).  ``docs/sweeps.md`` documents every
 key; ``examples/experiments/`` has examples.
 
 Each run has a deterministic id (a hash of every parameter that changes its result), so
@@ -718,12 +719,14 @@ def _gross_errors(v) -> tuple:
                              "nothing (the same runs as no gross error); give a `size`")
         ge = GrossError(name=name, size=float(size), rows=tuple(rows), count=int(count),
                         kinds=tuple(kinds))
-        if ge.key() in defs:
-            j = defs[ge.key()]
+        # rows and kinds are sets: in another order they inject the same errors
+        same = (ge.size, frozenset(ge.rows), ge.count, frozenset(ge.kinds))
+        if same in defs:
+            j = defs[same]
             raise SweepError(f"`{key}` ({name!r}) has the same definition as "
                              f"`gross_errors[{j}]` ({out[j].name!r}): its runs would repeat "
                              "those; remove one")
-        defs[ge.key()] = i
+        defs[same] = i
         out.append(ge)
     return tuple(out)
 

@@ -80,3 +80,32 @@ def test_bad_data_identification_takes_the_estimate_options(tmp_path):
         assert not row.success
         assert row.bad_removed == str(sorted(int(i) for i in rep.bad))
         assert row.bad_identified == (rep.identified and list(rep.bad) == [5])
+
+
+def test_iterations_success_plot_counts_every_group(tmp_path, monkeypatch):
+    """The bars of iterations_success.png against the rows: the success rate is the share of
+    successful runs over every group (groups without a successful run included, which an
+    older version left out of the figure: 100 % plotted for a method that succeeded in 4 of
+    12 runs), the iterations the mean over the successful runs."""
+    spec = BASE | {"sigmas": [0.001, 0.01, 0.05], "seeds": 4,
+                   "methods": ["curvilinear", "gauss-newton"], "estimate": {"max_iter": 4}}
+    run_sweep(spec, tmp_path, workers=0, progress=False)
+    df = read_rows(tmp_path).to_pandas()
+    figs, save = [], Figure.savefig
+    monkeypatch.setattr(Figure, "savefig", lambda self, *a, **k: (figs.append(self),
+                                                                    save(self, *a, **k)))
+    sweep_report(tmp_path)
+    a1, a2 = figs[1].axes
+    labels = [t.get_text() for t in a1.get_xticklabels()]
+    assert labels == ["case14\ncurvilinear/wls", "case14\ngauss-newton/wls"]
+    for label, nit, rate in zip(labels, a1.patches, a2.patches):
+        method = label.split("\n")[1].split("/")[0]
+        g = df[df.method == method]
+        good = g[g.success.eq(True)]
+        assert rate.get_height() == pytest.approx(100 * g.success.eq(True).mean(), rel=1e-12)
+        if len(good):
+            assert nit.get_height() == pytest.approx(good.nit.mean(), rel=1e-12)
+        else:
+            assert np.isnan(nit.get_height())
+    # the spec makes both kinds of group: some runs succeed, some do not
+    assert 0 < df.success.mean() < 1

@@ -121,6 +121,13 @@ def test_missing_key():
      r"`placements\[1\]` \('t'\) selects the same measurements"),
     ({"gross_errors": [{"name": "none"}, {"name": "nothing", "size": 0}]},
      r"`gross_errors\[1\]` \('nothing'\) has the same definition as `gross_errors\[0\]`"),
+    # rows and kinds in another order: the same rows get the same errors
+    ({"gross_errors": [{"name": "a", "size": 5, "rows": [3, 8]},
+                       {"name": "b", "size": 5.0, "rows": [8, 3]}]},
+     r"`gross_errors\[1\]` \('b'\) has the same definition as `gross_errors\[0\]` \('a'\)"),
+    ({"gross_errors": [{"name": "a", "size": 5, "count": 1, "kinds": ["p_flow", "q_inj"]},
+                       {"name": "b", "size": 5, "count": 1, "kinds": ["q_inj", "p_flow"]}]},
+     r"`gross_errors\[1\]` \('b'\) has the same definition as `gross_errors\[0\]` \('a'\)"),
     ({"gross_errors": [{"name": "g", "size": 5, "rows": [3, 8, 3]}]},
      r"`gross_errors\[0\].rows` lists the row 3 twice"),
     ({"gross_errors": [{"name": "g", "size": 5, "count": 1, "kinds": ["p_flow", "p_flow"]}]},
