@@ -17,6 +17,7 @@ Branches keep their 0-based row in the case's branch table.
 
 from __future__ import annotations
 
+import copy
 import os
 import re
 from dataclasses import dataclass, field
@@ -35,7 +36,7 @@ __all__ = ["Network", "PowerFlowResult", "load_case", "solve_power_flow", "avail
 
 # MATPOWER column indices (0-based), named as in pypower.idx_bus / idx_brch.
 _BUS_I, _BUS_TYPE, _VM, _VA = 0, 1, 7, 8
-_F_BUS, _T_BUS, _BR_R, _BR_X, _BR_B, _TAP, _BR_STATUS = 0, 1, 2, 3, 4, 8, 10
+_F_BUS, _T_BUS, _BR_R, _BR_X, _BR_B, _TAP, _SHIFT, _BR_STATUS = 0, 1, 2, 3, 4, 8, 9, 10
 _GEN_BUS, _GEN_STATUS = 0, 7
 _REF, _ISOLATED = 3, 4
 
@@ -300,9 +301,46 @@ class Network:
         xy.setflags(write=False)
         return xy
 
+    @cached_property
+    def phase_shift(self) -> np.ndarray:
+        """Per bus the angle (radians) the phase shifters put it at relative to the slack:
+        along a breadth-first spanning tree of the in-service branches from the slack, a
+        branch ``f -> t`` with ``SHIFT = phi`` (MATPOWER's model, ``V_f / (tap e^{j phi})``
+        on the from side) gives ``theta_t = theta_f - phi`` (the first in-service row of
+        parallel circuits); 0 at every bus of a case without phase shifters.  Around a
+        mesh whose shifts do not cancel the tree's angles are a start, not a solution."""
+        from scipy.sparse.csgraph import breadth_first_order
+
+        shift = np.deg2rad(self.branch[:, _SHIFT])
+        theta = np.zeros(self.n_bus)
+        on = np.flatnonzero(self.branch_in_service & (shift != 0))
+        if on.size == 0:
+            return _freeze(theta)
+        live = np.flatnonzero(self.branch_in_service)
+        f, t = self.branch_from[live], self.branch_to[live]
+        # the branch row of each tree edge: the first in-service row between its two buses
+        N = self.n_bus
+        key = np.minimum(f, t).astype(np.int64) * N + np.maximum(f, t)
+        first = {}
+        for k, r in zip(key.tolist(), live.tolist()):
+            first.setdefault(k, r)
+        adj = sp.coo_matrix((np.ones(live.size), (f, t)), shape=(N, N)).tocsr()
+        order, pred = breadth_first_order(adj, self.slack_index, directed=False,
+                                          return_predecessors=True)
+        for v in order[1:]:
+            u = int(pred[v])
+            r = first[min(u, v) * N + max(u, v)]
+            phi = shift[r]
+            theta[v] = theta[u] - phi if self.branch_from[r] == u else theta[u] + phi
+        return _freeze(theta)
+
     def flat_state(self) -> np.ndarray:
-        """The flat start ``v = [1_N; 0_N]``."""
-        return np.concatenate([np.ones(self.n_bus), np.zeros(self.n_bus)])
+        """The flat start: 1 p.u. at every bus, at the angle of :attr:`phase_shift` (0
+        without phase shifters: ``v = [1_N; 0_N]``), as power-grid-model's solvers start.
+        A 150-degree shift (a Dyn5 transformer) otherwise starts its side half a turn
+        from its solution (``tests/test_awkward_case.py``)."""
+        theta = self.phase_shift
+        return np.concatenate([np.cos(theta), np.sin(theta)])
 
     def __repr__(self) -> str:
         return (
@@ -1042,6 +1080,10 @@ def solve_power_flow(net: Network, *, loads: np.ndarray | None = None,
                      max_it: int = 30) -> PowerFlowResult:
     """Solve the AC power flow of ``net`` with pypower's Newton ``runpf``.
 
+    Newton starts from the case's voltages (MATPOWER's start); if it does not converge
+    and the case has phase shifters, once more from :meth:`Network.flat_state`'s angles
+    (the shifters' angles along a tree from the slack, ``|V| = 1`` at PQ buses).
+
     Parameters
     ----------
     net : Network
@@ -1102,7 +1144,16 @@ def solve_power_flow(net: Network, *, loads: np.ndarray | None = None,
         import contextlib
         with contextlib.redirect_stdout(devnull):
             try:
-                result, success = runpf(ppc, opt)
+                result, success = runpf(copy.deepcopy(ppc), opt)
+                if not success and np.any(net.phase_shift):
+                    # from the case's angles (MATPOWER's start) a large shift (a Dyn5
+                    # transformer's 150 degrees) can keep Newton from converging: once
+                    # more from the flat start at the shifters' angles, as PGM starts
+                    rows = net.bus_rows
+                    ppc["bus"][rows, _VA] = net.slack_angle + np.rad2deg(net.phase_shift)
+                    pq = rows[ppc["bus"][rows, _BUS_TYPE] == 1]
+                    ppc["bus"][pq, _VM] = 1.0
+                    result, success = runpf(ppc, opt)
             except (RuntimeError, np.linalg.LinAlgError, FloatingPointError) as exc:
                 # SuperLU's "factor is exactly singular" or "failed to factorize": the
                 # Newton step's Jacobian at an iterate far from any solution

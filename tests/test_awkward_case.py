@@ -283,3 +283,37 @@ def test_power_flow_with_bus_ids_near_2_to_the_40():
     np.testing.assert_array_equal(pf.ppc["branch"][:, :2], mine["branch"][:, :2])
     np.testing.assert_array_equal(pf.ppc["gen"][:, 0], mine["gen"][:, 0])
     np.testing.assert_allclose(pf.ppc["branch"][:, 13:17], ref["branch"][:, 13:17], atol=1e-6)
+
+
+def test_a_dyn5_shift_is_the_unshifted_case_rotated():
+    """150 degrees (a Dyn5 transformer) on the three transformers of case14, which are the
+    whole cut between buses 1-5 and 6-14: the power flow is case14's with buses 6-14
+    turned by -150 degrees (runpf on case14 itself the reference), and SCADA values, which
+    do not see the rotation, give that estimate.  From the case's angles Newton did not
+    converge, and the estimate from [1; 0] took 11 iterations against case14's 4."""
+    import networkx as nx
+
+    plain = copy.deepcopy(case14())
+    plain.pop("gencost", None)
+    tr = plain["branch"][:, 8] != 0
+    g = nx.Graph([tuple(r[:2].astype(int)) for r in plain["branch"][~tr]])
+    assert {frozenset(c) for c in nx.connected_components(g)} == {
+        frozenset(range(1, 6)), frozenset(range(6, 15))}
+    shifted = copy.deepcopy(plain)
+    shifted["branch"][tr, 9] = 150.0
+    ref = _truth(plain)
+    V0 = ref["bus"][:, 7] * np.exp(1j * np.deg2rad(ref["bus"][:, 8]))
+    turn = np.where(ref["bus"][:, 0] >= 6, np.exp(-1j * np.deg2rad(150.0)), 1.0)
+    net0, net = po.load_case(plain), po.load_case(shifted)
+    np.testing.assert_allclose(np.rad2deg(net.phase_shift), np.rad2deg(np.angle(turn)),
+                               atol=1e-12)
+    np.testing.assert_array_equal(net0.flat_state(), np.r_[np.ones(14), np.zeros(14)])
+    pf = po.solve_power_flow(net)
+    np.testing.assert_allclose(pf.V, V0 * turn, rtol=0, atol=1e-9)
+    ms0 = po.synthesize(net0, V0, "scada", sigma=0.01, rng=1)
+    ms = po.synthesize(net, V0 * turn, "scada", sigma=0.01, rng=1)
+    np.testing.assert_allclose(ms.value, ms0.value, rtol=0, atol=1e-12)
+    r0, r = po.estimate(net0, ms0), po.estimate(net, ms)
+    assert r0.success and r.success
+    np.testing.assert_allclose(r.V, r0.V * turn, rtol=0, atol=1e-8)
+    assert r.nit <= r0.nit + 1, (r.nit, r0.nit)

@@ -383,3 +383,32 @@ def test_to_pandapower_after_a_renumbering_that_keeps_the_ids():
     pp.toolbox.create_continuous_bus_index(net)
     after = to_pandapower(net, res, pnet)
     np.testing.assert_array_equal(after.values, before.values)
+
+
+def test_dyn5_transformers_power_flow_and_estimate_equal_runpp():
+    """Two 150-degree (Dyn5) transformers in series, as distribution nets have them:
+    pandapower's runpp (calculate_voltage_angles) is the reference.  Newton from the
+    case's angles (0 everywhere) did not converge; the flat start is at the shifters'
+    angles (0, -150, -150, -300 degrees)."""
+    net = pp.create_empty_network()
+    b = [pp.create_bus(net, kv) for kv in (110.0, 20.0, 20.0, 0.4)]
+    pp.create_ext_grid(net, b[0])
+    for hv, lv, sn, vn in ((b[0], b[1], 40.0, (110.0, 20.0)), (b[2], b[3], 0.63, (20.0, 0.4))):
+        pp.create_transformer_from_parameters(net, hv, lv, sn_mva=sn, vn_hv_kv=vn[0],
+                                              vn_lv_kv=vn[1], vk_percent=8.0,
+                                              vkr_percent=0.8, pfe_kw=0.0, i0_percent=0.0,
+                                              shift_degree=150.0)
+    pp.create_line_from_parameters(net, b[1], b[2], length_km=3.0, r_ohm_per_km=0.2,
+                                   x_ohm_per_km=0.35, c_nf_per_km=10.0, max_i_ka=0.4)
+    pp.create_load(net, b[2], p_mw=5.0, q_mvar=1.0)
+    pp.create_load(net, b[3], p_mw=0.3, q_mvar=0.1)
+    _quiet(pp.runpp, net, calculate_voltage_angles=True, tolerance_mva=1e-11, numba=False)
+    ref = net.res_bus.vm_pu.to_numpy() * np.exp(1j * np.deg2rad(net.res_bus.va_degree))
+    ours, _ = _quiet(from_pandapower, net)
+    np.testing.assert_allclose(np.rad2deg(ours.phase_shift), [0.0, -150.0, -150.0, -300.0],
+                               atol=1e-12)
+    pf = po.solve_power_flow(ours)
+    np.testing.assert_allclose(pf.V, ref, rtol=0, atol=1e-8)
+    res = po.estimate(ours, po.synthesize(ours, ref, "scada", sigma=0.0))
+    assert res.success and res.nit <= 6, res.nit
+    np.testing.assert_allclose(res.V, ref, rtol=0, atol=1e-8)
