@@ -81,7 +81,8 @@ def make_streams(scenario: Scenario, *, pmu=(1, 10, 12, 27), scada_period=2.0,
     ----------
     scenario : Scenario
     pmu : sequence of int
-        PMU buses (each reports its voltage and the currents of its branches).
+        PMU buses (each reports its voltage and the currents of its branches); the default
+        is the paper's IEEE 30 placement: give your own for another case.
     scada_period : float
         Seconds between SCADA scans (at least one PMU frame); the first scan is at frame 0.
     sigma_pmu, sigma_scada : float

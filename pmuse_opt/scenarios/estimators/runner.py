@@ -229,7 +229,8 @@ def run_estimators(streams: Streams, *, names=None, method: str = "paper", monit
     monitor : SituationalAwareness, optional
         A fresh monitor; default :func:`scenario_monitor` at the scenario's rate.
     monitor_bus : int
-        Bus whose measured ``v_im`` feeds the monitor (needs a PMU there).
+        Bus whose measured ``v_im`` feeds the monitor (needs a PMU there); the default 12
+        is the paper's (IEEE 30): give a PMU bus of your own case.
     max_iter : int
         Iteration limit of ``method`` per frame.
     start : int
