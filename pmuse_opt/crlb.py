@@ -59,7 +59,7 @@ import scipy.sparse as sp
 
 from .build import build_model, voltage_to_state
 from .errors import NotObservableError, SolverError
-from .measurements import MeasurementSet
+from .measurements import MeasurementLabels, MeasurementSet
 from .network import Network, check_bus_voltages
 from .quadratic import QuadraticModel
 from .observability import rank_deficiency
@@ -231,6 +231,13 @@ def crlb(net, measurements: MeasurementSet, V, *, reference="auto", model=None) 
                else type(model).__name__)
         raise SolverError(f"`model` must be build_model(net, measurements), a QuadraticModel "
                           f"with n = {2 * N}, m = {len(measurements)}; got {got}")
+    elif isinstance(model.labels, MeasurementLabels):
+        k = model.labels.first_difference(measurements)
+        if k is not None:
+            raise SolverError(f"`model` was built for other meters than `measurements`: its "
+                              f"row {k} is {model.labels[k]}, the set's "
+                              f"{measurements.describe(k)}; pass build_model(net, "
+                              "measurements) or no model")
     x = voltage_to_state(V)
     J = model.jacobian(np.append(x, 1.0))  # m x 2N, unweighted
     w = 1.0 / measurements.sigma

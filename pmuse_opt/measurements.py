@@ -497,6 +497,19 @@ class MeasurementLabels(Sequence):
             raise IndexError(i)
         return self._ms.describe(int(i) % n)
 
+    def first_difference(self, ms: "MeasurementSet") -> int | None:
+        """The first row where ``ms``'s meters (kind, bus, branch, side, pair) differ from
+        the set these labels describe (a model built from that set has other rows), or
+        None: the same meters (the values and sigmas may differ)."""
+        own = self._ms
+        if len(own) != len(ms):
+            return min(len(own), len(ms))
+        diff = np.zeros(len(ms), dtype=bool)
+        for f in ("kind", "bus", "branch", "side", "partner", "rho"):
+            diff |= getattr(own, f) != getattr(ms, f)
+        bad = np.flatnonzero(diff)
+        return int(bad[0]) if bad.size else None
+
     def __eq__(self, other):
         if isinstance(other, (MeasurementLabels, tuple, list)):
             return len(self) == len(other) and all(a == b for a, b in zip(self, other))

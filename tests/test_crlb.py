@@ -167,6 +167,25 @@ def test_invalid_input_is_named():
         bound.columns([2 * net.n_bus])
 
 
+def test_a_model_of_other_meters_of_the_same_size_is_refused():
+    """A model built for other meters of the same number of rows (two injection meters
+    listed the other way round) gave the other layout's bound without a word; the set's own model, with new values and sigmas, gives the
+    reference's bound."""
+    net, pf = case_truth("case30")
+    ms = po.synthesize(net, pf.V, "scada", pmu=[1, 10], sigma=0.01, rng=0)
+    recs = ms.to_records()
+    i, j = np.flatnonzero(ms.kind == "p_inj")[[0, 5]]
+    recs[i]["bus"], recs[j]["bus"] = recs[j]["bus"], recs[i]["bus"]
+    other = po.MeasurementSet.from_records(recs)
+    assert len(other) == len(ms) and other.labels() != ms.labels()
+    with pytest.raises(po.SolverError, match="other meters than `measurements`: its row"):
+        crlb(net, ms, pf.V, model=po.build_model(net, other))
+    noisier = ms.replace(sigma=2 * ms.sigma, value=ms.value + 1e-3)
+    bound = crlb(net, noisier, pf.V, model=po.build_model(net, ms))
+    C = reference_bound(net, noisier, pf.V, fix_angle=False)
+    np.testing.assert_allclose(bound.trace, np.trace(C), rtol=1e-6)
+
+
 @pytest.mark.parametrize("plan, zi, sigma, rtol", [
     ("pmu-all", False, 0.01, 1e-7),   # linear model: the WLS error is exactly linear
     ("scada", False, 1e-4, 1e-3),     # nonlinear: first order, remainder O(sigma)
