@@ -303,42 +303,46 @@ class Network:
 
     @cached_property
     def phase_shift(self) -> np.ndarray:
-        """Per bus the angle (radians) the phase shifters put it at relative to the slack:
-        along a breadth-first spanning tree of the in-service branches from the slack, a
-        branch ``f -> t`` with ``SHIFT = phi`` (MATPOWER's model, ``V_f / (tap e^{j phi})``
-        on the from side) gives ``theta_t = theta_f - phi`` (the first in-service row of
-        parallel circuits); 0 at every bus of a case without phase shifters.  Around a
-        mesh whose shifts do not cancel the tree's angles are a start, not a solution."""
-        from scipy.sparse.csgraph import breadth_first_order
+        r"""Per bus the angle (radians) the phase shifters alone put it at: the DC power flow
+        of the shifts, no load,
 
-        shift = np.deg2rad(self.branch[:, _SHIFT])
+        .. math:: \min_\theta \sum_k w_k (\theta_{f_k} - \theta_{t_k} - \varphi_k)^2,
+                  \qquad w_k = 1 / |z_k|,
+
+        over the in-service branches (``SHIFT = phi``; MATPOWER's model, ``V_f / (tap
+        e^{j phi})`` on the from side), the slack at 0 (in an island without it, its first
+        bus).  Beyond a transformer that is the only path (a Dyn5's 150 degrees) the side is
+        turned by the whole shift; in a mesh the shift is shared as a DC flow shares it.  0
+        at every bus of a case without phase shifters (nothing solved)."""
         theta = np.zeros(self.n_bus)
-        on = np.flatnonzero(self.branch_in_service & (shift != 0))
-        if on.size == 0:
-            return _freeze(theta)
         live = np.flatnonzero(self.branch_in_service)
+        shift = np.deg2rad(self.branch[live, _SHIFT])
+        if not np.any(shift):
+            return _freeze(theta)
+        from .linalg import NormalFactor
+
+        N, k = self.n_bus, np.arange(live.size)
         f, t = self.branch_from[live], self.branch_to[live]
-        # the branch row of each tree edge: the first in-service row between its two buses
-        N = self.n_bus
-        key = np.minimum(f, t).astype(np.int64) * N + np.maximum(f, t)
-        first = {}
-        for k, r in zip(key.tolist(), live.tolist()):
-            first.setdefault(k, r)
-        adj = sp.coo_matrix((np.ones(live.size), (f, t)), shape=(N, N)).tocsr()
-        order, pred = breadth_first_order(adj, self.slack_index, directed=False,
-                                          return_predecessors=True)
-        for v in order[1:]:
-            u = int(pred[v])
-            r = first[min(u, v) * N + max(u, v)]
-            phi = shift[r]
-            theta[v] = theta[u] - phi if self.branch_from[r] == u else theta[u] + phi
+        C = sp.csr_matrix((np.r_[np.ones(live.size), -np.ones(live.size)],
+                           (np.r_[k, k], np.r_[f, t])), shape=(live.size, N))
+        w = 1.0 / np.hypot(self.branch[live, _BR_R], self.branch[live, _BR_X])
+        _, island = sp.csgraph.connected_components(C.T @ C, directed=False)
+        roots = {int(island[self.slack_index]): self.slack_index}
+        for b, c in enumerate(island.tolist()):
+            roots.setdefault(c, b)
+        free = np.setdiff1d(np.arange(N), list(roots.values()))
+        Cf = C[:, free].tocsc()
+        L = (Cf.T @ sp.diags(w) @ Cf).tocsc()
+        theta[free] = NormalFactor(L).solve(Cf.T @ (w * shift))
         return _freeze(theta)
 
     def flat_state(self) -> np.ndarray:
         """The flat start: 1 p.u. at every bus, at the angle of :attr:`phase_shift` (0
-        without phase shifters: ``v = [1_N; 0_N]``), as power-grid-model's solvers start.
-        A 150-degree shift (a Dyn5 transformer) otherwise starts its side half a turn
-        from its solution (``tests/test_awkward_case.py``)."""
+        without phase shifters: ``v = [1_N; 0_N]``); power-grid-model's solvers start at
+        their shifters' angles too.  From ``[1; 0]`` a 150-degree shift (a Dyn5
+        transformer) starts its side half a turn from its solution
+        (``tests/test_awkward_case.py``), and case_ACTIVSg10k's shifters (up to 26
+        degrees) took the estimate 11 iterations instead of 4."""
         theta = self.phase_shift
         return np.concatenate([np.cos(theta), np.sin(theta)])
 
@@ -1082,7 +1086,7 @@ def solve_power_flow(net: Network, *, loads: np.ndarray | None = None,
 
     Newton starts from the case's voltages (MATPOWER's start); if it does not converge
     and the case has phase shifters, once more from :meth:`Network.flat_state`'s angles
-    (the shifters' angles along a tree from the slack, ``|V| = 1`` at PQ buses).
+    (:attr:`Network.phase_shift`, ``|V| = 1`` at PQ buses).
 
     Parameters
     ----------
