@@ -138,6 +138,16 @@ def test_currents_and_kv_meters_with_an_isolated_bus_first():
     assert np.all(b[~on, 13:17] == 0) and (b[~on, 0] == 5).any()
     np.testing.assert_array_equal(res.branches["i_from_ka"][~on], 0.0)
     np.testing.assert_array_equal(res.branches["i_to_ka"][~on], 0.0)
+    # the same open branch reversed: the isolated bus is its to end
+    rev = copy.deepcopy(ppc)
+    k = int(np.flatnonzero(rev["branch"][:, 0] == 5)[0])
+    rev["branch"][k, [0, 1]] = rev["branch"][k, [1, 0]]
+    b = _truth(rev)["branch"]
+    assert (b[~on, 1] == 5).any() and np.all(b[~on, 13:17] == 0)
+    net = po.load_case(rev)
+    res = po.estimate(net, po.synthesize(net, V, "scada", sigma=0.0))
+    np.testing.assert_array_equal(res.branches["i_from_ka"][~on], 0.0)
+    np.testing.assert_array_equal(res.branches["i_to_ka"][~on], 0.0)
     np.testing.assert_array_equal(net.base_kv, [kv[int(b)] for b in net.bus_ids])
     # the same state from |V| meters in kV (each bus's own base kV) and P/Q meters in MW/MVAr
     rows = []

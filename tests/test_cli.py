@@ -68,6 +68,10 @@ def test_crosscheck_default_pmus_not_in_a_users_case_say_they_are_the_default(ca
     err = capsys.readouterr().err
     assert "--pmu was not given, and its default is the paper's IEEE 30 set 1,10,12,27" in err
     assert main(["crosscheck", str(path), "--iterations", "1", "--pmu", "11"]) == 0
+    # a --pmu given by the user is not called the default
+    assert main(["crosscheck", str(path), "--iterations", "1", "--pmu", "1,11"]) == 2
+    err = capsys.readouterr().err
+    assert "`PMU bus` 1 is not a bus" in err and "--pmu was not given" not in err
 
 
 def test_bad_data_is_found_and_named(capsys):

@@ -420,8 +420,10 @@ def test_nodes_with_loads_of_unknown_power_are_not_zero_injections():
     assert not any(observes(c) for c in itertools.combinations(range(net.n_bus), pl.count - 1))
 
 
-def test_a_node_cut_off_from_the_source_is_named_by_its_node_id():
-    """Opening every branch to a node: PGM's power flow leaves it at u = 0 (reference);
+@pytest.mark.parametrize("ends", ["both", "one"])
+def test_a_node_cut_off_from_the_source_is_named_by_its_node_id(ends):
+    """Opening every branch to a node (both ends, or only one end of each: a branch in
+    service at one end ties nothing): PGM's power flow leaves it at u = 0 (reference);
     the refusal names that node by its PGM id (node ids 0..13 here, so the bus id would be
     the id + 1) and not by MATPOWER's remedies."""
     data, info = pgm_network("case14", id_offset=-1)
@@ -431,7 +433,9 @@ def test_a_node_cut_off_from_the_source_is_named_by_its_node_id():
     for comp in (CT.line, CT.generic_branch, CT.transformer):
         t = data[comp]
         at = (t["from_node"] == cut) | (t["to_node"] == cut)
-        t["from_status"][at] = t["to_status"][at] = 0
+        t["from_status"][at] = 0
+        if ends == "both":
+            t["to_status"][at] = 0
         opened += t["id"][at].tolist()
     out, _ = power_flow(data)
     assert out[CT.node]["u_pu"][-1] == 0.0 and np.all(out[CT.node]["u_pu"][:-1] > 0.5)

@@ -175,6 +175,8 @@ def test_parallel_circuits_are_drawn_apart_with_their_own_meters():
     import matplotlib
     from collections import Counter
 
+    from pmuse_opt.measurements import BRANCH_KINDS
+
     matplotlib.use("Agg")
     net = po.load_case("case118")
     pf = po.solve_power_flow(net)
@@ -212,6 +214,14 @@ def test_parallel_circuits_are_drawn_apart_with_their_own_meters():
         (path[first][-1], path[first][1])
     assert np.isclose(mark, p0 + 0.44 * (p1 - p0)).all(axis=1).any(), mark
     assert not np.isclose(mark, q0 + 0.44 * (q1 - q0)).all(axis=1).any()
+    # every flow meter's tick on a double circuit lies on its own circuit's path (0.44 of
+    # the way from its metered end to the circuit's drawn midpoint), not on the straight line
+    tick = next(c for c in ax.collections if len(c.get_facecolor()) and len(c.get_offsets())
+                and np.allclose(c.get_facecolor()[0][:3], 0.25)).get_offsets()
+    for r in np.flatnonzero(np.isin(ms.branch, double) & np.isin(ms.kind, BRANCH_KINDS)):
+        k = int(ms.branch[r])
+        end = path[k][0] if ms.side[r] == "from" else path[k][-1]
+        assert np.isclose(tick, end + 0.44 * (path[k][1] - end)).all(axis=1).any()
     matplotlib.pyplot.close(fig)
 
 

@@ -498,8 +498,9 @@ def fig9_data(runs: dict, scenario: Scenario, streams: Streams) -> Fig9:
     """Change of voltage at the wind onset and error tables of every run in ``runs``.
 
     ``runs`` maps a solver label to a :class:`StreamRun` over ``streams``; the first is the
-    main run (its estimators carry their bare names).  Runs over other streams, or streams
-    not made from ``scenario``, are a :class:`ScenarioError`.
+    main run (its estimators carry their bare names).  Streams not made from ``scenario``
+    (other times or voltages), or a run over another scenario or other SCADA scans than
+    ``streams``, are a :class:`ScenarioError`.
     """
     if not isinstance(runs, dict) or not runs \
             or not all(isinstance(r, StreamRun) for r in runs.values()):

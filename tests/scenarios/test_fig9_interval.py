@@ -89,3 +89,23 @@ def test_best_estimator_ignores_windows_a_run_did_not_estimate(own):
     mean = {n: np.linalg.norm(run.states[n] - truth, axis=1)[(sc.t >= 0.5) & (sc.t < 0.9)].mean()
             for n in errs}
     assert s["best_during_wind_event"] == min(mean, key=mean.get)
+
+
+def test_onset_at_a_scan_starts_the_interval_at_that_scan():
+    """The wind on at 0.4 s, the scan at frame 12: the interval is [12, 18) (the scan at the
+    onset, v0 its truth), not the interval before it."""
+    sc = make_scenario("case14", t_end=1.2, rate=30.0, wind_bus=9, wind_on=0.4,
+                       wind_off=0.9, seed=2)
+    st = make_streams(sc, pmu=(2, 6, 9), scada_period=0.2, seed=3)
+    run = run_estimators(st, names=["intuitive"], monitor_bus=9, method="curvilinear")
+    f9 = fig9_data({"curvilinear": run}, sc, st)
+    assert sc.t[st.scada_frames[2]] == pytest.approx(0.4)
+    assert f9.interval_frames == (12, 18)
+
+
+def test_runs_over_other_scans_of_the_scenario_are_refused(own):
+    """The same scenario with scans every 0.4 s: the run's scans are not those of `streams`."""
+    sc, st, run = own
+    other = make_streams(sc, pmu=(2, 6, 9), scada_period=0.4, seed=3)
+    with pytest.raises(ScenarioError, match=r"`runs\['curvilinear'\]` ran over other streams"):
+        fig9_data({"curvilinear": run}, sc, other)

@@ -70,10 +70,12 @@ def _nan_at(a, k, j):
      r"`streams.scada_frames` must be strictly increasing"),
     (lambda st: {"scada_frames": np.array([0, 100])},
      r"`streams.scada_frames` must be strictly increasing integer frame indices in \[0, 59\]"),
+    (lambda st: {"scada_frames": np.array([0, 60])},
+     r"`streams.scada_frames` must be strictly increasing integer frame indices in \[0, 59\]"),
     (lambda st: {"scada_frames": np.array([0.0, 30.0])},
      r"`streams.scada_frames` must be strictly increasing integer"),
 ], ids=["nan-pmu", "nan-pmu-at-scan", "nan-scada", "pmu-rows", "scada-rows", "unsorted-scans",
-        "repeated-scan", "negative-scan", "scan-past-end", "float-scans"])
+        "repeated-scan", "negative-scan", "scan-past-end", "scan-at-end", "float-scans"])
 def test_bad_stream_arrays_are_refused_before_the_first_frame(edit, message):
     """A dropped frame given as NaN, scans out of order or out of the stream, arrays of the
     wrong shape: ScenarioError naming the item (before: NaN pasted into the intuitive
@@ -213,3 +215,54 @@ def test_linear_update_linearizes_a_pmu_row_that_is_not_a_phasor():
     rhs = np.concatenate([np.zeros(len(ws)), wp * (own.pmu_values[k] - h(pmu, v_s))])
     dv = np.linalg.lstsq(A, rhs, rcond=None)[0]
     np.testing.assert_allclose(run.states["linear-update"][k], v_s + dv, rtol=0, atol=1e-7)
+
+
+@pytest.mark.parametrize("fast_frames", [True, False], ids=["frame-solver", "solve"])
+def test_correlated_pmu_phasors_are_whitened_in_the_hybrid_and_on_the_solve_path(fast_frames):
+    """The hybrid's PMU rows with correlated parts, and the proposed estimator's frames
+    through ``solve`` (``fast_frames=False``, the path of the default method "paper"): the
+    generalized least-squares answers (scipy's least_squares on ``C^{-1/2}``-whitened
+    residuals of the direct complex evaluation; the hybrid's pseudo-measurements
+    ``p_inj, q_inj, vm2`` at the non-PMU buses from the scan estimate, median SCADA sigma)."""
+    from scipy.optimize import least_squares
+
+    from pmuse_opt.measurements import MeasurementSet, measurement_values
+
+    sc, st = case14_stream()
+    net, N, p = sc.net, sc.net.n_bus, st.pmu
+    partner, rho = np.full(len(p), -1), np.zeros(len(p))
+    for b in (2, 6, 9):
+        partner[(p.kind == "v_im") & (p.bus == b)] = np.flatnonzero((p.kind == "v_re")
+                                                                    & (p.bus == b))[0]
+        rho[(p.kind == "v_im") & (p.bus == b)] = 0.8
+    pairs = dataclasses.replace(p, partner=partner, rho=rho)
+    own = dataclasses.replace(st, pmu=pairs)
+    run = run_estimators(own, names=("hybrid", "proposed"), method="curvilinear",
+                         monitor_bus=9, fast_frames=fast_frames)
+
+    def h(ms_, v):
+        return measurement_values(net, v[:N] + 1j * v[N:], ms_.kind, ms_.bus, ms_.branch,
+                                  ms_.side)
+
+    def gls(ms_, W, target, x0):
+        return least_squares(lambda v: W @ (target - h(ms_, v)), x0, method="lm",
+                             xtol=1e-15, ftol=1e-15, gtol=1e-15).x
+
+    ms = MeasurementSet.concat([st.scada, pairs])
+    W = _whitener(ms)
+    v_s = gls(ms, W, np.concatenate([st.scada_values[0], st.pmu_values[0]]), sc.state(0))
+    k = 10
+    Wk = W.copy()
+    Wk[:len(st.scada)] *= run.scada_weight[k]
+    ref = gls(ms, Wk, np.concatenate([st.scada_values[0], st.pmu_values[k]]), v_s)
+    np.testing.assert_allclose(run.states["proposed"][k], ref, rtol=0, atol=1e-8)
+    sigma = float(np.median(st.scada.sigma))
+    pseudo = MeasurementSet.from_records(
+        [{"kind": kd, "bus": int(b), "value": 0.0, "sigma": sigma}
+         for kd in ("p_inj", "q_inj", "vm2") for b in net.bus_ids if int(b) not in (2, 6, 9)])
+    both = MeasurementSet.concat([pseudo, pairs])
+    Wh = np.zeros((len(both), len(both)))
+    Wh[:len(pseudo), :len(pseudo)] = np.eye(len(pseudo)) / sigma
+    Wh[len(pseudo):, len(pseudo):] = _whitener(pairs)
+    ref = gls(both, Wh, np.concatenate([h(pseudo, v_s), st.pmu_values[k]]), v_s)
+    np.testing.assert_allclose(run.states["hybrid"][k], ref, rtol=0, atol=1e-8)

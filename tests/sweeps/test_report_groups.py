@@ -109,3 +109,20 @@ def test_iterations_success_plot_counts_every_group(tmp_path, monkeypatch):
             assert np.isnan(nit.get_height())
     # the spec makes both kinds of group: some runs succeed, some do not
     assert 0 < df.success.mean() < 1
+
+
+def test_iterations_are_weighted_by_each_groups_successful_runs():
+    """Groups with partial success: the mean iterations over the successful runs by hand
+    (1 success at 10 iterations, 4 at 2: 18 / 5), the success rate over the runs without an
+    error (5 of 8: one run of the second group and every run of the third raised)."""
+    import pandas as pd
+
+    from pmuse_opt.sweeps.report import _per_case_method
+
+    table = pd.DataFrame({"case": ["c"] * 3, "method": ["m"] * 3, "criterion": ["wls"] * 3,
+                          "runs": [4, 5, 3], "errors": [0, 1, 3],
+                          "success_rate": [0.25, 1.0, np.nan],
+                          "mean_nit": [10.0, 2.0, np.nan]})
+    nit, succ = _per_case_method(table)
+    assert nit[("c", "m", "wls")] == pytest.approx(18 / 5, rel=1e-12)
+    assert succ[("c", "m", "wls")] == pytest.approx(5 / 8, rel=1e-12)
