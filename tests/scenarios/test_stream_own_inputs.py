@@ -153,6 +153,9 @@ def test_correlated_pmu_phasors_are_whitened_in_every_target():
     own = dataclasses.replace(st, pmu=pairs)
     run = run_estimators(own, names=("linear-update", "proposed"), method="curvilinear",
                          monitor_bus=9)
+    # the tracker weighs rows independently: refused by name, not a MeasurementError later
+    with pytest.raises(ScenarioError, match="tracking estimator weighs rows independently"):
+        run_estimators(own, names=("tracking",), method="curvilinear", monitor_bus=9)
     ms = MeasurementSet.concat([st.scada, pairs])
 
     def h(ms_, v):

@@ -58,6 +58,11 @@ class Tracking(StreamEstimator):
         super().__init__(setup)
         st = setup.streams
         self._layout = MeasurementSet.concat([st.scada, st.pmu])
+        if self._layout.has_pairs:
+            raise ScenarioError("the tracking estimator weighs rows independently, and the "
+                                "streams' meters have correlated pairs (partner/rho): leave "
+                                "it out (names=...) or read the phasors with "
+                                "read_measurements(..., correlated=False)")
         self._ns = setup.n_scada
         self._t = st.scenario.t
         net = st.scenario.net
