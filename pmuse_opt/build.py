@@ -72,7 +72,7 @@ def _numeric_vector(a, name: str, what: str, kinds: str) -> np.ndarray:
 
 
 def start_state(net, x0, error) -> np.ndarray:
-    """The state ``[v_x; v_y]`` from a start ``x0``: ``"flat"`` (``[1_N; 0_N]``), a real
+    """The state ``[v_x; v_y]`` from a start ``x0``: ``"flat"`` (``net.flat_state()``), a real
     array of length 2N or N complex voltages, finite; else ``error`` (the caller's
     exception class) naming what arrived."""
     N = net.n_bus

@@ -529,9 +529,10 @@ class Estimator:
         sigma : array_like, shape (m,), optional
             Their standard deviations; default the layout's.
         x0 : "flat", "warm" or array_like
-            ``"flat"`` is ``v = [1_N; 0_N]``; ``"warm"`` the last estimate of this
-            Estimator (:attr:`last`; flat before the first and after a non-finite or
-            degenerate one, every ``|V| <= 1e-12``; see the module docstring);
+            ``"flat"`` is ``net.flat_state()`` (``[1_N; 0_N]`` without phase shifters);
+            ``"warm"`` the last estimate of this Estimator (:attr:`last`; flat before the
+            first and after a non-finite or degenerate one, every ``|V| <= 1e-12``; see
+            the module docstring);
             an array is the real Cartesian state ``[v_x; v_y]`` (length 2N) or complex
             voltages (length N).
 
@@ -692,7 +693,7 @@ class Estimator:
             ``"warm"``: each snapshot starts from the previous one's estimate (the first,
             and one after a non-finite or degenerate estimate, every ``|V| <= 1e-12``,
             from flat); ``"flat"``: every snapshot
-            from ``v = [1_N; 0_N]``.  Either way snapshot ``t`` is, to the solver's
+            from ``net.flat_state()``.  Either way snapshot ``t`` is, to the solver's
             tolerance, what :meth:`estimate` gives from the same start (module docstring).
         progress : bool
             A tqdm progress bar (per snapshot; per chunk with a scheduler).

@@ -6,7 +6,8 @@ default) over the *free* state coordinates: ``v = [v_re; v_im]`` in ``net.bus_id
 without the slack's ``v_im`` when :func:`pmuse_opt.estimate` fixes it (``reference="auto"``
 and no PMU phasor among the measurements).  Observability does not depend on the weights (a
 zero injection with ``sigma = 1e-10`` is precise, not unobservable), so every test runs on
-the row-normalised ``Jn = D J``, ``D = diag(1/||J_i||)``.
+the row-normalised ``Jn = D J``, ``D = diag(1/||J_i||)``, of the meters' own rows (a
+correlated pair's second row not whitened: removing the first reading leaves the second's).
 
 Null space (rank revealing, sparse)
 -----------------------------------
@@ -52,10 +53,12 @@ For an observable set the Fisher information is ``F = J^T W^2 J`` with ``W = dia
 capped at :data:`WEIGHT_CAP` times the median weight (a cap only removes information: the
 variances are upper bounds where it acts, and ``F`` factorizes accurately beside
 quasi-exact measurements).  The Cramér–Rao standard deviation of bus ``k`` is
-``sqrt((F^{-1})_{xx} + (F^{-1})_{yy})`` (p.u.).  Dense path: exact.  Sparse path: the part
-along the ``k`` smallest eigenpairs ``(lambda_i, u_i)`` of ``F``,
-``sum_i (u_ix^2 + u_iy^2) / lambda_i`` (a lower bound; each omitted direction adds at most
-``1/lambda_{k+1}``).  A bus is weakly observable when this exceeds ``weak_std``.
+``sqrt((F^{-1})_{xx} + (F^{-1})_{yy})`` (p.u.).  Dense path (and any path with at most
+28 free coordinates): exact (Cholesky of ``F``, or the SVD of ``W J`` where ``F`` is too
+ill-conditioned for it).  Sparse path: the part along the ``k`` smallest eigenpairs
+``(lambda_i, u_i)`` of ``F``, ``sum_i (u_ix^2 + u_iy^2) / lambda_i`` (a lower bound; each
+omitted direction adds at most ``1/lambda_{k+1}``).  A bus is weakly observable when this
+exceeds ``weak_std``.
 
 Restoration: :func:`restore_observability` adds candidate pseudo-measurements (rows ``C``
 of their normalised Jacobian) until ``[Jn; C]`` has full column rank: with ``N`` an
@@ -244,6 +247,26 @@ def _row_normalised(J):
     return (sp.diags(np.where(rn > 0, 1.0 / np.where(rn > 0, rn, 1.0), 0.0)) @ J).tocsr(), rn
 
 
+def _unwhitened(J: sp.csr_matrix, ms: MeasurementSet) -> sp.csr_matrix:
+    """The rows of ``J`` (of ``build_model(net, ms)``) with each correlated pair's second
+    row ``(h_i - k h_p) / c`` (:func:`pmuse_opt.build.build_model`) back to ``h_i``."""
+    i = np.flatnonzero(ms.partner >= 0)
+    if i.size == 0:
+        return J
+    p = ms.partner[i]
+    c = np.sqrt(1.0 - ms.rho[i] ** 2)
+    k = ms.rho[i] * ms.sigma[i] / ms.sigma[p]
+    m = J.shape[0]
+    diag = np.ones(m)
+    diag[i] = c
+    T = sp.csr_matrix((np.concatenate([diag, k]), (np.concatenate([np.arange(m), i]),
+                                                   np.concatenate([np.arange(m), p]))),
+                      shape=(m, m))
+    out = (T @ J).tocsr()
+    out.eliminate_zeros()
+    return out
+
+
 def _free_columns(net, fix: bool, fixed=None) -> np.ndarray:
     """The state coordinates that are not fixed: neither in ``fixed`` (int array) nor the
     slack's ``v_im`` when ``fix``."""
@@ -359,7 +382,11 @@ def _check_inputs(net, measurements, x0, reference):
     x = start_state(net, x0, ObservabilityError)
     fix = reference == "slack" or (reference == "auto" and not measurements.has_phasor)
     s = net.slack_index
-    if fix:  # x is a new array (start_state)
+    if fix:  # as estimate starts: x0 rotated so that the slack's angle is 0, then v_im = 0
+        V0 = x[:N] + 1j * x[N:]
+        if abs(V0[s]) > 0:
+            V0 = V0 * np.exp(-1j * np.angle(V0[s]))
+        x = np.concatenate([V0.real, V0.imag])
         x[N + s] = 0.0
         if x[s] == 0.0:
             x[s] = 1.0
@@ -406,10 +433,14 @@ def _weak_analysis(J: sp.csr_matrix, sigma: np.ndarray, free: np.ndarray, N: int
     w = np.minimum(w, WEIGHT_CAP * np.median(w))
     Jw = (sp.diags(w) @ J).tocsc()
     F = (Jw.T @ Jw).tocsc()
-    if dense:
+    # at most 3 k + 10 unknowns smallest_eigenpairs goes dense (eigh of F, whose eigenvalues
+    # below eps ||F|| are rounding: clamped to 1e-300, a std of 1e150): the exact path
+    if dense or F.shape[0] <= 3 * _WEAK_K + 10:
         var_free = spd_inverse_diagonal(F.toarray())
-        if var_free is None:
-            return np.zeros(0, dtype=np.int64), np.zeros(0), False
+        if var_free is None:  # F too ill-conditioned for Cholesky: SVD of W J, unsquared
+            _, s, Vt = np.linalg.svd(Jw.toarray(), full_matrices=False)
+            with np.errstate(divide="ignore", over="ignore"):
+                var_free = np.sum((Vt / s[:, None]) ** 2, axis=0)
         truncated = False
     else:
         scale = F.diagonal().max()
@@ -460,8 +491,9 @@ def check_observability(net, measurements: MeasurementSet | None = None, *, x0="
     measurements : MeasurementSet
         The meters (omitted with an Estimator).
     x0 : "flat" or array_like
-        Where the Jacobian is taken: ``"flat"`` (``v = [1_N; 0_N]``, where ``estimate``
-        starts), a state of length 2N or N complex voltages.
+        Where the Jacobian is taken: ``"flat"`` (``net.flat_state()``, where ``estimate``
+        starts), a state of length 2N or N complex voltages; with the slack's ``v_im``
+        fixed, rotated first so that the slack's angle is 0, as ``estimate`` rotates it.
     reference : "auto", "slack" or None
         As in :func:`pmuse_opt.estimate` (module docstring); ``None`` fixes nothing (then
         a SCADA-only set has the rotation as a null direction).
@@ -531,7 +563,9 @@ def check_observability(net, measurements: MeasurementSet | None = None, *, x0="
     J = model.jacobian(np.append(x, 1.0), free).tocsr()
     J.eliminate_zeros()
     m, n = J.shape
-    Jn, rn = _row_normalised(J)
+    # the rank tests on each meter's own row: removing a pair's first row leaves the
+    # second's marginal (MeasurementSet.subset), not its whitened row, which holds the first
+    Jn, rn = _row_normalised(_unwhitened(J, measurements))
     colnnz = np.diff(Jn.tocsc().indptr)
     touched = np.flatnonzero(colnnz > 0)
     Jt = Jn[:, touched].tocsr()
@@ -728,7 +762,8 @@ def restore_observability(net, measurements: MeasurementSet, *, candidates="inje
         Standard deviation (p.u.) recorded with named candidates: only the uncertainty
         attached to the restored part (the estimate fits a critical set exactly).
     x0, reference, **check_options
-        As in :func:`check_observability`.
+        As in :func:`check_observability` (a ``model`` is that of ``measurements``: the
+        check of the restored set builds its own).
 
     Returns
     -------
@@ -766,13 +801,17 @@ def restore_observability(net, measurements: MeasurementSet, *, candidates="inje
     d = before.deficiency
     _, R, piv = sla.qr(P.T, mode="economic", pivoting=True)
     diag = np.abs(np.diag(R)) if R.size else np.zeros(0)
-    ok = int(np.sum(diag > 1e-6 * max(diag.max(), 1e-300))) if diag.size else 0
+    # unit rows times an orthonormal basis: |R_jj| <= 1, and a pivot of rounding size is a
+    # candidate that adds nothing (relative to the largest, it was taken when none helps)
+    ok = int(np.sum(diag > 1e-6))
     chosen = np.sort(piv[:min(ok, d)])
     if chosen.size == 0:
         return unchanged
     added = cand.subset(chosen)
     restored = MeasurementSet.concat([measurements, added])
-    report = check_observability(net, restored, x0=x0, reference=reference, **check_options)
+    # a `model` given is the original set's: the restored set has rows more
+    after = {k: v for k, v in check_options.items() if k != "model"}
+    report = check_observability(net, restored, x0=x0, reference=reference, **after)
     return RestorationResult(measurements=restored, added=added, report=report, before=before)
 
 
