@@ -460,7 +460,7 @@ class MeasurementSet:
         for i in np.flatnonzero(is_bus):
             if int(self.bus[i]) not in ids:
                 raise MeasurementError(f"measurement {i} ({self.kind[i]}): field `bus` = "
-                                       f"{self.bus[i]} is not a bus of {net.name}")
+                                       f"{net.not_a_bus(self.bus[i])}")
         br = self.branch[~is_bus]
         bad = np.flatnonzero((br < 0) | (br >= net.n_branch))
         if bad.size:

@@ -228,6 +228,11 @@ def test_a_meter_on_the_isolated_bus_is_refused_as_isolated():
         po.read_measurements(pd.DataFrame([dict(row, bus=6)]), net)
     with pytest.raises(po.PmuseError, match=r"`existing PMU bus` 5 is an isolated \(type 4\)"):
         po.place_pmus(net, existing=[5])
+    # a set built in code (not read from a file) says the same when checked
+    ms = po.MeasurementSet.from_records([{"kind": "vm2", "bus": 5, "value": 1.0,
+                                          "sigma": 0.01}])
+    with pytest.raises(po.MeasurementError, match=r"`bus` = 5 is an isolated \(type 4\) bus"):
+        ms.check_against(net)
 
 
 def test_a_flow_meter_on_a_parallel_pair_needs_its_circuit():
