@@ -30,8 +30,20 @@ If ``max_rejections`` reductions of the radius in one iteration find no accepted
 while the LP still predicts a decrease, the run stops there with ``success=False``
 (status -3): that point is not a minimiser.
 
+Precise measurements (zero injections, :func:`~pmuse_opt.linalg.normal.precise_rows`)
+are constraints, as in WLS and Huber: their rows are the equalities ``A_i y = eps_i`` of
+the LP (their ``lambda_i`` free), scaled to the median weight, and out of the sum; the
+gain ratio and the stopping test use the sum of the other rows plus ``mu`` times the
+precise rows' violation at that scale (an exact penalty, ``mu`` twice their largest
+multiplier so far; the model's value counts the step's linearised violation too).  An LP
+whose linearised constraints have no solution in the trust region (a start far from
+them) is solved once more with them as terms of weight ``10 mu`` (:meth:`_StepLP.penalise`),
+and ``mu`` keeps that value.  In the sum at their weights (1e10) their rounding exceeded
+every decrease left.
+
 The result's ``cost`` is ``||eps||_2`` as for every method; ``info``: ``objective``
-(``||eps||_1``), ``rejected`` (the rows with ``|eps_i| > threshold``), ``radius`` (the
+(``||eps||_1`` of the rows that are not precise), ``rejected`` (the rows with
+``|eps_i| > threshold``, precise rows never), ``radius`` (the
 final trust radius), ``lp_solves``, ``simplex_iterations`` and ``ipm_solves``.
 
 Scale: HiGHS's tolerances are absolute (feasibility 1e-7, costs beyond 1e20 infinite),
@@ -101,10 +113,29 @@ def _checked_point(A, eps, m: int, n: int):
 class _StepLP:
     """What both step LPs hold: the shape ``(m, n)``, the posed point and the counters."""
 
-    def __init__(self, m: int, n: int):
+    def __init__(self, m: int, n: int, precise=None):
         self.m, self.n = int(m), int(n)
+        # rows posed as the constraints A_i y = eps_i (precise measurements), not in the sum
+        self.precise = (np.zeros(self.m, dtype=bool) if precise is None
+                        else np.asarray(precise, dtype=bool))
+        if self.precise.shape != (self.m,):
+            raise SolverError(f"`precise` must be a mask of the LP's {self.m} rows; got "
+                              f"shape {self.precise.shape}")
         self._A = self._eps = None
+        self.multipliers = np.zeros(0)   # |lambda| of the precise rows at the last step
+        self.penalty = None              # a number: the precise rows in the sum at that weight
         self.solves = self.pivots = self.ipm_solves = 0
+
+    def penalise(self, penalty=None) -> None:
+        """Pose the precise rows as terms ``penalty |eps_i - A_i y|`` of the sum (their
+        ``|lambda_i| <= penalty``: always feasible), or as constraints again (None)."""
+        self.penalty = None if penalty is None else float(penalty)
+
+    def _value(self, y) -> float:
+        """``||eps - A y||_1`` of the rows in the sum (the precise rows' at ``penalty``)."""
+        r = np.abs(self._eps - self._A @ y)
+        p = self.precise
+        return float(np.sum(r[~p]) + (0.0 if self.penalty is None else self.penalty * np.sum(r[p])))
 
     def _check_posed(self, radius) -> None:
         if self._A is None:
@@ -121,6 +152,9 @@ class LavStepLP(_StepLP):
     ----------
     m, n : int
         Rows and columns of ``A``.
+    precise : array of bool, shape (m,), optional
+        Rows that are constraints ``A_i y = eps_i`` (their ``lambda_i`` free) instead of
+        terms of the sum; their multipliers ``|lambda_i|`` are :attr:`multipliers`.
 
     Examples
     --------
@@ -128,10 +162,10 @@ class LavStepLP(_StepLP):
     ``lp.step(0.025)`` after a rejection, ``lp.linearise(A1, eps1)`` at the next iterate.
     """
 
-    def __init__(self, m: int, n: int):
+    def __init__(self, m: int, n: int, precise=None):
         import highspy
 
-        super().__init__(m, n)
+        super().__init__(m, n, precise)
         self._hs = highspy
         self._h = _new_highs()
         self._basis = None
@@ -150,8 +184,9 @@ class LavStepLP(_StepLP):
         lp = hs.HighsLp()
         lp.num_col_, lp.num_row_ = m + 2 * n, n
         lp.col_cost_ = np.concatenate([-eps, np.full(2 * n, r)])
-        lp.col_lower_ = np.concatenate([np.full(m, -1.0), np.zeros(2 * n)])
-        lp.col_upper_ = np.concatenate([np.ones(m), np.full(2 * n, hs.kHighsInf)])
+        bound = np.where(self.precise, hs.kHighsInf, 1.0)  # a constraint's lambda is free
+        lp.col_lower_ = np.concatenate([-bound, np.zeros(2 * n)])
+        lp.col_upper_ = np.concatenate([bound, np.full(2 * n, hs.kHighsInf)])
         lp.row_lower_ = np.zeros(n)
         lp.row_upper_ = np.zeros(n)
         lp.a_matrix_.format_ = hs.MatrixFormat.kColwise
@@ -179,6 +214,11 @@ class LavStepLP(_StepLP):
             self._h.changeColsCost(2 * n, np.arange(m, m + 2 * n, dtype=np.int32),
                                    np.full(2 * n, float(radius)))
             self._radius = float(radius)
+        if self.precise.any():
+            cols = np.flatnonzero(self.precise).astype(np.int32)
+            bound = self._hs.kHighsInf if self.penalty is None else self.penalty
+            self._h.changeColsBounds(cols.size, cols, np.full(cols.size, -bound),
+                                     np.full(cols.size, bound))
         pivots = 0
         ok = False
         if self._basis is not None:
@@ -195,8 +235,10 @@ class LavStepLP(_StepLP):
         self.solves += 1
         self.pivots += pivots
         self._basis = self._h.getBasis()
-        y = -np.asarray(self._h.getSolution().row_dual, dtype=float)
-        return y, float(np.sum(np.abs(self._eps - self._A @ y)))
+        sol = self._h.getSolution()
+        y = -np.asarray(sol.row_dual, dtype=float)
+        self.multipliers = np.abs(np.asarray(sol.col_value, dtype=float)[:m][self.precise])
+        return y, self._value(y)
 
 
 class LinprogStepLP(_StepLP):
@@ -213,30 +255,37 @@ class LinprogStepLP(_StepLP):
 
         self._check_posed(radius)
         A, eps, (m, n) = self._A, self._eps, self._A.shape
-        eye = sp.identity(m, format="csr")
-        A_ub = sp.vstack([sp.hstack([A, -eye]), sp.hstack([-A, -eye])], format="csc")
+        p = self.precise if self.penalty is None else np.zeros(m, dtype=bool)
+        An, en, k = A[~p], eps[~p], int(m - p.sum())
+        cost = np.ones(k) if self.penalty is None else np.where(self.precise, self.penalty, 1.0)
+        eye = sp.identity(k, format="csr")
+        A_ub = sp.vstack([sp.hstack([An, -eye]), sp.hstack([-An, -eye])], format="csc")
         bounds = np.concatenate([np.tile([-radius, radius], (n, 1)),
-                                 np.tile([0.0, np.inf], (m, 1))])
-        out = linprog(np.concatenate([np.zeros(n), np.ones(m)]), A_ub=A_ub,
-                      b_ub=np.concatenate([eps, -eps]), bounds=bounds, method="highs")
+                                 np.tile([0.0, np.inf], (k, 1))])
+        eq = {} if not p.any() else dict(
+            A_eq=sp.hstack([A[p], sp.csr_matrix((int(p.sum()), k))], format="csc"), b_eq=eps[p])
+        out = linprog(np.concatenate([np.zeros(n), cost]), A_ub=A_ub,
+                      b_ub=np.concatenate([en, -en]), bounds=bounds, method="highs", **eq)
         if out.status != 0:
             raise SolverError(f"the LAV step LP failed: {out.message}")
         self.solves += 1
         self.pivots += int(getattr(out, "nit", 0))
         y = out.x[:n]
-        return y, float(np.sum(np.abs(eps - A @ y)))
+        self.multipliers = (np.abs(np.asarray(out.eqlin.marginals, dtype=float)) if p.any()
+                            else np.zeros(0))
+        return y, self._value(y)
 
 
 #: ``lp`` option of :func:`solve_lav` -> the class holding the step LP.
 STEP_LPS = {"highspy": LavStepLP, "linprog": LinprogStepLP}
 
 
-def _step_lp(lp: str, m: int | None = None, n: int | None = None):
+def _step_lp(lp: str, m: int | None = None, n: int | None = None, precise=None):
     """The step LP class ``STEP_LPS[lp]``, or its instance for an ``m x n`` LP."""
     if not isinstance(lp, str) or lp not in STEP_LPS:
         raise SolverError(f"`lp` (the LAV step LP) must be one of {sorted(STEP_LPS)}; "
                           f"got {lp!r}")
-    return STEP_LPS[lp] if m is None else STEP_LPS[lp](m, n)
+    return STEP_LPS[lp] if m is None else STEP_LPS[lp](m, n, precise)
 
 
 def lav_step(A, eps: np.ndarray, radius: float, *, lp: str = "highspy") -> tuple[np.ndarray, float]:
@@ -266,28 +315,62 @@ def solve_lav(problem: Problem, *, tol, xtol, max_iter, callback=None, radius: f
     """
     check_positive(radius, "radius", " (p.u. of the state)")
     check_positive(threshold, "threshold")
-    lp = _step_lp(lp, problem.model.m, problem.n_free)
-    state = {"radius": float(radius), "info": {}}
+    precise = problem.precise
+    lp = _step_lp(lp, problem.model.m, problem.n_free, precise if precise.any() else None)
+    state = {"radius": float(radius), "info": {}, "mu": 1.0}
     # the LP's scale (module docstring): 1 at sigma 0.01, a power of 2 otherwise
     s = 2.0 ** round(float(np.log2(0.01 * np.median(problem.w))))
+    # precise rows (constraints) posed at the others' scale: their weights (1e10 at sigma
+    # 1e-10) would make them the LP's largest coefficients and their rounding, 1e-16 of a
+    # residual times 1e10, larger than the decreases the sum can still make
+    row = np.where(precise, np.median(problem.w) / problem.w, 1.0) if precise.any() else None
+
+    def merit(eps, mu):
+        """``||eps||_1`` of the rows that are not precise, plus ``mu`` times the precise
+        rows' violation at the others' scale (an exact penalty once ``mu`` exceeds their
+        multipliers)."""
+        if row is None:
+            return float(np.sum(np.abs(eps)))
+        return (float(np.sum(np.abs(eps[~precise])))
+                + mu * float(np.sum(np.abs(eps[precise] * row[precise]))))
 
     def one(x, eps, st):
         A = problem.jacobian(x)
-        if s == 1.0:
+        if row is not None:
+            A = sp.diags(row / s) @ sp.csr_matrix(A)
+            lp.linearise(A, eps * (row / s))
+        elif s == 1.0:
             lp.linearise(A, eps)
         else:
             lp.linearise(A * (1.0 / s), eps * (1.0 / s))
-        f0 = float(np.sum(np.abs(eps)))
         rejections = 0
         while rejections <= max_rejections:
-            y, f_lin = lp.step(st["radius"])
+            try:
+                y, f_lin = lp.step(st["radius"])
+                if lp.multipliers.size:  # the penalty above the precise rows' multipliers
+                    st["mu"] = max(st["mu"], 2.0 * float(np.max(lp.multipliers)))
+            except SolverError:
+                if row is None:
+                    raise
+                # the linearised constraints have no solution in the trust region (a
+                # start far from them): this LP takes them as terms of weight 10 mu
+                st["mu"] *= 10.0
+                lp.penalise(st["mu"])
+                try:
+                    y, f_lin = lp.step(st["radius"])
+                finally:
+                    lp.penalise(None)
+            if row is not None:  # the merit's model: the linearised violation counts too
+                r = np.abs(lp._eps - lp._A @ y)
+                f_lin = float(np.sum(r[~precise]) + st["mu"] * np.sum(r[precise]))
             f_lin *= s
+            f0 = merit(eps, st["mu"])
             pred = f0 - f_lin
             if pred <= 1e-12 * f0:  # relative to ||eps||_1: scales with the weights
                 return Step(x, eps, stalled=True, counts={"rejections": rejections})
             xn = x + y
             en = problem.residual(xn)
-            ratio = (f0 - float(np.sum(np.abs(en)))) / pred
+            ratio = (f0 - merit(en, st["mu"])) / pred
             ynorm = float(np.max(np.abs(y)))
             if ratio > 0.1:
                 if ratio > 0.75 and ynorm >= 0.99 * st["radius"]:
@@ -306,8 +389,9 @@ def solve_lav(problem: Problem, *, tol, xtol, max_iter, callback=None, radius: f
                          callback=callback, method="lav", state=state)
     eps = problem.residual(res.x[problem.free])
     info = dict(res.info)
-    info.update(objective=float(np.sum(np.abs(eps))), threshold=float(threshold),
-                rejected=np.flatnonzero(np.abs(eps) > threshold), radius=state["radius"],
+    info.update(objective=float(np.sum(np.abs(eps[~precise]))), threshold=float(threshold),
+                rejected=np.flatnonzero((np.abs(eps) > threshold) & ~precise),
+                radius=state["radius"],
                 lp_solves=lp.solves, simplex_iterations=lp.pivots,
                 ipm_solves=lp.ipm_solves)
     if state.get("exhausted"):
