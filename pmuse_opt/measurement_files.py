@@ -26,6 +26,8 @@ time          time stamp in seconds (optional; NaN when unknown)
 source        ``scada``, ``pmu`` or ``pseudo`` (default: ``pmu`` for phasors)
 partner,      written by :meth:`MeasurementSet.to_frame` for a correlated pair
 rho           (see below): the frame row of the pair's first row and the correlation
+              (in a frame whose index is not 0..n-1, e.g. a subset of ``to_frame``'s
+              rows, the row's index label)
 ============  ===================================================================
 
 A missing ``unit`` is the argument ``unit`` (default ``"pu"``) for the value and
@@ -119,7 +121,7 @@ VM_MIN_KV = 0.1
 # ---------------------------------------------------------------------- reading
 def _load(source):
     if isinstance(source, pd.DataFrame):
-        return source.reset_index(drop=True), None, 0
+        return source, None, 0
     if isinstance(source, (str, os.PathLike)):
         path = os.fspath(source)
         if not os.path.isfile(path):
@@ -186,6 +188,40 @@ def _data_lines(path, n_rows):
         except csv.Error:  # a cell beyond csv's field size limit, which pandas read
             return 2
     return starts[1:] if len(starts) == n_rows + 1 else 2
+
+
+def _partners_by_label(frame):
+    """``frame`` with its rows numbered 0, 1, ...: a frame whose index is not that (a subset
+    of :meth:`MeasurementSet.to_frame`'s rows, a Parquet file that kept such an index) has
+    its ``partner`` cells, which name a row by its index label, turned into positions, so
+    that dropping or filtering rows keeps each pair (a position would now name another
+    row).  A label that is not in the index, or an index that repeats a label a
+    ``partner`` names, is refused."""
+    if frame.index.equals(pd.RangeIndex(len(frame))):
+        return frame
+    if "partner" not in frame.columns:
+        return frame.reset_index(drop=True)
+    labels = list(frame.index)
+    pos_of: dict = {}
+    for k, lab in enumerate(labels):
+        pos_of.setdefault(lab, []).append(k)
+    cells = list(frame["partner"])
+    for k, v in enumerate(cells):
+        if v is None or v is pd.NA or isinstance(v, (str, bool, np.bool_)) or not \
+                isinstance(v, (int, float, np.integer, np.floating)) or not math.isfinite(v):
+            continue  # a blank, or a cell the row checks refuse
+        hit = pos_of.get(v, [])
+        if len(hit) != 1:
+            why = ("is not a label of its index" if not hit else
+                   f"is the label of rows {hit[0]} and {hit[1]}")
+            raise MeasurementError(f"row {k} (index label {labels[k]!r}): `partner` = {v} "
+                                   f"{why}: in a DataFrame whose index is not 0..n-1, "
+                                   f"`partner` names the pair's first row by its index label")
+        cells[k] = hit[0]
+    frame = frame.reset_index(drop=True)
+    frame["partner"] = pd.array([pd.NA if v is None or v is pd.NA else v for v in cells],
+                                dtype=object)
+    return frame
 
 
 def _check_columns(frame, fname):
@@ -415,7 +451,7 @@ def read_measurements(source, net: Network, *, unit: str = "pu", angle_unit: str
     if not (isinstance(repeated, str) and repeated in ("refuse", "keep")):
         raise MeasurementError(f"`repeated` must be 'refuse' or 'keep'; got {repeated!r}")
     frame, fname, line0 = _load(source)
-    frame = _check_columns(frame, fname)
+    frame = _partners_by_label(_check_columns(frame, fname))
     for col in ("kind", "value", "sigma"):
         if col not in frame.columns:
             raise MeasurementError(f"`source` has no column `{col}` (required)")

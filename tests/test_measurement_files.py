@@ -256,6 +256,44 @@ def _pmu_frame(net, V, rng):
     return pd.DataFrame(recs)
 
 
+def test_subset_of_to_frame_keeps_its_pairs(tmp_path):
+    """Rows dropped from ``MeasurementSet.to_frame`` (a bad meter removed, a filter on
+    ``time``): the DataFrame's ``partner`` names the pair's first row by its index label,
+    so the pair stays the phasor's two parts with the closed-form rho of J diag J^T.
+    Before, the label was read as a position of the renumbered frame: with two rows
+    dropped above it, the phasor's ``i_im`` was paired with the next ``p_inj``."""
+    net = po.load_case("case30")
+    m, a, s_m, s_a = 0.5, np.deg2rad(-14.0), 0.002, 0.01
+    rows = [dict(kind="p_inj", bus=b, value=0.1 * b, sigma=0.01) for b in (1, 2, 3)]
+    rows.append(dict(kind="i_phasor", from_bus=1, to_bus=2, side="from", value=m,
+                     angle=np.rad2deg(a), sigma=s_m, sigma_angle=np.rad2deg(s_a),
+                     unit="pu deg"))
+    rows += [dict(kind="p_inj", bus=b, value=0.1 * b, sigma=0.01) for b in (4, 5)]
+    frame = read_measurements(pd.DataFrame(rows), net).to_frame(net)
+    assert frame.kind.tolist()[3:5] == ["i_re", "i_im"]
+    J = np.array([[np.cos(a), -m * np.sin(a)], [np.sin(a), m * np.cos(a)]])
+    C = J @ np.diag([s_m ** 2, s_a ** 2]) @ J.T
+    rho = C[0, 1] / np.sqrt(C[0, 0] * C[1, 1])
+    sub = frame.drop(index=[0, 1])
+    sub.to_parquet(tmp_path / "sub.parquet")  # keeps the index
+    for source in (sub, tmp_path / "sub.parquet"):
+        ms = read_measurements(source, net)
+        assert ms.kind.tolist() == ["p_inj", "i_re", "i_im", "p_inj", "p_inj"]
+        assert ms.partner.tolist() == [-1, -1, 1, -1, -1]
+        np.testing.assert_allclose(ms.rho[2], rho, rtol=1e-13)
+        np.testing.assert_allclose(ms.value[1:3], [m * np.cos(a), m * np.sin(a)], rtol=1e-14)
+    with pytest.raises(MeasurementError, match=r"`partner` = 3 is not a label of its index"):
+        read_measurements(frame.drop(index=[3]), net)
+    # docs/measurements.md's `frame[frame.time == t]` on two snapshots written as one frame
+    # (before: the second snapshot's `partner` = 10 'is not a row of `source` (0..6)')
+    snaps = [pd.DataFrame([dict(r, time=t) for r in rows]) for t in (0.0, 60.0)]
+    both = po.MeasurementSet.concat([read_measurements(f, net) for f in snaps]).to_frame(net)
+    for t in (0.0, 60.0):
+        ms = read_measurements(both[both.time == t], net)
+        assert ms.partner.tolist() == [-1, -1, -1, -1, 3, -1, -1]
+        np.testing.assert_allclose(ms.rho[4], rho, rtol=1e-13)
+
+
 def test_polar_phasor_covariance_is_the_linearised_one():
     """The pair's covariance, rebuilt from the stored sigmas and rho, is J diag J^T
     (a closed form written here), and a degree-valued angle reads as the same radians."""
