@@ -1300,10 +1300,15 @@ class Tracker:
         except (TypeError, ValueError):
             raise ModelError(f"Tracker `{name}` must be None, a number or {self.n_noise} "
                              f"numbers; got {type(value).__name__}") from None
-        if d.size != self.n_noise or not np.all(np.isfinite(d)) or np.any(d < 0):
+        if d.size != self.n_noise:
             raise ModelError(f"Tracker `{name}` must have {self.n_noise} finite "
                              f"non-negative entries (the noise rows of space="
                              f"{self.space!r}); got {d.size}")
+        bad = np.flatnonzero(~(np.isfinite(d) & (d >= 0)))
+        if bad.size:
+            raise ModelError(f"Tracker `{name}` must have {self.n_noise} finite "
+                             f"non-negative entries (the noise rows of space="
+                             f"{self.space!r}); row {int(bad[0])} is {float(d[bad[0]])}")
         return d
 
     def _linearize(self, x):
@@ -1413,10 +1418,14 @@ class Tracker:
         if taken_at is None:
             tau = None
         else:
-            ta = _real_array(self.layout.aligned(taken_at, "Tracker.step taken_at"))
+            ta_given = self.layout.aligned(taken_at, "Tracker.step taken_at")
+            ta = _real_array(ta_given)
             if ta is None:
                 raise MeasurementError(f"Tracker.step `taken_at` must be real time stamps; got "
                                        f"{type(taken_at).__name__}" + _kind_note(taken_at))
+            if np.asarray(ta_given).dtype.kind == "b":  # True/False are no time stamps
+                raise MeasurementError("Tracker.step `taken_at` must be real time stamps; got "
+                                       "True/False (a mask of the aged rows is no time stamp)")
             try:
                 ta = np.broadcast_to(ta, (self.m,))
             except ValueError:

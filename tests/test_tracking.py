@@ -425,6 +425,19 @@ def test_scalar_zero_process_noise_is_an_array_of_zeros(case14, form):
             Tracker(net, lay, process_noise=bad, space="voltage")
 
 
+@pytest.mark.parametrize("value, shown", [(-1e-6, "-1e-06"), (np.nan, "nan"),
+                                           (np.inf, "inf")])
+def test_a_bad_process_noise_row_is_named(case14, value, shown):
+    """One bad entry of a ``process_noise`` of the right length is named by its row (before,
+    the message said "must have 27 ... entries; got 27")."""
+    d = np.full(2 * case14.n_bus - 1, 1e-5)
+    d[5] = value
+    with pytest.raises(ModelError, match=rf"`process_noise` .*row 5 is {shown}"):
+        Tracker(case14, _voltage_layout(case14), process_noise=d)
+    with pytest.raises(ModelError, match=r"`process_noise` must have 27 .*got 28"):
+        Tracker(case14, _voltage_layout(case14), process_noise=np.full(28, 1e-5))
+
+
 def test_an_estimator_with_a_layout_is_refused_by_name(case14):
     lay = _voltage_layout(case14)
     est = po.Estimator(case14, lay)
@@ -469,6 +482,12 @@ def test_bad_inputs_raise_project_errors(case14):
     ((1.0, "huge"), {}, MeasurementError, r"`values` must be real numbers.*beyond"),
     ((1.0,), dict(taken_at=10 ** 400), MeasurementError, "`taken_at` must be real time"),
     ((1.0,), dict(taken_at=[0.5, 0.5]), MeasurementError, "`taken_at` must be one time"),
+    # a mask of the aged rows is no time stamp (before, True was read as t = 1 s)
+    ((1.0,), dict(taken_at=True), MeasurementError, "`taken_at` must be real time.*True"),
+    ((1.0,), dict(taken_at=np.ones(28, dtype=bool)), MeasurementError,
+     "`taken_at` must be real time.*True"),
+    ((1.0,), dict(taken_at=pd.Series(np.ones(28, dtype=bool))), MeasurementError,
+     "`taken_at` must be real time.*True"),
     ((1.0,), dict(truth=[10 ** 400] * 3), ModelError, "`truth` must be numbers"),
     ((1.0,), dict(truth=["1"] * 28), ModelError, "`truth` must be numbers"),
 ])
