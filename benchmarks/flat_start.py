@@ -62,12 +62,12 @@ def main(argv=None) -> int:
     rows = []
     for case in a.cases:
         net = po.load_case(case)
+        t0 = time.perf_counter()   # before the power flow, which uses it (cached)
+        theta = net.phase_shift
+        dt = time.perf_counter() - t0
         pf = po.solve_power_flow(net)
         ms = po.synthesize(net, pf.V, "scada", sigma=0.01, rng=3)
         on = net.branch_in_service & (net.branch[:, 9] != 0)
-        t0 = time.perf_counter()
-        theta = net.phase_shift
-        dt = time.perf_counter() - t0
         starts = {"flat_state": net.flat_state(),
                   "[1; 0]": np.r_[np.ones(net.n_bus), np.zeros(net.n_bus)],
                   "tree": np.r_[np.cos(tree_angles(net)), np.sin(tree_angles(net))]}

@@ -312,11 +312,16 @@ class Network:
         over the in-service branches (``SHIFT = phi``; MATPOWER's model, ``V_f / (tap
         e^{j phi})`` on the from side), the slack at 0 (in an island without it, its first
         bus).  Beyond a transformer that is the only path (a Dyn5's 150 degrees) the side is
-        turned by the whole shift; in a mesh the shift is shared as a DC flow shares it.  0
-        at every bus of a case without phase shifters (nothing solved)."""
+        turned by the whole shift; in a mesh the shift is shared as a DC flow shares it.
+        Each ``phi_k`` is first taken modulo 360 degrees: into (-180, 180], then, for a branch
+        that closes a loop, to the value nearest the angle difference a spanning tree's shifts
+        give its ends (a Dyn11 written 330 and one written -30, or a reversed one at +30, on
+        two paths to the same bus agree, as they do in the power flow).  0 at every bus of a
+        case without phase shifters (nothing solved)."""
         theta = np.zeros(self.n_bus)
         live = np.flatnonzero(self.branch_in_service)
-        shift = np.deg2rad(self.branch[live, _SHIFT])
+        # SHIFT in (-180, 180]: 330 and -30 are one shift
+        shift = -np.remainder(-np.deg2rad(self.branch[live, _SHIFT]) + np.pi, 2 * np.pi) + np.pi
         if not np.any(shift):
             return _freeze(theta)
         from .linalg import NormalFactor
@@ -326,12 +331,24 @@ class Network:
         C = sp.csr_matrix((np.r_[np.ones(live.size), -np.ones(live.size)],
                            (np.r_[k, k], np.r_[f, t])), shape=(live.size, N))
         w = 1.0 / np.hypot(self.branch[live, _BR_R], self.branch[live, _BR_X])
-        _, island = sp.csgraph.connected_components(C.T @ C, directed=False)
+        n_island, island = sp.csgraph.connected_components(C.T @ C, directed=False)
         roots = {int(island[self.slack_index]): self.slack_index}
         for b, c in enumerate(island.tolist()):
             roots.setdefault(c, b)
         free = np.setdiff1d(np.arange(N), list(roots.values()))
         Cf = C[:, free].tocsc()
+        if live.size > N - n_island and np.abs(shift).sum() >= np.pi:
+            # a loop whose shifts may add up to a turn: the angles a spanning tree's shifts
+            # give (exact on the tree), and each shift moved by whole turns to the nearest of
+            # its ends' difference there
+            lo, hi = np.minimum(f, t), np.maximum(f, t)
+            _, first = np.unique(lo * N + hi, return_index=True)
+            g = sp.csr_matrix((first + 1.0, (lo[first], hi[first])), shape=(N, N))
+            tree = sp.csgraph.minimum_spanning_tree(g).tocoo().data.astype(np.int64) - 1
+            Ct = Cf[tree]
+            th = np.zeros(N)
+            th[free] = NormalFactor((Ct.T @ Ct).tocsc()).solve(Ct.T @ shift[tree])
+            shift = shift + 2 * np.pi * np.round((th[f] - th[t] - shift) / (2 * np.pi))
         L = (Cf.T @ sp.diags(w) @ Cf).tocsc()
         theta[free] = NormalFactor(L).solve(Cf.T @ (w * shift))
         return _freeze(theta)
@@ -1086,7 +1103,11 @@ def solve_power_flow(net: Network, *, loads: np.ndarray | None = None,
 
     Newton starts from the case's voltages (MATPOWER's start); if it does not converge
     and the case has phase shifters, once more from :meth:`Network.flat_state`'s angles
-    (:attr:`Network.phase_shift`, ``|V| = 1`` at PQ buses).
+    (:attr:`Network.phase_shift`, ``|V| = 1`` at PQ buses).  A case with phase shifters
+    whose buses are all at the slack's angle (no solved state: ``from_power_grid_model``
+    and ``from_pandapower`` write such cases) starts from the shifters' angles first, the
+    case's voltages second: from the case's, Newton converged to a low-voltage solution
+    behind a Dyn5 transformer (``tests/test_phase_shift_starts.py``).
 
     Parameters
     ----------
@@ -1141,6 +1162,19 @@ def solve_power_flow(net: Network, *, loads: np.ndarray | None = None,
     ppc["gen"][:, _GEN_BUS] = [row_of[int(b)] for b in ppc["gen"][:, _GEN_BUS]]
     for j in (_F_BUS, _T_BUS):
         ppc["branch"][:, j] = [row_of[int(b)] for b in ppc["branch"][:, j]]
+    starts = [ppc["bus"]]
+    if np.any(net.phase_shift):
+        # from the case's angles (MATPOWER's start) a large shift (a Dyn5 transformer's 150
+        # degrees) can keep Newton from converging, or lead it to a low-voltage solution
+        # when every bus is at the slack's angle (from_power_grid_model, from_pandapower):
+        # the flat start at the shifters' angles, as PGM starts, first in that case, else
+        # second
+        rows = net.bus_rows
+        at_shifts = ppc["bus"].copy()
+        at_shifts[rows, _VA] = net.slack_angle + np.rad2deg(net.phase_shift)
+        at_shifts[rows[at_shifts[rows, _BUS_TYPE] == 1], _VM] = 1.0
+        flat = np.all(ppc["bus"][rows, _VA] == net.slack_angle)
+        starts = [at_shifts, ppc["bus"]] if flat else [ppc["bus"], at_shifts]
     opt = ppoption(VERBOSE=0, OUT_ALL=0, PF_TOL=tol, PF_MAX_IT=max_it)
     t0 = time.perf_counter()
     with warnings.catch_warnings(), open(os.devnull, "w") as devnull:
@@ -1148,16 +1182,10 @@ def solve_power_flow(net: Network, *, loads: np.ndarray | None = None,
         import contextlib
         with contextlib.redirect_stdout(devnull):
             try:
-                result, success = runpf(copy.deepcopy(ppc), opt)
-                if not success and np.any(net.phase_shift):
-                    # from the case's angles (MATPOWER's start) a large shift (a Dyn5
-                    # transformer's 150 degrees) can keep Newton from converging: once
-                    # more from the flat start at the shifters' angles, as PGM starts
-                    rows = net.bus_rows
-                    ppc["bus"][rows, _VA] = net.slack_angle + np.rad2deg(net.phase_shift)
-                    pq = rows[ppc["bus"][rows, _BUS_TYPE] == 1]
-                    ppc["bus"][pq, _VM] = 1.0
-                    result, success = runpf(ppc, opt)
+                for bus0 in starts:
+                    result, success = runpf(copy.deepcopy({**ppc, "bus": bus0}), opt)
+                    if success:
+                        break
             except (RuntimeError, np.linalg.LinAlgError, FloatingPointError) as exc:
                 # SuperLU's "factor is exactly singular" or "failed to factorize": the
                 # Newton step's Jacobian at an iterate far from any solution
