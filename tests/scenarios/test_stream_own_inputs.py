@@ -132,6 +132,20 @@ def _whitener(ms):
     return np.linalg.inv(np.linalg.cholesky(C))
 
 
+def _correlated_stream():
+    """The case14 stream with each PMU voltage's ``v_im`` paired to its ``v_re`` (rho 0.8):
+    ``(scenario, streams, the paired PMU set, the streams with it)``."""
+    sc, st = case14_stream()
+    p = st.pmu
+    partner, rho = np.full(len(p), -1), np.zeros(len(p))
+    for b in (2, 6, 9):
+        partner[(p.kind == "v_im") & (p.bus == b)] = np.flatnonzero((p.kind == "v_re")
+                                                                    & (p.bus == b))[0]
+        rho[(p.kind == "v_im") & (p.bus == b)] = 0.8
+    pairs = dataclasses.replace(p, partner=partner, rho=rho)
+    return sc, st, pairs, dataclasses.replace(st, pmu=pairs)
+
+
 def test_correlated_pmu_phasors_are_whitened_in_every_target():
     """PMU phasors with correlated Cartesian parts (partner/rho, as read from polar data):
     the scan estimate, the proposed and the linear-update estimates are the generalized
@@ -142,15 +156,8 @@ def test_correlated_pmu_phasors_are_whitened_in_every_target():
 
     from pmuse_opt.measurements import MeasurementSet, measurement_values
 
-    sc, st = case14_stream()
-    net, N, p = sc.net, sc.net.n_bus, st.pmu
-    partner, rho = np.full(len(p), -1), np.zeros(len(p))
-    for b in (2, 6, 9):
-        partner[(p.kind == "v_im") & (p.bus == b)] = np.flatnonzero((p.kind == "v_re")
-                                                                    & (p.bus == b))[0]
-        rho[(p.kind == "v_im") & (p.bus == b)] = 0.8
-    pairs = dataclasses.replace(p, partner=partner, rho=rho)
-    own = dataclasses.replace(st, pmu=pairs)
+    sc, st, pairs, own = _correlated_stream()
+    net, N = sc.net, sc.net.n_bus
     run = run_estimators(own, names=("linear-update", "proposed"), method="curvilinear",
                          monitor_bus=9)
     # the tracker weighs rows independently: refused by name, not a MeasurementError later
@@ -231,15 +238,8 @@ def test_correlated_pmu_phasors_are_whitened_in_the_hybrid_and_on_the_solve_path
 
     from pmuse_opt.measurements import MeasurementSet, measurement_values
 
-    sc, st = case14_stream()
-    net, N, p = sc.net, sc.net.n_bus, st.pmu
-    partner, rho = np.full(len(p), -1), np.zeros(len(p))
-    for b in (2, 6, 9):
-        partner[(p.kind == "v_im") & (p.bus == b)] = np.flatnonzero((p.kind == "v_re")
-                                                                    & (p.bus == b))[0]
-        rho[(p.kind == "v_im") & (p.bus == b)] = 0.8
-    pairs = dataclasses.replace(p, partner=partner, rho=rho)
-    own = dataclasses.replace(st, pmu=pairs)
+    sc, st, pairs, own = _correlated_stream()
+    net, N = sc.net, sc.net.n_bus
     run = run_estimators(own, names=("hybrid", "proposed"), method="curvilinear",
                          monitor_bus=9, fast_frames=fast_frames)
 

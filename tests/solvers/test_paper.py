@@ -72,14 +72,18 @@ def test_step8_can_increase_the_residual_but_eq5_never_does():
     assert increases_5 == 0
 
 
-def test_eq5_step_satisfies_its_optimality_condition():
-    """The secular-equation step minimises ||eps - A y|| + mu ||y||^2 (subgradient = 0)."""
+@pytest.mark.parametrize("step", ["svd", "sparse"])
+def test_eq5_step_satisfies_its_optimality_condition(step):
+    """The secular-equation step minimises ||eps - A y|| + mu ||y||^2 (subgradient = 0),
+    from one SVD or with a factorization per evaluation (``step="sparse"``)."""
     net, pf, ms, model, w = case_model("case14")
-    from pmuse_opt.solvers.paper_eq5 import eq5_step_svd
+    from pmuse_opt.solvers.paper_eq5 import eq5_step_sparse, eq5_step_svd
     p = Problem(model, w, random_starts(net.n_bus, 1, seed=5)[0])
     x = p.z0[:-1]
-    A, eps = sp.csr_matrix(p.jacobian(x)).toarray(), p.residual(x)
-    y, lam = eq5_step_svd(A, eps, p.mu)
+    A, eps = sp.csr_matrix(p.jacobian(x)), p.residual(x)
+    y, lam = (eq5_step_svd(A.toarray(), eps, p.mu) if step == "svd"
+              else eq5_step_sparse(p, A, eps, p.mu))
+    A = A.toarray()
     r = eps - A @ y
     grad = -A.T @ r / np.linalg.norm(r) + 2 * p.mu * y
     assert np.linalg.norm(grad) <= 1e-8 * np.linalg.norm(A.T @ eps) / np.linalg.norm(eps)
@@ -92,21 +96,6 @@ def test_weight_scale_changes_algorithm_i():
     its = [po.solve(model, net.flat_state(), weights=np.full(model.m, 1 / s), method="paper",
                     step="svd").nit for s in (0.01, 0.001)]
     assert its[1] < its[0] / 3
-
-
-def test_eq5_sparse_step_equals_the_svd_step_and_its_optimality_condition():
-    """``step="sparse"`` (a factorization per secular evaluation) against the SVD's step."""
-    net, pf, ms, model, w = case_model("case14")
-    from pmuse_opt.solvers.paper_eq5 import eq5_step_sparse
-    p = Problem(model, w, random_starts(net.n_bus, 1, seed=5)[0])
-    x = p.z0[:-1]
-    A, eps = sp.csr_matrix(p.jacobian(x)), p.residual(x)
-    y, lam = eq5_step_sparse(p, A, eps, p.mu)
-    Ad = A.toarray()
-    r = eps - Ad @ y
-    grad = -Ad.T @ r / np.linalg.norm(r) + 2 * p.mu * y
-    assert np.linalg.norm(grad) <= 1e-8 * np.linalg.norm(Ad.T @ eps) / np.linalg.norm(eps)
-    np.testing.assert_allclose(lam, 2 * p.mu * np.linalg.norm(r), rtol=1e-10)
 
 
 def test_eq5_sparse_and_svd_solves_give_the_same_iterates():
