@@ -234,10 +234,12 @@ def crlb(net, measurements: MeasurementSet, V, *, reference="auto", model=None) 
     elif isinstance(model.labels, MeasurementLabels):
         k = model.labels.first_difference(measurements)
         if k is not None:
-            raise SolverError(f"`model` was built for other meters than `measurements`: its "
-                              f"row {k} is {model.labels[k]}, the set's "
-                              f"{measurements.describe(k)}; pass build_model(net, "
-                              "measurements) or no model")
+            own, theirs = model.labels[k], measurements.describe(k)
+            why = (f"its row {k} is {own}, the set's {theirs}" if own != theirs else
+                   f"row {k} ({own}) is a correlated pair's second row with another sigma "
+                   f"ratio to its first (the model's whitened row holds it)")
+            raise SolverError(f"`model` was built for other meters than `measurements`: "
+                              f"{why}; pass build_model(net, measurements) or no model")
     x = voltage_to_state(V)
     J = model.jacobian(np.append(x, 1.0))  # m x 2N, unweighted
     w = 1.0 / measurements.sigma

@@ -500,13 +500,19 @@ class MeasurementLabels(Sequence):
     def first_difference(self, ms: "MeasurementSet") -> int | None:
         """The first row where ``ms``'s meters (kind, bus, branch, side, pair) differ from
         the set these labels describe (a model built from that set has other rows), or
-        None: the same meters (the values and sigmas may differ)."""
+        None: the same meters (the values and sigmas may differ, but not a correlated
+        pair's ratio ``sigma_i / sigma_p``, which its whitened row holds)."""
         own = self._ms
         if len(own) != len(ms):
             return min(len(own), len(ms))
         diff = np.zeros(len(ms), dtype=bool)
         for f in ("kind", "bus", "branch", "side", "partner", "rho"):
             diff |= getattr(own, f) != getattr(ms, f)
+        i = np.flatnonzero(~diff & (ms.partner >= 0))
+        if i.size:
+            p = ms.partner[i]
+            diff[i] = ~np.isclose(own.sigma[i] / own.sigma[p], ms.sigma[i] / ms.sigma[p],
+                                  rtol=1e-12, atol=0.0)
         bad = np.flatnonzero(diff)
         return int(bad[0]) if bad.size else None
 

@@ -235,6 +235,26 @@ def test_a_meter_on_the_isolated_bus_is_refused_as_isolated():
         ms.check_against(net)
 
 
+def test_wind_at_the_isolated_bus_is_refused_as_isolated():
+    """make_scenario's wind at the type-4 bus 5: runpf takes no injection there (the
+    voltages with 40 MW of wind there are those without), so the scenario had no wind event
+    and said nothing; it is refused as the meters there are."""
+    from pmuse_opt.scenarios.profiles import make_scenario
+
+    ppc, _ = _awkward_case14(tie=False)
+    windy = copy.deepcopy(ppc)
+    windy["bus"][0, 2] -= 40.0
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        (r0, ok0), (r1, ok1) = (runpf(copy.deepcopy(p), ppoption(VERBOSE=0, OUT_ALL=0))
+                                for p in (ppc, windy))
+    assert ok0 and ok1
+    np.testing.assert_array_equal(r1["bus"][:, 7:9], r0["bus"][:, 7:9])
+    net = po.load_case(ppc)
+    with pytest.raises(po.ScenarioError, match=r"`wind_bus` 5 is an isolated \(type 4\) bus"):
+        make_scenario(net, t_end=0.1, wind_bus=5)
+
+
 def test_a_flow_meter_on_a_parallel_pair_needs_its_circuit():
     """The awkward case has two branches 1028 -> 1112 (circuits 1 and 2, different
     impedances).  A meter row without `circuit` on that pair is ambiguous: read as circuit 1

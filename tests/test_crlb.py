@@ -180,6 +180,18 @@ def test_a_model_of_other_meters_of_the_same_size_is_refused():
     assert len(other) == len(ms) and other.labels() != ms.labels()
     with pytest.raises(po.SolverError, match="other meters than `measurements`: its row"):
         crlb(net, ms, pf.V, model=po.build_model(net, other))
+    # a flow meter at the other end of its branch, two flow meters' branches swapped
+    f = np.flatnonzero(ms.kind == "p_flow")[[0, 3]]
+    assert ms.branch[f[0]] != ms.branch[f[1]]
+    for change in ("side", "branch"):
+        recs = ms.to_records()
+        if change == "side":
+            recs[f[0]]["side"] = "to" if recs[f[0]]["side"] == "from" else "from"
+        else:
+            recs[f[0]]["branch"], recs[f[1]]["branch"] = recs[f[1]]["branch"], recs[f[0]]["branch"]
+        other = po.MeasurementSet.from_records(recs)
+        with pytest.raises(po.SolverError, match=f"its row {f[0]} is"):
+            crlb(net, ms, pf.V, model=po.build_model(net, other))
     noisier = ms.replace(sigma=2 * ms.sigma, value=ms.value + 1e-3)
     bound = crlb(net, noisier, pf.V, model=po.build_model(net, ms))
     C = reference_bound(net, noisier, pf.V, fix_angle=False)
@@ -239,3 +251,36 @@ def test_zero_injection_polar_variances_keep_the_cross_term(degrees, monkeypatch
     std = [po.estimate(net, ms, reference_angle=d).buses[["vm_std", "va_std_deg"]].to_numpy()
            for d in (0.0, degrees)]
     np.testing.assert_allclose(std[1], std[0], rtol=1e-6)
+
+
+def test_a_model_whose_pair_has_another_sigma_ratio_is_refused():
+    """A correlated pair's whitened second row holds ``k = rho s_i / s_p``: a model built
+    for the set with one sigma of a pair changed gave a bound 7.6 % below the dense one of
+    the pair's 2x2 covariance (0.000932 against 0.001009 on case30) without a word.  The
+    same ratio (every sigma times 3) keeps the model, and gives that reference."""
+    net, pf = case_truth("case30")
+    V = pf.V
+    recs = po.synthesize(net, V, "scada", pmu=[1, 10], sigma=0.01, rng=0).to_records()
+    for b, rho in ((12, 0.6), (4, 0.5)):
+        v, n = V[net.bus_index[b]], len(recs)
+        recs.append(dict(kind="v_re", bus=b, value=v.real, sigma=0.01))
+        recs.append(dict(kind="v_im", bus=b, value=v.imag, sigma=0.01, partner=n, rho=rho))
+    ms = po.MeasurementSet.from_records(recs)
+    model = po.build_model(net, ms)
+
+    def dense(ms):
+        J, R = fd_jacobian(net, ms, V), np.diag(ms.sigma ** 2)
+        for i in np.flatnonzero(ms.partner >= 0):
+            p = ms.partner[i]
+            R[i, p] = R[p, i] = ms.rho[i] * ms.sigma[i] * ms.sigma[p]
+        return np.trace(np.linalg.inv(J.T @ np.linalg.solve(R, J)))
+
+    sig = ms.sigma.copy()
+    sig[-1] *= 5.0
+    other = ms.replace(sigma=sig)
+    with pytest.raises(po.SolverError, match=rf"row {len(ms) - 1} \(v_im at bus 4\) is a "
+                                             "correlated pair's second row"):
+        crlb(net, other, V, model=model)
+    np.testing.assert_allclose(crlb(net, other, V).trace, dense(other), rtol=1e-6)
+    same = ms.replace(sigma=3.0 * ms.sigma)
+    np.testing.assert_allclose(crlb(net, same, V, model=model).trace, dense(same), rtol=1e-6)

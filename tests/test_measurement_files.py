@@ -284,6 +284,9 @@ def test_subset_of_to_frame_keeps_its_pairs(tmp_path):
         np.testing.assert_allclose(ms.value[1:3], [m * np.cos(a), m * np.sin(a)], rtol=1e-14)
     with pytest.raises(MeasurementError, match=r"`partner` = 3 is not a label of its index"):
         read_measurements(frame.drop(index=[3]), net)
+    # two subsets concatenated without renumbering: label 3 names two rows
+    with pytest.raises(MeasurementError, match=r"`partner` = 3 is the label of rows 1 and 6"):
+        read_measurements(pd.concat([sub, sub]), net)
     # docs/measurements.md's `frame[frame.time == t]` on two snapshots written as one frame
     # (before: the second snapshot's `partner` = 10 'is not a row of `source` (0..6)')
     snaps = [pd.DataFrame([dict(r, time=t) for r in rows]) for t in (0.0, 60.0)]

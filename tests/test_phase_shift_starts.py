@@ -200,3 +200,18 @@ def test_power_flow_of_a_pandapower_net_with_a_dyn5_is_pandapowers():
     assert np.abs(u).min() > 0.95
     net, _ = po.from_pandapower(n)
     np.testing.assert_allclose(po.solve_power_flow(net).V, u, rtol=0, atol=1e-8)
+
+
+def test_phase_shift_is_zero_at_a_slack_that_is_not_the_first_bus():
+    """The slack is the second bus, a Dyn5 (150) to the first and a Dyn11 (-30) to the
+    third: radial, so theta_t = theta_f - phi from the slack at 0 (the docstring's slack at
+    0, not the first bus), and the flat start is at the slack's angle 0."""
+    ppc = _case([_bus(1, 1, 1, .3, kv=0.4), _bus(2, 3, kv=110), _bus(3, 1, 2, .5)],
+                [_br(2, 1, .01, .12, shift=150), _br(2, 3, .005, .08, shift=-30)])
+    ppc["gen"][:, 0] = 2
+    net = po.load_case(ppc)
+    np.testing.assert_allclose(np.rad2deg(net.phase_shift), [-150, 0, 30], rtol=0, atol=1e-9)
+    x = net.flat_state()
+    assert x[1] == 1.0 and x[4] == 0.0
+    V = _runpf(ppc, [-150, 0, 30])
+    np.testing.assert_allclose(po.solve_power_flow(net).V, V, rtol=0, atol=1e-9)

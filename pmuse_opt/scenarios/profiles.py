@@ -236,8 +236,9 @@ def make_scenario(case="case30", *, t_start=0.0, t_end=20.0, rate=30.0, wind_bus
                         wind_rise=wind_rise, gust=gust, rng=rng)
     bus = net.ppc["bus"]
     rows = np.flatnonzero(bus[:, 0].astype(int) == int(wind_bus))
-    if rows.size != 1:
-        raise ScenarioError(f"`wind_bus` {wind_bus} is not a bus of {net.name}")
+    if rows.size != 1 or int(wind_bus) not in net.bus_index:
+        # an isolated (type 4) bus is in the table but not in the power flow: no wind
+        raise ScenarioError(f"`wind_bus` {net.not_a_bus(wind_bus)}")
     base = bus[:, [_PD, _QD]].copy()
     V = np.empty((t.size, net.n_bus), dtype=complex)
     start = net

@@ -97,14 +97,16 @@ def test_lav_with_zero_injections_is_a_constrained_minimiser(name, ppc):
     assert cold.info["objective"] == pytest.approx(res.info["objective"], rel=1e-9)
 
 
+@pytest.mark.parametrize("seed", [0, 1, 5, 6])
 @pytest.mark.parametrize("lp", ["highspy", "linprog"])
-def test_lav_with_zero_injections_from_a_start_far_from_them(lp):
+def test_lav_with_zero_injections_from_a_start_far_from_them(lp, seed):
     """From a random start the linearised zero injections can have no solution in the
     trust region: that LP takes them as penalty terms (it raised SolverError, or every
-    step was rejected, status -3)."""
+    step was rejected, status -3).  Seeds 1, 5 and 6 need the model's value to count the
+    step's linearised violation at ``mu`` (without it: status -3 twice, a SolverError)."""
     net, ms = _zero_injection_set("case30")
     model, N = po.build_model(net, ms), net.n_bus
-    rng = np.random.default_rng(0)
+    rng = np.random.default_rng(seed)
     x0 = np.concatenate([rng.uniform(0.8, 1.2, N), rng.uniform(-0.3, 0.3, N)])
     x0[N + net.slack_index] = 0.0
     res = po.solve(model, x0, weights=1.0 / ms.sigma, method="lav", lp=lp,
