@@ -413,7 +413,7 @@ class Step:
     x: np.ndarray            # new free coordinates
     eps: np.ndarray          # residual at the new point
     damping: float = np.nan
-    stalled: bool = False    # True: no decrease possible; x, eps the old ones or their polish
+    stalled: bool = False    # True: no decrease possible; x, eps are the old ones
     singular: bool = False   # True: the step's linear system was singular
     record: Mapping[str, float] = field(default_factory=dict)
     counts: Mapping[str, int] = field(default_factory=dict)
@@ -507,9 +507,7 @@ def run_iterations(problem: Problem, step_fn: StepFn, *, tol: float | None, xtol
         if st.singular:
             status = -2
             break
-        if st.stalled:  # x, eps: the last point, or a final polish of it (curvilinear)
-            x, eps = st.x, st.eps
-            cost = float(np.linalg.norm(eps))
+        if st.stalled:
             status = 3
             break
         step_norm = float(np.linalg.norm(st.x - x))

@@ -59,16 +59,6 @@ iteration at ``x`` (``eps``, ``A`` at ``x``, damping ``lam >= 0``):
    method stops (status 3); otherwise the iteration goes on as usual
    (``info["chord_checks"]`` counts the stops decided this way).
 
-   *Rounding-level polish.*  Where the method stops (status 3, steps 3 and 6), the cost
-   no longer resolves the last digits of the state: each residual sums terms of size
-   ``|V|^2 |Y| / sigma``, so the computed ``||eps||^2`` is off by hundreds of ulps, and
-   the stop can lie 1e-9 from the minimiser.  Up to :data:`POLISH_STEPS` steps
-   ``(A_0^T A_0 + lam I)^{-1} A^T eps`` with the factor at hand (no new factorization)
-   finish it, each shorter than ``1e-6 (1 + ||x||)`` and kept only when the next one
-   is shorter than half of it: a contraction, which steps at rounding level (of random
-   lengths) do not show.  The cost does not judge them (it cannot resolve them, and may
-   rise by rounding).  ``info["polish"]`` counts them; ``nit`` is the stop's.
-
 7. *A solve that starts where the last one ended.*  When step 6 ended a solve, its factor
    is handed to the caller's :class:`~pmuse_opt.solvers.SolvePlan`.  A later solve that
    starts undamped (``lam0=0``: the warm start of :class:`pmuse_opt.Estimator`) exactly
@@ -100,39 +90,6 @@ from .step_kernels import best_step
 
 #: an accepted step length ``t*`` below this raises the damping by (C2) (step 4)
 SHORT_STEP = 0.1
-
-#: at most this many chord steps polish the point where the method stops (step 6)
-POLISH_STEPS = 8
-
-
-def _polish(problem: Problem, x, eps, A, factor, y=None):
-    """The rounding-level polish of a stop (module docstring, step 6): chord steps
-    ``y = factor.step_at(A, eps)`` (``y`` given: the first), each kept only when the next
-    one from its end is shorter than half of it.  Returns ``(x, eps, steps kept)``; the
-    Jacobian and residual ``problem`` keeps stay those of the point returned (the final
-    check, the Jacobian handed to the plan)."""
-    try:
-        y = factor.step_at(A, eps) if y is None else y
-    except SingularSystem:
-        return x, eps, 0
-    n = 0
-    for _ in range(POLISH_STEPS):
-        xn = x + y
-        ny = float(np.linalg.norm(y))
-        if not 0.0 < ny <= 1e-6 * (1.0 + float(np.linalg.norm(xn))):
-            break
-        kept = problem._last_jacobian, problem._last_residual
-        en = problem.trial_residual(xn)
-        An = problem.jacobian(xn)   # on the sparse path: from the same pass as en
-        try:
-            yn = factor.step_at(An, en)
-        except SingularSystem:
-            yn = None
-        if yn is None or not float(np.linalg.norm(yn)) < 0.5 * ny:
-            problem._last_jacobian, problem._last_residual = kept
-            break
-        x, eps, y, n = xn, en, yn, n + 1
-    return x, eps, n
 
 
 def _rayleigh(system, w, e1) -> float:
@@ -201,8 +158,7 @@ def solve_curvilinear(problem: Problem, *, tol, xtol, max_iter, callback=None,
                 _, pred = best_step_length(eps, *problem.directional(x, y), t_max)
                 if np.sqrt(cost2) - pred <= 1e-14 * np.sqrt(cost2):
                     st["end_factor"] = prev   # for a next solve from here (step 7)
-                    xp, ep, n = _polish(problem, x, eps, A, prev, y)
-                    return Step(xp, ep, stalled=True, counts={"chord_checks": 1, "polish": n})
+                    return Step(x, eps, stalled=True, counts={"chord_checks": 1})
         start = st.pop("start_factor", None)
         if start is not None:  # step 7: the first step with the factor that ended the last solve
             try:
@@ -224,7 +180,7 @@ def solve_curvilinear(problem: Problem, *, tol, xtol, max_iter, callback=None,
         scale = system.scale
         if "lam" not in st:
             st["lam"] = lam0 * scale
-        rejects, F = 0, None
+        rejects = 0
         for _ in range(max_rejects):
             lam = st["lam"] if st["lam"] >= 1e-14 * scale else 0.0
             try:
@@ -275,9 +231,6 @@ def solve_curvilinear(problem: Problem, *, tol, xtol, max_iter, callback=None,
                 return Step(xn, problem.residual(xn), damping=0.0,
                             record={"step_lengths": 1.0},
                             counts={"rejections": rejects, "polish": 1})
-        if F is not None and not problem.precise.any():
-            x, eps, n = _polish(problem, x, eps, A, F)
-            return Step(x, eps, stalled=True, counts={"rejections": rejects, "polish": n})
         return Step(x, eps, stalled=True, counts={"rejections": rejects})
 
     state = {"info": {"corrections_used": 0, "rejections": 0, "chord_checks": 0,

@@ -9,8 +9,7 @@ free, and the gain ``G = A^T A`` accumulated row by row (``sum_r nnz_r^2`` produ
 Cholesky, compiled).
 
 Methods (``method`` code): ``0`` curvilinear, ``1`` Gauss–Newton, with the step length,
-contraction and termination test of :mod:`~pmuse_opt.solvers.step_kernels` and the
-curvilinear stop's polish (step 6 of :mod:`~pmuse_opt.solvers.curvilinear`); for statuses
+contraction and termination test of :mod:`~pmuse_opt.solvers.step_kernels`; for statuses
 2 and 3 the stationarity check of :func:`pmuse_opt.solve`.  A singular normal matrix is
 reported as in the reference (the dense backend's test, or a solution that is not finite).
 
@@ -174,10 +173,6 @@ def prepare_frame(x0, b, w, z, wb):
 
 
 # ---------------------------------------------------------------------- the solve
-#: polish steps after a curvilinear stop (:data:`pmuse_opt.solvers.curvilinear.POLISH_STEPS`)
-POLISH_STEPS = 8
-
-
 @njit(cache=True)
 def solve_frame(method, z, free, wb, w, b_row_ptr, b_a, bt_ptr, bt_b, bt_v, jcol, j_row_ptr,
                 j_col, c_row_ptr, c_a, c_b, c_v, tol, xtol, max_iter, lam0, alpha, t_max,
@@ -239,15 +234,12 @@ def solve_frame(method, z, free, wb, w, b_row_ptr, b_a, bt_ptr, bt_b, bt_v, jcol
                 lam_state = lam0 * scale
             cost2 = dot(eps, eps)
             sc = math.sqrt(cost2)
-            have_L = False
             for _ in range(max_rejects):
                 lam = lam_state if lam_state >= 1e-14 * scale else 0.0
                 L, bad = _factor(G, lam, gdiag)
                 if bad or not _cho_solve(L, g, y):
                     lam_state = max(4 * lam_state, 1e-10 * scale)
-                    have_L = False
                     continue
-                have_L = True
                 curvature(c_row_ptr, c_a, c_b, c_v, y, w, qy)
                 matvec(j_row_ptr, j_col, Jd, y, e1)
                 t, pred = best_step(eps, e1, qy, t_max, roots)
@@ -291,25 +283,6 @@ def solve_frame(method, z, free, wb, w, b_row_ptr, b_a, bt_ptr, bt_b, bt_v, jcol
                     break  # rounding level: no representable step decreases ||eps||
                 lam_state = max(4 * lam_state, 1e-10 * scale)
             if not accepted:
-                if have_L and _cho_solve(L, g, y):  # the polish of curvilinear.py (step 6)
-                    for _ in range(POLISH_STEPS):
-                        for j in range(nf):
-                            xn[j] = x[j] + y[j]
-                        ny = norm(y)
-                        if not (0.0 < ny and ny <= 1e-6 * (1.0 + norm(xn))):
-                            break
-                        _set_free(z, free, xn)
-                        linearize(b_row_ptr, b_a, bt_ptr, bt_b, bt_v, jcol, z, w, wb, en, Jn)
-                        rmatvec(j_row_ptr, j_col, Jn, en, gc)
-                        if not _cho_solve(L, gc, c) or not norm(c) < 0.5 * ny:
-                            break
-                        for j in range(nf):
-                            x[j] = xn[j]
-                            y[j] = c[j]
-                        for r in range(m):
-                            eps[r] = en[r]
-                        Jd, Jn = Jn, Jd
-                        cost = norm(eps)
                 status = 3
                 break
         # an accepted step: the driver's bookkeeping and termination test
