@@ -282,9 +282,12 @@ def mutual_information_lag(x, *, max_lag: int | None = None, bins: int | None = 
     """Embedding lag: the first local minimum of the average mutual information.
 
     Fraser & Swinney (1986) proposed the first minimum of ``I(tau)``: coordinates that are as
-    independent as possible without being unrelated. For a sine of period ``P`` samples it is
-    ``P / 4``. If ``I(tau)`` has no local minimum up to ``max_lag``, the first lag at which it falls
-    below ``I(0) / e`` is returned (a common fallback), else ``max_lag``.
+    independent as possible without being unrelated. For a sine of period ``P`` samples one
+    expects ``P / 4``, but the histogram estimate of a clean or slightly noisy sine has small
+    ripples whose first local minimum comes much earlier (n = 8000: lag 4 for ``P = 100``, 2
+    for ``P = 40``; 19 and 8 with noise of 5 % of the amplitude). If ``I(tau)`` has no local
+    minimum up to ``max_lag``, the first lag at which it falls below ``I(0) / e`` is returned
+    (a common fallback), else ``max_lag``.
 
     Parameters
     ----------

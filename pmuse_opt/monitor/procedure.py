@@ -217,7 +217,9 @@ class SituationalAwareness:
         Embedding dimension (default 3).
     lag : int, optional
         Delay in samples. Default: :func:`mutual_information_lag` of the first ``window``
-        samples, then fixed so that all estimates use the same embedding.
+        samples, then fixed so that all estimates use the same embedding (a
+        :class:`MonitorError` at that sample if the automatic lag and Theiler window leave
+        fewer than ``theiler + 10`` delay vectors in a window).
     theiler : int, optional
         Theiler window. Default: ``max((dim - 1) lag, 1/e autocorrelation time)`` of the first
         ``window`` samples, then fixed.
@@ -307,10 +309,20 @@ class SituationalAwareness:
         return self._values[idx], self._times[idx]
 
     def _calibrate(self, values: np.ndarray) -> None:
-        if self.lag is None:
-            self.lag = mutual_information_lag(values, max_lag=max(2, self.window // 10))
-        if self.theiler is None:
-            self.theiler = _default_theiler(values, self.dim, self.lag)
+        lag, theiler = self.lag, self.theiler
+        if lag is None:
+            lag = mutual_information_lag(values, max_lag=max(2, self.window // 10))
+        if theiler is None:
+            theiler = _default_theiler(values, self.dim, lag)
+        # the check of __init__, now that the automatic lag and Theiler window are known:
+        # otherwise every dimension would be NaN and no alarm could ever be raised
+        if self.window - (self.dim - 1) * lag - 10 - theiler < 0:
+            raise MonitorError(
+                f"`window` = {self.window} is too short for `dim` = {self.dim}, `lag` = {lag} "
+                f"and `theiler` = {theiler} (chosen automatically from the first window): a "
+                f"window must hold (dim - 1) * lag + theiler + 10 samples for one dimension "
+                f"estimate; lengthen `window`, lower `dim` or pass `lag`/`theiler`")
+        self.lag, self.theiler = lag, theiler
 
     def _dimension_now(self, values: np.ndarray) -> float:
         """Step 1 on the standardised window: ``D2`` fitted on the fixed radius band.

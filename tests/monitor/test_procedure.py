@@ -163,3 +163,27 @@ def test_a_flat_start_gives_nan_dimensions_not_an_error():
     assert m.lag is None
     states = [m.update(10.0 + t, float(v)) for t, v in zip(s.t, s.values)]
     assert m.lag is not None and np.isfinite(states[-1].dimension)
+
+
+@pytest.mark.parametrize("window, dim", [(300, 30), (60, 10)])
+def test_automatic_lag_too_long_for_the_window_is_refused(window, dim):
+    # The constructor refuses explicit lag/theiler that leave fewer than theiler + 10 delay
+    # vectors in a window; the automatic ones used to be accepted, and every dimension was
+    # then NaN: no alarm through a sine -> Lorenz change (window 300, dim 30: lag 9,
+    # theiler 30, 300 - 29 * 9 = 39 < 40 delay vectors).
+    from pmuse_opt.monitor import mutual_information_lag
+    from pmuse_opt.monitor.dimension import _default_theiler
+
+    stream = regime_change_stream(0)
+    first = stream.values[:window]
+    lag = mutual_information_lag(first, max_lag=max(2, window // 10))
+    theiler = _default_theiler(first, dim, lag)
+    assert window - (dim - 1) * lag < theiler + 10  # the case: closed-form vector count
+    with pytest.raises(MonitorError, match="`window`"):
+        SituationalAwareness(window=window, dim=dim, lag=lag, theiler=theiler)
+    monitor = SituationalAwareness(window=window, dim=dim)
+    with pytest.raises(MonitorError, match=f"`window` = {window} is too short"):
+        for i, (t, v) in enumerate(zip(stream.t, stream.values)):
+            monitor.update(t, v)
+            assert i < window, "no MonitorError by the first full window"
+    assert i == window - 1
