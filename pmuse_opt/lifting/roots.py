@@ -34,10 +34,12 @@ r"""Real roots of a polynomial system by multistart on its quadratic lifting.
    (cancellation can spoil the computed Taylor coefficients, e.g. Wilkinson's polynomial);
 5. **deduplicate**: certified points within ``dedup_tol * max(1, ||x||)`` and within
    Smale's uniqueness radius ``(3 - sqrt 7) / (2 gamma)`` of each other are one root (so
-   ``x^2 - 1e-20`` gives both roots ``±1e-10``);
+   ``x^2 - 1e-20`` gives both roots ``±1e-10``); roots of different square-free factors
+   (step 6) are never merged (``(x - 1)^2 (x - 1.0000001)`` has both);
 6. **multiple roots**: for one unknown, the exact square-free factorisation
    ``f = c prod_k g_k^k`` (``sympy.sqf_list`` over the rationals: the parsed coefficients when they are
-   exact, ``1/3`` and not its float, else the floats read as rationals; Sturm's counts too) gives the roots of
+   exact, ``1/3`` and not its float, a decimal ``0.1`` read as ``1/10``, else the floats
+   read as rationals; Sturm's counts too) gives the roots of
    multiplicity ``k`` as the simple roots of ``g_k``, found by steps 1-5 on ``g_k`` and
    reported with ``multiplicity = k``.  Points where ``f`` vanishes to rounding but that are
    not certified (several unknowns with a singular Jacobian, scaled ``s_min <= 1e-4``; or
@@ -412,9 +414,13 @@ def _rational(v):
 def _exact_coefficients(system: PolynomialSystem) -> list:
     """Coefficients, highest degree first, of one equation in one unknown as exact
     rationals: those of the parsed expression when they are all rational (``1/3`` stays
-    ``1/3`` instead of its float), else the floats read as rationals."""
+    ``1/3`` instead of its float; a decimal ``0.1`` is read as the shortest decimal of its
+    float, ``1/10``, before expanding), else the floats read as rationals."""
     try:
-        poly = sympy.Poly(sympy.expand(system.equations[0]), *system.variables)
+        expr = system.equations[0]
+        expr = expr.xreplace({f: sympy.Rational(repr(float(f)))
+                              for f in expr.atoms(sympy.Float)})
+        poly = sympy.Poly(sympy.expand(expr), *system.variables)
         exact = poly.all_coeffs()
     except Exception:  # an expression sympy cannot read back: use the floats
         exact = None
@@ -725,6 +731,8 @@ def real_roots(equations=None, variables=None, *, starts=None, seed: int = 0,
             x = X[s]
             beta = alpha[s] / gamma[s] if gamma[s] > 0 else 0.0
             for root in found:
+                if root["mult"] != multiplicity:
+                    continue  # roots of different square-free factors are distinct
                 radius = dedup_tol * max(1.0, _norm(root["x"]))
                 if square and root["gamma"] > 0:
                     # Smale: no other root within (3 - sqrt 7) / (2 gamma) of a simple root

@@ -453,6 +453,44 @@ def test_exact_rational_multiple_roots_are_not_lost_to_float_rounding(text, refe
     assert res.multiplicity.tolist() == mult and res.certified.all() and res.complete
 
 
+@pytest.mark.parametrize("text, roots, mult", [
+    ("(x-0.1)**2", [0.1], [2]),
+    ("(x-0.1)**2*(x-0.2)**2", [0.1, 0.2], [2, 2]),
+    ("x**2 - 0.2*x + 0.01", [0.1], [2]),
+    ("(x-0.3)**2*(x+1)", [-1.0, 0.3], [1, 2]),
+    ("(x-1e-1)**3", [0.1], [3]),
+])
+def test_decimal_multiple_roots_are_not_lost_to_float_rounding(text, roots, mult):
+    """(x - 0.1)^2 is a double root at 1/10 (closed form); expanded in floats its
+    constant 0.1**2 = 0.010000000000000002 > 0.01, so the floats read as rationals have
+    no real root and the root was dropped with ``complete`` True.  numpy.roots of the
+    float coefficients gives a pair within sqrt(eps) of the real axis (a double real root
+    to rounding)."""
+    coef = PolynomialSystem.from_equations([text], ["x"]).univariate_coefficients()
+    z = np.roots(coef)
+    for r, m in zip(roots, mult):
+        near = z[np.abs(z - r) < 1e-4]
+        assert near.size == m and np.all(np.abs(near.imag) < 1e-4)
+    res = real_roots(text, "x")
+    np.testing.assert_allclose(res.roots[:, 0], roots, rtol=1e-12)
+    assert res.multiplicity.tolist() == mult and res.certified.all() and res.complete
+
+
+@pytest.mark.parametrize("text, roots, mult", [
+    ("(x-1)**2*(x-10000001/10000000)", [1.0, 1.0000001], [2, 1]),
+    ("(x-1)**2*(x-1.0000001)", [1.0, 1.0000001], [2, 1]),
+    ("(x-2)**3*(x-2-1/10**7)", [2.0, 2.0000001], [3, 1]),
+])
+def test_roots_of_different_multiplicity_closer_than_dedup_tol_are_both_kept(text, roots,
+                                                                              mult):
+    """A double root at 1 and a simple root 1e-7 away (closed form; sympy.sqf_list
+    separates them exactly): the simple root of one square-free factor must not absorb
+    the double root of the other (dedup_tol 1e-6 merged them, ``complete`` False)."""
+    res = real_roots(text, "x")
+    np.testing.assert_allclose(res.roots[:, 0], roots, rtol=1e-12)
+    assert res.multiplicity.tolist() == mult and res.certified.all() and res.complete
+
+
 def test_wilkinson_20_reports_each_root_once():
     """prod_{k=1}^{20} (x - k) from float coefficients: near 20 the computed f is rounding
     noise over a width ~0.025 (beta), so polished points scatter there; every alpha ball
