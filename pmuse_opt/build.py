@@ -195,6 +195,15 @@ def build_model(net, measurements: MeasurementSet) -> QuadraticModel:
     return _correlated_pairs(model, measurements) if measurements.has_pairs else model
 
 
+def pair_whitening(ms: MeasurementSet):
+    """``(i, p, k, c)`` of the correlated pairs of ``ms``: their second rows ``i``, first
+    rows ``p``, ``k = rho s_i / s_p`` and ``c = sqrt(1 - rho^2)``; whitened, row ``i`` is
+    ``(r_i - k r_p) / c`` (:func:`_correlated_pairs`)."""
+    i = np.flatnonzero(ms.partner >= 0)
+    p = ms.partner[i]
+    return i, p, ms.rho[i] * ms.sigma[i] / ms.sigma[p], np.sqrt(1.0 - ms.rho[i] ** 2)
+
+
 def _correlated_pairs(model: QuadraticModel, ms: MeasurementSet) -> QuadraticModel:
     r"""The rows of correlated pairs whitened (:attr:`MeasurementSet.rho`).
 
@@ -204,10 +213,7 @@ def _correlated_pairs(model: QuadraticModel, ms: MeasurementSet) -> QuadraticMod
     ``i`` of the model becomes ``(M_i - k M_p) / c``, its target ``(z_i - k z_p) / c``, with
     ``c = sqrt(1 - rho^2)``: weighted by ``1/s_i`` it is the whitened residual.
     """
-    i = np.flatnonzero(ms.partner >= 0)
-    p = ms.partner[i]
-    c = np.sqrt(1.0 - ms.rho[i] ** 2)
-    k = ms.rho[i] * ms.sigma[i] / ms.sigma[p]
+    i, p, k, c = pair_whitening(ms)
     scale = np.ones(model.m)
     scale[i] = 1.0 / c
     coef = np.zeros(model.m)  # coefficient of the partner's row in row i
@@ -231,9 +237,7 @@ def model_targets(ms: MeasurementSet, values=None) -> np.ndarray:
     to ``(z_i - k z_p) / c`` (:func:`_correlated_pairs`), so that ``(b - h(x)) / sigma`` is
     the whitened residual of every row."""
     z = np.array(ms.value if values is None else values, dtype=float)
-    i = np.flatnonzero(ms.partner >= 0)
+    i, p, k, c = pair_whitening(ms)
     if i.size:
-        p = ms.partner[i]
-        k = ms.rho[i] * ms.sigma[i] / ms.sigma[p]
-        z[i] = (z[i] - k * z[p]) / np.sqrt(1.0 - ms.rho[i] ** 2)
+        z[i] = (z[i] - k * z[p]) / c
     return z

@@ -77,7 +77,7 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components, maximum_bipartite_matching
 
-from .build import build_model, start_state
+from .build import build_model, pair_whitening, start_state
 from .errors import ModelError, ObservabilityError
 from .measurements import PHASOR_KINDS, SIGMA_MAX, SIGMA_MIN, MeasurementSet
 from .quadratic import QuadraticModel
@@ -250,12 +250,9 @@ def _row_normalised(J):
 def _unwhitened(J: sp.csr_matrix, ms: MeasurementSet) -> sp.csr_matrix:
     """The rows of ``J`` (of ``build_model(net, ms)``) with each correlated pair's second
     row ``(h_i - k h_p) / c`` (:func:`pmuse_opt.build.build_model`) back to ``h_i``."""
-    i = np.flatnonzero(ms.partner >= 0)
+    i, p, k, c = pair_whitening(ms)
     if i.size == 0:
         return J
-    p = ms.partner[i]
-    c = np.sqrt(1.0 - ms.rho[i] ** 2)
-    k = ms.rho[i] * ms.sigma[i] / ms.sigma[p]
     m = J.shape[0]
     diag = np.ones(m)
     diag[i] = c

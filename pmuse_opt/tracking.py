@@ -1056,11 +1056,11 @@ class Tracker:
                  noise_prior="uniform", noise_split="none", common_mode="none",
                  injection_buses=()):
         model = None
-        if layout is not None and hasattr(net, "net") and hasattr(net, "layout"):
-            raise ModelError(f"Tracker: a {type(net).__name__} carries its network and "
-                             "layout; pass it alone (Tracker(estimator, ...)) or a Network "
-                             "and a layout")
-        if layout is None and hasattr(net, "net") and hasattr(net, "layout"):
+        if hasattr(net, "net") and hasattr(net, "layout"):
+            if layout is not None:
+                raise ModelError(f"Tracker: a {type(net).__name__} carries its network and "
+                                 "layout; pass it alone (Tracker(estimator, ...)) or a "
+                                 "Network and a layout")
             model = getattr(net, "model", None)    # an Estimator's model: not built again
             net, layout = net.net, net.layout
         if not isinstance(net, Network):

@@ -131,11 +131,13 @@ class _StepLP:
         ``|lambda_i| <= penalty``: always feasible), or as constraints again (None)."""
         self.penalty = None if penalty is None else float(penalty)
 
-    def _value(self, y) -> float:
-        """``||eps - A y||_1`` of the rows in the sum (the precise rows' at ``penalty``)."""
+    def value(self, y, penalty=None) -> float:
+        """``||eps - A y||_1`` of the rows in the sum, the precise rows' at ``penalty``
+        (default the posed :attr:`penalty`; None: left out)."""
+        penalty = self.penalty if penalty is None else penalty
         r = np.abs(self._eps - self._A @ y)
         p = self.precise
-        return float(np.sum(r[~p]) + (0.0 if self.penalty is None else self.penalty * np.sum(r[p])))
+        return float(np.sum(r[~p]) + (0.0 if penalty is None else penalty * np.sum(r[p])))
 
     def _check_posed(self, radius) -> None:
         if self._A is None:
@@ -238,7 +240,7 @@ class LavStepLP(_StepLP):
         sol = self._h.getSolution()
         y = -np.asarray(sol.row_dual, dtype=float)
         self.multipliers = np.abs(np.asarray(sol.col_value, dtype=float)[:m][self.precise])
-        return y, self._value(y)
+        return y, self.value(y)
 
 
 class LinprogStepLP(_StepLP):
@@ -273,7 +275,7 @@ class LinprogStepLP(_StepLP):
         y = out.x[:n]
         self.multipliers = (np.abs(np.asarray(out.eqlin.marginals, dtype=float)) if p.any()
                             else np.zeros(0))
-        return y, self._value(y)
+        return y, self.value(y)
 
 
 #: ``lp`` option of :func:`solve_lav` -> the class holding the step LP.
@@ -361,8 +363,7 @@ def solve_lav(problem: Problem, *, tol, xtol, max_iter, callback=None, radius: f
                 finally:
                     lp.penalise(None)
             if row is not None:  # the merit's model: the linearised violation counts too
-                r = np.abs(lp._eps - lp._A @ y)
-                f_lin = float(np.sum(r[~precise]) + st["mu"] * np.sum(r[precise]))
+                f_lin = lp.value(y, st["mu"])
             f_lin *= s
             f0 = merit(eps, st["mu"])
             pred = f0 - f_lin

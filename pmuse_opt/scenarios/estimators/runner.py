@@ -20,14 +20,14 @@ from numbers import Integral
 import numpy as np
 from tqdm.auto import tqdm
 
-from ...build import build_model, model_targets
+from ...build import build_model
 from ...errors import ScenarioError
 from ...measurements import MeasurementSet
 from ...monitor import SituationalAwareness
 from ...solvers import CRITERIA, METHODS, SolvePlan, solve
 from .._checks import check_flag, check_int, check_real
 from ..streams import Streams
-from .base import Frame, StreamSetup
+from .base import Frame, StreamSetup, targets_of
 from .registry import ESTIMATORS
 
 __all__ = ["StreamRun", "run_estimators", "scenario_monitor", "monitor_states"]
@@ -266,6 +266,7 @@ def run_estimators(streams: Streams, *, names=None, method: str = "paper", monit
     net, pmu, scada = streams.scenario.net, streams.pmu, streams.scada
     ms_scan = MeasurementSet.concat([scada, pmu])
     model = build_model(net, ms_scan)
+    scan_targets = targets_of(ms_scan)  # a correlated pair's second row whitened
     setup = StreamSetup(streams=streams, model=model, w_scada=1.0 / scada.sigma,
                         w_pmu=1.0 / pmu.sigma, method=method, max_iter=max_iter,
                         fast_frames=bool(fast_frames), xtol=xtol)
@@ -298,9 +299,7 @@ def run_estimators(streams: Streams, *, names=None, method: str = "paper", monit
                       scada_weight=float(st.weight), alarm=bool(st.alarm))
         if is_scan[k]:
             t0 = time.perf_counter()
-            # the model's targets: a correlated pair's second row whitened
-            target = model_targets(ms_scan, np.concatenate([streams.scada_values[frame.scan],
-                                                            pm]))
+            target = scan_targets(np.concatenate([streams.scada_values[frame.scan], pm]))
             r = solve(model.with_target(target), v_s, weights=w_scan, method="curvilinear",
                       plan=scan_plan)
             v_s = r.x
