@@ -27,6 +27,11 @@ with the weighted sparse Jacobian ``A`` (rows = measurements) and a weighted res
             \begin{bmatrix} A_n^T r_n + \gamma J_e^T r_e \\ r_e \end{bmatrix}   (K2)
 
   (eliminating ``nu`` gives back (K1)), symmetric indefinite: :class:`IndefiniteFactor`.
+  On the dense path the step is instead the least-squares solution of
+  ``[A; sqrt(lambda) I] y ~ [r; 0]`` by a QR factorization with the rows in decreasing
+  norm (:class:`_QRStep`; (K2) where that QR's pivots span more than 1e14): (K2) loses
+  the step to rounding when many precise rows are redundant and inconsistent, e.g. PMU
+  rows beside SCADA down-weighted by the monitor (``benchmarks/weight_spread.py``).
 
 A singular system raises :class:`SingularSystem`: a failed factorization, a tiny pivot
 ratio (dense), a non-finite solution, or a residual above ``1e-6`` of the right-hand side.
@@ -34,6 +39,7 @@ ratio (dense), a non-finite solution, or a residual above ``1e-6`` of the right-
 
 from __future__ import annotations
 
+import math
 import threading
 
 import numpy as np
@@ -648,6 +654,42 @@ class _AugmentedStep:
         return sol[:self._n]
 
 
+class _QRStep:
+    """(K1) by Householder QR of ``[A; sqrt(lam) I]``, its rows in decreasing norm, with
+    column pivoting (the row-wise stable order of Cox & Higham, 1998): the step's error
+    grows like ``cond(A)``, not like ``cond(A)^2`` as through ``A^T A``.  The dense path
+    with precise rows: (K2) loses the step to rounding when many precise rows are
+    redundant and inconsistent (heavy PMU rows beside down-weighted SCADA: their
+    multipliers are ``(w_e / w_n)^2`` times their residuals); ``step(r)`` as for (K1)."""
+
+    def __init__(self, A, lam):
+        A = np.asarray(A, dtype=float)
+        m, n = A.shape
+        M = A if lam == 0.0 else np.vstack([A, math.sqrt(lam) * np.eye(n)])
+        if M.shape[0] < n:
+            raise SingularSystem(f"{M.shape[0]} rows for {n} unknowns")
+        self._order = np.argsort(-np.abs(M).max(axis=1), kind="stable")  # no overflow
+        try:
+            self._Q, self._R, self._piv = sla.qr(M[self._order], mode="economic",
+                                                 pivoting=True, check_finite=True)
+        except (sla.LinAlgError, ValueError) as exc:
+            raise SingularSystem(str(exc)) from None
+        u = np.abs(np.diag(self._R))
+        if not u.size or u.min() <= 1e-14 * u.max():
+            raise SingularSystem("QR: pivot ratio below 1e-14")
+        self._rows, self._n = M.shape[0], n
+
+    def step(self, r):
+        rr = np.zeros(self._rows)
+        rr[:len(r)] = r
+        yp = sla.solve_triangular(self._R, self._Q.T @ rr[self._order], check_finite=False)
+        y = np.empty(self._n)
+        y[self._piv] = yp
+        if not np.all(np.isfinite(y)):
+            raise SingularSystem("non-finite QR step")
+        return y
+
+
 class DampedSystem:
     """(K1) at one iterate, for every damping ``lam``: ``factor(lam).step(r)``.
 
@@ -722,6 +764,11 @@ class DampedSystem:
         """Factor for damping ``lam``; ``.step(r)`` solves the damped problem for ``r``.
         Raises :class:`SingularSystem` when the system is numerically singular."""
         if self.augmented:
+            if self.dense:
+                try:
+                    return _QRStep(self.A, lam)
+                except SingularSystem:  # graded beyond 1e14 (or singular): (K2) decides
+                    pass
             return _AugmentedStep(self, lam)
         if self._u is not None:
             return _NormalStep(self.A, self.normal.factor_upper(self._u, lam))
