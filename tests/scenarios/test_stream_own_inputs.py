@@ -269,3 +269,62 @@ def test_correlated_pmu_phasors_are_whitened_in_the_hybrid_and_on_the_solve_path
     Wh[len(pseudo):, len(pseudo):] = _whitener(pairs)
     ref = gls(both, Wh, np.concatenate([h(pseudo, v_s), st.pmu_values[k]]), v_s)
     np.testing.assert_allclose(run.states["hybrid"][k], ref, rtol=0, atol=1e-8)
+
+
+def _zeroed(st, k, bus=None):
+    """``st`` with PMU frame ``k`` filled with zeros (every PMU, or the rows metered at
+    ``bus``): a dropout as a data source fills it."""
+    pv = np.array(st.pmu_values, dtype=float)
+    if bus is None:
+        pv[k] = 0.0
+    else:
+        net = st.scenario.net
+        pv[k, st.pmu.located_at(net) == net.bus_index[bus]] = 0.0
+    return _with(st, pmu_values=pv)
+
+
+def test_a_dropout_filled_with_zeros_is_refused_by_the_snapshot_estimators():
+    """A PMU frame of zeros (docs/tracking.md: a voltage phasor below DROPOUT_VM is a
+    dropout): the snapshot estimators refuse it before the first frame, naming the frame
+    and the PMU (before: pasted or fitted as readings, 1.07 p.u. from the power-flow truth
+    for the intuitive estimate with one PMU zeroed, 3.8 with the whole frame, with
+    success); a frame whose every PMU is a dropout is refused for the tracker too (before:
+    a MeasurementError at that frame, mid-run), and the tracker leaves a single zeroed PMU
+    out, within a few sigma of the truth."""
+    sc, st = case14_stream()
+    one, whole = _zeroed(st, 10, bus=6), _zeroed(st, 10)
+    for name in ("intuitive", "linear-update", "hybrid", "proposed"):
+        with pytest.raises(ScenarioError, match=r"frame 10, the PMU at bus 6 reads \|V\| = 0 "
+                                                r"p\.u\., below 0\.1"):
+            run_estimators(one, names=(name, "tracking"), method="curvilinear",
+                           monitor_bus=9)
+    with pytest.raises(ScenarioError, match="frame 10, the PMU at bus 2 reads"):
+        run_estimators(whole, names=("intuitive",), method="curvilinear", monitor_bus=9)
+    with pytest.raises(ScenarioError, match="every PMU of frame 10 reads below 0.1"):
+        run_estimators(whole, names=("tracking",), method="curvilinear", monitor_bus=9)
+    run = run_estimators(one, names=("tracking",), method="curvilinear", monitor_bus=9)
+    err = np.abs(run.states["tracking"][10] - sc.state(10)).max()
+    assert err < 5 * 0.002
+
+
+def test_a_dropout_at_the_monitor_bus_reaches_the_monitor_as_the_held_reading():
+    """The monitor takes a dropout's frames as held values (its docstring): a zeroed frame
+    of the monitored PMU (bus 9, frame 200 of a 12 s case14 stream) gives the monitor's
+    states of the same monitor fed by hand with frame 199's reading there.  Before, the
+    zero (a step of the whole reading) raised a false alarm at frame 209 (none without the
+    dropout) and cut the SCADA weight from 0.99 to 0.86."""
+    from pmuse_opt.scenarios import scenario_monitor
+
+    sc = make_scenario("case14", t_start=0.0, t_end=12.0, wind_on=50.0, wind_off=60.0,
+                       seed=1)
+    st = make_streams(sc, pmu=(2, 6, 9), scada_period=2.0, seed=3)
+    own = _zeroed(st, 200, bus=9)
+    col = int(np.flatnonzero((st.pmu.kind == "v_im") & (st.pmu.bus == 9))[0])
+    held = st.pmu_values[:, col].copy()
+    held[200] = held[199]
+    mon, scans = scenario_monitor(sc.rate), set(int(f) for f in st.scada_frames)
+    ref = [mon.update(float(t), float(v), scada=k in scans)
+           for k, (t, v) in enumerate(zip(sc.t, held))]
+    got = monitor_states(own, monitor_bus=9)
+    assert not any(s.alarm for s in got)
+    np.testing.assert_allclose([s.weight for s in got], [s.weight for s in ref], rtol=1e-12)

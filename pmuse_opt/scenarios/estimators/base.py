@@ -133,6 +133,10 @@ class StreamEstimator(ABC):
     answers_scan : bool
         Whether :meth:`scan` returns its own :class:`FrameEstimate` for the scan frame
         (e.g. a tracker fusing the scan with its prior) instead of taking ``v_s``.
+    takes_dropouts : bool
+        Whether it leaves out a PMU whose voltage phasor reads below
+        :data:`pmuse_opt.tracking.DROPOUT_VM` (a dropout filled with zeros); a run with an
+        estimator that does not refuses such a stream before the first frame.
     previous : ndarray
         Its estimate at the previous frame (``v_s`` right after a scan).
     scan_state : ndarray
@@ -143,6 +147,7 @@ class StreamEstimator(ABC):
     uses_solver: ClassVar[bool] = False
     uses_monitor: ClassVar[bool] = False
     answers_scan: ClassVar[bool] = False
+    takes_dropouts: ClassVar[bool] = False
 
     def __init__(self, setup: StreamSetup):
         self.setup = setup

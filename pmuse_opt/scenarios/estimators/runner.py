@@ -25,6 +25,7 @@ from ...errors import ScenarioError
 from ...measurements import MeasurementSet
 from ...monitor import SituationalAwareness
 from ...solvers import CRITERIA, METHODS, SolvePlan, solve
+from ...tracking import DROPOUT_VM
 from .._checks import check_flag, check_int, check_real
 from ..streams import Streams
 from .base import Frame, StreamSetup, targets_of
@@ -60,7 +61,26 @@ def monitor_states(streams: Streams, *, monitor=None, monitor_bus: int = 12) -> 
     _, _, col, monitor = _checked(streams, None, "paper", monitor, monitor_bus, 1, 0, False)
     scans = set(int(f) for f in streams.scada_frames)
     return [monitor.update(float(t), float(v), scada=k in scans)
-            for k, (t, v) in enumerate(zip(streams.scenario.t, streams.pmu_values[:, col]))]
+            for k, (t, v) in enumerate(zip(streams.scenario.t, _monitor_signal(streams, col)))]
+
+
+def _monitor_signal(streams: Streams, col: int) -> np.ndarray:
+    """The monitored ``v_im`` (column ``col`` of ``pmu_values``) per frame, a dropout of its
+    PMU (voltage phasor below :data:`~pmuse_opt.tracking.DROPOUT_VM` p.u.) held at the
+    last reading before it (the first reading before any): the monitor takes a dropout's
+    frames as held values (:meth:`~pmuse_opt.monitor.SituationalAwareness.update`); a zero
+    there, a step of the whole reading, raised a false alarm."""
+    pmu = streams.pmu
+    values = np.asarray(streams.pmu_values, dtype=float)
+    re = np.flatnonzero((pmu.kind == "v_re") & (pmu.bus == pmu.bus[col]))
+    v = values[:, col]
+    if not re.size:
+        return v
+    ok = np.hypot(values[:, re[0]], v) >= DROPOUT_VM
+    if ok.all() or not ok.any():  # every frame a dropout: refused by run_estimators
+        return v
+    last = np.maximum.accumulate(np.where(ok, np.arange(v.size), -1))
+    return v[np.where(last >= 0, last, np.flatnonzero(ok)[0])]
 
 
 @dataclass(frozen=True, eq=False)
@@ -170,6 +190,42 @@ def _check_stream_arrays(streams: Streams) -> None:
                             f"indices in [0, {n_frames - 1}]; got {frames!r}")
 
 
+def _check_dropouts(streams: Streams, names: tuple) -> None:
+    """A PMU whose voltage phasor reads below :data:`~pmuse_opt.tracking.DROPOUT_VM` p.u.
+    in a frame is a dropout filled with zeros (as the tracker reads it): refused when an
+    estimator of ``names`` does not take dropouts (``takes_dropouts``: the snapshot
+    estimators would paste or fit the zeros), and a frame whose every PMU is one always
+    (nothing to estimate from)."""
+    pmu = streams.pmu
+    re = np.flatnonzero(pmu.kind == "v_re")
+    im_of = {int(pmu.bus[i]): int(i) for i in np.flatnonzero(pmu.kind == "v_im")}
+    pairs = [(int(i), im_of[int(pmu.bus[i])]) for i in re if int(pmu.bus[i]) in im_of]
+    if not pairs:
+        return
+    re, im = (np.array(c) for c in zip(*pairs))
+    values = np.asarray(streams.pmu_values, dtype=float)
+    low = np.hypot(values[:, re], values[:, im]) < DROPOUT_VM
+    if not low.any():
+        return
+    k, g = (int(i) for i in np.argwhere(low)[0])
+    bus = int(pmu.bus[re[g]])
+    blind = [n for n in names if not ESTIMATORS[n].takes_dropouts]
+    if blind:
+        raise ScenarioError(f"`streams.pmu_values`: frame {k}, the PMU at bus {bus} reads "
+                            f"|V| = {np.hypot(values[k, re[g]], values[k, im[g]]):.3g} p.u., "
+                            f"below {DROPOUT_VM} (a dropout filled with zeros); {blind} take "
+                            f"no dropouts (run names=('tracking',), or fill the frame, e.g. "
+                            f"with the previous one)")
+    whole = np.flatnonzero(low.all(axis=1))
+    net = streams.scenario.net
+    # no row left at such a frame: every PMU row metered at a bus with a voltage phasor
+    if whole.size and np.isin(pmu.located_at(net), net.bus_positions(pmu.bus[re])).all():
+        raise ScenarioError(f"`streams.pmu_values`: every PMU of frame {int(whole[0])} reads "
+                            f"below {DROPOUT_VM} p.u. (a dropped frame filled with zeros); "
+                            f"every frame needs a PMU reading (fill it, e.g. with the "
+                            f"previous frame)")
+
+
 def _checked(streams, names, method, monitor, monitor_bus, max_iter, start, progress):
     """Validate the arguments of :func:`run_estimators`; return names, start, the PMU column
     of the monitored signal and the monitor."""
@@ -219,7 +275,11 @@ def run_estimators(streams: Streams, *, names=None, method: str = "paper", monit
     streams : Streams
         Must start with a SCADA scan at frame 0; a hand-built one (``dataclasses.replace``)
         needs one finite row of ``pmu_values`` per instant of its scenario, one of
-        ``scada_values`` per scan, and strictly increasing ``scada_frames``.
+        ``scada_values`` per scan, and strictly increasing ``scada_frames``.  A PMU whose
+        voltage phasor reads below :data:`~pmuse_opt.tracking.DROPOUT_VM` p.u. (a dropout
+        filled with zeros) is taken only by ``"tracking"``, which leaves it out; with any
+        other estimator such a stream is refused, and a frame whose every PMU is a dropout
+        always.
     names : sequence of str, optional
         Estimators to run, names of :data:`~.registry.ESTIMATORS` (default all).
     method : str
@@ -230,7 +290,8 @@ def run_estimators(streams: Streams, *, names=None, method: str = "paper", monit
         A fresh monitor; default :func:`scenario_monitor` at the scenario's rate.
     monitor_bus : int
         Bus whose measured ``v_im`` feeds the monitor (needs a PMU there); the default 12
-        is the paper's (IEEE 30): give a PMU bus of your own case.
+        is the paper's (IEEE 30): give a PMU bus of your own case.  A dropout of its PMU
+        (above) is fed to the monitor as the last reading before it.
     max_iter : int
         Iteration limit of ``method`` per frame.
     start : int
@@ -256,12 +317,13 @@ def run_estimators(streams: Streams, *, names=None, method: str = "paper", monit
     Raises
     ------
     ScenarioError
-        On any invalid argument, before the first frame.
+        On any invalid argument (a dropout as above), before the first frame.
     """
     check_flag(fast_frames, "fast_frames")
     xtol = check_real(xtol, "xtol", nonnegative=True)
     names, start, mon_col, monitor = _checked(streams, names, method, monitor, monitor_bus,
                                               max_iter, start, progress)
+    _check_dropouts(streams, names)
     # Models built once; only targets and weights change from frame to frame.
     net, pmu, scada = streams.scenario.net, streams.pmu, streams.scada
     ms_scan = MeasurementSet.concat([scada, pmu])
@@ -271,6 +333,7 @@ def run_estimators(streams: Streams, *, names=None, method: str = "paper", monit
                         w_pmu=1.0 / pmu.sigma, method=method, max_iter=max_iter,
                         fast_frames=bool(fast_frames), xtol=xtol)
     w_scan = np.concatenate([setup.w_scada, setup.w_pmu])
+    mon_values = _monitor_signal(streams, mon_col)
     estimators = {n: ESTIMATORS[n](setup) for n in names}
 
     n_frames = streams.n_frames
@@ -288,7 +351,7 @@ def run_estimators(streams: Streams, *, names=None, method: str = "paper", monit
                   disable=not progress):
         pm = streams.pmu_values[k]
         t0 = time.perf_counter()
-        st = monitor.update(float(streams.scenario.t[k]), float(pm[mon_col]),
+        st = monitor.update(float(streams.scenario.t[k]), float(mon_values[k]),
                             scada=bool(is_scan[k]))
         msecs[k] = time.perf_counter() - t0
         mstates.append(st)

@@ -51,6 +51,7 @@ class Tracking(StreamEstimator):
     name = "tracking"
     uses_monitor = True
     answers_scan = True
+    takes_dropouts = True
     #: keyword arguments of :class:`~pmuse_opt.tracking.Tracker`; None: :func:`default_options`.
     options: dict | None = None
 
