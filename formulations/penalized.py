@@ -51,7 +51,7 @@ from ._registry import Formulation, TwinResult, register, solver_options
 from .chordal import CliqueTree, clique_tree
 from .errors import FormulationError, real_number
 from .shor import (ChordalLifting, SDPResult, SDPState, check_sdp_state,
-                   local_twin, round_blocks)
+                   local_twin, precise_split, round_blocks)
 
 __all__ = ["PenalizedSDP", "PenalizedWLAVSDP", "PenalizedEstimate", "penalized_estimate",
            "lav_polish", "LAVResult", "voltage_laplacian", "LOSSES", "PENALTIES"]
@@ -134,6 +134,7 @@ class PenalizedSDP(Formulation):
         self.w = cp.Parameter(model.m, nonneg=True, name="w_scaled")
         self.wb = cp.Parameter(model.m, name="wb_scaled")
         self.eta = cp.Parameter(nonneg=True, name="eta_scaled")
+        self.prec = cp.Parameter(model.m, nonneg=True, name="precise")
         self.set_penalty(penalty)
 
     def set_penalty(self, penalty: float) -> None:
@@ -179,12 +180,12 @@ class PenalizedSDP(Formulation):
 
     def _objective_constraints(self):
         L = self.lifting
-        r = cp.multiply(self.w, L.K @ self.u) - self.wb
+        h = L.K @ self.u
+        r = cp.multiply(self.w, h) - self.wb
         obj = self._data_term(r) + self.eta * (self._c0 @ self.u)
-        return cp.Minimize(obj), L.blocks(self.u) + [self.u[L.hub] == 1]
-
-    def _scale(self, w, b) -> float:
-        return float(np.linalg.norm(w * b)) or 1.0
+        # precise rows (zero injections) as equalities, out of the data term (precise_split)
+        return cp.Minimize(obj), L.blocks(self.u) + [self.u[L.hub] == 1,
+                                                     cp.multiply(self.prec, h) == 0]
 
     def solve(self, state: SDPState, solver: str = "CLARABEL", *, tight: bool = True,
               accept_inaccurate: bool = False, **options) -> SDPResult:
@@ -194,11 +195,11 @@ class PenalizedSDP(Formulation):
         mdl = state.model
         m, n = self.model.m, self.model.n
         eta = self.penalty * m / n
-        s = self._scale(w, mdl.b)
+        wd, s, self.prec.value = precise_split(w, mdl.b)
         # WLS: objective / s^2 (data term of ||(w/s) h - wb/s||^2); WLAV: objective / s.
         p = 2 if self.loss == "wls" else 1
-        self.w.value = w / s
-        self.wb.value = w * mdl.b / s
+        self.w.value = wd / s
+        self.wb.value = wd * mdl.b / s
         self.eta.value = eta / s**p
         opts = solver_options(solver, "relaxation") if tight else {}
         opts.update(options)
@@ -358,7 +359,7 @@ class PenalizedEstimate:
 
 
 def penalized_estimate(model: QuadraticModel, *, weights, loss: str = "wls",
-                       penalty: float = 1e-3, polish: str | None = None,
+                       penalty: float | None = None, polish: str | None = None,
                        solver: str = "CLARABEL", form: PenalizedSDP | None = None,
                        accept_inaccurate: bool = False) -> PenalizedEstimate:
     """Penalised SDP estimate of ``model`` and its local polish.
@@ -369,8 +370,9 @@ def penalized_estimate(model: QuadraticModel, *, weights, loss: str = "wls",
     weights : array_like
         ``1 / sigma`` per measurement.
     loss : {"wls", "wlav"}
-    penalty : float
-        Relative penalty weight (see :class:`PenalizedSDP`).
+    penalty : float, optional
+        Relative penalty weight (see :class:`PenalizedSDP`); default 1e-3, or the
+        penalty ``form`` was built with (or last set to) when ``form`` is given.
     polish : {"gauss-newton", "curvilinear", "lav"}, optional
         Local method from the rounded point; default ``"gauss-newton"`` for WLS and
         ``"lav"`` (:func:`lav_polish`) for WLAV.
@@ -385,11 +387,11 @@ def penalized_estimate(model: QuadraticModel, *, weights, loss: str = "wls",
                                f"got {polish!r}")
     cls = PenalizedSDP if loss == "wls" else PenalizedWLAVSDP
     if form is None:
-        form = cls(model, penalty=penalty)
+        form = cls(model, penalty=1e-3 if penalty is None else penalty)
     elif type(form) is not cls:
         raise FormulationError(f"`form` must be a {cls.__name__} for loss={loss!r}; got "
                                f"{type(form).__name__}")
-    else:
+    elif penalty is not None:
         form.set_penalty(penalty)
     w = model.check_weights(weights)
     sdp = form.solve(SDPState(model, w), solver, accept_inaccurate=accept_inaccurate)

@@ -9,6 +9,12 @@ instead of its square: same minimisers, and an interior-point solver gets the op
 linearly rather than as the square root of its tolerance when the optimum is ~0).
 The weights and the weighted targets are ``Parameter`` s (``w / s``, ``w b / s`` with
 ``s = ||W b||``, an internal scaling), so new data re-solve without recompiling.
+Zero injections (precise rows, weights above ``PRECISE_WEIGHT_RATIO`` times the median,
+:func:`pmuse_opt.linalg.normal.precise_rows`, with target 0: those of
+``synthesize(zero_injection=True)``, weight 1e10) are constraints: the equalities
+``tr(M_i Z) = 0``, out of the norm (:func:`precise_split`; in the norm their weights, 1e8
+times the others' after the scaling, left Clarabel ``optimal_inaccurate`` or failing on
+case14).  The bound is then of the problem with those rows exact.
 
 Because the relaxation minimises over a superset of the rank-one ``Z``,
 ``bound = value^2 <= min_x ||W (b - h(x))||^2`` — **squared units**, compare with
@@ -52,6 +58,7 @@ import numpy as np
 import scipy.sparse as sp
 
 import pmuse_opt
+from pmuse_opt.linalg.normal import precise_rows
 from pmuse_opt.quadratic import QuadraticModel
 
 from ._registry import Formulation, TwinResult, register, solver_options
@@ -59,7 +66,7 @@ from .chordal import CliqueTree, clique_tree
 from .errors import FormulationError, real_number
 
 __all__ = ["ShorSDP", "SDPState", "SDPResult", "Certificate", "certificate", "SPARSITIES",
-           "ChordalLifting", "round_blocks"]
+           "ChordalLifting", "round_blocks", "precise_split"]
 
 #: the posings of :class:`ShorSDP`.
 SPARSITIES = ("dense", "chordal")
@@ -214,6 +221,22 @@ def _dense_rounding(Z: np.ndarray, rank_tol: float):
     return v[:-1], rank, ratio, lam
 
 
+def precise_split(w: np.ndarray, b: np.ndarray):
+    """``(w_data, s, p)``: the precise rows of zero target (zero injections,
+    :func:`~pmuse_opt.linalg.normal.precise_rows` with ``b_i = 0``) out of the data term
+    (weight 0 in ``w_data``; ``s = ||w_data b||``, the scaling) and into the equalities
+    ``p_i tr(M_i Z) = 0``, posed at the median weight over ``s`` as the other rows
+    (``p_i = median(w) / s``; ``0 = 0`` on the other rows): the parameters of every
+    relaxation.  Homogeneous, they always hold at ``Z = e_n e_n^T``; a precise row with a
+    reading (a noisy PMU at sigma 1e-6) stays in the data term, where equalities could
+    contradict each other."""
+    pr = precise_rows(w) & (b == 0)
+    wd = np.where(pr, 0.0, w)
+    s = float(np.linalg.norm(wd * b)) or 1.0
+    p = np.where(pr, float(np.median(w)) / s, 0.0)
+    return wd, s, p
+
+
 def check_sdp_state(state, model: QuadraticModel, what: str) -> np.ndarray:
     """Validate an :class:`SDPState` against the forms ``model``; return the weights."""
     if not isinstance(state, SDPState):
@@ -296,6 +319,7 @@ class ShorSDP(Formulation):
         n1 = model.n + 1
         self.w = cp.Parameter(model.m, nonneg=True, name="w_scaled")
         self.wb = cp.Parameter(model.m, name="wb_scaled")
+        self.prec = cp.Parameter(model.m, nonneg=True, name="precise")
         if sparsity == "dense":
             # column-major vec(Z): entry (a, b) is column a + b (n+1); Z and M_i symmetric.
             self._K = sp.csr_matrix((model.vals, (model.rows, model.ia + model.ib * n1)),
@@ -322,13 +346,13 @@ class ShorSDP(Formulation):
     def _objective_constraints(self):
         h, cons = self._measurement_map()
         r = cp.multiply(self.w, h) - self.wb
-        return cp.Minimize(cp.norm(r, 2)), cons
+        return cp.Minimize(cp.norm(r, 2)), cons + [cp.multiply(self.prec, h) == 0]
 
     def _set_parameters(self, state: SDPState) -> tuple[np.ndarray, float]:
         w = check_sdp_state(state, self.model, "SDP")
-        s = float(np.linalg.norm(w * state.model.b)) or 1.0
-        self.w.value = w / s
-        self.wb.value = w * state.model.b / s
+        wd, s, self.prec.value = precise_split(w, state.model.b)
+        self.w.value = wd / s
+        self.wb.value = wd * state.model.b / s
         return w, s
 
     def _rounded(self):
@@ -397,12 +421,14 @@ def certificate(model: QuadraticModel, x0, *, weights, solver: str = "CLARABEL",
     ``from_sdp=True`` starts the local method from the SDP's rank-one point instead of ``x0``;
     ``accept_inaccurate=True`` accepts an ``optimal_inaccurate`` SDP (see ``cert.sdp.status``);
     ``sparsity="chordal"`` poses the SDP by cliques (same bound, much faster at scale).
+    ``weights`` are ``1 / sigma`` per measurement, None for ones (as :func:`pmuse_opt.solve`).
     """
     form = ShorSDP(model, sparsity=sparsity)
     x0 = np.asarray(x0, dtype=float)
     if x0.shape != (model.n,):
         raise FormulationError(f"`x0` must have shape ({model.n},); got {x0.shape}")
-    res = form.solve(SDPState(model, np.asarray(weights, dtype=float), x0), solver,
+    weights = model.check_weights(weights)
+    res = form.solve(SDPState(model, weights, x0), solver,
                      accept_inaccurate=accept_inaccurate)
     start = res.x if from_sdp else x0
     loc = pmuse_opt.solve(model, start, weights=weights, method=local_method)

@@ -35,7 +35,7 @@ from pmuse_opt.quadratic import QuadraticModel
 
 from ._registry import Formulation, TwinResult, register, solver_options
 from .errors import FormulationError
-from .shor import SDPResult, SDPState, check_sdp_state, local_twin
+from .shor import SDPResult, SDPState, check_sdp_state, local_twin, precise_split
 
 __all__ = ["SOCPRelaxation"]
 
@@ -86,6 +86,7 @@ class SOCPRelaxation(Formulation):
         self.u = cp.Variable(nu, name="Z_edges")
         self.w = cp.Parameter(model.m, nonneg=True, name="w_scaled")
         self.wb = cp.Parameter(model.m, name="wb_scaled")
+        self.prec = cp.Parameter(model.m, nonneg=True, name="precise")
 
     @property
     def n_cones(self) -> int:
@@ -94,8 +95,10 @@ class SOCPRelaxation(Formulation):
 
     def _objective_constraints(self):
         ne = self._edge.size
-        r = cp.multiply(self.w, self._K @ self.u) - self.wb
-        cons = [self.u[self._diag] >= 0, self.u[self._hub] == 1]
+        h = self._K @ self.u
+        r = cp.multiply(self.w, h) - self.wb
+        cons = [self.u[self._diag] >= 0, self.u[self._hub] == 1,
+                cp.multiply(self.prec, h) == 0]   # zero injections (precise_split)
         if ne:
             X = cp.reshape(self._X @ self.u, (2, ne), order="C")
             cons.append(cp.SOC(self._T @ self.u, X, axis=0))
@@ -107,9 +110,9 @@ class SOCPRelaxation(Formulation):
         with ``sparsity="socp"`` (``Z`` sparse on the diagonal and the edges)."""
         w = check_sdp_state(state, self.model, "SOCP")
         mdl = state.model
-        s = float(np.linalg.norm(w * mdl.b)) or 1.0
-        self.w.value = w / s
-        self.wb.value = w * mdl.b / s
+        wd, s, self.prec.value = precise_split(w, mdl.b)
+        self.w.value = wd / s
+        self.wb.value = wd * mdl.b / s
         opts = solver_options(solver, "relaxation") if tight else {}
         opts.update(options)
         out = self._run(solver, tight=False, accept_inaccurate=accept_inaccurate, options=opts)

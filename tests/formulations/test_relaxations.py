@@ -266,3 +266,103 @@ def test_more_arguments_are_validated():
                       (dict(max_iter=0), "`max_iter`"), (dict(max_iter=2.5), "`max_iter`")]:
         with pytest.raises(F.FormulationError, match=match):
             F.lav_polish(model, _truth(V), weights=w, **kw)
+
+
+# ----------------------------------------------------------------- zero injections
+def _runpf_case14():
+    """pypower's power flow of case14 (the reference state) as complex bus voltages."""
+    from pypower.api import case14, ppoption, runpf
+
+    res, ok = runpf(case14(), ppoption(VERBOSE=0, OUT_ALL=0, PF_TOL=1e-12))
+    assert ok
+    return res["bus"][:, 7] * np.exp(1j * np.deg2rad(res["bus"][:, 8]))
+
+
+def test_relaxations_take_zero_injection_rows_as_constraints():
+    """``synthesize(..., zero_injection=True)`` (bus 7 of case14, weights 1e10): every
+    relaxation ends optimal, the zero injections hold at the rounded point, and on exact
+    data the Shor SDP (dense and chordal) and the polished penalised estimates are
+    pypower's power flow; on noisy data the bound is below the local WLS cost and the
+    dense optimum keeps ``tr(M_i Z) = 0`` there; precise PMU readings stay data.  Before,
+    each ended optimal_inaccurate or "solver CLARABEL failed" (the 1e10 weights in the
+    norm)."""
+    net = pmuse_opt.load_case("case14")
+    V = _runpf_case14()
+    truth = _truth(V)
+    ms = pmuse_opt.synthesize(net, V, "scada", pmu=[1], sigma=0.0, zero_injection=True)
+    model, w = pmuse_opt.build_model(net, ms), 1.0 / ms.sigma
+    zi = np.flatnonzero(ms.sigma < 1e-6)
+    assert zi.size == 2
+    for form in (F.ShorSDP(model), F.ShorSDP(model, sparsity="chordal")):
+        res = form.solve(F.SDPState(model, w))
+        assert res.status == "optimal" and res.rank == 1
+        np.testing.assert_allclose(res.x, truth, rtol=0, atol=1e-6)
+    for loss in ("wls", "wlav"):
+        est = F.penalized_estimate(model, weights=w, loss=loss)
+        assert est.sdp.status == "optimal"
+        np.testing.assert_allclose(est.x, truth, rtol=0, atol=1e-6)
+    assert F.SOCPRelaxation(model).solve(F.SDPState(model, w)).status == "optimal"
+    noisy = pmuse_opt.synthesize(net, V, "scada", pmu=[1], sigma=0.01, rng=0,
+                                 zero_injection=True)
+    model, w = pmuse_opt.build_model(net, noisy), 1.0 / noisy.sigma
+    local = pmuse_opt.solve(model, truth, weights=w, method="curvilinear")
+    for form in (F.ShorSDP(model), F.ShorSDP(model, sparsity="chordal"),
+                 F.SOCPRelaxation(model)):
+        res = form.solve(F.SDPState(model, w))
+        assert res.status == "optimal"
+        assert res.bound <= local.cost**2 * (1 + 1e-6)
+        if form.name == "shor-sdp" and form.sparsity == "dense":
+            # tr(M_i Z) = 0 on the zero-injection rows, from the model's triplets
+            tr = np.bincount(model.rows, weights=model.vals * res.Z[model.ia, model.ib],
+                             minlength=model.m)
+            assert np.abs(tr[zi]).max() < 1e-7
+    # precise rows with readings (PMUs at sigma 1e-6 beside SCADA at 1e-2) stay in the norm:
+    # as equalities the noisy phasors contradict each other (infeasible)
+    ms = pmuse_opt.MeasurementSet.concat([
+        pmuse_opt.synthesize(net, V, "scada", sigma=0.01, rng=0),
+        pmuse_opt.synthesize(net, V, [], pmu=[2, 6, 9], sigma=1e-6, rng=1)])
+    model, w = pmuse_opt.build_model(net, ms), 1.0 / ms.sigma
+    local = pmuse_opt.solve(model, truth, weights=w, method="curvilinear")
+    res = F.ShorSDP(model, sparsity="chordal").solve(F.SDPState(model, w))
+    assert res.status == "optimal" and res.bound <= local.cost**2 * (1 + 1e-6)
+
+
+def test_penalized_estimate_keeps_the_penalty_of_a_given_form():
+    """``penalized_estimate(form=f)`` re-solves ``f`` at the penalty it was built with
+    (docstring: a built formulation to re-solve); its bound is the penalised optimum of a
+    dense cvxpy posing written here (one PSD cone, ``eta = 0.1 m / n``, the Laplacian
+    ``M0``).  Before, the penalty was reset to 1e-3 silently (bound 37.9594 instead of
+    37.9782 on case9)."""
+    import cvxpy as cp
+
+    _, _, _, model, w = _setup("case9", 0.01)
+    form = F.PenalizedSDP(model, penalty=0.1)
+    est = F.penalized_estimate(model, weights=w, form=form)
+    assert est.penalty == form.penalty == 0.1
+    n1 = model.n + 1
+    Z = cp.Variable((n1, n1), symmetric=True)
+    K = sp.csr_matrix((model.vals, (model.rows, model.ia + model.ib * n1)),
+                      shape=(model.m, n1 * n1))
+    M0 = F.voltage_laplacian(model).toarray()
+    obj = cp.sum_squares(cp.multiply(w, K @ cp.vec(Z, order="F") - model.b)) \
+        + 0.1 * model.m / model.n * cp.trace(M0 @ Z)
+    prob = cp.Problem(cp.Minimize(obj), [Z >> 0, Z[n1 - 1, n1 - 1] == 1])
+    prob.solve(solver="CLARABEL")
+    np.testing.assert_allclose(est.sdp.bound, prob.value, rtol=1e-5)
+    est = F.penalized_estimate(model, weights=w, form=form, penalty=1e-3)
+    assert est.penalty == form.penalty == 1e-3
+
+
+def test_certificate_with_no_weights_uses_unit_weights():
+    """``certificate(weights=None)``: unit weights, as ``pmuse_opt.solve`` (before: a
+    ModelError "got shape ()"); the local optimum is scipy's least-squares minimum of the
+    unweighted residuals from the same start and the bound lies below it."""
+    from scipy.optimize import least_squares
+
+    _, V, _, model, _ = _setup("case9", 0.01)
+    x0 = _truth(V)
+    cert = F.certificate(model, x0, weights=None)
+    ref = least_squares(lambda x: model.b - model.evaluate(np.append(x, 1.0)), x0,
+                        method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15)
+    np.testing.assert_allclose(cert.local, 2 * ref.cost, rtol=1e-8)
+    assert cert.bound <= cert.local * (1 + 1e-6)
