@@ -12,7 +12,8 @@ injections that select the same measurements count as duplicates, since their ru
 repeat each other), the product may hold at most :data:`MAX_RUNS` runs, and every item is
 resolved against every case, each case loaded and solved once: the PMU buses exist, a
 per-case placement names exactly the sweep's cases, the gross-error rows lie within the
-run's measurement set and a random ``count`` within its eligible rows, and every placement
+run's measurement set (and an error alone makes no squared magnitude negative) and a random
+``count`` within its eligible rows, and every placement
 observes every case from the flat start (unless ``[estimate] check_observability = false``).
 What is left to the runs is what depends on the noise or the solver (a noise draw that makes
 a squared magnitude negative, a solver that fails).  ``docs/sweeps.md`` documents every
@@ -41,7 +42,7 @@ import numpy as np
 import formulations  # the cross-validation layer (a sweep sits above it)
 
 from ..errors import PmuseError, SweepError
-from ..measurements import KINDS, SIGMA_MAX, SIGMA_MIN, synthesize
+from ..measurements import KINDS, SIGMA_MAX, SIGMA_MIN, SQUARED_KINDS, synthesize
 from ..network import available_cases, load_case, solve_power_flow
 from ..observability import check_observability
 from ..placement import place_pmus
@@ -497,6 +498,14 @@ def _check_against_cases(spec: SweepSpec) -> None:
                 if r >= len(ms):
                     raise SweepError(f"`{key}.rows[{k}]` = {r} is beyond {where}: rows "
                                      f"0..{len(ms) - 1}")
+            for k, r in enumerate(ge.rows):
+                # a squared magnitude the error alone makes negative (with the noise's mean,
+                # zero): most runs of it would fail
+                if ms.kind[r] in SQUARED_KINDS and ms.value[r] + ge.size * max(spec.sigmas) < 0:
+                    raise SweepError(f"`{key}.rows[{k}]` = {r} is {ms.describe(r)} of {where}, "
+                                     f"{ms.value[r]:.6g}: size {ge.size:g} x sigma "
+                                     f"{max(spec.sigmas):g} makes that squared magnitude "
+                                     f"negative, which no run takes")
             pseudo = [int(r) for r in np.flatnonzero(ms.source == "pseudo")]
             hit = sorted(set(ge.rows) & set(pseudo))
             if hit:
@@ -547,7 +556,12 @@ def _formulations(d: dict) -> tuple:
 
 
 def _is_number(v) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+    if not isinstance(v, (int, float)) or isinstance(v, bool):
+        return False
+    try:
+        return math.isfinite(v)
+    except OverflowError:  # an int beyond the doubles (10**400)
+        return False
 
 
 def _is_int(v) -> bool:

@@ -291,3 +291,30 @@ def test_a_sigma_the_spec_accepts_is_one_a_measurement_set_takes():
             po.synthesize(net, pf.V, "scada", sigma=s, rng=0)
         with pytest.raises(SweepError, match=r"`sigmas\[0\]`"):
             load_spec(BASE | {"sigmas": [s]})
+
+
+def test_a_gross_error_that_alone_makes_a_squared_magnitude_negative_is_refused():
+    """``size`` may be negative (a reading too low: the run subtracts ``|size|`` sigmas), but
+    not so far that a |V|^2 row turns negative whatever the noise: every such run failed
+    with a MeasurementError.  |V_3|^2 = 1.01^2 from pypower's runpf of case14; at sigma 0.02
+    a -50 sigma error leaves 1.0201 - 1.0 > 0, a -60 sigma error does not.  An integer
+    beyond the doubles is refused as a number (before: a foreign OverflowError)."""
+    from pypower.api import case14, ppoption, runpf
+
+    res, ok = runpf(case14(), ppoption(VERBOSE=0, OUT_ALL=0))
+    vm2 = res["bus"][2, 7] ** 2                                  # bus 3
+    net = po.load_case("case14")
+    ms = po.synthesize(net, po.solve_power_flow(net).V, "scada", sigma=0.0)
+    row = int(np.flatnonzero((ms.kind == "vm2") & (ms.bus == 3))[0])
+    assert ok and vm2 - 50 * 0.02 > 0 > vm2 - 60 * 0.02
+    load_spec(BASE | {"gross_errors": [{"name": "low", "size": -50, "rows": [row]}]})
+    load_spec(BASE | {"gross_errors": [{"name": "low", "size": -60, "rows": [0]}]})  # p_inj
+    with pytest.raises(SweepError, match=rf"`gross_errors\[0\].rows\[0\]` = {row} is vm2 at "
+                                         r"bus 3 .*size -60 x sigma 0.02 makes that squared "
+                                         r"magnitude negative"):
+        load_spec(BASE | {"gross_errors": [{"name": "low", "size": -60, "rows": [row]}]})
+    for change, item in (({"sigmas": [10**400]}, r"sigmas\[0\]"),
+                         ({"gross_errors": [{"name": "g", "size": 10**400, "rows": [0]}]},
+                          r"gross_errors\[0\].size")):
+        with pytest.raises(SweepError, match=item):
+            load_spec(BASE | change)
