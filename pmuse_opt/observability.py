@@ -377,6 +377,12 @@ def _check_inputs(net, measurements, x0, reference):
                                  "the measurements; use reference='auto' or None")
     N = net.n_bus
     x = start_state(net, x0, ObservabilityError)
+    if not np.max(np.hypot(x[:N], x[N:])) > 1e-12 and not np.isin(measurements.kind,
+                                                                    PHASOR_KINDS).all():
+        # as estimate refuses that start: the answer would be the zero Jacobian's
+        raise ObservabilityError("`x0` is degenerate: every bus voltage is 0, where the "
+                                 "Jacobian of every power and magnitude measurement "
+                                 "vanishes; check at 'flat' or at a state")
     fix = reference == "slack" or (reference == "auto" and not measurements.has_phasor)
     s = net.slack_index
     if fix:  # as estimate starts: x0 rotated so that the slack's angle is 0, then v_im = 0

@@ -377,3 +377,26 @@ def test_smallest_singular_values_list_the_null_ones():
         rep = check_observability(net, ms, method=method)
         assert rep.deficiency == 2
         assert np.sum(rep.smallest_singular_values <= 1e-12) >= rep.deficiency, method
+
+
+def test_a_start_of_zeros_is_refused_unless_every_row_is_a_phasor():
+    """``x0`` of all zeros: the Jacobian of every power and magnitude row vanishes there, so
+    it is refused (as ``estimate`` refuses that start; before: "unobservable, deficiency
+    22" for case14's full SCADA plan, which the dense reference at the flat start finds
+    observable).  A PMU-only set is linear: its report at zeros is the dense reference's."""
+    net, pf = case_truth("case14")
+    ms = po.synthesize(net, pf.V, "scada")
+    unobs, deficiency, _ = reference_analysis(net, ms)
+    assert deficiency == 0 and unobs.size == 0
+    for x0 in (np.zeros(2 * net.n_bus), np.zeros(net.n_bus, dtype=complex)):
+        with pytest.raises(ObservabilityError, match=r"`x0` is degenerate: every bus voltage "
+                                                     r"is 0"):
+            check_observability(net, ms, x0=x0)
+        with pytest.raises(ObservabilityError, match=r"`x0` is degenerate"):
+            restore_observability(net, ms, x0=x0)
+    pmu = po.synthesize(net, pf.V, [], pmu=[2, 6])
+    zero = np.zeros(2 * net.n_bus)
+    rep = check_observability(net, pmu, x0=zero)
+    unobs, deficiency, _ = reference_analysis(net, pmu, x=zero)
+    assert rep.deficiency == deficiency > 0
+    assert sorted(int(b) for b in rep.unobservable_buses) == sorted(int(b) for b in unobs)
