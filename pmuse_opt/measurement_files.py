@@ -70,8 +70,10 @@ meaningless there: ``E cos e = exp(-sigma_angle^2 / 2)`` is already 0.61), a ``v
 ``im`` of 0 (its square's first-order sigma ``2 |v| sigma`` would be 0: give such a
 reading as ``vm2``/``im2``), a row equal to an earlier one in every column (the same
 meter listed twice would count twice; two meters of one quantity differ at least in
-their value or time stamp), and a ``partner`` that is the row itself, is in a pair
-already, or has ``|rho| >= 1``.
+their value or time stamp), a ``partner`` that is the row itself, is in a pair
+already, or has ``|rho| >= 1``, and a ``partner`` or ``rho`` on a ``vm``, ``im``,
+``v_phasor`` or ``i_phasor`` row (such a row is converted and the cell would not be read;
+a polar phasor's pair takes the rho of its sigmas).
 """
 
 from __future__ import annotations
@@ -552,6 +554,14 @@ def read_measurements(source, net: Network, *, unit: str = "pu", angle_unit: str
         else:
             scale = 1.0
         v, s = value / scale, sigma / scale
+        if kind in ("vm", "im", "v_phasor", "i_phasor"):
+            for col in ("partner", "rho"):
+                if row.has(col):
+                    row.fail(f"`{col}` is not read on a {kind} row (it would be dropped): "
+                             + ("a polar phasor's two Cartesian rows are paired with the "
+                                "rho of its `sigma` and `sigma_angle`" if kind.endswith(
+                                    "phasor") else f"a correlated pair is given in the "
+                                f"model's kinds ({kind}2 rows, in pu)"))
         if kind in ("vm2", "im2") and not v >= 0:
             row.fail(f"`value` (a magnitude) must be >= 0; got {value}")
         if kind in ("vm", "im") and not v > 0:

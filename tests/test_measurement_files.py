@@ -482,3 +482,30 @@ def test_the_line_of_a_bad_row_after_a_quoted_cell_over_two_lines(tmp_path, eol)
     assert line == 6
     with pytest.raises(MeasurementError, match=r"row 1 of meters.csv \(line 6\)"):
         read_measurements(path, po.load_case("case14"))
+
+
+@pytest.mark.parametrize("rows, col", [
+    # a pair of |V| rows: the file's rho 0.5 was dropped (read as uncorrelated, rho 0)
+    ([dict(kind="vm", bus=1, value=1.06, sigma=0.01),
+      dict(kind="vm", bus=2, value=1.045, sigma=0.01, partner=0, rho=0.5)], "partner"),
+    ([dict(kind="im", from_bus=1, to_bus=2, side="from", value=1.5, sigma=0.01, rho=0.3)],
+     "rho"),
+    # a polar phasor: its pair's rho comes from sigma and sigma_angle; a given one was dropped
+    ([dict(kind="v_phasor", bus=1, value=1.06, sigma=0.01, angle=0.0, sigma_angle=0.1,
+           unit="pu deg", rho=0.6)], "rho"),
+    ([dict(kind="p_inj", bus=2, value=0.2, sigma=0.01),
+      dict(kind="i_phasor", from_bus=1, to_bus=2, side="from", value=1.5, sigma=0.01,
+           angle=-10.0, sigma_angle=0.1, unit="pu deg", partner=0, rho=0.2)], "partner"),
+])
+def test_a_correlation_on_a_converted_row_is_refused(rows, col):
+    # a vm/im row becomes vm2/im2 and a polar phasor two Cartesian rows paired by the
+    # reader: a `partner`/`rho` there is not read; it was dropped without a word
+    net = po.load_case("case14")
+    with pytest.raises(MeasurementError, match=rf"row {len(rows) - 1} \({rows[-1]['kind']}\): "
+                       rf"`{col}` is not read"):
+        read_measurements(pd.DataFrame(rows), net)
+    # the same pair in the model's kinds is read with its rho
+    ms = read_measurements(pd.DataFrame([
+        dict(kind="vm2", bus=1, value=1.06 ** 2, sigma=0.02),
+        dict(kind="vm2", bus=2, value=1.045 ** 2, sigma=0.02, partner=0, rho=0.5)]), net)
+    assert ms.partner.tolist() == [-1, 0] and ms.rho.tolist() == [0.0, 0.5]
