@@ -5,11 +5,12 @@ Buses are drawn at the case's coordinates when it has them (``net.ppc["bus_geo"]
 dict's ``bus_geo``), else at a force-directed layout computed once per network
 (:attr:`Network.layout`).  Branches are grey lines; buses are coloured by the chosen
 quantity with a colour bar; meters are marked (a PMU by a ring around its bus, a SCADA
-bus meter by a dot, a flow meter by a tick on the branch near its metered end); meters
-whose normalised residual exceeds the threshold and unobservable buses are highlighted
-and named in the legend.  Labels are placed greedily, most important first (flagged,
-then unobservable, then the most extreme values), and a label that would overlap one
-already placed is left out, so a large case does not become a hairball of text.
+bus meter by a small square, a flow meter by a tick on the branch near its metered
+end); meters whose normalised residual exceeds the threshold and unobservable buses are
+highlighted and named in the legend.  Labels are placed greedily, most important first
+(flagged, then unobservable, then the most extreme values), and a label that would
+overlap one already placed is left out, so a large case does not become a hairball of
+text.
 """
 
 from __future__ import annotations
@@ -55,9 +56,10 @@ def plot_network(net, result=None, *, quantity: str | None = None, ax=None, meas
     ----------
     net : Network
     result : EstimationResult, optional
-        An estimate of ``net`` (its voltages, meters and normalised residuals); without
-        it only the topology (and, with ``measurements``, the meters and observability)
-        is drawn.
+        An estimate of ``net`` (its voltages, meters and normalised residuals; an
+        estimate of another network, other bus ids or branches or another bus order, is
+        refused); without it only the topology (and, with ``measurements``, the meters
+        and observability) is drawn.
     quantity : "vm", "va", "residual" or "observability", optional
         ``vm``: |V| (p.u.); ``va``: the angle (degrees); ``residual``: per bus, the largest
         normalised residual of the meters at the bus or on its branches (a WLS estimate
@@ -70,7 +72,8 @@ def plot_network(net, result=None, *, quantity: str | None = None, ax=None, meas
         Drawn into (its figure gets the colour bar and is returned); by default a new
         figure.
     measurements : MeasurementSet, optional
-        The meters to mark when ``result`` carries none.
+        The meters to mark when ``result`` carries none (with a ``result`` that carries
+        its meters, those meters: others are refused).
     threshold : float, optional
         A meter whose normalised residual exceeds it is flagged; default the limit of
         :func:`pmuse_opt.identify_bad_data`'s first round,
@@ -108,13 +111,31 @@ def plot_network(net, result=None, *, quantity: str | None = None, ax=None, meas
         if V is None or np.shape(V) != (net.n_bus,):
             raise PlotError(f"`result` must be an estimate of {net.name} (voltages of "
                             f"{net.n_bus} buses)")
+        ids, other = getattr(result, "bus_ids", None), getattr(result, "net", None)
+        if (ids is not None and not np.array_equal(ids, net.bus_ids)) or (
+                isinstance(other, Network) and other is not net
+                and not np.array_equal(other.branch[:, :2], net.branch[:, :2])):
+            # its voltages (bus_ids order) would colour other buses, its meters other branches
+            raise PlotError(f"`result` is an estimate of another network than {net.name} "
+                            f"(other buses or branches, or in another order): draw it on "
+                            f"its own, `result.net`")
         bad = np.flatnonzero(~np.isfinite(np.asarray(V, dtype=complex)))
         if bad.size:
             raise PlotError(f"`result` has non-finite voltages at {bad.size} bus(es), first "
                             f"bus {int(net.bus_ids[bad[0]])}: nothing to draw (did the "
                             f"estimate fail? success = {getattr(result, 'success', None)})")
+        own = getattr(result, "measurement_set", None)
         if measurements is None:
-            measurements = getattr(result, "measurement_set", None)
+            measurements = own
+        elif own is not None and own is not measurements:
+            k = own.label_view().first_difference(measurements)
+            if k is not None:  # the result's residuals would be drawn at these meters
+                why = (f"{len(measurements)} meters, the result's {len(own)}"
+                       if len(own) != len(measurements) else
+                       f"row {k} is {measurements.describe(k)}, the result's "
+                       f"{own.describe(k)}")
+                raise PlotError(f"`measurements` are not the meters of `result` ({why}): "
+                                f"leave `measurements` out, the result carries its own")
     if quantity is None:
         quantity = "vm" if result is not None else (
             "observability" if measurements is not None else None)
@@ -207,8 +228,9 @@ def plot_network(net, result=None, *, quantity: str | None = None, ax=None, meas
         is_branch = np.isin(kind, BRANCH_KINDS)
         pmu_bus = {pos[int(b)] for b, k in zip(measurements.bus, kind) if k in PHASOR_KINDS
                    and not np.isin(k, BRANCH_KINDS)}
-        scada_bus = {pos[int(b)] for b, br in zip(measurements.bus, is_branch) if not br}
-        scada_bus -= pmu_bus
+        # a PMU bus keeps its SCADA square when it has SCADA meters too
+        scada_bus = {pos[int(b)] for b, k, br in zip(measurements.bus, kind, is_branch)
+                     if not br and k not in PHASOR_KINDS}
         if pmu_bus:
             p = np.array(sorted(pmu_bus))
             ax.scatter(xy[p, 0], xy[p, 1], s=s_bus * 3.2, facecolors="none",

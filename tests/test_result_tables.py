@@ -327,3 +327,87 @@ def test_table_writers_refuse_a_file_path(tmp_path):
         res.to_parquet(afile / "sub")
     with pytest.raises(po.SolverError, match="must name a directory"):
         res.to_csv("")
+
+
+def test_plot_refuses_meters_that_are_not_the_results():
+    # the flagged crosses are the result's residual rows drawn at `measurements`' rows: with
+    # another set (the same meters in another order) a cross was drawn at another meter's
+    # bus without a word, with a shorter one an IndexError
+    import matplotlib
+
+    matplotlib.use("Agg")
+    net = po.load_case("case30")
+    pf = po.solve_power_flow(net)
+    ms = po.synthesize(net, pf.V, "scada", pmu=[1, 10, 12, 27], sigma=0.01, rng=0)
+    bad = int(np.flatnonzero((ms.kind == "q_inj") & (ms.bus == 15))[0])
+    value = ms.value.copy()
+    value[bad] += 30 * ms.sigma[bad]
+    ms = ms.replace(value=value)
+    res = po.estimate(net, ms)
+    fig = po.plot_network(net, res, quantity="residual")
+    ax = fig.axes[0]
+    crosses = next(c for c in ax.collections if len(c.get_offsets()) and
+                   len(c.get_facecolor()) and np.allclose(c.get_facecolor()[0][:3],
+                                                          [1, 0, 0])).get_offsets()
+    xy = np.asarray(ax.collections[1].get_offsets())   # the buses, bus_ids order
+    assert np.isclose(crosses, xy[net.bus_index[15]]).all(axis=1).any()  # the meter spoilt
+    matplotlib.pyplot.close(fig)
+    order = np.random.default_rng(1).permutation(len(ms))
+    for other in (ms.subset(order), ms.subset(np.arange(len(ms) // 2))):
+        with pytest.raises(po.PmuseError, match="`measurements` are not the meters of "
+                                                "`result`"):
+            po.plot_network(net, res, quantity="residual", measurements=other)
+    fig = po.plot_network(net, res, measurements=ms.subset(np.arange(len(ms))))  # the same
+    matplotlib.pyplot.close(fig)
+
+
+def test_plot_draws_the_scada_square_of_a_pmu_bus():
+    # full SCADA plus PMUs at 1, 10, 12, 27: every bus has p_inj, q_inj and vm meters, but
+    # the four PMU buses were drawn with their ring only (26 squares for 30 buses)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    net = po.load_case("case30")
+    pf = po.solve_power_flow(net)
+    ms = po.synthesize(net, pf.V, "scada", pmu=[1, 10, 12, 27], sigma=0.01, rng=0)
+    res = po.estimate(net, ms)
+    fig = po.plot_network(net, res, labels=False)
+    ax = fig.axes[0]
+    from matplotlib.collections import PathCollection
+
+    squares = next(c for c in ax.collections if isinstance(c, PathCollection)
+                   and c.get_sizes()[0] == 6 and np.allclose(c.get_facecolor()[0][:3], 0))
+    xy = np.asarray(ax.collections[1].get_offsets())   # the buses, bus_ids order
+    span = float(np.ptp(xy, axis=0).max())
+    scada = {int(b) for b, k in zip(ms.bus, ms.kind) if k in ("p_inj", "q_inj", "vm2")}
+    assert len(scada) == net.n_bus
+    want = xy[[net.bus_index[b] for b in sorted(scada)]] + 0.012 * span
+    got = np.asarray(squares.get_offsets())
+    assert len(got) == len(want)
+    assert all(np.isclose(got, w).all(axis=1).any() for w in want)
+    matplotlib.pyplot.close(fig)
+
+
+def test_plot_refuses_the_result_of_another_network():
+    # case30 with its bus rows reversed has the same bus count and ids: a result of one
+    # drawn on the other coloured each bus by another bus's |V| (up to 0.04 p.u. off)
+    import copy
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    net = po.load_case("case30")
+    ppc = copy.deepcopy(dict(net.ppc))
+    ppc["bus"] = np.asarray(ppc["bus"])[::-1]
+    other = po.load_case(ppc)
+    assert other.n_bus == net.n_bus and set(other.bus_ids) == set(net.bus_ids)
+    pf = po.solve_power_flow(other)
+    res = po.estimate(other, po.synthesize(other, pf.V, "scada", pmu=[1, 10], sigma=0.01,
+                                           rng=0))
+    fig = po.plot_network(other, res, quantity="vm", labels=False)
+    np.testing.assert_allclose(fig.axes[0].collections[1].get_array(), np.abs(res.V))
+    matplotlib.pyplot.close(fig)
+    with pytest.raises(po.PmuseError, match="an estimate of another network"):
+        po.plot_network(net, res, quantity="vm")
+    fig = po.plot_network(po.load_case(ppc), res, labels=False)  # the same case, reloaded
+    matplotlib.pyplot.close(fig)
