@@ -11,14 +11,17 @@ square.  Per factor and method: ``success``, the status, the iterations and the 
 distance from the reference's minimiser.
 
 Below ``f ~ 1e-3`` the PMU rows weigh more than ``PRECISE_WEIGHT_RATIO`` (1e3) times the
-median weight and are handled as constraints (Hachtel's augmented form, eq. (K2) of
-:mod:`pmuse_opt.linalg.normal`).  That form is built for a few consistent constraints (zero
+median weight and are handled as constraints.  Hachtel's augmented form (eq. (K2) of
+:mod:`pmuse_opt.linalg.normal`) is built for independent, consistent constraints (zero
 injections); thirty noisy PMU rows for 28 unknowns are redundant and inconsistent, and the
 multipliers of their inconsistency are ``(w_pmu / w_scada)^2`` times their residuals, which
-rounding carries into the step.  ``--ratio`` sets the threshold for one run (e.g. 1e6: the
-normal equations (K1) then serve up to ``f ~ 1e-6``).
+rounding carries into the step.  On the dense path such rows go to a row-sorted QR of the
+weighted Jacobian instead; the sparse path (``--case`` a case beyond ``use_dense``, e.g.
+case118 with ``--pmu`` buses) still takes (K2).  ``--ratio`` sets the threshold for one run
+(e.g. 1e6: the normal equations (K1) then serve up to ``f ~ 1e-6``).
 
-Run:  .venv/bin/python benchmarks/weight_spread.py [--ratio 1e3] [--methods ...]
+Run:  .venv/bin/python benchmarks/weight_spread.py [--case case14 --pmu 2 6 9] [--ratio 1e3]
+      [--methods ...]
 """
 
 from __future__ import annotations
@@ -63,11 +66,13 @@ def main(argv=None) -> int:
     ap.add_argument("--ratio", type=float, default=normal.PRECISE_WEIGHT_RATIO,
                     help="PRECISE_WEIGHT_RATIO for this run (default the package's)")
     ap.add_argument("--methods", nargs="+", default=list(METHODS))
+    ap.add_argument("--case", default="case14")
+    ap.add_argument("--pmu", nargs="+", type=int, default=[2, 6, 9])
     a = ap.parse_args(argv)
     normal.PRECISE_WEIGHT_RATIO = a.ratio
-    net = po.load_case("case14")
+    net = po.load_case(a.case)
     pf = po.solve_power_flow(net)
-    ms = po.synthesize(net, pf.V, "scada+pmu:2,6,9", sigma=0.01, rng=0)
+    ms = po.synthesize(net, pf.V, "scada", pmu=a.pmu, sigma=0.01, rng=0)
     model = build_model(net, ms)
     scada = ms.source == "scada"
     rows = []
@@ -80,7 +85,8 @@ def main(argv=None) -> int:
             rows.append([f"{f:g}", m, str(bool(r.success)), r.status, r.nit,
                          f"{np.max(np.abs(r.x - x_ref)):.1e}", r.message[:60]])
     print(machine_line())
-    print(f"case14, SCADA + PMUs at 2, 6, 9, sigma 0.01; PRECISE_WEIGHT_RATIO = {a.ratio:g}")
+    print(f"{a.case}, SCADA + PMUs at {', '.join(map(str, a.pmu))}, sigma 0.01; "
+          f"PRECISE_WEIGHT_RATIO = {a.ratio:g}")
     print(format_table(["SCADA factor", "method", "success", "status", "iterations",
                         "max |x - lstsq|", "message"], rows))
     return 0

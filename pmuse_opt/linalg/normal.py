@@ -27,11 +27,13 @@ with the weighted sparse Jacobian ``A`` (rows = measurements) and a weighted res
             \begin{bmatrix} A_n^T r_n + \gamma J_e^T r_e \\ r_e \end{bmatrix}   (K2)
 
   (eliminating ``nu`` gives back (K1)), symmetric indefinite: :class:`IndefiniteFactor`.
-  On the dense path the step is instead the least-squares solution of
-  ``[A; sqrt(lambda) I] y ~ [r; 0]`` by a QR factorization with the rows in decreasing
-  norm (:class:`_QRStep`; (K2) where that QR's pivots span more than 1e14): (K2) loses
-  the step to rounding when many precise rows are redundant and inconsistent, e.g. PMU
-  rows beside SCADA down-weighted by the monitor (``benchmarks/weight_spread.py``).
+  When the precise rows are linearly dependent (dense path, :func:`_dependent_rows`)
+  the step is instead the least-squares solution of ``[A; sqrt(lambda) I] y ~ [r; 0]``
+  by a QR factorization with the rows in decreasing norm (:class:`_QRStep`; (K2) where
+  that QR's pivots span more than 1e14): (K2) loses the step to rounding when precise
+  rows are redundant and inconsistent, e.g. PMU rows beside SCADA down-weighted by the
+  monitor (``benchmarks/weight_spread.py``); independent ones (zero injections) keep
+  (K2), which is cheaper for every damping.
 
 A singular system raises :class:`SingularSystem`: a failed factorization, a tiny pivot
 ratio (dense), a non-finite solution, or a residual above ``1e-6`` of the right-hand side.
@@ -658,7 +660,7 @@ class _QRStep:
     """(K1) by Householder QR of ``[A; sqrt(lam) I]``, its rows in decreasing norm, with
     column pivoting (the row-wise stable order of Cox & Higham, 1998): the step's error
     grows like ``cond(A)``, not like ``cond(A)^2`` as through ``A^T A``.  The dense path
-    with precise rows: (K2) loses the step to rounding when many precise rows are
+    with dependent precise rows: (K2) loses the step to rounding when precise rows are
     redundant and inconsistent (heavy PMU rows beside down-weighted SCADA: their
     multipliers are ``(w_e / w_n)^2`` times their residuals); ``step(r)`` as for (K1)."""
 
@@ -688,6 +690,21 @@ class _QRStep:
         if not np.all(np.isfinite(y)):
             raise SingularSystem("non-finite QR step")
         return y
+
+
+def _dependent_rows(Je) -> bool:
+    """Whether the precise rows ``J_e`` (dense) are linearly dependent: more rows than
+    columns, or a pivot of the column-pivoted QR of ``J_e^T`` below ``1e-8`` of the
+    largest.  Then (K2) has multipliers in the null space of ``J_e^T`` (the rows'
+    inconsistency, amplified by ``(w_e / w_n)^2``), and the step goes to :class:`_QRStep`."""
+    Je = np.asarray(Je, dtype=float)
+    m_e, n = Je.shape
+    if m_e > n:
+        return True
+    if m_e == 0:
+        return False
+    r = np.abs(np.diag(sla.qr(Je.T, mode="r", pivoting=True)[0]))
+    return bool(r.size < m_e or r.min() <= 1e-8 * r.max())
 
 
 class DampedSystem:
@@ -745,6 +762,7 @@ class DampedSystem:
             self.d = 1.0 / (self.w_e ** 2 - self.gamma)
             norms = (np.linalg.norm(self.Je, axis=1) if self.dense else spla.norm(self.Je, axis=1))
             self.je_norm = float(norms.max()) if norms.size and norms.max() > 0 else 1.0
+            self.redundant = self.dense and _dependent_rows(self.Je)
             diag = self._G.diagonal()
         self.scale = float(diag.max()) if diag.size and diag.max() > 0 else 1.0
 
@@ -764,7 +782,7 @@ class DampedSystem:
         """Factor for damping ``lam``; ``.step(r)`` solves the damped problem for ``r``.
         Raises :class:`SingularSystem` when the system is numerically singular."""
         if self.augmented:
-            if self.dense:
+            if self.redundant:
                 try:
                     return _QRStep(self.A, lam)
                 except SingularSystem:  # graded beyond 1e14 (or singular): (K2) decides
