@@ -154,15 +154,16 @@ class BadDataReport:
     def critical_pairs(self) -> tuple:
         return tuple(c for c in self.critical if len(c) == 2)
 
-    def describe(self, measurements: MeasurementSet) -> list[str]:
-        """One line per removed measurement: label and normalised residual when removed."""
+    def describe(self, measurements: MeasurementSet, net=None) -> list[str]:
+        """One line per removed measurement: label and normalised residual when removed
+        (with ``net``, a branch meter's ends by bus id: :meth:`MeasurementSet.describe`)."""
         if not isinstance(measurements, MeasurementSet):
             raise BadDataError(f"`measurements` must be the MeasurementSet the report was made "
                                f"from; got {type(measurements).__name__}")
         out = []
         for rd in self.rounds:
             if rd.removed >= 0:
-                out.append(f"{measurements.describe(rd.removed)}: normalised residual "
+                out.append(f"{measurements.describe(rd.removed, net)}: normalised residual "
                            f"{rd.largest_value:.2f}")
         return out
 
@@ -396,8 +397,9 @@ def identify_bad_data(net, measurements: MeasurementSet, *, alpha: float = 0.01,
                 message = (f"no gross error: chi-square p = {p:.3f}, largest normalised residual "
                            f"{largest_value:.2f} <= {limit:.2f}" + _unchecked(nr, n_def))
         elif max_removed is not None and len(bad) >= max_removed:
-            message = (f"max_removed = {max_removed} reached; {measurements.describe(largest)} "
-                       f"still has normalised residual {largest_value:.2f} > {limit:.2f}")
+            message = (f"max_removed = {max_removed} reached; "
+                       f"{measurements.describe(largest, net)} still has normalised residual "
+                       f"{largest_value:.2f} > {limit:.2f}")
             identified = False
         else:
             rho = nr.correlations(k)
@@ -406,9 +408,9 @@ def identify_bad_data(net, measurements: MeasurementSet, *, alpha: float = 0.01,
             if partners.size:
                 for j in partners:
                     pairs.append(tuple(sorted((largest, int(kept[j])))))
-                message = (f"the largest normalised residual ({measurements.describe(largest)}, "
+                message = (f"the largest normalised residual ({measurements.describe(largest, net)}, "
                            f"{largest_value:.2f}) belongs to a critical pair with "
-                           + ", ".join(measurements.describe(int(kept[j])) for j in partners)
+                           + ", ".join(measurements.describe(int(kept[j]), net) for j in partners)
                            + ": the error cannot be identified")
                 identified = False
             else:

@@ -140,13 +140,13 @@ def _cmd_estimate(args) -> int:
                 raise po.MeasurementError(f"--inject row {row} is not a measurement "
                                           f"(0..{len(ms) - 1})")
             value[row] += k * ms.sigma[row]
-            print(f"injected {k:+g} sigma into measurement {row} ({ms.describe(row)})")
+            print(f"injected {k:+g} sigma into measurement {row} ({ms.describe(row, net)})")
         ms = ms.replace(value=value)
     if args.bad_data:
         report = po.identify_bad_data(net, ms, method=args.method or "curvilinear",
                                       max_iter=args.max_iter)
         res = report.estimate
-        removed = report.describe(ms)
+        removed = report.describe(ms, net)
         print(f"bad data: {len(removed)} measurement(s) removed")
         for line in removed:
             print(f"  removed {line}")
@@ -170,7 +170,7 @@ def _cmd_estimate(args) -> int:
         print(f"wrote {args.plot}")
     if res.info.get("rejected") is not None and len(res.info["rejected"]):
         print("rejected by the robust fit: "
-              + "; ".join(ms.describe(int(i)) for i in res.info["rejected"][:20]))
+              + "; ".join(ms.describe(int(i), net) for i in res.info["rejected"][:20]))
     return 0 if res.success else 1
 
 

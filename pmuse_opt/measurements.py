@@ -309,8 +309,11 @@ class MeasurementSet:
         return self.subset(np.flatnonzero(keep))
 
     # ------------------------------------------------------------------ queries
-    def describe(self, i: int) -> str:
-        """Short label of measurement ``i``, e.g. ``"p_inj at bus 5"``."""
+    def describe(self, i: int, net=None) -> str:
+        """Short label of measurement ``i``, e.g. ``"p_inj at bus 5"`` or ``"p_flow on branch
+        1 (to)"`` (the 0-based branch-table row: the label of :meth:`labels`); with the
+        :class:`~pmuse_opt.network.Network` ``net`` a branch row also names its ends by
+        bus id, ``"p_flow on branch 1 (to), bus 1 -> 5"``, for reports."""
         if isinstance(i, (bool, np.bool_)) or not isinstance(i, (int, np.integer)) \
                 or not -len(self) <= i < len(self):
             raise MeasurementError(f"`i` must be a measurement index in 0..{len(self) - 1}; "
@@ -318,7 +321,17 @@ class MeasurementSet:
         k = self.kind[i]
         if k in BUS_KINDS:
             return f"{k} at bus {self.bus[i]}"
-        return f"{k} on branch {self.branch[i]} ({self.side[i]})"
+        label = f"{k} on branch {self.branch[i]} ({self.side[i]})"
+        if net is None:
+            return label
+        if not isinstance(net, Network):
+            raise MeasurementError(f"`net` must be a Network; got {type(net).__name__}")
+        r = int(self.branch[i])
+        if not 0 <= r < net.n_branch:
+            raise MeasurementError(f"measurement {i} ({label}) is not a branch of {net.name} "
+                                   f"({net.n_branch} branches)")
+        ids = net.bus_ids
+        return f"{label}, bus {ids[net.branch_from[r]]} -> {ids[net.branch_to[r]]}"
 
     def aligned(self, values, what: str = "values", error=MeasurementError):
         """``values`` in the set's row order: a pandas Series (index) or DataFrame

@@ -3,8 +3,10 @@
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
+import pmuse_opt as po
 from pmuse_opt.cli import main
 
 
@@ -180,3 +182,20 @@ def test_fit_line_leaves_out_precise_rows(tmp_path, capsys):
     precise = np.flatnonzero(ms_read.source == "pseudo")
     assert abs(J - _pypower_chi_square("case30", ms_read, res.V, precise)) < 1e-3 * J
     assert "consistent with the sigmas" in out
+
+
+def test_a_removed_flow_meter_is_named_by_its_end_buses(capsys):
+    """The branch-table row of a flow meter is 0-based; the report names its ends by bus id
+    as the case file writes them (pypower's case30 branch table the reference)."""
+    from pypower.api import case30
+
+    net = po.load_case("case30")
+    ms = po.synthesize(net, po.solve_power_flow(net).V, "scada", pmu=[1, 10, 12, 27])
+    row = int(np.flatnonzero((ms.kind == "p_flow") & (ms.branch == 20) & (ms.side == "from"))[0])
+    rc = main(["estimate", "case30", "--pmu", "1,10,12,27", "--inject", f"{row}:30",
+               "--bad-data", "--rows", "1"])
+    out = capsys.readouterr().out
+    f, t = (int(b) for b in case30()["branch"][20, :2])
+    assert rc == 0
+    assert f"removed p_flow on branch 20 (from), bus {f} -> {t}: normalised residual" in out
+    assert f"({ms.describe(row)}, bus {f} -> {t})" in out  # the injection line
