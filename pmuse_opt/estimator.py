@@ -508,8 +508,8 @@ class Estimator:
 
     def _warm(self) -> bool:
         """Whether :attr:`last` can start the next solve (``x0="warm"``): there is one, and
-        it is finite and not the degenerate ``V = 0`` (:func:`_start` refuses that)."""
-        return self.last is not None and _can_start(self.last.x)
+        it is finite and not near the trivial point ``V = 0`` (:func:`_can_warm`)."""
+        return self.last is not None and _can_warm(self.last.x)
 
     def _start_of(self, x0) -> np.ndarray:
         """The starting state from ``x0`` ("flat", "warm" or an array), validated."""
@@ -531,8 +531,8 @@ class Estimator:
         x0 : "flat", "warm" or array_like
             ``"flat"`` is ``net.flat_state()`` (``[1_N; 0_N]`` without phase shifters);
             ``"warm"`` the last estimate of this Estimator (:attr:`last`; flat before the
-            first and after a non-finite or degenerate one, every ``|V| <= 1e-12``; see
-            the module docstring);
+            first and after a non-finite one or one near the trivial point ``V = 0``,
+            median ``|V|`` below :data:`COLLAPSED_VM`; see the module docstring);
             an array is the real Cartesian state ``[v_x; v_y]`` (length 2N) or complex
             voltages (length N).
 
@@ -691,8 +691,8 @@ class Estimator:
             and the snapshot's estimate follows the placeholder with ``success`` True.
         x0 : "warm" or "flat"
             ``"warm"``: each snapshot starts from the previous one's estimate (the first,
-            and one after a non-finite or degenerate estimate, every ``|V| <= 1e-12``,
-            from flat); ``"flat"``: every snapshot
+            and one after a non-finite estimate or one near the trivial point ``V = 0``,
+            median ``|V|`` below :data:`COLLAPSED_VM`, from flat); ``"flat"``: every snapshot
             from ``net.flat_state()``.  Either way snapshot ``t`` is, to the solver's
             tolerance, what :meth:`estimate` gives from the same start (module docstring).
         progress : bool
@@ -767,7 +767,7 @@ class Estimator:
                 rows.append((xs[:N] + 1j * xs[N:], res.success, res.status, res.nit, res.cost,
                              time.perf_counter() - t0))
                 if x0 == "warm":
-                    warm = _can_start(xs)
+                    warm = _can_warm(xs)
                     x = xs if warm else flat
                 bar.update(1)
         V, success, status, nit, cost, secs = (np.array(c) for c in zip(*rows))
@@ -877,6 +877,15 @@ def _can_start(x) -> bool:
     above 1e-12 p.u. (at ``V = 0`` the Jacobian of every quadratic measurement vanishes)."""
     N = x.size // 2
     return bool(np.all(np.isfinite(x)) and np.max(np.hypot(x[:N], x[N:])) > 1e-12)
+
+
+def _can_warm(x) -> bool:
+    """Whether the estimate ``[v_x; v_y]`` can start the next snapshot (``x0="warm"``): it
+    can start a solve (:func:`_can_start`) and its median ``|V|`` is not below
+    :data:`COLLAPSED_VM` (near ``V = 0`` the Jacobian nearly vanishes: Gauss-Newton from
+    there had a singular step at every later snapshot of a series)."""
+    N = x.size // 2
+    return _can_start(x) and bool(np.median(np.hypot(x[:N], x[N:])) >= COLLAPSED_VM)
 
 
 def connect(scheduler: str, timeout: float, error=SolverError, raise_hint="the timeout"):
