@@ -432,3 +432,50 @@ def test_a_snapshot_estimated_at_v_zero_does_not_start_the_next(c30):
     np.testing.assert_allclose(res.V[2], truths[1], rtol=0, atol=1e-8)
     # the same start as a first snapshot's: the iterations of a flat start
     assert res.nit[2] == po.estimate(net, exact[1]).nit
+
+
+def test_a_snapshot_ended_near_v_zero_does_not_start_the_next(c30):
+    # a dropped frame (zeros) estimated by Gauss-Newton with PMUs ends near V = 0 but not
+    # at it (median |V| ~1e-3, success False); every later "warm" snapshot started there
+    # had a singular first step (status -2, 0 iterations) for the rest of the series
+    net, _ = c30
+    truths = [_runpf_truth(net, lv) for lv in (0.9, 1.0, 1.1)]
+    exact = [po.synthesize(net, V, "scada", pmu=[1, 10, 12, 27], sigma=0.0, record_sigma=SIGMA)
+             for V in truths]
+    values = np.stack([exact[0].value, np.zeros(len(exact[0])), exact[1].value,
+                       exact[2].value])
+    est = Estimator(net, exact[0], method="gauss-newton")
+    res = est.series(values)
+    assert not res.success[1] and np.median(np.abs(res.V[1])) < 0.1
+    assert res.success.tolist() == [True, False, True, True]
+    np.testing.assert_allclose(res.V[2:], np.stack(truths[1:]), rtol=0, atol=1e-8)
+    est.estimate(values[1])
+    after = est.estimate(values[2], x0="warm")
+    assert after.success
+    np.testing.assert_allclose(after.V, truths[1], rtol=0, atol=1e-8)
+
+
+@pytest.mark.parametrize("dense_max", [None, 10])   # the dense and the sparse (K2) path
+def test_series_sigmas_scaled_mid_series_with_zero_injections_give_the_truth(dense_max,
+                                                                             monkeypatch):
+    # every sigma of a snapshot times c (README: the same estimate for c from 1e-140 to
+    # 1e152) with zero injections (sigma 1e-10, constraints of Hachtel's system K2): from
+    # c = 1e-74 its block c_bal^2 d overflowed to inf, the snapshot failed at its start
+    # (status -3, 0.29 p.u. off), and the solve check's norms overflowed (RuntimeWarning)
+    import warnings
+
+    import pmuse_opt.linalg.normal as normal_module
+
+    if dense_max is not None:
+        monkeypatch.setattr(normal_module, "DENSE_MAX_N", dense_max)
+    net = po.load_case("case14")
+    truths = [_runpf_truth(net, lv) for lv in (0.9, 1.0, 1.1, 1.2)]
+    exact = [po.synthesize(net, V, "scada", sigma=0.0, record_sigma=SIGMA, zero_injection=True)
+             for V in truths]
+    assert np.any(exact[0].sigma == 1e-10)
+    sig = np.stack([exact[0].sigma * c for c in (1.0, 1e-80, 1e-140, 1e152)])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        res = Estimator(net, exact[0]).series(np.stack([e.value for e in exact]), sig)
+    assert res.success.all()
+    np.testing.assert_allclose(res.V, np.stack(truths), rtol=0, atol=1e-8)

@@ -126,12 +126,16 @@ class _DenseFactor:
 
 
 def _checked(y, M, rhs, what):
-    """``y`` if finite with residual ``||M y - rhs|| <= 1e-6 ||rhs||``; else SingularSystem."""
+    """``y`` if finite with residual ``||M y - rhs|| <= 1e-6 ||rhs||``; else SingularSystem.
+    The test is taken on ``r / s`` and ``rhs / s``, ``s = max |rhs|``: ``rhs`` scales like
+    ``w^2`` (6e165 on case14 with every sigma times 1e-80), and its squares overflowed."""
     if not np.all(np.isfinite(y)):
         raise SingularSystem("non-finite solution")
     r = M @ y - rhs
-    if np.linalg.norm(r) > 1e-6 * max(np.linalg.norm(rhs), 1e-300):
-        raise SingularSystem(f"{what} solution residual {np.linalg.norm(r):.1e}")
+    s = float(np.max(np.abs(rhs))) if np.size(rhs) else 0.0
+    s = s if 0.0 < s < np.inf else 1.0
+    if np.linalg.norm(r / s) > 1e-6 * max(np.linalg.norm(rhs / s), 1e-300 / s):
+        raise SingularSystem(f"{what} solution residual {s * np.linalg.norm(r / s):.1e}")
     return y
 
 
@@ -639,11 +643,11 @@ class _AugmentedStep:
             K = np.array(s.G, dtype=float, copy=True)
             K[np.diag_indices(n)] += lam
             Je = c * np.asarray(s.Je)
-            M = np.block([[K, Je.T], [Je, -np.diag(c * c * s.d)]])
+            M = np.block([[K, Je.T], [Je, -np.diag(c * (c * s.d))]])
         else:
             K = sp.csc_matrix(s.G) + lam * sp.identity(n, format="csc")
             Je = c * sp.csr_matrix(s.Je)
-            M = sp.bmat([[K, Je.T], [Je, -sp.diags(c * c * s.d)]], format="csc")
+            M = sp.bmat([[K, Je.T], [Je, -sp.diags(c * (c * s.d))]], format="csc")
         self._solve = IndefiniteFactor(M).solve
         self._M, self._s, self._n = M, s, n
 
