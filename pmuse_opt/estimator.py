@@ -600,7 +600,7 @@ class Estimator:
         if res.success and np.median(V_end) < COLLAPSED_VM:
             # every measurement is quadratic in v, so J(0) = 0 and v = 0 is stationary: a
             # point there "converges" (a user's 5-bus PGM net from flat, |V| 0-0.15 p.u.)
-            res = replace(res, success=False, message=(
+            res = replace(res, success=False, status=-4, message=(
                 f"{res.message}; but the estimate is the trivial stationary point near V = 0 "
                 f"(median |V| {np.median(V_end):.3g} p.u.; every measurement is quadratic in "
                 "V, so its Jacobian vanishes there): not an estimate; start from the case's "

@@ -479,3 +479,22 @@ def test_series_sigmas_scaled_mid_series_with_zero_injections_give_the_truth(den
         res = Estimator(net, exact[0]).series(np.stack([e.value for e in exact]), sig)
     assert res.success.all()
     np.testing.assert_allclose(res.V, np.stack(truths), rtol=0, atol=1e-8)
+
+
+def test_a_converged_trivial_point_has_its_own_status(c30):
+    """A snapshot of zeros (a dropped frame) converges to V = 0 exactly (cost 0, a root of
+    the zero data): success False with status -4, so that a filter on the status of a
+    series does not take it for a converged estimate."""
+    from pmuse_opt.solvers import STATUS_MESSAGES
+
+    net, _ = c30
+    ms = po.synthesize(net, _runpf_truth(net, 1.0), "scada", pmu=[1, 10, 12, 27],
+                       sigma=0.0, record_sigma=SIGMA)
+    est = Estimator(net, ms)
+    res = est.estimate(np.zeros(len(ms)))
+    assert not res.success and res.status == -4 and np.median(np.abs(res.V)) < 0.1
+    assert "trivial stationary point" in res.message
+    series = est.series(np.stack([ms.value, np.zeros(len(ms)), ms.value]))
+    assert series.success.tolist() == [True, False, True]
+    assert series.status[1] == -4 and series.status[0] in (1, 2, 3)
+    assert "V = 0" in STATUS_MESSAGES[-4]

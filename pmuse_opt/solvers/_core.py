@@ -27,7 +27,9 @@ relative to the data's scale, so that a uniform scaling of the weights (every si
 * status 0 — ``max_iter`` reached;  status -1 — non-finite iterate;
   status -2 — a linear system of the step is singular;
   status -3 — :func:`pmuse_opt.solve` found that a point reported with status 2 or 3 is
-  not stationary (:func:`verify_stationary`), e.g. a fixed point of ALS.
+  not stationary (:func:`verify_stationary`), e.g. a fixed point of ALS;
+  status -4 — :meth:`pmuse_opt.Estimator.estimate` found that a converged point is the
+  trivial stationary point near ``V = 0`` (every measurement is quadratic in ``V``).
 """
 
 from __future__ import annotations
@@ -59,6 +61,7 @@ STATUS_MESSAGES = {
     -1: "non-finite iterate",
     -2: "singular linear system in the step",
     -3: "the steps vanished at a point that is not stationary (||A^T eps|| is not small)",
+    -4: "converged to the trivial stationary point near V = 0 (median |V| below 0.1 p.u.)",
 }
 
 
