@@ -126,8 +126,11 @@ def _direction(problem: Problem, x, eps, y, solve, *, alpha, t_max, correction):
     t, pred_cost = best_step_length(eps, e1, qy, t_max)
     d, corrected = y, False
     if correction:
-        c = solve(-qy)
-        if np.linalg.norm(c) <= alpha * np.linalg.norm(y):
+        try:
+            c = solve(-qy)
+        except SingularSystem:  # the direction stands without its correction
+            c = None
+        if c is not None and np.linalg.norm(c) <= alpha * np.linalg.norm(y):
             dc = y + c
             e1c, e2c = problem.directional(x, dc)
             if eps @ e1c > 0:

@@ -90,3 +90,27 @@ def test_the_frame_solver_follows_the_minimiser_as_the_factor_falls(setup):
         assert r.success, (f, r.status)
         np.testing.assert_allclose(r.x, ref, rtol=0, atol=1e-9, err_msg=f"factor {f}")
         x = r.x
+
+
+def test_a_singular_correction_solve_leaves_the_direction_uncorrected(setup):
+    """The geodesic correction's solve raising the internal SingularSystem must not escape
+    the curvilinear step (it is outside the step's factorization guard): the direction
+    stands, scored by its exact step length (compared with best_step_length directly)."""
+    from pmuse_opt.linalg.normal import SingularSystem
+    from pmuse_opt.solvers import Problem
+    from pmuse_opt.solvers.curvilinear import _direction, best_step_length
+
+    net, ms, model = setup
+    problem = Problem(model, 1.0 / ms.sigma, net.flat_state(), np.zeros(0, dtype=np.int64))
+    x = problem.z0[problem.free].copy()
+    eps = problem.residual(x)
+    y = problem.system(problem.jacobian(x)).factor(0.0).step(eps)
+
+    def singular(rhs):
+        raise SingularSystem("test")
+
+    d, e1, t, pred, corrected = _direction(problem, x, eps, y, singular, alpha=0.75,
+                                           t_max=2.0, correction=True)
+    e1_ref, q = problem.directional(x, y)
+    assert not corrected and d is y
+    assert (t, pred) == best_step_length(eps, e1_ref, q, 2.0)
