@@ -28,7 +28,7 @@ r"""Real roots of a polynomial system by multistart on its quadratic lifting.
    coefficients are large; alpha can.  Measured by ``benchmarks/lifting_roots.py``: the
    pair 2.9, 2.901 among eight roots near ``±2.8`` (coefficients up to 3.2e4) has
    scaled ``s_min`` 2.1e-9 and alpha 1.2e-3, the polished double root of
-   ``1000 (x - 1)^2 (x + 2)`` scaled ``s_min`` 5.9e-9 and alpha 19;
+   ``1000 (x - 1)^2 (x + 2)`` (Newton from 1.1) scaled ``s_min`` 9.0e-9 and alpha 8.3;
    For one unknown the alpha ball is also checked exactly: Sturm's count of the
    coefficients read as rationals must find a real root within ``2 beta``
    (cancellation can spoil the computed Taylor coefficients, e.g. Wilkinson's polynomial);
@@ -38,8 +38,11 @@ r"""Real roots of a polynomial system by multistart on its quadratic lifting.
    (step 6) are never merged (``(x - 1)^2 (x - 1.0000001)`` has both);
 6. **multiple roots**: for one unknown, the exact square-free factorisation
    ``f = c prod_k g_k^k`` (``sympy.sqf_list`` over the rationals: the parsed coefficients when they are
-   exact, ``1/3`` and not its float, a decimal ``0.1`` read as ``1/10``, else the floats
-   read as rationals; Sturm's counts too) gives the roots of
+   exact, ``1/3`` and not its float, a decimal ``0.1`` read as ``1/10`` and a constant
+   ``pi`` as the shortest decimal of its float, else the floats read as rationals;
+   Sturm's counts too; a constant is read where it is written, so the expanded
+   ``x**2 - 2*pi*x + pi**2``, whose coefficients read one by one are not a square, has
+   no real root to this step) gives the roots of
    multiplicity ``k`` as the simple roots of ``g_k``, found by steps 1-5 on ``g_k`` and
    reported with ``multiplicity = k``.  Points where ``f`` vanishes to rounding but that are
    not certified (several unknowns with a singular Jacobian, scaled ``s_min <= 1e-4``; or
@@ -197,7 +200,8 @@ def root_box(system) -> np.ndarray:
 
     For every equation, with ``a_k`` the largest ``|c_t|`` over the terms of total degree
     ``k`` and ``d`` its degree, ``R_i = 2 max_{1 <= k <= d} (a_{d-k} / a_d)^{1/k}`` with
-    the ``k = d`` term halved; ``R = max(max_i R_i, 1e-3)``.  For one equation in one
+    the ``k = d`` term halved; ``R = max_i R_i`` (``1e-3`` when it is 0, e.g. ``x**3``: a
+    floor would keep the starts 1e-3 away from roots near 1e-30).  For one equation in one
     unknown this is Fujiwara's bound on the moduli of all (complex) roots, so every real
     root lies inside; for several variables it is a heuristic, not a bound.  The factor
     1.05 keeps roots on the bound away from the edge.
@@ -229,14 +233,15 @@ def root_box(system) -> np.ndarray:
                 a /= 2.0
             r = max(r, a ** (1.0 / k))
         R = max(R, 2.0 * r)
-    R = max(R, 1e-3)
+    R = R if R > 0.0 else 1e-3
     return np.tile([-1.05 * R, 1.05 * R], (system.n_variables, 1))
 
 
 def _polish(system: PolynomialSystem, X: np.ndarray, max_iter: int = 40) -> np.ndarray:
     """Newton (least-squares Newton if overdetermined) on the original system,
     ``x <- x - J(x)^+ f(x)``, vectorised over the rows of ``X``; a row stops when its step
-    is below ``4 eps (1 + ||x||)``, when ``f`` or ``J`` leaves the floats, or when LAPACK
+    is below ``4 eps ||x||`` (relative: a root near 1e-15 is polished to its own size),
+    when ``f`` or ``J`` leaves the floats, or when LAPACK
     cannot take the pseudo-inverse (the row keeps its last finite point)."""
     X = X.copy()
     active = np.all(np.isfinite(X), axis=1)
@@ -254,16 +259,31 @@ def _polish(system: PolynomialSystem, X: np.ndarray, max_iter: int = 40) -> np.n
                 dX[finite] = _newton_steps(J[finite], F[finite])
             Xn = Xa + dX
             ok = np.all(np.isfinite(Xn), axis=1)
-            small = np.linalg.norm(dX, axis=1) <= 4e-16 * (1.0 + np.linalg.norm(Xa, axis=1))
+            small = np.linalg.norm(dX, axis=1) <= 4e-16 * np.linalg.norm(Xa, axis=1)
         X[idx[ok]] = Xn[ok]
         active[idx[~ok | small]] = False
     return X
 
 
 def _newton_steps(J: np.ndarray, F: np.ndarray) -> np.ndarray:
-    """``-J^+ F`` per row (finite ``J``, ``F``); rows whose SVD does not converge get NaN."""
+    """``-J^+ F`` per row (finite ``J``, ``F``); rows whose SVD does not converge get NaN.
+
+    With several unknowns ``J`` is equilibrated first (each equation, then each unknown,
+    divided by its largest entry): the pseudo-inverse drops singular values below
+    ``1e-15`` of the largest, so ``x^2 = 1e-40, y = 1e-20 x`` (singular values 1 and
+    2e-20) would get no step in ``x``."""
+    cols = np.ones((J.shape[0], 1, J.shape[2]))
+    if J.shape[2] > 1:
+        with np.errstate(all="ignore"):
+            rows = np.max(np.abs(J), axis=2, keepdims=True)
+            rows[~(rows > 0.0) | ~np.isfinite(rows)] = 1.0
+            J = J / rows
+            F = F / rows[..., 0]
+            cols = np.max(np.abs(J), axis=1, keepdims=True)
+            cols[~(cols > 0.0) | ~np.isfinite(cols)] = 1.0
+            J = J / cols
     try:
-        return -np.einsum("kij,kj->ki", np.linalg.pinv(J), F)
+        out = -np.einsum("kij,kj->ki", np.linalg.pinv(J), F)
     except np.linalg.LinAlgError:
         out = np.full((J.shape[0], J.shape[2]), np.nan)
         for k in range(J.shape[0]):
@@ -271,7 +291,8 @@ def _newton_steps(J: np.ndarray, F: np.ndarray) -> np.ndarray:
                 out[k] = -np.linalg.pinv(J[k]) @ F[k]
             except np.linalg.LinAlgError:
                 pass
-        return out
+    with np.errstate(all="ignore"):
+        return out / cols[:, 0, :]
 
 
 def _singular_values(A: np.ndarray) -> np.ndarray:
@@ -411,15 +432,27 @@ def _rational(v):
     return v if isinstance(v, sympy.Rational) else sympy.Rational(float(v))
 
 
+def _decimals(expr):
+    """``expr`` with every number that is not a Rational (a decimal ``0.1``, a constant
+    ``pi``, ``2**(1/2)``, largest such subexpression) read as the shortest decimal of its
+    float (``1/10``); the rest of the tree is kept."""
+    if expr.is_Rational:
+        return expr
+    if expr.is_number:
+        return sympy.Rational(repr(float(expr)))
+    if not expr.args:
+        return expr
+    return expr.func(*[_decimals(a) for a in expr.args])
+
+
 def _exact_coefficients(system: PolynomialSystem) -> list:
     """Coefficients, highest degree first, of one equation in one unknown as exact
     rationals: those of the parsed expression when they are all rational (``1/3`` stays
-    ``1/3`` instead of its float; a decimal ``0.1`` is read as the shortest decimal of its
-    float, ``1/10``, before expanding), else the floats read as rationals."""
+    ``1/3`` instead of its float; a decimal ``0.1`` or a constant such as ``pi`` is read as
+    the shortest decimal of its float, ``1/10``, before expanding, so that ``(x - pi)**2``
+    keeps its double root), else the floats read as rationals."""
     try:
-        expr = system.equations[0]
-        expr = expr.xreplace({f: sympy.Rational(repr(float(f)))
-                              for f in expr.atoms(sympy.Float)})
+        expr = _decimals(system.equations[0])
         poly = sympy.Poly(sympy.expand(expr), *system.variables)
         exact = poly.all_coeffs()
     except Exception:  # an expression sympy cannot read back: use the floats

@@ -504,3 +504,76 @@ def test_wilkinson_20_reports_each_root_once():
     nearest = np.round(r).astype(int)
     assert np.all(np.abs(r - nearest) < 1e-3)
     assert len(set(nearest.tolist())) == r.size
+
+
+@pytest.mark.parametrize("text, roots, mult", [
+    ("(x-pi)**2", [np.pi], [2]),
+    ("(x-E)**2", [np.e], [2]),
+    ("(x-2**(1/2))**2", [np.sqrt(2.0)], [2]),
+    ("(x-pi)**3", [np.pi], [3]),
+    ("(x-pi)**2*(x-1)", [1.0, np.pi], [1, 2]),
+    ("(x-3**(1/2))**2*(x+1)", [-1.0, np.sqrt(3.0)], [1, 2]),
+    ("(pi*x-1)**2", [1 / np.pi], [2]),
+])
+def test_multiple_roots_at_constants_are_not_lost_to_float_rounding(text, roots, mult):
+    """(x - pi)^2 has the double root pi (closed form).  Its float coefficients 1,
+    -6.283185307179586, 9.869604401089358 read as rationals have no real root, so the
+    root was dropped with ``complete`` True; numpy.roots of the same floats gives a pair
+    within sqrt(eps) of the real axis at pi (a double real root to rounding)."""
+    coef = PolynomialSystem.from_equations([text], ["x"]).univariate_coefficients()
+    z = np.roots(coef)
+    for r, m in zip(roots, mult):
+        near = z[np.abs(z - r) < 1e-4]
+        assert near.size == m and np.all(np.abs(near.imag) < 1e-4)
+    res = real_roots(text, "x")
+    np.testing.assert_allclose(res.roots[:, 0], roots, rtol=1e-12)
+    assert res.multiplicity.tolist() == mult and res.certified.all() and res.complete
+
+
+def _float_polynomial_roots(text):
+    """Real roots of the float coefficients of ``text`` by mpmath.polyroots at 60 digits
+    (the roots of the polynomial the floats define, independent of the code under test)."""
+    import mpmath
+    coef = PolynomialSystem.from_equations([text], ["x"]).univariate_coefficients()
+    with mpmath.workdps(60):
+        z = mpmath.polyroots([mpmath.mpf(float(c)) for c in coef], maxsteps=200, extraprec=200)
+        return sorted(float(mpmath.re(r)) for r in z
+                      if abs(mpmath.im(r)) <= mpmath.mpf(10) ** -40 * max(1, abs(r)))
+
+
+@pytest.mark.parametrize("text, roots", [
+    ("x**2 - 1e-60", [-1e-30, 1e-30]),
+    ("1e30*x**2 - 1e-30", [-1e-30, 1e-30]),
+    ("x**3 - 1e-45*x", [-np.sqrt(1e-45), 0.0, np.sqrt(1e-45)]),
+    ("(x-2)*(x-1e-14)*(x+1e-15)", [-1e-15, 1e-14, 2.0]),
+    ("x**3 - 2*x**2 + 3e-25*x", [0.0, 1.5e-25, 2.0 - 1.5e-25]),
+])
+def test_tiny_roots_are_found_and_polished_to_their_own_size(text, roots):
+    """Roots near 1e-30 (closed forms; mpmath.polyroots of the floats agrees): the start
+    box was floored at 1e-3, from where Newton halves its way down too slowly (x**2 - 1e-60
+    gave no root and an uncertified "root" at 0), and the polish stopped at a step below
+    4 eps absolute, so -1e-15 came back certified as -1.0013e-15."""
+    np.testing.assert_allclose(_float_polynomial_roots(text), roots, rtol=1e-12, atol=0)
+    res = real_roots(text, "x")
+    np.testing.assert_allclose(res.roots[:, 0], roots, rtol=1e-12, atol=0)
+    assert res.certified.all() and res.complete
+
+
+def test_a_small_circle_and_a_line_polished_to_their_own_size():
+    """x^2 + y^2 = 1e-30 and x = y meet at +-(sqrt(5e-31), sqrt(5e-31)) (closed form);
+    the absolute stop of the polish reported +-7.10e-16 (0.4 % off) as certified."""
+    r = np.sqrt(5e-31)
+    res = real_roots(["x**2 + y**2 - 1e-30", "x - y"], "x y")
+    np.testing.assert_allclose(res.roots, [[-r, -r], [r, r]], rtol=1e-12, atol=0)
+    assert res.certified.all()
+
+
+def test_newton_polish_of_a_badly_scaled_jacobian():
+    """x^2 = 1e-40, y = 1e-20 x: the roots are (+-1e-20, +-1e-40) (closed form).  The
+    Jacobian [[2x, 0], [-1e-20, 1]] has singular values 1 and 2e-20, below the 1e-15
+    cut-off of the pseudo-inverse, so the polish took no step in x and -9.6e-21 came back
+    certified (4 % off)."""
+    res = real_roots(["x**2 - 1e-40", "y - 1e-20*x"], "x y")
+    np.testing.assert_allclose(res.roots, [[-1e-20, -1e-40], [1e-20, 1e-40]], rtol=1e-12,
+                               atol=0)
+    assert res.certified.all()
