@@ -1103,8 +1103,9 @@ def solve_power_flow(net: Network, *, loads: np.ndarray | None = None,
 
     Newton starts from the case's voltages (MATPOWER's start); if it does not converge
     and the case has phase shifters, once more from :meth:`Network.flat_state`'s angles
-    (:attr:`Network.phase_shift`, ``|V| = 1`` at PQ buses).  A case with phase shifters
-    whose buses are all at the slack's angle (no solved state: ``from_power_grid_model``
+    (:attr:`Network.phase_shift`, ``|V| = 1`` at PQ buses; every reference bus keeps its
+    case angle).  A case with phase shifters whose buses other than the reference buses
+    are all at the slack's angle or all at 0 (no solved state: ``from_power_grid_model``
     and ``from_pandapower`` write such cases) starts from the shifters' angles first, the
     case's voltages second: from the case's, Newton converged to a low-voltage solution
     behind a Dyn5 transformer (``tests/test_phase_shift_starts.py``).
@@ -1166,14 +1167,18 @@ def solve_power_flow(net: Network, *, loads: np.ndarray | None = None,
     if np.any(net.phase_shift):
         # from the case's angles (MATPOWER's start) a large shift (a Dyn5 transformer's 150
         # degrees) can keep Newton from converging, or lead it to a low-voltage solution
-        # when every bus is at the slack's angle (from_power_grid_model, from_pandapower):
-        # the flat start at the shifters' angles, as PGM starts, first in that case, else
-        # second
+        # when the case has no solved state (from_power_grid_model, from_pandapower: the
+        # buses other than the reference buses all at the slack's angle, or all at 0 beside
+        # an ext_grid at an angle): the flat start at the shifters' angles, as PGM starts,
+        # first in that case, else second.  Every reference bus keeps its case angle, which
+        # the power flow holds (a second ext_grid's, a slack gen's)
         rows = net.bus_rows
+        ref = ppc["bus"][rows, _BUS_TYPE] == _REF
         at_shifts = ppc["bus"].copy()
-        at_shifts[rows, _VA] = net.slack_angle + np.rad2deg(net.phase_shift)
+        at_shifts[rows[~ref], _VA] = net.slack_angle + np.rad2deg(net.phase_shift[~ref])
         at_shifts[rows[at_shifts[rows, _BUS_TYPE] == 1], _VM] = 1.0
-        flat = np.all(ppc["bus"][rows, _VA] == net.slack_angle)
+        va = ppc["bus"][rows[~ref], _VA]
+        flat = np.all(va == net.slack_angle) or np.all(va == 0)
         starts = [at_shifts, ppc["bus"]] if flat else [ppc["bus"], at_shifts]
     opt = ppoption(VERBOSE=0, OUT_ALL=0, PF_TOL=tol, PF_MAX_IT=max_it)
     t0 = time.perf_counter()

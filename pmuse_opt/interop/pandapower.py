@@ -30,10 +30,25 @@ estimator does:
   open end).
 
 The angle reference is the ext_grid's (its ``va_degree`` is the slack angle of the case).
+Of several ext_grids (or slack gens) the power flow holds every angle, the estimate only
+the slack's, where pandapower's estimator holds them all (two ext_grids at 10 and 7
+degrees, SCADA P/Q meters: the estimates differ by 2.6e-3 p.u.): ``v`` and ``va`` meters at
+the other reference buses hold them, and an island without the slack needs them (else
+:class:`~pmuse_opt.errors.NotObservableError`).
+A bus with an in-service load, sgen, storage, ... whose powers are 0 or cancel gets a
+generator row with ``PG = QG = 0``: it is not in ``Network.zero_injection_buses``, as it is
+not a zero injection to pandapower's estimator (``zero_injection="no_inj_bus"``).
+Loads are constant power: ``to_ppc`` writes their nominal ``p_mw``/``q_mvar``, and the
+``const_z_*_percent``/``const_i_*_percent`` parts that ``runpp`` models
+(``voltage_depend_loads=True``, its default) are not in :func:`~pmuse_opt.solve_power_flow`
+(an 80 % constant-impedance 2 MW load at 0.965 p.u.: 2.1e-3 p.u. off ``runpp``); the
+estimate is not affected, its meters measure the injections.
 The branch table keeps the 13 MATPOWER columns: what ``to_ppc`` puts beside them for an
 in-service branch, a shunt conductance (line ``g_us_per_km``; a transformer's magnetising
 branch, ``pfe_kw`` or ``i0_percent`` nonzero) or an asymmetric impedance, is not represented
-and is refused with a :class:`~pmuse_opt.errors.CaseError` naming the element.
+and is refused with a :class:`~pmuse_opt.errors.CaseError` naming the element; so is a line
+or impedance whose two ends closed bus-bus switches fuse into one bus (a branch from a bus
+to itself), which pandapower's power flow accepts.
 
 Measurements (``net.measurement``)
 ----------------------------------
@@ -44,7 +59,8 @@ pandapower   element               pmuse
 ===========  ====================  =======================================================
 p, q         bus                   ``p_inj = -p_mw / sn``, ``q_inj = -q_mvar / sn``: pandapower
                                    counts load positive; both exclude the power of bus shunts
-                                   (the shunts are in ``Ybus``), sigma ``std_dev / sn``
+                                   (the shunts are in ``Ybus``; so are the ``pz_mw``/``qz_mvar``
+                                   parts of wards and xwards), sigma ``std_dev / sn``
 v            bus                   ``vm2 = v^2``, sigma ``2 v std_dev`` (first-order propagation)
 v + va       bus                   ``v_re = v cos(va)``, ``v_im = v sin(va)`` with sigma
                                    ``sqrt(std_v^2 + (v std_va)^2)`` each (va in radians); the
@@ -197,12 +213,37 @@ def _network(pp_net) -> _Conversion:
     bus = np.array(ppc["bus"][:, :13], dtype=float)
     gen = np.array(ppc["gen"][:, :21], dtype=float)
     branch = np.array(ppc["branch"][:, :13], dtype=float)
+    loops = np.flatnonzero((branch[:, 0] == branch[:, 1]) & (branch[:, 10] == 1))
+    if loops.size:  # both ends fused by closed bus-bus switches: named, not a ppci row
+        full = int(np.flatnonzero(branch_is)[loops[0]])
+        group = sorted(int(b) for b in pp_net.bus.index
+                       if int(b) < lookup.size and lookup[int(b)] == int(branch[loops[0], 0]))
+        raise CaseError(f"`pp_net`: {_element_of(pp_net, ranges, full)} connects buses that "
+                        f"closed bus-bus switches fuse into one ({group}), which a pmuse "
+                        "Network does not represent (a branch from a bus to itself); open a "
+                        "switch of the group or take the element out of service")
     has_pp = np.zeros(n_rows, dtype=bool)
     pp_rows = lookup[np.asarray(pp_net.bus.index, dtype=np.int64)]
     has_pp[pp_rows[(pp_rows >= 0) & (pp_rows < n_rows)]] = True
     has_gen = np.zeros(n_rows, dtype=bool)
     has_gen[gen[:, 0].astype(np.int64)] = True
     aux_rows = np.flatnonzero(~has_pp & ~has_gen)
+    # an in-service load, sgen, storage, ... makes its bus's injection unknown even where
+    # its powers are 0 or cancel (PD = QD = 0): a generator row with PG = QG = 0 keeps such a
+    # bus out of Network.zero_injection_buses (place_pmus, synthesize), as pandapower's
+    # estimator (zero_injection="no_inj_bus") and from_power_grid_model keep it out
+    sourced = np.zeros(n_rows, dtype=bool)
+    for b in _injecting_buses(pp_net):
+        r = int(lookup[b]) if 0 <= b < lookup.size else -1
+        if 0 <= r < n_rows:
+            sourced[r] = True
+    gen_on = np.zeros(n_rows, dtype=bool)
+    gen_on[gen[gen[:, 7] > 0, 0].astype(np.int64)] = True
+    zero = np.flatnonzero(sourced & ~gen_on & np.all(bus[:, 2:4] == 0, axis=1))
+    if zero.size:
+        extra = np.zeros((zero.size, gen.shape[1]))
+        extra[:, 0], extra[:, 5], extra[:, 6], extra[:, 7] = zero, 1.0, ppc["baseMVA"], 1
+        gen = np.vstack([gen, extra])
     bus[:, 0] = ext
     branch[:, 0] = ext[branch[:, 0].astype(np.int64)]
     branch[:, 1] = ext[branch[:, 1].astype(np.int64)]
@@ -245,8 +286,14 @@ def _refuse_devices(pp_net) -> None:
 def _element_of(pp_net, ranges: dict, row: int) -> str:
     """The pandapower element behind row ``row`` of pandapower's full branch table."""
     for etype, (start, end) in ranges.items():
-        if start <= row < end and etype in pp_net and len(pp_net[etype]) == end - start:
+        if not (start <= row < end and etype in pp_net):
+            continue
+        n = len(pp_net[etype])
+        if n == end - start:
             return f"{etype} {pp_net[etype].index[row - start]}"
+        if etype == "trafo3w" and 3 * n == end - start:  # blocks of n rows: hv, mv, lv
+            side = ("hv", "mv", "lv")[(row - start) // n]
+            return f"trafo3w {pp_net[etype].index[(row - start) % n]} ({side} winding)"
     return f"branch row {row} of pandapower's branch table"
 
 
