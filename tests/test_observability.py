@@ -400,3 +400,16 @@ def test_a_start_of_zeros_is_refused_unless_every_row_is_a_phasor():
     unobs, deficiency, _ = reference_analysis(net, pmu, x=zero)
     assert rep.deficiency == deficiency > 0
     assert sorted(int(b) for b in rep.unobservable_buses) == sorted(int(b) for b in unobs)
+
+
+def test_a_small_but_nonzero_start_is_not_taken_for_zeros():
+    """Only an ``x0`` of zeros is degenerate: the flat start scaled by 1e-3 has the flat
+    start's Jacobian times 1e-3 for every power row (and a vm2 row's), so case14's full
+    SCADA plan is observable there, as the dense reference says."""
+    net, pf = case_truth("case14")
+    ms = po.synthesize(net, pf.V, "scada")
+    x0 = 1e-3 * np.asarray(net.flat_state(), dtype=float)
+    unobs, deficiency, _ = reference_analysis(net, ms, x=x0)
+    rep = check_observability(net, ms, x0=x0)
+    assert rep.deficiency == deficiency == 0 and unobs.size == 0
+    assert rep.observable

@@ -27,13 +27,13 @@ with the weighted sparse Jacobian ``A`` (rows = measurements) and a weighted res
             \begin{bmatrix} A_n^T r_n + \gamma J_e^T r_e \\ r_e \end{bmatrix}   (K2)
 
   (eliminating ``nu`` gives back (K1)), symmetric indefinite: :class:`IndefiniteFactor`.
-  When the precise rows are linearly dependent (dense path, :func:`_dependent_rows`)
-  the step is instead the least-squares solution of ``[A; sqrt(lambda) I] y ~ [r; 0]``
-  by a QR factorization with the rows in decreasing norm (:class:`_QRStep`; (K2) where
-  that QR's pivots span more than 1e14): (K2) loses the step to rounding when precise
-  rows are redundant and inconsistent, e.g. PMU rows beside SCADA down-weighted by the
-  monitor (``benchmarks/weight_spread.py``); independent ones (zero injections) keep
-  (K2), which is cheaper for every damping.
+  When the precise rows are linearly dependent or nearly so (dense path,
+  :func:`_dependent_rows`) the step is instead the least-squares solution of
+  ``[A; sqrt(lambda) I] y ~ [r; 0]`` by a QR factorization with the rows in decreasing
+  norm (:class:`_QRStep`; (K2) where that QR's pivots span more than 1e14): (K2) loses
+  the step to rounding when precise rows are redundant and inconsistent, e.g. PMU rows
+  beside SCADA down-weighted by the monitor (``benchmarks/weight_spread.py``);
+  independent ones (zero injections) keep (K2), which is cheaper for every damping.
 
 A singular system raises :class:`SingularSystem`: a failed factorization, a tiny pivot
 ratio (dense), a non-finite solution, or a residual above ``1e-6`` of the right-hand side.
@@ -698,9 +698,11 @@ class _QRStep:
 
 def _dependent_rows(Je) -> bool:
     """Whether the precise rows ``J_e`` (dense) are linearly dependent: more rows than
-    columns, or a pivot of the column-pivoted QR of ``J_e^T`` below ``1e-8`` of the
+    columns, or a pivot of the column-pivoted QR of ``J_e^T`` below ``1e-3`` of the
     largest.  Then (K2) has multipliers in the null space of ``J_e^T`` (the rows'
-    inconsistency, amplified by ``(w_e / w_n)^2``), and the step goes to :class:`_QRStep`."""
+    inconsistency, amplified by ``(w_e / w_n)^2``), and the step goes to :class:`_QRStep`.
+    Nearly dependent rows count: (K2)'s step error grows like the inverse square of that
+    pivot ratio (3e-8 at a ratio of 7e-5, no step at 7e-6 with ``w_e / w_n = 1e6``)."""
     Je = np.asarray(Je, dtype=float)
     m_e, n = Je.shape
     if m_e > n:
@@ -708,7 +710,7 @@ def _dependent_rows(Je) -> bool:
     if m_e == 0:
         return False
     r = np.abs(np.diag(sla.qr(Je.T, mode="r", pivoting=True)[0]))
-    return bool(r.size < m_e or r.min() <= 1e-8 * r.max())
+    return bool(r.size < m_e or r.min() <= 1e-3 * r.max())
 
 
 class DampedSystem:

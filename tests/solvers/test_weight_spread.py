@@ -114,3 +114,148 @@ def test_a_singular_correction_solve_leaves_the_direction_uncorrected(setup):
     e1_ref, q = problem.directional(x, y)
     assert not corrected and d is y
     assert (t, pred) == best_step_length(eps, e1_ref, q, 2.0)
+
+
+# ------------------------------------------------------- nearly dependent precise rows
+def _exact_step(A, r, lam):
+    """``(A^T A + lam I)^{-1} A^T r`` in 60 digits (mpmath): the reference step."""
+    mp = pytest.importorskip("mpmath")
+    with mp.workdps(60):
+        Am, rm = mp.matrix(A.tolist()), mp.matrix(r.tolist())
+        G = Am.T * Am
+        for i in range(A.shape[1]):
+            G[i, i] += lam
+        return np.array([float(v) for v in mp.lu_solve(G, Am.T * rm)])
+
+
+def _near_dependent(delta, ratio, seed=0):
+    """Thirty unit rows and four precise rows (weight ratio ``ratio``) whose last is the
+    sum of the first two plus ``delta`` times noise: nearly dependent, inconsistent."""
+    rng = np.random.default_rng(seed)
+    Jn, Je = rng.standard_normal((30, 12)), rng.standard_normal((4, 12))
+    Je[-1] = Je[0] + Je[1] + delta * rng.standard_normal(12)
+    w = np.concatenate([np.ones(30), np.full(4, ratio)])
+    return np.vstack([Jn, Je]) * w[:, None], w, w * rng.standard_normal(34)
+
+
+@pytest.mark.parametrize("lam", [0.0, 1e-9, 1e-4])
+@pytest.mark.parametrize("delta", [1e-4, 1e-5, 1e-6])
+def test_nearly_dependent_precise_rows_give_the_exact_damped_step(delta, lam):
+    """Precise rows at a pivot ratio of 7e-5..6e-7 (J_e^T's pivoted QR; above the old 1e-8
+    test) went to (K2): a step 3e-8 off at 7e-5 and none at all (SingularSystem) below with
+    w_e / w_n = 1e6; the QR step is the 60-digit one to 1e-9, undamped and damped (``lam``
+    relative to ``scale``)."""
+    from pmuse_opt.linalg.normal import DampedSystem, NormalSolver
+
+    A, w, r = _near_dependent(delta, 1e6)
+    system = DampedSystem(A, w, NormalSolver())
+    y = system.factor(lam * system.scale).step(r)
+    ref = _exact_step(A, r, lam * system.scale)
+    np.testing.assert_allclose(y, ref, rtol=0, atol=1e-9 * np.abs(ref).max())
+
+
+def test_dependent_rows_decides_as_the_singular_values_say(setup):
+    """``_dependent_rows`` against the singular values of ``J_e`` (numpy's SVD): case30's
+    zero injections (well apart: (K2)), case14's thirty PMU rows (rank 26 < 30) and the
+    nearly dependent rows above (smallest singular value below 1e-3 of the largest)."""
+    from pmuse_opt.linalg.normal import _dependent_rows
+
+    def svd_dependent(Je):
+        s = np.linalg.svd(Je, compute_uv=False)
+        return Je.shape[0] > Je.shape[1] or s.min() <= 1e-3 * s.max()
+
+    net30 = po.load_case("case30")
+    ms30 = po.synthesize(net30, po.solve_power_flow(net30).V, "scada", zero_injection=True)
+    m30 = build_model(net30, ms30)
+    zi = ms30.source == "pseudo"
+    net, ms, model = setup
+    pmu = ms.source == "pmu"
+    cases = [m30.jacobian(np.append(net30.flat_state(), 1.0), dense=True)[zi],
+             model.jacobian(np.append(net.flat_state(), 1.0), dense=True)[pmu]]
+    cases += [_near_dependent(d, 1e6)[0][30:] / 1e6 for d in (1e-1, 1e-5)]
+    decided = [_dependent_rows(Je) for Je in cases]
+    assert decided == [svd_dependent(Je) for Je in cases] == [False, True, False, True]
+
+
+def test_gauss_newton_with_an_own_nearly_dependent_pmu_pair():
+    """Own data: case14 with branch 2-5 a short cable (charging b = 2e-6 p.u.), current
+    phasors at both its ends, the PMU at bus 9, SCADA down-weighted by 1e-5: the four
+    current rows are nearly dependent (pivot ratio 9e-8, I_from + I_to = j b/2 (V_2 + V_5)).
+    Before, Gauss-Newton and curvilinear ran to their iteration limit (K2); now they reach
+    the minimiser of a Gauss-Newton with 60-digit steps to 1e-9."""
+    from pypower.case14 import case14
+
+    ppc = case14()
+    ppc["branch"][4, 4] = 2e-6
+    net = po.load_case(ppc)
+    pf = po.solve_power_flow(net)
+    ms1 = po.synthesize(net, pf.V, "scada+pmu:9", sigma=0.01, rng=0)
+    ms2 = po.synthesize(net, pf.V, [2, 5], sigma=0.01, rng=1)
+    pair = ms2.to_frame()
+    keep = ((pair.branch == 4) & pair.kind.isin(["i_re", "i_im"])).fillna(False).to_numpy(bool)
+    ms = po.MeasurementSet.concat([ms1, ms2.subset(np.flatnonzero(keep))])
+    model = build_model(net, ms)
+    w = weights(ms, 1e-5)
+    x = np.concatenate([pf.V.real, pf.V.imag])
+    for _ in range(30):
+        z = np.append(x, 1.0)
+        y = _exact_step(model.jacobian(z, dense=True) * w[:, None],
+                        w * (model.b - model.evaluate(z)), 0.0)
+        x = x + y
+        if np.linalg.norm(y) <= 1e-14 * np.linalg.norm(x):
+            break
+    else:
+        raise AssertionError("the reference did not converge")
+    for method in ("gauss-newton", "curvilinear"):
+        r = solve(model, net.flat_state(), weights=w, method=method)
+        assert r.success, (method, r.message)
+        np.testing.assert_allclose(r.x, x, rtol=0, atol=1e-9, err_msg=method)
+
+
+def test_curvilinear_reports_a_failed_correction_solve_as_a_result():
+    """The same on own data: case14 with its zero injection at bus 7 (sigma 1e-10), a PMU
+    there and SCADA down-weighted by 1e-6 or 1e-7: the weights span 1e14, the QR step is
+    refused and (K2) solved for the step but not for the geodesic correction (before
+    1dffe26 a SingularSystem from ``solve``).  The result says whether it is the minimiser
+    (Gauss-Newton with 60-digit steps)."""
+    net = po.load_case("case14")
+    pf = po.solve_power_flow(net)
+    ms = po.synthesize(net, pf.V, "scada", pmu=[7], sigma=0.01, rng=0, zero_injection=True)
+    model = build_model(net, ms)
+    for f in (1e-6, 1e-7):
+        w = weights(ms, f)
+        r = solve(model, net.flat_state(), weights=w, method="curvilinear")
+        if r.success:
+            x = np.concatenate([pf.V.real, pf.V.imag])
+            for _ in range(30):
+                z = np.append(x, 1.0)
+                x = x + _exact_step(model.jacobian(z, dense=True) * w[:, None],
+                                    w * (model.b - model.evaluate(z)), 0.0)
+            np.testing.assert_allclose(r.x, x, rtol=0, atol=1e-6)
+
+
+@pytest.mark.parametrize("method", ["gauss-newton", "curvilinear"])
+def test_zero_injection_beside_a_pmu_with_weights_spread_over_1e13(method):
+    """case14's zero injection at bus 7 (sigma 1e-10) and a PMU there (its currents sum to
+    the injection: the precise rows are dependent), SCADA down-weighted by 1e-5: weights
+    from 1e10 to 1e-3.  The QR step takes pivots spread over 1e13 (its limit is 1e14);
+    with (K2) Gauss-Newton ran to its iteration limit.  The reference is Gauss-Newton with
+    60-digit steps."""
+    net = po.load_case("case14")
+    pf = po.solve_power_flow(net)
+    ms = po.synthesize(net, pf.V, "scada", pmu=[7], sigma=0.01, rng=0, zero_injection=True)
+    model = build_model(net, ms)
+    w = weights(ms, 1e-5)
+    x = np.concatenate([pf.V.real, pf.V.imag])
+    for _ in range(30):
+        z = np.append(x, 1.0)
+        y = _exact_step(model.jacobian(z, dense=True) * w[:, None],
+                        w * (model.b - model.evaluate(z)), 0.0)
+        x = x + y
+        if np.linalg.norm(y) <= 1e-14 * np.linalg.norm(x):
+            break
+    else:
+        raise AssertionError("the reference did not converge")
+    r = solve(model, net.flat_state(), weights=w, method=method)
+    assert r.success, r.message
+    np.testing.assert_allclose(r.x, x, rtol=0, atol=1e-9)
