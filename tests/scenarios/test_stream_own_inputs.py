@@ -328,3 +328,27 @@ def test_a_dropout_at_the_monitor_bus_reaches_the_monitor_as_the_held_reading():
     got = monitor_states(own, monitor_bus=9)
     assert not any(s.alarm for s in got)
     np.testing.assert_allclose([s.weight for s in got], [s.weight for s in ref], rtol=1e-12)
+
+
+def test_a_dropout_before_start_only_reaches_the_monitor():
+    """Frames before ``start`` are not estimated (only the monitor is fed, with a dropout
+    held at the last reading): a PMU or a whole frame zeroed there is no reason to refuse
+    the run (before: refused as if frame 10 were estimated).  From ``start`` on the states
+    are those of the stream without the dropout, within a few sigma of the power-flow
+    truth."""
+    sc, st = case14_stream()
+    start = int(st.scada_frames[1])
+    clean = run_estimators(st, names=("intuitive",), method="curvilinear", monitor_bus=9,
+                           start=start)
+    for own in (_zeroed(st, 10, bus=6), _zeroed(st, 10)):
+        run = run_estimators(own, names=("intuitive", "tracking"), method="curvilinear",
+                             monitor_bus=9, start=start)
+        np.testing.assert_allclose(run.states["intuitive"][start:],
+                                   clean.states["intuitive"][start:], rtol=0, atol=1e-12)
+        for k in (start, start + 1):  # the PMU sigma 0.002; later the held SCADA drifts
+            assert np.abs(run.states["intuitive"][k] - sc.state(k)).max() < 5 * 0.002
+        for k in (start, start + 1, st.n_frames - 1):
+            assert np.abs(run.states["tracking"][k] - sc.state(k)).max() < 5 * 0.002
+    with pytest.raises(ScenarioError, match=f"frame {start + 1}, the PMU at bus 6 reads"):
+        run_estimators(_zeroed(st, start + 1, bus=6), names=("intuitive",),
+                       method="curvilinear", monitor_bus=9, start=start)

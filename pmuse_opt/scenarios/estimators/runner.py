@@ -190,12 +190,13 @@ def _check_stream_arrays(streams: Streams) -> None:
                             f"indices in [0, {n_frames - 1}]; got {frames!r}")
 
 
-def _check_dropouts(streams: Streams, names: tuple) -> None:
+def _check_dropouts(streams: Streams, names: tuple, start: int) -> None:
     """A PMU whose voltage phasor reads below :data:`~pmuse_opt.tracking.DROPOUT_VM` p.u.
-    in a frame is a dropout filled with zeros (as the tracker reads it): refused when an
-    estimator of ``names`` does not take dropouts (``takes_dropouts``: the snapshot
-    estimators would paste or fit the zeros), and a frame whose every PMU is one always
-    (nothing to estimate from)."""
+    in a frame from ``start`` on is a dropout filled with zeros (as the tracker reads it):
+    refused when an estimator of ``names`` does not take dropouts (``takes_dropouts``: the
+    snapshot estimators would paste or fit the zeros), and a frame whose every PMU is one
+    always (nothing to estimate from).  Frames before ``start`` only feed the monitor,
+    which holds the last reading over a dropout (:func:`_monitor_signal`)."""
     pmu = streams.pmu
     re = np.flatnonzero(pmu.kind == "v_re")
     im_of = {int(pmu.bus[i]): int(i) for i in np.flatnonzero(pmu.kind == "v_im")}
@@ -205,6 +206,7 @@ def _check_dropouts(streams: Streams, names: tuple) -> None:
     re, im = (np.array(c) for c in zip(*pairs))
     values = np.asarray(streams.pmu_values, dtype=float)
     low = np.hypot(values[:, re], values[:, im]) < DROPOUT_VM
+    low[:start] = False
     if not low.any():
         return
     k, g = (int(i) for i in np.argwhere(low)[0])
@@ -277,9 +279,9 @@ def run_estimators(streams: Streams, *, names=None, method: str = "paper", monit
         needs one finite row of ``pmu_values`` per instant of its scenario, one of
         ``scada_values`` per scan, and strictly increasing ``scada_frames``.  A PMU whose
         voltage phasor reads below :data:`~pmuse_opt.tracking.DROPOUT_VM` p.u. (a dropout
-        filled with zeros) is taken only by ``"tracking"``, which leaves it out; with any
-        other estimator such a stream is refused, and a frame whose every PMU is a dropout
-        always.
+        filled with zeros) at a frame from ``start`` on is taken only by ``"tracking"``,
+        which leaves it out; with any other estimator such a stream is refused, and a frame
+        whose every PMU is a dropout always.
     names : sequence of str, optional
         Estimators to run, names of :data:`~.registry.ESTIMATORS` (default all).
     method : str
@@ -323,7 +325,7 @@ def run_estimators(streams: Streams, *, names=None, method: str = "paper", monit
     xtol = check_real(xtol, "xtol", nonnegative=True)
     names, start, mon_col, monitor = _checked(streams, names, method, monitor, monitor_bus,
                                               max_iter, start, progress)
-    _check_dropouts(streams, names)
+    _check_dropouts(streams, names, start)
     # Models built once; only targets and weights change from frame to frame.
     net, pmu, scada = streams.scenario.net, streams.pmu, streams.scada
     ms_scan = MeasurementSet.concat([scada, pmu])
