@@ -639,15 +639,18 @@ class _AugmentedStep:
         # nu = c nu'): else the Schur complement J_e K^-1 J_e^T is ~1/||K|| and its pivots
         # look singular to the pivot test
         self._c = c = (s.scale + lam) / s.je_norm
+        # c^2 d, without the overflow of c^2 where the weights are scaled by 1e-80 (c 1e154)
+        with np.errstate(over="ignore"):  # inf where lam itself is ~1e158: a singular step
+            dd = c * c * s.d if math.isfinite(c * c) else c * (c * s.d)
         if s.dense:
             K = np.array(s.G, dtype=float, copy=True)
             K[np.diag_indices(n)] += lam
             Je = c * np.asarray(s.Je)
-            M = np.block([[K, Je.T], [Je, -np.diag(c * (c * s.d))]])
+            M = np.block([[K, Je.T], [Je, -np.diag(dd)]])
         else:
             K = sp.csc_matrix(s.G) + lam * sp.identity(n, format="csc")
             Je = c * sp.csr_matrix(s.Je)
-            M = sp.bmat([[K, Je.T], [Je, -sp.diags(c * (c * s.d))]], format="csc")
+            M = sp.bmat([[K, Je.T], [Je, -sp.diags(dd)]], format="csc")
         self._solve = IndefiniteFactor(M).solve
         self._M, self._s, self._n = M, s, n
 
