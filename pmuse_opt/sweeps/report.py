@@ -223,7 +223,9 @@ def _plots(table, out: str, every=None) -> list[str]:
             ax.loglog(h.sigma, np.sqrt(h.mse), "-", marker=marker[method, crit], ms=4,
                       mfc="none", color=colour[method, crit], label=f"{method} / {crit}")
         b = g.drop_duplicates("sigma").sort_values("sigma")
-        ax.loglog(b.sigma, np.sqrt(b.crlb_trace), "k--", lw=1, label="sqrt(CRLB trace)")
+        # a tick at each sigma: a sweep of one sigma draws no dashed segment
+        ax.loglog(b.sigma, np.sqrt(b.crlb_trace), "k--", lw=1, marker="_", ms=10,
+                  label="sqrt(CRLB trace)")
         ax.set(title=f"{case}, {pl}" + ("" if ge == "none" else f", {ge}"),
                xlabel="sigma (p.u.)", ylabel="RMSE ||x_hat - x|| (p.u.)")
         ax.grid(True, which="both", lw=0.3)

@@ -126,3 +126,23 @@ def test_iterations_are_weighted_by_each_groups_successful_runs():
     nit, succ = _per_case_method(table)
     assert nit[("c", "m", "wls")] == pytest.approx(18 / 5, rel=1e-12)
     assert succ[("c", "m", "wls")] == pytest.approx(5 / 8, rel=1e-12)
+
+
+def test_error_vs_sigma_draws_the_bound_of_a_single_sigma(tmp_path, monkeypatch):
+    """A sweep of one sigma: the bound's line is one point, which a dashed line without a
+    marker leaves invisible (the legend listed it, the panel showed nothing).  It is drawn
+    at sqrt(tr C), C the Cramér–Rao bound of case14's full SCADA at sigma 0.01 with the
+    slack angle fixed: 5.67017078e-05 from a dense inverse of the Fisher matrix of
+    central-difference Jacobians of pypower's makeYbus injections and flows (computed
+    outside the package)."""
+    run_sweep(BASE | {"sigmas": [0.01], "seeds": 2}, tmp_path, workers=0, progress=False)
+    figs, save = [], Figure.savefig
+    monkeypatch.setattr(Figure, "savefig", lambda self, *a, **k: (figs.append(self),
+                                                                    save(self, *a, **k)))
+    sweep_report(tmp_path)
+    bound = [ln for ln in figs[0].axes[0].get_lines() if ln.get_label() == "sqrt(CRLB trace)"]
+    assert len(bound) == 1
+    line = bound[0]
+    assert line.get_marker() not in (None, "None", "", " ") and line.get_markersize() > 0
+    np.testing.assert_allclose(line.get_xdata(), [0.01])
+    np.testing.assert_allclose(line.get_ydata(), [np.sqrt(5.67017078e-05)], rtol=1e-6)
