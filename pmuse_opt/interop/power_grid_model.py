@@ -54,14 +54,19 @@ out of service.  Sensors on an out-of-service branch are refused.
 Branch rows are, in this order, the ``line`` rows, the ``generic_branch`` rows and the
 ``transformer`` rows, each in table order: ``MeasurementSet.branch`` indexes that list.
 
-* ``source`` (status 1): the first is the reference bus (type 3) with ``VM = u_ref`` and
-  ``VA = u_ref_angle`` (degrees); further source nodes are PV buses; each source is a
-  generator row.  A node without a path to the reference over branches in service at both
-  ends (PGM leaves it at ``u = 0``) is refused, naming its node id.  The source impedance
+* ``source`` (status 1): its node is a reference bus (type 3) with ``VM = u_ref`` and
+  ``VA = u_ref_angle`` (degrees), of the first source at that node; each source is a
+  generator row.  Of several source nodes the power flow holds every magnitude and angle (as
+  PGM's sources do), the estimate only the slack's (the first source node in node order).
+  A node without a path to the first source node (in node order) over branches in service
+  at both ends (PGM leaves it at ``u = 0``) is refused, naming its node id.  The source impedance
   (``sk``, ``rx_ratio``) is not represented: it is outside the network the estimator sees
   (the source's injection is a free unknown).
 * ``sym_load`` / ``sym_gen`` (status 1): ``PD, QD`` (MW, MVAr) = loads minus generators,
   ``p_specified, q_specified`` (W, var), NaN read as 0.  They do not enter the estimate.
+  The ``type`` (``LoadGenType``) is checked but not kept: the Network's loads are constant
+  power, so ``solve_power_flow`` differs from PGM's power flow at const_impedance and
+  const_current loads (the estimate does not use load models).
   A node without source where they give ``PD = QD = 0`` (NaN powers, as a state-estimation
   input may leave them, or powers that cancel) gets a generator row with ``PG = QG = 0``:
   it is then not a zero-injection bus of the Network (:func:`pmuse_opt.place_pmus`,
@@ -106,7 +111,8 @@ for each (PGM's ``power_sigma^2 / 2`` variance), divided by ``S_base``.  A senso
 is infinite is disabled in PGM and left out here.  Refused: ``shunt`` and three-winding
 terminal types, local-angle current sensors (their phasor depends on the estimated voltage
 angle), a measured object of the wrong type or out of service, NaN measured values,
-non-positive or NaN sigmas.
+non-positive or NaN sigmas, an input current magnitude of 0 without an angle (its ``im2``
+sigma would be 0; a scenario's 0 keeps the input's sigma).
 
 PGM takes a node with no in-service load, generator or source as an exact zero injection:
 such nodes get ``p_inj = q_inj = 0`` pseudo-measurements (source ``"pseudo"``, sigma
@@ -438,16 +444,16 @@ def _network(pgm, data, ids, s_base, freq):
                        lambda r: f"`u_ref_angle` must be finite; got {ang[r]}")
             for r in np.flatnonzero(on):
                 b = nd[r]
-                if not (bus_type == 3).any():
+                if bus_type[b] != 3:  # PGM's source holds magnitude and angle
                     bus_type[b] = 3
                     vm[b], va[b] = uref[r], math.degrees(ang[r])
-                elif bus_type[b] != 3:
-                    bus_type[b] = 2
-                    vm[b] = uref[r]
                 gen.append([bus_id[b], 0, 0, 0, 0, uref[r], s_base / 1e6, 1, 0, 0])
             connected[nd[on]] = True
         elif comp in ("sym_load", "sym_gen"):
             sign = 1.0 if comp == "sym_load" else -1.0
+            _fail_rows(CaseError, comp, t, ~np.isin(t["type"], (0, 1, 2)),
+                       lambda r: f"`type` must be a LoadGenType (0 const_power, 1 "
+                                 f"const_impedance, 2 const_current); got {int(t['type'][r])}")
             for fld in ("p_specified", "q_specified"):
                 v = t[fld].astype(float)
                 _fail_rows(CaseError, comp, t, np.isinf(v),
@@ -557,6 +563,10 @@ def _branch_params(comp, t, u_f, u_t, s_base, freq):
     clock = t["clock"].astype(int)
     _fail_rows(CaseError, comp, t, (clock < 0) | (clock > 12),
                lambda r: f"`clock` must be 0..12; got {clock[r]}")
+    for fld in ("winding_from", "winding_to"):
+        _fail_rows(CaseError, comp, t, ~np.isin(t[fld], (0, 1, 2, 3, 4)),
+                   lambda r, f=fld: f"`{f}` must be a WindingType (0 wye, 1 wye_n, 2 delta, "
+                                    f"3 zigzag, 4 zigzag_n); got {int(t[f][r])}")
     wf, wt = t["winding_from"].astype(int), t["winding_to"].astype(int)
     wye_f, wye_t = np.isin(wf, (0, 1)), np.isin(wt, (0, 1))
     _fail_rows(CaseError, comp, t, (clock % 2 == 0) != (wye_f == wye_t),
@@ -597,8 +607,9 @@ def _branch_params(comp, t, u_f, u_t, s_base, freq):
 
 
 # ---------------------------------------------------------------------- sensors
-def _sensor_rows(pgm, data, ids, parts, s_base):
-    """The measurement rows of the sensors of ``data`` (see the module docstring)."""
+def _sensor_rows(pgm, data, ids, parts, s_base, *, values_only=False):
+    """The measurement rows of the sensors of ``data`` (see the module docstring);
+    ``values_only``: for a batch scenario, whose sigmas are the input's."""
     from power_grid_model import AngleMeasurementType as AMT
     from power_grid_model import MeasuredTerminalType as MTT
 
@@ -776,6 +787,11 @@ def _sensor_rows(pgm, data, ids, parts, s_base):
             m, s = im[r] / i_base, si[r] / i_base
             sd = "from" if frm else "to"
             if np.isnan(ia[r]):
+                if m == 0 and not values_only:
+                    raise E(f"component {comp!r} row {r} (id {int(t['id'][r])}): "
+                            f"`i_measured` is 0 without an angle: the first-order sigma "
+                            f"2 |i| s of the squared magnitude is 0 (give an angle, or leave "
+                            f"the sensor out)")
                 add("im2", -1, k, sd, m * m, 2 * m * s)
             else:
                 c, sn_ = math.cos(ia[r]), math.sin(ia[r])
@@ -917,7 +933,7 @@ def _batch_values(pgm, data, ids, parts, s_base, update_data, rows):
                 tab[f][pos[~keep]] = v[~keep]
             d[comp] = tab
         try:
-            r = _sensor_rows(pgm, d, ids, parts, s_base)
+            r = _sensor_rows(pgm, d, ids, parts, s_base, values_only=True)
         except MeasurementError as exc:
             raise MeasurementError(f"`update_data` scenario {s}: {exc}") from None
         out[s] = r["value"]
