@@ -605,6 +605,8 @@ _FUNCTION_LINE = re.compile(r"function\s*(?:\[\s*mpc\s*\]|mpc)\s*=\s*([A-Za-z]\w
 _ASSIGN = re.compile(r"mpc\.([A-Za-z]\w*)\s*=(?!=)\s*(.*)$")
 _INDEXED = re.compile(r"mpc\.(bus|gen|branch)\s*\((.*)\)\s*=(?!=)")
 _SCALAR = re.compile(r"(?:[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?|'[^']*'|\"[^\"]*\")\s*;?$")
+#: an entry of a read table as MATLAB writes a number literal (``Inf`` and ``NaN`` included)
+_ENTRY = re.compile(r"[-+]?(?:(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?|Inf|inf|NaN|nan)")
 #: MATPOWER's names (idx_bus, idx_gen, idx_brch) of the columns this package does not read
 _UNREAD_COLUMNS = {
     "bus": {"BUS_AREA", "ZONE", "VMAX", "VMIN", "LAM_P", "LAM_Q", "MU_VMAX", "MU_VMIN"},
@@ -759,10 +761,14 @@ def _literal_case_text(path: str, name: str) -> str:
     distribution cases convert ohms and kW), ``baseMVA``, ``bus``, ``gen`` or ``branch``
     assigned twice or by an expression, ``mpc`` itself assigned.  Other code (variables,
     ``if``/``end``, edits of unread columns such as case8387pegase's generator limits) is
-    left out.
+    left out, and so are the tables other than ``bus``, ``gen`` and ``branch``
+    (``mpc.gencost``, ``mpc.bus_name``, ...).  An entry of a read table that is not a number
+    literal (``Inf`` and ``NaN`` are) is refused, naming the line and the entry.
     """
     try:
-        with open(path, encoding="utf-8", errors="replace") as fh:
+        # utf-8-sig: a byte-order mark (Windows editors write one) is not part of the
+        # function line, which the file then seemed not to have
+        with open(path, encoding="utf-8-sig", errors="replace") as fh:
             raw = fh.read()
     except OSError as exc:
         raise CaseError(f"could not read case file {path!r}: {exc}") from None
@@ -803,9 +809,16 @@ def _literal_case_text(path: str, name: str) -> str:
                 if not r:
                     continue
                 if table_read:   # a ragged row: the parser's message named no row
-                    width = len(r.split())
+                    cells = r.split()
+                    width = len(cells)
                     shape.setdefault("width", width)
                     shape["row"] = shape.get("row", 0) + 1
+                    bad = [c for c in cells if not _ENTRY.fullmatch(c)]
+                    if bad:   # the parser made the table strings: row 0 column 0 was named
+                        raise CaseError(f"case {name!r}: line {n} of {path!r}: row "
+                                        f"{shape['row']} of `mpc.{table_field}` has "
+                                        f"{bad[0]!r}, which is not a number; load_case reads "
+                                        "number literals, not MATLAB expressions")
                     if width != shape["width"]:
                         raise CaseError(f"case {name!r}: line {n} of {path!r}: row "
                                         f"{shape['row']} of `mpc.{table_field}` has {width} "
@@ -851,6 +864,9 @@ def _literal_case_text(path: str, name: str) -> str:
                           "which replaces the first value")
             fields.setdefault(field, n)
             if value.startswith("[") or value.startswith("{"):
+                if read and value[0] == "{":
+                    refuse(n, f"assigns `mpc.{field}` a cell array {{...}}, not a matrix "
+                              f"[...]: {code!r}")
                 closing = "]" if value[0] == "[" else "}"
                 table_at, table_read, table_field, shape = len(out), read, field, {}
                 out.append(f"mpc.{field} = {value[0]}")
@@ -868,15 +884,17 @@ def _literal_case_text(path: str, name: str) -> str:
             continue
         rows(code[:end], n)
         rest = code[end + 1:].strip()
-        if not table_read and (re.fullmatch(r"'\s*;?", rest) or (
-                len(out) == table_at + 1 and rest in ("", ";"))):
-            # a transposed or empty table this package does not read (mpc.gencost = [...]',
-            # mpc.dcline = [], on which the parser failed)
+        if not table_read and (re.fullmatch(r"'\s*;?", rest) or rest in ("", ";")):
+            # a table this package does not read is left out: the parser failed on some
+            # (mpc.gencost = [...]', mpc.dcline = [], a one-line mpc.bus_name = {'a'; 'b'})
             del out[table_at:]
             closing = None
             continue
         if rest not in ("", ";"):
             refuse(n, f"has code after the closing {closing!r} of a table: {rest!r}")
+        if table_read and not shape.get("row"):   # the parser: "max() arg is an empty sequence"
+            raise CaseError(f"case {name!r}: line {n} of {path!r}: `mpc.{table_field}` has no "
+                            "rows")
         out.append(closing + ";")
         closing = None
     if closing is not None:
@@ -885,6 +903,9 @@ def _literal_case_text(path: str, name: str) -> str:
     if not function:
         raise CaseError(f"case {name!r}: {path!r} has no function line `function mpc = NAME`; "
                         "a MATPOWER case file is a function returning the struct mpc")
+    missing = [t for t in ("bus", "gen", "branch") if t not in fields]
+    if missing:   # the parser: "'CaseFrames' object has no attribute 'gen'"
+        raise CaseError(f"case {name!r}: {path!r} has no `mpc.{missing[0]}` table")
     return "\n".join(out) + "\n"
 
 
@@ -980,7 +1001,10 @@ def load_case(name_or_path) -> Network:
     CaseError
         For an unknown name, an unparsable file, a file with MATLAB code that changes the
         tables it reads (MATPOWER's distribution cases convert ohms and kW after their
-        tables: case33bw, case69, ...; see :func:`_literal_case_text`), naming the line,
+        tables: case33bw, case69, ...; see :func:`_literal_case_text`), a table entry that
+        is not a number literal, a ``bus``, ``gen`` or ``branch`` table that is empty,
+        missing or a cell array, or a file in MATPOWER's version 1 form (``function
+        [baseMVA, bus, gen, branch, ...] = NAME``, no ``mpc`` struct), naming the line,
         or invalid tables, naming the table,
         row, column and value: ``baseMVA <= 0`` or below the smallest normal float64; an
         entry that is not a real number (a string such as ``"1.5"``, a bool, a complex

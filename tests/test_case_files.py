@@ -8,6 +8,8 @@ parser does not.
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -99,6 +101,11 @@ def _variants():
                                      "\t5\t1.2\t1\n\t150\t600\t335\n]';\n",
         # an empty table that is not read ("max() arg is an empty sequence" from the parser)
         "empty dcline": base + "\nmpc.dcline = [];\nmpc.areas = [\n];\n",
+        # a byte-order mark (Windows editors write one) before the function line
+        "byte-order mark": "\ufeff" + base,
+        # a cell array on one line, as MATLAB reads it (the parser took it for one name)
+        "one-line bus_name": base + "\nmpc.bus_name = {" + "; ".join(
+            f"'Bus {i}'" for i in range(1, 10)) + "};\n",
         "unread column edited": base + "\n[GEN_BUS, PG, QG, QMAX, QMIN, VG, MBASE, GEN_STATUS, "
                                        "PMAX, PMIN] = idx_gen;\nfixed = 0;\nif fixed\n"
                                        "    mpc.gen(:, [PMAX, QMAX]) = 0;\nend\n",
@@ -156,6 +163,44 @@ def test_a_short_row_is_named_by_table_line_and_row(tmp_path, table):
                                            rf"has {width - 1} values where its first row has "
                                            rf"{width}"):
         _load(tmp_path, "\n".join(lines))
+
+
+@pytest.mark.parametrize("table, old, new, entry", [
+    ("branch", "\t0.085\t", "\tO.085\t", "O.085"),       # a letter O for a zero
+    ("branch", "\t0.085\t", "\t0.0.085\t", "0.0.085"),
+    ("gen", "\t-300\t", "\t- 300\t", "-"),               # MATLAB: 300 - 300, one value
+    ("bus", "\t1.1\t", "\t1.1*2\t", "1.1*2"),
+])
+def test_an_entry_that_is_not_a_number_is_named_by_its_line(tmp_path, table, old, new,
+                                                             entry):
+    """The parser turned such a table into strings, and the message named row 0 column 0
+    and its valid entry ('1')."""
+    lines = _case9_text().split("\n")
+    first = lines.index(f"mpc.{table} = [") + 1
+    k = next(k for k in range(first, len(lines)) if old in lines[k])
+    lines[k] = lines[k].replace(old, new, 1)
+    with pytest.raises(po.CaseError, match=rf"line {k + 1} of .*: row {k - first + 1} of "
+                                           rf"`mpc.{table}` has '{re.escape(entry)}', which "
+                                           "is not a number"):
+        _load(tmp_path, "\n".join(lines))
+
+
+@pytest.mark.parametrize("table", ["bus", "gen", "branch"])
+def test_a_missing_empty_or_cell_table_is_named(tmp_path, table):
+    """The parser's messages were "'CaseFrames' object has no attribute 'gen'" and "max()
+    arg is an empty sequence"."""
+    text = _case9_text()
+    i = text.index(f"mpc.{table} = [")
+    j = text.index("];", i) + 2
+    with pytest.raises(po.CaseError, match=rf"c9\.m' has no `mpc.{table}` table$"):
+        _load(tmp_path, text[:i] + text[j:])
+    line = text[:i].count("\n") + 1
+    with pytest.raises(po.CaseError, match=rf"line {line + 1} of .*: `mpc.{table}` has no rows"):
+        _load(tmp_path, text[:i] + f"mpc.{table} = [\n];" + text[j:])
+    with pytest.raises(po.CaseError, match=rf"line {line} of .* assigns `mpc.{table}` a cell "
+                                           r"array \{\.\.\.\}, not a matrix"):
+        _load(tmp_path, text[:i] + f"mpc.{table} = {{" + text[i + len(table) + 8:j - 2] + "};"
+              + text[j:])
 
 
 def test_expression_base_is_refused(tmp_path):
