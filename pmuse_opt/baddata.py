@@ -7,7 +7,8 @@ Notation: ``r = z - h(x_hat)`` are the residuals of the WLS estimate, ``R = diag
 
 * **chi-square test** (detection): ``J = sum_i (r_i / sigma_i)^2`` over the rows that are not
   precise (precise rows are constraints, :mod:`pmuse_opt.residuals`) is chi-square with
-  ``m - n`` degrees of freedom for Gaussian errors (``n`` free state coordinates);
+  ``m - n`` degrees of freedom for Gaussian errors (``n`` free state coordinates; less the
+  dependent precise rows, which constrain only their rank);
   alarm when the p-value ``P(chi2_{m-n} >= J) < alpha``;
 * **residual covariance** ``Omega = R - H G^{-1} H^T``, so that
   ``Omega_ii = sigma_i^2 (1 - K_ii)``; ``K_ii`` comes from the sparse ``LDL^T`` factor of
@@ -73,7 +74,7 @@ class BadDataRound:
     chi2 : float
         ``J = ||eps||^2`` of the estimate.
     dof : int
-        ``m - n``.
+        ``m - n`` (less the dependent precise rows: they constrain only their rank).
     p_value : float
         ``P(chi2_dof >= J)`` (NaN if ``dof <= 0``).
     alarm : bool
@@ -368,7 +369,10 @@ def identify_bad_data(net, measurements: MeasurementSet, *, alpha: float = 0.01,
         nr = normalised_residuals(net, current, res, critical_tol=critical_tol, model=model)
         # precise rows are constraints: their eps is rounding over a tiny sigma, not a residual
         J = float(np.sum(nr.residual[~nr._precise] ** 2))
-        dof = int(kept.size - nr.n_free)
+        # dependent precise rows (PMUs sharing a bus voltage) constrain only their rank
+        dependent = int(np.count_nonzero(nr._precise)) - (0 if nr._W is None
+                                                           else int(nr._W.shape[1]))
+        dof = int(kept.size - nr.n_free - dependent)
         p, alarm = _chi_square(J, dof, alpha)
         rn = nr.normalised
         defined = np.isfinite(rn)

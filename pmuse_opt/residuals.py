@@ -31,7 +31,7 @@ import numpy as np
 
 from .build import build_model, model_targets
 from .errors import BadDataError, NotObservableError
-from .measurements import MeasurementSet
+from .measurements import MeasurementLabels, MeasurementSet
 from .network import Network
 from .quadratic import QuadraticModel
 from .linalg.normal import precise_rows
@@ -141,6 +141,11 @@ def _check_result(net, measurements: MeasurementSet, result) -> None:
     if not hasattr(result, "x") or not isinstance(getattr(result, "info", None), dict):
         raise BadDataError(f"`result` must be the EstimationResult of pmuse_opt.estimate(net, "
                            f"measurements); got {type(result).__name__}")
+    criterion = result.info.get("criterion", "wls")
+    if criterion != "wls":
+        raise BadDataError(f"`result` is a criterion={criterion!r} fit: the normalised "
+                           "residuals are those of a WLS estimate (a robust fit reports its "
+                           "gross errors in info['rejected'])")
     other_net = getattr(result, "net", None)
     if isinstance(other_net, Network) and not _same_network(other_net, net):
         raise BadDataError(f"`result` is an estimate on another network ({other_net.name}, "
@@ -162,11 +167,13 @@ def normalised_residuals(net, measurements: MeasurementSet, result, *,
     measurements : MeasurementSet
         The set the estimate was computed from.
     result : EstimationResult
-        Its WLS estimate (``result.x``; ``result.info["fixed"]``).
+        Its WLS estimate (``result.x``; ``result.info["fixed"]``); a ``criterion="lav"`` or
+        ``"huber"`` fit is refused with :class:`BadDataError`.
     critical_tol : float
         ``1 - K_ii <= critical_tol`` marks a critical measurement.
     model : QuadraticModel, optional
-        ``build_model(net, measurements)`` if already built.
+        ``build_model(net, measurements)`` if already built (a model of other meters, or of
+        a correlated pair with another sigma ratio, is refused with :class:`BadDataError`).
     """
     t0 = time.perf_counter()
     if not isinstance(net, Network):
@@ -188,6 +195,15 @@ def normalised_residuals(net, measurements: MeasurementSet, result, *,
                else type(model).__name__)
         raise BadDataError(f"`model` must be build_model(net, measurements), a QuadraticModel "
                            f"with n = {2 * net.n_bus}, m = {len(measurements)}; got {got}")
+    elif isinstance(model.labels, MeasurementLabels):
+        k = model.labels.first_difference(measurements)
+        if k is not None:
+            own, theirs = model.labels[k], measurements.describe(k)
+            why = (f"its row {k} is {own}, the set's {theirs}" if own != theirs else
+                   f"row {k} ({own}) is a correlated pair's second row with another sigma "
+                   f"ratio to its first (the model's whitened row holds it)")
+            raise BadDataError(f"`model` was built for other meters than `measurements`: "
+                               f"{why}; pass build_model(net, measurements) or no model")
     try:
         x = np.asarray(result.x, dtype=float)
     except (TypeError, ValueError):
