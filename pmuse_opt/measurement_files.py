@@ -599,7 +599,13 @@ def read_measurements(source, net: Network, *, unit: str = "pu", angle_unit: str
             out.append(dict(rec, kind=re_kind, value=v * ca, sigma=math.sqrt(c11)))
             second = dict(rec, kind=im_kind, value=v * sn, sigma=math.sqrt(c22))
             if correlated:
-                second.update(partner=len(out) - 1, rho=c12 / math.sqrt(c11 * c22))
+                rho = c12 / math.sqrt(c11 * c22)
+                if not abs(rho) < 1.0:  # v sa negligible beside s: one direction, no angle
+                    row.fail(f"`value` {value} is so small beside `sigma` {sigma} that the "
+                             f"Cartesian pair's covariance is singular (rho {rho:+.0f}): the "
+                             f"angle of a phasor near 0 carries no information; give it as "
+                             f"{re_kind}/{im_kind} rows with their own sigmas")
+                second.update(partner=len(out) - 1, rho=rho)
             out.append(second)
             continue
         for col in ("angle", "sigma_angle"):

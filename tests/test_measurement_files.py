@@ -509,3 +509,22 @@ def test_a_correlation_on_a_converted_row_is_refused(rows, col):
         dict(kind="vm2", bus=1, value=1.06 ** 2, sigma=0.02),
         dict(kind="vm2", bus=2, value=1.045 ** 2, sigma=0.02, partner=0, rho=0.5)]), net)
     assert ms.partner.tolist() == [-1, 0] and ms.rho.tolist() == [0.0, 0.5]
+
+
+def test_a_polar_phasor_near_zero_is_refused_naming_its_row():
+    # |I| = 1e-16 pu beside sigma 0.01: (v sigma_angle)^2 vanishes beside sigma^2, the pair's
+    # first-order covariance is rank one (closed form: rho = +-1 exactly in float64); the
+    # error named a `rho` the file never gave
+    net = po.load_case("case14")
+    rows = [dict(kind="p_inj", bus=2, value=0.2, sigma=0.01),
+            dict(kind="i_phasor", from_bus=1, to_bus=2, side="from", value=1e-16, sigma=0.01,
+                 angle=-10.0, sigma_angle=0.1, unit="pu deg")]
+    c, s = math.cos(math.radians(-10)), math.sin(math.radians(-10))
+    v, sa = 1e-16, math.radians(0.1)
+    c11, c22 = (c * 0.01) ** 2 + (v * s * sa) ** 2, (s * 0.01) ** 2 + (v * c * sa) ** 2
+    assert abs(c * s * (0.01 ** 2 - (v * sa) ** 2) / math.sqrt(c11 * c22)) == 1.0
+    with pytest.raises(MeasurementError, match=r"row 1 \(i_phasor\).*covariance is singular"):
+        read_measurements(pd.DataFrame(rows), net)
+    rows[1]["value"] = 1e-3   # small but resolvable: read, with |rho| < 1
+    ms = read_measurements(pd.DataFrame(rows), net)
+    assert ms.kind.tolist() == ["p_inj", "i_re", "i_im"] and abs(ms.rho[2]) < 1.0
