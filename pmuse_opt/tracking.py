@@ -387,6 +387,7 @@ from scipy.sparse.linalg import splu
 from .build import build_model
 from .errors import MeasurementError, ModelError
 from .linalg.chordal import ChordalPlan, RowPairs
+from .measurement_files import VM_MAX
 from .measurements import PHASOR_KINDS, SQUARED_KINDS, MeasurementSet, float_or_inf
 from .network import Network
 
@@ -1206,6 +1207,8 @@ class Tracker:
         self.is_pmu = np.asarray(layout.source == "pmu")
         self.is_linear = np.isin(layout.kind, PHASOR_KINDS)
         self._squared = np.isin(layout.kind, SQUARED_KINDS)  # vm2, im2: values >= 0
+        # the voltage phasors' parts: at most VM_MAX p.u. (above: kV read as p.u.)
+        self._vparts = np.flatnonzero(np.isin(layout.kind, ("v_re", "v_im")))
         self._dropouts = _dropout_groups(net, layout, self.is_linear)
         self._h0 = self.model.evaluate(np.append(np.zeros(self.n), 1.0))  # 0 for phasors
         self._L = None if form == "information" else \
@@ -1219,9 +1222,15 @@ class Tracker:
             raise ModelError(f"Tracker `x0` must be a real vector of length {self.n} (or "
                              f"{self.n // 2} complex voltages); got dtype {x0.dtype}")
         x0 = x0.astype(float)
-        if x0.shape != (self.n,) or not np.all(np.isfinite(x0)):
+        if x0.shape != (self.n,):
             raise ModelError(f"Tracker `x0` must be a finite vector of length {self.n}; got "
                              f"shape {x0.shape}")
+        bad = np.flatnonzero(~np.isfinite(x0))
+        if bad.size:
+            i = int(bad[0])
+            raise ModelError(f"Tracker `x0` must be finite; entry {i} (the "
+                             f"{'real' if i < self.N else 'imaginary'} part at bus "
+                             f"{int(net.bus_ids[i % self.N])}) is {x0[i]}")
         self.x = x0
         # covariance in the coordinates y = T x of the transition (T = I in voltage space);
         # transition="trend": of (y, v), the slopes v of the noise rows after y
@@ -1411,6 +1420,12 @@ class Tracker:
                 raise MeasurementError(f"Tracker.step `values` row {int(neg[0])} "
                                        f"({self.layout.describe(int(neg[0]))}) is a squared "
                                        f"magnitude and must be >= 0; got {z[neg[0]]}")
+        big = self._vparts[np.abs(z[self._vparts]) > VM_MAX]   # NaN (absent) is not
+        if big.size:
+            i = int(big[0])
+            raise MeasurementError(f"Tracker.step `values` row {i} ({self.layout.describe(i)}) "
+                                   f"is a voltage phasor part of {z[i]} p.u., above {VM_MAX:g} "
+                                   f"p.u.: is the unit right (kV read as p.u.)?")
         if not pat.has_phasor:
             raise MeasurementError("Tracker.step needs at least one PMU phasor value per step "
                                    "(the angle reference); got none (a scan without PMU "
@@ -1431,9 +1446,13 @@ class Tracker:
             except ValueError:
                 raise MeasurementError(f"Tracker.step `taken_at` must be one time stamp or "
                                        f"{self.m}; got {np.shape(ta)}") from None
-            if np.any(~np.isfinite(ta[present])) or np.any(ta[present] > t + 1e-12):
+            late = np.flatnonzero(present & ~(np.isfinite(ta) & (ta <= t + 1e-12)))
+            if late.size:
+                i = int(late[0])
+                more = f" (and {late.size - 1} more)" if late.size > 1 else ""
                 raise MeasurementError(f"Tracker.step `taken_at` must be finite time stamps "
-                                       f"not after t={t}; got {ta[present][:4]} ...")
+                                       f"not after t={t}; row {i} "
+                                       f"({self.layout.describe(i)}) has {ta[i]}{more}")
             tau = np.maximum(np.where(present, t - ta, 0.0), 0.0)
             if not tau.any():
                 tau = None
@@ -1450,8 +1469,12 @@ class Tracker:
             if truth.shape != (self.n,):
                 raise ModelError(f"Tracker.step `truth` must be N complex voltages or a 2N "
                                  f"state; got shape {np.shape(truth)}")
-            if not np.all(np.isfinite(truth)):
-                raise ModelError("Tracker.step `truth` must be finite; got NaN or infinity")
+            bad = np.flatnonzero(~np.isfinite(truth))
+            if bad.size:
+                i = int(bad[0])
+                raise ModelError(f"Tracker.step `truth` must be finite; entry {i} (the "
+                                 f"{'real' if i < self.N else 'imaginary'} part at bus "
+                                 f"{int(self.net.bus_ids[i % self.N])}) is {truth[i]}")
         return float(t), z, present, pat, tau, truth
 
     def _resolves(self, rows, linear) -> bool:
@@ -1500,9 +1523,10 @@ class Tracker:
             N voltages or 2N finite numbers, or a numerical failure of the update.
         MeasurementError
             ``values`` not ``len(layout)`` real numbers (NaN for an absent row; no
-            infinity) with at least one PMU phasor that is not a dropout, or ``taken_at``
-            not real time stamps (one, or one per row) none after ``t``; all checked
-            before any work.
+            infinity) with at least one PMU phasor that is not a dropout, a ``v_re`` or
+            ``v_im`` value above ``VM_MAX`` (3) p.u. in magnitude (a unit error), or
+            ``taken_at`` not real time stamps (one, or one per row) none after ``t``; all
+            checked before any work.
         """
         if alarm is not False and alarm is not True and not isinstance(alarm, np.bool_):
             raise ModelError(f"Tracker.step `alarm` must be True or False; got {alarm!r:.60}")
