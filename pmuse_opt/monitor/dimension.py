@@ -271,7 +271,10 @@ def correlation_dimension(x, *, dim: int, lag: int = 1, theiler: int | None = No
     distinct sample values, below which ``C`` counts only coincident vectors and is flat), the
     window spanning ``min_decades`` decades on which ``log C`` is most linear (smallest RMS
     residual); if the usable radii span less than that, all of them are fitted (at least 4
-    radii are needed, else :class:`MonitorError`). This rule
+    radii are needed, else :class:`MonitorError`). A leading plateau of ``C`` (delay vectors
+    that repeat: a series periodic on the sampling grid, e.g. a sine of 100 samples per
+    period, or held values) is left out but for its last radius; the rest must then span
+    ``min_decades``, else :class:`MonitorError`. This rule
     reproduced Hénon (1.21), Lorenz (2.05) and the growth of ``D2`` with ``dim`` for white
     noise on series of 6 000–12 000 points. The spread over initial conditions is that of the
     data, not of the rule: over 20 random initial conditions at
@@ -336,6 +339,25 @@ def correlation_dimension(x, *, dim: int, lag: int = 1, theiler: int | None = No
                            f"the series (n = {arr.size}) is too short, too coarsely quantised, "
                            f"or `radii` misses the scaling range")
     use = np.arange(use[0], use[-1] + 1)
+    # A series periodic on the sampling grid (a sine of P samples per period) repeats its
+    # delay vectors, exactly or to rounding: C is flat (only the repeats, C = 1/P) from the
+    # smallest radius up to the spacing of distinct vectors, and a line fits that plateau
+    # exactly (slope 0).  The plateau is not used, except its last radius, where C starts to
+    # grow; what is left must span `min_decades` (the steps of C between the P vectors
+    # bias the slope upwards on a shorter range: 1.14 for P = 100, 1.70 for P = 30).
+    flat = 0
+    while flat + 1 < use.size and counts[use[flat]] == counts[use[flat + 1]]:
+        flat += 1
+    if flat:
+        use = use[flat:]
+        if use.size < 4 or log_r[use[-1]] - log_r[use[0]] < min_decades * np.log(10.0) - 1e-12:
+            raise MonitorError(f"`x` repeats its delay vectors (periodic on the sampling grid or "
+                               f"held values: C = {csum[use[0]]:.3g}, flat up to radius "
+                               f"{r[use[0]]:g}); "
+                               f"above that plateau the radii up to C = {max_csum} span "
+                               f"{(log_r[use[-1]] - log_r[use[0]]) / np.log(10.0):.2f} of the "
+                               f"{min_decades:g} decades needed: more samples per period, or "
+                               f"pass `fit_range`")
     u, v = log_r[use], np.log(csum[use])
     span = min(min_decades * np.log(10.0), u[-1] - u[0])
     a, b, slope, _, rms = most_linear_window(u, v, span)

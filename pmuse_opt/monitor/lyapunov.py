@@ -37,7 +37,7 @@ from .embedding import (
     nearest_outside_window,
 )
 
-__all__ = ["lyapunov_exponent", "LyapunovResult", "divergence_curve"]
+__all__ = ["lyapunov_exponent", "LyapunovResult", "divergence_curve", "coincident_distance"]
 
 
 @dataclass(frozen=True)
@@ -73,12 +73,15 @@ class LyapunovResult:
     theiler: int
 
 
-def divergence_curve(points: np.ndarray, horizon: int, theiler: int) -> np.ndarray:
+def divergence_curve(points: np.ndarray, horizon: int, theiler: int, *,
+                     tiny: float = 0.0) -> np.ndarray:
     """Rosenstein's ``y(k)``, ``k = 0 .. horizon``, for delay vectors ``points``.
 
     Only vectors ``i < M - horizon`` take part (both trajectories must last ``horizon`` steps);
-    their neighbours are searched among the same vectors. Pairs at distance zero are ignored
-    at every ``k`` (their logarithm is undefined).
+    their neighbours are searched among the same vectors. Pairs at distance ``<= tiny`` are
+    ignored at every ``k`` (at zero their logarithm is undefined; just above it, the
+    distance of two repeats of a series periodic on the sampling grid is rounding, whose
+    random growth looks like divergence).
     """
     m = points.shape[0] - horizon
     base = points[:m]
@@ -88,9 +91,18 @@ def divergence_curve(points: np.ndarray, horizon: int, theiler: int) -> np.ndarr
     y = np.empty(horizon + 1)
     for k in range(horizon + 1):
         d = np.sqrt(np.sum((points[i + k] - points[j + k]) ** 2, axis=1))
-        d = d[d > 0]
+        d = d[d > tiny]
         y[k] = float(np.mean(np.log(d))) if d.size else np.nan
     return y
+
+
+def coincident_distance(x: np.ndarray) -> float:
+    """Distance up to which two delay vectors of ``x`` count as coincident: ``1e-9`` of the
+    series' range.  ``sin(2 pi k / P)`` repeats every ``P`` samples only to rounding (its
+    repeats are 1e-15 apart at ``k`` ~ 1e3, growing with ``k``); distances that small carry
+    no dynamics (on such a sine, ``P`` = 15-200, they gave exponents of 0.04-0.13 instead of
+    0)."""
+    return 1e-9 * float(np.max(x) - np.min(x))
 
 
 def _line(ks: np.ndarray, ys: np.ndarray) -> tuple[float, float]:
@@ -208,6 +220,7 @@ def lyapunov_exponent(x, *, dim: int, lag: int = 1, theiler: int | None = None,
     m = _embedded_length(arr.size, dim, lag)
     if theiler is None:
         theiler = _default_theiler(arr, dim, lag)
+    given_horizon = horizon
     if horizon is None:
         horizon = max(2, min(max(20, 10 * theiler), m // 4))
     if m - horizon < 2 * theiler + 3:
@@ -219,15 +232,24 @@ def lyapunov_exponent(x, *, dim: int, lag: int = 1, theiler: int | None = None,
         raise MonitorError(f"`fit_range` must be (k_lo, k_hi) with 0 <= k_lo < k_hi <= "
                            f"horizon = {horizon}; got {fit_range}")
     if fit_range is None:
-        if skip is None:
+        default_skip = skip is None
+        if default_skip:
             skip = 1 if lag == 1 else lag
+        if skip >= horizon - 2 and default_skip:  # `skip` not given: name what was
+            what = (f"`horizon` = {horizon}" if given_horizon is not None else
+                    f"`x` is too short for the automatic fit: its `horizon` = {horizon} (a "
+                    f"quarter of its {m} delay vectors, n = {arr.size}, `dim` = {dim})")
+            raise MonitorError(f"{what} must exceed skip + 2 = {skip + 2} (the default "
+                               f"`skip` for `lag` = {lag}); pass a longer `x`, a larger "
+                               f"`horizon` or a `fit_range`")
         if skip >= horizon - 2:
             raise MonitorError(f"`skip` must be below horizon - 2 = {horizon - 2}; got {skip}")
     points = delay_embed(arr, dim, lag)
-    y = divergence_curve(points, horizon, theiler)
+    y = divergence_curve(points, horizon, theiler, tiny=coincident_distance(arr))
     if np.any(~np.isfinite(y)):
-        raise MonitorError("`x` has only coincident neighbours (zero distances); "
-                           "it is constant or periodic on the sampling grid")
+        raise MonitorError("`x` has only coincident neighbours (zero distances, or rounding "
+                           "below 1e-9 of its range); it is constant or periodic on the "
+                           "sampling grid")
     steps = np.arange(horizon + 1)
     if fit_range is not None:
         slope, rms = _line(steps[lo: hi + 1].astype(float), y[lo: hi + 1])

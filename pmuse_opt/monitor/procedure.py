@@ -88,7 +88,7 @@ from .embedding import (
     delay_embed,
     mutual_information_lag,
 )
-from .lyapunov import _auto_fit
+from .lyapunov import _auto_fit, coincident_distance
 
 __all__ = ["scada_weight", "MonitorState", "SituationalAwareness"]
 
@@ -382,12 +382,13 @@ class SituationalAwareness:
         j = nearest_outside(points, m - horizon, theiler)
         i = np.flatnonzero(j >= 0)
         dist = track_distances(points, i, j[i], horizon)
-        if dist.size and dist.min() > 0:
+        tiny = coincident_distance(values)
+        if dist.size and dist.min() > tiny:
             y = np.log(dist).mean(axis=1) if i.size else np.full(horizon + 1, np.nan)
-        else:  # zero distances are left out of each step's mean
+        else:  # coincident (zero or rounding) distances are left out of each step's mean
             y = np.empty(horizon + 1)
             for k in range(horizon + 1):
-                d = dist[k][dist[k] > 0]
+                d = dist[k][dist[k] > tiny]
                 y[k] = float(np.mean(np.log(d))) if d.size else np.nan
         if np.any(~np.isfinite(y)):
             return np.nan

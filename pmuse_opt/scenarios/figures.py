@@ -316,11 +316,13 @@ class Fig8:
     alarm_delays : list
         Per event, the delay of the first alarm after it (None if none came).
     alarms_outside_events : list of float
-        Alarms more than :data:`ALARM_WINDOW_S` after every event (false alarms).
+        Alarms not within :data:`ALARM_WINDOW_S` after an event (false alarms; an alarm
+        before the first event among them).
     exponents : list of dict
         Per alarm: ``alarm_s``, ``first_exponent_s`` (time of the first exponent),
         ``exponent_per_s``, ``relevant_data_s`` (``1 / lambda`` if positive, else None) and
-        ``median_exponent_until_next_event``.
+        ``median_exponent_until_next_event`` (the median of the exponents until the next
+        alarm, which restarts the data of step 3).
     """
 
     t: np.ndarray = field(repr=False)

@@ -141,3 +141,19 @@ def test_too_few_usable_radii_is_refused_as_a_too_short_series():
     x = np.random.default_rng(0).standard_normal(200)
     with pytest.raises(MonitorError, match=r"fewer than 4 radii .*\(n = 200\) is too short"):
         correlation_dimension(x, dim=2)
+
+
+def test_sine_periodic_on_the_sampling_grid_is_not_fitted_on_its_repeat_plateau():
+    # sin(2 pi k / P) repeats its delay vectors every P samples (to rounding): C = 1/P is flat
+    # from the smallest radius up to the spacing of the P distinct vectors, and the automatic
+    # rule fitted that plateau, D2 = 4e-31 for P = 200, where a closed curve has D2 = 1.
+    n, P = 10_000, 200
+    k = np.arange(n)
+    res = correlation_dimension(np.sin(2 * np.pi * k / P), dim=3, lag=P // 4)
+    np.testing.assert_allclose(res.value, 1.0, atol=0.05)
+    # reference: a sine of 141.42 samples per period (no repeats) gives 1 too
+    ref = correlation_dimension(np.sin(2 * np.pi * k / (100 * np.sqrt(2))), dim=3, lag=35)
+    np.testing.assert_allclose(ref.value, 1.0, atol=0.05)
+    # P = 100: above the plateau less than a decade of radii is left; refused, not 0
+    with pytest.raises(MonitorError, match="repeats its delay vectors"):
+        correlation_dimension(np.sin(2 * np.pi * k[:8000] / 100), dim=3, lag=25)

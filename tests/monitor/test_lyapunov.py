@@ -68,3 +68,31 @@ def test_noisy_fixed_point_has_no_positive_exponent():
 def test_lyapunov_rejects_bad_input(henon, kwargs, message):
     with pytest.raises(MonitorError, match=message):
         lyapunov_exponent(henon[:1000], **kwargs)
+
+
+def test_sine_periodic_on_the_sampling_grid_is_refused_not_given_a_positive_exponent():
+    # sin(2 pi k / P) repeats every P samples only to rounding (1e-15 apart): each vector's
+    # nearest neighbour is its repeat, the rounding grows at random, and the exponent came
+    # out 0.04-0.13 per unit time (P = 15-200) where a sine has 0; the docstring's refusal
+    # of a series periodic on the sampling grid now applies to it
+    k = np.arange(6000)
+    for P, dt in ((30, 1 / 30), (100, 0.01)):
+        with pytest.raises(MonitorError, match="periodic on the sampling grid"):
+            lyapunov_exponent(np.sin(2 * np.pi * k / P), dim=3, lag=P // 4, dt=dt)
+    # the same sine off the grid (no repeats): exponent 0 (closed form), as before
+    res = lyapunov_exponent(np.sin(2 * np.pi * k / (100 * 1.0137)), dim=3, lag=25, dt=0.01)
+    assert abs(res.value) < 1e-3
+
+
+def test_too_short_series_is_named_not_a_skip_the_user_never_gave():
+    # n = 12, dim 2: the default horizon is a quarter of the 11 delay vectors, 2, and the
+    # refusal read "`skip` must be below horizon - 2 = 0; got 1" although no skip was passed
+    x = np.random.default_rng(1).standard_normal(12)
+    with pytest.raises(MonitorError, match=r"`x` is too short .*n = 12") as info:
+        lyapunov_exponent(x, dim=2)
+    assert "got 1" not in str(info.value)
+    with pytest.raises(MonitorError, match=r"^`horizon` = 3 must exceed skip \+ 2 = 3"):
+        lyapunov_exponent(np.random.default_rng(1).standard_normal(500), dim=2, horizon=3)
+    with pytest.raises(MonitorError, match=r"`skip` must be below horizon - 2 = 18; got 30"):
+        lyapunov_exponent(np.random.default_rng(1).standard_normal(500), dim=2, horizon=20,
+                          skip=30)

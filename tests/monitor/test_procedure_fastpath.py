@@ -94,3 +94,18 @@ def test_kernels_equal_the_library_pieces():
             ref = np.sqrt(np.sum((points[i + k] - points[j[i] + k]) ** 2, axis=1))
             # summed in order by a compiled loop, numpy's own order: a few ulps apart
             np.testing.assert_allclose(d[k], ref, rtol=8 * np.finfo(float).eps, atol=0)
+
+
+def test_exponent_of_a_window_periodic_on_the_sampling_grid_is_not_positive():
+    # a 4 s window (120 samples at 30 Hz) of sin(2 pi k / P): the repeats are 1e-15 apart
+    # (rounding), and their random growth gave the step-3 exponent 0.16 /s (P = 15) and
+    # 0.58 /s (P = 30) where a sine has 0; like lyapunov_exponent, which refuses the window,
+    # the monitor now has no exponent there (NaN)
+    k = np.arange(120)
+    for P in (15, 30):
+        m = SituationalAwareness(window=120, every=6, min_history=6, persistence=2,
+                                 lag=P // 4, theiler=P // 2)
+        x = np.sin(2 * np.pi * k / P)
+        assert np.isnan(m._exponent_now(x, k / 30.0))
+        with pytest.raises(MonitorError, match="periodic on the sampling grid"):
+            lyapunov_exponent(x, dim=3, lag=P // 4, theiler=P // 2, dt=1 / 30)

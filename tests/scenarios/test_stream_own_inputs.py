@@ -352,3 +352,27 @@ def test_a_dropout_before_start_only_reaches_the_monitor():
     with pytest.raises(ScenarioError, match=f"frame {start + 1}, the PMU at bus 6 reads"):
         run_estimators(_zeroed(st, start + 1, bus=6), names=("intuitive",),
                        method="curvilinear", monitor_bus=9, start=start)
+
+
+def test_a_monitor_fed_before_is_refused_not_continued():
+    """``monitor`` must be fresh (the docstring): one already fed by ``monitor_states`` over
+    the same stream failed at frame 0 with the monitor's "`t` must increase strictly", and
+    one fed over an earlier stream was carried on silently, with that stream's lag, history
+    and alarms (here its alarm count).  Both are refused before the first frame."""
+    from pmuse_opt.scenarios import scenario_monitor
+
+    sc, st = case14_stream()
+    used = scenario_monitor(sc.rate)
+    monitor_states(st, monitor=used, monitor_bus=9)
+    with pytest.raises(ScenarioError, match=r"`monitor` must be fresh; it has been fed 60"):
+        run_estimators(st, names=("intuitive",), method="curvilinear", monitor=used,
+                       monitor_bus=9)
+    earlier = scenario_monitor(sc.rate)
+    for k in range(10):
+        earlier.update(-10.0 + k / sc.rate, float(k % 3))
+    with pytest.raises(ScenarioError, match="must be fresh"):
+        monitor_states(st, monitor=earlier, monitor_bus=9)
+    # a fresh one is taken and gives the states of the default monitor
+    got = monitor_states(st, monitor=scenario_monitor(sc.rate), monitor_bus=9)
+    ref = monitor_states(st, monitor_bus=9)
+    assert [s.weight for s in got] == [s.weight for s in ref]

@@ -54,7 +54,7 @@ def scenario_monitor(rate: float = 30.0) -> SituationalAwareness:
 def monitor_states(streams: Streams, *, monitor=None, monitor_bus: int = 12) -> list:
     """The monitor alone over ``streams``: one MonitorState per frame, as in a run.
 
-    Feeds ``monitor`` (default :func:`scenario_monitor`) with the measured ``v_im`` at
+    Feeds ``monitor`` (a fresh one, default :func:`scenario_monitor`) with the measured ``v_im`` at
     ``monitor_bus``, marking the SCADA scan frames, exactly as :func:`run_estimators` does,
     without estimating anything (the alarm statistics of Fig. 8 need only this).
     """
@@ -245,6 +245,10 @@ def _checked(streams, names, method, monitor, monitor_bus, max_iter, start, prog
     if monitor is not None and not isinstance(monitor, SituationalAwareness):
         raise ScenarioError(f"`monitor` must be a SituationalAwareness or None; got "
                             f"{type(monitor).__name__}")
+    if monitor is not None and monitor._count:  # its lag, history and alarms are another's
+        raise ScenarioError(f"`monitor` must be fresh; it has been fed {monitor._count} "
+                            f"samples already (the last at t = {monitor._t_last:g}): pass a "
+                            f"new SituationalAwareness")
     check_flag(progress, "progress")
     pmu = streams.pmu
     pmu_buses = sorted(set(pmu.bus[pmu.kind == "v_im"].tolist()))
@@ -289,7 +293,8 @@ def run_estimators(streams: Streams, *, names=None, method: str = "paper", monit
         ``"proposed"``), a WLS method (``pmuse_opt.solvers.CRITERIA["wls"]``); default ``"paper"``
         (Algorithm I).  The scan estimates always use ``"curvilinear"``.
     monitor : SituationalAwareness, optional
-        A fresh monitor; default :func:`scenario_monitor` at the scenario's rate.
+        A fresh monitor (one already fed is refused); default :func:`scenario_monitor` at
+        the scenario's rate.
     monitor_bus : int
         Bus whose measured ``v_im`` feeds the monitor (needs a PMU there); the default 12
         is the paper's (IEEE 30): give a PMU bus of your own case.  A dropout of its PMU
