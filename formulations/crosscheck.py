@@ -72,13 +72,18 @@ class CrosscheckReport:
     def select(self, formulation: str, solver: str) -> list[CrosscheckRow]:
         return [r for r in self.rows if r.formulation == formulation and r.solver == solver]
 
+    def _compared(self, formulation: str, solver: str) -> list[CrosscheckRow]:
+        """The rows where a solve was compared or failed (not ``twin-failed``: no solve)."""
+        return [r for r in self.select(formulation, solver) if r.status != "twin-failed"]
+
     def max_rel(self, formulation: str, solver: str) -> float:
-        """Largest relative deviation over the iterations (NaN -> inf: a failed solve)."""
-        v = [r.rel_dev for r in self.select(formulation, solver)]
+        """Largest relative deviation over the iterations (NaN -> inf: a failed solve;
+        NaN if nothing was compared, every row ``twin-failed``)."""
+        v = [r.rel_dev for r in self._compared(formulation, solver)]
         return float(np.max(np.nan_to_num(v, nan=np.inf))) if v else float("nan")
 
     def max_abs(self, formulation: str, solver: str) -> float:
-        v = [r.abs_dev for r in self.select(formulation, solver)]
+        v = [r.abs_dev for r in self._compared(formulation, solver)]
         return float(np.max(np.nan_to_num(v, nan=np.inf))) if v else float("nan")
 
     def statuses(self, formulation: str, solver: str) -> dict[str, int]:
@@ -256,6 +261,8 @@ def crosscheck(model, x0, *, weights, iterations: int = 10, solvers=None, names=
         raise FormulationError(f"`names` must be None or a sequence of step formulation "
                                f"names; got {names!r} (one name: pass ({names!r},))")
     sel = registry_names("step") if names is None else tuple(names)
+    if len(set(sel)) != len(sel):
+        raise FormulationError(f"`names` lists a formulation twice; got {list(sel)}")
     for nm in sel:
         if get(nm).kind != "step":
             raise FormulationError(f"crosscheck compares step formulations; {nm!r} is a "

@@ -17,7 +17,7 @@ independent of cvxpy.  Neither norm is invariant under an orthogonal change of t
 so there is no reduced (QR) posing: ``A`` is a dense ``m x n`` ``Parameter`` whatever
 ``posing`` says (fine for the small cases the cross-check runs on).  Scaling: ``y = beta u``
 with ``beta = Delta`` (LAV, so the box is ``||u||_inf <= 1``) or the Cauchy length
-(Huber); the LAV objective is divided by ``alpha = max(1, ||eps||_inf)``.  The default
+(Huber); the LAV objective is divided by ``alpha = max(1, ||eps||_1 / m)``.  The default
 ``Delta`` is the radius of (6), the length of step (8) (``StepState.radius``).
 """
 
@@ -107,7 +107,10 @@ class LavStep(_RobustStep):
         """Solve with trust radius ``radius`` (default ``state.radius``)."""
         self._check_state(state)
         beta = self._radius(state, radius)
-        alpha = max(1.0, float(np.max(np.abs(state.eps))))
+        # the mean |eps_i|, not the largest: zero-injection rows (weight 1e10, |eps_i| ~ 1e9
+        # at the flat start) put the others' data below the solvers' tolerances and they
+        # ended `optimal` 2.6e-3 (HiGHS) / 7.3e-4 (Clarabel) above the LP's minimum
+        alpha = max(1.0, float(np.mean(np.abs(state.eps))))
         return self._solve(state, solver, beta, alpha, tight, accept_inaccurate, options)
 
     def twin(self, state: StepState, radius: float | None = None) -> TwinResult:

@@ -17,15 +17,17 @@ Posing
 ``posing="reduced"`` (default): with ``A = Q R`` (``factor="qr"``) or ``A^T A = R^T R``
 (``factor="cholesky"``, Gram matrix; squares the condition number),
 ``||eps - A y||^2 = ||c - R y||^2 + c_perp^2`` with ``c = Q^T eps`` and
-``c_perp^2 = ||eps||^2 - ||c||^2``.  The parameters are ``R`` (``n x n``), ``c``, ``c_perp``
-and the scalars below, so the problem size does not depend on ``m``.  For the
-non-squared norms ``c_perp`` stays under the norm, ``||(c - R y, c_perp)||``, which is exact.
+``c_perp = ||eps - Q c||`` (``||eps - A R^{-1} c||`` for Cholesky).  The parameters are
+``R`` (``n x n``), ``c``, ``c_perp`` and the scalars below, so the problem size does not
+depend on ``m``.  For the non-squared norms ``c_perp`` stays under the norm,
+``||(c - R y, c_perp)||``, which is exact.
 ``posing="direct"``: ``A`` itself is a dense ``m x n`` ``Parameter`` (its compilation grows
 with ``m``: ``benchmarks/formulations_dpp.py`` times both posings).
 
 Scaling (stated, because ``A`` has entries ~1e2–1e4 with weights 1/sigma = 100):
-the objective is divided by ``alpha = ||eps||`` (``alpha^2`` for the squared one; ``3 ||eps||``
-for (5), see :class:`Eq5Literal`) and the step is ``y = beta u`` with ``beta = r`` for the
+the objective is divided by ``alpha = ||eps||`` (``3 ||eps||`` for (5), see
+:class:`Eq5Literal`; the Tikhonov QP's by ``alpha^2``, its value at the Cauchy step, at
+most ``||eps||^2``) and the step is ``y = beta u`` with ``beta = r`` for the
 trust region (so the ball is ``||u|| <= 1``), the length of the Cauchy step
 ``||g||^3 / (g^T (A^T A + mu I) g)``, ``g = A^T eps``, for the Tikhonov QP, and for (5) the
 length of the Tikhonov step ``(A^T A + lam I)^{-1} A^T eps`` with ``lam = 2 mu ||eps||``
@@ -94,6 +96,9 @@ class StepState:
         A = self.A
         if not (sp.issparse(A) or isinstance(A, np.ndarray)) or A.ndim != 2:
             raise FormulationError(f"`A` must be a 2-D array or sparse matrix; got {type(A).__name__}")
+        for what, arr in (("A", A.data if sp.issparse(A) else A), ("eps", np.asarray(self.eps))):
+            if arr.dtype.kind not in "biuf":   # a complex one lost its imaginary part
+                raise FormulationError(f"`{what}` must hold real numbers; got dtype {arr.dtype}")
         eps = np.asarray(self.eps, dtype=float)
         if eps.shape != (A.shape[0],):
             raise FormulationError(f"`eps` must have one entry per row of `A` ({A.shape[0]}); "
@@ -133,6 +138,7 @@ class StepState:
             if factor == "qr":
                 Q, R = np.linalg.qr(self.dense, mode="reduced")
                 c = Q.T @ self.eps
+                perp = self.eps - Q @ c
             else:
                 G = (self.A.T @ self.A)
                 G = G.toarray() if sp.issparse(G) else np.asarray(G)
@@ -143,7 +149,11 @@ class StepState:
                                            "(rank-deficient Jacobian); use factor='qr'") from None
                 R = L.T
                 c = sla.solve_triangular(L, self.A.T @ self.eps, lower=True)
-            c_perp = np.sqrt(max(self.eps_norm**2 - float(c @ c), 0.0))
+                perp = self.eps - self.A @ sla.solve_triangular(R, c)
+            # the residual's norm itself: ||eps||^2 - ||c||^2 cancels where the fit takes
+            # almost all of ||eps|| (zero injections at the flat start gave 39.2 for 34.8 on
+            # case14, 0 for 30.9 on case9)
+            c_perp = float(np.linalg.norm(perp))
             if R.shape[0] < R.shape[1]:    # fewer rows than unknowns: R is m x n, pad to n x n
                 pad = R.shape[1] - R.shape[0]
                 R, c = np.vstack([R, np.zeros((pad, R.shape[1]))]), np.r_[c, np.zeros(pad)]
@@ -288,8 +298,11 @@ class StepFormulation(Formulation):
             raise FormulationError(f"`state` has A of shape {state.shape}; formulation "
                                    f"{self.name!r} was built for {want}")
 
+    def _alpha_for(self, state: StepState, beta: float) -> float:  # overridden by Tikhonov
+        return (state.eps_norm if state.eps_norm > 0 else 1.0) * self.objective_divisor
+
     def _set_data(self, state: StepState, beta: float):
-        alpha = (state.eps_norm if state.eps_norm > 0 else 1.0) * self.objective_divisor
+        alpha = self._alpha_for(state, beta)
         if self.posing == "reduced":
             R, c, c_perp = state.reduced(self.factor)
         else:
@@ -454,6 +467,21 @@ class Tikhonov(StepFormulation):
         obj = (cp.sum_squares(self.c - self.P @ self.u) + cp.sum_squares(self.d * self.u)
                + cp.square(self.c_perp))
         return cp.Minimize(obj), []
+
+    def _alpha_for(self, state, beta):
+        # sqrt of the objective at the Cauchy step y_C = beta g / ||g|| (>= the optimum):
+        # where the step fits almost all of ||eps|| (zero-injection rows of weight 1e10 at
+        # the flat start: optimum 6e-12 ||eps||^2) a division by ||eps||^2 left the optimum
+        # below the solvers' tolerances and they ended `optimal` 59-135 % off the step.
+        g = state.A.T @ state.eps
+        gn = float(np.linalg.norm(g))
+        f0 = state.eps_norm ** 2
+        if gn > 0:
+            Ay = state.A @ (g * (beta / gn))
+            f_c = float(np.linalg.norm(state.eps - Ay) ** 2) + state.mu * beta ** 2
+            if np.isfinite(f_c) and 0 < f_c < f0:
+                return float(np.sqrt(f_c))
+        return state.eps_norm if f0 > 0 else 1.0
 
     def _scalars(self, state, alpha, beta):
         self.d.value = np.sqrt(state.mu) * beta / alpha

@@ -33,7 +33,8 @@ def eq5_step_svd(A, eps, mu):
     """The minimiser of (5) and its multiplier ``lam`` from one SVD of ``A``."""
     U, s, Vt = np.linalg.svd(A.toarray() if hasattr(A, "toarray") else A, full_matrices=False)
     c = U.T @ eps
-    perp2 = max(float(eps @ eps - c @ c), 0.0)
+    perp = eps - U @ c       # not ||eps||^2 - ||c||^2: it cancels where A fits most of eps
+    perp2 = float(perp @ perp)
 
     def r(lam):
         return np.sqrt(perp2 + np.sum((lam / (s**2 + lam) * c) ** 2)) if lam > 0 else np.sqrt(perp2)
