@@ -20,7 +20,8 @@ from __future__ import annotations
 import numpy as np
 
 from .errors import MeasurementError, ModelError
-from .measurements import BUS_KINDS, KINDS, MeasurementSet, measurement_values
+from .measurements import (BUS_KINDS, KINDS, MeasurementLabels, MeasurementSet,
+                           measurement_values)
 from .network import Network
 from .model_kernels import power_triplets
 from .quadratic import QuadraticModel
@@ -154,6 +155,30 @@ def _coded(net, measurements):
         return None
     side = (measurements.side == "to").astype(np.int64)
     return code, pos, side
+
+
+def model_for(net, measurements: MeasurementSet, model, error) -> QuadraticModel:
+    """``model`` when it is ``build_model(net, measurements)`` (the same meters in the same
+    order, a correlated pair with the same sigma ratio), built when None; else ``error``
+    naming the first row that differs (the callers' own exception class)."""
+    if model is None:
+        return build_model(net, measurements)
+    if not isinstance(model, QuadraticModel) or model.n != 2 * net.n_bus \
+            or model.m != len(measurements):
+        got = (f"n = {model.n}, m = {model.m}" if isinstance(model, QuadraticModel)
+               else type(model).__name__)
+        raise error(f"`model` must be build_model(net, measurements), a QuadraticModel "
+                    f"with n = {2 * net.n_bus}, m = {len(measurements)}; got {got}")
+    if isinstance(model.labels, MeasurementLabels):
+        k = model.labels.first_difference(measurements)
+        if k is not None:
+            own, theirs = model.labels[k], measurements.describe(k)
+            why = (f"its row {k} is {own}, the set's {theirs}" if own != theirs else
+                   f"row {k} ({own}) is a correlated pair's second row with another sigma "
+                   f"ratio to its first (the model's whitened row holds it)")
+            raise error(f"`model` was built for other meters than `measurements`: "
+                        f"{why}; pass build_model(net, measurements) or no model")
+    return model
 
 
 def build_model(net, measurements: MeasurementSet) -> QuadraticModel:

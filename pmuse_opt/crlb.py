@@ -57,11 +57,10 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
-from .build import build_model, voltage_to_state
+from .build import model_for, voltage_to_state
 from .errors import NotObservableError, SolverError
-from .measurements import MeasurementLabels, MeasurementSet
+from .measurements import MeasurementSet
 from .network import Network, check_bus_voltages
-from .quadratic import QuadraticModel
 from .observability import rank_deficiency
 from .linalg import (PRECISE_WEIGHT_RATIO, IndefiniteFactor, SingularSystem,
                      precise_rows, selected_inverse, structural_gram)
@@ -223,23 +222,7 @@ def crlb(net, measurements: MeasurementSet, V, *, reference="auto", model=None) 
     if constrained and abs(V[s]) == 0:
         raise SolverError(f"`V` is 0 at the slack bus {net.slack_bus}: its angle, the "
                           "reference, is undefined")
-    if model is None:
-        model = build_model(net, measurements)
-    elif not isinstance(model, QuadraticModel) or model.n != 2 * N \
-            or model.m != len(measurements):
-        got = (f"n = {model.n}, m = {model.m}" if isinstance(model, QuadraticModel)
-               else type(model).__name__)
-        raise SolverError(f"`model` must be build_model(net, measurements), a QuadraticModel "
-                          f"with n = {2 * N}, m = {len(measurements)}; got {got}")
-    elif isinstance(model.labels, MeasurementLabels):
-        k = model.labels.first_difference(measurements)
-        if k is not None:
-            own, theirs = model.labels[k], measurements.describe(k)
-            why = (f"its row {k} is {own}, the set's {theirs}" if own != theirs else
-                   f"row {k} ({own}) is a correlated pair's second row with another sigma "
-                   f"ratio to its first (the model's whitened row holds it)")
-            raise SolverError(f"`model` was built for other meters than `measurements`: "
-                              f"{why}; pass build_model(net, measurements) or no model")
+    model = model_for(net, measurements, model, SolverError)
     x = voltage_to_state(V)
     J = model.jacobian(np.append(x, 1.0))  # m x 2N, unweighted
     w = 1.0 / measurements.sigma

@@ -29,11 +29,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .build import build_model, model_targets
+from .build import model_for, model_targets
 from .errors import BadDataError, NotObservableError
-from .measurements import MeasurementLabels, MeasurementSet
+from .measurements import MeasurementSet
 from .network import Network
-from .quadratic import QuadraticModel
 from .linalg.normal import precise_rows
 from .linalg.selinv import constrained_hat_diagonal, hat_diagonal
 
@@ -187,23 +186,7 @@ def normalised_residuals(net, measurements: MeasurementSet, result, *,
             critical_tol, (int, float, np.integer, np.floating)) \
             or not 0.0 < critical_tol < 1.0:
         raise BadDataError(f"`critical_tol` must be a number in (0, 1); got {critical_tol!r}")
-    if model is None:
-        model = build_model(net, measurements)
-    elif not isinstance(model, QuadraticModel) or model.n != 2 * net.n_bus \
-            or model.m != len(measurements):
-        got = (f"n = {model.n}, m = {model.m}" if isinstance(model, QuadraticModel)
-               else type(model).__name__)
-        raise BadDataError(f"`model` must be build_model(net, measurements), a QuadraticModel "
-                           f"with n = {2 * net.n_bus}, m = {len(measurements)}; got {got}")
-    elif isinstance(model.labels, MeasurementLabels):
-        k = model.labels.first_difference(measurements)
-        if k is not None:
-            own, theirs = model.labels[k], measurements.describe(k)
-            why = (f"its row {k} is {own}, the set's {theirs}" if own != theirs else
-                   f"row {k} ({own}) is a correlated pair's second row with another sigma "
-                   f"ratio to its first (the model's whitened row holds it)")
-            raise BadDataError(f"`model` was built for other meters than `measurements`: "
-                               f"{why}; pass build_model(net, measurements) or no model")
+    model = model_for(net, measurements, model, BadDataError)
     try:
         x = np.asarray(result.x, dtype=float)
     except (TypeError, ValueError):
