@@ -925,6 +925,16 @@ def _rowdiag(A, B):
     return np.einsum("ij,ij->i", A @ B, A)
 
 
+def _check_finite_state(x: np.ndarray, net, what: str) -> None:
+    """:class:`ModelError` naming the first non-finite entry of a state ``[v_x; v_y]``."""
+    bad = np.flatnonzero(~np.isfinite(x))
+    if bad.size:
+        i, N = int(bad[0]), x.size // 2
+        raise ModelError(f"{what} must be finite; entry {i} (the "
+                         f"{'real' if i < N else 'imaginary'} part at bus "
+                         f"{int(net.bus_ids[i % N])}) is {x[i]}")
+
+
 class Tracker:
     """Tracking state estimator over a fixed measurement layout (see the module docstring).
 
@@ -1225,12 +1235,7 @@ class Tracker:
         if x0.shape != (self.n,):
             raise ModelError(f"Tracker `x0` must be a finite vector of length {self.n}; got "
                              f"shape {x0.shape}")
-        bad = np.flatnonzero(~np.isfinite(x0))
-        if bad.size:
-            i = int(bad[0])
-            raise ModelError(f"Tracker `x0` must be finite; entry {i} (the "
-                             f"{'real' if i < self.N else 'imaginary'} part at bus "
-                             f"{int(net.bus_ids[i % self.N])}) is {x0[i]}")
+        _check_finite_state(x0, net, "Tracker `x0`")
         self.x = x0
         # covariance in the coordinates y = T x of the transition (T = I in voltage space);
         # transition="trend": of (y, v), the slopes v of the noise rows after y
@@ -1469,12 +1474,7 @@ class Tracker:
             if truth.shape != (self.n,):
                 raise ModelError(f"Tracker.step `truth` must be N complex voltages or a 2N "
                                  f"state; got shape {np.shape(truth)}")
-            bad = np.flatnonzero(~np.isfinite(truth))
-            if bad.size:
-                i = int(bad[0])
-                raise ModelError(f"Tracker.step `truth` must be finite; entry {i} (the "
-                                 f"{'real' if i < self.N else 'imaginary'} part at bus "
-                                 f"{int(self.net.bus_ids[i % self.N])}) is {truth[i]}")
+            _check_finite_state(truth, self.net, "Tracker.step `truth`")
         return float(t), z, present, pat, tau, truth
 
     def _resolves(self, rows, linear) -> bool:
