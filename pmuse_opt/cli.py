@@ -11,6 +11,7 @@ import os
 import sys
 
 import numpy as np
+import scipy.sparse as sp
 
 import formulations
 import pmuse_opt as po
@@ -191,7 +192,8 @@ def format_bus_table(res, max_rows: int = 40) -> str:
 
 def _fit_line(res) -> list[str]:
     """The chi-square test of the WLS fit (``||eps||^2`` without the precise rows, which are
-    constraints, on ``m - n`` degrees of freedom): a file in the wrong units or sign
+    constraints, on ``m - n`` degrees of freedom less the dependent precise rows, as
+    :func:`pmuse_opt.identify_bad_data` counts them): a file in the wrong units or sign
     convention fits far worse than its sigmas say."""
     ms = res.measurement_set
     if res.info.get("criterion", "wls") != "wls" or ms is None or not res.success:
@@ -204,15 +206,30 @@ def _fit_line(res) -> list[str]:
         return []
     J = float(res.cost) ** 2
     precise = np.asarray(res.info.get("precise", ()), dtype=np.int64)
+    bound = ""
     if precise.size:  # constraints: their eps is rounding over a tiny sigma, not a residual
-        eps = (po.model_targets(ms) - po.build_model(res.net, ms).evaluate(res.z)) / ms.sigma
+        model = po.build_model(res.net, ms)
+        eps = (po.model_targets(ms) - model.evaluate(res.z)) / ms.sigma
         eps[precise] = 0.0
         J = float(eps @ eps)
+        # dependent precise rows (PMUs sharing a bus) constrain only their rank, as in
+        # identify_bad_data: rank of the row-normalised J_e by the eigenvalues of J_e J_e^T
+        if precise.size <= 3000:
+            Je = model.jacobian(res.z)[precise]
+            norms = np.sqrt(np.asarray(Je.multiply(Je).sum(axis=1)).ravel())
+            Je = sp.diags(1.0 / np.where(norms > 0, norms, 1.0)) @ Je
+            lam = np.linalg.eigvalsh((Je @ Je.T).toarray())
+            rank = int(np.count_nonzero(lam > 1e-12 * max(float(lam.max()), 0.0)))
+            dof -= precise.size - rank
+        else:
+            bound = "at most "   # the rank of many precise rows is not computed here
+        if dof <= 0:
+            return []
     p, alarm = chi_square_test(J, dof, 0.01)
     verdict = ("a gross error, or meters in other units or sign conventions than "
                "docs/measurements.md says (identify with --bad-data)" if alarm
                else "consistent with the sigmas")
-    return [f"fit         ||eps||^2 = {J:.4g} on {dof} degrees of freedom, chi-square p = "
+    return [f"fit         ||eps||^2 = {J:.4g} on {bound}{dof} degrees of freedom, chi-square p = "
             f"{p:.2g}: {verdict}"]
 
 

@@ -199,3 +199,23 @@ def test_a_removed_flow_meter_is_named_by_its_end_buses(capsys):
     assert rc == 0
     assert f"removed p_flow on branch 20 (from), bus {f} -> {t}: normalised residual" in out
     assert f"({ms.describe(row)}, bus {f} -> {t})" in out  # the injection line
+
+
+def test_fit_line_counts_dependent_precise_rows_once(tmp_path, capsys):
+    # PMUs at 1, 2, 6, 9 of case14 at sigma 1e-6 are precise rows (1e4 times the median
+    # weight), 36 of rank 26 (pypower's makeYbus in tests/test_baddata_own_inputs.py): the
+    # dof is (m - 36) - (2N - 26) = 120, as identify_bad_data's, not m - 2N = 130
+    from tests.test_baddata_own_inputs import SIGMA, _phasor_rank
+
+    net = po.load_case("case14")
+    ms = po.synthesize(net, po.solve_power_flow(net).V, "scada", pmu=(1, 2, 6, 9),
+                       sigma=SIGMA, rng=0)
+    path = str(tmp_path / "meters.csv")
+    ms.to_frame(net).to_csv(path, index=False)
+    assert main(["estimate", "case14", "--measurements", path, "--rows", "1"]) == 0
+    out = capsys.readouterr().out
+    ms_read = po.read_measurements(path, net)
+    p = int(np.count_nonzero(ms_read.sigma < 1e-4))
+    dof = (len(ms_read) - p) - (2 * net.n_bus - _phasor_rank(ms_read))
+    assert dof == 120
+    assert f"on {dof} degrees of freedom" in out
