@@ -260,9 +260,35 @@ def model_targets(ms: MeasurementSet, values=None) -> np.ndarray:
     r"""The targets ``b`` of ``build_model(net, ms)`` for the readings ``values`` (default
     ``ms.value``, in ``ms``'s order): the readings, a correlated pair's second row whitened
     to ``(z_i - k z_p) / c`` (:func:`_correlated_pairs`), so that ``(b - h(x)) / sigma`` is
-    the whitened residual of every row."""
-    z = np.array(ms.value if values is None else values, dtype=float)
+    the whitened residual of every row.  ``values`` must hold one finite real number per
+    row of ``ms`` (a pandas Series labelled with ``ms.labels()`` is read by its labels);
+    else :class:`MeasurementError` naming it."""
+    z = np.array(ms.value if values is None else _checked_readings(ms, values), dtype=float)
     i, p, k, c = pair_whitening(ms)
     if i.size:
         z[i] = (z[i] - k * z[p]) / c
     return z
+
+
+def _checked_readings(ms: MeasurementSet, values) -> np.ndarray:
+    """``values`` as an array of one finite real reading per row of ``ms``, else
+    :class:`MeasurementError` naming the shape, dtype or entry."""
+    try:
+        a = np.asarray(ms.aligned(values, "values"))
+    except MeasurementError:
+        raise
+    except Exception:  # noqa: BLE001 - ragged input
+        raise MeasurementError(f"`values` must be an array of {len(ms)} readings; got "
+                               f"{type(values).__name__}") from None
+    if a.dtype.kind not in "iuf":
+        raise MeasurementError(f"`values` must hold real numbers, one per measurement; got "
+                               f"dtype {a.dtype}")
+    if a.shape != (len(ms),):
+        raise MeasurementError(f"`values` must have one entry per measurement ({len(ms)},); "
+                               f"got shape {a.shape}")
+    bad = np.flatnonzero(~np.isfinite(a))
+    if bad.size:
+        k = int(bad[0])
+        raise MeasurementError(f"`values` must be finite; entry {k} ({ms.describe(k)}) is "
+                               f"{a[k]}")
+    return a

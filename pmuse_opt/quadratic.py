@@ -247,6 +247,13 @@ class QuadraticModel:
     pairs: np.ndarray | None = field(default=None, repr=False)
 
     def __post_init__(self):
+        for name, conv in (("rows", _int_array), ("ia", _int_array), ("ib", _int_array),
+                           ("vals", _real_array)):
+            if not isinstance(getattr(self, name), np.ndarray):  # a list: as an array
+                object.__setattr__(self, name, conv(getattr(self, name), name).ravel())
+        if len(self.labels) and len(self.labels) != self.m:
+            raise ModelError(f"`labels` must have one entry per form ({self.m}); got "
+                             f"{len(self.labels)}")
         if self.pairs is not None:
             object.__setattr__(self, "pairs", _checked_pairs(self.pairs, self.n))
         object.__setattr__(self, "b", self._checked_target(self.b))
