@@ -35,11 +35,17 @@ ties the bus to an undetermined one).  The programme then maximises ``sum_k y_k`
 so the equations used are square on the buses they determine, over buses all observed
 (the first programme is the case ``y = 1``).  The buses reported as observed are not read
 off ``y`` but recomputed from the PMUs found (:func:`observed_buses`): the buses at or
-next to a PMU and the structurally determined unknowns of the zero-injection equations
-(Dulmage-Mendelsohn: with a maximum matching of equations to unknowns, an unknown is
-undetermined iff an alternating path leads to it from an unmatched unknown), which is
-what :func:`~pmuse_opt.observability.check_observability` finds with those PMUs and
-``p_inj = q_inj = 0`` at the zero-injection buses (``tests/test_placement.py``).
+next to a PMU and the unknowns that the zero-injection equations, with the network's
+admittances, determine (no component in their null space), which is what
+:func:`~pmuse_opt.observability.check_observability` finds with those PMUs and
+``p_inj = q_inj = 0`` at the zero-injection buses (``tests/test_placement.py``).  Where
+equal admittances make the matched equations singular (identical lines from two
+zero-injection buses to the same two unknowns), the PMUs found observe fewer buses than
+the programme counted: that set and its subsets are cut off (at least one PMU elsewhere;
+with a budget, at most the buses they observe) and the programme is solved again.  The
+matching can also miss what equal admittances add (equations that combine), so on such
+layouts the count is an upper bound, the observed buses exact
+(``tests/test_placement_equal_admittances.py``).
 
 It is solved by HiGHS through :func:`scipy.optimize.milp`.  Which buses count as zero
 injection: ``zero_injection=True`` takes every bus without load (PD = QD = 0) and without
@@ -50,13 +56,14 @@ convention of many papers).  ``tests/test_placement.py`` asserts which gives whi
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 from numbers import Integral, Real
 
 import numpy as np
 import scipy.sparse as sp
 from scipy.optimize import Bounds, LinearConstraint, milp
-from scipy.sparse.csgraph import maximum_bipartite_matching
+from scipy.sparse.csgraph import connected_components, maximum_bipartite_matching
 
 from .errors import ObservabilityError
 from .measurements import MeasurementSet, float_or_inf
@@ -82,7 +89,8 @@ class Placement:
         Buses observed by the placement (all buses unless ``budget`` binds):
         :func:`observed_buses` of ``buses`` with ``zero_injection``.
     optimal : bool
-        HiGHS proved optimality.
+        HiGHS proved the programme optimal (with equal admittances the least count can be
+        lower: module docstring).
     message : str
         HiGHS's status message.
     """
@@ -190,28 +198,18 @@ def _zero_injection(net, zero_injection) -> np.ndarray:
     return _bus_ids(net, zero_injection, "zero_injection", "zero-injection bus")
 
 
-def _determined(net, pmu_pos: np.ndarray, zi_pos: np.ndarray) -> np.ndarray:
-    r"""Mask of the buses determined by PMUs at ``pmu_pos`` and the ZI equations ``zi_pos``.
+#: the largest block (equations x unknowns) of zero-injection equations decided by a dense
+#: SVD in :func:`_determined`; a larger one (few PMUs on a large case) takes the structural
+#: (generic-admittance) answer of :func:`_structurally_under`
+DENSE_BLOCK_MAX = 4_000_000
 
-    Covered: ``(A x)_k > 0``.  The uncovered buses ``U`` enter the equations
-    ``sum_{j in N[z] cap U} Y_zj V_j = (known)`` of the zero-injection buses ``z``.  For
-    generic admittances an unknown is determined iff it lies outside the under-determined
-    block of the Dulmage-Mendelsohn decomposition of that pattern: with a maximum matching
-    (Hopcroft-Karp), the unknowns reachable from an unmatched unknown by an alternating
-    path (unknown -> equation by any edge, equation -> unknown by its matched edge) are not
-    determined, all others are (the rows of the square and over-determined blocks involve
-    only their own unknowns and match them, a square nonsingular subsystem).
-    """
-    N = net.n_bus
-    A = _closed_neighbourhood(net)
-    x = np.zeros(N)
-    x[pmu_pos] = 1.0
-    covered = (A @ x) > 0
-    U = np.flatnonzero(~covered)
-    if U.size == 0 or zi_pos.size == 0:
-        return covered
-    E = A[zi_pos][:, U].tocsr()          # equations x unknowns
-    E.eliminate_zeros()
+
+def _structurally_under(E) -> np.ndarray:
+    """Mask of the unknowns (columns of the pattern ``E``, equations x unknowns) in the
+    under-determined block of its Dulmage-Mendelsohn decomposition: with a maximum matching
+    (Hopcroft-Karp), those an alternating path reaches from an unmatched unknown.  The rank
+    test for generic admittances, sparse."""
+    E = sp.csr_matrix(E != 0, dtype=np.int8)
     match_col = maximum_bipartite_matching(E, perm_type="row")   # row of each unknown
     Ec = E.tocsc()
     under = match_col < 0
@@ -229,6 +227,48 @@ def _determined(net, pmu_pos: np.ndarray, zi_pos: np.ndarray) -> np.ndarray:
             if c2 >= 0 and not under[c2]:
                 under[c2] = True
                 stack.append(c2)
+    return under
+
+
+def _determined(net, pmu_pos: np.ndarray, zi_pos: np.ndarray) -> np.ndarray:
+    r"""Mask of the buses determined by PMUs at ``pmu_pos`` and the ZI equations ``zi_pos``.
+
+    Covered: ``(A x)_k > 0``.  The uncovered buses ``U`` enter the equations
+    ``sum_{j in N[z] cap U} Y_zj V_j = (known)`` of the zero-injection buses ``z``.  An
+    unknown is determined iff it has no component in the null space of these admittances
+    ``Ybus[Z, U]`` (rows normalised; a singular value ``<= 1e-6`` times the largest is zero,
+    a component ``|n|^2 > 1e-10`` counts), found by a dense SVD per connected block of the
+    pattern (beyond :data:`DENSE_BLOCK_MAX` entries, the structural answer).  The matching of the programme is the generic form of this rank test; equal
+    admittances (identical lines from two zero-injection buses to the same two unknowns)
+    can make it fail either way, and the numbers decide.
+    """
+    N = net.n_bus
+    A = _closed_neighbourhood(net)
+    x = np.zeros(N)
+    x[pmu_pos] = 1.0
+    covered = (A @ x) > 0
+    U = np.flatnonzero(~covered)
+    if U.size == 0 or zi_pos.size == 0:
+        return covered
+    Yb = net.Ybus[zi_pos][:, U].tocsr()  # equations x unknowns
+    Yb.eliminate_zeros()
+    nr = Yb.shape[0]
+    pattern = sp.bmat([[None, Yb != 0], [(Yb != 0).T, None]], format="csr")
+    _, label = connected_components(pattern, directed=False)
+    under = np.ones(U.size, dtype=bool)
+    for g in np.unique(label[nr:]):
+        r = np.flatnonzero(label[:nr] == g)
+        c = np.flatnonzero(label[nr:] == g)
+        if r.size == 0:  # an unknown in no equation
+            continue
+        if r.size * c.size > DENSE_BLOCK_MAX:  # a dense SVD too large: the generic answer
+            under[c] = _structurally_under(Yb[r][:, c])
+            continue
+        B = Yb[r][:, c].toarray()
+        B = B / np.linalg.norm(B, axis=1)[:, None]
+        _, sv, Vh = np.linalg.svd(B, full_matrices=True)
+        null = Vh[int(np.sum(sv > 1e-6 * sv[0])):]
+        under[c] = np.sum(np.abs(null) ** 2, axis=0) > 1e-10
     out = covered.copy()
     out[U[~under]] = True
     return out
@@ -238,11 +278,10 @@ def observed_buses(net, pmus, *, zero_injection=()) -> np.ndarray:
     """External ids of the buses that PMUs at ``pmus`` and zero injections determine.
 
     A bus is observed if a PMU is at it or at a neighbour (in-service branch), or if the
-    equations ``sum_{j in N[z]} Y_zj V_j = 0`` of the zero-injection buses determine it
-    structurally: for generic admittances, iff it lies outside the under-determined block
-    of the Dulmage-Mendelsohn decomposition of their pattern over the buses no PMU covers
-    (the unknowns an alternating path of a maximum matching reaches from an unmatched
-    unknown).  This is the
+    equations ``sum_{j in N[z]} Y_zj V_j = 0`` of the zero-injection buses determine it:
+    it has no component in the null space of their admittances over the buses no PMU
+    covers (dense SVD per connected block; with generic admittances the structural
+    Dulmage-Mendelsohn answer, not with equal ones).  This is the
     set that :func:`pmuse_opt.observability.check_observability` finds observable for the
     PMU phasors of ``pmus`` plus ``p_inj = q_inj = 0`` at the zero-injection buses, and the
     set :attr:`Placement.observed` reports.
@@ -360,13 +399,31 @@ def place_pmus(net, *, zero_injection=True, existing=None, budget: int | None = 
             cons.append(LinearConstraint((used + pick_y).tocsr(), ub=0.0))
     if zpos.size:
         cons.append(LinearConstraint(once, ub=1.0))
-    res = milp(c, constraints=cons, integrality=np.ones(c.size), bounds=Bounds(lb, ub),
-               options={"time_limit": float(time_limit), "disp": False})
-    if res.x is None:
-        raise ObservabilityError(f"HiGHS found no PMU placement for {net.name}: {res.message}")
-    xs = np.round(res.x[:nx]).astype(bool)
+    start = time.monotonic()
+    while True:
+        left = max(time_limit - (time.monotonic() - start), 1e-3)
+        res = milp(c, constraints=cons, integrality=np.ones(c.size), bounds=Bounds(lb, ub),
+                   options={"time_limit": float(left), "disp": False})
+        if res.x is None:
+            raise ObservabilityError(f"HiGHS found no PMU placement for {net.name}: "
+                                     f"{res.message}")
+        xs = np.round(res.x[:nx]).astype(bool)
+        seen = _determined(net, np.flatnonzero(xs), zpos)
+        claimed = N if budget is None else int(np.round(res.x[nx + nw:].sum()))
+        if int(seen.sum()) >= claimed or res.status != 0:
+            break
+        # the matching is generic; equal admittances made these PMUs' equations singular.
+        # A subset of these PMUs observes no more: cut them off (a PMU elsewhere, or at
+        # most the buses they observe) and solve again
+        out = np.r_[(~xs).astype(float), np.zeros(c.size - nx)]
+        if budget is None:
+            cons.append(LinearConstraint(sp.csr_matrix(out[None, :]), lb=1.0))
+        else:
+            row = -N * out
+            row[nx + nw:] = 1.0
+            cons.append(LinearConstraint(sp.csr_matrix(row[None, :]), ub=float(seen.sum())))
     buses = np.sort(net.bus_ids[xs])
-    observed = np.sort(net.bus_ids[_determined(net, np.flatnonzero(xs), zpos)])
+    observed = np.sort(net.bus_ids[seen])
     return Placement(buses=buses, new=np.setdiff1d(buses, ex), existing=ex,
                      zero_injection=zi, observed=observed, optimal=res.status == 0,
                      message=str(res.message), case=net.name, n_bus=N)
