@@ -37,11 +37,16 @@ augmented matrix, which gives the same bound without forming those weights:
           (U^T F U)^{-1} = [K^{-1}]_{11}
 
 (eliminating the second block gives back ``U^T F U``).  ``K`` is symmetric indefinite
-and is factorized by LU with partial pivoting.
+and is factorized by LU with partial pivoting, its constraint rows and columns scaled by
+``c = max diag(U^T J_n^T W_n^2 J_n U) / max ||J_e U row||`` as in the solvers (which leaves
+``[K^{-1}]_{11}`` unchanged; unscaled, the pivots of the constraint block are ``~1/||F||``
+and look singular).
 
 Computation
 -----------
-Up to ``DENSE_MAX_N`` unknowns ``K`` is inverted densely.  Beyond, without precise rows,
+Up to ``DENSE_MAX_N`` unknowns ``K`` is inverted densely (its LU by SuperLU when it
+has precise rows: LAPACK's pivot-ratio test would call a precise row listed twice
+singular).  Beyond, without precise rows,
 ``U^T F U`` is symmetric positive definite and the diagonal and the entries on the pattern
 of ``F`` come from the selected inversion of its ``LDL^T`` factor
 (:func:`pmuse_opt.linalg.selinv.selected_inverse`, Takahashi's recursion: work on the pattern of
@@ -129,7 +134,7 @@ class CRLB:
         Monte Carlo mean squared error (its mean is ``trace`` exactly).  Precise rows enter
         through the augmented matrix (``[delta; nu] = K^{-1} [U^T J_n^T W_n^2 e_n; e_e]``).
         """
-        JU, w, precise, col, u = self._first_order
+        JU, w, precise, col, u, c = self._first_order
         try:
             e = np.asarray(noise)
         except Exception:  # noqa: BLE001 - ragged input
@@ -141,7 +146,8 @@ class CRLB:
         if e.shape != (w.size,) or not np.all(np.isfinite(e)):
             raise SolverError(f"`noise` must be {w.size} finite measurement errors; got shape "
                               f"{e.shape}")
-        rhs = np.concatenate([JU[~precise].T @ (w[~precise] ** 2 * e[~precise]), e[precise]])
+        rhs = np.concatenate([JU[~precise].T @ (w[~precise] ** 2 * e[~precise]),
+                              c * e[precise]])
         return u * self._solve_rhs(rhs)[col]
 
     def _solve_rhs(self, rhs):
@@ -241,7 +247,15 @@ def crlb(net, measurements: MeasurementSet, V, *, reference="auto", model=None) 
             deficiency=deficiency)
     An = sp.diags(w[~precise]) @ JU[~precise]
     Je = JU[precise]
-    K = sp.bmat([[An.T @ An, Je.T], [Je, sp.diags(-measurements.sigma[precise] ** 2)]],
+    # the blocks balanced as in the solvers' (K2): constraint rows scaled by c = max diag
+    # of An^T An / max ||J_e row|| (multipliers nu / c, the same [K^-1]_11), else the
+    # Schur complement J_e (An^T An)^-1 J_e^T is ~1/||F|| and its pivots look singular to
+    # the pivot test (case300 with zero injections)
+    G = (An.T @ An).tocsc()
+    je_norm = np.sqrt(np.asarray(Je.multiply(Je).sum(axis=1)).ravel())
+    g_max = float(G.diagonal().max()) if G.shape[0] else 0.0
+    c = g_max / je_norm.max() if precise.any() and g_max > 0 and je_norm.max() > 0 else 1.0
+    K = sp.bmat([[G, c * Je.T], [c * Je, sp.diags(-(c * measurements.sigma[precise]) ** 2)]],
                 format="csc")
     F = (J.T @ sp.diags(w ** 2) @ J).tocsr()
     # the pattern is structural: a numerical F loses entries that cancel (a bus between two
@@ -260,7 +274,11 @@ def crlb(net, measurements: MeasurementSet, V, *, reference="auto", model=None) 
     pr, pc = pattern.row, pattern.col
     if K.shape[0] <= DENSE_MAX_N:
         try:
-            Kinv = IndefiniteFactor(K.toarray()).solve(np.eye(K.shape[0]))
+            # with precise rows by SuperLU, without the dense pivot-ratio test: a precise row
+            # listed twice leaves a pivot ~c^2 sigma_e^2 (ratio 1e-16) though the bound is
+            # well posed (singularity is rank_deficiency's to decide, above)
+            Kinv = IndefiniteFactor(K if precise.any() else K.toarray()).solve(
+                np.eye(K.shape[0]))
         except SingularSystem as exc:
             raise NotObservableError(f"the Fisher information is singular: {exc}") from None
         Cr = Kinv[:n, :n]
@@ -320,7 +338,7 @@ def crlb(net, measurements: MeasurementSet, V, *, reference="auto", model=None) 
                 angle_variance=np.maximum(ang, 0.0), covariance=cov, fisher=F,
                 constrained=constrained, precise=precise, reference=ref, V=V.copy(),
                 bus_ids=net.bus_ids.copy(), _basis=(col, u), _solve=solve,
-                _first_order=(JU, w, precise, col, u))
+                _first_order=(JU, w, precise, col, u, c))
 
 
 def _unit(n: int, i: int) -> np.ndarray:

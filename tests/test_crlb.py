@@ -284,3 +284,56 @@ def test_a_model_whose_pair_has_another_sigma_ratio_is_refused():
     np.testing.assert_allclose(crlb(net, other, V).trace, dense(other), rtol=1e-6)
     same = ms.replace(sigma=3.0 * ms.sigma)
     np.testing.assert_allclose(crlb(net, same, V, model=model).trace, dense(same), rtol=1e-6)
+
+
+def test_zero_injections_on_a_wide_admittance_range_are_not_called_singular():
+    """case300 with zero injections: the augmented matrix's constraint pivots are
+    ~1/||F|| (its Fisher information spans 1e3 to 2e11 on the zero injections' null
+    space), and the unbalanced dense LU called the bound singular (pivot ratio 3.3e-17):
+    ``crlb`` raised NotObservableError and ``res.buses`` had vm_std and va_std_deg NaN at
+    every bus of a successful estimate.  The null-space bound is finite and well posed."""
+    net, pf = case_truth("case300")
+    ms = po.synthesize(net, pf.V, "scada", sigma=0.01, rng=1, zero_injection=True)
+    precise = ms.source == "pseudo"
+    C = reference_bound(net, ms, pf.V, fix_angle=True, precise=precise)
+    bound = crlb(net, ms, pf.V)
+    np.testing.assert_allclose(bound.trace, np.trace(C), rtol=1e-6)
+    np.testing.assert_allclose(bound.variance, np.diag(C), rtol=1e-5, atol=1e-9 * C.max())
+    mag, ang = _polar_from(C, pf.V)
+    np.testing.assert_allclose(bound.magnitude_variance, mag, rtol=1e-5)
+    res = po.estimate(net, po.synthesize(net, pf.V, "scada", sigma=0.01, rng=3,
+                                         zero_injection=True))
+    assert res.success
+    Ce = reference_bound(net, ms, res.V, fix_angle=True, precise=precise)
+    np.testing.assert_allclose(res.buses.vm_std, np.sqrt(_polar_from(Ce, res.V)[0]), rtol=1e-5)
+
+
+def test_precise_pmus_beside_scada_are_not_called_singular():
+    """PMU rows with sigma 5e-6 beside SCADA at 0.01 are precise rows (weight ratio 2000):
+    54 of them on case14's 28 unknowns, with pivots ~1/||F|| in the unbalanced augmented
+    matrix, called singular (pivot ratio 1.1e-18): NotObservableError, and NaN vm_std at
+    all 14 buses of a successful estimate.  The reference is the dense inverse of the whole
+    Fisher information (every weight in it, no constraint)."""
+    net, pf = case_truth("case14")
+    sig = {"default": 0.01, "v_re": 5e-6, "v_im": 5e-6, "i_re": 5e-6, "i_im": 5e-6}
+    ms = po.synthesize(net, pf.V, "scada", pmu=[1, 3, 5, 7, 9, 11, 13], sigma=sig, rng=1)
+    J = fd_jacobian(net, ms, pf.V)
+    C = np.linalg.inv(J.T @ np.diag(ms.sigma ** -2.0) @ J)
+    bound = crlb(net, ms, pf.V)
+    assert bound.precise.sum() == 54
+    np.testing.assert_allclose(bound.variance, np.diag(C), rtol=1e-6)
+    assert po.estimate(net, ms).buses.vm_std.notna().all()
+
+
+def test_a_zero_injection_listed_twice_is_not_called_singular():
+    """The same zero injection twice (dependent precise rows): the augmented matrix's
+    multiplier block has a pivot ~sigma_e^2 and the dense LU's pivot test called the bound
+    singular (ratio 2.5e-16) while the sparse path gave it; the constraint counts once, so
+    the bound is the null-space one of the set without the copy."""
+    net, pf = case_truth("case30")
+    ms = po.synthesize(net, pf.V, "scada", sigma=0.01, rng=1, zero_injection=True)
+    recs = ms.to_records()
+    twice = po.MeasurementSet.from_records(recs + [r for r in recs if r["source"] == "pseudo"][:2])
+    C = reference_bound(net, ms, pf.V, fix_angle=True, precise=ms.source == "pseudo")
+    bound = crlb(net, twice, pf.V)
+    np.testing.assert_allclose(bound.variance, np.diag(C), rtol=1e-6, atol=1e-9 * C.max())
