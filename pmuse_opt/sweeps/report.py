@@ -122,8 +122,11 @@ def _check_one_definition(df) -> None:
                                  "spec its own --out")
         dup = g.duplicated(subset=["seed", "formulation"], keep=False)
         if dup.any():
-            seed = int(g[dup].seed.iloc[0])
-            raise SweepError(f"the group ({label}) holds seed {seed} {int(dup.sum())} times "
+            first = g[dup].iloc[0]
+            form = g.formulation.fillna("")
+            times = int((g.seed.eq(first.seed) & form.eq(form[g[dup].index[0]])).sum())
+            seed = int(first.seed)
+            raise SweepError(f"the group ({label}) holds seed {seed} {times} times "
                              "(runs with other estimate options, bad-data options or "
                              "metrics recorded in the same `out`): its rows are not one Monte "
                              "Carlo sample; give each spec its own --out")

@@ -13,7 +13,7 @@ repeat each other), the product may hold at most :data:`MAX_RUNS` runs, and ever
 resolved against every case, each case loaded and solved once: the PMU buses exist, a
 per-case placement names exactly the sweep's cases, the gross-error rows lie within the
 run's measurement set (and an error alone makes no squared magnitude negative) and a random
-``count`` within its eligible rows, and every placement
+``count`` within its eligible rows (none of them such a squared magnitude), and every placement
 observes every case from the flat start (unless ``[estimate] check_observability = false``).
 What is left to the runs is what depends on the noise or the solver (a noise draw that makes
 a squared magnitude negative, a solver that fails).  ``docs/sweeps.md`` documents every
@@ -331,6 +331,8 @@ def _validate(d: dict, source: str) -> SweepSpec:
     for i, m in enumerate(metrics):
         if m not in METRICS:
             raise SweepError(f"`metrics[{i}]` must be one of {METRICS}; got {m!r}")
+    # their order changes nothing a run records: one order (METRICS') for the run ids
+    metrics = tuple(m for m in METRICS if m in metrics)
     zi = d.get("zero_injection", False)
     if not isinstance(zi, bool):
         raise SweepError(f"`zero_injection` must be true or false; got {zi!r}")
@@ -520,6 +522,17 @@ def _check_against_cases(spec: SweepSpec) -> None:
                     raise SweepError(f"`{key}.count` = {ge.count} rows asked, but {where} "
                                      f"have {int(pool.sum())} metered rows of kinds "
                                      f"{list(ge.kinds) or 'any'}")
+                # as for `rows`: a squared magnitude the error alone makes negative fails
+                # every run that draws it
+                neg = np.flatnonzero(pool & np.isin(ms.kind, SQUARED_KINDS)
+                                     & (ms.value + ge.size * max(spec.sigmas) < 0))
+                if neg.size:
+                    r = int(neg[0])
+                    raise SweepError(f"`{key}.count` draws among {where} rows such as {r}, "
+                                     f"{ms.describe(r)}, {ms.value[r]:.6g}: size {ge.size:g} "
+                                     f"x sigma {max(spec.sigmas):g} makes that squared "
+                                     "magnitude negative, which no run takes; restrict "
+                                     "`kinds` or lower |size|")
 
 
 def _formulations(d: dict) -> tuple:

@@ -146,3 +146,25 @@ def test_error_vs_sigma_draws_the_bound_of_a_single_sigma(tmp_path, monkeypatch)
     assert line.get_marker() not in (None, "None", "", " ") and line.get_markersize() > 0
     np.testing.assert_allclose(line.get_xdata(), [0.01])
     np.testing.assert_allclose(line.get_ydata(), [np.sqrt(5.67017078e-05)], rtol=1e-6)
+
+
+def test_a_spec_with_its_metrics_in_another_order_resumes_its_runs(tmp_path):
+    """The order of `metrics` changes nothing a run records, so the same spec with its metrics
+    reordered is the same 2 sigmas x 3 seeds = 6 runs.  Before, their ids hashed the list as
+    written: the second call ran all 6 again, and sweep_report refused the `out` (every seed
+    twice in a group)."""
+    first = run_sweep(BASE | {"metrics": ["success", "error", "crlb"]}, tmp_path, workers=0,
+                      progress=False)
+    again = run_sweep(BASE | {"metrics": ["crlb", "error", "success"]}, tmp_path, workers=0,
+                      progress=False)
+    assert (first.ran, again.ran, again.skipped) == (6, 0, 6)
+    assert (sweep_report(tmp_path, write=False).table.runs == 3).all()
+
+
+def test_a_seed_recorded_twice_is_counted_as_twice(tmp_path):
+    """Two specs (other `max_iter`) in one `out`: each seed of a group is there twice (one row
+    per spec).  The message said "holds seed 0 6 times", the group's 3 seeds x 2 rows."""
+    run_sweep(BASE, tmp_path, workers=0, progress=False)
+    run_sweep(BASE | {"estimate": {"max_iter": 50}}, tmp_path, workers=0, progress=False)
+    with pytest.raises(SweepError, match=r"holds seed 0 2 times"):
+        sweep_report(tmp_path, write=False)

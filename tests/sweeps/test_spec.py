@@ -318,3 +318,25 @@ def test_a_gross_error_that_alone_makes_a_squared_magnitude_negative_is_refused(
                           r"gross_errors\[0\].size")):
         with pytest.raises(SweepError, match=item):
             load_spec(BASE | change)
+
+
+def test_a_random_gross_error_that_alone_makes_a_squared_magnitude_negative_is_refused():
+    """``count`` random rows among the |V|^2 rows with a size that turns the smallest of them
+    negative whatever the noise: before, the spec was accepted and every run recorded a
+    MeasurementError (``value ... must be >= 0``).  The smallest |V|^2 of case14 is
+    1.01^2 (bus 3, pypower's runpf); at sigma 0.02 a -50 sigma error leaves it positive, a
+    -60 sigma error does not."""
+    from pypower.api import case14, ppoption, runpf
+
+    res, ok = runpf(case14(), ppoption(VERBOSE=0, OUT_ALL=0))
+    vm2 = res["bus"][:, 7] ** 2
+    assert ok and vm2.min() - 50 * 0.02 > 0 > vm2.min() - 60 * 0.02
+    low = lambda size, kinds: BASE | {"gross_errors": [  # noqa: E731
+        {"name": "low", "size": size, "count": 1, "kinds": kinds}]}
+    load_spec(low(-50, ["vm2"]))
+    load_spec(low(-60, ["p_inj", "q_flow"]))
+    for kinds in (["vm2"], ["p_flow", "vm2"]):
+        with pytest.raises(SweepError, match=r"`gross_errors\[0\].count` draws among .* vm2 "
+                                             r"at bus \d+, .*size -60 x sigma 0.02 makes that "
+                                             r"squared magnitude negative"):
+            load_spec(low(-60, kinds))
