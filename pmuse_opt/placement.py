@@ -266,9 +266,12 @@ def _determined(net, pmu_pos: np.ndarray, zi_pos: np.ndarray) -> np.ndarray:
             continue
         B = Yb[r][:, c].toarray()
         B = B / np.linalg.norm(B, axis=1)[:, None]
-        _, sv, Vh = np.linalg.svd(B, full_matrices=True)
-        null = Vh[int(np.sum(sv > 1e-6 * sv[0])):]
-        under[c] = np.sum(np.abs(null) ** 2, axis=0) > 1e-10
+        # the null-space component of each unknown as 1 - its row-space one (the columns of
+        # a full Vh are unit vectors): the thin SVD, without Vh's c x c (a block of few
+        # equations on many unknowns, 2 x 3001 complex: 217 MB)
+        _, sv, Vh = np.linalg.svd(B, full_matrices=False)
+        row = Vh[:int(np.sum(sv > 1e-6 * sv[0]))]
+        under[c] = 1.0 - np.sum(np.abs(row) ** 2, axis=0) > 1e-10
     out = covered.copy()
     out[U[~under]] = True
     return out

@@ -337,3 +337,22 @@ def test_a_zero_injection_listed_twice_is_not_called_singular():
     C = reference_bound(net, ms, pf.V, fix_angle=True, precise=ms.source == "pseudo")
     bound = crlb(net, twice, pf.V)
     np.testing.assert_allclose(bound.variance, np.diag(C), rtol=1e-6, atol=1e-9 * C.max())
+
+
+@pytest.mark.parametrize("dense_max", [1000, 10])
+def test_linear_error_with_noisy_precise_rows(dense_max, monkeypatch):
+    """``linear_error`` where the precise rows carry noise (PMUs at sigma 5e-6 beside SCADA
+    at 0.01): the balanced augmented matrix scales the constraint block by c, so the precise
+    rows' errors enter its right-hand side times c.  The reference is the dense WLS step of
+    the whole Fisher information, ``(J^T W^2 J)^-1 J^T W^2 e`` (no constraint)."""
+    monkeypatch.setattr(crlb_module, "DENSE_MAX_N", dense_max)
+    net, pf = case_truth("case14")
+    sig = {"default": 0.01, "v_re": 5e-6, "v_im": 5e-6, "i_re": 5e-6, "i_im": 5e-6}
+    ms = po.synthesize(net, pf.V, "scada", pmu=[1, 3, 5, 7, 9, 11, 13], sigma=sig, rng=1)
+    J = fd_jacobian(net, ms, pf.V)
+    W2 = np.diag(ms.sigma ** -2.0)
+    e = np.random.default_rng(5).standard_normal(ms.sigma.size) * ms.sigma
+    bound = crlb(net, ms, pf.V)
+    assert bound.precise.sum() == 54
+    ref = np.linalg.solve(J.T @ W2 @ J, J.T @ W2 @ e)
+    np.testing.assert_allclose(bound.linear_error(e), ref, rtol=1e-5, atol=1e-6 * np.abs(ref).max())

@@ -60,6 +60,7 @@ def test_model_targets_of_own_readings_whiten_as_the_dense_covariance():
     ("nan", "entry 1 .*v_im at bus 2.* is nan"),
     ("complex", "real numbers"),
     ("2d", "one entry per measurement"),
+    ("column", "one entry per measurement"),
     ("text", "real numbers"),
 ])
 def test_model_targets_refuses_readings_that_do_not_fit_the_set(pairs, bad, match):
@@ -71,7 +72,8 @@ def test_model_targets_refuses_readings_that_do_not_fit_the_set(pairs, bad, matc
     m = len(ms)
     v = np.linspace(0.1, 0.8, m)
     values = {"extra": np.r_[v, 1.0], "nan": np.where(np.arange(m) == 1, np.nan, v),
-              "complex": v + 1j, "2d": np.vstack([v, v]), "text": ["a"] * m, "short": [1.0, 2.0]}[bad]
+              "complex": v + 1j, "2d": np.vstack([v, v]),
+              "column": v[:, None], "text": ["a"] * m, "short": [1.0, 2.0]}[bad]
     with pytest.raises(MeasurementError, match=match):
         po.model_targets(ms, values)
 

@@ -114,3 +114,42 @@ def test_a_block_too_large_for_a_dense_svd_takes_the_structural_answer(monkeypat
     rep = po.check_observability(net, ms)
     truth = set(net.bus_ids.tolist()) - set(np.asarray(rep.unobservable_buses).tolist())
     assert sparse == dense == truth
+
+
+@pytest.mark.parametrize("scale", [1.0 + 1e-4, 1.0 + 1e-2])
+def test_nearly_equal_admittances_are_distinct_numbers(scale):
+    # K_{2,2} of lines between ZI buses 2, 3 and loads 4, 5, one of them scaled: the two
+    # zero-injection rows are independent (their singular values 1e-4 apart relative), so
+    # 4 and 5 are observed, as the rank of the equations by makeYbus says
+    nb, lines, zi, pmus = 5, [(1, 2), (1, 3), (2, 4), (2, 5), (3, 4), (3, 5)], (2, 3), [1]
+    ppc = case(nb, lines, zi)
+    ppc["branch"][5, 2:4] *= scale
+    net = po.load_case(ppc)
+    ref = reference_observed(ppc, pmus, zi)
+    np.testing.assert_array_equal(ref, np.arange(1, nb + 1))
+    np.testing.assert_array_equal(observed_buses(net, pmus, zero_injection=True), ref)
+
+
+def test_a_block_of_few_equations_on_many_unknowns_needs_no_square_basis():
+    # two zero-injection hubs (2, 3) off the slack, each feeding 1500 loads, a PMU at the
+    # load 4 of hub 2: two equations on 3001 unknowns, none determined (each row holds
+    # 1500 unknowns of distinct admittances), so {2, 4} only.  The full SVD built the
+    # 3001 x 3001 complex basis of the unknowns (217 MB, 0.7 s; the structural answer took
+    # 1 MB): the thin one suffices
+    import tracemalloc
+
+    leaves, rng = 1500, np.random.default_rng(0)
+    nb = 3 + 2 * leaves
+    lines = [(1, 2), (1, 3)] + [(2 + h, 4 + h * leaves + k) for h in range(2)
+                                for k in range(leaves)]
+    ppc = case(nb, lines, (2, 3))
+    ppc["branch"][:, 2:4] *= 1.0 + rng.random((len(lines), 1))
+    net = po.load_case(ppc)
+    tracemalloc.start()
+    try:
+        seen = observed_buses(net, [4], zero_injection=True)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    np.testing.assert_array_equal(seen, [2, 4])
+    assert peak < 30e6

@@ -230,3 +230,19 @@ def test_a_non_finite_initial_state_or_truth_is_named_by_its_entry():
                                          r"at bus 4\) is nan"):
         tr.step(0.0, z, truth=V)
     assert tr.step(0.0, z, truth=Vt).nees > 0     # the refused step left no trace
+
+
+def test_a_voltage_part_just_above_three_pu_is_refused():
+    # the bound is VM_MAX = 3 p.u. (as read_measurements'): a v_im of -3.2 is refused by
+    # its row; a v_re of -2.9 (an outlier, not a unit error) is not this check's to refuse
+    Vt = _truth(2, 0.001, 0)
+    lay, ns = _layout(Vt[0])
+    z = _Model(lay)(np.r_[Vt[0].real, Vt[0].imag])[0]
+    tr = Tracker(po.load_case("case14"), lay, form="dense")
+    big = z.copy()
+    big[ns + 1] = -3.2
+    with pytest.raises(MeasurementError, match=rf"row {ns + 1} \(v_im at bus .*3 p\.u\."):
+        tr.step(0.0, big)
+    ok = z.copy()
+    ok[ns] = -2.9
+    tr.step(0.0, ok)

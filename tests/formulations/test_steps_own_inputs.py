@@ -119,3 +119,17 @@ def test_crosscheck_summary_does_not_count_an_uncompared_pair_as_inf():
     assert rep.statuses("huber-step", "CLARABEL") == {"twin-failed": 1}
     assert np.isnan(rep.max_rel("huber-step", "CLARABEL"))
     assert np.isnan(rep.max_abs("huber-step", "CLARABEL"))
+
+
+def test_reduced_posing_by_cholesky_keeps_the_residual_the_fit_cannot_reach():
+    # factor='cholesky' computes c_perp from its own factor (eps - A R^-1 c): the
+    # least-squares residual of numpy's lstsq, on case14 with SCADA + PMUs at the flat start
+    net = pmuse_opt.load_case("case14")
+    V = pmuse_opt.solve_power_flow(net).V
+    ms = pmuse_opt.synthesize(net, V, "scada", pmu=[2, 6, 9], sigma=0.01, rng=1)
+    model = pmuse_opt.build_model(net, ms)
+    prob = Problem(model, 1.0 / ms.sigma, net.flat_state())
+    s = F.StepState.from_problem(prob, net.flat_state()[prob.free])
+    r_ls = np.linalg.norm(s.eps - s.dense @ np.linalg.lstsq(s.dense, s.eps, rcond=None)[0])
+    assert r_ls < 0.5 * s.eps_norm
+    np.testing.assert_allclose(s.reduced("cholesky")[2], r_ls, rtol=1e-6)
