@@ -13,7 +13,7 @@ import pytest
 
 import pmuse_opt as po
 from pmuse_opt.errors import CaseError
-from pmuse_opt.interop import from_pandapower
+from pmuse_opt.interop import from_pandapower, to_pandapower
 
 pp = pytest.importorskip("pandapower")  # an optional extra: the tests need it installed
 
@@ -157,3 +157,59 @@ def test_trafo3w_magnetising_branch_is_refused_by_name():
     with pytest.raises(CaseError, match=r"`pp_net`: trafo3w 7 \(hv winding\) has a shunt "
                                         r"conductance"):
         from_pandapower(net)
+
+
+def _three_winding(with_out_of_service):
+    """110 kV line to a 110/20/10 kV trafo3w (index 7) with loads at its mv and lv buses, a
+    shifted one (index 2), and with ``with_out_of_service`` a third out of service."""
+    net = pp.create_empty_network(sn_mva=5.0)
+    b = [pp.create_bus(net, kv, index=i)
+         for kv, i in ((110.0, 4), (110.0, 9), (20.0, 2), (10.0, 30), (20.0, 11), (10.0, 12))]
+    pp.create_ext_grid(net, b[0], vm_pu=1.02, va_degree=5.0)
+    pp.create_line_from_parameters(net, b[0], b[1], 12.0, 0.06, 0.4, 9.0, 0.6)
+    pp.create_transformer3w_from_parameters(net, b[1], b[2], b[3], 110.0, 20.0, 10.0, 40.0,
+                                            25.0, 15.0, 10.0, 11.0, 9.0, 0.4, 0.5, 0.3, 0.0,
+                                            0.0, index=7)
+    pp.create_transformer3w_from_parameters(net, b[1], b[4], b[5], 110.0, 20.0, 10.0, 30.0,
+                                            20.0, 10.0, 12.0, 10.0, 8.0, 0.5, 0.4, 0.4, 0.0,
+                                            0.0, shift_mv_degree=30.0, shift_lv_degree=150.0,
+                                            index=2)
+    if with_out_of_service:
+        pp.create_transformer3w_from_parameters(net, b[1], b[2], b[3], 110.0, 20.0, 10.0, 40.0,
+                                                25.0, 15.0, 10.0, 11.0, 9.0, 0.4, 0.5, 0.3,
+                                                0.0, 0.0, index=5, in_service=False)
+    for bus, p, q in ((b[2], 6.0, 2.0), (b[3], 3.0, 1.0), (b[4], 4.0, 1.5), (b[5], 2.0, 0.4)):
+        pp.create_load(net, bus, p, q)
+    return net
+
+
+@pytest.mark.parametrize("case", ["in service", "one off", "lv bus off"])
+def test_to_pandapower_writes_trafo3w_flows_of_the_power_flow(case):
+    """With exact meters the res_trafo3w_est written equals runpp's res_trafo3w (MW, MVAr,
+    kA, p.u., degrees at the three windings and the star point); to_pandapower wrote no
+    res_trafo3w_est (pandapower's empty table stayed, or the rows of a previous pandapower
+    estimate, silently beside this estimate's res_bus_est)."""
+    net = _three_winding(case == "one off")
+    if case == "lv bus off":  # to_ppc drops trafo3w 7's lv winding, the two others stay
+        net.bus.loc[30, "in_service"] = False
+        net.load.loc[net.load.bus == 30, "in_service"] = False
+    _runpp(net)
+    ref = net.res_trafo3w.copy()
+    ours, _ = from_pandapower(net)
+    V = po.solve_power_flow(ours).V
+    ms = po.synthesize(ours, V, "scada", sigma=0.0)
+    res = po.estimate(ours, ms, tol=1e-13)
+    assert res.success
+    to_pandapower(net, res, ours)
+    est = net.res_trafo3w_est
+    assert list(est.index) == list(net.trafo3w.index)
+    cols = [c for c in est.columns if c != "loading_percent"]
+    assert len(cols) == 19 and set(cols) <= set(ref.columns)
+    on = net.trafo3w.in_service.to_numpy()
+    if case == "lv bus off":  # runpp writes 0 MW, 0 MVAr at the dropped winding, pmuse NaN
+        assert est.loc[7, ["p_lv_mw", "q_lv_mvar"]].isna().all()
+        ref.loc[7, ["p_lv_mw", "q_lv_mvar"]] = np.nan
+    np.testing.assert_allclose(est.loc[on, cols].to_numpy(float),
+                               ref.loc[on, cols].to_numpy(float), rtol=0, atol=1e-7)
+    # not in the converted case: NaN, as res_line_est / res_trafo_est write it
+    assert est.loc[~on, cols].isna().all().all()

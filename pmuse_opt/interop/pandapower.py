@@ -155,7 +155,7 @@ class _Conversion:
     net: Network            # the pmuse network (ppci rows and branches, in ppci order)
     lookup: np.ndarray      # pandapower bus index -> ppci row (past the end: not in the case)
     ext: np.ndarray         # ppci row -> pmuse bus id
-    branch_row: dict        # etype -> {element index: ppci branch row}
+    branch_row: dict        # etype -> {element index: ppci branch row (trafo3w: 3 rows)}
     aux_rows: np.ndarray    # ppci rows without a pandapower bus and without a generator
 
     def bus_row(self, b: int) -> int:
@@ -205,6 +205,15 @@ def _network(pp_net) -> _Conversion:
     ppci_row = np.cumsum(branch_is) - 1
     branch_row = {}
     for etype, (start, end) in ranges.items():
+        if etype == "trafo3w" and etype in pp_net and 3 * len(pp_net[etype]) == end - start:
+            # blocks of n rows: hv, mv, lv; an element's three ppci rows (-1: not in ppci)
+            n = len(pp_net[etype])
+            branch_row[etype] = {
+                int(e): tuple(int(ppci_row[start + w * n + k]) if branch_is[start + w * n + k]
+                              else -1 for w in range(3))
+                for k, e in enumerate(pp_net[etype].index)
+                if any(branch_is[start + w * n + k] for w in range(3))}
+            continue
         if etype not in pp_net or len(pp_net[etype]) != end - start:
             continue
         index = pp_net[etype].index
@@ -557,12 +566,14 @@ def from_pandapower(pp_net, *, skip_out_of_service: bool = False):
 
 
 def to_pandapower(pp_net, result, net=None):
-    """Write ``pp_net.res_bus_est`` (vm_pu, va_degree, p_mw, q_mvar), ``res_line_est`` and
-    ``res_trafo_est`` from a pmuse estimate.
+    """Write ``pp_net.res_bus_est`` (vm_pu, va_degree, p_mw, q_mvar), ``res_line_est``,
+    ``res_trafo_est`` and ``res_trafo3w_est`` from a pmuse estimate.
 
     The branch tables have pandapower's estimator columns but ``loading_percent``: the
     flows at both ends (``p_from_mw`` ... for lines, ``p_hv_mw`` ... for transformers, hv
-    the from end as ``to_ppc`` writes it), the losses ``pl_mw``/``ql_mvar``, the currents in
+    the from end as ``to_ppc`` writes it; ``p_hv_mw``, ``p_mv_mw``, ``p_lv_mw`` ... and the
+    star point's ``vm_internal_pu``/``va_internal_degree`` for trafo3w), the losses
+    ``pl_mw``/``ql_mvar``, the currents in
     kA and the voltages at both ends, from ``S_f = V_f conj(Yf V)``
     (:func:`pmuse_opt.tables.branch_table`); NaN for an element not in the converted case.
 
@@ -648,7 +659,45 @@ def to_pandapower(pp_net, result, net=None):
         pp_net[f"res_{etype}_est"] = _branch_result(pp_net[etype].index,
                                                     conv.branch_row.get(etype, {}), flows,
                                                     net, V, ends)
+    if "trafo3w" in pp_net and hasattr(pp_net["trafo3w"], "index"):
+        pp_net["res_trafo3w_est"] = _trafo3w_result(pp_net["trafo3w"].index,
+                                                     conv.branch_row.get("trafo3w", {}),
+                                                     flows, net, V)
     return out
+
+
+def _trafo3w_result(index, rows: dict, flows, net, V):
+    """pandapower's res_trafo3w_est columns but ``loading_percent`` for the elements
+    ``index``: ``to_ppc`` writes a trafo3w as three branches, hv (hv bus to the star point),
+    mv and lv (star point to the mv / lv bus); NaN for one not in the converted case, and
+    for the columns of a winding whose branch ``to_ppc`` dropped (its bus out of service)."""
+    import pandas as pd
+
+    cols = ("p_hv_mw", "q_hv_mvar", "p_mv_mw", "q_mv_mvar", "p_lv_mw", "q_lv_mvar", "pl_mw",
+            "ql_mvar", "i_hv_ka", "i_mv_ka", "i_lv_ka", "vm_hv_pu", "va_hv_degree", "vm_mv_pu",
+            "va_mv_degree", "vm_lv_pu", "va_lv_degree", "va_internal_degree", "vm_internal_pu")
+    out = {c: np.full(len(index), np.nan) for c in cols}
+    f, t = net.branch_from, net.branch_to
+    for j, e in enumerate(index):
+        r3 = rows.get(int(e))
+        if r3 is None:
+            continue
+        # hv at the from end of the hv branch, mv / lv at the to ends of theirs
+        for w, r, side in zip(("hv", "mv", "lv"), r3, ("from", "to", "to")):
+            if r < 0:
+                continue
+            out[f"p_{w}_mw"][j] = flows[f"p_{side}_mw"].iat[r]
+            out[f"q_{w}_mvar"][j] = flows[f"q_{side}_mvar"].iat[r]
+            out[f"i_{w}_ka"][j] = flows[f"i_{side}_ka"].iat[r]
+            k = f[r] if side == "from" else t[r]
+            out[f"vm_{w}_pu"][j] = abs(V[k])
+            out[f"va_{w}_degree"][j] = math.degrees(np.angle(V[k]))
+        out["pl_mw"][j] = np.nansum([out[f"p_{w}_mw"][j] for w in ("hv", "mv", "lv")])
+        out["ql_mvar"][j] = np.nansum([out[f"q_{w}_mvar"][j] for w in ("hv", "mv", "lv")])
+        star = t[r3[0]] if r3[0] >= 0 else f[max(r3[1:])]
+        out["vm_internal_pu"][j] = abs(V[star])
+        out["va_internal_degree"][j] = math.degrees(np.angle(V[star]))
+    return pd.DataFrame(out, index=index)
 
 
 def _branch_result(index, rows: dict, flows, net, V, ends):
