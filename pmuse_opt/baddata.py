@@ -412,7 +412,8 @@ def identify_bad_data(net, measurements: MeasurementSet, *, alpha: float = 0.01,
             if partners.size:
                 for j in partners:
                     pairs.append(tuple(sorted((largest, int(kept[j])))))
-                message = (f"the largest normalised residual ({measurements.describe(largest, net)}, "
+                message = (f"the largest normalised residual "
+                           f"({measurements.describe(largest, net)}, "
                            f"{largest_value:.2f}) belongs to a critical pair with "
                            + ", ".join(measurements.describe(int(kept[j]), net) for j in partners)
                            + ": the error cannot be identified")

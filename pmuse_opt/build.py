@@ -263,7 +263,13 @@ def model_targets(ms: MeasurementSet, values=None) -> np.ndarray:
     the whitened residual of every row.  ``values`` must hold one finite real number per
     row of ``ms`` (a pandas Series labelled with ``ms.labels()`` is read by its labels);
     else :class:`MeasurementError` naming it."""
-    z = np.array(ms.value if values is None else _checked_readings(ms, values), dtype=float)
+    return _model_targets(ms, ms.value if values is None else _checked_readings(ms, values))
+
+
+def _model_targets(ms: MeasurementSet, values) -> np.ndarray:
+    """:func:`model_targets` of readings already checked (an :class:`~pmuse_opt.Estimator`
+    validates each snapshot's values itself)."""
+    z = np.array(values, dtype=float)
     i, p, k, c = pair_whitening(ms)
     if i.size:
         z[i] = (z[i] - k * z[p]) / c

@@ -60,7 +60,8 @@ from functools import cached_property
 
 import numpy as np
 
-from .build import build_model, model_targets, start_state, state_to_voltage, voltage_to_state
+from .build import (_model_targets, build_model, start_state, state_to_voltage,
+                    voltage_to_state)
 from .errors import NotObservableError, SolverError
 from .measurements import SIGMA_MAX, SIGMA_MIN, SQUARED_KINDS, MeasurementSet, float_or_inf
 from .network import Network
@@ -460,7 +461,7 @@ class Estimator:
             return build_model(self.net, lay.replace(value=values, sigma=sigma)), w
         if values is lay.value:
             return self.model, w
-        b = model_targets(lay, values) if i.size else values
+        b = _model_targets(lay, values) if i.size else values
         # from the model last solved on: its copies share the patterns it computed
         return self._solved_model.with_target(b), w
 
@@ -761,7 +762,7 @@ class Estimator:
                 if shared is None:
                     model, w = self._target(vals[t], sig[t] if per_row else sig)
                 else:
-                    model, w = shared[1].with_target(model_targets(shared[0], vals[t])), \
+                    model, w = shared[1].with_target(_model_targets(shared[0], vals[t])), \
                         shared[2]
                 xs, res, _ = self._solve(model, w, x, warm)
                 rows.append((xs[:N] + 1j * xs[N:], res.success, res.status, res.nit, res.cost,

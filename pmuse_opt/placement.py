@@ -238,9 +238,10 @@ def _determined(net, pmu_pos: np.ndarray, zi_pos: np.ndarray) -> np.ndarray:
     unknown is determined iff it has no component in the null space of these admittances
     ``Ybus[Z, U]`` (rows normalised; a singular value ``<= 1e-6`` times the largest is zero,
     a component ``|n|^2 > 1e-10`` counts), found by a dense SVD per connected block of the
-    pattern (beyond :data:`DENSE_BLOCK_MAX` entries, the structural answer).  The matching of the programme is the generic form of this rank test; equal
-    admittances (identical lines from two zero-injection buses to the same two unknowns)
-    can make it fail either way, and the numbers decide.
+    pattern (beyond :data:`DENSE_BLOCK_MAX` entries, the structural answer).  The matching
+    of the programme is the generic form of this rank test; equal admittances (identical
+    lines from two zero-injection buses to the same two unknowns) can make it fail either
+    way, and the numbers decide.
     """
     N = net.n_bus
     A = _closed_neighbourhood(net)

@@ -391,7 +391,7 @@ from .measurement_files import VM_MAX
 from .measurements import PHASOR_KINDS, SQUARED_KINDS, MeasurementSet, float_or_inf
 from .network import Network
 
-__all__ = ["Tracker", "TrackStep", "TRANSITIONS", "FORMS", "SPACES", "SCAN_MATCHINGS",
+__all__ = ["Tracker", "TrackStep", "voltage_phasor_rows", "TRANSITIONS", "FORMS", "SPACES", "SCAN_MATCHINGS",
            "NOISE_PRIORS", "NOISE_SPLITS", "SPLIT_EVERY", "COMMON_MODES", "COMMON_TARGET",
            "COMMON_CAP", "COMMON_FLOOR",
            "DENSE_MAX_N",
@@ -457,22 +457,23 @@ CONSISTENCY_OPTIONS = MappingProxyType({
 DROPOUT_VM = 0.1
 
 
+def voltage_phasor_rows(layout) -> tuple[np.ndarray, np.ndarray]:
+    """``(re, im)``: the ``v_re`` rows of ``layout`` that have a ``v_im`` row at their bus,
+    and those ``v_im`` rows, pair by pair (each PMU's voltage phasor, whose magnitude
+    :data:`DROPOUT_VM` tests)."""
+    kind, bus = np.asarray(layout.kind), np.asarray(layout.bus)
+    im_of = {int(bus[i]): int(i) for i in np.flatnonzero(kind == "v_im")}
+    re = [int(i) for i in np.flatnonzero(kind == "v_re") if int(bus[i]) in im_of]
+    return (np.array(re, dtype=np.int64),
+            np.array([im_of[int(bus[i])] for i in re], dtype=np.int64))
+
+
 def _dropout_groups(net, layout, linear):
-    """For each bus with a PMU voltage phasor (``v_re`` and ``v_im`` rows): its two rows and
+    """For each bus with a PMU voltage phasor (:func:`voltage_phasor_rows`): its two rows and
     every phasor row located there (the voltage and the currents metered at that bus)."""
-    kind = np.asarray(layout.kind)
+    re_row, im_row = voltage_phasor_rows(layout)
     at = layout.located_at(net)
-    re_rows = np.flatnonzero(kind == "v_re")
-    im_of = {int(at[i]): int(i) for i in np.flatnonzero(kind == "v_im")}
-    re_row, im_row, rows_of = [], [], []
-    for i in re_rows:
-        j = im_of.get(int(at[i]))
-        if j is None:
-            continue
-        re_row.append(int(i))
-        im_row.append(j)
-        rows_of.append(np.flatnonzero(linear & (at == at[i])))
-    return np.array(re_row, dtype=np.int64), np.array(im_row, dtype=np.int64), rows_of
+    return re_row, im_row, [np.flatnonzero(linear & (at == at[i])) for i in re_row]
 
 
 class _LeaveOut(Exception):

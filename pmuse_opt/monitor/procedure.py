@@ -302,6 +302,16 @@ class SituationalAwareness:
         self._event = False
         self.n_events = 0
 
+    @property
+    def samples_seen(self) -> int:
+        """Samples :meth:`update` has received (0 for a fresh monitor)."""
+        return self._count
+
+    @property
+    def last_time(self) -> float:
+        """Time stamp of the last sample received (``-inf`` for a fresh monitor)."""
+        return float(self._t_last)
+
     def _recent(self) -> tuple[np.ndarray, np.ndarray]:
         """The last ``min(window, samples since tau_init)`` values and times, oldest first."""
         n = min(self.window, self._since)

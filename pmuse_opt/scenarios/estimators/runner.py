@@ -25,7 +25,7 @@ from ...errors import ScenarioError
 from ...measurements import MeasurementSet
 from ...monitor import SituationalAwareness
 from ...solvers import CRITERIA, METHODS, SolvePlan, solve
-from ...tracking import DROPOUT_VM
+from ...tracking import DROPOUT_VM, voltage_phasor_rows
 from .._checks import check_flag, check_int, check_real
 from ..streams import Streams
 from .base import Frame, StreamSetup, targets_of
@@ -70,9 +70,9 @@ def _monitor_signal(streams: Streams, col: int) -> np.ndarray:
     last reading before it (the first reading before any): the monitor takes a dropout's
     frames as held values (:meth:`~pmuse_opt.monitor.SituationalAwareness.update`); a zero
     there, a step of the whole reading, raised a false alarm."""
-    pmu = streams.pmu
     values = np.asarray(streams.pmu_values, dtype=float)
-    re = np.flatnonzero((pmu.kind == "v_re") & (pmu.bus == pmu.bus[col]))
+    re, im = voltage_phasor_rows(streams.pmu)
+    re = re[im == col]
     v = values[:, col]
     if not re.size:
         return v
@@ -198,12 +198,9 @@ def _check_dropouts(streams: Streams, names: tuple, start: int) -> None:
     always (nothing to estimate from).  Frames before ``start`` only feed the monitor,
     which holds the last reading over a dropout (:func:`_monitor_signal`)."""
     pmu = streams.pmu
-    re = np.flatnonzero(pmu.kind == "v_re")
-    im_of = {int(pmu.bus[i]): int(i) for i in np.flatnonzero(pmu.kind == "v_im")}
-    pairs = [(int(i), im_of[int(pmu.bus[i])]) for i in re if int(pmu.bus[i]) in im_of]
-    if not pairs:
+    re, im = voltage_phasor_rows(pmu)
+    if not re.size:
         return
-    re, im = (np.array(c) for c in zip(*pairs))
     values = np.asarray(streams.pmu_values, dtype=float)
     low = np.hypot(values[:, re], values[:, im]) < DROPOUT_VM
     low[:start] = False
@@ -245,10 +242,10 @@ def _checked(streams, names, method, monitor, monitor_bus, max_iter, start, prog
     if monitor is not None and not isinstance(monitor, SituationalAwareness):
         raise ScenarioError(f"`monitor` must be a SituationalAwareness or None; got "
                             f"{type(monitor).__name__}")
-    if monitor is not None and monitor._count:  # its lag, history and alarms are another's
-        raise ScenarioError(f"`monitor` must be fresh; it has been fed {monitor._count} "
-                            f"samples already (the last at t = {monitor._t_last:g}): pass a "
-                            f"new SituationalAwareness")
+    if monitor is not None and monitor.samples_seen:  # its lag, history, alarms: another's
+        raise ScenarioError(f"`monitor` must be fresh; it has been fed {monitor.samples_seen} "
+                            f"samples already (the last at t = {monitor.last_time:g}): pass "
+                            f"a new SituationalAwareness")
     check_flag(progress, "progress")
     pmu = streams.pmu
     pmu_buses = sorted(set(pmu.bus[pmu.kind == "v_im"].tolist()))
