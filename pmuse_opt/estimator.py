@@ -299,7 +299,8 @@ class Estimator:
         See the module docstring.
     reference_angle : float, optional
         Angle of the slack bus (degrees) when the reference is fixed; default the case's
-        (:attr:`Network.slack_angle`).
+        (:attr:`Network.slack_angle`); refused where it would be ignored (PMU phasors fix the
+        reference, or ``reference=None``).
     check_observability : bool
         Check at the first estimate that the meters determine the state (module
         docstring); where :func:`~pmuse_opt.observability.observable_by_inertia` does not
@@ -382,6 +383,12 @@ class Estimator:
         N, s = net.n_bus, net.slack_index
         self._theta = theta
         self._fix = reference == "slack" or (reference == "auto" and not layout.has_phasor)
+        if reference_angle is not None and not self._fix:  # it would be ignored
+            raise SolverError(f"`reference_angle` applies only where the slack fixes the "
+                              f"reference; here "
+                              + ("PMU phasors fix the rotation and sign" if reference
+                                 else "reference=None fixes none")
+                              + f": leave it None (got {theta:g})")
         if "plan" in options:
             raise SolverError("`plan` is not an option of an Estimator: it holds its own "
                               "(Estimator.plan)")

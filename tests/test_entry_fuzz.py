@@ -466,8 +466,10 @@ def test_float32_arguments_are_numbers_not_overflow_warnings(s14):
     f32 = np.float32
     assert chi_square_test(f32(10.0), np.int64(5), f32(0.25)) == chi_square_test(
         10.0, 5, float(f32(0.25)))
-    a = po.Estimator(net, ms, reference_angle=f32(10.0)).estimate()
-    b = po.Estimator(net, ms, reference_angle=10.0).estimate()
+    scada = po.synthesize(net, pf.V, "scada", sigma=0.01, rng=0)  # the slack fixes the angle
+    a = po.Estimator(net, scada, reference_angle=f32(10.0)).estimate()
+    b = po.Estimator(net, scada, reference_angle=10.0).estimate()
+    assert np.degrees(np.angle(b.V[net.slack_index])) == pytest.approx(10.0, abs=1e-9)
     np.testing.assert_allclose(a.V, b.V, rtol=0, atol=1e-12)
     np.testing.assert_array_equal(po.place_pmus(net, time_limit=f32(30.0)).buses,
                                   po.place_pmus(net, time_limit=30.0).buses)

@@ -51,6 +51,13 @@ def test_pmu_phasors_keep_their_own_reference():
     res = po.estimate(net, ms)
     np.testing.assert_allclose(res.V, pf.V, atol=1e-8)
     assert "PMU phasors fix" in res.info["reference"]
+    # the phasors are in the case's own reference (the truth's): an angle for the slack
+    # would be ignored, so it is refused, as with reference=None (which fixes none)
+    with pytest.raises(po.SolverError, match="`reference_angle` applies only .* PMU phasors"):
+        po.estimate(net, ms, reference_angle=0.0)
+    scada = po.synthesize(net, pf.V, "scada")
+    with pytest.raises(po.SolverError, match="`reference_angle` applies only .* reference=None"):
+        po.Estimator(net, scada, reference=None, reference_angle=30.0)
 
 
 # ---------------------------------------------------------------------- precise meters
