@@ -60,6 +60,12 @@ class LyapunovResult:
         Sampling step used to convert the slope to a rate per unit time.
     dim, lag, theiler : int
         Embedding parameters and Theiler window used.
+    resolved : bool
+        Whether an exponential divergence was resolved: the curve rises by at least
+        ``min_rise`` after the first step the fit may use (``fit_range[0]`` if given,
+        else ``skip``).  False where the automatic rule fell back to
+        the whole curve (too short a series, a stable or noise-driven system: the value is
+        then a slope of a flat curve, e.g. 0.16 on 1 000 Lorenz samples against 0.906).
     """
 
     value: float
@@ -71,6 +77,7 @@ class LyapunovResult:
     dim: int
     lag: int
     theiler: int
+    resolved: bool = True
 
 
 def divergence_curve(points: np.ndarray, horizon: int, theiler: int, *,
@@ -177,6 +184,7 @@ def lyapunov_exponent(x, *, dim: int, lag: int = 1, theiler: int | None = None,
     Returns
     -------
     LyapunovResult
+        Its ``resolved`` is False where no exponential divergence shows (see Notes).
 
     Raises
     ------
@@ -255,5 +263,7 @@ def lyapunov_exponent(x, *, dim: int, lag: int = 1, theiler: int | None = None,
         slope, rms = _line(steps[lo: hi + 1].astype(float), y[lo: hi + 1])
     else:
         lo, hi, slope, rms = _auto_fit(y, min_rise, skip)
+    first = lo if fit_range is not None else skip  # the automatic rule's test (_auto_fit)
+    resolved = bool(np.max(y[first:]) - y[first] >= min_rise)
     return LyapunovResult(float(slope / dt), (lo, hi), steps, y, rms, float(dt), dim, lag,
-                          theiler)
+                          theiler, resolved)

@@ -96,3 +96,19 @@ def test_too_short_series_is_named_not_a_skip_the_user_never_gave():
     with pytest.raises(MonitorError, match=r"`skip` must be below horizon - 2 = 18; got 30"):
         lyapunov_exponent(np.random.default_rng(1).standard_normal(500), dim=2, horizon=20,
                           skip=30)
+
+
+def test_unresolved_divergence_is_flagged(lorenz, henon):
+    """1 000 Lorenz samples are too few for the divergence curve to rise by a decade: the
+    automatic rule falls back to the whole curve and its slope (0.16) is far from the
+    literature's 0.906; the result says so.  Resolved: the 10 000-sample Lorenz series and
+    Hénon (0.419); not resolved: white noise (no exponential divergence)."""
+    x, lag = lorenz
+    short = lyapunov_exponent(x[:1000], dim=3, lag=lag, dt=0.01)
+    assert abs(short.value - 0.906) > 0.5 and not short.resolved
+    assert lyapunov_exponent(x, dim=3, lag=lag, dt=0.01).resolved
+    assert lyapunov_exponent(henon, dim=2).resolved
+    noise = np.random.default_rng(0).standard_normal(2000)
+    assert not lyapunov_exponent(noise, dim=3).resolved
+    # a fit range the user gives is judged on its own start
+    assert lyapunov_exponent(x, dim=3, lag=lag, dt=0.01, fit_range=(lag, 200)).resolved
