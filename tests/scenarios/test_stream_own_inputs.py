@@ -376,3 +376,20 @@ def test_a_monitor_fed_before_is_refused_not_continued():
     got = monitor_states(st, monitor=scenario_monitor(sc.rate), monitor_bus=9)
     ref = monitor_states(st, monitor_bus=9)
     assert [s.weight for s in got] == [s.weight for s in ref]
+
+
+def test_a_pmu_frame_in_kv_is_refused_before_the_first_frame():
+    """One PMU frame whose voltage phasor is in kV (138 kV read as p.u.): every estimator
+    refuses the stream up front, naming the frame, the row and the bus (before: the snapshot
+    estimators fitted it, and a run with the tracker stopped at that frame with the
+    Tracker's error, after the frames before it)."""
+    sc, st = case14_stream()
+    pv = np.array(st.pmu_values, dtype=float)
+    row = int(np.flatnonzero((np.asarray(st.pmu.kind) == "v_re")
+                             & (np.asarray(st.pmu.bus) == 6))[0])
+    pv[12, row] *= 138.0
+    bad = _with(st, pmu_values=pv)
+    for names in (("tracking",), ("intuitive",), ("proposed", "hybrid")):
+        with pytest.raises(ScenarioError, match=rf"frame 12, row {row} \(v_re at bus 6\) is a "
+                                                r"voltage phasor part of .* above 3 p\.u\."):
+            run_estimators(bad, names=names, method="curvilinear", monitor_bus=9)

@@ -23,6 +23,7 @@ from tqdm.auto import tqdm
 from ...build import build_model
 from ...errors import ScenarioError
 from ...measurements import MeasurementSet
+from ...measurement_files import VM_MAX
 from ...monitor import SituationalAwareness
 from ...solvers import CRITERIA, METHODS, SolvePlan, solve
 from ...tracking import DROPOUT_VM, voltage_phasor_rows
@@ -196,12 +197,22 @@ def _check_dropouts(streams: Streams, names: tuple, start: int) -> None:
     refused when an estimator of ``names`` does not take dropouts (``takes_dropouts``: the
     snapshot estimators would paste or fit the zeros), and a frame whose every PMU is one
     always (nothing to estimate from).  Frames before ``start`` only feed the monitor,
-    which holds the last reading over a dropout (:func:`_monitor_signal`)."""
+    which holds the last reading over a dropout (:func:`_monitor_signal`).  A voltage
+    phasor part above :data:`~pmuse_opt.measurement_files.VM_MAX` p.u. in any frame is
+    refused for every estimator (kV read as p.u.; the tracker refused it mid-run)."""
     pmu = streams.pmu
+    values = np.asarray(streams.pmu_values, dtype=float)
+    parts = np.flatnonzero(np.isin(np.asarray(pmu.kind), ("v_re", "v_im")))
+    big = np.argwhere(np.abs(values[:, parts]) > VM_MAX)
+    if big.size:
+        k, c = (int(i) for i in big[0])
+        raise ScenarioError(f"`streams.pmu_values`: frame {k}, row {int(parts[c])} "
+                            f"({pmu.describe(int(parts[c]), streams.scenario.net)}) is a "
+                            f"voltage phasor part of {values[k, parts[c]]:.6g} p.u., above "
+                            f"{VM_MAX:g} p.u.: is the unit right (kV read as p.u.)?")
     re, im = voltage_phasor_rows(pmu)
     if not re.size:
         return
-    values = np.asarray(streams.pmu_values, dtype=float)
     low = np.hypot(values[:, re], values[:, im]) < DROPOUT_VM
     low[:start] = False
     if not low.any():
@@ -282,7 +293,8 @@ def run_estimators(streams: Streams, *, names=None, method: str = "paper", monit
         voltage phasor reads below :data:`~pmuse_opt.tracking.DROPOUT_VM` p.u. (a dropout
         filled with zeros) at a frame from ``start`` on is taken only by ``"tracking"``,
         which leaves it out; with any other estimator such a stream is refused, and a frame
-        whose every PMU is a dropout always.
+        whose every PMU is a dropout always, as a voltage phasor part above
+        :data:`~pmuse_opt.measurement_files.VM_MAX` (3) p.u. (kV read as p.u.).
     names : sequence of str, optional
         Estimators to run, names of :data:`~.registry.ESTIMATORS` (default all).
     method : str
