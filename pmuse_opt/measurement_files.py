@@ -239,13 +239,14 @@ def _check_columns(frame, fname):
             base, dot, num = c.rpartition(".") if isinstance(c, str) else ("", "", "")
             if dot and num.isdigit() and base in COLUMNS and base in names:
                 dup.append(base)
+    where = fname if fname is not None else "the DataFrame"  # not `source`: also a column
     if dup:
-        raise MeasurementError(f"column `{dup[0]}` appears more than once in `source`; "
+        raise MeasurementError(f"column `{dup[0]}` appears more than once in {where}; "
                                f"give each column once")
     unknown = [c for c in names if c not in COLUMNS]
     if unknown:
         hint = _separator_hint(names[0]) if len(names) == 1 else ""
-        raise MeasurementError(f"unknown column(s) {unknown} in `source`; the schema has "
+        raise MeasurementError(f"unknown column(s) {unknown} in {where}; the schema has "
                                f"{list(COLUMNS)}{hint}")
     frame = frame.copy(deep=False)
     frame.columns = names
