@@ -1,4 +1,6 @@
-"""The main demo: IEEE 30-bus case, SCADA + PMUs, the model check and an estimate.
+"""The main demo: IEEE 30-bus case (MATPOWER's ``case30``: Alsac & Stott's version of the
+IEEE 30-bus data; the paper's figures are reproduced on it), SCADA + PMUs, the model check
+and an estimate.
 
 Run with ``make demo`` (or ``python -m pmuse_opt.demo``).
 """
@@ -47,7 +49,7 @@ def method_table(case: str = "case30", pmu=(1, 10, 12, 27), sigma: float = 0.01,
 
 def main(out: str = "out") -> None:
     rows = model_check()
-    print("IEEE 30-bus: quadratic model z^T M_i z at the power-flow solution")
+    print("IEEE 30-bus (MATPOWER case30): quadratic model z^T M_i z at the power-flow solution")
     print(f"{'kind':<8} {'count':>6} {'max |h - direct|':>18}")
     for k, n, err in rows:
         print(f"{k:<8} {n:>6} {err:>18.2e}")
