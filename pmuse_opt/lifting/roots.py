@@ -52,7 +52,8 @@ r"""Real roots of a polynomial system by multistart on its quadratic lifting.
 A certified root passes step 4; a multiple or singular root is reported and flagged, never
 dropped; a real root is missed only if no start reaches its basin (more ``starts`` help).
 LAPACK failures (an SVD that does not converge on huge values) stop the affected start
-instead of escaping.
+instead of escaping; a start whose consistent new variables overflow (a start box of
+``1e80`` and a monomial of degree 4) skips the lifted solve and is only polished.
 """
 
 from __future__ import annotations
@@ -585,6 +586,11 @@ def _start_bounds(box, n0: int) -> np.ndarray:
 #: Keywords of :func:`pmuse_opt.solve` that :func:`real_roots` sets itself.
 _RESERVED_SOLVE_OPTIONS = ("model", "x0", "method")
 
+#: Keywords of :func:`pmuse_opt.solve` sized by one model's rows or unknowns: refused for one
+#: equation in one unknown when :func:`real_roots` also solves the liftings of a deflated
+#: polynomial or of the square-free factors, which have other rows and unknowns.
+_SIZED_SOLVE_OPTIONS = ("weights", "b", "fixed", "plan")
+
 
 def real_roots(equations=None, variables=None, *, starts=None, seed: int = 0,
                method: str = "curvilinear", box=None, tol: float = 1e-10,
@@ -635,7 +641,9 @@ def real_roots(equations=None, variables=None, *, starts=None, seed: int = 0,
     solve_options : dict, optional
         Extra keyword arguments of :func:`pmuse_opt.solve` (default ``max_iter=25``: the
         Newton polish finishes what the lifted solve starts); not ``model``, ``x0`` or
-        ``method``.  :func:`pmuse_opt.solve` validates them at the first start.
+        ``method``, and for one equation in one unknown (with ``deflate`` or a multiple
+        root) not ``weights``, ``b``, ``fixed`` or ``plan``, which are sized by one
+        lifting.  :func:`pmuse_opt.solve` validates them at the first start.
     lifted : LiftedSystem, optional
         A lifting to reuse.
 
@@ -646,9 +654,9 @@ def real_roots(equations=None, variables=None, *, starts=None, seed: int = 0,
     Raises
     ------
     ModelError
-        Bad input (see :func:`lift`), fewer equations than unknowns (roots not isolated),
-        bad ``starts``, ``box``, ``seed``, tolerances, ``deflate``, ``max_rounds`` or
-        ``solve_options``; all checked before any solve.
+        Bad input (see :func:`lift`), fewer equations than unknowns or a variable in no
+        equation (roots not isolated), bad ``starts``, ``box``, ``seed``, tolerances,
+        ``deflate``, ``max_rounds`` or ``solve_options``; all checked before any solve.
     SolverError
         An unknown ``method``, or an option that :func:`pmuse_opt.solve` refuses.
     """
@@ -681,6 +689,11 @@ def real_roots(equations=None, variables=None, *, starts=None, seed: int = 0,
     if lifted.n_equations < n0:
         raise ModelError(f"real_roots needs at least as many equations as unknowns (isolated "
                          f"roots); got {lifted.n_equations} equation(s) in {n0} unknowns")
+    absent = [str(v) for v, used in zip(lifted.variables, np.any(system.exponents > 0, axis=0))
+              if not used]
+    if absent and np.all(system.degrees > 0):  # a constant equation: no root at all
+        raise ModelError(f"the variable(s) {absent} appear in no equation: the roots are not "
+                         "isolated (a root holds for every value of them)")
     univariate = n0 == 1 and lifted.n_equations == 1
     if box is None:
         with np.errstate(over="ignore"):
@@ -737,6 +750,9 @@ def real_roots(equations=None, variables=None, *, starts=None, seed: int = 0,
         ends = np.empty((Z0.shape[0], n0))
         ok = np.zeros(Z0.shape[0], dtype=bool)
         for s, z0 in enumerate(Z0):
+            if not np.all(np.isfinite(z0)):  # the consistent new variables overflow
+                ends[s] = X0[s]
+                continue
             r = solve(lifting.model, z0, method=method, **opts)
             ends[s] = lifting.project(r.x)
             ok[s] = r.success
@@ -813,6 +829,12 @@ def real_roots(equations=None, variables=None, *, starts=None, seed: int = 0,
     expected, rounds = None, 0
     exact = _exact_coefficients(system) if univariate else None
     factors = _square_free_factors(exact) if univariate else None
+    sized = sorted(set(solve_options) & set(_SIZED_SOLVE_OPTIONS))
+    if sized and univariate and (deflate or any(k > 1 for _, k in factors or ())):
+        raise ModelError(f"`solve_options` must not set {sized} for one equation in one "
+                         "unknown: real_roots also solves the liftings of the deflated "
+                         "polynomial and of the square-free factors, which have other rows "
+                         "and unknowns (pass deflate=False when f has no multiple root)")
     if univariate and deflate:
         expected = _sturm_count(exact)
     if factors is None or all(k == 1 for _, k in factors):
