@@ -59,10 +59,13 @@ def _nonneg_float(text: str) -> float:
 def _injection(text: str) -> tuple[int, float]:
     try:
         row, k = text.split(":")
-        return int(row), float(k)
+        row, k = int(row), float(k)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected ROW:K (add K sigma to measurement ROW), "
                                          f"e.g. 12:20; got {text!r}") from None
+    if not np.isfinite(k):
+        raise argparse.ArgumentTypeError(f"expected ROW:K with a finite K; got {text!r}")
+    return row, k
 
 
 def _check_outputs(args) -> None:
@@ -140,6 +143,10 @@ def _cmd_estimate(args) -> int:
             if not 0 <= row < len(ms):
                 raise po.MeasurementError(f"--inject row {row} is not a measurement "
                                           f"(0..{len(ms) - 1})")
+            if ms.source[row] == "pseudo":   # K x sigma 1e-10: no gross error at all
+                raise po.MeasurementError(f"--inject row {row} is a zero-injection "
+                                          f"pseudo-measurement ({ms.describe(row, net)}); "
+                                          f"a gross error goes on a metered row")
             value[row] += k * ms.sigma[row]
             print(f"injected {k:+g} sigma into measurement {row} ({ms.describe(row, net)})")
         ms = ms.replace(value=value)

@@ -226,6 +226,12 @@ def _partners_by_label(frame):
     return frame
 
 
+def _where(fname) -> str:
+    """How an error names the meters' origin: the file, or the DataFrame (not `source`,
+    the argument's name, which is also a column of the schema)."""
+    return fname if fname is not None else "the DataFrame"
+
+
 def _check_columns(frame, fname):
     """Column names: text, stripped of surrounding blanks, each once, all of the schema."""
     names = [c.strip() if isinstance(c, str) else c for c in frame.columns]
@@ -239,7 +245,7 @@ def _check_columns(frame, fname):
             base, dot, num = c.rpartition(".") if isinstance(c, str) else ("", "", "")
             if dot and num.isdigit() and base in COLUMNS and base in names:
                 dup.append(base)
-    where = fname if fname is not None else "the DataFrame"  # not `source`: also a column
+    where = _where(fname)
     if dup:
         raise MeasurementError(f"column `{dup[0]}` appears more than once in {where}; "
                                f"give each column once")
@@ -455,11 +461,12 @@ def read_measurements(source, net: Network, *, unit: str = "pu", angle_unit: str
         raise MeasurementError(f"`repeated` must be 'refuse' or 'keep'; got {repeated!r}")
     frame, fname, line0 = _load(source)
     frame = _partners_by_label(_check_columns(frame, fname))
+    where = _where(fname)
     for col in ("kind", "value", "sigma"):
         if col not in frame.columns:
-            raise MeasurementError(f"`source` has no column `{col}` (required)")
+            raise MeasurementError(f"{where} has no column `{col}` (required)")
     if len(frame) == 0:
-        raise MeasurementError("`source` holds no measurement")
+        raise MeasurementError(f"{where} holds no measurement")
 
     circuits = net.branch_circuit
     key_to_row = {(int(f), int(t), int(c)): r for r, (f, t, c) in

@@ -219,3 +219,41 @@ def test_fit_line_counts_dependent_precise_rows_once(tmp_path, capsys):
     dof = (len(ms_read) - p) - (2 * net.n_bus - _phasor_rank(ms_read))
     assert dof == 120
     assert f"on {dof} degrees of freedom" in out
+
+
+def test_a_meter_file_without_the_schema_is_named(tmp_path, capsys):
+    """An empty file, a missing column: the error names the file, not ``source`` (the
+    Python parameter, and a column of the schema)."""
+    empty = tmp_path / "empty.csv"
+    empty.write_text("kind,bus,value,sigma,unit\n")
+    assert main(["estimate", "case14", "--measurements", str(empty)]) == 2
+    err = capsys.readouterr().err
+    assert "empty.csv holds no measurement" in err and "`source`" not in err
+    short = tmp_path / "short.csv"
+    short.write_text("kind,bus,value,unit\np_inj,2,-21.7,MW\n")
+    assert main(["observability", "case14", "--measurements", str(short)]) == 2
+    err = capsys.readouterr().err
+    assert "short.csv has no column `sigma` (required)" in err and "`source`" not in err
+
+
+@pytest.mark.parametrize("k", ["nan", "inf", "-inf"])
+def test_inject_refuses_a_non_finite_size_before_any_work(k, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["estimate", "case14", "--inject", f"3:{k}"])
+    assert exc.value.code == 2
+    captured = capsys.readouterr()
+    assert "--inject: expected ROW:K with a finite K" in captured.err
+    assert "injected" not in captured.out
+
+
+def test_inject_refuses_a_zero_injection_pseudo_measurement(capsys):
+    """25 sigma of a zero injection (sigma 1e-10) is 2.5e-9 p.u.: no gross error, and
+    --bad-data found nothing; refused as the sweep specs refuse it."""
+    net = po.load_case("case14")
+    ms = po.synthesize(net, po.solve_power_flow(net).V, "scada", zero_injection=True, rng=0)
+    row = int(np.flatnonzero(ms.source == "pseudo")[0])
+    assert ms.sigma[row] < 1e-8
+    rc = main(["estimate", "case14", "--zero-injection", "--inject", f"{row}:25", "--bad-data"])
+    captured = capsys.readouterr()
+    assert rc == 2 and "injected" not in captured.out
+    assert f"--inject row {row} is a zero-injection pseudo-measurement" in captured.err

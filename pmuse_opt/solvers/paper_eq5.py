@@ -70,6 +70,11 @@ def _secular_root(r, mu, eps_norm):
         lo = 1e-12 * hi
         if lo - 2.0 * mu * r(lo) >= 0.0:
             return 0.0
+    if hi - 2.0 * mu * r(hi) <= 0.0:
+        # r(hi) >= ||eps|| in rounding: A^T eps is zero to rounding (a stationary point,
+        # noisy data), so r(0) = r(hi) = ||eps|| to rounding and the root [2 mu r(0), hi]
+        # is hi to rounding (brentq would refuse the bracket: phi(hi) < 0 by rounding)
+        return hi
     return brentq(lambda lam: lam - 2.0 * mu * r(lam), lo, hi, xtol=1e-14 * hi,
                   rtol=4 * np.finfo(float).eps, maxiter=200)
 

@@ -107,3 +107,52 @@ def test_eq5_sparse_and_svd_solves_give_the_same_iterates():
                  max_iter=30, callback=lambda k, x, c, s=step: xs[s].append(x))
     assert len(xs["svd"]) == len(xs["sparse"]) == 30
     np.testing.assert_allclose(xs["svd"], xs["sparse"], atol=1e-9, rtol=0)
+
+
+def test_eq5_reaches_the_noisy_wls_minimiser():
+    """At the WLS minimiser of noisy data ``A^T eps`` is zero to rounding and ``r(2 mu
+    ||eps||)`` can exceed ``||eps||`` by an ulp: the secular root is then ``2 mu ||eps||``
+    (it raised brentq's "f(a) and f(b) must have different signs" on every noisy case9
+    and case14 set tried).  Reference: scipy's least_squares on the case's pypower Ybus."""
+    from pypower.api import case9, ext2int, makeYbus
+    from scipy.optimize import least_squares
+
+    net = po.load_case("case9")
+    pf = po.solve_power_flow(net)
+    ms = po.synthesize(net, pf.V, "scada", sigma=0.01, rng=0)
+    res = po.estimate(net, ms, method="paper-eq5")
+    assert res.success, res.message
+
+    ppc = ext2int(case9())
+    Y, Yf, Yt = (M.toarray() for M in makeYbus(ppc["baseMVA"], ppc["bus"], ppc["branch"]))
+    f, t = ppc["branch"][:, 0].astype(int), ppc["branch"][:, 1].astype(int)
+    pos = {b: k for k, b in enumerate(net.bus_ids)}
+    n = net.n_bus
+
+    def h(V):
+        S, Sf, St = V * np.conj(Y @ V), V[f] * np.conj(Yf @ V), V[t] * np.conj(Yt @ V)
+        out = []
+        for k, b, r, side in zip(ms.kind, ms.bus, ms.branch, ms.side):
+            if k in ("p_inj", "q_inj"):
+                s = S[pos[int(b)]]
+            elif k == "vm2":
+                out.append(abs(V[pos[int(b)]]) ** 2)
+                continue
+            else:
+                s = (Sf if side == "from" else St)[int(r)]
+            out.append(s.real if k[0] == "p" else s.imag)
+        return np.array(out)
+
+    slack = net.slack_index
+    assert set(ms.kind) <= {"p_inj", "q_inj", "p_flow", "q_flow", "vm2"}
+
+    def resid(u):   # v_im of the slack fixed at 0 (no PMU), as estimate's reference
+        im = np.insert(u[n:], slack, 0.0)
+        return (ms.value - h(u[:n] + 1j * im)) / ms.sigma
+
+    u0 = np.concatenate([np.ones(n), np.zeros(n - 1)])
+    ref = least_squares(resid, u0, xtol=1e-15, ftol=1e-15, gtol=1e-15)
+    V_ref = ref.x[:n] + 1j * np.insert(ref.x[n:], slack, 0.0)
+    V_ref *= np.exp(1j * np.angle(res.V[slack]))   # the case's slack angle
+    np.testing.assert_allclose(res.V, V_ref, atol=1e-8, rtol=0)
+    assert np.abs(res.V - pf.V).max() > 1e-4   # the minimiser is not the truth
