@@ -477,7 +477,7 @@ def _validate_tables(name: str, ppc: dict, *, min_bus_id: int = 1) -> None:
     Refused, in this order: ``baseMVA`` not positive and finite; a non-finite entry in a
     column that is read; a non-integer bus number; bus numbers below ``min_bus_id``
     (MATPOWER numbers buses from 1) or repeated; a bus type outside 1-4; ``VM <= 0``
-    at a bus that is not isolated;
+    at a bus that is not isolated; a negative ``BASE_KV``;
     a branch status or generator status other than 0 or 1 (the admittance matrix
     multiplies by the status, so ``-1`` or ``0.5`` would be an out-of-service flag that
     scales the admittance); a negative tap (``TAP = 0`` means ratio 1, as in MATPOWER);
@@ -529,6 +529,10 @@ def _validate_tables(name: str, ppc: dict, *, min_bus_id: int = 1) -> None:
     if bad.size:
         raise CaseError(f"{_where(name, 'bus', int(bad[0]), 'VM')} must be positive; "
                         f"got {bus[bad[0], _VM]}")
+    bad = np.flatnonzero(bus[:, 9] < 0)
+    if bad.size:   # 0 means "none given" (case14); a negative one is a typo, not a base
+        raise CaseError(f"{_where(name, 'bus', int(bad[0]), 'BASE_KV')} must be >= 0 (0: "
+                        f"no base voltage given); got {bus[bad[0], 9]}")
     for table, j, col in (("branch", _BR_STATUS, "BR_STATUS"), ("gen", _GEN_STATUS,
                                                                  "GEN_STATUS")):
         arr = ppc[table]

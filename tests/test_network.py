@@ -399,6 +399,9 @@ REFUSED_EDITS = {
     "bus type 5": (_set("bus", 4, 1, 5), r"row 4 column BUS_TYPE must be 1 .* got 5"),
     "bus type 0": (_set("bus", 4, 1, 0), r"row 4 column BUS_TYPE .* got 0"),
     "vm 0": (_set("bus", 4, 7, 0), r"row 4 column VM must be positive; got 0"),
+    # a negative base voltage was loaded: currents then came out NaN kA, and a reading in kV
+    # at that bus was refused as "no base kV (0)"
+    "base kv -138": (_set("bus", 4, 9, -138.0), r"row 4 column BASE_KV must be >= 0 .* got -138"),
     "va nan": (_set("bus", 4, 8, np.nan), r"row 4 column VA is nan"),
     "pd nan": (_set("bus", 4, 2, np.nan), r"row 4 column PD is nan"),
     "qd inf": (_set("bus", 4, 3, np.inf), r"row 4 column QD is inf"),
