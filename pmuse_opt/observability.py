@@ -79,7 +79,7 @@ from scipy.sparse.csgraph import connected_components, maximum_bipartite_matchin
 
 from .build import build_model, pair_whitening, start_state
 from .errors import ModelError, ObservabilityError
-from .measurements import PHASOR_KINDS, SIGMA_MAX, SIGMA_MIN, MeasurementSet
+from .measurements import PHASOR_KINDS, SIGMA_MAX, SIGMA_MIN, SQUARED_KINDS, MeasurementSet
 from .quadratic import QuadraticModel
 from .linalg import (ShiftedLDL, numerical_rank, smallest_eigenpairs,
                      spd_inverse_diagonal, use_dense)
@@ -232,8 +232,9 @@ class RestorationResult:
         lines = [f"deficiency {self.before.deficiency} -> {self.report.deficiency}: "
                  f"{n} pseudo-measurement(s) added"]
         if n:
-            lines += [f"  {lab} = {v:.4g} (sigma {s:g})" for lab, v, s in
-                      zip(self.added.labels(), self.added.value, self.added.sigma)]
+            units = ["p.u.^2" if k in SQUARED_KINDS else "p.u." for k in self.added.kind]
+            lines += [f"  {lab} = {v:.4g} {u} (sigma {s:g} {u})" for lab, v, s, u in
+                      zip(self.added.labels(), self.added.value, self.added.sigma, units)]
         lines.append(self.report.render())
         return "\n".join(lines)
 

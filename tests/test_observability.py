@@ -234,6 +234,11 @@ def test_restore_observability_minimal_and_critical():
     assert np.isin(added_rows, res.report.critical).all()   # each pseudo-measurement critical
     unobs, deficiency, _ = reference_analysis(net, res.measurements)
     assert deficiency == 0 and unobs.size == 0
+    # the summary gives each pseudo-measurement's unit (a |V|^2 is in p.u. squared)
+    text = res.render()
+    for k, v in zip(res.added.kind, res.added.value):
+        unit = "p.u.^2" if k == "vm2" else "p.u."
+        assert f"= {v:.4g} {unit} (sigma 1 {unit})" in text
 
 
 def test_restore_with_insufficient_candidates_reports_the_rest():
