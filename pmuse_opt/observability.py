@@ -233,7 +233,7 @@ class RestorationResult:
                  f"{n} pseudo-measurement(s) added"]
         if n:
             units = ["p.u.^2" if k in SQUARED_KINDS else "p.u." for k in self.added.kind]
-            lines += [f"  {lab} = {v:.4g} {u} (sigma {s:g} {u})" for lab, v, s, u in
+            lines += [f"  {lab} = {v + 0.0:.4g} {u} (sigma {s:g} {u})" for lab, v, s, u in
                       zip(self.added.labels(), self.added.value, self.added.sigma, units)]
         lines.append(self.report.render())
         return "\n".join(lines)

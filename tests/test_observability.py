@@ -238,7 +238,7 @@ def test_restore_observability_minimal_and_critical():
     text = res.render()
     for k, v in zip(res.added.kind, res.added.value):
         unit = "p.u.^2" if k == "vm2" else "p.u."
-        assert f"= {v:.4g} {unit} (sigma 1 {unit})" in text
+        assert f"= {v + 0.0:.4g} {unit} (sigma 1 {unit})" in text   # -0.0 printed as 0
 
 
 def test_restore_with_insufficient_candidates_reports_the_rest():
