@@ -45,8 +45,8 @@ from ..errors import SolverError
 from ..quadratic import QuadraticModel
 import pmuse_opt.solvers.step_kernels as _sk
 from ._checks import check_model, check_weight_range, fixed_indices, safe_norm
-from ..linalg.normal import (DampedSystem, NormalSolver, SingularSystem, free_partners,
-                             precise_rows, use_dense)
+from ..linalg.normal import (PRECISE_WEIGHT_RATIO, DampedSystem, NormalSolver, SingularSystem,
+                             free_partners, precise_rows, use_dense)
 
 __all__ = ["SolvePlan", "Problem", "History", "SolveResult", "Step", "run_iterations", "STATUS_MESSAGES",
            "convergence_order", "contraction", "check_termination", "gain_ratio",
@@ -550,7 +550,13 @@ def verify_stationary(problem: Problem, xf: np.ndarray) -> tuple[bool, dict]:
     invariant under a uniform scaling of the weights; the norms are taken without
     overflow (``A^T eps`` scales like ``w^2``).  With precise measurements (constraints,
     whose weighted residuals are rounding amplified by their weights) the test is that
-    the Gauss–Newton step from the point is negligible, ``||y|| <= 1e-6 (1 + ||x||)``.
+    the Gauss–Newton step from the point is negligible, ``||y|| <= 1e-6 (1 + ||x||)``.  So
+    is it when the heavy rows are the majority (none above ``PRECISE_WEIGHT_RATIO`` times
+    the median, some above that multiple of the smallest weight: PMUs at most buses beside
+    down-weighted SCADA), the step undamped, by (K1) or, where that is singular, with the
+    heavy rows as its constraints: the gradient test cannot see the light rows there, and
+    a bus that only they determine was accepted 0.6 p.u. from the minimiser (case118,
+    SCADA weights times 1e-7).
     Returns ``(ok, info)`` with ``gradient_norm`` or ``gauss_newton_step`` in ``info``.
     """
     eps = problem.residual(xf)
@@ -567,8 +573,22 @@ def verify_stationary(problem: Problem, xf: np.ndarray) -> tuple[bool, dict]:
                 y = system.factor(1e-10 * system.scale).step(eps)
         except SingularSystem:
             y = np.full(xf.shape, np.inf)   # no step can be computed: not verified
-        measure = float(np.linalg.norm(y))
-        return measure <= 1e-6 * (1.0 + float(np.linalg.norm(xf))), {"gauss_newton_step": measure}
-    g = safe_norm(A.T @ eps)
-    a_norm = safe_norm(A.data if sp.issparse(A) else A)
-    return g <= STATIONARY_RTOL * a_norm * cost, {"gradient_norm": g}
+    elif problem.w.max() > PRECISE_WEIGHT_RATIO * problem.w.min():
+        # (K1), else the heavy rows as constraints (QR when dense, (K2)); undamped: a
+        # damping would hide the directions that only the light rows see
+        if not problem.dense and problem.normal.plan is None:
+            problem.normal.prepare(A)
+        heavy = problem.w > PRECISE_WEIGHT_RATIO * problem.w.min()
+        y = np.full(xf.shape, np.inf)   # no step can be computed: not verified
+        for rows in (np.zeros_like(heavy), heavy):
+            try:
+                y = DampedSystem(A, problem.w, problem.normal, rows).factor(0.0).step(eps)
+                break
+            except SingularSystem:
+                pass
+    else:
+        g = safe_norm(A.T @ eps)
+        a_norm = safe_norm(A.data if sp.issparse(A) else A)
+        return g <= STATIONARY_RTOL * a_norm * cost, {"gradient_norm": g}
+    measure = float(np.linalg.norm(y))
+    return measure <= 1e-6 * (1.0 + float(np.linalg.norm(xf))), {"gauss_newton_step": measure}

@@ -10,7 +10,9 @@ Cholesky, compiled).
 
 Methods (``method`` code): ``0`` curvilinear, ``1`` Gauss–Newton, with the step length,
 contraction and termination test of :mod:`~pmuse_opt.solvers.step_kernels`; for statuses
-2 and 3 the stationarity check of :func:`pmuse_opt.solve`.  A singular normal matrix is
+2 and 3 the gradient test of :func:`pmuse_opt.solve`'s stationarity check (where the weights
+span more than ``PRECISE_WEIGHT_RATIO``, :class:`~.frames.FrameSolver` adds its step test
+on the result).  A singular normal matrix is
 reported as in the reference (the dense backend's test, or a solution that is not finite).
 
 Index arrays are int64, values float64, the free-column mask bool (one compiled signature).

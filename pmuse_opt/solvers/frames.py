@@ -191,6 +191,14 @@ class FrameSolver:
             out = self._solve_dense(w, wb, tol)
             if out is not None:
                 self.dense_frames += 1
+                if out.status in (2, 3) and wmax > PRECISE_WEIGHT_RATIO * wmin:
+                    # the compiled check is the gradient test, blind to rows 1e3 times
+                    # lighter than the rest: verify_stationary's step test decides
+                    problem = Problem(self.model.with_target(b), w, x0, self.fixed,
+                                      plan=self.plan)
+                    if not verify_stationary(problem, out.x[problem.free])[0]:
+                        out = FrameResult(x=out.x, success=False, status=-3, nit=out.nit,
+                                          cost=out.cost, dense=True)
                 return out
         return self._solve_general(x0, b, w, tol)
 

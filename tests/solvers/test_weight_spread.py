@@ -15,6 +15,7 @@ import pytest
 
 import pmuse_opt as po
 from pmuse_opt.build import build_model
+from pmuse_opt.linalg import precise_rows
 from pmuse_opt.solvers import FrameSolver, solve
 
 
@@ -259,3 +260,60 @@ def test_zero_injection_beside_a_pmu_with_weights_spread_over_1e13(method):
     r = solve(model, net.flat_state(), weights=w, method=method)
     assert r.success, r.message
     np.testing.assert_allclose(r.x, x, rtol=0, atol=1e-9)
+
+
+# ------------------------------------------- heavy rows the majority (none precise)
+def _pmu_majority(case, skip, f):
+    """PMUs at every bus but ``skip`` (the buses only SCADA then determines: case14's 8,
+    case118's 9) and the SCADA injections and squared magnitudes, weights times ``f``: the
+    PMU rows are the majority, so none is above 1e3 times the median (no precise row)."""
+    net = po.load_case(case)
+    pf = po.solve_power_flow(net)
+    pmu = [int(b) for b in net.bus_ids if int(b) not in skip]
+    ms = po.synthesize(net, pf.V, "scada", pmu=pmu, sigma=0.01, rng=0)
+    ms = ms.subset((ms.source != "scada") | np.isin(ms.kind, ["p_inj", "q_inj", "vm2"]))
+    return net, ms, build_model(net, ms), weights(ms, f)
+
+
+@pytest.mark.parametrize("case, skip, f, method", [
+    ("case14", (7, 8), 1e-6, "lm"), ("case14", (7, 8), 1e-7, "curvilinear"),
+    ("case14", (7, 8), 1e-7, "lm"), ("case118", (9, 10), 1e-6, "lm"),
+    ("case118", (9, 10), 1e-7, "curvilinear"), ("case118", (9, 10), 1e-7, "lm")])
+def test_pmu_majority_success_means_the_minimiser(case, skip, f, method):
+    """With PMUs at most buses beside down-weighted SCADA no row is precise, and the
+    relative gradient test cannot see the light rows (their share of ``A^T eps`` is below
+    1e-6): lm and curvilinear ended 0.26 p.u. (case14, dense) and 0.61 p.u. (case118,
+    sparse) from the minimiser at the bus only SCADA sees (5e-5 for lm on case118 at
+    1e-6) with success=True.  Success must mean the minimiser (the SVD reference)."""
+    net, ms, model, w = _pmu_majority(case, skip, f)
+    assert not precise_rows(w).any()
+    ref = lstsq_minimiser(model, w, net.flat_state())
+    r = solve(model, net.flat_state(), weights=w, method=method)
+    if r.success:
+        np.testing.assert_allclose(r.x, ref, rtol=0, atol=1e-6)
+    else:
+        assert r.status == -3, r.message
+
+
+@pytest.mark.parametrize("case, skip", [("case14", (7, 8)), ("case118", (9, 10))])
+def test_pmu_majority_gauss_newton_still_verified(case, skip):
+    """The step test that replaced the gradient test there accepts the minimiser: Gauss-Newton
+    at a factor of 1e-6, within 1e-9 of the SVD reference, keeps success."""
+    net, ms, model, w = _pmu_majority(case, skip, 1e-6)
+    ref = lstsq_minimiser(model, w, net.flat_state())
+    r = solve(model, net.flat_state(), weights=w, method="gauss-newton")
+    assert r.success, r.message
+    np.testing.assert_allclose(r.x, ref, rtol=0, atol=1e-9)
+
+
+def test_pmu_majority_frame_solver_dense_path_success_means_the_minimiser():
+    """The compiled dense frame path checked stationarity by the gradient test too:
+    curvilinear at a factor of 1e-7 ended 0.24 p.u. from the minimiser with success=True."""
+    net, ms, model, w = _pmu_majority("case14", (7, 8), 1e-7)
+    ref = lstsq_minimiser(model, w, net.flat_state())
+    r = FrameSolver(model, method="curvilinear").solve(net.flat_state(), model.b, w)
+    assert r.dense
+    if r.success:
+        np.testing.assert_allclose(r.x, ref, rtol=0, atol=1e-6)
+    else:
+        assert r.status == -3
