@@ -18,8 +18,11 @@ each phase's frames (which phase makes the test fail), and the RMS error per bus
 ``sqrt(mean_b |V_b - V_b,true|^2)`` (mean over frames, then seeds); then, in the steady phase, NEES
 split into the held coordinates of ``y = T x`` (zero injections, ``|V|^2`` set points, the
 slack angle) and the others (the load rows), each with its own dof, from the filter's
-covariance in ``y``; and the median identified noise row ``d`` of the load rows (p.u.^2/s)
-at 2, 6, 10, 14 and 16 s.
+covariance in ``y``; the load rows' NEES split once more, into the span of the loads' common
+pattern ``c`` and the wind bus's ``p_inj`` row (where the scenario's truth moves: the share of
+the true increments' variance in that span is printed) and the other directions (where it
+does not move), each with its dof; and the median identified noise row ``d`` of the load rows
+(p.u.^2/s) at 2, 6, 10, 14 and 16 s.
 
 With ``--oracle`` it also asks whether a random walk *can* be consistent here: the same table
 for a tracker told the true noise rows (``process_noise`` = the per-row variance per second
@@ -87,6 +90,21 @@ def streams(seed):
     return sc, st, truth, alarms, MeasurementSet.concat([st.scada, st.pmu]), len(st.scada)
 
 
+def moving_basis(sc, tr, K):
+    """Orthonormal bases, in the load rows ``K`` of ``y``, of the span of the loads' common
+    pattern ``c`` and the wind bus's ``p_inj`` row (where the scenario's truth moves: every
+    load follows one scale, the wind one bus) and of its complement."""
+    c = np.zeros(tr.n)
+    c[:tr.n_noise] = tr._c if tr._c is not None else 0.0
+    wind = np.zeros(tr.n)
+    bus = sc.params.get("wind_bus", 4)
+    wind[np.flatnonzero((np.asarray(tr.spec.kind) == "p_inj")
+                        & (np.asarray(tr.spec.bus) == bus))] = 1.0
+    Q = np.linalg.qr(np.stack([c[K], wind[K]], 1))[0]
+    U = np.linalg.svd(np.eye(K.size) - Q @ Q.T)[0]
+    return Q, U[:, :K.size - Q.shape[1]]
+
+
 def run(seed, options, oracle=False):
     sc, st, truth, alarms, lay, ns = streams(seed)
     tr = Tracker(sc.net, lay, form="dense", **options)
@@ -101,6 +119,8 @@ def run(seed, options, oracle=False):
     rms = np.empty(st.n_frames)
     at = {int(round(t * sc.rate)) - 1: t for t in (2, 6, 10, 14, 16)}
     load = np.setdiff1d(np.arange(tr.n_noise), tr._held)
+    Qm, Zs = moving_basis(sc, tr, K)
+    moving = []
     for k in range(st.n_frames):
         v[:ns] = st.scada_values[st.last_scan(k)] if k in scans else np.nan
         v[ns:] = st.pmu_values[k]
@@ -114,6 +134,16 @@ def run(seed, options, oracle=False):
         if 6 <= sc.t[k] < 14:
             ey = tr.T @ (tr.x - truth[k])
             split.append([ey[I] @ np.linalg.solve(tr.Py[np.ix_(I, I)], ey[I]) for I in (H, K)])
+            P = tr.Py[np.ix_(K, K)]
+            moving.append([(B.T @ ey[K]) @ np.linalg.solve(B.T @ P @ B, B.T @ ey[K])
+                           for B in (Qm, Zs)])
+    # the share of the true steady-phase increments of the load rows inside that span
+    s = np.array([tr._spec_model.evaluate(np.append(x, 1.0)) for x in truth])
+    steady = (sc.t[1:] >= STEADY[0]) & (sc.t[1:] < STEADY[1])
+    Kn = K[K < tr.n_noise]
+    inc = np.diff(s, axis=0)[steady][:, Kn]
+    Qn = moving_basis(sc, tr, Kn)[0]
+    share = float(np.sum((inc @ Qn) ** 2) / np.sum(inc ** 2))
     inno = np.array(inno)
     ks = stats.kstest(np.ravel(inno), "norm").pvalue
     # per phase: the innovations' sd, and the KS p-value over the run without the phase
@@ -124,15 +154,18 @@ def run(seed, options, oracle=False):
         sd[p] = float(np.std(inno[m]))
         ks_wo[p] = stats.kstest(np.ravel(inno[~m]), "norm").pvalue
     return sc.t, nees, np.array(split), H.size, K.size, dload, sc, ks, \
-        float(np.mean(rms)), sd, ks_wo
+        float(np.mean(rms)), sd, ks_wo, np.mean(moving, 0), share
 
 
 def table(a, options, oracle):
     lo, hi = stats.chi2.ppf([0.025, 0.975], 60)
     rows = {p: [] for p in PHASES}
     held, load, dl, vr, every, ks, rms, ks_wo = [], [], [], [], [], [], [], []
+    moving, share = [], []
     for seed in range(a.first_seed, a.first_seed + a.seeds):
-        t, nees, split, nh, nk, dload, sc, p, e, sd, kw = run(seed, options, oracle)
+        t, nees, split, nh, nk, dload, sc, p, e, sd, kw, mv, sh = run(seed, options, oracle)
+        moving.append(mv)
+        share.append(sh)
         every.append(np.mean((nees > lo) & (nees < hi)))
         ks.append(p)
         rms.append(e)
@@ -177,6 +210,11 @@ def table(a, options, oracle):
           f"{np.mean(held):.1f} ({nh} dof, chi-square median {stats.chi2.median(nh):.1f}); "
           f"load rows {np.mean(load):.1f} ({nk} dof, chi-square median "
           f"{stats.chi2.median(nk):.1f})")
+    mv = np.mean(moving, 0)
+    print(f"load rows split (steady phase, mean over frames and seeds): in the span of the "
+          f"loads' common pattern and the wind row, where the truth moves ({np.mean(share):.4f} "
+          f"of the true increments' variance), {mv[0]:.2f} of 2 dof; in the other directions "
+          f"{mv[1]:.2f} of {nk - 2} dof (below: the covariance too large there)")
     print(("median d of the load rows (p.u.^2/s, mean over seeds): " if oracle else
            "median identified d of the load rows (p.u.^2/s, mean over seeds): ") + ", ".join(
         f"{t} s {np.mean([d[t] for d in dl]):.1e}" for t in dl[0]))

@@ -25,7 +25,10 @@ The step is accepted when the gain ratio ``(f(x) - f(x + y)) / (f(x) - ||eps - A
 exceeds 0.1, with ``f(x + y)`` from the exact residual; the radius doubles after a
 very good step that reached the boundary (ratio > 0.75) and is quartered after a poor
 one (ratio < 0.25) or a rejection.  It stops when the LP predicts no decrease
-(status 3: at the LAV solution ``n`` residuals are zero and the LP step is zero).
+(status 3: at the LAV solution ``n`` residuals are zero and the LP step is zero).  A run
+from a first ``radius`` below the default 0.1 (1e-15: the LP cannot show a decrease within
+it, or the step pass the ``xtol`` test) confirms the first such stop, or step, at a radius
+below 0.1 by the LP at 0.1.
 If ``max_rejections`` reductions of the radius in one iteration find no accepted step
 while the LP still predicts a decrease, the run stops there with ``success=False``
 (status -3): that point is not a minimiser.
@@ -305,8 +308,13 @@ def lav_step(A, eps: np.ndarray, radius: float, *, lp: str = "highspy") -> tuple
     return solver.step(float(radius))
 
 
-def solve_lav(problem: Problem, *, tol, xtol, max_iter, callback=None, radius: float = 0.1,
-              threshold: float = 3.0, max_rejections: int = 30, lp: str = "highspy"):
+#: the default first trust radius of :func:`solve_lav` (p.u., infinity norm)
+DEFAULT_RADIUS = 0.1
+
+
+def solve_lav(problem: Problem, *, tol, xtol, max_iter, callback=None,
+              radius: float = DEFAULT_RADIUS, threshold: float = 3.0,
+              max_rejections: int = 30, lp: str = "highspy"):
     """LAV estimate by trust-region successive linear programming (module docstring).
 
     ``radius`` is the first trust radius (p.u., infinity norm), ``threshold`` the
@@ -319,7 +327,8 @@ def solve_lav(problem: Problem, *, tol, xtol, max_iter, callback=None, radius: f
     check_positive(threshold, "threshold")
     precise = problem.precise
     lp = _step_lp(lp, problem.model.m, problem.n_free, precise if precise.any() else None)
-    state = {"radius": float(radius), "info": {}, "mu": 1.0}
+    state = {"radius": float(radius), "info": {}, "mu": 1.0,
+             "confirm": float(radius) < DEFAULT_RADIUS}
     # the LP's scale (module docstring): 1 at sigma 0.01, a power of 2 otherwise
     s = 2.0 ** round(float(np.log2(0.01 * np.median(problem.w))))
     # precise rows (constraints) posed at the others' scale: their weights (1e10 at sigma
@@ -367,12 +376,21 @@ def solve_lav(problem: Problem, *, tol, xtol, max_iter, callback=None, radius: f
             f_lin *= s
             f0 = merit(eps, st["mu"])
             pred = f0 - f_lin
-            if pred <= 1e-12 * f0:  # relative to ||eps||_1: scales with the weights
+            ynorm = float(np.max(np.abs(y)))
+            stop = pred <= 1e-12 * f0  # relative to ||eps||_1: scales with the weights
+            if st["confirm"] and st["radius"] < DEFAULT_RADIUS and (
+                    stop or np.linalg.norm(y) <= xtol * (xtol + np.linalg.norm(x))):
+                # a first radius below the default may be too small for the LP to show
+                # a decrease, or for a step to pass the xtol test (1e-15): no evidence of
+                # a minimiser until the LP at the default radius says so too (once)
+                st["confirm"] = False
+                st["radius"] = DEFAULT_RADIUS
+                continue
+            if stop:
                 return Step(x, eps, stalled=True, counts={"rejections": rejections})
             xn = x + y
             en = problem.residual(xn)
             ratio = (f0 - merit(en, st["mu"])) / pred
-            ynorm = float(np.max(np.abs(y)))
             if ratio > 0.1:
                 if ratio > 0.75 and ynorm >= 0.99 * st["radius"]:
                     st["radius"] *= 2.0
