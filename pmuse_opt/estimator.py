@@ -64,7 +64,7 @@ from .build import (_model_targets, build_model, start_state, state_to_voltage,
                     voltage_to_state)
 from .errors import NotObservableError, SolverError
 from .measurements import SIGMA_MAX, SIGMA_MIN, SQUARED_KINDS, MeasurementSet, float_or_inf
-from .network import Network
+from .network import Network, _is_number
 from .observability import check_observability as observability_check
 from .observability import observable_by_inertia
 from .solvers import (CRITERIA, FRAME_METHODS, METHODS, FrameSolver, SolvePlan, SolveResult,
@@ -365,10 +365,8 @@ class Estimator:
                               f"{check_observability!r}")
         if reference_angle is None:
             theta = net.slack_angle
-        elif (isinstance(reference_angle, (int, float, np.integer, np.floating))
-              and not isinstance(reference_angle, (bool, np.bool_))
-              and math.isfinite(float_or_inf(reference_angle))):  # NaN, inf, 10**400 fail
-            theta = float(reference_angle)
+        elif _is_number(reference_angle) and math.isfinite(float_or_inf(reference_angle)):
+            theta = float(reference_angle)  # NaN, inf, 10**400 are refused below
         else:
             raise SolverError(f"`reference_angle` must be a finite angle in degrees or None; "
                               f"got {reference_angle!r:.60}")
@@ -738,9 +736,7 @@ class Estimator:
                                   or not isinstance(chunk, (int, np.integer)) or chunk < 1):
             raise SolverError(f"`chunk` must be a positive integer (snapshots per task) or "
                               f"None; got {chunk!r}")
-        if (isinstance(connect_timeout, (bool, np.bool_))
-                or not isinstance(connect_timeout, (int, float, np.integer, np.floating))
-                or not (0 < connect_timeout < math.inf)):
+        if not (_is_number(connect_timeout) and 0 < connect_timeout < math.inf):
             raise SolverError(f"`connect_timeout` must be a positive number of seconds; got "
                               f"{connect_timeout!r}")
         if scheduler is not None and self._options.get("callback") is not None:

@@ -80,6 +80,7 @@ from scipy.sparse.csgraph import connected_components, maximum_bipartite_matchin
 from .build import build_model, pair_whitening, start_state
 from .errors import ModelError, ObservabilityError
 from .measurements import PHASOR_KINDS, SIGMA_MAX, SIGMA_MIN, SQUARED_KINDS, MeasurementSet
+from .network import _is_number
 from .quadratic import QuadraticModel
 from .linalg import (ShiftedLDL, numerical_rank, smallest_eigenpairs,
                      spd_inverse_diagonal, use_dense)
@@ -347,11 +348,6 @@ def _sparse_numerics(Jn: sp.csr_matrix, thr: float, scale: float, cond_rtol: flo
 
 
 # ---------------------------------------------------------------------------- helpers
-def _is_number(v) -> bool:
-    return (isinstance(v, (int, float, np.integer, np.floating))
-            and not isinstance(v, (bool, np.bool_)))
-
-
 def _check_number(name: str, v, hi: float) -> None:
     """``v`` a real number (not a bool) with ``0 < v < hi`` (ObservabilityError otherwise,
     also for an integer such as ``10**400`` that ``float()`` overflows)."""
@@ -804,7 +800,7 @@ def restore_observability(net, measurements: MeasurementSet, *, candidates="inje
     P = np.asarray((Cn @ Nb).todense())  # candidates x deficiency
     d = before.deficiency
     _, R, piv = sla.qr(P.T, mode="economic", pivoting=True)
-    diag = np.abs(np.diag(R)) if R.size else np.zeros(0)
+    diag = np.abs(np.diag(R))
     # unit rows times an orthonormal basis: |R_jj| <= 1, and a pivot of rounding size is a
     # candidate that adds nothing (relative to the largest, it was taken when none helps)
     ok = int(np.sum(diag > 1e-6))

@@ -35,6 +35,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from .errors import ModelError
+from .network import _is_number
 import pmuse_opt.model_kernels as _km
 
 __all__ = ["QuadraticModel"]
@@ -102,7 +103,7 @@ def _int_array(x, name: str) -> np.ndarray:
 
 def _count(v, name: str) -> int:
     """An integer size below 2**53 (an integral float accepted; bool, str, None refused)."""
-    if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)):
+    if not _is_number(v):
         raise ModelError(f"`{name}` must be a positive integer; got {v!r}")
     if isinstance(v, (float, np.floating)) and not (np.isfinite(v) and v == int(v)):
         raise ModelError(f"`{name}` must be a positive integer; got {v!r}")
@@ -359,13 +360,13 @@ class QuadraticModel:
             raise ModelError(f"`i` must be a form index in 0..{self.m - 1}; got {i!r}")
         return self.labels[i] if self.labels else f"form {i}"
 
-    def _check_z(self, z, name: str = "z") -> np.ndarray:
-        z = _real_array(z, name)
+    def _check_z(self, z) -> np.ndarray:
+        z = _real_array(z, "z")
         if z.shape != (self.n + 1,):
             if z.shape == (self.n,):
-                raise ModelError(f"`{name}` must be the homogenised state (x; 1) of length "
+                raise ModelError(f"`z` must be the homogenised state (x; 1) of length "
                                  f"{self.n + 1}; got length {self.n} (append the 1)")
-            raise ModelError(f"`{name}` must have shape ({self.n + 1},); got {z.shape}")
+            raise ModelError(f"`z` must have shape ({self.n + 1},); got {z.shape}")
         return z
 
     def homogenise(self, x) -> np.ndarray:
@@ -714,7 +715,7 @@ class _SubsetLabels(Sequence):
         return self._labels[int(self._rows[int(i) % n])]
 
     def __eq__(self, other):
-        if isinstance(other, (Sequence, tuple, list)) and not isinstance(other, str):
+        if isinstance(other, Sequence) and not isinstance(other, str):
             return len(self) == len(other) and all(a == b for a, b in zip(self, other))
         return NotImplemented
 

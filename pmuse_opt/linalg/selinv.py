@@ -94,18 +94,9 @@ class SelectedInverse:
 def _position(indptr, indices, col, row):
     """Position in ``L.data`` of the entry ``(row, col)``, ``row > col`` (binary search); -1
     if it is not stored."""
-    lo = indptr[col]
-    hi = indptr[col + 1]
-    while lo < hi:
-        mid = (lo + hi) // 2
-        r = indices[mid]
-        if r < row:
-            lo = mid + 1
-        elif r > row:
-            hi = mid
-        else:
-            return mid
-    return -1
+    lo, hi = indptr[col], indptr[col + 1]
+    p = lo + np.searchsorted(indices[lo:hi], row)
+    return p if p < hi and indices[p] == row else -1
 
 
 @njit(cache=True)

@@ -18,7 +18,7 @@ from ..quadratic import QuadraticModel
 from ._checks import (check_finite, check_model, check_options, fixed_indices, nonneg_int,
                       nonneg_number, real_vector)
 from ._core import (STATIONARY_RTOL, STATUS_MESSAGES, History, SolvePlan, Problem, SolveResult,
-                    check_plan, convergence_order, default_tol, verify_stationary)
+                    check_plan, convergence_order, verify_stationary)
 from .als import solve_als
 from .curvilinear import solve_curvilinear
 from .gauss_newton import solve_gauss_newton
@@ -127,8 +127,6 @@ def solve(model: QuadraticModel, x0, *, weights=None, method: str = "curvilinear
         **options)
     check_plan(plan)
     problem = Problem(model, weights, x0, fixed, plan=plan)
-    if tol is None:
-        tol = default_tol(problem)
     res = METHODS[method](problem, tol=tol, xtol=xtol, max_iter=max_iter,
                           callback=callback, **options)
     if method in CRITERIA["wls"] and res.status in (2, 3):

@@ -9,6 +9,7 @@ import numpy as np
 from ..errors import ModelError, SolverError
 import pmuse_opt.solvers.step_kernels as _sk
 from ..measurements import SIGMA_MAX, SIGMA_MIN
+from ..network import _is_number
 from ..quadratic import QuadraticModel
 
 __all__ = ["real_vector", "nonneg_number", "nonneg_int", "fixed_indices", "check_options",
@@ -79,7 +80,7 @@ def real_vector(x, name: str) -> np.ndarray:
 
 def nonneg_number(v, name: str) -> float:
     """``v`` as a finite float >= 0 (bool refused)."""
-    if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)):
+    if not _is_number(v):
         raise SolverError(f"`{name}` must be a number >= 0; got {v!r}")
     try:
         v = float(v)
@@ -93,8 +94,7 @@ def nonneg_number(v, name: str) -> float:
 
 def nonneg_int(v, name: str) -> int:
     """``v`` as an int >= 0 (an integral float is accepted; bool refused)."""
-    if (isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating))
-            or (isinstance(v, (float, np.floating)) and not np.isfinite(v))
+    if (not _is_number(v) or (isinstance(v, (float, np.floating)) and not np.isfinite(v))
             or v < 0 or int(v) != v):
         raise SolverError(f"`{name}` must be a non-negative integer; got {v!r}")
     return int(v)

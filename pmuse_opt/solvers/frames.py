@@ -36,7 +36,7 @@ from ..quadratic import QuadraticModel
 from ._checks import (check_finite, check_model, check_options, check_weight_range, nonneg_int,
                       nonneg_number, real_vector)
 from ._core import (STATUS_MESSAGES, TOL_RTOL, Problem, SolvePlan, check_plan, data_scale,
-                    default_tol, verify_stationary)
+                    verify_stationary)
 from ..linalg.normal import PRECISE_WEIGHT_RATIO, precise_rows, use_dense
 from .curvilinear import check_step_options, solve_curvilinear
 from .gauss_newton import solve_gauss_newton
@@ -227,7 +227,6 @@ class FrameSolver:
 
     def _solve_general(self, x0, b, w, tol):
         problem = Problem(self.model.with_target(b), w, x0, self.fixed, plan=self.plan)
-        tol = default_tol(problem) if tol is None else tol
         res = self._reference(problem, tol=tol, xtol=self.xtol, max_iter=self.max_iter,
                               **self._options)
         status = res.status
