@@ -35,7 +35,8 @@ def estimate(net, measurements: MeasurementSet, *, method: str | None = None, x0
     x0 : "flat" or array_like
         ``"flat"`` is ``net.flat_state()`` (``v = [1_N; 0_N]`` without phase shifters);
         an array is the real Cartesian state ``[v_x; v_y]`` (length 2N) or complex
-        voltages (length N).
+        voltages (length N).  With ``criterion="lav"`` or ``"huber"`` it starts the WLS fit,
+        whose estimate starts the robust one.
 
     Returns
     -------

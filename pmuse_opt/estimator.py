@@ -540,7 +540,8 @@ class Estimator:
             first and after a non-finite one or one near the trivial point ``V = 0``,
             median ``|V|`` below :data:`COLLAPSED_VM`; see the module docstring);
             an array is the real Cartesian state ``[v_x; v_y]`` (length 2N) or complex
-            voltages (length N).
+            voltages (length N).  With ``criterion="lav"`` or ``"huber"`` it starts the WLS fit,
+            whose estimate starts the robust one.
 
         Returns
         -------
