@@ -26,7 +26,8 @@
 
 5. Rosenstein's exponent of stationary noise (optional, ``--noise-exponents TRIALS``): white
    noise and AR(1) noise with and without a cycle, 10 s at 30 Hz: whether a positive
-   exponent (the paper's "period 1") tells chaos from noise.
+   exponent (the paper's "period 1") tells chaos from noise, and the share of fits that
+   resolved a divergence (``LyapunovResult.resolved``).
 
 BLAS threads are pinned to one before numpy is imported. Run from the repository root:
 
@@ -203,12 +204,12 @@ def bench_noise_exponents(trials: int = 40) -> None:
     3 s cycle.  None of them is chaotic: the share of positive exponents says whether a
     positive exponent tells chaos from noise."""
     print("\n## Rosenstein's exponent of stationary noise (10 s at 30 Hz, dim 3)\n")
-    print("| stream | median exponent (1/s) | 10-90 % | positive | trials |")
-    print("|---|---|---|---|---|")
+    print("| stream | median exponent (1/s) | 10-90 % | positive | resolved | trials |")
+    print("|---|---|---|---|---|---|")
     rng = np.random.default_rng(11)
     t = np.arange(300) / 30.0
     for name in ("white noise", "AR(1), rho 0.95", "3 s cycle + AR(1), rho 0.95"):
-        vals = []
+        vals, resolved = [], []
         for _ in range(trials):
             e = rng.standard_normal(t.size)
             if name == "white noise":
@@ -221,11 +222,14 @@ def bench_noise_exponents(trials: int = 40) -> None:
                 if name.startswith("3 s"):
                     x = x + 2.0 * np.sin(2 * np.pi * t / 3.0)
             lag = mutual_information_lag(x)
-            vals.append(lyapunov_exponent(x, dim=3, lag=lag, dt=1 / 30).value)
+            r = lyapunov_exponent(x, dim=3, lag=lag, dt=1 / 30)
+            vals.append(r.value)
+            resolved.append(r.resolved)
         v = np.array(vals)
         ok = np.isfinite(v)
         print(f"| {name} | {np.median(v[ok]):.2f} | {np.quantile(v[ok], 0.1):.2f} to "
-              f"{np.quantile(v[ok], 0.9):.2f} | {np.mean(v[ok] > 0):.2f} | {ok.sum()} of "
+              f"{np.quantile(v[ok], 0.9):.2f} | {np.mean(v[ok] > 0):.2f} | "
+              f"{np.mean(np.array(resolved)[ok]):.2f} | {ok.sum()} of "
               f"{trials} |")
 
 
