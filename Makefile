@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test test-kernels bench clean
+.PHONY: demo test test-kernels bench clean clean-numba
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -37,5 +37,11 @@ bench: $(STAMP)
 	$(PY) -m pip install --quiet -e ".[bench]"
 	@echo "benchmarks: run e.g. $(PY) benchmarks/model_build.py"
 
-clean:
+# numba invalidates a cached kernel only when its own file changes, not when a kernel of
+# another file that it calls does (frame_kernels.py calls step_kernels.py and linalg/dense.py):
+# after editing a kernel, drop the caches
+clean-numba:
+	find pmuse_opt -name '*.nbi' -delete -o -name '*.nbc' -delete
+
+clean: clean-numba
 	rm -rf $(VENV) .pytest_cache .numba-generic

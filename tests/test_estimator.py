@@ -274,8 +274,10 @@ def test_frame_solver_shares_the_plan_and_equals_estimate_in_the_solver_frame(ca
     """Estimator.frame_solver: the Estimator's model, fixed slack coordinate and plan (one
     symbolic analysis for the estimates and the frames); a frame from the estimate of the
     previous values equals the estimate of the new ones (rotated back to the solver's frame,
-    slack angle 0) to 1e-8 -- the dense compiled frame loop on case30, the planned general
-    path on case300."""
+    slack angle 0) -- the dense compiled frame loop on case30, the planned general path on
+    case300 -- to twice the resolution of a stop by the cost's rounding, ``sqrt(2 eps)
+    ||W eps|| / sigma_min(W J)`` (2.9e-8 on case300: the two starts may stop anywhere
+    within it; at least 1e-8)."""
     net = po.load_case(case)
     V = po.solve_power_flow(net).V
     rng = np.random.default_rng(3)
@@ -292,7 +294,11 @@ def test_frame_solver_shares_the_plan_and_equals_estimate_in_the_solver_frame(ca
     fr = fs.solve(x0, ms1.value, 1.0 / ms1.sigma)
     r1 = est.estimate(ms1.value)
     assert fr.success and r1.success
-    np.testing.assert_allclose(fr.x, po.voltage_to_state(r1.V * rot), rtol=0, atol=1e-8)
+    x1 = po.voltage_to_state(r1.V * rot)
+    free = np.flatnonzero(np.arange(2 * N) != N + s)
+    J = est.model.jacobian(np.append(x1, 1.0), free, dense=True) / ms1.sigma[:, None]
+    resolution = np.sqrt(2 * np.finfo(float).eps) * r1.cost / np.linalg.svd(J, compute_uv=False)[-1]
+    np.testing.assert_allclose(fr.x, x1, rtol=0, atol=max(1e-8, 2 * resolution))
     assert fr.x[N + s] == 0.0
     if not fs.dense:
         assert est.plan.normal(fs.free).analyses == 1

@@ -28,12 +28,32 @@ def dot(a, b):
 
 
 @njit(cache=True)
+def _polish(a, b, c, d, t):
+    """Newton steps on ``a t^3 + b t^2 + c t + d`` from ``t`` while ``|p(t)|`` decreases
+    (at most 4)."""
+    f = ((a * t + b) * t + c) * t + d
+    for _ in range(4):
+        fp = (3 * a * t + 2 * b) * t + c
+        if f == 0 or fp == 0:
+            break
+        u = t - f / fp
+        fu = ((a * u + b) * u + c) * u + d
+        if not abs(fu) < abs(f):
+            break
+        t, f = u, fu
+    return t
+
+
+@njit(cache=True)
 def cubic_roots(a, b, c, d, out):
     """Real roots of ``a t^3 + b t^2 + c t + d`` into ``out``; returns their count.
 
     The coefficients are divided by the power of 2 above their largest magnitude first
     (exact, so the degenerate tests are relative and the roots scale-free); Cardano for
-    one real root, the trigonometric form with one Newton polish each for three.
+    one real root, the trigonometric form for three, the quadratic's roots in the form
+    without cancellation where ``a`` is negligible; each root then polished by Newton
+    steps on the cubic itself (a small root beside a huge one, ``|a|`` tiny, is lost to
+    cancellation in the closed forms).
     """
     top = max(max(abs(a), abs(b)), max(abs(c), abs(d)))
     if top == 0.0:
@@ -43,16 +63,20 @@ def cubic_roots(a, b, c, d, out):
     if abs(a) <= 1e-300 or abs(a) < 1e-14 * max(abs(b), abs(c), abs(d)):
         if abs(b) <= 1e-300:
             if c != 0:
-                out[0] = -d / c
+                out[0] = _polish(a, b, c, d, -d / c)
                 return 1
             return 0
         disc = c * c - 4 * b * d
         if disc < 0:
             return 0
-        sq = math.sqrt(disc)
-        out[0] = (-c + sq) / (2 * b)
-        out[1] = (-c - sq) / (2 * b)
+        q = -0.5 * (c + math.copysign(math.sqrt(disc), c))
+        if q == 0:  # c = d = 0: the double root 0
+            out[0] = out[1] = 0.0
+            return 2
+        out[0] = _polish(a, b, c, d, q / b)
+        out[1] = _polish(a, b, c, d, d / q)
         return 2
+    a0, b0, c0, d0 = a, b, c, d
     b, c, d = b / a, c / a, d / a
     p = c - b * b / 3.0
     # math.pow: the rounding of Python's float ** (libm pow), so branches agree
@@ -61,18 +85,15 @@ def cubic_roots(a, b, c, d, out):
     disc = math.pow(q / 2, 2.0) + math.pow(p / 3, 3.0)
     if disc > 0:
         sq = math.sqrt(disc)
-        out[0] = np.cbrt(-q / 2 + sq) + np.cbrt(-q / 2 - sq) + shift
+        out[0] = _polish(a0, b0, c0, d0, np.cbrt(-q / 2 + sq) + np.cbrt(-q / 2 - sq) + shift)
         return 1
     if p == 0:
-        out[0] = shift
+        out[0] = _polish(a0, b0, c0, d0, shift)
         return 1
     r = 2 * math.sqrt(-p / 3)
     phi = math.acos(min(max(3 * q / (p * r), -1.0), 1.0)) / 3
     for k in range(3):
-        t = r * math.cos(phi - 2 * math.pi * k / 3) + shift
-        f = ((t + b) * t + c) * t + d
-        fp = (3 * t + 2 * b) * t + c
-        out[k] = t - f / fp if fp != 0 else t
+        out[k] = _polish(a0, b0, c0, d0, r * math.cos(phi - 2 * math.pi * k / 3) + shift)
     return 3
 
 

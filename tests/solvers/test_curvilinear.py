@@ -82,3 +82,38 @@ def test_chord_check_stops_where_a_fresh_factorization_does(case):
     assert a.info["chord_checks"] == 1 and b.info["chord_checks"] == 0
     assert fa == fb - 1
     np.testing.assert_allclose(a.x, b.x, rtol=0, atol=1e-12 * (1 + np.abs(b.x).max()))
+
+
+def test_step_length_of_a_short_step():
+    """Near a solution ``q(y) ~ ||y||^2`` is tiny beside ``A y``: the cubic of the step
+    length has its root near 1 beside one near ``1 / ||q||``, its leading coefficient 1e-20
+    of the others, and the quadratic formula lost the small root to cancellation (t = 0 or
+    ``t_max`` returned, ||eps|| up to 1e11 times the minimum).  The quartic at the step
+    found is at most its value at the linear part's minimiser ``t_lin = e0.e1 / e1.e1``."""
+    rng = np.random.default_rng(3)
+    for delta in np.logspace(-18, -2, 33):
+        e1 = rng.standard_normal(20)
+        e0 = rng.uniform(0.3, 1.7) * e1 + 1e-9 * rng.standard_normal(20)
+        e2 = delta * rng.standard_normal(20)
+        t, _ = best_step_length(e0, e1, e2, t_max=2.0)
+        t_lin = (e0 @ e1) / (e1 @ e1)
+        bound = np.linalg.norm(e0 - t_lin * e1 - t_lin ** 2 * e2)
+        got = np.linalg.norm(e0 - t * e1 - t * t * e2)
+        assert got <= bound + 1e-13 * np.linalg.norm(e0), (delta, t, t_lin)
+
+
+def test_cubic_root_beside_a_huge_one():
+    """The step length's cubic of a case30 frame (SCADA down-weighted by 1e-7): roots near
+    1 and 1e17; the root near 1 came out as 0.  Reference: bisection in exact rationals."""
+    from fractions import Fraction
+    from pmuse_opt.solvers.step_kernels import real_cubic_roots
+    coef = (4 * 1.1653664702272688e-23, 3 * -7.059669383341589e-20,
+            2 * 0.012505581920861465, -0.02501116384172293)
+    p = lambda t: sum(Fraction(c) * t ** (3 - k) for k, c in enumerate(coef))
+    lo, hi = Fraction(1, 2), Fraction(3, 2)
+    assert p(lo) < 0 < p(hi)
+    for _ in range(80):
+        mid = (lo + hi) / 2
+        lo, hi = (mid, hi) if p(mid) < 0 else (lo, mid)
+    roots = np.array(real_cubic_roots(*coef))
+    assert np.min(np.abs(roots - float(lo))) <= 4e-16

@@ -317,3 +317,71 @@ def test_pmu_majority_frame_solver_dense_path_success_means_the_minimiser():
         np.testing.assert_allclose(r.x, ref, rtol=0, atol=1e-6)
     else:
         assert r.status == -3
+
+
+def test_pmu_majority_frame_solver_dense_path_keeps_the_minimiser():
+    """Warm-started 1e-3 from the minimiser (case30 without PMUs at 26, 29 and 30, SCADA
+    times 1e-5), the compiled curvilinear loop's step lengths (the cubic's root near 1
+    lost to cancellation) left it 1.0e-8 from the SVD minimiser, which its gradient test
+    (run where the weights span more than 1e3, beside the step test) called not stationary
+    (-3); solve() from the same start: success."""
+    net, ms, model, w = _pmu_majority("case30", (26, 29, 30), 1e-5)
+    ref = lstsq_minimiser(model, w, net.flat_state())
+    x0 = ref + 1e-3 * np.random.default_rng(3).standard_normal(ref.size)
+    r = FrameSolver(model, method="curvilinear").solve(x0, model.b, w)
+    assert r.dense
+    assert r.success, r.message
+    np.testing.assert_allclose(r.x, ref, rtol=0, atol=1e-6)
+
+
+# ------------------------------------- the step length of a short step (curvilinear)
+def _case30_load_step():
+    """case30 with the paper's PMUs (1, 10, 12, 27) and full SCADA, exact readings of
+    pypower's power flow with loads and generation times 1.002; the start is the power
+    flow at 1.0 (the previous frame)."""
+    import copy
+    from pypower.api import ppoption, runpf
+    from pypower.case30 import case30
+    from pmuse_opt.measurements import measurement_values
+
+    ppc = case30()
+    net = po.load_case(ppc)
+
+    def truth(s):
+        c = copy.deepcopy(ppc)
+        c["bus"][:, 2:4] *= s
+        c["gen"][:, 1] *= s
+        r, ok = runpf(c, ppoption(VERBOSE=0, OUT_ALL=0))
+        assert ok
+        return r["bus"][:, 7] * np.exp(1j * np.deg2rad(r["bus"][:, 8]))
+
+    V0, V1 = truth(1.0), truth(1.002)
+    ms = po.synthesize(net, V0, "scada", pmu=[1, 10, 12, 27], sigma=0.0, record_sigma=0.01)
+    b = measurement_values(net, V1, ms.kind, ms.bus, ms.branch, ms.side)
+    return ms, build_model(net, ms).with_target(b), po.voltage_to_state(V0), \
+        po.voltage_to_state(V1)
+
+
+@pytest.mark.parametrize("f", [1e-7, 1e-8])
+def test_curvilinear_frame_follows_a_load_step_with_scada_down_weighted(f):
+    """The PMU rows are constraints; the first step's length (the root near 1 of a cubic
+    with one near 1e17) was lost to cancellation: t = 0, no step taken, status -3 at
+    1.4e-4 from the truth, where Gauss-Newton and lm found it to 1e-12."""
+    ms, model, x0, xt = _case30_load_step()
+    w = weights(ms, f)
+    fs = FrameSolver(model, method="curvilinear")
+    for r in (fs.solve(x0, model.b, w), solve(model, x0, weights=w, method="curvilinear")):
+        assert r.success, r.message
+        np.testing.assert_allclose(r.x, xt, rtol=0, atol=1e-10)
+
+
+def test_pmu_majority_frame_solver_warm_start_at_1e_8():
+    """The compiled loop's step length too: case30 without PMUs at 26, 29 and 30, SCADA
+    times 1e-8, warm-started 1e-3 from the SVD minimiser: -3 at 0.01-0.1 p.u. from it."""
+    net, ms, model, w = _pmu_majority("case30", (26, 29, 30), 1e-8)
+    ref = lstsq_minimiser(model, w, net.flat_state())
+    x0 = ref + 1e-3 * np.random.default_rng(0).standard_normal(ref.size)
+    r = FrameSolver(model, method="curvilinear").solve(x0, model.b, w)
+    assert r.dense
+    assert r.success, r.message
+    np.testing.assert_allclose(r.x, ref, rtol=0, atol=1e-6)
