@@ -15,25 +15,46 @@ the corner and 0 outside),
            D = \operatorname{diag}(|\varepsilon_i| \le c), \quad
            \psi_c(e) = \max(-c, \min(c, e)),
 
-or — with precise rows, too few inliers to determine the state, an inlier set not the
-previous iterate's (the first one included), or ``step="irls"`` — the step of iteratively
+or — with too few inliers to determine the state, an inlier set not the previous
+iterate's (the first one included), or ``step="irls"`` — the step of iteratively
 reweighted least squares with the weights ``omega_i = min(1, c / |eps_i|)`` (1 on
 precise rows),
 
 .. math::  (A^T \Omega A)\, y = A^T \Omega\, \varepsilon ,
 
 on the step kernel of every method (:class:`~pmuse_opt.linalg.normal.DampedSystem`, eq.
-K2 with precise rows).  Both right-hand sides are ``A^T psi_c(eps)``, minus the gradient,
-and both matrices are positive definite, so ``y`` is a descent direction; a backtracking
-line search on ``rho_c`` along the exact quadratic residual
-``eps(x + t y) = eps - t A y - t^2 q(y)`` (one evaluation of ``q(y)`` per iteration)
-keeps the objective decreasing.  IRLS converges linearly; the Newton step in a few
-iterations once the set of inliers stops changing.
+K2 with precise rows).  With precise rows the Newton step is taken on that kernel too,
+the precise rows in ``D`` and the rows outside ``[-c, c]`` at row scale ``s = 1e-6``
+(``OUTLIER_SCALE``) with right-hand side ``psi_c(eps_i) / s``: the matrix is
+``A_D^T A_D + s^2 A_O^T A_O``, the right-hand side exactly ``A^T psi_c`` (a step the
+line search cannot take is replaced by the IRLS step: that scale hides a rank-deficient
+``A_D``).  Both
+right-hand sides are ``A^T psi_c(eps)``, minus the gradient, and both matrices are
+positive definite, so ``y`` is a descent direction; a backtracking line search on
+``rho_c`` along the exact quadratic residual ``eps(x + t y) = eps - t A y - t^2 q(y)``
+(one evaluation of ``q(y)`` per iteration) keeps the objective decreasing.  IRLS
+converges linearly; the Newton step in a few iterations once the set of inliers stops
+changing.
+
+With precise rows each trial step ``s = t y`` is first moved back onto them by
+second-order corrections with the iteration's factor ``F`` (Fletcher's second-order
+correction, repeated: chord Gauss–Newton steps on the precise rows),
+
+.. math::  s \leftarrow s + F^{-1}\big(P\, \varepsilon(x + s)\big), \qquad
+           \varepsilon(x + s) = \varepsilon - A s - q(s)                        (SOC)
+
+(``P`` keeps the precise rows' entries and zeroes the others: the correction satisfies the
+linearised precise rows and changes the others least), each one kept while it halves the
+precise rows' largest residual (at most ``MAX_CORRECTIONS``).  Without it the precise
+rows' second-order violation ``t^2 q(y)``, times their weights (1e10), cut every step to
+``t ~ 2^-11`` (the Maratos effect): a wrong zero injection (0.3 p.u. at bus 7 of case14)
+ended at the iteration limit 13 above the constrained minimum.  Without precise rows
+neither of the two applies.
 
 ``info``: ``objective`` (``rho_c`` at the result), ``huber_c``, ``rejected`` (rows with
 ``|eps_i| > threshold``: the measurements the robust fit treats as gross errors),
 ``downweighted`` (rows with ``|eps_i| > c``; precise rows are never in either),
-``line_search_halvings``.
+``line_search_halvings`` and, with precise rows, ``corrections`` (eq. SOC).
 """
 
 from __future__ import annotations
@@ -156,6 +177,34 @@ def _exact_line(r, a, c) -> float:
     return min(max(root_on(t_lo, 0.5 * (t_lo + t_hi)), t_lo), t_hi)
 
 
+#: the row scale of the rows outside ``[-c, c]`` in the Newton step with precise rows
+#: (their weight 1e-12 in the matrix, 0 in Dutter's step; module docstring)
+OUTLIER_SCALE = 1e-6
+
+#: the most second-order corrections of one trial point (each at least halves the
+#: precise rows' largest residual)
+MAX_CORRECTIONS = 8
+
+
+def _restore(F, A, eps, s, e, precise, curvature):
+    """The trial step ``s`` (residual ``e = eps - A s - q(s)``) moved back onto the precise
+    rows by chord Gauss–Newton steps ``s <- s + F.step(e on the precise rows, 0 elsewhere)``
+    with the iteration's factor ``F`` (module docstring, eq. SOC); each one kept only while
+    it halves ``max |e_i|`` over the precise rows.  Returns ``(s, e, corrections)``."""
+    v = float(np.abs(e[precise]).max())
+    for k in range(MAX_CORRECTIONS):
+        try:
+            s_k = s + F.step(np.where(precise, e, 0.0))
+        except SingularSystem:
+            return s, e, k
+        e_k = eps - A @ s_k - curvature(s_k)
+        v_k = float(np.abs(e_k[precise]).max())
+        if not v_k <= 0.5 * v:
+            return s, e, k
+        s, e, v = s_k, e_k, v_k
+    return s, e, MAX_CORRECTIONS
+
+
 def _scale_rows(A, s):
     if isinstance(A, np.ndarray):
         return A * s[:, None]
@@ -183,47 +232,71 @@ def solve_huber(problem: Problem, *, tol, xtol, max_iter, callback=None,
         return huber_objective(eps[~precise], c) + 0.5 * float(eps[precise] @ eps[precise])
 
     def newton_step(A, eps, st):
-        """``(A_D^T A_D) y = A^T psi(eps)``, ``D`` the rows with ``|eps_i| <= c``; None
-        unless the inlier set is the one of the previous iterate."""
-        inlier = np.abs(eps) <= c
+        """``(A_D^T A_D) y = A^T psi(eps)``, ``D`` the rows with ``|eps_i| <= c`` and the
+        precise ones; ``(y, factor)``, the factor ``None`` without precise rows, or
+        ``(None, None)`` unless the inlier set is the one of the previous iterate."""
+        inlier = (np.abs(eps) <= c) | precise
         previous, st["inlier"] = st.get("inlier"), inlier
-        if (precise.any() or previous is None or not np.array_equal(previous, inlier)
+        if (previous is None or not np.array_equal(previous, inlier)
                 or inlier.sum() < problem.n_free):
-            return None
+            return None, None
+        if precise.any():  # eq. (K2), the other rows at OUTLIER_SCALE (module docstring)
+            s = np.where(inlier, 1.0, OUTLIER_SCALE)
+            try:
+                F = DampedSystem(_scale_rows(A, s), problem.w * s, problem.normal,
+                                 precise).factor(0.0)
+                return F.step(np.where(inlier, eps, np.clip(eps, -c, c) / OUTLIER_SCALE)), F
+            except SingularSystem:
+                return None, None
         g = A.T @ np.clip(eps, -c, c)
         try:
             if not problem.dense and problem.normal.plan is None:
                 problem.normal.prepare(A)
-            return problem.normal.factor_rows(A, inlier.astype(float)).solve(g)
+            return problem.normal.factor_rows(A, inlier.astype(float)).solve(g), None
         except SingularSystem:
-            return None
+            return None, None
 
-    def one(x, eps, st):
-        A = problem.jacobian(x)
-        y = newton_step(A, eps, st) if step == "newton" else None
-        if y is None:  # IRLS, weight 1 on precise rows
-            s = np.sqrt(np.where(precise, 1.0, huber_weights(eps, c)))
-            try:
-                y = DampedSystem(_scale_rows(A, s), problem.w * s, problem.normal,
-                                 precise).factor(0.0).step(s * eps)
-            except SingularSystem:
-                return Step(x, eps, singular=True)
+    def search(x, eps, A, y, F, st):
+        """The line search along ``y`` (module docstring): the Step, or None."""
         f0 = objective(eps)
         Ay = A @ y
         q = problem.curvature(y)
         psi = np.where(precise, eps, np.clip(eps, -c, c))
         slope = -float(psi @ Ay)  # d rho / dt at t = 0
-        t, halvings = 1.0, 0
+        t, halvings, corrections = 1.0, 0, 0
         while halvings <= 40:
-            e_t = eps - t * Ay - t * t * q
+            s_t, e_t = t * y, eps - t * Ay - t * t * q
+            if precise.any():  # back onto the precise rows (module docstring, eq. SOC)
+                s_t, e_t, k = _restore(F, A, eps, s_t, e_t, precise, problem.curvature)
+                corrections += k
             f_t = objective(e_t)
             if f_t <= f0 + 1e-4 * t * slope:
                 st["info"] = {"objective": f_t, "huber_c": c}
-                return Step(x + t * y, e_t, damping=t, record={"step_length": t},
-                            counts={"line_search_halvings": halvings})
+                counts = {"line_search_halvings": halvings}
+                if precise.any():
+                    counts["corrections"] = corrections
+                return Step(x + s_t, e_t, damping=t, record={"step_length": t},
+                            counts=counts)
             t *= 0.5
             halvings += 1
-        return Step(x, eps, stalled=True)
+        return None
+
+    def one(x, eps, st):
+        A = problem.jacobian(x)
+        y, F = newton_step(A, eps, st) if step == "newton" else (None, None)
+        taken = None if y is None else search(x, eps, A, y, F, st)
+        if taken is None and (y is None or precise.any()):
+            # IRLS, weight 1 on precise rows (also after a Newton step with precise rows
+            # that the line search could not take: OUTLIER_SCALE hides a rank-deficient D)
+            s = np.sqrt(np.where(precise, 1.0, huber_weights(eps, c)))
+            try:
+                F = DampedSystem(_scale_rows(A, s), problem.w * s, problem.normal,
+                                 precise).factor(0.0)
+                y = F.step(s * eps)
+            except SingularSystem:
+                return Step(x, eps, singular=True)
+            taken = search(x, eps, A, y, F, st)
+        return Step(x, eps, stalled=True) if taken is None else taken
 
     res = run_iterations(problem, one, tol=tol, xtol=xtol, max_iter=max_iter,
                          callback=callback, method="huber", state=state)
