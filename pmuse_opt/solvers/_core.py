@@ -60,7 +60,8 @@ STATUS_MESSAGES = {
     0: "maximum number of iterations reached",
     -1: "non-finite iterate",
     -2: "singular linear system in the step",
-    -3: "the steps vanished at a point that is not stationary (||A^T eps|| is not small)",
+    -3: "the steps vanished at a point that is not stationary (||A^T eps|| or the Gauss-Newton "
+        "step from it is not small)",
     -4: "converged to the trivial stationary point near V = 0 (median |V| below 0.1 p.u.)",
 }
 
