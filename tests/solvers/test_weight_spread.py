@@ -319,15 +319,17 @@ def test_pmu_majority_frame_solver_dense_path_success_means_the_minimiser():
         assert r.status == -3
 
 
-def test_pmu_majority_frame_solver_dense_path_keeps_the_minimiser():
+@pytest.mark.parametrize("f, seed", [(1e-5, 3), (1e-8, 0)])
+def test_pmu_majority_frame_solver_dense_path_keeps_the_minimiser(f, seed):
     """Warm-started 1e-3 from the minimiser (case30 without PMUs at 26, 29 and 30, SCADA
-    times 1e-5), the compiled curvilinear loop's step lengths (the cubic's root near 1
-    lost to cancellation) left it 1.0e-8 from the SVD minimiser, which its gradient test
+    times f).  At 1e-5 the compiled curvilinear loop's step lengths (the cubic's root near
+    1 lost to cancellation) left it 1.0e-8 from the SVD minimiser, which its gradient test
     (run where the weights span more than 1e3, beside the step test) called not stationary
-    (-3); solve() from the same start: success."""
-    net, ms, model, w = _pmu_majority("case30", (26, 29, 30), 1e-5)
+    (-3; solve() from the same start: success); at 1e-8 it stopped with -3 0.01-0.1 p.u.
+    from it."""
+    net, ms, model, w = _pmu_majority("case30", (26, 29, 30), f)
     ref = lstsq_minimiser(model, w, net.flat_state())
-    x0 = ref + 1e-3 * np.random.default_rng(3).standard_normal(ref.size)
+    x0 = ref + 1e-3 * np.random.default_rng(seed).standard_normal(ref.size)
     r = FrameSolver(model, method="curvilinear").solve(x0, model.b, w)
     assert r.dense
     assert r.success, r.message
@@ -373,15 +375,3 @@ def test_curvilinear_frame_follows_a_load_step_with_scada_down_weighted(f):
     for r in (fs.solve(x0, model.b, w), solve(model, x0, weights=w, method="curvilinear")):
         assert r.success, r.message
         np.testing.assert_allclose(r.x, xt, rtol=0, atol=1e-10)
-
-
-def test_pmu_majority_frame_solver_warm_start_at_1e_8():
-    """The compiled loop's step length too: case30 without PMUs at 26, 29 and 30, SCADA
-    times 1e-8, warm-started 1e-3 from the SVD minimiser: -3 at 0.01-0.1 p.u. from it."""
-    net, ms, model, w = _pmu_majority("case30", (26, 29, 30), 1e-8)
-    ref = lstsq_minimiser(model, w, net.flat_state())
-    x0 = ref + 1e-3 * np.random.default_rng(0).standard_normal(ref.size)
-    r = FrameSolver(model, method="curvilinear").solve(x0, model.b, w)
-    assert r.dense
-    assert r.success, r.message
-    np.testing.assert_allclose(r.x, ref, rtol=0, atol=1e-6)
