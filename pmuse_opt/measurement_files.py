@@ -12,7 +12,7 @@ kind          ``p_inj``, ``q_inj``, ``p_flow``, ``q_flow``, ``vm``, ``im``,
 bus           bus id (bus kinds)
 from_bus,     the branch (branch kinds), as written in the case's branch table;
 to_bus,       ``circuit`` tells parallel branches apart
-circuit       (:func:`pmuse_opt.tables.branch_circuits`; default 1, required on a pair
+circuit       (:attr:`pmuse_opt.Network.branch_circuit`; default 1, required on a pair
               with parallel branches); ``branch`` (0-based row of the branch table)
               may be given instead
 side          ``from`` or ``to``: the end where the meter sits (branch kinds)
@@ -60,7 +60,9 @@ Conversions (to per unit on ``net.base_mva`` and the bus's base kV)
 Every row is validated before anything is converted; an error names the row (its
 0-based position and, for a file, its line).  A CSV file is UTF-8 (a byte-order mark is
 allowed) and comma-separated; blanks around column names and cells are ignored, a column
-may appear once.  Refused, besides unknown kinds, buses, branches and units: an
+may appear once, and every data row has as many cells as the header (a short row's
+missing cells would be read as blanks, a missing ``unit`` as per unit).  Refused, besides
+unknown kinds, buses, branches and units: an
 ``angle`` beyond one turn (``|angle| <= 360 deg`` or ``2 pi rad``; a larger one is taken
 for a unit error), a bus voltage above :data:`VM_MAX` (3 p.u.; a ``vm2`` above 9, a
 ``v_re``/``v_im`` part above 3: kV read as p.u., caught where the base kV exceeds 3) or a
@@ -135,7 +137,10 @@ def _load(source):
                                                  "source": str}, keep_default_na=True,
                                     float_precision="round_trip", encoding="utf-8-sig",
                                     skipinitialspace=True)
-                return frame, os.path.basename(path), _data_lines(path, len(frame))
+                fname = os.path.basename(path)
+                records = _records(path)
+                _check_cells(frame, fname, records)
+                return frame, fname, _data_lines(len(frame), records)
             if low.endswith((".parquet", ".pq")):
                 return pd.read_parquet(path), os.path.basename(path), None
         except MeasurementError:
@@ -173,23 +178,53 @@ def _separator_hint(header) -> str:
     return ""
 
 
-def _data_lines(path, n_rows):
-    """The file line (1-based) where each data row of a CSV file starts: pandas skips blank
-    lines, so row ``i`` is on line ``i + 2`` only without them, and a quoted cell may span
-    lines.  The records are counted as :mod:`csv` reads them (quotes as pandas reads
-    them), a record of one cell of blanks and tabs skipped as pandas skips it; if the
-    count does not come out at ``n_rows``, ``i + 2``."""
-    starts, end = [], 0
+def _records(path):
+    """``(line, cells)`` of every record of a CSV file as :mod:`csv` reads it (quotes as
+    pandas reads them): the file line (1-based) where it starts and its number of cells; a
+    record of one cell of blanks and tabs is skipped as pandas skips it.  None if
+    :mod:`csv` cannot read the file (a cell beyond its field size limit, which pandas read)."""
+    records, end = [], 0
     with open(path, encoding="utf-8-sig", newline="") as fh:
         reader = csv.reader(fh, skipinitialspace=True)
         try:
             for rec in reader:
                 begin, end = end + 1, reader.line_num
                 if len(rec) > 1 or (rec and rec[0].strip(" \t")):
-                    starts.append(begin)
-        except csv.Error:  # a cell beyond csv's field size limit, which pandas read
-            return 2
-    return starts[1:] if len(starts) == n_rows + 1 else 2
+                    records.append((begin, len(rec)))
+        except csv.Error:
+            return None
+    return records
+
+
+def _check_cells(frame, fname, records) -> None:
+    """A data row with fewer or more cells than the header is refused, naming it: pandas
+    reads a short row's missing cells as blanks (a missing ``unit`` would be per unit, a
+    reading in MW taken 100 times too large), and data rows that all end in one cell more
+    (a trailing comma) as an index column, shifting every cell to the column on its left."""
+    shifted = not isinstance(frame.index, pd.RangeIndex)
+    if records is None or len(records) != len(frame) + 1:
+        if shifted:
+            raise MeasurementError(f"the data rows of {fname} have more cells than its header "
+                                   f"has names ({len(frame.columns)}): a comma at the end of "
+                                   f"each data line?")
+        return
+    n_head = records[0][1]
+    for i, (line, n) in enumerate(records[1:]):
+        if n != n_head:
+            raise MeasurementError(
+                f"row {i} of {fname} (line {line}) has {n} cells, the header {n_head}"
+                + (": a comma at the end of the line?" if n > n_head else
+                   ": a cell left out (give an empty cell between two commas for a blank)"))
+
+
+def _data_lines(n_rows, records):
+    """The file line (1-based) where each data row of a CSV file starts, from
+    :func:`_records`: pandas skips blank lines, so row ``i`` is on line ``i + 2`` only
+    without them, and a quoted cell may span lines; if the count of records does not come
+    out at ``n_rows``, ``i + 2``."""
+    if records is None or len(records) != n_rows + 1:
+        return 2
+    return [line for line, _ in records[1:]]
 
 
 def _partners_by_label(frame):
@@ -503,7 +538,7 @@ def read_measurements(source, net: Network, *, unit: str = "pu", angle_unit: str
             rec["t"] = t
         # where: a bus, or a branch and its metered end
         if kind in _FILE_BUS_KINDS:
-            for col in ("from_bus", "to_bus", "branch", "side"):
+            for col in ("from_bus", "to_bus", "circuit", "branch", "side"):
                 if row.has(col):
                     row.fail(f"a bus meter takes `bus`, not `{col}`")
             bus = row.integer("bus")
