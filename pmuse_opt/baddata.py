@@ -157,10 +157,29 @@ class BadDataReport:
 
     def describe(self, measurements: MeasurementSet, net=None) -> list[str]:
         """One line per removed measurement: label and normalised residual when removed
-        (with ``net``, a branch meter's ends by bus id: :meth:`MeasurementSet.describe`)."""
+        (with ``net``, a branch meter's ends by bus id: :meth:`MeasurementSet.describe`).
+        ``measurements`` is the input set (the same meters in the same order; its values
+        may differ); another set, such as :attr:`clean`, is refused with
+        :class:`BadDataError` (the removed rows are rows of the input set)."""
         if not isinstance(measurements, MeasurementSet):
             raise BadDataError(f"`measurements` must be the MeasurementSet the report was made "
                                f"from; got {type(measurements).__name__}")
+        # the removed rows are rows of the input set: another set (e.g. `clean`, shorter,
+        # or the meters in another order) would label them with other meters
+        m0 = int(self.rounds[0].rows.size) if self.rounds else len(measurements)
+        if len(measurements) != m0:
+            raise BadDataError(f"`measurements` must be the MeasurementSet the report was made "
+                               f"from ({m0} rows; the removed rows are its rows); got one of "
+                               f"{len(measurements)} rows" + (" (the report's `clean` set?)"
+                                                             if len(measurements) == len(self.kept)
+                                                             else ""))
+        for f in ("kind", "bus", "branch", "side"):
+            diff = np.flatnonzero(getattr(measurements, f)[self.kept] != getattr(self.clean, f))
+            if diff.size:
+                i = int(self.kept[diff[0]])
+                raise BadDataError(f"`measurements` must be the MeasurementSet the report was "
+                                   f"made from: its row {i} is {measurements.describe(i)}, the "
+                                   f"report's {self.clean.describe(int(diff[0]))}")
         out = []
         for rd in self.rounds:
             if rd.removed >= 0:

@@ -123,6 +123,25 @@ def _reference_columns(net, measurements: MeasurementSet, x: np.ndarray, fixed) 
     return np.array(sorted(fixed), dtype=np.int64)
 
 
+def _solver_frame(net, measurements: MeasurementSet, x: np.ndarray, fixed, info) -> np.ndarray:
+    """``x`` in the frame the estimate was solved in when it matters: without phasors an
+    Estimator with the slack as reference solves with ``v_im(slack) = 0`` and then rotates
+    by the slack's angle (``info["reference_angle"]``), and coordinates the user fixed are
+    held in that frame (``info["fixed"]``).  Fixing ``v_re`` of a bus there is not fixing it
+    after the rotation, so the Jacobian is taken in the solver's frame (every measurement is
+    rotation invariant: the residuals are the same).  Otherwise ``x`` itself."""
+    if measurements.has_phasor or info.get("reference_angle") is None:
+        return x
+    N, s = net.n_bus, net.slack_index
+    if not {int(f) for f in np.asarray(fixed, dtype=np.int64).ravel()} - {s, N + s}:
+        return x   # only the reference: a null direction, any frame (_reference_columns)
+    V = x[:N] + 1j * x[N:]
+    if V[s] == 0:
+        return x
+    V = V * np.exp(-1j * np.angle(V[s]))
+    return np.concatenate([V.real, V.imag])
+
+
 def _same_set(a: MeasurementSet, b: MeasurementSet) -> bool:
     return a is b or (len(a) == len(b) and all(
         np.array_equal(getattr(a, f), getattr(b, f))
@@ -195,12 +214,14 @@ def normalised_residuals(net, measurements: MeasurementSet, result, *,
         raise BadDataError(f"`result.x` must have length 2N = {model.n}; got {x.shape}")
     if not np.all(np.isfinite(x)):
         raise BadDataError("`result.x` must be finite")
-    dropped = _reference_columns(net, measurements, x, result.info.get("fixed", ()))
+    fixed = result.info.get("fixed", ())
+    xj = _solver_frame(net, measurements, x, fixed, result.info)
+    dropped = _reference_columns(net, measurements, xj, fixed)
     free = np.setdiff1d(np.arange(model.n), dropped)
     z = np.append(x, 1.0)
     w = 1.0 / measurements.sigma
     eps = w * (model_targets(measurements) - model.evaluate(z))  # whitened pairs
-    J = model.jacobian(z, free)
+    J = model.jacobian(z if xj is x else np.append(xj, 1.0), free)
     J.data *= np.repeat(w, np.diff(J.indptr))
     precise = precise_rows(w)   # the solvers' rule: these rows are constraints
     if not precise.any() or precise.all():
