@@ -45,12 +45,19 @@ Conversions (to per unit on ``net.base_mva`` and the bus's base kV)
   estimate differs from the minimiser of the direct ``|V|`` objective by ``O(sigma^2)``
   (measured in ``tests/test_measurement_files.py``).
 * A polar phasor ``(m, a)`` with sigmas ``(s_m, s_a)`` becomes its Cartesian pair
-  ``(m cos a, m sin a)`` with the linearised covariance
+  ``(m cos a, m sin a)`` with the covariance
 
-  .. math:: C = J \operatorname{diag}(s_m^2, s_a^2) J^T, \qquad
-            J = \begin{bmatrix} \cos a & -m \sin a \\ \sin a & m \cos a \end{bmatrix},
+  .. math:: C = R(a) \operatorname{diag}\bigl(s_m^2,\ (m^2 + s_m^2)\, s_a^2\bigr) R(a)^T,
+            \qquad R(a) = \begin{bmatrix} \cos a & -\sin a \\ \sin a & \cos a \end{bmatrix},
 
-  exact to first order in the errors.  Both rows get the marginal sigmas ``sqrt(C_11)``,
+  the linearised one, ``J diag(s_m^2, s_a^2) J^T`` with ``J = R(a) diag(1, m)``, plus the
+  variance ``s_m^2 s_a^2`` of the product ``e_m e_a`` across the phasor, the leading term
+  the linearisation drops.  It matters where ``s_m`` is not small beside ``m`` (a lightly
+  loaded line's current): with the measured ``m`` near 0 the linearised covariance says the
+  direction across the phasor is known almost exactly: at ``s_m = m`` 12.8 % of a pair's
+  chi-squares were beyond the 95 % quantile and their mean was 191 (of 2), now 1.2 % and
+  1.16 (Monte Carlo in ``tests/test_measurement_files.py``).
+  Both rows get the marginal sigmas ``sqrt(C_11)``,
   ``sqrt(C_22)``; with ``correlated=True`` (default) they also form a correlated pair
   with ``rho = C_12 / sqrt(C_11 C_22)`` (:attr:`MeasurementSet.partner`,
   :attr:`MeasurementSet.rho`): the pair's block of ``W`` is the inverse Cholesky factor
@@ -67,7 +74,7 @@ unknown kinds, buses, branches and units: an
 for a unit error), a bus voltage above :data:`VM_MAX` (3 p.u.; a ``vm2`` above 9, a
 ``v_re``/``v_im`` part above 3: kV read as p.u., caught where the base kV exceeds 3) or a
 ``vm``/``v_phasor`` reading in kV below :data:`VM_MIN_KV` (0.1) of its bus's base kV (p.u.
-labelled kV; a bus that low is given in p.u.), a ``sigma_angle`` above 1 rad (the first-order covariance above is
+labelled kV; a bus that low is given in p.u.), a ``sigma_angle`` above 1 rad (the covariance above is
 meaningless there: ``E cos e = exp(-sigma_angle^2 / 2)`` is already 0.61), a ``vm`` or
 ``im`` of 0 (its square's first-order sigma ``2 |v| sigma`` would be 0: give such a
 reading as ``vm2``/``im2``), a row equal to an earlier one in every column (the same
@@ -633,21 +640,24 @@ def read_measurements(source, net: Network, *, unit: str = "pu", angle_unit: str
                          f"0.61 at 1 rad); is the unit right?")
             re_kind, im_kind = ("v_re", "v_im") if kind == "v_phasor" else ("i_re", "i_im")
             ca, sn = math.cos(a), math.sin(a)
-            # C = J diag(s^2, sa^2) J^T, J = [[cos, -v sin], [sin, v cos]]
-            c11 = (ca * s) ** 2 + (v * sn * sa) ** 2
-            c22 = (sn * s) ** 2 + (v * ca * sa) ** 2
-            c12 = ca * sn * (s * s - (v * sa) ** 2)
+            # C = R(a) diag(s^2, q) R(a)^T, q = (v^2 + s^2) sa^2: across the phasor the
+            # linearised v^2 sa^2 and the variance s^2 sa^2 of e_m e_a
+            q = (v * v + s * s) * sa * sa
+            c11 = (ca * s) ** 2 + sn * sn * q
+            c22 = (sn * s) ** 2 + ca * ca * q
+            c12 = ca * sn * (s * s - q)
             first_out[i] = len(out)
             origin += [row.where, row.where]
             out.append(dict(rec, kind=re_kind, value=v * ca, sigma=math.sqrt(c11)))
             second = dict(rec, kind=im_kind, value=v * sn, sigma=math.sqrt(c22))
             if correlated:
                 rho = c12 / math.sqrt(c11 * c22)
-                if not abs(rho) < 1.0:  # v sa negligible beside s: one direction, no angle
-                    row.fail(f"`value` {value} is so small beside `sigma` {sigma} that the "
-                             f"Cartesian pair's covariance is singular (rho {rho:+.0f}): the "
-                             f"angle of a phasor near 0 carries no information; give it as "
-                             f"{re_kind}/{im_kind} rows with their own sigmas")
+                if not abs(rho) < 1.0:  # q negligible beside s^2: one direction
+                    row.fail(f"`sigma_angle` {row.number('sigma_angle')} is so small that "
+                             f"the angle's error across the phasor, (|value|^2 + sigma^2) "
+                             f"sigma_angle^2, vanishes beside `sigma` {sigma} squared: the "
+                             f"Cartesian pair's covariance is singular (rho {rho:+.0f}); give "
+                             f"it as {re_kind}/{im_kind} rows with their own sigmas")
                 second.update(partner=len(out) - 1, rho=rho)
             out.append(second)
             continue

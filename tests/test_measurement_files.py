@@ -245,6 +245,13 @@ PMU_BUSES = [1, 2, 6, 10, 12, 15, 19, 24, 27, 29]
 SIGMA_M, SIGMA_A = 0.002, 0.01  # |V| to 0.2 % and the angle to 0.01 rad (TVE-style)
 
 
+def _polar_covariance(m, a, s_m, s_a):
+    """The Cartesian pair's covariance written here: along the phasor s_m^2, across it the
+    linearised m^2 s_a^2 plus the variance s_m^2 s_a^2 of the product e_m e_a."""
+    R = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
+    return R @ np.diag([s_m ** 2, (m ** 2 + s_m ** 2) * s_a ** 2]) @ R.T
+
+
 def _pmu_frame(net, V, rng):
     pos = net.bus_index
     recs = []
@@ -259,7 +266,7 @@ def _pmu_frame(net, V, rng):
 def test_subset_of_to_frame_keeps_its_pairs(tmp_path):
     """Rows dropped from ``MeasurementSet.to_frame`` (a bad meter removed, a filter on
     ``time``): the DataFrame's ``partner`` names the pair's first row by its index label,
-    so the pair stays the phasor's two parts with the closed-form rho of J diag J^T.
+    so the pair stays the phasor's two parts with the closed-form rho.
     Before, the label was read as a position of the renumbered frame: with two rows
     dropped above it, the phasor's ``i_im`` was paired with the next ``p_inj``."""
     net = po.load_case("case30")
@@ -271,8 +278,7 @@ def test_subset_of_to_frame_keeps_its_pairs(tmp_path):
     rows += [dict(kind="p_inj", bus=b, value=0.1 * b, sigma=0.01) for b in (4, 5)]
     frame = read_measurements(pd.DataFrame(rows), net).to_frame(net)
     assert frame.kind.tolist()[3:5] == ["i_re", "i_im"]
-    J = np.array([[np.cos(a), -m * np.sin(a)], [np.sin(a), m * np.cos(a)]])
-    C = J @ np.diag([s_m ** 2, s_a ** 2]) @ J.T
+    C = _polar_covariance(m, a, s_m, s_a)
     rho = C[0, 1] / np.sqrt(C[0, 0] * C[1, 1])
     sub = frame.drop(index=[0, 1])
     sub.to_parquet(tmp_path / "sub.parquet")  # keeps the index
@@ -297,17 +303,16 @@ def test_subset_of_to_frame_keeps_its_pairs(tmp_path):
         np.testing.assert_allclose(ms.rho[4], rho, rtol=1e-13)
 
 
-def test_polar_phasor_covariance_is_the_linearised_one():
-    """The pair's covariance, rebuilt from the stored sigmas and rho, is J diag J^T
-    (a closed form written here), and a degree-valued angle reads as the same radians."""
+def test_polar_phasor_covariance_is_the_closed_form():
+    """The pair's covariance, rebuilt from the stored sigmas and rho, is the closed form
+    written here, and a degree-valued angle reads as the same radians."""
     net = po.load_case("case30")
     m, a = 1.02, np.deg2rad(-14.0)
     rows = pd.DataFrame([dict(kind="v_phasor", bus=5, value=m, angle=-14.0, sigma=0.003,
                               sigma_angle=np.rad2deg(0.02), unit="pu deg")])
     ms = read_measurements(rows, net)
     assert list(ms.kind) == ["v_re", "v_im"] and ms.partner.tolist() == [-1, 0]
-    J = np.array([[np.cos(a), -m * np.sin(a)], [np.sin(a), m * np.cos(a)]])
-    C = J @ np.diag([0.003 ** 2, 0.02 ** 2]) @ J.T
+    C = _polar_covariance(m, a, 0.003, 0.02)
     s = ms.sigma
     got = np.array([[s[0] ** 2, ms.rho[1] * s[0] * s[1]], [ms.rho[1] * s[0] * s[1], s[1] ** 2]])
     np.testing.assert_allclose(got, C, rtol=1e-13)
@@ -511,20 +516,56 @@ def test_a_correlation_on_a_converted_row_is_refused(rows, col):
     assert ms.partner.tolist() == [-1, 0] and ms.rho.tolist() == [0.0, 0.5]
 
 
-def test_a_polar_phasor_near_zero_is_refused_naming_its_row():
-    # |I| = 1e-16 pu beside sigma 0.01: (v sigma_angle)^2 vanishes beside sigma^2, the pair's
-    # first-order covariance is rank one (closed form: rho = +-1 exactly in float64); the
-    # error named a `rho` the file never gave
+def test_a_polar_phasor_near_zero_is_read_and_a_singular_pair_refused_naming_its_row():
+    # |I| = 1e-16 pu beside sigma 0.01: the linearised covariance was rank one (rho = +-1
+    # in float64, refused; at other angles rho = 1 - 1e-16 was accepted: a direction held
+    # 1e8 times tighter than sigma).  Across the phasor the product e_m e_a keeps its
+    # variance (m^2 + s_m^2) s_a^2: the pair is read with the closed form
     net = po.load_case("case14")
     rows = [dict(kind="p_inj", bus=2, value=0.2, sigma=0.01),
             dict(kind="i_phasor", from_bus=1, to_bus=2, side="from", value=1e-16, sigma=0.01,
                  angle=-10.0, sigma_angle=0.1, unit="pu deg")]
-    c, s = math.cos(math.radians(-10)), math.sin(math.radians(-10))
-    v, sa = 1e-16, math.radians(0.1)
-    c11, c22 = (c * 0.01) ** 2 + (v * s * sa) ** 2, (s * 0.01) ** 2 + (v * c * sa) ** 2
-    assert abs(c * s * (0.01 ** 2 - (v * sa) ** 2) / math.sqrt(c11 * c22)) == 1.0
+    for angle in (-10.0, 10.0, 30.0):
+        rows[1]["angle"] = angle
+        ms = read_measurements(pd.DataFrame(rows), net)
+        C = _polar_covariance(1e-16, np.deg2rad(angle), 0.01, np.deg2rad(0.1))
+        assert ms.kind.tolist() == ["p_inj", "i_re", "i_im"]
+        np.testing.assert_allclose(ms.sigma[1:] ** 2, np.diag(C), rtol=1e-12)
+        np.testing.assert_allclose(ms.rho[2], C[0, 1] / np.sqrt(C[0, 0] * C[1, 1]),
+                                   rtol=1e-12)
+    # an angle error so small that nothing is left across the phasor: rank one, refused
+    rows[1].update(angle=-10.0, sigma_angle=1e-12)
     with pytest.raises(MeasurementError, match=r"row 1 \(i_phasor\).*covariance is singular"):
         read_measurements(pd.DataFrame(rows), net)
-    rows[1]["value"] = 1e-3   # small but resolvable: read, with |rho| < 1
-    ms = read_measurements(pd.DataFrame(rows), net)
-    assert ms.kind.tolist() == ["p_inj", "i_re", "i_im"] and abs(ms.rho[2]) < 1.0
+
+
+@pytest.mark.parametrize("ratio", [0.01, 0.5, 1.0, 3.0])
+def test_polar_pair_chi_square_is_honest_when_sigma_is_near_the_magnitude(ratio):
+    """Monte Carlo of the polar error model (m + e_m, a + e_a), the pair's covariance taken
+    at the measured values as a file gives them: the whitened error of the Cartesian pair
+    against the true phasor is at most chi-square with 2 dof (a share beyond its 95 %
+    quantile of at most 8 %, 4 000 draws: MC sd 0.004 at 5 %).  Now 5.7 % (mean 1.94) at
+    s_m = m / 2, 1.2 % (1.16) at s_m = m.  The linearised covariance gave 10.7 % (mean 363)
+    and 12.8 % (191): draws whose measured m is near 0 had the direction across the phasor
+    known almost exactly."""
+    net = po.load_case("case14")
+    rng = np.random.default_rng(7)
+    m0, a0, s_a, n = 0.2, np.deg2rad(30.0), 0.01, 4000   # |V| below 3 p.u. in every draw
+    s_m = ratio * m0
+    m = m0 + s_m * rng.standard_normal(n)
+    a = a0 + s_a * rng.standard_normal(n)
+    keep = m > 0                                   # a file's magnitude is not negative
+    frame = pd.DataFrame(dict(kind="v_phasor", bus=(1 + np.arange(n) % 14)[keep],
+                              value=m[keep], angle=a[keep], sigma=s_m, sigma_angle=s_a,
+                              unit="pu rad"))
+    ms = read_measurements(frame, net)
+    e = ms.value.reshape(-1, 2) - m0 * np.array([np.cos(a0), np.sin(a0)])
+    s1, s2, rho = ms.sigma[0::2], ms.sigma[1::2], ms.rho[1::2]
+    # the pair's whitened chi-square, (u^2 - 2 rho u v + v^2) / (1 - rho^2)
+    u, v = e[:, 0] / s1, e[:, 1] / s2
+    chi = (u * u - 2 * rho * u * v + v * v) / (1 - rho * rho)
+    tail = np.mean(chi > -2 * np.log(0.05))        # chi-square 2 dof: 95 % at 5.991
+    assert tail <= 0.08, (tail, chi.mean())
+    assert chi.mean() <= 2.3, chi.mean()
+    if ratio <= 0.01:                              # where first order holds: chi-square 2
+        assert abs(chi.mean() - 2) < 0.15 and 0.04 <= tail <= 0.06, (tail, chi.mean())
