@@ -19,7 +19,9 @@ Notation: ``r = z - h(x_hat)`` are the residuals of the WLS estimate, ``R = diag
   clamped); two measurements whose residuals are perfectly correlated
   (``|Omega_ij| = sqrt(Omega_ii Omega_jj)``) form a *critical pair*: their normalised
   residuals are always equal, and an error in one cannot be told from an error in the
-  other.
+  other.  A precise row's ``r^N`` is its normalised Lagrange multiplier
+  (:mod:`pmuse_opt.residuals`, eq. NLM), so a wrong zero injection competes with the
+  residuals and is removed alone.
 
 Identification (Abur and Expósito, *Power System State Estimation*, 2004, ch. 5): while
 the largest normalised residual exceeds the round's limit
@@ -238,9 +240,11 @@ def _pairs_whole(ms: MeasurementSet, kept: np.ndarray) -> bool:
 
 
 def _unchecked(nr, n_def: int) -> str:
-    """What "no gross error" could not check: critical and precise rows (no ``r^N``)."""
+    """What "no gross error" could not check: critical rows and precise rows without a
+    normalised multiplier (no ``r^N``)."""
     n_crit = int(nr.critical.size)
-    n_prec = 0 if nr._precise is None else int(np.count_nonzero(nr._precise))
+    n_prec = 0 if nr._precise is None else int(np.count_nonzero(
+        nr._precise & ~np.isfinite(nr.normalised)))
     if not n_crit and not n_prec:
         return ""
     parts = ([f"{n_crit} critical"] if n_crit else []) + ([f"{n_prec} precise"] if n_prec else [])

@@ -11,10 +11,25 @@ hat matrix ``K = A G^{-1} A^T``:
   ``1 - K_ii <= critical_tol`` is *critical* (its residual is zero whatever its error), its
   ``r^N_i`` is undefined and reported as NaN;
 * precise rows (weights above ``PRECISE_WEIGHT_RATIO`` times the median: zero injections
-  with ``sigma`` 1e-10) are constraints, as in the solvers: ``G^{-1}`` is replaced by the
-  constrained covariance ``E`` (:func:`~pmuse_opt.linalg.selinv.constrained_hat_diagonal`;
-  the gain with their weights is too ill-conditioned to factor), their own leverage is 1 and
-  their ``r^N`` NaN; they are not listed as critical.
+  with ``sigma`` 1e-10) are constraints ``C y = c``, as in the solvers: ``G^{-1}`` is
+  replaced by the constrained covariance ``E``
+  (:func:`~pmuse_opt.linalg.selinv.constrained_hat_diagonal`; the gain with their weights
+  is too ill-conditioned to factor), and their own leverage is 1.  Their ``r^N`` is the
+  *normalised Lagrange multiplier* (Clements and Simões Costa, "Topology error
+  identification using normalized Lagrange multipliers", IEEE TPWRS 13(2), 1998), the
+  limit of a row's ``r^N`` as its sigma goes to 0: with ``C`` scaled to ``A``'s row norms,
+  ``G_a = A^T A + C^T C``, ``X = G_a^{-1} C^T`` and ``S = C X`` (eigenvalues in ``(0, 1]``),
+
+  .. math::  \lambda = S^{-1} X^T A^T \varepsilon, \qquad
+             \Lambda = \operatorname{Cov}(\lambda) = S^{-1} - I, \qquad
+             r^N_k = |\lambda_k| / \sqrt{\Lambda_{kk}}        \qquad \text{(NLM)}
+
+  (``varepsilon`` the whitened residuals of the ordinary rows; ``S^{-1}`` the
+  pseudo-inverse on the kept eigenvectors when precise rows are dependent).  A wrong zero
+  injection (a bus whose load the case omits) has the largest one, where ordinary
+  residuals spread its error over the meters around it.  A precise row with
+  ``Lambda_kk <= critical_tol`` (no other meter sees its direction) has no ``r^N`` (NaN);
+  precise rows are not listed as critical.
 
 The bad-data identification (:mod:`pmuse_opt.baddata`) and the per-meter table of an
 estimate (:attr:`pmuse_opt.EstimationResult.measurements`) read them from here.  The rotation
@@ -64,6 +79,9 @@ class NormalisedResiduals:
         State coordinates not in ``H`` (fixed ones and the rotation's reference).
     seconds : float
         Time of the analysis (Jacobian, factorization, selected inversion).
+    multiplier : ndarray or None
+        The precise rows' Lagrange multipliers ``lambda`` (eq. NLM, for ``C`` scaled to the
+        ordinary rows' norms), NaN on the ordinary rows; None without precise rows.
     """
 
     residual: np.ndarray
@@ -73,17 +91,22 @@ class NormalisedResiduals:
     n_free: int
     dropped: np.ndarray
     seconds: float
+    multiplier: np.ndarray | None = None
     _inverse: object = field(default=None, repr=False, compare=False)
     _A: object = field(default=None, repr=False, compare=False)
     _W: object = field(default=None, repr=False, compare=False)
     _precise: object = field(default=None, repr=False, compare=False)
+    _spectrum: object = field(default=None, repr=False, compare=False)
 
     def correlations(self, i: int) -> np.ndarray:
         r"""Correlations ``Omega_ij / sqrt(Omega_ii Omega_jj)`` of residual ``i`` with all.
 
         Column ``i`` of ``I - K`` from one solve with the factor of ``G``:
-        ``(I - K) e_i = e_i - A G^{-1} a_i``.  NaN where ``j`` is critical or precise, and
-        everywhere when ``i`` is.
+        ``(I - K) e_i = e_i - A G^{-1} a_i``.  A precise row enters by its multiplier
+        (eq. NLM): ``lambda = T^T A^T e`` with ``T = X S^{-1}``, so
+        ``Cov(varepsilon_i, lambda) = T^T A^T (I - K) e_i``, ``Cov(lambda_k, varepsilon) =
+        (I - K) A T e_k`` and ``Cov(lambda) = Lambda``.  NaN where ``j`` is critical or a
+        precise row without ``r^N``, and everywhere when ``i`` is.
 
         ``i`` is a row ``0..m-1`` (an integer; a negative one or a bool is refused with
         :class:`BadDataError`).
@@ -94,18 +117,35 @@ class NormalisedResiduals:
             raise BadDataError(f"`i` must be a measurement row in 0..{m - 1}; got {i!r}")
         i = int(i)
         A = self._A
-        a = np.asarray(A[i].toarray()).ravel()
-        Ea = self._inverse.solver.solve(a)
-        if self._W is not None:   # precise rows as constraints: E a (linalg.selinv)
-            Ea = Ea - self._W @ (self._W.T @ a)
-        col = -(A @ Ea)
-        col[i] += 1.0
         om = 1.0 - self.leverage
         ok = om > CRITICAL_TOL
-        if self._precise is not None:
-            ok &= ~self._precise
+        precise = self._precise if self._precise is not None else np.zeros(m, dtype=bool)
+        ok &= ~precise
+        if self._spectrum is not None:   # a precise row's variance: that of its multiplier
+            Q, lam, var = self._spectrum
+            om[precise] = var
+            ok[precise] = np.isfinite(self.normalised[precise])
         if not ok[i]:   # residual i is zero whatever its error: no correlation defined
             return np.full(m, np.nan)
+
+        def E(v):   # the (constrained) covariance of the step times v (linalg.selinv)
+            Ev = self._inverse.solver.solve(v)
+            return Ev if self._W is None else Ev - self._W @ (self._W.T @ v)
+
+        col = np.zeros(m)
+        if precise[i]:
+            k = int(np.count_nonzero(precise[:i]))   # its place among the precise rows
+            P = Q / np.sqrt(lam)
+            u = np.zeros(m)
+            u[~precise] = A[~precise] @ (self._W @ P[k])          # A T e_k
+            col = u - A @ E(A[~precise].T @ u[~precise])            # (I - K) A T e_k
+            col[precise] = (Q * (1.0 / lam - 1.0)) @ Q[k]           # Lambda e_k
+        else:
+            col = -(A @ E(np.asarray(A[i].toarray()).ravel()))
+            col[i] += 1.0
+            if self._spectrum is not None:                        # T^T A^T (I - K) e_i
+                col[precise] = (Q / np.sqrt(lam)) @ (
+                    self._W.T @ (A[~precise].T @ col[~precise]))
         with np.errstate(invalid="ignore", divide="ignore"):
             rho = np.where(ok, col / np.sqrt(np.abs(om * om[i])), np.nan)
         return rho
@@ -226,11 +266,12 @@ def normalised_residuals(net, measurements: MeasurementSet, result, *,
     precise = precise_rows(w)   # the solvers' rule: these rows are constraints
     if not precise.any() or precise.all():
         precise[:] = False
-    W = None
+    W = spectrum = multiplier = None
     try:
         if precise.any():
             K = np.ones(w.size)
-            K[~precise], inverse, W = constrained_hat_diagonal(J[~precise], J[precise])
+            K[~precise], inverse, W, (Q, lam) = constrained_hat_diagonal(J[~precise],
+                                                                       J[precise])
         else:
             K, inverse = hat_diagonal(J)
     except np.linalg.LinAlgError as exc:
@@ -241,7 +282,16 @@ def normalised_residuals(net, measurements: MeasurementSet, result, *,
     critical = np.flatnonzero(~ok & ~precise)
     rn = np.full(om.size, np.nan)
     rn[ok] = np.abs(eps[ok]) / np.sqrt(om[ok])
+    if W is not None:   # the precise rows' normalised Lagrange multipliers (eq. NLM)
+        lam_k = (Q / np.sqrt(lam)) @ (W.T @ (J[~precise].T @ eps[~precise]))
+        var = np.einsum("ij,j,ij->i", Q, 1.0 / lam - 1.0, Q)   # diag(S^-1 - I)
+        multiplier = np.full(w.size, np.nan)
+        multiplier[precise] = lam_k
+        seen = var > critical_tol
+        rn[np.flatnonzero(precise)[seen]] = np.abs(lam_k[seen]) / np.sqrt(var[seen])
+        spectrum = (Q, lam, var)
     return NormalisedResiduals(residual=eps, leverage=K, normalised=rn, critical=critical,
                                n_free=int(free.size), dropped=dropped,
-                               seconds=time.perf_counter() - t0, _inverse=inverse, _A=J,
-                               _W=W, _precise=precise)
+                               seconds=time.perf_counter() - t0, multiplier=multiplier,
+                               _inverse=inverse, _A=J, _W=W, _precise=precise,
+                               _spectrum=spectrum)

@@ -151,15 +151,16 @@ def test_a_verdict_without_critical_or_precise_rows_names_none():
     ms = po.synthesize(net, pf.V, "scada", pmu=PMU["case30"], sigma=0.01, rng=6)
     rep = identify_bad_data(net, ms)
     assert rep.message.startswith("no gross error") and "cannot be checked" not in rep.message
-    # zero injections given as precise rows (constraints): counted apart
+    # zero injections given as precise rows (constraints): checked by their normalised
+    # Lagrange multipliers, so none is named (before: "12 precise cannot be checked")
     zi = po.zero_injection_buses(net)
     rows = np.flatnonzero(np.isin(ms.kind, ["p_inj", "q_inj"]) & np.isin(ms.bus, zi))
     assert rows.size
     sigma = ms.sigma.copy()
     sigma[rows] = 1e-16
     rep = identify_bad_data(net, ms.replace(sigma=sigma))
-    assert rep.message.startswith("no gross error")
-    assert f"{rows.size} precise cannot be checked" in rep.message
+    assert rep.message.startswith("no gross error") and "cannot be checked" not in rep.message
+    assert np.isfinite(rep.rounds[0].normalised[rows]).all()
 
 
 def test_critical_pair_is_reported_and_not_removed():

@@ -43,7 +43,7 @@ def test_leverages_equal_the_constrained_covariance(zi_case):
     p, H = _dense_reference(net, ms, res, nr.dropped)
     np.testing.assert_allclose(nr.leverage[~p], np.diag(H), atol=1e-9)
     assert np.all(nr.leverage[p] == 1.0)
-    assert np.isnan(nr.normalised[p]).all() and np.isfinite(nr.normalised[~p]).all()
+    assert np.isfinite(nr.normalised).all()
     assert not np.isin(np.flatnonzero(p), nr.critical).any()
     # a residual's correlations: column j of I - A E A^T over the ordinary rows
     ordinary = np.flatnonzero(~p)
@@ -53,7 +53,6 @@ def test_leverages_equal_the_constrained_covariance(zi_case):
     col = -H[:, j]
     col[j] += 1.0
     np.testing.assert_allclose(rho[ordinary], col / np.sqrt(om * om[j]), atol=1e-8)
-    assert np.isnan(rho[p]).all()
 
 
 def test_bad_data_with_zero_injections(zi_case):
@@ -68,15 +67,70 @@ def test_bad_data_with_zero_injections(zi_case):
     assert rep.bad == (k,)
 
 
-def test_correlations_of_a_precise_row_are_undefined(zi_case):
-    """A precise row's residual is zero whatever its error (leverage 1): its correlations
-    are NaN, as those of the others with it; they were +-inf (a division by 1 - K_ii = 0)."""
+def _deleted_statistic(A, C, eps):
+    """The standardised prediction of each constraint from the others (dense): without
+    row k of C the step is y_k = E_k A^T eps, E_k on null(C without k), and
+    |c_k y_k| / sqrt(c_k E_k c_k^T), the limit of r^N as row k's sigma goes to 0."""
+    out = []
+    for k in range(C.shape[0]):
+        Z = sla.null_space(np.delete(C, k, axis=0))
+        Ek = Z @ np.linalg.solve(Z.T @ A.T @ A @ Z, Z.T)
+        out.append(abs(C[k] @ Ek @ A.T @ eps) / np.sqrt(C[k] @ Ek @ C[k]))
+    return np.array(out)
+
+
+def _dense_correlations(A, C):
+    """Correlations of (ordinary residuals, multipliers) under e ~ N(0, I), dense: the
+    multipliers of the KKT system [[A^T A + C^T C, C^T], [C, 0]] (C scaled to A's row
+    norms) for the right-hand side [A^T e; 0], the residuals (I - A E A^T) e."""
+    C = C / np.linalg.norm(C, axis=1)[:, None] * np.median(np.linalg.norm(A, axis=1))
+    n, p = A.shape[1], C.shape[0]
+    M = np.block([[A.T @ A + C.T @ C, C.T], [C, np.zeros((p, p))]])
+    L = np.linalg.solve(M, np.vstack([A.T, np.zeros((p, A.shape[0]))]))[n:]
+    Z = sla.null_space(C)
+    IK = np.eye(A.shape[0]) - A @ Z @ np.linalg.solve(Z.T @ A.T @ A @ Z, Z.T) @ A.T
+    cov = np.block([[IK, IK @ L.T], [L @ IK, L @ L.T]])
+    sd = np.sqrt(np.diag(cov))
+    return cov / np.outer(sd, sd)
+
+
+@pytest.mark.parametrize("wrong", [0.0, 0.05])
+def test_precise_rows_have_normalised_lagrange_multipliers(zi_case, wrong):
+    """A precise row's r^N is its normalised Lagrange multiplier (residuals, eq. NLM): equal
+    to the standardised prediction of the constraint from the other meters (dense, each
+    row deleted in turn); a zero injection off by 0.05 p.u. has the largest.  Before: NaN,
+    and identify_bad_data could not see a wrong zero injection."""
     net, ms = zi_case
-    nr = normalised_residuals(net, ms, po.estimate(net, ms))
     p = precise_rows(1.0 / ms.sigma)
-    assert np.isnan(nr.correlations(int(np.flatnonzero(p)[0]))).all()
-    rho = nr.correlations(int(np.flatnonzero(~p)[0]))
-    assert np.isnan(rho[p]).all() and np.isfinite(rho[~p]).sum() > 0
+    v = ms.value.copy()
+    v[np.flatnonzero(p)[0]] += wrong
+    ms = ms.replace(value=v)
+    res = po.estimate(net, ms)
+    nr = normalised_residuals(net, ms, res)
+    model = po.build_model(net, ms)
+    free = np.setdiff1d(np.arange(model.n), nr.dropped)
+    J = model.jacobian(np.append(res.x, 1.0), free).toarray() / ms.sigma[:, None]
+    ref = _deleted_statistic(J[~p], J[p], nr.residual[~p])
+    np.testing.assert_allclose(nr.normalised[p], ref, rtol=1e-8)
+    if wrong:
+        assert int(np.nanargmax(nr.normalised)) == int(np.flatnonzero(p)[0])
+
+
+def test_correlations_with_precise_rows_are_those_of_their_multipliers(zi_case):
+    """Correlations of a precise row (its multiplier) with every row, and of an ordinary
+    residual with the multipliers, against the dense KKT system; they were NaN."""
+    net, ms = zi_case
+    res = po.estimate(net, ms)
+    nr = normalised_residuals(net, ms, res)
+    p = precise_rows(1.0 / ms.sigma)
+    model = po.build_model(net, ms)
+    free = np.setdiff1d(np.arange(model.n), nr.dropped)
+    J = model.jacobian(np.append(res.x, 1.0), free).toarray() / ms.sigma[:, None]
+    ref = _dense_correlations(J[~p], J[p])
+    order = np.r_[np.flatnonzero(~p), np.flatnonzero(p)]
+    for local in (0, 7, int((~p).sum()), int((~p).sum()) + 1):
+        np.testing.assert_allclose(nr.correlations(int(order[local]))[order], ref[local],
+                                   atol=1e-8)
 
 
 def test_dependent_precise_rows_are_dropped():
@@ -93,6 +147,30 @@ def test_dependent_precise_rows_are_dropped():
     E = Z @ np.linalg.solve(Z.T @ A.T @ A @ Z, Z.T)
     ref = np.einsum("ij,jk,ik->i", A, E, A)
     for a, c in ((A, C), (sp.csr_matrix(A), sp.csr_matrix(C))):
-        K, _, W = constrained_hat_diagonal(a, c)
+        K, _, W, _ = constrained_hat_diagonal(a, c)
         assert W.shape == (6, 2)
         np.testing.assert_allclose(K, ref, atol=1e-9)
+
+
+@pytest.mark.parametrize("name, bus", [("case14", 7), ("case30", 6)])
+def test_a_wrong_zero_injection_is_identified_alone(name, bus):
+    """A bus whose load the case omits (its zero injection given 0.3 p.u., the precise row
+    wrong): the largest normalised value is the row's multiplier, and it is the only row
+    removed, on three noise seeds; clean sets lose nothing (20 seeds).  Before, the
+    multiplier had no r^N: 5-6 good meters around bus 7 of case14 and 3-4 around bus 6 of
+    case30 were removed, the wrong constraint kept (on case30 with a chi-square alarm)."""
+    net = po.load_case(name)
+    V = po.solve_power_flow(net).V
+    for seed in range(3):
+        ms = po.synthesize(net, V, "scada", sigma=0.01, rng=seed, zero_injection=True)
+        p = precise_rows(1.0 / ms.sigma)
+        k = int(np.flatnonzero(p & (ms.kind == "p_inj") & (ms.bus == bus))[0])
+        v = ms.value.copy()
+        v[k] = 0.3
+        rep = po.identify_bad_data(net, ms.replace(value=v))
+        assert rep.bad == (k,) and rep.identified, rep.message
+        # the estimate without it is the truth's to the noise (sigma 0.01)
+        assert np.abs(rep.estimate.V - V).max() < 0.05
+    removed = sum(len(po.identify_bad_data(net, po.synthesize(
+        net, V, "scada", sigma=0.01, rng=100 + s, zero_injection=True)).bad) for s in range(20))
+    assert removed == 0

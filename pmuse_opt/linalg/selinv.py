@@ -317,6 +317,10 @@ def constrained_hat_diagonal(A, C):
         Of ``G_a``.
     W : ndarray, shape (n, rank C)
         ``X S^{-1/2}``: ``E v = G_a^{-1} v - W (W^T v)``.
+    spectrum : tuple (Q, lam)
+        The kept eigenvectors ``Q`` (rows(C), rank C) and eigenvalues ``lam`` (in
+        ``(0, 1]``) of ``S`` for the scaled ``C``, ``W = X Q lam^{-1/2}``: the constraints'
+        multipliers and their covariance (:mod:`pmuse_opt.residuals`).
 
     Raises
     ------
@@ -336,4 +340,5 @@ def constrained_hat_diagonal(A, C):
     keep = lam > 1e-12 * (lam.max() if lam.size else 0.0)
     W = X @ (Q[:, keep] / np.sqrt(lam[keep]))
     AW = A @ W
-    return K_all[:A.shape[0]] - np.einsum("ij,ij->i", AW, AW), inverse, W
+    return K_all[:A.shape[0]] - np.einsum("ij,ij->i", AW, AW), inverse, W, \
+        (Q[:, keep], lam[keep])
