@@ -479,8 +479,8 @@ class Estimator:
             raise SolverError(f"`values` must have one entry per meter, shape ({m},); got "
                               f"shape {a.shape}")
         if T is not None and (a.ndim != 2 or a.shape[1] != m or a.shape[0] < 1):
-            raise SolverError(f"`values` must have shape (T, {m}): one row of the {m} meters' "
-                              f"values per snapshot; got shape {a.shape}")
+            raise SolverError(f"`values` must have shape (T, {m}), T >= 1: one row of the {m} "
+                              f"meters' values per snapshot; got shape {a.shape}")
         self._refuse(~np.isfinite(a), a, "`values` must be finite; entry {at} ({meter}) is {got}")
         if self._squared is None:  # rows holding squared magnitudes (first new values)
             self._squared = np.isin(self.layout.kind, SQUARED_KINDS)
@@ -584,11 +584,7 @@ class Estimator:
         if self._fix and end is not None and np.array_equal(x, end[0]):
             x = end[1].copy()  # the last estimate: step 1 is the last solve's end point
         elif self._fix:
-            V0 = x[:N] + 1j * x[N:]
-            if abs(V0[s]) > 0:  # step 1: the start in the frame where the slack's angle is 0
-                V0 = V0 * np.exp(-1j * np.angle(V0[s]))
-            x = voltage_to_state(V0)
-            x[N + s] = 0.0
+            x = self._in_frame(x)
         # new forms (a pair's sigma ratio changed): the solve makes its own plan
         plan = self.plan if self.plan.serves(model) else None
         if self.check_observability and self.observable is None:
@@ -630,17 +626,42 @@ class Estimator:
                 self._end = (xs.copy(), res.x.copy())
         return xs, res, info
 
+    def _in_frame(self, x) -> np.ndarray:
+        """Step 1 of the reference (module docstring): the state ``x`` rotated so that the
+        slack's angle is 0, its ``v_im`` set to 0."""
+        N, s = self.net.n_bus, self.net.slack_index
+        V0 = x[:N] + 1j * x[N:]
+        if abs(V0[s]) > 0:
+            V0 = V0 * np.exp(-1j * np.angle(V0[s]))
+        x = voltage_to_state(V0)
+        x[N + s] = 0.0
+        return x
+
     def _check(self, model, w, x, fixed, plan) -> None:
         """The observability verdict of the layout at the state ``x`` (once):
-        :func:`observable_by_inertia`, and the full check if it does not pass."""
+        :func:`observable_by_inertia`, and the full check if it does not pass; where that
+        finds a deficiency at a start that is not flat, once more at the flat state (a
+        start with buses at 0 V, where their meters' Jacobian vanishes, is no evidence
+        against the layout)."""
         net, N = self.net, self.net.n_bus
         free = np.setdiff1d(np.arange(2 * N), fixed_indices(fixed, 2 * N)) if fixed else None
+
+        def report_at(x):
+            return (observability_check(self, x0=x, weak_std=None) if self._user_fixed
+                    else observability_check(net, self.layout, x0=x, model=model,
+                                             reference="slack" if self._fix else None,
+                                             weak_std=None))
+
         if not observable_by_inertia(model, x, free, weights=w, plan=plan):
-            report = (observability_check(self, x0=x, weak_std=None) if self._user_fixed
-                      else observability_check(net, self.layout, x0=x, model=model,
-                                               reference="slack" if self._fix else None,
-                                               weak_std=None))
-            if not report.observable:
+            report = report_at(x)
+            flat = net.flat_state()
+            if self._fix:
+                flat = self._in_frame(flat)
+            if not report.observable and not np.array_equal(flat, x) and (
+                    observable_by_inertia(model, flat, free, weights=w, plan=plan)
+                    or report_at(flat).observable):
+                report = None
+            if report is not None and not report.observable:
                 bus = report.unobservable_buses
                 raise NotObservableError(
                     f"the measurements do not determine the state of {net.name}: rank "

@@ -20,12 +20,12 @@ from ._checks import (check_finite, check_model, check_options, fixed_indices, n
 from ._core import (STATIONARY_RTOL, STATUS_MESSAGES, History, SolvePlan, Problem, SolveResult,
                     check_plan, convergence_order, verify_stationary)
 from .als import solve_als
-from .curvilinear import solve_curvilinear
+from .curvilinear import check_step_options, solve_curvilinear
 from .gauss_newton import solve_gauss_newton
-from .huber import solve_huber
-from .lav import solve_lav
-from .lm import solve_lm
-from .paper import solve_paper, step_svd
+from .huber import check_huber_options, solve_huber
+from .lav import check_lav_options, solve_lav
+from .lm import check_lm_options, solve_lm
+from .paper import check_damping_options, solve_paper, step_svd
 from .paper_eq5 import eq5_step_svd, solve_paper_eq5
 from .scipy_ls import solve_scipy
 from .frames import FRAME_METHODS, FrameResult, FrameSolver
@@ -56,6 +56,17 @@ CRITERIA: dict[str, tuple[str, ...]] = {
     "wls": tuple(m for m in METHODS if m not in ("lav", "huber")),
     "lav": ("lav",),
     "huber": ("huber",),
+}
+
+#: name -> the checks of its option values the method makes when it starts, run by
+#: :func:`check_solve_arguments` (so an Estimator refuses them when it is built)
+VALUE_CHECKS: dict[str, Callable[..., None]] = {
+    "paper": lambda step, mu: check_damping_options(step, mu, "paper"),
+    "paper-eq5": lambda step, mu: check_damping_options(step, mu, "paper-eq5"),
+    "lm": check_lm_options,
+    "curvilinear": lambda t_max, max_rejects, **_: check_step_options(t_max, max_rejects),
+    "lav": lambda radius, threshold, lp, **_: check_lav_options(radius, threshold, lp),
+    "huber": check_huber_options,
 }
 
 #: Algorithm I converges linearly (``docs/claims.md``), so it gets a larger budget.
@@ -126,6 +137,7 @@ def solve(model: QuadraticModel, x0, *, weights=None, method: str = "curvilinear
         method, model.n, tol=tol, xtol=xtol, max_iter=max_iter, callback=callback, fixed=fixed,
         **options)
     check_plan(plan)
+    options = _typed_options(method, options)
     problem = Problem(model, weights, x0, fixed, plan=plan)
     res = METHODS[method](problem, tol=tol, xtol=xtol, max_iter=max_iter,
                           callback=callback, **options)
@@ -145,7 +157,8 @@ def check_solve_arguments(method: str, n: int, *, tol=None, xtol=1e-12, max_iter
     ``method`` a key of :data:`METHODS`; ``tol`` None or a finite number >= 0, ``xtol`` a
     finite number >= 0, ``max_iter`` None or an integer >= 0, ``callback`` None or
     callable, ``fixed`` as :func:`~._checks.fixed_indices`, ``options`` as
-    :func:`~._checks.check_options`.
+    :func:`~._checks.check_options` and their values as the method checks them when it
+    starts (:data:`VALUE_CHECKS`).
 
     Returns
     -------
@@ -169,8 +182,20 @@ def check_solve_arguments(method: str, n: int, *, tol=None, xtol=1e-12, max_iter
         max_iter = DEFAULT_MAX_ITER.get(method, 200)
     max_iter = nonneg_int(max_iter, "max_iter")
     fixed = fixed_indices(fixed, n)
-    check_options(METHODS[method], options, method)
+    accepted = check_options(METHODS[method], options, method)
+    if method in VALUE_CHECKS:  # the values the method refuses when it starts, now
+        VALUE_CHECKS[method](**{k: options.get(k, d) for k, d in accepted.items()})
     return tol, xtol, max_iter, fixed
+
+
+def _typed_options(method: str, options: dict) -> dict:
+    """The (checked) ``options`` as the types of the method's defaults, as
+    :class:`~.frames.FrameSolver` takes them: an integral float accepted for an integer
+    option (``max_rejects=3.0``) reached ``range()`` as a float (TypeError), and a
+    ``numpy.float32`` damping kept float32 arithmetic (NEP 50)."""
+    defaults = check_options(METHODS[method], {}, method)
+    return {k: type(defaults[k])(v) if isinstance(defaults[k], (bool, int, float, str)) else v
+            for k, v in options.items()}
 
 
 def _check_method(method) -> None:

@@ -213,16 +213,22 @@ def _scale_rows(A, s):
     return A
 
 
+def check_huber_options(huber_c, threshold, step) -> None:
+    """Refuse a ``step`` other than ``"newton"``/``"irls"`` and a ``huber_c`` or
+    ``threshold`` that is not positive and finite (also when an Estimator is built)."""
+    if step not in ("newton", "irls"):
+        raise SolverError(f"option `step` of method 'huber' must be 'newton' or 'irls'; "
+                          f"got {step!r}")
+    check_positive(huber_c, "huber_c", " (units of sigma)")
+    check_positive(threshold, "threshold")
+
+
 def solve_huber(problem: Problem, *, tol, xtol, max_iter, callback=None,
                 huber_c: float = 1.5, threshold: float = 3.0, step: str = "newton"):
     """Huber M-estimate with a line search (module docstring): ``step="newton"`` (default;
     IRLS in the cases the module docstring lists) or ``step="irls"`` throughout."""
-    if step not in ("newton", "irls"):
-        raise SolverError(f"option `step` of method 'huber' must be 'newton' or 'irls'; "
-                          f"got {step!r}")
+    check_huber_options(huber_c, threshold, step)
     c = float(huber_c)
-    check_positive(huber_c, "huber_c", " (units of sigma)")
-    check_positive(threshold, "threshold")
     state = {"info": {}}
     precise = problem.precise
 

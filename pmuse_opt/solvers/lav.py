@@ -312,6 +312,14 @@ def lav_step(A, eps: np.ndarray, radius: float, *, lp: str = "highspy") -> tuple
 DEFAULT_RADIUS = 0.1
 
 
+def check_lav_options(radius, threshold, lp) -> None:
+    """Refuse a ``radius`` or ``threshold`` that is not positive and finite, and an ``lp``
+    not in :data:`STEP_LPS` (also when an Estimator is built)."""
+    check_positive(radius, "radius", " (p.u. of the state)")
+    check_positive(threshold, "threshold")
+    _step_lp(lp)
+
+
 def solve_lav(problem: Problem, *, tol, xtol, max_iter, callback=None,
               radius: float = DEFAULT_RADIUS, threshold: float = 3.0,
               max_rejections: int = 30, lp: str = "highspy"):
@@ -323,8 +331,7 @@ def solve_lav(problem: Problem, *, tol, xtol, max_iter, callback=None,
     ``"highspy"`` (:class:`LavStepLP`, warm-started) or ``"linprog"``
     (:class:`LinprogStepLP`, rebuilt every time).
     """
-    check_positive(radius, "radius", " (p.u. of the state)")
-    check_positive(threshold, "threshold")
+    check_lav_options(radius, threshold, lp)
     precise = problem.precise
     lp = _step_lp(lp, problem.model.m, problem.n_free, precise if precise.any() else None)
     state = {"radius": float(radius), "info": {}, "mu": 1.0,

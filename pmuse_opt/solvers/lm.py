@@ -43,11 +43,16 @@ def _rounding_tie(A, eps, en, y, c2) -> bool:
     return bool(g1 @ g1 < g0 @ g0)
 
 
-def solve_lm(problem: Problem, *, tol, xtol, max_iter, callback=None, tau=1e-3,
-             max_rejects=40):
+def check_lm_options(tau, max_rejects) -> None:
+    """Refuse ``tau <= 0`` or ``max_rejects < 1`` (also when an Estimator is built)."""
     if not tau > 0 or max_rejects < 1:
         raise SolverError(f"lm needs tau > 0 and max_rejects >= 1; got tau={tau}, "
                           f"max_rejects={max_rejects}")
+
+
+def solve_lm(problem: Problem, *, tol, xtol, max_iter, callback=None, tau=1e-3,
+             max_rejects=40):
+    check_lm_options(tau, max_rejects)
 
     def one(x, eps, st):
         A = problem.jacobian(x)

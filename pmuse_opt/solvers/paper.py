@@ -23,6 +23,7 @@ import numpy as np
 
 from ..errors import SolverError
 from ._checks import check_positive
+from ..network import _is_number
 from ._core import Problem
 from .gauss_newton import run_full_steps
 
@@ -33,17 +34,27 @@ def step_svd(A, eps, mu):
     return Vt.T @ (s * (U.T @ eps) / (s**2 + mu)), s
 
 
-def constant_damping(problem: Problem, step: str, mu, method: str) -> tuple[float, dict]:
-    """Validate ``step`` and ``mu`` and return ``mu`` (default ``||W Atil||_2``) and the state."""
+def check_damping_options(step: str, mu, method: str):
+    """Refuse a ``step`` other than ``"svd"``/``"sparse"`` and a ``mu`` that is not None or
+    positive and finite (also when an Estimator is built); ``mu`` as a float or None."""
     if step not in ("svd", "sparse"):
         raise SolverError(f"`step` must be 'svd' or 'sparse' for method {method!r}; got {step!r}")
     if mu is not None:
+        if not _is_number(mu):   # a string '1.0' or True was read by float()
+            raise SolverError(f"`mu` must be a positive number for method {method!r}; "
+                              f"got {mu!r}")
         try:
             mu = float(mu)
-        except (TypeError, ValueError):
+        except OverflowError:    # an int beyond float64
             raise SolverError(f"`mu` must be a positive number for method {method!r}; "
-                              f"got {mu!r}") from None
+                              f"got {mu!r:.30}") from None
         check_positive(mu, "mu", f" for method {method!r}")
+    return mu
+
+
+def constant_damping(problem: Problem, step: str, mu, method: str) -> tuple[float, dict]:
+    """Validate ``step`` and ``mu`` and return ``mu`` (default ``||W Atil||_2``) and the state."""
+    mu = check_damping_options(step, mu, method)
     mu = problem.mu if mu is None else mu
     return mu, {"info": {"mu": mu, "step": step}}
 
