@@ -28,8 +28,10 @@ hat matrix ``K = A G^{-1} A^T``:
   pseudo-inverse on the kept eigenvectors when precise rows are dependent).  A wrong zero
   injection (a bus whose load the case omits) has the largest one, where ordinary
   residuals spread its error over the meters around it.  A precise row with
-  ``Lambda_kk <= critical_tol`` (no other meter sees its direction) has no ``r^N`` (NaN);
-  precise rows are not listed as critical.
+  ``Lambda_kk <= critical_tol`` (no other meter sees its direction), or one of a dependent
+  set (PMUs sharing a bus voltage: the other precise rows give it exactly, so the
+  multipliers' split among them is arbitrary), has no ``r^N`` (NaN); precise rows are not
+  listed as critical.
 
 The bad-data identification (:mod:`pmuse_opt.baddata`) and the per-meter table of an
 estimate (:attr:`pmuse_opt.EstimationResult.measurements`) read them from here.  The rotation
@@ -287,7 +289,10 @@ def normalised_residuals(net, measurements: MeasurementSet, result, *,
         var = np.einsum("ij,j,ij->i", Q, 1.0 / lam - 1.0, Q)   # diag(S^-1 - I)
         multiplier = np.full(w.size, np.nan)
         multiplier[precise] = lam_k
-        seen = var > critical_tol
+        # a row in a dependent set (its part outside the kept eigenvectors; PMUs sharing a
+        # bus voltage) is predicted exactly by the other precise rows: no multiplier of its own
+        independent = np.einsum("ij,ij->i", Q, Q) > 1.0 - 1e-8
+        seen = (var > critical_tol) & independent
         rn[np.flatnonzero(precise)[seen]] = np.abs(lam_k[seen]) / np.sqrt(var[seen])
         spectrum = (Q, lam, var)
     return NormalisedResiduals(residual=eps, leverage=K, normalised=rn, critical=critical,

@@ -174,3 +174,34 @@ def test_a_wrong_zero_injection_is_identified_alone(name, bus):
     removed = sum(len(po.identify_bad_data(net, po.synthesize(
         net, V, "scada", sigma=0.01, rng=100 + s, zero_injection=True)).bad) for s in range(20))
     assert removed == 0
+
+
+def test_multipliers_of_clean_pmu_rows_are_standard_normal():
+    """PMUs of sigma 1e-6 beside SCADA of 1e-2 are precise rows.  Independent ones (case30,
+    PMUs at 1, 10, 15): their normalised multipliers have mean square 1 over 60 seeds (1 800
+    values, sd of the mean 0.033); nothing is removed from clean sets.  A dependent set
+    (case14, PMUs at 1, 2, 6, 9: 36 precise rows of rank 26, each row of the dependent part
+    given exactly by the others) has no multipliers of its own: NaN, and the verdict says they
+    cannot be checked."""
+    sigma = {"default": 1e-2, "v_re": 1e-6, "v_im": 1e-6, "i_re": 1e-6, "i_im": 1e-6}
+    net = po.load_case("case30")
+    V = po.solve_power_flow(net).V
+    sq, removed = [], 0
+    for s in range(60):
+        ms = po.synthesize(net, V, "scada", pmu=(1, 10, 15), sigma=sigma, rng=s)
+        p = precise_rows(1.0 / ms.sigma)
+        nr = normalised_residuals(net, ms, po.estimate(net, ms))
+        assert np.isfinite(nr.normalised).all()
+        sq.append(nr.normalised[p] ** 2)
+        if s < 5:
+            removed += len(po.identify_bad_data(net, ms).bad)
+    assert abs(np.mean(sq) - 1.0) < 0.12 and removed == 0
+    net = po.load_case("case14")
+    V = po.solve_power_flow(net).V
+    ms = po.synthesize(net, V, "scada", pmu=(1, 2, 6, 9), sigma=sigma, rng=0)
+    p = precise_rows(1.0 / ms.sigma)
+    nr = normalised_residuals(net, ms, po.estimate(net, ms))
+    undefined = np.isnan(nr.normalised[p])
+    assert p.sum() == 36 and 0 < undefined.sum() < 36
+    rep = po.identify_bad_data(net, ms)
+    assert rep.bad == () and f"{undefined.sum()} precise cannot be checked" in rep.message
