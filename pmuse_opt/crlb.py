@@ -67,6 +67,7 @@ from .errors import NotObservableError, SolverError
 from .measurements import MeasurementSet
 from .network import Network, check_bus_voltages
 from .observability import rank_deficiency
+from .solvers import fixed_indices
 from .linalg import (PRECISE_WEIGHT_RATIO, IndefiniteFactor, SingularSystem,
                      precise_rows, selected_inverse, structural_gram)
 
@@ -166,19 +167,39 @@ class CRLB:
         return u[:, None] * X[col, :] * u[idx][None, :]
 
 
-def _reduction(N: int, s: int, V_s: complex, constrained: bool):
-    """``U`` as (reduced column, factor) per state coordinate (one non-zero per row)."""
-    col = np.arange(2 * N)
-    u = np.ones(2 * N)
-    if constrained:
+def _reduction(N: int, s: int, V_s: complex, constrained: bool, held=None):
+    """``U`` as (reduced column, factor) per state coordinate (one non-zero per row; a held
+    coordinate's row is zero: factor 0, its column 0 a placeholder), and the reduced size."""
+    held = np.zeros(2 * N, dtype=bool) if held is None else held.copy()
+    pair = constrained and not (held[s] and held[N + s])
+    if pair:
         c, sn = V_s.real / abs(V_s), V_s.imag / abs(V_s)
-        col[N + s + 1:] -= 1
-        col[N + s] = s  # v_re_s and v_im_s both load on the radial direction r_s
+        # the angle and a held coordinate of the slack hold its pair, unless that coordinate
+        # is the angle's own direction t_s = (-sn, c) (v_im of a real V_s: the solver's frame)
+        if (held[s] and abs(c) > _ALIGNED) or (held[N + s] and abs(sn) > _ALIGNED):
+            held[s] = held[N + s] = True
+            pair = False
+        else:
+            held[s] = held[N + s] = False
+    keep = ~held
+    if pair:
+        keep[N + s] = False  # v_re_s and v_im_s both load on the radial direction r_s
+    col = np.cumsum(keep) - 1
+    u = keep.astype(float)
+    if pair:
+        col[N + s] = col[s]
         u[s], u[N + s] = c, sn
-    return col, u
+    col[held] = 0
+    return col, u, int(keep.sum()), held
 
 
-def crlb(net, measurements: MeasurementSet, V, *, reference="auto", model=None) -> CRLB:
+#: |cos| or |sin| of the slack's angle below which a held slack coordinate is taken as the
+#: angle's own direction (the solver's frame has the slack's v_im exactly 0)
+_ALIGNED = 1e-12
+
+
+def crlb(net, measurements: MeasurementSet, V, *, reference="auto", model=None,
+         fixed=None) -> CRLB:
     r"""Cramér–Rao lower bound of the state error covariance at the true state ``V``.
 
     ``C = U (U^T J^T W^2 J U)^{-1} U^T`` (module docstring) with ``W = diag(1/sigma)`` and
@@ -198,6 +219,12 @@ def crlb(net, measurements: MeasurementSet, V, *, reference="auto", model=None) 
     model : QuadraticModel, optional
         ``build_model(net, measurements)`` if already built (an Estimator's model,
         :meth:`pmuse_opt.Estimator.crlb`); only its forms are used.
+    fixed : sequence of int, optional
+        State coordinates (``0..2N-1`` of ``[v_re; v_im]``, in ``V``'s frame) held known, as
+        an estimate with ``fixed=`` holds them: their rows and columns of ``C`` are 0 and
+        ``U`` spans the other coordinates.  With the slack's angle fixed, a held coordinate
+        of the slack holds its whole voltage unless it is the angle's own direction
+        (``v_im`` where ``V_s`` is real: the frame an Estimator solves in).
 
     Returns
     -------
@@ -224,6 +251,8 @@ def crlb(net, measurements: MeasurementSet, V, *, reference="auto", model=None) 
     V = check_bus_voltages(net, V, SolverError)
     measurements.check_against(net)
     N, s = net.n_bus, net.slack_index
+    held = np.zeros(2 * N, dtype=bool)
+    held[fixed_indices(fixed, 2 * N)] = True
     constrained = reference == "slack" or (reference == "auto" and not measurements.has_phasor)
     if constrained and abs(V[s]) == 0:
         raise SolverError(f"`V` is 0 at the slack bus {net.slack_bus}: its angle, the "
@@ -233,9 +262,11 @@ def crlb(net, measurements: MeasurementSet, V, *, reference="auto", model=None) 
     J = model.jacobian(np.append(x, 1.0))  # m x 2N, unweighted
     w = 1.0 / measurements.sigma
     precise = precise_rows(w)   # the solvers' rule: such rows are constraints
-    col, u = _reduction(N, s, V[s], constrained)
-    n = 2 * N - (1 if constrained else 0)
-    Ub = sp.csr_matrix((u, (np.arange(2 * N), col)), shape=(2 * N, n))
+    col, u, n, held = _reduction(N, s, V[s], constrained, held)
+    if n == 0:
+        raise SolverError("`fixed` holds every state coordinate: there is nothing to bound")
+    on = np.flatnonzero(~held)
+    Ub = sp.csr_matrix((u[on], (on, col[on])), shape=(2 * N, n))
     JU = (J @ Ub).tocsr()
     deficiency = rank_deficiency(JU)
     if deficiency is None or deficiency > 0:
@@ -272,6 +303,9 @@ def crlb(net, measurements: MeasurementSet, V, *, reference="auto", model=None) 
     pattern = (gram + (blocks if K.shape[0] <= DENSE_MAX_N or precise.any()
                        else sp.eye(2 * N, format="csr"))).tocoo()
     pr, pc = pattern.row, pattern.col
+    if held.any():  # a held coordinate's entries are 0, and not in the reduced factor
+        on = ~held[pr] & ~held[pc]
+        pr, pc = pr[on], pc[on]
     if K.shape[0] <= DENSE_MAX_N:
         try:
             # with precise rows by SuperLU, without the dense pivot-ratio test: a precise row
@@ -334,7 +368,10 @@ def crlb(net, measurements: MeasurementSet, V, *, reference="auto", model=None) 
     else:
         ref = ("none fixed: PMU phasors fix the rotation" if measurements.has_phasor
                else "none fixed (reference=None)")
-    return CRLB(variance=variance, trace=float(variance.sum()), magnitude_variance=mag,
+    # both clipped at 0: a |V| (or angle) held by a precise row is a difference of terms
+    # ~var_re, negative by rounding (vm2 of sigma 1e-13 at case14 bus 3: -1.3e-23, a NaN std)
+    return CRLB(variance=variance, trace=float(variance.sum()),
+                magnitude_variance=np.maximum(mag, 0.0),
                 angle_variance=np.maximum(ang, 0.0), covariance=cov, fisher=F,
                 constrained=constrained, precise=precise, reference=ref, V=V.copy(),
                 bus_ids=net.bus_ids.copy(), _basis=(col, u), _solve=solve,

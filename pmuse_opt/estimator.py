@@ -64,7 +64,7 @@ from .build import (_model_targets, build_model, start_state, state_to_voltage,
                     voltage_to_state)
 from .errors import NotObservableError, SolverError
 from .measurements import SIGMA_MAX, SIGMA_MIN, SQUARED_KINDS, MeasurementSet, float_or_inf
-from .network import Network, _is_number
+from .network import Network, _is_number, check_bus_voltages
 from .observability import check_observability as observability_check
 from .observability import observable_by_inertia
 from .solvers import (CRITERIA, FRAME_METHODS, METHODS, FrameSolver, SolvePlan, SolveResult,
@@ -111,15 +111,26 @@ class EstimationResult(SolveResult):
     def buses(self):
         r"""Per bus: ``bus, vm, va_deg, vm_std, va_std_deg, p_inj_mw, q_inj_mvar``; the
         standard deviations from the inverse gain ``C = U (U^T J^T W^2 J U)^{-1} U^T`` at the
-        estimate (docs/measurements.md, 'Result tables'), NaN where the gain is singular."""
+        estimate (docs/measurements.md, 'Result tables'), NaN where the gain is singular;
+        ``U`` also leaves out the coordinates the estimate held (``info["fixed"]``, in the
+        solver's frame)."""
         from .crlb import crlb
         from .tables import _bus_table
 
         self._need_net()
         if not np.all(np.isfinite(self.V)):  # a failed estimate: NaN rows, no bound
             return _bus_table(self.net, self.V)
+        V, fixed = self.V, self.info.get("fixed", ())
+        s = self.net.slack_index
+        if self.info.get("reference_angle") is not None and abs(V[s]) > 0:
+            # the solver's frame (slack angle 0), where the fixed coordinates were held
+            # (info["fixed"], the reference's v_im included); |V| and angle spreads are
+            # the same in every frame
+            V = V * np.exp(-1j * np.angle(V[s]))
+            V[s] = abs(V[s])
         try:
-            bound = crlb(self.net, self.measurement_set, self.V, reference=self.reference)
+            bound = crlb(self.net, self.measurement_set, V, reference=self.reference,
+                         fixed=fixed)
         except NotObservableError:
             return _bus_table(self.net, self.V)
         return _bus_table(self.net, self.V, vm_std=np.sqrt(bound.magnitude_variance),
@@ -310,6 +321,14 @@ class Estimator:
         Passed to :func:`pmuse_opt.solve` (``tol``, ``xtol``, ``max_iter``, ``callback``,
         ``fixed``, method options such as ``step="svd"``) and checked here as ``solve``
         checks them; ``model``, ``x0``, ``weights``, ``b`` and ``plan`` are refused.
+        ``fixed`` coordinates are held at the start's values in the solver's frame (step 1
+        of the module docstring): with the slack as the reference, in the start rotated to
+        the slack's angle 0, and the estimate is then rotated by the reference angle, so
+        ``result.x[fixed] == x0[fixed]`` only where ``x0``'s slack angle is the reference
+        angle (case14's flat start and ``reference_angle=25``: a held bus comes out turned
+        by 25 degrees; with PMU phasors or ``reference=None`` they are held in ``x0``'s own
+        frame).  The standard deviations of :attr:`EstimationResult.buses` and
+        :meth:`crlb` hold them too (0 where a bus is held).
 
     Attributes
     ----------
@@ -406,10 +425,17 @@ class Estimator:
         if not isinstance(fixed, list) or any(isinstance(f, (bool, np.bool_)) for f in fixed):
             raise SolverError(f"`fixed` must be a sequence of integer state indices, not a "
                               f"boolean mask (pass np.flatnonzero(mask)); got {fixed!r:.80}")
-        self._user_fixed = fixed
-        self._fixed = list(self._user_fixed) + ([N + s] if self._fix else [])
         # solve's checks, once, before the model is built (the methods check values further)
-        check_solve_arguments(method, 2 * N, fixed=self._user_fixed, **options)
+        check_solve_arguments(method, 2 * N, fixed=fixed, **options)
+        # as Python ints: 3.0 is index 3 to solve, and the observability report reads them
+        self._user_fixed = [int(k) for k in fixed_indices(fixed, 2 * N)]
+        self._fixed = list(self._user_fixed) + ([N + s] if self._fix else [])
+        if len(set(self._fixed)) == 2 * N:
+            raise SolverError(f"`fixed` holds every one of the {2 * N} state coordinates"
+                              + (f" but {N + s} (v_im of the slack bus {net.slack_bus}), which "
+                                 f"the reference holds" if self._fix and N + s not in
+                                 self._user_fixed else "")
+                              + ": nothing is left to estimate")
         self._options = options
         if self._fix:
             self._ref_msg = (f"slack bus {net.slack_bus} at {theta:g} degrees"
@@ -674,10 +700,21 @@ class Estimator:
 
     def crlb(self, V):
         """The Cramér–Rao bound of this layout at the true voltages ``V``
-        (:func:`pmuse_opt.crlb` with the Estimator's reference and model)."""
+        (:func:`pmuse_opt.crlb` with the Estimator's reference and model), holding its
+        ``fixed`` coordinates as its estimates do: where the slack is the reference, in the
+        solver's frame, ``V`` rotated to the slack's angle 0 (``CRLB.V``; the magnitude and
+        angle variances and the trace are those of every frame)."""
         from .crlb import crlb
 
-        return crlb(self.net, self.layout, V, reference=self.reference, model=self.model)
+        if not self._user_fixed:
+            return crlb(self.net, self.layout, V, reference=self.reference, model=self.model)
+        V = check_bus_voltages(self.net, V, SolverError)
+        s = self.net.slack_index
+        if self._fix and abs(V[s]) > 0:
+            V = V * np.exp(-1j * np.angle(V[s]))
+            V[s] = abs(V[s])
+        return crlb(self.net, self.layout, V, reference=self.reference, model=self.model,
+                    fixed=self._user_fixed)
 
     def frame_solver(self, **options) -> FrameSolver:
         """A :class:`~pmuse_opt.solvers.FrameSolver` for 30 Hz frames of this layout on the

@@ -36,7 +36,8 @@ hat matrix ``K = A G^{-1} A^T``:
 The bad-data identification (:mod:`pmuse_opt.baddata`) and the per-meter table of an
 estimate (:attr:`pmuse_opt.EstimationResult.measurements`) read them from here.  The rotation
 reference is handled as :mod:`pmuse_opt.baddata` describes: without a PMU phasor the column
-dropped from ``H`` is the slack coordinate where the rotation's tangent is largest.
+dropped from ``H`` is the slack coordinate where the rotation's tangent is largest, unless
+coordinates fixed without the slack as reference hold the rotation (:func:`_reference_columns`).
 """
 
 from __future__ import annotations
@@ -153,16 +154,34 @@ class NormalisedResiduals:
         return rho
 
 
-def _reference_columns(net, measurements: MeasurementSet, x: np.ndarray, fixed) -> np.ndarray:
-    """State coordinates left out of ``H`` (see the module docstring)."""
-    N = net.n_bus
-    fixed = {int(f) for f in np.asarray(fixed, dtype=np.int64).ravel()}
+def _reference_columns(net, measurements: MeasurementSet, x: np.ndarray, fixed,
+                       info=None) -> np.ndarray:
+    """State coordinates left out of ``H`` (see the module docstring): the fixed ones and,
+    without a PMU phasor, the rotation's reference.  Where an Estimator fixed the slack's
+    angle (``info["reference_angle"]``) the reference is the slack coordinate where the
+    rotation's tangent is largest, and the slack's ``v_re`` fixed with it (in the solver's
+    frame) holds the slack's whole voltage.  Without that reference (``reference=None``,
+    or a :func:`pmuse_opt.solve` result) the fixed coordinates are the reference if they
+    hold the rotation (one of them moves along its tangent ``(-x_im; x_re)``), else that
+    slack coordinate is added."""
+    N, s = net.n_bus, net.slack_index
+    held = {int(f) for f in np.asarray(fixed, dtype=np.int64).ravel()}
     if measurements.has_phasor:
-        return np.array(sorted(fixed), dtype=np.int64)
-    s = net.slack_index
-    fixed -= {s, N + s}
-    fixed.add(N + s if abs(x[s]) >= abs(x[N + s]) else s)
-    return np.array(sorted(fixed), dtype=np.int64)
+        return np.array(sorted(held), dtype=np.int64)
+    slack = N + s if abs(x[s]) >= abs(x[N + s]) else s
+    if (info or {}).get("reference_angle") is not None:
+        held.discard(N + s)     # the reference, in the solver's frame
+        held |= {s, N + s} if s in held else {slack}
+        return np.array(sorted(held), dtype=np.int64)
+    tangent = np.abs(np.concatenate([x[N:], x[:N]]))
+    if not held or tangent[sorted(held)].max() <= _HOLDS_ROTATION * max(tangent.max(), 1e-300):
+        held.add(slack)
+    return np.array(sorted(held), dtype=np.int64)
+
+
+#: a fixed coordinate holds the rotation where the rotation's tangent there exceeds this
+#: fraction of its largest entry
+_HOLDS_ROTATION = 1e-8
 
 
 def _solver_frame(net, measurements: MeasurementSet, x: np.ndarray, fixed, info) -> np.ndarray:
@@ -258,7 +277,7 @@ def normalised_residuals(net, measurements: MeasurementSet, result, *,
         raise BadDataError("`result.x` must be finite")
     fixed = result.info.get("fixed", ())
     xj = _solver_frame(net, measurements, x, fixed, result.info)
-    dropped = _reference_columns(net, measurements, xj, fixed)
+    dropped = _reference_columns(net, measurements, xj, fixed, result.info)
     free = np.setdiff1d(np.arange(model.n), dropped)
     z = np.append(x, 1.0)
     w = 1.0 / measurements.sigma
