@@ -88,3 +88,18 @@ def test_the_paper_damping_must_be_a_number(mu):
         po.solve(model, net.flat_state(), weights=w, method="paper", mu=mu, max_iter=3)
     with pytest.raises(po.SolverError, match="`mu` must be a positive number"):
         po.Estimator(net, ms, method="paper", mu=mu)
+
+
+@pytest.mark.parametrize("method", ["gauss-newton", "lm", "curvilinear"])
+def test_a_loose_xtol_failure_names_the_step_test(method):
+    """xtol = 1e-2 ends the run before the minimiser (the default run's point is far
+    from it), so the stationarity check refuses it (-3); the message said only "not
+    stationary", now it names the loose step test and the remedy."""
+    net = po.load_case("case14")
+    V = po.solve_power_flow(net).V
+    ms = po.synthesize(net, V, "scada", sigma=0.01, rng=0)
+    loose = po.estimate(net, ms, method=method, xtol=1e-2)
+    ref = po.estimate(net, ms, method=method)
+    assert ref.success and not loose.success and loose.status == -3
+    assert np.abs(loose.x - ref.x).max() > 1e-8
+    assert "xtol = 0.01" in loose.message and "lower xtol" in loose.message

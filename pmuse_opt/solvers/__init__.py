@@ -142,7 +142,7 @@ def solve(model: QuadraticModel, x0, *, weights=None, method: str = "curvilinear
     res = METHODS[method](problem, tol=tol, xtol=xtol, max_iter=max_iter,
                           callback=callback, **options)
     if method in CRITERIA["wls"] and res.status in (2, 3):
-        res = _check_stationary(problem, res)
+        res = _check_stationary(problem, res, xtol)
     if plan is not None:  # the caller's plan: the next solve may start where this one ended
         problem.hand_over_jacobian(res.x[problem.free])
     return res
@@ -203,13 +203,18 @@ def _check_method(method) -> None:
         raise SolverError(f"`method` must be one of {sorted(METHODS)}; got {method!r}")
 
 
-def _check_stationary(problem: Problem, res: SolveResult) -> SolveResult:
+def _check_stationary(problem: Problem, res: SolveResult, xtol: float) -> SolveResult:
     """Status 2/3 claim a stationary point of ``||eps||``: verify it
-    (:func:`~._core.verify_stationary`); if not, status -3 and ``success=False``."""
+    (:func:`~._core.verify_stationary`); if not, status -3 and ``success=False`` (the
+    message says when a step test looser than the stationarity test ended the run)."""
     ok, extra = verify_stationary(problem, res.x[problem.free])
     info = dict(res.info)
     info.update(extra)
     if ok:
         return dataclasses.replace(res, info=info) if extra else res
-    return dataclasses.replace(res, success=False, status=-3, message=STATUS_MESSAGES[-3],
-                               info=info)
+    message = STATUS_MESSAGES[-3]
+    if res.status == 2 and xtol > STATIONARY_RTOL:
+        message += (f"; the run stopped on the step test with xtol = {xtol:g}, looser than "
+                    f"the stationarity test ({STATIONARY_RTOL:g}): such a step is not yet "
+                    f"at the minimiser; lower xtol (default 1e-12)")
+    return dataclasses.replace(res, success=False, status=-3, message=message, info=info)
