@@ -384,11 +384,11 @@ class Estimator:
                               f"{check_observability!r}")
         if reference_angle is None:
             theta = net.slack_angle
-        elif _is_number(reference_angle) and math.isfinite(float_or_inf(reference_angle)):
+        elif _is_number(reference_angle) and abs(float_or_inf(reference_angle)) <= 360.0:
             theta = float(reference_angle)  # NaN, inf, 10**400 are refused below
-        else:
-            raise SolverError(f"`reference_angle` must be a finite angle in degrees or None; "
-                              f"got {reference_angle!r:.60}")
+        else:   # beyond one turn: a unit error (radians times 1e3?) or rounding's angle
+            raise SolverError(f"`reference_angle` must be an angle in degrees within one "
+                              f"turn (|angle| <= 360) or None; got {reference_angle!r:.60}")
         if reference == "slack" and layout.has_phasor:
             raise SolverError("`reference='slack'` conflicts with the PMU phasors among the "
                               "measurements (they fix the angle and sign themselves); use "

@@ -385,7 +385,8 @@ def _series():
 
 @pytest.mark.parametrize("call, error, match", [
     (lambda s: po.Estimator(s[0], s[2], reference_angle=BIG), SolverError,
-     r"`reference_angle` must be a finite angle in degrees or None; got 1000000000"),
+     r"`reference_angle` must be an angle in degrees within one turn \(\|angle\| <= 360\) "
+     r"or None; got 1000000000"),
     (lambda s: po.Estimator(s[0], s[2], reference=np.ones((2, 2))), SolverError,
      r"`reference` must be 'auto', 'slack' or None"),
     (lambda s: po.read_measurements(s[2].to_frame(s[0]), s[0], angle_unit=np.ones(2)),

@@ -504,3 +504,17 @@ def test_a_converged_trivial_point_has_its_own_status(c30):
     assert series.success.tolist() == [True, False, True]
     assert series.status[1] == -4 and series.status[0] in (1, 2, 3)
     assert "V = 0" in STATUS_MESSAGES[-4]
+
+
+def test_reference_angle_beyond_one_turn_is_refused():
+    """1e300 degrees was accepted (its cosine is rounding's); 400 is taken for a unit
+    error.  Within one turn the estimate is the 0-degree one rotated (closed form)."""
+    net = po.load_case("case14")
+    ms = po.synthesize(net, po.solve_power_flow(net).V, "scada", sigma=0.01, rng=0)
+    for bad in (1e300, 400.0, -361):
+        with pytest.raises(SolverError, match="within one turn"):
+            po.Estimator(net, ms, reference_angle=bad)
+    V0 = po.estimate(net, ms, reference_angle=0).V
+    for theta in (360.0, -270.0):
+        V = po.estimate(net, ms, reference_angle=theta).V
+        np.testing.assert_allclose(V, V0 * np.exp(1j * np.deg2rad(theta)), atol=1e-10)
