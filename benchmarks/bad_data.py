@@ -31,7 +31,14 @@ Sections (each prints a table; seeds differ from the tests'):
    Q row, given to ``pandapower.estimation.remove_bad_data`` (rn_max_threshold 3) and to
    ``identify_bad_data``: identified, good rows removed, time.  pandapower runs with its
    address space capped (``--pp-mem-gb``): its normalised residuals use dense m x m arrays.
-7. ``scale``: case2869pegase (SCADA): one estimate vs ``identify_bad_data`` with one gross
+7. ``wrong-zi``: case30 and case118, SCADA with zero injections as precise rows
+   (``zero_injection=True``), sigma 0.01: for each of ``--trials`` trials a fresh noise draw
+   and one zero-injection ``p_inj`` row (a random zero-injection bus) given a load of
+   ``size`` p.u. (the bus's load left out of the case); identified (the row is in
+   ``report.bad``, found by its normalised Lagrange multiplier), good rows removed, and the
+   multiplier's standard deviation in p.u. (``size`` over the normalised multiplier at
+   the first round: the smallest wrong injection found is about 4 of them).
+8. ``scale``: case2869pegase (SCADA): one estimate vs ``identify_bad_data`` with one gross
    error (goal: within 5x, issue 24), the residual analysis per round and, of it, the
    factorization + selected inversion + leverages (``hat_diagonal`` of the weighted
    Jacobian at the estimate); the three alternate, ``--repeat`` times (after one warm-up
@@ -91,6 +98,32 @@ def single(trials):
             good += len([b for b in rep.bad if b != i])
         rows.append([name, trials, f"{ok}/{trials}", good, f"{np.median(t):.3f}"])
     print(format_table(["case", "trials", "identified", "good removed", "median s"], rows))
+
+
+def wrong_zero_injection(trials, sizes=(0.02, 0.05, 0.1, 0.3)):
+    from pmuse_opt.linalg import precise_rows
+    rows = []
+    for name in ("case30", "case118"):
+        net, pf = _truth(name)
+        for size in sizes:
+            ok = good = 0
+            sd = []
+            for k in range(trials):
+                rng = np.random.default_rng(SEED0 + k)
+                ms = po.synthesize(net, pf.V, "scada", sigma=0.01, rng=rng,
+                                   zero_injection=True)
+                zi = np.flatnonzero(precise_rows(1.0 / ms.sigma) & (ms.kind == "p_inj"))
+                i = int(rng.choice(zi))
+                v = ms.value.copy()
+                v[i] = size
+                rep = identify_bad_data(net, ms.replace(value=v))
+                ok += i in rep.bad
+                good += len([b for b in rep.bad if b != i])
+                sd.append(size / rep.rounds[0].normalised[i])
+            rows.append([name, len(zi), size, trials, f"{ok}/{trials}", good,
+                         f"{np.nanmedian(sd):.4f}"])
+    print(format_table(["case", "ZI p rows", "load p.u.", "trials", "identified",
+                        "good removed", "median sd of lambda (p.u.)"], rows))
 
 
 def alarm(seeds):
@@ -397,7 +430,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sections",
                     default="single,alarm,robust,interacting,lav-speed,huber-speed,pandapower,"
-                            "scale")
+                            "wrong-zi,scale")
     ap.add_argument("--trials", type=int, default=50)
     ap.add_argument("--seeds", type=int, default=200)
     ap.add_argument("--robust-seeds", type=int, default=50)
@@ -425,6 +458,8 @@ def main(argv=None):
     if "pandapower" in secs:
         print("\n## against pandapower remove_bad_data"); pandapower_side_by_side(
             a.pp_trials, a.pp_cases.split(","), a.pp_mem_gb)
+    if "wrong-zi" in secs:
+        print("\n## a wrong zero injection"); wrong_zero_injection(a.trials)
     if "scale" in secs:
         print("\n## scale"); scale(a.repeat)
 
