@@ -649,6 +649,8 @@ def run(hours=None, *, days=None, seed: int = 0, scheduler=None, chunk=None,
         Noise seed (hour ``t`` draws from ``default_rng([seed, t])``).
     scheduler : str or distributed.Client, optional
         Passed to :meth:`pmuse_opt.Estimator.series` (with ``chunk``).
+    chunk : int, optional
+        Hours per Dask task (``series``'s ``chunk``); only with ``scheduler``.
     progress : bool
         Progress bars for the power flows and the series.
     plot : str, optional
@@ -675,6 +677,13 @@ def run(hours=None, *, days=None, seed: int = 0, scheduler=None, chunk=None,
         raise CaseError(f"`seed` must be a non-negative integer; got {seed!r}")
     if not isinstance(progress, (bool, np.bool_)):
         raise CaseError(f"`progress` must be True or False; got {progress!r}")
+    if chunk is not None and (isinstance(chunk, (bool, np.bool_))
+                              or not isinstance(chunk, Integral) or chunk < 1):
+        raise CaseError(f"`chunk` must be a positive integer (hours per Dask task) or None; "
+                        f"got {chunk!r}")
+    if chunk is not None and scheduler is None:  # before the power flows, not after them
+        raise CaseError("`chunk` needs a `scheduler` (it is the number of hours per Dask "
+                        "task): it would be ignored")
     if reactive not in REACTIVE_RULES:
         raise CaseError(f"`reactive` must be one of {REACTIVE_RULES}; got {reactive!r}")
     if plot is not None and not isinstance(plot, (str, os.PathLike)):

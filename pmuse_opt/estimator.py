@@ -261,8 +261,10 @@ class SeriesResult:
         needed); returns the path."""
         if not isinstance(path, (str, os.PathLike)):
             raise SolverError(f"`path` must be a file path; got {type(path).__name__}")
-        path = os.fspath(path)
-        if not path or os.path.isdir(path):
+        # "~/runs/x.parquet": pandas expands the user, so the directory made must be the
+        # expanded one (a literal ./~ was made and the write failed, or went elsewhere)
+        path = os.path.expanduser(os.fsdecode(os.fspath(path)))
+        if not path or os.path.isdir(path) or path.endswith(("/", os.sep)):
             raise SolverError(f"`path` must name a file; got {path!r}")
         try:
             os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
@@ -843,6 +845,10 @@ class Estimator:
         from distributed import Client, as_completed
         own = None
         if isinstance(scheduler, Client):
+            if scheduler.status != "running":  # a closed one raised a bare KeyError
+                raise SolverError(f"`scheduler` is a distributed.Client that is not running "
+                                  f"(status {scheduler.status!r}: closed, or its `with` "
+                                  f"block has ended); pass an open client or an address")
             client = scheduler
         elif isinstance(scheduler, str) and scheduler:
             client = own = connect(scheduler, timeout, SolverError, "`connect_timeout`")
@@ -857,12 +863,19 @@ class Estimator:
                 chunk = -(-T // workers)
             starts = list(range(0, T, int(chunk)))
             per_row = sig is not None and sig.ndim == 2
-            # unique keys: a hashed key shared with an earlier call can be released under us
-            net_f, lay_f = client.scatter([self.net, self.layout], broadcast=True, hash=False)
-            # the values go to the workers as data, not inside the task graph
-            val_f = client.scatter([vals[a:a + chunk] for a in starts], hash=False)
-            sig_f = (client.scatter([sig[a:a + chunk] for a in starts], hash=False) if per_row
-                     else [sig] * len(starts))
+            try:
+                # unique keys: a hashed key shared with an earlier call can be released
+                net_f, lay_f = client.scatter([self.net, self.layout], broadcast=True,
+                                              hash=False)
+                # the values go to the workers as data, not inside the task graph
+                val_f = client.scatter([vals[a:a + chunk] for a in starts], hash=False)
+                sig_f = (client.scatter([sig[a:a + chunk] for a in starts], hash=False)
+                         if per_row else [sig] * len(starts))
+            except TimeoutError as exc:  # distributed: "No valid workers found"
+                raise SolverError(
+                    f"`scheduler` {client.scheduler.address!r} has no worker to take the "
+                    f"series' tasks ({type(exc).__name__}: {exc}); start workers (`dask "
+                    f"worker ADDRESS`) or run the series without `scheduler`") from None
             settings = self._settings()
             futures = [client.submit(_series_chunk, net_f, lay_f, settings, v, sg, x0,
                                      pure=False) for v, sg in zip(val_f, sig_f)]
@@ -957,6 +970,7 @@ def connect(scheduler: str, timeout: float, error=SolverError, raise_hint="the t
     from distributed import Client
 
     try:
+        _handshake(scheduler, timeout)
         return Client(scheduler, timeout=timeout)
     except (OSError, TimeoutError, ValueError, TypeError) as exc:
         raise error(
@@ -964,3 +978,48 @@ def connect(scheduler: str, timeout: float, error=SolverError, raise_hint="the t
             f"({type(exc).__name__}: {exc}); start it (`dask scheduler`), check the address "
             f"(tcp://HOST:PORT) and that this machine reaches it, or raise {raise_hint}"
         ) from None
+
+
+def _handshake(scheduler: str, timeout: float) -> None:
+    """Open a comm to ``scheduler`` and complete Dask's handshake within ``timeout``
+    seconds, in a thread of its own (any caller's event loop is left alone), then drop it.
+
+    ``distributed.Client(address, timeout=...)`` bounds the TCP connect only: the handshake's
+    reply is awaited without a limit (``distributed.comm.core.connect``), so a port that
+    accepts connections but does not speak Dask -- the dashboard's (``tcp://host:8787``
+    for ``:8786``) or any other service -- hung it for ever.  TimeoutError if no handshake
+    came back in time; the connect's own error (OSError, ValueError) otherwise."""
+    import asyncio
+    import threading
+
+    if scheduler.startswith("inproc://"):  # this process's own scheduler: nothing to probe
+        return
+    from distributed.comm import connect as comm_connect
+    from distributed.security import Security
+
+    args = Security().get_connection_args("client")  # TLS settings of the config, as Client
+    failure = []
+
+    async def probe():  # the TCP connect times out first (its own OSError): the margin
+        comm = await asyncio.wait_for(comm_connect(scheduler, timeout=timeout, **args),
+                                      timeout + 1.0)
+        comm.abort()
+
+    def run():
+        try:
+            asyncio.run(probe())
+        except BaseException as exc:  # noqa: BLE001 - handed to the caller's thread
+            failure.append(exc)
+
+    thread = threading.Thread(target=run, name="pmuse-dask-handshake", daemon=True)
+    thread.start()
+    thread.join(timeout + 6.0)
+    if thread.is_alive() or (failure and isinstance(failure[0], asyncio.TimeoutError)):
+        raise TimeoutError(f"the port accepts connections but no Dask handshake came back "
+                           f"(waited {timeout + 1.0:g} s): is it the scheduler's port (8786 by "
+                           f"default) and not the dashboard's (8787)?")
+    if failure and isinstance(failure[0], (OSError, ValueError, TypeError)):
+        raise failure[0]
+    if failure:  # a reply that is not Dask's (a service speaking another protocol)
+        raise OSError(f"the answer is not a Dask scheduler's ({type(failure[0]).__name__}: "
+                      f"{failure[0]})")

@@ -1,0 +1,189 @@
+"""Review of ``Estimator.series`` on Dask and of the ActivSg2000 example's ``run``.
+
+References: one-shot ``pmuse_opt.estimate`` calls from the same start (each chunk's first
+snapshot from flat), the power-flow truth, and plain sockets standing in for a port that
+is not a Dask scheduler's."""
+
+from __future__ import annotations
+
+import socket
+import threading
+import time
+
+import numpy as np
+import pytest
+
+import pmuse_opt as po
+from pmuse_opt.errors import CaseError, SolverError
+from pmuse_opt.estimator import Estimator
+
+SIGMA = 0.01
+
+
+@pytest.fixture(scope="module")
+def c14():
+    net = po.load_case("case14")
+    return net, po.solve_power_flow(net).V
+
+
+def _values(net, V, T):
+    sets = [po.synthesize(net, V, "scada", sigma=SIGMA, rng=40 + t) for t in range(T)]
+    return sets[0], np.stack([s.value for s in sets])
+
+
+def test_a_port_that_accepts_but_does_not_speak_dask_is_refused_within_the_timeout(c14):
+    """The dashboard's port given for the scheduler's (``tcp://host:8787``), or any port
+    whose service accepts the connection and waits: ``distributed.Client(address,
+    timeout=2)`` bounds the TCP connect only and waited for Dask's handshake for ever
+    (over 100 s measured, the series never returned); now a SolverError within the
+    timeout, naming the address."""
+    net, V = c14
+    lay, values = _values(net, V, 2)
+    est = Estimator(net, lay)
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen(4)
+    accepted = []
+
+    def accept():  # accepts and says nothing, as an HTTP server waiting for a request
+        try:
+            while True:
+                accepted.append(server.accept()[0])
+        except OSError:
+            pass
+
+    threading.Thread(target=accept, daemon=True).start()
+    address = f"tcp://127.0.0.1:{server.getsockname()[1]}"
+    outcome = []
+
+    def call():
+        try:
+            est.series(values, scheduler=address, connect_timeout=1)
+            outcome.append(None)
+        except Exception as exc:  # noqa: BLE001 - inspected below
+            outcome.append(exc)
+
+    t0 = time.perf_counter()
+    caller = threading.Thread(target=call, daemon=True)
+    caller.start()
+    caller.join(15)
+    waited = time.perf_counter() - t0
+    server.close()
+    for conn in accepted:   # lets a hung handshake end (the old code's thread)
+        conn.close()
+    assert not caller.is_alive(), "series waited for the handshake beyond its timeout"
+    assert isinstance(outcome[0], SolverError) and address in str(outcome[0])
+    assert "handshake" in str(outcome[0]) and waited < 10
+
+
+def test_a_scheduler_without_workers_is_a_solver_error(c14):
+    """A scheduler none of whose workers has joined: distributed's builtin TimeoutError
+    ('No valid workers found') escaped from the scatter; now a SolverError that says so."""
+    from distributed import Client, LocalCluster
+
+    net, V = c14
+    lay, values = _values(net, V, 2)
+    with LocalCluster(n_workers=0, processes=False, dashboard_address=None) as cluster, \
+            Client(cluster, timeout=1) as client:
+        with pytest.raises(SolverError, match="has no worker"):
+            Estimator(net, lay).series(values, scheduler=client)
+
+
+@pytest.mark.parametrize("x0", ["warm", "flat"])
+def test_dask_chunks_equal_one_shot_estimates_in_order_with_a_failed_snapshot(c14, x0):
+    """T = 7 snapshots, snapshot 3 a dropped frame (zeros: success False, status -4), in
+    chunks of 1, T-1, T, T+3 and 3 (T not divisible): every other snapshot equals a one-shot
+    ``po.estimate`` from the same start (flat at each chunk's first snapshot and after the
+    failed one), in the snapshots' order; the failure is reported for snapshot 3 only."""
+    from distributed import Client, LocalCluster
+
+    net, V = c14
+    lay, values = _values(net, V, 7)
+    values[3] = 0.0
+    T = len(values)
+    sig = lay.sigma * np.linspace(1.0, 3.0, T)[:, None]   # per snapshot: 1x .. 3x
+    est = Estimator(net, lay)
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
+                      dashboard_address=None) as cluster, Client(cluster) as client:
+        runs = {c: est.series(values, sig, x0=x0, scheduler=client, chunk=c)
+                for c in (1, T - 1, T, T + 3, 3)}
+    for c, res in runs.items():
+        assert res.V.shape == (T, net.n_bus)
+        assert res.success.tolist() == [t != 3 for t in range(T)], c
+        assert res.status[3] == -4
+        for t in range(T):
+            if t == 3:
+                continue
+            first = t % c == 0 or t == 4 or x0 == "flat"
+            ref = po.estimate(net, lay.replace(value=values[t], sigma=sig[t]),
+                              x0="flat" if first else res.V[t - 1])
+            np.testing.assert_allclose(res.V[t], ref.V, rtol=0, atol=1e-8)
+            assert abs(res.cost[t] - ref.cost) <= 1e-8 * ref.cost
+    # and near the truth: noise 1-3 x 0.01 p.u. on full SCADA of case14
+    assert np.abs(runs[3].V[[0, 1, 2, 4, 5, 6]] - V).max() < 0.05
+
+
+def test_activsg_run_refuses_a_chunk_without_a_scheduler_before_any_work(tmp_path):
+    """``run(chunk=24)`` without a scheduler: ``series`` refuses such a chunk, ``run``
+    dropped it silently (after the case, the table and the power flows); now a
+    CaseError before any of them (no cache file written)."""
+    from examples import activsg2000_year as ay
+
+    t0 = time.perf_counter()
+    with pytest.raises(CaseError, match="`chunk` needs a `scheduler`"):
+        ay.run(hours=2, chunk=24, cache_dir=str(tmp_path))
+    with pytest.raises(CaseError, match="`chunk` must be a positive integer"):
+        ay.run(hours=2, chunk=0, scheduler="tcp://127.0.0.1:9", cache_dir=str(tmp_path))
+    assert time.perf_counter() - t0 < 2 and not any(tmp_path.iterdir())
+
+
+def test_a_closed_client_is_a_solver_error(c14):
+    """A Client used after its ``with`` block: a bare ``KeyError: 'workers'`` escaped from
+    the scheduler's info; now a SolverError naming the client's state."""
+    from distributed import Client, LocalCluster
+
+    net, V = c14
+    lay, values = _values(net, V, 2)
+    with LocalCluster(n_workers=1, processes=False, dashboard_address=None) as cluster:
+        with Client(cluster) as client:
+            pass
+        with pytest.raises(SolverError, match="not running"):
+            Estimator(net, lay).series(values, scheduler=client)
+
+
+def test_to_parquet_expands_the_user_and_refuses_a_directory_name(c14, tmp_path, monkeypatch):
+    """``to_parquet("~/runs/series.parquet")``: the directory was made as a literal ``./~``
+    and pandas, which expands the user, found no ``$HOME/runs``: SolverError, a stray
+    directory, no file.  Now the file is in ``$HOME/runs`` (read back with pyarrow: the
+    columns, types and values of ``res.V`` by hand, bus ids and degrees), and a path
+    ending in a separator (a directory) is refused before any directory is made."""
+    import pyarrow.parquet as pq
+
+    net, V = c14
+    lay, values = _values(net, V, 3)
+    res = Estimator(net, lay).series(values)
+    home, cwd = tmp_path / "home", tmp_path / "cwd"
+    home.mkdir()
+    cwd.mkdir()
+    monkeypatch.setenv("HOME", str(home))
+    monkeypatch.chdir(cwd)
+    out = res.to_parquet("~/runs/series.parquet")
+    assert out == str(home / "runs" / "series.parquet")
+    assert not (cwd / "~").exists()
+    table = pq.read_table(out)
+    assert [(f.name, str(f.type)) for f in table.schema] == [
+        ("snapshot", "int64"), ("bus", "int64"), ("vm", "double"), ("va_deg", "double"),
+        ("success", "bool"), ("cost", "double")]
+    col = table.to_pydict()
+    N = net.n_bus
+    ids = [int(b) for b in np.asarray(net.ppc["bus"])[:, 0]]   # the case's bus numbers
+    for r in (0, N + 5, 3 * N - 1):
+        t, k = divmod(r, N)
+        assert col["snapshot"][r] == t and col["bus"][r] == ids[k]
+        assert col["vm"][r] == pytest.approx(abs(res.V[t, k]), abs=1e-15)
+        assert col["va_deg"][r] == pytest.approx(
+            np.arctan2(res.V[t, k].imag, res.V[t, k].real) * 180 / np.pi, abs=1e-12)
+        assert col["success"][r] is True and col["cost"][r] == res.cost[t]
+    with pytest.raises(SolverError, match="must name a file"):
+        res.to_parquet("fresh/sub/")
+    assert not (cwd / "fresh").exists()
