@@ -174,13 +174,15 @@ class EstimationResult(SolveResult):
             raise SolverError(f"`directory` must be a path; got {type(directory).__name__}")
         if not os.fspath(directory):
             raise SolverError("`directory` must name a directory; got ''")
+        # "~/out": the user's directory (os.makedirs made a literal ./~, pandas wrote elsewhere)
+        directory = os.path.expanduser(os.fsdecode(os.fspath(directory)))
         if os.path.exists(directory) and not os.path.isdir(directory):
             raise SolverError(f"`directory` {os.fspath(directory)!r} is a file, not a directory")
         try:
             os.makedirs(directory, exist_ok=True)
         except OSError as exc:
             raise SolverError(f"`directory` {os.fspath(directory)!r} cannot be created: "
-                              f"{exc.strerror}") from None
+                              f"{exc.strerror or exc}") from None
         paths = []
         for name in ("buses", "branches", "measurements"):
             path = os.path.join(directory, f"{name}.{suffix}")
@@ -188,7 +190,7 @@ class EstimationResult(SolveResult):
                 writer(getattr(self, name), path)
             except OSError as exc:
                 raise SolverError(f"`directory`: {path!r} cannot be written: "
-                                  f"{exc.strerror}") from None
+                                  f"{exc.strerror or exc}") from None
             paths.append(path)
         return paths
 

@@ -411,3 +411,20 @@ def test_plot_refuses_the_result_of_another_network():
         po.plot_network(net, res, quantity="vm")
     fig = po.plot_network(po.load_case(ppc), res, labels=False)  # the same case, reloaded
     matplotlib.pyplot.close(fig)
+
+
+def test_result_tables_expand_the_user_directory(tmp_path, monkeypatch):
+    """``res.to_parquet("~/out")`` made a literal ./~ directory and pandas (which expands
+    ``~`` itself) wrote the files into $HOME/out: now the paths returned are where the files
+    are, read back equal to the tables."""
+    import pandas as pd
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    monkeypatch.chdir(tmp_path)
+    net = po.load_case("case14")
+    ms = po.synthesize(net, po.solve_power_flow(net).V, "scada", sigma=0.01, rng=0)
+    res = po.estimate(net, ms)
+    paths = res.to_parquet("~/out")
+    assert not (tmp_path / "~").exists()
+    assert all(p.startswith(str(tmp_path / "home" / "out")) for p in paths)
+    pd.testing.assert_frame_equal(pd.read_parquet(paths[0]), res.buses)
+    assert res.to_csv("~/out")[0].startswith(str(tmp_path / "home" / "out"))
