@@ -417,7 +417,6 @@ def test_result_tables_expand_the_user_directory(tmp_path, monkeypatch):
     """``res.to_parquet("~/out")`` made a literal ./~ directory and pandas (which expands
     ``~`` itself) wrote the files into $HOME/out: now the paths returned are where the files
     are, read back equal to the tables."""
-    import pandas as pd
     monkeypatch.setenv("HOME", str(tmp_path / "home"))
     monkeypatch.chdir(tmp_path)
     net = po.load_case("case14")
