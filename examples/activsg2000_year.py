@@ -541,7 +541,7 @@ class YearResult:
     ----------
     hours : ndarray of int, shape (T,)
         The 0-based hours estimated (those whose power flow converged).
-    time : ndarray of datetime64[h], shape (T,)
+    time : ndarray of datetime64[m], shape (T,)
         ``START + hours``.
     skipped : ndarray of int
         Hours asked for whose power flow did not converge (not estimated).
