@@ -193,9 +193,17 @@ def _typed_options(method: str, options: dict) -> dict:
     :class:`~.frames.FrameSolver` takes them: an integral float accepted for an integer
     option (``max_rejects=3.0``) reached ``range()`` as a float (TypeError), and a
     ``numpy.float32`` damping kept float32 arithmetic (NEP 50)."""
-    defaults = check_options(METHODS[method], {}, method)
+    if not options:
+        return options
+    defaults = OPTION_DEFAULTS[method]
     return {k: type(defaults[k])(v) if isinstance(defaults[k], (bool, int, float, str)) else v
             for k, v in options.items()}
+
+
+#: name -> its options and their defaults (read once from the method's signature: a call's
+#: inspect.signature cost 30 us, a tenth of a 30 Hz frame of IEEE 30)
+OPTION_DEFAULTS: dict[str, dict] = {name: check_options(fn, {}, name)
+                                    for name, fn in METHODS.items()}
 
 
 def _check_method(method) -> None:
