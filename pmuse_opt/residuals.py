@@ -73,7 +73,8 @@ class NormalisedResiduals:
     leverage : ndarray
         ``K_ii`` (diagonal of the hat matrix).
     normalised : ndarray
-        ``r^N_i``; NaN for critical measurements.
+        ``r^N_i``; NaN for critical measurements and for precise rows without a normalised
+        multiplier (module docstring).
     critical : ndarray of int
         Positions (in the analysed set) of the critical measurements.
     n_free : int
@@ -84,7 +85,8 @@ class NormalisedResiduals:
         Time of the analysis (Jacobian, factorization, selected inversion).
     multiplier : ndarray or None
         The precise rows' Lagrange multipliers ``lambda`` (eq. NLM, for ``C`` scaled to the
-        ordinary rows' norms), NaN on the ordinary rows; None without precise rows.
+        ordinary rows' norms), NaN on the ordinary rows and on the precise rows of a
+        dependent set (their multipliers are not unique); None without precise rows.
     """
 
     residual: np.ndarray
@@ -306,11 +308,13 @@ def normalised_residuals(net, measurements: MeasurementSet, result, *,
     if W is not None:   # the precise rows' normalised Lagrange multipliers (eq. NLM)
         lam_k = (Q / np.sqrt(lam)) @ (W.T @ (J[~precise].T @ eps[~precise]))
         var = np.einsum("ij,j,ij->i", Q, 1.0 / lam - 1.0, Q)   # diag(S^-1 - I)
-        multiplier = np.full(w.size, np.nan)
-        multiplier[precise] = lam_k
         # a row in a dependent set (its part outside the kept eigenvectors; PMUs sharing a
         # bus voltage) is predicted exactly by the other precise rows: no multiplier of its own
+        # (the KKT system's multipliers differ there by any null vector of C^T; lam_k is the
+        # pseudo-inverse's split)
         independent = np.einsum("ij,ij->i", Q, Q) > 1.0 - 1e-8
+        multiplier = np.full(w.size, np.nan)
+        multiplier[np.flatnonzero(precise)[independent]] = lam_k[independent]
         seen = (var > critical_tol) & independent
         rn[np.flatnonzero(precise)[seen]] = np.abs(lam_k[seen]) / np.sqrt(var[seen])
         spectrum = (Q, lam, var)

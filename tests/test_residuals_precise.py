@@ -205,3 +205,38 @@ def test_multipliers_of_clean_pmu_rows_are_standard_normal():
     assert p.sum() == 36 and 0 < undefined.sum() < 36
     rep = po.identify_bad_data(net, ms)
     assert rep.bad == () and f"{undefined.sum()} precise cannot be checked" in rep.message
+
+
+def test_multiplier_field_is_nan_where_the_kkt_multipliers_are_not_unique():
+    """``NormalisedResiduals.multiplier`` against the dense KKT condition
+    ``A^T eps = C^T mu`` (C scaled to the ordinary rows' median norm, as documented): where
+    the precise rows are independent ``mu`` is unique (lstsq, scipy), and the field equals
+    it; on the rows of a dependent set (a nonzero component in ``null(C^T)``) any null vector
+    can be added, and the field is NaN as their ``r^N`` is.  Review: it held the
+    pseudo-inverse's split there (case14, PMUs at 1, 2, 6, 9: 22 of 36 rows), a number
+    another equally valid multiplier vector changes."""
+    sigma = {"default": 1e-2, "v_re": 1e-6, "v_im": 1e-6, "i_re": 1e-6, "i_im": 1e-6}
+    net = po.load_case("case14")
+    V = po.solve_power_flow(net).V
+    ms = po.synthesize(net, V, "scada", pmu=(1, 2, 6, 9), sigma=sigma, rng=0)
+    res = po.estimate(net, ms)
+    nr = normalised_residuals(net, ms, res)
+    p = precise_rows(1.0 / ms.sigma)
+    model = po.build_model(net, ms)
+    free = np.setdiff1d(np.arange(model.n), nr.dropped)
+    J = model.jacobian(np.append(res.x, 1.0), free).toarray() / ms.sigma[:, None]
+    A, C = J[~p], J[p]
+    C = C / np.linalg.norm(C, axis=1)[:, None] * np.median(np.linalg.norm(A, axis=1))
+    g = A.T @ nr.residual[~p]
+    mu = np.linalg.lstsq(C.T, g, rcond=None)[0]
+    N = sla.null_space(C.T)
+    dependent = np.sum(N ** 2, axis=1) > 1e-8
+    assert dependent.sum() == 22
+    # another solution of the KKT condition, different on the dependent rows only
+    other = mu + N[:, 0] / np.abs(N[:, 0]).max()
+    assert np.linalg.norm(C.T @ other - g) < 1e-8 * np.linalg.norm(g)
+    assert np.abs(other - mu)[dependent].max() > 0.1 and np.abs(other - mu)[~dependent].max() < 1e-8
+    got = nr.multiplier[p]
+    np.testing.assert_allclose(got[~dependent], mu[~dependent], rtol=1e-8, atol=1e-10)
+    assert np.all(np.isnan(got[dependent]))
+    assert np.all(np.isnan(nr.multiplier[~p]))
