@@ -593,3 +593,28 @@ def verify_stationary(problem: Problem, xf: np.ndarray) -> tuple[bool, dict]:
         return g <= STATIONARY_RTOL * a_norm * cost, {"gradient_norm": g}
     measure = float(np.linalg.norm(y))
     return measure <= 1e-6 * (1.0 + float(np.linalg.norm(xf))), {"gauss_newton_step": measure}
+
+
+#: the most second-order corrections of one trial point (each at least halves the
+#: precise rows' largest residual)
+MAX_CORRECTIONS = 8
+
+
+def restore_precise(F, A, eps, s, e, precise, curvature):
+    """The trial step ``s`` (residual ``e = eps - A s - q(s)``) moved back onto the precise
+    rows by chord Gauss–Newton steps ``s <- s + F.step(e on the precise rows, 0 elsewhere)``
+    with the iteration's factor ``F`` (eq. SOC of :mod:`.huber`; Fletcher's second-order
+    correction, repeated); each one kept only while
+    it halves ``max |e_i|`` over the precise rows.  Returns ``(s, e, corrections)``."""
+    v = float(np.abs(e[precise]).max())
+    for k in range(MAX_CORRECTIONS):
+        try:
+            s_k = s + F.step(np.where(precise, e, 0.0))
+        except SingularSystem:
+            return s, e, k
+        e_k = eps - A @ s_k - curvature(s_k)
+        v_k = float(np.abs(e_k[precise]).max())
+        if not v_k <= 0.5 * v:
+            return s, e, k
+        s, e, v = s_k, e_k, v_k
+    return s, e, MAX_CORRECTIONS

@@ -45,7 +45,7 @@ correction, repeated: chord Gauss–Newton steps on the precise rows),
 
 (``P`` keeps the precise rows' entries and zeroes the others: the correction satisfies the
 linearised precise rows and changes the others least), each one kept while it halves the
-precise rows' largest residual (at most ``MAX_CORRECTIONS``).  Without it the precise
+precise rows' largest residual (at most :data:`._core.MAX_CORRECTIONS`).  Without it the precise
 rows' second-order violation ``t^2 q(y)``, times their weights (1e10), cut every step to
 ``t ~ 2^-11`` (the Maratos effect): a wrong zero injection (0.3 p.u. at bus 7 of case14)
 ended at the iteration limit 13 above the constrained minimum.  Without precise rows
@@ -65,7 +65,7 @@ import numpy as np
 
 from ..errors import SolverError
 from ._checks import check_positive
-from ._core import Problem, Step, run_iterations
+from ._core import Problem, Step, restore_precise, run_iterations
 from ..linalg.normal import DampedSystem, NormalFactor, SingularSystem, gram
 
 __all__ = ["solve_huber", "huber_objective", "huber_weights", "huber_step"]
@@ -181,30 +181,6 @@ def _exact_line(r, a, c) -> float:
 #: (their weight 1e-12 in the matrix, 0 in Dutter's step; module docstring)
 OUTLIER_SCALE = 1e-6
 
-#: the most second-order corrections of one trial point (each at least halves the
-#: precise rows' largest residual)
-MAX_CORRECTIONS = 8
-
-
-def _restore(F, A, eps, s, e, precise, curvature):
-    """The trial step ``s`` (residual ``e = eps - A s - q(s)``) moved back onto the precise
-    rows by chord Gauss–Newton steps ``s <- s + F.step(e on the precise rows, 0 elsewhere)``
-    with the iteration's factor ``F`` (module docstring, eq. SOC); each one kept only while
-    it halves ``max |e_i|`` over the precise rows.  Returns ``(s, e, corrections)``."""
-    v = float(np.abs(e[precise]).max())
-    for k in range(MAX_CORRECTIONS):
-        try:
-            s_k = s + F.step(np.where(precise, e, 0.0))
-        except SingularSystem:
-            return s, e, k
-        e_k = eps - A @ s_k - curvature(s_k)
-        v_k = float(np.abs(e_k[precise]).max())
-        if not v_k <= 0.5 * v:
-            return s, e, k
-        s, e, v = s_k, e_k, v_k
-    return s, e, MAX_CORRECTIONS
-
-
 def _scale_rows(A, s):
     if isinstance(A, np.ndarray):
         return A * s[:, None]
@@ -273,7 +249,7 @@ def solve_huber(problem: Problem, *, tol, xtol, max_iter, callback=None,
         while halvings <= 40:
             s_t, e_t = t * y, eps - t * Ay - t * t * q
             if precise.any():  # back onto the precise rows (module docstring, eq. SOC)
-                s_t, e_t, k = _restore(F, A, eps, s_t, e_t, precise, problem.curvature)
+                s_t, e_t, k = restore_precise(F, A, eps, s_t, e_t, precise, problem.curvature)
                 corrections += k
             f_t = objective(e_t)
             if f_t <= f0 + 1e-4 * t * slope:

@@ -7,6 +7,11 @@ accepted: ``lam *= max(1/3, 1 - (2 rho - 1)^3)``, ``nu = 2``; rejected:
 ``lam *= nu``, ``nu *= 2``.  ``lam_0 = tau * max diag(A^T A)`` with ``tau = 1e-3``.
 A step whose predicted decrease is below what the computed cost resolves
 (:data:`PRED_RTOL`) is accepted when the gradient ``A^T eps`` shrinks (:func:`_rounding_tie`).
+With precise rows (constraints) a rejected step is tried once more moved back onto them by
+second-order corrections (eq. SOC of :mod:`.huber`, the same factor), against the plain
+step's predicted decrease: their second-order violation, times their weights (1e10), made
+every full step worse (case30 with zero injections, bus 6's removed: the damping rose to
+7e7, the steps shrank to 4e-5 p.u., 1 000 iterations ended 21 % above the minimum; now 12).
 Algorithm I is this method with ``lam`` frozen at ``mu = ||W \tilde A||_2``.
 """
 
@@ -15,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import SolverError
-from ._core import Problem, Step, gain_ratio, run_iterations
+from ._core import Problem, Step, gain_ratio, restore_precise, run_iterations
 from ..linalg.normal import SingularSystem
 
 
@@ -53,6 +58,7 @@ def check_lm_options(tau, max_rejects) -> None:
 def solve_lm(problem: Problem, *, tol, xtol, max_iter, callback=None, tau=1e-3,
              max_rejects=40):
     check_lm_options(tau, max_rejects)
+    precise = problem.precise
 
     def one(x, eps, st):
         A = problem.jacobian(x)
@@ -60,24 +66,42 @@ def solve_lm(problem: Problem, *, tol, xtol, max_iter, callback=None, tau=1e-3,
         if "lam" not in st:
             st["lam"], st["nu"] = tau * system.scale, 2.0
         c2 = float(eps @ eps)
-        rejects = 0
+        rejects = corrections = 0
         for _ in range(max_rejects):
             try:
-                y = system.factor(st["lam"]).step(eps)
+                F = system.factor(st["lam"])
+                y = F.step(eps)
             except SingularSystem:
                 st["lam"] = max(st["lam"] * st["nu"], 1e-12 * system.scale)
                 st["nu"] *= 2
                 rejects += 1
                 continue
+            pred = float(np.sum((eps - A @ y) ** 2))
             xn = x + y
             en = problem.residual(xn)
             new2 = float(en @ en)
-            rho = gain_ratio(c2, new2, float(np.sum((eps - A @ y) ** 2)))
-            if (new2 < c2 and rho > 0) or _rounding_tie(A, eps, en, y, c2):
+            rho = gain_ratio(c2, new2, pred)
+            accepted = (new2 < c2 and rho > 0) or _rounding_tie(A, eps, en, y, c2)
+            if not accepted and precise.any():
+                # rejected: the step moved back onto the precise rows (eq. SOC of
+                # solvers.huber), judged by the model's decrease of the step itself
+                s_c, _, k = restore_precise(F, A, eps, y, eps - A @ y - problem.curvature(y),
+                                            precise, problem.curvature)
+                if k:
+                    corrections += k
+                    xn = x + s_c
+                    en = problem.residual(xn)
+                    new2 = float(en @ en)
+                    rho = gain_ratio(c2, new2, pred)
+                    accepted = new2 < c2 and rho > 0
+            if accepted:
                 lam_used = st["lam"]
                 st["lam"] *= max(1 / 3, 1 - (2 * rho - 1) ** 3)
                 st["nu"] = 2.0
-                return Step(xn, en, damping=lam_used, counts={"rejections": rejects})
+                counts = {"rejections": rejects}
+                if precise.any():
+                    counts["corrections"] = corrections
+                return Step(xn, en, damping=lam_used, counts=counts)
             st["lam"] *= st["nu"]
             st["nu"] *= 2
             rejects += 1
