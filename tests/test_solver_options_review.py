@@ -103,3 +103,40 @@ def test_a_loose_xtol_failure_names_the_step_test(method):
     assert ref.success and not loose.success and loose.status == -3
     assert np.abs(loose.x - ref.x).max() > 1e-8
     assert "xtol = 0.01" in loose.message and "lower xtol" in loose.message
+
+
+@pytest.mark.parametrize("ftol, gtol", [(0, 0), (0.0, 1e-17), (1e-17, 1e-15)])
+def test_scipy_lm_takes_tolerances_below_machine_epsilon(ftol, gtol):
+    """ftol / gtol pass the option checks as numbers >= 0, but scipy's MINPACK ('lm')
+    raised a bare ValueError for any below eps, after the model, the observability check
+    and the start: now they are eps (the test off in effect), and the solve ends at the
+    minimiser of scipy run here with its own tolerances."""
+    net, pf, ms, model, w = case_model("case14", sigma=0.01, seed=1)
+    ref = _scipy_minimiser(model, w, np.r_[pf.V.real, pf.V.imag])
+    res = po.solve(model, net.flat_state(), weights=w, method="scipy-lm", ftol=ftol,
+                   gtol=gtol, xtol=0)
+    assert res.success
+    np.testing.assert_allclose(res.x, ref, atol=1e-7)
+    res = po.Estimator(net, ms, method="scipy-lm", ftol=ftol, gtol=gtol).estimate()
+    assert res.success
+    np.testing.assert_allclose(np.r_[res.V.real, res.V.imag], ref, atol=1e-7)
+
+
+@pytest.mark.parametrize("method, options", [
+    ("curvilinear", {"max_rejects": 1e300}), ("curvilinear", {"max_rejects": 2 ** 64}),
+    ("curvilinear", {"max_iter": 10 ** 30}), ("gauss-newton", {"max_iter": 1e300})])
+def test_frame_solver_takes_counts_beyond_int64_as_solve_does(method, options):
+    """An integer option or max_iter beyond int64 ("no limit") passes the checks, and
+    pmuse_opt.solve takes it; FrameSolver's compiled loop raised numba's TypingError
+    (1e300) or OverflowError (2**64), or gave status -3 where 2**63 was compiled as
+    uint64.  Now the frame ends at scipy's minimiser, on the dense path."""
+    from pmuse_opt.solvers import FrameSolver
+
+    net, pf, ms, model, w = case_model("case14", sigma=0.01, seed=1)
+    ref = _scipy_minimiser(model, w, np.r_[pf.V.real, pf.V.imag])
+    fs = FrameSolver(model, method=method, **options)
+    out = fs.solve(net.flat_state(), model.b, weights=w)
+    assert fs.dense and out.dense and out.success
+    np.testing.assert_allclose(out.x, ref, atol=1e-7)
+    res = po.solve(model, net.flat_state(), weights=w, method=method, **options)
+    np.testing.assert_allclose(res.x, ref, atol=1e-7)

@@ -43,6 +43,9 @@ from .gauss_newton import solve_gauss_newton
 
 __all__ = ["FrameSolver", "FrameResult", "FRAME_METHODS"]
 
+#: the largest count the compiled frame loop takes (``max_iter``, ``max_rejects``)
+_INT64_MAX = int(np.iinfo(np.int64).max)
+
 #: the methods a :class:`FrameSolver` runs -> (compiled method code, reference function)
 FRAME_METHODS = {"curvilinear": (0, solve_curvilinear), "gauss-newton": (1, solve_gauss_newton)}
 
@@ -125,10 +128,14 @@ class FrameSolver:
         # the compiled loop's arguments: curvilinear's (defaults, unused, for Gauss-Newton)
         o = {**check_options(solve_curvilinear, {}, "curvilinear"), **self._options}
         check_step_options(o["t_max"], o["max_rejects"])
-        self._kernel_options = (o["lam0"], o["alpha"], o["t_max"], o["max_rejects"],
+        # counts beyond int64 (max_rejects=1e300: "no limit") as the largest int64, which
+        # no run reaches: the compiled loop takes int64 (numba refused 1e300 with a
+        # TypingError, 2**64 with an OverflowError; solve() takes them as Python ints)
+        self._kernel_options = (o["lam0"], o["alpha"], o["t_max"],
+                                min(o["max_rejects"], _INT64_MAX),
                                 bool(o["correction"]))
         self.xtol = nonneg_number(xtol, "xtol")
-        self.max_iter = nonneg_int(max_iter, "max_iter")
+        self.max_iter = min(nonneg_int(max_iter, "max_iter"), _INT64_MAX)
         self.model = model
         # validates `fixed` (and the plan) exactly as solve() does
         self.plan = SolvePlan(model) if plan is None else plan

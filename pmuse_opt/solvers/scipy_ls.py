@@ -28,6 +28,8 @@ from scipy.optimize import least_squares
 
 from ._core import History, Problem, data_scale, default_tol, make_result
 
+_EPS = float(np.finfo(float).eps)
+
 
 def solve_scipy(problem: Problem, *, tol, xtol, max_iter, callback=None, variant="lm",
                 ftol=1e-15, gtol=1e-15):
@@ -58,6 +60,9 @@ def solve_scipy(problem: Problem, *, tol, xtol, max_iter, callback=None, variant
         xs, status = x0, None
     else:
         # max_nfev caps the residual evaluations, about one per iteration for both variants
+        if variant == "lm":  # MINPACK: scipy raises ValueError for a tolerance below eps
+            # (ftol=0, gtol=0 accepted as ">= 0"); at eps the test is off in effect, as asked
+            ftol, gtol = max(ftol, _EPS), max(gtol, _EPS)
         kw = dict(method=variant, xtol=max(xtol, 1e-15), ftol=ftol, gtol=gtol,
                   max_nfev=max_iter)
         if variant == "trf":
