@@ -47,16 +47,23 @@ Conversions (to per unit on ``net.base_mva`` and the bus's base kV)
 * A polar phasor ``(m, a)`` with sigmas ``(s_m, s_a)`` becomes its Cartesian pair
   ``(m cos a, m sin a)`` with the covariance
 
-  .. math:: C = R(a) \operatorname{diag}\bigl(s_m^2,\ (m^2 + s_m^2)\, s_a^2\bigr) R(a)^T,
+  .. math:: C = R(a) \operatorname{diag}(p, q) R(a)^T,
             \qquad R(a) = \begin{bmatrix} \cos a & -\sin a \\ \sin a & \cos a \end{bmatrix},
 
-  the linearised one, ``J diag(s_m^2, s_a^2) J^T`` with ``J = R(a) diag(1, m)``, plus the
-  variance ``s_m^2 s_a^2`` of the product ``e_m e_a`` across the phasor, the leading term
-  the linearisation drops.  It matters where ``s_m`` is not small beside ``m`` (a lightly
-  loaded line's current): with the measured ``m`` near 0 the linearised covariance says the
-  direction across the phasor is known almost exactly: at ``s_m = m`` 12.8 % of a pair's
-  chi-squares were beyond the 95 % quantile and their mean was 191 (of 2), now 1.2 % and
-  1.16 (Monte Carlo in ``tests/test_measurement_files.py``).
+  the exact second moments of the pair's error about the true phasor (``m ~ N(m0, s_m^2)``,
+  ``a ~ N(a0, s_a^2)``) taken at the measured values: across the phasor
+  ``q = (m^2 + s_m^2) (1 - exp(-2 s_a^2)) / 2`` (the linearised ``m^2 s_a^2`` plus the
+  variance ``s_m^2 s_a^2`` of ``e_m e_a``), along it
+  ``p = s_m^2 (1 + exp(-2 s_a^2)) / 2 + m^2 ((1 - exp(-s_a^2))^2 / 2 + (1 - exp(-s_a^2/2))^2)``:
+  ``s_m^2`` to first order, plus the spread and the mean (the bias ``m (1 - E cos e_a)``,
+  kept in the value) of ``m (1 - cos e_a) ~ m e_a^2 / 2``, which outgrow ``s_m`` where
+  ``m s_a^2`` is not small beside it (at ``s_m = 0.001 m``, ``s_a = 0.1 rad``, ``s_m^2``
+  alone gave a pair's chi-square mean of 76, of 2).  The ``s_m^2 s_a^2`` term matters
+  where ``s_m`` is not small beside ``m`` (a lightly loaded line's current): with the
+  measured ``m`` near 0 the linearised covariance says the direction across the phasor is
+  known almost exactly: at ``s_m = m`` 12.8 % of a pair's chi-squares were beyond the 95 %
+  quantile and their mean was 191 (of 2), now 1.2 % and 1.16 (Monte Carlo in
+  ``tests/test_measurement_files.py``).
   Both rows get the marginal sigmas ``sqrt(C_11)``,
   ``sqrt(C_22)``; with ``correlated=True`` (default) they also form a correlated pair
   with ``rho = C_12 / sqrt(C_11 C_22)`` (:attr:`MeasurementSet.partner`,
@@ -74,8 +81,8 @@ unknown kinds, buses, branches and units: an
 for a unit error), a bus voltage above :data:`VM_MAX` (3 p.u.; a ``vm2`` above 9, a
 ``v_re``/``v_im`` part above 3: kV read as p.u., caught where the base kV exceeds 3) or a
 ``vm``/``v_phasor`` reading in kV below :data:`VM_MIN_KV` (0.1) of its bus's base kV (p.u.
-labelled kV; a bus that low is given in p.u.), a ``sigma_angle`` above 1 rad (the covariance above is
-meaningless there: ``E cos e = exp(-sigma_angle^2 / 2)`` is already 0.61), a ``vm`` or
+labelled kV; a bus that low is given in p.u.), a ``sigma_angle`` above 1 rad (the pair's
+value is biased there: ``E cos e = exp(-sigma_angle^2 / 2)`` is already 0.61), a ``vm`` or
 ``im`` of 0 (its square's first-order sigma ``2 |v| sigma`` would be 0: give such a
 reading as ``vm2``/``im2``), a row equal to an earlier one in every column (the same
 meter listed twice would count twice; two meters of one quantity differ at least in
@@ -122,7 +129,7 @@ _UNIT_NAMES = {"mw": "MW", "mvar": "MVAr", "kv": "kV", "a": "A", "ka": "kA", "pu
                "p.u.": "pu", "deg": "deg", "rad": "rad"}
 _DECIMAL = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")  # a CSV number
 #   (ASCII digits only: float() also reads Arabic-Indic and fullwidth digits, pandas does not)
-_MAX_SIGMA_ANGLE = 1.0  # rad: beyond, the first-order covariance is meaningless
+_MAX_SIGMA_ANGLE = 1.0  # rad: beyond, the pair m cos a is biased by more than 39 %
 #: a bus voltage magnitude above this (p.u.) is taken for a unit error (kV read as p.u.)
 VM_MAX = 3.0
 #: a reading in kV below this share of its bus's base kV is taken for p.u. labelled kV
@@ -186,8 +193,9 @@ def _separator_hint(header) -> str:
 
 
 def _records(path):
-    """``(line, cells)`` of every record of a CSV file as :mod:`csv` reads it (quotes as
-    pandas reads them): the file line (1-based) where it starts and its number of cells; a
+    """``(line, cells, blank_last)`` of every record of a CSV file as :mod:`csv` reads it
+    (quotes as pandas reads them): the file line (1-based) where it starts, its number of
+    cells and whether its last cell is blank; a
     record of one cell of blanks and tabs is skipped as pandas skips it.  None if
     :mod:`csv` cannot read the file (a cell beyond its field size limit, which pandas read)."""
     records, end = [], 0
@@ -197,7 +205,7 @@ def _records(path):
             for rec in reader:
                 begin, end = end + 1, reader.line_num
                 if len(rec) > 1 or (rec and rec[0].strip(" \t")):
-                    records.append((begin, len(rec)))
+                    records.append((begin, len(rec), not rec[-1].strip(" \t")))
         except csv.Error:
             return None
     return records
@@ -215,8 +223,14 @@ def _check_cells(frame, fname, records) -> None:
                                    f"has names ({len(frame.columns)}): a comma at the end of "
                                    f"each data line?")
         return
-    n_head = records[0][1]
-    for i, (line, n) in enumerate(records[1:]):
+    n_head, head_blank = records[0][1], records[0][2]
+    if n_head == 1:  # no comma in the header (a title or comment line, another separator):
+        return       # the column check names it
+    for i, (line, n, _) in enumerate(records[1:]):
+        if n == n_head - 1 and head_blank:
+            raise MeasurementError(
+                f"the header of {fname} (line {records[0][0]}) ends in a comma (an unnamed "
+                f"column {n_head}); row {i} (line {line}) has {n} cells: remove that comma")
         if n != n_head:
             raise MeasurementError(
                 f"row {i} of {fname} (line {line}) has {n} cells, the header {n_head}"
@@ -231,7 +245,7 @@ def _data_lines(n_rows, records):
     out at ``n_rows``, ``i + 2``."""
     if records is None or len(records) != n_rows + 1:
         return 2
-    return [line for line, _ in records[1:]]
+    return [line for line, _, _ in records[1:]]
 
 
 def _partners_by_label(frame):
@@ -470,8 +484,8 @@ def read_measurements(source, net: Network, *, unit: str = "pu", angle_unit: str
         Unit of an angle whose row gives none.
     correlated : bool
         Keep the cross term of a polar phasor's Cartesian errors (a correlated pair:
-        ``W``'s 2x2 block is the inverse Cholesky factor of the linearised covariance
-        ``C = J diag(s_m^2, s_a^2) J^T``); False: the diagonal approximation.
+        ``W``'s 2x2 block is the inverse Cholesky factor of the pair's covariance
+        ``C = R(a) diag(p, q) R(a)^T`` above); False: the diagonal approximation.
     repeated : "refuse" or "keep"
         A row equal to an earlier one in every column: refused by default (the same meter
         listed twice would count with twice its weight); ``"keep"`` takes both, for two
@@ -635,24 +649,33 @@ def read_measurements(source, net: Network, *, unit: str = "pu", angle_unit: str
                 a, sa = math.radians(a), math.radians(sa)
             if not sa <= _MAX_SIGMA_ANGLE:
                 row.fail(f"`sigma_angle` = {row.number('sigma_angle')} {ang_unit} exceeds "
-                         f"1 rad (57.3 deg): the linearised covariance of the Cartesian pair "
-                         f"holds for small angle errors only (E cos(e) = exp(-sigma^2/2) is "
-                         f"0.61 at 1 rad); is the unit right?")
+                         f"1 rad (57.3 deg): the Cartesian pair (m cos a, m sin a) is biased "
+                         f"towards 0 by E cos(e) = exp(-sigma^2/2), 0.61 at 1 rad; is the "
+                         f"unit right?")
             re_kind, im_kind = ("v_re", "v_im") if kind == "v_phasor" else ("i_re", "i_im")
             ca, sn = math.cos(a), math.sin(a)
-            # C = R(a) diag(s^2, q) R(a)^T, q = (v^2 + s^2) sa^2: across the phasor the
-            # linearised v^2 sa^2 and the variance s^2 sa^2 of e_m e_a
-            q = (v * v + s * s) * sa * sa
-            c11 = (ca * s) ** 2 + sn * sn * q
-            c22 = (sn * s) ** 2 + ca * ca * q
-            c12 = ca * sn * (s * s - q)
+            # C = R(a) diag(p, q) R(a)^T: the exact second moments of the pair's error about
+            # the true phasor (m ~ N(m0, s^2), a ~ N(a0, sa^2)), taken at the measured values.
+            # Along the phasor p = s^2 (1 + e^-2x) / 2 + v^2 ((1 - e^-x)^2 / 2 + (1 - e^-x/2)^2),
+            # x = sa^2: m (1 - cos e_a) ~ m e_a^2 / 2 and its mean (the bias of m cos e_a), which
+            # outgrow s^2 where v sa^2 is not small beside s (0.1 rad at s = 0.001 v);
+            # across it q = (v^2 + s^2) (1 - e^-2x) / 2 (the linearised v^2 sa^2 plus e_m e_a's)
+            x = sa * sa
+            g1, g2, h = -math.expm1(-x), -math.expm1(-2.0 * x), -math.expm1(-0.5 * x)
+            p = s * s * (1.0 - 0.5 * g2) + v * v * (0.5 * g1 * g1 + h * h)
+            q = (v * v + s * s) * 0.5 * g2
+            c11 = ca * ca * p + sn * sn * q
+            c22 = sn * sn * p + ca * ca * q
+            c12 = ca * sn * (p - q)
             first_out[i] = len(out)
             origin += [row.where, row.where]
             out.append(dict(rec, kind=re_kind, value=v * ca, sigma=math.sqrt(c11)))
             second = dict(rec, kind=im_kind, value=v * sn, sigma=math.sqrt(c22))
             if correlated:
                 rho = c12 / math.sqrt(c11 * c22)
-                if not abs(rho) < 1.0:  # q negligible beside s^2: one direction
+                # 1 - rho^2 = p q / (c11 c22), not from rho: a rank-one pair is refused
+                # whatever the rounding of rho (below 1e-12 the W row from rho is noise)
+                if not p * q > 1e-12 * c11 * c22:  # q negligible beside p: one direction
                     row.fail(f"`sigma_angle` {row.number('sigma_angle')} is so small that "
                              f"the angle's error across the phasor, (|value|^2 + sigma^2) "
                              f"sigma_angle^2, vanishes beside `sigma` {sigma} squared: the "

@@ -246,10 +246,20 @@ SIGMA_M, SIGMA_A = 0.002, 0.01  # |V| to 0.2 % and the angle to 0.01 rad (TVE-st
 
 
 def _polar_covariance(m, a, s_m, s_a):
-    """The Cartesian pair's covariance written here: along the phasor s_m^2, across it the
-    linearised m^2 s_a^2 plus the variance s_m^2 s_a^2 of the product e_m e_a."""
+    """The Cartesian pair's error moments about the true phasor, written here from
+    E[m^2] = m^2 + s_m^2, E cos e = exp(-s_a^2/2), E cos^2 e = (1 + exp(-2 s_a^2)) / 2:
+    along the phasor E[(m cos e - m0)^2], across it E[m^2 sin^2 e] (to first order s_m^2
+    and m^2 s_a^2)."""
+    import mpmath
+
+    with mpmath.workdps(50):  # the moments cancel to s_m^2 beside m^2: 50 digits
+        m_, s_m_, s_a_ = mpmath.mpf(float(m)), mpmath.mpf(float(s_m)), mpmath.mpf(float(s_a))
+        E2 = m_ ** 2 + s_m_ ** 2
+        c1, c2 = mpmath.exp(-s_a_ ** 2 / 2), (1 + mpmath.exp(-2 * s_a_ ** 2)) / 2
+        along = float(E2 * c2 - 2 * m_ * m_ * c1 + m_ * m_)
+        across = float(E2 * (1 - c2))
     R = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
-    return R @ np.diag([s_m ** 2, (m ** 2 + s_m ** 2) * s_a ** 2]) @ R.T
+    return R @ np.diag([along, across]) @ R.T
 
 
 def _pmu_frame(net, V, rng):
@@ -569,3 +579,38 @@ def test_polar_pair_chi_square_is_honest_when_sigma_is_near_the_magnitude(ratio)
     assert chi.mean() <= 2.3, chi.mean()
     if ratio <= 0.01:                              # where first order holds: chi-square 2
         assert abs(chi.mean() - 2) < 0.15 and 0.04 <= tail <= 0.06, (tail, chi.mean())
+
+
+@pytest.mark.parametrize("ratio, s_a", [(0.001, 0.1), (0.01, 0.3), (0.01, 1.0), (0.3, 1.0)])
+def test_polar_pair_moments_hold_for_a_large_angle_error(ratio, s_a):
+    """sigma_angle is accepted up to 1 rad; where m s_a^2 is not small beside s_m the
+    error along the phasor, m (cos e_a - 1) ~ -m e_a^2 / 2, outgrows s_m: the pair's
+    covariance R diag(s_m^2, (m^2 + s_m^2) s_a^2) R^T held it to s_m^2 (at s_m = 0.001 m,
+    s_a = 0.1 rad a chi-square mean of 76 for 2, 51 % beyond the 95 % quantile; at
+    s_m = 0.01 m, s_a = 1 rad 3500 and 83 %).  References: a Monte Carlo of the polar
+    error model, its moments about the true phasor (truth given as the reading) and the
+    pair's chi-square (the covariance at the measured values)."""
+    net = po.load_case("case14")
+    rng = np.random.default_rng(11)
+    m0, a0, n = 1.0, np.deg2rad(-14.0), 200000   # moments to 1 % (the e_a^4 term)
+    s_m = ratio * m0
+    m = m0 + s_m * rng.standard_normal(n)
+    a = a0 + s_a * rng.standard_normal(n)
+    e = np.stack([m * np.cos(a), m * np.sin(a)], 1) - m0 * np.array([np.cos(a0), np.sin(a0)])
+    mc = e.T @ e / n                                     # second moments about the truth
+    truth = read_measurements(pd.DataFrame([dict(kind="v_phasor", bus=1, value=m0, angle=a0,
+                                                 sigma=s_m, sigma_angle=s_a, unit="pu rad")]),
+                              net)
+    s1, s2, rho = truth.sigma[0], truth.sigma[1], truth.rho[1]
+    C = np.array([[s1 * s1, rho * s1 * s2], [rho * s1 * s2, s2 * s2]])
+    R = np.array([[np.cos(a0), -np.sin(a0)], [np.sin(a0), np.cos(a0)]])
+    np.testing.assert_allclose(np.diag(R.T @ C @ R), np.diag(R.T @ mc @ R), rtol=0.05)
+    keep = slice(0, 4000)
+    frame = pd.DataFrame(dict(kind="v_phasor", bus=1 + np.arange(4000) % 14,
+                              value=m[keep], angle=a[keep], sigma=s_m, sigma_angle=s_a,
+                              unit="pu rad"))
+    ms = read_measurements(frame, net)
+    u, v = e[keep, 0] / ms.sigma[0::2], e[keep, 1] / ms.sigma[1::2]
+    r = ms.rho[1::2]
+    chi = (u * u - 2 * r * u * v + v * v) / (1 - r * r)
+    assert abs(chi.mean() - 2) < 0.3, chi.mean()

@@ -58,3 +58,41 @@ def test_a_bus_meter_with_a_circuit_is_refused(case30):
         read_measurements(frame, case30)
     ms = read_measurements(frame.drop(columns=["circuit"]), case30)
     assert ms.value.tolist() == [21.7 / 100]
+
+
+def test_a_header_ending_in_a_comma_or_a_title_line_is_named_not_the_data_row(tmp_path,
+                                                                              case30):
+    """The cell count check blamed the data rows: under a header ending in a comma (an
+    unnamed 6th column) 'row 0 has 5 cells, the header 6: a cell left out', and under a
+    title line ('# meters', one cell) 'row 0 has 5 cells, the header 1: a comma at the end
+    of the line?'; before that check both were refused naming the header's cell."""
+    body = "p_inj,2,21.7,1,MW\np_inj,3,-2.4,1,MW\n"
+    path = tmp_path / "m.csv"
+    path.write_text("kind,bus,value,sigma,unit,\n" + body)
+    with pytest.raises(MeasurementError, match=r"the header of m\.csv \(line 1\) ends in a "
+                                               r"comma .*row 0 \(line 2\) has 5 cells"):
+        read_measurements(path, case30)
+    path.write_text("# meters\nkind,bus,value,sigma,unit\n" + body)
+    with pytest.raises(MeasurementError, match=r"unknown column\(s\) \['# meters'\]"):
+        read_measurements(path, case30)
+
+
+def test_csv_dialects_the_docs_allow_read_the_same_values(tmp_path, case30):
+    """A UTF-8 byte-order mark, CRLF line ends, blank lines, quoted names and cells (a
+    quoted cell with a line break is one cell, its next row on the line after), blanks after
+    the commas: each file reads as 21.7 MW and -2.4 MW on 100 MVA (by hand)."""
+    plain = "kind,bus,value,sigma,unit\np_inj,2,21.7,1,MW\np_inj,3,-2.4,1,MW\n"
+    texts = {"bom": "\ufeff" + plain, "crlf": plain.replace("\n", "\r\n"),
+             "blank": plain.replace("MW\n", "MW\n\n  \n"),
+             "quoted": '"kind","bus","value","sigma","unit"\n"p_inj",2,21.7,1,"MW"\n'
+                       '"p_inj",3,-2.4,1, "MW"\n',
+             "spaces": plain.replace(",", ", ")}
+    for name, text in texts.items():
+        path = tmp_path / f"{name}.csv"
+        path.write_bytes(text.encode("utf-8"))
+        ms = read_measurements(path, case30)
+        assert ms.value.tolist() == [21.7 / 100, -2.4 / 100], name
+    path = tmp_path / "multiline.csv"
+    path.write_text('kind,bus,value,sigma,unit\np_inj,2,21.7,1,"M\nW"\np_inj,3,-2.4,1\n')
+    with pytest.raises(MeasurementError, match=r"row 1 of multiline\.csv \(line 4\) has 4"):
+        read_measurements(path, case30)

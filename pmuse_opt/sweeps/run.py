@@ -492,6 +492,10 @@ def run_sweep(spec, out, *, workers=None, scheduler=None, client=None, chunk_siz
         if not isinstance(client, Client):
             raise SweepError(f"`client` must be a distributed.Client; got "
                              f"{type(client).__name__}")
+        if client.status != "running":  # a closed one raised a bare KeyError: 'workers'
+            raise SweepError(f"`client` is a distributed.Client that is not running (status "
+                             f"{client.status!r}: closed, or its `with` block has ended); "
+                             f"pass an open client")
     if not isinstance(out, (str, os.PathLike)):
         raise SweepError(f"`out` must be a directory path; got {out!r}")
     spec = load_spec(spec)

@@ -250,6 +250,21 @@ def test_unreachable_scheduler_is_a_sweep_error(tmp_path, capsys):
             run_sweep(SMALL, tmp_path / "c", scheduler=address, connect_timeout=bad)
 
 
+def test_a_closed_client_is_a_sweep_error_before_any_run(tmp_path):
+    """A Client used after its ``with`` block (as ``Estimator.series`` now refuses one):
+    a bare ``KeyError: 'workers'`` escaped from ``scheduler_info`` after the spec was
+    loaded and ``spec.json`` written; now a SweepError before anything is written."""
+    pytest.importorskip("distributed")
+    from distributed import Client, LocalCluster
+
+    with LocalCluster(n_workers=1, processes=False, dashboard_address=None) as cluster:
+        with Client(cluster) as client:
+            pass
+        with pytest.raises(SweepError, match="not running"):
+            run_sweep(SMALL, tmp_path / "a", client=client, progress=False)
+    assert not (tmp_path / "a").exists()
+
+
 def test_the_latest_chunk_wins_in_number_order(tmp_path):
     import pyarrow as pa
     import pyarrow.parquet as pq
