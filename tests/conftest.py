@@ -56,3 +56,13 @@ from hypothesis import settings as _hyp_settings  # noqa: E402
 
 _hyp_settings.register_profile("pmuse", derandomize=True, deadline=None)
 _hyp_settings.load_profile("pmuse")
+
+
+def dense_covariance(ms):
+    """The measurement covariance R written densely from ``sigma``, ``partner`` and ``rho``
+    (a correlated pair's off-diagonal ``rho sigma_i sigma_p``): the tests' reference."""
+    R = np.diag(ms.sigma ** 2)
+    for i in np.flatnonzero(ms.partner >= 0):
+        p = ms.partner[i]
+        R[i, p] = R[p, i] = ms.rho[i] * ms.sigma[i] * ms.sigma[p]
+    return R

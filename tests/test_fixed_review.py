@@ -20,7 +20,7 @@ from scipy.optimize import least_squares
 import pmuse_opt as po
 from pmuse_opt.errors import SolverError
 
-from .conftest import case_truth
+from .conftest import case_truth, dense_covariance
 
 crlb_module = importlib.import_module("pmuse_opt.crlb")
 
@@ -58,19 +58,11 @@ def _jacobian(h, V, step=1e-6):
     return np.column_stack(cols)
 
 
-def _covariance(ms):
-    R = np.diag(ms.sigma ** 2)
-    for i in np.flatnonzero(ms.partner >= 0):
-        p = ms.partner[i]
-        R[i, p] = R[p, i] = ms.rho[i] * ms.sigma[i] * ms.sigma[p]
-    return R
-
-
 def _reference_std(net, ms, V, held):
     """|V| and angle standard deviations with the coordinates ``held`` known (at ``V``)."""
     N = net.n_bus
     J = _jacobian(_pypower_h(net, ms), V)
-    R = _covariance(ms)
+    R = dense_covariance(ms)
     precise = ms.sigma < 1e-6 * np.median(ms.sigma)
     keep = ~precise
     F = J[keep].T @ np.linalg.inv(R[np.ix_(keep, keep)]) @ J[keep]

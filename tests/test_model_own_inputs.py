@@ -8,6 +8,7 @@ import pytest
 
 import pmuse_opt as po
 from pmuse_opt.errors import MeasurementError
+from .conftest import dense_covariance
 
 
 def _pair_set():
@@ -24,14 +25,6 @@ def _pair_set():
     return po.MeasurementSet.from_records(recs)
 
 
-def _dense_whitening(ms):
-    C = np.diag(ms.sigma ** 2)
-    for i in np.flatnonzero(ms.partner >= 0):
-        p = ms.partner[i]
-        C[i, p] = C[p, i] = ms.rho[i] * ms.sigma[i] * ms.sigma[p]
-    return C
-
-
 def test_model_targets_of_own_readings_whiten_as_the_dense_covariance():
     ms = _pair_set()
     net = po.load_case("case14")
@@ -40,7 +33,7 @@ def test_model_targets_of_own_readings_whiten_as_the_dense_covariance():
     model = po.build_model(net, ms).with_target(po.model_targets(ms, values))
     plain = po.build_model(net, ms.replace(partner=np.full(len(ms), -1), rho=np.zeros(len(ms))))
     z = np.r_[net.flat_state(), 1.0] + np.r_[0.01 * rng.normal(size=2 * net.n_bus), 0.0]
-    C = _dense_whitening(ms)
+    C = dense_covariance(ms)
     r = values - plain.evaluate(z)
     # the whitened residuals' squared norm is r^T C^-1 r whatever the row order of a pair
     got = (model.b - model.evaluate(z)) / ms.sigma

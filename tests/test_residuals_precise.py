@@ -67,6 +67,13 @@ def test_bad_data_with_zero_injections(zi_case):
     assert rep.bad == (k,)
 
 
+def _weighted_jacobian(net, ms, res, nr):
+    """``W H`` at the estimate on the analysis's free coordinates, dense."""
+    model = po.build_model(net, ms)
+    free = np.setdiff1d(np.arange(model.n), nr.dropped)
+    return model.jacobian(np.append(res.x, 1.0), free).toarray() / ms.sigma[:, None]
+
+
 def _deleted_statistic(A, C, eps):
     """The standardised prediction of each constraint from the others (dense): without
     row k of C the step is y_k = E_k A^T eps, E_k on null(C without k), and
@@ -107,9 +114,7 @@ def test_precise_rows_have_normalised_lagrange_multipliers(zi_case, wrong):
     ms = ms.replace(value=v)
     res = po.estimate(net, ms)
     nr = normalised_residuals(net, ms, res)
-    model = po.build_model(net, ms)
-    free = np.setdiff1d(np.arange(model.n), nr.dropped)
-    J = model.jacobian(np.append(res.x, 1.0), free).toarray() / ms.sigma[:, None]
+    J = _weighted_jacobian(net, ms, res, nr)
     ref = _deleted_statistic(J[~p], J[p], nr.residual[~p])
     np.testing.assert_allclose(nr.normalised[p], ref, rtol=1e-8)
     if wrong:
@@ -123,9 +128,7 @@ def test_correlations_with_precise_rows_are_those_of_their_multipliers(zi_case):
     res = po.estimate(net, ms)
     nr = normalised_residuals(net, ms, res)
     p = precise_rows(1.0 / ms.sigma)
-    model = po.build_model(net, ms)
-    free = np.setdiff1d(np.arange(model.n), nr.dropped)
-    J = model.jacobian(np.append(res.x, 1.0), free).toarray() / ms.sigma[:, None]
+    J = _weighted_jacobian(net, ms, res, nr)
     ref = _dense_correlations(J[~p], J[p])
     order = np.r_[np.flatnonzero(~p), np.flatnonzero(p)]
     for local in (0, 7, int((~p).sum()), int((~p).sum()) + 1):
@@ -222,9 +225,7 @@ def test_multiplier_field_is_nan_where_the_kkt_multipliers_are_not_unique():
     res = po.estimate(net, ms)
     nr = normalised_residuals(net, ms, res)
     p = precise_rows(1.0 / ms.sigma)
-    model = po.build_model(net, ms)
-    free = np.setdiff1d(np.arange(model.n), nr.dropped)
-    J = model.jacobian(np.append(res.x, 1.0), free).toarray() / ms.sigma[:, None]
+    J = _weighted_jacobian(net, ms, res, nr)
     A, C = J[~p], J[p]
     C = C / np.linalg.norm(C, axis=1)[:, None] * np.median(np.linalg.norm(A, axis=1))
     g = A.T @ nr.residual[~p]
