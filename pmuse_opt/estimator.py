@@ -74,6 +74,9 @@ __all__ = ["Estimator", "EstimationResult", "SeriesResult", "CONNECT_TIMEOUT"]
 
 #: seconds :meth:`Estimator.series` waits for a ``scheduler`` address to answer
 CONNECT_TIMEOUT = 30.0
+#: the longest ``connect_timeout`` (s): a day; beyond, the event loop's and the thread's
+#: timers overflow (1e12 raised OverflowError)
+CONNECT_TIMEOUT_MAX = 86400.0
 
 
 @dataclass(frozen=True)
@@ -774,7 +777,7 @@ class Estimator:
         chunk : int, optional
             Snapshots per task with a scheduler; default ``ceil(T / workers)``.
         connect_timeout : float
-            Seconds to wait for a ``scheduler`` address to answer.
+            Seconds to wait for a ``scheduler`` address to answer (at most a day).
 
         Returns
         -------
@@ -799,9 +802,9 @@ class Estimator:
                                   or not isinstance(chunk, (int, np.integer)) or chunk < 1):
             raise SolverError(f"`chunk` must be a positive integer (snapshots per task) or "
                               f"None; got {chunk!r}")
-        if not (_is_number(connect_timeout) and 0 < connect_timeout < math.inf):
-            raise SolverError(f"`connect_timeout` must be a positive number of seconds; got "
-                              f"{connect_timeout!r}")
+        if not (_is_number(connect_timeout) and 0 < connect_timeout <= CONNECT_TIMEOUT_MAX):
+            raise SolverError(f"`connect_timeout` must be a positive number of seconds, at "
+                              f"most {CONNECT_TIMEOUT_MAX:g} (a day); got {connect_timeout!r}")
         if scheduler is not None and self._options.get("callback") is not None:
             raise SolverError("the `callback` option runs in this process: it cannot go to "
                               "Dask workers; run the series without `scheduler`")

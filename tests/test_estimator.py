@@ -244,6 +244,9 @@ def test_bad_arguments_are_solver_errors_naming_them(c30):
         (lambda: est.series(good, scheduler="tcp://x:1", chunk=0), "`chunk`"),
         (lambda: est.series(good, scheduler=42), "`scheduler`"),
         (lambda: est.series(good, scheduler="tcp://x:1", connect_timeout=-1), "`connect_timeout`"),
+        # beyond a day: the timers overflowed (OverflowError, not the project's error)
+        (lambda: est.series(good, scheduler="tcp://x:1", connect_timeout=1e12),
+         "`connect_timeout`.*at most 86400"),
         (lambda: est.series(good).to_parquet(3), "`path`"),
         (lambda: Estimator(net, ms, callback=print).series(good, scheduler="tcp://x:1"),
          "`callback`"),

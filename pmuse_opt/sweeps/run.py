@@ -44,7 +44,7 @@ from ..build import build_model, voltage_to_state
 from ..crlb import crlb
 from ..errors import SweepError
 from ..estimate import estimate
-from ..estimator import connect
+from ..estimator import CONNECT_TIMEOUT_MAX, connect
 from ..measurements import measurement_values, synthesize
 from .spec import Run, case_truth, load_spec, pmu_buses
 
@@ -482,9 +482,9 @@ def run_sweep(spec, out, *, workers=None, scheduler=None, client=None, chunk_siz
     if not isinstance(chunk_size, int) or isinstance(chunk_size, bool) or chunk_size < 1:
         raise SweepError(f"`chunk_size` must be a positive integer; got {chunk_size!r}")
     if (isinstance(connect_timeout, bool) or not isinstance(connect_timeout, (int, float))
-            or not (0 < connect_timeout < math.inf)):
-        raise SweepError(f"`connect_timeout` must be a positive number of seconds; got "
-                         f"{connect_timeout!r}")
+            or not (0 < connect_timeout <= CONNECT_TIMEOUT_MAX)):
+        raise SweepError(f"`connect_timeout` must be a positive number of seconds, at most "
+                         f"{CONNECT_TIMEOUT_MAX:g} (a day); got {connect_timeout!r}")
     for name, flag in (("progress", progress), ("retry_errors", retry_errors)):
         if not isinstance(flag, (bool, np.bool_)):
             raise SweepError(f"`{name}` must be True or False; got {flag!r}")

@@ -245,7 +245,7 @@ def test_unreachable_scheduler_is_a_sweep_error(tmp_path, capsys):
                  "--connect-timeout", "0.5", "--no-progress"]) == 2
     err = capsys.readouterr().err
     assert f"'{address}' did not answer within 0.5 s" in err and "Traceback" not in err
-    for bad in (0, -1, float("nan"), "5", True):
+    for bad in (0, -1, float("nan"), "5", True, 1e12):   # 1e12: OverflowError before
         with pytest.raises(SweepError, match="`connect_timeout`"):
             run_sweep(SMALL, tmp_path / "c", scheduler=address, connect_timeout=bad)
 
