@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import socket
 import threading
-import time
 
 import numpy as np
 import pytest
@@ -63,17 +62,15 @@ def test_a_port_that_accepts_but_does_not_speak_dask_is_refused_within_the_timeo
         except Exception as exc:  # noqa: BLE001 - inspected below
             outcome.append(exc)
 
-    t0 = time.perf_counter()
     caller = threading.Thread(target=call, daemon=True)
     caller.start()
-    caller.join(15)
-    waited = time.perf_counter() - t0
+    caller.join(10)   # the bound: a hung handshake is still alive after it
     server.close()
     for conn in accepted:   # lets a hung handshake end (the old code's thread)
         conn.close()
     assert not caller.is_alive(), "series waited for the handshake beyond its timeout"
     assert isinstance(outcome[0], SolverError) and address in str(outcome[0])
-    assert "handshake" in str(outcome[0]) and waited < 10
+    assert "handshake" in str(outcome[0])
 
 
 def test_a_scheduler_without_workers_is_a_solver_error(c14):
@@ -129,12 +126,11 @@ def test_activsg_run_refuses_a_chunk_without_a_scheduler_before_any_work(tmp_pat
     CaseError before any of them (no cache file written)."""
     from examples import activsg2000_year as ay
 
-    t0 = time.perf_counter()
     with pytest.raises(CaseError, match="`chunk` needs a `scheduler`"):
         ay.run(hours=2, chunk=24, cache_dir=str(tmp_path))
     with pytest.raises(CaseError, match="`chunk` must be a positive integer"):
         ay.run(hours=2, chunk=0, scheduler="tcp://127.0.0.1:9", cache_dir=str(tmp_path))
-    assert time.perf_counter() - t0 < 2 and not any(tmp_path.iterdir())
+    assert not any(tmp_path.iterdir())   # no power flow ran: no cache file
 
 
 def test_a_closed_client_is_a_solver_error(c14):

@@ -88,7 +88,8 @@ def test_starts_whose_lifting_overflows_do_not_escape(equations, variables):
     assert np.isin(overflow, res.failed).all() and not res.solver_success[overflow].any()
     if isinstance(equations, str):  # Sturm's count against sympy's real roots
         x = sympy.Symbol("x")
-        ref = sympy.real_roots(sympy.Poly(sympy.sympify(equations.replace("1e154", "10**154")), x))
+        # x**3 + 10**154 x**2 - 1, its exact coefficients (no string evaluated)
+        ref = sympy.real_roots(sympy.Poly([1, 10**154, 0, -1], x))
         assert res.expected == len(ref) == 3
         assert res.complete is False
     for root in res.roots[res.certified]:    # none is spurious
