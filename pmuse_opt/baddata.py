@@ -57,6 +57,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import stats
 
+from .build import slack_frame, voltage_to_state
 from .errors import BadDataError, NotObservableError, PmuseError
 from .estimate import EstimationResult, estimate
 from .estimator import Estimator
@@ -287,12 +288,8 @@ def _warm_start(net, measurements: MeasurementSet, x: np.ndarray) -> np.ndarray:
     (every measurement is rotation invariant, and estimate fixes v_im = 0 there)."""
     if measurements.has_phasor:
         return x
-    N, s = net.n_bus, net.slack_index
-    V = x[:N] + 1j * x[N:]
-    if V[s] == 0:
-        return x
-    V = V * np.exp(-1j * np.angle(V[s]))
-    return np.concatenate([V.real, V.imag])
+    N = net.n_bus
+    return voltage_to_state(slack_frame(x[:N] + 1j * x[N:], net.slack_index))
 
 
 def identify_bad_data(net, measurements: MeasurementSet, *, alpha: float = 0.01,

@@ -28,7 +28,7 @@ from .quadratic import QuadraticModel
 
 # measurement_values lives beside KINDS (pmuse_opt.measurements); re-exported here.
 __all__ = ["build_model", "model_targets", "measurement_values", "state_to_voltage",
-           "voltage_to_state", "start_state"]
+           "voltage_to_state", "start_state", "slack_frame"]
 
 
 def voltage_to_state(V) -> np.ndarray:
@@ -37,6 +37,17 @@ def voltage_to_state(V) -> np.ndarray:
     with :class:`ModelError` naming ``V``."""
     V = _numeric_vector(V, "V", "an array of bus voltages", "iufc")
     return np.concatenate([V.real, V.imag]).astype(float)
+
+
+def slack_frame(V, s: int) -> np.ndarray:
+    """``V`` (complex bus voltages) rotated so that bus ``s`` (the slack) is real and
+    non-negative: the frame the solvers use without PMU phasors (the Estimator's step 1
+    of its reference).  A new array; ``V`` itself where ``V[s]`` is 0."""
+    V = np.array(V, dtype=complex)
+    if V[s] != 0:
+        V *= np.exp(-1j * np.angle(V[s]))
+        V[s] = abs(V[s])
+    return V
 
 
 def state_to_voltage(v) -> np.ndarray:

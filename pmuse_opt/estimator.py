@@ -60,7 +60,7 @@ from functools import cached_property
 
 import numpy as np
 
-from .build import (_model_targets, build_model, start_state, state_to_voltage,
+from .build import (_model_targets, build_model, slack_frame, start_state, state_to_voltage,
                     voltage_to_state)
 from .errors import NotObservableError, SolverError
 from .measurements import SIGMA_MAX, SIGMA_MIN, SQUARED_KINDS, MeasurementSet, float_or_inf
@@ -125,12 +125,11 @@ class EstimationResult(SolveResult):
             return _bus_table(self.net, self.V)
         V, fixed = self.V, self.info.get("fixed", ())
         s = self.net.slack_index
-        if self.info.get("reference_angle") is not None and abs(V[s]) > 0:
+        if self.info.get("reference_angle") is not None:
             # the solver's frame (slack angle 0), where the fixed coordinates were held
             # (info["fixed"], the reference's v_im included); |V| and angle spreads are
             # the same in every frame
-            V = V * np.exp(-1j * np.angle(V[s]))
-            V[s] = abs(V[s])
+            V = slack_frame(V, s)
         try:
             bound = crlb(self.net, self.measurement_set, V, reference=self.reference,
                          fixed=fixed)
@@ -663,10 +662,7 @@ class Estimator:
         """Step 1 of the reference (module docstring): the state ``x`` rotated so that the
         slack's angle is 0, its ``v_im`` set to 0."""
         N, s = self.net.n_bus, self.net.slack_index
-        V0 = x[:N] + 1j * x[N:]
-        if abs(V0[s]) > 0:
-            V0 = V0 * np.exp(-1j * np.angle(V0[s]))
-        x = voltage_to_state(V0)
+        x = voltage_to_state(slack_frame(x[:N] + 1j * x[N:], s))
         x[N + s] = 0.0
         return x
 
@@ -716,10 +712,8 @@ class Estimator:
         if not self._user_fixed:
             return crlb(self.net, self.layout, V, reference=self.reference, model=self.model)
         V = check_bus_voltages(self.net, V, SolverError)
-        s = self.net.slack_index
-        if self._fix and abs(V[s]) > 0:
-            V = V * np.exp(-1j * np.angle(V[s]))
-            V[s] = abs(V[s])
+        if self._fix:
+            V = slack_frame(V, self.net.slack_index)
         return crlb(self.net, self.layout, V, reference=self.reference, model=self.model,
                     fixed=self._user_fixed)
 

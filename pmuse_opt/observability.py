@@ -77,7 +77,7 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components, maximum_bipartite_matching
 
-from .build import build_model, pair_whitening, start_state
+from .build import build_model, pair_whitening, slack_frame, start_state
 from .errors import ModelError, ObservabilityError
 from .measurements import PHASOR_KINDS, SIGMA_MAX, SIGMA_MIN, SQUARED_KINDS, MeasurementSet
 from .network import _is_number
@@ -383,9 +383,7 @@ def _check_inputs(net, measurements, x0, reference):
     fix = reference == "slack" or (reference == "auto" and not measurements.has_phasor)
     s = net.slack_index
     if fix:  # as estimate starts: x0 rotated so that the slack's angle is 0, then v_im = 0
-        V0 = x[:N] + 1j * x[N:]
-        if abs(V0[s]) > 0:
-            V0 = V0 * np.exp(-1j * np.angle(V0[s]))
+        V0 = slack_frame(x[:N] + 1j * x[N:], s)
         x = np.concatenate([V0.real, V0.imag])
         x[N + s] = 0.0
         if x[s] == 0.0:

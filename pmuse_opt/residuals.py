@@ -47,7 +47,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .build import model_for, model_targets
+from .build import model_for, model_targets, slack_frame, voltage_to_state
 from .errors import BadDataError, NotObservableError
 from .measurements import MeasurementSet
 from .network import Network
@@ -137,7 +137,6 @@ class NormalisedResiduals:
             Ev = self._inverse.solver.solve(v)
             return Ev if self._W is None else Ev - self._W @ (self._W.T @ v)
 
-        col = np.zeros(m)
         if precise[i]:
             k = int(np.count_nonzero(precise[:i]))   # its place among the precise rows
             P = Q / np.sqrt(lam)
@@ -198,11 +197,7 @@ def _solver_frame(net, measurements: MeasurementSet, x: np.ndarray, fixed, info)
     N, s = net.n_bus, net.slack_index
     if not {int(f) for f in np.asarray(fixed, dtype=np.int64).ravel()} - {s, N + s}:
         return x   # only the reference: a null direction, any frame (_reference_columns)
-    V = x[:N] + 1j * x[N:]
-    if V[s] == 0:
-        return x
-    V = V * np.exp(-1j * np.angle(V[s]))
-    return np.concatenate([V.real, V.imag])
+    return voltage_to_state(slack_frame(x[:N] + 1j * x[N:], s))
 
 
 def _same_set(a: MeasurementSet, b: MeasurementSet) -> bool:
