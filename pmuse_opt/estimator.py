@@ -224,6 +224,9 @@ class SeriesResult:
     seconds : ndarray of float, shape (T,)
         Wall time of each snapshot's estimate (with a scheduler, on its Dask worker).
     bus_ids : ndarray of int, shape (N,)
+    missing : ndarray of int, shape (T,)
+        The number of missing readings (NaN values) of each snapshot, left out of its
+        estimate; a snapshot they leave unobservable has status -5, ``V`` NaN.
     """
 
     V: np.ndarray = field(repr=False)
@@ -233,6 +236,7 @@ class SeriesResult:
     cost: np.ndarray = field(repr=False)
     seconds: np.ndarray = field(repr=False)
     bus_ids: np.ndarray = field(repr=False)
+    missing: np.ndarray = field(repr=False)
 
     def __len__(self) -> int:
         return int(self.V.shape[0])
@@ -282,6 +286,10 @@ class SeriesResult:
                 from None
         return path
 
+
+#: how many missing-reading patterns (their Estimators) :meth:`Estimator.series` keeps
+#: at once within a call; an older pattern that comes back is built again
+MISSING_PATTERNS = 16
 
 #: median ``|V|`` (p.u.) below which a converged estimate is the trivial stationary point
 #: ``V = 0`` of the quadratic measurement functions, reported as ``success=False``
@@ -504,7 +512,8 @@ class Estimator:
 
     def _checked_values(self, values, T: int | None = None):
         """``values`` as a float array of shape (m,) (or (T, m) when ``T`` is given:
-        any T >= 1), finite, squared magnitudes >= 0; else SolverError naming it."""
+        any T >= 1), finite or NaN (a missing reading), squared magnitudes >= 0; else
+        SolverError naming it."""
         m = len(self.layout)
         a = _real_array(self.layout.aligned(values, "values", SolverError), "values")
         if T is None and a.shape != (m,):
@@ -513,7 +522,8 @@ class Estimator:
         if T is not None and (a.ndim != 2 or a.shape[1] != m or a.shape[0] < 1):
             raise SolverError(f"`values` must have shape (T, {m}), T >= 1: one row of the {m} "
                               f"meters' values per snapshot; got shape {a.shape}")
-        self._refuse(~np.isfinite(a), a, "`values` must be finite; entry {at} ({meter}) is {got}")
+        self._refuse(np.isinf(a), a, "`values` must be finite (NaN marks a missing reading); "
+                     "entry {at} ({meter}) is {got}")
         if self._squared is None:  # rows holding squared magnitudes (first new values)
             self._squared = np.isin(self.layout.kind, SQUARED_KINDS)
         self._refuse(self._squared & (a < 0), a, "`values` entry {at} ({meter}) is a squared "
@@ -563,7 +573,11 @@ class Estimator:
         Parameters
         ----------
         values : array_like, shape (m,), optional
-            The meters' values (per unit, the layout's order); default the layout's.
+            The meters' values (per unit, the layout's order); default the layout's.  NaN
+            marks a missing reading: the estimate is then that of an Estimator of the layout
+            without those rows (its ``measurement_set`` has only the others; see
+            :meth:`series`), and NotObservableError names them where they leave the state
+            undetermined.
         sigma : array_like, shape (m,), optional
             Their standard deviations; default the layout's.
         x0 : "flat", "warm" or array_like
@@ -594,6 +608,13 @@ class Estimator:
         sig = None if sigma is None else self._checked_sigma(sigma)
         warm = isinstance(x0, str) and x0 == "warm" and self._warm()
         x = self._start_of(x0)
+        miss = np.isnan(vals)
+        if miss.any():
+            sub = self._without(miss)
+            keep = ~miss
+            self.last = sub.estimate(vals[keep], None if sig is None else sig[keep],
+                                     x0=state_to_voltage(x))
+            return self.last
         model, w = self._target(vals, sig)
         ms = lay if values is None and sigma is None else lay.replace(
             value=vals, sigma=lay.sigma if sig is None else sig)
@@ -604,6 +625,37 @@ class Estimator:
                                      bus_ids=self.net.bus_ids.copy(), net=self.net,
                                      measurement_set=ms, reference=self.reference)
         return self.last
+
+    def _without(self, miss: np.ndarray, layout: MeasurementSet | None = None):
+        """The Estimator of ``layout`` (default the layout) without the rows ``miss`` (a
+        snapshot's missing readings): same network, method, reference and options, its own
+        model, plan and observability verdict, taken here at the flat start as
+        :func:`pmuse_opt.estimate` of those rows takes it (at a warm start a reading can
+        seem to determine what it does not at flat: Q readings the angle of a bus whose P
+        reading is missing).  A correlated pair that lost one row keeps the other as an
+        ordinary meter with its own sigma (:meth:`MeasurementSet.subset`).
+        NotObservableError, named, where the rows left do not determine the state."""
+        lay = self.layout if layout is None else layout
+        if miss.all():
+            raise NotObservableError(f"{self._missing_note(miss)}: no reading is left",
+                                     deficiency=2 * self.net.n_bus)
+        sub = Estimator(self.net, lay.subset(~miss), **self._settings())
+        if sub.check_observability:
+            flat = self.net.flat_state()
+            try:
+                sub._check(sub.model, sub.weights, sub._in_frame(flat) if sub._fix else flat,
+                           list(sub._fixed), sub.plan)
+            except NotObservableError as exc:
+                raise NotObservableError(f"{self._missing_note(miss)}: {exc}",
+                                         deficiency=exc.deficiency, report=exc.report) from None
+        return sub
+
+    def _missing_note(self, miss: np.ndarray) -> str:
+        """Which readings of a snapshot are missing, for an error message."""
+        at = np.flatnonzero(miss)
+        names = ", ".join(self.layout.describe(int(i)) for i in at[:5])
+        return (f"without the snapshot's {at.size} missing reading(s) (NaN values) "
+                f"{names}{' ...' if at.size > 5 else ''}")
 
     def _solve(self, model, w, x, warm: bool = False):
         """Steps 1-3 of the reference around one solve from the state ``x`` (``warm``: a
@@ -746,15 +798,19 @@ class Estimator:
             is wrong once the phasor's angle has turned far from the layout's (a user
             review: 1.2 rad off, MSE 1.18x the bound against 1.055x estimated one by one);
             for such a stream estimate each snapshot's own ``read_measurements`` set.
+            NaN marks a missing reading: the snapshot is estimated without it, by an
+            Estimator of the layout without those rows (built once per pattern of missing
+            readings, the latest :data:`MISSING_PATTERNS` kept within the call), which
+            checks their observability: where they leave the state undetermined (a
+            critical reading, ``check_observability(...).critical``, or every reading of a
+            region) the snapshot has status -5, ``success`` False and ``V`` NaN, and the
+            next one starts from the last estimate.  A correlated pair with one row
+            missing keeps the other as an ordinary meter with its own sigma; a snapshot
+            without any PMU phasor left is given in the slack's reference, as
+            :func:`pmuse_opt.estimate` of those rows gives it.
         sigma : array_like, shape (m,) or (T, m), optional
             Standard deviations for every snapshot, or one row per snapshot; default the
-            layout's.  A reading missing from a snapshot (``values`` must be finite) is
-            left out in effect by a sigma 1e6 times the others' in its row (its weight is
-            then below their rounding); for a correlated pair give both rows the large
-            sigma (the whitened second row keeps weighing its partner by ``rho``).  Not a
-            critical reading (``check_observability(...).critical``): without it the state
-            is not determined, so its value is still fitted exactly, whatever its sigma,
-            and the snapshot's estimate follows the placeholder with ``success`` True.
+            layout's (finite, also at a missing reading).
         x0 : "warm" or "flat"
             ``"warm"``: each snapshot starts from the previous one's estimate (the first,
             and one after a non-finite estimate or one near the trivial point ``V = 0``,
@@ -819,25 +875,53 @@ class Estimator:
         if not per_row and self._new_forms(sig):
             lay = self.layout.replace(sigma=sig)
             shared = lay, build_model(self.net, lay), 1.0 / sig
+        missing = np.isnan(vals)
+        # the Estimators of this call's missing-reading patterns (None: not observable),
+        # the latest MISSING_PATTERNS of them
+        subs: dict[bytes, Estimator | None] = {}
         with _progress_bar(progress, T) as bar:
             for t in range(T):
                 t0 = time.perf_counter()
-                if shared is None:
-                    model, w = self._target(vals[t], sig[t] if per_row else sig)
+                miss = missing[t]
+                est, keep = self, slice(None)
+                if miss.any():
+                    key = miss.tobytes()
+                    if key not in subs:
+                        if len(subs) >= MISSING_PATTERNS:
+                            del subs[next(iter(subs))]
+                        try:
+                            subs[key] = self._without(miss, None if shared is None
+                                                      else shared[0])
+                        except NotObservableError:
+                            subs[key] = None
+                    est, keep = subs[key], ~miss
+                xs = None
+                if est is not None:
+                    sig_t = sig[t] if per_row else sig
+                    if est is not self:
+                        model, w = est._target(vals[t][keep], None if shared is not None
+                                               or sig_t is None else sig_t[keep])
+                    elif shared is None:
+                        model, w = self._target(vals[t], sig_t)
+                    else:
+                        model, w = shared[1].with_target(
+                            _model_targets(shared[0], vals[t])), shared[2]
+                    xs, res, _ = est._solve(model, w, x, warm)
+                if xs is None:  # the missing readings leave the state undetermined
+                    rows.append((np.full(N, np.nan + 1j * np.nan), False, -5, 0, np.nan,
+                                 time.perf_counter() - t0, int(miss.sum())))
                 else:
-                    model, w = shared[1].with_target(_model_targets(shared[0], vals[t])), \
-                        shared[2]
-                xs, res, _ = self._solve(model, w, x, warm)
-                rows.append((xs[:N] + 1j * xs[N:], res.success, res.status, res.nit, res.cost,
-                             time.perf_counter() - t0))
-                if x0 == "warm":
-                    warm = _can_warm(xs)
-                    x = xs if warm else flat
+                    rows.append((xs[:N] + 1j * xs[N:], res.success, res.status, res.nit,
+                                 res.cost, time.perf_counter() - t0, int(miss.sum())))
+                    if x0 == "warm":
+                        warm = _can_warm(xs)
+                        x = xs if warm else flat
                 bar.update(1)
-        V, success, status, nit, cost, secs = (np.array(c) for c in zip(*rows))
-        return SeriesResult(V=V, success=success.astype(bool), status=status.astype(np.int64),
-                            nit=nit.astype(np.int64), cost=cost.astype(float), seconds=secs,
-                            bus_ids=self.net.bus_ids.copy())
+        V, success, status, nit, cost, secs, nmiss = (np.array(c) for c in zip(*rows))
+        return SeriesResult(V=V.astype(complex), success=success.astype(bool),
+                            status=status.astype(np.int64), nit=nit.astype(np.int64),
+                            cost=cost.astype(float), seconds=secs,
+                            bus_ids=self.net.bus_ids.copy(), missing=nmiss.astype(np.int64))
 
     def _series_dask(self, vals, sig, x0, progress, scheduler, chunk, timeout) -> SeriesResult:
         """Chunks of snapshots as Dask tasks (arguments validated)."""
@@ -890,7 +974,8 @@ class Estimator:
                 own.close()
         ordered = [parts[a] for a in starts]
         return SeriesResult(**{f: np.concatenate([getattr(p, f) for p in ordered])
-                               for f in ("V", "success", "status", "nit", "cost", "seconds")},
+                               for f in ("V", "success", "status", "nit", "cost", "seconds",
+                                         "missing")},
                             bus_ids=self.net.bus_ids.copy())
 
 

@@ -175,6 +175,7 @@ def test_series_on_a_dask_cluster_equals_serial(c30):
 
     net, V = c30
     sets, values = _series_data(net, V, 6)
+    values[3, 4] = np.nan   # a missing reading: the workers estimate without it too
     est = Estimator(net, sets[0])
     serial = est.series(values, x0="warm")
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
@@ -188,6 +189,7 @@ def test_series_on_a_dask_cluster_equals_serial(c30):
     np.testing.assert_allclose(par.V, serial.V, rtol=0, atol=1e-8)
     np.testing.assert_allclose(default.V, serial.V, rtol=0, atol=1e-8)
     assert par.success.all() and par.V.shape == serial.V.shape
+    np.testing.assert_array_equal(par.missing, [0, 0, 0, 1, 0, 0])
 
 
 def test_unreachable_scheduler_is_a_solver_error(c30):
@@ -225,7 +227,7 @@ def test_bad_arguments_are_solver_errors_naming_them(c30):
         (lambda: Estimator(net, ms, reference_angle="0"), "`reference_angle`"),
         (lambda: Estimator(net, ms, check_observability=1), "`check_observability`"),
         (lambda: est.estimate(ms.value[:-1]), r"`values` must have one entry per meter"),
-        (lambda: est.estimate(np.where(np.arange(m) == 3, np.nan, ms.value)),
+        (lambda: est.estimate(np.where(np.arange(m) == 3, -np.inf, ms.value)),
          "`values` must be finite"),
         (lambda: est.estimate(np.where(np.arange(m) == vm2, -1.0, ms.value)), "squared magnitude"),
         (lambda: est.estimate(sigma=np.zeros(m)), "`sigma` entry"),

@@ -63,6 +63,8 @@ STATUS_MESSAGES = {
     -3: "the steps vanished at a point that is not stationary (||A^T eps|| or the Gauss-Newton "
         "step from it is not small)",
     -4: "converged to the trivial stationary point near V = 0 (median |V| below 0.1 p.u.)",
+    -5: "not observable: without the snapshot's missing readings (NaN values) the meters do "
+        "not determine the state; no estimate",
 }
 
 

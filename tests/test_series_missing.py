@@ -1,0 +1,166 @@
+"""Missing readings (NaN values) in Estimator.series / Estimator.estimate.
+
+References: pypower's power flow (exact data give the truth without the missing rows), a
+one-shot estimate of the rows that are left built from scratch, and the rank of a central-
+difference Jacobian of the measurement functions at the flat start (numpy SVD) for which
+missing readings leave the state undetermined."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import pmuse_opt as po
+from pmuse_opt.errors import NotObservableError, SolverError
+from pmuse_opt.estimator import Estimator
+from pmuse_opt.measurements import measurement_values
+
+SIGMA = 0.01
+
+
+@pytest.fixture(scope="module")
+def c14():
+    net = po.load_case("case14")
+    return net, po.solve_power_flow(net).V
+
+
+def _jacobian_rank(net, ms, V, fixed):
+    """Numerical rank of d h / d [v_x; v_y] at V (central differences of the measurement
+    functions, the columns ``fixed`` dropped), and the number of free columns."""
+    N = net.n_bus
+    x = np.concatenate([V.real, V.imag])
+    cols = [k for k in range(2 * N) if k not in fixed]
+    J = np.empty((len(ms), len(cols)))
+    h = 1e-6
+    for j, k in enumerate(cols):
+        d = np.zeros(2 * N)
+        d[k] = h
+        up, dn = x + d, x - d
+        J[:, j] = (measurement_values(net, up[:N] + 1j * up[N:], ms.kind, ms.bus, ms.branch,
+                                      ms.side)
+                   - measurement_values(net, dn[:N] + 1j * dn[N:], ms.kind, ms.bus,
+                                        ms.branch, ms.side)) / (2 * h)
+    s = np.linalg.svd(J, compute_uv=False)
+    return int(np.sum(s > 1e-8 * s[0])), len(cols)
+
+
+def _sparse_layout(net, V, exact):
+    """A case14 SCADA layout with critical meters (a fixed 35 % draw of the full set)."""
+    kw = dict(sigma=0.0, record_sigma=SIGMA) if exact else dict(sigma=SIGMA, rng=4)
+    full = po.synthesize(net, V, "scada", **kw)
+    rng = np.random.default_rng(3)
+    for _ in range(2):  # the second draw of seed 3 has critical meters (checked below)
+        keep = rng.random(len(full)) < 0.35
+    return full.subset(keep)
+
+
+def test_exact_series_with_missing_readings_gives_the_truth(c14):
+    net, V = c14
+    exact = po.synthesize(net, V, "scada", sigma=0.0, record_sigma=SIGMA)
+    m = len(exact)
+    rng = np.random.default_rng(0)
+    values = np.tile(exact.value, (6, 1))
+    values[rng.random(values.shape) < 0.15] = np.nan   # 15 % of the readings missing
+    values[0] = exact.value                            # one complete snapshot
+    out = Estimator(net, exact).series(values)
+    np.testing.assert_array_equal(out.missing, np.isnan(values).sum(axis=1))
+    assert out.missing[1:].min() > 0 and out.success.all()
+    np.testing.assert_allclose(out.V, np.broadcast_to(V, out.V.shape), rtol=0, atol=1e-8)
+    assert m == values.shape[1]
+
+
+def test_missing_rows_are_left_out_not_fitted(c14):
+    # noisy values: each snapshot equals a fresh one-shot estimate of the rows that are left,
+    # and differs from the estimate with the reading put back (it is left out, not fitted)
+    net, V = c14
+    ms = po.synthesize(net, V, "scada", sigma=SIGMA, rng=1)
+    values = np.tile(ms.value, (3, 1))
+    values[1, [3, 40, 77]] = np.nan
+    values[2, 5] = np.nan
+    out = Estimator(net, ms).series(values, x0="flat")
+    full = po.estimate(net, ms)
+    for t in (1, 2):
+        keep = ~np.isnan(values[t])
+        ref = po.estimate(net, ms.subset(keep))
+        np.testing.assert_allclose(out.V[t], ref.V, rtol=0, atol=1e-8)
+        np.testing.assert_allclose(out.cost[t], ref.cost, rtol=1e-8)
+        assert np.abs(out.V[t] - full.V).max() > 1e-6
+    np.testing.assert_allclose(out.V[0], full.V, rtol=0, atol=1e-8)
+    one = Estimator(net, ms).estimate(values[1])
+    assert len(one.measurement_set) == len(ms) - 3
+    np.testing.assert_allclose(one.V, out.V[1], rtol=0, atol=1e-8)
+
+
+@pytest.mark.parametrize("exact", [True, False])
+def test_a_missing_critical_reading_is_status_minus_5(c14, exact):
+    net, V = c14
+    lay = _sparse_layout(net, V, exact)
+    critical = po.check_observability(net, lay).critical
+    assert len(critical) > 0
+    c = int(critical[0])
+    keep = np.arange(len(lay)) != c
+    # the reference: without reading c the Jacobian at flat (slack v_im held) loses rank
+    N, s = net.n_bus, net.slack_index
+    flat = np.ones(N, complex)
+    rank_all, ncol = _jacobian_rank(net, lay, flat, [N + s])
+    rank_sub, _ = _jacobian_rank(net, lay.subset(keep), flat, [N + s])
+    assert rank_all == ncol and rank_sub < ncol
+    values = np.tile(lay.value, (4, 1))
+    values[1, c] = np.nan      # unobservable snapshot
+    values[2, c] = np.nan      # the same pattern again (its verdict kept)
+    out = Estimator(net, lay).series(values)
+    np.testing.assert_array_equal(out.status[1:3], [-5, -5])
+    assert not out.success[1:3].any() and np.isnan(out.V[1:3]).all()
+    np.testing.assert_array_equal(out.missing, [0, 1, 1, 0])
+    assert out.success[[0, 3]].all()
+    flat = Estimator(net, lay).series(values, x0="flat")
+    np.testing.assert_array_equal(flat.status[1:3], [-5, -5])
+    ref = po.estimate(net, lay)
+    np.testing.assert_allclose(flat.V[[0, 3]], np.stack([ref.V, ref.V]), rtol=0, atol=1e-8)
+    if exact:
+        np.testing.assert_allclose(out.V[3], V, rtol=0, atol=1e-8)
+    with pytest.raises(NotObservableError, match=r"missing reading.*do not determine") as info:
+        Estimator(net, lay).estimate(values[1])
+    assert lay.describe(c) in str(info.value) and info.value.report is not None
+
+
+def test_a_snapshot_without_readings_and_inf(c14):
+    net, V = c14
+    ms = po.synthesize(net, V, "scada", sigma=SIGMA, rng=2)
+    m = len(ms)
+    values = np.tile(ms.value, (2, 1))
+    values[1] = np.nan
+    out = Estimator(net, ms).series(values)
+    assert out.status.tolist()[1] == -5 and out.missing[1] == m and out.success[0]
+    with pytest.raises(NotObservableError, match="no reading is left"):
+        Estimator(net, ms).estimate(values[1])
+    values[1] = ms.value
+    values[1, 7] = np.inf
+    with pytest.raises(SolverError, match=r"finite \(NaN marks a missing reading\).*\(1, 7\)"):
+        Estimator(net, ms).series(values)
+
+
+def test_a_correlated_pair_with_one_row_missing(c14):
+    # a polar PMU phasor is a correlated Cartesian pair: with v_im missing, v_re is an
+    # ordinary meter with its own sigma (the exact values still give the truth)
+    import pandas as pd
+
+    net, V = c14
+    scada = po.synthesize(net, V, "scada", sigma=0.0, record_sigma=SIGMA)
+    recs = [dict(kind="v_phasor", bus=b, value=abs(V[net.bus_index[b]]),
+                 angle=np.angle(V[net.bus_index[b]]), sigma=0.002, sigma_angle=0.01,
+                 unit="pu rad") for b in (2, 6, 9)]
+    ms = po.MeasurementSet.concat([scada, po.read_measurements(pd.DataFrame(recs), net)])
+    assert ms.has_pairs
+    i = int(np.flatnonzero((ms.kind == "v_im") & (ms.partner >= 0))[0])
+    values = np.tile(ms.value, (2, 1))
+    values[1, i] = np.nan
+    out = Estimator(net, ms).series(values, x0="flat")
+    assert out.success.all()
+    np.testing.assert_allclose(out.V, np.broadcast_to(V, out.V.shape), rtol=0, atol=1e-8)
+    noisy = ms.replace(value=ms.value + 1e-3 * np.random.default_rng(5).standard_normal(len(ms)))
+    vals = np.tile(noisy.value, (2, 1))
+    vals[1, i] = np.nan
+    got = Estimator(net, noisy).series(vals, x0="flat")
+    ref = po.estimate(net, noisy.subset(np.arange(len(ms)) != i))
+    np.testing.assert_allclose(got.V[1], ref.V, rtol=0, atol=1e-8)
