@@ -9,7 +9,7 @@ from .errors import (BadDataError, CaseError, MeasurementError, ModelError, Moni
                      ScenarioError, SolverError, SweepError)
 from .network import Network, PowerFlowResult, available_cases, load_case, solve_power_flow
 from .measurements import KINDS, MeasurementSet, Plan, synthesize
-from .measurement_files import read_measurements
+from .measurement_files import MeterSeries, read_measurements, read_series
 from .quadratic import QuadraticModel
 from .build import build_model, model_targets, state_to_voltage, voltage_to_state
 from .solvers import CRITERIA, METHODS, SolveResult, solve
@@ -33,7 +33,8 @@ __all__ = [
     "PmuseError", "PowerFlowError", "SolverError", "ScenarioError", "ObservabilityError",
     "BadDataError", "SweepError",
     "Network", "PowerFlowResult", "available_cases", "load_case", "solve_power_flow",
-    "KINDS", "MeasurementSet", "Plan", "synthesize", "read_measurements", "plot_network",
+    "KINDS", "MeasurementSet", "Plan", "synthesize", "read_measurements", "read_series",
+    "MeterSeries", "plot_network",
     "QuadraticModel", "build_model", "model_targets", "state_to_voltage", "voltage_to_state",
     "METHODS", "CRITERIA", "SolveResult", "solve", "EstimationResult", "estimate",
     "Estimator", "SeriesResult",

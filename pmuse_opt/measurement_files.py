@@ -99,6 +99,7 @@ import math
 import os
 import re
 from collections import Counter
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -108,7 +109,7 @@ from .errors import MeasurementError
 from .measurements import BRANCH_KINDS, BUS_KINDS, SOURCES, MeasurementSet
 from .network import Network
 
-__all__ = ["read_measurements", "FILE_KINDS", "COLUMNS"]
+__all__ = ["read_measurements", "read_series", "MeterSeries", "FILE_KINDS", "COLUMNS"]
 
 #: Kinds a file may hold: the physical ones and the model's own.
 FILE_KINDS = ("p_inj", "q_inj", "p_flow", "q_flow", "vm", "im", "v_phasor", "i_phasor",
@@ -726,3 +727,125 @@ def read_measurements(source, net: Network, *, unit: str = "pu", angle_unit: str
         if m is None or int(m.group(1)) >= len(origin):
             raise
         raise MeasurementError(f"{origin[int(m.group(1))]}: {exc}") from None
+
+
+# ---------------------------------------------------------------------- time series
+@dataclass(frozen=True, eq=False)
+class MeterSeries:
+    """The readings of a file with several time stamps, as :meth:`Estimator.series`
+    takes them (:func:`read_series`).
+
+    Attributes
+    ----------
+    layout : MeasurementSet
+        One row per meter, in the order of their earliest readings (by time, then the
+        file's order); its values and sigmas (and a correlated pair's ``rho``) are the
+        meter's earliest reading.
+    values : ndarray of float, shape (T, m)
+        Per unit, the layout's row order; NaN where a meter has no reading at that time
+        (a missing reading, :meth:`Estimator.series`).
+    sigma : ndarray of float, shape (T, m)
+        Each reading's sigma (per unit); the layout's where the reading is missing.
+    times : ndarray of float, shape (T,)
+        The time stamps (seconds), increasing.
+    """
+
+    layout: MeasurementSet
+    values: np.ndarray
+    sigma: np.ndarray
+    times: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.times.size)
+
+    def __repr__(self) -> str:
+        T, m = self.values.shape
+        gaps = int(np.count_nonzero(np.isnan(self.values)))
+        return (f"MeterSeries({T} time stamps x {m} meters, {gaps} missing readings, "
+                f"t = {self.times[0]:g} .. {self.times[-1]:g} s)")
+
+
+def read_series(source, net: Network, *, unit: str = "pu", angle_unit: str = "deg",
+                correlated: bool = True, repeated: str = "refuse") -> MeterSeries:
+    r"""Read a meter file with a ``time`` on every row (one snapshot per time stamp) into
+    the layout, values and sigmas of :meth:`Estimator.series`.
+
+    Every row is read and validated as :func:`read_measurements` reads it (the same
+    arguments, schema and units).  A meter is a kind at a place (bus, or branch and side)
+    from a source; its ``k``-th reading at one time stamp is the ``k``-th meter of that
+    quantity (two meters of one quantity read together).  A meter without a reading at a
+    time stamp has NaN there: :meth:`Estimator.series` estimates that snapshot without it
+    (and marks it unobservable where it is critical).  Usage::
+
+        s = po.read_series("meters.csv", net)
+        out = po.Estimator(net, s.layout).series(s.values, s.sigma)
+
+    A polar phasor's Cartesian pair keeps its earliest reading's ``rho`` in the layout (a
+    series keeps a layout's correlations, :meth:`Estimator.series`: 1.5e-6 p.u., 9e-4 of
+    the estimate's standard deviation, on case30 with loads 8 % apart,
+    ``tests/test_read_series.py``); each
+    reading's sigmas are its own.  With ``correlated=False`` every snapshot is the
+    estimate of its own rows.
+
+    Returns
+    -------
+    MeterSeries
+
+    Raises
+    ------
+    MeasurementError
+        For what :func:`read_measurements` refuses, a row without a finite ``time``, or a
+        correlated pair whose rows pair differently at another time stamp (named).
+    """
+    ms = read_measurements(source, net, unit=unit, angle_unit=angle_unit,
+                           correlated=correlated, repeated=repeated)
+    t = ms.t
+    bad = np.flatnonzero(~np.isfinite(t))
+    if bad.size:
+        raise MeasurementError(f"{ms.describe(int(bad[0]), net)} has no `time`: a series "
+                               f"file needs a finite time stamp (seconds) on every row "
+                               f"({bad.size} rows without; read a single snapshot with "
+                               f"read_measurements)")
+    times, snap = np.unique(t, return_inverse=True)
+    # the meter of each reading: its quantity and its occurrence within its time stamp
+    quantity = list(zip(ms.kind.tolist(), ms.bus.tolist(), ms.branch.tolist(),
+                        ms.side.tolist(), ms.source.tolist()))
+    seen: Counter = Counter()
+    meter_of: dict[tuple, int] = {}
+    first: list[int] = []
+    which = np.empty(len(ms), dtype=np.int64)
+    for i in np.argsort(t, kind="stable").tolist():  # by time, then the file's order
+        q, k = quantity[i], int(snap[i])
+        n = seen[(q, k)]
+        seen[(q, k)] += 1
+        j = meter_of.setdefault((q, n), len(first))
+        if j == len(first):
+            first.append(i)
+        which[i] = j
+    first = np.asarray(first, dtype=np.int64)
+    # a pair's rows must be one pair of meters at every time stamp
+    pair_of = np.full(first.size, -2, dtype=np.int64)   # -2: not seen yet
+    for i in np.argsort(t, kind="stable").tolist():
+        p = int(ms.partner[i])
+        want = -1 if p < 0 else int(which[p])
+        j = int(which[i])
+        if pair_of[j] == -2:
+            pair_of[j] = want
+        elif pair_of[j] != want:
+            raise MeasurementError(
+                f"{ms.describe(i, net)} at time {t[i]:g} s is "
+                + ("in a correlated pair" if want >= 0 else "not in a correlated pair")
+                + " unlike its reading at an earlier time stamp: a meter's pairing must "
+                  "be the same at every time stamp (a phasor given in polar form at one "
+                  "time and as Cartesian rows at another?)")
+    layout = ms.subset(first)
+    # the layout's pairs: the first reading's partner, renumbered to the layout's rows
+    partner = np.where(pair_of >= 0, pair_of, -1)
+    rho = np.where(pair_of >= 0, ms.rho[first], 0.0)
+    layout = layout.replace(partner=partner, rho=rho)
+    T, m = times.size, first.size
+    values = np.full((T, m), np.nan)
+    sigma = np.broadcast_to(layout.sigma, (T, m)).copy()
+    values[snap, which] = ms.value
+    sigma[snap, which] = ms.sigma
+    return MeterSeries(layout=layout, values=values, sigma=sigma, times=times)

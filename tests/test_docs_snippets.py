@@ -32,6 +32,7 @@ import pathlib
 import re
 
 import numpy as np
+import pandas as pd
 import pytest
 
 import pmuse_opt as po
@@ -104,9 +105,17 @@ def test_meter_file_snippet_round_trips_and_writes_its_outputs(quick_start, tmp_
     net, ms, res = quick_start["net"], quick_start["ms"], quick_start["res"]
     monkeypatch.chdir(tmp_path)
     ms.to_frame(net).to_csv("meters.csv", index=False)
+    day = pd.concat([ms.to_frame(net).assign(time=0.0),
+                     ms.to_frame(net).assign(time=60.0).drop(index=[3])])
+    day.to_csv("day.csv", index=False)   # two time stamps, one reading missing at the second
     ns = _run("README.md", 1, {"po": po, "net": net})
     assert ns["res"].success
     np.testing.assert_allclose(ns["res"].V, res.V, rtol=0, atol=1e-10)
+    out = ns["out"]
+    assert out.success.all() and out.missing.tolist() == [0, 1]
+    np.testing.assert_allclose(out.V[0], res.V, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(out.V[1], po.estimate(net, ms.subset(np.arange(len(ms)) != 3)).V,
+                               rtol=0, atol=1e-8)
     for name in ("buses", "branches", "measurements"):
         assert (tmp_path / "out" / f"{name}.parquet").stat().st_size > 0
     assert (tmp_path / "net.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -1,0 +1,142 @@
+"""read_series: a meter file with several time stamps in physical units, as one series.
+
+References: pypower's power flow at each time stamp's loads (exact readings give each
+snapshot's truth), the readings converted by hand (MW / base MVA, kV / base kV, a polar
+phasor's Cartesian parts), and a one-shot estimate of each time stamp's own file rows."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import pmuse_opt as po
+from pmuse_opt.errors import MeasurementError
+
+SCALE = (1.0, 1.08, 0.93)
+PMU = (10, 27)
+
+
+def _case(scale):
+    ppc = po.load_case("case30").ppc
+    ppc = {k: (np.array(v, copy=True) if isinstance(v, np.ndarray) else v)
+           for k, v in ppc.items()}
+    ppc["bus"][:, 2:4] *= scale        # PD, QD
+    ppc["gen"][1:, 1] *= scale         # PG of the PV generators follows the load
+    return po.load_case(ppc)
+
+
+@pytest.fixture(scope="module")
+def frames():
+    """One CSV in MW / MVAr / kV / polar kV-degree phasors, three time stamps, rows shuffled
+    and some readings absent; the truths (pypower) of each time stamp."""
+    net = _case(1.0)
+    rows, truths = [], []
+    rng = np.random.default_rng(0)
+    for k, sc in enumerate(SCALE):
+        V = po.solve_power_flow(_case(sc)).V
+        truths.append(V)
+        ms = po.synthesize(net, V, "scada", sigma=0.0, record_sigma=0.01)
+        fr = ms.to_frame(net)
+        p = fr["kind"].isin(["p_inj", "p_flow"])
+        q = fr["kind"].isin(["q_inj", "q_flow"])
+        fr["value"] = fr["value"].astype(float)
+        fr.loc[p | q, "value"] *= net.base_mva
+        fr.loc[p | q, "sigma"] *= net.base_mva
+        fr.loc[p, "unit"], fr.loc[q, "unit"] = "MW", "MVAr"
+        vm = fr["kind"] == "vm2"   # as |V| in kV
+        kv = net.base_kv[[net.bus_index[int(b)] for b in fr.loc[vm, "bus"]]]
+        fr.loc[vm, "value"] = np.sqrt(fr.loc[vm, "value"].to_numpy()) * kv
+        fr.loc[vm, "sigma"] = 0.005 * kv
+        fr.loc[vm, "kind"], fr.loc[vm, "unit"] = "vm", "kV"
+        kvs = [net.base_kv[net.bus_index[b]] for b in PMU]
+        ph = pd.DataFrame([dict(kind="v_phasor", bus=b, value=abs(V[net.bus_index[b]]) * kvb,
+                                angle=np.rad2deg(np.angle(V[net.bus_index[b]])),
+                                sigma=0.002 * kvb, sigma_angle=0.1, unit="kV deg",
+                                source="pmu") for b, kvb in zip(PMU, kvs)])
+        fr = pd.concat([fr, ph], ignore_index=True)
+        fr["time"] = 2.0 * k
+        if k:   # readings absent at the later time stamps
+            fr = fr.drop(index=rng.choice(len(fr) - len(PMU), 6, replace=False))
+        rows.append(fr)
+    frame = pd.concat(rows, ignore_index=True).sample(frac=1.0, random_state=1)
+    return net, frame.reset_index(drop=True), truths
+
+
+def test_a_series_file_gives_each_time_stamps_truth(frames, tmp_path):
+    net, frame, truths = frames
+    path = tmp_path / "meters.csv"
+    frame.to_csv(path, index=False)
+    s = po.read_series(path, net)
+    assert len(s) == 3 and np.array_equal(s.times, [0.0, 2.0, 4.0])
+    n_meters = int((frame["time"] == 0.0).sum()) + len(PMU)  # a phasor is two rows
+    assert s.values.shape == (3, n_meters) and len(s.layout) == n_meters
+    np.testing.assert_array_equal(np.isnan(s.values).sum(axis=1), [0, 6, 6])
+    # by hand: a bus injection in MW over the base MVA, |V| in kV squared over base kV^2
+    b = int(np.flatnonzero((s.layout.kind == "p_inj") & (s.layout.bus == 7))[0])
+    for k in range(3):
+        row = frame[(frame.time == 2.0 * k) & (frame.kind == "p_inj") & (frame.bus == 7)]
+        if len(row):
+            assert s.values[k, b] == pytest.approx(float(row.value.iloc[0]) / net.base_mva,
+                                                   rel=1e-14)
+    out = po.Estimator(net, s.layout).series(s.values, s.sigma)
+    assert out.success.all() and out.missing.tolist() == [0, 6, 6]
+    np.testing.assert_allclose(out.V, np.stack(truths), rtol=0, atol=1e-8)
+
+
+@pytest.mark.parametrize("correlated", [False, True])
+def test_each_snapshot_is_its_own_files_estimate(frames, correlated):
+    # noisy readings: the series' snapshot equals read_measurements of that time stamp's
+    # rows, estimated on its own, sigmas per reading; a polar pair's rho is the layout's
+    # (its first reading's), so with correlated pairs only the first time stamp is exact
+    net, frame, _ = frames
+    noisy = frame.copy()
+    rng = np.random.default_rng(7)
+    noisy["value"] = noisy["value"] + noisy["sigma"] * rng.standard_normal(len(noisy))
+    noisy["angle"] = noisy["angle"] + noisy["sigma_angle"] * rng.standard_normal(len(noisy))
+    s = po.read_series(noisy, net, correlated=correlated)
+    assert s.layout.has_pairs == correlated
+    out = po.Estimator(net, s.layout).series(s.values, s.sigma, x0="flat")
+    for k, t in enumerate(s.times):
+        own = po.read_measurements(noisy[noisy.time == t], net, correlated=correlated)
+        ref = po.estimate(net, own)
+        if k == 0 or not correlated:
+            np.testing.assert_allclose(out.V[k], ref.V, rtol=0, atol=1e-8)
+        else:   # the earliest reading's rho: within 1e-3 of the estimate's own spread
+            std = np.hypot(ref.buses["vm_std"].to_numpy(),
+                           np.deg2rad(ref.buses["va_std_deg"].to_numpy()))
+            assert np.max(np.abs(out.V[k] - ref.V) / std) < 1e-3
+
+
+def test_series_file_errors(frames):
+    net, frame, _ = frames
+    no_time = frame.copy()
+    no_time.loc[5, "time"] = np.nan
+    with pytest.raises(MeasurementError, match="no `time`"):
+        po.read_series(no_time, net)
+    # a phasor in polar form at one time, as its Cartesian rows at another
+    first = frame[frame.time == 0.0]
+    later = frame[frame.time == 2.0]
+    ph = later[later.kind == "v_phasor"].iloc[[0]]
+    b = int(ph.bus.iloc[0])
+    cart = pd.DataFrame([dict(kind=k, bus=b, value=v, sigma=0.01, unit="pu", time=2.0,
+                              source="pmu") for k, v in (("v_re", 1.0), ("v_im", -0.1))])
+    mixed = pd.concat([first, later[~((later.kind == "v_phasor") & (later.bus == b))], cart],
+                      ignore_index=True)
+    with pytest.raises(MeasurementError, match="pairing must be the same"):
+        po.read_series(mixed, net)
+    with pytest.raises(MeasurementError, match="`net` must be a Network"):
+        po.read_series(frame, "case30")
+
+
+def test_two_meters_of_one_quantity(frames):
+    # two p_inj meters at bus 7 read together: two meters of the layout at every time
+    net, frame, truths = frames
+    extra = frame[(frame.kind == "p_inj") & (frame.bus == 7)].copy()
+    extra["sigma"] = 2.0 * extra["sigma"]
+    s = po.read_series(pd.concat([frame, extra], ignore_index=True), net)
+    p7 = np.flatnonzero((s.layout.kind == "p_inj") & (s.layout.bus == 7))
+    assert p7.size == 2
+    np.testing.assert_array_equal(np.isnan(s.values[:, p7[0]]), np.isnan(s.values[:, p7[1]]))
+    out = po.Estimator(net, s.layout).series(s.values, s.sigma)
+    np.testing.assert_allclose(out.V, np.stack(truths), rtol=0, atol=1e-8)
