@@ -123,7 +123,48 @@ def _meter_file(args, net, synthetic_flags):
     ms = po.read_measurements(args.measurements, net,
                               repeated="keep" if args.keep_repeated else "refuse")
     print(f"read {len(ms)} measurements from {args.measurements}")
+    stamps = np.unique(ms.t[np.isfinite(ms.t)])
+    if stamps.size > 1:
+        print(f"note: {args.measurements} has {stamps.size} time stamps ({stamps[0]:g} .. "
+              f"{stamps[-1]:g} s), read as one snapshot (every row a reading); `pmuse "
+              f"series` estimates one snapshot per time stamp", file=sys.stderr)
     return ms
+
+
+def _cmd_series(args) -> int:
+    if args.out is not None and (os.path.isdir(args.out) or args.out.endswith(("/", os.sep))):
+        raise po.PmuseError(f"--out {args.out!r} must name a file (FILE.parquet)")
+    net = po.load_case(args.case)
+    s = po.read_series(args.measurements, net,
+                       repeated="keep" if args.keep_repeated else "refuse")
+    gaps = int(np.count_nonzero(np.isnan(s.values)))
+    print(f"read {len(s)} time stamps x {len(s.layout)} meters from {args.measurements} "
+          f"({gaps} readings missing)")
+    est = po.Estimator(net, s.layout, method=args.method, max_iter=args.max_iter)
+    out = est.series(s.values, s.sigma, x0="flat" if args.flat else "warm",
+                     progress=args.progress)
+    n = len(out) if args.rows <= 0 else min(len(out), args.rows)
+    print(f"{'time (s)':>10} {'success':>7} {'status':>6} {'nit':>4} {'missing':>7} "
+          f"{'||eps||':>11} {'min |V|':>8} {'max |V|':>8}")
+    for k in range(n):
+        vm = np.abs(out.V[k])
+        lo, hi = (f"{np.min(vm):8.4f}", f"{np.max(vm):8.4f}") if out.success[k] else \
+            ("-", "-")
+        print(f"{s.times[k]:>10g} {str(bool(out.success[k])):>7} {int(out.status[k]):>6} "
+              f"{int(out.nit[k]):>4} {int(out.missing[k]):>7} {out.cost[k]:>11.4e} "
+              f"{lo:>8} {hi:>8}")
+    if n < len(out):
+        print(f"... {len(out) - n} more time stamps (use --rows 0 for all)")
+    ok = int(np.count_nonzero(out.success))
+    print(f"\n{ok} of {len(out)} snapshots estimated ({int(np.sum(out.status == -5))} not "
+          f"observable without their missing readings), {float(np.sum(out.seconds)):.3g} s")
+    if args.out is not None:
+        frame = out.to_frame()
+        frame.insert(1, "time", s.times[frame["snapshot"].to_numpy()])
+        os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
+        frame.to_parquet(args.out, index=False)
+        print(f"wrote {args.out}")
+    return 0 if ok == len(out) else 1
 
 
 def _cmd_estimate(args) -> int:
@@ -363,6 +404,29 @@ def build_parser() -> argparse.ArgumentParser:
                    help="what --plot colours the buses by (default vm; residual needs "
                    "--criterion wls)")
     e.set_defaults(func=_cmd_estimate)
+
+    t = sub.add_parser("series", help="estimate every time stamp of a meter file "
+                       "(pmuse_opt.read_series, Estimator.series)",
+                       description="Read a meter file with a `time` on every row (one "
+                       "snapshot per time stamp; a meter without a row at a time stamp is a "
+                       "missing reading), estimate each snapshot, print a line per time "
+                       "stamp (exit code 1 if one did not succeed).")
+    t.add_argument("case", help="a MATPOWER case name or .m path")
+    t.add_argument("--measurements", required=True, metavar="FILE",
+                   help="CSV or Parquet file in physical units with a `time` column")
+    t.add_argument("--keep-repeated", action="store_true",
+                   help="take two rows equal in every column as two meters")
+    t.add_argument("--method", default=None, choices=sorted(CRITERIA["wls"]),
+                   help="WLS solver (default curvilinear)")
+    t.add_argument("--max-iter", type=_nonneg_int, default=None)
+    t.add_argument("--flat", action="store_true",
+                   help="start every snapshot from flat (default: from the last estimate)")
+    t.add_argument("--rows", type=_nonneg_int, default=40,
+                   help="time stamps to print (0 = all)")
+    t.add_argument("--progress", action="store_true", help="a progress bar")
+    t.add_argument("--out", default=None, metavar="FILE.parquet",
+                   help="write the long table: snapshot, time, bus, vm, va_deg, success, cost")
+    t.set_defaults(func=_cmd_series)
 
     o = sub.add_parser("observability", help="which buses the measurements determine: "
                        "unobservable and weak buses, islands, critical measurements",

@@ -257,3 +257,44 @@ def test_inject_refuses_a_zero_injection_pseudo_measurement(capsys):
     captured = capsys.readouterr()
     assert rc == 2 and "injected" not in captured.out
     assert f"--inject row {row} is a zero-injection pseudo-measurement" in captured.err
+
+
+def test_series_command_estimates_each_time_stamp(tmp_path, capsys):
+    # exact readings of case14 at three time stamps, one reading missing at the second, a
+    # critical one at the third on a sparse layout: the truth (pypower) where observable,
+    # status -5 and exit code 1 where not; the table and the note of `pmuse estimate`
+    import pandas as pd
+
+    net = po.load_case("case14")
+    V = po.solve_power_flow(net).V
+    full = po.synthesize(net, V, "scada", sigma=0.0, record_sigma=0.01)
+    fr = full.to_frame(net)
+    day = pd.concat([fr.assign(time=0.0), fr.assign(time=60.0).drop(index=[3])])
+    day.to_csv(tmp_path / "day.csv", index=False)
+    out = tmp_path / "res" / "series.parquet"
+    rc = main(["series", "case14", "--measurements", str(tmp_path / "day.csv"),
+               "--out", str(out)])
+    text = capsys.readouterr().out
+    assert rc == 0 and "read 2 time stamps x 122 meters" in text and "1 readings missing" in text
+    table = pd.read_parquet(out)
+    assert list(table.columns) == ["snapshot", "time", "bus", "vm", "va_deg", "success", "cost"]
+    np.testing.assert_allclose(table["vm"].to_numpy(), np.tile(np.abs(V), 2), atol=1e-8)
+    np.testing.assert_allclose(table["va_deg"].to_numpy(),
+                               np.tile(np.rad2deg(np.angle(V)), 2), atol=1e-6)
+    np.testing.assert_array_equal(table["time"].unique(), [0.0, 60.0])
+    # a sparse layout whose critical reading is missing at the second time stamp
+    rng = np.random.default_rng(3)
+    rng.random(len(full))                  # the first draw is unobservable as a whole
+    sparse = full.subset(rng.random(len(full)) < 0.35)
+    c = int(po.check_observability(net, sparse).critical[0])
+    fs = sparse.to_frame(net)
+    pd.concat([fs.assign(time=0.0), fs.assign(time=1.0).drop(index=[c])]).to_csv(
+        tmp_path / "sparse.csv", index=False)
+    rc = main(["series", "case14", "--measurements", str(tmp_path / "sparse.csv")])
+    text = capsys.readouterr().out
+    assert rc == 1 and "1 of 2 snapshots estimated (1 not observable" in text
+    assert main(["estimate", "case14", "--measurements", str(tmp_path / "day.csv"),
+                 "--rows", "1"]) == 0
+    assert "has 2 time stamps" in capsys.readouterr().err
+    assert main(["series", "case14", "--measurements", str(tmp_path / "day.csv"),
+                 "--out", str(tmp_path)]) == 2
