@@ -935,10 +935,19 @@ def _ppc_from_source(name_or_path) -> tuple[str, dict]:
             ppc[table] = _table(name_or_path[table], table, name)
         if name_or_path.get("bus_geo") is not None:  # drawing positions (plot_network)
             geo = _table(name_or_path["bus_geo"], "bus_geo", name)
-            if geo.shape != (ppc["bus"].shape[0], 2) or not np.all(np.isfinite(geo)):
+            if geo.shape != (ppc["bus"].shape[0], 2):
                 raise CaseError(f"case {name!r}: `bus_geo` must hold one finite (x, y) row "
                                 f"per row of `bus` ({ppc['bus'].shape[0]} x 2); got shape "
                                 f"{geo.shape}")
+            bad = np.flatnonzero(~np.all(np.isfinite(geo), axis=1))
+            if bad.size:  # a bus without coordinates: the shape alone said nothing wrong
+                b = ppc["bus"][bad[0], _BUS_I]
+                b = int(b) if np.isfinite(b) and float(b).is_integer() else _plain(b)
+                raise CaseError(f"case {name!r}: `bus_geo` must hold one finite (x, y) row "
+                                f"per row of `bus`; row {int(bad[0])} (bus {b}) is "
+                                f"({_plain(geo[bad[0], 0])}, {_plain(geo[bad[0], 1])})"
+                                + (f", and {bad.size - 1} more row(s)" if bad.size > 1
+                                   else ""))
             ppc["bus_geo"] = geo
         return name, ppc
     if not isinstance(name_or_path, (str, os.PathLike)):

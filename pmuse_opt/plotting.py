@@ -58,8 +58,9 @@ def plot_network(net, result=None, *, quantity: str | None = None, ax=None, meas
     result : EstimationResult, optional
         An estimate of ``net`` (its voltages, meters and normalised residuals; an
         estimate of another network, other bus ids or branches or another bus order, is
-        refused); without it only the topology (and, with ``measurements``, the meters
-        and observability) is drawn.
+        refused, and so is another object, such as a ``PowerFlowResult``); without it
+        only the topology (and, with ``measurements``, the meters and observability) is
+        drawn.
     quantity : "vm", "va", "residual" or "observability", optional
         ``vm``: |V| (p.u.); ``va``: the angle (degrees); ``residual``: per bus, the largest
         normalised residual of the meters at the bus or on its branches (a WLS estimate
@@ -107,6 +108,13 @@ def plot_network(net, result=None, *, quantity: str | None = None, ax=None, meas
         raise PlotError(f"`measurements` must be a MeasurementSet or None; got "
                         f"{type(measurements).__name__}")
     if result is not None:
+        from .estimator import EstimationResult
+
+        if not isinstance(result, EstimationResult):
+            # a PowerFlowResult has voltages but no meters, residuals or reference: with
+            # `measurements` it raised AttributeError ('no attribute measurements')
+            raise PlotError(f"`result` must be an EstimationResult (pmuse_opt.estimate's) "
+                            f"of {net.name}; got {type(result).__name__}")
         V = getattr(result, "V", None)
         if V is None or np.shape(V) != (net.n_bus,):
             raise PlotError(f"`result` must be an estimate of {net.name} (voltages of "

@@ -16,8 +16,9 @@ currents 0 kA also where an end has no base kV)
 .. math:: S_f = V_f \overline{(Y_f V)}, \qquad S_t = V_t \overline{(Y_t V)}, \qquad
           \mathrm{loss} = S_f + S_t,
 
-injections :math:`S = V \overline{(Y_{bus} V)}` (bus shunts included, as the power flow
-counts them).
+injections :math:`S = V \overline{(Y_{bus} V)}`: generation minus load, ``Pg - Pd`` (the bus
+shunts are in :math:`Y_{bus}`, so their power is not in the injection, as in the power
+flow's ``Sbus``).
 
 Circuits
 --------

@@ -499,3 +499,22 @@ def test_pypower_shipped_cases_pass_the_validation(name):
     net = po.load_case(name)
     assert net.n_bus > 0
     assert _spread(pypower_case(name)) < np.sqrt(1e-8 / np.finfo(float).eps)
+
+
+def test_bus_geo_without_coordinates_names_the_bus():
+    """A case dict whose `bus_geo` has a row per bus but none for bus 5 (NaN) said only
+    "got shape (14, 2)", the right shape; now the error names the row and its bus."""
+    base = po.load_case("case14").ppc
+    c = {k: np.array(base[k], dtype=float) for k in ("bus", "gen", "branch")}
+    c["baseMVA"] = 100.0
+    c["bus"][:, 0] += 10                            # bus ids 11..24: row 4 is bus 15
+    c["branch"][:, :2] += 10
+    c["gen"][:, 0] += 10
+    geo = np.c_[np.arange(14.0), np.arange(14.0) ** 2]
+    geo[4] = np.nan
+    geo[9, 1] = np.inf
+    c["bus_geo"] = geo
+    with pytest.raises(po.CaseError, match=r"row 4 \(bus 15\) is \(nan, nan\), and 1 more"):
+        po.load_case(c)
+    geo[[4, 9]] = 0.0
+    assert po.load_case(c).ppc["bus_geo"].shape == (14, 2)

@@ -427,3 +427,78 @@ def test_result_tables_expand_the_user_directory(tmp_path, monkeypatch):
     assert all(p.startswith(str(tmp_path / "home" / "out")) for p in paths)
     pd.testing.assert_frame_equal(pd.read_parquet(paths[0]), res.buses)
     assert res.to_csv("~/out")[0].startswith(str(tmp_path / "home" / "out"))
+
+
+def test_plot_refuses_a_power_flow_result():
+    """A PowerFlowResult has voltages but no meters or residuals: with `measurements` it
+    raised AttributeError ('PowerFlowResult' object has no attribute 'measurements'), and
+    without them it was drawn as if it were an estimate; now PlotError names it."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    net = po.load_case("case14")
+    pf = po.solve_power_flow(net)
+    ms = po.synthesize(net, pf.V, "scada", sigma=0.01, rng=0)
+    with pytest.raises(po.PmuseError, match="must be an EstimationResult .*PowerFlowResult"):
+        po.plot_network(net, pf, measurements=ms)
+    with pytest.raises(po.PmuseError, match="must be an EstimationResult .*PowerFlowResult"):
+        po.plot_network(net, pf)
+    fig = po.plot_network(net, po.estimate(net, ms), labels=False)  # an estimate is drawn
+    matplotlib.pyplot.close(fig)
+
+
+def test_branch_and_bus_tables_equal_runpf_with_phase_shifters_and_parallel_circuits():
+    """Exact SCADA meters of runpf's own solution of case57 edited: two phase shifters
+    (one with a tap), baseMVA 250, a reversed and a same-direction parallel circuit and an
+    out-of-service branch.  The estimate's tables equal runpf's branch PF/QF/PT/QT (MW,
+    MVAr, both ends as the case writes them), its angles (degrees, the slack's case angle
+    of 25) and its Pg - Pd per bus."""
+    import copy
+
+    from pypower.api import ppoption, runpf
+
+    base = po.load_case("case57").ppc
+    ppc = {k: np.array(base[k], dtype=float) for k in ("bus", "gen", "branch")}
+    ppc.update(baseMVA=250.0, version="2")
+    ppc["bus"][:, 9] = 138.0                       # base kV, for the currents
+    ppc["bus"][:, 8] += 25.0
+    br = ppc["branch"]
+    br[5, 8], br[5, 9] = 1.03, 12.0                 # tap and phase shift
+    br[20, 9] = -7.0
+    twin = br[3].copy()
+    twin[[0, 1]] = twin[[1, 0]]                      # reversed parallel circuit
+    same = br[7].copy()
+    same[2:4] *= 1.5                                 # same-direction parallel circuit
+    br[12, 10] = 0                                   # out of service
+    ppc["branch"] = np.vstack([br, twin, same])
+    r, ok = runpf(copy.deepcopy(ppc), ppoption(VERBOSE=0, OUT_ALL=0, PF_TOL=1e-12))
+    assert ok
+    net = po.load_case(copy.deepcopy(ppc))
+    V = r["bus"][:, 7] * np.exp(1j * np.deg2rad(r["bus"][:, 8]))
+    ms = po.synthesize(net, V, "scada", sigma=0.0, record_sigma=1e-3)
+    res = po.estimate(net, ms)
+    tb, bb = res.branches, res.buses
+    on = r["branch"][:, 10] > 0
+    ref = np.where(on[:, None], r["branch"][:, 13:17], 0.0)
+    got = tb[["p_from_mw", "q_from_mvar", "p_to_mw", "q_to_mvar"]].to_numpy()
+    np.testing.assert_allclose(got, ref, rtol=0, atol=1e-9 * np.abs(ref).max())
+    np.testing.assert_allclose(tb[["loss_mw", "loss_mvar"]].to_numpy(),
+                               ref[:, [0, 1]] + ref[:, [2, 3]], rtol=0,
+                               atol=1e-9 * np.abs(ref).max())
+    np.testing.assert_array_equal(tb["circuit"].to_numpy()[-2:], [1, 2])
+    assert not tb["in_service"][12] and tb["i_from_ka"][12] == 0.0
+    # kA: |S| / (sqrt(3) kV |V|) at each end, on the case's 138 kV
+    f, t = net.branch_from, net.branch_to
+    i_f = np.abs(ref[:, 0] + 1j * ref[:, 1]) / (np.sqrt(3) * 138.0 * np.abs(V[f]))
+    i_t = np.abs(ref[:, 2] + 1j * ref[:, 3]) / (np.sqrt(3) * 138.0 * np.abs(V[t]))
+    np.testing.assert_allclose(tb["i_from_ka"], i_f, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(tb["i_to_ka"], i_t, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(bb["va_deg"], r["bus"][:, 8], rtol=0, atol=1e-9)
+    pg = np.zeros(net.n_bus)
+    qg = np.zeros(net.n_bus)
+    for g in r["gen"][r["gen"][:, 7] > 0]:
+        pg[net.bus_index[int(g[0])]] += g[1]
+        qg[net.bus_index[int(g[0])]] += g[2]
+    np.testing.assert_allclose(bb["p_inj_mw"], pg - r["bus"][:, 2], rtol=0, atol=1e-8)
+    np.testing.assert_allclose(bb["q_inj_mvar"], qg - r["bus"][:, 3], rtol=0, atol=1e-8)
+    assert np.isfinite(bb[["vm_std", "va_std_deg"]].to_numpy()).all()
