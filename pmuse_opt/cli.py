@@ -144,13 +144,16 @@ def _cmd_series(args) -> int:
     out = est.series(s.values, s.sigma, x0="flat" if args.flat else "warm",
                      progress=args.progress)
     n = len(out) if args.rows <= 0 else min(len(out), args.rows)
-    print(f"{'time (s)':>10} {'success':>7} {'status':>6} {'nit':>4} {'missing':>7} "
-          f"{'||eps||':>11} {'min |V|':>8} {'max |V|':>8}")
+    stamps = ([t.isoformat() for t in s.timestamps] if s.dated
+              else [f"{t:g}" for t in s.times])
+    width = max(10, max(len(t) for t in stamps))
+    print(f"{'time' if s.dated else 'time (s)':>{width}} {'success':>7} {'status':>6} "
+          f"{'nit':>4} {'missing':>7} {'||eps||':>11} {'min |V|':>8} {'max |V|':>8}")
     for k in range(n):
         vm = np.abs(out.V[k])
         lo, hi = (f"{np.min(vm):8.4f}", f"{np.max(vm):8.4f}") if out.success[k] else \
             ("-", "-")
-        print(f"{s.times[k]:>10g} {str(bool(out.success[k])):>7} {int(out.status[k]):>6} "
+        print(f"{stamps[k]:>{width}} {str(bool(out.success[k])):>7} {int(out.status[k]):>6} "
               f"{int(out.nit[k]):>4} {int(out.missing[k]):>7} {out.cost[k]:>11.4e} "
               f"{lo:>8} {hi:>8}")
     if n < len(out):
@@ -160,7 +163,8 @@ def _cmd_series(args) -> int:
           f"observable without their missing readings), {float(np.sum(out.seconds)):.3g} s")
     if args.out is not None:
         frame = out.to_frame()
-        frame.insert(1, "time", s.times[frame["snapshot"].to_numpy()])
+        at = frame["snapshot"].to_numpy()
+        frame.insert(1, "time", s.timestamps[at] if s.dated else s.times[at])
         os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
         frame.to_parquet(args.out, index=False)
         print(f"wrote {args.out}")

@@ -22,7 +22,9 @@ sigma         standard deviation of ``value``, in the unit of ``value``
 sigma_angle   standard deviation of ``angle``, in the unit of ``angle``
 unit          ``MW``, ``MVAr``, ``kV``, ``A``, ``kA``, ``pu``; for phasors the
               magnitude's unit and the angle's (``deg`` or ``rad``), e.g. ``kV deg``
-time          time stamp in seconds (optional; NaN when unknown)
+time          time stamp (optional; NaN when unknown): seconds, or an ISO 8601
+              date-time (``2016-01-01T13:00:00``; a datetime column) read as seconds
+              since the Unix epoch, UTC (without a zone: taken as UTC); not mixed
 source        ``scada``, ``pmu`` or ``pseudo`` (default: ``pmu`` for phasors)
 partner,      written by :meth:`MeasurementSet.to_frame` for a correlated pair
 rho           (see below): the frame row of the pair's first row and the correlation
@@ -100,6 +102,7 @@ import os
 import re
 from collections import Counter
 from dataclasses import dataclass
+from datetime import datetime, timezone
 from typing import Any
 
 import numpy as np
@@ -387,6 +390,40 @@ class _Row:
         return int(v)
 
 
+def _time(row, clock: list) -> float:
+    """The row's ``time`` in seconds: a number, or a date-time (an ISO 8601 text such as
+    ``2016-01-01T13:00:00``, a datetime, a pandas Timestamp, a numpy datetime64) as seconds
+    since the Unix epoch, UTC (a date-time without a zone is taken as UTC); NaN where
+    blank.  ``clock`` holds the first row's kind of stamp: a file mixing numbers and
+    date-times is refused, naming both rows."""
+    if not row.has("time"):
+        return math.nan
+    v = row.rec["time"]
+    stamp = None
+    if isinstance(v, str) and not (row.csv and _DECIMAL.fullmatch(v.strip())):
+        try:
+            stamp = datetime.fromisoformat(v.strip())
+        except ValueError:
+            row.fail(f"column `time` must be a number of seconds or an ISO 8601 date-time "
+                     f"(2016-01-01T13:00:00); got {v!r}")
+    elif isinstance(v, (datetime, np.datetime64)):
+        stamp = pd.Timestamp(v).to_pydatetime()
+    if stamp is None:
+        t = row.number("time")
+    else:
+        if stamp.tzinfo is None:
+            stamp = stamp.replace(tzinfo=timezone.utc)
+        t = stamp.timestamp()
+    if not clock:
+        clock.append((row.where, stamp is not None))
+    elif clock[0][1] != (stamp is not None):
+        first, dated = clock[0]
+        row.fail(f"`time` is {'a date-time' if stamp is not None else 'a number'} here but "
+                 f"{'a date-time' if dated else 'a number'} in {first}: give every time "
+                 f"stamp of a file the same way")
+    return t
+
+
 def _units(row, kind, unit, angle_unit):
     raw = row.text("unit", unit)
     parts = [p for p in raw.replace(",", " ").replace("/", " ").split() if p]
@@ -504,6 +541,11 @@ def read_measurements(source, net: Network, *, unit: str = "pu", angle_unit: str
     MeasurementError
         For an unreadable source, an unknown column, or any invalid row (named).
     """
+    return _read(source, net, unit, angle_unit, correlated, repeated)[0]
+
+
+def _read(source, net, unit, angle_unit, correlated, repeated) -> tuple[MeasurementSet, bool]:
+    """:func:`read_measurements`, and whether its time stamps are date-times."""
     if not isinstance(net, Network):
         raise MeasurementError(f"`net` must be a Network (see load_case); got "
                                f"{type(net).__name__}")
@@ -539,6 +581,7 @@ def read_measurements(source, net: Network, *, unit: str = "pu", angle_unit: str
     if repeated == "refuse":
         _refuse_repeated_rows(frame, fname, line0)
     records = frame.to_dict(orient="records")  # one conversion, not a Series per row
+    clock: list = []   # the first row with a time stamp: (row, is a date-time)
     for i in range(len(frame)):
         row = _Row(records[i], i, fname, line0)
         kind = row.text("kind")
@@ -550,7 +593,7 @@ def read_measurements(source, net: Network, *, unit: str = "pu", angle_unit: str
         sigma = row.number("sigma")
         if not sigma > 0:
             row.fail(f"`sigma` must be positive; got {sigma}")
-        t = row.number("time", allow_nan=True)
+        t = _time(row, clock)
         phasor = kind in ("v_phasor", "i_phasor") or kind in ("v_re", "v_im", "i_re", "i_im")
         src = row.text("source", "pmu" if phasor else "scada")
         if src not in SOURCES:
@@ -721,7 +764,7 @@ def read_measurements(source, net: Network, *, unit: str = "pu", angle_unit: str
         paired.add(q)
         out[j]["partner"] = q
     try:
-        return MeasurementSet.from_records(out, net=net)
+        return MeasurementSet.from_records(out, net=net), bool(clock and clock[0][1])
     except MeasurementError as exc:  # name the file row of the record it names
         m = re.match(r"(?:record|measurement) (\d+)", str(exc))
         if m is None or int(m.group(1)) >= len(origin):
@@ -747,22 +790,35 @@ class MeterSeries:
     sigma : ndarray of float, shape (T, m)
         Each reading's sigma (per unit); the layout's where the reading is missing.
     times : ndarray of float, shape (T,)
-        The time stamps (seconds), increasing.
+        The time stamps (seconds), increasing; seconds since the Unix epoch (UTC) where the
+        file gives date-times.
+    dated : bool
+        Whether the file's time stamps are date-times (:attr:`timestamps`).
     """
 
     layout: MeasurementSet
     values: np.ndarray
     sigma: np.ndarray
     times: np.ndarray
+    dated: bool = False
 
     def __len__(self) -> int:
         return int(self.times.size)
 
+    @property
+    def timestamps(self):
+        """The time stamps as a pandas DatetimeIndex (UTC) where the file gives
+        date-times, else None."""
+        if not self.dated:
+            return None
+        return pd.to_datetime(np.round(self.times * 1e6).astype(np.int64), unit="us", utc=True)
+
     def __repr__(self) -> str:
         T, m = self.values.shape
         gaps = int(np.count_nonzero(np.isnan(self.values)))
-        return (f"MeterSeries({T} time stamps x {m} meters, {gaps} missing readings, "
-                f"t = {self.times[0]:g} .. {self.times[-1]:g} s)")
+        span = (f"{self.timestamps[0].isoformat()} .. {self.timestamps[-1].isoformat()}"
+                if self.dated else f"t = {self.times[0]:g} .. {self.times[-1]:g} s")
+        return f"MeterSeries({T} time stamps x {m} meters, {gaps} missing readings, {span})"
 
 
 def read_series(source, net: Network, *, unit: str = "pu", angle_unit: str = "deg",
@@ -797,8 +853,7 @@ def read_series(source, net: Network, *, unit: str = "pu", angle_unit: str = "de
         For what :func:`read_measurements` refuses, a row without a finite ``time``, or a
         correlated pair whose rows pair differently at another time stamp (named).
     """
-    ms = read_measurements(source, net, unit=unit, angle_unit=angle_unit,
-                           correlated=correlated, repeated=repeated)
+    ms, dated = _read(source, net, unit, angle_unit, correlated, repeated)
     t = ms.t
     bad = np.flatnonzero(~np.isfinite(t))
     if bad.size:
@@ -848,4 +903,4 @@ def read_series(source, net: Network, *, unit: str = "pu", angle_unit: str = "de
     sigma = np.broadcast_to(layout.sigma, (T, m)).copy()
     values[snap, which] = ms.value
     sigma[snap, which] = ms.sigma
-    return MeterSeries(layout=layout, values=values, sigma=sigma, times=times)
+    return MeterSeries(layout=layout, values=values, sigma=sigma, times=times, dated=dated)

@@ -298,3 +298,20 @@ def test_series_command_estimates_each_time_stamp(tmp_path, capsys):
     assert "has 2 time stamps" in capsys.readouterr().err
     assert main(["series", "case14", "--measurements", str(tmp_path / "day.csv"),
                  "--out", str(tmp_path)]) == 2
+
+
+def test_series_command_with_date_times(tmp_path, capsys):
+    import pandas as pd
+
+    net = po.load_case("case14")
+    fr = po.synthesize(net, po.solve_power_flow(net).V, "scada", sigma=0.0,
+                       record_sigma=0.01).to_frame(net)
+    pd.concat([fr.assign(time="2016-07-01T12:00:00"), fr.assign(time="2016-07-01T13:00:00")]
+              ).to_csv(tmp_path / "d.csv", index=False)
+    out = tmp_path / "d.parquet"
+    assert main(["series", "case14", "--measurements", str(tmp_path / "d.csv"),
+                 "--out", str(out)]) == 0
+    assert "2016-07-01T13:00:00+00:00    True" in capsys.readouterr().out
+    t = pd.read_parquet(out)["time"]
+    assert str(t.dtype) == "datetime64[ns, UTC]"
+    assert list(t.unique().astype(str)) == ["2016-07-01 12:00:00+00:00", "2016-07-01 13:00:00+00:00"]

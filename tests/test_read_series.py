@@ -140,3 +140,38 @@ def test_two_meters_of_one_quantity(frames):
     np.testing.assert_array_equal(np.isnan(s.values[:, p7[0]]), np.isnan(s.values[:, p7[1]]))
     out = po.Estimator(net, s.layout).series(s.values, s.sigma)
     np.testing.assert_allclose(out.V, np.stack(truths), rtol=0, atol=1e-8)
+
+
+def test_date_time_stamps(frames, tmp_path):
+    # ISO 8601 texts (with 'T' or a blank, a zone offset) and datetime columns are seconds
+    # since the Unix epoch, UTC (by hand: 2016-01-01T00:00Z is 1 451 606 400 s); the same
+    # instant written two ways is one time stamp; numbers and date-times do not mix
+    net, frame, truths = frames
+    spell = {0.0: "2016-01-01T00:00:00", 2.0: "2016-01-01 00:00:02",
+             4.0: "2016-01-01T01:00:04+01:00"}      # = 00:00:04 UTC
+    dated = frame.assign(time=frame["time"].map(spell))
+    path = tmp_path / "dated.csv"
+    dated.to_csv(path, index=False)
+    s = po.read_series(path, net)
+    np.testing.assert_array_equal(s.times, 1451606400.0 + np.array([0.0, 2.0, 4.0]))
+    assert s.dated and str(s.timestamps[2]) == "2016-01-01 00:00:04+00:00"
+    out = po.Estimator(net, s.layout).series(s.values, s.sigma)
+    np.testing.assert_allclose(out.V, np.stack(truths), rtol=0, atol=1e-8)
+    stamps = {0.0: pd.Timestamp("2016-01-01T00:00:00Z"),       # a datetime column
+              2.0: pd.Timestamp("2016-01-01T00:00:02Z"), 4.0: pd.Timestamp("2016-01-01T00:00:04Z")}
+    col = frame.assign(time=frame["time"].map(stamps))
+    np.testing.assert_array_equal(po.read_series(col, net).times, s.times)
+    naive = frame.assign(time=frame["time"].map(lambda t: np.datetime64("2016-01-01") +
+                                                np.timedelta64(int(t), "s")))
+    np.testing.assert_array_equal(po.read_series(naive, net).times, s.times)
+    assert not po.read_series(frame, net).dated and po.read_series(frame, net).timestamps is None
+    mixed = dated.copy()
+    mixed.loc[mixed.index[7], "time"] = "2"
+    mixed.to_csv(tmp_path / "mixed.csv", index=False)
+    with pytest.raises(MeasurementError, match=r"`time` is a number here but a date-time in "
+                                               r"row 0 of mixed.csv"):
+        po.read_series(tmp_path / "mixed.csv", net)
+    bad = dated.copy()
+    bad.loc[bad.index[3], "time"] = "Jan 1st"
+    with pytest.raises(MeasurementError, match=r"ISO 8601 date-time.*'Jan 1st'"):
+        po.read_series(bad, net)
