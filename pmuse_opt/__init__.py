@@ -22,7 +22,7 @@ from .observability import (ObservabilityReport, RestorationResult, check_observ
 from .placement import Placement, place_pmus, zero_injection_buses
 from .interop import from_pandapower, to_pandapower
 from .interop.power_grid_model import from_power_grid_model
-from .plotting import plot_network
+from .plotting import plot_network, plot_series
 from .tracking import TrackStep, Tracker
 from .lifting import LiftedSystem, PolynomialSystem, RootsResult, lift, real_roots
 
@@ -34,7 +34,7 @@ __all__ = [
     "BadDataError", "SweepError",
     "Network", "PowerFlowResult", "available_cases", "load_case", "solve_power_flow",
     "KINDS", "MeasurementSet", "Plan", "synthesize", "read_measurements", "read_series",
-    "MeterSeries", "plot_network",
+    "MeterSeries", "plot_network", "plot_series",
     "QuadraticModel", "build_model", "model_targets", "state_to_voltage", "voltage_to_state",
     "METHODS", "CRITERIA", "SolveResult", "solve", "EstimationResult", "estimate",
     "Estimator", "SeriesResult",

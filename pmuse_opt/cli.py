@@ -134,6 +134,8 @@ def _meter_file(args, net, synthetic_flags):
 def _cmd_series(args) -> int:
     if args.out is not None and (os.path.isdir(args.out) or args.out.endswith(("/", os.sep))):
         raise po.PmuseError(f"--out {args.out!r} must name a file (FILE.parquet)")
+    if args.plot is not None and not os.path.isdir(os.path.dirname(os.path.abspath(args.plot))):
+        raise po.PmuseError(f"--plot {args.plot!r}: its directory does not exist")
     net = po.load_case(args.case)
     s = po.read_series(args.measurements, net,
                        repeated="keep" if args.keep_repeated else "refuse")
@@ -168,6 +170,13 @@ def _cmd_series(args) -> int:
         os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
         frame.to_parquet(args.out, index=False)
         print(f"wrote {args.out}")
+    if args.plot is not None:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        fig = po.plot_series(out, times=s.timestamps if s.dated else s.times)
+        fig.savefig(args.plot, dpi=120)
+        print(f"wrote {args.plot}")
     return 0 if ok == len(out) else 1
 
 
@@ -430,6 +439,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--progress", action="store_true", help="a progress bar")
     t.add_argument("--out", default=None, metavar="FILE.parquet",
                    help="write the long table: snapshot, time, bus, vm, va_deg, success, cost")
+    t.add_argument("--plot", default=None, metavar="FILE.png",
+                   help="draw |V| over time (pmuse_opt.plot_series)")
     t.set_defaults(func=_cmd_series)
 
     o = sub.add_parser("observability", help="which buses the measurements determine: "

@@ -1,4 +1,5 @@
-"""A picture of the network and an estimate: :func:`plot_network`.
+"""A picture of the network and an estimate: :func:`plot_network`; a series of estimates
+over time: :func:`plot_series`.
 
 Buses are drawn at the case's coordinates when it has them (``net.ppc["bus_geo"]``, one
 ``(x, y)`` row per bus-table row, as :func:`pmuse_opt.load_case` takes them from a case
@@ -21,7 +22,7 @@ from .errors import PmuseError
 from .measurements import BRANCH_KINDS, PHASOR_KINDS, float_or_inf
 from .network import Network
 
-__all__ = ["plot_network", "QUANTITIES"]
+__all__ = ["plot_network", "plot_series", "QUANTITIES", "SERIES_LINES_MAX"]
 
 QUANTITIES = ("vm", "va", "residual", "observability")
 _MAX_LABELS = 12
@@ -370,3 +371,138 @@ def _place_labels(ax, fig, xy, order, bus_ids):
                 continue
             boxes.append(box)
             break
+
+
+#: at most this many buses are drawn as lines by :func:`plot_series`; more as a heat map
+SERIES_LINES_MAX = 12
+
+
+def plot_series(series, *, quantity: str = "vm", times=None, buses=None, ax=None):
+    """Draw a time series of estimates (:meth:`Estimator.series`) over time.
+
+    Up to :data:`SERIES_LINES_MAX` buses are lines, one per bus; more are a heat map (a
+    row per bus in ``bus_ids`` order, a column per snapshot, a colour bar).  A snapshot
+    without an estimate (not converged, ``success`` False, or not observable without its
+    missing readings, status -5) is left blank and shaded, and counted in the title.
+
+    Parameters
+    ----------
+    series : SeriesResult
+    quantity : "vm" or "va"
+        ``|V|`` (p.u.) or the angle (degrees).
+    times : array_like, shape (T,), optional
+        The x axis: seconds, or date-times (``MeterSeries.timestamps``); default the
+        snapshot number.
+    buses : sequence of int, optional
+        Bus ids to draw (default every bus).
+    ax : matplotlib Axes, optional
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+
+    Raises
+    ------
+    PlotError
+        For an invalid argument, named.
+    """
+    import matplotlib.pyplot as plt
+    from matplotlib.axes import Axes
+
+    from .estimator import SeriesResult
+
+    if not isinstance(series, SeriesResult):
+        raise PlotError(f"`series` must be a SeriesResult (Estimator.series'); got "
+                        f"{type(series).__name__}")
+    if not (isinstance(quantity, str) and quantity in ("vm", "va")):
+        raise PlotError(f"`quantity` must be 'vm' or 'va'; got {quantity!r}")
+    if ax is not None and not isinstance(ax, Axes):
+        raise PlotError(f"`ax` must be a matplotlib Axes or None; got {type(ax).__name__}")
+    T = len(series)
+    if T == 0:
+        raise PlotError("`series` has no snapshot: nothing to draw")
+    ids = np.asarray(series.bus_ids)
+    if buses is None:
+        cols = np.arange(ids.size)
+    else:
+        try:
+            want = np.asarray(buses)
+        except Exception:  # noqa: BLE001 - ragged input
+            want = np.asarray([None])
+        if want.ndim != 1 or want.size == 0 or want.dtype.kind not in "iu":
+            raise PlotError(f"`buses` must be a non-empty sequence of bus ids; got "
+                            f"{buses!r:.80}")
+        pos = {int(b): k for k, b in enumerate(ids)}
+        missing = [int(b) for b in want if int(b) not in pos]
+        if missing:
+            raise PlotError(f"`buses`: {missing[0]} is not a bus of the series "
+                            f"({len(missing)} unknown)")
+        cols = np.array([pos[int(b)] for b in want])
+    x = np.arange(T, dtype=float)
+    dated = False
+    if times is not None:
+        import pandas as pd
+
+        raw = np.asarray(times)
+        if raw.shape != (T,):
+            raise PlotError(f"`times` must have one entry per snapshot, shape ({T},); got "
+                            f"shape {raw.shape}")
+        if raw.dtype.kind in "iuf":
+            x = raw.astype(float)
+            if not np.all(np.isfinite(x)):
+                raise PlotError("`times` must be finite seconds or date-times")
+        else:
+            try:
+                stamps = pd.DatetimeIndex(times)
+            except (TypeError, ValueError):
+                raise PlotError(f"`times` must be seconds or date-times; got dtype "
+                                f"{raw.dtype}") from None
+            if stamps.hasnans:
+                raise PlotError("`times` must be finite seconds or date-times (NaT found)")
+            from matplotlib.dates import date2num
+
+            dated = True
+            x = date2num(stamps.tz_localize(None) if stamps.tz is not None
+                         else stamps.to_pydatetime())
+    V = np.asarray(series.V)[:, cols]
+    ok = np.asarray(series.success, dtype=bool) & np.all(np.isfinite(V), axis=1)
+    val = np.abs(V) if quantity == "vm" else np.rad2deg(np.angle(V))
+    val = np.where(ok[:, None], val, np.nan)
+    label = "|V| (p.u.)" if quantity == "vm" else "angle (deg)"
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(9.0, 4.5), layout="constrained")
+    else:
+        fig = ax.figure
+    # cell edges around each snapshot (half-way to its neighbours; one unit wide alone)
+    if T > 1:
+        mid = (x[1:] + x[:-1]) / 2.0
+        edges = np.concatenate([[2 * x[0] - mid[0]], mid, [2 * x[-1] - mid[-1]]])
+    else:
+        edges = np.array([x[0] - 0.5, x[0] + 0.5])
+    if cols.size <= SERIES_LINES_MAX:
+        for j, c in enumerate(cols):
+            ax.plot(x, val[:, j], marker="." if T <= 60 else None, label=f"bus {ids[c]}")
+        ax.set_ylabel(label)
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small",
+                  borderaxespad=0.0)
+    else:
+        mesh = ax.pcolormesh(edges, np.arange(cols.size + 1) - 0.5,
+                             np.ma.masked_invalid(val.T), cmap="viridis", shading="flat")
+        fig.colorbar(mesh, ax=ax, label=label)
+        if cols.size <= 40:
+            ax.set_yticks(np.arange(cols.size), [str(ids[c]) for c in cols],
+                          fontsize="small" if cols.size > 20 else None)
+            ax.set_ylabel("bus")
+        else:
+            ax.set_ylabel(f"bus (row in bus_ids order; {cols.size} buses)")
+    bad = np.flatnonzero(~ok)
+    for t in bad:  # a shaded band over each snapshot without an estimate
+        ax.axvspan(edges[t], edges[t + 1], color="0.6", alpha=0.4, lw=0)
+    if dated:
+        ax.xaxis_date()
+    ax.set_xlabel("time" if dated else ("time (s)" if times is not None else "snapshot"))
+    unobs = int(np.count_nonzero(np.asarray(series.status) == -5))
+    ax.set_title(f"{T} snapshots, {bad.size} without an estimate"
+                 + (f" ({unobs} not observable without their missing readings)" if unobs
+                    else ""))
+    return fig

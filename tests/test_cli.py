@@ -310,7 +310,8 @@ def test_series_command_with_date_times(tmp_path, capsys):
               ).to_csv(tmp_path / "d.csv", index=False)
     out = tmp_path / "d.parquet"
     assert main(["series", "case14", "--measurements", str(tmp_path / "d.csv"),
-                 "--out", str(out)]) == 0
+                 "--out", str(out), "--plot", str(tmp_path / "d.png")]) == 0
+    assert (tmp_path / "d.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "2016-07-01T13:00:00+00:00    True" in capsys.readouterr().out
     t = pd.read_parquet(out)["time"]
     assert str(t.dtype) == "datetime64[ns, UTC]"
