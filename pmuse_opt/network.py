@@ -310,9 +310,10 @@ class Network:
                   \qquad w_k = 1 / |z_k|,
 
         over the in-service branches (``SHIFT = phi``; MATPOWER's model, ``V_f / (tap
-        e^{j phi})`` on the from side), the slack at 0 (in an island without it, its first
-        bus).  Beyond a transformer that is the only path (a Dyn5's 150 degrees) the side is
-        turned by the whole shift; in a mesh the shift is shared as a DC flow shares it.
+        e^{j phi})`` on the from side), the slack at 0 (in an island without it, its
+        first reference bus, else its first bus).  Beyond a transformer that is the only
+        path (a Dyn5's 150 degrees) the side is turned by the whole shift; in a mesh the
+        shift is shared as a DC flow shares it.
         Each ``phi_k`` is first taken modulo 360 degrees: into (-180, 180], then, for a branch
         that closes a loop, to the value nearest the angle difference a spanning tree's shifts
         give its ends (a Dyn11 written 330 and one written -30, or a reversed one at +30, on
@@ -333,6 +334,13 @@ class Network:
         w = 1.0 / np.hypot(self.branch[live, _BR_R], self.branch[live, _BR_X])
         n_island, island = sp.csgraph.connected_components(C.T @ C, directed=False)
         roots = {int(island[self.slack_index]): self.slack_index}
+        # an island without the slack is held by its own reference bus (a second ext_grid)
+        # where it has one: rooted at its first bus, the reference side of a Dyn5 was
+        # turned by the shift and the other side not, and the power flow's start from these
+        # angles did not converge (mv_oberrhein, its second ext_grid at the 110 kV side)
+        bus = np.asarray(self.ppc["bus"])
+        for r in np.flatnonzero(bus[self.bus_rows, _BUS_TYPE] == _REF):
+            roots.setdefault(int(island[r]), int(r))
         for b, c in enumerate(island.tolist()):
             roots.setdefault(c, b)
         free = np.setdiff1d(np.arange(N), list(roots.values()))
@@ -467,6 +475,10 @@ def branch_admittance_scale(branch: np.ndarray) -> np.ndarray:
         return np.maximum.reduce([ytt / tau**2, np.abs(ys) / tau, ytt])
 
 
+#: the largest bus number: float64 holds every integer up to 2^53
+_BUS_ID_MAX = 2 ** 53
+
+
 def _where(name: str, table: str, row: int, col: str) -> str:
     return f"case {name!r}: table `{table}` row {row} column {col}"
 
@@ -475,14 +487,16 @@ def _validate_tables(name: str, ppc: dict, *, min_bus_id: int = 1) -> None:
     """Check the case tables up front; the message names the table, row and column.
 
     Refused, in this order: ``baseMVA`` not positive and finite; a non-finite entry in a
-    column that is read; a non-integer bus number; bus numbers below ``min_bus_id``
+    column that is read; a non-integer bus number or one above ``2^53``; bus numbers below
+    ``min_bus_id``
     (MATPOWER numbers buses from 1) or repeated; a bus type outside 1-4; ``VM <= 0``
     at a bus that is not isolated; a negative ``BASE_KV``;
     a branch status or generator status other than 0 or 1 (the admittance matrix
     multiplies by the status, so ``-1`` or ``0.5`` would be an out-of-service flag that
     scales the admittance); a negative tap (``TAP = 0`` means ratio 1, as in MATPOWER);
     a generator or branch at a bus that is not in the bus table; an in-service
-    generator or branch at an isolated (type 4) bus; an in-service branch from a bus to
+    generator or branch at an isolated (type 4) bus; an in-service generator with
+    ``VG <= 0`` at a PV or reference bus; an in-service branch from a bus to
     itself or with zero impedance; an in-service branch whose admittance exceeds
     :data:`ADMITTANCE_SPREAD_LIMIT` times the case's median (see there why).
     Negative resistances and reactances are accepted: series compensation and
@@ -509,6 +523,16 @@ def _validate_tables(name: str, ppc: dict, *, min_bus_id: int = 1) -> None:
                 if bad.size:
                     raise CaseError(f"{_where(name, table, int(bad[0]), col)} must be an "
                                     f"integer; got {arr[bad[0], j]}")
+                if col != "BUS_TYPE":
+                    # beyond 2^53 a float64 holds no longer every integer, and beyond 2^63
+                    # the bus lookups' int64 wrapped: 1e20 was reported as bus
+                    # -9223372036854775808 "not in the bus table"
+                    bad = np.flatnonzero(np.abs(arr[:, j]) > _BUS_ID_MAX)
+                    if bad.size:
+                        raise CaseError(f"{_where(name, table, int(bad[0]), col)} = "
+                                        f"{arr[bad[0], j]:g} exceeds {_BUS_ID_MAX} (2^53, "
+                                        "the largest integer up to which float64 holds "
+                                        "every integer); renumber the buses")
     bus, gen, branch = ppc["bus"], ppc["gen"], ppc["branch"]
     ids = bus[:, _BUS_I]
     bad = np.flatnonzero(ids < min_bus_id)
@@ -574,6 +598,17 @@ def _validate_tables(name: str, ppc: dict, *, min_bus_id: int = 1) -> None:
                 if isolated[k] and arr[r, status] == 1:
                     raise CaseError(f"{_where(name, table, r, col)} = {b} is an isolated "
                                     "(type 4) bus, but the row is in service")
+    # the power flow holds VG at the PV and reference buses of in-service generators (the
+    # bus's VM is replaced by it): VG = 0 did not converge, a negative VG turned the bus
+    # by 180 degrees (pypower's runpf does both) where VM <= 0 is refused
+    gbus = np.array([pos[int(b)] for b in gen[:, _GEN_BUS]], dtype=np.int64)
+    bad = np.flatnonzero((gen[:, _GEN_STATUS] == 1) & (gen[:, 5] <= 0)
+                         & np.isin(bus[gbus, _BUS_TYPE], (2, _REF)))
+    if bad.size:
+        r = int(bad[0])
+        raise CaseError(f"{_where(name, 'gen', r, 'VG')} must be positive (the voltage "
+                        f"magnitude the power flow holds at PV / reference bus "
+                        f"{int(gen[r, _GEN_BUS])}); got {gen[r, 5]:g}")
     on = branch[:, _BR_STATUS] == 1
     loop = np.flatnonzero(on & (branch[:, _F_BUS] == branch[:, _T_BUS]))
     if loop.size:

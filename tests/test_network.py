@@ -387,6 +387,9 @@ REFUSED_EDITS = {
     "bus id 0": (_renumber(13, 0), r"`bus` row 13 column BUS_I must be a bus number >= 1; got 0"),
     "bus id -1": (_renumber(13, -1), r"`bus` row 13 column BUS_I .* got -1"),
     "bus id 2.5": (_renumber(13, 2.5), r"`bus` row 13 column BUS_I must be an integer; got 2\.5"),
+    # was: "`branch` row 19 column T_BUS = -9223372036854775808 is not a bus" (int64 wrap)
+    "bus id 1e20": (_renumber(13, 1e20), r"`bus` row 13 column BUS_I = 1e\+20 exceeds"),
+    "gen bus id 1e20": (_set("gen", 2, 0, 1e20), r"`gen` row 2 column GEN_BUS = 1e\+20 exceeds"),
     "duplicate bus id": (_renumber(13, 13), r"`bus` rows 12 and 13 have the same BUS_I = 13"),
     "branch to missing bus": (_set("branch", 4, 1, 99), r"`branch` row 4 column T_BUS = 99 is not"),
     "out-of-service branch to missing bus": (
@@ -399,6 +402,11 @@ REFUSED_EDITS = {
     "bus type 5": (_set("bus", 4, 1, 5), r"row 4 column BUS_TYPE must be 1 .* got 5"),
     "bus type 0": (_set("bus", 4, 1, 0), r"row 4 column BUS_TYPE .* got 0"),
     "vm 0": (_set("bus", 4, 7, 0), r"row 4 column VM must be positive; got 0"),
+    # VG 0 was loaded and the power flow did not converge; VG < 0 turned the slack by 180
+    # degrees (pypower's runpf does both)
+    "vg 0 at the slack": (_set("gen", 0, 5, 0), r"`gen` row 0 column VG must be positive .*"
+                          r"reference bus 1\); got 0"),
+    "vg -1.045 at a PV bus": (_set("gen", 1, 5, -1.045), r"`gen` row 1 column VG .* got -1\.045"),
     # a negative base voltage was loaded: currents then came out NaN kA, and a reading in kV
     # at that bus was refused as "no base kV (0)"
     "base kv -138": (_set("bus", 4, 9, -138.0), r"row 4 column BASE_KV must be >= 0 .* got -138"),

@@ -108,6 +108,39 @@ def test_unpaired_angle_and_bad_side_are_refused():
         from_pandapower(net)
 
 
+def _set_cell(column, value, row=0):
+    def edit(net):
+        net.measurement[column] = net.measurement[column].astype(object)
+        net.measurement.at[row, column] = value
+    return edit
+
+
+@pytest.mark.parametrize("edit, pattern", [
+    # ValueError / TypeError from float() before
+    (_set_cell("value", "abc"), r"measurement 0: value 'abc' must be a real number"),
+    (_set_cell("value", None), r"measurement 0: value None must be a real number"),
+    (_set_cell("value", 1 + 1j), r"measurement 0: value \(1\+1j\) must be a real number"),
+    (_set_cell("std_dev", None), r"measurement 0: std_dev None must be a real number"),
+    # ZeroDivisionError in the merge of rows before
+    (_set_cell("std_dev", 1e-200), r"measurement 0: std_dev 1e-200 is outside"),
+    (_set_cell("std_dev", 1e200), r"measurement 0: std_dev 1e\+200 is outside"),
+    # squared: read as |V| = 1.02 and |I| = 0.1 kA before
+    (_set_cell("value", -1.02), r"measurement 0: a magnitude \(v\) must be >= 0; got -1.02"),
+    (_set_cell("value", -0.1, row=2), r"measurement 2: a magnitude \(i\) must be >= 0"),
+    # True read as bus 1 / as the end at bus 1 before
+    (_set_cell("element", True), r"measurement 0: element True must be an integer index"),
+    (_set_cell("side", True, row=1), r"measurement 1: side True of line 0 must be one of"),
+])
+def test_measurement_cells_that_are_not_numbers_are_refused_by_row(edit, pattern):
+    net = pn.case14()
+    pp.create_measurement(net, "v", "bus", 1.02, 0.01, 3)
+    pp.create_measurement(net, "p", "line", 10.0, 0.5, 0, side="from")
+    pp.create_measurement(net, "i", "line", 0.1, 0.01, 0, side="to")
+    edit(net)
+    with pytest.raises(MeasurementError, match=pattern):
+        from_pandapower(net)
+
+
 def test_missing_pandapower_raises_case_error(monkeypatch):
     net = pn.case14()
     monkeypatch.setitem(sys.modules, "pandapower", None)

@@ -1,4 +1,5 @@
-"""pandapower FACTS elements that to_ppc keeps outside the MATPOWER tables are refused."""
+"""pandapower FACTS elements that to_ppc keeps outside the MATPOWER tables, and DC lines,
+which it leaves out (runpp adds them as two generators), are refused."""
 
 from __future__ import annotations
 
@@ -22,12 +23,15 @@ def chain():
     return net, b
 
 
-@pytest.mark.parametrize("kind", ["tcsc", "svc"])
+@pytest.mark.parametrize("kind", ["tcsc", "svc", "dcline"])
 def test_facts_element_is_refused_by_name(kind):
     net, b = chain()
     if kind == "tcsc":
         pp.create_tcsc(net, b[1], b[3], x_l_ohm=1, x_cvar_ohm=-10, set_p_to_mw=2,
                        thyristor_firing_angle_degree=150, controllable=False)
+    elif kind == "dcline":  # was dropped: runpp's voltages 1.6e-2 p.u. off the Network's
+        pp.create_dcline(net, b[1], b[3], p_mw=5, loss_percent=1, loss_mw=0.1,
+                         vm_from_pu=1.0, vm_to_pu=1.0)
     else:
         pp.create_svc(net, b[2], x_l_ohm=1, x_cvar_ohm=-10, set_vm_pu=1.0,
                       thyristor_firing_angle_degree=145, controllable=False)

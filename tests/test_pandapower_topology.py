@@ -412,3 +412,31 @@ def test_dyn5_transformers_power_flow_and_estimate_equal_runpp():
     res = po.estimate(ours, po.synthesize(ours, ref, "scada", sigma=0.0))
     assert res.success and res.nit <= 6, res.nit
     np.testing.assert_allclose(res.V, ref, rtol=0, atol=1e-8)
+
+
+def test_dyn5_islands_each_with_an_ext_grid_power_flow_equals_runpp():
+    """Two islands, each an ext_grid behind a 150-degree transformer; the second island's
+    first bus is on the 20 kV side.  ``phase_shift`` rooted that island at its first bus
+    (its ext_grid bus at +150, the 20 kV buses at 0), the power flow started there and
+    did not converge (mv_oberrhein's second ext_grid likewise); rooted at the island's
+    ext_grid, the start is -150 degrees behind each transformer."""
+    net = pp.create_empty_network()
+    for kv in (110.0, 20.0, 20.0, 20.0, 110.0, 20.0):
+        pp.create_bus(net, kv)
+    for hv, lv in ((0, 1), (4, 3)):
+        pp.create_ext_grid(net, hv)
+        pp.create_transformer_from_parameters(net, hv, lv, sn_mva=25.0, vn_hv_kv=110.0,
+                                              vn_lv_kv=20.0, vkr_percent=0.4,
+                                              vk_percent=12.0, pfe_kw=0.0, i0_percent=0.0,
+                                              shift_degree=150.0)
+    for f, t in ((1, 2), (3, 5)):
+        pp.create_line_from_parameters(net, f, t, length_km=2.0, r_ohm_per_km=0.1,
+                                       x_ohm_per_km=0.3, c_nf_per_km=10.0, max_i_ka=1.0)
+        pp.create_load(net, t, p_mw=3.0, q_mvar=1.0)
+    _quiet(pp.runpp, net, calculate_voltage_angles=True, tolerance_mva=1e-11, numba=False)
+    ref = net.res_bus.vm_pu.to_numpy() * np.exp(1j * np.deg2rad(net.res_bus.va_degree))
+    ours, _ = _quiet(from_pandapower, net)
+    np.testing.assert_array_equal(ours.bus_ids, np.arange(6))
+    np.testing.assert_allclose(np.rad2deg(ours.phase_shift), [0, -150, -150, -150, 0, -150],
+                               atol=1e-12)
+    np.testing.assert_allclose(po.solve_power_flow(ours).V, ref, rtol=0, atol=1e-8)

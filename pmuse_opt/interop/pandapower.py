@@ -46,9 +46,11 @@ estimate is not affected, its meters measure the injections.
 The branch table keeps the 13 MATPOWER columns: what ``to_ppc`` puts beside them for an
 in-service branch, a shunt conductance (line ``g_us_per_km``; a transformer's magnetising
 branch, ``pfe_kw`` or ``i0_percent`` nonzero) or an asymmetric impedance, is not represented
-and is refused with a :class:`~pmuse_opt.errors.CaseError` naming the element; so is a line
-or impedance whose two ends closed bus-bus switches fuse into one bus (a branch from a bus
-to itself), which pandapower's power flow accepts.
+and is refused with a :class:`~pmuse_opt.errors.CaseError` naming the element; so are
+in-service TCSC, SVC, SSC, VSC, B2B VSC and DC line (``dcline``) elements, which ``to_ppc``
+keeps outside those tables or leaves out, and a line or impedance whose two ends closed
+bus-bus switches fuse into one bus (a branch from a bus to itself), which pandapower's
+power flow accepts.
 
 Measurements (``net.measurement``)
 ----------------------------------
@@ -83,10 +85,14 @@ in-service load, generator, ext_grid, storage, ward or motor has no such row is 
 generator gets the virtual zero injection ``p_inj = q_inj = 0`` with sigma ``1e-6``
 (source ``"pseudo"``): nothing is connected there.
 
-Refused with a :class:`~pmuse_opt.errors.MeasurementError` naming the row: an angle (``va``,
-``ia``) without the magnitude at the same place, trafo3w and other element types, an element
-index that is not in the net, and a meter on an element that is not in the converted case
-(out of service, at an out-of-service or unsupplied bus, or otherwise dropped by ``to_ppc``).
+Refused with a :class:`~pmuse_opt.errors.MeasurementError` naming the row: a ``value`` or
+``std_dev`` that is not a real number (a string, None, a bool), an element or side index
+that is a bool, a ``std_dev`` outside ``[SIGMA_MIN, SIGMA_MAX]`` of
+:mod:`pmuse_opt.measurements`, a negative magnitude (``v``, ``i``: squared, it would read
+as positive), an angle (``va``, ``ia``) without the magnitude at the same place, trafo3w
+and other element types, an element index that is not in the net, and a meter on an
+element that is not in the converted case (out of service, at an out-of-service or
+unsupplied bus, or otherwise dropped by ``to_ppc``).
 pandapower's estimator drops such meters (bus meters with a warning, branch meters without
 one); ``skip_out_of_service=True`` does the same.
 """
@@ -100,7 +106,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import CaseError, MeasurementError
-from ..measurements import MeasurementSet
+from ..measurements import SIGMA_MAX, SIGMA_MIN, MeasurementSet
 from ..tables import _branch_table
 from ..network import Network, _network_from_ppc, check_bus_voltages
 
@@ -273,12 +279,16 @@ _EXTRA_COLUMNS = {
 
 
 #: pandapower tables that ``to_ppc`` keeps outside the MATPOWER bus/branch/gen tables
-#: (``ppc["tcsc"]``, ``ppc["svc"]``, ...): a pmuse Network would silently lack them
-_DEVICES = ("tcsc", "svc", "ssc", "vsc", "b2b_vsc")
+#: (``ppc["tcsc"]``, ``ppc["svc"]``, ...): a pmuse Network would silently lack them.  A
+#: ``dcline`` is not in ``to_ppc``'s case at all (``runpp`` adds it as two generators
+#: first): a 0.5 MW line was missing from the power flow (1.6e-2 p.u. off ``runpp``) and
+#: its buses counted as zero injections
+_DEVICES = ("tcsc", "svc", "ssc", "vsc", "b2b_vsc", "dcline")
 
 
 def _refuse_devices(pp_net) -> None:
-    """Refuse in-service FACTS / converter elements, which ``Ybus`` would silently miss."""
+    """Refuse in-service FACTS / converter elements and DC lines, which the case would
+    silently miss."""
     for table in _DEVICES:
         if table not in pp_net or not hasattr(pp_net[table], "index") or len(pp_net[table]) == 0:
             continue
@@ -371,6 +381,8 @@ def _branch_end(pp_net, conv: _Conversion, etype, element, side, i, skip):
         s = ("from", "to")[names.index(side)]
     else:
         try:
+            if isinstance(side, (bool, np.bool_)):
+                raise TypeError
             b = int(side)
             if b != side:
                 raise ValueError
@@ -417,7 +429,23 @@ def _injecting_buses(pp_net) -> set:
     return out
 
 
+def _real(value, i, column: str) -> float:
+    """``value`` of column ``column`` of measurement row ``i`` as a float: a real number
+    (not a string, a bool, None or a complex number)."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(
+            value, (int, float, np.integer, np.floating)):
+        raise MeasurementError(f"measurement {i}: {column} {value!r} must be a real number")
+    try:
+        return float(value)
+    except OverflowError:   # an int beyond float64
+        raise MeasurementError(f"measurement {i}: {column} {value!r} is beyond "
+                               "float64") from None
+
+
 def _element_index(value, i) -> int:
+    if isinstance(value, (bool, np.bool_)):
+        raise MeasurementError(f"measurement {i}: element {value!r} must be an integer "
+                               "index")
     try:
         e = int(value)
         if e != value:
@@ -475,10 +503,17 @@ def from_pandapower(pp_net, *, skip_out_of_service: bool = False):
     for i, r in meas.iterrows():
         mtype, etype = str(r.measurement_type), str(r.element_type)
         element = _element_index(r.element, i)
-        value, sd = float(r.value), float(r.std_dev)
+        value, sd = _real(r.value, i, "value"), _real(r.std_dev, i, "std_dev")
         if not (math.isfinite(value) and math.isfinite(sd) and sd > 0):
             raise MeasurementError(f"measurement {i}: value {value} / std_dev {sd} must be "
                                    "finite with std_dev > 0")
+        if not SIGMA_MIN <= sd <= SIGMA_MAX:   # 1e-200 and 1e200 divided by zero (merge)
+            raise MeasurementError(f"measurement {i}: std_dev {sd:g} is outside "
+                                   f"[{SIGMA_MIN:.3g}, {SIGMA_MAX:.3g}], where its weight "
+                                   "1/std_dev^2 is a normal float64")
+        if mtype in ("v", "i") and value < 0:   # squared, -1.0 p.u. was read as 1.0
+            raise MeasurementError(f"measurement {i}: a magnitude ({mtype}) must be >= 0; "
+                                   f"got {value:g}")
         if etype == "bus":
             if mtype not in ("p", "q", "v", "va"):
                 raise MeasurementError(f"measurement {i}: type {mtype!r} on a bus is not "
