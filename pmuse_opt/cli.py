@@ -18,6 +18,7 @@ import pmuse_opt as po
 
 from .baddata import chi_square_test
 from .errors import MeasurementError, NotObservableError, PmuseError
+from .measurement_files import time_text
 from .scenarios.reproduce import reproduce
 from .solvers import CRITERIA, METHODS
 from .sweeps.cli import add_commands as add_sweep_commands
@@ -125,15 +126,31 @@ def _meter_file(args, net, synthetic_flags):
     print(f"read {len(ms)} measurements from {args.measurements}")
     stamps = np.unique(ms.t[np.isfinite(ms.t)])
     if stamps.size > 1:
-        print(f"note: {args.measurements} has {stamps.size} time stamps ({stamps[0]:g} .. "
-              f"{stamps[-1]:g} s), read as one snapshot (every row a reading); `pmuse "
-              f"series` estimates one snapshot per time stamp", file=sys.stderr)
+        print(f"note: {args.measurements} has {stamps.size} time stamps "
+              f"({time_text(stamps[0])} .. {time_text(stamps[-1])} s), read as one snapshot "
+              f"(every row a reading); `pmuse series` estimates one snapshot per time stamp",
+              file=sys.stderr)
     return ms
 
 
+def _series_out(out):
+    """--out of ``pmuse series`` as a file path that can be written (``~`` expanded, as
+    pandas expands it), checked before any work; else PmuseError naming it."""
+    path = os.path.expanduser(out)
+    if not path.strip() or os.path.isdir(path) or path.endswith(("/", os.sep)):
+        raise po.PmuseError(f"--out {out!r} must name a file (FILE.parquet)")
+    parent = os.path.dirname(os.path.abspath(path))
+    while parent and not os.path.exists(parent):  # the part that exists
+        parent = os.path.dirname(parent)
+    if not os.path.isdir(parent):
+        raise po.PmuseError(f"--out {out!r} cannot be created: {parent!r} is a file")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise po.PmuseError(f"--out {out!r}: {parent!r} is not writable")
+    return path
+
+
 def _cmd_series(args) -> int:
-    if args.out is not None and (os.path.isdir(args.out) or args.out.endswith(("/", os.sep))):
-        raise po.PmuseError(f"--out {args.out!r} must name a file (FILE.parquet)")
+    path = None if args.out is None else _series_out(args.out)
     if args.plot is not None and not os.path.isdir(os.path.dirname(os.path.abspath(args.plot))):
         raise po.PmuseError(f"--plot {args.plot!r}: its directory does not exist")
     net = po.load_case(args.case)
@@ -146,16 +163,16 @@ def _cmd_series(args) -> int:
     out = est.series(s.values, s.sigma, x0="flat" if args.flat else "warm",
                      progress=args.progress)
     n = len(out) if args.rows <= 0 else min(len(out), args.rows)
-    stamps = ([t.isoformat() for t in s.timestamps] if s.dated
-              else [f"{t:g}" for t in s.times])
-    width = max(10, max(len(t) for t in stamps))
-    print(f"{'time' if s.dated else 'time (s)':>{width}} {'success':>7} {'status':>6} "
+    stamps = ([t.isoformat() for t in s.timestamps[:n]] if s.dated
+              else [time_text(t) for t in s.times[:n]])
+    wide = max([10] + [len(t) for t in stamps])
+    print(f"{'time' if s.dated else 'time (s)':>{wide}} {'success':>7} {'status':>6} "
           f"{'nit':>4} {'missing':>7} {'||eps||':>11} {'min |V|':>8} {'max |V|':>8}")
     for k in range(n):
         vm = np.abs(out.V[k])
         lo, hi = (f"{np.min(vm):8.4f}", f"{np.max(vm):8.4f}") if out.success[k] else \
             ("-", "-")
-        print(f"{stamps[k]:>{width}} {str(bool(out.success[k])):>7} {int(out.status[k]):>6} "
+        print(f"{stamps[k]:>{wide}} {str(bool(out.success[k])):>7} {int(out.status[k]):>6} "
               f"{int(out.nit[k]):>4} {int(out.missing[k]):>7} {out.cost[k]:>11.4e} "
               f"{lo:>8} {hi:>8}")
     if n < len(out):
@@ -163,13 +180,17 @@ def _cmd_series(args) -> int:
     ok = int(np.count_nonzero(out.success))
     print(f"\n{ok} of {len(out)} snapshots estimated ({int(np.sum(out.status == -5))} not "
           f"observable without their missing readings), {float(np.sum(out.seconds)):.3g} s")
-    if args.out is not None:
+    if path is not None:
         frame = out.to_frame()
         at = frame["snapshot"].to_numpy()
         frame.insert(1, "time", s.timestamps[at] if s.dated else s.times[at])
-        os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
-        frame.to_parquet(args.out, index=False)
-        print(f"wrote {args.out}")
+        try:
+            os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+            frame.to_parquet(path, index=False)
+        except OSError as exc:
+            raise po.PmuseError(f"--out {args.out!r} cannot be written: "
+                                f"{exc.strerror or exc}") from None
+        print(f"wrote {path}")
     if args.plot is not None:
         import matplotlib
 

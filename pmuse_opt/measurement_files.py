@@ -773,6 +773,13 @@ def _read(source, net, unit, angle_unit, correlated, repeated) -> tuple[Measurem
 
 
 # ---------------------------------------------------------------------- time series
+def time_text(t) -> str:
+    """A time stamp (seconds) as the shortest text that reads back as it: two stamps print
+    apart however close (``:g`` printed 1766620800 and 1766620860, Unix times a minute
+    apart, both as 1.76662e+09)."""
+    return np.format_float_positional(float(t), trim="-")
+
+
 @dataclass(frozen=True, eq=False)
 class MeterSeries:
     """The readings of a file with several time stamps, as :meth:`Estimator.series`
@@ -817,7 +824,8 @@ class MeterSeries:
         T, m = self.values.shape
         gaps = int(np.count_nonzero(np.isnan(self.values)))
         span = (f"{self.timestamps[0].isoformat()} .. {self.timestamps[-1].isoformat()}"
-                if self.dated else f"t = {self.times[0]:g} .. {self.times[-1]:g} s")
+                if self.dated else
+                f"t = {time_text(self.times[0])} .. {time_text(self.times[-1])} s")
         return f"MeterSeries({T} time stamps x {m} meters, {gaps} missing readings, {span})"
 
 
@@ -850,8 +858,9 @@ def read_series(source, net: Network, *, unit: str = "pu", angle_unit: str = "de
     Raises
     ------
     MeasurementError
-        For what :func:`read_measurements` refuses, a row without a finite ``time``, or a
-        correlated pair whose rows pair differently at another time stamp (named).
+        For what :func:`read_measurements` refuses, a row without a finite ``time``, a
+        correlated pair whose two rows have different time stamps, or one whose rows pair
+        differently at another time stamp (named).
     """
     ms, dated = _read(source, net, unit, angle_unit, correlated, repeated)
     t = ms.t
@@ -882,13 +891,19 @@ def read_series(source, net: Network, *, unit: str = "pu", angle_unit: str = "de
     pair_of = np.full(first.size, -2, dtype=np.int64)   # -2: not seen yet
     for i in np.argsort(t, kind="stable").tolist():
         p = int(ms.partner[i])
+        if p >= 0 and snap[p] != snap[i]:   # a `partner` counted in another time's block?
+            raise MeasurementError(
+                f"{ms.describe(i, net)} at time {time_text(t[i])} s is in a correlated "
+                f"pair with {ms.describe(p, net)} at time {time_text(t[p])} s: a pair's two "
+                f"rows are readings of one time stamp (`partner` names a row of the whole "
+                f"file, by its position or index label, not of the time stamp's own rows)")
         want = -1 if p < 0 else int(which[p])
         j = int(which[i])
         if pair_of[j] == -2:
             pair_of[j] = want
         elif pair_of[j] != want:
             raise MeasurementError(
-                f"{ms.describe(i, net)} at time {t[i]:g} s is "
+                f"{ms.describe(i, net)} at time {time_text(t[i])} s is "
                 + ("in a correlated pair" if want >= 0 else "not in a correlated pair")
                 + " unlike its reading at an earlier time stamp: a meter's pairing must "
                   "be the same at every time stamp (a phasor given in polar form at one "

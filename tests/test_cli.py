@@ -316,3 +316,50 @@ def test_series_command_with_date_times(tmp_path, capsys):
     t = pd.read_parquet(out)["time"]
     assert str(t.dtype) == "datetime64[ns, UTC]"
     assert list(t.unique().astype(str)) == ["2016-07-01 12:00:00+00:00", "2016-07-01 13:00:00+00:00"]
+
+
+def test_series_out_is_checked_before_any_work(tmp_path, capsys, monkeypatch):
+    # --out under a file, or blank, was a bare FileExistsError / FileNotFoundError after the
+    # whole series; "~/..." made a literal ./~ directory while pandas wrote to the home one
+    import pandas as pd
+
+    net = po.load_case("case14")
+    fr = po.synthesize(net, po.solve_power_flow(net).V, "scada", sigma=0.0,
+                       record_sigma=0.01).to_frame(net)
+    day = tmp_path / "day.csv"
+    pd.concat([fr.assign(time=0.0), fr.assign(time=60.0)]).to_csv(day, index=False)
+    (tmp_path / "afile").write_text("")
+    for out, why in ((tmp_path / "afile" / "s.parquet", "is a file"),
+                     (tmp_path / "afile" / "sub" / "s.parquet", "is a file"),
+                     ("", "must name a file")):
+        rc = main(["series", "case14", "--measurements", str(day), "--out", str(out)])
+        captured = capsys.readouterr()
+        assert rc == 2 and why in captured.err and "time stamps" not in captured.out
+    home, cwd = tmp_path / "home", tmp_path / "cwd"
+    home.mkdir()
+    cwd.mkdir()
+    monkeypatch.setenv("HOME", str(home))
+    monkeypatch.chdir(cwd)
+    assert main(["series", "case14", "--measurements", str(day), "--out",
+                 "~/res/s.parquet"]) == 0
+    assert len(pd.read_parquet(home / "res" / "s.parquet")) == 2 * net.n_bus
+    assert list(cwd.iterdir()) == []
+
+
+def test_series_prints_unix_time_stamps_apart(tmp_path, capsys):
+    # Unix times a minute apart were both printed 1.76662e+09 (`:g`), in the table, the
+    # note of `pmuse estimate` and MeterSeries' repr
+    import pandas as pd
+
+    net = po.load_case("case14")
+    fr = po.synthesize(net, po.solve_power_flow(net).V, "scada", sigma=0.0,
+                       record_sigma=0.01).to_frame(net)
+    t0 = 1766620800.0
+    day = tmp_path / "day.csv"
+    pd.concat([fr.assign(time=t0), fr.assign(time=t0 + 60.0)]).to_csv(day, index=False)
+    assert main(["series", "case14", "--measurements", str(day)]) == 0
+    rows = capsys.readouterr().out.splitlines()[2:4]
+    assert [r.split()[0] for r in rows] == ["1766620800", "1766620860"]
+    assert main(["estimate", "case14", "--measurements", str(day), "--rows", "1"]) == 0
+    assert "2 time stamps (1766620800 .. 1766620860 s)" in capsys.readouterr().err
+    assert "t = 1766620800 .. 1766620860 s" in repr(po.read_series(day, net))

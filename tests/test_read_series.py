@@ -175,3 +175,30 @@ def test_date_time_stamps(frames, tmp_path):
     bad.loc[bad.index[3], "time"] = "Jan 1st"
     with pytest.raises(MeasurementError, match=r"ISO 8601 date-time.*'Jan 1st'"):
         po.read_series(bad, net)
+
+
+def test_a_pair_across_time_stamps_is_refused():
+    # per-snapshot frames of MeasurementSet.to_frame concatenated with ignore_index=True: a
+    # later block's `partner` positions name rows of an earlier time stamp (here a q_flow
+    # reading at t = 0 for the v_im of a polar phasor at t = 1), which was taken as a pair
+    net = po.load_case("case14")
+    V = po.solve_power_flow(net).V
+    fr = po.synthesize(net, V, "scada", sigma=0.0, record_sigma=0.01).to_frame(net)
+    ph = pd.DataFrame([dict(kind="v_phasor", bus=b, value=abs(V[net.bus_index[b]]),
+                            angle=np.rad2deg(np.angle(V[net.bus_index[b]])), sigma=0.002,
+                            sigma_angle=0.01, unit="pu deg", source="pmu") for b in (2, 9)])
+    ms = po.read_measurements(pd.concat([fr, ph], ignore_index=True), net)
+    first = po.read_measurements(fr, net).to_frame(net).assign(time=0.0)
+    later = ms.subset(np.arange(10, len(ms))).to_frame(net).assign(time=1.0)
+    frame = pd.concat([first, later], ignore_index=True)
+    p = int(later["partner"].dropna().iloc[0])
+    assert frame.loc[p, "time"] == 0.0 and frame.loc[p, "kind"] == "q_flow"
+    with pytest.raises(MeasurementError, match=r"v_im at bus 2 at time 1 s is in a correlated "
+                       r"pair with q_flow .* at time 0 s"):
+        po.read_series(frame, net)
+    # each block's own positions made file positions: one pair per phasor at every time
+    later["partner"] = later["partner"].astype("Int64") + len(first)
+    s = po.read_series(pd.concat([first, later], ignore_index=True), net)
+    i = np.flatnonzero(s.layout.partner >= 0)
+    assert [s.layout.describe(int(s.layout.partner[k])) for k in i] == ["v_re at bus 2",
+                                                                       "v_re at bus 9"]
