@@ -476,6 +476,9 @@ class Estimator:
         self._squared = None
         # (estimate, the solver's end point it is the rotation of) of the last solve
         self._end = None
+        # (pattern, its Estimator or NotObservableError) of the last estimate() with
+        # missing readings: the next one with the same pattern reuses it
+        self._missing = None
 
     def __repr__(self) -> str:
         return (f"Estimator({self.net.name}, {len(self.layout)} meters, method={self.method!r}, "
@@ -576,8 +579,8 @@ class Estimator:
             The meters' values (per unit, the layout's order); default the layout's.  NaN
             marks a missing reading: the estimate is then that of an Estimator of the layout
             without those rows (its ``measurement_set`` has only the others; see
-            :meth:`series`), and NotObservableError names them where they leave the state
-            undetermined.
+            :meth:`series`; the last pattern's Estimator is kept for the next call), and
+            NotObservableError names them where they leave the state undetermined.
         sigma : array_like, shape (m,), optional
             Their standard deviations; default the layout's.
         x0 : "flat", "warm" or array_like
@@ -610,7 +613,16 @@ class Estimator:
         x = self._start_of(x0)
         miss = np.isnan(vals)
         if miss.any():
-            sub = self._without(miss)
+            key = miss.tobytes()
+            if self._missing is None or self._missing[0] != key:
+                try:
+                    self._missing = (key, self._without(miss))
+                except NotObservableError as exc:
+                    self._missing = (key, exc)
+            sub = self._missing[1]
+            if isinstance(sub, NotObservableError):   # the verdict of this pattern, kept
+                raise NotObservableError(str(sub), deficiency=sub.deficiency,
+                                         report=sub.report)
             keep = ~miss
             self.last = sub.estimate(vals[keep], None if sig is None else sig[keep],
                                      x0=state_to_voltage(x))

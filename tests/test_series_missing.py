@@ -164,3 +164,26 @@ def test_a_correlated_pair_with_one_row_missing(c14):
     got = Estimator(net, noisy).series(vals, x0="flat")
     ref = po.estimate(net, noisy.subset(np.arange(len(ms)) != i))
     np.testing.assert_allclose(got.V[1], ref.V, rtol=0, atol=1e-8)
+
+
+def test_estimate_keeps_the_last_patterns_estimator(c14, monkeypatch):
+    # a loop of estimate() with the same missing reading builds its smaller Estimator once
+    # and gives each snapshot's own estimate (a one-shot estimate of the rows left)
+    import pmuse_opt.estimator as estimator_module
+
+    net, V = c14
+    ms = po.synthesize(net, V, "scada", sigma=SIGMA, rng=6)
+    est = Estimator(net, ms)
+    built = []
+    real = estimator_module.build_model
+    monkeypatch.setattr(estimator_module, "build_model",
+                        lambda *a, **k: built.append(1) or real(*a, **k))
+    rng = np.random.default_rng(1)
+    keep = np.arange(len(ms)) != 9
+    for _ in range(3):
+        vals = ms.value + SIGMA * rng.standard_normal(len(ms))
+        vals[9] = np.nan
+        got = est.estimate(vals)
+        ref = po.estimate(net, ms.subset(keep).replace(value=vals[keep]))
+        np.testing.assert_allclose(got.V, ref.V, rtol=0, atol=1e-8)
+    assert len(built) == 1 + 3   # the first call's Estimator; the references' own three
