@@ -202,3 +202,43 @@ def test_a_pair_across_time_stamps_is_refused():
     i = np.flatnonzero(s.layout.partner >= 0)
     assert [s.layout.describe(int(s.layout.partner[k])) for k in i] == ["v_re at bus 2",
                                                                        "v_re at bus 9"]
+
+
+def test_a_stream_file_feeds_the_tracker(tmp_path):
+    # PMU rows every frame (30 Hz), SCADA rows every 60th frame, one file: read_series gives
+    # back the frames the file was written from (NaN between scans), and a Tracker over them
+    # equals one over the frames themselves
+    from pmuse_opt.measurements import measurement_values
+
+    net = po.load_case("case14")
+    V0 = po.solve_power_flow(net).V
+    scada = po.synthesize(net, V0, "scada", sigma=0.01, rng=0)
+    pmu = po.MeasurementSet.from_records([{"kind": k, "bus": b, "value": 0.0, "sigma": 0.002,
+                                           "source": "pmu"} for b in (2, 6, 9)
+                                          for k in ("v_re", "v_im")])
+    lay = po.MeasurementSet.concat([scada, pmu])
+    ns, n = len(scada), 70
+    rng = np.random.default_rng(2)
+    base = net.ppc["bus"][:, [2, 3]].copy()
+    frames, t = [], np.arange(n) / 30.0
+    rows = []
+    layout_rows = lay.to_frame(net)
+    for k in range(n):
+        V = po.solve_power_flow(net, loads=base * (1.0 + 0.02 * np.sin(t[k]))).V
+        z = measurement_values(net, V, lay.kind, lay.bus, lay.branch, lay.side)
+        z = z + lay.sigma * rng.standard_normal(len(lay))
+        if k % 60:
+            z[:ns] = np.nan
+        frames.append(z)
+        present = ~np.isnan(z)
+        block = layout_rows[present].assign(value=z[present], time=t[k])
+        rows.append(block)
+    pd.concat(rows, ignore_index=True).to_csv(tmp_path / "stream.csv", index=False)
+    s = po.read_series(tmp_path / "stream.csv", net)
+    assert len(s.layout) == len(lay) and list(s.layout.kind) == list(lay.kind)
+    np.testing.assert_array_equal(s.times, t)
+    np.testing.assert_array_equal(s.values, np.stack(frames))   # NaN where absent, exact
+    a, b = po.Tracker(net, s.layout), po.Tracker(net, lay)
+    for k in range(n):
+        sa, sb = a.step(float(s.times[k]), s.values[k]), b.step(float(t[k]), frames[k])
+        np.testing.assert_array_equal(sa.V, sb.V)
