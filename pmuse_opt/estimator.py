@@ -1010,6 +1010,15 @@ def _real_array(a, name: str) -> np.ndarray:
         arr = np.asarray(a)
     except Exception:  # noqa: BLE001 - ragged input
         raise SolverError(f"`{name}` must be an array of real numbers") from None
+    if arr.dtype == object and arr.size:
+        # a pandas nullable column (Float64, Int64) holds pd.NA for a missing reading
+        import pandas as pd
+
+        na = np.asarray(pd.isna(arr), dtype=bool)
+        real = np.array([isinstance(v, (int, float, np.integer, np.floating))
+                         and not isinstance(v, (bool, np.bool_)) for v in arr.ravel()])
+        if na.any() and np.all(real | na.ravel()):
+            arr = np.where(na, np.nan, arr).astype(float)
     if arr.dtype.kind not in "iuf":
         raise SolverError(f"`{name}` must be an array of real numbers; got dtype {arr.dtype}")
     return arr.astype(float)

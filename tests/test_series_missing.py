@@ -187,3 +187,25 @@ def test_estimate_keeps_the_last_patterns_estimator(c14, monkeypatch):
         ref = po.estimate(net, ms.subset(keep).replace(value=vals[keep]))
         np.testing.assert_allclose(got.V, ref.V, rtol=0, atol=1e-8)
     assert len(built) == 1 + 3   # the first call's Estimator; the references' own three
+
+
+def test_a_nullable_frame_with_pd_na_is_missing_readings(c14):
+    # values from pandas' nullable dtypes (read_csv(dtype_backend="numpy_nullable")): pd.NA
+    # is a missing reading as NaN is; a text cell is still refused
+    import pandas as pd
+
+    net, V = c14
+    ms = po.synthesize(net, V, "scada", sigma=SIGMA, rng=8)
+    vals = np.tile(ms.value, (2, 1))
+    vals[1, 4] = np.nan
+    frame = pd.DataFrame(vals, columns=list(ms.labels())).astype("Float64")
+    assert frame.isna().to_numpy()[1, 4] and frame.dtypes.iloc[0] == "Float64"
+    est = Estimator(net, ms)
+    got = est.series(frame, x0="flat")
+    ref = est.series(vals, x0="flat")
+    np.testing.assert_array_equal(got.missing, [0, 1])
+    np.testing.assert_allclose(got.V, ref.V, rtol=0, atol=0)
+    text = frame.astype(object)
+    text.iloc[0, 2] = "0.5"
+    with pytest.raises(SolverError, match="must be an array of real numbers"):
+        est.series(text)
