@@ -839,7 +839,9 @@ def read_series(source, net: Network, *, unit: str = "pu", angle_unit: str = "de
     from a source; its ``k``-th reading at one time stamp is the ``k``-th meter of that
     quantity (two meters of one quantity read together).  A meter without a reading at a
     time stamp has NaN there: :meth:`Estimator.series` estimates that snapshot without it
-    (and marks it unobservable where it is critical).  Usage::
+    (and marks it unobservable where it is critical).  A pseudo-measurement (``source``
+    ``pseudo``, e.g. a zero injection) is not a reading: it holds from its row until its
+    next one (and before its first), so a file may give it once.  Usage::
 
         s = po.read_series("meters.csv", net)
         out = po.Estimator(net, s.layout).series(s.values, s.sigma)
@@ -918,4 +920,10 @@ def read_series(source, net: Network, *, unit: str = "pu", angle_unit: str = "de
     sigma = np.broadcast_to(layout.sigma, (T, m)).copy()
     values[snap, which] = ms.value
     sigma[snap, which] = ms.sigma
+    # a pseudo-measurement (a zero injection) is no reading: it holds from its row on (and
+    # before its first row), so a file may give it once
+    for j in np.flatnonzero(layout.source == "pseudo"):
+        given = np.flatnonzero(~np.isnan(values[:, j]))
+        last = given[np.maximum(np.searchsorted(given, np.arange(T), side="right") - 1, 0)]
+        values[:, j], sigma[:, j] = values[last, j], sigma[last, j]
     return MeterSeries(layout=layout, values=values, sigma=sigma, times=times, dated=dated)

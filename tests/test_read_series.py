@@ -242,3 +242,25 @@ def test_a_stream_file_feeds_the_tracker(tmp_path):
     for k in range(n):
         sa, sb = a.step(float(s.times[k]), s.values[k]), b.step(float(t[k]), frames[k])
         np.testing.assert_array_equal(sa.V, sb.V)
+
+
+def test_a_pseudo_measurement_given_once_holds(frames):
+    # a zero injection written at the first time stamp only is in every snapshot (not a
+    # missing reading); one written again with another sigma holds from there on
+    net, frame, truths = frames
+    zi = [int(b) for b in net.zero_injection_buses[:2]]
+    assert zi
+    rows = [dict(kind=k, bus=b, value=0.0, sigma=1e-6, unit="pu", time=0.0, source="pseudo")
+            for b in zi for k in ("p_inj", "q_inj")]
+    rows.append(dict(kind="p_inj", bus=zi[0], value=0.0, sigma=1e-7, unit="pu", time=4.0,
+                     source="pseudo"))
+    s = po.read_series(pd.concat([frame, pd.DataFrame(rows)], ignore_index=True), net)
+    cols = np.flatnonzero(s.layout.source == "pseudo")
+    assert cols.size == 2 * len(zi)
+    assert np.all(s.values[:, cols] == 0.0)
+    first = int(np.flatnonzero((s.layout.source == "pseudo") & (s.layout.kind == "p_inj")
+                               & (s.layout.bus == zi[0]))[0])
+    np.testing.assert_array_equal(s.sigma[:, first], [1e-6, 1e-6, 1e-7])
+    out = po.Estimator(net, s.layout).series(s.values, s.sigma)
+    assert out.success.all() and out.missing.tolist() == [0, 6, 6]
+    np.testing.assert_allclose(out.V, np.stack(truths), rtol=0, atol=1e-8)
