@@ -10,7 +10,8 @@ each case, estimated by one ``Estimator`` with ``x0="warm"``:
   per snapshot: its model, plan and observability verdict at flat, then the solve).
 
 Per repeat the three run in turn (alternating); medians over ``--repeat`` repeats of the
-whole call over T, and the ratio to ``complete``.  Checked: every snapshot converged, and
+whole call over T, and the ratio to ``complete``.  Then ``read_series`` of a CSV of
+``--read-stamps`` time stamps of each case's full SCADA: seconds and rows per second.  Checked: every snapshot converged, and
 the missing snapshots against a one-shot ``estimate`` of the rows left from the same start
 (flat: max |dV|, the contract 1e-8) in the first repeat.
 
@@ -83,12 +84,34 @@ def bench_case(case: str, T: int, k: int, repeat: int):
     return rows
 
 
+def bench_read(case: str, T: int, repeat: int):
+    """``read_series`` of a CSV of ``T`` time stamps of ``case``'s full SCADA (per unit):
+    rows, seconds (median), rows per second."""
+    import tempfile
+
+    import pandas as pd
+
+    net = po.load_case(case)
+    V = po.solve_power_flow(net).V
+    frame = po.synthesize(net, V, "scada", sigma=SIGMA, rng=0).to_frame(net)
+    with tempfile.TemporaryDirectory() as tmp:
+        path = os.path.join(tmp, "series.csv")
+        pd.concat([frame.assign(time=float(t)) for t in range(T)],
+                  ignore_index=True).to_csv(path, index=False)
+        secs = [timed(lambda: po.read_series(path, net))[1] for _ in range(repeat)]
+    med = statistics.median(secs)
+    rows = T * len(frame)
+    return [case, T, rows, f"{med:.2f}", f"{rows / med:,.0f}"]
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", nargs="+", default=["case118", "case2869pegase"])
     ap.add_argument("--snapshots", type=int, default=10)
     ap.add_argument("--missing", type=int, default=1)
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--read-stamps", type=int, default=20,
+                    help="time stamps of the read_series timing")
     args = ap.parse_args(argv)
     print(machine_line())
     print(f"{args.snapshots} snapshots, {args.missing} reading(s) missing per snapshot, "
@@ -98,6 +121,10 @@ def main(argv=None) -> int:
         rows += bench_case(case, args.snapshots, args.missing, args.repeat)
     print(format_table(["case", "meters", "series", "ms/snapshot", "vs complete",
                         "all converged", "vs one-shot (flat)"], rows))
+    print(f"\nread_series of a CSV (full SCADA, {args.read_stamps} time stamps, median of "
+          f"{args.repeat}):\n")
+    print(format_table(["case", "time stamps", "rows", "seconds", "rows per second"],
+                       [bench_read(c, args.read_stamps, args.repeat) for c in args.cases]))
     return 0
 
 
