@@ -11,13 +11,13 @@ import os
 import sys
 
 import numpy as np
-import scipy.sparse as sp
 
 import formulations
 import pmuse_opt as po
 
 from .baddata import chi_square_test
 from .errors import MeasurementError, NotObservableError, PmuseError
+from .residuals import fit_statistic
 from .measurement_files import time_text
 from .scenarios.reproduce import reproduce
 from .solvers import CRITERIA, METHODS
@@ -167,14 +167,16 @@ def _cmd_series(args) -> int:
               else [time_text(t) for t in s.times[:n]])
     wide = max([10] + [len(t) for t in stamps])
     print(f"{'time' if s.dated else 'time (s)':>{wide}} {'success':>7} {'status':>6} "
-          f"{'nit':>4} {'missing':>7} {'||eps||':>11} {'min |V|':>8} {'max |V|':>8}")
+          f"{'nit':>4} {'missing':>7} {'||eps||':>11} {'fit p':>8} {'min |V|':>8} "
+          f"{'max |V|':>8}")
+    pv = out.p_value
     for k in range(n):
         vm = np.abs(out.V[k])
         lo, hi = (f"{np.min(vm):8.4f}", f"{np.max(vm):8.4f}") if out.success[k] else \
             ("-", "-")
         print(f"{stamps[k]:>{wide}} {str(bool(out.success[k])):>7} {int(out.status[k]):>6} "
               f"{int(out.nit[k]):>4} {int(out.missing[k]):>7} {out.cost[k]:>11.4e} "
-              f"{lo:>8} {hi:>8}")
+              f"{'-' if np.isnan(pv[k]) else f'{pv[k]:.2g}':>8} {lo:>8} {hi:>8}")
     if n < len(out):
         print(f"... {len(out) - n} more time stamps (use --rows 0 for all)")
     ok = int(np.count_nonzero(out.success))
@@ -275,38 +277,20 @@ def format_bus_table(res, max_rows: int = 40) -> str:
 def _fit_line(res) -> list[str]:
     """The chi-square test of the WLS fit (``||eps||^2`` without the precise rows, which are
     constraints, on ``m - n`` degrees of freedom less the dependent precise rows, as
-    :func:`pmuse_opt.identify_bad_data` counts them): a file in the wrong units or sign
-    convention fits far worse than its sigmas say."""
+    :func:`pmuse_opt.identify_bad_data` counts them: :func:`pmuse_opt.residuals.fit_statistic`):
+    a file in the wrong units or sign convention fits far worse than its sigmas say."""
     ms = res.measurement_set
     if res.info.get("criterion", "wls") != "wls" or ms is None or not res.success:
         return []
     n = res.info.get("n_free")
     if n is None:
         return []
-    dof = len(ms) - int(n)
+    model = po.build_model(res.net, ms)
+    J, dof, exact, _ = fit_statistic(model, 1.0 / ms.sigma, res.x,
+                                     res.info.get("precise", ()), int(n))
     if dof <= 0:
         return []
-    J = float(res.cost) ** 2
-    precise = np.asarray(res.info.get("precise", ()), dtype=np.int64)
-    bound = ""
-    if precise.size:  # constraints: their eps is rounding over a tiny sigma, not a residual
-        model = po.build_model(res.net, ms)
-        eps = (po.model_targets(ms) - model.evaluate(res.z)) / ms.sigma
-        eps[precise] = 0.0
-        J = float(eps @ eps)
-        # dependent precise rows (PMUs sharing a bus) constrain only their rank, as in
-        # identify_bad_data: rank of the row-normalised J_e by the eigenvalues of J_e J_e^T
-        if precise.size <= 3000:
-            Je = model.jacobian(res.z)[precise]
-            norms = np.sqrt(np.asarray(Je.multiply(Je).sum(axis=1)).ravel())
-            Je = sp.diags(1.0 / np.where(norms > 0, norms, 1.0)) @ Je
-            lam = np.linalg.eigvalsh((Je @ Je.T).toarray())
-            rank = int(np.count_nonzero(lam > 1e-12 * max(float(lam.max()), 0.0)))
-            dof -= precise.size - rank
-        else:
-            bound = "at most "   # the rank of many precise rows is not computed here
-        if dof <= 0:
-            return []
+    bound = "" if exact else "at most "   # the rank of many precise rows is not computed
     p, alarm = chi_square_test(J, dof, 0.01)
     verdict = ("a gross error, or meters in other units or sign conventions than "
                "docs/measurements.md says (identify with --bad-data)" if alarm

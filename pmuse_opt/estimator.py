@@ -67,6 +67,7 @@ from .measurements import SIGMA_MAX, SIGMA_MIN, SQUARED_KINDS, MeasurementSet, f
 from .network import Network, _is_number, check_bus_voltages
 from .observability import check_observability as observability_check
 from .observability import observable_by_inertia
+from .residuals import fit_statistic
 from .solvers import (CRITERIA, FRAME_METHODS, METHODS, FrameSolver, SolvePlan, SolveResult,
                       check_solve_arguments, fixed_indices, solve)
 
@@ -227,6 +228,13 @@ class SeriesResult:
     missing : ndarray of int, shape (T,)
         The number of missing readings (NaN values) of each snapshot, left out of its
         estimate; a snapshot they leave unobservable has status -5, ``V`` NaN.
+    chi2, dof : ndarray, shape (T,)
+        Each WLS snapshot's chi-square statistic ``J`` (the weighted squared residuals
+        without the precise rows, which are constraints) and its degrees of freedom
+        (:func:`pmuse_opt.residuals.fit_statistic`, as :func:`pmuse_opt.identify_bad_data`
+        counts them); NaN and 0 where the estimate failed or the criterion is robust.
+        :attr:`p_value` is the test: a snapshot that fits far worse than its sigmas say
+        holds a gross error (identify it with ``identify_bad_data``).
     """
 
     V: np.ndarray = field(repr=False)
@@ -237,9 +245,22 @@ class SeriesResult:
     seconds: np.ndarray = field(repr=False)
     bus_ids: np.ndarray = field(repr=False)
     missing: np.ndarray = field(repr=False)
+    chi2: np.ndarray = field(repr=False)
+    dof: np.ndarray = field(repr=False)
 
     def __len__(self) -> int:
         return int(self.V.shape[0])
+
+    @property
+    def p_value(self) -> np.ndarray:
+        """``P(chi^2_dof > J)`` per snapshot (:attr:`chi2`, :attr:`dof`); NaN where it is
+        not defined (no estimate, a robust criterion, no redundancy)."""
+        from scipy.stats import chi2 as chi2_dist
+
+        ok = np.isfinite(self.chi2) & (self.dof > 0)
+        p = np.full(self.chi2.shape, np.nan)
+        p[ok] = chi2_dist.sf(self.chi2[ok], self.dof[ok])
+        return p
 
     def __repr__(self) -> str:
         T, N = self.V.shape
@@ -891,6 +912,8 @@ class Estimator:
         # the Estimators of this call's missing-reading patterns (None: not observable),
         # the latest MISSING_PATTERNS of them
         subs: dict[bytes, Estimator | None] = {}
+        # dependent precise rows of each (pattern, precise set): the fit test's rank, once
+        ranks: dict[tuple[bytes, bytes], int] = {}
         with _progress_bar(progress, T) as bar:
             for t in range(T):
                 t0 = time.perf_counter()
@@ -919,21 +942,30 @@ class Estimator:
                         model, w = shared[1].with_target(
                             _model_targets(shared[0], vals[t])), shared[2]
                     xs, res, _ = est._solve(model, w, x, warm)
+                J, dof = np.nan, 0
+                if xs is not None and res.success and self.criterion == "wls":
+                    precise = res.info["precise"]
+                    at = (miss.tobytes(), precise.tobytes())
+                    J, dof, _, ranks[at] = fit_statistic(model, w, res.x, precise,
+                                                         res.info["n_free"], ranks.get(at))
                 if xs is None:  # the missing readings leave the state undetermined
                     rows.append((np.full(N, np.nan + 1j * np.nan), False, -5, 0, np.nan,
-                                 time.perf_counter() - t0, int(miss.sum())))
+                                 time.perf_counter() - t0, int(miss.sum()), J, dof))
                 else:
                     rows.append((xs[:N] + 1j * xs[N:], res.success, res.status, res.nit,
-                                 res.cost, time.perf_counter() - t0, int(miss.sum())))
+                                 res.cost, time.perf_counter() - t0, int(miss.sum()), J,
+                                 dof))
                     if x0 == "warm":
                         warm = _can_warm(xs)
                         x = xs if warm else flat
                 bar.update(1)
-        V, success, status, nit, cost, secs, nmiss = (np.array(c) for c in zip(*rows))
+        V, success, status, nit, cost, secs, nmiss, chi2, dof = (np.array(c)
+                                                               for c in zip(*rows))
         return SeriesResult(V=V.astype(complex), success=success.astype(bool),
                             status=status.astype(np.int64), nit=nit.astype(np.int64),
                             cost=cost.astype(float), seconds=secs,
-                            bus_ids=self.net.bus_ids.copy(), missing=nmiss.astype(np.int64))
+                            bus_ids=self.net.bus_ids.copy(), missing=nmiss.astype(np.int64),
+                            chi2=chi2.astype(float), dof=dof.astype(np.int64))
 
     def _series_dask(self, vals, sig, x0, progress, scheduler, chunk, timeout) -> SeriesResult:
         """Chunks of snapshots as Dask tasks (arguments validated)."""
@@ -987,7 +1019,7 @@ class Estimator:
         ordered = [parts[a] for a in starts]
         return SeriesResult(**{f: np.concatenate([getattr(p, f) for p in ordered])
                                for f in ("V", "success", "status", "nit", "cost", "seconds",
-                                         "missing")},
+                                         "missing", "chi2", "dof")},
                             bus_ids=self.net.bus_ids.copy())
 
 

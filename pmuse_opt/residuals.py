@@ -54,7 +54,8 @@ from .network import Network
 from .linalg.normal import precise_rows
 from .linalg.selinv import constrained_hat_diagonal, hat_diagonal
 
-__all__ = ["NormalisedResiduals", "normalised_residuals", "CRITICAL_TOL", "PAIR_TOL"]
+__all__ = ["NormalisedResiduals", "normalised_residuals", "fit_statistic", "CRITICAL_TOL",
+           "PAIR_TOL", "FIT_RANK_MAX"]
 
 #: ``1 - K_ii`` at or below this marks a critical measurement (default of the option).
 CRITICAL_TOL = 1e-8
@@ -318,3 +319,43 @@ def normalised_residuals(net, measurements: MeasurementSet, result, *,
                                seconds=time.perf_counter() - t0, multiplier=multiplier,
                                _inverse=inverse, _A=J, _W=W, _precise=precise,
                                _spectrum=spectrum)
+
+
+#: :func:`fit_statistic` computes the rank of at most this many precise rows (a dense
+#: eigenvalue problem of their size); beyond, the degrees of freedom are an upper bound
+FIT_RANK_MAX = 3000
+
+
+def fit_statistic(model, weights, x, precise, n_free: int, dependent: int | None = None):
+    r"""The chi-square statistic of a WLS estimate and its degrees of freedom.
+
+    .. math:: J = \sum_{i \notin P} \big(w_i (b_i - h_i(x))\big)^2, \qquad
+              \mathrm{dof} = m - n_{\mathrm{free}} - (|P| - \operatorname{rank} J_P)
+
+    over the rows outside the precise set ``P`` (constraints: their residual is rounding
+    over a tiny sigma), ``J_P`` the row-normalised Jacobian of the precise rows at ``x``
+    (its rank by the eigenvalues of ``J_P J_P^T`` above ``1e-12`` of the largest: PMUs
+    sharing a bus voltage constrain only their rank), as
+    :func:`pmuse_opt.identify_bad_data` counts them.  Returns ``(J, dof, exact,
+    dependent)``; ``exact`` is False where ``P`` has more than :data:`FIT_RANK_MAX` rows
+    and ``dof`` is the upper bound ``m - n_free``.  ``x`` is the state ``[v_x; v_y]``,
+    ``precise`` the precise rows' indices (``SolveResult.info["precise"]``);
+    ``dependent`` (``|P| - rank J_P``, as returned) skips the rank where the caller has it
+    (a series: the same rows at every snapshot)."""
+    import scipy.sparse as sp
+
+    z = np.append(np.asarray(x, dtype=float), 1.0)
+    eps = (model.b - model.evaluate(z)) * np.asarray(weights, dtype=float)
+    precise = np.asarray(precise, dtype=np.int64)
+    eps[precise] = 0.0
+    exact = precise.size <= FIT_RANK_MAX
+    if dependent is None:
+        dependent = 0
+        if precise.size and exact:
+            Je = model.jacobian(z)[precise]
+            norms = np.sqrt(np.asarray(Je.multiply(Je).sum(axis=1)).ravel())
+            Je = sp.diags(1.0 / np.where(norms > 0, norms, 1.0)) @ Je
+            lam = np.linalg.eigvalsh((Je @ Je.T).toarray())
+            dependent = precise.size - int(np.count_nonzero(
+                lam > 1e-12 * max(float(lam.max()), 0.0)))
+    return float(eps @ eps), int(model.m - int(n_free) - dependent), exact, int(dependent)

@@ -312,7 +312,8 @@ def test_series_command_with_date_times(tmp_path, capsys):
     assert main(["series", "case14", "--measurements", str(tmp_path / "d.csv"),
                  "--out", str(out), "--plot", str(tmp_path / "d.png")]) == 0
     assert (tmp_path / "d.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert "2016-07-01T13:00:00+00:00    True" in capsys.readouterr().out
+    text = capsys.readouterr().out
+    assert "2016-07-01T13:00:00+00:00    True" in text and "fit p" in text
     t = pd.read_parquet(out)["time"]
     assert str(t.dtype) == "datetime64[ns, UTC]"
     assert list(t.unique().astype(str)) == ["2016-07-01 12:00:00+00:00", "2016-07-01 13:00:00+00:00"]

@@ -209,3 +209,32 @@ def test_a_nullable_frame_with_pd_na_is_missing_readings(c14):
     text.iloc[0, 2] = "0.5"
     with pytest.raises(SolverError, match="must be an array of real numbers"):
         est.series(text)
+
+
+def test_series_fit_test_flags_the_snapshot_with_a_gross_error(c14):
+    # each snapshot's chi-square: J equals the residuals' own sum of squares computed from
+    # the measurement functions at the estimate (precise zero injections left out),
+    # dof = m - missing - (2N - 1); a 30-sigma error in one snapshot has p < 1e-6, the
+    # clean ones are not flagged
+    net, V = c14
+    ms = po.synthesize(net, V, "scada", sigma=0.0, record_sigma=SIGMA, zero_injection=True)
+    precise = ms.sigma < 1e-6
+    assert precise.any()
+    rng = np.random.default_rng(4)
+    values = np.stack([ms.value + np.where(precise, 0.0, SIGMA * rng.standard_normal(len(ms)))
+                       for _ in range(4)])
+    values[2, 10] += 30 * SIGMA
+    values[3, 20] = np.nan
+    out = Estimator(net, ms).series(values, x0="flat")
+    assert out.success.all()
+    for t in range(4):
+        keep = ~np.isnan(values[t])
+        h = measurement_values(net, out.V[t], ms.kind, ms.bus, ms.branch, ms.side)
+        r = ((values[t] - h) / ms.sigma)[keep & ~precise]
+        np.testing.assert_allclose(out.chi2[t], r @ r, rtol=1e-6)
+        # m - n: each precise row takes one residual and fixes one direction of the state
+        assert out.dof[t] == keep.sum() - (2 * net.n_bus - 1)
+    p = out.p_value
+    assert p[2] < 1e-6 and np.all(p[[0, 1, 3]] > 1e-3)
+    lav = Estimator(net, ms, criterion="lav").series(values[:1])
+    assert np.isnan(lav.chi2).all() and np.isnan(lav.p_value).all()
