@@ -17,6 +17,7 @@ from hypothesis import given, settings
 
 from pmuse_opt.errors import ModelError
 from pmuse_opt.lifting import MAX_DEGREE, PolynomialSystem
+from pmuse_opt.lifting.parser import parse_polynomial
 
 from .references import polynomial_systems
 
@@ -286,3 +287,61 @@ def test_from_terms_sums_a_finite_total_through_an_intermediate_overflow():
     assert dict(ps.terms[0])[(2,)] == exact == 1e308
     np.testing.assert_allclose(np.sort(np.roots(ps.univariate_coefficients())), [-1.0, 1.0],
                                rtol=1e-14)
+
+
+# ---------------------------------------------------------------------- expansion size
+@pytest.mark.parametrize("eq, names", [
+    ("((x+y+1)**10+1)**10", "x y"),     # 19 characters: binom(75, 10) = 8e11 terms, 8 GB in 60 s
+    ("(x+y+z+w+v+1)**30", "x y z w v"),  # 3.2e5 terms (was > 60 s and 0.5 GB)
+    ("(x+y+1)**50*(x+y+2)**50", "x y"),  # 1326 * 1326 products (was 115 s)
+    ("((x+1)**10+y)**10 = 1", "x y"),    # an equation (was 38 s)
+])
+def test_an_expansion_beyond_max_expansion_is_refused_before_sympy_expands(monkeypatch, eq,
+                                                                            names):
+    """Within MAX_DEGREE, each of these once hung in sympy.expand; refused, never expanded."""
+    import pmuse_opt.lifting.polynomial as polynomial
+
+    def no_expand(*args, **kwargs):
+        raise AssertionError("sympy.expand was called")
+
+    monkeypatch.setattr(polynomial.sympy, "expand", no_expand)
+    with pytest.raises(ModelError, match=r"equation 0 .*MAX_EXPANSION = 20000") as info:
+        PolynomialSystem.from_equations([eq], names)
+    assert repr(eq) in str(info.value)
+    with pytest.raises(ModelError, match="MAX_EXPANSION"):  # the same for sympy input
+        PolynomialSystem.from_equations(
+            [parse_polynomial(0, eq, sympy.symbols(names), MAX_DEGREE)], names)
+
+
+def test_expansions_within_the_bound_keep_their_exact_coefficients():
+    """Multinomial and binomial coefficients (math.comb, exact integers) of accepted powers
+    and products near the bound; exact coefficients rounded once (sympy.N rounded the
+    integers of prod (x - k) to 15 digits first: 4 of 101 were 1 ulp off)."""
+    from math import comb
+
+    ps = PolynomialSystem.from_equations(["(x+y+1)**30", "(x+1)**20*(y-1)**20"], "x y")
+    t0, t1 = ps.terms
+    assert dict(t0) == {(i, j): float(comb(30, i) * comb(30 - i, j))
+                        for i in range(31) for j in range(31 - i)}
+    assert dict(t1) == {(i, j): float(comb(20, i) * comb(20, j) * (-1) ** (20 - j))
+                        for i in range(21) for j in range(21)}
+    roots = "*".join(f"(x - {k})" for k in range(1, 101))  # 100 linear factors
+    c = PolynomialSystem.from_equations(roots, "x").univariate_coefficients()
+    ref = sympy.Poly.from_list([1], X)
+    for k in range(1, 101):
+        ref = ref * sympy.Poly.from_list([1, -k], X)
+    np.testing.assert_array_equal(c, [float(v) for v in ref.all_coeffs()])
+
+
+@pytest.mark.parametrize("text, value", [
+    # a coefficient of prod_{k<=100} (x - k): sympy.N gave 7.161918985579388e+24, 1 ulp low
+    ("7161918985579388799843690*x + 1", sympy.Integer(7161918985579388799843690)),
+    ("391029673031959532967/408284*x - 1", sympy.Rational(391029673031959532967, 408284)),
+    ("x/3 - 1", sympy.Rational(1, 3)),
+    ("(2/3)**5*x - 1", sympy.Rational(32, 243)),
+])
+def test_an_exact_coefficient_is_rounded_once(text, value):
+    from fractions import Fraction
+
+    c = PolynomialSystem.from_equations(text, "x").coefficients[0]
+    assert c == float(Fraction(int(value.p), int(value.q)))
