@@ -3,11 +3,11 @@ stamps and gaps, ``read_series``, ``Estimator.series``, ``plot_series``.
 
 The truth is a power flow of case30 every 15 minutes of a day whose loads follow a daily
 profile (generation following the load, the slack taking the rest).  The file holds full
-SCADA in MW / MVAr / kV (sigma 1 % of the base) and PMU voltage phasors at buses 10 and
-27 in kV and degrees, one row per reading with an ISO 8601 ``time``; 2 % of the readings
-are missing at random, and at 13:00 every meter of the substation of buses 25 and 26 is
-out (their injections and |V|, the flows metered at their ends), which leaves bus 26 (a
-leaf behind 25) unobservable in that snapshot.
+SCADA in MW / MVAr / kV (sigma 1 % of the base MVA, |V| 0.5 % of the base kV) and PMU
+voltage phasors at buses 10 and 27 in kV and degrees, one row per reading with an ISO
+8601 ``time``; 2 % of the readings are missing at random, and at 13:00 every meter of the
+substation of buses 25 and 26 is out (their injections and |V|, the flows metered at
+their ends), which leaves bus 26 (a leaf behind 25) unobservable in that snapshot.
 
     python examples/own_series.py [--seed 0] [--figure day.png]
 """

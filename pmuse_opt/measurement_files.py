@@ -102,7 +102,7 @@ import os
 import re
 from collections import Counter
 from dataclasses import dataclass
-from datetime import datetime, timezone
+from datetime import date, datetime, timezone
 from typing import Any
 
 import numpy as np
@@ -348,6 +348,8 @@ class _Row:
             return False
         if isinstance(v, (float, np.floating)) and math.isnan(v):
             return False
+        if isinstance(v, np.datetime64) and np.isnat(v):
+            return False
         return not (isinstance(v, str) and v.strip() == "")
 
     def _missing(self, col):
@@ -390,12 +392,17 @@ class _Row:
         return int(v)
 
 
+#: 0001-01-01T00:00:00Z and 10000-01-01T00:00:00Z in seconds since the Unix epoch: the
+#: date-times a datetime (an ISO 8601 text) can hold
+_FIRST_SECOND, _END_SECOND = -62135596800.0, 253402300800.0
+
+
 def _time(row, clock: list) -> float:
     """The row's ``time`` in seconds: a number, or a date-time (an ISO 8601 text such as
-    ``2016-01-01T13:00:00``, a datetime, a pandas Timestamp, a numpy datetime64) as seconds
-    since the Unix epoch, UTC (a date-time without a zone is taken as UTC); NaN where
-    blank.  ``clock`` holds the first row's kind of stamp: a file mixing numbers and
-    date-times is refused, naming both rows."""
+    ``2016-01-01T13:00:00``, a datetime, a pandas Timestamp, a numpy datetime64, a date: its
+    midnight) as seconds since the Unix epoch, UTC (a date-time without a zone is taken as
+    UTC; the years 1 to 9999); NaN where blank.  ``clock`` holds the first row's kind of
+    stamp: a file mixing numbers and date-times is refused, naming both rows."""
     if not row.has("time"):
         return math.nan
     v = row.rec["time"]
@@ -407,13 +414,27 @@ def _time(row, clock: list) -> float:
             row.fail(f"column `time` must be a number of seconds or an ISO 8601 date-time "
                      f"(2016-01-01T13:00:00); got {v!r}")
     elif isinstance(v, (datetime, np.datetime64)):
-        stamp = pd.Timestamp(v).to_pydatetime()
+        # pandas' own seconds: a Timestamp's nanoseconds are not truncated to microseconds
+        # (with a warning per row) as by to_pydatetime, and any datetime64 unit is read
+        try:
+            stamp = pd.Timestamp(v)
+        except (ValueError, OverflowError):
+            row.fail(f"column `time` must be a date-time of the years 1 to 9999 (UTC); got "
+                     f"{v!r:.60}")
+    elif isinstance(v, date):  # a date alone, as its ISO text: midnight
+        stamp = datetime.combine(v, datetime.min.time())
     if stamp is None:
         t = row.number("time")
     else:
-        if stamp.tzinfo is None:
-            stamp = stamp.replace(tzinfo=timezone.utc)
-        t = stamp.timestamp()
+        try:
+            if stamp.tzinfo is None:
+                stamp = stamp.replace(tzinfo=timezone.utc)
+            t = float(stamp.timestamp())
+        except (ValueError, OverflowError):   # a datetime64 beyond datetime's years
+            t = math.inf
+        if not _FIRST_SECOND <= t <= _END_SECOND:
+            row.fail(f"column `time` must be a date-time of the years 1 to 9999 (UTC); got "
+                     f"{v!r:.60}")
     if not clock:
         clock.append((row.where, stamp is not None))
     elif clock[0][1] != (stamp is not None):
@@ -815,10 +836,16 @@ class MeterSeries:
     @property
     def timestamps(self):
         """The time stamps as a pandas DatetimeIndex (UTC) where the file gives
-        date-times, else None."""
+        date-times, else None: in nanoseconds, in microseconds where a stamp is outside
+        pandas' nanosecond range (years 1677-2262)."""
         if not self.dated:
             return None
-        return pd.to_datetime(np.round(self.times * 1e6).astype(np.int64), unit="us", utc=True)
+        us = pd.DatetimeIndex(np.round(self.times * 1e6).astype(np.int64)
+                              .astype("datetime64[us]")).tz_localize("UTC")
+        try:  # nanoseconds where they reach (1677-2262), else microseconds
+            return us.as_unit("ns")
+        except (OverflowError, pd.errors.OutOfBoundsDatetime):
+            return us
 
     def __repr__(self) -> str:
         T, m = self.values.shape

@@ -16,6 +16,8 @@ text.
 
 from __future__ import annotations
 
+from datetime import datetime
+
 import numpy as np
 
 from .errors import PmuseError
@@ -381,9 +383,10 @@ def plot_series(series, *, quantity: str = "vm", times=None, buses=None, ax=None
     """Draw a time series of estimates (:meth:`Estimator.series`) over time.
 
     Up to :data:`SERIES_LINES_MAX` buses are lines, one per bus; more are a heat map (a
-    row per bus in ``bus_ids`` order, a column per snapshot, a colour bar).  A snapshot
-    without an estimate (not converged, ``success`` False, or not observable without its
-    missing readings, status -5) is left blank and shaded, and counted in the title.
+    row per bus in the order of ``buses``, default ``bus_ids``; a column per snapshot, a
+    colour bar).  A snapshot without an estimate (not converged, ``success`` False, or not
+    observable without its missing readings, status -5) is left blank and shaded, and
+    counted in the title.
 
     Parameters
     ----------
@@ -391,7 +394,8 @@ def plot_series(series, *, quantity: str = "vm", times=None, buses=None, ax=None
     quantity : "vm" or "va"
         ``|V|`` (p.u.) or the angle (degrees).
     times : array_like, shape (T,), optional
-        The x axis: seconds, or date-times (``MeterSeries.timestamps``); default the
+        The x axis, increasing: seconds, or date-times (``MeterSeries.timestamps``;
+        datetimes, datetime64, ISO 8601 texts), labelled in their zone; default the
         snapshot number.
     buses : sequence of int, optional
         Bus ids to draw (default every bus).
@@ -452,18 +456,20 @@ def plot_series(series, *, quantity: str = "vm", times=None, buses=None, ax=None
             if not np.all(np.isfinite(x)):
                 raise PlotError("`times` must be finite seconds or date-times")
         else:
-            try:
-                stamps = pd.DatetimeIndex(times)
-            except (TypeError, ValueError):
-                raise PlotError(f"`times` must be seconds or date-times; got dtype "
-                                f"{raw.dtype}") from None
+            stamps = _date_times(times, raw)
             if stamps.hasnans:
                 raise PlotError("`times` must be finite seconds or date-times (NaT found)")
             from matplotlib.dates import date2num
 
             dated = True
-            x = date2num(stamps.tz_localize(None) if stamps.tz is not None
-                         else stamps.to_pydatetime())
+            # the instants (UTC), labelled in their own zone below: a zone's wall clock
+            # runs back at the end of daylight saving time
+            x = date2num((stamps.tz_convert("UTC").tz_localize(None) if stamps.tz is not None
+                          else stamps).to_numpy())
+        if T > 1 and not np.all(np.diff(x) > 0):
+            k = int(np.flatnonzero(~(np.diff(x) > 0))[0])
+            raise PlotError(f"`times` must increase; entry {k + 1} is not after entry {k} "
+                            f"({raw[k + 1]!s:.40} after {raw[k]!s:.40})")
     V = np.asarray(series.V)[:, cols]
     ok = np.asarray(series.success, dtype=bool) & np.all(np.isfinite(V), axis=1)
     val = np.abs(V) if quantity == "vm" else np.rad2deg(np.angle(V))
@@ -494,15 +500,45 @@ def plot_series(series, *, quantity: str = "vm", times=None, buses=None, ax=None
                           fontsize="small" if cols.size > 20 else None)
             ax.set_ylabel("bus")
         else:
-            ax.set_ylabel(f"bus (row in bus_ids order; {cols.size} buses)")
+            ax.set_ylabel(f"bus (row in {'bus_ids' if buses is None else '`buses`'} order; "
+                          f"{cols.size} buses)")
     bad = np.flatnonzero(~ok)
     for t in bad:  # a shaded band over each snapshot without an estimate
         ax.axvspan(edges[t], edges[t + 1], color="0.6", alpha=0.4, lw=0)
     if dated:
-        ax.xaxis_date()
+        ax.xaxis_date(tz=stamps.tz)
     ax.set_xlabel("time" if dated else ("time (s)" if times is not None else "snapshot"))
     unobs = int(np.count_nonzero(np.asarray(series.status) == -5))
     ax.set_title(f"{T} snapshots, {bad.size} without an estimate"
                  + (f" ({unobs} not observable without their missing readings)" if unobs
                     else ""))
     return fig
+
+
+def _date_times(times, raw):
+    """``times`` (not numbers) as a DatetimeIndex: texts read as ISO 8601 (as meter files'
+    ``time``; '01/02/2016' is refused, not taken for January 2), date-times with different
+    UTC offsets (the two sides of a daylight-saving change) as UTC."""
+    import pandas as pd
+
+    values = times
+    if raw.dtype.kind in "US" or (raw.dtype.kind == "O" and
+                                  any(isinstance(v, str) for v in raw.tolist())):
+        values = []
+        for k, v in enumerate(raw.tolist()):
+            if isinstance(v, str):
+                try:
+                    v = datetime.fromisoformat(v.strip())
+                except ValueError:
+                    raise PlotError(f"`times` must be seconds or date-times; entry {k} is "
+                                    f"{v!r:.40}, not an ISO 8601 date-time "
+                                    f"(2016-01-01T13:00:00)") from None
+            values.append(v)
+    try:
+        try:
+            return pd.DatetimeIndex(values)
+        except ValueError:   # date-times of several UTC offsets
+            return pd.DatetimeIndex(pd.to_datetime(values, utc=True))
+    except (TypeError, ValueError, OverflowError):
+        raise PlotError(f"`times` must be seconds or date-times; got dtype "
+                        f"{raw.dtype}") from None

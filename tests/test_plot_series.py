@@ -75,3 +75,56 @@ def test_plot_series_refuses_bad_arguments(series):
         s = kwargs.pop("series")
         with pytest.raises(PlotError, match=match):
             po.plot_series(s, **kwargs)
+
+
+def test_times_in_a_zone_with_daylight_saving(series):
+    # the end of daylight saving time in Berlin (2016-10-30 03:00 CEST = 02:00 CET): the
+    # x values are the instants, in order (before: the wall clock, 02:00 02:30 02:00 02:30,
+    # the heat map's cells 1 and 2 of zero width), the ticks labelled in Berlin time; ISO
+    # texts with their two offsets the same; a text that is not ISO 8601 is refused (before:
+    # '01/02/2016' read as January 2) and so are times that do not increase
+    from datetime import datetime, timedelta, timezone
+
+    from matplotlib.dates import date2num, num2date
+
+    net, out = series
+    utc = [datetime(2016, 10, 30, 0, 0, tzinfo=timezone.utc) + timedelta(minutes=30 * k)
+           for k in range(5)]
+    want = date2num(utc)                           # matplotlib's days of the instants
+    berlin = pd.DatetimeIndex(utc).tz_convert("Europe/Berlin")
+    texts = [t.isoformat() for t in berlin]       # ...T02:00:00+02:00 ... T02:00:00+01:00
+    assert texts[0].endswith("T02:00:00+02:00") and texts[2].endswith("T02:00:00+01:00")
+    for times in (berlin, texts):
+        fig = po.plot_series(out, times=times, buses=[1])
+        np.testing.assert_allclose(fig.axes[0].get_lines()[0].get_xdata(), want,
+                                   rtol=0, atol=1e-9)
+    fig = po.plot_series(out, times=berlin, buses=[1])
+    fig.canvas.draw()
+    for tick in fig.axes[0].get_xticklabels():
+        at = num2date(tick.get_position()[0]).astimezone(berlin.tz)
+        assert tick.get_text().endswith(at.strftime("%H:%M"))
+    fig = po.plot_series(out, times=berlin)         # the heat map's cells: one per snapshot
+    edges = fig.axes[0].collections[0].get_coordinates()[0, :, 0]
+    assert np.all(np.diff(edges) > 0)
+    with pytest.raises(PlotError, match=r"entry 0 is '01/02/2016 13:00', not an ISO 8601"):
+        po.plot_series(out, times=[f"01/0{k + 2}/2016 13:00" for k in range(5)])
+    with pytest.raises(PlotError, match=r"`times` must increase; entry 2 is not after entry 1"):
+        po.plot_series(out, times=[0.0, 1.0, 1.0, 2.0, 3.0])
+
+
+def test_heat_map_rows_are_in_the_order_of_buses():
+    # 50 buses given in reverse: row k is buses[k] (the values), and the label says so
+    # (before: 'row in bus_ids order')
+    from pmuse_opt.estimator import SeriesResult
+
+    T, N = 3, 50
+    V = (1.0 + 0.001 * np.arange(N))[None, :] * np.ones((T, 1))
+    s = SeriesResult(V=V.astype(complex), success=np.ones(T, bool), status=np.ones(T, int),
+                     nit=np.ones(T, int), cost=np.ones(T), seconds=np.ones(T),
+                     bus_ids=np.arange(1, N + 1), missing=np.zeros(T, int), chi2=np.ones(T),
+                     dof=np.ones(T, int))
+    order = np.arange(N, 0, -1)
+    ax = po.plot_series(s, buses=order).axes[0]
+    np.testing.assert_array_equal(ax.collections[0].get_array()[:, 0], V[0, order - 1])
+    assert ax.get_ylabel() == "bus (row in `buses` order; 50 buses)"
+    assert po.plot_series(s).axes[0].get_ylabel() == "bus (row in bus_ids order; 50 buses)"

@@ -264,3 +264,41 @@ def test_a_pseudo_measurement_given_once_holds(frames):
     out = po.Estimator(net, s.layout).series(s.values, s.sigma)
     assert out.success.all() and out.missing.tolist() == [0, 6, 6]
     np.testing.assert_allclose(out.V, np.stack(truths), rtol=0, atol=1e-8)
+
+
+def test_date_times_of_every_unit_and_year(frames):
+    # a PMU's nanosecond stamps (60 frames/s) are pandas' Timestamp.timestamp() (before:
+    # truncated to the microsecond, 6.7e-7 s off, with a warning per row); years outside
+    # pandas' nanosecond range (1677-2262) read and give their date-times back (before:
+    # OutOfBoundsDatetime from s.timestamps and repr); a NaT datetime64 cell is a blank
+    # time; a date is its midnight, as its ISO text (before: 'must be a number')
+    import warnings
+    from datetime import date, datetime, timezone
+
+    net, frame, _ = frames
+    frame = frame.drop(columns=["partner", "rho"], errors="ignore")
+    stamps = pd.Timestamp("2016-01-01") + pd.to_timedelta([0, 16666667, 33333333], unit="ns")
+    by = {0.0: 0, 2.0: 1, 4.0: 2}
+    ns = frame.assign(time=frame["time"].map(lambda t: stamps[by[t]]))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        s = po.read_series(ns, net)
+    assert s.times.tolist() == [t.tz_localize("UTC").timestamp() for t in stamps]
+    assert s.times[1] == 1451606400.016667
+    for year in (1600, 2300):
+        far = [datetime(year, 1, 1, 0, 0, k, tzinfo=timezone.utc) for k in range(3)]
+        s = po.read_series(frame.assign(time=frame["time"].map(lambda t: far[by[t]])), net)
+        assert s.times[0] == (far[0] - datetime(1970, 1, 1, tzinfo=timezone.utc)).total_seconds()
+        assert [t.isoformat() for t in s.timestamps] == [t.isoformat() for t in far]
+        assert f"{year}-01-01T00:00:00+00:00 .. {year}-01-01T00:00:02+00:00" in repr(s)
+    one = frame[frame["time"] == 0.0].reset_index(drop=True)
+    cells = one.assign(time=pd.Series([np.datetime64("NaT")] * len(one), dtype=object))
+    assert np.all(np.isnan(po.read_measurements(cells, net).t))
+    days = one.assign(time=pd.Series([date(2016, 1, 2)] * len(one), dtype=object))
+    assert np.all(po.read_measurements(days, net).t == 1451606400.0 + 86400.0)
+    # a datetime64 beyond the years 1-9999 (epoch milliseconds read as seconds) is refused
+    # naming the row (before: a bare ValueError "year 57971 is out of range")
+    far = one.assign(time=pd.Series(np.array([1767225600000] * len(one), dtype="datetime64[s]")))
+    with pytest.raises(MeasurementError, match=r"row 0 \(.*\): column `time` must be a "
+                                               r"date-time of the years 1 to 9999"):
+        po.read_measurements(far, net)
