@@ -1452,7 +1452,11 @@ class Tracker:
             except ValueError:
                 raise MeasurementError(f"Tracker.step `taken_at` must be one time stamp or "
                                        f"{self.m}; got {np.shape(ta)}") from None
-            late = np.flatnonzero(present & ~(np.isfinite(ta) & (ta <= t + 1e-12)))
+            # "not after t" up to the rounding of a stamp computed another way: at Unix
+            # times (1.7e9 s, ulp 2.4e-7 s) t0 + k/60 and pandas' stamp of the same instant
+            # differed by up to 2 ulps, and 1e-12 s refused a third of a 60 Hz stream
+            late = np.flatnonzero(present & ~(np.isfinite(ta) & (
+                ta <= t + max(1e-12, 16.0 * float(np.spacing(abs(t)))))))
             if late.size:
                 i = int(late[0])
                 more = f" (and {late.size - 1} more)" if late.size > 1 else ""

@@ -246,3 +246,29 @@ def test_a_voltage_part_just_above_three_pu_is_refused():
     ok = z.copy()
     ok[ns] = -2.9
     tr.step(0.0, ok)
+
+
+def test_unix_time_stamps_computed_two_ways_are_not_after_t():
+    # t = t0 + k/60 at Unix times beside pandas' stamp of the same instant: up to 2 ulps
+    # (4.8e-7 s) apart; such a taken_at is the step's own time, not a stamp after it. The
+    # aging is then 0 (the same step as without taken_at); a stamp a millisecond after t
+    # is still refused
+    import pandas as pd
+
+    net = po.load_case("case14")
+    Vt = _truth(1, 0.0, 0)
+    lay, _ = _layout(Vt[0])
+    z = _Model(lay)(np.r_[Vt[0].real, Vt[0].imag])[0]
+    t0 = 1451606400.0
+    ks = [k for k in range(1, 40) if (pd.Timestamp("2016-01-01", tz="UTC")
+                                      + pd.to_timedelta(k / 60.0, unit="s")).timestamp()
+          > t0 + k / 60.0]
+    assert ks                                  # such frames exist
+    k = ks[0]
+    t = t0 + k / 60.0
+    ta = (pd.Timestamp("2016-01-01", tz="UTC") + pd.to_timedelta(k / 60.0, unit="s")).timestamp()
+    assert 0 < ta - t < 1e-6
+    out = Tracker(net, lay).step(t, z, taken_at=ta)
+    np.testing.assert_array_equal(out.state, Tracker(net, lay).step(t, z).state)
+    with pytest.raises(MeasurementError, match="not after t"):
+        Tracker(net, lay).step(t, z, taken_at=t + 1e-3)
