@@ -233,6 +233,9 @@ class SeriesResult:
         without the precise rows, which are constraints) and its degrees of freedom
         (:func:`pmuse_opt.residuals.fit_statistic`, as :func:`pmuse_opt.identify_bad_data`
         counts them); NaN and 0 where the estimate failed or the criterion is robust.
+        Where precise rows sharing coordinates form a block of more than
+        :data:`pmuse_opt.residuals.FIT_RANK_MAX` rows, their rank is not computed and
+        ``dof`` is the upper bound ``m - n`` (``p_value`` then too large).
         :attr:`p_value` is the test: a snapshot that fits far worse than its sigmas say
         holds a gross error (identify it with ``identify_bad_data``).
     """
@@ -947,7 +950,8 @@ class Estimator:
                     precise = res.info["precise"]
                     at = (miss.tobytes(), precise.tobytes())
                     J, dof, _, ranks[at] = fit_statistic(model, w, res.x, precise,
-                                                         res.info["n_free"], ranks.get(at))
+                                                         res.info["n_free"], ranks.get(at),
+                                                         res.info["fixed"])
                 if xs is None:  # the missing readings leave the state undetermined
                     rows.append((np.full(N, np.nan + 1j * np.nan), False, -5, 0, np.nan,
                                  time.perf_counter() - t0, int(miss.sum()), J, dof))
@@ -1043,13 +1047,14 @@ def _real_array(a, name: str) -> np.ndarray:
     except Exception:  # noqa: BLE001 - ragged input
         raise SolverError(f"`{name}` must be an array of real numbers") from None
     if arr.dtype == object and arr.size:
-        # a pandas nullable column (Float64, Int64) holds pd.NA for a missing reading
+        # a frame of pandas' nullable or pyarrow-backed dtypes (Float64, Int64,
+        # "double[pyarrow]") is an object array, with or without pd.NA (a missing reading)
         import pandas as pd
 
         na = np.asarray(pd.isna(arr), dtype=bool)
         real = np.array([isinstance(v, (int, float, np.integer, np.floating))
                          and not isinstance(v, (bool, np.bool_)) for v in arr.ravel()])
-        if na.any() and np.all(real | na.ravel()):
+        if np.all(real | na.ravel()):
             arr = np.where(na, np.nan, arr).astype(float)
     if arr.dtype.kind not in "iuf":
         raise SolverError(f"`{name}` must be an array of real numbers; got dtype {arr.dtype}")

@@ -321,41 +321,58 @@ def normalised_residuals(net, measurements: MeasurementSet, result, *,
                                _spectrum=spectrum)
 
 
-#: :func:`fit_statistic` computes the rank of at most this many precise rows (a dense
-#: eigenvalue problem of their size); beyond, the degrees of freedom are an upper bound
+#: :func:`fit_statistic` computes the rank of precise rows that share coordinates in
+#: blocks of at most this many rows (a dense eigenvalue problem of a block's size); a larger
+#: block leaves the degrees of freedom an upper bound
 FIT_RANK_MAX = 3000
 
 
-def fit_statistic(model, weights, x, precise, n_free: int, dependent: int | None = None):
+def fit_statistic(model, weights, x, precise, n_free: int, dependent: int | None = None,
+                  fixed=()):
     r"""The chi-square statistic of a WLS estimate and its degrees of freedom.
 
     .. math:: J = \sum_{i \notin P} \big(w_i (b_i - h_i(x))\big)^2, \qquad
               \mathrm{dof} = m - n_{\mathrm{free}} - (|P| - \operatorname{rank} J_P)
 
     over the rows outside the precise set ``P`` (constraints: their residual is rounding
-    over a tiny sigma), ``J_P`` the row-normalised Jacobian of the precise rows at ``x``
-    (its rank by the eigenvalues of ``J_P J_P^T`` above ``1e-12`` of the largest: PMUs
-    sharing a bus voltage constrain only their rank), as
-    :func:`pmuse_opt.identify_bad_data` counts them.  Returns ``(J, dof, exact,
-    dependent)``; ``exact`` is False where ``P`` has more than :data:`FIT_RANK_MAX` rows
-    and ``dof`` is the upper bound ``m - n_free``.  ``x`` is the state ``[v_x; v_y]``,
-    ``precise`` the precise rows' indices (``SolveResult.info["precise"]``);
+    over a tiny sigma), ``J_P`` the row-normalised Jacobian of the precise rows at ``x`` on
+    the free coordinates (without ``fixed``: a PMU on a bus whose voltage is fixed
+    constrains nothing), its rank by the eigenvalues of ``J_P J_P^T`` above ``1e-12`` of
+    the largest (PMUs sharing a bus voltage constrain only their rank), as
+    :func:`pmuse_opt.identify_bad_data` counts them.  The rank is the sum of those of the
+    blocks of precise rows that share no coordinate (zero injections and PMUs far apart
+    are blocks of their own).  Returns ``(J, dof, exact, dependent)``; ``exact`` is False
+    where a block has more than :data:`FIT_RANK_MAX` rows and ``dof`` is the upper bound
+    ``m - n_free``.  ``x`` is the state ``[v_x; v_y]``,
+    ``precise`` the precise rows' indices (``SolveResult.info["precise"]``), ``fixed`` the
+    fixed coordinates (``SolveResult.info["fixed"]``, ``x`` then in the solver's frame);
     ``dependent`` (``|P| - rank J_P``, as returned) skips the rank where the caller has it
-    (a series: the same rows at every snapshot)."""
+    (a series: the same rows at every snapshot; ``exact`` is then True, the caller's)."""
     import scipy.sparse as sp
+    from scipy.sparse.csgraph import connected_components
 
     z = np.append(np.asarray(x, dtype=float), 1.0)
     eps = (model.b - model.evaluate(z)) * np.asarray(weights, dtype=float)
     precise = np.asarray(precise, dtype=np.int64)
     eps[precise] = 0.0
-    exact = precise.size <= FIT_RANK_MAX
+    exact = True
     if dependent is None:
         dependent = 0
-        if precise.size and exact:
-            Je = model.jacobian(z)[precise]
+        if precise.size:
+            fixed = np.asarray(fixed, dtype=np.int64)
+            free = np.setdiff1d(np.arange(model.n), fixed) if fixed.size else None
+            Je = model.jacobian(z, free)[precise]
             norms = np.sqrt(np.asarray(Je.multiply(Je).sum(axis=1)).ravel())
             Je = sp.diags(1.0 / np.where(norms > 0, norms, 1.0)) @ Je
-            lam = np.linalg.eigvalsh((Je @ Je.T).toarray())
-            dependent = precise.size - int(np.count_nonzero(
-                lam > 1e-12 * max(float(lam.max()), 0.0)))
+            G = (Je @ Je.T).tocsr()
+            # rows sharing no coordinate have G_ij = 0: G is block diagonal up to a
+            # permutation, its eigenvalues those of its blocks
+            _, block = connected_components(G != 0, directed=False)
+            sizes = np.bincount(block)
+            exact = int(sizes.max()) <= FIT_RANK_MAX
+            if exact:
+                rows = np.split(np.argsort(block, kind="stable"), np.cumsum(sizes)[:-1])
+                lam = np.concatenate([np.linalg.eigvalsh(G[r][:, r].toarray()) for r in rows])
+                dependent = precise.size - int(np.count_nonzero(
+                    lam > 1e-12 * max(float(lam.max()), 0.0)))
     return float(eps @ eps), int(model.m - int(n_free) - dependent), exact, int(dependent)

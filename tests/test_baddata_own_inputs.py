@@ -15,9 +15,10 @@ from .conftest import case_truth
 SIGMA = {"default": 1e-2, "v_re": 1e-6, "v_im": 1e-6, "i_re": 1e-6, "i_im": 1e-6}
 
 
-def _phasor_rank(ms) -> int:
-    """Rank of the Jacobian of the PMU rows (linear in V = v_re + j v_im) on all 2N
-    coordinates, from pypower's makeYbus (independent of pmuse's model)."""
+def _phasor_rank(ms, free=None) -> int:
+    """Rank of the Jacobian of the PMU rows (linear in V = v_re + j v_im) on the
+    coordinates ``free`` of [v_re; v_im] (default all 2N), from pypower's makeYbus
+    (independent of pmuse's model)."""
     from pypower.api import case14, ext2int, makeYbus
     i2 = ext2int(case14())
     _, Yf, Yt = (Y.toarray() for Y in makeYbus(i2["baseMVA"], i2["bus"], i2["branch"]))
@@ -31,7 +32,8 @@ def _phasor_rank(ms) -> int:
         else:
             continue
         rows.append(np.r_[M.real, -M.imag] if k.endswith("re") else np.r_[M.imag, M.real])
-    return int(np.linalg.matrix_rank(np.array(rows), tol=1e-9))
+    J = np.array(rows)
+    return int(np.linalg.matrix_rank(J if free is None else J[:, free], tol=1e-9))
 
 
 def test_chi_square_dof_with_dependent_precise_rows():

@@ -238,3 +238,29 @@ def test_series_fit_test_flags_the_snapshot_with_a_gross_error(c14):
     assert p[2] < 1e-6 and np.all(p[[0, 1, 3]] > 1e-3)
     lav = Estimator(net, ms, criterion="lav").series(values[:1])
     assert np.isnan(lav.chi2).all() and np.isnan(lav.p_value).all()
+
+
+@pytest.mark.parametrize("dtype", ["Float64", "double[pyarrow]"])
+def test_a_nullable_frame_without_pd_na_and_nullable_sigma(c14, dtype):
+    # a complete file read with dtype_backend="numpy_nullable" or "pyarrow" (no pd.NA
+    # anywhere) is an object array too: it was refused as 'dtype object', as was every
+    # nullable sigma frame
+    import pandas as pd
+
+    net, V = c14
+    ms = po.synthesize(net, V, "scada", sigma=SIGMA, rng=8)
+    vals = np.tile(ms.value, (2, 1))
+    sig = np.tile(ms.sigma, (2, 1))
+    cols = list(ms.labels())
+    frame = pd.DataFrame(vals, columns=cols).astype(dtype)
+    sframe = pd.DataFrame(sig, columns=cols).astype(dtype)
+    assert np.asarray(frame).dtype == object and not frame.isna().to_numpy().any()
+    est = Estimator(net, ms)
+    got = est.series(frame, sframe, x0="flat")
+    ref = est.series(vals, sig, x0="flat")
+    np.testing.assert_array_equal(got.missing, [0, 0])
+    np.testing.assert_allclose(got.V, ref.V, rtol=0, atol=0)
+    # a pd.NA sigma is no sigma: refused naming the entry
+    sframe.iloc[1, 3] = pd.NA
+    with pytest.raises(SolverError, match=r"`sigma` entry \(1, 3\)"):
+        est.series(frame, sframe, x0="flat")
