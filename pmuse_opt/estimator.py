@@ -830,7 +830,8 @@ class Estimator:
             One row of the meters' per-unit model values per snapshot, in the layout's
             order (docs/measurements.md, 'One file is one snapshot').  A polar phasor's
             Cartesian sigmas and correlation depend on its reading: its correlation
-            ``rho`` stays the first snapshot's (``sigma`` changes the sigmas only), which
+            ``rho`` stays the layout's (:func:`read_series`: the meter's earliest
+            reading's; ``sigma`` changes the sigmas only), which
             is wrong once the phasor's angle has turned far from the layout's (a user
             review: 1.2 rad off, MSE 1.18x the bound against 1.055x estimated one by one);
             for such a stream estimate each snapshot's own ``read_measurements`` set.

@@ -565,8 +565,10 @@ def read_measurements(source, net: Network, *, unit: str = "pu", angle_unit: str
     return _read(source, net, unit, angle_unit, correlated, repeated)[0]
 
 
-def _read(source, net, unit, angle_unit, correlated, repeated) -> tuple[MeasurementSet, bool]:
-    """:func:`read_measurements`, and whether its time stamps are date-times."""
+def _read(source, net, unit, angle_unit, correlated, repeated, *,
+          series: bool = False) -> tuple[MeasurementSet, bool]:
+    """:func:`read_measurements`, and whether its time stamps are date-times; with
+    ``series`` (:func:`read_series`) a row without a time stamp is refused, naming it."""
     if not isinstance(net, Network):
         raise MeasurementError(f"`net` must be a Network (see load_case); got "
                                f"{type(net).__name__}")
@@ -615,6 +617,10 @@ def _read(source, net, unit, angle_unit, correlated, repeated) -> tuple[Measurem
         if not sigma > 0:
             row.fail(f"`sigma` must be positive; got {sigma}")
         t = _time(row, clock)
+        if series and not math.isfinite(t):
+            row.fail("no `time`: a series file needs a time stamp (seconds or an ISO 8601 "
+                     "date-time) on every row (read a single snapshot with "
+                     "read_measurements)")
         phasor = kind in ("v_phasor", "i_phasor") or kind in ("v_re", "v_im", "i_re", "i_im")
         src = row.text("source", "pmu" if phasor else "scada")
         if src not in SOURCES:
@@ -867,8 +873,9 @@ def read_series(source, net: Network, *, unit: str = "pu", angle_unit: str = "de
     quantity (two meters of one quantity read together).  A meter without a reading at a
     time stamp has NaN there: :meth:`Estimator.series` estimates that snapshot without it
     (and marks it unobservable where it is critical).  A pseudo-measurement (``source``
-    ``pseudo``, e.g. a zero injection) is not a reading: it holds from its row until its
-    next one (and before its first), so a file may give it once.  Usage::
+    ``pseudo``, e.g. a zero injection) is not a reading: it holds from its row's time until
+    its next row (and before its first), so a file may give it once, and a time stamp of
+    pseudo rows alone is no snapshot.  Usage::
 
         s = po.read_series("meters.csv", net)
         out = po.Estimator(net, s.layout).series(s.values, s.sigma)
@@ -891,15 +898,9 @@ def read_series(source, net: Network, *, unit: str = "pu", angle_unit: str = "de
         correlated pair whose two rows have different time stamps, or one whose rows pair
         differently at another time stamp (named).
     """
-    ms, dated = _read(source, net, unit, angle_unit, correlated, repeated)
-    t = ms.t
-    bad = np.flatnonzero(~np.isfinite(t))
-    if bad.size:
-        raise MeasurementError(f"{ms.describe(int(bad[0]), net)} has no `time`: a series "
-                               f"file needs a finite time stamp (seconds) on every row "
-                               f"({bad.size} rows without; read a single snapshot with "
-                               f"read_measurements)")
-    times, snap = np.unique(t, return_inverse=True)
+    ms, dated = _read(source, net, unit, angle_unit, correlated, repeated, series=True)
+    t = ms.t   # finite on every row (_read refused a row without one, naming it)
+    _, snap = np.unique(t, return_inverse=True)   # each row's time stamp, pseudo rows too
     # the meter of each reading: its quantity and its occurrence within its time stamp
     quantity = list(zip(ms.kind.tolist(), ms.bus.tolist(), ms.branch.tolist(),
                         ms.side.tolist(), ms.source.tolist()))
@@ -942,15 +943,21 @@ def read_series(source, net: Network, *, unit: str = "pu", angle_unit: str = "de
     partner = np.where(pair_of >= 0, pair_of, -1)
     rho = np.where(pair_of >= 0, ms.rho[first], 0.0)
     layout = layout.replace(partner=partner, rho=rho)
+    # a pseudo-measurement (a zero injection) is no reading: a time stamp of pseudo rows
+    # alone is no snapshot (it was one with every reading missing, status -5)
+    read = ms.source != "pseudo"
+    times = np.unique(t[read]) if read.any() else np.unique(t)
     T, m = times.size, first.size
     values = np.full((T, m), np.nan)
     sigma = np.broadcast_to(layout.sigma, (T, m)).copy()
-    values[snap, which] = ms.value
-    sigma[snap, which] = ms.sigma
-    # a pseudo-measurement (a zero injection) is no reading: it holds from its row on (and
-    # before its first row), so a file may give it once
+    at = np.searchsorted(times, t[read])
+    values[at, which[read]] = ms.value[read]
+    sigma[at, which[read]] = ms.sigma[read]
+    # a pseudo-measurement holds from its row's time on (and before its first row), so a
+    # file may give it once
     for j in np.flatnonzero(layout.source == "pseudo"):
-        given = np.flatnonzero(~np.isnan(values[:, j]))
-        last = given[np.maximum(np.searchsorted(given, np.arange(T), side="right") - 1, 0)]
-        values[:, j], sigma[:, j] = values[last, j], sigma[last, j]
+        rows = np.flatnonzero(which == j)
+        rows = rows[np.argsort(t[rows], kind="stable")]
+        last = rows[np.maximum(np.searchsorted(t[rows], times, side="right") - 1, 0)]
+        values[:, j], sigma[:, j] = ms.value[last], ms.sigma[last]
     return MeterSeries(layout=layout, values=values, sigma=sigma, times=times, dated=dated)

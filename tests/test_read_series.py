@@ -302,3 +302,79 @@ def test_date_times_of_every_unit_and_year(frames):
     with pytest.raises(MeasurementError, match=r"row 0 \(.*\): column `time` must be a "
                                                r"date-time of the years 1 to 9999"):
         po.read_measurements(far, net)
+
+
+def test_a_row_without_a_time_is_named_by_its_row_and_line(tmp_path):
+    """docs/measurements.md: an error names the row and, for a file, its line.  A blank
+    `time` cell in row 10 of a two-stamp file: before, the error named the meter only
+    ("p_inj at bus 11 has no `time`"), a meter with a row at every time stamp."""
+    net = po.load_case("case30")
+    fr = po.synthesize(net, po.solve_power_flow(net).V, "scada", sigma=0.01,
+                       rng=0).to_frame(net)
+    day = pd.concat([fr.assign(time="2016-01-01T00:00:00"),
+                     fr.assign(time="2016-01-01T00:01:00")], ignore_index=True)
+    day.loc[len(fr) + 10, "time"] = None
+    path = tmp_path / "day.csv"
+    day.to_csv(path, index=False)
+    line = len(fr) + 10 + 2                    # the header, then 1-based lines
+    with pytest.raises(MeasurementError,
+                       match=rf"row {len(fr) + 10} of day\.csv \(line {line}\).*no `time`"):
+        po.read_series(path, net)
+    with pytest.raises(MeasurementError, match=rf"^row {len(fr) + 10} \(p_inj\).*no `time`"):
+        po.read_series(day, net)
+    assert np.isnan(po.read_measurements(day, net).t[len(fr) + 10])  # one snapshot: fine
+
+
+def test_stacked_to_frame_tables_pair_after_shifting_partner(tmp_path):
+    """docs/measurements.md: `partner` names a row of the whole file, so `to_frame` tables
+    of several time stamps stacked into one file need their `partner` shifted; then every
+    snapshot is the one-shot estimate of its set (unshifted, the second table's pairs
+    point into the first and are refused)."""
+    net = po.load_case("case14")
+    V = po.solve_power_flow(net).V
+    fr = po.synthesize(net, V, "scada", sigma=0.01, rng=0).to_frame(net)
+    ph = pd.DataFrame([dict(kind="v_phasor", bus=b, value=abs(V[net.bus_index[b]]),
+                            angle=np.rad2deg(np.angle(V[net.bus_index[b]])), sigma=0.002,
+                            sigma_angle=0.1, unit="pu", source="pmu") for b in (2, 6, 9)])
+    ms = po.read_measurements(pd.concat([fr, ph], ignore_index=True), net)
+    one = ms.to_frame(net)
+    path = tmp_path / "pairs.csv"
+    pd.concat([one.assign(time=0.0), one.assign(time=1.0)],
+              ignore_index=True).to_csv(path, index=False)
+    with pytest.raises(MeasurementError, match="in a correlated pair already"):
+        po.read_series(path, net)
+    later = one.assign(time=1.0)
+    later["partner"] += len(one)
+    pd.concat([one.assign(time=0.0), later], ignore_index=True).to_csv(path, index=False)
+    s = po.read_series(path, net)
+    assert s.layout.has_pairs and len(s) == 2
+    out = po.Estimator(net, s.layout).series(s.values, s.sigma)
+    ref = po.estimate(net, ms).V
+    np.testing.assert_allclose(out.V, np.stack([ref, ref]), rtol=0, atol=1e-8)
+
+
+def test_a_time_stamp_of_pseudo_rows_alone_is_no_snapshot():
+    """docs/measurements.md: a pseudo-measurement is no reading.  Zero injections given
+    once at t = 0, readings at 900 s and 1800 s: before, t = 0 was a snapshot with every
+    reading missing (status -5, `pmuse series` exit 1).  Now two snapshots, each the
+    one-shot estimate of its readings with the zero injections; a pseudo row at 1000 s
+    holds from the snapshot at 1800 s on."""
+    net = po.load_case("case30")
+    V = po.solve_power_flow(net).V
+    ms = po.synthesize(net, V, "scada", sigma=0.01, rng=0, zero_injection=True)
+    fr = ms.to_frame(net)
+    ps = (fr["source"] == "pseudo").to_numpy()
+    assert ps.sum() == 10
+    changed = fr[ps].iloc[[0]].assign(time=1000.0, value=0.01)
+    day = pd.concat([fr[ps].assign(time=0.0), fr[~ps].assign(time=900.0), changed,
+                     fr[~ps].assign(time=1800.0)], ignore_index=True)
+    s = po.read_series(day, net)
+    assert s.times.tolist() == [900.0, 1800.0]
+    assert not np.isnan(s.values).any()
+    j = int(np.flatnonzero(s.layout.source == "pseudo")[0])
+    assert s.values[:, j].tolist() == [0.0, 0.01]
+    out = po.Estimator(net, s.layout).series(s.values, s.sigma, x0="flat")
+    assert out.success.all() and out.missing.tolist() == [0, 0]
+    np.testing.assert_allclose(out.V[0], po.estimate(net, ms).V, rtol=0, atol=1e-8)
+    ref = po.estimate(net, s.layout.replace(value=s.values[1])).V
+    np.testing.assert_allclose(out.V[1], ref, rtol=0, atol=1e-8)
