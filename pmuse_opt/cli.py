@@ -183,9 +183,7 @@ def _cmd_series(args) -> int:
     print(f"\n{ok} of {len(out)} snapshots estimated ({int(np.sum(out.status == -5))} not "
           f"observable without their missing readings), {float(np.sum(out.seconds)):.3g} s")
     if path is not None:
-        frame = out.to_frame()
-        at = frame["snapshot"].to_numpy()
-        frame.insert(1, "time", s.timestamps[at] if s.dated else s.times[at])
+        frame = out.to_frame(s.timestamps if s.dated else s.times)
         try:
             os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
             frame.to_parquet(path, index=False)
@@ -443,7 +441,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="time stamps to print (0 = all)")
     t.add_argument("--progress", action="store_true", help="a progress bar")
     t.add_argument("--out", default=None, metavar="FILE.parquet",
-                   help="write the long table: snapshot, time, bus, vm, va_deg, success, cost")
+                   help="write the long table: snapshot, time, bus, vm, va_deg, success, "
+                   "cost, status, missing, p_value")
     t.add_argument("--plot", default=None, metavar="FILE.png",
                    help="draw |V| over time (pmuse_opt.plot_series)")
     t.set_defaults(func=_cmd_series)

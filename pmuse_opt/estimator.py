@@ -272,25 +272,39 @@ class SeriesResult:
         return (f"SeriesResult({T} snapshots x {N} buses, {ok} of {T} successful{nit}, "
                 f"{float(np.sum(self.seconds)):.3g} s)")
 
-    def to_frame(self):
-        """Long table, one row per snapshot and bus: ``snapshot, bus, vm`` (``|V|``, p.u.),
-        ``va_deg``, and the snapshot's ``success`` and ``cost`` (``||eps||``), so that a
-        filter on the table keeps the estimates that converged or fit."""
+    def to_frame(self, times=None):
+        """Long table, one row per snapshot and bus: ``snapshot``, ``time`` (with
+        ``times``: one per snapshot, seconds or date-times such as
+        ``MeterSeries.timestamps``), ``bus``, ``vm`` (``|V|``, p.u.), ``va_deg``, and the
+        snapshot's ``success``, ``cost`` (``||eps||``), ``status``, ``missing`` (readings
+        left out) and ``p_value`` (its fit test, :attr:`p_value`), so that a filter on the
+        table keeps the estimates that converged or fit."""
         import pandas as pd
 
         T, N = self.V.shape
-        return pd.DataFrame({
-            "snapshot": np.repeat(np.arange(T, dtype=np.int64), N),
+        cols = {"snapshot": np.repeat(np.arange(T, dtype=np.int64), N)}
+        if times is not None:
+            stamps = times if isinstance(times, pd.Index) else np.asarray(times)
+            if len(stamps) != T or getattr(stamps, "ndim", 1) != 1:
+                raise SolverError(f"`times` must hold one time per snapshot ({T}); got "
+                                  f"{len(stamps)}")
+            cols["time"] = np.repeat(np.asarray(stamps), N) if not isinstance(
+                stamps, pd.DatetimeIndex) else stamps.repeat(N)
+        cols.update({
             "bus": np.tile(np.asarray(self.bus_ids, dtype=np.int64), T),
             "vm": np.abs(self.V).ravel(),
             "va_deg": np.rad2deg(np.angle(self.V)).ravel(),
             "success": np.repeat(np.asarray(self.success, dtype=bool), N),
             "cost": np.repeat(np.asarray(self.cost, dtype=float), N),
+            "status": np.repeat(np.asarray(self.status, dtype=np.int64), N),
+            "missing": np.repeat(np.asarray(self.missing, dtype=np.int64), N),
+            "p_value": np.repeat(self.p_value, N),
         })
+        return pd.DataFrame(cols)
 
-    def to_parquet(self, path) -> str:
-        """Write :meth:`to_frame` to the Parquet file ``path`` (its directory created if
-        needed); returns the path."""
+    def to_parquet(self, path, times=None) -> str:
+        """Write :meth:`to_frame` (``times`` as there) to the Parquet file ``path`` (its
+        directory created if needed); returns the path."""
         if not isinstance(path, (str, os.PathLike)):
             raise SolverError(f"`path` must be a file path; got {type(path).__name__}")
         # "~/runs/x.parquet": pandas expands the user, so the directory made must be the
@@ -298,13 +312,14 @@ class SeriesResult:
         path = os.path.expanduser(os.fsdecode(os.fspath(path)))
         if not path or os.path.isdir(path) or path.endswith(("/", os.sep)):
             raise SolverError(f"`path` must name a file; got {path!r}")
+        frame = self.to_frame(times)   # `times` checked before the directory is made
         try:
             os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
         except OSError as exc:
             raise SolverError(f"`path` {path!r}: its directory cannot be created: "
                               f"{exc.strerror}") from None
         try:
-            self.to_frame().to_parquet(path, index=False)
+            frame.to_parquet(path, index=False)
         except OSError as exc:
             raise SolverError(f"`path` {path!r} cannot be written: {exc.strerror or exc}") \
                 from None

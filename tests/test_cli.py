@@ -277,7 +277,9 @@ def test_series_command_estimates_each_time_stamp(tmp_path, capsys):
     text = capsys.readouterr().out
     assert rc == 0 and "read 2 time stamps x 122 meters" in text and "1 readings missing" in text
     table = pd.read_parquet(out)
-    assert list(table.columns) == ["snapshot", "time", "bus", "vm", "va_deg", "success", "cost"]
+    assert list(table.columns) == ["snapshot", "time", "bus", "vm", "va_deg", "success", "cost",
+                                   "status", "missing", "p_value"]
+    np.testing.assert_array_equal(table.groupby("snapshot")["missing"].first(), [0, 1])
     np.testing.assert_allclose(table["vm"].to_numpy(), np.tile(np.abs(V), 2), atol=1e-8)
     np.testing.assert_allclose(table["va_deg"].to_numpy(),
                                np.tile(np.rad2deg(np.angle(V)), 2), atol=1e-6)

@@ -143,7 +143,18 @@ def test_series_exact_data_give_the_truth_and_tables(c30, tmp_path):
     res = est.series(values, exact.sigma, progress=True)
     np.testing.assert_allclose(res.V, np.broadcast_to(V, res.V.shape), rtol=0, atol=1e-8)
     frame = res.to_frame()
-    assert list(frame.columns) == ["snapshot", "bus", "vm", "va_deg", "success", "cost"]
+    assert list(frame.columns) == ["snapshot", "bus", "vm", "va_deg", "success", "cost",
+                                   "status", "missing", "p_value"]
+    np.testing.assert_array_equal(frame["status"].to_numpy(), np.repeat(res.status, net.n_bus))
+    np.testing.assert_array_equal(frame["p_value"].to_numpy(), np.repeat(res.p_value, net.n_bus))
+    timed = res.to_frame(times=[0.0, 2.0, 4.0])
+    assert list(timed.columns[:3]) == ["snapshot", "time", "bus"]
+    np.testing.assert_array_equal(timed["time"].to_numpy(), np.repeat([0.0, 2.0, 4.0], net.n_bus))
+    with pytest.raises(SolverError, match="one time per snapshot"):
+        res.to_frame(times=[0.0])
+    with pytest.raises(SolverError, match="one time per snapshot"):
+        res.to_parquet(tmp_path / "never" / "x.parquet", times=[0.0])
+    assert not (tmp_path / "never").exists()
     assert len(frame) == 3 * net.n_bus
     assert frame["success"].all()
     np.testing.assert_array_equal(frame["cost"].to_numpy(), np.repeat(res.cost, net.n_bus))
