@@ -18,7 +18,7 @@ import pmuse_opt as po
 from .baddata import chi_square_test
 from .errors import MeasurementError, NotObservableError, PmuseError
 from .residuals import fit_statistic
-from .measurement_files import time_text
+from .measurement_files import _read, time_text
 from .scenarios.reproduce import reproduce
 from .solvers import CRITERIA, METHODS
 from .sweeps.cli import add_commands as add_sweep_commands
@@ -121,15 +121,20 @@ def _meter_file(args, net, synthetic_flags):
         if getattr(args, flag) not in (None, [], False):
             raise po.PmuseError(f"--{flag.replace('_', '-')} is for synthesised meters; "
                                 f"it does not go with --measurements")
-    ms = po.read_measurements(args.measurements, net,
-                              repeated="keep" if args.keep_repeated else "refuse")
+    # read_measurements, and whether the file's time stamps are date-times
+    ms, dated = _read(args.measurements, net, "pu", "deg", True,
+                      "keep" if args.keep_repeated else "refuse")
     print(f"read {len(ms)} measurements from {args.measurements}")
     stamps = np.unique(ms.t[np.isfinite(ms.t)])
     if stamps.size > 1:
-        print(f"note: {args.measurements} has {stamps.size} time stamps "
-              f"({time_text(stamps[0])} .. {time_text(stamps[-1])} s), read as one snapshot "
-              f"(every row a reading); `pmuse series` estimates one snapshot per time stamp",
-              file=sys.stderr)
+        from datetime import datetime, timezone
+
+        span = (" .. ".join(datetime.fromtimestamp(float(t), tz=timezone.utc).isoformat()
+                            for t in stamps[[0, -1]]) if dated else
+                f"{time_text(stamps[0])} .. {time_text(stamps[-1])} s")
+        print(f"note: {args.measurements} has {stamps.size} time stamps ({span}), read as "
+              f"one snapshot (every row a reading); `pmuse series` estimates one snapshot per "
+              f"time stamp", file=sys.stderr)
     return ms
 
 

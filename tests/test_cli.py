@@ -316,6 +316,10 @@ def test_series_command_with_date_times(tmp_path, capsys):
     assert (tmp_path / "d.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     text = capsys.readouterr().out
     assert "2016-07-01T13:00:00+00:00    True" in text and "fit p" in text
+    assert main(["estimate", "case14", "--measurements", str(tmp_path / "d.csv"),
+                 "--rows", "1"]) == 0      # the note gives the date-times, not Unix seconds
+    assert ("2 time stamps (2016-07-01T12:00:00+00:00 .. 2016-07-01T13:00:00+00:00)"
+            in capsys.readouterr().err)
     t = pd.read_parquet(out)["time"]
     assert str(t.dtype) == "datetime64[ns, UTC]"
     assert list(t.unique().astype(str)) == ["2016-07-01 12:00:00+00:00", "2016-07-01 13:00:00+00:00"]
