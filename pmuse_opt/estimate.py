@@ -33,7 +33,9 @@ def estimate(net, measurements: MeasurementSet, *, method: str | None = None, x0
         See :class:`~pmuse_opt.estimator.Estimator` (``options`` go to
         :func:`pmuse_opt.solve`).
     x0 : "flat" or array_like
-        ``"flat"`` is ``net.flat_state()`` (``v = [1_N; 0_N]`` without phase shifters);
+        ``"flat"`` is ``net.flat_state()`` (``v = [1_N; 0_N]`` without phase shifters),
+        turned to the PMU voltage phasors' angle where they give the reference
+        (:meth:`Estimator.estimate <pmuse_opt.estimator.Estimator.estimate>`);
         an array is the real Cartesian state ``[v_x; v_y]`` (length 2N) or complex
         voltages (length N).  With ``criterion="lav"`` or ``"huber"`` it starts the WLS fit,
         whose estimate starts the robust one.

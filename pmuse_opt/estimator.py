@@ -601,13 +601,49 @@ class Estimator:
         it is finite and not near the trivial point ``V = 0`` (:func:`_can_warm`)."""
         return self.last is not None and _can_warm(self.last.x)
 
-    def _start_of(self, x0) -> np.ndarray:
-        """The starting state from ``x0`` ("flat", "warm" or an array), validated."""
+    def _start_of(self, x0, values=None) -> np.ndarray:
+        """The starting state from ``x0`` ("flat", "warm" or an array), validated; the flat
+        one turned to the snapshot's PMU voltage phasors (:meth:`_flat`)."""
         if isinstance(x0, str) and x0 == "warm":
-            return _start(self.net, self.last.V) if self._warm() else self.net.flat_state()
+            return _start(self.net, self.last.V) if self._warm() else self._flat(values)
         if isinstance(x0, str) and x0 != "flat":
             raise SolverError(f"`x0` must be 'flat', 'warm' or an array; got {x0!r}")
+        if isinstance(x0, str):
+            return self._flat(values)
         return _start(self.net, x0)
+
+    def _flat(self, values=None) -> np.ndarray:
+        """``net.flat_state()``, turned where the PMU phasors give the reference (not
+        :attr:`reference` "slack", a layout with phasors, no coordinates held by
+        ``fixed``) by the angle ``arg sum_i z_i conj(f_i)`` of the snapshot's voltage
+        phasors ``z_i = v_re + j v_im`` (the buses with both parts read, ``values`` default
+        the layout's) against the flat voltages ``f_i``: SCADA readings do not see a
+        common turn, so PMU angles far from the case's (a frame half a turn away: bus 49
+        of case118 at 179.7 degrees) left the flat start that far from the estimate, and
+        from there the solve stopped at a spurious stationary point (J 4e6 on 855 degrees
+        of freedom, |V| off by 1.5 p.u.)."""
+        flat = self.net.flat_state()
+        lay = self.layout
+        if self._fix or not lay.has_phasor or len(self._user_fixed):
+            return flat   # held coordinates (fixed=) keep their flat values
+        vals = lay.value if values is None else np.asarray(values, dtype=float)
+        N = self.net.n_bus
+        parts = []
+        for kind in ("v_re", "v_im"):
+            rows = np.flatnonzero((lay.kind == kind) & np.isfinite(vals))
+            part, count = np.zeros(N), np.zeros(N)
+            if rows.size:
+                at = self.net.bus_positions(lay.bus[rows])
+                np.add.at(part, at, vals[rows])
+                np.add.at(count, at, 1.0)
+            parts.append((part, count))
+        (re, nre), (im, nim) = parts
+        both = (nre > 0) & (nim > 0)
+        f = flat[:N] + 1j * flat[N:]
+        turn = np.sum((re[both] / nre[both] + 1j * im[both] / nim[both]) * np.conj(f[both]))
+        if not abs(turn) > 0:
+            return flat
+        return voltage_to_state(f * (turn / abs(turn)))
 
     def estimate(self, values=None, sigma=None, *, x0="flat") -> EstimationResult:
         """The estimate of one snapshot of the layout's meters.
@@ -623,7 +659,15 @@ class Estimator:
         sigma : array_like, shape (m,), optional
             Their standard deviations; default the layout's.
         x0 : "flat", "warm" or array_like
-            ``"flat"`` is ``net.flat_state()`` (``[1_N; 0_N]`` without phase shifters);
+            ``"flat"`` is ``net.flat_state()`` (``[1_N; 0_N]`` without phase shifters),
+            turned, where the layout has phasors, ``reference`` is not ``"slack"`` and
+            ``fixed`` holds no coordinate (held at their flat values), by
+            the mean angle of the snapshot's voltage phasors from it (``arg sum z_i
+            conj(f_i)`` over the buses with both ``v_re`` and ``v_im`` read): SCADA readings
+            do not see a common turn, and from a start half a turn from the PMUs' frame
+            the solve could end at a spurious stationary point (case39, PMU angles near
+            180 degrees: J 2.4e6 on 229 degrees of freedom, reported a success;
+            ``tests/test_estimator_pmu_frame.py``);
             ``"warm"`` the last estimate of this Estimator (:attr:`last`; flat before the
             first and after a non-finite one or one near the trivial point ``V = 0``,
             median ``|V|`` below :data:`COLLAPSED_VM`; see the module docstring);
@@ -649,7 +693,7 @@ class Estimator:
         vals = lay.value if values is None else self._checked_values(values)
         sig = None if sigma is None else self._checked_sigma(sigma)
         warm = isinstance(x0, str) and x0 == "warm" and self._warm()
-        x = self._start_of(x0)
+        x = self._start_of(x0, vals)
         miss = np.isnan(vals)
         if miss.any():
             key = miss.tobytes()
@@ -867,7 +911,8 @@ class Estimator:
             ``"warm"``: each snapshot starts from the previous one's estimate (the first,
             and one after a non-finite estimate or one near the trivial point ``V = 0``,
             median ``|V|`` below :data:`COLLAPSED_VM`, from flat); ``"flat"``: every snapshot
-            from ``net.flat_state()``.  Either way snapshot ``t`` is, to the solver's
+            from ``net.flat_state()``, turned to that snapshot's PMU voltage phasors as
+            :meth:`estimate` turns it.  Either way snapshot ``t`` is, to the solver's
             tolerance, what :meth:`estimate` gives from the same start (module docstring).
         progress : bool
             A tqdm progress bar (per snapshot; per chunk with a scheduler).
@@ -950,6 +995,8 @@ class Estimator:
                             subs[key] = None
                     est, keep = subs[key], ~miss
                 xs = None
+                if not warm:  # flat, turned to this snapshot's PMU phasors (_flat)
+                    x = self._flat(vals[t])
                 if est is not None:
                     sig_t = sig[t] if per_row else sig
                     if est is not self:

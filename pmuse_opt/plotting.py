@@ -479,6 +479,11 @@ def plot_series(series, *, quantity: str = "vm", times=None, buses=None, ax=None
         fig, ax = plt.subplots(figsize=(9.0, 4.5), layout="constrained")
     else:
         fig = ax.figure
+    if dated:
+        # before drawing: setting the axis' date units afterwards recomputes the data
+        # limits from lines and patches only, so a heat map (a QuadMesh) was dropped from
+        # them (matplotlib 3.11): x -0.05..1.05, y -0.055..0.055, or the shaded bands' span
+        ax.xaxis_date(tz=stamps.tz)
     # cell edges around each snapshot (half-way to its neighbours; one unit wide alone)
     if T > 1:
         mid = (x[1:] + x[:-1]) / 2.0
@@ -505,8 +510,6 @@ def plot_series(series, *, quantity: str = "vm", times=None, buses=None, ax=None
     bad = np.flatnonzero(~ok)
     for t in bad:  # a shaded band over each snapshot without an estimate
         ax.axvspan(edges[t], edges[t + 1], color="0.6", alpha=0.4, lw=0)
-    if dated:
-        ax.xaxis_date(tz=stamps.tz)
     ax.set_xlabel("time" if dated else ("time (s)" if times is not None else "snapshot"))
     unobs = int(np.count_nonzero(np.asarray(series.status) == -5))
     ax.set_title(f"{T} snapshots, {bad.size} without an estimate"

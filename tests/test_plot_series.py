@@ -128,3 +128,30 @@ def test_heat_map_rows_are_in_the_order_of_buses():
     np.testing.assert_array_equal(ax.collections[0].get_array()[:, 0], V[0, order - 1])
     assert ax.get_ylabel() == "bus (row in `buses` order; 50 buses)"
     assert po.plot_series(s).axes[0].get_ylabel() == "bus (row in bus_ids order; 50 buses)"
+
+
+def test_heat_map_with_date_times_is_in_view(series):
+    # a week of case118 hourly with ISO stamps: the heat map was drawn, but setting the
+    # date axis afterwards recomputed the limits from lines and patches only, so the view
+    # was x -0.05..1.05 (1970), y -0.055..0.055 (nothing of the map), or the span of the
+    # shaded snapshots alone.  The view must hold every cell: the snapshots' instants
+    # (matplotlib's days, date2num) half a step either side, and every bus row
+    from dataclasses import replace
+
+    from matplotlib.dates import date2num
+
+    net, out = series                                  # snapshot 2 has no estimate
+    T = len(out)
+    stamps = pd.date_range("2026-01-05", periods=T, freq="h", tz="UTC")
+    days = date2num(stamps.tz_localize(None).to_numpy())
+    half = 0.5 / 24.0
+    V = out.V.copy()
+    V[2] = V[0]
+    complete = replace(out, V=V, success=np.ones(T, bool), status=np.full(T, 3))
+    for s in (complete, out):    # without and with a shaded snapshot
+        ax = po.plot_series(s, times=stamps).axes[0]
+        assert len(ax.collections) == 1                    # the heat map, not lines
+        np.testing.assert_allclose(ax.get_xlim(), (days[0] - half, days[-1] + half),
+                                   rtol=0, atol=1e-9)
+        np.testing.assert_allclose(ax.get_ylim(), (-0.5, net.n_bus - 0.5), rtol=0,
+                                   atol=1e-12)

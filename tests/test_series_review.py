@@ -169,7 +169,8 @@ def test_to_parquet_expands_the_user_and_refuses_a_directory_name(c14, tmp_path,
     table = pq.read_table(out)
     assert [(f.name, str(f.type)) for f in table.schema] == [
         ("snapshot", "int64"), ("bus", "int64"), ("vm", "double"), ("va_deg", "double"),
-        ("success", "bool"), ("cost", "double")]
+        ("success", "bool"), ("cost", "double"), ("status", "int64"), ("missing", "int64"),
+        ("p_value", "double")]
     col = table.to_pydict()
     N = net.n_bus
     ids = [int(b) for b in np.asarray(net.ppc["bus"])[:, 0]]   # the case's bus numbers
@@ -180,6 +181,8 @@ def test_to_parquet_expands_the_user_and_refuses_a_directory_name(c14, tmp_path,
         assert col["va_deg"][r] == pytest.approx(
             np.arctan2(res.V[t, k].imag, res.V[t, k].real) * 180 / np.pi, abs=1e-12)
         assert col["success"][r] is True and col["cost"][r] == res.cost[t]
+        assert col["status"][r] == res.status[t] and col["missing"][r] == 0
+        assert col["p_value"][r] == res.p_value[t]
     with pytest.raises(SolverError, match="must name a file"):
         res.to_parquet("fresh/sub/")
     assert not (cwd / "fresh").exists()
