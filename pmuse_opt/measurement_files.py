@@ -839,6 +839,39 @@ class MeterSeries:
     def __len__(self) -> int:
         return int(self.times.size)
 
+    def stale(self, min_run: int = 4) -> np.ndarray:
+        """Readings that repeat the meter's previous reading bit for bit, in runs of at
+        least ``min_run`` equal readings at consecutive time stamps (its first reading
+        excluded): frozen telemetry, which a noisy meter does not produce.  A boolean mask
+        of shape (T, m); pseudo-measurements (given once, held) are never stale.  A missing
+        reading ends a run.  Leave them out as missing readings::
+
+            values = np.where(s.stale(), np.nan, s.values)
+
+        A meter that truly reads a constant (an exact 0 of an idle unit) is flagged too.
+
+        Raises
+        ------
+        MeasurementError
+            ``min_run`` not an integer >= 2."""
+        if isinstance(min_run, (bool, np.bool_)) or not isinstance(min_run, (int, np.integer)) \
+                or min_run < 2:
+            raise MeasurementError(f"`min_run` must be an integer >= 2 (equal readings in a "
+                                   f"row); got {min_run!r}")
+        v = self.values
+        T, m = v.shape
+        same = np.zeros((T, m), dtype=bool)
+        same[1:] = (v[1:] == v[:-1])            # NaN never equals: a gap ends a run
+        same[:, self.layout.source == "pseudo"] = False
+        out = np.zeros((T, m), dtype=bool)
+        for j in np.flatnonzero(same.any(axis=0)):
+            col = same[:, j].astype(np.int8)
+            edges = np.flatnonzero(np.diff(np.concatenate([[0], col, [0]])))
+            for a, b in zip(edges[::2], edges[1::2]):   # runs of repeats [a, b)
+                if b - a + 1 >= min_run:                # with the reading they repeat
+                    out[a:b, j] = True
+        return out
+
     @property
     def timestamps(self):
         """The time stamps as a pandas DatetimeIndex (UTC) where the file gives

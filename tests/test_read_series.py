@@ -378,3 +378,40 @@ def test_a_time_stamp_of_pseudo_rows_alone_is_no_snapshot():
     np.testing.assert_allclose(out.V[0], po.estimate(net, ms).V, rtol=0, atol=1e-8)
     ref = po.estimate(net, s.layout.replace(value=s.values[1])).V
     np.testing.assert_allclose(out.V[1], ref, rtol=0, atol=1e-8)
+
+
+def test_stale_readings_are_frozen_runs(frames):
+    # a meter frozen at its reading for 5 time stamps of a noisy series: the 4 repeats are
+    # stale, its first reading and every other meter are not; a gap ends a run; pseudo
+    # rows (held, constant) are never stale; min_run is checked
+    net, frame, _ = frames
+    net_rows = frame[frame.time == 0.0]
+    rng = np.random.default_rng(3)
+    blocks = []
+    for k in range(8):
+        b = net_rows.assign(time=float(k))
+        b["value"] = b["value"] + 0.01 * b["sigma"] * rng.standard_normal(len(b))
+        blocks.append(b)
+    lab = (blocks[0].kind == "p_inj") & (blocks[0].bus == 7)
+    for k in range(3, 7):                       # frozen at its reading of time 2
+        blocks[k].loc[lab.to_numpy(), "value"] = blocks[2].loc[lab.to_numpy(), "value"].to_numpy()
+    zi = pd.DataFrame([dict(kind="p_inj", bus=int(net.zero_injection_buses[0]), value=0.0,
+                            sigma=1e-6, unit="pu", time=0.0, source="pseudo")])
+    s = po.read_series(pd.concat(blocks + [zi], ignore_index=True), net)
+    j = int(np.flatnonzero((s.layout.kind == "p_inj") & (s.layout.bus == 7)
+                           & (s.layout.source == "scada"))[0])
+    st = s.stale()
+    want = np.zeros(len(s), dtype=bool)
+    want[3:7] = True
+    np.testing.assert_array_equal(st[:, j], want)
+    assert st.sum() == 4                        # nothing else (the pseudo row held at 0)
+    assert s.stale(min_run=6).sum() == 0        # a run of 5 equal readings
+    gap = po.MeterSeries(layout=s.layout, values=np.where(
+        (np.arange(len(s)) == 4)[:, None] & (np.arange(len(s.layout)) == j)[None, :],
+        np.nan, s.values), sigma=s.sigma, times=s.times)
+    # readings 2, 3 | gap at 4 | 5, 6 equal: two runs of two
+    assert gap.stale(min_run=2)[:, j].tolist() == [False] * 3 + [True] + [False] * 2 + \
+        [True] + [False]
+    assert not gap.stale(min_run=3)[:, j].any()
+    with pytest.raises(MeasurementError, match="`min_run`"):
+        s.stale(min_run=1)
