@@ -379,14 +379,17 @@ def _place_labels(ax, fig, xy, order, bus_ids):
 SERIES_LINES_MAX = 12
 
 
-def plot_series(series, *, quantity: str = "vm", times=None, buses=None, ax=None):
+def plot_series(series, *, quantity: str = "vm", times=None, buses=None, ax=None,
+                alpha: float | None = 1e-3):
     """Draw a time series of estimates (:meth:`Estimator.series`) over time.
 
     Up to :data:`SERIES_LINES_MAX` buses are lines, one per bus; more are a heat map (a
     row per bus in the order of ``buses``, default ``bus_ids``; a column per snapshot, a
     colour bar).  A snapshot without an estimate (not converged, ``success`` False, or not
     observable without its missing readings, status -5) is left blank and shaded, and
-    counted in the title.
+    counted in the title; one that fits badly (:attr:`SeriesResult.p_value` below
+    ``alpha``: a gross error or a unit mistake) is drawn, hatched in red, counted, and
+    left out of the heat map's colour range, which it would take over.
 
     Parameters
     ----------
@@ -400,6 +403,9 @@ def plot_series(series, *, quantity: str = "vm", times=None, buses=None, ax=None
     buses : sequence of int, optional
         Bus ids to draw (default every bus).
     ax : matplotlib Axes, optional
+    alpha : float or None
+        The fit test's level below which a snapshot is marked as fitting badly (None: no
+        marking).
 
     Returns
     -------
@@ -418,6 +424,10 @@ def plot_series(series, *, quantity: str = "vm", times=None, buses=None, ax=None
     if not isinstance(series, SeriesResult):
         raise PlotError(f"`series` must be a SeriesResult (Estimator.series'); got "
                         f"{type(series).__name__}")
+    if alpha is not None and (isinstance(alpha, (bool, np.bool_))
+                              or not isinstance(alpha, (int, float, np.integer, np.floating))
+                              or not 0.0 < float(alpha) < 1.0):
+        raise PlotError(f"`alpha` must be a level in (0, 1) or None; got {alpha!r:.60}")
     if not (isinstance(quantity, str) and quantity in ("vm", "va")):
         raise PlotError(f"`quantity` must be 'vm' or 'va'; got {quantity!r}")
     if ax is not None and not isinstance(ax, Axes):
@@ -484,6 +494,9 @@ def plot_series(series, *, quantity: str = "vm", times=None, buses=None, ax=None
         # limits from lines and patches only, so a heat map (a QuadMesh) was dropped from
         # them (matplotlib 3.11): x -0.05..1.05, y -0.055..0.055, or the shaded bands' span
         ax.xaxis_date(tz=stamps.tz)
+    # snapshots that fit badly: an estimate, but of readings that do not fit their sigmas
+    pv = np.asarray(series.p_value)[:T]
+    poor = ok & (pv < alpha) if alpha is not None else np.zeros(T, dtype=bool)
     # cell edges around each snapshot (half-way to its neighbours; one unit wide alone)
     if T > 1:
         mid = (x[1:] + x[:-1]) / 2.0
@@ -497,8 +510,12 @@ def plot_series(series, *, quantity: str = "vm", times=None, buses=None, ax=None
         ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small",
                   borderaxespad=0.0)
     else:
+        fits = val[~poor] if (~poor).any() else val
+        lo, hi = ((float(np.nanmin(fits)), float(np.nanmax(fits)))
+                  if np.isfinite(fits).any() else (None, None))
         mesh = ax.pcolormesh(edges, np.arange(cols.size + 1) - 0.5,
-                             np.ma.masked_invalid(val.T), cmap="viridis", shading="flat")
+                             np.ma.masked_invalid(val.T), cmap="viridis", shading="flat",
+                             vmin=lo, vmax=hi)
         fig.colorbar(mesh, ax=ax, label=label)
         if cols.size <= 40:
             ax.set_yticks(np.arange(cols.size), [str(ids[c]) for c in cols],
@@ -511,10 +528,14 @@ def plot_series(series, *, quantity: str = "vm", times=None, buses=None, ax=None
     for t in bad:  # a shaded band over each snapshot without an estimate
         ax.axvspan(edges[t], edges[t + 1], color="0.6", alpha=0.4, lw=0)
     ax.set_xlabel("time" if dated else ("time (s)" if times is not None else "snapshot"))
+    for t in np.flatnonzero(poor):  # hatched red: fits worse than its sigmas say
+        ax.axvspan(edges[t], edges[t + 1], facecolor="none", edgecolor="tab:red",
+                   hatch="//", lw=0)
     unobs = int(np.count_nonzero(np.asarray(series.status) == -5))
     ax.set_title(f"{T} snapshots, {bad.size} without an estimate"
                  + (f" ({unobs} not observable without their missing readings)" if unobs
-                    else ""))
+                    else "")
+                 + (f", {int(poor.sum())} fit badly (p < {alpha:g})" if poor.any() else ""))
     return fig
 
 

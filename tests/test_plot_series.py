@@ -155,3 +155,27 @@ def test_heat_map_with_date_times_is_in_view(series):
                                    rtol=0, atol=1e-9)
         np.testing.assert_allclose(ax.get_ylim(), (-0.5, net.n_bus - 0.5), rtol=0,
                                    atol=1e-12)
+
+
+def test_a_badly_fitting_snapshot_is_marked_and_out_of_the_colour_range():
+    # case14 full SCADA, one snapshot with bus 4's injections in kW as MW (x1000): its fit
+    # p-value is far below 1e-3; it is hatched and counted, and the heat map's colour range
+    # is that of the other snapshots' values (their min and max by hand)
+    net = po.load_case("case14")
+    V = po.solve_power_flow(net).V
+    ms = po.synthesize(net, V, "scada", sigma=0.0, record_sigma=0.01)
+    vals = np.tile(ms.value, (4, 1)) + 0.01 * np.random.default_rng(2).standard_normal((4, len(ms)))
+    rows = np.flatnonzero(np.isin(ms.kind, ["p_inj", "q_inj"]) & (ms.bus == 4))
+    vals[2, rows] *= 1000.0
+    out = po.Estimator(net, ms).series(vals, x0="flat")
+    assert out.p_value[2] < 1e-3 and np.all(out.p_value[[0, 1, 3]] > 1e-3)
+    fig = po.plot_series(out)
+    ax = fig.axes[0]
+    good = np.abs(out.V[[0, 1, 3]])
+    assert ax.collections[0].get_clim() == pytest.approx((good.min(), good.max()))
+    assert "1 fit badly (p < 0.001)" in ax.get_title()
+    assert any(p.get_hatch() == "//" for p in ax.patches)
+    plain = po.plot_series(out, alpha=None).axes[0]
+    assert "fit badly" not in plain.get_title()
+    with pytest.raises(PlotError, match="`alpha`"):
+        po.plot_series(out, alpha=2.0)
