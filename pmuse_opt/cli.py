@@ -187,20 +187,14 @@ def _cmd_series(args) -> int:
     ok = int(np.count_nonzero(out.success))
     print(f"\n{ok} of {len(out)} snapshots estimated ({int(np.sum(out.status == -5))} not "
           f"observable without their missing readings), {float(np.sum(out.seconds)):.3g} s")
-    if path is not None:
-        frame = out.to_frame(s.timestamps if s.dated else s.times)
-        try:
-            os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-            frame.to_parquet(path, index=False)
-        except OSError as exc:
-            raise po.PmuseError(f"--out {args.out!r} cannot be written: "
-                                f"{exc.strerror or exc}") from None
-        print(f"wrote {path}")
+    times = s.timestamps if s.dated else s.times
+    if path is not None:   # checked before any work (_series_out); a write error is named
+        print(f"wrote {out.to_parquet(path, times=times)}")
     if args.plot is not None:
         import matplotlib
 
         matplotlib.use("Agg")
-        fig = po.plot_series(out, times=s.timestamps if s.dated else s.times)
+        fig = po.plot_series(out, times=times)
         fig.savefig(args.plot, dpi=120)
         print(f"wrote {args.plot}")
     return 0 if ok == len(out) else 1

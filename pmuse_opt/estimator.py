@@ -965,9 +965,8 @@ class Estimator:
     def _series(self, vals, sig, x0, progress) -> SeriesResult:
         """The snapshots one after another in this process (arguments validated)."""
         T, N = vals.shape[0], self.net.n_bus
-        flat = self.net.flat_state()
         per_row = sig is not None and sig.ndim == 2
-        x, warm, rows = flat, False, []
+        x, warm, rows = None, False, []   # x: the last estimate where warm, else set below
         shared = None   # one sigma for every snapshot that changes a pair's forms: one model
         if not per_row and self._new_forms(sig):
             lay = self.layout.replace(sigma=sig)
@@ -1024,7 +1023,7 @@ class Estimator:
                                  dof))
                     if x0 == "warm":
                         warm = _can_warm(xs)
-                        x = xs if warm else flat
+                        x = xs
                 bar.update(1)
         V, success, status, nit, cost, secs, nmiss, chi2, dof = (np.array(c)
                                                                for c in zip(*rows))

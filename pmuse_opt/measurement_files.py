@@ -941,7 +941,8 @@ def read_series(source, net: Network, *, unit: str = "pu", angle_unit: str = "de
     meter_of: dict[tuple, int] = {}
     first: list[int] = []
     which = np.empty(len(ms), dtype=np.int64)
-    for i in np.argsort(t, kind="stable").tolist():  # by time, then the file's order
+    order = np.argsort(t, kind="stable").tolist()   # by time, then the file's order
+    for i in order:
         q, k = quantity[i], int(snap[i])
         n = seen[(q, k)]
         seen[(q, k)] += 1
@@ -952,7 +953,7 @@ def read_series(source, net: Network, *, unit: str = "pu", angle_unit: str = "de
     first = np.asarray(first, dtype=np.int64)
     # a pair's rows must be one pair of meters at every time stamp
     pair_of = np.full(first.size, -2, dtype=np.int64)   # -2: not seen yet
-    for i in np.argsort(t, kind="stable").tolist():
+    for i in order:
         p = int(ms.partner[i])
         if p >= 0 and snap[p] != snap[i]:   # a `partner` counted in another time's block?
             raise MeasurementError(
