@@ -159,8 +159,14 @@ def _cmd_series(args) -> int:
     if args.plot is not None and not os.path.isdir(os.path.dirname(os.path.abspath(args.plot))):
         raise po.PmuseError(f"--plot {args.plot!r}: its directory does not exist")
     net = po.load_case(args.case)
+    period = args.period
+    try:
+        period = None if period is None else float(period)   # seconds
+    except ValueError:
+        pass   # a duration text ("2s"), read_series parses it or names it
     s = po.read_series(args.measurements, net,
-                       repeated="keep" if args.keep_repeated else "refuse")
+                       repeated="keep" if args.keep_repeated else "refuse", period=period,
+                       **({} if args.align == "round" else {"align": args.align}))
     gaps = int(np.count_nonzero(np.isnan(s.values)))
     print(f"read {len(s)} time stamps x {len(s.layout)} meters from {args.measurements} "
           f"({gaps} readings missing)")
@@ -431,6 +437,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="CSV or Parquet file in physical units with a `time` column")
     t.add_argument("--keep-repeated", action="store_true",
                    help="take two rows equal in every column as two meters")
+    t.add_argument("--period", default=None, metavar="SECONDS",
+                   help="align every reading to a grid of this spacing first (seconds, or "
+                   "a duration such as 2s or 100ms): readings of one scan that arrive a few "
+                   "milliseconds apart are one snapshot")
+    t.add_argument("--align", default="round", choices=("round", "ceil", "floor"),
+                   help="with --period: to the nearest instant (default), the next or the "
+                   "previous one")
     t.add_argument("--method", default=None, choices=sorted(CRITERIA["wls"]),
                    help="WLS solver (default curvilinear)")
     t.add_argument("--max-iter", type=_nonneg_int, default=None)

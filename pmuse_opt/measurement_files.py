@@ -102,7 +102,7 @@ import os
 import re
 from collections import Counter
 from dataclasses import dataclass
-from datetime import date, datetime, timezone
+from datetime import date, datetime, timedelta, timezone
 from typing import Any
 
 import numpy as np
@@ -825,9 +825,15 @@ class MeterSeries:
         Each reading's sigma (per unit); the layout's where the reading is missing.
     times : ndarray of float, shape (T,)
         The time stamps (seconds), increasing; seconds since the Unix epoch (UTC) where the
-        file gives date-times.
+        file gives date-times.  With :func:`read_series`'s ``period``, the instants of the
+        grid the readings were aligned to.
     dated : bool
         Whether the file's time stamps are date-times (:attr:`timestamps`).
+    taken : ndarray of float, shape (T, m), optional
+        Each reading's own time stamp from the file (seconds, as ``times``); NaN where the
+        reading is missing; a pseudo-measurement's is its held row's.  It differs from
+        ``times`` only where ``period`` aligned the readings; ``Tracker.step(t, v,
+        taken_at=taken[k])`` ages each reading by it.
     """
 
     layout: MeasurementSet
@@ -835,6 +841,7 @@ class MeterSeries:
     sigma: np.ndarray
     times: np.ndarray
     dated: bool = False
+    taken: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.times.size)
@@ -895,8 +902,76 @@ class MeterSeries:
         return f"MeterSeries({T} time stamps x {m} meters, {gaps} missing readings, {span})"
 
 
+_ALIGN = ("round", "ceil", "floor")
+
+
+def _period_seconds(period) -> float:
+    """``read_series``'s ``period`` in seconds: a positive finite number, a timedelta (also
+    numpy's and pandas'), or a pandas duration text (``"2s"``, ``"100ms"``, parsed by
+    ``pandas.Timedelta``); else MeasurementError naming it."""
+    seconds = math.nan
+    if isinstance(period, (bool, np.bool_)):
+        pass
+    elif isinstance(period, (str, timedelta, np.timedelta64)):   # (numpy's: an integer)
+        try:
+            seconds = pd.Timedelta(period).total_seconds()
+        except (ValueError, TypeError, OverflowError):
+            pass
+    elif isinstance(period, (int, float, np.integer, np.floating)):
+        seconds = float(period)
+    if not (math.isfinite(seconds) and seconds > 0):
+        raise MeasurementError(f"`period` must be a positive number of seconds or a duration "
+                               f"(a timedelta, '2s', '100ms'); got {period!r:.60}")
+    return seconds
+
+
+def _origin_seconds(origin, dated: bool) -> float:
+    """``read_series``'s ``origin`` in the file's seconds: a number for a file of seconds; a
+    date-time (ISO 8601 text, datetime, Timestamp, datetime64; UTC without a zone) for one
+    of date-times; None: 0 (the Unix epoch)."""
+    if origin is None:
+        return 0.0
+    number = isinstance(origin, (int, float, np.integer, np.floating)) and \
+        not isinstance(origin, (bool, np.bool_, np.timedelta64))
+    if number and not dated and math.isfinite(float(origin)):
+        return float(origin)
+    if not number and dated and isinstance(origin, (str, date, np.datetime64)):
+        try:
+            stamp = (datetime.fromisoformat(origin.strip()) if isinstance(origin, str)
+                     else pd.Timestamp(origin))
+            if stamp.tzinfo is None:
+                stamp = stamp.replace(tzinfo=timezone.utc)
+            return float(stamp.timestamp())
+        except (ValueError, TypeError, OverflowError):
+            pass
+    raise MeasurementError(
+        f"`origin` must be {'a date-time' if dated else 'a finite number of seconds'}, as "
+        f"the file's time stamps are; got {origin!r:.60}")
+
+
+def _aligned(t: np.ndarray, period: float, origin: float, align: str) -> np.ndarray:
+    """Each time ``t`` moved to the grid ``origin + k period``: the nearest instant
+    (``round``, halves up), the first at or after it (``ceil``) or the last at or before it
+    (``floor``).  A time on the grid up to rounding (``(t - origin) / period`` within 8 ulps
+    of an integer: ``7 / 30`` over ``1 / 30``) stays where it is, and is the time of every
+    reading aligned to its instant (the earliest such time where they differ in the last
+    bits), so that a stream written at ``k / 30`` comes back as written."""
+    x = (t - origin) / period
+    k = np.round(x)
+    on = np.abs(x - k) <= 8.0 * np.spacing(np.maximum(np.abs(x), 1.0))
+    move = {"round": lambda v: np.floor(v + 0.5), "ceil": np.ceil, "floor": np.floor}[align]
+    k = np.where(on, k, move(x))
+    grid, inv = np.unique(k, return_inverse=True)
+    instant = origin + grid * period
+    held = np.full(grid.size, np.inf)
+    np.minimum.at(held, inv[on], t[on])
+    instant = np.where(np.isfinite(held), held, instant)
+    return instant[inv]
+
+
 def read_series(source, net: Network, *, unit: str = "pu", angle_unit: str = "deg",
-                correlated: bool = True, repeated: str = "refuse") -> MeterSeries:
+                correlated: bool = True, repeated: str = "refuse", period=None,
+                align: str = "round", origin=None) -> MeterSeries:
     r"""Read a meter file with a ``time`` on every row (one snapshot per time stamp) into
     the layout, values and sigmas of :meth:`Estimator.series`.
 
@@ -913,12 +988,34 @@ def read_series(source, net: Network, *, unit: str = "pu", angle_unit: str = "de
         s = po.read_series("meters.csv", net)
         out = po.Estimator(net, s.layout).series(s.values, s.sigma)
 
+    A snapshot is one exact time stamp, unless ``period`` aligns the readings to the grid
+    ``origin + k period`` first: each to the nearest instant (``align="round"``: a scan
+    whose readings arrive a few milliseconds around it), to the first at or after it
+    (``"ceil"``: the next PMU frame, which may age it by ``taken``) or to the last at or
+    before it (``"floor"``).  Two readings of one meter from different time stamps that land
+    on one instant are refused, naming both (a meter read twice in a period is no second
+    meter; rounding the column by hand had made it one); readings at one exact time stamp
+    stay as they are (two of one quantity are two meters).  ``MeterSeries.taken`` keeps
+    every reading's own time stamp.
+
     A polar phasor's Cartesian pair keeps its earliest reading's ``rho`` in the layout (a
     series keeps a layout's correlations, :meth:`Estimator.series`: 1.5e-6 p.u., 9e-4 of
     the estimate's standard deviation, on case30 with loads 8 % apart,
     ``tests/test_read_series.py``); each
     reading's sigmas are its own.  With ``correlated=False`` every snapshot is the
     estimate of its own rows.
+
+    Parameters
+    ----------
+    source, net, unit, angle_unit, correlated, repeated
+        As :func:`read_measurements`.
+    period : float, timedelta or str, optional
+        Align the readings to a grid of this spacing (seconds, a timedelta, ``"2s"``).
+    align : {"round", "ceil", "floor"}
+        Where a reading goes on the grid (with ``period``).
+    origin : float or date-time, optional
+        An instant of the grid (seconds as the file's, or a date-time for a file of
+        date-times); default 0, the Unix epoch.
 
     Returns
     -------
@@ -928,11 +1025,22 @@ def read_series(source, net: Network, *, unit: str = "pu", angle_unit: str = "de
     ------
     MeasurementError
         For what :func:`read_measurements` refuses, a row without a finite ``time``, a
-        correlated pair whose two rows have different time stamps, or one whose rows pair
-        differently at another time stamp (named).
+        correlated pair whose two rows have different time stamps, one whose rows pair
+        differently at another time stamp, a meter read twice at one instant of the grid
+        (named), or a bad ``period`` / ``align`` / ``origin``.
     """
+    if period is not None:   # the arguments before the file's rows
+        period = _period_seconds(period)
+        if not (isinstance(align, str) and align in _ALIGN):
+            raise MeasurementError(f"`align` must be one of {', '.join(_ALIGN)}; got "
+                                   f"{align!r:.60}")
+    elif align != "round" or origin is not None:
+        raise MeasurementError("`align` and `origin` place readings on the grid of "
+                               "`period`; give `period` too")
     ms, dated = _read(source, net, unit, angle_unit, correlated, repeated, series=True)
-    t = ms.t   # finite on every row (_read refused a row without one, naming it)
+    taken = ms.t   # finite on every row (_read refused a row without one, naming it)
+    t = taken if period is None else \
+        _aligned(taken, period, _origin_seconds(origin, dated), align)
     _, snap = np.unique(t, return_inverse=True)   # each row's time stamp, pseudo rows too
     # the meter of each reading: its quantity and its occurrence within its time stamp
     quantity = list(zip(ms.kind.tolist(), ms.bus.tolist(), ms.branch.tolist(),
@@ -942,8 +1050,19 @@ def read_series(source, net: Network, *, unit: str = "pu", angle_unit: str = "de
     first: list[int] = []
     which = np.empty(len(ms), dtype=np.int64)
     order = np.argsort(t, kind="stable").tolist()   # by time, then the file's order
+    stamp_of: dict[tuple, int] = {}   # (quantity, instant) -> its first reading
     for i in order:
         q, k = quantity[i], int(snap[i])
+        f = stamp_of.setdefault((q, k), i)
+        if taken[f] != taken[i]:   # only with `period`: else one instant is one stamp
+            def at(v):
+                return (pd.Timestamp(round(v * 1e6), unit="us", tz="UTC").isoformat()
+                        if dated else f"{time_text(v)} s")
+            raise MeasurementError(
+                f"{ms.describe(i, net)} is read at {at(taken[f])} and at {at(taken[i])}, "
+                f"which `period` {time_text(period)} s aligns to one instant, {at(t[i])}: "
+                f"two readings of one meter in one snapshot (a shorter period, or leave one "
+                f"out)")
         n = seen[(q, k)]
         seen[(q, k)] += 1
         j = meter_of.setdefault((q, n), len(first))
@@ -987,6 +1106,8 @@ def read_series(source, net: Network, *, unit: str = "pu", angle_unit: str = "de
     at = np.searchsorted(times, t[read])
     values[at, which[read]] = ms.value[read]
     sigma[at, which[read]] = ms.sigma[read]
+    when = np.full((T, m), np.nan)
+    when[at, which[read]] = taken[read]
     # a pseudo-measurement holds from its row's time on (and before its first row), so a
     # file may give it once
     for j in np.flatnonzero(layout.source == "pseudo"):
@@ -994,4 +1115,6 @@ def read_series(source, net: Network, *, unit: str = "pu", angle_unit: str = "de
         rows = rows[np.argsort(t[rows], kind="stable")]
         last = rows[np.maximum(np.searchsorted(t[rows], times, side="right") - 1, 0)]
         values[:, j], sigma[:, j] = ms.value[last], ms.sigma[last]
-    return MeterSeries(layout=layout, values=values, sigma=sigma, times=times, dated=dated)
+        when[:, j] = taken[last]
+    return MeterSeries(layout=layout, values=values, sigma=sigma, times=times, dated=dated,
+                       taken=when)

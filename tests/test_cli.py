@@ -325,6 +325,33 @@ def test_series_command_with_date_times(tmp_path, capsys):
     assert list(t.unique().astype(str)) == ["2016-07-01 12:00:00+00:00", "2016-07-01 13:00:00+00:00"]
 
 
+def test_series_period_aligns_jittered_readings(tmp_path, capsys):
+    # two scans of case14 whose readings arrive up to 0.3 s around 0 and 60 s: --period 2
+    # (or 2s) gives the two snapshots and their truth (pypower); without it a snapshot per
+    # stamp; a bad period is named before any work
+    import pandas as pd
+
+    net = po.load_case("case14")
+    V = po.solve_power_flow(net).V
+    fr = po.synthesize(net, V, "scada", sigma=0.0, record_sigma=0.01).to_frame(net)
+    rng = np.random.default_rng(1)
+    day = pd.concat([fr.assign(time=t + rng.uniform(-0.3, 0.3, len(fr))) for t in (0.0, 60.0)])
+    day.to_csv(tmp_path / "jitter.csv", index=False)
+    for period in ("2", "2s"):
+        out = tmp_path / f"j{period}.parquet"
+        assert main(["series", "case14", "--measurements", str(tmp_path / "jitter.csv"),
+                     "--period", period, "--out", str(out)]) == 0
+        assert "read 2 time stamps x 122 meters" in capsys.readouterr().out
+        table = pd.read_parquet(out)
+        np.testing.assert_array_equal(table["time"].unique(), [0.0, 60.0])
+        np.testing.assert_allclose(table["vm"].to_numpy(), np.tile(np.abs(V), 2), atol=1e-8)
+    main(["series", "case14", "--measurements", str(tmp_path / "jitter.csv"), "--rows", "1"])
+    assert f"read {2 * len(fr)} time stamps" in capsys.readouterr().out
+    assert main(["series", "case14", "--measurements", str(tmp_path / "jitter.csv"),
+                 "--period", "0"]) == 2
+    assert "`period` must be a positive number" in capsys.readouterr().err
+
+
 def test_series_out_is_checked_before_any_work(tmp_path, capsys, monkeypatch):
     # --out under a file, or blank, was a bare FileExistsError / FileNotFoundError after the
     # whole series; "~/..." made a literal ./~ directory while pandas wrote to the home one

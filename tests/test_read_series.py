@@ -204,20 +204,26 @@ def test_a_pair_across_time_stamps_is_refused():
                                                                        "v_re at bus 9"]
 
 
-def test_a_stream_file_feeds_the_tracker(tmp_path):
-    # PMU rows every frame (30 Hz), SCADA rows every 60th frame, one file: read_series gives
-    # back the frames the file was written from (NaN between scans), and a Tracker over them
-    # equals one over the frames themselves
-    from pmuse_opt.measurements import measurement_values
-
+def _stream_layout():
+    """case14's SCADA plan (sigma 0.01) then PMU phasors at buses 2, 6, 9: the network, its
+    power flow, the layout and the number of SCADA rows."""
     net = po.load_case("case14")
     V0 = po.solve_power_flow(net).V
     scada = po.synthesize(net, V0, "scada", sigma=0.01, rng=0)
     pmu = po.MeasurementSet.from_records([{"kind": k, "bus": b, "value": 0.0, "sigma": 0.002,
                                            "source": "pmu"} for b in (2, 6, 9)
                                           for k in ("v_re", "v_im")])
-    lay = po.MeasurementSet.concat([scada, pmu])
-    ns, n = len(scada), 70
+    return net, V0, po.MeasurementSet.concat([scada, pmu]), len(scada)
+
+
+def test_a_stream_file_feeds_the_tracker(tmp_path):
+    # PMU rows every frame (30 Hz), SCADA rows every 60th frame, one file: read_series gives
+    # back the frames the file was written from (NaN between scans), and a Tracker over them
+    # equals one over the frames themselves
+    from pmuse_opt.measurements import measurement_values
+
+    net, V0, lay, ns = _stream_layout()
+    n = 70
     rng = np.random.default_rng(2)
     base = net.ppc["bus"][:, [2, 3]].copy()
     frames, t = [], np.arange(n) / 30.0
@@ -415,3 +421,120 @@ def test_stale_readings_are_frozen_runs(frames):
     assert not gap.stale(min_run=3)[:, j].any()
     with pytest.raises(MeasurementError, match="`min_run`"):
         s.stale(min_run=1)
+
+
+def test_jittered_readings_align_to_their_scan(frames):
+    # each reading of a scan arrives up to 0.4 s around it: with period 2 s the series is
+    # the one of the exact stamps (values bit for bit, pypower's truth to 1e-8), `taken` is
+    # each reading's own stamp from the file; origin 1 s and floor put the scans at -1, 1
+    # and 3 s (by hand: floor((t - 1) / 2) of t in [-0.4, 0.4], [1.6, 2.4], [3.6, 4.4])
+    net, frame, truths = frames
+    rng = np.random.default_rng(4)
+    jitter = frame.assign(time=frame["time"] + rng.uniform(-0.4, 0.4, len(frame)))
+    exact = po.read_series(frame, net)
+    s = po.read_series(jitter, net, period=2.0)
+    np.testing.assert_array_equal(s.times, [0.0, 2.0, 4.0])
+    np.testing.assert_array_equal(s.values, exact.values)
+    np.testing.assert_array_equal(s.sigma, exact.sigma)
+    assert list(s.layout.kind) == list(exact.layout.kind)
+    for k, t0 in enumerate((0.0, 2.0, 4.0)):   # every reading's own stamp, none other
+        own = jitter.loc[frame["time"] == t0, "time"].to_numpy()
+        got = s.taken[k][~np.isnan(s.taken[k])]
+        assert set(got) == set(own)
+    np.testing.assert_array_equal(np.isnan(s.taken), np.isnan(s.values))
+    out = po.Estimator(net, s.layout).series(s.values, s.sigma)
+    np.testing.assert_allclose(out.V, np.stack(truths), rtol=0, atol=1e-8)
+    floor = po.read_series(jitter, net, period=2, align="floor", origin=1.0)
+    np.testing.assert_array_equal(floor.times, [-1.0, 1.0, 3.0])
+    np.testing.assert_array_equal(floor.values, exact.values)
+    assert len(po.read_series(jitter, net)) > 3    # without: a snapshot per stamp
+    np.testing.assert_array_equal(exact.taken, np.where(np.isnan(exact.values), np.nan,
+                                                        exact.times[:, None]))
+
+
+def test_a_meter_read_twice_in_one_period_is_refused(frames):
+    # rounding the column by hand had made a second meter of a second reading; period names
+    # both readings, and two meters of one quantity at one exact stamp stay two meters
+    net, frame, truths = frames
+    again = frame[(frame.kind == "p_inj") & (frame.bus == 7) & (frame.time == 2.0)]
+    twice = pd.concat([frame, again.assign(time=2.5)], ignore_index=True)
+    with pytest.raises(MeasurementError, match=r"p_inj at bus 7 is read at 2 s and at 2\.5 s, "
+                                               r"which `period` 2 s aligns to one instant, "
+                                               r"2 s"):
+        po.read_series(twice, net, period=2.0)
+    assert len(po.read_series(twice, net, period=1.0)) == 4
+    two = pd.concat([frame, again.assign(sigma=2.0 * again["sigma"])], ignore_index=True)
+    s = po.read_series(two, net, period=2.0)
+    assert int(np.count_nonzero((s.layout.kind == "p_inj") & (s.layout.bus == 7))) == 2
+
+
+def test_date_time_readings_align_to_their_scan(frames):
+    # ISO stamps a few milliseconds around each scan; period "2s" (also a timedelta) gives
+    # the scans' Unix seconds (2016-01-01T00:00Z is 1 451 606 400 s); an ISO origin
+    import datetime as dt
+
+    net, frame, truths = frames
+    rng = np.random.default_rng(5)
+    ms = rng.integers(-40, 40, len(frame))
+    base = pd.Timestamp("2016-01-01T00:00:00")
+    dated = frame.assign(time=[(base + pd.Timedelta(seconds=t, milliseconds=int(d)))
+                               .isoformat() for t, d in zip(frame["time"], ms)])
+    for period in ("2s", dt.timedelta(seconds=2), np.timedelta64(2000, "ms")):
+        s = po.read_series(dated, net, period=period)
+        np.testing.assert_array_equal(s.times, 1451606400.0 + np.array([0.0, 2.0, 4.0]))
+        assert s.dated
+    out = po.Estimator(net, s.layout).series(s.values, s.sigma)
+    np.testing.assert_allclose(out.V, np.stack(truths), rtol=0, atol=1e-8)
+    odd = po.read_series(dated, net, period=2, origin="2016-01-01T00:00:01", align="ceil")
+    np.testing.assert_array_equal(odd.times - 1451606400.0, [1.0, 3.0, 5.0])
+    with pytest.raises(MeasurementError, match="`origin` must be a date-time"):
+        po.read_series(dated, net, period=2, origin=1.0)
+
+
+@pytest.mark.parametrize("bad, match", [
+    (dict(period=0), "`period` must be a positive"), (dict(period=-2.0), "`period` must be"),
+    (dict(period=float("nan")), "`period` must be"), (dict(period=True), "`period` must be"),
+    (dict(period="two seconds"), "`period` must be"), (dict(period=[2]), "`period` must be"),
+    (dict(period=2, align="nearest"), "`align` must be one of round, ceil, floor"),
+    (dict(align="ceil"), "give `period` too"), (dict(origin=1.0), "give `period` too"),
+    (dict(period=2, origin="2016-01-01"), "`origin` must be a finite number of seconds")])
+def test_bad_alignment_arguments_are_named(frames, bad, match):
+    net, frame, _ = frames
+    with pytest.raises(MeasurementError, match=match):
+        po.read_series(frame, net, **bad)
+
+
+def test_scada_rows_go_with_the_next_frame_and_are_aged(tmp_path):
+    # PMU rows on the 30 Hz grid (k / 30), the scan's SCADA rows 1-30 ms before the frame
+    # they go with: align="ceil" gives back the frames (bit for bit) and each SCADA
+    # reading's own stamp; a Tracker aging them by `taken` equals one given the stamps by hand
+    from pmuse_opt.measurements import measurement_values
+
+    net, V0, lay, ns = _stream_layout()
+    n = 45
+    rng = np.random.default_rng(8)
+    t = np.arange(n) / 30.0
+    layout_rows = lay.to_frame(net)
+    frames, ages, rows = [], [], []
+    for k in range(n):
+        z = measurement_values(net, V0, lay.kind, lay.bus, lay.branch, lay.side)
+        z = z + lay.sigma * rng.standard_normal(len(lay))
+        taken = np.full(len(lay), t[k])
+        if k % 20:
+            z[:ns] = np.nan
+        else:
+            taken[:ns] = t[k] - rng.uniform(0.001, 0.030, ns)
+        frames.append(z)
+        ages.append(np.where(np.isnan(z), np.nan, taken))
+        present = ~np.isnan(z)
+        rows.append(layout_rows[present].assign(value=z[present], time=taken[present]))
+    pd.concat(rows, ignore_index=True).to_csv(tmp_path / "stream.csv", index=False)
+    s = po.read_series(tmp_path / "stream.csv", net, period=1 / 30, align="ceil")
+    np.testing.assert_array_equal(s.times, t)
+    np.testing.assert_array_equal(s.values, np.stack(frames))
+    np.testing.assert_array_equal(s.taken, np.stack(ages))   # the CSV keeps 17 digits
+    a, b = po.Tracker(net, s.layout), po.Tracker(net, lay)
+    for k in (0, 1, 20, 21, 40):
+        ra = a.step(float(s.times[k]), s.values[k], taken_at=s.taken[k])
+        rb = b.step(float(t[k]), frames[k], taken_at=ages[k])
+        np.testing.assert_array_equal(ra.V, rb.V)
