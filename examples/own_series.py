@@ -39,6 +39,8 @@ class DayRun:
     bound: np.ndarray          # sqrt(trace CRLB / N) of each snapshot's own meters at the truth
     seconds: float             # the series' wall time
     figure: object             # plot_series' Figure
+    partial: np.ndarray        # with partial=True: RMS error over the buses estimated (NaN: none)
+    unobserved: np.ndarray     # with partial=True: the buses left without an estimate
 
 
 def _case(scale: float):
@@ -117,11 +119,15 @@ def run(seed: int = 0, figure: str | None = None, every: int = 1) -> DayRun:
             keep = ~np.isnan(s.values[k])
             own = s.layout.subset(keep).replace(value=s.values[k][keep], sigma=s.sigma[k][keep])
             bound[k] = np.sqrt(po.crlb(net, own, V[k]).trace / net.n_bus)
+    # partial=True: the snapshot of the outage estimated at the buses its readings determine
+    part = est.series(s.values, s.sigma, partial=True)
+    partial = np.sqrt(np.nanmean(np.abs(part.V - V) ** 2, axis=1))
     fig = po.plot_series(out, times=s.timestamps, buses=[1, 8, 19, 25, 26, 30])
     if figure:
         fig.savefig(figure, dpi=120)
     return DayRun(stamps=s.timestamps, missing=out.missing, status=out.status, error=error,
-                  bound=bound, seconds=float(np.sum(out.seconds)), figure=fig)
+                  bound=bound, seconds=float(np.sum(out.seconds)), figure=fig,
+                  partial=partial, unobserved=part.unobserved)
 
 
 def main(argv=None) -> int:
@@ -141,6 +147,9 @@ def main(argv=None) -> int:
           f"{np.median(r.bound[ok]):.2e}; mean square ratio "
           f"{np.mean(r.error[ok] ** 2) / np.mean(r.bound[ok] ** 2):.2f}; "
           f"{1e3 * r.seconds / len(r.stamps):.1f} ms per snapshot")
+    for k in np.flatnonzero(r.status == -5):
+        print(f"with partial=True, {r.stamps[k]}: {r.unobserved[k]} bus(es) left without an "
+              f"estimate, RMS error {r.partial[k]:.2e} p.u. over the others")
     if args.figure:
         print(f"wrote {args.figure}")
     return 0

@@ -172,7 +172,7 @@ def _cmd_series(args) -> int:
           f"({gaps} readings missing)")
     est = po.Estimator(net, s.layout, method=args.method, max_iter=args.max_iter)
     out = est.series(s.values, s.sigma, x0="flat" if args.flat else "warm",
-                     progress=args.progress)
+                     progress=args.progress, partial=args.partial)
     n = len(out) if args.rows <= 0 else min(len(out), args.rows)
     stamps = ([t.isoformat() for t in s.timestamps[:n]] if s.dated
               else [time_text(t) for t in s.times[:n]])
@@ -182,8 +182,8 @@ def _cmd_series(args) -> int:
           f"{'max |V|':>8}")
     pv = out.p_value
     for k in range(n):
-        vm = np.abs(out.V[k])
-        lo, hi = (f"{np.min(vm):8.4f}", f"{np.max(vm):8.4f}") if out.success[k] else \
+        vm = np.abs(out.V[k])   # NaN at the buses --partial leaves without an estimate
+        lo, hi = (f"{np.nanmin(vm):8.4f}", f"{np.nanmax(vm):8.4f}") if out.success[k] else \
             ("-", "-")
         print(f"{stamps[k]:>{wide}} {str(bool(out.success[k])):>7} {int(out.status[k]):>6} "
               f"{int(out.nit[k]):>4} {int(out.missing[k]):>7} {out.cost[k]:>11.4e} "
@@ -191,8 +191,12 @@ def _cmd_series(args) -> int:
     if n < len(out):
         print(f"... {len(out) - n} more time stamps (use --rows 0 for all)")
     ok = int(np.count_nonzero(out.success))
+    part = out.success & (out.unobserved > 0)
     print(f"\n{ok} of {len(out)} snapshots estimated ({int(np.sum(out.status == -5))} not "
           f"observable without their missing readings), {float(np.sum(out.seconds)):.3g} s")
+    if part.any():
+        print(f"{int(part.sum())} of them partly: {int(out.unobserved[part].sum())} bus "
+              f"estimates left out where the readings do not determine them (NaN in --out)")
     times = s.timestamps if s.dated else s.times
     if path is not None:   # checked before any work (_series_out); a write error is named
         print(f"wrote {out.to_parquet(path, times=times)}")
@@ -449,6 +453,9 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--max-iter", type=_nonneg_int, default=None)
     t.add_argument("--flat", action="store_true",
                    help="start every snapshot from flat (default: from the last estimate)")
+    t.add_argument("--partial", action="store_true",
+                   help="estimate a snapshot whose missing readings leave some buses "
+                   "undetermined at the others (those buses NaN), not status -5 for all")
     t.add_argument("--rows", type=_nonneg_int, default=40,
                    help="time stamps to print (0 = all)")
     t.add_argument("--progress", action="store_true", help="a progress bar")

@@ -62,11 +62,11 @@ import numpy as np
 
 from .build import (_model_targets, build_model, slack_frame, start_state, state_to_voltage,
                     voltage_to_state)
-from .errors import NotObservableError, SolverError
+from .errors import NotObservableError, PmuseError, SolverError
 from .measurements import SIGMA_MAX, SIGMA_MIN, SQUARED_KINDS, MeasurementSet, float_or_inf
 from .network import Network, _is_number, check_bus_voltages
 from .observability import check_observability as observability_check
-from .observability import observable_by_inertia
+from .observability import observable_by_inertia, restore_observability
 from .residuals import fit_statistic
 from .solvers import (CRITERIA, FRAME_METHODS, METHODS, FrameSolver, SolvePlan, SolveResult,
                       check_solve_arguments, fixed_indices, solve)
@@ -228,6 +228,11 @@ class SeriesResult:
     missing : ndarray of int, shape (T,)
         The number of missing readings (NaN values) of each snapshot, left out of its
         estimate; a snapshot they leave unobservable has status -5, ``V`` NaN.
+    unobserved : ndarray of int, shape (T,)
+        The buses of each snapshot without an estimate (``V`` NaN) because its readings do
+        not determine them: ``N`` at status -5; with :meth:`Estimator.series`'s
+        ``partial=True`` the buses its missing readings leave undetermined in a snapshot
+        estimated elsewhere; 0 otherwise.
     chi2, dof : ndarray, shape (T,)
         Each WLS snapshot's chi-square statistic ``J`` (the weighted squared residuals
         without the precise rows, which are constraints) and its degrees of freedom
@@ -250,6 +255,12 @@ class SeriesResult:
     missing: np.ndarray = field(repr=False)
     chi2: np.ndarray = field(repr=False)
     dof: np.ndarray = field(repr=False)
+    unobserved: np.ndarray | None = field(default=None, repr=False)
+
+    def __post_init__(self):
+        if self.unobserved is None:   # a result built by hand: every snapshot's buses
+            object.__setattr__(self, "unobserved",
+                               np.where(self.status == -5, self.V.shape[1], 0))
 
     def __len__(self) -> int:
         return int(self.V.shape[0])
@@ -518,6 +529,8 @@ class Estimator:
         # (pattern, its Estimator or NotObservableError) of the last estimate() with
         # missing readings: the next one with the same pattern reuses it
         self._missing = None
+        # a restored pattern's pseudo rows (values, sigmas) and undetermined buses (_restored)
+        self._pseudo, self._unobserved = None, np.zeros(0, dtype=np.int64)
 
     def __repr__(self) -> str:
         return (f"Estimator({self.net.name}, {len(self.layout)} meters, method={self.method!r}, "
@@ -721,7 +734,8 @@ class Estimator:
                                      measurement_set=ms, reference=self.reference)
         return self.last
 
-    def _without(self, miss: np.ndarray, layout: MeasurementSet | None = None):
+    def _without(self, miss: np.ndarray, layout: MeasurementSet | None = None,
+                 partial: bool = False):
         """The Estimator of ``layout`` (default the layout) without the rows ``miss`` (a
         snapshot's missing readings): same network, method, reference and options, its own
         model, plan and observability verdict, taken here at the flat start as
@@ -729,7 +743,8 @@ class Estimator:
         seem to determine what it does not at flat: Q readings the angle of a bus whose P
         reading is missing).  A correlated pair that lost one row keeps the other as an
         ordinary meter with its own sigma (:meth:`MeasurementSet.subset`).
-        NotObservableError, named, where the rows left do not determine the state."""
+        NotObservableError, named, where the rows left do not determine the state, unless
+        ``partial`` and pseudo-measurements restore it (:meth:`_restored`)."""
         lay = self.layout if layout is None else layout
         if miss.all():
             raise NotObservableError(f"{self._missing_note(miss)}: no reading is left",
@@ -741,8 +756,43 @@ class Estimator:
                 sub._check(sub.model, sub.weights, sub._in_frame(flat) if sub._fix else flat,
                            list(sub._fixed), sub.plan)
             except NotObservableError as exc:
+                restored = sub._restored(exc.report) if partial else None
+                if restored is not None:
+                    return restored
                 raise NotObservableError(f"{self._missing_note(miss)}: {exc}",
                                          deficiency=exc.deficiency, report=exc.report) from None
+        return sub
+
+    def _restored(self, report):
+        r"""An Estimator of this layout with pseudo-measurements that determine what its
+        readings leave undetermined (``report``, its observability verdict at flat), or
+        None where none do.  They are a minimal set (:func:`restore_observability`,
+        candidates ``"all"``: P, Q injections and ``|V|^2`` at the case's scheduled
+        values), ``d`` rows for a null space of dimension ``d``, so each is critical: for
+        any point ``x`` on the readings' set of minimisers ``x^* + N a`` the pseudo rows
+        are fitted exactly by some ``a`` (``P N`` is square and regular), so the estimate
+        lies on that set and the determined buses (which ``N`` does not touch) are the
+        readings' estimate whatever the pseudo values.  Its ``_pseudo`` holds their
+        values and sigmas, ``_unobserved`` the undetermined buses' positions."""
+        if report is None or report.unobservable_buses.size == 0:
+            return None
+        try:
+            r = restore_observability(self.net, self.layout, candidates="all",
+                                      reference="slack" if self._fix else None)
+        except PmuseError:
+            return None
+        if r.added is None or not r.report.observable:
+            return None
+        sub = Estimator(self.net, r.measurements, **self._settings())
+        flat = self.net.flat_state()
+        try:
+            sub._check(sub.model, sub.weights, sub._in_frame(flat) if sub._fix else flat,
+                       list(sub._fixed), sub.plan)
+        except NotObservableError:
+            return None
+        sub._pseudo = (r.added.value, r.added.sigma)
+        sub._unobserved = np.array([self.net.bus_index[int(b)]
+                                    for b in report.unobservable_buses], dtype=np.int64)
         return sub
 
     def _missing_note(self, miss: np.ndarray) -> str:
@@ -880,7 +930,7 @@ class Estimator:
     # ------------------------------------------------------------------ time series
     def series(self, values, sigma=None, *, x0="warm", progress: bool = False,
                scheduler=None, chunk: int | None = None,
-               connect_timeout: float = CONNECT_TIMEOUT) -> SeriesResult:
+               connect_timeout: float = CONNECT_TIMEOUT, partial: bool = False) -> SeriesResult:
         """Estimate a time series of snapshots of the layout's meters.
 
         Parameters
@@ -903,7 +953,8 @@ class Estimator:
             next one starts from the last estimate.  A correlated pair with one row
             missing keeps the other as an ordinary meter with its own sigma; a snapshot
             without any PMU phasor left is given in the slack's reference, as
-            :func:`pmuse_opt.estimate` of those rows gives it.
+            :func:`pmuse_opt.estimate` of those rows gives it.  With ``partial`` such a
+            snapshot is estimated where its readings determine it (below).
         sigma : array_like, shape (m,) or (T, m), optional
             Standard deviations for every snapshot, or one row per snapshot; default the
             layout's (finite, also at a missing reading).
@@ -925,6 +976,16 @@ class Estimator:
             Snapshots per task with a scheduler; default ``ceil(T / workers)``.
         connect_timeout : float
             Seconds to wait for a ``scheduler`` address to answer (at most a day).
+        partial : bool
+            Where a snapshot's missing readings leave some buses undetermined (a leaf bus
+            whose injection and line flow are both missing), estimate the others and give
+            those buses ``V`` NaN (``SeriesResult.unobserved`` counts them) instead of
+            status -5 for the whole snapshot.  The pattern's layout gets a minimal set of
+            pseudo-measurements (:func:`pmuse_opt.restore_observability`), each critical,
+            so the determined buses are the readings' own estimate whatever their values
+            (``_restored``); the fit test's ``dof`` is the readings' redundancy.  Where no
+            candidate restores it (an island without an angle reference) the snapshot
+            stays at -5.
 
         Returns
         -------
@@ -945,6 +1006,8 @@ class Estimator:
             raise SolverError(f"`x0` of a series must be 'warm' or 'flat'; got {x0!r}")
         if not isinstance(progress, (bool, np.bool_)):
             raise SolverError(f"`progress` must be True or False; got {progress!r}")
+        if not isinstance(partial, (bool, np.bool_)):
+            raise SolverError(f"`partial` must be True or False; got {partial!r}")
         if chunk is not None and (isinstance(chunk, (bool, np.bool_))
                                   or not isinstance(chunk, (int, np.integer)) or chunk < 1):
             raise SolverError(f"`chunk` must be a positive integer (snapshots per task) or "
@@ -959,10 +1022,11 @@ class Estimator:
             if chunk is not None:
                 raise SolverError("`chunk` needs a `scheduler` (it is the number of snapshots "
                                   "per Dask task)")
-            return self._series(vals, sig, x0, progress)
-        return self._series_dask(vals, sig, x0, progress, scheduler, chunk, connect_timeout)
+            return self._series(vals, sig, x0, progress, bool(partial))
+        return self._series_dask(vals, sig, x0, progress, scheduler, chunk, connect_timeout,
+                                 bool(partial))
 
-    def _series(self, vals, sig, x0, progress) -> SeriesResult:
+    def _series(self, vals, sig, x0, progress, partial=False) -> SeriesResult:
         """The snapshots one after another in this process (arguments validated)."""
         T, N = vals.shape[0], self.net.n_bus
         per_row = sig is not None and sig.ndim == 2
@@ -989,7 +1053,7 @@ class Estimator:
                             del subs[next(iter(subs))]
                         try:
                             subs[key] = self._without(miss, None if shared is None
-                                                      else shared[0])
+                                                      else shared[0], partial)
                         except NotObservableError:
                             subs[key] = None
                     est, keep = subs[key], ~miss
@@ -999,8 +1063,13 @@ class Estimator:
                 if est is not None:
                     sig_t = sig[t] if per_row else sig
                     if est is not self:
-                        model, w = est._target(vals[t][keep], None if shared is not None
-                                               or sig_t is None else sig_t[keep])
+                        v_t = vals[t][keep]
+                        s_t = None if shared is not None or sig_t is None else sig_t[keep]
+                        if est._pseudo is not None:   # partial: the restoring rows after
+                            v_t = np.concatenate([v_t, est._pseudo[0]])
+                            s_t = None if s_t is None else np.concatenate([s_t,
+                                                                           est._pseudo[1]])
+                        model, w = est._target(v_t, s_t)
                     elif shared is None:
                         model, w = self._target(vals[t], sig_t)
                     else:
@@ -1016,24 +1085,30 @@ class Estimator:
                                                          res.info["fixed"])
                 if xs is None:  # the missing readings leave the state undetermined
                     rows.append((np.full(N, np.nan + 1j * np.nan), False, -5, 0, np.nan,
-                                 time.perf_counter() - t0, int(miss.sum()), J, dof))
+                                 time.perf_counter() - t0, int(miss.sum()), J, dof, N))
                 else:
-                    rows.append((xs[:N] + 1j * xs[N:], res.success, res.status, res.nit,
-                                 res.cost, time.perf_counter() - t0, int(miss.sum()), J,
-                                 dof))
+                    V_t = xs[:N] + 1j * xs[N:]
+                    lost = est._unobserved
+                    if lost.size:   # partial: the buses the readings leave undetermined
+                        V_t[lost] = np.nan + 1j * np.nan
+                    rows.append((V_t, res.success, res.status, res.nit, res.cost,
+                                 time.perf_counter() - t0, int(miss.sum()), J, dof,
+                                 lost.size))
                     if x0 == "warm":
                         warm = _can_warm(xs)
                         x = xs
                 bar.update(1)
-        V, success, status, nit, cost, secs, nmiss, chi2, dof = (np.array(c)
-                                                               for c in zip(*rows))
+        V, success, status, nit, cost, secs, nmiss, chi2, dof, lost = (np.array(c)
+                                                                     for c in zip(*rows))
         return SeriesResult(V=V.astype(complex), success=success.astype(bool),
                             status=status.astype(np.int64), nit=nit.astype(np.int64),
                             cost=cost.astype(float), seconds=secs,
                             bus_ids=self.net.bus_ids.copy(), missing=nmiss.astype(np.int64),
-                            chi2=chi2.astype(float), dof=dof.astype(np.int64))
+                            chi2=chi2.astype(float), dof=dof.astype(np.int64),
+                            unobserved=lost.astype(np.int64))
 
-    def _series_dask(self, vals, sig, x0, progress, scheduler, chunk, timeout) -> SeriesResult:
+    def _series_dask(self, vals, sig, x0, progress, scheduler, chunk, timeout,
+                     partial=False) -> SeriesResult:
         """Chunks of snapshots as Dask tasks (arguments validated)."""
         from distributed import Client, as_completed
         own = None
@@ -1071,7 +1146,7 @@ class Estimator:
                     f"worker ADDRESS`) or run the series without `scheduler`") from None
             settings = self._settings()
             futures = [client.submit(_series_chunk, net_f, lay_f, settings, v, sg, x0,
-                                     pure=False) for v, sg in zip(val_f, sig_f)]
+                                     partial, pure=False) for v, sg in zip(val_f, sig_f)]
             at = {f.key: a for f, a in zip(futures, starts)}
             parts = {}
             with _progress_bar(progress, T) as bar:
@@ -1085,7 +1160,7 @@ class Estimator:
         ordered = [parts[a] for a in starts]
         return SeriesResult(**{f: np.concatenate([getattr(p, f) for p in ordered])
                                for f in ("V", "success", "status", "nit", "cost", "seconds",
-                                         "missing", "chi2", "dof")},
+                                         "missing", "chi2", "dof", "unobserved")},
                             bus_ids=self.net.bus_ids.copy())
 
 
@@ -1097,9 +1172,9 @@ def _progress_bar(show: bool, total: int):
     return tqdm(total=total, desc="series", unit="snapshot", disable=not show)
 
 
-def _series_chunk(net, layout, settings, values, sigma, x0) -> SeriesResult:
+def _series_chunk(net, layout, settings, values, sigma, x0, partial=False) -> SeriesResult:
     """One Dask task: an Estimator built once on the worker, then its snapshots."""
-    return Estimator(net, layout, **settings)._series(values, sigma, x0, False)
+    return Estimator(net, layout, **settings)._series(values, sigma, x0, False, partial)
 
 
 def _real_array(a, name: str) -> np.ndarray:

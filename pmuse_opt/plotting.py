@@ -481,7 +481,9 @@ def plot_series(series, *, quantity: str = "vm", times=None, buses=None, ax=None
             raise PlotError(f"`times` must increase; entry {k + 1} is not after entry {k} "
                             f"({raw[k + 1]!s:.40} after {raw[k]!s:.40})")
     V = np.asarray(series.V)[:, cols]
-    ok = np.asarray(series.success, dtype=bool) & np.all(np.isfinite(V), axis=1)
+    # a snapshot with an estimate; its buses without one (Estimator.series' partial=True:
+    # V NaN where the readings do not determine it) are blank cells, gaps in a line
+    ok = np.asarray(series.success, dtype=bool) & np.any(np.isfinite(V), axis=1)
     val = np.abs(V) if quantity == "vm" else np.rad2deg(np.angle(V))
     val = np.where(ok[:, None], val, np.nan)
     label = "|V| (p.u.)" if quantity == "vm" else "angle (deg)"
@@ -532,9 +534,12 @@ def plot_series(series, *, quantity: str = "vm", times=None, buses=None, ax=None
         ax.axvspan(edges[t], edges[t + 1], facecolor="none", edgecolor="tab:red",
                    hatch="//", lw=0)
     unobs = int(np.count_nonzero(np.asarray(series.status) == -5))
+    part = ok & (np.asarray(series.unobserved) > 0)
     ax.set_title(f"{T} snapshots, {bad.size} without an estimate"
                  + (f" ({unobs} not observable without their missing readings)" if unobs
                     else "")
+                 + (f", {int(part.sum())} partly (buses without an estimate blank)"
+                    if part.any() else "")
                  + (f", {int(poor.sum())} fit badly (p < {alpha:g})" if poor.any() else ""))
     return fig
 

@@ -352,6 +352,32 @@ def test_series_period_aligns_jittered_readings(tmp_path, capsys):
     assert "`period` must be a positive number" in capsys.readouterr().err
 
 
+def test_series_partial_estimates_around_a_leaf_outage(tmp_path, capsys):
+    # case30's exact readings, the second time stamp without every row that sees leaf bus
+    # 26: --partial estimates it (pypower's truth elsewhere, NaN at bus 26 in --out);
+    # without it that snapshot is not observable and the exit code 1
+    import pandas as pd
+
+    net = po.load_case("case30")
+    V = po.solve_power_flow(net).V
+    fr = po.synthesize(net, V, "scada", sigma=0.0, record_sigma=0.01).to_frame(net)
+    sees = (fr["bus"].isin([25, 26]) & fr["kind"].isin(["p_inj", "q_inj"])) | \
+        (fr["bus"] == 26) | fr["from_bus"].eq(26) | fr["to_bus"].eq(26)
+    sees = sees.fillna(False).astype(bool)     # the nullable Int64 columns' NA rows: False
+    pd.concat([fr.assign(time=0.0), fr[~sees].assign(time=1.0)]).to_csv(
+        tmp_path / "outage.csv", index=False)
+    args = ["series", "case30", "--measurements", str(tmp_path / "outage.csv")]
+    assert main(args) == 1
+    assert "1 of 2 snapshots estimated (1 not observable" in capsys.readouterr().out
+    assert main(args + ["--partial", "--out", str(tmp_path / "p.parquet")]) == 0
+    assert "1 of them partly: 1 bus estimates left out" in capsys.readouterr().out
+    table = pd.read_parquet(tmp_path / "p.parquet")
+    gap = table["vm"].isna()
+    assert gap.sum() == 1 and table.loc[gap, ["snapshot", "bus"]].values.tolist() == [[1, 26]]
+    np.testing.assert_allclose(table["vm"][~gap], np.tile(np.abs(V), 2)[~gap.to_numpy()],
+                               atol=1e-8)
+
+
 def test_series_out_is_checked_before_any_work(tmp_path, capsys, monkeypatch):
     # --out under a file, or blank, was a bare FileExistsError / FileNotFoundError after the
     # whole series; "~/..." made a literal ./~ directory while pandas wrote to the home one

@@ -195,6 +195,15 @@ def test_series_on_a_dask_cluster_equals_serial(c30):
         default = est.series(values, x0="flat", scheduler=client)
         sig = sets[0].sigma * np.linspace(1.0, 2.0, 6)[:, None]   # per-snapshot sigmas
         par_sig = est.series(values, sig, x0="flat", scheduler=client, chunk=4)
+        # partial: a snapshot without bus 26's rows and bus 25's injections (leaf bus 26)
+        gap = values.copy()
+        gap[2, [i for i in range(gap.shape[1]) if sets[0].bus[i] in (25, 26)
+                or (sets[0].branch[i] >= 0 and 26 in net.branch[sets[0].branch[i], :2])]] = np.nan
+        par_partial = est.series(gap, x0="flat", scheduler=client, chunk=3, partial=True)
+    serial_partial = est.series(gap, x0="flat", partial=True)
+    np.testing.assert_allclose(par_partial.V, serial_partial.V, rtol=0, atol=1e-8)
+    np.testing.assert_array_equal(par_partial.unobserved, [0, 0, 1, 0, 0, 0])
+    np.testing.assert_array_equal(serial_partial.unobserved, par_partial.unobserved)
     np.testing.assert_allclose(par_sig.V, est.series(values, sig, x0="flat").V, rtol=0,
                                atol=1e-8)
     np.testing.assert_allclose(par.V, serial.V, rtol=0, atol=1e-8)

@@ -179,3 +179,27 @@ def test_a_badly_fitting_snapshot_is_marked_and_out_of_the_colour_range():
     assert "fit badly" not in plain.get_title()
     with pytest.raises(PlotError, match="`alpha`"):
         po.plot_series(out, alpha=2.0)
+
+
+def test_a_partly_estimated_snapshot_is_drawn_with_its_bus_blank():
+    # Estimator.series(partial=True): the snapshot without leaf bus 26's rows is drawn (not
+    # shaded), its bus 26 cell blank (masked), every other cell the estimate's |V|
+    from pmuse_opt.estimator import Estimator
+
+    net = po.load_case("case30")
+    V = po.solve_power_flow(net).V
+    ms = po.synthesize(net, V, "scada", sigma=0.0, record_sigma=0.01)
+    vals = np.tile(ms.value, (3, 1))
+    near = [i for i in range(len(ms)) if ms.bus[i] in (25, 26) and ms.kind[i] != "vm2"
+            or ms.bus[i] == 26 or (ms.branch[i] >= 0 and 26 in net.branch[ms.branch[i], :2])]
+    vals[1, near] = np.nan
+    out = Estimator(net, ms).series(vals, partial=True)
+    assert out.unobserved.tolist() == [0, 1, 0]
+    ax = po.plot_series(out).axes[0]
+    arr = ax.collections[0].get_array()          # buses x snapshots
+    j = int(np.flatnonzero(net.bus_ids == 26)[0])
+    mask = np.ma.getmaskarray(arr)
+    assert mask[j, 1] and mask.sum() == 1
+    np.testing.assert_allclose(arr[:, 1].compressed(), np.abs(np.delete(V, j)), atol=1e-8)
+    assert not [p for p in ax.patches if p.get_facecolor()[:3] == (0.6, 0.6, 0.6)]
+    assert "1 partly" in ax.get_title() and "0 without an estimate" in ax.get_title()

@@ -264,3 +264,85 @@ def test_a_nullable_frame_without_pd_na_and_nullable_sigma(c14, dtype):
     sframe.iloc[1, 3] = pd.NA
     with pytest.raises(SolverError, match=r"`sigma` entry \(1, 3\)"):
         est.series(frame, sframe, x0="flat")
+
+
+def _leaf_outage(net, ms):
+    """case30's rows that see bus 26 (a leaf on bus 25): its meters, the line's flows and
+    bus 25's injections; without them bus 26 alone is undetermined."""
+    def sees(i, b):
+        if ms.branch[i] >= 0:
+            return b in (int(net.branch[ms.branch[i], 0]), int(net.branch[ms.branch[i], 1]))
+        return int(ms.bus[i]) == b
+    return np.array([sees(i, 26) or (int(ms.bus[i]) == 25 and ms.kind[i] in ("p_inj", "q_inj"))
+                     for i in range(len(ms))])
+
+
+def test_partial_estimates_the_buses_the_readings_determine():
+    # exact readings of case30, the rows that see leaf bus 26 missing in one snapshot:
+    # status -5 by default; with partial=True the truth (pypower) at every other bus, V NaN
+    # at the buses the central-difference Jacobian's null space touches (bus 26 alone)
+    net = po.load_case("case30")
+    V = po.solve_power_flow(net).V
+    ms = po.synthesize(net, V, "scada", sigma=0.0, record_sigma=SIGMA)
+    out26 = _leaf_outage(net, ms)
+    vals = np.tile(ms.value, (3, 1))
+    vals[1, out26] = np.nan
+    est = Estimator(net, ms)
+    np.testing.assert_array_equal(est.series(vals).status, [1, -5, 1])
+    res = est.series(vals, partial=True)
+    assert res.success.all() and res.status[1] > 0
+    N, s = net.n_bus, net.slack_index
+    left = ms.subset(~out26)
+    J = np.empty((len(left), 2 * N))
+    for k in range(2 * N):
+        d = np.zeros(2 * N)
+        d[k] = 1e-6
+        up, dn = (np.concatenate([V.real, V.imag]) + d, np.concatenate([V.real, V.imag]) - d)
+        J[:, k] = (measurement_values(net, up[:N] + 1j * up[N:], left.kind, left.bus,
+                                      left.branch, left.side)
+                   - measurement_values(net, dn[:N] + 1j * dn[N:], left.kind, left.bus,
+                                        left.branch, left.side)) / 2e-6
+    J = np.delete(J, N + s, axis=1)              # the slack's angle is the reference
+    _, sv, vt = np.linalg.svd(J)
+    null = vt[np.sum(sv > 1e-8 * sv[0]):]
+    weight = np.insert(np.sum(null ** 2, axis=0), N + s, 0.0)
+    touched = (weight[:N] + weight[N:]) > 1e-10
+    assert null.shape[0] == 2
+    np.testing.assert_array_equal(np.isnan(res.V[1]), touched)
+    np.testing.assert_array_equal(net.bus_ids[touched], [26])
+    np.testing.assert_array_equal(res.unobserved, [0, 1, 0])
+    np.testing.assert_allclose(res.V[:, ~touched], np.tile(V[~touched], (3, 1)), rtol=0,
+                               atol=1e-8)
+    assert not np.isnan(res.V[[0, 2]]).any()
+
+
+def test_partial_does_not_depend_on_the_restoring_values():
+    # noisy readings: the determined buses are the estimate of the rows left plus any two
+    # rows that fix bus 26 (|V|^2 = 0.81 and P = -0.05 there, estimated from scratch), as
+    # a critical set is fitted exactly (Estimator._restored); dof the rows left's m - n + 2
+    net = po.load_case("case30")
+    V = po.solve_power_flow(net).V
+    ms = po.synthesize(net, V, "scada", sigma=SIGMA, rng=6)
+    out26 = _leaf_outage(net, ms)
+    vals = ms.value[None, :].copy()
+    vals[0, out26] = np.nan
+    res = Estimator(net, ms).series(vals, partial=True)
+    fix26 = po.MeasurementSet.from_records([
+        {"kind": "vm2", "bus": 26, "value": 0.81, "sigma": 1.0, "source": "pseudo"},
+        {"kind": "p_inj", "bus": 26, "value": -0.05, "sigma": 1.0, "source": "pseudo"}])
+    ref = po.estimate(net, po.MeasurementSet.concat([ms.subset(~out26), fix26]))
+    keep = net.bus_ids != 26
+    np.testing.assert_allclose(res.V[0, keep], ref.V[keep], rtol=0, atol=1e-8)
+    assert abs(ref.V[net.bus_index[26]] - V[net.bus_index[26]]) > 0.05   # far from it
+    assert int(res.dof[0]) == int(np.count_nonzero(~out26)) - (2 * net.n_bus - 1) + 2
+    assert 1e-3 < float(res.p_value[0]) < 1.0
+
+
+def test_partial_arguments(c14):
+    net, V = c14
+    ms = po.synthesize(net, V, "scada", sigma=SIGMA, rng=0)
+    with pytest.raises(SolverError, match="`partial` must be True or False"):
+        Estimator(net, ms).series(ms.value[None, :], partial="yes")
+    none = np.full((1, len(ms)), np.nan)    # nothing left to restore: -5 still
+    res = Estimator(net, ms).series(none, partial=True)
+    assert res.status.tolist() == [-5] and res.unobserved.tolist() == [net.n_bus]

@@ -23,5 +23,11 @@ def test_a_day_of_own_readings():
     # 23 snapshots x 30 buses of errors (the ratio's sd about 0.1)
     ratio = np.mean(r.error[ok] ** 2) / np.mean(r.bound[ok] ** 2)
     assert 0.7 < ratio < 1.3
+    # partial=True: 13:00 estimated but at bus 26, as close to the truth as the other
+    # snapshots (their RMS errors' range); every other snapshot as without it
+    k = int(np.flatnonzero(~ok)[0])
+    assert r.unobserved.tolist() == [1 if j == k else 0 for j in range(24)]
+    assert r.error[ok].min() / 2 < r.partial[k] < 2 * r.error[ok].max()
+    np.testing.assert_allclose(r.partial[ok], r.error[ok], rtol=1e-6)
     ax = r.figure.axes[0]
     assert len(ax.get_lines()) == 6 and "1 not observable" in ax.get_title()
