@@ -15,7 +15,7 @@ from .build import build_model, model_targets, state_to_voltage, voltage_to_stat
 from .solvers import CRITERIA, METHODS, SolveResult, solve
 from .estimate import EstimationResult, estimate
 from .estimator import Estimator, SeriesResult
-from .baddata import BadDataReport, identify_bad_data
+from .baddata import BadDataReport, identify_bad_data, identify_bad_data_series
 from .crlb import CRLB, crlb
 from .observability import (ObservabilityReport, RestorationResult, check_observability,
                             restore_observability)
@@ -38,7 +38,7 @@ __all__ = [
     "QuadraticModel", "build_model", "model_targets", "state_to_voltage", "voltage_to_state",
     "METHODS", "CRITERIA", "SolveResult", "solve", "EstimationResult", "estimate",
     "Estimator", "SeriesResult",
-    "BadDataReport", "identify_bad_data", "CRLB", "crlb",
+    "BadDataReport", "identify_bad_data", "identify_bad_data_series", "CRLB", "crlb",
     "ObservabilityReport", "RestorationResult", "check_observability", "restore_observability",
     "Placement", "place_pmus", "zero_injection_buses", "from_pandapower", "to_pandapower",
     "from_power_grid_model", "Tracker", "TrackStep",

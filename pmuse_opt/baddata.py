@@ -52,9 +52,10 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
+import pandas as pd
 from scipy import stats
 
 from .build import slack_frame, voltage_to_state
@@ -63,10 +64,11 @@ from .estimate import EstimationResult, estimate
 from .estimator import Estimator
 from .measurements import MeasurementSet, float_or_inf
 from .network import Network
+from .observability import restore_observability
 from .residuals import CRITICAL_TOL, PAIR_TOL, NormalisedResiduals, normalised_residuals
 
 __all__ = ["BadDataRound", "BadDataReport", "NormalisedResiduals", "identify_bad_data",
-           "normalised_residuals", "chi_square_test"]
+           "identify_bad_data_series", "normalised_residuals", "chi_square_test"]
 
 @dataclass(frozen=True)
 class BadDataRound:
@@ -455,3 +457,93 @@ def identify_bad_data(net, measurements: MeasurementSet, *, alpha: float = 0.01,
     return BadDataReport(bad=tuple(bad), rounds=tuple(rounds), critical=critical, estimate=res,
                          clean=current, kept=kept, identified=identified, message=message,
                          seconds=time.perf_counter() - t_start)
+
+
+def identify_bad_data_series(estimator: Estimator, values, sigma=None, *, alpha: float = 0.01,
+                             threshold: float = 3.0, max_removed: int | None = None,
+                             critical_tol: float = CRITICAL_TOL, **series_options):
+    r"""A time series estimated and cleaned of gross errors, snapshot by snapshot.
+
+    ``estimator.series(values, sigma, **series_options)`` first (its plan serves every
+    snapshot); then every snapshot whose fit test alarms (``p_value < alpha``: ``J``
+    beyond the chi-square quantile of its ``dof``, the first round's test of
+    :func:`identify_bad_data`) goes through :func:`identify_bad_data` of its own readings
+    (:meth:`Estimator.snapshot`: the missing ones left out), started at its series
+    estimate, with the Estimator's method and settings: the largest normalised residual
+    over ``max(threshold, Phi^{-1}(1 - alpha / (2 m')))`` is removed and the snapshot
+    re-estimated until none is.  A clean snapshot is screened only by its chi-square test,
+    so with probability ``alpha`` it goes through the rounds, which then remove a good
+    reading with probability below ``alpha`` again (the Bonferroni bound).  A snapshot
+    estimated with ``partial=True`` is screened with its restoring pseudo-measurements
+    (:func:`~pmuse_opt.observability.restore_observability`, critical: never removed) and
+    keeps ``V`` NaN where it had it.
+
+    Parameters
+    ----------
+    estimator : Estimator
+        Of the series' layout, ``criterion="wls"``.
+    values, sigma, **series_options
+        As :meth:`Estimator.series` (``x0``, ``progress``, ``scheduler``, ``partial``...).
+    alpha, threshold, max_removed, critical_tol
+        As :func:`identify_bad_data`, for every screened snapshot.
+
+    Returns
+    -------
+    SeriesResult
+        The series with each screened snapshot's final estimate (``V``, ``success``,
+        ``status``, ``nit``, ``cost``, ``chi2``, ``dof`` of its last round; ``seconds`` with
+        the rounds' time) and :attr:`~pmuse_opt.estimator.SeriesResult.removed`: the layout
+        rows removed per snapshot (empty where none).  A snapshot whose rounds end without
+        identifying its error (a critical pair, ``max_removed``) keeps a low ``p_value``.
+
+    Raises
+    ------
+    BadDataError
+        For an invalid argument (``estimator`` not a WLS Estimator), before any work.
+    SolverError, NotObservableError
+        As :meth:`Estimator.series`.
+    """
+    if not isinstance(estimator, Estimator):
+        raise BadDataError(f"`estimator` must be a pmuse_opt.Estimator of the series' layout; "
+                           f"got {type(estimator).__name__}")
+    if estimator.criterion != "wls":
+        raise BadDataError(f"`estimator` must have criterion 'wls' (the normalised residuals "
+                           f"and the chi-square test are those of WLS); got "
+                           f"{estimator.criterion!r}")
+    net, layout = estimator.net, estimator.layout
+    _check_options(net, layout, alpha, threshold, max_removed, critical_tol)
+    out = estimator.series(values, sigma, **series_options)
+    partial = bool(series_options.get("partial", False))
+    options = estimator.settings
+    options.pop("criterion")
+    options.pop("check_observability")
+    method = options.pop("method")
+    lost = np.isnan(out.V)
+    screen = np.flatnonzero(out.success & (out.p_value < alpha))
+    V, success, status = out.V.copy(), out.success.copy(), out.status.copy()
+    nit, cost, seconds = out.nit.copy(), out.cost.copy(), out.seconds.copy()
+    chi2, dof = out.chi2.copy(), out.dof.copy()
+    removed = [np.zeros(0, dtype=np.int64) for _ in range(len(out))]
+    per_row = sigma is not None and np.ndim(sigma) == 2
+    for t in screen:
+        row = values.iloc[t] if hasattr(values, "iloc") else np.asarray(values)[t]
+        sig_t = None if sigma is None else (
+            (sigma.iloc[t] if hasattr(sigma, "iloc") else np.asarray(sigma)[t]) if per_row
+            else sigma)
+        ms = estimator.snapshot(row, sig_t)
+        rows = np.flatnonzero(~pd.isna(np.asarray(layout.aligned(row), dtype=object)))
+        if partial and lost[t].any():   # its pseudo rows after the readings
+            ms = restore_observability(net, ms, candidates="all",
+                                       reference=options.get("reference", "auto")).measurements
+        start = "flat" if lost[t].any() else V[t]
+        rep = identify_bad_data(net, ms, alpha=alpha, threshold=threshold,
+                                max_removed=max_removed, method=method,
+                                critical_tol=critical_tol, x0=start, **options)
+        res, last = rep.estimate, rep.rounds[-1]
+        V[t] = np.where(lost[t], np.nan + 1j * np.nan, res.V)
+        success[t], status[t], nit[t], cost[t] = res.success, res.status, res.nit, res.cost
+        chi2[t], dof[t] = last.chi2, last.dof
+        seconds[t] += rep.seconds
+        removed[t] = rows[[b for b in rep.bad if b < rows.size]]
+    return replace(out, V=V, success=success, status=status, nit=nit, cost=cost,
+                   seconds=seconds, chi2=chi2, dof=dof, removed=tuple(removed))

@@ -171,15 +171,17 @@ def _cmd_series(args) -> int:
     print(f"read {len(s)} time stamps x {len(s.layout)} meters from {args.measurements} "
           f"({gaps} readings missing)")
     est = po.Estimator(net, s.layout, method=args.method, max_iter=args.max_iter)
-    out = est.series(s.values, s.sigma, x0="flat" if args.flat else "warm",
-                     progress=args.progress, partial=args.partial)
+    kw = dict(x0="flat" if args.flat else "warm", progress=args.progress,
+              partial=args.partial)
+    out = (po.identify_bad_data_series(est, s.values, s.sigma, **kw) if args.bad_data
+           else est.series(s.values, s.sigma, **kw))
     n = len(out) if args.rows <= 0 else min(len(out), args.rows)
     stamps = ([t.isoformat() for t in s.timestamps[:n]] if s.dated
               else [time_text(t) for t in s.times[:n]])
     wide = max([10] + [len(t) for t in stamps])
     print(f"{'time' if s.dated else 'time (s)':>{wide}} {'success':>7} {'status':>6} "
           f"{'nit':>4} {'missing':>7} {'||eps||':>11} {'fit p':>8} {'min |V|':>8} "
-          f"{'max |V|':>8}")
+          f"{'max |V|':>8}" + (f" {'removed':>7}" if args.bad_data else ""))
     pv = out.p_value
     for k in range(n):
         vm = np.abs(out.V[k])   # NaN at the buses --partial leaves without an estimate
@@ -187,7 +189,8 @@ def _cmd_series(args) -> int:
             ("-", "-")
         print(f"{stamps[k]:>{wide}} {str(bool(out.success[k])):>7} {int(out.status[k]):>6} "
               f"{int(out.nit[k]):>4} {int(out.missing[k]):>7} {out.cost[k]:>11.4e} "
-              f"{'-' if np.isnan(pv[k]) else f'{pv[k]:.2g}':>8} {lo:>8} {hi:>8}")
+              f"{'-' if np.isnan(pv[k]) else f'{pv[k]:.2g}':>8} {lo:>8} {hi:>8}"
+              + (f" {len(out.removed[k]):>7}" if args.bad_data else ""))
     if n < len(out):
         print(f"... {len(out) - n} more time stamps (use --rows 0 for all)")
     ok = int(np.count_nonzero(out.success))
@@ -197,6 +200,14 @@ def _cmd_series(args) -> int:
     if part.any():
         print(f"{int(part.sum())} of them partly: {int(out.unobserved[part].sum())} bus "
               f"estimates left out where the readings do not determine them (NaN in --out)")
+    if args.bad_data:
+        hit = [k for k in range(len(out)) if len(out.removed[k])]
+        print(f"gross errors removed in {len(hit)} snapshots (identify_bad_data_series)")
+        for k in hit[:10]:
+            print(f"  {time_text(s.times[k]) if not s.dated else s.timestamps[k].isoformat()}: "
+                  + ", ".join(s.layout.describe(int(i), net) for i in out.removed[k]))
+        if len(hit) > 10:
+            print(f"  ... {len(hit) - 10} more snapshots (see the `removed` column of --out)")
     times = s.timestamps if s.dated else s.times
     if path is not None:   # checked before any work (_series_out); a write error is named
         print(f"wrote {out.to_parquet(path, times=times)}")
@@ -453,6 +464,9 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--max-iter", type=_nonneg_int, default=None)
     t.add_argument("--flat", action="store_true",
                    help="start every snapshot from flat (default: from the last estimate)")
+    t.add_argument("--bad-data", action="store_true",
+                   help="identify and remove gross errors in every snapshot whose fit test "
+                   "alarms (pmuse_opt.identify_bad_data_series, alpha 0.01)")
     t.add_argument("--partial", action="store_true",
                    help="estimate a snapshot whose missing readings leave some buses "
                    "undetermined at the others (those buses NaN), not status -5 for all")

@@ -233,6 +233,10 @@ class SeriesResult:
         not determine them: ``N`` at status -5; with :meth:`Estimator.series`'s
         ``partial=True`` the buses its missing readings leave undetermined in a snapshot
         estimated elsewhere; 0 otherwise.
+    removed : tuple of ndarray of int, optional
+        With :func:`pmuse_opt.identify_bad_data_series`: each snapshot's layout rows
+        identified as gross errors and left out of its estimate; None from
+        :meth:`Estimator.series` (not screened).
     chi2, dof : ndarray, shape (T,)
         Each WLS snapshot's chi-square statistic ``J`` (the weighted squared residuals
         without the precise rows, which are constraints) and its degrees of freedom
@@ -256,6 +260,7 @@ class SeriesResult:
     chi2: np.ndarray = field(repr=False)
     dof: np.ndarray = field(repr=False)
     unobserved: np.ndarray | None = field(default=None, repr=False)
+    removed: tuple | None = field(default=None, repr=False)
 
     def __post_init__(self):
         if self.unobserved is None:   # a result built by hand: every snapshot's buses
@@ -289,7 +294,8 @@ class SeriesResult:
         ``MeterSeries.timestamps``), ``bus``, ``vm`` (``|V|``, p.u.), ``va_deg``, and the
         snapshot's ``success``, ``cost`` (``||eps||``), ``status``, ``missing`` (readings
         left out) and ``p_value`` (its fit test, :attr:`p_value`), so that a filter on the
-        table keeps the estimates that converged or fit."""
+        table keeps the estimates that converged or fit; ``removed`` (gross errors left
+        out) where :attr:`removed` is set."""
         import pandas as pd
 
         T, N = self.V.shape
@@ -311,6 +317,9 @@ class SeriesResult:
             "missing": np.repeat(np.asarray(self.missing, dtype=np.int64), N),
             "p_value": np.repeat(self.p_value, N),
         })
+        if self.removed is not None:
+            cols["removed"] = np.repeat(np.array([len(r) for r in self.removed],
+                                                 dtype=np.int64), N)
         return pd.DataFrame(cols)
 
     def to_parquet(self, path, times=None) -> str:
@@ -733,6 +742,25 @@ class Estimator:
                                      bus_ids=self.net.bus_ids.copy(), net=self.net,
                                      measurement_set=ms, reference=self.reference)
         return self.last
+
+    def snapshot(self, values, sigma=None) -> MeasurementSet:
+        """One snapshot's readings as a set: the layout's rows with ``values`` and ``sigma``
+        (default the layout's), a missing reading (NaN) left out -- the set that
+        :meth:`estimate` of these values estimates (for ``identify_bad_data`` or
+        ``check_observability`` of that snapshot); its rows are the layout's
+        ``np.flatnonzero(~np.isnan(values))``.  SolverError for values or sigmas
+        :meth:`estimate` refuses."""
+        vals = self._checked_values(values)
+        sig = self.layout.sigma if sigma is None else self._checked_sigma(sigma)
+        keep = ~np.isnan(vals)
+        return self.layout.replace(value=np.where(keep, vals, self.layout.value),
+                                   sigma=sig).subset(keep)
+
+    @property
+    def settings(self) -> dict:
+        """The constructor's keywords but ``net`` and ``layout``: ``Estimator(net, other,
+        **est.settings)`` estimates another layout the same way."""
+        return self._settings()
 
     def _without(self, miss: np.ndarray, layout: MeasurementSet | None = None,
                  partial: bool = False):

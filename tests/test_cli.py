@@ -378,6 +378,33 @@ def test_series_partial_estimates_around_a_leaf_outage(tmp_path, capsys):
                                atol=1e-8)
 
 
+def test_series_bad_data_removes_a_gross_error(tmp_path, capsys):
+    # case14, three noisy time stamps, the second with +4 p.u. (400 MW) on bus 4's injection
+    # (a unit mistake): --bad-data removes it there alone and the table says so
+    import pandas as pd
+
+    net = po.load_case("case14")
+    V = po.solve_power_flow(net).V
+    fr = po.synthesize(net, V, "scada", sigma=0.0, record_sigma=0.01).to_frame(net)
+    blocks = []
+    for t in range(3):
+        b = fr.assign(time=float(t))
+        b["value"] = b["value"].astype(float) + 0.01 * np.random.default_rng(t).standard_normal(
+            len(b))
+        if t == 1:
+            b.loc[(b["kind"] == "p_inj") & (b["bus"] == 4).fillna(False), "value"] += 4.0
+        blocks.append(b)
+    pd.concat(blocks).to_csv(tmp_path / "bad.csv", index=False)
+    out = tmp_path / "b.parquet"
+    assert main(["series", "case14", "--measurements", str(tmp_path / "bad.csv"), "--bad-data",
+                 "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "gross errors removed in 1 snapshots" in text and "1: p_inj at bus 4" in text
+    table = pd.read_parquet(out)
+    assert table.groupby("snapshot")["removed"].first().tolist() == [0, 1, 0]
+    assert table.groupby("snapshot")["p_value"].first().min() > 0.01
+
+
 def test_series_out_is_checked_before_any_work(tmp_path, capsys, monkeypatch):
     # --out under a file, or blank, was a bare FileExistsError / FileNotFoundError after the
     # whole series; "~/..." made a literal ./~ directory while pandas wrote to the home one

@@ -346,3 +346,20 @@ def test_partial_arguments(c14):
     none = np.full((1, len(ms)), np.nan)    # nothing left to restore: -5 still
     res = Estimator(net, ms).series(none, partial=True)
     assert res.status.tolist() == [-5] and res.unobserved.tolist() == [net.n_bus]
+
+
+def test_snapshot_is_the_set_that_estimate_estimates(c14):
+    # Estimator.snapshot(values): the layout's rows with those values, NaN ones left out;
+    # po.estimate of it equals Estimator.estimate of the values; inf is refused, named
+    net, V = c14
+    ms = po.synthesize(net, V, "scada", sigma=SIGMA, rng=3)
+    est = Estimator(net, ms)
+    v = ms.value.copy()
+    v[[4, 9]] = np.nan
+    snap = est.snapshot(v)
+    assert len(snap) == len(ms) - 2 and np.array_equal(snap.value, np.delete(ms.value, [4, 9]))
+    np.testing.assert_allclose(po.estimate(net, snap).V, est.estimate(v).V, rtol=0, atol=1e-10)
+    assert Estimator(net, snap, **est.settings).method == est.method
+    v[3] = np.inf
+    with pytest.raises(SolverError, match="`values` must be finite"):
+        est.snapshot(v)
