@@ -138,24 +138,25 @@ def _meter_file(args, net, synthetic_flags):
     return ms
 
 
-def _series_out(out):
-    """--out of ``pmuse series`` as a file path that can be written (``~`` expanded, as
-    pandas expands it), checked before any work; else PmuseError naming it."""
+def _series_out(out, flag: str = "--out"):
+    """--out (or ``flag``) of ``pmuse series`` as a file path that can be written (``~``
+    expanded, as pandas expands it), checked before any work; else PmuseError naming it."""
     path = os.path.expanduser(out)
     if not path.strip() or os.path.isdir(path) or path.endswith(("/", os.sep)):
-        raise po.PmuseError(f"--out {out!r} must name a file (FILE.parquet)")
+        raise po.PmuseError(f"{flag} {out!r} must name a file (FILE.parquet)")
     parent = os.path.dirname(os.path.abspath(path))
     while parent and not os.path.exists(parent):  # the part that exists
         parent = os.path.dirname(parent)
     if not os.path.isdir(parent):
-        raise po.PmuseError(f"--out {out!r} cannot be created: {parent!r} is a file")
+        raise po.PmuseError(f"{flag} {out!r} cannot be created: {parent!r} is a file")
     if not os.access(parent, os.W_OK | os.X_OK):
-        raise po.PmuseError(f"--out {out!r}: {parent!r} is not writable")
+        raise po.PmuseError(f"{flag} {out!r}: {parent!r} is not writable")
     return path
 
 
 def _cmd_series(args) -> int:
     path = None if args.out is None else _series_out(args.out)
+    branches = None if args.branches is None else _series_out(args.branches, "--branches")
     if args.plot is not None and not os.path.isdir(os.path.dirname(os.path.abspath(args.plot))):
         raise po.PmuseError(f"--plot {args.plot!r}: its directory does not exist")
     net = po.load_case(args.case)
@@ -211,6 +212,15 @@ def _cmd_series(args) -> int:
     times = s.timestamps if s.dated else s.times
     if path is not None:   # checked before any work (_series_out); a write error is named
         print(f"wrote {out.to_parquet(path, times=times)}")
+    if branches is not None:
+        table = out.branch_frame(net, times=times)
+        os.makedirs(os.path.dirname(os.path.abspath(branches)), exist_ok=True)
+        try:
+            table.to_parquet(branches, index=False)
+        except OSError as exc:
+            raise po.PmuseError(f"--branches {args.branches!r} cannot be written: "
+                                f"{exc.strerror or exc}") from None
+        print(f"wrote {branches} (branch flows per snapshot)")
     if args.plot is not None:
         import matplotlib
 
@@ -467,6 +477,9 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--bad-data", action="store_true",
                    help="identify and remove gross errors in every snapshot whose fit test "
                    "alarms (pmuse_opt.identify_bad_data_series, alpha 0.01)")
+    t.add_argument("--branches", default=None, metavar="FILE.parquet",
+                   help="write the branch flows of every snapshot (MW, MVAr, kA; "
+                   "SeriesResult.branch_frame)")
     t.add_argument("--partial", action="store_true",
                    help="estimate a snapshot whose missing readings leave some buses "
                    "undetermined at the others (those buses NaN), not status -5 for all")

@@ -301,12 +301,7 @@ class SeriesResult:
         T, N = self.V.shape
         cols = {"snapshot": np.repeat(np.arange(T, dtype=np.int64), N)}
         if times is not None:
-            stamps = times if isinstance(times, pd.Index) else np.asarray(times)
-            if len(stamps) != T or getattr(stamps, "ndim", 1) != 1:
-                raise SolverError(f"`times` must hold one time per snapshot ({T}); got "
-                                  f"{len(stamps)}")
-            cols["time"] = np.repeat(np.asarray(stamps), N) if not isinstance(
-                stamps, pd.DatetimeIndex) else stamps.repeat(N)
+            cols["time"] = _repeat_times(times, T, N)
         cols.update({
             "bus": np.tile(np.asarray(self.bus_ids, dtype=np.int64), T),
             "vm": np.abs(self.V).ravel(),
@@ -321,6 +316,28 @@ class SeriesResult:
             cols["removed"] = np.repeat(np.array([len(r) for r in self.removed],
                                                  dtype=np.int64), N)
         return pd.DataFrame(cols)
+
+    def branch_frame(self, net: Network, times=None):
+        """Long table of the branch flows, one row per snapshot and branch-table row:
+        ``snapshot``, ``time`` (with ``times``, as :meth:`to_frame`) and the columns of
+        :func:`pmuse_opt.tables.branch_table` at each snapshot's estimate (MW, MVAr, kA;
+        NaN where the snapshot has no estimate, or at a branch with an end that
+        ``partial=True`` left undetermined).  ``net`` is the series' network."""
+        import pandas as pd
+
+        from .tables import _branch_table
+
+        if not isinstance(net, Network) or not np.array_equal(net.bus_ids, self.bus_ids):
+            raise SolverError(f"`net` must be the series' Network (its {len(self.bus_ids)} "
+                              f"buses); got {type(net).__name__}"
+                              + (f" {net.name!r}" if isinstance(net, Network) else ""))
+        T, nbr = len(self), net.branch.shape[0]
+        frame = pd.concat([_branch_table(net, self.V[t]) for t in range(T)],
+                          ignore_index=True)
+        head = {"snapshot": np.repeat(np.arange(T, dtype=np.int64), nbr)}
+        if times is not None:
+            head["time"] = _repeat_times(times, T, nbr)
+        return pd.concat([pd.DataFrame(head), frame], axis=1)
 
     def to_parquet(self, path, times=None) -> str:
         """Write :meth:`to_frame` (``times`` as there) to the Parquet file ``path`` (its
@@ -1190,6 +1207,18 @@ class Estimator:
                                for f in ("V", "success", "status", "nit", "cost", "seconds",
                                          "missing", "chi2", "dof", "unobserved")},
                             bus_ids=self.net.bus_ids.copy())
+
+
+def _repeat_times(times, T: int, n: int):
+    """A table's ``time`` column: ``times`` (one per snapshot, seconds or date-times) each
+    repeated ``n`` times; else SolverError."""
+    import pandas as pd
+
+    stamps = times if isinstance(times, pd.Index) else np.asarray(times)
+    if len(stamps) != T or getattr(stamps, "ndim", 1) != 1:
+        raise SolverError(f"`times` must hold one time per snapshot ({T}); got {len(stamps)}")
+    return (stamps.repeat(n) if isinstance(stamps, pd.DatetimeIndex)
+            else np.repeat(np.asarray(stamps), n))
 
 
 def _progress_bar(show: bool, total: int):

@@ -186,3 +186,39 @@ def test_to_parquet_expands_the_user_and_refuses_a_directory_name(c14, tmp_path,
     with pytest.raises(SolverError, match="must name a file"):
         res.to_parquet("fresh/sub/")
     assert not (cwd / "fresh").exists()
+
+
+def test_branch_frame_is_pypowers_flows_at_each_snapshot():
+    # exact readings of case14 at three load levels: each snapshot's branch flows are
+    # pypower runpf's PF, QF, PT, QT (MW, MVAr) of that level; times repeat per branch; the
+    # wrong network is refused
+    import copy
+
+    import pandas as pd
+    from pypower.api import case14, ppoption, runpf
+
+    from pmuse_opt.errors import SolverError
+
+    net = po.load_case("case14")
+    levels = (1.0, 1.1, 0.9)
+    flows, values = [], []
+    for sc in levels:
+        ppc = case14()
+        ppc["bus"][:, 2:4] *= sc
+        ppc["gen"][1:, 1] *= sc
+        res, ok = runpf(copy.deepcopy(ppc), ppoption(VERBOSE=0, OUT_ALL=0, PF_TOL=1e-12))
+        assert ok
+        flows.append(res["branch"][:, 13:17])
+        V = res["bus"][:, 7] * np.exp(1j * np.deg2rad(res["bus"][:, 8]))
+        values.append(po.synthesize(net, V, "scada", sigma=0.0, record_sigma=0.01).value)
+    lay = po.synthesize(net, po.solve_power_flow(net).V, "scada", sigma=0.0, record_sigma=0.01)
+    out = po.Estimator(net, lay).series(np.stack(values))
+    stamps = pd.date_range("2016-01-01", periods=3, freq="h", tz="UTC")
+    table = out.branch_frame(net, times=stamps)
+    nbr = net.branch.shape[0]
+    assert len(table) == 3 * nbr and list(table.columns[:3]) == ["snapshot", "time", "from_bus"]
+    got = table[["p_from_mw", "q_from_mvar", "p_to_mw", "q_to_mvar"]].to_numpy()
+    np.testing.assert_allclose(got, np.concatenate(flows), rtol=0, atol=1e-5)
+    assert (table["time"].iloc[nbr] == stamps[1]) and table["snapshot"].iloc[-1] == 2
+    with pytest.raises(SolverError, match="`net` must be the series' Network"):
+        out.branch_frame(po.load_case("case30"))
