@@ -459,8 +459,13 @@ def identify_bad_data(net, measurements: MeasurementSet, *, alpha: float = 0.01,
                          seconds=time.perf_counter() - t_start)
 
 
+#: :func:`identify_bad_data_series`' default limit of removals per snapshot
+SERIES_MAX_REMOVED = 10
+
+
 def identify_bad_data_series(estimator: Estimator, values, sigma=None, *, alpha: float = 0.01,
-                             threshold: float = 3.0, max_removed: int | None = None,
+                             threshold: float = 3.0,
+                             max_removed: int | None = SERIES_MAX_REMOVED,
                              critical_tol: float = CRITICAL_TOL, **series_options):
     r"""A time series estimated and cleaned of gross errors, snapshot by snapshot.
 
@@ -485,7 +490,11 @@ def identify_bad_data_series(estimator: Estimator, values, sigma=None, *, alpha:
     values, sigma, **series_options
         As :meth:`Estimator.series` (``x0``, ``progress``, ``scheduler``, ``partial``...).
     alpha, threshold, max_removed, critical_tol
-        As :func:`identify_bad_data`, for every screened snapshot.
+        As :func:`identify_bad_data`, for every screened snapshot; ``max_removed`` default
+        :data:`SERIES_MAX_REMOVED` (10; None: no limit but ``m - n``): many gross errors
+        in one snapshot are a systematic mistake that removing readings one by one does
+        not mend (case118 with every P reading in kW as MW: 507 rows removed in 5.7 s
+        and the fit still p = 0), so the snapshot stops there with its low ``p_value``.
 
     Returns
     -------
@@ -494,7 +503,9 @@ def identify_bad_data_series(estimator: Estimator, values, sigma=None, *, alpha:
         ``status``, ``nit``, ``cost``, ``chi2``, ``dof`` of its last round; ``seconds`` with
         the rounds' time) and :attr:`~pmuse_opt.estimator.SeriesResult.removed`: the layout
         rows removed per snapshot (empty where none).  A snapshot whose rounds end without
-        identifying its error (a critical pair, ``max_removed``) keeps a low ``p_value``.
+        identifying its error (a critical pair, ``max_removed``) keeps a low ``p_value``;
+        one whose identification fails (the gain singular at a round's estimate, as at an
+        absurd fit) keeps its series estimate, nothing removed, and its low ``p_value``.
 
     Raises
     ------
@@ -536,9 +547,12 @@ def identify_bad_data_series(estimator: Estimator, values, sigma=None, *, alpha:
             ms = restore_observability(net, ms, candidates="all",
                                        reference=options.get("reference", "auto")).measurements
         start = "flat" if lost[t].any() else V[t]
-        rep = identify_bad_data(net, ms, alpha=alpha, threshold=threshold,
-                                max_removed=max_removed, method=method,
-                                critical_tol=critical_tol, x0=start, **options)
+        try:
+            rep = identify_bad_data(net, ms, alpha=alpha, threshold=threshold,
+                                    max_removed=max_removed, method=method,
+                                    critical_tol=critical_tol, x0=start, **options)
+        except PmuseError:   # e.g. a singular gain at an absurd estimate: the series' stays
+            continue
         res, last = rep.estimate, rep.rounds[-1]
         V[t] = np.where(lost[t], np.nan + 1j * np.nan, res.V)
         success[t], status[t], nit[t], cost[t] = res.success, res.status, res.nit, res.cost

@@ -120,3 +120,36 @@ def test_a_labelled_frame_and_per_snapshot_sigmas(day):
     assert [r.tolist() for r in out.removed] == [[], [], [], [], [40], [], [], []]
     assert [r.tolist() for r in ref.removed] == [r.tolist() for r in out.removed]
     np.testing.assert_allclose(out.V, ref.V, rtol=0, atol=1e-12)
+
+
+def test_many_gross_errors_stop_at_max_removed(day):
+    # 14 rows of snapshot 1 off by 40 sigma: SERIES_MAX_REMOVED (10) of them go, each one
+    # of the 14, and the snapshot keeps a p-value below alpha; max_removed=2: two
+    from pmuse_opt.baddata import SERIES_MAX_REMOVED
+
+    net, V, lay, clean = day
+    vals = clean.copy()
+    bad = np.arange(3, len(lay), len(lay) // 14)[:14]
+    vals[1, bad] += 40 * lay.sigma[bad]
+    est = po.Estimator(net, lay)
+    out = po.identify_bad_data_series(est, vals)
+    assert len(out.removed[1]) == SERIES_MAX_REMOVED == 10 and out.p_value[1] < 0.01
+    assert set(out.removed[1].tolist()) <= set(bad.tolist())
+    assert all(len(out.removed[t]) == 0 for t in (0, 2, 3))
+    assert len(po.identify_bad_data_series(est, vals, max_removed=2).removed[1]) == 2
+
+
+def test_a_snapshot_whose_identification_fails_keeps_its_estimate(day):
+    # every P reading of snapshot 1 in kW as MW (x1000): the gain is singular at that
+    # estimate, identify_bad_data raises; the series goes on, that snapshot as estimated,
+    # nothing removed, its p-value far below alpha, the others screened as usual
+    net, V, lay, clean = day
+    vals = clean.copy()
+    vals[1, np.isin(lay.kind, ["p_inj", "p_flow"])] *= 1000.0
+    vals[2, 17] += 30 * lay.sigma[17]
+    est = po.Estimator(net, lay)
+    plain = est.series(vals)
+    out = po.identify_bad_data_series(est, vals)
+    assert len(out.removed[1]) == 0 and out.p_value[1] < 1e-10
+    np.testing.assert_array_equal(out.V[1], plain.V[1])
+    assert out.removed[2].tolist() == [17]
