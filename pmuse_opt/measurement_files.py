@@ -138,6 +138,9 @@ _MAX_SIGMA_ANGLE = 1.0  # rad: beyond, the pair m cos a is biased by more than 3
 VM_MAX = 3.0
 #: a reading in kV below this share of its bus's base kV is taken for p.u. labelled kV
 VM_MIN_KV = 0.1
+#: a power reading above this many times the case's whole size (:func:`_case_mva`) is
+#: taken for a unit error (kW as MW, MW labelled pu)
+POWER_MAX = 5.0
 
 
 # ---------------------------------------------------------------------- reading
@@ -469,6 +472,30 @@ def _units(row, kind, unit, angle_unit):
     return mag, ang
 
 
+def _case_mva(net: Network) -> float:
+    """The case's whole size in MVA: the largest of its total load ``sum |PD + j QD|`` and
+    its in-service generators' total ``sum max(PMAX, |PG + j QG|)``; 0 where it has
+    neither (then no power reading is checked)."""
+    bus, gen = np.asarray(net.ppc["bus"], dtype=float), np.asarray(net.ppc["gen"], dtype=float)
+    load = float(np.sum(np.hypot(bus[:, 2], bus[:, 3])))
+    on = gen[:, 7] > 0
+    supply = float(np.sum(np.maximum(gen[on, 8], np.hypot(gen[on, 1], gen[on, 2]))))
+    return max(load, supply)
+
+
+def _check_power_scale(row, kind, v, value, mag_unit, base, size) -> None:
+    """Refuse a power reading above :data:`POWER_MAX` times the case's size ``size`` (MVA):
+    no injection or flow of the case can be that large, and a unit error (kW given as MW,
+    MW labelled pu) is."""
+    if kind not in ("p_inj", "q_inj", "p_flow", "q_flow") or not size > 0:
+        return
+    mva = abs(v) * base
+    if mva > POWER_MAX * size:
+        row.fail(f"`value` = {value} {mag_unit} is {mva:.4g} MW/MVAr, {mva / size:.3g} times "
+                 f"the case's whole load and generation ({size:.6g} MVA): is the unit right "
+                 f"(kW given as MW, MW labelled pu)?")
+
+
 def _check_voltage_scale(row, kind, v, value, mag_unit, scale) -> None:
     """Refuse a bus voltage whose size says its unit is wrong: above :data:`VM_MAX` p.u.
     (``vm2`` above its square; a ``v_re``/``v_im`` part above it), or, given in kV, below
@@ -597,6 +624,7 @@ def _read(source, net, unit, angle_unit, correlated, repeated, *,
     kv = net.base_kv
     pos = net.bus_index
     base = float(net.base_mva)
+    size = _case_mva(net)
     out: list[dict[str, Any]] = []
     origin: list[str] = []           # out index -> where its file row is (for errors)
     partner_in: dict[int, tuple[int, str]] = {}  # out index -> (its `partner`, its row)
@@ -759,6 +787,7 @@ def _read(source, net, unit, angle_unit, correlated, repeated, *,
             if row.has(col):
                 row.fail(f"`{col}` belongs to v_phasor/i_phasor rows only")
         _check_voltage_scale(row, kind, v, value, mag_unit, scale)
+        _check_power_scale(row, kind, v, value, mag_unit, base, size)
         first_out[i] = len(out)
         origin.append(row.where)
         if kind in ("vm", "im"):

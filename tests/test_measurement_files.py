@@ -614,3 +614,25 @@ def test_polar_pair_moments_hold_for_a_large_angle_error(ratio, s_a):
     r = ms.rho[1::2]
     chi = (u * u - 2 * r * u * v + v * v) / (1 - r * r)
     assert abs(chi.mean() - 2) < 0.3, chi.mean()
+
+
+@pytest.mark.parametrize("row, match", [
+    # case30: total load sum |PD + j QD| 221.1 MVA, generators' PMAX 80 + 80 + 50 + 55 + 30 + 40
+    # = 335 MW (by hand from the case file): five times that is 1675 MVA
+    (dict(value=21700.0, sigma=100.0), "21700.0 MW is 2.17e+04 MW/MVAr, 64.8 times"),
+    (dict(value=21.7, sigma=0.1, unit="pu"), "21.7 pu is 2170 MW/MVAr, 6.48 times"),
+    (dict(kind="q_flow", bus=None, from_bus=1, to_bus=2, side="from", value=-1700.0,
+          sigma=1.0, unit="MVAr"), "5.07 times the case's whole load and generation (335 MVA)"),
+])
+def test_powers_of_the_wrong_scale_are_refused(row, match):
+    net = po.load_case("case30")
+    base = dict(kind="p_inj", bus=2, unit="MW")
+    base.update(row)
+    frame = pd.DataFrame([{k: v for k, v in base.items() if v is not None}])
+    with pytest.raises(MeasurementError, match=r"row 0\b.*" + re.escape(match) +
+                       r".*kW given as MW"):
+        read_measurements(frame, net)
+    ok = pd.DataFrame([dict(kind="p_inj", bus=2, value=-1600.0, sigma=1.0, unit="MW"),
+                       dict(kind="p_flow", from_bus=1, to_bus=2, side="from", value=16.0,
+                            sigma=0.1, unit="pu")])
+    np.testing.assert_allclose(read_measurements(ok, net).value, [-16.0, 16.0])
