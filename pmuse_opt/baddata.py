@@ -64,7 +64,6 @@ from .estimate import EstimationResult, estimate
 from .estimator import Estimator
 from .measurements import MeasurementSet, float_or_inf
 from .network import Network
-from .observability import restore_observability
 from .residuals import CRITICAL_TOL, PAIR_TOL, NormalisedResiduals, normalised_residuals
 
 __all__ = ["BadDataRound", "BadDataReport", "NormalisedResiduals", "identify_bad_data",
@@ -543,9 +542,9 @@ def identify_bad_data_series(estimator: Estimator, values, sigma=None, *, alpha:
             else sigma)
         ms = estimator.snapshot(row, sig_t)
         rows = np.flatnonzero(~pd.isna(np.asarray(layout.aligned(row), dtype=object)))
-        if partial and lost[t].any():   # its pseudo rows after the readings
-            ms = restore_observability(net, ms, candidates="all",
-                                       reference=options.get("reference", "auto")).measurements
+        if partial and lost[t].any():   # the series' pseudo rows after the readings
+            extra = estimator.restoring_rows(row)
+            ms = ms if extra is None else MeasurementSet.concat([ms, extra])
         start = "flat" if lost[t].any() else V[t]
         try:
             rep = identify_bad_data(net, ms, alpha=alpha, threshold=threshold,

@@ -66,7 +66,7 @@ from .errors import NotObservableError, PmuseError, SolverError
 from .measurements import SIGMA_MAX, SIGMA_MIN, SQUARED_KINDS, MeasurementSet, float_or_inf
 from .network import Network, _is_number, check_bus_voltages
 from .observability import check_observability as observability_check
-from .observability import observable_by_inertia, restore_observability
+from .observability import _candidate_set, _restoring_rows, observable_by_inertia
 from .residuals import fit_statistic
 from .solvers import (CRITERIA, FRAME_METHODS, METHODS, FrameSolver, SolvePlan, SolveResult,
                       check_solve_arguments, fixed_indices, solve)
@@ -773,6 +773,23 @@ class Estimator:
         return self.layout.replace(value=np.where(keep, vals, self.layout.value),
                                    sigma=sig).subset(keep)
 
+    def restoring_rows(self, values) -> MeasurementSet | None:
+        """The pseudo-measurements ``series(..., partial=True)`` adds to a snapshot's
+        readings (a minimal, critical set at the case's scheduled values; :meth:`_restored`),
+        or None where its missing readings (NaN in ``values``) leave the state determined,
+        or no candidate restores it."""
+        miss = np.isnan(self._checked_values(values))
+        if not miss.any():
+            return None
+        try:
+            sub = self._without(miss, None, True)
+        except NotObservableError:
+            return None
+        if sub._pseudo is None:
+            return None
+        m = len(sub.layout)
+        return sub.layout.subset(np.arange(m - sub._pseudo[0].size, m))
+
     @property
     def settings(self) -> dict:
         """The constructor's keywords but ``net`` and ``layout``: ``Estimator(net, other,
@@ -821,21 +838,25 @@ class Estimator:
         values and sigmas, ``_unobserved`` the undetermined buses' positions."""
         if report is None or report.unobservable_buses.size == 0:
             return None
+        # chosen against the verdict's own null space, which holds the `fixed` coordinates
+        # (restore_observability's own check, without them, had asked for a row per fixed
+        # coordinate more: not critical, so not fitted, and the fit test's dof one more)
         try:
-            r = restore_observability(self.net, self.layout, candidates="all",
-                                      reference="slack" if self._fix else None)
+            added = _restoring_rows(self.net, self.layout, _candidate_set(self.net, "all", 1.0),
+                                    report, reference="slack" if self._fix else None)
         except PmuseError:
             return None
-        if r.added is None or not r.report.observable:
+        if added is None or len(added) != report.deficiency:
             return None
-        sub = Estimator(self.net, r.measurements, **self._settings())
+        sub = Estimator(self.net, MeasurementSet.concat([self.layout, added]),
+                        **self._settings())
         flat = self.net.flat_state()
         try:
             sub._check(sub.model, sub.weights, sub._in_frame(flat) if sub._fix else flat,
                        list(sub._fixed), sub.plan)
         except NotObservableError:
             return None
-        sub._pseudo = (r.added.value, r.added.sigma)
+        sub._pseudo = (added.value, added.sigma)
         sub._unobserved = np.array([self.net.bus_index[int(b)]
                                     for b in report.unobservable_buses], dtype=np.int64)
         return sub

@@ -860,9 +860,9 @@ class MeterSeries:
         Whether the file's time stamps are date-times (:attr:`timestamps`).
     taken : ndarray of float, shape (T, m), optional
         Each reading's own time stamp from the file (seconds, as ``times``); NaN where the
-        reading is missing; a pseudo-measurement's is its held row's.  It differs from
-        ``times`` only where ``period`` aligned the readings; ``Tracker.step(t, v,
-        taken_at=taken[k])`` ages each reading by it.
+        reading is missing; a pseudo-measurement's is the snapshot's own (it is held, not
+        read: not aged).  It differs from ``times`` only where ``period`` aligned the
+        readings; ``Tracker.step(t, v, taken_at=taken[k])`` ages each reading by it.
     """
 
     layout: MeasurementSet
@@ -982,12 +982,16 @@ def _aligned(t: np.ndarray, period: float, origin: float, align: str) -> np.ndar
     """Each time ``t`` moved to the grid ``origin + k period``: the nearest instant
     (``round``, halves up), the first at or after it (``ceil``) or the last at or before it
     (``floor``).  A time on the grid up to rounding (``(t - origin) / period`` within 8 ulps
-    of an integer: ``7 / 30`` over ``1 / 30``) stays where it is, and is the time of every
-    reading aligned to its instant (the earliest such time where they differ in the last
-    bits), so that a stream written at ``k / 30`` comes back as written."""
+    of an integer, and of ``t`` and ``origin`` over ``period``: ``7 / 30`` over ``1 / 30``;
+    ``1000 + 7 / 30`` from ``origin`` 1000, whose difference holds the rounding of ``t``,
+    1.1e-13 s) stays where it is, and is the time of every reading aligned to its instant
+    (the earliest such time where they differ in the last bits), so that a stream written
+    at ``origin + k / 30`` comes back as written."""
     x = (t - origin) / period
     k = np.round(x)
-    on = np.abs(x - k) <= 8.0 * np.spacing(np.maximum(np.abs(x), 1.0))
+    ulps = np.spacing(np.maximum(np.abs(x), 1.0)) + \
+        (np.spacing(np.abs(t)) + np.spacing(abs(origin))) / period
+    on = np.abs(x - k) <= 8.0 * ulps
     move = {"round": lambda v: np.floor(v + 0.5), "ceil": np.ceil, "floor": np.floor}[align]
     k = np.where(on, k, move(x))
     grid, inv = np.unique(k, return_inverse=True)
@@ -1144,6 +1148,8 @@ def read_series(source, net: Network, *, unit: str = "pu", angle_unit: str = "de
         rows = rows[np.argsort(t[rows], kind="stable")]
         last = rows[np.maximum(np.searchsorted(t[rows], times, side="right") - 1, 0)]
         values[:, j], sigma[:, j] = ms.value[last], ms.sigma[last]
-        when[:, j] = taken[last]
+    # held, not read: it holds at every snapshot's own time (Tracker.step must not age a
+    # zero injection, nor refuse one whose row comes after a frame it holds at)
+    when[:, layout.source == "pseudo"] = times[:, None]
     return MeterSeries(layout=layout, values=values, sigma=sigma, times=times, dated=dated,
                        taken=when)

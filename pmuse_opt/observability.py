@@ -736,7 +736,7 @@ def _candidate_set(net, candidates, sigma) -> MeasurementSet:
     np.add.at(q, pos, gen[on, 2])
     vals = {"p_inj": p / net.base_mva, "q_inj": q / net.base_mva, "vm2": bus[r, 7] ** 2}
     recs = [{"kind": k, "bus": int(b), "value": float(vals[k][i]), "sigma": float(sigma),
-             "source": "scada"}
+             "source": "pseudo"}
             for k in names[candidates] for i, b in enumerate(net.bus_ids)]
     return MeasurementSet.from_records(recs)
 
@@ -791,6 +791,22 @@ def restore_observability(net, measurements: MeasurementSet, *, candidates="inje
     if cand.has_phasor and not measurements.has_phasor and reference == "auto":
         raise ObservabilityError("phasor candidates would change the reference of a set "
                                  "without phasors; pass reference=None or other candidates")
+    added = _restoring_rows(net, measurements, cand, before, x0, reference)
+    if added is None:
+        return unchanged
+    restored = MeasurementSet.concat([measurements, added])
+    # a `model` given is the original set's: the restored set has rows more
+    after = {k: v for k, v in check_options.items() if k != "model"}
+    report = check_observability(net, restored, x0=x0, reference=reference, **after)
+    return RestorationResult(measurements=restored, added=added, report=report, before=before)
+
+
+def _restoring_rows(net, measurements: MeasurementSet, cand: MeasurementSet, before,
+                    x0="flat", reference="auto") -> MeasurementSet | None:
+    """restore_observability's choice: the candidates ``cand`` (at most
+    ``before.deficiency`` of them) whose rows span most of ``before``'s null space (its
+    verdict of ``measurements``, also one with coordinates an Estimator fixes: zero rows
+    there), or None where none adds anything."""
     x, fix, _ = _check_inputs(net, measurements, x0, reference)
     free = _free_columns(net, fix)
     Cn = _row_normalised(build_model(net, cand).jacobian(np.append(x, 1.0), free).tocsr())[0]
@@ -803,14 +819,7 @@ def restore_observability(net, measurements: MeasurementSet, *, candidates="inje
     # candidate that adds nothing (relative to the largest, it was taken when none helps)
     ok = int(np.sum(diag > 1e-6))
     chosen = np.sort(piv[:min(ok, d)])
-    if chosen.size == 0:
-        return unchanged
-    added = cand.subset(chosen)
-    restored = MeasurementSet.concat([measurements, added])
-    # a `model` given is the original set's: the restored set has rows more
-    after = {k: v for k, v in check_options.items() if k != "model"}
-    report = check_observability(net, restored, x0=x0, reference=reference, **after)
-    return RestorationResult(measurements=restored, added=added, report=report, before=before)
+    return cand.subset(chosen) if chosen.size else None
 
 
 def rank_deficiency(A, rtol: float = 1e-9) -> int | None:

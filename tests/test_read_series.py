@@ -538,3 +538,82 @@ def test_scada_rows_go_with_the_next_frame_and_are_aged(tmp_path):
         ra = a.step(float(s.times[k]), s.values[k], taken_at=s.taken[k])
         rb = b.step(float(t[k]), frames[k], taken_at=ages[k])
         np.testing.assert_array_equal(ra.V, rb.V)
+
+
+def _pmu_frames(times):
+    """case14's PMU phasors at buses 2, 6, 9 (exact, p.u.) on every time stamp of
+    ``times``: the network and the file's rows."""
+    net = po.load_case("case14")
+    V = po.solve_power_flow(net).V
+    rows = []
+    for b in (2, 6, 9):
+        v = V[net.bus_index[b]]
+        rows += [dict(kind="v_re", bus=b, value=v.real, sigma=0.002, source="pmu"),
+                 dict(kind="v_im", bus=b, value=v.imag, sigma=0.002, source="pmu")]
+    return net, pd.concat([pd.DataFrame(rows).assign(time=t) for t in times],
+                          ignore_index=True)
+
+
+@pytest.mark.parametrize("align", ["ceil", "floor", "round"])
+def test_frames_on_the_grid_stay_with_an_origin_near_them(align):
+    # frames written at origin + k period (50 Hz ISO stamps from 2016-01-01T00:00Z, or
+    # 1000 + k / 30 s) are on the grid up to the rounding of the stamps' seconds (ulp
+    # 2.4e-7 s at 1.45e9 s, 1.1e-13 s at 1000 s), not of (t - origin) / period alone:
+    # ceil / floor had moved a third of them to the next / previous frame, refused as a
+    # meter read twice.  By hand: every frame its own snapshot at its own stamp
+    base = pd.Timestamp("2016-01-01T00:00:00")
+    stamps = [(base + pd.Timedelta(milliseconds=20 * k)).isoformat() for k in range(40)]
+    net, dated = _pmu_frames(stamps)
+    s = po.read_series(dated, net, period=0.02, align=align, origin="2016-01-01T00:00:00")
+    np.testing.assert_array_equal(s.times, 1451606400.0 + np.arange(40) * 0.02)
+    np.testing.assert_array_equal(s.taken, np.broadcast_to(s.times[:, None], s.taken.shape))
+    t = 1000.0 + np.arange(40) / 30.0
+    net, plain = _pmu_frames(t)
+    s = po.read_series(plain, net, period=1 / 30, align=align, origin=1000.0)
+    np.testing.assert_array_equal(s.times, t)
+    np.testing.assert_array_equal(s.values, np.tile(plain["value"].to_numpy()[:6], (40, 1)))
+
+
+def test_a_held_pseudo_measurement_is_not_aged(tmp_path):
+    # zero injections at bus 7 given once, at 0.05 s (they hold before their first row too):
+    # `taken` is each frame's own time there (a zero injection is no reading of the past),
+    # so Tracker.step(taken_at=s.taken[k]) takes every frame (it had refused frame 0 with
+    # `taken_at` 0.05 after t = 0) and equals a Tracker given the SCADA stamps by hand
+    net, V0, lay, ns = _stream_layout()
+    rng = np.random.default_rng(3)
+    from pmuse_opt.measurements import measurement_values
+
+    z7 = (lay.kind[:ns] != "p_inj") & (lay.kind[:ns] != "q_inj") | (lay.bus[:ns] != 7)
+    keep = np.concatenate([z7, np.ones(len(lay) - ns, dtype=bool)])
+    zero = po.MeasurementSet.from_records([dict(kind=k, bus=7, value=0.0, sigma=1e-4,
+                                                source="pseudo") for k in ("p_inj", "q_inj")])
+    lay = po.MeasurementSet.concat([lay.subset(keep), zero])
+    ns = int(np.count_nonzero(z7))
+    n = 8
+    t = np.arange(n) / 30.0
+    frames, ages, rows = [], [], []
+    for k in range(n):
+        z = measurement_values(net, V0, lay.kind, lay.bus, lay.branch, lay.side)
+        z[:-2] += lay.sigma[:-2] * rng.standard_normal(len(lay) - 2)
+        z[-2:] = 0.0   # the file's zero injections
+        taken = np.full(len(lay), t[k])
+        if k % 4:
+            z[:ns] = np.nan
+        else:
+            taken[:ns] = t[k] - rng.uniform(0.001, 0.030, ns)
+        frames.append(z)
+        ages.append(np.where(np.isnan(z), np.nan, taken))
+        present = ~np.isnan(z)
+        present[-2:] = False
+        rows.append(lay.to_frame(net)[present].assign(value=z[present], time=taken[present]))
+    rows.append(zero.to_frame(net).assign(time=0.05))
+    pd.concat(rows, ignore_index=True).to_csv(tmp_path / "stream.csv", index=False)
+    s = po.read_series(tmp_path / "stream.csv", net, period=1 / 30, align="ceil")
+    np.testing.assert_array_equal(s.times, t)
+    np.testing.assert_array_equal(s.values, np.stack(frames))
+    np.testing.assert_array_equal(s.taken, np.stack(ages))
+    a, b = po.Tracker(net, s.layout), po.Tracker(net, lay)
+    for k in range(n):
+        ra = a.step(float(s.times[k]), s.values[k], taken_at=s.taken[k])
+        rb = b.step(float(t[k]), frames[k], taken_at=ages[k])
+        np.testing.assert_array_equal(ra.V, rb.V)

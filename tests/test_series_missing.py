@@ -363,3 +363,85 @@ def test_snapshot_is_the_set_that_estimate_estimates(c14):
     v[3] = np.inf
     with pytest.raises(SolverError, match="`values` must be finite"):
         est.snapshot(v)
+
+
+def _heavy_case30():
+    """case30 and pypower's power flow of its loads (and PV generation) 1.3 times the
+    case's: the pseudo rows' scheduled values (the case's) are not the truth's."""
+    heavy = po.load_case("case30").ppc
+    heavy = {k: (np.array(v, copy=True) if isinstance(v, np.ndarray) else v)
+             for k, v in heavy.items()}
+    heavy["bus"][:, 2:4] *= 1.3        # PD, QD
+    heavy["gen"][1:, 1] *= 1.3         # PG of the PV generators follows the load
+    return po.load_case("case30"), po.solve_power_flow(po.load_case(heavy)).V
+
+
+def test_partial_with_a_fixed_coordinate_of_the_undetermined_bus():
+    # Estimator(fixed=[v_im of bus 26]): the rows left leave one coordinate of bus 26
+    # undetermined, not two, so one pseudo row is the critical set.  Restored without the
+    # fixed coordinate, two were added: not both fitted (chi2 0.011 of exact readings), the
+    # determined buses 1e-6 off pypower's truth, dof one above the redundancy.  By hand:
+    # exact readings of loads 1.3 times the case's (the pseudo rows' scheduled values
+    # wrong) give the truth at the 29 other buses and chi2 0; dof = m - rank of the
+    # central-difference Jacobian at the truth without the slack's v_im and the fixed one
+    net, V = _heavy_case30()
+    N, i26 = net.n_bus, net.bus_index[26]
+    ms = po.synthesize(net, V, "scada", sigma=0.0, record_sigma=SIGMA)
+    out26 = _leaf_outage(net, ms)
+    vals = np.tile(ms.value, (2, 1))
+    vals[1, out26] = np.nan
+    res = Estimator(net, ms, fixed=[N + i26]).series(vals, partial=True)
+    assert res.success[1] and res.unobserved[1] == 1 and np.isnan(res.V[1, i26])
+    keep = net.bus_ids != 26
+    np.testing.assert_allclose(res.V[1, keep], V[keep], rtol=0, atol=1e-8)
+    assert res.chi2[1] < 1e-12
+    rank, free = _jacobian_rank(net, ms.subset(~out26), V, [N + net.slack_index, N + i26])
+    assert free - rank == 1
+    assert int(res.dof[1]) == int(np.count_nonzero(~out26)) - rank
+
+
+def test_partial_where_flat_sees_less_than_the_solution_characterisation():
+    # leaf bus 13 on the lossless branch 12-13 (r = 0) without the P rows that see it (and
+    # bus 12's P injection): at flat the Q rows do not see its angle (dQ/dv_im = 0 on a
+    # lossless line at v_im = 0), at the truth they do (numpy rank of the central-difference
+    # Jacobian 59 of 59), so the rows left determine every bus -- up to the sign of the
+    # line's angle (Q depends on its cosine).  partial=True takes the verdict at flat, as
+    # the -5 of partial=False does: bus 13 NaN, and the pseudo P injection there (the
+    # case's 0.37 p.u., not the truth's) is not critical at the solution, so it is fitted
+    # against the rows: chi2 0.012 of exact readings, bus 12 1.8e-6 off pypower's truth
+    # (1e-3 of its standard deviation at sigma 0.01).  What this asserts is that behaviour.
+    net, V = _heavy_case30()
+    N = net.n_bus
+    ms = po.synthesize(net, V, "scada", sigma=0.0, record_sigma=SIGMA)
+
+    def sees(i, b):
+        if ms.branch[i] >= 0:
+            return b in (int(net.branch[ms.branch[i], 0]), int(net.branch[ms.branch[i], 1]))
+        return int(ms.bus[i]) == b
+    drop = np.array([ms.kind[i] in ("p_inj", "p_flow") and (
+        sees(i, 13) or (ms.kind[i] == "p_inj" and int(ms.bus[i]) == 12))
+        for i in range(len(ms))])
+    assert _jacobian_rank(net, ms.subset(~drop), V, [N + net.slack_index]) == (59, 59)
+    vals = np.tile(ms.value, (2, 1))
+    vals[1, drop] = np.nan
+    res = Estimator(net, ms).series(vals, partial=True)
+    assert res.success[1]
+    fin = ~np.isnan(res.V[1])
+    np.testing.assert_array_equal(net.bus_ids[~fin], [13])
+    off = np.max(np.abs(res.V[1, fin] - V[fin]))
+    assert 1e-7 < off < 1e-5 and 1e-3 < res.chi2[1] < 0.1
+
+
+def test_restoring_rows_are_one_per_undetermined_direction():
+    # case30 without the rows that see leaf bus 26: two directions (|V| and angle there),
+    # two pseudo rows; with bus 26's v_im held (fixed=), one; none for a complete snapshot
+    net = po.load_case("case30")
+    V = po.solve_power_flow(net).V
+    ms = po.synthesize(net, V, "scada", sigma=SIGMA, rng=2)
+    v = ms.value.copy()
+    v[_leaf_outage(net, ms)] = np.nan
+    rows = Estimator(net, ms).restoring_rows(v)
+    assert len(rows) == 2 and set(rows.source) == {"pseudo"}
+    held = Estimator(net, ms, fixed=[net.n_bus + net.bus_index[26]]).restoring_rows(v)
+    assert len(held) == 1
+    assert Estimator(net, ms).restoring_rows(ms.value) is None
