@@ -44,6 +44,10 @@ Sections (each prints a table; seeds differ from the tests'):
    Jacobian at the estimate); the three alternate, ``--repeat`` times (after one warm-up
    run that loads the compiled kernels), medians.  Then
    ``estimate(criterion="lav" | "huber")`` once each on the same set.
+9. ``series``: ``identify_bad_data_series`` on ``--series`` clean case30 SCADA snapshots
+   (sigma 0.01, alpha 0.01): chi-square alarms, snapshots that lose a (good) row, rows
+   removed, per snapshot; and each cleaned snapshot against a plain ``Estimator.series``
+   of the values with the removed rows NaN (max |dV|).
 
 Run:  .venv/bin/python benchmarks/bad_data.py [--sections single,alarm,...] [--trials 50]
 """
@@ -426,11 +430,37 @@ def scale(repeat):
                         "max |dV|", "WLS max |dV|"], rows))
 
 
+def series_clean(T):
+    from pmuse_opt.measurements import measurement_values
+
+    net, pf = _truth("case30")
+    lay = po.synthesize(net, pf.V, "scada", sigma=0.01, rng=0)
+    z = measurement_values(net, pf.V, lay.kind, lay.bus, lay.branch, lay.side)
+    vals = z + lay.sigma * np.random.default_rng(SEED0).standard_normal((T, len(lay)))
+    est = po.Estimator(net, lay)
+    t0 = time.perf_counter()
+    out = po.identify_bad_data_series(est, vals, alpha=0.01)
+    secs = time.perf_counter() - t0
+    plain = est.series(vals)
+    cut = vals.copy()
+    for t, r in enumerate(out.removed):
+        cut[t, r] = np.nan
+    diff = float(np.max(np.abs(est.series(cut).V - out.V)))
+    alarms = int(np.sum(plain.p_value < 0.01))
+    hit = sum(len(r) > 0 for r in out.removed)
+    rows = sum(len(r) for r in out.removed)
+    print(format_table(["snapshots", "alarms", "per snapshot", "snapshots losing a row",
+                        "per snapshot", "rows removed", "vs series of the cut values",
+                        "seconds"],
+                       [[T, alarms, f"{alarms / T:.2e}", hit, f"{hit / T:.1e}", rows,
+                         f"{diff:.1e}", f"{secs:.1f}"]]))
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sections",
                     default="single,alarm,robust,interacting,lav-speed,huber-speed,pandapower,"
-                            "wrong-zi,scale")
+                            "wrong-zi,scale,series")
     ap.add_argument("--trials", type=int, default=50)
     ap.add_argument("--seeds", type=int, default=200)
     ap.add_argument("--robust-seeds", type=int, default=50)
@@ -440,6 +470,7 @@ def main(argv=None):
     ap.add_argument("--pp-mem-gb", type=float, default=10.0,
                     help="address space pandapower may add (GB) before MemoryError")
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--series", type=int, default=10000, help="clean snapshots (series)")
     a = ap.parse_args(argv)
     print(machine_line())
     secs = a.sections.split(",")
@@ -462,6 +493,8 @@ def main(argv=None):
         print("\n## a wrong zero injection"); wrong_zero_injection(a.trials)
     if "scale" in secs:
         print("\n## scale"); scale(a.repeat)
+    if "series" in secs:
+        print("\n## identify_bad_data_series on clean snapshots"); series_clean(a.series)
 
 
 if __name__ == "__main__":

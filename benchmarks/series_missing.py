@@ -11,7 +11,9 @@ each case, estimated by one ``Estimator`` with ``x0="warm"``:
 
 Per repeat the three run in turn (alternating); medians over ``--repeat`` repeats of the
 whole call over T, and the ratio to ``complete``.  Then ``read_series`` of a CSV of
-``--read-stamps`` time stamps of each case's full SCADA: seconds and rows per second.  Checked: every snapshot converged, and
+``--read-stamps`` time stamps of each case's full SCADA (a row per reading) against
+``read_wide`` of the same readings (a meter table and a column per meter), alternating:
+seconds and readings per second.  Checked: every snapshot converged, and
 the missing snapshots against a one-shot ``estimate`` of the rows left from the same start
 (flat: max |dV|, the contract 1e-8) in the first repeat.
 
@@ -85,8 +87,9 @@ def bench_case(case: str, T: int, k: int, repeat: int):
 
 
 def bench_read(case: str, T: int, repeat: int):
-    """``read_series`` of a CSV of ``T`` time stamps of ``case``'s full SCADA (per unit):
-    rows, seconds (median), rows per second."""
+    """``read_series`` of a CSV of ``T`` time stamps of ``case``'s full SCADA (per unit, a
+    row per reading) and ``read_wide`` of the same readings as a meter table and a table
+    of a column per meter, alternating: readings, seconds (median), readings per second."""
     import tempfile
 
     import pandas as pd
@@ -94,14 +97,60 @@ def bench_read(case: str, T: int, repeat: int):
     net = po.load_case(case)
     V = po.solve_power_flow(net).V
     frame = po.synthesize(net, V, "scada", sigma=SIGMA, rng=0).to_frame(net)
+    names = [f"m{i}" for i in range(len(frame))]
+    rng = np.random.default_rng(1)
+    vals = frame["value"].to_numpy(dtype=float)[None, :] * (1.0 + 0.001 * rng.standard_normal(
+        (T, len(frame))))
     with tempfile.TemporaryDirectory() as tmp:
         path = os.path.join(tmp, "series.csv")
-        pd.concat([frame.assign(time=float(t)) for t in range(T)],
+        pd.concat([frame.assign(value=vals[t], time=float(t)) for t in range(T)],
                   ignore_index=True).to_csv(path, index=False)
-        secs = [timed(lambda: po.read_series(path, net))[1] for _ in range(repeat)]
+        meters, history = os.path.join(tmp, "meters.csv"), os.path.join(tmp, "history.csv")
+        frame.drop(columns=["value", "time"]).assign(name=names).to_csv(meters, index=False)
+        wide = pd.DataFrame(vals, columns=names)
+        wide.insert(0, "time", np.arange(T, dtype=float))
+        wide.to_csv(history, index=False)
+        long_s, wide_s = [], []
+        for _ in range(repeat):
+            a, ta = timed(lambda: po.read_series(path, net))
+            b, tb = timed(lambda: po.read_wide(meters, history, net))
+            long_s.append(ta)
+            wide_s.append(tb)
+        same = float(np.max(np.abs(a.values - b.values)))
+    readings = T * len(frame)
+    out = []
+    for name, secs in (("read_series (a row per reading)", long_s),
+                       ("read_wide (a column per meter)", wide_s)):
+        med = statistics.median(secs)
+        out.append([case, name, T, readings, f"{med:.2f}", f"{readings / med:,.0f}",
+                    f"{same:.1e}"])
+    return out
+
+
+def bench_read_wide(case: str, T: int, repeat: int):
+    """``read_wide`` alone of ``T`` time stamps (a historian's export is long): readings,
+    seconds (median), readings per second."""
+    import tempfile
+
+    import pandas as pd
+
+    net = po.load_case(case)
+    frame = po.synthesize(net, po.solve_power_flow(net).V, "scada", sigma=SIGMA,
+                          rng=0).to_frame(net)
+    names = [f"m{i}" for i in range(len(frame))]
+    rng = np.random.default_rng(1)
+    with tempfile.TemporaryDirectory() as tmp:
+        meters, history = os.path.join(tmp, "meters.csv"), os.path.join(tmp, "history.csv")
+        frame.drop(columns=["value", "time"]).assign(name=names).to_csv(meters, index=False)
+        wide = pd.DataFrame(frame["value"].to_numpy(dtype=float)[None, :] * (
+            1.0 + 0.001 * rng.standard_normal((T, len(frame)))), columns=names)
+        wide.insert(0, "time", np.arange(T, dtype=float))
+        wide.to_csv(history, index=False)
+        secs = [timed(lambda: po.read_wide(meters, history, net))[1] for _ in range(repeat)]
     med = statistics.median(secs)
-    rows = T * len(frame)
-    return [case, T, rows, f"{med:.2f}", f"{rows / med:,.0f}"]
+    readings = T * len(frame)
+    return [case, "read_wide (a column per meter)", T, readings, f"{med:.2f}",
+            f"{readings / med:,.0f}", "-"]
 
 
 def main(argv=None) -> int:
@@ -112,6 +161,8 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--read-stamps", type=int, default=20,
                     help="time stamps of the read_series timing")
+    ap.add_argument("--wide-stamps", type=int, default=200,
+                    help="time stamps of read_wide timed alone")
     args = ap.parse_args(argv)
     print(machine_line())
     print(f"{args.snapshots} snapshots, {args.missing} reading(s) missing per snapshot, "
@@ -121,10 +172,15 @@ def main(argv=None) -> int:
         rows += bench_case(case, args.snapshots, args.missing, args.repeat)
     print(format_table(["case", "meters", "series", "ms/snapshot", "vs complete",
                         "all converged", "vs one-shot (flat)"], rows))
-    print(f"\nread_series of a CSV (full SCADA, {args.read_stamps} time stamps, median of "
-          f"{args.repeat}):\n")
-    print(format_table(["case", "time stamps", "rows", "seconds", "rows per second"],
-                       [bench_read(c, args.read_stamps, args.repeat) for c in args.cases]))
+    print(f"\nReading CSV files (full SCADA, {args.read_stamps} time stamps, median of "
+          f"{args.repeat} alternating; `same`: the largest difference of the two readers' "
+          f"values):\n")
+    print(format_table(["case", "reader", "time stamps", "readings", "seconds",
+                        "readings per second", "same"],
+                       [r for c in args.cases for r in bench_read(c, args.read_stamps,
+                                                                   args.repeat)]
+                       + [bench_read_wide(c, args.wide_stamps, args.repeat)
+                          for c in args.cases]))
     return 0
 
 

@@ -9,7 +9,7 @@ from .errors import (BadDataError, CaseError, MeasurementError, ModelError, Moni
                      ScenarioError, SolverError, SweepError)
 from .network import Network, PowerFlowResult, available_cases, load_case, solve_power_flow
 from .measurements import KINDS, MeasurementSet, Plan, synthesize
-from .measurement_files import MeterSeries, read_measurements, read_series
+from .measurement_files import MeterSeries, read_measurements, read_series, read_wide
 from .quadratic import QuadraticModel
 from .build import build_model, model_targets, state_to_voltage, voltage_to_state
 from .solvers import CRITERIA, METHODS, SolveResult, solve
@@ -34,7 +34,7 @@ __all__ = [
     "BadDataError", "SweepError",
     "Network", "PowerFlowResult", "available_cases", "load_case", "solve_power_flow",
     "KINDS", "MeasurementSet", "Plan", "synthesize", "read_measurements", "read_series",
-    "MeterSeries", "plot_network", "plot_series",
+    "read_wide", "MeterSeries", "plot_network", "plot_series",
     "QuadraticModel", "build_model", "model_targets", "state_to_voltage", "voltage_to_state",
     "METHODS", "CRITERIA", "SolveResult", "solve", "EstimationResult", "estimate",
     "Estimator", "SeriesResult",

@@ -476,8 +476,12 @@ def identify_bad_data_series(estimator: Estimator, values, sigma=None, *, alpha:
     estimate, with the Estimator's method and settings: the largest normalised residual
     over ``max(threshold, Phi^{-1}(1 - alpha / (2 m')))`` is removed and the snapshot
     re-estimated until none is.  A clean snapshot is screened only by its chi-square test,
-    so with probability ``alpha`` it goes through the rounds, which then remove a good
-    reading with probability below ``alpha`` again (the Bonferroni bound).  A snapshot
+    so with probability ``alpha`` it goes through the rounds.  The Bonferroni bound holds
+    unconditionally, not given the alarm: the largest normalised residual grows with ``J``,
+    so an alarmed clean snapshot loses a good reading more often than ``alpha`` (case30,
+    SCADA, ``alpha`` 0.01: 8 of 106 alarms in 10 000 clean snapshots, 8e-4 per snapshot:
+    below ``alpha``, about 8 ``alpha**2``; ``benchmarks/bad_data.py --sections series``).
+    A snapshot
     estimated with ``partial=True`` is screened with its restoring pseudo-measurements
     (:func:`~pmuse_opt.observability.restore_observability`, critical: never removed) and
     keeps ``V`` NaN where it had it.

@@ -165,11 +165,19 @@ def _cmd_series(args) -> int:
         period = None if period is None else float(period)   # seconds
     except ValueError:
         pass   # a duration text ("2s"), read_series parses it or names it
-    s = po.read_series(args.measurements, net,
-                       repeated="keep" if args.keep_repeated else "refuse", period=period,
-                       **({} if args.align == "round" else {"align": args.align}))
+    if args.readings is not None:   # a historian's export: meters, then their readings
+        if period is not None or args.align != "round" or args.keep_repeated:
+            raise po.PmuseError("--period, --align and --keep-repeated read a file of a row "
+                                "per reading; with --readings each row is one time stamp")
+        s = po.read_wide(args.measurements, args.readings, net)
+    else:
+        s = po.read_series(args.measurements, net,
+                           repeated="keep" if args.keep_repeated else "refuse",
+                           period=period,
+                           **({} if args.align == "round" else {"align": args.align}))
     gaps = int(np.count_nonzero(np.isnan(s.values)))
-    print(f"read {len(s)} time stamps x {len(s.layout)} meters from {args.measurements} "
+    print(f"read {len(s)} time stamps x {len(s.layout)} meters from {args.measurements}"
+          f"{'' if args.readings is None else ' and ' + args.readings} "
           f"({gaps} readings missing)")
     est = po.Estimator(net, s.layout, method=args.method, max_iter=args.max_iter)
     kw = dict(x0="flat" if args.flat else "warm", progress=args.progress,
@@ -462,6 +470,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="CSV or Parquet file in physical units with a `time` column")
     t.add_argument("--keep-repeated", action="store_true",
                    help="take two rows equal in every column as two meters")
+    t.add_argument("--readings", default=None, metavar="FILE",
+                   help="a historian's export: --measurements is then the meter table "
+                   "(with a `name` per meter) and FILE a row per time stamp, a column per "
+                   "meter (pmuse_opt.read_wide)")
     t.add_argument("--period", default=None, metavar="SECONDS",
                    help="align every reading to a grid of this spacing first (seconds, or "
                    "a duration such as 2s or 100ms): readings of one scan that arrive a few "

@@ -112,7 +112,8 @@ from .errors import MeasurementError
 from .measurements import BRANCH_KINDS, BUS_KINDS, SOURCES, MeasurementSet
 from .network import Network
 
-__all__ = ["read_measurements", "read_series", "MeterSeries", "FILE_KINDS", "COLUMNS"]
+__all__ = ["read_measurements", "read_series", "read_wide", "MeterSeries", "FILE_KINDS",
+           "COLUMNS"]
 
 #: Kinds a file may hold: the physical ones and the model's own.
 FILE_KINDS = ("p_inj", "q_inj", "p_flow", "q_flow", "vm", "im", "v_phasor", "i_phasor",
@@ -472,6 +473,18 @@ def _units(row, kind, unit, angle_unit):
     return mag, ang
 
 
+def _polar_pq(v, s, sa):
+    """The variances ``(p, q)`` of a polar phasor's Cartesian error along and across it
+    (:func:`_read`'s comment), for numbers or arrays: ``x = sa^2``,
+    ``p = s^2 (1 + e^-2x) / 2 + v^2 ((1 - e^-x)^2 / 2 + (1 - e^-x/2)^2)``,
+    ``q = (v^2 + s^2) (1 - e^-2x) / 2``."""
+    x = sa * sa
+    g1, g2, h = -np.expm1(-x), -np.expm1(-2.0 * x), -np.expm1(-0.5 * x)
+    p = s * s * (1.0 - 0.5 * g2) + v * v * (0.5 * g1 * g1 + h * h)
+    q = (v * v + s * s) * 0.5 * g2
+    return p, q
+
+
 def _case_mva(net: Network) -> float:
     """The case's whole size in MVA: the largest of its total load ``sum |PD + j QD|`` and
     its in-service generators' total ``sum max(PMAX, |PG + j QG|)``; 0 where it has
@@ -593,9 +606,11 @@ def read_measurements(source, net: Network, *, unit: str = "pu", angle_unit: str
 
 
 def _read(source, net, unit, angle_unit, correlated, repeated, *,
-          series: bool = False) -> tuple[MeasurementSet, bool]:
+          series: bool = False, conv: dict | None = None) -> tuple[MeasurementSet, bool]:
     """:func:`read_measurements`, and whether its time stamps are date-times; with
-    ``series`` (:func:`read_series`) a row without a time stamp is refused, naming it."""
+    ``series`` (:func:`read_series`) a row without a time stamp is refused, naming it.
+    ``source`` may be :func:`_load`'s ``(frame, fname, line0)``; ``conv`` gets, per file
+    row, ``(scale, magnitude unit, angle unit, its first record)`` (:func:`read_wide`)."""
     if not isinstance(net, Network):
         raise MeasurementError(f"`net` must be a Network (see load_case); got "
                                f"{type(net).__name__}")
@@ -608,7 +623,7 @@ def _read(source, net, unit, angle_unit, correlated, repeated, *,
         raise MeasurementError(f"`correlated` must be True or False; got {correlated!r}")
     if not (isinstance(repeated, str) and repeated in ("refuse", "keep")):
         raise MeasurementError(f"`repeated` must be 'refuse' or 'keep'; got {repeated!r}")
-    frame, fname, line0 = _load(source)
+    frame, fname, line0 = source if isinstance(source, tuple) else _load(source)
     frame = _partners_by_label(_check_columns(frame, fname))
     where = _where(fname)
     for col in ("kind", "value", "sigma"):
@@ -759,14 +774,13 @@ def _read(source, net, unit, angle_unit, correlated, repeated, *,
             # x = sa^2: m (1 - cos e_a) ~ m e_a^2 / 2 and its mean (the bias of m cos e_a), which
             # outgrow s^2 where v sa^2 is not small beside s (0.1 rad at s = 0.001 v);
             # across it q = (v^2 + s^2) (1 - e^-2x) / 2 (the linearised v^2 sa^2 plus e_m e_a's)
-            x = sa * sa
-            g1, g2, h = -math.expm1(-x), -math.expm1(-2.0 * x), -math.expm1(-0.5 * x)
-            p = s * s * (1.0 - 0.5 * g2) + v * v * (0.5 * g1 * g1 + h * h)
-            q = (v * v + s * s) * 0.5 * g2
+            p, q = _polar_pq(v, s, sa)
             c11 = ca * ca * p + sn * sn * q
             c22 = sn * sn * p + ca * ca * q
             c12 = ca * sn * (p - q)
             first_out[i] = len(out)
+            if conv is not None:
+                conv[i] = (scale, mag_unit, ang_unit, len(out))
             origin += [row.where, row.where]
             out.append(dict(rec, kind=re_kind, value=v * ca, sigma=math.sqrt(c11)))
             second = dict(rec, kind=im_kind, value=v * sn, sigma=math.sqrt(c22))
@@ -789,6 +803,8 @@ def _read(source, net, unit, angle_unit, correlated, repeated, *,
         _check_voltage_scale(row, kind, v, value, mag_unit, scale)
         _check_power_scale(row, kind, v, value, mag_unit, base, size)
         first_out[i] = len(out)
+        if conv is not None:
+            conv[i] = (scale, mag_unit, ang_unit, len(out))
         origin.append(row.where)
         if kind in ("vm", "im"):
             out.append(dict(rec, kind="vm2" if kind == "vm" else "im2", value=v * v,
@@ -1153,3 +1169,260 @@ def read_series(source, net: Network, *, unit: str = "pu", angle_unit: str = "de
     when[:, layout.source == "pseudo"] = times[:, None]
     return MeterSeries(layout=layout, values=values, sigma=sigma, times=times, dated=dated,
                        taken=when)
+
+
+# ---------------------------------------------------------------------- wide tables
+#: columns of :func:`read_wide`'s meter table beyond the schema's
+WIDE_NAME_COLUMNS = ("name", "angle_name")
+
+
+def _wide_meters(frame, fname):
+    """The meter table of :func:`read_wide`: its ``name`` (and ``angle_name``) columns
+    apart, the rest as read_measurements' schema without ``value``, ``angle``, ``time``."""
+    cols = [c.strip() if isinstance(c, str) else c for c in frame.columns]
+    frame = frame.copy(deep=False)
+    frame.columns = cols
+    where = _where(fname)
+    if "name" not in cols:
+        raise MeasurementError(f"{where} has no column `name` (required: the column of the "
+                               f"readings table that holds each meter's readings)")
+    held = [c for c in ("value", "angle", "time") if c in cols]
+    if held:
+        raise MeasurementError(f"{where} has column(s) {held}: the readings go in the "
+                               f"readings table, one column per meter (`name`)")
+    names = []
+    kinds = frame["kind"].tolist() if "kind" in cols else [None] * len(frame)
+    angle_names = frame["angle_name"].tolist() if "angle_name" in cols else [None] * len(frame)
+    for i, (n, a, k) in enumerate(zip(frame["name"].tolist(), angle_names, kinds)):
+        row = _Row({"name": n, "angle_name": a}, i, fname, None)
+        names.append(row.text("name"))
+        phasor = isinstance(k, str) and k.strip() in ("v_phasor", "i_phasor")
+        if phasor:
+            names.append(row.text("angle_name"))
+        elif row.has("angle_name"):
+            row.fail("`angle_name` belongs to v_phasor/i_phasor rows only")
+    dup = [n for n, c in Counter(names).items() if c > 1]
+    if dup:
+        raise MeasurementError(f"{where}: the reading column {dup[0]!r} is named twice (each "
+                               f"meter reads its own column)")
+    return frame.drop(columns=[c for c in WIDE_NAME_COLUMNS if c in cols]), frame
+
+
+def _wide_column(rframe, col, rname, rline0) -> np.ndarray:
+    """Column ``col`` of the readings table as floats, NaN where blank; a cell that is not
+    a number (a historian's 'Bad Input' text) or not finite is refused, naming it."""
+    raw = rframe[col]
+    num = pd.to_numeric(raw, errors="coerce").to_numpy(dtype=float, na_value=np.nan)
+    blank = raw.isna().to_numpy() | raw.map(lambda v: isinstance(v, str) and not v.strip()) \
+        .to_numpy(dtype=bool)
+    bad = np.flatnonzero((np.isnan(num) & ~blank) | np.isinf(num))
+    if bad.size:
+        k = int(bad[0])
+        _Row({}, k, rname, rline0).fail(
+            f"column {col!r} holds {raw.iloc[k]!r}, not a reading: give a number, or leave "
+            f"the cell blank (a missing reading)")
+    return num
+
+
+def _wide_columns(rframe, cols, rname, rline0) -> np.ndarray:
+    """Columns ``cols`` of the readings table as a float array (rows x cols): numeric
+    columns at once, the others (text cells) each through :func:`_wide_column`."""
+    if not cols:
+        return np.empty((len(rframe), 0))
+    block = rframe[cols]
+    numeric = np.array([pd.api.types.is_numeric_dtype(t) and not pd.api.types.is_bool_dtype(t)
+                        for t in block.dtypes])
+    out = np.empty((len(rframe), len(cols)))
+    if numeric.any():
+        out[:, numeric] = block.loc[:, numeric].to_numpy(dtype=float, na_value=np.nan)
+        inf = np.argwhere(np.isinf(out))
+        if inf.size:
+            k, j = inf[0]
+            _Row({}, int(k), rname, rline0).fail(
+                f"column {cols[j]!r} holds {out[k, j]}, not a reading: give a finite "
+                f"number, or leave the cell blank (a missing reading)")
+    for j in np.flatnonzero(~numeric):
+        out[:, j] = _wide_column(rframe, cols[j], rname, rline0)
+    return out
+
+
+def read_wide(meters, readings, net: Network, *, unit: str = "pu", angle_unit: str = "deg",
+              correlated: bool = True) -> MeterSeries:
+    r"""Read a historian's export: a table of meters, and a table of their readings with one
+    row per time stamp and one column per meter, into the :class:`MeterSeries` that
+    :meth:`Estimator.series` takes.
+
+    ``meters`` has :func:`read_measurements`' schema (the place, ``unit``, ``sigma``,
+    ``sigma_angle``, ``source``, ``partner`` / ``rho``) without ``value``, ``angle`` and
+    ``time``, plus ``name``: the column of ``readings`` with the meter's readings (a
+    phasor's magnitudes; its angles in the column ``angle_name``).  ``readings`` has
+    ``time`` (seconds or ISO 8601 date-times, as :func:`read_series` reads them, each once)
+    and those columns; a blank or NaN cell is a missing reading (a phasor's magnitude and
+    angle are both given or both missing), a text cell is refused, naming it.  Usage::
+
+        s = po.read_wide("meters.csv", "history.csv", net)
+        out = po.Estimator(net, s.layout).series(s.values, s.sigma)
+
+    Each meter's first reading is read as a row of :func:`read_measurements` (the checks
+    of the place, the unit and the value), and every reading is converted as that row is
+    (MW over the base MVA, ``|V|`` in kV squared over the base kV squared with the sigma
+    ``2 |v| sigma``, a polar phasor's Cartesian pair with the covariance of
+    :func:`read_measurements`, its ``rho`` the first reading's in the layout) and checked
+    for its scale (:data:`VM_MAX`, :data:`VM_MIN_KV`, :data:`POWER_MAX`, a magnitude > 0,
+    an angle within one turn), column by column: no Python loop over the readings.  The
+    layout has the meters in the table's order (a phasor as its two rows).
+
+    Returns
+    -------
+    MeterSeries
+
+    Raises
+    ------
+    MeasurementError
+        A meter or a reading :func:`read_measurements` would refuse, a column of
+        ``readings`` that is no meter's (or a meter's that is missing), a time stamp given
+        twice or blank, a meter without a reading, named.
+    """
+    if not isinstance(net, Network):
+        raise MeasurementError(f"`net` must be a Network (see load_case); got "
+                               f"{type(net).__name__}")
+    mframe, mname, mline0 = _load(meters)
+    rframe, rname, rline0 = _load(readings)
+    schema, named = _wide_meters(mframe, mname)
+    rwhere = _where(rname)
+    rcols = [c.strip() if isinstance(c, str) else c for c in rframe.columns]
+    rframe = rframe.copy(deep=False)
+    rframe.columns = rcols
+    if "time" not in rcols:
+        raise MeasurementError(f"{rwhere} has no column `time` (required)")
+    if len(rframe) == 0:
+        raise MeasurementError(f"{rwhere} holds no time stamp")
+    kinds = [k.strip() if isinstance(k, str) else k for k in
+             (schema["kind"].tolist() if "kind" in schema.columns else [None] * len(schema))]
+    phasor = np.array([k in ("v_phasor", "i_phasor") for k in kinds])
+    mag_col = [str(n).strip() for n in named["name"].tolist()]
+    ang_col = [str(a).strip() if ph else None for a, ph in zip(
+        named["angle_name"].tolist() if "angle_name" in named.columns else [None] * len(named),
+        phasor)]
+    wanted = set(mag_col) | {a for a in ang_col if a is not None}
+    extra = [c for c in rcols if c != "time" and c not in wanted]
+    if extra:
+        raise MeasurementError(f"{rwhere} has column(s) {extra[:5]} that no meter of "
+                               f"{_where(mname)} names (`name`, `angle_name`): drop them")
+    lacking = [c for c in mag_col + [a for a in ang_col if a] if c not in rcols]
+    if lacking:
+        raise MeasurementError(f"{rwhere} has no column {lacking[0]!r} (a meter's readings)")
+    # the time stamps: each row's, once
+    clock: list = []
+    times = np.array([_time(_Row({"time": v}, k, rname, rline0), clock)
+                      for k, v in enumerate(rframe["time"].tolist())])
+    dated = bool(clock and clock[0][1])
+    blank = np.flatnonzero(~np.isfinite(times))
+    if blank.size:
+        _Row({}, int(blank[0]), rname, rline0).fail("`time` is empty; every row is a time stamp")
+    order = np.argsort(times, kind="stable")
+    same = np.flatnonzero(np.diff(times[order]) == 0)
+    if same.size:
+        a, b = int(order[same[0]]), int(order[same[0] + 1])
+        _Row({}, b, rname, rline0).fail(
+            f"`time` {time_text(times[b])} is row {a}'s too: one row per time stamp")
+    # every meter's readings, in time order; a phasor's two columns together
+    raw = _wide_columns(rframe, mag_col, rname, rline0)[order]
+    ang = dict(zip(np.flatnonzero(phasor), _wide_columns(
+        rframe, [ang_col[j] for j in np.flatnonzero(phasor)], rname, rline0)[order].T))
+    T, n = raw.shape
+    for j, a in ang.items():
+        half = np.flatnonzero(np.isnan(a) != np.isnan(raw[:, j]))
+        if half.size:
+            k = int(order[half[0]])
+            _Row({}, k, rname, rline0).fail(
+                f"the phasor of columns {mag_col[j]!r} / {ang_col[j]!r} has only "
+                f"{'its angle' if np.isnan(raw[half[0], j]) else 'its magnitude'}: give "
+                f"both, or leave both blank")
+    present = ~np.isnan(raw)
+    none = np.flatnonzero(~present.any(axis=0))
+    if none.size:
+        raise MeasurementError(f"the meter of column {mag_col[int(none[0])]!r} has no reading "
+                               f"in {rwhere}")
+    first = np.argmax(present, axis=0)   # each meter's first reading
+    cols = np.arange(n)
+    long = schema.copy(deep=False)
+    long["value"] = raw[first, cols]
+    if phasor.any():
+        long["angle"] = [ang[j][first[j]] if phasor[j] else np.nan for j in range(n)]
+    conv: dict = {}
+    try:
+        layout, _ = _read((long, mname, mline0), net, unit, angle_unit, correlated, "keep",
+                          conv=conv)
+    except MeasurementError as exc:   # a value is a reading: say which
+        m = re.match(r"row (\d+)\b", str(exc))
+        if m is None or int(m.group(1)) >= n:
+            raise
+        j = int(m.group(1))
+        k = int(order[first[j]])
+        raise MeasurementError(f"{exc} (the meter's first reading: row {k} of "
+                               f"{rwhere}, column {mag_col[j]!r})") from None
+    values = np.full((T, len(layout)), np.nan)
+    sigma = np.broadcast_to(layout.sigma, (T, len(layout))).copy()
+    base, size = float(net.base_mva), _case_mva(net)
+    scale = np.array([conv[j][0] for j in range(n)])
+    mag_unit = np.array([conv[j][1] for j in range(n)])
+    deg = np.array([conv[j][2] == "deg" for j in range(n)])
+    r = np.array([conv[j][3] for j in range(n)])
+    kinds = np.array(kinds)
+    v = raw / scale                                   # per unit, NaN where missing
+    s = schema["sigma"].to_numpy(dtype=float) / scale
+
+    def fail(bad, msg):   # the first bad reading (time order), named by its row and column
+        k, j = np.argwhere(bad)[0]
+        _Row({}, int(order[k]), rname, rline0).fail(f"column {mag_col[j]!r}: {msg}")
+
+    def of(*names):
+        return np.isin(kinds, names)[None, :]
+
+    size_v = np.where(of("vm2"), np.sqrt(np.abs(v)), np.abs(v))
+    with np.errstate(invalid="ignore"):
+        checks = (
+            (of("vm", "vm2", "v_phasor", "v_re", "v_im") & (size_v > VM_MAX),
+             f"a voltage above {VM_MAX:g} p.u.: is the unit right?"),
+            (of("vm", "v_phasor") & (mag_unit == "kV")[None, :] & (size_v < VM_MIN_KV),
+             f"a reading in kV below {VM_MIN_KV:g} of the bus's base kV: a per-unit value "
+             f"(unit = 'pu')?"),
+            (of("p_inj", "q_inj", "p_flow", "q_flow") & (size > 0)
+             & (np.abs(v) * base > POWER_MAX * size),
+             f"a power above {POWER_MAX:g} times the case's whole load and generation "
+             f"({size:.6g} MVA): is the unit right (kW given as MW, MW labelled pu)?"),
+            (of("vm2", "im2") & (v < 0), "a magnitude must be >= 0"),
+            (of("vm", "im", "v_phasor", "i_phasor") & (v <= 0), "a magnitude must be positive"),
+        )
+    for bad, msg in checks:
+        if bad.any():
+            fail(bad, msg)
+    lin = ~np.isin(kinds, ("vm", "im", "v_phasor", "i_phasor"))
+    values[:, r[lin]], sigma[:, r[lin]] = v[:, lin], np.broadcast_to(s[lin], (T, lin.sum()))
+    sq = np.isin(kinds, ("vm", "im"))
+    values[:, r[sq]], sigma[:, r[sq]] = v[:, sq] ** 2, 2.0 * v[:, sq] * s[sq]
+    ph = np.flatnonzero(phasor)
+    if ph.size:
+        a = np.stack([ang[j] for j in ph], axis=1)
+        turn = np.where(deg[ph], 360.0, 2.0 * math.pi)
+        over = np.zeros((T, n), dtype=bool)
+        with np.errstate(invalid="ignore"):
+            over[:, ph] = np.abs(a) > turn
+        if over.any():
+            fail(over, "an angle of more than one turn: is the unit right?")
+        sa = schema["sigma_angle"].to_numpy(dtype=float)[ph]
+        a = np.where(deg[ph], np.deg2rad(a), a)
+        sa = np.where(deg[ph], np.deg2rad(sa), sa)
+        vp, sp = v[:, ph], s[ph]
+        p, q = _polar_pq(vp, sp, sa)
+        ca, sn = np.cos(a), np.sin(a)
+        values[:, r[ph]], values[:, r[ph] + 1] = vp * ca, vp * sn
+        sigma[:, r[ph]] = np.sqrt(ca * ca * p + sn * sn * q)
+        sigma[:, r[ph] + 1] = np.sqrt(sn * sn * p + ca * ca * q)
+    missing = np.isnan(values)
+    sigma[missing] = np.broadcast_to(layout.sigma, (T, len(layout)))[missing]
+    times = times[order]
+    taken = np.where(np.isnan(values), np.nan, times[:, None])
+    return MeterSeries(layout=layout, values=values, sigma=sigma, times=times, dated=dated,
+                       taken=taken)
