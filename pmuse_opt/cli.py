@@ -233,7 +233,7 @@ def _cmd_series(args) -> int:
         import matplotlib
 
         matplotlib.use("Agg")
-        fig = po.plot_series(out, times=times)
+        fig = po.plot_series(out, times=times, deviation=args.deviation)
         fig.savefig(args.plot, dpi=120)
         print(f"wrote {args.plot}")
     return 0 if ok == len(out) else 1
@@ -492,6 +492,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--branches", default=None, metavar="FILE.parquet",
                    help="write the branch flows of every snapshot (MW, MVAr, kA; "
                    "SeriesResult.branch_frame)")
+    t.add_argument("--deviation", action="store_true",
+                   help="with --plot: each bus about its own median over the series")
     t.add_argument("--partial", action="store_true",
                    help="estimate a snapshot whose missing readings leave some buses "
                    "undetermined at the others (those buses NaN), not status -5 for all")

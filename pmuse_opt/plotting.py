@@ -380,7 +380,7 @@ SERIES_LINES_MAX = 12
 
 
 def plot_series(series, *, quantity: str = "vm", times=None, buses=None, ax=None,
-                alpha: float | None = 1e-3):
+                alpha: float | None = 1e-3, deviation: bool = False):
     """Draw a time series of estimates (:meth:`Estimator.series`) over time.
 
     Up to :data:`SERIES_LINES_MAX` buses are lines, one per bus; more are a heat map (a
@@ -389,7 +389,11 @@ def plot_series(series, *, quantity: str = "vm", times=None, buses=None, ax=None
     observable without its missing readings, status -5) is left blank and shaded, and
     counted in the title; one that fits badly (:attr:`SeriesResult.p_value` below
     ``alpha``: a gross error or a unit mistake) is drawn, hatched in red, counted, and
-    left out of the heat map's colour range, which it would take over.
+    left out of the heat map's colour range, which it would take over.  A snapshot
+    cleaned of gross errors (:func:`pmuse_opt.identify_bad_data_series`, ``removed``) has a
+    red triangle above it.  With ``deviation`` each bus is drawn as its difference from its
+    own median over the series (a diverging colour map centred at 0): the motion over the
+    day, which the buses' own levels (0.94-1.05 p.u.) hide in a heat map.
 
     Parameters
     ----------
@@ -406,6 +410,8 @@ def plot_series(series, *, quantity: str = "vm", times=None, buses=None, ax=None
     alpha : float or None
         The fit test's level below which a snapshot is marked as fitting badly (None: no
         marking).
+    deviation : bool
+        Draw ``value - median over the snapshots with an estimate`` per bus.
 
     Returns
     -------
@@ -430,6 +436,8 @@ def plot_series(series, *, quantity: str = "vm", times=None, buses=None, ax=None
         raise PlotError(f"`alpha` must be a level in (0, 1) or None; got {alpha!r:.60}")
     if not (isinstance(quantity, str) and quantity in ("vm", "va")):
         raise PlotError(f"`quantity` must be 'vm' or 'va'; got {quantity!r}")
+    if not isinstance(deviation, (bool, np.bool_)):
+        raise PlotError(f"`deviation` must be True or False; got {deviation!r:.60}")
     if ax is not None and not isinstance(ax, Axes):
         raise PlotError(f"`ax` must be a matplotlib Axes or None; got {type(ax).__name__}")
     T = len(series)
@@ -487,6 +495,15 @@ def plot_series(series, *, quantity: str = "vm", times=None, buses=None, ax=None
     val = np.abs(V) if quantity == "vm" else np.rad2deg(np.angle(V))
     val = np.where(ok[:, None], val, np.nan)
     label = "|V| (p.u.)" if quantity == "vm" else "angle (deg)"
+    if deviation:   # each bus about its own median (the snapshots that fit, where any do)
+        pv0 = np.asarray(series.p_value)[:T]
+        fit = ok & ~(pv0 < alpha) if alpha is not None else ok
+        ref = val[fit] if fit.any() else val
+        with np.errstate(all="ignore"):
+            med = np.nanmedian(ref, axis=0) if np.isfinite(ref).any() else np.zeros(val.shape[1])
+        val = val - np.where(np.isnan(med), 0.0, med)[None, :]
+        label = ("|V| - its median (p.u.)" if quantity == "vm"
+                 else "angle - its median (deg)")
     if ax is None:
         fig, ax = plt.subplots(figsize=(9.0, 4.5), layout="constrained")
     else:
@@ -515,8 +532,11 @@ def plot_series(series, *, quantity: str = "vm", times=None, buses=None, ax=None
         fits = val[~poor] if (~poor).any() else val
         lo, hi = ((float(np.nanmin(fits)), float(np.nanmax(fits)))
                   if np.isfinite(fits).any() else (None, None))
+        cmap = "viridis"
+        if deviation and lo is not None:   # symmetric about 0
+            lo, hi, cmap = -max(abs(lo), abs(hi)), max(abs(lo), abs(hi)), "RdBu_r"
         mesh = ax.pcolormesh(edges, np.arange(cols.size + 1) - 0.5,
-                             np.ma.masked_invalid(val.T), cmap="viridis", shading="flat",
+                             np.ma.masked_invalid(val.T), cmap=cmap, shading="flat",
                              vmin=lo, vmax=hi)
         fig.colorbar(mesh, ax=ax, label=label)
         if cols.size <= 40:
@@ -533,6 +553,11 @@ def plot_series(series, *, quantity: str = "vm", times=None, buses=None, ax=None
     for t in np.flatnonzero(poor):  # hatched red: fits worse than its sigmas say
         ax.axvspan(edges[t], edges[t + 1], facecolor="none", edgecolor="tab:red",
                    hatch="//", lw=0)
+    cleaned = (np.flatnonzero([len(r) > 0 for r in series.removed])
+               if series.removed is not None else np.zeros(0, dtype=int))
+    if cleaned.size:   # a red triangle above each snapshot cleaned of gross errors
+        ax.plot(x[cleaned], np.ones(cleaned.size), "v", color="tab:red", ms=7, clip_on=False,
+                transform=ax.get_xaxis_transform(), label="_cleaned")
     unobs = int(np.count_nonzero(np.asarray(series.status) == -5))
     part = ok & (np.asarray(series.unobserved) > 0)
     ax.set_title(f"{T} snapshots, {bad.size} without an estimate"
@@ -540,7 +565,8 @@ def plot_series(series, *, quantity: str = "vm", times=None, buses=None, ax=None
                     else "")
                  + (f", {int(part.sum())} partly (buses without an estimate blank)"
                     if part.any() else "")
-                 + (f", {int(poor.sum())} fit badly (p < {alpha:g})" if poor.any() else ""))
+                 + (f", {int(poor.sum())} fit badly (p < {alpha:g})" if poor.any() else "")
+                 + (f", {cleaned.size} cleaned of gross errors" if cleaned.size else ""))
     return fig
 
 

@@ -203,3 +203,38 @@ def test_a_partly_estimated_snapshot_is_drawn_with_its_bus_blank():
     np.testing.assert_allclose(arr[:, 1].compressed(), np.abs(np.delete(V, j)), atol=1e-8)
     assert not [p for p in ax.patches if p.get_facecolor()[:3] == (0.6, 0.6, 0.6)]
     assert "1 partly" in ax.get_title() and "0 without an estimate" in ax.get_title()
+
+
+def test_deviation_and_cleaned_snapshots():
+    # case30, 30 buses > 12: a heat map; deviation=True draws |V| minus each bus's median
+    # over the snapshots (numpy by hand), a diverging map symmetric about 0; a snapshot
+    # cleaned by identify_bad_data_series has a red triangle above it and is counted
+    from pmuse_opt.measurements import measurement_values
+
+    net = po.load_case("case30")
+    base = net.ppc["bus"][:, [2, 3]].copy()
+    lay = po.synthesize(net, po.solve_power_flow(net).V, "scada", sigma=0.01, rng=0)
+    rng = np.random.default_rng(4)
+    vals = []
+    for k in range(6):
+        V = po.solve_power_flow(net, loads=base * (1.0 + 0.05 * k)).V
+        z = measurement_values(net, V, lay.kind, lay.bus, lay.branch, lay.side)
+        vals.append(z + lay.sigma * rng.standard_normal(len(lay)))
+    vals = np.array(vals)
+    vals[3, 20] += 40 * lay.sigma[20]
+    out = po.identify_bad_data_series(po.Estimator(net, lay), vals)
+    assert [len(r) for r in out.removed] == [0, 0, 0, 1, 0, 0]
+    ax = po.plot_series(out, deviation=True).axes[0]
+    arr = ax.collections[0].get_array()                 # buses x snapshots
+    vm = np.abs(out.V)
+    np.testing.assert_allclose(arr, (vm - np.median(vm, axis=0)).T, atol=1e-12)
+    lo, hi = ax.collections[0].get_clim()
+    assert lo == -hi and hi == pytest.approx(np.max(np.abs(arr)))
+    assert ax.collections[0].get_cmap().name == "RdBu_r"
+    tri = [ln for ln in ax.get_lines() if ln.get_marker() == "v"]
+    assert len(tri) == 1 and tri[0].get_xdata().tolist() == [3.0]
+    assert "1 cleaned of gross errors" in ax.get_title()
+    assert "cleaned" not in po.plot_series(po.Estimator(net, lay).series(vals)).axes[0] \
+        .get_title()
+    with pytest.raises(PlotError, match="`deviation` must be True or False"):
+        po.plot_series(out, deviation="yes")
