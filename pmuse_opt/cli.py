@@ -263,6 +263,9 @@ def _cmd_estimate(args) -> int:
             value[row] += k * ms.sigma[row]
             print(f"injected {k:+g} sigma into measurement {row} ({ms.describe(row, net)})")
         ms = ms.replace(value=value)
+    if args.bad_data and args.partial:
+        raise po.PmuseError("--partial and --bad-data: identify the gross errors of the "
+                            "observable part with `pmuse series --partial --bad-data`")
     if args.bad_data:
         report = po.identify_bad_data(net, ms, method=args.method or "curvilinear",
                                       max_iter=args.max_iter)
@@ -274,7 +277,12 @@ def _cmd_estimate(args) -> int:
         print(f"last round: {report.message}")
     else:
         res = po.estimate(net, ms, method=args.method, criterion=args.criterion,
-                          max_iter=args.max_iter)
+                          max_iter=args.max_iter, partial=args.partial)
+        if res.info.get("unobserved") is not None:
+            lost = res.info["unobserved"]
+            print(f"partial: {lost.size} bus(es) the meters do not determine, left without an "
+                  f"estimate: {', '.join(map(str, lost[:20]))}"
+                  + (" ..." if lost.size > 20 else ""))
     if pf is not None:
         print(format_estimate(net, pf.V, res, max_rows=args.rows))
     else:
@@ -432,6 +440,9 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--bad-data", action="store_true",
                    help="identify gross errors (chi-square test, largest normalised residual) "
                    "and print the removed measurements")
+    e.add_argument("--partial", action="store_true",
+                   help="where the meters leave buses undetermined, estimate the others "
+                   "(those buses NaN) instead of refusing")
     e.add_argument("--inject", type=_injection, action="append", default=[],
                    metavar="ROW:K", help="add K sigma to measurement ROW (repeatable)")
     e.add_argument("--zero-injection", action="store_true",

@@ -15,7 +15,8 @@ __all__ = ["estimate", "EstimationResult"]
 
 def estimate(net, measurements: MeasurementSet, *, method: str | None = None, x0="flat",
              criterion: str = "wls", reference="auto", reference_angle=None,
-             check_observability: bool = True, **options) -> EstimationResult:
+             check_observability: bool = True, partial: bool = False,
+             **options) -> EstimationResult:
     """Weighted least-squares state estimate of ``net`` from ``measurements``.
 
     Minimises ``rho(W (b - h(v)))`` with ``W = diag(1/sigma)`` over the Cartesian state
@@ -32,6 +33,10 @@ def estimate(net, measurements: MeasurementSet, *, method: str | None = None, x0
     method, criterion, reference, reference_angle, check_observability, **options
         See :class:`~pmuse_opt.estimator.Estimator` (``options`` go to
         :func:`pmuse_opt.solve`).
+    partial : bool
+        Estimate the buses the measurements determine and give the others ``V`` NaN
+        instead of NotObservableError (:meth:`Estimator.estimate
+        <pmuse_opt.estimator.Estimator.estimate>`).
     x0 : "flat" or array_like
         ``"flat"`` is ``net.flat_state()`` (``v = [1_N; 0_N]`` without phase shifters),
         turned to the PMU voltage phasors' angle where they give the reference
@@ -58,4 +63,5 @@ def estimate(net, measurements: MeasurementSet, *, method: str | None = None, x0
         _start(net, x0)  # a bad start is refused before the model is built
     return Estimator(net, measurements, method=method, criterion=criterion,
                      reference=reference, reference_angle=reference_angle,
-                     check_observability=check_observability, **options).estimate(x0=x0)
+                     check_observability=check_observability, **options).estimate(
+        x0=x0, partial=partial)

@@ -122,6 +122,13 @@ class EstimationResult(SolveResult):
         from .tables import _bus_table
 
         self._need_net()
+        lost = self.info.get("unobserved")
+        if lost is not None:   # partial: the bound at the solver's point, NaN where lost
+            table = replace(self, V=state_to_voltage(np.asarray(self.x)),
+                            info={k: v for k, v in self.info.items() if k != "unobserved"}
+                            ).buses
+            table.loc[np.isin(table["bus"], lost), table.columns[1:]] = np.nan
+            return table
         if not np.all(np.isfinite(self.V)):  # a failed estimate: NaN rows, no bound
             return _bus_table(self.net, self.V)
         V, fixed = self.V, self.info.get("fixed", ())
@@ -684,7 +691,8 @@ class Estimator:
             return flat
         return voltage_to_state(f * (turn / abs(turn)))
 
-    def estimate(self, values=None, sigma=None, *, x0="flat") -> EstimationResult:
+    def estimate(self, values=None, sigma=None, *, x0="flat",
+                 partial: bool = False) -> EstimationResult:
         """The estimate of one snapshot of the layout's meters.
 
         Parameters
@@ -713,6 +721,13 @@ class Estimator:
             an array is the real Cartesian state ``[v_x; v_y]`` (length 2N) or complex
             voltages (length N).  With ``criterion="lav"`` or ``"huber"`` it starts the WLS fit,
             whose estimate starts the robust one.
+        partial : bool
+            Where the meters (those with a value) leave some buses undetermined, estimate
+            the others and give those ``V`` NaN (``info["unobserved"]``, their ids) instead
+            of NotObservableError: a minimal critical set of pseudo-measurements, fitted
+            exactly, fixes the rest (:meth:`series`' ``partial``; ``measurement_set``
+            holds them, source ``pseudo``); the tables have NaN rows there and the others'
+            standard deviations.  Where none restores it, NotObservableError still.
 
         Returns
         -------
@@ -731,9 +746,23 @@ class Estimator:
         lay = self.layout
         vals = lay.value if values is None else self._checked_values(values)
         sig = None if sigma is None else self._checked_sigma(sigma)
+        if not isinstance(partial, (bool, np.bool_)):
+            raise SolverError(f"`partial` must be True or False; got {partial!r}")
         warm = isinstance(x0, str) and x0 == "warm" and self._warm()
         x = self._start_of(x0, vals)
         miss = np.isnan(vals)
+        if partial and self.check_observability:
+            sub = self._partial(miss)
+            if sub is not None:   # the readings leave buses undetermined: restored
+                keep = ~miss
+                res = sub.estimate(np.concatenate([vals[keep], sub._pseudo[0]]),
+                                   None if sig is None else np.concatenate(
+                                       [sig[keep], sub._pseudo[1]]), x0=state_to_voltage(x))
+                V = res.V.copy()
+                V[sub._unobserved] = np.nan + 1j * np.nan
+                self.last = replace(res, V=V, info={
+                    **res.info, "unobserved": self.net.bus_ids[sub._unobserved].copy()})
+                return self.last
         if miss.any():
             key = miss.tobytes()
             if self._missing is None or self._missing[0] != key:
@@ -795,6 +824,30 @@ class Estimator:
         """The constructor's keywords but ``net`` and ``layout``: ``Estimator(net, other,
         **est.settings)`` estimates another layout the same way."""
         return self._settings()
+
+    def _partial(self, miss: np.ndarray):
+        """For ``estimate(partial=True)``: the restored Estimator of the readings present
+        (:meth:`_restored`; kept for the next call with the same pattern), or None where
+        they determine the state; NotObservableError where nothing restores it."""
+        key = ("partial", miss.tobytes())
+        if self._missing is not None and self._missing[0] == key:
+            return self._missing[1]
+        if miss.any():
+            sub = self._without(miss, None, True)
+            sub = sub if sub._pseudo is not None else None
+        else:
+            flat = self.net.flat_state()
+            try:
+                self._check(self.model, self.weights,
+                            self._in_frame(flat) if self._fix else flat,
+                            list(self._fixed), self.plan)
+                sub = None
+            except NotObservableError as exc:
+                sub = self._restored(exc.report)
+                if sub is None:
+                    raise
+        self._missing = (key, sub)
+        return sub
 
     def _without(self, miss: np.ndarray, layout: MeasurementSet | None = None,
                  partial: bool = False):

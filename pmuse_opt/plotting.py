@@ -130,7 +130,10 @@ def plot_network(net, result=None, *, quantity: str | None = None, ax=None, meas
             raise PlotError(f"`result` is an estimate of another network than {net.name} "
                             f"(other buses or branches, or in another order): draw it on "
                             f"its own, `result.net`")
-        bad = np.flatnonzero(~np.isfinite(np.asarray(V, dtype=complex)))
+        # a partial estimate (estimate(partial=True)) has no voltage at its undetermined
+        # buses: drawn grey and marked unobservable
+        lost = np.isin(net.bus_ids, getattr(result, "info", {}).get("unobserved", []))
+        bad = np.flatnonzero(~np.isfinite(np.asarray(V, dtype=complex)) & ~lost)
         if bad.size:
             raise PlotError(f"`result` has non-finite voltages at {bad.size} bus(es), first "
                             f"bus {int(net.bus_ids[bad[0]])}: nothing to draw (did the "
@@ -191,6 +194,8 @@ def plot_network(net, result=None, *, quantity: str | None = None, ax=None, meas
 
         rep = check_observability(net, measurements)
         unobservable = np.isin(net.bus_ids, rep.unobservable_buses)
+    if result is not None:
+        unobservable |= lost
     flagged_rows = np.zeros(0, dtype=np.int64)
     rn = None
     if result is not None and measurements is not None:

@@ -409,6 +409,30 @@ def test_series_bad_data_removes_a_gross_error(tmp_path, capsys):
     assert table.groupby("snapshot")["p_value"].first().min() > 0.01
 
 
+def test_estimate_partial_names_the_buses_left_out(tmp_path, capsys):
+    # a meter file of case30 without every row that sees leaf bus 26: refused (exit 2,
+    # NotObservableError) without --partial; with it the other buses (pypower's truth) in
+    # the tables, bus 26 named and NaN
+    import pandas as pd
+
+    net = po.load_case("case30")
+    V = po.solve_power_flow(net).V
+    fr = po.synthesize(net, V, "scada", sigma=0.0, record_sigma=0.01).to_frame(net)
+    sees = (fr["bus"].isin([25, 26]) & fr["kind"].isin(["p_inj", "q_inj"])) | \
+        (fr["bus"] == 26) | fr["from_bus"].eq(26) | fr["to_bus"].eq(26)
+    fr[~sees.fillna(False).astype(bool)].to_csv(tmp_path / "m.csv", index=False)
+    args = ["estimate", "case30", "--measurements", str(tmp_path / "m.csv")]
+    assert main(args) == 2
+    assert "unobservable bus" in capsys.readouterr().err
+    assert main(args + ["--partial", "--out", str(tmp_path / "o")]) == 0
+    assert "partial: 1 bus(es) the meters do not determine" in capsys.readouterr().out
+    buses = pd.read_csv(tmp_path / "o" / "buses.csv")
+    gap = buses["vm"].isna()
+    assert buses.loc[gap, "bus"].tolist() == [26]
+    np.testing.assert_allclose(buses.loc[~gap, "vm"], np.abs(V)[~gap.to_numpy()], atol=1e-8)
+    assert main(args + ["--partial", "--bad-data"]) == 2
+
+
 def test_series_out_is_checked_before_any_work(tmp_path, capsys, monkeypatch):
     # --out under a file, or blank, was a bare FileExistsError / FileNotFoundError after the
     # whole series; "~/..." made a literal ./~ directory while pandas wrote to the home one

@@ -445,3 +445,42 @@ def test_restoring_rows_are_one_per_undetermined_direction():
     held = Estimator(net, ms, fixed=[net.n_bus + net.bus_index[26]]).restoring_rows(v)
     assert len(held) == 1
     assert Estimator(net, ms).restoring_rows(ms.value) is None
+
+
+def test_estimate_partial_of_a_set_with_an_undetermined_leaf():
+    # case30's exact readings without the rows that see leaf bus 26: estimate refuses;
+    # partial=True gives pypower's truth at the other 29 buses, NaN at 26 (info), the bus
+    # table's standard deviations those of the rows plus any two rows that fix bus 26
+    # (crlb at the truth, 1e-9), a NaN row for bus 26, and the network picture draws it
+    # grey as unobservable; an observable set is the same with or without partial
+    from pmuse_opt.errors import NotObservableError as NOE
+
+    net = po.load_case("case30")
+    V = po.solve_power_flow(net).V
+    ms = po.synthesize(net, V, "scada", sigma=0.0, record_sigma=SIGMA)
+    left = ms.subset(~_leaf_outage(net, ms))
+    with pytest.raises(NOE, match="unobservable bus"):
+        po.estimate(net, left)
+    res = po.estimate(net, left, partial=True)
+    keep = net.bus_ids != 26
+    assert res.success and res.info["unobserved"].tolist() == [26]
+    assert np.isnan(res.V[~keep]).all()
+    np.testing.assert_allclose(res.V[keep], V[keep], rtol=0, atol=1e-8)
+    fix26 = po.MeasurementSet.from_records([
+        {"kind": "vm2", "bus": 26, "value": 0.9, "sigma": 0.3, "source": "pseudo"},
+        {"kind": "q_inj", "bus": 26, "value": 0.1, "sigma": 0.2, "source": "pseudo"},
+    ])
+    bound = po.crlb(net, po.MeasurementSet.concat([left, fix26]), V)
+    table = res.buses
+    assert table.loc[~keep, "vm"].isna().all() and table.loc[~keep, "vm_std"].isna().all()
+    np.testing.assert_allclose(table.loc[keep, "vm_std"].to_numpy(),
+                               np.sqrt(bound.magnitude_variance[keep]), rtol=1e-6)
+    import matplotlib
+    matplotlib.use("Agg")
+    fig = po.plot_network(net, res)
+    assert any("unobservable bus: 1" in t.get_text() for t in fig.axes[0].get_legend().get_texts())
+    full = po.estimate(net, ms, partial=True)
+    np.testing.assert_array_equal(full.V, po.estimate(net, ms).V)
+    assert "unobserved" not in full.info
+    with pytest.raises(SolverError, match="`partial` must be True or False"):
+        Estimator(net, ms).estimate(partial=1)
