@@ -352,18 +352,24 @@ def test_series_period_aligns_jittered_readings(tmp_path, capsys):
     assert "`period` must be a positive number" in capsys.readouterr().err
 
 
+def _case30_leaf_outage():
+    """case30, its power flow, its exact SCADA file rows and the mask of the rows that see
+    leaf bus 26 (its meters, line 25-26's flows, bus 25's injections)."""
+    net = po.load_case("case30")
+    V = po.solve_power_flow(net).V
+    fr = po.synthesize(net, V, "scada", sigma=0.0, record_sigma=0.01).to_frame(net)
+    sees = (fr["bus"].isin([25, 26]) & fr["kind"].isin(["p_inj", "q_inj"])) | \
+        (fr["bus"] == 26) | fr["from_bus"].eq(26) | fr["to_bus"].eq(26)
+    return net, V, fr, sees.fillna(False).astype(bool)   # nullable Int64's NA rows: False
+
+
 def test_series_partial_estimates_around_a_leaf_outage(tmp_path, capsys):
     # case30's exact readings, the second time stamp without every row that sees leaf bus
     # 26: --partial estimates it (pypower's truth elsewhere, NaN at bus 26 in --out);
     # without it that snapshot is not observable and the exit code 1
     import pandas as pd
 
-    net = po.load_case("case30")
-    V = po.solve_power_flow(net).V
-    fr = po.synthesize(net, V, "scada", sigma=0.0, record_sigma=0.01).to_frame(net)
-    sees = (fr["bus"].isin([25, 26]) & fr["kind"].isin(["p_inj", "q_inj"])) | \
-        (fr["bus"] == 26) | fr["from_bus"].eq(26) | fr["to_bus"].eq(26)
-    sees = sees.fillna(False).astype(bool)     # the nullable Int64 columns' NA rows: False
+    net, V, fr, sees = _case30_leaf_outage()
     pd.concat([fr.assign(time=0.0), fr[~sees].assign(time=1.0)]).to_csv(
         tmp_path / "outage.csv", index=False)
     args = ["series", "case30", "--measurements", str(tmp_path / "outage.csv")]
@@ -415,12 +421,8 @@ def test_estimate_partial_names_the_buses_left_out(tmp_path, capsys):
     # the tables, bus 26 named and NaN
     import pandas as pd
 
-    net = po.load_case("case30")
-    V = po.solve_power_flow(net).V
-    fr = po.synthesize(net, V, "scada", sigma=0.0, record_sigma=0.01).to_frame(net)
-    sees = (fr["bus"].isin([25, 26]) & fr["kind"].isin(["p_inj", "q_inj"])) | \
-        (fr["bus"] == 26) | fr["from_bus"].eq(26) | fr["to_bus"].eq(26)
-    fr[~sees.fillna(False).astype(bool)].to_csv(tmp_path / "m.csv", index=False)
+    net, V, fr, sees = _case30_leaf_outage()
+    fr[~sees].to_csv(tmp_path / "m.csv", index=False)
     args = ["estimate", "case30", "--measurements", str(tmp_path / "m.csv")]
     assert main(args) == 2
     assert "unobservable bus" in capsys.readouterr().err
