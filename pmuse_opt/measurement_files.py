@@ -1194,13 +1194,15 @@ def _wide_meters(frame, fname):
     kinds = frame["kind"].tolist() if "kind" in cols else [None] * len(frame)
     angle_names = frame["angle_name"].tolist() if "angle_name" in cols else [None] * len(frame)
     for i, (n, a, k) in enumerate(zip(frame["name"].tolist(), angle_names, kinds)):
-        row = _Row({"name": n, "angle_name": a}, i, fname, None)
+        row = _Row({"name": _wide_label(n), "angle_name": _wide_label(a)}, i, fname, None)
         names.append(row.text("name"))
         phasor = isinstance(k, str) and k.strip() in ("v_phasor", "i_phasor")
         if phasor:
             names.append(row.text("angle_name"))
         elif row.has("angle_name"):
             row.fail("`angle_name` belongs to v_phasor/i_phasor rows only")
+        if "time" in names[-2 if phasor else -1:]:
+            row.fail("a meter's column cannot be `time`, the readings table's time stamps")
     dup = [n for n, c in Counter(names).items() if c > 1]
     if dup:
         raise MeasurementError(f"{where}: the reading column {dup[0]!r} is named twice (each "
@@ -1208,13 +1210,27 @@ def _wide_meters(frame, fname):
     return frame.drop(columns=[c for c in WIDE_NAME_COLUMNS if c in cols]), frame
 
 
+def _wide_label(v):
+    """A meter's column name as text: an integer (a numeric tag, 101, which a CSV file's
+    `name` column gives as a number and its readings' header as text) as its digits."""
+    if isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_)):
+        return str(int(v))
+    return v.strip() if isinstance(v, str) else v
+
+
 def _wide_column(rframe, col, rname, rline0) -> np.ndarray:
     """Column ``col`` of the readings table as floats, NaN where blank; a cell that is not
-    a number (a historian's 'Bad Input' text) or not finite is refused, naming it."""
-    raw = rframe[col]
-    num = pd.to_numeric(raw, errors="coerce").to_numpy(dtype=float, na_value=np.nan)
+    a number (a historian's 'Bad Input' text; True or False, a date-time, as the row
+    check of read_measurements refuses them) or not finite is refused, naming it."""
+    raw = rframe[col].astype(object)   # the cells themselves (a bool column's True: no 1.0)
     blank = raw.isna().to_numpy() | raw.map(lambda v: isinstance(v, str) and not v.strip()) \
         .to_numpy(dtype=bool)
+    text = raw.map(lambda v: isinstance(v, str)).to_numpy(dtype=bool)
+    number = raw.map(lambda v: isinstance(v, (int, float, np.integer, np.floating)) and
+                     not isinstance(v, (bool, np.bool_))).to_numpy(dtype=bool)
+    num = np.full(len(raw), np.nan)
+    num[text | number] = pd.to_numeric(raw[text | number], errors="coerce") \
+        .to_numpy(dtype=float, na_value=np.nan)
     bad = np.flatnonzero((np.isnan(num) & ~blank) | np.isinf(num))
     if bad.size:
         k = int(bad[0])
@@ -1258,7 +1274,11 @@ def read_wide(meters, readings, net: Network, *, unit: str = "pu", angle_unit: s
     phasor's magnitudes; its angles in the column ``angle_name``).  ``readings`` has
     ``time`` (seconds or ISO 8601 date-times, as :func:`read_series` reads them, each once)
     and those columns; a blank or NaN cell is a missing reading (a phasor's magnitude and
-    angle are both given or both missing), a text cell is refused, naming it.  Usage::
+    angle are both given or both missing), a text cell is refused, naming it.  A
+    pseudo-measurement (``source`` ``pseudo``) holds as in :func:`read_series`: from each
+    cell given until the next (and before the first), so its column may give it once; a
+    row without a reading (blank but for pseudo cells) is no time stamp.  A ``name`` may
+    be an integer (a numeric tag: the readings' header ``101``).  Usage::
 
         s = po.read_wide("meters.csv", "history.csv", net)
         out = po.Estimator(net, s.layout).series(s.values, s.sigma)
@@ -1290,9 +1310,13 @@ def read_wide(meters, readings, net: Network, *, unit: str = "pu", angle_unit: s
     rframe, rname, rline0 = _load(readings)
     schema, named = _wide_meters(mframe, mname)
     rwhere = _where(rname)
-    rcols = [c.strip() if isinstance(c, str) else c for c in rframe.columns]
+    rcols = [_wide_label(c) for c in rframe.columns]
     rframe = rframe.copy(deep=False)
     rframe.columns = rcols
+    twice = [c for c, k in Counter(rcols).items() if k > 1]
+    if twice:
+        raise MeasurementError(f"column {twice[0]!r} appears more than once in {rwhere}; "
+                               f"give each column once")
     if "time" not in rcols:
         raise MeasurementError(f"{rwhere} has no column `time` (required)")
     if len(rframe) == 0:
@@ -1300,12 +1324,18 @@ def read_wide(meters, readings, net: Network, *, unit: str = "pu", angle_unit: s
     kinds = [k.strip() if isinstance(k, str) else k for k in
              (schema["kind"].tolist() if "kind" in schema.columns else [None] * len(schema))]
     phasor = np.array([k in ("v_phasor", "i_phasor") for k in kinds])
-    mag_col = [str(n).strip() for n in named["name"].tolist()]
-    ang_col = [str(a).strip() if ph else None for a, ph in zip(
+    mag_col = [_wide_label(n) for n in named["name"].tolist()]
+    ang_col = [_wide_label(a) if ph else None for a, ph in zip(
         named["angle_name"].tolist() if "angle_name" in named.columns else [None] * len(named),
         phasor)]
     wanted = set(mag_col) | {a for a in ang_col if a is not None}
     extra = [c for c in rcols if c != "time" and c not in wanted]
+    if rname is not None:  # pandas renames a repeated CSV header `x` to `x.1`, `x.2`, ...
+        twice = [c.rpartition(".")[0] for c in extra if isinstance(c, str) and
+                 c.rpartition(".")[2].isdigit() and c.rpartition(".")[0] in rcols]
+        if twice:
+            raise MeasurementError(f"column {twice[0]!r} appears more than once in {rwhere}; "
+                                   f"give each column once")
     if extra:
         raise MeasurementError(f"{rwhere} has column(s) {extra[:5]} that no meter of "
                                f"{_where(mname)} names (`name`, `angle_name`): drop them")
@@ -1359,9 +1389,10 @@ def read_wide(meters, readings, net: Network, *, unit: str = "pu", angle_unit: s
         if m is None or int(m.group(1)) >= n:
             raise
         j = int(m.group(1))
-        k = int(order[first[j]])
-        raise MeasurementError(f"{exc} (the meter's first reading: row {k} of "
-                               f"{rwhere}, column {mag_col[j]!r})") from None
+        at = _Row({}, int(order[first[j]]), rname, rline0).where
+        raise MeasurementError(f"{exc} (the meter's first reading: {at}"
+                               f"{'' if rname is not None else ' of the DataFrame'}, column "
+                               f"{mag_col[j]!r})") from None
     values = np.full((T, len(layout)), np.nan)
     sigma = np.broadcast_to(layout.sigma, (T, len(layout))).copy()
     base, size = float(net.base_mva), _case_mva(net)
@@ -1417,12 +1448,34 @@ def read_wide(meters, readings, net: Network, *, unit: str = "pu", angle_unit: s
         vp, sp = v[:, ph], s[ph]
         p, q = _polar_pq(vp, sp, sa)
         ca, sn = np.cos(a), np.sin(a)
+        c11, c22 = ca * ca * p + sn * sn * q, sn * sn * p + ca * ca * q
+        if correlated:   # read_measurements' refusal of a singular pair, at every reading
+            single = np.zeros((T, n), dtype=bool)
+            with np.errstate(invalid="ignore"):
+                single[:, ph] = ~np.isnan(vp) & ~(p * q > 1e-12 * c11 * c22)
+            if single.any():
+                fail(single, "`sigma_angle` is so small that the angle's error across the "
+                             "phasor vanishes beside `sigma` squared: the Cartesian pair's "
+                             "covariance is singular; give it as Cartesian rows with their "
+                             "own sigmas")
         values[:, r[ph]], values[:, r[ph] + 1] = vp * ca, vp * sn
-        sigma[:, r[ph]] = np.sqrt(ca * ca * p + sn * sn * q)
-        sigma[:, r[ph] + 1] = np.sqrt(sn * sn * p + ca * ca * q)
+        sigma[:, r[ph]], sigma[:, r[ph] + 1] = np.sqrt(c11), np.sqrt(c22)
+    # a pseudo-measurement (a zero injection) is no reading: as read_series holds it, each
+    # holds from its row's time until its next (and before its first), and a time stamp
+    # without a reading (its cells blank, or pseudo cells alone) is no snapshot
+    pseudo = layout.source == "pseudo"
+    times = times[order]
+    read = ~np.isnan(values[:, ~pseudo]).all(axis=1) if (~pseudo).any() else \
+        np.ones(T, dtype=bool)
+    if pseudo.any():
+        held = np.where(np.isnan(values[:, pseudo]), -1, np.arange(T)[:, None])
+        held = np.maximum.accumulate(held, axis=0)
+        held = np.where(held < 0, np.argmax(held >= 0, axis=0)[None, :], held)
+        cols = np.flatnonzero(pseudo)[None, :]
+        values[:, pseudo], sigma[:, pseudo] = values[held, cols], sigma[held, cols]
     missing = np.isnan(values)
     sigma[missing] = np.broadcast_to(layout.sigma, (T, len(layout)))[missing]
-    times = times[order]
     taken = np.where(np.isnan(values), np.nan, times[:, None])
+    values, sigma, times, taken = values[read], sigma[read], times[read], taken[read]
     return MeterSeries(layout=layout, values=values, sigma=sigma, times=times, dated=dated,
                        taken=taken)

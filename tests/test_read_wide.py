@@ -167,3 +167,126 @@ def test_the_series_command_reads_an_export(export, tmp_path, capsys):
     assert main(["series", "case30", "--measurements", str(tmp_path / "meters.csv"),
                  "--readings", str(tmp_path / "history.csv"), "--period", "2"]) == 2
     assert "with --readings each row is one time stamp" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------------- review C
+def _long(meters, wide):
+    """The readings of ``wide`` a row each (read_series' format), built cell by cell."""
+    rows = []
+    for _, w in wide.iterrows():
+        for _, m in meters.iterrows():
+            if not pd.isna(w[m["name"]]):
+                rows.append(dict({k: m[k] for k in meters.columns if k != "name"},
+                                 value=w[m["name"]], time=w["time"]))
+    return pd.DataFrame(rows)
+
+
+def _write(path, text):
+    path.write_text(text)
+    return path
+
+
+METERS = "kind,bus,sigma,unit,name\np_inj,2,0.5,MW,P2\nvm,2,0.5,kV,V2\n"
+
+
+def test_a_bool_cell_is_no_reading(tmp_path):
+    # pandas reads a column of True/False as bools: read_measurements refuses True as a
+    # value; read_wide had read it as 1.0 (1 MW), False as 0
+    net = po.load_case("case30")
+    m = _write(tmp_path / "m.csv", METERS)
+    r = _write(tmp_path / "r.csv", "time,P2,V2\n0,True,140\n60,False,141\n")
+    with pytest.raises(MeasurementError, match=r"must be a number; got True"):
+        po.read_series(_long(pd.read_csv(m), pd.read_csv(r)), net)
+    with pytest.raises(MeasurementError, match=r"row 0 of r.csv \(line 2\): column 'P2' "
+                                               r"holds True, not a reading"):
+        po.read_wide(m, r, net)
+    w = pd.DataFrame({"time": [0.0, 60.0], "P2": pd.to_datetime([1, 2]), "V2": [140.0, 141]})
+    with pytest.raises(MeasurementError, match=r"row 0: column 'P2' holds Timestamp"):
+        po.read_wide(pd.read_csv(m), w, net)   # not its nanoseconds as megawatts
+
+
+def test_numeric_tags_name_their_columns(tmp_path):
+    # a historian's tags 101, 102: the meter table's `name` column is numbers, the
+    # readings' header text
+    net = po.load_case("case30")
+    m = _write(tmp_path / "m.csv", METERS.replace("P2", "101").replace("V2", "102"))
+    r = _write(tmp_path / "r.csv", "time,101,102\n0,21,140\n60,22,141\n")
+    s = po.read_wide(m, r, net)
+    kv = 135.0   # bus 2's base kV in case30
+    np.testing.assert_allclose(s.values, [[0.21, (140 / kv) ** 2], [0.22, (141 / kv) ** 2]],
+                               rtol=1e-15)
+    w = pd.read_csv(r)
+    w.columns = ["time", 101, 102]   # a DataFrame's integer labels
+    np.testing.assert_array_equal(po.read_wide(m, w, net).values, s.values)
+
+
+def test_columns_given_twice_or_named_time_are_refused(tmp_path):
+    net = po.load_case("case30")
+    m = _write(tmp_path / "m.csv", METERS)
+    r = _write(tmp_path / "r.csv", "time,P2,V2,P2\n0,21,140,1\n60,22,141,2\n")
+    with pytest.raises(MeasurementError, match=r"column 'P2' appears more than once in r.csv"):
+        po.read_wide(m, r, net)   # (pandas renames the second P2.1)
+    w = pd.concat([pd.read_csv(r).iloc[:, :3], pd.DataFrame({"P2": [1.0, 2.0]})], axis=1)
+    with pytest.raises(MeasurementError, match=r"column 'P2' appears more than once in the "
+                                               r"DataFrame"):
+        po.read_wide(m, w, net)   # was an IndexError
+    with pytest.raises(MeasurementError, match=r"a meter's column cannot be `time`"):
+        po.read_wide(pd.read_csv(m).assign(name=["time", "V2"]),
+                     pd.DataFrame({"time": [0.0, 60.0], "V2": [140.0, 141]}), net)
+
+
+def test_pseudo_measurements_hold_as_in_read_series():
+    # a zero injection and a pseudo |V| given in some rows only hold from each cell until
+    # the next (and before the first); rows without a reading are no time stamp
+    net = po.load_case("case30")
+    m = pd.DataFrame([dict(kind="p_inj", bus=2, sigma=0.5, unit="MW", name="P2", source="scada"),
+                      dict(kind="p_inj", bus=6, sigma=0.01, unit="MW", name="Z6",
+                           source="pseudo"),
+                      dict(kind="vm", bus=2, sigma=0.5, unit="kV", name="V2", source="pseudo")])
+    w = pd.DataFrame({"time": [0.0, 60, 120, 180, 240], "P2": [21.7, np.nan, 21.0, np.nan, 20.0],
+                      "Z6": [np.nan, np.nan, 0.0, 0.5, np.nan],
+                      "V2": [np.nan, 140, np.nan, 141, np.nan]})
+    s = po.read_wide(m, w, net)
+    kv = 135.0
+    np.testing.assert_array_equal(s.times, [0.0, 120.0, 240.0])
+    np.testing.assert_allclose(s.values, [[0.217, 0.0, (140 / kv) ** 2],
+                                          [0.21, 0.0, (140 / kv) ** 2],
+                                          [0.20, 0.005, (141 / kv) ** 2]], rtol=1e-15)
+    np.testing.assert_allclose(s.sigma[:, 2], 2 * np.array([140, 140, 141]) / kv * 0.5 / kv,
+                               rtol=1e-15)
+    np.testing.assert_array_equal(s.taken, np.repeat(s.times[:, None], 3, axis=1))
+    ref = po.read_series(_long(m, w), net)   # its layout: by first reading (Z6 and V2 swap)
+    order = [0, 2, 1]
+    assert list(ref.layout.kind[order]) == list(s.layout.kind)
+    np.testing.assert_array_equal(ref.times, s.times)
+    np.testing.assert_allclose(ref.values[:, order], s.values, rtol=1e-15)
+    np.testing.assert_allclose(ref.sigma[:, order], s.sigma, rtol=1e-15)
+    np.testing.assert_array_equal(ref.taken[:, order], s.taken)
+
+
+def test_a_bad_first_reading_names_its_line(tmp_path):
+    net = po.load_case("case30")
+    m = _write(tmp_path / "m.csv", METERS)
+    r = _write(tmp_path / "r.csv", "time,P2,V2\n\n0,21.7,1.01\n60,,141\n")
+    with pytest.raises(MeasurementError, match=r"first reading: row 0 of r.csv \(line 3\), "
+                                               r"column 'V2'"):
+        po.read_wide(m, r, net)
+
+
+def test_a_singular_phasor_reading_is_refused_at_any_time_stamp():
+    # sigma_angle 1e-10 rad beside sigma 0.001 p.u.: at angle 0 the pair's covariance is
+    # diag(p, q), at 45 deg nearly rank one; read_series refuses that row, read_wide had
+    # checked the first reading only
+    net = po.load_case("case30")
+    m = pd.DataFrame([dict(kind="v_phasor", bus=2, sigma=0.135, sigma_angle=1e-10,
+                           unit="kV rad", name="V", angle_name="A")])
+    w = pd.DataFrame({"time": [0.0, 60.0], "V": [140.0, 140.0], "A": [0.0, 0.785]})
+    long = pd.DataFrame([dict(kind="v_phasor", bus=2, sigma=0.135, sigma_angle=1e-10,
+                              unit="kV rad", value=140.0, angle=a, time=t)
+                         for t, a in ((0.0, 0.0), (60.0, 0.785))])
+    with pytest.raises(MeasurementError, match=r"row 1 \(v_phasor\): `sigma_angle` .*singular"):
+        po.read_series(long, net)
+    with pytest.raises(MeasurementError, match=r"row 1: column 'V': `sigma_angle` .*singular"):
+        po.read_wide(m, w, net)
+    po.read_wide(m, w, net, correlated=False)   # the diagonal approximation: no pair
+    po.read_series(long, net, correlated=False)
