@@ -370,6 +370,9 @@ class SeriesResult:
         return path
 
 
+_PARTIAL_NEEDS_CHECK = ("`partial=True` needs the observability check (it finds the buses to "
+                        "leave out): not with check_observability=False")
+
 #: how many missing-reading patterns (their Estimators) :meth:`Estimator.series` keeps
 #: at once within a call; an older pattern that comes back is built again
 MISSING_PATTERNS = 16
@@ -651,7 +654,8 @@ class Estimator:
         """The starting state from ``x0`` ("flat", "warm" or an array), validated; the flat
         one turned to the snapshot's PMU voltage phasors (:meth:`_flat`)."""
         if isinstance(x0, str) and x0 == "warm":
-            return _start(self.net, self.last.V) if self._warm() else self._flat(values)
+            # last.x, not last.V: a partial estimate's V is NaN at its undetermined buses
+            return _start(self.net, self.last.x) if self._warm() else self._flat(values)
         if isinstance(x0, str) and x0 != "flat":
             raise SolverError(f"`x0` must be 'flat', 'warm' or an array; got {x0!r}")
         if isinstance(x0, str):
@@ -748,10 +752,12 @@ class Estimator:
         sig = None if sigma is None else self._checked_sigma(sigma)
         if not isinstance(partial, (bool, np.bool_)):
             raise SolverError(f"`partial` must be True or False; got {partial!r}")
+        if partial and not self.check_observability:
+            raise SolverError(_PARTIAL_NEEDS_CHECK)
         warm = isinstance(x0, str) and x0 == "warm" and self._warm()
         x = self._start_of(x0, vals)
         miss = np.isnan(vals)
-        if partial and self.check_observability:
+        if partial:
             sub = self._partial(miss)
             if sub is not None:   # the readings leave buses undetermined: restored
                 keep = ~miss
@@ -829,12 +835,18 @@ class Estimator:
         """For ``estimate(partial=True)``: the restored Estimator of the readings present
         (:meth:`_restored`; kept for the next call with the same pattern), or None where
         they determine the state; NotObservableError where nothing restores it."""
-        key = ("partial", miss.tobytes())
+        plain = miss.tobytes()
+        key = ("partial", plain)
         if self._missing is not None and self._missing[0] == key:
             return self._missing[1]
+        if (miss.any() and self._missing is not None and self._missing[0] == plain
+                and not isinstance(self._missing[1], NotObservableError)):
+            return None   # the pattern's Estimator (kept by the path below) determines it
         if miss.any():
             sub = self._without(miss, None, True)
-            sub = sub if sub._pseudo is not None else None
+            if sub._pseudo is None:   # determined: kept as the missing readings' Estimator
+                self._missing = (plain, sub)
+                return None
         else:
             flat = self.net.flat_state()
             try:
@@ -1127,6 +1139,8 @@ class Estimator:
             raise SolverError(f"`progress` must be True or False; got {progress!r}")
         if not isinstance(partial, (bool, np.bool_)):
             raise SolverError(f"`partial` must be True or False; got {partial!r}")
+        if partial and not self.check_observability:
+            raise SolverError(_PARTIAL_NEEDS_CHECK)
         if chunk is not None and (isinstance(chunk, (bool, np.bool_))
                                   or not isinstance(chunk, (int, np.integer)) or chunk < 1):
             raise SolverError(f"`chunk` must be a positive integer (snapshots per task) or "

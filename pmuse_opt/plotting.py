@@ -416,7 +416,9 @@ def plot_series(series, *, quantity: str = "vm", times=None, buses=None, ax=None
         The fit test's level below which a snapshot is marked as fitting badly (None: no
         marking).
     deviation : bool
-        Draw ``value - median over the snapshots with an estimate`` per bus.
+        Draw ``value - median over the snapshots with an estimate`` per bus (those that
+        fit, where the bus has an estimate in any; an angle about the bus's mean
+        direction first, so that angles near +-180 degrees do not wrap).
 
     Returns
     -------
@@ -501,11 +503,24 @@ def plot_series(series, *, quantity: str = "vm", times=None, buses=None, ax=None
     val = np.where(ok[:, None], val, np.nan)
     label = "|V| (p.u.)" if quantity == "vm" else "angle (deg)"
     if deviation:   # each bus about its own median (the snapshots that fit, where any do)
+        import warnings
+
         pv0 = np.asarray(series.p_value)[:T]
         fit = ok & ~(pv0 < alpha) if alpha is not None else ok
-        ref = val[fit] if fit.any() else val
-        with np.errstate(all="ignore"):
-            med = np.nanmedian(ref, axis=0) if np.isfinite(ref).any() else np.zeros(val.shape[1])
+        if quantity == "va":   # about each bus's mean direction: near +-180 degrees the
+            # angles wrap, and a bus there had deviations of +-358 degrees
+            with np.errstate(all="ignore"):
+                unit = np.where(np.isfinite(V) & ok[:, None], V / np.abs(V), 0.0)
+            turn = unit.sum(axis=0)
+            turn = np.where(np.abs(turn) > 0, turn / np.where(np.abs(turn) > 0,
+                                                              np.abs(turn), 1.0), 1.0)
+            val = np.where(ok[:, None], np.rad2deg(np.angle(V * np.conj(turn))), np.nan)
+        with warnings.catch_warnings():   # a bus without any estimate: All-NaN slice
+            warnings.simplefilter("ignore", RuntimeWarning)
+            med = np.nanmedian(np.where(fit[:, None], val, np.nan), axis=0)
+            # a bus estimated only in snapshots that fit badly: about those (it was drawn
+            # at its level, |V| ~ 1, on the deviations' scale)
+            med = np.where(np.isnan(med), np.nanmedian(val, axis=0), med)
         val = val - np.where(np.isnan(med), 0.0, med)[None, :]
         label = ("|V| - its median (p.u.)" if quantity == "vm"
                  else "angle - its median (deg)")
@@ -565,13 +580,18 @@ def plot_series(series, *, quantity: str = "vm", times=None, buses=None, ax=None
                 transform=ax.get_xaxis_transform(), label="_cleaned")
     unobs = int(np.count_nonzero(np.asarray(series.status) == -5))
     part = ok & (np.asarray(series.unobserved) > 0)
-    ax.set_title(f"{T} snapshots, {bad.size} without an estimate"
-                 + (f" ({unobs} not observable without their missing readings)" if unobs
-                    else "")
-                 + (f", {int(part.sum())} partly (buses without an estimate blank)"
-                    if part.any() else "")
-                 + (f", {int(poor.sum())} fit badly (p < {alpha:g})" if poor.any() else "")
-                 + (f", {cleaned.size} cleaned of gross errors" if cleaned.size else ""))
+    title = (f"{T} snapshots, {bad.size} without an estimate"
+             + (f" ({unobs} not observable without their missing readings)" if unobs
+                else "")
+             + (f", {int(part.sum())} partly (buses without an estimate blank)"
+                if part.any() else "")
+             + (f", {int(poor.sum())} fit badly (p < {alpha:g})" if poor.any() else "")
+             + (f", {cleaned.size} cleaned of gross errors" if cleaned.size else ""))
+    # two lines where it is long (the figure's width holds about 80 characters)
+    if len(title) > 80 and ", " in title[40:]:
+        cut = title.index(", ", 40)
+        title = title[:cut + 1] + "\n" + title[cut + 2:]
+    ax.set_title(title)
     return fig
 
 

@@ -238,3 +238,65 @@ def test_deviation_and_cleaned_snapshots():
         .get_title()
     with pytest.raises(PlotError, match="`deviation` must be True or False"):
         po.plot_series(out, deviation="yes")
+
+
+def _hand_series(V, chi2):
+    from pmuse_opt.estimator import SeriesResult
+
+    T, N = V.shape
+    return SeriesResult(V=V, success=np.ones(T, bool), status=np.ones(T, np.int64),
+                        nit=np.ones(T, np.int64), cost=np.zeros(T), seconds=np.zeros(T),
+                        bus_ids=np.arange(1, N + 1), missing=np.zeros(T, np.int64),
+                        chi2=np.asarray(chi2, float), dof=np.full(T, 10))
+
+
+def test_deviation_of_angles_near_half_a_turn():
+    # a bus at +-180 degrees (a PMU frame half a turn from the case's): its angles wrap, and
+    # deviation=True drew them 358 degrees apart; by hand, about 180 degrees they are
+    # -1, 1, -1.5, 2, -0.5, 0.5 (median 0); the other bus is its angle minus its median
+    deg = np.array([179.0, -179.0, 178.5, -178.0, 179.5, -179.5])
+    other = np.array([10.0, 11.0, 9.0, 12.0, 10.5, 8.0])
+    V = np.exp(1j * np.deg2rad(np.stack([deg, other], axis=1)))
+    ax = po.plot_series(_hand_series(V, np.zeros(6)), quantity="va", deviation=True).axes[0]
+    a, b = (ln.get_ydata() for ln in ax.get_lines()[:2])
+    np.testing.assert_allclose(a, [-1.0, 1.0, -1.5, 2.0, -0.5, 0.5], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(b, other - np.median(other), rtol=0, atol=1e-9)
+
+
+def test_deviation_of_a_bus_estimated_only_where_the_fit_is_poor():
+    # bus 3 has an estimate only in the two snapshots that fit badly (chi2 1e4 on 10 dof),
+    # the medians are over the four that fit: bus 3 had no median there and was drawn at
+    # its level (|V| 0.98) among deviations of 1e-2; it is about its own median, and a bus
+    # without any estimate is blank without a warning
+    import warnings
+
+    vm = np.array([[1.01, 0.99, np.nan, np.nan], [1.00, 1.00, np.nan, np.nan],
+                   [0.99, 1.02, np.nan, np.nan], [1.02, 0.98, np.nan, np.nan],
+                   [1.05, 0.95, 0.97, np.nan], [1.04, 0.96, 0.99, np.nan]])
+    out = _hand_series(vm.astype(complex), [0, 0, 0, 0, 1e4, 1e4])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        ax = po.plot_series(out, deviation=True).axes[0]
+    y = [ln.get_ydata() for ln in ax.get_lines()[:4]]
+    np.testing.assert_allclose(y[0], vm[:, 0] - np.median(vm[:4, 0]), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(y[2][4:], [-0.01, 0.01], rtol=0, atol=1e-12)
+    assert np.isnan(y[2][:4]).all() and np.isnan(y[3]).all()
+    assert "2 fit badly" in ax.get_title()
+
+
+def test_a_long_title_is_two_lines():
+    # "48 snapshots, 0 without an estimate, 4 partly (...), 1 cleaned of gross errors" ran
+    # off the figure's left edge; past 80 characters it breaks at a comma
+    from pmuse_opt.estimator import SeriesResult
+
+    T, N = 4, 3
+    s = SeriesResult(V=np.ones((T, N), complex), success=np.ones(T, bool),
+                     status=np.ones(T, int), nit=np.ones(T, int), cost=np.ones(T),
+                     seconds=np.ones(T), bus_ids=np.arange(1, N + 1), missing=np.zeros(T, int),
+                     chi2=np.ones(T), dof=np.ones(T, int), unobserved=np.array([0, 1, 0, 0]),
+                     removed=(np.zeros(0, int), np.array([2]), np.zeros(0, int),
+                              np.zeros(0, int)))
+    s.V[1, 0] = np.nan
+    title = po.plot_series(s).axes[0].get_title()
+    assert "\n" in title and all(len(line) <= 80 for line in title.split("\n"))
+    assert "1 cleaned of gross errors" in title and "1 partly" in title

@@ -484,3 +484,80 @@ def test_estimate_partial_of_a_set_with_an_undetermined_leaf():
     assert "unobserved" not in full.info
     with pytest.raises(SolverError, match="`partial` must be True or False"):
         Estimator(net, ms).estimate(partial=1)
+
+
+def test_warm_start_after_a_partial_estimate():
+    # a partial estimate's V is NaN at bus 26: x0="warm" after it had raised SolverError
+    # "`x0` must be finite" (the start was taken from V); it starts from the solver's state
+    # and gives pypower's truth, with or without partial, on the layout and on the rows left
+    net = po.load_case("case30")
+    V = po.solve_power_flow(net).V
+    ms = po.synthesize(net, V, "scada", sigma=0.0, record_sigma=SIGMA)
+    out26 = _leaf_outage(net, ms)
+    keep = net.bus_ids != 26
+    est = Estimator(net, ms)
+    vals = ms.value.copy()
+    vals[out26] = np.nan
+    assert est.estimate(vals, partial=True).info["unobserved"].tolist() == [26]
+    again = est.estimate(vals, x0="warm", partial=True)
+    np.testing.assert_allclose(again.V[keep], V[keep], rtol=0, atol=1e-8)
+    np.testing.assert_allclose(est.estimate(x0="warm").V, V, rtol=0, atol=1e-8)
+    sub = Estimator(net, ms.subset(~out26))
+    sub.estimate(partial=True)
+    np.testing.assert_allclose(sub.estimate(x0="warm", partial=True).V[keep], V[keep],
+                               rtol=0, atol=1e-8)
+    with pytest.raises(NotObservableError, match="unobservable bus"):
+        sub.estimate(x0="warm")
+
+
+def test_partial_keeps_the_patterns_estimator_and_verdict(c14, monkeypatch):
+    # estimate(values, partial=True) with a missing reading that leaves the state
+    # determined built two Estimators at every call (the partial and the missing-readings
+    # path overwrote each other's kept pattern): one, as without partial; the kept
+    # verdicts do not leak between the two paths
+    import pmuse_opt.estimator as estimator_module
+
+    net, V = c14
+    ms = po.synthesize(net, V, "scada", sigma=SIGMA, rng=6)
+    est = Estimator(net, ms)
+    built = []
+    real = estimator_module.build_model
+    monkeypatch.setattr(estimator_module, "build_model",
+                        lambda *a, **k: built.append(1) or real(*a, **k))
+    rng = np.random.default_rng(1)
+    keep = np.arange(len(ms)) != 9
+    for _ in range(3):
+        vals = ms.value + SIGMA * rng.standard_normal(len(ms))
+        vals[9] = np.nan
+        got = est.estimate(vals, partial=True)
+        assert "unobserved" not in got.info
+        ref = po.estimate(net, ms.subset(keep).replace(value=vals[keep]))
+        np.testing.assert_allclose(got.V, ref.V, rtol=0, atol=1e-8)
+    assert len(built) == 1 + 3   # the pattern's Estimator once; the references' own three
+    # a pattern that leaves bus 8 (a leaf on bus 7) undetermined: refused without partial,
+    # restored with it, refused again without, in either order
+    sees8 = ((ms.bus == 8) | (ms.bus == 7) & np.isin(ms.kind, ("p_inj", "q_inj"))
+             | np.isin(ms.branch, np.flatnonzero((net.branch[:, 0] == 8)
+                                                 | (net.branch[:, 1] == 8))))
+    vals = ms.value.copy()
+    vals[sees8] = np.nan
+    for first in (False, True):
+        e = Estimator(net, ms)
+        for partial in (first, not first, first):
+            if partial:
+                assert e.estimate(vals, partial=True).info["unobserved"].tolist() == [8]
+            else:
+                with pytest.raises(NotObservableError):
+                    e.estimate(vals)
+
+
+def test_partial_needs_the_observability_check(c14):
+    # with check_observability=False partial=True had been ignored silently (a bus the
+    # meters do not determine came back at its start, success True)
+    net, V = c14
+    ms = po.synthesize(net, V, "scada", sigma=SIGMA, rng=0)
+    est = Estimator(net, ms, check_observability=False)
+    with pytest.raises(SolverError, match="`partial=True` needs the observability check"):
+        est.estimate(partial=True)
+    with pytest.raises(SolverError, match="`partial=True` needs the observability check"):
+        est.series(ms.value[None, :], partial=True)
