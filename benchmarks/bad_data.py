@@ -45,9 +45,13 @@ Sections (each prints a table; seeds differ from the tests'):
    run that loads the compiled kernels), medians.  Then
    ``estimate(criterion="lav" | "huber")`` once each on the same set.
 9. ``series``: ``identify_bad_data_series`` on ``--series`` clean case30 SCADA snapshots
-   (sigma 0.01, alpha 0.01): chi-square alarms, snapshots that lose a (good) row, rows
-   removed, per snapshot; and each cleaned snapshot against a plain ``Estimator.series``
-   of the values with the removed rows NaN (max |dV|).
+   (sigma 0.01, alpha 0.01) with ``screen="chi2"``, and on a fifth of them with
+   ``screen="all"``: chi-square alarms, snapshots that lose a (good) row, rows removed,
+   per snapshot; and each cleaned snapshot against a plain ``Estimator.series`` of the
+   values with the removed rows NaN (max |dV|).  ``series-scale``: case2869pegase,
+   ``--series-scale`` snapshots of full SCADA with a 25-sigma error in two of them: the
+   plain series against ``identify_bad_data_series`` (alternating, ``--repeat``, medians),
+   and what each screened snapshot costs.
 
 Run:  .venv/bin/python benchmarks/bad_data.py [--sections single,alarm,...] [--trials 50]
 """
@@ -430,7 +434,9 @@ def scale(repeat):
                         "max |dV|", "WLS max |dV|"], rows))
 
 
-def series_clean(T):
+def series_clean(T, screens=(("chi2", 1.0), ("all", 0.2))):
+    """Clean case30 snapshots through identify_bad_data_series with each screen (the second
+    on the given share of them: a residual analysis per snapshot)."""
     from pmuse_opt.measurements import measurement_values
 
     net, pf = _truth("case30")
@@ -438,29 +444,71 @@ def series_clean(T):
     z = measurement_values(net, pf.V, lay.kind, lay.bus, lay.branch, lay.side)
     vals = z + lay.sigma * np.random.default_rng(SEED0).standard_normal((T, len(lay)))
     est = po.Estimator(net, lay)
-    t0 = time.perf_counter()
-    out = po.identify_bad_data_series(est, vals, alpha=0.01)
-    secs = time.perf_counter() - t0
+    rows = []
+    for screen, share in screens:
+        n = max(1, int(T * share))
+        t0 = time.perf_counter()
+        out = po.identify_bad_data_series(est, vals[:n], alpha=0.01, screen=screen)
+        secs = time.perf_counter() - t0
+        plain = est.series(vals[:n])
+        cut = vals[:n].copy()
+        for t, r in enumerate(out.removed):
+            cut[t, r] = np.nan
+        diff = float(np.max(np.abs(est.series(cut).V - out.V)))
+        alarms = int(np.sum(plain.p_value < 0.01))
+        hit = sum(len(r) > 0 for r in out.removed)
+        rows.append([screen, n, alarms, f"{alarms / n:.2e}", hit, f"{hit / n:.1e}",
+                     sum(len(r) for r in out.removed), f"{diff:.1e}", f"{secs:.1f}"])
+    print(format_table(["screen", "snapshots", "alarms", "per snapshot",
+                        "snapshots losing a row", "per snapshot", "rows removed",
+                        "vs series of the cut values", "seconds"], rows))
+
+
+def series_scale(T, repeat):
+    from pmuse_opt.measurements import measurement_values
+
+    net, pf = _truth("case2869pegase")
+    lay = po.synthesize(net, pf.V, "scada", sigma=0.01, rng=0)
+    z = measurement_values(net, pf.V, lay.kind, lay.bus, lay.branch, lay.side)
+    rng = np.random.default_rng(SEED0)
+    vals = z + lay.sigma * rng.standard_normal((T, len(lay)))
+    bad = [(T // 3, 1234, 25.0), (T // 2, 5000, 25.0), (2 * T // 3, 20000, 40.0)]
+    for t, i, k in bad:
+        vals[t, i] += k * lay.sigma[i]
+    est = po.Estimator(net, lay)
+    est.series(vals[:1])   # the plan and the compiled kernels, once
     plain = est.series(vals)
-    cut = vals.copy()
-    for t, r in enumerate(out.removed):
-        cut[t, r] = np.nan
-    diff = float(np.max(np.abs(est.series(cut).V - out.V)))
-    alarms = int(np.sum(plain.p_value < 0.01))
-    hit = sum(len(r) > 0 for r in out.removed)
-    rows = sum(len(r) for r in out.removed)
-    print(format_table(["snapshots", "alarms", "per snapshot", "snapshots losing a row",
-                        "per snapshot", "rows removed", "vs series of the cut values",
-                        "seconds"],
-                       [[T, alarms, f"{alarms / T:.2e}", hit, f"{hit / T:.1e}", rows,
-                         f"{diff:.1e}", f"{secs:.1f}"]]))
+    secs = {"series": [], "chi2": [], "all": []}
+    outs = {}
+    for _ in range(repeat):
+        for name in secs:
+            t0 = time.perf_counter()
+            outs[name] = (est.series(vals) if name == "series" else
+                          po.identify_bad_data_series(est, vals, screen=name))
+            secs[name].append(time.perf_counter() - t0)
+    base = float(np.median(secs["series"]))
+    rows = []
+    for name in ("series", "chi2", "all"):
+        med = float(np.median(secs[name]))
+        found = ["-" if name == "series" else
+                 ("yes" if outs[name].removed[t].tolist() == [i] else "no")
+                 for t, i, _ in bad]
+        other = "-" if name == "series" else sum(
+            len(r) for t, r in enumerate(outs[name].removed) if t not in [b[0] for b in bad])
+        rows.append([name if name == "series" else f"identify, screen={name}", T,
+                     f"{med:.2f}", f"{med / base:.1f}"]
+                    + [f"{found[j]} (p {plain.p_value[t]:.1e})" for j, (t, _, _) in
+                       enumerate(bad)] + [other])
+    print(format_table(["case2869pegase", "snapshots", "seconds", "vs series"]
+                       + [f"{k:g} sigma at row {i}" for _, i, k in bad]
+                       + ["good rows removed"], rows))
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sections",
                     default="single,alarm,robust,interacting,lav-speed,huber-speed,pandapower,"
-                            "wrong-zi,scale,series")
+                            "wrong-zi,scale,series,series-scale")
     ap.add_argument("--trials", type=int, default=50)
     ap.add_argument("--seeds", type=int, default=200)
     ap.add_argument("--robust-seeds", type=int, default=50)
@@ -471,6 +519,8 @@ def main(argv=None):
                     help="address space pandapower may add (GB) before MemoryError")
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--series", type=int, default=10000, help="clean snapshots (series)")
+    ap.add_argument("--series-scale", type=int, default=20,
+                    help="snapshots of case2869pegase (series-scale)")
     a = ap.parse_args(argv)
     print(machine_line())
     secs = a.sections.split(",")
@@ -495,6 +545,8 @@ def main(argv=None):
         print("\n## scale"); scale(a.repeat)
     if "series" in secs:
         print("\n## identify_bad_data_series on clean snapshots"); series_clean(a.series)
+    if "series-scale" in secs:
+        print("\n## identify_bad_data_series at scale"); series_scale(a.series_scale, a.repeat)
 
 
 if __name__ == "__main__":

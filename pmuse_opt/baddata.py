@@ -465,24 +465,25 @@ SERIES_MAX_REMOVED = 10
 def identify_bad_data_series(estimator: Estimator, values, sigma=None, *, alpha: float = 0.01,
                              threshold: float = 3.0,
                              max_removed: int | None = SERIES_MAX_REMOVED,
-                             critical_tol: float = CRITICAL_TOL, **series_options):
+                             critical_tol: float = CRITICAL_TOL, screen: str = "all",
+                             **series_options):
     r"""A time series estimated and cleaned of gross errors, snapshot by snapshot.
 
     ``estimator.series(values, sigma, **series_options)`` first (its plan serves every
     snapshot); then every snapshot whose fit test alarms (``p_value < alpha``: ``J``
     beyond the chi-square quantile of its ``dof``, the first round's test of
-    :func:`identify_bad_data`) goes through :func:`identify_bad_data` of its own readings
+    :func:`identify_bad_data`; with ``screen="all"`` every snapshot) goes through
+    :func:`identify_bad_data` of its own readings
     (:meth:`Estimator.snapshot`: the missing ones left out), started at its series
     estimate, with the Estimator's method and settings: the largest normalised residual
     over ``max(threshold, Phi^{-1}(1 - alpha / (2 m')))`` is removed and the snapshot
-    re-estimated until none is.  A clean snapshot is screened only by its chi-square test,
-    so with probability ``alpha`` it goes through the rounds.  The Bonferroni bound holds
-    unconditionally, not given the alarm: the largest normalised residual grows with ``J``,
-    so an alarmed clean snapshot loses a good reading more often than ``alpha`` (case30,
-    SCADA, ``alpha`` 0.01: 8 of 106 alarms in 10 000 clean snapshots, 8e-4 per snapshot:
-    below ``alpha``, about 8 ``alpha**2``; ``benchmarks/bad_data.py --sections series``).
-    A snapshot
-    estimated with ``partial=True`` is screened with its restoring pseudo-measurements
+    re-estimated until none is.  Each round's limit keeps the probability of removing a
+    good reading from a clean snapshot below ``alpha`` (the Bonferroni bound), with
+    ``screen="all"``.  The bound is not conditional on the chi-square alarm: the largest
+    normalised residual grows with ``J``, so with ``screen="chi2"`` an alarmed clean
+    snapshot loses a good reading more often than ``alpha`` (both measured on clean case30
+    snapshots by ``benchmarks/bad_data.py --sections series``).
+    A snapshot estimated with ``partial=True`` is screened with its restoring pseudo-measurements
     (:func:`~pmuse_opt.observability.restore_observability`, critical: never removed) and
     keeps ``V`` NaN where it had it.
 
@@ -492,6 +493,17 @@ def identify_bad_data_series(estimator: Estimator, values, sigma=None, *, alpha:
         Of the series' layout, ``criterion="wls"``.
     values, sigma, **series_options
         As :meth:`Estimator.series` (``x0``, ``progress``, ``scheduler``, ``partial``...).
+    screen : "all" or "chi2"
+        Which snapshots go through the rounds: every one (default: the sensitivity of
+        :func:`identify_bad_data` itself, which tests the largest normalised residual
+        whatever ``J`` says), or only those whose chi-square test alarms (cheaper, and
+        blind to one gross error in a large system, where it moves ``J`` little beside its
+        spread ``sqrt(2 dof)``: on case2869pegase, ``dof`` 21 198, two 25-sigma errors gave
+        p = 0.48 and 5.4e-3, a 40-sigma one 3.3e-7).  20 snapshots of case2869pegase with
+        those three errors: the series 0.18 s, ``"chi2"`` 3.1 times that and the first
+        error missed, ``"all"`` 8.5 times and all three removed, no good row
+        (``benchmarks/bad_data.py --sections series-scale``, one run).  A snapshot from
+        which nothing is removed keeps its series estimate, bit for bit.
     alpha, threshold, max_removed, critical_tol
         As :func:`identify_bad_data`, for every screened snapshot; ``max_removed`` default
         :data:`SERIES_MAX_REMOVED` (10; None: no limit but ``m - n``): many gross errors
@@ -526,6 +538,8 @@ def identify_bad_data_series(estimator: Estimator, values, sigma=None, *, alpha:
                            f"{estimator.criterion!r}")
     net, layout = estimator.net, estimator.layout
     _check_options(net, layout, alpha, threshold, max_removed, critical_tol)
+    if not (isinstance(screen, str) and screen in ("chi2", "all")):
+        raise BadDataError(f"`screen` must be 'chi2' or 'all'; got {screen!r:.60}")
     out = estimator.series(values, sigma, **series_options)
     partial = bool(series_options.get("partial", False))
     options = estimator.settings
@@ -533,13 +547,13 @@ def identify_bad_data_series(estimator: Estimator, values, sigma=None, *, alpha:
     options.pop("check_observability")
     method = options.pop("method")
     lost = np.isnan(out.V)
-    screen = np.flatnonzero(out.success & (out.p_value < alpha))
+    screened = out.success & ((out.p_value < alpha) if screen == "chi2" else True)
     V, success, status = out.V.copy(), out.success.copy(), out.status.copy()
     nit, cost, seconds = out.nit.copy(), out.cost.copy(), out.seconds.copy()
     chi2, dof = out.chi2.copy(), out.dof.copy()
     removed = [np.zeros(0, dtype=np.int64) for _ in range(len(out))]
     per_row = sigma is not None and np.ndim(sigma) == 2
-    for t in screen:
+    for t in np.flatnonzero(screened):
         row = values.iloc[t] if hasattr(values, "iloc") else np.asarray(values)[t]
         sig_t = None if sigma is None else (
             (sigma.iloc[t] if hasattr(sigma, "iloc") else np.asarray(sigma)[t]) if per_row
@@ -555,6 +569,8 @@ def identify_bad_data_series(estimator: Estimator, values, sigma=None, *, alpha:
                                     max_removed=max_removed, method=method,
                                     critical_tol=critical_tol, x0=start, **options)
         except PmuseError:   # e.g. a singular gain at an absurd estimate: the series' stays
+            continue
+        if not rep.bad:      # nothing removed: the series' estimate stays, bit for bit
             continue
         res, last = rep.estimate, rep.rounds[-1]
         V[t] = np.where(lost[t], np.nan + 1j * np.nan, res.V)

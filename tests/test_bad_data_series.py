@@ -153,3 +153,22 @@ def test_a_snapshot_whose_identification_fails_keeps_its_estimate(day):
     assert len(out.removed[1]) == 0 and out.p_value[1] < 1e-10
     np.testing.assert_array_equal(out.V[1], plain.V[1])
     assert out.removed[2].tolist() == [17]
+
+
+def test_the_chi_square_screen_misses_what_every_snapshot_finds(day):
+    # a 7-sigma error on row 17 at snapshot 0: J barely moves (p 0.76), so the chi-square
+    # screen leaves it; screen="all" tests the largest normalised residual as
+    # identify_bad_data does and removes it, the same row identify_bad_data of that
+    # snapshot removes; a bad screen is named
+    net, V, lay, clean = day
+    vals = clean.copy()
+    vals[0, 17] += 7 * lay.sigma[17]
+    est = po.Estimator(net, lay)
+    assert est.series(vals).p_value[0] > 0.5
+    cheap = po.identify_bad_data_series(est, vals, screen="chi2")
+    assert sum(len(r) for r in cheap.removed) == 0
+    full = po.identify_bad_data_series(est, vals)       # screen="all", the default
+    ref = po.identify_bad_data(net, est.snapshot(vals[0]))
+    assert full.removed[0].tolist() == list(ref.bad) == [17]
+    with pytest.raises(BadDataError, match="`screen` must be 'chi2' or 'all'"):
+        po.identify_bad_data_series(est, vals, screen="lnr")
