@@ -157,6 +157,8 @@ def _series_out(out, flag: str = "--out"):
 def _cmd_series(args) -> int:
     path = None if args.out is None else _series_out(args.out)
     branches = None if args.branches is None else _series_out(args.branches, "--branches")
+    if args.deviation and args.plot is None:
+        raise po.PmuseError("--deviation draws the --plot: give --plot FILE.png too")
     if args.plot is not None and not os.path.isdir(os.path.dirname(os.path.abspath(args.plot))):
         raise po.PmuseError(f"--plot {args.plot!r}: its directory does not exist")
     net = po.load_case(args.case)
@@ -498,8 +500,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--flat", action="store_true",
                    help="start every snapshot from flat (default: from the last estimate)")
     t.add_argument("--bad-data", action="store_true",
-                   help="identify and remove gross errors in every snapshot whose fit test "
-                   "alarms (pmuse_opt.identify_bad_data_series, alpha 0.01)")
+                   help="identify and remove gross errors in every snapshot "
+                   "(pmuse_opt.identify_bad_data_series, alpha 0.01)")
     t.add_argument("--branches", default=None, metavar="FILE.parquet",
                    help="write the branch flows of every snapshot (MW, MVAr, kA; "
                    "SeriesResult.branch_frame)")

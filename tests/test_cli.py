@@ -433,6 +433,9 @@ def test_estimate_partial_names_the_buses_left_out(tmp_path, capsys):
     assert buses.loc[gap, "bus"].tolist() == [26]
     np.testing.assert_allclose(buses.loc[~gap, "vm"], np.abs(V)[~gap.to_numpy()], atol=1e-8)
     assert main(args + ["--partial", "--bad-data"]) == 2
+    assert main(["series", "case30", "--measurements", str(tmp_path / "m.csv"),
+                 "--deviation"]) == 2
+    assert "--deviation draws the --plot" in capsys.readouterr().err
 
 
 def test_series_out_is_checked_before_any_work(tmp_path, capsys, monkeypatch):
