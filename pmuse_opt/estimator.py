@@ -292,7 +292,12 @@ class SeriesResult:
         T, N = self.V.shape
         ok = int(np.count_nonzero(self.success))
         nit = f", iterations {int(self.nit.min())}-{int(self.nit.max())}" if T else ""
-        return (f"SeriesResult({T} snapshots x {N} buses, {ok} of {T} successful{nit}, "
+        part = int(np.count_nonzero(np.asarray(self.unobserved) > 0)
+                   - np.count_nonzero(np.asarray(self.status) == -5))
+        extra = f", {part} partly" if part > 0 else ""
+        if self.removed is not None:
+            extra += f", {sum(len(r) > 0 for r in self.removed)} cleaned of gross errors"
+        return (f"SeriesResult({T} snapshots x {N} buses, {ok} of {T} successful{nit}{extra}, "
                 f"{float(np.sum(self.seconds)):.3g} s)")
 
     def to_frame(self, times=None):

@@ -172,3 +172,13 @@ def test_the_chi_square_screen_misses_what_every_snapshot_finds(day):
     assert full.removed[0].tolist() == list(ref.bad) == [17]
     with pytest.raises(BadDataError, match="`screen` must be 'chi2' or 'all'"):
         po.identify_bad_data_series(est, vals, screen="lnr")
+
+
+def test_the_repr_counts_cleaned_and_partial_snapshots(day):
+    net, V, lay, clean = day
+    vals = clean.copy()
+    vals[5, 80] -= 25 * lay.sigma[80]
+    out = po.identify_bad_data_series(po.Estimator(net, lay), vals)
+    assert repr(out).startswith("SeriesResult(8 snapshots x 30 buses, 8 of 8 successful")
+    assert ", 1 cleaned of gross errors," in repr(out)
+    assert "cleaned" not in repr(po.Estimator(net, lay).series(vals))
