@@ -244,6 +244,11 @@ class SeriesResult:
         With :func:`pmuse_opt.identify_bad_data_series`: each snapshot's layout rows
         identified as gross errors and left out of its estimate; None from
         :meth:`Estimator.series` (not screened).
+    vm_std, va_std_deg : ndarray of float, shape (T, N), optional
+        With :meth:`Estimator.series`' ``std=True``: each snapshot's per-bus standard
+        deviations of ``|V|`` (p.u.) and of the angle (degrees) from the inverse gain at
+        its estimate, as :attr:`EstimationResult.buses` has them; NaN where it has no
+        estimate.
     chi2, dof : ndarray, shape (T,)
         Each WLS snapshot's chi-square statistic ``J`` (the weighted squared residuals
         without the precise rows, which are constraints) and its degrees of freedom
@@ -268,6 +273,8 @@ class SeriesResult:
     dof: np.ndarray = field(repr=False)
     unobserved: np.ndarray | None = field(default=None, repr=False)
     removed: tuple | None = field(default=None, repr=False)
+    vm_std: np.ndarray | None = field(default=None, repr=False)
+    va_std_deg: np.ndarray | None = field(default=None, repr=False)
 
     def __post_init__(self):
         if self.unobserved is None:   # a result built by hand: every snapshot's buses
@@ -307,7 +314,7 @@ class SeriesResult:
         snapshot's ``success``, ``cost`` (``||eps||``), ``status``, ``missing`` (readings
         left out) and ``p_value`` (its fit test, :attr:`p_value`), so that a filter on the
         table keeps the estimates that converged or fit; ``removed`` (gross errors left
-        out) where :attr:`removed` is set."""
+        out) where :attr:`removed` is set, ``vm_std`` and ``va_std_deg`` where they are."""
         import pandas as pd
 
         T, N = self.V.shape
@@ -327,6 +334,9 @@ class SeriesResult:
         if self.removed is not None:
             cols["removed"] = np.repeat(np.array([len(r) for r in self.removed],
                                                  dtype=np.int64), N)
+        if self.vm_std is not None:
+            cols["vm_std"] = np.asarray(self.vm_std, dtype=float).ravel()
+            cols["va_std_deg"] = np.asarray(self.va_std_deg, dtype=float).ravel()
         return pd.DataFrame(cols)
 
     def branch_frame(self, net: Network, times=None):
@@ -1040,14 +1050,23 @@ class Estimator:
         ``fixed`` coordinates as its estimates do: where the slack is the reference, in the
         solver's frame, ``V`` rotated to the slack's angle 0 (``CRLB.V``; the magnitude and
         angle variances and the trace are those of every frame)."""
+        return self._bound(V)
+
+    def _bound(self, V, sigma=None):
+        """:meth:`crlb` of the layout with the sigmas ``sigma`` (default the layout's; its
+        model's forms where they are the same)."""
         from .crlb import crlb
 
+        lay, model = self.layout, self.model
+        if sigma is not None:
+            lay = lay.replace(sigma=sigma)
+            model = None if self._new_forms(sigma) else model
         if not self._user_fixed:
-            return crlb(self.net, self.layout, V, reference=self.reference, model=self.model)
+            return crlb(self.net, lay, V, reference=self.reference, model=model)
         V = check_bus_voltages(self.net, V, SolverError)
         if self._fix:
             V = slack_frame(V, self.net.slack_index)
-        return crlb(self.net, self.layout, V, reference=self.reference, model=self.model,
+        return crlb(self.net, lay, V, reference=self.reference, model=model,
                     fixed=self._user_fixed)
 
     def frame_solver(self, **options) -> FrameSolver:
@@ -1066,7 +1085,8 @@ class Estimator:
     # ------------------------------------------------------------------ time series
     def series(self, values, sigma=None, *, x0="warm", progress: bool = False,
                scheduler=None, chunk: int | None = None,
-               connect_timeout: float = CONNECT_TIMEOUT, partial: bool = False) -> SeriesResult:
+               connect_timeout: float = CONNECT_TIMEOUT, partial: bool = False,
+               std: bool = False) -> SeriesResult:
         """Estimate a time series of snapshots of the layout's meters.
 
         Parameters
@@ -1122,6 +1142,11 @@ class Estimator:
             (``_restored``); the fit test's ``dof`` is the readings' redundancy.  Where no
             candidate restores it (an island without an angle reference) the snapshot
             stays at -5.
+        std : bool
+            Also each snapshot's per-bus standard deviations (``SeriesResult.vm_std``,
+            ``va_std_deg``: :func:`pmuse_opt.crlb` of its meters and sigmas at its
+            estimate, as ``EstimationResult.buses``), at the cost of a selected inverse of
+            the gain per snapshot.
 
         Returns
         -------
@@ -1146,6 +1171,8 @@ class Estimator:
             raise SolverError(f"`partial` must be True or False; got {partial!r}")
         if partial and not self.check_observability:
             raise SolverError(_PARTIAL_NEEDS_CHECK)
+        if not isinstance(std, (bool, np.bool_)):
+            raise SolverError(f"`std` must be True or False; got {std!r}")
         if chunk is not None and (isinstance(chunk, (bool, np.bool_))
                                   or not isinstance(chunk, (int, np.integer)) or chunk < 1):
             raise SolverError(f"`chunk` must be a positive integer (snapshots per task) or "
@@ -1160,11 +1187,11 @@ class Estimator:
             if chunk is not None:
                 raise SolverError("`chunk` needs a `scheduler` (it is the number of snapshots "
                                   "per Dask task)")
-            return self._series(vals, sig, x0, progress, bool(partial))
+            return self._series(vals, sig, x0, progress, bool(partial), bool(std))
         return self._series_dask(vals, sig, x0, progress, scheduler, chunk, connect_timeout,
-                                 bool(partial))
+                                 bool(partial), bool(std))
 
-    def _series(self, vals, sig, x0, progress, partial=False) -> SeriesResult:
+    def _series(self, vals, sig, x0, progress, partial=False, std=False) -> SeriesResult:
         """The snapshots one after another in this process (arguments validated)."""
         T, N = vals.shape[0], self.net.n_bus
         per_row = sig is not None and sig.ndim == 2
@@ -1214,6 +1241,16 @@ class Estimator:
                         model, w = shared[1].with_target(
                             _model_targets(shared[0], vals[t])), shared[2]
                     xs, res, _ = est._solve(model, w, x, warm)
+                bound = (np.full(N, np.nan), np.full(N, np.nan)) if std else None
+                if std and xs is not None and res.success:
+                    try:   # the sigmas the estimate weighed its rows with
+                        b = est._bound(xs[:N] + 1j * xs[N:],
+                                       s_t if est is not self else sig_t)
+                        bound = (np.sqrt(b.magnitude_variance),
+                                 np.rad2deg(np.sqrt(b.angle_variance)))
+                    except NotObservableError:
+                        pass
+                    bound[0][est._unobserved] = bound[1][est._unobserved] = np.nan
                 J, dof = np.nan, 0
                 if xs is not None and res.success and self.criterion == "wls":
                     precise = res.info["precise"]
@@ -1223,7 +1260,7 @@ class Estimator:
                                                          res.info["fixed"])
                 if xs is None:  # the missing readings leave the state undetermined
                     rows.append((np.full(N, np.nan + 1j * np.nan), False, -5, 0, np.nan,
-                                 time.perf_counter() - t0, int(miss.sum()), J, dof, N))
+                                 time.perf_counter() - t0, int(miss.sum()), J, dof, N, bound))
                 else:
                     V_t = xs[:N] + 1j * xs[N:]
                     lost = est._unobserved
@@ -1231,22 +1268,25 @@ class Estimator:
                         V_t[lost] = np.nan + 1j * np.nan
                     rows.append((V_t, res.success, res.status, res.nit, res.cost,
                                  time.perf_counter() - t0, int(miss.sum()), J, dof,
-                                 lost.size))
+                                 lost.size, bound))
                     if x0 == "warm":
                         warm = _can_warm(xs)
                         x = xs
                 bar.update(1)
-        V, success, status, nit, cost, secs, nmiss, chi2, dof, lost = (np.array(c)
-                                                                     for c in zip(*rows))
+        bounds = [r[-1] for r in rows]
+        V, success, status, nit, cost, secs, nmiss, chi2, dof, lost = (
+            np.array(c) for c in zip(*(r[:-1] for r in rows)))
         return SeriesResult(V=V.astype(complex), success=success.astype(bool),
                             status=status.astype(np.int64), nit=nit.astype(np.int64),
                             cost=cost.astype(float), seconds=secs,
                             bus_ids=self.net.bus_ids.copy(), missing=nmiss.astype(np.int64),
                             chi2=chi2.astype(float), dof=dof.astype(np.int64),
-                            unobserved=lost.astype(np.int64))
+                            unobserved=lost.astype(np.int64),
+                            vm_std=np.array([b[0] for b in bounds]) if std else None,
+                            va_std_deg=np.array([b[1] for b in bounds]) if std else None)
 
     def _series_dask(self, vals, sig, x0, progress, scheduler, chunk, timeout,
-                     partial=False) -> SeriesResult:
+                     partial=False, std=False) -> SeriesResult:
         """Chunks of snapshots as Dask tasks (arguments validated)."""
         from distributed import Client, as_completed
         own = None
@@ -1284,7 +1324,8 @@ class Estimator:
                     f"worker ADDRESS`) or run the series without `scheduler`") from None
             settings = self._settings()
             futures = [client.submit(_series_chunk, net_f, lay_f, settings, v, sg, x0,
-                                     partial, pure=False) for v, sg in zip(val_f, sig_f)]
+                                     partial, std, pure=False)
+                       for v, sg in zip(val_f, sig_f)]
             at = {f.key: a for f, a in zip(futures, starts)}
             parts = {}
             with _progress_bar(progress, T) as bar:
@@ -1299,6 +1340,8 @@ class Estimator:
         return SeriesResult(**{f: np.concatenate([getattr(p, f) for p in ordered])
                                for f in ("V", "success", "status", "nit", "cost", "seconds",
                                          "missing", "chi2", "dof", "unobserved")},
+                            **({f: np.concatenate([getattr(p, f) for p in ordered])
+                                for f in ("vm_std", "va_std_deg")} if std else {}),
                             bus_ids=self.net.bus_ids.copy())
 
 
@@ -1322,9 +1365,10 @@ def _progress_bar(show: bool, total: int):
     return tqdm(total=total, desc="series", unit="snapshot", disable=not show)
 
 
-def _series_chunk(net, layout, settings, values, sigma, x0, partial=False) -> SeriesResult:
+def _series_chunk(net, layout, settings, values, sigma, x0, partial=False,
+                  std=False) -> SeriesResult:
     """One Dask task: an Estimator built once on the worker, then its snapshots."""
-    return Estimator(net, layout, **settings)._series(values, sigma, x0, False, partial)
+    return Estimator(net, layout, **settings)._series(values, sigma, x0, False, partial, std)
 
 
 def _real_array(a, name: str) -> np.ndarray:

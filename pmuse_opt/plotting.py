@@ -388,7 +388,9 @@ def plot_series(series, *, quantity: str = "vm", times=None, buses=None, ax=None
                 alpha: float | None = 1e-3, deviation: bool = False):
     """Draw a time series of estimates (:meth:`Estimator.series`) over time.
 
-    Up to :data:`SERIES_LINES_MAX` buses are lines, one per bus; more are a heat map (a
+    Up to :data:`SERIES_LINES_MAX` buses are lines, one per bus (with a band of +-2
+    standard deviations where the series has them, ``Estimator.series(std=True)``); more
+    are a heat map (a
     row per bus in the order of ``buses``, default ``bus_ids``; a column per snapshot, a
     colour bar).  A snapshot without an estimate (not converged, ``success`` False, or not
     observable without its missing readings, status -5) is left blank and shaded, and
@@ -543,8 +545,14 @@ def plot_series(series, *, quantity: str = "vm", times=None, buses=None, ax=None
     else:
         edges = np.array([x[0] - 0.5, x[0] + 0.5])
     if cols.size <= SERIES_LINES_MAX:
+        spread = getattr(series, "vm_std" if quantity == "vm" else "va_std_deg", None)
         for j, c in enumerate(cols):
-            ax.plot(x, val[:, j], marker="." if T <= 60 else None, label=f"bus {ids[c]}")
+            line, = ax.plot(x, val[:, j], marker="." if T <= 60 else None,
+                            label=f"bus {ids[c]}")
+            if spread is not None:   # Estimator.series(std=True): a band of +-2 sigma
+                sd = np.asarray(spread)[:T, c]
+                ax.fill_between(x, val[:, j] - 2 * sd, val[:, j] + 2 * sd,
+                                color=line.get_color(), alpha=0.2, lw=0)
         ax.set_ylabel(label)
         ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small",
                   borderaxespad=0.0)

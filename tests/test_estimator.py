@@ -199,8 +199,11 @@ def test_series_on_a_dask_cluster_equals_serial(c30):
         gap = values.copy()
         gap[2, [i for i in range(gap.shape[1]) if sets[0].bus[i] in (25, 26)
                 or (sets[0].branch[i] >= 0 and 26 in net.branch[sets[0].branch[i], :2])]] = np.nan
-        par_partial = est.series(gap, x0="flat", scheduler=client, chunk=3, partial=True)
-    serial_partial = est.series(gap, x0="flat", partial=True)
+        par_partial = est.series(gap, x0="flat", scheduler=client, chunk=3, partial=True,
+                                 std=True)
+    serial_partial = est.series(gap, x0="flat", partial=True, std=True)
+    np.testing.assert_allclose(par_partial.vm_std, serial_partial.vm_std, rtol=1e-8)
+    assert np.isnan(serial_partial.vm_std[2]).sum() == 1   # the undetermined bus
     np.testing.assert_allclose(par_partial.V, serial_partial.V, rtol=0, atol=1e-8)
     np.testing.assert_array_equal(par_partial.unobserved, [0, 0, 1, 0, 0, 0])
     np.testing.assert_array_equal(serial_partial.unobserved, par_partial.unobserved)

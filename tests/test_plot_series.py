@@ -300,3 +300,24 @@ def test_a_long_title_is_two_lines():
     title = po.plot_series(s).axes[0].get_title()
     assert "\n" in title and all(len(line) <= 80 for line in title.split("\n"))
     assert "1 cleaned of gross errors" in title and "1 partly" in title
+
+
+def test_lines_carry_two_sigma_bands_with_std():
+    # Estimator.series(std=True): each line has a band from value - 2 sd to value + 2 sd
+    # (the band's vertices by hand); without std, none
+    from pmuse_opt.estimator import Estimator
+
+    net = po.load_case("case14")
+    lay = po.synthesize(net, po.solve_power_flow(net).V, "scada", sigma=0.01, rng=0)
+    out = Estimator(net, lay).series(np.tile(lay.value, (4, 1)), std=True)
+    ax = po.plot_series(out, buses=[4, 9]).axes[0]
+    bands = [c for c in ax.collections if type(c).__name__ in ("PolyCollection",
+                                                               "FillBetweenPolyCollection")]
+    assert len(bands) == 2
+    y = bands[1].get_paths()[0].vertices[:, 1]
+    j = int(np.flatnonzero(net.bus_ids == 9)[0])
+    vm, sd = np.abs(out.V[:, j]), out.vm_std[:, j]
+    assert np.isclose(y.min(), (vm - 2 * sd).min()) and np.isclose(y.max(), (vm + 2 * sd).max())
+    plain = po.plot_series(Estimator(net, lay).series(np.tile(lay.value, (4, 1))),
+                           buses=[4, 9]).axes[0]
+    assert not [c for c in plain.collections if "Poly" in type(c).__name__]

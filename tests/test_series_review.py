@@ -222,3 +222,40 @@ def test_branch_frame_is_pypowers_flows_at_each_snapshot():
     assert (table["time"].iloc[nbr] == stamps[1]) and table["snapshot"].iloc[-1] == 2
     with pytest.raises(SolverError, match="`net` must be the series' Network"):
         out.branch_frame(po.load_case("case30"))
+
+
+def test_series_standard_deviations_are_each_snapshots_own():
+    # std=True: each snapshot's per-bus standard deviations equal those of a one-shot
+    # estimate of its own readings and sigmas (EstimationResult.buses), with a missing
+    # reading in one snapshot and sigmas per snapshot; to_frame carries them
+    from pmuse_opt.measurements import measurement_values
+
+    net = po.load_case("case14")
+    base = net.ppc["bus"][:, [2, 3]].copy()
+    lay = po.synthesize(net, po.solve_power_flow(net).V, "scada", pmu=[2, 9], sigma=0.01,
+                        rng=0)
+    rng = np.random.default_rng(5)
+    vals, sig = [], []
+    for k in range(3):
+        V = po.solve_power_flow(net, loads=base * (1.0 + 0.1 * k)).V
+        z = measurement_values(net, V, lay.kind, lay.bus, lay.branch, lay.side)
+        s = lay.sigma * (1.0 + 0.5 * k)
+        vals.append(z + s * rng.standard_normal(len(lay)))
+        sig.append(s)
+    vals, sig = np.array(vals), np.array(sig)
+    vals[1, 7] = np.nan
+    est = Estimator(net, lay)
+    out = est.series(vals, sig, x0="flat", std=True)
+    assert out.vm_std.shape == (3, net.n_bus)
+    for k in range(3):
+        keep = ~np.isnan(vals[k])
+        ref = po.estimate(net, lay.subset(keep).replace(value=vals[k][keep],
+                                                        sigma=sig[k][keep])).buses
+        np.testing.assert_allclose(out.vm_std[k], ref["vm_std"], rtol=1e-6)
+        np.testing.assert_allclose(out.va_std_deg[k], ref["va_std_deg"], rtol=1e-6,
+                                   atol=1e-12)
+    table = out.to_frame()
+    np.testing.assert_array_equal(table["vm_std"].to_numpy(), out.vm_std.ravel())
+    assert est.series(vals, sig).vm_std is None
+    with pytest.raises(SolverError, match="`std` must be True or False"):
+        est.series(vals, std="yes")
