@@ -551,6 +551,7 @@ def identify_bad_data_series(estimator: Estimator, values, sigma=None, *, alpha:
     V, success, status = out.V.copy(), out.success.copy(), out.status.copy()
     nit, cost, seconds = out.nit.copy(), out.cost.copy(), out.seconds.copy()
     chi2, dof = out.chi2.copy(), out.dof.copy()
+    std = None if out.vm_std is None else (out.vm_std.copy(), out.va_std_deg.copy())
     removed = [np.zeros(0, dtype=np.int64) for _ in range(len(out))]
     per_row = sigma is not None and np.ndim(sigma) == 2
     for t in np.flatnonzero(screened):
@@ -578,5 +579,10 @@ def identify_bad_data_series(estimator: Estimator, values, sigma=None, *, alpha:
         chi2[t], dof[t] = last.chi2, last.dof
         seconds[t] += rep.seconds
         removed[t] = rows[[b for b in rep.bad if b < rows.size]]
+        if std is not None:   # the cleaned estimate's own (series(std=True))
+            buses = res.buses
+            std[0][t] = np.where(lost[t], np.nan, buses["vm_std"].to_numpy())
+            std[1][t] = np.where(lost[t], np.nan, buses["va_std_deg"].to_numpy())
     return replace(out, V=V, success=success, status=status, nit=nit, cost=cost,
-                   seconds=seconds, chi2=chi2, dof=dof, removed=tuple(removed))
+                   seconds=seconds, chi2=chi2, dof=dof, removed=tuple(removed),
+                   **({} if std is None else {"vm_std": std[0], "va_std_deg": std[1]}))

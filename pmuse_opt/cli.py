@@ -183,7 +183,7 @@ def _cmd_series(args) -> int:
           f"({gaps} readings missing)")
     est = po.Estimator(net, s.layout, method=args.method, max_iter=args.max_iter)
     kw = dict(x0="flat" if args.flat else "warm", progress=args.progress,
-              partial=args.partial)
+              partial=args.partial, std=args.std)
     out = (po.identify_bad_data_series(est, s.values, s.sigma, **kw) if args.bad_data
            else est.series(s.values, s.sigma, **kw))
     n = len(out) if args.rows <= 0 else min(len(out), args.rows)
@@ -505,6 +505,9 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--branches", default=None, metavar="FILE.parquet",
                    help="write the branch flows of every snapshot (MW, MVAr, kA; "
                    "SeriesResult.branch_frame)")
+    t.add_argument("--std", action="store_true",
+                   help="per-bus standard deviations of every snapshot (in --out; bands in "
+                   "--plot of up to 12 buses)")
     t.add_argument("--deviation", action="store_true",
                    help="with --plot: each bus about its own median over the series")
     t.add_argument("--partial", action="store_true",

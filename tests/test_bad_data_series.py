@@ -182,3 +182,19 @@ def test_the_repr_counts_cleaned_and_partial_snapshots(day):
     assert repr(out).startswith("SeriesResult(8 snapshots x 30 buses, 8 of 8 successful")
     assert ", 1 cleaned of gross errors," in repr(out)
     assert "cleaned" not in repr(po.Estimator(net, lay).series(vals))
+
+
+def test_a_cleaned_snapshot_has_its_own_standard_deviations(day):
+    # std=True through identify_bad_data_series: the cleaned snapshot's standard
+    # deviations are those of estimate of its readings without the bad one (buses table)
+    net, V, lay, clean = day
+    vals = clean.copy()
+    vals[2, 17] += 30 * lay.sigma[17]
+    out = po.identify_bad_data_series(po.Estimator(net, lay), vals, std=True)
+    assert out.removed[2].tolist() == [17]
+    keep = np.arange(len(lay)) != 17
+    ref = po.estimate(net, lay.subset(keep).replace(value=vals[2][keep])).buses
+    np.testing.assert_allclose(out.vm_std[2], ref["vm_std"], rtol=1e-6)
+    plain = po.Estimator(net, lay).series(vals, std=True)
+    np.testing.assert_array_equal(out.vm_std[[0, 1, 3]], plain.vm_std[[0, 1, 3]])
+    assert not np.allclose(out.vm_std[2], plain.vm_std[2], rtol=1e-6)

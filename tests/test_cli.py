@@ -375,14 +375,15 @@ def test_series_partial_estimates_around_a_leaf_outage(tmp_path, capsys):
     args = ["series", "case30", "--measurements", str(tmp_path / "outage.csv")]
     assert main(args) == 1
     assert "1 of 2 snapshots estimated (1 not observable" in capsys.readouterr().out
-    assert main(args + ["--partial", "--out", str(tmp_path / "p.parquet"), "--branches",
-                        str(tmp_path / "flows" / "b.parquet")]) == 0
+    assert main(args + ["--partial", "--std", "--out", str(tmp_path / "p.parquet"),
+                        "--branches", str(tmp_path / "flows" / "b.parquet")]) == 0
     assert "1 of them partly: 1 bus estimates left out" in capsys.readouterr().out
     flows = pd.read_parquet(tmp_path / "flows" / "b.parquet")   # NaN on line 25-26 alone
     gap = flows["p_from_mw"].isna()
     assert flows.loc[gap, ["snapshot", "from_bus", "to_bus"]].values.tolist() == [[1, 25, 26]]
     table = pd.read_parquet(tmp_path / "p.parquet")
     gap = table["vm"].isna()
+    np.testing.assert_array_equal(table["vm_std"].isna(), gap)   # --std: NaN at bus 26 alone
     assert gap.sum() == 1 and table.loc[gap, ["snapshot", "bus"]].values.tolist() == [[1, 26]]
     np.testing.assert_allclose(table["vm"][~gap], np.tile(np.abs(V), 2)[~gap.to_numpy()],
                                atol=1e-8)
