@@ -1354,8 +1354,10 @@ def read_wide(meters, readings, net: Network, *, unit: str = "pu", angle_unit: s
     same = np.flatnonzero(np.diff(times[order]) == 0)
     if same.size:
         a, b = int(order[same[0]]), int(order[same[0] + 1])
+        stamp = (pd.Timestamp(round(times[b] * 1e6), unit="us", tz="UTC").isoformat()
+                 if dated else f"{time_text(times[b])} s")
         _Row({}, b, rname, rline0).fail(
-            f"`time` {time_text(times[b])} is row {a}'s too: one row per time stamp")
+            f"`time` {stamp} is row {a}'s too: one row per time stamp")
     # every meter's readings, in time order; a phasor's two columns together
     raw = _wide_columns(rframe, mag_col, rname, rline0)[order]
     ang = dict(zip(np.flatnonzero(phasor), _wide_columns(

@@ -112,7 +112,7 @@ def test_rows_in_any_order_and_a_frame(export):
     (lambda m, w: (m, w.assign(extra=1.0)), r"column\(s\) \['extra'\] that no meter"),
     (lambda m, w: (m, w.drop(columns=["m7"])), r"no column 'm7'"),
     (lambda m, w: (m, w.assign(time=w["time"].where(w.index != 3, w["time"].iloc[1]))),
-     r"row 3: `time` 2016-07-01T13:00:00|row 3: `time` 1467378000 is row 1's too"),
+     r"row 3: `time` 2016-07-01T13:00:00\+00:00 is row 1's too"),
     (lambda m, w: (m, w.assign(**{"m0": np.where(w.index == 1, 1e5, w["m0"])})),
      r"row 1: column 'm0': a power above 5 times the case's whole load"),
     (lambda m, w: (m.assign(value=1.0), w), r"the readings go in the readings table"),
