@@ -162,6 +162,14 @@ def _cmd_series(args) -> int:
     if args.plot is not None and not os.path.isdir(os.path.dirname(os.path.abspath(args.plot))):
         raise po.PmuseError(f"--plot {args.plot!r}: its directory does not exist")
     net = po.load_case(args.case)
+    if args.std and args.out is None:
+        from .plotting import SERIES_LINES_MAX
+
+        if args.plot is None or net.n_bus > SERIES_LINES_MAX:   # computed, shown nowhere
+            raise po.PmuseError(
+                "--std writes the standard deviations to --out (and bands in a --plot of up "
+                f"to {SERIES_LINES_MAX} buses; {net.name} has {net.n_bus}): give --out "
+                "FILE.parquet too")
     period = args.period
     try:
         period = None if period is None else float(period)   # seconds
@@ -507,7 +515,7 @@ def build_parser() -> argparse.ArgumentParser:
                    "SeriesResult.branch_frame)")
     t.add_argument("--std", action="store_true",
                    help="per-bus standard deviations of every snapshot (in --out; bands in "
-                   "--plot of up to 12 buses)")
+                   "--plot of up to 12 buses; refused where neither shows them)")
     t.add_argument("--deviation", action="store_true",
                    help="with --plot: each bus about its own median over the series")
     t.add_argument("--partial", action="store_true",

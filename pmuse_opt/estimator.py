@@ -1146,7 +1146,8 @@ class Estimator:
             Also each snapshot's per-bus standard deviations (``SeriesResult.vm_std``,
             ``va_std_deg``: :func:`pmuse_opt.crlb` of its meters and sigmas at its
             estimate, as ``EstimationResult.buses``), at the cost of a selected inverse of
-            the gain per snapshot.
+            the gain per snapshot.  For the robust criteria it is, as there, the WLS bound
+            at the robust estimate: LAV's estimates spread more than it says.
 
         Returns
         -------

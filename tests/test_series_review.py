@@ -259,3 +259,77 @@ def test_series_standard_deviations_are_each_snapshots_own():
     assert est.series(vals, sig).vm_std is None
     with pytest.raises(SolverError, match="`std` must be True or False"):
         est.series(vals, std="yes")
+
+
+def test_cli_series_std_needs_somewhere_to_show_it(tmp_path, capsys):
+    # pmuse series --std computed the standard deviations and showed them nowhere without
+    # --out (the printed table has none; a --plot of case14's 14 buses is a heat map,
+    # without bands): refused before any work, exit 2, as --deviation without --plot; with
+    # --out the table's vm_std is that of po.estimate of each time stamp's readings
+    import pandas as pd
+
+    from pmuse_opt.cli import main
+
+    net = po.load_case("case14")
+    V = po.solve_power_flow(net).V
+    lay = po.synthesize(net, V, "scada", sigma=0.0, record_sigma=SIGMA)
+    fr = lay.to_frame(net)
+    rng = np.random.default_rng(2)
+    blocks = []
+    for t in range(2):
+        b = fr.assign(time=float(t))
+        b["value"] = b["value"].astype(float) + SIGMA * rng.standard_normal(len(b))
+        blocks.append(b)
+    pd.concat(blocks).to_csv(tmp_path / "m.csv", index=False)
+    args = ["series", "case14", "--measurements", str(tmp_path / "m.csv"), "--std"]
+    assert main(args) == 2
+    assert "--std writes the standard deviations to --out" in capsys.readouterr().err
+    assert main(args + ["--plot", str(tmp_path / "p.png")]) == 2   # 14 buses: a heat map
+    assert not (tmp_path / "p.png").exists()
+    assert main(args + ["--out", str(tmp_path / "o.parquet")]) == 0
+    table = pd.read_parquet(tmp_path / "o.parquet")
+    for t, b in enumerate(blocks):
+        ref = po.estimate(net, po.read_measurements(b.drop(columns="time"), net)).buses
+        np.testing.assert_allclose(table.loc[table["snapshot"] == t, "vm_std"], ref["vm_std"],
+                                   rtol=1e-6)
+
+
+@pytest.mark.parametrize("settings, kind", [
+    (dict(reference_angle=25.0, fixed=[3]), "scada"),   # held v_re, rotated frame
+    (dict(reference="slack"), "scada"),
+    ({}, "shared"),        # one sigma row for every snapshot, a pair's ratio changed
+    ({}, "per_row"),       # a (T, m) sigma, the pair's ratio changing per snapshot
+    (dict(criterion="huber"), "per_row"),
+])
+def test_series_std_is_each_snapshots_estimate_in_every_reference(settings, kind):
+    # std=True against po.estimate's buses table of each snapshot's own readings and
+    # sigmas, with a missing reading at snapshot 1, where the model is the layout's, a
+    # shared one of new forms (_new_forms) or a snapshot's own
+    import pandas as pd
+
+    from pmuse_opt.measurements import measurement_values
+
+    net = po.load_case("case14")
+    V = po.solve_power_flow(net).V
+    lay = po.synthesize(net, V, "scada", sigma=SIGMA, rng=0)
+    if kind != "scada":   # polar PMU phasors: correlated Cartesian pairs
+        recs = [dict(kind="v_phasor", bus=b, value=abs(V[net.bus_index[b]]),
+                     angle=np.angle(V[net.bus_index[b]]), sigma=0.002, sigma_angle=0.01,
+                     unit="pu rad") for b in (2, 6, 9)]
+        lay = po.MeasurementSet.concat([lay, po.read_measurements(pd.DataFrame(recs), net)])
+    i = np.flatnonzero(lay.partner >= 0)
+    sig = np.tile(lay.sigma, (3, 1))
+    sig[:, i] *= np.array([[1.0], [3.0], [0.4]])
+    sig = sig[1] if kind == "shared" else sig if kind == "per_row" else None
+    rows = np.broadcast_to(lay.sigma if sig is None else sig, (3, len(lay)))
+    z = measurement_values(net, V, lay.kind, lay.bus, lay.branch, lay.side)
+    vals = z + rows * np.random.default_rng(8).standard_normal((3, len(lay)))
+    vals[1, 7] = np.nan
+    out = Estimator(net, lay, **settings).series(vals, sig, std=True)
+    assert out.success.all()
+    for t in range(3):
+        keep = ~np.isnan(vals[t])
+        ref = po.estimate(net, lay.subset(keep).replace(value=vals[t][keep],
+                                                        sigma=rows[t][keep]), **settings).buses
+        np.testing.assert_allclose(out.vm_std[t], ref["vm_std"], rtol=1e-6)
+        np.testing.assert_allclose(out.va_std_deg[t], ref["va_std_deg"], rtol=1e-6, atol=1e-12)
