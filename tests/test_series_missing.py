@@ -166,18 +166,24 @@ def test_a_correlated_pair_with_one_row_missing(c14):
     np.testing.assert_allclose(got.V[1], ref.V, rtol=0, atol=1e-8)
 
 
-def test_estimate_keeps_the_last_patterns_estimator(c14, monkeypatch):
-    # a loop of estimate() with the same missing reading builds its smaller Estimator once
-    # and gives each snapshot's own estimate (a one-shot estimate of the rows left)
+def _count_builds(monkeypatch) -> list:
+    """A list that gets an entry at every model the Estimators build."""
     import pmuse_opt.estimator as estimator_module
 
-    net, V = c14
-    ms = po.synthesize(net, V, "scada", sigma=SIGMA, rng=6)
-    est = Estimator(net, ms)
     built = []
     real = estimator_module.build_model
     monkeypatch.setattr(estimator_module, "build_model",
                         lambda *a, **k: built.append(1) or real(*a, **k))
+    return built
+
+
+def test_estimate_keeps_the_last_patterns_estimator(c14, monkeypatch):
+    # a loop of estimate() with the same missing reading builds its smaller Estimator once
+    # and gives each snapshot's own estimate (a one-shot estimate of the rows left)
+    net, V = c14
+    ms = po.synthesize(net, V, "scada", sigma=SIGMA, rng=6)
+    est = Estimator(net, ms)
+    built = _count_builds(monkeypatch)
     rng = np.random.default_rng(1)
     keep = np.arange(len(ms)) != 9
     for _ in range(3):
@@ -515,15 +521,10 @@ def test_partial_keeps_the_patterns_estimator_and_verdict(c14, monkeypatch):
     # determined built two Estimators at every call (the partial and the missing-readings
     # path overwrote each other's kept pattern): one, as without partial; the kept
     # verdicts do not leak between the two paths
-    import pmuse_opt.estimator as estimator_module
-
     net, V = c14
     ms = po.synthesize(net, V, "scada", sigma=SIGMA, rng=6)
     est = Estimator(net, ms)
-    built = []
-    real = estimator_module.build_model
-    monkeypatch.setattr(estimator_module, "build_model",
-                        lambda *a, **k: built.append(1) or real(*a, **k))
+    built = _count_builds(monkeypatch)
     rng = np.random.default_rng(1)
     keep = np.arange(len(ms)) != 9
     for _ in range(3):
