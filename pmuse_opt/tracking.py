@@ -371,6 +371,7 @@ threshold is left alone.  NEES is ``e^T G e``.
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from numbers import Integral, Real
@@ -387,7 +388,8 @@ from scipy.sparse.linalg import splu
 from .build import build_model
 from .errors import MeasurementError, ModelError
 from .linalg.chordal import ChordalPlan, RowPairs
-from .measurement_files import VM_MAX
+from .estimator import SeriesResult
+from .measurement_files import VM_MAX, MeterSeries, time_text
 from .measurements import PHASOR_KINDS, SQUARED_KINDS, MeasurementSet, float_or_inf
 from .network import Network
 
@@ -1501,6 +1503,67 @@ class Tracker:
         return self.model.evaluate(zz)[rows], self.model.jacobian(zz, dense=True)[rows]
 
     # ------------------------------------------------------------------ the step
+    def run(self, series, *, progress: bool = False):
+        """Track a whole :class:`~pmuse_opt.measurement_files.MeterSeries`
+        (:func:`~pmuse_opt.read_series`, :func:`~pmuse_opt.read_wide` of a stream: PMU
+        rows at every time stamp, SCADA rows at the scans): one :meth:`step` per time stamp,
+        each reading aged by its own stamp (``series.taken``, :func:`read_series`'
+        ``period``/``align="ceil"`` puts a scan on the next frame), into the
+        :class:`~pmuse_opt.estimator.SeriesResult` that ``to_frame``, ``branch_frame``
+        and :func:`~pmuse_opt.plot_series` take: ``V`` the posterior voltages, ``success``
+        and ``nit`` each step's ``converged`` and ``iterations``, ``removed`` the rows it
+        flagged as bad data (``TrackStep.flagged``), ``missing`` the rows absent; ``cost``,
+        ``chi2`` and the standard deviations are not defined (NaN, None).  The sigmas are
+        the tracker's layout's (the series' per reading sigmas are not used).
+
+        Raises
+        ------
+        MeasurementError
+            ``series`` not a MeterSeries of this tracker's layout (the same meters in the
+            same order), or what :meth:`step` refuses at a time stamp (a time stamp without
+            a PMU phasor), naming it.
+        """
+        from tqdm.auto import tqdm
+
+        if not isinstance(series, MeterSeries):
+            raise MeasurementError(f"Tracker.run `series` must be a MeterSeries (read_series, "
+                                   f"read_wide); got {type(series).__name__}")
+        k = self.layout.label_view().first_difference(series.layout)
+        if k is not None:
+            raise MeasurementError(
+                f"Tracker.run: the series' layout is not the tracker's "
+                + (f"({len(series.layout)} meters, the tracker's {len(self.layout)})"
+                   if len(series.layout) != len(self.layout) else
+                   f"(row {k} is {series.layout.describe(k)}, the tracker's "
+                   f"{self.layout.describe(k)})")
+                + ": build the tracker on `series.layout`")
+        if not isinstance(progress, (bool, np.bool_)):
+            raise MeasurementError(f"Tracker.run `progress` must be True or False; got "
+                                   f"{progress!r:.60}")
+        T, N = len(series), self.net.n_bus
+        V = np.empty((T, N), dtype=complex)
+        ok, nit, secs = np.zeros(T, bool), np.zeros(T, np.int64), np.zeros(T)
+        removed = []
+        with tqdm(total=T, desc="track", unit="step", disable=not progress) as bar:
+            for j in range(T):
+                t0 = time.perf_counter()
+                taken = None if series.taken is None else series.taken[j]
+                try:
+                    st = self.step(float(series.times[j]), series.values[j], taken_at=taken)
+                except MeasurementError as exc:
+                    raise MeasurementError(f"Tracker.run at time stamp {j} (t = "
+                                           f"{time_text(series.times[j])} s): {exc}") from None
+                V[j], ok[j], nit[j] = st.V, st.converged, st.iterations
+                removed.append(np.flatnonzero(st.flagged))
+                secs[j] = time.perf_counter() - t0
+                bar.update(1)
+        return SeriesResult(V=V, success=ok, status=np.where(ok, 1, 0).astype(np.int64),
+                            nit=nit, cost=np.full(T, np.nan), seconds=secs,
+                            bus_ids=self.net.bus_ids.copy(),
+                            missing=np.isnan(series.values).sum(axis=1).astype(np.int64),
+                            chi2=np.full(T, np.nan), dof=np.zeros(T, np.int64),
+                            unobserved=np.zeros(T, np.int64), removed=tuple(removed))
+
     def step(self, t, values, *, taken_at=None, alarm=False, truth=None) -> TrackStep:
         """Predict to ``t`` and update with the rows of ``values`` that are not NaN.
 

@@ -617,3 +617,45 @@ def test_a_held_pseudo_measurement_is_not_aged(tmp_path):
         ra = a.step(float(s.times[k]), s.values[k], taken_at=s.taken[k])
         rb = b.step(float(t[k]), frames[k], taken_at=ages[k])
         np.testing.assert_array_equal(ra.V, rb.V)
+
+
+def test_tracker_run_is_the_loop_of_its_steps(tmp_path):
+    # Tracker.run(series): the SeriesResult of one step per time stamp (V bit for bit those
+    # of a loop of step() over the same frames), the rows each step flagged as `removed`
+    # (a 30-sigma PMU value at frame 12), the absent rows as `missing`; plot_series and
+    # to_frame take it; a series of another layout is refused
+    from pmuse_opt.measurements import measurement_values
+
+    net, V0, lay, ns = _stream_layout()
+    n = 40
+    rng = np.random.default_rng(3)
+    t = np.arange(n) / 30.0
+    rows, frames = [], []
+    layout_rows = lay.to_frame(net)
+    for k in range(n):
+        z = measurement_values(net, V0, lay.kind, lay.bus, lay.branch, lay.side)
+        z = z + lay.sigma * rng.standard_normal(len(lay))
+        if k % 20:
+            z[:ns] = np.nan
+        if k == 12:
+            z[ns] += 30 * lay.sigma[ns]        # the first PMU row
+        frames.append(z)
+        present = ~np.isnan(z)
+        rows.append(layout_rows[present].assign(value=z[present], time=t[k]))
+    pd.concat(rows, ignore_index=True).to_csv(tmp_path / "stream.csv", index=False)
+    s = po.read_series(tmp_path / "stream.csv", net)
+    out = po.Tracker(net, s.layout).run(s)
+    ref = po.Tracker(net, lay)
+    steps = [ref.step(float(t[k]), frames[k]) for k in range(n)]
+    np.testing.assert_array_equal(out.V, np.stack([st.V for st in steps]))
+    assert [r.tolist() for r in out.removed] == [np.flatnonzero(st.flagged).tolist()
+                                                 for st in steps]
+    assert ns in out.removed[12].tolist()
+    np.testing.assert_array_equal(out.missing, np.isnan(np.stack(frames)).sum(axis=1))
+    assert out.success.all() and len(out.to_frame()) == n * net.n_bus
+    assert "cleaned of gross errors" in po.plot_series(out, times=s.times).axes[0].get_title()
+    other = po.read_series(tmp_path / "stream.csv", net).layout.subset(np.arange(len(lay) - 2))
+    with pytest.raises(MeasurementError, match="the series' layout is not the tracker's"):
+        po.Tracker(net, other).run(s)
+    with pytest.raises(MeasurementError, match="must be a MeterSeries"):
+        po.Tracker(net, s.layout).run(s.values)
