@@ -916,8 +916,9 @@ class Estimator:
         lies on that set and the determined buses (which ``N`` does not touch) are the
         readings' estimate whatever the pseudo values.  Its ``_pseudo`` holds their
         values and sigmas, ``_unobserved`` the undetermined buses' positions."""
-        if report is None or report.unobservable_buses.size == 0:
-            return None
+        if report is None or report.unobservable_buses.size == 0 or \
+                report.unobservable_buses.size >= self.net.n_bus:
+            return None   # nothing to leave out, or nothing left: no partial estimate
         # chosen against the verdict's own null space, which holds the `fixed` coordinates
         # (restore_observability's own check, without them, had asked for a row per fixed
         # coordinate more: not critical, so not fitted, and the fit test's dof one more)

@@ -562,3 +562,27 @@ def test_partial_needs_the_observability_check(c14):
         est.estimate(partial=True)
     with pytest.raises(SolverError, match="`partial=True` needs the observability check"):
         est.series(ms.value[None, :], partial=True)
+
+
+def test_partial_with_nothing_left_to_estimate_is_not_observable():
+    # case30 without the slack's meters, its lines' flows and its neighbours' (2, 3)
+    # injections: the slack's voltage, and with it every bus, is undetermined (a null space
+    # of 2 touching all 30); partial=True had returned every bus NaN with success True; now
+    # -5 in a series and NotObservableError from estimate, as without partial
+    from pmuse_opt.errors import NotObservableError as NOE
+
+    net = po.load_case("case30")
+    V = po.solve_power_flow(net).V
+    ms = po.synthesize(net, V, "scada", sigma=SIGMA, rng=0)
+    sees = np.array([(ms.bus[i] in (2, 3) and ms.kind[i] in ("p_inj", "q_inj"))
+                     or ms.bus[i] == 1
+                     or (ms.branch[i] >= 0 and 1 in net.branch[ms.branch[i], :2])
+                     for i in range(len(ms))])
+    assert po.check_observability(net, ms.subset(~sees)).unobservable_buses.size == 30
+    vals = np.tile(ms.value, (2, 1))
+    vals[1, sees] = np.nan
+    res = Estimator(net, ms).series(vals, partial=True)
+    assert res.status.tolist()[1] == -5 and not res.success[1]
+    assert res.unobserved.tolist() == [0, net.n_bus]
+    with pytest.raises(NOE):
+        po.estimate(net, ms.subset(~sees), partial=True)
