@@ -229,9 +229,13 @@ def _check_result(net, measurements: MeasurementSet, result) -> None:
                            f"{other_net.n_bus} buses) than `net` ({net.name}, {net.n_bus} buses)")
     other = getattr(result, "measurement_set", None)
     if isinstance(other, MeasurementSet) and not _same_set(other, measurements):
+        partial = getattr(result, "info", {}).get("unobserved") is not None
         raise BadDataError("`result` is the estimate of another measurement set (its "
                            "measurement_set differs from `measurements`); the normalised "
-                           "residuals need the estimate of this set")
+                           "residuals need the estimate of this set"
+                           + ("; a partial estimate (partial=True) holds its restoring "
+                              "pseudo-measurements too: pass `result.measurement_set`"
+                              if partial else ""))
 
 
 def normalised_residuals(net, measurements: MeasurementSet, result, *,

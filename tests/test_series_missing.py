@@ -586,3 +586,20 @@ def test_partial_with_nothing_left_to_estimate_is_not_observable():
     assert res.unobserved.tolist() == [0, net.n_bus]
     with pytest.raises(NOE):
         po.estimate(net, ms.subset(~sees), partial=True)
+
+
+def test_normalised_residuals_of_a_partial_estimate_name_its_set():
+    # the set a partial estimate fitted holds its pseudo rows: the readings alone are
+    # refused with a hint, its measurement_set gives residuals (NaN where undefined)
+    from pmuse_opt.errors import BadDataError
+    from pmuse_opt.residuals import normalised_residuals
+
+    net = po.load_case("case30")
+    V = po.solve_power_flow(net).V
+    ms = po.synthesize(net, V, "scada", sigma=SIGMA, rng=1)
+    left = ms.subset(~_leaf_outage(net, ms))
+    res = po.estimate(net, left, partial=True)
+    with pytest.raises(BadDataError, match="pass `result.measurement_set`"):
+        normalised_residuals(net, left, res)
+    nr = normalised_residuals(net, res.measurement_set, res)
+    assert len(nr.normalised) == len(left) + 2
