@@ -507,9 +507,10 @@ def identify_bad_data_series(estimator: Estimator, values, sigma=None, *, alpha:
     alpha, threshold, max_removed, critical_tol
         As :func:`identify_bad_data`, for every screened snapshot; ``max_removed`` default
         :data:`SERIES_MAX_REMOVED` (10; None: no limit but ``m - n``): many gross errors
-        in one snapshot are a systematic mistake that removing readings one by one does
-        not mend (case118 with every P reading in kW as MW: 507 rows removed in 5.7 s
-        and the fit still p = 0), so the snapshot stops there with its low ``p_value``.
+        in one snapshot are a systematic mistake (a unit error in a whole kind of
+        readings) that removing readings one by one does not mend, so the snapshot stops
+        there with its low ``p_value`` (``tests/test_bad_data_series.py``: 14 gross
+        errors, 10 removed, p still below alpha).
 
     Returns
     -------

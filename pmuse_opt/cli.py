@@ -250,6 +250,9 @@ def _cmd_series(args) -> int:
 
 
 def _cmd_estimate(args) -> int:
+    if args.bad_data and args.partial:   # before the case and the meters are read
+        raise po.PmuseError("--partial and --bad-data: identify the gross errors of the "
+                            "observable part with `pmuse series --partial --bad-data`")
     _check_outputs(args)
     net = po.load_case(args.case)
     ms = _meter_file(args, net, ("pmu", "inject", "sigma", "seed", "zero_injection"))
@@ -273,9 +276,6 @@ def _cmd_estimate(args) -> int:
             value[row] += k * ms.sigma[row]
             print(f"injected {k:+g} sigma into measurement {row} ({ms.describe(row, net)})")
         ms = ms.replace(value=value)
-    if args.bad_data and args.partial:
-        raise po.PmuseError("--partial and --bad-data: identify the gross errors of the "
-                            "observable part with `pmuse series --partial --bad-data`")
     if args.bad_data:
         report = po.identify_bad_data(net, ms, method=args.method or "curvilinear",
                                       max_iter=args.max_iter)

@@ -831,11 +831,11 @@ class Estimator:
         miss = np.isnan(self._checked_values(values))
         if not miss.any():
             return None
-        try:
-            sub = self._without(miss, None, True)
+        try:   # the pattern's Estimator, kept for the next call (identify_bad_data_series)
+            sub = self._partial(miss)
         except NotObservableError:
             return None
-        if sub._pseudo is None:
+        if sub is None:
             return None
         m = len(sub.layout)
         return sub.layout.subset(np.arange(m - sub._pseudo[0].size, m))

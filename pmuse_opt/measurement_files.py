@@ -852,6 +852,14 @@ def time_text(t) -> str:
     return np.format_float_positional(float(t), trim="-")
 
 
+def _stamp_text(t, dated: bool) -> str:
+    """A time stamp in an error message: an ISO 8601 date-time (UTC, microseconds) where
+    the file gives date-times, else its seconds (:func:`time_text`)."""
+    if dated:
+        return pd.Timestamp(round(float(t) * 1e6), unit="us", tz="UTC").isoformat()
+    return f"{time_text(t)} s"
+
+
 @dataclass(frozen=True, eq=False)
 class MeterSeries:
     """The readings of a file with several time stamps, as :meth:`Estimator.series`
@@ -1105,8 +1113,7 @@ def read_series(source, net: Network, *, unit: str = "pu", angle_unit: str = "de
         f = stamp_of.setdefault((q, k), i)
         if taken[f] != taken[i]:   # only with `period`: else one instant is one stamp
             def at(v):
-                return (pd.Timestamp(round(v * 1e6), unit="us", tz="UTC").isoformat()
-                        if dated else f"{time_text(v)} s")
+                return _stamp_text(v, dated)
             raise MeasurementError(
                 f"{ms.describe(i, net)} is read at {at(taken[f])} and at {at(taken[i])}, "
                 f"which `period` {time_text(period)} s aligns to one instant, {at(t[i])}: "
@@ -1354,10 +1361,8 @@ def read_wide(meters, readings, net: Network, *, unit: str = "pu", angle_unit: s
     same = np.flatnonzero(np.diff(times[order]) == 0)
     if same.size:
         a, b = int(order[same[0]]), int(order[same[0] + 1])
-        stamp = (pd.Timestamp(round(times[b] * 1e6), unit="us", tz="UTC").isoformat()
-                 if dated else f"{time_text(times[b])} s")
         _Row({}, b, rname, rline0).fail(
-            f"`time` {stamp} is row {a}'s too: one row per time stamp")
+            f"`time` {_stamp_text(times[b], dated)} is row {a}'s too: one row per time stamp")
     # every meter's readings, in time order; a phasor's two columns together
     raw = _wide_columns(rframe, mag_col, rname, rline0)[order]
     ang = dict(zip(np.flatnonzero(phasor), _wide_columns(
